@@ -1,0 +1,6 @@
+//! Attitude: quaternion conventions and the multiplicative EKF (paper Sec. II.C).
+pub mod ekf;
+pub mod quat;
+
+pub use ekf::{AttitudeEkf, GyroNoise};
+pub use quat::Quat;

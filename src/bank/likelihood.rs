@@ -1,0 +1,161 @@
+//! One hypothesis' scalar bias Kalman filter and its exact log-likelihood (prediction-error decomposition),
+//! in f64. The bank's reference engine and the maximum-likelihood fit share [`kf_step`].
+use super::Sample;
+
+/// ln(2 pi).
+pub const LN_2PI: f64 = 1.837_877_066_409_345_5;
+
+/// One filter step for one hypothesis on all three axes (the paper's KF with F = H = G = 1):
+/// innovation r = z - b^-, S = P^- + R, K = P^-/S, b^+ = b^- + K r, P^+ = P^- R / S, then the prediction
+/// P^- <- P^+ + Q for the next sample. Returns the log-density of the 3-vector innovation (Eq. 4, m = 3,
+/// S_i = S I_3): -1/2 (3 ln(2 pi S) + |r|^2 / S). An invalid sample only predicts and returns 0.
+///
+/// `p` holds the *prior* variance P^- for the current sample.
+#[inline]
+pub fn kf_step(b: &mut [f64; 3], p: &mut f64, q: f64, r: f64, s: &Sample) -> f64 {
+    if !s.valid {
+        *p += q;
+        return 0.0;
+    }
+    let sv = *p + r;
+    let inv = 1.0 / sv;
+    let k = *p * inv;
+    let mut e2 = 0.0;
+    for a in 0..3 {
+        let res = s.z[a] - b[a];
+        e2 += res * res;
+        b[a] += k * res;
+    }
+    *p = *p * r * inv + q;
+    -0.5 * (3.0 * (LN_2PI + sv.ln()) + e2 * inv)
+}
+
+/// Total log-likelihood of `samples` under (q, r) with bias prior N(0, p0) per axis.
+pub fn log_likelihood(samples: &[Sample], q: f64, r: f64, p0: f64) -> f64 {
+    let mut b = [0.0; 3];
+    let mut p = p0;
+    samples.iter().map(|s| kf_step(&mut b, &mut p, q, r, s)).sum()
+}
+
+/// Steady-state prior variance of the scalar filter: the positive root of P^2 - Q P - Q R = 0
+/// (the discrete Riccati equation P = (P R / (P + R)) + Q).
+pub fn riccati_prior(q: f64, r: f64) -> f64 {
+    0.5 * (q + (q * q + 4.0 * q * r).sqrt())
+}
+
+/// Maximum-likelihood (Q, R) for the paper's model, with the Cramer-Rao standard deviations from the
+/// observed Fisher information (the negative Hessian of the log-likelihood in (ln Q, ln R) at the maximum).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct MlFit {
+    pub q: f64,
+    pub r: f64,
+    pub log_likelihood: f64,
+    /// 1-sigma Cramer-Rao bounds on Q and R [(rad/s)^2].
+    pub q_crb_std: f64,
+    pub r_crb_std: f64,
+}
+
+/// Maximises the exact log-likelihood over (ln Q, ln R) from a start point by Newton steps on a finite-difference
+/// Hessian with a backtracking safeguard (falls back to coordinate search when the Hessian is not negative
+/// definite). Each evaluation is one pass of [`log_likelihood`].
+pub fn ml_fit(samples: &[Sample], q0: f64, r0: f64, p0: f64) -> MlFit {
+    let f = |x: [f64; 2]| log_likelihood(samples, x[0].exp(), x[1].exp(), p0);
+    let mut x = [q0.ln(), r0.ln()];
+    let mut fx = f(x);
+    let h = 1e-3;
+    let mut hess = [[0.0; 2]; 2];
+    for _ in 0..60 {
+        // central differences for gradient and Hessian
+        let e = |i: usize, s: f64| {
+            let mut y = x;
+            y[i] += s;
+            y
+        };
+        let g = [(f(e(0, h)) - f(e(0, -h))) / (2.0 * h), (f(e(1, h)) - f(e(1, -h))) / (2.0 * h)];
+        let h00 = (f(e(0, h)) - 2.0 * fx + f(e(0, -h))) / (h * h);
+        let h11 = (f(e(1, h)) - 2.0 * fx + f(e(1, -h))) / (h * h);
+        let pp = f([x[0] + h, x[1] + h]);
+        let pm = f([x[0] + h, x[1] - h]);
+        let mp = f([x[0] - h, x[1] + h]);
+        let mm = f([x[0] - h, x[1] - h]);
+        let h01 = (pp - pm - mp + mm) / (4.0 * h * h);
+        hess = [[h00, h01], [h01, h11]];
+        let det = h00 * h11 - h01 * h01;
+        let mut step = if h00 < 0.0 && det > 0.0 {
+            // Newton: step = -H^-1 g
+            [-(h11 * g[0] - h01 * g[1]) / det, -(-h01 * g[0] + h00 * g[1]) / det]
+        } else {
+            [g[0].signum() * 0.5, g[1].signum() * 0.5]
+        };
+        // limit steps to one e-fold
+        for s in step.iter_mut() {
+            *s = s.clamp(-1.0, 1.0);
+        }
+        let mut improved = false;
+        for _ in 0..30 {
+            let y = [x[0] + step[0], x[1] + step[1]];
+            let fy = f(y);
+            if fy > fx {
+                x = y;
+                fx = fy;
+                improved = true;
+                break;
+            }
+            step = [step[0] * 0.5, step[1] * 0.5];
+        }
+        if !improved || (step[0].abs() < 1e-6 && step[1].abs() < 1e-6) {
+            break;
+        }
+    }
+    // Covariance of (ln Q, ln R) = (-H)^-1; std of Q = Q * std(ln Q).
+    let (a, b, d) = (-hess[0][0], -hess[0][1], -hess[1][1]);
+    let det = a * d - b * b;
+    let (vq, vr) = if det > 0.0 { (d / det, a / det) } else { (f64::NAN, f64::NAN) };
+    let (q, r) = (x[0].exp(), x[1].exp());
+    MlFit { q, r, log_likelihood: fx, q_crb_std: q * vq.sqrt(), r_crb_std: r * vr.sqrt() }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn covariance_converges_to_riccati_steady_state() {
+        for (q, r) in [(1e-8, 1e-4), (1e-6, 1e-4), (1e-12, 5e-5), (1e-3, 1e-5)] {
+            let mut b = [0.0; 3];
+            let mut p = 1e-2;
+            let s = Sample::new([0.0; 3]);
+            for _ in 0..2_000_000 {
+                let before = p;
+                kf_step(&mut b, &mut p, q, r, &s);
+                if (p - before).abs() <= 1e-15 * p {
+                    break;
+                }
+            }
+            let ss = riccati_prior(q, r);
+            assert!((p / ss - 1.0).abs() < 1e-9, "Q={q} R={r}: P={p} closed form {ss}");
+        }
+    }
+
+    /// The recursion's likelihood equals the joint Gaussian density of z[0..T] computed directly:
+    /// Cov(z_i, z_j) = P0 + Q min(i, j) + R delta_ij per axis, log-density by Cholesky.
+    #[test]
+    fn likelihood_equals_joint_gaussian_density() {
+        use nalgebra::DMatrix;
+        let (q, r, p0) = (3e-6, 2e-4, 1e-3);
+        let t = 60;
+        let mut g = crate::model::simulate::rng(5, 9);
+        let samples: Vec<Sample> = (0..t).map(|_| Sample::new(crate::model::simulate::normal3(&mut g).map(|x| 0.02 * x))).collect();
+        let c = DMatrix::from_fn(t, t, |i, j| p0 + q * i.min(j) as f64 + if i == j { r } else { 0.0 });
+        let ch = c.clone().cholesky().unwrap();
+        let logdet: f64 = ch.l().diagonal().iter().map(|d| 2.0 * d.ln()).sum();
+        let mut direct = 0.0;
+        for a in 0..3 {
+            let z = nalgebra::DVector::from_iterator(t, samples.iter().map(|s| s.z[a]));
+            let quad = z.dot(&ch.solve(&z));
+            direct += -0.5 * (t as f64 * LN_2PI + logdet + quad);
+        }
+        let rec = log_likelihood(&samples, q, r, p0);
+        assert!((rec - direct).abs() < 1e-9 * direct.abs(), "recursion {rec} direct {direct}");
+    }
+}

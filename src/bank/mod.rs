@@ -1,0 +1,196 @@
+//! The MMAE hypothesis bank (paper Sec. II.B): one scalar bias Kalman filter per hypothesis (Q_i, R_i) and
+//! axis, posterior probabilities from the Gaussian likelihood of the residuals (Eqs. 3-4), probability-
+//! weighted estimates (Eq. 5).
+//!
+//! One bank type, [`Bank`]; the arithmetic lives in an [`Engine`] chosen at construction by [`Backend`].
+//!
+//! ## Semantics shared by every engine (so they can be compared number for number)
+//! Samples are processed in blocks of `block_len` (1 = streaming). Within a block each hypothesis runs its
+//! filter and accumulates its log-likelihood; at the end of the block, once:
+//! 1. `lw_i += sum of the block's log-likelihoods` (Eq. 3 in the log domain, the denominators dropped)
+//! 2. normalise by log-sum-exp: `lw_i -= max + ln sum exp(lw - max)`
+//! 3. probability floor (if `floor > 0`): `lw_i = max(lw_i, ln floor)`, then normalise again
+//! 4. moments with `p_i = exp(lw_i)`: E[Q], E[Q^2], E[R], E[R^2], E[b] (Eq. 5), and the MAP index.
+//!
+//! Without a floor the posterior does not depend on `block_len` (normalisation is a common factor).
+pub mod grid;
+pub mod likelihood;
+pub mod reference;
+
+pub use grid::Grid;
+
+/// One bias-channel sample z = w~ - w_ref [rad/s]; `valid = false` only predicts (no update, no likelihood).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Sample {
+    pub z: [f64; 3],
+    pub valid: bool,
+}
+
+impl Sample {
+    pub fn new(z: [f64; 3]) -> Self {
+        Sample { z, valid: true }
+    }
+    pub fn missing() -> Self {
+        Sample { z: [0.0; 3], valid: false }
+    }
+}
+
+/// Default probability floor: 1e-30. A hypothesis at the floor needs about 69 nats of likelihood advantage
+/// to regain half the weight, a few hundred samples after the noise changes; the floor moves E[Q], E[R] by
+/// at most N * 1e-30 relative, far below any tolerance here, and is representable in f32 (min normal 1.2e-38).
+pub const DEFAULT_FLOOR: f64 = 1e-30;
+
+/// Bank settings.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct BankConfig {
+    /// Prior variance of each axis' bias at the first sample [(rad/s)^2]; the prior mean is 0.
+    pub p0: f64,
+    /// Probability floor applied at each normalisation (0 = off). See [`DEFAULT_FLOOR`].
+    pub floor: f64,
+    /// Samples per block: normalisation, floor and moments happen once per block (1 = every sample).
+    pub block_len: usize,
+}
+
+impl Default for BankConfig {
+    fn default() -> Self {
+        BankConfig { p0: 1e-2, floor: DEFAULT_FLOOR, block_len: 1 }
+    }
+}
+
+/// Where the bank's arithmetic runs.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum Backend {
+    /// The f64 reference: simple loops, the oracle for every other engine.
+    #[default]
+    Cpu,
+}
+
+impl Backend {
+    pub fn parse(s: &str) -> Result<Self, String> {
+        match s {
+            "cpu" => Ok(Backend::Cpu),
+            _ => Err(format!("unknown backend '{s}' (expected cpu)")),
+        }
+    }
+}
+
+/// Posterior moments after a block (Eq. 5 and the spread).
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct Moments {
+    /// E[Q], E[Q^2], E[R], E[R^2] [(rad/s)^2, (rad/s)^4].
+    pub q_mean: f64,
+    pub q2_mean: f64,
+    pub r_mean: f64,
+    pub r2_mean: f64,
+    /// E[b] per axis [rad/s].
+    pub b_mean: [f64; 3],
+    /// Index of the hypothesis with the largest posterior.
+    pub map_index: usize,
+    /// Its posterior probability.
+    pub map_p: f64,
+}
+
+impl Moments {
+    pub fn q_std(&self) -> f64 {
+        (self.q2_mean - self.q_mean * self.q_mean).max(0.0).sqrt()
+    }
+    pub fn r_std(&self) -> f64 {
+        (self.r2_mean - self.r_mean * self.r_mean).max(0.0).sqrt()
+    }
+}
+
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum BankError {
+    #[error("invalid hypothesis grid: {0}")]
+    InvalidGrid(String),
+    #[error("invalid bank setting: {0}")]
+    InvalidConfig(String),
+    #[error("sample {index}: {what}")]
+    InvalidSample { index: usize, what: String },
+}
+
+/// The arithmetic behind a [`Bank`]. Every engine implements the semantics in the module docs.
+pub trait Engine: Send {
+    /// Human-readable name (backend and device).
+    fn name(&self) -> String;
+    /// Advances every hypothesis over `block`, normalises once, returns the moments.
+    fn step_block(&mut self, block: &[Sample]) -> Result<Moments, BankError>;
+    /// Normalised posterior p_i.
+    fn posterior(&mut self) -> Result<Vec<f64>, BankError>;
+    /// Each hypothesis' bias estimate [rad/s].
+    fn biases(&mut self) -> Result<Vec<[f64; 3]>, BankError>;
+}
+
+/// The MMAE bank.
+pub struct Bank {
+    grid: Grid,
+    cfg: BankConfig,
+    engine: Box<dyn Engine>,
+    last: Moments,
+    samples_done: usize,
+}
+
+impl Bank {
+    pub fn new(grid: Grid, cfg: BankConfig, backend: Backend) -> Result<Bank, BankError> {
+        if grid.is_empty() {
+            return Err(BankError::InvalidGrid("no hypotheses".into()));
+        }
+        if !(cfg.p0.is_finite() && cfg.p0 > 0.0) {
+            return Err(BankError::InvalidConfig(format!("bias prior variance p0 must be positive, got {}", cfg.p0)));
+        }
+        if !(cfg.floor.is_finite() && (0.0..1.0 / grid.len() as f64).contains(&cfg.floor)) {
+            return Err(BankError::InvalidConfig(format!(
+                "probability floor must be in [0, 1/N) = [0, {:e}), got {}",
+                1.0 / grid.len() as f64,
+                cfg.floor
+            )));
+        }
+        if cfg.block_len == 0 {
+            return Err(BankError::InvalidConfig("block_len must be at least 1".into()));
+        }
+        let engine: Box<dyn Engine> = match backend {
+            Backend::Cpu => Box::new(reference::ReferenceEngine::new(&grid, &cfg)),
+        };
+        let last = reference::moments_of(&grid, &vec![-(grid.len() as f64).ln(); grid.len()], &vec![[0.0; 3]; grid.len()]);
+        Ok(Bank { grid, cfg, engine, last, samples_done: 0 })
+    }
+
+    pub fn grid(&self) -> &Grid {
+        &self.grid
+    }
+    pub fn config(&self) -> &BankConfig {
+        &self.cfg
+    }
+    pub fn engine_name(&self) -> String {
+        self.engine.name()
+    }
+    /// Moments after the last block (the uniform prior before any data).
+    pub fn moments(&self) -> Moments {
+        self.last
+    }
+    pub fn samples_done(&self) -> usize {
+        self.samples_done
+    }
+
+    /// Processes `samples` in blocks of `block_len`; `on_block(samples_done, moments)` after each block.
+    pub fn process(&mut self, samples: &[Sample], mut on_block: impl FnMut(usize, &Moments)) -> Result<Moments, BankError> {
+        for (j, s) in samples.iter().enumerate() {
+            if s.valid && !s.z.iter().all(|v| v.is_finite()) {
+                return Err(BankError::InvalidSample { index: self.samples_done + j, what: format!("non-finite value {:?}", s.z) });
+            }
+        }
+        for block in samples.chunks(self.cfg.block_len) {
+            self.last = self.engine.step_block(block)?;
+            self.samples_done += block.len();
+            on_block(self.samples_done, &self.last);
+        }
+        Ok(self.last)
+    }
+
+    pub fn posterior(&mut self) -> Result<Vec<f64>, BankError> {
+        self.engine.posterior()
+    }
+    pub fn biases(&mut self) -> Result<Vec<[f64; 3]>, BankError> {
+        self.engine.biases()
+    }
+}

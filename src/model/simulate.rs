@@ -1,0 +1,203 @@
+//! Seeded simulator of the paper's gyro model (Eq. 1) and of a star tracker (Eq. 7, applied
+//! multiplicatively so every reading is a unit quaternion).
+//!
+//! Random streams: one ChaCha8 generator per purpose (gyro noise, star tracker, EKF initial error), each
+//! seeded from the scenario seed and a fixed stream number, so changing the star tracker does not change
+//! the gyro noise, and the same seed gives the same bytes on every platform.
+use super::scenario::{Scenario, StarTracker};
+use crate::attitude::quat::{self, Quat};
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+use rand_distr::{Distribution, StandardNormal};
+
+/// Stream numbers of the generators derived from one seed.
+pub mod streams {
+    pub const GYRO: u64 = 1;
+    pub const STAR_TRACKER: u64 = 2;
+    pub const EKF_INIT: u64 = 3;
+}
+
+/// A seeded generator for one purpose.
+pub fn rng(seed: u64, stream: u64) -> ChaCha8Rng {
+    let mut r = ChaCha8Rng::seed_from_u64(seed);
+    r.set_stream(stream);
+    r
+}
+
+/// Draws a standard normal 3-vector.
+pub fn normal3(rng: &mut ChaCha8Rng) -> [f64; 3] {
+    std::array::from_fn(|_| StandardNormal.sample(rng))
+}
+
+/// A gyro record, simulated or read from a file. Angles in rad, rates in rad/s, body (sensor) frame.
+#[derive(Debug, Clone, Default)]
+pub struct Recording {
+    /// Where it came from (file path or "simulated").
+    pub source: String,
+    /// Sample times [s], strictly increasing.
+    pub t: Vec<f64>,
+    /// Gyro readings w~ [rad/s].
+    pub gyro: Vec<[f64; 3]>,
+    /// Truth attitude q_ref<-body per sample, `None` where the truth is missing.
+    pub truth_q: Option<Vec<Option<Quat>>>,
+    /// True body rate [rad/s] (simulator only).
+    pub truth_rate: Option<Vec<[f64; 3]>>,
+    /// True bias [rad/s] (simulator only).
+    pub truth_bias: Option<Vec<[f64; 3]>>,
+    /// Motion mask (BROAD's `moving` column): true where the sensor moves.
+    pub moving: Option<Vec<bool>>,
+    /// True per-step (Q, R) per axis [(rad/s)^2], when known.
+    pub truth_qr: Option<([f64; 3], [f64; 3])>,
+}
+
+impl Recording {
+    pub fn len(&self) -> usize {
+        self.t.len()
+    }
+    pub fn is_empty(&self) -> bool {
+        self.t.is_empty()
+    }
+    /// Median sample interval [s].
+    pub fn dt(&self) -> f64 {
+        let mut d: Vec<f64> = self.t.windows(2).map(|w| w[1] - w[0]).collect();
+        if d.is_empty() {
+            return f64::NAN;
+        }
+        d.sort_by(|a, b| a.total_cmp(b));
+        d[d.len() / 2]
+    }
+}
+
+/// Simulates the gyro (Eq. 1) and the true attitude.
+///
+/// Order per sample k: reading w~[k] = w[k] + b[k] + eta2[k]; then b[k+1] = b[k] + eta1[k] and
+/// q[k+1] = q[k] (x) exp(w[k] dt / 2) (the rate held over the interval, so the truth is exact).
+pub fn simulate(s: &Scenario) -> Recording {
+    let n = s.n_samples();
+    let mut g = rng(s.seed, streams::GYRO);
+    let b0 = match s.bias0 {
+        Some(b) => b,
+        None => normal3(&mut g).map(|x| x * s.bias0_sigma),
+    };
+    let sq = s.q.map(f64::sqrt);
+    let sr = s.r.map(f64::sqrt);
+    let mut b = b0;
+    let mut q = Quat::identity();
+    let (mut t, mut gyro, mut tq, mut tr, mut tb) =
+        (Vec::with_capacity(n), Vec::with_capacity(n), Vec::with_capacity(n), Vec::with_capacity(n), Vec::with_capacity(n));
+    for k in 0..n {
+        let tk = k as f64 * s.dt;
+        let w = s.profile.rate(tk);
+        let e2 = normal3(&mut g);
+        let e1 = normal3(&mut g);
+        t.push(tk);
+        gyro.push(std::array::from_fn(|i| w[i] + b[i] + sr[i] * e2[i]));
+        tq.push(Some(q));
+        tr.push(w);
+        tb.push(b);
+        for i in 0..3 {
+            b[i] += sq[i] * e1[i];
+        }
+        q = quat::propagate(&q, &w, s.dt);
+    }
+    Recording {
+        source: "simulated".into(),
+        t,
+        gyro,
+        truth_q: Some(tq),
+        truth_rate: Some(tr),
+        truth_bias: Some(tb),
+        moving: None,
+        truth_qr: Some((s.q, s.r)),
+    }
+}
+
+/// One star-tracker reading: sample index into the gyro record and the measured attitude.
+#[derive(Debug, Clone, Copy)]
+pub struct StarReading {
+    pub index: usize,
+    pub q: Quat,
+}
+
+/// Star-tracker readings from a truth attitude stream: every `1/rate_hz` seconds (nearest sample with a
+/// truth), q_meas = q_true (x) exp(v/2), v ~ N(0, sigma^2 I_3) (the paper's Eq. 7 noise, multiplicative).
+pub fn star_readings(rec: &Recording, st: &StarTracker, seed: u64) -> Vec<StarReading> {
+    let Some(truth) = rec.truth_q.as_ref() else { return Vec::new() };
+    let mut g = rng(seed, streams::STAR_TRACKER);
+    let period = 1.0 / st.rate_hz;
+    let mut out = Vec::new();
+    let mut next = rec.t.first().copied().unwrap_or(0.0);
+    for (k, tk) in rec.t.iter().enumerate() {
+        if *tk + 1e-9 < next {
+            continue;
+        }
+        if let Some(q) = truth[k] {
+            let v = normal3(&mut g).map(|x| x * st.sigma_rad);
+            out.push(StarReading { index: k, q: quat::mul(&q, &quat::exp_rotvec(&v)) });
+            next += period;
+            while next <= *tk {
+                next += period;
+            }
+        }
+    }
+    out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::model::Scenario;
+
+    /// Increments of b have variance Q and the rate noise has variance R: Monte Carlo with a 99.9%
+    /// chi-square bound. For n samples of N(0, s^2), the sample variance v satisfies
+    /// (n-1) v / s^2 ~ chi2(n-1) ~ N(n-1, 2(n-1)); |v/s^2 - 1| < 3.3 sqrt(2/(n-1)) holds with 99.9%.
+    #[test]
+    fn increments_have_variance_q_and_noise_variance_r() {
+        let mut s = Scenario::demo(7);
+        s.q = [1e-8, 4e-8, 2.5e-9];
+        s.r = [1e-4, 3e-5, 2e-4];
+        s.profile = crate::model::RateProfile::Constant { rate: [0.1, -0.2, 0.05] };
+        let rec = simulate(&s);
+        let n = rec.len();
+        let b = rec.truth_bias.as_ref().unwrap();
+        let w = rec.truth_rate.as_ref().unwrap();
+        let bound = 3.3 * (2.0 / (n as f64 - 2.0)).sqrt();
+        for i in 0..3 {
+            let db: Vec<f64> = b.windows(2).map(|p| p[1][i] - p[0][i]).collect();
+            let e2: Vec<f64> = (0..n).map(|k| rec.gyro[k][i] - w[k][i] - b[k][i]).collect();
+            for (x, var, name) in [(&db, s.q[i], "Q"), (&e2, s.r[i], "R")] {
+                let m = x.iter().sum::<f64>() / x.len() as f64;
+                let v = x.iter().map(|a| (a - m).powi(2)).sum::<f64>() / (x.len() - 1) as f64;
+                assert!((v / var - 1.0).abs() < bound, "axis {i} {name}: sample var {v} vs {var}, bound {bound}");
+                // the mean is zero within 3.3 sigma as well
+                assert!(m.abs() < 3.3 * (var / x.len() as f64).sqrt(), "axis {i} {name}: mean {m}");
+            }
+        }
+    }
+
+    #[test]
+    fn same_seed_same_bytes_other_seed_differs() {
+        let s = Scenario { duration_s: 5.0, ..Scenario::demo(42) };
+        let a = simulate(&s);
+        let b = simulate(&s);
+        let c = simulate(&Scenario { seed: 43, ..s.clone() });
+        let bits = |r: &Recording| r.gyro.iter().flat_map(|g| g.map(f64::to_bits)).collect::<Vec<_>>();
+        assert_eq!(bits(&a), bits(&b));
+        assert_ne!(bits(&a), bits(&c));
+    }
+
+    #[test]
+    fn star_readings_are_unit_and_at_the_rate() {
+        let s = Scenario { duration_s: 20.0, ..Scenario::demo(1) };
+        let rec = simulate(&s);
+        let st = StarTracker { rate_hz: 2.0, sigma_rad: 1e-3 };
+        let r = star_readings(&rec, &st, 1);
+        assert_eq!(r.len(), 40);
+        for w in r.windows(2) {
+            assert_eq!(w[1].index - w[0].index, 50);
+        }
+        for x in &r {
+            assert!((x.q.norm() - 1.0).abs() < 1e-12);
+        }
+    }
+}
