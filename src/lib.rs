@@ -11,5 +11,6 @@ pub mod attitude;
 pub mod bank;
 pub mod io;
 pub mod model;
+pub mod cli;
 pub mod pipeline;
 pub mod plot;

@@ -1,0 +1,7 @@
+//! Files in and out: gyro CSV input with precise errors, CSV histories and summary.json output.
+pub mod csv_in;
+pub mod error;
+pub mod out;
+
+pub use csv_in::{read_recording, ReadOptions, RateUnits};
+pub use error::InputError;

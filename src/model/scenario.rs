@@ -60,8 +60,6 @@ pub struct Scenario {
     pub bias0: Option<[f64; 3]>,
     /// 1-sigma of the initial bias draw and the filters' prior [rad/s].
     pub bias0_sigma: f64,
-    /// 1-sigma of the initial attitude error given to the EKFs [rad] (drawn, so NEES is meaningful).
-    pub attitude0_sigma: f64,
     pub profile: RateProfile,
     pub star_tracker: StarTracker,
     pub seed: u64,
@@ -80,7 +78,6 @@ impl Scenario {
             r: [1e-4; 3],
             bias0: None,
             bias0_sigma: 0.01,
-            attitude0_sigma: 0.01,
             profile: RateProfile::default_slew(),
             star_tracker: StarTracker::default(),
             seed,
@@ -106,7 +103,6 @@ impl Scenario {
             pos(&format!("r[{i}]"), self.r[i])?;
         }
         pos("bias0_sigma", self.bias0_sigma)?;
-        pos("attitude0_sigma", self.attitude0_sigma)?;
         pos("star_tracker.rate_hz", self.star_tracker.rate_hz)?;
         pos("star_tracker.sigma_rad", self.star_tracker.sigma_rad)?;
         if self.n_samples() < 2 {

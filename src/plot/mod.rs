@@ -1,0 +1,149 @@
+//! PNG figures (plotters, bitmap backend, an embedded DejaVu Sans font so no system fonts are needed).
+use plotters::prelude::*;
+use std::path::Path;
+use std::sync::Once;
+
+static FONT: Once = Once::new();
+
+fn ensure_font() {
+    FONT.call_once(|| {
+        let _ = plotters::style::register_font("sans-serif", FontStyle::Normal, dejavu::sans::regular());
+    });
+}
+
+/// One line of a plot.
+pub struct Series<'a> {
+    pub name: String,
+    pub x: &'a [f64],
+    pub y: Vec<f64>,
+    pub color: RGBColor,
+    /// Line width in pixels (the "true" series is drawn bold).
+    pub width: u32,
+    /// Show in the legend.
+    pub legend: bool,
+}
+
+/// Colour `i` of `n` along a perceptual-ish ramp, for many similar lines.
+pub fn ramp(i: usize, n: usize) -> RGBColor {
+    let t = if n <= 1 { 0.5 } else { i as f64 / (n - 1) as f64 };
+    let c = ViridisRGB::get_color(t);
+    RGBColor(c.0, c.1, c.2)
+}
+
+pub const TRUTH: RGBColor = RGBColor(0, 0, 0);
+pub const MMAE: RGBColor = RGBColor(31, 119, 180);
+pub const FIXED: RGBColor = RGBColor(214, 39, 40);
+pub const ORACLE: RGBColor = RGBColor(44, 160, 44);
+
+fn err<E: std::fmt::Debug>(path: &Path) -> impl Fn(E) -> String + '_ {
+    move |e| format!("cannot draw {}: {e:?}", path.display())
+}
+
+/// A line plot; `log_y` draws the y axis logarithmically (non-positive values dropped).
+pub fn lines(path: &Path, title: &str, xlabel: &str, ylabel: &str, series: &[Series], log_y: bool) -> Result<(), String> {
+    ensure_font();
+    let root = BitMapBackend::new(path, (1000, 600)).into_drawing_area();
+    root.fill(&WHITE).map_err(err(path))?;
+    let finite = |v: &f64| v.is_finite() && (!log_y || *v > 0.0);
+    let xs = series.iter().flat_map(|s| s.x.iter().copied()).filter(|v| v.is_finite());
+    let (x0, x1) = xs.fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), v| (a.min(v), b.max(v)));
+    let ys = series.iter().flat_map(|s| s.y.iter().copied()).filter(finite);
+    let (mut y0, mut y1) = ys.fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), v| (a.min(v), b.max(v)));
+    if !(x1 > x0) || !y0.is_finite() {
+        return Err(format!("cannot draw {}: no finite data", path.display()));
+    }
+    if !(y1 > y0) {
+        let d = if y0 == 0.0 { 1.0 } else { y0.abs() * 0.1 };
+        y0 -= d;
+        y1 += d;
+    }
+    let mut b = ChartBuilder::on(&root);
+    b.caption(title, ("sans-serif", 22)).margin(12).x_label_area_size(45).y_label_area_size(90);
+    macro_rules! body {
+        ($chart:expr) => {{
+            let mut chart = $chart;
+            chart.configure_mesh().x_desc(xlabel).y_desc(ylabel).label_style(("sans-serif", 14)).draw().map_err(err(path))?;
+            for s in series {
+                let pts = s.x.iter().copied().zip(s.y.iter().copied()).filter(|(x, y)| x.is_finite() && finite(y));
+                let style = ShapeStyle { color: s.color.to_rgba(), filled: false, stroke_width: s.width };
+                let a = chart.draw_series(LineSeries::new(pts, style)).map_err(err(path))?;
+                if s.legend {
+                    let c = s.color;
+                    let w = s.width.max(2);
+                    a.label(s.name.clone()).legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], ShapeStyle { color: c.to_rgba(), filled: false, stroke_width: w }));
+                }
+            }
+            if series.iter().any(|s| s.legend) {
+                chart
+                    .configure_series_labels()
+                    .background_style(WHITE.mix(0.85))
+                    .border_style(BLACK)
+                    .label_font(("sans-serif", 14))
+                    .position(SeriesLabelPosition::UpperRight)
+                    .draw()
+                    .map_err(err(path))?;
+            }
+        }};
+    }
+    if log_y {
+        body!(b.build_cartesian_2d(x0..x1, (y0 * 0.8..y1 * 1.25).log_scale()).map_err(err(path))?);
+    } else {
+        let pad = 0.05 * (y1 - y0);
+        body!(b.build_cartesian_2d(x0..x1, y0 - pad..y1 + pad).map_err(err(path))?);
+    }
+    root.present().map_err(err(path))?;
+    Ok(())
+}
+
+/// Heat map of log10 p over a (Q, R) grid, cells indexed `iq * n_r + ir`; `mark` draws a cross (truth).
+pub fn posterior_heatmap(path: &Path, title: &str, q_axis: &[f64], r_axis: &[f64], p: &[f64], mark: Option<(f64, f64)>) -> Result<(), String> {
+    ensure_font();
+    let (nq, nr) = (q_axis.len(), r_axis.len());
+    if nq * nr != p.len() || nq == 0 {
+        return Err(format!("cannot draw {}: posterior is not on a grid", path.display()));
+    }
+    let root = BitMapBackend::new(path, (900, 760)).into_drawing_area();
+    root.fill(&WHITE).map_err(err(path))?;
+    let l = |v: f64| v.log10();
+    let half = |a: &[f64]| if a.len() > 1 { 0.5 * (l(a[1]) - l(a[0])) } else { 0.25 };
+    let (hq, hr) = (half(q_axis), half(r_axis));
+    let (xq0, xq1) = (l(q_axis[0]) - hq, l(q_axis[nq - 1]) + hq);
+    let (yr0, yr1) = (l(r_axis[0]) - hr, l(r_axis[nr - 1]) + hr);
+    let lp: Vec<f64> = p.iter().map(|v| v.max(1e-300).log10()).collect();
+    let top = lp.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+    let span = 12.0; // decades of probability shown
+    let mut chart = ChartBuilder::on(&root)
+        .caption(title, ("sans-serif", 22))
+        .margin(12)
+        .x_label_area_size(45)
+        .y_label_area_size(70)
+        .build_cartesian_2d(xq0..xq1, yr0..yr1)
+        .map_err(err(path))?;
+    chart
+        .configure_mesh()
+        .disable_mesh()
+        .x_desc("log10 Q [(rad/s)^2 per step]")
+        .y_desc("log10 R [(rad/s)^2]")
+        .label_style(("sans-serif", 14))
+        .draw()
+        .map_err(err(path))?;
+    chart
+        .draw_series((0..nq).flat_map(|iq| (0..nr).map(move |ir| (iq, ir))).map(|(iq, ir)| {
+            let t = ((lp[iq * nr + ir] - top + span) / span).clamp(0.0, 1.0);
+            let c = ViridisRGB::get_color(t);
+            let (x, y) = (l(q_axis[iq]), l(r_axis[ir]));
+            Rectangle::new([(x - hq, y - hr), (x + hq, y + hr)], RGBColor(c.0, c.1, c.2).filled())
+        }))
+        .map_err(err(path))?;
+    if let Some((q, r)) = mark {
+        chart
+            .draw_series(std::iter::once(Cross::new((l(q), l(r)), 10, ShapeStyle { color: RED.to_rgba(), filled: false, stroke_width: 3 })))
+            .map_err(err(path))?
+            .label("truth")
+            .legend(|(x, y)| Cross::new((x + 10, y), 6, RED.stroke_width(2)));
+        chart.configure_series_labels().background_style(WHITE.mix(0.85)).label_font(("sans-serif", 14)).draw().map_err(err(path))?;
+    }
+    root.draw(&Text::new(format!("colour: log10 posterior, top {span} decades"), (20, 740), ("sans-serif", 14))).map_err(err(path))?;
+    root.present().map_err(err(path))?;
+    Ok(())
+}

@@ -1,0 +1,172 @@
+//! Command-line definitions (clap). Each command's work lives in [`crate::pipeline`].
+use clap::{Args, Parser, Subcommand};
+use std::path::PathBuf;
+
+#[derive(Parser, Debug)]
+#[command(name = "mmae", version, about = "Identify MEMS-gyro noise (Q, R) with a multiple-model adaptive estimation bank and feed it to an attitude EKF (Stearns & Tomizuka).")]
+pub struct Cli {
+    #[command(subcommand)]
+    pub command: Command,
+}
+
+#[derive(Subcommand, Debug)]
+pub enum Command {
+    /// The paper's simulation on the embedded default scenario: identification, EKF with MMAE vs mis-set
+    /// noise vs oracle; table, figures, CSVs and summary.json.
+    Demo(DemoArgs),
+    /// Simulate a scenario and write it as CSV with the truth columns.
+    Simulate(SimulateArgs),
+    /// Identify (Q, R) from a recorded gyro file with the MMAE bank.
+    Identify(IdentifyArgs),
+    /// The two-stage pipeline on a recorded file with truth attitude: simulated star tracker, EKF errors
+    /// for MMAE, fixed (datasheet) and user-given noise.
+    Attitude(AttitudeArgs),
+}
+
+#[derive(Args, Debug, Clone)]
+pub struct Common {
+    /// Bank backend: cpu.
+    #[arg(long, default_value = "cpu")]
+    pub backend: String,
+    /// Overwrite existing output files.
+    #[arg(long)]
+    pub force: bool,
+    /// Hide progress bars.
+    #[arg(long)]
+    pub quiet: bool,
+}
+
+#[derive(Args, Debug)]
+pub struct DemoArgs {
+    /// Output folder.
+    #[arg(long, default_value = "mmae-out")]
+    pub out: PathBuf,
+    /// Random seed (same seed, same results).
+    #[arg(long, default_value_t = 1)]
+    pub seed: u64,
+    /// Grid size n for the n x n bank (odd, so the truth is a grid point).
+    #[arg(long, default_value_t = 7)]
+    pub grid_n: usize,
+    #[command(flatten)]
+    pub common: Common,
+}
+
+#[derive(Args, Debug)]
+pub struct SimulateArgs {
+    /// Output CSV file.
+    #[arg(long)]
+    pub out: PathBuf,
+    #[arg(long, default_value_t = 1)]
+    pub seed: u64,
+    /// Duration [s].
+    #[arg(long, default_value_t = 600.0)]
+    pub duration: f64,
+    /// Sample interval [s].
+    #[arg(long, default_value_t = 0.01)]
+    pub dt: f64,
+    /// True Q [(rad/s)^2 per step]: one value or three comma-separated (per axis).
+    #[arg(long, default_value = "1e-8")]
+    pub q: String,
+    /// True R [(rad/s)^2]: one value or three comma-separated (per axis).
+    #[arg(long, default_value = "1e-4")]
+    pub r: String,
+    /// Rate profile: static, constant, slew.
+    #[arg(long, default_value = "slew")]
+    pub profile: String,
+    /// Rate for --profile constant [rad/s], "x,y,z".
+    #[arg(long, default_value = "0,0,0.1")]
+    pub rate: String,
+    /// Overwrite an existing file.
+    #[arg(long)]
+    pub force: bool,
+}
+
+#[derive(Args, Debug, Clone)]
+pub struct InputArgs {
+    /// Gyro CSV (.csv or .csv.gz); columns in README.
+    pub file: PathBuf,
+    /// Units of unsuffixed gx,gy,gz columns: rad/s or deg/s.
+    #[arg(long, default_value = "rad/s")]
+    pub units: String,
+    /// Sample interval [s] for files without t_s.
+    #[arg(long)]
+    pub dt: Option<f64>,
+    /// Gyro time offset [s]: gyro at t is taken as the rate at t - offset (BROAD: 0.005).
+    #[arg(long, default_value_t = 0.0)]
+    pub gyro_offset: f64,
+    /// Reference rate for the bias channel: zero, truth, rest (default: chosen from the file's columns).
+    #[arg(long)]
+    pub w_ref: Option<String>,
+}
+
+#[derive(Args, Debug, Clone)]
+pub struct BankArgs {
+    /// Grid density NQxNR (default 64x64 with data-chosen ranges).
+    #[arg(long)]
+    pub grid: Option<String>,
+    /// Q range LO:HI [(rad/s)^2 per step].
+    #[arg(long)]
+    pub q_range: Option<String>,
+    /// R range LO:HI [(rad/s)^2].
+    #[arg(long)]
+    pub r_range: Option<String>,
+    /// Probability floor (0 = off).
+    #[arg(long, default_value_t = crate::bank::DEFAULT_FLOOR)]
+    pub floor: f64,
+    /// Samples per block (normalisation once per block).
+    #[arg(long, default_value_t = 100)]
+    pub block: usize,
+    /// 1-sigma prior of the initial bias [rad/s].
+    #[arg(long, default_value_t = 0.1)]
+    pub bias_prior_sigma: f64,
+}
+
+#[derive(Args, Debug)]
+pub struct IdentifyArgs {
+    #[command(flatten)]
+    pub input: InputArgs,
+    #[command(flatten)]
+    pub bank: BankArgs,
+    /// Print the summary JSON on stdout instead of the table.
+    #[arg(long)]
+    pub json: bool,
+    /// Output folder for summary.json, CSV and figures (none written if not given).
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+    #[command(flatten)]
+    pub common: Common,
+}
+
+#[derive(Args, Debug)]
+pub struct AttitudeArgs {
+    #[command(flatten)]
+    pub input: InputArgs,
+    #[command(flatten)]
+    pub bank: BankArgs,
+    /// Simulated star-tracker rate [Hz].
+    #[arg(long, default_value_t = 5.0)]
+    pub star_rate: f64,
+    /// Simulated star-tracker noise, 1 sigma per axis [rad].
+    #[arg(long, default_value_t = 1e-3)]
+    pub star_sigma: f64,
+    /// Seed of the star-tracker noise.
+    #[arg(long, default_value_t = 1)]
+    pub seed: u64,
+    /// Datasheet preset for the fixed-noise EKF.
+    #[arg(long, default_value = "adis16400")]
+    pub preset: String,
+    /// User-given Q for a third EKF [(rad/s)^2 per step] (with --user-r).
+    #[arg(long)]
+    pub user_q: Option<f64>,
+    /// User-given R for a third EKF [(rad/s)^2] (with --user-q).
+    #[arg(long)]
+    pub user_r: Option<f64>,
+    /// Print the summary JSON on stdout instead of the table.
+    #[arg(long)]
+    pub json: bool,
+    /// Output folder for summary.json, CSV and figures.
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+    #[command(flatten)]
+    pub common: Common,
+}

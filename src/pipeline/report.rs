@@ -1,0 +1,104 @@
+//! What a person reads: the console table, summary.json sections, CSV histories and figures shared by the
+//! commands.
+use super::identify::Identification;
+use crate::io::out::{write_csv, OutDir};
+use crate::model::units;
+use crate::plot::{self, Series};
+use serde_json::{json, Value};
+
+/// The `identification` section of summary.json (Q, R per step in (rad/s)^2; physical units beside).
+pub fn identification_json(id: &Identification, dt: f64) -> Value {
+    let m = &id.moments;
+    let (mq, mr) = (id.grid.q[m.map_index], id.grid.r[m.map_index]);
+    let sv = units::arw_from_r(m.r_mean, dt);
+    let su = units::rrw_from_q(m.q_mean, dt);
+    json!({
+        "q_hat": m.q_mean, "r_hat": m.r_mean, "q_std": m.q_std(), "r_std": m.r_std(),
+        "map_q": mq, "map_r": mr, "map_p": m.map_p,
+        "b_hat_rad_s": m.b_mean,
+        "n_hypotheses": id.grid.len(),
+        "sigma_u_rad_s1_5": su, "sigma_v_rad_sqrt_s": sv,
+        "arw_deg_sqrt_h": units::arw_to_deg_per_sqrt_h(sv),
+        "rrw_deg_h_sqrt_h": units::rrw_to_deg_per_h_sqrt_h(su),
+        "noise_density_deg_s_sqrt_hz": sv.to_degrees(),
+        "engine": id.engine,
+        "grid": {
+            "shape": id.grid.shape.map(|(a, b)| vec![a, b]),
+            "q_range": [id.grid.q_axis.first(), id.grid.q_axis.last()],
+            "r_range": [id.grid.r_axis.first(), id.grid.r_axis.last()],
+            "how": id.grid_how,
+        },
+        "ml": id.ml.map(|f| json!({"q": f.q, "r": f.r, "q_crb_std": f.q_crb_std, "r_crb_std": f.r_crb_std, "log_likelihood": f.log_likelihood})),
+    })
+}
+
+/// Prints a two-column table.
+pub fn print_table(title: &str, rows: &[(String, String)]) {
+    let w = rows.iter().map(|r| r.0.len()).max().unwrap_or(0);
+    let v = rows.iter().map(|r| r.1.len()).max().unwrap_or(0);
+    println!("\n{title}\n{}", "-".repeat(w + v + 3));
+    for (a, b) in rows {
+        println!("{a:<w$} | {b}");
+    }
+}
+
+/// Table rows for an identification.
+pub fn identification_rows(id: &Identification, dt: f64, truth: Option<(f64, f64)>) -> Vec<(String, String)> {
+    let m = &id.moments;
+    let sv = units::arw_from_r(m.r_mean, dt);
+    let su = units::rrw_from_q(m.q_mean, dt);
+    let mut rows = vec![
+        ("engine".into(), id.engine.clone()),
+        ("hypotheses".into(), format!("{}", id.grid.len())),
+        ("E[Q] +- std  [(rad/s)^2/step]".into(), format!("{:.4e} +- {:.2e}", m.q_mean, m.q_std())),
+        ("E[R] +- std  [(rad/s)^2]".into(), format!("{:.4e} +- {:.2e}", m.r_mean, m.r_std())),
+        ("MAP (Q, R)".into(), format!("({:.4e}, {:.4e})  p = {:.3}", id.grid.q[m.map_index], id.grid.r[m.map_index], m.map_p)),
+        ("sigma_v (ARW)".into(), format!("{sv:.4e} rad/sqrt(s) = {:.3} deg/sqrt(h)", units::arw_to_deg_per_sqrt_h(sv))),
+        ("sigma_u (RRW)".into(), format!("{su:.4e} rad/s^1.5 = {:.3} deg/h/sqrt(h)", units::rrw_to_deg_per_h_sqrt_h(su))),
+    ];
+    if let Some(f) = &id.ml {
+        rows.push(("ML (Q, R) +- CRB".into(), format!("({:.4e} +- {:.1e}, {:.4e} +- {:.1e})", f.q, f.q_crb_std, f.r, f.r_crb_std)));
+    }
+    if let Some((q, r)) = truth {
+        rows.push(("truth (Q, R)".into(), format!("({q:.4e}, {r:.4e})")));
+        rows.push(("error E[Q], E[R]".into(), format!("{:+.2}%, {:+.2}%", 100.0 * (m.q_mean / q - 1.0), 100.0 * (m.r_mean / r - 1.0))));
+    }
+    rows.push(("bank time".into(), format!("{:.3} s", id.bank_seconds)));
+    rows
+}
+
+/// identification.csv, Figs. 4 and 5 (E[Q], E[R] against the truth) and the posterior heat map.
+pub fn write_identification_outputs(out: &OutDir, id: &Identification, truth: Option<(f64, f64)>) -> Result<Vec<String>, String> {
+    let h = &id.history;
+    let mut files = Vec::new();
+    let p = out.file("identification.csv")?;
+    write_csv(
+        &p,
+        &["t_s", "q_hat", "q_std", "r_hat", "r_std", "bx_hat", "by_hat", "bz_hat"],
+        (0..h.t.len()).map(|k| vec![h.t[k], h.q_mean[k], h.q_std[k], h.r_mean[k], h.r_std[k], h.b_mean[k][0], h.b_mean[k][1], h.b_mean[k][2]]),
+    )?;
+    files.push("identification.csv".into());
+    for (name, title, ylabel, ys, tv) in [
+        ("fig4_q_estimate.png", "MMAE estimate of Q (Fig. 4)", "Q [(rad/s)^2 per step]", &h.q_mean, truth.map(|t| t.0)),
+        ("fig5_r_estimate.png", "MMAE estimate of R (Fig. 5)", "R [(rad/s)^2]", &h.r_mean, truth.map(|t| t.1)),
+    ] {
+        let mut s = vec![Series { name: "E[.] (MMAE)".into(), x: &h.t, y: ys.clone(), color: plot::MMAE, width: 2, legend: true }];
+        if let Some(v) = tv {
+            s.push(Series { name: "truth".into(), x: &h.t, y: vec![v; h.t.len()], color: plot::TRUTH, width: 2, legend: true });
+        }
+        plot::lines(&out.file(name)?, title, "time [s]", ylabel, &s, true)?;
+        files.push(name.into());
+    }
+    if let Some(_) = id.grid.shape {
+        let name = "posterior_heatmap.png";
+        plot::posterior_heatmap(&out.file(name)?, &format!("Final posterior over the {}-hypothesis grid", id.grid.len()), &id.grid.q_axis, &id.grid.r_axis, &id.posterior, truth)?;
+        files.push(name.into());
+    }
+    Ok(files)
+}
+
+/// Writes summary.json.
+pub fn write_summary(out: &OutDir, v: &Value) -> Result<(), String> {
+    let p = out.file("summary.json")?;
+    std::fs::write(&p, serde_json::to_string_pretty(v).unwrap() + "\n").map_err(|e| format!("cannot write {}: {e}", p.display()))
+}
