@@ -55,69 +55,116 @@ pub struct MlFit {
     pub r_crb_std: f64,
 }
 
-/// Maximises the exact log-likelihood over (ln Q, ln R) from a start point by Newton steps on a finite-difference
-/// Hessian with a backtracking safeguard (falls back to coordinate search when the Hessian is not negative
-/// definite). Each evaluation is one pass of [`log_likelihood`].
+/// Maximises the exact log-likelihood over (ln Q, ln R) from a start point: Nelder-Mead (robust on the
+/// long flat valleys Q often has), restarted once from its own optimum, then the observed Fisher
+/// information from a central-difference Hessian at the optimum. Each evaluation is one pass of
+/// [`log_likelihood`].
 pub fn ml_fit(samples: &[Sample], q0: f64, r0: f64, p0: f64) -> MlFit {
-    let f = |x: [f64; 2]| log_likelihood(samples, x[0].exp(), x[1].exp(), p0);
-    let mut x = [q0.ln(), r0.ln()];
-    let mut fx = f(x);
-    let h = 1e-3;
-    let mut hess = [[0.0; 2]; 2];
-    for _ in 0..60 {
-        // central differences for gradient and Hessian
-        let e = |i: usize, s: f64| {
-            let mut y = x;
-            y[i] += s;
-            y
-        };
-        let g = [(f(e(0, h)) - f(e(0, -h))) / (2.0 * h), (f(e(1, h)) - f(e(1, -h))) / (2.0 * h)];
-        let h00 = (f(e(0, h)) - 2.0 * fx + f(e(0, -h))) / (h * h);
-        let h11 = (f(e(1, h)) - 2.0 * fx + f(e(1, -h))) / (h * h);
-        let pp = f([x[0] + h, x[1] + h]);
-        let pm = f([x[0] + h, x[1] - h]);
-        let mp = f([x[0] - h, x[1] + h]);
-        let mm = f([x[0] - h, x[1] - h]);
-        let h01 = (pp - pm - mp + mm) / (4.0 * h * h);
-        hess = [[h00, h01], [h01, h11]];
-        let det = h00 * h11 - h01 * h01;
-        let mut step = if h00 < 0.0 && det > 0.0 {
-            // Newton: step = -H^-1 g
-            [-(h11 * g[0] - h01 * g[1]) / det, -(-h01 * g[0] + h00 * g[1]) / det]
+    let f = |x: [f64; 2]| {
+        let v = log_likelihood(samples, x[0].exp(), x[1].exp(), p0);
+        if v.is_finite() {
+            v
         } else {
-            [g[0].signum() * 0.5, g[1].signum() * 0.5]
-        };
-        // limit steps to one e-fold
-        for s in step.iter_mut() {
-            *s = s.clamp(-1.0, 1.0);
+            f64::NEG_INFINITY
         }
-        let mut improved = false;
-        for _ in 0..30 {
-            let y = [x[0] + step[0], x[1] + step[1]];
-            let fy = f(y);
-            if fy > fx {
-                x = y;
-                fx = fy;
-                improved = true;
-                break;
-            }
-            step = [step[0] * 0.5, step[1] * 0.5];
-        }
-        if !improved || (step[0].abs() < 1e-6 && step[1].abs() < 1e-6) {
-            break;
-        }
+    };
+    let mut x = [q0.ln(), r0.ln()];
+    for scale in [1.0, 0.1] {
+        x = nelder_mead(&f, x, scale, 1e-7, 400);
     }
+    let fx = f(x);
+    let h = 1e-3;
+    let e = |i: usize, s: f64| {
+        let mut y = x;
+        y[i] += s;
+        y
+    };
+    let h00 = (f(e(0, h)) - 2.0 * fx + f(e(0, -h))) / (h * h);
+    let h11 = (f(e(1, h)) - 2.0 * fx + f(e(1, -h))) / (h * h);
+    let h01 = (f([x[0] + h, x[1] + h]) - f([x[0] + h, x[1] - h]) - f([x[0] - h, x[1] + h]) + f([x[0] - h, x[1] - h])) / (4.0 * h * h);
     // Covariance of (ln Q, ln R) = (-H)^-1; std of Q = Q * std(ln Q).
-    let (a, b, d) = (-hess[0][0], -hess[0][1], -hess[1][1]);
+    let (a, b, d) = (-h00, -h01, -h11);
     let det = a * d - b * b;
-    let (vq, vr) = if det > 0.0 { (d / det, a / det) } else { (f64::NAN, f64::NAN) };
+    let (vq, vr) = if det > 0.0 && a > 0.0 { (d / det, a / det) } else { (f64::NAN, f64::NAN) };
     let (q, r) = (x[0].exp(), x[1].exp());
     MlFit { q, r, log_likelihood: fx, q_crb_std: q * vq.sqrt(), r_crb_std: r * vr.sqrt() }
+}
+
+/// Nelder-Mead maximisation in 2-D (standard coefficients 1, 2, 0.5, 0.5); stops when the simplex values
+/// agree within `ftol` (absolute, in nats) or after `max_iter` iterations.
+fn nelder_mead(f: &dyn Fn([f64; 2]) -> f64, x0: [f64; 2], scale: f64, ftol: f64, max_iter: usize) -> [f64; 2] {
+    let mut s = [x0, [x0[0] + scale, x0[1]], [x0[0], x0[1] + scale]];
+    let mut v = [f(s[0]), f(s[1]), f(s[2])];
+    let lin = |a: [f64; 2], b: [f64; 2], t: f64| [a[0] + t * (b[0] - a[0]), a[1] + t * (b[1] - a[1])];
+    for _ in 0..max_iter {
+        // order best (largest) first
+        let mut idx = [0, 1, 2];
+        idx.sort_by(|&i, &j| v[j].total_cmp(&v[i]));
+        s = [s[idx[0]], s[idx[1]], s[idx[2]]];
+        v = [v[idx[0]], v[idx[1]], v[idx[2]]];
+        if (v[0] - v[2]).abs() < ftol {
+            break;
+        }
+        let c = [(s[0][0] + s[1][0]) / 2.0, (s[0][1] + s[1][1]) / 2.0];
+        let xr = lin(c, s[2], -1.0);
+        let fr = f(xr);
+        if fr > v[0] {
+            let xe = lin(c, s[2], -2.0);
+            let fe = f(xe);
+            if fe > fr {
+                s[2] = xe;
+                v[2] = fe;
+            } else {
+                s[2] = xr;
+                v[2] = fr;
+            }
+        } else if fr > v[1] {
+            s[2] = xr;
+            v[2] = fr;
+        } else {
+            let xc = if fr > v[2] { lin(c, xr, 0.5) } else { lin(c, s[2], 0.5) };
+            let fc = f(xc);
+            if fc > v[2].max(fr) {
+                s[2] = xc;
+                v[2] = fc;
+            } else {
+                for i in 1..3 {
+                    s[i] = lin(s[0], s[i], 0.5);
+                    v[i] = f(s[i]);
+                }
+            }
+        }
+    }
+    let best = (0..3).max_by(|&i, &j| v[i].total_cmp(&v[j])).unwrap();
+    s[best]
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// The ML fit of a long simulated record lands on the truth within 4 of its own CRB sigmas, and the
+    /// CRB matches the closed-form large-sample bound for R when Q is negligible: var(R) ~ 2 R^2 / (3 T).
+    #[test]
+    fn ml_fit_recovers_truth_within_crb() {
+        let (q, r, t): (f64, f64, usize) = (1e-8, 1e-4, 200_000);
+        let mut g = crate::model::simulate::rng(8, 3);
+        let mut b = [0.0; 3];
+        let s: Vec<Sample> = (0..t)
+            .map(|_| {
+                let e = crate::model::simulate::normal3(&mut g);
+                let z = std::array::from_fn(|a| b[a] + r.sqrt() * e[a]);
+                let e1 = crate::model::simulate::normal3(&mut g);
+                (0..3).for_each(|a| b[a] += q.sqrt() * e1[a]);
+                Sample::new(z)
+            })
+            .collect();
+        let fit = ml_fit(&s, 3e-8, 2e-4, 1e-4);
+        assert!(((fit.q - q) / fit.q_crb_std).abs() < 4.0, "{fit:?}");
+        assert!(((fit.r - r) / fit.r_crb_std).abs() < 4.0, "{fit:?}");
+        let white = (2.0 * r * r / (3.0 * t as f64)).sqrt();
+        assert!(fit.r_crb_std > white && fit.r_crb_std < 1.5 * white, "CRB {} vs white-noise bound {white}", fit.r_crb_std);
+    }
 
     #[test]
     fn covariance_converges_to_riccati_steady_state() {

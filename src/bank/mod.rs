@@ -35,17 +35,23 @@ impl Sample {
     }
 }
 
-/// Default probability floor: 1e-30. A hypothesis at the floor needs about 69 nats of likelihood advantage
-/// to regain half the weight, a few hundred samples after the noise changes; the floor moves E[Q], E[R] by
-/// at most N * 1e-30 relative, far below any tolerance here, and is representable in f32 (min normal 1.2e-38).
-pub const DEFAULT_FLOOR: f64 = 1e-30;
+/// Suggested probability floor when the noise is expected to *change* (temperature, voltage): 1e-30.
+/// A hypothesis at the floor needs about 69 nats of likelihood advantage to regain half the weight, a few
+/// hundred samples after the noise changes; the value is representable in f32 (min normal 1.2e-38).
+///
+/// The default is **no floor** (`floor = 0`): the exact Bayesian posterior of Eq. 3. A floor forgets how
+/// badly a hypothesis did before it hit the floor, so for constant noise it biases the estimate: on the BROAD
+/// trial's two rest phases (`mmae identify shared/data/broad/...`) a 1e-30 floor moved E[Q] from the ML value
+/// 1.654e-7 to 1.280e-7 (7 CRB sigmas) and E[R] from 2.820e-6 to 2.667e-6, while without it the posterior
+/// mean and spread equal the ML value and its Cramer-Rao bound.
+pub const TRACKING_FLOOR: f64 = 1e-30;
 
 /// Bank settings.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct BankConfig {
     /// Prior variance of each axis' bias at the first sample [(rad/s)^2]; the prior mean is 0.
     pub p0: f64,
-    /// Probability floor applied at each normalisation (0 = off). See [`DEFAULT_FLOOR`].
+    /// Probability floor applied at each normalisation (0 = off, the default). See [`TRACKING_FLOOR`].
     pub floor: f64,
     /// Samples per block: normalisation, floor and moments happen once per block (1 = every sample).
     pub block_len: usize,
@@ -53,7 +59,7 @@ pub struct BankConfig {
 
 impl Default for BankConfig {
     fn default() -> Self {
-        BankConfig { p0: 1e-2, floor: DEFAULT_FLOOR, block_len: 1 }
+        BankConfig { p0: 1e-2, floor: 0.0, block_len: 1 }
     }
 }
 

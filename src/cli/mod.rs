@@ -91,7 +91,7 @@ pub struct InputArgs {
     /// Sample interval [s] for files without t_s.
     #[arg(long)]
     pub dt: Option<f64>,
-    /// Gyro time offset [s]: gyro at t is taken as the rate at t - offset (BROAD: 0.005).
+    /// Gyro time offset [s]: the gyro lags the truth by this much; the truth is resampled (BROAD: 0.005).
     #[arg(long, default_value_t = 0.0)]
     pub gyro_offset: f64,
     /// Reference rate for the bias channel: zero, truth, rest (default: chosen from the file's columns).
@@ -110,8 +110,8 @@ pub struct BankArgs {
     /// R range LO:HI [(rad/s)^2].
     #[arg(long)]
     pub r_range: Option<String>,
-    /// Probability floor (0 = off).
-    #[arg(long, default_value_t = crate::bank::DEFAULT_FLOOR)]
+    /// Probability floor (0 = off: the exact posterior; 1e-30 lets weights recover when the noise changes).
+    #[arg(long, default_value_t = 0.0)]
     pub floor: f64,
     /// Samples per block (normalisation once per block).
     #[arg(long, default_value_t = 100)]

@@ -35,8 +35,8 @@ pub struct ReadOptions {
     pub units: RateUnits,
     /// Sample interval [s] for files without a `t_s` column.
     pub dt: Option<f64>,
-    /// Gyro time offset [s]: the gyro sample at time t is taken as the rate at t - offset (so a gyro that lags
-    /// its truth by 5 ms wants +0.005). Applied by linear interpolation.
+    /// Gyro time offset [s]: the gyro lags the truth by this much (BROAD: about +0.005). Applied to the truth
+    /// (see [`shift_truth`]).
     pub gyro_offset_s: f64,
     /// An interval longer than this many median intervals is a gap, reported as an error.
     pub max_gap_factor: f64,
@@ -188,27 +188,37 @@ pub fn read_from(reader: Box<dyn BufRead>, name: &str, opt: &ReadOptions) -> Res
         rec.moving = Some(moving);
     }
     if opt.gyro_offset_s != 0.0 {
-        shift_gyro(&mut rec, opt.gyro_offset_s);
+        shift_truth(&mut rec, opt.gyro_offset_s);
     }
     Ok(rec)
 }
 
-/// Replaces gyro[k] by the gyro interpolated at t[k] + offset (clamped at the ends).
-pub fn shift_gyro(rec: &mut Recording, offset: f64) {
-    let src = rec.gyro.clone();
+/// Aligns the truth to a gyro that lags it by `offset` [s]: truth[k] <- truth(t[k] - offset), by slerp
+/// between neighbouring truth samples (None where a neighbour is missing or outside the record). The gyro
+/// samples are left as recorded, so their noise statistics (what the bank identifies) are untouched.
+pub fn shift_truth(rec: &mut Recording, offset: f64) {
+    let Some(src) = rec.truth_q.clone() else { return };
     let n = src.len();
     let mut j = 0;
+    let out = rec.truth_q.as_mut().unwrap();
     for k in 0..n {
-        let t = rec.t[k] + offset;
-        while j + 1 < n - 1 && rec.t[j + 1] < t {
+        let t = rec.t[k] - offset;
+        if t < rec.t[0] || t > rec.t[n - 1] {
+            out[k] = None;
+            continue;
+        }
+        while j + 2 < n && rec.t[j + 1] < t {
             j += 1;
         }
         while j > 0 && rec.t[j] > t {
             j -= 1;
         }
-        let (t0, t1) = (rec.t[j], rec.t[(j + 1).min(n - 1)]);
-        let a = if t1 > t0 { ((t - t0) / (t1 - t0)).clamp(0.0, 1.0) } else { 0.0 };
-        rec.gyro[k] = std::array::from_fn(|i| src[j][i] * (1.0 - a) + src[(j + 1).min(n - 1)][i] * a);
+        let (t0, t1) = (rec.t[j], rec.t[j + 1]);
+        let a = ((t - t0) / (t1 - t0)).clamp(0.0, 1.0);
+        out[k] = match (src[j], src[j + 1]) {
+            (Some(q0), Some(q1)) => Some(q0.slerp(&q1, a)),
+            _ => None,
+        };
     }
 }
 
@@ -228,9 +238,21 @@ mod tests {
     }
 
     #[test]
-    fn offset_interpolates() {
-        let mut r = read("t_s,gx,gy,gz\n0,0,0,0\n1,1,2,3\n2,2,4,6\n").unwrap();
-        shift_gyro(&mut r, 0.5);
-        assert!((r.gyro[0][0] - 0.5).abs() < 1e-15 && (r.gyro[1][2] - 4.5).abs() < 1e-15 && (r.gyro[2][1] - 4.0).abs() < 1e-15);
+    fn offset_slerps_the_truth() {
+        // truth rotating about z at 1 rad/s: shifting by 0.25 s gives angle t - 0.25
+        let mut text = String::from("t_s,gx,gy,gz,qw,qx,qy,qz\n");
+        for k in 0..5 {
+            let a = k as f64 * 0.5;
+            text += &format!("{},0,0,1,{},0,0,{}\n", k as f64, (a / 2.0).cos() * 0.0 + (k as f64 * 0.5).cos(), (k as f64 * 0.5).sin());
+        }
+        let mut r = read(&text).unwrap();
+        shift_truth(&mut r, 0.25);
+        let tq = r.truth_q.unwrap();
+        assert!(tq[0].is_none());
+        for k in 1..5 {
+            let ang = 2.0 * tq[k].unwrap().k.atan2(tq[k].unwrap().w);
+            assert!((ang - (k as f64 - 0.25)).abs() < 1e-12, "k {k}: {ang}");
+        }
+        assert_eq!(r.gyro[2], [0.0, 0.0, 1.0]);
     }
 }

@@ -42,18 +42,19 @@ pub fn moment_start(samples: &[Sample]) -> (f64, f64) {
 }
 
 /// The data-chosen grid: start from [`moment_start`], maximise the exact likelihood ([`ml_fit`]), and span
-/// +-8 Cramer-Rao standard deviations (in log) around the ML point, at least +-0.5 decade in Q and
-/// +-0.1 decade in R, at most +-3 decades; density [`AUTO_SHAPE`] unless given. The spacing is then a
+/// +-8 Cramer-Rao standard deviations (in log) around the ML point, at least +-0.01 decade in Q and
+/// +-0.001 decade in R, at most +-3 decades; density [`AUTO_SHAPE`] unless given. The spacing is then a
 /// fraction of the posterior width, so the posterior moments resolve the ML value instead of snapping to a
 /// grid point. Returns the grid, the fit and a sentence saying how it was chosen.
 pub fn auto_grid(samples: &[Sample], spec: &GridSpec, p0: f64) -> Result<(Grid, MlFit, String), String> {
     let (q0, r0) = moment_start(samples);
     let ml = ml_fit(samples, q0, r0, p0);
     let half = |crb: f64, v: f64, min_dec: f64| {
-        let w = if (crb / v).is_finite() { 8.0 * crb / v } else { 0.0 };
+        // no finite CRB (flat or non-concave likelihood): +-1.5 decades, as the paper-style grids
+        let w = if (crb / v).is_finite() { 8.0 * crb / v } else { 1.5 * std::f64::consts::LN_10 };
         w.max(min_dec * std::f64::consts::LN_10).min(3.0 * std::f64::consts::LN_10)
     };
-    let (hq, hr) = (half(ml.q_crb_std, ml.q, 0.5), half(ml.r_crb_std, ml.r, 0.1));
+    let (hq, hr) = (half(ml.q_crb_std, ml.q, 0.01), half(ml.r_crb_std, ml.r, 0.001));
     let q_range = spec.q_range.unwrap_or(((ml.q.ln() - hq).exp(), (ml.q.ln() + hq).exp()));
     let r_range = spec.r_range.unwrap_or(((ml.r.ln() - hr).exp(), (ml.r.ln() + hr).exp()));
     let (nq, nr) = spec.shape.unwrap_or(AUTO_SHAPE);
@@ -62,8 +63,8 @@ pub fn auto_grid(samples: &[Sample], spec: &GridSpec, p0: f64) -> Result<(Grid, 
         "moment start (Q {q0:.3e}, R {r0:.3e}) -> ML (Q {:.3e}, R {:.3e}); Q range {} and R range {} ({}), {nq}x{nr} log-spaced",
         ml.q,
         ml.r,
-        if spec.q_range.is_some() { "given" } else { "ML +-8 CRB sigma, >= +-0.5 decade" },
-        if spec.r_range.is_some() { "given" } else { "ML +-8 CRB sigma, >= +-0.1 decade" },
+        if spec.q_range.is_some() { "given" } else { "ML +-8 CRB sigma, >= +-0.01 decade" },
+        if spec.r_range.is_some() { "given" } else { "ML +-8 CRB sigma, >= +-0.001 decade" },
         if spec.shape.is_some() { "density given" } else { "density default" },
     );
     Ok((grid, ml, how))

@@ -1,0 +1,27 @@
+//! Shared helpers for the integration tests.
+#![allow(dead_code)]
+use std::path::PathBuf;
+
+/// ../shared/data relative to the crate root, or None (and a printed reason) when absent.
+pub fn shared_data(rel: &str) -> Option<PathBuf> {
+    let p = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../shared/data").join(rel);
+    if p.exists() {
+        Some(p)
+    } else {
+        eprintln!("SKIP: {} not found (the shared data folder is not beside this checkout)", p.display());
+        None
+    }
+}
+
+/// Upper-tail chi-square quantile by Wilson-Hilferty (relative error < 1e-3 for k >= 30).
+pub fn chi2_quantile(k: f64, z: f64) -> f64 {
+    let a = 2.0 / (9.0 * k);
+    k * (1.0 - a + z * a.sqrt()).powi(3)
+}
+
+pub fn tmpdir(name: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("mmae-test-{}-{name}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    std::fs::create_dir_all(&d).unwrap();
+    d
+}
