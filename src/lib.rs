@@ -9,8 +9,8 @@
 //! [`pipeline`] (the jobs behind the command line).
 pub mod attitude;
 pub mod bank;
+pub mod cli;
 pub mod io;
 pub mod model;
-pub mod cli;
 pub mod pipeline;
 pub mod plot;

@@ -12,7 +12,17 @@ fn mmae(args: &[&str]) -> (i32, String) {
 const HEAD: &str = "t_s,gx_rad_s,gy_rad_s,gz_rad_s";
 
 fn good_rows(n: usize) -> String {
-    (0..n).map(|k| format!("{},{},{},{}\n", k as f64 * 0.01, 1e-3 * ((k * 7 % 11) as f64 - 5.0), 2e-3 * ((k * 3 % 7) as f64 - 3.0), 1e-3 * ((k * 5 % 13) as f64 - 6.0))).collect()
+    (0..n)
+        .map(|k| {
+            format!(
+                "{},{},{},{}\n",
+                k as f64 * 0.01,
+                1e-3 * ((k * 7 % 11) as f64 - 5.0),
+                2e-3 * ((k * 3 % 7) as f64 - 3.0),
+                1e-3 * ((k * 5 % 13) as f64 - 6.0)
+            )
+        })
+        .collect()
 }
 
 /// Writes `text` to a file and checks that `identify` fails with exit 2 and an error holding every needle.

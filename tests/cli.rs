@@ -15,8 +15,17 @@ fn demo_writes_every_output_and_refuses_to_overwrite() {
     let stdout = String::from_utf8_lossy(&o.stdout);
     assert!(stdout.contains("improvement MMAE vs fixed"), "{stdout}");
     for f in [
-        "summary.json", "identification.csv", "attitude.csv", "fig2_bank_bias.png", "fig3_weights.png", "fig4_q_estimate.png",
-        "fig5_r_estimate.png", "fig6_mmae_bias.png", "fig7_attitude_error.png", "fig8_bias_error.png", "posterior_heatmap.png",
+        "summary.json",
+        "identification.csv",
+        "attitude.csv",
+        "fig2_bank_bias.png",
+        "fig3_weights.png",
+        "fig4_q_estimate.png",
+        "fig5_r_estimate.png",
+        "fig6_mmae_bias.png",
+        "fig7_attitude_error.png",
+        "fig8_bias_error.png",
+        "posterior_heatmap.png",
     ] {
         let p = out.join(f);
         assert!(p.exists() && std::fs::metadata(&p).unwrap().len() > 100, "{f} missing or empty");

@@ -74,7 +74,12 @@ fn monte_carlo_nees_and_rms() {
     let avg = nees_sum / nees_cnt as f64;
     let k = 6.0 * n_mc as f64;
     let (lo, hi) = (support::chi2_quantile(k, -1.959964) / n_mc as f64, support::chi2_quantile(k, 1.959964) / n_mc as f64);
-    println!("time-averaged oracle NEES {avg:.3}, 95% bounds [{lo:.3}, {hi:.3}]; mean RMS mmae {:.4e} fixed {:.4e} oracle {:.4e}", rms_m / 50.0, rms_f / 50.0, rms_o / 50.0);
+    println!(
+        "time-averaged oracle NEES {avg:.3}, 95% bounds [{lo:.3}, {hi:.3}]; mean RMS mmae {:.4e} fixed {:.4e} oracle {:.4e}",
+        rms_m / 50.0,
+        rms_f / 50.0,
+        rms_o / 50.0
+    );
     assert!(avg > lo && avg < hi, "NEES {avg} outside [{lo}, {hi}]");
     assert!(rms_m < rms_f);
     assert!(rms_m < 1.05 * rms_o);

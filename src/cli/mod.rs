@@ -3,7 +3,11 @@ use clap::{Args, Parser, Subcommand};
 use std::path::PathBuf;
 
 #[derive(Parser, Debug)]
-#[command(name = "mmae", version, about = "Identify MEMS-gyro noise (Q, R) with a multiple-model adaptive estimation bank and feed it to an attitude EKF (Stearns & Tomizuka).")]
+#[command(
+    name = "mmae",
+    version,
+    about = "Identify MEMS-gyro noise (Q, R) with a multiple-model adaptive estimation bank and feed it to an attitude EKF (Stearns & Tomizuka)."
+)]
 pub struct Cli {
     #[command(subcommand)]
     pub command: Command,

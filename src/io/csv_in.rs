@@ -87,7 +87,12 @@ pub fn read_from(reader: Box<dyn BufRead>, name: &str, opt: &ReadOptions) -> Res
                 scale = std::f64::consts::PI / 180.0;
             }
         } else {
-            return Err(InputError::new(name, 1, Some(&format!("{axis}_rad_s")), format!("missing gyro column ({axis}_rad_s, {axis}_deg_s or {axis})")));
+            return Err(InputError::new(
+                name,
+                1,
+                Some(&format!("{axis}_rad_s")),
+                format!("missing gyro column ({axis}_rad_s, {axis}_deg_s or {axis})"),
+            ));
         }
     }
     let qcols: Option<[usize; 4]> = match (find("qw"), find("qx"), find("qy"), find("qz")) {
@@ -109,7 +114,12 @@ pub fn read_from(reader: Box<dyn BufRead>, name: &str, opt: &ReadOptions) -> Res
         }
         let fields: Vec<&str> = line.split(',').map(str::trim).collect();
         if fields.len() != cols.len() {
-            return Err(InputError::new(name, lineno, None, format!("expected {} fields as in the header, found {}", cols.len(), fields.len())));
+            return Err(InputError::new(
+                name,
+                lineno,
+                None,
+                format!("expected {} fields as in the header, found {}", cols.len(), fields.len()),
+            ));
         }
         let num = |i: usize| -> Result<f64, InputError> {
             fields[i].parse::<f64>().map_err(|_| InputError::new(name, lineno, Some(&cols[i]), format!("'{}' is not a number", fields[i])))
@@ -154,12 +164,22 @@ pub fn read_from(reader: Box<dyn BufRead>, name: &str, opt: &ReadOptions) -> Res
                 truth.push(None);
             } else if missing || v.iter().any(|x| !x.is_finite()) {
                 let i = v.iter().position(|x| !x.is_finite()).unwrap_or(0);
-                return Err(InputError::new(name, lineno, Some(&cols[qc[i]]), "truth quaternion value is not finite (mark the row truth_ok = 0)"));
+                return Err(InputError::new(
+                    name,
+                    lineno,
+                    Some(&cols[qc[i]]),
+                    "truth quaternion value is not finite (mark the row truth_ok = 0)",
+                ));
             } else {
                 match quat::from_scalar_first(v[0], v[1], v[2], v[3]) {
                     Ok(q) => truth.push(Some(q)),
                     Err(n) => {
-                        return Err(InputError::new(name, lineno, Some("qw,qx,qy,qz"), format!("quaternion norm {n:.6} is not 1 (tolerance {})", quat::UNIT_TOL)))
+                        return Err(InputError::new(
+                            name,
+                            lineno,
+                            Some("qw,qx,qy,qz"),
+                            format!("quaternion norm {n:.6} is not 1 (tolerance {})", quat::UNIT_TOL),
+                        ))
                     }
                 }
             }

@@ -3,5 +3,5 @@ pub mod csv_in;
 pub mod error;
 pub mod out;
 
-pub use csv_in::{read_recording, ReadOptions, RateUnits};
+pub use csv_in::{read_recording, RateUnits, ReadOptions};
 pub use error::InputError;

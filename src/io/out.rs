@@ -21,7 +21,10 @@ pub struct OutDir {
 impl OutDir {
     pub fn create(path: &Path, force: bool) -> Result<OutDir, String> {
         if path.join("summary.json").exists() && !force {
-            return Err(format!("{} already holds a run (summary.json); pass --force to overwrite it, or choose another --out", path.display()));
+            return Err(format!(
+                "{} already holds a run (summary.json); pass --force to overwrite it, or choose another --out",
+                path.display()
+            ));
         }
         std::fs::create_dir_all(path).map_err(|e| format!("cannot create {}: {e}", path.display()))?;
         Ok(OutDir { path: path.to_path_buf(), force })

@@ -83,8 +83,8 @@ pub const BIAS_STABILITY_TAU_S: f64 = 100.0;
 /// Named datasheet presets.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Preset {
-    /// Analog Devices ADIS16400/16405 (one gyro core): datasheet Table 1, "Gyroscopes": output noise
-    /// density 0.05 deg/s/sqrt(Hz) and in-run bias stability 0.007 deg/s (1 sigma).
+    /// Analog Devices ADIS16400/16405 (one gyro core): the datasheet's specifications table, gyroscope
+    /// section: rate noise density 0.05 deg/s/sqrt(Hz) rms and in-run bias stability 0.007 deg/s (1 sigma).
     Adis16400,
 }
 
@@ -108,10 +108,7 @@ impl Preset {
     }
     pub fn spec(&self) -> GyroSpec {
         let (nd, bs) = self.datasheet();
-        GyroSpec {
-            sigma_v: arw_from_noise_density_deg(nd),
-            sigma_u: bs * DEG * (3.0 / BIAS_STABILITY_TAU_S).sqrt(),
-        }
+        GyroSpec { sigma_v: arw_from_noise_density_deg(nd), sigma_u: bs * DEG * (3.0 / BIAS_STABILITY_TAU_S).sqrt() }
     }
 }
 

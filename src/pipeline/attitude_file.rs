@@ -17,7 +17,15 @@ pub struct AttitudeResult {
 }
 
 /// Runs the EKFs. `evaluate(k)`: samples that count (truth present and, for BROAD, `moving = 1`).
-pub fn run(rec: &Recording, id: &Identification, st: &StarTracker, seed: u64, fixed: GyroNoise, user: Option<GyroNoise>, sigma_b0: f64) -> Result<AttitudeResult, String> {
+pub fn run(
+    rec: &Recording,
+    id: &Identification,
+    st: &StarTracker,
+    seed: u64,
+    fixed: GyroNoise,
+    user: Option<GyroNoise>,
+    sigma_b0: f64,
+) -> Result<AttitudeResult, String> {
     let truth = rec.truth_q.as_ref().ok_or_else(|| format!("{}: attitude needs truth columns qw,qx,qy,qz", rec.source))?;
     let stars = star_readings(rec, st, seed);
     if stars.len() < 2 {

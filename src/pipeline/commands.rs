@@ -42,7 +42,12 @@ pub fn demo(a: DemoArgs) -> Result<(), CmdError> {
     }
     let out = OutDir::create(&a.out, a.common.force).map_err(usage)?;
     let s = Scenario::demo(a.seed);
-    let opt = demo::DemoOptions { backend: backend(&a.common)?, grid_n: a.grid_n, progress: progress(&a.common), record_hypotheses: a.grid_n <= 15 };
+    let opt = demo::DemoOptions {
+        backend: backend(&a.common)?,
+        grid_n: a.grid_n,
+        progress: progress(&a.common),
+        record_hypotheses: a.grid_n <= 15,
+    };
     let d = demo::run(&s, &opt).map_err(failed)?;
     demo::write_outputs(&d, &out, t0.elapsed().as_secs_f64()).map_err(failed)
 }
@@ -64,7 +69,8 @@ pub fn simulate(a: SimulateArgs) -> Result<(), CmdError> {
         "slew" => RateProfile::default_slew(),
         p => return Err(usage(format!("--profile '{p}': expected static, constant or slew"))),
     };
-    let s = Scenario { dt: a.dt, duration_s: a.duration, q: three(&a.q, "--q")?, r: three(&a.r, "--r")?, profile, ..Scenario::demo(a.seed) };
+    let s =
+        Scenario { dt: a.dt, duration_s: a.duration, q: three(&a.q, "--q")?, r: three(&a.r, "--r")?, profile, ..Scenario::demo(a.seed) };
     s.validate().map_err(|e| usage(format!("scenario: {e}")))?;
     let rec = crate::model::simulate(&s);
     write_recording(&a.out, &rec).map_err(failed)?;
@@ -121,7 +127,7 @@ fn identify_samples(rec: &Recording, samples: &[Sample], b: &BankArgs, c: &Commo
             (g, None, format!("{nq}x{nr} log-spaced over the given ranges"))
         }
         _ => {
-            let (g, ml, how) = auto_grid(samples, &spec, p0).map_err(usage)?;
+            let (g, ml, how) = auto_grid(samples, &spec, p0, progress(c)).map_err(usage)?;
             (g, Some(ml), how)
         }
     };
@@ -158,7 +164,8 @@ pub fn identify(a: IdentifyArgs) -> Result<(), CmdError> {
     if a.json {
         println!("{}", serde_json::to_string_pretty(&summary).unwrap());
     } else {
-        let mut rows = vec![("file".into(), rec.source.clone()), ("samples, w_ref".into(), format!("{} at {:.4} s, {}", rec.len(), dt, w.name()))];
+        let mut rows =
+            vec![("file".into(), rec.source.clone()), ("samples, w_ref".into(), format!("{} at {:.4} s, {}", rec.len(), dt, w.name()))];
         rows.extend(report::identification_rows(&id, dt, truth));
         rows.push(("grid".into(), id.grid_how.clone()));
         report::print_table("mmae identify", &rows);
@@ -198,17 +205,40 @@ pub fn attitude(a: AttitudeArgs) -> Result<(), CmdError> {
         let t: Vec<f64> = ks.iter().map(|&k| rec.t[k]).collect();
         let pick = |v: &[f64]| ks.iter().map(|&k| v[k]).collect::<Vec<f64>>();
         let mut s = vec![
-            Series { name: format!("EKF with {} datasheet noise", preset.name()), x: &t, y: pick(&r.fixed.err_angle), color: plot::FIXED, width: 1, legend: true },
+            Series {
+                name: format!("EKF with {} datasheet noise", preset.name()),
+                x: &t,
+                y: pick(&r.fixed.err_angle),
+                color: plot::FIXED,
+                width: 1,
+                legend: true,
+            },
             Series { name: "EKF with MMAE noise".into(), x: &t, y: pick(&r.mmae.err_angle), color: plot::MMAE, width: 1, legend: true },
         ];
         if let Some(u) = &r.user {
-            s.push(Series { name: "EKF with user noise".into(), x: &t, y: pick(&u.err_angle), color: plot::ORACLE, width: 1, legend: true });
+            s.push(Series {
+                name: "EKF with user noise".into(),
+                x: &t,
+                y: pick(&u.err_angle),
+                color: plot::ORACLE,
+                width: 1,
+                legend: true,
+            });
         }
-        plot::lines(&o.file("attitude_error.png").map_err(usage)?, "Attitude error against the truth (paper Fig. 10)", "time [s]", "error [rad]", &s, true).map_err(failed)?;
+        plot::lines(
+            &o.file("attitude_error.png").map_err(usage)?,
+            "Attitude error against the truth (paper Fig. 10)",
+            "time [s]",
+            "error [rad]",
+            &s,
+            true,
+        )
+        .map_err(failed)?;
         write_csv(
             &o.file("attitude.csv").map_err(usage)?,
             &["t_s", "err_mmae_rad", "err_fixed_rad", "err_user_rad"],
-            ks.iter().map(|&k| vec![rec.t[k], r.mmae.err_angle[k], r.fixed.err_angle[k], r.user.as_ref().map_or(f64::NAN, |u| u.err_angle[k])]),
+            ks.iter()
+                .map(|&k| vec![rec.t[k], r.mmae.err_angle[k], r.fixed.err_angle[k], r.user.as_ref().map_or(f64::NAN, |u| u.err_angle[k])]),
         )
         .map_err(failed)?;
         files = report::write_identification_outputs(o, &id, None).map_err(failed)?;

@@ -98,10 +98,24 @@ pub fn write_outputs(d: &DemoResult, out: &OutDir, total_s: f64) -> Result<(), S
     if !h.hyp_bias_x.is_empty() {
         let n = id.grid.len();
         let mut fig2: Vec<Series> = (0..n)
-            .map(|i| Series { name: format!("filter {i}"), x: &h.t, y: h.hyp_bias_x.iter().map(|v| v[i]).collect(), color: plot::ramp(i, n), width: 1, legend: false })
+            .map(|i| Series {
+                name: format!("filter {i}"),
+                x: &h.t,
+                y: h.hyp_bias_x.iter().map(|v| v[i]).collect(),
+                color: plot::ramp(i, n),
+                width: 1,
+                legend: false,
+            })
             .collect();
         fig2.push(Series { name: "true bias".into(), x: &h.t, y: true_bx.clone(), color: plot::TRUTH, width: 3, legend: true });
-        plot::lines(&out.file("fig2_bank_bias.png")?, "Bias estimates of the bank's filters, x axis (Fig. 2)", "time [s]", "bias [rad/s]", &fig2, false)?;
+        plot::lines(
+            &out.file("fig2_bank_bias.png")?,
+            "Bias estimates of the bank's filters, x axis (Fig. 2)",
+            "time [s]",
+            "bias [rad/s]",
+            &fig2,
+            false,
+        )?;
         let mut fig3: Vec<Series> = (0..n)
             .map(|i| Series {
                 name: if i == d.truth_index { "true filter".into() } else { format!("filter {i}") },
@@ -114,13 +128,41 @@ pub fn write_outputs(d: &DemoResult, out: &OutDir, total_s: f64) -> Result<(), S
             .collect();
         // draw the true filter last, on top
         fig3.sort_by_key(|s| s.width);
-        plot::lines(&out.file("fig3_weights.png")?, "Posterior weight of each filter (Fig. 3), true filter bold", "time [s]", "p_i", &fig3, false)?;
+        plot::lines(
+            &out.file("fig3_weights.png")?,
+            "Posterior weight of each filter (Fig. 3), true filter bold",
+            "time [s]",
+            "p_i",
+            &fig3,
+            false,
+        )?;
         let mut fig6: Vec<Series> = (0..n)
-            .map(|i| Series { name: format!("filter {i}"), x: &h.t, y: h.hyp_bias_x.iter().map(|v| v[i]).collect(), color: RGB_GREY, width: 1, legend: false })
+            .map(|i| Series {
+                name: format!("filter {i}"),
+                x: &h.t,
+                y: h.hyp_bias_x.iter().map(|v| v[i]).collect(),
+                color: RGB_GREY,
+                width: 1,
+                legend: false,
+            })
             .collect();
         fig6.push(Series { name: "true bias".into(), x: &h.t, y: true_bx.clone(), color: plot::TRUTH, width: 3, legend: true });
-        fig6.push(Series { name: "MMAE E[b]".into(), x: &h.t, y: h.b_mean.iter().map(|b| b[0]).collect(), color: plot::MMAE, width: 2, legend: true });
-        plot::lines(&out.file("fig6_mmae_bias.png")?, "MMAE bias estimate, the filters and the truth, x axis (Fig. 6)", "time [s]", "bias [rad/s]", &fig6, false)?;
+        fig6.push(Series {
+            name: "MMAE E[b]".into(),
+            x: &h.t,
+            y: h.b_mean.iter().map(|b| b[0]).collect(),
+            color: plot::MMAE,
+            width: 2,
+            legend: true,
+        });
+        plot::lines(
+            &out.file("fig6_mmae_bias.png")?,
+            "MMAE bias estimate, the filters and the truth, x axis (Fig. 6)",
+            "time [s]",
+            "bias [rad/s]",
+            &fig6,
+            false,
+        )?;
         files.extend(["fig2_bank_bias.png".into(), "fig3_weights.png".into(), "fig6_mmae_bias.png".into()]);
     }
     // attitude figures and CSV, decimated to ~3000 points
@@ -130,9 +172,23 @@ pub fn write_outputs(d: &DemoResult, out: &OutDir, total_s: f64) -> Result<(), S
     let t: Vec<f64> = ks.iter().map(|&k| d.rec.t[k]).collect();
     let pick = |v: &[f64]| ks.iter().map(|&k| v[k]).collect::<Vec<f64>>();
     let fig7 = vec![
-        Series { name: "EKF with fixed (mis-set) noise".into(), x: &t, y: pick(&d.fixed.err_angle), color: plot::FIXED, width: 1, legend: true },
+        Series {
+            name: "EKF with fixed (mis-set) noise".into(),
+            x: &t,
+            y: pick(&d.fixed.err_angle),
+            color: plot::FIXED,
+            width: 1,
+            legend: true,
+        },
         Series { name: "EKF with MMAE noise".into(), x: &t, y: pick(&d.mmae.err_angle), color: plot::MMAE, width: 1, legend: true },
-        Series { name: "EKF with true noise (oracle)".into(), x: &t, y: pick(&d.oracle.err_angle), color: plot::ORACLE, width: 1, legend: true },
+        Series {
+            name: "EKF with true noise (oracle)".into(),
+            x: &t,
+            y: pick(&d.oracle.err_angle),
+            color: plot::ORACLE,
+            width: 1,
+            legend: true,
+        },
     ];
     plot::lines(&out.file("fig7_attitude_error.png")?, "Attitude error angle (Fig. 7)", "time [s]", "error [rad]", &fig7, false)?;
     let bnorm = |r: &EkfRun| ks.iter().map(|&k| r.bias_err[k].iter().map(|x| x * x).sum::<f64>().sqrt()).collect::<Vec<f64>>();
@@ -140,7 +196,14 @@ pub fn write_outputs(d: &DemoResult, out: &OutDir, total_s: f64) -> Result<(), S
         Series { name: "EKF with fixed (mis-set) noise".into(), x: &t, y: bnorm(&d.fixed), color: plot::FIXED, width: 1, legend: true },
         Series { name: "EKF with MMAE noise".into(), x: &t, y: bnorm(&d.mmae), color: plot::MMAE, width: 1, legend: true },
     ];
-    plot::lines(&out.file("fig8_bias_error.png")?, "Bias estimation error |b - b_hat| (Fig. 8)", "time [s]", "error [rad/s]", &fig8, false)?;
+    plot::lines(
+        &out.file("fig8_bias_error.png")?,
+        "Bias estimation error |b - b_hat| (Fig. 8)",
+        "time [s]",
+        "error [rad/s]",
+        &fig8,
+        false,
+    )?;
     files.extend(["fig7_attitude_error.png".into(), "fig8_bias_error.png".into()]);
     write_csv(
         &out.file("attitude.csv")?,

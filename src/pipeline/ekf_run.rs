@@ -39,7 +39,14 @@ pub struct EkfRun {
 /// P_att0 = sigma_star^2), b0 = 0 with P_b0 = sigma_b0^2. At sample k: update if a reading falls there,
 /// evaluate against the truth, then propagate with gyro[k] to t[k+1]. `evaluate(k)` selects the samples that
 /// count toward the RMS (e.g. BROAD's moving mask).
-pub fn run_ekf(rec: &Recording, stars: &[StarReading], noise: &NoiseSchedule, sigma_star: f64, sigma_b0: f64, evaluate: &dyn Fn(usize) -> bool) -> EkfRun {
+pub fn run_ekf(
+    rec: &Recording,
+    stars: &[StarReading],
+    noise: &NoiseSchedule,
+    sigma_star: f64,
+    sigma_b0: f64,
+    evaluate: &dyn Fn(usize) -> bool,
+) -> EkfRun {
     let n = rec.len();
     let mut out = EkfRun { err_angle: vec![f64::NAN; n], ..Default::default() };
     let Some(first) = stars.first() else { return out };

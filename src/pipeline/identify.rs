@@ -46,8 +46,11 @@ pub fn moment_start(samples: &[Sample]) -> (f64, f64) {
 /// +-0.001 decade in R, at most +-3 decades; density [`AUTO_SHAPE`] unless given. The spacing is then a
 /// fraction of the posterior width, so the posterior moments resolve the ML value instead of snapping to a
 /// grid point. Returns the grid, the fit and a sentence saying how it was chosen.
-pub fn auto_grid(samples: &[Sample], spec: &GridSpec, p0: f64) -> Result<(Grid, MlFit, String), String> {
+pub fn auto_grid(samples: &[Sample], spec: &GridSpec, p0: f64, progress: bool) -> Result<(Grid, MlFit, String), String> {
     let (q0, r0) = moment_start(samples);
+    if progress {
+        eprintln!("choosing the grid: maximum-likelihood fit over {} samples ...", samples.len());
+    }
     let ml = ml_fit(samples, q0, r0, p0);
     let half = |crb: f64, v: f64, min_dec: f64| {
         // no finite CRB (flat or non-concave likelihood): +-1.5 decades, as the paper-style grids
@@ -108,7 +111,14 @@ pub struct RunOptions {
 }
 
 /// Runs the bank over `samples` (times `t` [s]).
-pub fn run_bank(samples: &[Sample], t: &[f64], grid: Grid, grid_how: String, ml: Option<MlFit>, opt: &RunOptions) -> Result<Identification, String> {
+pub fn run_bank(
+    samples: &[Sample],
+    t: &[f64],
+    grid: Grid,
+    grid_how: String,
+    ml: Option<MlFit>,
+    opt: &RunOptions,
+) -> Result<Identification, String> {
     let mut bank = Bank::new(grid, opt.cfg, opt.backend).map_err(|e| e.to_string())?;
     let engine = bank.engine_name();
     let n = samples.len();
@@ -149,5 +159,15 @@ pub fn run_bank(samples: &[Sample], t: &[f64], grid: Grid, grid_how: String, ml:
     pb.finish();
     let bank_seconds = t0.elapsed().as_secs_f64();
     let posterior = bank.posterior().map_err(|e| e.to_string())?;
-    Ok(Identification { grid: bank.grid().clone(), grid_how, moments: bank.moments(), posterior, ml, history: h, per_sample, engine, bank_seconds })
+    Ok(Identification {
+        grid: bank.grid().clone(),
+        grid_how,
+        moments: bank.moments(),
+        posterior,
+        ml,
+        history: h,
+        per_sample,
+        engine,
+        bank_seconds,
+    })
 }

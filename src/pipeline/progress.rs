@@ -9,7 +9,9 @@ impl Progress {
             return Progress(None);
         }
         let pb = ProgressBar::new(total);
-        pb.set_style(ProgressStyle::with_template("{prefix:>8} [{bar:40}] {percent:>3}% {elapsed_precise} eta {eta}").unwrap().progress_chars("=> "));
+        pb.set_style(
+            ProgressStyle::with_template("{prefix:>8} [{bar:40}] {percent:>3}% {elapsed_precise} eta {eta}").unwrap().progress_chars("=> "),
+        );
         pb.set_prefix(what.to_string());
         Progress(Some(pb))
     }

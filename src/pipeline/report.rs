@@ -75,7 +75,8 @@ pub fn write_identification_outputs(out: &OutDir, id: &Identification, truth: Op
     write_csv(
         &p,
         &["t_s", "q_hat", "q_std", "r_hat", "r_std", "bx_hat", "by_hat", "bz_hat"],
-        (0..h.t.len()).map(|k| vec![h.t[k], h.q_mean[k], h.q_std[k], h.r_mean[k], h.r_std[k], h.b_mean[k][0], h.b_mean[k][1], h.b_mean[k][2]]),
+        (0..h.t.len())
+            .map(|k| vec![h.t[k], h.q_mean[k], h.q_std[k], h.r_mean[k], h.r_std[k], h.b_mean[k][0], h.b_mean[k][1], h.b_mean[k][2]]),
     )?;
     files.push("identification.csv".into());
     for (name, title, ylabel, ys, tv) in [
@@ -91,7 +92,14 @@ pub fn write_identification_outputs(out: &OutDir, id: &Identification, truth: Op
     }
     if let Some(_) = id.grid.shape {
         let name = "posterior_heatmap.png";
-        plot::posterior_heatmap(&out.file(name)?, &format!("Final posterior over the {}-hypothesis grid", id.grid.len()), &id.grid.q_axis, &id.grid.r_axis, &id.posterior, truth)?;
+        plot::posterior_heatmap(
+            &out.file(name)?,
+            &format!("Final posterior over the {}-hypothesis grid", id.grid.len()),
+            &id.grid.q_axis,
+            &id.grid.r_axis,
+            &id.posterior,
+            truth,
+        )?;
         files.push(name.into());
     }
     Ok(files)

@@ -70,7 +70,9 @@ pub fn lines(path: &Path, title: &str, xlabel: &str, ylabel: &str, series: &[Ser
                 if s.legend {
                     let c = s.color;
                     let w = s.width.max(2);
-                    a.label(s.name.clone()).legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], ShapeStyle { color: c.to_rgba(), filled: false, stroke_width: w }));
+                    a.label(s.name.clone()).legend(move |(x, y)| {
+                        PathElement::new(vec![(x, y), (x + 20, y)], ShapeStyle { color: c.to_rgba(), filled: false, stroke_width: w })
+                    });
                 }
             }
             if series.iter().any(|s| s.legend) {
@@ -96,7 +98,14 @@ pub fn lines(path: &Path, title: &str, xlabel: &str, ylabel: &str, series: &[Ser
 }
 
 /// Heat map of log10 p over a (Q, R) grid, cells indexed `iq * n_r + ir`; `mark` draws a cross (truth).
-pub fn posterior_heatmap(path: &Path, title: &str, q_axis: &[f64], r_axis: &[f64], p: &[f64], mark: Option<(f64, f64)>) -> Result<(), String> {
+pub fn posterior_heatmap(
+    path: &Path,
+    title: &str,
+    q_axis: &[f64],
+    r_axis: &[f64],
+    p: &[f64],
+    mark: Option<(f64, f64)>,
+) -> Result<(), String> {
     ensure_font();
     let (nq, nr) = (q_axis.len(), r_axis.len());
     if nq * nr != p.len() || nq == 0 {
