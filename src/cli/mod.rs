@@ -125,18 +125,25 @@ pub struct BankArgs {
     pub bias_prior_sigma: f64,
 }
 
-#[derive(Args, Debug)]
-pub struct IdentifyArgs {
-    #[command(flatten)]
-    pub input: InputArgs,
-    #[command(flatten)]
-    pub bank: BankArgs,
+/// Where a file command's results go.
+#[derive(Args, Debug, Clone)]
+pub struct OutputArgs {
     /// Print the summary JSON on stdout instead of the table.
     #[arg(long)]
     pub json: bool,
     /// Output folder for summary.json, CSV and figures (none written if not given).
     #[arg(long)]
     pub out: Option<PathBuf>,
+}
+
+#[derive(Args, Debug)]
+pub struct IdentifyArgs {
+    #[command(flatten)]
+    pub input: InputArgs,
+    #[command(flatten)]
+    pub bank: BankArgs,
+    #[command(flatten)]
+    pub output: OutputArgs,
     #[command(flatten)]
     pub common: Common,
 }
@@ -165,12 +172,8 @@ pub struct AttitudeArgs {
     /// User-given R for a third EKF [(rad/s)^2] (with --user-q).
     #[arg(long)]
     pub user_r: Option<f64>,
-    /// Print the summary JSON on stdout instead of the table.
-    #[arg(long)]
-    pub json: bool,
-    /// Output folder for summary.json, CSV and figures.
-    #[arg(long)]
-    pub out: Option<PathBuf>,
+    #[command(flatten)]
+    pub output: OutputArgs,
     #[command(flatten)]
     pub common: Common,
 }

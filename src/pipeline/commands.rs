@@ -138,7 +138,7 @@ fn identify_samples(rec: &Recording, samples: &[Sample], b: &BankArgs, c: &Commo
 
 pub fn identify(a: IdentifyArgs) -> Result<(), CmdError> {
     let t0 = Instant::now();
-    let out = a.out.as_ref().map(|p| OutDir::create(p, a.common.force)).transpose().map_err(usage)?;
+    let out = a.output.out.as_ref().map(|p| OutDir::create(p, a.common.force)).transpose().map_err(usage)?;
     let (rec, w, samples) = load(&a.input)?;
     let t_load = t0.elapsed().as_secs_f64();
     let id = identify_samples(&rec, &samples, &a.bank, &a.common)?;
@@ -158,24 +158,17 @@ pub fn identify(a: IdentifyArgs) -> Result<(), CmdError> {
         "timings_s": {"load_s": t_load, "bank_s": id.bank_seconds, "total_s": t0.elapsed().as_secs_f64()},
         "files": files,
     });
-    if let Some(o) = &out {
-        report::write_summary(o, &summary).map_err(failed)?;
-    }
-    if a.json {
-        println!("{}", serde_json::to_string_pretty(&summary).unwrap());
-    } else {
-        let mut rows =
-            vec![("file".into(), rec.source.clone()), ("samples, w_ref".into(), format!("{} at {:.4} s, {}", rec.len(), dt, w.name()))];
-        rows.extend(report::identification_rows(&id, dt, truth));
-        rows.push(("grid".into(), id.grid_how.clone()));
-        report::print_table("mmae identify", &rows);
-    }
+    let mut rows =
+        vec![("file".into(), rec.source.clone()), ("samples, w_ref".into(), format!("{} at {:.4} s, {}", rec.len(), dt, w.name()))];
+    rows.extend(report::identification_rows(&id, dt, truth));
+    rows.push(("grid".into(), id.grid_how.clone()));
+    report::finish(out.as_ref(), &summary, a.output.json, "mmae identify", &rows).map_err(failed)?;
     Ok(())
 }
 
 pub fn attitude(a: AttitudeArgs) -> Result<(), CmdError> {
     let t0 = Instant::now();
-    let out = a.out.as_ref().map(|p| OutDir::create(p, a.common.force)).transpose().map_err(usage)?;
+    let out = a.output.out.as_ref().map(|p| OutDir::create(p, a.common.force)).transpose().map_err(usage)?;
     for (n, v) in [("--star-rate", a.star_rate), ("--star-sigma", a.star_sigma)] {
         if !(v.is_finite() && v > 0.0) {
             return Err(usage(format!("{n} {v}: must be positive")));
@@ -262,21 +255,14 @@ pub fn attitude(a: AttitudeArgs) -> Result<(), CmdError> {
         "timings_s": {"total_s": t0.elapsed().as_secs_f64(), "bank_s": id.bank_seconds},
         "files": files,
     });
-    if let Some(o) = &out {
-        report::write_summary(o, &summary).map_err(failed)?;
+    let mut rows = vec![("file".into(), rec.source.clone()), ("samples evaluated".into(), r.evaluated.to_string())];
+    rows.extend(report::identification_rows(&id, dt, None));
+    rows.push(("RMS error, MMAE noise".into(), format!("{:.4e} rad (mean {:.4e})", r.mmae.rms, r.mmae.mean)));
+    rows.push((format!("RMS error, {} noise", preset.name()), format!("{:.4e} rad (mean {:.4e})", r.fixed.rms, r.fixed.mean)));
+    if let Some(u) = &r.user {
+        rows.push(("RMS error, user noise".into(), format!("{:.4e} rad (mean {:.4e})", u.rms, u.mean)));
     }
-    if a.json {
-        println!("{}", serde_json::to_string_pretty(&summary).unwrap());
-    } else {
-        let mut rows = vec![("file".into(), rec.source.clone()), ("samples evaluated".into(), r.evaluated.to_string())];
-        rows.extend(report::identification_rows(&id, dt, None));
-        rows.push(("RMS error, MMAE noise".into(), format!("{:.4e} rad (mean {:.4e})", r.mmae.rms, r.mmae.mean)));
-        rows.push((format!("RMS error, {} noise", preset.name()), format!("{:.4e} rad (mean {:.4e})", r.fixed.rms, r.fixed.mean)));
-        if let Some(u) = &r.user {
-            rows.push(("RMS error, user noise".into(), format!("{:.4e} rad (mean {:.4e})", u.rms, u.mean)));
-        }
-        rows.push(("improvement MMAE vs preset".into(), format!("{:.1}%", 100.0 * (1.0 - r.mmae.rms / r.fixed.rms))));
-        report::print_table("mmae attitude", &rows);
-    }
+    rows.push(("improvement MMAE vs preset".into(), format!("{:.1}%", 100.0 * (1.0 - r.mmae.rms / r.fixed.rms))));
+    report::finish(out.as_ref(), &summary, a.output.json, "mmae attitude", &rows).map_err(failed)?;
     Ok(())
 }

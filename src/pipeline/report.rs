@@ -110,3 +110,17 @@ pub fn write_summary(out: &OutDir, v: &Value) -> Result<(), String> {
     let p = out.file("summary.json")?;
     std::fs::write(&p, serde_json::to_string_pretty(v).unwrap() + "\n").map_err(|e| format!("cannot write {}: {e}", p.display()))
 }
+
+/// Ends a file command: summary.json into the output folder (if any), then the JSON on stdout (`json`) or
+/// the table.
+pub fn finish(out: Option<&OutDir>, summary: &Value, json: bool, title: &str, rows: &[(String, String)]) -> Result<(), String> {
+    if let Some(o) = out {
+        write_summary(o, summary)?;
+    }
+    if json {
+        println!("{}", serde_json::to_string_pretty(summary).unwrap());
+    } else {
+        print_table(title, rows);
+    }
+    Ok(())
+}
