@@ -192,9 +192,10 @@ pub fn write_outputs(d: &DemoResult, out: &OutDir, total_s: f64) -> Result<(), S
     ];
     plot::lines(&out.file("fig7_attitude_error.png")?, "Attitude error angle (Fig. 7)", "time [s]", "error [rad]", &fig7, false)?;
     let bnorm = |r: &EkfRun| ks.iter().map(|&k| r.bias_err[k].iter().map(|x| x * x).sum::<f64>().sqrt()).collect::<Vec<f64>>();
+    let (berr_fixed, berr_mmae) = (bnorm(&d.fixed), bnorm(&d.mmae));
     let fig8 = vec![
-        Series { name: "EKF with fixed (mis-set) noise".into(), x: &t, y: bnorm(&d.fixed), color: plot::FIXED, width: 1, legend: true },
-        Series { name: "EKF with MMAE noise".into(), x: &t, y: bnorm(&d.mmae), color: plot::MMAE, width: 1, legend: true },
+        Series { name: "EKF with fixed (mis-set) noise".into(), x: &t, y: berr_fixed.clone(), color: plot::FIXED, width: 1, legend: true },
+        Series { name: "EKF with MMAE noise".into(), x: &t, y: berr_mmae.clone(), color: plot::MMAE, width: 1, legend: true },
     ];
     plot::lines(
         &out.file("fig8_bias_error.png")?,
@@ -210,7 +211,7 @@ pub fn write_outputs(d: &DemoResult, out: &OutDir, total_s: f64) -> Result<(), S
         &["t_s", "err_mmae_rad", "err_fixed_rad", "err_oracle_rad", "berr_mmae_rad_s", "berr_fixed_rad_s"],
         (0..ks.len()).map(|j| {
             let k = ks[j];
-            vec![t[j], d.mmae.err_angle[k], d.fixed.err_angle[k], d.oracle.err_angle[k], bnorm(&d.mmae)[j], bnorm(&d.fixed)[j]]
+            vec![t[j], d.mmae.err_angle[k], d.fixed.err_angle[k], d.oracle.err_angle[k], berr_mmae[j], berr_fixed[j]]
         }),
     )?;
     files.push("attitude.csv".into());
