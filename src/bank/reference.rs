@@ -3,8 +3,6 @@ use super::likelihood::kf_step;
 use super::{BankConfig, BankError, Engine, Grid, Moments, Sample};
 
 pub struct ReferenceEngine {
-    q: Vec<f64>,
-    r: Vec<f64>,
     grid: Grid,
     floor: f64,
     /// Bias estimate per hypothesis [rad/s].
@@ -18,15 +16,7 @@ pub struct ReferenceEngine {
 impl ReferenceEngine {
     pub fn new(grid: &Grid, cfg: &BankConfig) -> Self {
         let n = grid.len();
-        ReferenceEngine {
-            q: grid.q.clone(),
-            r: grid.r.clone(),
-            grid: grid.clone(),
-            floor: cfg.floor,
-            b: vec![[0.0; 3]; n],
-            p: vec![cfg.p0; n],
-            lw: vec![-(n as f64).ln(); n],
-        }
+        ReferenceEngine { grid: grid.clone(), floor: cfg.floor, b: vec![[0.0; 3]; n], p: vec![cfg.p0; n], lw: vec![-(n as f64).ln(); n] }
     }
 }
 
@@ -75,8 +65,8 @@ impl Engine for ReferenceEngine {
     }
 
     fn step_block(&mut self, block: &[Sample]) -> Result<Moments, BankError> {
-        for i in 0..self.q.len() {
-            let (q, r) = (self.q[i], self.r[i]);
+        for i in 0..self.grid.len() {
+            let (q, r) = (self.grid.q[i], self.grid.r[i]);
             let mut acc = 0.0;
             for s in block {
                 acc += kf_step(&mut self.b[i], &mut self.p[i], q, r, s);
