@@ -1,49 +1,79 @@
-// Step kernel: one invocation per hypothesis walks a block of K samples (paper's scalar bias KF on three
-// axes, Eqs. 3-4), mirroring bank::likelihood::kf_step in f32. The block's log-likelihood (without the
-// common -3/2 ln(2 pi) term) is summed with Kahan compensation and added to the lazily normalised log weight.
+// Step kernel, level 1 of the log-sum-exp reduction.
+//
+// One invocation per hypothesis walks the block's K samples in registers: the paper's scalar bias Kalman
+// filter on three axes with F = H = G = 1 (Sec. II.B), mirroring bank::likelihood::kf_step in f32, and
+// sums the block's log-likelihood in a plain loop-carried sum (no Kahan compensation: shader compilers
+// treat float arithmetic as reassociable, and Mesa removes the compensation, so the CPU mirror could not
+// follow; a loop-carried sum cannot be reordered). Each sample's term is Eq. 4 shifted by a
+// constant common to every hypothesis, -1/2 (3 ln(2 pi R_c) - 3) (R_c = the last block's E[R], 3 =
+// E[chi2_3]), which cancels in the normalisation (Eq. 3) but keeps the f32 sums of the hypotheses near the
+// posterior's peak near zero: unshifted, a 100-sample block adds about 1.4e3 to every log weight, and an ulp
+// there (1.2e-4) would dominate the GPU-CPU difference. The previous block's normalisation and floor are applied lazily at the start:
+// lw = max(lw - shift, floor_ln) - post_shift (bank module docs, steps 2-3; shift = quant(sub), see
+// bank_layout.wgsl). Biases are stored relative to a centre c, the last block's E[b] (the host uploads z - c),
+// so the f32 state holds deviations of ~sqrt(P) rather than the bias itself; moving the centre to the new
+// E[b] is the shift b -= (E[b] - c_old), read from Totals. Then each workgroup reduces its raw log
+// weights to (max, argmax, sum exp(lw - max)) by a shared-memory tree.
 // #import bank_layout
 
 @group(0) @binding(0) var<uniform> params: Params;
 @group(0) @binding(1) var<storage, read_write> state: array<f32>;
 @group(0) @binding(2) var<storage, read> samples: array<vec4<f32>>;
+@group(0) @binding(3) var<storage, read_write> parts: array<Partial>;
+@group(0) @binding(4) var<storage, read> tot: Totals;
 
-@compute @workgroup_size(256)
-fn main(@builtin(global_invocation_id) gid: vec3<u32>) {
+var<workgroup> tree: array<Partial, WG>;
+
+@compute @workgroup_size(WG)
+fn main(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(local_invocation_id) lid: vec3<u32>,
+        @builtin(workgroup_id) wid: vec3<u32>) {
     let i = gid.x;
-    if (i >= params.n) {
-        return;
-    }
-    let s = params.stride;
-    var b = vec3<f32>(state[COL_BX * s + i], state[COL_BY * s + i], state[COL_BZ * s + i]);
-    var p = state[COL_P * s + i];
-    let q = state[COL_Q * s + i];
-    let r = state[COL_R * s + i];
-    // the previous block's normalisation and floor, applied lazily
-    let lw0 = max(state[COL_LW * s + i] - params.sub, params.floor_ln) - params.post;
-    var acc = 0.0;
-    var comp = 0.0;
-    for (var j = 0u; j < params.k; j = j + 1u) {
-        let smp = samples[j];
-        if (smp.w == 0.0) {
-            p = p + q;
-            continue;
+    var mine = empty_partial();
+    if (i < params.n) {
+        let s = params.stride;
+        var b = vec3<f32>(state[COL_BX * s + i], state[COL_BY * s + i], state[COL_BZ * s + i]) - vec3<f32>(tot.bx, tot.by, tot.bz);
+        var p = state[COL_P * s + i];
+        let q = state[COL_Q * s + i];
+        let r = state[COL_R * s + i];
+        let inv_rc = params.inv_rref / tot.cr;
+        let lw0 = max(state[COL_LW * s + i] - tot.shift, params.floor_ln) - tot.post_shift;
+        var acc = 0.0;
+        for (var j = 0u; j < params.k; j = j + 1u) {
+            let smp = samples[j];
+            if (smp.w == 0.0) {
+                // missing sample: predict only
+                p = p + q;
+                continue;
+            }
+            let sv = p + r;
+            let inv = 1.0 / sv;
+            let kg = p * inv;
+            let res = smp.xyz - b;
+            b = b + kg * res;
+            p = p * r * inv + q;
+            let term = -0.5 * (3.0 * ln_acc(sv * inv_rc) + dot(res, res) * inv - 3.0);
+            acc = acc + term;
         }
-        let sv = p + r;
-        let inv = 1.0 / sv;
-        let kg = p * inv;
-        let res = smp.xyz - b;
-        b = b + kg * res;
-        p = p * r * inv + q;
-        let term = -0.5 * (3.0 * log(sv) + dot(res, res) * inv);
-        // Kahan summation
-        let y = term - comp;
-        let t = acc + y;
-        comp = (t - acc) - y;
-        acc = t;
+        let lw = lw0 + acc;
+        state[COL_BX * s + i] = b.x;
+        state[COL_BY * s + i] = b.y;
+        state[COL_BZ * s + i] = b.z;
+        state[COL_P * s + i] = p;
+        state[COL_LW * s + i] = lw;
+        mine.m = lw;
+        mine.idx = params.base + i;
+        mine.s = 1.0;
     }
-    state[COL_BX * s + i] = b.x;
-    state[COL_BY * s + i] = b.y;
-    state[COL_BZ * s + i] = b.z;
-    state[COL_P * s + i] = p;
-    state[COL_LW * s + i] = lw0 + acc;
+    tree[lid.x] = mine;
+    workgroupBarrier();
+    for (var h = WG / 2u; h > 0u; h = h >> 1u) {
+        if (lid.x < h) {
+            let o = tree[lid.x + h];
+            tree[lid.x] = lse_merge(tree[lid.x], o.m, o.idx, o.s);
+        }
+        workgroupBarrier();
+    }
+    if (lid.x == 0u) {
+        parts[params.part_base + wid.x] = tree[0];
+    }
 }

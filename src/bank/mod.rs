@@ -13,6 +13,7 @@
 //! 4. moments with `p_i = exp(lw_i)`: E[Q], E[Q^2], E[R], E[R^2], E[b] (Eq. 5), and the MAP index.
 //!
 //! Without a floor the posterior does not depend on `block_len` (normalisation is a common factor).
+pub mod gpu;
 pub mod grid;
 pub mod likelihood;
 pub mod reference;
@@ -67,15 +68,24 @@ impl Default for BankConfig {
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub enum Backend {
     /// The f64 reference: simple loops, the oracle for every other engine.
-    #[default]
     Cpu,
+    /// The WGSL kernels through wgpu on the adapter [`gpu::adapter::open`] picks (f32; software adapters
+    /// such as llvmpipe included).
+    Gpu,
+    /// A hardware GPU when there is one, else the CPU, with a note saying why ([`Bank::note`]). A
+    /// software adapter (llvmpipe) is not chosen automatically: on this kind of machine the CPU engine is
+    /// faster; `--backend gpu` still uses it.
+    #[default]
+    Auto,
 }
 
 impl Backend {
     pub fn parse(s: &str) -> Result<Self, String> {
         match s {
             "cpu" => Ok(Backend::Cpu),
-            _ => Err(format!("unknown backend '{s}' (expected cpu)")),
+            "gpu" => Ok(Backend::Gpu),
+            "auto" => Ok(Backend::Auto),
+            _ => Err(format!("unknown backend '{s}' (expected cpu, gpu or auto)")),
         }
     }
 }
@@ -113,6 +123,8 @@ pub enum BankError {
     InvalidConfig(String),
     #[error("sample {index}: {what}")]
     InvalidSample { index: usize, what: String },
+    #[error(transparent)]
+    Gpu(#[from] gpu::GpuError),
 }
 
 /// The arithmetic behind a [`Bank`]. Every engine implements the semantics in the module docs.
@@ -134,10 +146,48 @@ pub struct Bank {
     engine: Box<dyn Engine>,
     last: Moments,
     samples_done: usize,
+    note: Option<String>,
 }
 
 impl Bank {
+    /// A bank on `backend`. `Backend::Gpu` fails with [`BankError::Gpu`] when no adapter opens;
+    /// `Backend::Auto` never does (it falls back to the CPU and says why in [`Bank::note`]).
     pub fn new(grid: Grid, cfg: BankConfig, backend: Backend) -> Result<Bank, BankError> {
+        Bank::check(&grid, &cfg)?;
+        let (engine, note): (Box<dyn Engine>, Option<String>) = match backend {
+            Backend::Cpu => (Box::new(reference::ReferenceEngine::new(&grid, &cfg)), None),
+            Backend::Gpu => (Box::new(gpu::GpuEngine::new(&grid, &cfg, gpu::GpuOptions::default())?), None),
+            Backend::Auto => match gpu::adapter::open() {
+                Ok(ctx) if !ctx.is_software() || std::env::var_os("WGPU_ADAPTER_NAME").is_some() => {
+                    let what = ctx.describe();
+                    let e = gpu::GpuEngine::with_context(ctx, &grid, &cfg, gpu::GpuOptions::default())?;
+                    (Box::new(e), Some(format!("backend auto: using the GPU {what}")))
+                }
+                Ok(ctx) => (
+                    Box::new(reference::ReferenceEngine::new(&grid, &cfg)),
+                    Some(format!(
+                        "backend auto: only a software adapter ({}) found; using the CPU (--backend gpu forces it)",
+                        ctx.describe()
+                    )),
+                ),
+                Err(e) => (Box::new(reference::ReferenceEngine::new(&grid, &cfg)), Some(format!("backend auto: {e}; using the CPU"))),
+            },
+        };
+        Ok(Bank::assemble(grid, cfg, engine, note))
+    }
+
+    /// A bank on a given engine (tests use it for the f32 mirror and GPU options such as small chunks).
+    pub fn with_engine(grid: Grid, cfg: BankConfig, engine: Box<dyn Engine>) -> Result<Bank, BankError> {
+        Bank::check(&grid, &cfg)?;
+        Ok(Bank::assemble(grid, cfg, engine, None))
+    }
+
+    fn assemble(grid: Grid, cfg: BankConfig, engine: Box<dyn Engine>, note: Option<String>) -> Bank {
+        let last = reference::moments_of(&grid, &vec![-(grid.len() as f64).ln(); grid.len()], &vec![[0.0; 3]; grid.len()]);
+        Bank { grid, cfg, engine, last, samples_done: 0, note }
+    }
+
+    fn check(grid: &Grid, cfg: &BankConfig) -> Result<(), BankError> {
         if grid.is_empty() {
             return Err(BankError::InvalidGrid("no hypotheses".into()));
         }
@@ -154,11 +204,12 @@ impl Bank {
         if cfg.block_len == 0 {
             return Err(BankError::InvalidConfig("block_len must be at least 1".into()));
         }
-        let engine: Box<dyn Engine> = match backend {
-            Backend::Cpu => Box::new(reference::ReferenceEngine::new(&grid, &cfg)),
-        };
-        let last = reference::moments_of(&grid, &vec![-(grid.len() as f64).ln(); grid.len()], &vec![[0.0; 3]; grid.len()]);
-        Ok(Bank { grid, cfg, engine, last, samples_done: 0 })
+        Ok(())
+    }
+
+    /// Why `Backend::Auto` chose what it did (one line for the user), if it was asked to choose.
+    pub fn note(&self) -> Option<&str> {
+        self.note.as_deref()
     }
 
     pub fn grid(&self) -> &Grid {

@@ -1,4 +1,8 @@
-//! The f64 reference engine: one plain loop per hypothesis, the oracle for every other engine.
+//! The f64 reference engine: one plain loop per hypothesis, the oracle for every other engine. The
+//! hypotheses are independent, so rayon spreads them over the cores; the arithmetic per hypothesis is the
+//! same sequential loop as [`kf_step`] (results do not depend on the thread count).
+use rayon::prelude::*;
+
 use super::likelihood::kf_step;
 use super::{BankConfig, BankError, Engine, Grid, Moments, Sample};
 
@@ -65,14 +69,14 @@ impl Engine for ReferenceEngine {
     }
 
     fn step_block(&mut self, block: &[Sample]) -> Result<Moments, BankError> {
-        for i in 0..self.grid.len() {
-            let (q, r) = (self.grid.q[i], self.grid.r[i]);
+        let (gq, gr) = (&self.grid.q, &self.grid.r);
+        (&mut self.b, &mut self.p, &mut self.lw).into_par_iter().enumerate().with_min_len(64).for_each(|(i, (b, p, lw))| {
             let mut acc = 0.0;
             for s in block {
-                acc += kf_step(&mut self.b[i], &mut self.p[i], q, r, s);
+                acc += kf_step(b, p, gq[i], gr[i], s);
             }
-            self.lw[i] += acc;
-        }
+            *lw += acc;
+        });
         normalise(&mut self.lw, self.floor);
         Ok(moments_of(&self.grid, &self.lw, &self.b))
     }

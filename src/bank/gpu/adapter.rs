@@ -1,0 +1,130 @@
+//! Choosing and opening a wgpu adapter. Honours WGPU_BACKEND (vulkan, gl, ...; via
+//! `InstanceDescriptor::new_without_display_handle_from_env`), WGPU_ADAPTER_NAME (a case-insensitive substring of the
+//! adapter's name; no match is an error listing what exists) and WGPU_POWER_PREF (low / high), and
+//! otherwise prefers a real GPU: discrete, then integrated, virtual, other, and a software (CPU) adapter last.
+use std::sync::{Arc, Mutex};
+
+use super::GpuError;
+
+/// An opened device with what the engine needs to know about it.
+pub struct GpuContext {
+    pub device: wgpu::Device,
+    pub queue: wgpu::Queue,
+    pub info: wgpu::AdapterInfo,
+    pub limits: wgpu::Limits,
+    /// Uncaptured validation errors and device loss, checked after every poll.
+    pub errors: Arc<Mutex<Vec<GpuError>>>,
+}
+
+impl GpuContext {
+    /// "NAME (TYPE, BACKEND)", e.g. "llvmpipe (LLVM 15.0.6, 256 bits) (Cpu, Vulkan)".
+    pub fn describe(&self) -> String {
+        describe(&self.info)
+    }
+    pub fn is_software(&self) -> bool {
+        self.info.device_type == wgpu::DeviceType::Cpu
+    }
+    /// The first error reported since the last call, if any.
+    pub fn take_error(&self) -> Option<GpuError> {
+        let mut e = self.errors.lock().unwrap_or_else(|p| p.into_inner());
+        if e.is_empty() {
+            None
+        } else {
+            Some(e.remove(0))
+        }
+    }
+}
+
+pub fn describe(info: &wgpu::AdapterInfo) -> String {
+    format!("{} ({:?}, {:?})", info.name, info.device_type, info.backend)
+}
+
+fn rank(t: wgpu::DeviceType, low_power: bool) -> u32 {
+    use wgpu::DeviceType::*;
+    match (t, low_power) {
+        (DiscreteGpu, false) | (IntegratedGpu, true) => 0,
+        (IntegratedGpu, false) | (DiscreteGpu, true) => 1,
+        (VirtualGpu, _) => 2,
+        (Other, _) => 3,
+        (Cpu, _) => 4,
+    }
+}
+
+/// What a bank needs: compute shaders and four storage buffers per stage (the downlevel minimum).
+fn unsuitable(a: &wgpu::Adapter) -> Option<String> {
+    if !a.get_downlevel_capabilities().flags.contains(wgpu::DownlevelFlags::COMPUTE_SHADERS) {
+        return Some("no compute shaders".into());
+    }
+    let l = a.limits();
+    if l.max_storage_buffers_per_shader_stage < 4 {
+        return Some(format!("max_storage_buffers_per_shader_stage = {} (needs 4)", l.max_storage_buffers_per_shader_stage));
+    }
+    if l.max_compute_workgroup_size_x < 256 || l.max_compute_invocations_per_workgroup < 256 {
+        return Some(format!("max workgroup size {} (needs 256)", l.max_compute_invocations_per_workgroup));
+    }
+    if l.max_compute_workgroup_storage_size < 12 * 1024 {
+        return Some(format!("max_compute_workgroup_storage_size = {} (needs 12288)", l.max_compute_workgroup_storage_size));
+    }
+    None
+}
+
+/// Picks an adapter as the module docs say and opens a device with the adapter's own limits.
+pub fn open() -> Result<GpuContext, GpuError> {
+    let instance = wgpu::Instance::new(wgpu::InstanceDescriptor::new_without_display_handle_from_env());
+    let adapters = pollster::block_on(instance.enumerate_adapters(wgpu::Backends::all()));
+    if adapters.is_empty() {
+        return Err(GpuError::NoAdapter(
+            "wgpu found no adapter (no Vulkan or GL driver; for a software adapter install Debian's mesa-vulkan-drivers)".into(),
+        ));
+    }
+    let names: Vec<String> = adapters.iter().map(|a| describe(&a.get_info())).collect();
+    let wanted = std::env::var("WGPU_ADAPTER_NAME").ok().filter(|s| !s.is_empty()).map(|s| s.to_lowercase());
+    let low_power = wgpu::PowerPreference::from_env() == Some(wgpu::PowerPreference::LowPower);
+    let mut rejected = Vec::new();
+    let mut candidates: Vec<wgpu::Adapter> = Vec::new();
+    for a in adapters {
+        let info = a.get_info();
+        if let Some(w) = &wanted {
+            if !info.name.to_lowercase().contains(w.as_str()) {
+                continue;
+            }
+        }
+        match unsuitable(&a) {
+            Some(why) => rejected.push(format!("{}: {why}", describe(&info))),
+            None => candidates.push(a),
+        }
+    }
+    if candidates.is_empty() {
+        return Err(match wanted {
+            Some(w) if rejected.is_empty() => GpuError::AdapterNotFound { wanted: w, available: names },
+            _ => GpuError::Unsuitable(rejected.join("; ")),
+        });
+    }
+    let gl_last = |b: wgpu::Backend| u32::from(b == wgpu::Backend::Gl);
+    candidates.sort_by_key(|a| {
+        let i = a.get_info();
+        (rank(i.device_type, low_power), gl_last(i.backend))
+    });
+    let adapter = candidates.swap_remove(0);
+    let info = adapter.get_info();
+    let limits = adapter.limits();
+    let (device, queue) = pollster::block_on(adapter.request_device(&wgpu::DeviceDescriptor {
+        label: Some("mmae bank"),
+        required_features: wgpu::Features::empty(),
+        required_limits: limits.clone(),
+        experimental_features: Default::default(),
+        memory_hints: wgpu::MemoryHints::Performance,
+        trace: Default::default(),
+    }))
+    .map_err(|e| GpuError::RequestDevice(format!("{}: {e}", describe(&info))))?;
+    let errors: Arc<Mutex<Vec<GpuError>>> = Arc::default();
+    let sink = errors.clone();
+    device.on_uncaptured_error(Arc::new(move |e: wgpu::Error| {
+        sink.lock().unwrap_or_else(|p| p.into_inner()).push(GpuError::Validation(e.to_string()));
+    }));
+    let sink = errors.clone();
+    device.set_device_lost_callback(move |reason, msg| {
+        sink.lock().unwrap_or_else(|p| p.into_inner()).push(GpuError::DeviceLost(format!("{reason:?}: {msg}")));
+    });
+    Ok(GpuContext { device, queue, info, limits, errors })
+}

@@ -1,0 +1,364 @@
+//! The GPU engine: the bank's hypotheses in structure-of-arrays storage buffers, stepped and reduced by
+//! the WGSL kernels in shaders/ through wgpu. Per block (bank module docs), one submission runs
+//! `step` (every chunk) -> `reduce_lse` -> `moments` (every chunk) -> `reduce_moments`, and only the
+//! 80-byte [`layout::Totals`] comes back. The full posterior and the biases are read only when asked.
+//!
+//! Buffers: per chunk a state buffer (7 f32 columns) and a uniform [`layout::Params`]; shared by all
+//! chunks the block's samples, the partial records and the totals: at most 4 storage buffers per stage
+//! (the downlevel limit). A bank larger than `max_storage_buffer_binding_size` / `max_buffer_size` is
+//! split into chunks whose partials meet in the level-2 kernels.
+pub mod adapter;
+pub mod layout;
+pub mod mirror;
+pub mod shaders;
+
+use std::sync::mpsc;
+use std::time::{Duration, Instant};
+
+use layout::*;
+
+use super::{BankConfig, BankError, Engine, Grid, Moments, Sample};
+pub use adapter::GpuContext;
+
+/// What can go wrong on the GPU path, each with the adapter's or driver's own words.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum GpuError {
+    #[error("no GPU adapter: {0}")]
+    NoAdapter(String),
+    #[error("WGPU_ADAPTER_NAME='{wanted}' matches no adapter; available: {}", available.join(", "))]
+    AdapterNotFound { wanted: String, available: Vec<String> },
+    #[error("no suitable GPU adapter (limits or features): {0}")]
+    Unsuitable(String),
+    #[error("could not open the GPU device: {0}")]
+    RequestDevice(String),
+    #[error("GPU device lost: {0}")]
+    DeviceLost(String),
+    #[error("GPU validation error: {0}")]
+    Validation(String),
+    #[error("reading GPU results back failed: {0}")]
+    Map(String),
+    #[error("GPU did not finish within {0:?} (poll timeout; raise it with MMAE_GPU_TIMEOUT_S)")]
+    Timeout(Duration),
+    #[error("the bank needs {needed} bytes of GPU memory; the adapter's largest buffer is {limit} bytes")]
+    TooLarge { needed: u64, limit: u64 },
+}
+
+/// GPU engine settings.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct GpuOptions {
+    /// At most this many hypotheses per chunk (None: as many as the adapter's limits allow). Tests set it
+    /// small to exercise the split path.
+    pub max_chunk: Option<usize>,
+    /// How long one block may take before [`GpuError::Timeout`].
+    pub poll_timeout: Duration,
+}
+
+impl Default for GpuOptions {
+    /// Poll timeout 300 s, or MMAE_GPU_TIMEOUT_S seconds.
+    fn default() -> Self {
+        let s = std::env::var("MMAE_GPU_TIMEOUT_S").ok().and_then(|v| v.parse::<f64>().ok()).filter(|v| *v > 0.0).unwrap_or(300.0);
+        GpuOptions { max_chunk: None, poll_timeout: Duration::from_secs_f64(s) }
+    }
+}
+
+/// Time spent in the last block, split for `mmae bench`.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct BlockTiming {
+    /// Writing samples and params to the queue [s].
+    pub upload_s: f64,
+    /// From submit until the results are mapped (GPU work + synchronisation) [s].
+    pub gpu_s: f64,
+    /// Copying the mapped totals out [s].
+    pub readback_s: f64,
+}
+
+struct ChunkBufs {
+    chunk: Chunk,
+    state: wgpu::Buffer,
+    params: wgpu::Buffer,
+    step: wgpu::BindGroup,
+    moments: wgpu::BindGroup,
+}
+
+pub struct GpuEngine {
+    ctx: GpuContext,
+    scales: Scales,
+    chunks: Vec<ChunkBufs>,
+    n_parts: usize,
+    samples: wgpu::Buffer,
+    sample_cap: usize,
+    totals: wgpu::Buffer,
+    staging: wgpu::Buffer,
+    pipelines: [wgpu::ComputePipeline; 4],
+    reduce_lse: wgpu::BindGroup,
+    reduce_moments: wgpu::BindGroup,
+    last_k: usize,
+    tot: Totals,
+    /// Bias centre c of the stored state [rad/s] (see step.wgsl).
+    centre: [f64; 3],
+    packed: Vec<[f32; 4]>,
+    opts: GpuOptions,
+    timing: BlockTiming,
+}
+
+fn storage(buf: &wgpu::Buffer, binding: u32) -> wgpu::BindGroupEntry<'_> {
+    wgpu::BindGroupEntry { binding, resource: buf.as_entire_binding() }
+}
+
+impl GpuEngine {
+    /// Opens the adapter chosen by [`adapter::open`] and uploads the bank.
+    pub fn new(grid: &Grid, cfg: &BankConfig, opts: GpuOptions) -> Result<GpuEngine, GpuError> {
+        GpuEngine::with_context(adapter::open()?, grid, cfg, opts)
+    }
+
+    pub fn with_context(ctx: GpuContext, grid: &Grid, cfg: &BankConfig, opts: GpuOptions) -> Result<GpuEngine, GpuError> {
+        use wgpu::BufferUsages as U;
+        let dev = &ctx.device;
+        let lim = &ctx.limits;
+        let max_bytes = (lim.max_storage_buffer_binding_size as u64).min(lim.max_buffer_size);
+        let mut max_chunk = max_chunk_for(max_bytes, lim.max_compute_workgroups_per_dimension);
+        if let Some(m) = opts.max_chunk {
+            max_chunk = max_chunk.min(m.max(WG));
+        }
+        let chunks = plan_chunks(grid.len(), max_chunk);
+        let n_parts: usize = chunks.iter().map(|c| c.workgroups()).sum();
+        let parts_bytes = (n_parts * std::mem::size_of::<Partial>()) as u64;
+        if parts_bytes > max_bytes {
+            return Err(GpuError::TooLarge { needed: parts_bytes, limit: max_bytes });
+        }
+        let scales = Scales::new(grid, cfg);
+        let sample_cap = cfg.block_len.max(1);
+        let sample_bytes = (sample_cap * 16) as u64;
+        if sample_bytes > max_bytes {
+            return Err(GpuError::TooLarge { needed: sample_bytes, limit: max_bytes });
+        }
+        let mk = |label: &str, size: u64, usage: U| {
+            dev.create_buffer(&wgpu::BufferDescriptor { label: Some(label), size, usage, mapped_at_creation: false })
+        };
+        let samples = mk("samples", sample_bytes, U::STORAGE | U::COPY_DST);
+        let parts = mk("partials", parts_bytes, U::STORAGE);
+        let totals = mk("totals", std::mem::size_of::<Totals>() as u64, U::STORAGE | U::COPY_DST | U::COPY_SRC);
+        let staging = mk("totals readback", std::mem::size_of::<Totals>() as u64, U::MAP_READ | U::COPY_DST);
+
+        let pipelines = ["step", "reduce_lse", "moments", "reduce_moments"].map(|name| {
+            let src = shaders::kernel(name).expect("embedded shaders are registered");
+            let module =
+                dev.create_shader_module(wgpu::ShaderModuleDescriptor { label: Some(name), source: wgpu::ShaderSource::Wgsl(src.into()) });
+            dev.create_compute_pipeline(&wgpu::ComputePipelineDescriptor {
+                label: Some(name),
+                layout: None,
+                module: &module,
+                entry_point: Some("main"),
+                compilation_options: Default::default(),
+                cache: None,
+            })
+        });
+
+        let mut bufs = Vec::with_capacity(chunks.len());
+        for c in &chunks {
+            let st = initial_state(grid, cfg, c);
+            let state = mk("state", c.state_bytes(), U::STORAGE | U::COPY_DST | U::COPY_SRC);
+            ctx.queue.write_buffer(&state, 0, bytemuck::cast_slice(&st));
+            let params = mk("params", std::mem::size_of::<Params>() as u64, U::UNIFORM | U::COPY_DST);
+            ctx.queue.write_buffer(&params, 0, bytemuck::bytes_of(&scales.params(c, n_parts, sample_cap)));
+            let uniform = wgpu::BindGroupEntry { binding: 0, resource: params.as_entire_binding() };
+            let step = dev.create_bind_group(&wgpu::BindGroupDescriptor {
+                label: Some("step"),
+                layout: &pipelines[0].get_bind_group_layout(0),
+                entries: &[uniform.clone(), storage(&state, 1), storage(&samples, 2), storage(&parts, 3), storage(&totals, 4)],
+            });
+            let moments = dev.create_bind_group(&wgpu::BindGroupDescriptor {
+                label: Some("moments"),
+                layout: &pipelines[2].get_bind_group_layout(0),
+                entries: &[uniform, storage(&state, 1), storage(&parts, 3), storage(&totals, 4)],
+            });
+            bufs.push(ChunkBufs { chunk: *c, state, params, step, moments });
+        }
+        let level2 = |p: usize, label: &str| {
+            dev.create_bind_group(&wgpu::BindGroupDescriptor {
+                label: Some(label),
+                layout: &pipelines[p].get_bind_group_layout(0),
+                entries: &[
+                    wgpu::BindGroupEntry { binding: 0, resource: bufs[0].params.as_entire_binding() },
+                    storage(&parts, 3),
+                    storage(&totals, 4),
+                ],
+            })
+        };
+        let reduce_lse = level2(1, "reduce_lse");
+        let reduce_moments = level2(3, "reduce_moments");
+        let tot = scales.initial_totals();
+        ctx.queue.write_buffer(&totals, 0, bytemuck::bytes_of(&tot));
+        let eng = GpuEngine {
+            scales,
+            chunks: bufs,
+            n_parts,
+            samples,
+            sample_cap,
+            totals,
+            staging,
+            pipelines,
+            reduce_lse,
+            reduce_moments,
+            last_k: sample_cap,
+            tot,
+            centre: [0.0; 3],
+            packed: Vec::with_capacity(sample_cap),
+            opts,
+            timing: BlockTiming::default(),
+            ctx,
+        };
+        eng.wait(None)?;
+        Ok(eng)
+    }
+
+    pub fn context(&self) -> &GpuContext {
+        &self.ctx
+    }
+    pub fn chunk_count(&self) -> usize {
+        self.chunks.len()
+    }
+    pub fn last_timing(&self) -> BlockTiming {
+        self.timing
+    }
+    /// The raw totals after the last block (tests compare them with the mirror's).
+    pub fn totals(&self) -> Totals {
+        self.tot
+    }
+
+    fn wait(&self, index: Option<wgpu::SubmissionIndex>) -> Result<(), GpuError> {
+        let r = self.ctx.device.poll(wgpu::PollType::Wait { submission_index: index, timeout: Some(self.opts.poll_timeout) });
+        if let Some(e) = self.ctx.take_error() {
+            return Err(e);
+        }
+        match r {
+            Ok(_) => Ok(()),
+            Err(wgpu::PollError::Timeout) => Err(GpuError::Timeout(self.opts.poll_timeout)),
+            Err(e) => Err(GpuError::DeviceLost(e.to_string())),
+        }
+    }
+
+    /// Copies `bytes` of `src` (from offset 0) into a fresh mappable buffer and returns them.
+    fn read_back(&self, src: &wgpu::Buffer, offset: u64, bytes: u64, staging: Option<&wgpu::Buffer>) -> Result<Vec<u8>, GpuError> {
+        let owned;
+        let dst = match staging {
+            Some(s) => s,
+            None => {
+                owned = self.ctx.device.create_buffer(&wgpu::BufferDescriptor {
+                    label: Some("readback"),
+                    size: bytes,
+                    usage: wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST,
+                    mapped_at_creation: false,
+                });
+                &owned
+            }
+        };
+        let mut enc = self.ctx.device.create_command_encoder(&Default::default());
+        enc.copy_buffer_to_buffer(src, offset, dst, 0, bytes);
+        let idx = self.ctx.queue.submit([enc.finish()]);
+        self.map_and_copy(dst, bytes, idx)
+    }
+
+    fn map_and_copy(&self, dst: &wgpu::Buffer, bytes: u64, idx: wgpu::SubmissionIndex) -> Result<Vec<u8>, GpuError> {
+        let (tx, rx) = mpsc::channel();
+        dst.slice(..bytes).map_async(wgpu::MapMode::Read, move |r| {
+            let _ = tx.send(r);
+        });
+        self.wait(Some(idx))?;
+        match rx.try_recv() {
+            Ok(Ok(())) => {}
+            Ok(Err(e)) => return Err(GpuError::Map(e.to_string())),
+            Err(_) => return Err(GpuError::Map("the map callback did not run after the poll".into())),
+        }
+        let out = dst.slice(..bytes).get_mapped_range().map_err(|e| GpuError::Map(e.to_string()))?.to_vec();
+        dst.unmap();
+        Ok(out)
+    }
+
+    /// One column (`col`) of every chunk's state, in global hypothesis order.
+    fn column(&self, col: usize) -> Result<Vec<f32>, GpuError> {
+        let mut out = Vec::new();
+        for c in &self.chunks {
+            let off = (col * c.chunk.stride * 4) as u64;
+            let bytes = (c.chunk.n * 4) as u64;
+            let raw = self.read_back(&c.state, off, bytes, None)?;
+            out.extend_from_slice(&bytemuck::cast_slice::<u8, f32>(&raw)[..c.chunk.n]);
+        }
+        Ok(out)
+    }
+
+    fn run_block(&mut self, block: &[Sample]) -> Result<Moments, GpuError> {
+        let t0 = Instant::now();
+        self.centre = next_centre(self.centre, &self.tot);
+        pack_samples(block, self.centre, &mut self.packed);
+        let q = &self.ctx.queue;
+        q.write_buffer(&self.samples, 0, bytemuck::cast_slice(&self.packed));
+        if block.len() != self.last_k {
+            for c in &self.chunks {
+                q.write_buffer(&c.params, 0, bytemuck::bytes_of(&self.scales.params(&c.chunk, self.n_parts, block.len())));
+            }
+            self.last_k = block.len();
+        }
+        let mut enc = self.ctx.device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("block") });
+        {
+            let mut pass = enc.begin_compute_pass(&wgpu::ComputePassDescriptor { label: Some("block"), timestamp_writes: None });
+            pass.set_pipeline(&self.pipelines[0]);
+            for c in &self.chunks {
+                pass.set_bind_group(0, &c.step, &[]);
+                pass.dispatch_workgroups(c.chunk.workgroups() as u32, 1, 1);
+            }
+            pass.set_pipeline(&self.pipelines[1]);
+            pass.set_bind_group(0, &self.reduce_lse, &[]);
+            pass.dispatch_workgroups(1, 1, 1);
+            pass.set_pipeline(&self.pipelines[2]);
+            for c in &self.chunks {
+                pass.set_bind_group(0, &c.moments, &[]);
+                pass.dispatch_workgroups(c.chunk.workgroups() as u32, 1, 1);
+            }
+            pass.set_pipeline(&self.pipelines[3]);
+            pass.set_bind_group(0, &self.reduce_moments, &[]);
+            pass.dispatch_workgroups(1, 1, 1);
+        }
+        let bytes = std::mem::size_of::<Totals>() as u64;
+        enc.copy_buffer_to_buffer(&self.totals, 0, &self.staging, 0, bytes);
+        let t1 = Instant::now();
+        let idx = q.submit([enc.finish()]);
+        let raw = self.map_and_copy(&self.staging, bytes, idx)?;
+        let t2 = Instant::now();
+        self.tot = *bytemuck::from_bytes::<Totals>(&raw);
+        let m = self.scales.moments(&self.tot, self.centre);
+        self.timing =
+            BlockTiming { upload_s: (t1 - t0).as_secs_f64(), gpu_s: (t2 - t1).as_secs_f64(), readback_s: t2.elapsed().as_secs_f64() };
+        if !(m.q_mean.is_finite() && m.r_mean.is_finite() && self.tot.s.is_finite() && self.tot.s > 0.0) {
+            return Err(GpuError::Validation(format!("non-finite totals after the block: {:?}", self.tot)));
+        }
+        Ok(m)
+    }
+}
+
+impl Engine for GpuEngine {
+    fn name(&self) -> String {
+        let split = if self.chunks.len() > 1 { format!(", {} chunks", self.chunks.len()) } else { String::new() };
+        format!("gpu: {}{split}", self.ctx.describe())
+    }
+
+    fn step_block(&mut self, block: &[Sample]) -> Result<Moments, BankError> {
+        let mut last = Moments::default();
+        // a block longer than the sample buffer (not produced by Bank) would be a bug; split it safely
+        for piece in block.chunks(self.sample_cap) {
+            last = self.run_block(piece).map_err(BankError::Gpu)?;
+        }
+        Ok(last)
+    }
+
+    fn posterior(&mut self) -> Result<Vec<f64>, BankError> {
+        let lw = self.column(COL_LW).map_err(BankError::Gpu)?;
+        Ok(lw.iter().map(|&x| self.scales.posterior_of(x, &self.tot)).collect())
+    }
+
+    fn biases(&mut self) -> Result<Vec<[f64; 3]>, BankError> {
+        let cols: Vec<Vec<f32>> =
+            [COL_BX, COL_BY, COL_BZ].iter().map(|&c| self.column(c)).collect::<Result<_, _>>().map_err(BankError::Gpu)?;
+        Ok((0..cols[0].len()).map(|i| std::array::from_fn(|a| cols[a][i] as f64 + self.centre[a])).collect())
+    }
+}

@@ -1,0 +1,154 @@
+//! The GPU engine against its f32 CPU mirror and the f64 reference, on whatever adapter wgpu finds
+//! (Debian's mesa-vulkan-drivers gives llvmpipe). Without an adapter these tests print why and skip,
+//! unless MMAE_REQUIRE_GPU=1 (set by .ci/run), which makes a missing adapter a failure.
+//!
+//! Tolerances, and why they hold:
+//! - GPU vs the f32 mirror, 1e-5 relative on the moments: the two run the same f32 operations in the same
+//!   order (same loop-carried sums, same 256-wide trees, the same arithmetic `ln_acc` instead of the
+//!   driver's log), so they differ only where the shader compiler fuses a multiply-add (Vulkan allows it,
+//!   WGSL cannot forbid it). Each fusion changes a result by at most an ulp; the per-sample terms are
+//!   centred on the last block's E[R] and the log weights are shifted by exactly representable amounts, so
+//!   near the posterior's peak the values are O(1-10) and those ulps are ~1e-7 nats; a moment is a weighted
+//!   average over many hypotheses, so its relative change is ~1e-6 (measured: 4e-7 to 6e-6 below).
+//!   Single weights differ more (up to ~1e-4 relative), hence 1e-3 x the MAP weight for the posterior.
+//! - GPU vs the f64 reference, 1e-3 relative on E[Q] and E[R] and the same MAP hypothesis over 1e5
+//!   samples: the f32 filter and log weights carry relative rounding of ~6e-8 per operation, partly
+//!   systematic per hypothesis (its covariance sequence repeats), so after 1e5 samples a log weight is off
+//!   by up to ~1e-2 nats; that moves a posterior mean by ~1e-2 x its relative spread (a few percent for Q
+//!   here), i.e. ~1e-4 (measured 2e-4 to 3e-4 for E[Q], 3e-6 for E[R]).
+mod support;
+use mmae::bank::gpu::{mirror::MirrorEngine, GpuContext, GpuEngine, GpuOptions};
+use mmae::bank::reference::ReferenceEngine;
+use mmae::bank::{Bank, BankConfig, Engine, Grid, Moments, Sample};
+
+fn run(grid: &Grid, cfg: BankConfig, engine: Box<dyn Engine>, s: &[Sample]) -> (Moments, Bank) {
+    let mut bank = Bank::with_engine(grid.clone(), cfg, engine).unwrap();
+    let m = bank.process(s, |_, _| {}).unwrap();
+    (m, bank)
+}
+
+fn gpu(ctx: GpuContext, grid: &Grid, cfg: &BankConfig, max_chunk: Option<usize>) -> Box<GpuEngine> {
+    Box::new(GpuEngine::with_context(ctx, grid, cfg, GpuOptions { max_chunk, ..Default::default() }).unwrap())
+}
+
+fn rel(a: f64, b: f64) -> f64 {
+    (a - b).abs() / b.abs().max(1e-300)
+}
+
+/// Asserts moments agree to `tol` relative (the bias relative to the largest bias component).
+fn assert_moments(what: &str, a: &Moments, b: &Moments, tol: f64) {
+    let bscale = b.b_mean.iter().fold(0f64, |m, x| m.max(x.abs()));
+    let errs = [
+        ("E[Q]", rel(a.q_mean, b.q_mean)),
+        ("E[R]", rel(a.r_mean, b.r_mean)),
+        ("E[Q^2]", rel(a.q2_mean, b.q2_mean)),
+        ("E[R^2]", rel(a.r2_mean, b.r2_mean)),
+        ("E[b]", (0..3).map(|k| (a.b_mean[k] - b.b_mean[k]).abs() / bscale).fold(0.0, f64::max)),
+    ];
+    println!("{what}: relative differences {:?}", errs.map(|(n, e)| format!("{n} {e:.1e}")));
+    for (n, e) in errs {
+        assert!(e < tol, "{what}: {n} differs by {e:e} (tolerance {tol:e})\n  a {a:?}\n  b {b:?}");
+    }
+}
+
+#[test]
+fn gpu_matches_f32_mirror() {
+    // (grid, samples, block, floor, chunk size, missing every)
+    let cases = [
+        (Grid::log_spaced(7, 7, (3e-9, 3e-8), (9e-5, 1.1e-4)).unwrap(), 20_000, 1, 0.0, None, 0),
+        (Grid::log_spaced(64, 64, (1e-10, 1e-6), (1e-5, 1e-3)).unwrap(), 20_000, 100, 0.0, Some(1500), 97),
+        (Grid::log_spaced(64, 64, (1e-10, 1e-6), (1e-5, 1e-3)).unwrap(), 20_000, 250, 1e-30, None, 0),
+    ];
+    for (c, (grid, t, block_len, floor, chunk, missing)) in cases.into_iter().enumerate() {
+        let Some(ctx) = support::gpu_or_skip("gpu_matches_f32_mirror") else { return };
+        let seed = 100 + c as u64;
+        println!("case {c}: {} hypotheses, {t} samples, block {block_len}, floor {floor:e}, chunk {chunk:?}, seed {seed}", grid.len());
+        let s = support::bias_channel(seed, t, 1e-8, 1e-4, missing);
+        let cfg = BankConfig { p0: 1e-2, floor, block_len };
+        let (g, mut gb) = run(&grid, cfg, gpu(ctx, &grid, &cfg, chunk), &s);
+        let (m, mut mb) = run(&grid, cfg, Box::new(MirrorEngine::new(&grid, &cfg, chunk.unwrap_or(usize::MAX))), &s);
+        println!("  engine {}", gb.engine_name());
+        assert_moments(&format!("case {c} gpu vs mirror"), &g, &m, 1e-5);
+        assert_eq!(g.map_index, m.map_index);
+        println!("  MAP p {:.4}", g.map_p);
+        assert!(rel(g.map_p, m.map_p) < 1e-3, "MAP p {} vs {}", g.map_p, m.map_p);
+        let (pg, pm) = (gb.posterior().unwrap(), mb.posterior().unwrap());
+        let sum: f64 = pg.iter().sum();
+        assert!((sum - 1.0).abs() < 1e-5, "posterior sums to {sum}");
+        let dp = pg.iter().zip(&pm).map(|(a, b)| (a - b).abs()).fold(0.0, f64::max);
+        assert!(dp < 1e-3 * g.map_p, "posterior differs by {dp:e}");
+        let (bg, bm) = (gb.biases().unwrap(), mb.biases().unwrap());
+        let db = bg.iter().zip(&bm).flat_map(|(a, b)| (0..3).map(move |k| (a[k] - b[k]).abs())).fold(0.0, f64::max);
+        assert!(db < 1e-6, "biases differ by {db:e} rad/s");
+        if floor > 0.0 {
+            let pmin = pg.iter().copied().fold(1.0, f64::min);
+            assert!(pmin >= 0.99 * floor, "floor not applied: min p {pmin:e}");
+        }
+    }
+}
+
+/// Banks of 49, 4096 and 65536 hypotheses over 1e5 samples: the GPU (f32) against the f64 reference.
+#[test]
+fn gpu_matches_f64_reference() {
+    for (c, n) in [7usize, 64, 256].into_iter().enumerate() {
+        let Some(ctx) = support::gpu_or_skip("gpu_matches_f64_reference") else { return };
+        let seed = 200 + c as u64;
+        let (q, r) = (1e-8, 1e-4);
+        let grid = Grid::log_spaced(n, n, (1e-10, 1e-6), (3e-5, 3e-4)).unwrap();
+        let s = support::bias_channel(seed, 100_000, q, r, 0);
+        let cfg = BankConfig { p0: 1e-2, floor: 0.0, block_len: 100 };
+        let t0 = std::time::Instant::now();
+        let (g, _) = run(&grid, cfg, gpu(ctx, &grid, &cfg, None), &s);
+        let t1 = std::time::Instant::now();
+        let (f, _) = run(&grid, cfg, Box::new(ReferenceEngine::new(&grid, &cfg)), &s);
+        println!(
+            "{} hypotheses x 1e5 samples, seed {seed}: gpu {:.1} s, f64 {:.1} s; E[Q] {:e} vs {:e}, E[R] {:e} vs {:e}, MAP {} vs {} (p {:.3} vs {:.3})",
+            grid.len(),
+            (t1 - t0).as_secs_f64(),
+            t1.elapsed().as_secs_f64(),
+            g.q_mean,
+            f.q_mean,
+            g.r_mean,
+            f.r_mean,
+            g.map_index,
+            f.map_index,
+            g.map_p,
+            f.map_p
+        );
+        assert!(rel(g.q_mean, f.q_mean) < 1e-3, "E[Q]");
+        assert!(rel(g.r_mean, f.r_mean) < 1e-3, "E[R]");
+        assert_eq!(g.map_index, f.map_index, "MAP hypothesis");
+    }
+}
+
+/// A 1000 x 1000 bank (1e6 hypotheses, split into 4 chunks) over 1e4 samples on the adapter, against the
+/// CPU path.
+#[test]
+fn million_hypotheses() {
+    let Some(ctx) = support::gpu_or_skip("million_hypotheses") else { return };
+    let seed = 300;
+    let grid = Grid::log_spaced(1000, 1000, (1e-10, 1e-6), (3e-5, 3e-4)).unwrap();
+    let s = support::bias_channel(seed, 10_000, 1e-8, 1e-4, 0);
+    let cfg = BankConfig { p0: 1e-2, floor: 0.0, block_len: 1000 };
+    let t0 = std::time::Instant::now();
+    let (g, gb) = run(&grid, cfg, gpu(ctx, &grid, &cfg, Some(300_000)), &s);
+    let t1 = std::time::Instant::now();
+    let (f, fb) = run(&grid, cfg, Box::new(ReferenceEngine::new(&grid, &cfg)), &s);
+    println!(
+        "1e6 hypotheses x 1e4 samples, seed {seed}: {} {:.1} s, {} {:.1} s; E[Q] {:e} vs {:e}, E[R] {:e} vs {:e}, std Q {:e} vs {:e}",
+        gb.engine_name(),
+        (t1 - t0).as_secs_f64(),
+        fb.engine_name(),
+        t1.elapsed().as_secs_f64(),
+        g.q_mean,
+        f.q_mean,
+        g.r_mean,
+        f.r_mean,
+        g.q_std(),
+        f.q_std()
+    );
+    assert!(gb.engine_name().contains("4 chunks"));
+    assert!(rel(g.q_mean, f.q_mean) < 1e-3, "E[Q]");
+    assert!(rel(g.r_mean, f.r_mean) < 1e-3, "E[R]");
+    assert!(rel(g.q_std(), f.q_std()) < 1e-2, "std Q");
+}
