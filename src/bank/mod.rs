@@ -13,6 +13,7 @@
 //! 4. moments with `p_i = exp(lw_i)`: E[Q], E[Q^2], E[R], E[R^2], E[b] (Eq. 5), and the MAP index.
 //!
 //! Without a floor the posterior does not depend on `block_len` (normalisation is a common factor).
+pub mod fast;
 pub mod gpu;
 pub mod grid;
 pub mod likelihood;
@@ -68,6 +69,8 @@ impl Default for BankConfig {
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub enum Backend {
     /// The f64 reference: simple loops, the oracle for every other engine.
+    Reference,
+    /// The fast f64 CPU engine ([`fast::FastEngine`]: vectorised tiles, steady-state shortcut, rayon).
     Cpu,
     /// The WGSL kernels through wgpu on the adapter [`gpu::adapter::open`] picks (f32; software adapters
     /// such as llvmpipe included).
@@ -82,10 +85,11 @@ pub enum Backend {
 impl Backend {
     pub fn parse(s: &str) -> Result<Self, String> {
         match s {
+            "reference" => Ok(Backend::Reference),
             "cpu" => Ok(Backend::Cpu),
             "gpu" => Ok(Backend::Gpu),
             "auto" => Ok(Backend::Auto),
-            _ => Err(format!("unknown backend '{s}' (expected cpu, gpu or auto)")),
+            _ => Err(format!("unknown backend '{s}' (expected auto, cpu, gpu or reference)")),
         }
     }
 }
@@ -155,7 +159,8 @@ impl Bank {
     pub fn new(grid: Grid, cfg: BankConfig, backend: Backend) -> Result<Bank, BankError> {
         Bank::check(&grid, &cfg)?;
         let (engine, note): (Box<dyn Engine>, Option<String>) = match backend {
-            Backend::Cpu => (Box::new(reference::ReferenceEngine::new(&grid, &cfg)), None),
+            Backend::Reference => (Box::new(reference::ReferenceEngine::new(&grid, &cfg)), None),
+            Backend::Cpu => (Box::new(fast::FastEngine::new(&grid, &cfg)), None),
             Backend::Gpu => (Box::new(gpu::GpuEngine::new(&grid, &cfg, gpu::GpuOptions::default())?), None),
             Backend::Auto => match gpu::adapter::open() {
                 Ok(ctx) if !ctx.is_software() || std::env::var_os("WGPU_ADAPTER_NAME").is_some() => {
@@ -164,13 +169,13 @@ impl Bank {
                     (Box::new(e), Some(format!("backend auto: using the GPU {what}")))
                 }
                 Ok(ctx) => (
-                    Box::new(reference::ReferenceEngine::new(&grid, &cfg)),
+                    Box::new(fast::FastEngine::new(&grid, &cfg)),
                     Some(format!(
                         "backend auto: only a software adapter ({}) found; using the CPU (--backend gpu forces it)",
                         ctx.describe()
                     )),
                 ),
-                Err(e) => (Box::new(reference::ReferenceEngine::new(&grid, &cfg)), Some(format!("backend auto: {e}; using the CPU"))),
+                Err(e) => (Box::new(fast::FastEngine::new(&grid, &cfg)), Some(format!("backend auto: {e}; using the CPU"))),
             },
         };
         Ok(Bank::assemble(grid, cfg, engine, note))

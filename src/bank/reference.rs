@@ -120,7 +120,7 @@ mod tests {
         let s = data(3, 400, 1e-7, 1e-4);
         for block_len in [1, 7, 400] {
             let cfg = BankConfig { p0: 1e-4, floor: 0.0, block_len };
-            let mut bank = Bank::new(grid.clone(), cfg, Backend::Cpu).unwrap();
+            let mut bank = Bank::new(grid.clone(), cfg, Backend::Reference).unwrap();
             bank.process(&s, |_, _| {}).unwrap();
             let p = bank.posterior().unwrap();
             let ll: Vec<f64> = (0..grid.len()).map(|i| log_likelihood(&s, grid.q[i], grid.r[i], 1e-4)).collect();
@@ -138,7 +138,7 @@ mod tests {
         let grid = Grid::log_spaced(3, 3, (1e-9, 1e-6), (1e-5, 1e-3)).unwrap();
         let s = data(4, 3000, 1e-9, 1e-5);
         let cfg = BankConfig { p0: 1e-4, floor: 1e-6, block_len: 1 };
-        let mut bank = Bank::new(grid, cfg, Backend::Cpu).unwrap();
+        let mut bank = Bank::new(grid, cfg, Backend::Reference).unwrap();
         bank.process(&s, |_, _| {}).unwrap();
         let p = bank.posterior().unwrap();
         assert!((p.iter().sum::<f64>() - 1.0).abs() < 1e-12);

@@ -29,8 +29,10 @@ pub enum Command {
 
 #[derive(Args, Debug, Clone)]
 pub struct Common {
-    /// Bank backend: cpu.
-    #[arg(long, default_value = "cpu")]
+    /// Bank backend: auto (a hardware GPU if wgpu finds one, else the CPU, saying why), cpu (the fast f64
+    /// engine), reference (the simple f64 oracle), gpu (the WGSL kernels on any wgpu adapter, software ones such as llvmpipe
+    /// included; WGPU_BACKEND, WGPU_ADAPTER_NAME and WGPU_POWER_PREF choose it).
+    #[arg(long, default_value = "auto")]
     pub backend: String,
     /// Overwrite existing output files.
     #[arg(long)]

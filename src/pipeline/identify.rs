@@ -120,6 +120,9 @@ pub fn run_bank(
     opt: &RunOptions,
 ) -> Result<Identification, String> {
     let mut bank = Bank::new(grid, opt.cfg, opt.backend).map_err(|e| e.to_string())?;
+    if let Some(note) = bank.note() {
+        eprintln!("{note}");
+    }
     let engine = bank.engine_name();
     let n = samples.len();
     let bl = opt.cfg.block_len;

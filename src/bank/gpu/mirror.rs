@@ -13,6 +13,7 @@ fn frexp(x: f32) -> (f32, i32) {
 }
 
 /// WGSL `ln_acc` (bank_layout.wgsl): the same operations in the same order.
+#[allow(clippy::excessive_precision)] // the constants are the WGSL literals, digit for digit
 pub fn ln_acc(x: f32) -> f32 {
     const LN2_HI: f32 = 0.693359375;
     const LN2_LO: f32 = -2.12194440e-4;
@@ -75,7 +76,7 @@ pub fn step(p: &Params, state: &mut [f32], samples: &[[f32; 4]], parts: &mut [Pa
     let n = p.n as usize;
     let mut slots = [Partial::EMPTY; WG];
     for wg in 0..n.div_ceil(WG) {
-        for l in 0..WG {
+        for (l, slot) in slots.iter_mut().enumerate() {
             let i = wg * WG + l;
             let mut mine = Partial::EMPTY;
             if i < n {
@@ -113,7 +114,7 @@ pub fn step(p: &Params, state: &mut [f32], samples: &[[f32; 4]], parts: &mut [Pa
                 mine.idx = p.base + i as u32;
                 mine.s = 1.0;
             }
-            slots[l] = mine;
+            *slot = mine;
         }
         parts[p.part_base as usize + wg] = tree(&mut slots, |a, o| lse_merge(a, o.m, o.idx, o.s));
     }
@@ -142,7 +143,7 @@ pub fn moments(p: &Params, state: &[f32], parts: &mut [Partial], tot: &Totals) {
     let n = p.n as usize;
     let mut slots = [Partial::EMPTY; WG];
     for wg in 0..n.div_ceil(WG) {
-        for l in 0..WG {
+        for (l, slot) in slots.iter_mut().enumerate() {
             let i = wg * WG + l;
             let mut mine = Partial::EMPTY;
             if i < n {
@@ -158,7 +159,7 @@ pub fn moments(p: &Params, state: &[f32], parts: &mut [Partial], tot: &Totals) {
                 mine.sby = w * state[COL_BY * s + i];
                 mine.sbz = w * state[COL_BZ * s + i];
             }
-            slots[l] = mine;
+            *slot = mine;
         }
         parts[p.part_base as usize + wg] = tree(&mut slots, sum_merge);
     }

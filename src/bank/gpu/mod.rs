@@ -115,7 +115,7 @@ impl GpuEngine {
         use wgpu::BufferUsages as U;
         let dev = &ctx.device;
         let lim = &ctx.limits;
-        let max_bytes = (lim.max_storage_buffer_binding_size as u64).min(lim.max_buffer_size);
+        let max_bytes = lim.max_storage_buffer_binding_size.min(lim.max_buffer_size);
         let mut max_chunk = max_chunk_for(max_bytes, lim.max_compute_workgroups_per_dimension);
         if let Some(m) = opts.max_chunk {
             max_chunk = max_chunk.min(m.max(WG));

@@ -1,0 +1,467 @@
+//! The fast CPU engine (f64): the reference engine's arithmetic reorganised for the hardware.
+//!
+//! - **Tiles** of [`TILE`] hypotheses in structure-of-arrays, so the inner loop over hypotheses is
+//!   vectorised (AVX-512 or AVX2+FMA chosen at run time; a portable build otherwise), and a whole block of
+//!   samples runs over one tile while its state sits in L1.
+//! - **No data-independent work per step.** The covariance sequence P_k of a hypothesis does not depend
+//!   on the data (Riccati recursion), so once a tile's P has converged to its fixed point (|dP| <= 1e-14 P in
+//!   f64 for every lane) its gain, 1/S and ln S are constants and a step is 9 flops per hypothesis (3
+//!   residuals, 3 bias updates, 3 squares): [`steady_block`]. Until then, and after any missing sample, the
+//!   full recursion runs with a vectorisable ln: [`transient_block`].
+//! - **One exp per hypothesis per block.** Each tile reduces its new log weights to (max, sum exp(lw -
+//!   max)) and the moment sums weighted by the same exponentials; tiles merge by log-sum-exp. Normalisation
+//!   is applied lazily (the next block subtracts ln Z) so it costs no extra pass. A probability floor needs
+//!   ln Z first and takes a second pass ([`floor_pass`]).
+//! - **Both cores** through rayon when a block has enough work to pay for the fork (>= 32768 hyp-steps).
+//!
+//! Same semantics as the reference (bank module docs); agreement within 1e-9 relative is tested in
+//! tests/fast_cpu.rs (the differences are the order of additions and the 1-2 ulp ln/exp below).
+use rayon::prelude::*;
+
+use super::likelihood::LN_2PI;
+use super::{BankConfig, BankError, Engine, Grid, Moments, Sample};
+
+/// Hypotheses per tile (8 AVX-512 vectors of f64).
+pub const TILE: usize = 64;
+/// Relative change of P below which a lane counts as converged.
+const CONVERGED: f64 = 1e-14;
+
+/// Memory per hypothesis [bytes]: 11 f64 tile columns.
+pub const BYTES_PER_HYPOTHESIS: usize = 11 * 8;
+
+#[derive(Clone)]
+struct Tile {
+    bx: [f64; TILE],
+    by: [f64; TILE],
+    bz: [f64; TILE],
+    p: [f64; TILE],
+    lw: [f64; TILE],
+    q: [f64; TILE],
+    r: [f64; TILE],
+    // steady-state constants (valid when `steady`)
+    kg: [f64; TILE],
+    inv: [f64; TILE],
+    lns: [f64; TILE],
+    /// Scratch: the block's sum of squared residuals per lane.
+    e2: [f64; TILE],
+    /// Valid lanes (the last tile may be partial; padding lanes copy lane 0 and are ignored).
+    n: usize,
+    steady: bool,
+}
+
+/// One tile's reduction after a block, relative to its max log weight.
+#[derive(Debug, Clone, Copy)]
+struct TileSum {
+    m: f64,
+    arg: usize,
+    s: f64,
+    sq: f64,
+    sq2: f64,
+    sr: f64,
+    sr2: f64,
+    sb: [f64; 3],
+}
+
+/// ln x for positive normal x to about 1 ulp, branch-free so it vectorises: x = m 2^e with m in
+/// [sqrt(1/2), sqrt(2)), ln m = 2 atanh(s), s = (m - 1)/(m + 1), |s| < 0.172, series to s^19
+/// (truncation < 1e-17), e ln 2 in Cody-Waite halves.
+#[inline(always)]
+pub fn ln_fast(x: f64) -> f64 {
+    const LN2_HI: f64 = 6.931_471_803_691_238_2e-1;
+    const LN2_LO: f64 = 1.908_214_929_270_587_7e-10;
+    let bits = x.to_bits();
+    let mut e = ((bits >> 52) as i64 - 1023) as f64;
+    let mut m = f64::from_bits((bits & 0x000f_ffff_ffff_ffff) | 0x3ff0_0000_0000_0000);
+    let big = m > std::f64::consts::SQRT_2;
+    m = if big { m * 0.5 } else { m };
+    e = if big { e + 1.0 } else { e };
+    let s = (m - 1.0) / (m + 1.0);
+    let z = s * s;
+    let mut p: f64 = 1.0 / 19.0;
+    for c in [1.0 / 17.0, 1.0 / 15.0, 1.0 / 13.0, 1.0 / 11.0, 1.0 / 9.0, 1.0 / 7.0, 1.0 / 5.0, 1.0 / 3.0] {
+        p = p.mul_add(z, c);
+    }
+    let lnm = 2.0 * s + 2.0 * s * z * p;
+    e.mul_add(LN2_HI, e.mul_add(LN2_LO, lnm))
+}
+
+/// exp x for x <= 0 to about 1 ulp (0 below -708), branch-free: x = k ln 2 + r, |r| <= ln2 / 2, Taylor to
+/// r^13 (truncation < 1e-17), 2^k from the exponent bits.
+#[inline(always)]
+pub fn exp_nonpos(x: f64) -> f64 {
+    const LOG2E: f64 = std::f64::consts::LOG2_E;
+    const LN2_HI: f64 = 6.931_471_803_691_238_2e-1;
+    const LN2_LO: f64 = 1.908_214_929_270_587_7e-10;
+    const ROUND: f64 = 6_755_399_441_055_744.0; // 1.5 * 2^52: adding it rounds to an integer
+    let xc = x.max(-708.0);
+    let k = (xc * LOG2E + ROUND) - ROUND;
+    let r = k.mul_add(-LN2_LO, k.mul_add(-LN2_HI, xc));
+    let mut p: f64 = 1.0 / 6_227_020_800.0; // 1/13!
+    for c in [
+        1.0 / 479_001_600.0,
+        1.0 / 39_916_800.0,
+        1.0 / 3_628_800.0,
+        1.0 / 362_880.0,
+        1.0 / 40_320.0,
+        1.0 / 5_040.0,
+        1.0 / 720.0,
+        1.0 / 120.0,
+        1.0 / 24.0,
+        1.0 / 6.0,
+        0.5,
+        1.0,
+        1.0,
+    ] {
+        p = p.mul_add(r, c);
+    }
+    let scale = f64::from_bits(((k as i64 + 1023) as u64) << 52);
+    if x < -708.0 {
+        0.0
+    } else {
+        p * scale
+    }
+}
+
+/// The block on a converged tile: constant gain, 1/S and ln S per lane.
+#[inline(always)]
+fn steady_block(t: &mut Tile, z: &[[f64; 3]]) {
+    t.e2 = [0.0; TILE];
+    for s in z {
+        for h in 0..TILE {
+            let rx = s[0] - t.bx[h];
+            let ry = s[1] - t.by[h];
+            let rz = s[2] - t.bz[h];
+            t.bx[h] = t.kg[h].mul_add(rx, t.bx[h]);
+            t.by[h] = t.kg[h].mul_add(ry, t.by[h]);
+            t.bz[h] = t.kg[h].mul_add(rz, t.bz[h]);
+            t.e2[h] = rz.mul_add(rz, ry.mul_add(ry, rx.mul_add(rx, t.e2[h])));
+        }
+    }
+    let k = z.len() as f64;
+    for h in 0..TILE {
+        t.lw[h] += -0.5 * (3.0 * k * (LN_2PI + t.lns[h]) + t.e2[h] * t.inv[h]);
+    }
+}
+
+/// The block with the full covariance recursion (bank::likelihood::kf_step per lane); `valid[j]` false
+/// only predicts.
+#[inline(always)]
+fn transient_block(t: &mut Tile, z: &[[f64; 3]], valid: &[bool]) {
+    let mut lsum = [0.0; TILE];
+    let mut nvalid = 0.0;
+    for (s, &ok) in z.iter().zip(valid) {
+        if !ok {
+            for h in 0..TILE {
+                t.p[h] += t.q[h];
+            }
+            continue;
+        }
+        nvalid += 1.0;
+        for h in 0..TILE {
+            let sv = t.p[h] + t.r[h];
+            let inv = 1.0 / sv;
+            let kg = t.p[h] * inv;
+            let rx = s[0] - t.bx[h];
+            let ry = s[1] - t.by[h];
+            let rz = s[2] - t.bz[h];
+            t.bx[h] = kg.mul_add(rx, t.bx[h]);
+            t.by[h] = kg.mul_add(ry, t.by[h]);
+            t.bz[h] = kg.mul_add(rz, t.bz[h]);
+            let e2 = rz.mul_add(rz, ry.mul_add(ry, rx * rx));
+            t.p[h] = (t.p[h] * t.r[h]).mul_add(inv, t.q[h]);
+            lsum[h] += 3.0 * ln_fast(sv) + e2 * inv;
+        }
+    }
+    for h in 0..TILE {
+        t.lw[h] += -0.5 * (3.0 * nvalid * LN_2PI + lsum[h]);
+    }
+}
+
+/// After a transient block: if every lane's P is at its fixed point, freeze the constants.
+fn check_converged(t: &mut Tile) {
+    let mut all = true;
+    for h in 0..TILE {
+        let sv = t.p[h] + t.r[h];
+        let next = t.p[h] * t.r[h] / sv + t.q[h];
+        all &= (next - t.p[h]).abs() <= CONVERGED * t.p[h];
+    }
+    if all {
+        for h in 0..TILE {
+            let sv = t.p[h] + t.r[h];
+            t.inv[h] = 1.0 / sv;
+            t.kg[h] = t.p[h] * t.inv[h];
+            t.lns[h] = sv.ln();
+        }
+        t.steady = true;
+    }
+}
+
+/// Moment sums of a tile weighted by exp(lw - m), m the tile's max: one exp per lane.
+#[inline(always)]
+fn tile_sums(t: &Tile, base: usize) -> TileSum {
+    let mut m = f64::NEG_INFINITY;
+    let mut arg = 0;
+    for h in 0..t.n {
+        if t.lw[h] > m {
+            m = t.lw[h];
+            arg = base + h;
+        }
+    }
+    let mut o = TileSum { m, arg, s: 0.0, sq: 0.0, sq2: 0.0, sr: 0.0, sr2: 0.0, sb: [0.0; 3] };
+    let mut w = [0.0; TILE];
+    for h in 0..TILE {
+        w[h] = exp_nonpos(t.lw[h] - m);
+    }
+    for h in 0..t.n {
+        let (q, r) = (t.q[h], t.r[h]);
+        o.s += w[h];
+        o.sq += w[h] * q;
+        o.sq2 += w[h] * q * q;
+        o.sr += w[h] * r;
+        o.sr2 += w[h] * r * r;
+        o.sb[0] += w[h] * t.bx[h];
+        o.sb[1] += w[h] * t.by[h];
+        o.sb[2] += w[h] * t.bz[h];
+    }
+    o
+}
+
+/// One block on one tile: lazy normalisation (`sub`), the filter, the tile's sums.
+#[inline(always)]
+fn run_tile(t: &mut Tile, base: usize, sub: f64, z: &[[f64; 3]], valid: &[bool], any_missing: bool) -> TileSum {
+    for h in 0..TILE {
+        t.lw[h] -= sub;
+    }
+    if any_missing {
+        t.steady = false;
+    }
+    if t.steady {
+        steady_block(t, z);
+    } else {
+        transient_block(t, z, valid);
+        check_converged(t);
+    }
+    tile_sums(t, base)
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx512f,avx512dq,avx512vl,fma")]
+unsafe fn run_tile_avx512(t: &mut Tile, base: usize, sub: f64, z: &[[f64; 3]], valid: &[bool], any_missing: bool) -> TileSum {
+    run_tile(t, base, sub, z, valid, any_missing)
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,fma")]
+unsafe fn run_tile_avx2(t: &mut Tile, base: usize, sub: f64, z: &[[f64; 3]], valid: &[bool], any_missing: bool) -> TileSum {
+    run_tile(t, base, sub, z, valid, any_missing)
+}
+
+/// Which instruction set the tiles run with.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Isa {
+    Avx512,
+    Avx2,
+    Portable,
+}
+
+pub fn detect_isa() -> Isa {
+    #[cfg(target_arch = "x86_64")]
+    {
+        if std::env::var_os("MMAE_PORTABLE").is_none() {
+            if is_x86_feature_detected!("avx512f") && is_x86_feature_detected!("avx512dq") && is_x86_feature_detected!("avx512vl") {
+                return Isa::Avx512;
+            }
+            if is_x86_feature_detected!("avx2") && is_x86_feature_detected!("fma") {
+                return Isa::Avx2;
+            }
+        }
+    }
+    Isa::Portable
+}
+
+fn dispatch(isa: Isa, t: &mut Tile, base: usize, sub: f64, z: &[[f64; 3]], valid: &[bool], any_missing: bool) -> TileSum {
+    match isa {
+        // SAFETY: detect_isa() returned these only after the CPU reported the features.
+        #[cfg(target_arch = "x86_64")]
+        Isa::Avx512 => unsafe { run_tile_avx512(t, base, sub, z, valid, any_missing) },
+        #[cfg(target_arch = "x86_64")]
+        Isa::Avx2 => unsafe { run_tile_avx2(t, base, sub, z, valid, any_missing) },
+        _ => run_tile(t, base, sub, z, valid, any_missing),
+    }
+}
+
+/// Second pass when a floor is set: lw = max(lw - lnZ, ln floor), then sums of exp(lw) (already normalised
+/// up to the floor's mass).
+fn floor_pass(t: &mut Tile, base: usize, ln_z: f64, ln_floor: f64) -> TileSum {
+    for h in 0..TILE {
+        t.lw[h] = (t.lw[h] - ln_z).max(ln_floor);
+    }
+    let mut s = tile_sums(t, base);
+    // express relative to 0 instead of the tile max so the merge below treats both passes alike
+    let f = s.m.exp();
+    for v in [&mut s.s, &mut s.sq, &mut s.sq2, &mut s.sr, &mut s.sr2] {
+        *v *= f;
+    }
+    s.sb = s.sb.map(|x| x * f);
+    s.m = if s.s > 0.0 { s.m } else { f64::NEG_INFINITY };
+    s
+}
+
+/// Merges tile sums by log-sum-exp: returns (ln Z, moments).
+fn merge(sums: &[TileSum], relative_to_zero: bool) -> (f64, Moments) {
+    let big = sums.iter().map(|s| s.m).fold(f64::NEG_INFINITY, f64::max);
+    let mut tot = TileSum { m: big, arg: 0, s: 0.0, sq: 0.0, sq2: 0.0, sr: 0.0, sr2: 0.0, sb: [0.0; 3] };
+    let mut best = f64::NEG_INFINITY;
+    for s in sums {
+        let f = if relative_to_zero { 1.0 } else { (s.m - big).exp() };
+        tot.s += f * s.s;
+        tot.sq += f * s.sq;
+        tot.sq2 += f * s.sq2;
+        tot.sr += f * s.sr;
+        tot.sr2 += f * s.sr2;
+        for a in 0..3 {
+            tot.sb[a] += f * s.sb[a];
+        }
+        if s.m > best {
+            best = s.m;
+            tot.arg = s.arg;
+        }
+    }
+    let ln_z = if relative_to_zero { tot.s.ln() } else { big + tot.s.ln() };
+    let inv = 1.0 / tot.s;
+    let m = Moments {
+        q_mean: tot.sq * inv,
+        q2_mean: tot.sq2 * inv,
+        r_mean: tot.sr * inv,
+        r2_mean: tot.sr2 * inv,
+        b_mean: tot.sb.map(|x| x * inv),
+        map_index: tot.arg,
+        map_p: if relative_to_zero { best.exp() * inv } else { (best - ln_z).exp() },
+    };
+    (ln_z, m)
+}
+
+pub struct FastEngine {
+    tiles: Vec<Tile>,
+    n: usize,
+    floor: f64,
+    /// Pending normalisation: the next block subtracts it from every log weight.
+    sub: f64,
+    isa: Isa,
+    z: Vec<[f64; 3]>,
+    valid: Vec<bool>,
+}
+
+impl FastEngine {
+    pub fn new(grid: &Grid, cfg: &BankConfig) -> FastEngine {
+        let n = grid.len();
+        let lw0 = -(n as f64).ln();
+        let tiles = (0..n.div_ceil(TILE))
+            .map(|ti| {
+                let base = ti * TILE;
+                let len = TILE.min(n - base);
+                // padding lanes repeat the tile's first hypothesis (finite arithmetic, never read back)
+                let col = |v: &[f64]| std::array::from_fn(|h| v[base + if h < len { h } else { 0 }]);
+                Tile {
+                    bx: [0.0; TILE],
+                    by: [0.0; TILE],
+                    bz: [0.0; TILE],
+                    p: [cfg.p0; TILE],
+                    lw: [lw0; TILE],
+                    q: col(&grid.q),
+                    r: col(&grid.r),
+                    kg: [0.0; TILE],
+                    inv: [0.0; TILE],
+                    lns: [0.0; TILE],
+                    e2: [0.0; TILE],
+                    n: len,
+                    steady: false,
+                }
+            })
+            .collect();
+        FastEngine { tiles, n, floor: cfg.floor, sub: 0.0, isa: detect_isa(), z: vec![], valid: vec![] }
+    }
+
+    pub fn isa(&self) -> Isa {
+        self.isa
+    }
+}
+
+impl Engine for FastEngine {
+    fn name(&self) -> String {
+        format!("cpu (f64 fast, {:?}, {} threads)", self.isa, rayon::current_num_threads())
+    }
+
+    fn step_block(&mut self, block: &[Sample]) -> Result<Moments, BankError> {
+        self.z.clear();
+        self.valid.clear();
+        self.z.extend(block.iter().map(|s| if s.valid { s.z } else { [0.0; 3] }));
+        self.valid.extend(block.iter().map(|s| s.valid));
+        let any_missing = self.valid.iter().any(|v| !v);
+        let (isa, sub, z, valid) = (self.isa, self.sub, &self.z[..], &self.valid[..]);
+        let work = self.tiles.len() * TILE * block.len();
+        let f = |(ti, t): (usize, &mut Tile)| dispatch(isa, t, ti * TILE, sub, z, valid, any_missing);
+        let sums: Vec<TileSum> = if work >= 32_768 && self.tiles.len() > 1 {
+            self.tiles.par_iter_mut().enumerate().with_min_len(4).map(f).collect()
+        } else {
+            self.tiles.iter_mut().enumerate().map(f).collect()
+        };
+        let (ln_z, mut m) = merge(&sums, false);
+        self.sub = ln_z;
+        if self.floor > 0.0 {
+            let lf = self.floor.ln();
+            let sums: Vec<TileSum> = self.tiles.iter_mut().enumerate().map(|(ti, t)| floor_pass(t, ti * TILE, ln_z, lf)).collect();
+            let (ln_s2, m2) = merge(&sums, true);
+            self.sub = ln_s2;
+            m = m2;
+        }
+        Ok(m)
+    }
+
+    fn posterior(&mut self) -> Result<Vec<f64>, BankError> {
+        let mut out = Vec::with_capacity(self.n);
+        for t in &self.tiles {
+            out.extend(t.lw[..t.n].iter().map(|lw| (lw - self.sub).exp()));
+        }
+        Ok(out)
+    }
+
+    fn biases(&mut self) -> Result<Vec<[f64; 3]>, BankError> {
+        let mut out = Vec::with_capacity(self.n);
+        for t in &self.tiles {
+            out.extend((0..t.n).map(|h| [t.bx[h], t.by[h], t.bz[h]]));
+        }
+        Ok(out)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn ln_and_exp_match_libm() {
+        let mut worst_ln = 0f64;
+        let mut x = 1e-300;
+        while x < 1e300 {
+            for f in [1.0, 1.000000001, 1.23456789, std::f64::consts::SQRT_2, 1.41421357, 0.70710678, 1.99999999] {
+                let v = x * f;
+                let e = v.ln();
+                worst_ln = worst_ln.max((ln_fast(v) - e).abs() / (e.abs().max(1e-300) * f64::EPSILON));
+            }
+            x *= 1.7;
+        }
+        assert!(worst_ln <= 4.0, "ln worst {worst_ln} ulp");
+        assert_eq!(ln_fast(1.0), 0.0);
+        let mut worst_exp = 0f64;
+        let mut x = 0.0;
+        while x > -700.0 {
+            let e = f64::exp(x);
+            worst_exp = worst_exp.max((exp_nonpos(x) - e).abs() / (e * f64::EPSILON));
+            x -= 0.0137;
+        }
+        assert!(worst_exp <= 4.0, "exp worst {worst_exp} ulp");
+        assert_eq!(exp_nonpos(-800.0), 0.0);
+        assert_eq!(exp_nonpos(0.0), 1.0);
+    }
+}
