@@ -72,3 +72,63 @@ fn simulate_then_identify_recovers_the_truth() {
     let (pq, pr) = (id["q_std"].as_f64().unwrap(), id["r_std"].as_f64().unwrap());
     assert!((pq / qs - 1.0).abs() < 0.25 && (pr / rs - 1.0).abs() < 0.25, "posterior std ({pq}, {pr}) vs CRB ({qs}, {rs})");
 }
+
+/// `mmae bench` on a tiny sweep writes its table, CSV, JSON and plots, every number positive.
+#[test]
+fn bench_writes_table_csv_json_and_plots() {
+    let d = support::tmpdir("bench");
+    let out = d.join("b");
+    let o = run(&["bench", "--n", "49,1024", "--backends", "reference,cpu", "--budget", "0.05", "--block", "200", "--out", out.to_str().unwrap(), "--quiet"]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let table = String::from_utf8_lossy(&o.stdout);
+    assert!(table.contains("hyp-steps/s") && table.contains("streaming"), "{table}");
+    let v: serde_json::Value = serde_json::from_slice(&std::fs::read(out.join("summary.json")).unwrap()).unwrap();
+    let rows = v["rows"].as_array().unwrap();
+    assert_eq!(rows.len(), 8, "2 backends x 2 N x 2 modes");
+    for r in rows {
+        let val = if r["mode"] == "batch" { r["hyp_steps_per_s"].as_f64() } else { r["latency_median_s"].as_f64() };
+        assert!(val.unwrap() > 0.0, "{r}");
+    }
+    for f in ["bench.csv", "bench_throughput.png", "bench_latency.png"] {
+        assert!(out.join(f).metadata().unwrap().len() > 100, "{f}");
+    }
+    assert_eq!(std::fs::read_to_string(out.join("bench.csv")).unwrap().lines().count(), 9);
+    // bad input: not a perfect square, unknown backend
+    for args in [vec!["bench", "--n", "50"], vec!["bench", "--backends", "tpu"]] {
+        let o = run(&args);
+        assert_eq!(o.status.code(), Some(2), "{args:?}: {}", String::from_utf8_lossy(&o.stderr));
+    }
+}
+
+/// Without any adapter (WGPU_BACKEND names a backend this build lacks): auto falls back to the CPU with one
+/// line saying why, and --backend gpu fails with a clear error and exit status 1, no panic.
+#[test]
+fn no_adapter_falls_back_or_fails_clearly() {
+    let d = support::tmpdir("noadapter");
+    let o = Command::new(env!("CARGO_BIN_EXE_mmae"))
+        .args(["demo", "--out", d.join("a").to_str().unwrap(), "--quiet"])
+        .env("WGPU_BACKEND", "metal")
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(o.status.success(), "{err}");
+    assert_eq!(err.lines().filter(|l| l.starts_with("backend auto:")).count(), 1, "{err}");
+    assert!(err.contains("using the CPU"), "{err}");
+    let o = Command::new(env!("CARGO_BIN_EXE_mmae"))
+        .args(["demo", "--backend", "gpu", "--out", d.join("b").to_str().unwrap(), "--quiet"])
+        .env("WGPU_BACKEND", "metal")
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(1), "{err}");
+    assert!(err.contains("no GPU adapter") && !err.contains("panicked"), "{err}");
+    // an adapter name that matches nothing is named in the error, with what exists
+    let o = Command::new(env!("CARGO_BIN_EXE_mmae"))
+        .args(["demo", "--backend", "gpu", "--out", d.join("c").to_str().unwrap(), "--quiet"])
+        .env("WGPU_ADAPTER_NAME", "no-such-gpu-xyz")
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(1), "{err}");
+    assert!((err.contains("no-such-gpu-xyz") || err.contains("no GPU adapter")) && !err.contains("panicked"), "{err}");
+}

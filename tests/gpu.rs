@@ -18,6 +18,7 @@
 //!   here), i.e. ~1e-4 (measured 2e-4 to 3e-4 for E[Q], 3e-6 for E[R]).
 mod support;
 use mmae::bank::gpu::{mirror::MirrorEngine, GpuContext, GpuEngine, GpuOptions};
+use mmae::bank::fast::FastEngine;
 use mmae::bank::reference::ReferenceEngine;
 use mmae::bank::{Bank, BankConfig, Engine, Grid, Moments, Sample};
 
@@ -122,7 +123,7 @@ fn gpu_matches_f64_reference() {
 }
 
 /// A 1000 x 1000 bank (1e6 hypotheses, split into 4 chunks) over 1e4 samples on the adapter, against the
-/// CPU path.
+/// CPU path (the fast f64 engine, itself held to the reference within 1e-9 by tests/fast_cpu.rs).
 #[test]
 fn million_hypotheses() {
     let Some(ctx) = support::gpu_or_skip("million_hypotheses") else { return };
@@ -133,7 +134,7 @@ fn million_hypotheses() {
     let t0 = std::time::Instant::now();
     let (g, gb) = run(&grid, cfg, gpu(ctx, &grid, &cfg, Some(300_000)), &s);
     let t1 = std::time::Instant::now();
-    let (f, fb) = run(&grid, cfg, Box::new(ReferenceEngine::new(&grid, &cfg)), &s);
+    let (f, fb) = run(&grid, cfg, Box::new(FastEngine::new(&grid, &cfg)), &s);
     println!(
         "1e6 hypotheses x 1e4 samples, seed {seed}: {} {:.1} s, {} {:.1} s; E[Q] {:e} vs {:e}, E[R] {:e} vs {:e}, std Q {:e} vs {:e}",
         gb.engine_name(),

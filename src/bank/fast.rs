@@ -23,6 +23,8 @@ use super::{BankConfig, BankError, Engine, Grid, Moments, Sample};
 
 /// Hypotheses per tile (8 AVX-512 vectors of f64).
 pub const TILE: usize = 64;
+/// Interleaved accumulators of the tile reductions (one AVX-512 register of f64).
+const LANES: usize = 8;
 /// Relative change of P below which a lane counts as converged.
 const CONVERGED: f64 = 1e-14;
 
@@ -196,34 +198,37 @@ fn check_converged(t: &mut Tile) {
     }
 }
 
-/// Moment sums of a tile weighted by exp(lw - m), m the tile's max: one exp per lane.
+/// Moment sums of a tile weighted by exp(lw - m), m the tile's max: one exp per lane; the sums run in
+/// [`LANES`] interleaved accumulators (vector registers), padding lanes weighted 0.
 #[inline(always)]
 fn tile_sums(t: &Tile, base: usize) -> TileSum {
     let mut m = f64::NEG_INFINITY;
-    let mut arg = 0;
-    for h in 0..t.n {
-        if t.lw[h] > m {
-            m = t.lw[h];
-            arg = base + h;
-        }
+    for h in 0..TILE {
+        m = m.max(t.lw[h]); // padding lanes copy lane 0, so they never raise the max
     }
-    let mut o = TileSum { m, arg, s: 0.0, sq: 0.0, sq2: 0.0, sr: 0.0, sr2: 0.0, sb: [0.0; 3] };
+    let arg = base + (0..t.n).find(|&h| t.lw[h] == m).unwrap_or(0);
     let mut w = [0.0; TILE];
     for h in 0..TILE {
-        w[h] = exp_nonpos(t.lw[h] - m);
+        let e = exp_nonpos(t.lw[h] - m);
+        w[h] = if h < t.n { e } else { 0.0 };
     }
-    for h in 0..t.n {
-        let (q, r) = (t.q[h], t.r[h]);
-        o.s += w[h];
-        o.sq += w[h] * q;
-        o.sq2 += w[h] * q * q;
-        o.sr += w[h] * r;
-        o.sr2 += w[h] * r * r;
-        o.sb[0] += w[h] * t.bx[h];
-        o.sb[1] += w[h] * t.by[h];
-        o.sb[2] += w[h] * t.bz[h];
+    let mut acc = [[0.0f64; LANES]; 8];
+    for c in 0..TILE / LANES {
+        for l in 0..LANES {
+            let h = c * LANES + l;
+            let (wh, q, r) = (w[h], t.q[h], t.r[h]);
+            acc[0][l] += wh;
+            acc[1][l] += wh * q;
+            acc[2][l] += wh * q * q;
+            acc[3][l] += wh * r;
+            acc[4][l] += wh * r * r;
+            acc[5][l] += wh * t.bx[h];
+            acc[6][l] += wh * t.by[h];
+            acc[7][l] += wh * t.bz[h];
+        }
     }
-    o
+    let f = |k: usize| acc[k].iter().sum::<f64>();
+    TileSum { m, arg, s: f(0), sq: f(1), sq2: f(2), sr: f(3), sr2: f(4), sb: [f(5), f(6), f(7)] }
 }
 
 /// One block on one tile: lazy normalisation (`sub`), the filter, the tile's sums.
@@ -402,7 +407,9 @@ impl Engine for FastEngine {
         let work = self.tiles.len() * TILE * block.len();
         let f = |(ti, t): (usize, &mut Tile)| dispatch(isa, t, ti * TILE, sub, z, valid, any_missing);
         let sums: Vec<TileSum> = if work >= 32_768 && self.tiles.len() > 1 {
-            self.tiles.par_iter_mut().enumerate().with_min_len(4).map(f).collect()
+            // a few tasks per thread: enough to balance, few enough that forking stays cheap when streaming
+            let per_task = self.tiles.len().div_ceil(4 * rayon::current_num_threads()).max(1);
+            self.tiles.par_iter_mut().enumerate().with_min_len(per_task).map(f).collect()
         } else {
             self.tiles.iter_mut().enumerate().map(f).collect()
         };

@@ -141,6 +141,10 @@ pub trait Engine: Send {
     fn posterior(&mut self) -> Result<Vec<f64>, BankError>;
     /// Each hypothesis' bias estimate [rad/s].
     fn biases(&mut self) -> Result<Vec<[f64; 3]>, BankError>;
+    /// Host-side time split of the last block (GPU engines only).
+    fn timing(&self) -> Option<gpu::BlockTiming> {
+        None
+    }
 }
 
 /// The MMAE bank.
@@ -229,6 +233,10 @@ impl Bank {
     /// Moments after the last block (the uniform prior before any data).
     pub fn moments(&self) -> Moments {
         self.last
+    }
+    /// The GPU engine's time split of the last block (upload, wait, readback); None on the CPU.
+    pub fn engine_timing(&self) -> Option<gpu::BlockTiming> {
+        self.engine.timing()
     }
     pub fn samples_done(&self) -> usize {
         self.samples_done

@@ -25,6 +25,9 @@ pub enum Command {
     /// The two-stage pipeline on a recorded file with truth attitude: simulated star tracker, EKF errors
     /// for MMAE, fixed (datasheet) and user-given noise.
     Attitude(AttitudeArgs),
+    /// Bank size against cost: batch throughput and streaming latency for every backend over a sweep of
+    /// N; table, bench.csv, summary.json and log-log plots; --peers adds numpy and filterpy banks.
+    Bench(BenchArgs),
 }
 
 #[derive(Args, Debug, Clone)]
@@ -178,4 +181,44 @@ pub struct AttitudeArgs {
     pub output: OutputArgs,
     #[command(flatten)]
     pub common: Common,
+}
+
+#[derive(Args, Debug)]
+pub struct BenchArgs {
+    /// Bank sizes, comma-separated perfect squares.
+    #[arg(long, default_value = "49,1024,4096,16384,65536,262144,1048576")]
+    pub n: String,
+    /// Backends, comma-separated: reference, cpu, gpu (gpu is skipped with a note without an adapter).
+    #[arg(long, default_value = "reference,cpu,gpu")]
+    pub backends: String,
+    /// batch, streaming or both.
+    #[arg(long, default_value = "both")]
+    pub mode: String,
+    /// Samples per block in batch mode.
+    #[arg(long, default_value_t = 1000)]
+    pub block: usize,
+    /// Time budget per measurement [s].
+    #[arg(long, default_value_t = 1.0)]
+    pub budget: f64,
+    /// Seed of the benchmark data.
+    #[arg(long, default_value_t = 1)]
+    pub seed: u64,
+    /// Also run ../shared/peers' numpy and filterpy banks on the same N (installs them into a venv).
+    #[arg(long)]
+    pub peers: bool,
+    /// Folder with numpy_bank.py and filterpy_bank.py.
+    #[arg(long, default_value = "../shared/peers")]
+    pub peers_dir: PathBuf,
+    /// Python virtual environment for the peers (created when missing).
+    #[arg(long, default_value = "target/peers-venv")]
+    pub venv: PathBuf,
+    /// Output folder.
+    #[arg(long, default_value = "mmae-bench")]
+    pub out: PathBuf,
+    /// Overwrite an earlier run in --out.
+    #[arg(long)]
+    pub force: bool,
+    /// Hide progress.
+    #[arg(long)]
+    pub quiet: bool,
 }

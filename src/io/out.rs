@@ -39,13 +39,17 @@ impl OutDir {
 
 /// Writes a CSV with a header and rows of numbers.
 pub fn write_csv(path: &Path, header: &[&str], rows: impl Iterator<Item = Vec<f64>>) -> Result<(), String> {
+    write_text_csv(path, header, rows.map(|row| row.iter().map(|v| format!("{v:.10e}")).collect()))
+}
+
+/// Writes a CSV with a header and rows of already formatted fields.
+pub fn write_text_csv(path: &Path, header: &[&str], rows: impl IntoIterator<Item = Vec<String>>) -> Result<(), String> {
     let f = std::fs::File::create(path).map_err(|e| format!("cannot create {}: {e}", path.display()))?;
     let mut w = std::io::BufWriter::new(f);
     let err = |e: std::io::Error| format!("cannot write {}: {e}", path.display());
     writeln!(w, "{}", header.join(",")).map_err(err)?;
     for row in rows {
-        let s: Vec<String> = row.iter().map(|v| format!("{v:.10e}")).collect();
-        writeln!(w, "{}", s.join(",")).map_err(err)?;
+        writeln!(w, "{}", row.join(",")).map_err(err)?;
     }
     w.flush().map_err(err)
 }

@@ -4,7 +4,7 @@ use super::wref::{bias_channel, WRef};
 use super::{attitude_file, demo, report};
 use crate::attitude::GyroNoise;
 use crate::bank::{grid, Backend, BankConfig, Grid, Sample};
-use crate::cli::{AttitudeArgs, BankArgs, Common, DemoArgs, IdentifyArgs, InputArgs, SimulateArgs};
+use crate::cli::{AttitudeArgs, BankArgs, BenchArgs, Common, DemoArgs, IdentifyArgs, InputArgs, SimulateArgs};
 use crate::io::out::{check_new_file, write_csv, write_recording, OutDir};
 use crate::io::{read_recording, RateUnits, ReadOptions};
 use crate::model::{units, RateProfile, Recording, Scenario, StarTracker};
@@ -264,5 +264,72 @@ pub fn attitude(a: AttitudeArgs) -> Result<(), CmdError> {
     }
     rows.push(("improvement MMAE vs preset".into(), format!("{:.1}%", 100.0 * (1.0 - r.mmae.rms / r.fixed.rms))));
     report::finish(out.as_ref(), &summary, a.output.json, "mmae attitude", &rows).map_err(failed)?;
+    Ok(())
+}
+
+pub fn bench(a: BenchArgs) -> Result<(), CmdError> {
+    use super::{bench, peers};
+    let ns: Vec<usize> = a
+        .n
+        .split(',')
+        .map(|x| x.trim().parse::<usize>().map_err(|_| usage(format!("--n '{}': not a list of integers", a.n))))
+        .collect::<Result<_, _>>()?;
+    for &n in &ns {
+        bench::peer_grid(n).map_err(|e| usage(format!("--n: {e}")))?;
+    }
+    let backends: Vec<String> = a.backends.split(',').map(|s| s.trim().to_string()).collect();
+    if let Some(b) = backends.iter().find(|b| !["reference", "cpu", "gpu"].contains(&b.as_str())) {
+        return Err(usage(format!("--backends: unknown backend '{b}' (expected reference, cpu, gpu)")));
+    }
+    let (batch, streaming) = match a.mode.as_str() {
+        "both" => (true, true),
+        "batch" => (true, false),
+        "streaming" => (false, true),
+        m => return Err(usage(format!("--mode '{m}': expected batch, streaming or both"))),
+    };
+    if a.block == 0 || !(a.budget.is_finite() && a.budget > 0.0) {
+        return Err(usage("--block must be >= 1 and --budget > 0"));
+    }
+    let out = OutDir::create(&a.out, a.force).map_err(usage)?;
+    let show = !a.quiet && std::io::stderr().is_terminal();
+    let opt = bench::BenchOptions {
+        ns: ns.clone(),
+        backends,
+        batch,
+        streaming,
+        block: a.block,
+        budget: std::time::Duration::from_secs_f64(a.budget),
+        seed: a.seed,
+        progress: show,
+    };
+    let machine = bench::machine();
+    let (rows, notes) = bench::run(&opt).map_err(failed)?;
+    let peers = if a.peers {
+        match peers::run(&peers::PeerOptions { dir: a.peers_dir.clone(), venv: a.venv.clone() }, &ns, !a.quiet) {
+            Ok(v) => v,
+            Err(e) => return Err(failed(format!("--peers: {e}"))),
+        }
+    } else {
+        serde_json::Value::Null
+    };
+    println!("machine: {machine}");
+    for n in &notes {
+        println!("note: {n}");
+    }
+    print!("{}", bench::table(&rows));
+    if let Some(p) = peers.as_object() {
+        println!("\npeers (same run, same N):");
+        for (name, pts) in p {
+            for pt in pts.as_array().into_iter().flatten() {
+                let n = pt["n"].as_u64().unwrap_or(0) as usize;
+                let rate = pt["hyp_steps_per_s"].as_f64().unwrap_or(f64::NAN);
+                let ours = rows.iter().find(|r| r.backend == "cpu" && r.n == n && r.mode == "batch").and_then(|r| r.hyp_steps_per_s);
+                let ratio = ours.map(|o| format!("cpu/{name} = {:.3e}", o / rate)).unwrap_or_default();
+                println!("  {name:<9} N={n:<7} {rate:.3e} hyp-steps/s ({} steps, {})  {ratio}", pt["steps"], pt["validation"].as_str().unwrap_or("?"));
+            }
+        }
+    }
+    bench::write_outputs(&rows, &notes, &peers, &out, &machine).map_err(failed)?;
+    println!("outputs: {}", out.path.display());
     Ok(())
 }

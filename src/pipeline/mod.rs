@@ -1,10 +1,12 @@
 //! The jobs behind the command line: demo, identify, attitude; each returns its results and writes its
 //! table, figures, CSVs and summary.json.
 pub mod attitude_file;
+pub mod bench;
 pub mod commands;
 pub mod demo;
 pub mod ekf_run;
 pub mod identify;
+pub mod peers;
 pub mod progress;
 pub mod report;
 pub mod wref;

@@ -156,3 +156,53 @@ pub fn posterior_heatmap(
     root.present().map_err(err(path))?;
     Ok(())
 }
+
+/// One line of a log-log plot with its own x values.
+pub struct XySeries {
+    pub name: String,
+    pub x: Vec<f64>,
+    pub y: Vec<f64>,
+    pub color: RGBColor,
+}
+
+/// A log-log line plot with markers (non-positive values dropped), e.g. cost against bank size.
+pub fn loglog(path: &Path, title: &str, xlabel: &str, ylabel: &str, series: &[XySeries]) -> Result<(), String> {
+    ensure_font();
+    let root = BitMapBackend::new(path, (1000, 640)).into_drawing_area();
+    root.fill(&WHITE).map_err(err(path))?;
+    let pts = || series.iter().flat_map(|s| s.x.iter().zip(&s.y)).filter(|(x, y)| **x > 0.0 && **y > 0.0 && y.is_finite());
+    let (x0, x1) = pts().fold((f64::INFINITY, 0f64), |(a, b), (x, _)| (a.min(*x), b.max(*x)));
+    let (y0, y1) = pts().fold((f64::INFINITY, 0f64), |(a, b), (_, y)| (a.min(*y), b.max(*y)));
+    if !(x1 > 0.0 && y1 > 0.0) {
+        return Err(format!("cannot draw {}: no positive data", path.display()));
+    }
+    let mut chart = ChartBuilder::on(&root)
+        .caption(title, ("sans-serif", 24))
+        .margin(12)
+        .x_label_area_size(48)
+        .y_label_area_size(80)
+        .build_cartesian_2d((x0 / 1.5..x1 * 1.5).log_scale(), (y0 / 3.0..y1 * 3.0).log_scale())
+        .map_err(err(path))?;
+    chart
+        .configure_mesh()
+        .x_desc(xlabel)
+        .y_desc(ylabel)
+        .x_label_formatter(&|v| format!("{v:.0e}"))
+        .y_label_formatter(&|v| format!("{v:.0e}"))
+        .label_style(("sans-serif", 15))
+        .draw()
+        .map_err(err(path))?;
+    for s in series {
+        let p: Vec<(f64, f64)> = s.x.iter().zip(&s.y).filter(|(x, y)| **x > 0.0 && **y > 0.0 && y.is_finite()).map(|(x, y)| (*x, *y)).collect();
+        let c = s.color;
+        chart
+            .draw_series(LineSeries::new(p.clone(), c.stroke_width(2)))
+            .map_err(err(path))?
+            .label(s.name.clone())
+            .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], c.stroke_width(3)));
+        chart.draw_series(p.iter().map(|&(x, y)| Circle::new((x, y), 4, c.filled()))).map_err(err(path))?;
+    }
+    chart.configure_series_labels().background_style(WHITE.mix(0.85)).border_style(BLACK).label_font(("sans-serif", 16)).draw().map_err(err(path))?;
+    root.present().map_err(err(path))?;
+    Ok(())
+}

@@ -26,28 +26,8 @@ pub fn tmpdir(name: &str) -> PathBuf {
     d
 }
 
-/// A seeded bias-channel record z = b + v, b a random walk (variance `q` per step), v white (variance `r`),
-/// initial bias N(0, 0.01^2) per axis, every `missing_every`-th sample missing (0 = none).
-pub fn bias_channel(seed: u64, t: usize, q: f64, r: f64, missing_every: usize) -> Vec<mmae::bank::Sample> {
-    use mmae::model::simulate::{normal3, rng};
-    let mut g = rng(seed, 77);
-    let mut b = normal3(&mut g).map(|x| x * 0.01);
-    (0..t)
-        .map(|k| {
-            let e = normal3(&mut g);
-            let z = std::array::from_fn(|a| b[a] + r.sqrt() * e[a]);
-            let e1 = normal3(&mut g);
-            for a in 0..3 {
-                b[a] += q.sqrt() * e1[a];
-            }
-            if missing_every > 0 && k % missing_every == missing_every - 1 {
-                mmae::bank::Sample::missing()
-            } else {
-                mmae::bank::Sample::new(z)
-            }
-        })
-        .collect()
-}
+/// See mmae::model::simulate::bias_channel.
+pub use mmae::model::simulate::bias_channel;
 
 /// An opened GPU adapter, or None with a printed reason. With MMAE_REQUIRE_GPU=1 (set by .ci/run) a
 /// missing adapter fails the test instead.

@@ -292,7 +292,9 @@ impl GpuEngine {
         self.centre = next_centre(self.centre, &self.tot);
         pack_samples(block, self.centre, &mut self.packed);
         let q = &self.ctx.queue;
-        q.write_buffer(&self.samples, 0, bytemuck::cast_slice(&self.packed));
+        if !self.packed.is_empty() {
+            q.write_buffer(&self.samples, 0, bytemuck::cast_slice(&self.packed));
+        }
         if block.len() != self.last_k {
             for c in &self.chunks {
                 q.write_buffer(&c.params, 0, bytemuck::bytes_of(&self.scales.params(&c.chunk, self.n_parts, block.len())));
@@ -343,12 +345,20 @@ impl Engine for GpuEngine {
     }
 
     fn step_block(&mut self, block: &[Sample]) -> Result<Moments, BankError> {
+        // Bank never passes more than block_len samples; a longer slice is split, an empty one still
+        // normalises (the reduction-only case the benches time)
+        if block.is_empty() {
+            return self.run_block(block).map_err(BankError::Gpu);
+        }
         let mut last = Moments::default();
-        // a block longer than the sample buffer (not produced by Bank) would be a bug; split it safely
         for piece in block.chunks(self.sample_cap) {
             last = self.run_block(piece).map_err(BankError::Gpu)?;
         }
         Ok(last)
+    }
+
+    fn timing(&self) -> Option<BlockTiming> {
+        Some(self.timing)
     }
 
     fn posterior(&mut self) -> Result<Vec<f64>, BankError> {

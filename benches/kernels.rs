@@ -1,0 +1,64 @@
+//! Criterion benches of each backend's two kernels at N = 4096 (and 65536 for the fast CPU):
+//! - `step/*`: one 100-sample block (filter + normalisation + moments), reported per hypothesis-step;
+//! - `reduce/*`: an empty block, which leaves only the normalisation and moment reduction.
+//! The GPU engine runs when wgpu finds an adapter (llvmpipe here), and is skipped with a note otherwise.
+//! Run: `cargo bench --bench kernels` (sweeps and peers: `mmae bench`).
+use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion, Throughput};
+use mmae::bank::gpu::{mirror::MirrorEngine, GpuEngine, GpuOptions};
+use mmae::bank::{fast::FastEngine, reference::ReferenceEngine, BankConfig, Engine, Grid, Sample};
+
+fn grid(n: usize) -> Grid {
+    let k = (n as f64).sqrt() as usize;
+    Grid::log_spaced(k, k, (1e-6 / 31.6, 1e-6 * 31.6), (1e-4 / 31.6, 1e-4 * 31.6)).unwrap()
+}
+
+fn engines(n: usize, cfg: &BankConfig) -> Vec<(&'static str, Box<dyn Engine>)> {
+    let g = grid(n);
+    let mut v: Vec<(&'static str, Box<dyn Engine>)> = vec![("reference", Box::new(ReferenceEngine::new(&g, cfg))), ("cpu", Box::new(FastEngine::new(&g, cfg)))];
+    if n <= 4096 {
+        v.push(("mirror", Box::new(MirrorEngine::new(&g, cfg, usize::MAX))));
+        match GpuEngine::new(&g, cfg, GpuOptions::default()) {
+            Ok(e) => v.push(("gpu", Box::new(e))),
+            Err(e) => eprintln!("gpu bench skipped: {e}"),
+        }
+    }
+    v
+}
+
+fn benches(c: &mut Criterion) {
+    let data: Vec<Sample> = mmae::model::simulate::bias_channel(1, 20_000, 1e-6, 1e-4, 0);
+    let k = 100;
+    for n in [4096usize, 65536] {
+        let cfg = BankConfig { p0: 1e-2, floor: 0.0, block_len: k };
+        for (name, mut e) in engines(n, &cfg) {
+            if n > 4096 && name != "cpu" {
+                continue;
+            }
+            // past the covariance transient, as in a long run
+            for b in data[..2000].chunks(k) {
+                e.step_block(b).unwrap();
+            }
+            let mut g = c.benchmark_group("step");
+            g.throughput(Throughput::Elements((n * k) as u64));
+            let mut pos = 2000;
+            g.bench_function(BenchmarkId::new(name, n), |bch| {
+                bch.iter(|| {
+                    pos = if pos + k > data.len() { 2000 } else { pos + k };
+                    e.step_block(&data[pos - k..pos]).unwrap()
+                })
+            });
+            g.finish();
+            let mut g = c.benchmark_group("reduce");
+            g.throughput(Throughput::Elements(n as u64));
+            g.bench_function(BenchmarkId::new(name, n), |bch| bch.iter(|| e.step_block(&[]).unwrap()));
+            g.finish();
+        }
+    }
+}
+
+criterion_group! {
+    name = kernels;
+    config = Criterion::default().sample_size(20).measurement_time(std::time::Duration::from_secs(2)).warm_up_time(std::time::Duration::from_millis(500));
+    targets = benches
+}
+criterion_main!(kernels);

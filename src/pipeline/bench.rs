@@ -1,0 +1,326 @@
+//! `mmae bench`: bank size against cost for every available backend, in the two ways a bank is used:
+//! - **batch**: blocks of samples (throughput in hypothesis-steps/s; a hypothesis-step is one hypothesis
+//!   advanced by one three-axis sample with its weight updated, the unit of ../shared/peers);
+//! - **streaming**: one sample per block with the moments after each (latency per sample: median, p99).
+//!
+//! Scenario (the peers' one, so numbers compare): Q = 1e-6, R = 1e-4 per step, a sqrt(N) x sqrt(N) grid
+//! spanning +-1.5 decades around the truth, seeded data repeated cyclically. Each measurement first warms
+//! the bank up (the covariance transient), then runs for a time budget.
+use super::progress::Progress;
+use crate::bank::gpu::{self, GpuEngine, GpuOptions};
+use crate::bank::{fast, reference::ReferenceEngine, Bank, BankConfig, Engine, Grid, Sample};
+use crate::io::out::{write_text_csv, OutDir};
+use crate::plot::{self, XySeries};
+use plotters::style::RGBColor;
+use serde_json::json;
+use std::time::{Duration, Instant};
+
+pub const DEFAULT_NS: [usize; 7] = [49, 1024, 4096, 16384, 65536, 262144, 1048576];
+const TRUE_Q: f64 = 1e-6;
+const TRUE_R: f64 = 1e-4;
+
+#[derive(Debug, Clone)]
+pub struct BenchOptions {
+    pub ns: Vec<usize>,
+    /// "reference", "cpu", "gpu" (gpu is skipped with a note when no adapter opens).
+    pub backends: Vec<String>,
+    pub batch: bool,
+    pub streaming: bool,
+    /// Samples per block in batch mode.
+    pub block: usize,
+    /// Time budget per measurement.
+    pub budget: Duration,
+    pub seed: u64,
+    pub progress: bool,
+}
+
+/// One measurement.
+#[derive(Debug, Clone, serde::Serialize)]
+pub struct Row {
+    pub backend: String,
+    pub engine: String,
+    pub n: usize,
+    pub mode: &'static str,
+    /// Batch: hypothesis-steps per second.
+    pub hyp_steps_per_s: Option<f64>,
+    /// Streaming: latency per sample [s].
+    pub latency_median_s: Option<f64>,
+    pub latency_p99_s: Option<f64>,
+    /// GPU: per-block host overhead split (median over the blocks) [s].
+    pub gpu_upload_s: Option<f64>,
+    pub gpu_wait_s: Option<f64>,
+    pub gpu_readback_s: Option<f64>,
+    pub samples: usize,
+    pub seconds: f64,
+    pub bytes_per_hypothesis: f64,
+}
+
+/// The grid of the peers' scenario: n must be a perfect square.
+pub fn peer_grid(n: usize) -> Result<Grid, String> {
+    let k = (n as f64).sqrt().round() as usize;
+    if k * k != n {
+        return Err(format!("N = {n} is not a perfect square (the bench grid is sqrt(N) x sqrt(N))"));
+    }
+    let h = 10f64.powf(1.5);
+    Grid::log_spaced(k, k, (TRUE_Q / h, TRUE_Q * h), (TRUE_R / h, TRUE_R * h)).map_err(|e| e.to_string())
+}
+
+fn bytes_per_hypothesis(backend: &str) -> f64 {
+    // + 16 bytes for the host's copy of the grid (Q, R in f64)
+    match backend {
+        "reference" => (3 + 1 + 1) as f64 * 8.0 + 16.0,
+        "cpu" => fast::BYTES_PER_HYPOTHESIS as f64 + 16.0,
+        _ => gpu::layout::BYTES_PER_HYPOTHESIS,
+    }
+}
+
+fn engine(backend: &str, grid: &Grid, cfg: &BankConfig) -> Result<Box<dyn Engine>, String> {
+    Ok(match backend {
+        "reference" => Box::new(ReferenceEngine::new(grid, cfg)),
+        "cpu" => Box::new(fast::FastEngine::new(grid, cfg)),
+        "gpu" => Box::new(GpuEngine::new(grid, cfg, GpuOptions::default()).map_err(|e| e.to_string())?),
+        other => return Err(format!("unknown backend '{other}' (expected reference, cpu or gpu)")),
+    })
+}
+
+fn median(v: &mut [f64]) -> f64 {
+    v.sort_by(f64::total_cmp);
+    v[v.len() / 2]
+}
+fn p99(v: &mut [f64]) -> f64 {
+    v.sort_by(f64::total_cmp);
+    v[((v.len() as f64 * 0.99).ceil() as usize).clamp(1, v.len()) - 1]
+}
+
+fn measure(backend: &str, n: usize, mode: &'static str, opt: &BenchOptions, data: &[Sample]) -> Result<Row, String> {
+    let grid = peer_grid(n)?;
+    let block = if mode == "batch" { opt.block } else { 1 };
+    let cfg = BankConfig { p0: 1e-2, floor: 0.0, block_len: block };
+    let mut bank = Bank::with_engine(grid.clone(), cfg, engine(backend, &grid, &cfg)?).map_err(|e| e.to_string())?;
+    let name = bank.engine_name();
+    let cyc = |k: usize, len: usize| -> Vec<Sample> { (0..len).map(|j| data[(k + j) % data.len()]).collect() };
+    // warm-up: the covariance transient (this scenario converges within ~300 samples) and first-use costs
+    let warm = if mode == "batch" { block.max(500) } else { 500 };
+    let t_warm = Instant::now();
+    let w = cyc(0, warm);
+    if mode == "batch" {
+        bank.process(&w, |_, _| {}).map_err(|e| e.to_string())?;
+    } else {
+        for s in w.chunks(1).take(if t_warm.elapsed() > opt.budget { 1 } else { warm }) {
+            bank.process(s, |_, _| {}).map_err(|e| e.to_string())?;
+            if t_warm.elapsed() > opt.budget {
+                break;
+            }
+        }
+    }
+    let mut pos = warm;
+    let (mut up, mut wait, mut rb) = (vec![], vec![], vec![]);
+    let t0 = Instant::now();
+    let mut row = Row {
+        backend: backend.into(),
+        engine: name,
+        n,
+        mode,
+        hyp_steps_per_s: None,
+        latency_median_s: None,
+        latency_p99_s: None,
+        gpu_upload_s: None,
+        gpu_wait_s: None,
+        gpu_readback_s: None,
+        samples: 0,
+        seconds: 0.0,
+        bytes_per_hypothesis: bytes_per_hypothesis(backend),
+    };
+    if mode == "batch" {
+        let mut done = 0;
+        while done == 0 || t0.elapsed() < opt.budget {
+            let b = cyc(pos, block);
+            bank.process(&b, |_, _| {}).map_err(|e| e.to_string())?;
+            if let Some(t) = bank.engine_timing() {
+                up.push(t.upload_s);
+                wait.push(t.gpu_s);
+                rb.push(t.readback_s);
+            }
+            pos += block;
+            done += block;
+        }
+        let secs = t0.elapsed().as_secs_f64();
+        row.hyp_steps_per_s = Some(n as f64 * done as f64 / secs);
+        row.samples = done;
+        row.seconds = secs;
+    } else {
+        let mut lat = Vec::new();
+        let chunk = cyc(pos, 4096);
+        while lat.len() < 20 || (t0.elapsed() < opt.budget && lat.len() < 200_000) {
+            let s = &chunk[lat.len() % chunk.len()..][..1];
+            let t = Instant::now();
+            bank.process(s, |_, _| {}).map_err(|e| e.to_string())?;
+            lat.push(t.elapsed().as_secs_f64());
+            if let Some(t) = bank.engine_timing() {
+                up.push(t.upload_s);
+                wait.push(t.gpu_s);
+                rb.push(t.readback_s);
+            }
+        }
+        row.samples = lat.len();
+        row.seconds = t0.elapsed().as_secs_f64();
+        row.latency_median_s = Some(median(&mut lat));
+        row.latency_p99_s = Some(p99(&mut lat));
+    }
+    if !up.is_empty() {
+        row.gpu_upload_s = Some(median(&mut up));
+        row.gpu_wait_s = Some(median(&mut wait));
+        row.gpu_readback_s = Some(median(&mut rb));
+    }
+    Ok(row)
+}
+
+/// Runs the sweep; backends that cannot start (no GPU adapter) are skipped with a note.
+pub fn run(opt: &BenchOptions) -> Result<(Vec<Row>, Vec<String>), String> {
+    let data = crate::model::simulate::bias_channel(opt.seed, 65_536, TRUE_Q, TRUE_R, 0);
+    let mut notes = Vec::new();
+    let mut backends = Vec::new();
+    for b in &opt.backends {
+        if b == "gpu" {
+            match gpu::adapter::open() {
+                Ok(ctx) => notes.push(format!("gpu: {}", ctx.describe())),
+                Err(e) => {
+                    notes.push(format!("gpu skipped: {e}"));
+                    continue;
+                }
+            }
+        }
+        backends.push(b.clone());
+    }
+    let modes: Vec<&'static str> = [("batch", opt.batch), ("streaming", opt.streaming)].iter().filter(|m| m.1).map(|m| m.0).collect();
+    let total = (backends.len() * opt.ns.len() * modes.len()) as u64;
+    let pb = Progress::new(total, "bench", opt.progress);
+    let mut rows = Vec::new();
+    for b in &backends {
+        for &n in &opt.ns {
+            for &mode in &modes {
+                match measure(b, n, mode, opt, &data) {
+                    Ok(r) => rows.push(r),
+                    Err(e) => notes.push(format!("{b} N={n} {mode}: {e}")),
+                }
+                pb.inc(1);
+            }
+        }
+    }
+    pb.finish();
+    Ok((rows, notes))
+}
+
+fn fmt(v: Option<f64>, unit: f64) -> String {
+    v.map(|x| format!("{:.3e}", x / unit)).unwrap_or_else(|| "-".into())
+}
+
+pub fn table(rows: &[Row]) -> String {
+    let mut s = format!(
+        "{:<10} {:>8} {:>10} {:>14} {:>12} {:>12} {:>12} {:>9}\n",
+        "backend", "N", "mode", "hyp-steps/s", "median [us]", "p99 [us]", "gpu wait[us]", "B/hyp"
+    );
+    for r in rows {
+        s += &format!(
+            "{:<10} {:>8} {:>10} {:>14} {:>12} {:>12} {:>12} {:>9.1}\n",
+            r.backend,
+            r.n,
+            r.mode,
+            fmt(r.hyp_steps_per_s, 1.0),
+            fmt(r.latency_median_s, 1e-6),
+            fmt(r.latency_p99_s, 1e-6),
+            fmt(r.gpu_wait_s, 1e-6),
+            r.bytes_per_hypothesis
+        );
+    }
+    s
+}
+
+const COLORS: [RGBColor; 4] = [RGBColor(31, 119, 180), RGBColor(214, 39, 40), RGBColor(44, 160, 44), RGBColor(148, 103, 189)];
+
+/// bench.csv, summary.json, bench_throughput.png, bench_latency.png.
+pub fn write_outputs(rows: &[Row], notes: &[String], peers: &serde_json::Value, out: &OutDir, machine: &str) -> Result<(), String> {
+    let csv_rows: Vec<Vec<String>> = rows
+        .iter()
+        .map(|r| {
+            let o = |v: Option<f64>| v.map(|x| format!("{x:e}")).unwrap_or_default();
+            vec![
+                r.backend.clone(),
+                r.n.to_string(),
+                r.mode.into(),
+                o(r.hyp_steps_per_s),
+                o(r.latency_median_s),
+                o(r.latency_p99_s),
+                o(r.gpu_upload_s),
+                o(r.gpu_wait_s),
+                o(r.gpu_readback_s),
+                r.samples.to_string(),
+                format!("{:e}", r.seconds),
+                format!("{}", r.bytes_per_hypothesis),
+            ]
+        })
+        .collect();
+    let hdr = [
+        "backend",
+        "n",
+        "mode",
+        "hyp_steps_per_s",
+        "latency_median_s",
+        "latency_p99_s",
+        "gpu_upload_s",
+        "gpu_wait_s",
+        "gpu_readback_s",
+        "samples",
+        "seconds",
+        "bytes_per_hypothesis",
+    ];
+    write_text_csv(&out.file("bench.csv")?, &hdr, csv_rows)?;
+    let summary = json!({ "machine": machine, "scenario": {"q": TRUE_Q, "r": TRUE_R, "grid": "sqrt(N) x sqrt(N), +-1.5 decades"}, "rows": rows, "notes": notes, "peers": peers });
+    std::fs::write(out.file("summary.json")?, serde_json::to_string_pretty(&summary).unwrap()).map_err(|e| e.to_string())?;
+    let mut backends: Vec<&str> = rows.iter().map(|r| r.backend.as_str()).collect();
+    backends.dedup();
+    let series = |mode: &str, f: &dyn Fn(&Row) -> Option<f64>| -> Vec<XySeries> {
+        backends
+            .iter()
+            .enumerate()
+            .map(|(i, b)| {
+                let rs: Vec<&Row> = rows.iter().filter(|r| r.backend == *b && r.mode == mode && f(r).is_some()).collect();
+                XySeries { name: b.to_string(), x: rs.iter().map(|r| r.n as f64).collect(), y: rs.iter().map(|r| f(r).unwrap()).collect(), color: COLORS[i % 4] }
+            })
+            .filter(|s| !s.x.is_empty())
+            .collect()
+    };
+    let mut thr = series("batch", &|r| r.hyp_steps_per_s);
+    if let Some(p) = peers.as_object() {
+        for (i, (name, v)) in p.iter().enumerate() {
+            if let Some(pts) = v.as_array() {
+                let x: Vec<f64> = pts.iter().filter_map(|p| p["n"].as_f64()).collect();
+                let y: Vec<f64> = pts.iter().filter_map(|p| p["hyp_steps_per_s"].as_f64()).collect();
+                if !x.is_empty() && x.len() == y.len() {
+                    thr.push(XySeries { name: format!("peer: {name}"), x, y, color: [RGBColor(127, 127, 127), RGBColor(255, 127, 14)][i % 2] });
+                }
+            }
+        }
+    }
+    if !thr.is_empty() {
+        plot::loglog(&out.file("bench_throughput.png")?, &format!("Batch throughput ({machine})"), "hypotheses N", "hypothesis-steps / s", &thr)?;
+    }
+    let mut lat = series("streaming", &|r| r.latency_median_s.map(|x| x * 1e6));
+    for s in &mut lat {
+        s.name = format!("{} median", s.name);
+    }
+    if !lat.is_empty() {
+        plot::loglog(&out.file("bench_latency.png")?, &format!("Streaming latency per sample ({machine})"), "hypotheses N", "latency per sample [us]", &lat)?;
+    }
+    Ok(())
+}
+
+/// "N cores, CPU model" of this machine, for the tables.
+pub fn machine() -> String {
+    let model = std::fs::read_to_string("/proc/cpuinfo")
+        .ok()
+        .and_then(|s| s.lines().find(|l| l.starts_with("model name")).map(|l| l.split(':').nth(1).unwrap_or("").trim().to_string()))
+        .unwrap_or_else(|| std::env::consts::ARCH.into());
+    format!("{} threads, {model}", rayon::current_num_threads())
+}
+

@@ -1,0 +1,88 @@
+//! `mmae bench --peers`: runs the tools a user would pick instead (../shared/peers: filterpy's
+//! MMAEFilterBank and a hand-vectorised numpy bank) on the same N in the same run, in a Python virtual
+//! environment that is created (numpy, scipy, filterpy installed from PyPI) when missing, saying so.
+use serde_json::{json, Value};
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+pub struct PeerOptions {
+    pub dir: PathBuf,
+    pub venv: PathBuf,
+}
+
+fn python(venv: &Path) -> PathBuf {
+    venv.join("bin").join("python3")
+}
+
+/// Makes sure `venv` has numpy, scipy and filterpy; creates and fills it if not (printing what it does).
+pub fn ensure_venv(venv: &Path) -> Result<(), String> {
+    let py = python(venv);
+    let ok = py.exists() && Command::new(&py).args(["-c", "import numpy, scipy, filterpy"]).output().map(|o| o.status.success()).unwrap_or(false);
+    if ok {
+        return Ok(());
+    }
+    eprintln!("peers: numpy/scipy/filterpy missing; creating {} and installing them from PyPI (once)", venv.display());
+    if !py.exists() {
+        let o = Command::new("python3").args(["-m", "venv"]).arg(venv).output().map_err(|e| format!("cannot run python3 -m venv: {e}"))?;
+        if !o.status.success() {
+            return Err(format!("python3 -m venv {} failed: {}", venv.display(), String::from_utf8_lossy(&o.stderr).trim()));
+        }
+    }
+    let o = Command::new(&py)
+        .args(["-m", "pip", "install", "--quiet", "numpy", "scipy", "filterpy"])
+        .output()
+        .map_err(|e| format!("cannot run pip: {e}"))?;
+    if !o.status.success() {
+        return Err(format!("pip install numpy scipy filterpy failed: {}", String::from_utf8_lossy(&o.stderr).trim()));
+    }
+    Ok(())
+}
+
+/// Steps per run sized to a few seconds on a 2-core machine (../shared/peers/README.md).
+fn steps(script: &str, n: usize) -> usize {
+    match script {
+        "numpy_bank.py" => (100_000_000 / n).clamp(20, 25_000),
+        _ => (30_000 / n).clamp(2, 600),
+    }
+}
+
+/// Runs one peer script; returns its hypothesis-steps/s and its validation verdict.
+fn run_one(opt: &PeerOptions, script: &str, n: usize) -> Result<(f64, String, usize), String> {
+    let t = steps(script, n);
+    let o = Command::new(python(&opt.venv))
+        .arg(opt.dir.join(script))
+        .args([n.to_string(), t.to_string()])
+        .current_dir(&opt.dir)
+        .output()
+        .map_err(|e| format!("cannot run {script}: {e}"))?;
+    let out = String::from_utf8_lossy(&o.stdout);
+    let err = String::from_utf8_lossy(&o.stderr);
+    let rate = out
+        .lines()
+        .find_map(|l| l.trim().strip_prefix("hypothesis_steps_per_s="))
+        .and_then(|v| v.trim().parse::<f64>().ok())
+        .ok_or_else(|| format!("{script} {n} {t}: no hypothesis_steps_per_s in its output (exit {:?}): {}", o.status.code(), err.trim()))?;
+    let verdict = if err.contains("PASS") { "PASS" } else if err.contains("FAIL") { "FAIL" } else { "?" };
+    Ok((rate, verdict.into(), t))
+}
+
+/// {"numpy": [{n, hyp_steps_per_s, steps, validation}], "filterpy": [...]} for the perfect-square N <= 65536.
+pub fn run(opt: &PeerOptions, ns: &[usize], progress: bool) -> Result<Value, String> {
+    if !opt.dir.join("numpy_bank.py").exists() {
+        return Err(format!("{} has no numpy_bank.py (pass --peers-dir)", opt.dir.display()));
+    }
+    ensure_venv(&opt.venv)?;
+    let mut res = serde_json::Map::new();
+    for (name, script) in [("numpy", "numpy_bank.py"), ("filterpy", "filterpy_bank.py")] {
+        let mut pts = Vec::new();
+        for &n in ns.iter().filter(|&&n| n <= 65_536 && ((n as f64).sqrt().round() as usize).pow(2) == n) {
+            if progress {
+                eprintln!("peers: {script} N={n} ...");
+            }
+            let (rate, verdict, t) = run_one(opt, script, n)?;
+            pts.push(json!({"n": n, "hyp_steps_per_s": rate, "steps": t, "validation": verdict}));
+        }
+        res.insert(name.into(), Value::Array(pts));
+    }
+    Ok(Value::Object(res))
+}
