@@ -14,7 +14,8 @@ fn grid(n: usize) -> Grid {
 
 fn engines(n: usize, cfg: &BankConfig) -> Vec<(&'static str, Box<dyn Engine>)> {
     let g = grid(n);
-    let mut v: Vec<(&'static str, Box<dyn Engine>)> = vec![("reference", Box::new(ReferenceEngine::new(&g, cfg))), ("cpu", Box::new(FastEngine::new(&g, cfg)))];
+    let mut v: Vec<(&'static str, Box<dyn Engine>)> =
+        vec![("reference", Box::new(ReferenceEngine::new(&g, cfg))), ("cpu", Box::new(FastEngine::new(&g, cfg)))];
     if n <= 4096 {
         v.push(("mirror", Box::new(MirrorEngine::new(&g, cfg, usize::MAX))));
         match GpuEngine::new(&g, cfg, GpuOptions::default()) {

@@ -78,7 +78,20 @@ fn simulate_then_identify_recovers_the_truth() {
 fn bench_writes_table_csv_json_and_plots() {
     let d = support::tmpdir("bench");
     let out = d.join("b");
-    let o = run(&["bench", "--n", "49,1024", "--backends", "reference,cpu", "--budget", "0.05", "--block", "200", "--out", out.to_str().unwrap(), "--quiet"]);
+    let o = run(&[
+        "bench",
+        "--n",
+        "49,1024",
+        "--backends",
+        "reference,cpu",
+        "--budget",
+        "0.05",
+        "--block",
+        "200",
+        "--out",
+        out.to_str().unwrap(),
+        "--quiet",
+    ]);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let table = String::from_utf8_lossy(&o.stdout);
     assert!(table.contains("hyp-steps/s") && table.contains("streaming"), "{table}");

@@ -17,8 +17,8 @@
 //!   by up to ~1e-2 nats; that moves a posterior mean by ~1e-2 x its relative spread (a few percent for Q
 //!   here), i.e. ~1e-4 (measured 2e-4 to 3e-4 for E[Q], 3e-6 for E[R]).
 mod support;
-use mmae::bank::gpu::{mirror::MirrorEngine, GpuContext, GpuEngine, GpuOptions};
 use mmae::bank::fast::FastEngine;
+use mmae::bank::gpu::{mirror::MirrorEngine, GpuContext, GpuEngine, GpuOptions};
 use mmae::bank::reference::ReferenceEngine;
 use mmae::bank::{Bank, BankConfig, Engine, Grid, Moments, Sample};
 

@@ -9,7 +9,8 @@
 //!   residuals, 3 bias updates, 3 squares): [`steady_block`]. Until then, and after any missing sample, the
 //!   full recursion runs with a vectorisable ln: [`transient_block`].
 //! - **One exp per hypothesis per block.** Each tile reduces its new log weights to (max, sum exp(lw -
-//!   max)) and the moment sums weighted by the same exponentials; tiles merge by log-sum-exp. Normalisation
+//!   max)) and the moment sums weighted by the same exponentials; tiles merge by log-sum-exp. Tiles more
+//!   than 46 + ln N nats below the bank's max (together < 1e-20 of the posterior) are left out. Normalisation
 //!   is applied lazily (the next block subtracts ln Z) so it costs no extra pass. A probability floor needs
 //!   ln Z first and takes a second pass ([`floor_pass`]).
 //! - **Both cores** through rayon when a block has enough work to pay for the fork (>= 32768 hyp-steps).
@@ -28,8 +29,8 @@ const LANES: usize = 8;
 /// Relative change of P below which a lane counts as converged.
 const CONVERGED: f64 = 1e-14;
 
-/// Memory per hypothesis [bytes]: 11 f64 tile columns.
-pub const BYTES_PER_HYPOTHESIS: usize = 11 * 8;
+/// Memory per hypothesis [bytes]: 10 f64 tile columns.
+pub const BYTES_PER_HYPOTHESIS: usize = 10 * 8;
 
 #[derive(Clone)]
 struct Tile {
@@ -40,12 +41,10 @@ struct Tile {
     lw: [f64; TILE],
     q: [f64; TILE],
     r: [f64; TILE],
-    // steady-state constants (valid when `steady`)
+    // steady-state constants (valid when `steady`): gain P/S, -3/2 (ln 2pi + ln S), -1/(2 S)
     kg: [f64; TILE],
-    inv: [f64; TILE],
-    lns: [f64; TILE],
-    /// Scratch: the block's sum of squared residuals per lane.
-    e2: [f64; TILE],
+    c_ln: [f64; TILE],
+    c_e2: [f64; TILE],
     /// Valid lanes (the last tile may be partial; padding lanes copy lane 0 and are ignored).
     n: usize,
     steady: bool,
@@ -126,8 +125,8 @@ pub fn exp_nonpos(x: f64) -> f64 {
 
 /// The block on a converged tile: constant gain, 1/S and ln S per lane.
 #[inline(always)]
-fn steady_block(t: &mut Tile, z: &[[f64; 3]]) {
-    t.e2 = [0.0; TILE];
+fn steady_block(t: &mut Tile, sub: f64, z: &[[f64; 3]]) {
+    let mut e2 = [0.0; TILE];
     for s in z {
         for h in 0..TILE {
             let rx = s[0] - t.bx[h];
@@ -136,19 +135,19 @@ fn steady_block(t: &mut Tile, z: &[[f64; 3]]) {
             t.bx[h] = t.kg[h].mul_add(rx, t.bx[h]);
             t.by[h] = t.kg[h].mul_add(ry, t.by[h]);
             t.bz[h] = t.kg[h].mul_add(rz, t.bz[h]);
-            t.e2[h] = rz.mul_add(rz, ry.mul_add(ry, rx.mul_add(rx, t.e2[h])));
+            e2[h] = rz.mul_add(rz, ry.mul_add(ry, rx.mul_add(rx, e2[h])));
         }
     }
     let k = z.len() as f64;
     for h in 0..TILE {
-        t.lw[h] += -0.5 * (3.0 * k * (LN_2PI + t.lns[h]) + t.e2[h] * t.inv[h]);
+        t.lw[h] = (t.lw[h] - sub) + k.mul_add(t.c_ln[h], e2[h] * t.c_e2[h]);
     }
 }
 
 /// The block with the full covariance recursion (bank::likelihood::kf_step per lane); `valid[j]` false
 /// only predicts.
 #[inline(always)]
-fn transient_block(t: &mut Tile, z: &[[f64; 3]], valid: &[bool]) {
+fn transient_block(t: &mut Tile, sub: f64, z: &[[f64; 3]], valid: &[bool]) {
     let mut lsum = [0.0; TILE];
     let mut nvalid = 0.0;
     for (s, &ok) in z.iter().zip(valid) {
@@ -175,7 +174,7 @@ fn transient_block(t: &mut Tile, z: &[[f64; 3]], valid: &[bool]) {
         }
     }
     for h in 0..TILE {
-        t.lw[h] += -0.5 * (3.0 * nvalid * LN_2PI + lsum[h]);
+        t.lw[h] = (t.lw[h] - sub) - 0.5 * (3.0 * nvalid * LN_2PI + lsum[h]);
     }
 }
 
@@ -190,22 +189,30 @@ fn check_converged(t: &mut Tile) {
     if all {
         for h in 0..TILE {
             let sv = t.p[h] + t.r[h];
-            t.inv[h] = 1.0 / sv;
-            t.kg[h] = t.p[h] * t.inv[h];
-            t.lns[h] = sv.ln();
+            t.kg[h] = t.p[h] / sv;
+            t.c_ln[h] = -1.5 * (LN_2PI + sv.ln());
+            t.c_e2[h] = -0.5 / sv;
         }
         t.steady = true;
     }
 }
 
-/// Moment sums of a tile weighted by exp(lw - m), m the tile's max: one exp per lane; the sums run in
-/// [`LANES`] interleaved accumulators (vector registers), padding lanes weighted 0.
+/// A tile's max log weight (its argmax is found in [`tile_sums`], only for tiles that matter).
 #[inline(always)]
-fn tile_sums(t: &Tile, base: usize) -> TileSum {
-    let mut m = f64::NEG_INFINITY;
-    for h in 0..TILE {
-        m = m.max(t.lw[h]); // padding lanes copy lane 0, so they never raise the max
+fn tile_max(t: &Tile) -> f64 {
+    let mut m = [f64::NEG_INFINITY; LANES];
+    for c in 0..TILE / LANES {
+        for l in 0..LANES {
+            m[l] = m[l].max(t.lw[c * LANES + l]); // padding lanes copy lane 0: they never raise the max
+        }
     }
+    m.iter().copied().fold(f64::NEG_INFINITY, f64::max)
+}
+
+/// Moment sums of a tile weighted by exp(lw - m), m its max: one exp per lane; the sums run in [`LANES`]
+/// interleaved accumulators (vector registers), padding lanes weighted 0.
+#[inline(always)]
+fn tile_sums(t: &Tile, base: usize, m: f64) -> TileSum {
     let arg = base + (0..t.n).find(|&h| t.lw[h] == m).unwrap_or(0);
     let mut w = [0.0; TILE];
     for h in 0..TILE {
@@ -231,34 +238,43 @@ fn tile_sums(t: &Tile, base: usize) -> TileSum {
     TileSum { m, arg, s: f(0), sq: f(1), sq2: f(2), sr: f(3), sr2: f(4), sb: [f(5), f(6), f(7)] }
 }
 
-/// One block on one tile: lazy normalisation (`sub`), the filter, the tile's sums.
+/// One block on one tile: lazy normalisation (`sub`), the filter, the tile's max log weight.
 #[inline(always)]
-fn run_tile(t: &mut Tile, base: usize, sub: f64, z: &[[f64; 3]], valid: &[bool], any_missing: bool) -> TileSum {
-    for h in 0..TILE {
-        t.lw[h] -= sub;
-    }
+fn run_tile(t: &mut Tile, sub: f64, z: &[[f64; 3]], valid: &[bool], any_missing: bool) -> f64 {
     if any_missing {
         t.steady = false;
     }
     if t.steady {
-        steady_block(t, z);
+        steady_block(t, sub, z);
     } else {
-        transient_block(t, z, valid);
+        transient_block(t, sub, z, valid);
         check_converged(t);
     }
-    tile_sums(t, base)
+    tile_max(t)
 }
 
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx512f,avx512dq,avx512vl,fma")]
-unsafe fn run_tile_avx512(t: &mut Tile, base: usize, sub: f64, z: &[[f64; 3]], valid: &[bool], any_missing: bool) -> TileSum {
-    run_tile(t, base, sub, z, valid, any_missing)
+unsafe fn run_tile_avx512(t: &mut Tile, sub: f64, z: &[[f64; 3]], valid: &[bool], any_missing: bool) -> f64 {
+    run_tile(t, sub, z, valid, any_missing)
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx512f,avx512dq,avx512vl,fma")]
+unsafe fn tile_sums_avx512(t: &Tile, base: usize, m: f64) -> TileSum {
+    tile_sums(t, base, m)
 }
 
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2,fma")]
-unsafe fn run_tile_avx2(t: &mut Tile, base: usize, sub: f64, z: &[[f64; 3]], valid: &[bool], any_missing: bool) -> TileSum {
-    run_tile(t, base, sub, z, valid, any_missing)
+unsafe fn tile_sums_avx2(t: &Tile, base: usize, m: f64) -> TileSum {
+    tile_sums(t, base, m)
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,fma")]
+unsafe fn run_tile_avx2(t: &mut Tile, sub: f64, z: &[[f64; 3]], valid: &[bool], any_missing: bool) -> f64 {
+    run_tile(t, sub, z, valid, any_missing)
 }
 
 /// Which instruction set the tiles run with.
@@ -284,15 +300,34 @@ pub fn detect_isa() -> Isa {
     Isa::Portable
 }
 
-fn dispatch(isa: Isa, t: &mut Tile, base: usize, sub: f64, z: &[[f64; 3]], valid: &[bool], any_missing: bool) -> TileSum {
+fn dispatch(isa: Isa, t: &mut Tile, sub: f64, z: &[[f64; 3]], valid: &[bool], any_missing: bool) -> f64 {
     match isa {
         // SAFETY: detect_isa() returned these only after the CPU reported the features.
         #[cfg(target_arch = "x86_64")]
-        Isa::Avx512 => unsafe { run_tile_avx512(t, base, sub, z, valid, any_missing) },
+        Isa::Avx512 => unsafe { run_tile_avx512(t, sub, z, valid, any_missing) },
         #[cfg(target_arch = "x86_64")]
-        Isa::Avx2 => unsafe { run_tile_avx2(t, base, sub, z, valid, any_missing) },
-        _ => run_tile(t, base, sub, z, valid, any_missing),
+        Isa::Avx2 => unsafe { run_tile_avx2(t, sub, z, valid, any_missing) },
+        _ => run_tile(t, sub, z, valid, any_missing),
     }
+}
+
+fn dispatch_sums(isa: Isa, t: &Tile, base: usize, m: f64) -> TileSum {
+    match isa {
+        // SAFETY: as in `dispatch`.
+        #[cfg(target_arch = "x86_64")]
+        Isa::Avx512 => unsafe { tile_sums_avx512(t, base, m) },
+        #[cfg(target_arch = "x86_64")]
+        Isa::Avx2 => unsafe { tile_sums_avx2(t, base, m) },
+        _ => tile_sums(t, base, m),
+    }
+}
+
+/// Tiles whose max log weight is more than `46 + ln N` nats below the bank's max are left out of the
+/// moment sums: each of their hypotheses has p < e^-(46 + ln N) p_max, so together they hold less than
+/// e^-46 = 1e-20 of the posterior, far below f64 resolution (2.2e-16). A concentrated posterior then
+/// costs exponentials only near its peak.
+fn negligible(n: usize) -> f64 {
+    46.0 + (n as f64).ln()
 }
 
 /// Second pass when a floor is set: lw = max(lw - lnZ, ln floor), then sums of exp(lw) (already normalised
@@ -301,7 +336,7 @@ fn floor_pass(t: &mut Tile, base: usize, ln_z: f64, ln_floor: f64) -> TileSum {
     for h in 0..TILE {
         t.lw[h] = (t.lw[h] - ln_z).max(ln_floor);
     }
-    let mut s = tile_sums(t, base);
+    let mut s = tile_sums(t, base, tile_max(t));
     // express relative to 0 instead of the tile max so the merge below treats both passes alike
     let f = s.m.exp();
     for v in [&mut s.s, &mut s.sq, &mut s.sq2, &mut s.sr, &mut s.sr2] {
@@ -376,9 +411,8 @@ impl FastEngine {
                     q: col(&grid.q),
                     r: col(&grid.r),
                     kg: [0.0; TILE],
-                    inv: [0.0; TILE],
-                    lns: [0.0; TILE],
-                    e2: [0.0; TILE],
+                    c_ln: [0.0; TILE],
+                    c_e2: [0.0; TILE],
                     n: len,
                     steady: false,
                 }
@@ -404,14 +438,28 @@ impl Engine for FastEngine {
         self.valid.extend(block.iter().map(|s| s.valid));
         let any_missing = self.valid.iter().any(|v| !v);
         let (isa, sub, z, valid) = (self.isa, self.sub, &self.z[..], &self.valid[..]);
-        let work = self.tiles.len() * TILE * block.len();
-        let f = |(ti, t): (usize, &mut Tile)| dispatch(isa, t, ti * TILE, sub, z, valid, any_missing);
-        let sums: Vec<TileSum> = if work >= 32_768 && self.tiles.len() > 1 {
-            // a few tasks per thread: enough to balance, few enough that forking stays cheap when streaming
-            let per_task = self.tiles.len().div_ceil(4 * rayon::current_num_threads()).max(1);
-            self.tiles.par_iter_mut().enumerate().with_min_len(per_task).map(f).collect()
+        let work = self.tiles.len() * TILE * block.len().max(1);
+        let par = work >= 32_768 && self.tiles.len() > 1;
+        // a few tasks per thread: enough to balance, few enough that forking stays cheap when streaming
+        let per_task = self.tiles.len().div_ceil(4 * rayon::current_num_threads()).max(1);
+        // pass 1: the filter on every tile, and each tile's max log weight
+        let step = |t: &mut Tile| dispatch(isa, t, sub, z, valid, any_missing);
+        let maxes: Vec<f64> = if par {
+            self.tiles.par_iter_mut().with_min_len(per_task).map(step).collect()
         } else {
-            self.tiles.iter_mut().enumerate().map(f).collect()
+            self.tiles.iter_mut().map(step).collect()
+        };
+        // pass 2: exponentials and moment sums of the tiles that can contribute
+        let big = maxes.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+        let cut = big - negligible(self.n);
+        let live: Vec<usize> = (0..self.tiles.len()).filter(|&ti| maxes[ti] >= cut).collect();
+        let tiles = &self.tiles;
+        let sum = |&ti: &usize| dispatch_sums(isa, &tiles[ti], ti * TILE, maxes[ti]);
+        let sums: Vec<TileSum> = if par && live.len() > 64 {
+            let per = live.len().div_ceil(4 * rayon::current_num_threads()).max(1);
+            live.par_iter().with_min_len(per).map(sum).collect()
+        } else {
+            live.iter().map(sum).collect()
         };
         let (ln_z, mut m) = merge(&sums, false);
         self.sub = ln_z;

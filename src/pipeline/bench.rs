@@ -4,11 +4,12 @@
 //! - **streaming**: one sample per block with the moments after each (latency per sample: median, p99).
 //!
 //! Scenario (the peers' one, so numbers compare): Q = 1e-6, R = 1e-4 per step, a sqrt(N) x sqrt(N) grid
-//! spanning +-1.5 decades around the truth, seeded data repeated cyclically. Each measurement first warms
-//! the bank up (the covariance transient), then runs for a time budget.
+//! spanning +-1.5 decades around the truth, seeded data repeated cyclically. Each measurement first runs
+//! [`WARMUP`] samples in blocks of 1000 through the covariance transient (timed and reported as the
+//! cold-start throughput), then runs for the time budget.
 use super::progress::Progress;
 use crate::bank::gpu::{self, GpuEngine, GpuOptions};
-use crate::bank::{fast, reference::ReferenceEngine, Bank, BankConfig, Engine, Grid, Sample};
+use crate::bank::{fast, reference::ReferenceEngine, BankConfig, Engine, Grid, Sample};
 use crate::io::out::{write_text_csv, OutDir};
 use crate::plot::{self, XySeries};
 use plotters::style::RGBColor;
@@ -43,6 +44,9 @@ pub struct Row {
     pub mode: &'static str,
     /// Batch: hypothesis-steps per second.
     pub hyp_steps_per_s: Option<f64>,
+    /// Samples of warm-up before timing, and the throughput over them (cold start: covariance transient).
+    pub warmup_samples: usize,
+    pub warmup_hyp_steps_per_s: f64,
     /// Streaming: latency per sample [s].
     pub latency_median_s: Option<f64>,
     pub latency_p99_s: Option<f64>,
@@ -92,36 +96,36 @@ fn p99(v: &mut [f64]) -> f64 {
     v[((v.len() as f64 * 0.99).ceil() as usize).clamp(1, v.len()) - 1]
 }
 
+/// Samples of warm-up before timing: the covariance transient of the slowest hypothesis in this grid
+/// (Q/R = 1e-5: gain ~3e-3, so ~1e4 samples to reach the f64 fixed point), run in blocks of 1000.
+pub const WARMUP: usize = 20_000;
+
 fn measure(backend: &str, n: usize, mode: &'static str, opt: &BenchOptions, data: &[Sample]) -> Result<Row, String> {
     let grid = peer_grid(n)?;
     let block = if mode == "batch" { opt.block } else { 1 };
     let cfg = BankConfig { p0: 1e-2, floor: 0.0, block_len: block };
-    let mut bank = Bank::with_engine(grid.clone(), cfg, engine(backend, &grid, &cfg)?).map_err(|e| e.to_string())?;
-    let name = bank.engine_name();
-    let cyc = |k: usize, len: usize| -> Vec<Sample> { (0..len).map(|j| data[(k + j) % data.len()]).collect() };
-    // warm-up: the covariance transient (this scenario converges within ~300 samples) and first-use costs
-    let warm = if mode == "batch" { block.max(500) } else { 500 };
+    let mut e = engine(backend, &grid, &cfg)?;
+    let name = e.name();
+    let err = |e: crate::bank::BankError| e.to_string();
+    let at = |k: usize| k % data.len();
+    // warm-up (timed: the cold-start throughput), stopped early if it would take over 5x the budget
     let t_warm = Instant::now();
-    let w = cyc(0, warm);
-    if mode == "batch" {
-        bank.process(&w, |_, _| {}).map_err(|e| e.to_string())?;
-    } else {
-        for s in w.chunks(1).take(if t_warm.elapsed() > opt.budget { 1 } else { warm }) {
-            bank.process(s, |_, _| {}).map_err(|e| e.to_string())?;
-            if t_warm.elapsed() > opt.budget {
-                break;
-            }
-        }
+    let mut pos = 0;
+    while pos < WARMUP && (pos == 0 || t_warm.elapsed() < opt.budget * 5) {
+        let b: Vec<Sample> = (pos..pos + 1000).map(|k| data[at(k)]).collect();
+        e.step_block(&b).map_err(err)?;
+        pos += 1000;
     }
-    let mut pos = warm;
+    let warm_rate = n as f64 * pos as f64 / t_warm.elapsed().as_secs_f64();
     let (mut up, mut wait, mut rb) = (vec![], vec![], vec![]);
-    let t0 = Instant::now();
     let mut row = Row {
         backend: backend.into(),
         engine: name,
         n,
         mode,
         hyp_steps_per_s: None,
+        warmup_samples: pos,
+        warmup_hyp_steps_per_s: warm_rate,
         latency_median_s: None,
         latency_p99_s: None,
         gpu_upload_s: None,
@@ -131,16 +135,20 @@ fn measure(backend: &str, n: usize, mode: &'static str, opt: &BenchOptions, data
         seconds: 0.0,
         bytes_per_hypothesis: bytes_per_hypothesis(backend),
     };
+    let mut record_gpu = |e: &dyn Engine| {
+        if let Some(t) = e.timing() {
+            up.push(t.upload_s);
+            wait.push(t.gpu_s);
+            rb.push(t.readback_s);
+        }
+    };
+    let t0 = Instant::now();
     if mode == "batch" {
         let mut done = 0;
         while done == 0 || t0.elapsed() < opt.budget {
-            let b = cyc(pos, block);
-            bank.process(&b, |_, _| {}).map_err(|e| e.to_string())?;
-            if let Some(t) = bank.engine_timing() {
-                up.push(t.upload_s);
-                wait.push(t.gpu_s);
-                rb.push(t.readback_s);
-            }
+            let b: Vec<Sample> = (pos..pos + block).map(|k| data[at(k)]).collect();
+            e.step_block(&b).map_err(err)?;
+            record_gpu(e.as_ref());
             pos += block;
             done += block;
         }
@@ -150,17 +158,13 @@ fn measure(backend: &str, n: usize, mode: &'static str, opt: &BenchOptions, data
         row.seconds = secs;
     } else {
         let mut lat = Vec::new();
-        let chunk = cyc(pos, 4096);
         while lat.len() < 20 || (t0.elapsed() < opt.budget && lat.len() < 200_000) {
-            let s = &chunk[lat.len() % chunk.len()..][..1];
+            let s = [data[at(pos)]];
             let t = Instant::now();
-            bank.process(s, |_, _| {}).map_err(|e| e.to_string())?;
+            e.step_block(&s).map_err(err)?;
             lat.push(t.elapsed().as_secs_f64());
-            if let Some(t) = bank.engine_timing() {
-                up.push(t.upload_s);
-                wait.push(t.gpu_s);
-                rb.push(t.readback_s);
-            }
+            record_gpu(e.as_ref());
+            pos += 1;
         }
         row.samples = lat.len();
         row.seconds = t0.elapsed().as_secs_f64();
@@ -217,12 +221,12 @@ fn fmt(v: Option<f64>, unit: f64) -> String {
 
 pub fn table(rows: &[Row]) -> String {
     let mut s = format!(
-        "{:<10} {:>8} {:>10} {:>14} {:>12} {:>12} {:>12} {:>9}\n",
-        "backend", "N", "mode", "hyp-steps/s", "median [us]", "p99 [us]", "gpu wait[us]", "B/hyp"
+        "{:<10} {:>8} {:>10} {:>14} {:>12} {:>12} {:>12} {:>14} {:>7}\n",
+        "backend", "N", "mode", "hyp-steps/s", "median [us]", "p99 [us]", "gpu wait[us]", "cold steps/s", "B/hyp"
     );
     for r in rows {
         s += &format!(
-            "{:<10} {:>8} {:>10} {:>14} {:>12} {:>12} {:>12} {:>9.1}\n",
+            "{:<10} {:>8} {:>10} {:>14} {:>12} {:>12} {:>12} {:>14} {:>7.1}\n",
             r.backend,
             r.n,
             r.mode,
@@ -230,6 +234,7 @@ pub fn table(rows: &[Row]) -> String {
             fmt(r.latency_median_s, 1e-6),
             fmt(r.latency_p99_s, 1e-6),
             fmt(r.gpu_wait_s, 1e-6),
+            fmt(Some(r.warmup_hyp_steps_per_s), 1.0),
             r.bytes_per_hypothesis
         );
     }
@@ -254,6 +259,8 @@ pub fn write_outputs(rows: &[Row], notes: &[String], peers: &serde_json::Value, 
                 o(r.gpu_upload_s),
                 o(r.gpu_wait_s),
                 o(r.gpu_readback_s),
+                r.warmup_samples.to_string(),
+                format!("{:e}", r.warmup_hyp_steps_per_s),
                 r.samples.to_string(),
                 format!("{:e}", r.seconds),
                 format!("{}", r.bytes_per_hypothesis),
@@ -270,6 +277,8 @@ pub fn write_outputs(rows: &[Row], notes: &[String], peers: &serde_json::Value, 
         "gpu_upload_s",
         "gpu_wait_s",
         "gpu_readback_s",
+        "warmup_samples",
+        "warmup_hyp_steps_per_s",
         "samples",
         "seconds",
         "bytes_per_hypothesis",
@@ -285,7 +294,12 @@ pub fn write_outputs(rows: &[Row], notes: &[String], peers: &serde_json::Value, 
             .enumerate()
             .map(|(i, b)| {
                 let rs: Vec<&Row> = rows.iter().filter(|r| r.backend == *b && r.mode == mode && f(r).is_some()).collect();
-                XySeries { name: b.to_string(), x: rs.iter().map(|r| r.n as f64).collect(), y: rs.iter().map(|r| f(r).unwrap()).collect(), color: COLORS[i % 4] }
+                XySeries {
+                    name: b.to_string(),
+                    x: rs.iter().map(|r| r.n as f64).collect(),
+                    y: rs.iter().map(|r| f(r).unwrap()).collect(),
+                    color: COLORS[i % 4],
+                }
             })
             .filter(|s| !s.x.is_empty())
             .collect()
@@ -297,20 +311,37 @@ pub fn write_outputs(rows: &[Row], notes: &[String], peers: &serde_json::Value, 
                 let x: Vec<f64> = pts.iter().filter_map(|p| p["n"].as_f64()).collect();
                 let y: Vec<f64> = pts.iter().filter_map(|p| p["hyp_steps_per_s"].as_f64()).collect();
                 if !x.is_empty() && x.len() == y.len() {
-                    thr.push(XySeries { name: format!("peer: {name}"), x, y, color: [RGBColor(127, 127, 127), RGBColor(255, 127, 14)][i % 2] });
+                    thr.push(XySeries {
+                        name: format!("peer: {name}"),
+                        x,
+                        y,
+                        color: [RGBColor(127, 127, 127), RGBColor(255, 127, 14)][i % 2],
+                    });
                 }
             }
         }
     }
     if !thr.is_empty() {
-        plot::loglog(&out.file("bench_throughput.png")?, &format!("Batch throughput ({machine})"), "hypotheses N", "hypothesis-steps / s", &thr)?;
+        plot::loglog(
+            &out.file("bench_throughput.png")?,
+            &format!("Batch throughput ({machine})"),
+            "hypotheses N",
+            "hypothesis-steps / s",
+            &thr,
+        )?;
     }
     let mut lat = series("streaming", &|r| r.latency_median_s.map(|x| x * 1e6));
     for s in &mut lat {
         s.name = format!("{} median", s.name);
     }
     if !lat.is_empty() {
-        plot::loglog(&out.file("bench_latency.png")?, &format!("Streaming latency per sample ({machine})"), "hypotheses N", "latency per sample [us]", &lat)?;
+        plot::loglog(
+            &out.file("bench_latency.png")?,
+            &format!("Streaming latency per sample ({machine})"),
+            "hypotheses N",
+            "latency per sample [us]",
+            &lat,
+        )?;
     }
     Ok(())
 }
@@ -323,4 +354,3 @@ pub fn machine() -> String {
         .unwrap_or_else(|| std::env::consts::ARCH.into());
     format!("{} threads, {model}", rayon::current_num_threads())
 }
-

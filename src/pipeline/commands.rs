@@ -269,11 +269,10 @@ pub fn attitude(a: AttitudeArgs) -> Result<(), CmdError> {
 
 pub fn bench(a: BenchArgs) -> Result<(), CmdError> {
     use super::{bench, peers};
-    let ns: Vec<usize> = a
-        .n
-        .split(',')
-        .map(|x| x.trim().parse::<usize>().map_err(|_| usage(format!("--n '{}': not a list of integers", a.n))))
-        .collect::<Result<_, _>>()?;
+    let ns: Vec<usize> =
+        a.n.split(',')
+            .map(|x| x.trim().parse::<usize>().map_err(|_| usage(format!("--n '{}': not a list of integers", a.n))))
+            .collect::<Result<_, _>>()?;
     for &n in &ns {
         bench::peer_grid(n).map_err(|e| usage(format!("--n: {e}")))?;
     }
@@ -303,15 +302,14 @@ pub fn bench(a: BenchArgs) -> Result<(), CmdError> {
         progress: show,
     };
     let machine = bench::machine();
-    let (rows, notes) = bench::run(&opt).map_err(failed)?;
+    // the peers first: a failure there (no python3, no network for pip) costs nothing of the sweep
     let peers = if a.peers {
-        match peers::run(&peers::PeerOptions { dir: a.peers_dir.clone(), venv: a.venv.clone() }, &ns, !a.quiet) {
-            Ok(v) => v,
-            Err(e) => return Err(failed(format!("--peers: {e}"))),
-        }
+        peers::run(&peers::PeerOptions { dir: a.peers_dir.clone(), venv: a.venv.clone() }, &ns, !a.quiet)
+            .map_err(|e| failed(format!("--peers: {e}")))?
     } else {
         serde_json::Value::Null
     };
+    let (rows, notes) = bench::run(&opt).map_err(failed)?;
     println!("machine: {machine}");
     for n in &notes {
         println!("note: {n}");
@@ -325,7 +323,11 @@ pub fn bench(a: BenchArgs) -> Result<(), CmdError> {
                 let rate = pt["hyp_steps_per_s"].as_f64().unwrap_or(f64::NAN);
                 let ours = rows.iter().find(|r| r.backend == "cpu" && r.n == n && r.mode == "batch").and_then(|r| r.hyp_steps_per_s);
                 let ratio = ours.map(|o| format!("cpu/{name} = {:.3e}", o / rate)).unwrap_or_default();
-                println!("  {name:<9} N={n:<7} {rate:.3e} hyp-steps/s ({} steps, {})  {ratio}", pt["steps"], pt["validation"].as_str().unwrap_or("?"));
+                println!(
+                    "  {name:<9} N={n:<7} {rate:.3e} hyp-steps/s ({} steps, {})  {ratio}",
+                    pt["steps"],
+                    pt["validation"].as_str().unwrap_or("?")
+                );
             }
         }
     }

@@ -17,7 +17,8 @@ fn python(venv: &Path) -> PathBuf {
 /// Makes sure `venv` has numpy, scipy and filterpy; creates and fills it if not (printing what it does).
 pub fn ensure_venv(venv: &Path) -> Result<(), String> {
     let py = python(venv);
-    let ok = py.exists() && Command::new(&py).args(["-c", "import numpy, scipy, filterpy"]).output().map(|o| o.status.success()).unwrap_or(false);
+    let ok = py.exists()
+        && Command::new(&py).args(["-c", "import numpy, scipy, filterpy"]).output().map(|o| o.status.success()).unwrap_or(false);
     if ok {
         return Ok(());
     }
@@ -57,12 +58,17 @@ fn run_one(opt: &PeerOptions, script: &str, n: usize) -> Result<(f64, String, us
         .map_err(|e| format!("cannot run {script}: {e}"))?;
     let out = String::from_utf8_lossy(&o.stdout);
     let err = String::from_utf8_lossy(&o.stderr);
-    let rate = out
-        .lines()
-        .find_map(|l| l.trim().strip_prefix("hypothesis_steps_per_s="))
-        .and_then(|v| v.trim().parse::<f64>().ok())
-        .ok_or_else(|| format!("{script} {n} {t}: no hypothesis_steps_per_s in its output (exit {:?}): {}", o.status.code(), err.trim()))?;
-    let verdict = if err.contains("PASS") { "PASS" } else if err.contains("FAIL") { "FAIL" } else { "?" };
+    let rate =
+        out.lines().find_map(|l| l.trim().strip_prefix("hypothesis_steps_per_s=")).and_then(|v| v.trim().parse::<f64>().ok()).ok_or_else(
+            || format!("{script} {n} {t}: no hypothesis_steps_per_s in its output (exit {:?}): {}", o.status.code(), err.trim()),
+        )?;
+    let verdict = if err.contains("PASS") {
+        "PASS"
+    } else if err.contains("FAIL") {
+        "FAIL"
+    } else {
+        "?"
+    };
     Ok((rate, verdict.into(), t))
 }
 
@@ -71,6 +77,9 @@ pub fn run(opt: &PeerOptions, ns: &[usize], progress: bool) -> Result<Value, Str
     if !opt.dir.join("numpy_bank.py").exists() {
         return Err(format!("{} has no numpy_bank.py (pass --peers-dir)", opt.dir.display()));
     }
+    // the scripts run in their own folder, so every path handed to them must be absolute
+    let abs = |p: &Path| std::path::absolute(p).map_err(|e| format!("{}: {e}", p.display()));
+    let opt = &PeerOptions { dir: abs(&opt.dir)?, venv: abs(&opt.venv)? };
     ensure_venv(&opt.venv)?;
     let mut res = serde_json::Map::new();
     for (name, script) in [("numpy", "numpy_bank.py"), ("filterpy", "filterpy_bank.py")] {

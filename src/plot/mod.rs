@@ -193,7 +193,8 @@ pub fn loglog(path: &Path, title: &str, xlabel: &str, ylabel: &str, series: &[Xy
         .draw()
         .map_err(err(path))?;
     for s in series {
-        let p: Vec<(f64, f64)> = s.x.iter().zip(&s.y).filter(|(x, y)| **x > 0.0 && **y > 0.0 && y.is_finite()).map(|(x, y)| (*x, *y)).collect();
+        let p: Vec<(f64, f64)> =
+            s.x.iter().zip(&s.y).filter(|(x, y)| **x > 0.0 && **y > 0.0 && y.is_finite()).map(|(x, y)| (*x, *y)).collect();
         let c = s.color;
         chart
             .draw_series(LineSeries::new(p.clone(), c.stroke_width(2)))
@@ -202,7 +203,13 @@ pub fn loglog(path: &Path, title: &str, xlabel: &str, ylabel: &str, series: &[Xy
             .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], c.stroke_width(3)));
         chart.draw_series(p.iter().map(|&(x, y)| Circle::new((x, y), 4, c.filled()))).map_err(err(path))?;
     }
-    chart.configure_series_labels().background_style(WHITE.mix(0.85)).border_style(BLACK).label_font(("sans-serif", 16)).draw().map_err(err(path))?;
+    chart
+        .configure_series_labels()
+        .background_style(WHITE.mix(0.85))
+        .border_style(BLACK)
+        .label_font(("sans-serif", 16))
+        .draw()
+        .map_err(err(path))?;
     root.present().map_err(err(path))?;
     Ok(())
 }

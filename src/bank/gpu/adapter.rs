@@ -68,8 +68,31 @@ fn unsuitable(a: &wgpu::Adapter) -> Option<String> {
     None
 }
 
+/// Mesa's Vulkan drivers print "error: XDG_RUNTIME_DIR is invalid or not set" on every instance when the
+/// variable is unset (headless machines, CI). If it is unset, point it at a private 0700 folder in the temp
+/// dir, for this process only, once.
+fn quiet_xdg_runtime_dir() {
+    static ONCE: std::sync::Once = std::sync::Once::new();
+    ONCE.call_once(|| {
+        if std::env::var_os("XDG_RUNTIME_DIR").is_some() {
+            return;
+        }
+        let user = std::env::var("USER").unwrap_or_else(|_| "user".into());
+        let d = std::env::temp_dir().join(format!("mmae-xdg-{user}"));
+        if std::fs::create_dir_all(&d).is_ok() {
+            #[cfg(unix)]
+            {
+                use std::os::unix::fs::PermissionsExt;
+                let _ = std::fs::set_permissions(&d, std::fs::Permissions::from_mode(0o700));
+            }
+            std::env::set_var("XDG_RUNTIME_DIR", &d);
+        }
+    });
+}
+
 /// Picks an adapter as the module docs say and opens a device with the adapter's own limits.
 pub fn open() -> Result<GpuContext, GpuError> {
+    quiet_xdg_runtime_dir();
     let instance = wgpu::Instance::new(wgpu::InstanceDescriptor::new_without_display_handle_from_env());
     let adapters = pollster::block_on(instance.enumerate_adapters(wgpu::Backends::all()));
     if adapters.is_empty() {
