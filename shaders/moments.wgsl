@@ -9,8 +9,6 @@
 @group(0) @binding(3) var<storage, read_write> parts: array<Partial>;
 @group(0) @binding(4) var<storage, read> tot: Totals;
 
-var<workgroup> tree: array<Partial, WG>;
-
 @compute @workgroup_size(WG)
 fn main(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(local_invocation_id) lid: vec3<u32>,
         @builtin(workgroup_id) wid: vec3<u32>) {
@@ -30,15 +28,8 @@ fn main(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(local_invocation
         mine.sby = w * state[COL_BY * s + i];
         mine.sbz = w * state[COL_BZ * s + i];
     }
-    tree[lid.x] = mine;
-    workgroupBarrier();
-    for (var h = WG / 2u; h > 0u; h = h >> 1u) {
-        if (lid.x < h) {
-            tree[lid.x] = sum_merge(tree[lid.x], tree[lid.x + h]);
-        }
-        workgroupBarrier();
-    }
+    let total = tree_sum(lid.x, mine);
     if (lid.x == 0u) {
-        parts[params.part_base + wid.x] = tree[0];
+        parts[params.part_base + wid.x] = total;
     }
 }

@@ -7,8 +7,6 @@
 @group(0) @binding(3) var<storage, read> parts: array<Partial>;
 @group(0) @binding(4) var<storage, read_write> tot: Totals;
 
-var<workgroup> tree: array<Partial, WG>;
-
 @compute @workgroup_size(WG)
 fn main(@builtin(local_invocation_id) lid: vec3<u32>) {
     var mine = empty_partial();
@@ -16,17 +14,8 @@ fn main(@builtin(local_invocation_id) lid: vec3<u32>) {
         let o = parts[j];
         mine = lse_merge(mine, o.m, o.idx, o.s);
     }
-    tree[lid.x] = mine;
-    workgroupBarrier();
-    for (var h = WG / 2u; h > 0u; h = h >> 1u) {
-        if (lid.x < h) {
-            let o = tree[lid.x + h];
-            tree[lid.x] = lse_merge(tree[lid.x], o.m, o.idx, o.s);
-        }
-        workgroupBarrier();
-    }
+    let t = tree_lse(lid.x, mine);
     if (lid.x == 0u) {
-        let t = tree[0];
         tot.m = t.m;
         tot.map_idx = t.idx;
         tot.sub = t.m + ln_acc(t.s);

@@ -8,24 +8,14 @@
 @group(0) @binding(3) var<storage, read> parts: array<Partial>;
 @group(0) @binding(4) var<storage, read_write> tot: Totals;
 
-var<workgroup> tree: array<Partial, WG>;
-
 @compute @workgroup_size(WG)
 fn main(@builtin(local_invocation_id) lid: vec3<u32>) {
     var mine = empty_partial();
     for (var j = lid.x; j < params.n_parts; j = j + WG) {
         mine = sum_merge(mine, parts[j]);
     }
-    tree[lid.x] = mine;
-    workgroupBarrier();
-    for (var h = WG / 2u; h > 0u; h = h >> 1u) {
-        if (lid.x < h) {
-            tree[lid.x] = sum_merge(tree[lid.x], tree[lid.x + h]);
-        }
-        workgroupBarrier();
-    }
+    let t = tree_sum(lid.x, mine);
     if (lid.x == 0u) {
-        let t = tree[0];
         let inv = 1.0 / t.s;
         let eq = t.sq * inv;
         let er = t.sr * inv;

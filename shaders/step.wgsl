@@ -22,8 +22,6 @@
 @group(0) @binding(3) var<storage, read_write> parts: array<Partial>;
 @group(0) @binding(4) var<storage, read> tot: Totals;
 
-var<workgroup> tree: array<Partial, WG>;
-
 @compute @workgroup_size(WG)
 fn main(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(local_invocation_id) lid: vec3<u32>,
         @builtin(workgroup_id) wid: vec3<u32>) {
@@ -64,16 +62,8 @@ fn main(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(local_invocation
         mine.idx = params.base + i;
         mine.s = 1.0;
     }
-    tree[lid.x] = mine;
-    workgroupBarrier();
-    for (var h = WG / 2u; h > 0u; h = h >> 1u) {
-        if (lid.x < h) {
-            let o = tree[lid.x + h];
-            tree[lid.x] = lse_merge(tree[lid.x], o.m, o.idx, o.s);
-        }
-        workgroupBarrier();
-    }
+    let total = tree_lse(lid.x, mine);
     if (lid.x == 0u) {
-        parts[params.part_base + wid.x] = tree[0];
+        parts[params.part_base + wid.x] = total;
     }
 }

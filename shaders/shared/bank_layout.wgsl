@@ -96,6 +96,36 @@ fn lse_merge(a: Partial, m2: f32, idx2: u32, s2: f32) -> Partial {
     return o;
 }
 
+// The shared-memory tree every kernel ends with (the CPU mirror's `tree`): slot l merges slot l + h for
+// h = WG/2, ..., 1, with barriers around each level. Call from uniform control flow, with the invocation's
+// local index; every invocation gets the workgroup's result (slot 0).
+var<workgroup> tree: array<Partial, WG>;
+
+fn tree_lse(l: u32, mine: Partial) -> Partial {
+    tree[l] = mine;
+    workgroupBarrier();
+    for (var h = WG / 2u; h > 0u; h = h >> 1u) {
+        if (l < h) {
+            let o = tree[l + h];
+            tree[l] = lse_merge(tree[l], o.m, o.idx, o.s);
+        }
+        workgroupBarrier();
+    }
+    return tree[0];
+}
+
+fn tree_sum(l: u32, mine: Partial) -> Partial {
+    tree[l] = mine;
+    workgroupBarrier();
+    for (var h = WG / 2u; h > 0u; h = h >> 1u) {
+        if (l < h) {
+            tree[l] = sum_merge(tree[l], tree[l + h]);
+        }
+        workgroupBarrier();
+    }
+    return tree[0];
+}
+
 fn empty_partial() -> Partial {
     return Partial(NEG_BIG, NO_INDEX, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0);
 }
