@@ -3,8 +3,9 @@
 // One invocation per hypothesis walks the block's K samples in registers: the paper's scalar bias Kalman
 // filter on three axes with F = H = G = 1 (Sec. II.B), mirroring bank::likelihood::kf_step in f32, and
 // sums the block's log-likelihood in a plain loop-carried sum (no Kahan compensation: shader compilers
-// treat float arithmetic as reassociable, and Mesa removes the compensation, so the CPU mirror could not
-// follow; a loop-carried sum cannot be reordered). Each sample's term is Eq. 4 shifted by a
+// may treat float arithmetic as reassociable and drop the compensation (on llvmpipe the GPU's result did
+// not change when we removed it), so the CPU mirror could not follow; a loop-carried sum cannot be
+// reordered). Each sample's term is Eq. 4 shifted by a
 // constant common to every hypothesis, -1/2 (3 ln(2 pi R_c) - 3) (R_c = the last block's E[R], 3 =
 // E[chi2_3]), which cancels in the normalisation (Eq. 3) but keeps the f32 sums of the hypotheses near the
 // posterior's peak near zero: unshifted, a 100-sample block adds about 1.4e3 to every log weight, and an ulp
