@@ -1,6 +1,7 @@
 //! Criterion benches of each backend's two kernels at N = 4096 (and 65536 for the fast CPU):
 //! - `step/*`: one 100-sample block (filter + normalisation + moments), reported per hypothesis-step;
 //! - `reduce/*`: an empty block, which leaves only the normalisation and moment reduction.
+//!
 //! The GPU engine runs when wgpu finds an adapter (llvmpipe here), and is skipped with a note otherwise.
 //! Run: `cargo bench --bench kernels` (sweeps and peers: `mmae bench`).
 use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion, Throughput};

@@ -7,6 +7,9 @@
 //! Layers (one folder each): [`model`] (gyro model, units, simulator), [`bank`] (the MMAE bank and its
 //! engines), [`attitude`] (quaternions, EKF), [`io`] (files in and out), [`plot`] (figures),
 //! [`pipeline`] (the jobs behind the command line).
+// Numerical kernels index several structure-of-arrays columns with one loop variable, and `!(a > b)` is
+// used on purpose where a NaN must take the error branch.
+#![allow(clippy::needless_range_loop, clippy::neg_cmp_op_on_partial_ord)]
 pub mod attitude;
 pub mod bank;
 pub mod cli;

@@ -67,6 +67,7 @@ struct TileSum {
 /// [sqrt(1/2), sqrt(2)), ln m = 2 atanh(s), s = (m - 1)/(m + 1), |s| < 0.172, series to s^19
 /// (truncation < 1e-17), e ln 2 in Cody-Waite halves.
 #[inline(always)]
+#[allow(clippy::excessive_precision)] // Cody-Waite halves, digit for digit
 pub fn ln_fast(x: f64) -> f64 {
     const LN2_HI: f64 = 6.931_471_803_691_238_2e-1;
     const LN2_LO: f64 = 1.908_214_929_270_587_7e-10;
@@ -89,6 +90,7 @@ pub fn ln_fast(x: f64) -> f64 {
 /// exp x for x <= 0 to about 1 ulp (0 below -708), branch-free: x = k ln 2 + r, |r| <= ln2 / 2, Taylor to
 /// r^13 (truncation < 1e-17), 2^k from the exponent bits.
 #[inline(always)]
+#[allow(clippy::excessive_precision)]
 pub fn exp_nonpos(x: f64) -> f64 {
     const LOG2E: f64 = std::f64::consts::LOG2_E;
     const LN2_HI: f64 = 6.931_471_803_691_238_2e-1;
@@ -495,6 +497,7 @@ mod tests {
     use super::*;
 
     #[test]
+    #[allow(clippy::approx_constant)] // values either side of sqrt(2) and 1/sqrt(2), where ln_fast branches
     fn ln_and_exp_match_libm() {
         let mut worst_ln = 0f64;
         let mut x = 1e-300;

@@ -32,7 +32,7 @@ pub fn run(
         return Err(format!("{}: fewer than 2 star-tracker readings could be made from the truth", rec.source));
     }
     let moving = rec.moving.clone();
-    let eval = move |k: usize| truth[k].is_some() && moving.as_ref().map_or(true, |m| m[k]);
+    let eval = move |k: usize| truth[k].is_some() && moving.as_ref().is_none_or(|m| m[k]);
     let evaluated = (0..rec.len()).filter(|&k| eval(k)).count();
     let s = st.sigma_rad;
     let mmae = run_ekf(rec, &stars, &NoiseSchedule::PerSample(&id.per_sample), s, sigma_b0, &eval);

@@ -37,7 +37,7 @@ fn progress(c: &Common) -> bool {
 
 pub fn demo(a: DemoArgs) -> Result<(), CmdError> {
     let t0 = Instant::now();
-    if a.grid_n == 0 || a.grid_n % 2 == 0 {
+    if a.grid_n == 0 || a.grid_n.is_multiple_of(2) {
         return Err(usage(format!("--grid-n {}: must be odd (the truth is the centre point)", a.grid_n)));
     }
     let out = OutDir::create(&a.out, a.common.force).map_err(usage)?;

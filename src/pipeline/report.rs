@@ -90,7 +90,7 @@ pub fn write_identification_outputs(out: &OutDir, id: &Identification, truth: Op
         plot::lines(&out.file(name)?, title, "time [s]", ylabel, &s, true)?;
         files.push(name.into());
     }
-    if let Some(_) = id.grid.shape {
+    if id.grid.shape.is_some() {
         let name = "posterior_heatmap.png";
         plot::posterior_heatmap(
             &out.file(name)?,

@@ -27,6 +27,7 @@ pub fn tmpdir(name: &str) -> PathBuf {
 }
 
 /// See mmae::model::simulate::bias_channel.
+#[allow(unused_imports)]
 pub use mmae::model::simulate::bias_channel;
 
 /// An opened GPU adapter, or None with a printed reason. With MMAE_REQUIRE_GPU=1 (set by .ci/run) a

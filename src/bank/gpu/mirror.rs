@@ -274,6 +274,7 @@ mod tests {
 
     /// ln_acc against the f64 log over positive normal f32 values, including subnormal-adjacent and huge.
     #[test]
+    #[allow(clippy::approx_constant)] // values either side of sqrt(2) and 1/sqrt(2), where ln_acc branches
     fn ln_acc_is_within_two_ulp() {
         let mut worst = 0f64;
         let mut x = 1.5e-38f32;
