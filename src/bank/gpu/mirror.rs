@@ -34,13 +34,14 @@ pub fn quant(x: f32) -> f32 {
     (x * 1024.0).round_ties_even() / 1024.0
 }
 
-fn lse_merge(a: Partial, m2: f32, idx2: u32, s2: f32) -> Partial {
+/// WGSL `lse_merge(a, b.m, b.idx, b.s)`.
+fn lse_merge(a: Partial, b: &Partial) -> Partial {
     let mut o = a;
-    let mx = a.m.max(m2);
-    o.s = a.s * (a.m - mx).exp() + s2 * (m2 - mx).exp();
+    let mx = a.m.max(b.m);
+    o.s = a.s * (a.m - mx).exp() + b.s * (b.m - mx).exp();
     o.m = mx;
-    if m2 > a.m || (m2 == a.m && idx2 < a.idx) {
-        o.idx = idx2;
+    if b.m > a.m || (b.m == a.m && b.idx < a.idx) {
+        o.idx = b.idx;
     }
     o
 }
@@ -70,67 +71,70 @@ fn tree(slots: &mut [Partial; WG], merge: impl Fn(Partial, &Partial) -> Partial)
     slots[0]
 }
 
-/// shaders/step.wgsl over one chunk.
-pub fn step(p: &Params, state: &mut [f32], samples: &[[f32; 4]], parts: &mut [Partial], tot: &Totals) {
-    let s = p.stride as usize;
+/// Level 1 as every per-hypothesis kernel runs it: invocation i of workgroup g computes `f(i)` for
+/// hypothesis i = g WG + l < n (an empty partial beyond), then the workgroup's tree goes to its record.
+fn level1(p: &Params, parts: &mut [Partial], merge: impl Fn(Partial, &Partial) -> Partial + Copy, mut f: impl FnMut(usize) -> Partial) {
     let n = p.n as usize;
     let mut slots = [Partial::EMPTY; WG];
     for wg in 0..n.div_ceil(WG) {
         for (l, slot) in slots.iter_mut().enumerate() {
             let i = wg * WG + l;
-            let mut mine = Partial::EMPTY;
-            if i < n {
-                let mut b = [state[COL_BX * s + i] - tot.bx, state[COL_BY * s + i] - tot.by, state[COL_BZ * s + i] - tot.bz];
-                let mut pv = state[COL_P * s + i];
-                let q = state[COL_Q * s + i];
-                let r = state[COL_R * s + i];
-                let inv_rc = p.inv_rref / tot.cr;
-                let lw0 = (state[COL_LW * s + i] - tot.shift).max(p.floor_ln) - tot.post_shift;
-                let mut acc = 0f32;
-                for smp in &samples[..p.k as usize] {
-                    if smp[3] == 0.0 {
-                        pv += q;
-                        continue;
-                    }
-                    let sv = pv + r;
-                    let inv = 1.0 / sv;
-                    let kg = pv * inv;
-                    let res = [smp[0] - b[0], smp[1] - b[1], smp[2] - b[2]];
-                    for a in 0..3 {
-                        b[a] += kg * res[a];
-                    }
-                    pv = pv * r * inv + q;
-                    let d = res[0] * res[0] + res[1] * res[1] + res[2] * res[2];
-                    let term = -0.5 * (3.0 * ln_acc(sv * inv_rc) + d * inv - 3.0);
-                    acc += term;
-                }
-                let lw = lw0 + acc;
-                state[COL_BX * s + i] = b[0];
-                state[COL_BY * s + i] = b[1];
-                state[COL_BZ * s + i] = b[2];
-                state[COL_P * s + i] = pv;
-                state[COL_LW * s + i] = lw;
-                mine.m = lw;
-                mine.idx = p.base + i as u32;
-                mine.s = 1.0;
-            }
-            *slot = mine;
+            *slot = if i < n { f(i) } else { Partial::EMPTY };
         }
-        parts[p.part_base as usize + wg] = tree(&mut slots, |a, o| lse_merge(a, o.m, o.idx, o.s));
+        parts[p.part_base as usize + wg] = tree(&mut slots, merge);
     }
+}
+
+/// Level 2 as the reduce kernels run it: invocation l merges records l, l + WG, ... in order, then the tree.
+fn level2(p: &Params, parts: &[Partial], merge: impl Fn(Partial, &Partial) -> Partial + Copy) -> Partial {
+    let mut slots = [Partial::EMPTY; WG];
+    for (l, slot) in slots.iter_mut().enumerate() {
+        *slot = parts[..p.n_parts as usize].iter().skip(l).step_by(WG).fold(Partial::EMPTY, merge);
+    }
+    tree(&mut slots, merge)
+}
+
+/// shaders/step.wgsl over one chunk.
+pub fn step(p: &Params, state: &mut [f32], samples: &[[f32; 4]], parts: &mut [Partial], tot: &Totals) {
+    let s = p.stride as usize;
+    level1(p, parts, lse_merge, |i| {
+        let mut b = [state[COL_BX * s + i] - tot.bx, state[COL_BY * s + i] - tot.by, state[COL_BZ * s + i] - tot.bz];
+        let mut pv = state[COL_P * s + i];
+        let q = state[COL_Q * s + i];
+        let r = state[COL_R * s + i];
+        let inv_rc = p.inv_rref / tot.cr;
+        let lw0 = (state[COL_LW * s + i] - tot.shift).max(p.floor_ln) - tot.post_shift;
+        let mut acc = 0f32;
+        for smp in &samples[..p.k as usize] {
+            if smp[3] == 0.0 {
+                pv += q;
+                continue;
+            }
+            let sv = pv + r;
+            let inv = 1.0 / sv;
+            let kg = pv * inv;
+            let res = [smp[0] - b[0], smp[1] - b[1], smp[2] - b[2]];
+            for a in 0..3 {
+                b[a] += kg * res[a];
+            }
+            pv = pv * r * inv + q;
+            let d = res[0] * res[0] + res[1] * res[1] + res[2] * res[2];
+            let term = -0.5 * (3.0 * ln_acc(sv * inv_rc) + d * inv - 3.0);
+            acc += term;
+        }
+        let lw = lw0 + acc;
+        state[COL_BX * s + i] = b[0];
+        state[COL_BY * s + i] = b[1];
+        state[COL_BZ * s + i] = b[2];
+        state[COL_P * s + i] = pv;
+        state[COL_LW * s + i] = lw;
+        Partial { m: lw, idx: p.base + i as u32, s: 1.0, ..Partial::EMPTY }
+    });
 }
 
 /// shaders/reduce_lse.wgsl.
 pub fn reduce_lse(p: &Params, parts: &[Partial], tot: &mut Totals) {
-    let mut slots = [Partial::EMPTY; WG];
-    for (l, slot) in slots.iter_mut().enumerate() {
-        let mut mine = Partial::EMPTY;
-        for o in parts[..p.n_parts as usize].iter().skip(l).step_by(WG) {
-            mine = lse_merge(mine, o.m, o.idx, o.s);
-        }
-        *slot = mine;
-    }
-    let t = tree(&mut slots, |a, o| lse_merge(a, o.m, o.idx, o.s));
+    let t = level2(p, parts, lse_merge);
     tot.m = t.m;
     tot.map_idx = t.idx;
     tot.sub = t.m + ln_acc(t.s);
@@ -140,42 +144,27 @@ pub fn reduce_lse(p: &Params, parts: &[Partial], tot: &mut Totals) {
 /// shaders/moments.wgsl over one chunk.
 pub fn moments(p: &Params, state: &[f32], parts: &mut [Partial], tot: &Totals) {
     let s = p.stride as usize;
-    let n = p.n as usize;
-    let mut slots = [Partial::EMPTY; WG];
-    for wg in 0..n.div_ceil(WG) {
-        for (l, slot) in slots.iter_mut().enumerate() {
-            let i = wg * WG + l;
-            let mut mine = Partial::EMPTY;
-            if i < n {
-                let w = (state[COL_LW * s + i] - tot.sub).max(p.floor_ln).exp();
-                let dq = state[COL_Q * s + i] * p.inv_qref - tot.cq;
-                let dr = state[COL_R * s + i] * p.inv_rref - tot.cr;
-                mine.s = w;
-                mine.sq = w * dq;
-                mine.sq2 = w * dq * dq;
-                mine.sr = w * dr;
-                mine.sr2 = w * dr * dr;
-                mine.sbx = w * state[COL_BX * s + i];
-                mine.sby = w * state[COL_BY * s + i];
-                mine.sbz = w * state[COL_BZ * s + i];
-            }
-            *slot = mine;
+    level1(p, parts, sum_merge, |i| {
+        let w = (state[COL_LW * s + i] - tot.sub).max(p.floor_ln).exp();
+        let dq = state[COL_Q * s + i] * p.inv_qref - tot.cq;
+        let dr = state[COL_R * s + i] * p.inv_rref - tot.cr;
+        Partial {
+            s: w,
+            sq: w * dq,
+            sq2: w * dq * dq,
+            sr: w * dr,
+            sr2: w * dr * dr,
+            sbx: w * state[COL_BX * s + i],
+            sby: w * state[COL_BY * s + i],
+            sbz: w * state[COL_BZ * s + i],
+            ..Partial::EMPTY
         }
-        parts[p.part_base as usize + wg] = tree(&mut slots, sum_merge);
-    }
+    });
 }
 
 /// shaders/reduce_moments.wgsl.
 pub fn reduce_moments(p: &Params, parts: &[Partial], tot: &mut Totals) {
-    let mut slots = [Partial::EMPTY; WG];
-    for (l, slot) in slots.iter_mut().enumerate() {
-        let mut mine = Partial::EMPTY;
-        for o in parts[..p.n_parts as usize].iter().skip(l).step_by(WG) {
-            mine = sum_merge(mine, o);
-        }
-        *slot = mine;
-    }
-    let t = tree(&mut slots, sum_merge);
+    let t = level2(p, parts, sum_merge);
     let inv = 1.0 / t.s;
     let eq = t.sq * inv;
     let er = t.sr * inv;
@@ -224,10 +213,6 @@ impl MirrorEngine {
             centre: [0.0; 3],
             packed: vec![],
         }
-    }
-
-    pub fn totals(&self) -> Totals {
-        self.tot
     }
 }
 
