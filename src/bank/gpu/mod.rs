@@ -212,20 +212,6 @@ impl GpuEngine {
         Ok(eng)
     }
 
-    pub fn context(&self) -> &GpuContext {
-        &self.ctx
-    }
-    pub fn chunk_count(&self) -> usize {
-        self.chunks.len()
-    }
-    pub fn last_timing(&self) -> BlockTiming {
-        self.timing
-    }
-    /// The raw totals after the last block (tests compare them with the mirror's).
-    pub fn totals(&self) -> Totals {
-        self.tot
-    }
-
     fn wait(&self, index: Option<wgpu::SubmissionIndex>) -> Result<(), GpuError> {
         let r = self.ctx.device.poll(wgpu::PollType::Wait { submission_index: index, timeout: Some(self.opts.poll_timeout) });
         if let Some(e) = self.ctx.take_error() {
@@ -238,33 +224,29 @@ impl GpuEngine {
         }
     }
 
-    /// Copies `bytes` of `src` (from offset 0) into a fresh mappable buffer and returns them.
-    fn read_back(&self, src: &wgpu::Buffer, offset: u64, bytes: u64, staging: Option<&wgpu::Buffer>) -> Result<Vec<u8>, GpuError> {
-        let owned;
-        let dst = match staging {
-            Some(s) => s,
-            None => {
-                owned = self.ctx.device.create_buffer(&wgpu::BufferDescriptor {
-                    label: Some("readback"),
-                    size: bytes,
-                    usage: wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST,
-                    mapped_at_creation: false,
-                });
-                &owned
-            }
-        };
+    /// Copies `bytes` of `src` from `offset` into a fresh mappable buffer and returns them.
+    fn read_back(&self, src: &wgpu::Buffer, offset: u64, bytes: u64) -> Result<Vec<u8>, GpuError> {
+        let dst = self.ctx.device.create_buffer(&wgpu::BufferDescriptor {
+            label: Some("readback"),
+            size: bytes,
+            usage: wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST,
+            mapped_at_creation: false,
+        });
         let mut enc = self.ctx.device.create_command_encoder(&Default::default());
-        enc.copy_buffer_to_buffer(src, offset, dst, 0, bytes);
+        enc.copy_buffer_to_buffer(src, offset, &dst, 0, bytes);
         let idx = self.ctx.queue.submit([enc.finish()]);
-        self.map_and_copy(dst, bytes, idx)
+        self.map_and_copy(&dst, bytes, idx).map(|(v, _)| v)
     }
 
-    fn map_and_copy(&self, dst: &wgpu::Buffer, bytes: u64, idx: wgpu::SubmissionIndex) -> Result<Vec<u8>, GpuError> {
+    /// Maps `dst` once submission `idx` is done and copies its first `bytes` out; also returns when the
+    /// wait ended (before the copy), for [`BlockTiming`].
+    fn map_and_copy(&self, dst: &wgpu::Buffer, bytes: u64, idx: wgpu::SubmissionIndex) -> Result<(Vec<u8>, Instant), GpuError> {
         let (tx, rx) = mpsc::channel();
         dst.slice(..bytes).map_async(wgpu::MapMode::Read, move |r| {
             let _ = tx.send(r);
         });
         self.wait(Some(idx))?;
+        let waited = Instant::now();
         match rx.try_recv() {
             Ok(Ok(())) => {}
             Ok(Err(e)) => return Err(GpuError::Map(e.to_string())),
@@ -272,7 +254,7 @@ impl GpuEngine {
         }
         let out = dst.slice(..bytes).get_mapped_range().map_err(|e| GpuError::Map(e.to_string()))?.to_vec();
         dst.unmap();
-        Ok(out)
+        Ok((out, waited))
     }
 
     /// One column (`col`) of every chunk's state, in global hypothesis order.
@@ -281,7 +263,7 @@ impl GpuEngine {
         for c in &self.chunks {
             let off = (col * c.chunk.stride * 4) as u64;
             let bytes = (c.chunk.n * 4) as u64;
-            let raw = self.read_back(&c.state, off, bytes, None)?;
+            let raw = self.read_back(&c.state, off, bytes)?;
             out.extend_from_slice(&bytemuck::cast_slice::<u8, f32>(&raw)[..c.chunk.n]);
         }
         Ok(out)
@@ -325,12 +307,11 @@ impl GpuEngine {
         enc.copy_buffer_to_buffer(&self.totals, 0, &self.staging, 0, bytes);
         let t1 = Instant::now();
         let idx = q.submit([enc.finish()]);
-        let raw = self.map_and_copy(&self.staging, bytes, idx)?;
-        let t2 = Instant::now();
-        self.tot = *bytemuck::from_bytes::<Totals>(&raw);
-        let m = self.scales.moments(&self.tot, self.centre);
+        let (raw, t2) = self.map_and_copy(&self.staging, bytes, idx)?;
         self.timing =
             BlockTiming { upload_s: (t1 - t0).as_secs_f64(), gpu_s: (t2 - t1).as_secs_f64(), readback_s: t2.elapsed().as_secs_f64() };
+        self.tot = *bytemuck::from_bytes::<Totals>(&raw);
+        let m = self.scales.moments(&self.tot, self.centre);
         if !(m.q_mean.is_finite() && m.r_mean.is_finite() && self.tot.s.is_finite() && self.tot.s > 0.0) {
             return Err(GpuError::Validation(format!("non-finite totals after the block: {:?}", self.tot)));
         }
