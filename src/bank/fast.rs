@@ -12,7 +12,7 @@
 //!   max)) and the moment sums weighted by the same exponentials; tiles merge by log-sum-exp. Tiles more
 //!   than 46 + ln N nats below the bank's max (together < 1e-20 of the posterior) are left out. Normalisation
 //!   is applied lazily (the next block subtracts ln Z) so it costs no extra pass. A probability floor needs
-//!   ln Z first and takes a second pass ([`floor_pass`]).
+//!   ln Z first and takes a second pass ([`floor_tile`], then the same sums).
 //! - **Both cores** through rayon when a block has enough work to pay for the fork (>= 32768 hyp-steps).
 //!
 //! Same semantics as the reference (bank module docs); agreement within 1e-9 relative is tested in
@@ -332,30 +332,22 @@ fn negligible(n: usize) -> f64 {
     46.0 + (n as f64).ln()
 }
 
-/// Second pass when a floor is set: lw = max(lw - lnZ, ln floor), then sums of exp(lw) (already normalised
-/// up to the floor's mass).
-fn floor_pass(t: &mut Tile, base: usize, ln_z: f64, ln_floor: f64) -> TileSum {
+/// The floor (bank module docs, step 3) on one tile: lw = max(lw - ln Z, ln floor); returns the tile's
+/// new max, so the floored weights go through the same live-tile sums as the first normalisation.
+fn floor_tile(t: &mut Tile, ln_z: f64, ln_floor: f64) -> f64 {
     for h in 0..TILE {
         t.lw[h] = (t.lw[h] - ln_z).max(ln_floor);
     }
-    let mut s = tile_sums(t, base, tile_max(t));
-    // express relative to 0 instead of the tile max so the merge below treats both passes alike
-    let f = s.m.exp();
-    for v in [&mut s.s, &mut s.sq, &mut s.sq2, &mut s.sr, &mut s.sr2] {
-        *v *= f;
-    }
-    s.sb = s.sb.map(|x| x * f);
-    s.m = if s.s > 0.0 { s.m } else { f64::NEG_INFINITY };
-    s
+    tile_max(t)
 }
 
 /// Merges tile sums by log-sum-exp: returns (ln Z, moments).
-fn merge(sums: &[TileSum], relative_to_zero: bool) -> (f64, Moments) {
+fn merge(sums: &[TileSum]) -> (f64, Moments) {
     let big = sums.iter().map(|s| s.m).fold(f64::NEG_INFINITY, f64::max);
     let mut tot = TileSum { m: big, arg: 0, s: 0.0, sq: 0.0, sq2: 0.0, sr: 0.0, sr2: 0.0, sb: [0.0; 3] };
     let mut best = f64::NEG_INFINITY;
     for s in sums {
-        let f = if relative_to_zero { 1.0 } else { (s.m - big).exp() };
+        let f = (s.m - big).exp();
         tot.s += f * s.s;
         tot.sq += f * s.sq;
         tot.sq2 += f * s.sq2;
@@ -369,7 +361,7 @@ fn merge(sums: &[TileSum], relative_to_zero: bool) -> (f64, Moments) {
             tot.arg = s.arg;
         }
     }
-    let ln_z = if relative_to_zero { tot.s.ln() } else { big + tot.s.ln() };
+    let ln_z = big + tot.s.ln();
     let inv = 1.0 / tot.s;
     let m = Moments {
         q_mean: tot.sq * inv,
@@ -378,7 +370,7 @@ fn merge(sums: &[TileSum], relative_to_zero: bool) -> (f64, Moments) {
         r2_mean: tot.sr2 * inv,
         b_mean: tot.sb.map(|x| x * inv),
         map_index: tot.arg,
-        map_p: if relative_to_zero { best.exp() * inv } else { (best - ln_z).exp() },
+        map_p: (best - ln_z).exp(),
     };
     (ln_z, m)
 }
@@ -423,8 +415,18 @@ impl FastEngine {
         FastEngine { tiles, n, floor: cfg.floor, sub: 0.0, isa: detect_isa(), z: vec![], valid: vec![] }
     }
 
-    pub fn isa(&self) -> Isa {
-        self.isa
+    /// Moment sums of the tiles whose max (`maxes[ti]`) is within [`negligible`] of the bank's max.
+    fn live_sums(&self, maxes: &[f64], par: bool) -> Vec<TileSum> {
+        let big = maxes.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+        let cut = big - negligible(self.n);
+        let live: Vec<usize> = (0..self.tiles.len()).filter(|&ti| maxes[ti] >= cut).collect();
+        let sum = |&ti: &usize| dispatch_sums(self.isa, &self.tiles[ti], ti * TILE, maxes[ti]);
+        if par && live.len() > 64 {
+            let per = live.len().div_ceil(4 * rayon::current_num_threads()).max(1);
+            live.par_iter().with_min_len(per).map(sum).collect()
+        } else {
+            live.iter().map(sum).collect()
+        }
     }
 }
 
@@ -452,23 +454,12 @@ impl Engine for FastEngine {
             self.tiles.iter_mut().map(step).collect()
         };
         // pass 2: exponentials and moment sums of the tiles that can contribute
-        let big = maxes.iter().copied().fold(f64::NEG_INFINITY, f64::max);
-        let cut = big - negligible(self.n);
-        let live: Vec<usize> = (0..self.tiles.len()).filter(|&ti| maxes[ti] >= cut).collect();
-        let tiles = &self.tiles;
-        let sum = |&ti: &usize| dispatch_sums(isa, &tiles[ti], ti * TILE, maxes[ti]);
-        let sums: Vec<TileSum> = if par && live.len() > 64 {
-            let per = live.len().div_ceil(4 * rayon::current_num_threads()).max(1);
-            live.par_iter().with_min_len(per).map(sum).collect()
-        } else {
-            live.iter().map(sum).collect()
-        };
-        let (ln_z, mut m) = merge(&sums, false);
+        let (ln_z, mut m) = merge(&self.live_sums(&maxes, par));
         self.sub = ln_z;
         if self.floor > 0.0 {
             let lf = self.floor.ln();
-            let sums: Vec<TileSum> = self.tiles.iter_mut().enumerate().map(|(ti, t)| floor_pass(t, ti * TILE, ln_z, lf)).collect();
-            let (ln_s2, m2) = merge(&sums, true);
+            let maxes: Vec<f64> = self.tiles.iter_mut().map(|t| floor_tile(t, ln_z, lf)).collect();
+            let (ln_s2, m2) = merge(&self.live_sums(&maxes, par));
             self.sub = ln_s2;
             m = m2;
         }
