@@ -92,6 +92,40 @@ impl Backend {
             _ => Err(format!("unknown backend '{s}' (expected auto, cpu, gpu or reference)")),
         }
     }
+
+    /// The name [`Backend::parse`] reads.
+    pub fn name(self) -> &'static str {
+        match self {
+            Backend::Reference => "reference",
+            Backend::Cpu => "cpu",
+            Backend::Gpu => "gpu",
+            Backend::Auto => "auto",
+        }
+    }
+
+    /// This backend's engine for `grid`, and for `Auto` the line saying what it chose and why.
+    pub fn engine(self, grid: &Grid, cfg: &BankConfig) -> Result<(Box<dyn Engine>, Option<String>), BankError> {
+        Ok(match self {
+            Backend::Reference => (Box::new(reference::ReferenceEngine::new(grid, cfg)), None),
+            Backend::Cpu => (Box::new(fast::FastEngine::new(grid, cfg)), None),
+            Backend::Gpu => (Box::new(gpu::GpuEngine::new(grid, cfg, gpu::GpuOptions::default())?), None),
+            Backend::Auto => match gpu::adapter::open() {
+                Ok(ctx) if !ctx.is_software() || std::env::var_os("WGPU_ADAPTER_NAME").is_some() => {
+                    let what = ctx.describe();
+                    let e = gpu::GpuEngine::with_context(ctx, grid, cfg, gpu::GpuOptions::default())?;
+                    (Box::new(e), Some(format!("backend auto: using the GPU {what}")))
+                }
+                Ok(ctx) => (
+                    Box::new(fast::FastEngine::new(grid, cfg)),
+                    Some(format!(
+                        "backend auto: only a software adapter ({}) found; using the CPU (--backend gpu forces it)",
+                        ctx.describe()
+                    )),
+                ),
+                Err(e) => (Box::new(fast::FastEngine::new(grid, cfg)), Some(format!("backend auto: {e}; using the CPU"))),
+            },
+        })
+    }
 }
 
 /// Posterior moments after a block (Eq. 5 and the spread).
@@ -162,26 +196,7 @@ impl Bank {
     /// `Backend::Auto` never does (it falls back to the CPU and says why in [`Bank::note`]).
     pub fn new(grid: Grid, cfg: BankConfig, backend: Backend) -> Result<Bank, BankError> {
         Bank::check(&grid, &cfg)?;
-        let (engine, note): (Box<dyn Engine>, Option<String>) = match backend {
-            Backend::Reference => (Box::new(reference::ReferenceEngine::new(&grid, &cfg)), None),
-            Backend::Cpu => (Box::new(fast::FastEngine::new(&grid, &cfg)), None),
-            Backend::Gpu => (Box::new(gpu::GpuEngine::new(&grid, &cfg, gpu::GpuOptions::default())?), None),
-            Backend::Auto => match gpu::adapter::open() {
-                Ok(ctx) if !ctx.is_software() || std::env::var_os("WGPU_ADAPTER_NAME").is_some() => {
-                    let what = ctx.describe();
-                    let e = gpu::GpuEngine::with_context(ctx, &grid, &cfg, gpu::GpuOptions::default())?;
-                    (Box::new(e), Some(format!("backend auto: using the GPU {what}")))
-                }
-                Ok(ctx) => (
-                    Box::new(fast::FastEngine::new(&grid, &cfg)),
-                    Some(format!(
-                        "backend auto: only a software adapter ({}) found; using the CPU (--backend gpu forces it)",
-                        ctx.describe()
-                    )),
-                ),
-                Err(e) => (Box::new(fast::FastEngine::new(&grid, &cfg)), Some(format!("backend auto: {e}; using the CPU"))),
-            },
-        };
+        let (engine, note) = backend.engine(&grid, &cfg)?;
         Ok(Bank::assemble(grid, cfg, engine, note))
     }
 

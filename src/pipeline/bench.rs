@@ -8,8 +8,8 @@
 //! [`WARMUP`] samples in blocks of 1000 through the covariance transient (timed and reported as the
 //! cold-start throughput), then runs for the time budget.
 use super::progress::Progress;
-use crate::bank::gpu::{self, GpuEngine, GpuOptions};
-use crate::bank::{fast, reference::ReferenceEngine, BankConfig, Engine, Grid, Sample};
+use crate::bank::gpu;
+use crate::bank::{fast, Backend, BankConfig, Engine, Grid, Sample};
 use crate::io::out::{write_text_csv, OutDir};
 use crate::plot::{self, XySeries};
 use plotters::style::RGBColor;
@@ -23,8 +23,8 @@ const TRUE_R: f64 = 1e-4;
 #[derive(Debug, Clone)]
 pub struct BenchOptions {
     pub ns: Vec<usize>,
-    /// "reference", "cpu", "gpu" (gpu is skipped with a note when no adapter opens).
-    pub backends: Vec<String>,
+    /// Reference, Cpu, Gpu (Gpu is skipped with a note when no adapter opens).
+    pub backends: Vec<Backend>,
     pub batch: bool,
     pub streaming: bool,
     /// Samples per block in batch mode.
@@ -69,22 +69,13 @@ pub fn peer_grid(n: usize) -> Result<Grid, String> {
     Grid::log_spaced(k, k, (TRUE_Q / h, TRUE_Q * h), (TRUE_R / h, TRUE_R * h)).map_err(|e| e.to_string())
 }
 
-fn bytes_per_hypothesis(backend: &str) -> f64 {
-    // + 16 bytes for the host's copy of the grid (Q, R in f64)
+fn bytes_per_hypothesis(backend: Backend) -> f64 {
+    // CPU engines: + 16 bytes for the host's copy of the grid (Q, R in f64)
     match backend {
-        "reference" => (3 + 1 + 1) as f64 * 8.0 + 16.0,
-        "cpu" => fast::BYTES_PER_HYPOTHESIS as f64 + 16.0,
-        _ => gpu::layout::BYTES_PER_HYPOTHESIS,
+        Backend::Reference => (3 + 1 + 1) as f64 * 8.0 + 16.0,
+        Backend::Cpu | Backend::Auto => fast::BYTES_PER_HYPOTHESIS as f64 + 16.0,
+        Backend::Gpu => gpu::layout::BYTES_PER_HYPOTHESIS,
     }
-}
-
-fn engine(backend: &str, grid: &Grid, cfg: &BankConfig) -> Result<Box<dyn Engine>, String> {
-    Ok(match backend {
-        "reference" => Box::new(ReferenceEngine::new(grid, cfg)),
-        "cpu" => Box::new(fast::FastEngine::new(grid, cfg)),
-        "gpu" => Box::new(GpuEngine::new(grid, cfg, GpuOptions::default()).map_err(|e| e.to_string())?),
-        other => return Err(format!("unknown backend '{other}' (expected reference, cpu or gpu)")),
-    })
 }
 
 fn median(v: &mut [f64]) -> f64 {
@@ -100,11 +91,11 @@ fn p99(v: &mut [f64]) -> f64 {
 /// (Q/R = 1e-5: gain ~3e-3, so ~1e4 samples to reach the f64 fixed point), run in blocks of 1000.
 pub const WARMUP: usize = 20_000;
 
-fn measure(backend: &str, n: usize, mode: &'static str, opt: &BenchOptions, data: &[Sample]) -> Result<Row, String> {
+fn measure(backend: Backend, n: usize, mode: &'static str, opt: &BenchOptions, data: &[Sample]) -> Result<Row, String> {
     let grid = peer_grid(n)?;
     let block = if mode == "batch" { opt.block } else { 1 };
     let cfg = BankConfig { p0: 1e-2, floor: 0.0, block_len: block };
-    let mut e = engine(backend, &grid, &cfg)?;
+    let (mut e, _) = backend.engine(&grid, &cfg).map_err(|e| e.to_string())?;
     let name = e.name();
     let err = |e: crate::bank::BankError| e.to_string();
     let at = |k: usize| k % data.len();
@@ -119,7 +110,7 @@ fn measure(backend: &str, n: usize, mode: &'static str, opt: &BenchOptions, data
     let warm_rate = n as f64 * pos as f64 / t_warm.elapsed().as_secs_f64();
     let (mut up, mut wait, mut rb) = (vec![], vec![], vec![]);
     let mut row = Row {
-        backend: backend.into(),
+        backend: backend.name().into(),
         engine: name,
         n,
         mode,
@@ -184,8 +175,8 @@ pub fn run(opt: &BenchOptions) -> Result<(Vec<Row>, Vec<String>), String> {
     let data = crate::model::simulate::bias_channel(opt.seed, 65_536, TRUE_Q, TRUE_R, 0);
     let mut notes = Vec::new();
     let mut backends = Vec::new();
-    for b in &opt.backends {
-        if b == "gpu" {
+    for &b in &opt.backends {
+        if b == Backend::Gpu {
             match gpu::adapter::open() {
                 Ok(ctx) => notes.push(format!("gpu: {}", ctx.describe())),
                 Err(e) => {
@@ -194,18 +185,18 @@ pub fn run(opt: &BenchOptions) -> Result<(Vec<Row>, Vec<String>), String> {
                 }
             }
         }
-        backends.push(b.clone());
+        backends.push(b);
     }
     let modes: Vec<&'static str> = [("batch", opt.batch), ("streaming", opt.streaming)].iter().filter(|m| m.1).map(|m| m.0).collect();
     let total = (backends.len() * opt.ns.len() * modes.len()) as u64;
     let pb = Progress::new(total, "bench", opt.progress);
     let mut rows = Vec::new();
-    for b in &backends {
+    for &b in &backends {
         for &n in &opt.ns {
             for &mode in &modes {
                 match measure(b, n, mode, opt, &data) {
                     Ok(r) => rows.push(r),
-                    Err(e) => notes.push(format!("{b} N={n} {mode}: {e}")),
+                    Err(e) => notes.push(format!("{} N={n} {mode}: {e}", b.name())),
                 }
                 pb.inc(1);
             }

@@ -276,10 +276,15 @@ pub fn bench(a: BenchArgs) -> Result<(), CmdError> {
     for &n in &ns {
         bench::peer_grid(n).map_err(|e| usage(format!("--n: {e}")))?;
     }
-    let backends: Vec<String> = a.backends.split(',').map(|s| s.trim().to_string()).collect();
-    if let Some(b) = backends.iter().find(|b| !["reference", "cpu", "gpu"].contains(&b.as_str())) {
-        return Err(usage(format!("--backends: unknown backend '{b}' (expected reference, cpu, gpu)")));
-    }
+    let backends: Vec<Backend> = a
+        .backends
+        .split(',')
+        .map(|b| match Backend::parse(b.trim()) {
+            Ok(Backend::Auto) => Err(usage("--backends: name the backends to time (reference, cpu, gpu), not auto")),
+            Ok(b) => Ok(b),
+            Err(e) => Err(usage(format!("--backends: {e}"))),
+        })
+        .collect::<Result<_, _>>()?;
     let (batch, streaming) = match a.mode.as_str() {
         "both" => (true, true),
         "batch" => (true, false),
