@@ -13,7 +13,10 @@
 pub mod attitude;
 pub mod bank;
 pub mod cli;
+pub mod error;
 pub mod io;
 pub mod model;
 pub mod pipeline;
 pub mod plot;
+
+pub use error::{Error, Result};

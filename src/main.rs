@@ -1,11 +1,13 @@
-//! The `mmae` command line. Errors print one line naming the file, line and field where known, and exit
-//! with status 2 for bad input, 1 for other failures.
+//! The `mmae` command line. Every failure is one [`mmae::Error`]; this is the only place that turns it
+//! into an exit status ([`mmae::Error::exit_code`]: 2 bad input or usage, 1 anything else; 130 after
+//! Ctrl-C, with partial outputs removed).
 use clap::Parser;
 use mmae::cli::{Cli, Command};
 use std::process::ExitCode;
 
 fn main() -> ExitCode {
     let cli = Cli::parse();
+    mmae::io::out::install_interrupt_cleanup();
     let r = match cli.command {
         Command::Demo(a) => mmae::pipeline::commands::demo(a),
         Command::Simulate(a) => mmae::pipeline::commands::simulate(a),
@@ -16,8 +18,8 @@ fn main() -> ExitCode {
     match r {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
-            eprintln!("error: {}", e.message);
-            ExitCode::from(e.code)
+            eprintln!("error: {e}");
+            ExitCode::from(e.exit_code())
         }
     }
 }

@@ -20,7 +20,8 @@
 use rayon::prelude::*;
 
 use super::likelihood::LN_2PI;
-use super::{BankConfig, BankError, Engine, Grid, Moments, Sample};
+use super::grid::Grid;
+use super::types::{BankConfig, BankError, Engine, Moments, Sample};
 
 /// Hypotheses per tile (8 AVX-512 vectors of f64).
 pub const TILE: usize = 64;

@@ -1,5 +1,5 @@
 //! The hypothesis set: a log-spaced n_Q x n_R grid or an explicit list of (Q, R) pairs.
-use super::BankError;
+use super::types::BankError;
 
 /// Hypotheses (Q_i, R_i) [(rad/s)^2 per step]. For a grid, index i = iq * n_r + ir (Q varies slowest).
 #[derive(Debug, Clone, PartialEq)]

@@ -1,6 +1,6 @@
 //! One hypothesis' scalar bias Kalman filter and its exact log-likelihood (prediction-error decomposition),
 //! in f64. The bank's reference engine and the maximum-likelihood fit share [`kf_step`].
-use super::Sample;
+use super::types::Sample;
 
 /// ln(2 pi).
 pub const LN_2PI: f64 = 1.837_877_066_409_345_5;
@@ -37,6 +37,59 @@ pub fn log_likelihood(samples: &[Sample], q: f64, r: f64, p0: f64) -> f64 {
     samples.iter().map(|s| kf_step(&mut b, &mut p, q, r, s)).sum()
 }
 
+/// [`log_likelihood`] computed per axis on the cores (rayon), with the covariance recursion's fixed point
+/// reused: P does not depend on the data, so once an update leaves it unchanged (to 1e-15 relative) the
+/// gain, ln S and 1/S are constants and a step is four flops instead of a logarithm and a division (the
+/// fast engine's steady-state shortcut, [`super::fast`]). A missing sample (predict only) changes P and
+/// resumes the full recursion. Agrees with [`log_likelihood`] to rounding (tested: 1e-12 relative).
+pub fn log_likelihood_fast(samples: &[Sample], q: f64, r: f64, p0: f64) -> f64 {
+    use rayon::prelude::*;
+    (0..3usize).into_par_iter().map(|a| axis_log_likelihood(samples, a, q, r, p0)).sum()
+}
+
+fn axis_log_likelihood(samples: &[Sample], a: usize, q: f64, r: f64, p0: f64) -> f64 {
+    let (mut b, mut p, mut total) = (0.0f64, p0, 0.0f64);
+    // steady state: (gain, ln(2 pi S), 1/S), the frozen steps' count and sum of squared residuals
+    let mut steady: Option<(f64, f64, f64)> = None;
+    let (mut n_steady, mut e2_steady) = (0usize, 0.0f64);
+    let flush = |n: &mut usize, e2: &mut f64, st: (f64, f64, f64), total: &mut f64| {
+        *total += -0.5 * (*n as f64 * st.1 + *e2 * st.2);
+        *n = 0;
+        *e2 = 0.0;
+    };
+    for s in samples {
+        if !s.valid {
+            if let Some(st) = steady.take() {
+                flush(&mut n_steady, &mut e2_steady, st, &mut total);
+            }
+            p += q;
+            continue;
+        }
+        if let Some((k, _, _)) = steady {
+            let res = s.z[a] - b;
+            e2_steady += res * res;
+            b += k * res;
+            n_steady += 1;
+            continue;
+        }
+        let sv = p + r;
+        let inv = 1.0 / sv;
+        let k = p * inv;
+        let res = s.z[a] - b;
+        b += k * res;
+        total += -0.5 * (LN_2PI + sv.ln() + res * res * inv);
+        let next = p * r * inv + q;
+        if (next - p).abs() <= 1e-15 * p {
+            steady = Some((k, LN_2PI + sv.ln(), inv));
+        }
+        p = next;
+    }
+    if let Some(st) = steady {
+        flush(&mut n_steady, &mut e2_steady, st, &mut total);
+    }
+    total
+}
+
 /// Steady-state prior variance of the scalar filter: the positive root of P^2 - Q P - Q R = 0
 /// (the discrete Riccati equation P = (P R / (P + R)) + Q).
 pub fn riccati_prior(q: f64, r: f64) -> f64 {
@@ -59,9 +112,20 @@ pub struct MlFit {
 /// long flat valleys Q often has), restarted once from its own optimum, then the observed Fisher
 /// information from a central-difference Hessian at the optimum. Each evaluation is one pass of
 /// [`log_likelihood`].
-pub fn ml_fit(samples: &[Sample], q0: f64, r0: f64, p0: f64) -> MlFit {
+///
+/// `on_pass(passes, best)` is called after each likelihood pass (for a progress counter), with the best
+/// log-likelihood so far.
+pub fn ml_fit(samples: &[Sample], q0: f64, r0: f64, p0: f64, on_pass: &(dyn Fn(usize, f64) + Sync)) -> MlFit {
+    let passes = std::sync::atomic::AtomicUsize::new(0);
+    let best = std::sync::Mutex::new(f64::NEG_INFINITY);
     let f = |x: [f64; 2]| {
-        let v = log_likelihood(samples, x[0].exp(), x[1].exp(), p0);
+        let v = log_likelihood_fast(samples, x[0].exp(), x[1].exp(), p0);
+        let n = passes.fetch_add(1, std::sync::atomic::Ordering::Relaxed) + 1;
+        let mut b = best.lock().unwrap_or_else(|e| e.into_inner());
+        if v > *b {
+            *b = v;
+        }
+        on_pass(n, *b);
         if v.is_finite() {
             v
         } else {
@@ -159,7 +223,7 @@ mod tests {
                 Sample::new(z)
             })
             .collect();
-        let fit = ml_fit(&s, 3e-8, 2e-4, 1e-4);
+        let fit = ml_fit(&s, 3e-8, 2e-4, 1e-4, &|_, _| {});
         assert!(((fit.q - q) / fit.q_crb_std).abs() < 4.0, "{fit:?}");
         assert!(((fit.r - r) / fit.r_crb_std).abs() < 4.0, "{fit:?}");
         let white = (2.0 * r * r / (3.0 * t as f64)).sqrt();
@@ -204,5 +268,20 @@ mod tests {
         }
         let rec = log_likelihood(&samples, q, r, p0);
         assert!((rec - direct).abs() < 1e-9 * direct.abs(), "recursion {rec} direct {direct}");
+    }
+
+    /// The per-axis, steady-state-shortcut likelihood equals the plain recursion, with missing samples
+    /// (which leave and re-enter the steady state) and for slow and fast covariance convergence.
+    #[test]
+    fn fast_likelihood_equals_the_recursion() {
+        let mut g = crate::model::simulate::rng(11, 2);
+        let mut samples: Vec<Sample> = (0..50_000).map(|_| Sample::new(crate::model::simulate::normal3(&mut g).map(|x| 0.01 * x))).collect();
+        for k in (0..samples.len()).filter(|k| k % 997 < 3 || (20_000..20_100).contains(k)) {
+            samples[k] = Sample::missing();
+        }
+        for (q, r) in [(1e-8, 1e-4), (1e-12, 1e-4), (1e-5, 1e-4)] {
+            let (a, b) = (log_likelihood(&samples, q, r, 1e-2), log_likelihood_fast(&samples, q, r, 1e-2));
+            assert!((a - b).abs() < 1e-12 * a.abs(), "Q {q} R {r}: {a} vs {b}");
+        }
     }
 }

@@ -13,173 +13,22 @@
 //! 4. moments with `p_i = exp(lw_i)`: E[Q], E[Q^2], E[R], E[R^2], E[b] (Eq. 5), and the MAP index.
 //!
 //! Without a floor the posterior does not depend on `block_len` (normalisation is a common factor).
+//!
+//! Layout: [`types`] (what every engine shares) at the bottom; the engines [`reference`], [`fast`] and
+//! [`gpu`] on it; [`backend`] (the factory that builds them) and [`memory`] (the size check) above; and
+//! [`Bank`] here on top.
+pub mod backend;
 pub mod fast;
 pub mod gpu;
 pub mod grid;
 pub mod likelihood;
+pub mod memory;
 pub mod reference;
+pub mod types;
 
+pub use backend::Backend;
 pub use grid::Grid;
-
-/// One bias-channel sample z = w~ - w_ref [rad/s]; `valid = false` only predicts (no update, no likelihood).
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct Sample {
-    pub z: [f64; 3],
-    pub valid: bool,
-}
-
-impl Sample {
-    pub fn new(z: [f64; 3]) -> Self {
-        Sample { z, valid: true }
-    }
-    pub fn missing() -> Self {
-        Sample { z: [0.0; 3], valid: false }
-    }
-}
-
-/// Suggested probability floor when the noise is expected to *change* (temperature, voltage): 1e-30.
-/// A hypothesis at the floor needs about 69 nats of likelihood advantage to regain half the weight, a few
-/// hundred samples after the noise changes; the value is representable in f32 (min normal 1.2e-38).
-///
-/// The default is **no floor** (`floor = 0`): the exact Bayesian posterior of Eq. 3. A floor forgets how
-/// badly a hypothesis did before it hit the floor, so for constant noise it biases the estimate: on the BROAD
-/// trial's two rest phases (`mmae identify shared/data/broad/...`) a 1e-30 floor moved E[Q] from the ML value
-/// 1.654e-7 to 1.280e-7 (7 CRB sigmas) and E[R] from 2.820e-6 to 2.667e-6, while without it the posterior
-/// mean and spread equal the ML value and its Cramer-Rao bound.
-pub const TRACKING_FLOOR: f64 = 1e-30;
-
-/// Bank settings.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct BankConfig {
-    /// Prior variance of each axis' bias at the first sample [(rad/s)^2]; the prior mean is 0.
-    pub p0: f64,
-    /// Probability floor applied at each normalisation (0 = off, the default). See [`TRACKING_FLOOR`].
-    pub floor: f64,
-    /// Samples per block: normalisation, floor and moments happen once per block (1 = every sample).
-    pub block_len: usize,
-}
-
-impl Default for BankConfig {
-    fn default() -> Self {
-        BankConfig { p0: 1e-2, floor: 0.0, block_len: 1 }
-    }
-}
-
-/// Where the bank's arithmetic runs.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
-pub enum Backend {
-    /// The f64 reference: simple loops, the oracle for every other engine.
-    Reference,
-    /// The fast f64 CPU engine ([`fast::FastEngine`]: vectorised tiles, steady-state shortcut, rayon).
-    Cpu,
-    /// The WGSL kernels through wgpu on the adapter [`gpu::adapter::open`] picks (f32; software adapters
-    /// such as llvmpipe included).
-    Gpu,
-    /// A hardware GPU when there is one, else the CPU, with a note saying why ([`Bank::note`]). A
-    /// software adapter (llvmpipe) is not chosen automatically: on this kind of machine the CPU engine is
-    /// faster; `--backend gpu` still uses it.
-    #[default]
-    Auto,
-}
-
-impl Backend {
-    pub fn parse(s: &str) -> Result<Self, String> {
-        match s {
-            "reference" => Ok(Backend::Reference),
-            "cpu" => Ok(Backend::Cpu),
-            "gpu" => Ok(Backend::Gpu),
-            "auto" => Ok(Backend::Auto),
-            _ => Err(format!("unknown backend '{s}' (expected auto, cpu, gpu or reference)")),
-        }
-    }
-
-    /// The name [`Backend::parse`] reads.
-    pub fn name(self) -> &'static str {
-        match self {
-            Backend::Reference => "reference",
-            Backend::Cpu => "cpu",
-            Backend::Gpu => "gpu",
-            Backend::Auto => "auto",
-        }
-    }
-
-    /// This backend's engine for `grid`, and for `Auto` the line saying what it chose and why.
-    pub fn engine(self, grid: &Grid, cfg: &BankConfig) -> Result<(Box<dyn Engine>, Option<String>), BankError> {
-        Ok(match self {
-            Backend::Reference => (Box::new(reference::ReferenceEngine::new(grid, cfg)), None),
-            Backend::Cpu => (Box::new(fast::FastEngine::new(grid, cfg)), None),
-            Backend::Gpu => (Box::new(gpu::GpuEngine::new(grid, cfg, gpu::GpuOptions::default())?), None),
-            Backend::Auto => match gpu::adapter::open() {
-                Ok(ctx) if !ctx.is_software() || std::env::var_os("WGPU_ADAPTER_NAME").is_some() => {
-                    let what = ctx.describe();
-                    let e = gpu::GpuEngine::with_context(ctx, grid, cfg, gpu::GpuOptions::default())?;
-                    (Box::new(e), Some(format!("backend auto: using the GPU {what}")))
-                }
-                Ok(ctx) => (
-                    Box::new(fast::FastEngine::new(grid, cfg)),
-                    Some(format!(
-                        "backend auto: only a software adapter ({}) found; using the CPU (--backend gpu forces it)",
-                        ctx.describe()
-                    )),
-                ),
-                Err(e) => (Box::new(fast::FastEngine::new(grid, cfg)), Some(format!("backend auto: {e}; using the CPU"))),
-            },
-        })
-    }
-}
-
-/// Posterior moments after a block (Eq. 5 and the spread).
-#[derive(Debug, Clone, Copy, PartialEq, Default)]
-pub struct Moments {
-    /// E[Q], E[Q^2], E[R], E[R^2] [(rad/s)^2, (rad/s)^4].
-    pub q_mean: f64,
-    pub q2_mean: f64,
-    pub r_mean: f64,
-    pub r2_mean: f64,
-    /// E[b] per axis [rad/s].
-    pub b_mean: [f64; 3],
-    /// Index of the hypothesis with the largest posterior.
-    pub map_index: usize,
-    /// Its posterior probability.
-    pub map_p: f64,
-}
-
-impl Moments {
-    pub fn q_std(&self) -> f64 {
-        (self.q2_mean - self.q_mean * self.q_mean).max(0.0).sqrt()
-    }
-    pub fn r_std(&self) -> f64 {
-        (self.r2_mean - self.r_mean * self.r_mean).max(0.0).sqrt()
-    }
-}
-
-#[derive(Debug, Clone, PartialEq, thiserror::Error)]
-pub enum BankError {
-    #[error("invalid hypothesis grid: {0}")]
-    InvalidGrid(String),
-    #[error("invalid bank setting: {0}")]
-    InvalidConfig(String),
-    #[error("sample {index}: {what}")]
-    InvalidSample { index: usize, what: String },
-    #[error(transparent)]
-    Gpu(#[from] gpu::GpuError),
-}
-
-/// The arithmetic behind a [`Bank`]. Every engine implements the semantics in the module docs.
-pub trait Engine: Send {
-    /// Human-readable name (backend and device).
-    fn name(&self) -> String;
-    /// Advances every hypothesis over `block`, normalises once, returns the moments.
-    fn step_block(&mut self, block: &[Sample]) -> Result<Moments, BankError>;
-    /// Normalised posterior p_i.
-    fn posterior(&mut self) -> Result<Vec<f64>, BankError>;
-    /// Each hypothesis' bias estimate [rad/s].
-    fn biases(&mut self) -> Result<Vec<[f64; 3]>, BankError>;
-    /// Host-side time split of the last block (GPU engines only).
-    fn timing(&self) -> Option<gpu::BlockTiming> {
-        None
-    }
-}
+pub use types::{BankConfig, BankError, Engine, EngineTiming, Moments, Sample, TRACKING_FLOOR};
 
 /// The MMAE bank.
 pub struct Bank {
@@ -196,6 +45,7 @@ impl Bank {
     /// `Backend::Auto` never does (it falls back to the CPU and says why in [`Bank::note`]).
     pub fn new(grid: Grid, cfg: BankConfig, backend: Backend) -> Result<Bank, BankError> {
         Bank::check(&grid, &cfg)?;
+        memory::check(grid.len() as u64, backend, 0)?;
         let (engine, note) = backend.engine(&grid, &cfg)?;
         Ok(Bank::assemble(grid, cfg, engine, note))
     }
@@ -250,7 +100,7 @@ impl Bank {
         self.last
     }
     /// The GPU engine's time split of the last block (upload, wait, readback); None on the CPU.
-    pub fn engine_timing(&self) -> Option<gpu::BlockTiming> {
+    pub fn engine_timing(&self) -> Option<EngineTiming> {
         self.engine.timing()
     }
     pub fn samples_done(&self) -> usize {

@@ -4,7 +4,11 @@
 use rayon::prelude::*;
 
 use super::likelihood::kf_step;
-use super::{BankConfig, BankError, Engine, Grid, Moments, Sample};
+use super::grid::Grid;
+use super::types::{BankConfig, BankError, Engine, Moments, Sample};
+
+/// Memory per hypothesis [bytes]: the bias (3 f64), P, the log weight, and the engine's own copy of Q, R.
+pub const BYTES_PER_HYPOTHESIS: usize = 7 * 8;
 
 pub struct ReferenceEngine {
     grid: Grid,

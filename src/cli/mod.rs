@@ -1,6 +1,32 @@
 //! Command-line definitions (clap). Each command's work lives in [`crate::pipeline`].
-use clap::{Args, Parser, Subcommand};
+//!
+//! Every enumerated option is a clap `ValueEnum`, so a bad value fails before any work with the choices
+//! listed (and `--help` lists them too).
+use crate::bank::Backend;
+use crate::io::{RateUnits, TimeUnit};
+use crate::model::units::Preset;
+use crate::pipeline::wref::WRef;
+use clap::{Args, Parser, Subcommand, ValueEnum};
 use std::path::PathBuf;
+
+/// `mmae simulate --profile`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum Profile {
+    /// At rest.
+    Static,
+    /// A constant rate (`--rate`).
+    Constant,
+    /// The demo's multi-axis slew.
+    Slew,
+}
+
+/// `mmae bench --mode`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum BenchMode {
+    Both,
+    Batch,
+    Streaming,
+}
 
 #[derive(Parser, Debug)]
 #[command(
@@ -35,8 +61,8 @@ pub struct Common {
     /// Bank backend: auto (a hardware GPU if wgpu finds one, else the CPU, saying why), cpu (the fast f64
     /// engine), reference (the simple f64 oracle), gpu (the WGSL kernels on any wgpu adapter, software ones such as llvmpipe
     /// included; WGPU_BACKEND, WGPU_ADAPTER_NAME and WGPU_POWER_PREF choose it).
-    #[arg(long, default_value = "auto")]
-    pub backend: String,
+    #[arg(long, value_enum, default_value_t = Backend::Auto)]
+    pub backend: Backend,
     /// Overwrite existing output files.
     #[arg(long)]
     pub force: bool,
@@ -79,9 +105,9 @@ pub struct SimulateArgs {
     /// True R [(rad/s)^2]: one value or three comma-separated (per axis).
     #[arg(long, default_value = "1e-4")]
     pub r: String,
-    /// Rate profile: static, constant, slew.
-    #[arg(long, default_value = "slew")]
-    pub profile: String,
+    /// Rate profile.
+    #[arg(long, value_enum, default_value_t = Profile::Slew)]
+    pub profile: Profile,
     /// Rate for --profile constant [rad/s], "x,y,z".
     #[arg(long, default_value = "0,0,0.1")]
     pub rate: String,
@@ -94,18 +120,25 @@ pub struct SimulateArgs {
 pub struct InputArgs {
     /// Gyro CSV (.csv or .csv.gz); columns in README.
     pub file: PathBuf,
-    /// Units of unsuffixed gx,gy,gz columns: rad/s or deg/s.
-    #[arg(long, default_value = "rad/s")]
-    pub units: String,
-    /// Sample interval [s] for files without t_s.
+    /// Units of unsuffixed gx,gy,gz columns.
+    #[arg(long, value_enum, default_value_t = RateUnits::RadPerS)]
+    pub units: RateUnits,
+    /// Unit of the t_s column (loggers often write ms or ns).
+    #[arg(long, value_enum, default_value_t = TimeUnit::S)]
+    pub time_unit: TimeUnit,
+    /// Sample interval [s] for files without t_s (with t_s: checked against the file's median interval).
     #[arg(long)]
     pub dt: Option<f64>,
-    /// Gyro time offset [s]: the gyro lags the truth by this much; the truth is resampled (BROAD: 0.005).
+    /// Gyro full scale [deg/s]: a reading beyond it is reported as a corrupt value.
+    #[arg(long, default_value_t = crate::io::csv_in::DEFAULT_FULL_SCALE_DEG_S)]
+    pub full_scale: f64,
+    /// Gyro time offset [s]: the gyro lags the truth by this much; the truth is resampled (BROAD: about 0.0059).
     #[arg(long, default_value_t = 0.0)]
     pub gyro_offset: f64,
-    /// Reference rate for the bias channel: zero, truth, rest (default: chosen from the file's columns).
-    #[arg(long)]
-    pub w_ref: Option<String>,
+    /// Reference rate for the bias channel (default: chosen from the file's columns: truth rate, rest phases
+    /// when there is a `moving` column, else zero).
+    #[arg(long, value_enum)]
+    pub w_ref: Option<WRef>,
 }
 
 #[derive(Args, Debug, Clone)]
@@ -169,8 +202,8 @@ pub struct AttitudeArgs {
     #[arg(long, default_value_t = 1)]
     pub seed: u64,
     /// Datasheet preset for the fixed-noise EKF.
-    #[arg(long, default_value = "adis16400")]
-    pub preset: String,
+    #[arg(long, value_enum, default_value_t = Preset::Adis16400)]
+    pub preset: Preset,
     /// User-given Q for a third EKF [(rad/s)^2 per step] (with --user-r).
     #[arg(long)]
     pub user_q: Option<f64>,
@@ -186,14 +219,14 @@ pub struct AttitudeArgs {
 #[derive(Args, Debug)]
 pub struct BenchArgs {
     /// Bank sizes, comma-separated perfect squares.
-    #[arg(long, default_value = "49,1024,4096,16384,65536,262144,1048576")]
-    pub n: String,
-    /// Backends, comma-separated: reference, cpu, gpu (gpu is skipped with a note without an adapter).
-    #[arg(long, default_value = "reference,cpu,gpu")]
-    pub backends: String,
-    /// batch, streaming or both.
-    #[arg(long, default_value = "both")]
-    pub mode: String,
+    #[arg(long, value_delimiter = ',', default_value = "49,1024,4096,16384,65536,262144,1048576")]
+    pub n: Vec<u64>,
+    /// Backends, comma-separated (gpu is skipped with a note without an adapter; auto is not timed).
+    #[arg(long, value_enum, value_delimiter = ',', default_value = "reference,cpu,gpu")]
+    pub backends: Vec<Backend>,
+    /// Which measurements.
+    #[arg(long, value_enum, default_value_t = BenchMode::Both)]
+    pub mode: BenchMode,
     /// Samples per block in batch mode.
     #[arg(long, default_value_t = 1000)]
     pub block: usize,

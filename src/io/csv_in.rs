@@ -13,38 +13,74 @@ use crate::model::Recording;
 use std::io::{BufRead, BufReader, Read};
 
 /// Units of unsuffixed gyro columns `gx,gy,gz`.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, clap::ValueEnum)]
 pub enum RateUnits {
     #[default]
+    #[value(name = "rad/s", alias = "rad_s")]
     RadPerS,
+    #[value(name = "deg/s", alias = "deg_s")]
     DegPerS,
 }
 
-impl RateUnits {
-    pub fn parse(s: &str) -> Result<Self, String> {
-        match s {
-            "rad/s" | "rad_s" => Ok(RateUnits::RadPerS),
-            "deg/s" | "deg_s" => Ok(RateUnits::DegPerS),
-            _ => Err(format!("unknown units '{s}' (expected rad/s or deg/s)")),
+/// Unit of the `t_s` column (the name says seconds, but loggers often write milliseconds or nanoseconds).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, clap::ValueEnum)]
+pub enum TimeUnit {
+    #[default]
+    S,
+    Ms,
+    Us,
+    Ns,
+}
+
+impl TimeUnit {
+    /// Seconds per unit.
+    pub fn seconds(self) -> f64 {
+        match self {
+            TimeUnit::S => 1.0,
+            TimeUnit::Ms => 1e-3,
+            TimeUnit::Us => 1e-6,
+            TimeUnit::Ns => 1e-9,
         }
     }
 }
 
+/// The default full scale of a gyro reading: 2000 deg/s, the largest range of common MEMS gyros
+/// (ADIS16405: 300 deg/s; BMI088, ICM-42688: 2000 deg/s). A reading beyond it is a corrupt value.
+pub const DEFAULT_FULL_SCALE_DEG_S: f64 = 2000.0;
+
+/// The longest plausible sample interval of a MEMS-gyro record [s]: a file whose median interval is
+/// longer almost certainly has its times in milliseconds or finer.
+pub const MAX_PLAUSIBLE_DT_S: f64 = 1.0;
+
+/// A given sample interval and the file's median interval must agree to this relative tolerance.
+pub const DT_AGREEMENT: f64 = 0.01;
+
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct ReadOptions {
     pub units: RateUnits,
-    /// Sample interval [s] for files without a `t_s` column.
+    /// Sample interval [s]: for files without a `t_s` column; with one, checked against its median interval.
     pub dt: Option<f64>,
+    /// Unit of the `t_s` column.
+    pub time_unit: TimeUnit,
     /// Gyro time offset [s]: the gyro lags the truth by this much (BROAD: about +0.005). Applied to the truth
     /// (see [`shift_truth`]).
     pub gyro_offset_s: f64,
     /// An interval longer than this many median intervals is a gap, reported as an error.
     pub max_gap_factor: f64,
+    /// Largest plausible |reading| [rad/s]; a larger value is an error naming its line and field.
+    pub full_scale_rad_s: f64,
 }
 
 impl Default for ReadOptions {
     fn default() -> Self {
-        ReadOptions { units: RateUnits::RadPerS, dt: None, gyro_offset_s: 0.0, max_gap_factor: 2.5 }
+        ReadOptions {
+            units: RateUnits::RadPerS,
+            dt: None,
+            time_unit: TimeUnit::S,
+            gyro_offset_s: 0.0,
+            max_gap_factor: 2.5,
+            full_scale_rad_s: DEFAULT_FULL_SCALE_DEG_S.to_radians(),
+        }
     }
 }
 
@@ -59,19 +95,91 @@ pub fn read_recording(path: &str, opt: &ReadOptions) -> Result<Recording, InputE
     read_from(open(path)?, path, opt)
 }
 
+/// Splits one CSV line at commas; a field may be enclosed in double quotes (spreadsheet exports quote
+/// header names), inside which commas are literal and `""` is a quote. Fields are trimmed.
+pub fn split_fields(line: &str) -> Result<Vec<String>, String> {
+    let mut out = Vec::new();
+    let mut cur = String::new();
+    let mut chars = line.chars().peekable();
+    let mut quoted = false;
+    let mut was_quoted = false;
+    while let Some(c) = chars.next() {
+        match (c, quoted) {
+            ('"', false) if cur.trim().is_empty() && !was_quoted => {
+                quoted = true;
+                was_quoted = true;
+                cur.clear();
+            }
+            ('"', true) if chars.peek() == Some(&'"') => {
+                chars.next();
+                cur.push('"');
+            }
+            ('"', true) => quoted = false,
+            (',', false) => {
+                out.push(std::mem::take(&mut cur).trim().to_string());
+                was_quoted = false;
+            }
+            (c, _) => {
+                if was_quoted && !quoted && !c.is_whitespace() {
+                    return Err(format!("text after a closing quote in field {}", out.len() + 1));
+                }
+                cur.push(c);
+            }
+        }
+    }
+    if quoted {
+        return Err(format!("unterminated quote in field {}", out.len() + 1));
+    }
+    out.push(cur.trim().to_string());
+    Ok(out)
+}
+
+/// A comment line (`# ...`, as loggers and spreadsheet exports write above the header) or a blank one.
+fn skipped(line: &str) -> bool {
+    let t = line.trim_start_matches('\u{feff}').trim();
+    t.is_empty() || t.starts_with('#')
+}
+
+/// The separator a header uses when it is not a comma, by name, if it looks like one.
+fn other_separator(header: &str) -> Option<&'static str> {
+    if header.contains(',') {
+        return None;
+    }
+    [(';', "';' (semicolon)"), ('\t', "a tab"), ('|', "'|' (vertical bar)")].into_iter().find(|(c, _)| header.contains(*c)).map(|(_, n)| n)
+}
+
 /// Reads a record from any reader; `name` is used in error messages.
 pub fn read_from(reader: Box<dyn BufRead>, name: &str, opt: &ReadOptions) -> Result<Recording, InputError> {
-    let mut lines = reader.lines();
-    let header = match lines.next() {
-        Some(Ok(h)) => h,
-        Some(Err(e)) => return Err(InputError::new(name, 1, None, format!("cannot read: {e}"))),
-        None => return Err(InputError::new(name, 0, None, "file is empty (no header line)")),
+    let err = |line: usize, field: Option<&str>, m: String| InputError::new(name, line, field, m);
+    let mut lines = reader.lines().enumerate();
+    let (header_line, header) = loop {
+        match lines.next() {
+            Some((i, Ok(h))) if skipped(&h) => {
+                let _ = i;
+                continue;
+            }
+            Some((i, Ok(h))) => break (i + 1, h),
+            Some((i, Err(e))) => return Err(err(i + 1, None, format!("cannot read: {e}"))),
+            None => return Err(err(0, None, "file is empty (no header line)".into())),
+        }
     };
-    let cols: Vec<String> = header.trim_start_matches('\u{feff}').split(',').map(|c| c.trim().to_string()).collect();
+    if let Some(sep) = other_separator(&header) {
+        return Err(err(
+            header_line,
+            None,
+            format!("the header is separated by {sep}, not by commas; save the file as comma-separated CSV (decimal points, not commas)"),
+        ));
+    }
+    let cols: Vec<String> = split_fields(header.trim_start_matches('\u{feff}')).map_err(|m| err(header_line, None, m))?;
     let find = |n: &str| cols.iter().position(|c| c == n);
     let time_col = find("t_s");
     if time_col.is_none() && opt.dt.is_none() {
-        return Err(InputError::new(name, 1, Some("t_s"), "missing time column t_s (or give the sample interval with --dt)"));
+        let near = cols.iter().find(|c| c.to_ascii_lowercase().starts_with('t')).map(|c| format!(" (found '{c}')")).unwrap_or_default();
+        return Err(err(
+            header_line,
+            Some("t_s"),
+            format!("missing time column t_s{near}; header fields: {} (or give the sample interval with --dt)", cols.join(", ")),
+        ));
     }
     let mut gyro_cols = [0usize; 3];
     let mut scale = 1.0;
@@ -87,69 +195,81 @@ pub fn read_from(reader: Box<dyn BufRead>, name: &str, opt: &ReadOptions) -> Res
                 scale = std::f64::consts::PI / 180.0;
             }
         } else {
-            return Err(InputError::new(
-                name,
-                1,
+            return Err(err(
+                header_line,
                 Some(&format!("{axis}_rad_s")),
-                format!("missing gyro column ({axis}_rad_s, {axis}_deg_s or {axis})"),
+                format!("missing gyro column ({axis}_rad_s, {axis}_deg_s or {axis}); header fields: {}", cols.join(", ")),
             ));
         }
     }
     let qcols: Option<[usize; 4]> = match (find("qw"), find("qx"), find("qy"), find("qz")) {
         (Some(w), Some(x), Some(y), Some(z)) => Some([w, x, y, z]),
         (None, None, None, None) => None,
-        _ => return Err(InputError::new(name, 1, Some("qw,qx,qy,qz"), "truth quaternion needs all four columns qw,qx,qy,qz")),
+        _ => return Err(err(header_line, Some("qw,qx,qy,qz"), "truth quaternion needs all four columns qw,qx,qy,qz".into())),
     };
     let ok_col = find("truth_ok");
     let moving_col = find("moving");
+    let t_scale = opt.time_unit.seconds();
+    let full_scale = opt.full_scale_rad_s;
 
     let mut rec = Recording { source: name.to_string(), ..Default::default() };
     let mut truth: Vec<Option<quat::Quat>> = Vec::new();
     let mut moving = Vec::new();
-    for (li, line) in lines.enumerate() {
-        let lineno = li + 2;
-        let line = line.map_err(|e| InputError::new(name, lineno, None, format!("cannot read: {e}")))?;
-        if line.trim().is_empty() {
+    let mut line_of = Vec::new();
+    for (li, line) in lines {
+        let lineno = li + 1;
+        let line = line.map_err(|e| err(lineno, None, format!("cannot read: {e}")))?;
+        if skipped(&line) {
             continue;
         }
-        let fields: Vec<&str> = line.split(',').map(str::trim).collect();
+        let fields = split_fields(&line).map_err(|m| err(lineno, None, m))?;
         if fields.len() != cols.len() {
-            return Err(InputError::new(
-                name,
-                lineno,
-                None,
-                format!("expected {} fields as in the header, found {}", cols.len(), fields.len()),
-            ));
+            return Err(err(lineno, None, format!("expected {} fields as in the header, found {}", cols.len(), fields.len())));
         }
         let num = |i: usize| -> Result<f64, InputError> {
-            fields[i].parse::<f64>().map_err(|_| InputError::new(name, lineno, Some(&cols[i]), format!("'{}' is not a number", fields[i])))
+            fields[i].parse::<f64>().map_err(|_| err(lineno, Some(&cols[i]), format!("'{}' is not a number", fields[i])))
         };
         let finite = |i: usize| -> Result<f64, InputError> {
             let v = num(i)?;
             if v.is_finite() {
                 Ok(v)
             } else {
-                Err(InputError::new(name, lineno, Some(&cols[i]), format!("value {v} is not finite")))
+                Err(err(lineno, Some(&cols[i]), format!("value {v} is not finite")))
             }
         };
         let t = match time_col {
-            Some(c) => finite(c)?,
+            Some(c) => finite(c)? * t_scale,
             None => rec.t.len() as f64 * opt.dt.unwrap_or(1.0),
         };
         if let Some(&prev) = rec.t.last() {
             if t <= prev {
                 let what = if t == prev { "duplicate timestamp" } else { "timestamp goes backwards" };
-                return Err(InputError::new(name, lineno, Some("t_s"), format!("{what}: {t} after {prev}")));
+                return Err(err(lineno, Some("t_s"), format!("{what}: {t} after {prev}")));
             }
         }
-        let g = [finite(gyro_cols[0])? * scale, finite(gyro_cols[1])? * scale, finite(gyro_cols[2])? * scale];
+        let mut g = [0.0; 3];
+        for a in 0..3 {
+            g[a] = finite(gyro_cols[a])? * scale;
+            if g[a].abs() > full_scale {
+                return Err(err(
+                    lineno,
+                    Some(&cols[gyro_cols[a]]),
+                    format!(
+                        "reading {} = {:.4e} deg/s is beyond the full scale {:.0} deg/s (a corrupt value? raise it with --full-scale DEG_S)",
+                        fields[gyro_cols[a]],
+                        g[a].to_degrees(),
+                        full_scale.to_degrees()
+                    ),
+                ));
+            }
+        }
         let flag = |c: Option<usize>| -> Result<Option<bool>, InputError> {
             match c {
                 None => Ok(None),
-                Some(i) => match fields[i] {
+                Some(i) => match fields[i].as_str() {
                     "0" => Ok(Some(false)),
                     "1" => Ok(Some(true)),
-                    v => Err(InputError::new(name, lineno, Some(&cols[i]), format!("'{v}' is not 0 or 1"))),
+                    v => Err(err(lineno, Some(&cols[i]), format!("'{v}' is not 0 or 1"))),
                 },
             }
         };
@@ -164,18 +284,12 @@ pub fn read_from(reader: Box<dyn BufRead>, name: &str, opt: &ReadOptions) -> Res
                 truth.push(None);
             } else if missing || v.iter().any(|x| !x.is_finite()) {
                 let i = v.iter().position(|x| !x.is_finite()).unwrap_or(0);
-                return Err(InputError::new(
-                    name,
-                    lineno,
-                    Some(&cols[qc[i]]),
-                    "truth quaternion value is not finite (mark the row truth_ok = 0)",
-                ));
+                return Err(err(lineno, Some(&cols[qc[i]]), "truth quaternion value is not finite (mark the row truth_ok = 0)".into()));
             } else {
                 match quat::from_scalar_first(v[0], v[1], v[2], v[3]) {
                     Ok(q) => truth.push(Some(q)),
                     Err(n) => {
-                        return Err(InputError::new(
-                            name,
+                        return Err(err(
                             lineno,
                             Some("qw,qx,qy,qz"),
                             format!("quaternion norm {n:.6} is not 1 (tolerance {})", quat::UNIT_TOL),
@@ -186,16 +300,43 @@ pub fn read_from(reader: Box<dyn BufRead>, name: &str, opt: &ReadOptions) -> Res
         }
         rec.t.push(t);
         rec.gyro.push(g);
+        line_of.push(lineno);
     }
     if rec.t.len() < 2 {
-        return Err(InputError::new(name, 0, None, format!("needs at least 2 data rows, found {}", rec.t.len())));
+        return Err(err(0, None, format!("needs at least 2 data rows, found {}", rec.t.len())));
     }
     let dt = rec.dt();
+    if time_col.is_some() {
+        if dt > MAX_PLAUSIBLE_DT_S {
+            let hint = match opt.time_unit {
+                TimeUnit::S if dt >= 1e6 => " (nanoseconds? pass --time-unit ns)",
+                TimeUnit::S if dt >= 1e3 => " (microseconds? pass --time-unit us)",
+                TimeUnit::S => " (milliseconds? pass --time-unit ms, or us / ns)",
+                _ => " (check --time-unit)",
+            };
+            return Err(err(
+                0,
+                Some("t_s"),
+                format!("median sample interval {dt} s is implausible for a MEMS gyro (over {MAX_PLAUSIBLE_DT_S} s){hint}"),
+            ));
+        }
+        if let Some(given) = opt.dt {
+            if (dt / given - 1.0).abs() > DT_AGREEMENT {
+                return Err(err(
+                    0,
+                    Some("t_s"),
+                    format!(
+                        "the given sample interval {given} s disagrees with the file's median interval {dt} s (by more than {}%); drop --dt or check the time unit",
+                        DT_AGREEMENT * 100.0
+                    ),
+                ));
+            }
+        }
+    }
     for (k, w) in rec.t.windows(2).enumerate() {
         if w[1] - w[0] > opt.max_gap_factor * dt {
-            return Err(InputError::new(
-                name,
-                k + 3,
+            return Err(err(
+                line_of[k + 1],
                 Some("t_s"),
                 format!("gap of {:.6} s after t = {} (median interval {:.6} s; limit {}x)", w[1] - w[0], w[0], dt, opt.max_gap_factor),
             ));

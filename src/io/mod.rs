@@ -3,5 +3,6 @@ pub mod csv_in;
 pub mod error;
 pub mod out;
 
-pub use csv_in::{read_recording, RateUnits, ReadOptions};
+pub use csv_in::{read_recording, RateUnits, ReadOptions, TimeUnit};
 pub use error::InputError;
+pub use out::OutputError;

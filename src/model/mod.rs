@@ -3,5 +3,5 @@ pub mod scenario;
 pub mod simulate;
 pub mod units;
 
-pub use scenario::{RateProfile, Scenario, StarTracker};
+pub use scenario::{ModelError, RateProfile, Scenario, StarTracker};
 pub use simulate::{simulate, Recording};

@@ -88,12 +88,12 @@ impl Scenario {
         (self.duration_s / self.dt).round() as usize
     }
     /// Checks every field; the error names the field.
-    pub fn validate(&self) -> Result<(), String> {
+    pub fn validate(&self) -> Result<(), ModelError> {
         let pos = |name: &str, v: f64| {
             if v.is_finite() && v > 0.0 {
                 Ok(())
             } else {
-                Err(format!("{name} must be a positive finite number, got {v}"))
+                Err(ModelError { field: name.to_string(), message: format!("must be a positive finite number, got {v}") })
             }
         };
         pos("dt", self.dt)?;
@@ -106,8 +106,26 @@ impl Scenario {
         pos("star_tracker.rate_hz", self.star_tracker.rate_hz)?;
         pos("star_tracker.sigma_rad", self.star_tracker.sigma_rad)?;
         if self.n_samples() < 2 {
-            return Err("duration_s / dt must give at least 2 samples".into());
+            return Err(ModelError { field: "duration_s".into(), message: "duration_s / dt must give at least 2 samples".into() });
+        }
+        // the simulated record is held in memory (about 150 bytes per sample with its truth columns)
+        if self.duration_s / self.dt > MAX_SAMPLES as f64 {
+            return Err(ModelError {
+                field: "duration_s".into(),
+                message: format!("duration_s / dt = {:.3e} samples; at most {MAX_SAMPLES:.0e} are simulated in one run", self.duration_s / self.dt),
+            });
         }
         Ok(())
     }
+}
+
+/// Most samples one simulation makes (1e8: about 15 GB with the truth columns).
+pub const MAX_SAMPLES: f64 = 1e8;
+
+/// A scenario field that cannot be simulated.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[error("scenario field '{field}': {message}")]
+pub struct ModelError {
+    pub field: String,
+    pub message: String,
 }

@@ -82,19 +82,15 @@ pub const BIAS_STABILITY_TAU_S: f64 = 100.0;
 
 /// Named datasheet presets.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[derive(clap::ValueEnum)]
 pub enum Preset {
     /// Analog Devices ADIS16400/16405 (one gyro core): the datasheet's specifications table, gyroscope
     /// section: rate noise density 0.05 deg/s/sqrt(Hz) rms and in-run bias stability 0.007 deg/s (1 sigma).
+    #[value(alias = "adis16405", alias = "adis")]
     Adis16400,
 }
 
 impl Preset {
-    pub fn parse(s: &str) -> Option<Self> {
-        match s.to_ascii_lowercase().as_str() {
-            "adis16400" | "adis16405" | "adis" => Some(Preset::Adis16400),
-            _ => None,
-        }
-    }
     pub fn name(&self) -> &'static str {
         match self {
             Preset::Adis16400 => "adis16400",

@@ -2,6 +2,7 @@
 //! readings simulated from the truth (seeded), the real gyro, EKF errors against the truth for the MMAE's
 //! online noise, a datasheet preset and optionally user-given noise.
 use super::ekf_run::{run_ekf, EkfRun, NoiseSchedule};
+use super::error::PipelineError;
 use super::identify::Identification;
 use crate::attitude::GyroNoise;
 use crate::model::simulate::{star_readings, Recording};
@@ -25,11 +26,12 @@ pub fn run(
     fixed: GyroNoise,
     user: Option<GyroNoise>,
     sigma_b0: f64,
-) -> Result<AttitudeResult, String> {
-    let truth = rec.truth_q.as_ref().ok_or_else(|| format!("{}: attitude needs truth columns qw,qx,qy,qz", rec.source))?;
+) -> Result<AttitudeResult, PipelineError> {
+    let data = |m: &str| PipelineError::Data { file: rec.source.clone(), message: m.to_string() };
+    let truth = rec.truth_q.as_ref().ok_or_else(|| data("field 'qw,qx,qy,qz': attitude needs truth columns qw,qx,qy,qz"))?;
     let stars = star_readings(rec, st, seed);
     if stars.len() < 2 {
-        return Err(format!("{}: fewer than 2 star-tracker readings could be made from the truth", rec.source));
+        return Err(data("fewer than 2 star-tracker readings could be made from the truth"));
     }
     let moving = rec.moving.clone();
     let eval = move |k: usize| truth[k].is_some() && moving.as_ref().is_none_or(|m| m[k]);
@@ -38,5 +40,8 @@ pub fn run(
     let mmae = run_ekf(rec, &stars, &NoiseSchedule::PerSample(&id.per_sample), s, sigma_b0, &eval);
     let fixed_run = run_ekf(rec, &stars, &NoiseSchedule::Constant(fixed), s, sigma_b0, &eval);
     let user_run = user.map(|u| run_ekf(rec, &stars, &NoiseSchedule::Constant(u), s, sigma_b0, &eval));
+    if evaluated == 0 {
+        return Err(data("no sample has both a truth attitude and motion to score the attitude error on"));
+    }
     Ok(AttitudeResult { mmae, fixed: fixed_run, user: user_run, fixed_noise: fixed, evaluated, star_readings: stars.len() })
 }

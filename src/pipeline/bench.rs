@@ -11,6 +11,9 @@ use super::progress::Progress;
 use crate::bank::gpu;
 use crate::bank::{fast, Backend, BankConfig, Engine, Grid, Sample};
 use crate::io::out::{write_text_csv, OutDir};
+use crate::pipeline::error::usage;
+use crate::pipeline::report::figure;
+use crate::Result;
 use crate::plot::{self, XySeries};
 use plotters::style::RGBColor;
 use serde_json::json;
@@ -59,24 +62,34 @@ pub struct Row {
     pub bytes_per_hypothesis: f64,
 }
 
-/// The grid of the peers' scenario: n must be a perfect square.
-pub fn peer_grid(n: usize) -> Result<Grid, String> {
-    let k = (n as f64).sqrt().round() as usize;
-    if k * k != n {
-        return Err(format!("N = {n} is not a perfect square (the bench grid is sqrt(N) x sqrt(N))"));
+/// The side of the peers' sqrt(N) x sqrt(N) grid: N must be a perfect square (checked without overflow).
+pub fn peer_side(n: u64) -> Result<usize> {
+    let k = (n as f64).sqrt().round() as u64;
+    if n == 0 || k.checked_mul(k) != Some(n) {
+        return Err(usage("--n", format!("N = {n} is not a positive perfect square (the bench grid is sqrt(N) x sqrt(N))")).into());
     }
-    let h = 10f64.powf(1.5);
-    Grid::log_spaced(k, k, (TRUE_Q / h, TRUE_Q * h), (TRUE_R / h, TRUE_R * h)).map_err(|e| e.to_string())
+    usize::try_from(k).map_err(|_| usage("--n", format!("N = {n} is too large")).into())
 }
 
+/// The grid of the peers' scenario: n must be a perfect square.
+pub fn peer_grid(n: usize) -> Result<Grid> {
+    let k = peer_side(n as u64)?;
+    let h = 10f64.powf(1.5);
+    Ok(Grid::log_spaced(k, k, (TRUE_Q / h, TRUE_Q * h), (TRUE_R / h, TRUE_R * h))?)
+}
+
+/// Memory per hypothesis as the table reports it: the engine's state plus the host's grid copy (Q, R in f64);
+/// for the GPU its device memory.
 fn bytes_per_hypothesis(backend: Backend) -> f64 {
-    // CPU engines: + 16 bytes for the host's copy of the grid (Q, R in f64)
     match backend {
-        Backend::Reference => (3 + 1 + 1) as f64 * 8.0 + 16.0,
+        Backend::Reference => crate::bank::reference::BYTES_PER_HYPOTHESIS as f64,
         Backend::Cpu | Backend::Auto => fast::BYTES_PER_HYPOTHESIS as f64 + 16.0,
         Backend::Gpu => gpu::layout::BYTES_PER_HYPOTHESIS,
     }
 }
+
+/// The files [`write_outputs`] may write.
+pub const BENCH_FILES: &[&str] = &["bench.csv", "summary.json", "bench_throughput.png", "bench_latency.png"];
 
 fn median(v: &mut [f64]) -> f64 {
     v.sort_by(f64::total_cmp);
@@ -91,13 +104,13 @@ fn p99(v: &mut [f64]) -> f64 {
 /// (Q/R = 1e-5: gain ~3e-3, so ~1e4 samples to reach the f64 fixed point), run in blocks of 1000.
 pub const WARMUP: usize = 20_000;
 
-fn measure(backend: Backend, n: usize, mode: &'static str, opt: &BenchOptions, data: &[Sample]) -> Result<Row, String> {
+fn measure(backend: Backend, n: usize, mode: &'static str, opt: &BenchOptions, data: &[Sample]) -> Result<Row> {
     let grid = peer_grid(n)?;
     let block = if mode == "batch" { opt.block } else { 1 };
     let cfg = BankConfig { p0: 1e-2, floor: 0.0, block_len: block };
-    let (mut e, _) = backend.engine(&grid, &cfg).map_err(|e| e.to_string())?;
+    let (mut e, _) = backend.engine(&grid, &cfg)?;
     let name = e.name();
-    let err = |e: crate::bank::BankError| e.to_string();
+    let err = crate::Error::from;
     let at = |k: usize| k % data.len();
     // warm-up (timed: the cold-start throughput), stopped early if it would take over 5x the budget
     let t_warm = Instant::now();
@@ -171,7 +184,7 @@ fn measure(backend: Backend, n: usize, mode: &'static str, opt: &BenchOptions, d
 }
 
 /// Runs the sweep; backends that cannot start (no GPU adapter) are skipped with a note.
-pub fn run(opt: &BenchOptions) -> Result<(Vec<Row>, Vec<String>), String> {
+pub fn run(opt: &BenchOptions) -> Result<(Vec<Row>, Vec<String>)> {
     let data = crate::model::simulate::bias_channel(opt.seed, 65_536, TRUE_Q, TRUE_R, 0);
     let mut notes = Vec::new();
     let mut backends = Vec::new();
@@ -235,7 +248,7 @@ pub fn table(rows: &[Row]) -> String {
 const COLORS: [RGBColor; 4] = [RGBColor(31, 119, 180), RGBColor(214, 39, 40), RGBColor(44, 160, 44), RGBColor(148, 103, 189)];
 
 /// bench.csv, summary.json, bench_throughput.png, bench_latency.png.
-pub fn write_outputs(rows: &[Row], notes: &[String], peers: &serde_json::Value, out: &OutDir, machine: &str) -> Result<(), String> {
+pub fn write_outputs(rows: &[Row], notes: &[String], peers: &serde_json::Value, out: &OutDir, machine: &str) -> Result<()> {
     let csv_rows: Vec<Vec<String>> = rows
         .iter()
         .map(|r| {
@@ -276,7 +289,7 @@ pub fn write_outputs(rows: &[Row], notes: &[String], peers: &serde_json::Value, 
     ];
     write_text_csv(&out.file("bench.csv")?, &hdr, csv_rows)?;
     let summary = json!({ "machine": machine, "scenario": {"q": TRUE_Q, "r": TRUE_R, "grid": "sqrt(N) x sqrt(N), +-1.5 decades"}, "rows": rows, "notes": notes, "peers": peers });
-    std::fs::write(out.file("summary.json")?, serde_json::to_string_pretty(&summary).unwrap()).map_err(|e| e.to_string())?;
+    out.text("summary.json", &(serde_json::to_string_pretty(&summary).unwrap_or_default() + "\n"))?;
     let mut backends: Vec<&str> = rows.iter().map(|r| r.backend.as_str()).collect();
     backends.dedup();
     let series = |mode: &str, f: &dyn Fn(&Row) -> Option<f64>| -> Vec<XySeries> {
@@ -313,26 +326,16 @@ pub fn write_outputs(rows: &[Row], notes: &[String], peers: &serde_json::Value, 
         }
     }
     if !thr.is_empty() {
-        plot::loglog(
-            &out.file("bench_throughput.png")?,
-            &format!("Batch throughput ({machine})"),
-            "hypotheses N",
-            "hypothesis-steps / s",
-            &thr,
-        )?;
+        let title = format!("Batch throughput ({machine})");
+        figure(out, "bench_throughput.png", |p| plot::loglog(p, &title, "hypotheses N", "hypothesis-steps / s", &thr))?;
     }
     let mut lat = series("streaming", &|r| r.latency_median_s.map(|x| x * 1e6));
     for s in &mut lat {
         s.name = format!("{} median", s.name);
     }
     if !lat.is_empty() {
-        plot::loglog(
-            &out.file("bench_latency.png")?,
-            &format!("Streaming latency per sample ({machine})"),
-            "hypotheses N",
-            "latency per sample [us]",
-            &lat,
-        )?;
+        let title = format!("Streaming latency per sample ({machine})");
+        figure(out, "bench_latency.png", |p| plot::loglog(p, &title, "hypotheses N", "latency per sample [us]", &lat))?;
     }
     Ok(())
 }

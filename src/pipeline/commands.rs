@@ -1,79 +1,78 @@
-//! The commands: parse and check the arguments, run the pipeline, write what a person reads.
-use super::identify::{auto_grid, run_bank, GridSpec, Identification, RunOptions};
+//! The commands: check the arguments (before any work), run the pipeline, write what a person reads.
+//! Every failure is a [`crate::Error`]; `main` alone turns it into the exit status.
+use super::error::{ensure_finite, usage, PipelineError};
+use super::identify::{auto_grid, run_bank, GridSpec, Identification, RunOptions, AUTO_SHAPE};
 use super::wref::{bias_channel, WRef};
 use super::{attitude_file, demo, report};
 use crate::attitude::GyroNoise;
-use crate::bank::{grid, Backend, BankConfig, Grid, Sample};
-use crate::cli::{AttitudeArgs, BankArgs, BenchArgs, Common, DemoArgs, IdentifyArgs, InputArgs, SimulateArgs};
-use crate::io::out::{check_new_file, write_csv, write_recording, OutDir};
-use crate::io::{read_recording, RateUnits, ReadOptions};
-use crate::model::{units, RateProfile, Recording, Scenario, StarTracker};
+use crate::bank::{grid, memory, Backend, BankConfig, Grid, Sample};
+use crate::cli::{AttitudeArgs, BankArgs, BenchArgs, BenchMode, Common, DemoArgs, IdentifyArgs, InputArgs, Profile, SimulateArgs};
+use crate::io::out::{check_new_file, write_recording, OutDir};
+use crate::io::{read_recording, ReadOptions};
+use crate::model::{RateProfile, Recording, Scenario, StarTracker};
 use crate::plot::{self, Series};
+use crate::Result;
 use serde_json::json;
 use std::io::IsTerminal;
 use std::time::Instant;
 
-/// A command's failure: the message and the exit code (2 = bad input or usage, 1 = anything else).
-#[derive(Debug)]
-pub struct CmdError {
-    pub message: String,
-    pub code: u8,
-}
-
-fn usage(m: impl Into<String>) -> CmdError {
-    CmdError { message: m.into(), code: 2 }
-}
-fn failed(m: impl Into<String>) -> CmdError {
-    CmdError { message: m.into(), code: 1 }
-}
-
-fn backend(c: &Common) -> Result<Backend, CmdError> {
-    Backend::parse(&c.backend).map_err(|e| usage(format!("--backend: {e}")))
-}
+/// The fewest usable samples an identification runs on.
+pub const MIN_SAMPLES: usize = 10;
 
 fn progress(c: &Common) -> bool {
     !c.quiet && std::io::stderr().is_terminal()
 }
 
-pub fn demo(a: DemoArgs) -> Result<(), CmdError> {
+fn positive(option: &str, v: f64) -> Result<()> {
+    if v.is_finite() && v > 0.0 {
+        Ok(())
+    } else {
+        Err(usage(option, format!("{v} must be a positive finite number")).into())
+    }
+}
+
+pub fn demo(a: DemoArgs) -> Result<()> {
     let t0 = Instant::now();
     if a.grid_n == 0 || a.grid_n.is_multiple_of(2) {
-        return Err(usage(format!("--grid-n {}: must be odd (the truth is the centre point)", a.grid_n)));
+        return Err(usage("--grid-n", format!("{} must be odd (the truth is the centre point)", a.grid_n)).into());
     }
-    let out = OutDir::create(&a.out, a.common.force).map_err(usage)?;
+    let n = memory::grid_count(a.grid_n, a.grid_n)?;
     let s = Scenario::demo(a.seed);
+    // the histories: E[Q], E[R] per sample and, for small grids, each hypothesis' bias and weight
+    let extra = (s.n_samples() as u64).saturating_mul(16);
+    memory::check_named(&format!("grid {0}x{0}", a.grid_n), n, a.common.backend, extra)?;
+    let out = OutDir::plan(&a.out, a.common.force, demo::DEMO_FILES)?;
     let opt = demo::DemoOptions {
-        backend: backend(&a.common)?,
+        backend: a.common.backend,
         grid_n: a.grid_n,
         progress: progress(&a.common),
         record_hypotheses: a.grid_n <= 15,
     };
-    let d = demo::run(&s, &opt).map_err(failed)?;
-    demo::write_outputs(&d, &out, t0.elapsed().as_secs_f64()).map_err(failed)
+    let d = demo::run(&s, &opt)?;
+    demo::write_outputs(&d, &out, t0.elapsed().as_secs_f64())
 }
 
-fn three(s: &str, what: &str) -> Result<[f64; 3], CmdError> {
-    let v: Result<Vec<f64>, _> = s.split(',').map(|x| x.trim().parse::<f64>()).collect();
-    match v.map_err(|_| usage(format!("{what} '{s}': not a number list")))?.as_slice() {
+fn three(s: &str, what: &str) -> Result<[f64; 3]> {
+    let v: std::result::Result<Vec<f64>, _> = s.split(',').map(|x| x.trim().parse::<f64>()).collect();
+    match v.map_err(|_| usage(what, format!("'{s}' is not a number list")))?.as_slice() {
         [x] => Ok([*x; 3]),
         [x, y, z] => Ok([*x, *y, *z]),
-        _ => Err(usage(format!("{what} '{s}': give one value or three comma-separated"))),
+        _ => Err(usage(what, format!("'{s}': give one value or three comma-separated")).into()),
     }
 }
 
-pub fn simulate(a: SimulateArgs) -> Result<(), CmdError> {
-    check_new_file(&a.out, a.force).map_err(usage)?;
-    let profile = match a.profile.as_str() {
-        "static" => RateProfile::Static,
-        "constant" => RateProfile::Constant { rate: three(&a.rate, "--rate")? },
-        "slew" => RateProfile::default_slew(),
-        p => return Err(usage(format!("--profile '{p}': expected static, constant or slew"))),
+pub fn simulate(a: SimulateArgs) -> Result<()> {
+    check_new_file(&a.out, a.force)?;
+    let profile = match a.profile {
+        Profile::Static => RateProfile::Static,
+        Profile::Constant => RateProfile::Constant { rate: three(&a.rate, "--rate")? },
+        Profile::Slew => RateProfile::default_slew(),
     };
     let s =
         Scenario { dt: a.dt, duration_s: a.duration, q: three(&a.q, "--q")?, r: three(&a.r, "--r")?, profile, ..Scenario::demo(a.seed) };
-    s.validate().map_err(|e| usage(format!("scenario: {e}")))?;
+    s.validate()?;
     let rec = crate::model::simulate(&s);
-    write_recording(&a.out, &rec).map_err(failed)?;
+    write_recording(&a.out, &rec)?;
     report::print_table(
         "mmae simulate",
         &[
@@ -86,67 +85,130 @@ pub fn simulate(a: SimulateArgs) -> Result<(), CmdError> {
     Ok(())
 }
 
-fn load(i: &InputArgs) -> Result<(Recording, WRef, Vec<Sample>), CmdError> {
-    let opt = ReadOptions {
-        units: RateUnits::parse(&i.units).map_err(|e| usage(format!("--units: {e}")))?,
-        dt: i.dt,
-        gyro_offset_s: i.gyro_offset,
-        ..Default::default()
-    };
+/// Checks the options of a file command that need no data (so a bad one fails before the file is read).
+fn check_input_args(i: &InputArgs) -> Result<()> {
     if let Some(dt) = i.dt {
-        if !(dt.is_finite() && dt > 0.0) {
-            return Err(usage(format!("--dt {dt}: must be positive")));
+        positive("--dt", dt)?;
+    }
+    positive("--full-scale", i.full_scale)?;
+    if !i.gyro_offset.is_finite() {
+        return Err(usage("--gyro-offset", "must be a finite number of seconds").into());
+    }
+    Ok(())
+}
+
+/// The grid the options ask for, checked against this machine's memory before anything is read.
+fn check_bank_args(b: &BankArgs, backend: Backend) -> Result<GridSpec> {
+    let spec = GridSpec {
+        shape: b.grid.as_deref().map(grid::parse_shape).transpose().map_err(|e| usage("--grid", e))?,
+        q_range: b.q_range.as_deref().map(grid::parse_range).transpose().map_err(|e| usage("--q-range", e))?,
+        r_range: b.r_range.as_deref().map(grid::parse_range).transpose().map_err(|e| usage("--r-range", e))?,
+    };
+    positive("--bias-prior-sigma", b.bias_prior_sigma)?;
+    if b.block == 0 {
+        return Err(usage("--block", "must be at least 1").into());
+    }
+    if !(b.floor.is_finite() && b.floor >= 0.0 && b.floor < 1.0) {
+        return Err(usage("--floor", format!("{} must be in [0, 1)", b.floor)).into());
+    }
+    let (nq, nr) = spec.shape.unwrap_or(AUTO_SHAPE);
+    memory::check_named(&format!("grid {nq}x{nr}"), memory::grid_count(nq, nr)?, backend, 0)?;
+    Ok(spec)
+}
+
+/// Per-axis checks of the bias channel that the model needs: no axis may be constant (a stuck or saturated
+/// sensor gives the bank nothing to weigh and the fit a zero variance).
+fn check_channel(rec: &Recording, samples: &[Sample], w: WRef) -> Result<()> {
+    let data = |m: String| PipelineError::Data { file: rec.source.clone(), message: m };
+    let used = samples.iter().filter(|s| s.valid).count();
+    if used < MIN_SAMPLES {
+        let m = if rec.len() < MIN_SAMPLES {
+            format!("the file has {} samples; at least {MIN_SAMPLES} are needed", rec.len())
+        } else {
+            format!(
+                "the file has {} samples, but only {used} are usable with the '{}' reference rate; at least {MIN_SAMPLES} are needed",
+                rec.len(),
+                w.name()
+            )
+        };
+        return Err(data(m).into());
+    }
+    for (a, axis) in ["x", "y", "z"].iter().enumerate() {
+        let vals = samples.iter().filter(|s| s.valid).map(|s| s.z[a]);
+        let (mut lo, mut hi) = (f64::INFINITY, f64::NEG_INFINITY);
+        for v in vals {
+            lo = lo.min(v);
+            hi = hi.max(v);
+        }
+        if hi <= lo {
+            return Err(data(format!(
+                "the gyro's {axis} channel has zero variance (every usable reading minus the reference rate is {lo:e} rad/s): a stuck or saturated sensor?"
+            ))
+            .into());
         }
     }
-    let path = i.file.display().to_string();
-    let rec = read_recording(&path, &opt).map_err(|e| usage(e.to_string()))?;
-    let w = match &i.w_ref {
-        Some(s) => WRef::parse(s).map_err(usage)?,
-        None => WRef::default_for(&rec),
+    Ok(())
+}
+
+fn load(i: &InputArgs) -> Result<(Recording, WRef, Vec<Sample>)> {
+    let opt = ReadOptions {
+        units: i.units,
+        dt: i.dt,
+        time_unit: i.time_unit,
+        gyro_offset_s: i.gyro_offset,
+        full_scale_rad_s: i.full_scale.to_radians(),
+        ..Default::default()
     };
-    let samples = bias_channel(&rec, w).map_err(usage)?;
-    if samples.iter().filter(|s| s.valid).count() < 10 {
-        return Err(usage(format!("{path}: fewer than 10 usable samples for --w-ref {}", w.name())));
-    }
+    let path = i.file.display().to_string();
+    let rec = read_recording(&path, &opt)?;
+    let w = i.w_ref.unwrap_or_else(|| WRef::default_for(&rec));
+    let samples = bias_channel(&rec, w)?;
+    check_channel(&rec, &samples, w)?;
     Ok((rec, w, samples))
 }
 
-fn identify_samples(rec: &Recording, samples: &[Sample], b: &BankArgs, c: &Common) -> Result<Identification, CmdError> {
-    let spec = GridSpec {
-        shape: b.grid.as_deref().map(grid::parse_shape).transpose().map_err(|e| usage(format!("--grid: {e}")))?,
-        q_range: b.q_range.as_deref().map(grid::parse_range).transpose().map_err(|e| usage(format!("--q-range: {e}")))?,
-        r_range: b.r_range.as_deref().map(grid::parse_range).transpose().map_err(|e| usage(format!("--r-range: {e}")))?,
-    };
-    if !(b.bias_prior_sigma.is_finite() && b.bias_prior_sigma > 0.0) {
-        return Err(usage(format!("--bias-prior-sigma {}: must be positive", b.bias_prior_sigma)));
-    }
+fn identify_samples(rec: &Recording, samples: &[Sample], spec: &GridSpec, b: &BankArgs, c: &Common) -> Result<Identification> {
     let p0 = b.bias_prior_sigma * b.bias_prior_sigma;
+    let (nq, nr) = spec.shape.unwrap_or(AUTO_SHAPE);
+    // again with the data's size: the histories hold E[Q], E[R] per sample
+    memory::check_named(&format!("grid {nq}x{nr}"), memory::grid_count(nq, nr)?, c.backend, (samples.len() as u64).saturating_mul(16))?;
     let (grid, ml, how) = match (spec.shape, spec.q_range, spec.r_range) {
         (Some((nq, nr)), Some(q), Some(r)) => {
-            let g = Grid::log_spaced(nq, nr, q, r).map_err(|e| usage(e.to_string()))?;
+            let g = Grid::log_spaced(nq, nr, q, r)?;
             (g, None, format!("{nq}x{nr} log-spaced over the given ranges"))
         }
         _ => {
-            let (g, ml, how) = auto_grid(samples, &spec, p0, progress(c)).map_err(usage)?;
+            let (g, ml, how) = auto_grid(samples, spec, p0, progress(c), &rec.source)?;
             (g, Some(ml), how)
         }
     };
     let cfg = BankConfig { p0, floor: b.floor, block_len: b.block };
-    let opt = RunOptions { cfg, backend: backend(c)?, record_hypotheses: false, max_points: 2000, progress: progress(c) };
-    run_bank(samples, &rec.t, grid, how, ml, &opt).map_err(usage)
+    let opt = RunOptions { cfg, backend: c.backend, record_hypotheses: false, max_points: 2000, progress: progress(c) };
+    let id = run_bank(samples, &rec.t, grid, how, ml, &opt)?;
+    report::check_identification(&id, rec.dt())?;
+    Ok(id)
 }
 
-pub fn identify(a: IdentifyArgs) -> Result<(), CmdError> {
+/// The output folder of a file command, checked (not created) before any work.
+fn plan_out(o: &crate::cli::OutputArgs, force: bool, files: &[&str]) -> Result<Option<OutDir>> {
+    let mut all = vec!["summary.json"];
+    all.extend_from_slice(files);
+    Ok(o.out.as_ref().map(|p| OutDir::plan(p, force, &all)).transpose()?)
+}
+
+pub fn identify(a: IdentifyArgs) -> Result<()> {
     let t0 = Instant::now();
-    let out = a.output.out.as_ref().map(|p| OutDir::create(p, a.common.force)).transpose().map_err(usage)?;
+    check_input_args(&a.input)?;
+    let spec = check_bank_args(&a.bank, a.common.backend)?;
+    let out = plan_out(&a.output, a.common.force, report::IDENTIFICATION_FILES)?;
     let (rec, w, samples) = load(&a.input)?;
     let t_load = t0.elapsed().as_secs_f64();
-    let id = identify_samples(&rec, &samples, &a.bank, &a.common)?;
+    let id = identify_samples(&rec, &samples, &spec, &a.bank, &a.common)?;
     let dt = rec.dt();
     let truth = rec.truth_qr.map(|(q, r)| (q[0], r[0]));
     let mut files = Vec::new();
     if let Some(o) = &out {
-        files = report::write_identification_outputs(o, &id, truth).map_err(failed)?;
+        files = report::write_identification_outputs(o, &id, truth)?;
     }
     let summary = json!({
         "command": "identify",
@@ -162,34 +224,40 @@ pub fn identify(a: IdentifyArgs) -> Result<(), CmdError> {
         vec![("file".into(), rec.source.clone()), ("samples, w_ref".into(), format!("{} at {:.4} s, {}", rec.len(), dt, w.name()))];
     rows.extend(report::identification_rows(&id, dt, truth));
     rows.push(("grid".into(), id.grid_how.clone()));
-    report::finish(out.as_ref(), &summary, a.output.json, "mmae identify", &rows).map_err(failed)?;
-    Ok(())
+    report::finish(out.as_ref(), &summary, a.output.json, "mmae identify", &rows)
 }
 
-pub fn attitude(a: AttitudeArgs) -> Result<(), CmdError> {
+/// The files `mmae attitude` writes beside the identification's.
+pub const ATTITUDE_FILES: &[&str] = &["attitude_error.png", "attitude.csv"];
+
+pub fn attitude(a: AttitudeArgs) -> Result<()> {
     let t0 = Instant::now();
-    let out = a.output.out.as_ref().map(|p| OutDir::create(p, a.common.force)).transpose().map_err(usage)?;
-    for (n, v) in [("--star-rate", a.star_rate), ("--star-sigma", a.star_sigma)] {
-        if !(v.is_finite() && v > 0.0) {
-            return Err(usage(format!("{n} {v}: must be positive")));
-        }
-    }
-    let preset = units::Preset::parse(&a.preset).ok_or_else(|| usage(format!("--preset '{}': known presets: adis16400", a.preset)))?;
+    check_input_args(&a.input)?;
+    positive("--star-rate", a.star_rate)?;
+    positive("--star-sigma", a.star_sigma)?;
+    let preset = a.preset;
     let user = match (a.user_q, a.user_r) {
         (Some(q), Some(r)) if q > 0.0 && r > 0.0 && q.is_finite() && r.is_finite() => Some(GyroNoise { q, r }),
         (None, None) => None,
-        _ => return Err(usage("--user-q and --user-r go together and must be positive")),
+        _ => return Err(usage("--user-q, --user-r", "go together and must be positive finite numbers").into()),
     };
+    let spec = check_bank_args(&a.bank, a.common.backend)?;
+    let mut files_planned = report::IDENTIFICATION_FILES.to_vec();
+    files_planned.extend_from_slice(ATTITUDE_FILES);
+    let out = plan_out(&a.output, a.common.force, &files_planned)?;
     let (rec, w, samples) = load(&a.input)?;
     if rec.truth_q.is_none() {
-        return Err(usage(format!("{}: field 'qw,qx,qy,qz': attitude needs a truth attitude", rec.source)));
+        return Err(PipelineError::Data { file: rec.source.clone(), message: "field 'qw,qx,qy,qz': attitude needs a truth attitude".into() }.into());
     }
-    let id = identify_samples(&rec, &samples, &a.bank, &a.common)?;
+    let id = identify_samples(&rec, &samples, &spec, &a.bank, &a.common)?;
     let dt = rec.dt();
     let (fq, fr) = preset.spec().qr(dt);
     let fixed = GyroNoise { q: fq, r: fr };
     let st = StarTracker { rate_hz: a.star_rate, sigma_rad: a.star_sigma };
-    let r = attitude_file::run(&rec, &id, &st, a.seed, fixed, user, a.bank.bias_prior_sigma).map_err(usage)?;
+    let r = attitude_file::run(&rec, &id, &st, a.seed, fixed, user, a.bank.bias_prior_sigma)?;
+    let mut finite = vec![("RMS error with MMAE noise", r.mmae.rms), ("RMS error with preset noise", r.fixed.rms)];
+    finite.extend(r.user.as_ref().map(|u| ("RMS error with user noise", u.rms)));
+    ensure_finite("attitude EKF", &finite)?;
     let mut files = Vec::new();
     if let Some(o) = &out {
         let n = rec.len();
@@ -218,24 +286,23 @@ pub fn attitude(a: AttitudeArgs) -> Result<(), CmdError> {
                 legend: true,
             });
         }
-        plot::lines(
-            &o.file("attitude_error.png").map_err(usage)?,
-            "Attitude error against the truth (paper Fig. 10)",
-            "time [s]",
-            "error [rad]",
-            &s,
-            true,
-        )
-        .map_err(failed)?;
-        write_csv(
-            &o.file("attitude.csv").map_err(usage)?,
-            &["t_s", "err_mmae_rad", "err_fixed_rad", "err_user_rad"],
-            ks.iter()
-                .map(|&k| vec![rec.t[k], r.mmae.err_angle[k], r.fixed.err_angle[k], r.user.as_ref().map_or(f64::NAN, |u| u.err_angle[k])]),
-        )
-        .map_err(failed)?;
-        files = report::write_identification_outputs(o, &id, None).map_err(failed)?;
-        files.extend(["attitude_error.png".into(), "attitude.csv".into()]);
+        files = report::write_identification_outputs(o, &id, None)?;
+        files.push(report::figure(o, "attitude_error.png", |p| {
+            plot::lines(p, "Attitude error against the truth (paper Fig. 10)", "time [s]", "error [rad]", &s, true)
+        })?);
+        let mut header = vec!["t_s", "err_mmae_rad", "err_fixed_rad"];
+        if r.user.is_some() {
+            header.push("err_user_rad");
+        }
+        files.push(o.csv(
+            "attitude.csv",
+            &header,
+            ks.iter().map(|&k| {
+                let mut row = vec![rec.t[k], r.mmae.err_angle[k], r.fixed.err_angle[k]];
+                row.extend(r.user.as_ref().map(|u| u.err_angle[k]));
+                row
+            }),
+        )?);
     }
     let summary = json!({
         "command": "attitude",
@@ -263,42 +330,37 @@ pub fn attitude(a: AttitudeArgs) -> Result<(), CmdError> {
         rows.push(("RMS error, user noise".into(), format!("{:.4e} rad (mean {:.4e})", u.rms, u.mean)));
     }
     rows.push(("improvement MMAE vs preset".into(), format!("{:.1}%", 100.0 * (1.0 - r.mmae.rms / r.fixed.rms))));
-    report::finish(out.as_ref(), &summary, a.output.json, "mmae attitude", &rows).map_err(failed)?;
-    Ok(())
+    report::finish(out.as_ref(), &summary, a.output.json, "mmae attitude", &rows)
 }
 
-pub fn bench(a: BenchArgs) -> Result<(), CmdError> {
+pub fn bench(a: BenchArgs) -> Result<()> {
     use super::{bench, peers};
-    let ns: Vec<usize> =
-        a.n.split(',')
-            .map(|x| x.trim().parse::<usize>().map_err(|_| usage(format!("--n '{}': not a list of integers", a.n))))
-            .collect::<Result<_, _>>()?;
-    for &n in &ns {
-        bench::peer_grid(n).map_err(|e| usage(format!("--n: {e}")))?;
+    let mut ns = Vec::with_capacity(a.n.len());
+    for &n in &a.n {
+        ns.push(bench::peer_side(n).map(|k| k * k)?);
     }
-    let backends: Vec<Backend> = a
-        .backends
-        .split(',')
-        .map(|b| match Backend::parse(b.trim()) {
-            Ok(Backend::Auto) => Err(usage("--backends: name the backends to time (reference, cpu, gpu), not auto")),
-            Ok(b) => Ok(b),
-            Err(e) => Err(usage(format!("--backends: {e}"))),
-        })
-        .collect::<Result<_, _>>()?;
-    let (batch, streaming) = match a.mode.as_str() {
-        "both" => (true, true),
-        "batch" => (true, false),
-        "streaming" => (false, true),
-        m => return Err(usage(format!("--mode '{m}': expected batch, streaming or both"))),
+    if a.backends.contains(&Backend::Auto) {
+        return Err(usage("--backends", "name the backends to time (reference, cpu, gpu), not auto").into());
+    }
+    for &b in &a.backends {
+        for &n in &ns {
+            memory::check_named(&format!("bench N = {n}"), n as u64, b, 0)?;
+        }
+    }
+    let (batch, streaming) = match a.mode {
+        BenchMode::Both => (true, true),
+        BenchMode::Batch => (true, false),
+        BenchMode::Streaming => (false, true),
     };
-    if a.block == 0 || !(a.budget.is_finite() && a.budget > 0.0) {
-        return Err(usage("--block must be >= 1 and --budget > 0"));
+    if a.block == 0 {
+        return Err(usage("--block", "must be at least 1").into());
     }
-    let out = OutDir::create(&a.out, a.force).map_err(usage)?;
+    positive("--budget", a.budget)?;
+    let out = OutDir::plan(&a.out, a.force, bench::BENCH_FILES)?;
     let show = !a.quiet && std::io::stderr().is_terminal();
     let opt = bench::BenchOptions {
         ns: ns.clone(),
-        backends,
+        backends: a.backends.clone(),
         batch,
         streaming,
         block: a.block,
@@ -309,12 +371,11 @@ pub fn bench(a: BenchArgs) -> Result<(), CmdError> {
     let machine = bench::machine();
     // the peers first: a failure there (no python3, no network for pip) costs nothing of the sweep
     let peers = if a.peers {
-        peers::run(&peers::PeerOptions { dir: a.peers_dir.clone(), venv: a.venv.clone() }, &ns, !a.quiet)
-            .map_err(|e| failed(format!("--peers: {e}")))?
+        peers::run(&peers::PeerOptions { dir: a.peers_dir.clone(), venv: a.venv.clone() }, &ns, !a.quiet).map_err(PipelineError::Peers)?
     } else {
         serde_json::Value::Null
     };
-    let (rows, notes) = bench::run(&opt).map_err(failed)?;
+    let (rows, notes) = bench::run(&opt)?;
     println!("machine: {machine}");
     for n in &notes {
         println!("note: {n}");
@@ -336,7 +397,7 @@ pub fn bench(a: BenchArgs) -> Result<(), CmdError> {
             }
         }
     }
-    bench::write_outputs(&rows, &notes, &peers, &out, &machine).map_err(failed)?;
+    bench::write_outputs(&rows, &notes, &peers, &out, &machine)?;
     println!("outputs: {}", out.path.display());
     Ok(())
 }

@@ -7,7 +7,9 @@ use super::report;
 use super::wref::{bias_channel, WRef};
 use crate::attitude::GyroNoise;
 use crate::bank::{Backend, BankConfig, Grid};
-use crate::io::out::{write_csv, OutDir};
+use crate::io::out::OutDir;
+use crate::Result;
+use report::figure;
 use crate::model::simulate::{simulate, star_readings, Recording};
 use crate::model::Scenario;
 use crate::plot::{self, Series};
@@ -52,7 +54,7 @@ impl DemoResult {
 }
 
 /// Runs the demo pipeline in memory.
-pub fn run(s: &Scenario, opt: &DemoOptions) -> Result<DemoResult, String> {
+pub fn run(s: &Scenario, opt: &DemoOptions) -> Result<DemoResult> {
     s.validate()?;
     let mut seconds = Vec::new();
     let t0 = Instant::now();
@@ -83,10 +85,30 @@ fn mean(v: &[f64]) -> f64 {
     v.iter().sum::<f64>() / v.len().max(1) as f64
 }
 
+/// Every file [`write_outputs`] may write (checked before the run, [`OutDir::plan`]).
+pub const DEMO_FILES: &[&str] = &[
+    "summary.json",
+    "identification.csv",
+    "attitude.csv",
+    "fig2_bank_bias.png",
+    "fig3_weights.png",
+    "fig4_q_estimate.png",
+    "fig5_r_estimate.png",
+    "fig6_mmae_bias.png",
+    "fig7_attitude_error.png",
+    "fig8_bias_error.png",
+    "posterior_heatmap.png",
+];
+
 /// Writes the table, figures, CSVs and summary.json of a demo run.
-pub fn write_outputs(d: &DemoResult, out: &OutDir, total_s: f64) -> Result<(), String> {
+pub fn write_outputs(d: &DemoResult, out: &OutDir, total_s: f64) -> Result<()> {
     let t0 = Instant::now();
     let s = &d.scenario;
+    report::check_identification(&d.id, s.dt)?;
+    super::error::ensure_finite(
+        "attitude EKF",
+        &[("RMS error with MMAE noise", d.mmae.rms), ("RMS error with mis-set noise", d.fixed.rms), ("RMS error with true noise", d.oracle.rms)],
+    )?;
     let truth = Some((s.q[0], s.r[0]));
     let id = &d.id;
     let mut files = report::write_identification_outputs(out, id, truth)?;
@@ -108,14 +130,13 @@ pub fn write_outputs(d: &DemoResult, out: &OutDir, total_s: f64) -> Result<(), S
             })
             .collect();
         fig2.push(Series { name: "true bias".into(), x: &h.t, y: true_bx.clone(), color: plot::TRUTH, width: 3, legend: true });
-        plot::lines(
-            &out.file("fig2_bank_bias.png")?,
+        figure(out, "fig2_bank_bias.png", |p| plot::lines(p,
             "Bias estimates of the bank's filters, x axis (Fig. 2)",
             "time [s]",
             "bias [rad/s]",
             &fig2,
             false,
-        )?;
+        ))?;
         let mut fig3: Vec<Series> = (0..n)
             .map(|i| Series {
                 name: if i == d.truth_index { "true filter".into() } else { format!("filter {i}") },
@@ -128,14 +149,13 @@ pub fn write_outputs(d: &DemoResult, out: &OutDir, total_s: f64) -> Result<(), S
             .collect();
         // draw the true filter last, on top
         fig3.sort_by_key(|s| s.width);
-        plot::lines(
-            &out.file("fig3_weights.png")?,
+        figure(out, "fig3_weights.png", |p| plot::lines(p,
             "Posterior weight of each filter (Fig. 3), true filter bold",
             "time [s]",
             "p_i",
             &fig3,
             false,
-        )?;
+        ))?;
         let mut fig6: Vec<Series> = (0..n)
             .map(|i| Series {
                 name: format!("filter {i}"),
@@ -155,14 +175,13 @@ pub fn write_outputs(d: &DemoResult, out: &OutDir, total_s: f64) -> Result<(), S
             width: 2,
             legend: true,
         });
-        plot::lines(
-            &out.file("fig6_mmae_bias.png")?,
+        figure(out, "fig6_mmae_bias.png", |p| plot::lines(p,
             "MMAE bias estimate, the filters and the truth, x axis (Fig. 6)",
             "time [s]",
             "bias [rad/s]",
             &fig6,
             false,
-        )?;
+        ))?;
         files.extend(["fig2_bank_bias.png".into(), "fig3_weights.png".into(), "fig6_mmae_bias.png".into()]);
     }
     // attitude figures and CSV, decimated to ~3000 points
@@ -190,24 +209,23 @@ pub fn write_outputs(d: &DemoResult, out: &OutDir, total_s: f64) -> Result<(), S
             legend: true,
         },
     ];
-    plot::lines(&out.file("fig7_attitude_error.png")?, "Attitude error angle (Fig. 7)", "time [s]", "error [rad]", &fig7, false)?;
+    figure(out, "fig7_attitude_error.png", |p| plot::lines(p, "Attitude error angle (Fig. 7)", "time [s]", "error [rad]", &fig7, false))?;
     let bnorm = |r: &EkfRun| ks.iter().map(|&k| r.bias_err[k].iter().map(|x| x * x).sum::<f64>().sqrt()).collect::<Vec<f64>>();
     let (berr_fixed, berr_mmae) = (bnorm(&d.fixed), bnorm(&d.mmae));
     let fig8 = vec![
         Series { name: "EKF with fixed (mis-set) noise".into(), x: &t, y: berr_fixed.clone(), color: plot::FIXED, width: 1, legend: true },
         Series { name: "EKF with MMAE noise".into(), x: &t, y: berr_mmae.clone(), color: plot::MMAE, width: 1, legend: true },
     ];
-    plot::lines(
-        &out.file("fig8_bias_error.png")?,
+    figure(out, "fig8_bias_error.png", |p| plot::lines(p,
         "Bias estimation error |b - b_hat| (Fig. 8)",
         "time [s]",
         "error [rad/s]",
         &fig8,
         false,
-    )?;
+    ))?;
     files.extend(["fig7_attitude_error.png".into(), "fig8_bias_error.png".into()]);
-    write_csv(
-        &out.file("attitude.csv")?,
+    out.csv(
+        "attitude.csv",
         &["t_s", "err_mmae_rad", "err_fixed_rad", "err_oracle_rad", "berr_mmae_rad_s", "berr_fixed_rad_s"],
         (0..ks.len()).map(|j| {
             let k = ks[j];

@@ -3,7 +3,9 @@
 use crate::attitude::GyroNoise;
 use crate::bank::likelihood::{ml_fit, MlFit};
 use crate::bank::{Backend, Bank, BankConfig, Grid, Moments, Sample};
+use crate::pipeline::error::PipelineError;
 use crate::pipeline::progress::Progress;
+use crate::Result;
 
 /// The grid the user asked for; `None` fields are chosen from the data (see [`auto_grid`]).
 #[derive(Debug, Clone, Copy, Default, PartialEq)]
@@ -46,12 +48,28 @@ pub fn moment_start(samples: &[Sample]) -> (f64, f64) {
 /// +-0.001 decade in R, at most +-3 decades; density [`AUTO_SHAPE`] unless given. The spacing is then a
 /// fraction of the posterior width, so the posterior moments resolve the ML value instead of snapping to a
 /// grid point. Returns the grid, the fit and a sentence saying how it was chosen.
-pub fn auto_grid(samples: &[Sample], spec: &GridSpec, p0: f64, progress: bool) -> Result<(Grid, MlFit, String), String> {
+///
+/// `source` names the data in errors: a start or fit that is not finite or not positive (a stuck,
+/// saturated or overflowing channel) is reported against it, not as a grid error.
+pub fn auto_grid(samples: &[Sample], spec: &GridSpec, p0: f64, progress: bool, source: &str) -> Result<(Grid, MlFit, String)> {
+    let data = |m: String| PipelineError::Data { file: source.to_string(), message: m };
     let (q0, r0) = moment_start(samples);
-    if progress {
-        eprintln!("choosing the grid: maximum-likelihood fit over {} samples ...", samples.len());
+    if !(q0.is_finite() && q0 > 0.0 && r0.is_finite() && r0 > 0.0) {
+        return Err(data(format!(
+            "the readings' increments give no usable noise estimate (start Q = {q0:e}, R = {r0:e}): a stuck, saturated or overflowing sensor?"
+        ))
+        .into());
     }
-    let ml = ml_fit(samples, q0, r0, p0);
+    let pb = Progress::counter("ML fit", "likelihood passes", progress);
+    let ml = ml_fit(samples, q0, r0, p0, &|n, best| pb.count(n as u64, &format!("best ln L {best:.6e}")));
+    pb.finish();
+    if !(ml.q.is_finite() && ml.q > 0.0 && ml.r.is_finite() && ml.r > 0.0 && ml.log_likelihood.is_finite()) {
+        return Err(data(format!(
+            "the maximum-likelihood fit did not converge (Q = {:e}, R = {:e}, ln L = {:e}): the data do not follow the bias + white-noise model",
+            ml.q, ml.r, ml.log_likelihood
+        ))
+        .into());
+    }
     let half = |crb: f64, v: f64, min_dec: f64| {
         // no finite CRB (flat or non-concave likelihood): +-1.5 decades, as the paper-style grids
         let w = if (crb / v).is_finite() { 8.0 * crb / v } else { 1.5 * std::f64::consts::LN_10 };
@@ -61,7 +79,7 @@ pub fn auto_grid(samples: &[Sample], spec: &GridSpec, p0: f64, progress: bool) -
     let q_range = spec.q_range.unwrap_or(((ml.q.ln() - hq).exp(), (ml.q.ln() + hq).exp()));
     let r_range = spec.r_range.unwrap_or(((ml.r.ln() - hr).exp(), (ml.r.ln() + hr).exp()));
     let (nq, nr) = spec.shape.unwrap_or(AUTO_SHAPE);
-    let grid = Grid::log_spaced(nq, nr, q_range, r_range).map_err(|e| e.to_string())?;
+    let grid = Grid::log_spaced(nq, nr, q_range, r_range)?;
     let how = format!(
         "moment start (Q {q0:.3e}, R {r0:.3e}) -> ML (Q {:.3e}, R {:.3e}); Q range {} and R range {} ({}), {nq}x{nr} log-spaced",
         ml.q,
@@ -118,8 +136,8 @@ pub fn run_bank(
     grid_how: String,
     ml: Option<MlFit>,
     opt: &RunOptions,
-) -> Result<Identification, String> {
-    let mut bank = Bank::new(grid, opt.cfg, opt.backend).map_err(|e| e.to_string())?;
+) -> Result<Identification> {
+    let mut bank = Bank::new(grid, opt.cfg, opt.backend)?;
     if let Some(note) = bank.note() {
         eprintln!("{note}");
     }
@@ -149,19 +167,23 @@ pub fn run_bank(
             let from = last_done;
             per_sample.extend(std::iter::repeat_n(GyroNoise { q: m.q_mean, r: m.r_mean }, done - from));
             last_done = done;
-        })
-        .map_err(|e| e.to_string())?;
+        })?;
         let m = bank.moments();
         record(bank.samples_done(), &m, &mut h);
         if opt.record_hypotheses {
-            h.hyp_bias_x.push(bank.biases().map_err(|e| e.to_string())?.iter().map(|b| b[0]).collect());
-            h.hyp_weight.push(bank.posterior().map_err(|e| e.to_string())?);
+            h.hyp_bias_x.push(bank.biases()?.iter().map(|b| b[0]).collect());
+            h.hyp_weight.push(bank.posterior()?);
         }
         pb.set(bank.samples_done() as u64);
     }
     pb.finish();
     let bank_seconds = t0.elapsed().as_secs_f64();
-    let posterior = bank.posterior().map_err(|e| e.to_string())?;
+    let posterior = bank.posterior()?;
+    let m = bank.moments();
+    super::error::ensure_finite(
+        "bank",
+        &[("E[Q]", m.q_mean), ("E[R]", m.r_mean), ("std Q", m.q_std()), ("std R", m.r_std()), ("MAP p", m.map_p), ("E[b]", m.b_mean.iter().sum())],
+    )?;
     Ok(Identification {
         grid: bank.grid().clone(),
         grid_how,

@@ -5,8 +5,11 @@ pub mod bench;
 pub mod commands;
 pub mod demo;
 pub mod ekf_run;
+pub mod error;
 pub mod identify;
 pub mod peers;
 pub mod progress;
 pub mod report;
 pub mod wref;
+
+pub use error::PipelineError;

@@ -15,6 +15,23 @@ impl Progress {
         pb.set_prefix(what.to_string());
         Progress(Some(pb))
     }
+    /// A counter for work of unknown length (the ML fit's likelihood passes), with a message.
+    pub fn counter(what: &str, unit: &str, enabled: bool) -> Self {
+        if !enabled {
+            return Progress(None);
+        }
+        let pb = ProgressBar::new_spinner();
+        pb.set_style(ProgressStyle::with_template(&format!("{{prefix:>8}} {{spinner}} {{pos}} {unit} {{elapsed_precise}}  {{msg}}")).unwrap());
+        pb.set_prefix(what.to_string());
+        Progress(Some(pb))
+    }
+    /// Sets a counter's count and message.
+    pub fn count(&self, v: u64, msg: &str) {
+        if let Some(p) = &self.0 {
+            p.set_position(v);
+            p.set_message(msg.to_string());
+        }
+    }
     pub fn set(&self, v: u64) {
         if let Some(p) = &self.0 {
             p.set_position(v);

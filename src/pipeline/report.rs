@@ -1,10 +1,40 @@
 //! What a person reads: the console table, summary.json sections, CSV histories and figures shared by the
 //! commands.
 use super::identify::Identification;
-use crate::io::out::{write_csv, OutDir};
+use crate::io::out::OutDir;
 use crate::model::units;
 use crate::plot::{self, Series};
+use crate::Result;
 use serde_json::{json, Value};
+
+/// The files [`write_identification_outputs`] writes (for [`OutDir::plan`]).
+pub const IDENTIFICATION_FILES: &[&str] = &["identification.csv", "fig4_q_estimate.png", "fig5_r_estimate.png", "posterior_heatmap.png"];
+
+/// Draws figure `name` into `out` atomically with `draw` (given the path to draw into); returns `name`.
+pub fn figure(out: &OutDir, name: &str, draw: impl FnOnce(&std::path::Path) -> Result<(), plot::PlotError>) -> Result<String> {
+    out.write(name, |p| draw(p).map_err(crate::Error::from))
+}
+
+/// Refuses a non-finite identification result (never printed or written).
+pub fn check_identification(id: &Identification, dt: f64) -> Result<()> {
+    let m = &id.moments;
+    super::error::ensure_finite(
+        "identification",
+        &[
+            ("E[Q]", m.q_mean),
+            ("E[R]", m.r_mean),
+            ("posterior std of Q", m.q_std()),
+            ("posterior std of R", m.r_std()),
+            ("MAP probability", m.map_p),
+            ("sigma_u", units::rrw_from_q(m.q_mean, dt)),
+            ("sigma_v", units::arw_from_r(m.r_mean, dt)),
+            ("E[b] x", m.b_mean[0]),
+            ("E[b] y", m.b_mean[1]),
+            ("E[b] z", m.b_mean[2]),
+        ],
+    )?;
+    Ok(())
+}
 
 /// The `identification` section of summary.json (Q, R per step in (rad/s)^2; physical units beside).
 pub fn identification_json(id: &Identification, dt: f64) -> Value {
@@ -68,17 +98,15 @@ pub fn identification_rows(id: &Identification, dt: f64, truth: Option<(f64, f64
 }
 
 /// identification.csv, Figs. 4 and 5 (E[Q], E[R] against the truth) and the posterior heat map.
-pub fn write_identification_outputs(out: &OutDir, id: &Identification, truth: Option<(f64, f64)>) -> Result<Vec<String>, String> {
+pub fn write_identification_outputs(out: &OutDir, id: &Identification, truth: Option<(f64, f64)>) -> Result<Vec<String>> {
     let h = &id.history;
     let mut files = Vec::new();
-    let p = out.file("identification.csv")?;
-    write_csv(
-        &p,
+    files.push(out.csv(
+        "identification.csv",
         &["t_s", "q_hat", "q_std", "r_hat", "r_std", "bx_hat", "by_hat", "bz_hat"],
         (0..h.t.len())
             .map(|k| vec![h.t[k], h.q_mean[k], h.q_std[k], h.r_mean[k], h.r_std[k], h.b_mean[k][0], h.b_mean[k][1], h.b_mean[k][2]]),
-    )?;
-    files.push("identification.csv".into());
+    )?);
     for (name, title, ylabel, ys, tv) in [
         ("fig4_q_estimate.png", "MMAE estimate of Q (Fig. 4)", "Q [(rad/s)^2 per step]", &h.q_mean, truth.map(|t| t.0)),
         ("fig5_r_estimate.png", "MMAE estimate of R (Fig. 5)", "R [(rad/s)^2]", &h.r_mean, truth.map(|t| t.1)),
@@ -87,38 +115,31 @@ pub fn write_identification_outputs(out: &OutDir, id: &Identification, truth: Op
         if let Some(v) = tv {
             s.push(Series { name: "truth".into(), x: &h.t, y: vec![v; h.t.len()], color: plot::TRUTH, width: 2, legend: true });
         }
-        plot::lines(&out.file(name)?, title, "time [s]", ylabel, &s, true)?;
-        files.push(name.into());
+        files.push(figure(out, name, |p| plot::lines(p, title, "time [s]", ylabel, &s, true))?);
     }
     if id.grid.shape.is_some() {
-        let name = "posterior_heatmap.png";
-        plot::posterior_heatmap(
-            &out.file(name)?,
-            &format!("Final posterior over the {}-hypothesis grid", id.grid.len()),
-            &id.grid.q_axis,
-            &id.grid.r_axis,
-            &id.posterior,
-            truth,
-        )?;
-        files.push(name.into());
+        let title = format!("Final posterior over the {}-hypothesis grid", id.grid.len());
+        files.push(figure(out, "posterior_heatmap.png", |p| {
+            plot::posterior_heatmap(p, &title, &id.grid.q_axis, &id.grid.r_axis, &id.posterior, truth)
+        })?);
     }
     Ok(files)
 }
 
 /// Writes summary.json.
-pub fn write_summary(out: &OutDir, v: &Value) -> Result<(), String> {
-    let p = out.file("summary.json")?;
-    std::fs::write(&p, serde_json::to_string_pretty(v).unwrap() + "\n").map_err(|e| format!("cannot write {}: {e}", p.display()))
+pub fn write_summary(out: &OutDir, v: &Value) -> Result<()> {
+    out.text("summary.json", &(serde_json::to_string_pretty(v).unwrap_or_default() + "\n"))?;
+    Ok(())
 }
 
 /// Ends a file command: summary.json into the output folder (if any), then the JSON on stdout (`json`) or
 /// the table.
-pub fn finish(out: Option<&OutDir>, summary: &Value, json: bool, title: &str, rows: &[(String, String)]) -> Result<(), String> {
+pub fn finish(out: Option<&OutDir>, summary: &Value, json: bool, title: &str, rows: &[(String, String)]) -> Result<()> {
     if let Some(o) = out {
         write_summary(o, summary)?;
     }
     if json {
-        println!("{}", serde_json::to_string_pretty(summary).unwrap());
+        println!("{}", serde_json::to_string_pretty(summary).unwrap_or_default());
     } else {
         print_table(title, rows);
     }

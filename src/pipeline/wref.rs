@@ -1,10 +1,11 @@
 //! The bias channel z = w~ - w_ref that the bank identifies Q and R from.
 use crate::attitude::quat;
 use crate::bank::Sample;
+use super::error::PipelineError;
 use crate::model::Recording;
 
 /// Where the reference rate w_ref comes from.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
 pub enum WRef {
     /// w_ref = 0: a static record (the gyro reads bias plus noise).
     Zero,
@@ -16,14 +17,6 @@ pub enum WRef {
 }
 
 impl WRef {
-    pub fn parse(s: &str) -> Result<Self, String> {
-        match s {
-            "zero" => Ok(WRef::Zero),
-            "truth" => Ok(WRef::Truth),
-            "rest" => Ok(WRef::Rest),
-            _ => Err(format!("unknown --w-ref '{s}' (expected zero, truth or rest)")),
-        }
-    }
     /// The default for a record: its true rate when simulated, rest phases when it has a motion mask,
     /// the differentiated truth when it has a truth attitude, else zero (static).
     pub fn default_for(rec: &Recording) -> WRef {
@@ -47,19 +40,20 @@ impl WRef {
 }
 
 /// The bank's input for a record and a reference; errors say what the record lacks.
-pub fn bias_channel(rec: &Recording, w_ref: WRef) -> Result<Vec<Sample>, String> {
+pub fn bias_channel(rec: &Recording, w_ref: WRef) -> Result<Vec<Sample>, PipelineError> {
+    let data = |m: &str| PipelineError::Data { file: rec.source.clone(), message: m.to_string() };
     let n = rec.len();
     match w_ref {
         WRef::Zero => Ok(rec.gyro.iter().map(|g| Sample::new(*g)).collect()),
         WRef::Rest => {
-            let m = rec.moving.as_ref().ok_or_else(|| format!("{}: --w-ref rest needs a 'moving' column", rec.source))?;
+            let m = rec.moving.as_ref().ok_or_else(|| data("a rest-phase reference rate needs a 'moving' column"))?;
             Ok((0..n).map(|k| if m[k] { Sample::missing() } else { Sample::new(rec.gyro[k]) }).collect())
         }
         WRef::Truth => {
             if let Some(w) = &rec.truth_rate {
                 return Ok((0..n).map(|k| Sample::new(std::array::from_fn(|a| rec.gyro[k][a] - w[k][a]))).collect());
             }
-            let tq = rec.truth_q.as_ref().ok_or_else(|| format!("{}: --w-ref truth needs truth columns qw,qx,qy,qz", rec.source))?;
+            let tq = rec.truth_q.as_ref().ok_or_else(|| data("a truth reference rate needs truth columns qw,qx,qy,qz"))?;
             Ok((0..n)
                 .map(|k| match (tq[k], tq.get(k + 1).copied().flatten()) {
                     (Some(a), Some(b)) => {

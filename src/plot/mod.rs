@@ -35,12 +35,25 @@ pub const MMAE: RGBColor = RGBColor(31, 119, 180);
 pub const FIXED: RGBColor = RGBColor(214, 39, 40);
 pub const ORACLE: RGBColor = RGBColor(44, 160, 44);
 
-fn err<E: std::fmt::Debug>(path: &Path) -> impl Fn(E) -> String + '_ {
-    move |e| format!("cannot draw {}: {e:?}", path.display())
+/// A figure could not be drawn or written.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[error("cannot draw {}: {message}", path.display())]
+pub struct PlotError {
+    /// The figure's file (the final name, not the temporary one it is drawn into).
+    pub path: std::path::PathBuf,
+    pub message: String,
+}
+
+fn plot_error(path: &Path, message: String) -> PlotError {
+    PlotError { path: crate::io::out::target_of(path), message }
+}
+
+fn err<E: std::fmt::Debug>(path: &Path) -> impl Fn(E) -> PlotError + '_ {
+    move |e| plot_error(path, format!("{e:?}"))
 }
 
 /// A line plot; `log_y` draws the y axis logarithmically (non-positive values dropped).
-pub fn lines(path: &Path, title: &str, xlabel: &str, ylabel: &str, series: &[Series], log_y: bool) -> Result<(), String> {
+pub fn lines(path: &Path, title: &str, xlabel: &str, ylabel: &str, series: &[Series], log_y: bool) -> Result<(), PlotError> {
     ensure_font();
     let root = BitMapBackend::new(path, (1000, 600)).into_drawing_area();
     root.fill(&WHITE).map_err(err(path))?;
@@ -50,7 +63,7 @@ pub fn lines(path: &Path, title: &str, xlabel: &str, ylabel: &str, series: &[Ser
     let ys = series.iter().flat_map(|s| s.y.iter().copied()).filter(finite);
     let (mut y0, mut y1) = ys.fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), v| (a.min(v), b.max(v)));
     if !(x1 > x0) || !y0.is_finite() {
-        return Err(format!("cannot draw {}: no finite data", path.display()));
+        return Err(plot_error(path, "no finite data".into()));
     }
     if !(y1 > y0) {
         let d = if y0 == 0.0 { 1.0 } else { y0.abs() * 0.1 };
@@ -105,11 +118,11 @@ pub fn posterior_heatmap(
     r_axis: &[f64],
     p: &[f64],
     mark: Option<(f64, f64)>,
-) -> Result<(), String> {
+) -> Result<(), PlotError> {
     ensure_font();
     let (nq, nr) = (q_axis.len(), r_axis.len());
     if nq * nr != p.len() || nq == 0 {
-        return Err(format!("cannot draw {}: posterior is not on a grid", path.display()));
+        return Err(plot_error(path, "posterior is not on a grid".into()));
     }
     let root = BitMapBackend::new(path, (900, 760)).into_drawing_area();
     root.fill(&WHITE).map_err(err(path))?;
@@ -166,7 +179,7 @@ pub struct XySeries {
 }
 
 /// A log-log line plot with markers (non-positive values dropped), e.g. cost against bank size.
-pub fn loglog(path: &Path, title: &str, xlabel: &str, ylabel: &str, series: &[XySeries]) -> Result<(), String> {
+pub fn loglog(path: &Path, title: &str, xlabel: &str, ylabel: &str, series: &[XySeries]) -> Result<(), PlotError> {
     ensure_font();
     let root = BitMapBackend::new(path, (1000, 640)).into_drawing_area();
     root.fill(&WHITE).map_err(err(path))?;
@@ -174,7 +187,7 @@ pub fn loglog(path: &Path, title: &str, xlabel: &str, ylabel: &str, series: &[Xy
     let (x0, x1) = pts().fold((f64::INFINITY, 0f64), |(a, b), (x, _)| (a.min(*x), b.max(*x)));
     let (y0, y1) = pts().fold((f64::INFINITY, 0f64), |(a, b), (_, y)| (a.min(*y), b.max(*y)));
     if !(x1 > 0.0 && y1 > 0.0) {
-        return Err(format!("cannot draw {}: no positive data", path.display()));
+        return Err(plot_error(path, "no positive data".into()));
     }
     let mut chart = ChartBuilder::on(&root)
         .caption(title, ("sans-serif", 24))

@@ -4,7 +4,7 @@
 //! otherwise prefers a real GPU: discrete, then integrated, virtual, other, and a software (CPU) adapter last.
 use std::sync::{Arc, Mutex};
 
-use super::GpuError;
+use super::error::GpuError;
 
 /// An opened device with what the engine needs to know about it.
 pub struct GpuContext {

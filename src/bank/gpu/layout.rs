@@ -3,7 +3,8 @@
 //! structure-of-arrays columns, and how a bank is split into chunks.
 use bytemuck::{Pod, Zeroable};
 
-use super::super::{BankConfig, Grid, Moments};
+use crate::bank::grid::Grid;
+use crate::bank::types::{BankConfig, Moments};
 
 pub const COL_BX: usize = 0;
 pub const COL_BY: usize = 1;

@@ -3,7 +3,8 @@
 //! for number without the f64 reference's different rounding. Only exp/ln implementations and the GPU
 //! compiler's fused multiply-adds differ; tests/gpu.rs bounds the effect (1e-5 relative on the moments).
 use super::layout::*;
-use crate::bank::{BankConfig, BankError, Engine, Grid, Moments, Sample};
+use crate::bank::grid::Grid;
+use crate::bank::types::{BankConfig, BankError, Engine, Moments, Sample};
 
 /// WGSL `frexp` for positive normal x: (fract in [0.5, 1), exp) with x = fract 2^exp.
 fn frexp(x: f32) -> (f32, i32) {

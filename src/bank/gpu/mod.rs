@@ -8,8 +8,12 @@
 //! (the downlevel limit). A bank larger than `max_storage_buffer_binding_size` / `max_buffer_size` is
 //! split into chunks whose partials meet in the level-2 kernels.
 pub mod adapter;
+pub mod error;
+#[doc(hidden)]
 pub mod layout;
+#[doc(hidden)]
 pub mod mirror;
+#[doc(hidden)]
 pub mod shaders;
 
 use std::sync::mpsc;
@@ -17,31 +21,10 @@ use std::time::{Duration, Instant};
 
 use layout::*;
 
-use super::{BankConfig, BankError, Engine, Grid, Moments, Sample};
+use super::grid::Grid;
+use super::types::{BankConfig, BankError, Engine, EngineTiming, Moments, Sample};
 pub use adapter::GpuContext;
-
-/// What can go wrong on the GPU path, each with the adapter's or driver's own words.
-#[derive(Debug, Clone, PartialEq, thiserror::Error)]
-pub enum GpuError {
-    #[error("no GPU adapter: {0}")]
-    NoAdapter(String),
-    #[error("WGPU_ADAPTER_NAME='{wanted}' matches no adapter; available: {}", available.join(", "))]
-    AdapterNotFound { wanted: String, available: Vec<String> },
-    #[error("no suitable GPU adapter (limits or features): {0}")]
-    Unsuitable(String),
-    #[error("could not open the GPU device: {0}")]
-    RequestDevice(String),
-    #[error("GPU device lost: {0}")]
-    DeviceLost(String),
-    #[error("GPU validation error: {0}")]
-    Validation(String),
-    #[error("reading GPU results back failed: {0}")]
-    Map(String),
-    #[error("GPU did not finish within {0:?} (poll timeout; raise it with MMAE_GPU_TIMEOUT_S)")]
-    Timeout(Duration),
-    #[error("the bank needs {needed} bytes of GPU memory; the adapter's largest buffer is {limit} bytes")]
-    TooLarge { needed: u64, limit: u64 },
-}
+pub use error::GpuError;
 
 /// GPU engine settings.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -59,17 +42,6 @@ impl Default for GpuOptions {
         let s = std::env::var("MMAE_GPU_TIMEOUT_S").ok().and_then(|v| v.parse::<f64>().ok()).filter(|v| *v > 0.0).unwrap_or(300.0);
         GpuOptions { max_chunk: None, poll_timeout: Duration::from_secs_f64(s) }
     }
-}
-
-/// Time spent in the last block, split for `mmae bench`.
-#[derive(Debug, Clone, Copy, PartialEq, Default)]
-pub struct BlockTiming {
-    /// Writing samples and params to the queue [s].
-    pub upload_s: f64,
-    /// From submit until the results are mapped (GPU work + synchronisation) [s].
-    pub gpu_s: f64,
-    /// Copying the mapped totals out [s].
-    pub readback_s: f64,
 }
 
 struct ChunkBufs {
@@ -98,7 +70,7 @@ pub struct GpuEngine {
     centre: [f64; 3],
     packed: Vec<[f32; 4]>,
     opts: GpuOptions,
-    timing: BlockTiming,
+    timing: EngineTiming,
 }
 
 fn storage(buf: &wgpu::Buffer, binding: u32) -> wgpu::BindGroupEntry<'_> {
@@ -205,7 +177,7 @@ impl GpuEngine {
             centre: [0.0; 3],
             packed: Vec::with_capacity(sample_cap),
             opts,
-            timing: BlockTiming::default(),
+            timing: EngineTiming::default(),
             ctx,
         };
         eng.wait(None)?;
@@ -239,7 +211,7 @@ impl GpuEngine {
     }
 
     /// Maps `dst` once submission `idx` is done and copies its first `bytes` out; also returns when the
-    /// wait ended (before the copy), for [`BlockTiming`].
+    /// wait ended (before the copy), for [`EngineTiming`].
     fn map_and_copy(&self, dst: &wgpu::Buffer, bytes: u64, idx: wgpu::SubmissionIndex) -> Result<(Vec<u8>, Instant), GpuError> {
         let (tx, rx) = mpsc::channel();
         dst.slice(..bytes).map_async(wgpu::MapMode::Read, move |r| {
@@ -309,7 +281,7 @@ impl GpuEngine {
         let idx = q.submit([enc.finish()]);
         let (raw, t2) = self.map_and_copy(&self.staging, bytes, idx)?;
         self.timing =
-            BlockTiming { upload_s: (t1 - t0).as_secs_f64(), gpu_s: (t2 - t1).as_secs_f64(), readback_s: t2.elapsed().as_secs_f64() };
+            EngineTiming { upload_s: (t1 - t0).as_secs_f64(), gpu_s: (t2 - t1).as_secs_f64(), readback_s: t2.elapsed().as_secs_f64() };
         self.tot = *bytemuck::from_bytes::<Totals>(&raw);
         let m = self.scales.moments(&self.tot, self.centre);
         if !(m.q_mean.is_finite() && m.r_mean.is_finite() && self.tot.s.is_finite() && self.tot.s > 0.0) {
@@ -338,7 +310,7 @@ impl Engine for GpuEngine {
         Ok(last)
     }
 
-    fn timing(&self) -> Option<BlockTiming> {
+    fn timing(&self) -> Option<EngineTiming> {
         Some(self.timing)
     }
 

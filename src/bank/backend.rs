@@ -1,0 +1,97 @@
+//! The backend factory: which [`Engine`] a [`Backend`] builds, and what each costs in memory.
+use super::types::{BankConfig, BankError, Engine};
+use super::{fast, gpu, reference, Grid};
+
+/// Where the bank's arithmetic runs.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, clap::ValueEnum)]
+pub enum Backend {
+    /// The f64 reference: simple loops, the oracle for every other engine.
+    Reference,
+    /// The fast f64 CPU engine ([`fast::FastEngine`]: vectorised tiles, steady-state shortcut, rayon).
+    Cpu,
+    /// The WGSL kernels through wgpu on the adapter [`gpu::adapter::open`] picks (f32; software adapters
+    /// such as llvmpipe included).
+    Gpu,
+    /// A hardware GPU when there is one, else the CPU, with a note saying why ([`Bank::note`]). A
+    /// software adapter (llvmpipe) is not chosen automatically: on this kind of machine the CPU engine is
+    /// faster; `--backend gpu` still uses it.
+    #[default]
+    Auto,
+}
+
+impl Backend {
+    /// The name the command line reads (`--backend NAME`).
+    pub fn name(self) -> &'static str {
+        match self {
+            Backend::Reference => "reference",
+            Backend::Cpu => "cpu",
+            Backend::Gpu => "gpu",
+            Backend::Auto => "auto",
+        }
+    }
+
+    /// This backend's engine for `grid`, and for `Auto` the line saying what it chose and why.
+    pub fn engine(self, grid: &Grid, cfg: &BankConfig) -> Result<(Box<dyn Engine>, Option<String>), BankError> {
+        Ok(match self {
+            Backend::Reference => (Box::new(reference::ReferenceEngine::new(grid, cfg)), None),
+            Backend::Cpu => (Box::new(fast::FastEngine::new(grid, cfg)), None),
+            Backend::Gpu => {
+                let ctx = gpu::adapter::open()?;
+                let note = software_note(&ctx);
+                (Box::new(gpu::GpuEngine::with_context(ctx, grid, cfg, gpu::GpuOptions::default())?), note)
+            }
+            Backend::Auto => match gpu::adapter::open() {
+                Ok(ctx) if !ctx.is_software() || std::env::var_os("WGPU_ADAPTER_NAME").is_some() => {
+                    let what = ctx.describe();
+                    let e = gpu::GpuEngine::with_context(ctx, grid, cfg, gpu::GpuOptions::default())?;
+                    (Box::new(e), Some(format!("backend auto: using the GPU {what}")))
+                }
+                Ok(ctx) => (
+                    Box::new(fast::FastEngine::new(grid, cfg)),
+                    Some(format!(
+                        "backend auto: only a software adapter ({}) found; using the CPU (--backend gpu forces it)",
+                        ctx.describe()
+                    )),
+                ),
+                Err(e) => (Box::new(fast::FastEngine::new(grid, cfg)), Some(format!("backend auto: {e}; using the CPU"))),
+            },
+        })
+    }
+}
+
+
+/// One line when `--backend gpu` got a software adapter, which runs the kernels on the CPU (much slower
+/// than the `cpu` engine; through OpenGL, slower still than through Vulkan).
+fn software_note(ctx: &gpu::GpuContext) -> Option<String> {
+    let gl = ctx.info.backend == wgpu::Backend::Gl;
+    (ctx.is_software() || gl).then(|| {
+        format!(
+            "backend gpu: {} is a {}adapter{}; the cpu backend is faster on this machine",
+            ctx.describe(),
+            if ctx.is_software() { "software (CPU) " } else { "" },
+            if gl { " reached through OpenGL (no Vulkan driver found), much slower than through Vulkan" } else { "" }
+        )
+    })
+}
+
+impl Backend {
+    /// Host memory per hypothesis [bytes] while the bank runs: the engine's state, the grid's (Q, R) in f64
+    /// (16 B) and the posterior read out at the end (8 B). `Auto` counts the larger of its two choices.
+    pub fn host_bytes_per_hypothesis(self) -> u64 {
+        const GRID_AND_POSTERIOR: u64 = 16 + 8;
+        GRID_AND_POSTERIOR
+            + match self {
+                Backend::Reference => reference::BYTES_PER_HYPOTHESIS as u64,
+                Backend::Cpu | Backend::Auto => fast::BYTES_PER_HYPOTHESIS as u64,
+                // one f32 column read back at a time
+                Backend::Gpu => 4,
+            }
+    }
+    /// Device memory per hypothesis [bytes] (the GPU engine's SoA columns and partial records).
+    pub fn device_bytes_per_hypothesis(self) -> f64 {
+        match self {
+            Backend::Gpu | Backend::Auto => gpu::layout::BYTES_PER_HYPOTHESIS,
+            _ => 0.0,
+        }
+    }
+}
