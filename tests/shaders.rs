@@ -1,6 +1,7 @@
 //! Every WGSL kernel parses and validates with naga (no GPU needed), joined with its shared declarations by
-//! the library's own `// #import` join, and every Pod struct of src/bank/gpu/layout.rs has exactly the size
-//! and field offsets of its WGSL declaration.
+//! the library's own `// #import` join; each kernel's binding table (src/bank/gpu/shaders.rs, from which the
+//! engine builds its layouts) equals naga's reflection of the shader; and every Pod struct of
+//! src/bank/gpu/layout.rs has exactly the size and field offsets of its WGSL declaration.
 use mmae::bank::gpu::{layout, shaders};
 use std::path::PathBuf;
 
@@ -11,7 +12,8 @@ fn parse(name: &str) -> naga::Module {
 
 #[test]
 fn all_shaders_validate() {
-    for (name, _) in shaders::KERNELS {
+    for k in shaders::KERNELS.iter() {
+        let name = k.name;
         let module = parse(name);
         naga::valid::Validator::new(naga::valid::ValidationFlags::all(), naga::valid::Capabilities::empty())
             .validate(&module)
@@ -20,21 +22,66 @@ fn all_shaders_validate() {
     }
 }
 
-/// A shader file on disk that the engine does not embed would silently never run (or never be validated).
+/// A shader file on disk that the engine does not embed would silently never run (or never be validated),
+/// and a registered name without its file would not compile; the two lists must be the same set.
 #[test]
 fn every_shader_file_is_registered() {
     let dir = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("shaders");
-    for (sub, table) in [("", shaders::KERNELS), ("shared", shaders::SHARED)] {
-        for e in std::fs::read_dir(dir.join(sub)).unwrap() {
-            let p = e.unwrap().path();
-            if p.extension().and_then(|x| x.to_str()) == Some("wgsl") {
-                let stem = p.file_stem().unwrap().to_str().unwrap();
-                let (_, embedded) =
-                    table.iter().find(|(n, _)| *n == stem).unwrap_or_else(|| panic!("{} is not in shaders.rs", p.display()));
-                assert_eq!(*embedded, std::fs::read_to_string(&p).unwrap(), "{stem}");
-            }
-        }
+    let kernels: Vec<&str> = shaders::KERNELS.iter().map(|k| k.name).collect();
+    let shared: Vec<&str> = shaders::SHARED.iter().map(|(n, _)| *n).collect();
+    for (sub, table) in [("", kernels), ("shared", shared)] {
+        let mut on_disk: Vec<String> = std::fs::read_dir(dir.join(sub))
+            .unwrap()
+            .map(|e| e.unwrap().path())
+            .filter(|p| p.extension().and_then(|x| x.to_str()) == Some("wgsl"))
+            .map(|p| p.file_stem().unwrap().to_str().unwrap().to_string())
+            .collect();
+        on_disk.sort();
+        let mut registered: Vec<String> = table.iter().map(|s| s.to_string()).collect();
+        registered.sort();
+        assert_eq!(on_disk, registered, "shaders/{sub}: files on disk vs the table in shaders.rs");
     }
+}
+
+/// (slot, name, access) of every `@group(0) @binding(n)` global of a kernel, as naga reads the WGSL.
+fn reflected_bindings(module: &naga::Module) -> Vec<(u32, String, shaders::Access)> {
+    let mut out = Vec::new();
+    for (_, g) in module.global_variables.iter() {
+        let Some(rb) = &g.binding else { continue };
+        assert_eq!(rb.group, 0, "{:?}: only group 0 is used", g.name);
+        let access = match g.space {
+            naga::AddressSpace::Uniform => shaders::Access::Uniform,
+            naga::AddressSpace::Storage { access } if access.contains(naga::StorageAccess::STORE) => shaders::Access::ReadWrite,
+            naga::AddressSpace::Storage { .. } => shaders::Access::Read,
+            other => panic!("{:?}: unexpected address space {other:?}", g.name),
+        };
+        out.push((rb.binding, g.name.clone().unwrap(), access));
+    }
+    out.sort_by_key(|b| b.0);
+    out
+}
+
+/// The binding table the engine builds its layouts from is exactly what each shader declares.
+#[test]
+fn binding_tables_match_the_shaders() {
+    for k in shaders::KERNELS.iter() {
+        let table: Vec<(u32, String, shaders::Access)> = k.bindings.iter().map(|b| (b.slot, b.name.to_string(), b.access)).collect();
+        assert_eq!(reflected_bindings(&parse(k.name)), table, "kernel {}", k.name);
+    }
+}
+
+/// The reflection above tells a read-only binding from a read-write one (so the comparison can fail).
+#[test]
+fn reflection_sees_access_and_slots() {
+    let m = naga::front::wgsl::parse_str(
+        "@group(0) @binding(2) var<storage, read> a: array<f32>;\n@group(0) @binding(5) var<storage, read_write> b: array<f32>;\n\
+         @compute @workgroup_size(1) fn main() { b[0] = a[0]; }",
+    )
+    .unwrap();
+    assert_eq!(
+        reflected_bindings(&m),
+        vec![(2, "a".to_string(), shaders::Access::Read), (5, "b".to_string(), shaders::Access::ReadWrite)]
+    );
 }
 
 /// (field name, byte offset) of a WGSL struct, and its size.

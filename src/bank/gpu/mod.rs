@@ -73,8 +73,40 @@ pub struct GpuEngine {
     timing: EngineTiming,
 }
 
-fn storage(buf: &wgpu::Buffer, binding: u32) -> wgpu::BindGroupEntry<'_> {
-    wgpu::BindGroupEntry { binding, resource: buf.as_entire_binding() }
+/// The bind-group layout of kernel `k`, from its binding table ([`shaders::KERNELS`]).
+fn bind_group_layout(dev: &wgpu::Device, k: &shaders::Kernel) -> wgpu::BindGroupLayout {
+    let entries: Vec<wgpu::BindGroupLayoutEntry> = k
+        .bindings
+        .iter()
+        .map(|b| wgpu::BindGroupLayoutEntry {
+            binding: b.slot,
+            visibility: wgpu::ShaderStages::COMPUTE,
+            ty: wgpu::BindingType::Buffer {
+                ty: match b.access {
+                    shaders::Access::Uniform => wgpu::BufferBindingType::Uniform,
+                    shaders::Access::Read => wgpu::BufferBindingType::Storage { read_only: true },
+                    shaders::Access::ReadWrite => wgpu::BufferBindingType::Storage { read_only: false },
+                },
+                has_dynamic_offset: false,
+                min_binding_size: None,
+            },
+            count: None,
+        })
+        .collect();
+    dev.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor { label: Some(k.name), entries: &entries })
+}
+
+/// Kernel `k`'s bind group: each binding of its table gets the buffer of the same name from `named`.
+fn bind_group(dev: &wgpu::Device, k: &shaders::Kernel, layout: &wgpu::BindGroupLayout, named: &[(&str, &wgpu::Buffer)]) -> wgpu::BindGroup {
+    let entries: Vec<wgpu::BindGroupEntry> = k
+        .bindings
+        .iter()
+        .map(|b| {
+            let (_, buf) = named.iter().find(|(n, _)| *n == b.name).unwrap_or_else(|| panic!("kernel {}: no buffer named {}", k.name, b.name));
+            wgpu::BindGroupEntry { binding: b.slot, resource: buf.as_entire_binding() }
+        })
+        .collect();
+    dev.create_bind_group(&wgpu::BindGroupDescriptor { label: Some(k.name), layout, entries: &entries })
 }
 
 impl GpuEngine {
@@ -112,13 +144,20 @@ impl GpuEngine {
         let totals = mk("totals", std::mem::size_of::<Totals>() as u64, U::STORAGE | U::COPY_DST | U::COPY_SRC);
         let staging = mk("totals readback", std::mem::size_of::<Totals>() as u64, U::MAP_READ | U::COPY_DST);
 
-        let pipelines = ["step", "reduce_lse", "moments", "reduce_moments"].map(|name| {
-            let src = shaders::kernel(name).expect("embedded shaders are registered");
+        let layouts = shaders::KERNELS.map(|k| bind_group_layout(dev, &k));
+        let pipelines = [0, 1, 2, 3].map(|i| {
+            let k = &shaders::KERNELS[i];
+            let src = shaders::join(k.source).expect("embedded shaders are registered");
             let module =
-                dev.create_shader_module(wgpu::ShaderModuleDescriptor { label: Some(name), source: wgpu::ShaderSource::Wgsl(src.into()) });
+                dev.create_shader_module(wgpu::ShaderModuleDescriptor { label: Some(k.name), source: wgpu::ShaderSource::Wgsl(src.into()) });
+            let layout = dev.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
+                label: Some(k.name),
+                bind_group_layouts: &[Some(&layouts[i])],
+                immediate_size: 0,
+            });
             dev.create_compute_pipeline(&wgpu::ComputePipelineDescriptor {
-                label: Some(name),
-                layout: None,
+                label: Some(k.name),
+                layout: Some(&layout),
                 module: &module,
                 entry_point: Some("main"),
                 compilation_options: Default::default(),
@@ -133,32 +172,17 @@ impl GpuEngine {
             ctx.queue.write_buffer(&state, 0, bytemuck::cast_slice(&st));
             let params = mk("params", std::mem::size_of::<Params>() as u64, U::UNIFORM | U::COPY_DST);
             ctx.queue.write_buffer(&params, 0, bytemuck::bytes_of(&scales.params(c, n_parts, sample_cap)));
-            let uniform = wgpu::BindGroupEntry { binding: 0, resource: params.as_entire_binding() };
-            let step = dev.create_bind_group(&wgpu::BindGroupDescriptor {
-                label: Some("step"),
-                layout: &pipelines[0].get_bind_group_layout(0),
-                entries: &[uniform.clone(), storage(&state, 1), storage(&samples, 2), storage(&parts, 3), storage(&totals, 4)],
-            });
-            let moments = dev.create_bind_group(&wgpu::BindGroupDescriptor {
-                label: Some("moments"),
-                layout: &pipelines[2].get_bind_group_layout(0),
-                entries: &[uniform, storage(&state, 1), storage(&parts, 3), storage(&totals, 4)],
-            });
+            let named = [("params", &params), ("state", &state), ("samples", &samples), ("parts", &parts), ("tot", &totals)];
+            let step = bind_group(dev, &shaders::KERNELS[0], &layouts[0], &named);
+            let moments = bind_group(dev, &shaders::KERNELS[2], &layouts[2], &named);
             bufs.push(ChunkBufs { chunk: *c, state, params, step, moments });
         }
-        let level2 = |p: usize, label: &str| {
-            dev.create_bind_group(&wgpu::BindGroupDescriptor {
-                label: Some(label),
-                layout: &pipelines[p].get_bind_group_layout(0),
-                entries: &[
-                    wgpu::BindGroupEntry { binding: 0, resource: bufs[0].params.as_entire_binding() },
-                    storage(&parts, 3),
-                    storage(&totals, 4),
-                ],
-            })
+        let level2 = |i: usize| {
+            let named = [("params", &bufs[0].params), ("parts", &parts), ("tot", &totals)];
+            bind_group(dev, &shaders::KERNELS[i], &layouts[i], &named)
         };
-        let reduce_lse = level2(1, "reduce_lse");
-        let reduce_moments = level2(3, "reduce_moments");
+        let reduce_lse = level2(1);
+        let reduce_moments = level2(3);
         let tot = scales.initial_totals();
         ctx.queue.write_buffer(&totals, 0, bytemuck::bytes_of(&tot));
         let eng = GpuEngine {
