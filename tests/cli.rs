@@ -106,10 +106,16 @@ fn bench_writes_table_csv_json_and_plots() {
         assert!(out.join(f).metadata().unwrap().len() > 100, "{f}");
     }
     assert_eq!(std::fs::read_to_string(out.join("bench.csv")).unwrap().lines().count(), 9);
-    // bad input: not a perfect square, unknown backend
-    for args in [vec!["bench", "--n", "50"], vec!["bench", "--backends", "tpu"]] {
+    // bad input: not a perfect square, unknown backend, auto (not a timed backend)
+    for (args, needle) in [
+        (vec!["bench", "--n", "50"], "N = 50 is not a positive perfect square"),
+        (vec!["bench", "--backends", "tpu"], "invalid value 'tpu' for '--backends"),
+        (vec!["bench", "--backends", "cpu,auto"], "--backends: name the backends to time"),
+    ] {
         let o = run(&args);
-        assert_eq!(o.status.code(), Some(2), "{args:?}: {}", String::from_utf8_lossy(&o.stderr));
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert_eq!(o.status.code(), Some(2), "{args:?}: {err}");
+        assert!(err.contains(needle), "{args:?}: '{needle}' not in {err}");
     }
 }
 
@@ -143,5 +149,5 @@ fn no_adapter_falls_back_or_fails_clearly() {
         .unwrap();
     let err = String::from_utf8_lossy(&o.stderr);
     assert_eq!(o.status.code(), Some(1), "{err}");
-    assert!((err.contains("no-such-gpu-xyz") || err.contains("no GPU adapter")) && !err.contains("panicked"), "{err}");
+    assert!(err.contains("WGPU_ADAPTER_NAME='no-such-gpu-xyz' matches no adapter; available:") && !err.contains("panicked"), "{err}");
 }

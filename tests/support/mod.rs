@@ -8,9 +8,16 @@ pub fn shared_data(rel: &str) -> Option<PathBuf> {
     if p.exists() {
         Some(p)
     } else {
-        eprintln!("SKIP: {} not found (the shared data folder is not beside this checkout)", p.display());
+        skipped(rel, &format!("{} not found (the shared data folder is not beside this checkout)", p.display()));
         None
     }
+}
+
+/// Reports a skipped check as one `SKIPPED: what: why` line on stderr (shown with `--nocapture`);
+/// .ci/run collects these lines into a summary after the test run, so a green run that skipped a check
+/// cannot pass for one that ran it.
+pub fn skipped(what: &str, why: &str) {
+    eprintln!("SKIPPED: {what}: {why}");
 }
 
 /// Upper-tail chi-square quantile by Wilson-Hilferty (relative error < 1e-3 for k >= 30).
@@ -40,7 +47,7 @@ pub fn gpu_or_skip(test: &str) -> Option<mmae::bank::gpu::GpuContext> {
         }
         Err(e) if std::env::var("MMAE_REQUIRE_GPU").as_deref() == Ok("1") => panic!("{test}: MMAE_REQUIRE_GPU=1 but {e}"),
         Err(e) => {
-            eprintln!("SKIP {test}: {e} (set MMAE_REQUIRE_GPU=1 to make this a failure)");
+            skipped(test, &format!("{e} (set MMAE_REQUIRE_GPU=1 to make this a failure)"));
             None
         }
     }

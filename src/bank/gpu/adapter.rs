@@ -95,13 +95,16 @@ pub fn open() -> Result<GpuContext, GpuError> {
     quiet_xdg_runtime_dir();
     let instance = wgpu::Instance::new(wgpu::InstanceDescriptor::new_without_display_handle_from_env());
     let adapters = pollster::block_on(instance.enumerate_adapters(wgpu::Backends::all()));
+    let wanted = std::env::var("WGPU_ADAPTER_NAME").ok().filter(|s| !s.is_empty()).map(|s| s.to_lowercase());
+    if let (true, Some(w)) = (adapters.is_empty(), &wanted) {
+        return Err(GpuError::AdapterNotFound { wanted: w.clone(), available: vec!["none".into()] });
+    }
     if adapters.is_empty() {
         return Err(GpuError::NoAdapter(
             "wgpu found no adapter (no Vulkan or GL driver; for a software adapter install Debian's mesa-vulkan-drivers)".into(),
         ));
     }
     let names: Vec<String> = adapters.iter().map(|a| describe(&a.get_info())).collect();
-    let wanted = std::env::var("WGPU_ADAPTER_NAME").ok().filter(|s| !s.is_empty()).map(|s| s.to_lowercase());
     let low_power = wgpu::PowerPreference::from_env() == Some(wgpu::PowerPreference::LowPower);
     let mut rejected = Vec::new();
     let mut candidates: Vec<wgpu::Adapter> = Vec::new();

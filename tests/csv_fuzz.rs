@@ -1,0 +1,52 @@
+//! The CSV reader never panics: random bytes and random mutations of a valid file give a record or an
+//! error that names the file (proptest, 2 x 2000 cases).
+use mmae::io::csv_in::read_from;
+use mmae::io::ReadOptions;
+use proptest::prelude::*;
+
+fn read(bytes: Vec<u8>) -> Result<usize, String> {
+    let r = read_from(Box::new(std::io::Cursor::new(bytes)), "fuzz.csv", &ReadOptions::default());
+    r.map(|rec| rec.len()).map_err(|e| e.to_string())
+}
+
+fn valid() -> Vec<u8> {
+    let mut s = String::from("# comment\nt_s,gx_rad_s,gy_rad_s,gz_rad_s,qw,qx,qy,qz,truth_ok,moving\n");
+    for k in 0..30 {
+        s += &format!("{},{:e},{:e},{:e},1,0,0,0,{},{}\n", k as f64 * 0.01, 1e-3 * k as f64, -2e-3, 5e-4, k % 5 != 0, u8::from(k % 3 == 0));
+    }
+    s.replace("true", "1").replace("false", "0").into_bytes()
+}
+
+#[test]
+fn the_valid_file_reads() {
+    assert_eq!(read(valid()), Ok(30));
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig::with_cases(2000))]
+
+    #[test]
+    fn random_bytes_never_panic(bytes in proptest::collection::vec(any::<u8>(), 0..400)) {
+        if let Err(e) = read(bytes) {
+            prop_assert!(e.starts_with("fuzz.csv"), "{}", e);
+        }
+    }
+
+    #[test]
+    fn mutations_of_a_valid_file_never_panic(edits in proptest::collection::vec((any::<prop::sample::Index>(), 0u8..4, any::<u8>()), 1..8)) {
+        let mut b = valid();
+        for (at, op, byte) in edits {
+            let n = b.len();
+            let i = at.index(n.max(1));
+            match op {
+                0 if n > 0 => b[i.min(n - 1)] = byte,
+                1 => b.insert(i.min(n), byte),
+                2 if n > 0 => { b.remove(i.min(n - 1)); }
+                _ => b.insert(i.min(n), [b',', b'"', b'#', b'\n', b';', b'e', b'-', b'.'][byte as usize % 8]),
+            }
+        }
+        if let Err(e) = read(b) {
+            prop_assert!(e.starts_with("fuzz.csv"), "{}", e);
+        }
+    }
+}
