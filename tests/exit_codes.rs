@@ -15,6 +15,9 @@ fn code(args: &[&str], env: &[(&str, &str)]) -> (i32, String) {
     (o.status.code().unwrap_or(-1), err)
 }
 
+/// (what, arguments, environment, expected exit code, expected words in the error).
+type Case<'a> = (&'a str, Vec<&'a str>, &'a [(&'a str, &'a str)], i32, &'a str);
+
 #[test]
 fn each_failure_class_has_its_exit_code() {
     let d = support::tmpdir("codes");
@@ -23,14 +26,20 @@ fn each_failure_class_has_its_exit_code() {
     assert_eq!(code(&["simulate", "--out", fs, "--duration", "30", "--profile", "static"], &[]).0, 0);
     let no_gpu = [("WGPU_BACKEND", "metal")];
     let o1 = d.join("o1");
-    let cases: Vec<(&str, Vec<&str>, &[(&str, &str)], i32, &str)> = vec![
+    let cases: Vec<Case> = vec![
         ("usage: unknown option value", vec!["identify", fs, "--w-ref", "sideways"], &[], 2, "invalid value 'sideways'"),
         ("usage: bad number", vec!["identify", fs, "--dt=-1"], &[], 2, "--dt: -1 must be a positive finite number"),
         ("input: missing file", vec!["identify", "/nonexistent/x.csv"], &[], 2, "/nonexistent/x.csv: cannot open"),
         ("input: output exists", vec!["simulate", "--out", fs], &[], 2, "exists; pass --force"),
         ("input: grid too large", vec!["identify", fs, "--grid", "100000x100000"], &[], 2, "largest bank that fits"),
         ("failure: no GPU (identify)", vec!["identify", fs, "--backend", "gpu", "--quiet"], &no_gpu, 1, "no GPU adapter"),
-        ("failure: no GPU (demo)", vec!["demo", "--backend", "gpu", "--out", o1.to_str().unwrap(), "--quiet"], &no_gpu, 1, "no GPU adapter"),
+        (
+            "failure: no GPU (demo)",
+            vec!["demo", "--backend", "gpu", "--out", o1.to_str().unwrap(), "--quiet"],
+            &no_gpu,
+            1,
+            "no GPU adapter",
+        ),
         ("failure: cannot create the output", vec!["simulate", "--out", "/proc/mmae-cannot-write.csv"], &[], 1, "cannot create"),
     ];
     for (what, args, env, want, needle) in cases {
@@ -44,7 +53,8 @@ fn each_failure_class_has_its_exit_code() {
 /// the rule is checked on the library's error directly).
 #[test]
 fn non_finite_results_are_failures_naming_the_stage() {
-    let e: mmae::Error = mmae::pipeline::error::ensure_finite("attitude EKF", &[("RMS error", 1.0), ("mean error", f64::NAN)]).unwrap_err().into();
+    let e: mmae::Error =
+        mmae::pipeline::error::ensure_finite("attitude EKF", &[("RMS error", 1.0), ("mean error", f64::NAN)]).unwrap_err().into();
     assert_eq!(e.exit_code(), 1);
     assert_eq!(e.to_string(), "attitude EKF: mean error is not finite (NaN); nothing was written");
     assert!(mmae::pipeline::error::ensure_finite("bank", &[("E[Q]", 1e-8)]).is_ok());

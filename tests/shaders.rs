@@ -78,10 +78,7 @@ fn reflection_sees_access_and_slots() {
          @compute @workgroup_size(1) fn main() { b[0] = a[0]; }",
     )
     .unwrap();
-    assert_eq!(
-        reflected_bindings(&m),
-        vec![(2, "a".to_string(), shaders::Access::Read), (5, "b".to_string(), shaders::Access::ReadWrite)]
-    );
+    assert_eq!(reflected_bindings(&m), vec![(2, "a".to_string(), shaders::Access::Read), (5, "b".to_string(), shaders::Access::ReadWrite)]);
 }
 
 /// (field name, byte offset) of a WGSL struct, and its size.

@@ -19,8 +19,8 @@
 //! tests/fast_cpu.rs (the differences are the order of additions and the 1-2 ulp ln/exp below).
 use rayon::prelude::*;
 
-use super::likelihood::LN_2PI;
 use super::grid::Grid;
+use super::likelihood::LN_2PI;
 use super::types::{BankConfig, BankError, Engine, Moments, Sample};
 
 /// Hypotheses per tile (8 AVX-512 vectors of f64).

@@ -275,7 +275,8 @@ mod tests {
     #[test]
     fn fast_likelihood_equals_the_recursion() {
         let mut g = crate::model::simulate::rng(11, 2);
-        let mut samples: Vec<Sample> = (0..50_000).map(|_| Sample::new(crate::model::simulate::normal3(&mut g).map(|x| 0.01 * x))).collect();
+        let mut samples: Vec<Sample> =
+            (0..50_000).map(|_| Sample::new(crate::model::simulate::normal3(&mut g).map(|x| 0.01 * x))).collect();
         for k in (0..samples.len()).filter(|k| k % 997 < 3 || (20_000..20_100).contains(k)) {
             samples[k] = Sample::missing();
         }

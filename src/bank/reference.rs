@@ -3,8 +3,8 @@
 //! same sequential loop as [`kf_step`] (results do not depend on the thread count).
 use rayon::prelude::*;
 
-use super::likelihood::kf_step;
 use super::grid::Grid;
+use super::likelihood::kf_step;
 use super::types::{BankConfig, BankError, Engine, Moments, Sample};
 
 /// Memory per hypothesis [bytes]: the bias (3 f64), P, the log weight, and the engine's own copy of Q, R.

@@ -120,4 +120,3 @@ pub trait Engine: Send {
         None
     }
 }
-

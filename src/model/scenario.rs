@@ -109,10 +109,13 @@ impl Scenario {
             return Err(ModelError { field: "duration_s".into(), message: "duration_s / dt must give at least 2 samples".into() });
         }
         // the simulated record is held in memory (about 150 bytes per sample with its truth columns)
-        if self.duration_s / self.dt > MAX_SAMPLES as f64 {
+        if self.duration_s / self.dt > MAX_SAMPLES {
             return Err(ModelError {
                 field: "duration_s".into(),
-                message: format!("duration_s / dt = {:.3e} samples; at most {MAX_SAMPLES:.0e} are simulated in one run", self.duration_s / self.dt),
+                message: format!(
+                    "duration_s / dt = {:.3e} samples; at most {MAX_SAMPLES:.0e} are simulated in one run",
+                    self.duration_s / self.dt
+                ),
             });
         }
         Ok(())

@@ -81,8 +81,7 @@ impl GyroSpec {
 pub const BIAS_STABILITY_TAU_S: f64 = 100.0;
 
 /// Named datasheet presets.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-#[derive(clap::ValueEnum)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
 pub enum Preset {
     /// Analog Devices ADIS16400/16405 (one gyro core): the datasheet's specifications table, gyroscope
     /// section: rate noise density 0.05 deg/s/sqrt(Hz) rms and in-run bias stability 0.007 deg/s (1 sigma).

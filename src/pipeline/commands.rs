@@ -42,12 +42,8 @@ pub fn demo(a: DemoArgs) -> Result<()> {
     let extra = (s.n_samples() as u64).saturating_mul(16);
     memory::check_named(&format!("grid {0}x{0}", a.grid_n), n, a.common.backend, extra)?;
     let out = OutDir::plan(&a.out, a.common.force, demo::DEMO_FILES)?;
-    let opt = demo::DemoOptions {
-        backend: a.common.backend,
-        grid_n: a.grid_n,
-        progress: progress(&a.common),
-        record_hypotheses: a.grid_n <= 15,
-    };
+    let opt =
+        demo::DemoOptions { backend: a.common.backend, grid_n: a.grid_n, progress: progress(&a.common), record_hypotheses: a.grid_n <= 15 };
     let d = demo::run(&s, &opt)?;
     demo::write_outputs(&d, &out, t0.elapsed().as_secs_f64())
 }
@@ -247,7 +243,11 @@ pub fn attitude(a: AttitudeArgs) -> Result<()> {
     let out = plan_out(&a.output, a.common.force, &files_planned)?;
     let (rec, w, samples) = load(&a.input)?;
     if rec.truth_q.is_none() {
-        return Err(PipelineError::Data { file: rec.source.clone(), message: "field 'qw,qx,qy,qz': attitude needs a truth attitude".into() }.into());
+        return Err(PipelineError::Data {
+            file: rec.source.clone(),
+            message: "field 'qw,qx,qy,qz': attitude needs a truth attitude".into(),
+        }
+        .into());
     }
     let id = identify_samples(&rec, &samples, &spec, &a.bank, &a.common)?;
     let dt = rec.dt();

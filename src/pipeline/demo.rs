@@ -8,11 +8,11 @@ use super::wref::{bias_channel, WRef};
 use crate::attitude::GyroNoise;
 use crate::bank::{Backend, BankConfig, Grid};
 use crate::io::out::OutDir;
-use crate::Result;
-use report::figure;
 use crate::model::simulate::{simulate, star_readings, Recording};
 use crate::model::Scenario;
 use crate::plot::{self, Series};
+use crate::Result;
+use report::figure;
 use serde_json::json;
 use std::time::Instant;
 
@@ -107,7 +107,11 @@ pub fn write_outputs(d: &DemoResult, out: &OutDir, total_s: f64) -> Result<()> {
     report::check_identification(&d.id, s.dt)?;
     super::error::ensure_finite(
         "attitude EKF",
-        &[("RMS error with MMAE noise", d.mmae.rms), ("RMS error with mis-set noise", d.fixed.rms), ("RMS error with true noise", d.oracle.rms)],
+        &[
+            ("RMS error with MMAE noise", d.mmae.rms),
+            ("RMS error with mis-set noise", d.fixed.rms),
+            ("RMS error with true noise", d.oracle.rms),
+        ],
     )?;
     let truth = Some((s.q[0], s.r[0]));
     let id = &d.id;
@@ -130,13 +134,9 @@ pub fn write_outputs(d: &DemoResult, out: &OutDir, total_s: f64) -> Result<()> {
             })
             .collect();
         fig2.push(Series { name: "true bias".into(), x: &h.t, y: true_bx.clone(), color: plot::TRUTH, width: 3, legend: true });
-        figure(out, "fig2_bank_bias.png", |p| plot::lines(p,
-            "Bias estimates of the bank's filters, x axis (Fig. 2)",
-            "time [s]",
-            "bias [rad/s]",
-            &fig2,
-            false,
-        ))?;
+        figure(out, "fig2_bank_bias.png", |p| {
+            plot::lines(p, "Bias estimates of the bank's filters, x axis (Fig. 2)", "time [s]", "bias [rad/s]", &fig2, false)
+        })?;
         let mut fig3: Vec<Series> = (0..n)
             .map(|i| Series {
                 name: if i == d.truth_index { "true filter".into() } else { format!("filter {i}") },
@@ -149,13 +149,9 @@ pub fn write_outputs(d: &DemoResult, out: &OutDir, total_s: f64) -> Result<()> {
             .collect();
         // draw the true filter last, on top
         fig3.sort_by_key(|s| s.width);
-        figure(out, "fig3_weights.png", |p| plot::lines(p,
-            "Posterior weight of each filter (Fig. 3), true filter bold",
-            "time [s]",
-            "p_i",
-            &fig3,
-            false,
-        ))?;
+        figure(out, "fig3_weights.png", |p| {
+            plot::lines(p, "Posterior weight of each filter (Fig. 3), true filter bold", "time [s]", "p_i", &fig3, false)
+        })?;
         let mut fig6: Vec<Series> = (0..n)
             .map(|i| Series {
                 name: format!("filter {i}"),
@@ -175,13 +171,9 @@ pub fn write_outputs(d: &DemoResult, out: &OutDir, total_s: f64) -> Result<()> {
             width: 2,
             legend: true,
         });
-        figure(out, "fig6_mmae_bias.png", |p| plot::lines(p,
-            "MMAE bias estimate, the filters and the truth, x axis (Fig. 6)",
-            "time [s]",
-            "bias [rad/s]",
-            &fig6,
-            false,
-        ))?;
+        figure(out, "fig6_mmae_bias.png", |p| {
+            plot::lines(p, "MMAE bias estimate, the filters and the truth, x axis (Fig. 6)", "time [s]", "bias [rad/s]", &fig6, false)
+        })?;
         files.extend(["fig2_bank_bias.png".into(), "fig3_weights.png".into(), "fig6_mmae_bias.png".into()]);
     }
     // attitude figures and CSV, decimated to ~3000 points
@@ -216,13 +208,9 @@ pub fn write_outputs(d: &DemoResult, out: &OutDir, total_s: f64) -> Result<()> {
         Series { name: "EKF with fixed (mis-set) noise".into(), x: &t, y: berr_fixed.clone(), color: plot::FIXED, width: 1, legend: true },
         Series { name: "EKF with MMAE noise".into(), x: &t, y: berr_mmae.clone(), color: plot::MMAE, width: 1, legend: true },
     ];
-    figure(out, "fig8_bias_error.png", |p| plot::lines(p,
-        "Bias estimation error |b - b_hat| (Fig. 8)",
-        "time [s]",
-        "error [rad/s]",
-        &fig8,
-        false,
-    ))?;
+    figure(out, "fig8_bias_error.png", |p| {
+        plot::lines(p, "Bias estimation error |b - b_hat| (Fig. 8)", "time [s]", "error [rad/s]", &fig8, false)
+    })?;
     files.extend(["fig7_attitude_error.png".into(), "fig8_bias_error.png".into()]);
     out.csv(
         "attitude.csv",

@@ -182,7 +182,14 @@ pub fn run_bank(
     let m = bank.moments();
     super::error::ensure_finite(
         "bank",
-        &[("E[Q]", m.q_mean), ("E[R]", m.r_mean), ("std Q", m.q_std()), ("std R", m.r_std()), ("MAP p", m.map_p), ("E[b]", m.b_mean.iter().sum())],
+        &[
+            ("E[Q]", m.q_mean),
+            ("E[R]", m.r_mean),
+            ("std Q", m.q_std()),
+            ("std R", m.r_std()),
+            ("MAP p", m.map_p),
+            ("E[b]", m.b_mean.iter().sum()),
+        ],
     )?;
     Ok(Identification {
         grid: bank.grid().clone(),

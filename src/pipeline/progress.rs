@@ -21,7 +21,9 @@ impl Progress {
             return Progress(None);
         }
         let pb = ProgressBar::new_spinner();
-        pb.set_style(ProgressStyle::with_template(&format!("{{prefix:>8}} {{spinner}} {{pos}} {unit} {{elapsed_precise}}  {{msg}}")).unwrap());
+        pb.set_style(
+            ProgressStyle::with_template(&format!("{{prefix:>8}} {{spinner}} {{pos}} {unit} {{elapsed_precise}}  {{msg}}")).unwrap(),
+        );
         pb.set_prefix(what.to_string());
         Progress(Some(pb))
     }

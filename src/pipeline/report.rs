@@ -101,12 +101,14 @@ pub fn identification_rows(id: &Identification, dt: f64, truth: Option<(f64, f64
 pub fn write_identification_outputs(out: &OutDir, id: &Identification, truth: Option<(f64, f64)>) -> Result<Vec<String>> {
     let h = &id.history;
     let mut files = Vec::new();
-    files.push(out.csv(
-        "identification.csv",
-        &["t_s", "q_hat", "q_std", "r_hat", "r_std", "bx_hat", "by_hat", "bz_hat"],
-        (0..h.t.len())
-            .map(|k| vec![h.t[k], h.q_mean[k], h.q_std[k], h.r_mean[k], h.r_std[k], h.b_mean[k][0], h.b_mean[k][1], h.b_mean[k][2]]),
-    )?);
+    files.push(
+        out.csv(
+            "identification.csv",
+            &["t_s", "q_hat", "q_std", "r_hat", "r_std", "bx_hat", "by_hat", "bz_hat"],
+            (0..h.t.len())
+                .map(|k| vec![h.t[k], h.q_mean[k], h.q_std[k], h.r_mean[k], h.r_std[k], h.b_mean[k][0], h.b_mean[k][1], h.b_mean[k][2]]),
+        )?,
+    );
     for (name, title, ylabel, ys, tv) in [
         ("fig4_q_estimate.png", "MMAE estimate of Q (Fig. 4)", "Q [(rad/s)^2 per step]", &h.q_mean, truth.map(|t| t.0)),
         ("fig5_r_estimate.png", "MMAE estimate of R (Fig. 5)", "R [(rad/s)^2]", &h.r_mean, truth.map(|t| t.1)),

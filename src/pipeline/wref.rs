@@ -1,7 +1,7 @@
 //! The bias channel z = w~ - w_ref that the bank identifies Q and R from.
+use super::error::PipelineError;
 use crate::attitude::quat;
 use crate::bank::Sample;
-use super::error::PipelineError;
 use crate::model::Recording;
 
 /// Where the reference rate w_ref comes from.

@@ -102,7 +102,8 @@ fn bind_group(dev: &wgpu::Device, k: &shaders::Kernel, layout: &wgpu::BindGroupL
         .bindings
         .iter()
         .map(|b| {
-            let (_, buf) = named.iter().find(|(n, _)| *n == b.name).unwrap_or_else(|| panic!("kernel {}: no buffer named {}", k.name, b.name));
+            let (_, buf) =
+                named.iter().find(|(n, _)| *n == b.name).unwrap_or_else(|| panic!("kernel {}: no buffer named {}", k.name, b.name));
             wgpu::BindGroupEntry { binding: b.slot, resource: buf.as_entire_binding() }
         })
         .collect();
@@ -148,8 +149,8 @@ impl GpuEngine {
         let pipelines = [0, 1, 2, 3].map(|i| {
             let k = &shaders::KERNELS[i];
             let src = shaders::join(k.source).expect("embedded shaders are registered");
-            let module =
-                dev.create_shader_module(wgpu::ShaderModuleDescriptor { label: Some(k.name), source: wgpu::ShaderSource::Wgsl(src.into()) });
+            let module = dev
+                .create_shader_module(wgpu::ShaderModuleDescriptor { label: Some(k.name), source: wgpu::ShaderSource::Wgsl(src.into()) });
             let layout = dev.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
                 label: Some(k.name),
                 bind_group_layouts: &[Some(&layouts[i])],

@@ -48,7 +48,13 @@ pub const KERNELS: [Kernel; 4] = [
     Kernel {
         name: "step",
         source: include_str!("../../../shaders/step.wgsl"),
-        bindings: &[PARAMS, b(1, "state", Access::ReadWrite), b(2, "samples", Access::Read), b(3, "parts", Access::ReadWrite), b(4, "tot", Access::Read)],
+        bindings: &[
+            PARAMS,
+            b(1, "state", Access::ReadWrite),
+            b(2, "samples", Access::Read),
+            b(3, "parts", Access::ReadWrite),
+            b(4, "tot", Access::Read),
+        ],
     },
     Kernel {
         name: "reduce_lse",

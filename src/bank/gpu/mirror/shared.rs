@@ -70,7 +70,12 @@ pub(crate) fn tree(slots: &mut [Partial; WG], merge: impl Fn(Partial, &Partial) 
 
 /// Level 1 as every per-hypothesis kernel runs it: invocation i of workgroup g computes `f(i)` for
 /// hypothesis i = g WG + l < n (an empty partial beyond), then the workgroup's tree goes to its record.
-pub(crate) fn level1(p: &Params, parts: &mut [Partial], merge: impl Fn(Partial, &Partial) -> Partial + Copy, mut f: impl FnMut(usize) -> Partial) {
+pub(crate) fn level1(
+    p: &Params,
+    parts: &mut [Partial],
+    merge: impl Fn(Partial, &Partial) -> Partial + Copy,
+    mut f: impl FnMut(usize) -> Partial,
+) {
     let n = p.n as usize;
     let mut slots = [Partial::EMPTY; WG];
     for wg in 0..n.div_ceil(WG) {
