@@ -1,12 +1,10 @@
 //! Bad input: a clear error naming the file, line and field, exit code 2, and no panic.
 mod support;
-use std::process::Command;
+use support::mmae_env;
 
 fn mmae(args: &[&str]) -> (i32, String) {
-    let o = Command::new(env!("CARGO_BIN_EXE_mmae")).args(args).output().unwrap();
-    let err = String::from_utf8_lossy(&o.stderr).to_string();
-    assert!(!err.contains("panicked"), "panic: {err}");
-    (o.status.code().unwrap_or(-1), err)
+    let (code, err, _) = mmae_env(args, &[]);
+    (code, err)
 }
 
 const HEAD: &str = "t_s,gx_rad_s,gy_rad_s,gz_rad_s";
@@ -118,19 +116,6 @@ fn missing_file_and_bad_options() {
     let (code, err) = mmae(&["attitude", f.to_str().unwrap()]);
     assert_eq!(code, 2);
     assert!(err.contains("qw,qx,qy,qz"), "{err}");
-}
-
-/// `mmae` with extra environment variables; (exit code, stderr, stdout).
-fn mmae_env(args: &[&str], env: &[(&str, &str)]) -> (i32, String, String) {
-    let mut c = Command::new(env!("CARGO_BIN_EXE_mmae"));
-    c.args(args);
-    for (k, v) in env {
-        c.env(k, v);
-    }
-    let o = c.output().unwrap();
-    let err = String::from_utf8_lossy(&o.stderr).to_string();
-    assert!(!err.contains("panicked"), "panic: {err}");
-    (o.status.code().unwrap_or(-1), err, String::from_utf8_lossy(&o.stdout).to_string())
 }
 
 /// A valid file of `n` rows at 100 Hz with some noise, written to a fresh folder; returns its path.

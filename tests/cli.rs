@@ -14,19 +14,15 @@ fn demo_writes_every_output_and_refuses_to_overwrite() {
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let stdout = String::from_utf8_lossy(&o.stdout);
     assert!(stdout.contains("improvement MMAE vs fixed"), "{stdout}");
-    for f in [
-        "summary.json",
-        "identification.csv",
-        "attitude.csv",
-        "fig2_bank_bias.png",
-        "fig3_weights.png",
-        "fig4_q_estimate.png",
-        "fig5_r_estimate.png",
-        "fig6_mmae_bias.png",
-        "fig7_attitude_error.png",
-        "fig8_bias_error.png",
-        "posterior_heatmap.png",
-    ] {
+    // exactly the files the demo plans (checked against overwriting before the run), each non-trivial
+    let mut written: Vec<String> =
+        std::fs::read_dir(&out).unwrap().map(|e| e.unwrap().file_name().to_string_lossy().into_owned()).collect();
+    written.sort();
+    let mut planned: Vec<String> = mmae::pipeline::demo::DEMO_FILES.iter().map(|s| s.to_string()).collect();
+    planned.sort();
+    assert_eq!(written, planned);
+    assert_eq!(written.len(), 11, "summary, 2 CSVs, 8 figures");
+    for f in mmae::pipeline::demo::DEMO_FILES {
         let p = out.join(f);
         assert!(p.exists() && std::fs::metadata(&p).unwrap().len() > 100, "{f} missing or empty");
     }

@@ -1,18 +1,10 @@
 //! The exit-code rule of README's table, one case per failure class: 0 success, 2 bad input or usage,
 //! 1 any other failure (GPU, file system, a non-finite result), 130 interrupted (tests/outputs.rs).
 mod support;
-use std::process::Command;
 
 fn code(args: &[&str], env: &[(&str, &str)]) -> (i32, String) {
-    let mut c = Command::new(env!("CARGO_BIN_EXE_mmae"));
-    c.args(args);
-    for (k, v) in env {
-        c.env(k, v);
-    }
-    let o = c.output().unwrap();
-    let err = String::from_utf8_lossy(&o.stderr).to_string();
-    assert!(!err.contains("panicked"), "panic: {err}");
-    (o.status.code().unwrap_or(-1), err)
+    let (c, err, _) = support::mmae_env(args, env);
+    (c, err)
 }
 
 /// (what, arguments, environment, expected exit code, expected words in the error).

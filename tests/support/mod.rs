@@ -52,3 +52,17 @@ pub fn gpu_or_skip(test: &str) -> Option<mmae::bank::gpu::GpuContext> {
         }
     }
 }
+
+/// Runs the `mmae` binary with extra environment variables; (exit code, stderr, stdout). Fails the test if
+/// it panicked.
+pub fn mmae_env(args: &[&str], env: &[(&str, &str)]) -> (i32, String, String) {
+    let mut c = std::process::Command::new(env!("CARGO_BIN_EXE_mmae"));
+    c.args(args);
+    for (k, v) in env {
+        c.env(k, v);
+    }
+    let o = c.output().unwrap();
+    let err = String::from_utf8_lossy(&o.stderr).to_string();
+    assert!(!err.contains("panicked"), "panic: {err}");
+    (o.status.code().unwrap_or(-1), err, String::from_utf8_lossy(&o.stdout).to_string())
+}
