@@ -75,6 +75,15 @@ pub fn process_noise(n: GyroNoise, dt: f64) -> Matrix6<f64> {
     m
 }
 
+/// What a star-tracker update saw.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Innovation {
+    /// Normalised innovation squared y^T S^-1 y.
+    pub nis: f64,
+    /// Gaussian log-density of the innovation [nats].
+    pub log_density: f64,
+}
+
 /// The filter: attitude estimate q_ref<-body, bias estimate [rad/s], error covariance.
 #[derive(Debug, Clone)]
 pub struct AttitudeEkf {
@@ -109,10 +118,18 @@ impl AttitudeEkf {
     /// Star-tracker update (Joseph form), error reset and renormalisation. Returns the normalised
     /// innovation squared y^T S^-1 y (chi-square with 3 degrees of freedom for a consistent filter).
     pub fn update(&mut self, meas: &Quat) -> Result<f64, EkfError> {
+        self.update_innovation(meas).map(|i| i.nis)
+    }
+
+    /// [`AttitudeEkf::update`], returning the innovation's statistics: the NIS and the Gaussian
+    /// log-density of the 3-vector innovation, -1/2 (3 ln 2 pi + ln det S + y^T S^-1 y) (the paper's
+    /// Eq. 4 with m = 3, for the attitude-level bank).
+    pub fn update_innovation(&mut self, meas: &Quat) -> Result<Innovation, EkfError> {
         let y = Vector3::from(quat::error_rotvec(&self.q, meas));
         let H = Matrix3x6::<f64>::identity();
         let S = self.P.fixed_view::<3, 3>(0, 0) + Matrix3::identity() * self.rs;
         let chol = S.cholesky().ok_or(EkfError::NotPositiveDefinite)?;
+        let ln_det_s: f64 = chol.l().diagonal().iter().map(|d| 2.0 * d.ln()).sum();
         let Sinv = chol.inverse();
         let K = self.P * H.transpose() * Sinv;
         let dx: Vector6<f64> = K * y;
@@ -123,7 +140,8 @@ impl AttitudeEkf {
         self.q = quat::mul(&self.q, &quat::exp_rotvec(&[dx[0], dx[1], dx[2]]));
         self.q.renormalize();
         self.b += Vector3::new(dx[3], dx[4], dx[5]);
-        Ok(y.dot(&(Sinv * y)))
+        let nis = y.dot(&(Sinv * y));
+        Ok(Innovation { nis, log_density: -0.5 * (3.0 * crate::bank::likelihood::LN_2PI + ln_det_s + nis) })
     }
 
     /// Normalised estimation error squared against the truth (chi-square with 6 degrees of freedom).
@@ -192,5 +210,19 @@ mod tests {
         assert!((quat::log_rotvec(&f.q)[0] - k * 0.005).abs() < 1e-9);
         assert!((f.P[(0, 0)] - p0 * f.rs / (p0 + f.rs)).abs() < 1e-15);
         assert!((nis - 0.005f64.powi(2) / (p0 + f.rs)).abs() < 1e-9);
+    }
+
+    /// The innovation's log-density equals the 3-D Gaussian density computed directly from S = P_att + R_s.
+    #[test]
+    fn innovation_log_density_is_the_gaussian_density() {
+        let mut f = AttitudeEkf::new(quat::identity(), [0.0; 3], 0.01, 0.001, 0.002);
+        f.P[(0, 1)] = 2e-5;
+        f.P[(1, 0)] = 2e-5;
+        let S = f.P.fixed_view::<3, 3>(0, 0) + Matrix3::identity() * f.rs;
+        let meas = quat::exp_rotvec(&[0.004, -0.003, 0.001]);
+        let y = Vector3::from(quat::error_rotvec(&f.q, &meas));
+        let direct = -0.5 * (3.0 * (2.0 * std::f64::consts::PI).ln() + S.determinant().ln() + y.dot(&(S.try_inverse().unwrap() * y)));
+        let inn = f.update_innovation(&meas).unwrap();
+        assert!((inn.log_density - direct).abs() < 1e-12, "{} vs {direct}", inn.log_density);
     }
 }

@@ -2,5 +2,5 @@
 pub mod ekf;
 pub mod quat;
 
-pub use ekf::{AttitudeEkf, GyroNoise};
+pub use ekf::{AttitudeEkf, GyroNoise, Innovation};
 pub use quat::Quat;

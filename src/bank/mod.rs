@@ -17,6 +17,7 @@
 //! Layout: [`types`] (what every engine shares) at the bottom; the engines [`reference`], [`fast`] and
 //! [`gpu`] on it; [`backend`] (the factory that builds them) and [`memory`] (the size check) above; and
 //! [`Bank`] here on top.
+pub mod attitude;
 pub mod backend;
 pub mod fast;
 pub mod gpu;
@@ -28,35 +29,38 @@ pub mod types;
 
 pub use backend::Backend;
 pub use grid::Grid;
-pub use types::{BankConfig, BankError, Engine, EngineTiming, Moments, Sample, TRACKING_FLOOR};
+pub use types::{BankConfig, BankError, BankSample, Engine, EngineTiming, Moments, Sample, TRACKING_FLOOR};
 
-/// The MMAE bank.
-pub struct Bank {
+/// The MMAE bank, over the hypothesis filters of one kind (its sample type `S`: the paper's bias filter by
+/// default, or the attitude EKF of [`attitude`]).
+pub struct Bank<S: BankSample = Sample> {
     grid: Grid,
     cfg: BankConfig,
-    engine: Box<dyn Engine>,
+    engine: Box<dyn Engine<S>>,
     last: Moments,
     samples_done: usize,
     note: Option<String>,
 }
 
-impl Bank {
+impl Bank<Sample> {
     /// A bank on `backend`. `Backend::Gpu` fails with [`BankError::Gpu`] when no adapter opens;
     /// `Backend::Auto` never does (it falls back to the CPU and says why in [`Bank::note`]).
     pub fn new(grid: Grid, cfg: BankConfig, backend: Backend) -> Result<Bank, BankError> {
-        Bank::check(&grid, &cfg)?;
+        Self::check(&grid, &cfg)?;
         memory::check(grid.len() as u64, backend, 0)?;
         let (engine, note) = backend.engine(&grid, &cfg)?;
         Ok(Bank::assemble(grid, cfg, engine, note))
     }
+}
 
+impl<S: BankSample> Bank<S> {
     /// A bank on a given engine (tests use it for the f32 mirror and GPU options such as small chunks).
-    pub fn with_engine(grid: Grid, cfg: BankConfig, engine: Box<dyn Engine>) -> Result<Bank, BankError> {
-        Bank::check(&grid, &cfg)?;
+    pub fn with_engine(grid: Grid, cfg: BankConfig, engine: Box<dyn Engine<S>>) -> Result<Bank<S>, BankError> {
+        Bank::<S>::check(&grid, &cfg)?;
         Ok(Bank::assemble(grid, cfg, engine, None))
     }
 
-    fn assemble(grid: Grid, cfg: BankConfig, engine: Box<dyn Engine>, note: Option<String>) -> Bank {
+    fn assemble(grid: Grid, cfg: BankConfig, engine: Box<dyn Engine<S>>, note: Option<String>) -> Bank<S> {
         let last = reference::moments_of(&grid, &vec![-(grid.len() as f64).ln(); grid.len()], &vec![[0.0; 3]; grid.len()]);
         Bank { grid, cfg, engine, last, samples_done: 0, note }
     }
@@ -108,10 +112,10 @@ impl Bank {
     }
 
     /// Processes `samples` in blocks of `block_len`; `on_block(samples_done, moments)` after each block.
-    pub fn process(&mut self, samples: &[Sample], mut on_block: impl FnMut(usize, &Moments)) -> Result<Moments, BankError> {
+    pub fn process(&mut self, samples: &[S], mut on_block: impl FnMut(usize, &Moments)) -> Result<Moments, BankError> {
         for (j, s) in samples.iter().enumerate() {
-            if s.valid && !s.z.iter().all(|v| v.is_finite()) {
-                return Err(BankError::InvalidSample { index: self.samples_done + j, what: format!("non-finite value {:?}", s.z) });
+            if let Some(what) = s.invalid() {
+                return Err(BankError::InvalidSample { index: self.samples_done + j, what });
             }
         }
         for block in samples.chunks(self.cfg.block_len) {

@@ -10,6 +10,18 @@ pub struct Sample {
     pub valid: bool,
 }
 
+/// One input sample of a hypothesis-filter kind.
+pub trait BankSample: Copy + Send + Sync {
+    /// Why the sample cannot be used (a non-finite value), if it cannot.
+    fn invalid(&self) -> Option<String>;
+}
+
+impl BankSample for Sample {
+    fn invalid(&self) -> Option<String> {
+        (self.valid && !self.z.iter().all(|v| v.is_finite())).then(|| format!("non-finite value {:?}", self.z))
+    }
+}
+
 impl Sample {
     pub fn new(z: [f64; 3]) -> Self {
         Sample { z, valid: true }
@@ -106,11 +118,14 @@ pub struct EngineTiming {
 }
 
 /// The arithmetic behind a [`Bank`]. Every engine implements the semantics in the module docs.
-pub trait Engine: Send {
+///
+/// Generic over the hypothesis filter's input `S` (one kind per sample type): the bias filter's
+/// [`Sample`] (the default) or the attitude EKF's [`super::attitude::AttitudeSample`].
+pub trait Engine<S: BankSample = Sample>: Send {
     /// Human-readable name (backend and device).
     fn name(&self) -> String;
     /// Advances every hypothesis over `block`, normalises once, returns the moments.
-    fn step_block(&mut self, block: &[Sample]) -> Result<Moments, BankError>;
+    fn step_block(&mut self, block: &[S]) -> Result<Moments, BankError>;
     /// Normalised posterior p_i.
     fn posterior(&mut self) -> Result<Vec<f64>, BankError>;
     /// Each hypothesis' bias estimate [rad/s].

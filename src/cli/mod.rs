@@ -20,6 +20,28 @@ pub enum Profile {
     Slew,
 }
 
+/// `--gyro-offset`: estimated from the data, or given in seconds.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum GyroOffset {
+    /// Estimated from the truth attitude's rate when the file has one (`pipeline::offset`), else 0.
+    Auto,
+    /// The gyro's lag behind the truth [s].
+    Seconds(f64),
+}
+
+impl std::str::FromStr for GyroOffset {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, String> {
+        if s == "auto" {
+            return Ok(GyroOffset::Auto);
+        }
+        match s.parse::<f64>() {
+            Ok(v) if v.is_finite() && v.abs() <= 1.0 => Ok(GyroOffset::Seconds(v)),
+            _ => Err(format!("'{s}': expected auto or a number of seconds within +-1")),
+        }
+    }
+}
+
 /// `mmae bench --mode`.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
 pub enum BenchMode {
@@ -132,9 +154,10 @@ pub struct InputArgs {
     /// Gyro full scale [deg/s]: a reading beyond it is reported as a corrupt value.
     #[arg(long, default_value_t = crate::io::csv_in::DEFAULT_FULL_SCALE_DEG_S)]
     pub full_scale: f64,
-    /// Gyro time offset [s]: the gyro lags the truth by this much; the truth is resampled (BROAD: about 0.0059).
-    #[arg(long, default_value_t = 0.0)]
-    pub gyro_offset: f64,
+    /// Gyro time offset [s]: the gyro lags the truth by this much and the truth is resampled; auto (the
+    /// default) estimates it from the truth attitude's rate when the file has one (BROAD: about 0.0059).
+    #[arg(long, default_value = "auto", allow_negative_numbers = true)]
+    pub gyro_offset: GyroOffset,
     /// Reference rate for the bias channel (default: chosen from the file's columns: truth rate, rest phases
     /// when there is a `moving` column, else zero).
     #[arg(long, value_enum)]

@@ -63,7 +63,7 @@ pub struct ReadOptions {
     /// Unit of the `t_s` column.
     pub time_unit: TimeUnit,
     /// Gyro time offset [s]: the gyro lags the truth by this much (BROAD: about +0.005). Applied to the truth
-    /// (see [`shift_truth`]).
+    /// (see [`Recording::shift_truth`]).
     pub gyro_offset_s: f64,
     /// An interval longer than this many median intervals is a gap, reported as an error.
     pub max_gap_factor: f64,
@@ -349,38 +349,9 @@ pub fn read_from(reader: Box<dyn BufRead>, name: &str, opt: &ReadOptions) -> Res
         rec.moving = Some(moving);
     }
     if opt.gyro_offset_s != 0.0 {
-        shift_truth(&mut rec, opt.gyro_offset_s);
+        rec.shift_truth(opt.gyro_offset_s);
     }
     Ok(rec)
-}
-
-/// Aligns the truth to a gyro that lags it by `offset` [s]: truth[k] <- truth(t[k] - offset), by slerp
-/// between neighbouring truth samples (None where a neighbour is missing or outside the record). The gyro
-/// samples are left as recorded, so their noise statistics (what the bank identifies) are untouched.
-pub fn shift_truth(rec: &mut Recording, offset: f64) {
-    let Some(src) = rec.truth_q.clone() else { return };
-    let n = src.len();
-    let mut j = 0;
-    let out = rec.truth_q.as_mut().unwrap();
-    for k in 0..n {
-        let t = rec.t[k] - offset;
-        if t < rec.t[0] || t > rec.t[n - 1] {
-            out[k] = None;
-            continue;
-        }
-        while j + 2 < n && rec.t[j + 1] < t {
-            j += 1;
-        }
-        while j > 0 && rec.t[j] > t {
-            j -= 1;
-        }
-        let (t0, t1) = (rec.t[j], rec.t[j + 1]);
-        let a = ((t - t0) / (t1 - t0)).clamp(0.0, 1.0);
-        out[k] = match (src[j], src[j + 1]) {
-            (Some(q0), Some(q1)) => Some(q0.slerp(&q1, a)),
-            _ => None,
-        };
-    }
 }
 
 #[cfg(test)]
@@ -407,7 +378,7 @@ mod tests {
             text += &format!("{},0,0,1,{},0,0,{}\n", k as f64, (a / 2.0).cos() * 0.0 + (k as f64 * 0.5).cos(), (k as f64 * 0.5).sin());
         }
         let mut r = read(&text).unwrap();
-        shift_truth(&mut r, 0.25);
+        r.shift_truth(0.25);
         let tq = r.truth_q.unwrap();
         assert!(tq[0].is_none());
         for k in 1..5 {

@@ -63,6 +63,10 @@ pub struct Scenario {
     pub profile: RateProfile,
     pub star_tracker: StarTracker,
     pub seed: u64,
+    /// The gyro's lag behind the truth attitude [s]: the written truth is the true attitude `gyro_offset_s`
+    /// later (`pipeline::offset` convention); 0 = aligned.
+    #[serde(default)]
+    pub gyro_offset_s: f64,
 }
 
 impl Scenario {
@@ -81,6 +85,7 @@ impl Scenario {
             profile: RateProfile::default_slew(),
             star_tracker: StarTracker::default(),
             seed,
+            gyro_offset_s: 0.0,
         }
     }
     /// Number of gyro samples.

@@ -57,6 +57,36 @@ impl Recording {
     pub fn is_empty(&self) -> bool {
         self.t.is_empty()
     }
+    /// Aligns the truth to a gyro that lags it by `offset` [s]: truth[k] <- truth(t[k] - offset), by slerp
+    /// between neighbouring truth samples (None where a neighbour is missing or outside the record). The gyro
+    /// samples are left as recorded, so their noise statistics (what the bank identifies) are untouched.
+    pub fn shift_truth(&mut self, offset: f64) {
+        let rec = self;
+        let Some(src) = rec.truth_q.clone() else { return };
+        let n = src.len();
+        let mut j = 0;
+        let out = rec.truth_q.as_mut().unwrap();
+        for k in 0..n {
+            let t = rec.t[k] - offset;
+            if t < rec.t[0] || t > rec.t[n - 1] {
+                out[k] = None;
+                continue;
+            }
+            while j + 2 < n && rec.t[j + 1] < t {
+                j += 1;
+            }
+            while j > 0 && rec.t[j] > t {
+                j -= 1;
+            }
+            let (t0, t1) = (rec.t[j], rec.t[j + 1]);
+            let a = ((t - t0) / (t1 - t0)).clamp(0.0, 1.0);
+            out[k] = match (src[j], src[j + 1]) {
+                (Some(q0), Some(q1)) => Some(q0.slerp(&q1, a)),
+                _ => None,
+            };
+        }
+    }
+
     /// Median sample interval [s].
     pub fn dt(&self) -> f64 {
         let mut d: Vec<f64> = self.t.windows(2).map(|w| w[1] - w[0]).collect();
@@ -100,7 +130,7 @@ pub fn simulate(s: &Scenario) -> Recording {
         }
         q = quat::propagate(&q, &w, s.dt);
     }
-    Recording {
+    let mut rec = Recording {
         source: "simulated".into(),
         t,
         gyro,
@@ -109,7 +139,13 @@ pub fn simulate(s: &Scenario) -> Recording {
         truth_bias: Some(tb),
         moving: None,
         truth_qr: Some((s.q, s.r)),
+    };
+    if s.gyro_offset_s != 0.0 {
+        // the written attitude runs ahead of the gyro: truth_file(t) = truth(t + offset); the true rate
+        // and bias stay those the gyro measured
+        rec.shift_truth(-s.gyro_offset_s);
     }
+    rec
 }
 
 /// One star-tracker reading: sample index into the gyro record and the measured attitude.

@@ -6,7 +6,9 @@ use super::wref::{bias_channel, WRef};
 use super::{attitude_file, demo, report};
 use crate::attitude::GyroNoise;
 use crate::bank::{grid, memory, Backend, BankConfig, Grid, Sample};
-use crate::cli::{AttitudeArgs, BankArgs, BenchArgs, BenchMode, Common, DemoArgs, IdentifyArgs, InputArgs, Profile, SimulateArgs};
+use crate::cli::{
+    AttitudeArgs, BankArgs, BenchArgs, BenchMode, Common, DemoArgs, GyroOffset, IdentifyArgs, InputArgs, Profile, SimulateArgs,
+};
 use crate::io::out::{check_new_file, write_recording, OutDir};
 use crate::io::{read_recording, ReadOptions};
 use crate::model::{RateProfile, Recording, Scenario, StarTracker};
@@ -87,9 +89,6 @@ fn check_input_args(i: &InputArgs) -> Result<()> {
         positive("--dt", dt)?;
     }
     positive("--full-scale", i.full_scale)?;
-    if !i.gyro_offset.is_finite() {
-        return Err(usage("--gyro-offset", "must be a finite number of seconds").into());
-    }
     Ok(())
 }
 
@@ -146,21 +145,57 @@ fn check_channel(rec: &Recording, samples: &[Sample], w: WRef) -> Result<()> {
     Ok(())
 }
 
-fn load(i: &InputArgs) -> Result<(Recording, WRef, Vec<Sample>)> {
+/// What the record's gyro offset is and where it came from.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct OffsetUsed {
+    pub offset_s: f64,
+    /// "given", "estimated" or "none (no truth)" / "none (no motion)".
+    pub how: &'static str,
+    pub estimate: Option<super::offset::OffsetEstimate>,
+}
+
+fn load(i: &InputArgs) -> Result<(Recording, WRef, Vec<Sample>, OffsetUsed)> {
+    let given = match i.gyro_offset {
+        GyroOffset::Seconds(s) => s,
+        GyroOffset::Auto => 0.0,
+    };
     let opt = ReadOptions {
         units: i.units,
         dt: i.dt,
         time_unit: i.time_unit,
-        gyro_offset_s: i.gyro_offset,
+        gyro_offset_s: given,
         full_scale_rad_s: i.full_scale.to_radians(),
         ..Default::default()
     };
     let path = i.file.display().to_string();
-    let rec = read_recording(&path, &opt)?;
+    let mut rec = read_recording(&path, &opt)?;
+    let mut used = OffsetUsed { offset_s: given, how: "given", estimate: None };
+    if i.gyro_offset == GyroOffset::Auto {
+        used = match super::offset::estimate(&rec) {
+            None => OffsetUsed { offset_s: 0.0, how: "none (no truth attitude)", estimate: None },
+            Some(e) if e.correlation >= super::offset::MIN_CORRELATION && e.offset_s.abs() < super::offset::MAX_OFFSET_S => {
+                rec.shift_truth(e.offset_s);
+                eprintln!(
+                    "gyro offset: {:.2} ms behind the truth (estimated from the truth's rate, correlation {:.4}; --gyro-offset SECONDS sets it)",
+                    e.offset_s * 1e3,
+                    e.correlation
+                );
+                OffsetUsed { offset_s: e.offset_s, how: "estimated", estimate: Some(e) }
+            }
+            Some(e) => {
+                eprintln!(
+                    "warning: gyro offset not estimated (correlation {:.3} of the gyro with the truth's rate at {:.1} ms: too little motion); using 0",
+                    e.correlation,
+                    e.offset_s * 1e3
+                );
+                OffsetUsed { offset_s: 0.0, how: "none (too little motion to estimate)", estimate: Some(e) }
+            }
+        };
+    }
     let w = i.w_ref.unwrap_or_else(|| WRef::default_for(&rec));
     let samples = bias_channel(&rec, w)?;
     check_channel(&rec, &samples, w)?;
-    Ok((rec, w, samples))
+    Ok((rec, w, samples, used))
 }
 
 fn identify_samples(rec: &Recording, samples: &[Sample], spec: &GridSpec, b: &BankArgs, c: &Common) -> Result<Identification> {
@@ -197,7 +232,7 @@ pub fn identify(a: IdentifyArgs) -> Result<()> {
     check_input_args(&a.input)?;
     let spec = check_bank_args(&a.bank, a.common.backend)?;
     let out = plan_out(&a.output, a.common.force, report::IDENTIFICATION_FILES)?;
-    let (rec, w, samples) = load(&a.input)?;
+    let (rec, w, samples, _offset) = load(&a.input)?;
     let t_load = t0.elapsed().as_secs_f64();
     let id = identify_samples(&rec, &samples, &spec, &a.bank, &a.common)?;
     let dt = rec.dt();
@@ -241,7 +276,7 @@ pub fn attitude(a: AttitudeArgs) -> Result<()> {
     let mut files_planned = report::IDENTIFICATION_FILES.to_vec();
     files_planned.extend_from_slice(ATTITUDE_FILES);
     let out = plan_out(&a.output, a.common.force, &files_planned)?;
-    let (rec, w, samples) = load(&a.input)?;
+    let (rec, w, samples, offset) = load(&a.input)?;
     if rec.truth_q.is_none() {
         return Err(PipelineError::Data {
             file: rec.source.clone(),
@@ -308,7 +343,7 @@ pub fn attitude(a: AttitudeArgs) -> Result<()> {
         "command": "attitude",
         "mmae_version": env!("CARGO_PKG_VERSION"),
         "source": rec.source,
-        "data": {"samples": rec.len(), "dt_s": dt, "w_ref": w.name(), "evaluated_samples": r.evaluated, "gyro_offset_s": a.input.gyro_offset},
+        "data": {"samples": rec.len(), "dt_s": dt, "w_ref": w.name(), "evaluated_samples": r.evaluated, "gyro_offset_s": offset.offset_s, "gyro_offset_how": offset.how},
         "star_tracker": {"rate_hz": st.rate_hz, "sigma_rad": st.sigma_rad, "seed": a.seed, "readings": r.star_readings},
         "identification": report::identification_json(&id, dt),
         "truth": null,

@@ -7,6 +7,7 @@ pub mod demo;
 pub mod ekf_run;
 pub mod error;
 pub mod identify;
+pub mod offset;
 pub mod peers;
 pub mod progress;
 pub mod report;

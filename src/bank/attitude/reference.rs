@@ -1,0 +1,151 @@
+//! The f64 reference attitude bank: one [`AttitudeEkf`] per hypothesis, stepped by the same code as the
+//! single EKF of the pipeline, rayon over hypotheses (results do not depend on the thread count).
+use rayon::prelude::*;
+
+use super::{AttitudeSample, AttitudeStart};
+use crate::attitude::{AttitudeEkf, GyroNoise};
+use crate::bank::grid::Grid;
+use crate::bank::reference::{moments_of, normalise};
+use crate::bank::types::{BankConfig, BankError, Engine, Moments};
+
+/// Memory per hypothesis [bytes]: the EKF (quaternion 32, bias 24, 6x6 covariance 288, star variance 8),
+/// the log weight and the engine's copy of Q, R.
+pub const BYTES_PER_HYPOTHESIS: usize = 32 + 24 + 288 + 8 + 8 + 16;
+
+pub struct AttitudeReferenceEngine {
+    grid: Grid,
+    floor: f64,
+    filters: Vec<AttitudeEkf>,
+    /// Normalised log posterior.
+    lw: Vec<f64>,
+    /// Star updates whose innovation covariance was not positive definite (weight set to zero).
+    pub failed_updates: usize,
+}
+
+impl AttitudeReferenceEngine {
+    pub fn new(grid: &Grid, cfg: &BankConfig, start: &AttitudeStart) -> Self {
+        let n = grid.len();
+        let f = AttitudeEkf::new(start.q0, [0.0; 3], start.sigma_star, start.sigma_b0, start.sigma_star);
+        AttitudeReferenceEngine {
+            grid: grid.clone(),
+            floor: cfg.floor,
+            filters: vec![f; n],
+            lw: vec![-(n as f64).ln(); n],
+            failed_updates: 0,
+        }
+    }
+
+    /// Each hypothesis' attitude estimate q_ref<-body.
+    pub fn attitudes(&self) -> Vec<crate::attitude::Quat> {
+        self.filters.iter().map(|f| f.q).collect()
+    }
+}
+
+impl Engine<AttitudeSample> for AttitudeReferenceEngine {
+    fn name(&self) -> String {
+        format!("reference attitude EKF bank (f64, {} threads)", rayon::current_num_threads())
+    }
+
+    fn step_block(&mut self, block: &[AttitudeSample]) -> Result<Moments, BankError> {
+        let grid = &self.grid;
+        let failed: usize = self
+            .filters
+            .par_iter_mut()
+            .zip(self.lw.par_iter_mut())
+            .enumerate()
+            .map(|(i, (f, lw))| {
+                let noise = GyroNoise { q: grid.q[i], r: grid.r[i] };
+                let mut failed = 0;
+                for s in block {
+                    if let Some(m) = &s.star {
+                        match f.update_innovation(m) {
+                            Ok(inn) => *lw += inn.log_density,
+                            Err(_) => {
+                                *lw = f64::NEG_INFINITY;
+                                failed += 1;
+                            }
+                        }
+                    }
+                    if s.dt > 0.0 {
+                        f.propagate(&s.gyro, s.dt, noise);
+                    }
+                }
+                failed
+            })
+            .sum();
+        self.failed_updates += failed;
+        if self.lw.iter().all(|x| *x == f64::NEG_INFINITY) {
+            return Err(BankError::InvalidSample { index: 0, what: "every hypothesis' innovation covariance failed".into() });
+        }
+        normalise(&mut self.lw, self.floor);
+        let b: Vec<[f64; 3]> = self.filters.iter().map(|f| [f.b.x, f.b.y, f.b.z]).collect();
+        Ok(moments_of(grid, &self.lw, &b))
+    }
+
+    fn posterior(&mut self) -> Result<Vec<f64>, BankError> {
+        Ok(self.lw.iter().map(|x| x.exp()).collect())
+    }
+
+    fn biases(&mut self) -> Result<Vec<[f64; 3]>, BankError> {
+        Ok(self.filters.iter().map(|f| [f.b.x, f.b.y, f.b.z]).collect())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::attitude::quat;
+    use crate::bank::Bank;
+    use crate::model::simulate::{simulate, star_readings};
+    use crate::model::Scenario;
+
+    /// The bank's log weights equal independently run single EKFs' summed innovation log-densities
+    /// (the direct likelihood sum), and the truth's neighbourhood wins on a simulated record.
+    #[test]
+    fn weights_are_the_single_filters_likelihoods() {
+        let s = Scenario { duration_s: 60.0, ..Scenario::demo(3) };
+        let rec = simulate(&s);
+        let stars = star_readings(&rec, &s.star_tracker, 3);
+        let grid = Grid::centred(5, s.q[0], s.r[0], 2.0).unwrap();
+        let start = AttitudeStart { q0: stars[0].q, sigma_star: s.star_tracker.sigma_rad, sigma_b0: s.bias0_sigma };
+        let k0 = stars[0].index;
+        let samples: Vec<AttitudeSample> = (k0..rec.len())
+            .map(|k| AttitudeSample {
+                gyro: rec.gyro[k],
+                dt: if k + 1 < rec.len() { rec.t[k + 1] - rec.t[k] } else { 0.0 },
+                star: stars.iter().skip(1).find(|r| r.index == k).map(|r| r.q),
+            })
+            .collect();
+        let cfg = BankConfig { p0: 1.0, floor: 0.0, block_len: 250 };
+        let mut bank = Bank::with_engine(grid.clone(), cfg, Box::new(AttitudeReferenceEngine::new(&grid, &cfg, &start))).unwrap();
+        let m = bank.process(&samples, |_, _| {}).unwrap();
+        let p = bank.posterior().unwrap();
+        // direct: each hypothesis alone, its log-likelihood summed, normalised by log-sum-exp
+        let ll: Vec<f64> = (0..grid.len())
+            .map(|i| {
+                let mut f = AttitudeEkf::new(start.q0, [0.0; 3], start.sigma_star, start.sigma_b0, start.sigma_star);
+                let mut sum = 0.0;
+                for smp in &samples {
+                    if let Some(q) = &smp.star {
+                        sum += f.update_innovation(q).unwrap().log_density;
+                    }
+                    if smp.dt > 0.0 {
+                        f.propagate(&smp.gyro, smp.dt, GyroNoise { q: grid.q[i], r: grid.r[i] });
+                    }
+                }
+                sum
+            })
+            .collect();
+        let mx = ll.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+        let z: f64 = ll.iter().map(|x| (x - mx).exp()).sum();
+        for i in 0..grid.len() {
+            let direct = (ll[i] - mx).exp() / z;
+            assert!((p[i] - direct).abs() < 1e-9, "hypothesis {i}: {} vs {direct}", p[i]);
+        }
+        // the truth (the grid's centre, half-decade steps) or a neighbour holds the MAP: 60 star updates
+        // resolve R to a factor of about 2
+        let (iq, ir) = (m.map_index / 5, m.map_index % 5);
+        assert!(iq.abs_diff(2) <= 1 && ir.abs_diff(2) <= 1, "MAP at ({iq}, {ir})");
+        assert!(quat::error_angle(&stars[0].q, &rec.truth_q.as_ref().unwrap()[k0].unwrap()) < 0.01);
+    }
+}
