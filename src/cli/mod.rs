@@ -42,6 +42,19 @@ impl std::str::FromStr for GyroOffset {
     }
 }
 
+/// `mmae attitude --att-point`: which point of the attitude bank's posterior the EKF is given.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum AttPoint {
+    /// The most probable hypothesis (the maximum-likelihood grid point under the flat grid prior).
+    Map,
+    /// The posterior means E[Q], E[R].
+    Mean,
+    /// The posterior geometric means exp(E[ln Q]), exp(E[ln R]).
+    LogMean,
+    /// The online posterior means after each block (causal: the EKF never uses later data).
+    Online,
+}
+
 /// `mmae bench --mode`.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
 pub enum BenchMode {
@@ -227,6 +240,22 @@ pub struct AttitudeArgs {
     /// Datasheet preset for the fixed-noise EKF.
     #[arg(long, value_enum, default_value_t = Preset::Adis16400)]
     pub preset: Preset,
+    /// Attitude-bank grid density NQxNR (default 13x25 over the ranges below).
+    #[arg(long)]
+    pub att_grid: Option<String>,
+    /// Attitude-bank Q range LO:HI [(rad/s)^2 per step] (default 1e-18:1e-6).
+    #[arg(long)]
+    pub att_q_range: Option<String>,
+    /// Attitude-bank R range LO:HI [(rad/s)^2] (default 1e-7:1e-1).
+    #[arg(long)]
+    pub att_r_range: Option<String>,
+    /// Which point of the attitude bank's posterior the "mmae" EKF uses.
+    #[arg(long, value_enum, default_value_t = AttPoint::Map)]
+    pub att_point: AttPoint,
+    /// Also search the attitude bank's grid for the lowest RMS error against the truth (an oracle, known
+    /// only in hindsight: the best any fixed tuning could do).
+    #[arg(long)]
+    pub best_fixed: bool,
     /// User-given Q for a third EKF [(rad/s)^2 per step] (with --user-r).
     #[arg(long)]
     pub user_q: Option<f64>,

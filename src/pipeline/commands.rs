@@ -3,7 +3,7 @@
 use super::error::{ensure_finite, usage, PipelineError};
 use super::identify::{auto_grid, run_bank, GridSpec, Identification, RunOptions, AUTO_SHAPE};
 use super::wref::{bias_channel, WRef};
-use super::{attitude_file, demo, report};
+use super::{demo, report};
 use crate::attitude::GyroNoise;
 use crate::bank::{grid, memory, Backend, BankConfig, Grid, Sample};
 use crate::cli::{
@@ -259,9 +259,21 @@ pub fn identify(a: IdentifyArgs) -> Result<()> {
 }
 
 /// The files `mmae attitude` writes beside the identification's.
-pub const ATTITUDE_FILES: &[&str] = &["attitude_error.png", "attitude.csv"];
+pub const ATTITUDE_FILES: &[&str] = &["attitude_error.png", "attitude.csv", "attitude_bank_posterior.png"];
+
+/// One way of choosing the attitude EKF's noise, and its run.
+struct Method {
+    /// Key in summary.json and the CSV.
+    key: &'static str,
+    label: String,
+    noise: String,
+    run: super::ekf_run::EkfRun,
+    color: plotters::style::RGBColor,
+}
 
 pub fn attitude(a: AttitudeArgs) -> Result<()> {
+    use super::attitude_bank as ab;
+    use crate::cli::AttPoint;
     let t0 = Instant::now();
     check_input_args(&a.input)?;
     positive("--star-rate", a.star_rate)?;
@@ -273,26 +285,90 @@ pub fn attitude(a: AttitudeArgs) -> Result<()> {
         _ => return Err(usage("--user-q, --user-r", "go together and must be positive finite numbers").into()),
     };
     let spec = check_bank_args(&a.bank, a.common.backend)?;
+    let (anq, anr) = a.att_grid.as_deref().map(grid::parse_shape).transpose().map_err(|e| usage("--att-grid", e))?.unwrap_or(ab::DEFAULT_SHAPE);
+    let aq = a.att_q_range.as_deref().map(grid::parse_range).transpose().map_err(|e| usage("--att-q-range", e))?.unwrap_or(ab::DEFAULT_Q_RANGE);
+    let ar = a.att_r_range.as_deref().map(grid::parse_range).transpose().map_err(|e| usage("--att-r-range", e))?.unwrap_or(ab::DEFAULT_R_RANGE);
+    memory::check_named(&format!("attitude grid {anq}x{anr}"), memory::grid_count(anq, anr)?, Backend::Reference, 0)?;
+    let att_grid = Grid::log_spaced(anq, anr, aq, ar)?;
     let mut files_planned = report::IDENTIFICATION_FILES.to_vec();
     files_planned.extend_from_slice(ATTITUDE_FILES);
     let out = plan_out(&a.output, a.common.force, &files_planned)?;
     let (rec, w, samples, offset) = load(&a.input)?;
-    if rec.truth_q.is_none() {
-        return Err(PipelineError::Data {
-            file: rec.source.clone(),
-            message: "field 'qw,qx,qy,qz': attitude needs a truth attitude".into(),
-        }
-        .into());
-    }
-    let id = identify_samples(&rec, &samples, &spec, &a.bank, &a.common)?;
+    let data = |m: &str| PipelineError::Data { file: rec.source.clone(), message: m.to_string() };
+    let Some(truth) = rec.truth_q.as_ref() else {
+        return Err(data("field 'qw,qx,qy,qz': attitude needs a truth attitude").into());
+    };
     let dt = rec.dt();
+    let st = StarTracker { rate_hz: a.star_rate, sigma_rad: a.star_sigma };
+    let stars = crate::model::simulate::star_readings(&rec, &st, a.seed);
+    if stars.len() < 2 {
+        return Err(data("fewer than 2 star-tracker readings could be made from the truth").into());
+    }
+    let moving = rec.moving.clone();
+    let eval = move |k: usize| truth[k].is_some() && moving.as_ref().is_none_or(|m| m[k]);
+    let evaluated = (0..rec.len()).filter(|&k| eval(k)).count();
+    if evaluated == 0 {
+        return Err(data("no sample has both a truth attitude and motion to score the attitude error on").into());
+    }
+    let (sig, sb0) = (a.star_sigma, a.bank.bias_prior_sigma);
+    // the paper's two-stage scheme: the bias channel's online E[Q], E[R]
+    let id = identify_samples(&rec, &samples, &spec, &a.bank, &a.common)?;
+    // the attitude bank
+    let how = format!("{anq}x{anr} log-spaced over Q {:e}:{:e}, R {:e}:{:e}", aq.0, aq.1, ar.0, ar.1);
+    let ida = ab::identify(&rec, &stars, att_grid, how, sig, sb0, a.common.backend, progress(&a.common))?;
+    report::check_identification(&ida, dt)?;
+    let pts = ab::point_estimates(&ida);
+    let ekf = |n: GyroNoise| ab::ekf_with(&rec, &stars, n, sig, sb0, &eval);
+    let online = super::ekf_run::run_ekf(&rec, &stars, &super::ekf_run::NoiseSchedule::PerSample(&ida.per_sample), sig, sb0, &eval);
+    let variants = [
+        (AttPoint::Map, "map", pts.map, ekf(pts.map)),
+        (AttPoint::Mean, "mean", pts.mean, ekf(pts.mean)),
+        (AttPoint::LogMean, "log_mean", pts.log_mean, ekf(pts.log_mean)),
+        (AttPoint::Online, "online", GyroNoise { q: ida.moments.q_mean, r: ida.moments.r_mean }, online),
+    ];
+    let chosen = variants.iter().find(|v| v.0 == a.att_point).expect("every AttPoint has a variant");
     let (fq, fr) = preset.spec().qr(dt);
     let fixed = GyroNoise { q: fq, r: fr };
-    let st = StarTracker { rate_hz: a.star_rate, sigma_rad: a.star_sigma };
-    let r = attitude_file::run(&rec, &id, &st, a.seed, fixed, user, a.bank.bias_prior_sigma)?;
-    let mut finite = vec![("RMS error with MMAE noise", r.mmae.rms), ("RMS error with preset noise", r.fixed.rms)];
-    finite.extend(r.user.as_ref().map(|u| ("RMS error with user noise", u.rms)));
+    let mut methods = vec![
+        Method {
+            key: "mmae",
+            label: "attitude MMAE bank".into(),
+            noise: format!("{} of the attitude bank: Q {:.3e}, R {:.3e}", chosen.1, chosen.2.q, chosen.2.r),
+            run: chosen.3.clone(),
+            color: plot::MMAE,
+        },
+        Method {
+            key: "bias_channel",
+            label: "bias-channel MMAE (paper)".into(),
+            noise: format!("online E[Q], E[R] of the bias channel: final Q {:.3e}, R {:.3e}", id.moments.q_mean, id.moments.r_mean),
+            run: super::ekf_run::run_ekf(&rec, &stars, &super::ekf_run::NoiseSchedule::PerSample(&id.per_sample), sig, sb0, &eval),
+            color: RGB_PURPLE,
+        },
+        Method {
+            key: "fixed",
+            label: format!("{} datasheet", preset.name()),
+            noise: format!("Q {fq:.3e}, R {fr:.3e}"),
+            run: ekf(fixed),
+            color: plot::FIXED,
+        },
+    ];
+    if let Some(u) = user {
+        methods.push(Method { key: "user", label: "user noise".into(), noise: format!("Q {:.3e}, R {:.3e}", u.q, u.r), run: ekf(u), color: plot::ORACLE });
+    }
+    let best = a.best_fixed.then(|| ab::best_fixed(&rec, &stars, &ida.grid, sig, sb0, &eval));
+    if let Some((rms, i)) = &best {
+        let n = GyroNoise { q: ida.grid.q[*i], r: ida.grid.r[*i] };
+        methods.push(Method {
+            key: "best_fixed",
+            label: "best fixed in hindsight (oracle: needs the truth)".into(),
+            noise: format!("Q {:.3e}, R {:.3e} (RMS {:.4e} over {} grid points)", n.q, n.r, rms[*i], rms.len()),
+            run: ekf(n),
+            color: plot::TRUTH,
+        });
+    }
+    let finite: Vec<(&str, f64)> = methods.iter().map(|m| (m.key, m.run.rms)).collect();
     ensure_finite("attitude EKF", &finite)?;
+    let fixed_rms = methods[2].run.rms;
     let mut files = Vec::new();
     if let Some(o) = &out {
         let n = rec.len();
@@ -300,73 +376,76 @@ pub fn attitude(a: AttitudeArgs) -> Result<()> {
         let ks: Vec<usize> = (0..n).step_by(stride).collect();
         let t: Vec<f64> = ks.iter().map(|&k| rec.t[k]).collect();
         let pick = |v: &[f64]| ks.iter().map(|&k| v[k]).collect::<Vec<f64>>();
-        let mut s = vec![
-            Series {
-                name: format!("EKF with {} datasheet noise", preset.name()),
-                x: &t,
-                y: pick(&r.fixed.err_angle),
-                color: plot::FIXED,
-                width: 1,
-                legend: true,
-            },
-            Series { name: "EKF with MMAE noise".into(), x: &t, y: pick(&r.mmae.err_angle), color: plot::MMAE, width: 1, legend: true },
-        ];
-        if let Some(u) = &r.user {
-            s.push(Series {
-                name: "EKF with user noise".into(),
-                x: &t,
-                y: pick(&u.err_angle),
-                color: plot::ORACLE,
-                width: 1,
-                legend: true,
-            });
-        }
+        // the default method drawn last, on top
+        let s: Vec<Series> = methods
+            .iter()
+            .rev()
+            .map(|m| Series { name: format!("EKF, {}", m.label), x: &t, y: pick(&m.run.err_angle), color: m.color, width: if m.key == "mmae" { 2 } else { 1 }, legend: true })
+            .collect();
         files = report::write_identification_outputs(o, &id, None)?;
         files.push(report::figure(o, "attitude_error.png", |p| {
             plot::lines(p, "Attitude error against the truth (paper Fig. 10)", "time [s]", "error [rad]", &s, true)
         })?);
-        let mut header = vec!["t_s", "err_mmae_rad", "err_fixed_rad"];
-        if r.user.is_some() {
-            header.push("err_user_rad");
-        }
-        files.push(o.csv(
-            "attitude.csv",
-            &header,
-            ks.iter().map(|&k| {
-                let mut row = vec![rec.t[k], r.mmae.err_angle[k], r.fixed.err_angle[k]];
-                row.extend(r.user.as_ref().map(|u| u.err_angle[k]));
-                row
-            }),
-        )?);
+        let header: Vec<String> = std::iter::once("t_s".to_string()).chain(methods.iter().map(|m| format!("err_{}_rad", m.key))).collect();
+        let header: Vec<&str> = header.iter().map(String::as_str).collect();
+        files.push(o.csv("attitude.csv", &header, ks.iter().map(|&k| std::iter::once(rec.t[k]).chain(methods.iter().map(|m| m.run.err_angle[k])).collect()))?);
+        let title = format!("Attitude bank: final posterior over {} hypotheses", ida.grid.len());
+        files.push(report::figure(o, "attitude_bank_posterior.png", |p| {
+            plot::posterior_heatmap(p, &title, &ida.grid.q_axis, &ida.grid.r_axis, &ida.posterior, best.as_ref().map(|(_, i)| (ida.grid.q[*i], ida.grid.r[*i])))
+        })?);
     }
+    let mean_nis = |r: &super::ekf_run::EkfRun| r.nis.iter().sum::<f64>() / r.nis.len().max(1) as f64;
+    let obj = |f: &dyn Fn(&Method) -> serde_json::Value| -> serde_json::Value {
+        serde_json::Value::Object(methods.iter().map(|m| (m.key.to_string(), f(m))).collect())
+    };
+    let mut rms_json = obj(&|m| json!(m.run.rms));
+    if user.is_none() {
+        rms_json["user"] = serde_json::Value::Null;
+    }
+    let m0 = &ida.moments;
     let summary = json!({
         "command": "attitude",
         "mmae_version": env!("CARGO_PKG_VERSION"),
         "source": rec.source,
-        "data": {"samples": rec.len(), "dt_s": dt, "w_ref": w.name(), "evaluated_samples": r.evaluated, "gyro_offset_s": offset.offset_s, "gyro_offset_how": offset.how},
-        "star_tracker": {"rate_hz": st.rate_hz, "sigma_rad": st.sigma_rad, "seed": a.seed, "readings": r.star_readings},
+        "data": {"samples": rec.len(), "dt_s": dt, "w_ref": w.name(), "evaluated_samples": evaluated, "gyro_offset_s": offset.offset_s, "gyro_offset_how": offset.how,
+                 "gyro_offset_correlation": offset.estimate.map(|e| e.correlation)},
+        "star_tracker": {"rate_hz": st.rate_hz, "sigma_rad": st.sigma_rad, "seed": a.seed, "readings": stars.len()},
         "identification": report::identification_json(&id, dt),
+        "attitude_bank": {
+            "q_hat": m0.q_mean, "r_hat": m0.r_mean, "q_std": m0.q_std(), "r_std": m0.r_std(),
+            "map_q": ida.grid.q[m0.map_index], "map_r": ida.grid.r[m0.map_index], "map_p": m0.map_p,
+            "n_hypotheses": ida.grid.len(), "engine": ida.engine, "grid": ida.grid_how, "bank_s": ida.bank_seconds,
+            "point": chosen.1,
+            "points": variants.iter().map(|v| (v.1.to_string(), json!({"q": v.2.q, "r": v.2.r, "rms_error_rad": v.3.rms, "mean_nis": mean_nis(&v.3)}))).collect::<serde_json::Map<_, _>>(),
+        },
         "truth": null,
         "attitude": {
-            "rms_error_rad": {"mmae": r.mmae.rms, "fixed": r.fixed.rms, "user": r.user.as_ref().map(|u| u.rms), "oracle": null},
-            "mean_error_rad": {"mmae": r.mmae.mean, "fixed": r.fixed.mean, "user": r.user.as_ref().map(|u| u.mean)},
-            "improvement_pct": 100.0 * (1.0 - r.mmae.rms / r.fixed.rms),
+            "rms_error_rad": rms_json,
+            "mean_error_rad": obj(&|m| json!(m.run.mean)),
+            "mean_nis": obj(&|m| json!(mean_nis(&m.run))),
+            "noise": obj(&|m| json!(m.noise)),
+            "improvement_pct": 100.0 * (1.0 - methods[0].run.rms / fixed_rms),
             "fixed_noise": {"q": fixed.q, "r": fixed.r, "how": format!("{} datasheet preset", preset.name())},
             "user_noise": user.map(|u| json!({"q": u.q, "r": u.r})),
         },
-        "timings_s": {"total_s": t0.elapsed().as_secs_f64(), "bank_s": id.bank_seconds},
+        "timings_s": {"total_s": t0.elapsed().as_secs_f64(), "bank_s": id.bank_seconds, "attitude_bank_s": ida.bank_seconds},
         "files": files,
     });
-    let mut rows = vec![("file".into(), rec.source.clone()), ("samples evaluated".into(), r.evaluated.to_string())];
+    let mut rows = vec![
+        ("file".into(), rec.source.clone()),
+        ("samples evaluated".into(), evaluated.to_string()),
+        ("gyro offset".into(), format!("{:.2} ms ({})", offset.offset_s * 1e3, offset.how)),
+    ];
     rows.extend(report::identification_rows(&id, dt, None));
-    rows.push(("RMS error, MMAE noise".into(), format!("{:.4e} rad (mean {:.4e})", r.mmae.rms, r.mmae.mean)));
-    rows.push((format!("RMS error, {} noise", preset.name()), format!("{:.4e} rad (mean {:.4e})", r.fixed.rms, r.fixed.mean)));
-    if let Some(u) = &r.user {
-        rows.push(("RMS error, user noise".into(), format!("{:.4e} rad (mean {:.4e})", u.rms, u.mean)));
+    rows.push(("attitude bank".into(), format!("{} hypotheses, {:.1} s; MAP (Q {:.3e}, R {:.3e}) p = {:.3}", ida.grid.len(), ida.bank_seconds, pts.map.q, pts.map.r, m0.map_p)));
+    for m in &methods {
+        rows.push((format!("RMS error, {}", m.label), format!("{:.4e} rad (mean {:.4e}, NIS {:.2}); {}", m.run.rms, m.run.mean, mean_nis(&m.run), m.noise)));
     }
-    rows.push(("improvement MMAE vs preset".into(), format!("{:.1}%", 100.0 * (1.0 - r.mmae.rms / r.fixed.rms))));
+    rows.push(("improvement MMAE vs preset".into(), format!("{:.1}%", 100.0 * (1.0 - methods[0].run.rms / fixed_rms))));
     report::finish(out.as_ref(), &summary, a.output.json, "mmae attitude", &rows)
 }
+
+const RGB_PURPLE: plotters::style::RGBColor = plotters::style::RGBColor(148, 103, 189);
 
 pub fn bench(a: BenchArgs) -> Result<()> {
     use super::{bench, peers};

@@ -2,7 +2,7 @@
 //! maximum-likelihood / Cramer-Rao check.
 use crate::attitude::GyroNoise;
 use crate::bank::likelihood::{ml_fit, MlFit};
-use crate::bank::{Backend, Bank, BankConfig, Grid, Moments, Sample};
+use crate::bank::{Backend, Bank, BankConfig, BankSample, Grid, Moments, Sample};
 use crate::pipeline::error::PipelineError;
 use crate::pipeline::progress::Progress;
 use crate::Result;
@@ -128,7 +128,7 @@ pub struct RunOptions {
     pub progress: bool,
 }
 
-/// Runs the bank over `samples` (times `t` [s]).
+/// Runs the bias bank over `samples` (times `t` [s]).
 pub fn run_bank(
     samples: &[Sample],
     t: &[f64],
@@ -137,10 +137,22 @@ pub fn run_bank(
     ml: Option<MlFit>,
     opt: &RunOptions,
 ) -> Result<Identification> {
-    let mut bank = Bank::new(grid, opt.cfg, opt.backend)?;
+    let bank = Bank::new(grid, opt.cfg, opt.backend)?;
     if let Some(note) = bank.note() {
         eprintln!("{note}");
     }
+    run_bank_on(bank, samples, t, grid_how, ml, opt)
+}
+
+/// Runs a bank of any hypothesis-filter kind over `samples` (times `t` [s]), recording its histories.
+pub fn run_bank_on<S: BankSample>(
+    mut bank: Bank<S>,
+    samples: &[S],
+    t: &[f64],
+    grid_how: String,
+    ml: Option<MlFit>,
+    opt: &RunOptions,
+) -> Result<Identification> {
     let engine = bank.engine_name();
     let n = samples.len();
     let bl = opt.cfg.block_len;

@@ -1,0 +1,124 @@
+//! The attitude-level MMAE on a record (issue 9): a bank of attitude EKFs over (Q, R), weighted by their
+//! star-tracker innovations ([`crate::bank::attitude`]), and what its posterior gives the attitude filter.
+//! Also the hindsight search over the same grid (the best any fixed tuning could do against the truth).
+use super::ekf_run::{run_ekf, EkfRun, NoiseSchedule};
+use super::identify::{run_bank_on, Identification, RunOptions};
+use crate::attitude::GyroNoise;
+use crate::bank::attitude::reference::AttitudeReferenceEngine;
+use crate::bank::attitude::{AttitudeSample, AttitudeStart};
+use crate::bank::{Backend, Bank, BankConfig, BankError, Grid};
+use crate::model::simulate::StarReading;
+use crate::model::Recording;
+use crate::Result;
+use rayon::prelude::*;
+
+/// The default hypothesis grid: Q over 1e-18..1e-6 (one point per decade) and R over 1e-7..1e-1
+/// (four per decade), 13 x 25 = 325 hypotheses. It spans the sensor's own noise (R ~ 1e-6..1e-4 for
+/// MEMS gyros) up to the effective noise of a filter whose error budget is dominated by scale factor,
+/// misalignment and timing in fast motion (R ~ 1e-3..1e-2 on BROAD).
+pub const DEFAULT_SHAPE: (usize, usize) = (13, 25);
+pub const DEFAULT_Q_RANGE: (f64, f64) = (1e-18, 1e-6);
+pub const DEFAULT_R_RANGE: (f64, f64) = (1e-7, 1e-1);
+
+/// Samples per block (normalisation once per block; the result does not depend on it without a floor).
+pub const BLOCK: usize = 1000;
+
+/// The attitude bank's samples from the first star reading on (the filters start there), and their start.
+pub fn samples(rec: &Recording, stars: &[StarReading], sigma_star: f64, sigma_b0: f64) -> (Vec<AttitudeSample>, usize, AttitudeStart) {
+    let k0 = stars[0].index;
+    let mut next = 1;
+    let out = (k0..rec.len())
+        .map(|k| {
+            let star = if next < stars.len() && stars[next].index == k {
+                next += 1;
+                Some(stars[next - 1].q)
+            } else {
+                None
+            };
+            AttitudeSample { gyro: rec.gyro[k], dt: if k + 1 < rec.len() { rec.t[k + 1] - rec.t[k] } else { 0.0 }, star }
+        })
+        .collect();
+    (out, k0, AttitudeStart { q0: stars[0].q, sigma_star, sigma_b0 })
+}
+
+/// Runs the attitude bank; the identification's per-sample schedule covers the whole record (the samples
+/// before the first star reading take the first block's values; the EKF starts at that reading anyway).
+pub fn identify(
+    rec: &Recording,
+    stars: &[StarReading],
+    grid: Grid,
+    grid_how: String,
+    sigma_star: f64,
+    sigma_b0: f64,
+    backend: Backend,
+    progress: bool,
+) -> Result<Identification> {
+    if backend == Backend::Gpu {
+        return Err(BankError::InvalidConfig("the attitude bank runs on the CPU only (its GPU kernel is not built yet)".into()).into());
+    }
+    let (smp, k0, start) = samples(rec, stars, sigma_star, sigma_b0);
+    let cfg = BankConfig { p0: sigma_b0 * sigma_b0, floor: 0.0, block_len: BLOCK };
+    crate::bank::memory::check_named("attitude bank", grid.len() as u64, Backend::Reference, 0)?;
+    let engine = AttitudeReferenceEngine::new(&grid, &cfg, &start);
+    let bank = Bank::with_engine(grid, cfg, Box::new(engine))?;
+    let opt = RunOptions { cfg, backend, record_hypotheses: false, max_points: 2000, progress };
+    let mut id = run_bank_on(bank, &smp, &rec.t[k0..], grid_how, None, &opt)?;
+    let first = id.per_sample.first().copied().unwrap_or(GyroNoise { q: 0.0, r: 0.0 });
+    let mut full = vec![first; k0];
+    full.append(&mut id.per_sample);
+    id.per_sample = full;
+    Ok(id)
+}
+
+/// Point estimates of (Q, R) from a posterior over a grid.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PointEstimates {
+    /// The most probable hypothesis.
+    pub map: GyroNoise,
+    /// The posterior mean E[Q], E[R].
+    pub mean: GyroNoise,
+    /// The posterior geometric mean exp(E[ln Q]), exp(E[ln R]) (the mean on the grid's log scale).
+    pub log_mean: GyroNoise,
+}
+
+pub fn point_estimates(id: &Identification) -> PointEstimates {
+    let m = &id.moments;
+    let g = &id.grid;
+    let (mut lq, mut lr, mut s) = (0.0, 0.0, 0.0);
+    for (i, p) in id.posterior.iter().enumerate() {
+        lq += p * g.q[i].ln();
+        lr += p * g.r[i].ln();
+        s += p;
+    }
+    PointEstimates {
+        map: GyroNoise { q: g.q[m.map_index], r: g.r[m.map_index] },
+        mean: GyroNoise { q: m.q_mean, r: m.r_mean },
+        log_mean: GyroNoise { q: (lq / s).exp(), r: (lr / s).exp() },
+    }
+}
+
+/// The hindsight search: the RMS error against the truth of the EKF at every grid point (an oracle: it
+/// needs the truth). Returns the RMS per hypothesis and the best one's index.
+pub fn best_fixed(
+    rec: &Recording,
+    stars: &[StarReading],
+    grid: &Grid,
+    sigma_star: f64,
+    sigma_b0: f64,
+    evaluate: &(dyn Fn(usize) -> bool + Sync),
+) -> (Vec<f64>, usize) {
+    let rms: Vec<f64> = (0..grid.len())
+        .into_par_iter()
+        .map(|i| {
+            let n = GyroNoise { q: grid.q[i], r: grid.r[i] };
+            run_ekf(rec, stars, &NoiseSchedule::Constant(n), sigma_star, sigma_b0, evaluate).rms
+        })
+        .collect();
+    let best = (0..rms.len()).filter(|&i| rms[i].is_finite()).min_by(|&a, &b| rms[a].total_cmp(&rms[b])).unwrap_or(0);
+    (rms, best)
+}
+
+/// An EKF run with a constant noise.
+pub fn ekf_with(rec: &Recording, stars: &[StarReading], n: GyroNoise, sigma_star: f64, sigma_b0: f64, evaluate: &dyn Fn(usize) -> bool) -> EkfRun {
+    run_ekf(rec, stars, &NoiseSchedule::Constant(n), sigma_star, sigma_b0, evaluate)
+}
