@@ -30,7 +30,7 @@ fn adis16405_identify_matches_ml() {
 #[test]
 fn broad_attitude_runs() {
     let Some(f) = support::shared_data("broad/broad_02_slow_rotation_B.csv") else { return };
-    let v = json(&["attitude", f.to_str().unwrap(), "--gyro-offset", "0.005", "--json", "--grid", "16x16", "--quiet"]);
+    let v = json(&["attitude", f.to_str().unwrap(), "--gyro-offset", "0.005", "--json", "--grid", "16x16", "--att-grid", "5x9", "--quiet"]);
     let a = &v["attitude"]["rms_error_rad"];
     let (m, fx) = (a["mmae"].as_f64().unwrap(), a["fixed"].as_f64().unwrap());
     println!("BROAD: RMS mmae {m:e} fixed {fx:e}");
@@ -38,4 +38,33 @@ fn broad_attitude_runs() {
     let r = v["identification"]["r_hat"].as_f64().unwrap();
     // rest-phase white noise: sigma about 1.5-1.9e-3 rad/s per sample (shared/data/README.md)
     assert!((1.5e-6..5e-6).contains(&r), "R {r}");
+}
+
+/// Issue 9's target on both BROAD trials: `mmae attitude FILE` with default options (gyro offset
+/// estimated, attitude EKF bank with the Student-t innovation likelihood, its MAP point) within 5 % of the
+/// hindsight-best fixed tuning over the bank's grid (`--best-fixed`, computed in the same run), and below the
+/// ADIS16400 datasheet preset; the offset near 5.9 ms.
+#[test]
+fn broad_attitude_bank_near_hindsight_best() {
+    for trial in ["broad/broad_02_slow_rotation_B.csv", "broad/broad_09_fast_rotation_with_breaks_B.csv"] {
+        let Some(f) = support::shared_data(trial) else { continue };
+        let v = json(&["attitude", f.to_str().unwrap(), "--best-fixed", "--json", "--quiet"]);
+        let r = &v["attitude"]["rms_error_rad"];
+        let (m, best, sheet, bias) = (
+            r["mmae"].as_f64().unwrap(),
+            r["best_fixed"].as_f64().unwrap(),
+            r["fixed"].as_f64().unwrap(),
+            r["bias_channel"].as_f64().unwrap(),
+        );
+        let off = v["data"]["gyro_offset_s"].as_f64().unwrap();
+        println!(
+            "{trial}: offset {:.2} ms; RMS attitude bank {m:.4e} ({:+.1} % vs hindsight best {best:.4e}, {:+.1} % vs datasheet {sheet:.4e}); bias channel {bias:.4e}",
+            off * 1e3,
+            100.0 * (m / best - 1.0),
+            100.0 * (m / sheet - 1.0)
+        );
+        assert!((off - 0.0059).abs() < 5e-4, "offset {off}");
+        assert!(m <= 1.05 * best, "{trial}: {m} vs best {best}");
+        assert!(m < sheet, "{trial}: {m} vs datasheet {sheet}");
+    }
 }

@@ -82,6 +82,8 @@ pub struct Innovation {
     pub nis: f64,
     /// Gaussian log-density of the innovation [nats].
     pub log_density: f64,
+    /// ln det S of the innovation covariance.
+    pub ln_det_s: f64,
 }
 
 /// The filter: attitude estimate q_ref<-body, bias estimate [rad/s], error covariance.
@@ -141,7 +143,7 @@ impl AttitudeEkf {
         self.q.renormalize();
         self.b += Vector3::new(dx[3], dx[4], dx[5]);
         let nis = y.dot(&(Sinv * y));
-        Ok(Innovation { nis, log_density: -0.5 * (3.0 * crate::bank::likelihood::LN_2PI + ln_det_s + nis) })
+        Ok(Innovation { nis, log_density: -0.5 * (3.0 * crate::bank::likelihood::LN_2PI + ln_det_s + nis), ln_det_s })
     }
 
     /// Normalised estimation error squared against the truth (chi-square with 6 degrees of freedom).

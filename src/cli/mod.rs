@@ -55,6 +55,13 @@ pub enum AttPoint {
     Online,
 }
 
+/// `mmae attitude --att-likelihood`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum AttLikelihood {
+    Gaussian,
+    StudentT,
+}
+
 /// `mmae bench --mode`.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
 pub enum BenchMode {
@@ -249,6 +256,12 @@ pub struct AttitudeArgs {
     /// Attitude-bank R range LO:HI [(rad/s)^2] (default 1e-7:1e-1).
     #[arg(long)]
     pub att_r_range: Option<String>,
+    /// Innovation likelihood of the attitude bank: student-t (heavy-tailed, the default) or gaussian (the paper's).
+    #[arg(long, value_enum, default_value_t = AttLikelihood::StudentT)]
+    pub att_likelihood: AttLikelihood,
+    /// Degrees of freedom of the student-t likelihood.
+    #[arg(long, default_value_t = 4.0)]
+    pub att_nu: f64,
     /// Which point of the attitude bank's posterior the "mmae" EKF uses.
     #[arg(long, value_enum, default_value_t = AttPoint::Map)]
     pub att_point: AttPoint,

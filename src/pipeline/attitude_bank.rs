@@ -5,7 +5,7 @@ use super::ekf_run::{run_ekf, EkfRun, NoiseSchedule};
 use super::identify::{run_bank_on, Identification, RunOptions};
 use crate::attitude::GyroNoise;
 use crate::bank::attitude::reference::AttitudeReferenceEngine;
-use crate::bank::attitude::{AttitudeSample, AttitudeStart};
+use crate::bank::attitude::{AttitudeSample, AttitudeStart, InnovationLikelihood};
 use crate::bank::{Backend, Bank, BankConfig, BankError, Grid};
 use crate::model::simulate::StarReading;
 use crate::model::Recording;
@@ -24,7 +24,13 @@ pub const DEFAULT_R_RANGE: (f64, f64) = (1e-7, 1e-1);
 pub const BLOCK: usize = 1000;
 
 /// The attitude bank's samples from the first star reading on (the filters start there), and their start.
-pub fn samples(rec: &Recording, stars: &[StarReading], sigma_star: f64, sigma_b0: f64) -> (Vec<AttitudeSample>, usize, AttitudeStart) {
+pub fn samples(
+    rec: &Recording,
+    stars: &[StarReading],
+    sigma_star: f64,
+    sigma_b0: f64,
+    likelihood: InnovationLikelihood,
+) -> (Vec<AttitudeSample>, usize, AttitudeStart) {
     let k0 = stars[0].index;
     let mut next = 1;
     let out = (k0..rec.len())
@@ -38,7 +44,7 @@ pub fn samples(rec: &Recording, stars: &[StarReading], sigma_star: f64, sigma_b0
             AttitudeSample { gyro: rec.gyro[k], dt: if k + 1 < rec.len() { rec.t[k + 1] - rec.t[k] } else { 0.0 }, star }
         })
         .collect();
-    (out, k0, AttitudeStart { q0: stars[0].q, sigma_star, sigma_b0 })
+    (out, k0, AttitudeStart { q0: stars[0].q, sigma_star, sigma_b0, likelihood })
 }
 
 /// Runs the attitude bank; the identification's per-sample schedule covers the whole record (the samples
@@ -50,13 +56,14 @@ pub fn identify(
     grid_how: String,
     sigma_star: f64,
     sigma_b0: f64,
+    likelihood: InnovationLikelihood,
     backend: Backend,
     progress: bool,
 ) -> Result<Identification> {
     if backend == Backend::Gpu {
         return Err(BankError::InvalidConfig("the attitude bank runs on the CPU only (its GPU kernel is not built yet)".into()).into());
     }
-    let (smp, k0, start) = samples(rec, stars, sigma_star, sigma_b0);
+    let (smp, k0, start) = samples(rec, stars, sigma_star, sigma_b0, likelihood);
     let cfg = BankConfig { p0: sigma_b0 * sigma_b0, floor: 0.0, block_len: BLOCK };
     crate::bank::memory::check_named("attitude bank", grid.len() as u64, Backend::Reference, 0)?;
     let engine = AttitudeReferenceEngine::new(&grid, &cfg, &start);
@@ -119,6 +126,13 @@ pub fn best_fixed(
 }
 
 /// An EKF run with a constant noise.
-pub fn ekf_with(rec: &Recording, stars: &[StarReading], n: GyroNoise, sigma_star: f64, sigma_b0: f64, evaluate: &dyn Fn(usize) -> bool) -> EkfRun {
+pub fn ekf_with(
+    rec: &Recording,
+    stars: &[StarReading],
+    n: GyroNoise,
+    sigma_star: f64,
+    sigma_b0: f64,
+    evaluate: &dyn Fn(usize) -> bool,
+) -> EkfRun {
     run_ekf(rec, stars, &NoiseSchedule::Constant(n), sigma_star, sigma_b0, evaluate)
 }

@@ -5,6 +5,7 @@ use super::identify::{auto_grid, run_bank, GridSpec, Identification, RunOptions,
 use super::wref::{bias_channel, WRef};
 use super::{demo, report};
 use crate::attitude::GyroNoise;
+use crate::bank::attitude::InnovationLikelihood;
 use crate::bank::{grid, memory, Backend, BankConfig, Grid, Sample};
 use crate::cli::{
     AttitudeArgs, BankArgs, BenchArgs, BenchMode, Common, DemoArgs, GyroOffset, IdentifyArgs, InputArgs, Profile, SimulateArgs,
@@ -278,6 +279,7 @@ pub fn attitude(a: AttitudeArgs) -> Result<()> {
     check_input_args(&a.input)?;
     positive("--star-rate", a.star_rate)?;
     positive("--star-sigma", a.star_sigma)?;
+    positive("--att-nu", a.att_nu)?;
     let preset = a.preset;
     let user = match (a.user_q, a.user_r) {
         (Some(q), Some(r)) if q > 0.0 && r > 0.0 && q.is_finite() && r.is_finite() => Some(GyroNoise { q, r }),
@@ -285,9 +287,12 @@ pub fn attitude(a: AttitudeArgs) -> Result<()> {
         _ => return Err(usage("--user-q, --user-r", "go together and must be positive finite numbers").into()),
     };
     let spec = check_bank_args(&a.bank, a.common.backend)?;
-    let (anq, anr) = a.att_grid.as_deref().map(grid::parse_shape).transpose().map_err(|e| usage("--att-grid", e))?.unwrap_or(ab::DEFAULT_SHAPE);
-    let aq = a.att_q_range.as_deref().map(grid::parse_range).transpose().map_err(|e| usage("--att-q-range", e))?.unwrap_or(ab::DEFAULT_Q_RANGE);
-    let ar = a.att_r_range.as_deref().map(grid::parse_range).transpose().map_err(|e| usage("--att-r-range", e))?.unwrap_or(ab::DEFAULT_R_RANGE);
+    let (anq, anr) =
+        a.att_grid.as_deref().map(grid::parse_shape).transpose().map_err(|e| usage("--att-grid", e))?.unwrap_or(ab::DEFAULT_SHAPE);
+    let aq =
+        a.att_q_range.as_deref().map(grid::parse_range).transpose().map_err(|e| usage("--att-q-range", e))?.unwrap_or(ab::DEFAULT_Q_RANGE);
+    let ar =
+        a.att_r_range.as_deref().map(grid::parse_range).transpose().map_err(|e| usage("--att-r-range", e))?.unwrap_or(ab::DEFAULT_R_RANGE);
     memory::check_named(&format!("attitude grid {anq}x{anr}"), memory::grid_count(anq, anr)?, Backend::Reference, 0)?;
     let att_grid = Grid::log_spaced(anq, anr, aq, ar)?;
     let mut files_planned = report::IDENTIFICATION_FILES.to_vec();
@@ -315,7 +320,12 @@ pub fn attitude(a: AttitudeArgs) -> Result<()> {
     let id = identify_samples(&rec, &samples, &spec, &a.bank, &a.common)?;
     // the attitude bank
     let how = format!("{anq}x{anr} log-spaced over Q {:e}:{:e}, R {:e}:{:e}", aq.0, aq.1, ar.0, ar.1);
-    let ida = ab::identify(&rec, &stars, att_grid, how, sig, sb0, a.common.backend, progress(&a.common))?;
+    let lik = match a.att_likelihood {
+        crate::cli::AttLikelihood::Gaussian => InnovationLikelihood::Gaussian,
+        crate::cli::AttLikelihood::StudentT => InnovationLikelihood::StudentT { nu: a.att_nu },
+    };
+    let how = format!("{how}; {lik:?} innovation likelihood");
+    let ida = ab::identify(&rec, &stars, att_grid, how, sig, sb0, lik, a.common.backend, progress(&a.common))?;
     report::check_identification(&ida, dt)?;
     let pts = ab::point_estimates(&ida);
     let ekf = |n: GyroNoise| ab::ekf_with(&rec, &stars, n, sig, sb0, &eval);
@@ -353,7 +363,13 @@ pub fn attitude(a: AttitudeArgs) -> Result<()> {
         },
     ];
     if let Some(u) = user {
-        methods.push(Method { key: "user", label: "user noise".into(), noise: format!("Q {:.3e}, R {:.3e}", u.q, u.r), run: ekf(u), color: plot::ORACLE });
+        methods.push(Method {
+            key: "user",
+            label: "user noise".into(),
+            noise: format!("Q {:.3e}, R {:.3e}", u.q, u.r),
+            run: ekf(u),
+            color: plot::ORACLE,
+        });
     }
     let best = a.best_fixed.then(|| ab::best_fixed(&rec, &stars, &ida.grid, sig, sb0, &eval));
     if let Some((rms, i)) = &best {
@@ -380,7 +396,14 @@ pub fn attitude(a: AttitudeArgs) -> Result<()> {
         let s: Vec<Series> = methods
             .iter()
             .rev()
-            .map(|m| Series { name: format!("EKF, {}", m.label), x: &t, y: pick(&m.run.err_angle), color: m.color, width: if m.key == "mmae" { 2 } else { 1 }, legend: true })
+            .map(|m| Series {
+                name: format!("EKF, {}", m.label),
+                x: &t,
+                y: pick(&m.run.err_angle),
+                color: m.color,
+                width: if m.key == "mmae" { 2 } else { 1 },
+                legend: true,
+            })
             .collect();
         files = report::write_identification_outputs(o, &id, None)?;
         files.push(report::figure(o, "attitude_error.png", |p| {
@@ -388,10 +411,21 @@ pub fn attitude(a: AttitudeArgs) -> Result<()> {
         })?);
         let header: Vec<String> = std::iter::once("t_s".to_string()).chain(methods.iter().map(|m| format!("err_{}_rad", m.key))).collect();
         let header: Vec<&str> = header.iter().map(String::as_str).collect();
-        files.push(o.csv("attitude.csv", &header, ks.iter().map(|&k| std::iter::once(rec.t[k]).chain(methods.iter().map(|m| m.run.err_angle[k])).collect()))?);
+        files.push(o.csv(
+            "attitude.csv",
+            &header,
+            ks.iter().map(|&k| std::iter::once(rec.t[k]).chain(methods.iter().map(|m| m.run.err_angle[k])).collect()),
+        )?);
         let title = format!("Attitude bank: final posterior over {} hypotheses", ida.grid.len());
         files.push(report::figure(o, "attitude_bank_posterior.png", |p| {
-            plot::posterior_heatmap(p, &title, &ida.grid.q_axis, &ida.grid.r_axis, &ida.posterior, best.as_ref().map(|(_, i)| (ida.grid.q[*i], ida.grid.r[*i])))
+            plot::posterior_heatmap(
+                p,
+                &title,
+                &ida.grid.q_axis,
+                &ida.grid.r_axis,
+                &ida.posterior,
+                best.as_ref().map(|(_, i)| (ida.grid.q[*i], ida.grid.r[*i])),
+            )
         })?);
     }
     let mean_nis = |r: &super::ekf_run::EkfRun| r.nis.iter().sum::<f64>() / r.nis.len().max(1) as f64;
@@ -437,9 +471,22 @@ pub fn attitude(a: AttitudeArgs) -> Result<()> {
         ("gyro offset".into(), format!("{:.2} ms ({})", offset.offset_s * 1e3, offset.how)),
     ];
     rows.extend(report::identification_rows(&id, dt, None));
-    rows.push(("attitude bank".into(), format!("{} hypotheses, {:.1} s; MAP (Q {:.3e}, R {:.3e}) p = {:.3}", ida.grid.len(), ida.bank_seconds, pts.map.q, pts.map.r, m0.map_p)));
+    rows.push((
+        "attitude bank".into(),
+        format!(
+            "{} hypotheses, {:.1} s; MAP (Q {:.3e}, R {:.3e}) p = {:.3}",
+            ida.grid.len(),
+            ida.bank_seconds,
+            pts.map.q,
+            pts.map.r,
+            m0.map_p
+        ),
+    ));
     for m in &methods {
-        rows.push((format!("RMS error, {}", m.label), format!("{:.4e} rad (mean {:.4e}, NIS {:.2}); {}", m.run.rms, m.run.mean, mean_nis(&m.run), m.noise)));
+        rows.push((
+            format!("RMS error, {}", m.label),
+            format!("{:.4e} rad (mean {:.4e}, NIS {:.2}); {}", m.run.rms, m.run.mean, mean_nis(&m.run), m.noise),
+        ));
     }
     rows.push(("improvement MMAE vs preset".into(), format!("{:.1}%", 100.0 * (1.0 - methods[0].run.rms / fixed_rms))));
     report::finish(out.as_ref(), &summary, a.output.json, "mmae attitude", &rows)

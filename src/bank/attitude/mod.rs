@@ -41,6 +41,66 @@ impl BankSample for AttitudeSample {
     }
 }
 
+/// How an innovation weighs a hypothesis.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum InnovationLikelihood {
+    /// The paper's Gaussian density (Eq. 4 with m = 3).
+    Gaussian,
+    /// A multivariate Student-t density with `nu` degrees of freedom and the EKF's S as its scale matrix:
+    /// ln G((nu+3)/2) - ln G(nu/2) - 3/2 ln(nu pi) - 1/2 ln det S - (nu+3)/2 ln(1 + nu' S^-1 nu / nu).
+    /// Heavy tails: an innovation many sigmas out (a burst of fast motion whose gyro errors the model
+    /// lacks) costs a hypothesis its logarithm, not its square, so a few bursts do not drag the whole
+    /// posterior to a noise level that only they need (Lange, Little & Taylor, JASA 84:881, 1989; nu = 4
+    /// is their recommended default). Only the weighting changes: each hypothesis' EKF is unchanged.
+    StudentT { nu: f64 },
+}
+
+impl InnovationLikelihood {
+    /// The default: Student-t with nu = 4 (measured against the Gaussian on BROAD: ARCHITECTURE.md).
+    pub const DEFAULT: InnovationLikelihood = InnovationLikelihood::StudentT { nu: 4.0 };
+
+    /// The log-density of an innovation [nats].
+    pub fn log_density(&self, inn: &crate::attitude::Innovation) -> f64 {
+        match *self {
+            InnovationLikelihood::Gaussian => inn.log_density,
+            InnovationLikelihood::StudentT { nu } => {
+                let c: f64 = 1.0;
+                ln_gamma(0.5 * (nu + 3.0))
+                    - ln_gamma(0.5 * nu)
+                    - 1.5 * (nu * std::f64::consts::PI).ln()
+                    - 0.5 * (inn.ln_det_s + 3.0 * c.ln())
+                    - 0.5 * (nu + 3.0) * (inn.nis / c / nu).ln_1p()
+            }
+        }
+    }
+}
+
+/// ln Gamma(x) for x > 0 by the Lanczos approximation (g = 7, 9 terms; relative error < 1e-14).
+pub fn ln_gamma(x: f64) -> f64 {
+    const G: [f64; 9] = [
+        0.999_999_999_999_809_9,
+        676.520_368_121_885_1,
+        -1_259.139_216_722_402_8,
+        771.323_428_777_653_1,
+        -176.615_029_162_140_6,
+        12.507_343_278_686_905,
+        -0.138_571_095_265_720_12,
+        9.984_369_578_019_572e-6,
+        1.505_632_735_149_311_6e-7,
+    ];
+    if x < 0.5 {
+        // reflection
+        return (std::f64::consts::PI / (std::f64::consts::PI * x).sin()).ln() - ln_gamma(1.0 - x);
+    }
+    let x = x - 1.0;
+    let mut a = G[0];
+    let t = x + 7.5;
+    for (i, g) in G.iter().enumerate().skip(1) {
+        a += g / (x + i as f64);
+    }
+    0.5 * (2.0 * std::f64::consts::PI).ln() + (x + 0.5) * t.ln() - t + a.ln()
+}
+
 /// The filters' common start: the first star reading and the priors.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct AttitudeStart {
@@ -50,4 +110,46 @@ pub struct AttitudeStart {
     pub sigma_star: f64,
     /// Initial bias uncertainty, 1 sigma [rad/s] (initial bias 0).
     pub sigma_b0: f64,
+    /// How innovations weigh the hypotheses.
+    pub likelihood: InnovationLikelihood,
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn ln_gamma_matches_known_values() {
+        let pi = std::f64::consts::PI;
+        for (x, v) in [
+            (1.0, 0.0),
+            (2.0, 0.0),
+            (0.5, 0.5 * pi.ln()),
+            (3.5, (15.0 / 8.0 * pi.sqrt()).ln()),
+            (10.0, 362880f64.ln()),
+            (0.1, 2.252_712_651_734_206),
+        ] {
+            assert!((ln_gamma(x) - v).abs() < 1e-12 * v.abs().max(1.0), "ln_gamma({x}) = {} vs {v}", ln_gamma(x));
+        }
+    }
+
+    /// The Student-t density integrates to 1 over the 3-D innovation (radial integral of the density with
+    /// S = s I: 4 pi r^2 f(r) dr), and is heavier-tailed than the Gaussian of the same S.
+    #[test]
+    fn student_t_is_a_density_with_heavier_tails() {
+        let s: f64 = 2e-6;
+        let ln_det_s = 3.0 * s.ln();
+        let lik = InnovationLikelihood::StudentT { nu: 4.0 };
+        let f = |r: f64| {
+            let nis = r * r / s;
+            let inn =
+                crate::attitude::Innovation { nis, log_density: -0.5 * (3.0 * crate::bank::likelihood::LN_2PI + ln_det_s + nis), ln_det_s };
+            (lik.log_density(&inn), inn.log_density)
+        };
+        let (h, n) = (s.sqrt() * 1e-3, 400_000);
+        let total: f64 = (0..n).map(|i| (i as f64 + 0.5) * h).map(|r| 4.0 * std::f64::consts::PI * r * r * f(r).0.exp() * h).sum();
+        assert!((total - 1.0).abs() < 2e-3, "integral {total}");
+        let r10 = 10.0 * s.sqrt();
+        assert!(f(r10).0 > f(r10).1 + 30.0, "t {} vs Gaussian {} at 10 sigma", f(r10).0, f(r10).1);
+    }
 }

@@ -15,6 +15,7 @@ pub const BYTES_PER_HYPOTHESIS: usize = 32 + 24 + 288 + 8 + 8 + 16;
 pub struct AttitudeReferenceEngine {
     grid: Grid,
     floor: f64,
+    likelihood: super::InnovationLikelihood,
     filters: Vec<AttitudeEkf>,
     /// Normalised log posterior.
     lw: Vec<f64>,
@@ -29,6 +30,7 @@ impl AttitudeReferenceEngine {
         AttitudeReferenceEngine {
             grid: grid.clone(),
             floor: cfg.floor,
+            likelihood: start.likelihood,
             filters: vec![f; n],
             lw: vec![-(n as f64).ln(); n],
             failed_updates: 0,
@@ -48,6 +50,7 @@ impl Engine<AttitudeSample> for AttitudeReferenceEngine {
 
     fn step_block(&mut self, block: &[AttitudeSample]) -> Result<Moments, BankError> {
         let grid = &self.grid;
+        let lik = self.likelihood;
         let failed: usize = self
             .filters
             .par_iter_mut()
@@ -59,7 +62,7 @@ impl Engine<AttitudeSample> for AttitudeReferenceEngine {
                 for s in block {
                     if let Some(m) = &s.star {
                         match f.update_innovation(m) {
-                            Ok(inn) => *lw += inn.log_density,
+                            Ok(inn) => *lw += lik.log_density(&inn),
                             Err(_) => {
                                 *lw = f64::NEG_INFINITY;
                                 failed += 1;
@@ -103,11 +106,17 @@ mod tests {
     /// (the direct likelihood sum), and the truth's neighbourhood wins on a simulated record.
     #[test]
     fn weights_are_the_single_filters_likelihoods() {
+        for lik in [super::super::InnovationLikelihood::Gaussian, super::super::InnovationLikelihood::DEFAULT] {
+            weights_are_the_single_filters_likelihoods_for(lik);
+        }
+    }
+
+    fn weights_are_the_single_filters_likelihoods_for(lik: super::super::InnovationLikelihood) {
         let s = Scenario { duration_s: 60.0, ..Scenario::demo(3) };
         let rec = simulate(&s);
         let stars = star_readings(&rec, &s.star_tracker, 3);
         let grid = Grid::centred(5, s.q[0], s.r[0], 2.0).unwrap();
-        let start = AttitudeStart { q0: stars[0].q, sigma_star: s.star_tracker.sigma_rad, sigma_b0: s.bias0_sigma };
+        let start = AttitudeStart { q0: stars[0].q, sigma_star: s.star_tracker.sigma_rad, sigma_b0: s.bias0_sigma, likelihood: lik };
         let k0 = stars[0].index;
         let samples: Vec<AttitudeSample> = (k0..rec.len())
             .map(|k| AttitudeSample {
@@ -127,7 +136,15 @@ mod tests {
                 let mut sum = 0.0;
                 for smp in &samples {
                     if let Some(q) = &smp.star {
-                        sum += f.update_innovation(q).unwrap().log_density;
+                        let inn = f.update_innovation(q).unwrap();
+                        // independent of the engine's path: the Gaussian as the EKF reports it, the
+                        // Student-t from its formula with S's determinant taken directly
+                        sum += match lik {
+                            super::super::InnovationLikelihood::Gaussian => inn.log_density,
+                            super::super::InnovationLikelihood::StudentT { nu } => {
+                                -0.5 * inn.ln_det_s - 0.5 * (nu + 3.0) * (1.0 + inn.nis / nu).ln()
+                            }
+                        };
                     }
                     if smp.dt > 0.0 {
                         f.propagate(&smp.gyro, smp.dt, GyroNoise { q: grid.q[i], r: grid.r[i] });
@@ -142,10 +159,16 @@ mod tests {
             let direct = (ll[i] - mx).exp() / z;
             assert!((p[i] - direct).abs() < 1e-9, "hypothesis {i}: {} vs {direct}", p[i]);
         }
-        // the truth (the grid's centre, half-decade steps) or a neighbour holds the MAP: 60 star updates
-        // resolve R to a factor of about 2
+        // with the Gaussian likelihood (the simulator's innovations are Gaussian) the truth (the grid's
+        // centre, half-decade steps) or a neighbour holds the MAP: 60 star updates resolve R to a factor of
+        // about 2. (The Student-t with the EKF's S as its scale selects a filter whose S is smaller than the
+        // innovations' covariance: here R one decade low, ARCHITECTURE.md.)
         let (iq, ir) = (m.map_index / 5, m.map_index % 5);
-        assert!(iq.abs_diff(2) <= 1 && ir.abs_diff(2) <= 1, "MAP at ({iq}, {ir})");
+        if lik == super::super::InnovationLikelihood::Gaussian {
+            assert!(iq.abs_diff(2) <= 1 && ir.abs_diff(2) <= 1, "MAP at ({iq}, {ir})");
+        } else {
+            assert!(ir < 2, "Student-t MAP at ({iq}, {ir})");
+        }
         assert!(quat::error_angle(&stars[0].q, &rec.truth_q.as_ref().unwrap()[k0].unwrap()) < 0.01);
     }
 }
