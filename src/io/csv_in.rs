@@ -6,10 +6,13 @@
 //!   [`ReadOptions::units`];
 //! * optional truth attitude `qw,qx,qy,qz`: Hamilton, scalar first, q_ref<-body (BROAD's convention);
 //!   NaN allowed only on rows whose `truth_ok` is 0;
-//! * optional `truth_ok` (0/1) and `moving` (0/1, BROAD's motion mask).
+//! * optional `truth_ok` (0/1) and `moving` (0/1, BROAD's motion mask);
+//! * optional measured attitude `mq_w,mq_x,mq_y,mq_z` (a real star tracker or motion-capture log, same
+//!   convention as the truth) on the rows that have a reading: the other rows hold NaN, or `mq_ok` = 0.
 use super::error::InputError;
 use crate::attitude::quat;
 use crate::model::Recording;
+use std::borrow::Cow;
 use std::io::{BufRead, BufReader, Read};
 
 /// Units of unsuffixed gyro columns `gx,gy,gz`.
@@ -97,7 +100,10 @@ pub fn read_recording(path: &str, opt: &ReadOptions) -> Result<Recording, InputE
 
 /// Splits one CSV line at commas; a field may be enclosed in double quotes (spreadsheet exports quote
 /// header names), inside which commas are literal and `""` is a quote. Fields are trimmed.
-pub fn split_fields(line: &str) -> Result<Vec<String>, String> {
+pub fn split_fields(line: &str) -> Result<Vec<Cow<'_, str>>, String> {
+    if !line.contains('"') {
+        return Ok(line.split(',').map(|f| Cow::Borrowed(f.trim())).collect());
+    }
     let mut out = Vec::new();
     let mut cur = String::new();
     let mut chars = line.chars().peekable();
@@ -116,7 +122,7 @@ pub fn split_fields(line: &str) -> Result<Vec<String>, String> {
             }
             ('"', true) => quoted = false,
             (',', false) => {
-                out.push(std::mem::take(&mut cur).trim().to_string());
+                out.push(Cow::Owned(std::mem::take(&mut cur).trim().to_string()));
                 was_quoted = false;
             }
             (c, _) => {
@@ -130,7 +136,7 @@ pub fn split_fields(line: &str) -> Result<Vec<String>, String> {
     if quoted {
         return Err(format!("unterminated quote in field {}", out.len() + 1));
     }
-    out.push(cur.trim().to_string());
+    out.push(Cow::Owned(cur.trim().to_string()));
     Ok(out)
 }
 
@@ -170,7 +176,11 @@ pub fn read_from(reader: Box<dyn BufRead>, name: &str, opt: &ReadOptions) -> Res
             format!("the header is separated by {sep}, not by commas; save the file as comma-separated CSV (decimal points, not commas)"),
         ));
     }
-    let cols: Vec<String> = split_fields(header.trim_start_matches('\u{feff}')).map_err(|m| err(header_line, None, m))?;
+    let cols: Vec<String> = split_fields(header.trim_start_matches('\u{feff}'))
+        .map_err(|m| err(header_line, None, m))?
+        .into_iter()
+        .map(Cow::into_owned)
+        .collect();
     let find = |n: &str| cols.iter().position(|c| c == n);
     let time_col = find("t_s");
     if time_col.is_none() && opt.dt.is_none() {
@@ -207,6 +217,19 @@ pub fn read_from(reader: Box<dyn BufRead>, name: &str, opt: &ReadOptions) -> Res
         (None, None, None, None) => None,
         _ => return Err(err(header_line, Some("qw,qx,qy,qz"), "truth quaternion needs all four columns qw,qx,qy,qz".into())),
     };
+    let mcols: Option<[usize; 4]> = match (find("mq_w"), find("mq_x"), find("mq_y"), find("mq_z")) {
+        (Some(w), Some(x), Some(y), Some(z)) => Some([w, x, y, z]),
+        (None, None, None, None) => None,
+        _ => {
+            return Err(err(
+                header_line,
+                Some("mq_w,mq_x,mq_y,mq_z"),
+                "measured attitude needs all four columns mq_w,mq_x,mq_y,mq_z".into(),
+            ))
+        }
+    };
+    let mok_col = find("mq_ok");
+    let mut meas: Vec<Option<quat::Quat>> = Vec::new();
     let ok_col = find("truth_ok");
     let moving_col = find("moving");
     let t_scale = opt.time_unit.seconds();
@@ -266,7 +289,7 @@ pub fn read_from(reader: Box<dyn BufRead>, name: &str, opt: &ReadOptions) -> Res
         let flag = |c: Option<usize>| -> Result<Option<bool>, InputError> {
             match c {
                 None => Ok(None),
-                Some(i) => match fields[i].as_str() {
+                Some(i) => match fields[i].as_ref() {
                     "0" => Ok(Some(false)),
                     "1" => Ok(Some(true)),
                     v => Err(err(lineno, Some(&cols[i]), format!("'{v}' is not 0 or 1"))),
@@ -293,6 +316,29 @@ pub fn read_from(reader: Box<dyn BufRead>, name: &str, opt: &ReadOptions) -> Res
                             lineno,
                             Some("qw,qx,qy,qz"),
                             format!("quaternion norm {n:.6} is not 1 (tolerance {})", quat::UNIT_TOL),
+                        ))
+                    }
+                }
+            }
+        }
+        if let Some(mc) = mcols {
+            let v = [num(mc[0])?, num(mc[1])?, num(mc[2])?, num(mc[3])?];
+            if flag(mok_col)? == Some(false) || v.iter().all(|x| x.is_nan()) {
+                meas.push(None);
+            } else if let Some(i) = v.iter().position(|x| !x.is_finite()) {
+                return Err(err(
+                    lineno,
+                    Some(&cols[mc[i]]),
+                    "measured quaternion value is not finite (leave all four NaN, or mq_ok = 0)".into(),
+                ));
+            } else {
+                match quat::from_scalar_first(v[0], v[1], v[2], v[3]) {
+                    Ok(q) => meas.push(Some(q)),
+                    Err(n) => {
+                        return Err(err(
+                            lineno,
+                            Some("mq_w,mq_x,mq_y,mq_z"),
+                            format!("measured quaternion norm {n:.6} is not 1 (tolerance {})", quat::UNIT_TOL),
                         ))
                     }
                 }
@@ -348,6 +394,9 @@ pub fn read_from(reader: Box<dyn BufRead>, name: &str, opt: &ReadOptions) -> Res
     if moving_col.is_some() {
         rec.moving = Some(moving);
     }
+    if mcols.is_some() {
+        rec.meas_q = Some(meas);
+    }
     if opt.gyro_offset_s != 0.0 {
         rec.shift_truth(opt.gyro_offset_s);
     }
@@ -367,6 +416,16 @@ mod tests {
         let r = read("t_s,gx_deg_s,gy_deg_s,gz_deg_s\n0,180,0,0\n0.01,0,90,0\n").unwrap();
         assert!((r.gyro[0][0] - std::f64::consts::PI).abs() < 1e-15);
         assert!((r.dt() - 0.01).abs() < 1e-15);
+    }
+
+    #[test]
+    fn reads_measured_attitude_where_present() {
+        let r = read("t_s,gx,gy,gz,mq_w,mq_x,mq_y,mq_z\n0,0,0,0,1,0,0,0\n0.01,0,0,0,NaN,NaN,NaN,NaN\n0.02,0,0,0,0,1,0,0\n").unwrap();
+        let m = r.meas_q.unwrap();
+        assert_eq!(m.len(), 3);
+        assert!(m[0].is_some() && m[1].is_none() && (m[2].unwrap().i - 1.0).abs() < 1e-15);
+        let e = read("t_s,gx,gy,gz,mq_w,mq_x,mq_y,mq_z\n0,0,0,0,1,0,0,0\n0.01,0,0,0,0.5,0,0,0\n").unwrap_err();
+        assert_eq!((e.line, e.field.as_deref()), (3, Some("mq_w,mq_x,mq_y,mq_z")));
     }
 
     #[test]

@@ -48,6 +48,9 @@ pub struct Recording {
     pub moving: Option<Vec<bool>>,
     /// True per-step (Q, R) per axis [(rad/s)^2], when known.
     pub truth_qr: Option<([f64; 3], [f64; 3])>,
+    /// Measured absolute attitude q_ref<-body (a star tracker's or a motion-capture system's readings)
+    /// at the samples that have one, from the file's `mq_w,mq_x,mq_y,mq_z` columns.
+    pub meas_q: Option<Vec<Option<Quat>>>,
 }
 
 impl Recording {
@@ -139,6 +142,7 @@ pub fn simulate(s: &Scenario) -> Recording {
         truth_bias: Some(tb),
         moving: None,
         truth_qr: Some((s.q, s.r)),
+        meas_q: None,
     };
     if s.gyro_offset_s != 0.0 {
         // the written attitude runs ahead of the gyro: truth_file(t) = truth(t + offset); the true rate

@@ -238,6 +238,11 @@ pub fn identify(a: IdentifyArgs) -> Result<()> {
     let id = identify_samples(&rec, &samples, &spec, &a.bank, &a.common)?;
     let dt = rec.dt();
     let truth = rec.truth_qr.map(|(q, r)| (q[0], r[0]));
+    let mut warnings = super::warnings::implausible_noise("identification", id.moments.q_mean, id.moments.r_mean, dt);
+    if w == WRef::Rest {
+        warnings.extend(super::warnings::rest_phases_joined(&rec));
+    }
+    super::warnings::print(&warnings);
     let mut files = Vec::new();
     if let Some(o) = &out {
         files = report::write_identification_outputs(o, &id, truth)?;
@@ -249,6 +254,7 @@ pub fn identify(a: IdentifyArgs) -> Result<()> {
         "data": {"samples": rec.len(), "used_samples": samples.iter().filter(|s| s.valid).count(), "dt_s": dt, "duration_s": rec.t[rec.len() - 1] - rec.t[0], "w_ref": w.name()},
         "identification": report::identification_json(&id, dt),
         "truth": truth.map(|(q, r)| json!({"q": q, "r": r})),
+        "warnings": warnings,
         "timings_s": {"load_s": t_load, "bank_s": id.bank_seconds, "total_s": t0.elapsed().as_secs_f64()},
         "files": files,
     });
@@ -300,24 +306,35 @@ pub fn attitude(a: AttitudeArgs) -> Result<()> {
     let out = plan_out(&a.output, a.common.force, &files_planned)?;
     let (rec, w, samples, offset) = load(&a.input)?;
     let data = |m: &str| PipelineError::Data { file: rec.source.clone(), message: m.to_string() };
-    let Some(truth) = rec.truth_q.as_ref() else {
-        return Err(data("field 'qw,qx,qy,qz': attitude needs a truth attitude").into());
-    };
+    let truth = rec.truth_q.as_ref();
+    let has_truth = truth.is_some();
     let dt = rec.dt();
     let st = StarTracker { rate_hz: a.star_rate, sigma_rad: a.star_sigma };
-    let stars = crate::model::simulate::star_readings(&rec, &st, a.seed);
+    let (stars, star_source) = match &rec.meas_q {
+        Some(m) => (
+            m.iter().enumerate().filter_map(|(k, q)| q.map(|q| crate::model::simulate::StarReading { index: k, q })).collect::<Vec<_>>(),
+            "measured (the file's mq_w,mq_x,mq_y,mq_z columns)",
+        ),
+        None if has_truth => (crate::model::simulate::star_readings(&rec, &st, a.seed), "simulated from the truth"),
+        None => return Err(data("field 'qw,qx,qy,qz': attitude needs a truth attitude (to simulate star-tracker readings) or measured attitude columns mq_w,mq_x,mq_y,mq_z").into()),
+    };
     if stars.len() < 2 {
-        return Err(data("fewer than 2 star-tracker readings could be made from the truth").into());
+        return Err(data("fewer than 2 star-tracker readings (measured or simulated from the truth)").into());
+    }
+    if a.best_fixed && !has_truth {
+        return Err(usage("--best-fixed", "needs a truth attitude to score the tunings against").into());
     }
     let moving = rec.moving.clone();
-    let eval = move |k: usize| truth[k].is_some() && moving.as_ref().is_none_or(|m| m[k]);
+    let eval = move |k: usize| truth.is_some_and(|t| t[k].is_some()) && moving.as_ref().is_none_or(|m| m[k]);
     let evaluated = (0..rec.len()).filter(|&k| eval(k)).count();
-    if evaluated == 0 {
+    if has_truth && evaluated == 0 {
         return Err(data("no sample has both a truth attitude and motion to score the attitude error on").into());
     }
     let (sig, sb0) = (a.star_sigma, a.bank.bias_prior_sigma);
-    // the paper's two-stage scheme: the bias channel's online E[Q], E[R]
-    let id = identify_samples(&rec, &samples, &spec, &a.bank, &a.common)?;
+    // the paper's two-stage scheme, the bias channel's online E[Q], E[R]: it needs a reference rate (the
+    // truth's, or rest phases), so without a truth it runs only when --w-ref says how
+    let run_bias_channel = has_truth || a.input.w_ref.is_some() || rec.moving.is_some();
+    let id = if run_bias_channel { Some(identify_samples(&rec, &samples, &spec, &a.bank, &a.common)?) } else { None };
     // the attitude bank
     let how = format!("{anq}x{anr} log-spaced over Q {:e}:{:e}, R {:e}:{:e}", aq.0, aq.1, ar.0, ar.1);
     let lik = match a.att_likelihood {
@@ -348,13 +365,6 @@ pub fn attitude(a: AttitudeArgs) -> Result<()> {
             color: plot::MMAE,
         },
         Method {
-            key: "bias_channel",
-            label: "bias-channel MMAE (paper)".into(),
-            noise: format!("online E[Q], E[R] of the bias channel: final Q {:.3e}, R {:.3e}", id.moments.q_mean, id.moments.r_mean),
-            run: super::ekf_run::run_ekf(&rec, &stars, &super::ekf_run::NoiseSchedule::PerSample(&id.per_sample), sig, sb0, &eval),
-            color: RGB_PURPLE,
-        },
-        Method {
             key: "fixed",
             label: format!("{} datasheet", preset.name()),
             noise: format!("Q {fq:.3e}, R {fr:.3e}"),
@@ -362,6 +372,18 @@ pub fn attitude(a: AttitudeArgs) -> Result<()> {
             color: plot::FIXED,
         },
     ];
+    if let Some(id) = &id {
+        methods.insert(
+            1,
+            Method {
+                key: "bias_channel",
+                label: "bias-channel MMAE (paper)".into(),
+                noise: format!("online E[Q], E[R] of the bias channel: final Q {:.3e}, R {:.3e}", id.moments.q_mean, id.moments.r_mean),
+                run: super::ekf_run::run_ekf(&rec, &stars, &super::ekf_run::NoiseSchedule::PerSample(&id.per_sample), sig, sb0, &eval),
+                color: RGB_PURPLE,
+            },
+        );
+    }
     if let Some(u) = user {
         methods.push(Method {
             key: "user",
@@ -382,9 +404,11 @@ pub fn attitude(a: AttitudeArgs) -> Result<()> {
             color: plot::TRUTH,
         });
     }
-    let finite: Vec<(&str, f64)> = methods.iter().map(|m| (m.key, m.run.rms)).collect();
-    ensure_finite("attitude EKF", &finite)?;
-    let fixed_rms = methods[2].run.rms;
+    if has_truth {
+        let finite: Vec<(&str, f64)> = methods.iter().map(|m| (m.key, m.run.rms)).collect();
+        ensure_finite("attitude EKF", &finite)?;
+    }
+    let fixed_rms = methods.iter().find(|m| m.key == "fixed").map_or(f64::NAN, |m| m.run.rms);
     let mut files = Vec::new();
     if let Some(o) = &out {
         let n = rec.len();
@@ -405,7 +429,9 @@ pub fn attitude(a: AttitudeArgs) -> Result<()> {
                 legend: true,
             })
             .collect();
-        files = report::write_identification_outputs(o, &id, None)?;
+        if let Some(id) = &id {
+            files = report::write_identification_outputs(o, id, None)?;
+        }
         files.push(report::figure(o, "attitude_error.png", |p| {
             plot::lines(p, "Attitude error against the truth (paper Fig. 10)", "time [s]", "error [rad]", &s, true)
         })?);
@@ -429,6 +455,15 @@ pub fn attitude(a: AttitudeArgs) -> Result<()> {
         })?);
     }
     let mean_nis = |r: &super::ekf_run::EkfRun| r.nis.iter().sum::<f64>() / r.nis.len().max(1) as f64;
+    let mut warnings = Vec::new();
+    if let Some(id) = &id {
+        warnings.extend(super::warnings::implausible_noise("bias channel", id.moments.q_mean, id.moments.r_mean, dt));
+        if w == WRef::Rest {
+            warnings.extend(super::warnings::rest_phases_joined(&rec));
+        }
+    }
+    warnings.extend(super::warnings::nis_inconsistent("attitude bank's EKF", mean_nis(&methods[0].run), methods[0].run.nis.len()));
+    super::warnings::print(&warnings);
     let obj = |f: &dyn Fn(&Method) -> serde_json::Value| -> serde_json::Value {
         serde_json::Value::Object(methods.iter().map(|m| (m.key.to_string(), f(m))).collect())
     };
@@ -443,8 +478,8 @@ pub fn attitude(a: AttitudeArgs) -> Result<()> {
         "source": rec.source,
         "data": {"samples": rec.len(), "dt_s": dt, "w_ref": w.name(), "evaluated_samples": evaluated, "gyro_offset_s": offset.offset_s, "gyro_offset_how": offset.how,
                  "gyro_offset_correlation": offset.estimate.map(|e| e.correlation)},
-        "star_tracker": {"rate_hz": st.rate_hz, "sigma_rad": st.sigma_rad, "seed": a.seed, "readings": stars.len()},
-        "identification": report::identification_json(&id, dt),
+        "star_tracker": {"source": star_source, "rate_hz": if rec.meas_q.is_some() { serde_json::Value::Null } else { json!(st.rate_hz) }, "sigma_rad": st.sigma_rad, "seed": a.seed, "readings": stars.len()},
+        "identification": id.as_ref().map(|id| report::identification_json(id, dt)),
         "attitude_bank": {
             "q_hat": m0.q_mean, "r_hat": m0.r_mean, "q_std": m0.q_std(), "r_std": m0.r_std(),
             "map_q": ida.grid.q[m0.map_index], "map_r": ida.grid.r[m0.map_index], "map_p": m0.map_p,
@@ -458,11 +493,12 @@ pub fn attitude(a: AttitudeArgs) -> Result<()> {
             "mean_error_rad": obj(&|m| json!(m.run.mean)),
             "mean_nis": obj(&|m| json!(mean_nis(&m.run))),
             "noise": obj(&|m| json!(m.noise)),
-            "improvement_pct": 100.0 * (1.0 - methods[0].run.rms / fixed_rms),
+            "improvement_pct": has_truth.then(|| 100.0 * (1.0 - methods[0].run.rms / fixed_rms)),
             "fixed_noise": {"q": fixed.q, "r": fixed.r, "how": format!("{} datasheet preset", preset.name())},
             "user_noise": user.map(|u| json!({"q": u.q, "r": u.r})),
         },
-        "timings_s": {"total_s": t0.elapsed().as_secs_f64(), "bank_s": id.bank_seconds, "attitude_bank_s": ida.bank_seconds},
+        "warnings": warnings,
+        "timings_s": {"total_s": t0.elapsed().as_secs_f64(), "bank_s": id.as_ref().map(|id| id.bank_seconds), "attitude_bank_s": ida.bank_seconds},
         "files": files,
     });
     let mut rows = vec![
@@ -470,7 +506,10 @@ pub fn attitude(a: AttitudeArgs) -> Result<()> {
         ("samples evaluated".into(), evaluated.to_string()),
         ("gyro offset".into(), format!("{:.2} ms ({})", offset.offset_s * 1e3, offset.how)),
     ];
-    rows.extend(report::identification_rows(&id, dt, None));
+    if let Some(id) = &id {
+        rows.extend(report::identification_rows(id, dt, None));
+    }
+    rows.push(("star-tracker readings".into(), format!("{} ({star_source})", stars.len())));
     rows.push((
         "attitude bank".into(),
         format!(
@@ -483,12 +522,12 @@ pub fn attitude(a: AttitudeArgs) -> Result<()> {
         ),
     ));
     for m in &methods {
-        rows.push((
-            format!("RMS error, {}", m.label),
-            format!("{:.4e} rad (mean {:.4e}, NIS {:.2}); {}", m.run.rms, m.run.mean, mean_nis(&m.run), m.noise),
-        ));
+        let err = if has_truth { format!("{:.4e} rad (mean {:.4e})", m.run.rms, m.run.mean) } else { "n/a (no truth)".into() };
+        rows.push((format!("RMS error, {}", m.label), format!("{err}, NIS {:.2}; {}", mean_nis(&m.run), m.noise)));
     }
-    rows.push(("improvement MMAE vs preset".into(), format!("{:.1}%", 100.0 * (1.0 - methods[0].run.rms / fixed_rms))));
+    if has_truth {
+        rows.push(("improvement MMAE vs preset".into(), format!("{:.1}%", 100.0 * (1.0 - methods[0].run.rms / fixed_rms))));
+    }
     report::finish(out.as_ref(), &summary, a.output.json, "mmae attitude", &rows)
 }
 

@@ -11,6 +11,7 @@ pub mod offset;
 pub mod peers;
 pub mod progress;
 pub mod report;
+pub mod warnings;
 pub mod wref;
 
 pub use error::PipelineError;
