@@ -18,6 +18,8 @@ pub enum Profile {
     Constant,
     /// The demo's multi-axis slew.
     Slew,
+    /// Hand-held-like motion (rates to 0.5 rad/s, periods 1.7-3.1 s).
+    HandHeld,
 }
 
 /// `--gyro-offset`: estimated from the data, or given in seconds.
@@ -153,6 +155,9 @@ pub struct SimulateArgs {
     /// Rate for --profile constant [rad/s], "x,y,z".
     #[arg(long, default_value = "0,0,0.1")]
     pub rate: String,
+    /// The gyro's lag behind the written truth attitude [s].
+    #[arg(long, default_value_t = 0.0, allow_negative_numbers = true)]
+    pub gyro_offset: f64,
     /// Overwrite an existing file.
     #[arg(long)]
     pub force: bool,

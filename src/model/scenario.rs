@@ -18,6 +18,11 @@ impl RateProfile {
     pub fn default_slew() -> Self {
         RateProfile::Slew { amplitude: [0.05, 0.03, 0.04], period_s: [60.0, 90.0, 45.0], phase: [0.0, 1.0, 2.0] }
     }
+    /// Hand-held-like motion: rates to 0.5 rad/s on three axes with periods of 1.7-3.1 s (BROAD-like
+    /// dynamics; what a time-offset estimate needs to align on).
+    pub fn hand_held() -> Self {
+        RateProfile::Slew { amplitude: [0.5, 0.3, 0.4], period_s: [2.0, 3.1, 1.7], phase: [0.0, 1.0, 2.0] }
+    }
     /// Rate at time `t` [s] -> [rad/s].
     pub fn rate(&self, t: f64) -> [f64; 3] {
         match self {

@@ -66,9 +66,20 @@ pub fn simulate(a: SimulateArgs) -> Result<()> {
         Profile::Static => RateProfile::Static,
         Profile::Constant => RateProfile::Constant { rate: three(&a.rate, "--rate")? },
         Profile::Slew => RateProfile::default_slew(),
+        Profile::HandHeld => RateProfile::hand_held(),
     };
-    let s =
-        Scenario { dt: a.dt, duration_s: a.duration, q: three(&a.q, "--q")?, r: three(&a.r, "--r")?, profile, ..Scenario::demo(a.seed) };
+    if !(a.gyro_offset.is_finite() && a.gyro_offset.abs() <= 1.0) {
+        return Err(usage("--gyro-offset", format!("{} must be a number of seconds within +-1", a.gyro_offset)).into());
+    }
+    let s = Scenario {
+        dt: a.dt,
+        duration_s: a.duration,
+        q: three(&a.q, "--q")?,
+        r: three(&a.r, "--r")?,
+        profile,
+        gyro_offset_s: a.gyro_offset,
+        ..Scenario::demo(a.seed)
+    };
     s.validate()?;
     let rec = crate::model::simulate(&s);
     write_recording(&a.out, &rec)?;

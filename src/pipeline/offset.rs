@@ -114,8 +114,7 @@ mod tests {
     /// ADIS16405-like) and with the demo's strongly drifting one (Q = 1e-8).
     #[test]
     fn recovers_simulated_lags() {
-        use crate::model::RateProfile;
-        let profile = RateProfile::Slew { amplitude: [0.5, 0.3, 0.4], period_s: [2.0, 3.1, 1.7], phase: [0.0, 1.0, 2.0] };
+        let profile = crate::model::RateProfile::hand_held();
         for (lag, seed, q) in
             [(0.0, 1, 1e-12), (0.0035, 2, 1e-12), (0.012, 3, 1e-12), (-0.004, 4, 1e-12), (0.0035, 5, 1e-8), (0.012, 6, 1e-8)]
         {
