@@ -50,3 +50,53 @@ fn fast_matches_reference() {
         assert!(db < 1e-12, "case {c}: biases differ by {db:e}");
     }
 }
+
+/// The fast attitude bank against the reference attitude bank (the pipeline's own EKF per hypothesis):
+/// moments and posterior within 1e-9 relative, on hand-held-like motion (the polynomial path), on fast
+/// rotation with a long sample interval (the trigonometric path: |w| dt up to 0.4), with a partial last tile,
+/// both likelihoods, and a floor. Both are f64; they differ in rounding only (closed-form 3 x 3 inverse vs
+/// Cholesky, P - K H P vs the Joseph form, series vs sin/cos).
+#[test]
+fn fast_attitude_matches_reference() {
+    use mmae::bank::attitude::{fast::AttitudeFastEngine, reference::AttitudeReferenceEngine, AttitudeSample, AttitudeStart, InnovationLikelihood};
+    use mmae::model::{simulate::star_readings, RateProfile, Scenario, StarTracker};
+    let fast_spin = RateProfile::Constant { rate: [2.0, -1.5, 3.0] };
+    let cases = [
+        (RateProfile::hand_held(), 0.01, 5, 7, InnovationLikelihood::DEFAULT, 0.0, 250),
+        (fast_spin, 0.1, 3, 5, InnovationLikelihood::Gaussian, 0.0, 37),
+        (RateProfile::hand_held(), 0.0035, 9, 11, InnovationLikelihood::Gaussian, 1e-30, 1000),
+    ];
+    for (c, (profile, dt, nq, nr, lik, floor, block_len)) in cases.into_iter().enumerate() {
+        let s = Scenario { dt, duration_s: 60.0, q: [1e-10; 3], r: [1e-5; 3], profile, ..Scenario::demo(500 + c as u64) };
+        let rec = mmae::model::simulate(&s);
+        let stars = star_readings(&rec, &StarTracker { rate_hz: 5.0, sigma_rad: 1e-3 }, 7);
+        let k0 = stars[0].index;
+        let samples: Vec<AttitudeSample> = (k0..rec.len())
+            .map(|k| AttitudeSample {
+                gyro: rec.gyro[k],
+                dt: if k + 1 < rec.len() { rec.t[k + 1] - rec.t[k] } else { 0.0 },
+                star: stars.iter().skip(1).find(|r| r.index == k).map(|r| r.q),
+            })
+            .collect();
+        let grid = Grid::log_spaced(nq, nr, (1e-14, 1e-6), (1e-7, 1e-2)).unwrap();
+        let start = AttitudeStart { q0: stars[0].q, sigma_star: 1e-3, sigma_b0: 0.01, likelihood: lik };
+        let cfg = BankConfig { p0: 1e-4, floor, block_len };
+        let mut fast = Bank::with_engine(grid.clone(), cfg, Box::new(AttitudeFastEngine::new(&grid, &cfg, &start))).unwrap();
+        let mut refe = Bank::with_engine(grid.clone(), cfg, Box::new(AttitudeReferenceEngine::new(&grid, &cfg, &start))).unwrap();
+        let (a, b) = (fast.process(&samples, |_, _| {}).unwrap(), refe.process(&samples, |_, _| {}).unwrap());
+        let mut worst = 0f64;
+        for (x, y) in [(a.q_mean, b.q_mean), (a.r_mean, b.r_mean), (a.q2_mean, b.q2_mean), (a.r2_mean, b.r2_mean)] {
+            worst = worst.max(rel(x, y));
+        }
+        let bmax = b.b_mean.iter().fold(0f64, |m, v| m.max(v.abs()));
+        for k in 0..3 {
+            worst = worst.max((a.b_mean[k] - b.b_mean[k]).abs() / bmax);
+        }
+        let (pa, pb) = (fast.posterior().unwrap(), refe.posterior().unwrap());
+        let pmax = pb.iter().copied().fold(0.0, f64::max);
+        let pworst = pa.iter().zip(&pb).map(|(x, y)| (x - y).abs() / pmax).fold(0.0, f64::max);
+        println!("attitude case {c}: {} hypotheses x {} samples, MAP {} vs {}: moments {worst:.1e}, posterior {pworst:.1e}", grid.len(), samples.len(), a.map_index, b.map_index);
+        assert_eq!(a.map_index, b.map_index, "case {c}");
+        assert!(worst < 1e-9 && pworst < 1e-9, "case {c}: moments {worst:e}, posterior {pworst:e}");
+    }
+}

@@ -59,6 +59,37 @@ impl Backend {
     }
 }
 
+impl Backend {
+    /// This backend's attitude-bank engine: `Reference` the oracle, `Cpu` and `Auto` the fast engine; the
+    /// GPU has no attitude kernel yet (an error saying so).
+    pub fn attitude_engine(
+        self,
+        grid: &Grid,
+        cfg: &BankConfig,
+        start: &super::attitude::AttitudeStart,
+    ) -> Result<Box<dyn Engine<super::attitude::AttitudeSample>>, BankError> {
+        use super::attitude::{fast::AttitudeFastEngine, reference::AttitudeReferenceEngine};
+        Ok(match self {
+            Backend::Reference => Box::new(AttitudeReferenceEngine::new(grid, cfg, start)),
+            Backend::Cpu | Backend::Auto => Box::new(AttitudeFastEngine::new(grid, cfg, start)),
+            Backend::Gpu => {
+                return Err(BankError::InvalidConfig(
+                    "the attitude bank has no GPU kernel yet; use --backend cpu (the fast engine) or reference".into(),
+                ))
+            }
+        })
+    }
+
+    /// Host memory per hypothesis of the attitude bank [bytes].
+    pub fn attitude_bytes_per_hypothesis(self) -> u64 {
+        use super::attitude::{fast, reference};
+        16 + 8 + match self {
+            Backend::Reference => reference::BYTES_PER_HYPOTHESIS as u64,
+            _ => fast::BYTES_PER_HYPOTHESIS as u64,
+        }
+    }
+}
+
 /// One line when `--backend gpu` got a software adapter, which runs the kernels on the CPU (much slower
 /// than the `cpu` engine; through OpenGL, slower still than through Vulkan).
 fn software_note(ctx: &gpu::GpuContext) -> Option<String> {

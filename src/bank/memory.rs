@@ -53,20 +53,25 @@ pub fn check_named(what: &str, n: u64, backend: Backend, extra: u64) -> Result<(
             "{what}: {n} hypotheses exceed the GPU engine's limit of {MAX_GPU_HYPOTHESES} (u32 indices)"
         )));
     }
+    check_bytes(what, n, backend.host_bytes_per_hypothesis(), backend.name(), extra)
+}
+
+/// [`check_named`] for a bank whose hypotheses take `each` bytes (on the backend called `label`).
+pub fn check_bytes(what: &str, n: u64, each: u64, label: &str, extra: u64) -> Result<(), BankError> {
     let Some(avail) = available_bytes() else { return Ok(()) };
     let budget = (avail as f64 * BUDGET_FRACTION) as u64;
-    let need = needed_bytes(n, backend, extra);
+    let need = n as u128 * each as u128 + extra as u128;
     if need <= budget as u128 {
         return Ok(());
     }
-    let fit = largest_fitting(budget, backend, extra);
+    let fit = budget.saturating_sub(extra) / each;
     let side = (fit as f64).sqrt().floor() as u64;
     Err(BankError::TooLarge(format!(
         "{what}: {n} hypotheses need {} of memory on the {} backend ({} B each{}), but {} is available ({}% of it usable); \
          the largest bank that fits has {fit} hypotheses, e.g. a {side}x{side} grid",
         human(need),
-        backend.name(),
-        backend.host_bytes_per_hypothesis(),
+        label,
+        each,
         if extra > 0 { format!(", plus {} of histories", human(extra as u128)) } else { String::new() },
         human(avail as u128),
         (BUDGET_FRACTION * 100.0) as u32,

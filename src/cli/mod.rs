@@ -64,6 +64,15 @@ pub enum AttLikelihood {
     StudentT,
 }
 
+/// `mmae bench --bank`: which hypothesis filter the bank runs.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum BankKind {
+    /// The paper's scalar bias filter (one sample: a 3-axis bias-channel reading).
+    Bias,
+    /// The attitude EKF (one sample: a gyro reading, a star update every 20th; about 500 flops).
+    Attitude,
+}
+
 /// `mmae bench --mode`.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
 pub enum BenchMode {
@@ -297,6 +306,12 @@ pub struct BenchArgs {
     /// Which measurements.
     #[arg(long, value_enum, default_value_t = BenchMode::Both)]
     pub mode: BenchMode,
+    /// Which hypothesis filter the bank runs.
+    #[arg(long, value_enum, default_value_t = BankKind::Bias)]
+    pub bank: BankKind,
+    /// BROAD-style file for the attitude peer (numpy_mekf_bank.py) with --bank attitude --peers.
+    #[arg(long, default_value = "../shared/data/broad/broad_02_slow_rotation_B.csv")]
+    pub peers_data: PathBuf,
     /// Samples per block in batch mode.
     #[arg(long, default_value_t = 1000)]
     pub block: usize,

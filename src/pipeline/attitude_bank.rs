@@ -4,9 +4,8 @@
 use super::ekf_run::{run_ekf, EkfRun, NoiseSchedule};
 use super::identify::{run_bank_on, Identification, RunOptions};
 use crate::attitude::GyroNoise;
-use crate::bank::attitude::reference::AttitudeReferenceEngine;
 use crate::bank::attitude::{AttitudeSample, AttitudeStart, InnovationLikelihood};
-use crate::bank::{Backend, Bank, BankConfig, BankError, Grid};
+use crate::bank::{Backend, Bank, BankConfig, Grid};
 use crate::model::simulate::StarReading;
 use crate::model::Recording;
 use crate::Result;
@@ -60,14 +59,10 @@ pub fn identify(
     backend: Backend,
     progress: bool,
 ) -> Result<Identification> {
-    if backend == Backend::Gpu {
-        return Err(BankError::InvalidConfig("the attitude bank runs on the CPU only (its GPU kernel is not built yet)".into()).into());
-    }
     let (smp, k0, start) = samples(rec, stars, sigma_star, sigma_b0, likelihood);
     let cfg = BankConfig { p0: sigma_b0 * sigma_b0, floor: 0.0, block_len: BLOCK };
-    crate::bank::memory::check_named("attitude bank", grid.len() as u64, Backend::Reference, 0)?;
-    let engine = AttitudeReferenceEngine::new(&grid, &cfg, &start);
-    let bank = Bank::with_engine(grid, cfg, Box::new(engine))?;
+    let engine = backend.attitude_engine(&grid, &cfg, &start)?;
+    let bank = Bank::with_engine(grid, cfg, engine)?;
     let opt = RunOptions { cfg, backend, record_hypotheses: false, max_points: 2000, progress };
     let mut id = run_bank_on(bank, &smp, &rec.t[k0..], grid_how, None, &opt)?;
     let first = id.per_sample.first().copied().unwrap_or(GyroNoise { q: 0.0, r: 0.0 });

@@ -25,6 +25,8 @@ const TRUE_R: f64 = 1e-4;
 
 #[derive(Debug, Clone)]
 pub struct BenchOptions {
+    /// Which hypothesis-filter kind: the paper's bias filter or the attitude EKF.
+    pub attitude: bool,
     pub ns: Vec<usize>,
     /// Reference, Cpu, Gpu (Gpu is skipped with a note when no adapter opens).
     pub backends: Vec<Backend>,
@@ -108,15 +110,61 @@ fn measure(backend: Backend, n: usize, mode: &'static str, opt: &BenchOptions, d
     let grid = peer_grid(n)?;
     let block = if mode == "batch" { opt.block } else { 1 };
     let cfg = BankConfig { p0: 1e-2, floor: 0.0, block_len: block };
-    let (mut e, _) = backend.engine(&grid, &cfg)?;
+    let (e, _) = backend.engine(&grid, &cfg)?;
+    measure_engine(e, backend, n, mode, opt, data, WARMUP, bytes_per_hypothesis(backend), true)
+}
+
+/// The attitude bank's scenario: a hand-held-like record at 100 Hz (10 minutes, stars at 5 Hz, 1 mrad),
+/// true Q 1e-10 and R 1e-5, on a sqrt(N) x sqrt(N) grid over Q 1e-14..1e-6 and R 1e-7..1e-2.
+pub fn attitude_data(seed: u64) -> (Vec<crate::bank::attitude::AttitudeSample>, crate::bank::attitude::AttitudeStart) {
+    use crate::model::{simulate::star_readings, RateProfile, Scenario, StarTracker};
+    let s = Scenario { duration_s: 600.0, q: [1e-10; 3], r: [1e-5; 3], profile: RateProfile::hand_held(), ..Scenario::demo(seed) };
+    let rec = crate::model::simulate(&s);
+    let stars = star_readings(&rec, &StarTracker { rate_hz: 5.0, sigma_rad: 1e-3 }, seed);
+    let (smp, _, start) = super::attitude_bank::samples(&rec, &stars, 1e-3, 0.01, crate::bank::attitude::InnovationLikelihood::DEFAULT);
+    (smp, start)
+}
+
+fn measure_attitude(
+    backend: Backend,
+    n: usize,
+    mode: &'static str,
+    opt: &BenchOptions,
+    data: &[crate::bank::attitude::AttitudeSample],
+    start: &crate::bank::attitude::AttitudeStart,
+) -> Result<Row> {
+    let k = peer_side(n as u64)?;
+    let grid = Grid::log_spaced(k, k, (1e-14, 1e-6), (1e-7, 1e-2))?;
+    let block = if mode == "batch" { opt.block } else { 1 };
+    let cfg = BankConfig { p0: 1e-4, floor: 0.0, block_len: block };
+    let e = backend.attitude_engine(&grid, &cfg, start)?;
+    measure_engine(e, backend, n, mode, opt, data, 2_000, backend.attitude_bytes_per_hypothesis() as f64, false)
+}
+
+/// Times one engine (module docs). `cyclic`: the data may be repeated (the bias channel; an attitude
+/// record may not, its star readings are absolute), else a run stops at the data's end.
+#[allow(clippy::too_many_arguments)]
+fn measure_engine<S: crate::bank::BankSample>(
+    mut e: Box<dyn Engine<S>>,
+    backend: Backend,
+    n: usize,
+    mode: &'static str,
+    opt: &BenchOptions,
+    data: &[S],
+    warmup: usize,
+    bytes_per_hypothesis: f64,
+    cyclic: bool,
+) -> Result<Row> {
+    let block = if mode == "batch" { opt.block } else { 1 };
     let name = e.name();
     let err = crate::Error::from;
     let at = |k: usize| k % data.len();
+    let left = |pos: usize, want: usize| cyclic || pos + want <= data.len();
     // warm-up (timed: the cold-start throughput), stopped early if it would take over 5x the budget
     let t_warm = Instant::now();
     let mut pos = 0;
-    while pos < WARMUP && (pos == 0 || t_warm.elapsed() < opt.budget * 5) {
-        let b: Vec<Sample> = (pos..pos + 1000).map(|k| data[at(k)]).collect();
+    while pos < warmup && (pos == 0 || t_warm.elapsed() < opt.budget * 5) && left(pos, 1000) {
+        let b: Vec<S> = (pos..pos + 1000).map(|k| data[at(k)]).collect();
         e.step_block(&b).map_err(err)?;
         pos += 1000;
     }
@@ -137,9 +185,9 @@ fn measure(backend: Backend, n: usize, mode: &'static str, opt: &BenchOptions, d
         gpu_readback_s: None,
         samples: 0,
         seconds: 0.0,
-        bytes_per_hypothesis: bytes_per_hypothesis(backend),
+        bytes_per_hypothesis,
     };
-    let mut record_gpu = |e: &dyn Engine| {
+    let mut record_gpu = |e: &dyn Engine<S>| {
         if let Some(t) = e.timing() {
             up.push(t.upload_s);
             wait.push(t.gpu_s);
@@ -149,8 +197,8 @@ fn measure(backend: Backend, n: usize, mode: &'static str, opt: &BenchOptions, d
     let t0 = Instant::now();
     if mode == "batch" {
         let mut done = 0;
-        while done == 0 || t0.elapsed() < opt.budget {
-            let b: Vec<Sample> = (pos..pos + block).map(|k| data[at(k)]).collect();
+        while done == 0 || (t0.elapsed() < opt.budget && left(pos, block)) {
+            let b: Vec<S> = (pos..pos + block).map(|k| data[at(k)]).collect();
             e.step_block(&b).map_err(err)?;
             record_gpu(e.as_ref());
             pos += block;
@@ -162,7 +210,7 @@ fn measure(backend: Backend, n: usize, mode: &'static str, opt: &BenchOptions, d
         row.seconds = secs;
     } else {
         let mut lat = Vec::new();
-        while lat.len() < 20 || (t0.elapsed() < opt.budget && lat.len() < 200_000) {
+        while lat.len() < 20 || (t0.elapsed() < opt.budget && lat.len() < 200_000 && left(pos, 1)) {
             let s = [data[at(pos)]];
             let t = Instant::now();
             e.step_block(&s).map_err(err)?;
@@ -185,10 +233,15 @@ fn measure(backend: Backend, n: usize, mode: &'static str, opt: &BenchOptions, d
 
 /// Runs the sweep; backends that cannot start (no GPU adapter) are skipped with a note.
 pub fn run(opt: &BenchOptions) -> Result<(Vec<Row>, Vec<String>)> {
-    let data = crate::model::simulate::bias_channel(opt.seed, 65_536, TRUE_Q, TRUE_R, 0);
+    let data = if opt.attitude { Vec::new() } else { crate::model::simulate::bias_channel(opt.seed, 65_536, TRUE_Q, TRUE_R, 0) };
+    let att = if opt.attitude { Some(attitude_data(opt.seed)) } else { None };
     let mut notes = Vec::new();
     let mut backends = Vec::new();
     for &b in &opt.backends {
+        if b == Backend::Gpu && opt.attitude {
+            notes.push("gpu skipped: the attitude bank has no GPU kernel yet".into());
+            continue;
+        }
         if b == Backend::Gpu {
             match gpu::adapter::open() {
                 Ok(ctx) => notes.push(format!("gpu: {}", ctx.describe())),
@@ -207,7 +260,11 @@ pub fn run(opt: &BenchOptions) -> Result<(Vec<Row>, Vec<String>)> {
     for &b in &backends {
         for &n in &opt.ns {
             for &mode in &modes {
-                match measure(b, n, mode, opt, &data) {
+                let r = match &att {
+                    Some((d, start)) => measure_attitude(b, n, mode, opt, d, start),
+                    None => measure(b, n, mode, opt, &data),
+                };
+                match r {
                     Ok(r) => rows.push(r),
                     Err(e) => notes.push(format!("{} N={n} {mode}: {e}", b.name())),
                 }

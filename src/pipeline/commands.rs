@@ -310,7 +310,8 @@ pub fn attitude(a: AttitudeArgs) -> Result<()> {
         a.att_q_range.as_deref().map(grid::parse_range).transpose().map_err(|e| usage("--att-q-range", e))?.unwrap_or(ab::DEFAULT_Q_RANGE);
     let ar =
         a.att_r_range.as_deref().map(grid::parse_range).transpose().map_err(|e| usage("--att-r-range", e))?.unwrap_or(ab::DEFAULT_R_RANGE);
-    memory::check_named(&format!("attitude grid {anq}x{anr}"), memory::grid_count(anq, anr)?, Backend::Reference, 0)?;
+    let be = a.common.backend;
+    memory::check_bytes(&format!("attitude grid {anq}x{anr}"), memory::grid_count(anq, anr)?, be.attitude_bytes_per_hypothesis(), be.name(), 0)?;
     let att_grid = Grid::log_spaced(anq, anr, aq, ar)?;
     let mut files_planned = report::IDENTIFICATION_FILES.to_vec();
     files_planned.extend_from_slice(ATTITUDE_FILES);
@@ -553,9 +554,14 @@ pub fn bench(a: BenchArgs) -> Result<()> {
     if a.backends.contains(&Backend::Auto) {
         return Err(usage("--backends", "name the backends to time (reference, cpu, gpu), not auto").into());
     }
+    let attitude = a.bank == crate::cli::BankKind::Attitude;
     for &b in &a.backends {
         for &n in &ns {
-            memory::check_named(&format!("bench N = {n}"), n as u64, b, 0)?;
+            if attitude {
+                memory::check_bytes(&format!("bench N = {n}"), n as u64, b.attitude_bytes_per_hypothesis(), b.name(), 0)?;
+            } else {
+                memory::check_named(&format!("bench N = {n}"), n as u64, b, 0)?;
+            }
         }
     }
     let (batch, streaming) = match a.mode {
@@ -570,6 +576,7 @@ pub fn bench(a: BenchArgs) -> Result<()> {
     let out = OutDir::plan(&a.out, a.force, bench::BENCH_FILES)?;
     let show = !a.quiet && std::io::stderr().is_terminal();
     let opt = bench::BenchOptions {
+        attitude,
         ns: ns.clone(),
         backends: a.backends.clone(),
         batch,
@@ -581,8 +588,11 @@ pub fn bench(a: BenchArgs) -> Result<()> {
     };
     let machine = bench::machine();
     // the peers first: a failure there (no python3, no network for pip) costs nothing of the sweep
-    let peers = if a.peers {
-        peers::run(&peers::PeerOptions { dir: a.peers_dir.clone(), venv: a.venv.clone() }, &ns, !a.quiet).map_err(PipelineError::Peers)?
+    let popt = peers::PeerOptions { dir: a.peers_dir.clone(), venv: a.venv.clone() };
+    let peers = if a.peers && attitude {
+        peers::run_mekf(&popt, &a.peers_data, !a.quiet).map_err(PipelineError::Peers)?
+    } else if a.peers {
+        peers::run(&popt, &ns, !a.quiet).map_err(PipelineError::Peers)?
     } else {
         serde_json::Value::Null
     };

@@ -95,3 +95,38 @@ pub fn run(opt: &PeerOptions, ns: &[usize], progress: bool) -> Result<Value, Str
     }
     Ok(Value::Object(res))
 }
+
+/// The attitude peer: ../shared/peers/numpy_mekf_bank.py on a BROAD-style file with its default 7 x 13
+/// (Q x R) grid; {"numpy_mekf": [{n, hyp_steps_per_s, validation}]}. A hypothesis-step there is one
+/// hypothesis propagated by one gyro sample, star updates included, the unit of `mmae bench --bank attitude`.
+pub fn run_mekf(opt: &PeerOptions, data: &Path, progress: bool) -> Result<Value, String> {
+    let abs = |p: &Path| std::path::absolute(p).map_err(|e| format!("{}: {e}", p.display()));
+    let opt = &PeerOptions { dir: abs(&opt.dir)?, venv: abs(&opt.venv)? };
+    let script = opt.dir.join("numpy_mekf_bank.py");
+    if !script.exists() {
+        return Err(format!("{} not found (pass --peers-dir)", script.display()));
+    }
+    if !data.exists() {
+        return Err(format!("{} not found (pass --peers-data)", data.display()));
+    }
+    ensure_venv(&opt.venv)?;
+    let (nq, nr) = (7usize, 13usize);
+    if progress {
+        eprintln!("peers: numpy_mekf_bank.py N={} on {} ...", nq * nr, data.display());
+    }
+    let o = Command::new(python(&opt.venv))
+        .arg(&script)
+        .arg(abs(data)?)
+        .args(["--nq", &nq.to_string(), "--nr", &nr.to_string()])
+        .current_dir(&opt.dir)
+        .output()
+        .map_err(|e| format!("cannot run numpy_mekf_bank.py: {e}"))?;
+    let out = String::from_utf8_lossy(&o.stdout);
+    let err = String::from_utf8_lossy(&o.stderr);
+    let rate = out
+        .lines()
+        .find_map(|l| l.trim().strip_prefix("hypothesis_steps_per_s="))
+        .and_then(|v| v.trim().parse::<f64>().ok())
+        .ok_or_else(|| format!("numpy_mekf_bank.py: no hypothesis_steps_per_s in its output (exit {:?}): {}", o.status.code(), err.trim()))?;
+    Ok(json!({"numpy_mekf": [{"n": nq * nr, "hyp_steps_per_s": rate, "validation": err.lines().find(|l| l.starts_with("maximum likelihood")).unwrap_or("?").trim()}]}))
+}

@@ -8,8 +8,10 @@
 //! the gyro and the star tracker. What the innovations see is the *effective* gyro noise of the whole
 //! error budget (scale factor, misalignment, timing), which is what the attitude filter should be tuned to.
 //!
-//! Engines: [`reference::AttitudeReferenceEngine`] (f64, rayon over hypotheses). A fast SIMD engine and a
-//! GPU kernel are not built yet.
+//! Engines: [`reference::AttitudeReferenceEngine`] (f64, the pipeline's own EKF per hypothesis, rayon
+//! over hypotheses: the oracle) and [`fast::AttitudeFastEngine`] (f64, SoA tiles, vectorised, no
+//! trigonometry in the common case). A GPU kernel is not built yet.
+pub mod fast;
 pub mod reference;
 
 use super::types::BankSample;
