@@ -58,7 +58,9 @@ fn fast_matches_reference() {
 /// Cholesky, P - K H P vs the Joseph form, series vs sin/cos).
 #[test]
 fn fast_attitude_matches_reference() {
-    use mmae::bank::attitude::{fast::AttitudeFastEngine, reference::AttitudeReferenceEngine, AttitudeSample, AttitudeStart, InnovationLikelihood};
+    use mmae::bank::attitude::{
+        fast::AttitudeFastEngine, reference::AttitudeReferenceEngine, AttitudeSample, AttitudeStart, InnovationLikelihood,
+    };
     use mmae::model::{simulate::star_readings, RateProfile, Scenario, StarTracker};
     let fast_spin = RateProfile::Constant { rate: [2.0, -1.5, 3.0] };
     let cases = [
@@ -95,7 +97,13 @@ fn fast_attitude_matches_reference() {
         let (pa, pb) = (fast.posterior().unwrap(), refe.posterior().unwrap());
         let pmax = pb.iter().copied().fold(0.0, f64::max);
         let pworst = pa.iter().zip(&pb).map(|(x, y)| (x - y).abs() / pmax).fold(0.0, f64::max);
-        println!("attitude case {c}: {} hypotheses x {} samples, MAP {} vs {}: moments {worst:.1e}, posterior {pworst:.1e}", grid.len(), samples.len(), a.map_index, b.map_index);
+        println!(
+            "attitude case {c}: {} hypotheses x {} samples, MAP {} vs {}: moments {worst:.1e}, posterior {pworst:.1e}",
+            grid.len(),
+            samples.len(),
+            a.map_index,
+            b.map_index
+        );
         assert_eq!(a.map_index, b.map_index, "case {c}");
         assert!(worst < 1e-9 && pworst < 1e-9, "case {c}: moments {worst:e}, posterior {pworst:e}");
     }

@@ -83,10 +83,11 @@ impl Backend {
     /// Host memory per hypothesis of the attitude bank [bytes].
     pub fn attitude_bytes_per_hypothesis(self) -> u64 {
         use super::attitude::{fast, reference};
-        16 + 8 + match self {
-            Backend::Reference => reference::BYTES_PER_HYPOTHESIS as u64,
-            _ => fast::BYTES_PER_HYPOTHESIS as u64,
-        }
+        16 + 8
+            + match self {
+                Backend::Reference => reference::BYTES_PER_HYPOTHESIS as u64,
+                _ => fast::BYTES_PER_HYPOTHESIS as u64,
+            }
     }
 }
 

@@ -277,7 +277,7 @@ pub fn identify(a: IdentifyArgs) -> Result<()> {
 }
 
 /// The files `mmae attitude` writes beside the identification's.
-pub const ATTITUDE_FILES: &[&str] = &["attitude_error.png", "attitude.csv", "attitude_bank_posterior.png"];
+pub const ATTITUDE_FILES: &[&str] = &["attitude_error.png", "attitude.csv", "attitude_bank_posterior.png", "rms_over_grid.png"];
 
 /// One way of choosing the attitude EKF's noise, and its run.
 struct Method {
@@ -311,7 +311,13 @@ pub fn attitude(a: AttitudeArgs) -> Result<()> {
     let ar =
         a.att_r_range.as_deref().map(grid::parse_range).transpose().map_err(|e| usage("--att-r-range", e))?.unwrap_or(ab::DEFAULT_R_RANGE);
     let be = a.common.backend;
-    memory::check_bytes(&format!("attitude grid {anq}x{anr}"), memory::grid_count(anq, anr)?, be.attitude_bytes_per_hypothesis(), be.name(), 0)?;
+    memory::check_bytes(
+        &format!("attitude grid {anq}x{anr}"),
+        memory::grid_count(anq, anr)?,
+        be.attitude_bytes_per_hypothesis(),
+        be.name(),
+        0,
+    )?;
     let att_grid = Grid::log_spaced(anq, anr, aq, ar)?;
     let mut files_planned = report::IDENTIFICATION_FILES.to_vec();
     files_planned.extend_from_slice(ATTITUDE_FILES);
@@ -428,14 +434,36 @@ pub fn attitude(a: AttitudeArgs) -> Result<()> {
         let ks: Vec<usize> = (0..n).step_by(stride).collect();
         let t: Vec<f64> = ks.iter().map(|&k| rec.t[k]).collect();
         let pick = |v: &[f64]| ks.iter().map(|&k| v[k]).collect::<Vec<f64>>();
-        // the default method drawn last, on top
+        // 2 s moving RMS of the scored samples (the raw error is in attitude.csv); the default method on top
+        let half = ((1.0 / dt).round() as usize).max(1);
+        let moving_rms = |e: &[f64]| -> Vec<f64> {
+            let mut c2 = vec![0.0; e.len() + 1];
+            let mut cn = vec![0usize; e.len() + 1];
+            for (k, v) in e.iter().enumerate() {
+                let ok = eval(k) && v.is_finite();
+                c2[k + 1] = c2[k] + if ok { v * v } else { 0.0 };
+                cn[k + 1] = cn[k] + usize::from(ok);
+            }
+            let n = e.len();
+            (0..n)
+                .map(|k| {
+                    let (a, b) = (k.saturating_sub(half), (k + half + 1).min(n));
+                    let c = cn[b] - cn[a];
+                    if c * 2 > b - a {
+                        ((c2[b] - c2[a]) / c as f64).sqrt()
+                    } else {
+                        f64::NAN
+                    }
+                })
+                .collect()
+        };
         let s: Vec<Series> = methods
             .iter()
             .rev()
             .map(|m| Series {
                 name: format!("EKF, {}", m.label),
                 x: &t,
-                y: pick(&m.run.err_angle),
+                y: pick(&moving_rms(&m.run.err_angle)),
                 color: m.color,
                 width: if m.key == "mmae" { 2 } else { 1 },
                 legend: true,
@@ -445,7 +473,14 @@ pub fn attitude(a: AttitudeArgs) -> Result<()> {
             files = report::write_identification_outputs(o, id, None)?;
         }
         files.push(report::figure(o, "attitude_error.png", |p| {
-            plot::lines(p, "Attitude error against the truth (paper Fig. 10)", "time [s]", "error [rad]", &s, true)
+            plot::lines(
+                p,
+                "Attitude error against the truth, 2 s moving RMS where scored (paper Fig. 10)",
+                "time [s]",
+                "RMS error [rad]",
+                &s,
+                true,
+            )
         })?);
         let header: Vec<String> = std::iter::once("t_s".to_string()).chain(methods.iter().map(|m| format!("err_{}_rad", m.key))).collect();
         let header: Vec<&str> = header.iter().map(String::as_str).collect();
@@ -455,6 +490,51 @@ pub fn attitude(a: AttitudeArgs) -> Result<()> {
             ks.iter().map(|&k| std::iter::once(rec.t[k]).chain(methods.iter().map(|m| m.run.err_angle[k])).collect()),
         )?);
         let title = format!("Attitude bank: final posterior over {} hypotheses", ida.grid.len());
+        if let Some((rms, ib)) = &best {
+            // how much worse than the hindsight best each fixed tuning is, with every method's point
+            let g = &ida.grid;
+            let vals: Vec<f64> = rms.iter().map(|r| -(r / rms[*ib]).log10()).collect();
+            let mut marks = vec![plot::Mark {
+                name: format!("attitude bank ({})", chosen.1),
+                q: chosen.2.q,
+                r: chosen.2.r,
+                color: plot::MMAE,
+                ring: false,
+            }];
+            if let Some(id) = &id {
+                marks.push(plot::Mark {
+                    name: "bias channel (final)".into(),
+                    q: id.moments.q_mean,
+                    r: id.moments.r_mean,
+                    color: RGB_PURPLE,
+                    ring: false,
+                });
+            }
+            marks.push(plot::Mark {
+                name: format!("{} datasheet", preset.name()),
+                q: fixed.q,
+                r: fixed.r,
+                color: plot::FIXED,
+                ring: false,
+            });
+            if let Some(u) = user {
+                marks.push(plot::Mark { name: "user".into(), q: u.q, r: u.r, color: plot::ORACLE, ring: false });
+            }
+            marks.push(plot::Mark { name: "best fixed (hindsight)".into(), q: g.q[*ib], r: g.r[*ib], color: plot::TRUTH, ring: true });
+            let title = format!("RMS attitude error over the {}-point grid", g.len());
+            files.push(report::figure(o, "rms_over_grid.png", |p| {
+                plot::grid_heatmap(
+                    p,
+                    &title,
+                    &g.q_axis,
+                    &g.r_axis,
+                    &vals,
+                    (-0.5, 0.0),
+                    "colour: -log10(RMS / best RMS); bright = best, dark = 3.2x worse or more",
+                    &marks,
+                )
+            })?);
+        }
         files.push(report::figure(o, "attitude_bank_posterior.png", |p| {
             plot::posterior_heatmap(
                 p,
@@ -610,11 +690,8 @@ pub fn bench(a: BenchArgs) -> Result<()> {
                 let rate = pt["hyp_steps_per_s"].as_f64().unwrap_or(f64::NAN);
                 let ours = rows.iter().find(|r| r.backend == "cpu" && r.n == n && r.mode == "batch").and_then(|r| r.hyp_steps_per_s);
                 let ratio = ours.map(|o| format!("cpu/{name} = {:.3e}", o / rate)).unwrap_or_default();
-                println!(
-                    "  {name:<9} N={n:<7} {rate:.3e} hyp-steps/s ({} steps, {})  {ratio}",
-                    pt["steps"],
-                    pt["validation"].as_str().unwrap_or("?")
-                );
+                let steps = pt["steps"].as_u64().map(|s| format!("{s} steps, ")).unwrap_or_default();
+                println!("  {name:<9} N={n:<7} {rate:.3e} hyp-steps/s ({steps}{})  {ratio}", pt["validation"].as_str().unwrap_or("?"));
             }
         }
     }

@@ -123,10 +123,11 @@ pub fn run_mekf(opt: &PeerOptions, data: &Path, progress: bool) -> Result<Value,
         .map_err(|e| format!("cannot run numpy_mekf_bank.py: {e}"))?;
     let out = String::from_utf8_lossy(&o.stdout);
     let err = String::from_utf8_lossy(&o.stderr);
-    let rate = out
-        .lines()
-        .find_map(|l| l.trim().strip_prefix("hypothesis_steps_per_s="))
-        .and_then(|v| v.trim().parse::<f64>().ok())
-        .ok_or_else(|| format!("numpy_mekf_bank.py: no hypothesis_steps_per_s in its output (exit {:?}): {}", o.status.code(), err.trim()))?;
-    Ok(json!({"numpy_mekf": [{"n": nq * nr, "hyp_steps_per_s": rate, "validation": err.lines().find(|l| l.starts_with("maximum likelihood")).unwrap_or("?").trim()}]}))
+    let rate =
+        out.lines().find_map(|l| l.trim().strip_prefix("hypothesis_steps_per_s=")).and_then(|v| v.trim().parse::<f64>().ok()).ok_or_else(
+            || format!("numpy_mekf_bank.py: no hypothesis_steps_per_s in its output (exit {:?}): {}", o.status.code(), err.trim()),
+        )?;
+    Ok(
+        json!({"numpy_mekf": [{"n": nq * nr, "hyp_steps_per_s": rate, "validation": err.lines().find(|l| l.starts_with("maximum likelihood")).unwrap_or("?").trim()}]}),
+    )
 }

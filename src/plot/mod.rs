@@ -75,17 +75,38 @@ pub fn lines(path: &Path, title: &str, xlabel: &str, ylabel: &str, series: &[Ser
     macro_rules! body {
         ($chart:expr) => {{
             let mut chart = $chart;
-            chart.configure_mesh().x_desc(xlabel).y_desc(ylabel).label_style(("sans-serif", 14)).draw().map_err(err(path))?;
+            // log axes are drawn as log10 of the data on a linear axis, labelled with the data's values
+            let sci = |v: &f64| format!("{:.1e}", 10f64.powf(*v));
+            let mut mesh = chart.configure_mesh();
+            mesh.x_desc(xlabel).y_desc(ylabel).label_style(("sans-serif", 14)).y_labels(10);
+            if log_y {
+                mesh.y_label_formatter(&sci);
+            }
+            mesh.draw().map_err(err(path))?;
+            let ty = |y: f64| if log_y { y.log10() } else { y };
             for s in series {
-                let pts = s.x.iter().copied().zip(s.y.iter().copied()).filter(|(x, y)| x.is_finite() && finite(y));
+                // runs of consecutive finite points, drawn apart: a gap in the data stays a gap
+                let mut runs: Vec<Vec<(f64, f64)>> = vec![Vec::new()];
+                for (x, y) in s.x.iter().copied().zip(s.y.iter().copied()) {
+                    if x.is_finite() && finite(&y) {
+                        runs.last_mut().unwrap().push((x, ty(y)));
+                    } else if !runs.last().unwrap().is_empty() {
+                        runs.push(Vec::new());
+                    }
+                }
                 let style = ShapeStyle { color: s.color.to_rgba(), filled: false, stroke_width: s.width };
-                let a = chart.draw_series(LineSeries::new(pts, style)).map_err(err(path))?;
+                let mut runs = runs.into_iter().filter(|r| !r.is_empty());
+                let first = runs.next().unwrap_or_default();
+                let a = chart.draw_series(LineSeries::new(first, style)).map_err(err(path))?;
                 if s.legend {
                     let c = s.color;
                     let w = s.width.max(2);
                     a.label(s.name.clone()).legend(move |(x, y)| {
                         PathElement::new(vec![(x, y), (x + 20, y)], ShapeStyle { color: c.to_rgba(), filled: false, stroke_width: w })
                     });
+                }
+                for r in runs {
+                    chart.draw_series(LineSeries::new(r, style)).map_err(err(path))?;
                 }
             }
             if series.iter().any(|s| s.legend) {
@@ -101,7 +122,9 @@ pub fn lines(path: &Path, title: &str, xlabel: &str, ylabel: &str, series: &[Ser
         }};
     }
     if log_y {
-        body!(b.build_cartesian_2d(x0..x1, (y0 * 0.8..y1 * 1.25).log_scale()).map_err(err(path))?);
+        let (l0, l1) = (y0.log10(), y1.log10());
+        let pad = 0.05 * (l1 - l0).max(0.2);
+        body!(b.build_cartesian_2d(x0..x1, l0 - pad..l1 + pad).map_err(err(path))?);
     } else {
         let pad = 0.05 * (y1 - y0);
         body!(b.build_cartesian_2d(x0..x1, y0 - pad..y1 + pad).map_err(err(path))?);
@@ -119,21 +142,49 @@ pub fn posterior_heatmap(
     p: &[f64],
     mark: Option<(f64, f64)>,
 ) -> Result<(), PlotError> {
+    let lp: Vec<f64> = p.iter().map(|v| v.max(1e-300).log10()).collect();
+    let top = lp.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+    let span = 12.0; // decades of probability shown
+    let marks: Vec<Mark> = mark.map(|(q, r)| Mark { name: "truth".into(), q, r, color: RED, ring: false }).into_iter().collect();
+    grid_heatmap(path, title, q_axis, r_axis, &lp, (top - span, top), &format!("colour: log10 posterior, top {span} decades"), &marks)
+}
+
+/// A labelled point on a grid heat map: a cross, or (`ring`) a larger circle drawn under the crosses, so
+/// that a point sharing a cell with another stays visible.
+pub struct Mark {
+    pub name: String,
+    pub q: f64,
+    pub r: f64,
+    pub color: RGBColor,
+    pub ring: bool,
+}
+
+/// Heat map of `values` over a (Q, R) grid (cells `iq * n_r + ir`), coloured from `range.0` (dark) to
+/// `range.1` (bright), with labelled crosses at `marks`.
+#[allow(clippy::too_many_arguments)]
+pub fn grid_heatmap(
+    path: &Path,
+    title: &str,
+    q_axis: &[f64],
+    r_axis: &[f64],
+    values: &[f64],
+    range: (f64, f64),
+    colour_label: &str,
+    marks: &[Mark],
+) -> Result<(), PlotError> {
     ensure_font();
     let (nq, nr) = (q_axis.len(), r_axis.len());
-    if nq * nr != p.len() || nq == 0 {
-        return Err(plot_error(path, "posterior is not on a grid".into()));
+    if nq * nr != values.len() || nq == 0 {
+        return Err(plot_error(path, "values are not on a grid".into()));
     }
-    let root = BitMapBackend::new(path, (900, 760)).into_drawing_area();
-    root.fill(&WHITE).map_err(err(path))?;
+    let whole = BitMapBackend::new(path, (900, 790)).into_drawing_area();
+    whole.fill(&WHITE).map_err(err(path))?;
+    let (root, footer) = whole.split_vertically(760);
     let l = |v: f64| v.log10();
     let half = |a: &[f64]| if a.len() > 1 { 0.5 * (l(a[1]) - l(a[0])) } else { 0.25 };
     let (hq, hr) = (half(q_axis), half(r_axis));
     let (xq0, xq1) = (l(q_axis[0]) - hq, l(q_axis[nq - 1]) + hq);
     let (yr0, yr1) = (l(r_axis[0]) - hr, l(r_axis[nr - 1]) + hr);
-    let lp: Vec<f64> = p.iter().map(|v| v.max(1e-300).log10()).collect();
-    let top = lp.iter().copied().fold(f64::NEG_INFINITY, f64::max);
-    let span = 12.0; // decades of probability shown
     let mut chart = ChartBuilder::on(&root)
         .caption(title, ("sans-serif", 22))
         .margin(12)
@@ -149,24 +200,46 @@ pub fn posterior_heatmap(
         .label_style(("sans-serif", 14))
         .draw()
         .map_err(err(path))?;
+    let span = (range.1 - range.0).max(1e-300);
     chart
         .draw_series((0..nq).flat_map(|iq| (0..nr).map(move |ir| (iq, ir))).map(|(iq, ir)| {
-            let t = ((lp[iq * nr + ir] - top + span) / span).clamp(0.0, 1.0);
+            let v = values[iq * nr + ir];
+            let t = if v.is_finite() { ((v - range.0) / span).clamp(0.0, 1.0) } else { 0.0 };
             let c = ViridisRGB::get_color(t);
             let (x, y) = (l(q_axis[iq]), l(r_axis[ir]));
             Rectangle::new([(x - hq, y - hr), (x + hq, y + hr)], RGBColor(c.0, c.1, c.2).filled())
         }))
         .map_err(err(path))?;
-    if let Some((q, r)) = mark {
-        chart
-            .draw_series(std::iter::once(Cross::new((l(q), l(r)), 10, ShapeStyle { color: RED.to_rgba(), filled: false, stroke_width: 3 })))
-            .map_err(err(path))?
-            .label("truth")
-            .legend(|(x, y)| Cross::new((x + 10, y), 6, RED.stroke_width(2)));
-        chart.configure_series_labels().background_style(WHITE.mix(0.85)).label_font(("sans-serif", 14)).draw().map_err(err(path))?;
+    for m in marks.iter().filter(|m| m.ring).chain(marks.iter().filter(|m| !m.ring)) {
+        let (x, y) = (l(m.q).clamp(xq0, xq1), l(m.r).clamp(yr0, yr1));
+        let color = m.color;
+        let style = ShapeStyle { color: color.to_rgba(), filled: false, stroke_width: 3 };
+        if m.ring {
+            chart
+                .draw_series(std::iter::once(Circle::new((x, y), 16, style)))
+                .map_err(err(path))?
+                .label(m.name.clone())
+                .legend(move |(x, y)| Circle::new((x + 10, y), 6, color.stroke_width(2)));
+        } else {
+            chart
+                .draw_series(std::iter::once(Cross::new((x, y), 10, style)))
+                .map_err(err(path))?
+                .label(m.name.clone())
+                .legend(move |(x, y)| Cross::new((x + 10, y), 6, color.stroke_width(2)));
+        }
     }
-    root.draw(&Text::new(format!("colour: log10 posterior, top {span} decades"), (20, 740), ("sans-serif", 14))).map_err(err(path))?;
-    root.present().map_err(err(path))?;
+    if !marks.is_empty() {
+        chart
+            .configure_series_labels()
+            .position(SeriesLabelPosition::UpperLeft)
+            .background_style(WHITE.mix(0.85))
+            .border_style(BLACK)
+            .label_font(("sans-serif", 14))
+            .draw()
+            .map_err(err(path))?;
+    }
+    footer.draw(&Text::new(colour_label.to_string(), (20, 6), ("sans-serif", 14))).map_err(err(path))?;
+    whole.present().map_err(err(path))?;
     Ok(())
 }
 

@@ -203,7 +203,11 @@ fn update_lane(t: &mut Tile, l: usize, m: &[f64; 4], rs: f64, lik: InnovationLik
     let c11 = s00 * s22 - s02 * s02;
     let c12 = s01 * s02 - s00 * s12;
     let c22 = s00 * s11 - s01 * s01;
-    let Si = [[c00 * inv_det, c01 * inv_det, c02 * inv_det], [c01 * inv_det, c11 * inv_det, c12 * inv_det], [c02 * inv_det, c12 * inv_det, c22 * inv_det]];
+    let Si = [
+        [c00 * inv_det, c01 * inv_det, c02 * inv_det],
+        [c01 * inv_det, c11 * inv_det, c12 * inv_det],
+        [c02 * inv_det, c12 * inv_det, c22 * inv_det],
+    ];
     let siy = [
         Si[0][0] * y[0] + Si[0][1] * y[1] + Si[0][2] * y[2],
         Si[1][0] * y[0] + Si[1][1] * y[1] + Si[1][2] * y[2],
@@ -371,7 +375,15 @@ impl AttitudeFastEngine {
                 }
             })
             .collect();
-        AttitudeFastEngine { grid: grid.clone(), floor: cfg.floor, likelihood: start.likelihood, rs: s2, tiles, isa: detect(), lw: vec![lw0; n] }
+        AttitudeFastEngine {
+            grid: grid.clone(),
+            floor: cfg.floor,
+            likelihood: start.likelihood,
+            rs: s2,
+            tiles,
+            isa: detect(),
+            lw: vec![lw0; n],
+        }
     }
 
     /// Star updates whose innovation covariance was not positive definite.
