@@ -450,13 +450,17 @@ mod tests {
     /// The series and the closed forms agree where both are valid (th^2 <= 0.01) to rounding.
     #[test]
     fn series_equal_closed_forms() {
-        for th2 in [1e-12, 1e-6, 1e-4, 3e-3, 0.01] {
+        // the closed forms lose digits to cancellation at small th (their (1 - cos th) / th^2 is off by 1e-4
+        // at th = 1e-6), so they are compared where they are accurate, and the series against the limits
+        for th2 in [3e-3, 0.01] {
             let (a, b) = (series(th2), closed(th2));
             for (x, y) in [(a.0, b.0), (a.1, b.1), (a.2, b.2), (a.3, b.3), (a.4, b.4)] {
-                // the closed forms lose digits to cancellation at small th; the series are exact there
-                let tol = if th2 < 1e-4 { 1e-6 } else { 1e-12 };
-                assert!((x - y).abs() <= tol * y.abs(), "th2 {th2}: {x} vs {y}");
+                assert!((x - y).abs() <= 1e-12 * y.abs(), "th2 {th2}: {x} vs {y}");
             }
+        }
+        let a = series(1e-12);
+        for (x, y) in [(a.0, 1.0), (a.1, 0.5), (a.2, 1.0 / 6.0), (a.3, 1.0), (a.4, 0.5)] {
+            assert!((x - y).abs() <= 1e-12, "{x} vs {y}");
         }
         let e = series(0.01);
         let c = closed(0.01);
