@@ -61,3 +61,60 @@ fn measured_attitude_columns_replace_the_simulated_star_camera() {
     assert_eq!(code, 2);
     assert!(err.contains("--best-fixed: needs a truth attitude"), "{err}");
 }
+
+/// Issue 9's simulation target: errors the two-stage scheme cannot see (scale factor 0.1-0.3 %,
+/// misalignment 0.5-1 mrad, a star tracker noisier than the filter assumes), 50 seeds (printed): the
+/// attitude bank's EKF (default options: Student-t, MAP, the filters' star sigma chosen by evidence from
+/// the given 1 mrad x 2^(k/2)) within 2 % of the oracle EKF, which knows the true star sigma and takes the
+/// best fixed (Q, R) on the bank's grid against the simulator's truth, on average over the seeds.
+#[test]
+fn attitude_bank_near_the_oracle_with_unmodelled_errors() {
+    use mmae::bank::attitude::InnovationLikelihood;
+    use mmae::bank::{Backend, Grid};
+    use mmae::model::{simulate::star_readings, RateProfile, Scenario, StarTracker};
+    use mmae::pipeline::attitude_bank as ab;
+    let seeds: Vec<u64> = (1000..1050).collect();
+    let lik: InnovationLikelihood = match std::env::var("MMAE_TEST_LIK").as_deref() {
+        Ok("gaussian") => InnovationLikelihood::Gaussian,
+        _ => InnovationLikelihood::DEFAULT,
+    };
+    let mut ratios = Vec::new();
+    let mut chosen = Vec::new();
+    for &seed in &seeds {
+        let s = Scenario {
+            duration_s: 120.0,
+            q: [1e-12; 3],
+            r: [1e-5; 3],
+            profile: RateProfile::hand_held(),
+            scale_factor: [3e-3, -2e-3, 1e-3],
+            misalignment: [1e-3, -1e-3, 5e-4],
+            ..Scenario::demo(seed)
+        };
+        let rec = mmae::model::simulate(&s);
+        // the star tracker's noise is 1.5 mrad; the filters assume 1 mrad
+        let stars = star_readings(&rec, &StarTracker { rate_hz: 5.0, sigma_rad: 1.5e-3 }, seed);
+        let (sig, sb0) = (1e-3, 0.01);
+        let grid = Grid::log_spaced(ab::DEFAULT_SHAPE.0, ab::DEFAULT_SHAPE.1, ab::DEFAULT_Q_RANGE, ab::DEFAULT_R_RANGE).unwrap();
+        let sigmas = match std::env::var("MMAE_TEST_SIGMA").as_deref() {
+            Ok("off") => vec![sig],
+            _ => ab::star_sigma_candidates(sig),
+        };
+        let search =
+            ab::identify_over_star_sigma(&rec, &stars, &grid, "", &sigmas, sb0, lik, (0.0, ab::BLOCK), Backend::Cpu, false).unwrap();
+        let pts = ab::point_estimates(&search.id);
+        let all = |_k: usize| true;
+        let bank = ab::ekf_with(&rec, &stars, pts.map, search.sigmas[search.best], sb0, &all).rms;
+        let (rms, best) = ab::best_fixed(&rec, &stars, &grid, 1.5e-3, sb0, &all);
+        ratios.push(bank / rms[best]);
+        chosen.push(search.sigmas[search.best]);
+    }
+    let mean = ratios.iter().sum::<f64>() / ratios.len() as f64;
+    let worst = ratios.iter().copied().fold(0.0, f64::max);
+    let ms = chosen.iter().sum::<f64>() / chosen.len() as f64;
+    println!(
+        "seeds {}..{}: attitude bank / oracle RMS mean {mean:.4}, worst {worst:.4} ({lik:?}); star sigma chosen, mean {ms:.3e} rad (true 1.5e-3)",
+        seeds[0],
+        seeds[seeds.len() - 1]
+    );
+    assert!(mean <= 1.02, "mean ratio {mean}");
+}

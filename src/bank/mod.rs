@@ -107,6 +107,10 @@ impl<S: BankSample> Bank<S> {
     pub fn engine_timing(&self) -> Option<EngineTiming> {
         self.engine.timing()
     }
+    /// ln of the evidence of the data so far, where the engine tracks it ([`Engine::ln_evidence`]).
+    pub fn ln_evidence(&self) -> Option<f64> {
+        self.engine.ln_evidence()
+    }
     pub fn samples_done(&self) -> usize {
         self.samples_done
     }

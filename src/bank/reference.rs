@@ -29,7 +29,10 @@ impl ReferenceEngine {
 }
 
 /// Log-sum-exp normalisation followed by the floor and a second normalisation (module docs, steps 2-3).
-pub fn normalise(lw: &mut [f64], floor: f64) {
+///
+/// Returns the log of the sum before normalising: for a posterior normalised after the previous block, the
+/// block's log evidence increment ln p(block | earlier blocks) (without a floor).
+pub fn normalise(lw: &mut [f64], floor: f64) -> f64 {
     let lse = |lw: &[f64]| {
         let m = lw.iter().copied().fold(f64::NEG_INFINITY, f64::max);
         m + lw.iter().map(|x| (x - m).exp()).sum::<f64>().ln()
@@ -42,6 +45,7 @@ pub fn normalise(lw: &mut [f64], floor: f64) {
         let c = lse(lw);
         lw.iter_mut().for_each(|x| *x -= c);
     }
+    c
 }
 
 /// Moments of a normalised log posterior (module docs, step 4).
@@ -81,7 +85,7 @@ impl Engine for ReferenceEngine {
             }
             *lw += acc;
         });
-        normalise(&mut self.lw, self.floor);
+        let _ = normalise(&mut self.lw, self.floor);
         Ok(moments_of(&self.grid, &self.lw, &self.b))
     }
 

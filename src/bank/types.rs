@@ -130,6 +130,11 @@ pub trait Engine<S: BankSample = Sample>: Send {
     fn posterior(&mut self) -> Result<Vec<f64>, BankError>;
     /// Each hypothesis' bias estimate [rad/s].
     fn biases(&mut self) -> Result<Vec<[f64; 3]>, BankError>;
+    /// ln of the evidence so far, ln sum_i p_i(prior) p(data | i), where the engine tracks it (the
+    /// attitude engines; the bias engines normalise lazily and do not).
+    fn ln_evidence(&self) -> Option<f64> {
+        None
+    }
     /// Host-side time split of the last block (GPU engines only).
     fn timing(&self) -> Option<EngineTiming> {
         None

@@ -167,6 +167,12 @@ pub struct SimulateArgs {
     /// The gyro's lag behind the written truth attitude [s].
     #[arg(long, default_value_t = 0.0, allow_negative_numbers = true)]
     pub gyro_offset: f64,
+    /// Scale-factor errors (relative): one value or three comma-separated.
+    #[arg(long, default_value = "0", allow_negative_numbers = true)]
+    pub scale_factor: String,
+    /// Axis misalignment, a small rotation vector [rad]: one value or three comma-separated.
+    #[arg(long, default_value = "0", allow_negative_numbers = true)]
+    pub misalignment: String,
     /// Overwrite an existing file.
     #[arg(long)]
     pub force: bool,
@@ -276,6 +282,17 @@ pub struct AttitudeArgs {
     /// Degrees of freedom of the student-t likelihood.
     #[arg(long, default_value_t = 4.0)]
     pub att_nu: f64,
+    /// Star-tracker sigmas the attitude bank's filters may assume: "auto" (the default: --star-sigma times
+    /// 2^(k/2), k = -2..4, chosen by the banks' evidence), "off" (--star-sigma only), or a comma list [rad].
+    #[arg(long, default_value = "auto")]
+    pub att_star_sigmas: String,
+    /// Attitude-bank probability floor (0 = the exact posterior; > 0 a tracking mode for noise that changes;
+    /// measured on BROAD 09 it does not beat the best fixed tuning: ARCHITECTURE.md).
+    #[arg(long, default_value_t = 0.0)]
+    pub att_floor: f64,
+    /// Attitude-bank samples per block (normalisation, floor and the online estimate once per block).
+    #[arg(long, default_value_t = 1000)]
+    pub att_block: usize,
     /// Which point of the attitude bank's posterior the "mmae" EKF uses.
     #[arg(long, value_enum, default_value_t = AttPoint::Map)]
     pub att_point: AttPoint,

@@ -72,6 +72,12 @@ pub struct Scenario {
     /// later (`pipeline::offset` convention); 0 = aligned.
     #[serde(default)]
     pub gyro_offset_s: f64,
+    /// Scale-factor errors per axis (relative): the gyro reads (I + diag(sf) + [m x]) w + b + noise.
+    #[serde(default)]
+    pub scale_factor: [f64; 3],
+    /// Axis misalignment, a small rotation vector m [rad] (the [m x] above).
+    #[serde(default)]
+    pub misalignment: [f64; 3],
 }
 
 impl Scenario {
@@ -91,6 +97,8 @@ impl Scenario {
             star_tracker: StarTracker::default(),
             seed,
             gyro_offset_s: 0.0,
+            scale_factor: [0.0; 3],
+            misalignment: [0.0; 3],
         }
     }
     /// Number of gyro samples.
@@ -115,6 +123,11 @@ impl Scenario {
         pos("bias0_sigma", self.bias0_sigma)?;
         pos("star_tracker.rate_hz", self.star_tracker.rate_hz)?;
         pos("star_tracker.sigma_rad", self.star_tracker.sigma_rad)?;
+        for (name, v) in [("scale_factor", self.scale_factor), ("misalignment", self.misalignment)] {
+            if !v.iter().all(|x| x.is_finite() && x.abs() < 0.1) {
+                return Err(ModelError { field: name.into(), message: format!("{v:?}: each must be a small number (|x| < 0.1)") });
+            }
+        }
         if self.n_samples() < 2 {
             return Err(ModelError { field: "duration_s".into(), message: "duration_s / dt must give at least 2 samples".into() });
         }

@@ -124,7 +124,10 @@ pub fn simulate(s: &Scenario) -> Recording {
         let e2 = normal3(&mut g);
         let e1 = normal3(&mut g);
         t.push(tk);
-        gyro.push(std::array::from_fn(|i| w[i] + b[i] + sr[i] * e2[i]));
+        // (I + diag(sf) + [m x]) w: scale factor and misalignment
+        let (sf, m) = (s.scale_factor, s.misalignment);
+        let mw = [m[1] * w[2] - m[2] * w[1], m[2] * w[0] - m[0] * w[2], m[0] * w[1] - m[1] * w[0]];
+        gyro.push(std::array::from_fn(|i| w[i] * (1.0 + sf[i]) + mw[i] + b[i] + sr[i] * e2[i]));
         tq.push(Some(q));
         tr.push(w);
         tb.push(b);

@@ -19,7 +19,8 @@ pub const DEFAULT_SHAPE: (usize, usize) = (13, 25);
 pub const DEFAULT_Q_RANGE: (f64, f64) = (1e-18, 1e-6);
 pub const DEFAULT_R_RANGE: (f64, f64) = (1e-7, 1e-1);
 
-/// Samples per block (normalisation once per block; the result does not depend on it without a floor).
+/// Samples per block by default (normalisation once per block; without a floor the posterior does not
+/// depend on it).
 pub const BLOCK: usize = 1000;
 
 /// The attitude bank's samples from the first star reading on (the filters start there), and their start.
@@ -46,7 +47,7 @@ pub fn samples(
     (out, k0, AttitudeStart { q0: stars[0].q, sigma_star, sigma_b0, likelihood })
 }
 
-/// Runs the attitude bank; the identification's per-sample schedule covers the whole record (the samples
+/// Runs the attitude bank (`tracking`: the probability floor and the block length); the identification's per-sample schedule covers the whole record (the samples
 /// before the first star reading take the first block's values; the EKF starts at that reading anyway).
 pub fn identify(
     rec: &Recording,
@@ -56,11 +57,13 @@ pub fn identify(
     sigma_star: f64,
     sigma_b0: f64,
     likelihood: InnovationLikelihood,
+    tracking: (f64, usize),
     backend: Backend,
     progress: bool,
 ) -> Result<Identification> {
     let (smp, k0, start) = samples(rec, stars, sigma_star, sigma_b0, likelihood);
-    let cfg = BankConfig { p0: sigma_b0 * sigma_b0, floor: 0.0, block_len: BLOCK };
+    let (floor, block_len) = tracking;
+    let cfg = BankConfig { p0: sigma_b0 * sigma_b0, floor, block_len };
     let engine = backend.attitude_engine(&grid, &cfg, &start)?;
     let bank = Bank::with_engine(grid, cfg, engine)?;
     let opt = RunOptions { cfg, backend, record_hypotheses: false, max_points: 2000, progress };
@@ -130,4 +133,66 @@ pub fn ekf_with(
     evaluate: &dyn Fn(usize) -> bool,
 ) -> EkfRun {
     run_ekf(rec, stars, &NoiseSchedule::Constant(n), sigma_star, sigma_b0, evaluate)
+}
+
+/// The star-noise dimension: one bank over (Q, R) per candidate star-tracker sigma of the filters, the
+/// three-dimensional posterior's marginal over sigma from each bank's evidence (equal prior over the
+/// candidates), and the most probable sigma's bank.
+pub struct StarSearch {
+    /// Candidate sigmas [rad].
+    pub sigmas: Vec<f64>,
+    pub ln_evidence: Vec<f64>,
+    /// Posterior probability of each sigma.
+    pub posterior: Vec<f64>,
+    /// Index of the most probable sigma.
+    pub best: usize,
+    /// Its bank's identification.
+    pub id: Identification,
+}
+
+/// The default candidates: the given sigma times 2^(k/2), k = -2..4 (half to four times it).
+pub fn star_sigma_candidates(sigma: f64) -> Vec<f64> {
+    (-2..=4).map(|k| sigma * 2f64.powf(k as f64 / 2.0)).collect()
+}
+
+/// Runs [`identify`] once per sigma in `sigmas` and keeps the most probable (module docs of [`StarSearch`]).
+#[allow(clippy::too_many_arguments)]
+pub fn identify_over_star_sigma(
+    rec: &Recording,
+    stars: &[StarReading],
+    grid: &Grid,
+    grid_how: &str,
+    sigmas: &[f64],
+    sigma_b0: f64,
+    likelihood: InnovationLikelihood,
+    tracking: (f64, usize),
+    backend: Backend,
+    progress: bool,
+) -> Result<StarSearch> {
+    let mut best: Option<(usize, Identification)> = None;
+    let mut lz = Vec::with_capacity(sigmas.len());
+    for (j, &s) in sigmas.iter().enumerate() {
+        let id = identify(
+            rec,
+            stars,
+            grid.clone(),
+            format!("{grid_how}; star sigma {s:.3e} rad"),
+            s,
+            sigma_b0,
+            likelihood,
+            tracking,
+            backend,
+            progress,
+        )?;
+        let z = id.ln_evidence.unwrap_or(f64::NEG_INFINITY);
+        lz.push(z);
+        if best.as_ref().is_none_or(|(b, _)| z > lz[*b]) {
+            best = Some((j, id));
+        }
+    }
+    let (b, id) = best.expect("at least one star sigma");
+    let m = lz.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+    let w: Vec<f64> = lz.iter().map(|z| (z - m).exp()).collect();
+    let sum: f64 = w.iter().sum();
+    Ok(StarSearch { sigmas: sigmas.to_vec(), posterior: w.iter().map(|x| x / sum).collect(), ln_evidence: lz, best: b, id })
 }

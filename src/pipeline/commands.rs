@@ -78,6 +78,8 @@ pub fn simulate(a: SimulateArgs) -> Result<()> {
         r: three(&a.r, "--r")?,
         profile,
         gyro_offset_s: a.gyro_offset,
+        scale_factor: three(&a.scale_factor, "--scale-factor")?,
+        misalignment: three(&a.misalignment, "--misalignment")?,
         ..Scenario::demo(a.seed)
     };
     s.validate()?;
@@ -360,15 +362,44 @@ pub fn attitude(a: AttitudeArgs) -> Result<()> {
         crate::cli::AttLikelihood::StudentT => InnovationLikelihood::StudentT { nu: a.att_nu },
     };
     let how = format!("{how}; {lik:?} innovation likelihood");
-    let ida = ab::identify(&rec, &stars, att_grid, how, sig, sb0, lik, a.common.backend, progress(&a.common))?;
+    if a.att_block == 0 {
+        return Err(usage("--att-block", "must be at least 1").into());
+    }
+    let sigmas = match a.att_star_sigmas.as_str() {
+        "auto" => ab::star_sigma_candidates(sig),
+        "off" => vec![sig],
+        list => {
+            let v: Vec<f64> = list
+                .split(',')
+                .map(|x| x.trim().parse::<f64>().ok().filter(|v| v.is_finite() && *v > 0.0))
+                .collect::<Option<_>>()
+                .ok_or_else(|| usage("--att-star-sigmas", format!("'{list}': expected auto, off or positive numbers, comma-separated")))?;
+            v
+        }
+    };
+    let search = ab::identify_over_star_sigma(
+        &rec,
+        &stars,
+        &att_grid,
+        &how,
+        &sigmas,
+        sb0,
+        lik,
+        (a.att_floor, a.att_block),
+        a.common.backend,
+        progress(&a.common),
+    )?;
+    let ida = search.id;
+    let sig_bank = search.sigmas[search.best];
     report::check_identification(&ida, dt)?;
     let pts = ab::point_estimates(&ida);
     let ekf = |n: GyroNoise| ab::ekf_with(&rec, &stars, n, sig, sb0, &eval);
-    let online = super::ekf_run::run_ekf(&rec, &stars, &super::ekf_run::NoiseSchedule::PerSample(&ida.per_sample), sig, sb0, &eval);
+    let ekf_bank = |n: GyroNoise| ab::ekf_with(&rec, &stars, n, sig_bank, sb0, &eval);
+    let online = super::ekf_run::run_ekf(&rec, &stars, &super::ekf_run::NoiseSchedule::PerSample(&ida.per_sample), sig_bank, sb0, &eval);
     let variants = [
-        (AttPoint::Map, "map", pts.map, ekf(pts.map)),
-        (AttPoint::Mean, "mean", pts.mean, ekf(pts.mean)),
-        (AttPoint::LogMean, "log_mean", pts.log_mean, ekf(pts.log_mean)),
+        (AttPoint::Map, "map", pts.map, ekf_bank(pts.map)),
+        (AttPoint::Mean, "mean", pts.mean, ekf_bank(pts.mean)),
+        (AttPoint::LogMean, "log_mean", pts.log_mean, ekf_bank(pts.log_mean)),
         (AttPoint::Online, "online", GyroNoise { q: ida.moments.q_mean, r: ida.moments.r_mean }, online),
     ];
     let chosen = variants.iter().find(|v| v.0 == a.att_point).expect("every AttPoint has a variant");
@@ -378,7 +409,7 @@ pub fn attitude(a: AttitudeArgs) -> Result<()> {
         Method {
             key: "mmae",
             label: "attitude MMAE bank".into(),
-            noise: format!("{} of the attitude bank: Q {:.3e}, R {:.3e}", chosen.1, chosen.2.q, chosen.2.r),
+            noise: format!("{} of the attitude bank: Q {:.3e}, R {:.3e}, star sigma {sig_bank:.3e} rad", chosen.1, chosen.2.q, chosen.2.r),
             run: chosen.3.clone(),
             color: plot::MMAE,
         },
@@ -577,6 +608,8 @@ pub fn attitude(a: AttitudeArgs) -> Result<()> {
             "map_q": ida.grid.q[m0.map_index], "map_r": ida.grid.r[m0.map_index], "map_p": m0.map_p,
             "n_hypotheses": ida.grid.len(), "engine": ida.engine, "grid": ida.grid_how, "bank_s": ida.bank_seconds,
             "point": chosen.1,
+            "star_sigma_rad": sig_bank,
+            "star_sigma_search": {"sigmas_rad": search.sigmas, "ln_evidence": search.ln_evidence, "posterior": search.posterior},
             "points": variants.iter().map(|v| (v.1.to_string(), json!({"q": v.2.q, "r": v.2.r, "rms_error_rad": v.3.rms, "mean_nis": mean_nis(&v.3)}))).collect::<serde_json::Map<_, _>>(),
         },
         "truth": null,

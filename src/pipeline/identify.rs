@@ -117,6 +117,8 @@ pub struct Identification {
     pub per_sample: Vec<GyroNoise>,
     pub engine: String,
     pub bank_seconds: f64,
+    /// ln of the evidence (marginal likelihood under the grid prior), where the engine tracks it.
+    pub ln_evidence: Option<f64>,
 }
 
 pub struct RunOptions {
@@ -213,5 +215,6 @@ pub fn run_bank_on<S: BankSample>(
         per_sample,
         engine,
         bank_seconds,
+        ln_evidence: bank.ln_evidence(),
     })
 }

@@ -346,6 +346,8 @@ pub struct AttitudeFastEngine {
     rs: f64,
     tiles: Vec<Tile>,
     isa: Isa,
+    /// ln of the evidence so far: the grid-prior-weighted marginal likelihood of the star innovations.
+    ln_evidence: f64,
     /// Normalised log posterior (gathered from the tiles after each block).
     lw: Vec<f64>,
 }
@@ -382,6 +384,7 @@ impl AttitudeFastEngine {
             rs: s2,
             tiles,
             isa: detect(),
+            ln_evidence: 0.0,
             lw: vec![lw0; n],
         }
     }
@@ -416,9 +419,13 @@ impl Engine<AttitudeSample> for AttitudeFastEngine {
         if self.lw.iter().all(|x| *x == f64::NEG_INFINITY) {
             return Err(BankError::InvalidSample { index: 0, what: "every hypothesis' innovation covariance failed".into() });
         }
-        normalise(&mut self.lw, self.floor);
+        self.ln_evidence += normalise(&mut self.lw, self.floor);
         let b = self.gather(|t, l| [t.b[0][l], t.b[1][l], t.b[2][l]]);
         Ok(moments_of(&self.grid, &self.lw, &b))
+    }
+
+    fn ln_evidence(&self) -> Option<f64> {
+        Some(self.ln_evidence)
     }
 
     fn posterior(&mut self) -> Result<Vec<f64>, BankError> {

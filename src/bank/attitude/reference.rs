@@ -17,6 +17,8 @@ pub struct AttitudeReferenceEngine {
     floor: f64,
     likelihood: super::InnovationLikelihood,
     filters: Vec<AttitudeEkf>,
+    /// ln of the evidence so far: the grid-prior-weighted marginal likelihood of the star innovations.
+    ln_evidence: f64,
     /// Normalised log posterior.
     lw: Vec<f64>,
     /// Star updates whose innovation covariance was not positive definite (weight set to zero).
@@ -33,6 +35,7 @@ impl AttitudeReferenceEngine {
             likelihood: start.likelihood,
             filters: vec![f; n],
             lw: vec![-(n as f64).ln(); n],
+            ln_evidence: 0.0,
             failed_updates: 0,
         }
     }
@@ -80,9 +83,13 @@ impl Engine<AttitudeSample> for AttitudeReferenceEngine {
         if self.lw.iter().all(|x| *x == f64::NEG_INFINITY) {
             return Err(BankError::InvalidSample { index: 0, what: "every hypothesis' innovation covariance failed".into() });
         }
-        normalise(&mut self.lw, self.floor);
+        self.ln_evidence += normalise(&mut self.lw, self.floor);
         let b: Vec<[f64; 3]> = self.filters.iter().map(|f| [f.b.x, f.b.y, f.b.z]).collect();
         Ok(moments_of(grid, &self.lw, &b))
+    }
+
+    fn ln_evidence(&self) -> Option<f64> {
+        Some(self.ln_evidence)
     }
 
     fn posterior(&mut self) -> Result<Vec<f64>, BankError> {
@@ -158,6 +165,12 @@ mod tests {
         for i in 0..grid.len() {
             let direct = (ll[i] - mx).exp() / z;
             assert!((p[i] - direct).abs() < 1e-9, "hypothesis {i}: {} vs {direct}", p[i]);
+        }
+        // the evidence: ln sum_i (1/N) exp(ll_i) (the direct Student-t sum above omits its constants)
+        if lik == super::super::InnovationLikelihood::Gaussian {
+            let direct = mx + z.ln() - (grid.len() as f64).ln();
+            let lz = bank.ln_evidence().unwrap();
+            assert!((lz - direct).abs() < 1e-9 * direct.abs(), "ln Z {lz} vs {direct}");
         }
         // with the Gaussian likelihood (the simulator's innovations are Gaussian) the truth (the grid's
         // centre, half-decade steps) or a neighbour holds the MAP: 60 star updates resolve R to a factor of
