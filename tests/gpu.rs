@@ -153,3 +153,72 @@ fn million_hypotheses() {
     assert!(rel(g.r_mean, f.r_mean) < 1e-3, "E[R]");
     assert!(rel(g.q_std(), f.q_std()) < 1e-2, "std Q");
 }
+
+/// A simulated attitude record for the attitude-kind GPU tests: hand-held motion at 100 Hz, stars at 5 Hz.
+fn attitude_record(seed: u64, seconds: f64) -> (Vec<mmae::bank::attitude::AttitudeSample>, mmae::bank::attitude::AttitudeStart) {
+    use mmae::model::{simulate::star_readings, RateProfile, Scenario, StarTracker};
+    let s = Scenario { duration_s: seconds, q: [1e-10; 3], r: [1e-5; 3], profile: RateProfile::hand_held(), ..Scenario::demo(seed) };
+    let rec = mmae::model::simulate(&s);
+    let stars = star_readings(&rec, &StarTracker { rate_hz: 5.0, sigma_rad: 1e-3 }, seed);
+    let (smp, _, start) =
+        mmae::pipeline::attitude_bank::samples(&rec, &stars, 1e-3, 0.01, mmae::bank::attitude::InnovationLikelihood::DEFAULT);
+    (smp, start)
+}
+
+/// The attitude kind on the GPU (f32) against the f64 reference attitude bank: a 13 x 25 grid (the
+/// default's ranges) over 60 s (6000 samples, 300 star updates), both likelihoods: the same MAP and the
+/// moments within 2e-3 relative (measured 5e-4 to 8.5e-4 on E[R] and E[R^2], 1e-7 on E[Q]; the reasons in
+/// attitude_gpu_matches_f32_mirror).
+#[test]
+fn attitude_gpu_matches_f64_reference() {
+    use mmae::bank::attitude::{reference::AttitudeReferenceEngine, InnovationLikelihood};
+    use mmae::bank::gpu::AttitudeGpuEngine;
+    for (c, lik) in [InnovationLikelihood::DEFAULT, InnovationLikelihood::Gaussian].into_iter().enumerate() {
+        let Some(ctx) = support::gpu_or_skip("attitude_gpu_matches_f64_reference") else { return };
+        let (smp, mut start) = attitude_record(300 + c as u64, 60.0);
+        start.likelihood = lik;
+        let grid = Grid::log_spaced(13, 25, (1e-18, 1e-6), (1e-7, 1e-1)).unwrap();
+        let cfg = BankConfig { p0: 1e-4, floor: 0.0, block_len: 1000 };
+        let g = AttitudeGpuEngine::with_context(ctx, &grid, &cfg, &start, GpuOptions::default()).unwrap();
+        let mut gb = Bank::with_engine(grid.clone(), cfg, Box::new(g)).unwrap();
+        let mut fb = Bank::with_engine(grid.clone(), cfg, Box::new(AttitudeReferenceEngine::new(&grid, &cfg, &start))).unwrap();
+        let (gm, fm) = (gb.process(&smp, |_, _| {}).unwrap(), fb.process(&smp, |_, _| {}).unwrap());
+        println!(
+            "attitude {lik:?}: MAP {} vs {} (p {:.4} vs {:.4}); E[R] {:e} vs {:e}",
+            gm.map_index, fm.map_index, gm.map_p, fm.map_p, gm.r_mean, fm.r_mean
+        );
+        assert_eq!(gm.map_index, fm.map_index);
+        assert_moments(&format!("attitude gpu vs f64 ({lik:?})"), &gm, &fm, 2e-3);
+    }
+}
+
+/// The attitude kind on the GPU against its f32 CPU mirror (the same operations in the same order):
+/// the same MAP and moments within 2e-3 relative. Far looser than the bias kind's 1e-5, and measured no
+/// tighter than the GPU against the f64 reference (5e-4 on E[Q], 1.2e-4 on E[R]), because the attitude
+/// step is sensitive to rounding where the bias step is not: the innovation is the 1e-3 rad difference of
+/// two unit quaternions, so an ulp of a quaternion component (6e-8) is 6e-5 of it; the compiler's fused
+/// multiply-adds (Vulkan allows them) and the driver's atan2/sin/cos (a few ulp) change those ulps, which
+/// moves each update's log-density by ~1e-3 nats and, over 150 updates, the weights of a posterior that is
+/// flat in Q by ~1 %. The mirror replays the kernel line by line for debugging; the bound that matters is
+/// the f64 one below. Cases: Student-t, one chunk, blocks of 1000; Gaussian, chunks of 256, blocks of 97.
+#[test]
+fn attitude_gpu_matches_f32_mirror() {
+    use mmae::bank::attitude::InnovationLikelihood;
+    use mmae::bank::gpu::AttitudeGpuEngine;
+    let cases = [(InnovationLikelihood::DEFAULT, None, 1000), (InnovationLikelihood::Gaussian, Some(256), 97)];
+    for (c, (lik, chunk, block_len)) in cases.into_iter().enumerate() {
+        let Some(ctx) = support::gpu_or_skip("attitude_gpu_matches_f32_mirror") else { return };
+        let (smp, mut start) = attitude_record(310 + c as u64, 30.0);
+        start.likelihood = lik;
+        let grid = Grid::log_spaced(13, 25, (1e-18, 1e-6), (1e-7, 1e-1)).unwrap();
+        let cfg = BankConfig { p0: 1e-4, floor: 0.0, block_len };
+        let g = AttitudeGpuEngine::with_context(ctx, &grid, &cfg, &start, GpuOptions { max_chunk: chunk, ..Default::default() }).unwrap();
+        let m = MirrorEngine::attitude(&grid, &cfg, &start, chunk.unwrap_or(usize::MAX));
+        let mut gb = Bank::with_engine(grid.clone(), cfg, Box::new(g)).unwrap();
+        let mut mb: Bank<mmae::bank::attitude::AttitudeSample> = Bank::with_engine(grid.clone(), cfg, Box::new(m)).unwrap();
+        let (gm, mm) = (gb.process(&smp, |_, _| {}).unwrap(), mb.process(&smp, |_, _| {}).unwrap());
+        println!("attitude case {c} ({lik:?}, chunk {chunk:?}, block {block_len}): MAP {} vs {}", gm.map_index, mm.map_index);
+        assert_eq!(gm.map_index, mm.map_index);
+        assert_moments(&format!("attitude case {c} gpu vs mirror"), &gm, &mm, 2e-3);
+    }
+}

@@ -142,9 +142,75 @@ pub fn plan_chunks(n: usize, max_per_chunk: usize) -> Vec<Chunk> {
 /// The most hypotheses one chunk may hold under a binding-size / buffer-size limit and the
 /// 65535-workgroups-per-dimension dispatch limit.
 pub fn max_chunk_for(max_binding_bytes: u64, max_workgroups: u32) -> usize {
-    let by_bytes = (max_binding_bytes / (N_COLS as u64 * 4)) as usize / 64 * 64;
+    max_chunk_for_cols(max_binding_bytes, max_workgroups, N_COLS)
+}
+
+/// [`max_chunk_for`] for a state of `ncols` f32 columns.
+pub fn max_chunk_for_cols(max_binding_bytes: u64, max_workgroups: u32, ncols: usize) -> usize {
+    let by_bytes = (max_binding_bytes / (ncols as u64 * 4)) as usize / 64 * 64;
     let by_dispatch = max_workgroups as usize * WG;
     (by_bytes.min(by_dispatch) / WG) * WG
+}
+
+/// The attitude kind's state (shaders/attitude_step.wgsl): the bias kind's columns where the shared kernels
+/// read them (bias 0-2, lw 4, Q 5, R 6), the quaternion w, x, y, z at [`ATT_QW`].., the covariance's upper
+/// triangle (21 entries, row by row) at [`ATT_P0`]...
+pub const ATT_QW: usize = 7;
+pub const ATT_P0: usize = 11;
+pub const ATT_COLS: usize = 32;
+
+/// GPU memory per hypothesis of the attitude kind [bytes].
+pub const ATT_BYTES_PER_HYPOTHESIS: f64 = (ATT_COLS * 4) as f64 + std::mem::size_of::<Partial>() as f64 / WG as f64;
+
+/// Index of P[i][j] in the upper triangle (the WGSL `ut`).
+pub fn ut(i: usize, j: usize) -> usize {
+    let (i, j) = if i <= j { (i, j) } else { (j, i) };
+    6 * i - i * i.saturating_sub(1) / 2 + (j - i)
+}
+
+/// Initial attitude state of one chunk: q = the first reading, b = 0, P = diag(sigma_star^2 I, sigma_b0^2 I),
+/// lw = -ln N, and the chunk's Q and R.
+pub fn initial_attitude_state(grid: &Grid, c: &Chunk, start: &crate::bank::attitude::AttitudeStart) -> Vec<f32> {
+    let s = c.stride;
+    let mut st = vec![0f32; ATT_COLS * s];
+    let lw0 = -(grid.len() as f64).ln() as f32;
+    let q = [start.q0.w, start.q0.i, start.q0.j, start.q0.k];
+    for j in 0..c.n {
+        st[COL_LW * s + j] = lw0;
+        st[COL_Q * s + j] = grid.q[c.base + j] as f32;
+        st[COL_R * s + j] = grid.r[c.base + j] as f32;
+        for (k, v) in q.iter().enumerate() {
+            st[(ATT_QW + k) * s + j] = *v as f32;
+        }
+        for i in 0..3 {
+            st[(ATT_P0 + ut(i, i)) * s + j] = (start.sigma_star * start.sigma_star) as f32;
+            st[(ATT_P0 + ut(3 + i, 3 + i)) * s + j] = (start.sigma_b0 * start.sigma_b0) as f32;
+        }
+    }
+    st
+}
+
+/// The attitude kind's extra constants in `Params`: the star variance in `_pad2`, the Student-t nu's bits
+/// in `_pad0` (0 = Gaussian).
+pub fn attitude_params(p: &mut Params, start: &crate::bank::attitude::AttitudeStart) {
+    p._pad2 = (start.sigma_star * start.sigma_star) as f32;
+    p._pad0 = match start.likelihood {
+        crate::bank::attitude::InnovationLikelihood::Gaussian => 0f32.to_bits(),
+        crate::bank::attitude::InnovationLikelihood::StudentT { nu } => (nu as f32).to_bits(),
+    };
+}
+
+/// An attitude block as attitude_step.wgsl reads it: (gx, gy, gz, dt) and the reading (w, x, y, z), w = 2
+/// when the sample has none.
+pub fn pack_attitude_samples(block: &[crate::bank::attitude::AttitudeSample], out: &mut Vec<[f32; 4]>) {
+    out.clear();
+    for s in block {
+        out.push([s.gyro[0] as f32, s.gyro[1] as f32, s.gyro[2] as f32, s.dt as f32]);
+        out.push(match &s.star {
+            Some(q) => [q.w as f32, q.i as f32, q.j as f32, q.k as f32],
+            None => [2.0, 0.0, 0.0, 0.0],
+        });
+    }
 }
 
 /// Reference scales for the moments: the geometric means of the grid's Q and R (so Q/Q_ref and its

@@ -52,7 +52,51 @@ struct ChunkBufs {
     moments: wgpu::BindGroup,
 }
 
+/// Which hypothesis filter the GPU bank runs.
+#[derive(Debug, Clone, Copy, PartialEq)]
+enum Kind {
+    /// The paper's scalar bias filter (shaders/step.wgsl).
+    Bias,
+    /// The attitude EKF (shaders/attitude_step.wgsl).
+    Attitude(crate::bank::attitude::AttitudeStart),
+}
+
+impl Kind {
+    fn step_kernel(&self) -> &'static str {
+        match self {
+            Kind::Bias => "step",
+            Kind::Attitude(_) => "attitude_step",
+        }
+    }
+    fn columns(&self) -> usize {
+        match self {
+            Kind::Bias => N_COLS,
+            Kind::Attitude(_) => ATT_COLS,
+        }
+    }
+    fn vec4_per_sample(&self) -> usize {
+        match self {
+            Kind::Bias => 1,
+            Kind::Attitude(_) => 2,
+        }
+    }
+    fn initial_state(&self, grid: &Grid, cfg: &BankConfig, c: &Chunk) -> Vec<f32> {
+        match self {
+            Kind::Bias => initial_state(grid, cfg, c),
+            Kind::Attitude(start) => initial_attitude_state(grid, c, start),
+        }
+    }
+    fn params(&self, scales: &Scales, c: &Chunk, n_parts: usize, k: usize) -> Params {
+        let mut p = scales.params(c, n_parts, k);
+        if let Kind::Attitude(start) = self {
+            attitude_params(&mut p, start);
+        }
+        p
+    }
+}
+
 pub struct GpuEngine {
+    kind: Kind,
     ctx: GpuContext,
     scales: Scales,
     chunks: Vec<ChunkBufs>,
@@ -117,11 +161,18 @@ impl GpuEngine {
     }
 
     pub fn with_context(ctx: GpuContext, grid: &Grid, cfg: &BankConfig, opts: GpuOptions) -> Result<GpuEngine, GpuError> {
+        GpuEngine::build(ctx, grid, cfg, opts, Kind::Bias)
+    }
+
+    /// The bank for either hypothesis-filter kind: the kind picks the step kernel, the state columns, the
+    /// initial state and the sample packing; chunking, buffers, the reductions and the readback are shared.
+    fn build(ctx: GpuContext, grid: &Grid, cfg: &BankConfig, opts: GpuOptions, kind: Kind) -> Result<GpuEngine, GpuError> {
         use wgpu::BufferUsages as U;
         let dev = &ctx.device;
         let lim = &ctx.limits;
+        let ncols = kind.columns();
         let max_bytes = lim.max_storage_buffer_binding_size.min(lim.max_buffer_size);
-        let mut max_chunk = max_chunk_for(max_bytes, lim.max_compute_workgroups_per_dimension);
+        let mut max_chunk = max_chunk_for_cols(max_bytes, lim.max_compute_workgroups_per_dimension, ncols);
         if let Some(m) = opts.max_chunk {
             max_chunk = max_chunk.min(m.max(WG));
         }
@@ -133,7 +184,7 @@ impl GpuEngine {
         }
         let scales = Scales::new(grid, cfg);
         let sample_cap = cfg.block_len.max(1);
-        let sample_bytes = (sample_cap * 16) as u64;
+        let sample_bytes = (sample_cap * 16 * kind.vec4_per_sample()) as u64;
         if sample_bytes > max_bytes {
             return Err(GpuError::TooLarge { needed: sample_bytes, limit: max_bytes });
         }
@@ -145,9 +196,11 @@ impl GpuEngine {
         let totals = mk("totals", std::mem::size_of::<Totals>() as u64, U::STORAGE | U::COPY_DST | U::COPY_SRC);
         let staging = mk("totals readback", std::mem::size_of::<Totals>() as u64, U::MAP_READ | U::COPY_DST);
 
-        let layouts = shaders::KERNELS.map(|k| bind_group_layout(dev, &k));
+        let kernels = [kind.step_kernel(), "reduce_lse", "moments", "reduce_moments"]
+            .map(|n| shaders::find(n).expect("embedded shaders are registered"));
+        let layouts = kernels.map(|k| bind_group_layout(dev, k));
         let pipelines = [0, 1, 2, 3].map(|i| {
-            let k = &shaders::KERNELS[i];
+            let k = kernels[i];
             let src = shaders::join(k.source).expect("embedded shaders are registered");
             let module = dev
                 .create_shader_module(wgpu::ShaderModuleDescriptor { label: Some(k.name), source: wgpu::ShaderSource::Wgsl(src.into()) });
@@ -168,25 +221,26 @@ impl GpuEngine {
 
         let mut bufs = Vec::with_capacity(chunks.len());
         for c in &chunks {
-            let st = initial_state(grid, cfg, c);
-            let state = mk("state", c.state_bytes(), U::STORAGE | U::COPY_DST | U::COPY_SRC);
+            let st = kind.initial_state(grid, cfg, c);
+            let state = mk("state", (ncols * c.stride * 4) as u64, U::STORAGE | U::COPY_DST | U::COPY_SRC);
             ctx.queue.write_buffer(&state, 0, bytemuck::cast_slice(&st));
             let params = mk("params", std::mem::size_of::<Params>() as u64, U::UNIFORM | U::COPY_DST);
-            ctx.queue.write_buffer(&params, 0, bytemuck::bytes_of(&scales.params(c, n_parts, sample_cap)));
+            ctx.queue.write_buffer(&params, 0, bytemuck::bytes_of(&kind.params(&scales, c, n_parts, sample_cap)));
             let named = [("params", &params), ("state", &state), ("samples", &samples), ("parts", &parts), ("tot", &totals)];
-            let step = bind_group(dev, &shaders::KERNELS[0], &layouts[0], &named);
-            let moments = bind_group(dev, &shaders::KERNELS[2], &layouts[2], &named);
+            let step = bind_group(dev, kernels[0], &layouts[0], &named);
+            let moments = bind_group(dev, kernels[2], &layouts[2], &named);
             bufs.push(ChunkBufs { chunk: *c, state, params, step, moments });
         }
         let level2 = |i: usize| {
             let named = [("params", &bufs[0].params), ("parts", &parts), ("tot", &totals)];
-            bind_group(dev, &shaders::KERNELS[i], &layouts[i], &named)
+            bind_group(dev, kernels[i], &layouts[i], &named)
         };
         let reduce_lse = level2(1);
         let reduce_moments = level2(3);
         let tot = scales.initial_totals();
         ctx.queue.write_buffer(&totals, 0, bytemuck::bytes_of(&tot));
         let eng = GpuEngine {
+            kind,
             scales,
             chunks: bufs,
             n_parts,
@@ -270,15 +324,26 @@ impl GpuEngine {
         let t0 = Instant::now();
         self.centre = next_centre(self.centre, &self.tot);
         pack_samples(block, self.centre, &mut self.packed);
+        self.dispatch(block.len(), t0)
+    }
+
+    fn run_attitude_block(&mut self, block: &[crate::bank::attitude::AttitudeSample]) -> Result<Moments, GpuError> {
+        let t0 = Instant::now();
+        pack_attitude_samples(block, &mut self.packed);
+        self.dispatch(block.len(), t0)
+    }
+
+    /// One block of `k` packed samples: upload, the four kernels, the totals back.
+    fn dispatch(&mut self, k: usize, t0: Instant) -> Result<Moments, GpuError> {
         let q = &self.ctx.queue;
         if !self.packed.is_empty() {
             q.write_buffer(&self.samples, 0, bytemuck::cast_slice(&self.packed));
         }
-        if block.len() != self.last_k {
+        if k != self.last_k {
             for c in &self.chunks {
-                q.write_buffer(&c.params, 0, bytemuck::bytes_of(&self.scales.params(&c.chunk, self.n_parts, block.len())));
+                q.write_buffer(&c.params, 0, bytemuck::bytes_of(&self.kind.params(&self.scales, &c.chunk, self.n_parts, k)));
             }
-            self.last_k = block.len();
+            self.last_k = k;
         }
         let mut enc = self.ctx.device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("block") });
         {
@@ -308,7 +373,8 @@ impl GpuEngine {
         self.timing =
             EngineTiming { upload_s: (t1 - t0).as_secs_f64(), gpu_s: (t2 - t1).as_secs_f64(), readback_s: t2.elapsed().as_secs_f64() };
         self.tot = *bytemuck::from_bytes::<Totals>(&raw);
-        let m = self.scales.moments(&self.tot, self.centre);
+        let centre = if self.kind == Kind::Bias { self.centre } else { [0.0; 3] };
+        let m = self.scales.moments(&self.tot, centre);
         if !(m.q_mean.is_finite() && m.r_mean.is_finite() && self.tot.s.is_finite() && self.tot.s > 0.0) {
             return Err(GpuError::Validation(format!("non-finite totals after the block: {:?}", self.tot)));
         }
@@ -348,5 +414,51 @@ impl Engine for GpuEngine {
         let cols: Vec<Vec<f32>> =
             [COL_BX, COL_BY, COL_BZ].iter().map(|&c| self.column(c)).collect::<Result<_, _>>().map_err(BankError::Gpu)?;
         Ok((0..cols[0].len()).map(|i| std::array::from_fn(|a| cols[a][i] as f64 + self.centre[a])).collect())
+    }
+}
+
+/// The attitude bank on the GPU: the shared host engine with the attitude kind's step kernel
+/// (shaders/attitude_step.wgsl; f32, tolerances in tests/gpu.rs).
+pub struct AttitudeGpuEngine(GpuEngine);
+
+impl AttitudeGpuEngine {
+    /// Opens the adapter chosen by [`adapter::open`] and uploads the bank.
+    pub fn new(grid: &Grid, cfg: &BankConfig, start: &crate::bank::attitude::AttitudeStart, opts: GpuOptions) -> Result<Self, GpuError> {
+        AttitudeGpuEngine::with_context(adapter::open()?, grid, cfg, start, opts)
+    }
+    pub fn with_context(
+        ctx: GpuContext,
+        grid: &Grid,
+        cfg: &BankConfig,
+        start: &crate::bank::attitude::AttitudeStart,
+        opts: GpuOptions,
+    ) -> Result<Self, GpuError> {
+        Ok(AttitudeGpuEngine(GpuEngine::build(ctx, grid, cfg, opts, Kind::Attitude(*start))?))
+    }
+}
+
+impl Engine<crate::bank::attitude::AttitudeSample> for AttitudeGpuEngine {
+    fn name(&self) -> String {
+        format!("{} (attitude EKF)", self.0.name())
+    }
+    fn step_block(&mut self, block: &[crate::bank::attitude::AttitudeSample]) -> Result<Moments, BankError> {
+        let cap = self.0.sample_cap;
+        if block.is_empty() {
+            return self.0.run_attitude_block(block).map_err(BankError::Gpu);
+        }
+        let mut last = Moments::default();
+        for piece in block.chunks(cap) {
+            last = self.0.run_attitude_block(piece).map_err(BankError::Gpu)?;
+        }
+        Ok(last)
+    }
+    fn timing(&self) -> Option<EngineTiming> {
+        Some(self.0.timing)
+    }
+    fn posterior(&mut self) -> Result<Vec<f64>, BankError> {
+        self.0.posterior()
+    }
+    fn biases(&mut self) -> Result<Vec<[f64; 3]>, BankError> {
+        self.0.biases()
     }
 }

@@ -43,8 +43,9 @@ const fn b(slot: u32, name: &'static str, access: Access) -> Binding {
 /// (the block's [`super::layout::Totals`]).
 const PARAMS: Binding = b(0, "params", Access::Uniform);
 
-/// Kernels (shaders/*.wgsl), one entry point `main` each, in the order a block runs them.
-pub const KERNELS: [Kernel; 4] = [
+/// Kernels (shaders/*.wgsl), one entry point `main` each: a block runs a step kernel (`step` for the bias
+/// kind, `attitude_step` for the attitude kind), then `reduce_lse`, `moments` and `reduce_moments`.
+pub const KERNELS: [Kernel; 5] = [
     Kernel {
         name: "step",
         source: include_str!("../../../shaders/step.wgsl"),
@@ -65,6 +66,17 @@ pub const KERNELS: [Kernel; 4] = [
         name: "moments",
         source: include_str!("../../../shaders/moments.wgsl"),
         bindings: &[PARAMS, b(1, "state", Access::Read), b(3, "parts", Access::ReadWrite), b(4, "tot", Access::Read)],
+    },
+    Kernel {
+        name: "attitude_step",
+        source: include_str!("../../../shaders/attitude_step.wgsl"),
+        bindings: &[
+            PARAMS,
+            b(1, "state", Access::ReadWrite),
+            b(2, "samples", Access::Read),
+            b(3, "parts", Access::ReadWrite),
+            b(4, "tot", Access::Read),
+        ],
     },
     Kernel {
         name: "reduce_moments",

@@ -6,12 +6,14 @@
 //! One file per shader, with the shader's name (vello's layout): [`step`], [`reduce_lse`], [`moments`],
 //! [`reduce_moments`], and [`shared`] for shaders/shared/bank_layout.wgsl. This file runs them in the
 //! GPU engine's block order as an [`Engine`].
+pub mod attitude_step;
 pub mod moments;
 pub mod reduce_lse;
 pub mod reduce_moments;
 pub mod shared;
 pub mod step;
 
+pub use attitude_step::attitude_step;
 pub use moments::moments;
 pub use reduce_lse::reduce_lse;
 pub use reduce_moments::reduce_moments;
@@ -33,9 +35,63 @@ pub struct MirrorEngine {
     /// Bias centre c of the stored state [rad/s] (see step.wgsl).
     centre: [f64; 3],
     packed: Vec<[f32; 4]>,
+    /// The attitude kind's start (None: the bias kind).
+    attitude: Option<crate::bank::attitude::AttitudeStart>,
 }
 
 impl MirrorEngine {
+    /// The attitude kind's mirror (shaders/attitude_step.wgsl and the shared reductions).
+    pub fn attitude(grid: &Grid, cfg: &BankConfig, start: &crate::bank::attitude::AttitudeStart, max_chunk: usize) -> MirrorEngine {
+        let mut e = MirrorEngine::new(grid, cfg, max_chunk);
+        e.states = e.chunks.iter().map(|c| initial_attitude_state(grid, c, start)).collect();
+        e.attitude = Some(*start);
+        e
+    }
+
+    /// The block sequence on the packed samples (`k` of them).
+    fn run(&mut self, k: usize) -> Moments {
+        let ps: Vec<Params> = self
+            .chunks
+            .iter()
+            .map(|c| {
+                let mut p = self.scales.params(c, self.n_parts, k);
+                if let Some(st) = &self.attitude {
+                    attitude_params(&mut p, st);
+                }
+                p
+            })
+            .collect();
+        for (c, st) in self.states.iter_mut().enumerate() {
+            if self.attitude.is_some() {
+                attitude_step(&ps[c], st, &self.packed, &mut self.parts, &self.tot);
+            } else {
+                step(&ps[c], st, &self.packed, &mut self.parts, &self.tot);
+            }
+        }
+        reduce_lse(&ps[0], &self.parts, &mut self.tot);
+        for (c, st) in self.states.iter().enumerate() {
+            moments(&ps[c], st, &mut self.parts, &self.tot);
+        }
+        reduce_moments(&ps[0], &self.parts, &mut self.tot);
+        self.scales.moments(&self.tot, self.centre)
+    }
+
+    fn posterior_all(&self) -> Vec<f64> {
+        let mut out = Vec::new();
+        for (c, st) in self.chunks.iter().zip(&self.states) {
+            out.extend(st[COL_LW * c.stride..][..c.n].iter().map(|&lw| self.scales.posterior_of(lw, &self.tot)));
+        }
+        out
+    }
+
+    fn biases_all(&self) -> Vec<[f64; 3]> {
+        let mut out = Vec::new();
+        for (c, st) in self.chunks.iter().zip(&self.states) {
+            out.extend((0..c.n).map(|j| std::array::from_fn(|a| st[(COL_BX + a) * c.stride + j] as f64 + self.centre[a])));
+        }
+        out
+    }
+
     /// `max_chunk` hypotheses per chunk (the GPU engine's chunking, to mirror a split bank).
     pub fn new(grid: &Grid, cfg: &BankConfig, max_chunk: usize) -> MirrorEngine {
         let scales = Scales::new(grid, cfg);
@@ -51,6 +107,7 @@ impl MirrorEngine {
             tot: scales.initial_totals(),
             centre: [0.0; 3],
             packed: vec![],
+            attitude: None,
         }
     }
 }
@@ -63,31 +120,33 @@ impl Engine for MirrorEngine {
     fn step_block(&mut self, block: &[Sample]) -> Result<Moments, BankError> {
         self.centre = next_centre(self.centre, &self.tot);
         pack_samples(block, self.centre, &mut self.packed);
-        let ps: Vec<Params> = self.chunks.iter().map(|c| self.scales.params(c, self.n_parts, block.len())).collect();
-        for (c, st) in self.states.iter_mut().enumerate() {
-            step(&ps[c], st, &self.packed, &mut self.parts, &self.tot);
-        }
-        reduce_lse(&ps[0], &self.parts, &mut self.tot);
-        for (c, st) in self.states.iter().enumerate() {
-            moments(&ps[c], st, &mut self.parts, &self.tot);
-        }
-        reduce_moments(&ps[0], &self.parts, &mut self.tot);
-        Ok(self.scales.moments(&self.tot, self.centre))
+        Ok(self.run(block.len()))
     }
 
     fn posterior(&mut self) -> Result<Vec<f64>, BankError> {
-        let mut out = Vec::new();
-        for (c, st) in self.chunks.iter().zip(&self.states) {
-            out.extend(st[COL_LW * c.stride..][..c.n].iter().map(|&lw| self.scales.posterior_of(lw, &self.tot)));
-        }
-        Ok(out)
+        Ok(self.posterior_all())
     }
 
     fn biases(&mut self) -> Result<Vec<[f64; 3]>, BankError> {
-        let mut out = Vec::new();
-        for (c, st) in self.chunks.iter().zip(&self.states) {
-            out.extend((0..c.n).map(|j| std::array::from_fn(|a| st[(COL_BX + a) * c.stride + j] as f64 + self.centre[a])));
-        }
-        Ok(out)
+        Ok(self.biases_all())
+    }
+}
+
+impl Engine<crate::bank::attitude::AttitudeSample> for MirrorEngine {
+    fn name(&self) -> String {
+        format!("cpu f32 mirror of the GPU attitude kernels ({} chunk(s))", self.chunks.len())
+    }
+
+    fn step_block(&mut self, block: &[crate::bank::attitude::AttitudeSample]) -> Result<Moments, BankError> {
+        pack_attitude_samples(block, &mut self.packed);
+        Ok(self.run(block.len()))
+    }
+
+    fn posterior(&mut self) -> Result<Vec<f64>, BankError> {
+        Ok(self.posterior_all())
+    }
+
+    fn biases(&mut self) -> Result<Vec<[f64; 3]>, BankError> {
+        Ok(self.biases_all())
     }
 }
