@@ -189,6 +189,10 @@ fn attitude_gpu_matches_f64_reference() {
         );
         assert_eq!(gm.map_index, fm.map_index);
         assert_moments(&format!("attitude gpu vs f64 ({lik:?})"), &gm, &fm, 2e-3);
+        // the evidence (what the star-sigma search compares): within 0.05 nats
+        let (gz, fz) = (gb.ln_evidence().unwrap(), fb.ln_evidence().unwrap());
+        println!("attitude {lik:?}: ln Z gpu {gz:.4} f64 {fz:.4}");
+        assert!((gz - fz).abs() < 0.05, "ln Z {gz} vs {fz}");
     }
 }
 

@@ -60,23 +60,35 @@ impl Backend {
 }
 
 impl Backend {
-    /// This backend's attitude-bank engine: `Reference` the oracle, `Cpu` and `Auto` the fast engine; the
-    /// GPU has no attitude kernel yet (an error saying so).
+    /// This backend's attitude-bank engine (`Reference` the oracle, `Cpu` the fast engine, `Gpu` the WGSL
+    /// kernel, `Auto` a hardware GPU if there is one, else `Cpu`), and for `Auto` and software adapters the
+    /// line saying what was chosen.
     pub fn attitude_engine(
         self,
         grid: &Grid,
         cfg: &BankConfig,
         start: &super::attitude::AttitudeStart,
-    ) -> Result<Box<dyn Engine<super::attitude::AttitudeSample>>, BankError> {
+    ) -> Result<(Box<dyn Engine<super::attitude::AttitudeSample>>, Option<String>), BankError> {
         use super::attitude::{fast::AttitudeFastEngine, reference::AttitudeReferenceEngine};
+        let opts = gpu::GpuOptions::default();
         Ok(match self {
-            Backend::Reference => Box::new(AttitudeReferenceEngine::new(grid, cfg, start)),
-            Backend::Cpu | Backend::Auto => Box::new(AttitudeFastEngine::new(grid, cfg, start)),
+            Backend::Reference => (Box::new(AttitudeReferenceEngine::new(grid, cfg, start)), None),
+            Backend::Cpu => (Box::new(AttitudeFastEngine::new(grid, cfg, start)), None),
             Backend::Gpu => {
-                return Err(BankError::InvalidConfig(
-                    "the attitude bank has no GPU kernel yet; use --backend cpu (the fast engine) or reference".into(),
-                ))
+                let ctx = gpu::adapter::open()?;
+                let note = software_note(&ctx);
+                (Box::new(gpu::AttitudeGpuEngine::with_context(ctx, grid, cfg, start, opts)?), note)
             }
+            Backend::Auto => match gpu::adapter::open() {
+                Ok(ctx) if !ctx.is_software() || std::env::var_os("WGPU_ADAPTER_NAME").is_some() => {
+                    let what = ctx.describe();
+                    (
+                        Box::new(gpu::AttitudeGpuEngine::with_context(ctx, grid, cfg, start, opts)?),
+                        Some(format!("backend auto: using the GPU {what}")),
+                    )
+                }
+                _ => (Box::new(AttitudeFastEngine::new(grid, cfg, start)), None),
+            },
         })
     }
 

@@ -64,7 +64,10 @@ pub fn identify(
     let (smp, k0, start) = samples(rec, stars, sigma_star, sigma_b0, likelihood);
     let (floor, block_len) = tracking;
     let cfg = BankConfig { p0: sigma_b0 * sigma_b0, floor, block_len };
-    let engine = backend.attitude_engine(&grid, &cfg, &start)?;
+    let (engine, note) = backend.attitude_engine(&grid, &cfg, &start)?;
+    if let Some(n) = note {
+        eprintln!("{n}");
+    }
     let bank = Bank::with_engine(grid, cfg, engine)?;
     let opt = RunOptions { cfg, backend, record_hypotheses: false, max_points: 2000, progress };
     let mut id = run_bank_on(bank, &smp, &rec.t[k0..], grid_how, None, &opt)?;

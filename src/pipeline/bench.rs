@@ -137,8 +137,10 @@ fn measure_attitude(
     let grid = Grid::log_spaced(k, k, (1e-14, 1e-6), (1e-7, 1e-2))?;
     let block = if mode == "batch" { opt.block } else { 1 };
     let cfg = BankConfig { p0: 1e-4, floor: 0.0, block_len: block };
-    let e = backend.attitude_engine(&grid, &cfg, start)?;
-    measure_engine(e, backend, n, mode, opt, data, 2_000, backend.attitude_bytes_per_hypothesis() as f64, false)
+    let (e, _) = backend.attitude_engine(&grid, &cfg, start)?;
+    let bytes =
+        if backend == Backend::Gpu { gpu::layout::ATT_BYTES_PER_HYPOTHESIS } else { backend.attitude_bytes_per_hypothesis() as f64 };
+    measure_engine(e, backend, n, mode, opt, data, 2_000, bytes, false)
 }
 
 /// Times one engine (module docs). `cyclic`: the data may be repeated (the bias channel; an attitude
@@ -238,10 +240,6 @@ pub fn run(opt: &BenchOptions) -> Result<(Vec<Row>, Vec<String>)> {
     let mut notes = Vec::new();
     let mut backends = Vec::new();
     for &b in &opt.backends {
-        if b == Backend::Gpu && opt.attitude {
-            notes.push("gpu skipped: the attitude bank has no GPU kernel yet".into());
-            continue;
-        }
         if b == Backend::Gpu {
             match gpu::adapter::open() {
                 Ok(ctx) => notes.push(format!("gpu: {}", ctx.describe())),

@@ -419,7 +419,11 @@ impl Engine for GpuEngine {
 
 /// The attitude bank on the GPU: the shared host engine with the attitude kind's step kernel
 /// (shaders/attitude_step.wgsl; f32, tolerances in tests/gpu.rs).
-pub struct AttitudeGpuEngine(GpuEngine);
+pub struct AttitudeGpuEngine {
+    engine: GpuEngine,
+    /// ln of the evidence so far (see [`Engine::ln_evidence`]), from the totals of each block.
+    ln_evidence: f64,
+}
 
 impl AttitudeGpuEngine {
     /// Opens the adapter chosen by [`adapter::open`] and uploads the bank.
@@ -433,32 +437,55 @@ impl AttitudeGpuEngine {
         start: &crate::bank::attitude::AttitudeStart,
         opts: GpuOptions,
     ) -> Result<Self, GpuError> {
-        Ok(AttitudeGpuEngine(GpuEngine::build(ctx, grid, cfg, opts, Kind::Attitude(*start))?))
+        Ok(AttitudeGpuEngine { engine: GpuEngine::build(ctx, grid, cfg, opts, Kind::Attitude(*start))?, ln_evidence: 0.0 })
+    }
+
+    /// One block, and its evidence increment. The kernel's raw log weights are lw0 + ll with
+    /// lw0 = normalised + (sub' - quant(sub')) + (post' - quant(post')) (the previous block's totals, no
+    /// floor), so ln p(block | earlier) = sub - (sub' - shift') - (post' - post_shift'); the Student-t's
+    /// constant, left out by the kernel, is added per star update.
+    fn block(&mut self, piece: &[crate::bank::attitude::AttitudeSample]) -> Result<Moments, GpuError> {
+        let prev = self.engine.tot;
+        let m = self.engine.run_attitude_block(piece)?;
+        let t = &self.engine.tot;
+        let mut inc = t.sub as f64 - (prev.sub as f64 - prev.shift as f64) - (prev.post as f64 - prev.post_shift as f64);
+        if let Kind::Attitude(start) = &self.engine.kind {
+            if let crate::bank::attitude::InnovationLikelihood::StudentT { nu } = start.likelihood {
+                use crate::bank::attitude::ln_gamma;
+                let c = ln_gamma(0.5 * (nu + 3.0)) - ln_gamma(0.5 * nu) - 1.5 * (nu * std::f64::consts::PI).ln();
+                inc += c * piece.iter().filter(|s| s.star.is_some()).count() as f64;
+            }
+        }
+        self.ln_evidence += inc;
+        Ok(m)
     }
 }
 
 impl Engine<crate::bank::attitude::AttitudeSample> for AttitudeGpuEngine {
     fn name(&self) -> String {
-        format!("{} (attitude EKF)", self.0.name())
+        format!("{} (attitude EKF)", self.engine.name())
     }
     fn step_block(&mut self, block: &[crate::bank::attitude::AttitudeSample]) -> Result<Moments, BankError> {
-        let cap = self.0.sample_cap;
+        let cap = self.engine.sample_cap;
         if block.is_empty() {
-            return self.0.run_attitude_block(block).map_err(BankError::Gpu);
+            return self.block(block).map_err(BankError::Gpu);
         }
         let mut last = Moments::default();
         for piece in block.chunks(cap) {
-            last = self.0.run_attitude_block(piece).map_err(BankError::Gpu)?;
+            last = self.block(piece).map_err(BankError::Gpu)?;
         }
         Ok(last)
     }
+    fn ln_evidence(&self) -> Option<f64> {
+        Some(self.ln_evidence)
+    }
     fn timing(&self) -> Option<EngineTiming> {
-        Some(self.0.timing)
+        Some(self.engine.timing)
     }
     fn posterior(&mut self) -> Result<Vec<f64>, BankError> {
-        self.0.posterior()
+        self.engine.posterior()
     }
     fn biases(&mut self) -> Result<Vec<[f64; 3]>, BankError> {
-        self.0.biases()
+        self.engine.biases()
     }
 }
