@@ -66,7 +66,7 @@ pub fn identify(
     let cfg = BankConfig { p0: sigma_b0 * sigma_b0, floor, block_len };
     let (engine, note) = backend.attitude_engine(&grid, &cfg, &start)?;
     if let Some(n) = note {
-        eprintln!("{n}");
+        super::progress::note_once(&n);
     }
     let bank = Bank::with_engine(grid, cfg, engine)?;
     let opt = RunOptions { cfg, backend, record_hypotheses: false, max_points: 2000, progress };

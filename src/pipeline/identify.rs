@@ -141,7 +141,7 @@ pub fn run_bank(
 ) -> Result<Identification> {
     let bank = Bank::new(grid, opt.cfg, opt.backend)?;
     if let Some(note) = bank.note() {
-        eprintln!("{note}");
+        super::progress::note_once(note);
     }
     run_bank_on(bank, samples, t, grid_how, ml, opt)
 }

@@ -50,3 +50,13 @@ impl Progress {
         }
     }
 }
+
+/// Prints `line` on stderr once per process (a backend note repeated by every bank of a run says nothing new).
+pub fn note_once(line: &str) {
+    static SEEN: std::sync::Mutex<Vec<String>> = std::sync::Mutex::new(Vec::new());
+    let mut seen = SEEN.lock().unwrap_or_else(|p| p.into_inner());
+    if !seen.iter().any(|s| s == line) {
+        eprintln!("{line}");
+        seen.push(line.to_string());
+    }
+}
