@@ -99,8 +99,7 @@ fn attitude_bank_near_the_oracle_with_unmodelled_errors() {
             Ok("off") => vec![sig],
             _ => ab::star_sigma_candidates(sig),
         };
-        let search =
-            ab::identify_over_star_sigma(&rec, &stars, &grid, "", &sigmas, sb0, lik, (0.0, ab::BLOCK), Backend::Cpu, false).unwrap();
+        let search = ab::identify_over_star_sigma(&rec, &stars, &grid, "", &sigmas, &ab::BankRun::new(sb0, lik, Backend::Cpu)).unwrap();
         let pts = ab::point_estimates(&search.id);
         let all = |_k: usize| true;
         let bank = ab::ekf_with(&rec, &stars, pts.map, search.sigmas[search.best], sb0, &all).rms;

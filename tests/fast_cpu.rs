@@ -58,9 +58,7 @@ fn fast_matches_reference() {
 /// Cholesky, P - K H P vs the Joseph form, series vs sin/cos).
 #[test]
 fn fast_attitude_matches_reference() {
-    use mmae::bank::attitude::{
-        fast::AttitudeFastEngine, reference::AttitudeReferenceEngine, AttitudeSample, AttitudeStart, InnovationLikelihood,
-    };
+    use mmae::bank::attitude::{fast::AttitudeFastEngine, reference::AttitudeReferenceEngine, InnovationLikelihood};
     use mmae::model::{simulate::star_readings, RateProfile, Scenario, StarTracker};
     let fast_spin = RateProfile::Constant { rate: [2.0, -1.5, 3.0] };
     let cases = [
@@ -72,16 +70,8 @@ fn fast_attitude_matches_reference() {
         let s = Scenario { dt, duration_s: 60.0, q: [1e-10; 3], r: [1e-5; 3], profile, ..Scenario::demo(500 + c as u64) };
         let rec = mmae::model::simulate(&s);
         let stars = star_readings(&rec, &StarTracker { rate_hz: 5.0, sigma_rad: 1e-3 }, 7);
-        let k0 = stars[0].index;
-        let samples: Vec<AttitudeSample> = (k0..rec.len())
-            .map(|k| AttitudeSample {
-                gyro: rec.gyro[k],
-                dt: if k + 1 < rec.len() { rec.t[k + 1] - rec.t[k] } else { 0.0 },
-                star: stars.iter().skip(1).find(|r| r.index == k).map(|r| r.q),
-            })
-            .collect();
+        let (samples, _, start) = mmae::pipeline::attitude_bank::samples(&rec, &stars, 1e-3, 0.01, lik);
         let grid = Grid::log_spaced(nq, nr, (1e-14, 1e-6), (1e-7, 1e-2)).unwrap();
-        let start = AttitudeStart { q0: stars[0].q, sigma_star: 1e-3, sigma_b0: 0.01, likelihood: lik };
         let cfg = BankConfig { p0: 1e-4, floor, block_len };
         let mut fast = Bank::with_engine(grid.clone(), cfg, Box::new(AttitudeFastEngine::new(&grid, &cfg, &start))).unwrap();
         let mut refe = Bank::with_engine(grid.clone(), cfg, Box::new(AttitudeReferenceEngine::new(&grid, &cfg, &start))).unwrap();

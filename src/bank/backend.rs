@@ -68,7 +68,7 @@ impl Backend {
         grid: &Grid,
         cfg: &BankConfig,
         start: &super::attitude::AttitudeStart,
-    ) -> Result<(Box<dyn Engine<super::attitude::AttitudeSample>>, Option<String>), BankError> {
+    ) -> Result<(super::attitude::AttitudeEngine, Option<String>), BankError> {
         use super::attitude::{fast::AttitudeFastEngine, reference::AttitudeReferenceEngine};
         let opts = gpu::GpuOptions::default();
         Ok(match self {

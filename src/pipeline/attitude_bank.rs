@@ -47,7 +47,27 @@ pub fn samples(
     (out, k0, AttitudeStart { q0: stars[0].q, sigma_star, sigma_b0, likelihood })
 }
 
-/// Runs the attitude bank (`tracking`: the probability floor and the block length); the identification's per-sample schedule covers the whole record (the samples
+/// How an attitude bank runs, beside its grid and star sigma.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct BankRun {
+    /// Initial bias uncertainty, 1 sigma [rad/s].
+    pub sigma_b0: f64,
+    pub likelihood: InnovationLikelihood,
+    /// Probability floor (0 = off) and samples per block.
+    pub floor: f64,
+    pub block_len: usize,
+    pub backend: Backend,
+    pub progress: bool,
+}
+
+impl BankRun {
+    /// The defaults of `mmae attitude` on `backend`.
+    pub fn new(sigma_b0: f64, likelihood: InnovationLikelihood, backend: Backend) -> Self {
+        BankRun { sigma_b0, likelihood, floor: 0.0, block_len: BLOCK, backend, progress: false }
+    }
+}
+
+/// Runs the attitude bank; the identification's per-sample schedule covers the whole record (the samples
 /// before the first star reading take the first block's values; the EKF starts at that reading anyway).
 pub fn identify(
     rec: &Recording,
@@ -55,21 +75,16 @@ pub fn identify(
     grid: Grid,
     grid_how: String,
     sigma_star: f64,
-    sigma_b0: f64,
-    likelihood: InnovationLikelihood,
-    tracking: (f64, usize),
-    backend: Backend,
-    progress: bool,
+    run: &BankRun,
 ) -> Result<Identification> {
-    let (smp, k0, start) = samples(rec, stars, sigma_star, sigma_b0, likelihood);
-    let (floor, block_len) = tracking;
-    let cfg = BankConfig { p0: sigma_b0 * sigma_b0, floor, block_len };
-    let (engine, note) = backend.attitude_engine(&grid, &cfg, &start)?;
+    let (smp, k0, start) = samples(rec, stars, sigma_star, run.sigma_b0, run.likelihood);
+    let cfg = BankConfig { p0: run.sigma_b0 * run.sigma_b0, floor: run.floor, block_len: run.block_len };
+    let (engine, note) = run.backend.attitude_engine(&grid, &cfg, &start)?;
     if let Some(n) = note {
         super::progress::note_once(&n);
     }
     let bank = Bank::with_engine(grid, cfg, engine)?;
-    let opt = RunOptions { cfg, backend, record_hypotheses: false, max_points: 2000, progress };
+    let opt = RunOptions { cfg, backend: run.backend, record_hypotheses: false, max_points: 2000, progress: run.progress };
     let mut id = run_bank_on(bank, &smp, &rec.t[k0..], grid_how, None, &opt)?;
     let first = id.per_sample.first().copied().unwrap_or(GyroNoise { q: 0.0, r: 0.0 });
     let mut full = vec![first; k0];
@@ -159,34 +174,18 @@ pub fn star_sigma_candidates(sigma: f64) -> Vec<f64> {
 }
 
 /// Runs [`identify`] once per sigma in `sigmas` and keeps the most probable (module docs of [`StarSearch`]).
-#[allow(clippy::too_many_arguments)]
 pub fn identify_over_star_sigma(
     rec: &Recording,
     stars: &[StarReading],
     grid: &Grid,
     grid_how: &str,
     sigmas: &[f64],
-    sigma_b0: f64,
-    likelihood: InnovationLikelihood,
-    tracking: (f64, usize),
-    backend: Backend,
-    progress: bool,
+    run: &BankRun,
 ) -> Result<StarSearch> {
     let mut best: Option<(usize, Identification)> = None;
     let mut lz = Vec::with_capacity(sigmas.len());
     for (j, &s) in sigmas.iter().enumerate() {
-        let id = identify(
-            rec,
-            stars,
-            grid.clone(),
-            format!("{grid_how}; star sigma {s:.3e} rad"),
-            s,
-            sigma_b0,
-            likelihood,
-            tracking,
-            backend,
-            progress,
-        )?;
+        let id = identify(rec, stars, grid.clone(), format!("{grid_how}; star sigma {s:.3e} rad"), s, run)?;
         let z = id.ln_evidence.unwrap_or(f64::NEG_INFINITY);
         lz.push(z);
         if best.as_ref().is_none_or(|(b, _)| z > lz[*b]) {

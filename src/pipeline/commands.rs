@@ -377,18 +377,13 @@ pub fn attitude(a: AttitudeArgs) -> Result<()> {
             v
         }
     };
-    let search = ab::identify_over_star_sigma(
-        &rec,
-        &stars,
-        &att_grid,
-        &how,
-        &sigmas,
-        sb0,
-        lik,
-        (a.att_floor, a.att_block),
-        a.common.backend,
-        progress(&a.common),
-    )?;
+    let run = ab::BankRun {
+        floor: a.att_floor,
+        block_len: a.att_block,
+        progress: progress(&a.common),
+        ..ab::BankRun::new(sb0, lik, a.common.backend)
+    };
+    let search = ab::identify_over_star_sigma(&rec, &stars, &att_grid, &how, &sigmas, &run)?;
     let ida = search.id;
     let sig_bank = search.sigmas[search.best];
     report::check_identification(&ida, dt)?;

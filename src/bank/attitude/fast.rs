@@ -234,15 +234,8 @@ fn update_lane(t: &mut Tile, l: usize, m: &[f64; 4], rs: f64, lik: InnovationLik
         t.p[e][l] = *v;
     }
     // q <- q (x) exp(dtheta / 2), exact renormalisation (as AttitudeEkf::update); b += db
-    let v = [dx[0], dx[1], dx[2]];
-    let th2 = v[0] * v[0] + v[1] * v[1] + v[2] * v[2];
-    let th = th2.sqrt();
-    let (c, s) = if th < 1e-4 {
-        (1.0 - th2 / 8.0 + th2 * th2 / 384.0, 0.5 - th2 / 48.0 + th2 * th2 / 3840.0)
-    } else {
-        ((0.5 * th).cos(), (0.5 * th).sin() / th)
-    };
-    let (dw, dv) = (c, [s * v[0], s * v[1], s * v[2]]);
+    let d = crate::attitude::quat::exp_rotvec(&[dx[0], dx[1], dx[2]]);
+    let (dw, dv) = (d.w, [d.i, d.j, d.k]);
     let o = [
         qw * dw - (qv[0] * dv[0] + qv[1] * dv[1] + qv[2] * dv[2]),
         qw * dv[0] + dw * qv[0] + (qv[1] * dv[2] - qv[2] * dv[1]),

@@ -31,7 +31,7 @@ pub struct AttitudeSample {
 
 impl BankSample for AttitudeSample {
     fn invalid(&self) -> Option<String> {
-        if !self.gyro.iter().all(|v| v.is_finite()) || !(self.dt.is_finite() && self.dt >= 0.0) {
+        if !(self.gyro.iter().all(|v| v.is_finite()) && self.dt.is_finite() && self.dt >= 0.0) {
             return Some(format!("non-finite gyro {:?} or interval {}", self.gyro, self.dt));
         }
         match self.star {
@@ -102,6 +102,9 @@ pub fn ln_gamma(x: f64) -> f64 {
     }
     0.5 * (2.0 * std::f64::consts::PI).ln() + (x + 0.5) * t.ln() - t + a.ln()
 }
+
+/// An attitude-bank engine, boxed.
+pub type AttitudeEngine = Box<dyn super::types::Engine<AttitudeSample>>;
 
 /// The filters' common start: the first star reading and the priors.
 #[derive(Debug, Clone, Copy, PartialEq)]

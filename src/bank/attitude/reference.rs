@@ -123,15 +123,7 @@ mod tests {
         let rec = simulate(&s);
         let stars = star_readings(&rec, &s.star_tracker, 3);
         let grid = Grid::centred(5, s.q[0], s.r[0], 2.0).unwrap();
-        let start = AttitudeStart { q0: stars[0].q, sigma_star: s.star_tracker.sigma_rad, sigma_b0: s.bias0_sigma, likelihood: lik };
-        let k0 = stars[0].index;
-        let samples: Vec<AttitudeSample> = (k0..rec.len())
-            .map(|k| AttitudeSample {
-                gyro: rec.gyro[k],
-                dt: if k + 1 < rec.len() { rec.t[k + 1] - rec.t[k] } else { 0.0 },
-                star: stars.iter().skip(1).find(|r| r.index == k).map(|r| r.q),
-            })
-            .collect();
+        let (samples, k0, start) = crate::pipeline::attitude_bank::samples(&rec, &stars, s.star_tracker.sigma_rad, s.bias0_sigma, lik);
         let cfg = BankConfig { p0: 1.0, floor: 0.0, block_len: 250 };
         let mut bank = Bank::with_engine(grid.clone(), cfg, Box::new(AttitudeReferenceEngine::new(&grid, &cfg, &start))).unwrap();
         let m = bank.process(&samples, |_, _| {}).unwrap();

@@ -43,20 +43,14 @@ const fn b(slot: u32, name: &'static str, access: Access) -> Binding {
 /// (the block's [`super::layout::Totals`]).
 const PARAMS: Binding = b(0, "params", Access::Uniform);
 
+/// Every step kernel's bindings (each kind's step reads and writes the same buffers).
+const STEP_BINDINGS: &[Binding] =
+    &[PARAMS, b(1, "state", Access::ReadWrite), b(2, "samples", Access::Read), b(3, "parts", Access::ReadWrite), b(4, "tot", Access::Read)];
+
 /// Kernels (shaders/*.wgsl), one entry point `main` each: a block runs a step kernel (`step` for the bias
 /// kind, `attitude_step` for the attitude kind), then `reduce_lse`, `moments` and `reduce_moments`.
 pub const KERNELS: [Kernel; 5] = [
-    Kernel {
-        name: "step",
-        source: include_str!("../../../shaders/step.wgsl"),
-        bindings: &[
-            PARAMS,
-            b(1, "state", Access::ReadWrite),
-            b(2, "samples", Access::Read),
-            b(3, "parts", Access::ReadWrite),
-            b(4, "tot", Access::Read),
-        ],
-    },
+    Kernel { name: "step", source: include_str!("../../../shaders/step.wgsl"), bindings: STEP_BINDINGS },
     Kernel {
         name: "reduce_lse",
         source: include_str!("../../../shaders/reduce_lse.wgsl"),
@@ -67,17 +61,7 @@ pub const KERNELS: [Kernel; 5] = [
         source: include_str!("../../../shaders/moments.wgsl"),
         bindings: &[PARAMS, b(1, "state", Access::Read), b(3, "parts", Access::ReadWrite), b(4, "tot", Access::Read)],
     },
-    Kernel {
-        name: "attitude_step",
-        source: include_str!("../../../shaders/attitude_step.wgsl"),
-        bindings: &[
-            PARAMS,
-            b(1, "state", Access::ReadWrite),
-            b(2, "samples", Access::Read),
-            b(3, "parts", Access::ReadWrite),
-            b(4, "tot", Access::Read),
-        ],
-    },
+    Kernel { name: "attitude_step", source: include_str!("../../../shaders/attitude_step.wgsl"), bindings: STEP_BINDINGS },
     Kernel {
         name: "reduce_moments",
         source: include_str!("../../../shaders/reduce_moments.wgsl"),
