@@ -113,10 +113,12 @@ pub fn write_identification_outputs(out: &OutDir, id: &Identification, truth: Op
         ("fig4_q_estimate.png", "MMAE estimate of Q (Fig. 4)", "Q [(rad/s)^2 per step]", &h.q_mean, truth.map(|t| t.0)),
         ("fig5_r_estimate.png", "MMAE estimate of R (Fig. 5)", "R [(rad/s)^2]", &h.r_mean, truth.map(|t| t.1)),
     ] {
-        let mut s = vec![Series { name: "E[.] (MMAE)".into(), x: &h.t, y: ys.clone(), color: plot::MMAE, width: 2, legend: true }];
+        // the reference first, the estimate on top of it (so an estimate on the truth stays visible)
+        let mut s = Vec::new();
         if let Some(v) = tv {
-            s.push(Series { name: "truth".into(), x: &h.t, y: vec![v; h.t.len()], color: plot::TRUTH, width: 2, legend: true });
+            s.push(Series { name: "truth".into(), x: &h.t, y: vec![v; h.t.len()], color: plot::TRUTH, width: 4, legend: true });
         }
+        s.push(Series { name: "E[.] (MMAE)".into(), x: &h.t, y: ys.clone(), color: plot::MMAE, width: 2, legend: true });
         files.push(figure(out, name, |p| plot::lines(p, title, "time [s]", ylabel, &s, true))?);
     }
     if id.grid.shape.is_some() {

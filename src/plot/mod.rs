@@ -76,7 +76,16 @@ pub fn lines(path: &Path, title: &str, xlabel: &str, ylabel: &str, series: &[Ser
         ($chart:expr) => {{
             let mut chart = $chart;
             // log axes are drawn as log10 of the data on a linear axis, labelled with the data's values
-            let sci = |v: &f64| format!("{:.1e}", 10f64.powf(*v));
+            // enough digits that neighbouring ticks differ on narrow ranges
+            let decades = if log_y { (y1 / y0).log10() } else { 1.0 };
+            let digits = if decades < 0.02 {
+                3
+            } else if decades < 0.3 {
+                2
+            } else {
+                1
+            };
+            let sci = move |v: &f64| format!("{:.*e}", digits, 10f64.powf(*v));
             let mut mesh = chart.configure_mesh();
             mesh.x_desc(xlabel).y_desc(ylabel).label_style(("sans-serif", 14)).y_labels(10);
             if log_y {
