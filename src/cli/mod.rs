@@ -287,7 +287,8 @@ pub struct AttitudeArgs {
     #[arg(long, default_value = "auto")]
     pub att_star_sigmas: String,
     /// Attitude-bank probability floor (0 = the exact posterior; > 0 a tracking mode for noise that changes;
-    /// measured on BROAD 09 it does not beat the best fixed tuning: ARCHITECTURE.md).
+    /// measured on BROAD 09 it does not beat the best fixed tuning: ARCHITECTURE.md; with a floor the evidence
+    /// that --att-star-sigmas compares is no longer the marginal likelihood).
     #[arg(long, default_value_t = 0.0)]
     pub att_floor: f64,
     /// Attitude-bank samples per block (normalisation, floor and the online estimate once per block).
