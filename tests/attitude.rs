@@ -117,3 +117,17 @@ fn attitude_bank_near_the_oracle_with_unmodelled_errors() {
     );
     assert!(mean <= 1.02, "mean ratio {mean}");
 }
+
+/// The attitude bank's own options fail before the file is read (the file here does not exist).
+#[test]
+fn attitude_options_fail_before_any_work() {
+    for (args, needle) in [
+        (vec!["attitude", "/nonexistent/x.csv", "--att-block", "0"], "--att-block: must be at least 1"),
+        (vec!["attitude", "/nonexistent/x.csv", "--att-star-sigmas", "1e-3,abc"], "--att-star-sigmas: '1e-3,abc'"),
+        (vec!["attitude", "/nonexistent/x.csv", "--att-grid", "0x3"], "--att-grid"),
+    ] {
+        let (code, err, _) = mmae_env(&args, &[]);
+        assert_eq!(code, 2, "{args:?}: {err}");
+        assert!(err.contains(needle) && !err.contains("cannot open"), "{args:?}: {err}");
+    }
+}

@@ -35,14 +35,14 @@ pub fn human(bytes: u128) -> String {
     }
 }
 
-/// Host bytes a bank of `n` hypotheses on `backend` needs, plus `extra` (histories), without overflow.
-pub fn needed_bytes(n: u64, backend: Backend, extra: u64) -> u128 {
-    n as u128 * backend.host_bytes_per_hypothesis() as u128 + extra as u128
+/// Bytes a bank of `n` hypotheses of `each` bytes needs, plus `extra` (histories), without overflow.
+pub fn needed_bytes(n: u64, each: u64, extra: u64) -> u128 {
+    n as u128 * each as u128 + extra as u128
 }
 
-/// The largest number of hypotheses that fits `budget` bytes after `extra`.
-pub fn largest_fitting(budget: u64, backend: Backend, extra: u64) -> u64 {
-    budget.saturating_sub(extra) / backend.host_bytes_per_hypothesis()
+/// The largest number of hypotheses of `each` bytes that fits `budget` bytes after `extra`.
+pub fn largest_fitting(budget: u64, each: u64, extra: u64) -> u64 {
+    budget.saturating_sub(extra) / each
 }
 
 /// Refuses a bank of `n` hypotheses (a `what` such as "grid 20000x20000" for the message) that would
@@ -60,11 +60,11 @@ pub fn check_named(what: &str, n: u64, backend: Backend, extra: u64) -> Result<(
 pub fn check_bytes(what: &str, n: u64, each: u64, label: &str, extra: u64) -> Result<(), BankError> {
     let Some(avail) = available_bytes() else { return Ok(()) };
     let budget = (avail as f64 * BUDGET_FRACTION) as u64;
-    let need = n as u128 * each as u128 + extra as u128;
+    let need = needed_bytes(n, each, extra);
     if need <= budget as u128 {
         return Ok(());
     }
-    let fit = budget.saturating_sub(extra) / each;
+    let fit = largest_fitting(budget, each, extra);
     let side = (fit as f64).sqrt().floor() as u64;
     Err(BankError::TooLarge(format!(
         "{what}: {n} hypotheses need {} of memory on the {} backend ({} B each{}), but {} is available ({}% of it usable); \
@@ -99,11 +99,12 @@ mod tests {
     fn sizes_do_not_overflow_and_the_suggestion_fits() {
         assert!(grid_count(usize::MAX, 2).is_err());
         assert_eq!(grid_count(20000, 20000).unwrap(), 400_000_000);
-        let need = needed_bytes(u64::MAX, Backend::Cpu, u64::MAX);
+        let each = Backend::Cpu.host_bytes_per_hypothesis();
+        let need = needed_bytes(u64::MAX, each, u64::MAX);
         assert!(need > u64::MAX as u128);
         let budget = 1u64 << 30;
-        let fit = largest_fitting(budget, Backend::Cpu, 1 << 20);
-        assert!(needed_bytes(fit, Backend::Cpu, 1 << 20) <= budget as u128);
-        assert!(needed_bytes(fit + 1, Backend::Cpu, 1 << 20) > budget as u128);
+        let fit = largest_fitting(budget, each, 1 << 20);
+        assert!(needed_bytes(fit, each, 1 << 20) <= budget as u128);
+        assert!(needed_bytes(fit + 1, each, 1 << 20) > budget as u128);
     }
 }

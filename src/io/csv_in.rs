@@ -160,10 +160,7 @@ pub fn read_from(reader: Box<dyn BufRead>, name: &str, opt: &ReadOptions) -> Res
     let mut lines = reader.lines().enumerate();
     let (header_line, header) = loop {
         match lines.next() {
-            Some((i, Ok(h))) if skipped(&h) => {
-                let _ = i;
-                continue;
-            }
+            Some((_, Ok(h))) if skipped(&h) => continue,
             Some((i, Ok(h))) => break (i + 1, h),
             Some((i, Err(e))) => return Err(err(i + 1, None, format!("cannot read: {e}"))),
             None => return Err(err(0, None, "file is empty (no header line)".into())),

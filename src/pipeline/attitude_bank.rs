@@ -132,10 +132,7 @@ pub fn best_fixed(
 ) -> (Vec<f64>, usize) {
     let rms: Vec<f64> = (0..grid.len())
         .into_par_iter()
-        .map(|i| {
-            let n = GyroNoise { q: grid.q[i], r: grid.r[i] };
-            run_ekf(rec, stars, &NoiseSchedule::Constant(n), sigma_star, sigma_b0, evaluate).rms
-        })
+        .map(|i| ekf_with(rec, stars, GyroNoise { q: grid.q[i], r: grid.r[i] }, sigma_star, sigma_b0, evaluate).rms)
         .collect();
     let best = (0..rms.len()).filter(|&i| rms[i].is_finite()).min_by(|&a, &b| rms[a].total_cmp(&rms[b])).unwrap_or(0);
     (rms, best)

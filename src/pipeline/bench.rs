@@ -102,13 +102,22 @@ fn p99(v: &mut [f64]) -> f64 {
     v[((v.len() as f64 * 0.99).ceil() as usize).clamp(1, v.len()) - 1]
 }
 
+/// Samples per block: `--block` in batch mode, one in streaming mode.
+fn block_len(mode: &str, opt: &BenchOptions) -> usize {
+    if mode == "batch" {
+        opt.block
+    } else {
+        1
+    }
+}
+
 /// Samples of warm-up before timing: the covariance transient of the slowest hypothesis in this grid
 /// (Q/R = 1e-5: gain ~3e-3, so ~1e4 samples to reach the f64 fixed point), run in blocks of 1000.
 pub const WARMUP: usize = 20_000;
 
 fn measure(backend: Backend, n: usize, mode: &'static str, opt: &BenchOptions, data: &[Sample]) -> Result<Row> {
     let grid = peer_grid(n)?;
-    let block = if mode == "batch" { opt.block } else { 1 };
+    let block = block_len(mode, opt);
     let cfg = BankConfig { p0: 1e-2, floor: 0.0, block_len: block };
     let (e, _) = backend.engine(&grid, &cfg)?;
     measure_engine(e, backend, n, mode, opt, data, WARMUP, bytes_per_hypothesis(backend), true)
@@ -135,7 +144,7 @@ fn measure_attitude(
 ) -> Result<Row> {
     let k = peer_side(n as u64)?;
     let grid = Grid::log_spaced(k, k, (1e-14, 1e-6), (1e-7, 1e-2))?;
-    let block = if mode == "batch" { opt.block } else { 1 };
+    let block = block_len(mode, opt);
     let cfg = BankConfig { p0: 1e-4, floor: 0.0, block_len: block };
     let (e, _) = backend.attitude_engine(&grid, &cfg, start)?;
     let bytes =
@@ -157,7 +166,7 @@ fn measure_engine<S: crate::bank::BankSample>(
     bytes_per_hypothesis: f64,
     cyclic: bool,
 ) -> Result<Row> {
-    let block = if mode == "batch" { opt.block } else { 1 };
+    let block = block_len(mode, opt);
     let name = e.name();
     let err = crate::Error::from;
     let at = |k: usize| k % data.len();

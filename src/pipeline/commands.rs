@@ -321,6 +321,21 @@ pub fn attitude(a: AttitudeArgs) -> Result<()> {
         0,
     )?;
     let att_grid = Grid::log_spaced(anq, anr, aq, ar)?;
+    if a.att_block == 0 {
+        return Err(usage("--att-block", "must be at least 1").into());
+    }
+    let sigmas = match a.att_star_sigmas.as_str() {
+        "auto" => ab::star_sigma_candidates(a.star_sigma),
+        "off" => vec![a.star_sigma],
+        list => {
+            let v: Vec<f64> = list
+                .split(',')
+                .map(|x| x.trim().parse::<f64>().ok().filter(|v| v.is_finite() && *v > 0.0))
+                .collect::<Option<_>>()
+                .ok_or_else(|| usage("--att-star-sigmas", format!("'{list}': expected auto, off or positive numbers, comma-separated")))?;
+            v
+        }
+    };
     let mut files_planned = report::IDENTIFICATION_FILES.to_vec();
     files_planned.extend_from_slice(ATTITUDE_FILES);
     let out = plan_out(&a.output, a.common.force, &files_planned)?;
@@ -362,21 +377,6 @@ pub fn attitude(a: AttitudeArgs) -> Result<()> {
         crate::cli::AttLikelihood::StudentT => InnovationLikelihood::StudentT { nu: a.att_nu },
     };
     let how = format!("{how}; {lik:?} innovation likelihood");
-    if a.att_block == 0 {
-        return Err(usage("--att-block", "must be at least 1").into());
-    }
-    let sigmas = match a.att_star_sigmas.as_str() {
-        "auto" => ab::star_sigma_candidates(sig),
-        "off" => vec![sig],
-        list => {
-            let v: Vec<f64> = list
-                .split(',')
-                .map(|x| x.trim().parse::<f64>().ok().filter(|v| v.is_finite() && *v > 0.0))
-                .collect::<Option<_>>()
-                .ok_or_else(|| usage("--att-star-sigmas", format!("'{list}': expected auto, off or positive numbers, comma-separated")))?;
-            v
-        }
-    };
     let run = ab::BankRun {
         floor: a.att_floor,
         block_len: a.att_block,

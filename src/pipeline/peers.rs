@@ -47,21 +47,29 @@ fn steps(script: &str, n: usize) -> usize {
     }
 }
 
+/// Runs a peer script (`python script args` in the peers' folder) and returns its
+/// `hypothesis_steps_per_s=` and its stderr; `what` names the run in errors.
+fn run_script(opt: &PeerOptions, what: &str, script: &Path, args: &[String]) -> Result<(f64, String), String> {
+    let o = Command::new(python(&opt.venv))
+        .arg(script)
+        .args(args)
+        .current_dir(&opt.dir)
+        .output()
+        .map_err(|e| format!("cannot run {}: {e}", script.display()))?;
+    let out = String::from_utf8_lossy(&o.stdout);
+    let err = String::from_utf8_lossy(&o.stderr).into_owned();
+    let rate = out
+        .lines()
+        .find_map(|l| l.trim().strip_prefix("hypothesis_steps_per_s="))
+        .and_then(|v| v.trim().parse::<f64>().ok())
+        .ok_or_else(|| format!("{what}: no hypothesis_steps_per_s in its output (exit {:?}): {}", o.status.code(), err.trim()))?;
+    Ok((rate, err))
+}
+
 /// Runs one peer script; returns its hypothesis-steps/s and its validation verdict.
 fn run_one(opt: &PeerOptions, script: &str, n: usize) -> Result<(f64, String, usize), String> {
     let t = steps(script, n);
-    let o = Command::new(python(&opt.venv))
-        .arg(opt.dir.join(script))
-        .args([n.to_string(), t.to_string()])
-        .current_dir(&opt.dir)
-        .output()
-        .map_err(|e| format!("cannot run {script}: {e}"))?;
-    let out = String::from_utf8_lossy(&o.stdout);
-    let err = String::from_utf8_lossy(&o.stderr);
-    let rate =
-        out.lines().find_map(|l| l.trim().strip_prefix("hypothesis_steps_per_s=")).and_then(|v| v.trim().parse::<f64>().ok()).ok_or_else(
-            || format!("{script} {n} {t}: no hypothesis_steps_per_s in its output (exit {:?}): {}", o.status.code(), err.trim()),
-        )?;
+    let (rate, err) = run_script(opt, &format!("{script} {n} {t}"), &opt.dir.join(script), &[n.to_string(), t.to_string()])?;
     let verdict = if err.contains("PASS") {
         "PASS"
     } else if err.contains("FAIL") {
@@ -114,19 +122,8 @@ pub fn run_mekf(opt: &PeerOptions, data: &Path, progress: bool) -> Result<Value,
     if progress {
         eprintln!("peers: numpy_mekf_bank.py N={} on {} ...", nq * nr, data.display());
     }
-    let o = Command::new(python(&opt.venv))
-        .arg(&script)
-        .arg(abs(data)?)
-        .args(["--nq", &nq.to_string(), "--nr", &nr.to_string()])
-        .current_dir(&opt.dir)
-        .output()
-        .map_err(|e| format!("cannot run numpy_mekf_bank.py: {e}"))?;
-    let out = String::from_utf8_lossy(&o.stdout);
-    let err = String::from_utf8_lossy(&o.stderr);
-    let rate =
-        out.lines().find_map(|l| l.trim().strip_prefix("hypothesis_steps_per_s=")).and_then(|v| v.trim().parse::<f64>().ok()).ok_or_else(
-            || format!("numpy_mekf_bank.py: no hypothesis_steps_per_s in its output (exit {:?}): {}", o.status.code(), err.trim()),
-        )?;
+    let args = [abs(data)?.display().to_string(), "--nq".into(), nq.to_string(), "--nr".into(), nr.to_string()];
+    let (rate, err) = run_script(opt, "numpy_mekf_bank.py", &script, &args)?;
     Ok(
         json!({"numpy_mekf": [{"n": nq * nr, "hyp_steps_per_s": rate, "validation": err.lines().find(|l| l.starts_with("maximum likelihood")).unwrap_or("?").trim()}]}),
     )

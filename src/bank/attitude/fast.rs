@@ -69,8 +69,6 @@ struct Tile {
     rn: [f64; LANES],
     /// Lanes in use (the last tile may be partial; its spare lanes copy lane 0 and are ignored).
     n: usize,
-    /// Star updates whose innovation covariance was not positive definite.
-    failed: usize,
 }
 
 /// `sin th / th`, `(1 - cos th) / th^2`, `(th - sin th) / th^3`, `cos(th/2)`, `sin(th/2) / th` by their
@@ -196,7 +194,6 @@ fn update_lane(t: &mut Tile, l: usize, m: &[f64; 4], rs: f64, lik: InnovationLik
     let c02 = s01 * s12 - s02 * s11;
     let det = s00 * c00 + s01 * c01 + s02 * c02;
     if !(det > 0.0 && s00 > 0.0 && s00 * s11 - s01 * s01 > 0.0) {
-        t.failed += 1;
         return f64::NEG_INFINITY;
     }
     let inv_det = 1.0 / det;
@@ -366,7 +363,6 @@ impl AttitudeFastEngine {
                     qn: std::array::from_fn(|l| grid.q[lane(l)]),
                     rn: std::array::from_fn(|l| grid.r[lane(l)]),
                     n: (n - ti * LANES).min(LANES),
-                    failed: 0,
                 }
             })
             .collect();
@@ -380,11 +376,6 @@ impl AttitudeFastEngine {
             ln_evidence: 0.0,
             lw: vec![lw0; n],
         }
-    }
-
-    /// Star updates whose innovation covariance was not positive definite.
-    pub fn failed_updates(&self) -> usize {
-        self.tiles.iter().map(|t| t.failed).sum()
     }
 
     fn gather<T>(&self, f: impl Fn(&Tile, usize) -> T) -> Vec<T> {

@@ -21,8 +21,6 @@ pub struct AttitudeReferenceEngine {
     ln_evidence: f64,
     /// Normalised log posterior.
     lw: Vec<f64>,
-    /// Star updates whose innovation covariance was not positive definite (weight set to zero).
-    pub failed_updates: usize,
 }
 
 impl AttitudeReferenceEngine {
@@ -36,13 +34,7 @@ impl AttitudeReferenceEngine {
             filters: vec![f; n],
             lw: vec![-(n as f64).ln(); n],
             ln_evidence: 0.0,
-            failed_updates: 0,
         }
-    }
-
-    /// Each hypothesis' attitude estimate q_ref<-body.
-    pub fn attitudes(&self) -> Vec<crate::attitude::Quat> {
-        self.filters.iter().map(|f| f.q).collect()
     }
 }
 
@@ -54,32 +46,21 @@ impl Engine<AttitudeSample> for AttitudeReferenceEngine {
     fn step_block(&mut self, block: &[AttitudeSample]) -> Result<Moments, BankError> {
         let grid = &self.grid;
         let lik = self.likelihood;
-        let failed: usize = self
-            .filters
-            .par_iter_mut()
-            .zip(self.lw.par_iter_mut())
-            .enumerate()
-            .map(|(i, (f, lw))| {
-                let noise = GyroNoise { q: grid.q[i], r: grid.r[i] };
-                let mut failed = 0;
-                for s in block {
-                    if let Some(m) = &s.star {
-                        match f.update_innovation(m) {
-                            Ok(inn) => *lw += lik.log_density(&inn),
-                            Err(_) => {
-                                *lw = f64::NEG_INFINITY;
-                                failed += 1;
-                            }
-                        }
-                    }
-                    if s.dt > 0.0 {
-                        f.propagate(&s.gyro, s.dt, noise);
-                    }
+        // a star update whose innovation covariance is not positive definite sets the weight to zero
+        self.filters.par_iter_mut().zip(self.lw.par_iter_mut()).enumerate().for_each(|(i, (f, lw))| {
+            let noise = GyroNoise { q: grid.q[i], r: grid.r[i] };
+            for s in block {
+                if let Some(m) = &s.star {
+                    *lw = match f.update_innovation(m) {
+                        Ok(inn) => *lw + lik.log_density(&inn),
+                        Err(_) => f64::NEG_INFINITY,
+                    };
                 }
-                failed
-            })
-            .sum();
-        self.failed_updates += failed;
+                if s.dt > 0.0 {
+                    f.propagate(&s.gyro, s.dt, noise);
+                }
+            }
+        });
         if self.lw.iter().all(|x| *x == f64::NEG_INFINITY) {
             return Err(BankError::InvalidSample { index: 0, what: "every hypothesis' innovation covariance failed".into() });
         }

@@ -373,8 +373,8 @@ impl GpuEngine {
         self.timing =
             EngineTiming { upload_s: (t1 - t0).as_secs_f64(), gpu_s: (t2 - t1).as_secs_f64(), readback_s: t2.elapsed().as_secs_f64() };
         self.tot = *bytemuck::from_bytes::<Totals>(&raw);
-        let centre = if self.kind == Kind::Bias { self.centre } else { [0.0; 3] };
-        let m = self.scales.moments(&self.tot, centre);
+        // the attitude kind stores biases absolute: its centre stays 0
+        let m = self.scales.moments(&self.tot, self.centre);
         if !(m.q_mean.is_finite() && m.r_mean.is_finite() && self.tot.s.is_finite() && self.tot.s > 0.0) {
             return Err(GpuError::Validation(format!("non-finite totals after the block: {:?}", self.tot)));
         }
