@@ -27,10 +27,30 @@ fn all_shaders_validate() {
 #[test]
 fn every_shader_file_is_registered() {
     let dir = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("shaders");
-    let kernels: Vec<&str> = shaders::KERNELS.iter().map(|k| k.name).collect();
     let shared: Vec<&str> = shaders::SHARED.iter().map(|(n, _)| *n).collect();
-    for (sub, table) in [("", kernels), ("shared", shared)] {
-        let mut on_disk: Vec<String> = std::fs::read_dir(dir.join(sub))
+    // kernels live in a folder per hypothesis-filter kind plus reductions/; the folder is the name's prefix
+    let mut subs: Vec<(String, Vec<&str>)> = vec![("shared".into(), shared)];
+    for k in shaders::KERNELS.iter() {
+        let (sub, stem) = k.name.split_once('/').expect("kernel names are FOLDER/STEM");
+        match subs.iter_mut().find(|(s, _)| s == sub) {
+            Some((_, v)) => v.push(stem),
+            None => subs.push((sub.into(), vec![stem])),
+        }
+    }
+    let mut folders: Vec<String> = std::fs::read_dir(&dir)
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .filter(|p| p.is_dir())
+        .map(|p| p.file_name().unwrap().to_str().unwrap().to_string())
+        .collect();
+    folders.sort();
+    let mut named: Vec<String> = subs.iter().map(|(s, _)| s.clone()).collect();
+    named.sort();
+    assert_eq!(folders, named, "folders of shaders/ vs the kernels' prefixes");
+    let loose = std::fs::read_dir(&dir).unwrap().filter(|e| e.as_ref().unwrap().path().extension().is_some_and(|x| x == "wgsl")).count();
+    assert_eq!(loose, 0, "a .wgsl directly in shaders/ belongs in a kind's folder, reductions/ or shared/");
+    for (sub, table) in subs {
+        let mut on_disk: Vec<String> = std::fs::read_dir(dir.join(&sub))
             .unwrap()
             .map(|e| e.unwrap().path())
             .filter(|p| p.extension().and_then(|x| x.to_str()) == Some("wgsl"))
@@ -104,7 +124,7 @@ macro_rules! pin {
 
 #[test]
 fn pod_structs_match_wgsl() {
-    let m = parse("step");
+    let m = parse("bias/step");
     pin!(m, Params, n, stride, base, part_base, k, n_parts, _pad0, _pad1, floor_ln, inv_qref, inv_rref, _pad2);
     pin!(m, Partial, m, idx, s, sq, sq2, sr, sr2, sbx, sby, sbz, _pad0, _pad1);
     pin!(

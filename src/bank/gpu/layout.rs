@@ -152,7 +152,7 @@ pub fn max_chunk_for_cols(max_binding_bytes: u64, max_workgroups: u32, ncols: us
     (by_bytes.min(by_dispatch) / WG) * WG
 }
 
-/// The attitude kind's state (shaders/attitude_step.wgsl): the bias kind's columns where the shared kernels
+/// The attitude kind's state (shaders/attitude/step.wgsl): the bias kind's columns where the shared kernels
 /// read them (bias 0-2, lw 4, Q 5, R 6), the quaternion w, x, y, z at [`ATT_QW`].., the covariance's upper
 /// triangle (21 entries, row by row) at [`ATT_P0`]...
 pub const ATT_QW: usize = 7;
@@ -200,7 +200,7 @@ pub fn attitude_params(p: &mut Params, start: &crate::bank::attitude::AttitudeSt
     };
 }
 
-/// An attitude block as attitude_step.wgsl reads it: (gx, gy, gz, dt) and the reading (w, x, y, z), w = 2
+/// An attitude block as shaders/attitude/step.wgsl reads it: (gx, gy, gz, dt) and the reading (w, x, y, z), w = 2
 /// when the sample has none.
 pub fn pack_attitude_samples(block: &[crate::bank::attitude::AttitudeSample], out: &mut Vec<[f32; 4]>) {
     out.clear();

@@ -55,17 +55,17 @@ struct ChunkBufs {
 /// Which hypothesis filter the GPU bank runs.
 #[derive(Debug, Clone, Copy, PartialEq)]
 enum Kind {
-    /// The paper's scalar bias filter (shaders/step.wgsl).
+    /// The paper's scalar bias filter (shaders/bias/step.wgsl).
     Bias,
-    /// The attitude EKF (shaders/attitude_step.wgsl).
+    /// The attitude EKF (shaders/attitude/step.wgsl).
     Attitude(crate::bank::attitude::AttitudeStart),
 }
 
 impl Kind {
     fn step_kernel(&self) -> &'static str {
         match self {
-            Kind::Bias => "step",
-            Kind::Attitude(_) => "attitude_step",
+            Kind::Bias => "bias/step",
+            Kind::Attitude(_) => "attitude/step",
         }
     }
     fn columns(&self) -> usize {
@@ -196,7 +196,7 @@ impl GpuEngine {
         let totals = mk("totals", std::mem::size_of::<Totals>() as u64, U::STORAGE | U::COPY_DST | U::COPY_SRC);
         let staging = mk("totals readback", std::mem::size_of::<Totals>() as u64, U::MAP_READ | U::COPY_DST);
 
-        let kernels = [kind.step_kernel(), "reduce_lse", "moments", "reduce_moments"]
+        let kernels = [kind.step_kernel(), "reductions/reduce_lse", "reductions/moments", "reductions/reduce_moments"]
             .map(|n| shaders::find(n).expect("embedded shaders are registered"));
         let layouts = kernels.map(|k| bind_group_layout(dev, k));
         let pipelines = [0, 1, 2, 3].map(|i| {
@@ -418,7 +418,7 @@ impl Engine for GpuEngine {
 }
 
 /// The attitude bank on the GPU: the shared host engine with the attitude kind's step kernel
-/// (shaders/attitude_step.wgsl; f32, tolerances in tests/gpu.rs).
+/// (shaders/attitude/step.wgsl; f32, tolerances in tests/gpu.rs).
 pub struct AttitudeGpuEngine {
     engine: GpuEngine,
     /// ln of the evidence so far (see [`Engine::ln_evidence`]), from the totals of each block.

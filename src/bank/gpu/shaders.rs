@@ -26,7 +26,8 @@ pub struct Binding {
     pub access: Access,
 }
 
-/// A kernel: its name (the file shaders/NAME.wgsl, entry point `main`), source and bindings.
+/// A kernel: its name (the file shaders/NAME.wgsl: `KIND/step` per hypothesis-filter kind, `reductions/*`
+/// shared by every kind; entry point `main`), source and bindings.
 #[derive(Debug, Clone, Copy)]
 pub struct Kernel {
     pub name: &'static str,
@@ -47,24 +48,25 @@ const PARAMS: Binding = b(0, "params", Access::Uniform);
 const STEP_BINDINGS: &[Binding] =
     &[PARAMS, b(1, "state", Access::ReadWrite), b(2, "samples", Access::Read), b(3, "parts", Access::ReadWrite), b(4, "tot", Access::Read)];
 
-/// Kernels (shaders/*.wgsl), one entry point `main` each: a block runs a step kernel (`step` for the bias
-/// kind, `attitude_step` for the attitude kind), then `reduce_lse`, `moments` and `reduce_moments`.
+/// Kernels (shaders/KIND/step.wgsl per kind, shaders/reductions/*.wgsl shared), one entry point `main`
+/// each: a block runs its kind's step kernel (`bias/step`, `attitude/step`), then the shared
+/// `reductions/reduce_lse`, `reductions/moments` and `reductions/reduce_moments`.
 pub const KERNELS: [Kernel; 5] = [
-    Kernel { name: "step", source: include_str!("../../../shaders/step.wgsl"), bindings: STEP_BINDINGS },
+    Kernel { name: "bias/step", source: include_str!("../../../shaders/bias/step.wgsl"), bindings: STEP_BINDINGS },
     Kernel {
-        name: "reduce_lse",
-        source: include_str!("../../../shaders/reduce_lse.wgsl"),
+        name: "reductions/reduce_lse",
+        source: include_str!("../../../shaders/reductions/reduce_lse.wgsl"),
         bindings: &[PARAMS, b(3, "parts", Access::Read), b(4, "tot", Access::ReadWrite)],
     },
     Kernel {
-        name: "moments",
-        source: include_str!("../../../shaders/moments.wgsl"),
+        name: "reductions/moments",
+        source: include_str!("../../../shaders/reductions/moments.wgsl"),
         bindings: &[PARAMS, b(1, "state", Access::Read), b(3, "parts", Access::ReadWrite), b(4, "tot", Access::Read)],
     },
-    Kernel { name: "attitude_step", source: include_str!("../../../shaders/attitude_step.wgsl"), bindings: STEP_BINDINGS },
+    Kernel { name: "attitude/step", source: include_str!("../../../shaders/attitude/step.wgsl"), bindings: STEP_BINDINGS },
     Kernel {
-        name: "reduce_moments",
-        source: include_str!("../../../shaders/reduce_moments.wgsl"),
+        name: "reductions/reduce_moments",
+        source: include_str!("../../../shaders/reductions/reduce_moments.wgsl"),
         bindings: &[PARAMS, b(3, "parts", Access::Read), b(4, "tot", Access::ReadWrite)],
     },
 ];

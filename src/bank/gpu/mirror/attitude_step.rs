@@ -1,4 +1,4 @@
-//! Mirror of shaders/attitude_step.wgsl: the same arithmetic in the same order (WGSL's `dot(a, b)` is
+//! Mirror of shaders/attitude/step.wgsl: the same arithmetic in the same order (WGSL's `dot(a, b)` is
 //! `a.x b.x + a.y b.y + a.z b.z`, left to right; `atan2`, `sin`, `cos`, `sqrt` are the platform's).
 #![allow(non_snake_case)]
 use super::shared::*;
@@ -27,7 +27,7 @@ fn utw(i: usize, j: usize) -> usize {
     ut(i, j)
 }
 
-/// shaders/attitude_step.wgsl over one chunk; `samples` holds two vec4 per sample.
+/// shaders/attitude/step.wgsl over one chunk; `samples` holds two vec4 per sample.
 pub fn attitude_step(p: &Params, state: &mut [f32], samples: &[[f32; 4]], parts: &mut [Partial], tot: &Totals) {
     let s = p.stride as usize;
     let rs = p._pad2;

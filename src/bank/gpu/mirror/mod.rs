@@ -40,7 +40,7 @@ pub struct MirrorEngine {
 }
 
 impl MirrorEngine {
-    /// The attitude kind's mirror (shaders/attitude_step.wgsl and the shared reductions).
+    /// The attitude kind's mirror (shaders/attitude/step.wgsl and the shared reductions).
     pub fn attitude(grid: &Grid, cfg: &BankConfig, start: &crate::bank::attitude::AttitudeStart, max_chunk: usize) -> MirrorEngine {
         let mut e = MirrorEngine::new(grid, cfg, max_chunk);
         e.states = e.chunks.iter().map(|c| initial_attitude_state(grid, c, start)).collect();

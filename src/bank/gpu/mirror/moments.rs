@@ -1,8 +1,8 @@
-//! Mirror of shaders/moments.wgsl: the same arithmetic in the same order.
+//! Mirror of shaders/reductions/moments.wgsl: the same arithmetic in the same order.
 use super::shared::*;
 use crate::bank::gpu::layout::*;
 
-/// shaders/moments.wgsl over one chunk.
+/// shaders/reductions/moments.wgsl over one chunk.
 pub fn moments(p: &Params, state: &[f32], parts: &mut [Partial], tot: &Totals) {
     let s = p.stride as usize;
     level1(p, parts, sum_merge, |i| {

@@ -1,8 +1,8 @@
-//! Mirror of shaders/reduce_lse.wgsl: the same arithmetic in the same order.
+//! Mirror of shaders/reductions/reduce_lse.wgsl: the same arithmetic in the same order.
 use super::shared::*;
 use crate::bank::gpu::layout::*;
 
-/// shaders/reduce_lse.wgsl.
+/// shaders/reductions/reduce_lse.wgsl.
 pub fn reduce_lse(p: &Params, parts: &[Partial], tot: &mut Totals) {
     let t = level2(p, parts, lse_merge);
     tot.m = t.m;

@@ -1,8 +1,8 @@
-//! Mirror of shaders/reduce_moments.wgsl: the same arithmetic in the same order.
+//! Mirror of shaders/reductions/reduce_moments.wgsl: the same arithmetic in the same order.
 use super::shared::*;
 use crate::bank::gpu::layout::*;
 
-/// shaders/reduce_moments.wgsl.
+/// shaders/reductions/reduce_moments.wgsl.
 pub fn reduce_moments(p: &Params, parts: &[Partial], tot: &mut Totals) {
     let t = level2(p, parts, sum_merge);
     let inv = 1.0 / t.s;

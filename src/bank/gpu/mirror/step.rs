@@ -1,8 +1,8 @@
-//! Mirror of shaders/step.wgsl: the same arithmetic in the same order.
+//! Mirror of shaders/bias/step.wgsl: the same arithmetic in the same order.
 use super::shared::*;
 use crate::bank::gpu::layout::*;
 
-/// shaders/step.wgsl over one chunk.
+/// shaders/bias/step.wgsl over one chunk.
 pub fn step(p: &Params, state: &mut [f32], samples: &[[f32; 4]], parts: &mut [Partial], tot: &Totals) {
     let s = p.stride as usize;
     level1(p, parts, lse_merge, |i| {
