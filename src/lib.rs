@@ -6,7 +6,8 @@
 //!
 //! Layers (one folder each): [`model`] (gyro model, units, simulator), [`bank`] (the MMAE bank and its
 //! engines), [`attitude`] (quaternions, EKF), [`io`] (files in and out), [`plot`] (figures),
-//! [`pipeline`] (the jobs behind the command line).
+//! [`stats`] (Allan deviation, whiteness tests, special functions), [`pipeline`] (the jobs behind the
+//! command line).
 // Numerical kernels index several structure-of-arrays columns with one loop variable, and `!(a > b)` is
 // used on purpose where a NaN must take the error branch.
 #![allow(clippy::needless_range_loop, clippy::neg_cmp_op_on_partial_ord)]
@@ -18,5 +19,6 @@ pub mod io;
 pub mod model;
 pub mod pipeline;
 pub mod plot;
+pub mod stats;
 
 pub use error::{Error, Result};

@@ -33,7 +33,7 @@ fn off_grid_truth_lands_between_neighbours() {
     // 7 points over 3 decades: spacing 0.5 decade; shift the centre by a quarter decade
     let h = 10f64.powf(0.25);
     let grid = mmae::bank::Grid::centred(7, s.q[0] * h, s.r[0] * h, 3.0).unwrap();
-    let cfg = mmae::bank::BankConfig { p0: s.bias0_sigma.powi(2), floor: 0.0, block_len: 50 };
+    let cfg = mmae::bank::BankConfig { p0: s.bias0_sigma.powi(2), floor: 0.0, block_len: 50, ..Default::default() };
     let mut bank = mmae::bank::Bank::new(grid.clone(), cfg, Backend::Cpu).unwrap();
     let m = bank.process(&samples, |_, _| {}).unwrap();
     let between = |axis: &[f64], v: f64, truth: f64| {

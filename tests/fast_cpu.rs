@@ -21,7 +21,7 @@ fn fast_matches_reference() {
     for (c, (grid, t, block_len, floor, missing, q, r)) in cases.into_iter().enumerate() {
         let seed = 400 + c as u64;
         let s = support::bias_channel(seed, t, q, r, missing);
-        let cfg = BankConfig { p0: 1e-2, floor, block_len };
+        let cfg = BankConfig { p0: 1e-2, floor, block_len, ..Default::default() };
         let mut fast = Bank::with_engine(grid.clone(), cfg, Box::new(FastEngine::new(&grid, &cfg))).unwrap();
         let mut refe = Bank::with_engine(grid.clone(), cfg, Box::new(ReferenceEngine::new(&grid, &cfg))).unwrap();
         let mut worst = 0f64;
@@ -72,7 +72,7 @@ fn fast_attitude_matches_reference() {
         let stars = star_readings(&rec, &StarTracker { rate_hz: 5.0, sigma_rad: 1e-3 }, 7);
         let (samples, _, start) = mmae::pipeline::attitude_bank::samples(&rec, &stars, 1e-3, 0.01, lik);
         let grid = Grid::log_spaced(nq, nr, (1e-14, 1e-6), (1e-7, 1e-2)).unwrap();
-        let cfg = BankConfig { p0: 1e-4, floor, block_len };
+        let cfg = BankConfig { p0: 1e-4, floor, block_len, ..Default::default() };
         let mut fast = Bank::with_engine(grid.clone(), cfg, Box::new(AttitudeFastEngine::new(&grid, &cfg, &start))).unwrap();
         let mut refe = Bank::with_engine(grid.clone(), cfg, Box::new(AttitudeReferenceEngine::new(&grid, &cfg, &start))).unwrap();
         let (a, b) = (fast.process(&samples, |_, _| {}).unwrap(), refe.process(&samples, |_, _| {}).unwrap());

@@ -65,7 +65,7 @@ fn gpu_matches_f32_mirror() {
         let seed = 100 + c as u64;
         println!("case {c}: {} hypotheses, {t} samples, block {block_len}, floor {floor:e}, chunk {chunk:?}, seed {seed}", grid.len());
         let s = support::bias_channel(seed, t, 1e-8, 1e-4, missing);
-        let cfg = BankConfig { p0: 1e-2, floor, block_len };
+        let cfg = BankConfig { p0: 1e-2, floor, block_len, ..Default::default() };
         let (g, mut gb) = run(&grid, cfg, gpu(ctx, &grid, &cfg, chunk), &s);
         let (m, mut mb) = run(&grid, cfg, Box::new(MirrorEngine::new(&grid, &cfg, chunk.unwrap_or(usize::MAX))), &s);
         println!("  engine {}", gb.engine_name());
@@ -97,7 +97,7 @@ fn gpu_matches_f64_reference() {
         let (q, r) = (1e-8, 1e-4);
         let grid = Grid::log_spaced(n, n, (1e-10, 1e-6), (3e-5, 3e-4)).unwrap();
         let s = support::bias_channel(seed, 100_000, q, r, 0);
-        let cfg = BankConfig { p0: 1e-2, floor: 0.0, block_len: 100 };
+        let cfg = BankConfig { p0: 1e-2, floor: 0.0, block_len: 100, ..Default::default() };
         let t0 = std::time::Instant::now();
         let (g, _) = run(&grid, cfg, gpu(ctx, &grid, &cfg, None), &s);
         let t1 = std::time::Instant::now();
@@ -130,7 +130,7 @@ fn million_hypotheses() {
     let seed = 300;
     let grid = Grid::log_spaced(1000, 1000, (1e-10, 1e-6), (3e-5, 3e-4)).unwrap();
     let s = support::bias_channel(seed, 10_000, 1e-8, 1e-4, 0);
-    let cfg = BankConfig { p0: 1e-2, floor: 0.0, block_len: 1000 };
+    let cfg = BankConfig { p0: 1e-2, floor: 0.0, block_len: 1000, ..Default::default() };
     let t0 = std::time::Instant::now();
     let (g, gb) = run(&grid, cfg, gpu(ctx, &grid, &cfg, Some(300_000)), &s);
     let t1 = std::time::Instant::now();
@@ -178,7 +178,7 @@ fn attitude_gpu_matches_f64_reference() {
         let (smp, mut start) = attitude_record(300 + c as u64, 60.0);
         start.likelihood = lik;
         let grid = Grid::log_spaced(13, 25, (1e-18, 1e-6), (1e-7, 1e-1)).unwrap();
-        let cfg = BankConfig { p0: 1e-4, floor: 0.0, block_len: 1000 };
+        let cfg = BankConfig { p0: 1e-4, floor: 0.0, block_len: 1000, ..Default::default() };
         let g = AttitudeGpuEngine::with_context(ctx, &grid, &cfg, &start, GpuOptions::default()).unwrap();
         let mut gb = Bank::with_engine(grid.clone(), cfg, Box::new(g)).unwrap();
         let mut fb = Bank::with_engine(grid.clone(), cfg, Box::new(AttitudeReferenceEngine::new(&grid, &cfg, &start))).unwrap();
@@ -215,7 +215,7 @@ fn attitude_gpu_matches_f32_mirror() {
         let (smp, mut start) = attitude_record(310 + c as u64, 30.0);
         start.likelihood = lik;
         let grid = Grid::log_spaced(13, 25, (1e-18, 1e-6), (1e-7, 1e-1)).unwrap();
-        let cfg = BankConfig { p0: 1e-4, floor: 0.0, block_len };
+        let cfg = BankConfig { p0: 1e-4, floor: 0.0, block_len, ..Default::default() };
         let g = AttitudeGpuEngine::with_context(ctx, &grid, &cfg, &start, GpuOptions { max_chunk: chunk, ..Default::default() }).unwrap();
         let m = MirrorEngine::attitude(&grid, &cfg, &start, chunk.unwrap_or(usize::MAX));
         let mut gb = Bank::with_engine(grid.clone(), cfg, Box::new(g)).unwrap();

@@ -13,7 +13,7 @@
 // Q at 5, R at 6; column 3 unused), then the quaternion w, x, y, z (ATT_QW..) and the 21 entries of the
 // covariance's upper triangle, row by row (ATT_P0..).
 // Samples: two vec4 per sample, (gx, gy, gz, dt) and the reading (w, x, y, z), w = 2 when there is none.
-// Params._pad2 holds the star variance rs and Params._pad0 the bits of the likelihood's nu (0 = Gaussian);
+// Params.kind_f holds the star variance rs and Params._pad0 the bits of the likelihood's nu (0 = Gaussian);
 // the other fields are those the shared kernels read.
 // #import bank_layout
 
@@ -57,7 +57,7 @@ fn main(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(local_invocation
         }
         let qn = state[COL_Q * s + i];
         let rn = state[COL_R * s + i];
-        let rs = params._pad2;
+        let rs = params.kind_f;
         let nu = bitcast<f32>(params._pad0);
         let lw0 = max(state[COL_LW * s + i] - tot.shift, params.floor_ln) - tot.post_shift;
         var acc = 0.0;

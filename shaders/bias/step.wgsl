@@ -6,8 +6,8 @@
 // may treat float arithmetic as reassociable and drop the compensation (on llvmpipe the GPU's result did
 // not change when we removed it), so the CPU mirror could not follow; a loop-carried sum cannot be
 // reordered). Each sample's term is Eq. 4 shifted by a
-// constant common to every hypothesis, -1/2 (3 ln(2 pi R_c) - 3) (R_c = the last block's E[R], 3 =
-// E[chi2_3]), which cancels in the normalisation (Eq. 3) but keeps the f32 sums of the hypotheses near the
+// constant common to every hypothesis, -1/2 (m ln(2 pi R_c) - m) (R_c = the last block's E[R], m = 3 =
+// E[chi2_3], or m = 1 for a per-axis bank), which cancels in the normalisation (Eq. 3) but keeps the f32 sums of the hypotheses near the
 // posterior's peak near zero: unshifted, a 100-sample block adds about 1.4e3 to every log weight, and an ulp
 // there (1.2e-4) would dominate the GPU-CPU difference. The previous block's normalisation and floor are applied lazily at the start:
 // lw = max(lw - shift, floor_ln) - post_shift (bank module docs, steps 2-3; shift = quant(sub), see
@@ -35,6 +35,7 @@ fn main(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(local_invocation
         let q = state[COL_Q * s + i];
         let r = state[COL_R * s + i];
         let inv_rc = params.inv_rref / tot.cr;
+        let m = params.kind_f; // measurement dimension: 3, or 1 for a per-axis bank (z in x, zeros in y, z)
         let lw0 = max(state[COL_LW * s + i] - tot.shift, params.floor_ln) - tot.post_shift;
         var acc = 0.0;
         for (var j = 0u; j < params.k; j = j + 1u) {
@@ -50,7 +51,7 @@ fn main(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(local_invocation
             let res = smp.xyz - b;
             b = b + kg * res;
             p = p * r * inv + q;
-            let term = -0.5 * (3.0 * ln_acc(sv * inv_rc) + dot(res, res) * inv - 3.0);
+            let term = -0.5 * (m * ln_acc(sv * inv_rc) + dot(res, res) * inv - m);
             acc = acc + term;
         }
         let lw = lw0 + acc;

@@ -31,7 +31,7 @@ struct Params {
     floor_ln: f32,   // ln(probability floor), or NEG_BIG for no floor
     inv_qref: f32,   // 1 / Q_ref: moments are taken of Q / Q_ref (Q_ref = the grid's geometric mean)
     inv_rref: f32,   // 1 / R_ref
-    _pad2: f32,
+    kind_f: f32,     // per kind: the bias kind's measurement dimension m (3, or 1 per axis); the attitude kind's star variance
 }
 
 // One workgroup's partial reduction. The step kernel fills (m, idx, s): the running max of the raw log

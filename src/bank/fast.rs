@@ -42,13 +42,15 @@ struct Tile {
     lw: [f64; TILE],
     q: [f64; TILE],
     r: [f64; TILE],
-    // steady-state constants (valid when `steady`): gain P/S, -3/2 (ln 2pi + ln S), -1/(2 S)
+    // steady-state constants (valid when `steady`): gain P/S, -m/2 (ln 2pi + ln S), -1/(2 S)
     kg: [f64; TILE],
     c_ln: [f64; TILE],
     c_e2: [f64; TILE],
     /// Valid lanes (the last tile may be partial; padding lanes copy lane 0 and are ignored).
     n: usize,
     steady: bool,
+    /// Measurement dimension m (BankConfig::axes): the ln S terms count m times.
+    m: f64,
 }
 
 /// One tile's reduction after a block, relative to its max log weight.
@@ -173,11 +175,11 @@ fn transient_block(t: &mut Tile, sub: f64, z: &[[f64; 3]], valid: &[bool]) {
             t.bz[h] = kg.mul_add(rz, t.bz[h]);
             let e2 = rz.mul_add(rz, ry.mul_add(ry, rx * rx));
             t.p[h] = (t.p[h] * t.r[h]).mul_add(inv, t.q[h]);
-            lsum[h] += 3.0 * ln_fast(sv) + e2 * inv;
+            lsum[h] += t.m * ln_fast(sv) + e2 * inv;
         }
     }
     for h in 0..TILE {
-        t.lw[h] = (t.lw[h] - sub) - 0.5 * (3.0 * nvalid * LN_2PI + lsum[h]);
+        t.lw[h] = (t.lw[h] - sub) - 0.5 * (t.m * nvalid * LN_2PI + lsum[h]);
     }
 }
 
@@ -193,7 +195,7 @@ fn check_converged(t: &mut Tile) {
         for h in 0..TILE {
             let sv = t.p[h] + t.r[h];
             t.kg[h] = t.p[h] / sv;
-            t.c_ln[h] = -1.5 * (LN_2PI + sv.ln());
+            t.c_ln[h] = -0.5 * t.m * (LN_2PI + sv.ln());
             t.c_e2[h] = -0.5 / sv;
         }
         t.steady = true;
@@ -410,6 +412,7 @@ impl FastEngine {
                     c_e2: [0.0; TILE],
                     n: len,
                     steady: false,
+                    m: cfg.axes as f64,
                 }
             })
             .collect();

@@ -13,6 +13,13 @@ pub const LN_2PI: f64 = 1.837_877_066_409_345_5;
 /// `p` holds the *prior* variance P^- for the current sample.
 #[inline]
 pub fn kf_step(b: &mut [f64; 3], p: &mut f64, q: f64, r: f64, s: &Sample) -> f64 {
+    kf_step_m(b, p, q, r, s, 3.0)
+}
+
+/// [`kf_step`] with measurement dimension `m` (3, or 1 for a per-axis bank with the axis in `z[0]` and
+/// zeros elsewhere; see [`super::BankConfig::axes`]): -1/2 (m ln(2 pi S) + |r|^2 / S).
+#[inline]
+pub fn kf_step_m(b: &mut [f64; 3], p: &mut f64, q: f64, r: f64, s: &Sample, m: f64) -> f64 {
     if !s.valid {
         *p += q;
         return 0.0;
@@ -27,7 +34,7 @@ pub fn kf_step(b: &mut [f64; 3], p: &mut f64, q: f64, r: f64, s: &Sample) -> f64
         b[a] += k * res;
     }
     *p = *p * r * inv + q;
-    -0.5 * (3.0 * (LN_2PI + sv.ln()) + e2 * inv)
+    -0.5 * (m * (LN_2PI + sv.ln()) + e2 * inv)
 }
 
 /// Total log-likelihood of `samples` under (q, r) with bias prior N(0, p0) per axis.
@@ -43,8 +50,19 @@ pub fn log_likelihood(samples: &[Sample], q: f64, r: f64, p0: f64) -> f64 {
 /// fast engine's steady-state shortcut, [`super::fast`]). A missing sample (predict only) changes P and
 /// resumes the full recursion. Agrees with [`log_likelihood`] to rounding (tested: 1e-12 relative).
 pub fn log_likelihood_fast(samples: &[Sample], q: f64, r: f64, p0: f64) -> f64 {
+    log_likelihood_axes(samples, &[0, 1, 2], q, r, p0)
+}
+
+/// [`log_likelihood_fast`] summed over the listed axes only (`&[0]` for a per-axis bank's samples, whose
+/// axis sits in `z[0]`; see [`super::BankConfig::axes`]).
+pub fn log_likelihood_axes(samples: &[Sample], axes: &[usize], q: f64, r: f64, p0: f64) -> f64 {
     use rayon::prelude::*;
-    (0..3usize).into_par_iter().map(|a| axis_log_likelihood(samples, a, q, r, p0)).sum()
+    axes.par_iter().map(|&a| axis_log_likelihood(samples, a, q, r, p0)).sum()
+}
+
+/// The axes a bank of measurement dimension `m` (1 or 3) reads: `z[0..m]`.
+pub fn axes_of(m: usize) -> &'static [usize] {
+    &[0, 1, 2][..m.clamp(1, 3)]
 }
 
 fn axis_log_likelihood(samples: &[Sample], a: usize, q: f64, r: f64, p0: f64) -> f64 {
@@ -90,6 +108,25 @@ fn axis_log_likelihood(samples: &[Sample], a: usize, q: f64, r: f64, p0: f64) ->
     total
 }
 
+/// The normalised innovations (z - b^-) / sqrt(P^- + R) of axis `a`'s filter under (q, r), for each valid
+/// sample (for the whiteness test of [`crate::stats::whiteness`]).
+pub fn normalised_innovations(samples: &[Sample], a: usize, q: f64, r: f64, p0: f64) -> Vec<f64> {
+    let (mut b, mut p) = (0.0f64, p0);
+    let mut out = Vec::with_capacity(samples.len());
+    for s in samples {
+        if !s.valid {
+            p += q;
+            continue;
+        }
+        let sv = p + r;
+        let res = s.z[a] - b;
+        out.push(res / sv.sqrt());
+        b += p / sv * res;
+        p = p * r / sv + q;
+    }
+    out
+}
+
 /// Steady-state prior variance of the scalar filter: the positive root of P^2 - Q P - Q R = 0
 /// (the discrete Riccati equation P = (P R / (P + R)) + Q).
 pub fn riccati_prior(q: f64, r: f64) -> f64 {
@@ -116,10 +153,15 @@ pub struct MlFit {
 /// `on_pass(passes, best)` is called after each likelihood pass (for a progress counter), with the best
 /// log-likelihood so far.
 pub fn ml_fit(samples: &[Sample], q0: f64, r0: f64, p0: f64, on_pass: &(dyn Fn(usize, f64) + Sync)) -> MlFit {
+    ml_fit_axes(samples, &[0, 1, 2], q0, r0, p0, on_pass)
+}
+
+/// [`ml_fit`] of the likelihood summed over `axes` only ([`log_likelihood_axes`]).
+pub fn ml_fit_axes(samples: &[Sample], axes: &[usize], q0: f64, r0: f64, p0: f64, on_pass: &(dyn Fn(usize, f64) + Sync)) -> MlFit {
     let passes = std::sync::atomic::AtomicUsize::new(0);
     let best = std::sync::Mutex::new(f64::NEG_INFINITY);
     let f = |x: [f64; 2]| {
-        let v = log_likelihood_fast(samples, x[0].exp(), x[1].exp(), p0);
+        let v = log_likelihood_axes(samples, axes, x[0].exp(), x[1].exp(), p0);
         let n = passes.fetch_add(1, std::sync::atomic::Ordering::Relaxed) + 1;
         let mut b = best.lock().unwrap_or_else(|e| e.into_inner());
         if v > *b {

@@ -4,7 +4,7 @@
 use rayon::prelude::*;
 
 use super::grid::Grid;
-use super::likelihood::kf_step;
+use super::likelihood::kf_step_m;
 use super::types::{BankConfig, BankError, Engine, Moments, Sample};
 
 /// Memory per hypothesis [bytes]: the bias (3 f64), P, the log weight, and the engine's own copy of Q, R.
@@ -19,12 +19,21 @@ pub struct ReferenceEngine {
     p: Vec<f64>,
     /// Normalised log posterior.
     lw: Vec<f64>,
+    /// Measurement dimension (BankConfig::axes).
+    m: f64,
 }
 
 impl ReferenceEngine {
     pub fn new(grid: &Grid, cfg: &BankConfig) -> Self {
         let n = grid.len();
-        ReferenceEngine { grid: grid.clone(), floor: cfg.floor, b: vec![[0.0; 3]; n], p: vec![cfg.p0; n], lw: vec![-(n as f64).ln(); n] }
+        ReferenceEngine {
+            grid: grid.clone(),
+            floor: cfg.floor,
+            m: cfg.axes as f64,
+            b: vec![[0.0; 3]; n],
+            p: vec![cfg.p0; n],
+            lw: vec![-(n as f64).ln(); n],
+        }
     }
 }
 
@@ -77,11 +86,11 @@ impl Engine for ReferenceEngine {
     }
 
     fn step_block(&mut self, block: &[Sample]) -> Result<Moments, BankError> {
-        let (gq, gr) = (&self.grid.q, &self.grid.r);
+        let (gq, gr, m) = (&self.grid.q, &self.grid.r, self.m);
         (&mut self.b, &mut self.p, &mut self.lw).into_par_iter().enumerate().with_min_len(64).for_each(|(i, (b, p, lw))| {
             let mut acc = 0.0;
             for s in block {
-                acc += kf_step(b, p, gq[i], gr[i], s);
+                acc += kf_step_m(b, p, gq[i], gr[i], s, m);
             }
             *lw += acc;
         });
@@ -127,7 +136,7 @@ mod tests {
         let grid = Grid::log_spaced(5, 4, (1e-9, 1e-6), (3e-5, 3e-4)).unwrap();
         let s = data(3, 400, 1e-7, 1e-4);
         for block_len in [1, 7, 400] {
-            let cfg = BankConfig { p0: 1e-4, floor: 0.0, block_len };
+            let cfg = BankConfig { p0: 1e-4, floor: 0.0, block_len, ..Default::default() };
             let mut bank = Bank::new(grid.clone(), cfg, Backend::Reference).unwrap();
             bank.process(&s, |_, _| {}).unwrap();
             let p = bank.posterior().unwrap();
@@ -145,7 +154,7 @@ mod tests {
     fn floor_keeps_weights_recoverable_and_normalised() {
         let grid = Grid::log_spaced(3, 3, (1e-9, 1e-6), (1e-5, 1e-3)).unwrap();
         let s = data(4, 3000, 1e-9, 1e-5);
-        let cfg = BankConfig { p0: 1e-4, floor: 1e-6, block_len: 1 };
+        let cfg = BankConfig { p0: 1e-4, floor: 1e-6, block_len: 1, ..Default::default() };
         let mut bank = Bank::new(grid, cfg, Backend::Reference).unwrap();
         bank.process(&s, |_, _| {}).unwrap();
         let p = bank.posterior().unwrap();

@@ -51,11 +51,16 @@ pub struct BankConfig {
     pub floor: f64,
     /// Samples per block: normalisation, floor and moments happen once per block (1 = every sample).
     pub block_len: usize,
+    /// The bias kind's measurement dimension m in Eq. 4: 3 (the paper: the three axes share (Q, R) and
+    /// their likelihoods add) or 1 (a per-axis bank: the axis' readings in `Sample::z[0]`, the other two
+    /// zero). With zeros there, those axes' residuals stay exactly 0, so m scales only the ln S term:
+    /// each sample adds -m/2 ln(2 pi S) - |r|^2 / (2 S). The attitude kind ignores it.
+    pub axes: usize,
 }
 
 impl Default for BankConfig {
     fn default() -> Self {
-        BankConfig { p0: 1e-2, floor: 0.0, block_len: 1 }
+        BankConfig { p0: 1e-2, floor: 0.0, block_len: 1, axes: 3 }
     }
 }
 

@@ -243,6 +243,10 @@ pub struct IdentifyArgs {
     pub input: InputArgs,
     #[command(flatten)]
     pub bank: BankArgs,
+    /// Only the pooled bank (one (Q, R) shared by the three axes, as in the paper); by default each axis
+    /// also gets its own bank and the axes-equal test.
+    #[arg(long)]
+    pub pooled_only: bool,
     #[command(flatten)]
     pub output: OutputArgs,
     #[command(flatten)]

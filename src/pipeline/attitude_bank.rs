@@ -78,7 +78,7 @@ pub fn identify(
     run: &BankRun,
 ) -> Result<Identification> {
     let (smp, k0, start) = samples(rec, stars, sigma_star, run.sigma_b0, run.likelihood);
-    let cfg = BankConfig { p0: run.sigma_b0 * run.sigma_b0, floor: run.floor, block_len: run.block_len };
+    let cfg = BankConfig { p0: run.sigma_b0 * run.sigma_b0, floor: run.floor, block_len: run.block_len, ..Default::default() };
     let (engine, note) = run.backend.attitude_engine(&grid, &cfg, &start)?;
     if let Some(n) = note {
         super::progress::note_once(&n);

@@ -118,7 +118,7 @@ pub const WARMUP: usize = 20_000;
 fn measure(backend: Backend, n: usize, mode: &'static str, opt: &BenchOptions, data: &[Sample]) -> Result<Row> {
     let grid = peer_grid(n)?;
     let block = block_len(mode, opt);
-    let cfg = BankConfig { p0: 1e-2, floor: 0.0, block_len: block };
+    let cfg = BankConfig { p0: 1e-2, floor: 0.0, block_len: block, ..Default::default() };
     let (e, _) = backend.engine(&grid, &cfg)?;
     measure_engine(e, backend, n, mode, opt, data, WARMUP, bytes_per_hypothesis(backend), true)
 }
@@ -145,7 +145,7 @@ fn measure_attitude(
     let k = peer_side(n as u64)?;
     let grid = Grid::log_spaced(k, k, (1e-14, 1e-6), (1e-7, 1e-2))?;
     let block = block_len(mode, opt);
-    let cfg = BankConfig { p0: 1e-4, floor: 0.0, block_len: block };
+    let cfg = BankConfig { p0: 1e-4, floor: 0.0, block_len: block, ..Default::default() };
     let (e, _) = backend.attitude_engine(&grid, &cfg, start)?;
     let bytes =
         if backend == Backend::Gpu { gpu::layout::ATT_BYTES_PER_HYPOTHESIS } else { backend.attitude_bytes_per_hypothesis() as f64 };

@@ -212,7 +212,9 @@ fn load(i: &InputArgs) -> Result<(Recording, WRef, Vec<Sample>, OffsetUsed)> {
     Ok((rec, w, samples, used))
 }
 
-fn identify_samples(rec: &Recording, samples: &[Sample], spec: &GridSpec, b: &BankArgs, c: &Common) -> Result<Identification> {
+/// Identifies (Q, R) from `samples` with a bank of measurement dimension `axes` (3 pooled; 1 for one
+/// axis' [`super::identify::axis_samples`]).
+fn identify_samples(rec: &Recording, samples: &[Sample], spec: &GridSpec, b: &BankArgs, c: &Common, axes: usize) -> Result<Identification> {
     let p0 = b.bias_prior_sigma * b.bias_prior_sigma;
     let (nq, nr) = spec.shape.unwrap_or(AUTO_SHAPE);
     // again with the data's size: the histories hold E[Q], E[R] per sample
@@ -223,11 +225,11 @@ fn identify_samples(rec: &Recording, samples: &[Sample], spec: &GridSpec, b: &Ba
             (g, None, format!("{nq}x{nr} log-spaced over the given ranges"))
         }
         _ => {
-            let (g, ml, how) = auto_grid(samples, spec, p0, progress(c), &rec.source)?;
+            let (g, ml, how) = auto_grid(samples, spec, p0, progress(c), &rec.source, axes)?;
             (g, Some(ml), how)
         }
     };
-    let cfg = BankConfig { p0, floor: b.floor, block_len: b.block };
+    let cfg = BankConfig { p0, floor: b.floor, block_len: b.block, axes };
     let opt = RunOptions { cfg, backend: c.backend, record_hypotheses: false, max_points: 2000, progress: progress(c) };
     let id = run_bank(samples, &rec.t, grid, how, ml, &opt)?;
     report::check_identification(&id, rec.dt())?;
@@ -248,10 +250,22 @@ pub fn identify(a: IdentifyArgs) -> Result<()> {
     let out = plan_out(&a.output, a.common.force, report::IDENTIFICATION_FILES)?;
     let (rec, w, samples, _offset) = load(&a.input)?;
     let t_load = t0.elapsed().as_secs_f64();
-    let id = identify_samples(&rec, &samples, &spec, &a.bank, &a.common)?;
+    let id = identify_samples(&rec, &samples, &spec, &a.bank, &a.common, 3)?;
+    // one bank per axis (the pooled one assumes the axes share their noise), and the test of that assumption
+    let per_axis: Vec<Identification> = if a.pooled_only {
+        Vec::new()
+    } else {
+        (0..3)
+            .map(|ax| identify_samples(&rec, &super::identify::axis_samples(&samples, ax), &spec, &a.bank, &a.common, 1))
+            .collect::<Result<_>>()?
+    };
+    let axes_test = super::axes::AxesTest::from_fits(&id, &per_axis);
     let dt = rec.dt();
     let truth = rec.truth_qr.map(|(q, r)| (q[0], r[0]));
     let mut warnings = super::warnings::implausible_noise("identification", id.moments.q_mean, id.moments.r_mean, dt);
+    for (ax, i) in per_axis.iter().enumerate() {
+        warnings.extend(super::warnings::implausible_noise(&format!("axis {}", AXIS_NAMES[ax]), i.moments.q_mean, i.moments.r_mean, dt));
+    }
     if w == WRef::Rest {
         warnings.extend(super::warnings::rest_phases_joined(&rec));
     }
@@ -260,23 +274,47 @@ pub fn identify(a: IdentifyArgs) -> Result<()> {
     if let Some(o) = &out {
         files = report::write_identification_outputs(o, &id, truth)?;
     }
+    let axes_json: Vec<_> = per_axis
+        .iter()
+        .enumerate()
+        .map(|(ax, i)| {
+            let mut v = report::identification_json(i, dt);
+            v["axis"] = json!(AXIS_NAMES[ax]);
+            v
+        })
+        .collect();
+    let mut ident = report::identification_json(&id, dt);
+    if !per_axis.is_empty() {
+        ident["axes"] = json!(axes_json);
+    }
+    ident["axes_equal_test"] = axes_test.map(|t| t.json()).unwrap_or(serde_json::Value::Null);
     let summary = json!({
         "command": "identify",
         "mmae_version": env!("CARGO_PKG_VERSION"),
         "source": rec.source,
         "data": {"samples": rec.len(), "used_samples": samples.iter().filter(|s| s.valid).count(), "dt_s": dt, "duration_s": rec.t[rec.len() - 1] - rec.t[0], "w_ref": w.name()},
-        "identification": report::identification_json(&id, dt),
+        "identification": ident,
         "truth": truth.map(|(q, r)| json!({"q": q, "r": r})),
         "warnings": warnings,
-        "timings_s": {"load_s": t_load, "bank_s": id.bank_seconds, "total_s": t0.elapsed().as_secs_f64()},
+        "timings_s": {"load_s": t_load, "bank_s": id.bank_seconds + per_axis.iter().map(|i| i.bank_seconds).sum::<f64>(), "total_s": t0.elapsed().as_secs_f64()},
         "files": files,
     });
     let mut rows =
         vec![("file".into(), rec.source.clone()), ("samples, w_ref".into(), format!("{} at {:.4} s, {}", rec.len(), dt, w.name()))];
+    rows.push(("pooled (the paper: one (Q, R) for all axes)".into(), String::new()));
     rows.extend(report::identification_rows(&id, dt, truth));
     rows.push(("grid".into(), id.grid_how.clone()));
+    for (ax, i) in per_axis.iter().enumerate() {
+        rows.push((format!("axis {}", AXIS_NAMES[ax]), report::axis_row(i, dt)));
+    }
+    if let Some(t) = &axes_test {
+        rows.push(("axes equal?".into(), t.words()));
+    }
     report::finish(out.as_ref(), &summary, a.output.json, "mmae identify", &rows)
 }
+
+/// Axis names in summary.json and tables.
+pub const AXIS_NAMES: [&str; 3] = ["x", "y", "z"];
 
 /// The files `mmae attitude` writes beside the identification's.
 pub const ATTITUDE_FILES: &[&str] = &["attitude_error.png", "attitude.csv", "attitude_bank_posterior.png", "rms_over_grid.png"];
@@ -369,7 +407,7 @@ pub fn attitude(a: AttitudeArgs) -> Result<()> {
     // the paper's two-stage scheme, the bias channel's online E[Q], E[R]: it needs a reference rate (the
     // truth's, or rest phases), so without a truth it runs only when --w-ref says how
     let run_bias_channel = has_truth || a.input.w_ref.is_some() || rec.moving.is_some();
-    let id = if run_bias_channel { Some(identify_samples(&rec, &samples, &spec, &a.bank, &a.common)?) } else { None };
+    let id = if run_bias_channel { Some(identify_samples(&rec, &samples, &spec, &a.bank, &a.common, 3)?) } else { None };
     // the attitude bank
     let how = format!("{anq}x{anr} log-spaced over Q {:e}:{:e}, R {:e}:{:e}", aq.0, aq.1, ar.0, ar.1);
     let lik = match a.att_likelihood {

@@ -1,7 +1,7 @@
 //! Identification of (Q, R) from a bias channel: grid choice, the bank run with its time histories, and the
 //! maximum-likelihood / Cramer-Rao check.
 use crate::attitude::GyroNoise;
-use crate::bank::likelihood::{ml_fit, MlFit};
+use crate::bank::likelihood::{axes_of, ml_fit_axes, MlFit};
 use crate::bank::{Backend, Bank, BankConfig, BankSample, Grid, Moments, Sample};
 use crate::pipeline::error::PipelineError;
 use crate::pipeline::progress::Progress;
@@ -20,17 +20,18 @@ pub const AUTO_SHAPE: (usize, usize) = (64, 64);
 
 /// Method-of-moments start: for z[k] = b[k] + v[k], D(L) = E[(z[k+L] - z[k])^2] = 2R + L Q. R from
 /// D(1) and D(2) (R = (2 D(1) - D(2)) / 2, exact for the model), Q from the slope between L = 1 and a long
-/// lag L = min(n/20, 10000) (clamped to 1e-6 R when the slope is not positive).
-pub fn moment_start(samples: &[Sample]) -> (f64, f64) {
+/// lag L = min(n/20, 10000) (clamped to 1e-6 R when the slope is not positive). `m`: the axes read,
+/// `z[0..m]` (3 pooled, 1 for a per-axis bank's samples).
+pub fn moment_start(samples: &[Sample], m: usize) -> (f64, f64) {
     let d = |l: usize| {
         let (mut s, mut c) = (0.0, 0usize);
         for k in 0..samples.len().saturating_sub(l) {
             let (a, b) = (&samples[k], &samples[k + l]);
             if a.valid && b.valid {
-                for i in 0..3 {
+                for i in 0..m {
                     s += (b.z[i] - a.z[i]).powi(2);
                 }
-                c += 3;
+                c += m;
             }
         }
         s / c.max(1) as f64
@@ -51,9 +52,10 @@ pub fn moment_start(samples: &[Sample]) -> (f64, f64) {
 ///
 /// `source` names the data in errors: a start or fit that is not finite or not positive (a stuck,
 /// saturated or overflowing channel) is reported against it, not as a grid error.
-pub fn auto_grid(samples: &[Sample], spec: &GridSpec, p0: f64, progress: bool, source: &str) -> Result<(Grid, MlFit, String)> {
+/// `m` is the bank's measurement dimension ([`crate::bank::BankConfig::axes`]).
+pub fn auto_grid(samples: &[Sample], spec: &GridSpec, p0: f64, progress: bool, source: &str, m: usize) -> Result<(Grid, MlFit, String)> {
     let data = |m: String| PipelineError::Data { file: source.to_string(), message: m };
-    let (q0, r0) = moment_start(samples);
+    let (q0, r0) = moment_start(samples, m);
     if !(q0.is_finite() && q0 > 0.0 && r0.is_finite() && r0 > 0.0) {
         return Err(data(format!(
             "the readings' increments give no usable noise estimate (start Q = {q0:e}, R = {r0:e}): a stuck, saturated or overflowing sensor?"
@@ -61,7 +63,7 @@ pub fn auto_grid(samples: &[Sample], spec: &GridSpec, p0: f64, progress: bool, s
         .into());
     }
     let pb = Progress::counter("ML fit", "likelihood passes", progress);
-    let ml = ml_fit(samples, q0, r0, p0, &|n, best| pb.count(n as u64, &format!("best ln L {best:.6e}")));
+    let ml = ml_fit_axes(samples, axes_of(m), q0, r0, p0, &|n, best| pb.count(n as u64, &format!("best ln L {best:.6e}")));
     pb.finish();
     if !(ml.q.is_finite() && ml.q > 0.0 && ml.r.is_finite() && ml.r > 0.0 && ml.log_likelihood.is_finite()) {
         return Err(data(format!(
@@ -89,6 +91,12 @@ pub fn auto_grid(samples: &[Sample], spec: &GridSpec, p0: f64, progress: bool, s
         if spec.shape.is_some() { "density given" } else { "density default" },
     );
     Ok((grid, ml, how))
+}
+
+/// One axis' readings as a per-axis bank reads them: the axis in `z[0]`, zeros in `z[1]`, `z[2]`
+/// (see [`crate::bank::BankConfig::axes`]).
+pub fn axis_samples(samples: &[Sample], a: usize) -> Vec<Sample> {
+    samples.iter().map(|s| Sample { z: [s.z[a], 0.0, 0.0], valid: s.valid }).collect()
 }
 
 /// Time histories of a bank run (decimated to at most `max_points`).

@@ -97,6 +97,20 @@ pub fn identification_rows(id: &Identification, dt: f64, truth: Option<(f64, f64
     rows
 }
 
+/// One table row for a per-axis identification: E[Q], E[R] with spreads, and the ARW.
+pub fn axis_row(id: &Identification, dt: f64) -> String {
+    let m = &id.moments;
+    let sv = units::arw_from_r(m.r_mean, dt);
+    format!(
+        "Q {:.4e} +- {:.2e}, R {:.4e} +- {:.2e}  (ARW {:.3} deg/sqrt(h))",
+        m.q_mean,
+        m.q_std(),
+        m.r_mean,
+        m.r_std(),
+        units::arw_to_deg_per_sqrt_h(sv)
+    )
+}
+
 /// identification.csv, Figs. 4 and 5 (E[Q], E[R] against the truth) and the posterior heat map.
 pub fn write_identification_outputs(out: &OutDir, id: &Identification, truth: Option<(f64, f64)>) -> Result<Vec<String>> {
     let h = &id.history;

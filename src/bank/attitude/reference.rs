@@ -105,7 +105,7 @@ mod tests {
         let stars = star_readings(&rec, &s.star_tracker, 3);
         let grid = Grid::centred(5, s.q[0], s.r[0], 2.0).unwrap();
         let (samples, k0, start) = crate::pipeline::attitude_bank::samples(&rec, &stars, s.star_tracker.sigma_rad, s.bias0_sigma, lik);
-        let cfg = BankConfig { p0: 1.0, floor: 0.0, block_len: 250 };
+        let cfg = BankConfig { p0: 1.0, floor: 0.0, block_len: 250, ..Default::default() };
         let mut bank = Bank::with_engine(grid.clone(), cfg, Box::new(AttitudeReferenceEngine::new(&grid, &cfg, &start))).unwrap();
         let m = bank.process(&samples, |_, _| {}).unwrap();
         let p = bank.posterior().unwrap();

@@ -39,7 +39,9 @@ pub struct Params {
     pub floor_ln: f32,
     pub inv_qref: f32,
     pub inv_rref: f32,
-    pub _pad2: f32,
+    /// Per kind: the bias kind's measurement dimension m ([`crate::bank::BankConfig::axes`]); the attitude
+    /// kind's star variance ([`attitude_params`]).
+    pub kind_f: f32,
 }
 
 /// One workgroup's partial reduction (WGSL `Partial`).
@@ -190,10 +192,10 @@ pub fn initial_attitude_state(grid: &Grid, c: &Chunk, start: &crate::bank::attit
     st
 }
 
-/// The attitude kind's extra constants in `Params`: the star variance in `_pad2`, the Student-t nu's bits
+/// The attitude kind's extra constants in `Params`: the star variance in `kind_f`, the Student-t nu's bits
 /// in `_pad0` (0 = Gaussian).
 pub fn attitude_params(p: &mut Params, start: &crate::bank::attitude::AttitudeStart) {
-    p._pad2 = (start.sigma_star * start.sigma_star) as f32;
+    p.kind_f = (start.sigma_star * start.sigma_star) as f32;
     p._pad0 = match start.likelihood {
         crate::bank::attitude::InnovationLikelihood::Gaussian => 0f32.to_bits(),
         crate::bank::attitude::InnovationLikelihood::StudentT { nu } => (nu as f32).to_bits(),
@@ -220,13 +222,15 @@ pub struct Scales {
     pub q_ref: f64,
     pub r_ref: f64,
     pub floor_ln: f32,
+    /// The bias kind's measurement dimension ([`crate::bank::BankConfig::axes`]).
+    pub axes: usize,
 }
 
 impl Scales {
     pub fn new(grid: &Grid, cfg: &BankConfig) -> Scales {
         let gm = |v: &[f64]| (v.iter().map(|x| x.ln()).sum::<f64>() / v.len() as f64).exp();
         let floor_ln = if cfg.floor > 0.0 { cfg.floor.ln() as f32 } else { NEG_BIG };
-        Scales { q_ref: gm(&grid.q), r_ref: gm(&grid.r), floor_ln }
+        Scales { q_ref: gm(&grid.q), r_ref: gm(&grid.r), floor_ln, axes: cfg.axes }
     }
 
     pub fn params(&self, c: &Chunk, n_parts: usize, k: usize) -> Params {
@@ -242,7 +246,7 @@ impl Scales {
             floor_ln: self.floor_ln,
             inv_qref: (1.0 / self.q_ref) as f32,
             inv_rref: (1.0 / self.r_ref) as f32,
-            _pad2: 0.0,
+            kind_f: self.axes as f32, // the attitude kind overwrites it (attitude_params)
         }
     }
 

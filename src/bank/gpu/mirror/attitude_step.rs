@@ -30,7 +30,7 @@ fn utw(i: usize, j: usize) -> usize {
 /// shaders/attitude/step.wgsl over one chunk; `samples` holds two vec4 per sample.
 pub fn attitude_step(p: &Params, state: &mut [f32], samples: &[[f32; 4]], parts: &mut [Partial], tot: &Totals) {
     let s = p.stride as usize;
-    let rs = p._pad2;
+    let rs = p.kind_f;
     let nu = f32::from_bits(p._pad0);
     level1(p, parts, lse_merge, |i| {
         let mut b = [state[COL_BX * s + i], state[COL_BY * s + i], state[COL_BZ * s + i]];

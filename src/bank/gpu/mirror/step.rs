@@ -11,6 +11,7 @@ pub fn step(p: &Params, state: &mut [f32], samples: &[[f32; 4]], parts: &mut [Pa
         let q = state[COL_Q * s + i];
         let r = state[COL_R * s + i];
         let inv_rc = p.inv_rref / tot.cr;
+        let m = p.kind_f;
         let lw0 = (state[COL_LW * s + i] - tot.shift).max(p.floor_ln) - tot.post_shift;
         let mut acc = 0f32;
         for smp in &samples[..p.k as usize] {
@@ -27,7 +28,7 @@ pub fn step(p: &Params, state: &mut [f32], samples: &[[f32; 4]], parts: &mut [Pa
             }
             pv = pv * r * inv + q;
             let d = res[0] * res[0] + res[1] * res[1] + res[2] * res[2];
-            let term = -0.5 * (3.0 * ln_acc(sv * inv_rc) + d * inv - 3.0);
+            let term = -0.5 * (m * ln_acc(sv * inv_rc) + d * inv - m);
             acc += term;
         }
         let lw = lw0 + acc;

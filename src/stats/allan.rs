@@ -1,0 +1,384 @@
+//! Overlapping Allan deviation of a rate record, its confidence intervals and the IEEE Std 952
+//! coefficients, and the Allan deviation implied by the paper's noise model.
+//!
+//! Definitions (IEEE Std 952-1997 Annex C; NIST SP 1065, W. J. Riley 2008, Sec. 5.2.4): for rate samples
+//! y[0..n] [rad/s] at interval tau0 and the cumulative sum c[0] = 0, c[k] = y[0] + ... + y[k-1] (the angle
+//! in units of tau0), the overlapping Allan variance at averaging factor m (tau = m tau0) is
+//!
+//!   AVAR(m) = sum_{i=0}^{N-2m-1} (c[i+2m] - 2 c[i+m] + c[i])^2 / (2 m^2 (N - 2m)),   N = n + 1,
+//!
+//! the estimator allantools' `oadev` computes (frequency data in, its phase = c tau0 with a leading 0).
+//! The record's mean is subtracted before the sum: it cancels exactly in the second difference, and the
+//! angle then stays near zero, so the sum loses no digits to a large bias (agreement with allantools on
+//! the same samples: tests/peers.rs, 1e-9 relative).
+//!
+//! Confidence intervals: chi-square with the equivalent degrees of freedom (EDF) of the noise type that
+//! dominates at each tau. The noise type is identified by the lag-1 autocorrelation of the m-averaged
+//! rate (Riley & Greenhall, "Power law noise identification using the lag 1 autocorrelation", 2004;
+//! SP 1065 Sec. 5.6); the EDF is SP 1065's Table 5 for the overlapping Allan variance (after Howe, Allan
+//! & Barnes 1981), the approximations IEEE 952 Annex C and Stable32 use. The interval is
+//! [sigma sqrt(edf / chi2_{(1+c)/2}), sigma sqrt(edf / chi2_{(1-c)/2})] for confidence c.
+use super::special::chi2_quantile;
+use rayon::prelude::*;
+
+/// Power-law exponents alpha of the rate's spectrum S_y(f) ~ f^alpha: white PM (+2), flicker PM (+1),
+/// white rate noise / angle random walk (0), flicker rate noise / bias instability (-1), rate random walk
+/// (-2).
+pub type Alpha = i32;
+
+/// The Allan deviation of one axis.
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct AllanAxis {
+    /// Averaging factors m and times tau = m tau0 [s].
+    pub m: Vec<usize>,
+    pub tau_s: Vec<f64>,
+    /// Overlapping Allan deviation [rad/s].
+    pub adev: Vec<f64>,
+    /// Its confidence interval [rad/s].
+    pub lo: Vec<f64>,
+    pub hi: Vec<f64>,
+    /// Equivalent degrees of freedom and the noise type they assume.
+    pub edf: Vec<f64>,
+    pub alpha: Vec<Alpha>,
+}
+
+/// Log-spaced averaging factors m = 1 .. floor(n / 4), about `per_decade` per decade, each m once.
+pub fn averaging_factors(n: usize, per_decade: usize) -> Vec<usize> {
+    let max = (n / 4).max(1);
+    let mut out: Vec<usize> = Vec::new();
+    let steps = ((max as f64).log10() * per_decade.max(1) as f64).ceil() as usize;
+    for i in 0..=steps {
+        let m = (10f64.powf(i as f64 / per_decade.max(1) as f64)).round() as usize;
+        let m = m.clamp(1, max);
+        if out.last() != Some(&m) {
+            out.push(m);
+        }
+    }
+    out
+}
+
+/// The overlapping Allan variance [(rad/s)^2] at factor `m` from the cumulative sum `c` (module docs);
+/// eight interleaved accumulators so the loop vectorises.
+pub fn oavar_from_cumsum(c: &[f64], m: usize) -> f64 {
+    let n = c.len() - 2 * m;
+    let (a, b, d) = (&c[..n], &c[m..m + n], &c[2 * m..2 * m + n]);
+    let mut acc = [0.0f64; 8];
+    let chunks = n / 8;
+    for k in 0..chunks {
+        for l in 0..8 {
+            let i = k * 8 + l;
+            let x = d[i] - 2.0 * b[i] + a[i];
+            acc[l] = x.mul_add(x, acc[l]);
+        }
+    }
+    let mut s: f64 = acc.iter().sum();
+    for i in chunks * 8..n {
+        let x = d[i] - 2.0 * b[i] + a[i];
+        s += x * x;
+    }
+    s / (2.0 * (m * m) as f64 * n as f64)
+}
+
+/// The cumulative sum of `y - mean(y)` with a leading 0 (length n + 1).
+pub fn centred_cumsum(y: &[f64]) -> Vec<f64> {
+    let mean = y.iter().sum::<f64>() / y.len().max(1) as f64;
+    let mut c = Vec::with_capacity(y.len() + 1);
+    c.push(0.0);
+    let mut acc = 0.0;
+    for v in y {
+        acc += v - mean;
+        c.push(acc);
+    }
+    c
+}
+
+/// Lag-1 autocorrelation of `x` (mean removed).
+pub fn lag1_acf(x: &[f64]) -> f64 {
+    let n = x.len();
+    if n < 3 {
+        return 0.0;
+    }
+    let mean = x.iter().sum::<f64>() / n as f64;
+    let (mut num, mut den) = (0.0, 0.0);
+    for i in 0..n {
+        let d = x[i] - mean;
+        den += d * d;
+        if i + 1 < n {
+            num += d * (x[i + 1] - mean);
+        }
+    }
+    if den > 0.0 {
+        num / den
+    } else {
+        0.0
+    }
+}
+
+/// Fewest m-averages the lag-1 noise identification uses (Riley & Greenhall recommend at least 30).
+pub const MIN_ID_POINTS: usize = 30;
+
+/// The dominant power-law noise at averaging factor m from the lag-1 autocorrelation of the m-averaged
+/// rate (Riley & Greenhall 2004, frequency data, d_max = 2): difference the series d times until
+/// rho = r1 / (1 + r1) < 0.25, then alpha = -round(2 rho) - 2 d. `None` with fewer than
+/// [`MIN_ID_POINTS`] averages.
+pub fn noise_id(y: &[f64], m: usize) -> Option<Alpha> {
+    let mut x: Vec<f64> = y.chunks_exact(m).map(|c| c.iter().sum::<f64>() / m as f64).collect();
+    if x.len() < MIN_ID_POINTS {
+        return None;
+    }
+    let mut d = 0;
+    loop {
+        let r1 = lag1_acf(&x);
+        let rho = r1 / (1.0 + r1);
+        if rho < 0.25 || d >= 2 {
+            return Some((-(2.0 * rho).round() as i32 - 2 * d).clamp(-2, 2));
+        }
+        x = x.windows(2).map(|w| w[1] - w[0]).collect();
+        d += 1;
+    }
+}
+
+/// Equivalent degrees of freedom of the overlapping Allan variance at factor m for noise `alpha`, with
+/// N = n + 1 phase points: NIST SP 1065 Table 5 (after Howe, Allan & Barnes 1981).
+pub fn edf_oavar(n_phase: usize, m: usize, alpha: Alpha) -> f64 {
+    let (n, m) = (n_phase as f64, m as f64);
+    let edf = match alpha {
+        2 => (n + 1.0) * (n - 2.0 * m) / (2.0 * (n - m)),
+        1 => (((n - 1.0) / (2.0 * m)).ln() * ((2.0 * m + 1.0) * (n - 1.0) / 4.0).ln()).sqrt().exp(),
+        0 => (3.0 * (n - 1.0) / (2.0 * m) - 2.0 * (n - 2.0) / n) * (4.0 * m * m / (4.0 * m * m + 5.0)),
+        -1 if m < 1.5 => 2.0 * (n - 2.0) / (2.3 * n - 4.9),
+        -1 => 5.0 * n * n / (4.0 * m * (n + 3.0 * m)),
+        _ => (n - 2.0) / (m * (n - 3.0).powi(2)) * ((n - 1.0).powi(2) - 3.0 * m * (n - 1.0) + 4.0 * m * m),
+    };
+    edf.max(1e-3)
+}
+
+/// The overlapping Allan deviation of rate samples `y` [rad/s] at interval `tau0` [s], at factors `ms`,
+/// with `confidence` (e.g. 0.95) chi-square intervals. The sums for the factors run on the cores.
+pub fn allan_axis(y: &[f64], tau0: f64, ms: &[usize], confidence: f64) -> AllanAxis {
+    let c = centred_cumsum(y);
+    let n_phase = c.len();
+    let ms: Vec<usize> = ms.iter().copied().filter(|&m| m >= 1 && 2 * m < n_phase).collect();
+    let avar: Vec<f64> = ms.par_iter().map(|&m| oavar_from_cumsum(&c, m)).collect();
+    drop(c);
+    // noise type per factor; where too few averages remain, the last identified type carries on
+    let ids: Vec<Option<Alpha>> = ms.par_iter().map(|&m| noise_id(y, m)).collect();
+    let mut alpha = Vec::with_capacity(ms.len());
+    let mut last = 0;
+    for id in ids {
+        last = id.unwrap_or(last);
+        alpha.push(last);
+    }
+    let (plo, phi) = (0.5 * (1.0 - confidence), 0.5 * (1.0 + confidence));
+    let mut out = AllanAxis { m: ms.clone(), tau_s: ms.iter().map(|&m| m as f64 * tau0).collect(), ..Default::default() };
+    for (k, &m) in ms.iter().enumerate() {
+        let sd = avar[k].sqrt();
+        let edf = edf_oavar(n_phase, m, alpha[k]);
+        out.adev.push(sd);
+        out.lo.push(sd * (edf / chi2_quantile(phi, edf)).sqrt());
+        out.hi.push(sd * (edf / chi2_quantile(plo, edf)).sqrt());
+        out.edf.push(edf);
+    }
+    out.alpha = alpha;
+    out
+}
+
+/// An IEEE 952 coefficient read off the Allan deviation, with the interval of the point it was read at.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Coefficient {
+    pub value: f64,
+    pub lo: f64,
+    pub hi: f64,
+    /// The averaging time it was read at [s] and the local log-log slope there.
+    pub tau_s: f64,
+    pub slope: f64,
+}
+
+/// The three IEEE Std 952 coefficients (Annex C, Table C.1).
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct Coefficients {
+    /// Angle random walk N [rad/s/sqrt(Hz) = rad/sqrt(s)]: the -1/2 slope line at tau = 1 s.
+    pub n: Option<Coefficient>,
+    /// Bias instability B [rad/s]: the flat minimum / sqrt(2 ln 2 / pi).
+    pub b: Option<Coefficient>,
+    /// Rate random walk K [rad/s^2/sqrt(Hz) = rad/s/sqrt(s)]: the +1/2 slope line at tau = 3 s.
+    pub k: Option<Coefficient>,
+}
+
+/// Largest distance of the local slope from -1/2 or +1/2 at which N or K is still read.
+pub const SLOPE_TOLERANCE: f64 = 0.15;
+
+/// Local log-log slope of the Allan deviation at each point (least squares over the point and up to two
+/// neighbours on each side).
+pub fn local_slopes(a: &AllanAxis) -> Vec<f64> {
+    let n = a.tau_s.len();
+    (0..n)
+        .map(|k| {
+            let (lo, hi) = (k.saturating_sub(2), (k + 2).min(n.saturating_sub(1)));
+            let xs: Vec<f64> = (lo..=hi).map(|j| a.tau_s[j].ln()).collect();
+            let ys: Vec<f64> = (lo..=hi).map(|j| a.adev[j].ln()).collect();
+            let (mx, my) = (xs.iter().sum::<f64>() / xs.len() as f64, ys.iter().sum::<f64>() / ys.len() as f64);
+            let sxx: f64 = xs.iter().map(|x| (x - mx).powi(2)).sum();
+            let sxy: f64 = xs.iter().zip(&ys).map(|(x, y)| (x - mx) * (y - my)).sum();
+            if sxx > 0.0 {
+                sxy / sxx
+            } else {
+                0.0
+            }
+        })
+        .collect()
+}
+
+/// sqrt(2 ln 2 / pi): the flicker floor of the Allan deviation per unit bias instability.
+pub const FLICKER_FLOOR: f64 = 0.664_282_626_5;
+
+/// N, B and K (IEEE Std 952 Annex C): N where the slope is closest to -1/2 (left of the minimum), scaled
+/// to tau = 1 s (N = sigma sqrt(tau)); B from the minimum; K where the slope is closest to +1/2 (right of
+/// the minimum), scaled to tau = 3 s (K = sigma sqrt(3 / tau)). N or K is `None` when no point's slope is
+/// within [`SLOPE_TOLERANCE`] of its value: the record shows no such region (a rate random walk hidden
+/// under the bias instability, for one).
+pub fn coefficients(a: &AllanAxis) -> Coefficients {
+    if a.adev.is_empty() {
+        return Coefficients::default();
+    }
+    let s = local_slopes(a);
+    let imin = (0..a.adev.len()).min_by(|&i, &j| a.adev[i].total_cmp(&a.adev[j])).unwrap_or(0);
+    let read = |k: usize, scale: f64| Coefficient {
+        value: a.adev[k] * scale,
+        lo: a.lo[k] * scale,
+        hi: a.hi[k] * scale,
+        tau_s: a.tau_s[k],
+        slope: s[k],
+    };
+    let pick = |range: std::ops::Range<usize>, target: f64| {
+        range.min_by(|&i, &j| (s[i] - target).abs().total_cmp(&(s[j] - target).abs())).filter(|&k| (s[k] - target).abs() <= SLOPE_TOLERANCE)
+    };
+    Coefficients {
+        n: pick(0..imin + 1, -0.5).map(|k| read(k, a.tau_s[k].sqrt())),
+        b: Some(read(imin, 1.0 / FLICKER_FLOOR)),
+        k: pick(imin..a.adev.len(), 0.5).map(|k| read(k, (3.0 / a.tau_s[k]).sqrt())),
+    }
+}
+
+/// The Allan variance [(rad/s)^2] implied by the paper's model at factor m: white rate noise of variance
+/// R per sample gives R / m; a bias random walk with increments of variance Q per sample gives
+/// Q (2 m^2 + 1) / (6 m) (the second difference of the m-averages weights the increments 1, 2, .., m, ..,
+/// 1; sum of squares m (2 m^2 + 1) / 3, over m^2, halved). For large m these are the continuous forms
+/// N^2 / tau and K^2 tau / 3 with N^2 = R tau0, K^2 = Q / tau0.
+pub fn model_avar(q: f64, r: f64, m: usize) -> f64 {
+    let m = m as f64;
+    r / m + q * (2.0 * m * m + 1.0) / (6.0 * m)
+}
+
+/// The model's Allan deviation under a posterior over (Q, R) hypotheses: at each factor, the
+/// `(1 - c)/2` and `(1 + c)/2` weighted quantiles of sqrt(model_avar) over the hypotheses (the credible
+/// band), and its posterior mean.
+pub fn model_band(q: &[f64], r: &[f64], w: &[f64], ms: &[usize], credible: f64) -> (Vec<f64>, Vec<f64>, Vec<f64>) {
+    let total: f64 = w.iter().sum();
+    let (mut mean, mut lo, mut hi) = (Vec::new(), Vec::new(), Vec::new());
+    for &m in ms {
+        let mut v: Vec<(f64, f64)> =
+            (0..q.len()).filter(|&i| w[i] > 0.0).map(|i| (model_avar(q[i], r[i], m).sqrt(), w[i] / total)).collect();
+        v.sort_by(|a, b| a.0.total_cmp(&b.0));
+        let quant = |p: f64| {
+            let mut acc = 0.0;
+            for (x, wi) in &v {
+                acc += wi;
+                if acc >= p {
+                    return *x;
+                }
+            }
+            v.last().map(|x| x.0).unwrap_or(f64::NAN)
+        };
+        mean.push(v.iter().map(|(x, wi)| x * wi).sum());
+        lo.push(quant(0.5 * (1.0 - credible)));
+        hi.push(quant(0.5 * (1.0 + credible)));
+    }
+    (mean, lo, hi)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::model::simulate::{normal3, rng};
+
+    fn white(n: usize, sigma: f64, seed: u64) -> Vec<f64> {
+        let mut g = rng(seed, 1);
+        (0..n).map(|_| sigma * normal3(&mut g)[0]).collect()
+    }
+
+    /// The cumulative-sum estimator against the definition computed directly from the m-averages
+    /// (overlapping: every start i), on a short record.
+    #[test]
+    fn oavar_equals_the_definition() {
+        let y = white(500, 0.3, 4);
+        let c = centred_cumsum(&y);
+        for m in [1, 3, 17, 100] {
+            let n = y.len();
+            let avg = |i: usize| y[i..i + m].iter().sum::<f64>() / m as f64;
+            let terms: Vec<f64> = (0..=n - 2 * m).map(|i| (avg(i + m) - avg(i)).powi(2)).collect();
+            let direct = terms.iter().sum::<f64>() / (2.0 * terms.len() as f64);
+            let fast = oavar_from_cumsum(&c, m);
+            assert!((fast / direct - 1.0).abs() < 1e-12, "m {m}: {fast} vs {direct}");
+        }
+    }
+
+    /// White rate noise: E[AVAR(m)] = R / m (the model's closed form with Q = 0); the estimate lies within
+    /// its 95 % interval at (almost) every tau, the noise is identified as white (alpha = 0), and N is
+    /// sigma sqrt(tau0) within 3 %.
+    #[test]
+    fn white_noise_adev_model_and_intervals() {
+        let (sigma, tau0) = (0.01, 0.01);
+        let y = white(400_000, sigma, 7);
+        let ms = averaging_factors(y.len(), 5);
+        let a = allan_axis(&y, tau0, &ms, 0.95);
+        let inside = (0..ms.len()).filter(|&k| (a.lo[k]..=a.hi[k]).contains(&model_avar(0.0, sigma * sigma, a.m[k]).sqrt())).count();
+        // 95 % intervals, correlated across tau: allow two misses
+        assert!(inside + 2 >= ms.len(), "{inside} of {} inside", ms.len());
+        assert!(a.alpha.iter().take(ms.len() - 3).all(|&al| al == 0), "{:?}", a.alpha);
+        let c = coefficients(&a);
+        let n = c.n.expect("white noise has a -1/2 slope");
+        assert!((n.value / (sigma * tau0.sqrt()) - 1.0).abs() < 0.03, "{n:?}");
+    }
+
+    /// The discrete random-walk Allan variance Q (2 m^2 + 1) / (6 m) against a Monte Carlo mean over
+    /// records (mean of 200 estimates, each with EDF > 50: 3 % relative is > 4 standard errors).
+    #[test]
+    fn random_walk_model_avar_matches_monte_carlo() {
+        let (q, m, n) = (1e-6f64, 5usize, 4000);
+        let mut acc = 0.0;
+        let runs = 200;
+        for s in 0..runs {
+            let inc = white(n, q.sqrt(), 100 + s);
+            let mut b = 0.0;
+            let y: Vec<f64> = inc
+                .iter()
+                .map(|e| {
+                    b += e;
+                    b
+                })
+                .collect();
+            acc += oavar_from_cumsum(&centred_cumsum(&y), m);
+        }
+        let mc = acc / runs as f64;
+        let model = model_avar(q, 0.0, m);
+        assert!((mc / model - 1.0).abs() < 0.03, "Monte Carlo {mc} vs model {model}");
+    }
+
+    /// Noise identification on the power laws it must tell apart: white (0) and random walk (-2).
+    #[test]
+    fn lag1_noise_identification() {
+        let y = white(100_000, 1.0, 9);
+        assert_eq!(noise_id(&y, 10), Some(0));
+        let mut b = 0.0;
+        let rw: Vec<f64> = y
+            .iter()
+            .map(|e| {
+                b += e;
+                b
+            })
+            .collect();
+        assert_eq!(noise_id(&rw, 10), Some(-2));
+        assert_eq!(noise_id(&y[..100], 10), None);
+    }
+}
