@@ -13,6 +13,7 @@ fn main() -> ExitCode {
         Command::Simulate(a) => mmae::pipeline::commands::simulate(a),
         Command::Identify(a) => mmae::pipeline::commands::identify(a),
         Command::Attitude(a) => mmae::pipeline::commands::attitude(a),
+        Command::Allan(a) => mmae::pipeline::commands::allan(a),
         Command::Bench(a) => mmae::pipeline::commands::bench(a),
     };
     match r {

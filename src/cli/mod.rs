@@ -104,6 +104,10 @@ pub enum Command {
     /// The two-stage pipeline on a recorded file with truth attitude: simulated star tracker, EKF errors
     /// for MMAE, fixed (datasheet) and user-given noise.
     Attitude(AttitudeArgs),
+    /// The noise report of a recorded file per axis: overlapping Allan deviation with confidence intervals,
+    /// the IEEE 952 coefficients N, B, K, the Allan deviation the MMAE posterior implies, and the model's
+    /// goodness of fit; table, allan.png, allan.csv, summary.json.
+    Allan(AllanArgs),
     /// Bank size against cost: batch throughput and streaming latency for every backend over a sweep of
     /// N; table, bench.csv, summary.json and log-log plots; --peers adds numpy and filterpy banks.
     Bench(BenchArgs),
@@ -232,6 +236,11 @@ pub struct OutputArgs {
     /// Print the summary JSON on stdout instead of the table.
     #[arg(long)]
     pub json: bool,
+    /// Write the identified noise as the file each estimator reads (comma-separated or repeated): one file
+    /// per format into --out (kalibr.yaml, openvins.yaml, vins.yaml, orbslam3.yaml, px4.params,
+    /// ardupilot.param), or a single format to stdout without --out.
+    #[arg(long, value_enum, value_delimiter = ',')]
+    pub export: Vec<crate::io::export::Format>,
     /// Output folder for summary.json, CSV and figures (none written if not given).
     #[arg(long)]
     pub out: Option<PathBuf>,
@@ -247,6 +256,27 @@ pub struct IdentifyArgs {
     /// also gets its own bank and the axes-equal test.
     #[arg(long)]
     pub pooled_only: bool,
+    #[command(flatten)]
+    pub output: OutputArgs,
+    #[command(flatten)]
+    pub common: Common,
+}
+
+#[derive(Args, Debug)]
+pub struct AllanArgs {
+    #[command(flatten)]
+    pub input: InputArgs,
+    #[command(flatten)]
+    pub bank: BankArgs,
+    /// Averaging times per decade (log-spaced, from one sample to a quarter of the record).
+    #[arg(long, default_value_t = 5)]
+    pub per_decade: usize,
+    /// Confidence of the Allan-deviation intervals and credibility of the model's band, in (0, 1).
+    #[arg(long, default_value_t = 0.95)]
+    pub confidence: f64,
+    /// Skip the per-axis MMAE identification (no model band, no fit test): the Allan deviation alone.
+    #[arg(long)]
+    pub no_model: bool,
     #[command(flatten)]
     pub output: OutputArgs,
     #[command(flatten)]

@@ -1,6 +1,8 @@
-//! Files in and out: gyro CSV input with precise errors, CSV histories and summary.json output.
+//! Files in and out: gyro CSV input with precise errors, CSV histories and summary.json output, and the
+//! noise exports for other estimators ([`export`]).
 pub mod csv_in;
 pub mod error;
+pub mod export;
 pub mod out;
 
 pub use csv_in::{read_recording, RateUnits, ReadOptions, TimeUnit};

@@ -3,12 +3,12 @@
 use super::error::{ensure_finite, usage, PipelineError};
 use super::identify::{auto_grid, run_bank, GridSpec, Identification, RunOptions, AUTO_SHAPE};
 use super::wref::{bias_channel, WRef};
-use super::{demo, report};
+use super::{demo, noise_report as nr, report};
 use crate::attitude::GyroNoise;
 use crate::bank::attitude::InnovationLikelihood;
 use crate::bank::{grid, memory, Backend, BankConfig, Grid, Sample};
 use crate::cli::{
-    AttitudeArgs, BankArgs, BenchArgs, BenchMode, Common, DemoArgs, GyroOffset, IdentifyArgs, InputArgs, Profile, SimulateArgs,
+    AllanArgs, AttitudeArgs, BankArgs, BenchArgs, BenchMode, Common, DemoArgs, GyroOffset, IdentifyArgs, InputArgs, Profile, SimulateArgs,
 };
 use crate::io::out::{check_new_file, write_recording, OutDir};
 use crate::io::{read_recording, ReadOptions};
@@ -236,29 +236,51 @@ fn identify_samples(rec: &Recording, samples: &[Sample], spec: &GridSpec, b: &Ba
     Ok(id)
 }
 
-/// The output folder of a file command, checked (not created) before any work.
+/// The output folder of a file command, checked (not created) before any work: summary.json, `files` and
+/// the exports asked for. Several exports need a folder; a single one without --out goes to stdout.
 fn plan_out(o: &crate::cli::OutputArgs, force: bool, files: &[&str]) -> Result<Option<OutDir>> {
     let mut all = vec!["summary.json"];
     all.extend_from_slice(files);
+    all.extend(o.export.iter().map(|f| f.file_name()));
+    if o.out.is_none() && o.export.len() > 1 {
+        return Err(
+            usage("--export", "more than one format needs --out (one file per format); without it a single format goes to stdout").into()
+        );
+    }
+    if o.out.is_none() && o.export.len() == 1 && o.json {
+        return Err(usage("--export", "a format on stdout and --json on stdout exclude each other: give --out").into());
+    }
     Ok(o.out.as_ref().map(|p| OutDir::plan(p, force, &all)).transpose()?)
+}
+
+/// Writes the exports: files into `out`, or the single format on stdout (then `true`: the table is not
+/// printed, so the output can be redirected into the tool's file).
+fn write_exports(o: &crate::cli::OutputArgs, out: Option<&OutDir>, noise: &crate::io::export::ExportNoise) -> Result<(Vec<String>, bool)> {
+    match (out, o.export.as_slice()) {
+        (_, []) => Ok((Vec::new(), false)),
+        (Some(d), formats) => {
+            Ok((formats.iter().map(|f| d.text(f.file_name(), &noise.render(*f))).collect::<std::result::Result<_, _>>()?, false))
+        }
+        (None, [f]) => {
+            print!("{}", noise.render(*f));
+            Ok((Vec::new(), true))
+        }
+        (None, _) => unreachable!("plan_out refuses several exports without --out"),
+    }
 }
 
 pub fn identify(a: IdentifyArgs) -> Result<()> {
     let t0 = Instant::now();
     check_input_args(&a.input)?;
     let spec = check_bank_args(&a.bank, a.common.backend)?;
-    let out = plan_out(&a.output, a.common.force, report::IDENTIFICATION_FILES)?;
+    let mut files_planned = report::IDENTIFICATION_FILES.to_vec();
+    files_planned.extend_from_slice(NOISE_REPORT_FILES);
+    let out = plan_out(&a.output, a.common.force, &files_planned)?;
     let (rec, w, samples, _offset) = load(&a.input)?;
     let t_load = t0.elapsed().as_secs_f64();
     let id = identify_samples(&rec, &samples, &spec, &a.bank, &a.common, 3)?;
     // one bank per axis (the pooled one assumes the axes share their noise), and the test of that assumption
-    let per_axis: Vec<Identification> = if a.pooled_only {
-        Vec::new()
-    } else {
-        (0..3)
-            .map(|ax| identify_samples(&rec, &super::identify::axis_samples(&samples, ax), &spec, &a.bank, &a.common, 1))
-            .collect::<Result<_>>()?
-    };
+    let per_axis = if a.pooled_only { Vec::new() } else { per_axis_ids(&rec, &samples, &spec, &a.bank, &a.common)? };
     let axes_test = super::axes::AxesTest::from_fits(&id, &per_axis);
     let dt = rec.dt();
     let truth = rec.truth_qr.map(|(q, r)| (q[0], r[0]));
@@ -269,11 +291,21 @@ pub fn identify(a: IdentifyArgs) -> Result<()> {
     if w == WRef::Rest {
         warnings.extend(super::warnings::rest_phases_joined(&rec));
     }
+    let ropt = nr::ReportOptions { per_decade: 5, confidence: 0.95, p0: a.bank.bias_prior_sigma.powi(2) };
+    let ids = if per_axis.is_empty() { [&id, &id, &id] } else { [&per_axis[0], &per_axis[1], &per_axis[2]] };
+    let noise = nr::build(&samples, dt, Some(ids), &ropt);
+    warnings.extend(nr::warnings(&noise));
     super::warnings::print(&warnings);
     let mut files = Vec::new();
     if let Some(o) = &out {
         files = report::write_identification_outputs(o, &id, truth)?;
+        files.extend(write_noise_report(o, &noise, &rec.source)?);
     }
+    let qr = |i: &Identification| (i.moments.q_mean, i.moments.r_mean);
+    let export =
+        crate::io::export::ExportNoise { dt, axes: [qr(ids[0]), qr(ids[1]), qr(ids[2])], effective: None, source: rec.source.clone() };
+    let (exported, on_stdout) = write_exports(&a.output, out.as_ref(), &export)?;
+    files.extend(exported);
     let axes_json: Vec<_> = per_axis
         .iter()
         .enumerate()
@@ -295,6 +327,7 @@ pub fn identify(a: IdentifyArgs) -> Result<()> {
         "data": {"samples": rec.len(), "used_samples": samples.iter().filter(|s| s.valid).count(), "dt_s": dt, "duration_s": rec.t[rec.len() - 1] - rec.t[0], "w_ref": w.name()},
         "identification": ident,
         "truth": truth.map(|(q, r)| json!({"q": q, "r": r})),
+        "allan": nr::json(&noise, &ropt),
         "warnings": warnings,
         "timings_s": {"load_s": t_load, "bank_s": id.bank_seconds + per_axis.iter().map(|i| i.bank_seconds).sum::<f64>(), "total_s": t0.elapsed().as_secs_f64()},
         "files": files,
@@ -310,7 +343,108 @@ pub fn identify(a: IdentifyArgs) -> Result<()> {
     if let Some(t) = &axes_test {
         rows.push(("axes equal?".into(), t.words()));
     }
+    rows.extend(nr::rows(&noise));
+    if on_stdout {
+        // the export alone on stdout (no --out, so no summary.json either)
+        return Ok(());
+    }
     report::finish(out.as_ref(), &summary, a.output.json, "mmae identify", &rows)
+}
+
+/// One identification per axis, each with its own bank ([`super::identify::axis_samples`], measurement
+/// dimension 1).
+fn per_axis_ids(rec: &Recording, samples: &[Sample], spec: &GridSpec, b: &BankArgs, c: &Common) -> Result<Vec<Identification>> {
+    (0..3).map(|ax| identify_samples(rec, &super::identify::axis_samples(samples, ax), spec, b, c, 1)).collect()
+}
+
+/// The files of the noise report.
+pub const NOISE_REPORT_FILES: &[&str] = &["allan.png", "allan.csv"];
+
+/// allan.png and allan.csv (one row per axis and averaging time).
+fn write_noise_report(o: &OutDir, noise: &[nr::AxisReport], source: &str) -> Result<Vec<String>> {
+    let name = std::path::Path::new(source).file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
+    let mut files = vec![nr::figure(o, noise, &format!("Allan deviation per axis: {name}"))?];
+    let nan = f64::NAN;
+    files.push(o.csv(
+        "allan.csv",
+        &[
+            "axis",
+            "tau_s",
+            "adev_rad_s",
+            "lo_rad_s",
+            "hi_rad_s",
+            "edf",
+            "noise_alpha",
+            "model_adev_rad_s",
+            "model_lo_rad_s",
+            "model_hi_rad_s",
+        ],
+        noise.iter().enumerate().flat_map(|(ax, r)| {
+            (0..r.allan.tau_s.len()).map(move |k| {
+                let m = r.model.as_ref();
+                vec![
+                    ax as f64,
+                    r.allan.tau_s[k],
+                    r.allan.adev[k],
+                    r.allan.lo[k],
+                    r.allan.hi[k],
+                    r.allan.edf[k],
+                    r.allan.alpha[k] as f64,
+                    m.map_or(nan, |m| m.mean[k]),
+                    m.map_or(nan, |m| m.lo[k]),
+                    m.map_or(nan, |m| m.hi[k]),
+                ]
+            })
+        }),
+    )?);
+    Ok(files)
+}
+
+pub fn allan(a: AllanArgs) -> Result<()> {
+    let t0 = Instant::now();
+    check_input_args(&a.input)?;
+    let spec = check_bank_args(&a.bank, a.common.backend)?;
+    if a.per_decade == 0 || a.per_decade > 100 {
+        return Err(usage("--per-decade", format!("{} must be between 1 and 100", a.per_decade)).into());
+    }
+    if !(a.confidence > 0.0 && a.confidence < 1.0) {
+        return Err(usage("--confidence", format!("{} must be in (0, 1)", a.confidence)).into());
+    }
+    let out = plan_out(&a.output, a.common.force, NOISE_REPORT_FILES)?;
+    let (rec, w, samples, _offset) = load(&a.input)?;
+    let t_load = t0.elapsed().as_secs_f64();
+    let dt = rec.dt();
+    let per_axis = if a.no_model { Vec::new() } else { per_axis_ids(&rec, &samples, &spec, &a.bank, &a.common)? };
+    let t_model = t0.elapsed().as_secs_f64() - t_load;
+    let ropt = nr::ReportOptions { per_decade: a.per_decade, confidence: a.confidence, p0: a.bank.bias_prior_sigma.powi(2) };
+    let ids = (!per_axis.is_empty()).then(|| [&per_axis[0], &per_axis[1], &per_axis[2]]);
+    let t1 = Instant::now();
+    let noise = nr::build(&samples, dt, ids, &ropt);
+    let t_allan = t1.elapsed().as_secs_f64();
+    let warnings = nr::warnings(&noise);
+    super::warnings::print(&warnings);
+    let files = match &out {
+        Some(o) => write_noise_report(o, &noise, &rec.source)?,
+        None => Vec::new(),
+    };
+    let summary = json!({
+        "command": "allan",
+        "mmae_version": env!("CARGO_PKG_VERSION"),
+        "source": rec.source,
+        "data": {"samples": rec.len(), "dt_s": dt, "duration_s": rec.t[rec.len() - 1] - rec.t[0], "w_ref": w.name()},
+        "allan": nr::json(&noise, &ropt),
+        "identification": {"axes": per_axis.iter().map(|i| report::identification_json(i, dt)).collect::<Vec<_>>()},
+        "warnings": warnings,
+        "timings_s": {"load_s": t_load, "model_s": t_model, "allan_s": t_allan, "total_s": t0.elapsed().as_secs_f64()},
+        "files": files,
+    });
+    let mut rows = vec![
+        ("file".into(), rec.source.clone()),
+        ("samples, w_ref".into(), format!("{} at {:.4} s, {} (longest valid run: {})", rec.len(), dt, w.name(), noise[0].n_used)),
+    ];
+    rows.extend(nr::rows(&noise));
+    rows.push(("times".into(), format!("load {t_load:.2} s, model {t_model:.2} s, Allan {t_allan:.2} s")));
+    report::finish(out.as_ref(), &summary, a.output.json, "mmae allan", &rows)
 }
 
 /// Axis names in summary.json and tables.

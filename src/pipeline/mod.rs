@@ -8,6 +8,7 @@ pub mod demo;
 pub mod ekf_run;
 pub mod error;
 pub mod identify;
+pub mod noise_report;
 pub mod offset;
 pub mod peers;
 pub mod progress;

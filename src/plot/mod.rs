@@ -308,3 +308,99 @@ pub fn loglog(path: &Path, title: &str, xlabel: &str, ylabel: &str, series: &[Xy
     root.present().map_err(err(path))?;
     Ok(())
 }
+
+/// One axis of an Allan-deviation figure: the data with its interval, and optionally the model's
+/// (name, mean, band lo, band hi) at the same averaging times.
+pub struct AllanCurve {
+    pub name: String,
+    pub tau: Vec<f64>,
+    pub adev: Vec<f64>,
+    pub lo: Vec<f64>,
+    pub hi: Vec<f64>,
+    pub model: Option<(String, Vec<f64>, Vec<f64>, Vec<f64>)>,
+    pub color: RGBColor,
+}
+
+/// A log-log Allan-deviation figure [deg/h against s]: each axis' points with vertical interval bars, the
+/// model's band shaded and its mean drawn thin on top; the legend in its own strip right of the plot (never
+/// on the data).
+pub fn allan(path: &Path, title: &str, curves: &[AllanCurve]) -> Result<(), PlotError> {
+    ensure_font();
+    let root = BitMapBackend::new(path, (1100, 700)).into_drawing_area();
+    root.fill(&WHITE).map_err(err(path))?;
+    let (plot_area, legend_area) = root.split_horizontally(820);
+    let all = || {
+        curves.iter().flat_map(|c| {
+            let m = c.model.iter().flat_map(|(_, a, b, d)| a.iter().chain(b).chain(d));
+            c.lo.iter().chain(&c.hi).chain(&c.adev).chain(m).copied().collect::<Vec<_>>()
+        })
+    };
+    let ys: Vec<f64> = all().filter(|v| v.is_finite() && *v > 0.0).collect();
+    let xs: Vec<f64> = curves.iter().flat_map(|c| c.tau.iter().copied()).filter(|v| *v > 0.0).collect();
+    if ys.is_empty() || xs.is_empty() {
+        return Err(plot_error(path, "no positive data".into()));
+    }
+    let (x0, x1) = xs.iter().fold((f64::INFINITY, 0f64), |(a, b), x| (a.min(*x), b.max(*x)));
+    let (y0, y1) = ys.iter().fold((f64::INFINITY, 0f64), |(a, b), y| (a.min(*y), b.max(*y)));
+    let mut chart = ChartBuilder::on(&plot_area)
+        .caption(title, ("sans-serif", 22))
+        .margin(12)
+        .x_label_area_size(50)
+        .y_label_area_size(80)
+        .build_cartesian_2d((x0 / 1.5..x1 * 1.5).log_scale(), (y0 / 1.5..y1 * 1.5).log_scale())
+        .map_err(err(path))?;
+    chart
+        .configure_mesh()
+        .x_desc("averaging time tau [s]")
+        .y_desc("Allan deviation [deg/h]")
+        .x_label_formatter(&|v| format!("{v:.0e}"))
+        .y_label_formatter(&|v| format!("{v:.0e}"))
+        .label_style(("sans-serif", 15))
+        .draw()
+        .map_err(err(path))?;
+    let pos = |x: &f64, y: &f64| *x > 0.0 && *y > 0.0 && y.is_finite();
+    // model bands first (underneath), then the data, then the model means on top
+    for c in curves {
+        if let Some((_, _, lo, hi)) = &c.model {
+            let mut poly: Vec<(f64, f64)> = c.tau.iter().zip(hi).filter(|(x, y)| pos(x, y)).map(|(x, y)| (*x, *y)).collect();
+            poly.extend(c.tau.iter().zip(lo).rev().filter(|(x, y)| pos(x, y)).map(|(x, y)| (*x, *y)));
+            chart.draw_series(std::iter::once(Polygon::new(poly, c.color.mix(0.18).filled()))).map_err(err(path))?;
+        }
+    }
+    for c in curves {
+        let pts: Vec<(f64, f64)> = c.tau.iter().zip(&c.adev).filter(|(x, y)| pos(x, y)).map(|(x, y)| (*x, *y)).collect();
+        chart.draw_series(LineSeries::new(pts.clone(), c.color.stroke_width(2))).map_err(err(path))?;
+        chart.draw_series(pts.iter().map(|&(x, y)| Circle::new((x, y), 3, c.color.filled()))).map_err(err(path))?;
+        let bars = c.tau.iter().zip(c.lo.iter().zip(&c.hi)).filter(|(x, (l, h))| pos(x, l) && pos(x, h));
+        chart
+            .draw_series(bars.map(|(x, (l, h))| PathElement::new(vec![(*x, *l), (*x, *h)], c.color.stroke_width(1))))
+            .map_err(err(path))?;
+    }
+    for c in curves {
+        if let Some((_, mean, _, _)) = &c.model {
+            let pts: Vec<(f64, f64)> = c.tau.iter().zip(mean).filter(|(x, y)| pos(x, y)).map(|(x, y)| (*x, *y)).collect();
+            chart.draw_series(LineSeries::new(pts, BLACK.mix(0.8).stroke_width(1))).map_err(err(path))?;
+            let pts: Vec<(f64, f64)> = c.tau.iter().zip(mean).filter(|(x, y)| pos(x, y)).map(|(x, y)| (*x, *y)).collect();
+            chart.draw_series(pts.iter().map(|&(x, y)| Cross::new((x, y), 3, c.color.stroke_width(1)))).map_err(err(path))?;
+        }
+    }
+    // the legend strip
+    let mut y = 60;
+    let font = ("sans-serif", 15);
+    for c in curves {
+        legend_area.draw(&PathElement::new(vec![(10, y), (40, y)], c.color.stroke_width(3))).map_err(err(path))?;
+        legend_area.draw(&Circle::new((25, y), 3, c.color.filled())).map_err(err(path))?;
+        legend_area.draw(&Text::new(c.name.clone(), (48, y - 8), font)).map_err(err(path))?;
+        y += 26;
+        if let Some((name, ..)) = &c.model {
+            legend_area.draw(&Rectangle::new([(10, y - 7), (40, y + 7)], c.color.mix(0.18).filled())).map_err(err(path))?;
+            legend_area.draw(&PathElement::new(vec![(10, y), (40, y)], BLACK.mix(0.8).stroke_width(1))).map_err(err(path))?;
+            legend_area.draw(&Text::new(name.clone(), (48, y - 8), font)).map_err(err(path))?;
+            y += 34;
+        }
+    }
+    legend_area.draw(&Text::new("bars: data's confidence interval".to_string(), (10, y + 10), ("sans-serif", 13))).map_err(err(path))?;
+    legend_area.draw(&Text::new("band: model's credible band".to_string(), (10, y + 28), ("sans-serif", 13))).map_err(err(path))?;
+    root.present().map_err(err(path))?;
+    Ok(())
+}

@@ -1,0 +1,116 @@
+//! Every `--export` format parses as its tool reads it (YAML for Kalibr, OpenVINS, VINS-Fusion and
+//! ORB-SLAM3, after the OpenCV `%YAML:1.0` directive those read through cv::FileStorage; parameter lines
+//! for PX4 and ArduPilot), and its values convert back, with each tool's documented units and step, to the
+//! (Q, R) that were exported (largest axis) or to the effective noise when there is one.
+mod support;
+use mmae::io::export::{densities, ExportNoise, Format, ARDUPILOT_DT_S, PX4_DT_S};
+use std::collections::BTreeMap;
+
+fn yaml(text: &str) -> serde_yaml::Value {
+    let body = text.strip_prefix("%YAML:1.0\n").unwrap_or(text);
+    assert!(!body.contains("%YAML"), "one directive, on the first line");
+    serde_yaml::from_str(body).unwrap_or_else(|e| panic!("not YAML: {e}\n{text}"))
+}
+
+fn num(v: &serde_yaml::Value, key: &str) -> f64 {
+    v.get(key).and_then(|x| x.as_f64()).unwrap_or_else(|| panic!("no number '{key}' in {v:?}"))
+}
+
+/// PX4 `param set NAME VALUE` and ArduPilot `NAME,VALUE` lines; `#` comments; anything else fails.
+fn params(text: &str, px4: bool) -> BTreeMap<String, f64> {
+    let mut m = BTreeMap::new();
+    for line in text.lines().filter(|l| !l.trim().is_empty() && !l.starts_with('#')) {
+        let (name, value) = if px4 {
+            let f: Vec<&str> = line.split_whitespace().collect();
+            assert!(f.len() == 4 && f[0] == "param" && f[1] == "set", "not a PX4 param line: {line}");
+            (f[2], f[3])
+        } else {
+            line.split_once(',').unwrap_or_else(|| panic!("not an ArduPilot NAME,VALUE line: {line}"))
+        };
+        assert!(name.chars().all(|c| c.is_ascii_uppercase() || c.is_ascii_digit() || c == '_'), "parameter name {name}");
+        m.insert(name.to_string(), value.parse::<f64>().unwrap_or_else(|e| panic!("{line}: {e}")));
+    }
+    m
+}
+
+/// (N, K) a format's text carries, converted back to continuous-time densities.
+fn read_back(f: Format, text: &str, dt: f64) -> (f64, f64, Option<f64>) {
+    match f {
+        Format::Kalibr => {
+            let v = yaml(text);
+            (num(&v, "gyroscope_noise_density"), num(&v, "gyroscope_random_walk"), Some(num(&v, "update_rate")))
+        }
+        Format::Openvins => {
+            let v = yaml(text);
+            let imu = v.get("imu0").expect("imu0 block");
+            (num(imu, "gyroscope_noise_density"), num(imu, "gyroscope_random_walk"), Some(num(imu, "update_rate")))
+        }
+        Format::Vins => {
+            let v = yaml(text);
+            (num(&v, "gyr_n") / (2.0 / dt).sqrt(), num(&v, "gyr_w") * dt.sqrt(), None)
+        }
+        Format::Orbslam3 => {
+            let v = yaml(text);
+            (num(&v, "IMU.NoiseGyro"), num(&v, "IMU.GyroWalk"), Some(num(&v, "IMU.Frequency")))
+        }
+        Format::Px4 => {
+            let p = params(text, true);
+            (p["EKF2_GYR_NOISE"] * PX4_DT_S.sqrt(), p["EKF2_GYR_B_NOISE"] * PX4_DT_S.sqrt(), None)
+        }
+        Format::Ardupilot => {
+            let p = params(text, false);
+            (p["EK3_GYRO_P_NSE"] * ARDUPILOT_DT_S.sqrt(), p["EK3_GBIAS_P_NSE"] * ARDUPILOT_DT_S.sqrt(), None)
+        }
+    }
+}
+
+#[test]
+fn every_export_round_trips() {
+    let dt = 0.01;
+    // the largest axis differs between N (z) and K (y), as on the ADIS16405 record
+    let axes = [(9.2e-12, 3.7e-5), (2.0e-11, 4.2e-5), (4.8e-12, 5.7e-5)];
+    for effective in [None, Some((3e-10, 1.4e-3))] {
+        let noise = ExportNoise { dt, axes, effective, source: "test".into() };
+        let (n_want, k_want) = match effective {
+            Some((q, r)) => densities(q, r, dt),
+            None => (densities(0.0, 5.7e-5, dt).0, densities(2.0e-11, 0.0, dt).1),
+        };
+        for f in [Format::Kalibr, Format::Openvins, Format::Vins, Format::Orbslam3, Format::Px4, Format::Ardupilot] {
+            let text = noise.render(f);
+            let (n, k, rate) = read_back(f, &text, dt);
+            assert!((n / n_want - 1.0).abs() < 1e-6, "{f:?}: N {n} vs {n_want}\n{text}");
+            assert!((k / k_want - 1.0).abs() < 1e-6, "{f:?}: K {k} vs {k_want}\n{text}");
+            if let Some(hz) = rate {
+                assert!((hz * dt - 1.0).abs() < 1e-9, "{f:?}: rate {hz}");
+            }
+            if effective.is_some() {
+                assert!(text.contains("EFFECTIVE") && text.contains("x the sensor's white noise"), "{f:?}: the ratio is stated");
+            }
+        }
+    }
+}
+
+/// From the command line: one format goes to stdout alone (redirectable into the tool's file), several
+/// need --out, and each lands in its file there.
+#[test]
+fn export_from_the_command_line() {
+    let dir = support::tmpdir("export");
+    let rec = dir.join("sim.csv");
+    let bin = env!("CARGO_BIN_EXE_mmae");
+    let run = |args: &[&str]| std::process::Command::new(bin).args(args).env("MMAE_MEMORY_LIMIT_BYTES", "4000000000").output().unwrap();
+    let o = run(&["simulate", "--profile", "static", "--duration", "200", "--dt", "0.01", "--out", rec.to_str().unwrap()]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let args = ["identify", rec.to_str().unwrap(), "--backend", "cpu", "--quiet", "--pooled-only", "--grid", "16x16"];
+    let o = run(&[&args[..], &["--export", "px4"]].concat());
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let p = params(&String::from_utf8_lossy(&o.stdout), true);
+    assert!(p.contains_key("EKF2_GYR_NOISE") && p.contains_key("EKF2_GYR_B_NOISE"), "{p:?}");
+    let o = run(&[&args[..], &["--export", "px4,kalibr"]].concat());
+    assert_eq!(o.status.code(), Some(2), "several formats without --out is a usage error");
+    let out = dir.join("out");
+    let o = run(&[&args[..], &["--export", "kalibr,ardupilot", "--out", out.to_str().unwrap()]].concat());
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let v = yaml(&std::fs::read_to_string(out.join("kalibr.yaml")).unwrap());
+    assert!(num(&v, "gyroscope_noise_density") > 0.0);
+    assert!(params(&std::fs::read_to_string(out.join("ardupilot.param")).unwrap(), false).contains_key("EK3_GYRO_P_NSE"));
+}
