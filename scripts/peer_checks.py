@@ -2,9 +2,11 @@
 """Independent computations that mmae's tests compare against (tests/peers.rs).
 
   peer_checks.py allan FILE TAU0 M1,M2,...   allantools' oadev of each gyro axis at tau = m * tau0
-  peer_checks.py ml FILE                     statsmodels' exact maximum-likelihood fit of the paper's model
+  peer_checks.py ml FILE [HEAD]              statsmodels' exact maximum-likelihood fit of the paper's model
                                              per axis: UnobservedComponents('llevel') = random-walk level
-                                             (variance Q per step) + irregular (variance R)
+                                             (variance Q per step) + irregular (variance R), on the
+                                             first HEAD samples if given (the whole 1e6-sample ADIS16405
+                                             record takes ~8 minutes on 2 cores)
 
 FILE: an mmae input CSV (optionally .gz) with columns t_s,gx_rad_s,gy_rad_s,gz_rad_s (extra columns
 ignored, '#' comment lines skipped). Prints one JSON object on stdout with the seconds each axis took.
@@ -17,8 +19,8 @@ import numpy as np
 import pandas as pd
 
 
-def gyro(path):
-    df = pd.read_csv(path, comment="#")
+def gyro(path, head=None):
+    df = pd.read_csv(path, comment="#", nrows=head)
     return [df[c].to_numpy(dtype=float) for c in ("gx_rad_s", "gy_rad_s", "gz_rad_s")]
 
 
@@ -35,17 +37,17 @@ def allan(path, tau0, ms):
     return {"allantools_version": allantools.__version__ if hasattr(allantools, "__version__") else "?", "axes": out}
 
 
-def ml(path):
+def ml(path, head=None):
     import statsmodels
     from statsmodels.tsa.statespace.structural import UnobservedComponents
 
     out = []
-    for y in gyro(path):
+    for y in gyro(path, head):
         t0 = time.perf_counter()
-        # the Kalman filter switched to its steady state once P has converged (statsmodels' `tolerance`,
-        # default 1e-19, never triggers here): the same exact likelihood to ~1e-13, faster on 1e6 samples
+        # statsmodels' exact (prediction-error decomposition) likelihood with its default initialisation;
+        # its steady-state switch (`ssm.tolerance`) is left at the default: raised to 1e-13 it moved the
+        # optimum (ln L 13,000 nats lower on the ADIS16405 x axis)
         mod = UnobservedComponents(y, level="llevel")
-        mod.ssm.tolerance = 1e-13
         # start from the moment estimates (as mmae does), so the optimiser starts near the optimum
         d1 = np.mean(np.diff(y) ** 2)
         d2 = np.mean((y[2:] - y[:-2]) ** 2)
@@ -64,6 +66,6 @@ if __name__ == "__main__":
     if cmd == "allan":
         print(json.dumps(allan(sys.argv[2], float(sys.argv[3]), [int(m) for m in sys.argv[4].split(",")])))
     elif cmd == "ml":
-        print(json.dumps(ml(sys.argv[2])))
+        print(json.dumps(ml(sys.argv[2], int(sys.argv[3]) if len(sys.argv) > 3 else None)))
     else:
         sys.exit(f"unknown command {cmd}")

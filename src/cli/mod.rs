@@ -177,6 +177,10 @@ pub struct SimulateArgs {
     /// Axis misalignment, a small rotation vector [rad]: one value or three comma-separated.
     #[arg(long, default_value = "0", allow_negative_numbers = true)]
     pub misalignment: String,
+    /// Write only the time and gyro columns (t_s, gx_rad_s, gy_rad_s, gz_rad_s): a quarter of the size, for
+    /// long records (Allan deviation, identification) that need no truth.
+    #[arg(long)]
+    pub gyro_only: bool,
     /// Overwrite an existing file.
     #[arg(long)]
     pub force: bool,

@@ -83,7 +83,10 @@ pub fn simulate(a: SimulateArgs) -> Result<()> {
         ..Scenario::demo(a.seed)
     };
     s.validate()?;
-    let rec = crate::model::simulate(&s);
+    let mut rec = crate::model::simulate(&s);
+    if a.gyro_only {
+        (rec.truth_q, rec.truth_rate, rec.truth_bias) = (None, None, None);
+    }
     write_recording(&a.out, &rec)?;
     report::print_table(
         "mmae simulate",
@@ -239,7 +242,7 @@ fn identify_samples(rec: &Recording, samples: &[Sample], spec: &GridSpec, b: &Ba
 /// The output folder of a file command, checked (not created) before any work: summary.json, `files` and
 /// the exports asked for. Several exports need a folder; a single one without --out goes to stdout.
 fn plan_out(o: &crate::cli::OutputArgs, force: bool, files: &[&str]) -> Result<Option<OutDir>> {
-    let mut all = vec!["summary.json"];
+    let mut all = vec!["summary.json", super::html::REPORT];
     all.extend_from_slice(files);
     all.extend(o.export.iter().map(|f| f.file_name()));
     if o.out.is_none() && o.export.len() > 1 {
@@ -412,8 +415,8 @@ pub fn allan(a: AllanArgs) -> Result<()> {
     }
     let out = plan_out(&a.output, a.common.force, NOISE_REPORT_FILES)?;
     let (rec, w, samples, _offset) = load(&a.input)?;
-    let t_load = t0.elapsed().as_secs_f64();
     let dt = rec.dt();
+    let t_load = t0.elapsed().as_secs_f64();
     let per_axis = if a.no_model { Vec::new() } else { per_axis_ids(&rec, &samples, &spec, &a.bank, &a.common)? };
     let t_model = t0.elapsed().as_secs_f64() - t_load;
     let ropt = nr::ReportOptions { per_decade: a.per_decade, confidence: a.confidence, p0: a.bank.bias_prior_sigma.powi(2) };

@@ -98,6 +98,7 @@ pub const DEMO_FILES: &[&str] = &[
     "fig7_attitude_error.png",
     "fig8_bias_error.png",
     "posterior_heatmap.png",
+    "report.html",
 ];
 
 /// Writes the table, figures, CSVs and summary.json of a demo run.
@@ -182,7 +183,16 @@ pub fn write_outputs(d: &DemoResult, out: &OutDir, total_s: f64) -> Result<()> {
     let ks: Vec<usize> = (0..n).step_by(stride).filter(|&k| d.mmae.err_angle[k].is_finite()).collect();
     let t: Vec<f64> = ks.iter().map(|&k| d.rec.t[k]).collect();
     let pick = |v: &[f64]| ks.iter().map(|&k| v[k]).collect::<Vec<f64>>();
+    // the oracle (the reference) wide and underneath, the estimate on top, so an MMAE run on the oracle stays visible
     let fig7 = vec![
+        Series {
+            name: "EKF with true noise (oracle)".into(),
+            x: &t,
+            y: pick(&d.oracle.err_angle),
+            color: plot::ORACLE,
+            width: 3,
+            legend: true,
+        },
         Series {
             name: "EKF with fixed (mis-set) noise".into(),
             x: &t,
@@ -192,14 +202,6 @@ pub fn write_outputs(d: &DemoResult, out: &OutDir, total_s: f64) -> Result<()> {
             legend: true,
         },
         Series { name: "EKF with MMAE noise".into(), x: &t, y: pick(&d.mmae.err_angle), color: plot::MMAE, width: 1, legend: true },
-        Series {
-            name: "EKF with true noise (oracle)".into(),
-            x: &t,
-            y: pick(&d.oracle.err_angle),
-            color: plot::ORACLE,
-            width: 1,
-            legend: true,
-        },
     ];
     figure(out, "fig7_attitude_error.png", |p| plot::lines(p, "Attitude error angle (Fig. 7)", "time [s]", "error [rad]", &fig7, false))?;
     let bnorm = |r: &EkfRun| ks.iter().map(|&k| r.bias_err[k].iter().map(|x| x * x).sum::<f64>().sqrt()).collect::<Vec<f64>>();
@@ -258,7 +260,9 @@ pub fn write_outputs(d: &DemoResult, out: &OutDir, total_s: f64) -> Result<()> {
     rows.push(("MMAE vs oracle".into(), format!("{:+.2}%", 100.0 * (d.mmae.rms / d.oracle.rms - 1.0))));
     rows.push(("mean NEES oracle (6 dof)".into(), format!("{:.2}", mean(&d.oracle.nees))));
     rows.push(("outputs".into(), out.path.display().to_string()));
-    report::print_table(&format!("mmae demo (seed {}, {} samples at {} Hz)", s.seed, d.rec.len(), 1.0 / s.dt), &rows);
+    let title = format!("mmae demo (seed {}, {} samples at {} Hz)", s.seed, d.rec.len(), 1.0 / s.dt);
+    super::html::write(out, &title, &rows, &summary)?;
+    report::print_table(&title, &rows);
     Ok(())
 }
 

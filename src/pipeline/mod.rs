@@ -7,6 +7,7 @@ pub mod commands;
 pub mod demo;
 pub mod ekf_run;
 pub mod error;
+pub mod html;
 pub mod identify;
 pub mod noise_report;
 pub mod offset;

@@ -1,6 +1,7 @@
 //! `mmae bench --peers`: runs the tools a user would pick instead (../shared/peers: filterpy's
 //! MMAEFilterBank and a hand-vectorised numpy bank) on the same N in the same run, in a Python virtual
-//! environment that is created (numpy, scipy, filterpy installed from PyPI) when missing, saying so.
+//! environment that is created ([`PACKAGES`] installed from PyPI) when missing, saying so. The same venv
+//! runs scripts/peer_checks.py, the independent computations tests/peers.rs compares against.
 use serde_json::{json, Value};
 use std::path::{Path, PathBuf};
 use std::process::Command;
@@ -14,27 +15,43 @@ fn python(venv: &Path) -> PathBuf {
     venv.join("bin").join("python3")
 }
 
-/// Makes sure `venv` has numpy, scipy and filterpy; creates and fills it if not (printing what it does).
+/// The peers' Python packages (PyPI name, import name): the banks' (numpy, scipy, filterpy) and the
+/// independent checks' (allantools, statsmodels with pandas, pyyaml; scripts/peer_checks.py).
+pub const PACKAGES: &[(&str, &str)] = &[
+    ("numpy", "numpy"),
+    ("scipy", "scipy"),
+    ("filterpy", "filterpy"),
+    ("allantools", "allantools"),
+    ("statsmodels", "statsmodels"),
+    ("pandas", "pandas"),
+    ("pyyaml", "yaml"),
+];
+
+/// The venv's Python interpreter.
+pub fn venv_python(venv: &Path) -> PathBuf {
+    python(venv)
+}
+
+/// Makes sure `venv` has [`PACKAGES`]; creates and fills it if not (printing what it does).
 pub fn ensure_venv(venv: &Path) -> Result<(), String> {
     let py = python(venv);
-    let ok = py.exists()
-        && Command::new(&py).args(["-c", "import numpy, scipy, filterpy"]).output().map(|o| o.status.success()).unwrap_or(false);
+    let imports = format!("import {}", PACKAGES.iter().map(|p| p.1).collect::<Vec<_>>().join(", "));
+    let ok = py.exists() && Command::new(&py).args(["-c", &imports]).output().map(|o| o.status.success()).unwrap_or(false);
     if ok {
         return Ok(());
     }
-    eprintln!("peers: numpy/scipy/filterpy missing; creating {} and installing them from PyPI (once)", venv.display());
+    let names: Vec<&str> = PACKAGES.iter().map(|p| p.0).collect();
+    eprintln!("peers: {} missing; creating {} and installing them from PyPI (once)", names.join("/"), venv.display());
     if !py.exists() {
         let o = Command::new("python3").args(["-m", "venv"]).arg(venv).output().map_err(|e| format!("cannot run python3 -m venv: {e}"))?;
         if !o.status.success() {
             return Err(format!("python3 -m venv {} failed: {}", venv.display(), String::from_utf8_lossy(&o.stderr).trim()));
         }
     }
-    let o = Command::new(&py)
-        .args(["-m", "pip", "install", "--quiet", "numpy", "scipy", "filterpy"])
-        .output()
-        .map_err(|e| format!("cannot run pip: {e}"))?;
+    let o =
+        Command::new(&py).args(["-m", "pip", "install", "--quiet"]).args(&names).output().map_err(|e| format!("cannot run pip: {e}"))?;
     if !o.status.success() {
-        return Err(format!("pip install numpy scipy filterpy failed: {}", String::from_utf8_lossy(&o.stderr).trim()));
+        return Err(format!("pip install {} failed: {}", names.join(" "), String::from_utf8_lossy(&o.stderr).trim()));
     }
     Ok(())
 }

@@ -150,11 +150,12 @@ pub fn write_summary(out: &OutDir, v: &Value) -> Result<()> {
     Ok(())
 }
 
-/// Ends a file command: summary.json into the output folder (if any), then the JSON on stdout (`json`) or
+/// Ends a file command: summary.json and report.html into the output folder (if any), then the JSON on stdout (`json`) or
 /// the table.
 pub fn finish(out: Option<&OutDir>, summary: &Value, json: bool, title: &str, rows: &[(String, String)]) -> Result<()> {
     if let Some(o) = out {
         write_summary(o, summary)?;
+        super::html::write(o, title, rows, summary)?;
     }
     if json {
         println!("{}", serde_json::to_string_pretty(summary).unwrap_or_default());

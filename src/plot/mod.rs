@@ -11,6 +11,13 @@ fn ensure_font() {
     });
 }
 
+/// Pixel sizes of the figure kinds: [`lines`], the heat maps ([`posterior_heatmap`], [`grid_heatmap`]),
+/// [`loglog`] and [`allan`].
+pub const LINES_PX: (u32, u32) = (1000, 600);
+pub const HEATMAP_PX: (u32, u32) = (900, 790);
+pub const LOGLOG_PX: (u32, u32) = (1000, 640);
+pub const ALLAN_PX: (u32, u32) = (1100, 700);
+
 /// One line of a plot.
 pub struct Series<'a> {
     pub name: String,
@@ -55,7 +62,7 @@ fn err<E: std::fmt::Debug>(path: &Path) -> impl Fn(E) -> PlotError + '_ {
 /// A line plot; `log_y` draws the y axis logarithmically (non-positive values dropped).
 pub fn lines(path: &Path, title: &str, xlabel: &str, ylabel: &str, series: &[Series], log_y: bool) -> Result<(), PlotError> {
     ensure_font();
-    let root = BitMapBackend::new(path, (1000, 600)).into_drawing_area();
+    let root = BitMapBackend::new(path, LINES_PX).into_drawing_area();
     root.fill(&WHITE).map_err(err(path))?;
     let finite = |v: &f64| v.is_finite() && (!log_y || *v > 0.0);
     let xs = series.iter().flat_map(|s| s.x.iter().copied()).filter(|v| v.is_finite());
@@ -69,6 +76,17 @@ pub fn lines(path: &Path, title: &str, xlabel: &str, ylabel: &str, series: &[Ser
         let d = if y0 == 0.0 { 1.0 } else { y0.abs() * 0.1 };
         y0 -= d;
         y1 += d;
+    }
+    // headroom above the data for the legend (upper right), so it never covers a line: one legend row is
+    // about 4 % of the plot's height
+    let rows = series.iter().filter(|s| s.legend).count();
+    if rows > 0 {
+        let f = 0.06 + 0.045 * rows as f64;
+        if log_y {
+            y1 *= (y1 / y0).powf(f / (1.0 - f));
+        } else {
+            y1 += (y1 - y0) * f / (1.0 - f);
+        }
     }
     let mut b = ChartBuilder::on(&root);
     b.caption(title, ("sans-serif", 22)).margin(12).x_label_area_size(45).y_label_area_size(90);
@@ -104,9 +122,18 @@ pub fn lines(path: &Path, title: &str, xlabel: &str, ylabel: &str, series: &[Ser
                     }
                 }
                 let style = ShapeStyle { color: s.color.to_rgba(), filled: false, stroke_width: s.width };
+                // a wide polyline is drawn as one polygon whose miter joins spike far past the data at sharp
+                // turns (Fig. 3's weights seemed to leave [0, 1]); wide lines are drawn segment by segment
+                let segments = |r: Vec<(f64, f64)>| -> Vec<PathElement<(f64, f64)>> {
+                    if s.width > 1 {
+                        r.windows(2).map(|w| PathElement::new(vec![w[0], w[1]], style)).collect()
+                    } else {
+                        vec![PathElement::new(r, style)]
+                    }
+                };
                 let mut runs = runs.into_iter().filter(|r| !r.is_empty());
                 let first = runs.next().unwrap_or_default();
-                let a = chart.draw_series(LineSeries::new(first, style)).map_err(err(path))?;
+                let a = chart.draw_series(segments(first)).map_err(err(path))?;
                 if s.legend {
                     let c = s.color;
                     let w = s.width.max(2);
@@ -115,7 +142,7 @@ pub fn lines(path: &Path, title: &str, xlabel: &str, ylabel: &str, series: &[Ser
                     });
                 }
                 for r in runs {
-                    chart.draw_series(LineSeries::new(r, style)).map_err(err(path))?;
+                    chart.draw_series(segments(r)).map_err(err(path))?;
                 }
             }
             if series.iter().any(|s| s.legend) {
@@ -186,7 +213,7 @@ pub fn grid_heatmap(
     if nq * nr != values.len() || nq == 0 {
         return Err(plot_error(path, "values are not on a grid".into()));
     }
-    let whole = BitMapBackend::new(path, (900, 790)).into_drawing_area();
+    let whole = BitMapBackend::new(path, HEATMAP_PX).into_drawing_area();
     whole.fill(&WHITE).map_err(err(path))?;
     let (root, footer) = whole.split_vertically(760);
     let l = |v: f64| v.log10();
@@ -263,7 +290,7 @@ pub struct XySeries {
 /// A log-log line plot with markers (non-positive values dropped), e.g. cost against bank size.
 pub fn loglog(path: &Path, title: &str, xlabel: &str, ylabel: &str, series: &[XySeries]) -> Result<(), PlotError> {
     ensure_font();
-    let root = BitMapBackend::new(path, (1000, 640)).into_drawing_area();
+    let root = BitMapBackend::new(path, LOGLOG_PX).into_drawing_area();
     root.fill(&WHITE).map_err(err(path))?;
     let pts = || series.iter().flat_map(|s| s.x.iter().zip(&s.y)).filter(|(x, y)| **x > 0.0 && **y > 0.0 && y.is_finite());
     let (x0, x1) = pts().fold((f64::INFINITY, 0f64), |(a, b), (x, _)| (a.min(*x), b.max(*x)));
@@ -309,15 +336,23 @@ pub fn loglog(path: &Path, title: &str, xlabel: &str, ylabel: &str, series: &[Xy
     Ok(())
 }
 
-/// One axis of an Allan-deviation figure: the data with its interval, and optionally the model's
-/// (name, mean, band lo, band hi) at the same averaging times.
+/// A model's Allan deviation at the data's averaging times: its mean and credible band.
+pub struct ModelBand {
+    pub name: String,
+    pub mean: Vec<f64>,
+    pub lo: Vec<f64>,
+    pub hi: Vec<f64>,
+}
+
+/// One axis of an Allan-deviation figure: the data with its interval, and optionally the model's band at
+/// the same averaging times.
 pub struct AllanCurve {
     pub name: String,
     pub tau: Vec<f64>,
     pub adev: Vec<f64>,
     pub lo: Vec<f64>,
     pub hi: Vec<f64>,
-    pub model: Option<(String, Vec<f64>, Vec<f64>, Vec<f64>)>,
+    pub model: Option<ModelBand>,
     pub color: RGBColor,
 }
 
@@ -326,12 +361,12 @@ pub struct AllanCurve {
 /// on the data).
 pub fn allan(path: &Path, title: &str, curves: &[AllanCurve]) -> Result<(), PlotError> {
     ensure_font();
-    let root = BitMapBackend::new(path, (1100, 700)).into_drawing_area();
+    let root = BitMapBackend::new(path, ALLAN_PX).into_drawing_area();
     root.fill(&WHITE).map_err(err(path))?;
-    let (plot_area, legend_area) = root.split_horizontally(820);
+    let (plot_area, legend_area) = root.split_horizontally(ALLAN_PX.0 - 280);
     let all = || {
         curves.iter().flat_map(|c| {
-            let m = c.model.iter().flat_map(|(_, a, b, d)| a.iter().chain(b).chain(d));
+            let m = c.model.iter().flat_map(|m| m.mean.iter().chain(&m.lo).chain(&m.hi));
             c.lo.iter().chain(&c.hi).chain(&c.adev).chain(m).copied().collect::<Vec<_>>()
         })
     };
@@ -361,7 +396,7 @@ pub fn allan(path: &Path, title: &str, curves: &[AllanCurve]) -> Result<(), Plot
     let pos = |x: &f64, y: &f64| *x > 0.0 && *y > 0.0 && y.is_finite();
     // model bands first (underneath), then the data, then the model means on top
     for c in curves {
-        if let Some((_, _, lo, hi)) = &c.model {
+        if let Some(ModelBand { lo, hi, .. }) = &c.model {
             let mut poly: Vec<(f64, f64)> = c.tau.iter().zip(hi).filter(|(x, y)| pos(x, y)).map(|(x, y)| (*x, *y)).collect();
             poly.extend(c.tau.iter().zip(lo).rev().filter(|(x, y)| pos(x, y)).map(|(x, y)| (*x, *y)));
             chart.draw_series(std::iter::once(Polygon::new(poly, c.color.mix(0.18).filled()))).map_err(err(path))?;
@@ -377,7 +412,7 @@ pub fn allan(path: &Path, title: &str, curves: &[AllanCurve]) -> Result<(), Plot
             .map_err(err(path))?;
     }
     for c in curves {
-        if let Some((_, mean, _, _)) = &c.model {
+        if let Some(ModelBand { mean, .. }) = &c.model {
             let pts: Vec<(f64, f64)> = c.tau.iter().zip(mean).filter(|(x, y)| pos(x, y)).map(|(x, y)| (*x, *y)).collect();
             chart.draw_series(LineSeries::new(pts, BLACK.mix(0.8).stroke_width(1))).map_err(err(path))?;
             let pts: Vec<(f64, f64)> = c.tau.iter().zip(mean).filter(|(x, y)| pos(x, y)).map(|(x, y)| (*x, *y)).collect();
@@ -392,7 +427,7 @@ pub fn allan(path: &Path, title: &str, curves: &[AllanCurve]) -> Result<(), Plot
         legend_area.draw(&Circle::new((25, y), 3, c.color.filled())).map_err(err(path))?;
         legend_area.draw(&Text::new(c.name.clone(), (48, y - 8), font)).map_err(err(path))?;
         y += 26;
-        if let Some((name, ..)) = &c.model {
+        if let Some(ModelBand { name, .. }) = &c.model {
             legend_area.draw(&Rectangle::new([(10, y - 7), (40, y + 7)], c.color.mix(0.18).filled())).map_err(err(path))?;
             legend_area.draw(&PathElement::new(vec![(10, y), (40, y)], BLACK.mix(0.8).stroke_width(1))).map_err(err(path))?;
             legend_area.draw(&Text::new(name.clone(), (48, y - 8), font)).map_err(err(path))?;

@@ -58,7 +58,8 @@ pub fn averaging_factors(n: usize, per_decade: usize) -> Vec<usize> {
 }
 
 /// The overlapping Allan variance [(rad/s)^2] at factor `m` from the cumulative sum `c` (module docs);
-/// eight interleaved accumulators so the loop vectorises.
+/// eight interleaved accumulators so the loop vectorises (plain `x * x + acc`: `f64::mul_add` is a library
+/// call on targets built without FMA, 10x slower here).
 pub fn oavar_from_cumsum(c: &[f64], m: usize) -> f64 {
     let n = c.len() - 2 * m;
     let (a, b, d) = (&c[..n], &c[m..m + n], &c[2 * m..2 * m + n]);
@@ -68,7 +69,7 @@ pub fn oavar_from_cumsum(c: &[f64], m: usize) -> f64 {
         for l in 0..8 {
             let i = k * 8 + l;
             let x = d[i] - 2.0 * b[i] + a[i];
-            acc[l] = x.mul_add(x, acc[l]);
+            acc[l] += x * x;
         }
     }
     let mut s: f64 = acc.iter().sum();
@@ -122,7 +123,14 @@ pub const MIN_ID_POINTS: usize = 30;
 /// rho = r1 / (1 + r1) < 0.25, then alpha = -round(2 rho) - 2 d. `None` with fewer than
 /// [`MIN_ID_POINTS`] averages.
 pub fn noise_id(y: &[f64], m: usize) -> Option<Alpha> {
-    let mut x: Vec<f64> = y.chunks_exact(m).map(|c| c.iter().sum::<f64>() / m as f64).collect();
+    noise_id_from_cumsum(&centred_cumsum(y), m)
+}
+
+/// [`noise_id`] from the cumulative sum: the non-overlapping m-averages are (c[(j+1) m] - c[j m]) / m, so
+/// the work is n / m, not n.
+pub fn noise_id_from_cumsum(c: &[f64], m: usize) -> Option<Alpha> {
+    let blocks = (c.len() - 1) / m;
+    let mut x: Vec<f64> = (0..blocks).map(|j| (c[(j + 1) * m] - c[j * m]) / m as f64).collect();
     if x.len() < MIN_ID_POINTS {
         return None;
     }
@@ -160,9 +168,9 @@ pub fn allan_axis(y: &[f64], tau0: f64, ms: &[usize], confidence: f64) -> AllanA
     let n_phase = c.len();
     let ms: Vec<usize> = ms.iter().copied().filter(|&m| m >= 1 && 2 * m < n_phase).collect();
     let avar: Vec<f64> = ms.par_iter().map(|&m| oavar_from_cumsum(&c, m)).collect();
-    drop(c);
     // noise type per factor; where too few averages remain, the last identified type carries on
-    let ids: Vec<Option<Alpha>> = ms.par_iter().map(|&m| noise_id(y, m)).collect();
+    let ids: Vec<Option<Alpha>> = ms.par_iter().map(|&m| noise_id_from_cumsum(&c, m)).collect();
+    drop(c);
     let mut alpha = Vec::with_capacity(ms.len());
     let mut last = 0;
     for id in ids {
