@@ -26,16 +26,6 @@ pub struct AxesTest {
 /// Significance below which the test says the axes differ.
 pub const ALPHA: f64 = 0.01;
 
-/// Survival function of chi-square with 4 degrees of freedom: exp(-x/2) (1 + x/2) (closed form for even
-/// degrees of freedom: the Poisson sum).
-pub fn chi2_4_sf(x: f64) -> f64 {
-    if x <= 0.0 {
-        1.0
-    } else {
-        (-0.5 * x).exp() * (1.0 + 0.5 * x)
-    }
-}
-
 impl AxesTest {
     /// The test from the pooled and per-axis identifications' ML fits (`None` without them: a grid given in
     /// full runs no fit).
@@ -45,7 +35,7 @@ impl AxesTest {
         let la = la?;
         // the pooled optimum is a restriction, so the statistic is >= 0 up to the optimiser's tolerance
         let statistic = (2.0 * (la - lp)).max(0.0);
-        Some(AxesTest { ln_l_pooled: lp, ln_l_axes: la, statistic, dof: 4, p_value: chi2_4_sf(statistic) })
+        Some(AxesTest { ln_l_pooled: lp, ln_l_axes: la, statistic, dof: 4, p_value: crate::stats::special::chi2_sf(statistic, 4.0) })
     }
 
     pub fn axes_differ(&self) -> bool {
@@ -74,23 +64,5 @@ impl AxesTest {
             "statistic": self.statistic, "dof": self.dof, "p_value": self.p_value,
             "axes_differ": self.axes_differ(), "alpha": ALPHA, "verdict": self.words(),
         })
-    }
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    /// The closed form against a numerical integral of the chi2_4 density x e^{-x/2} / 4.
-    #[test]
-    fn chi2_4_survival_matches_its_density() {
-        for x in [0.5, 3.0, 9.49, 20.0] {
-            let (n, hi) = (200_000, x + 200.0);
-            let h = (hi - x) / n as f64;
-            let integral: f64 = (0..n).map(|i| x + (i as f64 + 0.5) * h).map(|t| t * (-0.5 * t).exp() / 4.0 * h).sum();
-            assert!((integral - chi2_4_sf(x)).abs() < 1e-9, "x {x}: {integral} vs {}", chi2_4_sf(x));
-        }
-        // the 95 % point of chi2_4 is 9.4877
-        assert!((chi2_4_sf(9.4877) - 0.05).abs() < 1e-4);
     }
 }

@@ -544,6 +544,13 @@ pub fn attitude(a: AttitudeArgs) -> Result<()> {
     // the paper's two-stage scheme, the bias channel's online E[Q], E[R]: it needs a reference rate (the
     // truth's, or rest phases), so without a truth it runs only when --w-ref says how
     let run_bias_channel = has_truth || a.input.w_ref.is_some() || rec.moving.is_some();
+    if !run_bias_channel && !a.output.export.is_empty() {
+        return Err(usage(
+            "--export",
+            "needs the sensor's noise from the bias channel: give --w-ref (or a file with truth or a moving mask)",
+        )
+        .into());
+    }
     let id = if run_bias_channel { Some(identify_samples(&rec, &samples, &spec, &a.bank, &a.common, 3)?) } else { None };
     // the attitude bank
     let how = format!("{anq}x{anr} log-spaced over Q {:e}:{:e}, R {:e}:{:e}", aq.0, aq.1, ar.0, ar.1);
@@ -757,6 +764,18 @@ pub fn attitude(a: AttitudeArgs) -> Result<()> {
     }
     warnings.extend(super::warnings::nis_inconsistent("attitude bank's EKF", mean_nis(&methods[0].run), methods[0].run.nis.len()));
     super::warnings::print(&warnings);
+    // the exports: the attitude bank's effective noise as the values a filter should use, the bias
+    // channel's sensor noise beside it
+    if let (false, Some(id)) = (a.output.export.is_empty(), &id) {
+        let sensor = (id.moments.q_mean, id.moments.r_mean);
+        let noise =
+            crate::io::export::ExportNoise { dt, axes: [sensor; 3], effective: Some((chosen.2.q, chosen.2.r)), source: rec.source.clone() };
+        let (exported, on_stdout) = write_exports(&a.output, out.as_ref(), &noise)?;
+        files.extend(exported);
+        if on_stdout {
+            return Ok(());
+        }
+    }
     let obj = |f: &dyn Fn(&Method) -> serde_json::Value| -> serde_json::Value {
         serde_json::Value::Object(methods.iter().map(|m| (m.key.to_string(), f(m))).collect())
     };

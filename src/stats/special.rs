@@ -122,8 +122,10 @@ mod tests {
             let q = chi2_quantile(p, k);
             assert!((q / v - 1.0).abs() < 1e-5, "chi2 {p} quantile, k {k}: {q} vs {v}");
         }
-        for x in [0.1, 1.0, 7.0] {
+        for x in [0.1, 1.0, 7.0, 30.0] {
             assert!((chi2_cdf(x, 2.0) - (1.0 - (-0.5 * x).exp())).abs() < 1e-14);
+            // 4 degrees of freedom: the Poisson sum exp(-x/2) (1 + x/2), the likelihood-ratio test's
+            assert!((chi2_sf(x, 4.0) - (-0.5 * x).exp() * (1.0 + 0.5 * x)).abs() < 1e-13, "x {x}");
         }
         let k = 1e5f64;
         let wh = |z: f64| k * (1.0 - 2.0 / (9.0 * k) + z * (2.0 / (9.0 * k)).sqrt()).powi(3);
