@@ -21,7 +21,7 @@ fn demo_writes_every_output_and_refuses_to_overwrite() {
     let mut planned: Vec<String> = mmae::pipeline::demo::DEMO_FILES.iter().map(|s| s.to_string()).collect();
     planned.sort();
     assert_eq!(written, planned);
-    assert_eq!(written.len(), 11, "summary, 2 CSVs, 8 figures");
+    assert_eq!(written.len(), 12, "summary, 2 CSVs, 8 figures, report.html");
     for f in mmae::pipeline::demo::DEMO_FILES {
         let p = out.join(f);
         assert!(p.exists() && std::fs::metadata(&p).unwrap().len() > 100, "{f} missing or empty");
@@ -146,4 +146,62 @@ fn no_adapter_falls_back_or_fails_clearly() {
     let err = String::from_utf8_lossy(&o.stderr);
     assert_eq!(o.status.code(), Some(1), "{err}");
     assert!(err.contains("WGPU_ADAPTER_NAME='no-such-gpu-xyz' matches no adapter; available:") && !err.contains("panicked"), "{err}");
+}
+
+/// report.html is one self-contained page: every figure the run wrote embedded as a data URI (no link to a
+/// file beside it), the table's rows and the warnings.
+#[test]
+fn report_html_embeds_every_figure() {
+    let d = support::tmpdir("report");
+    let out = d.join("o");
+    let o = run(&["demo", "--out", out.to_str().unwrap(), "--quiet"]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let html = std::fs::read_to_string(out.join("report.html")).unwrap();
+    let pngs: Vec<&str> = mmae::pipeline::demo::DEMO_FILES.iter().copied().filter(|f| f.ends_with(".png")).collect();
+    assert_eq!(html.matches("src=\"data:image/png;base64,").count(), pngs.len(), "one embedded image per figure");
+    for f in pngs {
+        assert!(html.contains(&format!("<h3>{f}</h3>")), "{f} missing");
+    }
+    assert!(!html.contains("src=\"fig"), "no figure linked from outside the page");
+    assert!(html.contains("improvement MMAE vs fixed"), "the table's rows are there");
+}
+
+/// `mmae allan`: the streamed path (--no-model, no truth: readings summed as they are read) and the
+/// whole-record path give the same Allan deviation (1e-9), the JSON has the issue's schema, and a stuck
+/// channel is refused on the streamed path as on the other (exit 2, naming the axis).
+#[test]
+fn allan_streamed_equals_whole_record_and_refuses_a_stuck_channel() {
+    let d = support::tmpdir("allan");
+    let f = d.join("s.csv");
+    let o = run(&["simulate", "--profile", "static", "--duration", "300", "--gyro-only", "--out", f.to_str().unwrap()]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let json = |extra: &[&str]| -> serde_json::Value {
+        let o = run(&[&["allan", f.to_str().unwrap(), "--json", "--quiet", "--backend", "cpu", "--grid", "16x16"][..], extra].concat());
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        serde_json::from_slice(&o.stdout).unwrap()
+    };
+    let (streamed, whole) = (json(&["--no-model"]), json(&[]));
+    assert_eq!(streamed["data"]["streamed"], true);
+    assert_eq!(whole["data"]["streamed"], false);
+    for a in 0..3 {
+        let (s, w) = (&streamed["allan"]["axes"][a], &whole["allan"]["axes"][a]);
+        for key in ["tau_s", "adev", "lo", "hi"] {
+            let (x, y) = (s[key].as_array().unwrap(), w[key].as_array().unwrap());
+            assert_eq!(x.len(), y.len());
+            for (p, q) in x.iter().zip(y) {
+                let (p, q) = (p.as_f64().unwrap(), q.as_f64().unwrap());
+                assert!((p / q - 1.0).abs() < 1e-9, "axis {a} {key}: {p} vs {q}");
+            }
+        }
+        assert!(s["n"].as_f64().unwrap() > 0.0 && w["model"]["adev_mean"].is_array() && w["fit"]["ljung_box"]["p_value"].is_number());
+    }
+    let stuck = d.join("stuck.csv");
+    let text: String = std::iter::once("t_s,gx_rad_s,gy_rad_s,gz_rad_s".to_string())
+        .chain((0..200).map(|k| format!("{},0.001,{},0.002", k as f64 * 0.01, (k % 7) as f64 * 1e-3)))
+        .collect::<Vec<_>>()
+        .join("\n");
+    std::fs::write(&stuck, text + "\n").unwrap();
+    let o = run(&["allan", stuck.to_str().unwrap(), "--no-model"]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("x channel has zero variance"), "{}", String::from_utf8_lossy(&o.stderr));
 }

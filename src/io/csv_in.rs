@@ -98,6 +98,13 @@ pub fn read_recording(path: &str, opt: &ReadOptions) -> Result<Recording, InputE
     read_from(open(path)?, path, opt)
 }
 
+/// Reads a record from `path`, handing each gyro reading [rad/s] to `gyro` as it is read instead of keeping
+/// it: the returned record's `gyro` is empty (every other column and check as [`read_recording`]). For
+/// long records whose consumer keeps only a running reduction (the Allan deviation's cumulative sums).
+pub fn read_recording_streamed(path: &str, opt: &ReadOptions, gyro: &mut dyn FnMut([f64; 3])) -> Result<Recording, InputError> {
+    read_from_into(open(path)?, path, opt, Some(gyro))
+}
+
 /// Splits one CSV line at commas; a field may be enclosed in double quotes (spreadsheet exports quote
 /// header names), inside which commas are literal and `""` is a quote. Fields are trimmed.
 pub fn split_fields(line: &str) -> Result<Vec<Cow<'_, str>>, String> {
@@ -156,6 +163,15 @@ fn other_separator(header: &str) -> Option<&'static str> {
 
 /// Reads a record from any reader; `name` is used in error messages.
 pub fn read_from(reader: Box<dyn BufRead>, name: &str, opt: &ReadOptions) -> Result<Recording, InputError> {
+    read_from_into(reader, name, opt, None)
+}
+
+fn read_from_into(
+    reader: Box<dyn BufRead>,
+    name: &str,
+    opt: &ReadOptions,
+    mut gyro_sink: Option<&mut dyn FnMut([f64; 3])>,
+) -> Result<Recording, InputError> {
     let err = |line: usize, field: Option<&str>, m: String| InputError::new(name, line, field, m);
     let mut lines = reader.lines().enumerate();
     let (header_line, header) = loop {
@@ -235,7 +251,8 @@ pub fn read_from(reader: Box<dyn BufRead>, name: &str, opt: &ReadOptions) -> Res
     let mut rec = Recording { source: name.to_string(), ..Default::default() };
     let mut truth: Vec<Option<quat::Quat>> = Vec::new();
     let mut moving = Vec::new();
-    let mut line_of = Vec::new();
+    // file line of each data row, stored only where it jumps (after comment lines): (row, line)
+    let mut line_jumps: Vec<(usize, usize)> = Vec::new();
     for (li, line) in lines {
         let lineno = li + 1;
         let line = line.map_err(|e| err(lineno, None, format!("cannot read: {e}")))?;
@@ -341,9 +358,15 @@ pub fn read_from(reader: Box<dyn BufRead>, name: &str, opt: &ReadOptions) -> Res
                 }
             }
         }
+        let row = rec.t.len();
+        if line_jumps.last().is_none_or(|&(r, l)| lineno != l + (row - r)) {
+            line_jumps.push((row, lineno));
+        }
         rec.t.push(t);
-        rec.gyro.push(g);
-        line_of.push(lineno);
+        match gyro_sink.as_mut() {
+            Some(f) => f(g),
+            None => rec.gyro.push(g),
+        }
     }
     if rec.t.len() < 2 {
         return Err(err(0, None, format!("needs at least 2 data rows, found {}", rec.t.len())));
@@ -376,10 +399,14 @@ pub fn read_from(reader: Box<dyn BufRead>, name: &str, opt: &ReadOptions) -> Res
             }
         }
     }
+    let line_of = |row: usize| {
+        let j = line_jumps.partition_point(|&(r, _)| r <= row) - 1;
+        line_jumps[j].1 + (row - line_jumps[j].0)
+    };
     for (k, w) in rec.t.windows(2).enumerate() {
         if w[1] - w[0] > opt.max_gap_factor * dt {
             return Err(err(
-                line_of[k + 1],
+                line_of(k + 1),
                 Some("t_s"),
                 format!("gap of {:.6} s after t = {} (median interval {:.6} s; limit {}x)", w[1] - w[0], w[0], dt, opt.max_gap_factor),
             ));

@@ -96,8 +96,8 @@ impl Recording {
         if d.is_empty() {
             return f64::NAN;
         }
-        d.sort_by(|a, b| a.total_cmp(b));
-        d[d.len() / 2]
+        let mid = d.len() / 2;
+        *d.select_nth_unstable_by(mid, |a, b| a.total_cmp(b)).1
     }
 }
 

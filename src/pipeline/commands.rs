@@ -171,19 +171,25 @@ pub struct OffsetUsed {
     pub estimate: Option<super::offset::OffsetEstimate>,
 }
 
-fn load(i: &InputArgs) -> Result<(Recording, WRef, Vec<Sample>, OffsetUsed)> {
+/// The reader's options from the input arguments (the given gyro offset; `auto` reads with 0).
+fn read_options(i: &InputArgs) -> ReadOptions {
     let given = match i.gyro_offset {
         GyroOffset::Seconds(s) => s,
         GyroOffset::Auto => 0.0,
     };
-    let opt = ReadOptions {
+    ReadOptions {
         units: i.units,
         dt: i.dt,
         time_unit: i.time_unit,
         gyro_offset_s: given,
         full_scale_rad_s: i.full_scale.to_radians(),
         ..Default::default()
-    };
+    }
+}
+
+fn load(i: &InputArgs) -> Result<(Recording, WRef, Vec<Sample>, OffsetUsed)> {
+    let opt = read_options(i);
+    let given = opt.gyro_offset_s;
     let path = i.file.display().to_string();
     let mut rec = read_recording(&path, &opt)?;
     let mut used = OffsetUsed { offset_s: given, how: "given", estimate: None };
@@ -413,29 +419,104 @@ pub fn allan(a: AllanArgs) -> Result<()> {
     if !(a.confidence > 0.0 && a.confidence < 1.0) {
         return Err(usage("--confidence", format!("{} must be in (0, 1)", a.confidence)).into());
     }
+    if a.no_model && !a.output.export.is_empty() {
+        return Err(usage("--export", "exports the identified noise, which --no-model skips").into());
+    }
     let out = plan_out(&a.output, a.common.force, NOISE_REPORT_FILES)?;
+    let ropt = nr::ReportOptions { per_decade: a.per_decade, confidence: a.confidence, p0: a.bank.bias_prior_sigma.powi(2) };
+    // the Allan deviation alone of a file whose reference rate is zero: streamed into the cumulative sums,
+    // the readings never held
+    if a.no_model && matches!(a.input.w_ref, None | Some(WRef::Zero)) {
+        if let Some(done) = allan_streamed(&a, out.as_ref(), &ropt, t0)? {
+            return Ok(done);
+        }
+    }
     let (rec, w, samples, _offset) = load(&a.input)?;
     let dt = rec.dt();
     let t_load = t0.elapsed().as_secs_f64();
     let per_axis = if a.no_model { Vec::new() } else { per_axis_ids(&rec, &samples, &spec, &a.bank, &a.common)? };
     let t_model = t0.elapsed().as_secs_f64() - t_load;
-    let ropt = nr::ReportOptions { per_decade: a.per_decade, confidence: a.confidence, p0: a.bank.bias_prior_sigma.powi(2) };
     let ids = (!per_axis.is_empty()).then(|| [&per_axis[0], &per_axis[1], &per_axis[2]]);
     let t1 = Instant::now();
     let noise = nr::build(&samples, dt, ids, &ropt);
     let t_allan = t1.elapsed().as_secs_f64();
-    let warnings = nr::warnings(&noise);
+    finish_allan(&a, out.as_ref(), &ropt, &noise, &rec, w.name(), &per_axis, (t_load, t_model, t_allan), t0)
+}
+
+/// `mmae allan --no-model` on a file with no truth or motion columns (reference rate zero): the gyro
+/// readings go straight into per-axis cumulative sums as they are read (held once, as the sums; the
+/// record keeps only its times). `None` when the file turns out to have a nonzero default reference rate
+/// (truth or a moving mask): the caller then reads it the usual way.
+fn allan_streamed(a: &AllanArgs, out: Option<&OutDir>, ropt: &nr::ReportOptions, t0: Instant) -> Result<Option<()>> {
+    let mut sums: [crate::stats::allan::CumSum; 3] = Default::default();
+    let mut range = [(f64::INFINITY, f64::NEG_INFINITY); 3];
+    let path = a.input.file.display().to_string();
+    let rec = crate::io::csv_in::read_recording_streamed(&path, &read_options(&a.input), &mut |g| {
+        for k in 0..3 {
+            sums[k].push(g[k]);
+            range[k] = (range[k].0.min(g[k]), range[k].1.max(g[k]));
+        }
+    })?;
+    if a.input.w_ref.is_none() && WRef::default_for(&rec) != WRef::Zero {
+        return Ok(None);
+    }
+    let data = |m: String| PipelineError::Data { file: rec.source.clone(), message: m };
+    if rec.len() < MIN_SAMPLES {
+        return Err(data(format!("the file has {} samples; at least {MIN_SAMPLES} are needed", rec.len())).into());
+    }
+    for (k, axis) in AXIS_NAMES.iter().enumerate() {
+        if range[k].1 <= range[k].0 {
+            return Err(data(format!(
+                "the gyro's {axis} channel has zero variance (every reading is {:e} rad/s): a stuck or saturated sensor?",
+                range[k].0
+            ))
+            .into());
+        }
+    }
+    let dt = rec.dt();
+    let t_load = t0.elapsed().as_secs_f64();
+    let t1 = Instant::now();
+    let noise = nr::build_streamed(&sums, dt, ropt);
+    drop(sums);
+    let t_allan = t1.elapsed().as_secs_f64();
+    finish_allan(a, out, ropt, &noise, &rec, WRef::Zero.name(), &[], (t_load, 0.0, t_allan), t0)?;
+    Ok(Some(()))
+}
+
+/// The table, files and summary.json of `mmae allan`.
+#[allow(clippy::too_many_arguments)]
+fn finish_allan(
+    a: &AllanArgs,
+    out: Option<&OutDir>,
+    ropt: &nr::ReportOptions,
+    noise: &[nr::AxisReport],
+    rec: &Recording,
+    w_ref: &str,
+    per_axis: &[Identification],
+    (t_load, t_model, t_allan): (f64, f64, f64),
+    t0: Instant,
+) -> Result<()> {
+    let dt = rec.dt();
+    let warnings = nr::warnings(noise);
     super::warnings::print(&warnings);
-    let files = match &out {
-        Some(o) => write_noise_report(o, &noise, &rec.source)?,
+    let mut files = match out {
+        Some(o) => write_noise_report(o, noise, &rec.source)?,
         None => Vec::new(),
     };
+    let mut on_stdout = false;
+    if let [x, y, z] = per_axis {
+        let qr = |i: &Identification| (i.moments.q_mean, i.moments.r_mean);
+        let export = crate::io::export::ExportNoise { dt, axes: [qr(x), qr(y), qr(z)], effective: None, source: rec.source.clone() };
+        let (exported, stdout) = write_exports(&a.output, out, &export)?;
+        files.extend(exported);
+        on_stdout = stdout;
+    }
     let summary = json!({
         "command": "allan",
         "mmae_version": env!("CARGO_PKG_VERSION"),
         "source": rec.source,
-        "data": {"samples": rec.len(), "dt_s": dt, "duration_s": rec.t[rec.len() - 1] - rec.t[0], "w_ref": w.name()},
-        "allan": nr::json(&noise, &ropt),
+        "data": {"samples": rec.len(), "dt_s": dt, "duration_s": rec.t[rec.len() - 1] - rec.t[0], "w_ref": w_ref, "streamed": per_axis.is_empty() && rec.gyro.is_empty()},
+        "allan": nr::json(noise, ropt),
         "identification": {"axes": per_axis.iter().map(|i| report::identification_json(i, dt)).collect::<Vec<_>>()},
         "warnings": warnings,
         "timings_s": {"load_s": t_load, "model_s": t_model, "allan_s": t_allan, "total_s": t0.elapsed().as_secs_f64()},
@@ -443,11 +524,14 @@ pub fn allan(a: AllanArgs) -> Result<()> {
     });
     let mut rows = vec![
         ("file".into(), rec.source.clone()),
-        ("samples, w_ref".into(), format!("{} at {:.4} s, {} (longest valid run: {})", rec.len(), dt, w.name(), noise[0].n_used)),
+        ("samples, w_ref".into(), format!("{} at {:.4} s, {} (longest valid run: {})", rec.len(), dt, w_ref, noise[0].n_used)),
     ];
-    rows.extend(nr::rows(&noise));
+    rows.extend(nr::rows(noise));
     rows.push(("times".into(), format!("load {t_load:.2} s, model {t_model:.2} s, Allan {t_allan:.2} s")));
-    report::finish(out.as_ref(), &summary, a.output.json, "mmae allan", &rows)
+    if on_stdout {
+        return Ok(());
+    }
+    report::finish(out, &summary, a.output.json, "mmae allan", &rows)
 }
 
 /// Axis names in summary.json and tables.

@@ -121,6 +121,20 @@ pub fn build(samples: &[Sample], dt: f64, ids: Option<[&Identification; 3]>, opt
         .collect()
 }
 
+/// The report's Allan part from streamed cumulative sums ([`allan::CumSum`], one per axis, no gaps): the
+/// record itself is never held. No model overlay or fit (those need the bank, which needs the samples).
+pub fn build_streamed(sums: &[allan::CumSum; 3], dt: f64, opt: &ReportOptions) -> Vec<AxisReport> {
+    let n = sums[0].c.len().saturating_sub(1);
+    let ms = allan::averaging_factors(n, opt.per_decade);
+    (0..3)
+        .map(|a| {
+            let al = allan::allan_from_cumsum(&sums[a].c, dt, &ms, opt.confidence);
+            let coef = allan::coefficients(&al);
+            AxisReport { axis: ["x", "y", "z"][a], allan: al, coef, model: None, fit: None, n_used: n }
+        })
+        .collect()
+}
+
 fn coef_json(c: &Option<Coefficient>) -> Value {
     match c {
         Some(c) => json!(c.value),

@@ -215,7 +215,8 @@ pub fn grid_heatmap(
     }
     let whole = BitMapBackend::new(path, HEATMAP_PX).into_drawing_area();
     whole.fill(&WHITE).map_err(err(path))?;
-    let (root, footer) = whole.split_vertically(760);
+    // below the map: the colour bar and the marks' legend, off the data
+    let (root, footer) = whole.split_vertically(HEATMAP_PX.1 - 80);
     let l = |v: f64| v.log10();
     let half = |a: &[f64]| if a.len() > 1 { 0.5 * (l(a[1]) - l(a[0])) } else { 0.25 };
     let (hq, hr) = (half(q_axis), half(r_axis));
@@ -248,33 +249,36 @@ pub fn grid_heatmap(
         .map_err(err(path))?;
     for m in marks.iter().filter(|m| m.ring).chain(marks.iter().filter(|m| !m.ring)) {
         let (x, y) = (l(m.q).clamp(xq0, xq1), l(m.r).clamp(yr0, yr1));
-        let color = m.color;
-        let style = ShapeStyle { color: color.to_rgba(), filled: false, stroke_width: 3 };
+        let style = ShapeStyle { color: m.color.to_rgba(), filled: false, stroke_width: 3 };
         if m.ring {
-            chart
-                .draw_series(std::iter::once(Circle::new((x, y), 16, style)))
-                .map_err(err(path))?
-                .label(m.name.clone())
-                .legend(move |(x, y)| Circle::new((x + 10, y), 6, color.stroke_width(2)));
+            chart.draw_series(std::iter::once(Circle::new((x, y), 16, style))).map_err(err(path))?;
         } else {
-            chart
-                .draw_series(std::iter::once(Cross::new((x, y), 10, style)))
-                .map_err(err(path))?
-                .label(m.name.clone())
-                .legend(move |(x, y)| Cross::new((x + 10, y), 6, color.stroke_width(2)));
+            chart.draw_series(std::iter::once(Cross::new((x, y), 10, style))).map_err(err(path))?;
         }
     }
-    if !marks.is_empty() {
-        chart
-            .configure_series_labels()
-            .position(SeriesLabelPosition::UpperLeft)
-            .background_style(WHITE.mix(0.85))
-            .border_style(BLACK)
-            .label_font(("sans-serif", 14))
-            .draw()
-            .map_err(err(path))?;
+    // colour bar: range.0 (dark) .. range.1 (bright), ends labelled
+    let font = ("sans-serif", 13);
+    let (bx0, bx1, by0, by1) = (80i32, 380i32, 8i32, 22i32);
+    for px in bx0..bx1 {
+        let c = ViridisRGB::get_color((px - bx0) as f64 / (bx1 - bx0 - 1) as f64);
+        footer.draw(&Rectangle::new([(px, by0), (px + 1, by1)], RGBColor(c.0, c.1, c.2).filled())).map_err(err(path))?;
     }
-    footer.draw(&Text::new(colour_label.to_string(), (20, 6), ("sans-serif", 14))).map_err(err(path))?;
+    footer.draw(&Rectangle::new([(bx0, by0), (bx1, by1)], BLACK.stroke_width(1))).map_err(err(path))?;
+    footer.draw(&Text::new(format!("{:.3}", range.0), (bx0 - 60, by0), font)).map_err(err(path))?;
+    footer.draw(&Text::new(format!("{:.3}", range.1), (bx1 + 6, by0), font)).map_err(err(path))?;
+    footer.draw(&Text::new(colour_label.to_string(), (bx1 + 70, by0), font)).map_err(err(path))?;
+    // the marks' legend, in a row under the bar
+    let mut x = 20;
+    for m in marks {
+        let (cy, style) = (48, ShapeStyle { color: m.color.to_rgba(), filled: false, stroke_width: 2 });
+        if m.ring {
+            footer.draw(&Circle::new((x + 6, cy), 6, style)).map_err(err(path))?;
+        } else {
+            footer.draw(&Cross::new((x + 6, cy), 6, style)).map_err(err(path))?;
+        }
+        footer.draw(&Text::new(m.name.clone(), (x + 18, cy - 7), font)).map_err(err(path))?;
+        x += 30 + 7 * m.name.len() as i32;
+    }
     whole.present().map_err(err(path))?;
     Ok(())
 }

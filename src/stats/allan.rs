@@ -164,13 +164,39 @@ pub fn edf_oavar(n_phase: usize, m: usize, alpha: Alpha) -> f64 {
 /// The overlapping Allan deviation of rate samples `y` [rad/s] at interval `tau0` [s], at factors `ms`,
 /// with `confidence` (e.g. 0.95) chi-square intervals. The sums for the factors run on the cores.
 pub fn allan_axis(y: &[f64], tau0: f64, ms: &[usize], confidence: f64) -> AllanAxis {
-    let c = centred_cumsum(y);
+    allan_from_cumsum(&centred_cumsum(y), tau0, ms, confidence)
+}
+
+/// A running cumulative sum of one axis' readings, as a streamed reader feeds it: c[0] = 0,
+/// c[k] = sum of (y[j] - y[0]) for j < k. Centred on the first reading instead of the mean (unknown until
+/// the end): the angle then drifts by the mean's distance from one reading, a few noise sigmas, and the
+/// sums keep their digits as with the mean.
+#[derive(Debug, Clone, Default)]
+pub struct CumSum {
+    pub c: Vec<f64>,
+    origin: Option<f64>,
+    acc: f64,
+}
+
+impl CumSum {
+    pub fn push(&mut self, y: f64) {
+        let o = *self.origin.get_or_insert(y);
+        if self.c.is_empty() {
+            self.c.push(0.0);
+        }
+        self.acc += y - o;
+        self.c.push(self.acc);
+    }
+}
+
+/// [`allan_axis`] from a cumulative sum (length n + 1, c[0] = 0; any constant subtracted from the readings
+/// first, see [`CumSum`]).
+pub fn allan_from_cumsum(c: &[f64], tau0: f64, ms: &[usize], confidence: f64) -> AllanAxis {
     let n_phase = c.len();
     let ms: Vec<usize> = ms.iter().copied().filter(|&m| m >= 1 && 2 * m < n_phase).collect();
-    let avar: Vec<f64> = ms.par_iter().map(|&m| oavar_from_cumsum(&c, m)).collect();
+    let avar: Vec<f64> = ms.par_iter().map(|&m| oavar_from_cumsum(c, m)).collect();
     // noise type per factor; where too few averages remain, the last identified type carries on
-    let ids: Vec<Option<Alpha>> = ms.par_iter().map(|&m| noise_id_from_cumsum(&c, m)).collect();
-    drop(c);
+    let ids: Vec<Option<Alpha>> = ms.par_iter().map(|&m| noise_id_from_cumsum(c, m)).collect();
     let mut alpha = Vec::with_capacity(ms.len());
     let mut last = 0;
     for id in ids {
@@ -329,6 +355,21 @@ mod tests {
             let fast = oavar_from_cumsum(&c, m);
             assert!((fast / direct - 1.0).abs() < 1e-12, "m {m}: {fast} vs {direct}");
         }
+    }
+
+    /// The streamed cumulative sum (centred on the first reading) gives the Allan deviation of the mean-centred
+    /// one, on a record with a large bias (1e3 noise sigmas).
+    #[test]
+    fn streamed_cumsum_equals_the_centred_one() {
+        let y: Vec<f64> = white(100_000, 0.01, 5).iter().map(|v| v + 10.0).collect();
+        let mut s = CumSum::default();
+        y.iter().for_each(|&v| s.push(v));
+        let ms = averaging_factors(y.len(), 5);
+        let (a, b) = (allan_axis(&y, 0.01, &ms, 0.95), allan_from_cumsum(&s.c, 0.01, &ms, 0.95));
+        for k in 0..ms.len() {
+            assert!((a.adev[k] / b.adev[k] - 1.0).abs() < 1e-9, "m {}: {} vs {}", ms[k], a.adev[k], b.adev[k]);
+        }
+        assert_eq!(a.alpha, b.alpha);
     }
 
     /// White rate noise: E[AVAR(m)] = R / m (the model's closed form with Q = 0); the estimate lies within
