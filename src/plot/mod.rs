@@ -294,8 +294,10 @@ pub struct XySeries {
 /// A log-log line plot with markers (non-positive values dropped), e.g. cost against bank size.
 pub fn loglog(path: &Path, title: &str, xlabel: &str, ylabel: &str, series: &[XySeries]) -> Result<(), PlotError> {
     ensure_font();
-    let root = BitMapBackend::new(path, LOGLOG_PX).into_drawing_area();
-    root.fill(&WHITE).map_err(err(path))?;
+    let whole = BitMapBackend::new(path, LOGLOG_PX).into_drawing_area();
+    whole.fill(&WHITE).map_err(err(path))?;
+    // the legend in its own strip right of the plot, never on the data
+    let (root, legend_area) = whole.split_horizontally(LOGLOG_PX.0 - 230);
     let pts = || series.iter().flat_map(|s| s.x.iter().zip(&s.y)).filter(|(x, y)| **x > 0.0 && **y > 0.0 && y.is_finite());
     let (x0, x1) = pts().fold((f64::INFINITY, 0f64), |(a, b), (x, _)| (a.min(*x), b.max(*x)));
     let (y0, y1) = pts().fold((f64::INFINITY, 0f64), |(a, b), (_, y)| (a.min(*y), b.max(*y)));
@@ -322,21 +324,16 @@ pub fn loglog(path: &Path, title: &str, xlabel: &str, ylabel: &str, series: &[Xy
         let p: Vec<(f64, f64)> =
             s.x.iter().zip(&s.y).filter(|(x, y)| **x > 0.0 && **y > 0.0 && y.is_finite()).map(|(x, y)| (*x, *y)).collect();
         let c = s.color;
-        chart
-            .draw_series(LineSeries::new(p.clone(), c.stroke_width(2)))
-            .map_err(err(path))?
-            .label(s.name.clone())
-            .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], c.stroke_width(3)));
+        chart.draw_series(LineSeries::new(p.clone(), c.stroke_width(2))).map_err(err(path))?;
         chart.draw_series(p.iter().map(|&(x, y)| Circle::new((x, y), 4, c.filled()))).map_err(err(path))?;
     }
-    chart
-        .configure_series_labels()
-        .background_style(WHITE.mix(0.85))
-        .border_style(BLACK)
-        .label_font(("sans-serif", 16))
-        .draw()
-        .map_err(err(path))?;
-    root.present().map_err(err(path))?;
+    for (k, s) in series.iter().enumerate() {
+        let y = 70 + 26 * k as i32;
+        legend_area.draw(&PathElement::new(vec![(6, y), (34, y)], s.color.stroke_width(3))).map_err(err(path))?;
+        legend_area.draw(&Circle::new((20, y), 4, s.color.filled())).map_err(err(path))?;
+        legend_area.draw(&Text::new(s.name.clone(), (42, y - 8), ("sans-serif", 15))).map_err(err(path))?;
+    }
+    whole.present().map_err(err(path))?;
     Ok(())
 }
 
