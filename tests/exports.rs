@@ -114,3 +114,34 @@ fn export_from_the_command_line() {
     assert!(num(&v, "gyroscope_noise_density") > 0.0);
     assert!(params(&std::fs::read_to_string(out.join("ardupilot.param")).unwrap(), false).contains_key("EK3_GYRO_P_NSE"));
 }
+
+/// `mmae attitude --export`: the attitude bank's effective noise as the main values, the sensor's (the bias
+/// channel's) beside it with the ratio, on a simulated slew.
+#[test]
+fn attitude_exports_the_effective_noise() {
+    let dir = support::tmpdir("export-att");
+    let rec = dir.join("slew.csv");
+    let bin = env!("CARGO_BIN_EXE_mmae");
+    let run = |args: &[&str]| std::process::Command::new(bin).args(args).output().unwrap();
+    let o = run(&["simulate", "--profile", "slew", "--duration", "60", "--out", rec.to_str().unwrap()]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let o = run(&[
+        "attitude",
+        rec.to_str().unwrap(),
+        "--export",
+        "kalibr",
+        "--att-grid",
+        "5x5",
+        "--grid",
+        "8x8",
+        "--att-star-sigmas",
+        "off",
+        "--backend",
+        "cpu",
+        "--quiet",
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let text = String::from_utf8_lossy(&o.stdout);
+    assert!(text.contains("EFFECTIVE") && text.contains("x the sensor's white noise"), "{text}");
+    assert!(num(&yaml(&text), "gyroscope_noise_density") > 0.0, "{text}");
+}
