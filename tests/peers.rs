@@ -10,12 +10,17 @@ use std::io::{BufRead, Write};
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
+/// The venv, made once per test binary (the tests run in parallel; two `python3 -m venv` on one folder race).
 fn venv() -> Option<PathBuf> {
-    let v = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("target/peers-venv");
-    match mmae::pipeline::peers::ensure_venv(&v) {
-        Ok(()) => Some(v),
+    static VENV: std::sync::OnceLock<Result<PathBuf, String>> = std::sync::OnceLock::new();
+    let v = VENV.get_or_init(|| {
+        let v = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("target/peers-venv");
+        mmae::pipeline::peers::ensure_venv(&v).map(|()| v)
+    });
+    match v {
+        Ok(v) => Some(v.clone()),
         Err(e) => {
-            support::skipped("peer comparisons (allantools, statsmodels)", &e);
+            support::skipped("peer comparisons (allantools, statsmodels)", e);
             None
         }
     }
