@@ -82,7 +82,7 @@ impl ExportNoise {
 
     fn comments(&self, c: &str) -> String {
         let mut s = format!("{c} written by mmae {} from {}\n", env!("CARGO_PKG_VERSION"), self.source);
-        for (a, &(q, r)) in ["x", "y", "z"].iter().zip(&self.axes) {
+        for (a, &(q, r)) in crate::model::AXIS_NAMES.iter().zip(&self.axes) {
             let (n, k) = densities(q, r, self.dt);
             s += &format!(
                 "{c} sensor axis {a}: N = {n:.4e} rad/s/sqrt(Hz), K = {k:.4e} rad/s^2/sqrt(Hz) (Q {q:.4e}, R {r:.4e} per {:.6} s sample)\n",

@@ -12,7 +12,7 @@ use crate::cli::{
 };
 use crate::io::out::{check_new_file, write_recording, OutDir};
 use crate::io::{read_recording, ReadOptions};
-use crate::model::{RateProfile, Recording, Scenario, StarTracker};
+use crate::model::{RateProfile, Recording, Scenario, StarTracker, AXIS_NAMES};
 use crate::plot::{self, Series};
 use crate::Result;
 use serde_json::json;
@@ -131,8 +131,20 @@ fn check_bank_args(b: &BankArgs, backend: Backend) -> Result<GridSpec> {
 /// Per-axis checks of the bias channel that the model needs: no axis may be constant (a stuck or saturated
 /// sensor gives the bank nothing to weigh and the fit a zero variance).
 fn check_channel(rec: &Recording, samples: &[Sample], w: WRef) -> Result<()> {
-    let data = |m: String| PipelineError::Data { file: rec.source.clone(), message: m };
     let used = samples.iter().filter(|s| s.valid).count();
+    let mut ranges = [(f64::INFINITY, f64::NEG_INFINITY); 3];
+    for s in samples.iter().filter(|s| s.valid) {
+        for a in 0..3 {
+            ranges[a] = (ranges[a].0.min(s.z[a]), ranges[a].1.max(s.z[a]));
+        }
+    }
+    check_usable(rec, used, w, &ranges, "usable reading minus the reference rate")
+}
+
+/// Refuses a channel the model cannot use: fewer than [`MIN_SAMPLES`] usable samples (`used` of the
+/// record's), or an axis whose values (`what`, with per-axis (min, max) `ranges`) are all equal.
+fn check_usable(rec: &Recording, used: usize, w: WRef, ranges: &[(f64, f64); 3], what: &str) -> Result<()> {
+    let data = |m: String| PipelineError::Data { file: rec.source.clone(), message: m };
     if used < MIN_SAMPLES {
         let m = if rec.len() < MIN_SAMPLES {
             format!("the file has {} samples; at least {MIN_SAMPLES} are needed", rec.len())
@@ -145,16 +157,10 @@ fn check_channel(rec: &Recording, samples: &[Sample], w: WRef) -> Result<()> {
         };
         return Err(data(m).into());
     }
-    for (a, axis) in ["x", "y", "z"].iter().enumerate() {
-        let vals = samples.iter().filter(|s| s.valid).map(|s| s.z[a]);
-        let (mut lo, mut hi) = (f64::INFINITY, f64::NEG_INFINITY);
-        for v in vals {
-            lo = lo.min(v);
-            hi = hi.max(v);
-        }
+    for (&(lo, hi), axis) in ranges.iter().zip(AXIS_NAMES) {
         if hi <= lo {
             return Err(data(format!(
-                "the gyro's {axis} channel has zero variance (every usable reading minus the reference rate is {lo:e} rad/s): a stuck or saturated sensor?"
+                "the gyro's {axis} channel has zero variance (every {what} is {lo:e} rad/s): a stuck or saturated sensor?"
             ))
             .into());
         }
@@ -262,6 +268,12 @@ fn plan_out(o: &crate::cli::OutputArgs, force: bool, files: &[&str]) -> Result<O
     Ok(o.out.as_ref().map(|p| OutDir::plan(p, force, &all)).transpose()?)
 }
 
+/// The sensor's noise to export: each axis' E[Q], E[R] (a per-axis bank's, or the pooled one thrice).
+fn sensor_export(ids: [&Identification; 3], dt: f64, source: &str) -> crate::io::export::ExportNoise {
+    let qr = |i: &Identification| (i.moments.q_mean, i.moments.r_mean);
+    crate::io::export::ExportNoise { dt, axes: ids.map(qr), effective: None, source: source.to_string() }
+}
+
 /// Writes the exports: files into `out`, or the single format on stdout (then `true`: the table is not
 /// printed, so the output can be redirected into the tool's file).
 fn write_exports(o: &crate::cli::OutputArgs, out: Option<&OutDir>, noise: &crate::io::export::ExportNoise) -> Result<(Vec<String>, bool)> {
@@ -310,10 +322,7 @@ pub fn identify(a: IdentifyArgs) -> Result<()> {
         files = report::write_identification_outputs(o, &id, truth)?;
         files.extend(write_noise_report(o, &noise, &rec.source)?);
     }
-    let qr = |i: &Identification| (i.moments.q_mean, i.moments.r_mean);
-    let export =
-        crate::io::export::ExportNoise { dt, axes: [qr(ids[0]), qr(ids[1]), qr(ids[2])], effective: None, source: rec.source.clone() };
-    let (exported, on_stdout) = write_exports(&a.output, out.as_ref(), &export)?;
+    let (exported, on_stdout) = write_exports(&a.output, out.as_ref(), &sensor_export(ids, dt, &rec.source))?;
     files.extend(exported);
     let axes_json: Vec<_> = per_axis
         .iter()
@@ -440,7 +449,7 @@ pub fn allan(a: AllanArgs) -> Result<()> {
     let t1 = Instant::now();
     let noise = nr::build(&samples, dt, ids, &ropt);
     let t_allan = t1.elapsed().as_secs_f64();
-    finish_allan(&a, out.as_ref(), &ropt, &noise, &rec, w.name(), &per_axis, (t_load, t_model, t_allan), t0)
+    finish_allan(&a, out.as_ref(), &ropt, &noise, &rec, dt, w.name(), &per_axis, (t_load, t_model, t_allan), t0)
 }
 
 /// `mmae allan --no-model` on a file with no truth or motion columns (reference rate zero): the gyro
@@ -460,26 +469,14 @@ fn allan_streamed(a: &AllanArgs, out: Option<&OutDir>, ropt: &nr::ReportOptions,
     if a.input.w_ref.is_none() && WRef::default_for(&rec) != WRef::Zero {
         return Ok(None);
     }
-    let data = |m: String| PipelineError::Data { file: rec.source.clone(), message: m };
-    if rec.len() < MIN_SAMPLES {
-        return Err(data(format!("the file has {} samples; at least {MIN_SAMPLES} are needed", rec.len())).into());
-    }
-    for (k, axis) in AXIS_NAMES.iter().enumerate() {
-        if range[k].1 <= range[k].0 {
-            return Err(data(format!(
-                "the gyro's {axis} channel has zero variance (every reading is {:e} rad/s): a stuck or saturated sensor?",
-                range[k].0
-            ))
-            .into());
-        }
-    }
+    check_usable(&rec, rec.len(), WRef::Zero, &range, "reading")?;
     let dt = rec.dt();
     let t_load = t0.elapsed().as_secs_f64();
     let t1 = Instant::now();
     let noise = nr::build_streamed(&sums, dt, ropt);
     drop(sums);
     let t_allan = t1.elapsed().as_secs_f64();
-    finish_allan(a, out, ropt, &noise, &rec, WRef::Zero.name(), &[], (t_load, 0.0, t_allan), t0)?;
+    finish_allan(a, out, ropt, &noise, &rec, dt, WRef::Zero.name(), &[], (t_load, 0.0, t_allan), t0)?;
     Ok(Some(()))
 }
 
@@ -491,12 +488,12 @@ fn finish_allan(
     ropt: &nr::ReportOptions,
     noise: &[nr::AxisReport],
     rec: &Recording,
+    dt: f64,
     w_ref: &str,
     per_axis: &[Identification],
     (t_load, t_model, t_allan): (f64, f64, f64),
     t0: Instant,
 ) -> Result<()> {
-    let dt = rec.dt();
     let warnings = nr::warnings(noise);
     super::warnings::print(&warnings);
     let mut files = match out {
@@ -505,9 +502,7 @@ fn finish_allan(
     };
     let mut on_stdout = false;
     if let [x, y, z] = per_axis {
-        let qr = |i: &Identification| (i.moments.q_mean, i.moments.r_mean);
-        let export = crate::io::export::ExportNoise { dt, axes: [qr(x), qr(y), qr(z)], effective: None, source: rec.source.clone() };
-        let (exported, stdout) = write_exports(&a.output, out, &export)?;
+        let (exported, stdout) = write_exports(&a.output, out, &sensor_export([x, y, z], dt, &rec.source))?;
         files.extend(exported);
         on_stdout = stdout;
     }
@@ -533,9 +528,6 @@ fn finish_allan(
     }
     report::finish(out, &summary, a.output.json, "mmae allan", &rows)
 }
-
-/// Axis names in summary.json and tables.
-pub const AXIS_NAMES: [&str; 3] = ["x", "y", "z"];
 
 /// The files `mmae attitude` writes beside the identification's.
 pub const ATTITUDE_FILES: &[&str] = &["attitude_error.png", "attitude.csv", "attitude_bank_posterior.png", "rms_over_grid.png"];

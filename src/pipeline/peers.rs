@@ -11,7 +11,8 @@ pub struct PeerOptions {
     pub venv: PathBuf,
 }
 
-fn python(venv: &Path) -> PathBuf {
+/// The venv's Python interpreter.
+pub fn venv_python(venv: &Path) -> PathBuf {
     venv.join("bin").join("python3")
 }
 
@@ -27,14 +28,9 @@ pub const PACKAGES: &[(&str, &str)] = &[
     ("pyyaml", "yaml"),
 ];
 
-/// The venv's Python interpreter.
-pub fn venv_python(venv: &Path) -> PathBuf {
-    python(venv)
-}
-
 /// Makes sure `venv` has [`PACKAGES`]; creates and fills it if not (printing what it does).
 pub fn ensure_venv(venv: &Path) -> Result<(), String> {
-    let py = python(venv);
+    let py = venv_python(venv);
     let imports = format!("import {}", PACKAGES.iter().map(|p| p.1).collect::<Vec<_>>().join(", "));
     let ok = py.exists() && Command::new(&py).args(["-c", &imports]).output().map(|o| o.status.success()).unwrap_or(false);
     if ok {
@@ -67,7 +63,7 @@ fn steps(script: &str, n: usize) -> usize {
 /// Runs a peer script (`python script args` in the peers' folder) and returns its
 /// `hypothesis_steps_per_s=` and its stderr; `what` names the run in errors.
 fn run_script(opt: &PeerOptions, what: &str, script: &Path, args: &[String]) -> Result<(f64, String), String> {
-    let o = Command::new(python(&opt.venv))
+    let o = Command::new(venv_python(&opt.venv))
         .arg(script)
         .args(args)
         .current_dir(&opt.dir)
