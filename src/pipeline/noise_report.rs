@@ -110,13 +110,13 @@ pub fn build(samples: &[Sample], dt: f64, ids: Option<[&Identification; 3]>, opt
                         map_q: q,
                         map_r: r,
                         ljung_box: ljung_box(&e, LB_LAGS),
-                        diff_lag1: allan::lag1_acf(&dy),
+                        diff_lag1: crate::stats::whiteness::acf(&dy, 1)[0],
                         diff_lag1_model: -r / (q + 2.0 * r),
                     };
                     (Some(ModelOverlay { mean, lo, hi, outside }), Some(fit))
                 }
             };
-            AxisReport { axis: ["x", "y", "z"][a], allan: al, coef, model, fit, n_used: run.len() }
+            AxisReport { axis: crate::model::AXIS_NAMES[a], allan: al, coef, model, fit, n_used: run.len() }
         })
         .collect()
 }
@@ -130,7 +130,7 @@ pub fn build_streamed(sums: &[allan::CumSum; 3], dt: f64, opt: &ReportOptions) -
         .map(|a| {
             let al = allan::allan_from_cumsum(&sums[a].c, dt, &ms, opt.confidence);
             let coef = allan::coefficients(&al);
-            AxisReport { axis: ["x", "y", "z"][a], allan: al, coef, model: None, fit: None, n_used: n }
+            AxisReport { axis: crate::model::AXIS_NAMES[a], allan: al, coef, model: None, fit: None, n_used: n }
         })
         .collect()
 }

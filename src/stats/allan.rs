@@ -8,9 +8,10 @@
 //!   AVAR(m) = sum_{i=0}^{N-2m-1} (c[i+2m] - 2 c[i+m] + c[i])^2 / (2 m^2 (N - 2m)),   N = n + 1,
 //!
 //! the estimator allantools' `oadev` computes (frequency data in, its phase = c tau0 with a leading 0).
-//! The record's mean is subtracted before the sum: it cancels exactly in the second difference, and the
-//! angle then stays near zero, so the sum loses no digits to a large bias (agreement with allantools on
-//! the same samples: tests/peers.rs, 1e-9 relative).
+//! The first reading is subtracted before the sum ([`CumSum`], the one cumulative sum of the in-memory
+//! and the streamed paths): a constant cancels exactly in the second difference, and the angle then
+//! stays near zero, so the sum loses no digits to a large bias (agreement with allantools on the same
+//! samples: tests/peers.rs, 1e-9 relative).
 //!
 //! Confidence intervals: chi-square with the equivalent degrees of freedom (EDF) of the noise type that
 //! dominates at each tau. The noise type is identified by the lag-1 autocorrelation of the m-averaged
@@ -80,41 +81,6 @@ pub fn oavar_from_cumsum(c: &[f64], m: usize) -> f64 {
     s / (2.0 * (m * m) as f64 * n as f64)
 }
 
-/// The cumulative sum of `y - mean(y)` with a leading 0 (length n + 1).
-pub fn centred_cumsum(y: &[f64]) -> Vec<f64> {
-    let mean = y.iter().sum::<f64>() / y.len().max(1) as f64;
-    let mut c = Vec::with_capacity(y.len() + 1);
-    c.push(0.0);
-    let mut acc = 0.0;
-    for v in y {
-        acc += v - mean;
-        c.push(acc);
-    }
-    c
-}
-
-/// Lag-1 autocorrelation of `x` (mean removed).
-pub fn lag1_acf(x: &[f64]) -> f64 {
-    let n = x.len();
-    if n < 3 {
-        return 0.0;
-    }
-    let mean = x.iter().sum::<f64>() / n as f64;
-    let (mut num, mut den) = (0.0, 0.0);
-    for i in 0..n {
-        let d = x[i] - mean;
-        den += d * d;
-        if i + 1 < n {
-            num += d * (x[i + 1] - mean);
-        }
-    }
-    if den > 0.0 {
-        num / den
-    } else {
-        0.0
-    }
-}
-
 /// Fewest m-averages the lag-1 noise identification uses (Riley & Greenhall recommend at least 30).
 pub const MIN_ID_POINTS: usize = 30;
 
@@ -123,7 +89,7 @@ pub const MIN_ID_POINTS: usize = 30;
 /// rho = r1 / (1 + r1) < 0.25, then alpha = -round(2 rho) - 2 d. `None` with fewer than
 /// [`MIN_ID_POINTS`] averages.
 pub fn noise_id(y: &[f64], m: usize) -> Option<Alpha> {
-    noise_id_from_cumsum(&centred_cumsum(y), m)
+    noise_id_from_cumsum(&CumSum::of(y).c, m)
 }
 
 /// [`noise_id`] from the cumulative sum: the non-overlapping m-averages are (c[(j+1) m] - c[j m]) / m, so
@@ -136,7 +102,7 @@ pub fn noise_id_from_cumsum(c: &[f64], m: usize) -> Option<Alpha> {
     }
     let mut d = 0;
     loop {
-        let r1 = lag1_acf(&x);
+        let r1 = super::whiteness::acf(&x, 1)[0];
         let rho = r1 / (1.0 + r1);
         if rho < 0.25 || d >= 2 {
             return Some((-(2.0 * rho).round() as i32 - 2 * d).clamp(-2, 2));
@@ -164,13 +130,13 @@ pub fn edf_oavar(n_phase: usize, m: usize, alpha: Alpha) -> f64 {
 /// The overlapping Allan deviation of rate samples `y` [rad/s] at interval `tau0` [s], at factors `ms`,
 /// with `confidence` (e.g. 0.95) chi-square intervals. The sums for the factors run on the cores.
 pub fn allan_axis(y: &[f64], tau0: f64, ms: &[usize], confidence: f64) -> AllanAxis {
-    allan_from_cumsum(&centred_cumsum(y), tau0, ms, confidence)
+    allan_from_cumsum(&CumSum::of(y).c, tau0, ms, confidence)
 }
 
-/// A running cumulative sum of one axis' readings, as a streamed reader feeds it: c[0] = 0,
-/// c[k] = sum of (y[j] - y[0]) for j < k. Centred on the first reading instead of the mean (unknown until
-/// the end): the angle then drifts by the mean's distance from one reading, a few noise sigmas, and the
-/// sums keep their digits as with the mean.
+/// The cumulative sum of one axis' readings, built as they arrive (a streamed reader feeds [`CumSum::push`])
+/// or from a slice ([`CumSum::of`]): c[0] = 0, c[k] = sum of (y[j] - y[0]) for j < k. Centred on the first
+/// reading (the mean is unknown until the end of a stream): the angle then drifts by the mean's distance
+/// from one reading, a few noise sigmas, so a large bias costs no digits.
 #[derive(Debug, Clone, Default)]
 pub struct CumSum {
     pub c: Vec<f64>,
@@ -179,6 +145,12 @@ pub struct CumSum {
 }
 
 impl CumSum {
+    pub fn of(y: &[f64]) -> CumSum {
+        let mut s = CumSum { c: Vec::with_capacity(y.len() + 1), ..Default::default() };
+        y.iter().for_each(|&v| s.push(v));
+        s
+    }
+
     pub fn push(&mut self, y: f64) {
         let o = *self.origin.get_or_insert(y);
         if self.c.is_empty() {
@@ -342,34 +314,23 @@ mod tests {
     }
 
     /// The cumulative-sum estimator against the definition computed directly from the m-averages
-    /// (overlapping: every start i), on a short record.
+    /// (overlapping: every start i) of a short zero-mean record; the estimator also on the same record
+    /// plus a bias of 1e3 noise sigmas (a constant cancels in the definition, and the first-reading
+    /// centring keeps the digits).
     #[test]
     fn oavar_equals_the_definition() {
         let y = white(500, 0.3, 4);
-        let c = centred_cumsum(&y);
-        for m in [1, 3, 17, 100] {
-            let n = y.len();
-            let avg = |i: usize| y[i..i + m].iter().sum::<f64>() / m as f64;
-            let terms: Vec<f64> = (0..=n - 2 * m).map(|i| (avg(i + m) - avg(i)).powi(2)).collect();
-            let direct = terms.iter().sum::<f64>() / (2.0 * terms.len() as f64);
-            let fast = oavar_from_cumsum(&c, m);
-            assert!((fast / direct - 1.0).abs() < 1e-12, "m {m}: {fast} vs {direct}");
+        for bias in [0.0, 300.0] {
+            let c = CumSum::of(&y.iter().map(|v| v + bias).collect::<Vec<f64>>()).c;
+            for m in [1, 3, 17, 100] {
+                let n = y.len();
+                let avg = |i: usize| y[i..i + m].iter().sum::<f64>() / m as f64;
+                let terms: Vec<f64> = (0..=n - 2 * m).map(|i| (avg(i + m) - avg(i)).powi(2)).collect();
+                let direct = terms.iter().sum::<f64>() / (2.0 * terms.len() as f64);
+                let fast = oavar_from_cumsum(&c, m);
+                assert!((fast / direct - 1.0).abs() < 1e-12, "bias {bias}, m {m}: {fast} vs {direct}");
+            }
         }
-    }
-
-    /// The streamed cumulative sum (centred on the first reading) gives the Allan deviation of the mean-centred
-    /// one, on a record with a large bias (1e3 noise sigmas).
-    #[test]
-    fn streamed_cumsum_equals_the_centred_one() {
-        let y: Vec<f64> = white(100_000, 0.01, 5).iter().map(|v| v + 10.0).collect();
-        let mut s = CumSum::default();
-        y.iter().for_each(|&v| s.push(v));
-        let ms = averaging_factors(y.len(), 5);
-        let (a, b) = (allan_axis(&y, 0.01, &ms, 0.95), allan_from_cumsum(&s.c, 0.01, &ms, 0.95));
-        for k in 0..ms.len() {
-            assert!((a.adev[k] / b.adev[k] - 1.0).abs() < 1e-9, "m {}: {} vs {}", ms[k], a.adev[k], b.adev[k]);
-        }
-        assert_eq!(a.alpha, b.alpha);
     }
 
     /// White rate noise: E[AVAR(m)] = R / m (the model's closed form with Q = 0); the estimate lies within
@@ -407,7 +368,7 @@ mod tests {
                     b
                 })
                 .collect();
-            acc += oavar_from_cumsum(&centred_cumsum(&y), m);
+            acc += oavar_from_cumsum(&CumSum::of(&y).c, m);
         }
         let mc = acc / runs as f64;
         let model = model_avar(q, 0.0, m);

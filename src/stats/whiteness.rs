@@ -8,11 +8,21 @@ use super::special::chi2_sf;
 
 /// Autocorrelations rho_1 .. rho_L of `x` (mean removed, biased normalisation as in Ljung-Box).
 pub fn acf(x: &[f64], lags: usize) -> Vec<f64> {
+    // no mean-removed copy: the noise identification calls this on series as long as the record
     let n = x.len();
     let mean = x.iter().sum::<f64>() / n.max(1) as f64;
-    let d: Vec<f64> = x.iter().map(|v| v - mean).collect();
-    let c0: f64 = d.iter().map(|v| v * v).sum();
-    (1..=lags).map(|k| if k < n && c0 > 0.0 { d[..n - k].iter().zip(&d[k..]).map(|(a, b)| a * b).sum::<f64>() / c0 } else { 0.0 }).collect()
+    let c0: f64 = x.iter().map(|v| (v - mean) * (v - mean)).sum();
+    (1..=lags)
+        .map(
+            |k| {
+                if k < n && c0 > 0.0 {
+                    x[..n - k].iter().zip(&x[k..]).map(|(a, b)| (a - mean) * (b - mean)).sum::<f64>() / c0
+                } else {
+                    0.0
+                }
+            },
+        )
+        .collect()
 }
 
 /// The Ljung-Box test of `x` over lags 1..L.
