@@ -19,6 +19,7 @@
 //! [`Bank`] here on top.
 pub mod attitude;
 pub mod backend;
+pub mod composite;
 pub mod fast;
 pub mod gpu;
 pub mod grid;

@@ -1,4 +1,5 @@
 //! The gyro noise model of the paper (Eq. 1), its units, and a seeded simulator.
+pub mod composite;
 pub mod scenario;
 pub mod simulate;
 pub mod units;

@@ -8,6 +8,7 @@
 //! (the downlevel limit). A bank larger than `max_storage_buffer_binding_size` / `max_buffer_size` is
 //! split into chunks whose partials meet in the level-2 kernels.
 pub mod adapter;
+pub mod composite;
 pub mod error;
 #[doc(hidden)]
 pub mod layout;

@@ -1,0 +1,247 @@
+//! The fast CPU engine for composite models: tiles of [`TILE`] hypotheses in structure-of-arrays, the
+//! filter of [`super::filter`] vectorised across the tile's lanes (AVX-512 or AVX2 chosen at run time,
+//! the same loops compiled for each), monomorphised over the state count, rayon over tiles.
+//!
+//! Steady-state shortcut (as the bias engine's, [`crate::bank::fast`]): the covariance and the regressor
+//! filter do not depend on the data, so once every lane of a tile is at its fixed point
+//! ([`super::filter::converged`]) the tile switches to the frozen loop, which per reading and lane is the
+//! mean update (n multiply-adds for the innovation, n for the states) and two sums.
+use super::filter::Sums;
+use crate::bank::fast::{detect_isa, ln_fast, Isa};
+use crate::model::composite::StateSpace;
+
+/// Lanes per tile.
+pub const TILE: usize = 16;
+
+/// Host bytes per hypothesis: the tile's columns (states, covariance, parameters, sums) and the
+/// materialised state space.
+pub const BYTES_PER_HYPOTHESIS: usize = 8 * (3 + 3 + 9 + 5 * 3 + 1 + 5) + std::mem::size_of::<StateSpace>();
+
+struct Tile<const N: usize> {
+    h: [[f64; TILE]; N],
+    f: [[f64; TILE]; N],
+    w: [[f64; TILE]; N],
+    m: [[f64; TILE]; N],
+    rm: [f64; TILE],
+    a: [[f64; TILE]; N],
+    c: [[f64; TILE]; N],
+    p: [[[f64; TILE]; N]; N],
+    sums: [Sums; TILE],
+}
+
+impl<const N: usize> Tile<N> {
+    fn new(hyps: &[StateSpace]) -> Tile<N> {
+        // pad a short last tile with copies of its first hypothesis
+        let at = |l: usize| &hyps[if l < hyps.len() { l } else { 0 }];
+        let col = |g: &dyn Fn(&StateSpace, usize) -> f64| -> [[f64; TILE]; N] { std::array::from_fn(|j| std::array::from_fn(|l| g(at(l), j))) };
+        let mut p = [[[0.0; TILE]; N]; N];
+        for (j, row) in p.iter_mut().enumerate() {
+            row[j] = std::array::from_fn(|l| at(l).p0[j]);
+        }
+        Tile {
+            h: col(&|s, j| s.h[j]),
+            f: col(&|s, j| s.f[j]),
+            w: col(&|s, j| s.w[j]),
+            m: col(&|s, j| s.m[j]),
+            rm: std::array::from_fn(|l| at(l).rm),
+            a: [[0.0; TILE]; N],
+            c: [[0.0; TILE]; N],
+            p,
+            sums: [Sums::default(); TILE],
+        }
+    }
+
+    fn predict(&mut self) {
+        for i in 0..N {
+            for l in 0..TILE {
+                self.a[i][l] *= self.f[i][l];
+                self.c[i][l] *= self.f[i][l];
+            }
+            for j in 0..N {
+                for l in 0..TILE {
+                    self.p[i][j][l] *= self.f[i][l] * self.f[j][l];
+                }
+            }
+            for l in 0..TILE {
+                self.p[i][i][l] += self.w[i][l];
+            }
+        }
+    }
+
+    /// One full step on reading `z`; returns whether every lane is now at its fixed point, with the
+    /// frozen (gain, 1/S, ln S, x) per lane.
+    #[inline(always)]
+    #[allow(clippy::type_complexity)]
+    fn step(&mut self, z: f64, x_prev: &mut [f64; TILE]) -> (bool, [[f64; TILE]; N], [f64; TILE], [f64; TILE], [f64; TILE]) {
+        let mut ph = [[0.0; TILE]; N];
+        let mut s = self.rm;
+        let mut e = [z; TILE];
+        let mut x = [1.0; TILE];
+        for i in 0..N {
+            for j in 0..N {
+                for l in 0..TILE {
+                    ph[i][l] += self.p[i][j][l] * self.h[j][l];
+                }
+            }
+            for l in 0..TILE {
+                s[l] += self.h[i][l] * ph[i][l];
+                e[l] -= self.h[i][l] * self.a[i][l];
+                x[l] -= self.h[i][l] * self.c[i][l];
+            }
+        }
+        let mut inv = [0.0; TILE];
+        let mut lns = [0.0; TILE];
+        for l in 0..TILE {
+            inv[l] = 1.0 / s[l];
+            lns[l] = ln_fast(s[l]);
+        }
+        let mut g = [[0.0; TILE]; N];
+        for i in 0..N {
+            for l in 0..TILE {
+                g[i][l] = (self.f[i][l] * ph[i][l] + self.m[i][l]) * inv[l];
+                self.a[i][l] = self.f[i][l] * self.a[i][l] + g[i][l] * e[l];
+                self.c[i][l] = self.f[i][l] * self.c[i][l] + g[i][l] * x[l];
+            }
+        }
+        let mut moved = [0.0f64; TILE];
+        let mut scale = [0.0f64; TILE];
+        for i in 0..N {
+            for j in 0..N {
+                for l in 0..TILE {
+                    let mut v = self.f[i][l] * self.f[j][l] * self.p[i][j][l] - g[i][l] * g[j][l] * s[l];
+                    if i == j {
+                        v += self.w[i][l];
+                        scale[l] = scale[l].max(v);
+                    }
+                    moved[l] = moved[l].max((v - self.p[i][j][l]).abs());
+                    self.p[i][j][l] = v;
+                }
+            }
+        }
+        let mut all = true;
+        for l in 0..TILE {
+            let sm = &mut self.sums[l];
+            sm.n += 1.0;
+            sm.ln_s += lns[l];
+            sm.ee += e[l] * e[l] * inv[l];
+            sm.ex += e[l] * x[l] * inv[l];
+            sm.xx += x[l] * x[l] * inv[l];
+            all &= moved[l] <= 1e-15 * scale[l] && (x[l] - x_prev[l]).abs() <= 1e-15;
+            x_prev[l] = x[l];
+        }
+        (all, g, inv, lns, x)
+    }
+
+    /// The frozen loop over `z` (all present); returns how many readings it used.
+    #[inline(always)]
+    fn steady(&mut self, z: &[f64], g: &[[f64; TILE]; N], inv: &[f64; TILE], lns: &[f64; TILE], x: &[f64; TILE]) {
+        let mut a = self.a;
+        let (h, f) = (&self.h, &self.f);
+        let mut se = [0.0; TILE];
+        let mut see = [0.0; TILE];
+        for &zk in z {
+            let mut e = [zk; TILE];
+            for i in 0..N {
+                for l in 0..TILE {
+                    e[l] -= h[i][l] * a[i][l];
+                }
+            }
+            for i in 0..N {
+                for l in 0..TILE {
+                    a[i][l] = f[i][l] * a[i][l] + g[i][l] * e[l];
+                }
+            }
+            for l in 0..TILE {
+                se[l] += e[l];
+                see[l] += e[l] * e[l];
+            }
+        }
+        self.a = a;
+        let cnt = z.len() as f64;
+        for l in 0..TILE {
+            let sm = &mut self.sums[l];
+            sm.n += cnt;
+            sm.ln_s += cnt * lns[l];
+            sm.ee += see[l] * inv[l];
+            sm.ex += se[l] * x[l] * inv[l];
+            sm.xx += cnt * x[l] * x[l] * inv[l];
+        }
+    }
+}
+
+#[inline(always)]
+fn run_tile<const N: usize>(hyps: &[StateSpace], z: &[f64], p0: f64) -> [f64; TILE] {
+    let mut t = Tile::<N>::new(hyps);
+    let mut x_prev = [f64::NAN; TILE];
+    let mut k = 0;
+    while k < z.len() {
+        let zk = z[k];
+        k += 1;
+        if !zk.is_finite() {
+            t.predict();
+            x_prev = [f64::NAN; TILE];
+            continue;
+        }
+        let (done, g, inv, lns, x) = t.step(zk, &mut x_prev);
+        if done {
+            let end = z[k..].iter().position(|v| !v.is_finite()).map_or(z.len(), |p| k + p);
+            t.steady(&z[k..end], &g, &inv, &lns, &x);
+            k = end;
+            x_prev = [f64::NAN; TILE];
+        }
+    }
+    std::array::from_fn(|l| t.sums[l].log_likelihood(p0))
+}
+
+macro_rules! isa_variants {
+    ($name:ident, $n:literal) => {
+        fn $name(isa: Isa, hyps: &[StateSpace], z: &[f64], p0: f64) -> [f64; TILE] {
+            #[cfg(target_arch = "x86_64")]
+            {
+                #[target_feature(enable = "avx512f,avx512dq,avx512vl,fma")]
+                unsafe fn avx512(hyps: &[StateSpace], z: &[f64], p0: f64) -> [f64; TILE] {
+                    run_tile::<$n>(hyps, z, p0)
+                }
+                #[target_feature(enable = "avx2,fma")]
+                unsafe fn avx2(hyps: &[StateSpace], z: &[f64], p0: f64) -> [f64; TILE] {
+                    run_tile::<$n>(hyps, z, p0)
+                }
+                match isa {
+                    // SAFETY: detect_isa() found these features on this CPU
+                    Isa::Avx512 => return unsafe { avx512(hyps, z, p0) },
+                    Isa::Avx2 => return unsafe { avx2(hyps, z, p0) },
+                    _ => {}
+                }
+            }
+            let _ = isa;
+            run_tile::<$n>(hyps, z, p0)
+        }
+    };
+}
+isa_variants!(tile0, 0);
+isa_variants!(tile1, 1);
+isa_variants!(tile2, 2);
+isa_variants!(tile3, 3);
+
+/// Log-likelihood of each hypothesis ([`super::filter::log_likelihood`]'s value) over one axis'
+/// readings `z` (NaN = missing); `on_tile(done)` after each tile (for progress).
+pub fn log_likelihoods(hyps: &[StateSpace], z: &[f64], p0: f64, on_tile: &(dyn Fn(usize) + Sync)) -> Vec<f64> {
+    use rayon::prelude::*;
+    let isa = detect_isa();
+    let n = hyps.first().map_or(0, |s| s.n);
+    let done = std::sync::atomic::AtomicUsize::new(0);
+    let tiles: Vec<[f64; TILE]> = hyps
+        .par_chunks(TILE)
+        .map(|chunk| {
+            let r = match n {
+                0 => tile0(isa, chunk, z, p0),
+                1 => tile1(isa, chunk, z, p0),
+                2 => tile2(isa, chunk, z, p0),
+                _ => tile3(isa, chunk, z, p0),
+            };
+            on_tile(done.fetch_add(chunk.len(), std::sync::atomic::Ordering::Relaxed) + chunk.len());
+            r
+        })
+        .collect();
+    tiles.iter().flatten().take(hyps.len()).copied().collect()
+}

@@ -1,0 +1,263 @@
+//! One hypothesis' composite-model filter and its exact log-likelihood, in f64: the plain recursion (the
+//! reference engine's and the tests' oracle) and the steady-state shortcut the ML fit uses.
+//!
+//! **The turn-on bias is integrated out, not filtered.** The reading is z = b 1 + y with b ~ N(0, p0)
+//! and y the stationary-or-walking components of [`StateSpace`]. One innovations filter for y (predictor
+//! form, which carries the cross-covariance of quantization noise) is run on z and, with the same gains,
+//! on the all-ones regressor; with innovations e_k, x_k and variances S_k,
+//! s_ee = sum e^2/S, s_ex = sum e x/S, s_xx = sum x^2/S (so 1' Sigma^-1 z = s_ex etc., Sigma = Cov(y)),
+//! Sherman-Morrison on Cov(z) = Sigma + p0 1 1' gives the exact
+//!
+//!   ln L = -1/2 [ n ln(2 pi) + sum ln S_k + s_ee - s_ex^2 / (s_xx + 1/p0) ] - 1/2 ln(1 + p0 s_xx)
+//!
+//! (de Jong's diffuse/augmented Kalman filter with a proper prior). The y filter's covariance then
+//! converges for every model, with or without a random walk (a constant-bias *state* would have P ~ 1/k
+//! and never reach a fixed point), so the steady-state shortcut applies to all of them; and `wn+rw`
+//! gives exactly the paper's filter with bias prior N(0, p0) at the first sample (tested against
+//! [`crate::bank::likelihood`]).
+//!
+//! Predictor-form step (F, W diagonal; H, M vectors; rm the measurement noise variance):
+//! S = H P H' + rm, e = z - H a, x = 1 - H c, G = (F P H' + M) / S,
+//! a <- F a + G e, c <- F c + G x, P <- F P F' + W - G S G'. A missing reading only predicts.
+use super::super::likelihood::LN_2PI;
+use crate::model::composite::StateSpace;
+
+/// The running sums of one hypothesis' filter (see the [module docs](self)).
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct Sums {
+    /// Readings used.
+    pub n: f64,
+    /// sum ln S_k.
+    pub ln_s: f64,
+    pub ee: f64,
+    pub ex: f64,
+    pub xx: f64,
+}
+
+impl Sums {
+    /// The exact log-likelihood with the turn-on bias ~ N(0, `p0`) integrated out ([module docs](self)).
+    pub fn log_likelihood(&self, p0: f64) -> f64 {
+        -0.5 * (self.n * LN_2PI + self.ln_s + self.ee - self.ex * self.ex / (self.xx + 1.0 / p0)) - 0.5 * (p0 * self.xx).ln_1p()
+    }
+}
+
+/// The filter's state for one hypothesis: y-filter mean `a`, regressor filter `c`, covariance `p`.
+#[derive(Debug, Clone, Copy)]
+pub struct Filter {
+    pub a: [f64; 3],
+    pub c: [f64; 3],
+    pub p: [[f64; 3]; 3],
+}
+
+impl Filter {
+    pub fn new(ss: &StateSpace) -> Filter {
+        let mut p = [[0.0; 3]; 3];
+        for (j, row) in p.iter_mut().enumerate().take(ss.n) {
+            row[j] = ss.p0[j];
+        }
+        Filter { a: [0.0; 3], c: [0.0; 3], p }
+    }
+
+    /// Predict only (a missing reading).
+    pub fn predict(&mut self, ss: &StateSpace) {
+        let n = ss.n;
+        for i in 0..n {
+            self.a[i] *= ss.f[i];
+            self.c[i] *= ss.f[i];
+            for j in 0..n {
+                self.p[i][j] *= ss.f[i] * ss.f[j];
+            }
+            self.p[i][i] += ss.w[i];
+        }
+    }
+
+    /// One reading `z`: returns (S, e, x, G) and advances the filter to the next prediction.
+    #[inline]
+    pub fn step(&mut self, ss: &StateSpace, z: f64) -> (f64, f64, f64, [f64; 3]) {
+        let n = ss.n;
+        let mut ph = [0.0; 3];
+        let (mut s, mut e, mut x) = (ss.rm, z, 1.0);
+        for i in 0..n {
+            for j in 0..n {
+                ph[i] += self.p[i][j] * ss.h[j];
+            }
+            s += ss.h[i] * ph[i];
+            e -= ss.h[i] * self.a[i];
+            x -= ss.h[i] * self.c[i];
+        }
+        let inv = 1.0 / s;
+        let g: [f64; 3] = std::array::from_fn(|i| if i < n { (ss.f[i] * ph[i] + ss.m[i]) * inv } else { 0.0 });
+        for i in 0..n {
+            self.a[i] = ss.f[i] * self.a[i] + g[i] * e;
+            self.c[i] = ss.f[i] * self.c[i] + g[i] * x;
+        }
+        for i in 0..n {
+            for j in 0..n {
+                self.p[i][j] = ss.f[i] * ss.f[j] * self.p[i][j] - g[i] * g[j] * s;
+            }
+            self.p[i][i] += ss.w[i];
+        }
+        (s, e, x, g)
+    }
+}
+
+/// Exact log-likelihood of one axis' readings `z` (NaN = missing) under `ss`, turn-on bias prior
+/// N(0, `p0`): the plain recursion, a logarithm and a division per reading.
+pub fn log_likelihood(ss: &StateSpace, z: &[f64], p0: f64) -> f64 {
+    let mut f = Filter::new(ss);
+    let mut sums = Sums::default();
+    for &zk in z {
+        if !zk.is_finite() {
+            f.predict(ss);
+            continue;
+        }
+        let (s, e, x, _) = f.step(ss, zk);
+        sums.n += 1.0;
+        sums.ln_s += s.ln();
+        sums.ee += e * e / s;
+        sums.ex += e * x / s;
+        sums.xx += x * x / s;
+    }
+    sums.log_likelihood(p0)
+}
+
+/// Is the filter at its fixed point? P unchanged to 1e-15 of its largest diagonal entry and the
+/// regressor innovation unchanged to 1e-15 (it starts at 1): then S, G and x are constants.
+pub fn converged(before: &Filter, after: &Filter, x_before: f64, x_after: f64, n: usize) -> bool {
+    let scale = (0..n).map(|i| after.p[i][i]).fold(0.0, f64::max);
+    let p_ok = (0..n).all(|i| (0..n).all(|j| (after.p[i][j] - before.p[i][j]).abs() <= 1e-15 * scale));
+    p_ok && (x_after - x_before).abs() <= 1e-15
+}
+
+/// [`log_likelihood`] with the steady-state shortcut: once [`converged`], a reading costs the mean
+/// update and two sums (sum e, sum e^2; S, G and x frozen). A missing reading leaves the steady state.
+/// Equal to the plain recursion to rounding (tested, 1e-10 relative).
+pub fn log_likelihood_fast(ss: &StateSpace, z: &[f64], p0: f64) -> f64 {
+    let n = ss.n;
+    let mut f = Filter::new(ss);
+    let mut sums = Sums::default();
+    let mut x_last = f64::NAN;
+    let mut k = 0;
+    while k < z.len() {
+        let zk = z[k];
+        k += 1;
+        if !zk.is_finite() {
+            f.predict(ss);
+            x_last = f64::NAN;
+            continue;
+        }
+        let before = f;
+        let (s, e, x, g) = f.step(ss, zk);
+        let inv = 1.0 / s;
+        sums.n += 1.0;
+        sums.ln_s += s.ln();
+        sums.ee += e * e * inv;
+        sums.ex += e * x * inv;
+        sums.xx += x * x * inv;
+        if !(x_last.is_finite() && converged(&before, &f, x_last, x, n)) {
+            x_last = x;
+            continue;
+        }
+        // frozen: gain g, 1/S, ln S, x; run while the readings are present
+        let (mut se, mut see, mut cnt) = (0.0, 0.0, 0.0);
+        let mut a = f.a;
+        while k < z.len() && z[k].is_finite() {
+            let mut e = z[k];
+            for i in 0..n {
+                e -= ss.h[i] * a[i];
+            }
+            for i in 0..n {
+                a[i] = ss.f[i] * a[i] + g[i] * e;
+            }
+            se += e;
+            see += e * e;
+            cnt += 1.0;
+            k += 1;
+        }
+        f.a = a;
+        sums.n += cnt;
+        sums.ln_s += cnt * s.ln();
+        sums.ee += see * inv;
+        sums.ex += se * x * inv;
+        sums.xx += cnt * x * x * inv;
+        x_last = f64::NAN;
+    }
+    sums.log_likelihood(p0)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::model::composite::{simulate_axis, Model};
+
+    /// The recursion equals the joint Gaussian density of the readings computed directly from the
+    /// model's covariance (p0 + Q min(i, j) + sum of stationary autocovariances, by Cholesky), for every
+    /// catalogue member and a model with quantization noise, with a missing reading.
+    #[test]
+    fn likelihood_equals_joint_gaussian_density() {
+        use nalgebra::{DMatrix, DVector};
+        let dt = 0.1;
+        let p0 = 0.3;
+        for (name, theta) in [
+            ("wn+rw", vec![0.5, 0.01]),
+            ("wn+gm", vec![0.5, 0.7, 0.4]),
+            ("wn+rw+gm", vec![0.5, 0.02, 0.7, 1.5]),
+            ("wn+gm+gm", vec![0.5, 0.7, 0.3, 0.2, 3.0]),
+            ("wn+rw+gm+gm", vec![0.5, 0.02, 0.7, 0.3, 0.2, 3.0]),
+            ("wn+rw+qn", vec![0.5, 0.02, 0.3]),
+            ("wn+gm+qn", vec![0.5, 0.7, 0.4, 0.3]),
+        ] {
+            let m = Model::parse(name).unwrap();
+            let ss = m.state_space(&theta, dt);
+            let t = 40;
+            let mut z = simulate_axis(&m, &theta, dt, t, 4, 1);
+            z[17] = f64::NAN;
+            let keep: Vec<usize> = (0..t).filter(|&i| z[i].is_finite()).collect();
+            let q = if m.components.contains(&crate::model::composite::Component::Rw) { theta[1] } else { 0.0 };
+            let cov = |i: usize, j: usize| p0 + q * i.min(j) as f64 + m.stationary_autocov(&theta, dt, i.abs_diff(j));
+            let c = DMatrix::from_fn(keep.len(), keep.len(), |a, b| cov(keep[a], keep[b]));
+            let ch = c.cholesky().unwrap();
+            let logdet: f64 = ch.l().diagonal().iter().map(|d| 2.0 * d.ln()).sum();
+            let zv = DVector::from_iterator(keep.len(), keep.iter().map(|&i| z[i] + 0.8));
+            let direct = -0.5 * (keep.len() as f64 * LN_2PI + logdet + zv.dot(&ch.solve(&zv)));
+            let zb: Vec<f64> = z.iter().map(|v| v + 0.8).collect();
+            let rec = log_likelihood(&ss, &zb, p0);
+            assert!((rec - direct).abs() < 1e-9 * direct.abs(), "{name}: recursion {rec} direct {direct}");
+        }
+    }
+
+    /// `wn+rw` is the paper's filter: the same log-likelihood as bank::likelihood with bias prior p0.
+    #[test]
+    fn paper_model_equals_the_bias_filter() {
+        use crate::bank::Sample;
+        let m = Model::paper();
+        let theta = [1e-4, 1e-8];
+        let z = simulate_axis(&m, &theta, 0.01, 20_000, 7, 0);
+        let samples: Vec<Sample> = z.iter().map(|&v| Sample::new([v + 0.01, 0.0, 0.0])).collect();
+        let want = crate::bank::likelihood::log_likelihood_axes(&samples, &[0], theta[1], theta[0], 1e-2);
+        let zb: Vec<f64> = z.iter().map(|v| v + 0.01).collect();
+        let got = log_likelihood(&m.state_space(&theta, 0.01), &zb, 1e-2);
+        assert!((got - want).abs() < 1e-9 * want.abs(), "{got} vs {want}");
+    }
+
+    /// The steady-state shortcut equals the plain recursion (slow and fast convergence, missing runs).
+    #[test]
+    fn fast_likelihood_equals_the_recursion() {
+        for (name, theta) in [
+            ("wn+rw", vec![1e-4, 1e-10]),
+            ("wn+gm", vec![1e-4, 1e-8, 50.0]),
+            ("wn+rw+gm", vec![1e-4, 1e-12, 2e-8, 100.0]),
+            ("wn+rw+gm+gm", vec![1e-4, 1e-12, 2e-8, 100.0, 1e-5, 0.03]),
+            ("wn+rw+qn", vec![1e-4, 1e-10, 1e-5]),
+        ] {
+            let m = Model::parse(name).unwrap();
+            let mut z = simulate_axis(&m, &theta, 0.01, 200_000, 9, 0);
+            for k in (0..z.len()).filter(|k| k % 9973 < 2 || (50_000..50_050).contains(k)) {
+                z[k] = f64::NAN;
+            }
+            let ss = m.state_space(&theta, 0.01);
+            let (a, b) = (log_likelihood(&ss, &z, 1e-2), log_likelihood_fast(&ss, &z, 1e-2));
+            assert!((a - b).abs() < 1e-10 * a.abs(), "{name}: {a} vs {b}");
+        }
+    }
+}

@@ -1,0 +1,176 @@
+//! Banks of composite-model hypothesis filters (issue 11): one filter per point of a dense N-D grid over a
+//! model's parameters ([`crate::model::composite`]), run over one axis' record in a batch; each
+//! hypothesis' exact log-likelihood is the bank's output, from which the pipeline takes the posterior
+//! (grid prior x likelihood, normalised by log-sum-exp), its marginals and the evidence ln Z.
+//!
+//! Engines, one per [`Backend`] and each checked against the one below it: [`reference`] (the plain f64
+//! recursion per hypothesis, rayon), [`fast`] (f64 SoA tiles with the steady-state shortcut) and the GPU
+//! engine [`crate::bank::gpu::composite`] (f32 WGSL, `shaders/composite/step.wgsl`, chunked).
+pub mod fast;
+pub mod filter;
+
+use super::{Backend, BankError};
+use crate::model::composite::{Model, StateSpace};
+
+/// A log-spaced grid over a model's parameters; hypothesis index = row-major over `axes` (the first
+/// parameter varies slowest).
+#[derive(Debug, Clone, PartialEq)]
+pub struct NdGrid {
+    /// Per parameter, the grid values in natural units, ascending and log-spaced.
+    pub axes: Vec<Vec<f64>>,
+}
+
+impl NdGrid {
+    /// `points[d]` log-spaced values over `ranges[d]` per parameter.
+    pub fn log_spaced(ranges: &[(f64, f64)], points: &[usize]) -> Result<NdGrid, BankError> {
+        let mut axes = Vec::new();
+        for (d, (&(lo, hi), &n)) in ranges.iter().zip(points).enumerate() {
+            if !(lo.is_finite() && hi.is_finite() && lo > 0.0 && hi >= lo) || n == 0 || (n > 1 && hi <= lo) {
+                return Err(BankError::InvalidGrid(format!("parameter {d}: range {lo:e}:{hi:e} with {n} points is not a positive log grid")));
+            }
+            axes.push(super::grid::log_space(lo, hi, n));
+        }
+        let g = NdGrid { axes };
+        g.checked_len()?;
+        Ok(g)
+    }
+
+    fn checked_len(&self) -> Result<usize, BankError> {
+        self.axes
+            .iter()
+            .try_fold(1usize, |acc, a| acc.checked_mul(a.len()))
+            .ok_or_else(|| BankError::TooLarge("the grid's hypothesis count overflows".into()))
+    }
+
+    pub fn len(&self) -> usize {
+        self.axes.iter().map(|a| a.len()).product()
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
+
+    pub fn dim(&self) -> usize {
+        self.axes.len()
+    }
+
+    /// The grid coordinates (index per parameter) of hypothesis `i`.
+    pub fn coords(&self, mut i: usize) -> Vec<usize> {
+        let mut c = vec![0; self.dim()];
+        for d in (0..self.dim()).rev() {
+            let n = self.axes[d].len();
+            c[d] = i % n;
+            i /= n;
+        }
+        c
+    }
+
+    /// The parameter vector of hypothesis `i`.
+    pub fn point(&self, i: usize) -> Vec<f64> {
+        self.coords(i).iter().enumerate().map(|(d, &k)| self.axes[d][k]).collect()
+    }
+
+    /// The log-spacing of axis `d` (0 for a single point).
+    pub fn ln_step(&self, d: usize) -> f64 {
+        let a = &self.axes[d];
+        if a.len() < 2 {
+            0.0
+        } else {
+            (a[a.len() - 1] / a[0]).ln() / (a.len() - 1) as f64
+        }
+    }
+
+    /// Every hypothesis' state space at interval `dt` [s].
+    pub fn state_spaces(&self, model: &Model, dt: f64) -> Vec<StateSpace> {
+        (0..self.len()).map(|i| model.state_space(&self.point(i), dt)).collect()
+    }
+}
+
+/// One bank run's output.
+pub struct Run {
+    /// Per hypothesis, the exact log-likelihood of the record.
+    pub log_likelihood: Vec<f64>,
+    pub engine: String,
+    /// The line a software adapter prints, if any.
+    pub note: Option<String>,
+    pub seconds: f64,
+}
+
+/// Runs every hypothesis of `grid` under `model` over one axis' readings `z` (NaN = missing, interval
+/// `dt` [s], turn-on bias prior N(0, `p0`)) on `backend`; `on_progress(done)` counts hypotheses.
+pub fn run(
+    backend: Backend,
+    model: &Model,
+    grid: &NdGrid,
+    z: &[f64],
+    dt: f64,
+    p0: f64,
+    on_progress: &(dyn Fn(usize) + Sync),
+) -> Result<Run, BankError> {
+    use rayon::prelude::*;
+    let hyps = grid.state_spaces(model, dt);
+    let t0 = std::time::Instant::now();
+    let (ll, engine, note) = match backend {
+        Backend::Reference => {
+            let done = std::sync::atomic::AtomicUsize::new(0);
+            let ll = hyps
+                .par_iter()
+                .map(|ss| {
+                    let v = filter::log_likelihood(ss, z, p0);
+                    on_progress(done.fetch_add(1, std::sync::atomic::Ordering::Relaxed) + 1);
+                    v
+                })
+                .collect();
+            (ll, "reference (f64)".to_string(), None)
+        }
+        Backend::Cpu | Backend::Auto => (fast::log_likelihoods(&hyps, z, p0, on_progress), format!("cpu ({:?} f64 tiles)", crate::bank::fast::detect_isa()), None),
+        Backend::Gpu => {
+            let r = super::gpu::composite::log_likelihoods(&hyps, z, p0, on_progress)?;
+            (r.0, r.1, r.2)
+        }
+    };
+    Ok(Run { log_likelihood: ll, engine, note, seconds: t0.elapsed().as_secs_f64() })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::model::composite::simulate_axis;
+
+    /// The fast engine equals the reference engine hypothesis by hypothesis (1e-10 relative), for every
+    /// state count, with missing readings and a last tile that is not full.
+    #[test]
+    fn fast_engine_equals_reference() {
+        for (name, ranges) in [
+            ("wn+rw", vec![(5e-5, 2e-4), (1e-12, 1e-8)]),
+            ("wn+gm", vec![(5e-5, 2e-4), (1e-9, 1e-7), (1.0, 300.0)]),
+            ("wn+rw+gm", vec![(5e-5, 2e-4), (1e-13, 1e-10), (1e-9, 1e-7), (1.0, 300.0)]),
+            ("wn+rw+gm+gm", vec![(5e-5, 2e-4), (1e-13, 1e-10), (1e-9, 1e-7), (1.0, 300.0), (1e-6, 1e-5), (0.01, 0.1)]),
+        ] {
+            let m = Model::parse(name).unwrap();
+            let pts: Vec<usize> = (0..ranges.len()).map(|d| if d % 2 == 0 { 3 } else { 2 }).collect();
+            let g = NdGrid::log_spaced(&ranges, &pts).unwrap();
+            let theta: Vec<f64> = ranges.iter().map(|(a, b)| (a * b).sqrt()).collect();
+            let mut z = simulate_axis(&m, &theta, 0.01, 30_000, 2, 0);
+            for k in (0..z.len()).filter(|k| k % 4999 == 7) {
+                z[k] = f64::NAN;
+            }
+            let a = run(Backend::Reference, &m, &g, &z, 0.01, 1e-2, &|_| {}).unwrap().log_likelihood;
+            let b = run(Backend::Cpu, &m, &g, &z, 0.01, 1e-2, &|_| {}).unwrap().log_likelihood;
+            assert_eq!(a.len(), g.len());
+            for (i, (x, y)) in a.iter().zip(&b).enumerate() {
+                assert!((x - y).abs() < 1e-10 * x.abs(), "{name} hypothesis {i}: {x} vs {y}");
+            }
+        }
+    }
+
+    #[test]
+    fn grid_index_order() {
+        let g = NdGrid::log_spaced(&[(1.0, 4.0), (1.0, 100.0), (2.0, 2.0)], &[3, 3, 1]).unwrap();
+        assert_eq!(g.len(), 9);
+        assert_eq!(g.coords(5), vec![1, 2, 0]);
+        let p = g.point(5);
+        assert!([2.0, 100.0, 2.0].iter().zip(&p).all(|(a, b)| (a - b).abs() < 1e-12 * a), "{p:?}");
+        assert!((g.ln_step(1) - 10f64.ln()).abs() < 1e-12);
+    }
+}

@@ -1,0 +1,299 @@
+//! Composite gyro noise models (issue 11): per axis, the reading is a constant turn-on bias plus a sum of
+//! independent components,
+//!
+//! | name | component | parameters | per-sample process |
+//! |---|---|---|---|
+//! | `wn` | white rate noise (the paper's eta2) | R [(rad/s)^2] | v[k] ~ N(0, R) |
+//! | `rw` | bias random walk (the paper's eta1) | Q [(rad/s)^2 per step] | b[k+1] = b[k] + N(0, Q) |
+//! | `gm` | first-order Gauss-Markov (AR(1)) bias | sigma^2 [(rad/s)^2] (stationary variance), tau [s] | g[k+1] = phi g[k] + N(0, sigma^2 (1 - phi^2)), phi = exp(-dt / tau) |
+//! | `qn` | quantization noise: white noise on the differenced reading (IEEE 952 angle quantization) | Qn [(rad/s)^2] | u[k] - u[k-1], u ~ N(0, Qn) |
+//!
+//! `wn+rw` is the paper's model. Every model has `wn` (the measurement noise that keeps the innovation
+//! variance positive) and at most three filter states (`rw`, each `gm`, `qn` hold one each; the constant
+//! bias is not a state: [`crate::bank::composite`] integrates it out exactly).
+//!
+//! Each parameter has a log-uniform prior over a fixed range ([`Param::prior`]): the evidence of a model
+//! (its marginal likelihood) is only comparable across models, and across records, under priors that do
+//! not depend on the data. The ranges span what MEMS gyros show (datasheets and IEEE 952's examples: white
+//! noise 0.001-1 deg/s/sqrt(Hz) at 1-1000 Hz, rate random walk to 1e4 deg/h/sqrt(h), bias instability
+//! 0.1-1000 deg/h with correlation times from the sensor's own filters (ms) to hours); they are wide, so
+//! each extra component pays an honest Occam factor.
+use std::fmt;
+
+/// One noise component ([module docs](self)).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Component {
+    Wn,
+    Rw,
+    Gm,
+    Qn,
+}
+
+impl Component {
+    pub fn name(self) -> &'static str {
+        match self {
+            Component::Wn => "wn",
+            Component::Rw => "rw",
+            Component::Gm => "gm",
+            Component::Qn => "qn",
+        }
+    }
+    /// Filter states the component adds.
+    fn states(self) -> usize {
+        usize::from(self != Component::Wn)
+    }
+}
+
+/// What a parameter is, for tables, summary.json and the prior.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Param {
+    /// `R`, `Q`, `gm1_var`, `gm1_tau`, `gm2_var`, `gm2_tau`, `qn_var`.
+    pub name: String,
+    pub unit: &'static str,
+    /// The log-uniform prior's range (lo, hi) in `unit`.
+    pub prior: (f64, f64),
+}
+
+/// Log-uniform prior ranges ([module docs](self)).
+pub const PRIOR_R: (f64, f64) = (1e-12, 1.0);
+pub const PRIOR_Q: (f64, f64) = (1e-24, 1e-6);
+pub const PRIOR_GM_VAR: (f64, f64) = (1e-14, 1e-4);
+pub const PRIOR_GM_TAU: (f64, f64) = (1e-3, 1e5);
+pub const PRIOR_QN: (f64, f64) = (1e-14, 1e-2);
+
+/// A composite model: `wn` first, then the other components in the order written.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct Model {
+    pub components: Vec<Component>,
+}
+
+/// The catalogue `--model auto` ranks: the paper's model, one and two Gauss-Markov terms with and
+/// without the random walk, and quantization noise.
+pub const CATALOGUE: [&str; 6] = ["wn+rw", "wn+gm", "wn+rw+gm", "wn+gm+gm", "wn+rw+gm+gm", "wn+rw+qn"];
+
+impl Model {
+    /// Parses `wn+rw+gm`-style names: components joined by `+`, `wn` exactly once, `rw` and `qn` at most
+    /// once, at most three states.
+    pub fn parse(s: &str) -> Result<Model, String> {
+        let mut c = Vec::new();
+        for t in s.split('+') {
+            c.push(match t.trim() {
+                "wn" => Component::Wn,
+                "rw" => Component::Rw,
+                "gm" => Component::Gm,
+                "qn" => Component::Qn,
+                other => {
+                    return Err(format!("unknown noise component '{other}' in model '{s}' (components: wn, rw, gm, qn, joined by '+')"))
+                }
+            });
+        }
+        let count = |k: Component| c.iter().filter(|&&x| x == k).count();
+        if count(Component::Wn) != 1 {
+            return Err(format!("model '{s}' must contain white noise 'wn' exactly once"));
+        }
+        if count(Component::Rw) > 1 || count(Component::Qn) > 1 {
+            return Err(format!("model '{s}': 'rw' and 'qn' may appear at most once"));
+        }
+        let states: usize = c.iter().map(|x| x.states()).sum();
+        if states > MAX_STATES {
+            return Err(format!("model '{s}' needs {states} filter states; at most {MAX_STATES} are supported"));
+        }
+        // canonical order: wn, rw, gm..., qn
+        c.sort_by_key(|x| match x {
+            Component::Wn => 0,
+            Component::Rw => 1,
+            Component::Gm => 2,
+            Component::Qn => 3,
+        });
+        Ok(Model { components: c })
+    }
+
+    /// The paper's model.
+    pub fn paper() -> Model {
+        Model::parse("wn+rw").expect("catalogue model")
+    }
+
+    pub fn name(&self) -> String {
+        self.components.iter().map(|c| c.name()).collect::<Vec<_>>().join("+")
+    }
+
+    /// The parameters in order (the order of every parameter vector `theta`).
+    pub fn params(&self) -> Vec<Param> {
+        let mut out = Vec::new();
+        let mut gm = 0;
+        for c in &self.components {
+            match c {
+                Component::Wn => out.push(Param { name: "R".into(), unit: "(rad/s)^2", prior: PRIOR_R }),
+                Component::Rw => out.push(Param { name: "Q".into(), unit: "(rad/s)^2/step", prior: PRIOR_Q }),
+                Component::Gm => {
+                    gm += 1;
+                    out.push(Param { name: format!("gm{gm}_var"), unit: "(rad/s)^2", prior: PRIOR_GM_VAR });
+                    out.push(Param { name: format!("gm{gm}_tau"), unit: "s", prior: PRIOR_GM_TAU });
+                }
+                Component::Qn => out.push(Param { name: "qn_var".into(), unit: "(rad/s)^2", prior: PRIOR_QN }),
+            }
+        }
+        out
+    }
+
+    pub fn dim(&self) -> usize {
+        self.params().len()
+    }
+
+    /// Filter states (excluding the constant bias).
+    pub fn states(&self) -> usize {
+        self.components.iter().map(|c| c.states()).sum()
+    }
+
+    /// The state-space form of parameters `theta` (natural units, [`Model::params`] order) at sample
+    /// interval `dt` [s].
+    pub fn state_space(&self, theta: &[f64], dt: f64) -> StateSpace {
+        let mut ss = StateSpace { n: 0, h: [0.0; 3], f: [0.0; 3], w: [0.0; 3], m: [0.0; 3], p0: [0.0; 3], rm: 0.0 };
+        let mut i = 0;
+        let push = |ss: &mut StateSpace, h: f64, f: f64, w: f64, m: f64, p0: f64| {
+            let k = ss.n;
+            ss.h[k] = h;
+            ss.f[k] = f;
+            ss.w[k] = w;
+            ss.m[k] = m;
+            ss.p0[k] = p0;
+            ss.n += 1;
+        };
+        for c in &self.components {
+            match c {
+                Component::Wn => {
+                    ss.rm += theta[i];
+                    i += 1;
+                }
+                Component::Rw => {
+                    // the walk starts at 0 at the first sample: the constant bias carries the start
+                    push(&mut ss, 1.0, 1.0, theta[i], 0.0, 0.0);
+                    i += 1;
+                }
+                Component::Gm => {
+                    let (var, tau) = (theta[i], theta[i + 1]);
+                    let phi = (-dt / tau).exp();
+                    // sigma^2 (1 - phi^2) without cancellation for tau >> dt
+                    push(&mut ss, 1.0, phi, var * -(-2.0 * dt / tau).exp_m1(), 0.0, var);
+                    i += 2;
+                }
+                Component::Qn => {
+                    // state u[k-1]; u[k] enters this reading (+) and is the next state: process noise
+                    // and measurement noise share it (cross-covariance m = Qn)
+                    let qn = theta[i];
+                    push(&mut ss, -1.0, 0.0, qn, qn, qn);
+                    ss.rm += qn;
+                    i += 1;
+                }
+            }
+        }
+        ss
+    }
+
+    /// Autocovariance of the reading at lag `l` samples, without the constant bias and the random walk
+    /// (which is not stationary): the stationary components only.
+    pub fn stationary_autocov(&self, theta: &[f64], dt: f64, l: usize) -> f64 {
+        let ss = self.state_space(theta, dt);
+        let mut v = if l == 0 { ss.rm } else { 0.0 };
+        for k in 0..ss.n {
+            if ss.f[k] >= 1.0 {
+                continue; // the random walk
+            }
+            if l == 0 {
+                v += ss.p0[k];
+            } else if ss.f[k] > 0.0 {
+                v += ss.p0[k] * ss.f[k].powi(l as i32);
+            } else if l == 1 {
+                v -= ss.p0[k]; // quantization: u[k] - u[k-1]
+            }
+        }
+        v
+    }
+}
+
+impl fmt::Display for Model {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(&self.name())
+    }
+}
+
+/// At most this many filter states per hypothesis.
+pub const MAX_STATES: usize = 3;
+
+/// A model's linear-Gaussian state space for one hypothesis, per sample: states s (n <= 3),
+/// z[k] = b + sum_j h_j s_j[k] + v[k], v ~ N(0, rm); s_j[k+1] = f_j s_j[k] + u_j[k], u_j ~ N(0, w_j),
+/// Cov(u_j[k], v[k]) = m_j; s_j[0] ~ N(0, p0_j) independent; b ~ N(0, p0_bias) the turn-on bias.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct StateSpace {
+    pub n: usize,
+    pub h: [f64; 3],
+    pub f: [f64; 3],
+    pub w: [f64; 3],
+    pub m: [f64; 3],
+    pub p0: [f64; 3],
+    pub rm: f64,
+}
+
+/// Simulates `n` readings of one axis (without the turn-on bias) under `model` with parameters `theta`
+/// at interval `dt` [s]; seeded (ChaCha8, `seed`, `stream`).
+pub fn simulate_axis(model: &Model, theta: &[f64], dt: f64, n: usize, seed: u64, stream: u64) -> Vec<f64> {
+    use rand_distr::{Distribution, StandardNormal};
+    let ss = model.state_space(theta, dt);
+    let mut g = super::simulate::rng(seed, stream);
+    let mut nrm = || -> f64 { StandardNormal.sample(&mut g) };
+    let mut s: [f64; 3] = std::array::from_fn(|j| if j < ss.n { ss.p0[j].sqrt() * nrm() } else { 0.0 });
+    let wn = theta[0];
+    let mut out = Vec::with_capacity(n);
+    for _ in 0..n {
+        // the qn state's next value is also its term in this reading
+        let u: [f64; 3] = std::array::from_fn(|j| if j < ss.n { ss.w[j].sqrt() * nrm() } else { 0.0 });
+        let mut z = wn.sqrt() * nrm();
+        for j in 0..ss.n {
+            z += ss.h[j] * s[j];
+            if ss.m[j] != 0.0 {
+                z += u[j];
+            }
+        }
+        out.push(z);
+        for j in 0..ss.n {
+            s[j] = ss.f[j] * s[j] + u[j];
+        }
+    }
+    out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn parse_names_and_limits() {
+        assert_eq!(Model::parse("rw+wn").unwrap().name(), "wn+rw");
+        assert_eq!(Model::parse("wn+gm+rw+gm").unwrap().name(), "wn+rw+gm+gm");
+        assert_eq!(Model::parse("wn+rw+gm").unwrap().dim(), 4);
+        assert!(Model::parse("rw").unwrap_err().contains("wn"));
+        assert!(Model::parse("wn+xx").unwrap_err().contains("'xx'"));
+        assert!(Model::parse("wn+rw+gm+gm+qn").unwrap_err().contains("states"));
+        for m in CATALOGUE {
+            assert_eq!(Model::parse(m).unwrap().name(), m);
+        }
+    }
+
+    /// The simulator's sample autocovariance matches the model's at lags 0, 1, 5 (Monte Carlo, 4e5
+    /// samples: the standard error of an autocovariance estimate is about var / sqrt(n) = 0.0016 var;
+    /// tolerance 0.01 var, over 6 standard errors).
+    #[test]
+    fn simulator_matches_autocovariance() {
+        let m = Model::parse("wn+gm+qn").unwrap();
+        let theta = [1.0, 0.5, 0.05, 0.3];
+        let z = simulate_axis(&m, &theta, 0.01, 400_000, 3, 0);
+        let n = z.len();
+        let mean = z.iter().sum::<f64>() / n as f64;
+        let var0 = m.stationary_autocov(&theta, 0.01, 0);
+        for l in [0usize, 1, 5] {
+            let c: f64 = (0..n - l).map(|k| (z[k] - mean) * (z[k + l] - mean)).sum::<f64>() / (n - l) as f64;
+            let want = m.stationary_autocov(&theta, 0.01, l);
+            assert!((c - want).abs() < 0.01 * var0, "lag {l}: {c} vs {want}");
+        }
+    }
+}
