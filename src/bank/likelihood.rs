@@ -160,7 +160,7 @@ pub fn ml_fit(samples: &[Sample], q0: f64, r0: f64, p0: f64, on_pass: &(dyn Fn(u
 pub fn ml_fit_axes(samples: &[Sample], axes: &[usize], q0: f64, r0: f64, p0: f64, on_pass: &(dyn Fn(usize, f64) + Sync)) -> MlFit {
     let passes = std::sync::atomic::AtomicUsize::new(0);
     let best = std::sync::Mutex::new(f64::NEG_INFINITY);
-    let f = |x: [f64; 2]| {
+    let f = |x: &[f64]| {
         let v = log_likelihood_axes(samples, axes, x[0].exp(), x[1].exp(), p0);
         let n = passes.fetch_add(1, std::sync::atomic::Ordering::Relaxed) + 1;
         let mut b = best.lock().unwrap_or_else(|e| e.into_inner());
@@ -174,75 +174,19 @@ pub fn ml_fit_axes(samples: &[Sample], axes: &[usize], q0: f64, r0: f64, p0: f64
             f64::NEG_INFINITY
         }
     };
-    let mut x = [q0.ln(), r0.ln()];
+    use crate::stats::optimize::{hessian, nelder_mead};
+    let mut x = vec![q0.ln(), r0.ln()];
     for scale in [1.0, 0.1] {
-        x = nelder_mead(&f, x, scale, 1e-7, 400);
+        x = nelder_mead(&f, &x, scale, 1e-7, 400);
     }
-    let fx = f(x);
-    let h = 1e-3;
-    let e = |i: usize, s: f64| {
-        let mut y = x;
-        y[i] += s;
-        y
-    };
-    let h00 = (f(e(0, h)) - 2.0 * fx + f(e(0, -h))) / (h * h);
-    let h11 = (f(e(1, h)) - 2.0 * fx + f(e(1, -h))) / (h * h);
-    let h01 = (f([x[0] + h, x[1] + h]) - f([x[0] + h, x[1] - h]) - f([x[0] - h, x[1] + h]) + f([x[0] - h, x[1] - h])) / (4.0 * h * h);
+    let fx = f(&x);
+    let hm = hessian(&f, &x, fx, 1e-3);
     // Covariance of (ln Q, ln R) = (-H)^-1; std of Q = Q * std(ln Q).
-    let (a, b, d) = (-h00, -h01, -h11);
+    let (a, b, d) = (-hm[0][0], -hm[0][1], -hm[1][1]);
     let det = a * d - b * b;
     let (vq, vr) = if det > 0.0 && a > 0.0 { (d / det, a / det) } else { (f64::NAN, f64::NAN) };
     let (q, r) = (x[0].exp(), x[1].exp());
     MlFit { q, r, log_likelihood: fx, q_crb_std: q * vq.sqrt(), r_crb_std: r * vr.sqrt() }
-}
-
-/// Nelder-Mead maximisation in 2-D (standard coefficients 1, 2, 0.5, 0.5); stops when the simplex values
-/// agree within `ftol` (absolute, in nats) or after `max_iter` iterations.
-fn nelder_mead(f: &dyn Fn([f64; 2]) -> f64, x0: [f64; 2], scale: f64, ftol: f64, max_iter: usize) -> [f64; 2] {
-    let mut s = [x0, [x0[0] + scale, x0[1]], [x0[0], x0[1] + scale]];
-    let mut v = [f(s[0]), f(s[1]), f(s[2])];
-    let lin = |a: [f64; 2], b: [f64; 2], t: f64| [a[0] + t * (b[0] - a[0]), a[1] + t * (b[1] - a[1])];
-    for _ in 0..max_iter {
-        // order best (largest) first
-        let mut idx = [0, 1, 2];
-        idx.sort_by(|&i, &j| v[j].total_cmp(&v[i]));
-        s = [s[idx[0]], s[idx[1]], s[idx[2]]];
-        v = [v[idx[0]], v[idx[1]], v[idx[2]]];
-        if (v[0] - v[2]).abs() < ftol {
-            break;
-        }
-        let c = [(s[0][0] + s[1][0]) / 2.0, (s[0][1] + s[1][1]) / 2.0];
-        let xr = lin(c, s[2], -1.0);
-        let fr = f(xr);
-        if fr > v[0] {
-            let xe = lin(c, s[2], -2.0);
-            let fe = f(xe);
-            if fe > fr {
-                s[2] = xe;
-                v[2] = fe;
-            } else {
-                s[2] = xr;
-                v[2] = fr;
-            }
-        } else if fr > v[1] {
-            s[2] = xr;
-            v[2] = fr;
-        } else {
-            let xc = if fr > v[2] { lin(c, xr, 0.5) } else { lin(c, s[2], 0.5) };
-            let fc = f(xc);
-            if fc > v[2].max(fr) {
-                s[2] = xc;
-                v[2] = fc;
-            } else {
-                for i in 1..3 {
-                    s[i] = lin(s[0], s[i], 0.5);
-                    v[i] = f(s[i]);
-                }
-            }
-        }
-    }
-    let best = (0..3).max_by(|&i, &j| v[i].total_cmp(&v[j])).unwrap();
-    s[best]
 }
 
 #[cfg(test)]

@@ -276,6 +276,47 @@ pub fn model_avar(q: f64, r: f64, m: usize) -> f64 {
     r / m + q * (2.0 * m * m + 1.0) / (6.0 * m)
 }
 
+/// The Allan variance [(rad/s)^2] at factor m of a first-order Gauss-Markov term of stationary variance
+/// `var` and lag-1 correlation phi = exp(-dt / tau): with autocovariance var phi^|l|,
+/// AVAR = Var(mean of m) - Cov(adjacent means)
+///      = var / m^2 [ m (1 + phi) / (1 - phi) - 2 phi (1 - phi^m) / (1 - phi)^2 - phi (1 - phi^m)^2 / (1 - phi)^2 ].
+/// For m (1 - phi) < 1e-5 the bracket cancels to rounding and the term is a random walk to that order
+/// (relative error <= 1e-5): var (1 - phi^2) (2 m^2 + 1) / (6 m) ([`model_avar`]).
+pub fn gm_avar(var: f64, tau: f64, dt: f64, m: usize) -> f64 {
+    let u = -(-dt / tau).exp_m1(); // 1 - phi
+    let mf = m as f64;
+    if mf * u < 1e-5 {
+        return model_avar(var * -(-2.0 * dt / tau).exp_m1(), 0.0, m);
+    }
+    let phi = 1.0 - u;
+    let v = -(-mf * dt / tau).exp_m1(); // 1 - phi^m
+    var / (mf * mf) * (mf * (1.0 + phi) / u - (2.0 * phi * v + phi * v * v) / (u * u))
+}
+
+/// The Allan variance [(rad/s)^2] at factor m of a composite model ([`crate::model::composite`]) with
+/// parameters `theta` at interval `dt` [s]: the sum of its independent components' — white noise R / m,
+/// random walk Q (2 m^2 + 1) / (6 m) ([`model_avar`]), each Gauss-Markov term ([`gm_avar`]), and
+/// quantization 3 Qn / m^2 (the m-average of u[k] - u[k-1] is (u[end] - u[start-1]) / m; the difference
+/// of two adjacent ones has variance 6 Qn / m^2, halved).
+pub fn composite_avar(model: &crate::model::composite::Model, theta: &[f64], dt: f64, m: usize) -> f64 {
+    use crate::model::composite::Component;
+    let mut i = 0;
+    let mut v = 0.0;
+    for c in &model.components {
+        match c {
+            Component::Wn => v += model_avar(0.0, theta[i], m),
+            Component::Rw => v += model_avar(theta[i], 0.0, m),
+            Component::Gm => {
+                v += gm_avar(theta[i], theta[i + 1], dt, m);
+                i += 1;
+            }
+            Component::Qn => v += 3.0 * theta[i] / (m * m) as f64,
+        }
+        i += 1;
+    }
+    v
+}
+
 /// The model's Allan deviation under a posterior over (Q, R) hypotheses: at each factor, the
 /// `(1 - c)/2` and `(1 + c)/2` weighted quantiles of sqrt(model_avar) over the hypotheses (the credible
 /// band), and its posterior mean.
@@ -390,5 +431,26 @@ mod tests {
             .collect();
         assert_eq!(noise_id(&rw, 10), Some(-2));
         assert_eq!(noise_id(&y[..100], 10), None);
+    }
+
+    /// The Gauss-Markov and quantization closed forms against the definition's double sum over the
+    /// autocovariance (AVAR = sum_{|l|<m} (m - |l|) gamma(l) / m^2 - sum_{l=1}^{2m-1} min(l, 2m - l) gamma(l) / m^2),
+    /// for fast, slow and near-random-walk terms.
+    #[test]
+    fn composite_avar_equals_the_autocovariance_sum() {
+        use crate::model::composite::Model;
+        let dt = 0.01;
+        for (name, theta) in [("wn+gm", vec![1e-4, 2e-8, 0.05]), ("wn+gm", vec![1e-4, 2e-8, 30.0]), ("wn+gm", vec![0.0, 2e-8, 3e4]), ("wn+qn", vec![1e-6, 3e-5])] {
+            let model = Model::parse(name).unwrap();
+            for m in [1usize, 2, 7, 100, 1000] {
+                let g = |l: usize| model.stationary_autocov(&theta, dt, l);
+                let mf = m as f64;
+                let var_mean: f64 = g(0) / mf + 2.0 * (1..m).map(|l| (mf - l as f64) * g(l)).sum::<f64>() / (mf * mf);
+                let cov: f64 = (1..2 * m).map(|l| (l.min(2 * m - l)) as f64 * g(l)).sum::<f64>() / (mf * mf);
+                let direct = var_mean - cov;
+                let got = composite_avar(&model, &theta, dt, m);
+                assert!((got - direct).abs() <= 2e-5 * direct.abs() + 1e-25, "{name} {theta:?} m {m}: {got} vs {direct}");
+            }
+        }
     }
 }
