@@ -2,6 +2,7 @@
 //! table, figures, CSVs and summary.json.
 pub mod attitude_bank;
 pub mod axes;
+pub mod composite;
 pub mod bench;
 pub mod commands;
 pub mod demo;

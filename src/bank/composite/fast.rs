@@ -6,12 +6,14 @@
 //! filter do not depend on the data, so once every lane of a tile is at its fixed point
 //! ([`super::filter::converged`]) the tile switches to the frozen loop, which per reading and lane is the
 //! mean update (n multiply-adds for the innovation, n for the states) and two sums.
-use super::filter::Sums;
+use super::filter::{Sums, CONVERGED, X_CONVERGED};
 use crate::bank::fast::{detect_isa, ln_fast, Isa};
 use crate::model::composite::StateSpace;
 
 /// Lanes per tile.
-pub const TILE: usize = 16;
+pub const TILE: usize = 32;
+/// Readings between two fixed-point tests of a tile in the full recursion.
+const CHECK_EVERY: usize = 16;
 
 /// Host bytes per hypothesis: the tile's columns (states, covariance, parameters, sums) and the
 /// materialised state space.
@@ -26,7 +28,12 @@ struct Tile<const N: usize> {
     a: [[f64; TILE]; N],
     c: [[f64; TILE]; N],
     p: [[[f64; TILE]; N]; N],
-    sums: [Sums; TILE],
+    // the running sums of filter::Sums, per lane (structure of arrays, so the loops vectorise)
+    n: f64,
+    ln_s: [f64; TILE],
+    ee: [f64; TILE],
+    ex: [f64; TILE],
+    xx: [f64; TILE],
 }
 
 impl<const N: usize> Tile<N> {
@@ -47,7 +54,11 @@ impl<const N: usize> Tile<N> {
             a: [[0.0; TILE]; N],
             c: [[0.0; TILE]; N],
             p,
-            sums: [Sums::default(); TILE],
+            n: 0.0,
+            ln_s: [0.0; TILE],
+            ee: [0.0; TILE],
+            ex: [0.0; TILE],
+            xx: [0.0; TILE],
         }
     }
 
@@ -68,11 +79,11 @@ impl<const N: usize> Tile<N> {
         }
     }
 
-    /// One full step on reading `z`; returns whether every lane is now at its fixed point, with the
-    /// frozen (gain, 1/S, ln S, x) per lane.
+    /// One full step on reading `z`. With `CHECK`, also whether every lane's covariance is now at its
+    /// fixed point ([`super::filter::converged`]'s test on P); (gain, 1/S, ln S) per lane either way.
     #[inline(always)]
     #[allow(clippy::type_complexity)]
-    fn step(&mut self, z: f64, x_prev: &mut [f64; TILE]) -> (bool, [[f64; TILE]; N], [f64; TILE], [f64; TILE], [f64; TILE]) {
+    fn step<const CHECK: bool>(&mut self, z: f64) -> (bool, [[f64; TILE]; N], [f64; TILE], [f64; TILE]) {
         let mut ph = [[0.0; TILE]; N];
         let mut s = self.rm;
         let mut e = [z; TILE];
@@ -105,31 +116,94 @@ impl<const N: usize> Tile<N> {
         }
         let mut moved = [0.0f64; TILE];
         let mut scale = [0.0f64; TILE];
+        // P is symmetric: the lower triangle, mirrored
         for i in 0..N {
-            for j in 0..N {
+            for j in 0..=i {
                 for l in 0..TILE {
                     let mut v = self.f[i][l] * self.f[j][l] * self.p[i][j][l] - g[i][l] * g[j][l] * s[l];
                     if i == j {
                         v += self.w[i][l];
-                        scale[l] = scale[l].max(v);
                     }
-                    moved[l] = moved[l].max((v - self.p[i][j][l]).abs());
+                    if CHECK {
+                        if i == j {
+                            scale[l] = scale[l].max(v);
+                        }
+                        moved[l] = moved[l].max((v - self.p[i][j][l]).abs());
+                    }
                     self.p[i][j][l] = v;
+                    self.p[j][i][l] = v;
                 }
             }
         }
-        let mut all = true;
+        self.n += 1.0;
         for l in 0..TILE {
-            let sm = &mut self.sums[l];
-            sm.n += 1.0;
-            sm.ln_s += lns[l];
-            sm.ee += e[l] * e[l] * inv[l];
-            sm.ex += e[l] * x[l] * inv[l];
-            sm.xx += x[l] * x[l] * inv[l];
-            all &= moved[l] <= 1e-15 * scale[l] && (x[l] - x_prev[l]).abs() <= 1e-15;
-            x_prev[l] = x[l];
+            self.ln_s[l] += lns[l];
+            self.ee[l] += e[l] * e[l] * inv[l];
+            self.ex[l] += e[l] * x[l] * inv[l];
+            self.xx[l] += x[l] * x[l] * inv[l];
         }
-        (all, g, inv, lns, x)
+        let mut all = CHECK;
+        if CHECK {
+            for l in 0..TILE {
+                all &= moved[l] <= CONVERGED * scale[l];
+            }
+        }
+        (all, g, inv, lns)
+    }
+
+    /// The loop with the covariance frozen (gain, 1/S, ln S constant) and the regressor filter still
+    /// moving: the mean and regressor updates and four sums per reading. Runs over `z` (all present)
+    /// until every lane's regressor innovation x is at its fixed point (tested every [`CHECK_EVERY`]
+    /// readings); returns the readings used and, if it stopped there, the frozen x.
+    #[inline(always)]
+    fn p_frozen(&mut self, z: &[f64], g: &[[f64; TILE]; N], inv: &[f64; TILE], lns: &[f64; TILE]) -> (usize, Option<[f64; TILE]>) {
+        let (mut a, mut c) = (self.a, self.c);
+        let (h, f) = (&self.h, &self.f);
+        let (mut see, mut sex, mut sxx) = ([0.0; TILE], [0.0; TILE], [0.0; TILE]);
+        let mut x_prev = [f64::NAN; TILE];
+        let mut used = 0;
+        let mut frozen = None;
+        for (k, &zk) in z.iter().enumerate() {
+            let mut e = [zk; TILE];
+            let mut x = [1.0; TILE];
+            for i in 0..N {
+                for l in 0..TILE {
+                    e[l] -= h[i][l] * a[i][l];
+                    x[l] -= h[i][l] * c[i][l];
+                }
+            }
+            for i in 0..N {
+                for l in 0..TILE {
+                    a[i][l] = f[i][l] * a[i][l] + g[i][l] * e[l];
+                    c[i][l] = f[i][l] * c[i][l] + g[i][l] * x[l];
+                }
+            }
+            for l in 0..TILE {
+                see[l] += e[l] * e[l];
+                sex[l] += e[l] * x[l];
+                sxx[l] += x[l] * x[l];
+            }
+            used = k + 1;
+            if k % CHECK_EVERY == CHECK_EVERY - 1 {
+                if (0..TILE).all(|l| (x[l] - x_prev[l]).abs() <= X_CONVERGED) {
+                    frozen = Some(x);
+                    break;
+                }
+            } else if k % CHECK_EVERY == CHECK_EVERY - 2 {
+                x_prev = x;
+            }
+        }
+        self.a = a;
+        self.c = c;
+        let cnt = used as f64;
+        self.n += cnt;
+        for l in 0..TILE {
+            self.ln_s[l] += cnt * lns[l];
+            self.ee[l] += see[l] * inv[l];
+            self.ex[l] += sex[l] * inv[l];
+            self.xx[l] += sxx[l] * inv[l];
+        }
+        (used, frozen)
     }
 
     /// The frozen loop over `z` (all present); returns how many readings it used.
@@ -158,39 +232,46 @@ impl<const N: usize> Tile<N> {
         }
         self.a = a;
         let cnt = z.len() as f64;
+        self.n += cnt;
         for l in 0..TILE {
-            let sm = &mut self.sums[l];
-            sm.n += cnt;
-            sm.ln_s += cnt * lns[l];
-            sm.ee += see[l] * inv[l];
-            sm.ex += se[l] * x[l] * inv[l];
-            sm.xx += cnt * x[l] * x[l] * inv[l];
+            self.ln_s[l] += cnt * lns[l];
+            self.ee[l] += see[l] * inv[l];
+            self.ex[l] += se[l] * x[l] * inv[l];
+            self.xx[l] += cnt * x[l] * x[l] * inv[l];
         }
+    }
+
+    fn log_likelihoods(&self, p0: f64) -> [f64; TILE] {
+        std::array::from_fn(|l| Sums { n: self.n, ln_s: self.ln_s[l], ee: self.ee[l], ex: self.ex[l], xx: self.xx[l] }.log_likelihood(p0))
     }
 }
 
 #[inline(always)]
 fn run_tile<const N: usize>(hyps: &[StateSpace], z: &[f64], p0: f64) -> [f64; TILE] {
     let mut t = Tile::<N>::new(hyps);
-    let mut x_prev = [f64::NAN; TILE];
-    let mut k = 0;
+    let (mut k, mut checks) = (0, 0usize);
     while k < z.len() {
         let zk = z[k];
         k += 1;
         if !zk.is_finite() {
             t.predict();
-            x_prev = [f64::NAN; TILE];
             continue;
         }
-        let (done, g, inv, lns, x) = t.step(zk, &mut x_prev);
+        // the covariance's fixed-point test every CHECK_EVERY readings (it costs about a fifth of a step)
+        checks += 1;
+        let (done, g, inv, lns) = if checks % CHECK_EVERY == 0 { t.step::<true>(zk) } else { t.step::<false>(zk) };
         if done {
+            // P frozen: the regressor until it settles, then the fully frozen loop, while readings last
             let end = z[k..].iter().position(|v| !v.is_finite()).map_or(z.len(), |p| k + p);
-            t.steady(&z[k..end], &g, &inv, &lns, &x);
-            k = end;
-            x_prev = [f64::NAN; TILE];
+            let (used, x) = t.p_frozen(&z[k..end], &g, &inv, &lns);
+            k += used;
+            if let Some(x) = x {
+                t.steady(&z[k..end], &g, &inv, &lns, &x);
+                k = end;
+            }
         }
     }
-    std::array::from_fn(|l| t.sums[l].log_likelihood(p0))
+    t.log_likelihoods(p0)
 }
 
 macro_rules! isa_variants {

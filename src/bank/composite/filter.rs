@@ -121,29 +121,37 @@ pub fn log_likelihood(ss: &StateSpace, z: &[f64], p0: f64) -> f64 {
     sums.log_likelihood(p0)
 }
 
-/// Is the filter at its fixed point? P unchanged to 1e-15 of its largest diagonal entry and the
-/// regressor innovation unchanged to 1e-15 (it starts at 1): then S, G and x are constants.
-pub fn converged(before: &Filter, after: &Filter, x_before: f64, x_after: f64, n: usize) -> bool {
+/// Is the covariance at its fixed point? P unchanged to [`CONVERGED`] of its largest diagonal entry:
+/// then S and G are constants (the regressor filter c, and so x, still converge; see
+/// [`log_likelihood_fast`]).
+pub fn converged(before: &Filter, after: &Filter, n: usize) -> bool {
     let scale = (0..n).map(|i| after.p[i][i]).fold(0.0, f64::max);
-    let p_ok = (0..n).all(|i| (0..n).all(|j| (after.p[i][j] - before.p[i][j]).abs() <= 1e-15 * scale));
-    p_ok && (x_after - x_before).abs() <= 1e-15
+    (0..n).all(|i| (0..n).all(|j| (after.p[i][j] - before.p[i][j]).abs() <= CONVERGED * scale))
 }
 
-/// [`log_likelihood`] with the steady-state shortcut: once [`converged`], a reading costs the mean
-/// update and two sums (sum e, sum e^2; S, G and x frozen). A missing reading leaves the steady state.
-/// Equal to the plain recursion to rounding (tested, 1e-10 relative).
+/// Fixed-point tolerance: relative for P (its own rounding floor is near 1e-16). The regressor
+/// innovation x (it starts at 1 and, with a random walk, decays geometrically to 0, so no relative
+/// criterion holds) is frozen once it moves by less than [`X_CONVERGED`] between readings: that moves
+/// s_ex and s_xx by about 1e-12 / (1 - rho) of their size (rho the filter's slowest pole), below 1e-6
+/// nats of ln L on 1e6 readings.
+pub const CONVERGED: f64 = 1e-13;
+pub const X_CONVERGED: f64 = 1e-12;
+
+/// [`log_likelihood`] in three phases: the full recursion until P is at its fixed point
+/// ([`converged`]); then, with S and G frozen, the mean and regressor updates (no logarithm, division
+/// or covariance) until x settles ([`X_CONVERGED`]); then only the mean update and two sums (sum e,
+/// sum e^2). A missing reading returns to the full recursion. Equal to the plain recursion to rounding
+/// (tested, 1e-10 relative).
 pub fn log_likelihood_fast(ss: &StateSpace, z: &[f64], p0: f64) -> f64 {
     let n = ss.n;
     let mut f = Filter::new(ss);
     let mut sums = Sums::default();
-    let mut x_last = f64::NAN;
     let mut k = 0;
     while k < z.len() {
         let zk = z[k];
         k += 1;
         if !zk.is_finite() {
             f.predict(ss);
-            x_last = f64::NAN;
             continue;
         }
         let before = f;
@@ -154,33 +162,65 @@ pub fn log_likelihood_fast(ss: &StateSpace, z: &[f64], p0: f64) -> f64 {
         sums.ee += e * e * inv;
         sums.ex += e * x * inv;
         sums.xx += x * x * inv;
-        if !(x_last.is_finite() && converged(&before, &f, x_last, x, n)) {
-            x_last = x;
+        if !converged(&before, &f, n) {
             continue;
         }
-        // frozen: gain g, 1/S, ln S, x; run while the readings are present
-        let (mut se, mut see, mut cnt) = (0.0, 0.0, 0.0);
-        let mut a = f.a;
+        let lns = s.ln();
+        let (mut a, mut c) = (f.a, f.c);
+        // P frozen, the regressor still moving
+        let (mut see, mut sex, mut sxx, mut cnt) = (0.0, 0.0, 0.0, 0.0);
+        let mut x_last = x;
+        let mut x_frozen = None;
         while k < z.len() && z[k].is_finite() {
-            let mut e = z[k];
+            let (mut e, mut x) = (z[k], 1.0);
             for i in 0..n {
                 e -= ss.h[i] * a[i];
+                x -= ss.h[i] * c[i];
             }
             for i in 0..n {
                 a[i] = ss.f[i] * a[i] + g[i] * e;
+                c[i] = ss.f[i] * c[i] + g[i] * x;
             }
-            se += e;
             see += e * e;
+            sex += e * x;
+            sxx += x * x;
             cnt += 1.0;
             k += 1;
+            if (x - x_last).abs() <= X_CONVERGED {
+                x_frozen = Some(x);
+                break;
+            }
+            x_last = x;
+        }
+        sums.n += cnt;
+        sums.ln_s += cnt * lns;
+        sums.ee += see * inv;
+        sums.ex += sex * inv;
+        sums.xx += sxx * inv;
+        // everything frozen
+        if let Some(x) = x_frozen {
+            let (mut se, mut see, mut cnt) = (0.0, 0.0, 0.0);
+            while k < z.len() && z[k].is_finite() {
+                let mut e = z[k];
+                for i in 0..n {
+                    e -= ss.h[i] * a[i];
+                }
+                for i in 0..n {
+                    a[i] = ss.f[i] * a[i] + g[i] * e;
+                }
+                se += e;
+                see += e * e;
+                cnt += 1.0;
+                k += 1;
+            }
+            sums.n += cnt;
+            sums.ln_s += cnt * lns;
+            sums.ee += see * inv;
+            sums.ex += se * x * inv;
+            sums.xx += cnt * x * x * inv;
         }
         f.a = a;
-        sums.n += cnt;
-        sums.ln_s += cnt * s.ln();
-        sums.ee += see * inv;
-        sums.ex += se * x * inv;
-        sums.xx += cnt * x * x * inv;
-        x_last = f64::NAN;
+        f.c = c;
     }
     sums.log_likelihood(p0)
 }

@@ -1,0 +1,697 @@
+//! Identification of composite noise models per axis (issue 11): the exact maximum-likelihood fit, the
+//! grid around it, the bank run ([`crate::bank::composite`]), the posterior per parameter, the evidence
+//! ln Z, model selection by evidence, and the check of the model's Allan deviation against the data's.
+//!
+//! **Grid choice.** ML fit first (Nelder-Mead in ln theta from a few starts, the observed information by
+//! central differences); then per parameter ln theta_ML +- k CRB sigmas (k = [`K_SIGMA`], at least
+//! +-0.01 decade, clipped to the prior; +-3 decades where the CRB is not finite), [`default_points`] per
+//! parameter. After the bank run, once or twice more: a side whose marginal posterior still carries mass
+//! at the grid's edge (more than [`EDGE`] of the peak) is widened by the range's width, up to the prior's
+//! bound; a parameter whose posterior is narrower than three grid steps while the range spans more than
+//! +-6 of its posterior sigmas is re-centred at +-(k + 1/2) posterior sigmas. A parameter whose posterior
+//! still runs into a prior bound is "not identified from this record", with the one-sided 95 % bound the
+//! data do give.
+//!
+//! **Evidence.** Every parameter has a log-uniform prior on a fixed range ([`crate::model::composite`]), so
+//! each grid cell (spacing h_d in ln theta_d) carries prior mass prod_d h_d / W_d (W_d the prior's width
+//! in ln) and ln Z = ln sum_i L_i + sum_d ln(h_d / W_d): the rectangle rule of the marginal likelihood
+//! (the log-sum-exp the posterior needs anyway). Accurate when the grid spacing is below the posterior's
+//! width (by Poisson summation the rule's error on a Gaussian of sigma = h is e^(-2 pi^2) ~ 3e-9) and the
+//! grid holds the posterior mass; both are what the grid choice ensures.
+//!
+//! **Selection.** Models are ranked by ln Z (posterior model probabilities with equal prior). Since
+//! Z <= max L (the prior integrates to 1), a model whose maximum likelihood lies below the best ln Z
+//! found so far cannot win; its bank is skipped and its probability reported as a bound. The paper's
+//! model (`wn+rw`) is always run, for the comparison of its Allan deviation.
+use crate::bank::composite::{self as cb, filter, NdGrid};
+use crate::bank::{memory, Backend, Sample};
+use crate::model::composite::{Component, Model, Param};
+use crate::pipeline::error::PipelineError;
+use crate::pipeline::progress::Progress;
+use crate::stats::allan::{composite_avar, AllanAxis};
+use crate::stats::optimize::{hessian, nelder_mead};
+use crate::Result;
+use serde_json::{json, Value};
+
+/// Half-width of the first grid in CRB sigmas.
+pub const K_SIGMA: f64 = 4.0;
+/// Default hypotheses per bank: the points per parameter are the largest that keep the grid below this.
+pub const GRID_BUDGET: usize = 65_536;
+/// Mass at a grid edge (relative to the marginal's peak) above which the posterior runs into it; a
+/// Gaussian cut at +-4 sigma has e^-8 = 3.4e-4 there.
+pub const EDGE: f64 = 1e-3;
+/// The averaging times [s] over which a model's Allan deviation is checked against the data's intervals.
+pub const ALLAN_CHECK_S: (f64, f64) = (0.01, 1000.0);
+
+/// Options of a composite identification.
+#[derive(Debug, Clone, Copy)]
+pub struct Options {
+    pub backend: Backend,
+    /// Turn-on bias prior variance [(rad/s)^2].
+    pub p0: f64,
+    /// Points per parameter (None: [`default_points`]).
+    pub points: Option<usize>,
+    pub progress: bool,
+}
+
+/// Points per parameter for a `dim`-parameter model: floor(GRID_BUDGET^(1/dim)), 4..=64 (64 x 64 for the
+/// paper's model, 40^3, 16^4, 9^5, 6^6).
+pub fn default_points(dim: usize) -> usize {
+    let mut n = (GRID_BUDGET as f64).powf(1.0 / dim as f64).floor() as usize;
+    while n.pow(dim as u32) > GRID_BUDGET {
+        n -= 1;
+    }
+    n.clamp(4, 64)
+}
+
+/// The maximum-likelihood fit of one model on one axis.
+#[derive(Debug, Clone)]
+pub struct MlFit {
+    /// Parameters in natural units ([`Model::params`] order).
+    pub theta: Vec<f64>,
+    pub ln_l: f64,
+    /// Cramer-Rao standard deviations of ln theta (NaN where the information is not positive definite).
+    pub ln_sd: Vec<f64>,
+    pub passes: usize,
+    pub seconds: f64,
+}
+
+/// One axis' readings as the composite filter reads them: NaN for a missing sample.
+pub fn axis_readings(samples: &[Sample], a: usize) -> Vec<f64> {
+    samples.iter().map(|s| if s.valid { s.z[a] } else { f64::NAN }).collect()
+}
+
+fn ln_prior(p: &Param) -> (f64, f64) {
+    (p.prior.0.ln(), p.prior.1.ln())
+}
+
+/// Start points of the ML fit: the method-of-moments (Q, R) of the paper's model, and for each
+/// Gauss-Markov term every pair of variance {0.1, 1e-3} R and correlation time {0.03, 3, 300} s,
+/// quantization at 0.01 R; each clipped to the prior.
+pub fn starts(model: &Model, z: &[f64]) -> Vec<Vec<f64>> {
+    let samples: Vec<Sample> = z.iter().map(|&v| if v.is_finite() { Sample::new([v, 0.0, 0.0]) } else { Sample::missing() }).collect();
+    let (q0, r0) = super::identify::moment_start(&samples, 1);
+    let mut out: Vec<Vec<f64>> = vec![Vec::new()];
+    for c in &model.components {
+        let options: Vec<Vec<f64>> = match c {
+            Component::Wn => vec![vec![r0]],
+            Component::Rw => vec![vec![q0]],
+            Component::Gm => [0.1, 1e-3].iter().flat_map(|v| [0.03, 3.0, 300.0].map(|t| vec![v * r0, t])).collect(),
+            Component::Qn => vec![vec![0.01 * r0]],
+        };
+        out = out.iter().flat_map(|base| options.iter().map(move |o| base.iter().chain(o).copied().collect())).collect();
+    }
+    let params = model.params();
+    for s in &mut out {
+        for (v, p) in s.iter_mut().zip(&params) {
+            *v = if v.is_finite() && *v > 0.0 { v.clamp(p.prior.0, p.prior.1) } else { (p.prior.0 * p.prior.1).sqrt() };
+        }
+    }
+    out
+}
+
+/// Maximises the exact log-likelihood ([`filter::log_likelihood_fast`]) over ln theta within the prior:
+/// every start evaluated, Nelder-Mead (restarted once at a fifth of the step) from the best three, then
+/// the observed information at the best point.
+pub fn ml_fit(model: &Model, z: &[f64], dt: f64, p0: f64, progress: bool) -> MlFit {
+    let t0 = std::time::Instant::now();
+    let params = model.params();
+    let passes = std::sync::atomic::AtomicUsize::new(0);
+    let best = std::sync::Mutex::new(f64::NEG_INFINITY);
+    let pb = Progress::counter(&format!("ML fit {}", model.name()), "likelihood passes", progress);
+    let raw = |x: &[f64]| {
+        let theta: Vec<f64> = x.iter().map(|v| v.exp()).collect();
+        let v = filter::log_likelihood_fast(&model.state_space(&theta, dt), z, p0);
+        let n = passes.fetch_add(1, std::sync::atomic::Ordering::Relaxed) + 1;
+        let mut b = best.lock().unwrap_or_else(|e| e.into_inner());
+        if v > *b {
+            *b = v;
+        }
+        pb.count(n as u64, &format!("best ln L {:.6e}", *b));
+        v
+    };
+    let bounded = |x: &[f64]| {
+        let inside = x.iter().zip(&params).all(|(v, p)| {
+            let (lo, hi) = ln_prior(p);
+            *v >= lo && *v <= hi
+        });
+        if inside {
+            raw(x)
+        } else {
+            f64::NEG_INFINITY
+        }
+    };
+    use rayon::prelude::*;
+    let mut cands: Vec<(Vec<f64>, f64)> = starts(model, z)
+        .into_par_iter()
+        .map(|s| {
+            let x: Vec<f64> = s.iter().map(|v| v.ln()).collect();
+            let v = bounded(&x);
+            (x, v)
+        })
+        .collect();
+    cands.sort_by(|a, b| b.1.total_cmp(&a.1));
+    let dim = params.len();
+    let fits: Vec<(Vec<f64>, f64)> = cands
+        .into_par_iter()
+        .take(3)
+        .map(|(x, _)| {
+            let mut x = x;
+            for scale in [1.0, 0.2] {
+                x = nelder_mead(&bounded, &x, scale, 1e-7, 400 * dim);
+            }
+            let v = bounded(&x);
+            (x, v)
+        })
+        .collect();
+    let (x, ln_l) = fits.into_iter().max_by(|a, b| a.1.total_cmp(&b.1)).unwrap_or((vec![0.0; dim], f64::NEG_INFINITY));
+    let hm = hessian(&raw, &x, ln_l, 1e-3);
+    pb.finish();
+    let info = nalgebra::DMatrix::from_fn(dim, dim, |i, j| -hm[i][j]);
+    let ln_sd: Vec<f64> = match info.clone().cholesky() {
+        Some(ch) => {
+            let cov = ch.inverse();
+            (0..dim).map(|d| cov[(d, d)].sqrt()).collect()
+        }
+        None => vec![f64::NAN; dim],
+    };
+    MlFit {
+        theta: x.iter().map(|v| v.exp()).collect(),
+        ln_l,
+        ln_sd,
+        passes: passes.load(std::sync::atomic::Ordering::Relaxed),
+        seconds: t0.elapsed().as_secs_f64(),
+    }
+}
+
+/// What the record says about one parameter.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Identified {
+    Yes,
+    /// The posterior runs into the prior's lower bound: not identified; the data bound it from above
+    /// (95 % one-sided).
+    UpperBound(f64),
+    /// It runs into the upper bound: bounded from below only.
+    LowerBound(f64),
+    /// It runs into both: the data say nothing.
+    Neither,
+}
+
+/// One parameter's posterior on the grid.
+#[derive(Debug, Clone)]
+pub struct ParamPosterior {
+    pub param: Param,
+    pub mean: f64,
+    pub std: f64,
+    pub map: f64,
+    /// Central 95 % credible interval.
+    pub lo: f64,
+    pub hi: f64,
+    pub ml: f64,
+    /// The CRB on theta (theta_ML x the CRB of ln theta).
+    pub ml_sd: f64,
+    pub identified: Identified,
+    /// The marginal posterior over the grid's axis (probabilities per grid value).
+    pub axis: Vec<f64>,
+    pub marginal: Vec<f64>,
+}
+
+/// One model fitted on one axis.
+pub struct ModelFit {
+    pub model: Model,
+    pub ml: MlFit,
+    pub grid: NdGrid,
+    pub ln_evidence: f64,
+    pub params: Vec<ParamPosterior>,
+    /// Posterior correlation of ln theta between parameters.
+    pub ln_corr: Vec<Vec<f64>>,
+    /// The most correlated pair and its 2-D marginal (row-major, first index the first parameter's).
+    pub pair: Option<(usize, usize, Vec<f64>)>,
+    /// The normalised posterior over the grid.
+    pub weights: Vec<f64>,
+    pub engine: String,
+    pub bank_seconds: f64,
+    /// Bank runs (1 + grid adjustments) and the hypotheses they ran in all.
+    pub runs: usize,
+    pub hypotheses_run: usize,
+    pub how: String,
+}
+
+struct Analysis {
+    weights: Vec<f64>,
+    ln_sum: f64,
+    marginals: Vec<Vec<f64>>,
+    ln_mean: Vec<f64>,
+    ln_sd: Vec<f64>,
+    ln_corr: Vec<Vec<f64>>,
+    map: usize,
+}
+
+fn analyse(grid: &NdGrid, ll: &[f64]) -> Analysis {
+    let dim = grid.dim();
+    let (map, max) = ll.iter().enumerate().fold((0, f64::NEG_INFINITY), |(bi, bv), (i, &v)| if v > bv { (i, v) } else { (bi, bv) });
+    let mut weights: Vec<f64> = ll.iter().map(|v| (v - max).exp()).collect();
+    let total: f64 = weights.iter().sum();
+    weights.iter_mut().for_each(|w| *w /= total);
+    let ln_axes: Vec<Vec<f64>> = grid.axes.iter().map(|a| a.iter().map(|v| v.ln()).collect()).collect();
+    let mut marginals: Vec<Vec<f64>> = grid.axes.iter().map(|a| vec![0.0; a.len()]).collect();
+    let mut s1 = vec![0.0; dim];
+    let mut s2 = vec![vec![0.0; dim]; dim];
+    let mut c = vec![0usize; dim];
+    for &w in &weights {
+        for d in 0..dim {
+            marginals[d][c[d]] += w;
+            let x = ln_axes[d][c[d]];
+            s1[d] += w * x;
+            for e in 0..=d {
+                s2[d][e] += w * x * ln_axes[e][c[e]];
+            }
+        }
+        // odometer: the last parameter varies fastest
+        for d in (0..dim).rev() {
+            c[d] += 1;
+            if c[d] < grid.axes[d].len() {
+                break;
+            }
+            c[d] = 0;
+        }
+    }
+    let ln_sd: Vec<f64> = (0..dim).map(|d| (s2[d][d] - s1[d] * s1[d]).max(0.0).sqrt()).collect();
+    let ln_corr = (0..dim)
+        .map(|d| {
+            (0..dim)
+                .map(|e| {
+                    let (a, b) = (d.max(e), d.min(e));
+                    let cov = s2[a][b] - s1[a] * s1[b];
+                    if ln_sd[d] > 0.0 && ln_sd[e] > 0.0 {
+                        cov / (ln_sd[d] * ln_sd[e])
+                    } else {
+                        0.0
+                    }
+                })
+                .collect()
+        })
+        .collect();
+    Analysis { weights, ln_sum: max + total.ln(), marginals, ln_mean: s1, ln_sd, ln_corr, map }
+}
+
+/// The `p`-quantile of a marginal over a log-spaced axis, each value's mass spread uniformly over its
+/// cell in ln theta.
+fn quantile(axis: &[f64], p_marg: &[f64], p: f64) -> f64 {
+    let h = if axis.len() > 1 { (axis[axis.len() - 1] / axis[0]).ln() / (axis.len() - 1) as f64 } else { 0.0 };
+    let mut acc = 0.0;
+    for (k, &m) in p_marg.iter().enumerate() {
+        if acc + m >= p && m > 0.0 {
+            let frac = (p - acc) / m;
+            return (axis[k].ln() + (frac - 0.5) * h).exp();
+        }
+        acc += m;
+    }
+    axis[axis.len() - 1]
+}
+
+/// Fits `model` on one axis' readings `z` (interval `dt` [s]) given its ML fit: grid choice, bank runs,
+/// posterior, evidence ([module docs](self)).
+pub fn fit_model(model: &Model, z: &[f64], dt: f64, opt: &Options, ml: MlFit) -> Result<ModelFit> {
+    let params = model.params();
+    let dim = params.len();
+    let points = opt.points.unwrap_or_else(|| default_points(dim));
+    let ln10 = std::f64::consts::LN_10;
+    let mut ranges: Vec<(f64, f64)> = params
+        .iter()
+        .enumerate()
+        .map(|(d, p)| {
+            let (plo, phi) = ln_prior(p);
+            let c = ml.theta[d].ln();
+            let sd = ml.ln_sd[d];
+            let half = if sd.is_finite() && K_SIGMA * sd < 3.0 * ln10 { (K_SIGMA * sd).max(0.01 * ln10) } else { 3.0 * ln10 };
+            // an ML point on a prior bound gets the whole width on the inside
+            if c - half < plo {
+                (plo, (plo + 2.0 * half).min(phi))
+            } else if c + half > phi {
+                ((phi - 2.0 * half).max(plo), phi)
+            } else {
+                (c - half, c + half)
+            }
+        })
+        .collect();
+    let mut how = vec![format!(
+        "ML ln L {:.6e} at {}; grid ML +-{K_SIGMA} CRB sigmas, {points} per parameter",
+        ml.ln_l,
+        params.iter().zip(&ml.theta).map(|(p, v)| format!("{} {v:.3e}", p.name)).collect::<Vec<_>>().join(", ")
+    )];
+    let (mut runs, mut hyps_run, mut bank_seconds) = (0, 0, 0.0);
+    let mut engine;
+    let n_valid = z.iter().filter(|v| v.is_finite()).count() as u64;
+    loop {
+        let grid = NdGrid::log_spaced(&ranges.iter().map(|(a, b)| (a.exp(), b.exp())).collect::<Vec<_>>(), &vec![points; dim])?;
+        memory::check_bytes(
+            &format!("{} grid {points}^{dim}", model.name()),
+            grid.len() as u64,
+            cb::fast::BYTES_PER_HYPOTHESIS as u64 + 16,
+            opt.backend.name(),
+            n_valid * 8,
+        )?;
+        let pb = Progress::new(grid.len() as u64, &format!("bank {} ({} hypotheses)", model.name(), grid.len()), opt.progress);
+        let run = cb::run(opt.backend, model, &grid, z, dt, opt.p0, &|n| pb.set(n as u64))?;
+        pb.finish();
+        if let Some(n) = &run.note {
+            super::progress::note_once(n);
+        }
+        runs += 1;
+        hyps_run += grid.len();
+        bank_seconds += run.seconds;
+        engine = run.engine.clone();
+        if let Some(bad) = run.log_likelihood.iter().position(|v| !v.is_finite()) {
+            return Err(PipelineError::NonFinite {
+                stage: "composite bank".into(),
+                what: format!("ln L of hypothesis {bad} ({:?}) of {}", grid.point(bad), model.name()),
+                value: run.log_likelihood[bad],
+            }
+            .into());
+        }
+        let a = analyse(&grid, &run.log_likelihood);
+        let mut changed = Vec::new();
+        if runs < 3 {
+            for d in 0..dim {
+                let (plo, phi) = ln_prior(&params[d]);
+                let m = &a.marginals[d];
+                let peak = m.iter().cloned().fold(0.0, f64::max);
+                let (lo, hi) = ranges[d];
+                let w = hi - lo;
+                let h = grid.ln_step(d);
+                let (at_lo, at_hi) = (m[0] > EDGE * peak && lo > plo + 1e-9, m[m.len() - 1] > EDGE * peak && hi < phi - 1e-9);
+                if at_lo || at_hi {
+                    if at_lo {
+                        ranges[d].0 = (lo - w).max(plo);
+                    }
+                    if at_hi {
+                        ranges[d].1 = (hi + w).min(phi);
+                    }
+                    changed.push(format!("{} widened", params[d].name));
+                } else if a.ln_sd[d] < 3.0 * h && 0.5 * w > 6.0 * a.ln_sd[d] && a.ln_sd[d] > 0.0 {
+                    let half = (K_SIGMA + 0.5) * a.ln_sd[d];
+                    ranges[d] = ((a.ln_mean[d] - half).max(plo), (a.ln_mean[d] + half).min(phi));
+                    changed.push(format!("{} narrowed", params[d].name));
+                }
+            }
+        }
+        if !changed.is_empty() {
+            how.push(format!("run {runs}: {}", changed.join(", ")));
+            continue;
+        }
+        let ln_evidence = a.ln_sum
+            + params
+                .iter()
+                .enumerate()
+                .map(|(d, p)| {
+                    let (plo, phi) = ln_prior(p);
+                    (grid.ln_step(d) / (phi - plo)).ln()
+                })
+                .sum::<f64>();
+        let map_point = grid.point(a.map);
+        let post: Vec<ParamPosterior> = params
+            .iter()
+            .enumerate()
+            .map(|(d, p)| {
+                let axis = grid.axes[d].clone();
+                let marg = a.marginals[d].clone();
+                let mean: f64 = axis.iter().zip(&marg).map(|(x, w)| x * w).sum();
+                let var: f64 = axis.iter().zip(&marg).map(|(x, w)| w * (x - mean).powi(2)).sum();
+                let (plo, phi) = ln_prior(p);
+                let peak = marg.iter().cloned().fold(0.0, f64::max);
+                let edge_lo = marg[0] > EDGE * peak && ranges[d].0 <= plo + 1e-9;
+                let edge_hi = marg[marg.len() - 1] > EDGE * peak && ranges[d].1 >= phi - 1e-9;
+                let identified = match (edge_lo, edge_hi) {
+                    (false, false) => Identified::Yes,
+                    (true, false) => Identified::UpperBound(quantile(&axis, &marg, 0.95)),
+                    (false, true) => Identified::LowerBound(quantile(&axis, &marg, 0.05)),
+                    (true, true) => Identified::Neither,
+                };
+                ParamPosterior {
+                    param: p.clone(),
+                    mean,
+                    std: var.sqrt(),
+                    map: map_point[d],
+                    lo: quantile(&axis, &marg, 0.025),
+                    hi: quantile(&axis, &marg, 0.975),
+                    ml: ml.theta[d],
+                    ml_sd: ml.theta[d] * ml.ln_sd[d],
+                    identified,
+                    axis,
+                    marginal: marg,
+                }
+            })
+            .collect();
+        let pair = (dim >= 2).then(|| {
+            let (mut bi, mut bj, mut bc) = (0, 1, -1.0);
+            for i in 0..dim {
+                for j in 0..i {
+                    if a.ln_corr[i][j].abs() > bc {
+                        (bi, bj, bc) = (j, i, a.ln_corr[i][j].abs());
+                    }
+                }
+            }
+            let (ni, nj) = (grid.axes[bi].len(), grid.axes[bj].len());
+            let mut m2 = vec![0.0; ni * nj];
+            for (k, &w) in a.weights.iter().enumerate() {
+                let c = grid.coords(k);
+                m2[c[bi] * nj + c[bj]] += w;
+            }
+            (bi, bj, m2)
+        });
+        return Ok(ModelFit {
+            model: model.clone(),
+            ml,
+            grid,
+            ln_evidence,
+            params: post,
+            ln_corr: a.ln_corr,
+            pair,
+            weights: a.weights,
+            engine,
+            bank_seconds,
+            runs,
+            hypotheses_run: hyps_run,
+            how: how.join("; "),
+        });
+    }
+}
+
+/// One candidate of a model selection.
+pub struct Candidate {
+    pub model: Model,
+    pub ml: MlFit,
+    /// The fit, unless skipped ([module docs](self)).
+    pub fit: Option<ModelFit>,
+    /// Posterior model probability (equal model priors); for a skipped model an upper bound.
+    pub probability: f64,
+}
+
+/// The models of one axis ranked by evidence.
+pub struct Selection {
+    pub candidates: Vec<Candidate>,
+    /// Index of the chosen (highest-evidence) candidate.
+    pub chosen: usize,
+}
+
+impl Selection {
+    pub fn chosen(&self) -> &ModelFit {
+        self.candidates[self.chosen].fit.as_ref().expect("the chosen model was run")
+    }
+    /// The paper's model's fit, when it was among the candidates.
+    pub fn paper(&self) -> Option<&ModelFit> {
+        self.candidates.iter().find(|c| c.model == Model::paper()).and_then(|c| c.fit.as_ref())
+    }
+}
+
+/// Fits every model on one axis (ML fits first, then the banks in order of maximum likelihood, skipping
+/// those that cannot win) and ranks them by evidence.
+pub fn select(models: &[Model], z: &[f64], dt: f64, opt: &Options) -> Result<Selection> {
+    let mut mls: Vec<(Model, MlFit)> = models.iter().map(|m| (m.clone(), ml_fit(m, z, dt, opt.p0, opt.progress))).collect();
+    mls.sort_by(|a, b| b.1.ln_l.total_cmp(&a.1.ln_l));
+    let mut cands: Vec<Candidate> = Vec::new();
+    let mut best = f64::NEG_INFINITY;
+    for (model, ml) in mls {
+        if !ml.ln_l.is_finite() {
+            return Err(PipelineError::NonFinite { stage: "composite ML fit".into(), what: format!("ln L of {model}"), value: ml.ln_l }.into());
+        }
+        let run = ml.ln_l >= best || model == Model::paper();
+        let fit = if run { Some(fit_model(&model, z, dt, opt, ml.clone())?) } else { None };
+        if let Some(f) = &fit {
+            best = best.max(f.ln_evidence);
+        }
+        cands.push(Candidate { model, ml, fit, probability: 0.0 });
+    }
+    let lse = {
+        let zs: Vec<f64> = cands.iter().filter_map(|c| c.fit.as_ref().map(|f| f.ln_evidence)).collect();
+        let m = zs.iter().cloned().fold(f64::NEG_INFINITY, f64::max);
+        m + zs.iter().map(|v| (v - m).exp()).sum::<f64>().ln()
+    };
+    for c in &mut cands {
+        c.probability = (c.fit.as_ref().map_or(c.ml.ln_l, |f| f.ln_evidence) - lse).exp().min(1.0);
+    }
+    let chosen = (0..cands.len())
+        .filter(|&i| cands[i].fit.is_some())
+        .max_by(|&i, &j| cands[i].fit.as_ref().unwrap().ln_evidence.total_cmp(&cands[j].fit.as_ref().unwrap().ln_evidence))
+        .expect("at least one model was run");
+    Ok(Selection { candidates: cands, chosen })
+}
+
+/// A model's Allan deviation against the data's intervals.
+#[derive(Debug, Clone)]
+pub struct AllanCheck {
+    /// Posterior mean and 95 % credible band of the model's Allan deviation [rad/s] at the data's taus.
+    pub mean: Vec<f64>,
+    pub lo: Vec<f64>,
+    pub hi: Vec<f64>,
+    /// The taus within [`ALLAN_CHECK_S`] checked, and those where the posterior mean lies outside the
+    /// data's confidence interval.
+    pub checked: usize,
+    pub outside: Vec<f64>,
+}
+
+impl AllanCheck {
+    pub fn passes(&self) -> bool {
+        self.outside.is_empty()
+    }
+    pub fn words(&self) -> String {
+        if self.passes() {
+            format!("inside the data's interval at all {} taus in {}-{} s", self.checked, ALLAN_CHECK_S.0, ALLAN_CHECK_S.1)
+        } else {
+            format!(
+                "outside at {} of {} taus in {}-{} s ({})",
+                self.outside.len(),
+                self.checked,
+                ALLAN_CHECK_S.0,
+                ALLAN_CHECK_S.1,
+                self.outside.iter().map(|t| super::noise_report::sig3(*t)).collect::<Vec<_>>().join(", ")
+            )
+        }
+    }
+}
+
+/// The Allan deviation `fit`'s posterior implies, at the data's averaging factors, and its check.
+pub fn allan_check(fit: &ModelFit, data: &AllanAxis, dt: f64) -> AllanCheck {
+    // hypotheses holding all but 1e-9 of the posterior
+    let mut idx: Vec<usize> = (0..fit.weights.len()).collect();
+    idx.sort_by(|&a, &b| fit.weights[b].total_cmp(&fit.weights[a]));
+    let mut acc = 0.0;
+    let keep: Vec<usize> = idx
+        .into_iter()
+        .take_while(|&i| {
+            let before = acc;
+            acc += fit.weights[i];
+            before < 1.0 - 1e-9
+        })
+        .collect();
+    let pts: Vec<Vec<f64>> = keep.iter().map(|&i| fit.grid.point(i)).collect();
+    let total: f64 = keep.iter().map(|&i| fit.weights[i]).sum();
+    let (mut mean, mut lo, mut hi) = (Vec::new(), Vec::new(), Vec::new());
+    for &m in &data.m {
+        let mut v: Vec<(f64, f64)> = keep.iter().zip(&pts).map(|(&i, p)| (composite_avar(&fit.model, p, dt, m).sqrt(), fit.weights[i] / total)).collect();
+        mean.push(v.iter().map(|(x, w)| x * w).sum());
+        v.sort_by(|a, b| a.0.total_cmp(&b.0));
+        let q = |p: f64| {
+            let mut a = 0.0;
+            for (x, w) in &v {
+                a += w;
+                if a >= p {
+                    return *x;
+                }
+            }
+            v.last().map_or(f64::NAN, |x| x.0)
+        };
+        lo.push(q(0.025));
+        hi.push(q(0.975));
+    }
+    let in_range: Vec<usize> = (0..data.tau_s.len()).filter(|&k| data.tau_s[k] >= ALLAN_CHECK_S.0 * 0.999 && data.tau_s[k] <= ALLAN_CHECK_S.1 * 1.001).collect();
+    let outside = in_range.iter().filter(|&&k| !(mean[k] >= data.lo[k] && mean[k] <= data.hi[k])).map(|&k| data.tau_s[k]).collect();
+    AllanCheck { mean, lo, hi, checked: in_range.len(), outside }
+}
+
+fn identified_json(i: Identified) -> Value {
+    match i {
+        Identified::Yes => json!({"identified": true}),
+        Identified::UpperBound(v) => json!({"identified": false, "upper_bound_95": v, "why": "not identified from this record: the posterior runs into the prior's lower bound"}),
+        Identified::LowerBound(v) => json!({"identified": false, "lower_bound_95": v, "why": "not identified from this record: the posterior runs into the prior's upper bound"}),
+        Identified::Neither => json!({"identified": false, "why": "not identified from this record: the posterior spans the prior"}),
+    }
+}
+
+/// A fit as summary.json writes it.
+pub fn fit_json(f: &ModelFit, probability: f64, check: Option<&AllanCheck>) -> Value {
+    json!({
+        "model": f.model.name(),
+        "ln_evidence": f.ln_evidence,
+        "posterior_probability": probability,
+        "ml": {"ln_l": f.ml.ln_l, "theta": f.ml.theta, "passes": f.ml.passes, "seconds": f.ml.seconds},
+        "params": f.params.iter().map(|p| {
+            let mut v = json!({
+                "name": p.param.name, "unit": p.param.unit, "mean": p.mean, "std": p.std, "map": p.map,
+                "ci95": [p.lo, p.hi], "ml": p.ml, "crb_std": p.ml_sd, "prior_log_uniform": [p.param.prior.0, p.param.prior.1],
+                "grid": [p.axis[0], p.axis[p.axis.len() - 1], p.axis.len()],
+            });
+            v["identification"] = identified_json(p.identified);
+            v
+        }).collect::<Vec<_>>(),
+        "ln_correlation": f.ln_corr,
+        "grid": {"hypotheses": f.grid.len(), "runs": f.runs, "hypotheses_run": f.hypotheses_run, "how": f.how},
+        "engine": f.engine,
+        "bank_seconds": f.bank_seconds,
+        "allan_check": check.map(|c| json!({"passes": c.passes(), "checked_taus": c.checked, "outside_taus_s": c.outside, "range_s": [ALLAN_CHECK_S.0, ALLAN_CHECK_S.1], "words": c.words()})),
+    })
+}
+
+/// A parameter's value in words: mean +- std (95 % interval), or its bound when not identified.
+pub fn param_words(p: &ParamPosterior) -> String {
+    let s = |v: f64| super::noise_report::sig3(v);
+    match p.identified {
+        Identified::Yes => format!("{} +- {} [{}, {}] {}", s(p.mean), s(p.std), s(p.lo), s(p.hi), p.param.unit),
+        Identified::UpperBound(b) => format!("not identified from this record; < {} {} (95 %)", s(b), p.param.unit),
+        Identified::LowerBound(b) => format!("not identified from this record; > {} {} (95 %)", s(b), p.param.unit),
+        Identified::Neither => "not identified from this record (the posterior spans the prior)".into(),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::model::composite::simulate_axis;
+
+    #[test]
+    fn default_points_stay_in_budget() {
+        assert_eq!(default_points(2), 64);
+        assert_eq!(default_points(4), 16);
+        assert_eq!(default_points(6), 6);
+        for d in 1..=7 {
+            assert!(default_points(d).pow(d as u32) <= GRID_BUDGET.max(4usize.pow(d as u32)));
+        }
+    }
+
+    /// The grid's ln Z equals a brute-force integral of the likelihood over the prior: a fine 400 x 400
+    /// rectangle rule over the whole prior box in ln theta for the 2-parameter `wn+gm`-free model `wn+rw`,
+    /// restricted to where the likelihood is not negligible.
+    #[test]
+    fn evidence_equals_a_fine_integral() {
+        let m = Model::paper();
+        let theta = [1e-4, 1e-9];
+        let z = simulate_axis(&m, &theta, 0.01, 20_000, 5, 0);
+        let opt = Options { backend: Backend::Cpu, p0: 1e-2, points: Some(24), progress: false };
+        let ml = ml_fit(&m, &z, 0.01, 1e-2, false);
+        let fit = fit_model(&m, &z, 0.01, &opt, ml.clone()).unwrap();
+        // fine integral over ML +- 12 CRB sigmas
+        let n = 400;
+        let c: Vec<f64> = ml.theta.iter().map(|v| v.ln()).collect();
+        let ranges: Vec<(f64, f64)> = (0..2).map(|d| ((c[d] - 12.0 * ml.ln_sd[d]).exp(), (c[d] + 12.0 * ml.ln_sd[d]).exp())).collect();
+        let g = NdGrid::log_spaced(&ranges, &[n, n]).unwrap();
+        let ll = cb::run(Backend::Cpu, &m, &g, &z, 0.01, 1e-2, &|_| {}).unwrap().log_likelihood;
+        let a = analyse(&g, &ll);
+        let params = m.params();
+        let fine = a.ln_sum + (0..2).map(|d| (g.ln_step(d) / (ln_prior(&params[d]).1 - ln_prior(&params[d]).0)).ln()).sum::<f64>();
+        assert!((fit.ln_evidence - fine).abs() < 0.02, "grid ln Z {} vs fine {}", fit.ln_evidence, fine);
+        // and the posterior mean of R sits within its spread of the truth
+        let r = &fit.params[0];
+        assert!((r.mean - theta[0]).abs() < 4.0 * r.std, "R {} +- {}", r.mean, r.std);
+    }
+}
