@@ -105,7 +105,7 @@ impl Backend {
 
 /// One line when `--backend gpu` got a software adapter, which runs the kernels on the CPU (much slower
 /// than the `cpu` engine; through OpenGL, slower still than through Vulkan).
-fn software_note(ctx: &gpu::GpuContext) -> Option<String> {
+pub(crate) fn software_note(ctx: &gpu::GpuContext) -> Option<String> {
     let gl = ctx.info.backend == wgpu::Backend::Gl;
     (ctx.is_software() || gl).then(|| {
         format!(

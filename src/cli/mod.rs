@@ -181,6 +181,16 @@ pub struct SimulateArgs {
     /// long records (Allan deviation, identification) that need no truth.
     #[arg(long)]
     pub gyro_only: bool,
+    /// Simulate a static gyro under a composite noise model instead (e.g. `wn+rw+gm`; see `identify
+    /// --model`): each axis independent, gyro columns only; needs --theta. --q, --r and the motion options
+    /// are then not used.
+    #[arg(long)]
+    pub noise_model: Option<String>,
+    /// The composite model's parameters in its order, comma-separated, natural units: R [(rad/s)^2],
+    /// Q [(rad/s)^2 per step], each Gauss-Markov term's variance [(rad/s)^2] and time constant [s],
+    /// quantization variance [(rad/s)^2]; e.g. `4e-5,1.5e-12,2.25e-8,100` for wn+rw+gm.
+    #[arg(long)]
+    pub theta: Option<String>,
     /// Overwrite an existing file.
     #[arg(long)]
     pub force: bool,
@@ -260,6 +270,15 @@ pub struct IdentifyArgs {
     /// also gets its own bank and the axes-equal test.
     #[arg(long)]
     pub pooled_only: bool,
+    /// Also identify a composite noise model per axis: `auto` ranks the catalogue (wn+rw, wn+gm,
+    /// wn+rw+gm, wn+gm+gm, wn+rw+gm+gm, wn+rw+qn) by Bayesian evidence; or a model such as `wn+rw+gm`
+    /// (components wn white noise, rw random walk, gm Gauss-Markov, qn quantization, joined by `+`).
+    #[arg(long)]
+    pub model: Option<String>,
+    /// Grid points per parameter of the composite banks (default: the most that keep a bank within 65536
+    /// hypotheses: 64, 40, 16, 9, 6 for 2 to 6 parameters).
+    #[arg(long)]
+    pub model_points: Option<usize>,
     #[command(flatten)]
     pub output: OutputArgs,
     #[command(flatten)]

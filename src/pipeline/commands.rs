@@ -62,6 +62,12 @@ fn three(s: &str, what: &str) -> Result<[f64; 3]> {
 
 pub fn simulate(a: SimulateArgs) -> Result<()> {
     check_new_file(&a.out, a.force)?;
+    if let Some(name) = &a.noise_model {
+        return simulate_composite(&a, name);
+    }
+    if a.theta.is_some() {
+        return Err(usage("--theta", "is the parameter list of --noise-model; give the model too").into());
+    }
     let profile = match a.profile {
         Profile::Static => RateProfile::Static,
         Profile::Constant => RateProfile::Constant { rate: three(&a.rate, "--rate")? },
@@ -95,6 +101,51 @@ pub fn simulate(a: SimulateArgs) -> Result<()> {
             ("samples".into(), rec.len().to_string()),
             ("Q per axis".into(), format!("{:?}", s.q)),
             ("R per axis".into(), format!("{:?}", s.r)),
+        ],
+    );
+    Ok(())
+}
+
+/// `simulate --noise-model`: a static gyro record under a composite model, one independent stream per axis.
+fn simulate_composite(a: &SimulateArgs, name: &str) -> Result<()> {
+    use crate::model::composite::{simulate_axis, Model};
+    let model = Model::parse(name).map_err(|m| usage("--noise-model", m))?;
+    let params = model.params();
+    let text = a.theta.as_deref().ok_or_else(|| usage("--theta", format!("--noise-model {model} needs --theta with {} values", params.len())))?;
+    let theta: Vec<f64> = text
+        .split(',')
+        .map(|v| v.trim().parse::<f64>().map_err(|_| usage("--theta", format!("'{}' is not a number", v.trim()))))
+        .collect::<std::result::Result<_, _>>()?;
+    if theta.len() != params.len() {
+        return Err(usage(
+            "--theta",
+            format!("{model} has {} parameters ({}), got {}", params.len(), params.iter().map(|p| p.name.as_str()).collect::<Vec<_>>().join(", "), theta.len()),
+        )
+        .into());
+    }
+    for (p, v) in params.iter().zip(&theta) {
+        if !(v.is_finite() && *v > 0.0) {
+            return Err(usage("--theta", format!("{} = {v} must be positive and finite [{}]", p.name, p.unit)).into());
+        }
+    }
+    positive("--dt", a.dt)?;
+    positive("--duration", a.duration)?;
+    let n = (a.duration / a.dt).round() as usize;
+    let axes: Vec<Vec<f64>> = (0..3).map(|ax| simulate_axis(&model, &theta, a.dt, n, a.seed, 100 + ax as u64)).collect();
+    let rec = Recording {
+        source: "simulated".into(),
+        t: (0..n).map(|k| k as f64 * a.dt).collect(),
+        gyro: (0..n).map(|k| [axes[0][k], axes[1][k], axes[2][k]]).collect(),
+        ..Default::default()
+    };
+    write_recording(&a.out, &rec)?;
+    report::print_table(
+        "mmae simulate",
+        &[
+            ("file".into(), a.out.display().to_string()),
+            ("samples".into(), rec.len().to_string()),
+            ("noise model".into(), model.name()),
+            ("parameters".into(), params.iter().zip(&theta).map(|(p, v)| format!("{} {v:e} {}", p.name, p.unit)).collect::<Vec<_>>().join(", ")),
         ],
     );
     Ok(())
@@ -294,8 +345,14 @@ pub fn identify(a: IdentifyArgs) -> Result<()> {
     let t0 = Instant::now();
     check_input_args(&a.input)?;
     let spec = check_bank_args(&a.bank, a.common.backend)?;
+    let choice = a.model.as_deref().map(super::composite::ModelChoice::parse).transpose()?;
+    if a.model_points.is_some_and(|n| n < 2) {
+        return Err(usage("--model-points", "needs at least 2 points per parameter").into());
+    }
     let mut files_planned = report::IDENTIFICATION_FILES.to_vec();
     files_planned.extend_from_slice(NOISE_REPORT_FILES);
+    let model_files = if choice.is_some() { super::composite::figure_files() } else { Vec::new() };
+    files_planned.extend(model_files.iter().map(|s| s.as_str()));
     let out = plan_out(&a.output, a.common.force, &files_planned)?;
     let (rec, w, samples, _offset) = load(&a.input)?;
     let t_load = t0.elapsed().as_secs_f64();
@@ -316,11 +373,23 @@ pub fn identify(a: IdentifyArgs) -> Result<()> {
     let ids = if per_axis.is_empty() { [&id, &id, &id] } else { [&per_axis[0], &per_axis[1], &per_axis[2]] };
     let noise = nr::build(&samples, dt, Some(ids), &ropt);
     warnings.extend(nr::warnings(&noise));
+    let t_models = Instant::now();
+    let models = match &choice {
+        Some(ch) => {
+            let opt = super::composite::Options { backend: a.common.backend, p0: ropt.p0, points: a.model_points, progress: progress(&a.common) };
+            Some(super::composite::run_axes(&samples, dt, ch, [&noise[0].allan, &noise[1].allan, &noise[2].allan], &opt)?)
+        }
+        None => None,
+    };
+    let t_models = t_models.elapsed().as_secs_f64();
     super::warnings::print(&warnings);
     let mut files = Vec::new();
     if let Some(o) = &out {
         files = report::write_identification_outputs(o, &id, truth)?;
         files.extend(write_noise_report(o, &noise, &rec.source)?);
+        if let Some(m) = &models {
+            files.extend(super::composite::figures(o, m, [&noise[0].allan, &noise[1].allan, &noise[2].allan], &rec.source)?);
+        }
     }
     let (exported, on_stdout) = write_exports(&a.output, out.as_ref(), &sensor_export(ids, dt, &rec.source))?;
     files.extend(exported);
@@ -346,8 +415,9 @@ pub fn identify(a: IdentifyArgs) -> Result<()> {
         "identification": ident,
         "truth": truth.map(|(q, r)| json!({"q": q, "r": r})),
         "allan": nr::json(&noise, &ropt),
+        "models": match (&choice, &models) { (Some(c), Some(m)) => super::composite::json_axes(c, m), _ => serde_json::Value::Null },
         "warnings": warnings,
-        "timings_s": {"load_s": t_load, "bank_s": id.bank_seconds + per_axis.iter().map(|i| i.bank_seconds).sum::<f64>(), "total_s": t0.elapsed().as_secs_f64()},
+        "timings_s": {"load_s": t_load, "bank_s": id.bank_seconds + per_axis.iter().map(|i| i.bank_seconds).sum::<f64>(), "models_s": t_models, "total_s": t0.elapsed().as_secs_f64()},
         "files": files,
     });
     let mut rows =
@@ -362,6 +432,9 @@ pub fn identify(a: IdentifyArgs) -> Result<()> {
         rows.push(("axes equal?".into(), t.words()));
     }
     rows.extend(nr::rows(&noise));
+    if let Some(m) = &models {
+        rows.extend(super::composite::rows(m));
+    }
     if on_stdout {
         // the export alone on stdout (no --out, so no summary.json either)
         return Ok(());

@@ -237,6 +237,18 @@ pub struct ModelFit {
     pub how: String,
 }
 
+impl ModelFit {
+    /// Every parameter identified: no posterior runs into a prior bound. A model with a component the
+    /// record cannot tell from absent (its variance at the prior's floor) or from another component (a
+    /// Gauss-Markov time constant at the prior's ceiling is a random walk) contains a sub-model with
+    /// the same likelihood; its evidence then depends on how much of the prior that component spends
+    /// where it is harmless, which the data do not decide (Lindley's paradox), so `auto` prefers the
+    /// models the record fully identifies.
+    pub fn all_identified(&self) -> bool {
+        self.params.iter().all(|p| p.identified == Identified::Yes)
+    }
+}
+
 struct Analysis {
     weights: Vec<f64>,
     ln_sum: f64,
@@ -491,8 +503,12 @@ pub struct Candidate {
 /// The models of one axis ranked by evidence.
 pub struct Selection {
     pub candidates: Vec<Candidate>,
-    /// Index of the chosen (highest-evidence) candidate.
+    /// Index of the chosen candidate: the given model, or with `auto` the highest evidence among the
+    /// models whose parameters are all identified (see [`ModelFit::all_identified`]; the highest
+    /// evidence overall when none is).
     pub chosen: usize,
+    /// Index of the highest-evidence candidate.
+    pub evidence_best: usize,
 }
 
 impl Selection {
@@ -507,7 +523,7 @@ impl Selection {
 
 /// Fits every model on one axis (ML fits first, then the banks in order of maximum likelihood, skipping
 /// those that cannot win) and ranks them by evidence.
-pub fn select(models: &[Model], z: &[f64], dt: f64, opt: &Options) -> Result<Selection> {
+pub fn select(models: &[Model], forced: Option<&Model>, z: &[f64], dt: f64, opt: &Options) -> Result<Selection> {
     let mut mls: Vec<(Model, MlFit)> = models.iter().map(|m| (m.clone(), ml_fit(m, z, dt, opt.p0, opt.progress))).collect();
     mls.sort_by(|a, b| b.1.ln_l.total_cmp(&a.1.ln_l));
     let mut cands: Vec<Candidate> = Vec::new();
@@ -516,7 +532,7 @@ pub fn select(models: &[Model], z: &[f64], dt: f64, opt: &Options) -> Result<Sel
         if !ml.ln_l.is_finite() {
             return Err(PipelineError::NonFinite { stage: "composite ML fit".into(), what: format!("ln L of {model}"), value: ml.ln_l }.into());
         }
-        let run = ml.ln_l >= best || model == Model::paper();
+        let run = ml.ln_l >= best || model == Model::paper() || Some(&model) == forced;
         let fit = if run { Some(fit_model(&model, z, dt, opt, ml.clone())?) } else { None };
         if let Some(f) = &fit {
             best = best.max(f.ln_evidence);
@@ -531,11 +547,17 @@ pub fn select(models: &[Model], z: &[f64], dt: f64, opt: &Options) -> Result<Sel
     for c in &mut cands {
         c.probability = (c.fit.as_ref().map_or(c.ml.ln_l, |f| f.ln_evidence) - lse).exp().min(1.0);
     }
-    let chosen = (0..cands.len())
-        .filter(|&i| cands[i].fit.is_some())
-        .max_by(|&i, &j| cands[i].fit.as_ref().unwrap().ln_evidence.total_cmp(&cands[j].fit.as_ref().unwrap().ln_evidence))
-        .expect("at least one model was run");
-    Ok(Selection { candidates: cands, chosen })
+    let by_evidence = |ok: &dyn Fn(&ModelFit) -> bool| {
+        (0..cands.len())
+            .filter(|&i| cands[i].fit.as_ref().is_some_and(ok))
+            .max_by(|&i, &j| cands[i].fit.as_ref().unwrap().ln_evidence.total_cmp(&cands[j].fit.as_ref().unwrap().ln_evidence))
+    };
+    let evidence_best = by_evidence(&|_| true).expect("at least one model was run");
+    let chosen = match forced {
+        Some(m) => cands.iter().position(|c| &c.model == m).expect("the forced model is a candidate"),
+        None => by_evidence(&|f| f.all_identified()).unwrap_or(evidence_best),
+    };
+    Ok(Selection { candidates: cands, chosen, evidence_best })
 }
 
 /// A model's Allan deviation against the data's intervals.
@@ -652,6 +674,192 @@ pub fn param_words(p: &ParamPosterior) -> String {
         Identified::LowerBound(b) => format!("not identified from this record; > {} {} (95 %)", s(b), p.param.unit),
         Identified::Neither => "not identified from this record (the posterior spans the prior)".into(),
     }
+}
+
+/// What `--model` asks for.
+#[derive(Debug, Clone, PartialEq)]
+pub enum ModelChoice {
+    /// Rank the catalogue ([`crate::model::composite::CATALOGUE`]) by evidence.
+    Auto,
+    /// This model (with the paper's beside it for comparison).
+    One(Model),
+}
+
+impl ModelChoice {
+    /// Parses `auto` or a model name; an error names the option.
+    pub fn parse(s: &str) -> std::result::Result<ModelChoice, PipelineError> {
+        if s.trim() == "auto" {
+            return Ok(ModelChoice::Auto);
+        }
+        Model::parse(s).map(ModelChoice::One).map_err(|m| super::error::usage("--model", m))
+    }
+    pub fn name(&self) -> String {
+        match self {
+            ModelChoice::Auto => "auto".into(),
+            ModelChoice::One(m) => m.name(),
+        }
+    }
+    /// The candidates and the forced one.
+    pub fn candidates(&self) -> (Vec<Model>, Option<Model>) {
+        match self {
+            ModelChoice::Auto => (crate::model::composite::CATALOGUE.iter().map(|m| Model::parse(m).expect("catalogue")).collect(), None),
+            ModelChoice::One(m) if *m == Model::paper() => (vec![m.clone()], Some(m.clone())),
+            ModelChoice::One(m) => (vec![m.clone(), Model::paper()], Some(m.clone())),
+        }
+    }
+}
+
+/// One axis' composite identification and the Allan checks of its candidates.
+pub struct AxisModels {
+    pub axis: &'static str,
+    pub selection: Selection,
+    /// Per candidate (same order), the Allan check where the model was run.
+    pub checks: Vec<Option<AllanCheck>>,
+}
+
+/// Runs `choice` on each axis of `samples` (interval `dt` [s]); `allan[a]` is axis a's Allan deviation
+/// (the noise report's), against which each model is checked.
+pub fn run_axes(samples: &[Sample], dt: f64, choice: &ModelChoice, allan: [&AllanAxis; 3], opt: &Options) -> Result<Vec<AxisModels>> {
+    let (models, forced) = choice.candidates();
+    (0..3)
+        .map(|a| {
+            let z = axis_readings(samples, a);
+            let selection = select(&models, forced.as_ref(), &z, dt, opt)?;
+            let checks = selection.candidates.iter().map(|c| c.fit.as_ref().map(|f| allan_check(f, allan[a], dt))).collect();
+            Ok(AxisModels { axis: crate::model::AXIS_NAMES[a], selection, checks })
+        })
+        .collect()
+}
+
+/// summary.json's `models` block.
+pub fn json_axes(choice: &ModelChoice, axes: &[AxisModels]) -> Value {
+    json!({
+        "option": choice.name(),
+        "selection": "highest evidence ln Z among the models whose parameters are all identified (equal model priors); a model whose maximum likelihood is below the best ln Z is not run (its probability is an upper bound)",
+        "axes": axes.iter().map(|am| {
+            let sel = &am.selection;
+            json!({
+                "axis": am.axis,
+                "chosen": sel.candidates[sel.chosen].model.name(),
+                "highest_evidence": sel.candidates[sel.evidence_best].model.name(),
+                "candidates": sel.candidates.iter().zip(&am.checks).map(|(c, chk)| match &c.fit {
+                    Some(f) => fit_json(f, c.probability, chk.as_ref()),
+                    None => json!({"model": c.model.name(), "skipped": true, "ml": {"ln_l": c.ml.ln_l, "theta": c.ml.theta},
+                        "posterior_probability_at_most": c.probability,
+                        "why": "its maximum likelihood is below the best model's evidence, so its evidence is too"}),
+                }).collect::<Vec<_>>(),
+            })
+        }).collect::<Vec<_>>(),
+    })
+}
+
+/// Table rows: per axis the chosen model, its parameters, the candidates' evidence, the Allan checks.
+pub fn rows(axes: &[AxisModels]) -> Vec<(String, String)> {
+    let mut rows = Vec::new();
+    for am in axes {
+        let sel = &am.selection;
+        let ch = &sel.candidates[sel.chosen];
+        let f = sel.chosen();
+        rows.push((format!("axis {} model", am.axis), format!("{} (P = {:.3}, ln Z {:.2})", ch.model, ch.probability, f.ln_evidence)));
+        for p in &f.params {
+            rows.push((format!("  {}", p.param.name), param_words(p)));
+        }
+        if let Some(c) = &am.checks[sel.chosen] {
+            rows.push(("  Allan deviation".into(), c.words()));
+        }
+        let others: Vec<String> = sel
+            .candidates
+            .iter()
+            .map(|c| match &c.fit {
+                Some(f) => format!("{} {:.2} (P {:.2e}{})", c.model, f.ln_evidence, c.probability, if f.all_identified() { "" } else { ", not all identified" }),
+                None => format!("{} skipped (P < {:.1e})", c.model, c.probability),
+            })
+            .collect();
+        rows.push(("  ln Z of the candidates".into(), others.join("; ")));
+        if let Some((i, c)) = sel.candidates.iter().enumerate().find(|(_, c)| c.model == Model::paper()) {
+            if i != sel.chosen {
+                if let Some(chk) = &am.checks[i] {
+                    rows.push(("  paper's model (wn+rw) Allan".into(), format!("{} (P = {:.2e})", chk.words(), c.probability)));
+                }
+            }
+        }
+    }
+    rows
+}
+
+/// Candidate colours of the model figures.
+const COLOURS: [plotters::style::RGBColor; 6] = [
+    plotters::style::RGBColor(214, 39, 40),
+    plotters::style::RGBColor(44, 160, 44),
+    plotters::style::RGBColor(148, 103, 189),
+    plotters::style::RGBColor(255, 127, 14),
+    plotters::style::RGBColor(23, 190, 207),
+    plotters::style::RGBColor(140, 86, 75),
+];
+
+/// The files of the model figures for each axis.
+pub fn figure_files() -> Vec<String> {
+    crate::model::AXIS_NAMES.iter().flat_map(|a| [format!("models_{a}.png"), format!("posterior_{a}.png")]).collect()
+}
+
+/// models_A.png (the data's Allan deviation with every candidate's, the chosen one wide) and
+/// posterior_A.png (the chosen model's marginals and pair plot) per axis.
+pub fn figures(out: &crate::io::out::OutDir, axes: &[AxisModels], allan: [&AllanAxis; 3], source: &str) -> Result<Vec<String>> {
+    let deg_h = 180.0 / std::f64::consts::PI * 3600.0;
+    let name = std::path::Path::new(source).file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
+    let mut files = Vec::new();
+    for (a, am) in axes.iter().enumerate() {
+        let sel = &am.selection;
+        let d = allan[a];
+        let models = sel
+            .candidates
+            .iter()
+            .zip(&am.checks)
+            .enumerate()
+            .filter_map(|(i, (c, chk))| {
+                chk.as_ref().map(|k| crate::plot::ModelBand {
+                    name: format!("{}{} P={:.2}", c.model, if i == sel.chosen { " (chosen)" } else { "" }, c.probability),
+                    mean: k.mean.iter().map(|v| v * deg_h).collect(),
+                    lo: k.lo.iter().map(|v| v * deg_h).collect(),
+                    hi: k.hi.iter().map(|v| v * deg_h).collect(),
+                    color: Some(COLOURS[i % COLOURS.len()]),
+                    wide: i == sel.chosen,
+                })
+            })
+            .collect();
+        let curve = crate::plot::AllanCurve {
+            name: format!("{} (data, 95% CI)", am.axis),
+            tau: d.tau_s.clone(),
+            adev: d.adev.iter().map(|v| v * deg_h).collect(),
+            lo: d.lo.iter().map(|v| v * deg_h).collect(),
+            hi: d.hi.iter().map(|v| v * deg_h).collect(),
+            models,
+            color: crate::plot::TRUTH,
+        };
+        let title = format!("Allan deviation and candidate models, axis {}: {name}", am.axis);
+        files.push(super::report::figure(out, &format!("models_{}.png", am.axis), |p| crate::plot::allan(p, &title, &[curve]))?);
+        let f = sel.chosen();
+        let panels: Vec<crate::plot::MarginalPanel> = f
+            .params
+            .iter()
+            .map(|p| crate::plot::MarginalPanel {
+                label: format!("{} [{}]", p.param.name, p.param.unit),
+                x: p.axis.clone(),
+                p: p.marginal.clone(),
+                marks: vec![("ML".into(), p.ml, crate::plot::FIXED), ("mean".into(), p.mean, crate::plot::TRUTH)],
+            })
+            .collect();
+        let pair = f.pair.as_ref().map(|(i, j, m2)| crate::plot::PairPanel {
+            xlabel: format!("{} [{}]", f.params[*i].param.name, f.params[*i].param.unit),
+            ylabel: format!("{} [{}]", f.params[*j].param.name, f.params[*j].param.unit),
+            x: f.params[*i].axis.clone(),
+            y: f.params[*j].axis.clone(),
+            p: m2.clone(),
+        });
+        let title = format!("posterior of {} on axis {} ({} hypotheses): {name}", f.model, am.axis, f.grid.len());
+        files.push(super::report::figure(out, &format!("posterior_{}.png", am.axis), |p| crate::plot::marginals(p, &title, &panels, pair.as_ref()))?);
+    }
+    Ok(files)
 }
 
 #[cfg(test)]

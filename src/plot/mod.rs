@@ -343,6 +343,10 @@ pub struct ModelBand {
     pub mean: Vec<f64>,
     pub lo: Vec<f64>,
     pub hi: Vec<f64>,
+    /// Its own colour (one of several candidate models, its mean drawn in it, `wide` for the chosen one);
+    /// None: the band in the curve's colour with the mean thin in black (one model per curve).
+    pub color: Option<RGBColor>,
+    pub wide: bool,
 }
 
 /// One axis of an Allan-deviation figure: the data with its interval, and optionally the model's band at
@@ -353,7 +357,7 @@ pub struct AllanCurve {
     pub adev: Vec<f64>,
     pub lo: Vec<f64>,
     pub hi: Vec<f64>,
-    pub model: Option<ModelBand>,
+    pub models: Vec<ModelBand>,
     pub color: RGBColor,
 }
 
@@ -367,7 +371,7 @@ pub fn allan(path: &Path, title: &str, curves: &[AllanCurve]) -> Result<(), Plot
     let (plot_area, legend_area) = root.split_horizontally(ALLAN_PX.0 - 280);
     let all = || {
         curves.iter().flat_map(|c| {
-            let m = c.model.iter().flat_map(|m| m.mean.iter().chain(&m.lo).chain(&m.hi));
+            let m = c.models.iter().flat_map(|m| m.mean.iter().chain(&m.lo).chain(&m.hi));
             c.lo.iter().chain(&c.hi).chain(&c.adev).chain(m).copied().collect::<Vec<_>>()
         })
     };
@@ -397,10 +401,10 @@ pub fn allan(path: &Path, title: &str, curves: &[AllanCurve]) -> Result<(), Plot
     let pos = |x: &f64, y: &f64| *x > 0.0 && *y > 0.0 && y.is_finite();
     // model bands first (underneath), then the data, then the model means on top
     for c in curves {
-        if let Some(ModelBand { lo, hi, .. }) = &c.model {
+        for ModelBand { lo, hi, color, .. } in &c.models {
             let mut poly: Vec<(f64, f64)> = c.tau.iter().zip(hi).filter(|(x, y)| pos(x, y)).map(|(x, y)| (*x, *y)).collect();
             poly.extend(c.tau.iter().zip(lo).rev().filter(|(x, y)| pos(x, y)).map(|(x, y)| (*x, *y)));
-            chart.draw_series(std::iter::once(Polygon::new(poly, c.color.mix(0.18).filled()))).map_err(err(path))?;
+            chart.draw_series(std::iter::once(Polygon::new(poly, color.unwrap_or(c.color).mix(0.18).filled()))).map_err(err(path))?;
         }
     }
     for c in curves {
@@ -413,11 +417,14 @@ pub fn allan(path: &Path, title: &str, curves: &[AllanCurve]) -> Result<(), Plot
             .map_err(err(path))?;
     }
     for c in curves {
-        if let Some(ModelBand { mean, .. }) = &c.model {
+        for ModelBand { mean, color, wide, .. } in &c.models {
             let pts: Vec<(f64, f64)> = c.tau.iter().zip(mean).filter(|(x, y)| pos(x, y)).map(|(x, y)| (*x, *y)).collect();
-            chart.draw_series(LineSeries::new(pts, BLACK.mix(0.8).stroke_width(1))).map_err(err(path))?;
-            let pts: Vec<(f64, f64)> = c.tau.iter().zip(mean).filter(|(x, y)| pos(x, y)).map(|(x, y)| (*x, *y)).collect();
-            chart.draw_series(pts.iter().map(|&(x, y)| Cross::new((x, y), 3, c.color.stroke_width(1)))).map_err(err(path))?;
+            let line = match color {
+                Some(col) => col.stroke_width(if *wide { 4 } else { 2 }),
+                None => BLACK.mix(0.8).stroke_width(1),
+            };
+            chart.draw_series(LineSeries::new(pts.clone(), line)).map_err(err(path))?;
+            chart.draw_series(pts.iter().map(|&(x, y)| Cross::new((x, y), 3, color.unwrap_or(c.color).stroke_width(1)))).map_err(err(path))?;
         }
     }
     // the legend strip
@@ -428,15 +435,124 @@ pub fn allan(path: &Path, title: &str, curves: &[AllanCurve]) -> Result<(), Plot
         legend_area.draw(&Circle::new((25, y), 3, c.color.filled())).map_err(err(path))?;
         legend_area.draw(&Text::new(c.name.clone(), (48, y - 8), font)).map_err(err(path))?;
         y += 26;
-        if let Some(ModelBand { name, .. }) = &c.model {
-            legend_area.draw(&Rectangle::new([(10, y - 7), (40, y + 7)], c.color.mix(0.18).filled())).map_err(err(path))?;
-            legend_area.draw(&PathElement::new(vec![(10, y), (40, y)], BLACK.mix(0.8).stroke_width(1))).map_err(err(path))?;
+        for ModelBand { name, color, wide, .. } in &c.models {
+            let line = match color {
+                Some(col) => col.stroke_width(if *wide { 4 } else { 2 }),
+                None => BLACK.mix(0.8).stroke_width(1),
+            };
+            legend_area.draw(&Rectangle::new([(10, y - 7), (40, y + 7)], color.unwrap_or(c.color).mix(0.18).filled())).map_err(err(path))?;
+            legend_area.draw(&PathElement::new(vec![(10, y), (40, y)], line)).map_err(err(path))?;
             legend_area.draw(&Text::new(name.clone(), (48, y - 8), font)).map_err(err(path))?;
-            y += 34;
+            y += 30;
         }
     }
     legend_area.draw(&Text::new("bars: data's confidence interval".to_string(), (10, y + 10), ("sans-serif", 13))).map_err(err(path))?;
     legend_area.draw(&Text::new("band: model's credible band".to_string(), (10, y + 28), ("sans-serif", 13))).map_err(err(path))?;
     root.present().map_err(err(path))?;
+    Ok(())
+}
+
+/// Size of the [`marginals`] figure.
+pub const MARGINALS_PX: (u32, u32) = (1200, 820);
+
+/// One parameter's marginal posterior over its (log-spaced) grid axis.
+pub struct MarginalPanel {
+    /// Parameter name with unit, e.g. "gm1_tau [s]".
+    pub label: String,
+    pub x: Vec<f64>,
+    pub p: Vec<f64>,
+    /// Vertical lines: (name, value, colour), e.g. the ML point or the truth.
+    pub marks: Vec<(String, f64, RGBColor)>,
+}
+
+/// The joint marginal of two parameters (row-major, `p[i * y.len() + j]`).
+pub struct PairPanel {
+    pub xlabel: String,
+    pub ylabel: String,
+    pub x: Vec<f64>,
+    pub y: Vec<f64>,
+    pub p: Vec<f64>,
+}
+
+/// A model's posterior: one panel per parameter (probability per grid cell against log10 of the value;
+/// marks as vertical lines, named under the panel), and the pair plot of the two most correlated
+/// parameters (log10 posterior, 6 decades) in the last panel.
+pub fn marginals(path: &Path, title: &str, panels: &[MarginalPanel], pair: Option<&PairPanel>) -> Result<(), PlotError> {
+    ensure_font();
+    let whole = BitMapBackend::new(path, MARGINALS_PX).into_drawing_area();
+    whole.fill(&WHITE).map_err(err(path))?;
+    let (head, body) = whole.split_vertically(40);
+    head.draw(&Text::new(title.to_string(), (12, 8), ("sans-serif", 22))).map_err(err(path))?;
+    let cells = panels.len() + usize::from(pair.is_some());
+    let cols = cells.clamp(1, 3);
+    let rows = cells.div_ceil(cols).max(1);
+    let areas = body.split_evenly((rows, cols));
+    let l = |v: f64| v.log10();
+    for (panel, area) in panels.iter().zip(&areas) {
+        let (plot_area, foot) = area.split_vertically(area.dim_in_pixel().1 as i32 - 22);
+        if panel.x.is_empty() {
+            continue;
+        }
+        let half = if panel.x.len() > 1 { 0.5 * (l(panel.x[1]) - l(panel.x[0])) } else { 0.25 };
+        let (x0, x1) = (l(panel.x[0]) - half, l(panel.x[panel.x.len() - 1]) + half);
+        let top = panel.p.iter().copied().fold(0.0, f64::max).max(1e-300) * 1.1;
+        let mut chart = ChartBuilder::on(&plot_area)
+            .margin(8)
+            .x_label_area_size(34)
+            .y_label_area_size(52)
+            .build_cartesian_2d(x0..x1, 0.0..top)
+            .map_err(err(path))?;
+        chart
+            .configure_mesh()
+            .x_desc(format!("log10 {}", panel.label))
+            .y_desc("posterior per cell")
+            .y_label_formatter(&|v| format!("{v:.2}"))
+            .label_style(("sans-serif", 12))
+            .draw()
+            .map_err(err(path))?;
+        chart
+            .draw_series(panel.x.iter().zip(&panel.p).map(|(x, p)| Rectangle::new([(l(*x) - half, 0.0), (l(*x) + half, *p)], MMAE.mix(0.55).filled())))
+            .map_err(err(path))?;
+        let mut fx = 10;
+        for (name, v, c) in &panel.marks {
+            let xv = l(*v).clamp(x0, x1);
+            chart.draw_series(std::iter::once(PathElement::new(vec![(xv, 0.0), (xv, top)], c.stroke_width(2)))).map_err(err(path))?;
+            foot.draw(&PathElement::new(vec![(fx, 10), (fx + 18, 10)], c.stroke_width(2))).map_err(err(path))?;
+            foot.draw(&Text::new(name.clone(), (fx + 22, 3), ("sans-serif", 12))).map_err(err(path))?;
+            fx += 40 + 7 * name.len() as i32;
+        }
+    }
+    if let (Some(pp), Some(area)) = (pair, areas.get(panels.len())) {
+        let (nx, ny) = (pp.x.len(), pp.y.len());
+        if nx * ny == pp.p.len() && nx > 0 && ny > 0 {
+            let half = |a: &[f64]| if a.len() > 1 { 0.5 * (l(a[1]) - l(a[0])) } else { 0.25 };
+            let (hx, hy) = (half(&pp.x), half(&pp.y));
+            let mut chart = ChartBuilder::on(area)
+                .margin(8)
+                .caption("pair: log10 posterior (6 decades)", ("sans-serif", 13))
+                .x_label_area_size(34)
+                .y_label_area_size(52)
+                .build_cartesian_2d(l(pp.x[0]) - hx..l(pp.x[nx - 1]) + hx, l(pp.y[0]) - hy..l(pp.y[ny - 1]) + hy)
+                .map_err(err(path))?;
+            chart
+                .configure_mesh()
+                .disable_mesh()
+                .x_desc(format!("log10 {}", pp.xlabel))
+                .y_desc(format!("log10 {}", pp.ylabel))
+                .label_style(("sans-serif", 12))
+                .draw()
+                .map_err(err(path))?;
+            let top = pp.p.iter().copied().fold(0.0, f64::max).max(1e-300).log10();
+            chart
+                .draw_series((0..nx).flat_map(|i| (0..ny).map(move |j| (i, j))).map(|(i, j)| {
+                    let v = pp.p[i * ny + j].max(1e-300).log10();
+                    let c = ViridisRGB::get_color(((v - top + 6.0) / 6.0).clamp(0.0, 1.0));
+                    let (x, y) = (l(pp.x[i]), l(pp.y[j]));
+                    Rectangle::new([(x - hx, y - hy), (x + hx, y + hy)], RGBColor(c.0, c.1, c.2).filled())
+                }))
+                .map_err(err(path))?;
+        }
+    }
+    whole.present().map_err(err(path))?;
     Ok(())
 }

@@ -1,5 +1,221 @@
-//! placeholder, replaced below
+//! The GPU engine of the composite-model bank ([`crate::bank::composite`]): `shaders/composite/step.wgsl`
+//! over the hypotheses in f32 SoA columns, chunked to the adapter's buffer limits, one submission per
+//! block of readings; the four sum columns are read back once at the end and combined in f64.
+//!
+//! Decision: unlike the streaming bias bank, whose log-sum-exp runs on the GPU every block, this batch
+//! bank's log-sum-exp is taken on the host after the one readback (16 bytes per hypothesis). Each
+//! hypothesis' ln L needs terms of 1e6-1e7 nats on long records (n ln rm, the bias' Sherman-Morrison
+//! term) that f32 cannot add to the O(1) precision the normalisation needs; the f64 combination is O(N)
+//! and negligible beside the O(N x n) filter work.
+use super::adapter::{self, GpuContext};
+use super::error::GpuError;
+use super::shaders;
+use crate::bank::composite::filter::Sums;
 use crate::model::composite::StateSpace;
-pub fn log_likelihoods(_h: &[StateSpace], _z: &[f64], _p0: f64, _p: &(dyn Fn(usize) + Sync)) -> Result<(Vec<f64>, String, Option<String>), super::GpuError> {
-    Err(super::GpuError::NoAdapter("composite GPU kernel not built yet".into()))
+
+/// f32 columns per hypothesis (see the kernel: a, c, P, sums, h, f, w, m, rm, lref).
+pub const COLUMNS: usize = 30;
+/// Covariance steps the host runs to get each hypothesis' centring reference lref = ln(S / rm).
+const LREF_STEPS: usize = 64;
+const COL_SUMS: usize = 12;
+const WG: usize = 256;
+/// Device bytes per hypothesis.
+pub const BYTES_PER_HYPOTHESIS: usize = COLUMNS * 4;
+
+#[repr(C)]
+#[derive(Clone, Copy, bytemuck::Pod, bytemuck::Zeroable)]
+struct CompositeParams {
+    n: u32,
+    stride: u32,
+    k: u32,
+    _pad: u32,
+}
+
+struct Chunk {
+    start: usize,
+    n: usize,
+    stride: usize,
+    state: wgpu::Buffer,
+    params: wgpu::Buffer,
+    group: wgpu::BindGroup,
+}
+
+/// Log-likelihood of each hypothesis over one axis' readings `z` (NaN = missing) on the adapter
+/// [`adapter::open`] picks; `on_progress(done)` counts hypotheses (scaled by the readings done). Returns
+/// the values, the engine's name and the software-adapter note.
+pub fn log_likelihoods(
+    hyps: &[StateSpace],
+    z: &[f64],
+    p0: f64,
+    on_progress: &(dyn Fn(usize) + Sync),
+) -> Result<(Vec<f64>, String, Option<String>), GpuError> {
+    let ctx = adapter::open()?;
+    let note = crate::bank::backend::software_note(&ctx);
+    let ll = run(&ctx, hyps, z, p0, None, on_progress)?;
+    Ok((ll, format!("gpu {}", ctx.describe()), note))
+}
+
+/// [`log_likelihoods`] on an opened context; `max_chunk` caps the hypotheses per chunk (tests use it to
+/// exercise the split).
+pub fn run(
+    ctx: &GpuContext,
+    hyps: &[StateSpace],
+    z: &[f64],
+    p0: f64,
+    max_chunk: Option<usize>,
+    on_progress: &(dyn Fn(usize) + Sync),
+) -> Result<Vec<f64>, GpuError> {
+    use wgpu::BufferUsages as U;
+    let dev = &ctx.device;
+    let lim = &ctx.limits;
+    let max_bytes = lim.max_storage_buffer_binding_size.min(lim.max_buffer_size);
+    let mut cap = ((max_bytes as usize / (COLUMNS * 4)) / WG * WG).min(lim.max_compute_workgroups_per_dimension as usize * WG);
+    if let Some(m) = max_chunk {
+        cap = cap.min(m.max(WG));
+    }
+    if cap == 0 {
+        return Err(GpuError::TooLarge { needed: (COLUMNS * 4 * WG) as u64, limit: max_bytes });
+    }
+    // readings centred by their mean (undone in f64 below), so f32 holds the innovations' digits
+    let finite: Vec<f64> = z.iter().copied().filter(|v| v.is_finite()).collect();
+    let centre = finite.iter().sum::<f64>() / finite.len().max(1) as f64;
+    let n_valid = finite.len() as f64;
+    // readings per submission: about 2^26 hypothesis-steps, so one dispatch stays short on any device
+    let per_block = (((1usize << 26) / hyps.len().max(1)).clamp(64, 16_384)).min(z.len().max(1));
+    let sample_bytes = (per_block * 8) as u64;
+    if sample_bytes > max_bytes {
+        return Err(GpuError::TooLarge { needed: sample_bytes, limit: max_bytes });
+    }
+    let kernel = shaders::find("composite/step").expect("registered");
+    let src = shaders::join(kernel.source).expect("embedded shaders are registered");
+    let module = dev.create_shader_module(wgpu::ShaderModuleDescriptor { label: Some(kernel.name), source: wgpu::ShaderSource::Wgsl(src.into()) });
+    let layout = super::bind_group_layout(dev, kernel);
+    let pl = dev.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor { label: Some(kernel.name), bind_group_layouts: &[Some(&layout)], immediate_size: 0 });
+    let pipeline = dev.create_compute_pipeline(&wgpu::ComputePipelineDescriptor {
+        label: Some(kernel.name),
+        layout: Some(&pl),
+        module: &module,
+        entry_point: Some("main"),
+        compilation_options: Default::default(),
+        cache: None,
+    });
+    let samples = dev.create_buffer(&wgpu::BufferDescriptor { label: Some("composite samples"), size: sample_bytes, usage: U::STORAGE | U::COPY_DST, mapped_at_creation: false });
+    // lref per hypothesis: ln(S / rm) after LREF_STEPS covariance steps (the data do not enter S)
+    let lref: Vec<f64> = {
+        use rayon::prelude::*;
+        hyps.par_iter()
+            .map(|ss| {
+                let mut f = crate::bank::composite::filter::Filter::new(ss);
+                let mut s = ss.rm;
+                for _ in 0..LREF_STEPS {
+                    s = f.step(ss, 0.0).0;
+                }
+                ((s / ss.rm) as f32 as f64).ln() as f32 as f64
+            })
+            .collect()
+    };
+    let mut chunks = Vec::new();
+    let mut start = 0;
+    while start < hyps.len() {
+        let n = cap.min(hyps.len() - start);
+        let stride = n.div_ceil(WG) * WG;
+        let mut cols = vec![0f32; COLUMNS * stride];
+        for (l, ss) in hyps[start..start + n].iter().enumerate() {
+            let put = |cols: &mut Vec<f32>, c: usize, v: f64| cols[c * stride + l] = v as f32;
+            for j in 0..ss.n {
+                put(&mut cols, 16 + j, ss.h[j]);
+                put(&mut cols, 19 + j, ss.f[j]);
+                put(&mut cols, 22 + j, ss.w[j]);
+                put(&mut cols, 25 + j, ss.m[j]);
+            }
+            // P's diagonal (p00, p11, p22 at 6, 9, 11)
+            for (j, c) in [6usize, 9, 11].iter().enumerate().take(ss.n) {
+                put(&mut cols, *c, ss.p0[j]);
+            }
+            put(&mut cols, 28, ss.rm);
+            put(&mut cols, 29, lref[start + l]);
+        }
+        let state = dev.create_buffer(&wgpu::BufferDescriptor {
+            label: Some("composite state"),
+            size: (cols.len() * 4) as u64,
+            usage: U::STORAGE | U::COPY_DST | U::COPY_SRC,
+            mapped_at_creation: false,
+        });
+        ctx.queue.write_buffer(&state, 0, bytemuck::cast_slice(&cols));
+        let params = dev.create_buffer(&wgpu::BufferDescriptor {
+            label: Some("composite params"),
+            size: std::mem::size_of::<CompositeParams>() as u64,
+            usage: U::UNIFORM | U::COPY_DST,
+            mapped_at_creation: false,
+        });
+        let group = super::bind_group(dev, kernel, &layout, &[("params", &params), ("state", &state), ("samples", &samples)]);
+        chunks.push(Chunk { start, n, stride, state, params, group });
+        start += n;
+    }
+    let wait = |idx: Option<wgpu::SubmissionIndex>| -> Result<(), GpuError> {
+        let timeout = super::GpuOptions::default().poll_timeout;
+        match dev.poll(wgpu::PollType::Wait { submission_index: idx, timeout: Some(timeout) }) {
+            Ok(_) => {}
+            Err(wgpu::PollError::Timeout) => return Err(GpuError::Timeout(timeout)),
+            Err(e) => return Err(GpuError::Map(format!("poll: {e}"))),
+        }
+        ctx.take_error().map_or(Ok(()), Err)
+    };
+    let mut packed: Vec<[f32; 2]> = Vec::with_capacity(per_block);
+    for (b, block) in z.chunks(per_block).enumerate() {
+        packed.clear();
+        packed.extend(block.iter().map(|v| if v.is_finite() { [(v - centre) as f32, 1.0] } else { [0.0, 0.0] }));
+        ctx.queue.write_buffer(&samples, 0, bytemuck::cast_slice(&packed));
+        // each chunk has its own params buffer, so all their writes land before the one submission
+        let mut enc = dev.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("composite block") });
+        for c in &chunks {
+            let p = CompositeParams { n: c.n as u32, stride: c.stride as u32, k: block.len() as u32, _pad: 0 };
+            ctx.queue.write_buffer(&c.params, 0, bytemuck::bytes_of(&p));
+            let mut pass = enc.begin_compute_pass(&wgpu::ComputePassDescriptor { label: Some("composite/step"), timestamp_writes: None });
+            pass.set_pipeline(&pipeline);
+            pass.set_bind_group(0, &c.group, &[]);
+            pass.dispatch_workgroups(c.stride.div_ceil(WG) as u32, 1, 1);
+        }
+        let idx = ctx.queue.submit(Some(enc.finish()));
+        wait(Some(idx))?;
+        on_progress(((b + 1) * per_block).min(z.len()) * hyps.len() / z.len().max(1));
+    }
+    // read the four sum columns of each chunk and combine in f64
+    let mut out = vec![0f64; hyps.len()];
+    for c in &chunks {
+        let bytes = (4 * c.stride * 4) as u64;
+        let staging = dev.create_buffer(&wgpu::BufferDescriptor { label: Some("composite readback"), size: bytes, usage: U::MAP_READ | U::COPY_DST, mapped_at_creation: false });
+        let mut enc = dev.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("composite readback") });
+        enc.copy_buffer_to_buffer(&c.state, (COL_SUMS * c.stride * 4) as u64, &staging, 0, bytes);
+        let idx = ctx.queue.submit(Some(enc.finish()));
+        let slice = staging.slice(..);
+        let (tx, rx) = std::sync::mpsc::channel();
+        slice.map_async(wgpu::MapMode::Read, move |r| {
+            let _ = tx.send(r);
+        });
+        wait(Some(idx))?;
+        match rx.try_recv() {
+            Ok(Ok(())) => {}
+            Ok(Err(e)) => return Err(GpuError::Map(e.to_string())),
+            Err(_) => return Err(GpuError::Map("the map callback did not run after the poll".into())),
+        }
+        let raw = slice.get_mapped_range().map_err(|e| GpuError::Map(e.to_string()))?.to_vec();
+        let data: Vec<f32> = bytemuck::cast_slice(&raw).to_vec();
+        staging.unmap();
+        for l in 0..c.n {
+            let ss = &hyps[c.start + l];
+            let (sln, see, sex, sxx) = (data[l] as f64, data[c.stride + l] as f64, data[2 * c.stride + l] as f64, data[3 * c.stride + l] as f64);
+            let rm = ss.rm as f32 as f64;
+            let ee0 = see + n_valid; // sum e'^2 / S of the centred readings
+            let sums = Sums {
+                n: n_valid,
+                ln_s: n_valid * (rm.ln() + lref[c.start + l]) + sln,
+                ee: ee0 + 2.0 * centre * sex + centre * centre * sxx,
+                ex: sex + centre * sxx,
+                xx: sxx,
+            };
+            out[c.start + l] = sums.log_likelihood(p0);
+        }
+    }
+    Ok(out)
 }
