@@ -49,7 +49,142 @@ fn gpu_engine_matches_the_f64_engines() {
             .collect::<Vec<_>>()
     };
     for (d, ((a, sa), (b, _))) in post(&cpu).into_iter().zip(post(&gpu)).enumerate() {
-        eprintln!("  parameter {d}: cpu {a:.6e} gpu {b:.6e} ({:.2e} spreads)", (a - b).abs() / sa);
+        eprintln!("  parameter {d}: cpu {a:.6e} gpu {b:.6e} ({:.2e} spreads)", (a - b).abs() / (sa + 1e-12 * a.abs()));
         assert!((a - b).abs() <= 0.01 * sa + 1e-12 * a.abs(), "parameter {d}: {a} vs {b} (spread {sa})");
     }
+}
+
+/// `auto` on a simulated wn+rw+gm record whose components the record identifies: the true model is
+/// chosen and every parameter's posterior mean lies within 4 posterior sigmas of the truth.
+#[test]
+fn auto_chooses_the_true_model_and_covers_the_truth() {
+    use mmae::pipeline::composite::{select, Options};
+    let truth = Model::parse("wn+rw+gm").unwrap();
+    let theta = [4e-5, 1e-11, 1e-7, 20.0];
+    let z = simulate_axis(&truth, &theta, 0.01, 200_000, 21, 0);
+    let models: Vec<Model> = mmae::model::composite::CATALOGUE.iter().map(|m| Model::parse(m).unwrap()).collect();
+    let opt = Options { backend: Backend::Cpu, p0: 1e-2, points: Some(10), progress: false };
+    let sel = select(&models, None, &z, 0.01, &opt).unwrap();
+    for c in &sel.candidates {
+        eprintln!("  {}: ln L_ML {:.2}, ln Z {:?}, P {:.3e}", c.model, c.ml.ln_l, c.fit.as_ref().map(|f| f.ln_evidence), c.probability);
+    }
+    let f = sel.chosen();
+    assert_eq!(f.model, truth, "chose {}", f.model);
+    for (p, t) in f.params.iter().zip(theta) {
+        eprintln!("  {} {:.4e} +- {:.2e} (truth {t:e})", p.param.name, p.mean, p.std);
+        assert!((p.mean - t).abs() < 4.0 * p.std, "{}: {} +- {} vs {t}", p.param.name, p.mean, p.std);
+    }
+    let total: f64 = sel.candidates.iter().filter(|c| c.fit.is_some()).map(|c| c.probability).sum();
+    assert!((total - 1.0).abs() < 1e-9, "probabilities of the run models sum to {total}");
+}
+
+/// Monte Carlo of issue 11's target (run by hand, about 1-2 minutes per seed on 2 cores):
+/// `cargo test --release --test composite -- --ignored monte_carlo --nocapture`
+/// (MMAE_MC_SEEDS, default 30; MMAE_MC_SAMPLES, default 1e6). wn+rw+gm at 100 Hz with R 4e-5
+/// (N 2.2 deg/sqrt(h), the ADIS16405's), Q 1e-11 (K 390 deg/h/sqrt(h)) and a Gauss-Markov term of
+/// 316 urad/s with tau 20 s: values where each component rules the Allan deviation somewhere in the
+/// record, so the model is identifiable (with the ADIS16405's own K of 150 and a 100 s term the random
+/// walk and a slower Gauss-Markov term are not distinguishable in 1e6 readings: BENCHMARKS.md).
+/// The final banks have 10 points per parameter (1e4 hypotheses; spacing 0.9 posterior sigmas, where
+/// the grid moments of a Gaussian are exact to 1e-8). Prints per seed the chosen
+/// and the highest-evidence model and each parameter's error in posterior sigmas; asserts the targets:
+/// the true model chosen in >= 90 % of seeds, every parameter's RMS error within 1.2x its mean reported
+/// posterior spread (over the seeds where the true model was chosen).
+#[test]
+#[ignore]
+fn monte_carlo() {
+    use mmae::pipeline::composite::{select, Options};
+    let seeds: u64 = std::env::var("MMAE_MC_SEEDS").ok().and_then(|v| v.parse().ok()).unwrap_or(30);
+    let n: usize = std::env::var("MMAE_MC_SAMPLES").ok().and_then(|v| v.parse::<f64>().ok()).map_or(1_000_000, |v| v as usize);
+    let truth = Model::parse("wn+rw+gm").unwrap();
+    let theta = [4e-5, 1e-11, 1e-7, 20.0];
+    let models: Vec<Model> = mmae::model::composite::CATALOGUE.iter().map(|m| Model::parse(m).unwrap()).collect();
+    let opt = Options { backend: Backend::Cpu, p0: 1e-2, points: Some(10), progress: false };
+    let (mut chosen_ok, mut evidence_ok) = (0, 0);
+    let mut err2 = [0.0f64; 4];
+    let mut spread = [0.0f64; 4];
+    let mut cnt = 0.0;
+    for seed in 1..=seeds {
+        let t0 = std::time::Instant::now();
+        let z = simulate_axis(&truth, &theta, 0.01, n, seed, 0);
+        let sel = select(&models, None, &z, 0.01, &opt).unwrap();
+        let f = sel.chosen();
+        let best = &sel.candidates[sel.evidence_best].model;
+        chosen_ok += usize::from(f.model == truth);
+        evidence_ok += usize::from(*best == truth);
+        let mut line =
+            format!("seed {seed}: chosen {} (P {:.3}), highest evidence {best}", f.model, sel.candidates[sel.chosen].probability);
+        if f.model == truth {
+            cnt += 1.0;
+            for (d, p) in f.params.iter().enumerate() {
+                err2[d] += (p.mean - theta[d]).powi(2);
+                spread[d] += p.std;
+                line += &format!(", {} {:+.2} sd", p.param.name, (p.mean - theta[d]) / p.std);
+            }
+        }
+        eprintln!("{line} ({:.0} s)", t0.elapsed().as_secs_f64());
+    }
+    eprintln!("true model chosen in {chosen_ok}/{seeds} seeds; highest evidence in {evidence_ok}/{seeds}");
+    for d in 0..4 {
+        let (rms, sd) = ((err2[d] / cnt).sqrt(), spread[d] / cnt);
+        eprintln!("parameter {d}: RMS error {rms:.3e}, mean posterior sd {sd:.3e}, ratio {:.3}", rms / sd);
+    }
+    assert!(chosen_ok as f64 >= 0.9 * seeds as f64, "true model chosen in {chosen_ok}/{seeds}");
+    for d in 0..4 {
+        let (rms, sd) = ((err2[d] / cnt).sqrt(), spread[d] / cnt);
+        assert!(rms <= 1.2 * sd, "parameter {d}: RMS {rms} vs spread {sd}");
+    }
+}
+
+fn mmae(args: &[&str]) -> std::process::Output {
+    std::process::Command::new(env!("CARGO_BIN_EXE_mmae")).args(args).output().unwrap()
+}
+
+/// The command line: simulate --noise-model, identify --model with every model file planned, written and
+/// embedded, summary.json's models block; bad model names and parameter lists are refused (exit 2,
+/// naming the option) before any work.
+#[test]
+fn identify_model_writes_its_outputs_and_refuses_bad_options() {
+    let d = support::tmpdir("composite-cli");
+    let f = d.join("gm.csv");
+    let fs = f.to_str().unwrap();
+    let o = mmae(&["simulate", "--noise-model", "wn+gm", "--theta", "4e-5,1e-7,5", "--duration", "300", "--out", fs]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let out = d.join("o");
+    let o = mmae(&["identify", fs, "--model", "wn+gm", "--model-points", "12", "--out", out.to_str().unwrap(), "--quiet"]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let s: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap();
+    let axes = s["models"]["axes"].as_array().unwrap();
+    assert_eq!(axes.len(), 3);
+    let html = std::fs::read_to_string(out.join("report.html")).unwrap();
+    for a in axes {
+        assert_eq!(a["chosen"], "wn+gm");
+        let c = &a["candidates"][0];
+        assert!(c["ln_evidence"].as_f64().unwrap().is_finite());
+        let names: Vec<&str> = c["params"].as_array().unwrap().iter().map(|p| p["name"].as_str().unwrap()).collect();
+        assert_eq!(names, ["R", "gm1_var", "gm1_tau"]);
+        // the truth (R 4e-5, variance 1e-7, tau 5 s) inside 4 posterior sigmas
+        for (p, t) in c["params"].as_array().unwrap().iter().zip([4e-5, 1e-7, 5.0]) {
+            let (m, sd) = (p["mean"].as_f64().unwrap(), p["std"].as_f64().unwrap());
+            assert!((m - t).abs() < 4.0 * sd, "{}: {m} +- {sd} vs {t}", p["name"]);
+        }
+        assert!(a["candidates"].as_array().unwrap().iter().any(|c| c["model"] == "wn+rw"), "the paper's model beside it");
+    }
+    for f in mmae::pipeline::composite::figure_files() {
+        assert!(out.join(&f).exists(), "{f}");
+        assert!(html.contains(&format!("<h3>{f}</h3>")), "{f} not in report.html");
+    }
+    for (args, needle) in [
+        (vec!["identify", fs, "--model", "wn+xx"], "--model"),
+        (vec!["identify", fs, "--model", "rw+gm"], "wn"),
+        (vec!["identify", fs, "--model", "wn+gm", "--model-points", "1"], "--model-points"),
+        (vec!["simulate", "--noise-model", "wn+gm", "--theta", "1e-4,2", "--out", "/tmp/never.csv"], "--theta"),
+        (vec!["simulate", "--noise-model", "wn+gm", "--theta", "1e-4,-1,3", "--out", "/tmp/never.csv"], "gm1_var"),
+    ] {
+        let o = mmae(&args);
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert_eq!(o.status.code(), Some(2), "{args:?}: {err}");
+        assert!(err.contains(needle), "{args:?}: {err}");
+    }
+    assert!(!std::path::Path::new("/tmp/never.csv").exists());
 }

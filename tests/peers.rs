@@ -116,3 +116,41 @@ fn per_axis_r_matches_statsmodels_exact_ml() {
         assert!(rel.abs() < 0.03, "axis {a}: R differs by {:.2} %", 100.0 * rel);
     }
 }
+
+/// wn+rw+gm against statsmodels' exact state-space MLE (UnobservedComponents: random-walk level + AR(1)
+/// + irregular) on a simulated record, 5e4 readings per axis. statsmodels' optimiser (lbfgs on the raw
+/// parameters, two starts) often leaves the AR coefficient near its start (tau 1 s or 30 s) or stops in
+/// a poorer local optimum, so the check is made in statsmodels' own likelihood: at mmae's ML point it is
+/// at least as high as at statsmodels' own optimum (to 0.05 nats), and R agrees within 1 %. Parameters
+/// and times are printed.
+#[test]
+fn composite_ml_matches_statsmodels_in_its_own_likelihood() {
+    let Some(venv) = venv() else { return };
+    let dir = support::tmpdir("peers-gm");
+    let f = dir.join("gm.csv");
+    let fs = f.to_str().unwrap();
+    let o = std::process::Command::new(env!("CARGO_BIN_EXE_mmae"))
+        .args(["simulate", "--noise-model", "wn+rw+gm", "--theta", "4e-5,1e-11,1e-7,20", "--duration", "500", "--seed", "5", "--out", fs])
+        .output()
+        .unwrap();
+    assert!(o.status.success());
+    let t0 = std::time::Instant::now();
+    let ours = mmae_json(&["identify", fs, "--model", "wn+rw+gm", "--model-points", "8", "--pooled-only"]);
+    let ours_s = t0.elapsed().as_secs_f64();
+    let ml: Vec<Vec<f64>> = (0..3).map(|a| floats(&ours["models"]["axes"][a]["candidates"][0]["ml"]["theta"])).collect();
+    let arg = ml.iter().map(|t| t.iter().map(|v| format!("{v:e}")).collect::<Vec<_>>().join(",")).collect::<Vec<_>>().join(";");
+    let theirs = script(&venv, &["ml-gm", fs, "0.01", "50000", &arg]);
+    let mut peer_s = 0.0;
+    for a in 0..3 {
+        let p = &theirs["axes"][a];
+        let g = |k: &str| p[k].as_f64().unwrap_or(f64::NAN);
+        peer_s += g("seconds");
+        println!(
+            "axis {a}: mmae ML R {:.4e} Q {:.3e} var {:.3e} tau {:.2} | statsmodels R {:.4e} Q {:.3e} var {:.3e} tau {:.2} | statsmodels ln L at its optimum {:.3}, at mmae's {:.3}",
+            ml[a][0], ml[a][1], ml[a][2], ml[a][3], g("r"), g("q"), g("gm_var"), g("gm_tau"), g("llf_scaled"), g("llf_scaled_at_given")
+        );
+        assert!(g("llf_scaled_at_given") >= g("llf_scaled") - 0.05, "axis {a}: statsmodels finds a better optimum than mmae");
+        assert!((ml[a][0] / g("r") - 1.0).abs() < 0.01, "axis {a}: R {} vs {}", ml[a][0], g("r"));
+    }
+    println!("time: mmae identify --model wn+rw+gm (3 axes, ML + banks + figures-free run) {ours_s:.1} s; statsmodels fits {peer_s:.1} s");
+}

@@ -275,8 +275,9 @@ pub struct IdentifyArgs {
     /// (components wn white noise, rw random walk, gm Gauss-Markov, qn quantization, joined by `+`).
     #[arg(long)]
     pub model: Option<String>,
-    /// Grid points per parameter of the composite banks (default: the most that keep a bank within 65536
-    /// hypotheses: 64, 40, 16, 9, 6 for 2 to 6 parameters).
+    /// Grid points per parameter of the chosen model's final bank (default: the most that keep it within
+    /// 65536 hypotheses: 64, 40, 16, 9, 6 for 2 to 6 parameters). Every candidate is first ranked on a
+    /// bank of at most 4096 hypotheses.
     #[arg(long)]
     pub model_points: Option<usize>,
     #[command(flatten)]

@@ -111,7 +111,8 @@ fn simulate_composite(a: &SimulateArgs, name: &str) -> Result<()> {
     use crate::model::composite::{simulate_axis, Model};
     let model = Model::parse(name).map_err(|m| usage("--noise-model", m))?;
     let params = model.params();
-    let text = a.theta.as_deref().ok_or_else(|| usage("--theta", format!("--noise-model {model} needs --theta with {} values", params.len())))?;
+    let text =
+        a.theta.as_deref().ok_or_else(|| usage("--theta", format!("--noise-model {model} needs --theta with {} values", params.len())))?;
     let theta: Vec<f64> = text
         .split(',')
         .map(|v| v.trim().parse::<f64>().map_err(|_| usage("--theta", format!("'{}' is not a number", v.trim()))))
@@ -119,7 +120,12 @@ fn simulate_composite(a: &SimulateArgs, name: &str) -> Result<()> {
     if theta.len() != params.len() {
         return Err(usage(
             "--theta",
-            format!("{model} has {} parameters ({}), got {}", params.len(), params.iter().map(|p| p.name.as_str()).collect::<Vec<_>>().join(", "), theta.len()),
+            format!(
+                "{model} has {} parameters ({}), got {}",
+                params.len(),
+                params.iter().map(|p| p.name.as_str()).collect::<Vec<_>>().join(", "),
+                theta.len()
+            ),
         )
         .into());
     }
@@ -145,7 +151,10 @@ fn simulate_composite(a: &SimulateArgs, name: &str) -> Result<()> {
             ("file".into(), a.out.display().to_string()),
             ("samples".into(), rec.len().to_string()),
             ("noise model".into(), model.name()),
-            ("parameters".into(), params.iter().zip(&theta).map(|(p, v)| format!("{} {v:e} {}", p.name, p.unit)).collect::<Vec<_>>().join(", ")),
+            (
+                "parameters".into(),
+                params.iter().zip(&theta).map(|(p, v)| format!("{} {v:e} {}", p.name, p.unit)).collect::<Vec<_>>().join(", "),
+            ),
         ],
     );
     Ok(())
@@ -376,7 +385,8 @@ pub fn identify(a: IdentifyArgs) -> Result<()> {
     let t_models = Instant::now();
     let models = match &choice {
         Some(ch) => {
-            let opt = super::composite::Options { backend: a.common.backend, p0: ropt.p0, points: a.model_points, progress: progress(&a.common) };
+            let opt =
+                super::composite::Options { backend: a.common.backend, p0: ropt.p0, points: a.model_points, progress: progress(&a.common) };
             Some(super::composite::run_axes(&samples, dt, ch, [&noise[0].allan, &noise[1].allan, &noise[2].allan], &opt)?)
         }
         None => None,

@@ -49,16 +49,21 @@ pub struct Options {
     pub backend: Backend,
     /// Turn-on bias prior variance [(rad/s)^2].
     pub p0: f64,
-    /// Points per parameter (None: [`default_points`]).
+    /// Points per parameter of the final pass (None: [`default_points`] within [`GRID_BUDGET`]).
     pub points: Option<usize>,
     pub progress: bool,
 }
 
-/// Points per parameter for a `dim`-parameter model: floor(GRID_BUDGET^(1/dim)), 4..=64 (64 x 64 for the
-/// paper's model, 40^3, 16^4, 9^5, 6^6).
-pub fn default_points(dim: usize) -> usize {
-    let mut n = (GRID_BUDGET as f64).powf(1.0 / dim as f64).floor() as usize;
-    while n.pow(dim as u32) > GRID_BUDGET {
+/// Hypotheses per bank of the ranking pass ([`select`]): every candidate is run at this size for its
+/// evidence, the chosen one again at [`GRID_BUDGET`] for its posterior.
+pub const RANK_BUDGET: usize = 4096;
+
+/// Points per parameter for a `dim`-parameter model within `budget` hypotheses: floor(budget^(1/dim)),
+/// 4..=64 (for GRID_BUDGET 64 x 64 for the paper's model, 40^3, 16^4, 9^5, 6^6; for RANK_BUDGET 64,
+/// 16, 8, 5, 4).
+pub fn default_points(dim: usize, budget: usize) -> usize {
+    let mut n = (budget as f64).powf(1.0 / dim as f64).floor() as usize;
+    while n > 1 && n.pow(dim as u32) > budget {
         n -= 1;
     }
     n.clamp(4, 64)
@@ -157,8 +162,10 @@ pub fn ml_fit(model: &Model, z: &[f64], dt: f64, p0: f64, progress: bool) -> MlF
         .take(3)
         .map(|(x, _)| {
             let mut x = x;
+            // 1e-4 nats: the grid spans +-4 CRB sigmas (2 nats of the log-likelihood per parameter at
+            // 2 sigmas), so a finer optimum moves nothing the bank reports
             for scale in [1.0, 0.2] {
-                x = nelder_mead(&bounded, &x, scale, 1e-7, 400 * dim);
+                x = nelder_mead(&bounded, &x, scale, 1e-4, 200 * dim);
             }
             let v = bounded(&x);
             (x, v)
@@ -324,12 +331,14 @@ fn quantile(axis: &[f64], p_marg: &[f64], p: f64) -> f64 {
 
 /// Fits `model` on one axis' readings `z` (interval `dt` [s]) given its ML fit: grid choice, bank runs,
 /// posterior, evidence ([module docs](self)).
-pub fn fit_model(model: &Model, z: &[f64], dt: f64, opt: &Options, ml: MlFit) -> Result<ModelFit> {
+///
+/// `points` per parameter; `start`: the grid's ranges (natural units) to begin from instead of the ML
+/// +- k CRB box (the ranking pass's final grid, when the chosen model is run again finer).
+pub fn fit_model(model: &Model, z: &[f64], dt: f64, opt: &Options, ml: MlFit, points: usize, start: Option<&NdGrid>) -> Result<ModelFit> {
     let params = model.params();
     let dim = params.len();
-    let points = opt.points.unwrap_or_else(|| default_points(dim));
     let ln10 = std::f64::consts::LN_10;
-    let mut ranges: Vec<(f64, f64)> = params
+    let from_ml: Vec<(f64, f64)> = params
         .iter()
         .enumerate()
         .map(|(d, p)| {
@@ -347,6 +356,10 @@ pub fn fit_model(model: &Model, z: &[f64], dt: f64, opt: &Options, ml: MlFit) ->
             }
         })
         .collect();
+    let mut ranges = match start {
+        Some(g) => g.axes.iter().map(|a| (a[0].ln(), a[a.len() - 1].ln())).collect(),
+        None => from_ml,
+    };
     let mut how = vec![format!(
         "ML ln L {:.6e} at {}; grid ML +-{K_SIGMA} CRB sigmas, {points} per parameter",
         ml.ln_l,
@@ -530,22 +543,17 @@ pub fn select(models: &[Model], forced: Option<&Model>, z: &[f64], dt: f64, opt:
     let mut best = f64::NEG_INFINITY;
     for (model, ml) in mls {
         if !ml.ln_l.is_finite() {
-            return Err(PipelineError::NonFinite { stage: "composite ML fit".into(), what: format!("ln L of {model}"), value: ml.ln_l }.into());
+            return Err(
+                PipelineError::NonFinite { stage: "composite ML fit".into(), what: format!("ln L of {model}"), value: ml.ln_l }.into()
+            );
         }
         let run = ml.ln_l >= best || model == Model::paper() || Some(&model) == forced;
-        let fit = if run { Some(fit_model(&model, z, dt, opt, ml.clone())?) } else { None };
+        let points = default_points(model.dim(), RANK_BUDGET);
+        let fit = if run { Some(fit_model(&model, z, dt, opt, ml.clone(), points, None)?) } else { None };
         if let Some(f) = &fit {
             best = best.max(f.ln_evidence);
         }
         cands.push(Candidate { model, ml, fit, probability: 0.0 });
-    }
-    let lse = {
-        let zs: Vec<f64> = cands.iter().filter_map(|c| c.fit.as_ref().map(|f| f.ln_evidence)).collect();
-        let m = zs.iter().cloned().fold(f64::NEG_INFINITY, f64::max);
-        m + zs.iter().map(|v| (v - m).exp()).sum::<f64>().ln()
-    };
-    for c in &mut cands {
-        c.probability = (c.fit.as_ref().map_or(c.ml.ln_l, |f| f.ln_evidence) - lse).exp().min(1.0);
     }
     let by_evidence = |ok: &dyn Fn(&ModelFit) -> bool| {
         (0..cands.len())
@@ -557,6 +565,30 @@ pub fn select(models: &[Model], forced: Option<&Model>, z: &[f64], dt: f64, opt:
         Some(m) => cands.iter().position(|c| &c.model == m).expect("the forced model is a candidate"),
         None => by_evidence(&|f| f.all_identified()).unwrap_or(evidence_best),
     };
+    // the chosen model again on the fine grid, from the ranking pass's final ranges
+    let c = &mut cands[chosen];
+    let coarse = c.fit.take().expect("the chosen model was run");
+    let points = opt.points.unwrap_or_else(|| default_points(c.model.dim(), GRID_BUDGET));
+    let mut fine = fit_model(&c.model, z, dt, opt, c.ml.clone(), points, Some(&coarse.grid))?;
+    fine.how = format!(
+        "ranking pass: {} ({} hypotheses, ln Z {:.3}); final pass: {}",
+        coarse.how,
+        coarse.grid.len(),
+        coarse.ln_evidence,
+        fine.how
+    );
+    fine.runs += coarse.runs;
+    fine.hypotheses_run += coarse.hypotheses_run;
+    fine.bank_seconds += coarse.bank_seconds;
+    c.fit = Some(fine);
+    let lse = {
+        let zs: Vec<f64> = cands.iter().filter_map(|c| c.fit.as_ref().map(|f| f.ln_evidence)).collect();
+        let m = zs.iter().cloned().fold(f64::NEG_INFINITY, f64::max);
+        m + zs.iter().map(|v| (v - m).exp()).sum::<f64>().ln()
+    };
+    for c in &mut cands {
+        c.probability = (c.fit.as_ref().map_or(c.ml.ln_l, |f| f.ln_evidence) - lse).exp().min(1.0);
+    }
     Ok(Selection { candidates: cands, chosen, evidence_best })
 }
 
@@ -567,10 +599,12 @@ pub struct AllanCheck {
     pub mean: Vec<f64>,
     pub lo: Vec<f64>,
     pub hi: Vec<f64>,
-    /// The taus within [`ALLAN_CHECK_S`] checked, and those where the posterior mean lies outside the
-    /// data's confidence interval.
+    /// The taus within [`ALLAN_CHECK_S`] checked; those where the model's credible band misses the
+    /// data's confidence interval (the check: both are uncertain, so they must overlap); and those where
+    /// the model's posterior mean alone lies outside the data's interval (stricter, reported beside it).
     pub checked: usize,
     pub outside: Vec<f64>,
+    pub mean_outside: Vec<f64>,
 }
 
 impl AllanCheck {
@@ -579,15 +613,22 @@ impl AllanCheck {
     }
     pub fn words(&self) -> String {
         if self.passes() {
-            format!("inside the data's interval at all {} taus in {}-{} s", self.checked, ALLAN_CHECK_S.0, ALLAN_CHECK_S.1)
+            format!(
+                "band meets the data's interval at all {} taus in {}-{} s (mean outside at {})",
+                self.checked,
+                ALLAN_CHECK_S.0,
+                ALLAN_CHECK_S.1,
+                self.mean_outside.len()
+            )
         } else {
             format!(
-                "outside at {} of {} taus in {}-{} s ({})",
+                "band misses the data's interval at {} of {} taus in {}-{} s ({} s; mean outside at {})",
                 self.outside.len(),
                 self.checked,
                 ALLAN_CHECK_S.0,
                 ALLAN_CHECK_S.1,
-                self.outside.iter().map(|t| super::noise_report::sig3(*t)).collect::<Vec<_>>().join(", ")
+                self.outside.iter().map(|t| format!("{t:.3}")).collect::<Vec<_>>().join(", "),
+                self.mean_outside.len()
             )
         }
     }
@@ -611,7 +652,8 @@ pub fn allan_check(fit: &ModelFit, data: &AllanAxis, dt: f64) -> AllanCheck {
     let total: f64 = keep.iter().map(|&i| fit.weights[i]).sum();
     let (mut mean, mut lo, mut hi) = (Vec::new(), Vec::new(), Vec::new());
     for &m in &data.m {
-        let mut v: Vec<(f64, f64)> = keep.iter().zip(&pts).map(|(&i, p)| (composite_avar(&fit.model, p, dt, m).sqrt(), fit.weights[i] / total)).collect();
+        let mut v: Vec<(f64, f64)> =
+            keep.iter().zip(&pts).map(|(&i, p)| (composite_avar(&fit.model, p, dt, m).sqrt(), fit.weights[i] / total)).collect();
         mean.push(v.iter().map(|(x, w)| x * w).sum());
         v.sort_by(|a, b| a.0.total_cmp(&b.0));
         let q = |p: f64| {
@@ -627,16 +669,22 @@ pub fn allan_check(fit: &ModelFit, data: &AllanAxis, dt: f64) -> AllanCheck {
         lo.push(q(0.025));
         hi.push(q(0.975));
     }
-    let in_range: Vec<usize> = (0..data.tau_s.len()).filter(|&k| data.tau_s[k] >= ALLAN_CHECK_S.0 * 0.999 && data.tau_s[k] <= ALLAN_CHECK_S.1 * 1.001).collect();
-    let outside = in_range.iter().filter(|&&k| !(mean[k] >= data.lo[k] && mean[k] <= data.hi[k])).map(|&k| data.tau_s[k]).collect();
-    AllanCheck { mean, lo, hi, checked: in_range.len(), outside }
+    let in_range: Vec<usize> =
+        (0..data.tau_s.len()).filter(|&k| data.tau_s[k] >= ALLAN_CHECK_S.0 * 0.999 && data.tau_s[k] <= ALLAN_CHECK_S.1 * 1.001).collect();
+    let mean_outside = in_range.iter().filter(|&&k| !(mean[k] >= data.lo[k] && mean[k] <= data.hi[k])).map(|&k| data.tau_s[k]).collect();
+    let outside = in_range.iter().filter(|&&k| !(hi[k] >= data.lo[k] && lo[k] <= data.hi[k])).map(|&k| data.tau_s[k]).collect();
+    AllanCheck { mean, lo, hi, checked: in_range.len(), outside, mean_outside }
 }
 
 fn identified_json(i: Identified) -> Value {
     match i {
         Identified::Yes => json!({"identified": true}),
-        Identified::UpperBound(v) => json!({"identified": false, "upper_bound_95": v, "why": "not identified from this record: the posterior runs into the prior's lower bound"}),
-        Identified::LowerBound(v) => json!({"identified": false, "lower_bound_95": v, "why": "not identified from this record: the posterior runs into the prior's upper bound"}),
+        Identified::UpperBound(v) => {
+            json!({"identified": false, "upper_bound_95": v, "why": "not identified from this record: the posterior runs into the prior's lower bound"})
+        }
+        Identified::LowerBound(v) => {
+            json!({"identified": false, "lower_bound_95": v, "why": "not identified from this record: the posterior runs into the prior's upper bound"})
+        }
         Identified::Neither => json!({"identified": false, "why": "not identified from this record: the posterior spans the prior"}),
     }
 }
@@ -661,13 +709,13 @@ pub fn fit_json(f: &ModelFit, probability: f64, check: Option<&AllanCheck>) -> V
         "grid": {"hypotheses": f.grid.len(), "runs": f.runs, "hypotheses_run": f.hypotheses_run, "how": f.how},
         "engine": f.engine,
         "bank_seconds": f.bank_seconds,
-        "allan_check": check.map(|c| json!({"passes": c.passes(), "checked_taus": c.checked, "outside_taus_s": c.outside, "range_s": [ALLAN_CHECK_S.0, ALLAN_CHECK_S.1], "words": c.words()})),
+        "allan_check": check.map(|c| json!({"passes": c.passes(), "checked_taus": c.checked, "band_outside_taus_s": c.outside, "mean_outside_taus_s": c.mean_outside, "range_s": [ALLAN_CHECK_S.0, ALLAN_CHECK_S.1], "words": c.words(), "adev_mean_rad_s": c.mean, "adev_lo_rad_s": c.lo, "adev_hi_rad_s": c.hi})),
     })
 }
 
 /// A parameter's value in words: mean +- std (95 % interval), or its bound when not identified.
 pub fn param_words(p: &ParamPosterior) -> String {
-    let s = |v: f64| super::noise_report::sig3(v);
+    let s = |v: f64| format!("{v:.3e}");
     match p.identified {
         Identified::Yes => format!("{} +- {} [{}, {}] {}", s(p.mean), s(p.std), s(p.lo), s(p.hi), p.param.unit),
         Identified::UpperBound(b) => format!("not identified from this record; < {} {} (95 %)", s(b), p.param.unit),
@@ -771,7 +819,13 @@ pub fn rows(axes: &[AxisModels]) -> Vec<(String, String)> {
             .candidates
             .iter()
             .map(|c| match &c.fit {
-                Some(f) => format!("{} {:.2} (P {:.2e}{})", c.model, f.ln_evidence, c.probability, if f.all_identified() { "" } else { ", not all identified" }),
+                Some(f) => format!(
+                    "{} {:.2} (P {:.2e}{})",
+                    c.model,
+                    f.ln_evidence,
+                    c.probability,
+                    if f.all_identified() { "" } else { ", not all identified" }
+                ),
                 None => format!("{} skipped (P < {:.1e})", c.model, c.probability),
             })
             .collect();
@@ -857,7 +911,9 @@ pub fn figures(out: &crate::io::out::OutDir, axes: &[AxisModels], allan: [&Allan
             p: m2.clone(),
         });
         let title = format!("posterior of {} on axis {} ({} hypotheses): {name}", f.model, am.axis, f.grid.len());
-        files.push(super::report::figure(out, &format!("posterior_{}.png", am.axis), |p| crate::plot::marginals(p, &title, &panels, pair.as_ref()))?);
+        files.push(super::report::figure(out, &format!("posterior_{}.png", am.axis), |p| {
+            crate::plot::marginals(p, &title, &panels, pair.as_ref())
+        })?);
     }
     Ok(files)
 }
@@ -869,11 +925,12 @@ mod tests {
 
     #[test]
     fn default_points_stay_in_budget() {
-        assert_eq!(default_points(2), 64);
-        assert_eq!(default_points(4), 16);
-        assert_eq!(default_points(6), 6);
+        assert_eq!(default_points(2, GRID_BUDGET), 64);
+        assert_eq!(default_points(4, GRID_BUDGET), 16);
+        assert_eq!(default_points(6, GRID_BUDGET), 6);
+        assert_eq!(default_points(4, RANK_BUDGET), 8);
         for d in 1..=7 {
-            assert!(default_points(d).pow(d as u32) <= GRID_BUDGET.max(4usize.pow(d as u32)));
+            assert!(default_points(d, GRID_BUDGET).pow(d as u32) <= GRID_BUDGET.max(4usize.pow(d as u32)));
         }
     }
 
@@ -885,9 +942,9 @@ mod tests {
         let m = Model::paper();
         let theta = [1e-4, 1e-9];
         let z = simulate_axis(&m, &theta, 0.01, 20_000, 5, 0);
-        let opt = Options { backend: Backend::Cpu, p0: 1e-2, points: Some(24), progress: false };
+        let opt = Options { backend: Backend::Cpu, p0: 1e-2, points: None, progress: false };
         let ml = ml_fit(&m, &z, 0.01, 1e-2, false);
-        let fit = fit_model(&m, &z, 0.01, &opt, ml.clone()).unwrap();
+        let fit = fit_model(&m, &z, 0.01, &opt, ml.clone(), 24, None).unwrap();
         // fine integral over ML +- 12 CRB sigmas
         let n = 400;
         let c: Vec<f64> = ml.theta.iter().map(|v| v.ln()).collect();

@@ -2,9 +2,9 @@
 //! table, figures, CSVs and summary.json.
 pub mod attitude_bank;
 pub mod axes;
-pub mod composite;
 pub mod bench;
 pub mod commands;
+pub mod composite;
 pub mod demo;
 pub mod ekf_run;
 pub mod error;

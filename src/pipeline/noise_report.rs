@@ -266,14 +266,18 @@ pub fn figure(out: &crate::io::out::OutDir, reports: &[AxisReport], title: &str)
             adev: r.allan.adev.iter().map(|v| v * deg_h).collect(),
             lo: r.allan.lo.iter().map(|v| v * deg_h).collect(),
             hi: r.allan.hi.iter().map(|v| v * deg_h).collect(),
-            models: r.model.iter().map(|m| crate::plot::ModelBand {
-                name: format!("{} model (MMAE posterior)", r.axis),
-                mean: m.mean.iter().map(|v| v * deg_h).collect(),
-                lo: m.lo.iter().map(|v| v * deg_h).collect(),
-                hi: m.hi.iter().map(|v| v * deg_h).collect(),
-                color: None,
-                wide: false,
-            }).collect(),
+            models: r
+                .model
+                .iter()
+                .map(|m| crate::plot::ModelBand {
+                    name: format!("{} model (MMAE posterior)", r.axis),
+                    mean: m.mean.iter().map(|v| v * deg_h).collect(),
+                    lo: m.lo.iter().map(|v| v * deg_h).collect(),
+                    hi: m.hi.iter().map(|v| v * deg_h).collect(),
+                    color: None,
+                    wide: false,
+                })
+                .collect(),
             color,
         })
         .collect();

@@ -424,7 +424,9 @@ pub fn allan(path: &Path, title: &str, curves: &[AllanCurve]) -> Result<(), Plot
                 None => BLACK.mix(0.8).stroke_width(1),
             };
             chart.draw_series(LineSeries::new(pts.clone(), line)).map_err(err(path))?;
-            chart.draw_series(pts.iter().map(|&(x, y)| Cross::new((x, y), 3, color.unwrap_or(c.color).stroke_width(1)))).map_err(err(path))?;
+            chart
+                .draw_series(pts.iter().map(|&(x, y)| Cross::new((x, y), 3, color.unwrap_or(c.color).stroke_width(1))))
+                .map_err(err(path))?;
         }
     }
     // the legend strip
@@ -440,7 +442,9 @@ pub fn allan(path: &Path, title: &str, curves: &[AllanCurve]) -> Result<(), Plot
                 Some(col) => col.stroke_width(if *wide { 4 } else { 2 }),
                 None => BLACK.mix(0.8).stroke_width(1),
             };
-            legend_area.draw(&Rectangle::new([(10, y - 7), (40, y + 7)], color.unwrap_or(c.color).mix(0.18).filled())).map_err(err(path))?;
+            legend_area
+                .draw(&Rectangle::new([(10, y - 7), (40, y + 7)], color.unwrap_or(c.color).mix(0.18).filled()))
+                .map_err(err(path))?;
             legend_area.draw(&PathElement::new(vec![(10, y), (40, y)], line)).map_err(err(path))?;
             legend_area.draw(&Text::new(name.clone(), (48, y - 8), font)).map_err(err(path))?;
             y += 30;
@@ -511,7 +515,13 @@ pub fn marginals(path: &Path, title: &str, panels: &[MarginalPanel], pair: Optio
             .draw()
             .map_err(err(path))?;
         chart
-            .draw_series(panel.x.iter().zip(&panel.p).map(|(x, p)| Rectangle::new([(l(*x) - half, 0.0), (l(*x) + half, *p)], MMAE.mix(0.55).filled())))
+            .draw_series(
+                panel
+                    .x
+                    .iter()
+                    .zip(&panel.p)
+                    .map(|(x, p)| Rectangle::new([(l(*x) - half, 0.0), (l(*x) + half, *p)], MMAE.mix(0.55).filled())),
+            )
             .map_err(err(path))?;
         let mut fx = 10;
         for (name, v, c) in &panel.marks {

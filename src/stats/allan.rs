@@ -440,7 +440,12 @@ mod tests {
     fn composite_avar_equals_the_autocovariance_sum() {
         use crate::model::composite::Model;
         let dt = 0.01;
-        for (name, theta) in [("wn+gm", vec![1e-4, 2e-8, 0.05]), ("wn+gm", vec![1e-4, 2e-8, 30.0]), ("wn+gm", vec![0.0, 2e-8, 3e4]), ("wn+qn", vec![1e-6, 3e-5])] {
+        for (name, theta) in [
+            ("wn+gm", vec![1e-4, 2e-8, 0.05]),
+            ("wn+gm", vec![1e-4, 2e-8, 30.0]),
+            ("wn+gm", vec![0.0, 2e-8, 3e4]),
+            ("wn+qn", vec![1e-6, 3e-5]),
+        ] {
             let model = Model::parse(name).unwrap();
             for m in [1usize, 2, 7, 100, 1000] {
                 let g = |l: usize| model.stationary_autocov(&theta, dt, l);

@@ -40,7 +40,8 @@ impl<const N: usize> Tile<N> {
     fn new(hyps: &[StateSpace]) -> Tile<N> {
         // pad a short last tile with copies of its first hypothesis
         let at = |l: usize| &hyps[if l < hyps.len() { l } else { 0 }];
-        let col = |g: &dyn Fn(&StateSpace, usize) -> f64| -> [[f64; TILE]; N] { std::array::from_fn(|j| std::array::from_fn(|l| g(at(l), j))) };
+        let col =
+            |g: &dyn Fn(&StateSpace, usize) -> f64| -> [[f64; TILE]; N] { std::array::from_fn(|j| std::array::from_fn(|l| g(at(l), j))) };
         let mut p = [[[0.0; TILE]; N]; N];
         for (j, row) in p.iter_mut().enumerate() {
             row[j] = std::array::from_fn(|l| at(l).p0[j]);

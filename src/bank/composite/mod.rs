@@ -26,7 +26,9 @@ impl NdGrid {
         let mut axes = Vec::new();
         for (d, (&(lo, hi), &n)) in ranges.iter().zip(points).enumerate() {
             if !(lo.is_finite() && hi.is_finite() && lo > 0.0 && hi >= lo) || n == 0 || (n > 1 && hi <= lo) {
-                return Err(BankError::InvalidGrid(format!("parameter {d}: range {lo:e}:{hi:e} with {n} points is not a positive log grid")));
+                return Err(BankError::InvalidGrid(format!(
+                    "parameter {d}: range {lo:e}:{hi:e} with {n} points is not a positive log grid"
+                )));
             }
             axes.push(super::grid::log_space(lo, hi, n));
         }
@@ -123,7 +125,9 @@ pub fn run(
                 .collect();
             (ll, "reference (f64)".to_string(), None)
         }
-        Backend::Cpu | Backend::Auto => (fast::log_likelihoods(&hyps, z, p0, on_progress), format!("cpu ({:?} f64 tiles)", crate::bank::fast::detect_isa()), None),
+        Backend::Cpu | Backend::Auto => {
+            (fast::log_likelihoods(&hyps, z, p0, on_progress), format!("cpu ({:?} f64 tiles)", crate::bank::fast::detect_isa()), None)
+        }
         Backend::Gpu => {
             let r = super::gpu::composite::log_likelihoods(&hyps, z, p0, on_progress)?;
             (r.0, r.1, r.2)

@@ -88,9 +88,14 @@ pub fn run(
     }
     let kernel = shaders::find("composite/step").expect("registered");
     let src = shaders::join(kernel.source).expect("embedded shaders are registered");
-    let module = dev.create_shader_module(wgpu::ShaderModuleDescriptor { label: Some(kernel.name), source: wgpu::ShaderSource::Wgsl(src.into()) });
+    let module =
+        dev.create_shader_module(wgpu::ShaderModuleDescriptor { label: Some(kernel.name), source: wgpu::ShaderSource::Wgsl(src.into()) });
     let layout = super::bind_group_layout(dev, kernel);
-    let pl = dev.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor { label: Some(kernel.name), bind_group_layouts: &[Some(&layout)], immediate_size: 0 });
+    let pl = dev.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
+        label: Some(kernel.name),
+        bind_group_layouts: &[Some(&layout)],
+        immediate_size: 0,
+    });
     let pipeline = dev.create_compute_pipeline(&wgpu::ComputePipelineDescriptor {
         label: Some(kernel.name),
         layout: Some(&pl),
@@ -99,7 +104,12 @@ pub fn run(
         compilation_options: Default::default(),
         cache: None,
     });
-    let samples = dev.create_buffer(&wgpu::BufferDescriptor { label: Some("composite samples"), size: sample_bytes, usage: U::STORAGE | U::COPY_DST, mapped_at_creation: false });
+    let samples = dev.create_buffer(&wgpu::BufferDescriptor {
+        label: Some("composite samples"),
+        size: sample_bytes,
+        usage: U::STORAGE | U::COPY_DST,
+        mapped_at_creation: false,
+    });
     // lref per hypothesis: ln(S / rm) after LREF_STEPS covariance steps (the data do not enter S)
     let lref: Vec<f64> = {
         use rayon::prelude::*;
@@ -184,7 +194,12 @@ pub fn run(
     let mut out = vec![0f64; hyps.len()];
     for c in &chunks {
         let bytes = (4 * c.stride * 4) as u64;
-        let staging = dev.create_buffer(&wgpu::BufferDescriptor { label: Some("composite readback"), size: bytes, usage: U::MAP_READ | U::COPY_DST, mapped_at_creation: false });
+        let staging = dev.create_buffer(&wgpu::BufferDescriptor {
+            label: Some("composite readback"),
+            size: bytes,
+            usage: U::MAP_READ | U::COPY_DST,
+            mapped_at_creation: false,
+        });
         let mut enc = dev.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("composite readback") });
         enc.copy_buffer_to_buffer(&c.state, (COL_SUMS * c.stride * 4) as u64, &staging, 0, bytes);
         let idx = ctx.queue.submit(Some(enc.finish()));
@@ -204,7 +219,8 @@ pub fn run(
         staging.unmap();
         for l in 0..c.n {
             let ss = &hyps[c.start + l];
-            let (sln, see, sex, sxx) = (data[l] as f64, data[c.stride + l] as f64, data[2 * c.stride + l] as f64, data[3 * c.stride + l] as f64);
+            let (sln, see, sex, sxx) =
+                (data[l] as f64, data[c.stride + l] as f64, data[2 * c.stride + l] as f64, data[3 * c.stride + l] as f64);
             let rm = ss.rm as f32 as f64;
             let ee0 = see + n_valid; // sum e'^2 / S of the centred readings
             let sums = Sums {
