@@ -77,6 +77,8 @@ pub struct MlFit {
     pub ln_l: f64,
     /// Cramer-Rao standard deviations of ln theta (NaN where the information is not positive definite).
     pub ln_sd: Vec<f64>,
+    /// The Cramer-Rao covariance of ln theta (the inverse observed information), when positive definite.
+    pub ln_cov: Option<Vec<Vec<f64>>>,
     pub passes: usize,
     pub seconds: f64,
 }
@@ -162,10 +164,10 @@ pub fn ml_fit(model: &Model, z: &[f64], dt: f64, p0: f64, progress: bool) -> MlF
         .take(3)
         .map(|(x, _)| {
             let mut x = x;
-            // 1e-4 nats: the grid spans +-4 CRB sigmas (2 nats of the log-likelihood per parameter at
-            // 2 sigmas), so a finer optimum moves nothing the bank reports
-            for scale in [1.0, 0.2] {
-                x = nelder_mead(&bounded, &x, scale, 1e-4, 200 * dim);
+            // restarted at smaller steps: the Hessian below needs the optimum itself (off it, on the
+            // shoulder of a ridge, the information was not positive definite)
+            for scale in [1.0, 0.2, 0.05] {
+                x = nelder_mead(&bounded, &x, scale, 1e-6, 300 * dim);
             }
             let v = bounded(&x);
             (x, v)
@@ -175,17 +177,21 @@ pub fn ml_fit(model: &Model, z: &[f64], dt: f64, p0: f64, progress: bool) -> MlF
     let hm = hessian(&raw, &x, ln_l, 1e-3);
     pb.finish();
     let info = nalgebra::DMatrix::from_fn(dim, dim, |i, j| -hm[i][j]);
-    let ln_sd: Vec<f64> = match info.clone().cholesky() {
-        Some(ch) => {
-            let cov = ch.inverse();
-            (0..dim).map(|d| cov[(d, d)].sqrt()).collect()
-        }
-        None => vec![f64::NAN; dim],
+    let ln_cov: Option<Vec<Vec<f64>>> = info.clone().cholesky().map(|ch| {
+        let cov = ch.inverse();
+        (0..dim).map(|i| (0..dim).map(|j| cov[(i, j)]).collect()).collect()
+    });
+    // without a positive-definite information, each parameter's conditional sigma 1/sqrt(I_dd), tripled
+    // (the marginal is wider where parameters correlate), for the grid to start from; NaN where I_dd <= 0
+    let ln_sd: Vec<f64> = match &ln_cov {
+        Some(c) => (0..dim).map(|d| c[d][d].sqrt()).collect(),
+        None => (0..dim).map(|d| if info[(d, d)] > 0.0 { 3.0 / info[(d, d)].sqrt() } else { f64::NAN }).collect(),
     };
     MlFit {
         theta: x.iter().map(|v| v.exp()).collect(),
         ln_l,
         ln_sd,
+        ln_cov,
         passes: passes.load(std::sync::atomic::Ordering::Relaxed),
         seconds: t0.elapsed().as_secs_f64(),
     }
@@ -227,7 +233,12 @@ pub struct ParamPosterior {
 pub struct ModelFit {
     pub model: Model,
     pub ml: MlFit,
-    pub grid: NdGrid,
+    /// The hypotheses' parameters (natural units), in the order of `weights`.
+    pub points: Vec<Vec<f64>>,
+    /// The axis-aligned grid, when the hypotheses form one (see [`fit_model`]).
+    pub grid: Option<NdGrid>,
+    /// How the hypotheses are laid out, in words.
+    pub layout: String,
     pub ln_evidence: f64,
     pub params: Vec<ParamPosterior>,
     /// Posterior correlation of ln theta between parameters.
@@ -329,12 +340,225 @@ fn quantile(axis: &[f64], p_marg: &[f64], p: f64) -> f64 {
     axis[axis.len() - 1]
 }
 
+/// Bins of the marginal histograms of a rotated grid.
+const ROTATED_BINS: usize = 24;
+
+/// The bank on a grid along the posterior's principal axes: hypotheses ln theta = ln theta_ML + L u,
+/// L L' the Cramer-Rao covariance of ln theta, u on a regular grid of `points` per axis over +-k
+/// (k = K_SIGMA + 1/2, widened once by 1.5 if the posterior still has mass on the outer shell). Where the
+/// posterior is near-Gaussian in ln theta but its parameters are correlated (a random walk against a slow
+/// Gauss-Markov term, a Gauss-Markov variance against its time constant), an axis-aligned grid spaced by
+/// the marginal sigmas samples the ridge at several conditional sigmas per step, which biases the
+/// moments and the evidence; here the spacing is 2k / (points - 1) sigmas along every principal axis, so
+/// moments and ln Z are exact to e^(-2 pi^2 / h^2) (Poisson summation; 3e-9 at h = 1). Every cell has
+/// the same volume h^d |L| in ln theta, so ln Z = ln sum L_i + d ln h + ln|L| - sum_d ln W_d over the
+/// hypotheses inside the prior's box. Used when the information is positive definite and the +-k box
+/// lies inside the prior on every parameter (all parameters identified); otherwise `None` (the
+/// axis-aligned grid with its widening, which also reports what is not identified).
+fn fit_rotated(model: &Model, z: &[f64], dt: f64, opt: &Options, ml: &MlFit, points: usize) -> Result<Option<ModelFit>> {
+    let params = model.params();
+    let dim = params.len();
+    let Some(cov) = &ml.ln_cov else { return Ok(None) };
+    let cm = nalgebra::DMatrix::from_fn(dim, dim, |i, j| cov[i][j]);
+    let Some(ch) = cm.cholesky() else { return Ok(None) };
+    let l = ch.l();
+    let ln_det_l: f64 = (0..dim).map(|d| l[(d, d)].ln()).sum();
+    let mu: Vec<f64> = ml.theta.iter().map(|v| v.ln()).collect();
+    let sd: Vec<f64> = (0..dim).map(|d| cov[d][d].sqrt()).collect();
+    let inside_box = |k: f64| {
+        (0..dim).all(|d| {
+            let (plo, phi) = ln_prior(&params[d]);
+            mu[d] - k * sd[d] > plo && mu[d] + k * sd[d] < phi
+        })
+    };
+    // odd, so the ML point is a hypothesis
+    let n = if points % 2 == 0 { points - 1 } else { points }.max(3);
+    let total = n.checked_pow(dim as u32).ok_or_else(|| crate::bank::BankError::TooLarge(format!("{n}^{dim} hypotheses overflow")))?;
+    let mut k = K_SIGMA + 0.5;
+    let (mut runs, mut hyps_run, mut bank_seconds) = (0, 0, 0.0);
+    let mut how = vec![format!(
+        "ML ln L {:.6e} at {}; grid along the CRB's principal axes, {n}^{dim} over +-{k} sigmas",
+        ml.ln_l,
+        params.iter().zip(&ml.theta).map(|(p, v)| format!("{} {v:.3e}", p.name)).collect::<Vec<_>>().join(", ")
+    )];
+    let n_valid = z.iter().filter(|v| v.is_finite()).count() as u64;
+    loop {
+        if !inside_box(k) {
+            return Ok(None);
+        }
+        memory::check_bytes(
+            &format!("{} grid {n}^{dim}", model.name()),
+            total as u64,
+            cb::fast::BYTES_PER_HYPOTHESIS as u64 + 8 * dim as u64 + 16,
+            opt.backend.name(),
+            n_valid * 8,
+        )?;
+        let h = 2.0 * k / (n - 1) as f64;
+        let mut pts: Vec<Vec<f64>> = Vec::with_capacity(total);
+        let mut cells: Vec<usize> = Vec::with_capacity(total);
+        let mut c = vec![0usize; dim];
+        for idx in 0..total {
+            let u: Vec<f64> = c.iter().map(|&ci| -k + h * ci as f64).collect();
+            let x: Vec<f64> = (0..dim).map(|i| mu[i] + (0..=i).map(|j| l[(i, j)] * u[j]).sum::<f64>()).collect();
+            let inside = x.iter().zip(&params).all(|(v, p)| {
+                let (plo, phi) = ln_prior(p);
+                *v >= plo && *v <= phi
+            });
+            if inside {
+                pts.push(x.iter().map(|v| v.exp()).collect());
+                cells.push(idx);
+            }
+            for d in (0..dim).rev() {
+                c[d] += 1;
+                if c[d] < n {
+                    break;
+                }
+                c[d] = 0;
+            }
+        }
+        let hyps: Vec<crate::model::composite::StateSpace> = pts.iter().map(|p| model.state_space(p, dt)).collect();
+        let pb = Progress::new(hyps.len() as u64, &format!("bank {} ({} hypotheses)", model.name(), hyps.len()), opt.progress);
+        let run = cb::run_hyps(opt.backend, &hyps, z, opt.p0, &|m| pb.set(m as u64))?;
+        pb.finish();
+        if let Some(note) = &run.note {
+            super::progress::note_once(note);
+        }
+        runs += 1;
+        hyps_run += hyps.len();
+        bank_seconds += run.seconds;
+        let ll = &run.log_likelihood;
+        if let Some(bad) = ll.iter().position(|v| !v.is_finite()) {
+            return Err(PipelineError::NonFinite {
+                stage: "composite bank".into(),
+                what: format!("ln L of {:?} under {}", pts[bad], model.name()),
+                value: ll[bad],
+            }
+            .into());
+        }
+        let (map, max) = ll.iter().enumerate().fold((0, f64::NEG_INFINITY), |(bi, bv), (i, &v)| if v > bv { (i, v) } else { (bi, bv) });
+        let mut w: Vec<f64> = ll.iter().map(|v| (v - max).exp()).collect();
+        let tot: f64 = w.iter().sum();
+        w.iter_mut().for_each(|x| *x /= tot);
+        // mass per u-slice, for the shell test
+        let mut slices = vec![vec![0.0; n]; dim];
+        for (&cell, &wi) in cells.iter().zip(&w) {
+            let mut r = cell;
+            for d in (0..dim).rev() {
+                slices[d][r % n] += wi;
+                r /= n;
+            }
+        }
+        let on_shell: Vec<usize> = (0..dim)
+            .filter(|&d| {
+                let peak = slices[d].iter().cloned().fold(0.0, f64::max);
+                slices[d][0] > EDGE * peak || slices[d][n - 1] > EDGE * peak
+            })
+            .collect();
+        if !on_shell.is_empty() && runs == 1 {
+            k *= 1.5;
+            how.push(format!("run 1: mass on the outer shell along {} principal axes: +-{k:.2} sigmas", on_shell.len()));
+            continue;
+        }
+        if !on_shell.is_empty() {
+            // not the near-Gaussian posterior this layout assumes
+            return Ok(None);
+        }
+        let ln_prior_w: f64 = params.iter().map(|p| ln_prior(p).1 - ln_prior(p).0).map(f64::ln).sum();
+        let ln_evidence = max + tot.ln() + dim as f64 * h.ln() + ln_det_l - ln_prior_w;
+        // moments, correlations, binned marginals
+        let lnx: Vec<Vec<f64>> = pts.iter().map(|p| p.iter().map(|v| v.ln()).collect()).collect();
+        let m1: Vec<f64> = (0..dim).map(|d| lnx.iter().zip(&w).map(|(x, wi)| wi * x[d]).sum()).collect();
+        let ln_sd_post: Vec<f64> =
+            (0..dim).map(|d| lnx.iter().zip(&w).map(|(x, wi)| wi * (x[d] - m1[d]).powi(2)).sum::<f64>().sqrt()).collect();
+        // the layout assumes the posterior is near the CRB's Gaussian: its spread within a factor 2 of
+        // the CRB on every parameter, else the axis-aligned grid (which adapts to any shape) takes over
+        if (0..dim).any(|d| !(ln_sd_post[d] > 0.5 * sd[d] && ln_sd_post[d] < 2.0 * sd[d])) {
+            return Ok(None);
+        }
+        let ln_corr: Vec<Vec<f64>> = (0..dim)
+            .map(|i| {
+                (0..dim)
+                    .map(|j| {
+                        let cv: f64 = lnx.iter().zip(&w).map(|(x, wi)| wi * (x[i] - m1[i]) * (x[j] - m1[j])).sum();
+                        cv / (ln_sd_post[i] * ln_sd_post[j]).max(1e-300)
+                    })
+                    .collect()
+            })
+            .collect();
+        let bins: Vec<(f64, f64)> = (0..dim).map(|d| (mu[d] - k * sd[d], (2.0 * k * sd[d]) / ROTATED_BINS as f64)).collect();
+        let bin_of = |d: usize, x: f64| (((x - bins[d].0) / bins[d].1).floor().max(0.0) as usize).min(ROTATED_BINS - 1);
+        let post: Vec<ParamPosterior> = params
+            .iter()
+            .enumerate()
+            .map(|(d, p)| {
+                let axis: Vec<f64> = (0..ROTATED_BINS).map(|b| (bins[d].0 + (b as f64 + 0.5) * bins[d].1).exp()).collect();
+                let mut marg = vec![0.0; ROTATED_BINS];
+                for (x, wi) in lnx.iter().zip(&w) {
+                    marg[bin_of(d, x[d])] += wi;
+                }
+                let mean: f64 = pts.iter().zip(&w).map(|(x, wi)| wi * x[d]).sum();
+                let var: f64 = pts.iter().zip(&w).map(|(x, wi)| wi * (x[d] - mean).powi(2)).sum();
+                ParamPosterior {
+                    param: p.clone(),
+                    mean,
+                    std: var.sqrt(),
+                    map: pts[map][d],
+                    lo: quantile(&axis, &marg, 0.025),
+                    hi: quantile(&axis, &marg, 0.975),
+                    ml: ml.theta[d],
+                    ml_sd: ml.theta[d] * ml.ln_sd[d],
+                    identified: Identified::Yes,
+                    axis,
+                    marginal: marg,
+                }
+            })
+            .collect();
+        let pair = (dim >= 2).then(|| {
+            let (mut bi, mut bj, mut bc) = (0, 1, -1.0);
+            for i in 0..dim {
+                for j in 0..i {
+                    if ln_corr[i][j].abs() > bc {
+                        (bi, bj, bc) = (j, i, ln_corr[i][j].abs());
+                    }
+                }
+            }
+            let mut m2 = vec![0.0; ROTATED_BINS * ROTATED_BINS];
+            for (x, wi) in lnx.iter().zip(&w) {
+                m2[bin_of(bi, x[bi]) * ROTATED_BINS + bin_of(bj, x[bj])] += wi;
+            }
+            (bi, bj, m2)
+        });
+        return Ok(Some(ModelFit {
+            model: model.clone(),
+            ml: ml.clone(),
+            layout: format!("{n}^{dim} along the CRB's principal axes, +-{k:.2} sigmas ({} inside the prior)", pts.len()),
+            points: pts,
+            grid: None,
+            ln_evidence,
+            params: post,
+            ln_corr,
+            pair,
+            weights: w,
+            engine: run.engine,
+            bank_seconds,
+            runs,
+            hypotheses_run: hyps_run,
+            how: how.join("; "),
+        }));
+    }
+}
+
 /// Fits `model` on one axis' readings `z` (interval `dt` [s]) given its ML fit: grid choice, bank runs,
 /// posterior, evidence ([module docs](self)).
 ///
 /// `points` per parameter; `start`: the grid's ranges (natural units) to begin from instead of the ML
 /// +- k CRB box (the ranking pass's final grid, when the chosen model is run again finer).
 pub fn fit_model(model: &Model, z: &[f64], dt: f64, opt: &Options, ml: MlFit, points: usize, start: Option<&NdGrid>) -> Result<ModelFit> {
+    if start.is_none() {
+        if let Some(f) = fit_rotated(model, z, dt, opt, &ml, points)? {
+            return Ok(f);
+        }
+    }
     let params = model.params();
     let dim = params.len();
     let ln10 = std::f64::consts::LN_10;
@@ -414,8 +638,10 @@ pub fn fit_model(model: &Model, z: &[f64], dt: f64, opt: &Options, ml: MlFit, po
                         ranges[d].1 = (hi + w).min(phi);
                     }
                     changed.push(format!("{} widened", params[d].name));
-                } else if a.ln_sd[d] < 3.0 * h && 0.5 * w > 6.0 * a.ln_sd[d] && a.ln_sd[d] > 0.0 {
-                    let half = (K_SIGMA + 0.5) * a.ln_sd[d];
+                } else if a.ln_sd[d] < 3.0 * h && 0.5 * w > 6.0 * a.ln_sd[d].max(h) {
+                    // a posterior on one or two grid values says only that its sigma is below a step:
+                    // at least +-2 steps around its mean
+                    let half = ((K_SIGMA + 0.5) * a.ln_sd[d]).max(2.0 * h);
                     ranges[d] = ((a.ln_mean[d] - half).max(plo), (a.ln_mean[d] + half).min(phi));
                     changed.push(format!("{} narrowed", params[d].name));
                 }
@@ -488,7 +714,9 @@ pub fn fit_model(model: &Model, z: &[f64], dt: f64, opt: &Options, ml: MlFit, po
         return Ok(ModelFit {
             model: model.clone(),
             ml,
-            grid,
+            points: (0..grid.len()).map(|i| grid.point(i)).collect(),
+            layout: format!("axis-aligned log grid {points}^{dim}"),
+            grid: Some(grid),
             ln_evidence,
             params: post,
             ln_corr: a.ln_corr,
@@ -569,11 +797,11 @@ pub fn select(models: &[Model], forced: Option<&Model>, z: &[f64], dt: f64, opt:
     let c = &mut cands[chosen];
     let coarse = c.fit.take().expect("the chosen model was run");
     let points = opt.points.unwrap_or_else(|| default_points(c.model.dim(), GRID_BUDGET));
-    let mut fine = fit_model(&c.model, z, dt, opt, c.ml.clone(), points, Some(&coarse.grid))?;
+    let mut fine = fit_model(&c.model, z, dt, opt, c.ml.clone(), points, coarse.grid.as_ref())?;
     fine.how = format!(
         "ranking pass: {} ({} hypotheses, ln Z {:.3}); final pass: {}",
         coarse.how,
-        coarse.grid.len(),
+        coarse.points.len(),
         coarse.ln_evidence,
         fine.how
     );
@@ -648,7 +876,7 @@ pub fn allan_check(fit: &ModelFit, data: &AllanAxis, dt: f64) -> AllanCheck {
             before < 1.0 - 1e-9
         })
         .collect();
-    let pts: Vec<Vec<f64>> = keep.iter().map(|&i| fit.grid.point(i)).collect();
+    let pts: Vec<&Vec<f64>> = keep.iter().map(|&i| &fit.points[i]).collect();
     let total: f64 = keep.iter().map(|&i| fit.weights[i]).sum();
     let (mut mean, mut lo, mut hi) = (Vec::new(), Vec::new(), Vec::new());
     for &m in &data.m {
@@ -706,7 +934,7 @@ pub fn fit_json(f: &ModelFit, probability: f64, check: Option<&AllanCheck>) -> V
             v
         }).collect::<Vec<_>>(),
         "ln_correlation": f.ln_corr,
-        "grid": {"hypotheses": f.grid.len(), "runs": f.runs, "hypotheses_run": f.hypotheses_run, "how": f.how},
+        "grid": {"hypotheses": f.points.len(), "layout": f.layout, "runs": f.runs, "hypotheses_run": f.hypotheses_run, "how": f.how},
         "engine": f.engine,
         "bank_seconds": f.bank_seconds,
         "allan_check": check.map(|c| json!({"passes": c.passes(), "checked_taus": c.checked, "band_outside_taus_s": c.outside, "mean_outside_taus_s": c.mean_outside, "range_s": [ALLAN_CHECK_S.0, ALLAN_CHECK_S.1], "words": c.words(), "adev_mean_rad_s": c.mean, "adev_lo_rad_s": c.lo, "adev_hi_rad_s": c.hi})),
@@ -910,7 +1138,7 @@ pub fn figures(out: &crate::io::out::OutDir, axes: &[AxisModels], allan: [&Allan
             y: f.params[*j].axis.clone(),
             p: m2.clone(),
         });
-        let title = format!("posterior of {} on axis {} ({} hypotheses): {name}", f.model, am.axis, f.grid.len());
+        let title = format!("posterior of {} on axis {} ({} hypotheses, {}): {name}", f.model, am.axis, f.points.len(), f.layout);
         files.push(super::report::figure(out, &format!("posterior_{}.png", am.axis), |p| {
             crate::plot::marginals(p, &title, &panels, pair.as_ref())
         })?);
@@ -935,8 +1163,8 @@ mod tests {
     }
 
     /// The grid's ln Z equals a brute-force integral of the likelihood over the prior: a fine 400 x 400
-    /// rectangle rule over the whole prior box in ln theta for the 2-parameter `wn+gm`-free model `wn+rw`,
-    /// restricted to where the likelihood is not negligible.
+    /// rectangle rule in ln theta over ML +- 12 CRB sigmas for the paper's model (beyond which the
+    /// likelihood is negligible), for both layouts (rotated along the principal axes, axis-aligned).
     #[test]
     fn evidence_equals_a_fine_integral() {
         let m = Model::paper();
@@ -954,7 +1182,13 @@ mod tests {
         let a = analyse(&g, &ll);
         let params = m.params();
         let fine = a.ln_sum + (0..2).map(|d| (g.ln_step(d) / (ln_prior(&params[d]).1 - ln_prior(&params[d]).0)).ln()).sum::<f64>();
-        assert!((fit.ln_evidence - fine).abs() < 0.02, "grid ln Z {} vs fine {}", fit.ln_evidence, fine);
+        assert!(fit.layout.contains("principal axes"), "{}", fit.layout);
+        assert!((fit.ln_evidence - fine).abs() < 0.02, "rotated grid ln Z {} vs fine {}", fit.ln_evidence, fine);
+        // the axis-aligned layout (started from a given grid) agrees too
+        let start = NdGrid::log_spaced(&ranges, &[24, 24]).unwrap();
+        let axis = fit_model(&m, &z, 0.01, &opt, ml.clone(), 24, Some(&start)).unwrap();
+        assert!(axis.layout.contains("axis-aligned"));
+        assert!((axis.ln_evidence - fine).abs() < 0.05, "axis grid ln Z {} vs fine {}", axis.ln_evidence, fine);
         // and the posterior mean of R sits within its spread of the truth
         let r = &fit.params[0];
         assert!((r.mean - theta[0]).abs() < 4.0 * r.std, "R {} +- {}", r.mean, r.std);

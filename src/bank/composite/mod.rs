@@ -109,8 +109,12 @@ pub fn run(
     p0: f64,
     on_progress: &(dyn Fn(usize) + Sync),
 ) -> Result<Run, BankError> {
+    run_hyps(backend, &grid.state_spaces(model, dt), z, p0, on_progress)
+}
+
+/// [`run`] over given hypotheses (any layout; the state spaces of one model).
+pub fn run_hyps(backend: Backend, hyps: &[StateSpace], z: &[f64], p0: f64, on_progress: &(dyn Fn(usize) + Sync)) -> Result<Run, BankError> {
     use rayon::prelude::*;
-    let hyps = grid.state_spaces(model, dt);
     let t0 = std::time::Instant::now();
     let (ll, engine, note) = match backend {
         Backend::Reference => {
@@ -129,7 +133,7 @@ pub fn run(
             (fast::log_likelihoods(&hyps, z, p0, on_progress), format!("cpu ({:?} f64 tiles)", crate::bank::fast::detect_isa()), None)
         }
         Backend::Gpu => {
-            let r = super::gpu::composite::log_likelihoods(&hyps, z, p0, on_progress)?;
+            let r = super::gpu::composite::log_likelihoods(hyps, z, p0, on_progress)?;
             (r.0, r.1, r.2)
         }
     };
