@@ -188,3 +188,30 @@ fn identify_model_writes_its_outputs_and_refuses_bad_options() {
     }
     assert!(!std::path::Path::new("/tmp/never.csv").exists());
 }
+
+/// `mmae bench --bank composite` writes its table and files, one row per backend and N.
+#[test]
+fn bench_composite_writes_its_files() {
+    let d = support::tmpdir("composite-bench");
+    let out = d.join("b");
+    let o = mmae(&[
+        "bench",
+        "--bank",
+        "composite",
+        "--n",
+        "16,81",
+        "--samples",
+        "500",
+        "--backends",
+        "reference,cpu",
+        "--out",
+        out.to_str().unwrap(),
+        "--quiet",
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let s: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap();
+    let runs = s["runs"].as_array().unwrap();
+    assert_eq!(runs.len(), 4);
+    assert!(runs.iter().all(|r| r["hyp_steps_per_s"].as_f64().unwrap() > 0.0));
+    assert_eq!(std::fs::read_to_string(out.join("composite.csv")).unwrap().lines().count(), 5);
+}

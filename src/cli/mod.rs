@@ -71,6 +71,9 @@ pub enum BankKind {
     Bias,
     /// The attitude EKF (one sample: a gyro reading, a star update every 20th; about 500 flops).
     Attitude,
+    /// The composite-model filter of `identify --model` for wn+rw+gm (four parameters, two states): one
+    /// batch run over --samples readings per N (rounded to a fourth power), per backend.
+    Composite,
 }
 
 /// `mmae bench --mode`.
@@ -397,6 +400,9 @@ pub struct BenchArgs {
     /// Seed of the benchmark data.
     #[arg(long, default_value_t = 1)]
     pub seed: u64,
+    /// Readings per run with --bank composite.
+    #[arg(long, default_value_t = 100_000)]
+    pub samples: usize,
     /// Also run ../shared/peers' numpy and filterpy banks on the same N (installs them into a venv).
     #[arg(long)]
     pub peers: bool,

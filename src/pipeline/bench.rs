@@ -412,3 +412,78 @@ pub fn machine() -> String {
         .unwrap_or_else(|| std::env::consts::ARCH.into());
     format!("{} threads, {model}", rayon::current_num_threads())
 }
+
+/// The files of `mmae bench --bank composite`.
+pub const COMPOSITE_BENCH_FILES: &[&str] = &["composite.csv", "summary.json"];
+
+/// `mmae bench --bank composite`: one batch run of a wn+rw+gm bank (R, Q, Gauss-Markov variance and
+/// time constant: two filter states) per backend and size N = k^4 (k = round(n^(1/4)) of each --n), over
+/// --samples simulated readings (R 4e-5, Q 1e-11, GM 1e-7 / 20 s at 100 Hz), the grid spanning a decade
+/// around the truth in each parameter; hypothesis-steps per second = N x samples / seconds.
+pub fn composite(a: &crate::cli::BenchArgs) -> crate::Result<()> {
+    use crate::bank::composite::{run, NdGrid};
+    use crate::model::composite::{simulate_axis, Model};
+    let m = Model::parse("wn+rw+gm").expect("catalogue model");
+    let theta = [4e-5, 1e-11, 1e-7, 20.0];
+    if a.samples < 2 {
+        return Err(super::error::usage("--samples", "needs at least 2 readings").into());
+    }
+    let out = crate::io::out::OutDir::plan(&a.out, a.force, COMPOSITE_BENCH_FILES)?;
+    let z = simulate_axis(&m, &theta, 0.01, a.samples, a.seed, 0);
+    let ranges: Vec<(f64, f64)> = theta.iter().map(|v| (v / 3.16, v * 3.16)).collect();
+    let mut rows = Vec::new();
+    let mut table = Vec::new();
+    for &b in &a.backends {
+        for &n in &a.n {
+            let k = ((n as f64).powf(0.25).round() as usize).max(2);
+            let g = NdGrid::log_spaced(&ranges, &[k; 4])?;
+            crate::bank::memory::check_bytes(
+                &format!("bench N = {}", g.len()),
+                g.len() as u64,
+                crate::bank::composite::fast::BYTES_PER_HYPOTHESIS as u64,
+                b.name(),
+                0,
+            )?;
+            let pb = super::progress::Progress::new(g.len() as u64, &format!("composite {} N = {}", b.name(), g.len()), !a.quiet);
+            let r = match run(b, &m, &g, &z, 0.01, 1e-2, &|d| pb.set(d as u64)) {
+                Ok(r) => r,
+                Err(crate::bank::BankError::Gpu(e)) => {
+                    pb.finish();
+                    eprintln!("note: backend gpu skipped: {e}");
+                    break;
+                }
+                Err(e) => return Err(e.into()),
+            };
+            pb.finish();
+            let rate = g.len() as f64 * a.samples as f64 / r.seconds;
+            table.push((
+                format!("{} N = {} ({k}^4)", b.name(), g.len()),
+                format!("{:.2} s, {rate:.3e} hypothesis-steps/s ({})", r.seconds, r.engine),
+            ));
+            rows.push(serde_json::json!({"backend": b.name(), "engine": r.engine, "n": g.len(), "samples": a.samples, "seconds": r.seconds, "hyp_steps_per_s": rate}));
+        }
+    }
+    let csv_rows: Vec<Vec<f64>> = rows
+        .iter()
+        .map(|r| {
+            vec![
+                if r["backend"] == "gpu" {
+                    2.0
+                } else if r["backend"] == "cpu" {
+                    1.0
+                } else {
+                    0.0
+                },
+                r["n"].as_f64().unwrap_or(0.0),
+                r["samples"].as_f64().unwrap_or(0.0),
+                r["seconds"].as_f64().unwrap_or(0.0),
+                r["hyp_steps_per_s"].as_f64().unwrap_or(0.0),
+            ]
+        })
+        .collect();
+    let mut files =
+        vec![out.csv("composite.csv", &["backend_0ref_1cpu_2gpu", "n", "samples", "seconds", "hyp_steps_per_s"], csv_rows.into_iter())?];
+    files.push("summary.json".into());
+    let summary = serde_json::json!({"command": "bench --bank composite", "model": m.name(), "theta": theta, "samples": a.samples, "runs": rows, "files": files});
+    super::report::finish(Some(&out), &summary, false, "mmae bench --bank composite", &table)
+}

@@ -1008,6 +1008,9 @@ const RGB_PURPLE: plotters::style::RGBColor = plotters::style::RGBColor(148, 103
 
 pub fn bench(a: BenchArgs) -> Result<()> {
     use super::{bench, peers};
+    if a.bank == crate::cli::BankKind::Composite {
+        return bench::composite(&a);
+    }
     let mut ns = Vec::with_capacity(a.n.len());
     for &n in &a.n {
         ns.push(bench::peer_side(n).map(|k| k * k)?);
