@@ -88,6 +88,12 @@ impl NdGrid {
     }
 }
 
+/// Whether wgpu finds a hardware (not software) adapter; probed once per process.
+fn hardware_gpu() -> bool {
+    static FOUND: std::sync::OnceLock<bool> = std::sync::OnceLock::new();
+    *FOUND.get_or_init(|| super::gpu::adapter::open().is_ok_and(|c| !c.is_software()))
+}
+
 /// One bank run's output.
 pub struct Run {
     /// Per hypothesis, the exact log-likelihood of the record.
@@ -129,8 +135,13 @@ pub fn run_hyps(backend: Backend, hyps: &[StateSpace], z: &[f64], p0: f64, on_pr
                 .collect();
             (ll, "reference (f64)".to_string(), None)
         }
+        // auto: a hardware GPU when wgpu finds one (as the other banks), else the fast CPU engine
+        Backend::Auto if hardware_gpu() => {
+            let r = super::gpu::composite::log_likelihoods(hyps, z, p0, on_progress)?;
+            (r.0, r.1, r.2)
+        }
         Backend::Cpu | Backend::Auto => {
-            (fast::log_likelihoods(&hyps, z, p0, on_progress), format!("cpu ({:?} f64 tiles)", crate::bank::fast::detect_isa()), None)
+            (fast::log_likelihoods(hyps, z, p0, on_progress), format!("cpu ({:?} f64 tiles)", crate::bank::fast::detect_isa()), None)
         }
         Backend::Gpu => {
             let r = super::gpu::composite::log_likelihoods(hyps, z, p0, on_progress)?;
