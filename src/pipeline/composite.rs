@@ -54,6 +54,10 @@ pub struct Options {
     pub progress: bool,
 }
 
+/// ln 20: a log Bayes factor below it is not strong evidence (Kass and Raftery 1995), so `auto` settles
+/// such near-ties by identifiability and parsimony ([`select`]).
+pub const STRONG_EVIDENCE: f64 = 2.995_732_273_553_991;
+
 /// Hypotheses per bank of the ranking pass ([`select`]): every candidate is run at this size for its
 /// evidence, the chosen one again at [`GRID_BUDGET`] for its posterior.
 pub const RANK_BUDGET: usize = 4096;
@@ -260,8 +264,10 @@ impl ModelFit {
     /// record cannot tell from absent (its variance at the prior's floor) or from another component (a
     /// Gauss-Markov time constant at the prior's ceiling is a random walk) contains a sub-model with
     /// the same likelihood; its evidence then depends on how much of the prior that component spends
-    /// where it is harmless, which the data do not decide (Lindley's paradox), so `auto` prefers the
-    /// models the record fully identifies.
+    /// where it is harmless, which the data do not decide (Lindley's paradox), so within a near-tie
+    /// (ln Z within [`STRONG_EVIDENCE`]) `auto` prefers the models the record fully identifies. Beyond
+    /// it the evidence decides: on the ADIS16405 record every composite model has a parameter at a
+    /// prior bound and is still ahead of the paper's by 1.4e4 nats.
     pub fn all_identified(&self) -> bool {
         self.params.iter().all(|p| p.identified == Identified::Yes)
     }
@@ -744,9 +750,9 @@ pub struct Candidate {
 /// The models of one axis ranked by evidence.
 pub struct Selection {
     pub candidates: Vec<Candidate>,
-    /// Index of the chosen candidate: the given model, or with `auto` the highest evidence among the
-    /// models whose parameters are all identified (see [`ModelFit::all_identified`]; the highest
-    /// evidence overall when none is).
+    /// Index of the chosen candidate: the given model, or with `auto`, among the models whose evidence
+    /// is within [`STRONG_EVIDENCE`] of the best, the fully identified ones first
+    /// ([`ModelFit::all_identified`]), then the fewest parameters, then the highest evidence.
     pub chosen: usize,
     /// Index of the highest-evidence candidate.
     pub evidence_best: usize,
@@ -789,9 +795,18 @@ pub fn select(models: &[Model], forced: Option<&Model>, z: &[f64], dt: f64, opt:
             .max_by(|&i, &j| cands[i].fit.as_ref().unwrap().ln_evidence.total_cmp(&cands[j].fit.as_ref().unwrap().ln_evidence))
     };
     let evidence_best = by_evidence(&|_| true).expect("at least one model was run");
+    let best_z = cands[evidence_best].fit.as_ref().map_or(f64::NEG_INFINITY, |f| f.ln_evidence);
+    // among the models within a Bayes factor of 20 of the best (Kass and Raftery's "strong"): the fully
+    // identified ones first, then the fewest parameters, then the highest evidence
     let chosen = match forced {
         Some(m) => cands.iter().position(|c| &c.model == m).expect("the forced model is a candidate"),
-        None => by_evidence(&|f| f.all_identified()).unwrap_or(evidence_best),
+        None => (0..cands.len())
+            .filter(|&i| cands[i].fit.as_ref().is_some_and(|f| f.ln_evidence >= best_z - STRONG_EVIDENCE))
+            .min_by(|&i, &j| {
+                let (a, b) = (cands[i].fit.as_ref().unwrap(), cands[j].fit.as_ref().unwrap());
+                (!a.all_identified(), a.model.dim()).cmp(&(!b.all_identified(), b.model.dim())).then(b.ln_evidence.total_cmp(&a.ln_evidence))
+            })
+            .unwrap_or(evidence_best),
     };
     // the chosen model again on the fine grid, from the ranking pass's final ranges
     let c = &mut cands[chosen];
@@ -1011,7 +1026,7 @@ pub fn run_axes(samples: &[Sample], dt: f64, choice: &ModelChoice, allan: [&Alla
 pub fn json_axes(choice: &ModelChoice, axes: &[AxisModels]) -> Value {
     json!({
         "option": choice.name(),
-        "selection": "highest evidence ln Z among the models whose parameters are all identified (equal model priors); a model whose maximum likelihood is below the best ln Z is not run (its probability is an upper bound)",
+        "selection": "equal model priors; among the models within ln 20 of the highest evidence ln Z, the fully identified ones first, then the fewest parameters, then the highest ln Z; a model whose maximum likelihood is below the best ln Z is not run (its probability is an upper bound)",
         "axes": axes.iter().map(|am| {
             let sel = &am.selection;
             json!({
