@@ -117,12 +117,12 @@ fn per_axis_r_matches_statsmodels_exact_ml() {
     }
 }
 
-/// wn+rw+gm against statsmodels' exact state-space MLE (UnobservedComponents: random-walk level + AR(1)
-/// + irregular) on a simulated record, 5e4 readings per axis. statsmodels' optimiser (lbfgs on the raw
-/// parameters, two starts) often leaves the AR coefficient near its start (tau 1 s or 30 s) or stops in
-/// a poorer local optimum, so the check is made in statsmodels' own likelihood: at mmae's ML point it is
-/// at least as high as at statsmodels' own optimum (to 0.05 nats), and R agrees within 1 %. Parameters
-/// and times are printed.
+/// wn+rw+gm against statsmodels' exact state-space MLE (UnobservedComponents: a random-walk level, an
+/// AR(1) and an irregular term) on a simulated record, 5e4 readings per axis. statsmodels' optimiser
+/// (lbfgs on the raw parameters, two starts) often leaves the AR coefficient near its start (tau 1 s or
+/// 30 s) or stops in a poorer local optimum, so the check is made in statsmodels' own likelihood: at
+/// mmae's ML point it is at least as high as at statsmodels' own optimum (to 0.05 nats), and R agrees
+/// within 1 %. Parameters and times are printed.
 #[test]
 fn composite_ml_matches_statsmodels_in_its_own_likelihood() {
     let Some(venv) = venv() else { return };

@@ -378,7 +378,7 @@ fn fit_rotated(model: &Model, z: &[f64], dt: f64, opt: &Options, ml: &MlFit, poi
         })
     };
     // odd, so the ML point is a hypothesis
-    let n = if points % 2 == 0 { points - 1 } else { points }.max(3);
+    let n = if points.is_multiple_of(2) { points - 1 } else { points }.max(3);
     let total = n.checked_pow(dim as u32).ok_or_else(|| crate::bank::BankError::TooLarge(format!("{n}^{dim} hypotheses overflow")))?;
     let mut k = K_SIGMA + 0.5;
     let (mut runs, mut hyps_run, mut bank_seconds) = (0, 0, 0.0);
@@ -804,7 +804,9 @@ pub fn select(models: &[Model], forced: Option<&Model>, z: &[f64], dt: f64, opt:
             .filter(|&i| cands[i].fit.as_ref().is_some_and(|f| f.ln_evidence >= best_z - STRONG_EVIDENCE))
             .min_by(|&i, &j| {
                 let (a, b) = (cands[i].fit.as_ref().unwrap(), cands[j].fit.as_ref().unwrap());
-                (!a.all_identified(), a.model.dim()).cmp(&(!b.all_identified(), b.model.dim())).then(b.ln_evidence.total_cmp(&a.ln_evidence))
+                (!a.all_identified(), a.model.dim())
+                    .cmp(&(!b.all_identified(), b.model.dim()))
+                    .then(b.ln_evidence.total_cmp(&a.ln_evidence))
             })
             .unwrap_or(evidence_best),
     };
