@@ -159,7 +159,7 @@ fn identify_model_writes_its_outputs_and_refuses_bad_options() {
     let html = std::fs::read_to_string(out.join("report.html")).unwrap();
     for a in axes {
         assert_eq!(a["chosen"], "wn+gm");
-        let c = &a["candidates"][0];
+        let c = a["candidates"].as_array().unwrap().iter().find(|c| c["model"] == "wn+gm").unwrap();
         assert!(c["ln_evidence"].as_f64().unwrap().is_finite());
         let names: Vec<&str> = c["params"].as_array().unwrap().iter().map(|p| p["name"].as_str().unwrap()).collect();
         assert_eq!(names, ["R", "gm1_var", "gm1_tau"]);

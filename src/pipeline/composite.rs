@@ -55,7 +55,7 @@ pub struct Options {
 }
 
 /// ln 20: a log Bayes factor below it is not strong evidence (Kass and Raftery 1995), so `auto` settles
-/// such near-ties by identifiability and parsimony ([`select`]).
+/// such near-ties by identifiability ([`select`]).
 pub const STRONG_EVIDENCE: f64 = 2.995_732_273_553_991;
 
 /// Hypotheses per bank of the ranking pass ([`select`]): every candidate is run at this size for its
@@ -752,7 +752,7 @@ pub struct Selection {
     pub candidates: Vec<Candidate>,
     /// Index of the chosen candidate: the given model, or with `auto`, among the models whose evidence
     /// is within [`STRONG_EVIDENCE`] of the best, the fully identified ones first
-    /// ([`ModelFit::all_identified`]), then the fewest parameters, then the highest evidence.
+    /// ([`ModelFit::all_identified`]), then the highest evidence.
     pub chosen: usize,
     /// Index of the highest-evidence candidate.
     pub evidence_best: usize,
@@ -797,16 +797,15 @@ pub fn select(models: &[Model], forced: Option<&Model>, z: &[f64], dt: f64, opt:
     let evidence_best = by_evidence(&|_| true).expect("at least one model was run");
     let best_z = cands[evidence_best].fit.as_ref().map_or(f64::NEG_INFINITY, |f| f.ln_evidence);
     // among the models within a Bayes factor of 20 of the best (Kass and Raftery's "strong"): the fully
-    // identified ones first, then the fewest parameters, then the highest evidence
+    // identified ones first, then the highest evidence (no extra preference for fewer parameters: the
+    // evidence already carries the Occam factor)
     let chosen = match forced {
         Some(m) => cands.iter().position(|c| &c.model == m).expect("the forced model is a candidate"),
         None => (0..cands.len())
             .filter(|&i| cands[i].fit.as_ref().is_some_and(|f| f.ln_evidence >= best_z - STRONG_EVIDENCE))
             .min_by(|&i, &j| {
                 let (a, b) = (cands[i].fit.as_ref().unwrap(), cands[j].fit.as_ref().unwrap());
-                (!a.all_identified(), a.model.dim())
-                    .cmp(&(!b.all_identified(), b.model.dim()))
-                    .then(b.ln_evidence.total_cmp(&a.ln_evidence))
+                (!a.all_identified()).cmp(&!b.all_identified()).then(b.ln_evidence.total_cmp(&a.ln_evidence))
             })
             .unwrap_or(evidence_best),
     };
@@ -1028,7 +1027,7 @@ pub fn run_axes(samples: &[Sample], dt: f64, choice: &ModelChoice, allan: [&Alla
 pub fn json_axes(choice: &ModelChoice, axes: &[AxisModels]) -> Value {
     json!({
         "option": choice.name(),
-        "selection": "equal model priors; among the models within ln 20 of the highest evidence ln Z, the fully identified ones first, then the fewest parameters, then the highest ln Z; a model whose maximum likelihood is below the best ln Z is not run (its probability is an upper bound)",
+        "selection": "equal model priors; among the models within ln 20 of the highest evidence ln Z, the fully identified ones first, then the highest ln Z; a model whose maximum likelihood is below the best ln Z is not run (its probability is an upper bound)",
         "axes": axes.iter().map(|am| {
             let sel = &am.selection;
             json!({
