@@ -346,6 +346,19 @@ fn quantile(axis: &[f64], p_marg: &[f64], p: f64) -> f64 {
     axis[axis.len() - 1]
 }
 
+/// The pair (i, j), i < j, with the largest |correlation|.
+fn most_correlated(corr: &[Vec<f64>]) -> (usize, usize) {
+    let mut best = (0, 1, -1.0);
+    for i in 0..corr.len() {
+        for j in 0..i {
+            if corr[i][j].abs() > best.2 {
+                best = (j, i, corr[i][j].abs());
+            }
+        }
+    }
+    (best.0, best.1)
+}
+
 /// Bins of the marginal histograms of a rotated grid.
 const ROTATED_BINS: usize = 24;
 
@@ -520,14 +533,7 @@ fn fit_rotated(model: &Model, z: &[f64], dt: f64, opt: &Options, ml: &MlFit, poi
             })
             .collect();
         let pair = (dim >= 2).then(|| {
-            let (mut bi, mut bj, mut bc) = (0, 1, -1.0);
-            for i in 0..dim {
-                for j in 0..i {
-                    if ln_corr[i][j].abs() > bc {
-                        (bi, bj, bc) = (j, i, ln_corr[i][j].abs());
-                    }
-                }
-            }
+            let (bi, bj) = most_correlated(&ln_corr);
             let mut m2 = vec![0.0; ROTATED_BINS * ROTATED_BINS];
             for (x, wi) in lnx.iter().zip(&w) {
                 m2[bin_of(bi, x[bi]) * ROTATED_BINS + bin_of(bj, x[bj])] += wi;
@@ -701,14 +707,7 @@ pub fn fit_model(model: &Model, z: &[f64], dt: f64, opt: &Options, ml: MlFit, po
             })
             .collect();
         let pair = (dim >= 2).then(|| {
-            let (mut bi, mut bj, mut bc) = (0, 1, -1.0);
-            for i in 0..dim {
-                for j in 0..i {
-                    if a.ln_corr[i][j].abs() > bc {
-                        (bi, bj, bc) = (j, i, a.ln_corr[i][j].abs());
-                    }
-                }
-            }
+            let (bi, bj) = most_correlated(&a.ln_corr);
             let (ni, nj) = (grid.axes[bi].len(), grid.axes[bj].len());
             let mut m2 = vec![0.0; ni * nj];
             for (k, &w) in a.weights.iter().enumerate() {
@@ -900,18 +899,8 @@ pub fn allan_check(fit: &ModelFit, data: &AllanAxis, dt: f64) -> AllanCheck {
             keep.iter().zip(&pts).map(|(&i, p)| (composite_avar(&fit.model, p, dt, m).sqrt(), fit.weights[i] / total)).collect();
         mean.push(v.iter().map(|(x, w)| x * w).sum());
         v.sort_by(|a, b| a.0.total_cmp(&b.0));
-        let q = |p: f64| {
-            let mut a = 0.0;
-            for (x, w) in &v {
-                a += w;
-                if a >= p {
-                    return *x;
-                }
-            }
-            v.last().map_or(f64::NAN, |x| x.0)
-        };
-        lo.push(q(0.025));
-        hi.push(q(0.975));
+        lo.push(crate::stats::allan::weighted_quantile(&v, 0.025));
+        hi.push(crate::stats::allan::weighted_quantile(&v, 0.975));
     }
     let in_range: Vec<usize> =
         (0..data.tau_s.len()).filter(|&k| data.tau_s[k] >= ALLAN_CHECK_S.0 * 0.999 && data.tau_s[k] <= ALLAN_CHECK_S.1 * 1.001).collect();

@@ -317,6 +317,19 @@ pub fn composite_avar(model: &crate::model::composite::Model, theta: &[f64], dt:
     v
 }
 
+/// The `p`-quantile of (value, weight) pairs sorted by value, weights summing to 1: the first value where
+/// the cumulative weight reaches p.
+pub fn weighted_quantile(v: &[(f64, f64)], p: f64) -> f64 {
+    let mut acc = 0.0;
+    for (x, w) in v {
+        acc += w;
+        if acc >= p {
+            return *x;
+        }
+    }
+    v.last().map_or(f64::NAN, |x| x.0)
+}
+
 /// The model's Allan deviation under a posterior over (Q, R) hypotheses: at each factor, the
 /// `(1 - c)/2` and `(1 + c)/2` weighted quantiles of sqrt(model_avar) over the hypotheses (the credible
 /// band), and its posterior mean.
@@ -327,19 +340,9 @@ pub fn model_band(q: &[f64], r: &[f64], w: &[f64], ms: &[usize], credible: f64) 
         let mut v: Vec<(f64, f64)> =
             (0..q.len()).filter(|&i| w[i] > 0.0).map(|i| (model_avar(q[i], r[i], m).sqrt(), w[i] / total)).collect();
         v.sort_by(|a, b| a.0.total_cmp(&b.0));
-        let quant = |p: f64| {
-            let mut acc = 0.0;
-            for (x, wi) in &v {
-                acc += wi;
-                if acc >= p {
-                    return *x;
-                }
-            }
-            v.last().map(|x| x.0).unwrap_or(f64::NAN)
-        };
         mean.push(v.iter().map(|(x, wi)| x * wi).sum());
-        lo.push(quant(0.5 * (1.0 - credible)));
-        hi.push(quant(0.5 * (1.0 + credible)));
+        lo.push(weighted_quantile(&v, 0.5 * (1.0 - credible)));
+        hi.push(weighted_quantile(&v, 0.5 * (1.0 + credible)));
     }
     (mean, lo, hi)
 }
