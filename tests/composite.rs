@@ -171,7 +171,12 @@ fn identify_model_writes_its_outputs_and_refuses_bad_options() {
         assert!(a["candidates"].as_array().unwrap().iter().any(|c| c["model"] == "wn+rw"), "the paper's model beside it");
     }
     for f in mmae::pipeline::composite::figure_files() {
-        assert!(out.join(&f).exists(), "{f}");
+        // a whole PNG of the stated size
+        let mut r = png::Decoder::new(std::fs::File::open(out.join(&f)).unwrap()).read_info().unwrap();
+        let mut buf = vec![0; r.output_buffer_size()];
+        let info = r.next_frame(&mut buf).unwrap_or_else(|e| panic!("{f}: {e}"));
+        let want = if f.starts_with("models_") { mmae::plot::ALLAN_PX } else { mmae::plot::MARGINALS_PX };
+        assert_eq!((info.width, info.height), want, "{f}");
         assert!(html.contains(&format!("<h3>{f}</h3>")), "{f} not in report.html");
     }
     for (args, needle) in [

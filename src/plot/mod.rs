@@ -509,6 +509,7 @@ pub fn marginals(path: &Path, title: &str, panels: &[MarginalPanel], pair: Optio
         chart
             .configure_mesh()
             .x_desc(format!("log10 {}", panel.label))
+            .x_labels(6)
             .y_desc("posterior per cell")
             .y_label_formatter(&|v| format!("{v:.2}"))
             .label_style(("sans-serif", 12))
