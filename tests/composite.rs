@@ -83,8 +83,9 @@ fn auto_chooses_the_true_model_and_covers_the_truth() {
 /// (MMAE_MC_SEEDS, default 30; MMAE_MC_SAMPLES, default 1e6). wn+rw+gm at 100 Hz with R 4e-5
 /// (N 2.2 deg/sqrt(h), the ADIS16405's), Q 1e-11 (K 390 deg/h/sqrt(h)) and a Gauss-Markov term of
 /// 316 urad/s with tau 20 s: values where each component rules the Allan deviation somewhere in the
-/// record, so the model is identifiable (with the ADIS16405's own K of 150 and a 100 s term the random
-/// walk and a slower Gauss-Markov term are not distinguishable in 1e6 readings: BENCHMARKS.md).
+/// record, so the model is identifiable (in a development run with the ADIS16405's own K of 150 and a
+/// 100 s term, the random walk and a slower Gauss-Markov term were not distinguishable in 1e6 readings:
+/// wn+gm and wn+rw+gm within 0.1 nats of evidence).
 /// The final banks have 10 points per parameter (1e4 hypotheses; spacing 0.9 posterior sigmas, where
 /// the grid moments of a Gaussian are exact to 1e-8). Prints per seed the chosen
 /// and the highest-evidence model and each parameter's error in posterior sigmas; asserts the targets:
