@@ -80,7 +80,7 @@ fn auto_chooses_the_true_model_and_covers_the_truth() {
 
 /// Monte Carlo of issue 11's target (run by hand, about 1-2 minutes per seed on 2 cores):
 /// `cargo test --release --test composite -- --ignored monte_carlo --nocapture`
-/// (MMAE_MC_SEEDS, default 30; MMAE_MC_SAMPLES, default 1e6). wn+rw+gm at 100 Hz with R 4e-5
+/// (MMAE_MC_SEEDS, default 30; MMAE_MC_FIRST, the first seed, default 1; MMAE_MC_SAMPLES, default 1e6). wn+rw+gm at 100 Hz with R 4e-5
 /// (N 2.2 deg/sqrt(h), the ADIS16405's), Q 1e-11 (K 390 deg/h/sqrt(h)) and a Gauss-Markov term of
 /// 316 urad/s with tau 20 s: values where each component rules the Allan deviation somewhere in the
 /// record, so the model is identifiable (in a development run with the ADIS16405's own K of 150 and a
@@ -96,6 +96,8 @@ fn auto_chooses_the_true_model_and_covers_the_truth() {
 fn monte_carlo() {
     use mmae::pipeline::composite::{select, Options};
     let seeds: u64 = std::env::var("MMAE_MC_SEEDS").ok().and_then(|v| v.parse().ok()).unwrap_or(30);
+    // the first seed (to continue an interrupted run; the targets are asserted only over a whole run)
+    let first: u64 = std::env::var("MMAE_MC_FIRST").ok().and_then(|v| v.parse().ok()).unwrap_or(1);
     let n: usize = std::env::var("MMAE_MC_SAMPLES").ok().and_then(|v| v.parse::<f64>().ok()).map_or(1_000_000, |v| v as usize);
     let truth = Model::parse("wn+rw+gm").unwrap();
     let theta = [4e-5, 1e-11, 1e-7, 20.0];
@@ -105,7 +107,7 @@ fn monte_carlo() {
     let mut err2 = [0.0f64; 4];
     let mut spread = [0.0f64; 4];
     let mut cnt = 0.0;
-    for seed in 1..=seeds {
+    for seed in first..first + seeds {
         let t0 = std::time::Instant::now();
         let z = simulate_axis(&truth, &theta, 0.01, n, seed, 0);
         let sel = select(&models, None, &z, 0.01, &opt).unwrap();
