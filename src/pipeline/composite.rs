@@ -346,6 +346,32 @@ fn quantile(axis: &[f64], p_marg: &[f64], p: f64) -> f64 {
     axis[axis.len() - 1]
 }
 
+/// One bank run of either grid layout: progress, the software-adapter note, and the refusal of a
+/// non-finite log-likelihood (naming the hypothesis' parameters, `point(i)`).
+fn run_bank(
+    model: &Model,
+    hyps: &[crate::model::composite::StateSpace],
+    z: &[f64],
+    opt: &Options,
+    point: &dyn Fn(usize) -> Vec<f64>,
+) -> Result<cb::Run> {
+    let pb = Progress::new(hyps.len() as u64, &format!("bank {} ({} hypotheses)", model.name(), hyps.len()), opt.progress);
+    let run = cb::run_hyps(opt.backend, hyps, z, opt.p0, &|m| pb.set(m as u64))?;
+    pb.finish();
+    if let Some(note) = &run.note {
+        super::progress::note_once(note);
+    }
+    if let Some(bad) = run.log_likelihood.iter().position(|v| !v.is_finite()) {
+        return Err(PipelineError::NonFinite {
+            stage: "composite bank".into(),
+            what: format!("ln L of hypothesis {bad} ({:?}) of {}", point(bad), model.name()),
+            value: run.log_likelihood[bad],
+        }
+        .into());
+    }
+    Ok(run)
+}
+
 /// The pair (i, j), i < j, with the largest |correlation|.
 fn most_correlated(corr: &[Vec<f64>]) -> (usize, usize) {
     let mut best = (0, 1, -1.0);
@@ -436,24 +462,11 @@ fn fit_rotated(model: &Model, z: &[f64], dt: f64, opt: &Options, ml: &MlFit, poi
             }
         }
         let hyps: Vec<crate::model::composite::StateSpace> = pts.iter().map(|p| model.state_space(p, dt)).collect();
-        let pb = Progress::new(hyps.len() as u64, &format!("bank {} ({} hypotheses)", model.name(), hyps.len()), opt.progress);
-        let run = cb::run_hyps(opt.backend, &hyps, z, opt.p0, &|m| pb.set(m as u64))?;
-        pb.finish();
-        if let Some(note) = &run.note {
-            super::progress::note_once(note);
-        }
+        let run = run_bank(model, &hyps, z, opt, &|i| pts[i].clone())?;
         runs += 1;
         hyps_run += hyps.len();
         bank_seconds += run.seconds;
         let ll = &run.log_likelihood;
-        if let Some(bad) = ll.iter().position(|v| !v.is_finite()) {
-            return Err(PipelineError::NonFinite {
-                stage: "composite bank".into(),
-                what: format!("ln L of {:?} under {}", pts[bad], model.name()),
-                value: ll[bad],
-            }
-            .into());
-        }
         let (map, max) = ll.iter().enumerate().fold((0, f64::NEG_INFINITY), |(bi, bv), (i, &v)| if v > bv { (i, v) } else { (bi, bv) });
         let mut w: Vec<f64> = ll.iter().map(|v| (v - max).exp()).collect();
         let tot: f64 = w.iter().sum();
@@ -613,24 +626,11 @@ pub fn fit_model(model: &Model, z: &[f64], dt: f64, opt: &Options, ml: MlFit, po
             opt.backend.name(),
             n_valid * 8,
         )?;
-        let pb = Progress::new(grid.len() as u64, &format!("bank {} ({} hypotheses)", model.name(), grid.len()), opt.progress);
-        let run = cb::run(opt.backend, model, &grid, z, dt, opt.p0, &|n| pb.set(n as u64))?;
-        pb.finish();
-        if let Some(n) = &run.note {
-            super::progress::note_once(n);
-        }
+        let run = run_bank(model, &grid.state_spaces(model, dt), z, opt, &|i| grid.point(i))?;
         runs += 1;
         hyps_run += grid.len();
         bank_seconds += run.seconds;
         engine = run.engine.clone();
-        if let Some(bad) = run.log_likelihood.iter().position(|v| !v.is_finite()) {
-            return Err(PipelineError::NonFinite {
-                stage: "composite bank".into(),
-                what: format!("ln L of hypothesis {bad} ({:?}) of {}", grid.point(bad), model.name()),
-                value: run.log_likelihood[bad],
-            }
-            .into());
-        }
         let a = analyse(&grid, &run.log_likelihood);
         let mut changed = Vec::new();
         if runs < 3 {
