@@ -67,6 +67,9 @@ fn auto_chooses_the_true_model_and_covers_the_truth() {
     let sel = select(&models, None, &z, 0.01, &opt).unwrap();
     for c in &sel.candidates {
         eprintln!("  {}: ln L_ML {:.2}, ln Z {:?}, P {:.3e}", c.model, c.ml.ln_l, c.fit.as_ref().map(|f| f.ln_evidence), c.probability);
+        if let Some(f) = &c.fit {
+            eprintln!("    all identified {}; {}", f.all_identified(), f.how);
+        }
     }
     let f = sel.chosen();
     assert_eq!(f.model, truth, "chose {}", f.model);
@@ -125,7 +128,32 @@ fn monte_carlo() {
                 line += &format!(", {} {:+.2} sd", p.param.name, (p.mean - theta[d]) / p.std);
             }
         }
-        eprintln!("{line} ({:.0} s)", t0.elapsed().as_secs_f64());
+        let (ml_s, bank_s): (f64, f64) = sel
+            .candidates
+            .iter()
+            .map(|c| (c.ml.seconds, c.fit.as_ref().map_or(0.0, |f| f.bank_seconds)))
+            .fold((0.0, 0.0), |a, b| (a.0 + b.0, a.1 + b.1));
+        eprintln!(
+            "{line} ({:.0} s: ML fits {ml_s:.0} s, banks {bank_s:.0} s; final grid {}, {} runs)",
+            t0.elapsed().as_secs_f64(),
+            f.layout,
+            f.runs
+        );
+        // each candidate's evidence and what its grid left unresolved (the ranking pass's, and the
+        // chosen model's final pass)
+        for c in sel.candidates.iter() {
+            if let Some(g) = &c.fit {
+                let ranked_rotated = g.how.split("final pass").next().is_some_and(|r| r.contains("principal axes"));
+                eprintln!(
+                    "    {} ln Z {:.2}, all identified {}, ranking grid {}, unresolved [{}]",
+                    c.model,
+                    g.ln_evidence,
+                    g.all_identified(),
+                    if ranked_rotated { "rotated" } else { "axis-aligned" },
+                    g.unresolved.join(", ")
+                );
+            }
+        }
     }
     eprintln!("true model chosen in {chosen_ok}/{seeds} seeds; highest evidence in {evidence_ok}/{seeds}");
     for d in 0..4 {

@@ -5,12 +5,18 @@
 //! **Grid choice.** ML fit first (Nelder-Mead in ln theta from a few starts, the observed information by
 //! central differences); then per parameter ln theta_ML +- k CRB sigmas (k = [`K_SIGMA`], at least
 //! +-0.01 decade, clipped to the prior; +-3 decades where the CRB is not finite), [`default_points`] per
-//! parameter. After the bank run, once or twice more: a side whose marginal posterior still carries mass
-//! at the grid's edge (more than [`EDGE`] of the peak) is widened by the range's width, up to the prior's
-//! bound; a parameter whose posterior is narrower than three grid steps while the range spans more than
-//! +-6 of its posterior sigmas is re-centred at +-(k + 1/2) posterior sigmas. A parameter whose posterior
-//! still runs into a prior bound is "not identified from this record", with the one-sided 95 % bound the
-//! data do give.
+//! parameter. After each bank run, up to [`MAX_RUNS`] runs in all: a side whose marginal posterior still
+//! carries mass at the grid's edge (more than [`EDGE`] of the peak) is widened by the range's width, up
+//! to the prior's bound; a parameter whose posterior is narrower than three grid steps while the range
+//! spans more than +-6 of its posterior sigmas is re-centred at +-(k + 1/2) posterior sigmas. A
+//! parameter whose posterior still runs into a prior bound is "not identified from this record", with
+//! the one-sided 95 % bound the data do give. What the last run leaves unresolved is reported
+//! ([`ModelFit::unresolved`]): a posterior still cut at a grid edge inside the prior when the run budget
+//! is spent, or under three grid steps (its central 95 %, 3.92 sigma, below 3 steps: [`RESOLVED`]),
+//! which with 13 or fewer points per parameter (every 5-parameter model) the narrowing rule cannot
+//! mend. Known limit: on correlated, long-tailed posteriors (a random walk against a slow Gauss-Markov
+//! term on a short record) the ranking pass's coarse grids often end so; ARCHITECTURE.md says what a
+//! refinement until resolved did instead (it oscillated between widening and narrowing).
 //!
 //! **Evidence.** Every parameter has a log-uniform prior on a fixed range ([`crate::model::composite`]), so
 //! each grid cell (spacing h_d in ln theta_d) carries prior mass prod_d h_d / W_d (W_d the prior's width
@@ -40,6 +46,11 @@ pub const GRID_BUDGET: usize = 65_536;
 /// Mass at a grid edge (relative to the marginal's peak) above which the posterior runs into it; a
 /// Gaussian cut at +-4 sigma has e^-8 = 3.4e-4 there.
 pub const EDGE: f64 = 1e-3;
+/// Bank runs per pass of the axis-aligned grid (the first and its adjustments, [module docs](self)).
+pub const MAX_RUNS: usize = 3;
+/// A marginal is resolved when its posterior sigma in ln theta is at least this many grid steps: its
+/// central 95 % (3.92 sigma) then spans at least three steps.
+pub const RESOLVED: f64 = 3.0 / 3.92;
 /// The averaging times [s] over which a model's Allan deviation is checked against the data's intervals.
 pub const ALLAN_CHECK_S: (f64, f64) = (0.01, 1000.0);
 
@@ -257,6 +268,10 @@ pub struct ModelFit {
     pub runs: usize,
     pub hypotheses_run: usize,
     pub how: String,
+    /// What the last run left unresolved when the run budget ([`MAX_RUNS`]) was spent: a parameter
+    /// still at a grid edge inside the prior (its posterior cut) or under three grid steps (its spread
+    /// and evidence less accurate). Empty when the grid met both conditions.
+    pub unresolved: Vec<String>,
 }
 
 impl ModelFit {
@@ -569,6 +584,7 @@ fn fit_rotated(model: &Model, z: &[f64], dt: f64, opt: &Options, ml: &MlFit, poi
             runs,
             hypotheses_run: hyps_run,
             how: how.join("; "),
+            unresolved: Vec::new(),
         }));
     }
 }
@@ -632,36 +648,53 @@ pub fn fit_model(model: &Model, z: &[f64], dt: f64, opt: &Options, ml: MlFit, po
         bank_seconds += run.seconds;
         engine = run.engine.clone();
         let a = analyse(&grid, &run.log_likelihood);
-        let mut changed = Vec::new();
-        if runs < 3 {
-            for d in 0..dim {
-                let (plo, phi) = ln_prior(&params[d]);
-                let m = &a.marginals[d];
-                let peak = m.iter().cloned().fold(0.0, f64::max);
-                let (lo, hi) = ranges[d];
-                let w = hi - lo;
-                let h = grid.ln_step(d);
-                let (at_lo, at_hi) = (m[0] > EDGE * peak && lo > plo + 1e-9, m[m.len() - 1] > EDGE * peak && hi < phi - 1e-9);
-                if at_lo || at_hi {
-                    if at_lo {
-                        ranges[d].0 = (lo - w).max(plo);
-                    }
-                    if at_hi {
-                        ranges[d].1 = (hi + w).min(phi);
-                    }
-                    changed.push(format!("{} widened", params[d].name));
-                } else if a.ln_sd[d] < 3.0 * h && 0.5 * w > 6.0 * a.ln_sd[d].max(h) {
-                    // a posterior on one or two grid values says only that its sigma is below a step:
-                    // at least +-2 steps around its mean
-                    let half = ((K_SIGMA + 0.5) * a.ln_sd[d]).max(2.0 * h);
-                    ranges[d] = ((a.ln_mean[d] - half).max(plo), (a.ln_mean[d] + half).min(phi));
-                    changed.push(format!("{} narrowed", params[d].name));
+        // the next ranges: (parameter, true: widened (at a grid edge inside the prior) / false: refined
+        // (under three grid steps)); and the parameters under three steps that too few points per
+        // parameter leave as they are
+        let mut next = ranges.clone();
+        let mut changed: Vec<(usize, bool)> = Vec::new();
+        let mut coarse: Vec<usize> = Vec::new();
+        for d in 0..dim {
+            let (plo, phi) = ln_prior(&params[d]);
+            let m = &a.marginals[d];
+            let peak = m.iter().cloned().fold(0.0, f64::max);
+            let (lo, hi) = ranges[d];
+            let w = hi - lo;
+            let h = grid.ln_step(d);
+            let (at_lo, at_hi) = (m[0] > EDGE * peak && lo > plo + 1e-9, m[m.len() - 1] > EDGE * peak && hi < phi - 1e-9);
+            if at_lo || at_hi {
+                if at_lo {
+                    next[d].0 = (lo - w).max(plo);
                 }
+                if at_hi {
+                    next[d].1 = (hi + w).min(phi);
+                }
+                changed.push((d, true));
+            } else if a.ln_sd[d] < 3.0 * h && 0.5 * w > 6.0 * a.ln_sd[d].max(h) {
+                // a posterior on one or two grid values says only that its sigma is below a step: at
+                // least +-2 steps around its mean
+                let half = ((K_SIGMA + 0.5) * a.ln_sd[d]).max(2.0 * h);
+                next[d] = ((a.ln_mean[d] - half).max(plo), (a.ln_mean[d] + half).min(phi));
+                changed.push((d, false));
+            } else if a.ln_sd[d] < RESOLVED * h {
+                // the rule above needs more than 13 points per parameter to narrow
+                coarse.push(d);
             }
         }
-        if !changed.is_empty() {
-            how.push(format!("run {runs}: {}", changed.join(", ")));
+        if !changed.is_empty() && runs < MAX_RUNS {
+            ranges = next;
+            let words: Vec<String> =
+                changed.iter().map(|&(d, wide)| format!("{} {}", params[d].name, if wide { "widened" } else { "narrowed" })).collect();
+            how.push(format!("run {runs}: {}", words.join(", ")));
             continue;
+        }
+        let unresolved: Vec<String> = changed
+            .iter()
+            .map(|&(d, wide)| format!("{} {}", params[d].name, if wide { "cut at the grid's edge" } else { "under three grid steps" }))
+            .chain(coarse.iter().map(|&d| format!("{} under three grid steps", params[d].name)))
+            .collect();
+        if !unresolved.is_empty() {
+            how.push(format!("left after run {runs}: {}", unresolved.join(", ")));
         }
         let ln_evidence = a.ln_sum
             + params
@@ -732,6 +765,7 @@ pub fn fit_model(model: &Model, z: &[f64], dt: f64, opt: &Options, ml: MlFit, po
             runs,
             hypotheses_run: hyps_run,
             how: how.join("; "),
+            unresolved,
         });
     }
 }
@@ -939,7 +973,7 @@ pub fn fit_json(f: &ModelFit, probability: f64, check: Option<&AllanCheck>) -> V
             v
         }).collect::<Vec<_>>(),
         "ln_correlation": f.ln_corr,
-        "grid": {"hypotheses": f.points.len(), "layout": f.layout, "runs": f.runs, "hypotheses_run": f.hypotheses_run, "how": f.how},
+        "grid": {"hypotheses": f.points.len(), "layout": f.layout, "runs": f.runs, "hypotheses_run": f.hypotheses_run, "how": f.how, "unresolved": f.unresolved},
         "engine": f.engine,
         "bank_seconds": f.bank_seconds,
         "allan_check": check.map(|c| json!({"passes": c.passes(), "checked_taus": c.checked, "band_outside_taus_s": c.outside, "mean_outside_taus_s": c.mean_outside, "range_s": [ALLAN_CHECK_S.0, ALLAN_CHECK_S.1], "words": c.words(), "adev_mean_rad_s": c.mean, "adev_lo_rad_s": c.lo, "adev_hi_rad_s": c.hi})),
@@ -1044,6 +1078,9 @@ pub fn rows(axes: &[AxisModels]) -> Vec<(String, String)> {
         rows.push((format!("axis {} model", am.axis), format!("{} (P = {:.3}, ln Z {:.2})", ch.model, ch.probability, f.ln_evidence)));
         for p in &f.params {
             rows.push((format!("  {}", p.param.name), param_words(p)));
+        }
+        if !f.unresolved.is_empty() {
+            rows.push(("  grid (warning)".into(), format!("run budget spent: {}", f.unresolved.join(", "))));
         }
         if let Some(c) = &am.checks[sel.chosen] {
             rows.push(("  Allan deviation".into(), c.words()));
