@@ -60,7 +60,12 @@ fn gpu_engine_matches_the_f64_engines() {
 fn auto_chooses_the_true_model_and_covers_the_truth() {
     use mmae::pipeline::composite::{select, Options};
     let truth = Model::parse("wn+rw+gm").unwrap();
-    let theta = [4e-5, 1e-11, 1e-7, 20.0];
+    // 2000 s at 100 Hz: a random walk of K 2.1e3 deg/h/sqrt(h) and a 1 mrad/s Gauss-Markov term of 2 s,
+    // each identified in this record (the Monte Carlo's values, Q 1e-11 and 316 urad/s at 20 s, are not
+    // in 2e5 readings: there the random walk's posterior reaches the prior's floor and wn+rw+gm,
+    // wn+gm+gm and wn+rw+gm+gm lie within 1 nat of evidence; an earlier version of this test passed on
+    // them only because the ranking grid cut that posterior and called it identified)
+    let theta = [4e-5, 1e-10, 1e-6, 2.0];
     let z = simulate_axis(&truth, &theta, 0.01, 200_000, 21, 0);
     let models: Vec<Model> = mmae::model::composite::CATALOGUE.iter().map(|m| Model::parse(m).unwrap()).collect();
     let opt = Options { backend: Backend::Cpu, p0: 1e-2, points: Some(10), progress: false };

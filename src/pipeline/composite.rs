@@ -223,6 +223,9 @@ pub enum Identified {
     LowerBound(f64),
     /// It runs into both: the data say nothing.
     Neither,
+    /// The grid cut it inside the prior (mass at a grid edge when the run budget, [`MAX_RUNS`], was
+    /// spent): the record may or may not identify it; the grid's moments describe the cut posterior.
+    Cut,
 }
 
 /// One parameter's posterior on the grid.
@@ -275,7 +278,8 @@ pub struct ModelFit {
 }
 
 impl ModelFit {
-    /// Every parameter identified: no posterior runs into a prior bound. A model with a component the
+    /// Every parameter identified: no posterior runs into a prior bound or is cut by the grid
+    /// ([`Identified::Cut`]: a cut posterior may run into a bound beyond the grid). A model with a component the
     /// record cannot tell from absent (its variance at the prior's floor) or from another component (a
     /// Gauss-Markov time constant at the prior's ceiling is a random walk) contains a sub-model with
     /// the same likelihood; its evidence then depends on how much of the prior that component spends
@@ -716,9 +720,11 @@ pub fn fit_model(model: &Model, z: &[f64], dt: f64, opt: &Options, ml: MlFit, po
                 let var: f64 = axis.iter().zip(&marg).map(|(x, w)| w * (x - mean).powi(2)).sum();
                 let (plo, phi) = ln_prior(p);
                 let peak = marg.iter().cloned().fold(0.0, f64::max);
-                let edge_lo = marg[0] > EDGE * peak && ranges[d].0 <= plo + 1e-9;
-                let edge_hi = marg[marg.len() - 1] > EDGE * peak && ranges[d].1 >= phi - 1e-9;
+                let (mass_lo, mass_hi) = (marg[0] > EDGE * peak, marg[marg.len() - 1] > EDGE * peak);
+                let edge_lo = mass_lo && ranges[d].0 <= plo + 1e-9;
+                let edge_hi = mass_hi && ranges[d].1 >= phi - 1e-9;
                 let identified = match (edge_lo, edge_hi) {
+                    _ if (mass_lo && !edge_lo) || (mass_hi && !edge_hi) => Identified::Cut,
                     (false, false) => Identified::Yes,
                     (true, false) => Identified::UpperBound(quantile(&axis, &marg, 0.95)),
                     (false, true) => Identified::LowerBound(quantile(&axis, &marg, 0.05)),
@@ -953,6 +959,9 @@ fn identified_json(i: Identified) -> Value {
             json!({"identified": false, "lower_bound_95": v, "why": "not identified from this record: the posterior runs into the prior's upper bound"})
         }
         Identified::Neither => json!({"identified": false, "why": "not identified from this record: the posterior spans the prior"}),
+        Identified::Cut => {
+            json!({"identified": null, "why": "the grid cut the posterior inside the prior (run budget spent): mean, spread and interval are the cut posterior's"})
+        }
     }
 }
 
@@ -988,6 +997,14 @@ pub fn param_words(p: &ParamPosterior) -> String {
         Identified::UpperBound(b) => format!("not identified from this record; < {} {} (95 %)", s(b), p.param.unit),
         Identified::LowerBound(b) => format!("not identified from this record; > {} {} (95 %)", s(b), p.param.unit),
         Identified::Neither => "not identified from this record (the posterior spans the prior)".into(),
+        Identified::Cut => format!(
+            "{} +- {} [{}, {}] {} (posterior cut at the grid's edge: not shown identified)",
+            s(p.mean),
+            s(p.std),
+            s(p.lo),
+            s(p.hi),
+            p.param.unit
+        ),
     }
 }
 
@@ -1234,5 +1251,29 @@ mod tests {
         // and the posterior mean of R sits within its spread of the truth
         let r = &fit.params[0];
         assert!((r.mean - theta[0]).abs() < 4.0 * r.std, "R {} +- {}", r.mean, r.std);
+    }
+
+    /// A grid started far too narrow is widened (x3 per run) but still cuts the posterior when the run
+    /// budget is spent: the parameter is reported as cut, the model as not all identified, and the
+    /// unresolved list names it; from a grid that holds the posterior the same model is identified.
+    #[test]
+    fn a_posterior_cut_by_the_grid_is_not_called_identified() {
+        let m = Model::paper();
+        let theta = [1e-4, 1e-9];
+        let z = simulate_axis(&m, &theta, 0.01, 20_000, 5, 0);
+        let opt = Options { backend: Backend::Cpu, p0: 1e-2, points: None, progress: false };
+        let ml = ml_fit(&m, &z, 0.01, 1e-2, false);
+        // +-0.1 CRB sigma of ln Q around the ML point: widened twice to +-0.9, still cut
+        let (r, q) = (ml.theta[0], ml.theta[1]);
+        let sq = 0.1 * ml.ln_sd[1];
+        let narrow = NdGrid::log_spaced(&[(r * 0.95, r * 1.05), (q * (-sq).exp(), q * sq.exp())], &[12, 12]).unwrap();
+        let cut = fit_model(&m, &z, 0.01, &opt, ml.clone(), 12, Some(&narrow)).unwrap();
+        assert_eq!(cut.runs, MAX_RUNS);
+        assert_eq!(cut.params[1].identified, Identified::Cut, "{}", cut.how);
+        assert!(!cut.all_identified());
+        assert!(cut.unresolved.iter().any(|u| u.starts_with("Q cut")), "{:?}", cut.unresolved);
+        assert!(param_words(&cut.params[1]).contains("cut at the grid's edge"));
+        let whole = fit_model(&m, &z, 0.01, &opt, ml, 12, None).unwrap();
+        assert!(whole.all_identified() && whole.unresolved.is_empty(), "{} {:?}", whole.how, whole.unresolved);
     }
 }
