@@ -2,7 +2,8 @@
 //! `InstanceDescriptor::new_without_display_handle_from_env`), WGPU_ADAPTER_NAME (a case-insensitive substring of the
 //! adapter's name; no match is an error listing what exists) and WGPU_POWER_PREF (low / high), and
 //! otherwise prefers a real GPU: discrete, then integrated, virtual, other, and a software (CPU) adapter last.
-use std::sync::{Arc, Mutex};
+use std::sync::{mpsc, Arc, Mutex};
+use std::time::{Duration, Instant};
 
 use super::error::GpuError;
 
@@ -24,6 +25,59 @@ impl GpuContext {
     pub fn is_software(&self) -> bool {
         self.info.device_type == wgpu::DeviceType::Cpu
     }
+    /// Waits for submission `index` (None: everything submitted) up to `timeout`; an uncaptured error
+    /// or device loss reported meanwhile comes first.
+    pub fn wait(&self, index: Option<wgpu::SubmissionIndex>, timeout: Duration) -> Result<(), GpuError> {
+        let r = self.device.poll(wgpu::PollType::Wait { submission_index: index, timeout: Some(timeout) });
+        if let Some(e) = self.take_error() {
+            return Err(e);
+        }
+        match r {
+            Ok(_) => Ok(()),
+            Err(wgpu::PollError::Timeout) => Err(GpuError::Timeout(timeout)),
+            Err(e) => Err(GpuError::DeviceLost(e.to_string())),
+        }
+    }
+
+    /// Maps the mappable `dst` once submission `idx` is done and copies its first `bytes` out; also
+    /// returns when the wait ended (before the copy), for the engines' timing.
+    pub fn map_and_copy(
+        &self,
+        dst: &wgpu::Buffer,
+        bytes: u64,
+        idx: wgpu::SubmissionIndex,
+        timeout: Duration,
+    ) -> Result<(Vec<u8>, Instant), GpuError> {
+        let (tx, rx) = mpsc::channel();
+        dst.slice(..bytes).map_async(wgpu::MapMode::Read, move |r| {
+            let _ = tx.send(r);
+        });
+        self.wait(Some(idx), timeout)?;
+        let waited = Instant::now();
+        match rx.try_recv() {
+            Ok(Ok(())) => {}
+            Ok(Err(e)) => return Err(GpuError::Map(e.to_string())),
+            Err(_) => return Err(GpuError::Map("the map callback did not run after the poll".into())),
+        }
+        let out = dst.slice(..bytes).get_mapped_range().map_err(|e| GpuError::Map(e.to_string()))?.to_vec();
+        dst.unmap();
+        Ok((out, waited))
+    }
+
+    /// Copies `bytes` of `src` from `offset` into a fresh mappable buffer and returns them.
+    pub fn read_back(&self, src: &wgpu::Buffer, offset: u64, bytes: u64, timeout: Duration) -> Result<Vec<u8>, GpuError> {
+        let dst = self.device.create_buffer(&wgpu::BufferDescriptor {
+            label: Some("readback"),
+            size: bytes,
+            usage: wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST,
+            mapped_at_creation: false,
+        });
+        let mut enc = self.device.create_command_encoder(&Default::default());
+        enc.copy_buffer_to_buffer(src, offset, &dst, 0, bytes);
+        let idx = self.queue.submit([enc.finish()]);
+        self.map_and_copy(&dst, bytes, idx, timeout).map(|(v, _)| v)
+    }
+
     /// The first error reported since the last call, if any.
     pub fn take_error(&self) -> Option<GpuError> {
         let mut e = self.errors.lock().unwrap_or_else(|p| p.into_inner());

@@ -162,15 +162,7 @@ pub fn run(
         chunks.push(Chunk { start, n, stride, state, params, group });
         start += n;
     }
-    let wait = |idx: Option<wgpu::SubmissionIndex>| -> Result<(), GpuError> {
-        let timeout = super::GpuOptions::default().poll_timeout;
-        match dev.poll(wgpu::PollType::Wait { submission_index: idx, timeout: Some(timeout) }) {
-            Ok(_) => {}
-            Err(wgpu::PollError::Timeout) => return Err(GpuError::Timeout(timeout)),
-            Err(e) => return Err(GpuError::Map(format!("poll: {e}"))),
-        }
-        ctx.take_error().map_or(Ok(()), Err)
-    };
+    let timeout = super::GpuOptions::default().poll_timeout;
     let mut packed: Vec<[f32; 2]> = Vec::with_capacity(per_block);
     for (b, block) in z.chunks(per_block).enumerate() {
         packed.clear();
@@ -187,36 +179,14 @@ pub fn run(
             pass.dispatch_workgroups(c.stride.div_ceil(WG) as u32, 1, 1);
         }
         let idx = ctx.queue.submit(Some(enc.finish()));
-        wait(Some(idx))?;
+        ctx.wait(Some(idx), timeout)?;
         on_progress(((b + 1) * per_block).min(z.len()) * hyps.len() / z.len().max(1));
     }
     // read the four sum columns of each chunk and combine in f64
     let mut out = vec![0f64; hyps.len()];
     for c in &chunks {
-        let bytes = (4 * c.stride * 4) as u64;
-        let staging = dev.create_buffer(&wgpu::BufferDescriptor {
-            label: Some("composite readback"),
-            size: bytes,
-            usage: U::MAP_READ | U::COPY_DST,
-            mapped_at_creation: false,
-        });
-        let mut enc = dev.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("composite readback") });
-        enc.copy_buffer_to_buffer(&c.state, (COL_SUMS * c.stride * 4) as u64, &staging, 0, bytes);
-        let idx = ctx.queue.submit(Some(enc.finish()));
-        let slice = staging.slice(..);
-        let (tx, rx) = std::sync::mpsc::channel();
-        slice.map_async(wgpu::MapMode::Read, move |r| {
-            let _ = tx.send(r);
-        });
-        wait(Some(idx))?;
-        match rx.try_recv() {
-            Ok(Ok(())) => {}
-            Ok(Err(e)) => return Err(GpuError::Map(e.to_string())),
-            Err(_) => return Err(GpuError::Map("the map callback did not run after the poll".into())),
-        }
-        let raw = slice.get_mapped_range().map_err(|e| GpuError::Map(e.to_string()))?.to_vec();
-        let data: Vec<f32> = bytemuck::cast_slice(&raw).to_vec();
-        staging.unmap();
+        let raw = ctx.read_back(&c.state, (COL_SUMS * c.stride * 4) as u64, (4 * c.stride * 4) as u64, timeout)?;
+        let data: &[f32] = bytemuck::cast_slice(&raw);
         for l in 0..c.n {
             let ss = &hyps[c.start + l];
             let (sln, see, sex, sxx) =

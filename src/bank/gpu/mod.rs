@@ -17,7 +17,6 @@ pub mod mirror;
 #[doc(hidden)]
 pub mod shaders;
 
-use std::sync::mpsc;
 use std::time::{Duration, Instant};
 
 use layout::*;
@@ -265,48 +264,11 @@ impl GpuEngine {
     }
 
     fn wait(&self, index: Option<wgpu::SubmissionIndex>) -> Result<(), GpuError> {
-        let r = self.ctx.device.poll(wgpu::PollType::Wait { submission_index: index, timeout: Some(self.opts.poll_timeout) });
-        if let Some(e) = self.ctx.take_error() {
-            return Err(e);
-        }
-        match r {
-            Ok(_) => Ok(()),
-            Err(wgpu::PollError::Timeout) => Err(GpuError::Timeout(self.opts.poll_timeout)),
-            Err(e) => Err(GpuError::DeviceLost(e.to_string())),
-        }
+        self.ctx.wait(index, self.opts.poll_timeout)
     }
 
-    /// Copies `bytes` of `src` from `offset` into a fresh mappable buffer and returns them.
     fn read_back(&self, src: &wgpu::Buffer, offset: u64, bytes: u64) -> Result<Vec<u8>, GpuError> {
-        let dst = self.ctx.device.create_buffer(&wgpu::BufferDescriptor {
-            label: Some("readback"),
-            size: bytes,
-            usage: wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST,
-            mapped_at_creation: false,
-        });
-        let mut enc = self.ctx.device.create_command_encoder(&Default::default());
-        enc.copy_buffer_to_buffer(src, offset, &dst, 0, bytes);
-        let idx = self.ctx.queue.submit([enc.finish()]);
-        self.map_and_copy(&dst, bytes, idx).map(|(v, _)| v)
-    }
-
-    /// Maps `dst` once submission `idx` is done and copies its first `bytes` out; also returns when the
-    /// wait ended (before the copy), for [`EngineTiming`].
-    fn map_and_copy(&self, dst: &wgpu::Buffer, bytes: u64, idx: wgpu::SubmissionIndex) -> Result<(Vec<u8>, Instant), GpuError> {
-        let (tx, rx) = mpsc::channel();
-        dst.slice(..bytes).map_async(wgpu::MapMode::Read, move |r| {
-            let _ = tx.send(r);
-        });
-        self.wait(Some(idx))?;
-        let waited = Instant::now();
-        match rx.try_recv() {
-            Ok(Ok(())) => {}
-            Ok(Err(e)) => return Err(GpuError::Map(e.to_string())),
-            Err(_) => return Err(GpuError::Map("the map callback did not run after the poll".into())),
-        }
-        let out = dst.slice(..bytes).get_mapped_range().map_err(|e| GpuError::Map(e.to_string()))?.to_vec();
-        dst.unmap();
-        Ok((out, waited))
+        self.ctx.read_back(src, offset, bytes, self.opts.poll_timeout)
     }
 
     /// One column (`col`) of every chunk's state, in global hypothesis order.
@@ -370,7 +332,7 @@ impl GpuEngine {
         enc.copy_buffer_to_buffer(&self.totals, 0, &self.staging, 0, bytes);
         let t1 = Instant::now();
         let idx = q.submit([enc.finish()]);
-        let (raw, t2) = self.map_and_copy(&self.staging, bytes, idx)?;
+        let (raw, t2) = self.ctx.map_and_copy(&self.staging, bytes, idx, self.opts.poll_timeout)?;
         self.timing =
             EngineTiming { upload_s: (t1 - t0).as_secs_f64(), gpu_s: (t2 - t1).as_secs_f64(), readback_s: t2.elapsed().as_secs_f64() };
         self.tot = *bytemuck::from_bytes::<Totals>(&raw);
