@@ -86,7 +86,7 @@ fn auto_chooses_the_true_model_and_covers_the_truth() {
     assert!((total - 1.0).abs() < 1e-9, "probabilities of the run models sum to {total}");
 }
 
-/// Monte Carlo of issue 11's target (run by hand, about 1-2 minutes per seed on 2 cores):
+/// Monte Carlo of issue 11's target (run by hand, 1.5-11 minutes per seed on 2 cores, 98 minutes for 30):
 /// `cargo test --release --test composite -- --ignored monte_carlo --nocapture`
 /// (MMAE_MC_SEEDS, default 30; MMAE_MC_FIRST, the first seed, default 1; MMAE_MC_SAMPLES, default 1e6). wn+rw+gm at 100 Hz with R 4e-5
 /// (N 2.2 deg/sqrt(h), the ADIS16405's), Q 1e-11 (K 390 deg/h/sqrt(h)) and a Gauss-Markov term of
