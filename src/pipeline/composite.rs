@@ -658,14 +658,21 @@ pub fn fit_model(model: &Model, z: &[f64], dt: f64, opt: &Options, ml: MlFit, po
         let mut next = ranges.clone();
         let mut changed: Vec<(usize, bool)> = Vec::new();
         let mut coarse: Vec<usize> = Vec::new();
+        // per parameter: does the marginal carry mass at its low / high grid edge
+        let mass: Vec<(bool, bool)> = a
+            .marginals
+            .iter()
+            .map(|m| {
+                let peak = m.iter().cloned().fold(0.0, f64::max);
+                (m[0] > EDGE * peak, m[m.len() - 1] > EDGE * peak)
+            })
+            .collect();
         for d in 0..dim {
             let (plo, phi) = ln_prior(&params[d]);
-            let m = &a.marginals[d];
-            let peak = m.iter().cloned().fold(0.0, f64::max);
             let (lo, hi) = ranges[d];
             let w = hi - lo;
             let h = grid.ln_step(d);
-            let (at_lo, at_hi) = (m[0] > EDGE * peak && lo > plo + 1e-9, m[m.len() - 1] > EDGE * peak && hi < phi - 1e-9);
+            let (at_lo, at_hi) = (mass[d].0 && lo > plo + 1e-9, mass[d].1 && hi < phi - 1e-9);
             if at_lo || at_hi {
                 if at_lo {
                     next[d].0 = (lo - w).max(plo);
@@ -719,8 +726,7 @@ pub fn fit_model(model: &Model, z: &[f64], dt: f64, opt: &Options, ml: MlFit, po
                 let mean: f64 = axis.iter().zip(&marg).map(|(x, w)| x * w).sum();
                 let var: f64 = axis.iter().zip(&marg).map(|(x, w)| w * (x - mean).powi(2)).sum();
                 let (plo, phi) = ln_prior(p);
-                let peak = marg.iter().cloned().fold(0.0, f64::max);
-                let (mass_lo, mass_hi) = (marg[0] > EDGE * peak, marg[marg.len() - 1] > EDGE * peak);
+                let (mass_lo, mass_hi) = mass[d];
                 let edge_lo = mass_lo && ranges[d].0 <= plo + 1e-9;
                 let edge_hi = mass_hi && ranges[d].1 >= phi - 1e-9;
                 let identified = match (edge_lo, edge_hi) {
