@@ -232,8 +232,14 @@ pub enum Identified {
 #[derive(Debug, Clone)]
 pub struct ParamPosterior {
     pub param: Param,
+    /// Posterior mean and standard deviation of theta (natural units).
     pub mean: f64,
     pub std: f64,
+    /// Posterior mean and standard deviation of ln theta: the scale on which the prior is uniform and
+    /// the posterior of a scale parameter (a variance, a time constant) is near-Gaussian; exp(ln_mean)
+    /// is the posterior's geometric mean, exp(ln_std) its multiplicative spread.
+    pub ln_mean: f64,
+    pub ln_std: f64,
     pub map: f64,
     /// Central 95 % credible interval.
     pub lo: f64,
@@ -406,10 +412,21 @@ fn most_correlated(corr: &[Vec<f64>]) -> (usize, usize) {
 
 /// Bins of the marginal histograms of a rotated grid.
 const ROTATED_BINS: usize = 24;
+/// How far a rotated lattice may grow, in runs and in multiples of its first hypothesis count, before
+/// the posterior is deemed too far from the CRB's Gaussian for this layout (each growth runs only the
+/// new hypotheses).
+const ROTATED_RUNS: usize = 4;
+const ROTATED_GROWTH: usize = 6;
+/// After [`ROTATED_RUNS`], the largest outer-slice mass (relative to its axis' peak slice) kept: a tail
+/// cut there moves the moments by well under a tenth of a posterior sigma (the tail beyond the lattice,
+/// decaying at least as fast as the slices inside, holds about that fraction of the mass a few sigmas
+/// out), where the axis-aligned fallback on such a ridge can collapse a parameter onto one cell.
+const ROTATED_TAIL: f64 = 1e-2;
 
 /// The bank on a grid along the posterior's principal axes: hypotheses ln theta = ln theta_ML + L u,
-/// L L' the Cramer-Rao covariance of ln theta, u on a regular grid of `points` per axis over +-k
-/// (k = K_SIGMA + 1/2, widened once by 1.5 if the posterior still has mass on the outer shell). Where the
+/// L L' the Cramer-Rao covariance of ln theta, u on a regular lattice of `points` per axis over +-k
+/// (k = K_SIGMA + 1/2; each side of an axis whose outer slice still holds mass doubles its reach at the
+/// same step, [`ROTATED_RUNS`], [`ROTATED_GROWTH`], [`ROTATED_TAIL`]). Where the
 /// posterior is near-Gaussian in ln theta but its parameters are correlated (a random walk against a slow
 /// Gauss-Markov term, a Gauss-Markov variance against its time constant), an axis-aligned grid spaced by
 /// the marginal sigmas samples the ridge at several conditional sigmas per step, which biases the
@@ -417,14 +434,22 @@ const ROTATED_BINS: usize = 24;
 /// moments and ln Z are exact to e^(-2 pi^2 / h^2) (Poisson summation; 3e-9 at h = 1). Every cell has
 /// the same volume h^d |L| in ln theta, so ln Z = ln sum L_i + d ln h + ln|L| - sum_d ln W_d over the
 /// hypotheses inside the prior's box. Used when the information is positive definite and the +-k box
-/// lies inside the prior on every parameter (all parameters identified); otherwise `None` (the
-/// axis-aligned grid with its widening, which also reports what is not identified).
-fn fit_rotated(model: &Model, z: &[f64], dt: f64, opt: &Options, ml: &MlFit, points: usize) -> Result<Option<ModelFit>> {
+/// lies inside the prior on every parameter (all parameters identified); otherwise `Err(why)` (the
+/// axis-aligned grid with its widening, which also reports what is not identified, takes over and
+/// records why).
+fn fit_rotated(
+    model: &Model,
+    z: &[f64],
+    dt: f64,
+    opt: &Options,
+    ml: &MlFit,
+    points: usize,
+) -> Result<std::result::Result<ModelFit, String>> {
     let params = model.params();
     let dim = params.len();
-    let Some(cov) = &ml.ln_cov else { return Ok(None) };
+    let Some(cov) = &ml.ln_cov else { return Ok(Err("the ML point's information is not positive definite".into())) };
     let cm = nalgebra::DMatrix::from_fn(dim, dim, |i, j| cov[i][j]);
-    let Some(ch) = cm.cholesky() else { return Ok(None) };
+    let Some(ch) = cm.cholesky() else { return Ok(Err("the CRB covariance has no Cholesky factor".into())) };
     let l = ch.l();
     let ln_det_l: f64 = (0..dim).map(|d| l[(d, d)].ln()).sum();
     let mu: Vec<f64> = ml.theta.iter().map(|v| v.ln()).collect();
@@ -435,34 +460,44 @@ fn fit_rotated(model: &Model, z: &[f64], dt: f64, opt: &Options, ml: &MlFit, poi
             mu[d] - k * sd[d] > plo && mu[d] + k * sd[d] < phi
         })
     };
-    // odd, so the ML point is a hypothesis
+    // odd, so the ML point is a hypothesis; the lattice u = h i, i in lo..=hi per principal axis, starts
+    // at +-k0 sigmas, and each side that still carries mass doubles its reach (the step fixed; a
+    // posterior with a long tail along a ridge, a random walk traded for a slower Gauss-Markov term,
+    // is followed without coarsening the core), up to ROTATED_GROWTH x the first lattice's hypotheses
     let n = if points.is_multiple_of(2) { points - 1 } else { points }.max(3);
-    let total = n.checked_pow(dim as u32).ok_or_else(|| crate::bank::BankError::TooLarge(format!("{n}^{dim} hypotheses overflow")))?;
-    let mut k = K_SIGMA + 0.5;
+    let k0 = K_SIGMA + 0.5;
+    let half = ((n - 1) / 2) as i64;
+    let h = k0 / half as f64;
+    let cap = ROTATED_GROWTH.saturating_mul(n.saturating_pow(dim as u32));
+    let (mut lo, mut hi) = (vec![-half; dim], vec![half; dim]);
+    // ln L of every lattice point run so far: a grown lattice runs only its new points
+    let mut cache: std::collections::HashMap<Vec<i64>, f64> = std::collections::HashMap::new();
     let (mut runs, mut hyps_run, mut bank_seconds) = (0, 0, 0.0);
+    let mut engine = String::new();
     let mut how = vec![format!(
-        "ML ln L {:.6e} at {}; grid along the CRB's principal axes, {n}^{dim} over +-{k} sigmas",
+        "ML ln L {:.6e} at {}; grid along the CRB's principal axes, {n}^{dim} over +-{k0} sigmas (step {h:.3})",
         ml.ln_l,
         params.iter().zip(&ml.theta).map(|(p, v)| format!("{} {v:.3e}", p.name)).collect::<Vec<_>>().join(", ")
     )];
     let n_valid = z.iter().filter(|v| v.is_finite()).count() as u64;
     loop {
+        let k = h * (0..dim).map(|d| lo[d].abs().max(hi[d]) as f64).fold(0.0, f64::max);
         if !inside_box(k) {
-            return Ok(None);
+            return Ok(Err(format!("ML +-{k:.2} CRB sigmas reaches outside the prior")));
         }
-        memory::check_bytes(
-            &format!("{} grid {n}^{dim}", model.name()),
-            total as u64,
-            cb::fast::BYTES_PER_HYPOTHESIS as u64 + 8 * dim as u64 + 16,
-            opt.backend.name(),
-            n_valid * 8,
-        )?;
-        let h = 2.0 * k / (n - 1) as f64;
+        let counts: Vec<usize> = (0..dim).map(|d| (hi[d] - lo[d] + 1) as usize).collect();
+        let total = counts.iter().try_fold(1usize, |a, &c| a.checked_mul(c)).unwrap_or(usize::MAX);
+        if total > cap {
+            return Ok(Err(format!(
+                "the posterior's tails need a lattice of {} (over {ROTATED_GROWTH}x the first)",
+                counts.iter().map(|c| c.to_string()).collect::<Vec<_>>().join("x")
+            )));
+        }
+        let mut cells: Vec<Vec<i64>> = Vec::with_capacity(total);
         let mut pts: Vec<Vec<f64>> = Vec::with_capacity(total);
-        let mut cells: Vec<usize> = Vec::with_capacity(total);
-        let mut c = vec![0usize; dim];
-        for idx in 0..total {
-            let u: Vec<f64> = c.iter().map(|&ci| -k + h * ci as f64).collect();
+        let mut c = lo.clone();
+        for _ in 0..total {
+            let u: Vec<f64> = c.iter().map(|&ci| h * ci as f64).collect();
             let x: Vec<f64> = (0..dim).map(|i| mu[i] + (0..=i).map(|j| l[(i, j)] * u[j]).sum::<f64>()).collect();
             let inside = x.iter().zip(&params).all(|(v, p)| {
                 let (plo, phi) = ln_prior(p);
@@ -470,50 +505,80 @@ fn fit_rotated(model: &Model, z: &[f64], dt: f64, opt: &Options, ml: &MlFit, poi
             });
             if inside {
                 pts.push(x.iter().map(|v| v.exp()).collect());
-                cells.push(idx);
+                cells.push(c.clone());
             }
             for d in (0..dim).rev() {
                 c[d] += 1;
-                if c[d] < n {
+                if c[d] <= hi[d] {
                     break;
                 }
-                c[d] = 0;
+                c[d] = lo[d];
             }
         }
-        let hyps: Vec<crate::model::composite::StateSpace> = pts.iter().map(|p| model.state_space(p, dt)).collect();
-        let run = run_bank(model, &hyps, z, opt, &|i| pts[i].clone())?;
+        let new: Vec<usize> = (0..cells.len()).filter(|&i| !cache.contains_key(&cells[i])).collect();
+        memory::check_bytes(
+            &format!("{} grid {}", model.name(), counts.iter().map(|c| c.to_string()).collect::<Vec<_>>().join("x")),
+            new.len() as u64,
+            cb::fast::BYTES_PER_HYPOTHESIS as u64 + 8 * dim as u64 + 16,
+            opt.backend.name(),
+            n_valid * 8,
+        )?;
+        if !new.is_empty() {
+            let hyps: Vec<crate::model::composite::StateSpace> = new.iter().map(|&i| model.state_space(&pts[i], dt)).collect();
+            let run = run_bank(model, &hyps, z, opt, &|i| pts[new[i]].clone())?;
+            for (&i, &v) in new.iter().zip(&run.log_likelihood) {
+                cache.insert(cells[i].clone(), v);
+            }
+            hyps_run += hyps.len();
+            bank_seconds += run.seconds;
+            engine = run.engine;
+        }
         runs += 1;
-        hyps_run += hyps.len();
-        bank_seconds += run.seconds;
-        let ll = &run.log_likelihood;
+        let ll: Vec<f64> = cells.iter().map(|c| cache[c]).collect();
         let (map, max) = ll.iter().enumerate().fold((0, f64::NEG_INFINITY), |(bi, bv), (i, &v)| if v > bv { (i, v) } else { (bi, bv) });
         let mut w: Vec<f64> = ll.iter().map(|v| (v - max).exp()).collect();
         let tot: f64 = w.iter().sum();
         w.iter_mut().for_each(|x| *x /= tot);
         // mass per u-slice, for the shell test
-        let mut slices = vec![vec![0.0; n]; dim];
-        for (&cell, &wi) in cells.iter().zip(&w) {
-            let mut r = cell;
-            for d in (0..dim).rev() {
-                slices[d][r % n] += wi;
-                r /= n;
+        let mut slices: Vec<Vec<f64>> = counts.iter().map(|&c| vec![0.0; c]).collect();
+        for (cell, &wi) in cells.iter().zip(&w) {
+            for d in 0..dim {
+                slices[d][(cell[d] - lo[d]) as usize] += wi;
             }
         }
-        let on_shell: Vec<usize> = (0..dim)
-            .filter(|&d| {
+        // each outer slice's mass relative to its axis' peak slice
+        let shell: Vec<(f64, f64)> = (0..dim)
+            .map(|d| {
                 let peak = slices[d].iter().cloned().fold(0.0, f64::max);
-                slices[d][0] > EDGE * peak || slices[d][n - 1] > EDGE * peak
+                (slices[d][0] / peak, slices[d][counts[d] - 1] / peak)
             })
             .collect();
-        if !on_shell.is_empty() && runs == 1 {
-            k *= 1.5;
-            how.push(format!("run 1: mass on the outer shell along {} principal axes: +-{k:.2} sigmas", on_shell.len()));
+        let grown: Vec<String> = shell
+            .iter()
+            .enumerate()
+            .flat_map(|(d, &(a, b))| [(a > EDGE).then(|| format!("-u{}", d + 1)), (b > EDGE).then(|| format!("+u{}", d + 1))])
+            .flatten()
+            .collect();
+        if !grown.is_empty() && runs < ROTATED_RUNS {
+            for (d, &(a, b)) in shell.iter().enumerate() {
+                if a > EDGE {
+                    lo[d] *= 2;
+                }
+                if b > EDGE {
+                    hi[d] *= 2;
+                }
+            }
+            how.push(format!("run {runs}: mass on the outer shell, reach doubled along {}", grown.join(" ")));
             continue;
         }
-        if !on_shell.is_empty() {
-            // not the near-Gaussian posterior this layout assumes
-            return Ok(None);
+        // the run budget spent: a tail cut at under ROTATED_TAIL of the peak slice is kept (and named);
+        // more, and the posterior is not the near-Gaussian one this layout assumes
+        let worst = shell.iter().enumerate().map(|(d, &(a, b))| (d, a.max(b))).fold((0, 0.0), |m, x| if x.1 > m.1 { x } else { m });
+        if worst.1 > ROTATED_TAIL {
+            return Ok(Err(format!("mass on the outer shell after {runs} runs ({:.1e} of the peak along u{})", worst.1, worst.0 + 1)));
         }
+        let tail_cut =
+            (worst.1 > EDGE).then(|| format!("posterior tail cut at {:.1e} of the peak along principal axis u{}", worst.1, worst.0 + 1));
         let ln_prior_w: f64 = params.iter().map(|p| ln_prior(p).1 - ln_prior(p).0).map(f64::ln).sum();
         let ln_evidence = max + tot.ln() + dim as f64 * h.ln() + ln_det_l - ln_prior_w;
         // moments, correlations, binned marginals
@@ -523,8 +588,11 @@ fn fit_rotated(model: &Model, z: &[f64], dt: f64, opt: &Options, ml: &MlFit, poi
             (0..dim).map(|d| lnx.iter().zip(&w).map(|(x, wi)| wi * (x[d] - m1[d]).powi(2)).sum::<f64>().sqrt()).collect();
         // the layout assumes the posterior is near the CRB's Gaussian: its spread within a factor 2 of
         // the CRB on every parameter, else the axis-aligned grid (which adapts to any shape) takes over
-        if (0..dim).any(|d| !(ln_sd_post[d] > 0.5 * sd[d] && ln_sd_post[d] < 2.0 * sd[d])) {
-            return Ok(None);
+        if let Some(d) = (0..dim).find(|&d| !(ln_sd_post[d] > 0.5 * sd[d] && ln_sd_post[d] < 2.0 * sd[d])) {
+            return Ok(Err(format!(
+                "{}'s posterior spread in ln theta {:.3} is not within a factor 2 of its CRB {:.3}",
+                params[d].name, ln_sd_post[d], sd[d]
+            )));
         }
         let ln_corr: Vec<Vec<f64>> = (0..dim)
             .map(|i| {
@@ -536,7 +604,13 @@ fn fit_rotated(model: &Model, z: &[f64], dt: f64, opt: &Options, ml: &MlFit, poi
                     .collect()
             })
             .collect();
-        let bins: Vec<(f64, f64)> = (0..dim).map(|d| (mu[d] - k * sd[d], (2.0 * k * sd[d]) / ROTATED_BINS as f64)).collect();
+        // the marginal histograms span the hypotheses' range in each ln theta
+        let bins: Vec<(f64, f64)> = (0..dim)
+            .map(|d| {
+                let (a, b) = lnx.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), x| (a.min(x[d]), b.max(x[d])));
+                (a, ((b - a) / ROTATED_BINS as f64).max(1e-12))
+            })
+            .collect();
         let bin_of = |d: usize, x: f64| (((x - bins[d].0) / bins[d].1).floor().max(0.0) as usize).min(ROTATED_BINS - 1);
         let post: Vec<ParamPosterior> = params
             .iter()
@@ -553,6 +627,8 @@ fn fit_rotated(model: &Model, z: &[f64], dt: f64, opt: &Options, ml: &MlFit, poi
                     param: p.clone(),
                     mean,
                     std: var.sqrt(),
+                    ln_mean: m1[d],
+                    ln_std: ln_sd_post[d],
                     map: pts[map][d],
                     lo: quantile(&axis, &marg, 0.025),
                     hi: quantile(&axis, &marg, 0.975),
@@ -572,10 +648,19 @@ fn fit_rotated(model: &Model, z: &[f64], dt: f64, opt: &Options, ml: &MlFit, poi
             }
             (bi, bj, m2)
         });
-        return Ok(Some(ModelFit {
+        return Ok(Ok(ModelFit {
             model: model.clone(),
             ml: ml.clone(),
-            layout: format!("{n}^{dim} along the CRB's principal axes, +-{k:.2} sigmas ({} inside the prior)", pts.len()),
+            layout: format!(
+                "{} along the CRB's principal axes, step {h:.3} sigmas, u in {} ({} inside the prior)",
+                if counts.iter().all(|&c| c == n) {
+                    format!("{n}^{dim}")
+                } else {
+                    counts.iter().map(|c| c.to_string()).collect::<Vec<_>>().join("x")
+                },
+                (0..dim).map(|d| format!("[{:.2}, {:.2}]", h * lo[d] as f64, h * hi[d] as f64)).collect::<Vec<_>>().join(" x "),
+                pts.len()
+            ),
             points: pts,
             grid: None,
             ln_evidence,
@@ -583,12 +668,12 @@ fn fit_rotated(model: &Model, z: &[f64], dt: f64, opt: &Options, ml: &MlFit, poi
             ln_corr,
             pair,
             weights: w,
-            engine: run.engine,
+            engine,
             bank_seconds,
             runs,
             hypotheses_run: hyps_run,
             how: how.join("; "),
-            unresolved: Vec::new(),
+            unresolved: tail_cut.into_iter().collect(),
         }));
     }
 }
@@ -599,11 +684,13 @@ fn fit_rotated(model: &Model, z: &[f64], dt: f64, opt: &Options, ml: &MlFit, poi
 /// `points` per parameter; `start`: the grid's ranges (natural units) to begin from instead of the ML
 /// +- k CRB box (the ranking pass's final grid, when the chosen model is run again finer).
 pub fn fit_model(model: &Model, z: &[f64], dt: f64, opt: &Options, ml: MlFit, points: usize, start: Option<&NdGrid>) -> Result<ModelFit> {
-    if start.is_none() {
-        if let Some(f) = fit_rotated(model, z, dt, opt, &ml, points)? {
-            return Ok(f);
-        }
-    }
+    let declined = match start {
+        None => match fit_rotated(model, z, dt, opt, &ml, points)? {
+            Ok(f) => return Ok(f),
+            Err(why) => Some(why),
+        },
+        Some(_) => None,
+    };
     let params = model.params();
     let dim = params.len();
     let ln10 = std::f64::consts::LN_10;
@@ -634,6 +721,9 @@ pub fn fit_model(model: &Model, z: &[f64], dt: f64, opt: &Options, ml: MlFit, po
         ml.ln_l,
         params.iter().zip(&ml.theta).map(|(p, v)| format!("{} {v:.3e}", p.name)).collect::<Vec<_>>().join(", ")
     )];
+    if let Some(why) = declined {
+        how.push(format!("principal-axes grid declined: {why}"));
+    }
     let (mut runs, mut hyps_run, mut bank_seconds) = (0, 0, 0.0);
     let mut engine;
     let n_valid = z.iter().filter(|v| v.is_finite()).count() as u64;
@@ -740,6 +830,8 @@ pub fn fit_model(model: &Model, z: &[f64], dt: f64, opt: &Options, ml: MlFit, po
                     param: p.clone(),
                     mean,
                     std: var.sqrt(),
+                    ln_mean: a.ln_mean[d],
+                    ln_std: a.ln_sd[d],
                     map: map_point[d],
                     lo: quantile(&axis, &marg, 0.025),
                     hi: quantile(&axis, &marg, 0.975),
@@ -981,6 +1073,7 @@ pub fn fit_json(f: &ModelFit, probability: f64, check: Option<&AllanCheck>) -> V
         "params": f.params.iter().map(|p| {
             let mut v = json!({
                 "name": p.param.name, "unit": p.param.unit, "mean": p.mean, "std": p.std, "map": p.map,
+                "ln_mean": p.ln_mean, "ln_std": p.ln_std,
                 "ci95": [p.lo, p.hi], "ml": p.ml, "crb_std": p.ml_sd, "prior_log_uniform": [p.param.prior.0, p.param.prior.1],
                 "grid": [p.axis[0], p.axis[p.axis.len() - 1], p.axis.len()],
             });
@@ -1262,6 +1355,44 @@ mod tests {
     /// A grid started far too narrow is widened (x3 per run) but still cuts the posterior when the run
     /// budget is spent: the parameter is reported as cut, the model as not all identified, and the
     /// unresolved list names it; from a grid that holds the posterior the same model is identified.
+    /// A posterior with a long tail along one principal axis (wn+rw on 50 s, where a smaller Q trades
+    /// against R): the rotated lattice doubles its reach on that side only, and its evidence and
+    /// ln-theta moments equal a fine 400^2 integral over everything the lattice covered and more.
+    #[test]
+    fn a_grown_lattice_follows_a_tail_and_keeps_the_evidence() {
+        let m = Model::paper();
+        let z = simulate_axis(&m, &[1e-4, 1e-9], 0.01, 5_000, 3, 0);
+        let opt = Options { backend: Backend::Cpu, p0: 1e-2, points: None, progress: false };
+        let ml = ml_fit(&m, &z, 0.01, 1e-2, false);
+        let fit = fit_model(&m, &z, 0.01, &opt, ml.clone(), 9, None).unwrap();
+        assert!(fit.layout.contains("principal axes") && !fit.layout.starts_with("9^2"), "not grown: {}", fit.layout);
+        assert!(fit.how.contains("reach doubled"), "{}", fit.how);
+        let params = m.params();
+        // the fine grid: the lattice's extent in each ln theta and two CRB sigmas beyond, inside the prior
+        let ranges: Vec<(f64, f64)> = (0..2)
+            .map(|d| {
+                let (a, b) = fit.points.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), p| (a.min(p[d].ln()), b.max(p[d].ln())));
+                let (plo, phi) = ln_prior(&params[d]);
+                ((a - 2.0 * ml.ln_sd[d]).max(plo).exp(), (b + 2.0 * ml.ln_sd[d]).min(phi).exp())
+            })
+            .collect();
+        let g = NdGrid::log_spaced(&ranges, &[400, 400]).unwrap();
+        let ll = cb::run(Backend::Cpu, &m, &g, &z, 0.01, 1e-2, &|_| {}).unwrap().log_likelihood;
+        let a = analyse(&g, &ll);
+        let fine = a.ln_sum + (0..2).map(|d| (g.ln_step(d) / (ln_prior(&params[d]).1 - ln_prior(&params[d]).0)).ln()).sum::<f64>();
+        assert!((fit.ln_evidence - fine).abs() < 0.02, "grown lattice ln Z {} vs fine {}", fit.ln_evidence, fine);
+        for (d, p) in fit.params.iter().enumerate() {
+            assert!(
+                (p.ln_mean - a.ln_mean[d]).abs() < 0.05 * a.ln_sd[d],
+                "{}: ln mean {} vs fine {}",
+                p.param.name,
+                p.ln_mean,
+                a.ln_mean[d]
+            );
+            assert!((p.ln_std / a.ln_sd[d] - 1.0).abs() < 0.05, "{}: ln sd {} vs fine {}", p.param.name, p.ln_std, a.ln_sd[d]);
+        }
+    }
+
     #[test]
     fn a_posterior_cut_by_the_grid_is_not_called_identified() {
         let m = Model::paper();
