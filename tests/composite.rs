@@ -114,6 +114,9 @@ fn monte_carlo() {
     let (mut chosen_ok, mut evidence_ok) = (0, 0);
     let mut err2 = [0.0f64; 4];
     let mut spread = [0.0f64; 4];
+    // the same in ln theta (printed, not asserted): the scale on which the prior is uniform
+    let mut err2_ln = [0.0f64; 4];
+    let mut spread_ln = [0.0f64; 4];
     let mut cnt = 0.0;
     for seed in first..first + seeds {
         let t0 = std::time::Instant::now();
@@ -130,6 +133,8 @@ fn monte_carlo() {
             for (d, p) in f.params.iter().enumerate() {
                 err2[d] += (p.mean - theta[d]).powi(2);
                 spread[d] += p.std;
+                err2_ln[d] += (p.ln_mean - theta[d].ln()).powi(2);
+                spread_ln[d] += p.ln_std;
                 line += &format!(", {} {:+.2} sd", p.param.name, (p.mean - theta[d]) / p.std);
             }
         }
@@ -163,7 +168,12 @@ fn monte_carlo() {
     eprintln!("true model chosen in {chosen_ok}/{seeds} seeds; highest evidence in {evidence_ok}/{seeds}");
     for d in 0..4 {
         let (rms, sd) = ((err2[d] / cnt).sqrt(), spread[d] / cnt);
-        eprintln!("parameter {d}: RMS error {rms:.3e}, mean posterior sd {sd:.3e}, ratio {:.3}", rms / sd);
+        let (rms_ln, sd_ln) = ((err2_ln[d] / cnt).sqrt(), spread_ln[d] / cnt);
+        eprintln!(
+            "parameter {d}: RMS error {rms:.3e}, mean posterior sd {sd:.3e}, ratio {:.3}; in ln theta: RMS {rms_ln:.3}, mean sd {sd_ln:.3}, ratio {:.3}",
+            rms / sd,
+            rms_ln / sd_ln
+        );
     }
     assert!(chosen_ok as f64 >= 0.9 * seeds as f64, "true model chosen in {chosen_ok}/{seeds}");
     for d in 0..4 {
