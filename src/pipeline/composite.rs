@@ -486,12 +486,10 @@ fn fit_rotated(
             return Ok(Err(format!("ML +-{k:.2} CRB sigmas reaches outside the prior")));
         }
         let counts: Vec<usize> = (0..dim).map(|d| (hi[d] - lo[d] + 1) as usize).collect();
+        let shape = counts.iter().map(|c| c.to_string()).collect::<Vec<_>>().join("x");
         let total = counts.iter().try_fold(1usize, |a, &c| a.checked_mul(c)).unwrap_or(usize::MAX);
         if total > cap {
-            return Ok(Err(format!(
-                "the posterior's tails need a lattice of {} (over {ROTATED_GROWTH}x the first)",
-                counts.iter().map(|c| c.to_string()).collect::<Vec<_>>().join("x")
-            )));
+            return Ok(Err(format!("the posterior's tails need a lattice of {shape} (over {ROTATED_GROWTH}x the first)")));
         }
         let mut cells: Vec<Vec<i64>> = Vec::with_capacity(total);
         let mut pts: Vec<Vec<f64>> = Vec::with_capacity(total);
@@ -517,7 +515,7 @@ fn fit_rotated(
         }
         let new: Vec<usize> = (0..cells.len()).filter(|&i| !cache.contains_key(&cells[i])).collect();
         memory::check_bytes(
-            &format!("{} grid {}", model.name(), counts.iter().map(|c| c.to_string()).collect::<Vec<_>>().join("x")),
+            &format!("{} grid {shape}", model.name()),
             new.len() as u64,
             cb::fast::BYTES_PER_HYPOTHESIS as u64 + 8 * dim as u64 + 16,
             opt.backend.name(),
@@ -653,11 +651,7 @@ fn fit_rotated(
             ml: ml.clone(),
             layout: format!(
                 "{} along the CRB's principal axes, step {h:.3} sigmas, u in {} ({} inside the prior)",
-                if counts.iter().all(|&c| c == n) {
-                    format!("{n}^{dim}")
-                } else {
-                    counts.iter().map(|c| c.to_string()).collect::<Vec<_>>().join("x")
-                },
+                if counts.iter().all(|&c| c == n) { format!("{n}^{dim}") } else { shape },
                 (0..dim).map(|d| format!("[{:.2}, {:.2}]", h * lo[d] as f64, h * hi[d] as f64)).collect::<Vec<_>>().join(" x "),
                 pts.len()
             ),
