@@ -377,7 +377,7 @@ pub struct AttitudeArgs {
 #[derive(Args, Debug)]
 pub struct BenchArgs {
     /// Bank sizes, comma-separated perfect squares.
-    #[arg(long, value_delimiter = ',', default_value = "49,1024,4096,16384,65536,262144,1048576")]
+    #[arg(long, value_delimiter = ',', value_parser = count::<u64>, default_value = "49,1024,4096,16384,65536,262144,1048576")]
     pub n: Vec<u64>,
     /// Backends, comma-separated (gpu is skipped with a note without an adapter; auto is not timed).
     #[arg(long, value_enum, value_delimiter = ',', default_value = "reference,cpu,gpu")]
@@ -400,8 +400,8 @@ pub struct BenchArgs {
     /// Seed of the benchmark data.
     #[arg(long, default_value_t = 1)]
     pub seed: u64,
-    /// Readings per run with --bank composite.
-    #[arg(long, default_value_t = 100_000)]
+    /// Readings per run with --bank composite (an integer, or one written like 1e5).
+    #[arg(long, value_parser = count::<usize>, default_value_t = 100_000)]
     pub samples: usize,
     /// Also run ../shared/peers' numpy and filterpy banks on the same N (installs them into a venv).
     #[arg(long)]
@@ -421,4 +421,34 @@ pub struct BenchArgs {
     /// Hide progress.
     #[arg(long)]
     pub quiet: bool,
+}
+
+/// A count given as an integer or in scientific notation ("1e5", "1.5e6"), which must be a whole number.
+fn count<T: TryFrom<u64>>(s: &str) -> Result<T, String> {
+    let v: u64 = match s.trim().parse::<u64>() {
+        Ok(v) => v,
+        Err(_) => {
+            let f: f64 = s.trim().parse().map_err(|_| format!("'{s}' is not a count (write 100000 or 1e5)"))?;
+            if !(f.is_finite() && f >= 0.0 && f.fract() == 0.0 && f <= 9.007_199_254_740_992e15) {
+                return Err(format!("'{s}' is not a whole, non-negative count"));
+            }
+            f as u64
+        }
+    };
+    T::try_from(v).map_err(|_| format!("'{s}' is too large"))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::count;
+
+    #[test]
+    fn counts_take_scientific_notation_and_refuse_fractions() {
+        assert_eq!(count::<usize>("100000"), Ok(100_000));
+        assert_eq!(count::<usize>("1e5"), Ok(100_000));
+        assert_eq!(count::<u64>("1.5e6"), Ok(1_500_000));
+        assert!(count::<usize>("1.5").unwrap_err().contains("whole"));
+        assert!(count::<usize>("-3").unwrap_err().contains("whole"));
+        assert!(count::<usize>("ten").unwrap_err().contains("not a count"));
+    }
 }
