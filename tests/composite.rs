@@ -166,13 +166,18 @@ fn monte_carlo() {
         }
     }
     eprintln!("true model chosen in {chosen_ok}/{seeds} seeds; highest evidence in {evidence_ok}/{seeds}");
+    // the Cramer-Rao bound at the truth (Whittle's expected information): what the posterior's spread
+    // should come to, and the floor of the estimator's scatter
+    let crb = truth.whittle_crb_ln_sd(&theta, 0.01, n).expect("the true model is identifiable");
     for d in 0..4 {
         let (rms, sd) = ((err2[d] / cnt).sqrt(), spread[d] / cnt);
         let (rms_ln, sd_ln) = ((err2_ln[d] / cnt).sqrt(), spread_ln[d] / cnt);
         eprintln!(
-            "parameter {d}: RMS error {rms:.3e}, mean posterior sd {sd:.3e}, ratio {:.3}; in ln theta: RMS {rms_ln:.3}, mean sd {sd_ln:.3}, ratio {:.3}",
+            "parameter {d}: RMS error {rms:.3e}, mean posterior sd {sd:.3e}, ratio {:.3}; in ln theta: RMS {rms_ln:.3}, mean sd {sd_ln:.3}, ratio {:.3}, CRB at the truth {:.3} (RMS / CRB {:.3})",
             rms / sd,
-            rms_ln / sd_ln
+            rms_ln / sd_ln,
+            crb[d],
+            rms_ln / crb[d]
         );
     }
     assert!(chosen_ok as f64 >= 0.9 * seeds as f64, "true model chosen in {chosen_ok}/{seeds}");

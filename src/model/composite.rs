@@ -209,6 +209,90 @@ impl Model {
         }
         v
     }
+
+    /// Spectral density of the differenced reading d[k] = z[k] - z[k-1] at angular frequency `omega`
+    /// [rad/sample], normalised so that Cov(d[k], d[k+l]) = (1/2 pi) int_{-pi}^{pi} S(w) e^{i l w} dw
+    /// [(rad/s)^2]. Differencing removes the constant bias and makes the random walk white, so every
+    /// catalogue model is stationary there: S = Q + |1 - e^{-iw}|^2 (R + sum_gm sigma^2 (1 - phi^2) /
+    /// |1 - phi e^{-iw}|^2 + Qn |1 - e^{-iw}|^2).
+    pub fn differenced_spectrum(&self, theta: &[f64], dt: f64, omega: f64) -> f64 {
+        // |1 - e^{-iw}|^2 = 4 sin^2(w/2) and |1 - phi e^{-iw}|^2 = (1 - phi)^2 + phi 4 sin^2(w/2), both
+        // without cancellation near w = 0 and phi = 1
+        let d2 = 4.0 * (0.5 * omega).sin().powi(2);
+        let (mut flat, mut white) = (0.0, 0.0);
+        let mut i = 0;
+        for c in &self.components {
+            match c {
+                Component::Wn => {
+                    flat += theta[i];
+                    i += 1;
+                }
+                Component::Rw => {
+                    white += theta[i];
+                    i += 1;
+                }
+                Component::Gm => {
+                    let (var, tau) = (theta[i], theta[i + 1]);
+                    let one_minus_phi = -(-dt / tau).exp_m1();
+                    let phi = 1.0 - one_minus_phi;
+                    flat += var * -(-2.0 * dt / tau).exp_m1() / (one_minus_phi * one_minus_phi + phi * d2);
+                    i += 2;
+                }
+                Component::Qn => {
+                    flat += theta[i] * d2;
+                    i += 1;
+                }
+            }
+        }
+        white + d2 * flat
+    }
+
+    /// Expected (Fisher) information about ln theta in `n` readings, by Whittle's approximation on the
+    /// differenced readings (Whittle 1953; Brockwell and Davis, *Time Series: Theory and Methods*, 2nd
+    /// ed., sec. 10.8): I_ab = 1/2 sum_j d(ln S)/d(ln theta_a) d(ln S)/d(ln theta_b) over the Fourier
+    /// frequencies w_j = 2 pi j / (n - 1) of the n - 1 differences. It differs from the exact
+    /// information by O(1) edge terms against O(n); its inverse is the Cramer-Rao bound the bank's
+    /// posterior spread is compared with (the derivatives by central differences of step 1e-5 in
+    /// ln theta, relative error ~1e-10).
+    pub fn whittle_information(&self, theta: &[f64], dt: f64, n: usize) -> nalgebra::DMatrix<f64> {
+        let dim = theta.len();
+        let m = n.saturating_sub(1).max(1);
+        let h = 1e-5_f64;
+        let shifted: Vec<(Vec<f64>, Vec<f64>)> = (0..dim)
+            .map(|a| {
+                let (mut up, mut dn) = (theta.to_vec(), theta.to_vec());
+                up[a] *= h.exp();
+                dn[a] *= (-h).exp();
+                (up, dn)
+            })
+            .collect();
+        let mut info = nalgebra::DMatrix::<f64>::zeros(dim, dim);
+        let mut g = vec![0.0; dim];
+        for j in 0..m {
+            let w = 2.0 * std::f64::consts::PI * j as f64 / m as f64;
+            for (a, (up, dn)) in shifted.iter().enumerate() {
+                g[a] = (self.differenced_spectrum(up, dt, w).ln() - self.differenced_spectrum(dn, dt, w).ln()) / (2.0 * h);
+            }
+            for a in 0..dim {
+                for b in 0..=a {
+                    info[(a, b)] += 0.5 * g[a] * g[b];
+                }
+            }
+        }
+        for a in 0..dim {
+            for b in 0..a {
+                info[(b, a)] = info[(a, b)];
+            }
+        }
+        info
+    }
+
+    /// Cramer-Rao standard deviations of ln theta from [`Model::whittle_information`], or `None` where
+    /// the information is not positive definite (a component the record cannot see).
+    pub fn whittle_crb_ln_sd(&self, theta: &[f64], dt: f64, n: usize) -> Option<Vec<f64>> {
+        let inv = self.whittle_information(theta, dt, n).cholesky()?.inverse();
+        Some((0..theta.len()).map(|a| inv[(a, a)].sqrt()).collect())
+    }
 }
 
 impl fmt::Display for Model {
@@ -294,6 +378,71 @@ mod tests {
             let c: f64 = (0..n - l).map(|k| (z[k] - mean) * (z[k + l] - mean)).sum::<f64>() / (n - l) as f64;
             let want = m.stationary_autocov(&theta, 0.01, l);
             assert!((c - want).abs() < 0.01 * var0, "lag {l}: {c} vs {want}");
+        }
+    }
+
+    /// Autocovariance of the differenced reading from [`Model::stationary_autocov`] (which the test above
+    /// ties to the simulator): 2 g(l) - g(l - 1) - g(l + 1), plus the random walk's Q at lag 0.
+    fn differenced_autocov(m: &Model, theta: &[f64], dt: f64, q: f64, l: usize) -> f64 {
+        let g = |k: usize| m.stationary_autocov(theta, dt, k);
+        2.0 * g(l) - g(l.abs_diff(1)) - g(l + 1) + if l == 0 { q } else { 0.0 }
+    }
+
+    /// The spectrum's inverse Fourier transform is the differenced reading's autocovariance (lags 0, 1,
+    /// 2, 7; a 2e5-point midpoint rule on a smooth periodic integrand, exact to ~1e-12 relative).
+    #[test]
+    fn differenced_spectrum_matches_autocovariance() {
+        let m = Model::parse("wn+rw+gm+qn").unwrap();
+        let theta = [1.0, 1e-3, 0.5, 0.04, 0.3];
+        let dt = 0.01;
+        let k = 200_000;
+        for l in [0usize, 1, 2, 7] {
+            let s: f64 = (0..k)
+                .map(|j| {
+                    let w = -std::f64::consts::PI + 2.0 * std::f64::consts::PI * (j as f64 + 0.5) / k as f64;
+                    m.differenced_spectrum(&theta, dt, w) * (l as f64 * w).cos()
+                })
+                .sum::<f64>()
+                / k as f64;
+            let want = differenced_autocov(&m, &theta, dt, theta[1], l);
+            assert!((s - want).abs() < 1e-9 * differenced_autocov(&m, &theta, dt, theta[1], 0), "lag {l}: {s} vs {want}");
+        }
+    }
+
+    /// Whittle's information against the exact information of N = 800 Gaussian differences,
+    /// I_ab = 1/2 tr(S^-1 dS/da S^-1 dS/db) with S the Toeplitz covariance (an independent route: the
+    /// autocovariance, not the spectrum). The two differ by O(1) edge terms against O(N), largest for
+    /// the parameter whose information sits in the fewest low-frequency bins (the random walk's Q):
+    /// with a Gauss-Markov tau of 8 samples and sqrt(R/Q) = 7 samples, at N = 800 the CRBs agree to
+    /// 5.5 % on Q and 2 % on the others (measured); asserted within 8 % on each.
+    #[test]
+    fn whittle_information_matches_the_exact_one() {
+        use nalgebra::DMatrix;
+        let m = Model::parse("wn+rw+gm").unwrap();
+        let theta = [1.0, 0.02, 2.0, 8.0];
+        let (dt, n) = (1.0, 800);
+        let toeplitz = |th: &[f64]| DMatrix::from_fn(n, n, |i, j| differenced_autocov(&m, th, dt, th[1], i.abs_diff(j)));
+        let s = toeplitz(&theta);
+        let lu = s.clone().lu();
+        let h = 1e-5_f64;
+        let a: Vec<DMatrix<f64>> = (0..4)
+            .map(|d| {
+                let (mut up, mut dn) = (theta.to_vec(), theta.to_vec());
+                up[d] *= h.exp();
+                dn[d] *= (-h).exp();
+                lu.solve(&((toeplitz(&up) - toeplitz(&dn)) / (2.0 * h))).unwrap()
+            })
+            .collect();
+        let exact = DMatrix::from_fn(4, 4, |i, j| 0.5 * a[i].component_mul(&a[j].transpose()).sum());
+        let crb = |info: DMatrix<f64>| {
+            let inv = info.cholesky().unwrap().inverse();
+            (0..4).map(|d| inv[(d, d)].sqrt()).collect::<Vec<_>>()
+        };
+        let want = crb(exact);
+        let got = m.whittle_crb_ln_sd(&theta, dt, n + 1).unwrap();
+        for d in 0..4 {
+            eprintln!("ln theta {d}: Whittle CRB {:.4}, exact {:.4}", got[d], want[d]);
+            assert!((got[d] / want[d] - 1.0).abs() < 0.08, "parameter {d}: Whittle {} vs exact {}", got[d], want[d]);
         }
     }
 }
