@@ -271,3 +271,64 @@ fn bench_composite_writes_its_files() {
     assert!(runs.iter().all(|r| r["hyp_steps_per_s"].as_f64().unwrap() > 0.0));
     assert_eq!(std::fs::read_to_string(out.join("composite.csv")).unwrap().lines().count(), 5);
 }
+
+/// How far the maximum-likelihood estimator is from the Cramer-Rao bound on the Monte Carlo's model
+/// (run by hand, ~11 s a seed at 1e6 readings on 2 cores):
+/// `cargo test --release --test composite -- --ignored ml_efficiency --nocapture`
+/// (MMAE_EFF_SEEDS, default 100; MMAE_EFF_FIRST, default 1; MMAE_EFF_SAMPLES, default 1e6). Per seed the
+/// exact ML fit of the true wn+rw+gm (the same values as `monte_carlo`); over the seeds, per parameter:
+/// the RMS error of ln theta_ML over the CRB at the truth (Whittle's expected information,
+/// [`Model::whittle_crb_ln_sd`]), with its 95 % range for an efficient estimator (chi-square on the
+/// seeds), and the median of the ML's own CRB (the inverse observed information, what the bank's
+/// posterior spread follows) over Whittle's at the ML point. Asserts the latter within 10 % of 1 at
+/// n >= 1e6: the likelihood's curvature is the expected information's, so the posterior's width is the
+/// bound's (what the estimator's scatter does beyond it is what this test prints).
+#[test]
+#[ignore]
+fn ml_efficiency() {
+    use mmae::pipeline::composite::ml_fit;
+    let var = |k: &str, d: f64| std::env::var(k).ok().and_then(|v| v.parse::<f64>().ok()).unwrap_or(d);
+    let (seeds, first, n) = (var("MMAE_EFF_SEEDS", 100.0) as u64, var("MMAE_EFF_FIRST", 1.0) as u64, var("MMAE_EFF_SAMPLES", 1e6) as usize);
+    let truth = Model::parse("wn+rw+gm").unwrap();
+    let theta = [4e-5, 1e-11, 1e-7, 20.0];
+    let crb = truth.whittle_crb_ln_sd(&theta, 0.01, n).expect("identifiable");
+    let mut err2 = [0.0f64; 4];
+    let mut curvature: Vec<Vec<f64>> = vec![Vec::new(); 4];
+    for seed in first..first + seeds {
+        let z = simulate_axis(&truth, &theta, 0.01, n, seed, 0);
+        let ml = ml_fit(&truth, &z, 0.01, 1e-2, false);
+        let at_ml = truth.whittle_crb_ln_sd(&ml.theta, 0.01, n).expect("identifiable at the ML point");
+        let mut line = format!("seed {seed} ({:.1} s):", ml.seconds);
+        for d in 0..4 {
+            let e = (ml.theta[d].ln() - theta[d].ln()) / crb[d];
+            err2[d] += e * e;
+            curvature[d].push(ml.ln_sd[d] / at_ml[d]);
+            line += &format!(" {} {e:+.2} CRB (own CRB / Whittle's {:.3})", truth.params()[d].name, ml.ln_sd[d] / at_ml[d]);
+        }
+        eprintln!("{line}");
+    }
+    // an efficient, unbiased estimator: sum of e^2 ~ chi-square(seeds), so RMS in
+    // sqrt(chi2_{0.025, 0.975} / seeds) ~ 1 -+ 1.96 / sqrt(2 seeds)
+    let half = 1.96 / (2.0 * seeds as f64).sqrt();
+    eprintln!(
+        "n = {n}, {seeds} seeds; CRB at the truth (ln theta): {crb:.4?}; an efficient estimator's RMS / CRB in {:.2}-{:.2} (95 %)",
+        1.0 - half,
+        1.0 + half
+    );
+    for d in 0..4 {
+        curvature[d].sort_by(f64::total_cmp);
+        let median = curvature[d][curvature[d].len() / 2];
+        eprintln!(
+            "  {}: RMS error / CRB {:.3}; median own CRB / Whittle's at the ML point {median:.3}",
+            truth.params()[d].name,
+            (err2[d] / seeds as f64).sqrt()
+        );
+        if n >= 1_000_000 {
+            assert!(
+                (median - 1.0).abs() < 0.10,
+                "{}: the ML's curvature is {median} of the expected information's",
+                truth.params()[d].name
+            );
+        }
+    }
+}

@@ -73,6 +73,11 @@ pub const STRONG_EVIDENCE: f64 = 2.995_732_273_553_991;
 /// evidence, the chosen one again at [`GRID_BUDGET`] for its posterior.
 pub const RANK_BUDGET: usize = 4096;
 
+/// How far below the best ranking evidence (beyond [`STRONG_EVIDENCE`]) a candidate whose ranking grid
+/// left something unresolved is still run again at the final budget before the choice ([`select`]): the
+/// ranking quadrature's error on such grids, measured up to ~3 nats.
+pub const RANK_SLACK: f64 = STRONG_EVIDENCE;
+
 /// Points per parameter for a `dim`-parameter model within `budget` hypotheses: floor(budget^(1/dim)),
 /// 4..=64 (for GRID_BUDGET 64 x 64 for the paper's model, 40^3, 16^4, 9^5, 6^6; for RANK_BUDGET 64,
 /// 16, 8, 5, 4).
@@ -423,6 +428,21 @@ const ROTATED_GROWTH: usize = 6;
 /// out), where the axis-aligned fallback on such a ridge can collapse a parameter onto one cell.
 const ROTATED_TAIL: f64 = 1e-2;
 
+/// Why [`fit_rotated`] gave the fit to the axis-aligned grid, and what its runs cost until then (counted
+/// in the fallback's totals).
+struct Declined {
+    why: String,
+    runs: usize,
+    hypotheses_run: usize,
+    bank_seconds: f64,
+}
+
+impl Declined {
+    fn before_a_run(why: &str) -> Declined {
+        Declined { why: why.into(), runs: 0, hypotheses_run: 0, bank_seconds: 0.0 }
+    }
+}
+
 /// The bank on a grid along the posterior's principal axes: hypotheses ln theta = ln theta_ML + L u,
 /// L L' the Cramer-Rao covariance of ln theta, u on a regular lattice of `points` per axis over +-k
 /// (k = K_SIGMA + 1/2; each side of an axis whose outer slice still holds mass doubles its reach at the
@@ -444,12 +464,12 @@ fn fit_rotated(
     opt: &Options,
     ml: &MlFit,
     points: usize,
-) -> Result<std::result::Result<ModelFit, String>> {
+) -> Result<std::result::Result<ModelFit, Declined>> {
     let params = model.params();
     let dim = params.len();
-    let Some(cov) = &ml.ln_cov else { return Ok(Err("the ML point's information is not positive definite".into())) };
+    let Some(cov) = &ml.ln_cov else { return Ok(Err(Declined::before_a_run("the ML point's information is not positive definite"))) };
     let cm = nalgebra::DMatrix::from_fn(dim, dim, |i, j| cov[i][j]);
-    let Some(ch) = cm.cholesky() else { return Ok(Err("the CRB covariance has no Cholesky factor".into())) };
+    let Some(ch) = cm.cholesky() else { return Ok(Err(Declined::before_a_run("the CRB covariance has no Cholesky factor"))) };
     let l = ch.l();
     let ln_det_l: f64 = (0..dim).map(|d| l[(d, d)].ln()).sum();
     let mu: Vec<f64> = ml.theta.iter().map(|v| v.ln()).collect();
@@ -483,13 +503,15 @@ fn fit_rotated(
     loop {
         let k = h * (0..dim).map(|d| lo[d].abs().max(hi[d]) as f64).fold(0.0, f64::max);
         if !inside_box(k) {
-            return Ok(Err(format!("ML +-{k:.2} CRB sigmas reaches outside the prior")));
+            let why = format!("ML +-{k:.2} CRB sigmas reaches outside the prior");
+            return Ok(Err(Declined { why, runs, hypotheses_run: hyps_run, bank_seconds }));
         }
         let counts: Vec<usize> = (0..dim).map(|d| (hi[d] - lo[d] + 1) as usize).collect();
         let shape = counts.iter().map(|c| c.to_string()).collect::<Vec<_>>().join("x");
         let total = counts.iter().try_fold(1usize, |a, &c| a.checked_mul(c)).unwrap_or(usize::MAX);
         if total > cap {
-            return Ok(Err(format!("the posterior's tails need a lattice of {shape} (over {ROTATED_GROWTH}x the first)")));
+            let why = format!("the posterior's tails need a lattice of {shape} (over {ROTATED_GROWTH}x the first)");
+            return Ok(Err(Declined { why, runs, hypotheses_run: hyps_run, bank_seconds }));
         }
         let mut cells: Vec<Vec<i64>> = Vec::with_capacity(total);
         let mut pts: Vec<Vec<f64>> = Vec::with_capacity(total);
@@ -573,7 +595,8 @@ fn fit_rotated(
         // more, and the posterior is not the near-Gaussian one this layout assumes
         let worst = shell.iter().enumerate().map(|(d, &(a, b))| (d, a.max(b))).fold((0, 0.0), |m, x| if x.1 > m.1 { x } else { m });
         if worst.1 > ROTATED_TAIL {
-            return Ok(Err(format!("mass on the outer shell after {runs} runs ({:.1e} of the peak along u{})", worst.1, worst.0 + 1)));
+            let why = format!("mass on the outer shell after {runs} runs ({:.1e} of the peak along u{})", worst.1, worst.0 + 1);
+            return Ok(Err(Declined { why, runs, hypotheses_run: hyps_run, bank_seconds }));
         }
         let tail_cut =
             (worst.1 > EDGE).then(|| format!("posterior tail cut at {:.1e} of the peak along principal axis u{}", worst.1, worst.0 + 1));
@@ -587,10 +610,11 @@ fn fit_rotated(
         // the layout assumes the posterior is near the CRB's Gaussian: its spread within a factor 2 of
         // the CRB on every parameter, else the axis-aligned grid (which adapts to any shape) takes over
         if let Some(d) = (0..dim).find(|&d| !(ln_sd_post[d] > 0.5 * sd[d] && ln_sd_post[d] < 2.0 * sd[d])) {
-            return Ok(Err(format!(
+            let why = format!(
                 "{}'s posterior spread in ln theta {:.3} is not within a factor 2 of its CRB {:.3}",
                 params[d].name, ln_sd_post[d], sd[d]
-            )));
+            );
+            return Ok(Err(Declined { why, runs, hypotheses_run: hyps_run, bank_seconds }));
         }
         let ln_corr: Vec<Vec<f64>> = (0..dim)
             .map(|i| {
@@ -681,7 +705,7 @@ pub fn fit_model(model: &Model, z: &[f64], dt: f64, opt: &Options, ml: MlFit, po
     let declined = match start {
         None => match fit_rotated(model, z, dt, opt, &ml, points)? {
             Ok(f) => return Ok(f),
-            Err(why) => Some(why),
+            Err(d) => Some(d),
         },
         Some(_) => None,
     };
@@ -715,8 +739,11 @@ pub fn fit_model(model: &Model, z: &[f64], dt: f64, opt: &Options, ml: MlFit, po
         ml.ln_l,
         params.iter().zip(&ml.theta).map(|(p, v)| format!("{} {v:.3e}", p.name)).collect::<Vec<_>>().join(", ")
     )];
-    if let Some(why) = declined {
-        how.push(format!("principal-axes grid declined: {why}"));
+    // the declined principal-axes runs count in the totals, not in this grid's MAX_RUNS
+    let mut spent = (0, 0, 0.0);
+    if let Some(d) = declined {
+        how.push(format!("principal-axes grid declined: {}", d.why));
+        spent = (d.runs, d.hypotheses_run, d.bank_seconds);
     }
     let (mut runs, mut hyps_run, mut bank_seconds) = (0, 0, 0.0);
     let mut engine;
@@ -859,9 +886,9 @@ pub fn fit_model(model: &Model, z: &[f64], dt: f64, opt: &Options, ml: MlFit, po
             pair,
             weights: a.weights,
             engine,
-            bank_seconds,
-            runs,
-            hypotheses_run: hyps_run,
+            bank_seconds: bank_seconds + spent.2,
+            runs: runs + spent.0,
+            hypotheses_run: hyps_run + spent.1,
             how: how.join("; "),
             unresolved,
         });
@@ -920,6 +947,57 @@ pub fn select(models: &[Model], forced: Option<&Model>, z: &[f64], dt: f64, opt:
         }
         cands.push(Candidate { model, ml, fit, probability: 0.0 });
     }
+    // contenders whose ranking grid left something unresolved (cut, or under three grid steps) are run
+    // again at the final budget before the choice: such a grid's evidence is a coarse quadrature, off
+    // by up to ~3 nats on 5-parameter models (session 7: seeds 3 and 28 of the Monte Carlo chose
+    // wn+gm+gm on a ranking ln Z that its own final pass came 1.4-2.8 nats below); repeated until
+    // every unresolved candidate within STRONG_EVIDENCE + RANK_SLACK of the best has been refined
+    let final_points = |m: &Model| opt.points.unwrap_or_else(|| default_points(m.dim(), GRID_BUDGET));
+    let mut refined = vec![false; cands.len()];
+    let refine = |c: &mut Candidate| -> Result<()> {
+        let coarse = c.fit.take().expect("a refined candidate was run");
+        let mut fine = fit_model(&c.model, z, dt, opt, c.ml.clone(), final_points(&c.model), coarse.grid.as_ref())?;
+        fine.how = format!(
+            "ranking pass: {} ({} hypotheses, ln Z {:.3}); final pass: {}",
+            coarse.how,
+            coarse.points.len(),
+            coarse.ln_evidence,
+            fine.how
+        );
+        fine.runs += coarse.runs;
+        fine.hypotheses_run += coarse.hypotheses_run;
+        fine.bank_seconds += coarse.bank_seconds;
+        c.fit = Some(fine);
+        Ok(())
+    };
+    loop {
+        let best = cands.iter().filter_map(|c| c.fit.as_ref().map(|f| f.ln_evidence)).fold(f64::NEG_INFINITY, f64::max);
+        // a model skipped against a ranking evidence that refinement has since lowered is run after all
+        let skipped: Vec<usize> = (0..cands.len()).filter(|&i| cands[i].fit.is_none() && cands[i].ml.ln_l >= best).collect();
+        for &i in &skipped {
+            let c = &mut cands[i];
+            c.fit = Some(fit_model(&c.model, z, dt, opt, c.ml.clone(), default_points(c.model.dim(), RANK_BUDGET), None)?);
+        }
+        if !skipped.is_empty() {
+            continue;
+        }
+        let todo: Vec<usize> = (0..cands.len())
+            .filter(|&i| {
+                !refined[i]
+                    && cands[i]
+                        .fit
+                        .as_ref()
+                        .is_some_and(|f| !f.unresolved.is_empty() && f.ln_evidence >= best - STRONG_EVIDENCE - RANK_SLACK)
+            })
+            .collect();
+        if todo.is_empty() {
+            break;
+        }
+        for i in todo {
+            refine(&mut cands[i])?;
+            refined[i] = true;
+        }
+    }
     let by_evidence = |ok: &dyn Fn(&ModelFit) -> bool| {
         (0..cands.len())
             .filter(|&i| cands[i].fit.as_ref().is_some_and(ok))
@@ -940,22 +1018,10 @@ pub fn select(models: &[Model], forced: Option<&Model>, z: &[f64], dt: f64, opt:
             })
             .unwrap_or(evidence_best),
     };
-    // the chosen model again on the fine grid, from the ranking pass's final ranges
-    let c = &mut cands[chosen];
-    let coarse = c.fit.take().expect("the chosen model was run");
-    let points = opt.points.unwrap_or_else(|| default_points(c.model.dim(), GRID_BUDGET));
-    let mut fine = fit_model(&c.model, z, dt, opt, c.ml.clone(), points, coarse.grid.as_ref())?;
-    fine.how = format!(
-        "ranking pass: {} ({} hypotheses, ln Z {:.3}); final pass: {}",
-        coarse.how,
-        coarse.points.len(),
-        coarse.ln_evidence,
-        fine.how
-    );
-    fine.runs += coarse.runs;
-    fine.hypotheses_run += coarse.hypotheses_run;
-    fine.bank_seconds += coarse.bank_seconds;
-    c.fit = Some(fine);
+    // the chosen model again on the fine grid, from the ranking pass's final ranges (unless refined)
+    if !refined[chosen] {
+        refine(&mut cands[chosen])?;
+    }
     let lse = {
         let zs: Vec<f64> = cands.iter().filter_map(|c| c.fit.as_ref().map(|f| f.ln_evidence)).collect();
         let m = zs.iter().cloned().fold(f64::NEG_INFINITY, f64::max);
