@@ -86,7 +86,8 @@ fn auto_chooses_the_true_model_and_covers_the_truth() {
     assert!((total - 1.0).abs() < 1e-9, "probabilities of the run models sum to {total}");
 }
 
-/// Monte Carlo of issue 11's target (run by hand, 1.5-11 minutes per seed on 2 cores, 98 minutes for 30):
+/// Monte Carlo of issue 11's target (run by hand: 3.5-20 minutes per seed on 2 cores since contenders are
+/// refined before the choice, about 3.5 hours for 30):
 /// `cargo test --release --test composite -- --ignored monte_carlo --nocapture`
 /// (MMAE_MC_SEEDS, default 30; MMAE_MC_FIRST, the first seed, default 1; MMAE_MC_SAMPLES, default 1e6). wn+rw+gm at 100 Hz with R 4e-5
 /// (N 2.2 deg/sqrt(h), the ADIS16405's), Q 1e-11 (K 390 deg/h/sqrt(h)) and a Gauss-Markov term of
@@ -275,8 +276,9 @@ fn bench_composite_writes_its_files() {
 /// How far the maximum-likelihood estimator is from the Cramer-Rao bound on the Monte Carlo's model
 /// (run by hand, ~11 s a seed at 1e6 readings on 2 cores):
 /// `cargo test --release --test composite -- --ignored ml_efficiency --nocapture`
-/// (MMAE_EFF_SEEDS, default 100; MMAE_EFF_FIRST, default 1; MMAE_EFF_SAMPLES, default 1e6). Per seed the
-/// exact ML fit of the true wn+rw+gm (the same values as `monte_carlo`); over the seeds, per parameter:
+/// (MMAE_EFF_SEEDS, default 100; MMAE_EFF_FIRST, default 1; MMAE_EFF_SAMPLES, default 1e6; MMAE_EFF_THETA,
+/// the wn+rw+gm values R,Q,var,tau at 100 Hz, default `monte_carlo`'s 4e-5,1e-11,1e-7,20). Per seed the
+/// exact ML fit of the true wn+rw+gm; over the seeds, per parameter:
 /// the RMS error of ln theta_ML over the CRB at the truth (Whittle's expected information,
 /// [`Model::whittle_crb_ln_sd`]), with its 95 % range for an efficient estimator (chi-square on the
 /// seeds), and the median of the ML's own CRB (the inverse observed information, what the bank's
@@ -290,7 +292,11 @@ fn ml_efficiency() {
     let var = |k: &str, d: f64| std::env::var(k).ok().and_then(|v| v.parse::<f64>().ok()).unwrap_or(d);
     let (seeds, first, n) = (var("MMAE_EFF_SEEDS", 100.0) as u64, var("MMAE_EFF_FIRST", 1.0) as u64, var("MMAE_EFF_SAMPLES", 1e6) as usize);
     let truth = Model::parse("wn+rw+gm").unwrap();
-    let theta = [4e-5, 1e-11, 1e-7, 20.0];
+    let theta: Vec<f64> = std::env::var("MMAE_EFF_THETA")
+        .ok()
+        .map(|v| v.split(',').map(|x| x.trim().parse::<f64>().expect("MMAE_EFF_THETA: four numbers R,Q,var,tau")).collect())
+        .unwrap_or_else(|| vec![4e-5, 1e-11, 1e-7, 20.0]);
+    assert_eq!(theta.len(), 4, "MMAE_EFF_THETA: four numbers R,Q,var,tau");
     let crb = truth.whittle_crb_ln_sd(&theta, 0.01, n).expect("identifiable");
     let mut err2 = [0.0f64; 4];
     let mut curvature: Vec<Vec<f64>> = vec![Vec::new(); 4];

@@ -64,8 +64,9 @@ impl GpuContext {
         Ok((out, waited))
     }
 
-    /// Copies `bytes` of `src` from `offset` into a fresh mappable buffer and returns them.
-    pub fn read_back(&self, src: &wgpu::Buffer, offset: u64, bytes: u64, timeout: Duration) -> Result<Vec<u8>, GpuError> {
+    /// Copies `bytes` of `src` from `offset` into a fresh mappable buffer and returns them as f32 values
+    /// (a `Vec<u8>` carries no 4-byte alignment, so the bytes are read, not cast in place).
+    pub fn read_back(&self, src: &wgpu::Buffer, offset: u64, bytes: u64, timeout: Duration) -> Result<Vec<f32>, GpuError> {
         let dst = self.device.create_buffer(&wgpu::BufferDescriptor {
             label: Some("readback"),
             size: bytes,
@@ -75,7 +76,8 @@ impl GpuContext {
         let mut enc = self.device.create_command_encoder(&Default::default());
         enc.copy_buffer_to_buffer(src, offset, &dst, 0, bytes);
         let idx = self.queue.submit([enc.finish()]);
-        self.map_and_copy(&dst, bytes, idx, timeout).map(|(v, _)| v)
+        let (raw, _) = self.map_and_copy(&dst, bytes, idx, timeout)?;
+        Ok(raw.chunks_exact(4).map(|b| f32::from_ne_bytes([b[0], b[1], b[2], b[3]])).collect())
     }
 
     /// The first error reported since the last call, if any.

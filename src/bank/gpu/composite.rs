@@ -185,8 +185,7 @@ pub fn run(
     // read the four sum columns of each chunk and combine in f64
     let mut out = vec![0f64; hyps.len()];
     for c in &chunks {
-        let raw = ctx.read_back(&c.state, (COL_SUMS * c.stride * 4) as u64, (4 * c.stride * 4) as u64, timeout)?;
-        let data: &[f32] = bytemuck::cast_slice(&raw);
+        let data = ctx.read_back(&c.state, (COL_SUMS * c.stride * 4) as u64, (4 * c.stride * 4) as u64, timeout)?;
         for l in 0..c.n {
             let ss = &hyps[c.start + l];
             let (sln, see, sex, sxx) =

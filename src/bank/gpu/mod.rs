@@ -267,7 +267,7 @@ impl GpuEngine {
         self.ctx.wait(index, self.opts.poll_timeout)
     }
 
-    fn read_back(&self, src: &wgpu::Buffer, offset: u64, bytes: u64) -> Result<Vec<u8>, GpuError> {
+    fn read_back(&self, src: &wgpu::Buffer, offset: u64, bytes: u64) -> Result<Vec<f32>, GpuError> {
         self.ctx.read_back(src, offset, bytes, self.opts.poll_timeout)
     }
 
@@ -277,8 +277,7 @@ impl GpuEngine {
         for c in &self.chunks {
             let off = (col * c.chunk.stride * 4) as u64;
             let bytes = (c.chunk.n * 4) as u64;
-            let raw = self.read_back(&c.state, off, bytes)?;
-            out.extend_from_slice(&bytemuck::cast_slice::<u8, f32>(&raw)[..c.chunk.n]);
+            out.extend_from_slice(&self.read_back(&c.state, off, bytes)?[..c.chunk.n]);
         }
         Ok(out)
     }
@@ -335,7 +334,8 @@ impl GpuEngine {
         let (raw, t2) = self.ctx.map_and_copy(&self.staging, bytes, idx, self.opts.poll_timeout)?;
         self.timing =
             EngineTiming { upload_s: (t1 - t0).as_secs_f64(), gpu_s: (t2 - t1).as_secs_f64(), readback_s: t2.elapsed().as_secs_f64() };
-        self.tot = *bytemuck::from_bytes::<Totals>(&raw);
+        // read, not cast in place: a Vec<u8> carries no alignment for Totals
+        self.tot = bytemuck::pod_read_unaligned::<Totals>(&raw);
         // the attitude kind stores biases absolute: its centre stays 0
         let m = self.scales.moments(&self.tot, self.centre);
         if !(m.q_mean.is_finite() && m.r_mean.is_finite() && self.tot.s.is_finite() && self.tot.s > 0.0) {
