@@ -216,6 +216,25 @@ impl Model {
     /// catalogue model is stationary there: S = Q + |1 - e^{-iw}|^2 (R + sum_gm sigma^2 (1 - phi^2) /
     /// |1 - phi e^{-iw}|^2 + Qn |1 - e^{-iw}|^2).
     pub fn differenced_spectrum(&self, theta: &[f64], dt: f64, omega: f64) -> f64 {
+        let (white, d2, flat) = self.differenced_spectrum_parts(theta, dt, omega);
+        white + d2 * flat
+    }
+
+    /// ln of [`Model::differenced_spectrum`]; at w = 0 without a random walk (where S = 0) the limit of
+    /// ln(S / |1 - e^{-iw}|^2) instead, which has the same derivatives in theta (the divisor does not
+    /// depend on theta), the only use of this value.
+    fn ln_differenced_spectrum(&self, theta: &[f64], dt: f64, omega: f64) -> f64 {
+        let (white, d2, flat) = self.differenced_spectrum_parts(theta, dt, omega);
+        if white == 0.0 && d2 == 0.0 {
+            flat.ln()
+        } else {
+            (white + d2 * flat).ln()
+        }
+    }
+
+    /// The spectrum's parts: (the random walk's white Q, |1 - e^{-iw}|^2, the stationary components'
+    /// spectrum before differencing).
+    fn differenced_spectrum_parts(&self, theta: &[f64], dt: f64, omega: f64) -> (f64, f64, f64) {
         // |1 - e^{-iw}|^2 = 4 sin^2(w/2) and |1 - phi e^{-iw}|^2 = (1 - phi)^2 + phi 4 sin^2(w/2), both
         // without cancellation near w = 0 and phi = 1
         let d2 = 4.0 * (0.5 * omega).sin().powi(2);
@@ -244,7 +263,7 @@ impl Model {
                 }
             }
         }
-        white + d2 * flat
+        (white, d2, flat)
     }
 
     /// Expected (Fisher) information about ln theta in `n` readings, by Whittle's approximation on the
@@ -271,7 +290,7 @@ impl Model {
         for j in 0..m {
             let w = 2.0 * std::f64::consts::PI * j as f64 / m as f64;
             for (a, (up, dn)) in shifted.iter().enumerate() {
-                g[a] = (self.differenced_spectrum(up, dt, w).ln() - self.differenced_spectrum(dn, dt, w).ln()) / (2.0 * h);
+                g[a] = (self.ln_differenced_spectrum(up, dt, w) - self.ln_differenced_spectrum(dn, dt, w)) / (2.0 * h);
             }
             for a in 0..dim {
                 for b in 0..=a {
@@ -443,6 +462,13 @@ mod tests {
         for d in 0..4 {
             eprintln!("ln theta {d}: Whittle CRB {:.4}, exact {:.4}", got[d], want[d]);
             assert!((got[d] / want[d] - 1.0).abs() < 0.08, "parameter {d}: Whittle {} vs exact {}", got[d], want[d]);
+        }
+        // models without a random walk, whose differenced spectrum vanishes at zero frequency
+        for name in ["wn+gm", "wn+gm+gm"] {
+            let m = Model::parse(name).unwrap();
+            let theta: Vec<f64> = if m.dim() == 3 { vec![1.0, 2.0, 8.0] } else { vec![1.0, 2.0, 8.0, 0.5, 0.5] };
+            let sd = m.whittle_crb_ln_sd(&theta, dt, 100_000).unwrap();
+            assert!(sd.iter().all(|v| v.is_finite() && *v > 0.0), "{name}: {sd:?}");
         }
     }
 }
