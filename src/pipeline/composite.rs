@@ -28,7 +28,10 @@
 //! **Selection.** Models are ranked by ln Z (posterior model probabilities with equal prior). Since
 //! Z <= max L (the prior integrates to 1), a model whose maximum likelihood lies below the best ln Z
 //! found so far cannot win; its bank is skipped and its probability reported as a bound. The paper's
-//! model (`wn+rw`) is always run, for the comparison of its Allan deviation.
+//! model (`wn+rw`) is always run, for the comparison of its Allan deviation. A ranking grid that ends
+//! with something unresolved gives only a coarse quadrature of ln Z (measured up to 6 nats high on
+//! wn+gm+gm), so before the choice every such candidate within 2 ln 20 of the best is run again at the
+//! final budget ([`RANK_SLACK`]) and the choice is made on those values.
 use crate::bank::composite::{self as cb, filter, NdGrid};
 use crate::bank::{memory, Backend, Sample};
 use crate::model::composite::{Component, Model, Param};
@@ -75,7 +78,8 @@ pub const RANK_BUDGET: usize = 4096;
 
 /// How far below the best ranking evidence (beyond [`STRONG_EVIDENCE`]) a candidate whose ranking grid
 /// left something unresolved is still run again at the final budget before the choice ([`select`]): the
-/// ranking quadrature's error on such grids, measured up to ~3 nats.
+/// ranking quadrature's error on such grids, measured at 2.9-6.1 nats over (Monte Carlo seeds 1, 3, 22,
+/// 28; BENCHMARKS.md).
 pub const RANK_SLACK: f64 = STRONG_EVIDENCE;
 
 /// Points per parameter for a `dim`-parameter model within `budget` hypotheses: floor(budget^(1/dim)),
@@ -948,10 +952,10 @@ pub fn select(models: &[Model], forced: Option<&Model>, z: &[f64], dt: f64, opt:
         cands.push(Candidate { model, ml, fit, probability: 0.0 });
     }
     // contenders whose ranking grid left something unresolved (cut, or under three grid steps) are run
-    // again at the final budget before the choice: such a grid's evidence is a coarse quadrature, off
-    // by up to ~3 nats on 5-parameter models (session 7: seeds 3 and 28 of the Monte Carlo chose
-    // wn+gm+gm on a ranking ln Z that its own final pass came 1.4-2.8 nats below); repeated until
-    // every unresolved candidate within STRONG_EVIDENCE + RANK_SLACK of the best has been refined
+    // again at the final budget before the choice: such a grid's evidence is a coarse quadrature (Monte
+    // Carlo seeds 3, 22, 28 chose wn+gm+gm on a ranking ln Z 2.9-6.1 nats above its own final pass);
+    // repeated until every unresolved candidate within STRONG_EVIDENCE + RANK_SLACK of the best has
+    // been refined
     let final_points = |m: &Model| opt.points.unwrap_or_else(|| default_points(m.dim(), GRID_BUDGET));
     let mut refined = vec![false; cands.len()];
     let refine = |c: &mut Candidate| -> Result<()> {
