@@ -174,7 +174,7 @@ fn monte_carlo() {
         let (rms, sd) = ((err2[d] / cnt).sqrt(), spread[d] / cnt);
         let (rms_ln, sd_ln) = ((err2_ln[d] / cnt).sqrt(), spread_ln[d] / cnt);
         eprintln!(
-            "parameter {d}: RMS error {rms:.3e}, mean posterior sd {sd:.3e}, ratio {:.3}; in ln theta: RMS {rms_ln:.3}, mean sd {sd_ln:.3}, ratio {:.3}, CRB at the truth {:.3} (RMS / CRB {:.3})",
+            "parameter {d}: RMS error {rms:.3e}, mean posterior sd {sd:.3e}, ratio {:.3}; in ln theta: RMS {rms_ln:.3}, mean sd {sd_ln:.3}, ratio {:.3}, CRB at the truth {:.4} (RMS / CRB {:.3})",
             rms / sd,
             rms_ln / sd_ln,
             crb[d],
