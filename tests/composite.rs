@@ -86,6 +86,32 @@ fn auto_chooses_the_true_model_and_covers_the_truth() {
     assert!((total - 1.0).abs() < 1e-9, "probabilities of the run models sum to {total}");
 }
 
+/// A sensor whose output averages adjacent samples (wn+gm+ma, the reading noise an MA(1) with theta 0.17
+/// as on the ADIS16405 record): the evidence prefers it to a fast Gauss-Markov term standing in for the
+/// average (wn+gm+gm, which matches only the lag-1 correlation), and the posterior covers the truth.
+#[test]
+fn moving_average_noise_is_told_from_a_fast_gauss_markov_term() {
+    use mmae::pipeline::composite::{select, Options};
+    let truth = Model::parse("wn+gm+ma").unwrap();
+    let theta = [2.5e-5, 1e-6, 2.0, 6.3e-6];
+    let z = simulate_axis(&truth, &theta, 0.01, 200_000, 5, 0);
+    let models: Vec<Model> = ["wn+gm", "wn+gm+gm", "wn+gm+ma"].iter().map(|m| Model::parse(m).unwrap()).collect();
+    let opt = Options { backend: Backend::Cpu, p0: 1e-2, points: Some(10), progress: false };
+    let sel = select(&models, None, &z, 0.01, &opt).unwrap();
+    for c in &sel.candidates {
+        eprintln!("  {}: ln L_ML {:.2}, ln Z {:?}", c.model, c.ml.ln_l, c.fit.as_ref().map(|f| f.ln_evidence));
+    }
+    let f = sel.chosen();
+    assert_eq!(f.model, truth, "chose {}", f.model);
+    // wn+gm+gm's best stand-in is far behind (on the ADIS record, 400 nats in 1e6 readings)
+    let gg = sel.candidates.iter().find(|c| c.model.name() == "wn+gm+gm").unwrap();
+    assert!(gg.ml.ln_l < f.ml.ln_l - 10.0, "wn+gm+gm ML {} vs wn+gm+ma {}", gg.ml.ln_l, f.ml.ln_l);
+    for (p, t) in f.params.iter().zip(theta) {
+        eprintln!("  {} {:.4e} +- {:.2e} (truth {t:e})", p.param.name, p.mean, p.std);
+        assert!((p.mean - t).abs() < 4.0 * p.std, "{}: {} +- {} vs {t}", p.param.name, p.mean, p.std);
+    }
+}
+
 /// Monte Carlo of issue 11's target (run by hand: 3.5-20 minutes per seed on 2 cores since contenders are
 /// refined before the choice, about 3.5 hours for 30):
 /// `cargo test --release --test composite -- --ignored monte_carlo --nocapture`

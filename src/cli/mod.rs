@@ -274,8 +274,9 @@ pub struct IdentifyArgs {
     #[arg(long)]
     pub pooled_only: bool,
     /// Also identify a composite noise model per axis: `auto` ranks the catalogue (wn+rw, wn+gm,
-    /// wn+rw+gm, wn+gm+gm, wn+rw+gm+gm, wn+rw+qn) by Bayesian evidence; or a model such as `wn+rw+gm`
-    /// (components wn white noise, rw random walk, gm Gauss-Markov, qn quantization, joined by `+`).
+    /// wn+rw+gm, wn+gm+gm, wn+rw+gm+gm, wn+rw+qn, wn+gm+ma, wn+rw+gm+ma, wn+gm+gm+ma) by Bayesian
+    /// evidence; or a model such as `wn+rw+gm` (components wn white noise, rw random walk, gm
+    /// Gauss-Markov, ma two-sample moving average, qn quantization, joined by `+`).
     #[arg(long)]
     pub model: Option<String>,
     /// Grid points per parameter of the chosen model's final bank (default: the most that keep it within

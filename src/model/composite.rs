@@ -6,7 +6,15 @@
 //! | `wn` | white rate noise (the paper's eta2) | R [(rad/s)^2] | v[k] ~ N(0, R) |
 //! | `rw` | bias random walk (the paper's eta1) | Q [(rad/s)^2 per step] | b[k+1] = b[k] + N(0, Q) |
 //! | `gm` | first-order Gauss-Markov (AR(1)) bias | sigma^2 [(rad/s)^2] (stationary variance), tau [s] | g[k+1] = phi g[k] + N(0, sigma^2 (1 - phi^2)), phi = exp(-dt / tau) |
+//! | `ma` | two-sample moving-average noise: white noise summed over adjacent samples (a sensor's output filter: decimation by averaging, a Bartlett window) | Ma [(rad/s)^2] | u[k] + u[k-1], u ~ N(0, Ma) |
 //! | `qn` | quantization noise: white noise on the differenced reading (IEEE 952 angle quantization) | Qn [(rad/s)^2] | u[k] - u[k-1], u ~ N(0, Qn) |
+//!
+//! `wn+ma` is the first-order moving average MA(1) e[k] + theta e[k-1] with 0 <= theta <= 1 (R =
+//! s^2 (1 - theta)^2, Ma = s^2 theta), as `wn+qn` is with -1 <= theta <= 0. It is the reading noise of a
+//! sensor whose output averages its internal samples: its spectrum falls towards the Nyquist frequency
+//! as (1 + theta^2 + 2 theta cos w), a shape a fast Gauss-Markov term (falling as 1 / |1 - phi e^{-iw}|^2)
+//! matches only in its lag-1 correlation (ADIS16405: theta 0.17; the ML of wn+gm+ma is 400 nats above
+//! wn+gm+gm's).
 //!
 //! `wn+rw` is the paper's model. Every model has `wn` (the measurement noise that keeps the innovation
 //! variance positive) and at most three filter states (`rw`, each `gm`, `qn` hold one each; the constant
@@ -26,6 +34,7 @@ pub enum Component {
     Wn,
     Rw,
     Gm,
+    Ma,
     Qn,
 }
 
@@ -35,6 +44,7 @@ impl Component {
             Component::Wn => "wn",
             Component::Rw => "rw",
             Component::Gm => "gm",
+            Component::Ma => "ma",
             Component::Qn => "qn",
         }
     }
@@ -47,7 +57,7 @@ impl Component {
 /// What a parameter is, for tables, summary.json and the prior.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Param {
-    /// `R`, `Q`, `gm1_var`, `gm1_tau`, `gm2_var`, `gm2_tau`, `qn_var`.
+    /// `R`, `Q`, `gm1_var`, `gm1_tau`, `gm2_var`, `gm2_tau`, `ma_var`, `qn_var`.
     pub name: String,
     pub unit: &'static str,
     /// The log-uniform prior's range (lo, hi) in `unit`.
@@ -60,6 +70,8 @@ pub const PRIOR_Q: (f64, f64) = (1e-24, 1e-6);
 pub const PRIOR_GM_VAR: (f64, f64) = (1e-14, 1e-4);
 pub const PRIOR_GM_TAU: (f64, f64) = (1e-3, 1e5);
 pub const PRIOR_QN: (f64, f64) = (1e-14, 1e-2);
+/// The moving-average term's variance: the same range as white noise's lower part and quantization's.
+pub const PRIOR_MA: (f64, f64) = (1e-14, 1e-2);
 
 /// A composite model: `wn` first, then the other components in the order written.
 #[derive(Debug, Clone, PartialEq, Eq)]
@@ -68,12 +80,14 @@ pub struct Model {
 }
 
 /// The catalogue `--model auto` ranks: the paper's model, one and two Gauss-Markov terms with and
-/// without the random walk, and quantization noise.
-pub const CATALOGUE: [&str; 6] = ["wn+rw", "wn+gm", "wn+rw+gm", "wn+gm+gm", "wn+rw+gm+gm", "wn+rw+qn"];
+/// without the random walk, quantization noise, and the moving-average reading noise with one or two
+/// Gauss-Markov terms (with and without the walk).
+pub const CATALOGUE: [&str; 9] =
+    ["wn+rw", "wn+gm", "wn+rw+gm", "wn+gm+gm", "wn+rw+gm+gm", "wn+rw+qn", "wn+gm+ma", "wn+rw+gm+ma", "wn+gm+gm+ma"];
 
 impl Model {
-    /// Parses `wn+rw+gm`-style names: components joined by `+`, `wn` exactly once, `rw` and `qn` at most
-    /// once, at most three states.
+    /// Parses `wn+rw+gm`-style names: components joined by `+`, `wn` exactly once, `rw`, `ma` and `qn` at
+    /// most once, at most three states.
     pub fn parse(s: &str) -> Result<Model, String> {
         let mut c = Vec::new();
         for t in s.split('+') {
@@ -81,9 +95,10 @@ impl Model {
                 "wn" => Component::Wn,
                 "rw" => Component::Rw,
                 "gm" => Component::Gm,
+                "ma" => Component::Ma,
                 "qn" => Component::Qn,
                 other => {
-                    return Err(format!("unknown noise component '{other}' in model '{s}' (components: wn, rw, gm, qn, joined by '+')"))
+                    return Err(format!("unknown noise component '{other}' in model '{s}' (components: wn, rw, gm, ma, qn, joined by '+')"))
                 }
             });
         }
@@ -91,19 +106,20 @@ impl Model {
         if count(Component::Wn) != 1 {
             return Err(format!("model '{s}' must contain white noise 'wn' exactly once"));
         }
-        if count(Component::Rw) > 1 || count(Component::Qn) > 1 {
-            return Err(format!("model '{s}': 'rw' and 'qn' may appear at most once"));
+        if count(Component::Rw) > 1 || count(Component::Ma) > 1 || count(Component::Qn) > 1 {
+            return Err(format!("model '{s}': 'rw', 'ma' and 'qn' may appear at most once"));
         }
         let states: usize = c.iter().map(|x| x.states()).sum();
         if states > MAX_STATES {
             return Err(format!("model '{s}' needs {states} filter states; at most {MAX_STATES} are supported"));
         }
-        // canonical order: wn, rw, gm..., qn
+        // canonical order: wn, rw, gm..., ma, qn
         c.sort_by_key(|x| match x {
             Component::Wn => 0,
             Component::Rw => 1,
             Component::Gm => 2,
-            Component::Qn => 3,
+            Component::Ma => 3,
+            Component::Qn => 4,
         });
         Ok(Model { components: c })
     }
@@ -130,6 +146,7 @@ impl Model {
                     out.push(Param { name: format!("gm{gm}_var"), unit: "(rad/s)^2", prior: PRIOR_GM_VAR });
                     out.push(Param { name: format!("gm{gm}_tau"), unit: "s", prior: PRIOR_GM_TAU });
                 }
+                Component::Ma => out.push(Param { name: "ma_var".into(), unit: "(rad/s)^2", prior: PRIOR_MA }),
                 Component::Qn => out.push(Param { name: "qn_var".into(), unit: "(rad/s)^2", prior: PRIOR_QN }),
             }
         }
@@ -177,12 +194,13 @@ impl Model {
                     push(&mut ss, 1.0, phi, var * -(-2.0 * dt / tau).exp_m1(), 0.0, var);
                     i += 2;
                 }
-                Component::Qn => {
-                    // state u[k-1]; u[k] enters this reading (+) and is the next state: process noise
-                    // and measurement noise share it (cross-covariance m = Qn)
-                    let qn = theta[i];
-                    push(&mut ss, -1.0, 0.0, qn, qn, qn);
-                    ss.rm += qn;
+                Component::Ma | Component::Qn => {
+                    // state u[k-1], read with sign h (ma +, qn -); u[k] enters this reading (+) and is
+                    // the next state: process noise and measurement noise share it (cross-covariance m)
+                    let v = theta[i];
+                    let h = if *c == Component::Ma { 1.0 } else { -1.0 };
+                    push(&mut ss, h, 0.0, v, v, v);
+                    ss.rm += v;
                     i += 1;
                 }
             }
@@ -204,7 +222,7 @@ impl Model {
             } else if ss.f[k] > 0.0 {
                 v += ss.p0[k] * ss.f[k].powi(l as i32);
             } else if l == 1 {
-                v -= ss.p0[k]; // quantization: u[k] - u[k-1]
+                v += ss.h[k] * ss.p0[k]; // u[k] -+ u[k-1]: moving average +, quantization -
             }
         }
         v
@@ -214,7 +232,7 @@ impl Model {
     /// [rad/sample], normalised so that Cov(d[k], d[k+l]) = (1/2 pi) int_{-pi}^{pi} S(w) e^{i l w} dw
     /// [(rad/s)^2]. Differencing removes the constant bias and makes the random walk white, so every
     /// catalogue model is stationary there: S = Q + |1 - e^{-iw}|^2 (R + sum_gm sigma^2 (1 - phi^2) /
-    /// |1 - phi e^{-iw}|^2 + Qn |1 - e^{-iw}|^2).
+    /// |1 - phi e^{-iw}|^2 + Ma |1 + e^{-iw}|^2 + Qn |1 - e^{-iw}|^2).
     pub fn differenced_spectrum(&self, theta: &[f64], dt: f64, omega: f64) -> f64 {
         let (white, d2, flat) = self.differenced_spectrum_parts(theta, dt, omega);
         white + d2 * flat
@@ -256,6 +274,11 @@ impl Model {
                     let phi = 1.0 - one_minus_phi;
                     flat += var * -(-2.0 * dt / tau).exp_m1() / (one_minus_phi * one_minus_phi + phi * d2);
                     i += 2;
+                }
+                Component::Ma => {
+                    // |1 + e^{-iw}|^2 = 4 cos^2(w/2) = 4 - |1 - e^{-iw}|^2
+                    flat += theta[i] * (4.0 - d2);
+                    i += 1;
                 }
                 Component::Qn => {
                     flat += theta[i] * d2;
@@ -387,16 +410,18 @@ mod tests {
     /// tolerance 0.01 var, over 6 standard errors).
     #[test]
     fn simulator_matches_autocovariance() {
-        let m = Model::parse("wn+gm+qn").unwrap();
-        let theta = [1.0, 0.5, 0.05, 0.3];
-        let z = simulate_axis(&m, &theta, 0.01, 400_000, 3, 0);
-        let n = z.len();
-        let mean = z.iter().sum::<f64>() / n as f64;
-        let var0 = m.stationary_autocov(&theta, 0.01, 0);
-        for l in [0usize, 1, 5] {
-            let c: f64 = (0..n - l).map(|k| (z[k] - mean) * (z[k + l] - mean)).sum::<f64>() / (n - l) as f64;
-            let want = m.stationary_autocov(&theta, 0.01, l);
-            assert!((c - want).abs() < 0.01 * var0, "lag {l}: {c} vs {want}");
+        for name in ["wn+gm+qn", "wn+gm+ma"] {
+            let m = Model::parse(name).unwrap();
+            let theta = [1.0, 0.5, 0.05, 0.3];
+            let z = simulate_axis(&m, &theta, 0.01, 400_000, 3, 0);
+            let n = z.len();
+            let mean = z.iter().sum::<f64>() / n as f64;
+            let var0 = m.stationary_autocov(&theta, 0.01, 0);
+            for l in [0usize, 1, 5] {
+                let c: f64 = (0..n - l).map(|k| (z[k] - mean) * (z[k + l] - mean)).sum::<f64>() / (n - l) as f64;
+                let want = m.stationary_autocov(&theta, 0.01, l);
+                assert!((c - want).abs() < 0.01 * var0, "{name} lag {l}: {c} vs {want}");
+            }
         }
     }
 
@@ -411,20 +436,22 @@ mod tests {
     /// 2, 7; a 2e5-point midpoint rule on a smooth periodic integrand, exact to ~1e-12 relative).
     #[test]
     fn differenced_spectrum_matches_autocovariance() {
-        let m = Model::parse("wn+rw+gm+qn").unwrap();
-        let theta = [1.0, 1e-3, 0.5, 0.04, 0.3];
         let dt = 0.01;
         let k = 200_000;
-        for l in [0usize, 1, 2, 7] {
-            let s: f64 = (0..k)
-                .map(|j| {
-                    let w = -std::f64::consts::PI + 2.0 * std::f64::consts::PI * (j as f64 + 0.5) / k as f64;
-                    m.differenced_spectrum(&theta, dt, w) * (l as f64 * w).cos()
-                })
-                .sum::<f64>()
-                / k as f64;
-            let want = differenced_autocov(&m, &theta, dt, theta[1], l);
-            assert!((s - want).abs() < 1e-9 * differenced_autocov(&m, &theta, dt, theta[1], 0), "lag {l}: {s} vs {want}");
+        for name in ["wn+rw+gm+qn", "wn+rw+gm+ma"] {
+            let m = Model::parse(name).unwrap();
+            let theta = [1.0, 1e-3, 0.5, 0.04, 0.3];
+            for l in [0usize, 1, 2, 7] {
+                let s: f64 = (0..k)
+                    .map(|j| {
+                        let w = -std::f64::consts::PI + 2.0 * std::f64::consts::PI * (j as f64 + 0.5) / k as f64;
+                        m.differenced_spectrum(&theta, dt, w) * (l as f64 * w).cos()
+                    })
+                    .sum::<f64>()
+                    / k as f64;
+                let want = differenced_autocov(&m, &theta, dt, theta[1], l);
+                assert!((s - want).abs() < 1e-9 * differenced_autocov(&m, &theta, dt, theta[1], 0), "{name} lag {l}: {s} vs {want}");
+            }
         }
     }
 

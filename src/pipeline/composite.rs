@@ -118,7 +118,7 @@ fn ln_prior(p: &Param) -> (f64, f64) {
 
 /// Start points of the ML fit: the method-of-moments (Q, R) of the paper's model, and for each
 /// Gauss-Markov term every pair of variance {0.1, 1e-3} R and correlation time {0.03, 3, 300} s,
-/// quantization at 0.01 R; each clipped to the prior.
+/// quantization at 0.01 R, the moving average at 0.1 and 0.5 R; each clipped to the prior.
 pub fn starts(model: &Model, z: &[f64]) -> Vec<Vec<f64>> {
     let samples: Vec<Sample> = z.iter().map(|&v| if v.is_finite() { Sample::new([v, 0.0, 0.0]) } else { Sample::missing() }).collect();
     let (q0, r0) = super::identify::moment_start(&samples, 1);
@@ -129,6 +129,8 @@ pub fn starts(model: &Model, z: &[f64]) -> Vec<Vec<f64>> {
             Component::Rw => vec![vec![q0]],
             Component::Gm => [0.1, 1e-3].iter().flat_map(|v| [0.03, 3.0, 300.0].map(|t| vec![v * r0, t])).collect(),
             Component::Qn => vec![vec![0.01 * r0]],
+            // a short output filter moves a fraction of the white noise into the average
+            Component::Ma => vec![vec![0.1 * r0], vec![0.5 * r0]],
         };
         out = out.iter().flat_map(|base| options.iter().map(move |o| base.iter().chain(o).copied().collect())).collect();
     }
@@ -744,11 +746,10 @@ pub fn fit_model(model: &Model, z: &[f64], dt: f64, opt: &Options, ml: MlFit, po
         params.iter().zip(&ml.theta).map(|(p, v)| format!("{} {v:.3e}", p.name)).collect::<Vec<_>>().join(", ")
     )];
     // the declined principal-axes runs count in the totals, not in this grid's MAX_RUNS
-    let mut spent = (0, 0, 0.0);
-    if let Some(d) = declined {
+    if let Some(d) = &declined {
         how.push(format!("principal-axes grid declined: {}", d.why));
-        spent = (d.runs, d.hypotheses_run, d.bank_seconds);
     }
+    let spent = declined.unwrap_or_else(|| Declined::before_a_run("not tried")); // nothing spent when not tried
     let (mut runs, mut hyps_run, mut bank_seconds) = (0, 0, 0.0);
     let mut engine;
     let n_valid = z.iter().filter(|v| v.is_finite()).count() as u64;
@@ -890,9 +891,9 @@ pub fn fit_model(model: &Model, z: &[f64], dt: f64, opt: &Options, ml: MlFit, po
             pair,
             weights: a.weights,
             engine,
-            bank_seconds: bank_seconds + spent.2,
-            runs: runs + spent.0,
-            hypotheses_run: hyps_run + spent.1,
+            bank_seconds: bank_seconds + spent.bank_seconds,
+            runs: runs + spent.runs,
+            hypotheses_run: hyps_run + spent.hypotheses_run,
             how: how.join("; "),
             unresolved,
         });
@@ -935,6 +936,8 @@ impl Selection {
 pub fn select(models: &[Model], forced: Option<&Model>, z: &[f64], dt: f64, opt: &Options) -> Result<Selection> {
     let mut mls: Vec<(Model, MlFit)> = models.iter().map(|m| (m.clone(), ml_fit(m, z, dt, opt.p0, opt.progress))).collect();
     mls.sort_by(|a, b| b.1.ln_l.total_cmp(&a.1.ln_l));
+    // the ranking pass: a bank of at most RANK_BUDGET hypotheses from the ML point
+    let rank = |model: &Model, ml: &MlFit| fit_model(model, z, dt, opt, ml.clone(), default_points(model.dim(), RANK_BUDGET), None);
     let mut cands: Vec<Candidate> = Vec::new();
     let mut best = f64::NEG_INFINITY;
     for (model, ml) in mls {
@@ -944,8 +947,7 @@ pub fn select(models: &[Model], forced: Option<&Model>, z: &[f64], dt: f64, opt:
             );
         }
         let run = ml.ln_l >= best || model == Model::paper() || Some(&model) == forced;
-        let points = default_points(model.dim(), RANK_BUDGET);
-        let fit = if run { Some(fit_model(&model, z, dt, opt, ml.clone(), points, None)?) } else { None };
+        let fit = if run { Some(rank(&model, &ml)?) } else { None };
         if let Some(f) = &fit {
             best = best.max(f.ln_evidence);
         }
@@ -980,7 +982,7 @@ pub fn select(models: &[Model], forced: Option<&Model>, z: &[f64], dt: f64, opt:
         let skipped: Vec<usize> = (0..cands.len()).filter(|&i| cands[i].fit.is_none() && cands[i].ml.ln_l >= best).collect();
         for &i in &skipped {
             let c = &mut cands[i];
-            c.fit = Some(fit_model(&c.model, z, dt, opt, c.ml.clone(), default_points(c.model.dim(), RANK_BUDGET), None)?);
+            c.fit = Some(rank(&c.model, &c.ml)?);
         }
         if !skipped.is_empty() {
             continue;

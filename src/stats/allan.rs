@@ -297,7 +297,9 @@ pub fn gm_avar(var: f64, tau: f64, dt: f64, m: usize) -> f64 {
 /// parameters `theta` at interval `dt` [s]: the sum of its independent components' — white noise R / m,
 /// random walk Q (2 m^2 + 1) / (6 m) ([`model_avar`]), each Gauss-Markov term ([`gm_avar`]), and
 /// quantization 3 Qn / m^2 (the m-average of u[k] - u[k-1] is (u[end] - u[start-1]) / m; the difference
-/// of two adjacent ones has variance 6 Qn / m^2, halved).
+/// of two adjacent ones has variance 6 Qn / m^2, halved), and the moving average (4 m - 3) Ma / m^2 (the
+/// block sum of u[k] + u[k-1] has variance (4 m - 2) Ma, adjacent sums covary by Ma: (2 (4 m - 2) Ma -
+/// 2 Ma) / (2 m^2)).
 pub fn composite_avar(model: &crate::model::composite::Model, theta: &[f64], dt: f64, m: usize) -> f64 {
     use crate::model::composite::Component;
     let mut i = 0;
@@ -310,6 +312,7 @@ pub fn composite_avar(model: &crate::model::composite::Model, theta: &[f64], dt:
                 v += gm_avar(theta[i], theta[i + 1], dt, m);
                 i += 1;
             }
+            Component::Ma => v += (4.0 * m as f64 - 3.0) * theta[i] / (m * m) as f64,
             Component::Qn => v += 3.0 * theta[i] / (m * m) as f64,
         }
         i += 1;
@@ -436,7 +439,7 @@ mod tests {
         assert_eq!(noise_id(&y[..100], 10), None);
     }
 
-    /// The Gauss-Markov and quantization closed forms against the definition's double sum over the
+    /// The Gauss-Markov, quantization and moving-average closed forms against the definition's double sum over the
     /// autocovariance (AVAR = sum_{|l|<m} (m - |l|) gamma(l) / m^2 - sum_{l=1}^{2m-1} min(l, 2m - l) gamma(l) / m^2),
     /// for fast, slow and near-random-walk terms.
     #[test]
@@ -448,6 +451,7 @@ mod tests {
             ("wn+gm", vec![1e-4, 2e-8, 30.0]),
             ("wn+gm", vec![0.0, 2e-8, 3e4]),
             ("wn+qn", vec![1e-6, 3e-5]),
+            ("wn+ma", vec![1e-6, 3e-5]),
         ] {
             let model = Model::parse(name).unwrap();
             for m in [1usize, 2, 7, 100, 1000] {

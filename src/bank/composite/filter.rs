@@ -232,7 +232,7 @@ mod tests {
 
     /// The recursion equals the joint Gaussian density of the readings computed directly from the
     /// model's covariance (p0 + Q min(i, j) + sum of stationary autocovariances, by Cholesky), for every
-    /// catalogue member and a model with quantization noise, with a missing reading.
+    /// catalogue member and models with quantization and moving-average noise, with a missing reading.
     #[test]
     fn likelihood_equals_joint_gaussian_density() {
         use nalgebra::{DMatrix, DVector};
@@ -246,6 +246,8 @@ mod tests {
             ("wn+rw+gm+gm", vec![0.5, 0.02, 0.7, 0.3, 0.2, 3.0]),
             ("wn+rw+qn", vec![0.5, 0.02, 0.3]),
             ("wn+gm+qn", vec![0.5, 0.7, 0.4, 0.3]),
+            ("wn+gm+ma", vec![0.5, 0.7, 0.4, 0.3]),
+            ("wn+rw+gm+ma", vec![0.5, 0.02, 0.7, 0.4, 0.3]),
         ] {
             let m = Model::parse(name).unwrap();
             let ss = m.state_space(&theta, dt);
@@ -289,6 +291,7 @@ mod tests {
             ("wn+rw+gm", vec![1e-4, 1e-12, 2e-8, 100.0]),
             ("wn+rw+gm+gm", vec![1e-4, 1e-12, 2e-8, 100.0, 1e-5, 0.03]),
             ("wn+rw+qn", vec![1e-4, 1e-10, 1e-5]),
+            ("wn+gm+gm+ma", vec![1e-6, 2e-8, 100.0, 1e-5, 0.01, 1e-5]),
         ] {
             let m = Model::parse(name).unwrap();
             let mut z = simulate_axis(&m, &theta, 0.01, 200_000, 9, 0);
