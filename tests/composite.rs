@@ -58,7 +58,7 @@ fn gpu_engine_matches_the_f64_engines() {
 /// chosen and every parameter's posterior mean lies within 4 posterior sigmas of the truth.
 #[test]
 fn auto_chooses_the_true_model_and_covers_the_truth() {
-    use mmae::pipeline::composite::{select, Options};
+    use mmae::pipeline::composite::{nested_start, select, Options};
     let truth = Model::parse("wn+rw+gm").unwrap();
     // 2000 s at 100 Hz: a random walk of K 2.1e3 deg/h/sqrt(h) and a 1 mrad/s Gauss-Markov term of 2 s,
     // each identified in this record (the Monte Carlo's values, Q 1e-11 and 316 urad/s at 20 s, are not
@@ -81,6 +81,16 @@ fn auto_chooses_the_true_model_and_covers_the_truth() {
     for (p, t) in f.params.iter().zip(theta) {
         eprintln!("  {} {:.4e} +- {:.2e} (truth {t:e})", p.param.name, p.mean, p.std);
         assert!((p.mean - t).abs() < 4.0 * p.std, "{}: {} +- {} vs {t}", p.param.name, p.mean, p.std);
+    }
+    // a model's ML is not below that of a model it contains exactly (its components a subset, so the
+    // nested start is that model's optimum with the extra components negligible)
+    for a in &sel.candidates {
+        for b in &sel.candidates {
+            let exact = b.model.components.iter().all(|c| a.model.components.contains(c));
+            if a.model.dim() > b.model.dim() && exact && nested_start(&a.model, &b.model, &b.ml.theta, 0.01).is_some() {
+                assert!(a.ml.ln_l >= b.ml.ln_l - 0.05, "{} ML {} below nested {} ML {}", a.model, a.ml.ln_l, b.model, b.ml.ln_l);
+            }
+        }
     }
     let total: f64 = sel.candidates.iter().filter(|c| c.fit.is_some()).map(|c| c.probability).sum();
     assert!((total - 1.0).abs() < 1e-9, "probabilities of the run models sum to {total}");

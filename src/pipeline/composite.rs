@@ -143,10 +143,50 @@ pub fn starts(model: &Model, z: &[f64]) -> Vec<Vec<f64>> {
     out
 }
 
+/// The ML point `theta` of `sub` as a start for `model`, when `model` nests `sub`: `sub`'s parameters
+/// where `model` has the same components (in canonical order), every extra component negligible (a
+/// variance 1e-6 R, a Gauss-Markov tau of 1 s), so the start's likelihood is `sub`'s maximum; and where
+/// `model` has a Gauss-Markov term in place of `sub`'s random walk, that term at tau = 1e4 s with the
+/// walk's per-step variance (sigma^2 = Q tau / (2 dt); over records shorter than tau it is the walk).
+/// `None` when `model` does not nest `sub` this way. Why: the ML of a model must not end below that of a
+/// model it contains, and from the generic starts it did (ADIS16405 y: wn+gm+gm+ma 18 nats below
+/// wn+rw+gm+ma).
+pub fn nested_start(model: &Model, sub: &Model, theta: &[f64], dt: f64) -> Option<Vec<f64>> {
+    let r = theta[0];
+    let has_rw = model.components.contains(&Component::Rw);
+    let mut out = Vec::new();
+    let (mut j, mut i) = (0, 0); // sub's component and parameter cursors
+    for c in &model.components {
+        let next = sub.components.get(j).copied();
+        if next == Some(*c) {
+            let k = if *c == Component::Gm { 2 } else { 1 };
+            out.extend_from_slice(&theta[i..i + k]);
+            (j, i) = (j + 1, i + k);
+        } else if next == Some(Component::Rw) && *c == Component::Gm && !has_rw {
+            let tau = 1e4;
+            out.extend([theta[i] * tau / (2.0 * dt), tau]);
+            (j, i) = (j + 1, i + 1);
+        } else {
+            match c {
+                Component::Wn => return None,
+                Component::Rw => out.push(1e-6 * r * 1e-6),
+                Component::Gm => out.extend([1e-6 * r, 1.0]),
+                Component::Ma | Component::Qn => out.push(1e-6 * r),
+            }
+        }
+    }
+    (j == sub.components.len()).then_some(out)
+}
+
 /// Maximises the exact log-likelihood ([`filter::log_likelihood_fast`]) over ln theta within the prior:
 /// every start evaluated, Nelder-Mead (restarted once at a fifth of the step) from the best three, then
 /// the observed information at the best point.
 pub fn ml_fit(model: &Model, z: &[f64], dt: f64, p0: f64, progress: bool) -> MlFit {
+    ml_fit_from(model, z, dt, p0, progress, &[])
+}
+
+/// [`ml_fit`] with `extra` starts (natural units, clipped to the prior) beside [`starts`]'.
+pub fn ml_fit_from(model: &Model, z: &[f64], dt: f64, p0: f64, progress: bool, extra: &[Vec<f64>]) -> MlFit {
     let t0 = std::time::Instant::now();
     let params = model.params();
     let passes = std::sync::atomic::AtomicUsize::new(0);
@@ -175,7 +215,9 @@ pub fn ml_fit(model: &Model, z: &[f64], dt: f64, p0: f64, progress: bool) -> MlF
         }
     };
     use rayon::prelude::*;
-    let mut cands: Vec<(Vec<f64>, f64)> = starts(model, z)
+    let mut all = starts(model, z);
+    all.extend(extra.iter().map(|s| s.iter().zip(&params).map(|(v, p)| v.clamp(p.prior.0, p.prior.1)).collect::<Vec<f64>>()));
+    let mut cands: Vec<(Vec<f64>, f64)> = all
         .into_par_iter()
         .map(|s| {
             let x: Vec<f64> = s.iter().map(|v| v.ln()).collect();
@@ -934,7 +976,15 @@ impl Selection {
 /// Fits every model on one axis (ML fits first, then the banks in order of maximum likelihood, skipping
 /// those that cannot win) and ranks them by evidence.
 pub fn select(models: &[Model], forced: Option<&Model>, z: &[f64], dt: f64, opt: &Options) -> Result<Selection> {
-    let mut mls: Vec<(Model, MlFit)> = models.iter().map(|m| (m.clone(), ml_fit(m, z, dt, opt.p0, opt.progress))).collect();
+    // ML fits in order of dimension, each also started from the optimum of every model it nests
+    let mut by_dim: Vec<&Model> = models.iter().collect();
+    by_dim.sort_by_key(|m| m.dim());
+    let mut mls: Vec<(Model, MlFit)> = Vec::new();
+    for m in by_dim {
+        let extra: Vec<Vec<f64>> = mls.iter().filter_map(|(sub, ml)| nested_start(m, sub, &ml.theta, dt)).collect();
+        let ml = ml_fit_from(m, z, dt, opt.p0, opt.progress, &extra);
+        mls.push((m.clone(), ml));
+    }
     mls.sort_by(|a, b| b.1.ln_l.total_cmp(&a.1.ln_l));
     // the ranking pass: a bank of at most RANK_BUDGET hypotheses from the ML point
     let rank = |model: &Model, ml: &MlFit| fit_model(model, z, dt, opt, ml.clone(), default_points(model.dim(), RANK_BUDGET), None);
@@ -1374,6 +1424,29 @@ pub fn figures(out: &crate::io::out::OutDir, axes: &[AxisModels], allan: [&Allan
 mod tests {
     use super::*;
     use crate::model::composite::simulate_axis;
+
+    /// A nested start has the sub-model's likelihood: within 0.05 nats where the extra components are
+    /// negligible, within 0.5 nats where a Gauss-Markov term of tau 1e4 s stands in for a random walk on
+    /// a 300 s record; models that do not nest get none.
+    #[test]
+    fn nested_starts_keep_the_sub_models_likelihood() {
+        let dt = 0.01;
+        let sub = Model::parse("wn+rw+gm").unwrap();
+        let theta = [1e-4, 1e-10, 1e-6, 2.0];
+        let z = simulate_axis(&sub, &theta, dt, 30_000, 8, 0);
+        let ll = |m: &Model, t: &[f64]| filter::log_likelihood_fast(&m.state_space(t, dt), &z, 1e-2);
+        let base = ll(&sub, &theta);
+        for (name, tol) in [("wn+rw+gm+ma", 0.05), ("wn+rw+gm+gm", 0.05), ("wn+gm+gm", 0.5), ("wn+gm+gm+ma", 0.5)] {
+            let m = Model::parse(name).unwrap();
+            let start = nested_start(&m, &sub, &theta, dt).unwrap_or_else(|| panic!("{name} nests wn+rw+gm"));
+            assert_eq!(start.len(), m.dim());
+            let v = ll(&m, &start);
+            assert!((v - base).abs() < tol, "{name}: {v} vs {base}");
+        }
+        for name in ["wn+gm", "wn+rw+qn", "wn+rw"] {
+            assert!(nested_start(&Model::parse(name).unwrap(), &sub, &theta, dt).is_none(), "{name} does not nest wn+rw+gm");
+        }
+    }
 
     #[test]
     fn default_points_stay_in_budget() {
