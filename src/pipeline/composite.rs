@@ -1343,15 +1343,21 @@ pub fn rows(axes: &[AxisModels]) -> Vec<(String, String)> {
     rows
 }
 
-/// Candidate colours of the model figures.
-const COLOURS: [plotters::style::RGBColor; 6] = [
+/// Candidate colours of the model figures (Tableau 10, in the order the plotted candidates come; as many
+/// as the catalogue has members, so no two bands of one figure share a colour).
+const COLOURS: [plotters::style::RGBColor; 10] = [
     plotters::style::RGBColor(214, 39, 40),
     plotters::style::RGBColor(44, 160, 44),
     plotters::style::RGBColor(148, 103, 189),
     plotters::style::RGBColor(255, 127, 14),
     plotters::style::RGBColor(23, 190, 207),
     plotters::style::RGBColor(140, 86, 75),
+    plotters::style::RGBColor(227, 119, 194),
+    plotters::style::RGBColor(127, 127, 127),
+    plotters::style::RGBColor(188, 189, 34),
+    plotters::style::RGBColor(31, 119, 180),
 ];
+const _: () = assert!(COLOURS.len() >= crate::model::composite::CATALOGUE.len(), "a colour per catalogue member");
 
 /// The files of the model figures for each axis.
 pub fn figure_files() -> Vec<String> {
@@ -1372,15 +1378,15 @@ pub fn figures(out: &crate::io::out::OutDir, axes: &[AxisModels], allan: [&Allan
             .iter()
             .zip(&am.checks)
             .enumerate()
-            .filter_map(|(i, (c, chk))| {
-                chk.as_ref().map(|k| crate::plot::ModelBand {
-                    name: format!("{}{} P={:.2}", c.model, if i == sel.chosen { " (chosen)" } else { "" }, c.probability),
-                    mean: k.mean.iter().map(|v| v * deg_h).collect(),
-                    lo: k.lo.iter().map(|v| v * deg_h).collect(),
-                    hi: k.hi.iter().map(|v| v * deg_h).collect(),
-                    color: Some(COLOURS[i % COLOURS.len()]),
-                    wide: i == sel.chosen,
-                })
+            .filter_map(|(i, (c, chk))| chk.as_ref().map(|k| (i, c, k)))
+            .enumerate()
+            .map(|(slot, (i, c, k))| crate::plot::ModelBand {
+                name: format!("{}{} P={:.2}", c.model, if i == sel.chosen { " (chosen)" } else { "" }, c.probability),
+                mean: k.mean.iter().map(|v| v * deg_h).collect(),
+                lo: k.lo.iter().map(|v| v * deg_h).collect(),
+                hi: k.hi.iter().map(|v| v * deg_h).collect(),
+                color: Some(COLOURS[slot % COLOURS.len()]),
+                wide: i == sel.chosen,
             })
             .collect();
         let curve = crate::plot::AllanCurve {
