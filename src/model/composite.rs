@@ -13,8 +13,8 @@
 //! s^2 (1 - theta)^2, Ma = s^2 theta), as `wn+qn` is with -1 <= theta <= 0. It is the reading noise of a
 //! sensor whose output averages its internal samples: its spectrum falls towards the Nyquist frequency
 //! as (1 + theta^2 + 2 theta cos w), a shape a fast Gauss-Markov term (falling as 1 / |1 - phi e^{-iw}|^2)
-//! matches only in its lag-1 correlation (ADIS16405: theta 0.17; the ML of wn+gm+ma is 400 nats above
-//! wn+gm+gm's).
+//! matches only in its lag-1 correlation (ADIS16405 x and y: theta 0.17; the ML of wn+gm+ma is 397 and
+//! 435 nats above wn+gm+gm's, with one parameter fewer).
 //!
 //! `wn+rw` is the paper's model. Every model has `wn` (the measurement noise that keeps the innovation
 //! variance positive) and at most three filter states (`rw`, each `gm`, `qn` hold one each; the constant
