@@ -18,39 +18,54 @@ use mmae::model::composite::{simulate_axis, Model};
 #[test]
 fn gpu_engine_matches_the_f64_engines() {
     let Some(ctx) = support::gpu_or_skip("composite gpu engine") else { return };
-    let m = Model::parse("wn+rw+gm+gm").unwrap();
-    let theta = [4e-5, 1e-12, 2e-8, 100.0, 1e-5, 0.05];
-    let mut z = simulate_axis(&m, &theta, 0.01, 30_000, 3, 0);
-    for k in (0..z.len()).filter(|k| k % 7919 == 11) {
-        z[k] = f64::NAN;
-    }
-    // the readings with a turn-on bias, as a gyro gives them
-    let z: Vec<f64> = z.iter().map(|v| v + 0.004).collect();
-    let ranges = [(3.8e-5, 4.2e-5), (1e-13, 1e-11), (1e-8, 4e-8), (30.0, 300.0), (5e-6, 2e-5), (0.02, 0.1)];
-    let g = NdGrid::log_spaced(&ranges, &[3, 3, 3, 3, 3, 3]).unwrap();
-    let hyps = g.state_spaces(&m, 0.01);
-    let cpu = run(Backend::Cpu, &m, &g, &z, 0.01, 1e-2, &|_| {}).unwrap().log_likelihood;
-    // 729 hypotheses in chunks of 256: the split path
-    let gpu = mmae::bank::gpu::composite::run(&ctx, &hyps, &z, 1e-2, Some(256), &|_| {}).unwrap();
-    let worst = cpu.iter().zip(&gpu).map(|(a, b)| (a - b).abs()).fold(0.0, f64::max);
-    eprintln!("composite gpu vs cpu: max |d ln L| = {worst:.3e} nats over {} hypotheses", g.len());
-    assert!(worst < 0.02, "max |d ln L| {worst}");
-    // the posterior means per parameter
-    let post = |ll: &[f64]| {
-        let mx = ll.iter().cloned().fold(f64::NEG_INFINITY, f64::max);
-        let w: Vec<f64> = ll.iter().map(|v| (v - mx).exp()).collect();
-        let t: f64 = w.iter().sum();
-        (0..6)
-            .map(|d| {
-                let mean: f64 = (0..g.len()).map(|i| w[i] / t * g.point(i)[d]).sum();
-                let var: f64 = (0..g.len()).map(|i| w[i] / t * (g.point(i)[d] - mean).powi(2)).sum();
-                (mean, var.sqrt())
-            })
-            .collect::<Vec<_>>()
-    };
-    for (d, ((a, sa), (b, _))) in post(&cpu).into_iter().zip(post(&gpu)).enumerate() {
-        eprintln!("  parameter {d}: cpu {a:.6e} gpu {b:.6e} ({:.2e} spreads)", (a - b).abs() / (sa + 1e-12 * a.abs()));
-        assert!((a - b).abs() <= 0.01 * sa + 1e-12 * a.abs(), "parameter {d}: {a} vs {b} (spread {sa})");
+    // three states; and four with an oscillation's rotation block
+    for (name, theta, ranges, pts) in [
+        (
+            "wn+rw+gm+gm",
+            vec![4e-5, 1e-12, 2e-8, 100.0, 1e-5, 0.05],
+            vec![(3.8e-5, 4.2e-5), (1e-13, 1e-11), (1e-8, 4e-8), (30.0, 300.0), (5e-6, 2e-5), (0.02, 0.1)],
+            vec![3; 6],
+        ),
+        (
+            "wn+gm+osc+ma",
+            vec![4e-5, 2e-8, 100.0, 1e-5, 20.0, 0.5, 5e-6],
+            vec![(3.8e-5, 4.2e-5), (1e-8, 4e-8), (30.0, 300.0), (5e-6, 2e-5), (19.0, 21.0), (0.3, 0.8), (3e-6, 8e-6)],
+            vec![3, 2, 2, 3, 3, 2, 2],
+        ),
+    ] {
+        let m = Model::parse(name).unwrap();
+        let mut z = simulate_axis(&m, &theta, 0.01, 30_000, 3, 0);
+        for k in (0..z.len()).filter(|k| k % 7919 == 11) {
+            z[k] = f64::NAN;
+        }
+        // the readings with a turn-on bias, as a gyro gives them
+        let z: Vec<f64> = z.iter().map(|v| v + 0.004).collect();
+        let g = NdGrid::log_spaced(&ranges, &pts).unwrap();
+        let hyps = g.state_spaces(&m, 0.01);
+        let cpu = run(Backend::Cpu, &m, &g, &z, 0.01, 1e-2, &|_| {}).unwrap().log_likelihood;
+        // 729 and 432 hypotheses in chunks of 256: the split path
+        let gpu = mmae::bank::gpu::composite::run(&ctx, &hyps, &z, 1e-2, Some(256), &|_| {}).unwrap();
+        let worst = cpu.iter().zip(&gpu).map(|(a, b)| (a - b).abs()).fold(0.0, f64::max);
+        eprintln!("{name}: composite gpu vs cpu: max |d ln L| = {worst:.3e} nats over {} hypotheses", g.len());
+        assert!(worst < 0.02, "{name}: max |d ln L| {worst}");
+        // the posterior means per parameter
+        let dim = theta.len();
+        let post = |ll: &[f64]| {
+            let mx = ll.iter().cloned().fold(f64::NEG_INFINITY, f64::max);
+            let w: Vec<f64> = ll.iter().map(|v| (v - mx).exp()).collect();
+            let t: f64 = w.iter().sum();
+            (0..dim)
+                .map(|d| {
+                    let mean: f64 = (0..g.len()).map(|i| w[i] / t * g.point(i)[d]).sum();
+                    let var: f64 = (0..g.len()).map(|i| w[i] / t * (g.point(i)[d] - mean).powi(2)).sum();
+                    (mean, var.sqrt())
+                })
+                .collect::<Vec<_>>()
+        };
+        for (d, ((a, sa), (b, _))) in post(&cpu).into_iter().zip(post(&gpu)).enumerate() {
+            eprintln!("  {name} parameter {d}: cpu {a:.6e} gpu {b:.6e} ({:.2e} spreads)", (a - b).abs() / (sa + 1e-12 * a.abs()));
+            assert!((a - b).abs() <= 0.01 * sa + 1e-12 * a.abs(), "{name} parameter {d}: {a} vs {b} (spread {sa})");
+        }
     }
 }
 
@@ -118,6 +133,35 @@ fn moving_average_noise_is_told_from_a_fast_gauss_markov_term() {
     assert!(gg.ml.ln_l < f.ml.ln_l - 10.0, "wn+gm+gm ML {} vs wn+gm+ma {}", gg.ml.ln_l, f.ml.ln_l);
     for (p, t) in f.params.iter().zip(theta) {
         eprintln!("  {} {:.4e} +- {:.2e} (truth {t:e})", p.param.name, p.mean, p.std);
+        assert!((p.mean - t).abs() < 4.0 * p.std, "{}: {} +- {} vs {t}", p.param.name, p.mean, p.std);
+    }
+}
+
+/// A narrow-band line on top of averaged reading noise and a slow term (wn+gm+osc+ma, the shape of the
+/// ADIS16405 z axis: a 20 Hz line of tau 0.25 s): the readings' spectral peak, the oscillation's ML
+/// start, is at the line; the evidence prefers the model with the line to those that must spread its
+/// power over first-order terms (wn+gm+gm+ma's ML is far behind), and the posterior covers the truth.
+#[test]
+fn an_oscillation_is_found_and_identified() {
+    use mmae::pipeline::composite::{select, spectral_peak, Options};
+    let truth = Model::parse("wn+gm+osc+ma").unwrap();
+    let theta = [2.2e-5, 2e-7, 5.0, 2.5e-5, 20.0, 0.25, 5e-6];
+    let z = simulate_axis(&truth, &theta, 0.01, 200_000, 8, 0);
+    let peak = spectral_peak(&z, 0.01);
+    assert!((peak - 20.0).abs() < 1.0, "spectral peak at {peak} Hz");
+    let models: Vec<Model> = ["wn+gm+ma", "wn+gm+gm+ma", "wn+gm+osc+ma"].iter().map(|m| Model::parse(m).unwrap()).collect();
+    let opt = Options { backend: Backend::Cpu, p0: 1e-2, points: Some(5), progress: false };
+    let sel = select(&models, None, &z, 0.01, &opt).unwrap();
+    for c in &sel.candidates {
+        eprintln!("  {}: ln L_ML {:.2}, ln Z {:?}", c.model, c.ml.ln_l, c.fit.as_ref().map(|f| f.ln_evidence));
+    }
+    let f = sel.chosen();
+    eprintln!("  chosen {} on {}: {}", f.model, f.layout, f.how);
+    assert_eq!(f.model, truth, "chose {}", f.model);
+    let gg = sel.candidates.iter().find(|c| c.model.name() == "wn+gm+gm+ma").unwrap();
+    assert!(gg.ml.ln_l < f.ml.ln_l - 100.0, "wn+gm+gm+ma ML {} vs the truth's {}", gg.ml.ln_l, f.ml.ln_l);
+    for (p, t) in f.params.iter().zip(theta) {
+        eprintln!("  {} {:.4e} +- {:.2e} {} (truth {t:e})", p.param.name, p.mean, p.std, p.param.unit);
         assert!((p.mean - t).abs() < 4.0 * p.std, "{}: {} +- {} vs {t}", p.param.name, p.mean, p.std);
     }
 }
@@ -345,7 +389,7 @@ fn ml_efficiency() {
             let e = (ml.theta[d].ln() - theta[d].ln()) / crb[d];
             err2[d] += e * e;
             curvature[d].push(ml.ln_sd[d] / at_ml[d]);
-            line += &format!(" {} {e:+.2} CRB (own CRB / Whittle's {:.3})", truth.params()[d].name, ml.ln_sd[d] / at_ml[d]);
+            line += &format!(" {} {e:+.2} CRB (own CRB / Whittle's {:.3})", truth.params(0.01)[d].name, ml.ln_sd[d] / at_ml[d]);
         }
         eprintln!("{line}");
     }
@@ -362,14 +406,14 @@ fn ml_efficiency() {
         let median = curvature[d][curvature[d].len() / 2];
         eprintln!(
             "  {}: RMS error / CRB {:.3}; median own CRB / Whittle's at the ML point {median:.3}",
-            truth.params()[d].name,
+            truth.params(0.01)[d].name,
             (err2[d] / seeds as f64).sqrt()
         );
         if n >= 1_000_000 {
             assert!(
                 (median - 1.0).abs() < 0.10,
                 "{}: the ML's curvature is {median} of the expected information's",
-                truth.params()[d].name
+                truth.params(0.01)[d].name
             );
         }
     }

@@ -1,6 +1,7 @@
 // Composite-model step kernel (issue 11): one invocation per hypothesis runs the innovations filter of
-// bank::composite::filter on the block's readings in f32, with up to three states (a model with fewer
-// has the spare states' h, f, w, m, p0 zero, so they stay zero and add nothing).
+// bank::composite::filter on the block's readings in f32, with up to four states (a model with fewer
+// has the spare states' h, f, w, m, p0 zero, so they stay zero and add nothing) and F diagonal but for
+// an oscillation's rotation block on the first two states.
 //
 // State in f32 SoA columns (COMP_* below, each `stride` long): the y-filter mean a, the regressor filter c
 // (the all-ones input that integrates the turn-on bias out exactly), the covariance P (upper triangle),
@@ -14,16 +15,17 @@
 // the groups into the block's sum, the block's sum into the column once.
 // #import bank_layout
 
-const COMP_A: u32 = 0u;    // a0, a1, a2
-const COMP_C: u32 = 3u;    // c0, c1, c2
-const COMP_P: u32 = 6u;    // p00, p01, p02, p11, p12, p22
-const COMP_SUMS: u32 = 12u; // sum ln(S/rm), sum (e^2/S - 1), sum e x / S, sum x^2 / S
-const COMP_H: u32 = 16u;
-const COMP_F: u32 = 19u;
-const COMP_W: u32 = 22u;
-const COMP_M: u32 = 25u;
-const COMP_RM: u32 = 28u;
-const COMP_LREF: u32 = 29u;
+const COMP_A: u32 = 0u;     // a0..a3
+const COMP_C: u32 = 4u;     // c0..c3
+const COMP_P: u32 = 8u;     // p00, p01, p02, p03, p11, p12, p13, p22, p23, p33
+const COMP_SUMS: u32 = 18u; // sum ln(S/rm), sum (e^2/S - 1), sum e x / S, sum x^2 / S
+const COMP_H: u32 = 22u;
+const COMP_F: u32 = 26u;
+const COMP_W: u32 = 30u;
+const COMP_M: u32 = 34u;
+const COMP_RM: u32 = 38u;
+const COMP_LREF: u32 = 39u;
+const COMP_ROT: u32 = 40u;  // F[0][1] = rot, F[1][0] = -rot (an oscillation's states; 0 without one)
 const GROUP: u32 = 32u;
 
 struct CompositeParams {
@@ -37,8 +39,23 @@ struct CompositeParams {
 @group(0) @binding(1) var<storage, read_write> state: array<f32>;
 @group(0) @binding(2) var<storage, read> samples: array<vec2<f32>>;
 
-fn col3(base: u32, s: u32, i: u32) -> vec3<f32> {
-    return vec3<f32>(state[base * s + i], state[(base + 1u) * s + i], state[(base + 2u) * s + i]);
+fn col4(base: u32, s: u32, i: u32) -> vec4<f32> {
+    return vec4<f32>(state[base * s + i], state[(base + 1u) * s + i], state[(base + 2u) * s + i], state[(base + 3u) * s + i]);
+}
+
+// F v: diagonal f plus the rotation block on the first two states
+fn apply_f(f: vec4<f32>, rot: f32, v: vec4<f32>) -> vec4<f32> {
+    return f * v + vec4<f32>(rot * v.y, -rot * v.x, 0.0, 0.0);
+}
+
+// F P F' with P given by its rows (symmetric): F applied to P's columns (the rows' combination), then
+// to each row of the product
+fn fpf(f: vec4<f32>, rot: f32, p: array<vec4<f32>, 4>) -> array<vec4<f32>, 4> {
+    let q0 = f.x * p[0] + rot * p[1];
+    let q1 = f.y * p[1] - rot * p[0];
+    let q2 = f.z * p[2];
+    let q3 = f.w * p[3];
+    return array<vec4<f32>, 4>(apply_f(f, rot, q0), apply_f(f, rot, q1), apply_f(f, rot, q2), apply_f(f, rot, q3));
 }
 
 @compute @workgroup_size(WG)
@@ -48,21 +65,26 @@ fn main(@builtin(global_invocation_id) gid: vec3<u32>) {
         return;
     }
     let s = params.stride;
-    var a = col3(COMP_A, s, i);
-    var c = col3(COMP_C, s, i);
-    var p00 = state[COMP_P * s + i];
-    var p01 = state[(COMP_P + 1u) * s + i];
-    var p02 = state[(COMP_P + 2u) * s + i];
-    var p11 = state[(COMP_P + 3u) * s + i];
-    var p12 = state[(COMP_P + 4u) * s + i];
-    var p22 = state[(COMP_P + 5u) * s + i];
-    let h = col3(COMP_H, s, i);
-    let f = col3(COMP_F, s, i);
-    let w = col3(COMP_W, s, i);
-    let m = col3(COMP_M, s, i);
+    var a = col4(COMP_A, s, i);
+    var c = col4(COMP_C, s, i);
+    let pa = col4(COMP_P, s, i);      // p00 p01 p02 p03
+    let pb = col4(COMP_P + 4u, s, i); // p11 p12 p13 p22
+    let p23 = state[(COMP_P + 8u) * s + i];
+    let p33 = state[(COMP_P + 9u) * s + i];
+    var p = array<vec4<f32>, 4>(
+        pa,
+        vec4<f32>(pa.y, pb.x, pb.y, pb.z),
+        vec4<f32>(pa.z, pb.y, pb.w, p23),
+        vec4<f32>(pa.w, pb.z, p23, p33),
+    );
+    let h = col4(COMP_H, s, i);
+    let f = col4(COMP_F, s, i);
+    let w = col4(COMP_W, s, i);
+    let m = col4(COMP_M, s, i);
     let rm = state[COMP_RM * s + i];
     let inv_rm = 1.0 / rm;
     let lref = state[COMP_LREF * s + i];
+    let rot = state[COMP_ROT * s + i];
     var l_ln = 0.0;
     var l_ee = 0.0;
     var l_ex = 0.0;
@@ -85,30 +107,33 @@ fn main(@builtin(global_invocation_id) gid: vec3<u32>) {
         let smp = samples[j];
         if (smp.y == 0.0) {
             // missing reading: predict only
-            a = f * a;
-            c = f * c;
-            p00 = f.x * f.x * p00 + w.x;
-            p01 = f.x * f.y * p01;
-            p02 = f.x * f.z * p02;
-            p11 = f.y * f.y * p11 + w.y;
-            p12 = f.y * f.z * p12;
-            p22 = f.z * f.z * p22 + w.z;
+            a = apply_f(f, rot, a);
+            c = apply_f(f, rot, c);
+            p = fpf(f, rot, p);
+            p[0].x = p[0].x + w.x;
+            p[1].y = p[1].y + w.y;
+            p[2].z = p[2].z + w.z;
+            p[3].w = p[3].w + w.w;
             continue;
         }
-        let ph = vec3<f32>(p00 * h.x + p01 * h.y + p02 * h.z, p01 * h.x + p11 * h.y + p12 * h.z, p02 * h.x + p12 * h.y + p22 * h.z);
+        let ph = vec4<f32>(dot(p[0], h), dot(p[1], h), dot(p[2], h), dot(p[3], h));
         let sv = rm + dot(h, ph);
         let inv = 1.0 / sv;
         let e = smp.x - dot(h, a);
         let x = 1.0 - dot(h, c);
-        let g = (f * ph + m) * inv;
-        a = f * a + g * e;
-        c = f * c + g * x;
-        p00 = f.x * f.x * p00 - g.x * g.x * sv + w.x;
-        p01 = f.x * f.y * p01 - g.x * g.y * sv;
-        p02 = f.x * f.z * p02 - g.x * g.z * sv;
-        p11 = f.y * f.y * p11 - g.y * g.y * sv + w.y;
-        p12 = f.y * f.z * p12 - g.y * g.z * sv;
-        p22 = f.z * f.z * p22 - g.z * g.z * sv + w.z;
+        let g = (apply_f(f, rot, ph) + m) * inv;
+        a = apply_f(f, rot, a) + g * e;
+        c = apply_f(f, rot, c) + g * x;
+        let fp = fpf(f, rot, p);
+        let gs = g * sv;
+        p[0] = fp[0] - g.x * gs;
+        p[1] = fp[1] - g.y * gs;
+        p[2] = fp[2] - g.z * gs;
+        p[3] = fp[3] - g.w * gs;
+        p[0].x = p[0].x + w.x;
+        p[1].y = p[1].y + w.y;
+        p[2].z = p[2].z + w.z;
+        p[3].w = p[3].w + w.w;
         g_ln = g_ln + (ln_acc(sv * inv_rm) - lref);
         g_ee = g_ee + (e * e * inv - 1.0);
         g_ex = g_ex + e * x * inv;
@@ -118,18 +143,21 @@ fn main(@builtin(global_invocation_id) gid: vec3<u32>) {
     l_ee = l_ee + g_ee;
     l_ex = l_ex + g_ex;
     l_xx = l_xx + g_xx;
-    state[COMP_A * s + i] = a.x;
-    state[(COMP_A + 1u) * s + i] = a.y;
-    state[(COMP_A + 2u) * s + i] = a.z;
-    state[COMP_C * s + i] = c.x;
-    state[(COMP_C + 1u) * s + i] = c.y;
-    state[(COMP_C + 2u) * s + i] = c.z;
-    state[COMP_P * s + i] = p00;
-    state[(COMP_P + 1u) * s + i] = p01;
-    state[(COMP_P + 2u) * s + i] = p02;
-    state[(COMP_P + 3u) * s + i] = p11;
-    state[(COMP_P + 4u) * s + i] = p12;
-    state[(COMP_P + 5u) * s + i] = p22;
+    for (var r = 0u; r < 4u; r = r + 1u) {
+        state[(COMP_A + r) * s + i] = a[r];
+        state[(COMP_C + r) * s + i] = c[r];
+    }
+    // the upper triangle, symmetrised (rounding makes F P F' very slightly asymmetric in f32)
+    state[COMP_P * s + i] = p[0].x;
+    state[(COMP_P + 1u) * s + i] = 0.5 * (p[0].y + p[1].x);
+    state[(COMP_P + 2u) * s + i] = 0.5 * (p[0].z + p[2].x);
+    state[(COMP_P + 3u) * s + i] = 0.5 * (p[0].w + p[3].x);
+    state[(COMP_P + 4u) * s + i] = p[1].y;
+    state[(COMP_P + 5u) * s + i] = 0.5 * (p[1].z + p[2].y);
+    state[(COMP_P + 6u) * s + i] = 0.5 * (p[1].w + p[3].y);
+    state[(COMP_P + 7u) * s + i] = p[2].z;
+    state[(COMP_P + 8u) * s + i] = 0.5 * (p[2].w + p[3].z);
+    state[(COMP_P + 9u) * s + i] = p[3].w;
     state[COMP_SUMS * s + i] = state[COMP_SUMS * s + i] + l_ln;
     state[(COMP_SUMS + 1u) * s + i] = state[(COMP_SUMS + 1u) * s + i] + l_ee;
     state[(COMP_SUMS + 2u) * s + i] = state[(COMP_SUMS + 2u) * s + i] + l_ex;

@@ -191,7 +191,8 @@ pub struct SimulateArgs {
     pub noise_model: Option<String>,
     /// The composite model's parameters in its order, comma-separated, natural units: R [(rad/s)^2],
     /// Q [(rad/s)^2 per step], each Gauss-Markov term's variance [(rad/s)^2] and time constant [s],
-    /// quantization variance [(rad/s)^2]; e.g. `4e-5,1.5e-12,2.25e-8,100` for wn+rw+gm.
+    /// the oscillation's variance [(rad/s)^2], frequency [Hz] and damping time [s], the moving-average
+    /// and quantization variances [(rad/s)^2]; e.g. `4e-5,1.5e-12,2.25e-8,100` for wn+rw+gm.
     #[arg(long)]
     pub theta: Option<String>,
     /// Overwrite an existing file.
@@ -274,9 +275,10 @@ pub struct IdentifyArgs {
     #[arg(long)]
     pub pooled_only: bool,
     /// Also identify a composite noise model per axis: `auto` ranks the catalogue (wn+rw, wn+gm,
-    /// wn+rw+gm, wn+gm+gm, wn+rw+gm+gm, wn+rw+qn, wn+gm+ma, wn+rw+gm+ma, wn+gm+gm+ma) by Bayesian
-    /// evidence; or a model such as `wn+rw+gm` (components wn white noise, rw random walk, gm
-    /// Gauss-Markov, ma two-sample moving average, qn quantization, joined by `+`).
+    /// wn+rw+gm, wn+gm+gm, wn+rw+gm+gm, wn+rw+qn, wn+gm+ma, wn+rw+gm+ma, wn+gm+gm+ma, wn+gm+osc,
+    /// wn+gm+osc+ma, wn+rw+osc+ma) by Bayesian evidence; or a model such as `wn+rw+gm` (components wn
+    /// white noise, rw random walk, gm Gauss-Markov, osc damped oscillation (a spectral line), ma
+    /// two-sample moving average, qn quantization, joined by `+`; at most four filter states).
     #[arg(long)]
     pub model: Option<String>,
     /// Grid points per parameter of the chosen model's final bank (default: the most that keep it within

@@ -6,6 +6,7 @@
 //! | `wn` | white rate noise (the paper's eta2) | R [(rad/s)^2] | v[k] ~ N(0, R) |
 //! | `rw` | bias random walk (the paper's eta1) | Q [(rad/s)^2 per step] | b[k+1] = b[k] + N(0, Q) |
 //! | `gm` | first-order Gauss-Markov (AR(1)) bias | sigma^2 [(rad/s)^2] (stationary variance), tau [s] | g[k+1] = phi g[k] + N(0, sigma^2 (1 - phi^2)), phi = exp(-dt / tau) |
+//! | `osc` | damped oscillation: a narrow-band line (a structural resonance, a drive frequency), the first state of a 2-D isotropic AR(1) rotated by omega = 2 pi f dt per sample | sigma^2 [(rad/s)^2], f [Hz] (prior up to the Nyquist frequency), tau [s] | s[k+1] = rho R(omega) s[k] + N(0, sigma^2 (1 - rho^2) I), rho = exp(-dt / tau); autocovariance sigma^2 rho^l cos(omega l) |
 //! | `ma` | two-sample moving-average noise: white noise summed over adjacent samples (a sensor's output filter: decimation by averaging, a Bartlett window) | Ma [(rad/s)^2] | u[k] + u[k-1], u ~ N(0, Ma) |
 //! | `qn` | quantization noise: white noise on the differenced reading (IEEE 952 angle quantization) | Qn [(rad/s)^2] | u[k] - u[k-1], u ~ N(0, Qn) |
 //!
@@ -16,9 +17,15 @@
 //! matches only in its lag-1 correlation (ADIS16405 x and y: theta 0.17; the ML of wn+gm+ma is 397 and
 //! 435 nats above wn+gm+gm's, with one parameter fewer).
 //!
+//! `osc` is the one component whose transition is not diagonal: its two states are always the filter's
+//! first two, with F = rho [[cos w, sin w], [-sin w, cos w]] there ([`StateSpace::rot`] the off-diagonal
+//! rho sin w). Its reading is an ARMA(2,1) with poles rho e^{+-i w}: a spectral peak at f of width
+//! 1 / (pi tau), which no sum of first-order terms can make (ADIS16405 z: a line near 20 Hz).
+//!
 //! `wn+rw` is the paper's model. Every model has `wn` (the measurement noise that keeps the innovation
-//! variance positive) and at most three filter states (`rw`, each `gm`, `qn` hold one each; the constant
-//! bias is not a state: [`crate::bank::composite`] integrates it out exactly).
+//! variance positive) and at most [`MAX_STATES`] filter states (`rw`, each `gm`, `ma` and `qn` hold one
+//! each, `osc` two; the constant bias is not a state: [`crate::bank::composite`] integrates it out
+//! exactly).
 //!
 //! Each parameter has a log-uniform prior over a fixed range ([`Param::prior`]): the evidence of a model
 //! (its marginal likelihood) is only comparable across models, and across records, under priors that do
@@ -34,6 +41,7 @@ pub enum Component {
     Wn,
     Rw,
     Gm,
+    Osc,
     Ma,
     Qn,
 }
@@ -44,13 +52,26 @@ impl Component {
             Component::Wn => "wn",
             Component::Rw => "rw",
             Component::Gm => "gm",
+            Component::Osc => "osc",
             Component::Ma => "ma",
             Component::Qn => "qn",
         }
     }
     /// Filter states the component adds.
     fn states(self) -> usize {
-        usize::from(self != Component::Wn)
+        match self {
+            Component::Wn => 0,
+            Component::Osc => 2,
+            _ => 1,
+        }
+    }
+    /// Parameters the component has (their order: [`Model::params`]).
+    pub fn n_params(self) -> usize {
+        match self {
+            Component::Gm => 2,
+            Component::Osc => 3,
+            _ => 1,
+        }
     }
 }
 
@@ -72,6 +93,10 @@ pub const PRIOR_GM_TAU: (f64, f64) = (1e-3, 1e5);
 pub const PRIOR_QN: (f64, f64) = (1e-14, 1e-2);
 /// The moving-average term's variance: the same range as white noise's lower part and quantization's.
 pub const PRIOR_MA: (f64, f64) = (1e-14, 1e-2);
+/// The oscillation's frequency [Hz]: from a period of 1000 s to the Nyquist frequency 1 / (2 dt), the
+/// upper end set by the sampling (a line above it is read as its alias below it, and a prior past it
+/// would count each alias' likelihood again). Its variance and tau have the Gauss-Markov term's ranges.
+pub const PRIOR_OSC_FREQ_LO: f64 = 1e-3;
 
 /// A composite model: `wn` first, then the other components in the order written.
 #[derive(Debug, Clone, PartialEq, Eq)]
@@ -80,14 +105,28 @@ pub struct Model {
 }
 
 /// The catalogue `--model auto` ranks: the paper's model, one and two Gauss-Markov terms with and
-/// without the random walk, quantization noise, and the moving-average reading noise with one or two
-/// Gauss-Markov terms (with and without the walk).
-pub const CATALOGUE: [&str; 9] =
-    ["wn+rw", "wn+gm", "wn+rw+gm", "wn+gm+gm", "wn+rw+gm+gm", "wn+rw+qn", "wn+gm+ma", "wn+rw+gm+ma", "wn+gm+gm+ma"];
+/// without the random walk, quantization noise, the moving-average reading noise with one or two
+/// Gauss-Markov terms (with and without the walk), and an oscillation beside a Gauss-Markov term, with
+/// and without the moving average, or beside the walk and the moving average (at four states, the
+/// most an oscillation leaves room for with the moving average).
+pub const CATALOGUE: [&str; 12] = [
+    "wn+rw",
+    "wn+gm",
+    "wn+rw+gm",
+    "wn+gm+gm",
+    "wn+rw+gm+gm",
+    "wn+rw+qn",
+    "wn+gm+ma",
+    "wn+rw+gm+ma",
+    "wn+gm+gm+ma",
+    "wn+gm+osc",
+    "wn+gm+osc+ma",
+    "wn+rw+osc+ma",
+];
 
 impl Model {
-    /// Parses `wn+rw+gm`-style names: components joined by `+`, `wn` exactly once, `rw`, `ma` and `qn` at
-    /// most once, at most three states.
+    /// Parses `wn+rw+gm`-style names: components joined by `+`, `wn` exactly once, `rw`, `osc`, `ma` and
+    /// `qn` at most once, at most [`MAX_STATES`] states.
     pub fn parse(s: &str) -> Result<Model, String> {
         let mut c = Vec::new();
         for t in s.split('+') {
@@ -95,10 +134,13 @@ impl Model {
                 "wn" => Component::Wn,
                 "rw" => Component::Rw,
                 "gm" => Component::Gm,
+                "osc" => Component::Osc,
                 "ma" => Component::Ma,
                 "qn" => Component::Qn,
                 other => {
-                    return Err(format!("unknown noise component '{other}' in model '{s}' (components: wn, rw, gm, ma, qn, joined by '+')"))
+                    return Err(format!(
+                        "unknown noise component '{other}' in model '{s}' (components: wn, rw, gm, osc, ma, qn, joined by '+')"
+                    ))
                 }
             });
         }
@@ -106,20 +148,21 @@ impl Model {
         if count(Component::Wn) != 1 {
             return Err(format!("model '{s}' must contain white noise 'wn' exactly once"));
         }
-        if count(Component::Rw) > 1 || count(Component::Ma) > 1 || count(Component::Qn) > 1 {
-            return Err(format!("model '{s}': 'rw', 'ma' and 'qn' may appear at most once"));
+        if [Component::Rw, Component::Osc, Component::Ma, Component::Qn].iter().any(|&k| count(k) > 1) {
+            return Err(format!("model '{s}': 'rw', 'osc', 'ma' and 'qn' may appear at most once"));
         }
         let states: usize = c.iter().map(|x| x.states()).sum();
         if states > MAX_STATES {
             return Err(format!("model '{s}' needs {states} filter states; at most {MAX_STATES} are supported"));
         }
-        // canonical order: wn, rw, gm..., ma, qn
+        // canonical order: wn, rw, gm..., osc, ma, qn
         c.sort_by_key(|x| match x {
             Component::Wn => 0,
             Component::Rw => 1,
             Component::Gm => 2,
-            Component::Ma => 3,
-            Component::Qn => 4,
+            Component::Osc => 3,
+            Component::Ma => 4,
+            Component::Qn => 5,
         });
         Ok(Model { components: c })
     }
@@ -133,8 +176,9 @@ impl Model {
         self.components.iter().map(|c| c.name()).collect::<Vec<_>>().join("+")
     }
 
-    /// The parameters in order (the order of every parameter vector `theta`).
-    pub fn params(&self) -> Vec<Param> {
+    /// The parameters in order (the order of every parameter vector `theta`), with their priors at
+    /// sample interval `dt` [s] (only the oscillation's frequency range depends on it).
+    pub fn params(&self, dt: f64) -> Vec<Param> {
         let mut out = Vec::new();
         let mut gm = 0;
         for c in &self.components {
@@ -146,6 +190,11 @@ impl Model {
                     out.push(Param { name: format!("gm{gm}_var"), unit: "(rad/s)^2", prior: PRIOR_GM_VAR });
                     out.push(Param { name: format!("gm{gm}_tau"), unit: "s", prior: PRIOR_GM_TAU });
                 }
+                Component::Osc => {
+                    out.push(Param { name: "osc_var".into(), unit: "(rad/s)^2", prior: PRIOR_GM_VAR });
+                    out.push(Param { name: "osc_freq".into(), unit: "Hz", prior: (PRIOR_OSC_FREQ_LO, 0.5 / dt) });
+                    out.push(Param { name: "osc_tau".into(), unit: "s", prior: PRIOR_GM_TAU });
+                }
                 Component::Ma => out.push(Param { name: "ma_var".into(), unit: "(rad/s)^2", prior: PRIOR_MA }),
                 Component::Qn => out.push(Param { name: "qn_var".into(), unit: "(rad/s)^2", prior: PRIOR_QN }),
             }
@@ -154,7 +203,17 @@ impl Model {
     }
 
     pub fn dim(&self) -> usize {
-        self.params().len()
+        self.components.iter().map(|c| c.n_params()).sum()
+    }
+
+    /// Each component with its parameters' slice of `theta`.
+    pub fn split<'a>(&'a self, theta: &'a [f64]) -> impl Iterator<Item = (Component, &'a [f64])> + 'a {
+        let mut i = 0;
+        self.components.iter().map(move |&c| {
+            let k = c.n_params();
+            i += k;
+            (c, &theta[i - k..i])
+        })
     }
 
     /// Filter states (excluding the constant bias).
@@ -163,10 +222,10 @@ impl Model {
     }
 
     /// The state-space form of parameters `theta` (natural units, [`Model::params`] order) at sample
-    /// interval `dt` [s].
+    /// interval `dt` [s]. An oscillation's two states come first ([`StateSpace::rot`]).
     pub fn state_space(&self, theta: &[f64], dt: f64) -> StateSpace {
-        let mut ss = StateSpace { n: 0, h: [0.0; 3], f: [0.0; 3], w: [0.0; 3], m: [0.0; 3], p0: [0.0; 3], rm: 0.0 };
-        let mut i = 0;
+        let z = [0.0; MAX_STATES];
+        let mut ss = StateSpace { n: 0, h: z, f: z, rot: 0.0, w: z, m: z, p0: z, rm: 0.0 };
         let push = |ss: &mut StateSpace, h: f64, f: f64, w: f64, m: f64, p0: f64| {
             let k = ss.n;
             ss.h[k] = h;
@@ -176,32 +235,35 @@ impl Model {
             ss.p0[k] = p0;
             ss.n += 1;
         };
-        for c in &self.components {
+        for (_, t) in self.split(theta).filter(|(c, _)| *c == Component::Osc) {
+            let (var, freq, tau) = (t[0], t[1], t[2]);
+            let rho = (-dt / tau).exp();
+            let w = 2.0 * std::f64::consts::PI * freq * dt;
+            // isotropic: the rotation keeps sigma^2 I, so W = sigma^2 (1 - rho^2) I (no cancellation)
+            let q = var * -(-2.0 * dt / tau).exp_m1();
+            push(&mut ss, 1.0, rho * w.cos(), q, 0.0, var);
+            push(&mut ss, 0.0, rho * w.cos(), q, 0.0, var);
+            ss.rot = rho * w.sin();
+        }
+        for (c, t) in self.split(theta) {
             match c {
-                Component::Wn => {
-                    ss.rm += theta[i];
-                    i += 1;
-                }
-                Component::Rw => {
-                    // the walk starts at 0 at the first sample: the constant bias carries the start
-                    push(&mut ss, 1.0, 1.0, theta[i], 0.0, 0.0);
-                    i += 1;
-                }
+                Component::Wn => ss.rm += t[0],
+                // the walk starts at 0 at the first sample: the constant bias carries the start
+                Component::Rw => push(&mut ss, 1.0, 1.0, t[0], 0.0, 0.0),
                 Component::Gm => {
-                    let (var, tau) = (theta[i], theta[i + 1]);
+                    let (var, tau) = (t[0], t[1]);
                     let phi = (-dt / tau).exp();
                     // sigma^2 (1 - phi^2) without cancellation for tau >> dt
                     push(&mut ss, 1.0, phi, var * -(-2.0 * dt / tau).exp_m1(), 0.0, var);
-                    i += 2;
                 }
+                Component::Osc => {} // above
                 Component::Ma | Component::Qn => {
                     // state u[k-1], read with sign h (ma +, qn -); u[k] enters this reading (+) and is
                     // the next state: process noise and measurement noise share it (cross-covariance m)
-                    let v = theta[i];
-                    let h = if *c == Component::Ma { 1.0 } else { -1.0 };
+                    let v = t[0];
+                    let h = if c == Component::Ma { 1.0 } else { -1.0 };
                     push(&mut ss, h, 0.0, v, v, v);
                     ss.rm += v;
-                    i += 1;
                 }
             }
         }
@@ -209,30 +271,41 @@ impl Model {
     }
 
     /// Autocovariance of the reading at lag `l` samples, without the constant bias and the random walk
-    /// (which is not stationary): the stationary components only.
+    /// (which is not stationary): the stationary components only, from their definitions (not from the
+    /// state space, so the tests that compare the two check [`Model::state_space`]).
     pub fn stationary_autocov(&self, theta: &[f64], dt: f64, l: usize) -> f64 {
-        let ss = self.state_space(theta, dt);
-        let mut v = if l == 0 { ss.rm } else { 0.0 };
-        for k in 0..ss.n {
-            if ss.f[k] >= 1.0 {
-                continue; // the random walk
-            }
-            if l == 0 {
-                v += ss.p0[k];
-            } else if ss.f[k] > 0.0 {
-                v += ss.p0[k] * ss.f[k].powi(l as i32);
-            } else if l == 1 {
-                v += ss.h[k] * ss.p0[k]; // u[k] -+ u[k-1]: moving average +, quantization -
-            }
-        }
-        v
+        let lf = l as f64;
+        self.split(theta)
+            .map(|(c, t)| match c {
+                Component::Wn => {
+                    if l == 0 {
+                        t[0]
+                    } else {
+                        0.0
+                    }
+                }
+                Component::Rw => 0.0,
+                Component::Gm => t[0] * (-lf * dt / t[1]).exp(),
+                Component::Osc => t[0] * (-lf * dt / t[2]).exp() * (2.0 * std::f64::consts::PI * t[1] * dt * lf).cos(),
+                // u[k] + u[k-1] and u[k] - u[k-1]: 2 v at lag 0, +v (ma) or -v (qn) at lag 1
+                Component::Ma | Component::Qn => {
+                    let sign = if c == Component::Ma { 1.0 } else { -1.0 };
+                    match l {
+                        0 => 2.0 * t[0],
+                        1 => sign * t[0],
+                        _ => 0.0,
+                    }
+                }
+            })
+            .sum()
     }
 
     /// Spectral density of the differenced reading d[k] = z[k] - z[k-1] at angular frequency `omega`
     /// [rad/sample], normalised so that Cov(d[k], d[k+l]) = (1/2 pi) int_{-pi}^{pi} S(w) e^{i l w} dw
     /// [(rad/s)^2]. Differencing removes the constant bias and makes the random walk white, so every
     /// catalogue model is stationary there: S = Q + |1 - e^{-iw}|^2 (R + sum_gm sigma^2 (1 - phi^2) /
-    /// |1 - phi e^{-iw}|^2 + Ma |1 + e^{-iw}|^2 + Qn |1 - e^{-iw}|^2).
+    /// |1 - phi e^{-iw}|^2 + Ma |1 + e^{-iw}|^2 + Qn |1 - e^{-iw}|^2 + S_osc), S_osc = sigma^2 (1 - rho^2)
+    /// / 2 (1 / |1 - rho e^{-i(w - w0)}|^2 + 1 / |1 - rho e^{-i(w + w0)}|^2).
     pub fn differenced_spectrum(&self, theta: &[f64], dt: f64, omega: f64) -> f64 {
         let (white, d2, flat) = self.differenced_spectrum_parts(theta, dt, omega);
         white + d2 * flat
@@ -257,33 +330,26 @@ impl Model {
         // without cancellation near w = 0 and phi = 1
         let d2 = 4.0 * (0.5 * omega).sin().powi(2);
         let (mut flat, mut white) = (0.0, 0.0);
-        let mut i = 0;
-        for c in &self.components {
+        // |1 - rho e^{-ix}|^2 = (1 - rho)^2 + rho 4 sin^2(x/2), with 1 - rho = -expm1(-dt / tau)
+        let ar1 = |tau: f64, x: f64| {
+            let one_minus = -(-dt / tau).exp_m1();
+            one_minus * one_minus + (1.0 - one_minus) * 4.0 * (0.5 * x).sin().powi(2)
+        };
+        for (c, t) in self.split(theta) {
             match c {
-                Component::Wn => {
-                    flat += theta[i];
-                    i += 1;
+                Component::Wn => flat += t[0],
+                Component::Rw => white += t[0],
+                Component::Gm => flat += t[0] * -(-2.0 * dt / t[1]).exp_m1() / ar1(t[1], omega),
+                Component::Osc => {
+                    // the first coordinate of a circular complex AR(1) with pole rho e^{-i w0}: half the
+                    // sum of the complex process' spectra at +-w0
+                    let (var, freq, tau) = (t[0], t[1], t[2]);
+                    let w0 = 2.0 * std::f64::consts::PI * freq * dt;
+                    flat += 0.5 * var * -(-2.0 * dt / tau).exp_m1() * (1.0 / ar1(tau, omega - w0) + 1.0 / ar1(tau, omega + w0));
                 }
-                Component::Rw => {
-                    white += theta[i];
-                    i += 1;
-                }
-                Component::Gm => {
-                    let (var, tau) = (theta[i], theta[i + 1]);
-                    let one_minus_phi = -(-dt / tau).exp_m1();
-                    let phi = 1.0 - one_minus_phi;
-                    flat += var * -(-2.0 * dt / tau).exp_m1() / (one_minus_phi * one_minus_phi + phi * d2);
-                    i += 2;
-                }
-                Component::Ma => {
-                    // |1 + e^{-iw}|^2 = 4 cos^2(w/2) = 4 - |1 - e^{-iw}|^2
-                    flat += theta[i] * (4.0 - d2);
-                    i += 1;
-                }
-                Component::Qn => {
-                    flat += theta[i] * d2;
-                    i += 1;
-                }
+                // |1 + e^{-iw}|^2 = 4 cos^2(w/2) = 4 - |1 - e^{-iw}|^2
+                Component::Ma => flat += t[0] * (4.0 - d2),
+                Component::Qn => flat += t[0] * d2,
             }
         }
         (white, d2, flat)
@@ -344,20 +410,36 @@ impl fmt::Display for Model {
 }
 
 /// At most this many filter states per hypothesis.
-pub const MAX_STATES: usize = 3;
+/// Decision (session 10): four, up from three, so that an oscillation (two states) fits beside a
+/// Gauss-Markov term and the moving average (ADIS16405 z). Every engine is written for up to four.
+pub const MAX_STATES: usize = 4;
 
-/// A model's linear-Gaussian state space for one hypothesis, per sample: states s (n <= 3),
-/// z[k] = b + sum_j h_j s_j[k] + v[k], v ~ N(0, rm); s_j[k+1] = f_j s_j[k] + u_j[k], u_j ~ N(0, w_j),
-/// Cov(u_j[k], v[k]) = m_j; s_j[0] ~ N(0, p0_j) independent; b ~ N(0, p0_bias) the turn-on bias.
+/// A model's linear-Gaussian state space for one hypothesis, per sample: states s (n <= [`MAX_STATES`]),
+/// z[k] = b + sum_j h_j s_j[k] + v[k], v ~ N(0, rm); s[k+1] = F s[k] + u[k], u_j ~ N(0, w_j)
+/// independent, Cov(u_j[k], v[k]) = m_j; s_j[0] ~ N(0, p0_j) independent; b ~ N(0, p0_bias) the turn-on
+/// bias. F is diagonal (f) except for `rot`: F[0][1] = rot, F[1][0] = -rot (an oscillation's two states,
+/// always the first two; 0 without one).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct StateSpace {
     pub n: usize,
-    pub h: [f64; 3],
-    pub f: [f64; 3],
-    pub w: [f64; 3],
-    pub m: [f64; 3],
-    pub p0: [f64; 3],
+    pub h: [f64; MAX_STATES],
+    pub f: [f64; MAX_STATES],
+    pub rot: f64,
+    pub w: [f64; MAX_STATES],
+    pub m: [f64; MAX_STATES],
+    pub p0: [f64; MAX_STATES],
     pub rm: f64,
+}
+
+impl StateSpace {
+    /// F v.
+    #[inline(always)]
+    pub fn apply_f(&self, v: &[f64; MAX_STATES]) -> [f64; MAX_STATES] {
+        let mut out: [f64; MAX_STATES] = std::array::from_fn(|j| self.f[j] * v[j]);
+        out[0] += self.rot * v[1];
+        out[1] -= self.rot * v[0];
+        out
+    }
 }
 
 /// Simulates `n` readings of one axis (without the turn-on bias) under `model` with parameters `theta`
@@ -367,12 +449,12 @@ pub fn simulate_axis(model: &Model, theta: &[f64], dt: f64, n: usize, seed: u64,
     let ss = model.state_space(theta, dt);
     let mut g = super::simulate::rng(seed, stream);
     let mut nrm = || -> f64 { StandardNormal.sample(&mut g) };
-    let mut s: [f64; 3] = std::array::from_fn(|j| if j < ss.n { ss.p0[j].sqrt() * nrm() } else { 0.0 });
+    let mut s: [f64; MAX_STATES] = std::array::from_fn(|j| if j < ss.n { ss.p0[j].sqrt() * nrm() } else { 0.0 });
     let wn = theta[0];
     let mut out = Vec::with_capacity(n);
     for _ in 0..n {
         // the qn state's next value is also its term in this reading
-        let u: [f64; 3] = std::array::from_fn(|j| if j < ss.n { ss.w[j].sqrt() * nrm() } else { 0.0 });
+        let u: [f64; MAX_STATES] = std::array::from_fn(|j| if j < ss.n { ss.w[j].sqrt() * nrm() } else { 0.0 });
         let mut z = wn.sqrt() * nrm();
         for j in 0..ss.n {
             z += ss.h[j] * s[j];
@@ -381,8 +463,9 @@ pub fn simulate_axis(model: &Model, theta: &[f64], dt: f64, n: usize, seed: u64,
             }
         }
         out.push(z);
+        s = ss.apply_f(&s);
         for j in 0..ss.n {
-            s[j] = ss.f[j] * s[j] + u[j];
+            s[j] += u[j];
         }
     }
     out
@@ -399,25 +482,29 @@ mod tests {
         assert_eq!(Model::parse("wn+rw+gm").unwrap().dim(), 4);
         assert!(Model::parse("rw").unwrap_err().contains("wn"));
         assert!(Model::parse("wn+xx").unwrap_err().contains("'xx'"));
-        assert!(Model::parse("wn+rw+gm+gm+qn").unwrap_err().contains("states"));
+        assert!(Model::parse("wn+rw+gm+gm+gm+qn").unwrap_err().contains("states"));
+        assert!(Model::parse("wn+osc+osc").unwrap_err().contains("at most once"));
+        assert_eq!(Model::parse("osc+gm+wn").unwrap().name(), "wn+gm+osc");
+        assert_eq!(Model::parse("wn+osc").unwrap().states(), 2);
         for m in CATALOGUE {
             assert_eq!(Model::parse(m).unwrap().name(), m);
         }
     }
 
-    /// The simulator's sample autocovariance matches the model's at lags 0, 1, 5 (Monte Carlo, 4e5
+    /// The simulator's sample autocovariance matches the model's at lags 0, 1, 5, 9 (Monte Carlo, 4e5
     /// samples: the standard error of an autocovariance estimate is about var / sqrt(n) = 0.0016 var;
     /// tolerance 0.01 var, over 6 standard errors).
     #[test]
     fn simulator_matches_autocovariance() {
-        for name in ["wn+gm+qn", "wn+gm+ma"] {
+        for (name, theta) in
+            [("wn+gm+qn", vec![1.0, 0.5, 0.05, 0.3]), ("wn+gm+ma", vec![1.0, 0.5, 0.05, 0.3]), ("wn+osc+ma", vec![1.0, 0.8, 7.0, 0.3, 0.3])]
+        {
             let m = Model::parse(name).unwrap();
-            let theta = [1.0, 0.5, 0.05, 0.3];
             let z = simulate_axis(&m, &theta, 0.01, 400_000, 3, 0);
             let n = z.len();
             let mean = z.iter().sum::<f64>() / n as f64;
             let var0 = m.stationary_autocov(&theta, 0.01, 0);
-            for l in [0usize, 1, 5] {
+            for l in [0usize, 1, 5, 9] {
                 let c: f64 = (0..n - l).map(|k| (z[k] - mean) * (z[k + l] - mean)).sum::<f64>() / (n - l) as f64;
                 let want = m.stationary_autocov(&theta, 0.01, l);
                 assert!((c - want).abs() < 0.01 * var0, "{name} lag {l}: {c} vs {want}");
@@ -438,9 +525,12 @@ mod tests {
     fn differenced_spectrum_matches_autocovariance() {
         let dt = 0.01;
         let k = 200_000;
-        for name in ["wn+rw+gm+qn", "wn+rw+gm+ma"] {
+        for (name, theta) in [
+            ("wn+rw+gm+qn", vec![1.0, 1e-3, 0.5, 0.04, 0.3]),
+            ("wn+rw+gm+ma", vec![1.0, 1e-3, 0.5, 0.04, 0.3]),
+            ("wn+rw+osc+ma", vec![1.0, 1e-3, 0.5, 7.0, 0.05, 0.3]),
+        ] {
             let m = Model::parse(name).unwrap();
-            let theta = [1.0, 1e-3, 0.5, 0.04, 0.3];
             for l in [0usize, 1, 2, 7] {
                 let s: f64 = (0..k)
                     .map(|j| {

@@ -110,7 +110,7 @@ pub fn simulate(a: SimulateArgs) -> Result<()> {
 fn simulate_composite(a: &SimulateArgs, name: &str) -> Result<()> {
     use crate::model::composite::{simulate_axis, Model};
     let model = Model::parse(name).map_err(|m| usage("--noise-model", m))?;
-    let params = model.params();
+    let params = model.params(a.dt);
     let text =
         a.theta.as_deref().ok_or_else(|| usage("--theta", format!("--noise-model {model} needs --theta with {} values", params.len())))?;
     let theta: Vec<f64> = text

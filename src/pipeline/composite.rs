@@ -31,10 +31,12 @@
 //! model (`wn+rw`) is always run, for the comparison of its Allan deviation. A ranking grid that ends
 //! with something unresolved gives only a coarse quadrature of ln Z (measured up to 6 nats high on
 //! wn+gm+gm), so before the choice every such candidate within 2 ln 20 of the best is run again at the
-//! final budget ([`RANK_SLACK`]) and the choice is made on those values.
+//! final budget ([`RANK_SLACK`]) and the choice is made on those values. That contender pass is capped
+//! at [`GRID_BUDGET`] hypotheses whatever the user's points per parameter (which are for the chosen
+//! model's posterior: 10 points on a six-parameter contender would be 1e6 hypotheses).
 use crate::bank::composite::{self as cb, filter, NdGrid};
 use crate::bank::{memory, Backend, Sample};
-use crate::model::composite::{Component, Model, Param};
+use crate::model::composite::{Component, Model, Param, PRIOR_OSC_FREQ_LO};
 use crate::pipeline::error::PipelineError;
 use crate::pipeline::progress::Progress;
 use crate::stats::allan::{composite_avar, AllanAxis};
@@ -63,7 +65,8 @@ pub struct Options {
     pub backend: Backend,
     /// Turn-on bias prior variance [(rad/s)^2].
     pub p0: f64,
-    /// Points per parameter of the final pass (None: [`default_points`] within [`GRID_BUDGET`]).
+    /// Points per parameter of the chosen model's final pass (None: [`default_points`] within
+    /// [`GRID_BUDGET`]); contenders refined before the choice use no more than that default.
     pub points: Option<usize>,
     pub progress: bool,
 }
@@ -118,8 +121,10 @@ fn ln_prior(p: &Param) -> (f64, f64) {
 
 /// Start points of the ML fit: the method-of-moments (Q, R) of the paper's model, and for each
 /// Gauss-Markov term every pair of variance {0.1, 1e-3} R and correlation time {0.03, 3, 300} s,
-/// quantization at 0.01 R, the moving average at 0.1 and 0.5 R; each clipped to the prior.
-pub fn starts(model: &Model, z: &[f64]) -> Vec<Vec<f64>> {
+/// quantization at 0.01 R, the moving average at 0.1 and 0.5 R, an oscillation of variance 0.1 R at
+/// the readings' spectral peak ([`spectral_peak`]) and at 0.2 and 0.6 of the Nyquist frequency, each
+/// with tau of 3 and 30 periods; each clipped to the prior.
+pub fn starts(model: &Model, z: &[f64], dt: f64) -> Vec<Vec<f64>> {
     let samples: Vec<Sample> = z.iter().map(|&v| if v.is_finite() { Sample::new([v, 0.0, 0.0]) } else { Sample::missing() }).collect();
     let (q0, r0) = super::identify::moment_start(&samples, 1);
     let mut out: Vec<Vec<f64>> = vec![Vec::new()];
@@ -131,10 +136,18 @@ pub fn starts(model: &Model, z: &[f64]) -> Vec<Vec<f64>> {
             Component::Qn => vec![vec![0.01 * r0]],
             // a short output filter moves a fraction of the white noise into the average
             Component::Ma => vec![vec![0.1 * r0], vec![0.5 * r0]],
+            // the likelihood is multimodal in the frequency: start at the peak and across the band
+            Component::Osc => {
+                let nyquist = 0.5 / dt;
+                [spectral_peak(z, dt), 0.2 * nyquist, 0.6 * nyquist]
+                    .iter()
+                    .flat_map(|&f| [3.0, 30.0].map(|periods| vec![0.1 * r0, f, periods / f]))
+                    .collect()
+            }
         };
         out = out.iter().flat_map(|base| options.iter().map(move |o| base.iter().chain(o).copied().collect())).collect();
     }
-    let params = model.params();
+    let params = model.params(dt);
     for s in &mut out {
         for (v, p) in s.iter_mut().zip(&params) {
             *v = if v.is_finite() && *v > 0.0 { v.clamp(p.prior.0, p.prior.1) } else { (p.prior.0 * p.prior.1).sqrt() };
@@ -143,11 +156,40 @@ pub fn starts(model: &Model, z: &[f64]) -> Vec<Vec<f64>> {
     out
 }
 
+/// The frequency [Hz] of the largest bin of the readings' averaged periodogram (Welch: Hann-windowed
+/// segments of 256 readings with no missing one, at most 2048 of them spread over the record), above
+/// the lowest four bins (where the walk and slow terms rule). A start for an oscillation's frequency.
+pub fn spectral_peak(z: &[f64], dt: f64) -> f64 {
+    const L: usize = 256;
+    let window: Vec<f64> = (0..L).map(|k| 0.5 - 0.5 * (2.0 * std::f64::consts::PI * k as f64 / L as f64).cos()).collect();
+    let segs: Vec<&[f64]> = z.chunks_exact(L).filter(|c| c.iter().all(|v| v.is_finite())).collect();
+    let every = segs.len().div_ceil(2048).max(1);
+    let mut power = vec![0.0; L / 2 + 1];
+    let twiddle: Vec<(f64, f64)> = (0..L).map(|k| (2.0 * std::f64::consts::PI * k as f64 / L as f64).sin_cos()).collect();
+    for seg in segs.iter().step_by(every) {
+        let mean = seg.iter().sum::<f64>() / L as f64;
+        let x: Vec<f64> = seg.iter().zip(&window).map(|(v, w)| (v - mean) * w).collect();
+        for (b, pw) in power.iter_mut().enumerate().skip(4) {
+            let (mut re, mut im) = (0.0, 0.0);
+            for (k, v) in x.iter().enumerate() {
+                let (sn, cs) = twiddle[(b * k) % L];
+                re += v * cs;
+                im -= v * sn;
+            }
+            *pw += re * re + im * im;
+        }
+    }
+    let best = (4..power.len()).max_by(|&a, &b| power[a].total_cmp(&power[b])).unwrap_or(L / 8);
+    best as f64 / (L as f64 * dt)
+}
+
 /// The ML point `theta` of `sub` as a start for `model`, when `model` nests `sub`: `sub`'s parameters
 /// where `model` has the same components (in canonical order), every extra component negligible (a
-/// variance 1e-6 R, a Gauss-Markov tau of 1 s), so the start's likelihood is `sub`'s maximum; and where
+/// variance 1e-6 R, a Gauss-Markov or oscillation tau of 1 s), so the start's likelihood is `sub`'s maximum; and where
 /// `model` has a Gauss-Markov term in place of `sub`'s random walk, that term at tau = 1e4 s with the
-/// walk's per-step variance (sigma^2 = Q tau / (2 dt); over records shorter than tau it is the walk).
+/// walk's per-step variance (sigma^2 = Q tau / (2 dt); over records shorter than tau it is the walk);
+/// and where `model` has an oscillation in place of a Gauss-Markov term, that term's variance and tau at
+/// the lowest frequency the prior allows.
 /// `None` when `model` does not nest `sub` this way. Why: the ML of a model must not end below that of a
 /// model it contains, and from the generic starts it did (ADIS16405 y: wn+gm+gm+ma 18 nats below
 /// wn+rw+gm+ma).
@@ -159,18 +201,25 @@ pub fn nested_start(model: &Model, sub: &Model, theta: &[f64], dt: f64) -> Optio
     for c in &model.components {
         let next = sub.components.get(j).copied();
         if next == Some(*c) {
-            let k = if *c == Component::Gm { 2 } else { 1 };
+            let k = c.n_params();
             out.extend_from_slice(&theta[i..i + k]);
             (j, i) = (j + 1, i + k);
         } else if next == Some(Component::Rw) && *c == Component::Gm && !has_rw {
             let tau = 1e4;
             out.extend([theta[i] * tau / (2.0 * dt), tau]);
             (j, i) = (j + 1, i + 1);
+        } else if next == Some(Component::Gm) && *c == Component::Osc {
+            // an oscillation at the prior's lowest frequency is, over lags much shorter than its
+            // period (1000 s), the Gauss-Markov term it replaces (`model`'s own Gauss-Markov terms
+            // come before its oscillation in canonical order, so this one of `sub`'s is left over)
+            out.extend([theta[i], PRIOR_OSC_FREQ_LO, theta[i + 1]]);
+            (j, i) = (j + 1, i + 2);
         } else {
             match c {
                 Component::Wn => return None,
-                Component::Rw => out.push(1e-6 * r * 1e-6),
+                Component::Rw => out.push(1e-12 * r),
                 Component::Gm => out.extend([1e-6 * r, 1.0]),
+                Component::Osc => out.extend([1e-6 * r, 0.25 / dt, 1.0]),
                 Component::Ma | Component::Qn => out.push(1e-6 * r),
             }
         }
@@ -188,7 +237,7 @@ pub fn ml_fit(model: &Model, z: &[f64], dt: f64, p0: f64, progress: bool) -> MlF
 /// [`ml_fit`] with `extra` starts (natural units, clipped to the prior) beside [`starts`]'.
 pub fn ml_fit_from(model: &Model, z: &[f64], dt: f64, p0: f64, progress: bool, extra: &[Vec<f64>]) -> MlFit {
     let t0 = std::time::Instant::now();
-    let params = model.params();
+    let params = model.params(dt);
     let passes = std::sync::atomic::AtomicUsize::new(0);
     let best = std::sync::Mutex::new(f64::NEG_INFINITY);
     let pb = Progress::counter(&format!("ML fit {}", model.name()), "likelihood passes", progress);
@@ -215,7 +264,7 @@ pub fn ml_fit_from(model: &Model, z: &[f64], dt: f64, p0: f64, progress: bool, e
         }
     };
     use rayon::prelude::*;
-    let mut all = starts(model, z);
+    let mut all = starts(model, z, dt);
     all.extend(extra.iter().map(|s| s.iter().zip(&params).map(|(v, p)| v.clamp(p.prior.0, p.prior.1)).collect::<Vec<f64>>()));
     let mut cands: Vec<(Vec<f64>, f64)> = all
         .into_par_iter()
@@ -513,7 +562,7 @@ fn fit_rotated(
     ml: &MlFit,
     points: usize,
 ) -> Result<std::result::Result<ModelFit, Declined>> {
-    let params = model.params();
+    let params = model.params(dt);
     let dim = params.len();
     let Some(cov) = &ml.ln_cov else { return Ok(Err(Declined::before_a_run("the ML point's information is not positive definite"))) };
     let cm = nalgebra::DMatrix::from_fn(dim, dim, |i, j| cov[i][j]);
@@ -532,7 +581,11 @@ fn fit_rotated(
     // at +-k0 sigmas, and each side that still carries mass doubles its reach (the step fixed; a
     // posterior with a long tail along a ridge, a random walk traded for a slower Gauss-Markov term,
     // is followed without coarsening the core), up to ROTATED_GROWTH x the first lattice's hypotheses
-    let n = if points.is_multiple_of(2) { points - 1 } else { points }.max(3);
+    // at least 5 per axis (step 2.25 sigmas): 3 would put the only neighbours of the ML point at 4.5
+    // sigmas (weight e^-10), a posterior no wider than one cell, so a 6- or 7-parameter model's rotated
+    // lattice at 4 points per parameter was always declined (as the axis-aligned grid's 4-point floor,
+    // this lets such a model's bank exceed the budget: 5^6 = 15,625, 5^7 = 78,125)
+    let n = if points.is_multiple_of(2) { points - 1 } else { points }.max(5);
     let k0 = K_SIGMA + 0.5;
     let half = ((n - 1) / 2) as i64;
     let h = k0 / half as f64;
@@ -757,7 +810,7 @@ pub fn fit_model(model: &Model, z: &[f64], dt: f64, opt: &Options, ml: MlFit, po
         },
         Some(_) => None,
     };
-    let params = model.params();
+    let params = model.params(dt);
     let dim = params.len();
     let ln10 = std::f64::consts::LN_10;
     let from_ml: Vec<(f64, f64)> = params
@@ -1008,18 +1061,19 @@ pub fn select(models: &[Model], forced: Option<&Model>, z: &[f64], dt: f64, opt:
     // Carlo seeds 3, 22, 28 chose wn+gm+gm on a ranking ln Z 2.9-6.1 nats above its own final pass);
     // repeated until every unresolved candidate within STRONG_EVIDENCE + RANK_SLACK of the best has
     // been refined
+    // the user's points per parameter are for the chosen model's posterior; a contender is refined for
+    // its evidence at no more than GRID_BUDGET hypotheses (10 points on a 6-parameter model would be 1e6)
     let final_points = |m: &Model| opt.points.unwrap_or_else(|| default_points(m.dim(), GRID_BUDGET));
-    let mut refined = vec![false; cands.len()];
-    let refine = |c: &mut Candidate| -> Result<()> {
+    let contender_points = |m: &Model| final_points(m).min(default_points(m.dim(), GRID_BUDGET));
+    let mut refined: Vec<Option<usize>> = vec![None; cands.len()];
+    let refined_before = |f: &ModelFit| f.how.starts_with("ranking pass: ");
+    let refine = |c: &mut Candidate, points: usize| -> Result<()> {
         let coarse = c.fit.take().expect("a refined candidate was run");
-        let mut fine = fit_model(&c.model, z, dt, opt, c.ml.clone(), final_points(&c.model), coarse.grid.as_ref())?;
-        fine.how = format!(
-            "ranking pass: {} ({} hypotheses, ln Z {:.3}); final pass: {}",
-            coarse.how,
-            coarse.points.len(),
-            coarse.ln_evidence,
-            fine.how
-        );
+        let mut fine = fit_model(&c.model, z, dt, opt, c.ml.clone(), points, coarse.grid.as_ref())?;
+        // a contender chosen after its capped refinement is refined again at the user's points
+        let (before, pass) = if refined_before(&coarse) { ("", "chosen model's pass") } else { ("ranking pass: ", "final pass") };
+        fine.how =
+            format!("{before}{} ({} hypotheses, ln Z {:.3}); {pass}: {}", coarse.how, coarse.points.len(), coarse.ln_evidence, fine.how);
         fine.runs += coarse.runs;
         fine.hypotheses_run += coarse.hypotheses_run;
         fine.bank_seconds += coarse.bank_seconds;
@@ -1039,7 +1093,7 @@ pub fn select(models: &[Model], forced: Option<&Model>, z: &[f64], dt: f64, opt:
         }
         let todo: Vec<usize> = (0..cands.len())
             .filter(|&i| {
-                !refined[i]
+                refined[i].is_none()
                     && cands[i]
                         .fit
                         .as_ref()
@@ -1050,8 +1104,9 @@ pub fn select(models: &[Model], forced: Option<&Model>, z: &[f64], dt: f64, opt:
             break;
         }
         for i in todo {
-            refine(&mut cands[i])?;
-            refined[i] = true;
+            let points = contender_points(&cands[i].model);
+            refine(&mut cands[i], points)?;
+            refined[i] = Some(points);
         }
     }
     let by_evidence = |ok: &dyn Fn(&ModelFit) -> bool| {
@@ -1074,9 +1129,10 @@ pub fn select(models: &[Model], forced: Option<&Model>, z: &[f64], dt: f64, opt:
             })
             .unwrap_or(evidence_best),
     };
-    // the chosen model again on the fine grid, from the ranking pass's final ranges (unless refined)
-    if !refined[chosen] {
-        refine(&mut cands[chosen])?;
+    // the chosen model again on the fine grid, from its last pass's final ranges (unless refined there)
+    let points = final_points(&cands[chosen].model);
+    if refined[chosen] != Some(points) {
+        refine(&mut cands[chosen], points)?;
     }
     let lse = {
         let zs: Vec<f64> = cands.iter().filter_map(|c| c.fit.as_ref().map(|f| f.ln_evidence)).collect();
@@ -1343,9 +1399,9 @@ pub fn rows(axes: &[AxisModels]) -> Vec<(String, String)> {
     rows
 }
 
-/// Candidate colours of the model figures (Tableau 10, in the order the plotted candidates come; as many
+/// Candidate colours of the model figures (Tableau 10 and navy, olive; in the order the plotted candidates come; as many
 /// as the catalogue has members, so no two bands of one figure share a colour).
-const COLOURS: [plotters::style::RGBColor; 10] = [
+const COLOURS: [plotters::style::RGBColor; 12] = [
     plotters::style::RGBColor(214, 39, 40),
     plotters::style::RGBColor(44, 160, 44),
     plotters::style::RGBColor(148, 103, 189),
@@ -1356,6 +1412,8 @@ const COLOURS: [plotters::style::RGBColor; 10] = [
     plotters::style::RGBColor(127, 127, 127),
     plotters::style::RGBColor(188, 189, 34),
     plotters::style::RGBColor(31, 119, 180),
+    plotters::style::RGBColor(0, 0, 128),
+    plotters::style::RGBColor(128, 128, 0),
 ];
 const _: () = assert!(COLOURS.len() >= crate::model::composite::CATALOGUE.len(), "a colour per catalogue member");
 
@@ -1442,11 +1500,19 @@ mod tests {
         let z = simulate_axis(&sub, &theta, dt, 30_000, 8, 0);
         let ll = |m: &Model, t: &[f64]| filter::log_likelihood_fast(&m.state_space(t, dt), &z, 1e-2);
         let base = ll(&sub, &theta);
-        for (name, tol) in [("wn+rw+gm+ma", 0.05), ("wn+rw+gm+gm", 0.05), ("wn+gm+gm", 0.5), ("wn+gm+gm+ma", 0.5)] {
+        for (name, tol) in [
+            ("wn+rw+gm+ma", 0.05),
+            ("wn+rw+gm+gm", 0.05),
+            ("wn+rw+gm+osc", 0.05),
+            ("wn+gm+gm", 0.5),
+            ("wn+gm+gm+ma", 0.5),
+            ("wn+rw+osc", 0.05),
+        ] {
             let m = Model::parse(name).unwrap();
             let start = nested_start(&m, &sub, &theta, dt).unwrap_or_else(|| panic!("{name} nests wn+rw+gm"));
             assert_eq!(start.len(), m.dim());
             let v = ll(&m, &start);
+            eprintln!("{name}: ln L {v:.4} at the nested start, {base:.4} at the sub-model's point");
             assert!((v - base).abs() < tol, "{name}: {v} vs {base}");
         }
         for name in ["wn+gm", "wn+rw+qn", "wn+rw"] {
@@ -1483,7 +1549,7 @@ mod tests {
         let g = NdGrid::log_spaced(&ranges, &[n, n]).unwrap();
         let ll = cb::run(Backend::Cpu, &m, &g, &z, 0.01, 1e-2, &|_| {}).unwrap().log_likelihood;
         let a = analyse(&g, &ll);
-        let params = m.params();
+        let params = m.params(0.01);
         let fine = a.ln_sum + (0..2).map(|d| (g.ln_step(d) / (ln_prior(&params[d]).1 - ln_prior(&params[d]).0)).ln()).sum::<f64>();
         assert!(fit.layout.contains("principal axes"), "{}", fit.layout);
         assert!((fit.ln_evidence - fine).abs() < 0.02, "rotated grid ln Z {} vs fine {}", fit.ln_evidence, fine);
@@ -1512,7 +1578,7 @@ mod tests {
         let fit = fit_model(&m, &z, 0.01, &opt, ml.clone(), 9, None).unwrap();
         assert!(fit.layout.contains("principal axes") && !fit.layout.starts_with("9^2"), "not grown: {}", fit.layout);
         assert!(fit.how.contains("reach doubled"), "{}", fit.how);
-        let params = m.params();
+        let params = m.params(0.01);
         // the fine grid: the lattice's extent in each ln theta and two CRB sigmas beyond, inside the prior
         let ranges: Vec<(f64, f64)> = (0..2)
             .map(|d| {

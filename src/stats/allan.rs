@@ -293,31 +293,50 @@ pub fn gm_avar(var: f64, tau: f64, dt: f64, m: usize) -> f64 {
     var / (mf * mf) * (mf * (1.0 + phi) / u - (2.0 * phi * v + phi * v * v) / (u * u))
 }
 
+/// The Allan variance [(rad/s)^2] at factor m of a damped oscillation of stationary variance `var`,
+/// frequency `freq` [Hz] and damping time `tau` [s]: its autocovariance var Re(mu^|l|) with the complex
+/// pole mu = rho e^{i w}, rho = exp(-dt / tau), w = 2 pi freq dt, is [`gm_avar`]'s with phi -> mu, and
+/// the Allan variance is linear in the autocovariance, so it is the real part of [`gm_avar`]'s closed
+/// form at mu (where m |1 - mu| < 1e-5 the same random-walk limit).
+pub fn osc_avar(var: f64, freq: f64, tau: f64, dt: f64, m: usize) -> f64 {
+    use nalgebra::Complex;
+    let w = 2.0 * std::f64::consts::PI * freq * dt;
+    let mu = Complex::from_polar((-dt / tau).exp(), w);
+    // 1 - r e^{ix} = (1 - r) + r 2 sin^2(x/2) - i r sin x, without cancellation for r -> 1, x -> 0
+    let one_minus = |lnr: f64, x: f64| {
+        let r = lnr.exp();
+        Complex::new(-lnr.exp_m1() + r * 2.0 * (0.5 * x).sin().powi(2), -r * x.sin())
+    };
+    let u = one_minus(-dt / tau, w);
+    let mf = m as f64;
+    if mf * u.norm() < 1e-5 {
+        return model_avar(var * -(-2.0 * dt / tau).exp_m1(), 0.0, m);
+    }
+    let v = one_minus(-mf * dt / tau, mf * w);
+    let bracket = (1.0 + mu) * mf / u - (2.0 * mu * v + mu * v * v) / (u * u);
+    var / (mf * mf) * bracket.re
+}
+
 /// The Allan variance [(rad/s)^2] at factor m of a composite model ([`crate::model::composite`]) with
 /// parameters `theta` at interval `dt` [s]: the sum of its independent components' — white noise R / m,
 /// random walk Q (2 m^2 + 1) / (6 m) ([`model_avar`]), each Gauss-Markov term ([`gm_avar`]), and
 /// quantization 3 Qn / m^2 (the m-average of u[k] - u[k-1] is (u[end] - u[start-1]) / m; the difference
 /// of two adjacent ones has variance 6 Qn / m^2, halved), and the moving average (4 m - 3) Ma / m^2 (the
 /// block sum of u[k] + u[k-1] has variance (4 m - 2) Ma, adjacent sums covary by Ma: (2 (4 m - 2) Ma -
-/// 2 Ma) / (2 m^2)).
+/// 2 Ma) / (2 m^2)), and each oscillation ([`osc_avar`]).
 pub fn composite_avar(model: &crate::model::composite::Model, theta: &[f64], dt: f64, m: usize) -> f64 {
     use crate::model::composite::Component;
-    let mut i = 0;
-    let mut v = 0.0;
-    for c in &model.components {
-        match c {
-            Component::Wn => v += model_avar(0.0, theta[i], m),
-            Component::Rw => v += model_avar(theta[i], 0.0, m),
-            Component::Gm => {
-                v += gm_avar(theta[i], theta[i + 1], dt, m);
-                i += 1;
-            }
-            Component::Ma => v += (4.0 * m as f64 - 3.0) * theta[i] / (m * m) as f64,
-            Component::Qn => v += 3.0 * theta[i] / (m * m) as f64,
-        }
-        i += 1;
-    }
-    v
+    model
+        .split(theta)
+        .map(|(c, t)| match c {
+            Component::Wn => model_avar(0.0, t[0], m),
+            Component::Rw => model_avar(t[0], 0.0, m),
+            Component::Gm => gm_avar(t[0], t[1], dt, m),
+            Component::Osc => osc_avar(t[0], t[1], t[2], dt, m),
+            Component::Ma => (4.0 * m as f64 - 3.0) * t[0] / (m * m) as f64,
+            Component::Qn => 3.0 * t[0] / (m * m) as f64,
+        })
+        .sum()
 }
 
 /// The `p`-quantile of (value, weight) pairs sorted by value, weights summing to 1: the first value where
@@ -439,7 +458,7 @@ mod tests {
         assert_eq!(noise_id(&y[..100], 10), None);
     }
 
-    /// The Gauss-Markov, quantization and moving-average closed forms against the definition's double sum over the
+    /// The Gauss-Markov, oscillation, quantization and moving-average closed forms against the definition's double sum over the
     /// autocovariance (AVAR = sum_{|l|<m} (m - |l|) gamma(l) / m^2 - sum_{l=1}^{2m-1} min(l, 2m - l) gamma(l) / m^2),
     /// for fast, slow and near-random-walk terms.
     #[test]
@@ -452,6 +471,9 @@ mod tests {
             ("wn+gm", vec![0.0, 2e-8, 3e4]),
             ("wn+qn", vec![1e-6, 3e-5]),
             ("wn+ma", vec![1e-6, 3e-5]),
+            ("wn+osc", vec![1e-6, 3e-5, 20.0, 0.3]),
+            ("wn+osc", vec![1e-6, 3e-5, 0.7, 40.0]),
+            ("wn+osc", vec![0.0, 2e-8, 0.001, 3e4]),
         ] {
             let model = Model::parse(name).unwrap();
             for m in [1usize, 2, 7, 100, 1000] {

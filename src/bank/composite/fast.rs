@@ -1,6 +1,8 @@
 //! The fast CPU engine for composite models: tiles of [`TILE`] hypotheses in structure-of-arrays, the
 //! filter of [`super::filter`] vectorised across the tile's lanes (AVX-512 or AVX2 chosen at run time,
-//! the same loops compiled for each), monomorphised over the state count, rayon over tiles.
+//! the same loops compiled for each), monomorphised over the state count and over whether F has an
+//! oscillation's rotation block (`ROT`: models without one run the diagonal loops unchanged), rayon
+//! over tiles.
 //!
 //! Steady-state shortcut (as the bias engine's, [`crate::bank::fast`]): the covariance and the regressor
 //! filter do not depend on the data, so once every lane of a tile is at its fixed point
@@ -17,11 +19,14 @@ const CHECK_EVERY: usize = 16;
 
 /// Host bytes per hypothesis: the tile's columns (states, covariance, parameters, sums) and the
 /// materialised state space.
-pub const BYTES_PER_HYPOTHESIS: usize = 8 * (3 + 3 + 9 + 5 * 3 + 1 + 5) + std::mem::size_of::<StateSpace>();
+pub const BYTES_PER_HYPOTHESIS: usize = 8 * (4 + 4 + 16 + 5 * 4 + 2 + 5) + std::mem::size_of::<StateSpace>();
 
-struct Tile<const N: usize> {
+type Col<const N: usize> = [[f64; TILE]; N];
+
+struct Tile<const N: usize, const ROT: bool> {
     h: [[f64; TILE]; N],
     f: [[f64; TILE]; N],
+    rot: [f64; TILE],
     w: [[f64; TILE]; N],
     m: [[f64; TILE]; N],
     rm: [f64; TILE],
@@ -36,8 +41,8 @@ struct Tile<const N: usize> {
     xx: [f64; TILE],
 }
 
-impl<const N: usize> Tile<N> {
-    fn new(hyps: &[StateSpace]) -> Tile<N> {
+impl<const N: usize, const ROT: bool> Tile<N, ROT> {
+    fn new(hyps: &[StateSpace]) -> Tile<N, ROT> {
         // pad a short last tile with copies of its first hypothesis
         let at = |l: usize| &hyps[if l < hyps.len() { l } else { 0 }];
         let col =
@@ -49,6 +54,7 @@ impl<const N: usize> Tile<N> {
         Tile {
             h: col(&|s, j| s.h[j]),
             f: col(&|s, j| s.f[j]),
+            rot: std::array::from_fn(|l| at(l).rot),
             w: col(&|s, j| s.w[j]),
             m: col(&|s, j| s.m[j]),
             rm: std::array::from_fn(|l| at(l).rm),
@@ -63,15 +69,68 @@ impl<const N: usize> Tile<N> {
         }
     }
 
-    fn predict(&mut self) {
+    /// F v per lane ([`StateSpace::apply_f`]).
+    #[inline(always)]
+    fn apply_f(f: &Col<N>, rot: &[f64; TILE], v: &Col<N>) -> Col<N> {
+        let mut out = [[0.0; TILE]; N];
         for i in 0..N {
             for l in 0..TILE {
-                self.a[i][l] *= self.f[i][l];
-                self.c[i][l] *= self.f[i][l];
+                out[i][l] = f[i][l] * v[i][l];
             }
+        }
+        if ROT && N >= 2 {
+            for l in 0..TILE {
+                out[0][l] += rot[l] * v[1][l];
+                out[1][l] -= rot[l] * v[0][l];
+            }
+        }
+        out
+    }
+
+    /// F P F' per lane (with `ROT`; without, the diagonal form f_i f_j P_ij is written in place).
+    #[inline(always)]
+    fn fpf(&self) -> [Col<N>; N] {
+        let mut fp = [[[0.0; TILE]; N]; N];
+        for i in 0..N {
             for j in 0..N {
                 for l in 0..TILE {
-                    self.p[i][j][l] *= self.f[i][l] * self.f[j][l];
+                    fp[i][j][l] = self.f[i][l] * self.p[i][j][l];
+                }
+            }
+        }
+        if ROT && N >= 2 {
+            for j in 0..N {
+                for l in 0..TILE {
+                    fp[0][j][l] += self.rot[l] * self.p[1][j][l];
+                    fp[1][j][l] -= self.rot[l] * self.p[0][j][l];
+                }
+            }
+        }
+        let mut out = [[[0.0; TILE]; N]; N];
+        for i in 0..N {
+            for j in 0..N {
+                for l in 0..TILE {
+                    out[i][j][l] = self.f[j][l] * fp[i][j][l];
+                }
+            }
+            if ROT && N >= 2 {
+                for l in 0..TILE {
+                    out[i][0][l] += self.rot[l] * fp[i][1][l];
+                    out[i][1][l] -= self.rot[l] * fp[i][0][l];
+                }
+            }
+        }
+        out
+    }
+
+    fn predict(&mut self) {
+        self.a = Self::apply_f(&self.f, &self.rot, &self.a);
+        self.c = Self::apply_f(&self.f, &self.rot, &self.c);
+        let fpf = self.fpf();
+        for i in 0..N {
+            for j in 0..N {
+                for l in 0..TILE {
+                    self.p[i][j][l] = fpf[i][j][l];
                 }
             }
             for l in 0..TILE {
@@ -108,20 +167,37 @@ impl<const N: usize> Tile<N> {
             lns[l] = ln_fast(s[l]);
         }
         let mut g = [[0.0; TILE]; N];
-        for i in 0..N {
-            for l in 0..TILE {
-                g[i][l] = (self.f[i][l] * ph[i][l] + self.m[i][l]) * inv[l];
-                self.a[i][l] = self.f[i][l] * self.a[i][l] + g[i][l] * e[l];
-                self.c[i][l] = self.f[i][l] * self.c[i][l] + g[i][l] * x[l];
+        if ROT {
+            let (fph, fa, fc) = (
+                Self::apply_f(&self.f, &self.rot, &ph),
+                Self::apply_f(&self.f, &self.rot, &self.a),
+                Self::apply_f(&self.f, &self.rot, &self.c),
+            );
+            for i in 0..N {
+                for l in 0..TILE {
+                    g[i][l] = (fph[i][l] + self.m[i][l]) * inv[l];
+                    self.a[i][l] = fa[i][l] + g[i][l] * e[l];
+                    self.c[i][l] = fc[i][l] + g[i][l] * x[l];
+                }
+            }
+        } else {
+            for i in 0..N {
+                for l in 0..TILE {
+                    g[i][l] = (self.f[i][l] * ph[i][l] + self.m[i][l]) * inv[l];
+                    self.a[i][l] = self.f[i][l] * self.a[i][l] + g[i][l] * e[l];
+                    self.c[i][l] = self.f[i][l] * self.c[i][l] + g[i][l] * x[l];
+                }
             }
         }
+        let fpf = if ROT { self.fpf() } else { [[[0.0; TILE]; N]; N] };
         let mut moved = [0.0f64; TILE];
         let mut scale = [0.0f64; TILE];
         // P is symmetric: the lower triangle, mirrored
         for i in 0..N {
             for j in 0..=i {
                 for l in 0..TILE {
-                    let mut v = self.f[i][l] * self.f[j][l] * self.p[i][j][l] - g[i][l] * g[j][l] * s[l];
+                    let fpf_ij = if ROT { fpf[i][j][l] } else { self.f[i][l] * self.f[j][l] * self.p[i][j][l] };
+                    let mut v = fpf_ij - g[i][l] * g[j][l] * s[l];
                     if i == j {
                         v += self.w[i][l];
                     }
@@ -159,7 +235,7 @@ impl<const N: usize> Tile<N> {
     #[inline(always)]
     fn p_frozen(&mut self, z: &[f64], g: &[[f64; TILE]; N], inv: &[f64; TILE], lns: &[f64; TILE]) -> (usize, Option<[f64; TILE]>) {
         let (mut a, mut c) = (self.a, self.c);
-        let (h, f) = (&self.h, &self.f);
+        let (h, f, rot) = (&self.h, &self.f, &self.rot);
         let (mut see, mut sex, mut sxx) = ([0.0; TILE], [0.0; TILE], [0.0; TILE]);
         let mut x_prev = [f64::NAN; TILE];
         let mut used = 0;
@@ -173,10 +249,11 @@ impl<const N: usize> Tile<N> {
                     x[l] -= h[i][l] * c[i][l];
                 }
             }
+            let (fa, fc) = (Self::apply_f(f, rot, &a), Self::apply_f(f, rot, &c));
             for i in 0..N {
                 for l in 0..TILE {
-                    a[i][l] = f[i][l] * a[i][l] + g[i][l] * e[l];
-                    c[i][l] = f[i][l] * c[i][l] + g[i][l] * x[l];
+                    a[i][l] = fa[i][l] + g[i][l] * e[l];
+                    c[i][l] = fc[i][l] + g[i][l] * x[l];
                 }
             }
             for l in 0..TILE {
@@ -211,7 +288,7 @@ impl<const N: usize> Tile<N> {
     #[inline(always)]
     fn steady(&mut self, z: &[f64], g: &[[f64; TILE]; N], inv: &[f64; TILE], lns: &[f64; TILE], x: &[f64; TILE]) {
         let mut a = self.a;
-        let (h, f) = (&self.h, &self.f);
+        let (h, f, rot) = (&self.h, &self.f, &self.rot);
         let mut se = [0.0; TILE];
         let mut see = [0.0; TILE];
         for &zk in z {
@@ -221,9 +298,10 @@ impl<const N: usize> Tile<N> {
                     e[l] -= h[i][l] * a[i][l];
                 }
             }
+            let fa = Self::apply_f(f, rot, &a);
             for i in 0..N {
                 for l in 0..TILE {
-                    a[i][l] = f[i][l] * a[i][l] + g[i][l] * e[l];
+                    a[i][l] = fa[i][l] + g[i][l] * e[l];
                 }
             }
             for l in 0..TILE {
@@ -248,8 +326,8 @@ impl<const N: usize> Tile<N> {
 }
 
 #[inline(always)]
-fn run_tile<const N: usize>(hyps: &[StateSpace], z: &[f64], p0: f64) -> [f64; TILE] {
-    let mut t = Tile::<N>::new(hyps);
+fn run_tile<const N: usize, const ROT: bool>(hyps: &[StateSpace], z: &[f64], p0: f64) -> [f64; TILE] {
+    let mut t = Tile::<N, ROT>::new(hyps);
     let (mut k, mut checks) = (0, 0usize);
     while k < z.len() {
         let zk = z[k];
@@ -276,17 +354,17 @@ fn run_tile<const N: usize>(hyps: &[StateSpace], z: &[f64], p0: f64) -> [f64; TI
 }
 
 macro_rules! isa_variants {
-    ($name:ident, $n:literal) => {
+    ($name:ident, $n:literal, $rot:literal) => {
         fn $name(isa: Isa, hyps: &[StateSpace], z: &[f64], p0: f64) -> [f64; TILE] {
             #[cfg(target_arch = "x86_64")]
             {
                 #[target_feature(enable = "avx512f,avx512dq,avx512vl,fma")]
                 unsafe fn avx512(hyps: &[StateSpace], z: &[f64], p0: f64) -> [f64; TILE] {
-                    run_tile::<$n>(hyps, z, p0)
+                    run_tile::<$n, $rot>(hyps, z, p0)
                 }
                 #[target_feature(enable = "avx2,fma")]
                 unsafe fn avx2(hyps: &[StateSpace], z: &[f64], p0: f64) -> [f64; TILE] {
-                    run_tile::<$n>(hyps, z, p0)
+                    run_tile::<$n, $rot>(hyps, z, p0)
                 }
                 match isa {
                     // SAFETY: detect_isa() found these features on this CPU
@@ -296,14 +374,18 @@ macro_rules! isa_variants {
                 }
             }
             let _ = isa;
-            run_tile::<$n>(hyps, z, p0)
+            run_tile::<$n, $rot>(hyps, z, p0)
         }
     };
 }
-isa_variants!(tile0, 0);
-isa_variants!(tile1, 1);
-isa_variants!(tile2, 2);
-isa_variants!(tile3, 3);
+isa_variants!(tile0, 0, false);
+isa_variants!(tile1, 1, false);
+isa_variants!(tile2, 2, false);
+isa_variants!(tile3, 3, false);
+isa_variants!(tile4, 4, false);
+isa_variants!(tile2_rot, 2, true);
+isa_variants!(tile3_rot, 3, true);
+isa_variants!(tile4_rot, 4, true);
 
 /// Log-likelihood of each hypothesis ([`super::filter::log_likelihood`]'s value) over one axis'
 /// readings `z` (NaN = missing); `on_tile(done)` after each tile (for progress).
@@ -315,11 +397,17 @@ pub fn log_likelihoods(hyps: &[StateSpace], z: &[f64], p0: f64, on_tile: &(dyn F
     let tiles: Vec<[f64; TILE]> = hyps
         .par_chunks(TILE)
         .map(|chunk| {
-            let r = match n {
-                0 => tile0(isa, chunk, z, p0),
-                1 => tile1(isa, chunk, z, p0),
-                2 => tile2(isa, chunk, z, p0),
-                _ => tile3(isa, chunk, z, p0),
+            let rot = chunk.iter().any(|s| s.rot != 0.0);
+            let r = match (n, rot) {
+                (0, _) => tile0(isa, chunk, z, p0),
+                (1, _) => tile1(isa, chunk, z, p0),
+                (2, false) => tile2(isa, chunk, z, p0),
+                (3, false) => tile3(isa, chunk, z, p0),
+                (4, false) => tile4(isa, chunk, z, p0),
+                (2, true) => tile2_rot(isa, chunk, z, p0),
+                (3, true) => tile3_rot(isa, chunk, z, p0),
+                (4, true) => tile4_rot(isa, chunk, z, p0),
+                _ => unreachable!("at most MAX_STATES = 4 states (Model::parse)"),
             };
             on_tile(done.fetch_add(chunk.len(), std::sync::atomic::Ordering::Relaxed) + chunk.len());
             r

@@ -16,11 +16,12 @@
 //! gives exactly the paper's filter with bias prior N(0, p0) at the first sample (tested against
 //! [`crate::bank::likelihood`]).
 //!
-//! Predictor-form step (F, W diagonal; H, M vectors; rm the measurement noise variance):
+//! Predictor-form step (W diagonal, F diagonal but for an oscillation's 2 x 2 rotation block; H, M
+//! vectors; rm the measurement noise variance):
 //! S = H P H' + rm, e = z - H a, x = 1 - H c, G = (F P H' + M) / S,
 //! a <- F a + G e, c <- F c + G x, P <- F P F' + W - G S G'. A missing reading only predicts.
 use super::super::likelihood::LN_2PI;
-use crate::model::composite::StateSpace;
+use crate::model::composite::{StateSpace, MAX_STATES as S};
 
 /// The running sums of one hypothesis' filter (see the [module docs](self)).
 #[derive(Debug, Clone, Copy, Default, PartialEq)]
@@ -44,38 +45,43 @@ impl Sums {
 /// The filter's state for one hypothesis: y-filter mean `a`, regressor filter `c`, covariance `p`.
 #[derive(Debug, Clone, Copy)]
 pub struct Filter {
-    pub a: [f64; 3],
-    pub c: [f64; 3],
-    pub p: [[f64; 3]; 3],
+    pub a: [f64; S],
+    pub c: [f64; S],
+    pub p: [[f64; S]; S],
+}
+
+/// F P F' ([`StateSpace::apply_f`] on P's columns, then on the rows of the product).
+#[inline(always)]
+fn fpf(ss: &StateSpace, p: &[[f64; S]; S]) -> [[f64; S]; S] {
+    let cols: [[f64; S]; S] = std::array::from_fn(|k| ss.apply_f(&std::array::from_fn(|i| p[i][k])));
+    // cols[k][i] = (F P)[i][k]; row i of F P F' is F (row i of F P)
+    std::array::from_fn(|i| ss.apply_f(&std::array::from_fn(|k| cols[k][i])))
 }
 
 impl Filter {
     pub fn new(ss: &StateSpace) -> Filter {
-        let mut p = [[0.0; 3]; 3];
+        let mut p = [[0.0; S]; S];
         for (j, row) in p.iter_mut().enumerate().take(ss.n) {
             row[j] = ss.p0[j];
         }
-        Filter { a: [0.0; 3], c: [0.0; 3], p }
+        Filter { a: [0.0; S], c: [0.0; S], p }
     }
 
     /// Predict only (a missing reading).
     pub fn predict(&mut self, ss: &StateSpace) {
-        let n = ss.n;
-        for i in 0..n {
-            self.a[i] *= ss.f[i];
-            self.c[i] *= ss.f[i];
-            for j in 0..n {
-                self.p[i][j] *= ss.f[i] * ss.f[j];
-            }
+        self.a = ss.apply_f(&self.a);
+        self.c = ss.apply_f(&self.c);
+        self.p = fpf(ss, &self.p);
+        for i in 0..ss.n {
             self.p[i][i] += ss.w[i];
         }
     }
 
     /// One reading `z`: returns (S, e, x, G) and advances the filter to the next prediction.
     #[inline]
-    pub fn step(&mut self, ss: &StateSpace, z: f64) -> (f64, f64, f64, [f64; 3]) {
+    pub fn step(&mut self, ss: &StateSpace, z: f64) -> (f64, f64, f64, [f64; S]) {
         let n = ss.n;
-        let mut ph = [0.0; 3];
+        let mut ph = [0.0; S];
         let (mut s, mut e, mut x) = (ss.rm, z, 1.0);
         for i in 0..n {
             for j in 0..n {
@@ -86,14 +92,17 @@ impl Filter {
             x -= ss.h[i] * self.c[i];
         }
         let inv = 1.0 / s;
-        let g: [f64; 3] = std::array::from_fn(|i| if i < n { (ss.f[i] * ph[i] + ss.m[i]) * inv } else { 0.0 });
+        let fph = ss.apply_f(&ph);
+        let g: [f64; S] = std::array::from_fn(|i| if i < n { (fph[i] + ss.m[i]) * inv } else { 0.0 });
+        let (fa, fc) = (ss.apply_f(&self.a), ss.apply_f(&self.c));
         for i in 0..n {
-            self.a[i] = ss.f[i] * self.a[i] + g[i] * e;
-            self.c[i] = ss.f[i] * self.c[i] + g[i] * x;
+            self.a[i] = fa[i] + g[i] * e;
+            self.c[i] = fc[i] + g[i] * x;
         }
+        let fp = fpf(ss, &self.p);
         for i in 0..n {
             for j in 0..n {
-                self.p[i][j] = ss.f[i] * ss.f[j] * self.p[i][j] - g[i] * g[j] * s;
+                self.p[i][j] = fp[i][j] - g[i] * g[j] * s;
             }
             self.p[i][i] += ss.w[i];
         }
@@ -177,9 +186,10 @@ pub fn log_likelihood_fast(ss: &StateSpace, z: &[f64], p0: f64) -> f64 {
                 e -= ss.h[i] * a[i];
                 x -= ss.h[i] * c[i];
             }
-            for i in 0..n {
-                a[i] = ss.f[i] * a[i] + g[i] * e;
-                c[i] = ss.f[i] * c[i] + g[i] * x;
+            let (fa, fc) = (ss.apply_f(&a), ss.apply_f(&c));
+            for i in 0..S {
+                a[i] = fa[i] + g[i] * e;
+                c[i] = fc[i] + g[i] * x;
             }
             see += e * e;
             sex += e * x;
@@ -205,8 +215,9 @@ pub fn log_likelihood_fast(ss: &StateSpace, z: &[f64], p0: f64) -> f64 {
                 for i in 0..n {
                     e -= ss.h[i] * a[i];
                 }
-                for i in 0..n {
-                    a[i] = ss.f[i] * a[i] + g[i] * e;
+                let fa = ss.apply_f(&a);
+                for i in 0..S {
+                    a[i] = fa[i] + g[i] * e;
                 }
                 se += e;
                 see += e * e;
@@ -232,7 +243,8 @@ mod tests {
 
     /// The recursion equals the joint Gaussian density of the readings computed directly from the
     /// model's covariance (p0 + Q min(i, j) + sum of stationary autocovariances, by Cholesky), for every
-    /// catalogue member and models with quantization and moving-average noise, with a missing reading.
+    /// catalogue member and models with quantization, moving-average noise and an oscillation, with a
+    /// missing reading.
     #[test]
     fn likelihood_equals_joint_gaussian_density() {
         use nalgebra::{DMatrix, DVector};
@@ -248,6 +260,9 @@ mod tests {
             ("wn+gm+qn", vec![0.5, 0.7, 0.4, 0.3]),
             ("wn+gm+ma", vec![0.5, 0.7, 0.4, 0.3]),
             ("wn+rw+gm+ma", vec![0.5, 0.02, 0.7, 0.4, 0.3]),
+            ("wn+osc", vec![0.5, 0.7, 1.3, 2.0]),
+            ("wn+rw+gm+osc", vec![0.5, 0.02, 0.7, 0.4, 0.6, 2.1, 1.5]),
+            ("wn+gm+osc+ma", vec![0.5, 0.7, 0.4, 0.6, 2.1, 1.5, 0.3]),
         ] {
             let m = Model::parse(name).unwrap();
             let ss = m.state_space(&theta, dt);
@@ -292,6 +307,8 @@ mod tests {
             ("wn+rw+gm+gm", vec![1e-4, 1e-12, 2e-8, 100.0, 1e-5, 0.03]),
             ("wn+rw+qn", vec![1e-4, 1e-10, 1e-5]),
             ("wn+gm+gm+ma", vec![1e-6, 2e-8, 100.0, 1e-5, 0.01, 1e-5]),
+            ("wn+rw+osc", vec![1e-4, 1e-12, 1e-5, 3.0, 10.0]),
+            ("wn+gm+osc+ma", vec![1e-6, 2e-8, 100.0, 1e-5, 20.0, 0.5, 1e-5]),
         ] {
             let m = Model::parse(name).unwrap();
             let mut z = simulate_axis(&m, &theta, 0.01, 200_000, 9, 0);

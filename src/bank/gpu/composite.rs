@@ -13,11 +13,19 @@ use super::shaders;
 use crate::bank::composite::filter::Sums;
 use crate::model::composite::StateSpace;
 
-/// f32 columns per hypothesis (see the kernel: a, c, P, sums, h, f, w, m, rm, lref).
-pub const COLUMNS: usize = 30;
+/// f32 columns per hypothesis (see the kernel: a, c, P (10), sums, h, f, w, m, rm, lref, rot).
+pub const COLUMNS: usize = 41;
 /// Covariance steps the host runs to get each hypothesis' centring reference lref = ln(S / rm).
 const LREF_STEPS: usize = 64;
-const COL_SUMS: usize = 12;
+const COL_SUMS: usize = 18;
+const COL_P: usize = 8;
+const COL_H: usize = 22;
+const COL_F: usize = 26;
+const COL_W: usize = 30;
+const COL_M: usize = 34;
+const COL_RM: usize = 38;
+const COL_LREF: usize = 39;
+const COL_ROT: usize = 40;
 const WG: usize = 256;
 /// Device bytes per hypothesis.
 pub const BYTES_PER_HYPOTHESIS: usize = COLUMNS * 4;
@@ -133,17 +141,18 @@ pub fn run(
         for (l, ss) in hyps[start..start + n].iter().enumerate() {
             let put = |cols: &mut Vec<f32>, c: usize, v: f64| cols[c * stride + l] = v as f32;
             for j in 0..ss.n {
-                put(&mut cols, 16 + j, ss.h[j]);
-                put(&mut cols, 19 + j, ss.f[j]);
-                put(&mut cols, 22 + j, ss.w[j]);
-                put(&mut cols, 25 + j, ss.m[j]);
+                put(&mut cols, COL_H + j, ss.h[j]);
+                put(&mut cols, COL_F + j, ss.f[j]);
+                put(&mut cols, COL_W + j, ss.w[j]);
+                put(&mut cols, COL_M + j, ss.m[j]);
             }
-            // P's diagonal (p00, p11, p22 at 6, 9, 11)
-            for (j, c) in [6usize, 9, 11].iter().enumerate().take(ss.n) {
-                put(&mut cols, *c, ss.p0[j]);
+            // P's diagonal in the upper triangle's row-major order (p00, p11, p22, p33)
+            for (j, c) in [0usize, 4, 7, 9].iter().enumerate().take(ss.n) {
+                put(&mut cols, COL_P + *c, ss.p0[j]);
             }
-            put(&mut cols, 28, ss.rm);
-            put(&mut cols, 29, lref[start + l]);
+            put(&mut cols, COL_RM, ss.rm);
+            put(&mut cols, COL_LREF, lref[start + l]);
+            put(&mut cols, COL_ROT, ss.rot);
         }
         let state = dev.create_buffer(&wgpu::BufferDescriptor {
             label: Some("composite state"),
