@@ -1476,7 +1476,9 @@ pub fn figures(out: &crate::io::out::OutDir, axes: &[AxisModels], allan: [&Allan
             y: f.params[*j].axis.clone(),
             p: m2.clone(),
         });
-        let title = format!("posterior of {} on axis {} ({} hypotheses, {}): {name}", f.model, am.axis, f.points.len(), f.layout);
+        // the layout without its per-axis extents (a 7-parameter lattice's run past the figure's width)
+        let layout = f.layout.split(", u in").next().unwrap_or(&f.layout);
+        let title = format!("posterior of {} on axis {} ({} hypotheses, {layout}): {name}", f.model, am.axis, f.points.len());
         files.push(super::report::figure(out, &format!("posterior_{}.png", am.axis), |p| {
             crate::plot::marginals(p, &title, &panels, pair.as_ref())
         })?);
