@@ -167,7 +167,7 @@ fn an_oscillation_is_found_and_identified() {
 }
 
 /// Monte Carlo of issue 11's target (run by hand: 3.5-25 minutes per seed on 2 cores since contenders are
-/// refined before the choice, 1,472 s for seed 22 with the nine-member catalogue; hours for 30):
+/// refined before the choice, 1,271 s for seed 22 with the twelve-member catalogue; hours for 30):
 /// `cargo test --release --test composite -- --ignored monte_carlo --nocapture`
 /// (MMAE_MC_SEEDS, default 30; MMAE_MC_FIRST, the first seed, default 1; MMAE_MC_SAMPLES, default 1e6). wn+rw+gm at 100 Hz with R 4e-5
 /// (N 2.2 deg/sqrt(h), the ADIS16405's), Q 1e-11 (K 390 deg/h/sqrt(h)) and a Gauss-Markov term of
