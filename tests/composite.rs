@@ -111,21 +111,28 @@ fn auto_chooses_the_true_model_and_covers_the_truth() {
     assert!((total - 1.0).abs() < 1e-9, "probabilities of the run models sum to {total}");
 }
 
+/// `select` among `names` on 100 Hz readings `z`, with the CPU engine and `points` per parameter for the
+/// chosen model, printing each candidate's ML and evidence.
+fn select_among(names: &[&str], z: &[f64], points: usize) -> mmae::pipeline::composite::Selection {
+    use mmae::pipeline::composite::{select, Options};
+    let models: Vec<Model> = names.iter().map(|m| Model::parse(m).unwrap()).collect();
+    let opt = Options { backend: Backend::Cpu, p0: 1e-2, points: Some(points), progress: false };
+    let sel = select(&models, None, z, 0.01, &opt).unwrap();
+    for c in &sel.candidates {
+        eprintln!("  {}: ln L_ML {:.2}, ln Z {:?}", c.model, c.ml.ln_l, c.fit.as_ref().map(|f| f.ln_evidence));
+    }
+    sel
+}
+
 /// A sensor whose output averages adjacent samples (wn+gm+ma, the reading noise an MA(1) with theta 0.17
 /// as on the ADIS16405 record): the evidence prefers it to a fast Gauss-Markov term standing in for the
 /// average (wn+gm+gm, which matches only the lag-1 correlation), and the posterior covers the truth.
 #[test]
 fn moving_average_noise_is_told_from_a_fast_gauss_markov_term() {
-    use mmae::pipeline::composite::{select, Options};
     let truth = Model::parse("wn+gm+ma").unwrap();
     let theta = [2.5e-5, 1e-6, 2.0, 6.3e-6];
     let z = simulate_axis(&truth, &theta, 0.01, 200_000, 5, 0);
-    let models: Vec<Model> = ["wn+gm", "wn+gm+gm", "wn+gm+ma"].iter().map(|m| Model::parse(m).unwrap()).collect();
-    let opt = Options { backend: Backend::Cpu, p0: 1e-2, points: Some(10), progress: false };
-    let sel = select(&models, None, &z, 0.01, &opt).unwrap();
-    for c in &sel.candidates {
-        eprintln!("  {}: ln L_ML {:.2}, ln Z {:?}", c.model, c.ml.ln_l, c.fit.as_ref().map(|f| f.ln_evidence));
-    }
+    let sel = select_among(&["wn+gm", "wn+gm+gm", "wn+gm+ma"], &z, 10);
     let f = sel.chosen();
     assert_eq!(f.model, truth, "chose {}", f.model);
     // wn+gm+gm's best stand-in is far behind (on the ADIS record, 400 nats in 1e6 readings)
@@ -143,21 +150,21 @@ fn moving_average_noise_is_told_from_a_fast_gauss_markov_term() {
 /// power over first-order terms (wn+gm+gm+ma's ML is far behind), and the posterior covers the truth.
 #[test]
 fn an_oscillation_is_found_and_identified() {
-    use mmae::pipeline::composite::{select, spectral_peak, Options};
+    use mmae::pipeline::composite::spectral_peak;
     let truth = Model::parse("wn+gm+osc+ma").unwrap();
     let theta = [2.2e-5, 2e-7, 5.0, 2.5e-5, 20.0, 0.25, 5e-6];
     let z = simulate_axis(&truth, &theta, 0.01, 200_000, 8, 0);
     let peak = spectral_peak(&z, 0.01);
     assert!((peak - 20.0).abs() < 1.0, "spectral peak at {peak} Hz");
-    let models: Vec<Model> = ["wn+gm+ma", "wn+gm+gm+ma", "wn+gm+osc+ma"].iter().map(|m| Model::parse(m).unwrap()).collect();
-    let opt = Options { backend: Backend::Cpu, p0: 1e-2, points: Some(5), progress: false };
-    let sel = select(&models, None, &z, 0.01, &opt).unwrap();
-    for c in &sel.candidates {
-        eprintln!("  {}: ln L_ML {:.2}, ln Z {:?}", c.model, c.ml.ln_l, c.fit.as_ref().map(|f| f.ln_evidence));
-    }
+    let sel = select_among(&["wn+gm+ma", "wn+gm+gm+ma", "wn+gm+osc+ma"], &z, 5);
     let f = sel.chosen();
     eprintln!("  chosen {} on {}: {}", f.model, f.layout, f.how);
     assert_eq!(f.model, truth, "chose {}", f.model);
+    // 4 points per parameter (the ranking pass's) and the 5 asked for give the same 5^7 principal-axes
+    // lattice: the final pass keeps the ranking fit rather than running it again
+    if f.grid.is_none() {
+        assert!(f.earlier.is_empty(), "the same lattice was run again: {:?}", f.earlier);
+    }
     let gg = sel.candidates.iter().find(|c| c.model.name() == "wn+gm+gm+ma").unwrap();
     assert!(gg.ml.ln_l < f.ml.ln_l - 100.0, "wn+gm+gm+ma ML {} vs the truth's {}", gg.ml.ln_l, f.ml.ln_l);
     for (p, t) in f.params.iter().zip(theta) {
@@ -234,7 +241,7 @@ fn monte_carlo() {
         // chosen model's final pass)
         for c in sel.candidates.iter() {
             if let Some(g) = &c.fit {
-                let ranked_rotated = g.how.split("final pass").next().is_some_and(|r| r.contains("principal axes"));
+                let ranked_rotated = g.earlier.first().map_or(g.grid.is_none(), |e| e.rotated);
                 eprintln!(
                     "    {} ln Z {:.2}, all identified {}, ranking grid {}, unresolved [{}]",
                     c.model,

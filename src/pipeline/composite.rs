@@ -355,6 +355,16 @@ pub struct ParamPosterior {
     pub marginal: Vec<f64>,
 }
 
+/// A pass of [`select`] that a finer one replaced.
+#[derive(Debug, Clone)]
+pub struct EarlierPass {
+    pub layout: String,
+    /// Along the CRB's principal axes ([`fit_model`]); else the axis-aligned grid.
+    pub rotated: bool,
+    pub hypotheses: usize,
+    pub ln_evidence: f64,
+}
+
 /// One model fitted on one axis.
 pub struct ModelFit {
     pub model: Model,
@@ -363,8 +373,12 @@ pub struct ModelFit {
     pub points: Vec<Vec<f64>>,
     /// The axis-aligned grid, when the hypotheses form one (see [`fit_model`]).
     pub grid: Option<NdGrid>,
-    /// How the hypotheses are laid out, in words.
+    /// How the hypotheses are laid out, in words (short: a figure title's; the lattice's extents are in
+    /// `how`).
     pub layout: String,
+    /// The passes of [`select`] over this model that this fit replaced, in order (the ranking pass, a
+    /// contender's refinement), each with its layout and evidence.
+    pub earlier: Vec<EarlierPass>,
     pub ln_evidence: f64,
     pub params: Vec<ParamPosterior>,
     /// Posterior correlation of ln theta between parameters.
@@ -525,6 +539,37 @@ const ROTATED_GROWTH: usize = 6;
 /// out), where the axis-aligned fallback on such a ridge can collapse a parameter onto one cell.
 const ROTATED_TAIL: f64 = 1e-2;
 
+/// Points per principal axis of [`fit_rotated`]'s first lattice for `points` per parameter: odd (the ML
+/// point is a hypothesis) and at least 5 (why: in [`fit_rotated`]). Two point counts with the same value
+/// give the same lattice, so [`select`] does not run it twice.
+pub fn rotated_points(points: usize) -> usize {
+    if points.is_multiple_of(2) { points - 1 } else { points }.max(5)
+}
+
+/// Per parameter of a principal-axes lattice (hypotheses `lnx` in ln theta, posterior weights `w`,
+/// lattice ln theta = mu + L u, step `h` in u): does the posterior run into the prior's (lower, upper)
+/// bound. The lattice's coordinates along ln theta_d are not a grid, so they are binned at the largest
+/// change one lattice step makes in ln theta_d (h max_j |L_dj|): the posterior runs into a bound when
+/// the bin against it, within one such step of the bound, holds more than [`EDGE`] of the peak bin's
+/// mass (the axis-aligned grid's test, per grid value).
+fn bound_mass(params: &[Param], lnx: &[Vec<f64>], w: &[f64], l: &nalgebra::DMatrix<f64>, h: f64) -> Vec<(bool, bool)> {
+    (0..params.len())
+        .map(|d| {
+            let (plo, phi) = ln_prior(&params[d]);
+            let step = h * (0..params.len()).map(|j| l[(d, j)].abs()).fold(0.0, f64::max);
+            let (a, b) = lnx.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), x| (a.min(x[d]), b.max(x[d])));
+            let bins = (((b - a) / step).ceil() as usize).clamp(1, 4096);
+            let width = ((b - a) / bins as f64).max(1e-12);
+            let mut m = vec![0.0; bins];
+            for (x, wi) in lnx.iter().zip(w) {
+                m[(((x[d] - a) / width) as usize).min(bins - 1)] += wi;
+            }
+            let peak = m.iter().cloned().fold(0.0, f64::max);
+            (a < plo + step && m[0] > EDGE * peak, b > phi - step && m[bins - 1] > EDGE * peak)
+        })
+        .collect()
+}
+
 /// Why [`fit_rotated`] gave the fit to the axis-aligned grid, and what its runs cost until then (counted
 /// in the fallback's totals).
 struct Declined {
@@ -550,10 +595,14 @@ impl Declined {
 /// moments and the evidence; here the spacing is 2k / (points - 1) sigmas along every principal axis, so
 /// moments and ln Z are exact to e^(-2 pi^2 / h^2) (Poisson summation; 3e-9 at h = 1). Every cell has
 /// the same volume h^d |L| in ln theta, so ln Z = ln sum L_i + d ln h + ln|L| - sum_d ln W_d over the
-/// hypotheses inside the prior's box. Used when the information is positive definite and the +-k box
-/// lies inside the prior on every parameter (all parameters identified); otherwise `Err(why)` (the
-/// axis-aligned grid with its widening, which also reports what is not identified, takes over and
-/// records why).
+/// hypotheses inside the prior's box. Used when the information is positive definite and the first
+/// lattice's +-k box lies inside the prior on every parameter; otherwise `Err(why)` (the axis-aligned
+/// grid with its widening, which also reports what is not identified, takes over and records why). A
+/// lattice grown along a tail may reach past the prior: its cells outside are dropped (the evidence is
+/// then the integral over the prior, as it must be), and a parameter whose posterior runs into the
+/// bound ([`bound_mass`]) is reported bounded, exempt from the check that its spread is near the CRB's.
+/// Why: on a 7-parameter model the axis-aligned grid that took over such a lattice could not hold the
+/// posterior (ADIS16405 z, wn+gm+osc+ma: ln Z 554 nats below its own ML, session 10).
 fn fit_rotated(
     model: &Model,
     z: &[f64],
@@ -585,7 +634,7 @@ fn fit_rotated(
     // sigmas (weight e^-10), a posterior no wider than one cell, so a 6- or 7-parameter model's rotated
     // lattice at 4 points per parameter was always declined (as the axis-aligned grid's 4-point floor,
     // this lets such a model's bank exceed the budget: 5^6 = 15,625, 5^7 = 78,125)
-    let n = if points.is_multiple_of(2) { points - 1 } else { points }.max(5);
+    let n = rotated_points(points);
     let k0 = K_SIGMA + 0.5;
     let half = ((n - 1) / 2) as i64;
     let h = k0 / half as f64;
@@ -603,7 +652,11 @@ fn fit_rotated(
     let n_valid = z.iter().filter(|v| v.is_finite()).count() as u64;
     loop {
         let k = h * (0..dim).map(|d| lo[d].abs().max(hi[d]) as f64).fold(0.0, f64::max);
-        if !inside_box(k) {
+        // the first lattice must lie inside the prior (a parameter near a bound is the axis-aligned
+        // grid's, which widens to the bound and reports it); a grown one may reach past it along a tail
+        // (a Gauss-Markov time constant's towards the walk it becomes): its cells outside are dropped,
+        // and a parameter whose posterior runs into the bound is reported bounded, not identified
+        if runs == 0 && !inside_box(k) {
             let why = format!("ML +-{k:.2} CRB sigmas reaches outside the prior");
             return Ok(Err(Declined { why, runs, hypotheses_run: hyps_run, bank_seconds }));
         }
@@ -708,12 +761,46 @@ fn fit_rotated(
         let m1: Vec<f64> = (0..dim).map(|d| lnx.iter().zip(&w).map(|(x, wi)| wi * x[d]).sum()).collect();
         let ln_sd_post: Vec<f64> =
             (0..dim).map(|d| lnx.iter().zip(&w).map(|(x, wi)| wi * (x[d] - m1[d]).powi(2)).sum::<f64>().sqrt()).collect();
-        // the layout assumes the posterior is near the CRB's Gaussian: its spread within a factor 2 of
-        // the CRB on every parameter, else the axis-aligned grid (which adapts to any shape) takes over
-        if let Some(d) = (0..dim).find(|&d| !(ln_sd_post[d] > 0.5 * sd[d] && ln_sd_post[d] < 2.0 * sd[d])) {
+        let bound = bound_mass(&params, &lnx, &w, &l, h);
+        let bounded: Vec<String> = (0..dim)
+            .filter(|&d| bound[d] != (false, false))
+            .map(|d| {
+                format!(
+                    "{} at its {}",
+                    params[d].name,
+                    if bound[d].0 && bound[d].1 {
+                        "floor and ceiling"
+                    } else if bound[d].0 {
+                        "floor"
+                    } else {
+                        "ceiling"
+                    }
+                )
+            })
+            .collect();
+        if !bounded.is_empty() {
+            how.push(format!("the posterior runs into the prior: {}", bounded.join(", ")));
+        }
+        // the layout assumes the posterior's core is the CRB's Gaussian: its spread above half the CRB
+        // on every parameter (narrower, and the lattice, spaced in CRB sigmas, is too coarse for it),
+        // and below twice the CRB on every parameter not bounded by the prior unless the lattice grew
+        // (a posterior that wide without growing means the CRB does not describe it; one the lattice
+        // followed along a tail is held, the outer slices tested above: ADIS16405 z's wn+gm+osc+ma,
+        // gm1_var at 3.1 CRBs, session 11); else the axis-aligned grid (which adapts to any shape) takes
+        // over
+        let grew = (0..dim).any(|d| lo[d] != -half || hi[d] != half);
+        let off = |d: usize| {
+            let narrow = ln_sd_post[d] <= 0.5 * sd[d];
+            let wide = !grew && bound[d] == (false, false) && ln_sd_post[d] >= 2.0 * sd[d];
+            narrow || wide || !ln_sd_post[d].is_finite()
+        };
+        if let Some(d) = (0..dim).find(|&d| off(d)) {
             let why = format!(
-                "{}'s posterior spread in ln theta {:.3} is not within a factor 2 of its CRB {:.3}",
-                params[d].name, ln_sd_post[d], sd[d]
+                "{}'s posterior spread in ln theta {:.3} is not within a factor 2 of its CRB {:.3}{}",
+                params[d].name,
+                ln_sd_post[d],
+                sd[d],
+                if grew { " (below half of it, on a grown lattice)" } else { "" }
             );
             return Ok(Err(Declined { why, runs, hypotheses_run: hyps_run, bank_seconds }));
         }
@@ -757,7 +844,12 @@ fn fit_rotated(
                     hi: quantile(&axis, &marg, 0.975),
                     ml: ml.theta[d],
                     ml_sd: ml.theta[d] * ml.ln_sd[d],
-                    identified: Identified::Yes,
+                    identified: match bound[d] {
+                        (false, false) => Identified::Yes,
+                        (true, false) => Identified::UpperBound(quantile(&axis, &marg, 0.95)),
+                        (false, true) => Identified::LowerBound(quantile(&axis, &marg, 0.05)),
+                        (true, true) => Identified::Neither,
+                    },
                     axis,
                     marginal: marg,
                 }
@@ -775,11 +867,11 @@ fn fit_rotated(
             model: model.clone(),
             ml: ml.clone(),
             layout: format!(
-                "{} along the CRB's principal axes, step {h:.3} sigmas, u in {} ({} inside the prior)",
+                "{} along the CRB's principal axes, step {h:.3} sigmas ({} inside the prior)",
                 if counts.iter().all(|&c| c == n) { format!("{n}^{dim}") } else { shape },
-                (0..dim).map(|d| format!("[{:.2}, {:.2}]", h * lo[d] as f64, h * hi[d] as f64)).collect::<Vec<_>>().join(" x "),
                 pts.len()
             ),
+            earlier: Vec::new(),
             points: pts,
             grid: None,
             ln_evidence,
@@ -791,7 +883,11 @@ fn fit_rotated(
             bank_seconds,
             runs,
             hypotheses_run: hyps_run,
-            how: how.join("; "),
+            how: {
+                let extents: Vec<String> = (0..dim).map(|d| format!("[{:.2}, {:.2}]", h * lo[d] as f64, h * hi[d] as f64)).collect();
+                how.push(format!("u in {}", extents.join(" x ")));
+                how.join("; ")
+            },
             unresolved: tail_cut.into_iter().collect(),
         }));
     }
@@ -979,6 +1075,7 @@ pub fn fit_model(model: &Model, z: &[f64], dt: f64, opt: &Options, ml: MlFit, po
             ml,
             points: (0..grid.len()).map(|i| grid.point(i)).collect(),
             layout: format!("axis-aligned log grid {points}^{dim}"),
+            earlier: Vec::new(),
             grid: Some(grid),
             ln_evidence,
             params: post,
@@ -1065,18 +1162,36 @@ pub fn select(models: &[Model], forced: Option<&Model>, z: &[f64], dt: f64, opt:
     // its evidence at no more than GRID_BUDGET hypotheses (10 points on a 6-parameter model would be 1e6)
     let final_points = |m: &Model| opt.points.unwrap_or_else(|| default_points(m.dim(), GRID_BUDGET));
     let contender_points = |m: &Model| final_points(m).min(default_points(m.dim(), GRID_BUDGET));
+    // each candidate's points per parameter once refined (None: its ranking pass)
     let mut refined: Vec<Option<usize>> = vec![None; cands.len()];
-    let refined_before = |f: &ModelFit| f.how.starts_with("ranking pass: ");
-    let refine = |c: &mut Candidate, points: usize| -> Result<()> {
+    let rank_points = |m: &Model| default_points(m.dim(), RANK_BUDGET);
+    // `already`: the fit is a refinement (a contender chosen after its capped refinement is refined
+    // again at the user's points). A rotated fit whose lattice would be the same at the new points
+    // (rotated_points: the 5-point floor makes a 6- or 7-parameter model's ranking, contender and
+    // final lattices all 5^d) is kept: the run is deterministic, so it would only repeat itself
+    let refine = |c: &mut Candidate, current: usize, points: usize, already: bool| -> Result<()> {
         let coarse = c.fit.take().expect("a refined candidate was run");
+        let pass = if already { "chosen model's pass" } else { "final pass" };
+        if coarse.grid.is_none() && rotated_points(current) == rotated_points(points) {
+            let mut same = coarse;
+            same.how += &format!("; {pass} at {points} per parameter: the same lattice, not run again");
+            c.fit = Some(same);
+            return Ok(());
+        }
         let mut fine = fit_model(&c.model, z, dt, opt, c.ml.clone(), points, coarse.grid.as_ref())?;
-        // a contender chosen after its capped refinement is refined again at the user's points
-        let (before, pass) = if refined_before(&coarse) { ("", "chosen model's pass") } else { ("ranking pass: ", "final pass") };
+        let before = if already { "" } else { "ranking pass: " };
         fine.how =
             format!("{before}{} ({} hypotheses, ln Z {:.3}); {pass}: {}", coarse.how, coarse.points.len(), coarse.ln_evidence, fine.how);
         fine.runs += coarse.runs;
         fine.hypotheses_run += coarse.hypotheses_run;
         fine.bank_seconds += coarse.bank_seconds;
+        fine.earlier = coarse.earlier;
+        fine.earlier.push(EarlierPass {
+            layout: coarse.layout,
+            rotated: coarse.grid.is_none(),
+            hypotheses: coarse.points.len(),
+            ln_evidence: coarse.ln_evidence,
+        });
         c.fit = Some(fine);
         Ok(())
     };
@@ -1105,7 +1220,8 @@ pub fn select(models: &[Model], forced: Option<&Model>, z: &[f64], dt: f64, opt:
         }
         for i in todo {
             let points = contender_points(&cands[i].model);
-            refine(&mut cands[i], points)?;
+            let current = rank_points(&cands[i].model);
+            refine(&mut cands[i], current, points, false)?;
             refined[i] = Some(points);
         }
     }
@@ -1132,7 +1248,8 @@ pub fn select(models: &[Model], forced: Option<&Model>, z: &[f64], dt: f64, opt:
     // the chosen model again on the fine grid, from its last pass's final ranges (unless refined there)
     let points = final_points(&cands[chosen].model);
     if refined[chosen] != Some(points) {
-        refine(&mut cands[chosen], points)?;
+        let current = refined[chosen].unwrap_or_else(|| rank_points(&cands[chosen].model));
+        refine(&mut cands[chosen], current, points, refined[chosen].is_some())?;
     }
     let lse = {
         let zs: Vec<f64> = cands.iter().filter_map(|c| c.fit.as_ref().map(|f| f.ln_evidence)).collect();
@@ -1253,7 +1370,8 @@ pub fn fit_json(f: &ModelFit, probability: f64, check: Option<&AllanCheck>) -> V
             v
         }).collect::<Vec<_>>(),
         "ln_correlation": f.ln_corr,
-        "grid": {"hypotheses": f.points.len(), "layout": f.layout, "runs": f.runs, "hypotheses_run": f.hypotheses_run, "how": f.how, "unresolved": f.unresolved},
+        "grid": {"hypotheses": f.points.len(), "layout": f.layout, "runs": f.runs, "hypotheses_run": f.hypotheses_run, "how": f.how, "unresolved": f.unresolved,
+            "earlier_passes": f.earlier.iter().map(|e| json!({"layout": e.layout, "rotated": e.rotated, "hypotheses": e.hypotheses, "ln_evidence": e.ln_evidence})).collect::<Vec<_>>()},
         "engine": f.engine,
         "bank_seconds": f.bank_seconds,
         "allan_check": check.map(|c| json!({"passes": c.passes(), "checked_taus": c.checked, "band_outside_taus_s": c.outside, "mean_outside_taus_s": c.mean_outside, "range_s": [ALLAN_CHECK_S.0, ALLAN_CHECK_S.1], "words": c.words(), "adev_mean_rad_s": c.mean, "adev_lo_rad_s": c.lo, "adev_hi_rad_s": c.hi})),
@@ -1476,9 +1594,7 @@ pub fn figures(out: &crate::io::out::OutDir, axes: &[AxisModels], allan: [&Allan
             y: f.params[*j].axis.clone(),
             p: m2.clone(),
         });
-        // the layout without its per-axis extents (a 7-parameter lattice's run past the figure's width)
-        let layout = f.layout.split(", u in").next().unwrap_or(&f.layout);
-        let title = format!("posterior of {} on axis {} ({} hypotheses, {layout}): {name}", f.model, am.axis, f.points.len());
+        let title = format!("posterior of {} on axis {} ({} hypotheses, {}): {name}", f.model, am.axis, f.points.len(), f.layout);
         files.push(super::report::figure(out, &format!("posterior_{}.png", am.axis), |p| {
             crate::plot::marginals(p, &title, &panels, pair.as_ref())
         })?);
@@ -1563,6 +1679,52 @@ mod tests {
         // and the posterior mean of R sits within its spread of the truth
         let r = &fit.params[0];
         assert!((r.mean - theta[0]).abs() < 4.0 * r.std, "R {} +- {}", r.mean, r.std);
+    }
+
+    /// A lattice grown along a tail into the prior (wn+gm on 2e4 s with tau 1e3 s: a slower term with
+    /// the same Q = 2 sigma^2 dt / tau is nearly as likely, up to the tau ceiling): the rotated layout
+    /// is kept, the cells outside the prior dropped, tau reported bounded from below only, and the
+    /// evidence and the bound equal those of a fine 80^3 integral over the lattice's extent inside the
+    /// prior. A Gaussian posterior far from the bounds is not reported bounded.
+    #[test]
+    fn a_lattice_grown_into_the_prior_reports_the_bound_and_keeps_the_evidence() {
+        let m = Model::parse("wn+gm").unwrap();
+        let dt = 1.0;
+        let z = simulate_axis(&m, &[1e-4, 1e-6, 1e3], dt, 20_000, 2, 0);
+        let opt = Options { backend: Backend::Cpu, p0: 1e-2, points: None, progress: false };
+        let ml = ml_fit(&m, &z, dt, 1e-2, false);
+        let fit = fit_model(&m, &z, dt, &opt, ml.clone(), 9, None).unwrap();
+        eprintln!("{}: {}", fit.layout, fit.how);
+        assert!(fit.grid.is_none() && fit.how.contains("runs into the prior"), "{}: {}", fit.layout, fit.how);
+        let params = m.params(dt);
+        let (plo, phi) = ln_prior(&params[2]);
+        assert!(fit.points.iter().all(|p| p[2].ln() <= phi), "a hypothesis outside the prior");
+        let Identified::LowerBound(tau_lo) = fit.params[2].identified else { panic!("tau {:?}", fit.params[2].identified) };
+        assert_eq!(fit.params[0].identified, Identified::Yes);
+        let ranges: Vec<(f64, f64)> = (0..3)
+            .map(|d| {
+                let (a, b) = fit.points.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), p| (a.min(p[d].ln()), b.max(p[d].ln())));
+                let (plo, phi) = ln_prior(&params[d]);
+                ((a - 2.0 * ml.ln_sd[d]).max(plo).exp(), (b + 2.0 * ml.ln_sd[d]).min(phi).exp())
+            })
+            .collect();
+        assert!(ranges[2].1.ln() > phi - 1e-9 && ranges[2].0.ln() > plo);
+        let g = NdGrid::log_spaced(&ranges, &[80, 80, 80]).unwrap();
+        let ll = cb::run(Backend::Cpu, &m, &g, &z, dt, 1e-2, &|_| {}).unwrap().log_likelihood;
+        let a = analyse(&g, &ll);
+        let fine = a.ln_sum + (0..3).map(|d| (g.ln_step(d) / (ln_prior(&params[d]).1 - ln_prior(&params[d]).0)).ln()).sum::<f64>();
+        let fine_lo = quantile(&g.axes[2], &a.marginals[2], 0.05);
+        eprintln!("ln Z {} vs fine {fine}; tau > {tau_lo} vs fine {fine_lo}", fit.ln_evidence);
+        assert!((fit.ln_evidence - fine).abs() < 0.1, "ln Z {} vs fine {fine}", fit.ln_evidence);
+        assert!((tau_lo / fine_lo).ln().abs() < 0.25, "tau's 95 % lower bound {tau_lo} vs fine {fine_lo}");
+        // the helper itself on a Gaussian in the middle of the prior: bounded nowhere
+        let l = nalgebra::DMatrix::from_diagonal_element(1, 1, 0.1);
+        let lnx: Vec<Vec<f64>> = (-20..=20).map(|i| vec![(1e2f64).ln() + 0.1 * 0.25 * i as f64]).collect();
+        let w: Vec<f64> = (-20..=20).map(|i| (-0.5 * (0.25 * i as f64).powi(2)).exp()).collect();
+        assert_eq!(bound_mass(&params[2..], &lnx, &w, &l, 0.25), vec![(false, false)]);
+        // and flat up to the ceiling: bounded there
+        let lnx: Vec<Vec<f64>> = (0..=40).map(|i| vec![phi - 0.025 * i as f64]).collect();
+        assert_eq!(bound_mass(&params[2..], &lnx, &vec![1.0; 41], &l, 0.25), vec![(false, true)]);
     }
 
     /// A grid started far too narrow is widened (x3 per run) but still cuts the posterior when the run
