@@ -1607,6 +1607,32 @@ mod tests {
     use super::*;
     use crate::model::composite::simulate_axis;
 
+    /// A brute-force integral for the evidence tests: the bank on a fine axis-aligned log grid over
+    /// `ranges` (`n` per parameter), its posterior analysis, and its ln Z (the rectangle rule, each
+    /// cell's prior mass prod_d h_d / W_d), with the grid.
+    fn fine_integral(m: &Model, z: &[f64], dt: f64, ranges: &[(f64, f64)], n: usize) -> (NdGrid, Analysis, f64) {
+        let g = NdGrid::log_spaced(ranges, &vec![n; ranges.len()]).unwrap();
+        let ll = cb::run(Backend::Cpu, m, &g, z, dt, 1e-2, &|_| {}).unwrap().log_likelihood;
+        let a = analyse(&g, &ll);
+        let params = m.params(dt);
+        let ln_z =
+            a.ln_sum + (0..ranges.len()).map(|d| (g.ln_step(d) / (ln_prior(&params[d]).1 - ln_prior(&params[d]).0)).ln()).sum::<f64>();
+        (g, a, ln_z)
+    }
+
+    /// The ranges (natural units) a fit's hypotheses cover in each ln theta, two CRB sigmas beyond,
+    /// inside the prior.
+    fn lattice_extent(fit: &ModelFit, dt: f64) -> Vec<(f64, f64)> {
+        let params = fit.model.params(dt);
+        (0..params.len())
+            .map(|d| {
+                let (a, b) = fit.points.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), p| (a.min(p[d].ln()), b.max(p[d].ln())));
+                let (plo, phi) = ln_prior(&params[d]);
+                ((a - 2.0 * fit.ml.ln_sd[d]).max(plo).exp(), (b + 2.0 * fit.ml.ln_sd[d]).min(phi).exp())
+            })
+            .collect()
+    }
+
     /// A nested start has the sub-model's likelihood: within 0.05 nats where the extra components are
     /// negligible, within 0.5 nats where a Gauss-Markov term of tau 1e4 s stands in for a random walk on
     /// a 300 s record; models that do not nest get none.
@@ -1661,14 +1687,9 @@ mod tests {
         let ml = ml_fit(&m, &z, 0.01, 1e-2, false);
         let fit = fit_model(&m, &z, 0.01, &opt, ml.clone(), 24, None).unwrap();
         // fine integral over ML +- 12 CRB sigmas
-        let n = 400;
         let c: Vec<f64> = ml.theta.iter().map(|v| v.ln()).collect();
         let ranges: Vec<(f64, f64)> = (0..2).map(|d| ((c[d] - 12.0 * ml.ln_sd[d]).exp(), (c[d] + 12.0 * ml.ln_sd[d]).exp())).collect();
-        let g = NdGrid::log_spaced(&ranges, &[n, n]).unwrap();
-        let ll = cb::run(Backend::Cpu, &m, &g, &z, 0.01, 1e-2, &|_| {}).unwrap().log_likelihood;
-        let a = analyse(&g, &ll);
-        let params = m.params(0.01);
-        let fine = a.ln_sum + (0..2).map(|d| (g.ln_step(d) / (ln_prior(&params[d]).1 - ln_prior(&params[d]).0)).ln()).sum::<f64>();
+        let (_, _, fine) = fine_integral(&m, &z, 0.01, &ranges, 400);
         assert!(fit.layout.contains("principal axes"), "{}", fit.layout);
         assert!((fit.ln_evidence - fine).abs() < 0.02, "rotated grid ln Z {} vs fine {}", fit.ln_evidence, fine);
         // the axis-aligned layout (started from a given grid) agrees too
@@ -1701,18 +1722,9 @@ mod tests {
         assert!(fit.points.iter().all(|p| p[2].ln() <= phi), "a hypothesis outside the prior");
         let Identified::LowerBound(tau_lo) = fit.params[2].identified else { panic!("tau {:?}", fit.params[2].identified) };
         assert_eq!(fit.params[0].identified, Identified::Yes);
-        let ranges: Vec<(f64, f64)> = (0..3)
-            .map(|d| {
-                let (a, b) = fit.points.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), p| (a.min(p[d].ln()), b.max(p[d].ln())));
-                let (plo, phi) = ln_prior(&params[d]);
-                ((a - 2.0 * ml.ln_sd[d]).max(plo).exp(), (b + 2.0 * ml.ln_sd[d]).min(phi).exp())
-            })
-            .collect();
+        let ranges = lattice_extent(&fit, dt);
         assert!(ranges[2].1.ln() > phi - 1e-9 && ranges[2].0.ln() > plo);
-        let g = NdGrid::log_spaced(&ranges, &[80, 80, 80]).unwrap();
-        let ll = cb::run(Backend::Cpu, &m, &g, &z, dt, 1e-2, &|_| {}).unwrap().log_likelihood;
-        let a = analyse(&g, &ll);
-        let fine = a.ln_sum + (0..3).map(|d| (g.ln_step(d) / (ln_prior(&params[d]).1 - ln_prior(&params[d]).0)).ln()).sum::<f64>();
+        let (g, a, fine) = fine_integral(&m, &z, dt, &ranges, 80);
         let fine_lo = quantile(&g.axes[2], &a.marginals[2], 0.05);
         eprintln!("ln Z {} vs fine {fine}; tau > {tau_lo} vs fine {fine_lo}", fit.ln_evidence);
         assert!((fit.ln_evidence - fine).abs() < 0.1, "ln Z {} vs fine {fine}", fit.ln_evidence);
@@ -1742,19 +1754,8 @@ mod tests {
         let fit = fit_model(&m, &z, 0.01, &opt, ml.clone(), 9, None).unwrap();
         assert!(fit.layout.contains("principal axes") && !fit.layout.starts_with("9^2"), "not grown: {}", fit.layout);
         assert!(fit.how.contains("reach doubled"), "{}", fit.how);
-        let params = m.params(0.01);
         // the fine grid: the lattice's extent in each ln theta and two CRB sigmas beyond, inside the prior
-        let ranges: Vec<(f64, f64)> = (0..2)
-            .map(|d| {
-                let (a, b) = fit.points.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), p| (a.min(p[d].ln()), b.max(p[d].ln())));
-                let (plo, phi) = ln_prior(&params[d]);
-                ((a - 2.0 * ml.ln_sd[d]).max(plo).exp(), (b + 2.0 * ml.ln_sd[d]).min(phi).exp())
-            })
-            .collect();
-        let g = NdGrid::log_spaced(&ranges, &[400, 400]).unwrap();
-        let ll = cb::run(Backend::Cpu, &m, &g, &z, 0.01, 1e-2, &|_| {}).unwrap().log_likelihood;
-        let a = analyse(&g, &ll);
-        let fine = a.ln_sum + (0..2).map(|d| (g.ln_step(d) / (ln_prior(&params[d]).1 - ln_prior(&params[d]).0)).ln()).sum::<f64>();
+        let (_, a, fine) = fine_integral(&m, &z, 0.01, &lattice_extent(&fit, 0.01), 400);
         assert!((fit.ln_evidence - fine).abs() < 0.02, "grown lattice ln Z {} vs fine {}", fit.ln_evidence, fine);
         for (d, p) in fit.params.iter().enumerate() {
             assert!(
