@@ -330,6 +330,19 @@ pub enum Identified {
     Cut,
 }
 
+impl Identified {
+    /// From whether the posterior runs into the prior's (lower, upper) bound, with the one-sided 95 %
+    /// bound from the marginal (`p_marg` over the log-spaced `axis`) that the data do give.
+    fn from_bounds(at: (bool, bool), axis: &[f64], p_marg: &[f64]) -> Identified {
+        match at {
+            (false, false) => Identified::Yes,
+            (true, false) => Identified::UpperBound(quantile(axis, p_marg, 0.95)),
+            (false, true) => Identified::LowerBound(quantile(axis, p_marg, 0.05)),
+            (true, true) => Identified::Neither,
+        }
+    }
+}
+
 /// One parameter's posterior on the grid.
 #[derive(Debug, Clone)]
 pub struct ParamPosterior {
@@ -765,17 +778,12 @@ fn fit_rotated(
         let bounded: Vec<String> = (0..dim)
             .filter(|&d| bound[d] != (false, false))
             .map(|d| {
-                format!(
-                    "{} at its {}",
-                    params[d].name,
-                    if bound[d].0 && bound[d].1 {
-                        "floor and ceiling"
-                    } else if bound[d].0 {
-                        "floor"
-                    } else {
-                        "ceiling"
-                    }
-                )
+                let side = match bound[d] {
+                    (true, true) => "floor and ceiling",
+                    (true, false) => "floor",
+                    _ => "ceiling",
+                };
+                format!("{} at its {side}", params[d].name)
             })
             .collect();
         if !bounded.is_empty() {
@@ -844,12 +852,7 @@ fn fit_rotated(
                     hi: quantile(&axis, &marg, 0.975),
                     ml: ml.theta[d],
                     ml_sd: ml.theta[d] * ml.ln_sd[d],
-                    identified: match bound[d] {
-                        (false, false) => Identified::Yes,
-                        (true, false) => Identified::UpperBound(quantile(&axis, &marg, 0.95)),
-                        (false, true) => Identified::LowerBound(quantile(&axis, &marg, 0.05)),
-                        (true, true) => Identified::Neither,
-                    },
+                    identified: Identified::from_bounds(bound[d], &axis, &marg),
                     axis,
                     marginal: marg,
                 }
@@ -1036,13 +1039,8 @@ pub fn fit_model(model: &Model, z: &[f64], dt: f64, opt: &Options, ml: MlFit, po
                 let (mass_lo, mass_hi) = mass[d];
                 let edge_lo = mass_lo && ranges[d].0 <= plo + 1e-9;
                 let edge_hi = mass_hi && ranges[d].1 >= phi - 1e-9;
-                let identified = match (edge_lo, edge_hi) {
-                    _ if (mass_lo && !edge_lo) || (mass_hi && !edge_hi) => Identified::Cut,
-                    (false, false) => Identified::Yes,
-                    (true, false) => Identified::UpperBound(quantile(&axis, &marg, 0.95)),
-                    (false, true) => Identified::LowerBound(quantile(&axis, &marg, 0.05)),
-                    (true, true) => Identified::Neither,
-                };
+                let cut = (mass_lo && !edge_lo) || (mass_hi && !edge_hi);
+                let identified = if cut { Identified::Cut } else { Identified::from_bounds((edge_lo, edge_hi), &axis, &marg) };
                 ParamPosterior {
                     param: p.clone(),
                     mean,
@@ -1165,11 +1163,13 @@ pub fn select(models: &[Model], forced: Option<&Model>, z: &[f64], dt: f64, opt:
     // each candidate's points per parameter once refined (None: its ranking pass)
     let mut refined: Vec<Option<usize>> = vec![None; cands.len()];
     let rank_points = |m: &Model| default_points(m.dim(), RANK_BUDGET);
-    // `already`: the fit is a refinement (a contender chosen after its capped refinement is refined
-    // again at the user's points). A rotated fit whose lattice would be the same at the new points
+    // `prev`: the candidate's refined points so far (`refined[i]`; None: its fit is the ranking pass's,
+    // at rank_points; Some: a contender chosen after its capped refinement, refined again at the
+    // user's points). A rotated fit whose lattice would be the same at the new points
     // (rotated_points: the 5-point floor makes a 6- or 7-parameter model's ranking, contender and
     // final lattices all 5^d) is kept: the run is deterministic, so it would only repeat itself
-    let refine = |c: &mut Candidate, current: usize, points: usize, already: bool| -> Result<()> {
+    let refine = |c: &mut Candidate, prev: Option<usize>, points: usize| -> Result<()> {
+        let (already, current) = (prev.is_some(), prev.unwrap_or_else(|| rank_points(&c.model)));
         let coarse = c.fit.take().expect("a refined candidate was run");
         let pass = if already { "chosen model's pass" } else { "final pass" };
         if coarse.grid.is_none() && rotated_points(current) == rotated_points(points) {
@@ -1220,8 +1220,7 @@ pub fn select(models: &[Model], forced: Option<&Model>, z: &[f64], dt: f64, opt:
         }
         for i in todo {
             let points = contender_points(&cands[i].model);
-            let current = rank_points(&cands[i].model);
-            refine(&mut cands[i], current, points, false)?;
+            refine(&mut cands[i], refined[i], points)?;
             refined[i] = Some(points);
         }
     }
@@ -1248,8 +1247,7 @@ pub fn select(models: &[Model], forced: Option<&Model>, z: &[f64], dt: f64, opt:
     // the chosen model again on the fine grid, from its last pass's final ranges (unless refined there)
     let points = final_points(&cands[chosen].model);
     if refined[chosen] != Some(points) {
-        let current = refined[chosen].unwrap_or_else(|| rank_points(&cands[chosen].model));
-        refine(&mut cands[chosen], current, points, refined[chosen].is_some())?;
+        refine(&mut cands[chosen], refined[chosen], points)?;
     }
     let lse = {
         let zs: Vec<f64> = cands.iter().filter_map(|c| c.fit.as_ref().map(|f| f.ln_evidence)).collect();
