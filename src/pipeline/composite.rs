@@ -363,6 +363,12 @@ pub struct ParamPosterior {
     /// The CRB on theta (theta_ML x the CRB of ln theta).
     pub ml_sd: f64,
     pub identified: Identified,
+    /// False where the axis-aligned grid left the posterior under three grid steps ([`RESOLVED`]) when
+    /// its run budget was spent: mean, spread and interval are then the grid's (a correlated posterior
+    /// between its few points in six or seven dimensions falls on one of them), not a measurement of
+    /// the posterior, and [`param_words`] says so and gives the ML point and its CRB beside them.
+    /// Always true on the principal-axes lattice, whose spacing is in the posterior's own sigmas.
+    pub resolved: bool,
     /// The marginal posterior over the grid's axis (probabilities per grid value).
     pub axis: Vec<f64>,
     pub marginal: Vec<f64>,
@@ -552,6 +558,12 @@ const ROTATED_GROWTH: usize = 6;
 /// out), where the axis-aligned fallback on such a ridge can collapse a parameter onto one cell.
 const ROTATED_TAIL: f64 = 1e-2;
 
+/// How far inside the prior [CRB sigmas of ln theta] the ML point must lie on every parameter for
+/// [`fit_rotated`]: a posterior truncated one sigma from its mode keeps a spread of 0.8 of the CRB's
+/// (well above the half at which the lattice is too coarse for it); closer, the bounded optimum may be
+/// the bound itself.
+pub const ML_INSIDE: f64 = 1.0;
+
 /// Points per principal axis of [`fit_rotated`]'s first lattice for `points` per parameter: odd (the ML
 /// point is a hypothesis) and at least 5 (why: in [`fit_rotated`]). Two point counts with the same value
 /// give the same lattice, so [`select`] does not run it twice.
@@ -608,14 +620,17 @@ impl Declined {
 /// moments and the evidence; here the spacing is 2k / (points - 1) sigmas along every principal axis, so
 /// moments and ln Z are exact to e^(-2 pi^2 / h^2) (Poisson summation; 3e-9 at h = 1). Every cell has
 /// the same volume h^d |L| in ln theta, so ln Z = ln sum L_i + d ln h + ln|L| - sum_d ln W_d over the
-/// hypotheses inside the prior's box. Used when the information is positive definite and the first
-/// lattice's +-k box lies inside the prior on every parameter; otherwise `Err(why)` (the axis-aligned
-/// grid with its widening, which also reports what is not identified, takes over and records why). A
-/// lattice grown along a tail may reach past the prior: its cells outside are dropped (the evidence is
-/// then the integral over the prior, as it must be), and a parameter whose posterior runs into the
-/// bound ([`bound_mass`]) is reported bounded, exempt from the check that its spread is near the CRB's.
-/// Why: on a 7-parameter model the axis-aligned grid that took over such a lattice could not hold the
-/// posterior (ADIS16405 z, wn+gm+osc+ma: ln Z 554 nats below its own ML, session 10).
+/// hypotheses inside the prior's box. Used when the information is positive definite and the ML point
+/// lies [`ML_INSIDE`] CRB sigmas inside the prior on every parameter; otherwise `Err(why)` (the
+/// axis-aligned grid with its widening, which also reports what is not identified, takes over and
+/// records why). The lattice, the first or one grown along a tail, may reach past the prior: its cells
+/// outside are dropped (the evidence is then the integral over the prior, as it must be), and a
+/// parameter whose posterior runs into the bound ([`bound_mass`]) is reported bounded, exempt from the
+/// check that its spread is at most twice the CRB's. Why: in six and seven dimensions the axis-aligned
+/// grid that takes over puts a correlated posterior on one of its few points (ADIS16405 z,
+/// wn+gm+osc+ma: ln Z 554 nats below its own ML, session 10, from a grown lattice declined; x and y,
+/// the same model, whose ML oscillation frequency is at its floor, within a CRB sigma of it, or whose
+/// information there is singular, still go to it and are flagged [`ParamPosterior::resolved`]).
 fn fit_rotated(
     model: &Model,
     z: &[f64],
@@ -633,12 +648,17 @@ fn fit_rotated(
     let ln_det_l: f64 = (0..dim).map(|d| l[(d, d)].ln()).sum();
     let mu: Vec<f64> = ml.theta.iter().map(|v| v.ln()).collect();
     let sd: Vec<f64> = (0..dim).map(|d| cov[d][d].sqrt()).collect();
-    let inside_box = |k: f64| {
-        (0..dim).all(|d| {
-            let (plo, phi) = ln_prior(&params[d]);
-            mu[d] - k * sd[d] > plo && mu[d] + k * sd[d] < phi
-        })
-    };
+    // the ML point must lie at least ML_INSIDE CRB sigmas inside the prior on every parameter: the
+    // lattice is laid out from the curvature at an interior maximum, and a bounded optimum near the
+    // bound may be the bound itself, where the gradient is not zero and the Hessian is not the
+    // posterior's (a component the record cannot tell from absent, its variance at the floor)
+    if let Some(d) = (0..dim).find(|&d| {
+        let (plo, phi) = ln_prior(&params[d]);
+        !(mu[d] - ML_INSIDE * sd[d] > plo && mu[d] + ML_INSIDE * sd[d] < phi)
+    }) {
+        let why = format!("the ML point's {} is within {ML_INSIDE} CRB sigma of the prior's bound", params[d].name);
+        return Ok(Err(Declined::before_a_run(&why)));
+    }
     // odd, so the ML point is a hypothesis; the lattice u = h i, i in lo..=hi per principal axis, starts
     // at +-k0 sigmas, and each side that still carries mass doubles its reach (the step fixed; a
     // posterior with a long tail along a ridge, a random walk traded for a slower Gauss-Markov term,
@@ -664,15 +684,6 @@ fn fit_rotated(
     )];
     let n_valid = z.iter().filter(|v| v.is_finite()).count() as u64;
     loop {
-        let k = h * (0..dim).map(|d| lo[d].abs().max(hi[d]) as f64).fold(0.0, f64::max);
-        // the first lattice must lie inside the prior (a parameter near a bound is the axis-aligned
-        // grid's, which widens to the bound and reports it); a grown one may reach past it along a tail
-        // (a Gauss-Markov time constant's towards the walk it becomes): its cells outside are dropped,
-        // and a parameter whose posterior runs into the bound is reported bounded, not identified
-        if runs == 0 && !inside_box(k) {
-            let why = format!("ML +-{k:.2} CRB sigmas reaches outside the prior");
-            return Ok(Err(Declined { why, runs, hypotheses_run: hyps_run, bank_seconds }));
-        }
         let counts: Vec<usize> = (0..dim).map(|d| (hi[d] - lo[d] + 1) as usize).collect();
         let shape = counts.iter().map(|c| c.to_string()).collect::<Vec<_>>().join("x");
         let total = counts.iter().try_fold(1usize, |a, &c| a.checked_mul(c)).unwrap_or(usize::MAX);
@@ -686,6 +697,10 @@ fn fit_rotated(
         for _ in 0..total {
             let u: Vec<f64> = c.iter().map(|&ci| h * ci as f64).collect();
             let x: Vec<f64> = (0..dim).map(|i| mu[i] + (0..=i).map(|j| l[(i, j)] * u[j]).sum::<f64>()).collect();
+            // the lattice may reach past the prior, the first one (an ML point a few sigmas from a
+            // bound) as a grown one (along a tail, a Gauss-Markov time constant's towards the walk it
+            // becomes): its cells outside are dropped, and a parameter whose posterior runs into the
+            // bound is reported bounded, not identified
             let inside = x.iter().zip(&params).all(|(v, p)| {
                 let (plo, phi) = ln_prior(p);
                 *v >= plo && *v <= phi
@@ -853,6 +868,7 @@ fn fit_rotated(
                     ml: ml.theta[d],
                     ml_sd: ml.theta[d] * ml.ln_sd[d],
                     identified: Identified::from_bounds(bound[d], &axis, &marg),
+                    resolved: true,
                     axis,
                     marginal: marg,
                 }
@@ -935,9 +951,10 @@ pub fn fit_model(model: &Model, z: &[f64], dt: f64, opt: &Options, ml: MlFit, po
         None => from_ml,
     };
     let mut how = vec![format!(
-        "ML ln L {:.6e} at {}; grid ML +-{K_SIGMA} CRB sigmas, {points} per parameter",
+        "ML ln L {:.6e} at {}; grid {}, {points} per parameter",
         ml.ln_l,
-        params.iter().zip(&ml.theta).map(|(p, v)| format!("{} {v:.3e}", p.name)).collect::<Vec<_>>().join(", ")
+        params.iter().zip(&ml.theta).map(|(p, v)| format!("{} {v:.3e}", p.name)).collect::<Vec<_>>().join(", "),
+        if start.is_some() { "from the given ranges".to_string() } else { format!("ML +-{K_SIGMA} CRB sigmas") }
     )];
     // the declined principal-axes runs count in the totals, not in this grid's MAX_RUNS
     if let Some(d) = &declined {
@@ -1017,6 +1034,7 @@ pub fn fit_model(model: &Model, z: &[f64], dt: f64, opt: &Options, ml: MlFit, po
         if !unresolved.is_empty() {
             how.push(format!("left after run {runs}: {}", unresolved.join(", ")));
         }
+        let unresolved_steps: Vec<usize> = changed.iter().filter(|c| !c.1).map(|c| c.0).chain(coarse.iter().copied()).collect();
         let ln_evidence = a.ln_sum
             + params
                 .iter()
@@ -1053,6 +1071,7 @@ pub fn fit_model(model: &Model, z: &[f64], dt: f64, opt: &Options, ml: MlFit, po
                     ml: ml.theta[d],
                     ml_sd: ml.theta[d] * ml.ln_sd[d],
                     identified,
+                    resolved: !unresolved_steps.contains(&d),
                     axis,
                     marginal: marg,
                 }
@@ -1365,6 +1384,7 @@ pub fn fit_json(f: &ModelFit, probability: f64, check: Option<&AllanCheck>) -> V
                 "grid": [p.axis[0], p.axis[p.axis.len() - 1], p.axis.len()],
             });
             v["identification"] = identified_json(p.identified);
+            v["resolved_by_grid"] = json!(p.resolved);
             v
         }).collect::<Vec<_>>(),
         "ln_correlation": f.ln_corr,
@@ -1376,10 +1396,21 @@ pub fn fit_json(f: &ModelFit, probability: f64, check: Option<&AllanCheck>) -> V
     })
 }
 
-/// A parameter's value in words: mean +- std (95 % interval), or its bound when not identified.
+/// A parameter's value in words: mean +- std (95 % interval), or its bound when not identified; where
+/// the grid did not resolve the posterior ([`ParamPosterior::resolved`]), with the ML point and its CRB.
 pub fn param_words(p: &ParamPosterior) -> String {
     let s = |v: f64| format!("{v:.3e}");
     match p.identified {
+        Identified::Yes if !p.resolved => format!(
+            "{} +- {} [{}, {}] {} (under three grid steps: the grid's spread, not the posterior's; ML {} +- {} (CRB))",
+            s(p.mean),
+            s(p.std),
+            s(p.lo),
+            s(p.hi),
+            p.param.unit,
+            s(p.ml),
+            s(p.ml_sd)
+        ),
         Identified::Yes => format!("{} +- {} [{}, {}] {}", s(p.mean), s(p.std), s(p.lo), s(p.hi), p.param.unit),
         Identified::UpperBound(b) => format!("not identified from this record; < {} {} (95 %)", s(b), p.param.unit),
         Identified::LowerBound(b) => format!("not identified from this record; > {} {} (95 %)", s(b), p.param.unit),
@@ -1579,7 +1610,7 @@ pub fn figures(out: &crate::io::out::OutDir, axes: &[AxisModels], allan: [&Allan
             .params
             .iter()
             .map(|p| crate::plot::MarginalPanel {
-                label: format!("{} [{}]", p.param.name, p.param.unit),
+                label: format!("{} [{}]{}", p.param.name, p.param.unit, if p.resolved { "" } else { " (under 3 grid steps)" }),
                 x: p.axis.clone(),
                 p: p.marginal.clone(),
                 marks: vec![("ML".into(), p.ml, crate::plot::FIXED), ("mean".into(), p.mean, crate::plot::TRUTH)],
@@ -1700,33 +1731,41 @@ mod tests {
         assert!((r.mean - theta[0]).abs() < 4.0 * r.std, "R {} +- {}", r.mean, r.std);
     }
 
-    /// A lattice grown along a tail into the prior (wn+gm on 2e4 s with tau 1e3 s: a slower term with
-    /// the same Q = 2 sigma^2 dt / tau is nearly as likely, up to the tau ceiling): the rotated layout
-    /// is kept, the cells outside the prior dropped, tau reported bounded from below only, and the
-    /// evidence and the bound equal those of a fine 80^3 integral over the lattice's extent inside the
-    /// prior. A Gaussian posterior far from the bounds is not reported bounded.
+    /// A lattice that reaches into the prior (wn+gm on 2e4 s, where a slower term with the same
+    /// Q = 2 sigma^2 dt / tau is nearly as likely, up to the tau ceiling): grown along that tail (tau
+    /// 1e3 s), or from the first lattice on (tau 1e4 s: the ML point 2.1 CRB sigmas from the ceiling,
+    /// declined before session 12). The rotated layout is kept, the cells outside the prior dropped, tau
+    /// reported bounded from below only, and the evidence and the bound equal those of a fine 80^3
+    /// integral over the lattice's extent inside the prior (tolerances: the grown lattice's measured
+    /// error 0.003 nats; the first lattice's 0.11, its cells cut by the bound counted whole at a step of
+    /// 1.125 sigmas). A Gaussian posterior far from the bounds is not reported bounded.
     #[test]
-    fn a_lattice_grown_into_the_prior_reports_the_bound_and_keeps_the_evidence() {
+    fn a_lattice_reaching_into_the_prior_reports_the_bound_and_keeps_the_evidence() {
         let m = Model::parse("wn+gm").unwrap();
         let dt = 1.0;
-        let z = simulate_axis(&m, &[1e-4, 1e-6, 1e3], dt, 20_000, 2, 0);
-        let opt = Options { backend: Backend::Cpu, p0: 1e-2, points: None, progress: false };
-        let ml = ml_fit(&m, &z, dt, 1e-2, false);
-        let fit = fit_model(&m, &z, dt, &opt, ml.clone(), 9, None).unwrap();
-        eprintln!("{}: {}", fit.layout, fit.how);
-        assert!(fit.grid.is_none() && fit.how.contains("runs into the prior"), "{}: {}", fit.layout, fit.how);
         let params = m.params(dt);
         let (plo, phi) = ln_prior(&params[2]);
-        assert!(fit.points.iter().all(|p| p[2].ln() <= phi), "a hypothesis outside the prior");
-        let Identified::LowerBound(tau_lo) = fit.params[2].identified else { panic!("tau {:?}", fit.params[2].identified) };
-        assert_eq!(fit.params[0].identified, Identified::Yes);
-        let ranges = lattice_extent(&fit, dt);
-        assert!(ranges[2].1.ln() > phi - 1e-9 && ranges[2].0.ln() > plo);
-        let (g, a, fine) = fine_integral(&m, &z, dt, &ranges, 80);
-        let fine_lo = quantile(&g.axes[2], &a.marginals[2], 0.05);
-        eprintln!("ln Z {} vs fine {fine}; tau > {tau_lo} vs fine {fine_lo}", fit.ln_evidence);
-        assert!((fit.ln_evidence - fine).abs() < 0.1, "ln Z {} vs fine {fine}", fit.ln_evidence);
-        assert!((tau_lo / fine_lo).ln().abs() < 0.25, "tau's 95 % lower bound {tau_lo} vs fine {fine_lo}");
+        let opt = Options { backend: Backend::Cpu, p0: 1e-2, points: None, progress: false };
+        for (tau, seed, grown, tol_z) in [(1e3, 2, true, 0.1), (1e4, 1, false, 0.2)] {
+            let z = simulate_axis(&m, &[1e-4, 1e-6, tau], dt, 20_000, seed, 0);
+            let ml = ml_fit(&m, &z, dt, 1e-2, false);
+            let fit = fit_model(&m, &z, dt, &opt, ml.clone(), 9, None).unwrap();
+            eprintln!("tau {tau}: {}: {}", fit.layout, fit.how);
+            assert!(fit.grid.is_none() && fit.how.contains("runs into the prior"), "{}: {}", fit.layout, fit.how);
+            assert_eq!(fit.how.contains("reach doubled"), grown, "{}", fit.how);
+            // the first lattice itself reached past the prior: fewer than its 9^3 cells are inside
+            assert!(grown || fit.points.len() < 729, "{}", fit.layout);
+            assert!(fit.points.iter().all(|p| p[2].ln() <= phi), "a hypothesis outside the prior");
+            let Identified::LowerBound(tau_lo) = fit.params[2].identified else { panic!("tau {:?}", fit.params[2].identified) };
+            assert_eq!(fit.params[0].identified, Identified::Yes);
+            let ranges = lattice_extent(&fit, dt);
+            assert!(ranges[2].1.ln() > phi - 1e-9 && ranges[2].0.ln() > plo);
+            let (g, a, fine) = fine_integral(&m, &z, dt, &ranges, 80);
+            let fine_lo = quantile(&g.axes[2], &a.marginals[2], 0.05);
+            eprintln!("ln Z {} vs fine {fine}; tau > {tau_lo} vs fine {fine_lo}", fit.ln_evidence);
+            assert!((fit.ln_evidence - fine).abs() < tol_z, "ln Z {} vs fine {fine}", fit.ln_evidence);
+            assert!((tau_lo / fine_lo).ln().abs() < 0.25, "tau's 95 % lower bound {tau_lo} vs fine {fine_lo}");
+        }
         // the helper itself on a Gaussian in the middle of the prior: bounded nowhere
         let l = nalgebra::DMatrix::from_diagonal_element(1, 1, 0.1);
         let lnx: Vec<Vec<f64>> = (-20..=20).map(|i| vec![(1e2f64).ln() + 0.1 * 0.25 * i as f64]).collect();
@@ -1737,9 +1776,6 @@ mod tests {
         assert_eq!(bound_mass(&params[2..], &lnx, &vec![1.0; 41], &l, 0.25), vec![(false, true)]);
     }
 
-    /// A grid started far too narrow is widened (x3 per run) but still cuts the posterior when the run
-    /// budget is spent: the parameter is reported as cut, the model as not all identified, and the
-    /// unresolved list names it; from a grid that holds the posterior the same model is identified.
     /// A posterior with a long tail along one principal axis (wn+rw on 50 s, where a smaller Q trades
     /// against R): the rotated lattice doubles its reach on that side only, and its evidence and
     /// ln-theta moments equal a fine 400^2 integral over everything the lattice covered and more.
@@ -1767,6 +1803,36 @@ mod tests {
         }
     }
 
+    /// An axis-aligned grid too coarse for the posterior (the paper's model from +-12 CRB sigmas at 5
+    /// points per parameter: a step of 6 sigmas, which the narrowing rule, needing more than 13 points
+    /// for that, leaves) flags its parameters unresolved, in the fit, the words and
+    /// summary.json, with the ML point beside; the rotated lattice on the same record resolves them.
+    #[test]
+    fn a_posterior_under_three_grid_steps_is_flagged_unresolved() {
+        let m = Model::paper();
+        let z = simulate_axis(&m, &[1e-4, 1e-9], 0.01, 20_000, 5, 0);
+        let opt = Options { backend: Backend::Cpu, p0: 1e-2, points: None, progress: false };
+        let ml = ml_fit(&m, &z, 0.01, 1e-2, false);
+        let wide: Vec<(f64, f64)> =
+            (0..2).map(|d| ((ml.theta[d].ln() - 12.0 * ml.ln_sd[d]).exp(), (ml.theta[d].ln() + 12.0 * ml.ln_sd[d]).exp())).collect();
+        let start = NdGrid::log_spaced(&wide, &[5, 5]).unwrap();
+        let coarse = fit_model(&m, &z, 0.01, &opt, ml.clone(), 5, Some(&start)).unwrap();
+        eprintln!("{}: {:?}", coarse.how, coarse.unresolved);
+        for (d, p) in coarse.params.iter().enumerate() {
+            assert_eq!(p.identified, Identified::Yes);
+            assert!(!p.resolved, "{} resolved on a {}-step grid: {}", p.param.name, 5, coarse.how);
+            assert!(coarse.unresolved.iter().any(|u| u == &format!("{} under three grid steps", p.param.name)), "{:?}", coarse.unresolved);
+            let words = param_words(p);
+            assert!(words.contains("under three grid steps") && words.contains(&format!("ML {:.3e}", ml.theta[d])), "{words}");
+            assert_eq!(fit_json(&coarse, 1.0, None)["params"][d]["resolved_by_grid"], json!(false));
+        }
+        let rotated = fit_model(&m, &z, 0.01, &opt, ml, 5, None).unwrap();
+        assert!(rotated.grid.is_none() && rotated.params.iter().all(|p| p.resolved && !param_words(p).contains("grid steps")));
+    }
+
+    /// A grid started far too narrow is widened (x3 per run) but still cuts the posterior when the run
+    /// budget is spent: the parameter is reported as cut, the model as not all identified, and the
+    /// unresolved list names it; from a grid that holds the posterior the same model is identified.
     #[test]
     fn a_posterior_cut_by_the_grid_is_not_called_identified() {
         let m = Model::paper();
