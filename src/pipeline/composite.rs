@@ -363,8 +363,8 @@ pub struct ParamPosterior {
     /// The CRB on theta (theta_ML x the CRB of ln theta).
     pub ml_sd: f64,
     pub identified: Identified,
-    /// False where the axis-aligned grid left the posterior under three grid steps ([`RESOLVED`]) when
-    /// its run budget was spent: mean, spread and interval are then the grid's (a correlated posterior
+    /// False where the axis-aligned grid's last run left the posterior's central 95 % under three grid
+    /// steps ([`RESOLVED`]): mean, spread and interval are then the grid's (a correlated posterior
     /// between its few points in six or seven dimensions falls on one of them), not a measurement of
     /// the posterior, and [`param_words`] says so and gives the ML point and its CRB beside them.
     /// Always true on the principal-axes lattice, whose spacing is in the posterior's own sigmas.
@@ -1034,7 +1034,6 @@ pub fn fit_model(model: &Model, z: &[f64], dt: f64, opt: &Options, ml: MlFit, po
         if !unresolved.is_empty() {
             how.push(format!("left after run {runs}: {}", unresolved.join(", ")));
         }
-        let unresolved_steps: Vec<usize> = changed.iter().filter(|c| !c.1).map(|c| c.0).chain(coarse.iter().copied()).collect();
         let ln_evidence = a.ln_sum
             + params
                 .iter()
@@ -1071,7 +1070,7 @@ pub fn fit_model(model: &Model, z: &[f64], dt: f64, opt: &Options, ml: MlFit, po
                     ml: ml.theta[d],
                     ml_sd: ml.theta[d] * ml.ln_sd[d],
                     identified,
-                    resolved: !unresolved_steps.contains(&d),
+                    resolved: a.ln_sd[d] >= RESOLVED * grid.ln_step(d),
                     axis,
                     marginal: marg,
                 }
