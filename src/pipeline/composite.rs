@@ -1648,6 +1648,22 @@ mod tests {
         (g, a, ln_z)
     }
 
+    /// The record three tests share: the paper's model at R 1e-4 (rad/s)^2, Q 1e-9 (rad/s)^2 per step,
+    /// 2e4 readings at 100 Hz (seed 5), with CPU options and its ML fit.
+    fn paper_record() -> (Model, [f64; 2], Vec<f64>, Options, MlFit) {
+        let m = Model::paper();
+        let theta = [1e-4, 1e-9];
+        let z = simulate_axis(&m, &theta, 0.01, 20_000, 5, 0);
+        let opt = Options { backend: Backend::Cpu, p0: 1e-2, points: None, progress: false };
+        let ml = ml_fit(&m, &z, 0.01, 1e-2, false);
+        (m, theta, z, opt, ml)
+    }
+
+    /// ML +- `k` CRB sigmas in each ln theta, as ranges in natural units.
+    fn ml_box(ml: &MlFit, k: f64) -> Vec<(f64, f64)> {
+        ml.theta.iter().zip(&ml.ln_sd).map(|(v, sd)| ((v.ln() - k * sd).exp(), (v.ln() + k * sd).exp())).collect()
+    }
+
     /// The ranges (natural units) a fit's hypotheses cover in each ln theta, two CRB sigmas beyond,
     /// inside the prior.
     fn lattice_extent(fit: &ModelFit, dt: f64) -> Vec<(f64, f64)> {
@@ -1708,15 +1724,10 @@ mod tests {
     /// likelihood is negligible), for both layouts (rotated along the principal axes, axis-aligned).
     #[test]
     fn evidence_equals_a_fine_integral() {
-        let m = Model::paper();
-        let theta = [1e-4, 1e-9];
-        let z = simulate_axis(&m, &theta, 0.01, 20_000, 5, 0);
-        let opt = Options { backend: Backend::Cpu, p0: 1e-2, points: None, progress: false };
-        let ml = ml_fit(&m, &z, 0.01, 1e-2, false);
+        let (m, theta, z, opt, ml) = paper_record();
         let fit = fit_model(&m, &z, 0.01, &opt, ml.clone(), 24, None).unwrap();
         // fine integral over ML +- 12 CRB sigmas
-        let c: Vec<f64> = ml.theta.iter().map(|v| v.ln()).collect();
-        let ranges: Vec<(f64, f64)> = (0..2).map(|d| ((c[d] - 12.0 * ml.ln_sd[d]).exp(), (c[d] + 12.0 * ml.ln_sd[d]).exp())).collect();
+        let ranges = ml_box(&ml, 12.0);
         let (_, _, fine) = fine_integral(&m, &z, 0.01, &ranges, 400);
         assert!(fit.layout.contains("principal axes"), "{}", fit.layout);
         assert!((fit.ln_evidence - fine).abs() < 0.02, "rotated grid ln Z {} vs fine {}", fit.ln_evidence, fine);
@@ -1808,13 +1819,8 @@ mod tests {
     /// summary.json, with the ML point beside; the rotated lattice on the same record resolves them.
     #[test]
     fn a_posterior_under_three_grid_steps_is_flagged_unresolved() {
-        let m = Model::paper();
-        let z = simulate_axis(&m, &[1e-4, 1e-9], 0.01, 20_000, 5, 0);
-        let opt = Options { backend: Backend::Cpu, p0: 1e-2, points: None, progress: false };
-        let ml = ml_fit(&m, &z, 0.01, 1e-2, false);
-        let wide: Vec<(f64, f64)> =
-            (0..2).map(|d| ((ml.theta[d].ln() - 12.0 * ml.ln_sd[d]).exp(), (ml.theta[d].ln() + 12.0 * ml.ln_sd[d]).exp())).collect();
-        let start = NdGrid::log_spaced(&wide, &[5, 5]).unwrap();
+        let (m, _, z, opt, ml) = paper_record();
+        let start = NdGrid::log_spaced(&ml_box(&ml, 12.0), &[5, 5]).unwrap();
         let coarse = fit_model(&m, &z, 0.01, &opt, ml.clone(), 5, Some(&start)).unwrap();
         eprintln!("{}: {:?}", coarse.how, coarse.unresolved);
         for (d, p) in coarse.params.iter().enumerate() {
@@ -1834,11 +1840,7 @@ mod tests {
     /// unresolved list names it; from a grid that holds the posterior the same model is identified.
     #[test]
     fn a_posterior_cut_by_the_grid_is_not_called_identified() {
-        let m = Model::paper();
-        let theta = [1e-4, 1e-9];
-        let z = simulate_axis(&m, &theta, 0.01, 20_000, 5, 0);
-        let opt = Options { backend: Backend::Cpu, p0: 1e-2, points: None, progress: false };
-        let ml = ml_fit(&m, &z, 0.01, 1e-2, false);
+        let (m, _, z, opt, ml) = paper_record();
         // +-0.1 CRB sigma of ln Q around the ML point: widened twice to +-0.9, still cut
         let (r, q) = (ml.theta[0], ml.theta[1]);
         let sq = 0.1 * ml.ln_sd[1];
