@@ -18,7 +18,7 @@ use mmae::model::composite::{simulate_axis, Model};
 #[test]
 fn gpu_engine_matches_the_f64_engines() {
     let Some(ctx) = support::gpu_or_skip("composite gpu engine") else { return };
-    // three states; and four with an oscillation's rotation block
+    // three states; four with an oscillation's rotation block; five
     for (name, theta, ranges, pts) in [
         (
             "wn+rw+gm+gm",
@@ -32,6 +32,13 @@ fn gpu_engine_matches_the_f64_engines() {
             vec![(3.8e-5, 4.2e-5), (1e-8, 4e-8), (30.0, 300.0), (5e-6, 2e-5), (19.0, 21.0), (0.3, 0.8), (3e-6, 8e-6)],
             vec![3, 2, 2, 3, 3, 2, 2],
         ),
+        // five states (the kernel's FIVE branch), with the rotation block
+        (
+            "wn+rw+gm+osc+ma",
+            vec![4e-5, 1e-12, 2e-8, 100.0, 1e-5, 20.0, 0.5, 5e-6],
+            vec![(3.8e-5, 4.2e-5), (1e-13, 1e-11), (1e-8, 4e-8), (30.0, 300.0), (5e-6, 2e-5), (19.0, 21.0), (0.3, 0.8), (3e-6, 8e-6)],
+            vec![3, 2, 2, 2, 3, 3, 2, 2],
+        ),
     ] {
         let m = Model::parse(name).unwrap();
         let mut z = simulate_axis(&m, &theta, 0.01, 30_000, 3, 0);
@@ -43,7 +50,7 @@ fn gpu_engine_matches_the_f64_engines() {
         let g = NdGrid::log_spaced(&ranges, &pts).unwrap();
         let hyps = g.state_spaces(&m, 0.01);
         let cpu = run(Backend::Cpu, &m, &g, &z, 0.01, 1e-2, &|_| {}).unwrap().log_likelihood;
-        // 729 and 432 hypotheses in chunks of 256: the split path
+        // 729, 432 and 864 hypotheses in chunks of 256: the split path
         let gpu = mmae::bank::gpu::composite::run(&ctx, &hyps, &z, 1e-2, Some(256), &|_| {}).unwrap();
         let worst = cpu.iter().zip(&gpu).map(|(a, b)| (a - b).abs()).fold(0.0, f64::max);
         eprintln!("{name}: composite gpu vs cpu: max |d ln L| = {worst:.3e} nats over {} hypotheses", g.len());
@@ -333,7 +340,8 @@ fn identify_model_writes_its_outputs_and_refuses_bad_options() {
     assert!(!std::path::Path::new("/tmp/never.csv").exists());
 }
 
-/// `mmae bench --bank composite` writes its table and files, one row per backend and N.
+/// `mmae bench --bank composite` writes its table and files, one row per backend and N, for the default
+/// model and a given one; bad --model and --theta are refused.
 #[test]
 fn bench_composite_writes_its_files() {
     let d = support::tmpdir("composite-bench");
@@ -358,6 +366,48 @@ fn bench_composite_writes_its_files() {
     assert_eq!(runs.len(), 4);
     assert!(runs.iter().all(|r| r["hyp_steps_per_s"].as_f64().unwrap() > 0.0));
     assert_eq!(std::fs::read_to_string(out.join("composite.csv")).unwrap().lines().count(), 5);
+    assert_eq!(s["model"], "wn+rw+gm");
+    // another model, five states: N rounded to a power of its eight parameters (2^8 = 256)
+    let out5 = d.join("b5");
+    let o = mmae(&[
+        "bench",
+        "--bank",
+        "composite",
+        "--model",
+        "wn+rw+gm+osc+ma",
+        "--theta",
+        "2.2e-5,7e-12,1e-8,3,2.5e-5,20.25,0.244,5e-6",
+        "--n",
+        "300",
+        "--samples",
+        "500",
+        "--backends",
+        "cpu",
+        "--out",
+        out5.to_str().unwrap(),
+        "--quiet",
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let s: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(out5.join("summary.json")).unwrap()).unwrap();
+    assert_eq!(s["model"], "wn+rw+gm+osc+ma");
+    assert_eq!(s["runs"][0]["n"], 256);
+    // refused before any work, naming the option: a model without its parameters, too few of them, and
+    // a composite model for another bank
+    for (args, option) in [
+        (vec!["--bank", "composite", "--model", "wn+gm"], "--theta"),
+        (vec!["--bank", "composite", "--model", "wn+gm", "--theta", "4e-5,1e-7"], "--theta"),
+        (vec!["--bank", "composite", "--model", "wn+gm+gm+gm+gm+gm+gm"], "--model"),
+        (vec!["--bank", "bias", "--model", "wn+gm"], "--model"),
+    ] {
+        let never = d.join("never");
+        let mut all = vec!["bench", "--out", never.to_str().unwrap(), "--quiet"];
+        all.extend(args.iter().copied());
+        let o = mmae(&all);
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert_eq!(o.status.code(), Some(2), "{args:?}: {err}");
+        assert!(err.contains(option), "{args:?}: {err}");
+        assert!(!never.exists(), "{args:?} wrote its folder");
+    }
 }
 
 /// How far the maximum-likelihood estimator is from the Cramer-Rao bound on the Monte Carlo's model

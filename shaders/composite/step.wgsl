@@ -1,7 +1,11 @@
 // Composite-model step kernel (issue 11): one invocation per hypothesis runs the innovations filter of
-// bank::composite::filter on the block's readings in f32, with up to four states (a model with fewer
+// bank::composite::filter on the block's readings in f32, with up to five states (a model with fewer
 // has the spare states' h, f, w, m, p0 zero, so they stay zero and add nothing) and F diagonal but for
-// an oscillation's rotation block on the first two states.
+// an oscillation's rotation block on the first two states. States 0-3 are vec4s (P as four vec4 rows);
+// a fifth is a scalar beside them, read and stepped only when the pipeline sets the override FIVE (its
+// columns exist only then), so four-state models run the four-state kernel unchanged. With
+// P = [[P4, u], [u', p44]] and F = diag(F4, f4): P H' = (P4 h + u h4, u.h + p44 h4), F P F' =
+// [[F4 P4 F4', f4 F4 u], [., f4^2 p44]].
 //
 // State in f32 SoA columns (COMP_* below, each `stride` long): the y-filter mean a, the regressor filter c
 // (the all-ones input that integrates the turn-on bias out exactly), the covariance P (upper triangle),
@@ -26,6 +30,16 @@ const COMP_M: u32 = 34u;
 const COMP_RM: u32 = 38u;
 const COMP_LREF: u32 = 39u;
 const COMP_ROT: u32 = 40u;  // F[0][1] = rot, F[1][0] = -rot (an oscillation's states; 0 without one)
+// the fifth state's columns (only with FIVE): a4, c4, u = (p04, p14, p24, p34), p44, h4, f4, w4, m4
+const COMP_A4: u32 = 41u;
+const COMP_C4: u32 = 42u;
+const COMP_U: u32 = 43u;
+const COMP_P44: u32 = 47u;
+const COMP_H4: u32 = 48u;
+const COMP_F4: u32 = 49u;
+const COMP_W4: u32 = 50u;
+const COMP_M4: u32 = 51u;
+override FIVE: bool = false;
 const GROUP: u32 = 32u;
 
 struct CompositeParams {
@@ -85,6 +99,24 @@ fn main(@builtin(global_invocation_id) gid: vec3<u32>) {
     let inv_rm = 1.0 / rm;
     let lref = state[COMP_LREF * s + i];
     let rot = state[COMP_ROT * s + i];
+    var a4 = 0.0;
+    var c4 = 0.0;
+    var u = vec4<f32>(0.0);
+    var p44 = 0.0;
+    var h4 = 0.0;
+    var f4 = 0.0;
+    var w4 = 0.0;
+    var m4 = 0.0;
+    if (FIVE) {
+        a4 = state[COMP_A4 * s + i];
+        c4 = state[COMP_C4 * s + i];
+        u = col4(COMP_U, s, i);
+        p44 = state[COMP_P44 * s + i];
+        h4 = state[COMP_H4 * s + i];
+        f4 = state[COMP_F4 * s + i];
+        w4 = state[COMP_W4 * s + i];
+        m4 = state[COMP_M4 * s + i];
+    }
     var l_ln = 0.0;
     var l_ee = 0.0;
     var l_ex = 0.0;
@@ -114,16 +146,38 @@ fn main(@builtin(global_invocation_id) gid: vec3<u32>) {
             p[1].y = p[1].y + w.y;
             p[2].z = p[2].z + w.z;
             p[3].w = p[3].w + w.w;
+            if (FIVE) {
+                a4 = f4 * a4;
+                c4 = f4 * c4;
+                u = f4 * apply_f(f, rot, u);
+                p44 = f4 * f4 * p44 + w4;
+            }
             continue;
         }
-        let ph = vec4<f32>(dot(p[0], h), dot(p[1], h), dot(p[2], h), dot(p[3], h));
-        let sv = rm + dot(h, ph);
+        var ph = vec4<f32>(dot(p[0], h), dot(p[1], h), dot(p[2], h), dot(p[3], h));
+        var sv = rm + dot(h, ph);
+        var e = smp.x - dot(h, a);
+        var x = 1.0 - dot(h, c);
+        var ph4 = 0.0;
+        if (FIVE) {
+            ph = ph + u * h4;
+            ph4 = dot(u, h) + p44 * h4;
+            sv = rm + dot(h, ph) + h4 * ph4;
+            e = e - h4 * a4;
+            x = x - h4 * c4;
+        }
         let inv = 1.0 / sv;
-        let e = smp.x - dot(h, a);
-        let x = 1.0 - dot(h, c);
         let g = (apply_f(f, rot, ph) + m) * inv;
         a = apply_f(f, rot, a) + g * e;
         c = apply_f(f, rot, c) + g * x;
+        if (FIVE) {
+            // from the old P: u and p44 before P4 (which does not involve them)
+            let g4 = (f4 * ph4 + m4) * inv;
+            a4 = f4 * a4 + g4 * e;
+            c4 = f4 * c4 + g4 * x;
+            u = f4 * apply_f(f, rot, u) - g * (g4 * sv);
+            p44 = f4 * f4 * p44 - g4 * g4 * sv + w4;
+        }
         let fp = fpf(f, rot, p);
         let gs = g * sv;
         p[0] = fp[0] - g.x * gs;
@@ -158,6 +212,14 @@ fn main(@builtin(global_invocation_id) gid: vec3<u32>) {
     state[(COMP_P + 7u) * s + i] = p[2].z;
     state[(COMP_P + 8u) * s + i] = 0.5 * (p[2].w + p[3].z);
     state[(COMP_P + 9u) * s + i] = p[3].w;
+    if (FIVE) {
+        state[COMP_A4 * s + i] = a4;
+        state[COMP_C4 * s + i] = c4;
+        for (var r = 0u; r < 4u; r = r + 1u) {
+            state[(COMP_U + r) * s + i] = u[r];
+        }
+        state[COMP_P44 * s + i] = p44;
+    }
     state[COMP_SUMS * s + i] = state[COMP_SUMS * s + i] + l_ln;
     state[(COMP_SUMS + 1u) * s + i] = state[(COMP_SUMS + 1u) * s + i] + l_ee;
     state[(COMP_SUMS + 2u) * s + i] = state[(COMP_SUMS + 2u) * s + i] + l_ex;

@@ -71,8 +71,9 @@ pub enum BankKind {
     Bias,
     /// The attitude EKF (one sample: a gyro reading, a star update every 20th; about 500 flops).
     Attitude,
-    /// The composite-model filter of `identify --model` for wn+rw+gm (four parameters, two states): one
-    /// batch run over --samples readings per N (rounded to a fourth power), per backend.
+    /// The composite-model filter of `identify --model` (--model, default wn+rw+gm: four parameters, two
+    /// states): one batch run over --samples readings per N (rounded to a power of the parameter count),
+    /// per backend.
     Composite,
 }
 
@@ -403,6 +404,13 @@ pub struct BenchArgs {
     /// Seed of the benchmark data.
     #[arg(long, default_value_t = 1)]
     pub seed: u64,
+    /// The composite model of --bank composite (as `identify --model`; default wn+rw+gm).
+    #[arg(long)]
+    pub model: Option<String>,
+    /// That model's true parameters for the simulated readings, in its order and units (as `simulate
+    /// --theta`); needed for any model but wn+rw+gm, whose default is 4e-5,1e-11,1e-7,20.
+    #[arg(long)]
+    pub theta: Option<String>,
     /// Readings per run with --bank composite (an integer, or one written like 1e5).
     #[arg(long, value_parser = count::<usize>, default_value_t = 100_000)]
     pub samples: usize,

@@ -411,8 +411,11 @@ impl fmt::Display for Model {
 
 /// At most this many filter states per hypothesis.
 /// Decision (session 10): four, up from three, so that an oscillation (two states) fits beside a
-/// Gauss-Markov term and the moving average (ADIS16405 z). Every engine is written for up to four.
-pub const MAX_STATES: usize = 4;
+/// Gauss-Markov term and the moving average (ADIS16405 z). Session 13: five, so that an oscillation and
+/// the moving average leave room for a random walk *and* a Gauss-Markov term (wn+rw+gm+osc+ma). Every
+/// engine is written for up to five (the GPU kernel holds the fifth as a scalar beside its vec4 rows).
+/// The `auto` catalogue has no five-state member ([`CATALOGUE`] says why); `--model` runs one.
+pub const MAX_STATES: usize = 5;
 
 /// A model's linear-Gaussian state space for one hypothesis, per sample: states s (n <= [`MAX_STATES`]),
 /// z[k] = b + sum_j h_j s_j[k] + v[k], v ~ N(0, rm); s[k+1] = F s[k] + u[k], u_j ~ N(0, w_j)
@@ -482,7 +485,8 @@ mod tests {
         assert_eq!(Model::parse("wn+rw+gm").unwrap().dim(), 4);
         assert!(Model::parse("rw").unwrap_err().contains("wn"));
         assert!(Model::parse("wn+xx").unwrap_err().contains("'xx'"));
-        assert!(Model::parse("wn+rw+gm+gm+gm+qn").unwrap_err().contains("states"));
+        assert!(Model::parse("wn+rw+gm+gm+gm+gm+qn").unwrap_err().contains("states"));
+        assert_eq!(Model::parse("wn+rw+gm+osc+ma").unwrap().states(), 5);
         assert!(Model::parse("wn+osc+osc").unwrap_err().contains("at most once"));
         assert_eq!(Model::parse("osc+gm+wn").unwrap().name(), "wn+gm+osc");
         assert_eq!(Model::parse("wn+osc").unwrap().states(), 2);

@@ -416,15 +416,23 @@ pub fn machine() -> String {
 /// The files of `mmae bench --bank composite`.
 pub const COMPOSITE_BENCH_FILES: &[&str] = &["composite.csv", "summary.json"];
 
-/// `mmae bench --bank composite`: one batch run of a wn+rw+gm bank (R, Q, Gauss-Markov variance and
-/// time constant: two filter states) per backend and size N = k^4 (k = round(n^(1/4)) of each --n), over
-/// --samples simulated readings (R 4e-5, Q 1e-11, GM 1e-7 / 20 s at 100 Hz), the grid spanning a decade
-/// around the truth in each parameter; hypothesis-steps per second = N x samples / seconds.
+/// `mmae bench --bank composite`: one batch run of a bank of `--model` (default wn+rw+gm: R, Q,
+/// Gauss-Markov variance and time constant, two filter states) per backend and size N = k^d (d the
+/// model's parameters, k = round(n^(1/d)) of each --n), over --samples simulated readings at 100 Hz
+/// (--theta; wn+rw+gm's default R 4e-5, Q 1e-11, GM 1e-7 / 20 s), the grid spanning a decade around
+/// the truth in each parameter; hypothesis-steps per second = N x samples / seconds.
 pub fn composite(a: &crate::cli::BenchArgs) -> crate::Result<()> {
     use crate::bank::composite::{run, NdGrid};
     use crate::model::composite::{simulate_axis, Model};
-    let m = Model::parse("wn+rw+gm").expect("catalogue model");
-    let theta = [4e-5, 1e-11, 1e-7, 20.0];
+    let m = match &a.model {
+        Some(name) => Model::parse(name).map_err(|e| super::error::usage("--model", e))?,
+        None => Model::parse("wn+rw+gm").expect("catalogue model"),
+    };
+    let theta = match (&a.theta, m == Model::parse("wn+rw+gm").expect("catalogue model")) {
+        (None, true) => vec![4e-5, 1e-11, 1e-7, 20.0],
+        (text, _) => super::commands::composite_theta(&m, text.as_deref(), 0.01, "--model")?,
+    };
+    let dim = theta.len();
     if a.samples < 2 {
         return Err(super::error::usage("--samples", "needs at least 2 readings").into());
     }
@@ -435,8 +443,8 @@ pub fn composite(a: &crate::cli::BenchArgs) -> crate::Result<()> {
     let mut table = Vec::new();
     for &b in &a.backends {
         for &n in &a.n {
-            let k = ((n as f64).powf(0.25).round() as usize).max(2);
-            let g = NdGrid::log_spaced(&ranges, &[k; 4])?;
+            let k = ((n as f64).powf(1.0 / dim as f64).round() as usize).max(2);
+            let g = NdGrid::log_spaced(&ranges, &vec![k; dim])?;
             crate::bank::memory::check_bytes(
                 &format!("bench N = {}", g.len()),
                 g.len() as u64,
@@ -457,7 +465,7 @@ pub fn composite(a: &crate::cli::BenchArgs) -> crate::Result<()> {
             pb.finish();
             let rate = g.len() as f64 * a.samples as f64 / r.seconds;
             table.push((
-                format!("{} N = {} ({k}^4)", b.name(), g.len()),
+                format!("{} N = {} ({k}^{dim})", b.name(), g.len()),
                 format!("{:.2} s, {rate:.3e} hypothesis-steps/s ({})", r.seconds, r.engine),
             ));
             rows.push(serde_json::json!({"backend": b.name(), "engine": r.engine, "n": g.len(), "samples": a.samples, "seconds": r.seconds, "hyp_steps_per_s": rate}));

@@ -106,13 +106,12 @@ pub fn simulate(a: SimulateArgs) -> Result<()> {
     Ok(())
 }
 
-/// `simulate --noise-model`: a static gyro record under a composite model, one independent stream per axis.
-fn simulate_composite(a: &SimulateArgs, name: &str) -> Result<()> {
-    use crate::model::composite::{simulate_axis, Model};
-    let model = Model::parse(name).map_err(|m| usage("--noise-model", m))?;
-    let params = model.params(a.dt);
-    let text =
-        a.theta.as_deref().ok_or_else(|| usage("--theta", format!("--noise-model {model} needs --theta with {} values", params.len())))?;
+/// `--theta` for composite `model` at interval `dt` [s] (`given_with`: the option that named the model,
+/// for the error): comma-separated values in [`Model::params`](crate::model::composite::Model::params)
+/// order, natural units, each positive and finite.
+pub(crate) fn composite_theta(model: &crate::model::composite::Model, text: Option<&str>, dt: f64, given_with: &str) -> Result<Vec<f64>> {
+    let params = model.params(dt);
+    let text = text.ok_or_else(|| usage("--theta", format!("{given_with} {model} needs --theta with {} values", params.len())))?;
     let theta: Vec<f64> = text
         .split(',')
         .map(|v| v.trim().parse::<f64>().map_err(|_| usage("--theta", format!("'{}' is not a number", v.trim()))))
@@ -134,6 +133,15 @@ fn simulate_composite(a: &SimulateArgs, name: &str) -> Result<()> {
             return Err(usage("--theta", format!("{} = {v} must be positive and finite [{}]", p.name, p.unit)).into());
         }
     }
+    Ok(theta)
+}
+
+/// `simulate --noise-model`: a static gyro record under a composite model, one independent stream per axis.
+fn simulate_composite(a: &SimulateArgs, name: &str) -> Result<()> {
+    use crate::model::composite::{simulate_axis, Model};
+    let model = Model::parse(name).map_err(|m| usage("--noise-model", m))?;
+    let theta = composite_theta(&model, a.theta.as_deref(), a.dt, "--noise-model")?;
+    let params = model.params(a.dt);
     positive("--dt", a.dt)?;
     positive("--duration", a.duration)?;
     let n = (a.duration / a.dt).round() as usize;
@@ -1010,6 +1018,11 @@ pub fn bench(a: BenchArgs) -> Result<()> {
     use super::{bench, peers};
     if a.bank == crate::cli::BankKind::Composite {
         return bench::composite(&a);
+    }
+    for (given, name) in [(a.model.is_some(), "--model"), (a.theta.is_some(), "--theta")] {
+        if given {
+            return Err(usage(name, "is the composite model of --bank composite; give that bank too").into());
+        }
     }
     let mut ns = Vec::with_capacity(a.n.len());
     for &n in &a.n {

@@ -10,16 +10,16 @@
 //! mean update (n multiply-adds for the innovation, n for the states) and two sums.
 use super::filter::{Sums, CONVERGED, X_CONVERGED};
 use crate::bank::fast::{detect_isa, ln_fast, Isa};
-use crate::model::composite::StateSpace;
+use crate::model::composite::{StateSpace, MAX_STATES as S};
 
 /// Lanes per tile.
 pub const TILE: usize = 32;
 /// Readings between two fixed-point tests of a tile in the full recursion.
 const CHECK_EVERY: usize = 16;
 
-/// Host bytes per hypothesis: the tile's columns (states, covariance, parameters, sums) and the
-/// materialised state space.
-pub const BYTES_PER_HYPOTHESIS: usize = 8 * (4 + 4 + 16 + 5 * 4 + 2 + 5) + std::mem::size_of::<StateSpace>();
+/// Host bytes per hypothesis at the most states: the tile's columns (a, c, P, h, f, w, m, rot, rm and
+/// the four sums) and the materialised state space.
+pub const BYTES_PER_HYPOTHESIS: usize = 8 * (2 * S + S * S + 4 * S + 2 + 4) + std::mem::size_of::<StateSpace>();
 
 type Col<const N: usize> = [[f64; TILE]; N];
 
@@ -85,6 +85,27 @@ impl<const N: usize, const ROT: bool> Tile<N, ROT> {
             }
         }
         out
+    }
+
+    /// Lane `l` of v <- F v + g e ([`StateSpace::apply_f`], then the gain term: the same operations in the
+    /// same order as [`Self::apply_f`] followed by the addition). The frozen loops call it with the lane
+    /// loop outermost and the states inner, so LLVM vectorises across lanes. With the states outermost
+    /// (the full recursion's form), a tile with the rotation block was vectorised across states, with
+    /// gathers: 2.3e7 hypothesis-steps/s for wn+gm+osc+ma against 8e8 for the diagonal wn+gm+gm+ma
+    /// (session 13, 2-core Xeon).
+    #[inline(always)]
+    fn advance_lane(f: &Col<N>, rot: &[f64; TILE], g: &Col<N>, v: &mut Col<N>, e: f64, l: usize) {
+        let mut fv = [0.0; N];
+        for i in 0..N {
+            fv[i] = f[i][l] * v[i][l];
+        }
+        if ROT && N >= 2 {
+            fv[0] += rot[l] * v[1][l];
+            fv[1] -= rot[l] * v[0][l];
+        }
+        for i in 0..N {
+            v[i][l] = fv[i] + g[i][l] * e;
+        }
     }
 
     /// F P F' per lane (with `ROT`; without, the diagonal form f_i f_j P_ij is written in place).
@@ -241,25 +262,19 @@ impl<const N: usize, const ROT: bool> Tile<N, ROT> {
         let mut used = 0;
         let mut frozen = None;
         for (k, &zk) in z.iter().enumerate() {
-            let mut e = [zk; TILE];
             let mut x = [1.0; TILE];
-            for i in 0..N {
-                for l in 0..TILE {
-                    e[l] -= h[i][l] * a[i][l];
-                    x[l] -= h[i][l] * c[i][l];
-                }
-            }
-            let (fa, fc) = (Self::apply_f(f, rot, &a), Self::apply_f(f, rot, &c));
-            for i in 0..N {
-                for l in 0..TILE {
-                    a[i][l] = fa[i][l] + g[i][l] * e[l];
-                    c[i][l] = fc[i][l] + g[i][l] * x[l];
-                }
-            }
             for l in 0..TILE {
-                see[l] += e[l] * e[l];
-                sex[l] += e[l] * x[l];
-                sxx[l] += x[l] * x[l];
+                let (mut el, mut xl) = (zk, 1.0);
+                for i in 0..N {
+                    el -= h[i][l] * a[i][l];
+                    xl -= h[i][l] * c[i][l];
+                }
+                Self::advance_lane(f, rot, g, &mut a, el, l);
+                Self::advance_lane(f, rot, g, &mut c, xl, l);
+                see[l] += el * el;
+                sex[l] += el * xl;
+                sxx[l] += xl * xl;
+                x[l] = xl;
             }
             used = k + 1;
             if k % CHECK_EVERY == CHECK_EVERY - 1 {
@@ -292,21 +307,14 @@ impl<const N: usize, const ROT: bool> Tile<N, ROT> {
         let mut se = [0.0; TILE];
         let mut see = [0.0; TILE];
         for &zk in z {
-            let mut e = [zk; TILE];
-            for i in 0..N {
-                for l in 0..TILE {
-                    e[l] -= h[i][l] * a[i][l];
-                }
-            }
-            let fa = Self::apply_f(f, rot, &a);
-            for i in 0..N {
-                for l in 0..TILE {
-                    a[i][l] = fa[i][l] + g[i][l] * e[l];
-                }
-            }
             for l in 0..TILE {
-                se[l] += e[l];
-                see[l] += e[l] * e[l];
+                let mut e = zk;
+                for i in 0..N {
+                    e -= h[i][l] * a[i][l];
+                }
+                Self::advance_lane(f, rot, g, &mut a, e, l);
+                se[l] += e;
+                see[l] += e * e;
             }
         }
         self.a = a;
@@ -383,9 +391,11 @@ isa_variants!(tile1, 1, false);
 isa_variants!(tile2, 2, false);
 isa_variants!(tile3, 3, false);
 isa_variants!(tile4, 4, false);
+isa_variants!(tile5, 5, false);
 isa_variants!(tile2_rot, 2, true);
 isa_variants!(tile3_rot, 3, true);
 isa_variants!(tile4_rot, 4, true);
+isa_variants!(tile5_rot, 5, true);
 
 /// Log-likelihood of each hypothesis ([`super::filter::log_likelihood`]'s value) over one axis'
 /// readings `z` (NaN = missing); `on_tile(done)` after each tile (for progress).
@@ -404,10 +414,12 @@ pub fn log_likelihoods(hyps: &[StateSpace], z: &[f64], p0: f64, on_tile: &(dyn F
                 (2, false) => tile2(isa, chunk, z, p0),
                 (3, false) => tile3(isa, chunk, z, p0),
                 (4, false) => tile4(isa, chunk, z, p0),
+                (5, false) => tile5(isa, chunk, z, p0),
                 (2, true) => tile2_rot(isa, chunk, z, p0),
                 (3, true) => tile3_rot(isa, chunk, z, p0),
                 (4, true) => tile4_rot(isa, chunk, z, p0),
-                _ => unreachable!("at most MAX_STATES = 4 states (Model::parse)"),
+                (5, true) => tile5_rot(isa, chunk, z, p0),
+                _ => unreachable!("at most MAX_STATES = 5 states (Model::parse)"),
             };
             on_tile(done.fetch_add(chunk.len(), std::sync::atomic::Ordering::Relaxed) + chunk.len());
             r

@@ -263,6 +263,9 @@ mod tests {
             ("wn+osc", vec![0.5, 0.7, 1.3, 2.0]),
             ("wn+rw+gm+osc", vec![0.5, 0.02, 0.7, 0.4, 0.6, 2.1, 1.5]),
             ("wn+gm+osc+ma", vec![0.5, 0.7, 0.4, 0.6, 2.1, 1.5, 0.3]),
+            // five states, with and without the rotation block
+            ("wn+rw+gm+osc+ma", vec![0.5, 0.02, 0.7, 0.4, 0.6, 2.1, 1.5, 0.3]),
+            ("wn+rw+gm+gm+gm+ma", vec![0.5, 0.02, 0.7, 0.4, 0.3, 2.0, 0.2, 9.0, 0.3]),
         ] {
             let m = Model::parse(name).unwrap();
             let ss = m.state_space(&theta, dt);
@@ -309,6 +312,8 @@ mod tests {
             ("wn+gm+gm+ma", vec![1e-6, 2e-8, 100.0, 1e-5, 0.01, 1e-5]),
             ("wn+rw+osc", vec![1e-4, 1e-12, 1e-5, 3.0, 10.0]),
             ("wn+gm+osc+ma", vec![1e-6, 2e-8, 100.0, 1e-5, 20.0, 0.5, 1e-5]),
+            ("wn+rw+gm+osc+ma", vec![1e-6, 1e-12, 2e-8, 100.0, 1e-5, 20.0, 0.5, 1e-5]),
+            ("wn+rw+gm+gm+gm+ma", vec![1e-6, 1e-12, 2e-8, 100.0, 1e-6, 3.0, 1e-5, 0.03, 1e-5]),
         ] {
             let m = Model::parse(name).unwrap();
             let mut z = simulate_axis(&m, &theta, 0.01, 200_000, 9, 0);

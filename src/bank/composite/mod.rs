@@ -157,7 +157,7 @@ mod tests {
     use crate::model::composite::simulate_axis;
 
     /// The fast engine equals the reference engine hypothesis by hypothesis (1e-10 relative), for every
-    /// state count with and without an oscillation's rotation block, with missing readings and a last
+    /// state count (one to five) with and without an oscillation's rotation block, with missing readings and a last
     /// tile that is not full.
     #[test]
     fn fast_engine_equals_reference() {
@@ -170,6 +170,24 @@ mod tests {
             ("wn+rw+osc", vec![(5e-5, 2e-4), (1e-13, 1e-10), (1e-6, 1e-5), (2.0, 20.0), (0.1, 3.0)]),
             ("wn+rw+gm+gm+ma", vec![(5e-5, 2e-4), (1e-13, 1e-10), (1e-9, 1e-7), (1.0, 300.0), (1e-6, 1e-5), (0.01, 0.1), (1e-6, 1e-5)]),
             ("wn+gm+osc+ma", vec![(5e-5, 2e-4), (1e-9, 1e-7), (1.0, 300.0), (1e-6, 1e-5), (2.0, 20.0), (0.1, 3.0), (1e-6, 1e-5)]),
+            (
+                "wn+rw+gm+osc+ma",
+                vec![(5e-5, 2e-4), (1e-13, 1e-10), (1e-9, 1e-7), (1.0, 300.0), (1e-6, 1e-5), (2.0, 20.0), (0.1, 3.0), (1e-6, 1e-5)],
+            ),
+            (
+                "wn+rw+gm+gm+gm+ma",
+                vec![
+                    (5e-5, 2e-4),
+                    (1e-13, 1e-10),
+                    (1e-9, 1e-7),
+                    (1.0, 300.0),
+                    (1e-7, 1e-6),
+                    (0.5, 5.0),
+                    (1e-6, 1e-5),
+                    (0.01, 0.1),
+                    (1e-6, 1e-5),
+                ],
+            ),
         ] {
             let m = Model::parse(name).unwrap();
             let pts: Vec<usize> = (0..ranges.len()).map(|d| if d % 2 == 0 { 3 } else { 2 }).collect();

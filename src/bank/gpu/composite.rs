@@ -1,6 +1,8 @@
 //! The GPU engine of the composite-model bank ([`crate::bank::composite`]): `shaders/composite/step.wgsl`
 //! over the hypotheses in f32 SoA columns, chunked to the adapter's buffer limits, one submission per
-//! block of readings; the four sum columns are read back once at the end and combined in f64.
+//! block of readings; the four sum columns are read back once at the end and combined in f64. A bank
+//! of five-state hypotheses gets the fifth state's columns and the kernel's `FIVE` branch; any other
+//! runs the four-state kernel as before.
 //!
 //! Decision: unlike the streaming bias bank, whose log-sum-exp runs on the GPU every block, this batch
 //! bank's log-sum-exp is taken on the host after the one readback (16 bytes per hypothesis). Each
@@ -13,8 +15,11 @@ use super::shaders;
 use crate::bank::composite::filter::Sums;
 use crate::model::composite::StateSpace;
 
-/// f32 columns per hypothesis (see the kernel: a, c, P (10), sums, h, f, w, m, rm, lref, rot).
+/// f32 columns per hypothesis of up to four states (see the kernel: a, c, P (10), sums, h, f, w, m, rm,
+/// lref, rot).
 pub const COLUMNS: usize = 41;
+/// With a fifth state (the kernel's override `FIVE`): its a4, c4, u (4), p44, h4, f4, w4, m4 after those.
+pub const COLUMNS_FIVE: usize = 52;
 /// Covariance steps the host runs to get each hypothesis' centring reference lref = ln(S / rm).
 const LREF_STEPS: usize = 64;
 const COL_SUMS: usize = 18;
@@ -26,9 +31,14 @@ const COL_M: usize = 34;
 const COL_RM: usize = 38;
 const COL_LREF: usize = 39;
 const COL_ROT: usize = 40;
+const COL_P44: usize = 47;
+const COL_H4: usize = 48;
+const COL_F4: usize = 49;
+const COL_W4: usize = 50;
+const COL_M4: usize = 51;
 const WG: usize = 256;
-/// Device bytes per hypothesis.
-pub const BYTES_PER_HYPOTHESIS: usize = COLUMNS * 4;
+/// Device bytes per hypothesis (at the most states).
+pub const BYTES_PER_HYPOTHESIS: usize = COLUMNS_FIVE * 4;
 
 #[repr(C)]
 #[derive(Clone, Copy, bytemuck::Pod, bytemuck::Zeroable)]
@@ -77,12 +87,15 @@ pub fn run(
     let dev = &ctx.device;
     let lim = &ctx.limits;
     let max_bytes = lim.max_storage_buffer_binding_size.min(lim.max_buffer_size);
-    let mut cap = ((max_bytes as usize / (COLUMNS * 4)) / WG * WG).min(lim.max_compute_workgroups_per_dimension as usize * WG);
+    // the fifth state's columns and kernel branch only where a hypothesis has five states
+    let five = hyps.iter().any(|ss| ss.n == 5);
+    let columns = if five { COLUMNS_FIVE } else { COLUMNS };
+    let mut cap = ((max_bytes as usize / (columns * 4)) / WG * WG).min(lim.max_compute_workgroups_per_dimension as usize * WG);
     if let Some(m) = max_chunk {
         cap = cap.min(m.max(WG));
     }
     if cap == 0 {
-        return Err(GpuError::TooLarge { needed: (COLUMNS * 4 * WG) as u64, limit: max_bytes });
+        return Err(GpuError::TooLarge { needed: (columns * 4 * WG) as u64, limit: max_bytes });
     }
     // readings centred by their mean (undone in f64 below), so f32 holds the innovations' digits
     let finite: Vec<f64> = z.iter().copied().filter(|v| v.is_finite()).collect();
@@ -109,7 +122,10 @@ pub fn run(
         layout: Some(&pl),
         module: &module,
         entry_point: Some("main"),
-        compilation_options: Default::default(),
+        compilation_options: wgpu::PipelineCompilationOptions {
+            constants: &[("FIVE", if five { 1.0 } else { 0.0 })],
+            ..Default::default()
+        },
         cache: None,
     });
     let samples = dev.create_buffer(&wgpu::BufferDescriptor {
@@ -137,10 +153,10 @@ pub fn run(
     while start < hyps.len() {
         let n = cap.min(hyps.len() - start);
         let stride = n.div_ceil(WG) * WG;
-        let mut cols = vec![0f32; COLUMNS * stride];
+        let mut cols = vec![0f32; columns * stride];
         for (l, ss) in hyps[start..start + n].iter().enumerate() {
             let put = |cols: &mut Vec<f32>, c: usize, v: f64| cols[c * stride + l] = v as f32;
-            for j in 0..ss.n {
+            for j in 0..ss.n.min(4) {
                 put(&mut cols, COL_H + j, ss.h[j]);
                 put(&mut cols, COL_F + j, ss.f[j]);
                 put(&mut cols, COL_W + j, ss.w[j]);
@@ -153,6 +169,14 @@ pub fn run(
             put(&mut cols, COL_RM, ss.rm);
             put(&mut cols, COL_LREF, lref[start + l]);
             put(&mut cols, COL_ROT, ss.rot);
+            if ss.n == 5 {
+                put(&mut cols, COL_H4, ss.h[4]);
+                put(&mut cols, COL_F4, ss.f[4]);
+                put(&mut cols, COL_W4, ss.w[4]);
+                put(&mut cols, COL_M4, ss.m[4]);
+                put(&mut cols, COL_P44, ss.p0[4]);
+                // a4, c4 and the cross-covariance u (columns 41-46) start at zero
+            }
         }
         let state = dev.create_buffer(&wgpu::BufferDescriptor {
             label: Some("composite state"),
