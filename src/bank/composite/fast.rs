@@ -111,34 +111,42 @@ impl<const N: usize, const ROT: bool> Tile<N, ROT> {
     /// F P F' per lane (with `ROT`; without, the diagonal form f_i f_j P_ij is written in place).
     #[inline(always)]
     fn fpf(&self) -> [Col<N>; N] {
-        let mut fp = [[[0.0; TILE]; N]; N];
+        let mut out = [[[0.0; TILE]; N]; N];
+        for l in 0..TILE {
+            let v = self.fpf_lane(l);
+            for i in 0..N {
+                for j in 0..N {
+                    out[i][j][l] = v[i][j];
+                }
+            }
+        }
+        out
+    }
+
+    /// Lane `l` of F P F'. Lane outermost, as in [`Self::advance_lane`]: with the states outermost, LLVM
+    /// vectorised the rotation block's terms across states (the same operations, in the same order).
+    #[inline(always)]
+    fn fpf_lane(&self, l: usize) -> [[f64; N]; N] {
+        let mut fp = [[0.0; N]; N];
         for i in 0..N {
             for j in 0..N {
-                for l in 0..TILE {
-                    fp[i][j][l] = self.f[i][l] * self.p[i][j][l];
-                }
+                fp[i][j] = self.f[i][l] * self.p[i][j][l];
             }
         }
         if ROT && N >= 2 {
             for j in 0..N {
-                for l in 0..TILE {
-                    fp[0][j][l] += self.rot[l] * self.p[1][j][l];
-                    fp[1][j][l] -= self.rot[l] * self.p[0][j][l];
-                }
+                fp[0][j] += self.rot[l] * self.p[1][j][l];
+                fp[1][j] -= self.rot[l] * self.p[0][j][l];
             }
         }
-        let mut out = [[[0.0; TILE]; N]; N];
+        let mut out = [[0.0; N]; N];
         for i in 0..N {
             for j in 0..N {
-                for l in 0..TILE {
-                    out[i][j][l] = self.f[j][l] * fp[i][j][l];
-                }
+                out[i][j] = self.f[j][l] * fp[i][j];
             }
             if ROT && N >= 2 {
-                for l in 0..TILE {
-                    out[i][0][l] += self.rot[l] * fp[i][1][l];
-                    out[i][1][l] -= self.rot[l] * fp[i][0][l];
-                }
+                out[i][0] += self.rot[l] * fp[i][1];
+                out[i][1] -= self.rot[l] * fp[i][0];
             }
         }
         out
@@ -210,26 +218,41 @@ impl<const N: usize, const ROT: bool> Tile<N, ROT> {
                 }
             }
         }
-        let fpf = if ROT { self.fpf() } else { [[[0.0; TILE]; N]; N] };
         let mut moved = [0.0f64; TILE];
         let mut scale = [0.0f64; TILE];
-        // P is symmetric: the lower triangle, mirrored
-        for i in 0..N {
-            for j in 0..=i {
-                for l in 0..TILE {
-                    let fpf_ij = if ROT { fpf[i][j][l] } else { self.f[i][l] * self.f[j][l] * self.p[i][j][l] };
-                    let mut v = fpf_ij - g[i][l] * g[j][l] * s[l];
-                    if i == j {
-                        v += self.w[i][l];
+        // P is symmetric: the lower triangle, mirrored; with the rotation block lane by lane (F P F' of
+        // the lane first, from the old P), without it state pair by state pair (vectorised across lanes
+        // either way)
+        let mut update = |p: &mut [Col<N>; N], i: usize, j: usize, l: usize, fpf_ij: f64| {
+            let mut v = fpf_ij - g[i][l] * g[j][l] * s[l];
+            if i == j {
+                v += self.w[i][l];
+            }
+            if CHECK {
+                if i == j {
+                    scale[l] = scale[l].max(v);
+                }
+                moved[l] = moved[l].max((v - p[i][j][l]).abs());
+            }
+            p[i][j][l] = v;
+            p[j][i][l] = v;
+        };
+        if ROT {
+            for l in 0..TILE {
+                let fpf = self.fpf_lane(l);
+                for i in 0..N {
+                    for j in 0..=i {
+                        update(&mut self.p, i, j, l, fpf[i][j]);
                     }
-                    if CHECK {
-                        if i == j {
-                            scale[l] = scale[l].max(v);
-                        }
-                        moved[l] = moved[l].max((v - self.p[i][j][l]).abs());
+                }
+            }
+        } else {
+            for i in 0..N {
+                for j in 0..=i {
+                    for l in 0..TILE {
+                        let fpf_ij = self.f[i][l] * self.f[j][l] * self.p[i][j][l];
+                        update(&mut self.p, i, j, l, fpf_ij);
                     }
-                    self.p[i][j][l] = v;
-                    self.p[j][i][l] = v;
                 }
             }
         }
