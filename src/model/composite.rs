@@ -107,8 +107,11 @@ pub struct Model {
 /// The catalogue `--model auto` ranks: the paper's model, one and two Gauss-Markov terms with and
 /// without the random walk, quantization noise, the moving-average reading noise with one or two
 /// Gauss-Markov terms (with and without the walk), and an oscillation beside a Gauss-Markov term, with
-/// and without the moving average, or beside the walk and the moving average (at four states, the
-/// most an oscillation leaves room for with the moving average).
+/// and without the moving average, or beside the walk and the moving average (four states at most).
+/// Decision (session 13): no five-state member (wn+rw+gm+osc+ma) although every engine runs one: it
+/// nests every osc member, so `select` never skips it, and its 5^8 ranking lattice would add about 630 s
+/// per axis of 1e6 readings on 2 cores to every `auto` run (BENCHMARKS.md, "Session 13"). `--model`
+/// runs it.
 pub const CATALOGUE: [&str; 12] = [
     "wn+rw",
     "wn+gm",
