@@ -42,49 +42,68 @@ impl Sums {
     }
 }
 
-/// The filter's state for one hypothesis: y-filter mean `a`, regressor filter `c`, covariance `p`.
+/// The filter's state for one hypothesis with `N` = `ss.n` states: y-filter mean `a`, regressor filter
+/// `c`, covariance `p`.
+///
+/// Decision (session 14): the arrays are sized by the model's own state count, not [`S`]. With [`S`]-sized
+/// arrays every fit did five-state work (a 5 x 5 F P F', five-wide frozen loops) even for `wn+rw`: the ML
+/// fit's likelihood was 1.3x slower after `MAX_STATES` went from four to five. The states past `ss.n`
+/// are identically zero, so dropping them changes no operation on the others: the values are
+/// bit-identical. [`log_likelihood`] and [`log_likelihood_fast`] dispatch on `ss.n`.
 #[derive(Debug, Clone, Copy)]
-pub struct Filter {
-    pub a: [f64; S],
-    pub c: [f64; S],
-    pub p: [[f64; S]; S],
+pub struct Filter<const N: usize> {
+    pub a: [f64; N],
+    pub c: [f64; N],
+    pub p: [[f64; N]; N],
 }
 
-/// F P F' ([`StateSpace::apply_f`] on P's columns, then on the rows of the product).
+/// F v for the first `N` states ([`StateSpace::apply_f`]; the rotation block is on states 0 and 1).
 #[inline(always)]
-fn fpf(ss: &StateSpace, p: &[[f64; S]; S]) -> [[f64; S]; S] {
-    let cols: [[f64; S]; S] = std::array::from_fn(|k| ss.apply_f(&std::array::from_fn(|i| p[i][k])));
-    // cols[k][i] = (F P)[i][k]; row i of F P F' is F (row i of F P)
-    std::array::from_fn(|i| ss.apply_f(&std::array::from_fn(|k| cols[k][i])))
+fn apply_f<const N: usize>(ss: &StateSpace, v: &[f64; N]) -> [f64; N] {
+    let mut out: [f64; N] = std::array::from_fn(|j| ss.f[j] * v[j]);
+    if N >= 2 {
+        out[0] += ss.rot * v[1];
+        out[1] -= ss.rot * v[0];
+    }
+    out
 }
 
-impl Filter {
-    pub fn new(ss: &StateSpace) -> Filter {
-        let mut p = [[0.0; S]; S];
-        for (j, row) in p.iter_mut().enumerate().take(ss.n) {
+/// F P F' ([`apply_f`] on P's columns, then on the rows of the product).
+#[inline(always)]
+fn fpf<const N: usize>(ss: &StateSpace, p: &[[f64; N]; N]) -> [[f64; N]; N] {
+    let cols: [[f64; N]; N] = std::array::from_fn(|k| apply_f(ss, &std::array::from_fn(|i| p[i][k])));
+    // cols[k][i] = (F P)[i][k]; row i of F P F' is F (row i of F P)
+    std::array::from_fn(|i| apply_f(ss, &std::array::from_fn(|k| cols[k][i])))
+}
+
+impl<const N: usize> Filter<N> {
+    /// The filter at the first reading. `N` must be `ss.n`.
+    pub fn new(ss: &StateSpace) -> Filter<N> {
+        assert_eq!(N, ss.n, "Filter<N> needs N = ss.n");
+        let mut p = [[0.0; N]; N];
+        for (j, row) in p.iter_mut().enumerate() {
             row[j] = ss.p0[j];
         }
-        Filter { a: [0.0; S], c: [0.0; S], p }
+        Filter { a: [0.0; N], c: [0.0; N], p }
     }
 
     /// Predict only (a missing reading).
     pub fn predict(&mut self, ss: &StateSpace) {
-        self.a = ss.apply_f(&self.a);
-        self.c = ss.apply_f(&self.c);
+        self.a = apply_f(ss, &self.a);
+        self.c = apply_f(ss, &self.c);
         self.p = fpf(ss, &self.p);
-        for i in 0..ss.n {
+        for i in 0..N {
             self.p[i][i] += ss.w[i];
         }
     }
 
     /// One reading `z`: returns (S, e, x, G) and advances the filter to the next prediction.
     #[inline]
-    pub fn step(&mut self, ss: &StateSpace, z: f64) -> (f64, f64, f64, [f64; S]) {
-        let n = ss.n;
-        let mut ph = [0.0; S];
+    pub fn step(&mut self, ss: &StateSpace, z: f64) -> (f64, f64, f64, [f64; N]) {
+        let mut ph = [0.0; N];
         let (mut s, mut e, mut x) = (ss.rm, z, 1.0);
-        for i in 0..n {
-            for j in 0..n {
+        for i in 0..N {
+            for j in 0..N {
                 ph[i] += self.p[i][j] * ss.h[j];
             }
             s += ss.h[i] * ph[i];
@@ -92,16 +111,16 @@ impl Filter {
             x -= ss.h[i] * self.c[i];
         }
         let inv = 1.0 / s;
-        let fph = ss.apply_f(&ph);
-        let g: [f64; S] = std::array::from_fn(|i| if i < n { (fph[i] + ss.m[i]) * inv } else { 0.0 });
-        let (fa, fc) = (ss.apply_f(&self.a), ss.apply_f(&self.c));
-        for i in 0..n {
+        let fph = apply_f(ss, &ph);
+        let g: [f64; N] = std::array::from_fn(|i| (fph[i] + ss.m[i]) * inv);
+        let (fa, fc) = (apply_f(ss, &self.a), apply_f(ss, &self.c));
+        for i in 0..N {
             self.a[i] = fa[i] + g[i] * e;
             self.c[i] = fc[i] + g[i] * x;
         }
         let fp = fpf(ss, &self.p);
-        for i in 0..n {
-            for j in 0..n {
+        for i in 0..N {
+            for j in 0..N {
                 self.p[i][j] = fp[i][j] - g[i] * g[j] * s;
             }
             self.p[i][i] += ss.w[i];
@@ -110,10 +129,41 @@ impl Filter {
     }
 }
 
+/// Calls `$f::<N>(args)` with `N` = `$ss.n` (1 to [`S`]; `Model::parse` admits no other).
+macro_rules! by_states {
+    ($f:ident, $ss:expr, $($arg:expr),*) => {
+        match $ss.n {
+            1 => $f::<1>($ss, $($arg),*),
+            2 => $f::<2>($ss, $($arg),*),
+            3 => $f::<3>($ss, $($arg),*),
+            4 => $f::<4>($ss, $($arg),*),
+            5 => $f::<5>($ss, $($arg),*),
+            n => unreachable!("{n} filter states; at most MAX_STATES = {S} (Model::parse)"),
+        }
+    };
+}
+
+/// S after `steps` covariance steps (the readings do not enter S): the GPU engine's ln S reference.
+pub fn innovation_variance_after(ss: &StateSpace, steps: usize) -> f64 {
+    fn run<const N: usize>(ss: &StateSpace, steps: usize) -> f64 {
+        let mut f = Filter::<N>::new(ss);
+        let mut s = ss.rm;
+        for _ in 0..steps {
+            s = f.step(ss, 0.0).0;
+        }
+        s
+    }
+    by_states!(run, ss, steps)
+}
+
 /// Exact log-likelihood of one axis' readings `z` (NaN = missing) under `ss`, turn-on bias prior
 /// N(0, `p0`): the plain recursion, a logarithm and a division per reading.
 pub fn log_likelihood(ss: &StateSpace, z: &[f64], p0: f64) -> f64 {
-    let mut f = Filter::new(ss);
+    by_states!(log_likelihood_n, ss, z, p0)
+}
+
+fn log_likelihood_n<const N: usize>(ss: &StateSpace, z: &[f64], p0: f64) -> f64 {
+    let mut f = Filter::<N>::new(ss);
     let mut sums = Sums::default();
     for &zk in z {
         if !zk.is_finite() {
@@ -133,9 +183,9 @@ pub fn log_likelihood(ss: &StateSpace, z: &[f64], p0: f64) -> f64 {
 /// Is the covariance at its fixed point? P unchanged to [`CONVERGED`] of its largest diagonal entry:
 /// then S and G are constants (the regressor filter c, and so x, still converge; see
 /// [`log_likelihood_fast`]).
-pub fn converged(before: &Filter, after: &Filter, n: usize) -> bool {
-    let scale = (0..n).map(|i| after.p[i][i]).fold(0.0, f64::max);
-    (0..n).all(|i| (0..n).all(|j| (after.p[i][j] - before.p[i][j]).abs() <= CONVERGED * scale))
+pub fn converged<const N: usize>(before: &Filter<N>, after: &Filter<N>) -> bool {
+    let scale = (0..N).map(|i| after.p[i][i]).fold(0.0, f64::max);
+    (0..N).all(|i| (0..N).all(|j| (after.p[i][j] - before.p[i][j]).abs() <= CONVERGED * scale))
 }
 
 /// Fixed-point tolerance: relative for P (its own rounding floor is near 1e-16). The regressor
@@ -152,8 +202,11 @@ pub const X_CONVERGED: f64 = 1e-12;
 /// sum e^2). A missing reading returns to the full recursion. Equal to the plain recursion to rounding
 /// (tested, 1e-10 relative).
 pub fn log_likelihood_fast(ss: &StateSpace, z: &[f64], p0: f64) -> f64 {
-    let n = ss.n;
-    let mut f = Filter::new(ss);
+    by_states!(log_likelihood_fast_n, ss, z, p0)
+}
+
+fn log_likelihood_fast_n<const N: usize>(ss: &StateSpace, z: &[f64], p0: f64) -> f64 {
+    let mut f = Filter::<N>::new(ss);
     let mut sums = Sums::default();
     let mut k = 0;
     while k < z.len() {
@@ -171,7 +224,7 @@ pub fn log_likelihood_fast(ss: &StateSpace, z: &[f64], p0: f64) -> f64 {
         sums.ee += e * e * inv;
         sums.ex += e * x * inv;
         sums.xx += x * x * inv;
-        if !converged(&before, &f, n) {
+        if !converged(&before, &f) {
             continue;
         }
         let lns = s.ln();
@@ -182,12 +235,12 @@ pub fn log_likelihood_fast(ss: &StateSpace, z: &[f64], p0: f64) -> f64 {
         let mut x_frozen = None;
         while k < z.len() && z[k].is_finite() {
             let (mut e, mut x) = (z[k], 1.0);
-            for i in 0..n {
+            for i in 0..N {
                 e -= ss.h[i] * a[i];
                 x -= ss.h[i] * c[i];
             }
-            let (fa, fc) = (ss.apply_f(&a), ss.apply_f(&c));
-            for i in 0..S {
+            let (fa, fc) = (apply_f(ss, &a), apply_f(ss, &c));
+            for i in 0..N {
                 a[i] = fa[i] + g[i] * e;
                 c[i] = fc[i] + g[i] * x;
             }
@@ -212,11 +265,11 @@ pub fn log_likelihood_fast(ss: &StateSpace, z: &[f64], p0: f64) -> f64 {
             let (mut se, mut see, mut cnt) = (0.0, 0.0, 0.0);
             while k < z.len() && z[k].is_finite() {
                 let mut e = z[k];
-                for i in 0..n {
+                for i in 0..N {
                     e -= ss.h[i] * a[i];
                 }
-                let fa = ss.apply_f(&a);
-                for i in 0..S {
+                let fa = apply_f(ss, &a);
+                for i in 0..N {
                     a[i] = fa[i] + g[i] * e;
                 }
                 se += e;

@@ -139,11 +139,7 @@ pub fn run(
         use rayon::prelude::*;
         hyps.par_iter()
             .map(|ss| {
-                let mut f = crate::bank::composite::filter::Filter::new(ss);
-                let mut s = ss.rm;
-                for _ in 0..LREF_STEPS {
-                    s = f.step(ss, 0.0).0;
-                }
+                let s = crate::bank::composite::filter::innovation_variance_after(ss, LREF_STEPS);
                 ((s / ss.rm) as f32 as f64).ln() as f32 as f64
             })
             .collect()
