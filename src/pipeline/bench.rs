@@ -424,11 +424,12 @@ pub const COMPOSITE_BENCH_FILES: &[&str] = &["composite.csv", "summary.json"];
 pub fn composite(a: &crate::cli::BenchArgs) -> crate::Result<()> {
     use crate::bank::composite::{run, NdGrid};
     use crate::model::composite::{simulate_axis, Model};
+    let default = Model::parse("wn+rw+gm").expect("catalogue model");
     let m = match &a.model {
         Some(name) => Model::parse(name).map_err(|e| super::error::usage("--model", e))?,
-        None => Model::parse("wn+rw+gm").expect("catalogue model"),
+        None => default.clone(),
     };
-    let theta = match (&a.theta, m == Model::parse("wn+rw+gm").expect("catalogue model")) {
+    let theta = match (&a.theta, m == default) {
         (None, true) => vec![4e-5, 1e-11, 1e-7, 20.0],
         (text, _) => super::commands::composite_theta(&m, text.as_deref(), 0.01, "--model")?,
     };

@@ -108,6 +108,8 @@ pub struct MlFit {
     pub ln_cov: Option<Vec<Vec<f64>>>,
     pub passes: usize,
     pub seconds: f64,
+    /// The models whose ML points were also starts ([`nested_start`]; set by [`select`]).
+    pub nested_from: Vec<String>,
 }
 
 /// One axis' readings as the composite filter reads them: NaN for a missing sample.
@@ -311,6 +313,7 @@ pub fn ml_fit_from(model: &Model, z: &[f64], dt: f64, p0: f64, progress: bool, e
         ln_cov,
         passes: passes.load(std::sync::atomic::Ordering::Relaxed),
         seconds: t0.elapsed().as_secs_f64(),
+        nested_from: Vec::new(),
     }
 }
 
@@ -1139,18 +1142,36 @@ impl Selection {
     }
 }
 
+/// The catalogue members that `forced` nests ([`nested_start`]) and that are not among `models`: their ML
+/// fits start the forced model's, so that its ML is the one `auto` would find were it a catalogue
+/// member. Why: a forced model's fit had only the paper's model's point beside the generic starts, and
+/// an eight-parameter model's likelihood has ridges (an oscillation at its frequency floor is a
+/// Gauss-Markov term) that the chain of nested optima climbs and a generic start may not.
+pub fn stepping_stones(forced: &Model, models: &[Model], dt: f64) -> Vec<Model> {
+    crate::model::composite::CATALOGUE
+        .iter()
+        .map(|m| Model::parse(m).expect("catalogue"))
+        .filter(|m| m != forced && !models.contains(m) && nested_start(forced, m, &vec![1.0; m.dim()], dt).is_some())
+        .collect()
+}
+
 /// Fits every model on one axis (ML fits first, then the banks in order of maximum likelihood, skipping
 /// those that cannot win) and ranks them by evidence.
 pub fn select(models: &[Model], forced: Option<&Model>, z: &[f64], dt: f64, opt: &Options) -> Result<Selection> {
-    // ML fits in order of dimension, each also started from the optimum of every model it nests
-    let mut by_dim: Vec<&Model> = models.iter().collect();
-    by_dim.sort_by_key(|m| m.dim());
-    let mut mls: Vec<(Model, MlFit)> = Vec::new();
-    for m in by_dim {
-        let extra: Vec<Vec<f64>> = mls.iter().filter_map(|(sub, ml)| nested_start(m, sub, &ml.theta, dt)).collect();
-        let ml = ml_fit_from(m, z, dt, opt.p0, opt.progress, &extra);
-        mls.push((m.clone(), ml));
+    // ML fits in order of dimension, each also started from the optimum of every model it nests; a
+    // forced model also from the catalogue members it nests (`stepping_stones`: ML fits only, no bank)
+    let stones = forced.map_or_else(Vec::new, |f| stepping_stones(f, models, dt));
+    let mut by_dim: Vec<(&Model, bool)> = models.iter().map(|m| (m, true)).chain(stones.iter().map(|m| (m, false))).collect();
+    by_dim.sort_by_key(|(m, _)| m.dim());
+    let mut all_mls: Vec<(Model, MlFit, bool)> = Vec::new();
+    for (m, candidate) in by_dim {
+        let (names, extra): (Vec<String>, Vec<Vec<f64>>) =
+            all_mls.iter().filter_map(|(sub, ml, _)| nested_start(m, sub, &ml.theta, dt).map(|s| (sub.name(), s))).unzip();
+        let mut ml = ml_fit_from(m, z, dt, opt.p0, opt.progress, &extra);
+        ml.nested_from = names;
+        all_mls.push((m.clone(), ml, candidate));
     }
+    let mut mls: Vec<(Model, MlFit)> = all_mls.into_iter().filter(|(_, _, c)| *c).map(|(m, ml, _)| (m, ml)).collect();
     mls.sort_by(|a, b| b.1.ln_l.total_cmp(&a.1.ln_l));
     // the ranking pass: a bank of at most RANK_BUDGET hypotheses from the ML point
     let rank = |model: &Model, ml: &MlFit| fit_model(model, z, dt, opt, ml.clone(), default_points(model.dim(), RANK_BUDGET), None);
@@ -1374,7 +1395,7 @@ pub fn fit_json(f: &ModelFit, probability: f64, check: Option<&AllanCheck>) -> V
         "model": f.model.name(),
         "ln_evidence": f.ln_evidence,
         "posterior_probability": probability,
-        "ml": {"ln_l": f.ml.ln_l, "theta": f.ml.theta, "passes": f.ml.passes, "seconds": f.ml.seconds},
+        "ml": {"ln_l": f.ml.ln_l, "theta": f.ml.theta, "passes": f.ml.passes, "seconds": f.ml.seconds, "nested_starts_from": f.ml.nested_from},
         "params": f.params.iter().map(|p| {
             let mut v = json!({
                 "name": p.param.name, "unit": p.param.unit, "mean": p.mean, "std": p.std, "map": p.map,
@@ -1706,6 +1727,30 @@ mod tests {
         for name in ["wn+gm", "wn+rw+qn", "wn+rw"] {
             assert!(nested_start(&Model::parse(name).unwrap(), &sub, &theta, dt).is_none(), "{name} does not nest wn+rw+gm");
         }
+    }
+
+    /// A forced model's ML fit starts from the catalogue members it nests (`stepping_stones`), in order
+    /// of dimension, as `auto`'s would: its ML is at least each stone's own (0.05 nats: the negligible
+    /// extra components), and only the forced model and the paper's are candidates.
+    #[test]
+    fn a_forced_model_starts_from_the_catalogue_members_it_nests() {
+        let dt = 0.01;
+        let truth = Model::parse("wn+gm+gm").unwrap();
+        let z = simulate_axis(&truth, &[1e-4, 1e-6, 0.5, 3e-7, 20.0], dt, 8_000, 4, 0);
+        let forced = Model::parse("wn+rw+gm+gm").unwrap();
+        let models = vec![forced.clone(), Model::paper()];
+        let names = |v: &[Model]| v.iter().map(|m| m.name()).collect::<Vec<_>>();
+        assert_eq!(names(&stepping_stones(&forced, &models, dt)), ["wn+gm", "wn+rw+gm", "wn+gm+gm"]);
+        assert!(stepping_stones(&Model::paper(), &[Model::paper()], dt).is_empty());
+        let opt = Options { backend: Backend::Cpu, p0: 1e-2, points: None, progress: false };
+        let sel = select(&models, Some(&forced), &z, dt, &opt).unwrap();
+        assert_eq!(sel.candidates.len(), 2);
+        let c = &sel.candidates[sel.chosen];
+        assert_eq!(c.model, forced);
+        assert_eq!(c.ml.nested_from, ["wn+rw", "wn+gm", "wn+rw+gm", "wn+gm+gm"]);
+        let own = ml_fit(&truth, &z, dt, 1e-2, false);
+        eprintln!("forced ML {:.4}, wn+gm+gm's own {:.4}", c.ml.ln_l, own.ln_l);
+        assert!(c.ml.ln_l >= own.ln_l - 0.05, "forced ML {} below the nested model's {}", c.ml.ln_l, own.ln_l);
     }
 
     #[test]
