@@ -1,6 +1,8 @@
 //! Criterion benches of each backend's two kernels at N = 4096 (and 65536 for the fast CPU):
 //! - `step/*`: one 100-sample block (filter + normalisation + moments), reported per hypothesis-step;
-//! - `reduce/*`: an empty block, which leaves only the normalisation and moment reduction.
+//! - `reduce/*`: an empty block, which leaves only the normalisation and moment reduction;
+//! - `ml_likelihood/<model>`: one exact composite-model log-likelihood (`filter::log_likelihood_fast`,
+//!   the scalar f64 filter every ML-fit pass runs) over 1e5 readings with a missing one every 9,973.
 //!
 //! The GPU engine runs when wgpu finds an adapter (llvmpipe here), and is skipped with a note otherwise.
 //! Run: `cargo bench --bench kernels` (sweeps and peers: `mmae bench`).
@@ -58,9 +60,32 @@ fn benches(c: &mut Criterion) {
     }
 }
 
+fn ml_likelihood(c: &mut Criterion) {
+    use mmae::bank::composite::filter::log_likelihood_fast;
+    use mmae::model::composite::{simulate_axis, Model};
+    let mut g = c.benchmark_group("ml_likelihood");
+    g.throughput(Throughput::Elements(100_000));
+    for (name, theta) in [
+        ("wn+rw", vec![4e-5, 1e-11]),
+        ("wn+rw+gm", vec![4e-5, 1e-11, 1e-7, 20.0]),
+        ("wn+rw+gm+gm", vec![4e-5, 1e-11, 1e-7, 20.0, 1e-8, 300.0]),
+        ("wn+gm+osc+ma", vec![2.2e-5, 1e-8, 3.0, 2.5e-5, 20.25, 0.244, 5e-6]),
+        ("wn+rw+gm+osc+ma", vec![2.2e-5, 7e-12, 1e-8, 3.0, 2.5e-5, 20.25, 0.244, 5e-6]),
+    ] {
+        let m = Model::parse(name).unwrap();
+        let mut z = simulate_axis(&m, &theta, 0.01, 100_000, 3, 0);
+        for k in (0..z.len()).step_by(9_973) {
+            z[k] = f64::NAN;
+        }
+        let ss = m.state_space(&theta, 0.01);
+        g.bench_function(name, |b| b.iter(|| log_likelihood_fast(&ss, &z, 1e-2)));
+    }
+    g.finish();
+}
+
 criterion_group! {
     name = kernels;
     config = Criterion::default().sample_size(20).measurement_time(std::time::Duration::from_secs(2)).warm_up_time(std::time::Duration::from_millis(500));
-    targets = benches
+    targets = benches, ml_likelihood
 }
 criterion_main!(kernels);

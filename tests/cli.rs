@@ -67,6 +67,13 @@ fn simulate_then_identify_recovers_the_truth() {
     // the bank's posterior spread matches the Cramer-Rao bound (grid fine enough to resolve it)
     let (pq, pr) = (id["q_std"].as_f64().unwrap(), id["r_std"].as_f64().unwrap());
     assert!((pq / qs - 1.0).abs() < 0.25 && (pr / rs - 1.0).abs() < 0.25, "posterior std ({pq}, {pr}) vs CRB ({qs}, {rs})");
+    // without --quiet and off a terminal (stderr is a pipe here), progress comes as plain lines: each
+    // stage's closing line with its count and time
+    let o = run(&["identify", f.to_str().unwrap(), "--json", "--grid", "24x24"]);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(o.status.success(), "{err}");
+    assert!(err.lines().any(|l| l.starts_with("ML fit: done, ") && l.contains(" likelihood passes after ")), "{err}");
+    assert!(err.lines().any(|l| l.starts_with("bank: done, ") && l.contains("(100 %) after ")), "{err}");
 }
 
 /// `mmae bench` on a tiny sweep writes its table, CSV, JSON and plots, every number positive.

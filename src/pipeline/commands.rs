@@ -16,14 +16,14 @@ use crate::model::{RateProfile, Recording, Scenario, StarTracker, AXIS_NAMES};
 use crate::plot::{self, Series};
 use crate::Result;
 use serde_json::json;
-use std::io::IsTerminal;
 use std::time::Instant;
 
 /// The fewest usable samples an identification runs on.
 pub const MIN_SAMPLES: usize = 10;
 
+/// Progress unless --quiet: a bar on a terminal, plain lines otherwise ([`super::progress`]).
 fn progress(c: &Common) -> bool {
-    !c.quiet && std::io::stderr().is_terminal()
+    !c.quiet
 }
 
 fn positive(option: &str, v: f64) -> Result<()> {
@@ -1051,7 +1051,7 @@ pub fn bench(a: BenchArgs) -> Result<()> {
     }
     positive("--budget", a.budget)?;
     let out = OutDir::plan(&a.out, a.force, bench::BENCH_FILES)?;
-    let show = !a.quiet && std::io::stderr().is_terminal();
+    let show = !a.quiet;
     let opt = bench::BenchOptions {
         attitude,
         ns: ns.clone(),

@@ -1,52 +1,134 @@
-//! Progress bars for runs longer than a second (indicatif, on stderr; silent when `enabled` is false).
+//! Progress for runs longer than a second, on stderr; silent when `enabled` is false. On a terminal an
+//! indicatif bar; otherwise (a log file, a pipe, CI) plain lines: one every [`PLAIN_EVERY_S`] at most
+//! while the work runs and one when it ends, so an hour-long run written to a file still says where
+//! it is. Decision (session 14): indicatif draws nothing off a terminal, and `identify --model
+//! wn+rw+gm+osc+ma > log 2>&1` on the ADIS16405 record ran for an hour without a line.
 use indicatif::{ProgressBar, ProgressStyle};
+use std::io::IsTerminal;
+use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::Mutex;
+use std::time::Instant;
 
-pub struct Progress(Option<ProgressBar>);
+/// Seconds between plain progress lines.
+pub const PLAIN_EVERY_S: f64 = 60.0;
+
+pub struct Progress(Option<Kind>);
+
+enum Kind {
+    Bar(ProgressBar),
+    Plain(Plain),
+}
+
+/// Plain-line progress: what, the total (None for a counter), the unit, the position, the start and
+/// the last line's time, the last message.
+struct Plain {
+    what: String,
+    total: Option<u64>,
+    unit: String,
+    pos: AtomicU64,
+    start: Instant,
+    last: Mutex<(Instant, String)>,
+}
+
+impl Plain {
+    fn new(what: &str, total: Option<u64>, unit: &str) -> Plain {
+        let now = Instant::now();
+        Plain { what: what.into(), total, unit: unit.into(), pos: AtomicU64::new(0), start: now, last: Mutex::new((now, String::new())) }
+    }
+    fn line(&self, pos: u64, msg: &str, end: bool) -> String {
+        let t = self.start.elapsed().as_secs_f64();
+        let unit = if self.unit.is_empty() { String::new() } else { format!(" {}", self.unit) };
+        let done = match self.total {
+            Some(n) if n > 0 => format!("{pos} / {n}{unit} ({:.0} %)", 100.0 * pos as f64 / n as f64),
+            _ => format!("{pos}{unit}"),
+        };
+        let msg = if msg.is_empty() { String::new() } else { format!(", {msg}") };
+        format!("{}: {}{done} after {t:.1} s{msg}", self.what, if end { "done, " } else { "" })
+    }
+    fn tick(&self, msg: Option<&str>) {
+        let mut last = self.last.lock().unwrap_or_else(|p| p.into_inner());
+        if let Some(m) = msg {
+            last.1 = m.to_string();
+        }
+        if last.0.elapsed().as_secs_f64() >= PLAIN_EVERY_S {
+            last.0 = Instant::now();
+            eprintln!("{}", self.line(self.pos.load(Ordering::Relaxed), &last.1, false));
+        }
+    }
+}
 
 impl Progress {
     pub fn new(total: u64, what: &str, enabled: bool) -> Self {
         if !enabled {
             return Progress(None);
         }
+        if !std::io::stderr().is_terminal() {
+            return Progress(Some(Kind::Plain(Plain::new(what, Some(total), ""))));
+        }
         let pb = ProgressBar::new(total);
         pb.set_style(
             ProgressStyle::with_template("{prefix:>8} [{bar:40}] {percent:>3}% {elapsed_precise} eta {eta}").unwrap().progress_chars("=> "),
         );
         pb.set_prefix(what.to_string());
-        Progress(Some(pb))
+        Progress(Some(Kind::Bar(pb)))
     }
     /// A counter for work of unknown length (the ML fit's likelihood passes), with a message.
     pub fn counter(what: &str, unit: &str, enabled: bool) -> Self {
         if !enabled {
             return Progress(None);
         }
+        if !std::io::stderr().is_terminal() {
+            return Progress(Some(Kind::Plain(Plain::new(what, None, unit))));
+        }
         let pb = ProgressBar::new_spinner();
         pb.set_style(
             ProgressStyle::with_template(&format!("{{prefix:>8}} {{spinner}} {{pos}} {unit} {{elapsed_precise}}  {{msg}}")).unwrap(),
         );
         pb.set_prefix(what.to_string());
-        Progress(Some(pb))
+        Progress(Some(Kind::Bar(pb)))
     }
     /// Sets a counter's count and message.
     pub fn count(&self, v: u64, msg: &str) {
-        if let Some(p) = &self.0 {
-            p.set_position(v);
-            p.set_message(msg.to_string());
+        match &self.0 {
+            Some(Kind::Bar(p)) => {
+                p.set_position(v);
+                p.set_message(msg.to_string());
+            }
+            Some(Kind::Plain(p)) => {
+                p.pos.fetch_max(v, Ordering::Relaxed);
+                p.tick(Some(msg));
+            }
+            None => {}
         }
     }
     pub fn set(&self, v: u64) {
-        if let Some(p) = &self.0 {
-            p.set_position(v);
+        match &self.0 {
+            Some(Kind::Bar(p)) => p.set_position(v),
+            Some(Kind::Plain(p)) => {
+                p.pos.store(v, Ordering::Relaxed);
+                p.tick(None);
+            }
+            None => {}
         }
     }
     pub fn inc(&self, v: u64) {
-        if let Some(p) = &self.0 {
-            p.inc(v);
+        match &self.0 {
+            Some(Kind::Bar(p)) => p.inc(v),
+            Some(Kind::Plain(p)) => {
+                p.pos.fetch_add(v, Ordering::Relaxed);
+                p.tick(None);
+            }
+            None => {}
         }
     }
     pub fn finish(&self) {
-        if let Some(p) = &self.0 {
-            p.finish_and_clear();
+        match &self.0 {
+            Some(Kind::Bar(p)) => p.finish_and_clear(),
+            Some(Kind::Plain(p)) => {
+                let last = p.last.lock().unwrap_or_else(|e| e.into_inner());
+                eprintln!("{}", p.line(p.pos.load(Ordering::Relaxed), &last.1, true));
+            }
+            None => {}
         }
     }
 }
