@@ -329,6 +329,9 @@ fn identify_model_writes_its_outputs_and_refuses_bad_options() {
         (vec!["identify", fs, "--model", "wn+xx"], "--model"),
         (vec!["identify", fs, "--model", "rw+gm"], "wn"),
         (vec!["identify", fs, "--model", "wn+gm", "--model-points", "1"], "--model-points"),
+        (vec!["identify", fs, "--model", "wn+gm", "--model-axes", "x,w"], "--model-axes"),
+        (vec!["identify", fs, "--model", "wn+gm", "--model-axes", "z,z"], "twice"),
+        (vec!["identify", fs, "--model-axes", "z"], "--model-axes"),
         (vec!["simulate", "--noise-model", "wn+gm", "--theta", "1e-4,2", "--out", "/tmp/never.csv"], "--theta"),
         (vec!["simulate", "--noise-model", "wn+gm", "--theta", "1e-4,-1,3", "--out", "/tmp/never.csv"], "gm1_var"),
     ] {
@@ -338,6 +341,21 @@ fn identify_model_writes_its_outputs_and_refuses_bad_options() {
         assert!(err.contains(needle), "{args:?}: {err}");
     }
     assert!(!std::path::Path::new("/tmp/never.csv").exists());
+    // --model-axes: the named axes only, their figures written, the others' not
+    let one = d.join("z");
+    let o =
+        mmae(&["identify", fs, "--model", "wn+gm", "--model-points", "12", "--model-axes", "z", "--out", one.to_str().unwrap(), "--quiet"]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let s: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(one.join("summary.json")).unwrap()).unwrap();
+    let axes = s["models"]["axes"].as_array().unwrap();
+    assert_eq!(axes.iter().map(|a| a["axis"].as_str().unwrap()).collect::<Vec<_>>(), ["z"]);
+    assert!(one.join("models_z.png").exists() && one.join("posterior_z.png").exists());
+    assert!(!one.join("models_x.png").exists() && !one.join("posterior_y.png").exists());
+    // and z's result is the three-axis run's z (the run is deterministic)
+    let all: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap();
+    let ln_z = |a: &serde_json::Value| a["candidates"].as_array().unwrap().iter().map(|c| c["ln_evidence"].as_f64()).collect::<Vec<_>>();
+    assert_eq!(all["models"]["axes"][2]["axis"], "z");
+    assert_eq!(ln_z(&axes[0]), ln_z(&all["models"]["axes"][2]));
 }
 
 /// `mmae bench --bank composite` writes its table and files, one row per backend and N, for the default

@@ -279,9 +279,13 @@ pub struct IdentifyArgs {
     /// wn+rw+gm, wn+gm+gm, wn+rw+gm+gm, wn+rw+qn, wn+gm+ma, wn+rw+gm+ma, wn+gm+gm+ma, wn+gm+osc,
     /// wn+gm+osc+ma, wn+rw+osc+ma) by Bayesian evidence; or a model such as `wn+rw+gm` (components wn
     /// white noise, rw random walk, gm Gauss-Markov, osc damped oscillation (a spectral line), ma
-    /// two-sample moving average, qn quantization, joined by `+`; at most four filter states).
+    /// two-sample moving average, qn quantization, joined by `+`; at most five filter states).
     #[arg(long)]
     pub model: Option<String>,
+    /// The axes `--model` runs on, comma-separated (default all three). A five-state model's bank takes
+    /// minutes per axis of 1e6 readings; this runs the one axis in question.
+    #[arg(long, value_name = "x,y,z")]
+    pub model_axes: Option<String>,
     /// Grid points per parameter of the chosen model's final bank (default: the most that keep it within
     /// 65536 hypotheses: 64, 40, 16, 9, 6 for 2 to 6 parameters). Every candidate is first ranked on a
     /// bank of at most 4096 hypotheses.

@@ -366,6 +366,11 @@ pub fn identify(a: IdentifyArgs) -> Result<()> {
     if a.model_points.is_some_and(|n| n < 2) {
         return Err(usage("--model-points", "needs at least 2 points per parameter").into());
     }
+    let model_axes = match (&a.model_axes, &choice) {
+        (Some(_), None) => return Err(usage("--model-axes", "applies to --model only").into()),
+        (Some(s), Some(_)) => super::composite::parse_axes(s)?,
+        (None, _) => vec![0, 1, 2],
+    };
     let mut files_planned = report::IDENTIFICATION_FILES.to_vec();
     files_planned.extend_from_slice(NOISE_REPORT_FILES);
     let model_files = if choice.is_some() { super::composite::figure_files() } else { Vec::new() };
@@ -395,7 +400,8 @@ pub fn identify(a: IdentifyArgs) -> Result<()> {
         Some(ch) => {
             let opt =
                 super::composite::Options { backend: a.common.backend, p0: ropt.p0, points: a.model_points, progress: progress(&a.common) };
-            Some(super::composite::run_axes(&samples, dt, ch, [&noise[0].allan, &noise[1].allan, &noise[2].allan], &opt)?)
+            let allan = [&noise[0].allan, &noise[1].allan, &noise[2].allan];
+            Some(super::composite::run_axes(&samples, dt, ch, &model_axes, allan, &opt)?)
         }
         None => None,
     };

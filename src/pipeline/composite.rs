@@ -1481,22 +1481,49 @@ impl ModelChoice {
 
 /// One axis' composite identification and the Allan checks of its candidates.
 pub struct AxisModels {
+    /// The axis' index (0 = x) and name.
+    pub index: usize,
     pub axis: &'static str,
     pub selection: Selection,
     /// Per candidate (same order), the Allan check where the model was run.
     pub checks: Vec<Option<AllanCheck>>,
 }
 
-/// Runs `choice` on each axis of `samples` (interval `dt` [s]); `allan[a]` is axis a's Allan deviation
-/// (the noise report's), against which each model is checked.
-pub fn run_axes(samples: &[Sample], dt: f64, choice: &ModelChoice, allan: [&AllanAxis; 3], opt: &Options) -> Result<Vec<AxisModels>> {
+/// `--model-axes`: axis names (x, y, z) joined by commas, each at most once, in x-y-z order.
+pub fn parse_axes(s: &str) -> std::result::Result<Vec<usize>, PipelineError> {
+    let names = crate::model::AXIS_NAMES;
+    let mut out = Vec::new();
+    for t in s.split(',') {
+        let t = t.trim();
+        let Some(a) = names.iter().position(|n| *n == t) else {
+            return Err(super::error::usage("--model-axes", format!("'{t}' is not an axis (x, y or z, joined by commas)")));
+        };
+        if out.contains(&a) {
+            return Err(super::error::usage("--model-axes", format!("axis {t} is given twice")));
+        }
+        out.push(a);
+    }
+    out.sort_unstable();
+    Ok(out)
+}
+
+/// Runs `choice` on the axes `axes` (0 = x) of `samples` (interval `dt` [s]); `allan[a]` is axis a's
+/// Allan deviation (the noise report's), against which each model is checked.
+pub fn run_axes(
+    samples: &[Sample],
+    dt: f64,
+    choice: &ModelChoice,
+    axes: &[usize],
+    allan: [&AllanAxis; 3],
+    opt: &Options,
+) -> Result<Vec<AxisModels>> {
     let (models, forced) = choice.candidates();
-    (0..3)
-        .map(|a| {
+    axes.iter()
+        .map(|&a| {
             let z = axis_readings(samples, a);
             let selection = select(&models, forced.as_ref(), &z, dt, opt)?;
             let checks = selection.candidates.iter().map(|c| c.fit.as_ref().map(|f| allan_check(f, allan[a], dt))).collect();
-            Ok(AxisModels { axis: crate::model::AXIS_NAMES[a], selection, checks })
+            Ok(AxisModels { index: a, axis: crate::model::AXIS_NAMES[a], selection, checks })
         })
         .collect()
 }
@@ -1595,9 +1622,9 @@ pub fn figures(out: &crate::io::out::OutDir, axes: &[AxisModels], allan: [&Allan
     let deg_h = 180.0 / std::f64::consts::PI * 3600.0;
     let name = std::path::Path::new(source).file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
     let mut files = Vec::new();
-    for (a, am) in axes.iter().enumerate() {
+    for am in axes {
         let sel = &am.selection;
-        let d = allan[a];
+        let d = allan[am.index];
         let models = sel
             .candidates
             .iter()
