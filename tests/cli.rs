@@ -68,12 +68,17 @@ fn simulate_then_identify_recovers_the_truth() {
     let (pq, pr) = (id["q_std"].as_f64().unwrap(), id["r_std"].as_f64().unwrap());
     assert!((pq / qs - 1.0).abs() < 0.25 && (pr / rs - 1.0).abs() < 0.25, "posterior std ({pq}, {pr}) vs CRB ({qs}, {rs})");
     // without --quiet and off a terminal (stderr is a pipe here), progress comes as plain lines: each
-    // stage's closing line with its count and time
+    // stage's closing line with its count and time, named for the pooled bank or the axis it is for
     let o = run(&["identify", f.to_str().unwrap(), "--json", "--grid", "24x24"]);
     let err = String::from_utf8_lossy(&o.stderr);
     assert!(o.status.success(), "{err}");
-    assert!(err.lines().any(|l| l.starts_with("ML fit: done, ") && l.contains(" likelihood passes after ")), "{err}");
-    assert!(err.lines().any(|l| l.starts_with("bank: done, ") && l.contains("(100 %) after ")), "{err}");
+    for stage in ["pooled", "axis x", "axis y", "axis z"] {
+        assert!(
+            err.lines().any(|l| l.starts_with(&format!("{stage}: ML fit: done, ")) && l.contains(" likelihood passes after ")),
+            "{err}"
+        );
+        assert!(err.lines().any(|l| l.starts_with(&format!("{stage}: bank: done, ")) && l.contains("(100 %) after ")), "{err}");
+    }
 }
 
 /// `mmae bench` on a tiny sweep writes its table, CSV, JSON and plots, every number positive.

@@ -89,7 +89,7 @@ fn auto_chooses_the_true_model_and_covers_the_truth() {
     // them only because the ranking grid cut that posterior and called it identified)
     let theta = [4e-5, 1e-10, 1e-6, 2.0];
     let z = simulate_axis(&truth, &theta, 0.01, 200_000, 21, 0);
-    let models: Vec<Model> = mmae::model::composite::CATALOGUE.iter().map(|m| Model::parse(m).unwrap()).collect();
+    let models: Vec<Model> = mmae::model::composite::catalogue();
     let opt = Options { backend: Backend::Cpu, p0: 1e-2, points: Some(10), progress: false };
     let sel = select(&models, None, &z, 0.01, &opt).unwrap();
     for c in &sel.candidates {
@@ -204,7 +204,7 @@ fn monte_carlo() {
     let n: usize = std::env::var("MMAE_MC_SAMPLES").ok().and_then(|v| v.parse::<f64>().ok()).map_or(1_000_000, |v| v as usize);
     let truth = Model::parse("wn+rw+gm").unwrap();
     let theta = [4e-5, 1e-11, 1e-7, 20.0];
-    let models: Vec<Model> = mmae::model::composite::CATALOGUE.iter().map(|m| Model::parse(m).unwrap()).collect();
+    let models: Vec<Model> = mmae::model::composite::catalogue();
     let opt = Options { backend: Backend::Cpu, p0: 1e-2, points: Some(10), progress: false };
     let (mut chosen_ok, mut evidence_ok) = (0, 0);
     let mut err2 = [0.0f64; 4];

@@ -127,6 +127,11 @@ pub const CATALOGUE: [&str; 12] = [
     "wn+rw+osc+ma",
 ];
 
+/// The [`CATALOGUE`]'s members, parsed (in its order).
+pub fn catalogue() -> Vec<Model> {
+    CATALOGUE.iter().map(|m| Model::parse(m).expect("a catalogue member parses")).collect()
+}
+
 impl Model {
     /// Parses `wn+rw+gm`-style names: components joined by `+`, `wn` exactly once, `rw`, `osc`, `ma` and
     /// `qn` at most once, at most [`MAX_STATES`] states.

@@ -378,7 +378,10 @@ pub fn identify(a: IdentifyArgs) -> Result<()> {
     let out = plan_out(&a.output, a.common.force, &files_planned)?;
     let (rec, w, samples, _offset) = load(&a.input)?;
     let t_load = t0.elapsed().as_secs_f64();
-    let id = identify_samples(&rec, &samples, &spec, &a.bank, &a.common, 3)?;
+    let id = {
+        let _scope = super::progress::Scope::enter("pooled");
+        identify_samples(&rec, &samples, &spec, &a.bank, &a.common, 3)?
+    };
     // one bank per axis (the pooled one assumes the axes share their noise), and the test of that assumption
     let per_axis = if a.pooled_only { Vec::new() } else { per_axis_ids(&rec, &samples, &spec, &a.bank, &a.common)? };
     let axes_test = super::axes::AxesTest::from_fits(&id, &per_axis);
@@ -469,7 +472,12 @@ pub fn identify(a: IdentifyArgs) -> Result<()> {
 /// One identification per axis, each with its own bank ([`super::identify::axis_samples`], measurement
 /// dimension 1).
 fn per_axis_ids(rec: &Recording, samples: &[Sample], spec: &GridSpec, b: &BankArgs, c: &Common) -> Result<Vec<Identification>> {
-    (0..3).map(|ax| identify_samples(rec, &super::identify::axis_samples(samples, ax), spec, b, c, 1)).collect()
+    (0..3)
+        .map(|ax| {
+            let _scope = super::progress::Scope::enter(&format!("axis {}", AXIS_NAMES[ax]));
+            identify_samples(rec, &super::identify::axis_samples(samples, ax), spec, b, c, 1)
+        })
+        .collect()
 }
 
 /// The files of the noise report.

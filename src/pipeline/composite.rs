@@ -38,7 +38,7 @@ use crate::bank::composite::{self as cb, filter, NdGrid};
 use crate::bank::{memory, Backend, Sample};
 use crate::model::composite::{Component, Model, Param, PRIOR_OSC_FREQ_LO};
 use crate::pipeline::error::PipelineError;
-use crate::pipeline::progress::Progress;
+use crate::pipeline::progress::{Progress, Scope};
 use crate::stats::allan::{composite_avar, AllanAxis};
 use crate::stats::optimize::{hessian, nelder_mead};
 use crate::Result;
@@ -729,6 +729,7 @@ fn fit_rotated(
             n_valid * 8,
         )?;
         if !new.is_empty() {
+            let _scope = Scope::enter(&format!("principal-axes lattice {shape}"));
             let hyps: Vec<crate::model::composite::StateSpace> = new.iter().map(|&i| model.state_space(&pts[i], dt)).collect();
             let run = run_bank(model, &hyps, z, opt, &|i| pts[new[i]].clone())?;
             for (&i, &v) in new.iter().zip(&run.log_likelihood) {
@@ -976,7 +977,10 @@ pub fn fit_model(model: &Model, z: &[f64], dt: f64, opt: &Options, ml: MlFit, po
             opt.backend.name(),
             n_valid * 8,
         )?;
-        let run = run_bank(model, &grid.state_spaces(model, dt), z, opt, &|i| grid.point(i))?;
+        let run = {
+            let _scope = Scope::enter(&format!("axis-aligned grid, run {}", runs + 1));
+            run_bank(model, &grid.state_spaces(model, dt), z, opt, &|i| grid.point(i))?
+        };
         runs += 1;
         hyps_run += grid.len();
         bank_seconds += run.seconds;
@@ -1148,9 +1152,8 @@ impl Selection {
 /// an eight-parameter model's likelihood has ridges (an oscillation at its frequency floor is a
 /// Gauss-Markov term) that the chain of nested optima climbs and a generic start may not.
 pub fn stepping_stones(forced: &Model, models: &[Model], dt: f64) -> Vec<Model> {
-    crate::model::composite::CATALOGUE
-        .iter()
-        .map(|m| Model::parse(m).expect("catalogue"))
+    crate::model::composite::catalogue()
+        .into_iter()
         .filter(|m| m != forced && !models.contains(m) && nested_start(forced, m, &vec![1.0; m.dim()], dt).is_some())
         .collect()
 }
@@ -1174,7 +1177,10 @@ pub fn select(models: &[Model], forced: Option<&Model>, z: &[f64], dt: f64, opt:
     let mut mls: Vec<(Model, MlFit)> = all_mls.into_iter().filter(|(_, _, c)| *c).map(|(m, ml, _)| (m, ml)).collect();
     mls.sort_by(|a, b| b.1.ln_l.total_cmp(&a.1.ln_l));
     // the ranking pass: a bank of at most RANK_BUDGET hypotheses from the ML point
-    let rank = |model: &Model, ml: &MlFit| fit_model(model, z, dt, opt, ml.clone(), default_points(model.dim(), RANK_BUDGET), None);
+    let rank = |model: &Model, ml: &MlFit| {
+        let _scope = Scope::enter("ranking pass");
+        fit_model(model, z, dt, opt, ml.clone(), default_points(model.dim(), RANK_BUDGET), None)
+    };
     let mut cands: Vec<Candidate> = Vec::new();
     let mut best = f64::NEG_INFINITY;
     for (model, ml) in mls {
@@ -1217,7 +1223,10 @@ pub fn select(models: &[Model], forced: Option<&Model>, z: &[f64], dt: f64, opt:
             c.fit = Some(same);
             return Ok(());
         }
-        let mut fine = fit_model(&c.model, z, dt, opt, c.ml.clone(), points, coarse.grid.as_ref())?;
+        let mut fine = {
+            let _scope = Scope::enter(pass);
+            fit_model(&c.model, z, dt, opt, c.ml.clone(), points, coarse.grid.as_ref())?
+        };
         let before = if already { "" } else { "ranking pass: " };
         fine.how =
             format!("{before}{} ({} hypotheses, ln Z {:.3}); {pass}: {}", coarse.how, coarse.points.len(), coarse.ln_evidence, fine.how);
@@ -1472,7 +1481,7 @@ impl ModelChoice {
     /// The candidates and the forced one.
     pub fn candidates(&self) -> (Vec<Model>, Option<Model>) {
         match self {
-            ModelChoice::Auto => (crate::model::composite::CATALOGUE.iter().map(|m| Model::parse(m).expect("catalogue")).collect(), None),
+            ModelChoice::Auto => (crate::model::composite::catalogue(), None),
             ModelChoice::One(m) if *m == Model::paper() => (vec![m.clone()], Some(m.clone())),
             ModelChoice::One(m) => (vec![m.clone(), Model::paper()], Some(m.clone())),
         }
@@ -1481,12 +1490,18 @@ impl ModelChoice {
 
 /// One axis' composite identification and the Allan checks of its candidates.
 pub struct AxisModels {
-    /// The axis' index (0 = x) and name.
+    /// The axis' index (0 = x; its name: [`AxisModels::axis`]).
     pub index: usize,
-    pub axis: &'static str,
     pub selection: Selection,
     /// Per candidate (same order), the Allan check where the model was run.
     pub checks: Vec<Option<AllanCheck>>,
+}
+
+impl AxisModels {
+    /// The axis' name (x, y, z).
+    pub fn axis(&self) -> &'static str {
+        crate::model::AXIS_NAMES[self.index]
+    }
 }
 
 /// `--model-axes`: axis names (x, y, z) joined by commas, each at most once, in x-y-z order.
@@ -1520,10 +1535,11 @@ pub fn run_axes(
     let (models, forced) = choice.candidates();
     axes.iter()
         .map(|&a| {
+            let _scope = Scope::enter(&format!("axis {}", crate::model::AXIS_NAMES[a]));
             let z = axis_readings(samples, a);
             let selection = select(&models, forced.as_ref(), &z, dt, opt)?;
             let checks = selection.candidates.iter().map(|c| c.fit.as_ref().map(|f| allan_check(f, allan[a], dt))).collect();
-            Ok(AxisModels { index: a, axis: crate::model::AXIS_NAMES[a], selection, checks })
+            Ok(AxisModels { index: a, selection, checks })
         })
         .collect()
 }
@@ -1536,7 +1552,7 @@ pub fn json_axes(choice: &ModelChoice, axes: &[AxisModels]) -> Value {
         "axes": axes.iter().map(|am| {
             let sel = &am.selection;
             json!({
-                "axis": am.axis,
+                "axis": am.axis(),
                 "chosen": sel.candidates[sel.chosen].model.name(),
                 "highest_evidence": sel.candidates[sel.evidence_best].model.name(),
                 "candidates": sel.candidates.iter().zip(&am.checks).map(|(c, chk)| match &c.fit {
@@ -1557,7 +1573,7 @@ pub fn rows(axes: &[AxisModels]) -> Vec<(String, String)> {
         let sel = &am.selection;
         let ch = &sel.candidates[sel.chosen];
         let f = sel.chosen();
-        rows.push((format!("axis {} model", am.axis), format!("{} (P = {:.3}, ln Z {:.2})", ch.model, ch.probability, f.ln_evidence)));
+        rows.push((format!("axis {} model", am.axis()), format!("{} (P = {:.3}, ln Z {:.2})", ch.model, ch.probability, f.ln_evidence)));
         for p in &f.params {
             rows.push((format!("  {}", p.param.name), param_words(p)));
         }
@@ -1642,7 +1658,7 @@ pub fn figures(out: &crate::io::out::OutDir, axes: &[AxisModels], allan: [&Allan
             })
             .collect();
         let curve = crate::plot::AllanCurve {
-            name: format!("{} (data, 95% CI)", am.axis),
+            name: format!("{} (data, 95% CI)", am.axis()),
             tau: d.tau_s.clone(),
             adev: d.adev.iter().map(|v| v * deg_h).collect(),
             lo: d.lo.iter().map(|v| v * deg_h).collect(),
@@ -1650,8 +1666,8 @@ pub fn figures(out: &crate::io::out::OutDir, axes: &[AxisModels], allan: [&Allan
             models,
             color: crate::plot::TRUTH,
         };
-        let title = format!("Allan deviation and candidate models, axis {}: {name}", am.axis);
-        files.push(super::report::figure(out, &format!("models_{}.png", am.axis), |p| crate::plot::allan(p, &title, &[curve]))?);
+        let title = format!("Allan deviation and candidate models, axis {}: {name}", am.axis());
+        files.push(super::report::figure(out, &format!("models_{}.png", am.axis()), |p| crate::plot::allan(p, &title, &[curve]))?);
         let f = sel.chosen();
         let panels: Vec<crate::plot::MarginalPanel> = f
             .params
@@ -1670,8 +1686,8 @@ pub fn figures(out: &crate::io::out::OutDir, axes: &[AxisModels], allan: [&Allan
             y: f.params[*j].axis.clone(),
             p: m2.clone(),
         });
-        let title = format!("posterior of {} on axis {} ({} hypotheses, {}): {name}", f.model, am.axis, f.points.len(), f.layout);
-        files.push(super::report::figure(out, &format!("posterior_{}.png", am.axis), |p| {
+        let title = format!("posterior of {} on axis {} ({} hypotheses, {}): {name}", f.model, am.axis(), f.points.len(), f.layout);
+        files.push(super::report::figure(out, &format!("posterior_{}.png", am.axis()), |p| {
             crate::plot::marginals(p, &title, &panels, pair.as_ref())
         })?);
     }

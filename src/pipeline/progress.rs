@@ -14,6 +14,39 @@ pub const PLAIN_EVERY_S: f64 = 60.0;
 
 pub struct Progress(Option<Kind>);
 
+thread_local! {
+    /// The labels of the [`Scope`]s entered on this thread, outermost first.
+    static SCOPES: std::cell::RefCell<Vec<String>> = const { std::cell::RefCell::new(Vec::new()) };
+}
+
+/// A stage's context ("axis z", "pooled"), prefixed to the name of every progress line or bar started on
+/// this thread while it lives ("axis z: ML fit wn+rw: done, ..."). Why (session 15): `identify` runs the
+/// paper's bank pooled and on each axis, and the composite models on each axis, one after another, and
+/// their lines all read `ML fit:` and `bank:`, so a log did not say which axis a line was for. Scoped
+/// rather than passed down: the banks and ML fits that print are shared by every command, and only
+/// `identify` knows the axis. Thread-local, as progress is started on the command's thread (the banks'
+/// worker threads only advance it), so parallel tests do not label each other's lines.
+#[must_use = "the label lasts as long as the Scope"]
+pub struct Scope(());
+
+impl Scope {
+    pub fn enter(label: &str) -> Scope {
+        SCOPES.with(|s| s.borrow_mut().push(label.to_string()));
+        Scope(())
+    }
+}
+
+impl Drop for Scope {
+    fn drop(&mut self) {
+        SCOPES.with(|s| s.borrow_mut().pop());
+    }
+}
+
+/// `what` after the labels of the scopes entered on this thread.
+fn labelled(what: &str) -> String {
+    SCOPES.with(|s| s.borrow().iter().map(|l| format!("{l}: ")).collect::<String>()) + what
+}
+
 enum Kind {
     Bar(ProgressBar),
     Plain(Plain),
@@ -62,6 +95,7 @@ impl Progress {
         if !enabled {
             return Progress(None);
         }
+        let what = &labelled(what);
         if !std::io::stderr().is_terminal() {
             return Progress(Some(Kind::Plain(Plain::new(what, Some(total), ""))));
         }
@@ -77,6 +111,7 @@ impl Progress {
         if !enabled {
             return Progress(None);
         }
+        let what = &labelled(what);
         if !std::io::stderr().is_terminal() {
             return Progress(Some(Kind::Plain(Plain::new(what, None, unit))));
         }
@@ -140,5 +175,28 @@ pub fn note_once(line: &str) {
     if !seen.iter().any(|s| s == line) {
         eprintln!("{line}");
         seen.push(line.to_string());
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Scopes label what starts inside them, nested outermost first, and end with their guard.
+    #[test]
+    fn scopes_label_the_lines_started_inside_them() {
+        assert_eq!(labelled("bank"), "bank");
+        {
+            let _a = Scope::enter("axis z");
+            assert_eq!(labelled("ML fit wn+rw"), "axis z: ML fit wn+rw");
+            let _b = Scope::enter("pass 2");
+            assert_eq!(labelled("bank"), "axis z: pass 2: bank");
+        }
+        assert_eq!(labelled("bank"), "bank");
+        // another thread has its own scopes
+        let _c = Scope::enter("axis x");
+        assert_eq!(std::thread::spawn(|| labelled("bank")).join().unwrap(), "bank");
+        let p = Plain::new(&labelled("bank"), Some(4), "");
+        assert!(p.line(4, "", true).starts_with("axis x: bank: done, 4 / 4 (100 %) after "), "{}", p.line(4, "", true));
     }
 }
