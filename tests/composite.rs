@@ -183,7 +183,8 @@ fn an_oscillation_is_found_and_identified() {
 /// Monte Carlo of issue 11's target (run by hand: 3.5-25 minutes per seed on 2 cores since contenders are
 /// refined before the choice, 1,271 s for seed 22 with the twelve-member catalogue; hours for 30):
 /// `cargo test --release --test composite -- --ignored monte_carlo --nocapture`
-/// (MMAE_MC_SEEDS, default 30; MMAE_MC_FIRST, the first seed, default 1; MMAE_MC_SAMPLES, default 1e6). wn+rw+gm at 100 Hz with R 4e-5
+/// (MMAE_MC_SEEDS, default 30; MMAE_MC_FIRST, the first seed, default 1; MMAE_MC_SAMPLES, default 1e6;
+/// MMAE_MC_PROGRESS set: each stage's progress lines on stderr, labelled with the seed). wn+rw+gm at 100 Hz with R 4e-5
 /// (N 2.2 deg/sqrt(h), the ADIS16405's), Q 1e-11 (K 390 deg/h/sqrt(h)) and a Gauss-Markov term of
 /// 316 urad/s with tau 20 s: values where each component rules the Allan deviation somewhere in the
 /// record, so the model is identifiable (in a development run with the ADIS16405's own K of 150 and a
@@ -205,7 +206,8 @@ fn monte_carlo() {
     let truth = Model::parse("wn+rw+gm").unwrap();
     let theta = [4e-5, 1e-11, 1e-7, 20.0];
     let models: Vec<Model> = mmae::model::composite::catalogue();
-    let opt = Options { backend: Backend::Cpu, p0: 1e-2, points: Some(10), progress: false };
+    let progress = std::env::var_os("MMAE_MC_PROGRESS").is_some();
+    let opt = Options { backend: Backend::Cpu, p0: 1e-2, points: Some(10), progress };
     let (mut chosen_ok, mut evidence_ok) = (0, 0);
     let mut err2 = [0.0f64; 4];
     let mut spread = [0.0f64; 4];
@@ -216,7 +218,10 @@ fn monte_carlo() {
     for seed in first..first + seeds {
         let t0 = std::time::Instant::now();
         let z = simulate_axis(&truth, &theta, 0.01, n, seed, 0);
-        let sel = select(&models, None, &z, 0.01, &opt).unwrap();
+        let sel = {
+            let _scope = mmae::pipeline::progress::Scope::enter(&format!("seed {seed}"));
+            select(&models, None, &z, 0.01, &opt).unwrap()
+        };
         let f = sel.chosen();
         let best = &sel.candidates[sel.evidence_best].model;
         chosen_ok += usize::from(f.model == truth);
