@@ -8,6 +8,19 @@
 //! filter do not depend on the data, so once every lane of a tile is at its fixed point
 //! ([`super::filter::converged`]) the tile switches to the frozen loop, which per reading and lane is the
 //! mean update (n multiply-adds for the innovation, n for the states) and two sums.
+//!
+//! **Re-packing the lanes that have not settled** (session 16). A tile freezes only when all 32 lanes
+//! have, and a lane's settling time runs from a few thousand readings to more than the record (a walk's
+//! sqrt(R / Q), a Gauss-Markov pole's tau / dt), so one slow lane kept 31 settled ones in the full
+//! recursion. The bank now runs in rounds: every tile still in the full recursion at reading
+//! [`FIRST_STOP`] (then 2x, 4x, ... that) pauses there; the paused tiles' lanes are re-packed, those
+//! at their fixed point at the last test (and not predicted since) in tiles of their own, the others in
+//! theirs, each group in hypothesis order; and the new tiles go on from that reading. Every paused lane is at the
+//! same reading with its own state and sums, so re-packing changes no lane's recursion. What it changes is
+//! where a settled lane freezes: at most [`CHECK_EVERY`] readings after the round's stop instead of when its
+//! old tile's last lane settled, which moves its value at rounding level (P is unchanged to
+//! [`CONVERGED`] either way). A tile that settles before the first stop runs exactly as before. The
+//! rounds are fixed by the record, not by threads, so the values do not depend on the thread count.
 use super::filter::{Sums, CONVERGED, X_CONVERGED};
 use crate::bank::fast::{detect_isa, ln_fast, Isa};
 use crate::model::composite::{StateSpace, MAX_STATES as S};
@@ -16,14 +29,26 @@ use crate::model::composite::{StateSpace, MAX_STATES as S};
 pub const TILE: usize = 32;
 /// Readings between two fixed-point tests of a tile in the full recursion.
 const CHECK_EVERY: usize = 16;
+/// The first reading at which the tiles still in the full recursion pause and are re-packed (then at
+/// twice, four times, ... this, while readings last; [module docs](self)). Most tiles of a grid whose
+/// parameters are identified settle within a few thousand readings, so the first round re-packs only
+/// the slow ones.
+pub const FIRST_STOP: usize = 4096;
 
-/// Host bytes per hypothesis at the most states: the tile's columns (a, c, P, h, f, w, m, rot, rm and
-/// the four sums) and the materialised state space.
-pub const BYTES_PER_HYPOTHESIS: usize = 8 * (2 * S + S * S + 4 * S + 2 + 4) + std::mem::size_of::<StateSpace>();
+/// Host bytes per hypothesis at the most states: a paused lane twice (one round's lanes and the next
+/// round's, while they are re-packed; a running tile's columns are per thread) and the materialised
+/// state space.
+pub const BYTES_PER_HYPOTHESIS: usize = 2 * std::mem::size_of::<Lane<S>>() + std::mem::size_of::<StateSpace>();
 
 type Col<const N: usize> = [[f64; TILE]; N];
 
 struct Tile<const N: usize, const ROT: bool> {
+    /// Per lane, the hypothesis' index in the bank; lanes `live..` are padding (copies of lane 0).
+    idx: [usize; TILE],
+    live: usize,
+    /// Per lane, whether its covariance was at its fixed point at the last test, with no prediction
+    /// since (the re-packing's grouping; [module docs](self)).
+    settled: [bool; TILE],
     h: [[f64; TILE]; N],
     f: [[f64; TILE]; N],
     rot: [f64; TILE],
@@ -41,32 +66,122 @@ struct Tile<const N: usize, const ROT: bool> {
     xx: [f64; TILE],
 }
 
-impl<const N: usize, const ROT: bool> Tile<N, ROT> {
-    fn new(hyps: &[StateSpace]) -> Tile<N, ROT> {
-        // pad a short last tile with copies of its first hypothesis
-        let at = |l: usize| &hyps[if l < hyps.len() { l } else { 0 }];
-        let col =
-            |g: &dyn Fn(&StateSpace, usize) -> f64| -> [[f64; TILE]; N] { std::array::from_fn(|j| std::array::from_fn(|l| g(at(l), j))) };
-        let mut p = [[[0.0; TILE]; N]; N];
+/// One hypothesis' lane of a tile, array-of-structures, for re-packing ([module docs](self)).
+#[derive(Clone, Copy)]
+struct Lane<const N: usize> {
+    idx: usize,
+    settled: bool,
+    h: [f64; N],
+    f: [f64; N],
+    rot: f64,
+    w: [f64; N],
+    m: [f64; N],
+    rm: f64,
+    a: [f64; N],
+    c: [f64; N],
+    p: [[f64; N]; N],
+    n: f64,
+    ln_s: f64,
+    ee: f64,
+    ex: f64,
+    xx: f64,
+}
+
+impl<const N: usize> Lane<N> {
+    /// Hypothesis `idx` at the first reading.
+    fn new(ss: &StateSpace, idx: usize) -> Lane<N> {
+        let mut p = [[0.0; N]; N];
         for (j, row) in p.iter_mut().enumerate() {
-            row[j] = std::array::from_fn(|l| at(l).p0[j]);
+            row[j] = ss.p0[j];
         }
-        Tile {
-            h: col(&|s, j| s.h[j]),
-            f: col(&|s, j| s.f[j]),
-            rot: std::array::from_fn(|l| at(l).rot),
-            w: col(&|s, j| s.w[j]),
-            m: col(&|s, j| s.m[j]),
-            rm: std::array::from_fn(|l| at(l).rm),
-            a: [[0.0; TILE]; N],
-            c: [[0.0; TILE]; N],
+        Lane {
+            idx,
+            settled: false,
+            h: std::array::from_fn(|j| ss.h[j]),
+            f: std::array::from_fn(|j| ss.f[j]),
+            rot: ss.rot,
+            w: std::array::from_fn(|j| ss.w[j]),
+            m: std::array::from_fn(|j| ss.m[j]),
+            rm: ss.rm,
+            a: [0.0; N],
+            c: [0.0; N],
             p,
             n: 0.0,
-            ln_s: [0.0; TILE],
-            ee: [0.0; TILE],
-            ex: [0.0; TILE],
-            xx: [0.0; TILE],
+            ln_s: 0.0,
+            ee: 0.0,
+            ex: 0.0,
+            xx: 0.0,
         }
+    }
+}
+
+impl<const N: usize, const ROT: bool> Tile<N, ROT> {
+    /// The tile of up to [`TILE`] lanes, all at the same reading; a short tile is padded with copies of
+    /// its first lane.
+    fn from_lanes(lanes: &[Lane<N>]) -> Tile<N, ROT> {
+        debug_assert!(!lanes.is_empty() && lanes.len() <= TILE && lanes.iter().all(|q| q.n == lanes[0].n));
+        let at = |l: usize| &lanes[if l < lanes.len() { l } else { 0 }];
+        let col = |g: &dyn Fn(&Lane<N>) -> [f64; N]| -> Col<N> {
+            let mut out = [[0.0; TILE]; N];
+            for l in 0..TILE {
+                let v = g(at(l));
+                for j in 0..N {
+                    out[j][l] = v[j];
+                }
+            }
+            out
+        };
+        let lane = |g: &dyn Fn(&Lane<N>) -> f64| -> [f64; TILE] { std::array::from_fn(|l| g(at(l))) };
+        let mut p = [[[0.0; TILE]; N]; N];
+        for l in 0..TILE {
+            for i in 0..N {
+                for j in 0..N {
+                    p[i][j][l] = at(l).p[i][j];
+                }
+            }
+        }
+        Tile {
+            idx: std::array::from_fn(|l| at(l).idx),
+            live: lanes.len(),
+            settled: std::array::from_fn(|l| at(l).settled),
+            h: col(&|q| q.h),
+            f: col(&|q| q.f),
+            rot: lane(&|q| q.rot),
+            w: col(&|q| q.w),
+            m: col(&|q| q.m),
+            rm: lane(&|q| q.rm),
+            a: col(&|q| q.a),
+            c: col(&|q| q.c),
+            p,
+            n: lanes[0].n,
+            ln_s: lane(&|q| q.ln_s),
+            ee: lane(&|q| q.ee),
+            ex: lane(&|q| q.ex),
+            xx: lane(&|q| q.xx),
+        }
+    }
+
+    /// The live lanes, for re-packing.
+    fn lanes(&self) -> impl Iterator<Item = Lane<N>> + '_ {
+        let col = |v: &Col<N>, l: usize| -> [f64; N] { std::array::from_fn(|j| v[j][l]) };
+        (0..self.live).map(move |l| Lane {
+            idx: self.idx[l],
+            settled: self.settled[l],
+            h: col(&self.h, l),
+            f: col(&self.f, l),
+            rot: self.rot[l],
+            w: col(&self.w, l),
+            m: col(&self.m, l),
+            rm: self.rm[l],
+            a: col(&self.a, l),
+            c: col(&self.c, l),
+            p: std::array::from_fn(|i| std::array::from_fn(|j| self.p[i][j][l])),
+            n: self.n,
+            ln_s: self.ln_s[l],
+            ee: self.ee[l],
+            ex: self.ex[l],
+            xx: self.xx[l],
+        })
     }
 
     /// F v per lane ([`StateSpace::apply_f`]).
@@ -153,6 +268,7 @@ impl<const N: usize, const ROT: bool> Tile<N, ROT> {
     }
 
     fn predict(&mut self) {
+        self.settled = [false; TILE];
         self.a = Self::apply_f(&self.f, &self.rot, &self.a);
         self.c = Self::apply_f(&self.f, &self.rot, &self.c);
         let fpf = self.fpf();
@@ -169,7 +285,8 @@ impl<const N: usize, const ROT: bool> Tile<N, ROT> {
     }
 
     /// One full step on reading `z`. With `CHECK`, also whether every lane's covariance is now at its
-    /// fixed point ([`super::filter::converged`]'s test on P); (gain, 1/S, ln S) per lane either way.
+    /// fixed point ([`super::filter::converged`]'s test on P; each lane's answer goes to `settled`);
+    /// (gain, 1/S, ln S) per lane either way.
     #[inline(always)]
     #[allow(clippy::type_complexity)]
     fn step<const CHECK: bool>(&mut self, z: f64) -> (bool, [[f64; TILE]; N], [f64; TILE], [f64; TILE]) {
@@ -266,7 +383,8 @@ impl<const N: usize, const ROT: bool> Tile<N, ROT> {
         let mut all = CHECK;
         if CHECK {
             for l in 0..TILE {
-                all &= moved[l] <= CONVERGED * scale[l];
+                self.settled[l] = moved[l] <= CONVERGED * scale[l];
+                all &= self.settled[l];
             }
         }
         (all, g, inv, lns)
@@ -351,16 +469,25 @@ impl<const N: usize, const ROT: bool> Tile<N, ROT> {
         }
     }
 
-    fn log_likelihoods(&self, p0: f64) -> [f64; TILE] {
-        std::array::from_fn(|l| Sums { n: self.n, ln_s: self.ln_s[l], ee: self.ee[l], ex: self.ex[l], xx: self.xx[l] }.log_likelihood(p0))
+    /// (hypothesis index, log-likelihood) of the live lanes.
+    fn log_likelihoods(&self, p0: f64) -> impl Iterator<Item = (usize, f64)> + '_ {
+        (0..self.live).map(move |l| {
+            (self.idx[l], Sums { n: self.n, ln_s: self.ln_s[l], ee: self.ee[l], ex: self.ex[l], xx: self.xx[l] }.log_likelihood(p0))
+        })
     }
 }
 
+/// Runs tile `t` from reading `start` (NaN = missing) to the end of `z`, or pauses it at reading `stop`
+/// if it is in the full recursion there; returns whether it reached the end, and its steps of the full
+/// recursion (predictions included).
 #[inline(always)]
-fn run_tile<const N: usize, const ROT: bool>(hyps: &[StateSpace], z: &[f64], p0: f64) -> [f64; TILE] {
-    let mut t = Tile::<N, ROT>::new(hyps);
-    let (mut k, mut checks) = (0, 0usize);
+fn run_tile<const N: usize, const ROT: bool>(t: &mut Tile<N, ROT>, z: &[f64], start: usize, stop: usize) -> (bool, usize) {
+    let (mut k, mut checks, mut full) = (start, 0usize, 0usize);
     while k < z.len() {
+        if k == stop {
+            return (false, full);
+        }
+        full += 1;
         let zk = z[k];
         k += 1;
         if !zk.is_finite() {
@@ -381,72 +508,192 @@ fn run_tile<const N: usize, const ROT: bool>(hyps: &[StateSpace], z: &[f64], p0:
             }
         }
     }
-    t.log_likelihoods(p0)
+    (true, full)
 }
 
-macro_rules! isa_variants {
-    ($name:ident, $n:literal, $rot:literal) => {
-        fn $name(isa: Isa, hyps: &[StateSpace], z: &[f64], p0: f64) -> [f64; TILE] {
-            #[cfg(target_arch = "x86_64")]
-            {
-                #[target_feature(enable = "avx512f,avx512dq,avx512vl,fma")]
-                unsafe fn avx512(hyps: &[StateSpace], z: &[f64], p0: f64) -> [f64; TILE] {
-                    run_tile::<$n, $rot>(hyps, z, p0)
-                }
-                #[target_feature(enable = "avx2,fma")]
-                unsafe fn avx2(hyps: &[StateSpace], z: &[f64], p0: f64) -> [f64; TILE] {
-                    run_tile::<$n, $rot>(hyps, z, p0)
-                }
-                match isa {
-                    // SAFETY: detect_isa() found these features on this CPU
-                    Isa::Avx512 => return unsafe { avx512(hyps, z, p0) },
-                    Isa::Avx2 => return unsafe { avx2(hyps, z, p0) },
-                    _ => {}
-                }
-            }
-            let _ = isa;
-            run_tile::<$n, $rot>(hyps, z, p0)
+/// [`run_tile`] compiled for the instruction set `isa` ([`detect_isa`]).
+fn run_tile_isa<const N: usize, const ROT: bool>(isa: Isa, t: &mut Tile<N, ROT>, z: &[f64], start: usize, stop: usize) -> (bool, usize) {
+    #[cfg(target_arch = "x86_64")]
+    {
+        #[target_feature(enable = "avx512f,avx512dq,avx512vl,fma")]
+        unsafe fn avx512<const N: usize, const ROT: bool>(t: &mut Tile<N, ROT>, z: &[f64], start: usize, stop: usize) -> (bool, usize) {
+            run_tile(t, z, start, stop)
+        }
+        #[target_feature(enable = "avx2,fma")]
+        unsafe fn avx2<const N: usize, const ROT: bool>(t: &mut Tile<N, ROT>, z: &[f64], start: usize, stop: usize) -> (bool, usize) {
+            run_tile(t, z, start, stop)
+        }
+        match isa {
+            // SAFETY: detect_isa() found these features on this CPU
+            Isa::Avx512 => return unsafe { avx512(t, z, start, stop) },
+            Isa::Avx2 => return unsafe { avx2(t, z, start, stop) },
+            _ => {}
+        }
+    }
+    let _ = isa;
+    run_tile(t, z, start, stop)
+}
+
+/// What one bank run did (for the tests and the benchmark's accounting).
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct Rounds {
+    /// Rounds run (1: every tile settled before the first stop or the record ended).
+    pub rounds: usize,
+    /// Lanes re-packed, summed over the rounds.
+    pub repacked: usize,
+    /// Tiles run, summed over the rounds.
+    pub tiles: usize,
+    /// Tile-steps of the full recursion (each [`TILE`] lanes wide), summed over the tiles: the work
+    /// that re-packing saves.
+    pub full_tile_steps: u64,
+}
+
+/// The bank in rounds ([module docs](self)): `first_stop` the first round's pause.
+fn bank<const N: usize, const ROT: bool>(
+    isa: Isa,
+    hyps: &[StateSpace],
+    z: &[f64],
+    p0: f64,
+    first_stop: usize,
+    on_tile: &(dyn Fn(usize) + Sync),
+) -> (Vec<f64>, Rounds) {
+    use rayon::prelude::*;
+    let mut out = vec![f64::NAN; hyps.len()];
+    let mut stats = Rounds::default();
+    let done = std::sync::atomic::AtomicUsize::new(0);
+    let full = std::sync::atomic::AtomicU64::new(0);
+    // a finished tile's values, or a paused tile's lanes
+    let run = |mut t: Tile<N, ROT>, start: usize, stop: usize| -> Result<Vec<(usize, f64)>, Vec<Lane<N>>> {
+        let (finished, steps) = run_tile_isa(isa, &mut t, z, start, stop);
+        full.fetch_add(steps as u64, std::sync::atomic::Ordering::Relaxed);
+        if finished {
+            on_tile(done.fetch_add(t.live, std::sync::atomic::Ordering::Relaxed) + t.live);
+            Ok(t.log_likelihoods(p0).collect())
+        } else {
+            Err(t.lanes().collect())
         }
     };
+    let mut stop = first_stop.max(1);
+    let mut results: Vec<_> = hyps
+        .par_chunks(TILE)
+        .enumerate()
+        .map(|(c, chunk)| {
+            let lanes: Vec<Lane<N>> = chunk.iter().enumerate().map(|(j, s)| Lane::new(s, c * TILE + j)).collect();
+            run(Tile::from_lanes(&lanes), 0, stop)
+        })
+        .collect();
+    let mut start;
+    loop {
+        stats.rounds += 1;
+        stats.tiles += results.len();
+        let mut paused: Vec<Lane<N>> = Vec::new();
+        for r in results {
+            match r {
+                Ok(v) => v.into_iter().for_each(|(i, ll)| out[i] = ll),
+                Err(lanes) => paused.extend(lanes),
+            }
+        }
+        if paused.is_empty() {
+            break;
+        }
+        // the settled lanes in tiles of their own, then the others, each group in hypothesis order (a
+        // group's short last tile is padded, not filled from the other group: one unsettled lane would
+        // keep a tile of settled ones in the full recursion)
+        paused.sort_by_key(|q| (!q.settled, q.idx));
+        let settled = paused.partition_point(|q| q.settled);
+        stats.repacked += paused.len();
+        start = stop;
+        stop = if stop >= z.len() / 2 { usize::MAX } else { 2 * stop };
+        let (a, b) = paused.split_at(settled);
+        results = a.par_chunks(TILE).chain(b.par_chunks(TILE)).map(|lanes| run(Tile::from_lanes(lanes), start, stop)).collect();
+    }
+    stats.full_tile_steps = full.into_inner();
+    (out, stats)
 }
-isa_variants!(tile0, 0, false);
-isa_variants!(tile1, 1, false);
-isa_variants!(tile2, 2, false);
-isa_variants!(tile3, 3, false);
-isa_variants!(tile4, 4, false);
-isa_variants!(tile5, 5, false);
-isa_variants!(tile2_rot, 2, true);
-isa_variants!(tile3_rot, 3, true);
-isa_variants!(tile4_rot, 4, true);
-isa_variants!(tile5_rot, 5, true);
 
 /// Log-likelihood of each hypothesis ([`super::filter::log_likelihood`]'s value) over one axis'
 /// readings `z` (NaN = missing); `on_tile(done)` after each tile (for progress).
 pub fn log_likelihoods(hyps: &[StateSpace], z: &[f64], p0: f64, on_tile: &(dyn Fn(usize) + Sync)) -> Vec<f64> {
-    use rayon::prelude::*;
+    log_likelihoods_in_rounds(hyps, z, p0, FIRST_STOP, on_tile).0
+}
+
+/// [`log_likelihoods`] with the first round's pause at `first_stop` (the tests use short records), and
+/// what the rounds did.
+pub fn log_likelihoods_in_rounds(
+    hyps: &[StateSpace],
+    z: &[f64],
+    p0: f64,
+    first_stop: usize,
+    on_tile: &(dyn Fn(usize) + Sync),
+) -> (Vec<f64>, Rounds) {
     let isa = detect_isa();
     let n = hyps.first().map_or(0, |s| s.n);
-    let done = std::sync::atomic::AtomicUsize::new(0);
-    let tiles: Vec<[f64; TILE]> = hyps
-        .par_chunks(TILE)
-        .map(|chunk| {
-            let rot = chunk.iter().any(|s| s.rot != 0.0);
-            let r = match (n, rot) {
-                (0, _) => tile0(isa, chunk, z, p0),
-                (1, _) => tile1(isa, chunk, z, p0),
-                (2, false) => tile2(isa, chunk, z, p0),
-                (3, false) => tile3(isa, chunk, z, p0),
-                (4, false) => tile4(isa, chunk, z, p0),
-                (5, false) => tile5(isa, chunk, z, p0),
-                (2, true) => tile2_rot(isa, chunk, z, p0),
-                (3, true) => tile3_rot(isa, chunk, z, p0),
-                (4, true) => tile4_rot(isa, chunk, z, p0),
-                (5, true) => tile5_rot(isa, chunk, z, p0),
-                _ => unreachable!("at most MAX_STATES = 5 states (Model::parse)"),
-            };
-            on_tile(done.fetch_add(chunk.len(), std::sync::atomic::Ordering::Relaxed) + chunk.len());
-            r
-        })
-        .collect();
-    tiles.iter().flatten().take(hyps.len()).copied().collect()
+    let rot = hyps.iter().any(|s| s.rot != 0.0);
+    match (n, rot) {
+        (0, _) => bank::<0, false>(isa, hyps, z, p0, first_stop, on_tile),
+        (1, _) => bank::<1, false>(isa, hyps, z, p0, first_stop, on_tile),
+        (2, false) => bank::<2, false>(isa, hyps, z, p0, first_stop, on_tile),
+        (3, false) => bank::<3, false>(isa, hyps, z, p0, first_stop, on_tile),
+        (4, false) => bank::<4, false>(isa, hyps, z, p0, first_stop, on_tile),
+        (5, false) => bank::<5, false>(isa, hyps, z, p0, first_stop, on_tile),
+        (2, true) => bank::<2, true>(isa, hyps, z, p0, first_stop, on_tile),
+        (3, true) => bank::<3, true>(isa, hyps, z, p0, first_stop, on_tile),
+        (4, true) => bank::<4, true>(isa, hyps, z, p0, first_stop, on_tile),
+        (5, true) => bank::<5, true>(isa, hyps, z, p0, first_stop, on_tile),
+        _ => unreachable!("at most MAX_STATES = 5 states (Model::parse)"),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::model::composite::{simulate_axis, Model};
+
+    /// A grid whose lanes settle from a few hundred readings to never, interleaved in every tile (walks
+    /// Q 1e-24, whose P stays under the tolerance, to 1e-10, which settles in about 1e4 readings, and
+    /// 1e-16 and 1e-13, which do not settle in 4e4; Gauss-Markov terms of 0.02 s to 1e4 s), with missing
+    /// readings: the lanes are re-packed over several rounds, every value equals the plain recursion
+    /// (1e-10 relative, as the engines' test), the full recursion does clearly less work than in one
+    /// round (3/16 of the lanes settle within a few hundred readings and 3/16 within about 1e4 of the
+    /// 4e4, flagged at the 16384 stop: about 0.7 of it is needed), and the values do not depend on the
+    /// thread count. (Missing readings every few thousand would keep the 1e-10 walks from settling: after
+    /// a prediction their P needs about 1e4 readings to return within 1e-13.)
+    #[test]
+    fn repacked_rounds_equal_the_recursion_and_save_full_steps() {
+        let m = Model::parse("wn+rw+gm").unwrap();
+        let dt = 0.01;
+        let (rs, qs, vs, taus) = ([4e-5, 6e-5, 8e-5, 1e-4], [1e-24, 1e-16, 1e-13, 1e-10], [1e-9, 1e-8, 1e-7], [0.02, 0.05, 0.2, 1e4]);
+        let mut hyps = Vec::new();
+        // the fast-settling walks and the slow ones interleaved, so every first-round tile holds both
+        for &tau in &taus {
+            for &v in &vs {
+                for &r in &rs {
+                    for &q in &qs {
+                        hyps.push(m.state_space(&[r, q, v, tau], dt));
+                    }
+                }
+            }
+        }
+        hyps.truncate(hyps.len() - 5); // a short last tile
+        let mut z = simulate_axis(&m, &[6e-5, 1e-12, 3e-8, 50.0], dt, 40_000, 11, 0);
+        for k in (0..z.len()).filter(|&k| k == 3 || (2_000..2_004).contains(&k) || k == 35_011) {
+            z[k] = f64::NAN;
+        }
+        let p0 = 1e-2;
+        let (ll, rounds) = log_likelihoods_in_rounds(&hyps, &z, p0, 512, &|_| {});
+        let (once, one) = log_likelihoods_in_rounds(&hyps, &z, p0, usize::MAX, &|_| {});
+        assert!(rounds.rounds >= 4 && rounds.repacked > TILE, "{rounds:?}");
+        assert_eq!((one.rounds, one.repacked), (1, 0), "{one:?}");
+        assert!((rounds.full_tile_steps as f64) < 0.8 * one.full_tile_steps as f64, "re-packed {rounds:?} against one round {one:?}");
+        for (i, ss) in hyps.iter().enumerate() {
+            let want = super::super::filter::log_likelihood(ss, &z, p0);
+            for (got, how) in [(ll[i], "re-packed"), (once[i], "one round")] {
+                assert!((got - want).abs() < 1e-10 * want.abs(), "hypothesis {i} {how}: {got} vs the recursion {want}");
+            }
+        }
+        let single = rayon::ThreadPoolBuilder::new().num_threads(1).build().unwrap();
+        let (ll1, rounds1) = single.install(|| log_likelihoods_in_rounds(&hyps, &z, p0, 512, &|_| {}));
+        assert_eq!(rounds1, rounds);
+        assert!(ll1.iter().zip(&ll).all(|(a, b)| a.to_bits() == b.to_bits()), "the values depend on the thread count");
+    }
 }
