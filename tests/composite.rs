@@ -271,7 +271,7 @@ fn monte_carlo() {
         }
         rows.push(row);
     }
-    assert_monte_carlo_targets(&rows, n);
+    assert_monte_carlo_targets(rows.len(), monte_carlo_summary(&rows, n));
 }
 
 /// The Monte Carlo's truth: wn+rw+gm with R 4e-5, Q 1e-11, Gauss-Markov variance 1e-7 and tau 20 s
@@ -394,12 +394,12 @@ fn read_seeds(path: &std::path::Path) -> Result<Vec<SeedRow>, String> {
     Ok(rows)
 }
 
-/// The Monte Carlo targets over `rows` (records of `n` readings), printed, then asserted: the
-/// true model chosen in >= 90 % of seeds, and every parameter's RMS error within 1.2x its mean
-/// reported posterior spread over the seeds where it was chosen.
-fn assert_monte_carlo_targets(rows: &[SeedRow], n: usize) {
-    let (chosen_ok, ratio) = monte_carlo_summary(rows, n);
-    assert!(chosen_ok as f64 >= 0.9 * rows.len() as f64, "true model chosen in {chosen_ok}/{}", rows.len());
+/// Asserts the Monte Carlo targets on `summary`, [`monte_carlo_summary`]'s outcome over `seeds`
+/// seeds: the true model chosen in >= 90 % of them, and every parameter's RMS error within 1.2x its
+/// mean reported posterior spread over the seeds where it was chosen.
+fn assert_monte_carlo_targets(seeds: usize, summary: (usize, [f64; 4])) {
+    let (chosen_ok, ratio) = summary;
+    assert!(chosen_ok as f64 >= 0.9 * seeds as f64, "true model chosen in {chosen_ok}/{seeds}");
     for (d, r) in ratio.iter().enumerate() {
         assert!(*r <= 1.2, "parameter {d}: RMS error {r:.3} times the mean posterior spread");
     }
@@ -467,9 +467,9 @@ fn monte_carlo_pooled() {
         eprintln!("tag {t}: seeds {}", s.join(", "));
     }
     let n = rows.first().map_or(0, |r| r.samples);
-    monte_carlo_summary(&rows, n);
+    let summary = monte_carlo_summary(&rows, n);
     assert!(rows.len() >= 30, "{}: {} seeds, the target needs 30", path.display(), rows.len());
-    assert_monte_carlo_targets(&rows, n);
+    assert_monte_carlo_targets(rows.len(), summary);
 }
 
 /// The seeds file's rows survive a write and a read, and a bad file is refused with its line and field.
