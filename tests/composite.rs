@@ -116,6 +116,16 @@ fn auto_chooses_the_true_model_and_covers_the_truth() {
     }
     let total: f64 = sel.candidates.iter().filter(|c| c.fit.is_some()).map(|c| c.probability).sum();
     assert!((total - 1.0).abs() < 1e-9, "probabilities of the run models sum to {total}");
+    // the true model's Allan band meets the data's simultaneous intervals (a correct model fails that in
+    // at most 5 % of records; stats::allan's Monte Carlo test), and fails both tests on readings 5 % larger
+    use mmae::stats::allan::{allan_axis, averaging_factors};
+    let ms = averaging_factors(z.len(), 5);
+    let check = mmae::pipeline::composite::allan_check(f, &allan_axis(&z, 0.01, &ms, 0.95), 0.01);
+    eprintln!("  Allan: {}", check.words());
+    assert!(check.passes_simultaneous() && check.band.checked >= 20, "{}", check.words());
+    let louder: Vec<f64> = z.iter().map(|v| 1.05 * v).collect();
+    let wrong = mmae::pipeline::composite::allan_check(f, &allan_axis(&louder, 0.01, &ms, 0.95), 0.01);
+    assert!(!wrong.passes() && !wrong.passes_simultaneous(), "{}", wrong.words());
 }
 
 /// `select` among `names` on 100 Hz readings `z`, with the CPU engine and `points` per parameter for the

@@ -39,7 +39,7 @@ use crate::bank::{memory, Backend, Sample};
 use crate::model::composite::{Component, Model, Param, PRIOR_OSC_FREQ_LO};
 use crate::pipeline::error::PipelineError;
 use crate::pipeline::progress::{Progress, Scope};
-use crate::stats::allan::{composite_avar, AllanAxis};
+use crate::stats::allan::{self, composite_avar, AllanAxis};
 use crate::stats::optimize::{hessian, nelder_mead};
 use crate::Result;
 use serde_json::{json, Value};
@@ -1315,38 +1315,53 @@ pub struct AllanCheck {
     pub mean: Vec<f64>,
     pub lo: Vec<f64>,
     pub hi: Vec<f64>,
-    /// The taus within [`ALLAN_CHECK_S`] checked; those where the model's credible band misses the
-    /// data's confidence interval (the check: both are uncertain, so they must overlap); and those where
-    /// the model's posterior mean alone lies outside the data's interval (stricter, reported beside it).
-    pub checked: usize,
-    pub outside: Vec<f64>,
-    pub mean_outside: Vec<f64>,
+    /// The band against the data's intervals at the taus within [`ALLAN_CHECK_S`], each tau on its own
+    /// (the check) and all together ([`allan::BandCheck`] says why both).
+    pub band: allan::BandCheck,
 }
 
 impl AllanCheck {
+    /// The band meets the data's interval at every checked tau, each on its own.
     pub fn passes(&self) -> bool {
-        self.outside.is_empty()
+        self.band.outside.is_empty()
+    }
+    /// The band meets the data's simultaneous intervals (all checked taus together).
+    pub fn passes_simultaneous(&self) -> bool {
+        self.band.outside_simultaneous.is_empty()
     }
     pub fn words(&self) -> String {
-        if self.passes() {
+        let b = &self.band;
+        let pct = 100.0 * b.confidence;
+        let taus = |v: &[f64]| v.iter().map(|t| format!("{t:.3}")).collect::<Vec<_>>().join(", ");
+        let each = if self.passes() {
             format!(
-                "band meets the data's interval at all {} taus in {}-{} s (mean outside at {})",
-                self.checked,
+                "band meets the data's {pct:.0} % interval at all {} taus in {}-{} s (mean outside at {})",
+                b.checked,
                 ALLAN_CHECK_S.0,
                 ALLAN_CHECK_S.1,
-                self.mean_outside.len()
+                b.mean_outside.len()
             )
         } else {
             format!(
-                "band misses the data's interval at {} of {} taus in {}-{} s ({} s; mean outside at {})",
-                self.outside.len(),
-                self.checked,
+                "band misses the data's {pct:.0} % interval at {} of {} taus in {}-{} s ({} s; mean outside at {})",
+                b.outside.len(),
+                b.checked,
                 ALLAN_CHECK_S.0,
                 ALLAN_CHECK_S.1,
-                self.outside.iter().map(|t| format!("{t:.3}")).collect::<Vec<_>>().join(", "),
-                self.mean_outside.len()
+                taus(&b.outside),
+                b.mean_outside.len()
             )
-        }
+        };
+        let together = if self.passes_simultaneous() {
+            "meets them all".to_string()
+        } else {
+            format!("misses them at {} ({} s)", b.outside_simultaneous.len(), taus(&b.outside_simultaneous))
+        };
+        format!(
+            "{each}; the simultaneous {pct:.0} % intervals (all {} taus together, {:.2} % each): {together}",
+            b.checked,
+            100.0 * b.per_tau_simultaneous()
+        )
     }
 }
 
@@ -1372,14 +1387,11 @@ pub fn allan_check(fit: &ModelFit, data: &AllanAxis, dt: f64) -> AllanCheck {
             keep.iter().zip(&pts).map(|(&i, p)| (composite_avar(&fit.model, p, dt, m).sqrt(), fit.weights[i] / total)).collect();
         mean.push(v.iter().map(|(x, w)| x * w).sum());
         v.sort_by(|a, b| a.0.total_cmp(&b.0));
-        lo.push(crate::stats::allan::weighted_quantile(&v, 0.025));
-        hi.push(crate::stats::allan::weighted_quantile(&v, 0.975));
+        lo.push(allan::weighted_quantile(&v, 0.025));
+        hi.push(allan::weighted_quantile(&v, 0.975));
     }
-    let in_range: Vec<usize> =
-        (0..data.tau_s.len()).filter(|&k| data.tau_s[k] >= ALLAN_CHECK_S.0 * 0.999 && data.tau_s[k] <= ALLAN_CHECK_S.1 * 1.001).collect();
-    let mean_outside = in_range.iter().filter(|&&k| !(mean[k] >= data.lo[k] && mean[k] <= data.hi[k])).map(|&k| data.tau_s[k]).collect();
-    let outside = in_range.iter().filter(|&&k| !(hi[k] >= data.lo[k] && lo[k] <= data.hi[k])).map(|&k| data.tau_s[k]).collect();
-    AllanCheck { mean, lo, hi, checked: in_range.len(), outside, mean_outside }
+    let band = allan::band_check(data, &mean, &lo, &hi, ALLAN_CHECK_S);
+    AllanCheck { mean, lo, hi, band }
 }
 
 fn identified_json(i: Identified) -> Value {
@@ -1421,7 +1433,8 @@ pub fn fit_json(f: &ModelFit, probability: f64, check: Option<&AllanCheck>) -> V
             "earlier_passes": f.earlier.iter().map(|e| json!({"layout": e.layout, "rotated": e.rotated, "hypotheses": e.hypotheses, "ln_evidence": e.ln_evidence})).collect::<Vec<_>>()},
         "engine": f.engine,
         "bank_seconds": f.bank_seconds,
-        "allan_check": check.map(|c| json!({"passes": c.passes(), "checked_taus": c.checked, "band_outside_taus_s": c.outside, "mean_outside_taus_s": c.mean_outside, "range_s": [ALLAN_CHECK_S.0, ALLAN_CHECK_S.1], "words": c.words(), "adev_mean_rad_s": c.mean, "adev_lo_rad_s": c.lo, "adev_hi_rad_s": c.hi})),
+        "allan_check": check.map(|c| json!({"passes": c.passes(), "checked_taus": c.band.checked, "confidence": c.band.confidence, "band_outside_taus_s": c.band.outside, "mean_outside_taus_s": c.band.mean_outside,
+            "passes_simultaneous": c.passes_simultaneous(), "simultaneous_per_tau_confidence": c.band.per_tau_simultaneous(), "band_outside_simultaneous_taus_s": c.band.outside_simultaneous, "range_s": [ALLAN_CHECK_S.0, ALLAN_CHECK_S.1], "words": c.words(), "adev_mean_rad_s": c.mean, "adev_lo_rad_s": c.lo, "adev_hi_rad_s": c.hi})),
     })
 }
 

@@ -34,8 +34,8 @@ pub struct ModelOverlay {
     pub mean: Vec<f64>,
     pub lo: Vec<f64>,
     pub hi: Vec<f64>,
-    /// Averaging times where the model's band misses the data's interval.
-    pub outside: Vec<f64>,
+    /// The band against the data's intervals at every tau, each on its own and all together.
+    pub band: allan::BandCheck,
 }
 
 /// The paper's model's goodness of fit on one axis.
@@ -101,7 +101,7 @@ pub fn build(samples: &[Sample], dt: f64, ids: Option<[&Identification; 3]>, opt
                 Some(ids) => {
                     let id = ids[a];
                     let (mean, lo, hi) = allan::model_band(&id.grid.q, &id.grid.r, &id.posterior, &al.m, opt.confidence);
-                    let outside = (0..al.m.len()).filter(|&k| hi[k] < al.lo[k] || lo[k] > al.hi[k]).map(|k| al.tau_s[k]).collect();
+                    let band = allan::band_check(&al, &mean, &lo, &hi, (0.0, f64::INFINITY));
                     let (q, r) = (id.grid.q[id.moments.map_index], id.grid.r[id.moments.map_index]);
                     // a per-axis bank's samples hold the axis in z[0]; the pooled filter runs each axis
                     let e = normalised_innovations(samples, a, q, r, opt.p0);
@@ -113,7 +113,7 @@ pub fn build(samples: &[Sample], dt: f64, ids: Option<[&Identification; 3]>, opt
                         diff_lag1: crate::stats::whiteness::acf(&dy, 1)[0],
                         diff_lag1_model: -r / (q + 2.0 * r),
                     };
-                    (Some(ModelOverlay { mean, lo, hi, outside }), Some(fit))
+                    (Some(ModelOverlay { mean, lo, hi, band }), Some(fit))
                 }
             };
             AxisReport { axis: crate::model::AXIS_NAMES[a], allan: al, coef, model, fit, n_used: run.len() }
@@ -161,8 +161,9 @@ pub fn json(reports: &[AxisReport], opt: &ReportOptions) -> Value {
                 "samples_used": r.n_used,
             });
             if let Some(m) = &r.model {
-                v["model"] = json!({"adev_mean": m.mean, "adev_lo": m.lo, "adev_hi": m.hi, "tau_outside_s": m.outside,
-                    "fits": m.outside.is_empty()});
+                v["model"] = json!({"adev_mean": m.mean, "adev_lo": m.lo, "adev_hi": m.hi, "tau_outside_s": m.band.outside,
+                    "fits": m.band.outside.is_empty(), "tau_outside_simultaneous_s": m.band.outside_simultaneous,
+                    "fits_simultaneous": m.band.outside_simultaneous.is_empty(), "simultaneous_per_tau_confidence": m.band.per_tau_simultaneous()});
             }
             if let Some(f) = &r.fit {
                 v["fit"] = json!({
@@ -192,16 +193,18 @@ pub fn warnings(reports: &[AxisReport]) -> Vec<String> {
             }
         }
         if let Some(m) = &r.model {
-            if !m.outside.is_empty() {
-                let (a, b) = (m.outside.iter().copied().fold(f64::INFINITY, f64::min), m.outside.iter().copied().fold(0.0, f64::max));
+            let sim = &m.band.outside_simultaneous;
+            if !sim.is_empty() {
+                let (a, b) = (sim.iter().copied().fold(f64::INFINITY, f64::min), sim.iter().copied().fold(0.0, f64::max));
                 w.push(format!(
-                    "axis {}: the model's Allan deviation misses the data's {:.0} % interval at {} of {} averaging times (between {} s and {} s): noise the paper's model lacks (bias instability, quantization)",
+                    "axis {}: the model's Allan deviation misses the data's simultaneous {:.0} % intervals (all {} averaging times together) at {} of them (between {} s and {} s; outside the interval of each time on its own at {}): noise the paper's model lacks (bias instability, quantization)",
                     r.axis,
-                    100.0 * 0.95,
-                    m.outside.len(),
-                    r.allan.tau_s.len(),
+                    100.0 * m.band.confidence,
+                    m.band.checked,
+                    sim.len(),
                     sig3(a),
-                    sig3(b)
+                    sig3(b),
+                    m.band.outside.len()
                 ));
             }
         }
@@ -239,13 +242,14 @@ pub fn rows(reports: &[AxisReport]) -> Vec<(String, String)> {
             rows.push((
                 format!("{a}: model fit"),
                 format!(
-                    "{}: Ljung-Box p = {:.2e}; diff. lag-1 acf {:.3} (model {:.3}); Allan band outside data CI at {} of {} taus",
+                    "{}: Ljung-Box p = {:.2e}; diff. lag-1 acf {:.3} (model {:.3}); Allan band outside the data's CI at {} of {} taus, each on its own ({} outside the simultaneous CIs)",
                     if f.rejected() { "REJECTED" } else { "consistent" },
                     f.ljung_box.p_value,
                     f.diff_lag1,
                     f.diff_lag1_model,
-                    r.model.as_ref().map_or(0, |m| m.outside.len()),
-                    r.allan.tau_s.len()
+                    r.model.as_ref().map_or(0, |m| m.band.outside.len()),
+                    r.allan.tau_s.len(),
+                    r.model.as_ref().map_or(0, |m| m.band.outside_simultaneous.len())
                 ),
             ));
         }

@@ -41,6 +41,8 @@ pub struct AllanAxis {
     /// Equivalent degrees of freedom and the noise type they assume.
     pub edf: Vec<f64>,
     pub alpha: Vec<Alpha>,
+    /// The confidence `lo` and `hi` hold at, each tau on its own (e.g. 0.95).
+    pub confidence: f64,
 }
 
 /// Log-spaced averaging factors m = 1 .. floor(n / 4), about `per_decade` per decade, each m once.
@@ -175,18 +177,83 @@ pub fn allan_from_cumsum(c: &[f64], tau0: f64, ms: &[usize], confidence: f64) ->
         last = id.unwrap_or(last);
         alpha.push(last);
     }
-    let (plo, phi) = (0.5 * (1.0 - confidence), 0.5 * (1.0 + confidence));
-    let mut out = AllanAxis { m: ms.clone(), tau_s: ms.iter().map(|&m| m as f64 * tau0).collect(), ..Default::default() };
+    let mut out = AllanAxis { m: ms.clone(), tau_s: ms.iter().map(|&m| m as f64 * tau0).collect(), confidence, ..Default::default() };
     for (k, &m) in ms.iter().enumerate() {
         let sd = avar[k].sqrt();
         let edf = edf_oavar(n_phase, m, alpha[k]);
+        let (lo, hi) = chi2_interval(sd, edf, confidence);
         out.adev.push(sd);
-        out.lo.push(sd * (edf / chi2_quantile(phi, edf)).sqrt());
-        out.hi.push(sd * (edf / chi2_quantile(plo, edf)).sqrt());
+        out.lo.push(lo);
+        out.hi.push(hi);
         out.edf.push(edf);
     }
     out.alpha = alpha;
     out
+}
+
+/// The chi-square interval [rad/s] of an Allan deviation `adev` with `edf` equivalent degrees of freedom at
+/// `confidence` (module docs): [adev sqrt(edf / chi2_{(1+c)/2}), adev sqrt(edf / chi2_{(1-c)/2})].
+pub fn chi2_interval(adev: f64, edf: f64, confidence: f64) -> (f64, f64) {
+    let (plo, phi) = (0.5 * (1.0 - confidence), 0.5 * (1.0 + confidence));
+    (adev * (edf / chi2_quantile(phi, edf)).sqrt(), adev * (edf / chi2_quantile(plo, edf)).sqrt())
+}
+
+/// The confidence each of `k` intervals needs for all `k` to hold together with probability at least
+/// `confidence`, whatever their dependence (Bonferroni's inequality: 1 - (1 - c) / k).
+pub fn simultaneous_confidence(confidence: f64, k: usize) -> f64 {
+    1.0 - (1.0 - confidence) / k.max(1) as f64
+}
+
+/// A model's Allan deviation band against the data's intervals ([`band_check`]).
+///
+/// Why two tests. The data's intervals hold each tau on its own at `data.confidence`, so a correct model's
+/// curve falls outside some of 26 of them in most records: in the test
+/// `intervals_cover_and_the_simultaneous_band_holds_for_a_correct_model` (200 simulated 1e6-reading
+/// records each of the ADIS16405 x axis' wn+gm+ma and of the Monte Carlo's wn+rw+gm), the true curve
+/// missed at least one of the 26 taus in 0.01-1000 s in 60.5 % and 51.5 % of records, though each
+/// interval covered at its 95 % (5.5 % and 3.9 % of the tau-tests outside). The simultaneous intervals
+/// hold for all checked taus together: a correct model misses them in at most 1 - confidence of
+/// records (Bonferroni), measured 7.0 % and 3.5 % (+-1.5 %: the binomial standard error of 200 records).
+#[derive(Debug, Clone, PartialEq)]
+pub struct BandCheck {
+    /// The taus checked, and the confidence of the data's intervals, each tau on its own.
+    pub checked: usize,
+    pub confidence: f64,
+    /// Taus [s] where the model's band misses the data's interval (both are uncertain, so they must
+    /// overlap).
+    pub outside: Vec<f64>,
+    /// Taus [s] where the model's posterior mean alone lies outside the data's interval (stricter).
+    pub mean_outside: Vec<f64>,
+    /// Taus [s] where the band misses the data's simultaneous intervals: all `checked` taus together at
+    /// `confidence` (each at [`simultaneous_confidence`]).
+    pub outside_simultaneous: Vec<f64>,
+}
+
+impl BandCheck {
+    /// The per-tau confidence of the simultaneous intervals.
+    pub fn per_tau_simultaneous(&self) -> f64 {
+        simultaneous_confidence(self.confidence, self.checked)
+    }
+}
+
+/// Checks a model's Allan deviation band (`lo`, `hi` [rad/s], posterior `mean`, at the data's taus) against
+/// the data's intervals at the taus within `range` [s] (ends included, to 0.1 %).
+pub fn band_check(data: &AllanAxis, mean: &[f64], lo: &[f64], hi: &[f64], range: (f64, f64)) -> BandCheck {
+    let in_range: Vec<usize> =
+        (0..data.tau_s.len()).filter(|&k| data.tau_s[k] >= range.0 * 0.999 && data.tau_s[k] <= range.1 * 1.001).collect();
+    let meets = |k: usize, (dlo, dhi): (f64, f64)| hi[k] >= dlo && lo[k] <= dhi;
+    let c_sim = simultaneous_confidence(data.confidence, in_range.len());
+    BandCheck {
+        checked: in_range.len(),
+        confidence: data.confidence,
+        outside: in_range.iter().filter(|&&k| !meets(k, (data.lo[k], data.hi[k]))).map(|&k| data.tau_s[k]).collect(),
+        mean_outside: in_range.iter().filter(|&&k| !(mean[k] >= data.lo[k] && mean[k] <= data.hi[k])).map(|&k| data.tau_s[k]).collect(),
+        outside_simultaneous: in_range
+            .iter()
+            .filter(|&&k| !meets(k, chi2_interval(data.adev[k], data.edf[k], c_sim)))
+            .map(|&k| data.tau_s[k])
+            .collect(),
+    }
 }
 
 /// An IEEE 952 coefficient read off the Allan deviation, with the interval of the point it was read at.
@@ -485,6 +552,82 @@ mod tests {
                 let got = composite_avar(&model, &theta, dt, m);
                 assert!((got - direct).abs() <= 2e-5 * direct.abs() + 1e-25, "{name} {theta:?} m {m}: {got} vs {direct}");
             }
+        }
+    }
+
+    /// The intervals' coverage, and the two band tests, on records of a correct model (Monte Carlo:
+    /// 200 records of 1e6 readings at 100 Hz per model; the true curve as a band of zero width; the 26
+    /// taus in 0.01-1000 s). Two models: the ADIS16405 x axis' wn+gm+ma (README) and the composite Monte
+    /// Carlo's wn+rw+gm (tests/composite.rs).
+    /// - Each interval covers at its 95 %: over the 26 x 200 tests the fraction outside is within
+    ///   [3 %, 7 %]. The tests of one record are correlated, so the pooled fraction's standard error is
+    ///   larger than binomial's 0.3 %; +-2 % is over 4 record-level standard errors (one record's miss
+    ///   count has sd ~1.5, so the mean of 200 has 0.11 of 26 taus, 0.4 %).
+    /// - Per tau, at most 12 % outside (24 of 200; 5 % is 10 +- 3.1): catches an interval wrong at one tau.
+    /// - The simultaneous intervals hold together: at most 8 % of records with any tau outside (5 %
+    ///   allowed by Bonferroni, +2 binomial sd of 1.5 %).
+    /// - The pointwise test is not a 95 % test of the model: over 25 % of records miss one or more taus.
+    #[test]
+    fn intervals_cover_and_the_simultaneous_band_holds_for_a_correct_model() {
+        use crate::model::composite::{simulate_axis, Model};
+        let (dt, n, records) = (0.01, 1_000_000usize, 200u64);
+        for (name, theta) in [("wn+gm+ma", vec![2.475e-5, 5.99e-8, 186.0, 6.29e-6]), ("wn+rw+gm", vec![4e-5, 1e-11, 1e-7, 20.0])] {
+            let model = Model::parse(name).unwrap();
+            let ms = averaging_factors(n, 5);
+            let truth: Vec<f64> = ms.iter().map(|&m| composite_avar(&model, &theta, dt, m).sqrt()).collect();
+            let checks: Vec<BandCheck> = (0..records)
+                .into_par_iter()
+                .map(|s| {
+                    let al = allan_axis(&simulate_axis(&model, &theta, dt, n, 500 + s, 0), dt, &ms, 0.95);
+                    band_check(&al, &truth, &truth, &truth, (0.01, 1000.0))
+                })
+                .collect();
+            let k = checks[0].checked;
+            assert_eq!(k, 26, "{name}: taus checked");
+            let outside: usize = checks.iter().map(|c| c.outside.len()).sum();
+            let frac = outside as f64 / (k as f64 * records as f64);
+            let per_tau_worst = ms
+                .iter()
+                .map(|&m| checks.iter().filter(|c| c.outside.iter().any(|&t| (t / (m as f64 * dt) - 1.0).abs() < 1e-9)).count())
+                .max()
+                .unwrap();
+            let any_each = checks.iter().filter(|c| !c.outside.is_empty()).count() as f64 / records as f64;
+            let any_sim = checks.iter().filter(|c| !c.outside_simultaneous.is_empty()).count() as f64 / records as f64;
+            let two = checks.iter().filter(|c| c.outside.len() >= 2).count() as f64 / records as f64;
+            println!(
+                "{name}, {records} records of {n}: outside the 95 % interval {:.2} % of tau-tests (worst tau {per_tau_worst} of {records}); records with any tau outside: each tau on its own {:.1} % (two or more {:.1} %), the simultaneous intervals ({:.3} % each) {:.1} %",
+                100.0 * frac,
+                100.0 * any_each,
+                100.0 * two,
+                100.0 * checks[0].per_tau_simultaneous(),
+                100.0 * any_sim
+            );
+            assert!((0.03..=0.07).contains(&frac), "{name}: pooled coverage {frac}");
+            assert!(per_tau_worst <= 24, "{name}: worst tau {per_tau_worst} of {records}");
+            assert!(any_sim <= 0.08, "{name}: simultaneous {any_sim}");
+            assert!(any_each > 0.25, "{name}: pointwise any {any_each}");
+        }
+    }
+
+    /// One tau: the simultaneous interval is the pointwise one; more taus widen it (Bonferroni), so a band
+    /// just outside the pointwise interval can meet the simultaneous one, and the check counts each.
+    #[test]
+    fn band_check_counts_each_test() {
+        let ms = [1usize, 10, 100];
+        let y = white(100_000, 1.0, 3);
+        let al = allan_axis(&y, 0.01, &ms, 0.95);
+        // a band just above the upper end at every tau
+        let lo: Vec<f64> = al.hi.iter().map(|h| h * 1.0001).collect();
+        let one = band_check(&al, &lo, &lo, &lo, (0.01, 0.01));
+        assert_eq!((one.checked, one.outside.len(), one.outside_simultaneous.len()), (1, 1, 1));
+        assert_eq!(one.per_tau_simultaneous(), 0.95);
+        let all = band_check(&al, &lo, &lo, &lo, (0.0, f64::INFINITY));
+        assert_eq!((all.checked, all.outside.len(), all.mean_outside.len(), all.outside_simultaneous.len()), (3, 3, 3, 0));
+        assert!((all.per_tau_simultaneous() - (1.0 - 0.05 / 3.0)).abs() < 1e-15);
+        // the simultaneous interval contains the pointwise one
+        for k in 0..3 {
+            let (l, h) = chi2_interval(al.adev[k], al.edf[k], all.per_tau_simultaneous());
+            assert!(l < al.lo[k] && h > al.hi[k], "tau {}: {l} {h} vs {} {}", al.tau_s[k], al.lo[k], al.hi[k]);
         }
     }
 }
