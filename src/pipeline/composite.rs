@@ -1383,12 +1383,12 @@ pub fn allan_check(fit: &ModelFit, data: &AllanAxis, dt: f64) -> AllanCheck {
     let total: f64 = keep.iter().map(|&i| fit.weights[i]).sum();
     let (mut mean, mut lo, mut hi) = (Vec::new(), Vec::new(), Vec::new());
     for &m in &data.m {
-        let mut v: Vec<(f64, f64)> =
+        let v: Vec<(f64, f64)> =
             keep.iter().zip(&pts).map(|(&i, p)| (composite_avar(&fit.model, p, dt, m).sqrt(), fit.weights[i] / total)).collect();
-        mean.push(v.iter().map(|(x, w)| x * w).sum());
-        v.sort_by(|a, b| a.0.total_cmp(&b.0));
-        lo.push(allan::weighted_quantile(&v, 0.025));
-        hi.push(allan::weighted_quantile(&v, 0.975));
+        let (mu, l, h) = allan::weighted_band(v, 0.025, 0.975);
+        mean.push(mu);
+        lo.push(l);
+        hi.push(h);
     }
     let band = allan::band_check(data, &mean, &lo, &hi, ALLAN_CHECK_S);
     AllanCheck { mean, lo, hi, band }

@@ -419,6 +419,15 @@ pub fn weighted_quantile(v: &[(f64, f64)], p: f64) -> f64 {
     v.last().map_or(f64::NAN, |x| x.0)
 }
 
+/// The weighted mean and the `p_lo`, `p_hi` weighted quantiles of (value, weight) pairs, weights summing
+/// to 1: one tau of a model's Allan deviation band under a posterior ([`model_band`], and the composite
+/// models' `allan_check`).
+pub fn weighted_band(mut v: Vec<(f64, f64)>, p_lo: f64, p_hi: f64) -> (f64, f64, f64) {
+    let mean = v.iter().map(|(x, w)| x * w).sum();
+    v.sort_by(|a, b| a.0.total_cmp(&b.0));
+    (mean, weighted_quantile(&v, p_lo), weighted_quantile(&v, p_hi))
+}
+
 /// The model's Allan deviation under a posterior over (Q, R) hypotheses: at each factor, the
 /// `(1 - c)/2` and `(1 + c)/2` weighted quantiles of sqrt(model_avar) over the hypotheses (the credible
 /// band), and its posterior mean.
@@ -426,12 +435,11 @@ pub fn model_band(q: &[f64], r: &[f64], w: &[f64], ms: &[usize], credible: f64) 
     let total: f64 = w.iter().sum();
     let (mut mean, mut lo, mut hi) = (Vec::new(), Vec::new(), Vec::new());
     for &m in ms {
-        let mut v: Vec<(f64, f64)> =
-            (0..q.len()).filter(|&i| w[i] > 0.0).map(|i| (model_avar(q[i], r[i], m).sqrt(), w[i] / total)).collect();
-        v.sort_by(|a, b| a.0.total_cmp(&b.0));
-        mean.push(v.iter().map(|(x, wi)| x * wi).sum());
-        lo.push(weighted_quantile(&v, 0.5 * (1.0 - credible)));
-        hi.push(weighted_quantile(&v, 0.5 * (1.0 + credible)));
+        let v: Vec<(f64, f64)> = (0..q.len()).filter(|&i| w[i] > 0.0).map(|i| (model_avar(q[i], r[i], m).sqrt(), w[i] / total)).collect();
+        let (mu, l, h) = weighted_band(v, 0.5 * (1.0 - credible), 0.5 * (1.0 + credible));
+        mean.push(mu);
+        lo.push(l);
+        hi.push(h);
     }
     (mean, lo, hi)
 }
