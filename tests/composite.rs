@@ -559,6 +559,14 @@ fn identify_model_writes_its_outputs_and_refuses_bad_options() {
             assert!((m - t).abs() < 4.0 * sd, "{}: {m} +- {sd} vs {t}", p["name"]);
         }
         assert!(a["candidates"].as_array().unwrap().iter().any(|c| c["model"] == "wn+rw"), "the paper's model beside it");
+        // the chosen model's segment test (its level and power: the stationarity module's Monte Carlo)
+        let st = &a["stationarity"];
+        assert_eq!((st["model"].as_str(), st["segments"].as_u64(), st["dof"].as_u64()), (Some("wn+gm"), Some(4), Some(9)), "{st}");
+        let p = st["p_value"].as_f64().unwrap();
+        assert!(st["likelihood_ratio"].as_f64().unwrap() >= 0.0 && (0.0..=1.0).contains(&p));
+        assert_eq!(st["stationary"].as_bool(), Some(p >= 0.05));
+        assert_eq!(st["params"].as_array().unwrap().len(), 3);
+        assert!((st["ranges_s"][3][1].as_f64().unwrap() - 300.0).abs() < 0.02, "{st}");
     }
     for f in mmae::pipeline::composite::figure_files() {
         // a whole PNG of the stated size
@@ -594,7 +602,7 @@ fn identify_model_writes_its_outputs_and_refuses_bad_options() {
     let axes = s["models"]["axes"].as_array().unwrap();
     assert_eq!(axes.iter().map(|a| a["axis"].as_str().unwrap()).collect::<Vec<_>>(), ["z"]);
     assert!(one.join("models_z.png").exists() && one.join("posterior_z.png").exists());
-    assert!(!one.join("models_x.png").exists() && !one.join("posterior_y.png").exists());
+    assert!(!one.join("models_x.png").exists() && !one.join("posterior_y.png").exists() && !one.join("segments_x.png").exists());
     // and z's result is the three-axis run's z (the run is deterministic)
     let all: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap();
     let ln_z = |a: &serde_json::Value| a["candidates"].as_array().unwrap().iter().map(|c| c["ln_evidence"].as_f64()).collect::<Vec<_>>();

@@ -291,6 +291,12 @@ pub struct IdentifyArgs {
     /// bank of at most 4096 hypotheses.
     #[arg(long)]
     pub model_points: Option<usize>,
+    /// Segments of the stationarity test of each axis' chosen model (`--model`): the model refitted on
+    /// this many consecutive parts of the record, a likelihood-ratio test of one parameter set for all of
+    /// them, and the parameters that move; 0 for none (default 4). Each segment needs at least 1000
+    /// readings.
+    #[arg(long)]
+    pub segments: Option<usize>,
     #[command(flatten)]
     pub output: OutputArgs,
     #[command(flatten)]

@@ -134,7 +134,7 @@ pub fn catalogue() -> Vec<Model> {
 
 impl Model {
     /// Parses `wn+rw+gm`-style names: components joined by `+`, `wn` exactly once, `rw`, `osc`, `ma` and
-    /// `qn` at most once, at most [`MAX_STATES`] states.
+    /// `qn` at most once, at least one and at most [`MAX_STATES`] states.
     pub fn parse(s: &str) -> Result<Model, String> {
         let mut c = Vec::new();
         for t in s.split('+') {
@@ -160,6 +160,13 @@ impl Model {
             return Err(format!("model '{s}': 'rw', 'osc', 'ma' and 'qn' may appear at most once"));
         }
         let states: usize = c.iter().map(|x| x.states()).sum();
+        if states == 0 {
+            // white noise alone has no state for the filter to carry (and a constant bias beside it is
+            // what every model integrates out): the smallest model is the paper's
+            return Err(format!(
+                "model '{s}' has no component beside the white noise: add rw, gm, osc, ma or qn (the paper's model is wn+rw)"
+            ));
+        }
         if states > MAX_STATES {
             return Err(format!("model '{s}' needs {states} filter states; at most {MAX_STATES} are supported"));
         }
@@ -492,6 +499,8 @@ mod tests {
         assert_eq!(Model::parse("wn+gm+rw+gm").unwrap().name(), "wn+rw+gm+gm");
         assert_eq!(Model::parse("wn+rw+gm").unwrap().dim(), 4);
         assert!(Model::parse("rw").unwrap_err().contains("wn"));
+        // white noise alone: refused, not a filter with no state (it panicked before session 18)
+        assert!(Model::parse("wn").unwrap_err().contains("no component beside the white noise"));
         assert!(Model::parse("wn+xx").unwrap_err().contains("'xx'"));
         assert!(Model::parse("wn+rw+gm+gm+gm+gm+qn").unwrap_err().contains("states"));
         assert_eq!(Model::parse("wn+rw+gm+osc+ma").unwrap().states(), 5);

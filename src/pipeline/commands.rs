@@ -366,6 +366,11 @@ pub fn identify(a: IdentifyArgs) -> Result<()> {
     if a.model_points.is_some_and(|n| n < 2) {
         return Err(usage("--model-points", "needs at least 2 points per parameter").into());
     }
+    let segments = match (a.segments, &choice) {
+        (Some(_), None) => return Err(usage("--segments", "applies to --model only").into()),
+        (Some(1), _) => return Err(usage("--segments", "1 segment is the whole record: give 2 or more, or 0 for no segment test").into()),
+        (k, _) => k.unwrap_or(super::stationarity::SEGMENTS),
+    };
     let model_axes = match (&a.model_axes, &choice) {
         (Some(_), None) => return Err(usage("--model-axes", "applies to --model only").into()),
         (Some(s), Some(_)) => super::composite::parse_axes(s)?,
@@ -377,6 +382,9 @@ pub fn identify(a: IdentifyArgs) -> Result<()> {
     files_planned.extend(model_files.iter().map(|s| s.as_str()));
     let out = plan_out(&a.output, a.common.force, &files_planned)?;
     let (rec, w, samples, _offset) = load(&a.input)?;
+    if choice.is_some() {
+        super::composite::check_segments(&samples, &model_axes, segments)?;
+    }
     let t_load = t0.elapsed().as_secs_f64();
     let id = {
         let _scope = super::progress::Scope::enter("pooled");
@@ -404,11 +412,14 @@ pub fn identify(a: IdentifyArgs) -> Result<()> {
             let opt =
                 super::composite::Options { backend: a.common.backend, p0: ropt.p0, points: a.model_points, progress: progress(&a.common) };
             let allan = [&noise[0].allan, &noise[1].allan, &noise[2].allan];
-            Some(super::composite::run_axes(&samples, dt, ch, &model_axes, allan, &opt)?)
+            Some(super::composite::run_axes(&samples, dt, ch, &model_axes, allan, &opt, segments)?)
         }
         None => None,
     };
     let t_models = t_models.elapsed().as_secs_f64();
+    if let Some(m) = &models {
+        warnings.extend(super::composite::warnings(m));
+    }
     super::warnings::print(&warnings);
     let mut files = Vec::new();
     if let Some(o) = &out {

@@ -238,14 +238,32 @@ pub fn ml_fit(model: &Model, z: &[f64], dt: f64, p0: f64, progress: bool) -> MlF
 
 /// [`ml_fit`] with `extra` starts (natural units, clipped to the prior) beside [`starts`]'.
 pub fn ml_fit_from(model: &Model, z: &[f64], dt: f64, p0: f64, progress: bool, extra: &[Vec<f64>]) -> MlFit {
+    let mut all = starts(model, z, dt);
+    all.extend(extra.iter().cloned());
+    ml_polish(model, dt, &|ss| filter::log_likelihood_fast(ss, z, p0), all, 3, &format!("ML fit {}", model.name()), progress)
+}
+
+/// Maximises `ll` (a log-likelihood of the model's state space) over ln theta within the prior: every
+/// start (natural units, clipped to the prior) evaluated, Nelder-Mead (restarted at a fifth and a
+/// twentieth of the step) from the best `keep`, then the observed information at the best point. The
+/// one optimiser of [`ml_fit`] and of the segment fits ([`super::stationarity`]).
+pub fn ml_polish(
+    model: &Model,
+    dt: f64,
+    ll: &(dyn Fn(&crate::model::composite::StateSpace) -> f64 + Sync),
+    starts: Vec<Vec<f64>>,
+    keep: usize,
+    label: &str,
+    progress: bool,
+) -> MlFit {
     let t0 = std::time::Instant::now();
     let params = model.params(dt);
     let passes = std::sync::atomic::AtomicUsize::new(0);
     let best = std::sync::Mutex::new(f64::NEG_INFINITY);
-    let pb = Progress::counter(&format!("ML fit {}", model.name()), "likelihood passes", progress);
+    let pb = Progress::counter(label, "likelihood passes", progress);
     let raw = |x: &[f64]| {
         let theta: Vec<f64> = x.iter().map(|v| v.exp()).collect();
-        let v = filter::log_likelihood_fast(&model.state_space(&theta, dt), z, p0);
+        let v = ll(&model.state_space(&theta, dt));
         let n = passes.fetch_add(1, std::sync::atomic::Ordering::Relaxed) + 1;
         let mut b = best.lock().unwrap_or_else(|e| e.into_inner());
         if v > *b {
@@ -266,8 +284,7 @@ pub fn ml_fit_from(model: &Model, z: &[f64], dt: f64, p0: f64, progress: bool, e
         }
     };
     use rayon::prelude::*;
-    let mut all = starts(model, z, dt);
-    all.extend(extra.iter().map(|s| s.iter().zip(&params).map(|(v, p)| v.clamp(p.prior.0, p.prior.1)).collect::<Vec<f64>>()));
+    let all: Vec<Vec<f64>> = starts.iter().map(|s| s.iter().zip(&params).map(|(v, p)| v.clamp(p.prior.0, p.prior.1)).collect()).collect();
     let mut cands: Vec<(Vec<f64>, f64)> = all
         .into_par_iter()
         .map(|s| {
@@ -280,7 +297,7 @@ pub fn ml_fit_from(model: &Model, z: &[f64], dt: f64, p0: f64, progress: bool, e
     let dim = params.len();
     let fits: Vec<(Vec<f64>, f64)> = cands
         .into_par_iter()
-        .take(3)
+        .take(keep.max(1))
         .map(|(x, _)| {
             let mut x = x;
             // restarted at smaller steps: the Hessian below needs the optimum itself (off it, on the
@@ -1508,6 +1525,8 @@ pub struct AxisModels {
     pub selection: Selection,
     /// Per candidate (same order), the Allan check where the model was run.
     pub checks: Vec<Option<AllanCheck>>,
+    /// The chosen model's segment test ([`super::stationarity`]), unless `--segments 0`.
+    pub segments: Option<super::stationarity::Stationarity>,
 }
 
 impl AxisModels {
@@ -1536,7 +1555,8 @@ pub fn parse_axes(s: &str) -> std::result::Result<Vec<usize>, PipelineError> {
 }
 
 /// Runs `choice` on the axes `axes` (0 = x) of `samples` (interval `dt` [s]); `allan[a]` is axis a's
-/// Allan deviation (the noise report's), against which each model is checked.
+/// Allan deviation (the noise report's), against which each model is checked; the chosen model is then
+/// tested on `segments` consecutive segments ([`super::stationarity`]; 0: not tested).
 pub fn run_axes(
     samples: &[Sample],
     dt: f64,
@@ -1544,15 +1564,55 @@ pub fn run_axes(
     axes: &[usize],
     allan: [&AllanAxis; 3],
     opt: &Options,
+    segments: usize,
 ) -> Result<Vec<AxisModels>> {
     let (models, forced) = choice.candidates();
+    // refused before the first bank, not after an hour of them
+    check_segments(samples, axes, segments)?;
     axes.iter()
         .map(|&a| {
             let _scope = Scope::enter(&format!("axis {}", crate::model::AXIS_NAMES[a]));
             let z = axis_readings(samples, a);
             let selection = select(&models, forced.as_ref(), &z, dt, opt)?;
             let checks = selection.candidates.iter().map(|c| c.fit.as_ref().map(|f| allan_check(f, allan[a], dt))).collect();
-            Ok(AxisModels { index: a, selection, checks })
+            let chosen = &selection.candidates[selection.chosen];
+            let segments =
+                (segments > 0).then(|| super::stationarity::test(&chosen.model, &chosen.ml.theta, &z, dt, opt.p0, segments, opt.progress));
+            Ok(AxisModels { index: a, selection, checks, segments })
+        })
+        .collect()
+}
+
+/// `--segments`: `segments` (0: no test) segments of each of `axes` hold enough readings
+/// ([`super::stationarity::check_segments`]).
+pub fn check_segments(samples: &[Sample], axes: &[usize], segments: usize) -> std::result::Result<(), PipelineError> {
+    if segments == 0 {
+        return Ok(());
+    }
+    for &a in axes {
+        super::stationarity::check_segments(&axis_readings(samples, a), segments)
+            .map_err(|m| super::error::usage("--segments", format!("axis {}: {m}", crate::model::AXIS_NAMES[a])))?;
+    }
+    Ok(())
+}
+
+/// A warning per axis whose chosen model the segment test rejects: its parameters are then the record's
+/// average, and its Allan check compares a stationary model with a record that is not.
+pub fn warnings(axes: &[AxisModels]) -> Vec<String> {
+    axes.iter()
+        .filter_map(|am| {
+            let s = am.segments.as_ref()?;
+            (!s.stationary()).then(|| {
+                let names: Vec<&str> = s.moving().iter().map(|p| p.name.as_str()).collect();
+                format!(
+                    "axis {}: {}'s parameters change over the record (segment test, {} segments, {}{}): the values reported are the record's average, and no stationary model's Allan deviation need fit the data's everywhere",
+                    am.axis(),
+                    s.model,
+                    s.ranges_s.len(),
+                    super::stationarity::Stationarity::p_words(s.p_value),
+                    if names.is_empty() { String::new() } else { format!("; moving: {}", names.join(", ")) }
+                )
+            })
         })
         .collect()
 }
@@ -1568,6 +1628,7 @@ pub fn json_axes(choice: &ModelChoice, axes: &[AxisModels]) -> Value {
                 "axis": am.axis(),
                 "chosen": sel.candidates[sel.chosen].model.name(),
                 "highest_evidence": sel.candidates[sel.evidence_best].model.name(),
+                "stationarity": am.segments.as_ref().map(|s| s.json()),
                 "candidates": sel.candidates.iter().zip(&am.checks).map(|(c, chk)| match &c.fit {
                     Some(f) => fit_json(f, c.probability, chk.as_ref()),
                     None => json!({"model": c.model.name(), "skipped": true, "ml": {"ln_l": c.ml.ln_l, "theta": c.ml.theta},
@@ -1595,6 +1656,9 @@ pub fn rows(axes: &[AxisModels]) -> Vec<(String, String)> {
         }
         if let Some(c) = &am.checks[sel.chosen] {
             rows.push(("  Allan deviation".into(), c.words()));
+        }
+        if let Some(s) = &am.segments {
+            rows.push(("  segment test".into(), s.words()));
         }
         let others: Vec<String> = sel
             .candidates
@@ -1642,11 +1706,15 @@ const _: () = assert!(COLOURS.len() >= crate::model::composite::CATALOGUE.len(),
 
 /// The files of the model figures for each axis.
 pub fn figure_files() -> Vec<String> {
-    crate::model::AXIS_NAMES.iter().flat_map(|a| [format!("models_{a}.png"), format!("posterior_{a}.png")]).collect()
+    crate::model::AXIS_NAMES
+        .iter()
+        .flat_map(|a| [format!("models_{a}.png"), format!("posterior_{a}.png"), format!("segments_{a}.png")])
+        .collect()
 }
 
 /// models_A.png (the data's Allan deviation with every candidate's, the chosen one wide) and
-/// posterior_A.png (the chosen model's marginals and pair plot) per axis.
+/// posterior_A.png (the chosen model's marginals and pair plot) per axis, and segments_A.png (the
+/// segment test's ML values) where it ran.
 pub fn figures(out: &crate::io::out::OutDir, axes: &[AxisModels], allan: [&AllanAxis; 3], source: &str) -> Result<Vec<String>> {
     let deg_h = 180.0 / std::f64::consts::PI * 3600.0;
     let name = std::path::Path::new(source).file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
@@ -1703,6 +1771,37 @@ pub fn figures(out: &crate::io::out::OutDir, axes: &[AxisModels], allan: [&Allan
         files.push(super::report::figure(out, &format!("posterior_{}.png", am.axis()), |p| {
             crate::plot::marginals(p, &title, &panels, pair.as_ref())
         })?);
+        if let Some(s) = &am.segments {
+            let mid: Vec<f64> = s.ranges_s.iter().map(|r| 0.5 * (r.0 + r.1)).collect();
+            let panels: Vec<crate::plot::SegmentPanel> = s
+                .params
+                .iter()
+                .map(|p| crate::plot::SegmentPanel {
+                    label: format!("{} [{}]", p.name, p.unit),
+                    t: mid.clone(),
+                    value: p.ml.clone(),
+                    lo: p.ml.iter().zip(&p.ln_sd).map(|(v, sd)| v * (-1.96 * sd).exp()).collect(),
+                    hi: p.ml.iter().zip(&p.ln_sd).map(|(v, sd)| v * (1.96 * sd).exp()).collect(),
+                    pooled: p.pooled,
+                    note: match (p.wald, &p.why_not) {
+                        (Some(w), _) => {
+                            format!("Wald {}{}", super::stationarity::Stationarity::p_words(w.2), if p.moves { " (moves)" } else { "" })
+                        }
+                        (None, _) => "not tested (a segment does not identify it)".into(),
+                    },
+                })
+                .collect();
+            let title = format!(
+                "{} on {} segments, axis {}: LR {:.1} on {} dof, {}: {name}",
+                s.model,
+                s.ranges_s.len(),
+                am.axis(),
+                s.lr,
+                s.dof,
+                super::stationarity::Stationarity::p_words(s.p_value)
+            );
+            files.push(super::report::figure(out, &format!("segments_{}.png", am.axis()), |p| crate::plot::segments(p, &title, &panels))?);
+        }
     }
     Ok(files)
 }

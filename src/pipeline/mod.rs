@@ -15,6 +15,7 @@ pub mod offset;
 pub mod peers;
 pub mod progress;
 pub mod report;
+pub mod stationarity;
 pub mod warnings;
 pub mod wref;
 

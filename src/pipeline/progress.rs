@@ -42,6 +42,30 @@ impl Drop for Scope {
     }
 }
 
+/// The labels of the scopes entered on this thread, for work handed to other threads ([`Adopted`]).
+pub fn scopes() -> Vec<String> {
+    SCOPES.with(|s| s.borrow().clone())
+}
+
+/// Another thread's scope labels ([`scopes`]) in place of this thread's while it lives: progress started
+/// in a rayon task (the segment fits of [`super::stationarity`], one per worker) is labelled as the
+/// command's thread would label it, whichever thread runs the task.
+#[must_use = "the labels last as long as the Adopted"]
+pub struct Adopted(Vec<String>);
+
+impl Adopted {
+    pub fn new(labels: Vec<String>) -> Adopted {
+        Adopted(SCOPES.with(|s| std::mem::replace(&mut *s.borrow_mut(), labels)))
+    }
+}
+
+impl Drop for Adopted {
+    fn drop(&mut self) {
+        let old = std::mem::take(&mut self.0);
+        SCOPES.with(|s| *s.borrow_mut() = old);
+    }
+}
+
 /// `what` after the labels of the scopes entered on this thread.
 fn labelled(what: &str) -> String {
     SCOPES.with(|s| s.borrow().iter().map(|l| format!("{l}: ")).collect::<String>()) + what

@@ -567,3 +567,91 @@ pub fn marginals(path: &Path, title: &str, panels: &[MarginalPanel], pair: Optio
     whole.present().map_err(err(path))?;
     Ok(())
 }
+
+/// One parameter across a record's segments ([`segments`]).
+pub struct SegmentPanel {
+    /// Parameter name with unit.
+    pub label: String,
+    /// Each segment's middle [s].
+    pub t: Vec<f64>,
+    /// Each segment's value and its interval (NaN: no interval).
+    pub value: Vec<f64>,
+    pub lo: Vec<f64>,
+    pub hi: Vec<f64>,
+    /// The one value of all segments (a horizontal line).
+    pub pooled: f64,
+    /// A line under the panel (the parameter's test).
+    pub note: String,
+}
+
+/// A segment test: one panel per parameter, log10 of each segment's value with its interval against the
+/// segment's middle time, the pooled value as a horizontal line.
+pub fn segments(path: &Path, title: &str, panels: &[SegmentPanel]) -> Result<(), PlotError> {
+    ensure_font();
+    let whole = BitMapBackend::new(path, MARGINALS_PX).into_drawing_area();
+    whole.fill(&WHITE).map_err(err(path))?;
+    let (head, body) = whole.split_vertically(40);
+    head.draw(&Text::new(title.to_string(), (12, 8), ("sans-serif", 20))).map_err(err(path))?;
+    let cols = panels.len().clamp(1, 3);
+    let rows = panels.len().div_ceil(cols).max(1);
+    let areas = body.split_evenly((rows, cols));
+    let l = |v: f64| v.log10();
+    for (panel, area) in panels.iter().zip(&areas) {
+        let (plot_area, foot) = area.split_vertically(area.dim_in_pixel().1 as i32 - 22);
+        if panel.t.is_empty() {
+            continue;
+        }
+        let ys: Vec<f64> = panel
+            .value
+            .iter()
+            .chain(&panel.lo)
+            .chain(&panel.hi)
+            .chain(std::iter::once(&panel.pooled))
+            .filter(|v| v.is_finite() && **v > 0.0)
+            .map(|v| l(*v))
+            .collect();
+        let (y0, y1) = ys.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), v| (a.min(*v), b.max(*v)));
+        if !(y0.is_finite() && y1.is_finite()) {
+            continue;
+        }
+        let pad = 0.08 * (y1 - y0).max(1e-3);
+        let step = if panel.t.len() > 1 { panel.t[1] - panel.t[0] } else { panel.t[0].abs().max(1.0) };
+        let (x0, x1) = (panel.t[0] - 0.5 * step, panel.t[panel.t.len() - 1] + 0.5 * step);
+        let mut chart = ChartBuilder::on(&plot_area)
+            .margin(8)
+            .x_label_area_size(34)
+            .y_label_area_size(62)
+            .build_cartesian_2d(x0..x1, (y0 - pad)..(y1 + pad))
+            .map_err(err(path))?;
+        chart
+            .configure_mesh()
+            .x_desc("segment middle [s]")
+            .y_desc(format!("log10 {}", panel.label))
+            .x_label_formatter(&|v| format!("{v:.0}"))
+            .y_label_formatter(&|v| format!("{v:.3}"))
+            .x_labels(6)
+            .label_style(("sans-serif", 12))
+            .draw()
+            .map_err(err(path))?;
+        let yp = l(panel.pooled);
+        if yp.is_finite() {
+            chart.draw_series(std::iter::once(PathElement::new(vec![(x0, yp), (x1, yp)], FIXED.stroke_width(2)))).map_err(err(path))?;
+        }
+        for (i, &t) in panel.t.iter().enumerate() {
+            let (v, lo, hi) = (panel.value[i], panel.lo[i], panel.hi[i]);
+            if lo.is_finite() && hi.is_finite() && lo > 0.0 {
+                chart
+                    .draw_series(std::iter::once(PathElement::new(vec![(t, l(lo)), (t, l(hi))], MMAE.stroke_width(2))))
+                    .map_err(err(path))?;
+            }
+            if v.is_finite() && v > 0.0 {
+                chart.draw_series(std::iter::once(Circle::new((t, l(v)), 4, MMAE.filled()))).map_err(err(path))?;
+            }
+        }
+        foot.draw(&PathElement::new(vec![(10, 10), (28, 10)], FIXED.stroke_width(2))).map_err(err(path))?;
+        foot.draw(&Text::new(format!("one value for all; dots: each segment's ML, 95 %; {}", panel.note), (32, 3), ("sans-serif", 12)))
+            .map_err(err(path))?;
+    }
+    whole.present().map_err(err(path))?;
+    Ok(())
+}

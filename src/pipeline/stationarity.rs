@@ -1,0 +1,440 @@
+//! Does the record's noise stay put? A model fitted to a whole record gives one parameter set; where the
+//! sensor's noise changed during the recording (the brief: Q and R drift with temperature and supply
+//! voltage) that set is an average, and a stationary model's Allan deviation cannot follow the data's at
+//! every averaging time whatever its components. This test says which case a record is in.
+//!
+//! **The test.** The record is cut into K consecutive segments of equal length (K = [`SEGMENTS`] by
+//! default). Each segment's exact log-likelihood ln L_k(theta) is the composite filter's
+//! ([`filter::log_likelihood_fast`]) on that segment alone, its turn-on bias integrated out afresh. The
+//! likelihood-ratio statistic of "one theta for every segment" against "a theta per segment",
+//!
+//!   Lambda = 2 [ sum_k max ln L_k(theta_k) - max_theta sum_k ln L_k(theta) ],
+//!
+//! is chi-square with p (K - 1) degrees of freedom under stationarity (Wilks 1938; p the model's
+//! parameters). Both sides restart the filter at every segment boundary, so the restarts cost the test
+//! nothing. A parameter that a segment cannot identify (its ML at a prior bound: a random walk on a
+//! quarter of a short record) makes the statistic's law a chi-bar-square that is stochastically smaller
+//! than the chi-square (Self and Liang 1987). But where a segment barely identifies a component (a walk
+//! against a slow Gauss-Markov term on a quarter of the record) the likelihood is far from quadratic and
+//! the ratio can run above the chi-square law: on the Monte Carlo model (wn+rw+gm, 1e6 readings)
+//! it rejected 6 of 100 stationary records at 5 %, its p-values' quartiles 0.13, 0.41 and 0.68 against
+//! a uniform law's 0.25, 0.5 and 0.75 (the ignored test below). So where the chi-square law rejects, a Monte Carlo
+//! test ([`Bootstrap`]: records simulated under the pooled fit, their ratios computed as the record's)
+//! decides; where it does not, the record is not rejected (the Monte Carlo test would cost up to 19
+//! refits, and a law that runs high errs towards rejecting). The level is [`LEVEL`]; the tests in this
+//! module measure it on stationary records.
+//!
+//! **What it presumes.** Wilks' law and the Monte Carlo test both presume that the model describes each
+//! segment. Where the fit tests reject the model itself (the Allan check, Ljung-Box), a moderate ratio
+//! can come from the misfit; a parameter that moves by many of its sigmas (ADIS16405 z's line, Wald
+//! chi-square 1.3e4 on 3 dof) does not.
+//!
+//! **Which parameter moves.** Per parameter, the segments' ML values x_k = ln theta_k with their
+//! observed-information sigmas s_k give the Wald statistic sum_k (x_k - xbar)^2 / s_k^2 (xbar their
+//! inverse-variance mean), chi-square with K - 1 degrees of freedom when the parameter stays put; it is
+//! computed where every segment identifies the parameter (a positive-definite information and the ML at
+//! least two sigmas inside the prior). A parameter "moves" when its p-value is below [`LEVEL`] divided
+//! by the number of parameters tested (Bonferroni).
+use crate::bank::composite::filter;
+use crate::model::composite::Model;
+use crate::pipeline::composite::{ml_polish, MlFit};
+use crate::stats::special::chi2_sf;
+use serde_json::{json, Value};
+
+/// Segments of the default test (`identify --segments`).
+pub const SEGMENTS: usize = 4;
+/// The test's level: the probability that a stationary record is called non-stationary.
+pub const LEVEL: f64 = 0.05;
+/// The fewest valid readings a segment may hold.
+pub const MIN_SEGMENT: usize = 1000;
+
+/// One parameter across the segments.
+#[derive(Debug, Clone)]
+pub struct SegmentParam {
+    pub name: String,
+    pub unit: &'static str,
+    /// Each segment's ML value (natural units).
+    pub ml: Vec<f64>,
+    /// Each segment's observed-information sigma of ln theta (NaN where the information is not positive
+    /// definite).
+    pub ln_sd: Vec<f64>,
+    /// The one value of all segments together (the pooled fit).
+    pub pooled: f64,
+    /// Wald chi-square, its degrees of freedom and p-value, where every segment identifies the parameter.
+    pub wald: Option<(f64, usize, f64)>,
+    /// Why there is no Wald statistic.
+    pub why_not: Option<String>,
+    /// The Wald p-value is below [`LEVEL`] / (parameters tested).
+    pub moves: bool,
+}
+
+/// The segment test of one model on one axis ([module docs](self)).
+#[derive(Debug, Clone)]
+pub struct Stationarity {
+    pub model: Model,
+    /// Each segment's time span [s] from the record's first reading.
+    pub ranges_s: Vec<(f64, f64)>,
+    /// Each segment's maximum log-likelihood.
+    pub ln_l: Vec<f64>,
+    /// The maximum of the segments' summed log-likelihood under one theta.
+    pub pooled_ln_l: f64,
+    pub lr: f64,
+    pub dof: usize,
+    /// The ratio's p-value under the chi-square law.
+    pub p_chi2: f64,
+    /// The Monte Carlo test, run where the chi-square law rejects.
+    pub bootstrap: Option<Bootstrap>,
+    /// The test's p-value: the Monte Carlo test's where it ran, else the chi-square law's.
+    pub p_value: f64,
+    pub params: Vec<SegmentParam>,
+    pub passes: usize,
+    pub seconds: f64,
+}
+
+impl Stationarity {
+    /// The test does not reject one parameter set for the whole record (rejects: p <= [`LEVEL`], so
+    /// that the Monte Carlo test's 1 / 20 rejects at 5 %).
+    pub fn stationary(&self) -> bool {
+        self.p_value > LEVEL
+    }
+    /// The parameters that move, most significant first.
+    pub fn moving(&self) -> Vec<&SegmentParam> {
+        let mut m: Vec<&SegmentParam> = self.params.iter().filter(|p| p.moves).collect();
+        m.sort_by(|a, b| {
+            let s = |p: &SegmentParam| p.wald.map_or(0.0, |w| w.0 / w.1 as f64);
+            s(b).total_cmp(&s(a))
+        });
+        m
+    }
+    /// A p-value in words ("p < 1e-15" below what the chi-square survival function resolves).
+    pub fn p_words(p: f64) -> String {
+        if p < 1e-15 {
+            "p < 1e-15".into()
+        } else {
+            format!("p {p:.2e}")
+        }
+    }
+    pub fn words(&self) -> String {
+        let k = self.ranges_s.len();
+        let span = self.ranges_s.first().map_or(0.0, |r| r.1 - r.0);
+        let law = match &self.bootstrap {
+            None => Self::p_words(self.p_value),
+            Some(b) if b.ratios.last().is_some_and(|r| *r >= self.lr) => format!(
+                "chi-square {}, but Monte Carlo draw {} of the pooled fit reaches it: p {:.2}",
+                Self::p_words(self.p_chi2),
+                b.ratios.len(),
+                b.p_value
+            ),
+            Some(b) => format!(
+                "chi-square {}; all {} Monte Carlo draws of the pooled fit below it: p {:.2}",
+                Self::p_words(self.p_chi2),
+                b.ratios.len(),
+                b.p_value
+            ),
+        };
+        let head = format!("{} segments of {span:.0} s: likelihood ratio {:.1} on {} dof ({law})", k, self.lr, self.dof);
+        let moving: Vec<String> = self
+            .moving()
+            .iter()
+            .map(|p| {
+                let w = p.wald.expect("a moving parameter has its statistic");
+                let vals = p.ml.iter().map(|v| format!("{v:.4e}")).collect::<Vec<_>>().join(", ");
+                format!("{} ({vals} {}; Wald {:.1} on {} dof, {})", p.name, p.unit, w.0, w.1, Self::p_words(w.2))
+            })
+            .collect();
+        if self.stationary() {
+            format!("the noise stays put over the record: {head}")
+        } else if moving.is_empty() {
+            format!("the noise changes over the record: {head}; no single parameter moves at the Bonferroni level")
+        } else {
+            format!("the noise changes over the record: {head}; moving: {}", moving.join("; "))
+        }
+    }
+    pub fn json(&self) -> Value {
+        json!({
+            "model": self.model.name(),
+            "segments": self.ranges_s.len(),
+            "ranges_s": self.ranges_s.iter().map(|r| [r.0, r.1]).collect::<Vec<_>>(),
+            "segment_ln_l": self.ln_l,
+            "pooled_ln_l": self.pooled_ln_l,
+            "likelihood_ratio": self.lr,
+            "dof": self.dof,
+            "p_value": self.p_value,
+            "p_chi2": self.p_chi2,
+            "monte_carlo": self.bootstrap.as_ref().map(|b| json!({"ratios": b.ratios, "p_value": b.p_value, "seconds": b.seconds, "seeds_from": BOOTSTRAP_SEED,
+                "how": "draws simulated under the pooled fit (same length, same missing readings), stopped at the first ratio that reaches the record's (p = 1 / draws) or after 19 below it (p = 0.05)"})),
+            "level": LEVEL,
+            "stationary": self.stationary(),
+            "test": "2 [sum_k max ln L_k - max sum_k ln L_k] against chi-square with p (K - 1) dof (Wilks), and where that rejects, a Monte Carlo test of the pooled fit decides; per parameter the Wald chi-square of the segments' ln theta with K - 1 dof, moving below level / parameters tested",
+            "params": self.params.iter().map(|p| json!({
+                "name": p.name, "unit": p.unit, "segment_ml": p.ml, "segment_ln_std": p.ln_sd, "pooled_ml": p.pooled,
+                "wald_chi2": p.wald.map(|w| w.0), "wald_dof": p.wald.map(|w| w.1), "wald_p": p.wald.map(|w| w.2),
+                "moves": p.moves, "why_not_tested": p.why_not,
+            })).collect::<Vec<_>>(),
+            "passes": self.passes,
+            "seconds": self.seconds,
+            "words": self.words(),
+        })
+    }
+}
+
+/// The index ranges of `k` equal consecutive segments of `n` readings.
+pub fn bounds(n: usize, k: usize) -> Vec<(usize, usize)> {
+    (0..k).map(|i| (i * n / k, (i + 1) * n / k)).collect()
+}
+
+/// Checks that `k` segments of `z` (NaN = missing) each hold at least [`MIN_SEGMENT`] readings; the
+/// error says why not.
+pub fn check_segments(z: &[f64], k: usize) -> Result<(), String> {
+    if k < 2 {
+        return Err(format!("{k} segment(s): the test needs at least 2"));
+    }
+    for (i, (a, b)) in bounds(z.len(), k).into_iter().enumerate() {
+        let valid = z[a..b].iter().filter(|v| v.is_finite()).count();
+        if valid < MIN_SEGMENT {
+            return Err(format!("segment {} of {k} holds {valid} valid readings, fewer than {MIN_SEGMENT}: use fewer segments", i + 1));
+        }
+    }
+    Ok(())
+}
+
+/// The likelihood ratio of `k` segments of `z`: the pooled fit (from `start`) and each segment's (from
+/// the pooled optimum). `label`: the progress lines' name, None for none.
+fn ratio(model: &Model, start: &[f64], z: &[f64], dt: f64, p0: f64, k: usize, label: Option<&str>) -> (f64, MlFit, Vec<MlFit>) {
+    use rayon::prelude::*;
+    let progress = label.is_some();
+    let label = label.unwrap_or("");
+    let segs: Vec<&[f64]> = bounds(z.len(), k).into_iter().map(|(a, b)| &z[a..b]).collect();
+    let pooled_ll = |ss: &crate::model::composite::StateSpace| segs.par_iter().map(|s| filter::log_likelihood_fast(ss, s, p0)).sum::<f64>();
+    let pooled = ml_polish(model, dt, &pooled_ll, vec![start.to_vec()], 1, &format!("{label}: one theta"), progress);
+    let labels = crate::pipeline::progress::scopes();
+    let fits: Vec<MlFit> = segs
+        .par_iter()
+        .enumerate()
+        .map(|(i, s)| {
+            let _labels = crate::pipeline::progress::Adopted::new(labels.clone());
+            let ll = |ss: &crate::model::composite::StateSpace| filter::log_likelihood_fast(ss, s, p0);
+            ml_polish(model, dt, &ll, vec![pooled.theta.clone()], 1, &format!("{label}: segment {}", i + 1), progress)
+        })
+        .collect();
+    // each segment's optimum is at least its value at the pooled point (its start); a small negative
+    // difference would be the pooled optimiser's excess, not evidence
+    let lr = (2.0 * (fits.iter().map(|f| f.ln_l).sum::<f64>() - pooled.ln_l)).max(0.0);
+    (lr, pooled, fits)
+}
+
+/// The Monte Carlo test's draws at most ([`Bootstrap`]).
+pub const BOOTSTRAP_DRAWS: usize = 19;
+/// The draws' seed: draw i is simulated with seed `BOOTSTRAP_SEED + i`, so a run repeats.
+pub const BOOTSTRAP_SEED: u64 = 0x5e6_0000;
+
+/// The Monte Carlo test that decides where the chi-square law rejects (a parametric bootstrap; Barnard
+/// 1963, stopped sequentially as Besag and Clifford 1991). Why: the chi-square law is asymptotic, and
+/// where a segment barely identifies a component (a walk against a slow Gauss-Markov term on a quarter
+/// of 1e6 readings) the ratio can run above it (on the Monte Carlo model its p-values' median
+/// was 0.41 over 100 stationary records: [module docs](self)). Each draw simulates the
+/// record under the pooled fit (the same length and the same missing readings) and computes its ratio
+/// as the record's; the test stops at the first draw whose ratio reaches the record's (p = 1 / draws
+/// then) or after [`BOOTSTRAP_DRAWS`] draws below it (p = 1 / 20 = 0.05: rejected at 5 %).
+#[derive(Debug, Clone)]
+pub struct Bootstrap {
+    /// Each draw's likelihood ratio, in order.
+    pub ratios: Vec<f64>,
+    pub p_value: f64,
+    pub seconds: f64,
+}
+
+/// The segment test of `model` on the readings `z` (interval `dt` [s], NaN = missing, turn-on bias prior
+/// variance `p0`), in `k` segments ([`check_segments`] must pass), the pooled fit started from `start`
+/// (natural units: the whole record's ML) and each segment's fit from the pooled optimum; where the
+/// chi-square law rejects at [`LEVEL`], the [`Bootstrap`] decides.
+pub fn test(model: &Model, start: &[f64], z: &[f64], dt: f64, p0: f64, k: usize, progress: bool) -> Stationarity {
+    let t0 = std::time::Instant::now();
+    let name = format!("segments {}", model.name());
+    let (lr, pooled, fits) = ratio(model, start, z, dt, p0, k, progress.then_some(name.as_str()));
+    let params = model.params(dt);
+    let dim = params.len();
+    let dof = dim * (k - 1);
+    let p_chi2 = chi2_sf(lr, dof as f64);
+    let bootstrap = (p_chi2 <= LEVEL).then(|| {
+        let tb = std::time::Instant::now();
+        let pb = crate::pipeline::progress::Progress::new(BOOTSTRAP_DRAWS as u64, &format!("{name}: Monte Carlo test"), progress);
+        let mut ratios = Vec::new();
+        for i in 0..BOOTSTRAP_DRAWS {
+            let mut y = crate::model::composite::simulate_axis(model, &pooled.theta, dt, z.len(), BOOTSTRAP_SEED + i as u64, 0);
+            for (v, orig) in y.iter_mut().zip(z) {
+                if !orig.is_finite() {
+                    *v = f64::NAN;
+                }
+            }
+            let (r, _, _) = ratio(model, &pooled.theta, &y, dt, p0, k, None);
+            ratios.push(r);
+            pb.set(i as u64 + 1);
+            if r >= lr {
+                break;
+            }
+        }
+        pb.finish();
+        let reached = ratios.last().is_some_and(|r| *r >= lr);
+        let p_value = if reached { 1.0 / ratios.len() as f64 } else { 1.0 / (BOOTSTRAP_DRAWS + 1) as f64 };
+        Bootstrap { ratios, p_value, seconds: tb.elapsed().as_secs_f64() }
+    });
+    let p_value = bootstrap.as_ref().map_or(p_chi2, |b| b.p_value);
+    let mut out: Vec<SegmentParam> = params
+        .iter()
+        .enumerate()
+        .map(|(d, p)| {
+            let x: Vec<f64> = fits.iter().map(|f| f.theta[d].ln()).collect();
+            let s: Vec<f64> = fits.iter().map(|f| f.ln_cov.as_ref().map_or(f64::NAN, |c| c[d][d].sqrt())).collect();
+            let (lo, hi) = (p.prior.0.ln(), p.prior.1.ln());
+            let why_not = if let Some(i) = s.iter().position(|v| !(v.is_finite() && *v > 0.0)) {
+                Some(format!("segment {} has no positive-definite information", i + 1))
+            } else {
+                x.iter()
+                    .zip(&s)
+                    .position(|(x, s)| x - 2.0 * s < lo || x + 2.0 * s > hi)
+                    .map(|i| format!("segment {} puts it within two sigmas of its prior bound (not identified there)", i + 1))
+            };
+            let wald = why_not.is_none().then(|| {
+                let w: Vec<f64> = s.iter().map(|v| 1.0 / (v * v)).collect();
+                let mean = x.iter().zip(&w).map(|(x, w)| x * w).sum::<f64>() / w.iter().sum::<f64>();
+                let chi2: f64 = x.iter().zip(&w).map(|(x, w)| w * (x - mean).powi(2)).sum();
+                (chi2, k - 1, chi2_sf(chi2, (k - 1) as f64))
+            });
+            SegmentParam {
+                name: p.name.clone(),
+                unit: p.unit,
+                ml: fits.iter().map(|f| f.theta[d]).collect(),
+                ln_sd: s,
+                pooled: pooled.theta[d],
+                wald,
+                why_not,
+                moves: false,
+            }
+        })
+        .collect();
+    let tested = out.iter().filter(|p| p.wald.is_some()).count().max(1);
+    for p in &mut out {
+        p.moves = p.wald.is_some_and(|w| w.2 < LEVEL / tested as f64);
+    }
+    Stationarity {
+        model: model.clone(),
+        ranges_s: bounds(z.len(), k).into_iter().map(|(a, b)| (a as f64 * dt, b as f64 * dt)).collect(),
+        ln_l: fits.iter().map(|f| f.ln_l).collect(),
+        pooled_ln_l: pooled.ln_l,
+        lr,
+        dof,
+        p_chi2,
+        bootstrap,
+        p_value,
+        params: out,
+        passes: pooled.passes * k + fits.iter().map(|f| f.passes).sum::<usize>(),
+        seconds: t0.elapsed().as_secs_f64(),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::model::composite::simulate_axis;
+
+    #[test]
+    fn segments_cover_the_record_and_short_ones_are_refused() {
+        assert_eq!(bounds(10, 3), vec![(0, 3), (3, 6), (6, 10)]);
+        let mut z = vec![0.0; 4000];
+        assert!(check_segments(&z, 4).is_ok());
+        assert!(check_segments(&z, 5).unwrap_err().contains("segment 1 of 5 holds 800"));
+        assert!(check_segments(&z, 1).unwrap_err().contains("at least 2"));
+        // missing readings do not count
+        for v in &mut z[3000..3500] {
+            *v = f64::NAN;
+        }
+        assert!(check_segments(&z, 4).unwrap_err().contains("segment 4 of 4 holds 500"));
+    }
+
+    /// The test's level and power, by Monte Carlo. 200 stationary wn+gm records (R 4e-5 (rad/s)^2, a
+    /// Gauss-Markov term of 1e-6 (rad/s)^2 and 0.5 s, 4e4 readings at 100 Hz, 4 segments): the chi-square
+    /// law at 5 % rejects a binomial(200, 0.05) count, mean 10, sd 3.1, so at most 20 (3.2 sd) is
+    /// asserted, and the test with its Monte Carlo confirmation rejects no more than that; the Wald
+    /// statistic flags R in at most 20. 12 records whose white noise is 1.2 times larger in the second
+    /// half (ln 1.2 = 0.18, about 13 of a segment's sigmas of ln R, 0.014): every one rejected, by all 19
+    /// Monte Carlo draws (p = 0.05), and R the first parameter named as moving in all.
+    #[test]
+    fn the_segment_test_holds_its_level_and_finds_a_moving_parameter() {
+        let m = Model::parse("wn+gm").unwrap();
+        let dt = 0.01;
+        let theta = [4e-5, 1e-6, 0.5];
+        let n = 40_000;
+        let (mut chi2_rejected, mut rejected, mut r_moves) = (0, 0, 0);
+        let mut ps = Vec::new();
+        for seed in 0..200 {
+            let z = simulate_axis(&m, &theta, dt, n, 9100 + seed, 0);
+            let s = test(&m, &theta, &z, dt, 1e-2, 4, false);
+            assert!(s.lr >= 0.0 && s.dof == 9, "seed {seed}: {s:?}");
+            assert!(s.ln_l.iter().sum::<f64>() >= s.pooled_ln_l - 1e-6);
+            // the Monte Carlo test runs exactly where the chi-square law rejects
+            assert_eq!(s.bootstrap.is_some(), s.p_chi2 <= LEVEL);
+            chi2_rejected += usize::from(s.p_chi2 <= LEVEL);
+            rejected += usize::from(!s.stationary());
+            r_moves += usize::from(s.params[0].moves);
+            ps.push(s.p_chi2);
+        }
+        ps.sort_by(f64::total_cmp);
+        println!(
+            "stationary: the chi-square law rejects {chi2_rejected}/200 at 5 %, the test {rejected}; R flagged in {r_moves}; chi-square p quartiles {:.3} {:.3} {:.3}",
+            ps[50], ps[100], ps[150]
+        );
+        assert!(chi2_rejected <= 20 && rejected <= chi2_rejected, "{chi2_rejected}, {rejected} of 200 stationary records rejected");
+        assert!(r_moves <= 20, "R flagged in {r_moves} of 200");
+        let mut first_r = 0;
+        for seed in 0..12 {
+            let mut z = simulate_axis(&m, &theta, dt, n, 9500 + seed, 0);
+            let extra = simulate_axis(&Model::parse("wn+gm").unwrap(), &[0.2 * 4e-5, 1e-14, 0.5], dt, n / 2, 9600 + seed, 1);
+            for (v, e) in z[n / 2..].iter_mut().zip(&extra) {
+                *v += e;
+            }
+            let s = test(&m, &theta, &z, dt, 1e-2, 4, false);
+            assert!(!s.stationary(), "seed {seed}: a drifting record passed: {}", s.words());
+            assert_eq!(s.bootstrap.as_ref().map(|b| (b.ratios.len(), b.p_value)), Some((BOOTSTRAP_DRAWS, 0.05)));
+            first_r += usize::from(s.moving().first().is_some_and(|p| p.name == "R"));
+        }
+        println!("drifting: 12/12 rejected, R named first in {first_r}");
+        assert_eq!(first_r, 12);
+    }
+
+    /// The level where segments do not identify everything: the Monte Carlo model (wn+rw+gm, R
+    /// 4e-5, Q 1e-11, a Gauss-Markov term of 1e-7 (rad/s)^2 at 20 s) on 1e6 readings, 4 segments of 2.5e5,
+    /// on which the random walk and the slow term trade for each other and the likelihood is far from
+    /// quadratic (the regime where the chi-square law is least sure). `MMAE_SEG_RECORDS` records (default
+    /// 100); the test's rejections (the Monte Carlo test deciding where the chi-square law rejects) are
+    /// asserted at most a binomial(100, 0.05) count's mean + 3.2 sd (12). About 6 s a record on 2 cores,
+    /// and up to 19 times that where the Monte Carlo test runs to the end.
+    /// `cargo test --release --lib level_where -- --ignored --nocapture`.
+    #[test]
+    #[ignore = "minutes: run by hand"]
+    fn level_where_the_segments_do_not_identify_everything() {
+        let m = Model::parse("wn+rw+gm").unwrap();
+        let theta = [4e-5, 1e-11, 1e-7, 20.0];
+        let records: u64 = std::env::var("MMAE_SEG_RECORDS").ok().and_then(|v| v.parse().ok()).unwrap_or(100);
+        let (mut chi2_rejected, mut rejected, mut untested) = (0, 0, 0);
+        let mut ps = Vec::new();
+        for seed in 0..records {
+            let z = simulate_axis(&m, &theta, 0.01, 1_000_000, 9700 + seed, 0);
+            let s = test(&m, &theta, &z, 0.01, 1e-2, 4, false);
+            chi2_rejected += usize::from(s.p_chi2 <= LEVEL);
+            rejected += usize::from(!s.stationary());
+            untested += s.params.iter().filter(|p| p.wald.is_none()).count();
+            ps.push(s.p_chi2);
+            println!("record {seed}: LR {:.1} on {}, chi-square p {:.3}, p {:.3}", s.lr, s.dof, s.p_chi2, s.p_value);
+        }
+        ps.sort_by(f64::total_cmp);
+        let q = |f: f64| ps[((ps.len() - 1) as f64 * f) as usize];
+        println!(
+            "the chi-square law rejects {chi2_rejected}/{records} at 5 %, the test {rejected}; chi-square p quartiles {:.3} {:.3} {:.3}; parameters without a Wald test {untested}",
+            q(0.25),
+            q(0.5),
+            q(0.75)
+        );
+        assert!(rejected as f64 <= 0.05 * records as f64 + 3.2 * (0.0475 * records as f64).sqrt(), "{rejected} of {records}");
+    }
+}
