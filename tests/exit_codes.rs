@@ -24,6 +24,13 @@ fn each_failure_class_has_its_exit_code() {
         ("input: missing file", vec!["identify", "/nonexistent/x.csv"], &[], 2, "/nonexistent/x.csv: cannot open"),
         ("usage: a model of white noise alone", vec!["identify", fs, "--model", "wn"], &[], 2, "no component beside the white noise"),
         ("usage: --segments without --model", vec!["identify", fs, "--segments", "4"], &[], 2, "--segments: applies to --model only"),
+        (
+            "input: a composite grid too large",
+            vec!["identify", fs, "--model", "wn+gm", "--model-points", "100000", "--segments", "0"],
+            &[],
+            2,
+            "wn+gm grid 100000^3 (--model-points)",
+        ),
         ("usage: one segment", vec!["identify", fs, "--model", "wn+rw", "--segments", "1"], &[], 2, "1 segment is the whole record"),
         (
             "usage: segments too short",

@@ -58,6 +58,12 @@ pub fn check_named(what: &str, n: u64, backend: Backend, extra: u64) -> Result<(
 
 /// [`check_named`] for a bank whose hypotheses take `each` bytes (on the backend called `label`).
 pub fn check_bytes(what: &str, n: u64, each: u64, label: &str, extra: u64) -> Result<(), BankError> {
+    check_bytes_in(what, n, each, label, extra, 2)
+}
+
+/// [`check_bytes`] for a grid of `dims` parameters: the message's example of a grid that fits has that
+/// many (a composite model's `--model-points` per parameter).
+pub fn check_bytes_in(what: &str, n: u64, each: u64, label: &str, extra: u64, dims: u32) -> Result<(), BankError> {
     let Some(avail) = available_bytes() else { return Ok(()) };
     let budget = (avail as f64 * BUDGET_FRACTION) as u64;
     let need = needed_bytes(n, each, extra);
@@ -65,10 +71,14 @@ pub fn check_bytes(what: &str, n: u64, each: u64, label: &str, extra: u64) -> Re
         return Ok(());
     }
     let fit = largest_fitting(budget, each, extra);
-    let side = (fit as f64).sqrt().floor() as u64;
+    let side = (fit as f64).powf(1.0 / dims.max(1) as f64).floor() as u64;
+    let example = match dims {
+        2 => format!("a {side}x{side} grid"),
+        d => format!("{side} points on each of {d} parameters"),
+    };
     Err(BankError::TooLarge(format!(
         "{what}: {n} hypotheses need {} of memory on the {} backend ({} B each{}), but {} is available ({}% of it usable); \
-         the largest bank that fits has {fit} hypotheses, e.g. a {side}x{side} grid",
+         the largest bank that fits has {fit} hypotheses, e.g. {example}",
         human(need),
         label,
         each,

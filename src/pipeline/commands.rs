@@ -382,8 +382,12 @@ pub fn identify(a: IdentifyArgs) -> Result<()> {
     files_planned.extend(model_files.iter().map(|s| s.as_str()));
     let out = plan_out(&a.output, a.common.force, &files_planned)?;
     let (rec, w, samples, _offset) = load(&a.input)?;
-    if choice.is_some() {
+    if let Some(ch) = &choice {
         super::composite::check_segments(&samples, &model_axes, segments)?;
+        if let Some(p) = a.model_points {
+            let n_valid = samples.iter().filter(|s| s.valid).count();
+            super::composite::check_points(&ch.candidates().0, p, n_valid, a.common.backend)?;
+        }
     }
     let t_load = t0.elapsed().as_secs_f64();
     let id = {

@@ -738,12 +738,13 @@ fn fit_rotated(
             }
         }
         let new: Vec<usize> = (0..cells.len()).filter(|&i| !cache.contains_key(&cells[i])).collect();
-        memory::check_bytes(
+        memory::check_bytes_in(
             &format!("{} grid {shape}", model.name()),
             new.len() as u64,
             cb::fast::BYTES_PER_HYPOTHESIS as u64 + 8 * dim as u64 + 16,
             opt.backend.name(),
             n_valid * 8,
+            dim as u32,
         )?;
         if !new.is_empty() {
             let _scope = Scope::enter(&format!("principal-axes lattice {shape}"));
@@ -987,12 +988,13 @@ pub fn fit_model(model: &Model, z: &[f64], dt: f64, opt: &Options, ml: MlFit, po
     let n_valid = z.iter().filter(|v| v.is_finite()).count() as u64;
     loop {
         let grid = NdGrid::log_spaced(&ranges.iter().map(|(a, b)| (a.exp(), b.exp())).collect::<Vec<_>>(), &vec![points; dim])?;
-        memory::check_bytes(
+        memory::check_bytes_in(
             &format!("{} grid {points}^{dim}", model.name()),
             grid.len() as u64,
             cb::fast::BYTES_PER_HYPOTHESIS as u64 + 16,
             opt.backend.name(),
             n_valid * 8,
+            dim as u32,
         )?;
         let run = {
             let _scope = Scope::enter(&format!("axis-aligned grid, run {}", runs + 1));
@@ -1583,6 +1585,25 @@ pub fn run_axes(
         .collect()
 }
 
+/// `--model-points`: the final axis-aligned grid of each of `models` at `points` per parameter fits in
+/// memory beside `n_valid` readings (the check the bank itself makes, before the ML fits and the ranking
+/// pass rather than after them).
+pub fn check_points(models: &[Model], points: usize, n_valid: usize, backend: Backend) -> std::result::Result<(), crate::bank::BankError> {
+    for m in models {
+        let dim = m.dim() as u32;
+        let n = (points as u64).checked_pow(dim).unwrap_or(u64::MAX);
+        memory::check_bytes_in(
+            &format!("{} grid {points}^{dim} (--model-points)", m.name()),
+            n,
+            cb::fast::BYTES_PER_HYPOTHESIS as u64 + 16,
+            backend.name(),
+            n_valid as u64 * 8,
+            dim,
+        )?;
+    }
+    Ok(())
+}
+
 /// `--segments`: `segments` (0: no test) segments of each of `axes` hold enough readings
 /// ([`super::stationarity::check_segments`]).
 pub fn check_segments(samples: &[Sample], axes: &[usize], segments: usize) -> std::result::Result<(), PipelineError> {
@@ -1792,12 +1813,13 @@ pub fn figures(out: &crate::io::out::OutDir, axes: &[AxisModels], allan: [&Allan
                 })
                 .collect();
             let title = format!(
-                "{} on {} segments, axis {}: LR {:.1} on {} dof, {}: {name}",
+                "{} on {} segments, axis {}: LR {:.1} on {} dof, {}{}: {name}",
                 s.model,
                 s.ranges_s.len(),
                 am.axis(),
                 s.lr,
                 s.dof,
+                if s.bootstrap.is_some() { "Monte Carlo " } else { "" },
                 super::stationarity::Stationarity::p_words(s.p_value)
             );
             files.push(super::report::figure(out, &format!("segments_{}.png", am.axis()), |p| crate::plot::segments(p, &title, &panels))?);

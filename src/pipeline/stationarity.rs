@@ -33,8 +33,10 @@
 //! observed-information sigmas s_k give the Wald statistic sum_k (x_k - xbar)^2 / s_k^2 (xbar their
 //! inverse-variance mean), chi-square with K - 1 degrees of freedom when the parameter stays put; it is
 //! computed where every segment identifies the parameter (a positive-definite information and the ML at
-//! least two sigmas inside the prior). A parameter "moves" when its p-value is below [`LEVEL`] divided
-//! by the number of parameters tested (Bonferroni).
+//! least two sigmas inside the prior). A parameter "moves" when the whole test rejects and its p-value is
+//! below [`LEVEL`] divided by the number of parameters tested (Bonferroni; the Wald statistic runs high
+//! where the likelihood ratio does, so it names what moves in a record found not stationary, and does
+//! not by itself call one so).
 use crate::bank::composite::filter;
 use crate::model::composite::Model;
 use crate::pipeline::composite::{ml_polish, MlFit};
@@ -64,7 +66,7 @@ pub struct SegmentParam {
     pub wald: Option<(f64, usize, f64)>,
     /// Why there is no Wald statistic.
     pub why_not: Option<String>,
-    /// The Wald p-value is below [`LEVEL`] / (parameters tested).
+    /// The whole test rejects and the Wald p-value is below [`LEVEL`] / (parameters tested).
     pub moves: bool,
 }
 
@@ -161,7 +163,7 @@ impl Stationarity {
             "dof": self.dof,
             "p_value": self.p_value,
             "p_chi2": self.p_chi2,
-            "monte_carlo": self.bootstrap.as_ref().map(|b| json!({"ratios": b.ratios, "p_value": b.p_value, "seconds": b.seconds, "seeds_from": BOOTSTRAP_SEED,
+            "monte_carlo": self.bootstrap.as_ref().map(|b| json!({"ratios": b.ratios, "p_value": b.p_value, "seconds": b.seconds, "seeds_from": b.seed,
                 "how": "draws simulated under the pooled fit (same length, same missing readings), stopped at the first ratio that reaches the record's (p = 1 / draws) or after 19 below it (p = 0.05)"})),
             "level": LEVEL,
             "stationary": self.stationary(),
@@ -225,8 +227,15 @@ fn ratio(model: &Model, start: &[f64], z: &[f64], dt: f64, p0: f64, k: usize, la
 
 /// The Monte Carlo test's draws at most ([`Bootstrap`]).
 pub const BOOTSTRAP_DRAWS: usize = 19;
-/// The draws' seed: draw i is simulated with seed `BOOTSTRAP_SEED + i`, so a run repeats.
+/// The draws' seed: draw i of a record is simulated with seed `BOOTSTRAP_SEED ^ h + i`, h the record's
+/// [`fingerprint`], so a run repeats and two records do not share their draws (with one seed for all,
+/// one large draw would decide every record that a Monte Carlo study tests).
 pub const BOOTSTRAP_SEED: u64 = 0x5e6_0000;
+
+/// FNV-1a over the readings' bits (NaN included): the record's fingerprint for its draws' seed.
+pub fn fingerprint(z: &[f64]) -> u64 {
+    z.iter().fold(0xcbf2_9ce4_8422_2325_u64, |h, v| (h ^ v.to_bits()).wrapping_mul(0x0100_0000_01b3))
+}
 
 /// The Monte Carlo test that decides where the chi-square law rejects (a parametric bootstrap; Barnard
 /// 1963, stopped sequentially as Besag and Clifford 1991). Why: the chi-square law is asymptotic, and
@@ -241,6 +250,8 @@ pub struct Bootstrap {
     /// Each draw's likelihood ratio, in order.
     pub ratios: Vec<f64>,
     pub p_value: f64,
+    /// Draw i's seed is `seed + i`.
+    pub seed: u64,
     pub seconds: f64,
 }
 
@@ -260,8 +271,9 @@ pub fn test(model: &Model, start: &[f64], z: &[f64], dt: f64, p0: f64, k: usize,
         let tb = std::time::Instant::now();
         let pb = crate::pipeline::progress::Progress::new(BOOTSTRAP_DRAWS as u64, &format!("{name}: Monte Carlo test"), progress);
         let mut ratios = Vec::new();
+        let seed = BOOTSTRAP_SEED ^ fingerprint(z);
         for i in 0..BOOTSTRAP_DRAWS {
-            let mut y = crate::model::composite::simulate_axis(model, &pooled.theta, dt, z.len(), BOOTSTRAP_SEED + i as u64, 0);
+            let mut y = crate::model::composite::simulate_axis(model, &pooled.theta, dt, z.len(), seed.wrapping_add(i as u64), 0);
             for (v, orig) in y.iter_mut().zip(z) {
                 if !orig.is_finite() {
                     *v = f64::NAN;
@@ -277,7 +289,7 @@ pub fn test(model: &Model, start: &[f64], z: &[f64], dt: f64, p0: f64, k: usize,
         pb.finish();
         let reached = ratios.last().is_some_and(|r| *r >= lr);
         let p_value = if reached { 1.0 / ratios.len() as f64 } else { 1.0 / (BOOTSTRAP_DRAWS + 1) as f64 };
-        Bootstrap { ratios, p_value, seconds: tb.elapsed().as_secs_f64() }
+        Bootstrap { ratios, p_value, seed, seconds: tb.elapsed().as_secs_f64() }
     });
     let p_value = bootstrap.as_ref().map_or(p_chi2, |b| b.p_value);
     let mut out: Vec<SegmentParam> = params
@@ -314,8 +326,10 @@ pub fn test(model: &Model, start: &[f64], z: &[f64], dt: f64, p0: f64, k: usize,
         })
         .collect();
     let tested = out.iter().filter(|p| p.wald.is_some()).count().max(1);
+    // only once the whole test rejects (it guards the family: a parameter is named only where the
+    // record is not stationary as a whole), then Bonferroni over the parameters tested
     for p in &mut out {
-        p.moves = p.wald.is_some_and(|w| w.2 < LEVEL / tested as f64);
+        p.moves = p_value <= LEVEL && p.wald.is_some_and(|w| w.2 < LEVEL / tested as f64);
     }
     Stationarity {
         model: model.clone(),
@@ -355,10 +369,11 @@ mod tests {
     /// The test's level and power, by Monte Carlo. 200 stationary wn+gm records (R 4e-5 (rad/s)^2, a
     /// Gauss-Markov term of 1e-6 (rad/s)^2 and 0.5 s, 4e4 readings at 100 Hz, 4 segments): the chi-square
     /// law at 5 % rejects a binomial(200, 0.05) count, mean 10, sd 3.1, so at most 20 (3.2 sd) is
-    /// asserted, and the test with its Monte Carlo confirmation rejects no more than that; the Wald
-    /// statistic flags R in at most 20. 12 records whose white noise is 1.2 times larger in the second
-    /// half (ln 1.2 = 0.18, about 13 of a segment's sigmas of ln R, 0.014): every one rejected, by all 19
-    /// Monte Carlo draws (p = 0.05), and R the first parameter named as moving in all.
+    /// asserted, and the test with its Monte Carlo confirmation rejects no more than that; R's Wald
+    /// p-value falls below its Bonferroni level 0.05 / 3 in at most 10 (binomial mean 3.3, sd 1.8). 12
+    /// records whose white noise is 1.2 times larger in the second half (ln 1.2 = 0.18, about 13 of a
+    /// segment's sigmas of ln R, 0.014): every one rejected, by all 19 Monte Carlo draws (p = 0.05), and
+    /// R the first parameter named as moving in all.
     #[test]
     fn the_segment_test_holds_its_level_and_finds_a_moving_parameter() {
         let m = Model::parse("wn+gm").unwrap();
@@ -376,16 +391,17 @@ mod tests {
             assert_eq!(s.bootstrap.is_some(), s.p_chi2 <= LEVEL);
             chi2_rejected += usize::from(s.p_chi2 <= LEVEL);
             rejected += usize::from(!s.stationary());
-            r_moves += usize::from(s.params[0].moves);
+            // R's Wald statistic alone at its Bonferroni level (of 3): binomial(200, 0.0167), mean 3.3
+            r_moves += usize::from(s.params[0].wald.is_some_and(|w| w.2 < LEVEL / 3.0));
             ps.push(s.p_chi2);
         }
         ps.sort_by(f64::total_cmp);
         println!(
-            "stationary: the chi-square law rejects {chi2_rejected}/200 at 5 %, the test {rejected}; R flagged in {r_moves}; chi-square p quartiles {:.3} {:.3} {:.3}",
+            "stationary: the chi-square law rejects {chi2_rejected}/200 at 5 %, the test {rejected}; R's Wald p below 0.05 / 3 in {r_moves}; chi-square p quartiles {:.3} {:.3} {:.3}",
             ps[50], ps[100], ps[150]
         );
         assert!(chi2_rejected <= 20 && rejected <= chi2_rejected, "{chi2_rejected}, {rejected} of 200 stationary records rejected");
-        assert!(r_moves <= 20, "R flagged in {r_moves} of 200");
+        assert!(r_moves <= 10, "R's Wald statistic below 0.05 / 3 in {r_moves} of 200");
         let mut first_r = 0;
         for seed in 0..12 {
             let mut z = simulate_axis(&m, &theta, dt, n, 9500 + seed, 0);
