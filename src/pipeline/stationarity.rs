@@ -18,7 +18,8 @@
 //! against a slow Gauss-Markov term on a quarter of the record) the likelihood is far from quadratic and
 //! the ratio can run above the chi-square law: on the Monte Carlo model (wn+rw+gm, 1e6 readings)
 //! it rejected 6 of 100 stationary records at 5 %, its p-values' quartiles 0.13, 0.41 and 0.68 against
-//! a uniform law's 0.25, 0.5 and 0.75 (the ignored test below). So where the chi-square law rejects, a Monte Carlo
+//! a uniform law's 0.25, 0.5 and 0.75, and the test with its Monte Carlo confirmation 3 (the ignored
+//! test below). So where the chi-square law rejects, a Monte Carlo
 //! test ([`Bootstrap`]: records simulated under the pooled fit, their ratios computed as the record's)
 //! decides; where it does not, the record is not rejected (the Monte Carlo test would cost up to 19
 //! refits, and a law that runs high errs towards rejecting). The level is [`LEVEL`]; the tests in this
