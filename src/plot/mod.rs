@@ -649,7 +649,7 @@ pub fn segments(path: &Path, title: &str, panels: &[SegmentPanel]) -> Result<(),
             }
         }
         foot.draw(&PathElement::new(vec![(10, 10), (28, 10)], FIXED.stroke_width(2))).map_err(err(path))?;
-        foot.draw(&Text::new(format!("one value for all; dots: each segment's ML, 95 %; {}", panel.note), (32, 3), ("sans-serif", 12)))
+        foot.draw(&Text::new(format!("all segments; dots: each one's ML, 95 %; {}", panel.note), (32, 3), ("sans-serif", 12)))
             .map_err(err(path))?;
     }
     whole.present().map_err(err(path))?;
