@@ -564,7 +564,7 @@ fn identify_model_writes_its_outputs_and_refuses_bad_options() {
         assert_eq!((st["model"].as_str(), st["segments"].as_u64(), st["dof"].as_u64()), (Some("wn+gm"), Some(4), Some(9)), "{st}");
         let p = st["p_value"].as_f64().unwrap();
         assert!(st["likelihood_ratio"].as_f64().unwrap() >= 0.0 && (0.0..=1.0).contains(&p));
-        assert_eq!(st["stationary"].as_bool(), Some(p >= 0.05));
+        assert_eq!(st["stationary"].as_bool(), Some(p > 0.05));
         assert_eq!(st["params"].as_array().unwrap().len(), 3);
         assert!((st["ranges_s"][3][1].as_f64().unwrap() - 300.0).abs() < 0.02, "{st}");
     }

@@ -71,10 +71,12 @@ pub fn check_bytes_in(what: &str, n: u64, each: u64, label: &str, extra: u64, di
         return Ok(());
     }
     let fit = largest_fitting(budget, each, extra);
-    let side = (fit as f64).powf(1.0 / dims.max(1) as f64).floor() as u64;
     let example = match dims {
-        2 => format!("a {side}x{side} grid"),
-        d => format!("{side} points on each of {d} parameters"),
+        2 => {
+            let side = (fit as f64).sqrt().floor() as u64;
+            format!("a {side}x{side} grid")
+        }
+        d => format!("{} points on each of {d} parameters", (fit as f64).powf(1.0 / d.max(1) as f64).floor() as u64),
     };
     Err(BankError::TooLarge(format!(
         "{what}: {n} hypotheses need {} of memory on the {} backend ({} B each{}), but {} is available ({}% of it usable); \

@@ -991,7 +991,7 @@ pub fn fit_model(model: &Model, z: &[f64], dt: f64, opt: &Options, ml: MlFit, po
         memory::check_bytes_in(
             &format!("{} grid {points}^{dim}", model.name()),
             grid.len() as u64,
-            cb::fast::BYTES_PER_HYPOTHESIS as u64 + 16,
+            GRID_BYTES_PER_HYPOTHESIS,
             opt.backend.name(),
             n_valid * 8,
             dim as u32,
@@ -1585,6 +1585,10 @@ pub fn run_axes(
         .collect()
 }
 
+/// Host bytes per hypothesis of an axis-aligned grid's bank: the fast engine's tile state and the
+/// 16-byte result ([`fit_model`]'s memory check and [`check_points`]' early one).
+const GRID_BYTES_PER_HYPOTHESIS: u64 = cb::fast::BYTES_PER_HYPOTHESIS as u64 + 16;
+
 /// `--model-points`: the final axis-aligned grid of each of `models` at `points` per parameter fits in
 /// memory beside `n_valid` readings (the check the bank itself makes, before the ML fits and the ranking
 /// pass rather than after them).
@@ -1595,7 +1599,7 @@ pub fn check_points(models: &[Model], points: usize, n_valid: usize, backend: Ba
         memory::check_bytes_in(
             &format!("{} grid {points}^{dim} (--model-points)", m.name()),
             n,
-            cb::fast::BYTES_PER_HYPOTHESIS as u64 + 16,
+            GRID_BYTES_PER_HYPOTHESIS,
             backend.name(),
             n_valid as u64 * 8,
             dim,
@@ -1804,11 +1808,11 @@ pub fn figures(out: &crate::io::out::OutDir, axes: &[AxisModels], allan: [&Allan
                     lo: p.ml.iter().zip(&p.ln_sd).map(|(v, sd)| v * (-1.96 * sd).exp()).collect(),
                     hi: p.ml.iter().zip(&p.ln_sd).map(|(v, sd)| v * (1.96 * sd).exp()).collect(),
                     pooled: p.pooled,
-                    note: match (p.wald, &p.why_not) {
-                        (Some(w), _) => {
+                    note: match p.wald {
+                        Some(w) => {
                             format!("Wald {}{}", super::stationarity::Stationarity::p_words(w.2), if p.moves { " (moves)" } else { "" })
                         }
-                        (None, _) => "not tested (a segment does not identify it)".into(),
+                        None => "not tested (a segment does not identify it)".into(),
                     },
                 })
                 .collect();

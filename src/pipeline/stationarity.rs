@@ -122,7 +122,7 @@ impl Stationarity {
         let span = self.ranges_s.first().map_or(0.0, |r| r.1 - r.0);
         let law = match &self.bootstrap {
             None => Self::p_words(self.p_value),
-            Some(b) if b.ratios.last().is_some_and(|r| *r >= self.lr) => format!(
+            Some(b) if b.reached(self.lr) => format!(
                 "chi-square {}, but Monte Carlo draw {} of the pooled fit reaches it: p {:.2}",
                 Self::p_words(self.p_chi2),
                 b.ratios.len(),
@@ -256,6 +256,22 @@ pub struct Bootstrap {
     pub seconds: f64,
 }
 
+impl Bootstrap {
+    /// The test from its draws' `ratios` against the record's `lr`: p = 1 / draws where the last one
+    /// reached it, else 1 / ([`BOOTSTRAP_DRAWS`] + 1).
+    fn from_draws(ratios: Vec<f64>, lr: f64, seed: u64, seconds: f64) -> Bootstrap {
+        let mut b = Bootstrap { ratios, p_value: 1.0 / (BOOTSTRAP_DRAWS + 1) as f64, seed, seconds };
+        if b.reached(lr) {
+            b.p_value = 1.0 / b.ratios.len() as f64;
+        }
+        b
+    }
+    /// Its last draw's ratio reached the record's `lr` (the test stopped there).
+    pub fn reached(&self, lr: f64) -> bool {
+        self.ratios.last().is_some_and(|r| *r >= lr)
+    }
+}
+
 /// The segment test of `model` on the readings `z` (interval `dt` [s], NaN = missing, turn-on bias prior
 /// variance `p0`), in `k` segments ([`check_segments`] must pass), the pooled fit started from `start`
 /// (natural units: the whole record's ML) and each segment's fit from the pooled optimum; where the
@@ -288,9 +304,7 @@ pub fn test(model: &Model, start: &[f64], z: &[f64], dt: f64, p0: f64, k: usize,
             }
         }
         pb.finish();
-        let reached = ratios.last().is_some_and(|r| *r >= lr);
-        let p_value = if reached { 1.0 / ratios.len() as f64 } else { 1.0 / (BOOTSTRAP_DRAWS + 1) as f64 };
-        Bootstrap { ratios, p_value, seed, seconds: tb.elapsed().as_secs_f64() }
+        Bootstrap::from_draws(ratios, lr, seed, tb.elapsed().as_secs_f64())
     });
     let p_value = bootstrap.as_ref().map_or(p_chi2, |b| b.p_value);
     let mut out: Vec<SegmentParam> = params

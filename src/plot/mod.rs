@@ -478,19 +478,28 @@ pub struct PairPanel {
     pub p: Vec<f64>,
 }
 
-/// A model's posterior: one panel per parameter (probability per grid cell against log10 of the value;
-/// marks as vertical lines, named under the panel), and the pair plot of the two most correlated
-/// parameters (log10 posterior, 6 decades) in the last panel.
-pub fn marginals(path: &Path, title: &str, panels: &[MarginalPanel], pair: Option<&PairPanel>) -> Result<(), PlotError> {
+/// A bitmap figure's drawing area.
+type Area<'a> = DrawingArea<BitMapBackend<'a>, plotters::coord::Shift>;
+
+/// A [`MARGINALS_PX`] figure with `title` (at `font` px) over a grid of `cells` panels, three to a row
+/// ([`marginals`], [`segments`]): the whole area (to present) and the panels' areas.
+fn titled_panels<'a>(path: &'a Path, title: &str, font: u32, cells: usize) -> Result<(Area<'a>, Vec<Area<'a>>), PlotError> {
     ensure_font();
     let whole = BitMapBackend::new(path, MARGINALS_PX).into_drawing_area();
     whole.fill(&WHITE).map_err(err(path))?;
     let (head, body) = whole.split_vertically(40);
-    head.draw(&Text::new(title.to_string(), (12, 8), ("sans-serif", 22))).map_err(err(path))?;
-    let cells = panels.len() + usize::from(pair.is_some());
+    head.draw(&Text::new(title.to_string(), (12, 8), ("sans-serif", font))).map_err(err(path))?;
     let cols = cells.clamp(1, 3);
     let rows = cells.div_ceil(cols).max(1);
     let areas = body.split_evenly((rows, cols));
+    Ok((whole, areas))
+}
+
+/// A model's posterior: one panel per parameter (probability per grid cell against log10 of the value;
+/// marks as vertical lines, named under the panel), and the pair plot of the two most correlated
+/// parameters (log10 posterior, 6 decades) in the last panel.
+pub fn marginals(path: &Path, title: &str, panels: &[MarginalPanel], pair: Option<&PairPanel>) -> Result<(), PlotError> {
+    let (whole, areas) = titled_panels(path, title, 22, panels.len() + usize::from(pair.is_some()))?;
     let l = |v: f64| v.log10();
     for (panel, area) in panels.iter().zip(&areas) {
         let (plot_area, foot) = area.split_vertically(area.dim_in_pixel().1 as i32 - 22);
@@ -587,14 +596,7 @@ pub struct SegmentPanel {
 /// A segment test: one panel per parameter, log10 of each segment's value with its interval against the
 /// segment's middle time, the pooled value as a horizontal line.
 pub fn segments(path: &Path, title: &str, panels: &[SegmentPanel]) -> Result<(), PlotError> {
-    ensure_font();
-    let whole = BitMapBackend::new(path, MARGINALS_PX).into_drawing_area();
-    whole.fill(&WHITE).map_err(err(path))?;
-    let (head, body) = whole.split_vertically(40);
-    head.draw(&Text::new(title.to_string(), (12, 8), ("sans-serif", 20))).map_err(err(path))?;
-    let cols = panels.len().clamp(1, 3);
-    let rows = panels.len().div_ceil(cols).max(1);
-    let areas = body.split_evenly((rows, cols));
+    let (whole, areas) = titled_panels(path, title, 20, panels.len())?;
     let l = |v: f64| v.log10();
     for (panel, area) in panels.iter().zip(&areas) {
         let (plot_area, foot) = area.split_vertically(area.dim_in_pixel().1 as i32 - 22);
