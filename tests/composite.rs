@@ -567,6 +567,14 @@ fn identify_model_writes_its_outputs_and_refuses_bad_options() {
         assert_eq!(st["stationary"].as_bool(), Some(p > 0.05));
         assert_eq!(st["params"].as_array().unwrap().len(), 3);
         assert!((st["ranges_s"][3][1].as_f64().unwrap() - 300.0).abs() < 0.02, "{st}");
+        // the piecewise model's Allan check: the same taus as the whole-record model's, and on this
+        // stationary record the same Allan deviation at 0.01 s (set by R there: each quarter's ML R is
+        // uncertain by about sqrt(2 / 7500) = 1.6 %, its Allan deviation by half that)
+        let (pw, whole) = (&st["piecewise_allan_check"], &c["allan_check"]);
+        assert_eq!(pw["checked_taus"], whole["checked_taus"], "{pw}");
+        let (a0, b0) = (pw["adev_mean_rad_s"][0].as_f64().unwrap(), whole["adev_mean_rad_s"][0].as_f64().unwrap());
+        assert!((a0 / b0 - 1.0).abs() < 0.02, "piecewise {a0} against the whole record's {b0}");
+        assert_eq!(pw["adev_lo_rad_s"].as_array().unwrap().len(), whole["adev_lo_rad_s"].as_array().unwrap().len());
     }
     for f in mmae::pipeline::composite::figure_files() {
         // a whole PNG of the stated size

@@ -1452,9 +1452,14 @@ pub fn fit_json(f: &ModelFit, probability: f64, check: Option<&AllanCheck>) -> V
             "earlier_passes": f.earlier.iter().map(|e| json!({"layout": e.layout, "rotated": e.rotated, "hypotheses": e.hypotheses, "ln_evidence": e.ln_evidence})).collect::<Vec<_>>()},
         "engine": f.engine,
         "bank_seconds": f.bank_seconds,
-        "allan_check": check.map(|c| json!({"passes": c.passes(), "checked_taus": c.band.checked, "confidence": c.band.confidence, "band_outside_taus_s": c.band.outside, "mean_outside_taus_s": c.band.mean_outside,
-            "passes_simultaneous": c.passes_simultaneous(), "simultaneous_per_tau_confidence": c.band.per_tau_simultaneous(), "band_outside_simultaneous_taus_s": c.band.outside_simultaneous, "range_s": [ALLAN_CHECK_S.0, ALLAN_CHECK_S.1], "words": c.words(), "adev_mean_rad_s": c.mean, "adev_lo_rad_s": c.lo, "adev_hi_rad_s": c.hi})),
+        "allan_check": check.map(|c| check_json(c, "the posterior's Allan deviation: mean and 95 % credible band over the grid")),
     })
+}
+
+/// An Allan check in summary.json; `what` says whose Allan deviation it is.
+fn check_json(c: &AllanCheck, what: &str) -> Value {
+    json!({"of": what, "passes": c.passes(), "checked_taus": c.band.checked, "confidence": c.band.confidence, "band_outside_taus_s": c.band.outside, "mean_outside_taus_s": c.band.mean_outside,
+        "passes_simultaneous": c.passes_simultaneous(), "simultaneous_per_tau_confidence": c.band.per_tau_simultaneous(), "band_outside_simultaneous_taus_s": c.band.outside_simultaneous, "range_s": [ALLAN_CHECK_S.0, ALLAN_CHECK_S.1], "words": c.words(), "adev_mean_rad_s": c.mean, "adev_lo_rad_s": c.lo, "adev_hi_rad_s": c.hi})
 }
 
 /// A parameter's value in words: mean +- std (95 % interval), or its bound when not identified; where
@@ -1529,6 +1534,9 @@ pub struct AxisModels {
     pub checks: Vec<Option<AllanCheck>>,
     /// The chosen model's segment test ([`super::stationarity`]), unless `--segments 0`.
     pub segments: Option<super::stationarity::Stationarity>,
+    /// Where the segment test ran, the Allan check of the piecewise model, one parameter set per segment
+    /// ([`super::stationarity::Stationarity::allan_check`]).
+    pub piecewise: Option<AllanCheck>,
 }
 
 impl AxisModels {
@@ -1580,7 +1588,8 @@ pub fn run_axes(
             let chosen = &selection.candidates[selection.chosen];
             let segments =
                 (segments > 0).then(|| super::stationarity::test(&chosen.model, &chosen.ml.theta, &z, dt, opt.p0, segments, opt.progress));
-            Ok(AxisModels { index: a, selection, checks, segments })
+            let piecewise = segments.as_ref().map(|s| s.allan_check(allan[a], z.len(), dt));
+            Ok(AxisModels { index: a, selection, checks, segments, piecewise })
         })
         .collect()
 }
@@ -1636,7 +1645,7 @@ pub fn warnings(axes: &[AxisModels]) -> Vec<String> {
                     s.ranges_s.len(),
                     super::stationarity::Stationarity::p_words(s.p_value),
                     if names.is_empty() { String::new() } else { format!("; moving: {}", names.join(", ")) }
-                )
+                ) + &am.piecewise.as_ref().map_or(String::new(), |c| format!("; one parameter set per segment: {}", c.words()))
             })
         })
         .collect()
@@ -1653,7 +1662,11 @@ pub fn json_axes(choice: &ModelChoice, axes: &[AxisModels]) -> Value {
                 "axis": am.axis(),
                 "chosen": sel.candidates[sel.chosen].model.name(),
                 "highest_evidence": sel.candidates[sel.evidence_best].model.name(),
-                "stationarity": am.segments.as_ref().map(|s| s.json()),
+                "stationarity": am.segments.as_ref().map(|s| {
+                    let mut j = s.json();
+                    j["piecewise_allan_check"] = am.piecewise.as_ref().map_or(Value::Null, |c| check_json(c, "the Allan deviation of one parameter set per segment (each segment's ML fit, a band of draws from its covariance), the segments weighted by the estimator's windows"));
+                    j
+                }),
                 "candidates": sel.candidates.iter().zip(&am.checks).map(|(c, chk)| match &c.fit {
                     Some(f) => fit_json(f, c.probability, chk.as_ref()),
                     None => json!({"model": c.model.name(), "skipped": true, "ml": {"ln_l": c.ml.ln_l, "theta": c.ml.theta},
@@ -1684,6 +1697,9 @@ pub fn rows(axes: &[AxisModels]) -> Vec<(String, String)> {
         }
         if let Some(s) = &am.segments {
             rows.push(("  segment test".into(), s.words()));
+        }
+        if let Some(c) = &am.piecewise {
+            rows.push(("  Allan, per segment".into(), format!("one parameter set per segment: {}", c.words())));
         }
         let others: Vec<String> = sel
             .candidates
@@ -1727,6 +1743,8 @@ const COLOURS: [plotters::style::RGBColor; 12] = [
     plotters::style::RGBColor(0, 0, 128),
     plotters::style::RGBColor(128, 128, 0),
 ];
+/// The piecewise model's band in the model figures (magenta: neither a candidate's colour nor the data's black).
+const PIECEWISE_COLOUR: plotters::style::RGBColor = plotters::style::RGBColor(190, 0, 190);
 const _: () = assert!(COLOURS.len() >= crate::model::composite::CATALOGUE.len(), "a colour per catalogue member");
 
 /// The files of the model figures for each axis.
@@ -1762,6 +1780,14 @@ pub fn figures(out: &crate::io::out::OutDir, axes: &[AxisModels], allan: [&Allan
                 color: Some(COLOURS[slot % COLOURS.len()]),
                 wide: i == sel.chosen,
             })
+            .chain(am.piecewise.as_ref().zip(am.segments.as_ref()).map(|(k, s)| crate::plot::ModelBand {
+                name: format!("one fit per segment ({})", s.ranges_s.len()),
+                mean: k.mean.iter().map(|v| v * deg_h).collect(),
+                lo: k.lo.iter().map(|v| v * deg_h).collect(),
+                hi: k.hi.iter().map(|v| v * deg_h).collect(),
+                color: Some(PIECEWISE_COLOUR),
+                wide: false,
+            }))
             .collect();
         let curve = crate::plot::AllanCurve {
             name: format!("{} (data, 95% CI)", am.axis()),

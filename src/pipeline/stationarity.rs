@@ -38,9 +38,28 @@
 //! below [`LEVEL`] divided by the number of parameters tested (Bonferroni; the Wald statistic runs high
 //! where the likelihood ratio does, so it names what moves in a record found not stationary, and does
 //! not by itself call one so).
+//!
+//! **The piecewise Allan check.** Where the test rejects, the question the Allan check leaves is whether
+//! the drift explains the chosen model's misses. [`Stationarity::allan_check`] answers it: the Allan
+//! deviation of a record made of the K segments, each its own stationary process with its own ML
+//! parameters, against the data's intervals, the same check ([`allan::band_check`]) as every candidate's.
+//! The overlapping estimator averages (ybar_2 - ybar_1)^2 / 2 over windows of 2m readings, so its
+//! expectation is the windows' mean of each window's own; a window inside segment k has model k's Allan
+//! variance, and each window is given to the segment that holds its midpoint ([`window_weights`]):
+//!
+//!   AVAR(m) = sum_k w_k(m) AVAR_k(m),   w_k(m) = (windows whose midpoint lies in segment k) / (n - 2m + 1),
+//!
+//! exact for windows wholly inside a segment, and for white noise, whose windows' expectations are linear
+//! in the readings' variances, to within one reading's share per end segment (the test
+//! `the_piecewise_allan_variance_is_the_records`). A window that straddles a boundary sees a state carried
+//! across it, which this mixture does not model: at tau near the segments' length (2500 s of the
+//! ADIS16405 record's quarters) the mixture is an approximation. The band: [`PIECEWISE_DRAWS`] draws of
+//! each segment's ln theta from its ML fit's Gaussian (the inverse observed information; the ML point
+//! where that is not positive definite), clipped to the prior, their 2.5 and 97.5 % quantiles.
 use crate::bank::composite::filter;
 use crate::model::composite::Model;
-use crate::pipeline::composite::{ml_polish, MlFit};
+use crate::pipeline::composite::{ml_polish, AllanCheck, MlFit, ALLAN_CHECK_S};
+use crate::stats::allan::{self, composite_avar, AllanAxis};
 use crate::stats::special::chi2_sf;
 use serde_json::{json, Value};
 
@@ -90,6 +109,8 @@ pub struct Stationarity {
     /// The test's p-value: the Monte Carlo test's where it ran, else the chi-square law's.
     pub p_value: f64,
     pub params: Vec<SegmentParam>,
+    /// Each segment's ML fit (natural units; the piecewise Allan check draws from its covariance).
+    pub fits: Vec<MlFit>,
     pub passes: usize,
     pub seconds: f64,
 }
@@ -346,6 +367,7 @@ pub fn test(model: &Model, start: &[f64], z: &[f64], dt: f64, p0: f64, k: usize,
     for p in &mut out {
         p.moves = p_value <= LEVEL && p.wald.is_some_and(|w| w.2 < LEVEL / tested as f64);
     }
+    let passes = pooled.passes * k + fits.iter().map(|f| f.passes).sum::<usize>();
     Stationarity {
         model: model.clone(),
         ranges_s: bounds(z.len(), k).into_iter().map(|(a, b)| (a as f64 * dt, b as f64 * dt)).collect(),
@@ -357,9 +379,85 @@ pub fn test(model: &Model, start: &[f64], z: &[f64], dt: f64, p0: f64, k: usize,
         bootstrap,
         p_value,
         params: out,
-        passes: pooled.passes * k + fits.iter().map(|f| f.passes).sum::<usize>(),
+        fits,
+        passes,
         seconds: t0.elapsed().as_secs_f64(),
     }
+}
+
+/// Draws of each segment's parameters for the piecewise Allan band ([`Stationarity::allan_check`]).
+pub const PIECEWISE_DRAWS: usize = 400;
+/// Their seed (stream = segment).
+pub const PIECEWISE_SEED: u64 = 0x9ec_e815e;
+
+/// The share of the overlapping Allan estimator's windows of 2 `m` readings, in a record of `n`, whose
+/// midpoint (the boundary between its two averages) lies in each of `k` segments ([`bounds`]); they sum
+/// to 1 where the record holds a window (n >= 2 m).
+pub fn window_weights(n: usize, k: usize, m: usize) -> Vec<f64> {
+    let windows = (n + 1).saturating_sub(2 * m);
+    bounds(n, k)
+        .into_iter()
+        .map(|(a, b)| {
+            // window j = 0 ..= n - 2m has its midpoint at j + m
+            let (lo, hi) = (a.max(m), b.min(m + windows));
+            hi.saturating_sub(lo) as f64 / windows.max(1) as f64
+        })
+        .collect()
+}
+
+/// The Allan variance [(rad/s)^2] at factor `m` of an `n`-reading record whose `thetas.len()` equal
+/// segments each follow `model` with its own parameters (natural units): the window-weighted mean of the
+/// segments' ([module docs](self), "The piecewise Allan check").
+pub fn piecewise_avar(model: &Model, thetas: &[Vec<f64>], n: usize, dt: f64, m: usize) -> f64 {
+    window_weights(n, thetas.len(), m).iter().zip(thetas).map(|(w, t)| w * composite_avar(model, t, dt, m)).sum()
+}
+
+impl Stationarity {
+    /// The piecewise model's Allan deviation (one parameter set per segment, each segment's ML with a
+    /// band from its fit's covariance) against the data's intervals, on a record of `n` readings at `dt`
+    /// [s] ([module docs](self), "The piecewise Allan check").
+    pub fn allan_check(&self, data: &AllanAxis, n: usize, dt: f64) -> AllanCheck {
+        piecewise_check(&self.model, &self.fits, data, n, dt)
+    }
+}
+
+/// [`Stationarity::allan_check`] of `model` with one ML fit per segment (`fits`, in order).
+pub fn piecewise_check(model: &Model, fits: &[MlFit], data: &AllanAxis, n: usize, dt: f64) -> AllanCheck {
+    use rand_distr::{Distribution, StandardNormal};
+    let params = model.params(dt);
+    let dim = params.len();
+    // each segment's draws of theta: ln theta ~ N(ML, inverse observed information), clipped to the prior
+    let draws: Vec<Vec<Vec<f64>>> = fits
+        .iter()
+        .enumerate()
+        .map(|(k, f)| {
+            let chol = f.ln_cov.as_ref().and_then(|c| nalgebra::DMatrix::from_fn(dim, dim, |i, j| c[i][j]).cholesky()).map(|c| c.l());
+            let mut g = crate::model::simulate::rng(PIECEWISE_SEED, k as u64);
+            (0..PIECEWISE_DRAWS)
+                .map(|_| {
+                    let xi = nalgebra::DVector::from_fn(dim, |_, _| StandardNormal.sample(&mut g));
+                    let shift = chol.as_ref().map_or(nalgebra::DVector::zeros(dim), |l| l * xi);
+                    (0..dim).map(|d| (f.theta[d].ln() + shift[d]).exp().clamp(params[d].prior.0, params[d].prior.1)).collect()
+                })
+                .collect()
+        })
+        .collect();
+    let w = 1.0 / PIECEWISE_DRAWS as f64;
+    let (mut mean, mut lo, mut hi) = (Vec::new(), Vec::new(), Vec::new());
+    for &m in &data.m {
+        let v: Vec<(f64, f64)> = (0..PIECEWISE_DRAWS)
+            .map(|i| {
+                let thetas: Vec<Vec<f64>> = draws.iter().map(|d| d[i].clone()).collect();
+                (piecewise_avar(model, &thetas, n, dt, m).sqrt(), w)
+            })
+            .collect();
+        let (mu, l, h) = allan::weighted_band(v, 0.025, 0.975);
+        mean.push(mu);
+        lo.push(l);
+        hi.push(h);
+    }
+    let band = allan::band_check(data, &mean, &lo, &hi, ALLAN_CHECK_S);
+    AllanCheck { mean, lo, hi, band }
 }
 
 #[cfg(test)]
@@ -379,6 +477,58 @@ mod tests {
             *v = f64::NAN;
         }
         assert!(check_segments(&z, 4).unwrap_err().contains("segment 4 of 4 holds 500"));
+    }
+
+    /// The piecewise Allan variance against the records': 200 records of 2e4 readings in 4 segments, each
+    /// segment white noise plus a short Gauss-Markov term (tau 0.1 s, 10 readings) of its own, simulated
+    /// independently and joined. At each factor the records' mean overlapping Allan variance is the
+    /// estimator's expectation to within its standard error (the records' spread / sqrt 200); asserted
+    /// within 4 standard errors at m = 1 .. 4000. The end segments' R is 16x the middle ones', so at m = 4000
+    /// (end-segment share 0.083, not 0.25) the equal-weight mixture is off by many standard errors, which
+    /// the test also asserts: a wrong weighting fails it. And with one theta for all, the mixture is the
+    /// stationary model's.
+    #[test]
+    fn the_piecewise_allan_variance_is_the_records() {
+        let m = Model::parse("wn+gm").unwrap();
+        let dt = 0.01;
+        let n = 20_000;
+        let thetas: Vec<Vec<f64>> = vec![vec![1.6e-4, 2e-6, 0.1], vec![1e-5, 1e-6, 0.1], vec![1e-5, 4e-6, 0.1], vec![1.6e-4, 1e-6, 0.1]];
+        let ms = [1usize, 10, 100, 1000, 4000];
+        for &mm in &ms {
+            let w = window_weights(n, 4, mm);
+            assert!((w.iter().sum::<f64>() - 1.0).abs() < 1e-12, "m {mm}: {w:?}");
+            let same = piecewise_avar(&m, &vec![thetas[0].clone(); 4], n, dt, mm);
+            assert!((same / composite_avar(&m, &thetas[0], dt, mm) - 1.0).abs() < 1e-12);
+        }
+        let records = 200;
+        let mut est = vec![Vec::new(); ms.len()];
+        for r in 0..records {
+            let z: Vec<f64> = bounds(n, 4)
+                .into_iter()
+                .zip(&thetas)
+                .enumerate()
+                .flat_map(|(k, ((a, b), t))| simulate_axis(&m, t, dt, b - a, 7300 + r, k as u64))
+                .collect();
+            let c = allan::CumSum::of(&z).c;
+            for (e, &mm) in est.iter_mut().zip(&ms) {
+                e.push(allan::oavar_from_cumsum(&c, mm));
+            }
+        }
+        for (e, &mm) in est.iter().zip(&ms) {
+            let mean = e.iter().sum::<f64>() / records as f64;
+            let se = (e.iter().map(|v| (v - mean).powi(2)).sum::<f64>() / (records - 1) as f64 / records as f64).sqrt();
+            let want = piecewise_avar(&m, &thetas, n, dt, mm);
+            let equal: f64 = thetas.iter().map(|t| 0.25 * composite_avar(&m, t, dt, mm)).sum();
+            println!(
+                "m {mm}: records {mean:.4e} +- {se:.1e}, piecewise {want:.4e} ({:+.1} se), equal weights {equal:.4e} ({:+.1} se)",
+                (mean - want) / se,
+                (mean - equal) / se
+            );
+            assert!((mean - want).abs() < 4.0 * se, "m {mm}: {mean:.4e} +- {se:.1e} against {want:.4e}");
+            if mm == 4000 {
+                assert!((mean - equal).abs() > 8.0 * se, "the equal-weight mixture should be far off at m = 4000");
+            }
+        }
     }
 
     /// The test's level and power, by Monte Carlo. 200 stationary wn+gm records (R 4e-5 (rad/s)^2, a
