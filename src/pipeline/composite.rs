@@ -449,7 +449,11 @@ impl ModelFit {
     /// it the evidence decides: on the ADIS16405 record every composite model has a parameter at a
     /// prior bound and is still ahead of the paper's by 1.4e4 nats.
     pub fn all_identified(&self) -> bool {
-        self.params.iter().all(|p| p.identified == Identified::Yes)
+        self.unidentified() == 0
+    }
+    /// How many parameters the record does not identify (each not [`Identified::Yes`]).
+    pub fn unidentified(&self) -> usize {
+        self.params.iter().filter(|p| p.identified != Identified::Yes).count()
     }
 }
 
@@ -1148,8 +1152,8 @@ pub struct Candidate {
 pub struct Selection {
     pub candidates: Vec<Candidate>,
     /// Index of the chosen candidate: the given model, or with `auto`, among the models whose evidence
-    /// is within [`STRONG_EVIDENCE`] of the best, the fully identified ones first
-    /// ([`ModelFit::all_identified`]), then the highest evidence.
+    /// is within [`STRONG_EVIDENCE`] of the best, the fewest unidentified parameters first
+    /// ([`ModelFit::unidentified`]; the fully identified ones, then the others), then the highest evidence.
     pub chosen: usize,
     /// Index of the highest-evidence candidate.
     pub evidence_best: usize,
@@ -1298,16 +1302,18 @@ pub fn select(models: &[Model], forced: Option<&Model>, z: &[f64], dt: f64, opt:
     };
     let evidence_best = by_evidence(&|_| true).expect("at least one model was run");
     let best_z = cands[evidence_best].fit.as_ref().map_or(f64::NEG_INFINITY, |f| f.ln_evidence);
-    // among the models within a Bayes factor of 20 of the best (Kass and Raftery's "strong"): the fully
-    // identified ones first, then the highest evidence (no extra preference for fewer parameters: the
-    // evidence already carries the Occam factor)
+    // among the models within a Bayes factor of 20 of the best (Kass and Raftery's "strong"): the fewest
+    // unidentified parameters first (the fully identified ones, then, where no model in the window is,
+    // the one that leaves the fewest parameters to the prior: on white noise the paper's model with its
+    // walk bounded, not a five-parameter model of unseen components), then the highest evidence (no
+    // extra preference for fewer parameters among identified models: the evidence carries the Occam factor)
     let chosen = match forced {
         Some(m) => cands.iter().position(|c| &c.model == m).expect("the forced model is a candidate"),
         None => (0..cands.len())
             .filter(|&i| cands[i].fit.as_ref().is_some_and(|f| f.ln_evidence >= best_z - STRONG_EVIDENCE))
             .min_by(|&i, &j| {
                 let (a, b) = (cands[i].fit.as_ref().unwrap(), cands[j].fit.as_ref().unwrap());
-                (!a.all_identified()).cmp(&!b.all_identified()).then(b.ln_evidence.total_cmp(&a.ln_evidence))
+                a.unidentified().cmp(&b.unidentified()).then(b.ln_evidence.total_cmp(&a.ln_evidence))
             })
             .unwrap_or(evidence_best),
     };
@@ -1655,7 +1661,7 @@ pub fn warnings(axes: &[AxisModels]) -> Vec<String> {
 pub fn json_axes(choice: &ModelChoice, axes: &[AxisModels]) -> Value {
     json!({
         "option": choice.name(),
-        "selection": "equal model priors; among the models within ln 20 of the highest evidence ln Z, the fully identified ones first, then the highest ln Z; a model whose maximum likelihood is below the best ln Z is not run (its probability is an upper bound)",
+        "selection": "equal model priors; among the models within ln 20 of the highest evidence ln Z, the fewest unidentified parameters first (the fully identified ones, then the others), then the highest ln Z; a model whose maximum likelihood is below the best ln Z is not run (its probability is an upper bound)",
         "axes": axes.iter().map(|am| {
             let sel = &am.selection;
             json!({
@@ -1958,6 +1964,43 @@ mod tests {
         let own = ml_fit(&truth, &z, dt, 1e-2, false);
         eprintln!("forced ML {:.4}, wn+gm+gm's own {:.4}", c.ml.ln_l, own.ln_l);
         assert!(c.ml.ln_l >= own.ln_l - 0.05, "forced ML {} below the nested model's {}", c.ml.ln_l, own.ln_l);
+    }
+
+    /// White noise alone, which no catalogue member nests without a component the record cannot see:
+    /// every candidate leaves a parameter unidentified, their evidences tie within ln 20 (each extra
+    /// component's Occam factor is its prior's share where it is harmless, which the data do not decide),
+    /// and the choice falls to the fewest unidentified parameters: the paper's model, its walk bounded
+    /// above. Two records of 2e4 readings (R 2.5e-5 (rad/s)^2) against wn+rw, wn+gm, wn+rw+gm, wn+gm+gm; before
+    /// this rule (the fully identified first, then the highest evidence) the first chose wn+gm+gm.
+    #[test]
+    fn on_white_noise_the_fewest_unidentified_parameters_are_chosen() {
+        let dt = 0.01;
+        let opt = Options { backend: Backend::Cpu, p0: 1e-2, points: None, progress: false };
+        let models: Vec<Model> = ["wn+rw", "wn+gm", "wn+rw+gm", "wn+gm+gm"].iter().map(|m| Model::parse(m).unwrap()).collect();
+        for seed in 0..2 {
+            let z = simulate_axis(&Model::parse("wn+gm").unwrap(), &[2.5e-5, 1e-14, 1.0], dt, 20_000, 8100 + seed, 0);
+            let sel = select(&models, None, &z, dt, &opt).unwrap();
+            let words: Vec<String> = sel
+                .candidates
+                .iter()
+                .map(|c| {
+                    c.fit.as_ref().map_or(format!("{} skipped", c.model), |f| {
+                        let ids: Vec<String> = f.params.iter().map(|p| format!("{} {:?}", p.param.name, p.identified)).collect();
+                        format!("{} ln Z {:.2}, {} unidentified ({})", c.model, f.ln_evidence, f.unidentified(), ids.join(", "))
+                    })
+                })
+                .collect();
+            eprintln!(
+                "seed {seed}: chosen {}, highest evidence {}: {}",
+                sel.chosen().model,
+                sel.candidates[sel.evidence_best].model,
+                words.join("; ")
+            );
+            let f = sel.chosen();
+            assert_eq!(f.model, Model::paper(), "seed {seed}");
+            assert!(matches!(f.params[1].identified, Identified::UpperBound(_)), "seed {seed}: Q {:?}", f.params[1].identified);
+            assert_eq!(f.params[0].identified, Identified::Yes);
+        }
     }
 
     #[test]
