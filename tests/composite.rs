@@ -447,10 +447,22 @@ fn monte_carlo_summary(rows: &[SeedRow], n: usize) -> (usize, [f64; 4]) {
     // the Cramer-Rao bound at the truth (Whittle's expected information): what the posterior's spread
     // should come to, and the floor of the estimator's scatter
     let crb = truth.whittle_crb_ln_sd(&MC_THETA, 0.01, n).expect("the true model is identifiable");
+    // two other readings of "within 1.2x the reported spread", printed beside the target's (RMS error over
+    // the mean spread): over the RMS spread (a calibrated posterior's squared error averages to its
+    // variance, so where the spread varies between seeds the mean spread is the smaller by Jensen), and
+    // the RMS over seeds of each seed's error in its own spreads
+    let other = |d: usize, ln: bool| {
+        let want = if ln { MC_THETA[d].ln() } else { MC_THETA[d] };
+        let p = pairs(d, ln);
+        let rms_sd = (p.iter().map(|(_, s)| s * s).sum::<f64>() / p.len() as f64).sqrt();
+        let z = (p.iter().map(|(m, s)| ((m - want) / s).powi(2)).sum::<f64>() / p.len() as f64).sqrt();
+        (rms(d, ln) / rms_sd, z)
+    };
     for (d, crb) in crb.iter().enumerate() {
         let (r, sd, r_ln, sd_ln) = (rms(d, false), mean_sd(d, false), rms(d, true), mean_sd(d, true));
+        let ((q, z), (q_ln, z_ln)) = (other(d, false), other(d, true));
         eprintln!(
-            "parameter {d}: RMS error {r:.3e}, mean posterior sd {sd:.3e}, ratio {:.3}; in ln theta: RMS {r_ln:.3}, mean sd {sd_ln:.3}, ratio {:.3}, CRB at the truth {crb:.4} (RMS / CRB {:.3})",
+            "parameter {d}: RMS error {r:.3e}, mean posterior sd {sd:.3e}, ratio {:.3} (over the RMS sd {q:.3}, RMS of error / own sd {z:.3}); in ln theta: RMS {r_ln:.3}, mean sd {sd_ln:.3}, ratio {:.3} ({q_ln:.3}, {z_ln:.3}), CRB at the truth {crb:.4} (RMS / CRB {:.3})",
             r / sd,
             r_ln / sd_ln,
             r_ln / crb
