@@ -399,7 +399,8 @@ pub fn identify(a: IdentifyArgs) -> Result<()> {
     let axes_test = super::axes::AxesTest::from_fits(&id, &per_axis);
     let dt = rec.dt();
     let truth = rec.truth_qr.map(|(q, r)| (q[0], r[0]));
-    let mut warnings = super::warnings::implausible_noise("identification", id.moments.q_mean, id.moments.r_mean, dt);
+    let mut warnings = super::warnings::spikes(&samples, &rec.t);
+    warnings.extend(super::warnings::implausible_noise("identification", id.moments.q_mean, id.moments.r_mean, dt));
     for (ax, i) in per_axis.iter().enumerate() {
         warnings.extend(super::warnings::implausible_noise(&format!("axis {}", AXIS_NAMES[ax]), i.moments.q_mean, i.moments.r_mean, dt));
     }

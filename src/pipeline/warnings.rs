@@ -77,6 +77,68 @@ pub fn nis_inconsistent(what: &str, mean_nis: f64, n: usize) -> Option<String> {
     })
 }
 
+/// Robust sigmas of the first differences beyond which an isolated reading is called a spike ([`spikes`]).
+pub const SPIKE_SIGMAS: f64 = 10.0;
+
+/// Quantization steps a spike's jumps must exceed besides [`SPIKE_SIGMAS`].
+pub const SPIKE_STEPS: f64 = 3.0;
+
+/// Isolated spikes per axis of the bias channel `samples` (at times `t` [s]): readings that jump away
+/// from both neighbours by more than [`SPIKE_SIGMAS`] robust sigmas of the first differences, in
+/// opposite directions (a glitch, not a step). The sigma is the first differences' median absolute
+/// deviation times 1.4826 (their standard deviation where they are Gaussian), or where more than half
+/// of them are equal (a record quantized coarser than its noise), their standard deviation; and the
+/// jumps must exceed [`SPIKE_STEPS`] quantization steps (the smallest nonzero difference). For Gaussian noise
+/// each of the two jumps exceeds 10 sigmas with probability 1.5e-23, so a clean record of any length is
+/// not flagged. A spike is kept (the banks see it); the warning says how much it adds to R: its distance
+/// e from its neighbours' mean enters the white-noise variance as about e^2 / n, against the white
+/// noise's var(difference) / 2.
+pub fn spikes(samples: &[crate::bank::Sample], t: &[f64]) -> Vec<String> {
+    let mut out = Vec::new();
+    for (a, name) in crate::model::AXIS_NAMES.iter().enumerate() {
+        let z: Vec<Option<f64>> = samples.iter().map(|s| s.valid.then_some(s.z[a])).collect();
+        let mut d: Vec<f64> = z.windows(2).filter_map(|w| Some(w[1]? - w[0]?)).collect();
+        if d.len() < 3 {
+            continue;
+        }
+        let n = d.len();
+        let mean = d.iter().sum::<f64>() / n as f64;
+        let sd = (d.iter().map(|v| (v - mean).powi(2)).sum::<f64>() / n as f64).sqrt();
+        let med = *d.select_nth_unstable_by(n / 2, f64::total_cmp).1;
+        let mut dev: Vec<f64> = d.iter().map(|v| (v - med).abs()).collect();
+        let mad = *dev.select_nth_unstable_by(n / 2, f64::total_cmp).1;
+        let sigma = if mad > 0.0 { 1.4826 * mad } else { sd };
+        if !(sigma > 0.0) {
+            continue;
+        }
+        // and at least SPIKE_STEPS quantization steps (the smallest nonzero difference): where the step
+        // is above the noise, a lone reading one or two steps off is the quantizer, not a glitch
+        let step = d.iter().map(|v| v.abs()).filter(|v| *v > 0.0).fold(f64::INFINITY, f64::min);
+        let lim = (SPIKE_SIGMAS * sigma).max(SPIKE_STEPS * step);
+        let found: Vec<(usize, f64)> = (1..z.len().saturating_sub(1))
+            .filter_map(|i| {
+                let (p, c, q) = (z[i - 1]?, z[i]?, z[i + 1]?);
+                let (d1, d2) = (c - p, q - c);
+                (d1.abs() > lim && d2.abs() > lim && d1 * d2 < 0.0).then_some((i, c - 0.5 * (p + q)))
+            })
+            .collect();
+        if let Some(&(first, e)) = found.first() {
+            // the white noise's var(difference) / 2 from the differences within the limit (the MAD's
+            // sigma is biased on quantized readings)
+            let inside: Vec<f64> = d.iter().copied().filter(|v| (v - med).abs() <= lim).collect();
+            let var_d = inside.iter().map(|v| v * v).sum::<f64>() / inside.len() as f64;
+            let share = found.iter().map(|(_, e)| e * e).sum::<f64>() / z.iter().flatten().count() as f64 / (0.5 * var_d);
+            out.push(format!(
+                "axis {name}: {} isolated spike(s), readings more than {SPIKE_SIGMAS} robust sigmas ({lim:.3e} rad/s) away from both neighbours (the first at t = {:.3} s, {e:+.3e} rad/s from its neighbours' mean): together they add about {:.1} % to the white-noise variance R; if they are glitches, delete their rows (a gap of one reading is accepted)",
+                found.len(),
+                t[first],
+                100.0 * share
+            ));
+        }
+    }
+    out
+}
+
 /// Prints each warning on stderr.
 pub fn print(w: &[String]) {
     for s in w {
@@ -106,5 +168,46 @@ mod tests {
         assert!(rest_phases_joined(&rec).unwrap().contains("across 2 motion phase(s) (longest 2.0 s)"));
         let rec = Recording { t: (0..4).map(|k| k as f64).collect(), moving: Some(vec![false, false, true, true]), ..Default::default() };
         assert!(rest_phases_joined(&rec).is_none());
+    }
+
+    /// Spikes: none on 2e5 clean Gaussian readings, nor on the same quantized to a step 6x their noise
+    /// (most differences 0, so the MAD is 0 and the standard deviation stands in, and lone readings one
+    /// step off, 13 of those sigmas, are under three steps); two glitches of
+    /// 0.2 rad/s on x (40 sigmas) are found with the first one's time, and their share of R agrees with
+    /// 2 e^2 / n over R; a step (a jump that stays) and a missing neighbour are not spikes.
+    #[test]
+    fn spikes_are_found_and_clean_records_are_not_flagged() {
+        use crate::bank::Sample;
+        use rand_distr::{Distribution, StandardNormal};
+        let mut g = crate::model::simulate::rng(5, 0);
+        let n = 200_000;
+        let sd = 5e-3;
+        let mut s: Vec<Sample> = (0..n)
+            .map(|_| Sample {
+                z: std::array::from_fn(|_| {
+                    let x: f64 = StandardNormal.sample(&mut g);
+                    sd * x
+                }),
+                valid: true,
+            })
+            .collect();
+        let t: Vec<f64> = (0..n).map(|k| k as f64 * 0.01).collect();
+        assert!(spikes(&s, &t).is_empty());
+        let q: Vec<Sample> = s.iter().map(|v| Sample { z: v.z.map(|x| (x / 0.03).round() * 0.03), valid: true }).collect();
+        assert!(spikes(&q, &t).is_empty(), "{:?}", spikes(&q, &t));
+        s[1000].z[0] += 0.2;
+        s[150_000].z[0] -= 0.2;
+        // a step on y, a spike beside a missing reading on z
+        for v in &mut s[5000..] {
+            v.z[1] += 0.2;
+        }
+        s[7000].z[2] += 0.2;
+        s[7001].valid = false;
+        let w = spikes(&s, &t);
+        assert_eq!(w.len(), 1, "{w:?}");
+        assert!(w[0].starts_with("axis x: 2 isolated spike(s)") && w[0].contains("t = 10.000 s"), "{}", w[0]);
+        let pct: f64 = w[0].split("about ").nth(1).unwrap().split(' ').next().unwrap().parse().unwrap();
+        let want = 100.0 * 2.0 * 0.2f64.powi(2) / n as f64 / (sd * sd);
+        assert!((pct / want - 1.0).abs() < 0.1, "{pct} % against {want} %");
     }
 }
