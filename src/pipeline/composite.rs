@@ -1346,6 +1346,20 @@ pub struct AllanCheck {
 }
 
 impl AllanCheck {
+    /// The check of a model's Allan deviation given, at each of the data's averaging factors m, as
+    /// (value [rad/s], weight) pairs with weights summing to 1 (`at(m)`): their mean and 95 % band
+    /// ([`allan::weighted_band`]) against the data's intervals within [`ALLAN_CHECK_S`].
+    pub fn from_weighted(data: &AllanAxis, at: impl Fn(usize) -> Vec<(f64, f64)>) -> AllanCheck {
+        let (mut mean, mut lo, mut hi) = (Vec::new(), Vec::new(), Vec::new());
+        for &m in &data.m {
+            let (mu, l, h) = allan::weighted_band(at(m), 0.025, 0.975);
+            mean.push(mu);
+            lo.push(l);
+            hi.push(h);
+        }
+        let band = allan::band_check(data, &mean, &lo, &hi, ALLAN_CHECK_S);
+        AllanCheck { mean, lo, hi, band }
+    }
     /// The band meets the data's interval at every checked tau, each on its own.
     pub fn passes(&self) -> bool {
         self.band.outside.is_empty()
@@ -1404,19 +1418,10 @@ pub fn allan_check(fit: &ModelFit, data: &AllanAxis, dt: f64) -> AllanCheck {
             before < 1.0 - 1e-9
         })
         .collect();
-    let pts: Vec<&Vec<f64>> = keep.iter().map(|&i| &fit.points[i]).collect();
     let total: f64 = keep.iter().map(|&i| fit.weights[i]).sum();
-    let (mut mean, mut lo, mut hi) = (Vec::new(), Vec::new(), Vec::new());
-    for &m in &data.m {
-        let v: Vec<(f64, f64)> =
-            keep.iter().zip(&pts).map(|(&i, p)| (composite_avar(&fit.model, p, dt, m).sqrt(), fit.weights[i] / total)).collect();
-        let (mu, l, h) = allan::weighted_band(v, 0.025, 0.975);
-        mean.push(mu);
-        lo.push(l);
-        hi.push(h);
-    }
-    let band = allan::band_check(data, &mean, &lo, &hi, ALLAN_CHECK_S);
-    AllanCheck { mean, lo, hi, band }
+    AllanCheck::from_weighted(data, |m| {
+        keep.iter().map(|&i| (composite_avar(&fit.model, &fit.points[i], dt, m).sqrt(), fit.weights[i] / total)).collect()
+    })
 }
 
 fn identified_json(i: Identified) -> Value {

@@ -42,7 +42,8 @@
 //! **The piecewise Allan check.** Where the test rejects, the question the Allan check leaves is whether
 //! the drift explains the chosen model's misses. [`Stationarity::allan_check`] answers it: the Allan
 //! deviation of a record made of the K segments, each its own stationary process with its own ML
-//! parameters, against the data's intervals, the same check ([`allan::band_check`]) as every candidate's.
+//! parameters, against the data's intervals, the same check ([`AllanCheck::from_weighted`]) as every
+//! candidate's.
 //! The overlapping estimator averages (ybar_2 - ybar_1)^2 / 2 over windows of 2m readings, so its
 //! expectation is the windows' mean of each window's own; a window inside segment k has model k's Allan
 //! variance, and each window is given to the segment that holds its midpoint ([`window_weights`]):
@@ -58,8 +59,8 @@
 //! where that is not positive definite), clipped to the prior, their 2.5 and 97.5 % quantiles.
 use crate::bank::composite::filter;
 use crate::model::composite::Model;
-use crate::pipeline::composite::{ml_polish, AllanCheck, MlFit, ALLAN_CHECK_S};
-use crate::stats::allan::{self, composite_avar, AllanAxis};
+use crate::pipeline::composite::{ml_polish, AllanCheck, MlFit};
+use crate::stats::allan::{composite_avar, AllanAxis};
 use crate::stats::special::chi2_sf;
 use serde_json::{json, Value};
 
@@ -443,27 +444,21 @@ pub fn piecewise_check(model: &Model, fits: &[MlFit], data: &AllanAxis, n: usize
         })
         .collect();
     let w = 1.0 / PIECEWISE_DRAWS as f64;
-    let (mut mean, mut lo, mut hi) = (Vec::new(), Vec::new(), Vec::new());
-    for &m in &data.m {
-        let v: Vec<(f64, f64)> = (0..PIECEWISE_DRAWS)
+    AllanCheck::from_weighted(data, |m| {
+        (0..PIECEWISE_DRAWS)
             .map(|i| {
                 let thetas: Vec<Vec<f64>> = draws.iter().map(|d| d[i].clone()).collect();
                 (piecewise_avar(model, &thetas, n, dt, m).sqrt(), w)
             })
-            .collect();
-        let (mu, l, h) = allan::weighted_band(v, 0.025, 0.975);
-        mean.push(mu);
-        lo.push(l);
-        hi.push(h);
-    }
-    let band = allan::band_check(data, &mean, &lo, &hi, ALLAN_CHECK_S);
-    AllanCheck { mean, lo, hi, band }
+            .collect()
+    })
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
     use crate::model::composite::simulate_axis;
+    use crate::stats::allan;
 
     #[test]
     fn segments_cover_the_record_and_short_ones_are_refused() {
