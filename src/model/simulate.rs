@@ -93,11 +93,7 @@ impl Recording {
     /// Median sample interval [s].
     pub fn dt(&self) -> f64 {
         let mut d: Vec<f64> = self.t.windows(2).map(|w| w[1] - w[0]).collect();
-        if d.is_empty() {
-            return f64::NAN;
-        }
-        let mid = d.len() / 2;
-        *d.select_nth_unstable_by(mid, |a, b| a.total_cmp(b)).1
+        crate::stats::median(&mut d)
     }
 }
 

@@ -93,10 +93,6 @@ fn bytes_per_hypothesis(backend: Backend) -> f64 {
 /// The files [`write_outputs`] may write.
 pub const BENCH_FILES: &[&str] = &["bench.csv", "summary.json", "bench_throughput.png", "bench_latency.png"];
 
-fn median(v: &mut [f64]) -> f64 {
-    v.sort_by(f64::total_cmp);
-    v[v.len() / 2]
-}
 fn p99(v: &mut [f64]) -> f64 {
     v.sort_by(f64::total_cmp);
     v[((v.len() as f64 * 0.99).ceil() as usize).clamp(1, v.len()) - 1]
@@ -231,13 +227,13 @@ fn measure_engine<S: crate::bank::BankSample>(
         }
         row.samples = lat.len();
         row.seconds = t0.elapsed().as_secs_f64();
-        row.latency_median_s = Some(median(&mut lat));
+        row.latency_median_s = Some(crate::stats::median(&mut lat));
         row.latency_p99_s = Some(p99(&mut lat));
     }
     if !up.is_empty() {
-        row.gpu_upload_s = Some(median(&mut up));
-        row.gpu_wait_s = Some(median(&mut wait));
-        row.gpu_readback_s = Some(median(&mut rb));
+        row.gpu_upload_s = Some(crate::stats::median(&mut up));
+        row.gpu_wait_s = Some(crate::stats::median(&mut wait));
+        row.gpu_readback_s = Some(crate::stats::median(&mut rb));
     }
     Ok(row)
 }

@@ -104,9 +104,8 @@ pub fn spikes(samples: &[crate::bank::Sample], t: &[f64]) -> Vec<String> {
         let n = d.len();
         let mean = d.iter().sum::<f64>() / n as f64;
         let sd = (d.iter().map(|v| (v - mean).powi(2)).sum::<f64>() / n as f64).sqrt();
-        let med = *d.select_nth_unstable_by(n / 2, f64::total_cmp).1;
-        let mut dev: Vec<f64> = d.iter().map(|v| (v - med).abs()).collect();
-        let mad = *dev.select_nth_unstable_by(n / 2, f64::total_cmp).1;
+        let med = crate::stats::median(&mut d);
+        let mad = crate::stats::median(&mut d.iter().map(|v| (v - med).abs()).collect::<Vec<_>>());
         let sigma = if mad > 0.0 { 1.4826 * mad } else { sd };
         if !(sigma > 0.0) {
             continue;
@@ -125,8 +124,8 @@ pub fn spikes(samples: &[crate::bank::Sample], t: &[f64]) -> Vec<String> {
         if let Some(&(first, e)) = found.first() {
             // the white noise's var(difference) / 2 from the differences within the limit (the MAD's
             // sigma is biased on quantized readings)
-            let inside: Vec<f64> = d.iter().copied().filter(|v| (v - med).abs() <= lim).collect();
-            let var_d = inside.iter().map(|v| v * v).sum::<f64>() / inside.len() as f64;
+            let (sum, count) = d.iter().filter(|v| (*v - med).abs() <= lim).fold((0.0, 0usize), |(s, c), v| (s + v * v, c + 1));
+            let var_d = sum / count as f64;
             let share = found.iter().map(|(_, e)| e * e).sum::<f64>() / z.iter().flatten().count() as f64 / (0.5 * var_d);
             out.push(format!(
                 "axis {name}: {} isolated spike(s), readings more than {SPIKE_SIGMAS} robust sigmas ({lim:.3e} rad/s) away from both neighbours (the first at t = {:.3} s, {e:+.3e} rad/s from its neighbours' mean): together they add about {:.1} % to the white-noise variance R; if they are glitches, delete their rows (a gap of one reading is accepted)",
