@@ -1551,6 +1551,10 @@ pub struct AxisModels {
 }
 
 impl AxisModels {
+    /// The piecewise Allan check in words, where it ran (the table's row and the segment warning's tail).
+    pub fn piecewise_words(&self) -> Option<String> {
+        self.piecewise.as_ref().map(|c| format!("one parameter set per segment: {}", c.words()))
+    }
     /// The axis' name (x, y, z).
     pub fn axis(&self) -> &'static str {
         crate::model::AXIS_NAMES[self.index]
@@ -1656,7 +1660,7 @@ pub fn warnings(axes: &[AxisModels]) -> Vec<String> {
                     s.ranges_s.len(),
                     super::stationarity::Stationarity::p_words(s.p_value),
                     if names.is_empty() { String::new() } else { format!("; moving: {}", names.join(", ")) }
-                ) + &am.piecewise.as_ref().map_or(String::new(), |c| format!("; one parameter set per segment: {}", c.words()))
+                ) + &am.piecewise_words().map_or(String::new(), |w| format!("; {w}"))
             })
         })
         .collect()
@@ -1709,8 +1713,8 @@ pub fn rows(axes: &[AxisModels]) -> Vec<(String, String)> {
         if let Some(s) = &am.segments {
             rows.push(("  segment test".into(), s.words()));
         }
-        if let Some(c) = &am.piecewise {
-            rows.push(("  Allan, per segment".into(), format!("one parameter set per segment: {}", c.words())));
+        if let Some(w) = am.piecewise_words() {
+            rows.push(("  Allan, per segment".into(), w));
         }
         let others: Vec<String> = sel
             .candidates
@@ -1773,6 +1777,15 @@ pub fn figures(out: &crate::io::out::OutDir, axes: &[AxisModels], allan: [&Allan
     let deg_h = 180.0 / std::f64::consts::PI * 3600.0;
     let name = std::path::Path::new(source).file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
     let mut files = Vec::new();
+    // a check's band in deg/h
+    let band = |name: String, k: &AllanCheck, color: plotters::style::RGBColor, wide: bool| crate::plot::ModelBand {
+        name,
+        mean: k.mean.iter().map(|v| v * deg_h).collect(),
+        lo: k.lo.iter().map(|v| v * deg_h).collect(),
+        hi: k.hi.iter().map(|v| v * deg_h).collect(),
+        color: Some(color),
+        wide,
+    };
     for am in axes {
         let sel = &am.selection;
         let d = allan[am.index];
@@ -1783,22 +1796,16 @@ pub fn figures(out: &crate::io::out::OutDir, axes: &[AxisModels], allan: [&Allan
             .enumerate()
             .filter_map(|(i, (c, chk))| chk.as_ref().map(|k| (i, c, k)))
             .enumerate()
-            .map(|(slot, (i, c, k))| crate::plot::ModelBand {
-                name: format!("{}{} P={:.2}", c.model, if i == sel.chosen { " (chosen)" } else { "" }, c.probability),
-                mean: k.mean.iter().map(|v| v * deg_h).collect(),
-                lo: k.lo.iter().map(|v| v * deg_h).collect(),
-                hi: k.hi.iter().map(|v| v * deg_h).collect(),
-                color: Some(COLOURS[slot % COLOURS.len()]),
-                wide: i == sel.chosen,
+            .map(|(slot, (i, c, k))| {
+                let name = format!("{}{} P={:.2}", c.model, if i == sel.chosen { " (chosen)" } else { "" }, c.probability);
+                band(name, k, COLOURS[slot % COLOURS.len()], i == sel.chosen)
             })
-            .chain(am.piecewise.as_ref().zip(am.segments.as_ref()).map(|(k, s)| crate::plot::ModelBand {
-                name: format!("one fit per segment ({})", s.ranges_s.len()),
-                mean: k.mean.iter().map(|v| v * deg_h).collect(),
-                lo: k.lo.iter().map(|v| v * deg_h).collect(),
-                hi: k.hi.iter().map(|v| v * deg_h).collect(),
-                color: Some(PIECEWISE_COLOUR),
-                wide: false,
-            }))
+            .chain(
+                am.piecewise
+                    .as_ref()
+                    .zip(am.segments.as_ref())
+                    .map(|(k, s)| band(format!("one fit per segment ({})", s.ranges_s.len()), k, PIECEWISE_COLOUR, false)),
+            )
             .collect();
         let curve = crate::plot::AllanCurve {
             name: format!("{} (data, 95% CI)", am.axis()),

@@ -97,8 +97,6 @@ pub struct Stationarity {
     pub model: Model,
     /// Each segment's time span [s] from the record's first reading.
     pub ranges_s: Vec<(f64, f64)>,
-    /// Each segment's maximum log-likelihood.
-    pub ln_l: Vec<f64>,
     /// The maximum of the segments' summed log-likelihood under one theta.
     pub pooled_ln_l: f64,
     pub lr: f64,
@@ -121,6 +119,10 @@ impl Stationarity {
     /// that the Monte Carlo test's 1 / 20 rejects at 5 %).
     pub fn stationary(&self) -> bool {
         self.p_value > LEVEL
+    }
+    /// Each segment's maximum log-likelihood (its fit's).
+    pub fn segment_ln_l(&self) -> Vec<f64> {
+        self.fits.iter().map(|f| f.ln_l).collect()
     }
     /// The parameters that move, most significant first.
     pub fn moving(&self) -> Vec<&SegmentParam> {
@@ -180,7 +182,7 @@ impl Stationarity {
             "model": self.model.name(),
             "segments": self.ranges_s.len(),
             "ranges_s": self.ranges_s.iter().map(|r| [r.0, r.1]).collect::<Vec<_>>(),
-            "segment_ln_l": self.ln_l,
+            "segment_ln_l": self.segment_ln_l(),
             "pooled_ln_l": self.pooled_ln_l,
             "likelihood_ratio": self.lr,
             "dof": self.dof,
@@ -372,7 +374,6 @@ pub fn test(model: &Model, start: &[f64], z: &[f64], dt: f64, p0: f64, k: usize,
     Stationarity {
         model: model.clone(),
         ranges_s: bounds(z.len(), k).into_iter().map(|(a, b)| (a as f64 * dt, b as f64 * dt)).collect(),
-        ln_l: fits.iter().map(|f| f.ln_l).collect(),
         pooled_ln_l: pooled.ln_l,
         lr,
         dof,
@@ -409,7 +410,7 @@ pub fn window_weights(n: usize, k: usize, m: usize) -> Vec<f64> {
 /// The Allan variance [(rad/s)^2] at factor `m` of an `n`-reading record whose `thetas.len()` equal
 /// segments each follow `model` with its own parameters (natural units): the window-weighted mean of the
 /// segments' ([module docs](self), "The piecewise Allan check").
-pub fn piecewise_avar(model: &Model, thetas: &[Vec<f64>], n: usize, dt: f64, m: usize) -> f64 {
+pub fn piecewise_avar(model: &Model, thetas: &[&[f64]], n: usize, dt: f64, m: usize) -> f64 {
     window_weights(n, thetas.len(), m).iter().zip(thetas).map(|(w, t)| w * composite_avar(model, t, dt, m)).sum()
 }
 
@@ -447,7 +448,7 @@ pub fn piecewise_check(model: &Model, fits: &[MlFit], data: &AllanAxis, n: usize
     AllanCheck::from_weighted(data, |m| {
         (0..PIECEWISE_DRAWS)
             .map(|i| {
-                let thetas: Vec<Vec<f64>> = draws.iter().map(|d| d[i].clone()).collect();
+                let thetas: Vec<&[f64]> = draws.iter().map(|d| d[i].as_slice()).collect();
                 (piecewise_avar(model, &thetas, n, dt, m).sqrt(), w)
             })
             .collect()
@@ -492,7 +493,7 @@ mod tests {
         for &mm in &ms {
             let w = window_weights(n, 4, mm);
             assert!((w.iter().sum::<f64>() - 1.0).abs() < 1e-12, "m {mm}: {w:?}");
-            let same = piecewise_avar(&m, &vec![thetas[0].clone(); 4], n, dt, mm);
+            let same = piecewise_avar(&m, &[thetas[0].as_slice(); 4], n, dt, mm);
             assert!((same / composite_avar(&m, &thetas[0], dt, mm) - 1.0).abs() < 1e-12);
         }
         let records = 200;
@@ -512,7 +513,7 @@ mod tests {
         for (e, &mm) in est.iter().zip(&ms) {
             let mean = e.iter().sum::<f64>() / records as f64;
             let se = (e.iter().map(|v| (v - mean).powi(2)).sum::<f64>() / (records - 1) as f64 / records as f64).sqrt();
-            let want = piecewise_avar(&m, &thetas, n, dt, mm);
+            let want = piecewise_avar(&m, &thetas.iter().map(Vec::as_slice).collect::<Vec<_>>(), n, dt, mm);
             let equal: f64 = thetas.iter().map(|t| 0.25 * composite_avar(&m, t, dt, mm)).sum();
             println!(
                 "m {mm}: records {mean:.4e} +- {se:.1e}, piecewise {want:.4e} ({:+.1} se), equal weights {equal:.4e} ({:+.1} se)",
@@ -546,7 +547,7 @@ mod tests {
             let z = simulate_axis(&m, &theta, dt, n, 9100 + seed, 0);
             let s = test(&m, &theta, &z, dt, 1e-2, 4, false);
             assert!(s.lr >= 0.0 && s.dof == 9, "seed {seed}: {s:?}");
-            assert!(s.ln_l.iter().sum::<f64>() >= s.pooled_ln_l - 1e-6);
+            assert!(s.segment_ln_l().iter().sum::<f64>() >= s.pooled_ln_l - 1e-6);
             // the Monte Carlo test runs exactly where the chi-square law rejects
             assert_eq!(s.bootstrap.is_some(), s.p_chi2 <= LEVEL);
             chi2_rejected += usize::from(s.p_chi2 <= LEVEL);
