@@ -563,6 +563,15 @@ fn identify_model_writes_its_outputs_and_refuses_bad_options() {
         assert_eq!(a["chosen"], "wn+gm");
         let c = a["candidates"].as_array().unwrap().iter().find(|c| c["model"] == "wn+gm").unwrap();
         assert!(c["ln_evidence"].as_f64().unwrap().is_finite());
+        // its ln Z checked by importance sampling: a three-parameter posterior on a fine grid, so they
+        // agree (the sampler's accuracy against a brute-force integral: the composite module's tests)
+        let e = &c["evidence_sampled"];
+        let (sampled, se) = (e["ln_evidence"].as_f64().unwrap(), e["se"].as_f64().unwrap());
+        assert_eq!(e["agrees_with_grid"].as_bool(), Some(true), "{e}");
+        assert!((sampled - c["ln_evidence"].as_f64().unwrap()).abs() < 1.0 && se > 0.0 && se < 0.5, "{e}");
+        assert!(e["draws"].as_u64().unwrap() >= 1000 && e["ess"].as_f64().unwrap() > 30.0, "{e}");
+        assert_eq!(a["chosen_on_sampled_evidence"], "wn+gm");
+        assert!(a["evidence_check"].as_str().unwrap().contains("agree with their grids"), "{}", a["evidence_check"]);
         let names: Vec<&str> = c["params"].as_array().unwrap().iter().map(|p| p["name"].as_str().unwrap()).collect();
         assert_eq!(names, ["R", "gm1_var", "gm1_tau"]);
         // the truth (R 4e-5, variance 1e-7, tau 5 s) inside 4 posterior sigmas

@@ -38,6 +38,7 @@ use crate::bank::composite::{self as cb, filter, NdGrid};
 use crate::bank::{memory, Backend, Sample};
 use crate::model::composite::{Component, Model, Param, PRIOR_OSC_FREQ_LO};
 use crate::pipeline::error::PipelineError;
+use crate::pipeline::evidence::{self, SampledEvidence};
 use crate::pipeline::progress::{Progress, Scope};
 use crate::stats::allan::{self, composite_avar, AllanAxis};
 use crate::stats::optimize::{hessian, nelder_mead};
@@ -436,6 +437,9 @@ pub struct ModelFit {
     /// still at a grid edge inside the prior (its posterior cut) or under three grid steps (its spread
     /// and evidence less accurate). Empty when the grid met both conditions.
     pub unresolved: Vec<String>,
+    /// The evidence by importance sampling, the check of `ln_evidence` ([`super::evidence`]; set by
+    /// [`select`] once the model's last pass has run).
+    pub sampled: Option<SampledEvidence>,
 }
 
 impl ModelFit {
@@ -450,6 +454,14 @@ impl ModelFit {
     /// prior bound and is still ahead of the paper's by 1.4e4 nats.
     pub fn all_identified(&self) -> bool {
         self.unidentified() == 0
+    }
+    /// The evidence the check stands by: the sampled one where it contradicts the grid's
+    /// ([`evidence::Agreement::GridLow`], [`evidence::Agreement::GridHigh`]), else the grid's.
+    pub fn checked_evidence(&self) -> f64 {
+        match self.sampled.as_ref().map(|e| (e, e.agreement(self.ln_evidence))) {
+            Some((e, evidence::Agreement::GridLow(_) | evidence::Agreement::GridHigh(_))) => e.ln_z,
+            _ => self.ln_evidence,
+        }
     }
     /// How many parameters the record does not identify (each not [`Identified::Yes`]).
     pub fn unidentified(&self) -> usize {
@@ -934,6 +946,7 @@ fn fit_rotated(
                 how.join("; ")
             },
             unresolved: tail_cut.into_iter().collect(),
+            sampled: None,
         }));
     }
 }
@@ -1134,6 +1147,7 @@ pub fn fit_model(model: &Model, z: &[f64], dt: f64, opt: &Options, ml: MlFit, po
             hypotheses_run: hyps_run + spent.hypotheses_run,
             how: how.join("; "),
             unresolved,
+            sampled: None,
         });
     }
 }
@@ -1157,6 +1171,9 @@ pub struct Selection {
     pub chosen: usize,
     /// Index of the highest-evidence candidate.
     pub evidence_best: usize,
+    /// The choice the same rule makes on each model's [`ModelFit::checked_evidence`]: where it differs
+    /// from `chosen`, a grid's ln Z that importance sampling contradicts decided it.
+    pub chosen_if_sampled: usize,
 }
 
 impl Selection {
@@ -1295,33 +1312,21 @@ pub fn select(models: &[Model], forced: Option<&Model>, z: &[f64], dt: f64, opt:
             refined[i] = Some(points);
         }
     }
-    let by_evidence = |ok: &dyn Fn(&ModelFit) -> bool| {
-        (0..cands.len())
-            .filter(|&i| cands[i].fit.as_ref().is_some_and(ok))
-            .max_by(|&i, &j| cands[i].fit.as_ref().unwrap().ln_evidence.total_cmp(&cands[j].fit.as_ref().unwrap().ln_evidence))
-    };
-    let evidence_best = by_evidence(&|_| true).expect("at least one model was run");
-    let best_z = cands[evidence_best].fit.as_ref().map_or(f64::NEG_INFINITY, |f| f.ln_evidence);
-    // among the models within a Bayes factor of 20 of the best (Kass and Raftery's "strong"): the fewest
-    // unidentified parameters first (the fully identified ones, then, where no model in the window is,
-    // the one that leaves the fewest parameters to the prior: on white noise the paper's model with its
-    // walk bounded, not a five-parameter model of unseen components), then the highest evidence (no
-    // extra preference for fewer parameters among identified models: the evidence carries the Occam factor)
-    let chosen = match forced {
-        Some(m) => cands.iter().position(|c| &c.model == m).expect("the forced model is a candidate"),
-        None => (0..cands.len())
-            .filter(|&i| cands[i].fit.as_ref().is_some_and(|f| f.ln_evidence >= best_z - STRONG_EVIDENCE))
-            .min_by(|&i, &j| {
-                let (a, b) = (cands[i].fit.as_ref().unwrap(), cands[j].fit.as_ref().unwrap());
-                a.unidentified().cmp(&b.unidentified()).then(b.ln_evidence.total_cmp(&a.ln_evidence))
-            })
-            .unwrap_or(evidence_best),
-    };
+    let (chosen, evidence_best) = choose(&cands, forced, &|f| f.ln_evidence);
     // the chosen model again on the fine grid, from its last pass's final ranges (unless refined there)
     let points = final_points(&cands[chosen].model);
     if refined[chosen] != Some(points) {
         refine(&mut cands[chosen], refined[chosen], points)?;
     }
+    // each run model's evidence by importance sampling, the check of its grid's ln Z (reported, not
+    // chosen on: the Monte Carlo validated the grid's values)
+    for c in &mut cands {
+        if let Some(f) = c.fit.as_mut() {
+            let _scope = Scope::enter("evidence check");
+            f.sampled = Some(evidence::sampled_evidence(f, z, dt, opt.p0, evidence::DRAWS, opt.progress));
+        }
+    }
+    let (chosen_if_sampled, _) = choose(&cands, forced, &|f| f.checked_evidence());
     let lse = {
         let zs: Vec<f64> = cands.iter().filter_map(|c| c.fit.as_ref().map(|f| f.ln_evidence)).collect();
         let m = zs.iter().cloned().fold(f64::NEG_INFINITY, f64::max);
@@ -1330,7 +1335,28 @@ pub fn select(models: &[Model], forced: Option<&Model>, z: &[f64], dt: f64, opt:
     for c in &mut cands {
         c.probability = (c.fit.as_ref().map_or(c.ml.ln_l, |f| f.ln_evidence) - lse).exp().min(1.0);
     }
-    Ok(Selection { candidates: cands, chosen, evidence_best })
+    Ok(Selection { candidates: cands, chosen, evidence_best, chosen_if_sampled })
+}
+
+/// The choice among `cands` (the forced model, or with `auto` the rule below) and the highest-evidence
+/// candidate, with each fit's evidence read by `ln_z`: among the models within a Bayes factor of 20 of
+/// the best (Kass and Raftery's "strong"), the fewest unidentified parameters first (the fully
+/// identified ones, then, where no model in the window is, the one that leaves the fewest parameters to
+/// the prior: on white noise the paper's model with its walk bounded, not a five-parameter model of
+/// unseen components), then the highest evidence (no extra preference for fewer parameters among
+/// identified models: the evidence carries the Occam factor).
+fn choose(cands: &[Candidate], forced: Option<&Model>, ln_z: &dyn Fn(&ModelFit) -> f64) -> (usize, usize) {
+    let run: Vec<(usize, &ModelFit)> = cands.iter().enumerate().filter_map(|(i, c)| c.fit.as_ref().map(|f| (i, f))).collect();
+    let &(evidence_best, best) = run.iter().max_by(|a, b| ln_z(a.1).total_cmp(&ln_z(b.1))).expect("at least one model was run");
+    let chosen = match forced {
+        Some(m) => cands.iter().position(|c| &c.model == m).expect("the forced model is a candidate"),
+        None => run
+            .iter()
+            .filter(|(_, f)| ln_z(f) >= ln_z(best) - STRONG_EVIDENCE)
+            .min_by(|(_, a), (_, b)| a.unidentified().cmp(&b.unidentified()).then(ln_z(b).total_cmp(&ln_z(a))))
+            .map_or(evidence_best, |&(i, _)| i),
+    };
+    (chosen, evidence_best)
 }
 
 /// A model's Allan deviation against the data's intervals.
@@ -1461,6 +1487,7 @@ pub fn fit_json(f: &ModelFit, probability: f64, check: Option<&AllanCheck>) -> V
         "ln_correlation": f.ln_corr,
         "grid": {"hypotheses": f.points.len(), "layout": f.layout, "runs": f.runs, "hypotheses_run": f.hypotheses_run, "how": f.how, "unresolved": f.unresolved,
             "earlier_passes": f.earlier.iter().map(|e| json!({"layout": e.layout, "rotated": e.rotated, "hypotheses": e.hypotheses, "ln_evidence": e.ln_evidence})).collect::<Vec<_>>()},
+        "evidence_sampled": f.sampled.as_ref().map(|e| e.json(f.ln_evidence)),
         "engine": f.engine,
         "bank_seconds": f.bank_seconds,
         "allan_check": check.map(|c| check_json(c, "the posterior's Allan deviation: mean and 95 % credible band over the grid")),
@@ -1559,6 +1586,49 @@ impl AxisModels {
     pub fn axis(&self) -> &'static str {
         crate::model::AXIS_NAMES[self.index]
     }
+    /// Some run model's grid ln Z is contradicted by its importance-sampling check.
+    pub fn evidence_disputed(&self) -> bool {
+        self.sampled_agreements().iter().any(|(_, _, a)| matches!(a, evidence::Agreement::GridLow(_) | evidence::Agreement::GridHigh(_)))
+    }
+    /// (model, its fit, the check's verdict) for each run model that was checked.
+    fn sampled_agreements(&self) -> Vec<(&Model, &ModelFit, evidence::Agreement)> {
+        self.selection
+            .candidates
+            .iter()
+            .filter_map(|c| c.fit.as_ref().and_then(|f| f.sampled.as_ref().map(|e| (&c.model, f, e.agreement(f.ln_evidence)))))
+            .collect()
+    }
+    /// The importance-sampling check of the run models' ln Z in words (the table's `ln Z, sampled` row
+    /// and the warning): how many agree with their grids and the largest gap among those, each one that
+    /// does not or cannot be checked, and what the choice would be on the checked values.
+    pub fn evidence_check_words(&self) -> Option<String> {
+        let all = self.sampled_agreements();
+        if all.is_empty() {
+            return None;
+        }
+        let agree: Vec<_> = all.iter().filter(|(_, _, a)| *a == evidence::Agreement::Agrees).collect();
+        let mut parts = vec![format!("{} of {} run models agree with their grids", agree.len(), all.len())];
+        if let Some((m, f, _)) = agree.iter().max_by(|a, b| {
+            let gap = |f: &ModelFit| (f.ln_evidence - f.sampled.as_ref().map_or(f.ln_evidence, |e| e.ln_z)).abs();
+            gap(a.1).total_cmp(&gap(b.1))
+        }) {
+            let e = f.sampled.as_ref().expect("checked");
+            parts[0] += &format!(" (the largest gap {:.2} nats, {m}: sampled {:.2} +- {:.2})", f.ln_evidence - e.ln_z, e.ln_z, e.se);
+        }
+        for (m, f, _) in all.iter().filter(|(_, _, a)| *a != evidence::Agreement::Agrees) {
+            parts.push(format!("{m}: {}", f.sampled.as_ref().expect("checked").words(f.ln_evidence)));
+        }
+        let sel = &self.selection;
+        if self.evidence_disputed() {
+            let alt = &sel.candidates[sel.chosen_if_sampled].model;
+            parts.push(if sel.chosen_if_sampled == sel.chosen {
+                format!("on the sampled values the choice is the same ({alt})")
+            } else {
+                format!("on the sampled values the choice would be {alt}, not {}", sel.candidates[sel.chosen].model)
+            });
+        }
+        Some(parts.join("; "))
+    }
 }
 
 /// `--model-axes`: axis names (x, y, z) joined by commas, each at most once, in x-y-z order.
@@ -1646,9 +1716,14 @@ pub fn check_segments(samples: &[Sample], axes: &[usize], segments: usize) -> st
 }
 
 /// A warning per axis whose chosen model the segment test rejects: its parameters are then the record's
-/// average, and its Allan check compares a stationary model with a record that is not.
+/// average, and its Allan check compares a stationary model with a record that is not; and one per axis
+/// where importance sampling contradicts a grid's ln Z ([`AxisModels::evidence_check_words`]).
 pub fn warnings(axes: &[AxisModels]) -> Vec<String> {
-    axes.iter()
+    let evidence = axes.iter().filter(|am| am.evidence_disputed()).filter_map(|am| {
+        am.evidence_check_words().map(|w| format!("axis {}: a grid's ln Z is contradicted by importance sampling: {w}", am.axis()))
+    });
+    let segments = axes
+        .iter()
         .filter_map(|am| {
             let s = am.segments.as_ref()?;
             (!s.stationary()).then(|| {
@@ -1662,8 +1737,8 @@ pub fn warnings(axes: &[AxisModels]) -> Vec<String> {
                     if names.is_empty() { String::new() } else { format!("; moving: {}", names.join(", ")) }
                 ) + &am.piecewise_words().map_or(String::new(), |w| format!("; {w}"))
             })
-        })
-        .collect()
+        });
+    segments.chain(evidence).collect()
 }
 
 /// summary.json's `models` block.
@@ -1677,6 +1752,8 @@ pub fn json_axes(choice: &ModelChoice, axes: &[AxisModels]) -> Value {
                 "axis": am.axis(),
                 "chosen": sel.candidates[sel.chosen].model.name(),
                 "highest_evidence": sel.candidates[sel.evidence_best].model.name(),
+                "chosen_on_sampled_evidence": sel.candidates[sel.chosen_if_sampled].model.name(),
+                "evidence_check": am.evidence_check_words(),
                 "stationarity": am.segments.as_ref().map(|s| {
                     let mut j = s.json();
                     j["piecewise_allan_check"] = am.piecewise.as_ref().map_or(Value::Null, |c| check_json(c, "the Allan deviation of one parameter set per segment (each segment's ML fit, a band of draws from its covariance), the segments weighted by the estimator's windows"));
@@ -1731,6 +1808,9 @@ pub fn rows(axes: &[AxisModels]) -> Vec<(String, String)> {
             })
             .collect();
         rows.push(("  ln Z of the candidates".into(), others.join("; ")));
+        if let Some(w) = am.evidence_check_words() {
+            rows.push(("  ln Z, sampled".into(), w));
+        }
         if let Some((i, c)) = sel.candidates.iter().enumerate().find(|(_, c)| c.model == Model::paper()) {
             if i != sel.chosen {
                 if let Some(chk) = &am.checks[i] {
@@ -2024,6 +2104,48 @@ mod tests {
         for d in 1..=7 {
             assert!(default_points(d, GRID_BUDGET).pow(d as u32) <= GRID_BUDGET.max(4usize.pow(d as u32)));
         }
+    }
+
+    /// The evidence by importance sampling ([`evidence`]) equals the brute-force integral of
+    /// [`evidence_equals_a_fine_integral`] within four of its standard errors (the estimator is
+    /// unbiased in Z; its logarithm's bias, se^2 / 2, is far below that), and agrees with the grid.
+    #[test]
+    fn sampled_evidence_equals_a_fine_integral() {
+        let (m, _, z, opt, ml) = paper_record();
+        let fit = fit_model(&m, &z, 0.01, &opt, ml.clone(), 24, None).unwrap();
+        let (_, _, fine) = fine_integral(&m, &z, 0.01, &ml_box(&ml, 12.0), 400);
+        let e = evidence::sampled_evidence(&fit, &z, 0.01, opt.p0, evidence::DRAWS, false);
+        eprintln!("sampled ln Z {:.4} +- {:.4} (ESS {:.0}), fine {fine:.4}, grid {:.4}", e.ln_z, e.se, e.ess, fit.ln_evidence);
+        assert!((e.ln_z - fine).abs() < 4.0 * e.se, "sampled {} +- {} vs fine {fine}", e.ln_z, e.se);
+        assert!(e.se < 0.05 && e.ess > 200.0, "se {} ESS {}", e.se, e.ess);
+        assert_eq!(e.agreement(fit.ln_evidence), evidence::Agreement::Agrees);
+        // the same draws on a rerun (seeded)
+        assert_eq!(evidence::sampled_evidence(&fit, &z, 0.01, opt.p0, evidence::DRAWS, false).ln_z, e.ln_z);
+    }
+
+    /// A grid whose posterior lies off the likelihood's peak (its moments moved 30 CRB sigmas, its ln Z
+    /// lowered by 50 nats, as a grid that missed the mass would report) is flagged: the sampler's ML
+    /// component still finds the evidence, so it does not lean on the grid it checks; and a grid ln Z
+    /// 50 nats high is flagged the other way.
+    #[test]
+    fn a_grid_that_missed_the_posterior_is_flagged() {
+        let (m, _, z, opt, ml) = paper_record();
+        let good = fit_model(&m, &z, 0.01, &opt, ml.clone(), 24, None).unwrap();
+        let truth = evidence::sampled_evidence(&good, &z, 0.01, opt.p0, evidence::DRAWS, false);
+        let mut bad = fit_model(&m, &z, 0.01, &opt, ml.clone(), 24, None).unwrap();
+        for (p, sd) in bad.params.iter_mut().zip(&ml.ln_sd) {
+            p.ln_mean += 30.0 * sd;
+        }
+        bad.ln_evidence -= 50.0;
+        let e = evidence::sampled_evidence(&bad, &z, 0.01, opt.p0, evidence::DRAWS, false);
+        eprintln!("off-peak grid: sampled {:.3} +- {:.3} (ESS {:.0}) against {:.3} +- {:.3}", e.ln_z, e.se, e.ess, truth.ln_z, truth.se);
+        assert!((e.ln_z - truth.ln_z).abs() < 4.0 * (e.se.powi(2) + truth.se.powi(2)).sqrt(), "{} vs {}", e.ln_z, truth.ln_z);
+        match e.agreement(bad.ln_evidence) {
+            evidence::Agreement::GridLow(d) => assert!((d - 50.0).abs() < 1.0, "{d}"),
+            other => panic!("{other:?}"),
+        }
+        assert!(matches!(truth.agreement(good.ln_evidence + 50.0), evidence::Agreement::GridHigh(_)));
+        assert!(e.words(bad.ln_evidence).contains("nats low"), "{}", e.words(bad.ln_evidence));
     }
 
     /// The grid's ln Z equals a brute-force integral of the likelihood over the prior: a fine 400 x 400

@@ -8,6 +8,7 @@ pub mod composite;
 pub mod demo;
 pub mod ekf_run;
 pub mod error;
+pub mod evidence;
 pub mod html;
 pub mod identify;
 pub mod noise_report;
