@@ -2148,6 +2148,30 @@ mod tests {
         assert!(e.words(bad.ln_evidence).contains("nats low"), "{}", e.words(bad.ln_evidence));
     }
 
+    /// A ranking grid that missed part of the posterior is caught: on 3e4 readings of quantized white
+    /// noise, wn+gm+osc's axis-aligned 4^6 ranking grid misses the ridge where the oscillation is
+    /// negligible and its ln Z comes out low; the sampled ln Z is more than 2 ln 20 above it, which an
+    /// unbiased estimate reaches by chance with probability below 1 / 400 (Markov) whatever its
+    /// effective draws.
+    #[test]
+    fn a_ranking_grid_that_missed_a_ridge_is_flagged() {
+        let (dt, q) = (0.01, 0.05f64.to_radians());
+        let opt = Options { backend: Backend::Cpu, p0: 1e-2, points: None, progress: false };
+        let z: Vec<f64> = simulate_axis(&Model::parse("wn+gm").unwrap(), &[2.5e-5, 1e-14, 1.0], dt, 30_000, 8205, 0)
+            .iter()
+            .map(|v| (v / q).round() * q)
+            .collect();
+        let m = Model::parse("wn+gm+osc").unwrap();
+        let ml = ml_fit(&m, &z, dt, opt.p0, false);
+        let f = fit_model(&m, &z, dt, &opt, ml, default_points(m.dim(), RANK_BUDGET), None).unwrap();
+        let e = evidence::sampled_evidence(&f, &z, dt, opt.p0, evidence::DRAWS, false);
+        eprintln!("{}: grid ({}) ln Z {:.2}; sampled {}", m, f.layout, f.ln_evidence, e.words(f.ln_evidence));
+        match e.agreement(f.ln_evidence) {
+            evidence::Agreement::GridLow(d) => assert!(d > 2.0 * evidence::AGREE_NATS, "{d}"),
+            other => panic!("{other:?}: {}", e.words(f.ln_evidence)),
+        }
+    }
+
     /// The grid's ln Z equals a brute-force integral of the likelihood over the prior: a fine 400 x 400
     /// rectangle rule in ln theta over ML +- 12 CRB sigmas for the paper's model (beyond which the
     /// likelihood is negligible), for both layouts (rotated along the principal axes, axis-aligned).
