@@ -260,19 +260,26 @@ fn monte_carlo() {
             .iter()
             .map(|c| (c.ml.seconds, c.fit.as_ref().map_or(0.0, |f| f.bank_seconds)))
             .fold((0.0, 0.0), |a, b| (a.0 + b.0, a.1 + b.1));
-        eprintln!("{line} ({:.0} s: ML fits {ml_s:.0} s, banks {bank_s:.0} s; final grid {}, {} runs)", row.seconds, f.layout, f.runs);
+        eprintln!(
+            "{line} ({:.0} s: ML fits {ml_s:.0} s, banks {bank_s:.0} s; final grid {}, {} runs); on the sampled evidence: {}",
+            row.seconds,
+            f.layout,
+            f.runs,
+            sel.candidates[sel.chosen_if_sampled].model
+        );
         // each candidate's evidence and what its grid left unresolved (the ranking pass's, and the
         // chosen model's final pass)
         for c in sel.candidates.iter() {
             if let Some(g) = &c.fit {
                 let ranked_rotated = g.earlier.first().map_or(g.grid.is_none(), |e| e.rotated);
                 eprintln!(
-                    "    {} ln Z {:.2}, all identified {}, ranking grid {}, unresolved [{}]",
+                    "    {} ln Z {:.2}, all identified {}, ranking grid {}, unresolved [{}]; sampled {}",
                     c.model,
                     g.ln_evidence,
                     g.all_identified(),
                     if ranked_rotated { "rotated" } else { "axis-aligned" },
-                    g.unresolved.join(", ")
+                    g.unresolved.join(", "),
+                    g.sampled.as_ref().map_or("-".into(), |e| e.words(g.ln_evidence))
                 );
             }
         }
