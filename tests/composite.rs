@@ -262,10 +262,7 @@ fn monte_carlo() {
             .fold((0.0, 0.0), |a, b| (a.0 + b.0, a.1 + b.1));
         eprintln!(
             "{line} ({:.0} s: ML fits {ml_s:.0} s, banks {bank_s:.0} s; final grid {}, {} runs); on the sampled evidence: {}",
-            row.seconds,
-            f.layout,
-            f.runs,
-            sel.candidates[sel.chosen_if_sampled].model
+            row.seconds, f.layout, f.runs, sel.candidates[sel.chosen_if_sampled].model
         );
         // each candidate's evidence and what its grid left unresolved (the ranking pass's, and the
         // chosen model's final pass)

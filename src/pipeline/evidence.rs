@@ -68,9 +68,9 @@ pub const ADAPT_ROUNDS: usize = 2;
 pub const MIN_ESS: f64 = 30.0;
 /// The draws' seed (ChaCha8; the stream is the model's, [`stream`]), so a rerun gives the same numbers.
 pub const SEED: u64 = 0x5a4d_5045_7669_6465;
-/// How far apart the grid's and the sampled ln Z may be before it is called a disagreement: the Bayes
-/// factor at which a choice changes ([`super::composite::STRONG_EVIDENCE`], ln 20), plus three standard
-/// errors of the sampled value.
+/// How far apart the grid's and the sampled ln Z may be before it is called a disagreement, beyond
+/// three standard errors of the sampled value ([`SampledEvidence::agreement`]): the log Bayes factor at
+/// which a choice changes ([`super::composite::STRONG_EVIDENCE`], ln 20).
 pub const AGREE_NATS: f64 = super::composite::STRONG_EVIDENCE;
 
 /// One model's evidence by importance sampling.
@@ -140,14 +140,18 @@ impl SampledEvidence {
     }
 
     pub fn json(&self, grid: f64) -> Value {
-        let (agrees, diff) = match self.agreement(grid) {
-            Agreement::Agrees => (json!(true), grid - self.ln_z),
-            Agreement::GridLow(_) | Agreement::GridHigh(_) => (json!(false), grid - self.ln_z),
-            Agreement::Inconclusive => (Value::Null, grid - self.ln_z),
+        let agrees = match self.agreement(grid) {
+            Agreement::Agrees => json!(true),
+            Agreement::GridLow(_) | Agreement::GridHigh(_) => json!(false),
+            Agreement::Inconclusive => Value::Null,
         };
+        let half = self.draws / (ADAPT_ROUNDS + 2);
+        let method = format!(
+            "importance sampling in ln theta: {ADAPT_ROUNDS} stages of {half} draws that adapt a Student t ({DOF} dof, scale {ADAPTED_SCALE}) to the draws' moments, then {} draws that estimate Z from a mixture led by it (share {ADAPTED_SHARE}); the first stage from a mixture of t's at the grid posterior and at the ML point (scale {SCALE}) and the prior, shares {SHARES:?}",
+            2 * half
+        );
         json!({"ln_evidence": self.ln_z, "se": self.se, "ess": self.ess, "draws": self.draws, "inside_prior": self.inside,
-            "seconds": self.seconds, "grid_minus_sampled": diff, "agrees_with_grid": agrees, "words": self.words(grid),
-            "method": "importance sampling in ln theta: a mixture of Student t (4 dof) at the grid posterior and at the ML point, scaled 1.5, and the prior (shares 0.45, 0.45, 0.10)"})
+            "seconds": self.seconds, "grid_minus_sampled": grid - self.ln_z, "agrees_with_grid": agrees, "words": self.words(grid), "method": method})
     }
 }
 
