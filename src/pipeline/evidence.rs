@@ -18,7 +18,9 @@
 //! counted to it (deterministic allocation: still unbiased with the mixture density in w; Owen & Zhou
 //! 2000, JASA 95):
 //! - [`SHARES`]\[0\]: a multivariate Student t ([`DOF`] degrees of freedom) at the grid posterior's mean
-//!   and covariance of ln theta, scaled by [`SCALE`];
+//!   and covariance of ln theta, scaled by [`SCALE`] (the t's scale matrix is [`SCALE`]^2 times that
+//!   covariance, so its own covariance is nu / (nu - 2) = 2 times more again: standard deviations 2.1
+//!   times the posterior's; the adapted t of the later stages, [`ADAPTED_SCALE`], 1.7 times);
 //! - [`SHARES`]\[1\]: the same at the ML point with its Cramer-Rao covariance (the inverse observed
 //!   information; where that is not positive definite, each parameter's conditional sigma): so a grid
 //!   that missed the posterior still sends draws to where the likelihood peaks;
@@ -57,7 +59,8 @@ pub const SHARES: [f64; 3] = [0.45, 0.45, 0.10];
 /// Degrees of freedom of the t components: tails heavier than the posterior's, so the weights do not
 /// blow up where the proposal's Gaussian core would have ended.
 pub const DOF: f64 = 4.0;
-/// The first stage's t components' scale over the posterior's sigmas.
+/// The first stage's t components' scale matrix over the posterior's covariance, as a factor on the
+/// sigmas (the t's standard deviations are sqrt(DOF / (DOF - 2)) times more).
 pub const SCALE: f64 = 1.5;
 /// The second stage's share for the t at the first stage's weighted moments, and its scale.
 pub const ADAPTED_SHARE: f64 = 0.6;
