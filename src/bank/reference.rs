@@ -42,10 +42,7 @@ impl ReferenceEngine {
 /// Returns the log of the sum before normalising: for a posterior normalised after the previous block, the
 /// block's log evidence increment ln p(block | earlier blocks) (without a floor).
 pub fn normalise(lw: &mut [f64], floor: f64) -> f64 {
-    let lse = |lw: &[f64]| {
-        let m = lw.iter().copied().fold(f64::NEG_INFINITY, f64::max);
-        m + lw.iter().map(|x| (x - m).exp()).sum::<f64>().ln()
-    };
+    let lse = crate::stats::log_sum_exp;
     let c = lse(lw);
     lw.iter_mut().for_each(|x| *x -= c);
     if floor > 0.0 {

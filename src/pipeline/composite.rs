@@ -118,7 +118,8 @@ pub fn axis_readings(samples: &[Sample], a: usize) -> Vec<f64> {
     samples.iter().map(|s| if s.valid { s.z[a] } else { f64::NAN }).collect()
 }
 
-fn ln_prior(p: &Param) -> (f64, f64) {
+/// A parameter's prior range in ln theta.
+pub(crate) fn ln_prior(p: &Param) -> (f64, f64) {
     (p.prior.0.ln(), p.prior.1.ln())
 }
 
@@ -458,8 +459,8 @@ impl ModelFit {
     /// The evidence the check stands by: the sampled one where it contradicts the grid's
     /// ([`evidence::Agreement::GridLow`], [`evidence::Agreement::GridHigh`]), else the grid's.
     pub fn checked_evidence(&self) -> f64 {
-        match self.sampled.as_ref().map(|e| (e, e.agreement(self.ln_evidence))) {
-            Some((e, evidence::Agreement::GridLow(_) | evidence::Agreement::GridHigh(_))) => e.ln_z,
+        match &self.sampled {
+            Some(e) if e.agreement(self.ln_evidence).contradicts() => e.ln_z,
             _ => self.ln_evidence,
         }
     }
@@ -1327,11 +1328,7 @@ pub fn select(models: &[Model], forced: Option<&Model>, z: &[f64], dt: f64, opt:
         }
     }
     let (chosen_if_sampled, _) = choose(&cands, forced, &|f| f.checked_evidence());
-    let lse = {
-        let zs: Vec<f64> = cands.iter().filter_map(|c| c.fit.as_ref().map(|f| f.ln_evidence)).collect();
-        let m = zs.iter().cloned().fold(f64::NEG_INFINITY, f64::max);
-        m + zs.iter().map(|v| (v - m).exp()).sum::<f64>().ln()
-    };
+    let lse = crate::stats::log_sum_exp(&cands.iter().filter_map(|c| c.fit.as_ref().map(|f| f.ln_evidence)).collect::<Vec<_>>());
     for c in &mut cands {
         c.probability = (c.fit.as_ref().map_or(c.ml.ln_l, |f| f.ln_evidence) - lse).exp().min(1.0);
     }
@@ -1588,7 +1585,7 @@ impl AxisModels {
     }
     /// Some run model's grid ln Z is contradicted by its importance-sampling check.
     pub fn evidence_disputed(&self) -> bool {
-        self.sampled_agreements().iter().any(|(_, _, a)| matches!(a, evidence::Agreement::GridLow(_) | evidence::Agreement::GridHigh(_)))
+        self.sampled_agreements().iter().any(|(_, _, a)| a.contradicts())
     }
     /// (model, its fit, the check's verdict) for each run model that was checked.
     fn sampled_agreements(&self) -> Vec<(&Model, &ModelFit, evidence::Agreement)> {
@@ -1619,7 +1616,7 @@ impl AxisModels {
             parts.push(format!("{m}: {}", f.sampled.as_ref().expect("checked").words(f.ln_evidence)));
         }
         let sel = &self.selection;
-        if self.evidence_disputed() {
+        if all.iter().any(|(_, _, a)| a.contradicts()) {
             let alt = &sel.candidates[sel.chosen_if_sampled].model;
             parts.push(if sel.chosen_if_sampled == sel.chosen {
                 format!("on the sampled values the choice is the same ({alt})")

@@ -104,6 +104,13 @@ pub enum Agreement {
     Inconclusive,
 }
 
+impl Agreement {
+    /// The check contradicts the grid's ln Z ([`Agreement::GridLow`] or [`Agreement::GridHigh`]).
+    pub fn contradicts(self) -> bool {
+        matches!(self, Agreement::GridLow(_) | Agreement::GridHigh(_))
+    }
+}
+
 impl SampledEvidence {
     /// The grid's ln Z `grid` against this: apart by more than [`AGREE_NATS`] + 3 se, with at least
     /// [`MIN_ESS`] effective draws. With fewer, only a sampled value above the grid's by more than twice
@@ -144,9 +151,8 @@ impl SampledEvidence {
 
     pub fn json(&self, grid: f64) -> Value {
         let agrees = match self.agreement(grid) {
-            Agreement::Agrees => json!(true),
-            Agreement::GridLow(_) | Agreement::GridHigh(_) => json!(false),
             Agreement::Inconclusive => Value::Null,
+            a => json!(!a.contradicts()),
         };
         let half = self.draws / (ADAPT_ROUNDS + 2);
         let method = format!(
@@ -211,16 +217,18 @@ fn covariance(sd: &[f64], corr: Option<&[Vec<f64>]>, fallback: &[f64]) -> DMatri
     })
 }
 
+/// One draw: its component, ln theta, and ln w (None: outside the prior, weight 0).
+type Draw = (usize, DVector<f64>, Option<f64>);
+
 /// One proposal component: a Student t, or the prior's box.
 enum Component {
     T(StudentT),
     Prior,
 }
 
-/// The draws of one stage from a mixture: each draw's component, its ln theta and ln w (None: outside the
-/// prior, weight 0), and the mixture's shares as drawn.
+/// The draws of one stage from a mixture ([`Draw`]), and the mixture's shares as drawn.
 struct Stage {
-    draws: Vec<(usize, DVector<f64>, Option<f64>)>,
+    draws: Vec<Draw>,
     frac: Vec<f64>,
 }
 
@@ -279,7 +287,7 @@ impl Target<'_> {
                         }
                 })
                 .collect();
-            log_sum_exp(&terms)
+            crate::stats::log_sum_exp(&terms)
         };
         let draws = us
             .into_par_iter()
@@ -298,32 +306,30 @@ impl Target<'_> {
     }
 }
 
-impl Stage {
-    /// The largest ln w, and each draw's w / e^top.
-    fn scaled(&self) -> (f64, Vec<f64>) {
-        let top = self.draws.iter().filter_map(|d| d.2).fold(f64::NEG_INFINITY, f64::max);
-        (top, self.draws.iter().map(|d| d.2.map_or(0.0, |x| (x - top).exp())).collect())
-    }
+/// The largest ln w among `draws`, and each draw's w / e^top.
+fn scaled<'a>(draws: impl Iterator<Item = &'a Draw> + Clone) -> (f64, Vec<f64>) {
+    let top = draws.clone().filter_map(|d| d.2).fold(f64::NEG_INFINITY, f64::max);
+    (top, draws.map(|d| d.2.map_or(0.0, |x| (x - top).exp())).collect())
+}
 
-    /// The weighted mean and covariance of ln theta (the posterior's, as this stage sees it).
-    fn moments(&self) -> Option<(Vec<f64>, DMatrix<f64>)> {
-        let (_, w) = self.scaled();
-        let sw: f64 = w.iter().sum();
-        if !(sw > 0.0) {
-            return None;
-        }
-        let dim = self.draws[0].1.len();
-        let mut mu = DVector::zeros(dim);
-        for (d, wi) in self.draws.iter().zip(&w) {
-            mu += &d.1 * (*wi / sw);
-        }
-        let mut cov = DMatrix::zeros(dim, dim);
-        for (d, wi) in self.draws.iter().zip(&w) {
-            let e = &d.1 - &mu;
-            cov += &e * e.transpose() * (*wi / sw);
-        }
-        Some((mu.iter().cloned().collect(), cov))
+/// The weighted mean and covariance of ln theta over `draws` (the posterior's, as they see it).
+fn moments<'a>(draws: impl Iterator<Item = &'a Draw> + Clone) -> Option<(Vec<f64>, DMatrix<f64>)> {
+    let (_, w) = scaled(draws.clone());
+    let sw: f64 = w.iter().sum();
+    if !(sw > 0.0) {
+        return None;
     }
+    let dim = draws.clone().next()?.1.len();
+    let mut mu = DVector::zeros(dim);
+    for (d, wi) in draws.clone().zip(&w) {
+        mu += &d.1 * (*wi / sw);
+    }
+    let mut cov = DMatrix::zeros(dim, dim);
+    for (d, wi) in draws.zip(&w) {
+        let e = &d.1 - &mu;
+        cov += &e * e.transpose() * (*wi / sw);
+    }
+    Some((mu.iter().cloned().collect(), cov))
 }
 
 /// The evidence of `fit`'s model on the readings `z` (interval `dt` [s], turn-on bias prior `p0`
@@ -334,7 +340,7 @@ pub fn sampled_evidence(fit: &ModelFit, z: &[f64], dt: f64, p0: f64, draws: usiz
     let model = &fit.model;
     let params = model.params(dt);
     let dim = params.len();
-    let bounds: Vec<(f64, f64)> = params.iter().map(|p| (p.prior.0.ln(), p.prior.1.ln())).collect();
+    let bounds: Vec<(f64, f64)> = params.iter().map(super::composite::ln_prior).collect();
     let width: Vec<f64> = bounds.iter().map(|(a, b)| b - a).collect();
     let target = Target { model, z, dt, p0, ln_prior: -width.iter().map(|w| w.ln()).sum::<f64>(), bounds };
     // the grid posterior's component; where its correlations make it singular, without them
@@ -371,8 +377,7 @@ pub fn sampled_evidence(fit: &ModelFit, z: &[f64], dt: f64, p0: f64, draws: usiz
     // the mixture led by a t at the moments of the draws so far, the first mixture's shares scaled to
     // what it leaves (the prior's included)
     let led_by = |learnt: &[Stage]| -> Vec<(f64, Component)> {
-        let pooled = Stage { draws: learnt.iter().flat_map(|s| s.draws.iter().cloned()).collect(), frac: Vec::new() };
-        match pooled.moments().and_then(|(mu, cov)| StudentT::new(mu, cov, &width, ADAPTED_SCALE)) {
+        match moments(learnt.iter().flat_map(|s| &s.draws)).and_then(|(mu, cov)| StudentT::new(mu, cov, &width, ADAPTED_SCALE)) {
             Some(t) => std::iter::once((ADAPTED_SHARE, Component::T(t))).chain(first(1.0 - ADAPTED_SHARE)).collect(),
             None => first(1.0),
         }
@@ -384,7 +389,7 @@ pub fn sampled_evidence(fit: &ModelFit, z: &[f64], dt: f64, p0: f64, draws: usiz
     }
     let stage = target.stage(&led_by(&learnt), draws, &mut g, &pb, &done);
     pb.finish();
-    let (top, w) = stage.scaled();
+    let (top, w) = scaled(stage.draws.iter());
     let (mut z_hat, mut var) = (0.0, 0.0);
     for (k, f) in stage.frac.iter().enumerate() {
         let wk: Vec<f64> = stage.draws.iter().zip(&w).filter(|(d, _)| d.0 == k).map(|(_, x)| *x).collect();
@@ -406,12 +411,4 @@ pub fn sampled_evidence(fit: &ModelFit, z: &[f64], dt: f64, p0: f64, draws: usiz
         inside: learnt.iter().flat_map(|s| &s.draws).chain(&stage.draws).filter(|d| d.2.is_some()).count(),
         seconds: t0.elapsed().as_secs_f64(),
     }
-}
-
-fn log_sum_exp(v: &[f64]) -> f64 {
-    let m = v.iter().cloned().fold(f64::NEG_INFINITY, f64::max);
-    if m == f64::NEG_INFINITY {
-        return m;
-    }
-    m + v.iter().map(|x| (x - m).exp()).sum::<f64>().ln()
 }
