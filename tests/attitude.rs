@@ -1,5 +1,6 @@
-//! `mmae attitude` end to end on simulated records: the gyro offset is estimated, and a file's measured
-//! attitude (a real star tracker or motion-capture log) replaces the simulated star camera.
+//! `mmae attitude` end to end on simulated records: the gyro offset is estimated from the star readings,
+//! a file's measured attitude (a real star tracker or motion-capture log) replaces the simulated star
+//! camera, and the truth only scores.
 mod support;
 use support::mmae_env;
 
@@ -9,8 +10,10 @@ fn json(args: &[&str]) -> serde_json::Value {
     serde_json::from_str(&out).unwrap()
 }
 
+/// The gyro offset comes from the star readings (simulated here from the truth at its own sample times, so
+/// the gyro lags them as it lags the truth), within 0.5 ms.
 #[test]
-fn gyro_offset_is_estimated_from_the_truth() {
+fn gyro_offset_is_estimated_from_the_star_readings() {
     let d = support::tmpdir("att_offset");
     for lag in ["0", "0.0035", "0.012"] {
         let f = d.join(format!("lag{lag}.csv"));
@@ -21,9 +24,78 @@ fn gyro_offset_is_estimated_from_the_truth() {
         let v = json(&["attitude", fs, "--json", "--quiet", "--grid", "8x8", "--att-grid", "3x7"]);
         let est = v["data"]["gyro_offset_s"].as_f64().unwrap();
         let want: f64 = lag.parse().unwrap();
-        assert!((est - want).abs() < 5e-4, "lag {lag}: estimated {est}");
-        assert_eq!(v["data"]["gyro_offset_how"], "estimated");
+        let post = &v["attitude_bank"]["posterior"]["gyro_offset_s"];
+        let (lo, hi) = (post["lo95"].as_f64().unwrap(), post["hi95"].as_f64().unwrap());
+        println!("lag {lag}: bank {est} [{lo}, {hi}], stars {}", v["data"]["gyro_offset_from_stars"]);
+        assert!((est - want).abs() < 5e-4 && lo < hi, "lag {lag}: estimated {est} [{lo}, {hi}]");
+        assert_eq!(v["data"]["gyro_offset_how"], "estimated from the star readings");
+        assert!(v["data"]["gyro_offset_from_stars"]["resolved"].as_bool().unwrap());
     }
+}
+
+/// A file with measured attitude (`mq_*`, the truth at 5 Hz with 1 mrad of noise, at the truth's own times)
+/// and the same file with its truth columns moved by 6 rows give the same estimates, to the last bit: the
+/// offset, the star sigma, Q and R, their posteriors and every round's grid. Only the scores differ.
+#[test]
+fn moving_the_truth_changes_no_estimate() {
+    use mmae::io::{read_recording, ReadOptions};
+    use mmae::model::{simulate::star_readings, StarTracker};
+    let d = support::tmpdir("att_truth_moved");
+    let sim = d.join("sim.csv");
+    let (code, err, _) = mmae_env(
+        &["simulate", "--out", sim.to_str().unwrap(), "--duration", "60", "--profile", "hand-held", "--gyro-offset", "0.005"],
+        &[],
+    );
+    assert_eq!(code, 0, "{err}");
+    let rec = read_recording(sim.to_str().unwrap(), &ReadOptions::default()).unwrap();
+    let stars = star_readings(&rec, &StarTracker { rate_hz: 5.0, sigma_rad: 1e-3 }, 7);
+    let text = std::fs::read_to_string(&sim).unwrap();
+    let lines: Vec<&str> = text.lines().collect();
+    let head: Vec<&str> = lines[0].split(',').collect();
+    let tcols: Vec<usize> = ["qw", "qx", "qy", "qz", "truth_ok"].iter().map(|n| head.iter().position(|c| c == n).unwrap()).collect();
+    let write = |name: &str, shift: usize| {
+        let mut out = format!("{},mq_w,mq_x,mq_y,mq_z\n", lines[0]);
+        let rows: Vec<Vec<&str>> = lines[1..].iter().map(|l| l.split(',').collect()).collect();
+        let mut si = 0;
+        for (k, row) in rows.iter().enumerate() {
+            let mut f = row.clone();
+            // the truth `shift` rows later (wrapped round at the end)
+            for &c in &tcols {
+                f[c] = rows[(k + shift) % rows.len()][c];
+            }
+            let mq = if si < stars.len() && stars[si].index == k {
+                let q = stars[si].q;
+                si += 1;
+                format!("{:e},{:e},{:e},{:e}", q.w, q.i, q.j, q.k)
+            } else {
+                "NaN,NaN,NaN,NaN".into()
+            };
+            out += &format!("{},{mq}\n", f.join(","));
+        }
+        let p = d.join(name);
+        std::fs::write(&p, out).unwrap();
+        p
+    };
+    let (a, b) = (write("a.csv", 0), write("b.csv", 6));
+    let run = |p: &std::path::Path| json(&["attitude", p.to_str().unwrap(), "--json", "--quiet", "--att-grid", "5x9", "--grid", "8x8"]);
+    let (va, vb) = (run(&a), run(&b));
+    for key in ["map_offset_s", "star_sigma_rad", "map_q", "map_r", "posterior"] {
+        assert_eq!(va["attitude_bank"][key], vb["attitude_bank"][key], "{key}");
+    }
+    let grids = |v: &serde_json::Value| -> Vec<serde_json::Value> {
+        v["attitude_bank"]["rounds"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|r| serde_json::json!([r["offset_s"], r["star_sigma_rad"], r["q"], r["r"]]))
+            .collect()
+    };
+    assert_eq!(grids(&va), grids(&vb), "the rounds' grids");
+    assert_eq!(va["data"]["gyro_offset_from_stars"], vb["data"]["gyro_offset_from_stars"]);
+    let off = va["data"]["gyro_offset_s"].as_f64().unwrap();
+    assert!((off - 0.005).abs() < 5e-4, "offset {off}");
+    // the scores read the truth, so they move
+    assert_ne!(va["attitude"]["rms_error_rad"]["mmae"], vb["attitude"]["rms_error_rad"]["mmae"]);
 }
 
 #[test]
@@ -62,13 +134,14 @@ fn measured_attitude_columns_replace_the_simulated_star_camera() {
     assert!(err.contains("--best-fixed: needs a truth attitude"), "{err}");
 }
 
-/// Issue 9's simulation target: errors the two-stage scheme cannot see (scale factor 0.1-0.3 %,
+/// The attitude bank's simulation target: errors the two-stage scheme cannot see (scale factor 0.1-0.3 %,
 /// misalignment 0.5-1 mrad, a star tracker noisier than the filter assumes), 50 seeds (printed): the
 /// attitude bank's EKF (default options: Student-t, MAP, the filters' star sigma chosen by evidence from
 /// the given 1 mrad x 2^(k/2)) within 2 % of the oracle EKF, which knows the true star sigma and takes the
 /// best fixed (Q, R) on the bank's grid against the simulator's truth, on average over the seeds.
 #[test]
 fn attitude_bank_near_the_oracle_with_unmodelled_errors() {
+    use mmae::attitude::GyroNoise;
     use mmae::bank::attitude::InnovationLikelihood;
     use mmae::bank::{Backend, Grid};
     use mmae::model::{simulate::star_readings, RateProfile, Scenario, StarTracker};
@@ -99,13 +172,22 @@ fn attitude_bank_near_the_oracle_with_unmodelled_errors() {
             Ok("off") => vec![sig],
             _ => ab::star_sigma_candidates(sig),
         };
-        let search = ab::identify_over_star_sigma(&rec, &stars, &grid, "", &sigmas, &ab::BankRun::new(sb0, lik, Backend::Cpu)).unwrap();
-        let pts = ab::point_estimates(&search.id);
+        let start = mmae::pipeline::attitude_search::Start {
+            offset: mmae::pipeline::attitude_search::OffsetStart::Fixed(0.0),
+            sigma_searched: sigmas.len() > 1,
+            sigmas,
+            grid_q: grid.q_axis.clone(),
+            grid_r: grid.r_axis.clone(),
+            limits: mmae::pipeline::attitude_search::Limits::DEFAULT,
+            max_rounds: 0,
+        };
+        let search =
+            mmae::pipeline::attitude_search::search(&rec, &stars, start, &ab::BankRun::new(sb0, lik, Backend::Cpu), false).unwrap();
         let all = |_k: usize| true;
-        let bank = ab::ekf_with(&rec, &stars, pts.map, search.sigmas[search.best], sb0, &all).rms;
-        let (rms, best) = ab::best_fixed(&rec, &stars, &grid, 1.5e-3, sb0, &all);
+        let bank = ab::ekf_with(&rec, &stars, GyroNoise { q: search.map[2], r: search.map[3] }, search.map[1], sb0, &all).rms;
+        let (rms, best) = ab::best_fixed(&rec, &stars, &grid, 0.0, 1.5e-3, sb0, &all, 0).coarse;
         ratios.push(bank / rms[best]);
-        chosen.push(search.sigmas[search.best]);
+        chosen.push(search.map[1]);
     }
     let mean = ratios.iter().sum::<f64>() / ratios.len() as f64;
     let worst = ratios.iter().copied().fold(0.0, f64::max);

@@ -40,31 +40,95 @@ fn broad_attitude_runs() {
     assert!((1.5e-6..5e-6).contains(&r), "R {r}");
 }
 
-/// Issue 9's target on both BROAD trials: `mmae attitude FILE` with default options (gyro offset
-/// estimated, attitude EKF bank with the Student-t innovation likelihood, its MAP point) within 5 % of the
-/// hindsight-best fixed tuning over the bank's grid (`--best-fixed`, computed in the same run), and below the
-/// ADIS16400 datasheet preset; the offset near 5.9 ms.
+/// Every parameter the attitude bank searched is resolved by its final grid (its +-2 sigma span covers at
+/// least 3 steps) or reported as bounded in summary.json.
+fn assert_posterior_resolved(trial: &str, v: &serde_json::Value) {
+    for (k, m) in v["attitude_bank"]["posterior"].as_object().unwrap() {
+        let fixed = m["fixed"].as_bool().unwrap();
+        let steps = m["steps_spanned"].as_f64().unwrap_or(f64::INFINITY);
+        assert!(fixed || !m["bounded"].is_null() || steps >= 3.0 - 1e-9, "{trial}: {k} spans {steps} steps: {m}");
+        assert_eq!(m["resolved"], true, "{trial}: {k}: {m}");
+    }
+}
+
+/// On both BROAD trials with the star tracker simulated by the tool: `mmae attitude FILE` with default
+/// options (offset from the star readings, the search over offset, star sigma, Q and R, Student-t, MAP)
+/// within 5 % of the hindsight-best fixed tuning (`--best-fixed`: offset, Q and R searched against the
+/// truth, in the same run), below the ADIS16400 datasheet preset; the offset near 5.9 ms.
 #[test]
 fn broad_attitude_bank_near_hindsight_best() {
     for trial in ["broad/broad_02_slow_rotation_B.csv", "broad/broad_09_fast_rotation_with_breaks_B.csv"] {
         let Some(f) = support::shared_data(trial) else { continue };
         let v = json(&["attitude", f.to_str().unwrap(), "--best-fixed", "--json", "--quiet"]);
-        let r = &v["attitude"]["rms_error_rad"];
-        let (m, best, sheet, bias) = (
-            r["mmae"].as_f64().unwrap(),
-            r["best_fixed"].as_f64().unwrap(),
-            r["fixed"].as_f64().unwrap(),
-            r["bias_channel"].as_f64().unwrap(),
-        );
-        let off = v["data"]["gyro_offset_s"].as_f64().unwrap();
-        println!(
-            "{trial}: offset {:.2} ms; RMS attitude bank {m:.4e} ({:+.1} % vs hindsight best {best:.4e}, {:+.1} % vs datasheet {sheet:.4e}); bias channel {bias:.4e}",
-            off * 1e3,
-            100.0 * (m / best - 1.0),
-            100.0 * (m / sheet - 1.0)
-        );
-        assert!((off - 0.0059).abs() < 5e-4, "offset {off}");
+        let (m, best, sheet) = scores(trial, &v);
         assert!(m <= 1.05 * best, "{trial}: {m} vs best {best}");
         assert!(m < sheet, "{trial}: {m} vs datasheet {sheet}");
+        assert_posterior_resolved(trial, &v);
+    }
+}
+
+/// The attitude bank's, the hindsight best's and the datasheet preset's RMS errors [rad], printed with the
+/// offset, after checking the offset is near BROAD's 5.9 ms.
+fn scores(what: &str, v: &serde_json::Value) -> (f64, f64, f64) {
+    let r = &v["attitude"]["rms_error_rad"];
+    let (m, best, sheet) = (r["mmae"].as_f64().unwrap(), r["best_fixed"].as_f64().unwrap(), r["fixed"].as_f64().unwrap());
+    let off = v["data"]["gyro_offset_s"].as_f64().unwrap();
+    println!(
+        "{what}: offset {:.3} ms (hindsight {:.3} ms); RMS attitude bank {m:.4e} ({:+.1} % vs hindsight best {best:.4e}, {:+.1} % vs datasheet {sheet:.4e})",
+        off * 1e3,
+        v["best_fixed"]["offset_s"].as_f64().unwrap() * 1e3,
+        100.0 * (m / best - 1.0),
+        100.0 * (m / sheet - 1.0)
+    );
+    assert!((off - 0.0059).abs() < 5e-4, "{what}: offset {off}");
+    (m, best, sheet)
+}
+
+/// BROAD with *measured* attitude, as a star tracker's or motion capture's log holds it: `mq_*` columns made
+/// here from the truth at each row's own time (the gyro lags them by about 5.9 ms), with 1 mrad of
+/// small-angle noise, at 5 Hz and at 2 Hz, each with its own noise seed (the construction of
+/// `../shared/tools/add_star_readings.py`). Default `mmae attitude` (which reads the gyro and `mq_*` only;
+/// the truth scores) within 5 % of the hindsight-best fixed tuning on every trial and configuration, and
+/// below the datasheet preset on average.
+#[test]
+fn broad_measured_attitude_near_hindsight_best() {
+    use mmae::io::{read_recording, ReadOptions};
+    use mmae::model::{simulate::star_readings, StarTracker};
+    let d = support::tmpdir("broad_measured");
+    let mut sheet_ratios = Vec::new();
+    for trial in ["broad/broad_02_slow_rotation_B.csv", "broad/broad_09_fast_rotation_with_breaks_B.csv"] {
+        let Some(f) = support::shared_data(trial) else { continue };
+        let text = std::fs::read_to_string(&f).unwrap();
+        let rec = read_recording(f.to_str().unwrap(), &ReadOptions::default()).unwrap();
+        for (rate, seed) in [(5.0, 7), (2.0, 8)] {
+            let stars = star_readings(&rec, &StarTracker { rate_hz: rate, sigma_rad: 1e-3 }, seed);
+            let mut lines = text.lines();
+            let mut out = format!("{},mq_w,mq_x,mq_y,mq_z\n", lines.next().unwrap());
+            let mut si = 0;
+            for (k, l) in lines.enumerate() {
+                let mq = if si < stars.len() && stars[si].index == k {
+                    let q = stars[si].q;
+                    si += 1;
+                    format!("{:e},{:e},{:e},{:e}", q.w, q.i, q.j, q.k)
+                } else {
+                    "NaN,NaN,NaN,NaN".into()
+                };
+                out += &format!("{l},{mq}\n");
+            }
+            let p = d.join(format!("measured_{rate}hz_{seed}.csv"));
+            std::fs::write(&p, out).unwrap();
+            let v = json(&["attitude", p.to_str().unwrap(), "--best-fixed", "--json", "--quiet"]);
+            assert!(v["star_tracker"]["source"].as_str().unwrap().starts_with("measured"));
+            let what = format!("{trial} measured at {rate} Hz, seed {seed}");
+            let (m, best, sheet) = scores(&what, &v);
+            assert!(m <= 1.05 * best, "{what}: {m} vs best {best}");
+            assert_posterior_resolved(&what, &v);
+            sheet_ratios.push(m / sheet);
+        }
+    }
+    if !sheet_ratios.is_empty() {
+        let mean = sheet_ratios.iter().sum::<f64>() / sheet_ratios.len() as f64;
+        println!("measured attitude: attitude bank / datasheet preset {sheet_ratios:.4?}, mean {mean:.4}");
+        assert!(mean < 1.0, "mean ratio to the datasheet preset {mean}");
     }
 }

@@ -60,6 +60,24 @@ impl Backend {
 }
 
 impl Backend {
+    /// `Auto` decided once, for a run that builds many banks (the attitude search): the backend it picks
+    /// (a hardware GPU, else the CPU) and the line saying which and why; other backends as they are.
+    pub fn resolved(self) -> (Backend, Option<String>) {
+        if self != Backend::Auto {
+            return (self, None);
+        }
+        match gpu::adapter::open() {
+            Ok(ctx) if !ctx.is_software() || std::env::var_os("WGPU_ADAPTER_NAME").is_some() => {
+                (Backend::Gpu, Some(format!("backend auto: using the GPU {}", ctx.describe())))
+            }
+            Ok(ctx) => (
+                Backend::Cpu,
+                Some(format!("backend auto: only a software adapter ({}) found; using the CPU (--backend gpu forces it)", ctx.describe())),
+            ),
+            Err(e) => (Backend::Cpu, Some(format!("backend auto: {e}; using the CPU"))),
+        }
+    }
+
     /// This backend's attitude-bank engine (`Reference` the oracle, `Cpu` the fast engine, `Gpu` the WGSL
     /// kernel, `Auto` a hardware GPU if there is one, else `Cpu`), and for `Auto` and software adapters the
     /// line saying what was chosen.

@@ -217,8 +217,10 @@ pub struct InputArgs {
     /// Gyro full scale [deg/s]: a reading beyond it is reported as a corrupt value.
     #[arg(long, default_value_t = crate::io::csv_in::DEFAULT_FULL_SCALE_DEG_S)]
     pub full_scale: f64,
-    /// Gyro time offset [s]: the gyro lags the truth by this much and the truth is resampled; auto (the
-    /// default) estimates it from the truth attitude's rate when the file has one (BROAD: about 0.0059).
+    /// Gyro time offset [s], the gyro's lag behind the attitude readings. identify and allan: the truth is
+    /// resampled by it; auto (the default) estimates it from the truth attitude's rate when the file has one
+    /// (BROAD: about 0.0059). attitude: the gyro is aligned to the star (or motion-capture) readings; auto
+    /// estimates it from the gyro and those readings alone, never from the truth.
     #[arg(long, default_value = "auto", allow_negative_numbers = true)]
     pub gyro_offset: GyroOffset,
     /// Reference rate for the bias channel (default: chosen from the file's columns: truth rate, rest phases
@@ -369,6 +371,10 @@ pub struct AttitudeArgs {
     /// Attitude-bank samples per block (normalisation, floor and the online estimate once per block).
     #[arg(long, default_value_t = 1000)]
     pub att_block: usize,
+    /// Refinement rounds of the attitude bank's search over (gyro offset, star sigma, Q, R) after the
+    /// starting grid, at most (0: the starting grid alone, at the offset estimated from the star readings).
+    #[arg(long, default_value_t = 6)]
+    pub att_refine: usize,
     /// Which point of the attitude bank's posterior the "mmae" EKF uses.
     #[arg(long, value_enum, default_value_t = AttPoint::Map)]
     pub att_point: AttPoint,

@@ -90,6 +90,40 @@ impl Recording {
         }
     }
 
+    /// The pieces of the gyro's zero-order hold over the gyro-time interval `[a, b]` [s]: `(sample, seconds)`
+    /// pairs, sample k holding over `[t_k, t_k+1]` (the last one over one median interval); the hold is
+    /// extended at both ends of the record (the first and last readings). `hint` is a sample index at or
+    /// before `a` to start the search from (0 is always valid).
+    pub fn hold_pieces(&self, a: f64, b: f64, hint: usize) -> Vec<(usize, f64)> {
+        let n = self.len();
+        let mut out = Vec::new();
+        if n == 0 || !(b > a) {
+            return out;
+        }
+        let end = |k: usize| if k + 1 < n { self.t[k + 1] } else { f64::INFINITY };
+        let start = |k: usize| if k == 0 { f64::NEG_INFINITY } else { self.t[k] };
+        let mut k = hint.min(n - 1);
+        while k > 0 && start(k) > a {
+            k -= 1;
+        }
+        while end(k) <= a {
+            k += 1;
+        }
+        let mut lo = a;
+        while lo < b {
+            let hi = end(k).min(b);
+            if hi > lo {
+                out.push((k, hi - lo));
+            }
+            lo = hi;
+            k += 1;
+            if k >= n {
+                break;
+            }
+        }
+        out
+    }
+
     /// Median sample interval [s].
     pub fn dt(&self) -> f64 {
         let mut d: Vec<f64> = self.t.windows(2).map(|w| w[1] - w[0]).collect();
@@ -151,11 +185,59 @@ pub fn simulate(s: &Scenario) -> Recording {
     rec
 }
 
-/// One star-tracker reading: sample index into the gyro record and the measured attitude.
+/// One star-tracker reading: where it falls in the gyro record (sample `index`, and `frac` of the interval
+/// to the next sample after it) and the measured attitude q_ref<-body.
 #[derive(Debug, Clone, Copy)]
 pub struct StarReading {
     pub index: usize,
+    /// Fraction of the sample interval [t_index, t_index+1] at which the reading is taken, in [0, 1).
+    pub frac: f64,
     pub q: Quat,
+}
+
+impl StarReading {
+    /// A reading taken at sample `index` itself.
+    pub fn at(index: usize, q: Quat) -> Self {
+        StarReading { index, frac: 0.0, q }
+    }
+
+    /// Its time [s] on the record's clock `t`.
+    pub fn time(&self, t: &[f64]) -> f64 {
+        if self.frac == 0.0 {
+            t[self.index]
+        } else {
+            t[self.index] + self.frac * (t[self.index + 1] - t[self.index])
+        }
+    }
+}
+
+/// Readings taken on a reference clock that the gyro lags by `offset` [s] (a star tracker's, a
+/// motion-capture system's; each reading at sample `index`'s time of that clock), placed on the gyro's
+/// clock: at gyro time `t + offset`, between two gyro samples where it falls there. Readings that then fall
+/// outside the record are dropped. The gyro's own samples are never changed.
+pub fn readings_on_gyro_clock(t: &[f64], stars: &[StarReading], offset: f64) -> Vec<StarReading> {
+    let n = t.len();
+    stars
+        .iter()
+        .filter_map(|s| {
+            let tg = s.time(t) + offset;
+            if n == 0 || tg < t[0] || tg > t[n - 1] {
+                return None;
+            }
+            let j = t.partition_point(|&x| x <= tg).saturating_sub(1);
+            if j + 1 >= n {
+                return Some(StarReading { index: n - 1, frac: 0.0, q: s.q });
+            }
+            let f = (tg - t[j]) / (t[j + 1] - t[j]);
+            Some(if f < 1e-9 {
+                StarReading { index: j, frac: 0.0, q: s.q }
+            } else if f > 1.0 - 1e-9 {
+                StarReading { index: j + 1, frac: 0.0, q: s.q }
+            } else {
+                StarReading { index: j, frac: f, q: s.q }
+            })
+        })
+        .collect()
 }
 
 /// Star-tracker readings from a truth attitude stream: every `1/rate_hz` seconds (nearest sample with a
@@ -172,7 +254,7 @@ pub fn star_readings(rec: &Recording, st: &StarTracker, seed: u64) -> Vec<StarRe
         }
         if let Some(q) = truth[k] {
             let v = normal3(&mut g).map(|x| x * st.sigma_rad);
-            out.push(StarReading { index: k, q: quat::mul(&q, &quat::exp_rotvec(&v)) });
+            out.push(StarReading::at(k, quat::mul(&q, &quat::exp_rotvec(&v))));
             next += period;
             while next <= *tk {
                 next += period;
@@ -261,5 +343,22 @@ mod tests {
         for x in &r {
             assert!((x.q.norm() - 1.0).abs() < 1e-12);
         }
+    }
+
+    /// Readings on the gyro's clock: 13 ms late on a 10 ms clock is 1.3 samples on, a whole 20 ms is two
+    /// samples exactly, and readings pushed past the record's end are dropped.
+    #[test]
+    fn readings_move_to_the_gyro_clock() {
+        let t: Vec<f64> = (0..10).map(|k| 0.01 * k as f64).collect();
+        let q = quat::identity();
+        let stars = [StarReading::at(2, q), StarReading::at(8, q)];
+        let g = readings_on_gyro_clock(&t, &stars, 0.013);
+        assert_eq!(g.len(), 1, "the reading at 0.08 s + 13 ms falls after the last sample");
+        assert_eq!(g[0].index, 3);
+        assert!((g[0].frac - 0.3).abs() < 1e-9 && (g[0].time(&t) - 0.033).abs() < 1e-12, "{:?}", g[0]);
+        let w = readings_on_gyro_clock(&t, &[StarReading::at(2, q), StarReading::at(6, q)], 0.02);
+        assert_eq!((w[0].index, w[0].frac, w[1].index, w[1].frac), (4, 0.0, 8, 0.0));
+        let e = readings_on_gyro_clock(&t, &stars, -0.004);
+        assert!(e[0].index == 1 && (e[0].frac - 0.6).abs() < 1e-9, "{:?}", e[0]);
     }
 }

@@ -1,7 +1,7 @@
-//! The attitude-level MMAE on a record (issue 9): a bank of attitude EKFs over (Q, R), weighted by their
+//! The attitude-level MMAE on a record: a bank of attitude EKFs over (Q, R), weighted by their
 //! star-tracker innovations ([`crate::bank::attitude`]), and what its posterior gives the attitude filter.
 //! Also the hindsight search over the same grid (the best any fixed tuning could do against the truth).
-use super::ekf_run::{run_ekf, EkfRun, NoiseSchedule};
+use super::ekf_run::{run_ekf, steps, EkfRun, NoiseSchedule};
 use super::identify::{run_bank_on, Identification, RunOptions};
 use crate::attitude::GyroNoise;
 use crate::bank::attitude::{AttitudeSample, AttitudeStart, InnovationLikelihood};
@@ -23,28 +23,18 @@ pub const DEFAULT_R_RANGE: (f64, f64) = (1e-7, 1e-1);
 /// depend on it).
 pub const BLOCK: usize = 1000;
 
-/// The attitude bank's samples from the first star reading on (the filters start there), and their start.
+/// The attitude bank's samples from the first star reading on (the filters start there: [`steps`]), their
+/// gyro sample indices, and their start. `stars` on the gyro's clock.
 pub fn samples(
     rec: &Recording,
     stars: &[StarReading],
     sigma_star: f64,
     sigma_b0: f64,
     likelihood: InnovationLikelihood,
-) -> (Vec<AttitudeSample>, usize, AttitudeStart) {
-    let k0 = stars[0].index;
-    let mut next = 1;
-    let out = (k0..rec.len())
-        .map(|k| {
-            let star = if next < stars.len() && stars[next].index == k {
-                next += 1;
-                Some(stars[next - 1].q)
-            } else {
-                None
-            };
-            AttitudeSample { gyro: rec.gyro[k], dt: if k + 1 < rec.len() { rec.t[k + 1] - rec.t[k] } else { 0.0 }, star }
-        })
-        .collect();
-    (out, k0, AttitudeStart { q0: stars[0].q, sigma_star, sigma_b0, likelihood })
+) -> (Vec<AttitudeSample>, Vec<usize>, AttitudeStart) {
+    let st = steps(&rec.t, stars);
+    let out = st.iter().map(|s| AttitudeSample { gyro: rec.gyro[s.k], dt: s.dt, star: s.star }).collect();
+    (out, st.iter().map(|s| s.k).collect(), AttitudeStart { q0: stars[0].q, sigma_star, sigma_b0, likelihood })
 }
 
 /// How an attitude bank runs, beside its grid and star sigma.
@@ -77,7 +67,7 @@ pub fn identify(
     sigma_star: f64,
     run: &BankRun,
 ) -> Result<Identification> {
-    let (smp, k0, start) = samples(rec, stars, sigma_star, run.sigma_b0, run.likelihood);
+    let (smp, ks, start) = samples(rec, stars, sigma_star, run.sigma_b0, run.likelihood);
     let cfg = BankConfig { p0: run.sigma_b0 * run.sigma_b0, floor: run.floor, block_len: run.block_len, ..Default::default() };
     let (engine, note) = run.backend.attitude_engine(&grid, &cfg, &start)?;
     if let Some(n) = note {
@@ -85,10 +75,14 @@ pub fn identify(
     }
     let bank = Bank::with_engine(grid, cfg, engine)?;
     let opt = RunOptions { cfg, backend: run.backend, record_hypotheses: false, max_points: 2000, progress: run.progress };
-    let mut id = run_bank_on(bank, &smp, &rec.t[k0..], grid_how, None, &opt)?;
+    let t: Vec<f64> = ks.iter().map(|&k| rec.t[k]).collect();
+    let mut id = run_bank_on(bank, &smp, &t, grid_how, None, &opt)?;
+    // one value per gyro sample: the last step's of each (a reading between samples splits one)
     let first = id.per_sample.first().copied().unwrap_or(GyroNoise { q: 0.0, r: 0.0 });
-    let mut full = vec![first; k0];
-    full.append(&mut id.per_sample);
+    let mut full = vec![first; rec.len()];
+    for (&k, n) in ks.iter().zip(&id.per_sample) {
+        full[k] = *n;
+    }
     id.per_sample = full;
     Ok(id)
 }
@@ -120,23 +114,78 @@ pub fn point_estimates(id: &Identification) -> PointEstimates {
     }
 }
 
-/// The hindsight search: the RMS error against the truth of the EKF at every grid point (an oracle: it
-/// needs the truth). Returns the RMS per hypothesis and the best one's index.
+/// The hindsight search: the fixed tuning (gyro offset, Q, R) with the lowest RMS attitude error against the
+/// truth, at the star sigma given (an oracle: it needs the truth, and no real filter could have it).
+pub struct Oracle {
+    /// The best tuning: the gyro's offset [s] and its noise.
+    pub offset_s: f64,
+    pub noise: GyroNoise,
+    /// Its RMS error [rad], and its run.
+    pub rms: f64,
+    pub run: EkfRun,
+    /// RMS error of every point of the coarse grid at the starting offset, and the best one's index.
+    pub coarse: (Vec<f64>, usize),
+    /// EKF runs in all.
+    pub runs: usize,
+}
+
+/// The oracle's search: every point of `grid` at the offset `offset0` (the truth's, [`super::offset::from_truth`]),
+/// then `rounds` ([`ORACLE_ROUNDS`] in `mmae attitude`) rounds of a 5 x 5 x 5 pattern around the best (offset +- 1 ms, Q +- 1 decade, R +-
+/// 0.25 decade at first, halved each round): a local search past the grid's spacing in all three.
 pub fn best_fixed(
     rec: &Recording,
     stars: &[StarReading],
     grid: &Grid,
+    offset0: f64,
     sigma_star: f64,
     sigma_b0: f64,
     evaluate: &(dyn Fn(usize) -> bool + Sync),
-) -> (Vec<f64>, usize) {
-    let rms: Vec<f64> = (0..grid.len())
-        .into_par_iter()
-        .map(|i| ekf_with(rec, stars, GyroNoise { q: grid.q[i], r: grid.r[i] }, sigma_star, sigma_b0, evaluate).rms)
-        .collect();
-    let best = (0..rms.len()).filter(|&i| rms[i].is_finite()).min_by(|&a, &b| rms[a].total_cmp(&rms[b])).unwrap_or(0);
-    (rms, best)
+    rounds: usize,
+) -> Oracle {
+    let rms_at = |tau: f64, pts: &[(f64, f64)]| -> Vec<f64> {
+        let (al, sg) = on_gyro_clock(rec, stars, tau);
+        pts.par_iter().map(|&(q, r)| ekf_with(&al, &sg, GyroNoise { q, r }, sigma_star, sigma_b0, evaluate).rms).collect()
+    };
+    let pts: Vec<(f64, f64)> = (0..grid.len()).map(|i| (grid.q[i], grid.r[i])).collect();
+    let rms = rms_at(offset0, &pts);
+    let ib = (0..rms.len()).filter(|&i| rms[i].is_finite()).min_by(|&a, &b| rms[a].total_cmp(&rms[b])).unwrap_or(0);
+    let mut best = (offset0, grid.q[ib], grid.r[ib], rms[ib]);
+    let mut runs = rms.len();
+    let (mut dt, mut dq, mut dr) = (1e-3, 10f64, 10f64.powf(0.25));
+    for _ in 0..rounds {
+        let (t0, q0, r0) = (best.0, best.1, best.2);
+        for i in -2..=2 {
+            let tau = t0 + i as f64 * dt / 2.0;
+            let pts: Vec<(f64, f64)> =
+                (-2..=2).flat_map(|a| (-2..=2).map(move |b| (q0 * dq.powf(a as f64 / 2.0), r0 * dr.powf(b as f64 / 2.0)))).collect();
+            let v = rms_at(tau, &pts);
+            runs += v.len();
+            for (k, &e) in v.iter().enumerate() {
+                if e.is_finite() && e < best.3 {
+                    best = (tau, pts[k].0, pts[k].1, e);
+                }
+            }
+        }
+        dt /= 2.0;
+        dq = dq.sqrt();
+        dr = dr.sqrt();
+    }
+    let (al, sg) = on_gyro_clock(rec, stars, best.0);
+    let run = ekf_with(&al, &sg, GyroNoise { q: best.1, r: best.2 }, sigma_star, sigma_b0, evaluate);
+    Oracle { offset_s: best.0, noise: GyroNoise { q: best.1, r: best.2 }, rms: best.3, run, coarse: (rms, ib), runs }
 }
+
+/// A record and its readings (on the reference clock) for a gyro that lags that clock by `offset` [s]: the
+/// truth resampled to the gyro's clock ([`Recording::shift_truth`]: it only scores) and the readings placed
+/// on it ([`crate::model::simulate::readings_on_gyro_clock`]); the gyro as recorded.
+pub fn on_gyro_clock(rec: &Recording, stars: &[StarReading], offset: f64) -> (Recording, Vec<StarReading>) {
+    let mut al = rec.clone();
+    al.shift_truth(offset);
+    (al, crate::model::simulate::readings_on_gyro_clock(&rec.t, stars, offset))
+}
+
+/// Refinement rounds of the oracle's local search.
+pub const ORACLE_ROUNDS: usize = 4;
 
 /// An EKF run with a constant noise.
 pub fn ekf_with(
@@ -150,48 +199,7 @@ pub fn ekf_with(
     run_ekf(rec, stars, &NoiseSchedule::Constant(n), sigma_star, sigma_b0, evaluate)
 }
 
-/// The star-noise dimension: one bank over (Q, R) per candidate star-tracker sigma of the filters, the
-/// three-dimensional posterior's marginal over sigma from each bank's evidence (equal prior over the
-/// candidates), and the most probable sigma's bank.
-pub struct StarSearch {
-    /// Candidate sigmas [rad].
-    pub sigmas: Vec<f64>,
-    pub ln_evidence: Vec<f64>,
-    /// Posterior probability of each sigma.
-    pub posterior: Vec<f64>,
-    /// Index of the most probable sigma.
-    pub best: usize,
-    /// Its bank's identification.
-    pub id: Identification,
-}
-
 /// The default candidates: the given sigma times 2^(k/2), k = -2..4 (half to four times it).
 pub fn star_sigma_candidates(sigma: f64) -> Vec<f64> {
     (-2..=4).map(|k| sigma * 2f64.powf(k as f64 / 2.0)).collect()
-}
-
-/// Runs [`identify`] once per sigma in `sigmas` and keeps the most probable (module docs of [`StarSearch`]).
-pub fn identify_over_star_sigma(
-    rec: &Recording,
-    stars: &[StarReading],
-    grid: &Grid,
-    grid_how: &str,
-    sigmas: &[f64],
-    run: &BankRun,
-) -> Result<StarSearch> {
-    let mut best: Option<(usize, Identification)> = None;
-    let mut lz = Vec::with_capacity(sigmas.len());
-    for (j, &s) in sigmas.iter().enumerate() {
-        let id = identify(rec, stars, grid.clone(), format!("{grid_how}; star sigma {s:.3e} rad"), s, run)?;
-        let z = id.ln_evidence.unwrap_or(f64::NEG_INFINITY);
-        lz.push(z);
-        if best.as_ref().is_none_or(|(b, _)| z > lz[*b]) {
-            best = Some((j, id));
-        }
-    }
-    let (b, id) = best.expect("at least one star sigma");
-    let m = lz.iter().copied().fold(f64::NEG_INFINITY, f64::max);
-    let w: Vec<f64> = lz.iter().map(|z| (z - m).exp()).collect();
-    let sum: f64 = w.iter().sum();
-    Ok(StarSearch { sigmas: sigmas.to_vec(), posterior: w.iter().map(|x| x / sum).collect(), ln_evidence: lz, best: b, id })
 }

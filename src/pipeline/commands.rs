@@ -1,32 +1,30 @@
 //! The commands: check the arguments (before any work), run the pipeline, write what a person reads.
 //! Every failure is a [`crate::Error`]; `main` alone turns it into the exit status.
-use super::error::{ensure_finite, usage, PipelineError};
+use super::error::{usage, PipelineError};
 use super::identify::{auto_grid, run_bank, GridSpec, Identification, RunOptions, AUTO_SHAPE};
 use super::wref::{bias_channel, WRef};
 use super::{demo, noise_report as nr, report};
-use crate::attitude::GyroNoise;
-use crate::bank::attitude::InnovationLikelihood;
 use crate::bank::{grid, memory, Backend, BankConfig, Grid, Sample};
-use crate::cli::{
-    AllanArgs, AttitudeArgs, BankArgs, BenchArgs, BenchMode, Common, DemoArgs, GyroOffset, IdentifyArgs, InputArgs, Profile, SimulateArgs,
-};
+use crate::cli::{AllanArgs, BankArgs, BenchArgs, BenchMode, Common, DemoArgs, GyroOffset, IdentifyArgs, InputArgs, Profile, SimulateArgs};
 use crate::io::out::{check_new_file, write_recording, OutDir};
 use crate::io::{read_recording, ReadOptions};
-use crate::model::{RateProfile, Recording, Scenario, StarTracker, AXIS_NAMES};
-use crate::plot::{self, Series};
+use crate::model::{RateProfile, Recording, Scenario, AXIS_NAMES};
 use crate::Result;
 use serde_json::json;
 use std::time::Instant;
+
+mod attitude;
+pub use attitude::{attitude, ATTITUDE_FILES};
 
 /// The fewest usable samples an identification runs on.
 pub const MIN_SAMPLES: usize = 10;
 
 /// Progress unless --quiet: a bar on a terminal, plain lines otherwise ([`super::progress`]).
-fn progress(c: &Common) -> bool {
+pub(super) fn progress(c: &Common) -> bool {
     !c.quiet
 }
 
-fn positive(option: &str, v: f64) -> Result<()> {
+pub(super) fn positive(option: &str, v: f64) -> Result<()> {
     if v.is_finite() && v > 0.0 {
         Ok(())
     } else {
@@ -169,7 +167,7 @@ fn simulate_composite(a: &SimulateArgs, name: &str) -> Result<()> {
 }
 
 /// Checks the options of a file command that need no data (so a bad one fails before the file is read).
-fn check_input_args(i: &InputArgs) -> Result<()> {
+pub(super) fn check_input_args(i: &InputArgs) -> Result<()> {
     if let Some(dt) = i.dt {
         positive("--dt", dt)?;
     }
@@ -178,7 +176,7 @@ fn check_input_args(i: &InputArgs) -> Result<()> {
 }
 
 /// The grid the options ask for, checked against this machine's memory before anything is read.
-fn check_bank_args(b: &BankArgs, backend: Backend) -> Result<GridSpec> {
+pub(super) fn check_bank_args(b: &BankArgs, backend: Backend) -> Result<GridSpec> {
     let spec = GridSpec {
         shape: b.grid.as_deref().map(grid::parse_shape).transpose().map_err(|e| usage("--grid", e))?,
         q_range: b.q_range.as_deref().map(grid::parse_range).transpose().map_err(|e| usage("--q-range", e))?,
@@ -198,7 +196,7 @@ fn check_bank_args(b: &BankArgs, backend: Backend) -> Result<GridSpec> {
 
 /// Per-axis checks of the bias channel that the model needs: no axis may be constant (a stuck or saturated
 /// sensor gives the bank nothing to weigh and the fit a zero variance).
-fn check_channel(rec: &Recording, samples: &[Sample], w: WRef) -> Result<()> {
+pub(super) fn check_channel(rec: &Recording, samples: &[Sample], w: WRef) -> Result<()> {
     let used = samples.iter().filter(|s| s.valid).count();
     let mut ranges = [(f64::INFINITY, f64::NEG_INFINITY); 3];
     for s in samples.iter().filter(|s| s.valid) {
@@ -246,7 +244,7 @@ pub struct OffsetUsed {
 }
 
 /// The reader's options from the input arguments (the given gyro offset; `auto` reads with 0).
-fn read_options(i: &InputArgs) -> ReadOptions {
+pub(super) fn read_options(i: &InputArgs) -> ReadOptions {
     let given = match i.gyro_offset {
         GyroOffset::Seconds(s) => s,
         GyroOffset::Auto => 0.0,
@@ -268,7 +266,7 @@ fn load(i: &InputArgs) -> Result<(Recording, WRef, Vec<Sample>, OffsetUsed)> {
     let mut rec = read_recording(&path, &opt)?;
     let mut used = OffsetUsed { offset_s: given, how: "given", estimate: None };
     if i.gyro_offset == GyroOffset::Auto {
-        used = match super::offset::estimate(&rec) {
+        used = match super::offset::from_truth(&rec) {
             None => OffsetUsed { offset_s: 0.0, how: "none (no truth attitude)", estimate: None },
             Some(e) if e.correlation >= super::offset::MIN_CORRELATION && e.offset_s.abs() < super::offset::MAX_OFFSET_S => {
                 rec.shift_truth(e.offset_s);
@@ -297,7 +295,14 @@ fn load(i: &InputArgs) -> Result<(Recording, WRef, Vec<Sample>, OffsetUsed)> {
 
 /// Identifies (Q, R) from `samples` with a bank of measurement dimension `axes` (3 pooled; 1 for one
 /// axis' [`super::identify::axis_samples`]).
-fn identify_samples(rec: &Recording, samples: &[Sample], spec: &GridSpec, b: &BankArgs, c: &Common, axes: usize) -> Result<Identification> {
+pub(super) fn identify_samples(
+    rec: &Recording,
+    samples: &[Sample],
+    spec: &GridSpec,
+    b: &BankArgs,
+    c: &Common,
+    axes: usize,
+) -> Result<Identification> {
     let p0 = b.bias_prior_sigma * b.bias_prior_sigma;
     let (nq, nr) = spec.shape.unwrap_or(AUTO_SHAPE);
     // again with the data's size: the histories hold E[Q], E[R] per sample
@@ -321,7 +326,7 @@ fn identify_samples(rec: &Recording, samples: &[Sample], spec: &GridSpec, b: &Ba
 
 /// The output folder of a file command, checked (not created) before any work: summary.json, `files` and
 /// the exports asked for. Several exports need a folder; a single one without --out goes to stdout.
-fn plan_out(o: &crate::cli::OutputArgs, force: bool, files: &[&str]) -> Result<Option<OutDir>> {
+pub(super) fn plan_out(o: &crate::cli::OutputArgs, force: bool, files: &[&str]) -> Result<Option<OutDir>> {
     let mut all = vec!["summary.json", super::html::REPORT];
     all.extend_from_slice(files);
     all.extend(o.export.iter().map(|f| f.file_name()));
@@ -344,7 +349,11 @@ fn sensor_export(ids: [&Identification; 3], dt: f64, source: &str) -> crate::io:
 
 /// Writes the exports: files into `out`, or the single format on stdout (then `true`: the table is not
 /// printed, so the output can be redirected into the tool's file).
-fn write_exports(o: &crate::cli::OutputArgs, out: Option<&OutDir>, noise: &crate::io::export::ExportNoise) -> Result<(Vec<String>, bool)> {
+pub(super) fn write_exports(
+    o: &crate::cli::OutputArgs,
+    out: Option<&OutDir>,
+    noise: &crate::io::export::ExportNoise,
+) -> Result<(Vec<String>, bool)> {
     match (out, o.export.as_slice()) {
         (_, []) => Ok((Vec::new(), false)),
         (Some(d), formats) => {
@@ -650,399 +659,7 @@ fn finish_allan(
     report::finish(out, &summary, a.output.json, "mmae allan", &rows)
 }
 
-/// The files `mmae attitude` writes beside the identification's.
-pub const ATTITUDE_FILES: &[&str] = &["attitude_error.png", "attitude.csv", "attitude_bank_posterior.png", "rms_over_grid.png"];
-
-/// One way of choosing the attitude EKF's noise, and its run.
-struct Method {
-    /// Key in summary.json and the CSV.
-    key: &'static str,
-    label: String,
-    noise: String,
-    run: super::ekf_run::EkfRun,
-    color: plotters::style::RGBColor,
-}
-
-pub fn attitude(a: AttitudeArgs) -> Result<()> {
-    use super::attitude_bank as ab;
-    use crate::cli::AttPoint;
-    let t0 = Instant::now();
-    check_input_args(&a.input)?;
-    positive("--star-rate", a.star_rate)?;
-    positive("--star-sigma", a.star_sigma)?;
-    positive("--att-nu", a.att_nu)?;
-    let preset = a.preset;
-    let user = match (a.user_q, a.user_r) {
-        (Some(q), Some(r)) if q > 0.0 && r > 0.0 && q.is_finite() && r.is_finite() => Some(GyroNoise { q, r }),
-        (None, None) => None,
-        _ => return Err(usage("--user-q, --user-r", "go together and must be positive finite numbers").into()),
-    };
-    let spec = check_bank_args(&a.bank, a.common.backend)?;
-    let (anq, anr) =
-        a.att_grid.as_deref().map(grid::parse_shape).transpose().map_err(|e| usage("--att-grid", e))?.unwrap_or(ab::DEFAULT_SHAPE);
-    let aq =
-        a.att_q_range.as_deref().map(grid::parse_range).transpose().map_err(|e| usage("--att-q-range", e))?.unwrap_or(ab::DEFAULT_Q_RANGE);
-    let ar =
-        a.att_r_range.as_deref().map(grid::parse_range).transpose().map_err(|e| usage("--att-r-range", e))?.unwrap_or(ab::DEFAULT_R_RANGE);
-    let be = a.common.backend;
-    memory::check_bytes(
-        &format!("attitude grid {anq}x{anr}"),
-        memory::grid_count(anq, anr)?,
-        be.attitude_bytes_per_hypothesis(),
-        be.name(),
-        0,
-    )?;
-    let att_grid = Grid::log_spaced(anq, anr, aq, ar)?;
-    if a.att_block == 0 {
-        return Err(usage("--att-block", "must be at least 1").into());
-    }
-    let sigmas = match a.att_star_sigmas.as_str() {
-        "auto" => ab::star_sigma_candidates(a.star_sigma),
-        "off" => vec![a.star_sigma],
-        list => {
-            let v: Vec<f64> = list
-                .split(',')
-                .map(|x| x.trim().parse::<f64>().ok().filter(|v| v.is_finite() && *v > 0.0))
-                .collect::<Option<_>>()
-                .ok_or_else(|| usage("--att-star-sigmas", format!("'{list}': expected auto, off or positive numbers, comma-separated")))?;
-            v
-        }
-    };
-    let mut files_planned = report::IDENTIFICATION_FILES.to_vec();
-    files_planned.extend_from_slice(ATTITUDE_FILES);
-    let out = plan_out(&a.output, a.common.force, &files_planned)?;
-    let (rec, w, samples, offset) = load(&a.input)?;
-    let data = |m: &str| PipelineError::Data { file: rec.source.clone(), message: m.to_string() };
-    let truth = rec.truth_q.as_ref();
-    let has_truth = truth.is_some();
-    let dt = rec.dt();
-    let st = StarTracker { rate_hz: a.star_rate, sigma_rad: a.star_sigma };
-    let (stars, star_source) = match &rec.meas_q {
-        Some(m) => (
-            m.iter().enumerate().filter_map(|(k, q)| q.map(|q| crate::model::simulate::StarReading { index: k, q })).collect::<Vec<_>>(),
-            "measured (the file's mq_w,mq_x,mq_y,mq_z columns)",
-        ),
-        None if has_truth => (crate::model::simulate::star_readings(&rec, &st, a.seed), "simulated from the truth"),
-        None => return Err(data("field 'qw,qx,qy,qz': attitude needs a truth attitude (to simulate star-tracker readings) or measured attitude columns mq_w,mq_x,mq_y,mq_z").into()),
-    };
-    if stars.len() < 2 {
-        return Err(data("fewer than 2 star-tracker readings (measured or simulated from the truth)").into());
-    }
-    if a.best_fixed && !has_truth {
-        return Err(usage("--best-fixed", "needs a truth attitude to score the tunings against").into());
-    }
-    let moving = rec.moving.clone();
-    let eval = move |k: usize| truth.is_some_and(|t| t[k].is_some()) && moving.as_ref().is_none_or(|m| m[k]);
-    let evaluated = (0..rec.len()).filter(|&k| eval(k)).count();
-    if has_truth && evaluated == 0 {
-        return Err(data("no sample has both a truth attitude and motion to score the attitude error on").into());
-    }
-    let (sig, sb0) = (a.star_sigma, a.bank.bias_prior_sigma);
-    // the paper's two-stage scheme, the bias channel's online E[Q], E[R]: it needs a reference rate (the
-    // truth's, or rest phases), so without a truth it runs only when --w-ref says how
-    let run_bias_channel = has_truth || a.input.w_ref.is_some() || rec.moving.is_some();
-    if !run_bias_channel && !a.output.export.is_empty() {
-        return Err(usage(
-            "--export",
-            "needs the sensor's noise from the bias channel: give --w-ref (or a file with truth or a moving mask)",
-        )
-        .into());
-    }
-    let id = if run_bias_channel { Some(identify_samples(&rec, &samples, &spec, &a.bank, &a.common, 3)?) } else { None };
-    // the attitude bank
-    let how = format!("{anq}x{anr} log-spaced over Q {:e}:{:e}, R {:e}:{:e}", aq.0, aq.1, ar.0, ar.1);
-    let lik = match a.att_likelihood {
-        crate::cli::AttLikelihood::Gaussian => InnovationLikelihood::Gaussian,
-        crate::cli::AttLikelihood::StudentT => InnovationLikelihood::StudentT { nu: a.att_nu },
-    };
-    let how = format!("{how}; {lik:?} innovation likelihood");
-    let run = ab::BankRun {
-        floor: a.att_floor,
-        block_len: a.att_block,
-        progress: progress(&a.common),
-        ..ab::BankRun::new(sb0, lik, a.common.backend)
-    };
-    let search = ab::identify_over_star_sigma(&rec, &stars, &att_grid, &how, &sigmas, &run)?;
-    let ida = search.id;
-    let sig_bank = search.sigmas[search.best];
-    report::check_identification(&ida, dt)?;
-    let pts = ab::point_estimates(&ida);
-    let ekf = |n: GyroNoise| ab::ekf_with(&rec, &stars, n, sig, sb0, &eval);
-    let ekf_bank = |n: GyroNoise| ab::ekf_with(&rec, &stars, n, sig_bank, sb0, &eval);
-    let online = super::ekf_run::run_ekf(&rec, &stars, &super::ekf_run::NoiseSchedule::PerSample(&ida.per_sample), sig_bank, sb0, &eval);
-    let variants = [
-        (AttPoint::Map, "map", pts.map, ekf_bank(pts.map)),
-        (AttPoint::Mean, "mean", pts.mean, ekf_bank(pts.mean)),
-        (AttPoint::LogMean, "log_mean", pts.log_mean, ekf_bank(pts.log_mean)),
-        (AttPoint::Online, "online", GyroNoise { q: ida.moments.q_mean, r: ida.moments.r_mean }, online),
-    ];
-    let chosen = variants.iter().find(|v| v.0 == a.att_point).expect("every AttPoint has a variant");
-    let (fq, fr) = preset.spec().qr(dt);
-    let fixed = GyroNoise { q: fq, r: fr };
-    let mut methods = vec![
-        Method {
-            key: "mmae",
-            label: "attitude MMAE bank".into(),
-            noise: format!("{} of the attitude bank: Q {:.3e}, R {:.3e}, star sigma {sig_bank:.3e} rad", chosen.1, chosen.2.q, chosen.2.r),
-            run: chosen.3.clone(),
-            color: plot::MMAE,
-        },
-        Method {
-            key: "fixed",
-            label: format!("{} datasheet", preset.name()),
-            noise: format!("Q {fq:.3e}, R {fr:.3e}"),
-            run: ekf(fixed),
-            color: plot::FIXED,
-        },
-    ];
-    if let Some(id) = &id {
-        methods.insert(
-            1,
-            Method {
-                key: "bias_channel",
-                label: "bias-channel MMAE (paper)".into(),
-                noise: format!("online E[Q], E[R] of the bias channel: final Q {:.3e}, R {:.3e}", id.moments.q_mean, id.moments.r_mean),
-                run: super::ekf_run::run_ekf(&rec, &stars, &super::ekf_run::NoiseSchedule::PerSample(&id.per_sample), sig, sb0, &eval),
-                color: RGB_PURPLE,
-            },
-        );
-    }
-    if let Some(u) = user {
-        methods.push(Method {
-            key: "user",
-            label: "user noise".into(),
-            noise: format!("Q {:.3e}, R {:.3e}", u.q, u.r),
-            run: ekf(u),
-            color: plot::ORACLE,
-        });
-    }
-    let best = a.best_fixed.then(|| ab::best_fixed(&rec, &stars, &ida.grid, sig, sb0, &eval));
-    if let Some((rms, i)) = &best {
-        let n = GyroNoise { q: ida.grid.q[*i], r: ida.grid.r[*i] };
-        methods.push(Method {
-            key: "best_fixed",
-            label: "best fixed in hindsight (oracle: needs the truth)".into(),
-            noise: format!("Q {:.3e}, R {:.3e} (RMS {:.4e} over {} grid points)", n.q, n.r, rms[*i], rms.len()),
-            run: ekf(n),
-            color: plot::TRUTH,
-        });
-    }
-    if has_truth {
-        let finite: Vec<(&str, f64)> = methods.iter().map(|m| (m.key, m.run.rms)).collect();
-        ensure_finite("attitude EKF", &finite)?;
-    }
-    let fixed_rms = methods.iter().find(|m| m.key == "fixed").map_or(f64::NAN, |m| m.run.rms);
-    let mut files = Vec::new();
-    if let Some(o) = &out {
-        let n = rec.len();
-        let stride = n.div_ceil(4000).max(1);
-        let ks: Vec<usize> = (0..n).step_by(stride).collect();
-        let t: Vec<f64> = ks.iter().map(|&k| rec.t[k]).collect();
-        let pick = |v: &[f64]| ks.iter().map(|&k| v[k]).collect::<Vec<f64>>();
-        // 2 s moving RMS of the scored samples (the raw error is in attitude.csv); the default method on top
-        let half = ((1.0 / dt).round() as usize).max(1);
-        let moving_rms = |e: &[f64]| -> Vec<f64> {
-            let mut c2 = vec![0.0; e.len() + 1];
-            let mut cn = vec![0usize; e.len() + 1];
-            for (k, v) in e.iter().enumerate() {
-                let ok = eval(k) && v.is_finite();
-                c2[k + 1] = c2[k] + if ok { v * v } else { 0.0 };
-                cn[k + 1] = cn[k] + usize::from(ok);
-            }
-            let n = e.len();
-            (0..n)
-                .map(|k| {
-                    let (a, b) = (k.saturating_sub(half), (k + half + 1).min(n));
-                    let c = cn[b] - cn[a];
-                    if c * 2 > b - a {
-                        ((c2[b] - c2[a]) / c as f64).sqrt()
-                    } else {
-                        f64::NAN
-                    }
-                })
-                .collect()
-        };
-        let s: Vec<Series> = methods
-            .iter()
-            .rev()
-            .map(|m| Series {
-                name: format!("EKF, {}", m.label),
-                x: &t,
-                y: pick(&moving_rms(&m.run.err_angle)),
-                color: m.color,
-                width: if m.key == "mmae" { 2 } else { 1 },
-                legend: true,
-            })
-            .collect();
-        if let Some(id) = &id {
-            files = report::write_identification_outputs(o, id, None)?;
-        }
-        files.push(report::figure(o, "attitude_error.png", |p| {
-            plot::lines(
-                p,
-                "Attitude error against the truth, 2 s moving RMS where scored (paper Fig. 10)",
-                "time [s]",
-                "RMS error [rad]",
-                &s,
-                true,
-            )
-        })?);
-        let header: Vec<String> = std::iter::once("t_s".to_string()).chain(methods.iter().map(|m| format!("err_{}_rad", m.key))).collect();
-        let header: Vec<&str> = header.iter().map(String::as_str).collect();
-        files.push(o.csv(
-            "attitude.csv",
-            &header,
-            ks.iter().map(|&k| std::iter::once(rec.t[k]).chain(methods.iter().map(|m| m.run.err_angle[k])).collect()),
-        )?);
-        let title = format!("Attitude bank: final posterior over {} hypotheses", ida.grid.len());
-        if let Some((rms, ib)) = &best {
-            // how much worse than the hindsight best each fixed tuning is, with every method's point
-            let g = &ida.grid;
-            let vals: Vec<f64> = rms.iter().map(|r| -(r / rms[*ib]).log10()).collect();
-            let mut marks = vec![plot::Mark {
-                name: format!("attitude bank ({})", chosen.1),
-                q: chosen.2.q,
-                r: chosen.2.r,
-                color: plot::MMAE,
-                ring: false,
-            }];
-            if let Some(id) = &id {
-                marks.push(plot::Mark {
-                    name: "bias channel (final)".into(),
-                    q: id.moments.q_mean,
-                    r: id.moments.r_mean,
-                    color: RGB_PURPLE,
-                    ring: false,
-                });
-            }
-            marks.push(plot::Mark {
-                name: format!("{} datasheet", preset.name()),
-                q: fixed.q,
-                r: fixed.r,
-                color: plot::FIXED,
-                ring: false,
-            });
-            if let Some(u) = user {
-                marks.push(plot::Mark { name: "user".into(), q: u.q, r: u.r, color: plot::ORACLE, ring: false });
-            }
-            marks.push(plot::Mark { name: "best fixed (hindsight)".into(), q: g.q[*ib], r: g.r[*ib], color: plot::TRUTH, ring: true });
-            let title = format!("RMS attitude error over the {}-point grid", g.len());
-            files.push(report::figure(o, "rms_over_grid.png", |p| {
-                plot::grid_heatmap(
-                    p,
-                    &title,
-                    &g.q_axis,
-                    &g.r_axis,
-                    &vals,
-                    (-0.5, 0.0),
-                    "colour: -log10(RMS / best RMS); bright = best, dark = 3.2x worse or more",
-                    &marks,
-                )
-            })?);
-        }
-        files.push(report::figure(o, "attitude_bank_posterior.png", |p| {
-            plot::posterior_heatmap(
-                p,
-                &title,
-                &ida.grid.q_axis,
-                &ida.grid.r_axis,
-                &ida.posterior,
-                best.as_ref().map(|(_, i)| (ida.grid.q[*i], ida.grid.r[*i])),
-            )
-        })?);
-    }
-    let mean_nis = |r: &super::ekf_run::EkfRun| r.nis.iter().sum::<f64>() / r.nis.len().max(1) as f64;
-    let mut warnings = Vec::new();
-    if let Some(id) = &id {
-        warnings.extend(super::warnings::implausible_noise("bias channel", id.moments.q_mean, id.moments.r_mean, dt));
-        if w == WRef::Rest {
-            warnings.extend(super::warnings::rest_phases_joined(&rec));
-        }
-    }
-    warnings.extend(super::warnings::nis_inconsistent("attitude bank's EKF", mean_nis(&methods[0].run), methods[0].run.nis.len()));
-    super::warnings::print(&warnings);
-    // the exports: the attitude bank's effective noise as the values a filter should use, the bias
-    // channel's sensor noise beside it
-    if let (false, Some(id)) = (a.output.export.is_empty(), &id) {
-        let sensor = (id.moments.q_mean, id.moments.r_mean);
-        let noise =
-            crate::io::export::ExportNoise { dt, axes: [sensor; 3], effective: Some((chosen.2.q, chosen.2.r)), source: rec.source.clone() };
-        let (exported, on_stdout) = write_exports(&a.output, out.as_ref(), &noise)?;
-        files.extend(exported);
-        if on_stdout {
-            return Ok(());
-        }
-    }
-    let obj = |f: &dyn Fn(&Method) -> serde_json::Value| -> serde_json::Value {
-        serde_json::Value::Object(methods.iter().map(|m| (m.key.to_string(), f(m))).collect())
-    };
-    let mut rms_json = obj(&|m| json!(m.run.rms));
-    if user.is_none() {
-        rms_json["user"] = serde_json::Value::Null;
-    }
-    let m0 = &ida.moments;
-    let summary = json!({
-        "command": "attitude",
-        "mmae_version": env!("CARGO_PKG_VERSION"),
-        "source": rec.source,
-        "data": {"samples": rec.len(), "dt_s": dt, "w_ref": w.name(), "evaluated_samples": evaluated, "gyro_offset_s": offset.offset_s, "gyro_offset_how": offset.how,
-                 "gyro_offset_correlation": offset.estimate.map(|e| e.correlation)},
-        "star_tracker": {"source": star_source, "rate_hz": if rec.meas_q.is_some() { serde_json::Value::Null } else { json!(st.rate_hz) }, "sigma_rad": st.sigma_rad, "seed": a.seed, "readings": stars.len()},
-        "identification": id.as_ref().map(|id| report::identification_json(id, dt)),
-        "attitude_bank": {
-            "q_hat": m0.q_mean, "r_hat": m0.r_mean, "q_std": m0.q_std(), "r_std": m0.r_std(),
-            "map_q": ida.grid.q[m0.map_index], "map_r": ida.grid.r[m0.map_index], "map_p": m0.map_p,
-            "n_hypotheses": ida.grid.len(), "engine": ida.engine, "grid": ida.grid_how, "bank_s": ida.bank_seconds,
-            "point": chosen.1,
-            "star_sigma_rad": sig_bank,
-            "star_sigma_search": {"sigmas_rad": search.sigmas, "ln_evidence": search.ln_evidence, "posterior": search.posterior},
-            "points": variants.iter().map(|v| (v.1.to_string(), json!({"q": v.2.q, "r": v.2.r, "rms_error_rad": v.3.rms, "mean_nis": mean_nis(&v.3)}))).collect::<serde_json::Map<_, _>>(),
-        },
-        "truth": null,
-        "attitude": {
-            "rms_error_rad": rms_json,
-            "mean_error_rad": obj(&|m| json!(m.run.mean)),
-            "mean_nis": obj(&|m| json!(mean_nis(&m.run))),
-            "noise": obj(&|m| json!(m.noise)),
-            "improvement_pct": has_truth.then(|| 100.0 * (1.0 - methods[0].run.rms / fixed_rms)),
-            "fixed_noise": {"q": fixed.q, "r": fixed.r, "how": format!("{} datasheet preset", preset.name())},
-            "user_noise": user.map(|u| json!({"q": u.q, "r": u.r})),
-        },
-        "warnings": warnings,
-        "timings_s": {"total_s": t0.elapsed().as_secs_f64(), "bank_s": id.as_ref().map(|id| id.bank_seconds), "attitude_bank_s": ida.bank_seconds},
-        "files": files,
-    });
-    let mut rows = vec![
-        ("file".into(), rec.source.clone()),
-        ("samples evaluated".into(), evaluated.to_string()),
-        ("gyro offset".into(), format!("{:.2} ms ({})", offset.offset_s * 1e3, offset.how)),
-    ];
-    if let Some(id) = &id {
-        rows.extend(report::identification_rows(id, dt, None));
-    }
-    rows.push(("star-tracker readings".into(), format!("{} ({star_source})", stars.len())));
-    rows.push((
-        "attitude bank".into(),
-        format!(
-            "{} hypotheses, {:.1} s; MAP (Q {:.3e}, R {:.3e}) p = {:.3}",
-            ida.grid.len(),
-            ida.bank_seconds,
-            pts.map.q,
-            pts.map.r,
-            m0.map_p
-        ),
-    ));
-    for m in &methods {
-        let err = if has_truth { format!("{:.4e} rad (mean {:.4e})", m.run.rms, m.run.mean) } else { "n/a (no truth)".into() };
-        rows.push((format!("RMS error, {}", m.label), format!("{err}, NIS {:.2}; {}", mean_nis(&m.run), m.noise)));
-    }
-    if has_truth {
-        rows.push(("improvement MMAE vs preset".into(), format!("{:.1}%", 100.0 * (1.0 - methods[0].run.rms / fixed_rms))));
-    }
-    report::finish(out.as_ref(), &summary, a.output.json, "mmae attitude", &rows)
-}
-
-const RGB_PURPLE: plotters::style::RGBColor = plotters::style::RGBColor(148, 103, 189);
+pub(super) const RGB_PURPLE: plotters::style::RGBColor = plotters::style::RGBColor(148, 103, 189);
 
 pub fn bench(a: BenchArgs) -> Result<()> {
     use super::{bench, peers};

@@ -1,5 +1,5 @@
 //! One attitude-EKF run over a record with star-tracker readings and a noise schedule.
-use crate::attitude::{quat, AttitudeEkf, GyroNoise};
+use crate::attitude::{quat, AttitudeEkf, GyroNoise, Quat};
 use crate::model::simulate::StarReading;
 use crate::model::Recording;
 
@@ -35,10 +35,50 @@ pub struct EkfRun {
     pub mean: f64,
 }
 
+/// One step of the attitude filters on the gyro's clock: take `star` (if any) at the step's start, then
+/// propagate with gyro reading `k` over `dt` [s]: a whole sample interval, or the part of one before or
+/// after a reading that falls between two samples ([`StarReading::frac`]). `starts_sample`: the step
+/// begins at sample k's time (where the truth is compared).
+#[derive(Debug, Clone, Copy)]
+pub struct Step {
+    pub k: usize,
+    pub dt: f64,
+    pub star: Option<Quat>,
+    pub starts_sample: bool,
+}
+
+/// The steps from the first reading on (the filters start at it, with its attitude); `stars` in time
+/// order. The last sample does not propagate (dt 0).
+pub fn steps(t: &[f64], stars: &[StarReading]) -> Vec<Step> {
+    let n = t.len();
+    let Some(first) = stars.first() else { return Vec::new() };
+    let mut out = Vec::with_capacity(n.saturating_sub(first.index) + stars.len());
+    let mut si = 1;
+    for k in first.index..n {
+        let d = if k + 1 < n { t[k + 1] - t[k] } else { 0.0 };
+        let mut cur = if k == first.index { first.frac } else { 0.0 };
+        let mut starts = cur == 0.0;
+        let mut pending: Option<Quat> = None;
+        while si < stars.len() && stars[si].index == k {
+            let f = stars[si].frac.max(cur);
+            if f > cur || pending.is_some() {
+                out.push(Step { k, dt: (f - cur) * d, star: pending.take(), starts_sample: starts });
+                starts = false;
+                cur = f;
+            }
+            pending = Some(stars[si].q);
+            si += 1;
+        }
+        out.push(Step { k, dt: (1.0 - cur) * d, star: pending, starts_sample: starts });
+    }
+    out
+}
+
 /// Runs the EKF from the first star reading: q0 = that reading (error ~ N(0, sigma_star^2), so
-/// P_att0 = sigma_star^2), b0 = 0 with P_b0 = sigma_b0^2. At sample k: update if a reading falls there,
-/// evaluate against the truth, then propagate with gyro[k] to t[k+1]. `evaluate(k)` selects the samples that
-/// count toward the RMS (e.g. BROAD's moving mask).
+/// P_att0 = sigma_star^2), b0 = 0 with P_b0 = sigma_b0^2, over the [`steps`]: update where a reading falls,
+/// evaluate against the truth at each sample's time, propagate. `evaluate(k)` selects the samples that
+/// count toward the RMS (e.g. BROAD's moving mask). `rec`'s truth must be on the gyro's clock
+/// ([`Recording::shift_truth`]) and `stars` placed on it ([`crate::model::simulate::readings_on_gyro_clock`]).
 pub fn run_ekf(
     rec: &Recording,
     stars: &[StarReading],
@@ -52,21 +92,20 @@ pub fn run_ekf(
     let Some(first) = stars.first() else { return out };
     let truth = rec.truth_q.as_ref();
     let mut f = AttitudeEkf::new(first.q, [0.0; 3], sigma_star, sigma_b0, sigma_star);
-    let mut si = 1;
     let (mut sum2, mut sum, mut cnt) = (0.0, 0.0, 0usize);
     if rec.truth_bias.is_some() {
         out.bias_err = vec![[f64::NAN; 3]; n];
     }
-    for k in first.index..n {
-        let mut updated = k == first.index;
-        if si < stars.len() && stars[si].index == k {
-            if let Ok(nis) = f.update(&stars[si].q) {
+    let mut updated = true;
+    for st in steps(&rec.t, stars) {
+        let k = st.k;
+        if let Some(q) = &st.star {
+            if let Ok(nis) = f.update(q) {
                 out.nis.push(nis);
             }
-            si += 1;
             updated = true;
         }
-        if let Some(Some(qt)) = truth.map(|t| t[k]) {
+        if let (true, Some(Some(qt))) = (st.starts_sample, truth.map(|t| t[k])) {
             let e = quat::error_angle(&f.q, &qt);
             out.err_angle[k] = e;
             if evaluate(k) {
@@ -80,9 +119,10 @@ pub fn run_ekf(
                     out.nees.push(f.nees(&qt, &tb[k]));
                 }
             }
+            updated = false;
         }
-        if k + 1 < n {
-            f.propagate(&rec.gyro[k], rec.t[k + 1] - rec.t[k], noise.at(k));
+        if st.dt > 0.0 {
+            f.propagate(&rec.gyro[k], st.dt, noise.at(k));
         }
     }
     out.rms = (sum2 / cnt.max(1) as f64).sqrt();

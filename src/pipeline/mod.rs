@@ -1,6 +1,7 @@
 //! The jobs behind the command line: demo, identify, attitude; each returns its results and writes its
 //! table, figures, CSVs and summary.json.
 pub mod attitude_bank;
+pub mod attitude_search;
 pub mod axes;
 pub mod bench;
 pub mod commands;

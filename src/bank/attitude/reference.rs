@@ -155,6 +155,6 @@ mod tests {
         } else {
             assert!(ir < 2, "Student-t MAP at ({iq}, {ir})");
         }
-        assert!(quat::error_angle(&stars[0].q, &rec.truth_q.as_ref().unwrap()[k0].unwrap()) < 0.01);
+        assert!(quat::error_angle(&stars[0].q, &rec.truth_q.as_ref().unwrap()[k0[0]].unwrap()) < 0.01);
     }
 }
