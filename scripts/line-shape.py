@@ -1,5 +1,5 @@
 """Which spectral-line shape a gyro axis' short-tau Allan deviation needs (README, "Composite noise models";
-BENCHMARKS.md, "Session 20"): a diagnostic for the catalogue, not part of `mmae identify`.
+BENCHMARKS.md, "Composite noise models"): a diagnostic for the catalogue, not part of `mmae identify`.
 
 Usage: scripts/line-shape.sh FILE AXIS [DT] [FMIN]   (FILE: the CSV the `mmae` commands read, t_s then
 three gyro columns, .gz allowed; AXIS x, y or z; DT the sample interval [s], default 0.01; FMIN [Hz],

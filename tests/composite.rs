@@ -1,4 +1,4 @@
-//! Composite noise models (issue 11): the GPU engine against the f64 engines, the identification's
+//! Composite noise models: the GPU engine against the f64 engines, the identification's
 //! posterior against the truth, and model selection by evidence on simulated records.
 //!
 //! GPU tolerance, and why it holds: the kernel runs the filter in f32 (relative rounding 6e-8 per
@@ -190,7 +190,7 @@ fn an_oscillation_is_found_and_identified() {
     }
 }
 
-/// Monte Carlo of issue 11's target (run by hand: 3.5-25 minutes per seed on 2 cores since contenders are
+/// Monte Carlo of the composite models' target (run by hand: 3.5-25 minutes per seed on 2 cores since contenders are
 /// refined before the choice, 1,271 s for seed 22 with the twelve-member catalogue; hours for 30):
 /// `cargo test --release --test composite -- --ignored monte_carlo --nocapture`
 /// (MMAE_MC_SEEDS, default 30; MMAE_MC_FIRST, the first seed, default 1; MMAE_MC_SAMPLES, default 1e6;

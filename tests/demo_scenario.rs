@@ -1,4 +1,4 @@
-//! The demo scenario's claims (issue 2): identification on a 7 x 7 grid and the attitude comparison.
+//! The demo scenario's claims: identification on a 7 x 7 grid and the attitude comparison.
 mod support;
 use mmae::bank::Backend;
 use mmae::model::Scenario;

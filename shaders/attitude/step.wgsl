@@ -1,4 +1,4 @@
-// Attitude step kernel, level 1 of the log-sum-exp reduction (issue 9).
+// Attitude step kernel, level 1 of the log-sum-exp reduction.
 //
 // One invocation per hypothesis (Q_i, R_i) walks the block's K gyro samples in registers: at each sample
 // the star-tracker update if the sample has a reading, then the propagation over dt, the multiplicative

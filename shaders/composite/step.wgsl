@@ -1,4 +1,4 @@
-// Composite-model step kernel (issue 11): one invocation per hypothesis runs the innovations filter of
+// Composite-model step kernel: one invocation per hypothesis runs the innovations filter of
 // bank::composite::filter on the block's readings in f32, with up to five states (a model with fewer
 // has the spare states' h, f, w, m, p0 zero, so they stay zero and add nothing) and F diagonal but for
 // an oscillation's rotation block on the first two states. States 0-3 are vec4s (P as four vec4 rows);

@@ -1,4 +1,4 @@
-//! Composite gyro noise models (issue 11): per axis, the reading is a constant turn-on bias plus a sum of
+//! Composite gyro noise models: per axis, the reading is a constant turn-on bias plus a sum of
 //! independent components,
 //!
 //! | name | component | parameters | per-sample process |
@@ -108,9 +108,9 @@ pub struct Model {
 /// without the random walk, quantization noise, the moving-average reading noise with one or two
 /// Gauss-Markov terms (with and without the walk), and an oscillation beside a Gauss-Markov term, with
 /// and without the moving average, or beside the walk and the moving average (four states at most).
-/// Decision (session 13): no five-state member (wn+rw+gm+osc+ma) although every engine runs one: it
+/// Decision: no five-state member (wn+rw+gm+osc+ma) although every engine runs one: it
 /// nests every osc member, so `select` never skips it, and its 5^8 ranking lattice would add about 630 s
-/// per axis of 1e6 readings on 2 cores to every `auto` run (BENCHMARKS.md, "Session 13"). `--model`
+/// per axis of 1e6 readings on 2 cores to every `auto` run (BENCHMARKS.md). `--model`
 /// runs it.
 pub const CATALOGUE: [&str; 12] = [
     "wn+rw",
@@ -425,8 +425,8 @@ impl fmt::Display for Model {
 }
 
 /// At most this many filter states per hypothesis.
-/// Decision (session 10): four, up from three, so that an oscillation (two states) fits beside a
-/// Gauss-Markov term and the moving average (ADIS16405 z). Session 13: five, so that an oscillation and
+/// Decision: four, up from three, so that an oscillation (two states) fits beside a
+/// Gauss-Markov term and the moving average (ADIS16405 z). Then five, so that an oscillation and
 /// the moving average leave room for a random walk *and* a Gauss-Markov term (wn+rw+gm+osc+ma). Every
 /// engine is written for up to five (the GPU kernel holds the fifth as a scalar beside its vec4 rows).
 /// The `auto` catalogue has no five-state member ([`CATALOGUE`] says why); `--model` runs one.
@@ -499,7 +499,7 @@ mod tests {
         assert_eq!(Model::parse("wn+gm+rw+gm").unwrap().name(), "wn+rw+gm+gm");
         assert_eq!(Model::parse("wn+rw+gm").unwrap().dim(), 4);
         assert!(Model::parse("rw").unwrap_err().contains("wn"));
-        // white noise alone: refused, not a filter with no state (it panicked before session 18)
+        // white noise alone: refused, not a filter with no state (it once panicked)
         assert!(Model::parse("wn").unwrap_err().contains("no component beside the white noise"));
         assert!(Model::parse("wn+xx").unwrap_err().contains("'xx'"));
         assert!(Model::parse("wn+rw+gm+gm+gm+gm+qn").unwrap_err().contains("states"));

@@ -1,4 +1,4 @@
-//! Identification of composite noise models per axis (issue 11): the exact maximum-likelihood fit, the
+//! Identification of composite noise models per axis: the exact maximum-likelihood fit, the
 //! grid around it, the bank run ([`crate::bank::composite`]), the posterior per parameter, the evidence
 //! ln Z, model selection by evidence, and the check of the model's Allan deviation against the data's.
 //!
@@ -665,7 +665,7 @@ impl Declined {
 /// parameter whose posterior runs into the bound ([`bound_mass`]) is reported bounded, exempt from the
 /// check that its spread is at most twice the CRB's. Why: in six and seven dimensions the axis-aligned
 /// grid that takes over puts a correlated posterior on one of its few points (ADIS16405 z,
-/// wn+gm+osc+ma: ln Z 554 nats below its own ML, session 10, from a grown lattice declined; x and y,
+/// wn+gm+osc+ma: ln Z 554 nats below its own ML, from a grown lattice declined; x and y,
 /// the same model, whose ML oscillation frequency is at its floor, within a CRB sigma of it, or whose
 /// information there is singular, still go to it and are flagged [`ParamPosterior::resolved`]).
 fn fit_rotated(
@@ -848,7 +848,7 @@ fn fit_rotated(
         // and below twice the CRB on every parameter not bounded by the prior unless the lattice grew
         // (a posterior that wide without growing means the CRB does not describe it; one the lattice
         // followed along a tail is held, the outer slices tested above: ADIS16405 z's wn+gm+osc+ma,
-        // gm1_var at 3.1 CRBs, session 11); else the axis-aligned grid (which adapts to any shape) takes
+        // gm1_var at 3.1 CRBs); else the axis-aligned grid (which adapts to any shape) takes
         // over
         let grew = (0..dim).any(|d| lo[d] != -half || hi[d] != half);
         let off = |d: usize| {
@@ -2194,7 +2194,7 @@ mod tests {
     /// A lattice that reaches into the prior (wn+gm on 2e4 s, where a slower term with the same
     /// Q = 2 sigma^2 dt / tau is nearly as likely, up to the tau ceiling): grown along that tail (tau
     /// 1e3 s), or from the first lattice on (tau 1e4 s: the ML point 2.1 CRB sigmas from the ceiling,
-    /// declined before session 12). The rotated layout is kept, the cells outside the prior dropped, tau
+    /// declined before). The rotated layout is kept, the cells outside the prior dropped, tau
     /// reported bounded from below only, and the evidence and the bound equal those of a fine 80^3
     /// integral over the lattice's extent inside the prior (tolerances: the grown lattice's measured
     /// error 0.003 nats; the first lattice's 0.11, its cells cut by the bound counted whole at a step of

@@ -3,7 +3,7 @@
 //!
 //! **Why.** The grid's ln Z is the rectangle rule over the grid: exact to rounding where the grid holds
 //! the posterior and is finer than it, and wrong, with nothing in the number to say so, where the
-//! posterior lies (partly) off the grid. Seen twice: session 10's wn+gm+osc+ma on ADIS16405 z, 554 nats
+//! posterior lies (partly) off the grid. Seen twice: wn+gm+osc+ma on ADIS16405 z, 554 nats
 //! below its own maximum likelihood, and on quantized white noise wn+gm+osc's ranking ln Z 7,900 nats
 //! below the other members' (its axis-aligned grid missed the region where the oscillation is
 //! negligible). The selection stays on the grid's values (the Monte Carlo of 30 seeds validated those);

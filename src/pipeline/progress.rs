@@ -1,7 +1,7 @@
 //! Progress for runs longer than a second, on stderr; silent when `enabled` is false. On a terminal an
 //! indicatif bar; otherwise (a log file, a pipe, CI) plain lines: one every [`PLAIN_EVERY_S`] at most
 //! while the work runs and one when it ends, so an hour-long run written to a file still says where
-//! it is. Decision (session 14): indicatif draws nothing off a terminal, and `identify --model
+//! it is. Decision: indicatif draws nothing off a terminal, and `identify --model
 //! wn+rw+gm+osc+ma > log 2>&1` on the ADIS16405 record ran for an hour without a line.
 use indicatif::{ProgressBar, ProgressStyle};
 use std::io::IsTerminal;
@@ -20,7 +20,7 @@ thread_local! {
 }
 
 /// A stage's context ("axis z", "pooled"), prefixed to the name of every progress line or bar started on
-/// this thread while it lives ("axis z: ML fit wn+rw: done, ..."). Why (session 15): `identify` runs the
+/// this thread while it lives ("axis z: ML fit wn+rw: done, ..."). Why: `identify` runs the
 /// paper's bank pooled and on each axis, and the composite models on each axis, one after another, and
 /// their lines all read `ML fit:` and `bank:`, so a log did not say which axis a line was for. Scoped
 /// rather than passed down: the banks and ML fits that print are shared by every command, and only

@@ -1,4 +1,4 @@
-//! The attitude-level hypothesis filter (issue 9): each hypothesis (Q_i, R_i) is a full multiplicative
+//! The attitude-level hypothesis filter: each hypothesis (Q_i, R_i) is a full multiplicative
 //! attitude EKF ([`crate::attitude::AttitudeEkf`]: attitude error + gyro bias), all fed the same gyro and
 //! star-tracker samples and weighted by the Gaussian likelihood of their star-tracker innovations
 //! (3-D, `-1/2 (3 ln 2 pi + ln det S + nu' S^-1 nu)`, the paper's Eq. 4 with m = 3), in the log domain,

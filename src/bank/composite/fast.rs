@@ -9,7 +9,7 @@
 //! ([`super::filter::converged`]) the tile switches to the frozen loop, which per reading and lane is the
 //! mean update (n multiply-adds for the innovation, n for the states) and two sums.
 //!
-//! **Re-packing the lanes that have not settled** (session 16). A tile freezes only when all 32 lanes
+//! **Re-packing the lanes that have not settled**. A tile freezes only when all 32 lanes
 //! have, and a lane's settling time runs from a few thousand readings to more than the record (a walk's
 //! sqrt(R / Q), a Gauss-Markov pole's tau / dt), so one slow lane kept 31 settled ones in the full
 //! recursion. The bank now runs in rounds: every tile still in the full recursion at reading
@@ -207,7 +207,7 @@ impl<const N: usize, const ROT: bool> Tile<N, ROT> {
     /// loop outermost and the states inner, so LLVM vectorises across lanes. With the states outermost
     /// (the full recursion's form), a tile with the rotation block was vectorised across states, with
     /// gathers: 2.3e7 hypothesis-steps/s for wn+gm+osc+ma against 8e8 for the diagonal wn+gm+gm+ma
-    /// (session 13, 2-core Xeon).
+    /// (2-core Xeon).
     #[inline(always)]
     fn advance_lane(f: &Col<N>, rot: &[f64; TILE], g: &Col<N>, v: &mut Col<N>, e: f64, l: usize) {
         let mut fv = [0.0; N];

@@ -45,7 +45,7 @@ impl Sums {
 /// The filter's state for one hypothesis with `N` = `ss.n` states: y-filter mean `a`, regressor filter
 /// `c`, covariance `p`.
 ///
-/// Decision (session 14): the arrays are sized by the model's own state count, not [`S`]. With [`S`]-sized
+/// Decision: the arrays are sized by the model's own state count, not [`S`]. With [`S`]-sized
 /// arrays every fit did five-state work (a 5 x 5 F P F', five-wide frozen loops) even for `wn+rw`: the ML
 /// fit's likelihood was 1.3x slower after `MAX_STATES` went from four to five. The states past `ss.n`
 /// are identically zero, so dropping them changes no operation on the others: the values are

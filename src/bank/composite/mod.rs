@@ -1,4 +1,4 @@
-//! Banks of composite-model hypothesis filters (issue 11): one filter per point of a dense N-D grid over a
+//! Banks of composite-model hypothesis filters: one filter per point of a dense N-D grid over a
 //! model's parameters ([`crate::model::composite`]), run over one axis' record in a batch; each
 //! hypothesis' exact log-likelihood is the bank's output, from which the pipeline takes the posterior
 //! (grid prior x likelihood, normalised by log-sum-exp), its marginals and the evidence ln Z.

@@ -1,0 +1,80 @@
+//! The code speaks of the design as it is: no "session N", "issue N" or commit hash in the tracked source,
+//! tests, shaders, benches, scripts or CI (the history is git log's). Skipped, with a printed reason, outside
+//! a git checkout.
+mod support;
+use std::collections::HashSet;
+use std::process::Command;
+
+/// Tracked files under the code folders, or None outside a git checkout.
+fn tracked() -> Option<Vec<std::path::PathBuf>> {
+    let root = env!("CARGO_MANIFEST_DIR");
+    let o =
+        Command::new("git").args(["ls-files", "src", "tests", "shaders", "benches", "scripts", ".ci"]).current_dir(root).output().ok()?;
+    if !o.status.success() {
+        return None;
+    }
+    Some(String::from_utf8_lossy(&o.stdout).lines().map(|l| std::path::Path::new(root).join(l)).collect())
+}
+
+/// What dates a line: "session" or "issue" followed by a number (any case), or one of `hashes` (the
+/// repository's commits, their first 7 characters) as the start of a word.
+fn dated(line: &str, hashes: &HashSet<String>) -> Option<String> {
+    let lower = line.to_lowercase();
+    let words: Vec<&str> = lower.split(|c: char| !c.is_ascii_alphanumeric()).filter(|w| !w.is_empty()).collect();
+    for w in words.windows(2) {
+        if matches!(w[0], "session" | "sessions" | "issue" | "issues") && w[1].chars().all(|c| c.is_ascii_digit()) {
+            return Some(format!("'{} {}'", w[0], w[1]));
+        }
+    }
+    words.iter().find(|w| w.len() >= 7 && w.len() <= 40 && w.is_char_boundary(7) && hashes.contains(&w[..7])).map(|w| format!("commit {w}"))
+}
+
+fn commits() -> HashSet<String> {
+    Command::new("git")
+        .args(["rev-list", "--all"])
+        .current_dir(env!("CARGO_MANIFEST_DIR"))
+        .output()
+        .map(|o| String::from_utf8_lossy(&o.stdout).lines().filter(|h| h.len() >= 7).map(|h| h[..7].to_string()).collect())
+        .unwrap_or_default()
+}
+
+#[test]
+fn no_session_issue_or_commit_in_the_code() {
+    let Some(files) = tracked() else {
+        support::skipped("no_session_issue_or_commit_in_the_code", "not a git checkout (git ls-files failed)");
+        return;
+    };
+    assert!(files.len() > 50, "only {} tracked files found", files.len());
+    let hashes = commits();
+    assert!(!hashes.is_empty(), "git rev-list --all gave no commits");
+    let this = file!().rsplit('/').next().unwrap().to_string();
+    let mut found = Vec::new();
+    for f in &files {
+        if f.file_name().is_some_and(|n| n.to_string_lossy() == this) {
+            continue;
+        }
+        let Ok(text) = std::fs::read_to_string(f) else { continue };
+        for (i, line) in text.lines().enumerate() {
+            if let Some(what) = dated(line, &hashes) {
+                found.push(format!("{}:{}: {what}", f.display(), i + 1));
+            }
+        }
+    }
+    assert!(found.is_empty(), "{} dated lines:\n{}", found.len(), found.join("\n"));
+}
+
+/// The check catches what it is for (a dated comment, this repository's HEAD as a word) and passes plain
+/// text and numbers.
+#[test]
+fn the_dating_check_can_fail() {
+    let hashes = commits();
+    let Some(head) = hashes.iter().next().cloned() else {
+        support::skipped("the_dating_check_can_fail", "not a git checkout");
+        return;
+    };
+    assert!(dated("// fixed in Session 12, see below", &hashes).is_some());
+    assert!(dated("(issue 9, in progress)", &hashes).is_some());
+    assert!(dated(&format!("measured at `{head}`"), &hashes).is_some());
+    assert!(dated("the issue is 9 ms of lag; session length 180", &hashes).is_none());
+    assert!(dated("const LN_2PI: f32 = 1.8378770664093453;", &hashes).is_none());
+}
