@@ -54,26 +54,18 @@ fn moving_the_truth_changes_no_estimate() {
     let head: Vec<&str> = lines[0].split(',').collect();
     let tcols: Vec<usize> = ["qw", "qx", "qy", "qz", "truth_ok"].iter().map(|n| head.iter().position(|c| c == n).unwrap()).collect();
     let write = |name: &str, shift: usize| {
-        let mut out = format!("{},mq_w,mq_x,mq_y,mq_z\n", lines[0]);
         let rows: Vec<Vec<&str>> = lines[1..].iter().map(|l| l.split(',').collect()).collect();
-        let mut si = 0;
-        for (k, row) in rows.iter().enumerate() {
-            let mut f = row.clone();
+        let mut moved = format!("{}\n", lines[0]);
+        for k in 0..rows.len() {
             // the truth `shift` rows later (wrapped round at the end)
+            let mut f = rows[k].clone();
             for &c in &tcols {
                 f[c] = rows[(k + shift) % rows.len()][c];
             }
-            let mq = if si < stars.len() && stars[si].index == k {
-                let q = stars[si].q;
-                si += 1;
-                format!("{:e},{:e},{:e},{:e}", q.w, q.i, q.j, q.k)
-            } else {
-                "NaN,NaN,NaN,NaN".into()
-            };
-            out += &format!("{},{mq}\n", f.join(","));
+            moved += &format!("{}\n", f.join(","));
         }
         let p = d.join(name);
-        std::fs::write(&p, out).unwrap();
+        std::fs::write(&p, support::with_measured_attitude(&moved, &stars)).unwrap();
         p
     };
     let (a, b) = (write("a.csv", 0), write("b.csv", 6));

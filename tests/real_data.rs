@@ -73,12 +73,16 @@ fn scores(what: &str, v: &serde_json::Value) -> (f64, f64, f64) {
     let r = &v["attitude"]["rms_error_rad"];
     let (m, best, sheet) = (r["mmae"].as_f64().unwrap(), r["best_fixed"].as_f64().unwrap(), r["fixed"].as_f64().unwrap());
     let off = v["data"]["gyro_offset_s"].as_f64().unwrap();
+    let ab = &v["attitude_bank"];
     println!(
-        "{what}: offset {:.3} ms (hindsight {:.3} ms); RMS attitude bank {m:.4e} ({:+.1} % vs hindsight best {best:.4e}, {:+.1} % vs datasheet {sheet:.4e})",
+        "{what}: offset {:.3} ms (hindsight {:.3} ms); RMS attitude bank {m:.4e} ({:+.1} % vs hindsight best {best:.4e}, {:+.1} % vs datasheet {sheet:.4e}); search {} hypotheses in {} rounds, {:.1} s",
         off * 1e3,
         v["best_fixed"]["offset_s"].as_f64().unwrap() * 1e3,
         100.0 * (m / best - 1.0),
-        100.0 * (m / sheet - 1.0)
+        100.0 * (m / sheet - 1.0),
+        ab["hypotheses_run"],
+        ab["rounds"].as_array().map_or(0, Vec::len),
+        ab["bank_s"].as_f64().unwrap_or(f64::NAN)
     );
     assert!((off - 0.0059).abs() < 5e-4, "{what}: offset {off}");
     (m, best, sheet)
@@ -102,19 +106,7 @@ fn broad_measured_attitude_near_hindsight_best() {
         let rec = read_recording(f.to_str().unwrap(), &ReadOptions::default()).unwrap();
         for (rate, seed) in [(5.0, 7), (2.0, 8)] {
             let stars = star_readings(&rec, &StarTracker { rate_hz: rate, sigma_rad: 1e-3 }, seed);
-            let mut lines = text.lines();
-            let mut out = format!("{},mq_w,mq_x,mq_y,mq_z\n", lines.next().unwrap());
-            let mut si = 0;
-            for (k, l) in lines.enumerate() {
-                let mq = if si < stars.len() && stars[si].index == k {
-                    let q = stars[si].q;
-                    si += 1;
-                    format!("{:e},{:e},{:e},{:e}", q.w, q.i, q.j, q.k)
-                } else {
-                    "NaN,NaN,NaN,NaN".into()
-                };
-                out += &format!("{l},{mq}\n");
-            }
+            let out = support::with_measured_attitude(&text, &stars);
             let p = d.join(format!("measured_{rate}hz_{seed}.csv"));
             std::fs::write(&p, out).unwrap();
             let v = json(&["attitude", p.to_str().unwrap(), "--best-fixed", "--json", "--quiet"]);

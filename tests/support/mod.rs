@@ -94,3 +94,23 @@ pub fn mmae_env(args: &[&str], env: &[(&str, &str)]) -> (i32, String, String) {
     assert!(!err.contains("panicked"), "panic: {err}");
     (o.status.code().unwrap_or(-1), err, String::from_utf8_lossy(&o.stdout).to_string())
 }
+
+/// A CSV's text (header, then one reading a line) with measured-attitude columns `mq_w..mq_z` appended:
+/// each reading's quaternion on its row (`index`: the row's 0-based reading number), NaN elsewhere. How a
+/// star tracker's or motion capture's log looks to `mmae attitude`.
+pub fn with_measured_attitude(text: &str, stars: &[mmae::model::simulate::StarReading]) -> String {
+    let mut lines = text.lines();
+    let mut out = format!("{},mq_w,mq_x,mq_y,mq_z\n", lines.next().unwrap_or(""));
+    let mut si = 0;
+    for (k, l) in lines.enumerate() {
+        let mq = if si < stars.len() && stars[si].index == k {
+            let q = stars[si].q;
+            si += 1;
+            format!("{:e},{:e},{:e},{:e}", q.w, q.i, q.j, q.k)
+        } else {
+            "NaN,NaN,NaN,NaN".into()
+        };
+        out += &format!("{l},{mq}\n");
+    }
+    out
+}
