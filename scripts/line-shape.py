@@ -1,4 +1,4 @@
-"""Which spectral-line shape a gyro axis' short-tau Allan deviation needs (README, "Composite noise models";
+"""Which spectral-line shape a gyro axis' short-tau Allan deviation needs (docs/composite.md;
 BENCHMARKS.md, "Composite noise models"): a diagnostic for the catalogue, not part of `mmae identify`.
 
 Usage: scripts/line-shape.sh FILE AXIS [DT] [FMIN]   (FILE: the CSV the `mmae` commands read, t_s then

@@ -1,4 +1,4 @@
-"""Per-axis autocorrelation and Welch spectrum of a gyro record (README, "Composite noise models": the
+"""Per-axis autocorrelation and Welch spectrum of a gyro record (docs/composite.md: the
 ADIS16405's moving-average reading noise and its z axis' 20 Hz oscillation).
 
 Usage: scripts/spectrum.sh FILE [DT]   (FILE: the CSV the `mmae` commands read, t_s then three gyro columns,
