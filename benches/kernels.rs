@@ -7,8 +7,9 @@
 //! The GPU engine runs when wgpu finds an adapter (llvmpipe here), and is skipped with a note otherwise.
 //! Run: `cargo bench --bench kernels` (sweeps and peers: `mmae bench`).
 use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion, Throughput};
+use mmae::bank::bias::{fast::FastEngine, reference::ReferenceEngine};
 use mmae::bank::gpu::{mirror::MirrorEngine, GpuEngine, GpuOptions};
-use mmae::bank::{fast::FastEngine, reference::ReferenceEngine, BankConfig, Engine, Grid, Sample};
+use mmae::bank::{BankConfig, Engine, Grid, Sample};
 
 fn grid(n: usize) -> Grid {
     let k = (n as f64).sqrt() as usize;

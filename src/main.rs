@@ -7,7 +7,16 @@ use std::process::ExitCode;
 
 fn main() -> ExitCode {
     let cli = Cli::parse();
-    mmae::io::out::install_interrupt_cleanup();
+    mmae::io::out::install_interrupt_cleanup(mmae::error::EXIT_INTERRUPTED);
+    let quiet = match &cli.command {
+        Command::Demo(a) => a.common.quiet,
+        Command::Identify(a) => a.common.quiet,
+        Command::Attitude(a) => a.common.quiet,
+        Command::Allan(a) => a.common.quiet,
+        Command::Bench(a) => a.quiet,
+        Command::Simulate(_) => false,
+    };
+    mmae::pipeline::progress::set_quiet(quiet);
     let r = match cli.command {
         Command::Demo(a) => mmae::pipeline::commands::demo(a),
         Command::Simulate(a) => mmae::pipeline::commands::simulate(a),

@@ -192,6 +192,19 @@ fn attitude_bank_near_the_oracle_with_unmodelled_errors() {
     assert!(mean <= 1.02, "mean ratio {mean}");
 }
 
+/// A simulated star tracker faster than the gyro is refused, naming both rates (it used to be capped at
+/// the gyro's rate without a word).
+#[test]
+fn star_rate_above_the_gyro_rate_is_refused() {
+    let d = support::tmpdir("att_star_rate");
+    let f = d.join("s.csv");
+    let (code, err, _) = mmae_env(&["simulate", "--out", f.to_str().unwrap(), "--duration", "20", "--profile", "hand-held"], &[]);
+    assert_eq!(code, 0, "{err}");
+    let (code, err, _) = mmae_env(&["attitude", f.to_str().unwrap(), "--star-rate", "1000"], &[]);
+    assert_eq!(code, 2, "{err}");
+    assert!(err.contains("--star-rate: 1000 Hz is above the gyro's 100.0000 Hz"), "{err}");
+}
+
 /// The attitude bank's own options fail before the file is read (the file here does not exist).
 #[test]
 fn attitude_options_fail_before_any_work() {
@@ -199,6 +212,7 @@ fn attitude_options_fail_before_any_work() {
         (vec!["attitude", "/nonexistent/x.csv", "--att-block", "0"], "--att-block: must be at least 1"),
         (vec!["attitude", "/nonexistent/x.csv", "--att-star-sigmas", "1e-3,abc"], "--att-star-sigmas: '1e-3,abc'"),
         (vec!["attitude", "/nonexistent/x.csv", "--att-grid", "0x3"], "--att-grid"),
+        (vec!["attitude", "/nonexistent/x.csv", "--att-star-sigmas", "0"], "--att-star-sigmas"),
     ] {
         let (code, err, _) = mmae_env(&args, &[]);
         assert_eq!(code, 2, "{args:?}: {err}");

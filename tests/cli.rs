@@ -128,12 +128,13 @@ fn bench_writes_table_csv_json_and_plots() {
 }
 
 /// Without any adapter (WGPU_BACKEND names a backend this build lacks): auto falls back to the CPU with one
-/// line saying why, and --backend gpu fails with a clear error and exit status 1, no panic.
+/// line saying why (none with --quiet, which prints the result alone), and --backend gpu fails with a clear
+/// error and exit status 1, no panic.
 #[test]
 fn no_adapter_falls_back_or_fails_clearly() {
     let d = support::tmpdir("noadapter");
     let o = Command::new(env!("CARGO_BIN_EXE_mmae"))
-        .args(["demo", "--out", d.join("a").to_str().unwrap(), "--quiet"])
+        .args(["demo", "--out", d.join("a").to_str().unwrap()])
         .env("WGPU_BACKEND", "metal")
         .output()
         .unwrap();
@@ -141,6 +142,13 @@ fn no_adapter_falls_back_or_fails_clearly() {
     assert!(o.status.success(), "{err}");
     assert_eq!(err.lines().filter(|l| l.starts_with("backend auto:")).count(), 1, "{err}");
     assert!(err.contains("using the CPU"), "{err}");
+    let o = Command::new(env!("CARGO_BIN_EXE_mmae"))
+        .args(["demo", "--out", d.join("q").to_str().unwrap(), "--quiet"])
+        .env("WGPU_BACKEND", "metal")
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(o.status.success() && !err.contains("backend auto"), "--quiet: {err}");
     let o = Command::new(env!("CARGO_BIN_EXE_mmae"))
         .args(["demo", "--backend", "gpu", "--out", d.join("b").to_str().unwrap(), "--quiet"])
         .env("WGPU_BACKEND", "metal")

@@ -1,4 +1,4 @@
-//! The exit-code rule of README's table, one case per failure class: 0 success, 2 bad input or usage,
+//! The exit-code rule of docs/reference.md's table, one case per failure class: 0 success, 2 bad input or usage,
 //! 1 any other failure (GPU, file system, a non-finite result), 130 interrupted (tests/outputs.rs).
 mod support;
 

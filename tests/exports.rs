@@ -145,3 +145,27 @@ fn attitude_exports_the_effective_noise() {
     assert!(text.contains("EFFECTIVE") && text.contains("x the sensor's white noise"), "{text}");
     assert!(num(&yaml(&text), "gyroscope_noise_density") > 0.0, "{text}");
 }
+
+/// A format named twice (`--export kalibr,kalibr`) is written once, and the run finishes with its summary
+/// and report (it used to stop, refusing the file it had just written); one format twice without --out
+/// goes to stdout as one.
+#[test]
+fn a_format_named_twice_is_written_once() {
+    let d = support::tmpdir("export_twice");
+    let f = d.join("s.csv");
+    let (code, err, _) =
+        support::mmae_env(&["simulate", "--out", f.to_str().unwrap(), "--duration", "60", "--profile", "static", "--gyro-only"], &[]);
+    assert_eq!(code, 0, "{err}");
+    let out = d.join("out");
+    let (code, err, _) = support::mmae_env(
+        &["identify", f.to_str().unwrap(), "--export", "kalibr,px4,kalibr", "--out", out.to_str().unwrap(), "--quiet"],
+        &[],
+    );
+    assert_eq!(code, 0, "{err}");
+    for name in ["kalibr.yaml", "px4.params", "summary.json", "report.html"] {
+        assert!(out.join(name).is_file(), "{name} missing: {err}");
+    }
+    let (code, err, stdout) = support::mmae_env(&["identify", f.to_str().unwrap(), "--export", "px4,px4", "--quiet"], &[]);
+    assert_eq!(code, 0, "{err}");
+    assert_eq!(stdout.matches("EKF2_GYR_NOISE").count(), 1, "{stdout}");
+}

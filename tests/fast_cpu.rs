@@ -1,9 +1,10 @@
 //! The fast CPU engine against the f64 reference: same semantics, 1e-9 relative on the moments.
 //! Both are f64; they differ only in the order of additions (per block instead of per sample in the
-//! steady state), the 1-2 ulp ln/exp of bank::fast, and P frozen once it moves by < 1e-14 relative, so the
+//! steady state), the 1-2 ulp ln/exp of bank::bias::fast, and P frozen once it moves by < 1e-14 relative, so the
 //! log weights agree to ~1e-12 nats per 1e4 samples and the moments far inside 1e-9.
 mod support;
-use mmae::bank::{fast::FastEngine, reference::ReferenceEngine, Bank, BankConfig, Grid, Moments};
+use mmae::bank::bias::{fast::FastEngine, reference::ReferenceEngine};
+use mmae::bank::{Bank, BankConfig, Grid, Moments};
 
 fn rel(a: f64, b: f64) -> f64 {
     (a - b).abs() / b.abs().max(1e-300)

@@ -1,7 +1,7 @@
 //! Every figure of `demo`, `identify`, `attitude`, `allan` and `bench`, rendered on the shared data (the
 //! ADIS16405 record, BROAD trial 02) and the embedded demo scenario: each planned .png exists, decodes as a
 //! whole PNG (the png crate checks every chunk's CRC and the zlib stream) and has the pixel size its figure
-//! kind states (mmae::plot::*_PX). README's "Figures" section describes what each one shows.
+//! kind states (mmae::plot::*_PX). docs/reference.md's "Figures" section describes what each one shows.
 mod support;
 use mmae::plot::{ALLAN_PX, HEATMAP_PX, LINES_PX, LOGLOG_PX};
 use std::path::Path;

@@ -17,9 +17,9 @@
 //!   by up to ~1e-2 nats; that moves a posterior mean by ~1e-2 x its relative spread (a few percent for Q
 //!   here), i.e. ~1e-4 (measured 2e-4 to 3e-4 for E[Q], 3e-6 for E[R]).
 mod support;
-use mmae::bank::fast::FastEngine;
+use mmae::bank::bias::fast::FastEngine;
+use mmae::bank::bias::reference::ReferenceEngine;
 use mmae::bank::gpu::{mirror::MirrorEngine, GpuContext, GpuEngine, GpuOptions};
-use mmae::bank::reference::ReferenceEngine;
 use mmae::bank::{Bank, BankConfig, Engine, Grid, Moments, Sample};
 
 fn run(grid: &Grid, cfg: BankConfig, engine: Box<dyn Engine>, s: &[Sample]) -> (Moments, Bank) {
@@ -225,4 +225,55 @@ fn attitude_gpu_matches_f32_mirror() {
         assert_eq!(gm.map_index, mm.map_index);
         assert_moments(&format!("attitude case {c} gpu vs mirror"), &gm, &mm, 2e-3);
     }
+}
+
+/// The attitude bank's search over (offset, star sigma, Q, R) on the GPU engine against the fast CPU
+/// engine: 30 s of hand-held motion with the gyro 4 ms behind the star readings, round 0 and one
+/// refinement. The starting grid is the same, so the MAP after round 0 agrees; every searched marginal's
+/// mean agrees within a tenth of its posterior sd (the attitude kind's f32 tolerance is 2e-3 relative on
+/// the moments, far inside that), and the offset within 0.5 ms of the truth on both.
+#[test]
+fn attitude_search_on_the_gpu_matches_the_cpu() {
+    use mmae::bank::attitude::InnovationLikelihood;
+    use mmae::bank::Backend;
+    use mmae::model::{simulate::star_readings, RateProfile, Scenario, StarTracker};
+    use mmae::pipeline::attitude_search::{search, Limits, OffsetStart, Scale, Start};
+    let Some(_ctx) = support::gpu_or_skip("attitude_search_on_the_gpu_matches_the_cpu") else { return };
+    let s = Scenario {
+        duration_s: 30.0,
+        gyro_offset_s: 0.004,
+        q: [1e-10; 3],
+        r: [1e-5; 3],
+        profile: RateProfile::hand_held(),
+        ..Scenario::demo(5)
+    };
+    let rec = mmae::model::simulate(&s);
+    let stars = star_readings(&rec, &StarTracker { rate_hz: 5.0, sigma_rad: 1e-3 }, 5);
+    let blind = mmae::model::Recording { truth_q: None, truth_rate: None, truth_bias: None, ..rec.clone() };
+    let est = mmae::pipeline::offset::from_stars(&blind, &stars).unwrap();
+    let run = |backend: Backend, rounds: usize| {
+        let start = Start {
+            offset: OffsetStart::Refine(est),
+            sigmas: vec![7.07e-4, 1e-3, 1.41e-3],
+            sigma_searched: true,
+            grid_q: mmae::bank::grid::log_space(1e-14, 1e-6, 5),
+            grid_r: mmae::bank::grid::log_space(1e-7, 1e-3, 9),
+            limits: Limits::DEFAULT,
+            max_rounds: rounds,
+        };
+        search(&blind, &stars, start, &mmae::pipeline::attitude_bank::BankRun::new(0.01, InnovationLikelihood::DEFAULT, backend), false)
+            .unwrap()
+    };
+    let (c0, g0) = (run(Backend::Cpu, 0), run(Backend::Gpu, 0));
+    assert_eq!(c0.map, g0.map, "round 0's MAP");
+    let (c, g) = (run(Backend::Cpu, 1), run(Backend::Gpu, 1));
+    for (mc, mg) in c.marginals.iter().zip(&g.marginals) {
+        let d = match mc.scale {
+            Scale::Log => (mg.mean / mc.mean).ln(),
+            Scale::Linear => mg.mean - mc.mean,
+        };
+        println!("{}: cpu {:.6e} (sd {:.3e}), gpu {:.6e}", mc.name, mc.mean, mc.sd, mg.mean);
+        assert!(mc.bounded.is_some() || d.abs() <= 0.1 * mc.sd.max(1e-300), "{}: cpu {} gpu {} (sd {})", mc.name, mc.mean, mg.mean, mc.sd);
+    }
+    assert!((c.map[0] - 0.004).abs() < 5e-4 && (g.map[0] - 0.004).abs() < 5e-4, "offsets {} {}", c.map[0], g.map[0]);
 }

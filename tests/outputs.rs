@@ -42,7 +42,8 @@ fn a_folder_holding_our_file_names_is_refused_before_computing() {
     let out = d.join("o");
     std::fs::create_dir_all(&out).unwrap();
     std::fs::write(out.join("fig4_q_estimate.png"), "my own figure").unwrap();
-    let o = mmae().args(["identify", f.to_str().unwrap(), "--out", out.to_str().unwrap(), "--quiet"]).output().unwrap();
+    // not --quiet: the backend's line would show that the bank was built
+    let o = mmae().args(["identify", f.to_str().unwrap(), "--out", out.to_str().unwrap()]).output().unwrap();
     let err = String::from_utf8_lossy(&o.stderr);
     assert_eq!(o.status.code(), Some(2), "{err}");
     assert!(err.contains("fig4_q_estimate.png exists; pass --force"), "{err}");
@@ -128,4 +129,34 @@ fn ctrl_c_removes_the_partial_file_and_exits_130() {
     let status = child.wait().unwrap();
     assert_eq!(status.code(), Some(130), "{status:?}");
     assert!(names(&d).is_empty(), "left behind: {:?}", names(&d));
+}
+
+/// Every command, every unwritable output location (a read-only file system, a path under a regular file,
+/// /proc itself): refused before any work (no backend line, no progress), with the path in the message,
+/// nothing written.
+#[test]
+fn unwritable_outputs_are_refused_before_any_work() {
+    let d = support::tmpdir("unwritable");
+    let f = d.join("s.csv");
+    simulate(&f, "20");
+    let plain = d.join("plain.txt");
+    std::fs::write(&plain, "a file").unwrap();
+    let under_file = plain.join("out");
+    let fs = f.to_str().unwrap();
+    for out in [std::path::Path::new("/proc/mmae-out"), under_file.as_path(), std::path::Path::new("/proc")] {
+        let o = out.to_str().unwrap();
+        for args in [
+            vec!["identify", fs, "--out", o],
+            vec!["allan", fs, "--out", o],
+            vec!["attitude", fs, "--out", o, "--att-grid", "3x3"],
+            vec!["demo", "--out", o],
+        ] {
+            let r = mmae().args(&args).output().unwrap();
+            let err = String::from_utf8_lossy(&r.stderr);
+            assert!(!r.status.success(), "{args:?}: {err}");
+            assert!(err.contains("cannot create") || err.contains("not a folder"), "{args:?}: {err}");
+            assert!(!err.contains("backend auto") && !err.contains("bank:"), "{args:?}: work began before the refusal: {err}");
+        }
+    }
+    assert_eq!(std::fs::read_to_string(&plain).unwrap(), "a file");
 }

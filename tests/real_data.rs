@@ -90,7 +90,7 @@ fn scores(what: &str, v: &serde_json::Value) -> (f64, f64, f64) {
 
 /// BROAD with *measured* attitude, as a star tracker's or motion capture's log holds it: `mq_*` columns made
 /// here from the truth at each row's own time (the gyro lags them by about 5.9 ms), with 1 mrad of
-/// small-angle noise, at 5 Hz and at 2 Hz, each with its own noise seed (the construction of
+/// small-angle noise, at 5 Hz on trial 02 and at 2 Hz on trial 09, each with its own noise seed (the construction of
 /// `../shared/tools/add_star_readings.py`). Default `mmae attitude` (which reads the gyro and `mq_*` only;
 /// the truth scores) within 5 % of the hindsight-best fixed tuning on every trial and configuration, and
 /// below the datasheet preset on average.
@@ -100,11 +100,18 @@ fn broad_measured_attitude_near_hindsight_best() {
     use mmae::model::{simulate::star_readings, StarTracker};
     let d = support::tmpdir("broad_measured");
     let mut sheet_ratios = Vec::new();
-    for trial in ["broad/broad_02_slow_rotation_B.csv", "broad/broad_09_fast_rotation_with_breaks_B.csv"] {
+    // two star trackers, one a trial; MMAE_BROAD_ALL=1 runs all four combinations (BENCHMARKS.md's rows)
+    let (t02, t09) = ("broad/broad_02_slow_rotation_B.csv", "broad/broad_09_fast_rotation_with_breaks_B.csv");
+    let runs = if std::env::var("MMAE_BROAD_ALL").as_deref() == Ok("1") {
+        vec![(t02, 5.0, 7), (t02, 2.0, 8), (t09, 5.0, 7), (t09, 2.0, 8)]
+    } else {
+        vec![(t02, 5.0, 7), (t09, 2.0, 8)]
+    };
+    for (trial, rate, seed) in runs {
         let Some(f) = support::shared_data(trial) else { continue };
         let text = std::fs::read_to_string(&f).unwrap();
         let rec = read_recording(f.to_str().unwrap(), &ReadOptions::default()).unwrap();
-        for (rate, seed) in [(5.0, 7), (2.0, 8)] {
+        {
             let stars = star_readings(&rec, &StarTracker { rate_hz: rate, sigma_rad: 1e-3 }, seed);
             let out = support::with_measured_attitude(&text, &stars);
             let p = d.join(format!("measured_{rate}hz_{seed}.csv"));

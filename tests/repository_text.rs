@@ -1,6 +1,7 @@
-//! The code speaks of the design as it is: no "session N", "issue N" or commit hash in the tracked source,
-//! tests, shaders, benches, scripts or CI (the history is git log's). Skipped, with a printed reason, outside
-//! a git checkout.
+//! The repository speaks of the design and the numbers as they are: no "session N", "issue N" or commit
+//! hash in any tracked text file (code, tests, shaders, scripts, CI, README, ARCHITECTURE, BENCHMARKS,
+//! docs; the history is git log's). Data files (`.csv`, `.txt` outputs, images, `Cargo.lock`) are not
+//! read. Skipped, with a printed reason, outside a git checkout.
 mod support;
 use std::collections::HashSet;
 use std::process::Command;
@@ -39,9 +40,9 @@ fn commits() -> HashSet<String> {
 }
 
 #[test]
-fn no_session_issue_or_commit_in_the_code() {
+fn no_session_issue_or_commit_in_the_repository() {
     let Some(files) = tracked() else {
-        support::skipped("no_session_issue_or_commit_in_the_code", "not a git checkout (git ls-files failed)");
+        support::skipped("no_session_issue_or_commit_in_the_repository", "not a git checkout (git ls-files failed)");
         return;
     };
     assert!(files.len() > 50, "only {} tracked files found", files.len());

@@ -1,18 +1,19 @@
 //! The backend factory: which [`Engine`] a [`Backend`] builds, and what each costs in memory.
+use super::bias::{fast, reference};
 use super::types::{BankConfig, BankError, Engine};
-use super::{fast, gpu, reference, Grid};
+use super::{gpu, Grid};
 
 /// Where the bank's arithmetic runs.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, clap::ValueEnum)]
 pub enum Backend {
     /// The f64 reference: simple loops, the oracle for every other engine.
     Reference,
-    /// The fast f64 CPU engine ([`fast::FastEngine`]: vectorised tiles, steady-state shortcut, rayon).
+    /// The fast f64 CPU engine: vectorised tiles, a steady-state shortcut, every core (`fast::FastEngine`).
     Cpu,
-    /// The WGSL kernels through wgpu on the adapter [`gpu::adapter::open`] picks (f32; software adapters
+    /// The WGSL kernels through wgpu on the adapter it picks (`gpu::adapter::open`; f32; software adapters
     /// such as llvmpipe included).
     Gpu,
-    /// A hardware GPU when there is one, else the CPU, with a note saying why ([`Bank::note`]). A
+    /// A hardware GPU when there is one, else the CPU, with a note saying why (`Bank::note`). A
     /// software adapter (llvmpipe) is not chosen automatically: on this kind of machine the CPU engine is
     /// faster; `--backend gpu` still uses it.
     #[default]
@@ -66,7 +67,7 @@ impl Backend {
         if self != Backend::Auto {
             return (self, None);
         }
-        match gpu::adapter::open() {
+        match gpu::adapter::open_shared() {
             Ok(ctx) if !ctx.is_software() || std::env::var_os("WGPU_ADAPTER_NAME").is_some() => {
                 (Backend::Gpu, Some(format!("backend auto: using the GPU {}", ctx.describe())))
             }
@@ -93,7 +94,7 @@ impl Backend {
             Backend::Reference => (Box::new(AttitudeReferenceEngine::new(grid, cfg, start)), None),
             Backend::Cpu => (Box::new(AttitudeFastEngine::new(grid, cfg, start)), None),
             Backend::Gpu => {
-                let ctx = gpu::adapter::open()?;
+                let ctx = gpu::adapter::open_shared()?;
                 let note = software_note(&ctx);
                 (Box::new(gpu::AttitudeGpuEngine::with_context(ctx, grid, cfg, start, opts)?), note)
             }

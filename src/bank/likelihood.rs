@@ -47,7 +47,7 @@ pub fn log_likelihood(samples: &[Sample], q: f64, r: f64, p0: f64) -> f64 {
 /// [`log_likelihood`] computed per axis on the cores (rayon), with the covariance recursion's fixed point
 /// reused: P does not depend on the data, so once an update leaves it unchanged (to 1e-15 relative) the
 /// gain, ln S and 1/S are constants and a step is four flops instead of a logarithm and a division (the
-/// fast engine's steady-state shortcut, [`super::fast`]). A missing sample (predict only) changes P and
+/// fast engine's steady-state shortcut, [`super::bias::fast`]). A missing sample (predict only) changes P and
 /// resumes the full recursion. Agrees with [`log_likelihood`] to rounding (tested: 1e-12 relative).
 pub fn log_likelihood_fast(samples: &[Sample], q: f64, r: f64, p0: f64) -> f64 {
     log_likelihood_axes(samples, &[0, 1, 2], q, r, p0)

@@ -14,18 +14,17 @@
 //!
 //! Without a floor the posterior does not depend on `block_len` (normalisation is a common factor).
 //!
-//! Layout: [`types`] (what every engine shares) at the bottom; the engines [`reference`], [`fast`] and
-//! [`gpu`] on it; [`backend`] (the factory that builds them) and [`memory`] (the size check) above; and
+//! Layout: [`types`] (what every engine shares) at the bottom; the filter kinds [`bias`] (the paper's),
+//! [`attitude`] and [`composite`], each with its engines, and [`gpu`] on it; [`backend`] (the factory that builds them) and [`memory`] (the size check) above; and
 //! [`Bank`] here on top.
 pub mod attitude;
 pub mod backend;
+pub mod bias;
 pub mod composite;
-pub mod fast;
 pub mod gpu;
 pub mod grid;
 pub mod likelihood;
 pub mod memory;
-pub mod reference;
 pub mod types;
 
 pub use backend::Backend;
@@ -62,7 +61,7 @@ impl<S: BankSample> Bank<S> {
     }
 
     fn assemble(grid: Grid, cfg: BankConfig, engine: Box<dyn Engine<S>>, note: Option<String>) -> Bank<S> {
-        let last = reference::moments_of(&grid, &vec![-(grid.len() as f64).ln(); grid.len()], &vec![[0.0; 3]; grid.len()]);
+        let last = bias::reference::moments_of(&grid, &vec![-(grid.len() as f64).ln(); grid.len()], &vec![[0.0; 3]; grid.len()]);
         Bank { grid, cfg, engine, last, samples_done: 0, note }
     }
 

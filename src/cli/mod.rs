@@ -118,6 +118,7 @@ pub enum Command {
 }
 
 #[derive(Args, Debug, Clone)]
+#[command(next_help_heading = "Common options")]
 pub struct Common {
     /// Bank backend: auto (a hardware GPU if wgpu finds one, else the CPU, saying why), cpu (the fast f64
     /// engine), reference (the simple f64 oracle), gpu (the WGSL kernels on any wgpu adapter, software ones such as llvmpipe
@@ -202,8 +203,9 @@ pub struct SimulateArgs {
 }
 
 #[derive(Args, Debug, Clone)]
+#[command(next_help_heading = "Input")]
 pub struct InputArgs {
-    /// Gyro CSV (.csv or .csv.gz); columns in README.
+    /// Gyro CSV (.csv or .csv.gz); columns in README.md, "Quick start", and docs/reference.md.
     pub file: PathBuf,
     /// Units of unsuffixed gx,gy,gz columns.
     #[arg(long, value_enum, default_value_t = RateUnits::RadPerS)]
@@ -230,6 +232,7 @@ pub struct InputArgs {
 }
 
 #[derive(Args, Debug, Clone)]
+#[command(next_help_heading = "Bias-channel bank")]
 pub struct BankArgs {
     /// Grid density NQxNR (default 64x64 with data-chosen ranges).
     #[arg(long)]
@@ -253,6 +256,7 @@ pub struct BankArgs {
 
 /// Where a file command's results go.
 #[derive(Args, Debug, Clone)]
+#[command(next_help_heading = "Output")]
 pub struct OutputArgs {
     /// Print the summary JSON on stdout instead of the table.
     #[arg(long)]

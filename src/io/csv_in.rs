@@ -9,7 +9,7 @@
 //! * optional `truth_ok` (0/1) and `moving` (0/1, BROAD's motion mask);
 //! * optional measured attitude `mq_w,mq_x,mq_y,mq_z` (a real star tracker or motion-capture log, same
 //!   convention as the truth) on the rows that have a reading: the other rows hold NaN, or `mq_ok` = 0.
-use super::error::InputError;
+use super::error::{cap, InputError};
 use crate::attitude::quat;
 use crate::model::Recording;
 use std::borrow::Cow;
@@ -161,6 +161,13 @@ fn other_separator(header: &str) -> Option<&'static str> {
     [(';', "';' (semicolon)"), ('\t', "a tab"), ('|', "'|' (vertical bar)")].into_iter().find(|(c, _)| header.contains(*c)).map(|(_, n)| n)
 }
 
+/// The columns the reader uses besides the gyro's: each may stand once in a header.
+const KNOWN_COLUMNS: &[&str] = &["t_s", "qw", "qx", "qy", "qz", "truth_ok", "moving", "mq_w", "mq_x", "mq_y", "mq_z", "mq_ok"];
+
+fn is_gyro_column(c: &str) -> bool {
+    ["gx", "gy", "gz"].iter().any(|a| c == *a || c == format!("{a}_rad_s") || c == format!("{a}_deg_s"))
+}
+
 /// Reads a record from any reader; `name` is used in error messages.
 pub fn read_from(reader: Box<dyn BufRead>, name: &str, opt: &ReadOptions) -> Result<Recording, InputError> {
     read_from_into(reader, name, opt, None)
@@ -178,10 +185,33 @@ fn read_from_into(
         match lines.next() {
             Some((_, Ok(h))) if skipped(&h) => continue,
             Some((i, Ok(h))) => break (i + 1, h),
+            Some((i, Err(e))) if e.kind() == std::io::ErrorKind::InvalidData => return Err(err(
+                i + 1,
+                None,
+                "the file is not text (not UTF-8: an image, an archive, UTF-16?); mmae reads comma-separated text, .gz compressed or not"
+                    .into(),
+            )),
             Some((i, Err(e))) => return Err(err(i + 1, None, format!("cannot read: {e}"))),
             None => return Err(err(0, None, "file is empty (no header line)".into())),
         }
     };
+    // binary data (an image, an archive not named .gz, UTF-16) is not a CSV: say so, not "separated by a tab"
+    let controls = header.chars().filter(|c| c.is_control() && !matches!(c, '\t' | '\r')).count();
+    if header.contains('\0') || controls * 10 > header.chars().count().max(1) || header.contains('\u{fffd}') {
+        return Err(err(
+            header_line,
+            None,
+            "the file is not text (its first line holds binary data or NUL bytes: an image, an archive, UTF-16?); mmae reads comma-separated text, .gz compressed or not".into(),
+        ));
+    }
+    // a CR-only file (classic Mac line endings) reads as one line: say so instead of echoing it
+    if header.trim_end_matches('\r').contains('\r') {
+        return Err(err(
+            header_line,
+            None,
+            "the file's lines end in CR alone (classic Mac line endings); convert them to LF or CR LF (e.g. `tr '\\r' '\\n'`)".into(),
+        ));
+    }
     if let Some(sep) = other_separator(&header) {
         return Err(err(
             header_line,
@@ -195,33 +225,57 @@ fn read_from_into(
         .map(Cow::into_owned)
         .collect();
     let find = |n: &str| cols.iter().position(|c| c == n);
+    let fields = || cap(&cols.join(", "), 200);
+    // a column the reader uses may stand once, and one quantity in one column
+    for (i, c) in cols.iter().enumerate() {
+        if let Some(j) = cols[..i].iter().position(|d| d == c).filter(|_| KNOWN_COLUMNS.contains(&c.as_str()) || is_gyro_column(c)) {
+            return Err(err(
+                header_line,
+                Some(c),
+                format!("the header has '{}' twice (fields {} and {}); keep one", cap(c, 80), j + 1, i + 1),
+            ));
+        }
+    }
+    for axis in ["gx", "gy", "gz"] {
+        let given: Vec<(usize, &String)> = cols
+            .iter()
+            .enumerate()
+            .filter(|(_, c)| [format!("{axis}_rad_s"), format!("{axis}_deg_s"), axis.to_string()].contains(c))
+            .collect();
+        if given.len() > 1 {
+            let names: Vec<String> = given.iter().map(|(i, c)| format!("'{c}' (field {})", i + 1)).collect();
+            return Err(err(header_line, Some(given[0].1), format!("{} all give the {axis} gyro reading; keep one", names.join(" and "))));
+        }
+    }
     let time_col = find("t_s");
     if time_col.is_none() && opt.dt.is_none() {
-        let near = cols.iter().find(|c| c.to_ascii_lowercase().starts_with('t')).map(|c| format!(" (found '{c}')")).unwrap_or_default();
+        let near =
+            cols.iter().find(|c| c.to_ascii_lowercase().starts_with('t')).map(|c| format!(" (found '{}')", cap(c, 80))).unwrap_or_default();
         return Err(err(
             header_line,
             Some("t_s"),
-            format!("missing time column t_s{near}; header fields: {} (or give the sample interval with --dt)", cols.join(", ")),
+            format!("missing time column t_s{near}; header fields: {} (or give the sample interval with --dt)", fields()),
         ));
     }
+    // each axis in its own column's unit (a file may mix rad/s and deg/s columns)
     let mut gyro_cols = [0usize; 3];
-    let mut scale = 1.0;
+    let mut scale = [1.0; 3];
     for (a, axis) in ["gx", "gy", "gz"].iter().enumerate() {
         if let Some(i) = find(&format!("{axis}_rad_s")) {
             gyro_cols[a] = i;
         } else if let Some(i) = find(&format!("{axis}_deg_s")) {
             gyro_cols[a] = i;
-            scale = std::f64::consts::PI / 180.0;
+            scale[a] = std::f64::consts::PI / 180.0;
         } else if let Some(i) = find(axis) {
             gyro_cols[a] = i;
             if opt.units == RateUnits::DegPerS {
-                scale = std::f64::consts::PI / 180.0;
+                scale[a] = std::f64::consts::PI / 180.0;
             }
         } else {
             return Err(err(
                 header_line,
                 Some(&format!("{axis}_rad_s")),
-                format!("missing gyro column ({axis}_rad_s, {axis}_deg_s or {axis}); header fields: {}", cols.join(", ")),
+                format!("missing gyro column ({axis}_rad_s, {axis}_deg_s or {axis}); header fields: {}", fields()),
             ));
         }
     }
@@ -264,7 +318,7 @@ fn read_from_into(
             return Err(err(lineno, None, format!("expected {} fields as in the header, found {}", cols.len(), fields.len())));
         }
         let num = |i: usize| -> Result<f64, InputError> {
-            fields[i].parse::<f64>().map_err(|_| err(lineno, Some(&cols[i]), format!("'{}' is not a number", fields[i])))
+            fields[i].parse::<f64>().map_err(|_| err(lineno, Some(&cols[i]), format!("'{}' is not a number", cap(&fields[i], 80))))
         };
         let finite = |i: usize| -> Result<f64, InputError> {
             let v = num(i)?;
@@ -286,7 +340,7 @@ fn read_from_into(
         }
         let mut g = [0.0; 3];
         for a in 0..3 {
-            g[a] = finite(gyro_cols[a])? * scale;
+            g[a] = finite(gyro_cols[a])? * scale[a];
             if g[a].abs() > full_scale {
                 return Err(err(
                     lineno,
@@ -306,7 +360,7 @@ fn read_from_into(
                 Some(i) => match fields[i].as_ref() {
                     "0" => Ok(Some(false)),
                     "1" => Ok(Some(true)),
-                    v => Err(err(lineno, Some(&cols[i]), format!("'{v}' is not 0 or 1"))),
+                    v => Err(err(lineno, Some(&cols[i]), format!("'{}' is not 0 or 1", cap(v, 80)))),
                 },
             }
         };
@@ -469,5 +523,63 @@ mod tests {
             assert!((ang - (k as f64 - 0.25)).abs() < 1e-12, "k {k}: {ang}");
         }
         assert_eq!(r.gyro[2], [0.0, 0.0, 1.0]);
+    }
+
+    /// Units per column: gx in rad/s, gy in rad/s, gz in deg/s reads each axis in its own unit.
+    #[test]
+    fn mixed_unit_columns_read_each_in_its_own_unit() {
+        let r = read("t_s,gx_rad_s,gy_rad_s,gz_deg_s\n0,1,2,180\n0.01,1,2,90\n").unwrap();
+        assert_eq!(r.gyro[0][0], 1.0);
+        assert_eq!(r.gyro[0][1], 2.0);
+        assert!((r.gyro[0][2] - std::f64::consts::PI).abs() < 1e-15 && (r.gyro[1][2] - std::f64::consts::FRAC_PI_2).abs() < 1e-15);
+    }
+
+    /// A column given twice, or one gyro axis given by two columns, is refused naming both; so is every
+    /// ordering of those headers (a permutation of a duplicated and a conflicting set).
+    #[test]
+    fn ambiguous_headers_are_refused_naming_both() {
+        let e = read("t_s,gx_rad_s,gy_rad_s,gz_rad_s,gx_rad_s\n0,1,2,3,4\n").unwrap_err().to_string();
+        assert!(e.contains("'gx_rad_s' twice (fields 2 and 5)"), "{e}");
+        let e = read("t_s,gx_rad_s,gy_rad_s,gz_rad_s,gx_deg_s\n0,1,2,3,4\n").unwrap_err().to_string();
+        assert!(e.contains("'gx_rad_s' (field 2) and 'gx_deg_s' (field 5)"), "{e}");
+        let e = read("t_s,t_s,gx,gy,gz\n0,0,1,2,3\n").unwrap_err().to_string();
+        assert!(e.contains("'t_s' twice"), "{e}");
+        // an unknown column may repeat (the reader ignores it)
+        assert!(read("t_s,gx_rad_s,gy_rad_s,gz_rad_s,note,note\n0,1,2,3,a,b\n0.01,1,2,3,a,b\n").is_ok());
+        let names = ["t_s", "gx_rad_s", "gy_rad_s", "gz_rad_s", "gy_deg_s"];
+        for rot in 0..names.len() {
+            let head: Vec<&str> = names.iter().cycle().skip(rot).take(names.len()).copied().collect();
+            let text = format!("{}\n{}\n", head.join(","), vec!["1"; head.len()].join(","));
+            let e = read(&text).unwrap_err().to_string();
+            assert!(e.contains("gy_rad_s") && e.contains("gy_deg_s"), "{head:?}: {e}");
+        }
+    }
+
+    /// CR-only line endings are named, and no message quotes more than 80 characters of a field.
+    #[test]
+    fn cr_only_files_and_long_fields_give_short_messages() {
+        let mut text = String::from("t_s,gx_rad_s,gy_rad_s,gz_rad_s\r");
+        for k in 0..20_000 {
+            text += &format!("{},0.1,0.2,0.3\r", k as f64 * 0.01);
+        }
+        let e = read(&text).unwrap_err().to_string();
+        assert!(e.contains("CR alone") && e.len() < 300, "{} characters: {}", e.len(), cap(&e, 300));
+        let long = "x".repeat(5000);
+        let e = read(&format!("t_s,gx_rad_s,gy_rad_s,gz_rad_s\n0,{long},0,0\n")).unwrap_err().to_string();
+        assert!(e.contains("is not a number") && e.len() < 300, "{} characters", e.len());
+        let e = read(&format!("{long},gx\n0,1\n")).unwrap_err().to_string();
+        assert!(e.contains("missing time column") && e.len() < 600, "{} characters", e.len());
+    }
+
+    /// Binary data is named as such (it used to be "a header separated by a tab").
+    #[test]
+    fn binary_files_are_not_called_csv() {
+        let bytes: Vec<u8> = (0..400u32).map(|i| ((i * 37 + 11) % 256) as u8).collect();
+        let text = String::from_utf8_lossy(&bytes).replace('\n', " ") + "\n1,2\n";
+        let e = read(&text).unwrap_err().to_string();
+        assert!(e.contains("not text"), "{}", cap(&e, 200));
+        let utf16: String = "t_s,gx_rad_s,gy_rad_s,gz_rad_s".chars().flat_map(|c| [c, '\0']).collect();
+        let e = read(&format!("{utf16}\n")).unwrap_err().to_string();
+        assert!(e.contains("not text"), "{}", cap(&e, 200));
     }
 }

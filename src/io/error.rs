@@ -13,7 +13,18 @@ pub struct InputError {
 
 impl InputError {
     pub fn new(file: &str, line: usize, field: Option<&str>, message: impl Into<String>) -> Self {
-        InputError { file: file.to_string(), line, field: field.map(str::to_string), message: message.into() }
+        // a field name is quoted from the input: at most 80 characters of it
+        InputError { file: file.to_string(), line, field: field.map(|f| cap(f, 80)), message: message.into() }
+    }
+}
+
+/// A piece of the input quoted in a message, at most `n` characters (then an ellipsis and the length).
+pub fn cap(s: &str, n: usize) -> String {
+    let len = s.chars().count();
+    if len <= n {
+        s.to_string()
+    } else {
+        format!("{}... ({len} characters)", s.chars().take(n).collect::<String>())
     }
 }
 

@@ -45,14 +45,14 @@ fn pending() -> std::sync::MutexGuard<'static, Vec<PathBuf>> {
 }
 
 /// Installs a Ctrl-C (SIGINT/SIGTERM) handler that removes every temporary output file being written and
-/// exits with status 130. Call once, from `main`.
-pub fn install_interrupt_cleanup() {
-    let _ = ctrlc::set_handler(|| {
+/// exits with `status` (`crate::error::EXIT_INTERRUPTED`, 130). Call once, from `main`.
+pub fn install_interrupt_cleanup(status: u8) {
+    let _ = ctrlc::set_handler(move || {
         for p in pending().drain(..) {
             let _ = std::fs::remove_file(p);
         }
         eprintln!("interrupted: partial outputs removed");
-        std::process::exit(crate::error::EXIT_INTERRUPTED as i32);
+        std::process::exit(i32::from(status));
     });
 }
 
@@ -135,6 +135,27 @@ pub struct OutDir {
     created: std::cell::Cell<bool>,
 }
 
+/// Checks, before any work, that `path` can be made and written: the nearest folder on it that exists
+/// takes a probe file, created and removed at once (a path under a regular file, a read-only file system,
+/// /proc fail here, not after the computation). The folder itself is still made only when a file is
+/// written.
+fn probe(path: &Path) -> Result<(), OutputError> {
+    let mut at = path;
+    while !at.exists() {
+        at = match at.parent() {
+            Some(p) if !p.as_os_str().is_empty() => p,
+            _ => Path::new("."),
+        };
+    }
+    if !at.is_dir() {
+        return Err(OutputError::NotAFolder(at.to_path_buf()));
+    }
+    let p = at.join(format!(".mmae-probe-{}", std::process::id()));
+    std::fs::File::create(&p).map_err(|source| OutputError::Create { path: path.to_path_buf(), source })?;
+    let _ = std::fs::remove_file(&p);
+    Ok(())
+}
+
 impl OutDir {
     /// Checks that `path` can take the files named in `files` (module docs) without creating anything. A
     /// folder holding an earlier run (a `summary.json`) or any of `files` is refused unless `force`.
@@ -150,6 +171,7 @@ impl OutDir {
                 return Err(OutputError::Exists(f));
             }
         }
+        probe(path)?;
         Ok(OutDir { path: path.to_path_buf(), force, created: std::cell::Cell::new(false) })
     }
 

@@ -8,8 +8,9 @@
 //! [`WARMUP`] samples in blocks of 1000 through the covariance transient (timed and reported as the
 //! cold-start throughput), then runs for the time budget.
 use super::progress::Progress;
+use crate::bank::bias::fast;
 use crate::bank::gpu;
-use crate::bank::{fast, Backend, BankConfig, Engine, Grid, Sample};
+use crate::bank::{Backend, BankConfig, Engine, Grid, Sample};
 use crate::io::out::{write_text_csv, OutDir};
 use crate::pipeline::error::usage;
 use crate::pipeline::report::figure;
@@ -84,7 +85,7 @@ pub fn peer_grid(n: usize) -> Result<Grid> {
 /// for the GPU its device memory.
 fn bytes_per_hypothesis(backend: Backend) -> f64 {
     match backend {
-        Backend::Reference => crate::bank::reference::BYTES_PER_HYPOTHESIS as f64,
+        Backend::Reference => crate::bank::bias::reference::BYTES_PER_HYPOTHESIS as f64,
         Backend::Cpu | Backend::Auto => fast::BYTES_PER_HYPOTHESIS as f64 + 16.0,
         Backend::Gpu => gpu::layout::BYTES_PER_HYPOTHESIS,
     }
@@ -427,7 +428,7 @@ pub fn composite(a: &crate::cli::BenchArgs) -> crate::Result<()> {
     };
     let theta = match (&a.theta, m == default) {
         (None, true) => vec![4e-5, 1e-11, 1e-7, 20.0],
-        (text, _) => super::commands::composite_theta(&m, text.as_deref(), 0.01, "--model")?,
+        (text, _) => super::composite::composite_theta(&m, text.as_deref(), 0.01, "--model")?,
     };
     let dim = theta.len();
     if a.samples < 2 {

@@ -37,7 +37,7 @@
 use crate::bank::composite::{self as cb, filter, NdGrid};
 use crate::bank::{memory, Backend, Sample};
 use crate::model::composite::{Component, Model, Param, PRIOR_OSC_FREQ_LO};
-use crate::pipeline::error::PipelineError;
+use crate::pipeline::error::{usage, PipelineError};
 use crate::pipeline::evidence::{self, SampledEvidence};
 use crate::pipeline::progress::{Progress, Scope};
 use crate::stats::allan::{self, composite_avar, AllanAxis};
@@ -1951,6 +1951,36 @@ pub fn figures(out: &crate::io::out::OutDir, axes: &[AxisModels], allan: [&Allan
         }
     }
     Ok(files)
+}
+
+/// `--theta` for composite `model` at interval `dt` [s] (`given_with`: the option that named the model,
+/// for the error): comma-separated values in [`Model::params`](crate::model::composite::Model::params)
+/// order, natural units, each positive and finite.
+pub fn composite_theta(model: &crate::model::composite::Model, text: Option<&str>, dt: f64, given_with: &str) -> Result<Vec<f64>> {
+    let params = model.params(dt);
+    let text = text.ok_or_else(|| usage("--theta", format!("{given_with} {model} needs --theta with {} values", params.len())))?;
+    let theta: Vec<f64> = text
+        .split(',')
+        .map(|v| v.trim().parse::<f64>().map_err(|_| usage("--theta", format!("'{}' is not a number", v.trim()))))
+        .collect::<std::result::Result<_, _>>()?;
+    if theta.len() != params.len() {
+        return Err(usage(
+            "--theta",
+            format!(
+                "{model} has {} parameters ({}), got {}",
+                params.len(),
+                params.iter().map(|p| p.name.as_str()).collect::<Vec<_>>().join(", "),
+                theta.len()
+            ),
+        )
+        .into());
+    }
+    for (p, v) in params.iter().zip(&theta) {
+        if !(v.is_finite() && *v > 0.0) {
+            return Err(usage("--theta", format!("{} = {v} must be positive and finite [{}]", p.name, p.unit)).into());
+        }
+    }
+    Ok(theta)
 }
 
 #[cfg(test)]

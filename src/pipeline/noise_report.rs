@@ -157,7 +157,7 @@ pub fn json(reports: &[AxisReport], opt: &ReportOptions) -> Value {
                 "tau_s": r.allan.tau_s, "adev": r.allan.adev, "lo": r.allan.lo, "hi": r.allan.hi,
                 "edf": r.allan.edf, "noise_alpha": r.allan.alpha,
                 "n": coef_json(&r.coef.n), "b": coef_json(&r.coef.b), "k": coef_json(&r.coef.k),
-                "coefficients": {"n_rad_sqrt_s": coef_detail(&r.coef.n), "b_rad_s": coef_detail(&r.coef.b), "k_rad_s_sqrt_s": coef_detail(&r.coef.k)},
+                "coefficients": {"n_rad_sqrt_s": coef_detail(&r.coef.n), "b_rad_s": coef_detail(&r.coef.b), "b_below_rad_s": r.coef.b_below, "k_rad_s_sqrt_s": coef_detail(&r.coef.k)},
                 "samples_used": r.n_used,
             });
             if let Some(m) = &r.model {
@@ -221,23 +221,43 @@ pub fn sig3(v: f64) -> String {
     format!("{v:.d$}")
 }
 
-fn fmt_coef(c: &Option<Coefficient>, to_unit: f64, unit: &str) -> String {
+fn fmt_coef(c: &Option<Coefficient>, to_unit: f64, unit: &str, si: Option<&str>) -> String {
     match c {
-        Some(c) => format!("{:.3} [{:.3}, {:.3}] {unit} (tau {} s)", c.value * to_unit, c.lo * to_unit, c.hi * to_unit, sig3(c.tau_s)),
+        Some(c) => format!(
+            "{:.3} [{:.3}, {:.3}] {unit}{} (tau {} s)",
+            c.value * to_unit,
+            c.lo * to_unit,
+            c.hi * to_unit,
+            si.map_or(String::new(), |u| format!(" = {:.3e} {u}", c.value)),
+            sig3(c.tau_s)
+        ),
         None => "no such slope in this record".into(),
     }
 }
 
-/// Table rows: per axis N, B, K in the units people quote, and the fit.
+/// Table rows: per axis N, B, K in the units people quote (and N, K in the SI units Kalibr and OpenVINS
+/// configurations take: rad/s/sqrt(Hz) = rad/sqrt(s), rad/s^2/sqrt(Hz) = rad/s/sqrt(s)), and the fit.
 pub fn rows(reports: &[AxisReport]) -> Vec<(String, String)> {
     let deg_h = 180.0 / std::f64::consts::PI * 3600.0;
     let mut rows = Vec::new();
     for r in reports {
         let a = r.axis;
         // N [rad/sqrt(s)] -> deg/sqrt(h); B [rad/s] -> deg/h; K [rad/s/sqrt(s)] -> deg/h/sqrt(h)
-        rows.push((format!("{a}: ARW N"), fmt_coef(&r.coef.n, units::arw_to_deg_per_sqrt_h(1.0), "deg/sqrt(h)")));
-        rows.push((format!("{a}: bias instability B"), fmt_coef(&r.coef.b, deg_h, "deg/h")));
-        rows.push((format!("{a}: rate random walk K"), fmt_coef(&r.coef.k, units::rrw_to_deg_per_h_sqrt_h(1.0), "deg/h/sqrt(h)")));
+        rows.push((format!("{a}: ARW N"), fmt_coef(&r.coef.n, units::arw_to_deg_per_sqrt_h(1.0), "deg/sqrt(h)", Some("rad/s/sqrt(Hz)"))));
+        let b = match (&r.coef.b, r.coef.b_below) {
+            (None, Some(hi)) => format!(
+                "not found in this record: the Allan deviation still falls at its longest averaging time ({} s), so B < {:.3} deg/h",
+                sig3(*r.allan.tau_s.last().unwrap_or(&0.0)),
+                hi * deg_h
+            ),
+            (None, None) => "not found in this record (no minimum of the Allan deviation)".into(),
+            _ => fmt_coef(&r.coef.b, deg_h, "deg/h", None),
+        };
+        rows.push((format!("{a}: bias instability B"), b));
+        rows.push((
+            format!("{a}: rate random walk K"),
+            fmt_coef(&r.coef.k, units::rrw_to_deg_per_h_sqrt_h(1.0), "deg/h/sqrt(h)", Some("rad/s^2/sqrt(Hz)")),
+        ));
         if let Some(f) = &r.fit {
             rows.push((
                 format!("{a}: model fit"),

@@ -192,8 +192,20 @@ impl Progress {
     }
 }
 
-/// Prints `line` on stderr once per process (a backend note repeated by every bank of a run says nothing new).
+static QUIET: std::sync::atomic::AtomicBool = std::sync::atomic::AtomicBool::new(false);
+
+/// `--quiet`: the notes of [`note_once`] (which backend was chosen, and why) are not printed; the result,
+/// its warnings and errors still are.
+pub fn set_quiet(quiet: bool) {
+    QUIET.store(quiet, std::sync::atomic::Ordering::Relaxed);
+}
+
+/// Prints `line` on stderr once per process (a backend note repeated by every bank of a run says nothing
+/// new), unless [`set_quiet`].
 pub fn note_once(line: &str) {
+    if QUIET.load(std::sync::atomic::Ordering::Relaxed) {
+        return;
+    }
     static SEEN: std::sync::Mutex<Vec<String>> = std::sync::Mutex::new(Vec::new());
     let mut seen = SEEN.lock().unwrap_or_else(|p| p.into_inner());
     if !seen.iter().any(|s| s == line) {

@@ -64,12 +64,65 @@ pub fn identification_json(id: &Identification, dt: f64) -> Value {
 
 /// Prints a two-column table.
 pub fn print_table(title: &str, rows: &[(String, String)]) {
-    let w = rows.iter().map(|r| r.0.len()).max().unwrap_or(0);
-    let v = rows.iter().map(|r| r.1.len()).max().unwrap_or(0);
-    println!("\n{title}\n{}", "-".repeat(w + v + 3));
+    print!("{}", table_text(title, rows));
+}
+
+/// The widest line a table prints [characters]; everything else is in summary.json and report.html.
+pub const TABLE_WIDTH: usize = 120;
+/// The key column's widest; a longer key stands on a line of its own.
+const KEY_WIDTH: usize = 44;
+
+/// The table as printed: `key | value` lines of at most [`TABLE_WIDTH`] characters, a long value wrapped
+/// at spaces onto continuation lines (a single word longer than the column is cut into pieces).
+pub fn table_text(title: &str, rows: &[(String, String)]) -> String {
+    let w = rows.iter().map(|r| r.0.chars().count()).filter(|&n| n <= KEY_WIDTH).max().unwrap_or(0);
+    let room = TABLE_WIDTH - w - 3;
+    let longest = rows.iter().map(|r| r.1.chars().count()).max().unwrap_or(0);
+    let mut out = format!("\n{title}\n{}\n", "-".repeat((w + 3 + longest.min(room)).min(TABLE_WIDTH)));
     for (a, b) in rows {
-        println!("{a:<w$} | {b}");
+        let mut lines = wrap(b, room);
+        if lines.is_empty() {
+            lines.push(String::new());
+        }
+        let mut key = a.clone();
+        if a.chars().count() > w {
+            out += &format!("{}\n", wrap(a, TABLE_WIDTH).join("\n"));
+            key = String::new();
+        }
+        for (i, l) in lines.iter().enumerate() {
+            let k = if i == 0 { key.as_str() } else { "" };
+            out += format!("{k:<w$} | {l}").trim_end();
+            out.push('\n');
+        }
     }
+    out
+}
+
+/// `text` in lines of at most `width` characters, broken at spaces.
+fn wrap(text: &str, width: usize) -> Vec<String> {
+    let mut lines = Vec::new();
+    let mut cur = String::new();
+    for word in text.split(' ').filter(|w| !w.is_empty()) {
+        let mut word: Vec<char> = word.chars().collect();
+        while word.len() > width {
+            if !cur.is_empty() {
+                lines.push(std::mem::take(&mut cur));
+            }
+            lines.push(word.drain(..width).collect());
+        }
+        let word: String = word.into_iter().collect();
+        if !cur.is_empty() && cur.chars().count() + 1 + word.chars().count() > width {
+            lines.push(std::mem::take(&mut cur));
+        }
+        if !cur.is_empty() {
+            cur.push(' ');
+        }
+        cur += &word;
+    }
+    if !cur.is_empty() {
+        lines.push(cur);
+    }
+    lines
 }
 
 /// Table rows for an identification.
@@ -87,7 +140,15 @@ pub fn identification_rows(id: &Identification, dt: f64, truth: Option<(f64, f64
         ("sigma_u (RRW)".into(), format!("{su:.4e} rad/s^1.5 = {:.3} deg/h/sqrt(h)", units::rrw_to_deg_per_h_sqrt_h(su))),
     ];
     if let Some(f) = &id.ml {
-        rows.push(("ML (Q, R) +- CRB".into(), format!("({:.4e} +- {:.1e}, {:.4e} +- {:.1e})", f.q, f.q_crb_std, f.r, f.r_crb_std)));
+        // a CRB that is not finite (a flat or singular information, e.g. R at its floor) is said, not printed
+        let pm = |v: f64, sd: f64| {
+            if sd.is_finite() {
+                format!("{v:.4e} +- {sd:.1e}")
+            } else {
+                format!("{v:.4e} (no CRB: the likelihood is flat there)")
+            }
+        };
+        rows.push(("ML (Q, R) +- CRB".into(), format!("({}, {})", pm(f.q, f.q_crb_std), pm(f.r, f.r_crb_std))));
     }
     if let Some((q, r)) = truth {
         rows.push(("truth (Q, R)".into(), format!("({q:.4e}, {r:.4e})")));
@@ -163,4 +224,28 @@ pub fn finish(out: Option<&OutDir>, summary: &Value, json: bool, title: &str, ro
         print_table(title, rows);
     }
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Every printed line fits in 120 characters, and the words of every key and value are all there, in
+    /// order (a long value, a 60-character key, a 150-character word).
+    #[test]
+    fn table_lines_fit_and_keep_every_word() {
+        let long = (0..40).map(|i| format!("w{i}")).collect::<Vec<_>>().join(" ") + " end";
+        let rows = vec![
+            ("short".to_string(), "1.2345e-3 rad".to_string()),
+            ("RMS error, best fixed in hindsight (oracle: needs the truth)".to_string(), long.clone()),
+            ("word".to_string(), "q".repeat(150)),
+        ];
+        let t = table_text("mmae test", &rows);
+        assert!(t.lines().all(|l| l.chars().count() <= TABLE_WIDTH), "{t}");
+        let words: Vec<&str> = t.split(|c: char| c == ' ' || c == '\n' || c == '|').filter(|w| !w.is_empty()).collect();
+        let joined = words.join(" ");
+        assert!(joined.contains(&long), "{t}");
+        assert!(joined.contains("RMS error, best fixed in hindsight (oracle: needs the truth)"));
+        assert_eq!(t.matches('q').count(), 150);
+    }
 }

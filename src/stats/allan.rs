@@ -272,11 +272,19 @@ pub struct Coefficient {
 pub struct Coefficients {
     /// Angle random walk N [rad/s/sqrt(Hz) = rad/sqrt(s)]: the -1/2 slope line at tau = 1 s.
     pub n: Option<Coefficient>,
-    /// Bias instability B [rad/s]: the flat minimum / sqrt(2 ln 2 / pi).
+    /// Bias instability B [rad/s]: the flat minimum / sqrt(2 ln 2 / pi); `None` where the record shows no
+    /// minimum (the curve still falls at its longest averaging time, or only rises).
     pub b: Option<Coefficient>,
+    /// Where the curve still falls at the longest averaging time: the upper bound on B that gives [rad/s]
+    /// (its last point / sqrt(2 ln 2 / pi), at that point's upper 95 % limit).
+    pub b_below: Option<f64>,
     /// Rate random walk K [rad/s^2/sqrt(Hz) = rad/s/sqrt(s)]: the +1/2 slope line at tau = 3 s.
     pub k: Option<Coefficient>,
 }
+
+/// Averaging times after the smallest Allan deviation that a bias-instability minimum needs (the curve
+/// must rise again before the record ends; a minimum at the last tau is not a minimum).
+pub const MIN_RISING_POINTS: usize = 2;
 
 /// Largest distance of the local slope from -1/2 or +1/2 at which N or K is still read.
 pub const SLOPE_TOLERANCE: f64 = 0.15;
@@ -306,7 +314,7 @@ pub fn local_slopes(a: &AllanAxis) -> Vec<f64> {
 pub const FLICKER_FLOOR: f64 = 0.664_282_626_5;
 
 /// N, B and K (IEEE Std 952 Annex C): N where the slope is closest to -1/2 (left of the minimum), scaled
-/// to tau = 1 s (N = sigma sqrt(tau)); B from the minimum; K where the slope is closest to +1/2 (right of
+/// to tau = 1 s (N = sigma sqrt(tau)); B from the minimum where there is one ([`MIN_RISING_POINTS`]); K where the slope is closest to +1/2 (right of
 /// the minimum), scaled to tau = 3 s (K = sigma sqrt(3 / tau)). N or K is `None` when no point's slope is
 /// within [`SLOPE_TOLERANCE`] of its value: the record shows no such region (a rate random walk hidden
 /// under the bias instability, for one).
@@ -326,10 +334,14 @@ pub fn coefficients(a: &AllanAxis) -> Coefficients {
     let pick = |range: std::ops::Range<usize>, target: f64| {
         range.min_by(|&i, &j| (s[i] - target).abs().total_cmp(&(s[j] - target).abs())).filter(|&k| (s[k] - target).abs() <= SLOPE_TOLERANCE)
     };
+    // a minimum is one with points on both sides: [`MIN_RISING_POINTS`] after it, one before
+    let len = a.adev.len();
+    let minimum = imin > 0 && imin + MIN_RISING_POINTS < len;
     Coefficients {
         n: pick(0..imin + 1, -0.5).map(|k| read(k, a.tau_s[k].sqrt())),
-        b: Some(read(imin, 1.0 / FLICKER_FLOOR)),
-        k: pick(imin..a.adev.len(), 0.5).map(|k| read(k, (3.0 / a.tau_s[k]).sqrt())),
+        b: minimum.then(|| read(imin, 1.0 / FLICKER_FLOOR)),
+        b_below: (!minimum && imin + 1 == len).then(|| a.hi[len - 1] / FLICKER_FLOOR),
+        k: pick(imin..len, 0.5).map(|k| read(k, (3.0 / a.tau_s[k]).sqrt())),
     }
 }
 
@@ -565,7 +577,7 @@ mod tests {
 
     /// The intervals' coverage, and the two band tests, on records of a correct model (Monte Carlo:
     /// 200 records of 1e6 readings at 100 Hz per model; the true curve as a band of zero width; the 26
-    /// taus in 0.01-1000 s). Two models: the ADIS16405 x axis' wn+gm+ma (README) and the composite Monte
+    /// taus in 0.01-1000 s). Two models: the ADIS16405 x axis' wn+gm+ma (docs/composite.md) and the composite Monte
     /// Carlo's wn+rw+gm (tests/composite.rs).
     /// - Each interval covers at its 95 %: over the 26 x 200 tests the fraction outside is within
     ///   [3 %, 7 %]. The tests of one record are correlated, so the pooled fraction's standard error is
@@ -637,5 +649,46 @@ mod tests {
             let (l, h) = chi2_interval(al.adev[k], al.edf[k], all.per_tau_simultaneous());
             assert!(l < al.lo[k] && h > al.hi[k], "tau {}: {l} {h} vs {} {}", al.tau_s[k], al.lo[k], al.hi[k]);
         }
+    }
+
+    /// B is read only at a minimum the curve rises from again: on white noise alone (a curve that falls to
+    /// the record's end) it is not found and the record's bound is given; with a random walk added (the
+    /// curve turns up) it is found at an interior tau.
+    #[test]
+    fn bias_instability_needs_a_minimum() {
+        let falling = |adev: Vec<f64>| AllanAxis {
+            m: (1..=adev.len()).collect(),
+            tau_s: (1..=adev.len()).map(|k| k as f64).collect(),
+            lo: adev.iter().map(|v| 0.9 * v).collect(),
+            hi: adev.iter().map(|v| 1.1 * v).collect(),
+            edf: vec![10.0; adev.len()],
+            alpha: vec![0; adev.len()],
+            confidence: 0.95,
+            adev,
+        };
+        let c = coefficients(&falling(vec![5.0, 4.0, 3.0, 2.0, 1.0]));
+        assert!(c.b.is_none());
+        assert!((c.b_below.unwrap() - 1.1 / FLICKER_FLOOR).abs() < 1e-15);
+        // a minimum one point before the end: not one either, and no bound (the curve turned)
+        let c = coefficients(&falling(vec![5.0, 4.0, 3.0, 1.0, 2.0]));
+        assert!(c.b.is_none() && c.b_below.is_none());
+        let c = coefficients(&falling(vec![5.0, 4.0, 1.0, 2.0, 3.0]));
+        assert_eq!(c.b.map(|b| b.tau_s), Some(3.0));
+        let mut g = crate::model::simulate::rng(3, 9);
+        let white: Vec<f64> =
+            (0..20_000).map(|_| rand_distr::Distribution::<f64>::sample(&rand_distr::StandardNormal, &mut g) * 0.01).collect();
+        let ms = averaging_factors(white.len(), 5);
+        let mut walk = 0.0;
+        let turned: Vec<f64> = white
+            .iter()
+            .map(|w| {
+                walk += 2e-4 * rand_distr::Distribution::<f64>::sample(&rand_distr::StandardNormal, &mut g);
+                w + walk
+            })
+            .collect();
+        let at = allan_axis(&turned, 0.01, &ms, 0.95);
+        let ct = coefficients(&at);
+        let b = ct.b.expect("a minimum");
+        assert!(b.tau_s > at.tau_s[0] && b.tau_s < at.tau_s[at.tau_s.len() - 1] && ct.b_below.is_none(), "{b:?}");
     }
 }

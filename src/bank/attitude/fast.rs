@@ -24,9 +24,9 @@
 use rayon::prelude::*;
 
 use super::{AttitudeSample, AttitudeStart, InnovationLikelihood};
+use crate::bank::bias::reference::{moments_of, normalise};
 use crate::bank::grid::Grid;
 use crate::bank::likelihood::LN_2PI;
-use crate::bank::reference::{moments_of, normalise};
 use crate::bank::types::{BankConfig, BankError, Engine, Moments};
 
 /// Hypotheses per tile (one AVX-512 register of f64).

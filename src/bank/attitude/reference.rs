@@ -4,8 +4,8 @@ use rayon::prelude::*;
 
 use super::{AttitudeSample, AttitudeStart};
 use crate::attitude::{AttitudeEkf, GyroNoise};
+use crate::bank::bias::reference::{moments_of, normalise};
 use crate::bank::grid::Grid;
-use crate::bank::reference::{moments_of, normalise};
 use crate::bank::types::{BankConfig, BankError, Engine, Moments};
 
 /// Memory per hypothesis [bytes]: the EKF (quaternion 32, bias 24, 6x6 covariance 288, star variance 8),

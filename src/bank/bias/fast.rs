@@ -19,9 +19,9 @@
 //! tests/fast_cpu.rs (the differences are the order of additions and the 1-2 ulp ln/exp below).
 use rayon::prelude::*;
 
-use super::grid::Grid;
-use super::likelihood::LN_2PI;
-use super::types::{BankConfig, BankError, Engine, Moments, Sample};
+use crate::bank::grid::Grid;
+use crate::bank::likelihood::LN_2PI;
+use crate::bank::types::{BankConfig, BankError, Engine, Moments, Sample};
 
 /// Hypotheses per tile (8 AVX-512 vectors of f64).
 pub const TILE: usize = 64;

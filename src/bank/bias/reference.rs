@@ -3,9 +3,9 @@
 //! same sequential loop as [`kf_step`] (results do not depend on the thread count).
 use rayon::prelude::*;
 
-use super::grid::Grid;
-use super::likelihood::kf_step_m;
-use super::types::{BankConfig, BankError, Engine, Moments, Sample};
+use crate::bank::grid::Grid;
+use crate::bank::likelihood::kf_step_m;
+use crate::bank::types::{BankConfig, BankError, Engine, Moments, Sample};
 
 /// Memory per hypothesis [bytes]: the bias (3 f64), P, the log weight, and the engine's own copy of Q, R.
 pub const BYTES_PER_HYPOTHESIS: usize = 7 * 8;

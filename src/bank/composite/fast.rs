@@ -4,7 +4,7 @@
 //! oscillation's rotation block (`ROT`: models without one run the diagonal loops unchanged), rayon
 //! over tiles.
 //!
-//! Steady-state shortcut (as the bias engine's, [`crate::bank::fast`]): the covariance and the regressor
+//! Steady-state shortcut (as the bias engine's, [`crate::bank::bias::fast`]): the covariance and the regressor
 //! filter do not depend on the data, so once every lane of a tile is at its fixed point
 //! ([`super::filter::converged`]) the tile switches to the frozen loop, which per reading and lane is the
 //! mean update (n multiply-adds for the innovation, n for the states) and two sums.
@@ -22,7 +22,7 @@
 //! [`CONVERGED`] either way). A tile that settles before the first stop runs exactly as before. The
 //! rounds are fixed by the record, not by threads, so the values do not depend on the thread count.
 use super::filter::{Sums, CONVERGED, X_CONVERGED};
-use crate::bank::fast::{detect_isa, ln_fast, Isa};
+use crate::bank::bias::fast::{detect_isa, ln_fast, Isa};
 use crate::model::composite::{StateSpace, MAX_STATES as S};
 
 /// Lanes per tile.

@@ -141,7 +141,7 @@ pub fn run_hyps(backend: Backend, hyps: &[StateSpace], z: &[f64], p0: f64, on_pr
             (r.0, r.1, r.2)
         }
         Backend::Cpu | Backend::Auto => {
-            (fast::log_likelihoods(hyps, z, p0, on_progress), format!("cpu ({:?} f64 tiles)", crate::bank::fast::detect_isa()), None)
+            (fast::log_likelihoods(hyps, z, p0, on_progress), format!("cpu ({:?} f64 tiles)", crate::bank::bias::fast::detect_isa()), None)
         }
         Backend::Gpu => {
             let r = super::gpu::composite::log_likelihoods(hyps, z, p0, on_progress)?;

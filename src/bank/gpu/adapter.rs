@@ -7,7 +7,9 @@ use std::time::{Duration, Instant};
 
 use super::error::GpuError;
 
-/// An opened device with what the engine needs to know about it.
+/// An opened device with what the engine needs to know about it. A clone shares the device, its queue and
+/// its error list.
+#[derive(Clone)]
 pub struct GpuContext {
     pub device: wgpu::Device,
     pub queue: wgpu::Queue,
@@ -144,6 +146,24 @@ fn quiet_xdg_runtime_dir() {
             std::env::set_var("XDG_RUNTIME_DIR", &d);
         }
     });
+}
+
+/// The context [`open`] gives, opened once and handed out again while the variables that choose it
+/// (WGPU_BACKEND, WGPU_ADAPTER_NAME, WGPU_POWER_PREF) stay the same and it has reported no error: for runs
+/// that build many banks (the attitude search builds dozens a round, each of which would otherwise
+/// enumerate the adapters and open a device).
+pub fn open_shared() -> Result<GpuContext, GpuError> {
+    static SHARED: Mutex<Option<(String, GpuContext)>> = Mutex::new(None);
+    let key = ["WGPU_BACKEND", "WGPU_ADAPTER_NAME", "WGPU_POWER_PREF"].map(|v| std::env::var(v).unwrap_or_default()).join("\u{1}");
+    let mut shared = SHARED.lock().unwrap_or_else(|p| p.into_inner());
+    if let Some((k, c)) = shared.as_ref() {
+        if *k == key && c.errors.lock().unwrap_or_else(|p| p.into_inner()).is_empty() {
+            return Ok(c.clone());
+        }
+    }
+    let c = open()?;
+    *shared = Some((key, c.clone()));
+    Ok(c)
 }
 
 /// Picks an adapter as the module docs say and opens a device with the adapter's own limits.

@@ -155,6 +155,17 @@ pub fn attitude(a: AttitudeArgs) -> Result<()> {
     let data = |m: &str| PipelineError::Data { file: rec.source.clone(), message: m.to_string() };
     let has_truth = rec.truth_q.is_some();
     let st = StarTracker { rate_hz: a.star_rate, sigma_rad: a.star_sigma };
+    if rec.meas_q.is_none() && a.star_rate * rec.dt() > 1.0 + 1e-9 {
+        return Err(usage(
+            "--star-rate",
+            format!(
+                "{} Hz is above the gyro's {:.4} Hz: a simulated reading comes at most once per gyro sample",
+                a.star_rate,
+                1.0 / rec.dt()
+            ),
+        )
+        .into());
+    }
     let (stars, star_source) = star_readings(&rec, &st, a.seed)?;
     if a.best_fixed && !has_truth {
         return Err(usage("--best-fixed", "needs a truth attitude to score the tunings against").into());

@@ -1,0 +1,85 @@
+//! `mmae bench`: bank size against throughput and latency (`pipeline::bench` does the measuring).
+use super::*;
+
+pub fn bench(a: BenchArgs) -> Result<()> {
+    use crate::pipeline::{bench, peers};
+    if a.bank == crate::cli::BankKind::Composite {
+        return bench::composite(&a);
+    }
+    for (given, name) in [(a.model.is_some(), "--model"), (a.theta.is_some(), "--theta")] {
+        if given {
+            return Err(usage(name, "is the composite model of --bank composite; give that bank too").into());
+        }
+    }
+    let mut ns = Vec::with_capacity(a.n.len());
+    for &n in &a.n {
+        ns.push(bench::peer_side(n).map(|k| k * k)?);
+    }
+    if a.backends.contains(&Backend::Auto) {
+        return Err(usage("--backends", "name the backends to time (reference, cpu, gpu), not auto").into());
+    }
+    let attitude = a.bank == crate::cli::BankKind::Attitude;
+    for &b in &a.backends {
+        for &n in &ns {
+            if attitude {
+                memory::check_bytes(&format!("bench N = {n}"), n as u64, b.attitude_bytes_per_hypothesis(), b.name(), 0)?;
+            } else {
+                memory::check_named(&format!("bench N = {n}"), n as u64, b, 0)?;
+            }
+        }
+    }
+    let (batch, streaming) = match a.mode {
+        BenchMode::Both => (true, true),
+        BenchMode::Batch => (true, false),
+        BenchMode::Streaming => (false, true),
+    };
+    if a.block == 0 {
+        return Err(usage("--block", "must be at least 1").into());
+    }
+    positive("--budget", a.budget)?;
+    let out = OutDir::plan(&a.out, a.force, bench::BENCH_FILES)?;
+    let show = !a.quiet;
+    let opt = bench::BenchOptions {
+        attitude,
+        ns: ns.clone(),
+        backends: a.backends.clone(),
+        batch,
+        streaming,
+        block: a.block,
+        budget: std::time::Duration::from_secs_f64(a.budget),
+        seed: a.seed,
+        progress: show,
+    };
+    let machine = bench::machine();
+    // the peers first: a failure there (no python3, no network for pip) costs nothing of the sweep
+    let popt = peers::PeerOptions { dir: a.peers_dir.clone(), venv: a.venv.clone() };
+    let peers = if a.peers && attitude {
+        peers::run_mekf(&popt, &a.peers_data, !a.quiet).map_err(PipelineError::Peers)?
+    } else if a.peers {
+        peers::run(&popt, &ns, !a.quiet).map_err(PipelineError::Peers)?
+    } else {
+        serde_json::Value::Null
+    };
+    let (rows, notes) = bench::run(&opt)?;
+    println!("machine: {machine}");
+    for n in &notes {
+        println!("note: {n}");
+    }
+    print!("{}", bench::table(&rows));
+    if let Some(p) = peers.as_object() {
+        println!("\npeers (same run, same N):");
+        for (name, pts) in p {
+            for pt in pts.as_array().into_iter().flatten() {
+                let n = pt["n"].as_u64().unwrap_or(0) as usize;
+                let rate = pt["hyp_steps_per_s"].as_f64().unwrap_or(f64::NAN);
+                let ours = rows.iter().find(|r| r.backend == "cpu" && r.n == n && r.mode == "batch").and_then(|r| r.hyp_steps_per_s);
+                let ratio = ours.map(|o| format!("cpu/{name} = {:.3e}", o / rate)).unwrap_or_default();
+                let steps = pt["steps"].as_u64().map(|s| format!("{s} steps, ")).unwrap_or_default();
+                println!("  {name:<9} N={n:<7} {rate:.3e} hyp-steps/s ({steps}{})  {ratio}", pt["validation"].as_str().unwrap_or("?"));
+            }
+        }
+    }
+    bench::write_outputs(&rows, &notes, &peers, &out, &machine)?;
+    println!("outputs: {}", out.path.display());
+    Ok(())
+}

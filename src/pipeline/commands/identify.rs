@@ -1,0 +1,141 @@
+//! `mmae identify`: the noise report of a record: pooled and per-axis banks, the axes test, the Allan
+//! report, the composite models with `--model`, exports.
+use super::*;
+
+pub fn identify(a: IdentifyArgs) -> Result<()> {
+    let t0 = Instant::now();
+    check_input_args(&a.input)?;
+    let spec = check_bank_args(&a.bank, a.common.backend)?;
+    let choice = a.model.as_deref().map(crate::pipeline::composite::ModelChoice::parse).transpose()?;
+    if a.model_points.is_some_and(|n| n < 2) {
+        return Err(usage("--model-points", "needs at least 2 points per parameter").into());
+    }
+    let segments = match (a.segments, &choice) {
+        (Some(_), None) => return Err(usage("--segments", "applies to --model only").into()),
+        (Some(1), _) => return Err(usage("--segments", "1 segment is the whole record: give 2 or more, or 0 for no segment test").into()),
+        (k, _) => k.unwrap_or(crate::pipeline::stationarity::SEGMENTS),
+    };
+    let model_axes = match (&a.model_axes, &choice) {
+        (Some(_), None) => return Err(usage("--model-axes", "applies to --model only").into()),
+        (Some(s), Some(_)) => crate::pipeline::composite::parse_axes(s)?,
+        (None, _) => vec![0, 1, 2],
+    };
+    let mut files_planned = report::IDENTIFICATION_FILES.to_vec();
+    files_planned.extend_from_slice(NOISE_REPORT_FILES);
+    let model_files = if choice.is_some() { crate::pipeline::composite::figure_files() } else { Vec::new() };
+    files_planned.extend(model_files.iter().map(|s| s.as_str()));
+    let out = plan_out(&a.output, a.common.force, &files_planned)?;
+    let (rec, w, samples, _offset) = load(&a.input)?;
+    if let Some(ch) = &choice {
+        crate::pipeline::composite::check_segments(&samples, &model_axes, segments)?;
+        if let Some(p) = a.model_points {
+            let n_valid = samples.iter().filter(|s| s.valid).count();
+            crate::pipeline::composite::check_points(&ch.candidates().0, p, n_valid, a.common.backend)?;
+        }
+    }
+    let t_load = t0.elapsed().as_secs_f64();
+    let id = {
+        let _scope = crate::pipeline::progress::Scope::enter("pooled");
+        identify_samples(&rec, &samples, &spec, &a.bank, &a.common, 3)?
+    };
+    // one bank per axis (the pooled one assumes the axes share their noise), and the test of that assumption
+    let per_axis = if a.pooled_only { Vec::new() } else { per_axis_ids(&rec, &samples, &spec, &a.bank, &a.common)? };
+    let axes_test = crate::pipeline::axes::AxesTest::from_fits(&id, &per_axis);
+    let dt = rec.dt();
+    let truth = rec.truth_qr.map(|(q, r)| (q[0], r[0]));
+    let mut warnings = crate::pipeline::warnings::spikes(&samples, &rec.t);
+    warnings.extend(crate::pipeline::warnings::implausible_noise("identification", id.moments.q_mean, id.moments.r_mean, dt));
+    for (ax, i) in per_axis.iter().enumerate() {
+        warnings.extend(crate::pipeline::warnings::implausible_noise(
+            &format!("axis {}", AXIS_NAMES[ax]),
+            i.moments.q_mean,
+            i.moments.r_mean,
+            dt,
+        ));
+    }
+    if w == WRef::Rest {
+        warnings.extend(crate::pipeline::warnings::rest_phases_joined(&rec));
+    }
+    let ropt = nr::ReportOptions { per_decade: 5, confidence: 0.95, p0: a.bank.bias_prior_sigma.powi(2) };
+    let ids = if per_axis.is_empty() { [&id, &id, &id] } else { [&per_axis[0], &per_axis[1], &per_axis[2]] };
+    let noise = nr::build(&samples, dt, Some(ids), &ropt);
+    warnings.extend(nr::warnings(&noise));
+    let t_models = Instant::now();
+    let models = match &choice {
+        Some(ch) => {
+            let opt = crate::pipeline::composite::Options {
+                backend: a.common.backend,
+                p0: ropt.p0,
+                points: a.model_points,
+                progress: progress(&a.common),
+            };
+            let allan = [&noise[0].allan, &noise[1].allan, &noise[2].allan];
+            Some(crate::pipeline::composite::run_axes(&samples, dt, ch, &model_axes, allan, &opt, segments)?)
+        }
+        None => None,
+    };
+    let t_models = t_models.elapsed().as_secs_f64();
+    if let Some(m) = &models {
+        warnings.extend(crate::pipeline::composite::warnings(m));
+    }
+    crate::pipeline::warnings::print(&warnings);
+    let mut files = Vec::new();
+    if let Some(o) = &out {
+        files = report::write_identification_outputs(o, &id, truth)?;
+        files.extend(write_noise_report(o, &noise, &rec.source)?);
+        if let Some(m) = &models {
+            files.extend(crate::pipeline::composite::figures(o, m, [&noise[0].allan, &noise[1].allan, &noise[2].allan], &rec.source)?);
+        }
+    }
+    let (exported, on_stdout) = write_exports(&a.output, out.as_ref(), &sensor_export(ids, dt, &rec.source))?;
+    files.extend(exported);
+    let axes_json: Vec<_> = per_axis
+        .iter()
+        .enumerate()
+        .map(|(ax, i)| {
+            let mut v = report::identification_json(i, dt);
+            v["axis"] = json!(AXIS_NAMES[ax]);
+            v
+        })
+        .collect();
+    let mut ident = report::identification_json(&id, dt);
+    if !per_axis.is_empty() {
+        ident["axes"] = json!(axes_json);
+    }
+    ident["axes_equal_test"] = axes_test.map(|t| t.json()).unwrap_or(serde_json::Value::Null);
+    let summary = json!({
+        "command": "identify",
+        "mmae_version": env!("CARGO_PKG_VERSION"),
+        "source": rec.source,
+        "data": {"samples": rec.len(), "used_samples": samples.iter().filter(|s| s.valid).count(), "dt_s": dt, "duration_s": rec.t[rec.len() - 1] - rec.t[0], "w_ref": w.name()},
+        "identification": ident,
+        "truth": truth.map(|(q, r)| json!({"q": q, "r": r})),
+        "allan": nr::json(&noise, &ropt),
+        "models": match (&choice, &models) { (Some(c), Some(m)) => crate::pipeline::composite::json_axes(c, m), _ => serde_json::Value::Null },
+        "warnings": warnings,
+        "timings_s": {"load_s": t_load, "bank_s": id.bank_seconds + per_axis.iter().map(|i| i.bank_seconds).sum::<f64>(), "models_s": t_models, "total_s": t0.elapsed().as_secs_f64()},
+        "files": files,
+    });
+    // what a user pastes first: per axis N, B, K; then the banks' (Q, R) per axis, the axes test, the
+    // paper's pooled bank
+    let mut rows =
+        vec![("file".into(), rec.source.clone()), ("samples, w_ref".into(), format!("{} at {:.4} s, {}", rec.len(), dt, w.name()))];
+    rows.extend(nr::rows(&noise));
+    for (ax, i) in per_axis.iter().enumerate() {
+        rows.push((format!("axis {}", AXIS_NAMES[ax]), report::axis_row(i, dt)));
+    }
+    if let Some(t) = &axes_test {
+        rows.push(("axes equal?".into(), t.words()));
+    }
+    rows.push(("pooled (the paper: one (Q, R) for all axes)".into(), String::new()));
+    rows.extend(report::identification_rows(&id, dt, truth));
+    rows.push(("grid".into(), id.grid_how.clone()));
+    if let Some(m) = &models {
+        rows.extend(crate::pipeline::composite::rows(m));
+    }
+    if on_stdout {
+        // the export alone on stdout (no --out, so no summary.json either)
+        return Ok(());
+    }
+    report::finish(out.as_ref(), &summary, a.output.json, "mmae identify", &rows)
+}
