@@ -225,3 +225,42 @@ fn allan_streamed_equals_whole_record_and_refuses_a_stuck_channel() {
     assert_eq!(o.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&o.stderr).contains("x channel has zero variance"), "{}", String::from_utf8_lossy(&o.stderr));
 }
+
+/// Timestamps jittered by +-4 ms on a 10 ms clock: identify says the sampling is irregular and what it
+/// assumes (it used to accept them without a word).
+#[test]
+fn irregular_sampling_is_said() {
+    let d = support::tmpdir("jitter");
+    let f = d.join("j.csv");
+    let mut text = String::from("t_s,gx_rad_s,gy_rad_s,gz_rad_s\n");
+    for k in 0..3000u64 {
+        let j = ((k * k * 7919 + k * 104_729) % 1_000_003) as f64 / 1_000_003.0 - 0.5; // deterministic, spread over +-0.5
+        let n = |a: u64| (((k * 31 + a * 17) % 101) as f64 - 50.0) * 1e-4;
+        text += &format!("{:.6},{},{},{}\n", 0.01 * k as f64 + 0.008 * j, n(1), n(2), n(3));
+    }
+    std::fs::write(&f, text).unwrap();
+    let o = Command::new(env!("CARGO_BIN_EXE_mmae")).args(["identify", f.to_str().unwrap(), "--quiet"]).output().unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(o.status.success(), "{err}");
+    assert!(err.contains("the sampling is irregular"), "{err}");
+}
+
+/// A posterior pushed against its grid's end (`--r-range` below the data's R) is said, naming the end and
+/// the option; the data-chosen default grid holds the posterior and says nothing of the kind.
+#[test]
+fn a_posterior_at_the_grid_edge_is_said() {
+    let d = support::tmpdir("grid_edge");
+    let f = d.join("s.csv");
+    let o = run(&["simulate", "--out", f.to_str().unwrap(), "--duration", "120", "--profile", "static", "--gyro-only"]);
+    assert!(o.status.success());
+    let o = Command::new(env!("CARGO_BIN_EXE_mmae"))
+        .args(["identify", f.to_str().unwrap(), "--quiet", "--grid", "8x8", "--q-range", "1e-9:1e-7", "--r-range", "1e-12:1e-11"])
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(o.status.success(), "{err}");
+    assert!(err.contains("the posterior of R runs into the top of its grid") && err.contains("widen --r-range"), "{err}");
+    let o = Command::new(env!("CARGO_BIN_EXE_mmae")).args(["identify", f.to_str().unwrap(), "--quiet"]).output().unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(o.status.success() && !err.contains("of its grid") && !err.contains("in one grid cell"), "{err}");
+}

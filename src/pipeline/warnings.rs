@@ -57,6 +57,82 @@ pub fn rest_phases_joined(rec: &Recording) -> Option<String> {
     })
 }
 
+/// A grid end point's marginal above this share of the largest: the posterior runs into that end.
+pub const GRID_EDGE_SHARE: f64 = 0.01;
+
+/// Where a bank's (Q, R) posterior is not resolved by its grid: mass running into an end of the Q or R
+/// range (the estimate is then the range's end, not the data's), or nearly all of it in one cell (the grid
+/// is coarser than the posterior, whose spread it then cannot show). `what` names the bank.
+pub fn grid_resolution(what: &str, id: &crate::pipeline::identify::Identification) -> Vec<String> {
+    let g = &id.grid;
+    let Some((nq, nr)) = g.shape else { return Vec::new() };
+    let mut out = Vec::new();
+    let (mut mq, mut mr) = (vec![0.0; nq], vec![0.0; nr]);
+    for (i, p) in id.posterior.iter().enumerate() {
+        mq[i / nr] += p;
+        mr[i % nr] += p;
+    }
+    for (name, m, axis, opt) in [("Q", &mq, &g.q_axis, "--q-range"), ("R", &mr, &g.r_axis, "--r-range")] {
+        let n = m.len();
+        let peak = m.iter().copied().fold(0.0, f64::max);
+        if n < 2 || !(peak > 0.0) {
+            continue;
+        }
+        let (lo, hi) = (m[0] > GRID_EDGE_SHARE * peak, m[n - 1] > GRID_EDGE_SHARE * peak);
+        if lo && hi {
+            out.push(format!(
+                "{what}: the posterior of {name} runs into both ends of its grid ({:.4e} and {:.4e}): the record does not identify {name} in this range; widen {opt}",
+                axis[0],
+                axis[n - 1]
+            ));
+        }
+        for (end, k, at) in [("bottom", 0, lo && !hi), ("top", n - 1, hi && !lo)] {
+            if at {
+                out.push(format!(
+                    "{what}: the posterior of {name} runs into the {end} of its grid ({:.4e}, {:.0} % of the peak there): the estimate is the grid's end, not the data's; widen {opt}",
+                    axis[k],
+                    100.0 * m[k] / peak
+                ));
+            }
+        }
+        if peak > 0.99 && !(lo || hi) {
+            out.push(format!(
+                "{what}: {:.1} % of the posterior of {name} is in one grid cell: the grid ({} points over {:.3e}..{:.3e}) is coarser than the posterior, whose spread it cannot show; use a finer grid or a narrower {opt}",
+                100.0 * peak,
+                n,
+                axis[0],
+                axis[n - 1]
+            ));
+        }
+    }
+    out
+}
+
+/// The spread of the sample intervals, as a share of their median, above which a record is called
+/// irregular: the banks and the Allan deviation take every interval as the median one.
+pub const IRREGULAR_SHARE: f64 = 0.01;
+
+/// Sampling that is not regular (timestamps jittered by a logger, a clock that drifts): the intervals'
+/// robust spread (1.4826 MAD) over their median above [`IRREGULAR_SHARE`], said with what the tool assumes.
+pub fn irregular_sampling(t: &[f64]) -> Option<String> {
+    if t.len() < 10 {
+        return None;
+    }
+    let mut d: Vec<f64> = t.windows(2).map(|w| w[1] - w[0]).collect();
+    let med = crate::stats::median(&mut d.clone());
+    let mut dev: Vec<f64> = d.iter_mut().map(|x| (*x - med).abs()).collect();
+    let spread = 1.4826 * crate::stats::median(&mut dev);
+    (med > 0.0 && spread > IRREGULAR_SHARE * med).then(|| {
+        format!(
+            "the sampling is irregular: the intervals vary by {:.1} % (robust sigma {:.3e} s around the median {:.4e} s); the banks and the Allan deviation take every interval as {:.4e} s",
+            100.0 * spread / med,
+            spread,
+            med,
+            med
+        )
+    })
+}
+
 /// Mean NIS of `n` updates outside the 95 % band of chi-square(3 n) / n: the filter's innovations are not
 /// consistent with its covariance.
 pub fn nis_inconsistent(what: &str, mean_nis: f64, n: usize) -> Option<String> {
@@ -208,5 +284,20 @@ mod tests {
         let pct: f64 = w[0].split("about ").nth(1).unwrap().split(' ').next().unwrap().parse().unwrap();
         let want = 100.0 * 2.0 * 0.2f64.powi(2) / n as f64 / (sd * sd);
         assert!((pct / want - 1.0).abs() < 0.1, "{pct} % against {want} %");
+    }
+
+    /// Intervals jittered by +-4 ms on 10 ms are called irregular (a robust spread of about 30 %); a clean
+    /// 10 ms clock and one with 0.1 % jitter are not.
+    #[test]
+    fn irregular_sampling_is_said() {
+        let mut g = crate::model::simulate::rng(1, 5);
+        let jitter = |a: f64, g: &mut rand_chacha::ChaCha8Rng| -> Vec<f64> {
+            (0..2000).map(|k| 0.01 * k as f64 + a * (rand::Rng::gen::<f64>(g) - 0.5) * 2.0).collect()
+        };
+        let w = irregular_sampling(&jitter(0.004, &mut g)).expect("jittered");
+        let pct: f64 = w.split("vary by ").nth(1).and_then(|r| r.split(' ').next()).and_then(|v| v.parse().ok()).unwrap();
+        assert!(w.contains("irregular") && (20.0..50.0).contains(&pct), "{w}");
+        assert!(irregular_sampling(&jitter(0.0, &mut g)).is_none());
+        assert!(irregular_sampling(&jitter(1e-6, &mut g)).is_none());
     }
 }

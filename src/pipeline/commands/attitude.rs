@@ -239,7 +239,7 @@ pub fn attitude(a: AttitudeArgs) -> Result<()> {
     }
     let mean_nis = |r: &ekf_run::EkfRun| r.nis.iter().sum::<f64>() / r.nis.len().max(1) as f64;
     let dt = rec.dt();
-    let mut warnings = Vec::new();
+    let mut warnings: Vec<String> = crate::pipeline::warnings::irregular_sampling(&rec.t).into_iter().collect();
     if let Some(id) = &id {
         warnings.extend(crate::pipeline::warnings::implausible_noise("bias channel", id.moments.q_mean, id.moments.r_mean, dt));
         if w == WRef::Rest {

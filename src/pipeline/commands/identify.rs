@@ -44,8 +44,11 @@ pub fn identify(a: IdentifyArgs) -> Result<()> {
     let dt = rec.dt();
     let truth = rec.truth_qr.map(|(q, r)| (q[0], r[0]));
     let mut warnings = crate::pipeline::warnings::spikes(&samples, &rec.t);
+    warnings.extend(crate::pipeline::warnings::irregular_sampling(&rec.t));
     warnings.extend(crate::pipeline::warnings::implausible_noise("identification", id.moments.q_mean, id.moments.r_mean, dt));
+    warnings.extend(crate::pipeline::warnings::grid_resolution("pooled bank", &id));
     for (ax, i) in per_axis.iter().enumerate() {
+        warnings.extend(crate::pipeline::warnings::grid_resolution(&format!("axis {}", AXIS_NAMES[ax]), i));
         warnings.extend(crate::pipeline::warnings::implausible_noise(
             &format!("axis {}", AXIS_NAMES[ax]),
             i.moments.q_mean,
