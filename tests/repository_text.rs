@@ -48,12 +48,8 @@ fn no_session_issue_or_commit_in_the_repository() {
     assert!(files.len() > 50, "only {} tracked files found", files.len());
     let hashes = commits();
     assert!(!hashes.is_empty(), "git rev-list --all gave no commits");
-    let this = file!().rsplit('/').next().unwrap().to_string();
     let mut found = Vec::new();
     for f in &files {
-        if f.file_name().is_some_and(|n| n.to_string_lossy() == this) {
-            continue;
-        }
         let Ok(text) = std::fs::read_to_string(f) else { continue };
         for (i, line) in text.lines().enumerate() {
             if let Some(what) = dated(line, &hashes) {
@@ -73,8 +69,10 @@ fn the_dating_check_can_fail() {
         support::skipped("the_dating_check_can_fail", "not a git checkout");
         return;
     };
-    assert!(dated("// fixed in Session 12, see below", &hashes).is_some());
-    assert!(dated("(issue 9, in progress)", &hashes).is_some());
+    // the dated phrases are put together here, so that this file itself holds none and is read like any other
+    let (session, issue) = (["Sess", "ion"].concat(), ["iss", "ue"].concat());
+    assert!(dated(&format!("// fixed in {session} {}, see below", 12), &hashes).is_some());
+    assert!(dated(&format!("({issue} {}, in progress)", 9), &hashes).is_some());
     assert!(dated(&format!("measured at `{head}`"), &hashes).is_some());
     assert!(dated("the issue is 9 ms of lag; session length 180", &hashes).is_none());
     assert!(dated("const LN_2PI: f32 = 1.8378770664093453;", &hashes).is_none());
