@@ -258,7 +258,8 @@ pub fn from_stars(rec: &Recording, stars: &[StarReading]) -> Option<StarOffset> 
     let se = if hh > 0.0 { v.sqrt() / hh } else { f64::INFINITY };
     let n = rs.len() as f64;
     let rms = (sum_sq(&rs, &b) / n).sqrt();
-    let rms0 = (d(0.0) / n).sqrt();
+    // the coarse search already holds lag 0 (whole sample 0, at index lmax)
+    let rms0 = (coarse[lmax as usize].1 / n).sqrt();
     let mut ds: Vec<f64> = coarse.iter().map(|c| c.1).filter(|v| v.is_finite()).collect();
     let contrast = crate::stats::median(&mut ds) / fine[i].1.min(coarse[ic].1);
     let resolved = interior && se.is_finite() && 1.96 * se <= RESOLVED_HALF_WIDTH_S && contrast >= MIN_CONTRAST;
