@@ -231,6 +231,8 @@ pub struct Start {
     pub max_rounds: usize,
 }
 
+/// Where the search's offset axis begins: fixed at a value [s], or refined from the star-reading estimate.
+#[derive(Debug, Clone, Copy, PartialEq)]
 pub enum OffsetStart {
     Fixed(f64),
     Refine(StarOffset),

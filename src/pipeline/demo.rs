@@ -117,66 +117,7 @@ pub fn write_outputs(d: &DemoResult, out: &OutDir, total_s: f64) -> Result<()> {
     let truth = Some((s.q[0], s.r[0]));
     let id = &d.id;
     let mut files = report::write_identification_outputs(out, id, truth)?;
-    let h = &id.history;
-    let tb = d.rec.truth_bias.as_ref().unwrap();
-    // the history's times are sample times; the true x bias at each
-    let idx: Vec<usize> = h.t.iter().map(|t| ((t / s.dt).round() as usize).min(d.rec.len() - 1)).collect();
-    let true_bx: Vec<f64> = idx.iter().map(|&k| tb[k][0]).collect();
-    if !h.hyp_bias_x.is_empty() {
-        let n = id.grid.len();
-        let mut fig2: Vec<Series> = (0..n)
-            .map(|i| Series {
-                name: format!("filter {i}"),
-                x: &h.t,
-                y: h.hyp_bias_x.iter().map(|v| v[i]).collect(),
-                color: plot::ramp(i, n),
-                width: 1,
-                legend: false,
-            })
-            .collect();
-        fig2.push(Series { name: "true bias".into(), x: &h.t, y: true_bx.clone(), color: plot::TRUTH, width: 3, legend: true });
-        figure(out, "fig2_bank_bias.png", |p| {
-            plot::lines(p, "Bias estimates of the bank's filters, x axis (Fig. 2)", "time [s]", "bias [rad/s]", &fig2, false)
-        })?;
-        let mut fig3: Vec<Series> = (0..n)
-            .map(|i| Series {
-                name: if i == d.truth_index { "true filter".into() } else { format!("filter {i}") },
-                x: &h.t,
-                y: h.hyp_weight.iter().map(|v| v[i]).collect(),
-                color: if i == d.truth_index { plot::TRUTH } else { plot::ramp(i, n) },
-                width: if i == d.truth_index { 4 } else { 1 },
-                legend: i == d.truth_index,
-            })
-            .collect();
-        // draw the true filter last, on top
-        fig3.sort_by_key(|s| s.width);
-        figure(out, "fig3_weights.png", |p| {
-            plot::lines(p, "Posterior weight of each filter (Fig. 3), true filter bold", "time [s]", "p_i", &fig3, false)
-        })?;
-        let mut fig6: Vec<Series> = (0..n)
-            .map(|i| Series {
-                name: format!("filter {i}"),
-                x: &h.t,
-                y: h.hyp_bias_x.iter().map(|v| v[i]).collect(),
-                color: RGB_GREY,
-                width: 1,
-                legend: false,
-            })
-            .collect();
-        fig6.push(Series { name: "true bias".into(), x: &h.t, y: true_bx.clone(), color: plot::TRUTH, width: 3, legend: true });
-        fig6.push(Series {
-            name: "MMAE E[b]".into(),
-            x: &h.t,
-            y: h.b_mean.iter().map(|b| b[0]).collect(),
-            color: plot::MMAE,
-            width: 2,
-            legend: true,
-        });
-        figure(out, "fig6_mmae_bias.png", |p| {
-            plot::lines(p, "MMAE bias estimate, the filters and the truth, x axis (Fig. 6)", "time [s]", "bias [rad/s]", &fig6, false)
-        })?;
-        files.extend(["fig2_bank_bias.png".into(), "fig3_weights.png".into(), "fig6_mmae_bias.png".into()]);
-    }
+    files.extend(bank_figures(d, out)?);
     // attitude figures and CSV, decimated to ~3000 points
     let n = d.rec.len();
     let stride = n.div_ceil(3000).max(1);
@@ -264,6 +205,73 @@ pub fn write_outputs(d: &DemoResult, out: &OutDir, total_s: f64) -> Result<()> {
     super::html::write(out, &title, &rows, &summary)?;
     report::print_table(&title, &rows);
     Ok(())
+}
+
+/// The bank figures of the paper (Figs. 2, 3, 6: each filter's x-axis bias estimate, its posterior weight,
+/// the MMAE estimate against the truth), where the run kept the bank's history; the files written.
+fn bank_figures(d: &DemoResult, out: &OutDir) -> Result<Vec<String>> {
+    let (s, id) = (&d.scenario, &d.id);
+    let h = &id.history;
+    let tb = d.rec.truth_bias.as_ref().unwrap();
+    // the history's times are sample times; the true x bias at each
+    let idx: Vec<usize> = h.t.iter().map(|t| ((t / s.dt).round() as usize).min(d.rec.len() - 1)).collect();
+    let true_bx: Vec<f64> = idx.iter().map(|&k| tb[k][0]).collect();
+    if !h.hyp_bias_x.is_empty() {
+        let n = id.grid.len();
+        let mut fig2: Vec<Series> = (0..n)
+            .map(|i| Series {
+                name: format!("filter {i}"),
+                x: &h.t,
+                y: h.hyp_bias_x.iter().map(|v| v[i]).collect(),
+                color: plot::ramp(i, n),
+                width: 1,
+                legend: false,
+            })
+            .collect();
+        fig2.push(Series { name: "true bias".into(), x: &h.t, y: true_bx.clone(), color: plot::TRUTH, width: 3, legend: true });
+        figure(out, "fig2_bank_bias.png", |p| {
+            plot::lines(p, "Bias estimates of the bank's filters, x axis (Fig. 2)", "time [s]", "bias [rad/s]", &fig2, false)
+        })?;
+        let mut fig3: Vec<Series> = (0..n)
+            .map(|i| Series {
+                name: if i == d.truth_index { "true filter".into() } else { format!("filter {i}") },
+                x: &h.t,
+                y: h.hyp_weight.iter().map(|v| v[i]).collect(),
+                color: if i == d.truth_index { plot::TRUTH } else { plot::ramp(i, n) },
+                width: if i == d.truth_index { 4 } else { 1 },
+                legend: i == d.truth_index,
+            })
+            .collect();
+        // draw the true filter last, on top
+        fig3.sort_by_key(|s| s.width);
+        figure(out, "fig3_weights.png", |p| {
+            plot::lines(p, "Posterior weight of each filter (Fig. 3), true filter bold", "time [s]", "p_i", &fig3, false)
+        })?;
+        let mut fig6: Vec<Series> = (0..n)
+            .map(|i| Series {
+                name: format!("filter {i}"),
+                x: &h.t,
+                y: h.hyp_bias_x.iter().map(|v| v[i]).collect(),
+                color: RGB_GREY,
+                width: 1,
+                legend: false,
+            })
+            .collect();
+        fig6.push(Series { name: "true bias".into(), x: &h.t, y: true_bx.clone(), color: plot::TRUTH, width: 3, legend: true });
+        fig6.push(Series {
+            name: "MMAE E[b]".into(),
+            x: &h.t,
+            y: h.b_mean.iter().map(|b| b[0]).collect(),
+            color: plot::MMAE,
+            width: 2,
+            legend: true,
+        });
+        figure(out, "fig6_mmae_bias.png", |p| {
+            plot::lines(p, "MMAE bias estimate, the filters and the truth, x axis (Fig. 6)", "time [s]", "bias [rad/s]", &fig6, false)
+        })?;
+        return Ok(vec!["fig2_bank_bias.png".into(), "fig3_weights.png".into(), "fig6_mmae_bias.png".into()]);
+    }
+    Ok(Vec::new())
 }
 
 const RGB_GREY: plotters::style::RGBColor = plotters::style::RGBColor(170, 170, 170);

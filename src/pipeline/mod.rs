@@ -9,7 +9,6 @@ pub mod composite;
 pub mod demo;
 pub mod ekf_run;
 pub mod error;
-pub mod evidence;
 pub mod html;
 pub mod identify;
 pub mod noise_report;
@@ -17,7 +16,6 @@ pub mod offset;
 pub mod peers;
 pub mod progress;
 pub mod report;
-pub mod stationarity;
 pub mod warnings;
 pub mod wref;
 

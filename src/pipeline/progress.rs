@@ -48,7 +48,7 @@ pub fn scopes() -> Vec<String> {
 }
 
 /// Another thread's scope labels ([`scopes`]) in place of this thread's while it lives: progress started
-/// in a rayon task (the segment fits of [`super::stationarity`], one per worker) is labelled as the
+/// in a rayon task (the segment fits of [`super::composite::stationarity`], one per worker) is labelled as the
 /// command's thread would label it, whichever thread runs the task.
 #[must_use = "the labels last as long as the Adopted"]
 pub struct Adopted(Vec<String>);

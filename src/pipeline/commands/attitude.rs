@@ -22,7 +22,7 @@ use crate::model::{Recording, StarTracker};
 use crate::pipeline::attitude_bank as ab;
 use crate::pipeline::attitude_search::{self as search, AttitudeSearch, OffsetStart};
 use crate::pipeline::error::{ensure_finite, usage, PipelineError};
-use crate::pipeline::identify::Identification;
+use crate::pipeline::identify::{GridSpec, Identification};
 use crate::pipeline::offset::{self, StarOffset};
 use crate::pipeline::wref::{bias_channel, WRef};
 use crate::pipeline::{ekf_run, report};
@@ -135,41 +135,13 @@ fn offset_choice(rec: &Recording, stars: &[StarReading], given: GyroOffset) -> O
 
 pub fn attitude(a: AttitudeArgs) -> Result<()> {
     let t0 = Instant::now();
-    check_input_args(&a.input)?;
-    positive("--star-rate", a.star_rate)?;
-    positive("--star-sigma", a.star_sigma)?;
-    positive("--att-nu", a.att_nu)?;
-    let user = match (a.user_q, a.user_r) {
-        (Some(q), Some(r)) if q > 0.0 && r > 0.0 && q.is_finite() && r.is_finite() => Some(GyroNoise { q, r }),
-        (None, None) => None,
-        _ => return Err(usage("--user-q, --user-r", "go together and must be positive finite numbers").into()),
-    };
-    let spec = check_bank_args(&a.bank, a.common.backend)?;
-    let bo = bank_options(&a)?;
+    let (user, spec, bo) = check_args(&a)?;
     let mut files_planned = report::IDENTIFICATION_FILES.to_vec();
     files_planned.extend_from_slice(ATTITUDE_FILES);
     let out = plan_out(&a.output, a.common.force, &files_planned)?;
-    // the gyro is aligned to the readings' time base below, so the reader shifts nothing
-    let path = a.input.file.display().to_string();
-    let rec = read_recording(&path, &ReadOptions { gyro_offset_s: 0.0, ..read_options(&a.input) })?;
+    let (rec, stars, star_source) = load(&a)?;
     let data = |m: &str| PipelineError::Data { file: rec.source.clone(), message: m.to_string() };
     let has_truth = rec.truth_q.is_some();
-    let st = StarTracker { rate_hz: a.star_rate, sigma_rad: a.star_sigma };
-    if rec.meas_q.is_none() && a.star_rate * rec.dt() > 1.0 + 1e-9 {
-        return Err(usage(
-            "--star-rate",
-            format!(
-                "{} Hz is above the gyro's {:.4} Hz: a simulated reading comes at most once per gyro sample",
-                a.star_rate,
-                1.0 / rec.dt()
-            ),
-        )
-        .into());
-    }
-    let (stars, star_source) = star_readings(&rec, &st, a.seed)?;
-    if a.best_fixed && !has_truth {
-        return Err(usage("--best-fixed", "needs a truth attitude to score the tunings against").into());
-    }
     let w = a.input.w_ref.unwrap_or_else(|| WRef::default_for(&rec));
     // the paper's two-stage scheme, the bias channel's online E[Q], E[R]: it needs a reference rate (the
     // truth's, or rest phases), so without a truth it runs only when --w-ref says how
@@ -190,8 +162,108 @@ pub fn attitude(a: AttitudeArgs) -> Result<()> {
     if has_truth && evaluated == 0 {
         return Err(data("no sample has both a truth attitude and motion to score the attitude error on").into());
     }
-    // the attitude bank: offset from the star readings, then the search over (offset, sigma, Q, R)
-    let oc = offset_choice(&rec, &stars, a.input.gyro_offset);
+    let (oc, s) = run_bank(&a, &rec, &stars, &bo)?;
+    let tau = s.map[0];
+    // every EKF and the bias channel on the gyro's clock: the truth (scoring, the bias channel's reference
+    // rate) resampled by the bank's offset, the readings placed on it
+    let (al, stars_g) = ab::on_gyro_clock(&rec, &stars, tau);
+    let id = if run_bias_channel { Some(identify_samples(&al, &bias_channel(&al, w)?, &spec, &a.bank, &a.common, 3)?) } else { None };
+    let oracle = a.best_fixed.then(|| {
+        let t0 = offset::from_truth(&rec).filter(|e| e.correlation >= offset::MIN_CORRELATION).map_or(tau, |e| e.offset_s);
+        ab::best_fixed(&rec, &stars, &bo.grid, t0, a.star_sigma, a.bank.bias_prior_sigma, &eval, ab::ORACLE_ROUNDS)
+    });
+    let (methods, variants, chosen) = methods(&a, &al, &stars_g, &s, id.as_ref(), user, oracle.as_ref(), &eval);
+    if has_truth {
+        let finite: Vec<(&str, f64)> = methods.iter().map(|m| (m.key, m.run.rms)).collect();
+        ensure_finite("attitude EKF", &finite)?;
+    }
+    let mut files = Vec::new();
+    if let Some(o) = &out {
+        if let Some(id) = &id {
+            files = report::write_identification_outputs(o, id, None)?;
+        }
+        files.extend(write_figures(o, &al, &methods, &s, &bo.grid, oracle.as_ref(), id.as_ref(), &chosen, user, &a, &eval)?);
+    }
+    let nis_split = NisByRate::of(&al, &stars_g, &methods[0].run);
+    let warnings = warnings(&rec, w, id.as_ref(), &s, &methods[0].run, nis_split.as_ref());
+    crate::pipeline::warnings::print(&warnings);
+    // the exports: the attitude bank's effective noise as the values a filter should use, the bias
+    // channel's sensor noise beside it
+    if let (false, Some(id)) = (a.output.export.is_empty(), &id) {
+        let sensor = (id.moments.q_mean, id.moments.r_mean);
+        let mut noise = crate::io::export::ExportNoise::from_banks(rec.dt(), [sensor; 3], Some((chosen.2.q, chosen.2.r)), &rec.source);
+        noise.estimate = "the bias channel's MMAE bank (one (Q, R) for the three axes), N = sqrt(R dt), K = sqrt(Q / dt)".into();
+        let (exported, on_stdout) = write_exports(&a.output, out.as_ref(), &noise)?;
+        files.extend(exported);
+        if on_stdout {
+            return Ok(());
+        }
+    }
+    let o = Outcome {
+        a: &a,
+        rec: &rec,
+        star_source,
+        readings: stars.len(),
+        w,
+        evaluated,
+        oc: &oc,
+        s: &s,
+        bo: &bo,
+        id: id.as_ref(),
+        oracle: oracle.as_ref(),
+        methods: &methods,
+        variants: &variants,
+        chosen: &chosen,
+        user,
+        nis_split: nis_split.as_ref(),
+    };
+    let summary = o.summary(warnings, files, t0.elapsed().as_secs_f64());
+    report::finish(out.as_ref(), &summary, a.output.json, "mmae attitude", &o.rows())
+}
+
+/// The options' checks before any work: the user's noise (both or neither), the bias channel's grid, the
+/// attitude bank's options.
+fn check_args(a: &AttitudeArgs) -> Result<(Option<GyroNoise>, GridSpec, BankOptions)> {
+    check_input_args(&a.input)?;
+    positive("--star-rate", a.star_rate)?;
+    positive("--star-sigma", a.star_sigma)?;
+    positive("--att-nu", a.att_nu)?;
+    let user = match (a.user_q, a.user_r) {
+        (Some(q), Some(r)) if q > 0.0 && r > 0.0 && q.is_finite() && r.is_finite() => Some(GyroNoise { q, r }),
+        (None, None) => None,
+        _ => return Err(usage("--user-q, --user-r", "go together and must be positive finite numbers").into()),
+    };
+    let spec = check_bank_args(&a.bank, a.common.backend)?;
+    Ok((user, spec, bank_options(a)?))
+}
+
+/// The recording (the gyro not shifted: it is aligned to the readings' time base later) and its star
+/// readings, measured or simulated, with where they came from.
+fn load(a: &AttitudeArgs) -> Result<(Recording, Vec<StarReading>, &'static str)> {
+    let path = a.input.file.display().to_string();
+    let rec = read_recording(&path, &ReadOptions { gyro_offset_s: 0.0, ..read_options(&a.input) })?;
+    if rec.meas_q.is_none() && a.star_rate * rec.dt() > 1.0 + 1e-9 {
+        return Err(usage(
+            "--star-rate",
+            format!(
+                "{} Hz is above the gyro's {:.4} Hz: a simulated reading comes at most once per gyro sample",
+                a.star_rate,
+                1.0 / rec.dt()
+            ),
+        )
+        .into());
+    }
+    let st = StarTracker { rate_hz: a.star_rate, sigma_rad: a.star_sigma };
+    let (stars, star_source) = star_readings(&rec, &st, a.seed)?;
+    if a.best_fixed && rec.truth_q.is_none() {
+        return Err(usage("--best-fixed", "needs a truth attitude to score the tunings against").into());
+    }
+    Ok((rec, stars, star_source))
+}
+
+/// The attitude bank: the offset from the star readings, then the search over (offset, sigma, Q, R).
+fn run_bank(a: &AttitudeArgs, rec: &Recording, stars: &[StarReading], bo: &BankOptions) -> Result<(OffsetChoice, AttitudeSearch)> {
+    let oc = offset_choice(rec, stars, a.input.gyro_offset);
     if let (Some(e), OffsetStart::Fixed(_)) = (&oc.estimate, &oc.start) {
         eprintln!(
             "warning: gyro offset not resolved by the star readings ({:.2} ms +- {:.2} ms over {} pairs): 0 used; --gyro-offset SECONDS sets it",
@@ -213,37 +285,26 @@ pub fn attitude(a: AttitudeArgs) -> Result<()> {
     if let Some(n) = note {
         crate::pipeline::progress::note_once(&n);
     }
-    let s = search::search(&rec, &stars, start, &ab::BankRun { backend, ..bo.run }, progress(&a.common))?;
-    let ida = &s.id;
-    report::check_identification(ida, rec.dt())?;
-    let [tau, sig_bank, _, _] = s.map;
-    // every EKF and the bias channel on the gyro's clock: the truth (scoring, the bias channel's reference
-    // rate) resampled by the bank's offset, the readings placed on it
-    let (al, stars_g) = ab::on_gyro_clock(&rec, &stars, tau);
-    let id = if run_bias_channel { Some(identify_samples(&al, &bias_channel(&al, w)?, &spec, &a.bank, &a.common, 3)?) } else { None };
-    let oracle = a.best_fixed.then(|| {
-        let t0 = offset::from_truth(&rec).filter(|e| e.correlation >= offset::MIN_CORRELATION).map_or(tau, |e| e.offset_s);
-        ab::best_fixed(&rec, &stars, &bo.grid, t0, a.star_sigma, a.bank.bias_prior_sigma, &eval, ab::ORACLE_ROUNDS)
-    });
-    let (methods, variants, chosen) = methods(&a, &al, &stars_g, &s, id.as_ref(), user, oracle.as_ref(), &eval);
-    if has_truth {
-        let finite: Vec<(&str, f64)> = methods.iter().map(|m| (m.key, m.run.rms)).collect();
-        ensure_finite("attitude EKF", &finite)?;
-    }
-    let mut files = Vec::new();
-    if let Some(o) = &out {
-        if let Some(id) = &id {
-            files = report::write_identification_outputs(o, id, None)?;
-        }
-        files.extend(write_figures(o, &al, &methods, &s, &bo.grid, oracle.as_ref(), id.as_ref(), &chosen, user, &a, &eval)?);
-    }
-    let mean_nis = |r: &ekf_run::EkfRun| r.nis.iter().sum::<f64>() / r.nis.len().max(1) as f64;
-    let dt = rec.dt();
+    let s = search::search(rec, stars, start, &ab::BankRun { backend, ..bo.run }, progress(&a.common))?;
+    report::check_identification(&s.id, rec.dt())?;
+    Ok((oc, s))
+}
+
+/// The attitude command's warnings: irregular sampling, the bias channel's implausible noise and joined
+/// rest phases, the search's open or bounded axes, and the chosen EKF's NIS (split by rate).
+fn warnings(
+    rec: &Recording,
+    w: WRef,
+    id: Option<&Identification>,
+    s: &AttitudeSearch,
+    chosen: &ekf_run::EkfRun,
+    nis_split: Option<&NisByRate>,
+) -> Vec<String> {
     let mut warnings: Vec<String> = crate::pipeline::warnings::irregular_sampling(&rec.t).into_iter().collect();
-    if let Some(id) = &id {
-        warnings.extend(crate::pipeline::warnings::implausible_noise("bias channel", id.moments.q_mean, id.moments.r_mean, dt));
+    if let Some(id) = id {
+        warnings.extend(crate::pipeline::warnings::implausible_noise("bias channel", id.moments.q_mean, id.moments.r_mean, rec.dt()));
         if w == WRef::Rest {
-            warnings.extend(crate::pipeline::warnings::rest_phases_joined(&rec));
+            warnings.extend(crate::pipeline::warnings::rest_phases_joined(rec));
         }
     }
     if !s.converged {
@@ -257,105 +318,134 @@ pub fn attitude(a: AttitudeArgs) -> Result<()> {
     for m in s.marginals.iter().filter(|m| m.bounded.is_some()) {
         warnings.push(format!("attitude bank: {} is not identified by this record, only {}", m.name, m.words()));
     }
-    let nis_split = NisByRate::of(&al, &stars_g, &methods[0].run);
-    if let Some(mut wn) =
-        crate::pipeline::warnings::nis_inconsistent("attitude bank's EKF", mean_nis(&methods[0].run), methods[0].run.nis.len())
-    {
-        if let Some(n) = &nis_split {
+    if let Some(mut wn) = crate::pipeline::warnings::nis_inconsistent("attitude bank's EKF", mean_nis(chosen), chosen.nis.len()) {
+        if let Some(n) = nis_split {
             wn += &n.words();
         }
         warnings.push(wn);
     }
-    crate::pipeline::warnings::print(&warnings);
-    // the exports: the attitude bank's effective noise as the values a filter should use, the bias
-    // channel's sensor noise beside it
-    if let (false, Some(id)) = (a.output.export.is_empty(), &id) {
-        let sensor = (id.moments.q_mean, id.moments.r_mean);
-        let noise =
-            crate::io::export::ExportNoise { dt, axes: [sensor; 3], effective: Some((chosen.2.q, chosen.2.r)), source: rec.source.clone() };
-        let (exported, on_stdout) = write_exports(&a.output, out.as_ref(), &noise)?;
-        files.extend(exported);
-        if on_stdout {
-            return Ok(());
+    warnings
+}
+
+fn mean_nis(r: &ekf_run::EkfRun) -> f64 {
+    r.nis.iter().sum::<f64>() / r.nis.len().max(1) as f64
+}
+
+/// Everything the attitude command reports: summary.json and the table.
+struct Outcome<'a> {
+    a: &'a AttitudeArgs,
+    rec: &'a Recording,
+    star_source: &'static str,
+    readings: usize,
+    w: WRef,
+    evaluated: usize,
+    oc: &'a OffsetChoice,
+    s: &'a AttitudeSearch,
+    bo: &'a BankOptions,
+    id: Option<&'a Identification>,
+    oracle: Option<&'a ab::Oracle>,
+    methods: &'a [Method],
+    variants: &'a [Variant],
+    chosen: &'a Variant,
+    user: Option<GyroNoise>,
+    nis_split: Option<&'a NisByRate>,
+}
+
+impl Outcome<'_> {
+    fn has_truth(&self) -> bool {
+        self.rec.truth_q.is_some()
+    }
+
+    fn improvement_pct(&self) -> f64 {
+        let fixed_rms = self.methods.iter().find(|m| m.key == "fixed").map_or(f64::NAN, |m| m.run.rms);
+        100.0 * (1.0 - self.methods[0].run.rms / fixed_rms)
+    }
+
+    fn summary(&self, warnings: Vec<String>, files: Vec<String>, total_s: f64) -> serde_json::Value {
+        let (a, rec, s, oc) = (self.a, self.rec, self.s, self.oc);
+        let dt = rec.dt();
+        let obj = |f: &dyn Fn(&Method) -> serde_json::Value| -> serde_json::Value {
+            serde_json::Value::Object(self.methods.iter().map(|m| (m.key.to_string(), f(m))).collect())
+        };
+        let mut rms_json = obj(&|m| json!(m.run.rms));
+        if self.user.is_none() {
+            rms_json["user"] = serde_json::Value::Null;
         }
+        let (fq, fr) = a.preset.spec().qr(dt);
+        let m0 = &s.id.moments;
+        let offset_json = |e: &StarOffset| {
+            let (lo, hi) = e.interval95();
+            json!({"offset_s": e.offset_s, "se_s": e.se_s, "lo95_s": lo, "hi95_s": hi, "pairs": e.pairs, "resolved": e.resolved, "contrast": e.contrast,
+                   "rms_residual_rad": e.rms_residual_rad, "rms_residual_at_zero_rad": e.rms_residual_zero_rad, "bias_rad_s": e.bias_rad_s,
+                   "method": "least squares on star-to-star relative rotations against the integrated gyro, a constant bias fitted with it"})
+        };
+        let n = self.nis_split;
+        json!({
+            "command": "attitude",
+            "mmae_version": env!("CARGO_PKG_VERSION"),
+            "source": rec.source,
+            "data": {"samples": rec.len(), "dt_s": dt, "w_ref": self.w.name(), "evaluated_samples": self.evaluated, "gyro_offset_s": s.map[0], "gyro_offset_how": oc.how,
+                     "gyro_offset_from_stars": oc.estimate.as_ref().map(offset_json)},
+            "star_tracker": {"source": self.star_source, "rate_hz": if rec.meas_q.is_some() { serde_json::Value::Null } else { json!(a.star_rate) }, "sigma_rad": a.star_sigma, "seed": a.seed, "readings": self.readings},
+            "identification": self.id.map(|id| report::identification_json(id, dt)),
+            "attitude_bank": {
+                "q_hat": m0.q_mean, "r_hat": m0.r_mean, "q_std": m0.q_std(), "r_std": m0.r_std(),
+                "map_q": s.map[2], "map_r": s.map[3], "map_p": s.map_p, "map_offset_s": s.map[0],
+                "n_hypotheses": s.posterior.len(), "hypotheses_run": s.hypotheses_total(), "converged": s.converged, "engine": s.id.engine, "grid": s.id.grid_how, "bank_s": s.seconds(),
+                "point": self.chosen.1,
+                "star_sigma_rad": s.map[1],
+                "posterior": {"gyro_offset_s": s.marginals[0].json(), "star_sigma_rad": s.marginals[1].json(), "q": s.marginals[2].json(), "r": s.marginals[3].json()},
+                "rounds": s.rounds.iter().map(|r| json!({"hypotheses": r.hypotheses, "seconds": r.seconds,
+                    "offset_s": [r.ranges[0].0, r.ranges[0].1, r.ranges[0].2], "star_sigma_rad": [r.ranges[1].0, r.ranges[1].1, r.ranges[1].2],
+                    "q": [r.ranges[2].0, r.ranges[2].1, r.ranges[2].2], "r": [r.ranges[3].0, r.ranges[3].1, r.ranges[3].2]})).collect::<Vec<_>>(),
+                "start_grid": self.bo.how,
+                "nis_by_rate": n.map(|n| json!({"rate_split_rad_s": n.split_rad_s, "slow_half_mean_nis": n.slow, "fast_half_mean_nis": n.fast, "median_nis": n.median})),
+                "points": self.variants.iter().map(|v| (v.1.to_string(), json!({"q": v.2.q, "r": v.2.r, "rms_error_rad": v.3.rms, "mean_nis": mean_nis(&v.3)}))).collect::<serde_json::Map<_, _>>(),
+            },
+            "best_fixed": self.oracle.map(|o| json!({"offset_s": o.offset_s, "q": o.noise.q, "r": o.noise.r, "rms_error_rad": o.rms, "ekf_runs": o.runs, "star_sigma_rad": a.star_sigma})),
+            "truth": null,
+            "attitude": {
+                "rms_error_rad": rms_json,
+                "mean_error_rad": obj(&|m| json!(m.run.mean)),
+                "mean_nis": obj(&|m| json!(mean_nis(&m.run))),
+                "noise": obj(&|m| json!(m.noise)),
+                "improvement_pct": self.has_truth().then(|| self.improvement_pct()),
+                "fixed_noise": {"q": fq, "r": fr, "how": format!("{} datasheet preset", a.preset.name())},
+                "user_noise": self.user.map(|u| json!({"q": u.q, "r": u.r})),
+            },
+            "warnings": warnings,
+            "timings_s": {"total_s": total_s, "bank_s": self.id.map(|id| id.bank_seconds), "attitude_bank_s": s.seconds()},
+            "files": files,
+        })
     }
-    let fixed_rms = methods.iter().find(|m| m.key == "fixed").map_or(f64::NAN, |m| m.run.rms);
-    let obj = |f: &dyn Fn(&Method) -> serde_json::Value| -> serde_json::Value {
-        serde_json::Value::Object(methods.iter().map(|m| (m.key.to_string(), f(m))).collect())
-    };
-    let mut rms_json = obj(&|m| json!(m.run.rms));
-    if user.is_none() {
-        rms_json["user"] = serde_json::Value::Null;
+
+    fn rows(&self) -> Vec<(String, String)> {
+        let (rec, s) = (self.rec, self.s);
+        let mut rows = vec![
+            ("file".into(), rec.source.clone()),
+            ("samples evaluated".into(), self.evaluated.to_string()),
+            ("star-tracker readings".into(), format!("{} ({})", self.readings, self.star_source)),
+            ("gyro offset".into(), offset_words(s, self.oc.how)),
+        ];
+        if let Some(id) = self.id {
+            rows.extend(report::identification_rows(id, rec.dt(), None));
+        }
+        rows.push((
+            "attitude bank".into(),
+            format!("{} hypotheses in {} rounds, {:.1} s; MAP p = {:.3}", s.hypotheses_total(), s.rounds.len(), s.seconds(), s.map_p),
+        ));
+        for m in &s.marginals[1..] {
+            rows.push((format!("  {} [{}]", m.name, m.unit), m.words()));
+        }
+        for m in self.methods {
+            let err = if self.has_truth() { format!("{:.4e} rad (mean {:.4e})", m.run.rms, m.run.mean) } else { "n/a (no truth)".into() };
+            rows.push((format!("RMS error, {}", m.label), format!("{err}, NIS {:.2}; {}", mean_nis(&m.run), m.noise)));
+        }
+        if self.has_truth() {
+            rows.push(("improvement MMAE vs preset".into(), format!("{:.1}%", self.improvement_pct())));
+        }
+        rows
     }
-    let (fq, fr) = a.preset.spec().qr(dt);
-    let m0 = &ida.moments;
-    let offset_json = |e: &StarOffset| {
-        let (lo, hi) = e.interval95();
-        json!({"offset_s": e.offset_s, "se_s": e.se_s, "lo95_s": lo, "hi95_s": hi, "pairs": e.pairs, "resolved": e.resolved, "contrast": e.contrast,
-               "rms_residual_rad": e.rms_residual_rad, "rms_residual_at_zero_rad": e.rms_residual_zero_rad, "bias_rad_s": e.bias_rad_s,
-               "method": "least squares on star-to-star relative rotations against the integrated gyro, a constant bias fitted with it"})
-    };
-    let summary = json!({
-        "command": "attitude",
-        "mmae_version": env!("CARGO_PKG_VERSION"),
-        "source": rec.source,
-        "data": {"samples": rec.len(), "dt_s": dt, "w_ref": w.name(), "evaluated_samples": evaluated, "gyro_offset_s": tau, "gyro_offset_how": oc.how,
-                 "gyro_offset_from_stars": oc.estimate.as_ref().map(offset_json)},
-        "star_tracker": {"source": star_source, "rate_hz": if rec.meas_q.is_some() { serde_json::Value::Null } else { json!(st.rate_hz) }, "sigma_rad": st.sigma_rad, "seed": a.seed, "readings": stars.len()},
-        "identification": id.as_ref().map(|id| report::identification_json(id, dt)),
-        "attitude_bank": {
-            "q_hat": m0.q_mean, "r_hat": m0.r_mean, "q_std": m0.q_std(), "r_std": m0.r_std(),
-            "map_q": s.map[2], "map_r": s.map[3], "map_p": s.map_p, "map_offset_s": tau,
-            "n_hypotheses": s.posterior.len(), "hypotheses_run": s.hypotheses_total(), "converged": s.converged, "engine": ida.engine, "grid": ida.grid_how, "bank_s": s.seconds(),
-            "point": chosen.1,
-            "star_sigma_rad": sig_bank,
-            "posterior": {"gyro_offset_s": s.marginals[0].json(), "star_sigma_rad": s.marginals[1].json(), "q": s.marginals[2].json(), "r": s.marginals[3].json()},
-            "rounds": s.rounds.iter().map(|r| json!({"hypotheses": r.hypotheses, "seconds": r.seconds,
-                "offset_s": [r.ranges[0].0, r.ranges[0].1, r.ranges[0].2], "star_sigma_rad": [r.ranges[1].0, r.ranges[1].1, r.ranges[1].2],
-                "q": [r.ranges[2].0, r.ranges[2].1, r.ranges[2].2], "r": [r.ranges[3].0, r.ranges[3].1, r.ranges[3].2]})).collect::<Vec<_>>(),
-            "start_grid": bo.how,
-            "nis_by_rate": nis_split.as_ref().map(|n| json!({"rate_split_rad_s": n.split_rad_s, "slow_half_mean_nis": n.slow, "fast_half_mean_nis": n.fast, "median_nis": n.median})),
-            "points": variants.iter().map(|v| (v.1.to_string(), json!({"q": v.2.q, "r": v.2.r, "rms_error_rad": v.3.rms, "mean_nis": mean_nis(&v.3)}))).collect::<serde_json::Map<_, _>>(),
-        },
-        "best_fixed": oracle.as_ref().map(|o| json!({"offset_s": o.offset_s, "q": o.noise.q, "r": o.noise.r, "rms_error_rad": o.rms, "ekf_runs": o.runs, "star_sigma_rad": a.star_sigma})),
-        "truth": null,
-        "attitude": {
-            "rms_error_rad": rms_json,
-            "mean_error_rad": obj(&|m| json!(m.run.mean)),
-            "mean_nis": obj(&|m| json!(mean_nis(&m.run))),
-            "noise": obj(&|m| json!(m.noise)),
-            "improvement_pct": has_truth.then(|| 100.0 * (1.0 - methods[0].run.rms / fixed_rms)),
-            "fixed_noise": {"q": fq, "r": fr, "how": format!("{} datasheet preset", a.preset.name())},
-            "user_noise": user.map(|u| json!({"q": u.q, "r": u.r})),
-        },
-        "warnings": warnings,
-        "timings_s": {"total_s": t0.elapsed().as_secs_f64(), "bank_s": id.as_ref().map(|id| id.bank_seconds), "attitude_bank_s": s.seconds()},
-        "files": files,
-    });
-    let mut rows = vec![
-        ("file".into(), rec.source.clone()),
-        ("samples evaluated".into(), evaluated.to_string()),
-        ("star-tracker readings".into(), format!("{} ({star_source})", stars.len())),
-        ("gyro offset".into(), offset_words(&s, oc.how)),
-    ];
-    if let Some(id) = &id {
-        rows.extend(report::identification_rows(id, dt, None));
-    }
-    rows.push((
-        "attitude bank".into(),
-        format!("{} hypotheses in {} rounds, {:.1} s; MAP p = {:.3}", s.hypotheses_total(), s.rounds.len(), s.seconds(), s.map_p),
-    ));
-    for m in &s.marginals[1..] {
-        rows.push((format!("  {} [{}]", m.name, m.unit), m.words()));
-    }
-    for m in &methods {
-        let err = if has_truth { format!("{:.4e} rad (mean {:.4e})", m.run.rms, m.run.mean) } else { "n/a (no truth)".into() };
-        rows.push((format!("RMS error, {}", m.label), format!("{err}, NIS {:.2}; {}", mean_nis(&m.run), m.noise)));
-    }
-    if has_truth {
-        rows.push(("improvement MMAE vs preset".into(), format!("{:.1}%", 100.0 * (1.0 - methods[0].run.rms / fixed_rms))));
-    }
-    report::finish(out.as_ref(), &summary, a.output.json, "mmae attitude", &rows)
 }
 
 /// The chosen EKF's NIS over the slower and the faster half of its updates (by the gyro's |w| at the

@@ -10,10 +10,10 @@ pub fn identify(a: IdentifyArgs) -> Result<()> {
     if a.model_points.is_some_and(|n| n < 2) {
         return Err(usage("--model-points", "needs at least 2 points per parameter").into());
     }
-    let segments = match (a.segments, &choice) {
+    let segments_asked = match (a.segments, &choice) {
         (Some(_), None) => return Err(usage("--segments", "applies to --model only").into()),
         (Some(1), _) => return Err(usage("--segments", "1 segment is the whole record: give 2 or more, or 0 for no segment test").into()),
-        (k, _) => k.unwrap_or(crate::pipeline::stationarity::SEGMENTS),
+        (k, _) => k,
     };
     let model_axes = match (&a.model_axes, &choice) {
         (Some(_), None) => return Err(usage("--model-axes", "applies to --model only").into()),
@@ -26,8 +26,10 @@ pub fn identify(a: IdentifyArgs) -> Result<()> {
     files_planned.extend(model_files.iter().map(|s| s.as_str()));
     let out = plan_out(&a.output, a.common.force, &files_planned)?;
     let (rec, w, samples, _offset) = load(&a.input)?;
+    let mut segments_note = None;
+    let mut segments = 0;
     if let Some(ch) = &choice {
-        crate::pipeline::composite::check_segments(&samples, &model_axes, segments)?;
+        (segments, segments_note) = crate::pipeline::composite::segment_count(&samples, &model_axes, segments_asked)?;
         if let Some(p) = a.model_points {
             let n_valid = samples.iter().filter(|s| s.valid).count();
             crate::pipeline::composite::check_points(&ch.candidates().0, p, n_valid, a.common.backend)?;
@@ -44,6 +46,7 @@ pub fn identify(a: IdentifyArgs) -> Result<()> {
     let dt = rec.dt();
     let truth = rec.truth_qr.map(|(q, r)| (q[0], r[0]));
     let mut warnings = crate::pipeline::warnings::spikes(&samples, &rec.t);
+    warnings.extend(segments_note);
     warnings.extend(crate::pipeline::warnings::irregular_sampling(&rec.t));
     warnings.extend(crate::pipeline::warnings::implausible_noise("identification", id.moments.q_mean, id.moments.r_mean, dt));
     warnings.extend(crate::pipeline::warnings::grid_resolution("pooled bank", &id));

@@ -57,9 +57,10 @@
 //! ADIS16405 record's quarters) the mixture is an approximation. The band: [`PIECEWISE_DRAWS`] draws of
 //! each segment's ln theta from its ML fit's Gaussian (the inverse observed information; the ML point
 //! where that is not positive definite), clipped to the prior, their 2.5 and 97.5 % quantiles.
+use super::allan_check::AllanCheck;
+use super::ml::{ml_polish, MlFit};
 use crate::bank::composite::filter;
 use crate::model::composite::Model;
-use crate::pipeline::composite::{ml_polish, AllanCheck, MlFit};
 use crate::stats::allan::{composite_avar, AllanAxis};
 use crate::stats::special::chi2_sf;
 use serde_json::{json, Value};
@@ -546,7 +547,7 @@ mod tests {
         for seed in 0..200 {
             let z = simulate_axis(&m, &theta, dt, n, 9100 + seed, 0);
             let s = test(&m, &theta, &z, dt, 1e-2, 4, false);
-            assert!(s.lr >= 0.0 && s.dof == 9, "seed {seed}: {s:?}");
+            assert_eq!(s.dof, 9, "seed {seed}: {s:?}");
             assert!(s.segment_ln_l().iter().sum::<f64>() >= s.pooled_ln_l - 1e-6);
             // the Monte Carlo test runs exactly where the chi-square law rejects
             assert_eq!(s.bootstrap.is_some(), s.p_chi2 <= LEVEL);

@@ -32,7 +32,7 @@
 //! to the reference engine's to 1e-10 relative; a GPU bank's ln L is f32 and within its stated tolerance
 //! of it). Standard error of ln Z_hat by the delta method, sqrt(sum_k s_k^2 var_k(w) / n_k) / Z_hat over
 //! the shares k; the effective sample size (sum w)^2 / sum w^2 (Kong 1992) says how far to trust it: below
-//! [`MIN_ESS`] only a grid ln Z far below the sampled one is called ([`SampledEvidence::agreement`]:
+//! [`MIN_ESS`](super::posterior::MIN_ESS) only a grid ln Z far below the sampled one is called ([`SampledEvidence::agreement`]:
 //! Markov's inequality bounds how far an unbiased estimate can overshoot, however few its effective
 //! draws).
 //!
@@ -42,7 +42,8 @@
 //! form of adaptive importance sampling: Cappe, Guillin, Marin & Robert 2004, "Population Monte Carlo",
 //! J. Comput. Graph. Stat. 13). In 2-D (the paper's model on 2e4 readings) 2000 draws give ESS 710 of
 //! 1000 and a standard error of 0.02 nats; in 6-D, ESS 30-110.
-use super::composite::ModelFit;
+use super::ml::ln_prior;
+use super::posterior::{Agreement, ModelFit, SampledEvidence};
 use crate::bank::composite::filter;
 use crate::model::composite::Model;
 use crate::pipeline::progress::Progress;
@@ -67,88 +68,9 @@ pub const ADAPTED_SHARE: f64 = 0.6;
 pub const ADAPTED_SCALE: f64 = 1.2;
 /// Stages of `DRAWS / 2` draws that learn the posterior's moments before the stage that estimates Z.
 pub const ADAPT_ROUNDS: usize = 2;
-/// Effective sample size below which a disagreement is not called ([module docs](self)).
-pub const MIN_ESS: f64 = 30.0;
 /// The draws' seed (ChaCha8; the stream is the model's, [`stream`]), so a rerun gives the same numbers.
 pub const SEED: u64 = 0x5a4d_5045_7669_6465;
-/// How far apart the grid's and the sampled ln Z may be before it is called a disagreement, beyond
-/// three standard errors of the sampled value ([`SampledEvidence::agreement`]): the log Bayes factor at
-/// which a choice changes ([`super::composite::STRONG_EVIDENCE`], ln 20).
-pub const AGREE_NATS: f64 = super::composite::STRONG_EVIDENCE;
-
-/// One model's evidence by importance sampling.
-#[derive(Debug, Clone, PartialEq)]
-pub struct SampledEvidence {
-    pub ln_z: f64,
-    /// Standard error of `ln_z` (delta method).
-    pub se: f64,
-    /// Effective sample size of the weights.
-    pub ess: f64,
-    pub draws: usize,
-    /// Draws inside the prior's box (the others weigh nothing and are not evaluated).
-    pub inside: usize,
-    pub seconds: f64,
-}
-
-/// How the grid's ln Z compares with the sampled one.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub enum Agreement {
-    Agrees,
-    /// The grid's ln Z is below the sampled one by this many nats: the draws found likelihood mass the
-    /// grid missed (the reliable direction: an unbiased Z_hat's logarithm errs low, not high).
-    GridLow(f64),
-    /// The grid's ln Z is above the sampled one by this many nats: a coarse quadrature's overshoot, or
-    /// mass the draws missed.
-    GridHigh(f64),
-    /// Too few effective draws to call it.
-    Inconclusive,
-}
-
-impl Agreement {
-    /// The check contradicts the grid's ln Z ([`Agreement::GridLow`] or [`Agreement::GridHigh`]).
-    pub fn contradicts(self) -> bool {
-        matches!(self, Agreement::GridLow(_) | Agreement::GridHigh(_))
-    }
-}
-
 impl SampledEvidence {
-    /// The grid's ln Z `grid` against this: apart by more than [`AGREE_NATS`] + 3 se, with at least
-    /// [`MIN_ESS`] effective draws. With fewer, only a sampled value above the grid's by more than twice
-    /// [`AGREE_NATS`] is called (the grid low): Z_hat is unbiased and positive, so by Markov's
-    /// inequality P(Z_hat >= k Z) <= 1 / k whatever the weights' spread, and a sampled ln Z 2 ln 20
-    /// above the true one has probability at most 1 / 400; below the grid's, a few effective draws
-    /// prove nothing (the estimate's logarithm errs low).
-    pub fn agreement(&self, grid: f64) -> Agreement {
-        let d = grid - self.ln_z;
-        if !self.ln_z.is_finite() {
-            Agreement::Inconclusive
-        } else if self.ess < MIN_ESS {
-            if -d > 2.0 * AGREE_NATS {
-                Agreement::GridLow(-d)
-            } else {
-                Agreement::Inconclusive
-            }
-        } else if d.abs() <= AGREE_NATS + 3.0 * self.se {
-            Agreement::Agrees
-        } else if d < 0.0 {
-            Agreement::GridLow(-d)
-        } else {
-            Agreement::GridHigh(d)
-        }
-    }
-
-    pub fn words(&self, grid: f64) -> String {
-        let v = format!("{:.2} +- {:.2} ({} draws, ESS {:.0})", self.ln_z, self.se, self.draws, self.ess);
-        match self.agreement(grid) {
-            Agreement::Agrees => format!("{v}: agrees with the grid's {grid:.2}"),
-            Agreement::GridLow(d) => format!("{v}: the grid's {grid:.2} is {d:.1} nats low (its grid missed posterior mass)"),
-            Agreement::GridHigh(d) => {
-                format!("{v}: the grid's {grid:.2} is {d:.1} nats high (a coarse quadrature, or mass the draws missed)")
-            }
-            Agreement::Inconclusive => format!("{v}: too few effective draws to check the grid's {grid:.2}"),
-        }
-    }
-
     pub fn json(&self, grid: f64) -> Value {
         let agrees = match self.agreement(grid) {
             Agreement::Inconclusive => Value::Null,
@@ -340,7 +262,7 @@ pub fn sampled_evidence(fit: &ModelFit, z: &[f64], dt: f64, p0: f64, draws: usiz
     let model = &fit.model;
     let params = model.params(dt);
     let dim = params.len();
-    let bounds: Vec<(f64, f64)> = params.iter().map(super::composite::ln_prior).collect();
+    let bounds: Vec<(f64, f64)> = params.iter().map(ln_prior).collect();
     let width: Vec<f64> = bounds.iter().map(|(a, b)| b - a).collect();
     let target = Target { model, z, dt, p0, ln_prior: -width.iter().map(|w| w.ln()).sum::<f64>(), bounds };
     // the grid posterior's component; where its correlations make it singular, without them

@@ -1,0 +1,61 @@
+//! What both hypothesis layouts share: one bank run, and the record of a declined principal-axes lattice.
+use super::options::Options;
+use crate::bank::composite::{self as cb};
+use crate::model::composite::Model;
+use crate::pipeline::error::PipelineError;
+use crate::pipeline::progress::Progress;
+use crate::Result;
+
+/// One bank run of either grid layout: progress, the software-adapter note, and the refusal of a
+/// non-finite log-likelihood (naming the hypothesis' parameters, `point(i)`).
+pub(super) fn run_bank(
+    model: &Model,
+    hyps: &[crate::model::composite::StateSpace],
+    z: &[f64],
+    opt: &Options,
+    point: &dyn Fn(usize) -> Vec<f64>,
+) -> Result<cb::Run> {
+    let pb = Progress::new(hyps.len() as u64, &format!("bank {} ({} hypotheses)", model.name(), hyps.len()), opt.progress);
+    let run = cb::run_hyps(opt.backend, hyps, z, opt.p0, &|m| pb.set(m as u64))?;
+    pb.finish();
+    if let Some(note) = &run.note {
+        crate::pipeline::progress::note_once(note);
+    }
+    if let Some(bad) = run.log_likelihood.iter().position(|v| !v.is_finite()) {
+        return Err(PipelineError::NonFinite {
+            stage: "composite bank".into(),
+            what: format!("ln L of hypothesis {bad} ({:?}) of {}", point(bad), model.name()),
+            value: run.log_likelihood[bad],
+        }
+        .into());
+    }
+    Ok(run)
+}
+
+/// The pair (i, j), i < j, with the largest |correlation|.
+pub(super) fn most_correlated(corr: &[Vec<f64>]) -> (usize, usize) {
+    let mut best = (0, 1, -1.0);
+    for i in 0..corr.len() {
+        for j in 0..i {
+            if corr[i][j].abs() > best.2 {
+                best = (j, i, corr[i][j].abs());
+            }
+        }
+    }
+    (best.0, best.1)
+}
+
+/// Why [`fit_rotated`] gave the fit to the axis-aligned grid, and what its runs cost until then (counted
+/// in the fallback's totals).
+pub(super) struct Declined {
+    pub(super) why: String,
+    pub(super) runs: usize,
+    pub(super) hypotheses_run: usize,
+    pub(super) bank_seconds: f64,
+}
+
+impl Declined {
+    pub(super) fn before_a_run(why: &str) -> Declined {
+        Declined { why: why.into(), runs: 0, hypotheses_run: 0, bank_seconds: 0.0 }
+    }
+}
