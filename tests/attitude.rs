@@ -119,7 +119,10 @@ fn measured_attitude_columns_replace_the_simulated_star_camera() {
     // no truth: no RMS error, no bias channel, the bank's EKF still reports its NIS
     assert!(v["attitude"]["rms_error_rad"]["mmae"].is_null(), "{}", v["attitude"]);
     assert!(v["identification"].is_null());
-    assert!(v["attitude"]["mean_nis"]["mmae"].as_f64().unwrap() > 0.0);
+    // a consistent filter's NIS averages its 3 degrees of freedom; the bank's chosen EKF within a factor of 2
+    let nis = v["attitude"]["mean_nis"]["mmae"].as_f64().unwrap();
+    println!("measured attitude without truth: mean NIS {nis}");
+    assert!((1.5..6.0).contains(&nis), "mean NIS {nis}");
     // best-fixed needs a truth
     let (code, err, _) = mmae_env(&["attitude", m.to_str().unwrap(), "--best-fixed"], &[]);
     assert_eq!(code, 2);

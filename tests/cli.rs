@@ -30,9 +30,14 @@ fn demo_writes_every_output_and_refuses_to_overwrite() {
     for k in ["q_hat", "r_hat", "q_std", "r_std", "map_q", "map_r", "n_hypotheses", "sigma_u_rad_s1_5", "sigma_v_rad_sqrt_s"] {
         assert!(v["identification"][k].is_number(), "identification.{k}");
     }
-    for k in ["mmae", "fixed", "oracle"] {
-        assert!(v["attitude"]["rms_error_rad"][k].as_f64().unwrap() > 0.0);
-    }
+    // against a consistent EKF's chi-square expectations (mean over the run's ~600 star updates): the
+    // oracle's (true Q, R) NEES near its 6 degrees of freedom (attitude and bias) and NIS near 3, within
+    // 25 %; the mis-tuned fixed filter's NEES far above; the MMAE's tuning gives the oracle's RMS within 1 %
+    let at = |k: &str, f: &str| v["attitude"][k][f].as_f64().unwrap();
+    assert!((4.5..7.5).contains(&at("mean_nees", "oracle")), "oracle NEES {}", at("mean_nees", "oracle"));
+    assert!((2.25..3.75).contains(&at("mean_nis", "oracle")), "oracle NIS {}", at("mean_nis", "oracle"));
+    assert!(at("mean_nees", "fixed") > 12.0, "fixed NEES {}", at("mean_nees", "fixed"));
+    assert!((at("rms_error_rad", "mmae") / at("rms_error_rad", "oracle") - 1.0).abs() < 0.01);
     assert!(v["attitude"]["improvement_pct"].as_f64().unwrap() > 0.0);
     assert!(v["truth"]["q"].is_number() && v["truth"]["r"].is_number());
     // same seed, same numbers

@@ -610,6 +610,8 @@ fn identify_model_writes_its_outputs_and_refuses_bad_options() {
         assert_eq!((info.width, info.height), want, "{f}");
         assert!(html.contains(&format!("<h3>{f}</h3>")), "{f} not in report.html");
     }
+    let never = d.join("never.csv");
+    let nv = never.to_str().unwrap();
     for (args, needle) in [
         (vec!["identify", fs, "--model", "wn+xx"], "--model"),
         (vec!["identify", fs, "--model", "rw+gm"], "wn"),
@@ -617,15 +619,21 @@ fn identify_model_writes_its_outputs_and_refuses_bad_options() {
         (vec!["identify", fs, "--model", "wn+gm", "--model-axes", "x,w"], "--model-axes"),
         (vec!["identify", fs, "--model", "wn+gm", "--model-axes", "z,z"], "twice"),
         (vec!["identify", fs, "--model-axes", "z"], "--model-axes"),
-        (vec!["simulate", "--noise-model", "wn+gm", "--theta", "1e-4,2", "--out", "/tmp/never.csv"], "--theta"),
-        (vec!["simulate", "--noise-model", "wn+gm", "--theta", "1e-4,-1,3", "--out", "/tmp/never.csv"], "gm1_var"),
+        (vec!["simulate", "--noise-model", "wn+gm", "--theta", "1e-4,2", "--out", nv], "--theta"),
+        (vec!["simulate", "--noise-model", "wn+gm", "--theta", "1e-4,-1,3", "--out", nv], "gm1_var"),
+        (vec!["simulate", "--noise-model", "wn+gm", "--theta", "1e-4,1e-6,3", "--q", "1e-9", "--out", nv], "--q"),
+        (vec!["simulate", "--noise-model", "wn+gm", "--theta", "1e-4,1e-6,3", "--profile", "slew", "--out", nv], "--profile"),
+        (vec!["bench", "--bank", "composite", "--backends", "auto"], "--backends"),
+        (vec!["bench", "--bank", "composite", "--mode", "batch"], "--mode"),
+        (vec!["bench", "--bank", "composite", "--peers"], "--peers"),
+        (vec!["bench", "--samples", "1e4"], "--samples"),
     ] {
         let o = mmae(&args);
         let err = String::from_utf8_lossy(&o.stderr);
         assert_eq!(o.status.code(), Some(2), "{args:?}: {err}");
         assert!(err.contains(needle), "{args:?}: {err}");
     }
-    assert!(!std::path::Path::new("/tmp/never.csv").exists());
+    assert!(!never.exists());
     // --model-axes: the named axes only, their figures written, the others' not
     let one = d.join("z");
     let o =

@@ -70,7 +70,7 @@ fn every_export_round_trips() {
     // the largest axis differs between N (z) and K (y), as on the ADIS16405 record
     let axes = [(9.2e-12, 3.7e-5), (2.0e-11, 4.2e-5), (4.8e-12, 5.7e-5)];
     for effective in [None, Some((3e-10, 1.4e-3))] {
-        let noise = ExportNoise { dt, axes, effective, source: "test".into() };
+        let noise = ExportNoise::from_banks(dt, axes, effective, "test");
         let (n_want, k_want) = match effective {
             Some((q, r)) => densities(q, r, dt),
             None => (densities(0.0, 5.7e-5, dt).0, densities(2.0e-11, 0.0, dt).1),
@@ -168,4 +168,67 @@ fn a_format_named_twice_is_written_once() {
     let (code, err, stdout) = support::mmae_env(&["identify", f.to_str().unwrap(), "--export", "px4,px4", "--quiet"], &[]);
     assert_eq!(code, 0, "{err}");
     assert_eq!(stdout.matches("EKF2_GYR_NOISE").count(), 1, "{stdout}");
+}
+
+/// A term the estimate did not find is not written: every format then carries no value for it, only a
+/// comment in its place, and the other term as before.
+#[test]
+fn a_term_not_found_is_not_written() {
+    let dt = 0.01;
+    let noise = ExportNoise {
+        dt,
+        axes: [(Some(6.0e-4), None), (Some(7.0e-4), None), (Some(6.5e-4), None)],
+        estimate: "test".into(),
+        effective: None,
+        source: "test".into(),
+    };
+    let keys = [
+        (Format::Kalibr, "gyroscope_random_walk"),
+        (Format::Openvins, "gyroscope_random_walk"),
+        (Format::Vins, "gyr_w"),
+        (Format::Orbslam3, "IMU.GyroWalk"),
+        (Format::Px4, "EKF2_GYR_B_NOISE"),
+        (Format::Ardupilot, "EK3_GBIAS_P_NSE"),
+    ];
+    for (f, key) in keys {
+        let text = noise.render(f);
+        let values: Vec<&str> = text.lines().filter(|l| !l.trim_start().starts_with('#') && l.contains(key)).collect();
+        assert!(values.is_empty(), "{f:?}: {key} written: {values:?}\n{text}");
+        assert!(text.contains(&format!("# {key}: not found in this record")), "{f:?}: no comment for {key}\n{text}");
+        match f {
+            Format::Px4 => assert!((params(&text, true)["EKF2_GYR_NOISE"] * PX4_DT_S.sqrt() / 7.0e-4 - 1.0).abs() < 1e-6),
+            Format::Ardupilot => assert!((params(&text, false)["EK3_GYRO_P_NSE"] * ARDUPILOT_DT_S.sqrt() / 7.0e-4 - 1.0).abs() < 1e-6),
+            Format::Kalibr => assert!((num(&yaml(&text), "gyroscope_noise_density") / 7.0e-4 - 1.0).abs() < 1e-6),
+            _ => {
+                yaml(&text);
+            }
+        }
+    }
+}
+
+/// `mmae allan --export` writes the Allan deviation's own N (the summary's coefficient, not the banks'), says
+/// so, and on white noise, where the curve has no +1/2 slope, writes no K.
+#[test]
+fn allan_exports_the_allan_coefficients() {
+    let d = support::tmpdir("export_allan");
+    let f = d.join("w.csv");
+    let (code, err, _) = support::mmae_env(
+        &["simulate", "--out", f.to_str().unwrap(), "--duration", "300", "--profile", "static", "--gyro-only", "--q", "1e-20"],
+        &[],
+    );
+    assert_eq!(code, 0, "{err}");
+    let out = d.join("out");
+    let (code, err, _) =
+        support::mmae_env(&["allan", f.to_str().unwrap(), "--export", "kalibr", "--out", out.to_str().unwrap(), "--quiet"], &[]);
+    assert_eq!(code, 0, "{err}");
+    let summary: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap();
+    let axes = summary["allan"]["axes"].as_array().expect("allan axes");
+    let allan_n = axes.iter().filter_map(|a| a["coefficients"]["n_rad_sqrt_s"]["value"].as_f64()).fold(0.0, f64::max);
+    assert!(allan_n > 0.0, "an N on every white-noise axis: {axes:?}");
+    assert!(axes.iter().all(|a| a["coefficients"]["k_rad_s_sqrt_s"].is_null()), "white noise has no K: {axes:?}");
+    let text = std::fs::read_to_string(out.join("kalibr.yaml")).unwrap();
+    let v = yaml(&text);
+    assert!((num(&v, "gyroscope_noise_density") / allan_n - 1.0).abs() < 1e-6, "the Allan N {allan_n}\n{text}");
+    assert!(v.get("gyroscope_random_walk").is_none(), "no K written\n{text}");
+    assert!(text.contains("IEEE 952"), "the comments name the estimate\n{text}");
 }

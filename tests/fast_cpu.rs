@@ -1,9 +1,12 @@
 //! The fast CPU engine against the f64 reference: same semantics, 1e-9 relative on the moments.
 //! Both are f64; they differ only in the order of additions (per block instead of per sample in the
 //! steady state), the 1-2 ulp ln/exp of bank::bias::fast, and P frozen once it moves by < 1e-14 relative, so the
-//! log weights agree to ~1e-12 nats per 1e4 samples and the moments far inside 1e-9.
+//! log weights agree to ~1e-12 nats per 1e4 samples and the moments far inside 1e-9. Every instruction
+//! set this CPU runs (`Isa::all_available`: AVX-512, AVX2, portable) is run, forced, against the reference,
+//! so the copies the machine would not pick are checked too.
 mod support;
 use mmae::bank::bias::{fast::FastEngine, reference::ReferenceEngine};
+use mmae::bank::isa::Isa;
 use mmae::bank::{Bank, BankConfig, Grid, Moments};
 
 fn rel(a: f64, b: f64) -> f64 {
@@ -20,35 +23,34 @@ fn fast_matches_reference() {
         (Grid::log_spaced(64, 64, (1e-14, 1e-9), (1e-6, 1e-4)).unwrap(), 30_000, 250, 0.0, 0, 7.7e-12, 4.5e-5),
     ];
     for (c, (grid, t, block_len, floor, missing, q, r)) in cases.into_iter().enumerate() {
-        let seed = 400 + c as u64;
-        let s = support::bias_channel(seed, t, q, r, missing);
-        let cfg = BankConfig { p0: 1e-2, floor, block_len, ..Default::default() };
-        let mut fast = Bank::with_engine(grid.clone(), cfg, Box::new(FastEngine::new(&grid, &cfg))).unwrap();
-        let mut refe = Bank::with_engine(grid.clone(), cfg, Box::new(ReferenceEngine::new(&grid, &cfg))).unwrap();
-        let mut worst = 0f64;
-        let check = |a: &Moments, b: &Moments, worst: &mut f64| {
-            for (x, y) in [(a.q_mean, b.q_mean), (a.r_mean, b.r_mean), (a.q2_mean, b.q2_mean), (a.r2_mean, b.r2_mean)] {
-                *worst = worst.max(rel(x, y));
+        for isa in Isa::all_available() {
+            let seed = 400 + c as u64;
+            let s = support::bias_channel(seed, t, q, r, missing);
+            let cfg = BankConfig { p0: 1e-2, floor, block_len, ..Default::default() };
+            let mut fast = Bank::with_engine(grid.clone(), cfg, Box::new(FastEngine::new(&grid, &cfg).with_isa(isa).unwrap())).unwrap();
+            let mut refe = Bank::with_engine(grid.clone(), cfg, Box::new(ReferenceEngine::new(&grid, &cfg))).unwrap();
+            let mut worst = 0f64;
+            let check = |a: &Moments, b: &Moments, worst: &mut f64| {
+                for (x, y) in [(a.q_mean, b.q_mean), (a.r_mean, b.r_mean), (a.q2_mean, b.q2_mean), (a.r2_mean, b.r2_mean)] {
+                    *worst = worst.max(rel(x, y));
+                }
+                assert_eq!(a.map_index, b.map_index);
+            };
+            // compare after every processed chunk, not only at the end
+            for part in s.chunks(block_len * 20) {
+                let a = fast.process(part, |_, _| {}).unwrap();
+                let b = refe.process(part, |_, _| {}).unwrap();
+                check(&a, &b, &mut worst);
             }
-            assert_eq!(a.map_index, b.map_index);
-        };
-        // compare after every processed chunk, not only at the end
-        for part in s.chunks(block_len * 20) {
-            let a = fast.process(part, |_, _| {}).unwrap();
-            let b = refe.process(part, |_, _| {}).unwrap();
-            check(&a, &b, &mut worst);
+            let (pa, pb) = (fast.posterior().unwrap(), refe.posterior().unwrap());
+            let dp = pa.iter().zip(&pb).map(|(a, b)| (a - b).abs()).fold(0.0, f64::max);
+            let (ba, bb) = (fast.biases().unwrap(), refe.biases().unwrap());
+            let db = ba.iter().zip(&bb).flat_map(|(a, b)| (0..3).map(move |k| (a[k] - b[k]).abs())).fold(0.0, f64::max);
+            println!("case {c} ({isa:?}, seed {seed}): worst moment difference {worst:.1e}, posterior {dp:.1e}, bias {db:.1e} rad/s",);
+            assert!(worst < 1e-9, "case {c} {isa:?}: moments differ by {worst:e}");
+            assert!(dp < 1e-9, "case {c} {isa:?}: posterior differs by {dp:e}");
+            assert!(db < 1e-12, "case {c} {isa:?}: biases differ by {db:e}");
         }
-        let (pa, pb) = (fast.posterior().unwrap(), refe.posterior().unwrap());
-        let dp = pa.iter().zip(&pb).map(|(a, b)| (a - b).abs()).fold(0.0, f64::max);
-        let (ba, bb) = (fast.biases().unwrap(), refe.biases().unwrap());
-        let db = ba.iter().zip(&bb).flat_map(|(a, b)| (0..3).map(move |k| (a[k] - b[k]).abs())).fold(0.0, f64::max);
-        println!(
-            "case {c} ({}, seed {seed}): worst moment difference {worst:.1e}, posterior {dp:.1e}, bias {db:.1e} rad/s",
-            fast.engine_name()
-        );
-        assert!(worst < 1e-9, "case {c}: moments differ by {worst:e}");
-        assert!(dp < 1e-9, "case {c}: posterior differs by {dp:e}");
-        assert!(db < 1e-12, "case {c}: biases differ by {db:e}");
     }
 }
 
@@ -74,28 +76,32 @@ fn fast_attitude_matches_reference() {
         let (samples, _, start) = mmae::pipeline::attitude_bank::samples(&rec, &stars, 1e-3, 0.01, lik);
         let grid = Grid::log_spaced(nq, nr, (1e-14, 1e-6), (1e-7, 1e-2)).unwrap();
         let cfg = BankConfig { p0: 1e-4, floor, block_len, ..Default::default() };
-        let mut fast = Bank::with_engine(grid.clone(), cfg, Box::new(AttitudeFastEngine::new(&grid, &cfg, &start))).unwrap();
-        let mut refe = Bank::with_engine(grid.clone(), cfg, Box::new(AttitudeReferenceEngine::new(&grid, &cfg, &start))).unwrap();
-        let (a, b) = (fast.process(&samples, |_, _| {}).unwrap(), refe.process(&samples, |_, _| {}).unwrap());
-        let mut worst = 0f64;
-        for (x, y) in [(a.q_mean, b.q_mean), (a.r_mean, b.r_mean), (a.q2_mean, b.q2_mean), (a.r2_mean, b.r2_mean)] {
-            worst = worst.max(rel(x, y));
+        for isa in Isa::all_available() {
+            let mut fast =
+                Bank::with_engine(grid.clone(), cfg, Box::new(AttitudeFastEngine::new(&grid, &cfg, &start).with_isa(isa).unwrap()))
+                    .unwrap();
+            let mut refe = Bank::with_engine(grid.clone(), cfg, Box::new(AttitudeReferenceEngine::new(&grid, &cfg, &start))).unwrap();
+            let (a, b) = (fast.process(&samples, |_, _| {}).unwrap(), refe.process(&samples, |_, _| {}).unwrap());
+            let mut worst = 0f64;
+            for (x, y) in [(a.q_mean, b.q_mean), (a.r_mean, b.r_mean), (a.q2_mean, b.q2_mean), (a.r2_mean, b.r2_mean)] {
+                worst = worst.max(rel(x, y));
+            }
+            let bmax = b.b_mean.iter().fold(0f64, |m, v| m.max(v.abs()));
+            for k in 0..3 {
+                worst = worst.max((a.b_mean[k] - b.b_mean[k]).abs() / bmax);
+            }
+            let (pa, pb) = (fast.posterior().unwrap(), refe.posterior().unwrap());
+            let pmax = pb.iter().copied().fold(0.0, f64::max);
+            let pworst = pa.iter().zip(&pb).map(|(x, y)| (x - y).abs() / pmax).fold(0.0, f64::max);
+            println!(
+                "attitude case {c} ({isa:?}): {} hypotheses x {} samples, MAP {} vs {}: moments {worst:.1e}, posterior {pworst:.1e}",
+                grid.len(),
+                samples.len(),
+                a.map_index,
+                b.map_index
+            );
+            assert_eq!(a.map_index, b.map_index, "case {c}");
+            assert!(worst < 1e-9 && pworst < 1e-9, "case {c} {isa:?}: moments {worst:e}, posterior {pworst:e}");
         }
-        let bmax = b.b_mean.iter().fold(0f64, |m, v| m.max(v.abs()));
-        for k in 0..3 {
-            worst = worst.max((a.b_mean[k] - b.b_mean[k]).abs() / bmax);
-        }
-        let (pa, pb) = (fast.posterior().unwrap(), refe.posterior().unwrap());
-        let pmax = pb.iter().copied().fold(0.0, f64::max);
-        let pworst = pa.iter().zip(&pb).map(|(x, y)| (x - y).abs() / pmax).fold(0.0, f64::max);
-        println!(
-            "attitude case {c}: {} hypotheses x {} samples, MAP {} vs {}: moments {worst:.1e}, posterior {pworst:.1e}",
-            grid.len(),
-            samples.len(),
-            a.map_index,
-            b.map_index
-        );
-        assert_eq!(a.map_index, b.map_index, "case {c}");
-        assert!(worst < 1e-9 && pworst < 1e-9, "case {c}: moments {worst:e}, posterior {pworst:e}");
     }
 }

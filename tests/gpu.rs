@@ -122,21 +122,26 @@ fn gpu_matches_f64_reference() {
     }
 }
 
-/// A 1000 x 1000 bank (1e6 hypotheses, split into 4 chunks) over 1e4 samples on the adapter, against the
-/// CPU path (the fast f64 engine, itself held to the reference within 1e-9 by tests/fast_cpu.rs).
+/// A 1000 x 1000 bank (1e6 hypotheses) over 2000 samples on the adapter, against the CPU path (the fast
+/// f64 engine, itself held to the reference within 1e-9 by tests/fast_cpu.rs). The adapter's binding limit
+/// is lowered to 300,000 hypotheses' columns, so the engine splits the bank into 4 chunks by itself, as it
+/// would at a real adapter's limit. Tolerance: f32 rounding adds ~1e-2 nats per hypothesis over 1e5
+/// samples (docs/backends.md), so ~2e-4 over 2000, which moves a posterior mean by ~2e-4 of its relative
+/// spread (0.4 for Q here): 1e-4 relative on E[Q] and E[R], 1e-3 on the spread.
 #[test]
 fn million_hypotheses() {
-    let Some(ctx) = support::gpu_or_skip("million_hypotheses") else { return };
+    let Some(mut ctx) = support::gpu_or_skip("million_hypotheses") else { return };
+    ctx.limits.max_storage_buffer_binding_size = ctx.limits.max_storage_buffer_binding_size.min(300_000 * 7 * 4);
     let seed = 300;
     let grid = Grid::log_spaced(1000, 1000, (1e-10, 1e-6), (3e-5, 3e-4)).unwrap();
-    let s = support::bias_channel(seed, 10_000, 1e-8, 1e-4, 0);
+    let s = support::bias_channel(seed, 2_000, 1e-8, 1e-4, 0);
     let cfg = BankConfig { p0: 1e-2, floor: 0.0, block_len: 1000, ..Default::default() };
     let t0 = std::time::Instant::now();
-    let (g, gb) = run(&grid, cfg, gpu(ctx, &grid, &cfg, Some(300_000)), &s);
+    let (g, gb) = run(&grid, cfg, gpu(ctx, &grid, &cfg, None), &s);
     let t1 = std::time::Instant::now();
     let (f, fb) = run(&grid, cfg, Box::new(FastEngine::new(&grid, &cfg)), &s);
     println!(
-        "1e6 hypotheses x 1e4 samples, seed {seed}: {} {:.1} s, {} {:.1} s; E[Q] {:e} vs {:e}, E[R] {:e} vs {:e}, std Q {:e} vs {:e}",
+        "1e6 hypotheses x 2000 samples, seed {seed}: {} {:.1} s, {} {:.1} s; E[Q] {:e} vs {:e}, E[R] {:e} vs {:e}, std Q {:e} vs {:e}",
         gb.engine_name(),
         (t1 - t0).as_secs_f64(),
         fb.engine_name(),
@@ -148,10 +153,10 @@ fn million_hypotheses() {
         g.q_std(),
         f.q_std()
     );
-    assert!(gb.engine_name().contains("4 chunks"));
-    assert!(rel(g.q_mean, f.q_mean) < 1e-3, "E[Q]");
-    assert!(rel(g.r_mean, f.r_mean) < 1e-3, "E[R]");
-    assert!(rel(g.q_std(), f.q_std()) < 1e-2, "std Q");
+    assert!(gb.engine_name().contains("4 chunks"), "{}", gb.engine_name());
+    assert!(rel(g.q_mean, f.q_mean) < 1e-4, "E[Q]");
+    assert!(rel(g.r_mean, f.r_mean) < 1e-4, "E[R]");
+    assert!(rel(g.q_std(), f.q_std()) < 1e-3, "std Q");
 }
 
 /// A simulated attitude record for the attitude-kind GPU tests: hand-held motion at 100 Hz, stars at 5 Hz.

@@ -34,7 +34,11 @@ fn broad_attitude_runs() {
     let a = &v["attitude"]["rms_error_rad"];
     let (m, fx) = (a["mmae"].as_f64().unwrap(), a["fixed"].as_f64().unwrap());
     println!("BROAD: RMS mmae {m:e} fixed {fx:e}");
-    assert!(m > 1e-4 && m < 2e-2 && fx > 1e-4 && fx < 2e-2);
+    // of the order of the simulated star tracker's noise (3 axes of sigma each), and the bank's tuning no
+    // worse than the datasheet preset's by more than 5 %
+    let sigma = v["star_tracker"]["sigma_rad"].as_f64().unwrap() * 3f64.sqrt();
+    assert!(m > 0.5 * sigma && m < 5.0 * sigma, "RMS {m} against star noise {sigma}");
+    assert!(m < 1.05 * fx, "bank {m} against the preset {fx}");
     let r = v["identification"]["r_hat"].as_f64().unwrap();
     // rest-phase white noise: sigma about 1.5-1.9e-3 rad/s per sample (shared/data/README.md)
     assert!((1.5e-6..5e-6).contains(&r), "R {r}");

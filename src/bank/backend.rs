@@ -149,11 +149,4 @@ impl Backend {
                 Backend::Gpu => 4,
             }
     }
-    /// Device memory per hypothesis [bytes] (the GPU engine's SoA columns and partial records).
-    pub fn device_bytes_per_hypothesis(self) -> f64 {
-        match self {
-            Backend::Gpu | Backend::Auto => gpu::layout::BYTES_PER_HYPOTHESIS,
-            _ => 0.0,
-        }
-    }
 }

@@ -23,6 +23,7 @@ pub mod bias;
 pub mod composite;
 pub mod gpu;
 pub mod grid;
+pub mod isa;
 pub mod likelihood;
 pub mod memory;
 pub mod types;

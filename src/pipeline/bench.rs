@@ -422,6 +422,7 @@ pub fn composite(a: &crate::cli::BenchArgs) -> crate::Result<()> {
     use crate::bank::composite::{run, NdGrid};
     use crate::model::composite::{simulate_axis, Model};
     let default = Model::parse("wn+rw+gm").expect("catalogue model");
+    let samples = a.samples.unwrap_or(100_000);
     let m = match &a.model {
         Some(name) => Model::parse(name).map_err(|e| super::error::usage("--model", e))?,
         None => default.clone(),
@@ -431,11 +432,11 @@ pub fn composite(a: &crate::cli::BenchArgs) -> crate::Result<()> {
         (text, _) => super::composite::composite_theta(&m, text.as_deref(), 0.01, "--model")?,
     };
     let dim = theta.len();
-    if a.samples < 2 {
+    if samples < 2 {
         return Err(super::error::usage("--samples", "needs at least 2 readings").into());
     }
     let out = crate::io::out::OutDir::plan(&a.out, a.force, COMPOSITE_BENCH_FILES)?;
-    let z = simulate_axis(&m, &theta, 0.01, a.samples, a.seed, 0);
+    let z = simulate_axis(&m, &theta, 0.01, samples, a.seed, 0);
     let ranges: Vec<(f64, f64)> = theta.iter().map(|v| (v / 3.16, v * 3.16)).collect();
     let mut rows = Vec::new();
     let mut table = Vec::new();
@@ -461,12 +462,12 @@ pub fn composite(a: &crate::cli::BenchArgs) -> crate::Result<()> {
                 Err(e) => return Err(e.into()),
             };
             pb.finish();
-            let rate = g.len() as f64 * a.samples as f64 / r.seconds;
+            let rate = g.len() as f64 * samples as f64 / r.seconds;
             table.push((
                 format!("{} N = {} ({k}^{dim})", b.name(), g.len()),
                 format!("{:.2} s, {rate:.3e} hypothesis-steps/s ({})", r.seconds, r.engine),
             ));
-            rows.push(serde_json::json!({"backend": b.name(), "engine": r.engine, "n": g.len(), "samples": a.samples, "seconds": r.seconds, "hyp_steps_per_s": rate}));
+            rows.push(serde_json::json!({"backend": b.name(), "engine": r.engine, "n": g.len(), "samples": samples, "seconds": r.seconds, "hyp_steps_per_s": rate}));
         }
     }
     let csv_rows: Vec<Vec<f64>> = rows
@@ -490,6 +491,6 @@ pub fn composite(a: &crate::cli::BenchArgs) -> crate::Result<()> {
     let mut files =
         vec![out.csv("composite.csv", &["backend_0ref_1cpu_2gpu", "n", "samples", "seconds", "hyp_steps_per_s"], csv_rows.into_iter())?];
     files.push("summary.json".into());
-    let summary = serde_json::json!({"command": "bench --bank composite", "model": m.name(), "theta": theta, "samples": a.samples, "runs": rows, "files": files});
+    let summary = serde_json::json!({"command": "bench --bank composite", "model": m.name(), "theta": theta, "samples": samples, "runs": rows, "files": files});
     super::report::finish(Some(&out), &summary, false, "mmae bench --bank composite", &table)
 }

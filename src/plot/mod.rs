@@ -66,11 +66,17 @@ pub fn lines(path: &Path, title: &str, xlabel: &str, ylabel: &str, series: &[Ser
     root.fill(&WHITE).map_err(err(path))?;
     let finite = |v: &f64| v.is_finite() && (!log_y || *v > 0.0);
     let xs = series.iter().flat_map(|s| s.x.iter().copied()).filter(|v| v.is_finite());
-    let (x0, x1) = xs.fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), v| (a.min(v), b.max(v)));
+    let (mut x0, mut x1) = xs.fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), v| (a.min(v), b.max(v)));
     let ys = series.iter().flat_map(|s| s.y.iter().copied()).filter(finite);
     let (mut y0, mut y1) = ys.fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), v| (a.min(v), b.max(v)));
-    if !(x1 > x0) || !y0.is_finite() {
+    if !x0.is_finite() || !y0.is_finite() {
         return Err(plot_error(path, "no finite data".into()));
+    }
+    // one point (a record of one block): an axis around it
+    if !(x1 > x0) {
+        let d = if x0 == 0.0 { 1.0 } else { x0.abs() * 0.1 };
+        x0 -= d;
+        x1 += d;
     }
     if !(y1 > y0) {
         let d = if y0 == 0.0 { 1.0 } else { y0.abs() * 0.1 };

@@ -219,6 +219,9 @@ pub struct BandCheck {
     /// The taus checked, and the confidence of the data's intervals, each tau on its own.
     pub checked: usize,
     pub confidence: f64,
+    /// The shortest and longest tau checked [s] (the record's taus inside the range asked for; (0, 0) when
+    /// none is).
+    pub taus_s: (f64, f64),
     /// Taus [s] where the model's band misses the data's interval (both are uncertain, so they must
     /// overlap).
     pub outside: Vec<f64>,
@@ -246,6 +249,10 @@ pub fn band_check(data: &AllanAxis, mean: &[f64], lo: &[f64], hi: &[f64], range:
     BandCheck {
         checked: in_range.len(),
         confidence: data.confidence,
+        taus_s: match (in_range.first(), in_range.last()) {
+            (Some(&a), Some(&b)) => (data.tau_s[a], data.tau_s[b]),
+            _ => (0.0, 0.0),
+        },
         outside: in_range.iter().filter(|&&k| !meets(k, (data.lo[k], data.hi[k]))).map(|&k| data.tau_s[k]).collect(),
         mean_outside: in_range.iter().filter(|&&k| !(mean[k] >= data.lo[k] && mean[k] <= data.hi[k])).map(|&k| data.tau_s[k]).collect(),
         outside_simultaneous: in_range

@@ -297,30 +297,11 @@ unsafe fn run_tile_avx2(t: &mut Tile, block: &[AttitudeSample], rs: f64, lik: In
     run_tile_body(t, block, rs, lik)
 }
 
-/// The instruction set chosen once at run time.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-enum Isa {
-    Avx512,
-    Avx2,
-    Portable,
-}
-
-fn detect() -> Isa {
-    #[cfg(target_arch = "x86_64")]
-    {
-        if is_x86_feature_detected!("avx512f") && is_x86_feature_detected!("avx512dq") && is_x86_feature_detected!("avx512vl") {
-            return Isa::Avx512;
-        }
-        if is_x86_feature_detected!("avx2") && is_x86_feature_detected!("fma") {
-            return Isa::Avx2;
-        }
-    }
-    Isa::Portable
-}
+use crate::bank::isa::{detect_isa, Isa};
 
 fn run_tile(isa: Isa, t: &mut Tile, block: &[AttitudeSample], rs: f64, lik: InnovationLikelihood) {
     match isa {
-        // SAFETY: the features were detected at run time (detect)
+        // SAFETY: the engine holds these only where Isa::available() found every feature the copies enable
         #[cfg(target_arch = "x86_64")]
         Isa::Avx512 => unsafe { run_tile_avx512(t, block, rs, lik) },
         #[cfg(target_arch = "x86_64")]
@@ -343,6 +324,16 @@ pub struct AttitudeFastEngine {
 }
 
 impl AttitudeFastEngine {
+    /// Runs the tiles with `isa` instead of the fastest this CPU has (the tests run every one the CPU can
+    /// against the reference); an instruction set the CPU lacks is refused.
+    pub fn with_isa(mut self, isa: Isa) -> Result<Self, String> {
+        if !isa.available() {
+            return Err(format!("this CPU cannot run the {isa:?} tiles"));
+        }
+        self.isa = isa;
+        Ok(self)
+    }
+
     pub fn new(grid: &Grid, cfg: &BankConfig, start: &AttitudeStart) -> Self {
         let n = grid.len();
         let lw0 = -(n as f64).ln();
@@ -372,7 +363,7 @@ impl AttitudeFastEngine {
             likelihood: start.likelihood,
             rs: s2,
             tiles,
-            isa: detect(),
+            isa: detect_isa(),
             ln_evidence: 0.0,
             lw: vec![lw0; n],
         }

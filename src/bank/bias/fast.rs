@@ -282,32 +282,11 @@ unsafe fn run_tile_avx2(t: &mut Tile, sub: f64, z: &[[f64; 3]], valid: &[bool], 
     run_tile(t, sub, z, valid, any_missing)
 }
 
-/// Which instruction set the tiles run with.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum Isa {
-    Avx512,
-    Avx2,
-    Portable,
-}
-
-pub fn detect_isa() -> Isa {
-    #[cfg(target_arch = "x86_64")]
-    {
-        if std::env::var_os("MMAE_PORTABLE").is_none() {
-            if is_x86_feature_detected!("avx512f") && is_x86_feature_detected!("avx512dq") && is_x86_feature_detected!("avx512vl") {
-                return Isa::Avx512;
-            }
-            if is_x86_feature_detected!("avx2") && is_x86_feature_detected!("fma") {
-                return Isa::Avx2;
-            }
-        }
-    }
-    Isa::Portable
-}
+pub use crate::bank::isa::{detect_isa, Isa};
 
 fn dispatch(isa: Isa, t: &mut Tile, sub: f64, z: &[[f64; 3]], valid: &[bool], any_missing: bool) -> f64 {
     match isa {
-        // SAFETY: detect_isa() returned these only after the CPU reported the features.
+        // SAFETY: the engine holds these only where Isa::available() found every feature the copies enable.
         #[cfg(target_arch = "x86_64")]
         Isa::Avx512 => unsafe { run_tile_avx512(t, sub, z, valid, any_missing) },
         #[cfg(target_arch = "x86_64")]
@@ -417,6 +396,16 @@ impl FastEngine {
             })
             .collect();
         FastEngine { tiles, n, floor: cfg.floor, sub: 0.0, isa: detect_isa(), z: vec![], valid: vec![] }
+    }
+
+    /// Runs the tiles with `isa` instead of the fastest this CPU has (the tests run every one the CPU can
+    /// against the reference); an instruction set the CPU lacks is refused.
+    pub fn with_isa(mut self, isa: Isa) -> Result<Self, String> {
+        if !isa.available() {
+            return Err(format!("this CPU cannot run the {isa:?} tiles"));
+        }
+        self.isa = isa;
+        Ok(self)
     }
 
     /// Moment sums of the tiles whose max (`maxes[ti]`) is within [`negligible`] of the bank's max.

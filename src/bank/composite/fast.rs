@@ -22,7 +22,8 @@
 //! [`CONVERGED`] either way). A tile that settles before the first stop runs exactly as before. The
 //! rounds are fixed by the record, not by threads, so the values do not depend on the thread count.
 use super::filter::{Sums, CONVERGED, X_CONVERGED};
-use crate::bank::bias::fast::{detect_isa, ln_fast, Isa};
+use crate::bank::bias::fast::ln_fast;
+use crate::bank::isa::{detect_isa, Isa};
 use crate::model::composite::{StateSpace, MAX_STATES as S};
 
 /// Lanes per tile.
@@ -524,7 +525,7 @@ fn run_tile_isa<const N: usize, const ROT: bool>(isa: Isa, t: &mut Tile<N, ROT>,
             run_tile(t, z, start, stop)
         }
         match isa {
-            // SAFETY: detect_isa() found these features on this CPU
+            // SAFETY: callers pass these only where Isa::available() found every feature the copies enable
             Isa::Avx512 => return unsafe { avx512(t, z, start, stop) },
             Isa::Avx2 => return unsafe { avx2(t, z, start, stop) },
             _ => {}
@@ -626,10 +627,25 @@ pub fn log_likelihoods_in_rounds(
     first_stop: usize,
     on_tile: &(dyn Fn(usize) + Sync),
 ) -> (Vec<f64>, Rounds) {
-    let isa = detect_isa();
+    log_likelihoods_with(detect_isa(), hyps, z, p0, first_stop, on_tile).expect("detect_isa gives an available one")
+}
+
+/// [`log_likelihoods_in_rounds`] with the tiles compiled for `isa` (the tests run every one this CPU can);
+/// an instruction set the CPU lacks is refused.
+pub fn log_likelihoods_with(
+    isa: Isa,
+    hyps: &[StateSpace],
+    z: &[f64],
+    p0: f64,
+    first_stop: usize,
+    on_tile: &(dyn Fn(usize) + Sync),
+) -> Result<(Vec<f64>, Rounds), String> {
+    if !isa.available() {
+        return Err(format!("this CPU cannot run the {isa:?} tiles"));
+    }
     let n = hyps.first().map_or(0, |s| s.n);
     let rot = hyps.iter().any(|s| s.rot != 0.0);
-    match (n, rot) {
+    Ok(match (n, rot) {
         (0, _) => bank::<0, false>(isa, hyps, z, p0, first_stop, on_tile),
         (1, _) => bank::<1, false>(isa, hyps, z, p0, first_stop, on_tile),
         (2, false) => bank::<2, false>(isa, hyps, z, p0, first_stop, on_tile),
@@ -641,7 +657,7 @@ pub fn log_likelihoods_in_rounds(
         (4, true) => bank::<4, true>(isa, hyps, z, p0, first_stop, on_tile),
         (5, true) => bank::<5, true>(isa, hyps, z, p0, first_stop, on_tile),
         _ => unreachable!("at most MAX_STATES = 5 states (Model::parse)"),
-    }
+    })
 }
 
 #[cfg(test)]

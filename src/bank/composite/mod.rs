@@ -141,7 +141,7 @@ pub fn run_hyps(backend: Backend, hyps: &[StateSpace], z: &[f64], p0: f64, on_pr
             (r.0, r.1, r.2)
         }
         Backend::Cpu | Backend::Auto => {
-            (fast::log_likelihoods(hyps, z, p0, on_progress), format!("cpu ({:?} f64 tiles)", crate::bank::bias::fast::detect_isa()), None)
+            (fast::log_likelihoods(hyps, z, p0, on_progress), format!("cpu ({:?} f64 tiles)", crate::bank::isa::detect_isa()), None)
         }
         Backend::Gpu => {
             let r = super::gpu::composite::log_likelihoods(hyps, z, p0, on_progress)?;
@@ -198,10 +198,14 @@ mod tests {
                 z[k] = f64::NAN;
             }
             let a = run(Backend::Reference, &m, &g, &z, 0.01, 1e-2, &|_| {}).unwrap().log_likelihood;
-            let b = run(Backend::Cpu, &m, &g, &z, 0.01, 1e-2, &|_| {}).unwrap().log_likelihood;
             assert_eq!(a.len(), g.len());
-            for (i, (x, y)) in a.iter().zip(&b).enumerate() {
-                assert!((x - y).abs() < 1e-10 * x.abs(), "{name} hypothesis {i}: {x} vs {y}");
+            // every instruction set this CPU runs, forced, not only the one it would pick
+            let hyps = g.state_spaces(&m, 0.01);
+            for isa in crate::bank::isa::Isa::all_available() {
+                let b = fast::log_likelihoods_with(isa, &hyps, &z, 1e-2, fast::FIRST_STOP, &|_| {}).unwrap().0;
+                for (i, (x, y)) in a.iter().zip(&b).enumerate() {
+                    assert!((x - y).abs() < 1e-10 * x.abs(), "{name} {isa:?} hypothesis {i}: {x} vs {y}");
+                }
             }
         }
     }

@@ -128,8 +128,10 @@ fn unsuitable(a: &wgpu::Adapter) -> Option<String> {
 
 /// Mesa's Vulkan drivers print "error: XDG_RUNTIME_DIR is invalid or not set" on every instance when the
 /// variable is unset (headless machines, CI). If it is unset, point it at a private 0700 folder in the temp
-/// dir, for this process only, once.
-fn quiet_xdg_runtime_dir() {
+/// dir, for this process only, once. It sets an environment variable, which is sound only while no other
+/// thread runs (another thread's `getenv` may read the environment as it changes): the binary calls it
+/// first thing in `main`; a library user who wants it calls it as early.
+pub fn quiet_xdg_runtime_dir() {
     static ONCE: std::sync::Once = std::sync::Once::new();
     ONCE.call_once(|| {
         if std::env::var_os("XDG_RUNTIME_DIR").is_some() {
@@ -168,7 +170,6 @@ pub fn open_shared() -> Result<GpuContext, GpuError> {
 
 /// Picks an adapter as the module docs say and opens a device with the adapter's own limits.
 pub fn open() -> Result<GpuContext, GpuError> {
-    quiet_xdg_runtime_dir();
     let instance = wgpu::Instance::new(wgpu::InstanceDescriptor::new_without_display_handle_from_env());
     let adapters = pollster::block_on(instance.enumerate_adapters(wgpu::Backends::all()));
     let wanted = std::env::var("WGPU_ADAPTER_NAME").ok().filter(|s| !s.is_empty()).map(|s| s.to_lowercase());

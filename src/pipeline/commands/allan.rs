@@ -11,9 +11,6 @@ pub fn allan(a: AllanArgs) -> Result<()> {
     if !(a.confidence > 0.0 && a.confidence < 1.0) {
         return Err(usage("--confidence", format!("{} must be in (0, 1)", a.confidence)).into());
     }
-    if a.no_model && !a.output.export.is_empty() {
-        return Err(usage("--export", "exports the identified noise, which --no-model skips").into());
-    }
     let out = plan_out(&a.output, a.common.force, NOISE_REPORT_FILES)?;
     let ropt = nr::ReportOptions { per_decade: a.per_decade, confidence: a.confidence, p0: a.bank.bias_prior_sigma.powi(2) };
     // the Allan deviation alone of a file whose reference rate is zero: streamed into the cumulative sums,
@@ -83,12 +80,8 @@ fn finish_allan(
         Some(o) => write_noise_report(o, noise, &rec.source)?,
         None => Vec::new(),
     };
-    let mut on_stdout = false;
-    if let [x, y, z] = per_axis {
-        let (exported, stdout) = write_exports(&a.output, out, &sensor_export([x, y, z], dt, &rec.source))?;
-        files.extend(exported);
-        on_stdout = stdout;
-    }
+    let (exported, on_stdout) = write_exports(&a.output, out, &allan_export(noise, dt, &rec.source))?;
+    files.extend(exported);
     let summary = json!({
         "command": "allan",
         "mmae_version": env!("CARGO_PKG_VERSION"),

@@ -3,20 +3,28 @@ use super::*;
 
 pub fn bench(a: BenchArgs) -> Result<()> {
     use crate::pipeline::{bench, peers};
+    if a.backends.contains(&Backend::Auto) {
+        return Err(usage("--backends", "name the backends to time (reference, cpu, gpu), not auto").into());
+    }
+    // an option that does nothing for the bank asked is refused, not ignored
     if a.bank == crate::cli::BankKind::Composite {
+        let given = [("--mode", a.mode.is_some()), ("--block", a.block.is_some()), ("--budget", a.budget.is_some()), ("--peers", a.peers)];
+        if let Some((name, _)) = given.iter().find(|(_, g)| *g) {
+            return Err(
+                usage(name, "applies to the bias and attitude banks, not --bank composite (one timed batch run per backend)").into()
+            );
+        }
         return bench::composite(&a);
     }
-    for (given, name) in [(a.model.is_some(), "--model"), (a.theta.is_some(), "--theta")] {
+    for (given, name) in [(a.model.is_some(), "--model"), (a.theta.is_some(), "--theta"), (a.samples.is_some(), "--samples")] {
         if given {
-            return Err(usage(name, "is the composite model of --bank composite; give that bank too").into());
+            return Err(usage(name, "applies to --bank composite; give that bank too").into());
         }
     }
+    let (block, budget) = (a.block.unwrap_or(1000), a.budget.unwrap_or(1.0));
     let mut ns = Vec::with_capacity(a.n.len());
     for &n in &a.n {
         ns.push(bench::peer_side(n).map(|k| k * k)?);
-    }
-    if a.backends.contains(&Backend::Auto) {
-        return Err(usage("--backends", "name the backends to time (reference, cpu, gpu), not auto").into());
     }
     let attitude = a.bank == crate::cli::BankKind::Attitude;
     for &b in &a.backends {
@@ -28,15 +36,15 @@ pub fn bench(a: BenchArgs) -> Result<()> {
             }
         }
     }
-    let (batch, streaming) = match a.mode {
+    let (batch, streaming) = match a.mode.unwrap_or(BenchMode::Both) {
         BenchMode::Both => (true, true),
         BenchMode::Batch => (true, false),
         BenchMode::Streaming => (false, true),
     };
-    if a.block == 0 {
+    if block == 0 {
         return Err(usage("--block", "must be at least 1").into());
     }
-    positive("--budget", a.budget)?;
+    positive("--budget", budget)?;
     let out = OutDir::plan(&a.out, a.force, bench::BENCH_FILES)?;
     let show = !a.quiet;
     let opt = bench::BenchOptions {
@@ -45,8 +53,8 @@ pub fn bench(a: BenchArgs) -> Result<()> {
         backends: a.backends.clone(),
         batch,
         streaming,
-        block: a.block,
-        budget: std::time::Duration::from_secs_f64(a.budget),
+        block,
+        budget: std::time::Duration::from_secs_f64(budget),
         seed: a.seed,
         progress: show,
     };

@@ -19,24 +19,28 @@ pub fn simulate(a: SimulateArgs) -> Result<()> {
     if a.theta.is_some() {
         return Err(usage("--theta", "is the parameter list of --noise-model; give the model too").into());
     }
-    let profile = match a.profile {
+    let profile = match a.profile.unwrap_or(Profile::Slew) {
         Profile::Static => RateProfile::Static,
-        Profile::Constant => RateProfile::Constant { rate: three(&a.rate, "--rate")? },
+        Profile::Constant => RateProfile::Constant { rate: three(a.rate.as_deref().unwrap_or("0,0,0.1"), "--rate")? },
         Profile::Slew => RateProfile::default_slew(),
         Profile::HandHeld => RateProfile::hand_held(),
     };
-    if !(a.gyro_offset.is_finite() && a.gyro_offset.abs() <= 1.0) {
-        return Err(usage("--gyro-offset", format!("{} must be a number of seconds within +-1", a.gyro_offset)).into());
+    if a.rate.is_some() && a.profile != Some(Profile::Constant) {
+        return Err(usage("--rate", "is the rate of --profile constant; give that profile too").into());
+    }
+    let gyro_offset = a.gyro_offset.unwrap_or(0.0);
+    if !(gyro_offset.is_finite() && gyro_offset.abs() <= 1.0) {
+        return Err(usage("--gyro-offset", format!("{gyro_offset} must be a number of seconds within +-1")).into());
     }
     let s = Scenario {
         dt: a.dt,
         duration_s: a.duration,
-        q: three(&a.q, "--q")?,
-        r: three(&a.r, "--r")?,
+        q: three(a.q.as_deref().unwrap_or("1e-8"), "--q")?,
+        r: three(a.r.as_deref().unwrap_or("1e-4"), "--r")?,
         profile,
-        gyro_offset_s: a.gyro_offset,
-        scale_factor: three(&a.scale_factor, "--scale-factor")?,
-        misalignment: three(&a.misalignment, "--misalignment")?,
+        gyro_offset_s: gyro_offset,
+        scale_factor: three(a.scale_factor.as_deref().unwrap_or("0"), "--scale-factor")?,
+        misalignment: three(a.misalignment.as_deref().unwrap_or("0"), "--misalignment")?,
         ..Scenario::demo(a.seed)
     };
     s.validate()?;
@@ -60,6 +64,20 @@ pub fn simulate(a: SimulateArgs) -> Result<()> {
 /// `simulate --noise-model`: a static gyro record under a composite model, one independent stream per axis.
 fn simulate_composite(a: &SimulateArgs, name: &str) -> Result<()> {
     use crate::model::composite::{simulate_axis, Model};
+    // the options of the paper's simulation do nothing here: refused, not ignored (--gyro-only says what
+    // this record is anyway)
+    let given = [
+        ("--q", a.q.is_some()),
+        ("--r", a.r.is_some()),
+        ("--profile", a.profile.is_some()),
+        ("--rate", a.rate.is_some()),
+        ("--gyro-offset", a.gyro_offset.is_some()),
+        ("--scale-factor", a.scale_factor.is_some()),
+        ("--misalignment", a.misalignment.is_some()),
+    ];
+    if let Some((opt, _)) = given.iter().find(|(_, g)| *g) {
+        return Err(usage(opt, "does not apply to --noise-model (a static record of the composite model's noise, set by --theta)").into());
+    }
     let model = Model::parse(name).map_err(|m| usage("--noise-model", m))?;
     let theta = composite_theta(&model, a.theta.as_deref(), a.dt, "--noise-model")?;
     let params = model.params(a.dt);
