@@ -6,6 +6,8 @@ use mmae::cli::{Cli, Command};
 use std::process::ExitCode;
 
 fn main() -> ExitCode {
+    // before any thread starts (it sets an environment variable)
+    mmae::bank::gpu::adapter::quiet_xdg_runtime_dir();
     let cli = Cli::parse();
     mmae::io::out::install_interrupt_cleanup(mmae::error::EXIT_INTERRUPTED);
     let quiet = match &cli.command {
@@ -14,7 +16,7 @@ fn main() -> ExitCode {
         Command::Attitude(a) => a.common.quiet,
         Command::Allan(a) => a.common.quiet,
         Command::Bench(a) => a.quiet,
-        Command::Simulate(_) => false,
+        Command::Simulate(_) | Command::Convert(_) => false,
     };
     mmae::pipeline::progress::set_quiet(quiet);
     let r = match cli.command {
@@ -24,6 +26,7 @@ fn main() -> ExitCode {
         Command::Attitude(a) => mmae::pipeline::commands::attitude(a),
         Command::Allan(a) => mmae::pipeline::commands::allan(a),
         Command::Bench(a) => mmae::pipeline::commands::bench(a),
+        Command::Convert(a) => mmae::pipeline::commands::convert(a),
     };
     match r {
         Ok(()) => ExitCode::SUCCESS,

@@ -115,6 +115,21 @@ pub enum Command {
     /// Bank size against cost: batch throughput and streaming latency for every backend over a sweep of
     /// N; table, bench.csv, summary.json and log-log plots; --peers adds numpy and filterpy banks.
     Bench(BenchArgs),
+    /// Any file the other commands read (CSV, ROS 1 or ROS 2 bag, PX4 ULog) written as the tool's CSV: the
+    /// times and rad/s values those commands use, every number exact.
+    Convert(ConvertArgs),
+}
+
+#[derive(Args, Debug)]
+pub struct ConvertArgs {
+    #[command(flatten)]
+    pub input: InputArgs,
+    /// Output CSV file.
+    #[arg(long)]
+    pub out: PathBuf,
+    /// Overwrite an existing file.
+    #[arg(long)]
+    pub force: bool,
 }
 
 #[derive(Args, Debug, Clone)]
@@ -161,34 +176,34 @@ pub struct SimulateArgs {
     /// Sample interval [s].
     #[arg(long, default_value_t = 0.01)]
     pub dt: f64,
-    /// True Q [(rad/s)^2 per step]: one value or three comma-separated (per axis).
-    #[arg(long, default_value = "1e-8")]
-    pub q: String,
-    /// True R [(rad/s)^2]: one value or three comma-separated (per axis).
-    #[arg(long, default_value = "1e-4")]
-    pub r: String,
-    /// Rate profile.
-    #[arg(long, value_enum, default_value_t = Profile::Slew)]
-    pub profile: Profile,
-    /// Rate for --profile constant [rad/s], "x,y,z".
-    #[arg(long, default_value = "0,0,0.1")]
-    pub rate: String,
-    /// The gyro's lag behind the written truth attitude [s].
-    #[arg(long, default_value_t = 0.0, allow_negative_numbers = true)]
-    pub gyro_offset: f64,
-    /// Scale-factor errors (relative): one value or three comma-separated.
-    #[arg(long, default_value = "0", allow_negative_numbers = true)]
-    pub scale_factor: String,
-    /// Axis misalignment, a small rotation vector [rad]: one value or three comma-separated.
-    #[arg(long, default_value = "0", allow_negative_numbers = true)]
-    pub misalignment: String,
+    /// True Q [(rad/s)^2 per step]: one value or three comma-separated (per axis); default 1e-8.
+    #[arg(long)]
+    pub q: Option<String>,
+    /// True R [(rad/s)^2]: one value or three comma-separated (per axis); default 1e-4.
+    #[arg(long)]
+    pub r: Option<String>,
+    /// Rate profile; default slew.
+    #[arg(long, value_enum)]
+    pub profile: Option<Profile>,
+    /// Rate for --profile constant [rad/s], "x,y,z"; default 0,0,0.1.
+    #[arg(long)]
+    pub rate: Option<String>,
+    /// The gyro's lag behind the written truth attitude [s]; default 0.
+    #[arg(long, allow_negative_numbers = true)]
+    pub gyro_offset: Option<f64>,
+    /// Scale-factor errors (relative): one value or three comma-separated; default 0.
+    #[arg(long, allow_negative_numbers = true)]
+    pub scale_factor: Option<String>,
+    /// Axis misalignment, a small rotation vector [rad]: one value or three comma-separated; default 0.
+    #[arg(long, allow_negative_numbers = true)]
+    pub misalignment: Option<String>,
     /// Write only the time and gyro columns (t_s, gx_rad_s, gy_rad_s, gz_rad_s): a quarter of the size, for
     /// long records (Allan deviation, identification) that need no truth.
     #[arg(long)]
     pub gyro_only: bool,
     /// Simulate a static gyro under a composite noise model instead (e.g. `wn+rw+gm`; see `identify
     /// --model`): each axis independent, gyro columns only; needs --theta. --q, --r and the motion options
-    /// are then not used.
+    /// are refused with it.
     #[arg(long)]
     pub noise_model: Option<String>,
     /// The composite model's parameters in its order, comma-separated, natural units: R [(rad/s)^2],
@@ -205,8 +220,13 @@ pub struct SimulateArgs {
 #[derive(Args, Debug, Clone)]
 #[command(next_help_heading = "Input")]
 pub struct InputArgs {
-    /// Gyro CSV (.csv or .csv.gz); columns in README.md, "Quick start", and docs/reference.md.
+    /// Gyro file: CSV (.csv or .csv.gz; columns in README.md, "Quick start", and docs/reference.md), a ROS 1
+    /// bag, a ROS 2 bag (its folder, or its .mcap or .db3 file) or a PX4 ULog (.ulg), found by its content.
     pub file: PathBuf,
+    /// The gyro topic of a bag (sensor_msgs/Imu) or ULog (sensor_combined, sensor_gyro, sensor_gyro.1, ...);
+    /// by default the only one (a ULog's sensor_combined).
+    #[arg(long)]
+    pub topic: Option<String>,
     /// Units of unsuffixed gx,gy,gz columns.
     #[arg(long, value_enum, default_value_t = RateUnits::RadPerS)]
     pub units: RateUnits,
@@ -216,6 +236,10 @@ pub struct InputArgs {
     /// Sample interval [s] for files without t_s (with t_s: checked against the file's median interval).
     #[arg(long)]
     pub dt: Option<f64>,
+    /// The longest interval between readings, in median intervals, before it is an error (a gap); a larger
+    /// value accepts a log's dropouts, across which the readings are then treated as consecutive.
+    #[arg(long, default_value_t = 2.5)]
+    pub max_gap: f64,
     /// Gyro full scale [deg/s]: a reading beyond it is reported as a corrupt value.
     #[arg(long, default_value_t = crate::io::csv_in::DEFAULT_FULL_SCALE_DEG_S)]
     pub full_scale: f64,
@@ -263,7 +287,9 @@ pub struct OutputArgs {
     pub json: bool,
     /// Write the identified noise as the file each estimator reads (comma-separated or repeated): one file
     /// per format into --out (kalibr.yaml, openvins.yaml, vins.yaml, orbslam3.yaml, px4.params,
-    /// ardupilot.param), or a single format to stdout without --out.
+    /// ardupilot.param), or a single format to stdout without --out. `identify` writes the per-axis MMAE
+    /// banks' N and K, `allan` the Allan deviation's (none that the curve does not show), `attitude` the
+    /// attitude bank's effective noise; each file's comments say which.
     #[arg(long, value_enum, value_delimiter = ',')]
     pub export: Vec<crate::io::export::Format>,
     /// Output folder for summary.json, CSV and figures (none written if not given).
@@ -299,8 +325,8 @@ pub struct IdentifyArgs {
     pub model_points: Option<usize>,
     /// Segments of the stationarity test of each axis' chosen model (`--model`): the model refitted on
     /// this many consecutive parts of the record, a likelihood-ratio test of one parameter set for all of
-    /// them, and the parameters that move; 0 for none (default 4). Each segment needs at least 1000
-    /// readings.
+    /// them, and the parameters that move; 0 for none. Each segment needs at least 1000 readings; by
+    /// default 4, fewer on a record too short for 4 (said in a warning), none under 2000 readings.
     #[arg(long)]
     pub segments: Option<usize>,
     #[command(flatten)]
@@ -406,21 +432,21 @@ pub struct BenchArgs {
     /// Backends, comma-separated (gpu is skipped with a note without an adapter; auto is not timed).
     #[arg(long, value_enum, value_delimiter = ',', default_value = "reference,cpu,gpu")]
     pub backends: Vec<Backend>,
-    /// Which measurements.
-    #[arg(long, value_enum, default_value_t = BenchMode::Both)]
-    pub mode: BenchMode,
+    /// Which measurements (bias and attitude banks); default both.
+    #[arg(long, value_enum)]
+    pub mode: Option<BenchMode>,
     /// Which hypothesis filter the bank runs.
     #[arg(long, value_enum, default_value_t = BankKind::Bias)]
     pub bank: BankKind,
     /// BROAD-style file for the attitude peer (numpy_mekf_bank.py) with --bank attitude --peers.
     #[arg(long, default_value = "../shared/data/broad/broad_02_slow_rotation_B.csv")]
     pub peers_data: PathBuf,
-    /// Samples per block in batch mode.
-    #[arg(long, default_value_t = 1000)]
-    pub block: usize,
-    /// Time budget per measurement [s].
-    #[arg(long, default_value_t = 1.0)]
-    pub budget: f64,
+    /// Samples per block in batch mode (bias and attitude banks); default 1000.
+    #[arg(long)]
+    pub block: Option<usize>,
+    /// Time budget per measurement [s] (bias and attitude banks); default 1.
+    #[arg(long)]
+    pub budget: Option<f64>,
     /// Seed of the benchmark data.
     #[arg(long, default_value_t = 1)]
     pub seed: u64,
@@ -431,9 +457,9 @@ pub struct BenchArgs {
     /// --theta`); needed for any model but wn+rw+gm, whose default is 4e-5,1e-11,1e-7,20.
     #[arg(long)]
     pub theta: Option<String>,
-    /// Readings per run with --bank composite (an integer, or one written like 1e5).
-    #[arg(long, value_parser = count::<usize>, default_value_t = 100_000)]
-    pub samples: usize,
+    /// Readings per run with --bank composite (an integer, or one written like 1e5); default 1e5.
+    #[arg(long, value_parser = count::<usize>)]
+    pub samples: Option<usize>,
     /// Also run ../shared/peers' numpy and filterpy banks on the same N (installs them into a venv).
     #[arg(long)]
     pub peers: bool,

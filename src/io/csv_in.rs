@@ -58,7 +58,7 @@ pub const MAX_PLAUSIBLE_DT_S: f64 = 1.0;
 /// A given sample interval and the file's median interval must agree to this relative tolerance.
 pub const DT_AGREEMENT: f64 = 0.01;
 
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, PartialEq)]
 pub struct ReadOptions {
     pub units: RateUnits,
     /// Sample interval [s]: for files without a `t_s` column; with one, checked against its median interval.
@@ -72,6 +72,8 @@ pub struct ReadOptions {
     pub max_gap_factor: f64,
     /// Largest plausible |reading| [rad/s]; a larger value is an error naming its line and field.
     pub full_scale_rad_s: f64,
+    /// The gyro topic of a bag or flight log ([`crate::io::logs`]; by default its only gyro topic).
+    pub topic: Option<String>,
 }
 
 impl Default for ReadOptions {
@@ -83,6 +85,7 @@ impl Default for ReadOptions {
             gyro_offset_s: 0.0,
             max_gap_factor: 2.5,
             full_scale_rad_s: DEFAULT_FULL_SCALE_DEG_S.to_radians(),
+            topic: None,
         }
     }
 }
@@ -93,15 +96,56 @@ fn open(path: &str) -> Result<Box<dyn BufRead>, InputError> {
     Ok(Box::new(BufReader::with_capacity(1 << 20, r)))
 }
 
-/// Reads a record from `path`.
+/// Reads a record from `path`: a CSV, or a bag or flight log ([`crate::io::logs`], found by its first
+/// bytes), whose gyro topic is read as the same CSV would be.
 pub fn read_recording(path: &str, opt: &ReadOptions) -> Result<Recording, InputError> {
-    read_from(open(path)?, path, opt)
+    match crate::io::logs::Format::of(std::path::Path::new(path)) {
+        Some((format, file)) => read_log(format, &file, path, opt),
+        None => {
+            if opt.topic.is_some() {
+                return Err(InputError::new(path, 0, Some("--topic"), "applies to bags and flight logs; this file is read as CSV"));
+            }
+            read_from(open(path)?, path, opt)
+        }
+    }
+}
+
+/// A log's gyro topic through the CSV reader ([`crate::io::logs::csv_text`]), its errors naming the
+/// message and the message's field instead of the CSV text's line and column.
+fn read_log(format: crate::io::logs::Format, file: &std::path::Path, path: &str, opt: &ReadOptions) -> Result<Recording, InputError> {
+    let named = |record: Option<usize>, m: String| match record {
+        Some(k) => InputError::new(path, 0, None, format!("{} message {k}: {m}", format.name())),
+        None => InputError::new(path, 0, None, format!("{}: {m}", format.name())),
+    };
+    let r = crate::io::logs::read(format, file, opt.topic.as_deref()).map_err(|e| named(e.record, e.message))?;
+    let text = crate::io::logs::csv_text(&r);
+    let csv_opt = ReadOptions { units: RateUnits::RadPerS, time_unit: TimeUnit::S, topic: None, ..opt.clone() };
+    let mut rec = read_from(Box::new(std::io::Cursor::new(text)), &r.source, &csv_opt).map_err(|e| {
+        // the text's line L is the topic's message L - 1; its columns are the message's fields
+        let field = e.field.as_deref().map(|f| match f {
+            "t_s" => r.fields[0],
+            "gx_rad_s" => r.fields[1],
+            "gy_rad_s" => r.fields[2],
+            "gz_rad_s" => r.fields[3],
+            _ => "",
+        });
+        let at = if e.line >= 2 { format!("message {} of the topic", e.line - 1) } else { "the topic".to_string() };
+        InputError::new(&r.source, 0, field.filter(|f| !f.is_empty()), format!("{at}: {}", e.message))
+    })?;
+    rec.source = r.source;
+    Ok(rec)
 }
 
 /// Reads a record from `path`, handing each gyro reading [rad/s] to `gyro` as it is read instead of keeping
 /// it: the returned record's `gyro` is empty (every other column and check as [`read_recording`]). For
 /// long records whose consumer keeps only a running reduction (the Allan deviation's cumulative sums).
 pub fn read_recording_streamed(path: &str, opt: &ReadOptions, gyro: &mut dyn FnMut([f64; 3])) -> Result<Recording, InputError> {
+    if crate::io::logs::Format::of(std::path::Path::new(path)).is_some() {
+        // a log's readings are held once as they are decoded; handed on from there
+        let mut rec = read_recording(path, opt)?;
+        rec.gyro.drain(..).for_each(gyro);
+        return Ok(rec);
+    }
     read_from_into(open(path)?, path, opt, Some(gyro))
 }
 
@@ -195,118 +239,14 @@ fn read_from_into(
             None => return Err(err(0, None, "file is empty (no header line)".into())),
         }
     };
-    // binary data (an image, an archive not named .gz, UTF-16) is not a CSV: say so, not "separated by a tab"
-    let controls = header.chars().filter(|c| c.is_control() && !matches!(c, '\t' | '\r')).count();
-    if header.contains('\0') || controls * 10 > header.chars().count().max(1) || header.contains('\u{fffd}') {
-        return Err(err(
-            header_line,
-            None,
-            "the file is not text (its first line holds binary data or NUL bytes: an image, an archive, UTF-16?); mmae reads comma-separated text, .gz compressed or not".into(),
-        ));
-    }
-    // a CR-only file (classic Mac line endings) reads as one line: say so instead of echoing it
-    if header.trim_end_matches('\r').contains('\r') {
-        return Err(err(
-            header_line,
-            None,
-            "the file's lines end in CR alone (classic Mac line endings); convert them to LF or CR LF (e.g. `tr '\\r' '\\n'`)".into(),
-        ));
-    }
-    if let Some(sep) = other_separator(&header) {
-        return Err(err(
-            header_line,
-            None,
-            format!("the header is separated by {sep}, not by commas; save the file as comma-separated CSV (decimal points, not commas)"),
-        ));
-    }
+    check_header_text(&header).map_err(|m| err(header_line, None, m))?;
     let cols: Vec<String> = split_fields(header.trim_start_matches('\u{feff}'))
         .map_err(|m| err(header_line, None, m))?
         .into_iter()
         .map(Cow::into_owned)
         .collect();
-    let find = |n: &str| cols.iter().position(|c| c == n);
-    let fields = || cap(&cols.join(", "), 200);
-    // a column the reader uses may stand once, and one quantity in one column
-    for (i, c) in cols.iter().enumerate() {
-        if let Some(j) = cols[..i].iter().position(|d| d == c).filter(|_| KNOWN_COLUMNS.contains(&c.as_str()) || is_gyro_column(c)) {
-            return Err(err(
-                header_line,
-                Some(c),
-                format!("the header has '{}' twice (fields {} and {}); keep one", cap(c, 80), j + 1, i + 1),
-            ));
-        }
-    }
-    for axis in ["gx", "gy", "gz"] {
-        let given: Vec<(usize, &String)> = cols
-            .iter()
-            .enumerate()
-            .filter(|(_, c)| [format!("{axis}_rad_s"), format!("{axis}_deg_s"), axis.to_string()].contains(c))
-            .collect();
-        if given.len() > 1 {
-            let names: Vec<String> = given.iter().map(|(i, c)| format!("'{c}' (field {})", i + 1)).collect();
-            return Err(err(header_line, Some(given[0].1), format!("{} all give the {axis} gyro reading; keep one", names.join(" and "))));
-        }
-    }
-    let time_col = find("t_s");
-    if time_col.is_none() && opt.dt.is_none() {
-        let near =
-            cols.iter().find(|c| c.to_ascii_lowercase().starts_with('t')).map(|c| format!(" (found '{}')", cap(c, 80))).unwrap_or_default();
-        return Err(err(
-            header_line,
-            Some("t_s"),
-            format!("missing time column t_s{near}; header fields: {} (or give the sample interval with --dt)", fields()),
-        ));
-    }
-    // each axis in its own column's unit (a file may mix rad/s and deg/s columns)
-    let mut gyro_cols = [0usize; 3];
-    let mut scale = [1.0; 3];
-    for (a, axis) in ["gx", "gy", "gz"].iter().enumerate() {
-        if let Some(i) = find(&format!("{axis}_rad_s")) {
-            gyro_cols[a] = i;
-        } else if let Some(i) = find(&format!("{axis}_deg_s")) {
-            gyro_cols[a] = i;
-            scale[a] = std::f64::consts::PI / 180.0;
-        } else if let Some(i) = find(axis) {
-            gyro_cols[a] = i;
-            if opt.units == RateUnits::DegPerS {
-                scale[a] = std::f64::consts::PI / 180.0;
-            }
-        } else {
-            return Err(err(
-                header_line,
-                Some(&format!("{axis}_rad_s")),
-                format!("missing gyro column ({axis}_rad_s, {axis}_deg_s or {axis}); header fields: {}", fields()),
-            ));
-        }
-    }
-    let qcols: Option<[usize; 4]> = match (find("qw"), find("qx"), find("qy"), find("qz")) {
-        (Some(w), Some(x), Some(y), Some(z)) => Some([w, x, y, z]),
-        (None, None, None, None) => None,
-        _ => return Err(err(header_line, Some("qw,qx,qy,qz"), "truth quaternion needs all four columns qw,qx,qy,qz".into())),
-    };
-    let mcols: Option<[usize; 4]> = match (find("mq_w"), find("mq_x"), find("mq_y"), find("mq_z")) {
-        (Some(w), Some(x), Some(y), Some(z)) => Some([w, x, y, z]),
-        (None, None, None, None) => None,
-        _ => {
-            return Err(err(
-                header_line,
-                Some("mq_w,mq_x,mq_y,mq_z"),
-                "measured attitude needs all four columns mq_w,mq_x,mq_y,mq_z".into(),
-            ))
-        }
-    };
-    let mok_col = find("mq_ok");
-    let mut meas: Vec<Option<quat::Quat>> = Vec::new();
-    let ok_col = find("truth_ok");
-    let moving_col = find("moving");
-    let t_scale = opt.time_unit.seconds();
-    let full_scale = opt.full_scale_rad_s;
-
-    let mut rec = Recording { source: name.to_string(), ..Default::default() };
-    let mut truth: Vec<Option<quat::Quat>> = Vec::new();
-    let mut moving = Vec::new();
-    // file line of each data row, stored only where it jumps (after comment lines): (row, line)
-    let mut line_jumps: Vec<(usize, usize)> = Vec::new();
+    let layout = Layout::of(&cols, opt).map_err(|(field, m)| err(header_line, field.as_deref(), m))?;
+    let mut rows = Rows { rec: Recording { source: name.to_string(), ..Default::default() }, ..Default::default() };
     for (li, line) in lines {
         let lineno = li + 1;
         let line = line.map_err(|e| err(lineno, None, format!("cannot read: {e}")))?;
@@ -317,168 +257,296 @@ fn read_from_into(
         if fields.len() != cols.len() {
             return Err(err(lineno, None, format!("expected {} fields as in the header, found {}", cols.len(), fields.len())));
         }
-        let num = |i: usize| -> Result<f64, InputError> {
-            fields[i].parse::<f64>().map_err(|_| err(lineno, Some(&cols[i]), format!("'{}' is not a number", cap(&fields[i], 80))))
+        let g = rows.push(&layout, opt, &cols, &fields, lineno).map_err(|(field, m)| err(lineno, field.as_deref(), m))?;
+        match gyro_sink.as_mut() {
+            Some(f) => f(g),
+            None => rows.rec.gyro.push(g),
+        }
+    }
+    rows.finish(&layout, opt).map_err(|(line, field, m)| err(line, field, m))
+}
+
+/// The header line's text is a comma-separated header: not binary data (an image, an archive not named
+/// .gz, UTF-16: say so, not "separated by a tab"), not CR-only line endings (classic Mac: the whole file
+/// reads as one line; say so instead of echoing it), not another separator.
+fn check_header_text(header: &str) -> Result<(), String> {
+    let controls = header.chars().filter(|c| c.is_control() && !matches!(c, '\t' | '\r')).count();
+    if header.contains('\0') || controls * 10 > header.chars().count().max(1) || header.contains('\u{fffd}') {
+        return Err("the file is not text (its first line holds binary data or NUL bytes: an image, an archive, UTF-16?); mmae reads comma-separated text, .gz compressed or not".into());
+    }
+    if header.trim_end_matches('\r').contains('\r') {
+        return Err(
+            "the file's lines end in CR alone (classic Mac line endings); convert them to LF or CR LF (e.g. `tr '\\r' '\\n'`)".into()
+        );
+    }
+    if let Some(sep) = other_separator(header) {
+        return Err(format!(
+            "the header is separated by {sep}, not by commas; save the file as comma-separated CSV (decimal points, not commas)"
+        ));
+    }
+    Ok(())
+}
+
+/// An error in a header or a row: the field it names (if any) and the message.
+type FieldError = (Option<String>, String);
+
+/// Where each quantity stands in a file's rows, and the gyro's scale to rad/s per axis.
+struct Layout {
+    time: Option<usize>,
+    gyro: [usize; 3],
+    scale: [f64; 3],
+    truth: Option<[usize; 4]>,
+    truth_ok: Option<usize>,
+    moving: Option<usize>,
+    meas: Option<[usize; 4]>,
+    meas_ok: Option<usize>,
+}
+
+impl Layout {
+    /// The layout of a header's columns `cols`: each column the reader uses at most once, one quantity in
+    /// one column, each gyro axis in its own column's unit (a file may mix rad/s and deg/s columns).
+    fn of(cols: &[String], opt: &ReadOptions) -> Result<Layout, FieldError> {
+        let find = |n: &str| cols.iter().position(|c| c == n);
+        let fields = || cap(&cols.join(", "), 200);
+        for (i, c) in cols.iter().enumerate() {
+            if let Some(j) = cols[..i].iter().position(|d| d == c).filter(|_| KNOWN_COLUMNS.contains(&c.as_str()) || is_gyro_column(c)) {
+                return Err((Some(c.clone()), format!("the header has '{}' twice (fields {} and {}); keep one", cap(c, 80), j + 1, i + 1)));
+            }
+        }
+        for axis in ["gx", "gy", "gz"] {
+            let given: Vec<(usize, &String)> = cols
+                .iter()
+                .enumerate()
+                .filter(|(_, c)| [format!("{axis}_rad_s"), format!("{axis}_deg_s"), axis.to_string()].contains(c))
+                .collect();
+            if given.len() > 1 {
+                let names: Vec<String> = given.iter().map(|(i, c)| format!("'{c}' (field {})", i + 1)).collect();
+                return Err((Some(given[0].1.clone()), format!("{} all give the {axis} gyro reading; keep one", names.join(" and "))));
+            }
+        }
+        let time = find("t_s");
+        if time.is_none() && opt.dt.is_none() {
+            let near = cols
+                .iter()
+                .find(|c| c.to_ascii_lowercase().starts_with('t'))
+                .map(|c| format!(" (found '{}')", cap(c, 80)))
+                .unwrap_or_default();
+            return Err((
+                Some("t_s".into()),
+                format!("missing time column t_s{near}; header fields: {} (or give the sample interval with --dt)", fields()),
+            ));
+        }
+        let mut gyro = [0usize; 3];
+        let mut scale = [1.0; 3];
+        for (a, axis) in ["gx", "gy", "gz"].iter().enumerate() {
+            if let Some(i) = find(&format!("{axis}_rad_s")) {
+                gyro[a] = i;
+            } else if let Some(i) = find(&format!("{axis}_deg_s")) {
+                gyro[a] = i;
+                scale[a] = std::f64::consts::PI / 180.0;
+            } else if let Some(i) = find(axis) {
+                gyro[a] = i;
+                if opt.units == RateUnits::DegPerS {
+                    scale[a] = std::f64::consts::PI / 180.0;
+                }
+            } else {
+                return Err((
+                    Some(format!("{axis}_rad_s")),
+                    format!("missing gyro column ({axis}_rad_s, {axis}_deg_s or {axis}); header fields: {}", fields()),
+                ));
+            }
+        }
+        let quad = |names: [&str; 4], what: &str| -> Result<Option<[usize; 4]>, FieldError> {
+            match names.map(find) {
+                [Some(w), Some(x), Some(y), Some(z)] => Ok(Some([w, x, y, z])),
+                [None, None, None, None] => Ok(None),
+                _ => Err((Some(names.join(",")), format!("{what} needs all four columns {}", names.join(",")))),
+            }
         };
-        let finite = |i: usize| -> Result<f64, InputError> {
+        Ok(Layout {
+            time,
+            gyro,
+            scale,
+            truth: quad(["qw", "qx", "qy", "qz"], "truth quaternion")?,
+            truth_ok: find("truth_ok"),
+            moving: find("moving"),
+            meas: quad(["mq_w", "mq_x", "mq_y", "mq_z"], "measured attitude")?,
+            meas_ok: find("mq_ok"),
+        })
+    }
+}
+
+/// The rows read so far.
+#[derive(Default)]
+struct Rows {
+    rec: Recording,
+    truth: Vec<Option<quat::Quat>>,
+    meas: Vec<Option<quat::Quat>>,
+    moving: Vec<bool>,
+    /// File line of each data row, stored only where it jumps (after comment lines): (row, line).
+    line_jumps: Vec<(usize, usize)>,
+}
+
+impl Rows {
+    /// Reads one data row (`fields`, file line `lineno`) into the record, except its gyro reading [rad/s],
+    /// which it returns for the caller to keep or hand on.
+    fn push(
+        &mut self,
+        l: &Layout,
+        opt: &ReadOptions,
+        cols: &[String],
+        fields: &[Cow<'_, str>],
+        lineno: usize,
+    ) -> Result<[f64; 3], FieldError> {
+        let at = |i: usize, m: String| (Some(cols[i].clone()), m);
+        let num = |i: usize| -> Result<f64, FieldError> {
+            fields[i].parse::<f64>().map_err(|_| at(i, format!("'{}' is not a number", cap(&fields[i], 80))))
+        };
+        let finite = |i: usize| -> Result<f64, FieldError> {
             let v = num(i)?;
             if v.is_finite() {
                 Ok(v)
             } else {
-                Err(err(lineno, Some(&cols[i]), format!("value {v} is not finite")))
+                Err(at(i, format!("value {v} is not finite")))
             }
         };
-        let t = match time_col {
-            Some(c) => finite(c)? * t_scale,
-            None => rec.t.len() as f64 * opt.dt.unwrap_or(1.0),
+        let t = match l.time {
+            Some(c) => finite(c)? * opt.time_unit.seconds(),
+            None => self.rec.t.len() as f64 * opt.dt.unwrap_or(1.0),
         };
-        if let Some(&prev) = rec.t.last() {
+        if let Some(&prev) = self.rec.t.last() {
             if t <= prev {
                 let what = if t == prev { "duplicate timestamp" } else { "timestamp goes backwards" };
-                return Err(err(lineno, Some("t_s"), format!("{what}: {t} after {prev}")));
+                return Err((Some("t_s".into()), format!("{what}: {t} after {prev}")));
             }
         }
         let mut g = [0.0; 3];
         for a in 0..3 {
-            g[a] = finite(gyro_cols[a])? * scale[a];
-            if g[a].abs() > full_scale {
-                return Err(err(
-                    lineno,
-                    Some(&cols[gyro_cols[a]]),
+            g[a] = finite(l.gyro[a])? * l.scale[a];
+            if g[a].abs() > opt.full_scale_rad_s {
+                return Err(at(
+                    l.gyro[a],
                     format!(
                         "reading {} = {:.4e} deg/s is beyond the full scale {:.0} deg/s (a corrupt value? raise it with --full-scale DEG_S)",
-                        fields[gyro_cols[a]],
+                        fields[l.gyro[a]],
                         g[a].to_degrees(),
-                        full_scale.to_degrees()
+                        opt.full_scale_rad_s.to_degrees()
                     ),
                 ));
             }
         }
-        let flag = |c: Option<usize>| -> Result<Option<bool>, InputError> {
+        let flag = |c: Option<usize>| -> Result<Option<bool>, FieldError> {
             match c {
                 None => Ok(None),
                 Some(i) => match fields[i].as_ref() {
                     "0" => Ok(Some(false)),
                     "1" => Ok(Some(true)),
-                    v => Err(err(lineno, Some(&cols[i]), format!("'{}' is not 0 or 1", cap(v, 80)))),
+                    v => Err(at(i, format!("'{}' is not 0 or 1", cap(v, 80)))),
                 },
             }
         };
-        let ok = flag(ok_col)?;
-        if let Some(m) = flag(moving_col)? {
-            moving.push(m);
+        let ok = flag(l.truth_ok)?;
+        if let Some(m) = flag(l.moving)? {
+            self.moving.push(m);
         }
-        if let Some(qc) = qcols {
+        if let Some(qc) = l.truth {
             let v = [num(qc[0])?, num(qc[1])?, num(qc[2])?, num(qc[3])?];
             let missing = v.iter().any(|x| x.is_nan());
             if ok == Some(false) || (missing && ok.is_none() && v.iter().all(|x| x.is_nan())) {
-                truth.push(None);
+                self.truth.push(None);
             } else if missing || v.iter().any(|x| !x.is_finite()) {
                 let i = v.iter().position(|x| !x.is_finite()).unwrap_or(0);
-                return Err(err(lineno, Some(&cols[qc[i]]), "truth quaternion value is not finite (mark the row truth_ok = 0)".into()));
+                return Err(at(qc[i], "truth quaternion value is not finite (mark the row truth_ok = 0)".into()));
             } else {
-                match quat::from_scalar_first(v[0], v[1], v[2], v[3]) {
-                    Ok(q) => truth.push(Some(q)),
-                    Err(n) => {
-                        return Err(err(
-                            lineno,
-                            Some("qw,qx,qy,qz"),
-                            format!("quaternion norm {n:.6} is not 1 (tolerance {})", quat::UNIT_TOL),
-                        ))
-                    }
-                }
+                let q = quat::from_scalar_first(v[0], v[1], v[2], v[3])
+                    .map_err(|n| (Some("qw,qx,qy,qz".into()), format!("quaternion norm {n:.6} is not 1 (tolerance {})", quat::UNIT_TOL)))?;
+                self.truth.push(Some(q));
             }
         }
-        if let Some(mc) = mcols {
+        if let Some(mc) = l.meas {
             let v = [num(mc[0])?, num(mc[1])?, num(mc[2])?, num(mc[3])?];
-            if flag(mok_col)? == Some(false) || v.iter().all(|x| x.is_nan()) {
-                meas.push(None);
+            if flag(l.meas_ok)? == Some(false) || v.iter().all(|x| x.is_nan()) {
+                self.meas.push(None);
             } else if let Some(i) = v.iter().position(|x| !x.is_finite()) {
-                return Err(err(
-                    lineno,
-                    Some(&cols[mc[i]]),
-                    "measured quaternion value is not finite (leave all four NaN, or mq_ok = 0)".into(),
-                ));
+                return Err(at(mc[i], "measured quaternion value is not finite (leave all four NaN, or mq_ok = 0)".into()));
             } else {
-                match quat::from_scalar_first(v[0], v[1], v[2], v[3]) {
-                    Ok(q) => meas.push(Some(q)),
-                    Err(n) => {
-                        return Err(err(
-                            lineno,
-                            Some("mq_w,mq_x,mq_y,mq_z"),
-                            format!("measured quaternion norm {n:.6} is not 1 (tolerance {})", quat::UNIT_TOL),
-                        ))
-                    }
-                }
+                let q = quat::from_scalar_first(v[0], v[1], v[2], v[3]).map_err(|n| {
+                    (Some("mq_w,mq_x,mq_y,mq_z".into()), format!("measured quaternion norm {n:.6} is not 1 (tolerance {})", quat::UNIT_TOL))
+                })?;
+                self.meas.push(Some(q));
             }
         }
-        let row = rec.t.len();
-        if line_jumps.last().is_none_or(|&(r, l)| lineno != l + (row - r)) {
-            line_jumps.push((row, lineno));
+        let row = self.rec.t.len();
+        if self.line_jumps.last().is_none_or(|&(r, ln)| lineno != ln + (row - r)) {
+            self.line_jumps.push((row, lineno));
         }
-        rec.t.push(t);
-        match gyro_sink.as_mut() {
-            Some(f) => f(g),
-            None => rec.gyro.push(g),
-        }
+        self.rec.t.push(t);
+        Ok(g)
     }
-    if rec.t.len() < 2 {
-        return Err(err(0, None, format!("needs at least 2 data rows, found {}", rec.t.len())));
-    }
-    let dt = rec.dt();
-    if time_col.is_some() {
-        if dt > MAX_PLAUSIBLE_DT_S {
-            let hint = match opt.time_unit {
-                TimeUnit::S if dt >= 1e6 => " (nanoseconds? pass --time-unit ns)",
-                TimeUnit::S if dt >= 1e3 => " (microseconds? pass --time-unit us)",
-                TimeUnit::S => " (milliseconds? pass --time-unit ms, or us / ns)",
-                _ => " (check --time-unit)",
-            };
-            return Err(err(
-                0,
-                Some("t_s"),
-                format!("median sample interval {dt} s is implausible for a MEMS gyro (over {MAX_PLAUSIBLE_DT_S} s){hint}"),
-            ));
+
+    /// The record, once its sample interval is plausible (and agrees with a given one) and it has no gap;
+    /// an error gives its file line (0: the whole file), field and message.
+    fn finish(mut self, l: &Layout, opt: &ReadOptions) -> Result<Recording, (usize, Option<&'static str>, String)> {
+        let rec = &mut self.rec;
+        if rec.t.len() < 2 {
+            return Err((0, None, format!("needs at least 2 data rows, found {}", rec.t.len())));
         }
-        if let Some(given) = opt.dt {
-            if (dt / given - 1.0).abs() > DT_AGREEMENT {
-                return Err(err(
+        let dt = rec.dt();
+        if l.time.is_some() {
+            if dt > MAX_PLAUSIBLE_DT_S {
+                let hint = match opt.time_unit {
+                    TimeUnit::S if dt >= 1e6 => " (nanoseconds? pass --time-unit ns)",
+                    TimeUnit::S if dt >= 1e3 => " (microseconds? pass --time-unit us)",
+                    TimeUnit::S => " (milliseconds? pass --time-unit ms, or us / ns)",
+                    _ => " (check --time-unit)",
+                };
+                return Err((
                     0,
                     Some("t_s"),
-                    format!(
-                        "the given sample interval {given} s disagrees with the file's median interval {dt} s (by more than {}%); drop --dt or check the time unit",
-                        DT_AGREEMENT * 100.0
-                    ),
+                    format!("median sample interval {dt} s is implausible for a MEMS gyro (over {MAX_PLAUSIBLE_DT_S} s){hint}"),
+                ));
+            }
+            if let Some(given) = opt.dt {
+                if (dt / given - 1.0).abs() > DT_AGREEMENT {
+                    return Err((
+                        0,
+                        Some("t_s"),
+                        format!(
+                            "the given sample interval {given} s disagrees with the file's median interval {dt} s (by more than {}%); drop --dt or check the time unit",
+                            DT_AGREEMENT * 100.0
+                        ),
+                    ));
+                }
+            }
+        }
+        let jumps = &self.line_jumps;
+        let line_of = |row: usize| {
+            let j = jumps.partition_point(|&(r, _)| r <= row) - 1;
+            jumps[j].1 + (row - jumps[j].0)
+        };
+        for (k, w) in rec.t.windows(2).enumerate() {
+            if w[1] - w[0] > opt.max_gap_factor * dt {
+                return Err((
+                    line_of(k + 1),
+                    Some("t_s"),
+                    format!("gap of {:.6} s after t = {} (median interval {:.6} s; limit {}x)", w[1] - w[0], w[0], dt, opt.max_gap_factor),
                 ));
             }
         }
-    }
-    let line_of = |row: usize| {
-        let j = line_jumps.partition_point(|&(r, _)| r <= row) - 1;
-        line_jumps[j].1 + (row - line_jumps[j].0)
-    };
-    for (k, w) in rec.t.windows(2).enumerate() {
-        if w[1] - w[0] > opt.max_gap_factor * dt {
-            return Err(err(
-                line_of(k + 1),
-                Some("t_s"),
-                format!("gap of {:.6} s after t = {} (median interval {:.6} s; limit {}x)", w[1] - w[0], w[0], dt, opt.max_gap_factor),
-            ));
+        if l.truth.is_some() {
+            rec.truth_q = Some(self.truth);
         }
+        if l.moving.is_some() {
+            rec.moving = Some(self.moving);
+        }
+        if l.meas.is_some() {
+            rec.meas_q = Some(self.meas);
+        }
+        if opt.gyro_offset_s != 0.0 {
+            rec.shift_truth(opt.gyro_offset_s);
+        }
+        Ok(self.rec)
     }
-    if qcols.is_some() {
-        rec.truth_q = Some(truth);
-    }
-    if moving_col.is_some() {
-        rec.moving = Some(moving);
-    }
-    if mcols.is_some() {
-        rec.meas_q = Some(meas);
-    }
-    if opt.gyro_offset_s != 0.0 {
-        rec.shift_truth(opt.gyro_offset_s);
-    }
-    Ok(rec)
 }
 
 #[cfg(test)]

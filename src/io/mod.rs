@@ -3,6 +3,7 @@
 pub mod csv_in;
 pub mod error;
 pub mod export;
+pub mod logs;
 pub mod out;
 
 pub use csv_in::{read_recording, RateUnits, ReadOptions, TimeUnit};

@@ -257,6 +257,7 @@ pub fn write_text_csv(path: &Path, header: &[&str], rows: impl IntoIterator<Item
 /// Writes a record in the format [`crate::io::read_recording`] reads, with the simulator's truth columns
 /// (`wx_rad_s..` true rate, `bx_rad_s..` true bias) where known, atomically.
 pub fn write_recording(path: &Path, rec: &Recording) -> Result<(), OutputError> {
+    // every number in the shortest form that reads back to the same f64: the file is the record exactly
     write_stream(path, |w| {
         let mut header = vec!["t_s", "gx_rad_s", "gy_rad_s", "gz_rad_s"];
         if rec.truth_q.is_some() {
@@ -268,18 +269,33 @@ pub fn write_recording(path: &Path, rec: &Recording) -> Result<(), OutputError> 
         if rec.truth_bias.is_some() {
             header.extend(["bx_rad_s", "by_rad_s", "bz_rad_s"]);
         }
+        if rec.moving.is_some() {
+            header.push("moving");
+        }
+        if rec.meas_q.is_some() {
+            header.extend(["mq_w", "mq_x", "mq_y", "mq_z"]);
+        }
         writeln!(w, "{}", header.join(","))?;
         for k in 0..rec.len() {
             let g = rec.gyro[k];
-            write!(w, "{:.6},{:.10e},{:.10e},{:.10e}", rec.t[k], g[0], g[1], g[2])?;
+            write!(w, "{:e},{:e},{:e},{:e}", rec.t[k], g[0], g[1], g[2])?;
             if let Some(tq) = &rec.truth_q {
                 match tq[k] {
-                    Some(q) => write!(w, ",{:.15},{:.15},{:.15},{:.15},1", q.w, q.i, q.j, q.k)?,
+                    Some(q) => write!(w, ",{:e},{:e},{:e},{:e},1", q.w, q.i, q.j, q.k)?,
                     None => write!(w, ",NaN,NaN,NaN,NaN,0")?,
                 }
             }
             for v in [&rec.truth_rate, &rec.truth_bias].into_iter().flatten() {
-                write!(w, ",{:.10e},{:.10e},{:.10e}", v[k][0], v[k][1], v[k][2])?;
+                write!(w, ",{:e},{:e},{:e}", v[k][0], v[k][1], v[k][2])?;
+            }
+            if let Some(m) = &rec.moving {
+                write!(w, ",{}", u8::from(m[k]))?;
+            }
+            if let Some(mq) = &rec.meas_q {
+                match mq[k] {
+                    Some(q) => write!(w, ",{:e},{:e},{:e},{:e}", q.w, q.i, q.j, q.k)?,
+                    None => write!(w, ",NaN,NaN,NaN,NaN")?,
+                }
             }
             writeln!(w)?;
         }

@@ -7,7 +7,9 @@ use super::identify::{auto_grid, run_bank, GridSpec, Identification, RunOptions,
 use super::wref::{bias_channel, WRef};
 use super::{noise_report as nr, report};
 use crate::bank::{grid, memory, Backend, BankConfig, Grid, Sample};
-use crate::cli::{AllanArgs, BankArgs, BenchArgs, BenchMode, Common, DemoArgs, GyroOffset, IdentifyArgs, InputArgs, Profile, SimulateArgs};
+use crate::cli::{
+    AllanArgs, BankArgs, BenchArgs, BenchMode, Common, ConvertArgs, DemoArgs, GyroOffset, IdentifyArgs, InputArgs, Profile, SimulateArgs,
+};
 use crate::io::out::{check_new_file, write_recording, OutDir};
 use crate::io::{read_recording, ReadOptions};
 use crate::model::{RateProfile, Recording, Scenario, AXIS_NAMES};
@@ -18,12 +20,14 @@ use std::time::Instant;
 mod allan;
 mod attitude;
 mod bench;
+mod convert;
 mod demo;
 mod identify;
 mod simulate;
 pub use allan::allan;
 pub use attitude::{attitude, ATTITUDE_FILES};
 pub use bench::bench;
+pub use convert::convert;
 pub use demo::demo;
 pub use identify::identify;
 pub use simulate::simulate;
@@ -49,6 +53,9 @@ pub(super) fn check_input_args(i: &InputArgs) -> Result<()> {
         positive("--dt", dt)?;
     }
     positive("--full-scale", i.full_scale)?;
+    if !(i.max_gap >= 1.5) {
+        return Err(usage("--max-gap", format!("{} must be at least 1.5 median intervals", i.max_gap)).into());
+    }
     Ok(())
 }
 
@@ -132,7 +139,8 @@ pub(super) fn read_options(i: &InputArgs) -> ReadOptions {
         time_unit: i.time_unit,
         gyro_offset_s: given,
         full_scale_rad_s: i.full_scale.to_radians(),
-        ..Default::default()
+        topic: i.topic.clone(),
+        max_gap_factor: i.max_gap,
     }
 }
 
@@ -233,7 +241,20 @@ pub(super) fn plan_out(o: &crate::cli::OutputArgs, force: bool, files: &[&str]) 
 /// The sensor's noise to export: each axis' E[Q], E[R] (a per-axis bank's, or the pooled one thrice).
 fn sensor_export(ids: [&Identification; 3], dt: f64, source: &str) -> crate::io::export::ExportNoise {
     let qr = |i: &Identification| (i.moments.q_mean, i.moments.r_mean);
-    crate::io::export::ExportNoise { dt, axes: ids.map(qr), effective: None, source: source.to_string() }
+    crate::io::export::ExportNoise::from_banks(dt, ids.map(qr), None, source)
+}
+
+/// The export of `mmae allan`: each axis' IEEE 952 N and K read off its Allan deviation, none where the
+/// curve shows no such slope.
+fn allan_export(noise: &[nr::AxisReport], dt: f64, source: &str) -> crate::io::export::ExportNoise {
+    let axes = [0, 1, 2].map(|k| (noise[k].coef.n.map(|c| c.value), noise[k].coef.k.map(|c| c.value)));
+    crate::io::export::ExportNoise {
+        dt,
+        axes,
+        estimate: "the Allan deviation's IEEE 952 coefficients (N: the -1/2 slope line at tau = 1 s; K: the +1/2 slope line at tau = 3 s), each only where the curve shows its slope".into(),
+        effective: None,
+        source: source.to_string(),
+    }
 }
 
 /// Writes the exports: files into `out`, or the single format on stdout (then `true`: the table is not

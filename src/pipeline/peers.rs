@@ -17,7 +17,8 @@ pub fn venv_python(venv: &Path) -> PathBuf {
 }
 
 /// The peers' Python packages (PyPI name, import name): the banks' (numpy, scipy, filterpy) and the
-/// independent checks' (allantools, statsmodels with pandas, pyyaml; scripts/peer_checks.py).
+/// independent checks' (allantools, statsmodels with pandas, pyyaml; scripts/peer_checks.py; pyulog, the
+/// PX4 log reader tests/logs.rs compares with).
 pub const PACKAGES: &[(&str, &str)] = &[
     ("numpy", "numpy"),
     ("scipy", "scipy"),
@@ -26,6 +27,7 @@ pub const PACKAGES: &[(&str, &str)] = &[
     ("statsmodels", "statsmodels"),
     ("pandas", "pandas"),
     ("pyyaml", "yaml"),
+    ("pyulog", "pyulog"),
 ];
 
 /// Makes sure `venv` has [`PACKAGES`]; creates and fills it if not (printing what it does).

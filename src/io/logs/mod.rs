@@ -1,0 +1,193 @@
+//! Robotics log formats read as gyro records: ROS 1 bags, ROS 2 bags (MCAP or sqlite3 storage) and PX4
+//! ULog flight logs, found by their first bytes (no `--format`).
+//!
+//! Each reader turns its file into the readings of one gyro topic (time, rate [rad/s]), and those become
+//! the tool's own CSV text ([`csv_text`]), which the CSV reader then reads with every check it makes on a
+//! CSV (finite values, full scale, time order, gaps, the sample interval). So a bag and the CSV of the same
+//! readings give the same record to the last bit, and `mmae convert` writes exactly what the other commands
+//! read. Times are the messages' own stamps (a ROS header's `stamp`, a ULog sample's `timestamp`), counted
+//! from the first reading in integer nanoseconds before they become seconds, so 1.7e18 ns epoch stamps lose
+//! nothing to f64.
+//!
+//! Crates: `rosbag` (ROS 1, with its bz2 and lz4 chunks), `mcap` (the format's authors' reader) and `rusqlite`
+//! (SQLite, bundled). ULog has a reader of our own (`ulog.rs`): the format is a short, fully specified
+//! sequence of typed records (docs.px4.io, "ULog File Format") and the Rust crates for it are early releases.
+pub mod ros;
+pub mod ulog;
+
+use std::path::Path;
+
+/// The formats read besides CSV.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Format {
+    Ros1,
+    /// A ROS 2 bag's MCAP file (or a bag folder holding one).
+    Mcap,
+    /// A ROS 2 bag's sqlite3 `.db3` file (or a bag folder holding one).
+    Sqlite,
+    Ulog,
+}
+
+impl Format {
+    /// The format of `path` from its first bytes; a folder is a ROS 2 bag (its `.mcap` or `.db3` file).
+    /// `None`: not one of these (the CSV reader takes it).
+    pub fn of(path: &Path) -> Option<(Format, std::path::PathBuf)> {
+        if path.is_dir() {
+            let mut files: Vec<_> = std::fs::read_dir(path).ok()?.flatten().map(|e| e.path()).collect();
+            files.sort();
+            return files.into_iter().find_map(|f| Self::of_file(&f).map(|k| (k, f)));
+        }
+        Self::of_file(path).map(|k| (k, path.to_path_buf()))
+    }
+
+    fn of_file(path: &Path) -> Option<Format> {
+        use std::io::Read;
+        let mut head = [0u8; 16];
+        let n = std::fs::File::open(path).ok()?.read(&mut head).ok()?;
+        let head = &head[..n];
+        if head.starts_with(b"#ROSBAG V2.0") {
+            Some(Format::Ros1)
+        } else if head.starts_with(b"\x89MCAP0\r\n") {
+            Some(Format::Mcap)
+        } else if head.starts_with(b"SQLite format 3\0") {
+            Some(Format::Sqlite)
+        } else if head.starts_with(b"ULog\x01\x12\x35") {
+            Some(Format::Ulog)
+        } else {
+            None
+        }
+    }
+
+    pub fn name(self) -> &'static str {
+        match self {
+            Format::Ros1 => "ROS 1 bag",
+            Format::Mcap => "ROS 2 bag (MCAP)",
+            Format::Sqlite => "ROS 2 bag (sqlite3)",
+            Format::Ulog => "PX4 ULog",
+        }
+    }
+}
+
+/// One gyro reading of a log: its stamp [ns, any origin] and rate [rad/s].
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Reading {
+    pub t_ns: i128,
+    pub gyro: [f64; 3],
+}
+
+/// What a reader found: the readings of the chosen topic, and where they came from (for messages).
+#[derive(Debug, Clone)]
+pub struct Readings {
+    /// "FILE (ROS 1 bag, topic /imu, sensor_msgs/Imu)".
+    pub source: String,
+    /// The message fields of the time and of x, y, z, as an error names them.
+    pub fields: [&'static str; 4],
+    pub readings: Vec<Reading>,
+}
+
+/// A reader's failure: the message and, where one is at fault, the record's number (1-based).
+#[derive(Debug, Clone, PartialEq)]
+pub struct LogError {
+    pub record: Option<usize>,
+    pub message: String,
+}
+
+impl LogError {
+    pub fn new(message: impl Into<String>) -> Self {
+        LogError { record: None, message: message.into() }
+    }
+    pub fn at(record: usize, message: impl Into<String>) -> Self {
+        LogError { record: Some(record), message: message.into() }
+    }
+}
+
+/// Reads the gyro topic `topic` (or the only gyro topic) of the log `path` of format `format`.
+pub fn read(format: Format, path: &Path, topic: Option<&str>) -> Result<Readings, LogError> {
+    match format {
+        Format::Ros1 => ros::read_ros1(path, topic),
+        Format::Mcap => ros::read_mcap(path, topic),
+        Format::Sqlite => ros::read_sqlite(path, topic),
+        Format::Ulog => ulog::read(path, topic),
+    }
+}
+
+/// The readings as the tool's CSV: `t_s` from the first reading (exact integer nanoseconds, then seconds),
+/// the rates in rad/s, each number written in the shortest form that reads back to the same f64.
+pub fn csv_text(r: &Readings) -> String {
+    let t0 = r.readings.first().map_or(0, |x| x.t_ns);
+    let mut s = String::with_capacity(r.readings.len() * 64 + 64);
+    s.push_str("t_s,gx_rad_s,gy_rad_s,gz_rad_s\n");
+    for x in &r.readings {
+        let t = (x.t_ns - t0) as f64 / 1e9;
+        s.push_str(&format!("{t:e},{:e},{:e},{:e}\n", x.gyro[0], x.gyro[1], x.gyro[2]));
+    }
+    s
+}
+
+/// The topics a file offers, for a message that asks the user to choose one.
+pub(crate) fn topic_list(topics: &[(String, String)]) -> String {
+    topics.iter().map(|(t, ty)| format!("{t} ({ty})")).collect::<Vec<_>>().join(", ")
+}
+
+/// Picks the gyro topic: `wanted` if given (it must be among `gyro_topics`), else the only one.
+pub(crate) fn choose_topic(
+    wanted: Option<&str>,
+    gyro_topics: &[(String, String)],
+    all: &[(String, String)],
+    kind: &str,
+) -> Result<String, LogError> {
+    match wanted {
+        Some(w) => match gyro_topics.iter().find(|(t, _)| t == w) {
+            Some((t, _)) => Ok(t.clone()),
+            None if all.iter().any(|(t, _)| t == w) => {
+                Err(LogError::new(format!("--topic {w} is not of type {kind}; the {kind} topics are: {}", none_or(gyro_topics))))
+            }
+            None => Err(LogError::new(format!("--topic {w}: no such topic; the file has: {}", none_or(all)))),
+        },
+        None => match gyro_topics {
+            [] => Err(LogError::new(format!("no topic of type {kind} in the file; it has: {}", none_or(all)))),
+            [(t, _)] => Ok(t.clone()),
+            many => Err(LogError::new(format!("several topics of type {kind}: {}; choose one with --topic", topic_list(many)))),
+        },
+    }
+}
+
+fn none_or(t: &[(String, String)]) -> String {
+    if t.is_empty() {
+        "none".into()
+    } else {
+        topic_list(t)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Epoch-nanosecond stamps become seconds from the first reading exactly, and every rate reads back to
+    /// the same f64.
+    #[test]
+    fn csv_text_is_exact() {
+        let base = 1_700_000_000_000_000_000i128;
+        let g = [1.0 / 3.0, -2.5e-7, std::f64::consts::PI];
+        let r = Readings {
+            source: "x".into(),
+            fields: ["t", "x", "y", "z"],
+            readings: vec![Reading { t_ns: base, gyro: g }, Reading { t_ns: base + 10_000_001, gyro: g }],
+        };
+        let text = csv_text(&r);
+        let row: Vec<f64> = text.lines().nth(2).unwrap().split(',').map(|v| v.parse().unwrap()).collect();
+        assert_eq!(row, vec![0.010000001, g[0], g[1], g[2]]);
+    }
+
+    #[test]
+    fn the_only_gyro_topic_is_chosen_and_a_wrong_one_named() {
+        let all = vec![("/imu".to_string(), "sensor_msgs/Imu".to_string()), ("/pose".to_string(), "geometry_msgs/PoseStamped".to_string())];
+        let gyro = vec![all[0].clone()];
+        assert_eq!(choose_topic(None, &gyro, &all, "IMU").unwrap(), "/imu");
+        assert!(choose_topic(Some("/pose"), &gyro, &all, "IMU").unwrap_err().message.contains("is not of type IMU"));
+        assert!(choose_topic(Some("/x"), &gyro, &all, "IMU").unwrap_err().message.contains("no such topic"));
+        let two = vec![all[0].clone(), ("/imu2".to_string(), "sensor_msgs/Imu".to_string())];
+        assert!(choose_topic(None, &two, &all, "IMU").unwrap_err().message.contains("--topic"));
+    }
+}

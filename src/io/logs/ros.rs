@@ -1,0 +1,257 @@
+//! ROS bags: `sensor_msgs/Imu` messages of one topic, from ROS 1 bags (`rosbag` crate) and ROS 2 bags in
+//! MCAP (`mcap` crate) or sqlite3 (`rusqlite`) storage.
+//!
+//! The message layout (sensor_msgs/msg/Imu, std_msgs/msg/Header): header (stamp, frame_id), orientation
+//! (x, y, z, w), its 3 x 3 covariance, angular_velocity (x, y, z) [rad/s], its covariance, then the linear
+//! acceleration. ROS 1 writes it packed, little-endian, with a `seq` before the stamp (uint32 secs, nsecs)
+//! and strings as a uint32 length and bytes (ROS wiki, "roscpp serialization"). ROS 2 writes CDR (OMG
+//! DDS-XTypes 7.4.3.5): a 4-byte encapsulation header (0x00 0x01: little-endian), then each primitive
+//! aligned to its own size from the start of the payload after that header; the stamp is int32 sec,
+//! uint32 nanosec; a string is a uint32 length that counts its closing NUL, then the bytes.
+use super::{choose_topic, LogError, Reading, Readings};
+use std::path::Path;
+
+/// The ROS 1 and ROS 2 names of the message type read.
+const IMU_ROS1: &str = "sensor_msgs/Imu";
+const IMU_ROS2: &str = "sensor_msgs/msg/Imu";
+const FIELDS: [&str; 4] = ["header.stamp", "angular_velocity.x", "angular_velocity.y", "angular_velocity.z"];
+
+fn is_imu(ty: &str) -> bool {
+    ty == IMU_ROS1 || ty == IMU_ROS2
+}
+
+/// A little-endian reader over a message's bytes; `align` is relative to `base` (CDR's origin).
+struct Bytes<'a> {
+    data: &'a [u8],
+    pos: usize,
+    base: usize,
+}
+
+impl<'a> Bytes<'a> {
+    fn take(&mut self, n: usize) -> Result<&'a [u8], String> {
+        let end = self.pos.checked_add(n).filter(|&e| e <= self.data.len()).ok_or_else(|| {
+            format!("the message ends after {} bytes, inside its fields (a truncated or mistyped message)", self.data.len())
+        })?;
+        let s = &self.data[self.pos..end];
+        self.pos = end;
+        Ok(s)
+    }
+    fn align(&mut self, n: usize) {
+        let off = (self.pos - self.base) % n;
+        if off != 0 {
+            self.pos += n - off;
+        }
+    }
+    fn u32(&mut self) -> Result<u32, String> {
+        Ok(u32::from_le_bytes(self.take(4)?.try_into().expect("4 bytes")))
+    }
+    fn f64(&mut self) -> Result<f64, String> {
+        Ok(f64::from_le_bytes(self.take(8)?.try_into().expect("8 bytes")))
+    }
+    fn skip_string(&mut self) -> Result<(), String> {
+        let n = self.u32()? as usize;
+        if n > self.data.len() {
+            return Err(format!("a string length of {n} bytes in a {}-byte message (a mistyped message?)", self.data.len()));
+        }
+        self.take(n).map(|_| ())
+    }
+}
+
+/// (stamp [ns], angular velocity [rad/s]) of a ROS 1 sensor_msgs/Imu.
+pub fn imu_ros1(data: &[u8]) -> Result<(i128, [f64; 3]), String> {
+    let mut b = Bytes { data, pos: 0, base: 0 };
+    let _seq = b.u32()?;
+    let (secs, nsecs) = (b.u32()?, b.u32()?);
+    b.skip_string()?;
+    b.take(8 * (4 + 9))?;
+    let w = [b.f64()?, b.f64()?, b.f64()?];
+    Ok((secs as i128 * 1_000_000_000 + nsecs as i128, w))
+}
+
+/// (stamp [ns], angular velocity [rad/s]) of a ROS 2 sensor_msgs/msg/Imu in CDR.
+pub fn imu_cdr(data: &[u8]) -> Result<(i128, [f64; 3]), String> {
+    match data.get(..2) {
+        Some([0x00, 0x01]) => {}
+        Some([0x00, 0x00]) => return Err("big-endian CDR is not read (the message's encapsulation header is 0x0000)".into()),
+        _ => return Err("not a CDR message (its encapsulation header is not 0x0001)".into()),
+    }
+    let mut b = Bytes { data, pos: 4, base: 4 };
+    let sec = b.u32()? as i32;
+    let nsec = b.u32()?;
+    b.skip_string()?;
+    b.align(8);
+    b.take(8 * (4 + 9))?;
+    let w = [b.f64()?, b.f64()?, b.f64()?];
+    Ok((sec as i128 * 1_000_000_000 + nsec as i128, w))
+}
+
+/// Keeps the readings in the order of their stamps (bags are in record-time order; a stamp that goes
+/// backwards is the CSV reader's to refuse, naming the message).
+fn readings(source: String, decoded: Vec<(i128, [f64; 3])>) -> Readings {
+    Readings { source, fields: FIELDS, readings: decoded.into_iter().map(|(t_ns, gyro)| Reading { t_ns, gyro }).collect() }
+}
+
+/// The index position a ROS 1 bag's header record gives (ROS wiki, "Bags/Format/2.0": the magic line, then
+/// a record of a uint32 header length and `name=value` fields, each a uint32 length and its bytes), checked
+/// against the file's length: a bag cut short (its index never written, or cut off) is refused here, before
+/// the `rosbag` crate, which would index past the end.
+fn ros1_index_pos(bytes: &[u8]) -> Result<u64, LogError> {
+    let cut = || LogError::new("the bag's header record is cut short: a truncated bag");
+    let mut p = 13usize;
+    let hlen = bytes.get(p..p + 4).ok_or_else(cut)?;
+    let hlen = u32::from_le_bytes(hlen.try_into().expect("4 bytes")) as usize;
+    p += 4;
+    let header = bytes.get(p..p.saturating_add(hlen)).ok_or_else(cut)?;
+    let mut q = 0usize;
+    while q + 4 <= header.len() {
+        let n = u32::from_le_bytes(header[q..q + 4].try_into().expect("4 bytes")) as usize;
+        let field = header.get(q + 4..(q + 4).saturating_add(n)).ok_or_else(cut)?;
+        if let Some(v) = field.strip_prefix(b"index_pos=") {
+            let v: [u8; 8] = v.try_into().map_err(|_| LogError::new("the bag header's index_pos is not 8 bytes"))?;
+            let pos = u64::from_le_bytes(v);
+            if pos == 0 {
+                return Err(LogError::new("the bag has no index (recording was not closed?); `rosbag reindex` writes one"));
+            }
+            if pos >= bytes.len() as u64 {
+                return Err(LogError::new(format!(
+                    "the bag's index starts at byte {pos}, but the file has {} bytes: a truncated bag",
+                    bytes.len()
+                )));
+            }
+            return Ok(pos);
+        }
+        q += 4 + n;
+    }
+    Err(LogError::new("the bag header has no index_pos field"))
+}
+
+/// A ROS 1 bag's sensor_msgs/Imu topic.
+pub fn read_ros1(path: &Path, topic: Option<&str>) -> Result<Readings, LogError> {
+    use rosbag::{ChunkRecord, IndexRecord, MessageRecord, RosBag};
+    ros1_index_pos(&std::fs::read(path).map_err(|e| LogError::new(format!("cannot read: {e}")))?)?;
+    let bag = RosBag::new(path).map_err(|e| LogError::new(format!("cannot open the ROS 1 bag: {e}")))?;
+    let mut conns: Vec<(u32, String, String)> = Vec::new();
+    for r in bag.index_records() {
+        if let IndexRecord::Connection(c) =
+            r.map_err(|e| LogError::new(format!("the bag's index is unreadable ({e}): a truncated bag?")))?
+        {
+            conns.push((c.id, c.topic.to_string(), c.tp.to_string()));
+        }
+    }
+    let all: Vec<(String, String)> = conns.iter().map(|(_, t, ty)| (t.clone(), ty.clone())).collect();
+    let mut gyro: Vec<(String, String)> = all.iter().filter(|(_, ty)| is_imu(ty)).cloned().collect();
+    gyro.dedup();
+    let chosen = choose_topic(topic, &gyro, &all, IMU_ROS1)?;
+    let ids: Vec<u32> = conns.iter().filter(|(_, t, _)| *t == chosen).map(|c| c.0).collect();
+    let mut out = Vec::new();
+    for (ci, r) in bag.chunk_records().enumerate() {
+        let r = r.map_err(|e| LogError::new(format!("chunk {}: {e} (a truncated or corrupted bag?)", ci + 1)))?;
+        if let ChunkRecord::Chunk(chunk) = r {
+            for m in chunk.messages() {
+                let m = m.map_err(|e| LogError::new(format!("chunk {}: {e} (a corrupted chunk?)", ci + 1)))?;
+                if let MessageRecord::MessageData(d) = m {
+                    if ids.contains(&d.conn_id) {
+                        out.push(imu_ros1(d.data).map_err(|e| LogError::at(out.len() + 1, e))?);
+                    }
+                }
+            }
+        }
+    }
+    Ok(readings(format!("{} (ROS 1 bag, topic {chosen}, {IMU_ROS1})", path.display()), out))
+}
+
+/// A ROS 2 MCAP file's sensor_msgs/msg/Imu topic (CDR).
+pub fn read_mcap(path: &Path, topic: Option<&str>) -> Result<Readings, LogError> {
+    let bytes = std::fs::read(path).map_err(|e| LogError::new(format!("cannot read: {e}")))?;
+    let mut all: Vec<(String, String)> = Vec::new();
+    let mut out = Vec::new();
+    // two passes over the messages: the first lists the topics (MCAP's summary is optional), the second decodes
+    for m in mcap::MessageStream::new(&bytes).map_err(|e| LogError::new(format!("not a readable MCAP file: {e}")))? {
+        let m = m.map_err(|e| LogError::new(format!("{e} (a truncated or corrupted MCAP file?)")))?;
+        let ty = m.channel.schema.as_ref().map_or(String::new(), |s| s.name.clone());
+        if !all.iter().any(|(t, _)| *t == m.channel.topic) {
+            all.push((m.channel.topic.clone(), ty));
+        }
+    }
+    let gyro: Vec<(String, String)> = all.iter().filter(|(_, ty)| is_imu(ty)).cloned().collect();
+    let name = choose_topic(topic, &gyro, &all, IMU_ROS2)?;
+    for m in mcap::MessageStream::new(&bytes).map_err(|e| LogError::new(format!("not a readable MCAP file: {e}")))? {
+        let m = m.map_err(|e| LogError::new(format!("{e} (a truncated or corrupted MCAP file?)")))?;
+        if m.channel.topic == name {
+            if m.channel.message_encoding != "cdr" {
+                return Err(LogError::new(format!("topic {name}: message encoding '{}', not cdr", m.channel.message_encoding)));
+            }
+            out.push(imu_cdr(&m.data).map_err(|e| LogError::at(out.len() + 1, e))?);
+        }
+    }
+    Ok(readings(format!("{} (ROS 2 bag, MCAP, topic {name}, {IMU_ROS2})", path.display()), out))
+}
+
+/// A ROS 2 sqlite3 bag's sensor_msgs/msg/Imu topic (tables `topics` and `messages`, rosbag2's schema).
+pub fn read_sqlite(path: &Path, topic: Option<&str>) -> Result<Readings, LogError> {
+    use rusqlite::{Connection, OpenFlags};
+    let sql = |e: rusqlite::Error| LogError::new(format!("not a readable ROS 2 sqlite3 bag: {e}"));
+    let db = Connection::open_with_flags(path, OpenFlags::SQLITE_OPEN_READ_ONLY).map_err(sql)?;
+    let mut st = db.prepare("SELECT id, name, type FROM topics").map_err(sql)?;
+    let topics: Vec<(i64, String, String)> =
+        st.query_map([], |r| Ok((r.get(0)?, r.get(1)?, r.get(2)?))).map_err(sql)?.collect::<Result<_, _>>().map_err(sql)?;
+    let all: Vec<(String, String)> = topics.iter().map(|(_, t, ty)| (t.clone(), ty.clone())).collect();
+    let gyro: Vec<(String, String)> = all.iter().filter(|(_, ty)| is_imu(ty)).cloned().collect();
+    let name = choose_topic(topic, &gyro, &all, IMU_ROS2)?;
+    let id = topics.iter().find(|(_, t, _)| *t == name).map(|t| t.0).expect("chosen from the list");
+    let mut st = db.prepare("SELECT data FROM messages WHERE topic_id = ?1 ORDER BY timestamp, id").map_err(sql)?;
+    let mut rows = st.query([id]).map_err(sql)?;
+    let mut out = Vec::new();
+    while let Some(r) = rows.next().map_err(sql)? {
+        let data: Vec<u8> = r.get(0).map_err(sql)?;
+        out.push(imu_cdr(&data).map_err(|e| LogError::at(out.len() + 1, e))?);
+    }
+    Ok(readings(format!("{} (ROS 2 bag, sqlite3, topic {name}, {IMU_ROS2})", path.display()), out))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A ROS 1 Imu laid out by hand from the message definition: seq, stamp, a 4-byte frame id, then the
+    /// orientation block; the rate is read from where the definition puts it.
+    #[test]
+    fn ros1_imu_fields_are_where_the_definition_puts_them() {
+        let mut m = Vec::new();
+        m.extend(7u32.to_le_bytes());
+        m.extend(1_700_000_000u32.to_le_bytes());
+        m.extend(250u32.to_le_bytes());
+        m.extend(4u32.to_le_bytes());
+        m.extend(b"imu0");
+        m.extend([0u8; 8 * 13]);
+        for v in [0.125f64, -2.0, 3.5] {
+            m.extend(v.to_le_bytes());
+        }
+        m.extend([0u8; 8 * 21]);
+        assert_eq!(imu_ros1(&m).unwrap(), (1_700_000_000_000_000_250, [0.125, -2.0, 3.5]));
+        assert!(imu_ros1(&m[..40]).unwrap_err().contains("truncated"));
+    }
+
+    /// CDR: the frame id "imu" (length 4 with its NUL) ends at offset 16 of the payload, already 8-aligned;
+    /// "imu_1" (6) ends at 18, so 6 padding bytes come before the doubles.
+    #[test]
+    fn cdr_imu_aligns_the_doubles() {
+        for frame in ["imu", "imu_1"] {
+            let mut m = vec![0x00, 0x01, 0x00, 0x00];
+            m.extend(5i32.to_le_bytes());
+            m.extend(9u32.to_le_bytes());
+            m.extend((frame.len() as u32 + 1).to_le_bytes());
+            m.extend(frame.as_bytes());
+            m.push(0);
+            while (m.len() - 4) % 8 != 0 {
+                m.push(0xAA);
+            }
+            m.extend([0u8; 8 * 13]);
+            for v in [1.0f64, 2.0, -3.0] {
+                m.extend(v.to_le_bytes());
+            }
+            assert_eq!(imu_cdr(&m).unwrap(), (5_000_000_009, [1.0, 2.0, -3.0]), "{frame}");
+        }
+        assert!(imu_cdr(&[0x00, 0x00, 0, 0]).unwrap_err().contains("big-endian"));
+    }
+}

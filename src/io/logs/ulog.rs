@@ -1,0 +1,197 @@
+//! PX4 ULog flight logs (docs.px4.io, "ULog File Format"): the gyro of `sensor_combined` (`timestamp` [us],
+//! `gyro_rad[3]` [rad/s]) or of a `sensor_gyro` instance (`timestamp`, `x`, `y`, `z`).
+//!
+//! The file: a 16-byte header (the magic "ULog" 0x01 0x12 0x35, a version byte, a uint64 start time), then
+//! messages, each a uint16 size, a uint8 type and that many bytes, all little-endian. The ones read here:
+//! 'F' a format ("name:type field;type field;..."; a type is a primitive, a primitive array `float[3]`, or
+//! another format, packed without alignment, `_padding` fields included), 'A' a subscription (uint8
+//! multi_id, uint16 msg_id, the format's name) and 'D' data (uint16 msg_id, then the format's bytes). The
+//! others (flag bits, info, parameters, logging, sync, dropouts) are skipped by their size. A last message
+//! cut off by the end of the file is dropped, as pyulog does.
+use super::{choose_topic, LogError, Reading, Readings};
+use std::collections::HashMap;
+use std::path::Path;
+
+const MAGIC: &[u8] = b"ULog\x01\x12\x35";
+
+/// The gyro fields a format may hold: (format name, time field, the three rate fields).
+enum GyroLayout {
+    /// `sensor_combined`: `gyro_rad[3]`.
+    Combined { t: usize, g: usize },
+    /// `sensor_gyro`: `x`, `y`, `z`.
+    Separate { t: usize, g: [usize; 3] },
+}
+
+/// Byte size of a primitive type, or None for a nested format.
+fn primitive(ty: &str) -> Option<usize> {
+    Some(match ty {
+        "int8_t" | "uint8_t" | "bool" | "char" => 1,
+        "int16_t" | "uint16_t" => 2,
+        "int32_t" | "uint32_t" | "float" => 4,
+        "int64_t" | "uint64_t" | "double" => 8,
+        _ => return None,
+    })
+}
+
+/// "float[3]" -> ("float", 3); "uint64_t" -> ("uint64_t", 1).
+fn array(ty: &str) -> Result<(&str, usize), String> {
+    match ty.split_once('[') {
+        None => Ok((ty, 1)),
+        Some((base, n)) => {
+            let n = n.strip_suffix(']').and_then(|n| n.parse().ok()).ok_or_else(|| format!("bad array type '{ty}'"))?;
+            Ok((base, n))
+        }
+    }
+}
+
+/// The formats: name -> [(type, field name)].
+type Formats = HashMap<String, Vec<(String, String)>>;
+
+/// The byte size of format `name` (nested formats resolved; `depth` guards a cycle in a corrupt file).
+fn size_of(formats: &Formats, name: &str, depth: usize) -> Result<usize, String> {
+    if depth > 16 {
+        return Err(format!("format '{name}' nests too deep (a cycle?)"));
+    }
+    let fields = formats.get(name).ok_or_else(|| format!("no format '{name}'"))?;
+    let mut size = 0;
+    for (ty, _) in fields {
+        let (base, n) = array(ty)?;
+        let one = match primitive(base) {
+            Some(s) => s,
+            None => size_of(formats, base, depth + 1)?,
+        };
+        size += one * n;
+    }
+    Ok(size)
+}
+
+/// The byte offset of each top-level field of format `name`, by name.
+fn offsets(formats: &Formats, name: &str) -> Result<HashMap<String, (usize, String)>, String> {
+    let mut out = HashMap::new();
+    let mut pos = 0;
+    for (ty, field) in formats.get(name).ok_or_else(|| format!("no format '{name}'"))? {
+        let (base, n) = array(ty)?;
+        let one = match primitive(base) {
+            Some(s) => s,
+            None => size_of(formats, base, 1)?,
+        };
+        out.insert(field.clone(), (pos, ty.clone()));
+        pos += one * n;
+    }
+    Ok(out)
+}
+
+fn gyro_layout(formats: &Formats, name: &str) -> Option<GyroLayout> {
+    let o = offsets(formats, name).ok()?;
+    let field = |f: &str, ty: &str| o.get(f).filter(|(_, t)| t == ty).map(|(p, _)| *p);
+    let t = field("timestamp", "uint64_t")?;
+    if let Some(g) = field("gyro_rad", "float[3]") {
+        return Some(GyroLayout::Combined { t, g });
+    }
+    Some(GyroLayout::Separate { t, g: [field("x", "float")?, field("y", "float")?, field("z", "float")?] })
+}
+
+fn u16_at(b: &[u8], p: usize) -> u16 {
+    u16::from_le_bytes([b[p], b[p + 1]])
+}
+
+/// The gyro readings of a ULog: `topic` ("sensor_combined", "sensor_gyro", "sensor_gyro.1" for its
+/// instance 1), by default `sensor_combined`, else the only gyro topic.
+pub fn read(path: &Path, topic: Option<&str>) -> Result<Readings, LogError> {
+    let b = std::fs::read(path).map_err(|e| LogError::new(format!("cannot read: {e}")))?;
+    if b.len() < 16 || &b[..7] != MAGIC {
+        return Err(LogError::new("not a ULog file (no ULog header)"));
+    }
+    let mut formats: Formats = HashMap::new();
+    // msg_id -> (topic name as shown, format name)
+    let mut subs: HashMap<u16, (String, String)> = HashMap::new();
+    let mut data: Vec<(u16, std::ops::Range<usize>)> = Vec::new();
+    let mut pos = 16;
+    let mut n_msg = 0;
+    while pos + 3 <= b.len() {
+        let size = u16_at(&b, pos) as usize;
+        let ty = b[pos + 2];
+        let body = pos + 3..pos + 3 + size;
+        if body.end > b.len() {
+            break; // the last message, cut off by the end of the log
+        }
+        n_msg += 1;
+        let m = &b[body.clone()];
+        match ty {
+            b'F' => {
+                let text = std::str::from_utf8(m).map_err(|_| LogError::at(n_msg, "a format definition is not text"))?;
+                let (name, fields) = text
+                    .split_once(':')
+                    .ok_or_else(|| LogError::at(n_msg, format!("bad format definition '{}'", crate::io::error::cap(text, 80))))?;
+                let fields = fields
+                    .split(';')
+                    .filter(|f| !f.is_empty())
+                    .map(|f| f.split_once(' ').map(|(t, n)| (t.to_string(), n.to_string())))
+                    .collect::<Option<Vec<_>>>()
+                    .ok_or_else(|| LogError::at(n_msg, format!("bad field in format '{name}'")))?;
+                formats.insert(name.to_string(), fields);
+            }
+            b'A' if size >= 3 => {
+                let multi = m[0];
+                let id = u16_at(m, 1);
+                let name = String::from_utf8_lossy(&m[3..]).to_string();
+                let shown = if multi == 0 { name.clone() } else { format!("{name}.{multi}") };
+                subs.insert(id, (shown, name));
+            }
+            b'D' if size >= 2 => data.push((u16_at(m, 0), body.start + 2..body.end)),
+            _ => {}
+        }
+        pos = body.end;
+    }
+    let mut all: Vec<(String, String)> = subs.values().map(|(shown, f)| (shown.clone(), f.clone())).collect();
+    all.sort();
+    let gyro: Vec<(String, String)> = all.iter().filter(|(_, f)| gyro_layout(&formats, f).is_some()).cloned().collect();
+    let wanted = topic.or_else(|| gyro.iter().any(|(t, _)| t == "sensor_combined").then_some("sensor_combined"));
+    let chosen = choose_topic(wanted, &gyro, &all, "gyro (sensor_combined, sensor_gyro)")?;
+    let (id, fmt) =
+        subs.iter().find(|(_, (shown, _))| *shown == chosen).map(|(id, (_, f))| (*id, f.clone())).expect("chosen from the list");
+    let layout = gyro_layout(&formats, &fmt).expect("a gyro topic");
+    let need = size_of(&formats, &fmt, 0).map_err(LogError::new)?;
+    let f32_at = |m: &[u8], p: usize| f32::from_le_bytes([m[p], m[p + 1], m[p + 2], m[p + 3]]) as f64;
+    let mut out = Vec::new();
+    for (k, (mid, r)) in data.iter().filter(|(mid, _)| *mid == id).enumerate() {
+        let _ = mid;
+        let m = &b[r.clone()];
+        if m.len() < need {
+            return Err(LogError::at(k + 1, format!("a {fmt} message of {} bytes, its format needs {need}", m.len())));
+        }
+        let (t, g) = match &layout {
+            GyroLayout::Combined { t, g } => (*t, [*g, g + 4, g + 8]),
+            GyroLayout::Separate { t, g } => (*t, *g),
+        };
+        let t_us = u64::from_le_bytes(m[t..t + 8].try_into().expect("8 bytes"));
+        out.push(Reading { t_ns: t_us as i128 * 1000, gyro: [f32_at(m, g[0]), f32_at(m, g[1]), f32_at(m, g[2])] });
+    }
+    let fields: [&'static str; 4] = match layout {
+        GyroLayout::Combined { .. } => ["timestamp", "gyro_rad[0]", "gyro_rad[1]", "gyro_rad[2]"],
+        GyroLayout::Separate { .. } => ["timestamp", "x", "y", "z"],
+    };
+    Ok(Readings { source: format!("{} (PX4 ULog, topic {chosen})", path.display()), fields, readings: out })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Sizes and offsets of nested formats, padding included, as the specification's example lays them out.
+    #[test]
+    fn nested_formats_are_sized_and_offsets_found() {
+        let mut f: Formats = HashMap::new();
+        f.insert("inner".into(), vec![("float[2]".into(), "v".into()), ("uint8_t[3]".into(), "_padding0".into())]);
+        f.insert(
+            "outer".into(),
+            vec![("uint64_t".into(), "timestamp".into()), ("inner[2]".into(), "pair".into()), ("float[3]".into(), "gyro_rad".into())],
+        );
+        assert_eq!(size_of(&f, "inner", 0).unwrap(), 11);
+        assert_eq!(size_of(&f, "outer", 0).unwrap(), 8 + 22 + 12);
+        assert_eq!(offsets(&f, "outer").unwrap()["gyro_rad"].0, 30);
+        assert!(matches!(gyro_layout(&f, "outer"), Some(GyroLayout::Combined { t: 0, g: 30 })));
+        f.insert("loop".into(), vec![("loop".into(), "x".into())]);
+        assert!(size_of(&f, "loop", 0).unwrap_err().contains("cycle"));
+    }
+}
