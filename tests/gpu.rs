@@ -282,3 +282,22 @@ fn attitude_search_on_the_gpu_matches_the_cpu() {
     }
     assert!((c.map[0] - 0.004).abs() < 5e-4 && (g.map[0] - 0.004).abs() < 5e-4, "offsets {} {}", c.map[0], g.map[0]);
 }
+
+/// `--backend auto` never picks a software adapter: with only llvmpipe (or another CPU adapter) present,
+/// every bank kind runs on the CPU and says so once (docs/backends.md, "auto").
+#[test]
+fn auto_never_picks_a_software_adapter() {
+    let Some(ctx) = support::gpu_or_skip("auto_never_picks_a_software_adapter") else { return };
+    if !ctx.is_software() {
+        return support::skipped("auto_never_picks_a_software_adapter", &format!("{} is a hardware adapter", ctx.describe()));
+    }
+    let d = support::tmpdir("auto-software");
+    let o = std::process::Command::new(env!("CARGO_BIN_EXE_mmae")).args(["demo", "--out", d.join("a").to_str().unwrap()]).output().unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(o.status.success(), "{err}");
+    let lines: Vec<&str> = err.lines().filter(|l| l.starts_with("backend auto:")).collect();
+    assert_eq!(lines.len(), 1, "{err}");
+    assert!(lines[0].contains("only a software adapter") && lines[0].contains("using the CPU"), "{err}");
+    let s: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(d.join("a/summary.json")).unwrap()).unwrap();
+    assert!(s["identification"]["engine"].as_str().unwrap().starts_with("cpu"), "{}", s["identification"]["engine"]);
+}

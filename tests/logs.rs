@@ -147,3 +147,84 @@ fn bad_logs_are_refused_naming_what_is_wrong() {
     assert_eq!(code, 2, "{err}");
     assert!(err.contains("--topic"), "{err}");
 }
+
+/// Python that writes test bags with the rosbags library: ROS 1 with bz2 and with lz4 chunks, and a ROS 2
+/// MCAP bag, each with two Imu topics of different readings and a topic of another type; it prints each
+/// topic's readings as `topic,t_ns,x,y,z` lines.
+const MAKE_BAGS: &str = r#"
+import sys, pathlib, numpy as np
+from rosbags.rosbag1 import Writer as W1
+from rosbags.rosbag2 import Writer as W2, StoragePlugin
+from rosbags.typesys import Stores, get_typestore
+out = pathlib.Path(sys.argv[1])
+rng = np.random.default_rng(5)
+def imu(ts, i, ns, w, ros1):
+    T = ts.types
+    h = T["std_msgs/msg/Header"](**({"seq": i} if ros1 else {}), stamp=T["builtin_interfaces/msg/Time"](sec=ns // 10**9, nanosec=ns % 10**9), frame_id="imu_%d" % i)
+    V, Q, z = T["geometry_msgs/msg/Vector3"], T["geometry_msgs/msg/Quaternion"], np.zeros(9)
+    return T["sensor_msgs/msg/Imu"](header=h, orientation=Q(x=0.0, y=0.0, z=0.0, w=1.0), orientation_covariance=z,
+        angular_velocity=V(x=w[0], y=w[1], z=w[2]), angular_velocity_covariance=z, linear_acceleration=V(x=0.0, y=0.0, z=9.81), linear_acceleration_covariance=z)
+readings = {t: [(1_700_000_000_000_000_000 + k * 5_000_000 + j, rng.normal(0, 0.01, 3)) for k in range(400)] for j, t in enumerate(["/imu0", "/imu1"])}
+def fill(w, ts, ros1, ser):
+    cs = {t: w.add_connection(t, "sensor_msgs/msg/Imu", typestore=ts) for t in readings}
+    st = w.add_connection("/status", "std_msgs/msg/String", typestore=ts)
+    for k in range(400):
+        for t, c in cs.items():
+            ns, g = readings[t][k]
+            w.write(c, ns, ser(imu(ts, k, ns, g, ros1), "sensor_msgs/msg/Imu"))
+        w.write(st, readings["/imu0"][k][0], ser(ts.types["std_msgs/msg/String"](data="ok"), "std_msgs/msg/String"))
+ts1 = get_typestore(Stores.ROS1_NOETIC)
+for name, fmt in (("bz2", W1.CompressionFormat.BZ2), ("lz4", W1.CompressionFormat.LZ4)):
+    w = W1(out / ("two_%s.bag" % name))
+    w.set_compression(fmt)
+    with w:
+        fill(w, ts1, True, ts1.serialize_ros1)
+ts2 = get_typestore(Stores.ROS2_HUMBLE)
+with W2(out / "two_mcap", version=8, storage_plugin=StoragePlugin.MCAP) as w:
+    fill(w, ts2, False, ts2.serialize_cdr)
+for t, rs in readings.items():
+    for ns, g in rs:
+        print("%s,%d,%r,%r,%r" % (t, ns, float(g[0]), float(g[1]), float(g[2])))
+"#;
+
+/// Bags made by rosbags with compressed chunks and several topics: without --topic the choice is refused
+/// naming both Imu topics; with it each topic's readings come back exactly as written.
+#[test]
+fn compressed_bags_with_several_topics() {
+    let venv = std::path::PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("target/peers-venv");
+    if let Err(e) = mmae::pipeline::peers::ensure_venv(&venv) {
+        return support::skipped("compressed_bags_with_several_topics", &format!("no peers' venv: {e}"));
+    }
+    let d = support::tmpdir("logs-made");
+    let o = std::process::Command::new(mmae::pipeline::peers::venv_python(&venv))
+        .args(["-c", MAKE_BAGS, d.to_str().unwrap()])
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "rosbags: {}", String::from_utf8_lossy(&o.stderr));
+    let written = String::from_utf8_lossy(&o.stdout).to_string();
+    for bag in ["two_bz2.bag", "two_lz4.bag", "two_mcap"] {
+        let p = d.join(bag);
+        let (code, err) = convert(&p, &d.join("x.csv"), &[]);
+        assert_eq!(code, 2, "{bag}: {err}");
+        assert!(err.contains("several topics") && err.contains("/imu0") && err.contains("/imu1"), "{bag}: {err}");
+        for topic in ["/imu0", "/imu1"] {
+            let out = d.join(format!("{}{}.csv", bag, topic.replace('/', "_")));
+            let (code, err) = convert(&p, &out, &["--topic", topic]);
+            assert_eq!(code, 0, "{bag} {topic}: {err}");
+            let got = rows(&std::fs::read_to_string(&out).unwrap());
+            let want: Vec<[f64; 4]> = written
+                .lines()
+                .filter(|l| l.starts_with(&format!("{topic},")))
+                .map(|l| {
+                    let v: Vec<&str> = l.split(',').collect();
+                    [v[1].parse::<i128>().unwrap() as f64, v[2].parse().unwrap(), v[3].parse().unwrap(), v[4].parse().unwrap()]
+                })
+                .collect();
+            assert_eq!(got.len(), want.len(), "{bag} {topic}");
+            for (k, (g, w)) in got.iter().zip(&want).enumerate() {
+                assert_eq!(&g[1..], &w[1..], "{bag} {topic}: reading {k}");
+                assert!((g[0] - k as f64 * 5e-3).abs() < 1e-12, "{bag} {topic}: time {k} {}", g[0]);
+            }
+        }
+    }
+}

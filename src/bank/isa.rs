@@ -32,6 +32,15 @@ impl Isa {
         }
     }
 
+    /// `self` where the CPU runs it, else the error a caller that forces it reports.
+    pub fn require(self) -> Result<Isa, String> {
+        if self.available() {
+            Ok(self)
+        } else {
+            Err(format!("this CPU cannot run the {self:?} tiles"))
+        }
+    }
+
     /// Every instruction set this CPU runs, fastest first ([`Isa::Portable`] always): the tests run each
     /// against the reference engines.
     pub fn all_available() -> Vec<Isa> {

@@ -236,6 +236,14 @@ pub struct InputArgs {
     /// Sample interval [s] for files without t_s (with t_s: checked against the file's median interval).
     #[arg(long)]
     pub dt: Option<f64>,
+    /// Sample rate [Hz], the same as --dt 1/HZ.
+    #[arg(long)]
+    pub rate_hz: Option<f64>,
+    /// The time and gyro columns of a header the reader does not know: T,X,Y,Z (or X,Y,Z with no time
+    /// column, then --dt or --rate-hz), in --time-unit and --units. EuRoC / ASL headers (`#timestamp
+    /// [ns],w_RS_S_x [rad s^-1],...`) are recognised without it.
+    #[arg(long)]
+    pub columns: Option<String>,
     /// The longest interval between readings, in median intervals, before it is an error (a gap); a larger
     /// value accepts a log's dropouts, across which the readings are then treated as consecutive.
     #[arg(long, default_value_t = 2.5)]

@@ -74,6 +74,9 @@ pub struct ReadOptions {
     pub full_scale_rad_s: f64,
     /// The gyro topic of a bag or flight log ([`crate::io::logs`]; by default its only gyro topic).
     pub topic: Option<String>,
+    /// The names of the time and x, y, z gyro columns (`--columns`), for a header the reader does not know;
+    /// `None` for the time: no time column (then [`ReadOptions::dt`]). Units: `units` and `time_unit`.
+    pub columns: Option<(Option<String>, [String; 3])>,
 }
 
 impl Default for ReadOptions {
@@ -86,6 +89,7 @@ impl Default for ReadOptions {
             max_gap_factor: 2.5,
             full_scale_rad_s: DEFAULT_FULL_SCALE_DEG_S.to_radians(),
             topic: None,
+            columns: None,
         }
     }
 }
@@ -227,6 +231,8 @@ fn read_from_into(
     let mut lines = reader.lines().enumerate();
     let (header_line, header) = loop {
         match lines.next() {
+            // EuRoC / ASL (and Kalibr's imu0.csv) put the header in a comment: "#timestamp [ns],w_RS_S_x [rad s^-1],..."
+            Some((i, Ok(h))) if h.trim_start_matches('\u{feff}').starts_with("#timestamp") && h.contains(',') => break (i + 1, h),
             Some((_, Ok(h))) if skipped(&h) => continue,
             Some((i, Ok(h))) => break (i + 1, h),
             Some((i, Err(e))) if e.kind() == std::io::ErrorKind::InvalidData => return Err(err(
@@ -293,6 +299,8 @@ type FieldError = (Option<String>, String);
 /// Where each quantity stands in a file's rows, and the gyro's scale to rad/s per axis.
 struct Layout {
     time: Option<usize>,
+    /// Seconds per unit of the time column.
+    time_scale: f64,
     gyro: [usize; 3],
     scale: [f64; 3],
     truth: Option<[usize; 4]>,
@@ -323,6 +331,9 @@ impl Layout {
                 let names: Vec<String> = given.iter().map(|(i, c)| format!("'{c}' (field {})", i + 1)).collect();
                 return Err((Some(given[0].1.clone()), format!("{} all give the {axis} gyro reading; keep one", names.join(" and "))));
             }
+        }
+        if let Some(l) = Self::named(cols, opt)? {
+            return Ok(l);
         }
         let time = find("t_s");
         if time.is_none() && opt.dt.is_none() {
@@ -365,6 +376,7 @@ impl Layout {
         };
         Ok(Layout {
             time,
+            time_scale: opt.time_unit.seconds(),
             gyro,
             scale,
             truth: quad(["qw", "qx", "qy", "qz"], "truth quaternion")?,
@@ -373,6 +385,46 @@ impl Layout {
             meas: quad(["mq_w", "mq_x", "mq_y", "mq_z"], "measured attitude")?,
             meas_ok: find("mq_ok"),
         })
+    }
+}
+
+impl Layout {
+    /// The layout of a header named by `--columns`, or of a EuRoC / ASL header (`#timestamp [ns]`,
+    /// `w_RS_S_x [rad s^-1]`, ...: ns and rad/s, as the EuRoC MAV dataset's imu0/data.csv); `None` for
+    /// the tool's own header.
+    fn named(cols: &[String], opt: &ReadOptions) -> Result<Option<Layout>, FieldError> {
+        let find = |n: &str| cols.iter().position(|c| c == n);
+        let fields = || cap(&cols.join(", "), 200);
+        let deg = if opt.units == RateUnits::DegPerS { std::f64::consts::PI / 180.0 } else { 1.0 };
+        let (time, time_scale, names, scale) = if let Some((t, g)) = &opt.columns {
+            let time =
+                match t {
+                    Some(t) => Some(find(t).ok_or_else(|| {
+                        (Some("--columns".to_string()), format!("no column '{}'; header fields: {}", cap(t, 80), fields()))
+                    })?),
+                    None => None,
+                };
+            (time, opt.time_unit.seconds(), g.clone(), deg)
+        } else if let Some(t) = find("#timestamp [ns]").or_else(|| find("timestamp [ns]")) {
+            if opt.time_unit != TimeUnit::S || opt.units != RateUnits::RadPerS {
+                return Err((
+                    Some("--time-unit".into()),
+                    "a EuRoC / ASL header states its units (ns, rad/s): drop --time-unit and --units".into(),
+                ));
+            }
+            (Some(t), 1e-9, ["w_RS_S_x [rad s^-1]", "w_RS_S_y [rad s^-1]", "w_RS_S_z [rad s^-1]"].map(String::from), 1.0)
+        } else {
+            return Ok(None);
+        };
+        if time.is_none() && opt.dt.is_none() {
+            return Err((Some("--columns".into()), "no time column named: give the sample interval with --dt or --rate-hz".into()));
+        }
+        let mut gyro = [0usize; 3];
+        for (a, n) in names.iter().enumerate() {
+            gyro[a] =
+                find(n).ok_or_else(|| (Some(n.clone()), format!("missing gyro column '{}'; header fields: {}", cap(n, 80), fields())))?;
+        }
+        Ok(Some(Layout { time, time_scale, gyro, scale: [scale; 3], truth: None, truth_ok: None, moving: None, meas: None, meas_ok: None }))
     }
 }
 
@@ -411,7 +463,7 @@ impl Rows {
             }
         };
         let t = match l.time {
-            Some(c) => finite(c)? * opt.time_unit.seconds(),
+            Some(c) => finite(c)? * l.time_scale,
             None => self.rec.t.len() as f64 * opt.dt.unwrap_or(1.0),
         };
         if let Some(&prev) = self.rec.t.last() {
@@ -555,6 +607,43 @@ mod tests {
 
     fn read(text: &str) -> Result<Recording, InputError> {
         read_from(Box::new(std::io::Cursor::new(text.to_string())), "x.csv", &ReadOptions::default())
+    }
+
+    /// A EuRoC MAV imu0/data.csv (its header a comment line; ns and rad/s), two rows as the dataset has them.
+    #[test]
+    fn reads_a_euroc_header() {
+        let text = "#timestamp [ns],w_RS_S_x [rad s^-1],w_RS_S_y [rad s^-1],w_RS_S_z [rad s^-1],a_RS_S_x [m s^-2],a_RS_S_y [m s^-2],a_RS_S_z [m s^-2]\n\
+            1403636579758555392,-0.099134701513277898,0.14032447186034408,0.029321531433504733,8.1476917083333333,-0.37592158333333331,-2.4026292499999999\n\
+            1403636579763555584,-0.099134701513277898,0.13264502315566119,0.026527379443078447,8.033280791666666,-0.40861041666666664,-2.4026292499999999\n\
+            1403636579768555520,-0.098436574439167391,0.12426711876335524,0.02513103599703326,7.8855751250000002,-0.42495483333333334,-2.2037040833333332\n";
+        let r = read(text).unwrap();
+        assert_eq!(r.gyro[1], [-0.099134701513277898, 0.13264502315566119, 0.026527379443078447]);
+        // ns stamps near 1.4e18 are read as f64 (256 ns steps there): the interval to within 1 us
+        assert!((r.t[1] - r.t[0] - 5.000192e-3).abs() < 1e-6, "{}", r.t[1] - r.t[0]);
+        let bad = ReadOptions { time_unit: TimeUnit::Ms, ..Default::default() };
+        let e = read_from(Box::new(std::io::Cursor::new(text.to_string())), "x.csv", &bad).unwrap_err();
+        assert!(e.to_string().contains("EuRoC"), "{e}");
+    }
+
+    /// `--columns` names the time and gyro columns of another header, in --time-unit and --units.
+    #[test]
+    fn columns_name_an_unknown_header() {
+        let text = "time,wx,wy,wz,temp\n0,1,2,3,25\n10,4,5,6,25\n20,7,8,9,25\n";
+        let opt = ReadOptions {
+            columns: Some((Some("time".into()), ["wx".into(), "wy".into(), "wz".into()])),
+            time_unit: TimeUnit::Ms,
+            units: RateUnits::DegPerS,
+            ..Default::default()
+        };
+        let r = read_from(Box::new(std::io::Cursor::new(text.to_string())), "x.csv", &opt).unwrap();
+        assert!((r.dt() - 0.01).abs() < 1e-15);
+        assert!((r.gyro[2][2] - 9f64.to_radians()).abs() < 1e-15);
+        let missing = ReadOptions { columns: Some((Some("time".into()), ["wx".into(), "wy".into(), "w_z".into()])), ..opt.clone() };
+        let e = read_from(Box::new(std::io::Cursor::new(text.to_string())), "x.csv", &missing).unwrap_err();
+        assert!(e.to_string().contains("'w_z'") && e.to_string().contains("header fields: time, wx"), "{e}");
+        let no_time = ReadOptions { columns: Some((None, ["wx".into(), "wy".into(), "wz".into()])), dt: Some(0.005), ..opt };
+        let r = read_from(Box::new(std::io::Cursor::new(text.to_string())), "x.csv", &no_time).unwrap();
+        assert!((r.dt() - 0.005).abs() < 1e-15);
     }
 
     #[test]

@@ -52,6 +52,13 @@ pub(super) fn check_input_args(i: &InputArgs) -> Result<()> {
     if let Some(dt) = i.dt {
         positive("--dt", dt)?;
     }
+    if let Some(hz) = i.rate_hz {
+        positive("--rate-hz", hz)?;
+        if i.dt.is_some() {
+            return Err(usage("--rate-hz", "gives the sample interval as --dt does: give one of them").into());
+        }
+    }
+    columns(i)?;
     positive("--full-scale", i.full_scale)?;
     if !(i.max_gap >= 1.5) {
         return Err(usage("--max-gap", format!("{} must be at least 1.5 median intervals", i.max_gap)).into());
@@ -128,6 +135,26 @@ pub struct OffsetUsed {
 }
 
 /// The reader's options from the input arguments (the given gyro offset; `auto` reads with 0).
+/// `--columns T,X,Y,Z` (or `X,Y,Z`): the time column's name (if any) and the gyro columns'.
+fn columns(i: &InputArgs) -> Result<Option<(Option<String>, [String; 3])>> {
+    let Some(s) = &i.columns else { return Ok(None) };
+    let v: Vec<String> = s.split(',').map(|x| x.trim().to_string()).collect();
+    if v.iter().any(String::is_empty) {
+        return Err(usage("--columns", format!("'{s}' has an empty name")).into());
+    }
+    let (t, g) = match v.as_slice() {
+        [t, x, y, z] => (Some(t.clone()), [x.clone(), y.clone(), z.clone()]),
+        [x, y, z] => (None, [x.clone(), y.clone(), z.clone()]),
+        _ => return Err(usage("--columns", format!("'{s}': give T,X,Y,Z (time and gyro columns) or X,Y,Z")).into()),
+    };
+    let mut all: Vec<&String> = g.iter().chain(t.as_ref()).collect();
+    all.sort();
+    if all.windows(2).any(|w| w[0] == w[1]) {
+        return Err(usage("--columns", format!("'{s}' names a column twice")).into());
+    }
+    Ok(Some((t, g)))
+}
+
 pub(super) fn read_options(i: &InputArgs) -> ReadOptions {
     let given = match i.gyro_offset {
         GyroOffset::Seconds(s) => s,
@@ -135,12 +162,13 @@ pub(super) fn read_options(i: &InputArgs) -> ReadOptions {
     };
     ReadOptions {
         units: i.units,
-        dt: i.dt,
+        dt: i.dt.or(i.rate_hz.map(|hz| 1.0 / hz)),
         time_unit: i.time_unit,
         gyro_offset_s: given,
         full_scale_rad_s: i.full_scale.to_radians(),
         topic: i.topic.clone(),
         max_gap_factor: i.max_gap,
+        columns: columns(i).ok().flatten(),
     }
 }
 

@@ -18,7 +18,7 @@ pub fn venv_python(venv: &Path) -> PathBuf {
 
 /// The peers' Python packages (PyPI name, import name): the banks' (numpy, scipy, filterpy) and the
 /// independent checks' (allantools, statsmodels with pandas, pyyaml; scripts/peer_checks.py; pyulog, the
-/// PX4 log reader tests/logs.rs compares with).
+/// PX4 log reader, and rosbags, the bag writer, that tests/logs.rs compares with).
 pub const PACKAGES: &[(&str, &str)] = &[
     ("numpy", "numpy"),
     ("scipy", "scipy"),
@@ -28,6 +28,7 @@ pub const PACKAGES: &[(&str, &str)] = &[
     ("pandas", "pandas"),
     ("pyyaml", "yaml"),
     ("pyulog", "pyulog"),
+    ("rosbags", "rosbags"),
 ];
 
 /// Makes sure `venv` has [`PACKAGES`]; creates and fills it if not (printing what it does).

@@ -401,10 +401,7 @@ impl FastEngine {
     /// Runs the tiles with `isa` instead of the fastest this CPU has (the tests run every one the CPU can
     /// against the reference); an instruction set the CPU lacks is refused.
     pub fn with_isa(mut self, isa: Isa) -> Result<Self, String> {
-        if !isa.available() {
-            return Err(format!("this CPU cannot run the {isa:?} tiles"));
-        }
-        self.isa = isa;
+        self.isa = isa.require()?;
         Ok(self)
     }
 

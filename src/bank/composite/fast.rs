@@ -640,9 +640,7 @@ pub fn log_likelihoods_with(
     first_stop: usize,
     on_tile: &(dyn Fn(usize) + Sync),
 ) -> Result<(Vec<f64>, Rounds), String> {
-    if !isa.available() {
-        return Err(format!("this CPU cannot run the {isa:?} tiles"));
-    }
+    let isa = isa.require()?;
     let n = hyps.first().map_or(0, |s| s.n);
     let rot = hyps.iter().any(|s| s.rot != 0.0);
     Ok(match (n, rot) {

@@ -424,6 +424,10 @@ impl Stationarity {
     }
 }
 
+/// The widest posterior sd of a segment's ln theta the piecewise check draws from (a factor e^3 = 20 at one
+/// sigma); a wider one is a parameter the segment does not identify ([`piecewise_check`]).
+pub const MAX_DRAW_LN_SD: f64 = 3.0;
+
 /// [`Stationarity::allan_check`] of `model` with one ML fit per segment (`fits`, in order).
 pub fn piecewise_check(model: &Model, fits: &[MlFit], data: &AllanAxis, n: usize, dt: f64) -> AllanCheck {
     use rand_distr::{Distribution, StandardNormal};
@@ -434,7 +438,17 @@ pub fn piecewise_check(model: &Model, fits: &[MlFit], data: &AllanAxis, n: usize
         .iter()
         .enumerate()
         .map(|(k, f)| {
-            let chol = f.ln_cov.as_ref().and_then(|c| nalgebra::DMatrix::from_fn(dim, dim, |i, j| c[i][j]).cholesky()).map(|c| c.l());
+            // a covariance that leaves some ln theta wider than MAX_DRAW_LN_SD is no Gaussian posterior (the
+            // parameter is not identified on the segment, the Hessian near singular): its draws would be the
+            // prior's bounds, set by rounding in the Hessian. Such a segment gives its ML point, as one whose
+            // Hessian failed.
+            let usable = |c: &&Vec<Vec<f64>>| (0..dim).all(|d| c[d][d].is_finite() && c[d][d].sqrt() <= MAX_DRAW_LN_SD);
+            let chol = f
+                .ln_cov
+                .as_ref()
+                .filter(usable)
+                .and_then(|c| nalgebra::DMatrix::from_fn(dim, dim, |i, j| c[i][j]).cholesky())
+                .map(|c| c.l());
             let mut g = crate::model::simulate::rng(PIECEWISE_SEED, k as u64);
             (0..PIECEWISE_DRAWS)
                 .map(|_| {
