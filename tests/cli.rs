@@ -269,3 +269,44 @@ fn a_posterior_at_the_grid_edge_is_said() {
     let err = String::from_utf8_lossy(&o.stderr);
     assert!(o.status.success() && !err.contains("of its grid") && !err.contains("in one grid cell"), "{err}");
 }
+
+/// A record with neither truth nor a `moving` column that turns now and then: `identify` finds its rest
+/// phases from the readings, says so, and identifies the white noise from them (R = (5e-3)^2 within 5 %,
+/// about 7 of its posterior sigmas over 4.4e4 rest readings); with too little rest it refuses, saying how much.
+#[test]
+fn rest_phases_are_found_in_a_moving_record() {
+    use rand::SeedableRng;
+    use rand_distr::{Distribution, Normal};
+    let d = support::tmpdir("rest");
+    let write = |name: &str, turning: &dyn Fn(f64) -> bool| {
+        let mut g = rand_chacha::ChaCha8Rng::seed_from_u64(8);
+        let noise = Normal::new(0.0, 5e-3).unwrap();
+        let mut s = String::from("t_s,gx_rad_s,gy_rad_s,gz_rad_s\n");
+        for k in 0..60_000 {
+            let t = k as f64 * 0.01;
+            let turn = if turning(t) { 0.3 * (0.2 * t).sin().signum() } else { 0.0 };
+            s += &format!("{t},{},{},{}\n", 1e-3 + noise.sample(&mut g), noise.sample(&mut g), turn + noise.sample(&mut g));
+        }
+        let p = d.join(name);
+        std::fs::write(&p, s).unwrap();
+        p
+    };
+    let f = write("turns.csv", &|t| (100.0..200.0).contains(&t) || (400.0..450.0).contains(&t));
+    let o = Command::new(env!("CARGO_BIN_EXE_mmae"))
+        .args(["identify", f.to_str().unwrap(), "--json", "--quiet", "--backend", "cpu"])
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(o.status.success(), "{err}");
+    assert!(err.contains("rest phases:"), "{err}");
+    let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    assert_eq!(v["data"]["w_ref"], "rest");
+    let rest = &v["data"]["rest_phases_found"];
+    assert_eq!(rest["intervals_s"].as_array().unwrap().len(), 3, "{rest}");
+    let r = v["identification"]["r_hat"].as_f64().unwrap();
+    assert!((r / 2.5e-5 - 1.0).abs() < 0.05, "R {r}");
+    let f = write("busy.csv", &|t| t >= 15.0);
+    let (code, err, _) = support::mmae_env(&["identify", f.to_str().unwrap(), "--quiet"], &[]);
+    assert_eq!(code, 2, "{err}");
+    assert!(err.contains("s of rest") && err.contains("needs 2000 readings"), "{err}");
+}

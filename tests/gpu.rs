@@ -301,3 +301,23 @@ fn auto_never_picks_a_software_adapter() {
     let s: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(d.join("a/summary.json")).unwrap()).unwrap();
     assert!(s["identification"]["engine"].as_str().unwrap().starts_with("cpu"), "{}", s["identification"]["engine"]);
 }
+
+/// A block the GPU does not finish within the poll timeout, and a device lost under the engine, are errors
+/// that say so (exit 1 through the CLI), never a hang or a panic.
+#[test]
+fn poll_timeout_and_device_loss_are_errors() {
+    let Some(ctx) = support::gpu_or_skip("poll_timeout_and_device_loss_are_errors") else { return };
+    let grid = Grid::log_spaced(64, 64, (1e-10, 1e-6), (3e-5, 3e-4)).unwrap();
+    let s = support::bias_channel(11, 20_000, 1e-8, 1e-4, 0);
+    let cfg = BankConfig { p0: 1e-2, floor: 0.0, block_len: 10_000, ..Default::default() };
+    let opts = GpuOptions { poll_timeout: std::time::Duration::from_nanos(1), ..Default::default() };
+    let mut bank = Bank::with_engine(grid.clone(), cfg, Box::new(GpuEngine::with_context(ctx, &grid, &cfg, opts).unwrap())).unwrap();
+    let e = bank.process(&s, |_, _| {}).unwrap_err().to_string();
+    assert!(e.contains("poll timeout"), "{e}");
+    let Some(ctx) = support::gpu_or_skip("poll_timeout_and_device_loss_are_errors") else { return };
+    let engine = GpuEngine::with_context(ctx.clone(), &grid, &cfg, GpuOptions::default()).unwrap();
+    let mut bank = Bank::with_engine(grid.clone(), cfg, Box::new(engine)).unwrap();
+    ctx.device.destroy();
+    let e = bank.process(&s, |_, _| {}).unwrap_err().to_string();
+    assert!(e.contains("lost") || e.contains("invalid") || e.contains("destroyed"), "{e}");
+}

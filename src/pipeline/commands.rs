@@ -125,15 +125,6 @@ fn check_usable(rec: &Recording, used: usize, w: WRef, ranges: &[(f64, f64); 3],
     Ok(())
 }
 
-/// What the record's gyro offset is and where it came from.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct OffsetUsed {
-    pub offset_s: f64,
-    /// "given", "estimated" or "none (no truth)" / "none (no motion)".
-    pub how: &'static str,
-    pub estimate: Option<super::offset::OffsetEstimate>,
-}
-
 /// The reader's options from the input arguments (the given gyro offset; `auto` reads with 0).
 /// `--columns T,X,Y,Z` (or `X,Y,Z`): the time column's name (if any) and the gyro columns'.
 fn columns(i: &InputArgs) -> Result<Option<(Option<String>, [String; 3])>> {
@@ -172,15 +163,16 @@ pub(super) fn read_options(i: &InputArgs) -> ReadOptions {
     }
 }
 
-fn load(i: &InputArgs) -> Result<(Recording, WRef, Vec<Sample>, OffsetUsed)> {
+/// Reads the input, places the truth on the gyro's clock (`--gyro-offset`), and builds the bias channel: the
+/// reference `--w-ref`, else the record's default; a record with neither truth nor a `moving` column whose
+/// readings show motion gets its rest phases found from the readings ([`super::rest`]), returned beside it.
+fn load(i: &InputArgs) -> Result<(Recording, WRef, Vec<Sample>, Option<super::rest::RestPhases>)> {
     let opt = read_options(i);
-    let given = opt.gyro_offset_s;
     let path = i.file.display().to_string();
     let mut rec = read_recording(&path, &opt)?;
-    let mut used = OffsetUsed { offset_s: given, how: "given", estimate: None };
     if i.gyro_offset == GyroOffset::Auto {
-        used = match super::offset::from_truth(&rec) {
-            None => OffsetUsed { offset_s: 0.0, how: "none (no truth attitude)", estimate: None },
+        match super::offset::from_truth(&rec) {
+            None => {}
             Some(e) if e.correlation >= super::offset::MIN_CORRELATION && e.offset_s.abs() < super::offset::MAX_OFFSET_S => {
                 rec.shift_truth(e.offset_s);
                 eprintln!(
@@ -188,22 +180,30 @@ fn load(i: &InputArgs) -> Result<(Recording, WRef, Vec<Sample>, OffsetUsed)> {
                     e.offset_s * 1e3,
                     e.correlation
                 );
-                OffsetUsed { offset_s: e.offset_s, how: "estimated", estimate: Some(e) }
             }
-            Some(e) => {
-                eprintln!(
-                    "warning: gyro offset not estimated (correlation {:.3} of the gyro with the truth's rate at {:.1} ms: too little motion); using 0",
-                    e.correlation,
-                    e.offset_s * 1e3
-                );
-                OffsetUsed { offset_s: 0.0, how: "none (too little motion to estimate)", estimate: Some(e) }
-            }
-        };
+            Some(e) => eprintln!(
+                "warning: gyro offset not estimated (correlation {:.3} of the gyro with the truth's rate at {:.1} ms: too little motion); using 0",
+                e.correlation,
+                e.offset_s * 1e3
+            ),
+        }
     }
-    let w = i.w_ref.unwrap_or_else(|| WRef::default_for(&rec));
+    let mut w = i.w_ref.unwrap_or_else(|| WRef::default_for(&rec));
+    let mut rest = None;
+    if i.w_ref.is_none() && w == WRef::Zero {
+        match super::rest::detect(&rec).map_err(|m| PipelineError::Data { file: rec.source.clone(), message: m })? {
+            super::rest::Found::Static => {}
+            super::rest::Found::Phases(p) => {
+                eprintln!("rest phases: {} (--w-ref zero takes the whole record as static)", p.words());
+                rec.moving = Some(p.moving.clone());
+                w = WRef::Rest;
+                rest = Some(p);
+            }
+        }
+    }
     let samples = bias_channel(&rec, w)?;
     check_channel(&rec, &samples, w)?;
-    Ok((rec, w, samples, used))
+    Ok((rec, w, samples, rest))
 }
 
 /// Identifies (Q, R) from `samples` with a bank of measurement dimension `axes` (3 pooled; 1 for one

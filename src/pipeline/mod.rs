@@ -16,6 +16,7 @@ pub mod offset;
 pub mod peers;
 pub mod progress;
 pub mod report;
+pub mod rest;
 pub mod warnings;
 pub mod wref;
 

@@ -20,7 +20,10 @@ pub fn allan(a: AllanArgs) -> Result<()> {
             return Ok(done);
         }
     }
-    let (rec, w, samples, _offset) = load(&a.input)?;
+    let (rec, w, samples, rest) = load(&a.input)?;
+    if let Some(r) = &rest {
+        eprintln!("allan: the Allan deviation is of the longest rest phase ({:.1} s of rest in all)", r.rest_s);
+    }
     let dt = rec.dt();
     let t_load = t0.elapsed().as_secs_f64();
     let per_axis = if a.no_model { Vec::new() } else { per_axis_ids(&rec, &samples, &spec, &a.bank, &a.common)? };

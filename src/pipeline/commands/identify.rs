@@ -25,7 +25,7 @@ pub fn identify(a: IdentifyArgs) -> Result<()> {
     let model_files = if choice.is_some() { crate::pipeline::composite::figure_files() } else { Vec::new() };
     files_planned.extend(model_files.iter().map(|s| s.as_str()));
     let out = plan_out(&a.output, a.common.force, &files_planned)?;
-    let (rec, w, samples, _offset) = load(&a.input)?;
+    let (rec, w, samples, rest) = load(&a.input)?;
     let mut segments_note = None;
     let mut segments = 0;
     if let Some(ch) = &choice {
@@ -113,7 +113,8 @@ pub fn identify(a: IdentifyArgs) -> Result<()> {
         "command": "identify",
         "mmae_version": env!("CARGO_PKG_VERSION"),
         "source": rec.source,
-        "data": {"samples": rec.len(), "used_samples": samples.iter().filter(|s| s.valid).count(), "dt_s": dt, "duration_s": rec.t[rec.len() - 1] - rec.t[0], "w_ref": w.name()},
+        "data": {"samples": rec.len(), "used_samples": samples.iter().filter(|s| s.valid).count(), "dt_s": dt, "duration_s": rec.t[rec.len() - 1] - rec.t[0], "w_ref": w.name(),
+            "rest_phases_found": rest.as_ref().map(|r| r.json())},
         "identification": ident,
         "truth": truth.map(|(q, r)| json!({"q": q, "r": r})),
         "allan": nr::json(&noise, &ropt),
@@ -126,6 +127,9 @@ pub fn identify(a: IdentifyArgs) -> Result<()> {
     // paper's pooled bank
     let mut rows =
         vec![("file".into(), rec.source.clone()), ("samples, w_ref".into(), format!("{} at {:.4} s, {}", rec.len(), dt, w.name()))];
+    if let Some(r) = &rest {
+        rows.push(("rest phases".into(), r.words()));
+    }
     rows.extend(nr::rows(&noise));
     for (ax, i) in per_axis.iter().enumerate() {
         rows.push((format!("axis {}", AXIS_NAMES[ax]), report::axis_row(i, dt)));
