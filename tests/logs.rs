@@ -90,10 +90,10 @@ fn the_shared_ulog_gives_what_pyulog_reads() {
     assert_eq!(code, 0, "{err}");
     let got = rows(&std::fs::read_to_string(&out).unwrap());
     assert!(got.len() > 10_000, "{} readings", got.len());
-    let venv = std::path::PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("target/peers-venv");
-    if let Err(e) = mmae::pipeline::peers::ensure_venv(&venv) {
-        return support::skipped("the_shared_ulog_gives_what_pyulog_reads", &format!("no peers' venv: {e}"));
-    }
+    let venv = match support::peers_venv() {
+        Ok(v) => v,
+        Err(e) => return support::skipped("the_shared_ulog_gives_what_pyulog_reads", &format!("no peers' venv: {e}")),
+    };
     let py = mmae::pipeline::peers::venv_python(&venv);
     let script = "import sys, pyulog\nu = pyulog.ULog(sys.argv[1], ['sensor_combined'])\nd = [x for x in u.data_list if x.name == 'sensor_combined' and x.multi_id == 0][0].data\nt = d['timestamp']\nfor k in range(len(t)):\n    print(f\"{(int(t[k]) - int(t[0])) * 1e-6!r},{float(d['gyro_rad[0]'][k])!r},{float(d['gyro_rad[1]'][k])!r},{float(d['gyro_rad[2]'][k])!r}\")\n";
     let o = std::process::Command::new(&py).args(["-c", script, ulg.to_str().unwrap()]).output().unwrap();
@@ -191,10 +191,10 @@ for t, rs in readings.items():
 /// naming both Imu topics; with it each topic's readings come back exactly as written.
 #[test]
 fn compressed_bags_with_several_topics() {
-    let venv = std::path::PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("target/peers-venv");
-    if let Err(e) = mmae::pipeline::peers::ensure_venv(&venv) {
-        return support::skipped("compressed_bags_with_several_topics", &format!("no peers' venv: {e}"));
-    }
+    let venv = match support::peers_venv() {
+        Ok(v) => v,
+        Err(e) => return support::skipped("compressed_bags_with_several_topics", &format!("no peers' venv: {e}")),
+    };
     let d = support::tmpdir("logs-made");
     let o = std::process::Command::new(mmae::pipeline::peers::venv_python(&venv))
         .args(["-c", MAKE_BAGS, d.to_str().unwrap()])

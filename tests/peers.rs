@@ -12,15 +12,10 @@ use std::process::Command;
 
 /// The venv, made once per test binary (the tests run in parallel; two `python3 -m venv` on one folder race).
 fn venv() -> Option<PathBuf> {
-    static VENV: std::sync::OnceLock<Result<PathBuf, String>> = std::sync::OnceLock::new();
-    let v = VENV.get_or_init(|| {
-        let v = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("target/peers-venv");
-        mmae::pipeline::peers::ensure_venv(&v).map(|()| v)
-    });
-    match v {
-        Ok(v) => Some(v.clone()),
+    match support::peers_venv() {
+        Ok(v) => Some(v),
         Err(e) => {
-            support::skipped("peer comparisons (allantools, statsmodels)", e);
+            support::skipped("peer comparisons (allantools, statsmodels)", &e);
             None
         }
     }
