@@ -310,3 +310,31 @@ fn rest_phases_are_found_in_a_moving_record() {
     assert_eq!(code, 2, "{err}");
     assert!(err.contains("s of rest") && err.contains("needs 2000 readings"), "{err}");
 }
+
+/// A list option's duplicates are merged before the work: `bench --n 49,49 --backends cpu,cpu` times one
+/// bank once.
+#[test]
+fn bench_lists_with_duplicates_are_merged() {
+    let d = support::tmpdir("bench-dup");
+    let out = d.join("b");
+    let (code, err, _) = support::mmae_env(
+        &[
+            "bench",
+            "--n",
+            "49,49",
+            "--backends",
+            "cpu,cpu",
+            "--mode",
+            "batch",
+            "--budget",
+            "0.02",
+            "--out",
+            out.to_str().unwrap(),
+            "--quiet",
+        ],
+        &[],
+    );
+    assert_eq!(code, 0, "{err}");
+    let csv = std::fs::read_to_string(out.join("bench.csv")).unwrap();
+    assert_eq!(csv.lines().count(), 2, "one header and one row:\n{csv}");
+}

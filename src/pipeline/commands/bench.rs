@@ -1,8 +1,20 @@
 //! `mmae bench`: bank size against throughput and latency (`pipeline::bench` does the measuring).
 use super::*;
 
-pub fn bench(a: BenchArgs) -> Result<()> {
+/// `v` with each value once, in the order first given (a list option's duplicates are merged).
+fn merged<T: PartialEq + Clone>(v: &[T]) -> Vec<T> {
+    let mut out: Vec<T> = Vec::with_capacity(v.len());
+    for x in v {
+        if !out.contains(x) {
+            out.push(x.clone());
+        }
+    }
+    out
+}
+
+pub fn bench(mut a: BenchArgs) -> Result<()> {
     use crate::pipeline::{bench, peers};
+    (a.n, a.backends) = (merged(&a.n), merged(&a.backends));
     if a.backends.contains(&Backend::Auto) {
         return Err(usage("--backends", "name the backends to time (reference, cpu, gpu), not auto").into());
     }
