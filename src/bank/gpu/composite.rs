@@ -73,6 +73,38 @@ pub fn log_likelihoods(
     Ok((ll, format!("gpu {}", ctx.describe()), note))
 }
 
+/// The initial state of one chunk's hypotheses `hyps` (with their `lref`), `columns` f32 columns of `stride`
+/// lanes each, as shaders/composite/step.wgsl reads them: the model's h, F, w, m and P's diagonal, rm, lref
+/// and the rotation; the fifth state's where a hypothesis has five. Everything else starts at zero.
+fn state_columns(hyps: &[StateSpace], lref: &[f64], columns: usize, stride: usize) -> Vec<f32> {
+    let mut cols = vec![0f32; columns * stride];
+    for (l, ss) in hyps.iter().enumerate() {
+        let mut put = |c: usize, v: f64| cols[c * stride + l] = v as f32;
+        for j in 0..ss.n.min(4) {
+            put(COL_H + j, ss.h[j]);
+            put(COL_F + j, ss.f[j]);
+            put(COL_W + j, ss.w[j]);
+            put(COL_M + j, ss.m[j]);
+        }
+        // P's diagonal in the upper triangle's row-major order (p00, p11, p22, p33)
+        for (j, c) in [0usize, 4, 7, 9].iter().enumerate().take(ss.n) {
+            put(COL_P + *c, ss.p0[j]);
+        }
+        put(COL_RM, ss.rm);
+        put(COL_LREF, lref[l]);
+        put(COL_ROT, ss.rot);
+        if ss.n == 5 {
+            put(COL_H4, ss.h[4]);
+            put(COL_F4, ss.f[4]);
+            put(COL_W4, ss.w[4]);
+            put(COL_M4, ss.m[4]);
+            put(COL_P44, ss.p0[4]);
+            // a4, c4 and the cross-covariance u (columns 41-46) start at zero
+        }
+    }
+    cols
+}
+
 /// [`log_likelihoods`] on an opened context; `max_chunk` caps the hypotheses per chunk (tests use it to
 /// exercise the split).
 pub fn run(
@@ -149,31 +181,7 @@ pub fn run(
     while start < hyps.len() {
         let n = cap.min(hyps.len() - start);
         let stride = n.div_ceil(WG) * WG;
-        let mut cols = vec![0f32; columns * stride];
-        for (l, ss) in hyps[start..start + n].iter().enumerate() {
-            let put = |cols: &mut Vec<f32>, c: usize, v: f64| cols[c * stride + l] = v as f32;
-            for j in 0..ss.n.min(4) {
-                put(&mut cols, COL_H + j, ss.h[j]);
-                put(&mut cols, COL_F + j, ss.f[j]);
-                put(&mut cols, COL_W + j, ss.w[j]);
-                put(&mut cols, COL_M + j, ss.m[j]);
-            }
-            // P's diagonal in the upper triangle's row-major order (p00, p11, p22, p33)
-            for (j, c) in [0usize, 4, 7, 9].iter().enumerate().take(ss.n) {
-                put(&mut cols, COL_P + *c, ss.p0[j]);
-            }
-            put(&mut cols, COL_RM, ss.rm);
-            put(&mut cols, COL_LREF, lref[start + l]);
-            put(&mut cols, COL_ROT, ss.rot);
-            if ss.n == 5 {
-                put(&mut cols, COL_H4, ss.h[4]);
-                put(&mut cols, COL_F4, ss.f[4]);
-                put(&mut cols, COL_W4, ss.w[4]);
-                put(&mut cols, COL_M4, ss.m[4]);
-                put(&mut cols, COL_P44, ss.p0[4]);
-                // a4, c4 and the cross-covariance u (columns 41-46) start at zero
-            }
-        }
+        let cols = state_columns(&hyps[start..start + n], &lref[start..start + n], columns, stride);
         let state = dev.create_buffer(&wgpu::BufferDescriptor {
             label: Some("composite state"),
             size: (cols.len() * 4) as u64,
