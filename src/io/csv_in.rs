@@ -103,15 +103,20 @@ fn open(path: &str) -> Result<Box<dyn BufRead>, InputError> {
 /// Reads a record from `path`: a CSV, or a bag or flight log ([`crate::io::logs`], found by its first
 /// bytes), whose gyro topic is read as the same CSV would be.
 pub fn read_recording(path: &str, opt: &ReadOptions) -> Result<Recording, InputError> {
-    match crate::io::logs::Format::of(std::path::Path::new(path)) {
+    match log_format(path, opt)? {
         Some((format, file)) => read_log(format, &file, path, opt),
-        None => {
-            if opt.topic.is_some() {
-                return Err(InputError::new(path, 0, Some("--topic"), "applies to bags and flight logs; this file is read as CSV"));
-            }
-            read_from(open(path)?, path, opt)
-        }
+        None => read_from(open(path)?, path, opt),
     }
+}
+
+/// The log format of `path` and the file to read ([`crate::io::logs::Format::of`]), or `None` for a CSV,
+/// where `--topic` is refused.
+fn log_format(path: &str, opt: &ReadOptions) -> Result<Option<(crate::io::logs::Format, std::path::PathBuf)>, InputError> {
+    let found = crate::io::logs::Format::of(std::path::Path::new(path));
+    if found.is_none() && opt.topic.is_some() {
+        return Err(InputError::new(path, 0, Some("--topic"), "applies to bags and flight logs; this file is read as CSV"));
+    }
+    Ok(found)
 }
 
 /// A log's gyro topic through the CSV reader ([`crate::io::logs::csv_text`]), its errors naming the
@@ -144,13 +149,15 @@ fn read_log(format: crate::io::logs::Format, file: &std::path::Path, path: &str,
 /// it: the returned record's `gyro` is empty (every other column and check as [`read_recording`]). For
 /// long records whose consumer keeps only a running reduction (the Allan deviation's cumulative sums).
 pub fn read_recording_streamed(path: &str, opt: &ReadOptions, gyro: &mut dyn FnMut([f64; 3])) -> Result<Recording, InputError> {
-    if crate::io::logs::Format::of(std::path::Path::new(path)).is_some() {
-        // a log's readings are held once as they are decoded; handed on from there
-        let mut rec = read_recording(path, opt)?;
-        rec.gyro.drain(..).for_each(gyro);
-        return Ok(rec);
+    match log_format(path, opt)? {
+        Some((format, file)) => {
+            // a log's readings are held once as they are decoded; handed on from there
+            let mut rec = read_log(format, &file, path, opt)?;
+            rec.gyro.drain(..).for_each(gyro);
+            Ok(rec)
+        }
+        None => read_from_into(open(path)?, path, opt, Some(gyro)),
     }
-    read_from_into(open(path)?, path, opt, Some(gyro))
 }
 
 /// Splits one CSV line at commas; a field may be enclosed in double quotes (spreadsheet exports quote

@@ -58,7 +58,7 @@ pub(super) fn check_input_args(i: &InputArgs) -> Result<()> {
             return Err(usage("--rate-hz", "gives the sample interval as --dt does: give one of them").into());
         }
     }
-    columns(i)?;
+    read_options(i)?;
     positive("--full-scale", i.full_scale)?;
     if !(i.max_gap >= 1.5) {
         return Err(usage("--max-gap", format!("{} must be at least 1.5 median intervals", i.max_gap)).into());
@@ -125,7 +125,6 @@ fn check_usable(rec: &Recording, used: usize, w: WRef, ranges: &[(f64, f64); 3],
     Ok(())
 }
 
-/// The reader's options from the input arguments (the given gyro offset; `auto` reads with 0).
 /// `--columns T,X,Y,Z` (or `X,Y,Z`): the time column's name (if any) and the gyro columns'.
 fn columns(i: &InputArgs) -> Result<Option<(Option<String>, [String; 3])>> {
     let Some(s) = &i.columns else { return Ok(None) };
@@ -146,12 +145,14 @@ fn columns(i: &InputArgs) -> Result<Option<(Option<String>, [String; 3])>> {
     Ok(Some((t, g)))
 }
 
-pub(super) fn read_options(i: &InputArgs) -> ReadOptions {
+/// The reader's options from the input arguments (the given gyro offset; `auto` reads with 0); `--columns`
+/// refused here when malformed.
+pub(super) fn read_options(i: &InputArgs) -> Result<ReadOptions> {
     let given = match i.gyro_offset {
         GyroOffset::Seconds(s) => s,
         GyroOffset::Auto => 0.0,
     };
-    ReadOptions {
+    Ok(ReadOptions {
         units: i.units,
         dt: i.dt.or(i.rate_hz.map(|hz| 1.0 / hz)),
         time_unit: i.time_unit,
@@ -159,15 +160,15 @@ pub(super) fn read_options(i: &InputArgs) -> ReadOptions {
         full_scale_rad_s: i.full_scale.to_radians(),
         topic: i.topic.clone(),
         max_gap_factor: i.max_gap,
-        columns: columns(i).ok().flatten(),
-    }
+        columns: columns(i)?,
+    })
 }
 
 /// Reads the input, places the truth on the gyro's clock (`--gyro-offset`), and builds the bias channel: the
 /// reference `--w-ref`, else the record's default; a record with neither truth nor a `moving` column whose
 /// readings show motion gets its rest phases found from the readings ([`super::rest`]), returned beside it.
 fn load(i: &InputArgs) -> Result<(Recording, WRef, Vec<Sample>, Option<super::rest::RestPhases>)> {
-    let opt = read_options(i);
+    let opt = read_options(i)?;
     let path = i.file.display().to_string();
     let mut rec = read_recording(&path, &opt)?;
     if i.gyro_offset == GyroOffset::Auto {

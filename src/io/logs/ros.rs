@@ -94,8 +94,9 @@ fn readings(source: String, decoded: Vec<(i128, [f64; 3])>) -> Readings {
 /// The index position a ROS 1 bag's header record gives (ROS wiki, "Bags/Format/2.0": the magic line, then
 /// a record of a uint32 header length and `name=value` fields, each a uint32 length and its bytes), checked
 /// against the file's length: a bag cut short (its index never written, or cut off) is refused here, before
-/// the `rosbag` crate, which would index past the end.
-fn ros1_index_pos(bytes: &[u8]) -> Result<u64, LogError> {
+/// the `rosbag` crate, which would index past the end. `bytes`: the file's first bytes (its header record's
+/// fields are a few dozen bytes), `len`: the file's length.
+fn ros1_index_pos(bytes: &[u8], len: u64) -> Result<u64, LogError> {
     let cut = || LogError::new("the bag's header record is cut short: a truncated bag");
     let mut p = 13usize;
     let hlen = bytes.get(p..p + 4).ok_or_else(cut)?;
@@ -112,11 +113,8 @@ fn ros1_index_pos(bytes: &[u8]) -> Result<u64, LogError> {
             if pos == 0 {
                 return Err(LogError::new("the bag has no index (recording was not closed?); `rosbag reindex` writes one"));
             }
-            if pos >= bytes.len() as u64 {
-                return Err(LogError::new(format!(
-                    "the bag's index starts at byte {pos}, but the file has {} bytes: a truncated bag",
-                    bytes.len()
-                )));
+            if pos >= len {
+                return Err(LogError::new(format!("the bag's index starts at byte {pos}, but the file has {len} bytes: a truncated bag")));
             }
             return Ok(pos);
         }
@@ -128,7 +126,15 @@ fn ros1_index_pos(bytes: &[u8]) -> Result<u64, LogError> {
 /// A ROS 1 bag's sensor_msgs/Imu topic.
 pub fn read_ros1(path: &Path, topic: Option<&str>) -> Result<Readings, LogError> {
     use rosbag::{ChunkRecord, IndexRecord, MessageRecord, RosBag};
-    ros1_index_pos(&std::fs::read(path).map_err(|e| LogError::new(format!("cannot read: {e}")))?)?;
+    {
+        use std::io::Read;
+        let cannot = |e: std::io::Error| LogError::new(format!("cannot read: {e}"));
+        let f = std::fs::File::open(path).map_err(cannot)?;
+        let len = f.metadata().map_err(cannot)?.len();
+        let mut head = Vec::new();
+        f.take(1 << 16).read_to_end(&mut head).map_err(cannot)?;
+        ros1_index_pos(&head, len)?;
+    }
     let bag = RosBag::new(path).map_err(|e| LogError::new(format!("cannot open the ROS 1 bag: {e}")))?;
     let mut conns: Vec<(u32, String, String)> = Vec::new();
     for r in bag.index_records() {
@@ -160,30 +166,44 @@ pub fn read_ros1(path: &Path, topic: Option<&str>) -> Result<Readings, LogError>
     Ok(readings(format!("{} (ROS 1 bag, topic {chosen}, {IMU_ROS1})", path.display()), out))
 }
 
-/// A ROS 2 MCAP file's sensor_msgs/msg/Imu topic (CDR).
+/// A ROS 2 MCAP file's sensor_msgs/msg/Imu topic (CDR). One pass over the messages (MCAP's summary, which
+/// would list the channels first, is optional): every Imu topic's messages are decoded as they come, and
+/// the topic is chosen once all are known.
 pub fn read_mcap(path: &Path, topic: Option<&str>) -> Result<Readings, LogError> {
     let bytes = std::fs::read(path).map_err(|e| LogError::new(format!("cannot read: {e}")))?;
     let mut all: Vec<(String, String)> = Vec::new();
-    let mut out = Vec::new();
-    // two passes over the messages: the first lists the topics (MCAP's summary is optional), the second decodes
+    // per Imu topic its readings, or the first message it could not decode
+    let mut decoded: Vec<Result<Vec<(i128, [f64; 3])>, LogError>> = Vec::new();
     for m in mcap::MessageStream::new(&bytes).map_err(|e| LogError::new(format!("not a readable MCAP file: {e}")))? {
         let m = m.map_err(|e| LogError::new(format!("{e} (a truncated or corrupted MCAP file?)")))?;
-        let ty = m.channel.schema.as_ref().map_or(String::new(), |s| s.name.clone());
-        if !all.iter().any(|(t, _)| *t == m.channel.topic) {
-            all.push((m.channel.topic.clone(), ty));
+        let k = match all.iter().position(|(t, _)| *t == m.channel.topic) {
+            Some(k) => k,
+            None => {
+                let ty = m.channel.schema.as_ref().map_or(String::new(), |s| s.name.clone());
+                all.push((m.channel.topic.clone(), ty));
+                decoded.push(Ok(Vec::new()));
+                all.len() - 1
+            }
+        };
+        if !is_imu(&all[k].1) {
+            continue;
+        }
+        if let Ok(v) = &mut decoded[k] {
+            let r = if m.channel.message_encoding != "cdr" {
+                Err(LogError::new(format!("topic {}: message encoding '{}', not cdr", m.channel.topic, m.channel.message_encoding)))
+            } else {
+                imu_cdr(&m.data).map_err(|e| LogError::at(v.len() + 1, e))
+            };
+            match r {
+                Ok(x) => v.push(x),
+                Err(e) => decoded[k] = Err(e),
+            }
         }
     }
     let gyro: Vec<(String, String)> = all.iter().filter(|(_, ty)| is_imu(ty)).cloned().collect();
     let name = choose_topic(topic, &gyro, &all, IMU_ROS2)?;
-    for m in mcap::MessageStream::new(&bytes).map_err(|e| LogError::new(format!("not a readable MCAP file: {e}")))? {
-        let m = m.map_err(|e| LogError::new(format!("{e} (a truncated or corrupted MCAP file?)")))?;
-        if m.channel.topic == name {
-            if m.channel.message_encoding != "cdr" {
-                return Err(LogError::new(format!("topic {name}: message encoding '{}', not cdr", m.channel.message_encoding)));
-            }
-            out.push(imu_cdr(&m.data).map_err(|e| LogError::at(out.len() + 1, e))?);
-        }
-    }
+    let k = all.iter().position(|(t, _)| *t == name).expect("chosen from the list");
+    let out = std::mem::replace(&mut decoded[k], Ok(Vec::new()))?;
     Ok(readings(format!("{} (ROS 2 bag, MCAP, topic {name}, {IMU_ROS2})", path.display()), out))
 }
 

@@ -154,8 +154,7 @@ pub fn read(path: &Path, topic: Option<&str>) -> Result<Readings, LogError> {
     let need = size_of(&formats, &fmt, 0).map_err(LogError::new)?;
     let f32_at = |m: &[u8], p: usize| f32::from_le_bytes([m[p], m[p + 1], m[p + 2], m[p + 3]]) as f64;
     let mut out = Vec::new();
-    for (k, (mid, r)) in data.iter().filter(|(mid, _)| *mid == id).enumerate() {
-        let _ = mid;
+    for (k, (_, r)) in data.iter().filter(|(mid, _)| *mid == id).enumerate() {
         let m = &b[r.clone()];
         if m.len() < need {
             return Err(LogError::at(k + 1, format!("a {fmt} message of {} bytes, its format needs {need}", m.len())));

@@ -241,7 +241,7 @@ fn check_args(a: &AttitudeArgs) -> Result<(Option<GyroNoise>, GridSpec, BankOpti
 /// readings, measured or simulated, with where they came from.
 fn load(a: &AttitudeArgs) -> Result<(Recording, Vec<StarReading>, &'static str)> {
     let path = a.input.file.display().to_string();
-    let rec = read_recording(&path, &ReadOptions { gyro_offset_s: 0.0, ..read_options(&a.input) })?;
+    let rec = read_recording(&path, &ReadOptions { gyro_offset_s: 0.0, ..read_options(&a.input)? })?;
     if rec.meas_q.is_none() && a.star_rate * rec.dt() > 1.0 + 1e-9 {
         return Err(usage(
             "--star-rate",
