@@ -90,7 +90,7 @@ fn auto_chooses_the_true_model_and_covers_the_truth() {
     let theta = [4e-5, 1e-10, 1e-6, 2.0];
     let z = simulate_axis(&truth, &theta, 0.01, 200_000, 21, 0);
     let models: Vec<Model> = mmae::model::composite::catalogue();
-    let opt = Options { backend: Backend::Cpu, p0: 1e-2, points: Some(10), progress: false };
+    let opt = Options { backend: Backend::Cpu, p0: 1e-2, points: Some(10), progress: false, screen: true };
     let sel = select(&models, None, &z, 0.01, &opt).unwrap();
     for c in &sel.candidates {
         eprintln!("  {}: ln L_ML {:.2}, ln Z {:?}, P {:.3e}", c.model, c.ml.ln_l, c.fit.as_ref().map(|f| f.ln_evidence), c.probability);
@@ -128,12 +128,51 @@ fn auto_chooses_the_true_model_and_covers_the_truth() {
     assert!(!wrong.passes() && !wrong.passes_simultaneous(), "{}", wrong.words());
 }
 
+/// Whittle's screen leaves the choice and the chosen posterior as the exact path on every model makes
+/// them (a wn+gm+ma record of 6e4 readings, the ADIS16405 x axis' values, five members, two of which no
+/// evidence could favour), screens out at least one member, and its likelihood differences between
+/// models follow the exact ones' (within 6 nats plus 5 % of the difference).
+#[test]
+fn the_whittle_screen_keeps_the_exact_choice() {
+    use mmae::pipeline::composite::{select, Options};
+    let truth = Model::parse("wn+gm+ma").unwrap();
+    let z = simulate_axis(&truth, &[2.2e-5, 1e-7, 30.0, 6e-6], 0.01, 60_000, 8, 0);
+    let models: Vec<Model> = ["wn+rw", "wn+gm", "wn+rw+qn", "wn+gm+ma", "wn+gm+gm"].iter().map(|m| Model::parse(m).unwrap()).collect();
+    let run = |screen| {
+        select(&models, None, &z, 0.01, &Options { backend: Backend::Cpu, p0: 1e-2, points: None, progress: false, screen }).unwrap()
+    };
+    let (fast, exact) = (run(true), run(false));
+    let s = fast.screen.as_ref().expect("a record of 6e4 readings is screened");
+    for w in &s.models {
+        eprintln!("  {}: kept {}, Whittle ML {:.2} below the best ln Z_W", w.model, w.kept, s.gap(w).unwrap());
+    }
+    assert!(s.models.iter().any(|w| !w.kept), "the screen kept every member: it was not tested");
+    assert_eq!(fast.chosen().model, exact.chosen().model);
+    assert_eq!(fast.chosen().model, truth);
+    for (a, b) in fast.chosen().params.iter().zip(&exact.chosen().params) {
+        eprintln!("  {}: {:.5e} +- {:.2e} (screened) against {:.5e} +- {:.2e}", a.param.name, a.mean, a.std, b.mean, b.std);
+        assert!((a.ln_mean - b.ln_mean).abs() < 0.2 * b.ln_std, "{}: posterior means apart", a.param.name);
+        assert!((a.ln_std / b.ln_std - 1.0).abs() < 0.1, "{}: posterior spreads apart", a.param.name);
+    }
+    // Whittle's ML differences against the exact ones (every model the exact path fitted): a few nats
+    // where models are close, where the screen decides, and a few per cent of a large gap (measured 4 %
+    // on the paper's model against wn+gm here, whose gap is 940 nats)
+    let exact_ml = |m: &Model| exact.candidates.iter().find(|c| &c.model == m).map(|c| c.ml.ln_l);
+    let base = Model::paper();
+    let (wb, eb) = (s.get(&base).unwrap().fit.ln_l, exact_ml(&base).unwrap());
+    for w in &s.models {
+        let (dw, de) = (w.fit.ln_l - wb, exact_ml(&w.model).unwrap() - eb);
+        eprintln!("  {} - wn+rw: Whittle {dw:.2}, exact {de:.2}", w.model);
+        assert!((dw - de).abs() < 6.0 + 0.05 * de.abs(), "{}: Whittle {dw} against exact {de}", w.model);
+    }
+}
+
 /// `select` among `names` on 100 Hz readings `z`, with the CPU engine and `points` per parameter for the
 /// chosen model, printing each candidate's ML and evidence.
 fn select_among(names: &[&str], z: &[f64], points: usize) -> mmae::pipeline::composite::Selection {
     use mmae::pipeline::composite::{select, Options};
     let models: Vec<Model> = names.iter().map(|m| Model::parse(m).unwrap()).collect();
-    let opt = Options { backend: Backend::Cpu, p0: 1e-2, points: Some(points), progress: false };
+    let opt = Options { backend: Backend::Cpu, p0: 1e-2, points: Some(points), progress: false, screen: true };
     let sel = select(&models, None, z, 0.01, &opt).unwrap();
     for c in &sel.candidates {
         eprintln!("  {}: ln L_ML {:.2}, ln Z {:?}", c.model, c.ml.ln_l, c.fit.as_ref().map(|f| f.ln_evidence));
@@ -223,7 +262,7 @@ fn monte_carlo() {
     let truth = Model::parse("wn+rw+gm").unwrap();
     let models: Vec<Model> = mmae::model::composite::catalogue();
     let progress = std::env::var_os("MMAE_MC_PROGRESS").is_some();
-    let opt = Options { backend: Backend::Cpu, p0: 1e-2, points: Some(10), progress };
+    let opt = Options { backend: Backend::Cpu, p0: 1e-2, points: Some(10), progress, screen: true };
     let mut rows = Vec::new();
     for seed in first..first + seeds {
         let t0 = std::time::Instant::now();
@@ -619,6 +658,9 @@ fn identify_model_writes_its_outputs_and_refuses_bad_options() {
         (vec!["identify", fs, "--model", "wn+gm", "--model-axes", "x,w"], "--model-axes"),
         (vec!["identify", fs, "--model", "wn+gm", "--model-axes", "z,z"], "twice"),
         (vec!["identify", fs, "--model-axes", "z"], "--model-axes"),
+        (vec!["identify", fs, "--validate", "0.5"], "--validate"),
+        (vec!["identify", fs, "--model", "wn+gm", "--validate", "1.5"], "--validate"),
+        (vec!["identify", fs, "--model", "wn+gm", "--validate", "0.9999"], "at least 2000"),
         (vec!["simulate", "--noise-model", "wn+gm", "--theta", "1e-4,2", "--out", nv], "--theta"),
         (vec!["simulate", "--noise-model", "wn+gm", "--theta", "1e-4,-1,3", "--out", nv], "gm1_var"),
         (vec!["simulate", "--noise-model", "wn+gm", "--theta", "1e-4,1e-6,3", "--q", "1e-9", "--out", nv], "--q"),
@@ -649,6 +691,24 @@ fn identify_model_writes_its_outputs_and_refuses_bad_options() {
     let ln_z = |a: &serde_json::Value| a["candidates"].as_array().unwrap().iter().map(|c| c["ln_evidence"].as_f64()).collect::<Vec<_>>();
     assert_eq!(all["models"]["axes"][2]["axis"], "z");
     assert_eq!(ln_z(&axes[0]), ln_z(&all["models"]["axes"][2]));
+    // --validate: fitted on the first half, each run model asked to predict the second half's Allan
+    // deviation; the true model (a Gauss-Markov hump the paper's model cannot draw) does so better
+    let o =
+        mmae(&["identify", fs, "--model", "wn+gm", "--model-points", "12", "--model-axes", "x", "--validate", "0.5", "--json", "--quiet"]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    assert_eq!(
+        (v["models"]["validation"]["fit_readings"].as_u64(), v["models"]["validation"]["held_out_readings"].as_u64()),
+        (Some(15_000), Some(15_000))
+    );
+    let pred = v["models"]["axes"][0]["held_out_prediction"].as_array().unwrap();
+    let of = |m: &str| pred.iter().find(|p| p["model"] == m).unwrap_or_else(|| panic!("no prediction for {m}: {pred:?}"));
+    let (gm, paper) = (of("wn+gm"), of("wn+rw"));
+    eprintln!("  held-out Allan: wn+gm {gm}, wn+rw {paper}");
+    let taus = gm["taus"].as_u64().unwrap();
+    assert!(taus >= 15 && taus == paper["taus"].as_u64().unwrap(), "{gm}");
+    assert!(gm["median_abs_ln_ratio"].as_f64().unwrap() < paper["median_abs_ln_ratio"].as_f64().unwrap(), "{gm} against {paper}");
+    assert!(gm["taus_inside_95"].as_u64().unwrap() as f64 >= 0.8 * taus as f64, "{gm}");
 }
 
 /// `mmae bench --bank composite` writes its table and files, one row per backend and N, for the default

@@ -331,6 +331,19 @@ pub struct IdentifyArgs {
     /// bank of at most 4096 hypotheses.
     #[arg(long)]
     pub model_points: Option<usize>,
+    /// How `--model auto` screens the catalogue before the exact fits: `whittle` (the default) fits
+    /// every model by Whittle's likelihood of the binned periodogram first (seconds) and runs the exact
+    /// Kalman fits and banks only on the models that can still win; `none` runs them on every model
+    /// (the Whittle fits are still made and reported, for comparison). Records under 50,000 readings
+    /// are not screened.
+    #[arg(long, value_enum, default_value = "whittle")]
+    pub model_screen: ModelScreen,
+    /// Fit `--model` on the first FRACTION of the record (0 < FRACTION < 1) and report how well each
+    /// fitted model's Allan deviation predicts the rest's (the median |ln ratio| over 0.01-1000 s and the
+    /// taus inside the held-out data's 95 % intervals), the paper's model beside the chosen one. The
+    /// banks (Q, R) and the Allan report still use the whole record.
+    #[arg(long, value_name = "FRACTION")]
+    pub validate: Option<f64>,
     /// Segments of the stationarity test of each axis' chosen model (`--model`): the model refitted on
     /// this many consecutive parts of the record, a likelihood-ratio test of one parameter set for all of
     /// them, and the parameters that move; 0 for none. Each segment needs at least 1000 readings; by
@@ -516,4 +529,12 @@ mod tests {
         assert!(count::<usize>("-3").unwrap_err().contains("whole"));
         assert!(count::<usize>("ten").unwrap_err().contains("not a count"));
     }
+}
+
+/// `--model-screen`: whether the exact fits run on every catalogue model or only on those Whittle's
+/// screen keeps.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum ModelScreen {
+    Whittle,
+    None,
 }

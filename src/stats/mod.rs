@@ -1,5 +1,5 @@
 //! Statistics on records and residuals: the Allan deviation with its intervals and coefficients
-//! ([`allan`]), whiteness tests ([`whiteness`]), the special functions they need ([`special`]), and the
+//! ([`allan`]), whiteness tests ([`whiteness`]), the binned periodogram of Whittle's likelihood ([`periodogram`]), the special functions they need ([`special`]), and the
 //! optimiser of the maximum-likelihood fits ([`optimize`]), the [`median`] that the sample interval,
 //! the bench's latencies and the spike check take, and the [`log_sum_exp`] of the reference bank's
 //! normalisation, the model probabilities and the sampled evidence.
@@ -23,5 +23,6 @@ pub fn log_sum_exp(v: &[f64]) -> f64 {
 }
 
 pub mod optimize;
+pub mod periodogram;
 pub mod special;
 pub mod whiteness;

@@ -20,16 +20,25 @@ pub fn identify(a: IdentifyArgs) -> Result<()> {
         (Some(s), Some(_)) => crate::pipeline::composite::parse_axes(s)?,
         (None, _) => vec![0, 1, 2],
     };
+    match (a.validate, &choice) {
+        (Some(_), None) => return Err(usage("--validate", "applies to --model only").into()),
+        (Some(f), _) if !(f > 0.0 && f < 1.0) => {
+            return Err(usage("--validate", format!("{f} is not a fraction strictly between 0 and 1")).into())
+        }
+        _ => {}
+    }
     let mut files_planned = report::IDENTIFICATION_FILES.to_vec();
     files_planned.extend_from_slice(NOISE_REPORT_FILES);
     let model_files = if choice.is_some() { crate::pipeline::composite::figure_files() } else { Vec::new() };
     files_planned.extend(model_files.iter().map(|s| s.as_str()));
     let out = plan_out(&a.output, a.common.force, &files_planned)?;
     let (rec, w, samples, rest) = load(&a.input)?;
+    // the part the models are fitted on (all of it, or the first FRACTION with --validate)
+    let fit_part = validation_cut(&samples, a.validate)?;
     let mut segments_note = None;
     let mut segments = 0;
     if let Some(ch) = &choice {
-        (segments, segments_note) = crate::pipeline::composite::segment_count(&samples, &model_axes, segments_asked)?;
+        (segments, segments_note) = crate::pipeline::composite::segment_count(&samples[..fit_part], &model_axes, segments_asked)?;
         if let Some(p) = a.model_points {
             let n_valid = samples.iter().filter(|s| s.valid).count();
             crate::pipeline::composite::check_points(&ch.candidates().0, p, n_valid, a.common.backend)?;
@@ -74,9 +83,16 @@ pub fn identify(a: IdentifyArgs) -> Result<()> {
                 p0: ropt.p0,
                 points: a.model_points,
                 progress: progress(&a.common),
+                screen: a.model_screen == crate::cli::ModelScreen::Whittle,
             };
-            let allan = [&noise[0].allan, &noise[1].allan, &noise[2].allan];
-            Some(crate::pipeline::composite::run_axes(&samples, dt, ch, &model_axes, allan, &opt, segments)?)
+            let (fit_noise, held_noise) = match a.validate {
+                Some(_) => (Some(nr::build(&samples[..fit_part], dt, None, &ropt)), Some(nr::build(&samples[fit_part..], dt, None, &ropt))),
+                None => (None, None),
+            };
+            let fit_noise = fit_noise.as_ref().unwrap_or(&noise);
+            let allan = [&fit_noise[0].allan, &fit_noise[1].allan, &fit_noise[2].allan];
+            let held = held_noise.as_ref().map(|h| [&h[0].allan, &h[1].allan, &h[2].allan]);
+            Some(crate::pipeline::composite::run_axes(&samples[..fit_part], dt, ch, &model_axes, allan, held, &opt, segments)?)
         }
         None => None,
     };
@@ -118,7 +134,17 @@ pub fn identify(a: IdentifyArgs) -> Result<()> {
         "identification": ident,
         "truth": truth.map(|(q, r)| json!({"q": q, "r": r})),
         "allan": nr::json(&noise, &ropt),
-        "models": match (&choice, &models) { (Some(c), Some(m)) => crate::pipeline::composite::json_axes(c, m), _ => serde_json::Value::Null },
+        "models": match (&choice, &models) {
+            (Some(c), Some(m)) => {
+                let mut j = crate::pipeline::composite::json_axes(c, m);
+                if let Some(f) = a.validate {
+                    j["validation"] = json!({"fraction": f, "fit_readings": fit_part, "held_out_readings": samples.len() - fit_part,
+                        "what": "the models fitted on the first readings; each run model's Allan deviation (posterior mean) against the held-out readings' over 0.01-1000 s"});
+                }
+                j
+            }
+            _ => serde_json::Value::Null,
+        },
         "warnings": warnings,
         "timings_s": {"load_s": t_load, "bank_s": id.bank_seconds + per_axis.iter().map(|i| i.bank_seconds).sum::<f64>(), "models_s": t_models, "total_s": t0.elapsed().as_secs_f64()},
         "files": files,
@@ -149,3 +175,25 @@ pub fn identify(a: IdentifyArgs) -> Result<()> {
     }
     report::finish(out.as_ref(), &summary, a.output.json, "mmae identify", &rows)
 }
+
+/// The readings `--validate FRACTION` fits the models on: the first FRACTION of `samples` (all without
+/// it). Refused, before any work, where either part would hold fewer than
+/// [`VALIDATE_MIN_READINGS`] valid readings.
+fn validation_cut(samples: &[crate::bank::Sample], fraction: Option<f64>) -> Result<usize> {
+    let Some(f) = fraction else { return Ok(samples.len()) };
+    let cut = (f * samples.len() as f64).round() as usize;
+    let valid = |s: &[crate::bank::Sample]| s.iter().filter(|s| s.valid).count();
+    let (a, b) = (valid(&samples[..cut]), valid(&samples[cut..]));
+    if a.min(b) < VALIDATE_MIN_READINGS {
+        return Err(usage(
+            "--validate",
+            format!("{f} leaves {a} valid readings to fit and {b} to predict; each part needs at least {VALIDATE_MIN_READINGS}"),
+        )
+        .into());
+    }
+    Ok(cut)
+}
+
+/// The least valid readings of each part of `--validate` (the Allan deviation's first decades and the
+/// composite fit both need them).
+pub const VALIDATE_MIN_READINGS: usize = 2000;

@@ -105,3 +105,32 @@ pub fn allan_check(fit: &ModelFit, data: &AllanAxis, dt: f64) -> AllanCheck {
         keep.iter().map(|&i| (composite_avar(&fit.model, &fit.points[i], dt, m).sqrt(), fit.weights[i] / total)).collect()
     })
 }
+
+/// How well a model's Allan deviation predicts another record's (the held-out part of `--validate`):
+/// over the data's averaging times within [`ALLAN_CHECK_S`], the median |ln(model / data)| of the
+/// posterior-mean Allan deviation, and how many of those taus have it inside the data's 95 % interval.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Prediction {
+    pub median_abs_ln_ratio: f64,
+    pub inside: usize,
+    pub taus: usize,
+}
+
+impl Prediction {
+    /// Of `check` (a model's band at `data`'s taus, [`allan_check`] against the held-out record).
+    pub fn of(check: &AllanCheck, data: &AllanAxis) -> Prediction {
+        let (mut ratios, mut inside) = (Vec::new(), 0);
+        for (i, &t) in data.tau_s.iter().enumerate() {
+            if t < ALLAN_CHECK_S.0 || t > ALLAN_CHECK_S.1 || !(data.adev[i] > 0.0 && check.mean[i] > 0.0) {
+                continue;
+            }
+            ratios.push((check.mean[i] / data.adev[i]).ln().abs());
+            inside += usize::from(check.mean[i] >= data.lo[i] && check.mean[i] <= data.hi[i]);
+        }
+        let taus = ratios.len();
+        Prediction { median_abs_ln_ratio: crate::stats::median(&mut ratios), inside, taus }
+    }
+    pub fn words(&self) -> String {
+        format!("median |ln ratio| {:.3}, inside the 95 % interval at {} of {} taus", self.median_abs_ln_ratio, self.inside, self.taus)
+    }
+}

@@ -1,5 +1,5 @@
 //! The per-axis driver: each axis' selection, Allan checks and segment test.
-use super::allan_check::{allan_check, AllanCheck};
+use super::allan_check::{allan_check, AllanCheck, Prediction};
 use super::choice::{select, Selection};
 use super::ml::axis_readings;
 use super::options::{ModelChoice, Options};
@@ -23,6 +23,9 @@ pub struct AxisModels {
     /// Where the segment test ran, the Allan check of the piecewise model, one parameter set per segment
     /// ([`super::stationarity::Stationarity::allan_check`]).
     pub piecewise: Option<AllanCheck>,
+    /// With `--validate`: per candidate (same order), how its Allan deviation predicts the held-out
+    /// part's, where the model was run.
+    pub predictions: Option<Vec<Option<Prediction>>>,
 }
 
 impl AxisModels {
@@ -117,14 +120,17 @@ impl AxisModels {
 }
 
 /// Runs `choice` on the axes `axes` (0 = x) of `samples` (interval `dt` [s]); `allan[a]` is axis a's
-/// Allan deviation (the noise report's), against which each model is checked; the chosen model is then
-/// tested on `segments` consecutive segments ([`super::stationarity`]; 0: not tested).
+/// Allan deviation (the noise report's), against which each model is checked; `held_out[a]`, where
+/// given, that of a record the models were not fitted on (`--validate`), which each run model's Allan
+/// deviation is asked to predict ([`Prediction`]); the chosen model is then tested on `segments`
+/// consecutive segments ([`super::stationarity`]; 0: not tested).
 pub fn run_axes(
     samples: &[Sample],
     dt: f64,
     choice: &ModelChoice,
     axes: &[usize],
     allan: [&AllanAxis; 3],
+    held_out: Option<[&AllanAxis; 3]>,
     opt: &Options,
     segments: usize,
 ) -> Result<Vec<AxisModels>> {
@@ -141,7 +147,10 @@ pub fn run_axes(
             let segments =
                 (segments > 0).then(|| super::stationarity::test(&chosen.model, &chosen.ml.theta, &z, dt, opt.p0, segments, opt.progress));
             let piecewise = segments.as_ref().map(|s| s.allan_check(allan[a], z.len(), dt));
-            Ok(AxisModels { index: a, selection, checks, segments, piecewise })
+            let predictions = held_out.map(|h| {
+                selection.candidates.iter().map(|c| c.fit.as_ref().map(|f| Prediction::of(&allan_check(f, h[a], dt), h[a]))).collect()
+            });
+            Ok(AxisModels { index: a, selection, checks, segments, piecewise, predictions })
         })
         .collect()
 }

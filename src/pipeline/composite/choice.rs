@@ -1,6 +1,6 @@
 //! Model selection on one axis: ML fits, the ranking pass, the contenders' refinement, the choice.
 use super::grid::{fit_grid, GridStart};
-use super::ml::{ml_fit_from, nested_start, MlFit};
+use super::ml::{ml_fit_from, ml_fit_starts, nested_start, MlFit};
 use super::options::{default_points, Options, GRID_BUDGET, RANK_BUDGET, RANK_SLACK, STRONG_EVIDENCE};
 use super::posterior::{EarlierPass, ModelFit};
 use super::rotated::{fit_rotated, rotated_points};
@@ -49,6 +49,9 @@ pub struct Selection {
     /// The choice the same rule makes on each model's [`ModelFit::checked_evidence`]: where it differs
     /// from `chosen`, a grid's ln Z that importance sampling contradicts decided it.
     pub chosen_if_sampled: usize,
+    /// Whittle's screen of the catalogue, where it was made ([`super::screen`]); the models it did not
+    /// keep are not among `candidates` when it was used.
+    pub screen: Option<super::screen::Screen>,
 }
 
 impl Selection {
@@ -76,6 +79,19 @@ pub fn stepping_stones(forced: &Model, models: &[Model], dt: f64) -> Vec<Model> 
 /// Fits every model on one axis (ML fits first, then the banks in order of maximum likelihood, skipping
 /// those that cannot win) and ranks them by evidence.
 pub fn select(models: &[Model], forced: Option<&Model>, z: &[f64], dt: f64, opt: &Options) -> Result<Selection> {
+    // Whittle's screen (made on every catalogue run long enough, and used when `opt.screen`): the
+    // models that cannot win are not fitted exactly, and the exact ML fits of the others start from
+    // their Whittle optimum (and the exact optima of the models they nest) instead of the generic starts
+    let always: Vec<Model> = std::iter::once(Model::paper()).chain(forced.cloned()).collect();
+    let screen = if models.len() > always.len() && super::screen::applies(z) {
+        let _scope = Scope::enter("Whittle screen");
+        super::screen::screen(models, &always, z, dt, opt.p0, opt.progress)
+    } else {
+        None
+    };
+    let use_screen = screen.as_ref().filter(|_| opt.screen);
+    let kept: Vec<Model> = models.iter().filter(|m| use_screen.and_then(|s| s.get(m)).is_none_or(|w| w.kept)).cloned().collect();
+    let models = &kept[..];
     // ML fits in order of dimension, each also started from the optimum of every model it nests; a
     // forced model also from the catalogue members it nests (`stepping_stones`: ML fits only, no bank)
     let stones = forced.map_or_else(Vec::new, |f| stepping_stones(f, models, dt));
@@ -85,7 +101,10 @@ pub fn select(models: &[Model], forced: Option<&Model>, z: &[f64], dt: f64, opt:
     for (m, candidate) in by_dim {
         let (names, extra): (Vec<String>, Vec<Vec<f64>>) =
             all_mls.iter().filter_map(|(sub, ml, _)| nested_start(m, sub, &ml.theta, dt).map(|s| (sub.name(), s))).unzip();
-        let mut ml = ml_fit_from(m, z, dt, opt.p0, opt.progress, &extra);
+        let mut ml = match use_screen.and_then(|s| s.get(m)) {
+            Some(w) => ml_fit_starts(m, z, dt, opt.p0, opt.progress, std::iter::once(w.fit.theta.clone()).chain(extra).collect()),
+            None => ml_fit_from(m, z, dt, opt.p0, opt.progress, &extra),
+        };
         ml.nested_from = names;
         all_mls.push((m.clone(), ml, candidate));
     }
@@ -206,7 +225,7 @@ pub fn select(models: &[Model], forced: Option<&Model>, z: &[f64], dt: f64, opt:
     for c in &mut cands {
         c.probability = (c.fit.as_ref().map_or(c.ml.ln_l, |f| f.ln_evidence) - lse).exp().min(1.0);
     }
-    Ok(Selection { candidates: cands, chosen, evidence_best, chosen_if_sampled })
+    Ok(Selection { candidates: cands, chosen, evidence_best, chosen_if_sampled, screen })
 }
 
 /// The choice among `cands` (the forced model, or with `auto` the rule below) and the highest-evidence

@@ -154,12 +154,9 @@ struct Stage {
     frac: Vec<f64>,
 }
 
-/// The prior's box and the likelihood, what every stage needs.
+/// The prior's box and the likelihood (of theta in natural units), what every stage needs.
 struct Target<'a> {
-    model: &'a Model,
-    z: &'a [f64],
-    dt: f64,
-    p0: f64,
+    ll: &'a (dyn Fn(&[f64]) -> f64 + Sync),
     bounds: Vec<(f64, f64)>,
     ln_prior: f64,
 }
@@ -218,7 +215,7 @@ impl Target<'_> {
                     return (k, u, None);
                 }
                 let theta: Vec<f64> = u.iter().map(|v| v.exp()).collect();
-                let ll = filter::log_likelihood_fast(&self.model.state_space(&theta, self.dt), self.z, self.p0);
+                let ll = (self.ll)(&theta);
                 pb.count(done.fetch_add(1, std::sync::atomic::Ordering::Relaxed) as u64 + 1, "");
                 let w = ll.is_finite().then(|| ll + self.ln_prior - ln_q(&u));
                 (k, u, w)
@@ -258,13 +255,10 @@ fn moments<'a>(draws: impl Iterator<Item = &'a Draw> + Clone) -> Option<(Vec<f64
 /// [(rad/s)^2]) by importance sampling, `draws` in the last stage ([module docs](self)); Z from the
 /// last stage alone (its weights against its own mixture: unbiased given the stages before).
 pub fn sampled_evidence(fit: &ModelFit, z: &[f64], dt: f64, p0: f64, draws: usize, progress: bool) -> SampledEvidence {
-    let t0 = std::time::Instant::now();
     let model = &fit.model;
     let params = model.params(dt);
     let dim = params.len();
-    let bounds: Vec<(f64, f64)> = params.iter().map(ln_prior).collect();
-    let width: Vec<f64> = bounds.iter().map(|(a, b)| b - a).collect();
-    let target = Target { model, z, dt, p0, ln_prior: -width.iter().map(|w| w.ln()).sum::<f64>(), bounds };
+    let width: Vec<f64> = params.iter().map(ln_prior).map(|(a, b)| b - a).collect();
     // the grid posterior's component; where its correlations make it singular, without them
     let post_sd: Vec<f64> = fit.params.iter().map(|p| p.ln_std).collect();
     let post_mu: Vec<f64> = fit.params.iter().map(|p| p.ln_mean).collect();
@@ -272,14 +266,52 @@ pub fn sampled_evidence(fit: &ModelFit, z: &[f64], dt: f64, p0: f64, draws: usiz
         (0..dim).map(|d| if fit.ml.ln_sd[d].is_finite() && fit.ml.ln_sd[d] > 0.0 { fit.ml.ln_sd[d] } else { 1e-3 * width[d] }).collect();
     let post = StudentT::new(post_mu.clone(), covariance(&post_sd, Some(&fit.ln_corr), &floor), &width, SCALE)
         .or_else(|| StudentT::new(post_mu.clone(), covariance(&post_sd, None, &floor), &width, SCALE));
-    let ml_mu: Vec<f64> = fit.ml.theta.iter().map(|v| v.ln()).collect();
+    let ll = |theta: &[f64]| filter::log_likelihood_fast(&model.state_space(theta, dt), z, p0);
+    sample(model, dt, post, ml_component(&fit.ml, &width), &ll, draws, progress)
+}
+
+/// The evidence of `model` under any log-likelihood `ll` of theta (natural units; Whittle's, for
+/// [`super::screen`]) by the same importance sampling, from its ML fit alone: both t components of the
+/// first stage at the ML point.
+pub fn sampled_evidence_at_ml(
+    model: &Model,
+    ml: &super::ml::MlFit,
+    dt: f64,
+    ll: &(dyn Fn(&[f64]) -> f64 + Sync),
+    draws: usize,
+    progress: bool,
+) -> SampledEvidence {
+    let width: Vec<f64> = model.params(dt).iter().map(ln_prior).map(|(a, b)| b - a).collect();
+    let t = ml_component(ml, &width);
+    sample(model, dt, t.clone(), t, ll, draws, progress)
+}
+
+/// The t at the ML point with its Cramer-Rao covariance (each sigma capped at its prior's `width`;
+/// without a positive-definite information, each parameter's conditional sigma, or half the width).
+fn ml_component(ml: &super::ml::MlFit, width: &[f64]) -> Option<StudentT> {
+    let dim = width.len();
+    let ml_mu: Vec<f64> = ml.theta.iter().map(|v| v.ln()).collect();
     let half: Vec<f64> = width.iter().map(|w| 0.5 * w).collect();
-    let ml = fit
-        .ml
-        .ln_cov
+    ml.ln_cov
         .as_ref()
-        .and_then(|c| StudentT::new(ml_mu.clone(), DMatrix::from_fn(dim, dim, |i, j| c[i][j]), &width, SCALE))
-        .or_else(|| StudentT::new(ml_mu.clone(), covariance(&fit.ml.ln_sd, None, &half), &width, SCALE));
+        .and_then(|c| StudentT::new(ml_mu.clone(), DMatrix::from_fn(dim, dim, |i, j| c[i][j]), width, SCALE))
+        .or_else(|| StudentT::new(ml_mu.clone(), covariance(&ml.ln_sd, None, &half), width, SCALE))
+}
+
+/// The stages ([module docs](self)) from a first mixture of `post`, `ml` and the prior.
+fn sample(
+    model: &Model,
+    dt: f64,
+    post: Option<StudentT>,
+    ml: Option<StudentT>,
+    ll: &(dyn Fn(&[f64]) -> f64 + Sync),
+    draws: usize,
+    progress: bool,
+) -> SampledEvidence {
+    let t0 = std::time::Instant::now();
+    let bounds: Vec<(f64, f64)> = model.params(dt).iter().map(ln_prior).collect();
+    let width: Vec<f64> = bounds.iter().map(|(a, b)| b - a).collect();
+    let target = Target { ll, ln_prior: -width.iter().map(|w| w.ln()).sum::<f64>(), bounds };
     // shares of components that could not be built go to the prior
     let first = |scale_of: f64| -> Vec<(f64, Component)> {
         let mut c: Vec<(f64, Component)> = Vec::new();

@@ -154,6 +154,12 @@ pub fn ml_fit_from(model: &Model, z: &[f64], dt: f64, p0: f64, progress: bool, e
     ml_polish(model, dt, &|ss| filter::log_likelihood_fast(ss, z, p0), all, 3, &format!("ML fit {}", model.name()), progress)
 }
 
+/// The exact ML fit from the given `starts` only (natural units; Nelder-Mead from the best two): the
+/// fit of a model screened by Whittle's likelihood, started at its Whittle optimum ([`super::screen`]).
+pub fn ml_fit_starts(model: &Model, z: &[f64], dt: f64, p0: f64, progress: bool, starts: Vec<Vec<f64>>) -> MlFit {
+    ml_polish(model, dt, &|ss| filter::log_likelihood_fast(ss, z, p0), starts, 2, &format!("ML fit {}", model.name()), progress)
+}
+
 /// Maximises `ll` (a log-likelihood of the model's state space) over ln theta within the prior: every
 /// start (natural units, clipped to the prior) evaluated, Nelder-Mead (restarted at a fifth and a
 /// twentieth of the step) from the best `keep`, then the observed information at the best point. The
@@ -167,6 +173,20 @@ pub fn ml_polish(
     label: &str,
     progress: bool,
 ) -> MlFit {
+    ml_polish_theta(model, dt, &|theta| ll(&model.state_space(theta, dt)), starts, keep, label, progress)
+}
+
+/// [`ml_polish`] of a log-likelihood `ll` of the parameters themselves (natural units; Whittle's,
+/// [`super::screen`]).
+pub fn ml_polish_theta(
+    model: &Model,
+    dt: f64,
+    ll: &(dyn Fn(&[f64]) -> f64 + Sync),
+    starts: Vec<Vec<f64>>,
+    keep: usize,
+    label: &str,
+    progress: bool,
+) -> MlFit {
     let t0 = std::time::Instant::now();
     let params = model.params(dt);
     let passes = std::sync::atomic::AtomicUsize::new(0);
@@ -174,7 +194,7 @@ pub fn ml_polish(
     let pb = Progress::counter(label, "likelihood passes", progress);
     let raw = |x: &[f64]| {
         let theta: Vec<f64> = x.iter().map(|v| v.exp()).collect();
-        let v = ll(&model.state_space(&theta, dt));
+        let v = ll(&theta);
         let n = passes.fetch_add(1, std::sync::atomic::Ordering::Relaxed) + 1;
         let mut b = best.lock().unwrap_or_else(|e| e.into_inner());
         if v > *b {

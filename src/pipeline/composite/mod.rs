@@ -47,15 +47,16 @@ pub mod options;
 pub mod posterior;
 pub mod report;
 pub mod rotated;
+pub mod screen;
 pub mod stationarity;
 #[cfg(test)]
 mod tests;
 
-pub use allan_check::{allan_check, AllanCheck, ALLAN_CHECK_S};
+pub use allan_check::{allan_check, AllanCheck, Prediction, ALLAN_CHECK_S};
 pub use axes::{check_segments, run_axes, segment_count, AxisModels};
 pub use choice::{fit_model, select, stepping_stones, Candidate, Selection};
 pub use figures::{figure_files, figures};
-pub use ml::{axis_readings, ml_fit, ml_fit_from, ml_polish, nested_start, spectral_peak, starts, MlFit};
+pub use ml::{axis_readings, ml_fit, ml_fit_from, ml_polish, ml_polish_theta, nested_start, spectral_peak, starts, MlFit};
 pub use options::{check_points, composite_theta, default_points, parse_axes, ModelChoice, Options};
 pub use options::{EDGE, GRID_BUDGET, K_SIGMA, MAX_RUNS, RANK_BUDGET, RANK_SLACK, RESOLVED, STRONG_EVIDENCE};
 pub use posterior::{EarlierPass, Identified, ModelFit, ParamPosterior};

@@ -33,6 +33,8 @@ pub struct Options {
     /// [`GRID_BUDGET`]); contenders refined before the choice use no more than that default.
     pub points: Option<usize>,
     pub progress: bool,
+    /// Screen the catalogue by Whittle's likelihood before the exact fits ([`super::screen`]).
+    pub screen: bool,
 }
 
 /// ln 20: a log Bayes factor below it is not strong evidence (Kass and Raftery 1995), so `auto` settles

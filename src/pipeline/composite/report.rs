@@ -126,6 +126,10 @@ pub fn json_axes(choice: &ModelChoice, axes: &[AxisModels]) -> Value {
                 "highest_evidence": sel.candidates[sel.evidence_best].model.name(),
                 "chosen_on_sampled_evidence": sel.candidates[sel.chosen_if_sampled].model.name(),
                 "evidence_check": am.evidence_check_words(),
+                "whittle_screen": sel.screen.as_ref().map(|s| s.json()),
+                "held_out_prediction": am.predictions.as_ref().map(|p| sel.candidates.iter().zip(p).filter_map(|(c, p)| p.map(|p| json!({
+                    "model": c.model.name(), "median_abs_ln_ratio": p.median_abs_ln_ratio, "taus_inside_95": p.inside, "taus": p.taus,
+                }))).collect::<Vec<_>>()),
                 "stationarity": am.segments.as_ref().map(|s| {
                     let mut j = s.json();
                     j["piecewise_allan_check"] = am.piecewise.as_ref().map_or(Value::Null, |c| check_json(c, "the Allan deviation of one parameter set per segment (each segment's ML fit, a band of draws from its covariance), the segments weighted by the estimator's windows"));
@@ -185,6 +189,20 @@ pub fn rows(axes: &[AxisModels]) -> Vec<(String, String)> {
             })
             .collect();
         rows.push(("  ln Z of the candidates".into(), others.join("; ")));
+        if let Some(p) = &am.predictions {
+            let words: Vec<String> = sel
+                .candidates
+                .iter()
+                .zip(p)
+                .enumerate()
+                .filter(|(i, (c, p))| p.is_some() && (*i == sel.chosen || c.model == Model::paper()))
+                .map(|(_, (c, p))| format!("{}: {}", c.model, p.expect("filtered").words()))
+                .collect();
+            rows.push(("  held-out Allan deviation".into(), words.join("; ")));
+        }
+        if let Some(w) = screen_words(sel) {
+            rows.push(("  screened out (Whittle)".into(), w));
+        }
         if let Some(w) = am.evidence_check_words() {
             rows.push(("  ln Z, sampled".into(), w));
         }
@@ -197,4 +215,17 @@ pub fn rows(axes: &[AxisModels]) -> Vec<(String, String)> {
         }
     }
     rows
+}
+
+/// The models Whittle's screen left out, each with its gap, when it was used.
+fn screen_words(sel: &super::Selection) -> Option<String> {
+    let s = sel.screen.as_ref()?;
+    let out: Vec<String> = s
+        .models
+        .iter()
+        .filter(|m| !m.kept && !sel.candidates.iter().any(|c| c.model == m.model))
+        .map(|m| format!("{} (ML {:.0} nats below the best ln Z)", m.model, s.gap(m).unwrap_or(f64::NAN)))
+        .collect();
+    (!out.is_empty())
+        .then(|| format!("{}; not fitted exactly (Z <= max L: none can win; margin {} nats)", out.join(", "), super::screen::SCREEN_MARGIN))
 }

@@ -1,0 +1,148 @@
+//! The catalogue screened by Whittle's likelihood before any exact fit: which models can still win.
+//!
+//! Every model is fitted by Whittle's likelihood of the binned periodogram ([`crate::stats::periodogram`]:
+//! of the differenced readings for a model with a random walk, of the readings for one without; the same starts and nested starts as the exact fit, the same
+//! optimiser), which costs one spectrum evaluation per frequency bin (about 2,100 on 1e6 readings)
+//! instead of a Kalman step per reading. Its evidence ln Z_W is the exact path's importance sampling
+//! ([`super::evidence`]) of Whittle's likelihood from the Whittle ML point ([`SCREEN_DRAWS`] draws in
+//! its last stage; about 0.5 s a model), which, unlike Laplace's approximation, holds where a
+//! parameter's posterior runs into its prior's bound.
+//!
+//! **One scale.** Whittle's likelihood differs from the exact one by terms that depend on the model
+//! (the record's ends leak into the lowest ordinates of the differences, which a walk's spectrum,
+//! small there, cannot absorb: measured 5-37 nats between a model with a walk and one without), so
+//! each model's Whittle values are moved to the exact scale by the difference of the two
+//! log-likelihoods at its Whittle optimum: one exact filter pass per model.
+//!
+//! **The rule.** Since Z <= max L (the prior integrates to one), a model whose Whittle maximum
+//! likelihood lies more than [`SCREEN_MARGIN`] below the best Whittle evidence cannot win; it is not
+//! fitted exactly, and its probability is reported as at most e^-(that gap). The margin absorbs the
+//! difference between Whittle's and the exact likelihood in the comparison of two models (measured on
+//! the Monte Carlo's records and the ADIS16405 axes: BENCHMARKS.md, "Composite noise models"). The
+//! paper's model and a forced model are always kept. Records under [`SCREEN_MIN_READINGS`] readings
+//! (where the exact fits take seconds and Whittle's edge terms weigh more) or with more than 1 % of
+//! their readings missing are not screened.
+use super::evidence::sampled_evidence_at_ml;
+use super::ml::{ml_polish_theta, nested_start, starts, MlFit};
+use crate::bank::composite::filter;
+use crate::model::composite::{Component, Model};
+use crate::stats::periodogram::Periodogram;
+use serde_json::{json, Value};
+
+/// How far (nats) below the best Whittle evidence a model's Whittle maximum likelihood may lie and the
+/// model still be fitted exactly.
+pub const SCREEN_MARGIN: f64 = 25.0;
+
+/// Draws of the Whittle evidence's importance sampling (its last stage).
+pub const SCREEN_DRAWS: usize = 2000;
+
+/// Records shorter than this are not screened.
+pub const SCREEN_MIN_READINGS: usize = 50_000;
+
+/// One model's Whittle fit.
+#[derive(Debug, Clone)]
+pub struct Screened {
+    pub model: Model,
+    /// Whittle's fit, its `ln_l` the exact log-likelihood at the Whittle optimum (a lower bound on the
+    /// exact maximum, and in practice within a nat or two of it).
+    pub fit: MlFit,
+    /// Whittle's own log-likelihood there.
+    pub whittle_ln_l: f64,
+    /// Whittle's ln Z_W by importance sampling, moved to the exact scale as `fit.ln_l` is (by the
+    /// difference of the two likelihoods at the Whittle optimum; [module docs](self)); None where not
+    /// finite.
+    pub ln_z: Option<f64>,
+    /// Kept for the exact fits.
+    pub kept: bool,
+}
+
+/// The screen of one axis.
+#[derive(Debug, Clone)]
+pub struct Screen {
+    pub models: Vec<Screened>,
+    /// The best Whittle evidence (None: no model's was finite, and every model was kept).
+    pub best_ln_z: Option<f64>,
+    pub seconds: f64,
+}
+
+impl Screen {
+    /// The Whittle fit of `model`, when it was screened.
+    pub fn get(&self, model: &Model) -> Option<&Screened> {
+        self.models.iter().find(|s| &s.model == model)
+    }
+    /// The models kept.
+    pub fn kept(&self) -> Vec<Model> {
+        self.models.iter().filter(|s| s.kept).map(|s| s.model.clone()).collect()
+    }
+    /// The gap (nats) between the best Whittle evidence and `s`'s Whittle maximum likelihood.
+    pub fn gap(&self, s: &Screened) -> Option<f64> {
+        self.best_ln_z.map(|b| b - s.fit.ln_l)
+    }
+    pub fn json(&self) -> Value {
+        json!({
+            "rule": format!("Whittle's likelihood of the binned periodogram (of the differenced readings for a model with a random walk, of the readings for one without); a model whose Whittle maximum likelihood is more than {SCREEN_MARGIN} nats below the best Whittle evidence (importance sampling) is not fitted exactly"),
+            "margin_nats": SCREEN_MARGIN,
+            "seconds": self.seconds,
+            "models": self.models.iter().map(|s| json!({
+                "model": s.model.name(),
+                "kept": s.kept,
+                "theta": s.fit.theta,
+                "whittle_ml_below_best_ln_z": self.gap(s),
+                "whittle_ln_z_below_best": s.ln_z.zip(self.best_ln_z).map(|(z, b)| b - z),
+                "passes": s.fit.passes,
+                "exact_ln_l_at_whittle_optimum": s.fit.ln_l,
+                "whittle_ln_l": s.whittle_ln_l,
+            })).collect::<Vec<_>>(),
+        })
+    }
+}
+
+/// Whether a record of `z` is screened ([module docs](self)).
+pub fn applies(z: &[f64]) -> bool {
+    let missing = z.iter().filter(|v| !v.is_finite()).count();
+    z.len() >= SCREEN_MIN_READINGS && (missing as f64) <= 0.01 * z.len() as f64
+}
+
+/// Fits `models` by Whittle's likelihood (in order of dimension, each also started from the optimum of
+/// every model it nests) and marks those kept; `always` are kept whatever their values. `p0`
+/// [(rad/s)^2]: the variance of the exact filter's turn-on bias prior, whose terms Whittle's likelihood
+/// is given so that models with and without a walk compare.
+pub fn screen(models: &[Model], always: &[Model], z: &[f64], dt: f64, p0: f64, progress: bool) -> Option<Screen> {
+    let t0 = std::time::Instant::now();
+    // a model with a walk on the differences, one without on the readings (`stats::periodogram`)
+    let (pg_d, pg_z) = (Periodogram::of_differences(z)?, Periodogram::of(z)?);
+    let first = z.iter().copied().find(|v| v.is_finite())?;
+    let mut order: Vec<&Model> = models.iter().collect();
+    order.sort_by_key(|m| m.dim());
+    let mut fits: Vec<Screened> = Vec::new();
+    for m in order {
+        let mut all = starts(m, z, dt);
+        all.extend(fits.iter().filter_map(|s| nested_start(m, &s.model, &s.fit.theta, dt)));
+        let walk = m.components.contains(&Component::Rw);
+        // the exact filter's bias, N(0, p0): for a model without a walk a random mean of the readings
+        // (adding m p0 to the zero frequency's variance rate); with one, the first reading's prior
+        let ll = |theta: &[f64]| {
+            if walk {
+                let s = |w: f64| m.differenced_spectrum(theta, dt, w);
+                pg_d.whittle(&s, s(0.0)) - 0.5 * ((2.0 * std::f64::consts::PI * p0).ln() + first * first / p0)
+            } else {
+                let s = |w: f64| m.stationary_spectrum(theta, dt, w);
+                pg_z.whittle(&s, s(0.0) + pg_z.len as f64 * p0)
+            }
+        };
+        let whittle = ml_polish_theta(m, dt, &ll, all, 3, &format!("Whittle fit {}", m.name()), progress);
+        // Whittle's values moved to the exact scale by one exact pass at the Whittle optimum
+        let exact = filter::log_likelihood_fast(&m.state_space(&whittle.theta, dt), z, p0);
+        let shift = exact - whittle.ln_l;
+        let ln_z = Some(sampled_evidence_at_ml(m, &whittle, dt, &ll, SCREEN_DRAWS, false).ln_z + shift).filter(|v| v.is_finite());
+        let fit = MlFit { ln_l: exact, ..whittle.clone() };
+        fits.push(Screened { model: m.clone(), whittle_ln_l: whittle.ln_l, fit, ln_z, kept: true });
+    }
+    let best_ln_z = fits.iter().filter_map(|s| s.ln_z).reduce(f64::max);
+    if let Some(b) = best_ln_z {
+        for s in &mut fits {
+            s.kept = always.contains(&s.model) || s.fit.ln_l >= b - SCREEN_MARGIN;
+        }
+    }
+    Some(Screen { models: fits, best_ln_z, seconds: t0.elapsed().as_secs_f64() })
+}
