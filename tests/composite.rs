@@ -169,10 +169,12 @@ fn the_whittle_screen_keeps_the_exact_choice() {
 
 /// `select` among `names` on 100 Hz readings `z`, with the CPU engine and `points` per parameter for the
 /// chosen model, printing each candidate's ML and evidence.
+/// Whittle's screen is off: these tests compare the exact maximum likelihood of every member, which the
+/// screen would not compute for a member it leaves out (its own test: `the_whittle_screen_keeps_the_exact_choice`).
 fn select_among(names: &[&str], z: &[f64], points: usize) -> mmae::pipeline::composite::Selection {
     use mmae::pipeline::composite::{select, Options};
     let models: Vec<Model> = names.iter().map(|m| Model::parse(m).unwrap()).collect();
-    let opt = Options { backend: Backend::Cpu, p0: 1e-2, points: Some(points), progress: false, screen: true };
+    let opt = Options { backend: Backend::Cpu, p0: 1e-2, points: Some(points), progress: false, screen: false };
     let sel = select(&models, None, z, 0.01, &opt).unwrap();
     for c in &sel.candidates {
         eprintln!("  {}: ln L_ML {:.2}, ln Z {:?}", c.model, c.ml.ln_l, c.fit.as_ref().map(|f| f.ln_evidence));
@@ -709,6 +711,50 @@ fn identify_model_writes_its_outputs_and_refuses_bad_options() {
     assert!(taus >= 15 && taus == paper["taus"].as_u64().unwrap(), "{gm}");
     assert!(gm["median_abs_ln_ratio"].as_f64().unwrap() < paper["median_abs_ln_ratio"].as_f64().unwrap(), "{gm} against {paper}");
     assert!(gm["taus_inside_95"].as_u64().unwrap() as f64 >= 0.8 * taus as f64, "{gm}");
+}
+
+/// The table's rows as (key, value), a value wrapped over continuation lines joined again.
+fn table_rows(out: &str) -> Vec<(String, String)> {
+    let mut rows: Vec<(String, String)> = Vec::new();
+    for line in out.lines() {
+        let Some((k, v)) = line.split_once(" | ") else { continue };
+        if k.trim().is_empty() {
+            if let Some(last) = rows.last_mut() {
+                last.1 = format!("{} {}", last.1, v.trim());
+            }
+        } else {
+            rows.push((k.trim().to_string(), v.trim().to_string()));
+        }
+    }
+    rows
+}
+
+/// Every caveat summary.json holds for an axis is on the table's verdict line, and the ones a
+/// relabelled fit earns are there: a Gauss-Markov time of 1.2 samples (a term that restates the white
+/// noise), and a random walk the record does not identify, with the simplest model it does.
+#[test]
+fn the_verdict_line_carries_every_caveat() {
+    let d = support::tmpdir("composite-caveats");
+    let f = d.join("fast.csv");
+    let fs = f.to_str().unwrap();
+    let o = mmae(&["simulate", "--noise-model", "wn+gm", "--theta", "2e-5,4e-5,0.012", "--duration", "200", "--out", fs]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let out = d.join("o");
+    let o =
+        mmae(&["identify", fs, "--model", "wn+rw+gm", "--model-axes", "x", "--segments", "0", "--out", out.to_str().unwrap(), "--quiet"]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let s: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap();
+    let caveats: Vec<String> =
+        s["models"]["axes"][0]["caveats"].as_array().unwrap().iter().map(|c| c.as_str().unwrap().to_string()).collect();
+    eprintln!("  caveats: {caveats:?}");
+    assert!(caveats.iter().any(|c| c.contains("gm1_tau") && c.contains("under two samples")), "{caveats:?}");
+    assert!(caveats.iter().any(|c| c.contains("not identified") && c.contains("identifies fully is")), "{caveats:?}");
+    let table = String::from_utf8_lossy(&o.stdout);
+    let rows = table_rows(&table);
+    let verdict = &rows.iter().find(|(k, _)| k == "axis x model").unwrap_or_else(|| panic!("no verdict row in {table}")).1;
+    for c in &caveats {
+        assert!(verdict.contains(c.as_str()), "caveat {c:?} not on the verdict line {verdict:?}");
+    }
 }
 
 /// `mmae bench --bank composite` writes its table and files, one row per backend and N, for the default

@@ -26,6 +26,29 @@ pub const SINGLE: usize = 512;
 /// The widest bin above [`SINGLE`], relative to its frequency.
 pub const REL_WIDTH: f64 = 0.004;
 
+/// The share of the record at each end that the taper ([`taper`]) ramps over.
+pub const TAPER: f64 = 0.1;
+
+/// The split cosine bell (Tukey window) over m values: a half cosine from 0 to 1 over the first and the
+/// last [`TAPER`] of them, 1 between (Bloomfield, *Fourier Analysis of Time Series*, sec. 5.2). Why: a
+/// record's two ends are a step for the periodogram, whose leakage (of order the variance / m at every
+/// frequency) swamps a spectrum as small as a walk's at the lowest frequencies; the bell's leakage falls
+/// with the square of the ramp's length. The periodogram is rescaled by m / sum w^2, so that its mean
+/// is still the spectrum.
+pub fn taper(m: usize) -> Vec<f64> {
+    let ramp = ((TAPER * m as f64) as usize).max(1);
+    (0..m)
+        .map(|k| {
+            let e = k.min(m - 1 - k);
+            if e >= ramp {
+                1.0
+            } else {
+                0.5 - 0.5 * (std::f64::consts::PI * (e as f64 + 0.5) / ramp as f64).cos()
+            }
+        })
+        .collect()
+}
+
 /// A run of adjacent Fourier frequencies pooled.
 #[derive(Debug, Clone, Copy)]
 pub struct Bin {
@@ -61,7 +84,10 @@ impl Periodogram {
             return None;
         }
         let mean = finite.iter().sum::<f64>() / finite.len() as f64;
-        let mut buf: Vec<Complex<f64>> = x.iter().map(|&v| Complex::new(if v.is_finite() { v - mean } else { 0.0 }, 0.0)).collect();
+        let w = taper(m);
+        let norm = m as f64 / w.iter().map(|v| v * v).sum::<f64>();
+        let mut buf: Vec<Complex<f64>> =
+            x.iter().zip(&w).map(|(&v, t)| Complex::new(if v.is_finite() { (v - mean) * t * norm.sqrt() } else { 0.0 }, 0.0)).collect();
         FftPlanner::new().plan_fft_forward(m).process(&mut buf);
         let top = m.div_ceil(2); // frequencies 1..top-1 lie strictly below m/2
         let mut bins = Vec::new();

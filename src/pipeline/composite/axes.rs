@@ -3,7 +3,7 @@ use super::allan_check::{allan_check, AllanCheck, Prediction};
 use super::choice::{select, Selection};
 use super::ml::axis_readings;
 use super::options::{ModelChoice, Options};
-use super::posterior::{Agreement, ModelFit};
+use super::posterior::{Agreement, Identified, ModelFit};
 use crate::bank::Sample;
 use crate::model::composite::Model;
 use crate::pipeline::error::{usage, PipelineError};
@@ -26,6 +26,8 @@ pub struct AxisModels {
     /// With `--validate`: per candidate (same order), how its Allan deviation predicts the held-out
     /// part's, where the model was run.
     pub predictions: Option<Vec<Option<Prediction>>>,
+    /// The sample interval [s].
+    pub dt: f64,
 }
 
 impl AxisModels {
@@ -50,7 +52,8 @@ impl AxisModels {
             .collect()
     }
     /// What the verdict line carries beside the chosen model: each reason to hold the choice or its values
-    /// loosely (parameters the record does not identify, a grid that left the posterior unresolved, an
+    /// loosely (parameters the record does not identify, with the simplest run model it identifies fully;
+    /// a correlation time under two samples; a grid that left the posterior unresolved, an
     /// evidence check that disagrees or cannot tell, a segment test that rejects the model, an Allan
     /// deviation that misses the data's). Empty when none applies.
     pub fn caveats(&self) -> Vec<String> {
@@ -59,7 +62,40 @@ impl AxisModels {
         let mut c = Vec::new();
         let n = f.unidentified();
         if n > 0 {
-            c.push(format!("{n} of {} parameters not identified from this record", f.params.len()));
+            let mut words = format!("{n} of {} parameters not identified from this record", f.params.len());
+            // the simplest run model the record does identify fully, for the user who needs one
+            let simplest = sel
+                .candidates
+                .iter()
+                .filter_map(|c| c.fit.as_ref().filter(|g| g.all_identified()))
+                .min_by(|a, b| a.params.len().cmp(&b.params.len()).then(b.ln_evidence.total_cmp(&a.ln_evidence)));
+            match simplest {
+                Some(g) => {
+                    words += &format!(
+                        " (the simplest model it identifies fully is {}, ln Z {:.1} below)",
+                        g.model,
+                        f.ln_evidence - g.ln_evidence
+                    )
+                }
+                None => words += " (no run model is identified fully)",
+            }
+            c.push(words);
+        }
+        // a correlation time under two samples: the term is a relabelling of the white (or averaged)
+        // reading noise, not a component of its own
+        // (identified, or cut by the grid; not one the data bound only from below)
+        let short = |p: &&super::posterior::ParamPosterior| {
+            p.param.name.ends_with("_tau")
+                && !matches!(p.identified, Identified::LowerBound(_) | Identified::Neither)
+                && p.mean < 2.0 * self.dt
+        };
+        for p in f.params.iter().filter(short) {
+            c.push(format!(
+                "{} {:.3e} s is under two samples ({:.3e} s): that term restates the white noise",
+                p.param.name,
+                p.mean,
+                2.0 * self.dt
+            ));
         }
         if !f.unresolved.is_empty() {
             c.push(format!("grid left unresolved: {}", f.unresolved.join(", ")));
@@ -95,7 +131,17 @@ impl AxisModels {
             return None;
         }
         let agree: Vec<_> = all.iter().filter(|(_, _, a)| *a == Agreement::Agrees).collect();
-        let mut parts = vec![format!("{} of {} run models agree with their grids", agree.len(), all.len())];
+        let unsampled = self.selection.candidates.iter().filter(|c| c.fit.as_ref().is_some_and(|f| f.sampled.is_none())).count();
+        let mut parts = vec![if unsampled == 0 {
+            format!("{} of {} run models agree with their grids", agree.len(), all.len())
+        } else {
+            format!(
+                "{} of {} sampled models agree with their grids ({unsampled} run model{} not sampled: a maximum likelihood more than ln 20 below the chosen model's evidence, which no check could bring into the choice)",
+                agree.len(),
+                all.len(),
+                if unsampled == 1 { "" } else { "s" }
+            )
+        }];
         if let Some((m, f, _)) = agree.iter().max_by(|a, b| {
             let gap = |f: &ModelFit| (f.ln_evidence - f.sampled.as_ref().map_or(f.ln_evidence, |e| e.ln_z)).abs();
             gap(a.1).total_cmp(&gap(b.1))
@@ -150,7 +196,7 @@ pub fn run_axes(
             let predictions = held_out.map(|h| {
                 selection.candidates.iter().map(|c| c.fit.as_ref().map(|f| Prediction::of(&allan_check(f, h[a], dt), h[a]))).collect()
             });
-            Ok(AxisModels { index: a, selection, checks, segments, piecewise, predictions })
+            Ok(AxisModels { index: a, selection, checks, segments, piecewise, predictions, dt })
         })
         .collect()
 }

@@ -213,11 +213,25 @@ pub fn select(models: &[Model], forced: Option<&Model>, z: &[f64], dt: f64, opt:
         refine(&mut cands[chosen], refined[chosen], points)?;
     }
     // each run model's evidence by importance sampling, the check of its grid's ln Z (reported, not
-    // chosen on: the Monte Carlo validated the grid's values)
-    for c in &mut cands {
-        if let Some(f) = c.fit.as_mut() {
-            let _scope = Scope::enter("evidence check");
-            f.sampled = Some(super::evidence::sampled_evidence(f, z, dt, opt.p0, super::evidence::DRAWS, opt.progress));
+    // chosen on: the Monte Carlo validated the grid's values); the chosen model's first. A model whose
+    // maximum likelihood lies more than STRONG_EVIDENCE below the chosen model's checked evidence is not
+    // sampled: its evidence, grid or sampled, is below its maximum likelihood (Z <= max L), so neither
+    // could bring it into the choice's window, which the best checked evidence, at least the chosen
+    // model's, sets
+    let sample = |f: &mut ModelFit| {
+        let _scope = Scope::enter("evidence check");
+        f.sampled = Some(super::evidence::sampled_evidence(f, z, dt, opt.p0, super::evidence::DRAWS, opt.progress));
+    };
+    let chosen_checked = {
+        let f = cands[chosen].fit.as_mut().expect("the chosen model was run");
+        sample(f);
+        f.checked_evidence()
+    };
+    for (i, c) in cands.iter_mut().enumerate() {
+        if i != chosen && c.ml.ln_l >= chosen_checked - STRONG_EVIDENCE {
+            if let Some(f) = c.fit.as_mut() {
+                sample(f);
+            }
         }
     }
     let (chosen_if_sampled, _) = choose(&cands, forced, &|f| f.checked_evidence());

@@ -9,13 +9,16 @@
 //! parameter's posterior runs into its prior's bound.
 //!
 //! **One scale.** Whittle's likelihood differs from the exact one by terms that depend on the model
-//! (the record's ends leak into the lowest ordinates of the differences, which a walk's spectrum,
-//! small there, cannot absorb: measured 5-37 nats between a model with a walk and one without), so
-//! each model's Whittle values are moved to the exact scale by the difference of the two
-//! log-likelihoods at its Whittle optimum: one exact filter pass per model.
+//! (the record's ends leak into the lowest ordinates, which a walk's spectrum, small there, cannot
+//! absorb: measured 5-37 nats between a model with a walk and one without before the periodogram was
+//! tapered), and its optimum of a model with a walk can lie on another ridge than the exact one (on the
+//! ADIS16405 x axis, wn+rw+osc+ma's 312 nats below its exact maximum). So each model is valued by the
+//! exact log-likelihood at the best of its Whittle optimum and the Whittle optima of the models it nests
+//! (a few exact filter passes a model), and its Whittle evidence is moved to the exact scale by the
+//! difference of the two likelihoods at its own optimum.
 //!
-//! **The rule.** Since Z <= max L (the prior integrates to one), a model whose Whittle maximum
-//! likelihood lies more than [`SCREEN_MARGIN`] below the best Whittle evidence cannot win; it is not
+//! **The rule.** Since Z <= max L (the prior integrates to one), a model whose value lies more than
+//! [`SCREEN_MARGIN`] below the best Whittle evidence cannot win; it is not
 //! fitted exactly, and its probability is reported as at most e^-(that gap). The margin absorbs the
 //! difference between Whittle's and the exact likelihood in the comparison of two models (measured on
 //! the Monte Carlo's records and the ADIS16405 axes: BENCHMARKS.md, "Composite noise models"). The
@@ -43,10 +46,10 @@ pub const SCREEN_MIN_READINGS: usize = 50_000;
 #[derive(Debug, Clone)]
 pub struct Screened {
     pub model: Model,
-    /// Whittle's fit, its `ln_l` the exact log-likelihood at the Whittle optimum (a lower bound on the
-    /// exact maximum, and in practice within a nat or two of it).
+    /// Whittle's fit, its `theta` and `ln_l` the point and exact log-likelihood of the best of its
+    /// Whittle optimum and the nested models' ([module docs](self)): a lower bound on the exact maximum.
     pub fit: MlFit,
-    /// Whittle's own log-likelihood there.
+    /// Whittle's own log-likelihood at its optimum.
     pub whittle_ln_l: f64,
     /// Whittle's ln Z_W by importance sampling, moved to the exact scale as `fit.ln_l` is (by the
     /// difference of the two likelihoods at the Whittle optimum; [module docs](self)); None where not
@@ -114,10 +117,10 @@ pub fn screen(models: &[Model], always: &[Model], z: &[f64], dt: f64, p0: f64, p
     let first = z.iter().copied().find(|v| v.is_finite())?;
     let mut order: Vec<&Model> = models.iter().collect();
     order.sort_by_key(|m| m.dim());
-    let mut fits: Vec<Screened> = Vec::new();
+    let mut fits: Vec<(Model, MlFit, f64)> = Vec::new();
     for m in order {
         let mut all = starts(m, z, dt);
-        all.extend(fits.iter().filter_map(|s| nested_start(m, &s.model, &s.fit.theta, dt)));
+        all.extend(fits.iter().filter_map(|(sub, w, _)| nested_start(m, sub, &w.theta, dt)));
         let walk = m.components.contains(&Component::Rw);
         // the exact filter's bias, N(0, p0): for a model without a walk a random mean of the readings
         // (adding m p0 to the zero frequency's variance rate); with one, the first reading's prior
@@ -131,13 +134,34 @@ pub fn screen(models: &[Model], always: &[Model], z: &[f64], dt: f64, p0: f64, p
             }
         };
         let whittle = ml_polish_theta(m, dt, &ll, all, 3, &format!("Whittle fit {}", m.name()), progress);
-        // Whittle's values moved to the exact scale by one exact pass at the Whittle optimum
-        let exact = filter::log_likelihood_fast(&m.state_space(&whittle.theta, dt), z, p0);
-        let shift = exact - whittle.ln_l;
-        let ln_z = Some(sampled_evidence_at_ml(m, &whittle, dt, &ll, SCREEN_DRAWS, false).ln_z + shift).filter(|v| v.is_finite());
-        let fit = MlFit { ln_l: exact, ..whittle.clone() };
-        fits.push(Screened { model: m.clone(), whittle_ln_l: whittle.ln_l, fit, ln_z, kept: true });
+        let ln_z_w = sampled_evidence_at_ml(m, &whittle, dt, &ll, SCREEN_DRAWS, false).ln_z;
+        fits.push((m.clone(), whittle, ln_z_w));
     }
+    // each model on the exact scale: the exact log-likelihood at its Whittle optimum and at the Whittle
+    // optima of the models it nests (`nested_start`), the best of them its value and its exact fit's
+    // start (Whittle's optimum of a model with a walk can lie on another ridge than the exact one, and a
+    // model must not rank below one it contains); its ln Z_W moved by the difference of the two
+    // likelihoods at its own Whittle optimum
+    use rayon::prelude::*;
+    let exact = |m: &Model, theta: &[f64]| filter::log_likelihood_fast(&m.state_space(theta, dt), z, p0);
+    let fits: Vec<Screened> = fits
+        .par_iter()
+        .map(|(m, whittle, ln_z_w)| {
+            let own = exact(m, &whittle.theta);
+            let (theta, ln_l) = fits
+                .iter()
+                .filter_map(|(sub, w, _)| (sub != m).then(|| nested_start(m, sub, &w.theta, dt)).flatten())
+                .map(|t| {
+                    let v = exact(m, &t);
+                    (t, v)
+                })
+                .fold((whittle.theta.clone(), own), |a, b| if b.1 > a.1 { b } else { a });
+            let ln_z = Some(ln_z_w + own - whittle.ln_l).filter(|v| v.is_finite());
+            let fit = MlFit { theta, ln_l, ..whittle.clone() };
+            Screened { model: m.clone(), whittle_ln_l: whittle.ln_l, fit, ln_z, kept: true }
+        })
+        .collect();
+    let mut fits = fits;
     let best_ln_z = fits.iter().filter_map(|s| s.ln_z).reduce(f64::max);
     if let Some(b) = best_ln_z {
         for s in &mut fits {
