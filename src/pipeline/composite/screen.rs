@@ -93,7 +93,8 @@ impl Screen {
                 "whittle_ml_below_best_ln_z": self.gap(s),
                 "whittle_ln_z_below_best": s.ln_z.zip(self.best_ln_z).map(|(z, b)| b - z),
                 "passes": s.fit.passes,
-                "exact_ln_l_at_whittle_optimum": s.fit.ln_l,
+                "exact_ln_l": s.fit.ln_l,
+                "exact_ln_l_at": "the best of its own and its nested members' Whittle optima",
                 "whittle_ln_l": s.whittle_ln_l,
             })).collect::<Vec<_>>(),
         })
@@ -144,7 +145,7 @@ pub fn screen(models: &[Model], always: &[Model], z: &[f64], dt: f64, p0: f64, p
     // likelihoods at its own Whittle optimum
     use rayon::prelude::*;
     let exact = |m: &Model, theta: &[f64]| filter::log_likelihood_fast(&m.state_space(theta, dt), z, p0);
-    let fits: Vec<Screened> = fits
+    let mut fits: Vec<Screened> = fits
         .par_iter()
         .map(|(m, whittle, ln_z_w)| {
             let own = exact(m, &whittle.theta);
@@ -161,7 +162,6 @@ pub fn screen(models: &[Model], always: &[Model], z: &[f64], dt: f64, p0: f64, p
             Screened { model: m.clone(), whittle_ln_l: whittle.ln_l, fit, ln_z, kept: true }
         })
         .collect();
-    let mut fits = fits;
     let best_ln_z = fits.iter().filter_map(|s| s.ln_z).reduce(f64::max);
     if let Some(b) = best_ln_z {
         for s in &mut fits {
