@@ -330,12 +330,10 @@ impl Model {
     /// (the stationary components' sum, normalised as [`Model::differenced_spectrum`], which is
     /// |1 - e^{-iw}|^2 times it); with a walk, where the reading is not stationary, NaN.
     pub fn stationary_spectrum(&self, theta: &[f64], dt: f64, omega: f64) -> f64 {
-        let (white, _, flat) = self.differenced_spectrum_parts(theta, dt, omega);
-        if self.components.contains(&Component::Rw) || white != 0.0 {
-            f64::NAN
-        } else {
-            flat
+        if self.components.contains(&Component::Rw) {
+            return f64::NAN;
         }
+        self.differenced_spectrum_parts(theta, dt, omega).2
     }
 
     /// ln of [`Model::differenced_spectrum`]; at w = 0 without a random walk (where S = 0) the limit of

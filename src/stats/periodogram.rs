@@ -9,7 +9,8 @@
 //! a filter step per reading. A model with a random walk is stationary only in its differences
 //! ([`crate::model::composite::Model::differenced_spectrum`]); one without is taken on the readings
 //! themselves ([`crate::model::composite::Model::stationary_spectrum`]), whose differences' spectrum
-//! vanishes at zero frequency, where the record's two ends leak into the lowest ordinates.
+//! vanishes at zero frequency, where the record's two ends leak into the lowest ordinates. The values
+//! are tapered first ([`taper`]) for the same leakage.
 //!
 //! **Bins.** The lowest [`SINGLE`] frequencies are kept one by one (where slow terms and the walk
 //! live, and a spectrum changes fastest in relative terms); above them adjacent frequencies are pooled

@@ -151,13 +151,18 @@ pub fn ml_fit(model: &Model, z: &[f64], dt: f64, p0: f64, progress: bool) -> MlF
 pub fn ml_fit_from(model: &Model, z: &[f64], dt: f64, p0: f64, progress: bool, extra: &[Vec<f64>]) -> MlFit {
     let mut all = starts(model, z, dt);
     all.extend(extra.iter().cloned());
-    ml_polish(model, dt, &|ss| filter::log_likelihood_fast(ss, z, p0), all, 3, &format!("ML fit {}", model.name()), progress)
+    exact_fit(model, z, dt, p0, progress, all, 3)
 }
 
 /// The exact ML fit from the given `starts` only (natural units; Nelder-Mead from the best two): the
 /// fit of a model screened by Whittle's likelihood, started at its Whittle optimum ([`super::screen`]).
 pub fn ml_fit_starts(model: &Model, z: &[f64], dt: f64, p0: f64, progress: bool, starts: Vec<Vec<f64>>) -> MlFit {
-    ml_polish(model, dt, &|ss| filter::log_likelihood_fast(ss, z, p0), starts, 2, &format!("ML fit {}", model.name()), progress)
+    exact_fit(model, z, dt, p0, progress, starts, 2)
+}
+
+/// [`ml_polish`] of the exact likelihood of `z` from `starts`, Nelder-Mead from the best `keep`.
+fn exact_fit(model: &Model, z: &[f64], dt: f64, p0: f64, progress: bool, starts: Vec<Vec<f64>>, keep: usize) -> MlFit {
+    ml_polish(model, dt, &|ss| filter::log_likelihood_fast(ss, z, p0), starts, keep, &format!("ML fit {}", model.name()), progress)
 }
 
 /// Maximises `ll` (a log-likelihood of the model's state space) over ln theta within the prior: every

@@ -195,8 +195,8 @@ pub fn rows(axes: &[AxisModels]) -> Vec<(String, String)> {
                 .iter()
                 .zip(p)
                 .enumerate()
-                .filter(|(i, (c, p))| p.is_some() && (*i == sel.chosen || c.model == Model::paper()))
-                .map(|(_, (c, p))| format!("{}: {}", c.model, p.expect("filtered").words()))
+                .filter(|(i, (c, _))| *i == sel.chosen || c.model == Model::paper())
+                .filter_map(|(_, (c, p))| p.map(|p| format!("{}: {}", c.model, p.words())))
                 .collect();
             rows.push(("  held-out Allan deviation".into(), words.join("; ")));
         }

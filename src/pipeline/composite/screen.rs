@@ -1,8 +1,8 @@
 //! The catalogue screened by Whittle's likelihood before any exact fit: which models can still win.
 //!
 //! Every model is fitted by Whittle's likelihood of the binned periodogram ([`crate::stats::periodogram`]:
-//! of the differenced readings for a model with a random walk, of the readings for one without; the same starts and nested starts as the exact fit, the same
-//! optimiser), which costs one spectrum evaluation per frequency bin (about 2,100 on 1e6 readings)
+//! of the differenced readings for a model with a random walk, of the readings for one without; the
+//! same starts and nested starts as the exact fit, the same optimiser), which costs one spectrum evaluation per frequency bin (about 2,100 on 1e6 readings)
 //! instead of a Kalman step per reading. Its evidence ln Z_W is the exact path's importance sampling
 //! ([`super::evidence`]) of Whittle's likelihood from the Whittle ML point ([`SCREEN_DRAWS`] draws in
 //! its last stage; about 0.5 s a model), which, unlike Laplace's approximation, holds where a
@@ -18,10 +18,10 @@
 //! difference of the two likelihoods at its own optimum.
 //!
 //! **The rule.** Since Z <= max L (the prior integrates to one), a model whose value lies more than
-//! [`SCREEN_MARGIN`] below the best Whittle evidence cannot win; it is not
-//! fitted exactly, and its probability is reported as at most e^-(that gap). The margin absorbs the
-//! difference between Whittle's and the exact likelihood in the comparison of two models (measured on
-//! the Monte Carlo's records and the ADIS16405 axes: BENCHMARKS.md, "Composite noise models"). The
+//! [`SCREEN_MARGIN`] below the best Whittle evidence cannot win; it is not fitted exactly, and the gap is
+//! reported (summary.json `whittle_screen`, the table's `screened out (Whittle)` row). The margin absorbs
+//! the error of Whittle's evidence and of a value below the exact maximum (measured on the ADIS16405 x
+//! axis and a simulated record: BENCHMARKS.md, "Whittle's screen against the exact fits"). The
 //! paper's model and a forced model are always kept. Records under [`SCREEN_MIN_READINGS`] readings
 //! (where the exact fits take seconds and Whittle's edge terms weigh more) or with more than 1 % of
 //! their readings missing are not screened.
@@ -32,8 +32,8 @@ use crate::model::composite::{Component, Model};
 use crate::stats::periodogram::Periodogram;
 use serde_json::{json, Value};
 
-/// How far (nats) below the best Whittle evidence a model's Whittle maximum likelihood may lie and the
-/// model still be fitted exactly.
+/// How far (nats) below the best Whittle evidence a model's value (the exact log-likelihood at its
+/// screen point, [module docs](self)) may lie and the model still be fitted exactly.
 pub const SCREEN_MARGIN: f64 = 25.0;
 
 /// Draws of the Whittle evidence's importance sampling (its last stage).
