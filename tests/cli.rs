@@ -38,7 +38,9 @@ fn demo_writes_every_output_and_refuses_to_overwrite() {
     assert!((2.25..3.75).contains(&at("mean_nis", "oracle")), "oracle NIS {}", at("mean_nis", "oracle"));
     assert!(at("mean_nees", "fixed") > 12.0, "fixed NEES {}", at("mean_nees", "fixed"));
     assert!((at("rms_error_rad", "mmae") / at("rms_error_rad", "oracle") - 1.0).abs() < 0.01);
-    assert!(v["attitude"]["improvement_pct"].as_f64().unwrap() > 0.0);
+    // the printed improvement is the RMS ratio's (written out here from its definition), and positive
+    let imp = v["attitude"]["improvement_pct"].as_f64().unwrap();
+    assert!((imp - 100.0 * (1.0 - at("rms_error_rad", "mmae") / at("rms_error_rad", "fixed"))).abs() < 1e-9 && imp > 0.0, "{imp}");
     assert!(v["truth"]["q"].is_number() && v["truth"]["r"].is_number());
     // same seed, same numbers
     let out2 = d.join("o2");
