@@ -228,3 +228,123 @@ fn compressed_bags_with_several_topics() {
         }
     }
 }
+
+/// Python (rosbags) that writes a simulated record's gyro on /imu and 5 Hz noisy attitude readings of its
+/// truth (1e-3 rad per axis, body frame) as each attitude type the tool reads, into a ROS 1 bag and ROS 2
+/// bags in MCAP and sqlite3; and the same readings as the tool's CSV with `mq_*` columns (`mq.csv`).
+/// Argument: the simulated CSV, the output folder.
+const MAKE_ATTITUDE_BAGS: &str = r#"
+import sys, pathlib, numpy as np
+from rosbags.rosbag1 import Writer as W1
+from rosbags.rosbag2 import Writer as W2, StoragePlugin
+from rosbags.typesys import Stores, get_typestore
+d = np.loadtxt(sys.argv[1], delimiter=",", skiprows=1)
+out = pathlib.Path(sys.argv[2])
+rng = np.random.default_rng(11)
+def qmul(a, b):
+    w1, x1, y1, z1 = a; w2, x2, y2, z2 = b
+    return np.array([w1*w2 - x1*x2 - y1*y2 - z1*z2, w1*x2 + x1*w2 + y1*z2 - z1*y2, w1*y2 - x1*z2 + y1*w2 + z1*x2, w1*z2 + x1*y2 - y1*x2 + z1*w2])
+def noisy(q):
+    v = rng.normal(0, 1e-3, 3); a = np.linalg.norm(v)
+    e = np.concatenate([[np.cos(a / 2)], np.sin(a / 2) * v / a])
+    r = qmul(q, e)
+    return r / np.linalg.norm(r)
+t0 = 1_700_000_000_000_000_000
+ns = [t0 + int(round(t * 1e9)) for t in d[:, 0]]
+stars = {k: noisy(d[k, 4:8]) for k in range(0, len(d), 20)}
+with open(out / "mq.csv", "w") as f:
+    f.write("t_s,gx_rad_s,gy_rad_s,gz_rad_s,mq_w,mq_x,mq_y,mq_z\n")
+    for k, r in enumerate(d):
+        m = stars.get(k)
+        f.write("%r,%r,%r,%r,%s\n" % (float(r[0]), float(r[1]), float(r[2]), float(r[3]), ",".join(repr(float(x)) for x in m) if m is not None else "NaN,NaN,NaN,NaN"))
+TYPES = {"/pose": "geometry_msgs/msg/PoseStamped", "/pose_cov": "geometry_msgs/msg/PoseWithCovarianceStamped",
+         "/orientation": "geometry_msgs/msg/QuaternionStamped", "/tf_body": "geometry_msgs/msg/TransformStamped", "/odom": "nav_msgs/msg/Odometry"}
+def header(T, k, n, ros1, frame):
+    return T["std_msgs/msg/Header"](**({"seq": k} if ros1 else {}), stamp=T["builtin_interfaces/msg/Time"](sec=n // 10**9, nanosec=n % 10**9), frame_id=frame)
+def attitude(T, ty, k, n, q, ros1):
+    Q = T["geometry_msgs/msg/Quaternion"](x=q[1], y=q[2], z=q[3], w=q[0])
+    P = T["geometry_msgs/msg/Point"](x=1.5, y=-2.0, z=0.25)
+    V = T["geometry_msgs/msg/Vector3"]
+    h = header(T, k, n, ros1, "world")
+    pose = T["geometry_msgs/msg/Pose"](position=P, orientation=Q)
+    pwc = T["geometry_msgs/msg/PoseWithCovariance"](pose=pose, covariance=np.full(36, 0.5))
+    if ty.endswith("/PoseStamped"): return T[ty](header=h, pose=pose)
+    if ty.endswith("/PoseWithCovarianceStamped"): return T[ty](header=h, pose=pwc)
+    if ty.endswith("/QuaternionStamped"): return T[ty](header=h, quaternion=Q)
+    if ty.endswith("/TransformStamped"):
+        return T[ty](header=h, child_frame_id="body_x", transform=T["geometry_msgs/msg/Transform"](translation=V(x=1.0, y=2.0, z=3.0), rotation=Q))
+    tw = T["geometry_msgs/msg/TwistWithCovariance"](twist=T["geometry_msgs/msg/Twist"](linear=V(x=0.0, y=0.0, z=0.0), angular=V(x=0.0, y=0.0, z=0.0)), covariance=np.zeros(36))
+    return T[ty](header=h, child_frame_id="base_link_1", pose=pwc, twist=tw)
+def imu(T, k, n, w, ros1):
+    V, Q, z = T["geometry_msgs/msg/Vector3"], T["geometry_msgs/msg/Quaternion"], np.zeros(9)
+    return T["sensor_msgs/msg/Imu"](header=header(T, k, n, ros1, "imu"), orientation=Q(x=0.0, y=0.0, z=0.0, w=1.0), orientation_covariance=z,
+        angular_velocity=V(x=w[0], y=w[1], z=w[2]), angular_velocity_covariance=z, linear_acceleration=V(x=0.0, y=0.0, z=9.81), linear_acceleration_covariance=z)
+def fill(w, ts, ros1, ser):
+    ci = w.add_connection("/imu", "sensor_msgs/msg/Imu", typestore=ts)
+    ca = {t: w.add_connection(t, ty, typestore=ts) for t, ty in TYPES.items()}
+    for k, r in enumerate(d):
+        w.write(ci, ns[k], ser(imu(ts.types, k, ns[k], r[1:4], ros1), "sensor_msgs/msg/Imu"))
+        if k in stars:
+            for t, ty in TYPES.items():
+                w.write(ca[t], ns[k], ser(attitude(ts.types, ty, k, ns[k], stars[k], ros1), ty))
+ts1 = get_typestore(Stores.ROS1_NOETIC)
+with W1(out / "att.bag") as w:
+    fill(w, ts1, True, ts1.serialize_ros1)
+ts2 = get_typestore(Stores.ROS2_HUMBLE)
+for name, plug in (("att_mcap", StoragePlugin.MCAP), ("att_sqlite3", StoragePlugin.SQLITE3)):
+    with W2(out / name, version=8, storage_plugin=plug) as w:
+        fill(w, ts2, False, ts2.serialize_cdr)
+"#;
+
+/// `attitude BAG --attitude-topic T`: every attitude type, in each bag storage, gives the measured attitude
+/// the same CSV's `mq_*` columns give (bags and CSV made by rosbags and numpy from one simulated record):
+/// the same printed table, digit for digit. A gyro topic, a CSV, or a ULog named there is refused.
+#[test]
+fn attitude_topics_are_the_measured_attitude() {
+    let venv = match support::peers_venv() {
+        Ok(v) => v,
+        Err(e) => return support::skipped("attitude_topics_are_the_measured_attitude", &format!("no peers' venv: {e}")),
+    };
+    let d = support::tmpdir("logs-attitude");
+    let sim = d.join("sim.csv");
+    let (code, err, _) = support::mmae_env(&["simulate", "--out", sim.to_str().unwrap(), "--duration", "60", "--seed", "4"], &[]);
+    assert_eq!(code, 0, "{err}");
+    let o = std::process::Command::new(mmae::pipeline::peers::venv_python(&venv))
+        .args(["-c", MAKE_ATTITUDE_BAGS, sim.to_str().unwrap(), d.to_str().unwrap()])
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "rosbags: {}", String::from_utf8_lossy(&o.stderr));
+    let table = |f: &Path, extra: &[&str]| {
+        let mut args = vec!["attitude", f.to_str().unwrap(), "--backend", "cpu", "--quiet"];
+        args.extend_from_slice(extra);
+        let (code, err, out) = support::mmae_env(&args, &[]);
+        assert_eq!(code, 0, "{f:?} {extra:?}: {err}");
+        // from the first row after the source (which names the file) on, without timings
+        out.lines()
+            .skip_while(|l| !l.starts_with("samples"))
+            .filter(|l| !l.contains(" time "))
+            .map(|l| if l.starts_with("attitude bank") { l.split(" s; ").nth(1).unwrap_or(l) } else { l }.to_string())
+            .collect::<Vec<_>>()
+    };
+    let want = table(&d.join("mq.csv"), &[]);
+    assert!(want.len() >= 8 && want.iter().any(|l| l.contains("NIS")), "{want:?}");
+    for bag in ["att.bag", "att_mcap", "att_sqlite3"] {
+        for topic in ["/pose", "/pose_cov", "/orientation", "/tf_body", "/odom"] {
+            assert_eq!(table(&d.join(bag), &["--attitude-topic", topic]), want, "{bag} {topic}");
+        }
+    }
+    for (input, topic, needle) in [
+        (d.join("att_mcap"), "/imu", "is not of type pose or orientation"),
+        (d.join("att.bag"), "/nothing", "no such topic"),
+        (d.join("mq.csv"), "/pose", "applies to bags"),
+    ] {
+        let (code, err, _) = support::mmae_env(&["attitude", input.to_str().unwrap(), "--attitude-topic", topic, "--quiet"], &[]);
+        assert_eq!(code, 2, "{input:?} {topic}: {err}");
+        assert!(err.contains(needle), "{input:?} {topic}: {err}");
+    }
+    if let Some(ulg) = support::shared_data("px4/px4_sample_flight.ulg") {
+        let (code, err, _) = support::mmae_env(&["attitude", ulg.to_str().unwrap(), "--attitude-topic", "vehicle_attitude"], &[]);
+        assert_eq!(code, 2, "{err}");
+        assert!(err.contains("autopilot's own estimate"), "{err}");
+    }
+}

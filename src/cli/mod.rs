@@ -383,6 +383,11 @@ pub struct AttitudeArgs {
     pub input: InputArgs,
     #[command(flatten)]
     pub bank: BankArgs,
+    /// A bag's pose or orientation topic (geometry_msgs/PoseStamped, PoseWithCovarianceStamped,
+    /// QuaternionStamped, TransformStamped, nav_msgs/Odometry: motion capture, a star tracker) used as the
+    /// measured attitude, each message at its header stamp, as a CSV's mq_w..mq_z columns are.
+    #[arg(long, value_name = "TOPIC")]
+    pub attitude_topic: Option<String>,
     /// Simulated star-tracker rate [Hz].
     #[arg(long, default_value_t = 5.0)]
     pub star_rate: f64,

@@ -11,6 +11,7 @@
 //!   convention as the truth) on the rows that have a reading: the other rows hold NaN, or `mq_ok` = 0.
 use super::error::{cap, InputError};
 use crate::attitude::quat;
+use crate::model::simulate::StarReading;
 use crate::model::Recording;
 use std::borrow::Cow;
 use std::io::{BufRead, BufReader, Read};
@@ -74,6 +75,9 @@ pub struct ReadOptions {
     pub full_scale_rad_s: f64,
     /// The gyro topic of a bag or flight log ([`crate::io::logs`]; by default its only gyro topic).
     pub topic: Option<String>,
+    /// The attitude topic of a bag (`--attitude-topic`): its orientations become the record's measured
+    /// attitude ([`Recording::meas`]), placed at their stamps on the gyro's clock.
+    pub attitude_topic: Option<String>,
     /// The names of the time and x, y, z gyro columns (`--columns`), for a header the reader does not know;
     /// `None` for the time: no time column (then [`ReadOptions::dt`]). Units: `units` and `time_unit`.
     pub columns: Option<(Option<String>, [String; 3])>,
@@ -89,6 +93,7 @@ impl Default for ReadOptions {
             max_gap_factor: 2.5,
             full_scale_rad_s: DEFAULT_FULL_SCALE_DEG_S.to_radians(),
             topic: None,
+            attitude_topic: None,
             columns: None,
         }
     }
@@ -109,12 +114,41 @@ pub fn read_recording(path: &str, opt: &ReadOptions) -> Result<Recording, InputE
     }
 }
 
+/// An attitude topic's readings on the gyro's clock `t` [s from the gyro's first stamp `t0_ns`]: each at its
+/// stamp, between two gyro samples where it falls there ([`StarReading::at_time`]); readings outside the
+/// gyro's span are counted and left out. A quaternion whose norm is not 1 ([`quat::UNIT_TOL`]) or a stamp
+/// that does not increase is an error naming the message (1-based).
+fn place_attitude(t: &[f64], t0_ns: i128, a: &crate::io::logs::AttitudeReadings) -> Result<(Vec<StarReading>, usize), (usize, String)> {
+    let mut out = Vec::with_capacity(a.readings.len());
+    let mut outside = 0;
+    for (k, (ns, v)) in a.readings.iter().enumerate() {
+        if k > 0 && *ns <= a.readings[k - 1].0 {
+            return Err((k + 1, format!("header.stamp {ns} ns does not increase (the message before: {} ns)", a.readings[k - 1].0)));
+        }
+        let q = quat::from_scalar_first(v[0], v[1], v[2], v[3])
+            .map_err(|n| (k + 1, format!("quaternion norm {n:.6} is not 1 (tolerance {})", quat::UNIT_TOL)))?;
+        match StarReading::at_time(t, (ns - t0_ns) as f64 / 1e9, q) {
+            Some(s) => out.push(s),
+            None => outside += 1,
+        }
+    }
+    Ok((out, outside))
+}
+
 /// The log format of `path` and the file to read ([`crate::io::logs::Format::of`]), or `None` for a CSV,
 /// where `--topic` is refused.
 fn log_format(path: &str, opt: &ReadOptions) -> Result<Option<(crate::io::logs::Format, std::path::PathBuf)>, InputError> {
     let found = crate::io::logs::Format::of(std::path::Path::new(path));
     if found.is_none() && opt.topic.is_some() {
         return Err(InputError::new(path, 0, Some("--topic"), "applies to bags and flight logs; this file is read as CSV"));
+    }
+    if found.is_none() && opt.attitude_topic.is_some() {
+        return Err(InputError::new(
+            path,
+            0,
+            Some("--attitude-topic"),
+            "applies to bags; this file is read as CSV, whose measured attitude is its mq_w,mq_x,mq_y,mq_z columns",
+        ));
     }
     Ok(found)
 }
@@ -126,9 +160,13 @@ fn read_log(format: crate::io::logs::Format, file: &std::path::Path, path: &str,
         Some(k) => InputError::new(path, 0, None, format!("{} message {k}: {m}", format.name())),
         None => InputError::new(path, 0, None, format!("{}: {m}", format.name())),
     };
+    if opt.attitude_topic.is_some() && format == crate::io::logs::Format::Ulog {
+        // refused before the gyro is read
+        return Err(named(None, crate::io::logs::ULOG_HAS_NO_ATTITUDE.to_string()));
+    }
     let r = crate::io::logs::read(format, file, opt.topic.as_deref()).map_err(|e| named(e.record, e.message))?;
     let text = crate::io::logs::csv_text(&r);
-    let csv_opt = ReadOptions { units: RateUnits::RadPerS, time_unit: TimeUnit::S, topic: None, ..opt.clone() };
+    let csv_opt = ReadOptions { units: RateUnits::RadPerS, time_unit: TimeUnit::S, topic: None, attitude_topic: None, ..opt.clone() };
     let mut rec = read_from(Box::new(std::io::Cursor::new(text)), &r.source, &csv_opt).map_err(|e| {
         // the text's line L is the topic's message L - 1; its columns are the message's fields
         let field = e.field.as_deref().map(|f| match f {
@@ -142,6 +180,17 @@ fn read_log(format: crate::io::logs::Format, file: &std::path::Path, path: &str,
         InputError::new(&r.source, 0, field.filter(|f| !f.is_empty()), format!("{at}: {}", e.message))
     })?;
     rec.source = r.source;
+    if let Some(topic) = &opt.attitude_topic {
+        let t0 = r.readings.first().map_or(0, |x| x.t_ns);
+        let a = crate::io::logs::read_attitude(format, file, topic).map_err(|e| named(e.record, e.message))?;
+        let (meas, outside) = place_attitude(&rec.t, t0, &a)
+            .map_err(|(k, m)| InputError::new(&rec.source, 0, Some("orientation"), format!("{}, message {k}: {m}", a.source)))?;
+        rec.source = format!("{}; attitude from {}, {} readings", rec.source, a.source, meas.len());
+        if outside > 0 {
+            rec.source += &format!(" ({outside} outside the gyro's time span left out)");
+        }
+        rec.meas = Some(meas);
+    }
     Ok(rec)
 }
 
@@ -599,7 +648,7 @@ impl Rows {
             rec.moving = Some(self.moving);
         }
         if l.meas.is_some() {
-            rec.meas_q = Some(self.meas);
+            rec.meas = Some(self.meas.iter().enumerate().filter_map(|(k, q)| q.map(|q| StarReading::at(k, q))).collect());
         }
         if opt.gyro_offset_s != 0.0 {
             rec.shift_truth(opt.gyro_offset_s);
@@ -663,11 +712,35 @@ mod tests {
     #[test]
     fn reads_measured_attitude_where_present() {
         let r = read("t_s,gx,gy,gz,mq_w,mq_x,mq_y,mq_z\n0,0,0,0,1,0,0,0\n0.01,0,0,0,NaN,NaN,NaN,NaN\n0.02,0,0,0,0,1,0,0\n").unwrap();
-        let m = r.meas_q.unwrap();
-        assert_eq!(m.len(), 3);
-        assert!(m[0].is_some() && m[1].is_none() && (m[2].unwrap().i - 1.0).abs() < 1e-15);
+        let m = r.meas.unwrap();
+        assert_eq!(m.iter().map(|s| (s.index, s.frac)).collect::<Vec<_>>(), vec![(0, 0.0), (2, 0.0)]);
+        assert!((m[1].q.i - 1.0).abs() < 1e-15);
         let e = read("t_s,gx,gy,gz,mq_w,mq_x,mq_y,mq_z\n0,0,0,0,1,0,0,0\n0.01,0,0,0,0.5,0,0,0\n").unwrap_err();
         assert_eq!((e.line, e.field.as_deref()), (3, Some("mq_w,mq_x,mq_y,mq_z")));
+    }
+
+    /// A bag's attitude readings land at their stamps on the gyro's clock: on a sample, a quarter of the
+    /// way to the next, or outside the record (counted, left out); a norm off 1 or a stamp that repeats is
+    /// an error naming the message.
+    #[test]
+    fn attitude_readings_are_placed_at_their_stamps() {
+        let t = [0.0, 0.01, 0.02, 0.03];
+        let (t0, q) = (5_000_000_000i128, [1.0, 0.0, 0.0, 0.0]);
+        let a = |ns: &[i128], q: [f64; 4]| crate::io::logs::AttitudeReadings {
+            source: "x".into(),
+            readings: ns.iter().map(|&n| (t0 + n, q)).collect(),
+        };
+        let (m, outside) = place_attitude(&t, t0, &a(&[-1_000_000, 10_000_000, 22_500_000, 30_000_000, 31_000_000], q)).unwrap();
+        assert_eq!(outside, 2);
+        let got: Vec<(usize, f64)> = m.iter().map(|s| (s.index, s.frac)).collect();
+        assert_eq!(got.len(), 3);
+        assert_eq!((got[0], got[2]), ((1, 0.0), (3, 0.0)));
+        assert_eq!(got[1].0, 2);
+        assert!((got[1].1 - 0.25).abs() < 1e-9, "{got:?}");
+        assert!((m[1].time(&t) - 0.0225).abs() < 1e-12);
+        assert_eq!(place_attitude(&t, t0, &a(&[0, 10_000_000], [0.9, 0.0, 0.0, 0.0])).unwrap_err().0, 1);
+        let e = place_attitude(&t, t0, &a(&[0, 10_000_000, 10_000_000], q)).unwrap_err();
+        assert!(e.0 == 3 && e.1.contains("does not increase"), "{e:?}");
     }
 
     #[test]

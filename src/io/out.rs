@@ -272,7 +272,20 @@ pub fn write_recording(path: &Path, rec: &Recording) -> Result<(), OutputError> 
         if rec.moving.is_some() {
             header.push("moving");
         }
-        if rec.meas_q.is_some() {
+        // the measured attitude on its rows; a reading between two samples (a bag's attitude topic) has no
+        // row of its own: a record with one is refused (the commands that write records never read one)
+        let meas_rows: Option<Vec<Option<crate::attitude::quat::Quat>>> = match &rec.meas {
+            Some(m) if m.iter().any(|s| s.frac != 0.0) => {
+                return Err(std::io::Error::other("measured attitude between the gyro's samples has no CSV row"));
+            }
+            Some(m) => {
+                let mut rows = vec![None; rec.len()];
+                m.iter().for_each(|s| rows[s.index] = Some(s.q));
+                Some(rows)
+            }
+            None => None,
+        };
+        if meas_rows.is_some() {
             header.extend(["mq_w", "mq_x", "mq_y", "mq_z"]);
         }
         writeln!(w, "{}", header.join(","))?;
@@ -291,7 +304,7 @@ pub fn write_recording(path: &Path, rec: &Recording) -> Result<(), OutputError> 
             if let Some(m) = &rec.moving {
                 write!(w, ",{}", u8::from(m[k]))?;
             }
-            if let Some(mq) = &rec.meas_q {
+            if let Some(mq) = &meas_rows {
                 match mq[k] {
                     Some(q) => write!(w, ",{:e},{:e},{:e},{:e}", q.w, q.i, q.j, q.k)?,
                     None => write!(w, ",NaN,NaN,NaN,NaN")?,

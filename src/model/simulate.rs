@@ -48,9 +48,10 @@ pub struct Recording {
     pub moving: Option<Vec<bool>>,
     /// True per-step (Q, R) per axis [(rad/s)^2], when known.
     pub truth_qr: Option<([f64; 3], [f64; 3])>,
-    /// Measured absolute attitude q_ref<-body (a star tracker's or a motion-capture system's readings)
-    /// at the samples that have one, from the file's `mq_w,mq_x,mq_y,mq_z` columns.
-    pub meas_q: Option<Vec<Option<Quat>>>,
+    /// Measured absolute attitude q_ref<-body (a star tracker's or a motion-capture system's readings) on
+    /// the record's clock, in time order: a CSV's `mq_w,mq_x,mq_y,mq_z` columns at their rows (fraction 0),
+    /// a bag's attitude topic at its stamps (between two samples where a stamp falls there).
+    pub meas: Option<Vec<StarReading>>,
 }
 
 impl Recording {
@@ -175,7 +176,7 @@ pub fn simulate(s: &Scenario) -> Recording {
         truth_bias: Some(tb),
         moving: None,
         truth_qr: Some((s.q, s.r)),
-        meas_q: None,
+        meas: None,
     };
     if s.gyro_offset_s != 0.0 {
         // the written attitude runs ahead of the gyro: truth_file(t) = truth(t + offset); the true rate
@@ -201,6 +202,27 @@ impl StarReading {
         StarReading { index, frac: 0.0, q }
     }
 
+    /// A reading taken at time `tg` [s] of the record's clock `t` (increasing): at the sample there, or
+    /// between the two samples around it; `None` outside the record.
+    pub fn at_time(t: &[f64], tg: f64, q: Quat) -> Option<Self> {
+        let n = t.len();
+        if n == 0 || !(tg >= t[0] && tg <= t[n - 1]) {
+            return None;
+        }
+        let j = t.partition_point(|&x| x <= tg).saturating_sub(1);
+        if j + 1 >= n {
+            return Some(StarReading { index: n - 1, frac: 0.0, q });
+        }
+        let f = (tg - t[j]) / (t[j + 1] - t[j]);
+        Some(if f < 1e-9 {
+            StarReading { index: j, frac: 0.0, q }
+        } else if f > 1.0 - 1e-9 {
+            StarReading { index: j + 1, frac: 0.0, q }
+        } else {
+            StarReading { index: j, frac: f, q }
+        })
+    }
+
     /// Its time [s] on the record's clock `t`.
     pub fn time(&self, t: &[f64]) -> f64 {
         if self.frac == 0.0 {
@@ -216,28 +238,7 @@ impl StarReading {
 /// clock: at gyro time `t + offset`, between two gyro samples where it falls there. Readings that then fall
 /// outside the record are dropped. The gyro's own samples are never changed.
 pub fn readings_on_gyro_clock(t: &[f64], stars: &[StarReading], offset: f64) -> Vec<StarReading> {
-    let n = t.len();
-    stars
-        .iter()
-        .filter_map(|s| {
-            let tg = s.time(t) + offset;
-            if n == 0 || tg < t[0] || tg > t[n - 1] {
-                return None;
-            }
-            let j = t.partition_point(|&x| x <= tg).saturating_sub(1);
-            if j + 1 >= n {
-                return Some(StarReading { index: n - 1, frac: 0.0, q: s.q });
-            }
-            let f = (tg - t[j]) / (t[j + 1] - t[j]);
-            Some(if f < 1e-9 {
-                StarReading { index: j, frac: 0.0, q: s.q }
-            } else if f > 1.0 - 1e-9 {
-                StarReading { index: j + 1, frac: 0.0, q: s.q }
-            } else {
-                StarReading { index: j, frac: f, q: s.q }
-            })
-        })
-        .collect()
+    stars.iter().filter_map(|s| StarReading::at_time(t, s.time(t) + offset, s.q)).collect()
 }
 
 /// Star-tracker readings from a truth attitude stream: every `1/rate_hz` seconds (nearest sample with a

@@ -159,6 +159,7 @@ pub(super) fn read_options(i: &InputArgs) -> Result<ReadOptions> {
         gyro_offset_s: given,
         full_scale_rad_s: i.full_scale.to_radians(),
         topic: i.topic.clone(),
+        attitude_topic: None,
         max_gap_factor: i.max_gap,
         columns: columns(i)?,
     })

@@ -111,6 +111,31 @@ pub fn read(format: Format, path: &Path, topic: Option<&str>) -> Result<Readings
     }
 }
 
+/// A log's attitude topic (`--attitude-topic`): each message's stamp [ns, the same clock as the gyro's] and
+/// orientation q_ref<-body (w, x, y, z, as written).
+#[derive(Debug, Clone)]
+pub struct AttitudeReadings {
+    /// "topic /mocap, geometry_msgs/PoseStamped".
+    pub source: String,
+    pub readings: Vec<(i128, [f64; 4])>,
+}
+
+/// Why a ULog has no attitude topic to read.
+pub const ULOG_HAS_NO_ATTITUDE: &str = "--attitude-topic reads a ROS bag's pose or orientation topic; a PX4 ULog's \
+     vehicle_attitude is the autopilot's own estimate from this gyro, not a measurement of the attitude";
+
+/// Reads the attitude topic `topic` of the log `path` ([`ros::ATTITUDE_TYPES`]). A PX4 ULog has none to
+/// offer: its `vehicle_attitude` is the autopilot's own estimate from this gyro, not a measurement.
+pub fn read_attitude(format: Format, path: &Path, topic: &str) -> Result<AttitudeReadings, LogError> {
+    let t = match format {
+        Format::Ros1 => ros::topic_ros1(path, Some(topic), &ros::ATTITUDE)?,
+        Format::Mcap => ros::topic_mcap(path, Some(topic), &ros::ATTITUDE)?,
+        Format::Sqlite => ros::topic_sqlite(path, Some(topic), &ros::ATTITUDE)?,
+        Format::Ulog => return Err(LogError::new(ULOG_HAS_NO_ATTITUDE)),
+    };
+    Ok(AttitudeReadings { source: format!("topic {}, {}", t.name, t.ty), readings: t.messages })
+}
+
 /// The readings as the tool's CSV: `t_s` from the first reading (exact integer nanoseconds, then seconds),
 /// the rates in rad/s, each number written in the shortest form that reads back to the same f64.
 pub fn csv_text(r: &Readings) -> String {
@@ -129,25 +154,27 @@ pub(crate) fn topic_list(topics: &[(String, String)]) -> String {
     topics.iter().map(|(t, ty)| format!("{t} ({ty})")).collect::<Vec<_>>().join(", ")
 }
 
-/// Picks the gyro topic: `wanted` if given (it must be among `gyro_topics`), else the only one.
+/// Picks the topic of a kind (`kind`: its types, as a message names them; `option`: the option that names
+/// it): `wanted` if given (it must be among `of_kind`), else the only one.
 pub(crate) fn choose_topic(
     wanted: Option<&str>,
-    gyro_topics: &[(String, String)],
+    of_kind: &[(String, String)],
     all: &[(String, String)],
     kind: &str,
+    option: &str,
 ) -> Result<String, LogError> {
     match wanted {
-        Some(w) => match gyro_topics.iter().find(|(t, _)| t == w) {
+        Some(w) => match of_kind.iter().find(|(t, _)| t == w) {
             Some((t, _)) => Ok(t.clone()),
             None if all.iter().any(|(t, _)| t == w) => {
-                Err(LogError::new(format!("--topic {w} is not of type {kind}; the {kind} topics are: {}", none_or(gyro_topics))))
+                Err(LogError::new(format!("{option} {w} is not of type {kind}; the topics of that type are: {}", none_or(of_kind))))
             }
-            None => Err(LogError::new(format!("--topic {w}: no such topic; the file has: {}", none_or(all)))),
+            None => Err(LogError::new(format!("{option} {w}: no such topic; the file has: {}", none_or(all)))),
         },
-        None => match gyro_topics {
+        None => match of_kind {
             [] => Err(LogError::new(format!("no topic of type {kind} in the file; it has: {}", none_or(all)))),
             [(t, _)] => Ok(t.clone()),
-            many => Err(LogError::new(format!("several topics of type {kind}: {}; choose one with --topic", topic_list(many)))),
+            many => Err(LogError::new(format!("several topics of type {kind}: {}; choose one with {option}", topic_list(many)))),
         },
     }
 }
@@ -184,10 +211,10 @@ mod tests {
     fn the_only_gyro_topic_is_chosen_and_a_wrong_one_named() {
         let all = vec![("/imu".to_string(), "sensor_msgs/Imu".to_string()), ("/pose".to_string(), "geometry_msgs/PoseStamped".to_string())];
         let gyro = vec![all[0].clone()];
-        assert_eq!(choose_topic(None, &gyro, &all, "IMU").unwrap(), "/imu");
-        assert!(choose_topic(Some("/pose"), &gyro, &all, "IMU").unwrap_err().message.contains("is not of type IMU"));
-        assert!(choose_topic(Some("/x"), &gyro, &all, "IMU").unwrap_err().message.contains("no such topic"));
+        assert_eq!(choose_topic(None, &gyro, &all, "IMU", "--topic").unwrap(), "/imu");
+        assert!(choose_topic(Some("/pose"), &gyro, &all, "IMU", "--topic").unwrap_err().message.contains("is not of type IMU"));
+        assert!(choose_topic(Some("/x"), &gyro, &all, "IMU", "--topic").unwrap_err().message.contains("no such topic"));
         let two = vec![all[0].clone(), ("/imu2".to_string(), "sensor_msgs/Imu".to_string())];
-        assert!(choose_topic(None, &two, &all, "IMU").unwrap_err().message.contains("--topic"));
+        assert!(choose_topic(None, &two, &all, "IMU", "--topic").unwrap_err().message.contains("--topic"));
     }
 }

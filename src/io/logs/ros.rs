@@ -1,4 +1,4 @@
-//! ROS bags: `sensor_msgs/Imu` messages of one topic, from ROS 1 bags (`rosbag` crate) and ROS 2 bags in
+//! ROS bags: `sensor_msgs/Imu` messages (or an attitude topic's) of one topic, from ROS 1 bags (`rosbag` crate) and ROS 2 bags in
 //! MCAP (`mcap` crate) or sqlite3 (`rusqlite`) storage.
 //!
 //! The message layout (sensor_msgs/msg/Imu, std_msgs/msg/Header): header (stamp, frame_id), orientation
@@ -8,26 +8,80 @@
 //! DDS-XTypes 7.4.3.5): a 4-byte encapsulation header (0x00 0x01: little-endian), then each primitive
 //! aligned to its own size from the start of the payload after that header; the stamp is int32 sec,
 //! uint32 nanosec; a string is a uint32 length that counts its closing NUL, then the bytes.
+//!
+//! Attitude topics (`--attitude-topic`): geometry_msgs PoseStamped, PoseWithCovarianceStamped,
+//! QuaternionStamped, TransformStamped and nav_msgs/Odometry, their orientation read after the header (and
+//! the position or a child frame id where the type has one), in the same two serializations.
 use super::{choose_topic, LogError, Reading, Readings};
 use std::path::Path;
 
-/// The ROS 1 and ROS 2 names of the message type read.
-const IMU_ROS1: &str = "sensor_msgs/Imu";
-const IMU_ROS2: &str = "sensor_msgs/msg/Imu";
-const FIELDS: [&str; 4] = ["header.stamp", "angular_velocity.x", "angular_velocity.y", "angular_velocity.z"];
-
-fn is_imu(ty: &str) -> bool {
-    ty == IMU_ROS1 || ty == IMU_ROS2
+/// What a topic is read for: the message types it may have, and how one message is decoded.
+pub struct Kind<T> {
+    /// The types, as a message names them: "sensor_msgs/Imu".
+    pub what: &'static str,
+    /// The option that names the topic.
+    pub option: &'static str,
+    pub accepts: fn(&str) -> bool,
+    /// One message of type `ty` (its ROS 1 or ROS 2 name) in ROS 1 serialization (`cdr` false) or CDR.
+    pub decode: fn(data: &[u8], ty: &str, cdr: bool) -> Result<T, String>,
 }
 
-/// A little-endian reader over a message's bytes; `align` is relative to `base` (CDR's origin).
+/// A gyro topic: sensor_msgs/Imu's stamp [ns] and angular velocity [rad/s].
+pub const IMU: Kind<(i128, [f64; 3])> = Kind {
+    what: "sensor_msgs/Imu",
+    option: "--topic",
+    accepts: |ty| ty == "sensor_msgs/Imu" || ty == "sensor_msgs/msg/Imu",
+    decode: |d, _, cdr| if cdr { imu_cdr(d) } else { imu_ros1(d) },
+};
+
+/// The message types an attitude topic may have (a motion-capture system's or a star tracker's output),
+/// each with its orientation quaternion (x, y, z, w), the rotation from the body frame to the reference
+/// frame (REP 103, geometry_msgs): the convention of the tool's truth and `mq_*` columns.
+pub const ATTITUDE_TYPES: [&str; 5] = [
+    "geometry_msgs/PoseStamped",
+    "geometry_msgs/PoseWithCovarianceStamped",
+    "geometry_msgs/QuaternionStamped",
+    "geometry_msgs/TransformStamped",
+    "nav_msgs/Odometry",
+];
+
+/// An attitude topic: its stamp [ns] and orientation, scalar first (w, x, y, z), as written (the reader
+/// checks the norm).
+pub const ATTITUDE: Kind<(i128, [f64; 4])> = Kind {
+    what:
+        "pose or orientation (geometry_msgs/PoseStamped, PoseWithCovarianceStamped, QuaternionStamped, TransformStamped, nav_msgs/Odometry)",
+    option: "--attitude-topic",
+    accepts: |ty| ATTITUDE_TYPES.iter().any(|t| ros1_name(ty) == *t),
+    decode: attitude_msg,
+};
+
+/// A type's ROS 1 name: `pkg/msg/Name` becomes `pkg/Name`.
+fn ros1_name(ty: &str) -> String {
+    ty.replacen("/msg/", "/", 1)
+}
+
+/// A little-endian reader over a message's bytes. ROS 1 is packed; CDR (`cdr`) aligns each primitive to
+/// its own size, counted from `base` (the payload after the encapsulation header).
 struct Bytes<'a> {
     data: &'a [u8],
     pos: usize,
     base: usize,
+    cdr: bool,
 }
 
 impl<'a> Bytes<'a> {
+    /// After the 4-byte encapsulation header of a CDR message (0x00 0x01: little-endian), or from the first
+    /// byte of a ROS 1 one.
+    fn new(data: &'a [u8], cdr: bool) -> Result<Self, String> {
+        if !cdr {
+            return Ok(Bytes { data, pos: 0, base: 0, cdr });
+        }
+        match data.get(..2) {
+            Some([0x00, 0x01]) => Ok(Bytes { data, pos: 4, base: 4, cdr }),
+            Some([0x00, 0x00]) => Err("big-endian CDR is not read (the message's encapsulation header is 0x0000)".into()),
+            _ => Err("not a CDR message (its encapsulation header is not 0x0001)".into()),
+        }
+    }
     fn take(&mut self, n: usize) -> Result<&'a [u8], String> {
         let end = self.pos.checked_add(n).filter(|&e| e <= self.data.len()).ok_or_else(|| {
             format!("the message ends after {} bytes, inside its fields (a truncated or mistyped message)", self.data.len())
@@ -38,15 +92,21 @@ impl<'a> Bytes<'a> {
     }
     fn align(&mut self, n: usize) {
         let off = (self.pos - self.base) % n;
-        if off != 0 {
+        if self.cdr && off != 0 {
             self.pos += n - off;
         }
     }
     fn u32(&mut self) -> Result<u32, String> {
+        self.align(4);
         Ok(u32::from_le_bytes(self.take(4)?.try_into().expect("4 bytes")))
     }
     fn f64(&mut self) -> Result<f64, String> {
+        self.align(8);
         Ok(f64::from_le_bytes(self.take(8)?.try_into().expect("8 bytes")))
+    }
+    fn skip_f64s(&mut self, n: usize) -> Result<(), String> {
+        self.align(8);
+        self.take(8 * n).map(|_| ())
     }
     fn skip_string(&mut self) -> Result<(), String> {
         let n = self.u32()? as usize;
@@ -55,40 +115,54 @@ impl<'a> Bytes<'a> {
         }
         self.take(n).map(|_| ())
     }
+    /// std_msgs/Header: ROS 1 `seq`, then the stamp (ROS 1 uint32 secs, nsecs; ROS 2 int32 sec, uint32
+    /// nanosec) and `frame_id`. The stamp [ns].
+    fn header(&mut self) -> Result<i128, String> {
+        if !self.cdr {
+            let _seq = self.u32()?;
+        }
+        let secs = self.u32()?;
+        let secs = if self.cdr { secs as i32 as i128 } else { secs as i128 };
+        let nsecs = self.u32()?;
+        self.skip_string()?;
+        Ok(secs * 1_000_000_000 + nsecs as i128)
+    }
 }
 
 /// (stamp [ns], angular velocity [rad/s]) of a ROS 1 sensor_msgs/Imu.
 pub fn imu_ros1(data: &[u8]) -> Result<(i128, [f64; 3]), String> {
-    let mut b = Bytes { data, pos: 0, base: 0 };
-    let _seq = b.u32()?;
-    let (secs, nsecs) = (b.u32()?, b.u32()?);
-    b.skip_string()?;
-    b.take(8 * (4 + 9))?;
-    let w = [b.f64()?, b.f64()?, b.f64()?];
-    Ok((secs as i128 * 1_000_000_000 + nsecs as i128, w))
+    imu(Bytes::new(data, false)?)
 }
 
 /// (stamp [ns], angular velocity [rad/s]) of a ROS 2 sensor_msgs/msg/Imu in CDR.
 pub fn imu_cdr(data: &[u8]) -> Result<(i128, [f64; 3]), String> {
-    match data.get(..2) {
-        Some([0x00, 0x01]) => {}
-        Some([0x00, 0x00]) => return Err("big-endian CDR is not read (the message's encapsulation header is 0x0000)".into()),
-        _ => return Err("not a CDR message (its encapsulation header is not 0x0001)".into()),
-    }
-    let mut b = Bytes { data, pos: 4, base: 4 };
-    let sec = b.u32()? as i32;
-    let nsec = b.u32()?;
-    b.skip_string()?;
-    b.align(8);
-    b.take(8 * (4 + 9))?;
-    let w = [b.f64()?, b.f64()?, b.f64()?];
-    Ok((sec as i128 * 1_000_000_000 + nsec as i128, w))
+    imu(Bytes::new(data, true)?)
 }
 
-/// Keeps the readings in the order of their stamps (bags are in record-time order; a stamp that goes
-/// backwards is the CSV reader's to refuse, naming the message).
-fn readings(source: String, decoded: Vec<(i128, [f64; 3])>) -> Readings {
-    Readings { source, fields: FIELDS, readings: decoded.into_iter().map(|(t_ns, gyro)| Reading { t_ns, gyro }).collect() }
+fn imu(mut b: Bytes) -> Result<(i128, [f64; 3]), String> {
+    let t = b.header()?;
+    b.skip_f64s(4 + 9)?;
+    Ok((t, [b.f64()?, b.f64()?, b.f64()?]))
+}
+
+/// (stamp [ns], orientation w, x, y, z) of an attitude message of type `ty` ([`ATTITUDE_TYPES`]): after the
+/// header, a QuaternionStamped holds the quaternion; a pose (PoseStamped, PoseWithCovarianceStamped) a
+/// position (3 doubles) first; Odometry and TransformStamped a `child_frame_id` string, then the position
+/// or translation, then the quaternion.
+fn attitude_msg(data: &[u8], ty: &str, cdr: bool) -> Result<(i128, [f64; 4]), String> {
+    let mut b = Bytes::new(data, cdr)?;
+    let t = b.header()?;
+    match ros1_name(ty).as_str() {
+        "geometry_msgs/QuaternionStamped" => {}
+        "geometry_msgs/PoseStamped" | "geometry_msgs/PoseWithCovarianceStamped" => b.skip_f64s(3)?,
+        "geometry_msgs/TransformStamped" | "nav_msgs/Odometry" => {
+            b.skip_string()?;
+            b.skip_f64s(3)?;
+        }
+        other => return Err(format!("{other} is not an attitude type")),
+    }
+    let (x, y, z, w) = (b.f64()?, b.f64()?, b.f64()?, b.f64()?);
+    Ok((t, [w, x, y, z]))
 }
 
 /// The index position a ROS 1 bag's header record gives (ROS wiki, "Bags/Format/2.0": the magic line, then
@@ -123,8 +197,16 @@ fn ros1_index_pos(bytes: &[u8], len: u64) -> Result<u64, LogError> {
     Err(LogError::new("the bag header has no index_pos field"))
 }
 
-/// A ROS 1 bag's sensor_msgs/Imu topic.
-pub fn read_ros1(path: &Path, topic: Option<&str>) -> Result<Readings, LogError> {
+/// One topic's decoded messages, in the order the bag holds them (record-time order; a stamp that goes
+/// backwards is the CSV reader's to refuse, naming the message), and the topic's name and type.
+pub struct Topic<T> {
+    pub name: String,
+    pub ty: String,
+    pub messages: Vec<T>,
+}
+
+/// A ROS 1 bag's topic of `kind`: `topic`, or the bag's only one of that kind.
+pub fn topic_ros1<T>(path: &Path, topic: Option<&str>, kind: &Kind<T>) -> Result<Topic<T>, LogError> {
     use rosbag::{ChunkRecord, IndexRecord, MessageRecord, RosBag};
     {
         use std::io::Read;
@@ -144,10 +226,16 @@ pub fn read_ros1(path: &Path, topic: Option<&str>) -> Result<Readings, LogError>
             conns.push((c.id, c.topic.to_string(), c.tp.to_string()));
         }
     }
-    let all: Vec<(String, String)> = conns.iter().map(|(_, t, ty)| (t.clone(), ty.clone())).collect();
-    let mut gyro: Vec<(String, String)> = all.iter().filter(|(_, ty)| is_imu(ty)).cloned().collect();
-    gyro.dedup();
-    let chosen = choose_topic(topic, &gyro, &all, IMU_ROS1)?;
+    // a topic may have several connections: each (topic, type) once, in the order first seen
+    let mut all: Vec<(String, String)> = Vec::new();
+    for (_, t, ty) in &conns {
+        if !all.iter().any(|(a, b)| a == t && b == ty) {
+            all.push((t.clone(), ty.clone()));
+        }
+    }
+    let of_kind: Vec<(String, String)> = all.iter().filter(|(_, ty)| (kind.accepts)(ty)).cloned().collect();
+    let chosen = choose_topic(topic, &of_kind, &all, kind.what, kind.option)?;
+    let ty = of_kind.iter().find(|(t, _)| *t == chosen).map(|x| x.1.clone()).expect("chosen from the list");
     let ids: Vec<u32> = conns.iter().filter(|(_, t, _)| *t == chosen).map(|c| c.0).collect();
     let mut out = Vec::new();
     for (ci, r) in bag.chunk_records().enumerate() {
@@ -157,23 +245,23 @@ pub fn read_ros1(path: &Path, topic: Option<&str>) -> Result<Readings, LogError>
                 let m = m.map_err(|e| LogError::new(format!("chunk {}: {e} (a corrupted chunk?)", ci + 1)))?;
                 if let MessageRecord::MessageData(d) = m {
                     if ids.contains(&d.conn_id) {
-                        out.push(imu_ros1(d.data).map_err(|e| LogError::at(out.len() + 1, e))?);
+                        out.push((kind.decode)(d.data, &ty, false).map_err(|e| LogError::at(out.len() + 1, e))?);
                     }
                 }
             }
         }
     }
-    Ok(readings(format!("{} (ROS 1 bag, topic {chosen}, {IMU_ROS1})", path.display()), out))
+    Ok(Topic { name: chosen, ty, messages: out })
 }
 
-/// A ROS 2 MCAP file's sensor_msgs/msg/Imu topic (CDR). One pass over the messages (MCAP's summary, which
-/// would list the channels first, is optional): every Imu topic's messages are decoded as they come, and
-/// the topic is chosen once all are known.
-pub fn read_mcap(path: &Path, topic: Option<&str>) -> Result<Readings, LogError> {
+/// A ROS 2 MCAP file's topic of `kind` (CDR). One pass over the messages (MCAP's summary, which would list
+/// the channels first, is optional): every topic of the kind is decoded as it comes, and the topic is
+/// chosen once all are known.
+pub fn topic_mcap<T>(path: &Path, topic: Option<&str>, kind: &Kind<T>) -> Result<Topic<T>, LogError> {
     let bytes = std::fs::read(path).map_err(|e| LogError::new(format!("cannot read: {e}")))?;
     let mut all: Vec<(String, String)> = Vec::new();
-    // per Imu topic its readings, or the first message it could not decode
-    let mut decoded: Vec<Result<Vec<(i128, [f64; 3])>, LogError>> = Vec::new();
+    // per topic of the kind its messages, or the first one it could not decode
+    let mut decoded: Vec<Result<Vec<T>, LogError>> = Vec::new();
     for m in mcap::MessageStream::new(&bytes).map_err(|e| LogError::new(format!("not a readable MCAP file: {e}")))? {
         let m = m.map_err(|e| LogError::new(format!("{e} (a truncated or corrupted MCAP file?)")))?;
         let k = match all.iter().position(|(t, _)| *t == m.channel.topic) {
@@ -185,14 +273,14 @@ pub fn read_mcap(path: &Path, topic: Option<&str>) -> Result<Readings, LogError>
                 all.len() - 1
             }
         };
-        if !is_imu(&all[k].1) {
+        if !(kind.accepts)(&all[k].1) {
             continue;
         }
         if let Ok(v) = &mut decoded[k] {
             let r = if m.channel.message_encoding != "cdr" {
                 Err(LogError::new(format!("topic {}: message encoding '{}', not cdr", m.channel.topic, m.channel.message_encoding)))
             } else {
-                imu_cdr(&m.data).map_err(|e| LogError::at(v.len() + 1, e))
+                (kind.decode)(&m.data, &all[k].1, true).map_err(|e| LogError::at(v.len() + 1, e))
             };
             match r {
                 Ok(x) => v.push(x),
@@ -200,15 +288,15 @@ pub fn read_mcap(path: &Path, topic: Option<&str>) -> Result<Readings, LogError>
             }
         }
     }
-    let gyro: Vec<(String, String)> = all.iter().filter(|(_, ty)| is_imu(ty)).cloned().collect();
-    let name = choose_topic(topic, &gyro, &all, IMU_ROS2)?;
+    let of_kind: Vec<(String, String)> = all.iter().filter(|(_, ty)| (kind.accepts)(ty)).cloned().collect();
+    let name = choose_topic(topic, &of_kind, &all, kind.what, kind.option)?;
     let k = all.iter().position(|(t, _)| *t == name).expect("chosen from the list");
-    let out = std::mem::replace(&mut decoded[k], Ok(Vec::new()))?;
-    Ok(readings(format!("{} (ROS 2 bag, MCAP, topic {name}, {IMU_ROS2})", path.display()), out))
+    let messages = std::mem::replace(&mut decoded[k], Ok(Vec::new()))?;
+    Ok(Topic { name, ty: all[k].1.clone(), messages })
 }
 
-/// A ROS 2 sqlite3 bag's sensor_msgs/msg/Imu topic (tables `topics` and `messages`, rosbag2's schema).
-pub fn read_sqlite(path: &Path, topic: Option<&str>) -> Result<Readings, LogError> {
+/// A ROS 2 sqlite3 bag's topic of `kind` (tables `topics` and `messages`, rosbag2's schema).
+pub fn topic_sqlite<T>(path: &Path, topic: Option<&str>, kind: &Kind<T>) -> Result<Topic<T>, LogError> {
     use rusqlite::{Connection, OpenFlags};
     let sql = |e: rusqlite::Error| LogError::new(format!("not a readable ROS 2 sqlite3 bag: {e}"));
     let db = Connection::open_with_flags(path, OpenFlags::SQLITE_OPEN_READ_ONLY).map_err(sql)?;
@@ -216,17 +304,41 @@ pub fn read_sqlite(path: &Path, topic: Option<&str>) -> Result<Readings, LogErro
     let topics: Vec<(i64, String, String)> =
         st.query_map([], |r| Ok((r.get(0)?, r.get(1)?, r.get(2)?))).map_err(sql)?.collect::<Result<_, _>>().map_err(sql)?;
     let all: Vec<(String, String)> = topics.iter().map(|(_, t, ty)| (t.clone(), ty.clone())).collect();
-    let gyro: Vec<(String, String)> = all.iter().filter(|(_, ty)| is_imu(ty)).cloned().collect();
-    let name = choose_topic(topic, &gyro, &all, IMU_ROS2)?;
-    let id = topics.iter().find(|(_, t, _)| *t == name).map(|t| t.0).expect("chosen from the list");
+    let of_kind: Vec<(String, String)> = all.iter().filter(|(_, ty)| (kind.accepts)(ty)).cloned().collect();
+    let name = choose_topic(topic, &of_kind, &all, kind.what, kind.option)?;
+    let (id, ty) = topics.iter().find(|(_, t, _)| *t == name).map(|t| (t.0, t.2.clone())).expect("chosen from the list");
     let mut st = db.prepare("SELECT data FROM messages WHERE topic_id = ?1 ORDER BY timestamp, id").map_err(sql)?;
     let mut rows = st.query([id]).map_err(sql)?;
     let mut out = Vec::new();
     while let Some(r) = rows.next().map_err(sql)? {
         let data: Vec<u8> = r.get(0).map_err(sql)?;
-        out.push(imu_cdr(&data).map_err(|e| LogError::at(out.len() + 1, e))?);
+        out.push((kind.decode)(&data, &ty, true).map_err(|e| LogError::at(out.len() + 1, e))?);
     }
-    Ok(readings(format!("{} (ROS 2 bag, sqlite3, topic {name}, {IMU_ROS2})", path.display()), out))
+    Ok(Topic { name, ty, messages: out })
+}
+
+/// A bag's gyro topic as readings; `storage`: "ROS 1 bag", "ROS 2 bag, MCAP", ...
+fn gyro_readings(path: &Path, storage: &str, t: Topic<(i128, [f64; 3])>) -> Readings {
+    Readings {
+        source: format!("{} ({storage}, topic {}, {})", path.display(), t.name, t.ty),
+        fields: ["header.stamp", "angular_velocity.x", "angular_velocity.y", "angular_velocity.z"],
+        readings: t.messages.into_iter().map(|(t_ns, gyro)| Reading { t_ns, gyro }).collect(),
+    }
+}
+
+/// A ROS 1 bag's sensor_msgs/Imu topic.
+pub fn read_ros1(path: &Path, topic: Option<&str>) -> Result<Readings, LogError> {
+    Ok(gyro_readings(path, "ROS 1 bag", topic_ros1(path, topic, &IMU)?))
+}
+
+/// A ROS 2 MCAP file's sensor_msgs/msg/Imu topic.
+pub fn read_mcap(path: &Path, topic: Option<&str>) -> Result<Readings, LogError> {
+    Ok(gyro_readings(path, "ROS 2 bag, MCAP", topic_mcap(path, topic, &IMU)?))
+}
+
+/// A ROS 2 sqlite3 bag's sensor_msgs/msg/Imu topic.
+pub fn read_sqlite(path: &Path, topic: Option<&str>) -> Result<Readings, LogError> {
+    Ok(gyro_readings(path, "ROS 2 bag, sqlite3", topic_sqlite(path, topic, &IMU)?))
 }
 
 #[cfg(test)]

@@ -147,7 +147,7 @@ pub fn read(path: &Path, topic: Option<&str>) -> Result<Readings, LogError> {
     all.sort();
     let gyro: Vec<(String, String)> = all.iter().filter(|(_, f)| gyro_layout(&formats, f).is_some()).cloned().collect();
     let wanted = topic.or_else(|| gyro.iter().any(|(t, _)| t == "sensor_combined").then_some("sensor_combined"));
-    let chosen = choose_topic(wanted, &gyro, &all, "gyro (sensor_combined, sensor_gyro)")?;
+    let chosen = choose_topic(wanted, &gyro, &all, "gyro (sensor_combined, sensor_gyro)", "--topic")?;
     let (id, fmt) =
         subs.iter().find(|(_, (shown, _))| *shown == chosen).map(|(id, (_, f))| (*id, f.clone())).expect("chosen from the list");
     let layout = gyro_layout(&formats, &fmt).expect("a gyro topic");

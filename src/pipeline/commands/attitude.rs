@@ -95,13 +95,10 @@ fn bank_options(a: &AttitudeArgs) -> Result<BankOptions> {
 /// The star-tracker readings: the file's measured attitude, else simulated from its truth.
 fn star_readings(rec: &Recording, st: &StarTracker, seed: u64) -> Result<(Vec<StarReading>, &'static str)> {
     let data = |m: &str| PipelineError::Data { file: rec.source.clone(), message: m.to_string() };
-    let (stars, source) = match &rec.meas_q {
-        Some(m) => (
-            m.iter().enumerate().filter_map(|(k, q)| q.map(|q| StarReading::at(k, q))).collect::<Vec<_>>(),
-            "measured (the file's mq_w,mq_x,mq_y,mq_z columns)",
-        ),
+    let (stars, source) = match &rec.meas {
+        Some(m) => (m.clone(), "measured (the file's mq_w,mq_x,mq_y,mq_z columns, or its --attitude-topic)"),
         None if rec.truth_q.is_some() => (crate::model::simulate::star_readings(rec, st, seed), "simulated from the truth"),
-        None => return Err(data("field 'qw,qx,qy,qz': attitude needs a truth attitude (to simulate star-tracker readings) or measured attitude columns mq_w,mq_x,mq_y,mq_z").into()),
+        None => return Err(data("field 'qw,qx,qy,qz': attitude needs a truth attitude (to simulate star-tracker readings) or a measured attitude: columns mq_w,mq_x,mq_y,mq_z, or a bag's pose or orientation topic (--attitude-topic)").into()),
     };
     if stars.len() < 2 {
         return Err(data("fewer than 2 star-tracker readings (measured or simulated from the truth)").into());
@@ -241,8 +238,9 @@ fn check_args(a: &AttitudeArgs) -> Result<(Option<GyroNoise>, GridSpec, BankOpti
 /// readings, measured or simulated, with where they came from.
 fn load(a: &AttitudeArgs) -> Result<(Recording, Vec<StarReading>, &'static str)> {
     let path = a.input.file.display().to_string();
-    let rec = read_recording(&path, &ReadOptions { gyro_offset_s: 0.0, ..read_options(&a.input)? })?;
-    if rec.meas_q.is_none() && a.star_rate * rec.dt() > 1.0 + 1e-9 {
+    let rec =
+        read_recording(&path, &ReadOptions { gyro_offset_s: 0.0, attitude_topic: a.attitude_topic.clone(), ..read_options(&a.input)? })?;
+    if rec.meas.is_none() && a.star_rate * rec.dt() > 1.0 + 1e-9 {
         return Err(usage(
             "--star-rate",
             format!(
@@ -386,7 +384,7 @@ impl Outcome<'_> {
             "source": rec.source,
             "data": {"samples": rec.len(), "dt_s": dt, "w_ref": self.w.name(), "evaluated_samples": self.evaluated, "gyro_offset_s": s.map[0], "gyro_offset_how": oc.how,
                      "gyro_offset_from_stars": oc.estimate.as_ref().map(offset_json)},
-            "star_tracker": {"source": self.star_source, "rate_hz": if rec.meas_q.is_some() { serde_json::Value::Null } else { json!(a.star_rate) }, "sigma_rad": a.star_sigma, "seed": a.seed, "readings": self.readings},
+            "star_tracker": {"source": self.star_source, "rate_hz": if rec.meas.is_some() { serde_json::Value::Null } else { json!(a.star_rate) }, "sigma_rad": a.star_sigma, "seed": a.seed, "readings": self.readings},
             "identification": self.id.map(|id| report::identification_json(id, dt)),
             "attitude_bank": {
                 "q_hat": m0.q_mean, "r_hat": m0.r_mean, "q_std": m0.q_std(), "r_std": m0.r_std(),
