@@ -348,3 +348,97 @@ fn attitude_topics_are_the_measured_attitude() {
         assert!(err.contains("autopilot's own estimate"), "{err}");
     }
 }
+
+/// Python that writes a ULog by the format's specification (docs.px4.io, "ULog File Format": the 16-byte
+/// header, 'F' formats, 'A' subscriptions, 'D' data) with `sensor_combined` at 250 Hz and three
+/// `sensor_gyro` instances (multi_id 0, 1, 2) at 400 Hz, each of different readings, and then prints what
+/// pyulog (the reference reader) reads of each: `name.multi_id,t_us,x,y,z` lines. Argument: the file.
+const MAKE_ULOG: &str = r#"
+import struct, sys, numpy as np, pyulog
+path = sys.argv[1]
+rng = np.random.default_rng(3)
+out = bytearray(b"ULog\x01\x12\x35" + bytes([1]) + struct.pack("<Q", 0))
+def msg(ty, body):
+    out.extend(struct.pack("<HB", len(body), ord(ty)) + body)
+msg("B", bytes(40))
+msg("F", b"sensor_combined:uint64_t timestamp;float[3] gyro_rad;uint32_t gyro_integral_dt;int32_t accelerometer_timestamp_relative;float[3] accelerometer_m_s2;")
+msg("F", b"sensor_gyro:uint64_t timestamp;uint64_t timestamp_sample;uint32_t device_id;float x;float y;float z;float temperature;uint32_t error_count;uint8_t[4] _padding0;")
+msg("A", struct.pack("<BH", 0, 0) + b"sensor_combined")
+for i in range(3):
+    msg("A", struct.pack("<BH", i, i + 1) + b"sensor_gyro")
+t0 = 1_000_000
+items = []
+for k in range(1000):
+    t = t0 + k * 4000
+    g = rng.normal(0, 0.01, 3).astype(np.float32)
+    items.append((t, struct.pack("<H", 0) + struct.pack("<Q3fIi3f", t, *g, 4000, 0, 0.0, 0.0, -9.81)))
+for i in range(3):
+    for k in range(1600):
+        t = t0 + k * 2500 + 7 * i
+        g = (rng.normal(0, 0.01, 3) + i).astype(np.float32)
+        items.append((t, struct.pack("<H", i + 1) + struct.pack("<QQI3ffI", t, t - 100, 1000 + i, *g, 35.0, 0)))  # trailing padding not logged
+items.sort(key=lambda x: x[0])
+for _, body in items:
+    msg("D", body)
+open(path, "wb").write(bytes(out))
+u = pyulog.ULog(path)
+for d in u.data_list:
+    names = ("gyro_rad[0]", "gyro_rad[1]", "gyro_rad[2]") if d.name == "sensor_combined" else ("x", "y", "z")
+    for k in range(len(d.data["timestamp"])):
+        print("%s.%d,%d,%r,%r,%r" % (d.name, d.multi_id, int(d.data["timestamp"][k]), *(float(d.data[n][k]) for n in names)))
+"#;
+
+/// A ULog with several gyro instances (written by the specification, read back by pyulog): without a topic
+/// the tool takes sensor_combined; `--topic sensor_gyro.N` and `--instance N` give instance N's readings as
+/// pyulog reads them, exactly; an instance that is not there is refused naming the ones that are, and
+/// `--instance` on a bag is refused.
+#[test]
+fn a_ulog_with_several_gyro_instances() {
+    let venv = match support::peers_venv() {
+        Ok(v) => v,
+        Err(e) => return support::skipped("a_ulog_with_several_gyro_instances", &format!("no peers' venv: {e}")),
+    };
+    let d = support::tmpdir("logs-instances");
+    let ulg = d.join("multi.ulg");
+    let o = std::process::Command::new(mmae::pipeline::peers::venv_python(&venv))
+        .args(["-c", MAKE_ULOG, ulg.to_str().unwrap()])
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "ULog writer / pyulog: {}", String::from_utf8_lossy(&o.stderr));
+    let pyulog = String::from_utf8_lossy(&o.stdout).to_string();
+    let want = |name: &str| -> Vec<[f64; 4]> {
+        let v: Vec<Vec<f64>> = pyulog
+            .lines()
+            .filter(|l| l.starts_with(&format!("{name},")))
+            .map(|l| l.split(',').skip(1).map(|x| x.parse().unwrap()).collect())
+            .collect();
+        v.iter().map(|r| [(r[0] - v[0][0]) * 1e-6, r[1], r[2], r[3]]).collect()
+    };
+    let cases: [(&[&str], &str); 5] = [
+        (&[], "sensor_combined.0"),
+        (&["--topic", "sensor_gyro"], "sensor_gyro.0"),
+        (&["--topic", "sensor_gyro.1"], "sensor_gyro.1"),
+        (&["--instance", "2"], "sensor_gyro.2"),
+        (&["--topic", "sensor_gyro", "--instance", "1"], "sensor_gyro.1"),
+    ];
+    for (i, (extra, name)) in cases.into_iter().enumerate() {
+        let out = d.join(format!("case{i}.csv"));
+        let (code, err) = convert(&ulg, &out, extra);
+        assert_eq!(code, 0, "{extra:?}: {err}");
+        let (got, want) = (rows(&std::fs::read_to_string(&out).unwrap()), want(name));
+        assert!(want.len() >= 1000, "{name}: pyulog read {}", want.len());
+        assert_eq!(got.len(), want.len(), "{extra:?}");
+        for (k, (g, w)) in got.iter().zip(&want).enumerate() {
+            assert_eq!(&g[1..], &w[1..], "{extra:?}: reading {k}");
+            assert!((g[0] - w[0]).abs() < 1e-9, "{extra:?}: time {k}: {} against {}", g[0], w[0]);
+        }
+    }
+    let (code, err) = convert(&ulg, &d.join("no.csv"), &["--instance", "5"]);
+    assert_eq!(code, 2, "{err}");
+    assert!(err.contains("sensor_gyro.5") && err.contains("sensor_gyro.2"), "{err}");
+    if let Some(bag) = support::shared_data("ros/adis16405_imu1_ros1.bag") {
+        let (code, err) = convert(&bag, &d.join("no.csv"), &["--instance", "1"]);
+        assert_eq!(code, 2, "{err}");
+        assert!(err.contains("--instance") && err.contains("not a ULog"), "{err}");
+    }
+}

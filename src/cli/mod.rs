@@ -227,6 +227,10 @@ pub struct InputArgs {
     /// by default the only one (a ULog's sensor_combined).
     #[arg(long)]
     pub topic: Option<String>,
+    /// A ULog topic's instance (multi_id) where a vehicle logs several (`--instance 1` is `--topic
+    /// sensor_gyro.1`; without --topic, of sensor_gyro).
+    #[arg(long, value_name = "N")]
+    pub instance: Option<u8>,
     /// Units of unsuffixed gx,gy,gz columns.
     #[arg(long, value_enum, default_value_t = RateUnits::RadPerS)]
     pub units: RateUnits,

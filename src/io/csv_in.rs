@@ -75,6 +75,8 @@ pub struct ReadOptions {
     pub full_scale_rad_s: f64,
     /// The gyro topic of a bag or flight log ([`crate::io::logs`]; by default its only gyro topic).
     pub topic: Option<String>,
+    /// The option that set `topic` where it applies to a ULog only (`--instance`): refused for other inputs.
+    pub ulog_only: Option<&'static str>,
     /// The attitude topic of a bag (`--attitude-topic`): its orientations become the record's measured
     /// attitude ([`Recording::meas`]), placed at their stamps on the gyro's clock.
     pub attitude_topic: Option<String>,
@@ -93,6 +95,7 @@ impl Default for ReadOptions {
             max_gap_factor: 2.5,
             full_scale_rad_s: DEFAULT_FULL_SCALE_DEG_S.to_radians(),
             topic: None,
+            ulog_only: None,
             attitude_topic: None,
             columns: None,
         }
@@ -142,6 +145,9 @@ fn log_format(path: &str, opt: &ReadOptions) -> Result<Option<(crate::io::logs::
     if found.is_none() && opt.topic.is_some() {
         return Err(InputError::new(path, 0, Some("--topic"), "applies to bags and flight logs; this file is read as CSV"));
     }
+    if let Some(option) = opt.ulog_only.filter(|_| found.as_ref().is_none_or(|(f, _)| *f != crate::io::logs::Format::Ulog)) {
+        return Err(InputError::new(path, 0, Some(option), "applies to a PX4 ULog's topic instances; this file is not a ULog"));
+    }
     if found.is_none() && opt.attitude_topic.is_some() {
         return Err(InputError::new(
             path,
@@ -166,7 +172,14 @@ fn read_log(format: crate::io::logs::Format, file: &std::path::Path, path: &str,
     }
     let r = crate::io::logs::read(format, file, opt.topic.as_deref()).map_err(|e| named(e.record, e.message))?;
     let text = crate::io::logs::csv_text(&r);
-    let csv_opt = ReadOptions { units: RateUnits::RadPerS, time_unit: TimeUnit::S, topic: None, attitude_topic: None, ..opt.clone() };
+    let csv_opt = ReadOptions {
+        units: RateUnits::RadPerS,
+        time_unit: TimeUnit::S,
+        topic: None,
+        ulog_only: None,
+        attitude_topic: None,
+        ..opt.clone()
+    };
     let mut rec = read_from(Box::new(std::io::Cursor::new(text)), &r.source, &csv_opt).map_err(|e| {
         // the text's line L is the topic's message L - 1; its columns are the message's fields
         let field = e.field.as_deref().map(|f| match f {

@@ -158,7 +158,15 @@ pub(super) fn read_options(i: &InputArgs) -> Result<ReadOptions> {
         time_unit: i.time_unit,
         gyro_offset_s: given,
         full_scale_rad_s: i.full_scale.to_radians(),
-        topic: i.topic.clone(),
+        topic: match (i.instance, &i.topic) {
+            (None, t) => t.clone(),
+            (Some(_), Some(t)) if t.contains('.') => {
+                return Err(usage("--instance", format!("--topic {t} names its instance already")).into());
+            }
+            (Some(0), t) => Some(t.clone().unwrap_or_else(|| "sensor_gyro".into())),
+            (Some(n), t) => Some(format!("{}.{n}", t.as_deref().unwrap_or("sensor_gyro"))),
+        },
+        ulog_only: i.instance.map(|_| "--instance"),
         attitude_topic: None,
         max_gap_factor: i.max_gap,
         columns: columns(i)?,

@@ -65,6 +65,19 @@ fn size_of(formats: &Formats, name: &str, depth: usize) -> Result<usize, String>
     Ok(size)
 }
 
+/// The bytes a data message of format `name` holds: its size without a trailing `_padding` field, which
+/// the logger does not write (the specification's "_padding" rule; nested, the padding counts).
+fn logged_size(formats: &Formats, name: &str) -> Result<usize, String> {
+    let mut size = size_of(formats, name, 0)?;
+    if let Some((ty, field)) = formats.get(name).and_then(|f| f.last()) {
+        if field.starts_with("_padding") {
+            let (base, n) = array(ty)?;
+            size -= primitive(base).map_or_else(|| size_of(formats, base, 1), Ok)? * n;
+        }
+    }
+    Ok(size)
+}
+
 /// The byte offset of each top-level field of format `name`, by name.
 fn offsets(formats: &Formats, name: &str) -> Result<HashMap<String, (usize, String)>, String> {
     let mut out = HashMap::new();
@@ -151,7 +164,7 @@ pub fn read(path: &Path, topic: Option<&str>) -> Result<Readings, LogError> {
     let (id, fmt) =
         subs.iter().find(|(_, (shown, _))| *shown == chosen).map(|(id, (_, f))| (*id, f.clone())).expect("chosen from the list");
     let layout = gyro_layout(&formats, &fmt).expect("a gyro topic");
-    let need = size_of(&formats, &fmt, 0).map_err(LogError::new)?;
+    let need = logged_size(&formats, &fmt).map_err(LogError::new)?;
     let f32_at = |m: &[u8], p: usize| f32::from_le_bytes([m[p], m[p + 1], m[p + 2], m[p + 3]]) as f64;
     let mut out = Vec::new();
     for (k, (_, r)) in data.iter().filter(|(mid, _)| *mid == id).enumerate() {
@@ -188,6 +201,9 @@ mod tests {
         );
         assert_eq!(size_of(&f, "inner", 0).unwrap(), 11);
         assert_eq!(size_of(&f, "outer", 0).unwrap(), 8 + 22 + 12);
+        // a trailing padding is not logged; nested (inside "pair") it is
+        assert_eq!(logged_size(&f, "inner").unwrap(), 8);
+        assert_eq!(logged_size(&f, "outer").unwrap(), 8 + 22 + 12);
         assert_eq!(offsets(&f, "outer").unwrap()["gyro_rad"].0, 30);
         assert!(matches!(gyro_layout(&f, "outer"), Some(GyroLayout::Combined { t: 0, g: 30 })));
         f.insert("loop".into(), vec![("loop".into(), "x".into())]);
