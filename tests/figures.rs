@@ -3,13 +3,14 @@
 //! whole PNG (the png crate checks every chunk's CRC and the zlib stream) and has the pixel size its figure
 //! kind states (mmae::plot::*_PX). docs/reference.md's "Figures" section describes what each one shows.
 mod support;
-use mmae::plot::{ALLAN_PX, HEATMAP_PX, LINES_PX, LOGLOG_PX};
+use mmae::plot::{ALLAN_PX, HEATMAP_PX, LINES_PX, LOGLOG_PX, REST_PX};
 use std::path::Path;
 use std::process::Command;
 
 fn stated_size(name: &str) -> (u32, u32) {
     match name {
         "allan.png" => ALLAN_PX,
+        "rest_phases.png" => REST_PX,
         n if n.starts_with("bench_") => LOGLOG_PX,
         "posterior_heatmap.png" | "attitude_bank_posterior.png" | "rms_over_grid.png" => HEATMAP_PX,
         _ => LINES_PX,
@@ -60,6 +61,13 @@ fn every_figure_is_a_valid_png_of_its_size() {
         check_pngs(&d.join("identify"), &ident);
         run(&["allan", f, "--backend", "cpu", "--out", &p("allan")]);
         check_pngs(&d.join("allan"), mmae::pipeline::commands::NOISE_REPORT_FILES);
+    }
+    // a flight log that moves, then rests: its rest phases found and drawn
+    if let Some(ulg) = support::shared_data("px4/px4_sample_flight.ulg") {
+        run(&["identify", ulg.to_str().unwrap(), "--max-gap", "100", "--backend", "cpu", "--out", &p("rest")]);
+        let mut with_rest = ident.clone();
+        with_rest.push(mmae::pipeline::commands::REST_FIGURE);
+        check_pngs(&d.join("rest"), &with_rest);
     }
     if let Some(broad) = support::shared_data("broad/broad_02_slow_rotation_B.csv") {
         run(&[

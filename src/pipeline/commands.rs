@@ -329,6 +329,27 @@ fn per_axis_ids(rec: &Recording, samples: &[Sample], spec: &GridSpec, b: &BankAr
 /// The files of the noise report.
 pub const NOISE_REPORT_FILES: &[&str] = &["allan.png", "allan.csv"];
 
+/// The figure of the rest phases found from the readings ([`super::rest`]), written where there are any.
+pub const REST_FIGURE: &str = "rest_phases.png";
+
+/// rest_phases.png: the record's rates [deg/s] with the rest phases found shaded.
+fn write_rest_figure(o: &OutDir, rec: &Recording, rest: &super::rest::RestPhases) -> Result<String> {
+    // the file's name (a log's source adds its format and topic in parentheses)
+    let file = rec.source.split(" (").next().unwrap_or(&rec.source);
+    let name = std::path::Path::new(file).file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
+    let deg: [Vec<f64>; 3] = std::array::from_fn(|ax| rec.gyro.iter().map(|g| g[ax].to_degrees()).collect());
+    let title = format!(
+        "Rest phases found: {:.1} s of {:.1} s in {} phase(s): {}",
+        rest.rest_s,
+        rest.record_s,
+        rest.intervals_s.len(),
+        crate::io::error::cap(&name, 40)
+    );
+    super::report::figure(o, REST_FIGURE, |p| {
+        crate::plot::rest_phases(p, &title, &rec.t, [&deg[0], &deg[1], &deg[2]], "deg/s", &rest.intervals_s)
+    })
+}
+
 /// allan.png and allan.csv (one row per axis and averaging time).
 fn write_noise_report(o: &OutDir, noise: &[nr::AxisReport], source: &str) -> Result<Vec<String>> {
     let name = std::path::Path::new(source).file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();

@@ -663,3 +663,75 @@ pub fn segments(path: &Path, title: &str, panels: &[SegmentPanel]) -> Result<(),
     whole.present().map_err(err(path))?;
     Ok(())
 }
+
+/// The rest-phase figure's size.
+pub const REST_PX: (u32, u32) = (1100, 560);
+
+/// A record's three rates against time [s], `rest` intervals [s] shaded: the rest phases a command found
+/// from the readings. Each axis is drawn as its minimum-maximum envelope over about 1500 columns, so a
+/// record of millions of readings keeps its spikes and draws in milliseconds. `unit` names the rates' unit
+/// (the values are drawn as given).
+pub fn rest_phases(path: &Path, title: &str, t: &[f64], rates: [&[f64]; 3], unit: &str, rest: &[(f64, f64)]) -> Result<(), PlotError> {
+    ensure_font();
+    let root = BitMapBackend::new(path, REST_PX).into_drawing_area();
+    root.fill(&WHITE).map_err(err(path))?;
+    let n = t.len();
+    if n < 2 || rates.iter().any(|r| r.len() != n) {
+        return Err(plot_error(path, "fewer than two readings".into()));
+    }
+    let (x0, x1) = (t[0], t[n - 1]);
+    let finite = || rates.iter().flat_map(|r| r.iter().copied()).filter(|v| v.is_finite());
+    let (mut y0, mut y1) = finite().fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), v| (a.min(v), b.max(v)));
+    if !(y0.is_finite() && x1 > x0) {
+        return Err(plot_error(path, "no finite data".into()));
+    }
+    if !(y1 > y0) {
+        (y0, y1) = (y0 - 1.0, y1 + 1.0);
+    }
+    let pad = 0.05 * (y1 - y0);
+    let top = y1 + 0.18 * (y1 - y0);
+    let mut chart = ChartBuilder::on(&root)
+        .caption(title, ("sans-serif", 20))
+        .margin(12)
+        .x_label_area_size(45)
+        .y_label_area_size(90)
+        .build_cartesian_2d(x0..x1, y0 - pad..top)
+        .map_err(err(path))?;
+    chart.configure_mesh().x_desc("time [s]").y_desc(format!("rate [{unit}]")).label_style(("sans-serif", 14)).draw().map_err(err(path))?;
+    let shade = RGBColor(160, 220, 160);
+    let a = chart
+        .draw_series(rest.iter().map(|&(s, e)| Rectangle::new([(s, y0 - pad), (e, top)], shade.mix(0.45).filled())))
+        .map_err(err(path))?;
+    if !rest.is_empty() {
+        a.label("rest phase").legend(move |(x, y)| Rectangle::new([(x, y - 6), (x + 20, y + 6)], shade.mix(0.6).filled()));
+    }
+    let columns = 1500usize.min(n);
+    for (ax, (r, color)) in rates.iter().zip([FIXED, ORACLE, MMAE]).enumerate() {
+        // per column the lowest and highest reading, visited in time order
+        let mut env = Vec::with_capacity(2 * columns);
+        for c in 0..columns {
+            let (a, b) = (c * n / columns, ((c + 1) * n / columns).max(c * n / columns + 1));
+            let seg = r[a..b].iter().copied().filter(|v| v.is_finite());
+            let (lo, hi) = seg.fold((f64::INFINITY, f64::NEG_INFINITY), |(l, h), v| (l.min(v), h.max(v)));
+            if lo.is_finite() {
+                env.push((t[a], lo));
+                env.push((t[b - 1], hi));
+            }
+        }
+        chart
+            .draw_series(std::iter::once(PathElement::new(env, color.stroke_width(1))))
+            .map_err(err(path))?
+            .label(crate::model::AXIS_NAMES[ax])
+            .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], color.stroke_width(2)));
+    }
+    chart
+        .configure_series_labels()
+        .background_style(WHITE.mix(0.85))
+        .border_style(BLACK)
+        .label_font(("sans-serif", 14))
+        .position(SeriesLabelPosition::UpperRight)
+        .draw()
+        .map_err(err(path))?;
+    root.present().map_err(err(path))?;
+    Ok(())
+}

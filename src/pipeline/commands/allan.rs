@@ -11,7 +11,9 @@ pub fn allan(a: AllanArgs) -> Result<()> {
     if !(a.confidence > 0.0 && a.confidence < 1.0) {
         return Err(usage("--confidence", format!("{} must be in (0, 1)", a.confidence)).into());
     }
-    let out = plan_out(&a.output, a.common.force, NOISE_REPORT_FILES)?;
+    let mut planned = NOISE_REPORT_FILES.to_vec();
+    planned.push(REST_FIGURE);
+    let out = plan_out(&a.output, a.common.force, &planned)?;
     let ropt = nr::ReportOptions { per_decade: a.per_decade, confidence: a.confidence, p0: a.bank.bias_prior_sigma.powi(2) };
     // the Allan deviation alone of a file whose reference rate is zero: streamed into the cumulative sums,
     // the readings never held
@@ -32,7 +34,7 @@ pub fn allan(a: AllanArgs) -> Result<()> {
     let t1 = Instant::now();
     let noise = nr::build(&samples, dt, ids, &ropt);
     let t_allan = t1.elapsed().as_secs_f64();
-    finish_allan(&a, out.as_ref(), &ropt, &noise, &rec, dt, w.name(), &per_axis, (t_load, t_model, t_allan), t0)
+    finish_allan(&a, out.as_ref(), &ropt, &noise, &rec, dt, w.name(), &per_axis, rest.as_ref(), (t_load, t_model, t_allan), t0)
 }
 
 /// `mmae allan --no-model` on a file with no truth or motion columns (reference rate zero): the gyro
@@ -59,7 +61,7 @@ fn allan_streamed(a: &AllanArgs, out: Option<&OutDir>, ropt: &nr::ReportOptions,
     let noise = nr::build_streamed(&sums, dt, ropt);
     drop(sums);
     let t_allan = t1.elapsed().as_secs_f64();
-    finish_allan(a, out, ropt, &noise, &rec, dt, WRef::Zero.name(), &[], (t_load, 0.0, t_allan), t0)?;
+    finish_allan(a, out, ropt, &noise, &rec, dt, WRef::Zero.name(), &[], None, (t_load, 0.0, t_allan), t0)?;
     Ok(Some(()))
 }
 
@@ -74,6 +76,7 @@ fn finish_allan(
     dt: f64,
     w_ref: &str,
     per_axis: &[Identification],
+    rest: Option<&crate::pipeline::rest::RestPhases>,
     (t_load, t_model, t_allan): (f64, f64, f64),
     t0: Instant,
 ) -> Result<()> {
@@ -83,13 +86,17 @@ fn finish_allan(
         Some(o) => write_noise_report(o, noise, &rec.source)?,
         None => Vec::new(),
     };
+    if let (Some(o), Some(r)) = (out, rest) {
+        files.push(write_rest_figure(o, rec, r)?);
+    }
     let (exported, on_stdout) = write_exports(&a.output, out, &allan_export(noise, dt, &rec.source))?;
     files.extend(exported);
     let summary = json!({
         "command": "allan",
         "mmae_version": env!("CARGO_PKG_VERSION"),
         "source": rec.source,
-        "data": {"samples": rec.len(), "dt_s": dt, "duration_s": rec.t[rec.len() - 1] - rec.t[0], "w_ref": w_ref, "streamed": per_axis.is_empty() && rec.gyro.is_empty()},
+        "data": {"samples": rec.len(), "dt_s": dt, "duration_s": rec.t[rec.len() - 1] - rec.t[0], "w_ref": w_ref, "streamed": per_axis.is_empty() && rec.gyro.is_empty(),
+            "rest_phases_found": rest.map(|r| r.json())},
         "allan": nr::json(noise, ropt),
         "identification": {"axes": per_axis.iter().map(|i| report::identification_json(i, dt)).collect::<Vec<_>>()},
         "warnings": warnings,

@@ -29,6 +29,7 @@ pub fn identify(a: IdentifyArgs) -> Result<()> {
     }
     let mut files_planned = report::IDENTIFICATION_FILES.to_vec();
     files_planned.extend_from_slice(NOISE_REPORT_FILES);
+    files_planned.push(REST_FIGURE);
     let model_files = if choice.is_some() { crate::pipeline::composite::figure_files() } else { Vec::new() };
     files_planned.extend(model_files.iter().map(|s| s.as_str()));
     let out = plan_out(&a.output, a.common.force, &files_planned)?;
@@ -105,6 +106,9 @@ pub fn identify(a: IdentifyArgs) -> Result<()> {
     if let Some(o) = &out {
         files = report::write_identification_outputs(o, &id, truth)?;
         files.extend(write_noise_report(o, &noise, &rec.source)?);
+        if let Some(r) = &rest {
+            files.push(write_rest_figure(o, &rec, r)?);
+        }
         if let Some(m) = &models {
             files.extend(crate::pipeline::composite::figures(o, m, [&noise[0].allan, &noise[1].allan, &noise[2].allan], &rec.source)?);
         }
