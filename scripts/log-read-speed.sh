@@ -4,10 +4,36 @@
 # mmae's time is `mmae convert` from start to the written CSV (decoding, the CSV checks, writing); the
 # peers' is reading every gyro message's stamp and rate into Python floats.
 # usage: scripts/log-read-speed.sh [DATA_DIR]   (default ../shared/data; needs target/release/mmae)
+#        scripts/log-read-speed.sh --large       a 2 h record at 400 Hz (2.88e6 messages, made once into
+#        target/large-logs with mmae simulate and ../shared/tools/make_ros_bags.py): one read each, its
+#        time and the largest resident memory of mmae convert, against the gyro readings' own size
 set -euo pipefail
 cd "$(dirname "$0")/.."
 . scripts/venv.sh
-use_venv rosbags pyulog
+use_venv rosbags pyulog numpy
+if [ "${1:-}" = --large ]; then
+    L=target/large-logs
+    mkdir -p "$L"
+    if [ ! -d "$L/large_ros2_mcap" ]; then
+        echo "making a 2 h record at 400 Hz and its bags in $L (a few minutes)" >&2
+        target/release/mmae simulate --out "$L/large.csv" --duration 7200 --dt 0.0025 --profile static --gyro-only --force >/dev/null
+        # make_ros_bags.py counts SECONDS in rows at 100 Hz: 28800 "seconds" are the 2,880,001 rows
+        "$PY" ../shared/tools/make_ros_bags.py "$L/large.csv" "$L" 28800 large >&2
+    fi
+    printf '%-20s %9s %8s %12s %10s %12s %10s\n' file messages "mmae [s]" "mmae [msg/s]" "RSS [MB]" "B/reading" "rosbags [s]"
+    for f in large_ros1.bag large_ros2_mcap large_ros2_sqlite3; do
+        /usr/bin/time -f "%e %M" -o "$L/t" target/release/mmae convert "$L/$f" --out "$L/x.csv" --force >/dev/null 2>&1
+        read -r tm kb < <(tail -1 "$L/t")
+        n=$(($(wc -l < "$L/x.csv") - 1))
+        /usr/bin/time -f "%e" -o "$L/tp" "$PY" -c "import sys; from rosbags.highlevel import AnyReader; from pathlib import Path
+with AnyReader([Path(sys.argv[1])]) as r:
+    n = sum(1 for c, t, raw in r.messages() for m in [r.deserialize(raw, c.msgtype)] if m.angular_velocity.x == m.angular_velocity.x)" "$L/$f"
+        tp=$(tail -1 "$L/tp")
+        python3 -c "print('%-20s %9d %8.1f %12.3g %10.0f %12.0f %10.1f' % ('$f', $n, $tm, $n / $tm, $kb / 1024, $kb * 1024 / $n, $tp))"
+    done
+    rm -f "$L/x.csv"
+    exit 0
+fi
 DATA=${1:-../shared/data}
 MMAE=target/release/mmae
 tmp=$(mktemp -d)

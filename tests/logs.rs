@@ -146,6 +146,20 @@ fn bad_logs_are_refused_naming_what_is_wrong() {
     let (code, err) = convert(&csv, &d.join("o.csv"), &["--topic", "/imu"]);
     assert_eq!(code, 2, "{err}");
     assert!(err.contains("--topic"), "{err}");
+    // --format reads the input as the format named, whose reader says what does not fit
+    for (input, format, needle) in [(&csv, "ros1", "ROS 1 bag"), (&bag, "csv", "not text"), (&bag, "ulog", "not a ULog")] {
+        let (code, err) = convert(input, &d.join("o.csv"), &["--format", format]);
+        assert_eq!(code, 2, "{format}: {err}");
+        assert!(err.contains(needle), "{format}: {err}");
+    }
+    let (code, err) = convert(&bag, &d.join("as_ros1.csv"), &["--format", "ros1"]);
+    assert_eq!(code, 0, "{err}");
+    // so is --time-source receive, on a CSV and on a ULog (whose samples have one time)
+    for input in [&csv, &ulg] {
+        let (code, err) = convert(input, &d.join("o.csv"), &["--time-source", "receive"]);
+        assert_eq!(code, 2, "{err}");
+        assert!(err.contains("--time-source receive applies to bags") || err.contains("applies to bags"), "{err}");
+    }
 }
 
 /// Python that writes test bags with the rosbags library: ROS 1 with bz2 and with lz4 chunks, and a ROS 2
@@ -171,7 +185,8 @@ def fill(w, ts, ros1, ser):
     for k in range(400):
         for t, c in cs.items():
             ns, g = readings[t][k]
-            w.write(c, ns, ser(imu(ts, k, ns, g, ros1), "sensor_msgs/msg/Imu"))
+            # received 0, 1 or 2 ms after the stamp: the record time is not the header stamp
+            w.write(c, ns + (k % 3) * 1_000_000, ser(imu(ts, k, ns, g, ros1), "sensor_msgs/msg/Imu"))
         w.write(st, readings["/imu0"][k][0], ser(ts.types["std_msgs/msg/String"](data="ok"), "std_msgs/msg/String"))
 ts1 = get_typestore(Stores.ROS1_NOETIC)
 for name, fmt in (("bz2", W1.CompressionFormat.BZ2), ("lz4", W1.CompressionFormat.LZ4)):
@@ -188,7 +203,8 @@ for t, rs in readings.items():
 "#;
 
 /// Bags made by rosbags with compressed chunks and several topics: without --topic the choice is refused
-/// naming both Imu topics; with it each topic's readings come back exactly as written.
+/// naming both Imu topics; with it each topic's readings come back exactly as written, at their header
+/// stamps, or with `--time-source receive` at the record times (0-2 ms after the stamps).
 #[test]
 fn compressed_bags_with_several_topics() {
     let venv = match support::peers_venv() {
@@ -224,6 +240,12 @@ fn compressed_bags_with_several_topics() {
             for (k, (g, w)) in got.iter().zip(&want).enumerate() {
                 assert_eq!(&g[1..], &w[1..], "{bag} {topic}: reading {k}");
                 assert!((g[0] - k as f64 * 5e-3).abs() < 1e-12, "{bag} {topic}: time {k} {}", g[0]);
+            }
+            let out = d.join(format!("{}{}_received.csv", bag, topic.replace('/', "_")));
+            let (code, err) = convert(&p, &out, &["--topic", topic, "--time-source", "receive"]);
+            assert_eq!(code, 0, "{bag} {topic}: {err}");
+            for (k, g) in rows(&std::fs::read_to_string(&out).unwrap()).iter().enumerate() {
+                assert!((g[0] - (k as f64 * 5e-3 + (k % 3) as f64 * 1e-3)).abs() < 1e-12, "{bag} {topic}: received time {k} {}", g[0]);
             }
         }
     }

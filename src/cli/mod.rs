@@ -96,6 +96,24 @@ pub struct Cli {
     pub command: Command,
 }
 
+/// `--format`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum InputFormat {
+    Auto,
+    Csv,
+    Ros1,
+    Mcap,
+    Sqlite,
+    Ulog,
+}
+
+/// `--time-source`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum TimeSource {
+    Header,
+    Receive,
+}
+
 #[derive(Subcommand, Debug)]
 pub enum Command {
     /// The paper's simulation on the embedded default scenario: identification, EKF with MMAE vs mis-set
@@ -227,6 +245,14 @@ pub struct InputArgs {
     /// by default the only one (a ULog's sensor_combined).
     #[arg(long)]
     pub topic: Option<String>,
+    /// The input's format: auto (found from the content: a bag's or ULog's first bytes, else CSV), or one of
+    /// csv, ros1, mcap, sqlite, ulog to read it as that (the reader then says what does not fit).
+    #[arg(long, value_enum, default_value_t = InputFormat::Auto)]
+    pub format: InputFormat,
+    /// A bag message's time: its header stamp (when the sensor measured; the default) or the bag's record
+    /// time (when the recorder received it; for drivers that leave the stamp empty or wrong).
+    #[arg(long, value_enum, default_value_t = TimeSource::Header)]
+    pub time_source: TimeSource,
     /// A ULog topic's instance (multi_id) where a vehicle logs several (`--instance 1` is `--topic
     /// sensor_gyro.1`; without --topic, of sensor_gyro).
     #[arg(long, value_name = "N")]
@@ -250,7 +276,7 @@ pub struct InputArgs {
     pub columns: Option<String>,
     /// The longest interval between readings, in median intervals, before it is an error (a gap); a larger
     /// value accepts a log's dropouts, across which the readings are then treated as consecutive.
-    #[arg(long, default_value_t = 2.5)]
+    #[arg(long, default_value_t = crate::io::csv_in::DEFAULT_MAX_GAP)]
     pub max_gap: f64,
     /// Gyro full scale [deg/s]: a reading beyond it is reported as a corrupt value.
     #[arg(long, default_value_t = crate::io::csv_in::DEFAULT_FULL_SCALE_DEG_S)]

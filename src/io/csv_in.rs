@@ -59,6 +59,10 @@ pub const MAX_PLAUSIBLE_DT_S: f64 = 1.0;
 /// A given sample interval and the file's median interval must agree to this relative tolerance.
 pub const DT_AGREEMENT: f64 = 0.01;
 
+/// The longest interval, in median intervals, the reader accepts by default (`--max-gap`): a longer one is
+/// a gap, an error naming it.
+pub const DEFAULT_MAX_GAP: f64 = 2.5;
+
 #[derive(Debug, Clone, PartialEq)]
 pub struct ReadOptions {
     pub units: RateUnits,
@@ -75,6 +79,11 @@ pub struct ReadOptions {
     pub full_scale_rad_s: f64,
     /// The gyro topic of a bag or flight log ([`crate::io::logs`]; by default its only gyro topic).
     pub topic: Option<String>,
+    /// The format to read the input as (`--format`): `None` finds it from the content ([`crate::io::logs::Format::of`]),
+    /// `Some(None)` reads it as CSV, `Some(Some(f))` as the log format `f`.
+    pub format: Option<Option<crate::io::logs::Format>>,
+    /// Which time a bag's message is read at (`--time-source`): its header stamp or the record time.
+    pub time_source: crate::io::logs::TimeSource,
     /// The option that set `topic` where it applies to a ULog only (`--instance`): refused for other inputs.
     pub ulog_only: Option<&'static str>,
     /// The attitude topic of a bag (`--attitude-topic`): its orientations become the record's measured
@@ -92,9 +101,11 @@ impl Default for ReadOptions {
             dt: None,
             time_unit: TimeUnit::S,
             gyro_offset_s: 0.0,
-            max_gap_factor: 2.5,
+            max_gap_factor: DEFAULT_MAX_GAP,
             full_scale_rad_s: DEFAULT_FULL_SCALE_DEG_S.to_radians(),
             topic: None,
+            format: None,
+            time_source: crate::io::logs::TimeSource::Header,
             ulog_only: None,
             attitude_topic: None,
             columns: None,
@@ -141,12 +152,25 @@ fn place_attitude(t: &[f64], t0_ns: i128, a: &crate::io::logs::AttitudeReadings)
 /// The log format of `path` and the file to read ([`crate::io::logs::Format::of`]), or `None` for a CSV,
 /// where `--topic` is refused.
 fn log_format(path: &str, opt: &ReadOptions) -> Result<Option<(crate::io::logs::Format, std::path::PathBuf)>, InputError> {
-    let found = crate::io::logs::Format::of(std::path::Path::new(path));
+    let p = std::path::Path::new(path);
+    let found = match opt.format {
+        None => crate::io::logs::Format::of(p),
+        Some(None) => None,
+        Some(Some(f)) => Some((f, f.file_in(p))),
+    };
     if found.is_none() && opt.topic.is_some() {
         return Err(InputError::new(path, 0, Some("--topic"), "applies to bags and flight logs; this file is read as CSV"));
     }
     if let Some(option) = opt.ulog_only.filter(|_| found.as_ref().is_none_or(|(f, _)| *f != crate::io::logs::Format::Ulog)) {
         return Err(InputError::new(path, 0, Some(option), "applies to a PX4 ULog's topic instances; this file is not a ULog"));
+    }
+    if found.is_none() && opt.time_source == crate::io::logs::TimeSource::Receive {
+        return Err(InputError::new(
+            path,
+            0,
+            Some("--time-source"),
+            "applies to bags; this file is read as CSV, whose times are its t_s column",
+        ));
     }
     if found.is_none() && opt.attitude_topic.is_some() {
         return Err(InputError::new(
@@ -159,7 +183,7 @@ fn log_format(path: &str, opt: &ReadOptions) -> Result<Option<(crate::io::logs::
     Ok(found)
 }
 
-/// A log's gyro topic through the CSV reader ([`crate::io::logs::csv_text`]), its errors naming the
+/// A log's gyro topic through the CSV reader ([`crate::io::logs::CsvText`], made as it is read), its errors naming the
 /// message and the message's field instead of the CSV text's line and column.
 fn read_log(format: crate::io::logs::Format, file: &std::path::Path, path: &str, opt: &ReadOptions) -> Result<Recording, InputError> {
     let named = |record: Option<usize>, m: String| match record {
@@ -170,17 +194,19 @@ fn read_log(format: crate::io::logs::Format, file: &std::path::Path, path: &str,
         // refused before the gyro is read
         return Err(named(None, crate::io::logs::ULOG_HAS_NO_ATTITUDE.to_string()));
     }
-    let r = crate::io::logs::read(format, file, opt.topic.as_deref()).map_err(|e| named(e.record, e.message))?;
-    let text = crate::io::logs::csv_text(&r);
+    let mut r = crate::io::logs::read(format, file, opt.topic.as_deref(), opt.time_source).map_err(|e| named(e.record, e.message))?;
+    let t0 = r.readings.first().map_or(0, |x| x.t_ns);
+    let text = crate::io::logs::CsvText::new(std::mem::take(&mut r.readings));
     let csv_opt = ReadOptions {
         units: RateUnits::RadPerS,
         time_unit: TimeUnit::S,
         topic: None,
+        time_source: crate::io::logs::TimeSource::Header,
         ulog_only: None,
         attitude_topic: None,
         ..opt.clone()
     };
-    let mut rec = read_from(Box::new(std::io::Cursor::new(text)), &r.source, &csv_opt).map_err(|e| {
+    let mut rec = read_from(Box::new(BufReader::with_capacity(1 << 16, text)), &r.source, &csv_opt).map_err(|e| {
         // the text's line L is the topic's message L - 1; its columns are the message's fields
         let field = e.field.as_deref().map(|f| match f {
             "t_s" => r.fields[0],
@@ -194,8 +220,7 @@ fn read_log(format: crate::io::logs::Format, file: &std::path::Path, path: &str,
     })?;
     rec.source = r.source;
     if let Some(topic) = &opt.attitude_topic {
-        let t0 = r.readings.first().map_or(0, |x| x.t_ns);
-        let a = crate::io::logs::read_attitude(format, file, topic).map_err(|e| named(e.record, e.message))?;
+        let a = crate::io::logs::read_attitude(format, file, topic, opt.time_source).map_err(|e| named(e.record, e.message))?;
         let (meas, outside) = place_attitude(&rec.t, t0, &a)
             .map_err(|(k, m)| InputError::new(&rec.source, 0, Some("orientation"), format!("{}, message {k}: {m}", a.source)))?;
         rec.source = format!("{}; attitude from {}, {} readings", rec.source, a.source, meas.len());

@@ -167,6 +167,22 @@ pub(super) fn read_options(i: &InputArgs) -> Result<ReadOptions> {
             (Some(n), t) => Some(format!("{}.{n}", t.as_deref().unwrap_or("sensor_gyro"))),
         },
         ulog_only: i.instance.map(|_| "--instance"),
+        format: {
+            use crate::cli::InputFormat as F;
+            use crate::io::logs::Format as L;
+            match i.format {
+                F::Auto => None,
+                F::Csv => Some(None),
+                F::Ros1 => Some(Some(L::Ros1)),
+                F::Mcap => Some(Some(L::Mcap)),
+                F::Sqlite => Some(Some(L::Sqlite)),
+                F::Ulog => Some(Some(L::Ulog)),
+            }
+        },
+        time_source: match i.time_source {
+            crate::cli::TimeSource::Header => crate::io::logs::TimeSource::Header,
+            crate::cli::TimeSource::Receive => crate::io::logs::TimeSource::Receive,
+        },
         attitude_topic: None,
         max_gap_factor: i.max_gap,
         columns: columns(i)?,

@@ -133,6 +133,35 @@ pub fn irregular_sampling(t: &[f64]) -> Option<String> {
     })
 }
 
+use crate::io::csv_in::DEFAULT_MAX_GAP as DEFAULT_GAP_FACTOR;
+
+/// Gaps a record holds because `--max-gap` accepted them (a flight log's logging dropouts, a bag's lost
+/// messages): intervals over the reader's default limit (2.5 median intervals), listed (the first five, with their
+/// times) with their count and total, and what the tool does across them.
+pub fn gaps_accepted(t: &[f64]) -> Option<String> {
+    if t.len() < 3 {
+        return None;
+    }
+    let mut d: Vec<f64> = t.windows(2).map(|w| w[1] - w[0]).collect();
+    let med = crate::stats::median(&mut d.clone());
+    let gaps: Vec<(f64, f64)> = t.windows(2).filter(|w| w[1] - w[0] > DEFAULT_GAP_FACTOR * med).map(|w| (w[0], w[1] - w[0])).collect();
+    d.clear();
+    if gaps.is_empty() {
+        return None;
+    }
+    let total: f64 = gaps.iter().map(|g| g.1).sum();
+    let longest = gaps.iter().map(|g| g.1).fold(0.0, f64::max);
+    let listed: Vec<String> = gaps.iter().take(5).map(|(at, len)| format!("{len:.4} s after t = {at:.3} s")).collect();
+    Some(format!(
+        "the record has {} gap(s) over {DEFAULT_GAP_FACTOR} median intervals ({:.4} s), accepted by --max-gap: {:.3} s in all, the longest {longest:.4} s ({}{}); the readings across each are taken as consecutive",
+        gaps.len(),
+        med,
+        total,
+        listed.join(", "),
+        if gaps.len() > 5 { ", ..." } else { "" }
+    ))
+}
+
 /// Mean NIS of `n` updates outside the 95 % band of chi-square(3 n) / n: the filter's innovations are not
 /// consistent with its covariance.
 pub fn nis_inconsistent(what: &str, mean_nis: f64, n: usize) -> Option<String> {
@@ -288,6 +317,21 @@ mod tests {
 
     /// Intervals jittered by +-4 ms on 10 ms are called irregular (a robust spread of about 30 %); a clean
     /// 10 ms clock and one with 0.1 % jitter are not.
+    #[test]
+    fn accepted_gaps_are_listed() {
+        let mut t: Vec<f64> = (0..100).map(|k| k as f64 * 0.01).collect();
+        assert!(gaps_accepted(&t).is_none());
+        for x in t.iter_mut().skip(40) {
+            *x += 0.05;
+        }
+        for x in t.iter_mut().skip(70) {
+            *x += 0.02;
+        }
+        let w = gaps_accepted(&t).expect("two gaps");
+        assert!(w.contains("2 gap(s)") && w.contains("0.070 s in all") && w.contains("0.0600 s after t = 0.390 s"), "{w}");
+        assert!(w.contains("0.0300 s after t = 0.740 s"), "{w}");
+    }
+
     #[test]
     fn irregular_sampling_is_said() {
         let mut g = crate::model::simulate::rng(1, 5);

@@ -40,6 +40,19 @@ impl Format {
         Self::of_file(path).map(|k| (k, path.to_path_buf()))
     }
 
+    /// The file to read as `self` (`--format`): a ROS 2 bag folder's storage file (by its extension, `.mcap`
+    /// or `.db3`), else `path` itself; the reader then says what is wrong where the bytes are not that format.
+    pub fn file_in(self, path: &Path) -> std::path::PathBuf {
+        let ext = match self {
+            Format::Mcap => "mcap",
+            Format::Sqlite => "db3",
+            _ => return path.to_path_buf(),
+        };
+        let mut files: Vec<_> = std::fs::read_dir(path).map(|d| d.flatten().map(|e| e.path()).collect()).unwrap_or_default();
+        files.sort();
+        files.into_iter().find(|f| f.extension().is_some_and(|e| e == ext)).unwrap_or_else(|| path.to_path_buf())
+    }
+
     fn of_file(path: &Path) -> Option<Format> {
         use std::io::Read;
         let mut head = [0u8; 16];
@@ -101,12 +114,18 @@ impl LogError {
     }
 }
 
-/// Reads the gyro topic `topic` (or the only gyro topic) of the log `path` of format `format`.
-pub fn read(format: Format, path: &Path, topic: Option<&str>) -> Result<Readings, LogError> {
+pub use ros::TimeSource;
+
+/// Reads the gyro topic `topic` (or the only gyro topic) of the log `path` of format `format`, each
+/// message at the time `time` picks (a bag's; a ULog sample has its one `timestamp`).
+pub fn read(format: Format, path: &Path, topic: Option<&str>, time: TimeSource) -> Result<Readings, LogError> {
     match format {
-        Format::Ros1 => ros::read_ros1(path, topic),
-        Format::Mcap => ros::read_mcap(path, topic),
-        Format::Sqlite => ros::read_sqlite(path, topic),
+        Format::Ros1 => ros::read_ros1(path, topic, time),
+        Format::Mcap => ros::read_mcap(path, topic, time),
+        Format::Sqlite => ros::read_sqlite(path, topic, time),
+        Format::Ulog if time == TimeSource::Receive => {
+            Err(LogError::new("--time-source receive applies to bags (a ULog sample has one time, its timestamp)"))
+        }
         Format::Ulog => ulog::read(path, topic),
     }
 }
@@ -126,26 +145,54 @@ pub const ULOG_HAS_NO_ATTITUDE: &str = "--attitude-topic reads a ROS bag's pose 
 
 /// Reads the attitude topic `topic` of the log `path` ([`ros::ATTITUDE_TYPES`]). A PX4 ULog has none to
 /// offer: its `vehicle_attitude` is the autopilot's own estimate from this gyro, not a measurement.
-pub fn read_attitude(format: Format, path: &Path, topic: &str) -> Result<AttitudeReadings, LogError> {
+pub fn read_attitude(format: Format, path: &Path, topic: &str, time: TimeSource) -> Result<AttitudeReadings, LogError> {
     let t = match format {
-        Format::Ros1 => ros::topic_ros1(path, Some(topic), &ros::ATTITUDE)?,
-        Format::Mcap => ros::topic_mcap(path, Some(topic), &ros::ATTITUDE)?,
-        Format::Sqlite => ros::topic_sqlite(path, Some(topic), &ros::ATTITUDE)?,
+        Format::Ros1 => ros::topic_ros1(path, Some(topic), &ros::ATTITUDE, time)?,
+        Format::Mcap => ros::topic_mcap(path, Some(topic), &ros::ATTITUDE, time)?,
+        Format::Sqlite => ros::topic_sqlite(path, Some(topic), &ros::ATTITUDE, time)?,
         Format::Ulog => return Err(LogError::new(ULOG_HAS_NO_ATTITUDE)),
     };
     Ok(AttitudeReadings { source: format!("topic {}, {}", t.name, t.ty), readings: t.messages })
 }
 
-/// The readings as the tool's CSV: `t_s` from the first reading (exact integer nanoseconds, then seconds),
-/// the rates in rad/s, each number written in the shortest form that reads back to the same f64.
-pub fn csv_text(r: &Readings) -> String {
-    let t0 = r.readings.first().map_or(0, |x| x.t_ns);
-    let mut s = String::with_capacity(r.readings.len() * 64 + 64);
-    s.push_str("t_s,gx_rad_s,gy_rad_s,gz_rad_s\n");
-    for x in &r.readings {
-        let t = (x.t_ns - t0) as f64 / 1e9;
-        s.push_str(&format!("{t:e},{:e},{:e},{:e}\n", x.gyro[0], x.gyro[1], x.gyro[2]));
+/// The readings as the tool's CSV, made line by line as it is read (never held whole): `t_s` from the
+/// first reading (exact integer nanoseconds, then seconds), the rates in rad/s, each number written in the
+/// shortest form that reads back to the same f64.
+pub struct CsvText {
+    readings: std::vec::IntoIter<Reading>,
+    t0: i128,
+    line: Vec<u8>,
+    at: usize,
+}
+
+impl CsvText {
+    pub fn new(readings: Vec<Reading>) -> Self {
+        let t0 = readings.first().map_or(0, |x| x.t_ns);
+        CsvText { readings: readings.into_iter(), t0, line: b"t_s,gx_rad_s,gy_rad_s,gz_rad_s\n".to_vec(), at: 0 }
     }
+}
+
+impl std::io::Read for CsvText {
+    fn read(&mut self, buf: &mut [u8]) -> std::io::Result<usize> {
+        use std::io::Write;
+        if self.at == self.line.len() {
+            let Some(x) = self.readings.next() else { return Ok(0) };
+            self.line.clear();
+            self.at = 0;
+            let t = (x.t_ns - self.t0) as f64 / 1e9;
+            writeln!(self.line, "{t:e},{:e},{:e},{:e}", x.gyro[0], x.gyro[1], x.gyro[2])?;
+        }
+        let n = buf.len().min(self.line.len() - self.at);
+        buf[..n].copy_from_slice(&self.line[self.at..self.at + n]);
+        self.at += n;
+        Ok(n)
+    }
+}
+
+/// The whole text of [`CsvText`] (for tests and small logs).
+pub fn csv_text(r: &Readings) -> String {
+    let mut s = String::new();
+    std::io::Read::read_to_string(&mut CsvText::new(r.readings.clone()), &mut s).expect("in-memory text");
     s
 }
 

@@ -15,19 +15,20 @@
 use super::{choose_topic, LogError, Reading, Readings};
 use std::path::Path;
 
-/// What a topic is read for: the message types it may have, and how one message is decoded.
-pub struct Kind<T> {
+/// What a topic is read for: the message types it may have, and how one message is decoded into its
+/// header stamp [ns] and a value.
+pub struct Kind<V> {
     /// The types, as a message names them: "sensor_msgs/Imu".
     pub what: &'static str,
     /// The option that names the topic.
     pub option: &'static str,
     pub accepts: fn(&str) -> bool,
     /// One message of type `ty` (its ROS 1 or ROS 2 name) in ROS 1 serialization (`cdr` false) or CDR.
-    pub decode: fn(data: &[u8], ty: &str, cdr: bool) -> Result<T, String>,
+    pub decode: fn(data: &[u8], ty: &str, cdr: bool) -> Result<(i128, V), String>,
 }
 
 /// A gyro topic: sensor_msgs/Imu's stamp [ns] and angular velocity [rad/s].
-pub const IMU: Kind<(i128, [f64; 3])> = Kind {
+pub const IMU: Kind<[f64; 3]> = Kind {
     what: "sensor_msgs/Imu",
     option: "--topic",
     accepts: |ty| ty == "sensor_msgs/Imu" || ty == "sensor_msgs/msg/Imu",
@@ -47,7 +48,7 @@ pub const ATTITUDE_TYPES: [&str; 5] = [
 
 /// An attitude topic: its stamp [ns] and orientation, scalar first (w, x, y, z), as written (the reader
 /// checks the norm).
-pub const ATTITUDE: Kind<(i128, [f64; 4])> = Kind {
+pub const ATTITUDE: Kind<[f64; 4]> = Kind {
     what:
         "pose or orientation (geometry_msgs/PoseStamped, PoseWithCovarianceStamped, QuaternionStamped, TransformStamped, nav_msgs/Odometry)",
     option: "--attitude-topic",
@@ -197,16 +198,33 @@ fn ros1_index_pos(bytes: &[u8], len: u64) -> Result<u64, LogError> {
     Err(LogError::new("the bag header has no index_pos field"))
 }
 
-/// One topic's decoded messages, in the order the bag holds them (record-time order; a stamp that goes
-/// backwards is the CSV reader's to refuse, naming the message), and the topic's name and type.
-pub struct Topic<T> {
+/// One topic's decoded messages, (time [ns], value), in the order the bag holds them (record-time order;
+/// a time that goes backwards is the CSV reader's to refuse, naming the message), and the topic's name
+/// and type.
+pub struct Topic<V> {
     pub name: String,
     pub ty: String,
-    pub messages: Vec<T>,
+    pub messages: Vec<(i128, V)>,
+}
+
+/// Which time a message is read at: its header stamp (when the sensor measured) or the bag's record time
+/// (when the recorder received it).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum TimeSource {
+    Header,
+    Receive,
+}
+
+/// A decoded message at the time `source` picks (`received`: the bag's record time [ns]).
+fn at_time<V>(decoded: (i128, V), received: i128, source: TimeSource) -> (i128, V) {
+    match source {
+        TimeSource::Header => decoded,
+        TimeSource::Receive => (received, decoded.1),
+    }
 }
 
 /// A ROS 1 bag's topic of `kind`: `topic`, or the bag's only one of that kind.
-pub fn topic_ros1<T>(path: &Path, topic: Option<&str>, kind: &Kind<T>) -> Result<Topic<T>, LogError> {
+pub fn topic_ros1<V>(path: &Path, topic: Option<&str>, kind: &Kind<V>, time: TimeSource) -> Result<Topic<V>, LogError> {
     use rosbag::{ChunkRecord, IndexRecord, MessageRecord, RosBag};
     {
         use std::io::Read;
@@ -245,7 +263,8 @@ pub fn topic_ros1<T>(path: &Path, topic: Option<&str>, kind: &Kind<T>) -> Result
                 let m = m.map_err(|e| LogError::new(format!("chunk {}: {e} (a corrupted chunk?)", ci + 1)))?;
                 if let MessageRecord::MessageData(d) = m {
                     if ids.contains(&d.conn_id) {
-                        out.push((kind.decode)(d.data, &ty, false).map_err(|e| LogError::at(out.len() + 1, e))?);
+                        let m = (kind.decode)(d.data, &ty, false).map_err(|e| LogError::at(out.len() + 1, e))?;
+                        out.push(at_time(m, d.time as i128, time));
                     }
                 }
             }
@@ -254,15 +273,16 @@ pub fn topic_ros1<T>(path: &Path, topic: Option<&str>, kind: &Kind<T>) -> Result
     Ok(Topic { name: chosen, ty, messages: out })
 }
 
-/// A ROS 2 MCAP file's topic of `kind` (CDR). One pass over the messages (MCAP's summary, which would list
+/// A ROS 2 MCAP file's topic of `kind` (CDR), streamed from the file. One pass over the messages (MCAP's summary, which would list
 /// the channels first, is optional): every topic of the kind is decoded as it comes, and the topic is
 /// chosen once all are known.
-pub fn topic_mcap<T>(path: &Path, topic: Option<&str>, kind: &Kind<T>) -> Result<Topic<T>, LogError> {
-    let bytes = std::fs::read(path).map_err(|e| LogError::new(format!("cannot read: {e}")))?;
+pub fn topic_mcap<V>(path: &Path, topic: Option<&str>, kind: &Kind<V>, time: TimeSource) -> Result<Topic<V>, LogError> {
+    let file = std::fs::File::open(path).map_err(|e| LogError::new(format!("cannot read: {e}")))?;
     let mut all: Vec<(String, String)> = Vec::new();
     // per topic of the kind its messages, or the first one it could not decode
-    let mut decoded: Vec<Result<Vec<T>, LogError>> = Vec::new();
-    for m in mcap::MessageStream::new(&bytes).map_err(|e| LogError::new(format!("not a readable MCAP file: {e}")))? {
+    let mut decoded: Vec<Result<Vec<(i128, V)>, LogError>> = Vec::new();
+    // streamed: memory of the largest chunk, not of the file
+    for m in mcap::io::MessageReader::new(std::io::BufReader::with_capacity(1 << 20, file)) {
         let m = m.map_err(|e| LogError::new(format!("{e} (a truncated or corrupted MCAP file?)")))?;
         let k = match all.iter().position(|(t, _)| *t == m.channel.topic) {
             Some(k) => k,
@@ -280,7 +300,9 @@ pub fn topic_mcap<T>(path: &Path, topic: Option<&str>, kind: &Kind<T>) -> Result
             let r = if m.channel.message_encoding != "cdr" {
                 Err(LogError::new(format!("topic {}: message encoding '{}', not cdr", m.channel.topic, m.channel.message_encoding)))
             } else {
-                (kind.decode)(&m.data, &all[k].1, true).map_err(|e| LogError::at(v.len() + 1, e))
+                (kind.decode)(&m.data, &all[k].1, true)
+                    .map(|x| at_time(x, m.log_time as i128, time))
+                    .map_err(|e| LogError::at(v.len() + 1, e))
             };
             match r {
                 Ok(x) => v.push(x),
@@ -296,7 +318,7 @@ pub fn topic_mcap<T>(path: &Path, topic: Option<&str>, kind: &Kind<T>) -> Result
 }
 
 /// A ROS 2 sqlite3 bag's topic of `kind` (tables `topics` and `messages`, rosbag2's schema).
-pub fn topic_sqlite<T>(path: &Path, topic: Option<&str>, kind: &Kind<T>) -> Result<Topic<T>, LogError> {
+pub fn topic_sqlite<V>(path: &Path, topic: Option<&str>, kind: &Kind<V>, time: TimeSource) -> Result<Topic<V>, LogError> {
     use rusqlite::{Connection, OpenFlags};
     let sql = |e: rusqlite::Error| LogError::new(format!("not a readable ROS 2 sqlite3 bag: {e}"));
     let db = Connection::open_with_flags(path, OpenFlags::SQLITE_OPEN_READ_ONLY).map_err(sql)?;
@@ -307,38 +329,43 @@ pub fn topic_sqlite<T>(path: &Path, topic: Option<&str>, kind: &Kind<T>) -> Resu
     let of_kind: Vec<(String, String)> = all.iter().filter(|(_, ty)| (kind.accepts)(ty)).cloned().collect();
     let name = choose_topic(topic, &of_kind, &all, kind.what, kind.option)?;
     let (id, ty) = topics.iter().find(|(_, t, _)| *t == name).map(|t| (t.0, t.2.clone())).expect("chosen from the list");
-    let mut st = db.prepare("SELECT data FROM messages WHERE topic_id = ?1 ORDER BY timestamp, id").map_err(sql)?;
+    let mut st = db.prepare("SELECT data, timestamp FROM messages WHERE topic_id = ?1 ORDER BY timestamp, id").map_err(sql)?;
     let mut rows = st.query([id]).map_err(sql)?;
     let mut out = Vec::new();
     while let Some(r) = rows.next().map_err(sql)? {
-        let data: Vec<u8> = r.get(0).map_err(sql)?;
-        out.push((kind.decode)(&data, &ty, true).map_err(|e| LogError::at(out.len() + 1, e))?);
+        let (data, received): (Vec<u8>, i64) = (r.get(0).map_err(sql)?, r.get(1).map_err(sql)?);
+        let m = (kind.decode)(&data, &ty, true).map_err(|e| LogError::at(out.len() + 1, e))?;
+        out.push(at_time(m, received as i128, time));
     }
     Ok(Topic { name, ty, messages: out })
 }
 
 /// A bag's gyro topic as readings; `storage`: "ROS 1 bag", "ROS 2 bag, MCAP", ...
-fn gyro_readings(path: &Path, storage: &str, t: Topic<(i128, [f64; 3])>) -> Readings {
+fn gyro_readings(path: &Path, storage: &str, t: Topic<[f64; 3]>, time: TimeSource) -> Readings {
+    let (stamp, at) = match time {
+        TimeSource::Header => ("header.stamp", ""),
+        TimeSource::Receive => ("the record time", ", times received"),
+    };
     Readings {
-        source: format!("{} ({storage}, topic {}, {})", path.display(), t.name, t.ty),
-        fields: ["header.stamp", "angular_velocity.x", "angular_velocity.y", "angular_velocity.z"],
+        source: format!("{} ({storage}, topic {}, {}{at})", path.display(), t.name, t.ty),
+        fields: [stamp, "angular_velocity.x", "angular_velocity.y", "angular_velocity.z"],
         readings: t.messages.into_iter().map(|(t_ns, gyro)| Reading { t_ns, gyro }).collect(),
     }
 }
 
 /// A ROS 1 bag's sensor_msgs/Imu topic.
-pub fn read_ros1(path: &Path, topic: Option<&str>) -> Result<Readings, LogError> {
-    Ok(gyro_readings(path, "ROS 1 bag", topic_ros1(path, topic, &IMU)?))
+pub fn read_ros1(path: &Path, topic: Option<&str>, time: TimeSource) -> Result<Readings, LogError> {
+    Ok(gyro_readings(path, "ROS 1 bag", topic_ros1(path, topic, &IMU, time)?, time))
 }
 
 /// A ROS 2 MCAP file's sensor_msgs/msg/Imu topic.
-pub fn read_mcap(path: &Path, topic: Option<&str>) -> Result<Readings, LogError> {
-    Ok(gyro_readings(path, "ROS 2 bag, MCAP", topic_mcap(path, topic, &IMU)?))
+pub fn read_mcap(path: &Path, topic: Option<&str>, time: TimeSource) -> Result<Readings, LogError> {
+    Ok(gyro_readings(path, "ROS 2 bag, MCAP", topic_mcap(path, topic, &IMU, time)?, time))
 }
 
 /// A ROS 2 sqlite3 bag's sensor_msgs/msg/Imu topic.
-pub fn read_sqlite(path: &Path, topic: Option<&str>) -> Result<Readings, LogError> {
-    Ok(gyro_readings(path, "ROS 2 bag, sqlite3", topic_sqlite(path, topic, &IMU)?))
+pub fn read_sqlite(path: &Path, topic: Option<&str>, time: TimeSource) -> Result<Readings, LogError> {
+    Ok(gyro_readings(path, "ROS 2 bag, sqlite3", topic_sqlite(path, topic, &IMU, time)?, time))
 }
 
 #[cfg(test)]

@@ -108,31 +108,73 @@ fn u16_at(b: &[u8], p: usize) -> u16 {
     u16::from_le_bytes([b[p], b[p + 1]])
 }
 
+/// A subscription ('A'): its topic as shown (`sensor_gyro.1` for multi_id 1), its format, and, for a gyro
+/// format, its layout, the bytes a message needs and the readings decoded so far (or the first message that
+/// could not be).
+struct Subscription {
+    shown: String,
+    format: String,
+    gyro: Option<(GyroLayout, usize)>,
+    readings: Result<Vec<Reading>, LogError>,
+}
+
+/// Reads until `buf` is full or the file ends; the bytes read.
+fn read_full(r: &mut impl std::io::Read, buf: &mut [u8]) -> Result<usize, LogError> {
+    let mut n = 0;
+    while n < buf.len() {
+        match r.read(&mut buf[n..]) {
+            Ok(0) => break,
+            Ok(k) => n += k,
+            Err(e) if e.kind() == std::io::ErrorKind::Interrupted => {}
+            Err(e) => return Err(LogError::new(format!("cannot read: {e}"))),
+        }
+    }
+    Ok(n)
+}
+
+/// One data message of a gyro format: its `timestamp` [us] and rates.
+fn decode(m: &[u8], layout: &GyroLayout, need: usize, fmt: &str, k: usize) -> Result<Reading, LogError> {
+    if m.len() < need {
+        return Err(LogError::at(k, format!("a {fmt} message of {} bytes, its format needs {need}", m.len())));
+    }
+    let f32_at = |p: usize| f32::from_le_bytes([m[p], m[p + 1], m[p + 2], m[p + 3]]) as f64;
+    let (t, g) = match layout {
+        GyroLayout::Combined { t, g } => (*t, [*g, g + 4, g + 8]),
+        GyroLayout::Separate { t, g } => (*t, *g),
+    };
+    let t_us = u64::from_le_bytes(m[t..t + 8].try_into().expect("8 bytes"));
+    Ok(Reading { t_ns: t_us as i128 * 1000, gyro: [f32_at(g[0]), f32_at(g[1]), f32_at(g[2])] })
+}
+
 /// The gyro readings of a ULog: `topic` ("sensor_combined", "sensor_gyro", "sensor_gyro.1" for its
-/// instance 1), by default `sensor_combined`, else the only gyro topic.
+/// instance 1), by default `sensor_combined`, else the only gyro topic. Streamed: one pass over the file,
+/// holding one message at a time and the readings of the gyro topics that can be chosen (the named one,
+/// or every gyro topic when none is named).
 pub fn read(path: &Path, topic: Option<&str>) -> Result<Readings, LogError> {
-    let b = std::fs::read(path).map_err(|e| LogError::new(format!("cannot read: {e}")))?;
-    if b.len() < 16 || &b[..7] != MAGIC {
+    let file = std::fs::File::open(path).map_err(|e| LogError::new(format!("cannot read: {e}")))?;
+    let mut r = std::io::BufReader::with_capacity(1 << 20, file);
+    let mut head = [0u8; 16];
+    if read_full(&mut r, &mut head)? < 16 || &head[..7] != MAGIC {
         return Err(LogError::new("not a ULog file (no ULog header)"));
     }
     let mut formats: Formats = HashMap::new();
-    // msg_id -> (topic name as shown, format name)
-    let mut subs: HashMap<u16, (String, String)> = HashMap::new();
-    let mut data: Vec<(u16, std::ops::Range<usize>)> = Vec::new();
-    let mut pos = 16;
+    let mut subs: HashMap<u16, Subscription> = HashMap::new();
+    let mut m = Vec::with_capacity(u16::MAX as usize);
     let mut n_msg = 0;
-    while pos + 3 <= b.len() {
-        let size = u16_at(&b, pos) as usize;
-        let ty = b[pos + 2];
-        let body = pos + 3..pos + 3 + size;
-        if body.end > b.len() {
+    loop {
+        let mut h = [0u8; 3];
+        if read_full(&mut r, &mut h)? < 3 {
+            break;
+        }
+        let (size, ty) = (u16_at(&h, 0) as usize, h[2]);
+        m.resize(size, 0);
+        if read_full(&mut r, &mut m)? < size {
             break; // the last message, cut off by the end of the log
         }
         n_msg += 1;
-        let m = &b[body.clone()];
         match ty {
             b'F' => {
-                let text = std::str::from_utf8(m).map_err(|_| LogError::at(n_msg, "a format definition is not text"))?;
+                let text = std::str::from_utf8(&m).map_err(|_| LogError::at(n_msg, "a format definition is not text"))?;
                 let (name, fields) = text
                     .split_once(':')
                     .ok_or_else(|| LogError::at(n_msg, format!("bad format definition '{}'", crate::io::error::cap(text, 80))))?;
@@ -146,44 +188,40 @@ pub fn read(path: &Path, topic: Option<&str>) -> Result<Readings, LogError> {
             }
             b'A' if size >= 3 => {
                 let multi = m[0];
-                let id = u16_at(m, 1);
+                let id = u16_at(&m, 1);
                 let name = String::from_utf8_lossy(&m[3..]).to_string();
                 let shown = if multi == 0 { name.clone() } else { format!("{name}.{multi}") };
-                subs.insert(id, (shown, name));
+                // the formats are all defined by now (the definitions section comes before the data)
+                let gyro = match gyro_layout(&formats, &name) {
+                    Some(l) if topic.is_none_or(|t| t == shown) => Some((l, logged_size(&formats, &name).map_err(LogError::new)?)),
+                    _ => None,
+                };
+                subs.insert(id, Subscription { shown, format: name, gyro, readings: Ok(Vec::new()) });
             }
-            b'D' if size >= 2 => data.push((u16_at(m, 0), body.start + 2..body.end)),
+            b'D' if size >= 2 => {
+                if let Some(s) = subs.get_mut(&u16_at(&m, 0)) {
+                    if let (Some((layout, need)), Ok(v)) = (&s.gyro, &mut s.readings) {
+                        match decode(&m[2..], layout, *need, &s.format, v.len() + 1) {
+                            Ok(x) => v.push(x),
+                            Err(e) => s.readings = Err(e),
+                        }
+                    }
+                }
+            }
             _ => {}
         }
-        pos = body.end;
     }
-    let mut all: Vec<(String, String)> = subs.values().map(|(shown, f)| (shown.clone(), f.clone())).collect();
+    let mut all: Vec<(String, String)> = subs.values().map(|s| (s.shown.clone(), s.format.clone())).collect();
     all.sort();
     let gyro: Vec<(String, String)> = all.iter().filter(|(_, f)| gyro_layout(&formats, f).is_some()).cloned().collect();
     let wanted = topic.or_else(|| gyro.iter().any(|(t, _)| t == "sensor_combined").then_some("sensor_combined"));
     let chosen = choose_topic(wanted, &gyro, &all, "gyro (sensor_combined, sensor_gyro)", "--topic")?;
-    let (id, fmt) =
-        subs.iter().find(|(_, (shown, _))| *shown == chosen).map(|(id, (_, f))| (*id, f.clone())).expect("chosen from the list");
-    let layout = gyro_layout(&formats, &fmt).expect("a gyro topic");
-    let need = logged_size(&formats, &fmt).map_err(LogError::new)?;
-    let f32_at = |m: &[u8], p: usize| f32::from_le_bytes([m[p], m[p + 1], m[p + 2], m[p + 3]]) as f64;
-    let mut out = Vec::new();
-    for (k, (_, r)) in data.iter().filter(|(mid, _)| *mid == id).enumerate() {
-        let m = &b[r.clone()];
-        if m.len() < need {
-            return Err(LogError::at(k + 1, format!("a {fmt} message of {} bytes, its format needs {need}", m.len())));
-        }
-        let (t, g) = match &layout {
-            GyroLayout::Combined { t, g } => (*t, [*g, g + 4, g + 8]),
-            GyroLayout::Separate { t, g } => (*t, *g),
-        };
-        let t_us = u64::from_le_bytes(m[t..t + 8].try_into().expect("8 bytes"));
-        out.push(Reading { t_ns: t_us as i128 * 1000, gyro: [f32_at(m, g[0]), f32_at(m, g[1]), f32_at(m, g[2])] });
-    }
-    let fields: [&'static str; 4] = match layout {
-        GyroLayout::Combined { .. } => ["timestamp", "gyro_rad[0]", "gyro_rad[1]", "gyro_rad[2]"],
-        GyroLayout::Separate { .. } => ["timestamp", "x", "y", "z"],
+    let s = subs.into_values().find(|s| s.shown == chosen).expect("chosen from the list");
+    let fields: [&'static str; 4] = match s.gyro {
+        Some((GyroLayout::Combined { .. }, _)) => ["timestamp", "gyro_rad[0]", "gyro_rad[1]", "gyro_rad[2]"],
+        _ => ["timestamp", "x", "y", "z"],
     };
-    Ok(Readings { source: format!("{} (PX4 ULog, topic {chosen})", path.display()), fields, readings: out })
+    Ok(Readings { source: format!("{} (PX4 ULog, topic {chosen})", path.display()), fields, readings: s.readings? })
 }
 
 #[cfg(test)]

@@ -80,7 +80,8 @@ fn finish_allan(
     (t_load, t_model, t_allan): (f64, f64, f64),
     t0: Instant,
 ) -> Result<()> {
-    let warnings = nr::warnings(noise);
+    let mut warnings = nr::warnings(noise);
+    warnings.extend(crate::pipeline::warnings::gaps_accepted(&rec.t));
     crate::pipeline::warnings::print(&warnings);
     let mut files = match out {
         Some(o) => write_noise_report(o, noise, &rec.source)?,

@@ -299,6 +299,7 @@ fn warnings(
     nis_split: Option<&NisByRate>,
 ) -> Vec<String> {
     let mut warnings: Vec<String> = crate::pipeline::warnings::irregular_sampling(&rec.t).into_iter().collect();
+    warnings.extend(crate::pipeline::warnings::gaps_accepted(&rec.t));
     if let Some(id) = id {
         warnings.extend(crate::pipeline::warnings::implausible_noise("bias channel", id.moments.q_mean, id.moments.r_mean, rec.dt()));
         if w == WRef::Rest {

@@ -58,6 +58,7 @@ pub fn identify(a: IdentifyArgs) -> Result<()> {
     let mut warnings = crate::pipeline::warnings::spikes(&samples, &rec.t);
     warnings.extend(segments_note);
     warnings.extend(crate::pipeline::warnings::irregular_sampling(&rec.t));
+    warnings.extend(crate::pipeline::warnings::gaps_accepted(&rec.t));
     warnings.extend(crate::pipeline::warnings::implausible_noise("identification", id.moments.q_mean, id.moments.r_mean, dt));
     warnings.extend(crate::pipeline::warnings::grid_resolution("pooled bank", &id));
     for (ax, i) in per_axis.iter().enumerate() {
