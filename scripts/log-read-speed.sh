@@ -11,18 +11,19 @@ set -euo pipefail
 cd "$(dirname "$0")/.."
 . scripts/venv.sh
 use_venv rosbags pyulog numpy
+MMAE=${MMAE:-target/release/mmae}
 if [ "${1:-}" = --large ]; then
     L=target/large-logs
     mkdir -p "$L"
     if [ ! -d "$L/large_ros2_mcap" ]; then
         echo "making a 2 h record at 400 Hz and its bags in $L (a few minutes)" >&2
-        target/release/mmae simulate --out "$L/large.csv" --duration 7200 --dt 0.0025 --profile static --gyro-only --force >/dev/null
+        "$MMAE" simulate --out "$L/large.csv" --duration 7200 --dt 0.0025 --profile static --gyro-only --force >/dev/null
         # make_ros_bags.py counts SECONDS in rows at 100 Hz: 28800 "seconds" are the 2,880,001 rows
         "$PY" ../shared/tools/make_ros_bags.py "$L/large.csv" "$L" 28800 large >&2
     fi
     printf '%-20s %9s %8s %12s %10s %12s %10s\n' file messages "mmae [s]" "mmae [msg/s]" "RSS [MB]" "B/reading" "rosbags [s]"
     for f in large_ros1.bag large_ros2_mcap large_ros2_sqlite3; do
-        /usr/bin/time -f "%e %M" -o "$L/t" target/release/mmae convert "$L/$f" --out "$L/x.csv" --force >/dev/null 2>&1
+        /usr/bin/time -f "%e %M" -o "$L/t" "$MMAE" convert "$L/$f" --out "$L/x.csv" --force >/dev/null 2>&1
         read -r tm kb < <(tail -1 "$L/t")
         n=$(($(wc -l < "$L/x.csv") - 1))
         /usr/bin/time -f "%e" -o "$L/tp" "$PY" -c "import sys; from rosbags.highlevel import AnyReader; from pathlib import Path
@@ -35,7 +36,6 @@ with AnyReader([Path(sys.argv[1])]) as r:
     exit 0
 fi
 DATA=${1:-../shared/data}
-MMAE=target/release/mmae
 tmp=$(mktemp -d)
 trap 'rm -rf "$tmp"' EXIT
 best() { # best of 3 wall times [s] of a command

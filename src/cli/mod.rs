@@ -270,7 +270,7 @@ pub struct InputArgs {
     #[arg(long)]
     pub rate_hz: Option<f64>,
     /// The time and gyro columns of a header the reader does not know: T,X,Y,Z (or X,Y,Z with no time
-    /// column, then --dt or --rate-hz), in --time-unit and --units. EuRoC / ASL headers (`#timestamp
+    /// column, then --dt or --rate-hz), names or 1-based field numbers, in --time-unit and --units. EuRoC / ASL headers (`#timestamp
     /// [ns],w_RS_S_x [rad s^-1],...`) are recognised without it.
     #[arg(long)]
     pub columns: Option<String>,

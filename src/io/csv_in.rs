@@ -487,7 +487,14 @@ impl Layout {
     /// `w_RS_S_x [rad s^-1]`, ...: ns and rad/s, as the EuRoC MAV dataset's imu0/data.csv); `None` for
     /// the tool's own header.
     fn named(cols: &[String], opt: &ReadOptions) -> Result<Option<Layout>, FieldError> {
-        let find = |n: &str| cols.iter().position(|c| c == n);
+        let by_name = |n: &str| cols.iter().position(|c| c == n);
+        // `--columns` takes a name, or a 1-based field number where no column has that name
+        let find = |n: &str| {
+            by_name(n).or_else(|| {
+                let k: usize = n.parse().ok().filter(|_| opt.columns.is_some())?;
+                (1..=cols.len()).contains(&k).then(|| k - 1)
+            })
+        };
         let fields = || cap(&cols.join(", "), 200);
         let deg = if opt.units == RateUnits::DegPerS { std::f64::consts::PI / 180.0 } else { 1.0 };
         let (time, time_scale, names, scale) = if let Some((t, g)) = &opt.columns {
@@ -499,7 +506,7 @@ impl Layout {
                     None => None,
                 };
             (time, opt.time_unit.seconds(), g.clone(), deg)
-        } else if let Some(t) = find("#timestamp [ns]").or_else(|| find("timestamp [ns]")) {
+        } else if let Some(t) = by_name("#timestamp [ns]").or_else(|| by_name("timestamp [ns]")) {
             if opt.time_unit != TimeUnit::S || opt.units != RateUnits::RadPerS {
                 return Err((
                     Some("--time-unit".into()),
@@ -735,9 +742,16 @@ mod tests {
         let missing = ReadOptions { columns: Some((Some("time".into()), ["wx".into(), "wy".into(), "w_z".into()])), ..opt.clone() };
         let e = read_from(Box::new(std::io::Cursor::new(text.to_string())), "x.csv", &missing).unwrap_err();
         assert!(e.to_string().contains("'w_z'") && e.to_string().contains("header fields: time, wx"), "{e}");
-        let no_time = ReadOptions { columns: Some((None, ["wx".into(), "wy".into(), "wz".into()])), dt: Some(0.005), ..opt };
+        let no_time = ReadOptions { columns: Some((None, ["wx".into(), "wy".into(), "wz".into()])), dt: Some(0.005), ..opt.clone() };
         let r = read_from(Box::new(std::io::Cursor::new(text.to_string())), "x.csv", &no_time).unwrap();
         assert!((r.dt() - 0.005).abs() < 1e-15);
+        // 1-based field numbers: 1,4,3,2 is time, then wz, wy, wx as x, y, z
+        let numbered = ReadOptions { columns: Some((Some("1".into()), ["4".into(), "3".into(), "2".into()])), ..opt.clone() };
+        let r = read_from(Box::new(std::io::Cursor::new(text.to_string())), "x.csv", &numbered).unwrap();
+        assert!((r.gyro[1][0] - 6f64.to_radians()).abs() < 1e-15 && (r.gyro[1][2] - 4f64.to_radians()).abs() < 1e-15);
+        let beyond = ReadOptions { columns: Some((Some("1".into()), ["4".into(), "3".into(), "9".into()])), ..opt };
+        let e = read_from(Box::new(std::io::Cursor::new(text.to_string())), "x.csv", &beyond).unwrap_err();
+        assert!(e.to_string().contains("'9'"), "{e}");
     }
 
     #[test]
