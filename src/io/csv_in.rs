@@ -26,6 +26,16 @@ pub enum RateUnits {
     DegPerS,
 }
 
+impl RateUnits {
+    /// rad/s per unit.
+    pub fn to_rad_per_s(self) -> f64 {
+        match self {
+            RateUnits::RadPerS => 1.0,
+            RateUnits::DegPerS => std::f64::consts::PI / 180.0,
+        }
+    }
+}
+
 /// Unit of the `t_s` column (the name says seconds, but loggers often write milliseconds or nanoseconds).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, clap::ValueEnum)]
 pub enum TimeUnit {
@@ -149,6 +159,60 @@ fn place_attitude(t: &[f64], t0_ns: i128, a: &crate::io::logs::AttitudeReadings)
     Ok((out, outside))
 }
 
+/// Rows (time [s], rates [rad/s]) as the tool's CSV text, made line by line as it is read (never held
+/// whole), each number in the shortest form that reads back to the same f64: how a log's readings and a
+/// caller's arrays pass through the CSV reader's checks ([`read_arrays`], [`crate::io::logs::csv_rows`]).
+pub struct RowsText<I> {
+    rows: I,
+    line: Vec<u8>,
+    at: usize,
+}
+
+impl<I: Iterator<Item = (f64, [f64; 3])>> RowsText<I> {
+    pub fn new(rows: I) -> Self {
+        RowsText { rows, line: b"t_s,gx_rad_s,gy_rad_s,gz_rad_s\n".to_vec(), at: 0 }
+    }
+}
+
+impl<I: Iterator<Item = (f64, [f64; 3])>> Read for RowsText<I> {
+    fn read(&mut self, buf: &mut [u8]) -> std::io::Result<usize> {
+        use std::io::Write;
+        if self.at == self.line.len() {
+            let Some((t, g)) = self.rows.next() else { return Ok(0) };
+            self.line.clear();
+            self.at = 0;
+            writeln!(self.line, "{t:e},{:e},{:e},{:e}", g[0], g[1], g[2])?;
+        }
+        let n = buf.len().min(self.line.len() - self.at);
+        buf[..n].copy_from_slice(&self.line[self.at..self.at + n]);
+        self.at += n;
+        Ok(n)
+    }
+}
+
+/// A record from arrays in memory (the Python package): times `t` in `opt.time_unit` (or, without them, `opt.dt`'s
+/// sample interval from 0) and rates in `opt.units`, read through the CSV reader as a file of those rows
+/// would be (every check, the same errors, `name` in place of the file's name).
+pub fn read_arrays(t: Option<&[f64]>, gyro: &[[f64; 3]], name: &str, opt: &ReadOptions) -> Result<Recording, InputError> {
+    if let Some(t) = t.filter(|t| t.len() != gyro.len()) {
+        return Err(InputError::new(name, 0, Some("t"), format!("{} times for {} gyro readings", t.len(), gyro.len())));
+    }
+    let dt = match (t, opt.dt) {
+        (None, None) => return Err(InputError::new(name, 0, Some("dt"), "give the times t or the sample interval dt")),
+        (_, dt) => dt,
+    };
+    let (scale, ts) = (opt.units.to_rad_per_s(), opt.time_unit.seconds());
+    let times: Box<dyn Iterator<Item = f64> + '_> = match t {
+        Some(t) => Box::new(t.iter().map(move |v| v * ts)),
+        None => Box::new((0..gyro.len()).map(move |k| k as f64 * dt.expect("checked above"))),
+    };
+    let rows = RowsText::new(times.zip(gyro.iter().map(move |g| g.map(|v| v * scale))));
+    // the text is in seconds and rad/s: the caller's units were applied above
+    let text_opt =
+        ReadOptions { units: RateUnits::RadPerS, time_unit: TimeUnit::S, topic: None, attitude_topic: None, format: None, ..opt.clone() };
+    read_from(Box::new(BufReader::with_capacity(1 << 16, rows)), name, &text_opt)
+}
+
 /// The log format of `path` and the file to read ([`crate::io::logs::Format::of`]), or `None` for a CSV,
 /// where `--topic` is refused.
 fn log_format(path: &str, opt: &ReadOptions) -> Result<Option<(crate::io::logs::Format, std::path::PathBuf)>, InputError> {
@@ -183,7 +247,7 @@ fn log_format(path: &str, opt: &ReadOptions) -> Result<Option<(crate::io::logs::
     Ok(found)
 }
 
-/// A log's gyro topic through the CSV reader ([`crate::io::logs::CsvText`], made as it is read), its errors naming the
+/// A log's gyro topic through the CSV reader ([`crate::io::logs::csv_rows`], made as it is read), its errors naming the
 /// message and the message's field instead of the CSV text's line and column.
 fn read_log(format: crate::io::logs::Format, file: &std::path::Path, path: &str, opt: &ReadOptions) -> Result<Recording, InputError> {
     let named = |record: Option<usize>, m: String| match record {
@@ -196,7 +260,7 @@ fn read_log(format: crate::io::logs::Format, file: &std::path::Path, path: &str,
     }
     let mut r = crate::io::logs::read(format, file, opt.topic.as_deref(), opt.time_source).map_err(|e| named(e.record, e.message))?;
     let t0 = r.readings.first().map_or(0, |x| x.t_ns);
-    let text = crate::io::logs::CsvText::new(std::mem::take(&mut r.readings));
+    let text = crate::io::logs::csv_rows(std::mem::take(&mut r.readings));
     let csv_opt = ReadOptions {
         units: RateUnits::RadPerS,
         time_unit: TimeUnit::S,
@@ -311,12 +375,12 @@ fn is_gyro_column(c: &str) -> bool {
 }
 
 /// Reads a record from any reader; `name` is used in error messages.
-pub fn read_from(reader: Box<dyn BufRead>, name: &str, opt: &ReadOptions) -> Result<Recording, InputError> {
+pub fn read_from(reader: Box<dyn BufRead + '_>, name: &str, opt: &ReadOptions) -> Result<Recording, InputError> {
     read_from_into(reader, name, opt, None)
 }
 
 fn read_from_into(
-    reader: Box<dyn BufRead>,
+    reader: Box<dyn BufRead + '_>,
     name: &str,
     opt: &ReadOptions,
     mut gyro_sink: Option<&mut dyn FnMut([f64; 3])>,
@@ -496,7 +560,7 @@ impl Layout {
             })
         };
         let fields = || cap(&cols.join(", "), 200);
-        let deg = if opt.units == RateUnits::DegPerS { std::f64::consts::PI / 180.0 } else { 1.0 };
+        let deg = opt.units.to_rad_per_s();
         let (time, time_scale, names, scale) = if let Some((t, g)) = &opt.columns {
             let time =
                 match t {

@@ -24,13 +24,20 @@ mod convert;
 mod demo;
 mod identify;
 mod simulate;
-pub use allan::allan;
+pub use allan::{allan, allan_report};
 pub use attitude::{attitude, ATTITUDE_FILES};
 pub use bench::bench;
 pub use convert::convert;
 pub use demo::demo;
-pub use identify::identify;
+pub use identify::{identify, identify_report};
 pub use simulate::simulate;
+/// Where a command's record comes from: its file argument, read as the CLI reads it, or a record already
+/// in memory (the Python package's arrays, read through the same checks: [`crate::io::csv_in::read_arrays`]).
+pub enum Input {
+    File,
+    Record(Recording),
+}
+
 /// The fewest usable samples an identification runs on.
 pub const MIN_SAMPLES: usize = 10;
 
@@ -147,7 +154,7 @@ fn columns(i: &InputArgs) -> Result<Option<(Option<String>, [String; 3])>> {
 
 /// The reader's options from the input arguments (the given gyro offset; `auto` reads with 0); `--columns`
 /// refused here when malformed.
-pub(super) fn read_options(i: &InputArgs) -> Result<ReadOptions> {
+pub fn read_options(i: &InputArgs) -> Result<ReadOptions> {
     let given = match i.gyro_offset {
         GyroOffset::Seconds(s) => s,
         GyroOffset::Auto => 0.0,
@@ -192,10 +199,13 @@ pub(super) fn read_options(i: &InputArgs) -> Result<ReadOptions> {
 /// Reads the input, places the truth on the gyro's clock (`--gyro-offset`), and builds the bias channel: the
 /// reference `--w-ref`, else the record's default; a record with neither truth nor a `moving` column whose
 /// readings show motion gets its rest phases found from the readings ([`super::rest`]), returned beside it.
-fn load(i: &InputArgs) -> Result<(Recording, WRef, Vec<Sample>, Option<super::rest::RestPhases>)> {
+fn load(i: &InputArgs, input: Input) -> Result<(Recording, WRef, Vec<Sample>, Option<super::rest::RestPhases>)> {
     let opt = read_options(i)?;
     let path = i.file.display().to_string();
-    let mut rec = read_recording(&path, &opt)?;
+    let mut rec = match input {
+        Input::File => read_recording(&path, &opt)?,
+        Input::Record(r) => r,
+    };
     if i.gyro_offset == GyroOffset::Auto {
         match super::offset::from_truth(&rec) {
             None => {}

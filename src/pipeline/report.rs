@@ -214,16 +214,52 @@ pub fn write_summary(out: &OutDir, v: &Value) -> Result<()> {
 /// Ends a file command: summary.json and report.html into the output folder (if any), then the JSON on stdout (`json`) or
 /// the table.
 pub fn finish(out: Option<&OutDir>, summary: &Value, json: bool, title: &str, rows: &[(String, String)]) -> Result<()> {
-    if let Some(o) = out {
-        write_summary(o, summary)?;
-        super::html::write(o, title, rows, summary)?;
-    }
-    if json {
-        println!("{}", serde_json::to_string_pretty(summary).unwrap_or_default());
-    } else {
-        print_table(title, rows);
-    }
+    Report::written(out, title, summary.clone(), rows.to_vec(), json)?.print();
     Ok(())
+}
+
+/// What a command found, once its files are written: summary.json's content, the table's rows, and how
+/// the CLI prints them. The Python package returns it instead of printing (`mmae::python`).
+#[derive(Debug, Clone)]
+pub struct Report {
+    /// "mmae identify".
+    pub title: String,
+    /// What summary.json holds.
+    pub summary: Value,
+    /// The printed table's (key, value) rows.
+    pub rows: Vec<(String, String)>,
+    /// Print the summary as JSON instead of the table (`--json`).
+    pub json: bool,
+    /// Nothing to print: the command's output went to stdout already (a single `--export` without `--out`).
+    pub printed: bool,
+}
+
+impl Report {
+    /// Writes summary.json and report.html into `out` (where given) and returns the report.
+    pub fn written(out: Option<&OutDir>, title: &str, summary: Value, rows: Vec<(String, String)>, json: bool) -> Result<Report> {
+        if let Some(o) = out {
+            write_summary(o, &summary)?;
+            super::html::write(o, title, &rows, &summary)?;
+        }
+        Ok(Report { title: title.to_string(), summary, rows, json, printed: false })
+    }
+
+    /// The CLI's output on stdout: the table, or summary.json's text with `--json`.
+    pub fn print(&self) {
+        if self.printed {
+            return;
+        }
+        if self.json {
+            println!("{}", serde_json::to_string_pretty(&self.summary).unwrap_or_default());
+        } else {
+            print_table(&self.title, &self.rows);
+        }
+    }
+
+    /// The table as the CLI prints it.
+    pub fn table(&self) -> String {
+        table_text(&self.title, &self.rows)
+    }
 }
 
 #[cfg(test)]

@@ -328,7 +328,7 @@ mod tests {
             *x += 0.02;
         }
         let w = gaps_accepted(&t).expect("two gaps");
-        assert!(w.contains("2 gap(s)") && w.contains("0.070 s in all") && w.contains("0.0600 s after t = 0.390 s"), "{w}");
+        assert!(w.contains("2 gap(s)") && w.contains("0.090 s in all") && w.contains("0.0600 s after t = 0.390 s"), "{w}");
         assert!(w.contains("0.0300 s after t = 0.740 s"), "{w}");
     }
 

@@ -155,44 +155,17 @@ pub fn read_attitude(format: Format, path: &Path, topic: &str, time: TimeSource)
     Ok(AttitudeReadings { source: format!("topic {}, {}", t.name, t.ty), readings: t.messages })
 }
 
-/// The readings as the tool's CSV, made line by line as it is read (never held whole): `t_s` from the
-/// first reading (exact integer nanoseconds, then seconds), the rates in rad/s, each number written in the
-/// shortest form that reads back to the same f64.
-pub struct CsvText {
-    readings: std::vec::IntoIter<Reading>,
-    t0: i128,
-    line: Vec<u8>,
-    at: usize,
+/// The readings as the tool's CSV, made line by line as it is read ([`crate::io::csv_in::RowsText`]): `t_s`
+/// from the first reading (exact integer nanoseconds, then seconds), the rates in rad/s.
+pub fn csv_rows(readings: Vec<Reading>) -> crate::io::csv_in::RowsText<impl Iterator<Item = (f64, [f64; 3])>> {
+    let t0 = readings.first().map_or(0, |x| x.t_ns);
+    crate::io::csv_in::RowsText::new(readings.into_iter().map(move |x| ((x.t_ns - t0) as f64 / 1e9, x.gyro)))
 }
 
-impl CsvText {
-    pub fn new(readings: Vec<Reading>) -> Self {
-        let t0 = readings.first().map_or(0, |x| x.t_ns);
-        CsvText { readings: readings.into_iter(), t0, line: b"t_s,gx_rad_s,gy_rad_s,gz_rad_s\n".to_vec(), at: 0 }
-    }
-}
-
-impl std::io::Read for CsvText {
-    fn read(&mut self, buf: &mut [u8]) -> std::io::Result<usize> {
-        use std::io::Write;
-        if self.at == self.line.len() {
-            let Some(x) = self.readings.next() else { return Ok(0) };
-            self.line.clear();
-            self.at = 0;
-            let t = (x.t_ns - self.t0) as f64 / 1e9;
-            writeln!(self.line, "{t:e},{:e},{:e},{:e}", x.gyro[0], x.gyro[1], x.gyro[2])?;
-        }
-        let n = buf.len().min(self.line.len() - self.at);
-        buf[..n].copy_from_slice(&self.line[self.at..self.at + n]);
-        self.at += n;
-        Ok(n)
-    }
-}
-
-/// The whole text of [`CsvText`] (for tests and small logs).
+/// The whole text of [`csv_rows`] (for tests).
 pub fn csv_text(r: &Readings) -> String {
     let mut s = String::new();
-    std::io::Read::read_to_string(&mut CsvText::new(r.readings.clone()), &mut s).expect("in-memory text");
+    std::io::Read::read_to_string(&mut csv_rows(r.readings.clone()), &mut s).expect("in-memory text");
     s
 }
 

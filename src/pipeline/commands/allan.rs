@@ -2,6 +2,12 @@
 use super::*;
 
 pub fn allan(a: AllanArgs) -> Result<()> {
+    allan_report(a, Input::File)?.print();
+    Ok(())
+}
+
+/// `allan` on `input` (its file, or a record in memory), its files written, its report returned.
+pub fn allan_report(a: AllanArgs, input: Input) -> Result<report::Report> {
     let t0 = Instant::now();
     check_input_args(&a.input)?;
     let spec = check_bank_args(&a.bank, a.common.backend)?;
@@ -17,12 +23,12 @@ pub fn allan(a: AllanArgs) -> Result<()> {
     let ropt = nr::ReportOptions { per_decade: a.per_decade, confidence: a.confidence, p0: a.bank.bias_prior_sigma.powi(2) };
     // the Allan deviation alone of a file whose reference rate is zero: streamed into the cumulative sums,
     // the readings never held
-    if a.no_model && matches!(a.input.w_ref, None | Some(WRef::Zero)) {
+    if a.no_model && matches!(a.input.w_ref, None | Some(WRef::Zero)) && matches!(input, Input::File) {
         if let Some(done) = allan_streamed(&a, out.as_ref(), &ropt, t0)? {
             return Ok(done);
         }
     }
-    let (rec, w, samples, rest) = load(&a.input)?;
+    let (rec, w, samples, rest) = load(&a.input, input)?;
     if let Some(r) = &rest {
         eprintln!("allan: the Allan deviation is of the longest rest phase ({:.1} s of rest in all)", r.rest_s);
     }
@@ -41,7 +47,7 @@ pub fn allan(a: AllanArgs) -> Result<()> {
 /// readings go straight into per-axis cumulative sums as they are read (held once, as the sums; the
 /// record keeps only its times). `None` when the file turns out to have a nonzero default reference rate
 /// (truth or a moving mask): the caller then reads it the usual way.
-fn allan_streamed(a: &AllanArgs, out: Option<&OutDir>, ropt: &nr::ReportOptions, t0: Instant) -> Result<Option<()>> {
+fn allan_streamed(a: &AllanArgs, out: Option<&OutDir>, ropt: &nr::ReportOptions, t0: Instant) -> Result<Option<report::Report>> {
     let mut sums: [crate::stats::allan::CumSum; 3] = Default::default();
     let mut range = [(f64::INFINITY, f64::NEG_INFINITY); 3];
     let path = a.input.file.display().to_string();
@@ -61,8 +67,7 @@ fn allan_streamed(a: &AllanArgs, out: Option<&OutDir>, ropt: &nr::ReportOptions,
     let noise = nr::build_streamed(&sums, dt, ropt);
     drop(sums);
     let t_allan = t1.elapsed().as_secs_f64();
-    finish_allan(a, out, ropt, &noise, &rec, dt, WRef::Zero.name(), &[], None, (t_load, 0.0, t_allan), t0)?;
-    Ok(Some(()))
+    finish_allan(a, out, ropt, &noise, &rec, dt, WRef::Zero.name(), &[], None, (t_load, 0.0, t_allan), t0).map(Some)
 }
 
 /// The table, files and summary.json of `mmae allan`.
@@ -79,7 +84,7 @@ fn finish_allan(
     rest: Option<&crate::pipeline::rest::RestPhases>,
     (t_load, t_model, t_allan): (f64, f64, f64),
     t0: Instant,
-) -> Result<()> {
+) -> Result<report::Report> {
     let mut warnings = nr::warnings(noise);
     warnings.extend(crate::pipeline::warnings::gaps_accepted(&rec.t));
     crate::pipeline::warnings::print(&warnings);
@@ -111,7 +116,7 @@ fn finish_allan(
     rows.extend(nr::rows(noise));
     rows.push(("times".into(), format!("load {t_load:.2} s, model {t_model:.2} s, Allan {t_allan:.2} s")));
     if on_stdout {
-        return Ok(());
+        return Ok(report::Report { title: "mmae allan".into(), summary, rows, json: a.output.json, printed: true });
     }
-    report::finish(out, &summary, a.output.json, "mmae allan", &rows)
+    report::Report::written(out, "mmae allan", summary, rows, a.output.json)
 }

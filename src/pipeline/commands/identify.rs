@@ -3,6 +3,12 @@
 use super::*;
 
 pub fn identify(a: IdentifyArgs) -> Result<()> {
+    identify_report(a, Input::File)?.print();
+    Ok(())
+}
+
+/// `identify` on `input` (its file, or a record in memory), its files written, its report returned.
+pub fn identify_report(a: IdentifyArgs, input: Input) -> Result<report::Report> {
     let t0 = Instant::now();
     check_input_args(&a.input)?;
     let spec = check_bank_args(&a.bank, a.common.backend)?;
@@ -33,7 +39,7 @@ pub fn identify(a: IdentifyArgs) -> Result<()> {
     let model_files = if choice.is_some() { crate::pipeline::composite::figure_files() } else { Vec::new() };
     files_planned.extend(model_files.iter().map(|s| s.as_str()));
     let out = plan_out(&a.output, a.common.force, &files_planned)?;
-    let (rec, w, samples, rest) = load(&a.input)?;
+    let (rec, w, samples, rest) = load(&a.input, input)?;
     // the part the models are fitted on (all of it, or the first FRACTION with --validate)
     let fit_part = validation_cut(&samples, a.validate)?;
     let mut segments_note = None;
@@ -176,9 +182,9 @@ pub fn identify(a: IdentifyArgs) -> Result<()> {
     }
     if on_stdout {
         // the export alone on stdout (no --out, so no summary.json either)
-        return Ok(());
+        return Ok(report::Report { title: "mmae identify".into(), summary, rows, json: a.output.json, printed: true });
     }
-    report::finish(out.as_ref(), &summary, a.output.json, "mmae identify", &rows)
+    report::Report::written(out.as_ref(), "mmae identify", summary, rows, a.output.json)
 }
 
 /// The readings `--validate FRACTION` fits the models on: the first FRACTION of `samples` (all without

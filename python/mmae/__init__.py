@@ -1,0 +1,180 @@
+"""mmae from Python: the engine of the ``mmae`` command line on numpy arrays, in the same process.
+
+Each function mirrors a command, its keyword arguments named as the command's options (``--q-range`` is
+``q_range``, ``--model-axes x,z`` is ``model_axes=["x", "z"]``, a flag such as ``--pooled-only`` is
+``pooled_only=True``). The command line is built from them and parsed by the CLI's own definitions, so
+every default, check and message is the CLI's. Units are the CLI's: times in seconds (or ``time_unit``),
+rates in rad/s (or ``units="deg/s"``), Q and R in (rad/s)^2 per sample.
+
+    >>> import mmae
+    >>> t, gyro = mmae.read("my_gyro.csv")        # or a ROS bag, a ROS 2 bag folder, a PX4 ULog
+    >>> r = mmae.identify(gyro, t=t)
+    >>> r.per_axis["x"]["N"]                      # rad/s/sqrt(Hz), with its 95 % interval
+    >>> r.to_dict() == json.load(open("my_gyro/summary.json"))   # the CLI's summary, one schema
+
+Errors are the CLI's messages: ``ValueError`` for bad input or options (the CLI's exit status 2),
+``RuntimeError`` for an engine or GPU failure (exit status 1).
+"""
+from __future__ import annotations
+
+import json
+import os
+from typing import Any, Dict, Optional, Sequence, Tuple
+
+import numpy as np
+
+# Mesa's Vulkan drivers print "XDG_RUNTIME_DIR is invalid or not set" on every instance without it (the
+# CLI sets a private one first thing in main; here, before the engine loads)
+if "XDG_RUNTIME_DIR" not in os.environ:
+    import tempfile
+
+    _xdg = os.path.join(tempfile.gettempdir(), "mmae-xdg-" + os.environ.get("USER", "user"))
+    os.makedirs(_xdg, mode=0o700, exist_ok=True)
+    os.environ["XDG_RUNTIME_DIR"] = _xdg
+
+from . import _mmae  # noqa: E402
+
+__version__ = _mmae.__version__
+__all__ = ["read", "identify", "allan", "Result"]
+
+# the file argument the array stands in for (named in messages and in summary.json's `source`)
+ARRAY_NAME = "<array>"
+
+
+def _flags(options: Dict[str, Any]) -> list:
+    """Keyword arguments as command-line options: ``q_range="1e-12:1e-6"`` -> ``--q-range 1e-12:1e-6``;
+    True -> the flag alone; False and None -> left out; a list or tuple -> comma-joined."""
+    argv = []
+    for key, value in options.items():
+        if value is None or value is False:
+            continue
+        flag = "--" + key.replace("_", "-")
+        if value is True:
+            argv.append(flag)
+        elif isinstance(value, (list, tuple)):
+            argv += [flag, ",".join(str(v) for v in value)]
+        else:
+            argv += [flag, str(value)]
+    return argv
+
+
+def _rates(gyro) -> bytes:
+    """The rates as row-major little-endian float64 bytes: float32 and strided arrays are converted
+    (one copy), a C-contiguous float64 array is read as it is."""
+    g = np.asarray(gyro)
+    if g.ndim != 2 or g.shape[1] != 3:
+        raise ValueError(f"gyro: expected shape (n, 3), got {g.shape}")
+    return np.ascontiguousarray(g, dtype="<f8").tobytes()
+
+
+def _times(t) -> Optional[bytes]:
+    if t is None:
+        return None
+    t = np.asarray(t)
+    if t.ndim != 1:
+        raise ValueError(f"t: expected shape (n,), got {t.shape}")
+    return np.ascontiguousarray(t, dtype="<f8").tobytes()
+
+
+class Result:
+    """A command's result: ``to_dict()`` is what the CLI writes to summary.json for the same input and
+    options; ``table`` the table it prints; attributes for what people read most."""
+
+    def __init__(self, summary_json: str, table: str, out: Optional[str]):
+        self._summary = json.loads(summary_json)
+        self.table = table
+        self.out = out
+
+    def to_dict(self) -> dict:
+        """summary.json's content (a fresh copy)."""
+        return json.loads(json.dumps(self._summary))
+
+    @property
+    def warnings(self) -> list:
+        return list(self._summary.get("warnings", []))
+
+    @property
+    def per_axis(self) -> Dict[str, Dict[str, Any]]:
+        """Per axis (x, y, z): the IEEE 952 coefficients read from the Allan deviation, each a dict with
+        ``value`` and its 95 % interval ``lo``, ``hi`` (None where the record does not show the term):
+        ``N`` [rad/s/sqrt(Hz)], ``K`` [rad/s^2/sqrt(Hz)], ``B`` [rad/s]; and the per-axis bank's ``Q``, ``R``
+        [(rad/s)^2 per sample] where it ran."""
+        out = {}
+        banks = {a.get("axis"): a for a in (self._summary.get("identification") or {}).get("axes", [])}
+        for a in (self._summary.get("allan") or {}).get("axes", []):
+            c = a.get("coefficients", {})
+
+            def term(key):
+                v = c.get(key)
+                return None if v is None else {k: v.get(k) for k in ("value", "lo", "hi")}
+
+            axis = a.get("axis")
+            row = {"N": term("n_rad_sqrt_s"), "K": term("k_rad_s_sqrt_s"), "B": term("b_rad_s")}
+            bank = banks.get(axis)
+            if bank is not None:
+                row["Q"], row["R"] = bank.get("q_hat"), bank.get("r_hat")
+            out[axis] = row
+        return out
+
+    @property
+    def q(self) -> Optional[float]:
+        """The pooled bank's E[Q] [(rad/s)^2 per sample] (identify)."""
+        return (self._summary.get("identification") or {}).get("q_hat")
+
+    @property
+    def r(self) -> Optional[float]:
+        """The pooled bank's E[R] [(rad/s)^2] (identify)."""
+        return (self._summary.get("identification") or {}).get("r_hat")
+
+    @property
+    def chosen_models(self) -> Optional[Dict[str, str]]:
+        """Per axis the composite model chosen by ``model=...`` (identify), else None."""
+        m = self._summary.get("models")
+        if not m:
+            return None
+        return {a.get("axis"): a.get("chosen") for a in m.get("axes", [])}
+
+    def figures(self) -> Dict[str, bytes]:
+        """The PNG figures the run wrote (it needs ``out=``), by file name, as bytes."""
+        if self.out is None:
+            return {}
+        names = [f for f in self._summary.get("files", []) if f.endswith(".png")]
+        return {n: open(os.path.join(self.out, n), "rb").read() for n in names}
+
+    def _repr_html_(self) -> str:
+        import html
+
+        return "<pre>" + html.escape(self.table) + "</pre>"
+
+    def __repr__(self) -> str:
+        return self.table
+
+
+def read(path, topic: Optional[str] = None, **options) -> Tuple[np.ndarray, np.ndarray]:
+    """Reads any input the CLI reads (the tool's CSV, EuRoC / ASL CSV, ``columns=`` for any other CSV, a
+    ROS 1 bag, a ROS 2 bag folder or file, a PX4 ULog), through the same checks: ``(t, gyro)``, times [s]
+    from the first reading, shape (n,), and rates [rad/s], shape (n, 3). Options as the CLI's input options
+    (``topic``, ``time_source``, ``instance``, ``units``, ``time_unit``, ``max_gap``, ``columns``, ...)."""
+    argv = ["identify", os.fspath(path)] + _flags(dict(options, topic=topic))
+    t, g, _source = _mmae.read(argv)
+    return np.frombuffer(t, dtype="<f8").copy(), np.frombuffer(g, dtype="<f8").reshape(-1, 3).copy()
+
+
+def _run(command: str, gyro, t, dt, name: str, options: dict) -> Result:
+    argv = [command, name] + _flags(dict(options, dt=dt))
+    summary, table = _mmae.run(argv, _rates(gyro), _times(t))
+    return Result(summary, table, options.get("out"))
+
+
+def identify(gyro, dt: Optional[float] = None, t=None, model: Optional[str] = None, backend: str = "auto", name: str = ARRAY_NAME, **options) -> Result:
+    """``mmae identify`` on rates ``gyro`` (n, 3) [rad/s] sampled every ``dt`` seconds or at times ``t``
+    (n,) [s]: the pooled and per-axis banks, the Allan deviation's coefficients, composite models with
+    ``model="auto"`` or ``"wn+rw+gm"``. ``out="dir"`` writes the CLI's files there. Returns a Result whose
+    ``to_dict()`` is the CLI's summary.json."""
+    return _run("identify", gyro, t, dt, name, dict(options, model=model, backend=backend, quiet=options.get("quiet", True)))
+
+
+def allan(gyro, dt: Optional[float] = None, t=None, name: str = ARRAY_NAME, **options) -> Result:
+    """``mmae allan`` on rates ``gyro`` (n, 3) [rad/s]: the overlapping Allan deviation per axis with its
+    intervals, and the IEEE 952 N, K, B found in it. Returns a Result (``to_dict()``: summary.json)."""
+    return _run("allan", gyro, t, dt, name, dict(options, quiet=options.get("quiet", True)))

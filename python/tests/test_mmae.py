@@ -1,0 +1,140 @@
+"""The Python package against the CLI: every function gives what the `mmae` binary writes to summary.json
+for the same input and options (each number to 1e-12 relative), its errors are the CLI's messages, and
+float32 and strided arrays give what their float64 copy gives. The binary is $MMAE_BIN (scripts/python-tests.sh
+sets target/release/mmae); records are made with `mmae simulate`; the shared data is used where present."""
+import json
+import math
+import os
+import pathlib
+import subprocess
+
+import numpy as np
+import pytest
+
+import mmae
+
+MMAE = os.environ.get("MMAE_BIN", str(pathlib.Path(__file__).resolve().parents[2] / "target" / "release" / "mmae"))
+SHARED = pathlib.Path(__file__).resolve().parents[3] / "shared" / "data"
+# what differs between two runs of the same work: how long it took, and the files a run wrote
+NOT_COMPARED = {"timings_s", "files"}
+
+
+def cli(*args):
+    """summary.json of `mmae ARGS --json --quiet`."""
+    out = subprocess.run([MMAE, *args, "--json", "--quiet"], capture_output=True, text=True)
+    assert out.returncode == 0, out.stderr
+    return json.loads(out.stdout)
+
+
+def assert_same(a, b, path="summary"):
+    """Equal structures, numbers to 1e-12 relative (NaN equal to NaN)."""
+    if isinstance(a, dict):
+        assert isinstance(b, dict), path
+        keys = set(a) - NOT_COMPARED
+        assert keys == set(b) - NOT_COMPARED, f"{path}: keys {sorted(keys ^ (set(b) - NOT_COMPARED))}"
+        for k in keys:
+            assert_same(a[k], b[k], f"{path}.{k}")
+    elif isinstance(a, list):
+        assert isinstance(b, list) and len(a) == len(b), f"{path}: lengths"
+        for i, (x, y) in enumerate(zip(a, b)):
+            assert_same(x, y, f"{path}[{i}]")
+    elif isinstance(a, float) or isinstance(b, float):
+        assert isinstance(a, (int, float)) and isinstance(b, (int, float)), f"{path}: {a!r} vs {b!r}"
+        if not (math.isnan(a) and math.isnan(b)):
+            assert a == pytest.approx(b, rel=1e-12, abs=0.0), f"{path}: {a!r} vs {b!r}"
+    else:
+        assert a == b, f"{path}: {a!r} vs {b!r}"
+
+
+@pytest.fixture(scope="module")
+def record(tmp_path_factory):
+    """A 120 s static record of the paper's gyro model, 100 Hz."""
+    f = tmp_path_factory.mktemp("rec") / "static.csv"
+    subprocess.run([MMAE, "simulate", "--out", str(f), "--duration", "120", "--profile", "static", "--gyro-only", "--seed", "5"], check=True, capture_output=True)
+    return f
+
+
+def test_read_gives_the_files_readings(record):
+    t, gyro = mmae.read(record)
+    text = np.loadtxt(record, delimiter=",", skiprows=1)
+    assert t.shape == (12000,) and gyro.shape == (12000, 3) and gyro.dtype == np.float64
+    # the CSV's numbers exactly (written in their shortest round-trip form)
+    assert np.array_equal(t, text[:, 0]) and np.array_equal(gyro, text[:, 1:4])
+
+
+def test_identify_equals_the_cli(record):
+    t, gyro = mmae.read(record)
+    r = mmae.identify(gyro, t=t, name=str(record), grid="24x24", backend="cpu")
+    assert_same(r.to_dict(), cli("identify", str(record), "--grid", "24x24", "--backend", "cpu"))
+    # what people read most is what summary.json holds
+    s = r.to_dict()
+    assert r.q == s["identification"]["q_hat"] and r.r == s["identification"]["r_hat"]
+    n = r.per_axis["x"]["N"]
+    assert n["lo"] < n["value"] < n["hi"]
+    assert n["value"] == s["allan"]["axes"][0]["coefficients"]["n_rad_sqrt_s"]["value"]
+    assert "mmae identify" in r.table and "<pre>" in r._repr_html_()
+
+
+def test_identify_with_dt_equals_the_times(record):
+    t, gyro = mmae.read(record)
+    a = mmae.identify(gyro, t=t, grid="16x16", backend="cpu").to_dict()
+    b = mmae.identify(gyro, dt=0.01, grid="16x16", backend="cpu").to_dict()
+    assert_same(a["identification"], b["identification"])
+
+
+def test_allan_equals_the_cli(record):
+    t, gyro = mmae.read(record)
+    r = mmae.allan(gyro, t=t, name=str(record), backend="cpu")
+    assert_same(r.to_dict(), cli("allan", str(record), "--backend", "cpu"))
+
+
+def test_float32_and_strided_arrays_give_their_float64_copy(record):
+    t, gyro = mmae.read(record)
+    g32 = gyro.astype(np.float32)
+    assert_same(mmae.allan(g32, t=t, no_model=True).to_dict(), mmae.allan(g32.astype(np.float64), t=t, no_model=True).to_dict())
+    wide = np.zeros((len(t), 6))
+    wide[:, ::2] = gyro
+    strided = wide[:, ::2]
+    assert not strided.flags["C_CONTIGUOUS"]
+    assert_same(mmae.allan(strided, t=t, no_model=True).to_dict(), mmae.allan(gyro, t=t, no_model=True).to_dict())
+    fortran = np.asfortranarray(gyro)
+    assert_same(mmae.allan(fortran, dt=0.01, no_model=True).to_dict(), mmae.allan(gyro, dt=0.01, no_model=True).to_dict())
+
+
+def test_errors_are_the_clis_messages(record):
+    t, gyro = mmae.read(record)
+    bad = gyro.copy()
+    bad[41, 1] = np.nan
+    with pytest.raises(ValueError, match=r"<array>:43: field 'gy_rad_s'"):  # line 43: the header, then row 41 (0-based)
+        mmae.identify(bad, t=t)
+    with pytest.raises(ValueError, match="--grid"):
+        mmae.identify(gyro, t=t, grid="0x5")
+    with pytest.raises(ValueError, match="unexpected argument"):
+        mmae.identify(gyro, t=t, no_such_option=3)
+    with pytest.raises(ValueError, match="shape"):
+        mmae.identify(gyro[:, :2], t=t)
+    with pytest.raises(ValueError, match="dt"):
+        mmae.identify(gyro)
+    with pytest.raises(ValueError, match="cannot open"):
+        mmae.read(record.parent / "missing.csv")
+
+
+def test_outputs_and_figures(record, tmp_path):
+    t, gyro = mmae.read(record)
+    out = tmp_path / "out"
+    r = mmae.identify(gyro, t=t, grid="16x16", backend="cpu", out=str(out))
+    figs = r.figures()
+    assert "allan.png" in figs and all(b[:8] == b"\x89PNG\r\n\x1a\n" for b in figs.values())
+    assert_same(json.loads((out / "summary.json").read_text()), r.to_dict())
+
+
+@pytest.mark.skipif(not (SHARED / "ros" / "adis16405_imu1_ros1.bag").exists(), reason="../shared/data/ros is not beside this checkout")
+def test_a_bag_reads_as_the_cli_reads_it():
+    bag = SHARED / "ros" / "adis16405_imu1_ros1.bag"
+    t, gyro = mmae.read(bag)
+    assert len(t) == 12001 and t[0] == 0.0
+    r = mmae.allan(gyro, t=t, name=str(bag), backend="cpu")
+    cli_summary = cli("allan", str(bag), "--backend", "cpu")
+    # the bag's source names its topic; the array's is the name given
+    cli_summary["source"] = r.to_dict()["source"]
+    assert_same(r.to_dict(), cli_summary)
