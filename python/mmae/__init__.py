@@ -35,7 +35,7 @@ if "XDG_RUNTIME_DIR" not in os.environ:
 from . import _mmae  # noqa: E402
 
 __version__ = _mmae.__version__
-__all__ = ["read", "identify", "allan", "Result"]
+__all__ = ["read", "identify", "allan", "attitude", "simulate", "Result"]
 
 # the file argument the array stands in for (named in messages and in summary.json's `source`)
 ARRAY_NAME = "<array>"
@@ -160,15 +160,24 @@ def read(path, topic: Optional[str] = None, **options) -> Tuple[np.ndarray, np.n
     return np.frombuffer(t, dtype="<f8").copy(), np.frombuffer(g, dtype="<f8").reshape(-1, 3).copy()
 
 
+def _is_path(x) -> bool:
+    return isinstance(x, (str, os.PathLike))
+
+
 def _run(command: str, gyro, t, dt, name: str, options: dict) -> Result:
-    argv = [command, name] + _flags(dict(options, dt=dt))
-    summary, table = _mmae.run(argv, _rates(gyro), _times(t))
+    """`command` on arrays, or on a file when `gyro` is a path (then read as the CLI reads it)."""
+    if _is_path(gyro):
+        if t is not None:
+            raise ValueError("t: a file brings its own times")
+        summary, table = _mmae.run_file([command, os.fspath(gyro)] + _flags(dict(options, dt=dt)))
+    else:
+        summary, table = _mmae.run([command, name] + _flags(dict(options, dt=dt)), _rates(gyro), _times(t))
     return Result(summary, table, options.get("out"))
 
 
 def identify(gyro, dt: Optional[float] = None, t=None, model: Optional[str] = None, backend: str = "auto", name: str = ARRAY_NAME, **options) -> Result:
     """``mmae identify`` on rates ``gyro`` (n, 3) [rad/s] sampled every ``dt`` seconds or at times ``t``
-    (n,) [s]: the pooled and per-axis banks, the Allan deviation's coefficients, composite models with
+    (n,) [s], or on a file (``gyro`` a path: any input the CLI reads): the pooled and per-axis banks, the Allan deviation's coefficients, composite models with
     ``model="auto"`` or ``"wn+rw+gm"``. ``out="dir"`` writes the CLI's files there. Returns a Result whose
     ``to_dict()`` is the CLI's summary.json."""
     return _run("identify", gyro, t, dt, name, dict(options, model=model, backend=backend, quiet=options.get("quiet", True)))
@@ -178,3 +187,24 @@ def allan(gyro, dt: Optional[float] = None, t=None, name: str = ARRAY_NAME, **op
     """``mmae allan`` on rates ``gyro`` (n, 3) [rad/s]: the overlapping Allan deviation per axis with its
     intervals, and the IEEE 952 N, K, B found in it. Returns a Result (``to_dict()``: summary.json)."""
     return _run("allan", gyro, t, dt, name, dict(options, quiet=options.get("quiet", True)))
+
+
+def attitude(path, **options) -> Result:
+    """``mmae attitude`` on a file the CLI reads (truth columns, measured ``mq_*`` columns, or a bag with
+    ``attitude_topic=``): the attitude EKF bank tuned from the star readings, against the datasheet preset.
+    Returns a Result (``to_dict()``: summary.json)."""
+    if not _is_path(path):
+        raise ValueError("attitude: give the file (its gyro, truth or measured attitude); arrays are not taken yet")
+    return _run("attitude", path, None, None, ARRAY_NAME, dict(options, quiet=options.get("quiet", True)))
+
+
+def simulate(out=None, **options) -> Tuple[np.ndarray, np.ndarray]:
+    """``mmae simulate``: a seeded record of the paper's gyro model (or ``noise_model=``), written to
+    ``out`` (a CSV path; a temporary file without it) and returned as ``(t, gyro)`` [s, rad/s]. Options as
+    the CLI's (``duration``, ``dt``, ``q``, ``r``, ``profile``, ``seed``, ``gyro_only``, ...)."""
+    import tempfile
+
+    with tempfile.TemporaryDirectory() as d:
+        path = os.fspath(out) if out is not None else os.path.join(d, "simulated.csv")
+        _mmae.simulate_file(["simulate", "--out", path] + _flags(options))
+        return read(path)

@@ -7,7 +7,7 @@
 //! with the GIL released.
 use clap::Parser;
 use mmae::cli::{Cli, Command};
-use mmae::pipeline::commands::{allan_report, identify_report, read_options, Input};
+use mmae::pipeline::commands::{allan_report, attitude_report, identify_report, read_options, simulate, Input};
 use pyo3::exceptions::{PyRuntimeError, PyValueError};
 use pyo3::prelude::*;
 
@@ -81,10 +81,35 @@ fn run(py: Python<'_>, argv: Vec<String>, gyro: &[u8], t: Option<&[u8]>) -> PyRe
     Ok((serde_json::to_string(&report.summary).unwrap_or_default(), report.table()))
 }
 
+/// Runs `identify`, `allan` or `attitude` on the file its command line names, as the CLI would:
+/// summary.json's text and the printed table.
+#[pyfunction]
+fn run_file(py: Python<'_>, argv: Vec<String>) -> PyResult<(String, String)> {
+    let command = parse(argv)?;
+    let report = py
+        .detach(move || match command {
+            Command::Identify(a) => identify_report(a, Input::File),
+            Command::Allan(a) => allan_report(a, Input::File),
+            Command::Attitude(a) => attitude_report(a),
+            _ => Err(mmae::pipeline::error::usage("command", "run_file takes identify, allan or attitude").into()),
+        })
+        .map_err(py_err)?;
+    Ok((serde_json::to_string(&report.summary).unwrap_or_default(), report.table()))
+}
+
+/// Runs `simulate` (its command line: `simulate --out FILE ...`), which writes the record.
+#[pyfunction]
+fn simulate_file(py: Python<'_>, argv: Vec<String>) -> PyResult<()> {
+    let Command::Simulate(a) = parse(argv)? else { return Err(PyValueError::new_err("simulate_file takes simulate")) };
+    py.detach(move || simulate(a)).map_err(py_err)
+}
+
 #[pymodule]
 fn _mmae(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(read, m)?)?;
     m.add_function(wrap_pyfunction!(run, m)?)?;
+    m.add_function(wrap_pyfunction!(run_file, m)?)?;
+    m.add_function(wrap_pyfunction!(simulate_file, m)?)?;
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;
     Ok(())
 }

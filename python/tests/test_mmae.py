@@ -15,8 +15,9 @@ import mmae
 
 MMAE = os.environ.get("MMAE_BIN", str(pathlib.Path(__file__).resolve().parents[2] / "target" / "release" / "mmae"))
 SHARED = pathlib.Path(__file__).resolve().parents[3] / "shared" / "data"
-# what differs between two runs of the same work: how long it took, and the files a run wrote
-NOT_COMPARED = {"timings_s", "files"}
+# what differs between two runs of the same work: how long it took (the timings, a bank's and a search
+# round's seconds), and the files a run wrote
+NOT_COMPARED = {"timings_s", "files", "bank_s", "seconds"}
 
 
 def cli(*args):
@@ -138,3 +139,19 @@ def test_a_bag_reads_as_the_cli_reads_it():
     # the bag's source names its topic; the array's is the name given
     cli_summary["source"] = r.to_dict()["source"]
     assert_same(r.to_dict(), cli_summary)
+
+
+def test_files_and_simulate_equal_the_cli(tmp_path):
+    # simulate: the same seeded record the binary writes
+    f = tmp_path / "moving.csv"
+    t, gyro = mmae.simulate(out=f, duration=60, seed=9)
+    g = tmp_path / "moving_cli.csv"
+    subprocess.run([MMAE, "simulate", "--out", str(g), "--duration", "60", "--seed", "9"], check=True, capture_output=True)
+    assert f.read_bytes() == g.read_bytes() and len(t) == 6000 and gyro.shape == (6000, 3)
+    # a file given by its path runs as the CLI runs on it
+    assert_same(mmae.identify(f, grid="16x16", backend="cpu").to_dict(), cli("identify", str(f), "--grid", "16x16", "--backend", "cpu"))
+    a = mmae.attitude(f, backend="cpu", att_grid="7x9")
+    assert_same(a.to_dict(), cli("attitude", str(f), "--backend", "cpu", "--att-grid", "7x9"))
+    assert a.to_dict()["attitude"]["rms_error_rad"]["mmae"] > 0
+    with pytest.raises(ValueError, match="arrays are not taken"):
+        mmae.attitude(gyro)

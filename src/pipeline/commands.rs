@@ -25,7 +25,7 @@ mod demo;
 mod identify;
 mod simulate;
 pub use allan::{allan, allan_report};
-pub use attitude::{attitude, ATTITUDE_FILES};
+pub use attitude::{attitude, attitude_report, ATTITUDE_FILES};
 pub use bench::bench;
 pub use convert::convert;
 pub use demo::demo;

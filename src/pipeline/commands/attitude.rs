@@ -131,6 +131,12 @@ fn offset_choice(rec: &Recording, stars: &[StarReading], given: GyroOffset) -> O
 }
 
 pub fn attitude(a: AttitudeArgs) -> Result<()> {
+    attitude_report(a)?.print();
+    Ok(())
+}
+
+/// `attitude` on its file, its files written, its report returned.
+pub fn attitude_report(a: AttitudeArgs) -> Result<report::Report> {
     let t0 = Instant::now();
     let (user, spec, bo) = check_args(&a)?;
     let mut files_planned = report::IDENTIFICATION_FILES.to_vec();
@@ -193,7 +199,8 @@ pub fn attitude(a: AttitudeArgs) -> Result<()> {
         let (exported, on_stdout) = write_exports(&a.output, out.as_ref(), &noise)?;
         files.extend(exported);
         if on_stdout {
-            return Ok(());
+            let summary = json!({"command": "attitude", "source": rec.source, "files": files, "warnings": warnings});
+            return Ok(report::Report { title: "mmae attitude".into(), summary, rows: Vec::new(), json: a.output.json, printed: true });
         }
     }
     let o = Outcome {
@@ -215,7 +222,7 @@ pub fn attitude(a: AttitudeArgs) -> Result<()> {
         nis_split: nis_split.as_ref(),
     };
     let summary = o.summary(warnings, files, t0.elapsed().as_secs_f64());
-    report::finish(out.as_ref(), &summary, a.output.json, "mmae attitude", &o.rows())
+    report::Report::written(out.as_ref(), "mmae attitude", summary, o.rows(), a.output.json)
 }
 
 /// The options' checks before any work: the user's noise (both or neither), the bias channel's grid, the
