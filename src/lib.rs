@@ -20,5 +20,6 @@ pub mod model;
 pub mod pipeline;
 pub mod plot;
 pub mod stats;
+pub mod stop;
 
 pub use error::{Error, Result};

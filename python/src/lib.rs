@@ -4,7 +4,9 @@
 //! runs the command's own function on a record in memory. What it returns is what the CLI writes:
 //! summary.json's text and the printed table. Errors are the CLI's messages: `ValueError` where the CLI
 //! exits 2 (bad input or usage), `RuntimeError` where it exits 1 (an engine or GPU failure). The work runs
-//! with the GIL released.
+//! on a thread of its own with the GIL released; the caller's thread waits for it, checking for Ctrl-C
+//! every 0.1 s: on one it raises KeyboardInterrupt at once and asks the work to stop (`mmae::stop`: the banks
+//! end at their next block, no file is written after it).
 use clap::Parser;
 use mmae::cli::{Cli, Command};
 use mmae::pipeline::commands::{allan_report, attitude_report, identify_report, read_options, simulate, Input};
@@ -17,6 +19,40 @@ fn py_err(e: mmae::Error) -> PyErr {
         PyValueError::new_err(e.to_string())
     } else {
         PyRuntimeError::new_err(e.to_string())
+    }
+}
+
+/// Runs `f` on a thread of its own (64 MB of stack, as deep as the CLI's main thread needs at most), the
+/// GIL released while waiting; Ctrl-C raises KeyboardInterrupt here at once and asks `f` to stop. A panic
+/// in `f` is a RuntimeError, never the interpreter's end.
+fn work<T: Send + 'static>(py: Python<'_>, f: impl FnOnce() -> mmae::Result<T> + Send + 'static) -> PyResult<T> {
+    use std::sync::mpsc::RecvTimeoutError;
+    mmae::stop::clear();
+    let (tx, rx) = std::sync::mpsc::channel();
+    std::thread::Builder::new()
+        .name("mmae".into())
+        .stack_size(64 << 20)
+        .spawn(move || {
+            let _ = tx.send(f());
+        })
+        .map_err(|e| PyRuntimeError::new_err(format!("cannot start the engine's thread: {e}")))?;
+    let mut rx = rx;
+    loop {
+        // the receiver moves into the GIL-free wait and back (it is Send, not Sync)
+        let (got, back) = py.detach(move || (rx.recv_timeout(std::time::Duration::from_millis(100)), rx));
+        rx = back;
+        match got {
+            Ok(r) => return r.map_err(py_err),
+            Err(RecvTimeoutError::Timeout) => {
+                if let Err(e) = py.check_signals() {
+                    mmae::stop::request();
+                    return Err(e);
+                }
+            }
+            Err(RecvTimeoutError::Disconnected) => {
+                return Err(PyRuntimeError::new_err("the engine stopped without a result (an internal error; please report it)"))
+            }
+        }
     }
 }
 
@@ -40,9 +76,8 @@ fn floats(bytes: &[u8], what: &str) -> PyResult<Vec<f64>> {
 fn read(py: Python<'_>, argv: Vec<String>) -> PyResult<(Vec<u8>, Vec<u8>, String)> {
     let Command::Identify(a) = parse(argv)? else { return Err(PyValueError::new_err("read takes identify's input options")) };
     let path = a.input.file.display().to_string();
-    let rec = py
-        .detach(|| read_options(&a.input).and_then(|o| mmae::io::read_recording(&path, &o).map_err(mmae::Error::from)))
-        .map_err(py_err)?;
+    let opt = read_options(&a.input).map_err(py_err)?;
+    let rec = work(py, move || mmae::io::read_recording(&path, &opt).map_err(mmae::Error::from))?;
     let t: Vec<u8> = rec.t.iter().flat_map(|v| v.to_le_bytes()).collect();
     let g: Vec<u8> = rec.gyro.iter().flat_map(|g| g.iter().flat_map(|v| v.to_le_bytes())).collect();
     Ok((t, g, rec.source))
@@ -68,16 +103,14 @@ fn run(py: Python<'_>, argv: Vec<String>, gyro: &[u8], t: Option<&[u8]>) -> PyRe
     };
     let name = input.file.display().to_string();
     let opt = read_options(input).map_err(py_err)?;
-    let report = py
-        .detach(move || -> mmae::Result<mmae::pipeline::report::Report> {
-            let rec = mmae::io::csv_in::read_arrays(t.as_deref(), &gyro, &name, &opt)?;
-            match command {
-                Command::Identify(a) => identify_report(a, Input::Record(rec)),
-                Command::Allan(a) => allan_report(a, Input::Record(rec)),
-                _ => unreachable!("checked above"),
-            }
-        })
-        .map_err(py_err)?;
+    let report = work(py, move || -> mmae::Result<mmae::pipeline::report::Report> {
+        let rec = mmae::io::csv_in::read_arrays(t.as_deref(), &gyro, &name, &opt)?;
+        match command {
+            Command::Identify(a) => identify_report(a, Input::Record(rec)),
+            Command::Allan(a) => allan_report(a, Input::Record(rec)),
+            _ => unreachable!("checked above"),
+        }
+    })?;
     Ok((serde_json::to_string(&report.summary).unwrap_or_default(), report.table()))
 }
 
@@ -86,14 +119,12 @@ fn run(py: Python<'_>, argv: Vec<String>, gyro: &[u8], t: Option<&[u8]>) -> PyRe
 #[pyfunction]
 fn run_file(py: Python<'_>, argv: Vec<String>) -> PyResult<(String, String)> {
     let command = parse(argv)?;
-    let report = py
-        .detach(move || match command {
-            Command::Identify(a) => identify_report(a, Input::File),
-            Command::Allan(a) => allan_report(a, Input::File),
-            Command::Attitude(a) => attitude_report(a),
-            _ => Err(mmae::pipeline::error::usage("command", "run_file takes identify, allan or attitude").into()),
-        })
-        .map_err(py_err)?;
+    let report = work(py, move || match command {
+        Command::Identify(a) => identify_report(a, Input::File),
+        Command::Allan(a) => allan_report(a, Input::File),
+        Command::Attitude(a) => attitude_report(a),
+        _ => Err(mmae::pipeline::error::usage("command", "run_file takes identify, allan or attitude").into()),
+    })?;
     Ok((serde_json::to_string(&report.summary).unwrap_or_default(), report.table()))
 }
 
@@ -101,7 +132,7 @@ fn run_file(py: Python<'_>, argv: Vec<String>) -> PyResult<(String, String)> {
 #[pyfunction]
 fn simulate_file(py: Python<'_>, argv: Vec<String>) -> PyResult<()> {
     let Command::Simulate(a) = parse(argv)? else { return Err(PyValueError::new_err("simulate_file takes simulate")) };
-    py.detach(move || simulate(a)).map_err(py_err)
+    work(py, move || simulate(a))
 }
 
 #[pymodule]

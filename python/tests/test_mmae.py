@@ -155,3 +155,27 @@ def test_files_and_simulate_equal_the_cli(tmp_path):
     assert a.to_dict()["attitude"]["rms_error_rad"]["mmae"] > 0
     with pytest.raises(ValueError, match="arrays are not taken"):
         mmae.attitude(gyro)
+
+
+def test_ctrl_c_stops_a_long_run(tmp_path):
+    """A SIGINT during a long identify raises KeyboardInterrupt within a second, the run writes none of its
+    files, and the next call runs as usual."""
+    import signal
+    import threading
+    import time
+
+    t, gyro = mmae.simulate(duration=3000, profile="static", gyro_only=True, seed=2)
+    out = tmp_path / "stopped"
+    timer = threading.Timer(1.0, lambda: os.kill(os.getpid(), signal.SIGINT))
+    t0 = time.monotonic()
+    timer.start()
+    with pytest.raises(KeyboardInterrupt):
+        # 90,000 hypotheses over 3e5 readings: about 10 s of bank work on 2 cores
+        mmae.identify(gyro, t=t, grid="300x300", backend="cpu", out=str(out))
+    waited = time.monotonic() - t0
+    assert waited < 2.5, f"KeyboardInterrupt after {waited:.1f} s"
+    time.sleep(1.0)  # the stopped run's banks end at their next block
+    assert not (out / "summary.json").exists()
+    assert not any(out.glob("*.png")) if out.exists() else True
+    r = mmae.allan(gyro[:20000], dt=0.01, no_model=True)
+    assert r.per_axis["x"]["N"]["value"] > 0

@@ -124,6 +124,9 @@ impl<S: BankSample> Bank<S> {
             }
         }
         for block in samples.chunks(self.cfg.block_len) {
+            if crate::stop::requested() {
+                return Err(BankError::Stopped);
+            }
             self.last = self.engine.step_block(block)?;
             self.samples_done += block.len();
             on_block(self.samples_done, &self.last);

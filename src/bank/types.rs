@@ -102,12 +102,15 @@ pub enum BankError {
     TooLarge(String),
     #[error(transparent)]
     Gpu(#[from] GpuError),
+    /// The caller asked the work to stop ([`crate::stop`]).
+    #[error("stopped on request (interrupted)")]
+    Stopped,
 }
 
 impl BankError {
     /// Grids, settings, samples and sizes are the caller's input (exit 2); GPU failures are not (exit 1).
     pub fn is_input(&self) -> bool {
-        !matches!(self, BankError::Gpu(_))
+        !matches!(self, BankError::Gpu(_) | BankError::Stopped)
     }
 }
 

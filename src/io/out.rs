@@ -27,6 +27,9 @@ pub enum OutputError {
     Create { path: PathBuf, source: std::io::Error },
     #[error("cannot write {}: {source}", path.display())]
     Write { path: PathBuf, source: std::io::Error },
+    /// The caller asked the work to stop ([`crate::stop`]) before this file was written.
+    #[error("stopped on request before writing {}", .0.display())]
+    Stopped(PathBuf),
 }
 
 impl OutputError {
@@ -185,6 +188,9 @@ impl OutDir {
 
     /// Path of a new file in the folder (checked against overwriting; the folder is created if needed).
     pub fn file(&self, name: &str) -> Result<PathBuf, OutputError> {
+        if crate::stop::requested() {
+            return Err(OutputError::Stopped(self.path.join(name)));
+        }
         self.ensure()?;
         let p = self.path.join(name);
         check_new_file(&p, self.force)?;
