@@ -35,7 +35,7 @@ if "XDG_RUNTIME_DIR" not in os.environ:
 from . import _mmae  # noqa: E402
 
 __version__ = _mmae.__version__
-__all__ = ["read", "identify", "allan", "attitude", "simulate", "Result"]
+__all__ = ["read", "identify", "allan", "attitude", "simulate", "bench", "Result"]
 
 # the file argument the array stands in for (named in messages and in summary.json's `source`)
 ARRAY_NAME = "<array>"
@@ -80,10 +80,11 @@ class Result:
     """A command's result: ``to_dict()`` is what the CLI writes to summary.json for the same input and
     options; ``table`` the table it prints; attributes for what people read most."""
 
-    def __init__(self, summary_json: str, table: str, out: Optional[str]):
+    def __init__(self, summary_json: str, table: str, out: Optional[str], figures: Optional[Dict[str, bytes]] = None):
         self._summary = json.loads(summary_json)
         self.table = table
         self.out = out
+        self._figures = figures
 
     def to_dict(self) -> dict:
         """summary.json's content (a fresh copy)."""
@@ -135,7 +136,9 @@ class Result:
         return {a.get("axis"): a.get("chosen") for a in m.get("axes", [])}
 
     def figures(self) -> Dict[str, bytes]:
-        """The PNG figures the run wrote (it needs ``out=``), by file name, as bytes."""
+        """The PNG figures the run wrote (it needs ``out=``, but for ``bench``), by file name, as bytes."""
+        if self._figures is not None:
+            return dict(self._figures)
         if self.out is None:
             return {}
         names = [f for f in self._summary.get("files", []) if f.endswith(".png")]
@@ -180,13 +183,13 @@ def identify(gyro, dt: Optional[float] = None, t=None, model: Optional[str] = No
     (n,) [s], or on a file (``gyro`` a path: any input the CLI reads): the pooled and per-axis banks, the Allan deviation's coefficients, composite models with
     ``model="auto"`` or ``"wn+rw+gm"``. ``out="dir"`` writes the CLI's files there. Returns a Result whose
     ``to_dict()`` is the CLI's summary.json."""
-    return _run("identify", gyro, t, dt, name, dict(options, model=model, backend=backend, quiet=options.get("quiet", True)))
+    return _run("identify", gyro, t, dt, name, dict(options, model=model, backend=backend))
 
 
 def allan(gyro, dt: Optional[float] = None, t=None, name: str = ARRAY_NAME, **options) -> Result:
     """``mmae allan`` on rates ``gyro`` (n, 3) [rad/s]: the overlapping Allan deviation per axis with its
     intervals, and the IEEE 952 N, K, B found in it. Returns a Result (``to_dict()``: summary.json)."""
-    return _run("allan", gyro, t, dt, name, dict(options, quiet=options.get("quiet", True)))
+    return _run("allan", gyro, t, dt, name, options)
 
 
 def attitude(path, **options) -> Result:
@@ -195,7 +198,7 @@ def attitude(path, **options) -> Result:
     Returns a Result (``to_dict()``: summary.json)."""
     if not _is_path(path):
         raise ValueError("attitude: give the file (its gyro, truth or measured attitude); arrays are not taken yet")
-    return _run("attitude", path, None, None, ARRAY_NAME, dict(options, quiet=options.get("quiet", True)))
+    return _run("attitude", path, None, None, ARRAY_NAME, options)
 
 
 def simulate(out=None, **options) -> Tuple[np.ndarray, np.ndarray]:
@@ -206,5 +209,24 @@ def simulate(out=None, **options) -> Tuple[np.ndarray, np.ndarray]:
 
     with tempfile.TemporaryDirectory() as d:
         path = os.fspath(out) if out is not None else os.path.join(d, "simulated.csv")
-        _mmae.simulate_file(["simulate", "--out", path] + _flags(options))
+        _mmae.run_writing(["simulate", "--out", path] + _flags(options))
         return read(path)
+
+
+def bench(out=None, **options) -> Result:
+    """``mmae bench``: throughput and latency of the banks against their size on this machine's engines
+    (``n=[49, 4096]``, ``backends=["cpu", "gpu"]``, ``bank="attitude"``, ...), written to ``out`` (a
+    temporary folder without it). Returns a Result: ``to_dict()`` is its summary.json, ``figures()`` its
+    plots, ``table`` its CSV's text."""
+    import tempfile
+
+    with tempfile.TemporaryDirectory() as d:
+        folder = os.fspath(out) if out is not None else os.path.join(d, "bench")
+        _mmae.run_writing(["bench", "--out", folder] + _flags(options))
+        with open(os.path.join(folder, "summary.json")) as f:
+            summary = f.read()
+        names = sorted(os.listdir(folder))
+        figures = {n: open(os.path.join(folder, n), "rb").read() for n in names if n.endswith(".png")}
+        csvs = [n for n in names if n.endswith(".csv")]
+        table = open(os.path.join(folder, csvs[0])).read() if csvs else ""
+        return Result(summary, table, os.fspath(out) if out is not None else None, figures)

@@ -14,5 +14,5 @@ def run(argv: List[str], gyro: bytes, t: Optional[bytes] = None) -> Tuple[str, s
 def run_file(argv: List[str]) -> Tuple[str, str]:
     """`identify`, `allan` or `attitude` on the file its command line names: summary.json's text, the table."""
 
-def simulate_file(argv: List[str]) -> None:
-    """`simulate --out FILE ...`: writes the record."""
+def run_writing(argv: List[str]) -> None:
+    """`simulate --out FILE ...` or `bench --out DIR ...`: writes their files, prints their tables."""

@@ -9,7 +9,7 @@
 //! end at their next block, no file is written after it).
 use clap::Parser;
 use mmae::cli::{Cli, Command};
-use mmae::pipeline::commands::{allan_report, attitude_report, identify_report, read_options, simulate, Input};
+use mmae::pipeline::commands::{allan_report, attitude_report, bench, identify_report, read_options, simulate, Input};
 use pyo3::exceptions::{PyRuntimeError, PyValueError};
 use pyo3::prelude::*;
 
@@ -128,11 +128,15 @@ fn run_file(py: Python<'_>, argv: Vec<String>) -> PyResult<(String, String)> {
     Ok((serde_json::to_string(&report.summary).unwrap_or_default(), report.table()))
 }
 
-/// Runs `simulate` (its command line: `simulate --out FILE ...`), which writes the record.
+/// Runs `simulate` or `bench` (their command lines: `simulate --out FILE ...`, `bench --out DIR ...`),
+/// which write their files and print their tables as the CLI does.
 #[pyfunction]
-fn simulate_file(py: Python<'_>, argv: Vec<String>) -> PyResult<()> {
-    let Command::Simulate(a) = parse(argv)? else { return Err(PyValueError::new_err("simulate_file takes simulate")) };
-    work(py, move || simulate(a))
+fn run_writing(py: Python<'_>, argv: Vec<String>) -> PyResult<()> {
+    match parse(argv)? {
+        Command::Simulate(a) => work(py, move || simulate(a)),
+        Command::Bench(a) => work(py, move || bench(a)),
+        _ => Err(PyValueError::new_err("run_writing takes simulate or bench")),
+    }
 }
 
 #[pymodule]
@@ -140,7 +144,7 @@ fn _mmae(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(read, m)?)?;
     m.add_function(wrap_pyfunction!(run, m)?)?;
     m.add_function(wrap_pyfunction!(run_file, m)?)?;
-    m.add_function(wrap_pyfunction!(simulate_file, m)?)?;
+    m.add_function(wrap_pyfunction!(run_writing, m)?)?;
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;
     Ok(())
 }

@@ -179,3 +179,10 @@ def test_ctrl_c_stops_a_long_run(tmp_path):
     assert not any(out.glob("*.png")) if out.exists() else True
     r = mmae.allan(gyro[:20000], dt=0.01, no_model=True)
     assert r.per_axis["x"]["N"]["value"] > 0
+
+
+def test_bench_times_the_banks():
+    r = mmae.bench(n=[16, 49], backends=["cpu"], mode="batch", budget=0.01)
+    rows = r.to_dict()["rows"]
+    assert sorted(x["n"] for x in rows) == [16, 49] and all(x["hyp_steps_per_s"] > 1e6 for x in rows)
+    assert "bench_throughput.png" in r.figures() and r.table.startswith("backend,n,")
