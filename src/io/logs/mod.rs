@@ -9,10 +9,12 @@
 //! from the first reading in integer nanoseconds before they become seconds, so 1.7e18 ns epoch stamps lose
 //! nothing to f64.
 //!
-//! Crates: `rosbag` (ROS 1, with its bz2 and lz4 chunks), `mcap` (the format's authors' reader) and `rusqlite`
-//! (SQLite, bundled). ULog has a reader of our own (`ulog.rs`): the format is a short, fully specified
-//! sequence of typed records (docs.px4.io, "ULog File Format") and the Rust crates for it are early releases.
+//! Crates: `mcap` (the format's authors' reader) and `rusqlite` (SQLite, bundled). ROS 1 (`ros1.rs`) and ULog
+//! (`ulog.rs`) have readers of our own: each format is a short, fully specified sequence of records (ROS
+//! wiki, "Bags/Format/2.0"; docs.px4.io, "ULog File Format"); the ROS 1 crate maps the whole file into
+//! memory and the ULog crates are early releases.
 pub mod ros;
+pub mod ros1;
 pub mod ulog;
 
 use std::path::Path;

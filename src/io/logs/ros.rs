@@ -1,4 +1,5 @@
-//! ROS bags: `sensor_msgs/Imu` messages (or an attitude topic's) of one topic, from ROS 1 bags (`rosbag` crate) and ROS 2 bags in
+//! ROS bags: `sensor_msgs/Imu` messages (or an attitude topic's) of one topic, from ROS 1 bags (our own reader,
+//! [`super::ros1`]) and ROS 2 bags in
 //! MCAP (`mcap` crate) or sqlite3 (`rusqlite`) storage.
 //!
 //! The message layout (sensor_msgs/msg/Imu, std_msgs/msg/Header): header (stamp, frame_id), orientation
@@ -166,38 +167,6 @@ fn attitude_msg(data: &[u8], ty: &str, cdr: bool) -> Result<(i128, [f64; 4]), St
     Ok((t, [w, x, y, z]))
 }
 
-/// The index position a ROS 1 bag's header record gives (ROS wiki, "Bags/Format/2.0": the magic line, then
-/// a record of a uint32 header length and `name=value` fields, each a uint32 length and its bytes), checked
-/// against the file's length: a bag cut short (its index never written, or cut off) is refused here, before
-/// the `rosbag` crate, which would index past the end. `bytes`: the file's first bytes (its header record's
-/// fields are a few dozen bytes), `len`: the file's length.
-fn ros1_index_pos(bytes: &[u8], len: u64) -> Result<u64, LogError> {
-    let cut = || LogError::new("the bag's header record is cut short: a truncated bag");
-    let mut p = 13usize;
-    let hlen = bytes.get(p..p + 4).ok_or_else(cut)?;
-    let hlen = u32::from_le_bytes(hlen.try_into().expect("4 bytes")) as usize;
-    p += 4;
-    let header = bytes.get(p..p.saturating_add(hlen)).ok_or_else(cut)?;
-    let mut q = 0usize;
-    while q + 4 <= header.len() {
-        let n = u32::from_le_bytes(header[q..q + 4].try_into().expect("4 bytes")) as usize;
-        let field = header.get(q + 4..(q + 4).saturating_add(n)).ok_or_else(cut)?;
-        if let Some(v) = field.strip_prefix(b"index_pos=") {
-            let v: [u8; 8] = v.try_into().map_err(|_| LogError::new("the bag header's index_pos is not 8 bytes"))?;
-            let pos = u64::from_le_bytes(v);
-            if pos == 0 {
-                return Err(LogError::new("the bag has no index (recording was not closed?); `rosbag reindex` writes one"));
-            }
-            if pos >= len {
-                return Err(LogError::new(format!("the bag's index starts at byte {pos}, but the file has {len} bytes: a truncated bag")));
-            }
-            return Ok(pos);
-        }
-        q += 4 + n;
-    }
-    Err(LogError::new("the bag header has no index_pos field"))
-}
-
 /// One topic's decoded messages, (time [ns], value), in the order the bag holds them (record-time order;
 /// a time that goes backwards is the CSV reader's to refuse, naming the message), and the topic's name
 /// and type.
@@ -223,53 +192,23 @@ fn at_time<V>(decoded: (i128, V), received: i128, source: TimeSource) -> (i128, 
     }
 }
 
-/// A ROS 1 bag's topic of `kind`: `topic`, or the bag's only one of that kind.
+/// A ROS 1 bag's topic of `kind`: `topic`, or the bag's only one of that kind ([`super::ros1`]: one chunk in
+/// memory at a time).
 pub fn topic_ros1<V>(path: &Path, topic: Option<&str>, kind: &Kind<V>, time: TimeSource) -> Result<Topic<V>, LogError> {
-    use rosbag::{ChunkRecord, IndexRecord, MessageRecord, RosBag};
-    {
-        use std::io::Read;
-        let cannot = |e: std::io::Error| LogError::new(format!("cannot read: {e}"));
-        let f = std::fs::File::open(path).map_err(cannot)?;
-        let len = f.metadata().map_err(cannot)?.len();
-        let mut head = Vec::new();
-        f.take(1 << 16).read_to_end(&mut head).map_err(cannot)?;
-        ros1_index_pos(&head, len)?;
-    }
-    let bag = RosBag::new(path).map_err(|e| LogError::new(format!("cannot open the ROS 1 bag: {e}")))?;
-    let mut conns: Vec<(u32, String, String)> = Vec::new();
-    for r in bag.index_records() {
-        if let IndexRecord::Connection(c) =
-            r.map_err(|e| LogError::new(format!("the bag's index is unreadable ({e}): a truncated bag?")))?
-        {
-            conns.push((c.id, c.topic.to_string(), c.tp.to_string()));
-        }
-    }
-    // a topic may have several connections: each (topic, type) once, in the order first seen
-    let mut all: Vec<(String, String)> = Vec::new();
-    for (_, t, ty) in &conns {
-        if !all.iter().any(|(a, b)| a == t && b == ty) {
-            all.push((t.clone(), ty.clone()));
-        }
-    }
+    let mut bag = super::ros1::Bag::open(path)?;
+    let all = bag.topics();
     let of_kind: Vec<(String, String)> = all.iter().filter(|(_, ty)| (kind.accepts)(ty)).cloned().collect();
     let chosen = choose_topic(topic, &of_kind, &all, kind.what, kind.option)?;
     let ty = of_kind.iter().find(|(t, _)| *t == chosen).map(|x| x.1.clone()).expect("chosen from the list");
-    let ids: Vec<u32> = conns.iter().filter(|(_, t, _)| *t == chosen).map(|c| c.0).collect();
+    let ids = bag.connections_of(&chosen);
     let mut out = Vec::new();
-    for (ci, r) in bag.chunk_records().enumerate() {
-        let r = r.map_err(|e| LogError::new(format!("chunk {}: {e} (a truncated or corrupted bag?)", ci + 1)))?;
-        if let ChunkRecord::Chunk(chunk) = r {
-            for m in chunk.messages() {
-                let m = m.map_err(|e| LogError::new(format!("chunk {}: {e} (a corrupted chunk?)", ci + 1)))?;
-                if let MessageRecord::MessageData(d) = m {
-                    if ids.contains(&d.conn_id) {
-                        let m = (kind.decode)(d.data, &ty, false).map_err(|e| LogError::at(out.len() + 1, e))?;
-                        out.push(at_time(m, d.time as i128, time));
-                    }
-                }
-            }
+    bag.messages(|conn, received, data| {
+        if ids.contains(&conn) {
+            let m = (kind.decode)(data, &ty, false).map_err(|e| LogError::at(out.len() + 1, e))?;
+            out.push(at_time(m, received, time));
         }
-    }
+        Ok(())
+    })?;
     Ok(Topic { name: chosen, ty, messages: out })
 }
 

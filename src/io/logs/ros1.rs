@@ -1,0 +1,195 @@
+//! ROS 1 bags (ROS wiki, "Bags/Format/2.0"), read in one pass with one chunk in memory at a time.
+//!
+//! The file: the line `#ROSBAG V2.0`, then records, each a uint32 header length, the header (fields, each a
+//! uint32 length and `name=value`, the value binary), a uint32 data length and the data; little-endian. The
+//! header field `op` gives the record's kind: 0x03 the bag header (`index_pos`: where the index starts),
+//! 0x05 a chunk (`compression`: none, bz2 or lz4, `size`: its records' uncompressed length; its data: more
+//! records, compressed), 0x07 a connection (`conn`, `topic`; its data: the connection header with `type`),
+//! 0x02 a message (`conn`, `time`: the record time, uint32 secs and nsecs; its data: the serialized
+//! message), 0x04 and 0x06 index records (skipped). The connections are read from the index first (so the
+//! topic is chosen before the messages are decoded), then the chunks in file order.
+//!
+//! Why our own reader: the `rosbag` crate maps the whole file into memory, so a 1 GB bag stayed resident
+//! while it was read (BENCHMARKS.md, "Reading bags and flight logs"); the format is short and fully
+//! specified. Decompression: the `bzip2` and `lz4` crates (lz4 frames, as ROS writes them).
+use super::LogError;
+use std::io::{BufReader, Read, Seek, SeekFrom};
+use std::path::Path;
+
+const MAGIC: &[u8] = b"#ROSBAG V2.0\n";
+const OP_MESSAGE: u8 = 0x02;
+const OP_BAG_HEADER: u8 = 0x03;
+const OP_CHUNK: u8 = 0x05;
+const OP_CONNECTION: u8 = 0x07;
+
+/// A record's header fields (name, value) and its data.
+struct Record {
+    header: Vec<u8>,
+    data: Vec<u8>,
+}
+
+/// The `name=value` fields of a record header.
+fn fields(header: &[u8]) -> Result<Vec<(&[u8], &[u8])>, String> {
+    let mut out = Vec::new();
+    let mut p = 0;
+    while p < header.len() {
+        let n =
+            header.get(p..p + 4).map(|b| u32::from_le_bytes(b.try_into().expect("4 bytes")) as usize).ok_or("a header field cut short")?;
+        let f = header.get(p + 4..(p + 4).saturating_add(n)).ok_or("a header field longer than its header")?;
+        let eq = f.iter().position(|&c| c == b'=').ok_or("a header field without '='")?;
+        out.push((&f[..eq], &f[eq + 1..]));
+        p += 4 + n;
+    }
+    Ok(out)
+}
+
+impl Record {
+    fn field(&self, name: &str) -> Result<Option<&[u8]>, String> {
+        Ok(fields(&self.header)?.into_iter().find(|(n, _)| *n == name.as_bytes()).map(|(_, v)| v))
+    }
+    fn op(&self) -> Result<u8, String> {
+        match self.field("op")? {
+            Some([op]) => Ok(*op),
+            _ => Err("a record without its op field".into()),
+        }
+    }
+    fn u32(&self, name: &str) -> Result<u32, String> {
+        let v = self.field(name)?.ok_or_else(|| format!("a record without its {name} field"))?;
+        Ok(u32::from_le_bytes(v.try_into().map_err(|_| format!("field {name} is not 4 bytes"))?))
+    }
+    fn u64(&self, name: &str) -> Result<u64, String> {
+        let v = self.field(name)?.ok_or_else(|| format!("a record without its {name} field"))?;
+        Ok(u64::from_le_bytes(v.try_into().map_err(|_| format!("field {name} is not 8 bytes"))?))
+    }
+    fn text(&self, name: &str) -> Result<String, String> {
+        let v = self.field(name)?.ok_or_else(|| format!("a record without its {name} field"))?;
+        Ok(String::from_utf8_lossy(v).into_owned())
+    }
+}
+
+/// The next record of `r`, or `None` at the end; a record cut short is an error.
+fn next_record(r: &mut impl Read) -> Result<Option<Record>, String> {
+    let mut len = [0u8; 4];
+    match r.read(&mut len[..1]) {
+        Ok(0) => return Ok(None),
+        Ok(_) => {}
+        Err(e) => return Err(format!("cannot read: {e}")),
+    }
+    let cut = |e: std::io::Error| format!("the bag ends inside a record ({e}): a truncated bag");
+    r.read_exact(&mut len[1..]).map_err(cut)?;
+    let mut header = vec![0u8; u32::from_le_bytes(len) as usize];
+    r.read_exact(&mut header).map_err(cut)?;
+    r.read_exact(&mut len).map_err(cut)?;
+    let n = u32::from_le_bytes(len) as usize;
+    let mut data = Vec::new();
+    Read::by_ref(r).take(n as u64).read_to_end(&mut data).map_err(cut)?;
+    if data.len() < n {
+        return Err("the bag ends inside a record: a truncated bag".into());
+    }
+    Ok(Some(Record { header, data }))
+}
+
+/// An open bag: its connections (id, topic, type) from the index, and where its chunks start and end.
+pub struct Bag {
+    file: BufReader<std::fs::File>,
+    connections: Vec<(u32, String, String)>,
+    data_start: u64,
+    index_pos: u64,
+}
+
+impl Bag {
+    pub fn open(path: &Path) -> Result<Bag, LogError> {
+        let err = |m: String| LogError::new(m);
+        let f = std::fs::File::open(path).map_err(|e| err(format!("cannot read: {e}")))?;
+        let len = f.metadata().map_err(|e| err(format!("cannot read: {e}")))?.len();
+        let mut file = BufReader::with_capacity(1 << 20, f);
+        let mut magic = [0u8; 13];
+        file.read_exact(&mut magic).map_err(|_| err("not a ROS 1 bag (no #ROSBAG V2.0 line)".into()))?;
+        if magic != MAGIC {
+            return Err(err("not a ROS 1 bag (no #ROSBAG V2.0 line)".into()));
+        }
+        let header = next_record(&mut file).map_err(err)?.ok_or_else(|| err("the bag has no header record: a truncated bag".into()))?;
+        if header.op().map_err(err)? != OP_BAG_HEADER {
+            return Err(err("the bag's first record is not its header".into()));
+        }
+        let index_pos = header.u64("index_pos").map_err(err)?;
+        if index_pos == 0 {
+            return Err(err("the bag has no index (recording was not closed?); `rosbag reindex` writes one".into()));
+        }
+        if index_pos >= len {
+            return Err(err(format!("the bag's index starts at byte {index_pos}, but the file has {len} bytes: a truncated bag")));
+        }
+        let data_start = file.stream_position().map_err(|e| err(format!("cannot read: {e}")))?;
+        file.seek(SeekFrom::Start(index_pos)).map_err(|e| err(format!("cannot read: {e}")))?;
+        let mut connections = Vec::new();
+        while let Some(r) = next_record(&mut file).map_err(|m| err(format!("the bag's index: {m}")))? {
+            if r.op().map_err(err)? == OP_CONNECTION {
+                let ty = Record { header: r.data.clone(), data: Vec::new() }.text("type").map_err(err)?;
+                connections.push((r.u32("conn").map_err(err)?, r.text("topic").map_err(err)?, ty));
+            }
+        }
+        Ok(Bag { file, connections, data_start, index_pos })
+    }
+
+    /// Each (topic, type) once, in the order first seen (a topic may have several connections).
+    pub fn topics(&self) -> Vec<(String, String)> {
+        let mut all: Vec<(String, String)> = Vec::new();
+        for (_, t, ty) in &self.connections {
+            if !all.iter().any(|(a, b)| a == t && b == ty) {
+                all.push((t.clone(), ty.clone()));
+            }
+        }
+        all
+    }
+
+    /// The connection ids of `topic`.
+    pub fn connections_of(&self, topic: &str) -> Vec<u32> {
+        self.connections.iter().filter(|(_, t, _)| t == topic).map(|c| c.0).collect()
+    }
+
+    /// Every message in file order: `f(connection, record time [ns], data)`, one chunk decompressed at a time.
+    pub fn messages(&mut self, mut f: impl FnMut(u32, i128, &[u8]) -> Result<(), LogError>) -> Result<(), LogError> {
+        let err = |m: String| LogError::new(m);
+        self.file.seek(SeekFrom::Start(self.data_start)).map_err(|e| err(format!("cannot read: {e}")))?;
+        let mut reader = (&mut self.file).take(self.index_pos - self.data_start);
+        let mut chunk = 0usize;
+        let mut records = Vec::new();
+        while let Some(r) = next_record(&mut reader).map_err(err)? {
+            if r.op().map_err(err)? != OP_CHUNK {
+                continue;
+            }
+            chunk += 1;
+            let at = |m: String| LogError::new(format!("chunk {chunk}: {m}"));
+            let size = r.u32("size").map_err(at)? as usize;
+            records.clear();
+            records.reserve(size);
+            match r.text("compression").map_err(at)?.as_str() {
+                "none" => records.extend_from_slice(&r.data),
+                "bz2" => {
+                    bzip2::read::BzDecoder::new(&r.data[..])
+                        .read_to_end(&mut records)
+                        .map_err(|e| at(format!("bz2: {e} (a corrupted chunk?)")))?;
+                }
+                "lz4" => {
+                    lz4::Decoder::new(&r.data[..])
+                        .and_then(|mut d| d.read_to_end(&mut records))
+                        .map_err(|e| at(format!("lz4: {e} (a corrupted chunk?)")))?;
+                }
+                other => return Err(at(format!("compression '{other}' is not read (none, bz2, lz4)"))),
+            }
+            if records.len() != size {
+                return Err(at(format!("{} bytes after decompression, its header says {size} (a corrupted chunk?)", records.len())));
+            }
+            let mut inner = &records[..];
+            while let Some(m) = next_record(&mut inner).map_err(|e| at(format!("{e} (a corrupted chunk?)")))? {
+                if m.op().map_err(at)? == OP_MESSAGE {
+                    let t = m.u64("time").map_err(at)?;
+                    // uint32 secs, then uint32 nsecs
+                    let ns = (t & 0xffff_ffff) as i128 * 1_000_000_000 + (t >> 32) as i128;
+                    f(m.u32("conn").map_err(at)?, ns, &m.data)?;
+                }
+            }
+        }
+        Ok(())
+    }
+}
