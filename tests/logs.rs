@@ -125,11 +125,18 @@ fn bad_logs_are_refused_naming_what_is_wrong() {
     let bytes = std::fs::read(&bag).unwrap();
     let cut = d.join("cut.bag");
     std::fs::write(&cut, &bytes[..bytes.len() / 2]).unwrap();
+    // a chunk of an unknown compression (the shared bag's first "compression=none" made "compression=zzzz")
+    let at = bytes.windows(16).position(|w| w == b"compression=none").expect("an uncompressed chunk");
+    let mut odd = bytes.clone();
+    odd[at + 12..at + 16].copy_from_slice(b"zzzz");
+    let unknown = d.join("unknown.bag");
+    std::fs::write(&unknown, &odd).unwrap();
     let u = std::fs::read(&ulg).unwrap();
     let ucut = d.join("cut.ulg");
     std::fs::write(&ucut, &u[..12]).unwrap();
     for (input, extra, needle) in [
         (cut.as_path(), vec![], "ROS 1 bag"),
+        (unknown.as_path(), vec![], "chunk 1: compression 'zzzz' is not read"),
         (bag.as_path(), vec!["--topic", "/nothing"], "no such topic"),
         (ulg.as_path(), vec!["--topic", "vehicle_attitude"], "is not of type gyro"),
         (ucut.as_path(), vec![], "ULog"),

@@ -89,6 +89,37 @@ fn next_record(r: &mut impl Read) -> Result<Option<Record>, String> {
     Ok(Some(Record { header, data }))
 }
 
+/// The next record of a chunk's records `buf` (header, data), borrowed, or `None` at its end.
+fn next_in<'a>(buf: &mut &'a [u8]) -> Result<Option<(&'a [u8], &'a [u8])>, String> {
+    if buf.is_empty() {
+        return Ok(None);
+    }
+    let mut take = |n: usize| -> Result<&'a [u8], String> {
+        if buf.len() < n {
+            return Err("a record cut short".into());
+        }
+        let (a, b) = buf.split_at(n);
+        *buf = b;
+        Ok(a)
+    };
+    let len = |b: &[u8]| u32::from_le_bytes(b.try_into().expect("4 bytes")) as usize;
+    let h = len(take(4)?);
+    let header = take(h)?;
+    let d = len(take(4)?);
+    Ok(Some((header, take(d)?)))
+}
+
+/// Field `name` of parsed header fields, as a little-endian integer of its width (1, 4 or 8 bytes).
+fn int(fields: &[(&[u8], &[u8])], name: &str) -> Result<u64, String> {
+    let v = fields.iter().find(|(n, _)| *n == name.as_bytes()).map(|f| f.1).ok_or_else(|| format!("a record without its {name} field"))?;
+    match v.len() {
+        1 => Ok(v[0] as u64),
+        4 => Ok(u32::from_le_bytes(v.try_into().expect("4 bytes")) as u64),
+        8 => Ok(u64::from_le_bytes(v.try_into().expect("8 bytes"))),
+        n => Err(format!("field {name} of {n} bytes")),
+    }
+}
+
 /// An open bag: its connections (id, topic, type) from the index, and where its chunks start and end.
 pub struct Bag {
     file: BufReader<std::fs::File>,
@@ -181,12 +212,13 @@ impl Bag {
                 return Err(at(format!("{} bytes after decompression, its header says {size} (a corrupted chunk?)", records.len())));
             }
             let mut inner = &records[..];
-            while let Some(m) = next_record(&mut inner).map_err(|e| at(format!("{e} (a corrupted chunk?)")))? {
-                if m.op().map_err(at)? == OP_MESSAGE {
-                    let t = m.u64("time").map_err(at)?;
+            while let Some((header, data)) = next_in(&mut inner).map_err(|e| at(format!("{e} (a corrupted chunk?)")))? {
+                let fs = fields(header).map_err(at)?;
+                if int(&fs, "op").map_err(at)? == OP_MESSAGE as u64 {
+                    let t = int(&fs, "time").map_err(at)?;
                     // uint32 secs, then uint32 nsecs
                     let ns = (t & 0xffff_ffff) as i128 * 1_000_000_000 + (t >> 32) as i128;
-                    f(m.u32("conn").map_err(at)?, ns, &m.data)?;
+                    f(int(&fs, "conn").map_err(at)? as u32, ns, data)?;
                 }
             }
         }
