@@ -214,9 +214,27 @@ pub fn note_once(line: &str) {
     }
 }
 
+/// Seconds as a person reads them: `42 s`, `3 min 12 s`, `1 h 05 min`.
+pub fn clock(s: f64) -> String {
+    let s = s.max(0.0).round() as u64;
+    match s {
+        0..=59 => format!("{s} s"),
+        60..=3599 => format!("{} min {:02} s", s / 60, s % 60),
+        _ => format!("{} h {:02} min", s / 3600, (s % 3600) / 60),
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn clock_reads_as_a_person_reads_it() {
+        assert_eq!(
+            (clock(42.4), clock(192.0), clock(3900.0), clock(-1.0)),
+            ("42 s".into(), "3 min 12 s".into(), "1 h 05 min".into(), "0 s".into())
+        );
+    }
 
     /// Scopes label what starts inside them, nested outermost first, and end with their guard.
     #[test]

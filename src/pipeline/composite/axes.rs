@@ -183,8 +183,21 @@ pub fn run_axes(
     let (models, forced) = choice.candidates();
     // refused before the first bank, not after an hour of them
     check_segments(samples, axes, segments)?;
+    let start = std::time::Instant::now();
     axes.iter()
-        .map(|&a| {
+        .enumerate()
+        .map(|(done, &a)| {
+            // the selection's overall progress: each axis done, with the time left at this pace
+            if opt.progress && done > 0 {
+                let spent = start.elapsed().as_secs_f64();
+                let left = spent / done as f64 * (axes.len() - done) as f64;
+                eprintln!(
+                    "model selection: {done} of {} axes done in {}; about {} left at this pace",
+                    axes.len(),
+                    crate::pipeline::progress::clock(spent),
+                    crate::pipeline::progress::clock(left)
+                );
+            }
             let _scope = Scope::enter(&format!("axis {}", crate::model::AXIS_NAMES[a]));
             let z = axis_readings(samples, a);
             let selection = select(&models, forced.as_ref(), &z, dt, opt)?;
