@@ -152,14 +152,7 @@ pub fn lines(path: &Path, title: &str, xlabel: &str, ylabel: &str, series: &[Ser
                 }
             }
             if series.iter().any(|s| s.legend) {
-                chart
-                    .configure_series_labels()
-                    .background_style(WHITE.mix(0.85))
-                    .border_style(BLACK)
-                    .label_font(("sans-serif", 14))
-                    .position(SeriesLabelPosition::UpperRight)
-                    .draw()
-                    .map_err(err(path))?;
+                legend(&mut chart, path)?;
             }
         }};
     }
@@ -724,6 +717,19 @@ pub fn rest_phases(path: &Path, title: &str, t: &[f64], rates: [&[f64]; 3], unit
             .label(crate::model::AXIS_NAMES[ax])
             .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], color.stroke_width(2)));
     }
+    legend(&mut chart, path)?;
+    root.present().map_err(err(path))?;
+    Ok(())
+}
+
+/// The legend of the line plots: upper right, on a translucent white box.
+fn legend<'a, DB: DrawingBackend + 'a, CT: plotters::coord::CoordTranslate>(
+    chart: &mut ChartContext<'a, DB, CT>,
+    path: &Path,
+) -> Result<(), PlotError>
+where
+    DB::ErrorType: 'static,
+{
     chart
         .configure_series_labels()
         .background_style(WHITE.mix(0.85))
@@ -731,7 +737,5 @@ pub fn rest_phases(path: &Path, title: &str, t: &[f64], rates: [&[f64]; 3], unit
         .label_font(("sans-serif", 14))
         .position(SeriesLabelPosition::UpperRight)
         .draw()
-        .map_err(err(path))?;
-    root.present().map_err(err(path))?;
-    Ok(())
+        .map_err(err(path))
 }
