@@ -22,14 +22,17 @@ const OP_BAG_HEADER: u8 = 0x03;
 const OP_CHUNK: u8 = 0x05;
 const OP_CONNECTION: u8 = 0x07;
 
-/// A record's header fields (name, value) and its data.
+/// A record's header (its `name=value` fields, [`fields`]) and its data.
 struct Record {
     header: Vec<u8>,
     data: Vec<u8>,
 }
 
+/// A record header's fields, (name, value).
+type Fields<'a> = Vec<(&'a [u8], &'a [u8])>;
+
 /// The `name=value` fields of a record header.
-fn fields(header: &[u8]) -> Result<Vec<(&[u8], &[u8])>, String> {
+fn fields(header: &[u8]) -> Result<Fields<'_>, String> {
     let mut out = Vec::new();
     let mut p = 0;
     while p < header.len() {
@@ -43,28 +46,25 @@ fn fields(header: &[u8]) -> Result<Vec<(&[u8], &[u8])>, String> {
     Ok(out)
 }
 
-impl Record {
-    fn field(&self, name: &str) -> Result<Option<&[u8]>, String> {
-        Ok(fields(&self.header)?.into_iter().find(|(n, _)| *n == name.as_bytes()).map(|(_, v)| v))
+/// Field `name` of parsed header fields.
+fn field<'a>(fields: &[(&'a [u8], &'a [u8])], name: &str) -> Result<&'a [u8], String> {
+    fields.iter().find(|(n, _)| *n == name.as_bytes()).map(|f| f.1).ok_or_else(|| format!("a record without its {name} field"))
+}
+
+/// Field `name` as a little-endian integer of `width` bytes (1, 4 or 8), as the format gives each field.
+fn int(fields: &[(&[u8], &[u8])], name: &str, width: usize) -> Result<u64, String> {
+    let v = field(fields, name)?;
+    match (v.len() == width, width) {
+        (true, 1) => Ok(v[0] as u64),
+        (true, 4) => Ok(u32::from_le_bytes(v.try_into().expect("4 bytes")) as u64),
+        (true, 8) => Ok(u64::from_le_bytes(v.try_into().expect("8 bytes"))),
+        _ => Err(format!("field {name} is {} bytes, not {width}", v.len())),
     }
-    fn op(&self) -> Result<u8, String> {
-        match self.field("op")? {
-            Some([op]) => Ok(*op),
-            _ => Err("a record without its op field".into()),
-        }
-    }
-    fn u32(&self, name: &str) -> Result<u32, String> {
-        let v = self.field(name)?.ok_or_else(|| format!("a record without its {name} field"))?;
-        Ok(u32::from_le_bytes(v.try_into().map_err(|_| format!("field {name} is not 4 bytes"))?))
-    }
-    fn u64(&self, name: &str) -> Result<u64, String> {
-        let v = self.field(name)?.ok_or_else(|| format!("a record without its {name} field"))?;
-        Ok(u64::from_le_bytes(v.try_into().map_err(|_| format!("field {name} is not 8 bytes"))?))
-    }
-    fn text(&self, name: &str) -> Result<String, String> {
-        let v = self.field(name)?.ok_or_else(|| format!("a record without its {name} field"))?;
-        Ok(String::from_utf8_lossy(v).into_owned())
-    }
+}
+
+/// Field `name` as text.
+fn text(fields: &[(&[u8], &[u8])], name: &str) -> Result<String, String> {
+    Ok(String::from_utf8_lossy(field(fields, name)?).into_owned())
 }
 
 /// The next record of `r`, or `None` at the end; a record cut short is an error.
@@ -109,17 +109,6 @@ fn next_in<'a>(buf: &mut &'a [u8]) -> Result<Option<(&'a [u8], &'a [u8])>, Strin
     Ok(Some((header, take(d)?)))
 }
 
-/// Field `name` of parsed header fields, as a little-endian integer of its width (1, 4 or 8 bytes).
-fn int(fields: &[(&[u8], &[u8])], name: &str) -> Result<u64, String> {
-    let v = fields.iter().find(|(n, _)| *n == name.as_bytes()).map(|f| f.1).ok_or_else(|| format!("a record without its {name} field"))?;
-    match v.len() {
-        1 => Ok(v[0] as u64),
-        4 => Ok(u32::from_le_bytes(v.try_into().expect("4 bytes")) as u64),
-        8 => Ok(u64::from_le_bytes(v.try_into().expect("8 bytes"))),
-        n => Err(format!("field {name} of {n} bytes")),
-    }
-}
-
 /// An open bag: its connections (id, topic, type) from the index, and where its chunks start and end.
 pub struct Bag {
     file: BufReader<std::fs::File>,
@@ -140,10 +129,11 @@ impl Bag {
             return Err(err("not a ROS 1 bag (no #ROSBAG V2.0 line)".into()));
         }
         let header = next_record(&mut file).map_err(err)?.ok_or_else(|| err("the bag has no header record: a truncated bag".into()))?;
-        if header.op().map_err(err)? != OP_BAG_HEADER {
+        let hf = fields(&header.header).map_err(err)?;
+        if int(&hf, "op", 1).map_err(err)? != OP_BAG_HEADER as u64 {
             return Err(err("the bag's first record is not its header".into()));
         }
-        let index_pos = header.u64("index_pos").map_err(err)?;
+        let index_pos = int(&hf, "index_pos", 8).map_err(err)?;
         if index_pos == 0 {
             return Err(err("the bag has no index (recording was not closed?); `rosbag reindex` writes one".into()));
         }
@@ -154,9 +144,11 @@ impl Bag {
         file.seek(SeekFrom::Start(index_pos)).map_err(|e| err(format!("cannot read: {e}")))?;
         let mut connections = Vec::new();
         while let Some(r) = next_record(&mut file).map_err(|m| err(format!("the bag's index: {m}")))? {
-            if r.op().map_err(err)? == OP_CONNECTION {
-                let ty = Record { header: r.data.clone(), data: Vec::new() }.text("type").map_err(err)?;
-                connections.push((r.u32("conn").map_err(err)?, r.text("topic").map_err(err)?, ty));
+            let f = fields(&r.header).map_err(err)?;
+            if int(&f, "op", 1).map_err(err)? == OP_CONNECTION as u64 {
+                // the connection header (its data) holds the message type
+                let ty = text(&fields(&r.data).map_err(err)?, "type").map_err(err)?;
+                connections.push((int(&f, "conn", 4).map_err(err)? as u32, text(&f, "topic").map_err(err)?, ty));
             }
         }
         Ok(Bag { file, connections, data_start, index_pos })
@@ -186,15 +178,16 @@ impl Bag {
         let mut chunk = 0usize;
         let mut records = Vec::new();
         while let Some(r) = next_record(&mut reader).map_err(err)? {
-            if r.op().map_err(err)? != OP_CHUNK {
+            let hf = fields(&r.header).map_err(err)?;
+            if int(&hf, "op", 1).map_err(err)? != OP_CHUNK as u64 {
                 continue;
             }
             chunk += 1;
             let at = |m: String| LogError::new(format!("chunk {chunk}: {m}"));
-            let size = r.u32("size").map_err(at)? as usize;
+            let size = int(&hf, "size", 4).map_err(at)? as usize;
             records.clear();
             records.reserve(size);
-            match r.text("compression").map_err(at)?.as_str() {
+            match text(&hf, "compression").map_err(at)?.as_str() {
                 "none" => records.extend_from_slice(&r.data),
                 "bz2" => {
                     bzip2::read::BzDecoder::new(&r.data[..])
@@ -214,11 +207,11 @@ impl Bag {
             let mut inner = &records[..];
             while let Some((header, data)) = next_in(&mut inner).map_err(|e| at(format!("{e} (a corrupted chunk?)")))? {
                 let fs = fields(header).map_err(at)?;
-                if int(&fs, "op").map_err(at)? == OP_MESSAGE as u64 {
-                    let t = int(&fs, "time").map_err(at)?;
+                if int(&fs, "op", 1).map_err(at)? == OP_MESSAGE as u64 {
+                    let t = int(&fs, "time", 8).map_err(at)?;
                     // uint32 secs, then uint32 nsecs
                     let ns = (t & 0xffff_ffff) as i128 * 1_000_000_000 + (t >> 32) as i128;
-                    f(int(&fs, "conn").map_err(at)? as u32, ns, data)?;
+                    f(int(&fs, "conn", 4).map_err(at)? as u32, ns, data)?;
                 }
             }
         }
