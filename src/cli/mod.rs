@@ -107,13 +107,6 @@ pub enum InputFormat {
     Ulog,
 }
 
-/// `--time-source`.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
-pub enum TimeSource {
-    Header,
-    Receive,
-}
-
 #[derive(Subcommand, Debug)]
 pub enum Command {
     /// The paper's simulation on the embedded default scenario: identification, EKF with MMAE vs mis-set
@@ -251,8 +244,8 @@ pub struct InputArgs {
     pub format: InputFormat,
     /// A bag message's time: its header stamp (when the sensor measured; the default) or the bag's record
     /// time (when the recorder received it; for drivers that leave the stamp empty or wrong).
-    #[arg(long, value_enum, default_value_t = TimeSource::Header)]
-    pub time_source: TimeSource,
+    #[arg(long, value_enum, default_value_t = crate::io::logs::TimeSource::Header)]
+    pub time_source: crate::io::logs::TimeSource,
     /// A ULog topic's instance (multi_id) where a vehicle logs several (`--instance 1` is `--topic
     /// sensor_gyro.1`; without --topic, of sensor_gyro).
     #[arg(long, value_name = "N")]

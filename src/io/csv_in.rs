@@ -104,6 +104,24 @@ pub struct ReadOptions {
     pub columns: Option<(Option<String>, [String; 3])>,
 }
 
+impl ReadOptions {
+    /// The options the CSV reader reads [`RowsText`] with: its text is in seconds and rad/s already (the
+    /// caller's units applied), and it is CSV (the log options have done their work); the checks (`dt`,
+    /// gaps, full scale, the gyro offset) stay the caller's.
+    fn for_rows_text(&self) -> ReadOptions {
+        ReadOptions {
+            units: RateUnits::RadPerS,
+            time_unit: TimeUnit::S,
+            topic: None,
+            format: None,
+            time_source: crate::io::logs::TimeSource::Header,
+            ulog_only: None,
+            attitude_topic: None,
+            ..self.clone()
+        }
+    }
+}
+
 impl Default for ReadOptions {
     fn default() -> Self {
         ReadOptions {
@@ -147,7 +165,7 @@ fn place_attitude(t: &[f64], t0_ns: i128, a: &crate::io::logs::AttitudeReadings)
     let mut outside = 0;
     for (k, (ns, v)) in a.readings.iter().enumerate() {
         if k > 0 && *ns <= a.readings[k - 1].0 {
-            return Err((k + 1, format!("header.stamp {ns} ns does not increase (the message before: {} ns)", a.readings[k - 1].0)));
+            return Err((k + 1, format!("{} {ns} ns does not increase (the message before: {} ns)", a.stamp, a.readings[k - 1].0)));
         }
         let q = quat::from_scalar_first(v[0], v[1], v[2], v[3])
             .map_err(|n| (k + 1, format!("quaternion norm {n:.6} is not 1 (tolerance {})", quat::UNIT_TOL)))?;
@@ -197,20 +215,14 @@ pub fn read_arrays(t: Option<&[f64]>, gyro: &[[f64; 3]], name: &str, opt: &ReadO
     if let Some(t) = t.filter(|t| t.len() != gyro.len()) {
         return Err(InputError::new(name, 0, Some("t"), format!("{} times for {} gyro readings", t.len(), gyro.len())));
     }
-    let dt = match (t, opt.dt) {
-        (None, None) => return Err(InputError::new(name, 0, Some("dt"), "give the times t or the sample interval dt")),
-        (_, dt) => dt,
-    };
     let (scale, ts) = (opt.units.to_rad_per_s(), opt.time_unit.seconds());
-    let times: Box<dyn Iterator<Item = f64> + '_> = match t {
-        Some(t) => Box::new(t.iter().map(move |v| v * ts)),
-        None => Box::new((0..gyro.len()).map(move |k| k as f64 * dt.expect("checked above"))),
+    let times: Box<dyn Iterator<Item = f64> + '_> = match (t, opt.dt) {
+        (Some(t), _) => Box::new(t.iter().map(move |v| v * ts)),
+        (None, Some(dt)) => Box::new((0..gyro.len()).map(move |k| k as f64 * dt)),
+        (None, None) => return Err(InputError::new(name, 0, Some("dt"), "give the times t or the sample interval dt")),
     };
     let rows = RowsText::new(times.zip(gyro.iter().map(move |g| g.map(|v| v * scale))));
-    // the text is in seconds and rad/s: the caller's units were applied above
-    let text_opt =
-        ReadOptions { units: RateUnits::RadPerS, time_unit: TimeUnit::S, topic: None, attitude_topic: None, format: None, ..opt.clone() };
-    read_from(Box::new(BufReader::with_capacity(1 << 16, rows)), name, &text_opt)
+    read_from(Box::new(BufReader::with_capacity(1 << 16, rows)), name, &opt.for_rows_text())
 }
 
 /// The log format of `path` and the file to read ([`crate::io::logs::Format::of`]), or `None` for a CSV,
@@ -261,16 +273,7 @@ fn read_log(format: crate::io::logs::Format, file: &std::path::Path, path: &str,
     let mut r = crate::io::logs::read(format, file, opt.topic.as_deref(), opt.time_source).map_err(|e| named(e.record, e.message))?;
     let t0 = r.readings.first().map_or(0, |x| x.t_ns);
     let text = crate::io::logs::csv_rows(std::mem::take(&mut r.readings));
-    let csv_opt = ReadOptions {
-        units: RateUnits::RadPerS,
-        time_unit: TimeUnit::S,
-        topic: None,
-        time_source: crate::io::logs::TimeSource::Header,
-        ulog_only: None,
-        attitude_topic: None,
-        ..opt.clone()
-    };
-    let mut rec = read_from(Box::new(BufReader::with_capacity(1 << 16, text)), &r.source, &csv_opt).map_err(|e| {
+    let mut rec = read_from(Box::new(BufReader::with_capacity(1 << 16, text)), &r.source, &opt.for_rows_text()).map_err(|e| {
         // the text's line L is the topic's message L - 1; its columns are the message's fields
         let field = e.field.as_deref().map(|f| match f {
             "t_s" => r.fields[0],
@@ -844,6 +847,7 @@ mod tests {
         let (t0, q) = (5_000_000_000i128, [1.0, 0.0, 0.0, 0.0]);
         let a = |ns: &[i128], q: [f64; 4]| crate::io::logs::AttitudeReadings {
             source: "x".into(),
+            stamp: "header.stamp",
             readings: ns.iter().map(|&n| (t0 + n, q)).collect(),
         };
         let (m, outside) = place_attitude(&t, t0, &a(&[-1_000_000, 10_000_000, 22_500_000, 30_000_000, 31_000_000], q)).unwrap();

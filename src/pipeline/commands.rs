@@ -186,10 +186,7 @@ pub fn read_options(i: &InputArgs) -> Result<ReadOptions> {
                 F::Ulog => Some(Some(L::Ulog)),
             }
         },
-        time_source: match i.time_source {
-            crate::cli::TimeSource::Header => crate::io::logs::TimeSource::Header,
-            crate::cli::TimeSource::Receive => crate::io::logs::TimeSource::Receive,
-        },
+        time_source: i.time_source,
         attitude_topic: None,
         max_gap_factor: i.max_gap,
         columns: columns(i)?,

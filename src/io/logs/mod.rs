@@ -2,7 +2,7 @@
 //! ULog flight logs, found by their first bytes (no `--format`).
 //!
 //! Each reader turns its file into the readings of one gyro topic (time, rate [rad/s]), and those become
-//! the tool's own CSV text ([`csv_text`]), which the CSV reader then reads with every check it makes on a
+//! the tool's own CSV text ([`csv_rows`]), which the CSV reader then reads with every check it makes on a
 //! CSV (finite values, full scale, time order, gaps, the sample interval). So a bag and the CSV of the same
 //! readings give the same record to the last bit, and `mmae convert` writes exactly what the other commands
 //! read. Times are the messages' own stamps (a ROS header's `stamp`, a ULog sample's `timestamp`), counted
@@ -138,6 +138,8 @@ pub fn read(format: Format, path: &Path, topic: Option<&str>, time: TimeSource) 
 pub struct AttitudeReadings {
     /// "topic /mocap, geometry_msgs/PoseStamped".
     pub source: String,
+    /// The time read ("header.stamp", or "the record time" with `--time-source receive`), as errors name it.
+    pub stamp: &'static str,
     pub readings: Vec<(i128, [f64; 4])>,
 }
 
@@ -154,7 +156,7 @@ pub fn read_attitude(format: Format, path: &Path, topic: &str, time: TimeSource)
         Format::Sqlite => ros::topic_sqlite(path, Some(topic), &ros::ATTITUDE, time)?,
         Format::Ulog => return Err(LogError::new(ULOG_HAS_NO_ATTITUDE)),
     };
-    Ok(AttitudeReadings { source: format!("topic {}, {}", t.name, t.ty), readings: t.messages })
+    Ok(AttitudeReadings { source: format!("topic {}, {}", t.name, t.ty), stamp: time.field(), readings: t.messages })
 }
 
 /// The readings as the tool's CSV, made line by line as it is read ([`crate::io::csv_in::RowsText`]): `t_s`
@@ -162,13 +164,6 @@ pub fn read_attitude(format: Format, path: &Path, topic: &str, time: TimeSource)
 pub fn csv_rows(readings: Vec<Reading>) -> crate::io::csv_in::RowsText<impl Iterator<Item = (f64, [f64; 3])>> {
     let t0 = readings.first().map_or(0, |x| x.t_ns);
     crate::io::csv_in::RowsText::new(readings.into_iter().map(move |x| ((x.t_ns - t0) as f64 / 1e9, x.gyro)))
-}
-
-/// The whole text of [`csv_rows`] (for tests).
-pub fn csv_text(r: &Readings) -> String {
-    let mut s = String::new();
-    std::io::Read::read_to_string(&mut csv_rows(r.readings.clone()), &mut s).expect("in-memory text");
-    s
 }
 
 /// The topics a file offers, for a message that asks the user to choose one.
@@ -219,12 +214,9 @@ mod tests {
     fn csv_text_is_exact() {
         let base = 1_700_000_000_000_000_000i128;
         let g = [1.0 / 3.0, -2.5e-7, std::f64::consts::PI];
-        let r = Readings {
-            source: "x".into(),
-            fields: ["t", "x", "y", "z"],
-            readings: vec![Reading { t_ns: base, gyro: g }, Reading { t_ns: base + 10_000_001, gyro: g }],
-        };
-        let text = csv_text(&r);
+        let readings = vec![Reading { t_ns: base, gyro: g }, Reading { t_ns: base + 10_000_001, gyro: g }];
+        let mut text = String::new();
+        std::io::Read::read_to_string(&mut csv_rows(readings), &mut text).unwrap();
         let row: Vec<f64> = text.lines().nth(2).unwrap().split(',').map(|v| v.parse().unwrap()).collect();
         assert_eq!(row, vec![0.010000001, g[0], g[1], g[2]]);
     }

@@ -16,6 +16,9 @@
 use super::{choose_topic, LogError, Reading, Readings};
 use std::path::Path;
 
+/// One message decoded: (data, type name, CDR or ROS 1) to its header stamp [ns] and a value.
+pub type Decode<V> = fn(data: &[u8], ty: &str, cdr: bool) -> Result<(i128, V), String>;
+
 /// What a topic is read for: the message types it may have, and how one message is decoded into its
 /// header stamp [ns] and a value.
 pub struct Kind<V> {
@@ -25,7 +28,7 @@ pub struct Kind<V> {
     pub option: &'static str,
     pub accepts: fn(&str) -> bool,
     /// One message of type `ty` (its ROS 1 or ROS 2 name) in ROS 1 serialization (`cdr` false) or CDR.
-    pub decode: fn(data: &[u8], ty: &str, cdr: bool) -> Result<(i128, V), String>,
+    pub decode: Decode<V>,
 }
 
 /// A gyro topic: sensor_msgs/Imu's stamp [ns] and angular velocity [rad/s].
@@ -176,12 +179,22 @@ pub struct Topic<V> {
     pub messages: Vec<(i128, V)>,
 }
 
-/// Which time a message is read at: its header stamp (when the sensor measured) or the bag's record time
-/// (when the recorder received it).
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+/// Which time a message is read at (`--time-source`): its header stamp (when the sensor measured) or the
+/// bag's record time (when the recorder received it).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
 pub enum TimeSource {
     Header,
     Receive,
+}
+
+impl TimeSource {
+    /// The time's name in a message (errors name it).
+    pub fn field(self) -> &'static str {
+        match self {
+            TimeSource::Header => "header.stamp",
+            TimeSource::Receive => "the record time",
+        }
+    }
 }
 
 /// A decoded message at the time `source` picks (`received`: the bag's record time [ns]).
@@ -281,13 +294,10 @@ pub fn topic_sqlite<V>(path: &Path, topic: Option<&str>, kind: &Kind<V>, time: T
 
 /// A bag's gyro topic as readings; `storage`: "ROS 1 bag", "ROS 2 bag, MCAP", ...
 fn gyro_readings(path: &Path, storage: &str, t: Topic<[f64; 3]>, time: TimeSource) -> Readings {
-    let (stamp, at) = match time {
-        TimeSource::Header => ("header.stamp", ""),
-        TimeSource::Receive => ("the record time", ", times received"),
-    };
+    let at = if time == TimeSource::Receive { ", times received" } else { "" };
     Readings {
         source: format!("{} ({storage}, topic {}, {}{at})", path.display(), t.name, t.ty),
-        fields: [stamp, "angular_velocity.x", "angular_velocity.y", "angular_velocity.z"],
+        fields: [time.field(), "angular_velocity.x", "angular_velocity.y", "angular_velocity.z"],
         readings: t.messages.into_iter().map(|(t_ns, gyro)| Reading { t_ns, gyro }).collect(),
     }
 }
