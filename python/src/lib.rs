@@ -62,6 +62,11 @@ fn parse(argv: Vec<String>) -> PyResult<Command> {
     Cli::try_parse_from(args).map(|c| c.command).map_err(|e| PyValueError::new_err(e.render().to_string()))
 }
 
+/// What `run` and `run_file` return: summary.json's text and the printed table.
+fn reply(report: &mmae::pipeline::report::Report) -> (String, String) {
+    (serde_json::to_string(&report.summary).unwrap_or_default(), report.table())
+}
+
 /// Little-endian f64 bytes as numbers; `what` names the array in the error.
 fn floats(bytes: &[u8], what: &str) -> PyResult<Vec<f64>> {
     if bytes.len() % 8 != 0 {
@@ -111,7 +116,7 @@ fn run(py: Python<'_>, argv: Vec<String>, gyro: &[u8], t: Option<&[u8]>) -> PyRe
             _ => unreachable!("checked above"),
         }
     })?;
-    Ok((serde_json::to_string(&report.summary).unwrap_or_default(), report.table()))
+    Ok(reply(&report))
 }
 
 /// Runs `identify`, `allan` or `attitude` on the file its command line names, as the CLI would:
@@ -125,7 +130,7 @@ fn run_file(py: Python<'_>, argv: Vec<String>) -> PyResult<(String, String)> {
         Command::Attitude(a) => attitude_report(a),
         _ => Err(mmae::pipeline::error::usage("command", "run_file takes identify, allan or attitude").into()),
     })?;
-    Ok((serde_json::to_string(&report.summary).unwrap_or_default(), report.table()))
+    Ok(reply(&report))
 }
 
 /// Runs `simulate` or `bench` (their command lines: `simulate --out FILE ...`, `bench --out DIR ...`),

@@ -492,5 +492,6 @@ pub fn composite(a: &crate::cli::BenchArgs) -> crate::Result<()> {
         vec![out.csv("composite.csv", &["backend_0ref_1cpu_2gpu", "n", "samples", "seconds", "hyp_steps_per_s"], csv_rows.into_iter())?];
     files.push("summary.json".into());
     let summary = serde_json::json!({"command": "bench --bank composite", "model": m.name(), "theta": theta, "samples": samples, "runs": rows, "files": files});
-    super::report::finish(Some(&out), &summary, false, "mmae bench --bank composite", &table)
+    super::report::Report::written(Some(&out), "mmae bench --bank composite", summary, table, false)?.print();
+    Ok(())
 }

@@ -211,15 +211,8 @@ pub fn write_summary(out: &OutDir, v: &Value) -> Result<()> {
     Ok(())
 }
 
-/// Ends a file command: summary.json and report.html into the output folder (if any), then the JSON on stdout (`json`) or
-/// the table.
-pub fn finish(out: Option<&OutDir>, summary: &Value, json: bool, title: &str, rows: &[(String, String)]) -> Result<()> {
-    Report::written(out, title, summary.clone(), rows.to_vec(), json)?.print();
-    Ok(())
-}
-
 /// What a command found, once its files are written: summary.json's content, the table's rows, and how
-/// the CLI prints them. The Python package returns it instead of printing (`mmae::python`).
+/// the CLI prints them. The Python package (`python/src/lib.rs`) returns it instead of printing.
 #[derive(Debug, Clone)]
 pub struct Report {
     /// "mmae identify".
@@ -242,6 +235,12 @@ impl Report {
             super::html::write(o, title, &rows, &summary)?;
         }
         Ok(Report { title: title.to_string(), summary, rows, json, printed: false })
+    }
+
+    /// The report of a run whose output went to stdout already (a single `--export` without `--out`):
+    /// nothing more to print, no files.
+    pub fn printed(title: &str, summary: Value, rows: Vec<(String, String)>) -> Report {
+        Report { title: title.to_string(), summary, rows, json: false, printed: true }
     }
 
     /// The CLI's output on stdout: the table, or summary.json's text with `--json`.

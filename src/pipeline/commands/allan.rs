@@ -116,7 +116,7 @@ fn finish_allan(
     rows.extend(nr::rows(noise));
     rows.push(("times".into(), format!("load {t_load:.2} s, model {t_model:.2} s, Allan {t_allan:.2} s")));
     if on_stdout {
-        return Ok(report::Report { title: "mmae allan".into(), summary, rows, json: a.output.json, printed: true });
+        return Ok(report::Report::printed("mmae allan", summary, rows));
     }
     report::Report::written(out, "mmae allan", summary, rows, a.output.json)
 }

@@ -200,7 +200,7 @@ pub fn attitude_report(a: AttitudeArgs) -> Result<report::Report> {
         files.extend(exported);
         if on_stdout {
             let summary = json!({"command": "attitude", "source": rec.source, "files": files, "warnings": warnings});
-            return Ok(report::Report { title: "mmae attitude".into(), summary, rows: Vec::new(), json: a.output.json, printed: true });
+            return Ok(report::Report::printed("mmae attitude", summary, Vec::new()));
         }
     }
     let o = Outcome {

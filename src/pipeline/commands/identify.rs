@@ -182,7 +182,7 @@ pub fn identify_report(a: IdentifyArgs, input: Input) -> Result<report::Report> 
     }
     if on_stdout {
         // the export alone on stdout (no --out, so no summary.json either)
-        return Ok(report::Report { title: "mmae identify".into(), summary, rows, json: a.output.json, printed: true });
+        return Ok(report::Report::printed("mmae identify", summary, rows));
     }
     report::Report::written(out.as_ref(), "mmae identify", summary, rows, a.output.json)
 }
