@@ -142,10 +142,8 @@ pub fn gaps_accepted(t: &[f64]) -> Option<String> {
     if t.len() < 3 {
         return None;
     }
-    let mut d: Vec<f64> = t.windows(2).map(|w| w[1] - w[0]).collect();
-    let med = crate::stats::median(&mut d.clone());
+    let med = crate::stats::median(&mut t.windows(2).map(|w| w[1] - w[0]).collect::<Vec<_>>());
     let gaps: Vec<(f64, f64)> = t.windows(2).filter(|w| w[1] - w[0] > DEFAULT_GAP_FACTOR * med).map(|w| (w[0], w[1] - w[0])).collect();
-    d.clear();
     if gaps.is_empty() {
         return None;
     }
