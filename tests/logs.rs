@@ -24,6 +24,24 @@ fn convert(input: &Path, out: &Path, extra: &[&str]) -> (i32, String) {
     (code, err)
 }
 
+/// The peers' venv's Python (rosbags, pyulog, numpy), or `None` with `test`'s skip printed.
+fn venv_python(test: &str) -> Option<std::path::PathBuf> {
+    match support::peers_venv() {
+        Ok(v) => Some(mmae::pipeline::peers::venv_python(&v)),
+        Err(e) => {
+            support::skipped(test, &format!("no peers' venv: {e}"));
+            None
+        }
+    }
+}
+
+/// `script` run by `py` with `args`: its stdout; a script that fails fails the test (`what` names it).
+fn run_python(py: &Path, script: &str, args: &[&str], what: &str) -> String {
+    let o = std::process::Command::new(py).arg("-c").arg(script).args(args).output().unwrap();
+    assert!(o.status.success(), "{what}: {}", String::from_utf8_lossy(&o.stderr));
+    String::from_utf8_lossy(&o.stdout).into_owned()
+}
+
 /// The first 12,001 readings (120 s) of the shared ADIS16405 CSV, as the bags were made from them.
 fn adis_head() -> Option<Vec<[f64; 4]>> {
     use std::io::Read;
@@ -90,11 +108,7 @@ fn the_shared_ulog_gives_what_pyulog_reads() {
     assert_eq!(code, 0, "{err}");
     let got = rows(&std::fs::read_to_string(&out).unwrap());
     assert!(got.len() > 10_000, "{} readings", got.len());
-    let venv = match support::peers_venv() {
-        Ok(v) => v,
-        Err(e) => return support::skipped("the_shared_ulog_gives_what_pyulog_reads", &format!("no peers' venv: {e}")),
-    };
-    let py = mmae::pipeline::peers::venv_python(&venv);
+    let Some(py) = venv_python("the_shared_ulog_gives_what_pyulog_reads") else { return };
     let script = "import sys, pyulog\nu = pyulog.ULog(sys.argv[1], ['sensor_combined'])\nd = [x for x in u.data_list if x.name == 'sensor_combined' and x.multi_id == 0][0].data\nt = d['timestamp']\nfor k in range(len(t)):\n    print(f\"{(int(t[k]) - int(t[0])) * 1e-6!r},{float(d['gyro_rad[0]'][k])!r},{float(d['gyro_rad[1]'][k])!r},{float(d['gyro_rad[2]'][k])!r}\")\n";
     let o = std::process::Command::new(&py).args(["-c", script, ulg.to_str().unwrap()]).output().unwrap();
     if !o.status.success() {
@@ -214,17 +228,9 @@ for t, rs in readings.items():
 /// stamps, or with `--time-source receive` at the record times (0-2 ms after the stamps).
 #[test]
 fn compressed_bags_with_several_topics() {
-    let venv = match support::peers_venv() {
-        Ok(v) => v,
-        Err(e) => return support::skipped("compressed_bags_with_several_topics", &format!("no peers' venv: {e}")),
-    };
+    let Some(py) = venv_python("compressed_bags_with_several_topics") else { return };
     let d = support::tmpdir("logs-made");
-    let o = std::process::Command::new(mmae::pipeline::peers::venv_python(&venv))
-        .args(["-c", MAKE_BAGS, d.to_str().unwrap()])
-        .output()
-        .unwrap();
-    assert!(o.status.success(), "rosbags: {}", String::from_utf8_lossy(&o.stderr));
-    let written = String::from_utf8_lossy(&o.stdout).to_string();
+    let written = run_python(&py, MAKE_BAGS, &[d.to_str().unwrap()], "rosbags");
     for bag in ["two_bz2.bag", "two_lz4.bag", "two_mcap"] {
         let p = d.join(bag);
         let (code, err) = convert(&p, &d.join("x.csv"), &[]);
@@ -330,19 +336,12 @@ for name, plug in (("att_mcap", StoragePlugin.MCAP), ("att_sqlite3", StoragePlug
 /// the same printed table, digit for digit. A gyro topic, a CSV, or a ULog named there is refused.
 #[test]
 fn attitude_topics_are_the_measured_attitude() {
-    let venv = match support::peers_venv() {
-        Ok(v) => v,
-        Err(e) => return support::skipped("attitude_topics_are_the_measured_attitude", &format!("no peers' venv: {e}")),
-    };
+    let Some(py) = venv_python("attitude_topics_are_the_measured_attitude") else { return };
     let d = support::tmpdir("logs-attitude");
     let sim = d.join("sim.csv");
     let (code, err, _) = support::mmae_env(&["simulate", "--out", sim.to_str().unwrap(), "--duration", "60", "--seed", "4"], &[]);
     assert_eq!(code, 0, "{err}");
-    let o = std::process::Command::new(mmae::pipeline::peers::venv_python(&venv))
-        .args(["-c", MAKE_ATTITUDE_BAGS, sim.to_str().unwrap(), d.to_str().unwrap()])
-        .output()
-        .unwrap();
-    assert!(o.status.success(), "rosbags: {}", String::from_utf8_lossy(&o.stderr));
+    run_python(&py, MAKE_ATTITUDE_BAGS, &[sim.to_str().unwrap(), d.to_str().unwrap()], "rosbags");
     let table = |f: &Path, extra: &[&str]| {
         let mut args = vec!["attitude", f.to_str().unwrap(), "--backend", "cpu", "--quiet"];
         args.extend_from_slice(extra);
@@ -423,18 +422,10 @@ for d in u.data_list:
 /// `--instance` on a bag is refused.
 #[test]
 fn a_ulog_with_several_gyro_instances() {
-    let venv = match support::peers_venv() {
-        Ok(v) => v,
-        Err(e) => return support::skipped("a_ulog_with_several_gyro_instances", &format!("no peers' venv: {e}")),
-    };
+    let Some(py) = venv_python("a_ulog_with_several_gyro_instances") else { return };
     let d = support::tmpdir("logs-instances");
     let ulg = d.join("multi.ulg");
-    let o = std::process::Command::new(mmae::pipeline::peers::venv_python(&venv))
-        .args(["-c", MAKE_ULOG, ulg.to_str().unwrap()])
-        .output()
-        .unwrap();
-    assert!(o.status.success(), "ULog writer / pyulog: {}", String::from_utf8_lossy(&o.stderr));
-    let pyulog = String::from_utf8_lossy(&o.stdout).to_string();
+    let pyulog = run_python(&py, MAKE_ULOG, &[ulg.to_str().unwrap()], "ULog writer / pyulog");
     let want = |name: &str| -> Vec<[f64; 4]> {
         let v: Vec<Vec<f64>> = pyulog
             .lines()
