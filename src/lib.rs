@@ -19,6 +19,7 @@ pub mod io;
 pub mod model;
 pub mod pipeline;
 pub mod plot;
+pub mod progress;
 pub mod stats;
 pub mod stop;
 

@@ -16,9 +16,10 @@ fn main() -> ExitCode {
         Command::Attitude(a) => a.common.quiet,
         Command::Allan(a) => a.common.quiet,
         Command::Bench(a) => a.quiet,
-        Command::Simulate(_) | Command::Convert(_) => false,
+        Command::Convert(a) => a.quiet,
+        Command::Simulate(_) => false,
     };
-    mmae::pipeline::progress::set_quiet(quiet);
+    mmae::progress::set_quiet(quiet);
     let r = match cli.command {
         Command::Demo(a) => mmae::pipeline::commands::demo(a),
         Command::Simulate(a) => mmae::pipeline::commands::simulate(a),

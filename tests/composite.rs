@@ -270,7 +270,7 @@ fn monte_carlo() {
         let t0 = std::time::Instant::now();
         let z = simulate_axis(&truth, &MC_THETA, 0.01, n, seed, 0);
         let sel = {
-            let _scope = mmae::pipeline::progress::Scope::enter(&format!("seed {seed}"));
+            let _scope = mmae::progress::Scope::enter(&format!("seed {seed}"));
             select(&models, None, &z, 0.01, &opt).unwrap()
         };
         let f = sel.chosen();

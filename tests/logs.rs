@@ -462,3 +462,60 @@ fn a_ulog_with_several_gyro_instances() {
         assert!(err.contains("--instance") && err.contains("not a ULog"), "{err}");
     }
 }
+
+/// A ULog of `n` sensor_combined samples at 250 Hz (the layout of the shared PX4 log's topic; 45 bytes a
+/// message), its rates from a fixed-seed generator, written by the specification (docs.px4.io, "ULog File
+/// Format"): the header, a format definition, a subscription, then the data messages.
+fn write_ulog(path: &Path, n: usize) {
+    let mut out = b"ULog\x01\x12\x35\x01".to_vec();
+    out.extend(0u64.to_le_bytes());
+    let mut msg = |ty: u8, body: &[u8]| {
+        out.extend((body.len() as u16).to_le_bytes());
+        out.push(ty);
+        out.extend(body);
+    };
+    msg(b'F', b"sensor_combined:uint64_t timestamp;float[3] gyro_rad;uint32_t gyro_integral_dt;int32_t accelerometer_timestamp_relative;float[3] accelerometer_m_s2;");
+    msg(b'A', b"\x00\x00\x00sensor_combined");
+    let mut state = 0x2545_f491_4f6c_dd1du64;
+    for k in 0..n {
+        let mut body = vec![0u8, 0];
+        body.extend((1_000_000 + 4000 * k as u64).to_le_bytes());
+        for _ in 0..3 {
+            state = state.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+            body.extend((((state >> 40) as f32 / (1u64 << 24) as f32 - 0.5) * 0.02).to_le_bytes());
+        }
+        body.extend(4000u32.to_le_bytes());
+        body.extend([0u8; 16]);
+        msg(b'D', &body);
+    }
+    std::fs::write(path, out).unwrap();
+}
+
+/// A long read shows where it is: a 47 MB ULog of 1.05e6 readings (above the progress thresholds) prints
+/// the read, the checks and the write as plain lines (stderr is not a terminal here), each ending at its
+/// whole; `--quiet` prints none of them, and a small file none either.
+#[test]
+fn long_reads_show_progress() {
+    let d = support::tmpdir("logs-progress");
+    let (ulg, n) = (d.join("long.ulg"), 1_050_000);
+    write_ulog(&ulg, n);
+    let mb = std::fs::metadata(&ulg).unwrap().len() / 1_000_000;
+    assert!(mb as u128 * 1_000_000 >= mmae::progress::READ_PROGRESS_MIN_BYTES as u128, "{mb} MB");
+    let (code, err) = convert(&ulg, &d.join("long.csv"), &[]);
+    assert_eq!(code, 0, "{err}");
+    for line in [
+        format!("reading long.ulg: done, {mb} / {mb} MB (100 %) after "),
+        format!("checking {n} readings: done, {n} / {n} (100 %) after "),
+        format!("writing long.csv: done, {n} / {n} (100 %) after "),
+    ] {
+        assert!(err.lines().any(|l| l.starts_with(&line)), "no line '{line}...' in:\n{err}");
+    }
+    let (code, err) = convert(&ulg, &d.join("quiet.csv"), &["--quiet"]);
+    assert_eq!(code, 0, "{err}");
+    assert!(!err.contains("reading long.ulg") && !err.contains("checking") && !err.contains("writing"), "--quiet printed progress:\n{err}");
+    let small = d.join("small.ulg");
+    write_ulog(&small, 2000);
+    let (code, err) = convert(&small, &d.join("small.csv"), &[]);
+    assert_eq!(code, 0, "{err}");
+    assert!(!err.contains("reading small.ulg") && !err.contains("checking"), "a small file printed progress:\n{err}");
+}

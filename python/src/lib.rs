@@ -81,7 +81,7 @@ fn floats(bytes: &[u8], what: &str) -> PyResult<Vec<f64>> {
 fn read(py: Python<'_>, argv: Vec<String>) -> PyResult<(Vec<u8>, Vec<u8>, String)> {
     let Command::Identify(a) = parse(argv)? else { return Err(PyValueError::new_err("read takes identify's input options")) };
     let path = a.input.file.display().to_string();
-    let opt = read_options(&a.input).map_err(py_err)?;
+    let opt = read_options(&a.input, a.common.quiet).map_err(py_err)?;
     let rec = work(py, move || mmae::io::read_recording(&path, &opt).map_err(mmae::Error::from))?;
     let t: Vec<u8> = rec.t.iter().flat_map(|v| v.to_le_bytes()).collect();
     let g: Vec<u8> = rec.gyro.iter().flat_map(|g| g.iter().flat_map(|v| v.to_le_bytes())).collect();
@@ -107,7 +107,7 @@ fn run(py: Python<'_>, argv: Vec<String>, gyro: &[u8], t: Option<&[u8]>) -> PyRe
         _ => return Err(PyValueError::new_err("run takes identify or allan")),
     };
     let name = input.file.display().to_string();
-    let opt = read_options(input).map_err(py_err)?;
+    let opt = read_options(input, true).map_err(py_err)?;
     let report = work(py, move || -> mmae::Result<mmae::pipeline::report::Report> {
         let rec = mmae::io::csv_in::read_arrays(t.as_deref(), &gyro, &name, &opt)?;
         match command {

@@ -141,6 +141,9 @@ pub struct ConvertArgs {
     /// Overwrite an existing file.
     #[arg(long)]
     pub force: bool,
+    /// Hide the progress of a long read and write.
+    #[arg(long)]
+    pub quiet: bool,
 }
 
 #[derive(Args, Debug, Clone)]

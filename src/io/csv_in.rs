@@ -102,6 +102,9 @@ pub struct ReadOptions {
     /// The names of the time and x, y, z gyro columns (`--columns`), for a header the reader does not know;
     /// `None` for the time: no time column (then [`ReadOptions::dt`]). Units: `units` and `time_unit`.
     pub columns: Option<(Option<String>, [String; 3])>,
+    /// Progress while a large file is read (a bar on a terminal, plain lines otherwise;
+    /// [`crate::progress::Counted`]); off by default, on in the commands unless `--quiet`.
+    pub progress: bool,
 }
 
 impl ReadOptions {
@@ -137,12 +140,14 @@ impl Default for ReadOptions {
             ulog_only: None,
             attitude_topic: None,
             columns: None,
+            progress: false,
         }
     }
 }
 
-fn open(path: &str) -> Result<Box<dyn BufRead>, InputError> {
-    let f = std::fs::File::open(path).map_err(|e| InputError::new(path, 0, None, format!("cannot open: {e}")))?;
+fn open(path: &str, progress: bool) -> Result<Box<dyn BufRead>, InputError> {
+    let f = crate::progress::Counted::file(std::path::Path::new(path), progress)
+        .map_err(|e| InputError::new(path, 0, None, format!("cannot open: {e}")))?;
     let r: Box<dyn Read> = if path.ends_with(".gz") { Box::new(flate2::read::MultiGzDecoder::new(f)) } else { Box::new(f) };
     Ok(Box::new(BufReader::with_capacity(1 << 20, r)))
 }
@@ -152,7 +157,7 @@ fn open(path: &str) -> Result<Box<dyn BufRead>, InputError> {
 pub fn read_recording(path: &str, opt: &ReadOptions) -> Result<Recording, InputError> {
     match log_format(path, opt)? {
         Some((format, file)) => read_log(format, &file, path, opt),
-        None => read_from(open(path)?, path, opt),
+        None => read_from(open(path, opt.progress)?, path, opt),
     }
 }
 
@@ -270,9 +275,16 @@ fn read_log(format: crate::io::logs::Format, file: &std::path::Path, path: &str,
         // refused before the gyro is read
         return Err(named(None, crate::io::logs::ULOG_HAS_NO_ATTITUDE.to_string()));
     }
-    let mut r = crate::io::logs::read(format, file, opt.topic.as_deref(), opt.time_source).map_err(|e| named(e.record, e.message))?;
+    let mut r =
+        crate::io::logs::read(format, file, opt.topic.as_deref(), opt.time_source, opt.progress).map_err(|e| named(e.record, e.message))?;
     let t0 = r.readings.first().map_or(0, |x| x.t_ns);
-    let text = crate::io::logs::csv_rows(std::mem::take(&mut r.readings));
+    let n = r.readings.len();
+    let checking = crate::progress::Progress::new(
+        n as u64,
+        &format!("checking {n} readings"),
+        opt.progress && n >= crate::progress::ROWS_PROGRESS_MIN,
+    );
+    let text = crate::io::logs::csv_rows(std::mem::take(&mut r.readings), &checking);
     let mut rec = read_from(Box::new(BufReader::with_capacity(1 << 16, text)), &r.source, &opt.for_rows_text()).map_err(|e| {
         // the text's line L is the topic's message L - 1; its columns are the message's fields
         let field = e.field.as_deref().map(|f| match f {
@@ -285,9 +297,12 @@ fn read_log(format: crate::io::logs::Format, file: &std::path::Path, path: &str,
         let at = if e.line >= 2 { format!("message {} of the topic", e.line - 1) } else { "the topic".to_string() };
         InputError::new(&r.source, 0, field.filter(|f| !f.is_empty()), format!("{at}: {}", e.message))
     })?;
+    checking.set(n as u64);
+    checking.finish();
     rec.source = r.source;
     if let Some(topic) = &opt.attitude_topic {
-        let a = crate::io::logs::read_attitude(format, file, topic, opt.time_source).map_err(|e| named(e.record, e.message))?;
+        let a =
+            crate::io::logs::read_attitude(format, file, topic, opt.time_source, opt.progress).map_err(|e| named(e.record, e.message))?;
         let (meas, outside) = place_attitude(&rec.t, t0, &a)
             .map_err(|(k, m)| InputError::new(&rec.source, 0, Some("orientation"), format!("{}, message {k}: {m}", a.source)))?;
         rec.source = format!("{}; attitude from {}, {} readings", rec.source, a.source, meas.len());
@@ -310,7 +325,7 @@ pub fn read_recording_streamed(path: &str, opt: &ReadOptions, gyro: &mut dyn FnM
             rec.gyro.drain(..).for_each(gyro);
             Ok(rec)
         }
-        None => read_from_into(open(path)?, path, opt, Some(gyro)),
+        None => read_from_into(open(path, opt.progress)?, path, opt, Some(gyro)),
     }
 }
 

@@ -261,8 +261,15 @@ pub fn write_text_csv(path: &Path, header: &[&str], rows: impl IntoIterator<Item
 }
 
 /// Writes a record in the format [`crate::io::read_recording`] reads, with the simulator's truth columns
-/// (`wx_rad_s..` true rate, `bx_rad_s..` true bias) where known, atomically.
-pub fn write_recording(path: &Path, rec: &Recording) -> Result<(), OutputError> {
+/// (`wx_rad_s..` true rate, `bx_rad_s..` true bias) where known, atomically; `progress`: a bar (or plain
+/// lines) while a long record is written ([`crate::progress::ROWS_PROGRESS_MIN`]).
+pub fn write_recording(path: &Path, rec: &Recording, progress: bool) -> Result<(), OutputError> {
+    let name = path.file_name().map_or_else(|| path.display().to_string(), |n| n.to_string_lossy().into_owned());
+    let bar = crate::progress::Progress::new(
+        rec.len() as u64,
+        &format!("writing {name}"),
+        progress && rec.len() >= crate::progress::ROWS_PROGRESS_MIN,
+    );
     // every number in the shortest form that reads back to the same f64: the file is the record exactly
     write_stream(path, |w| {
         let mut header = vec!["t_s", "gx_rad_s", "gy_rad_s", "gz_rad_s"];
@@ -296,6 +303,9 @@ pub fn write_recording(path: &Path, rec: &Recording) -> Result<(), OutputError> 
         }
         writeln!(w, "{}", header.join(","))?;
         for k in 0..rec.len() {
+            if k % crate::progress::ROWS_PROGRESS_EVERY == 0 {
+                bar.set(k as u64);
+            }
             let g = rec.gyro[k];
             write!(w, "{:e},{:e},{:e},{:e}", rec.t[k], g[0], g[1], g[2])?;
             if let Some(tq) = &rec.truth_q {
@@ -318,6 +328,8 @@ pub fn write_recording(path: &Path, rec: &Recording) -> Result<(), OutputError> 
             }
             writeln!(w)?;
         }
+        bar.set(rec.len() as u64);
+        bar.finish();
         Ok(())
     })
 }

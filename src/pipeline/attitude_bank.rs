@@ -71,7 +71,7 @@ pub fn identify(
     let cfg = BankConfig { p0: run.sigma_b0 * run.sigma_b0, floor: run.floor, block_len: run.block_len, ..Default::default() };
     let (engine, note) = run.backend.attitude_engine(&grid, &cfg, &start)?;
     if let Some(n) = note {
-        super::progress::note_once(&n);
+        crate::progress::note_once(&n);
     }
     let bank = Bank::with_engine(grid, cfg, engine)?;
     let opt = RunOptions { cfg, backend: run.backend, record_hypotheses: false, max_points: 2000, progress: run.progress };

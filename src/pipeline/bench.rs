@@ -7,7 +7,6 @@
 //! spanning +-1.5 decades around the truth, seeded data repeated cyclically. Each measurement first runs
 //! [`WARMUP`] samples in blocks of 1000 through the covariance transient (timed and reported as the
 //! cold-start throughput), then runs for the time budget.
-use super::progress::Progress;
 use crate::bank::bias::fast;
 use crate::bank::gpu;
 use crate::bank::{Backend, BankConfig, Engine, Grid, Sample};
@@ -15,6 +14,7 @@ use crate::io::out::{write_text_csv, OutDir};
 use crate::pipeline::error::usage;
 use crate::pipeline::report::figure;
 use crate::plot::{self, XySeries};
+use crate::progress::Progress;
 use crate::Result;
 use plotters::style::RGBColor;
 use serde_json::json;
@@ -451,7 +451,7 @@ pub fn composite(a: &crate::cli::BenchArgs) -> crate::Result<()> {
                 b.name(),
                 0,
             )?;
-            let pb = super::progress::Progress::new(g.len() as u64, &format!("composite {} N = {}", b.name(), g.len()), !a.quiet);
+            let pb = crate::progress::Progress::new(g.len() as u64, &format!("composite {} N = {}", b.name(), g.len()), !a.quiet);
             let r = match run(b, &m, &g, &z, 0.01, 1e-2, &|d| pb.set(d as u64)) {
                 Ok(r) => r,
                 Err(crate::bank::BankError::Gpu(e)) => {

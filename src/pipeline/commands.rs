@@ -41,7 +41,7 @@ pub enum Input {
 /// The fewest usable samples an identification runs on.
 pub const MIN_SAMPLES: usize = 10;
 
-/// Progress unless --quiet: a bar on a terminal, plain lines otherwise ([`super::progress`]).
+/// Progress unless --quiet: a bar on a terminal, plain lines otherwise ([`crate::progress`]).
 pub(super) fn progress(c: &Common) -> bool {
     !c.quiet
 }
@@ -65,7 +65,7 @@ pub(super) fn check_input_args(i: &InputArgs) -> Result<()> {
             return Err(usage("--rate-hz", "gives the sample interval as --dt does: give one of them").into());
         }
     }
-    read_options(i)?;
+    read_options(i, true)?;
     positive("--full-scale", i.full_scale)?;
     if !(i.max_gap >= 1.5) {
         return Err(usage("--max-gap", format!("{} must be at least 1.5 median intervals", i.max_gap)).into());
@@ -152,9 +152,9 @@ fn columns(i: &InputArgs) -> Result<Option<(Option<String>, [String; 3])>> {
     Ok(Some((t, g)))
 }
 
-/// The reader's options from the input arguments (the given gyro offset; `auto` reads with 0); `--columns`
-/// refused here when malformed.
-pub fn read_options(i: &InputArgs) -> Result<ReadOptions> {
+/// The reader's options from the input arguments (the given gyro offset; `auto` reads with 0), with progress
+/// on a large file's read unless `quiet`; `--columns` refused here when malformed.
+pub fn read_options(i: &InputArgs, quiet: bool) -> Result<ReadOptions> {
     let given = match i.gyro_offset {
         GyroOffset::Seconds(s) => s,
         GyroOffset::Auto => 0.0,
@@ -190,14 +190,15 @@ pub fn read_options(i: &InputArgs) -> Result<ReadOptions> {
         attitude_topic: None,
         max_gap_factor: i.max_gap,
         columns: columns(i)?,
+        progress: !quiet,
     })
 }
 
 /// Reads the input, places the truth on the gyro's clock (`--gyro-offset`), and builds the bias channel: the
 /// reference `--w-ref`, else the record's default; a record with neither truth nor a `moving` column whose
-/// readings show motion gets its rest phases found from the readings ([`super::rest`]), returned beside it.
-fn load(i: &InputArgs, input: Input) -> Result<(Recording, WRef, Vec<Sample>, Option<super::rest::RestPhases>)> {
-    let opt = read_options(i)?;
+/// readings show motion gets its rest phases found from the readings ([`super::rest`]), returned beside it. `quiet`: no progress on the read.
+fn load(i: &InputArgs, input: Input, quiet: bool) -> Result<(Recording, WRef, Vec<Sample>, Option<super::rest::RestPhases>)> {
+    let opt = read_options(i, quiet)?;
     let path = i.file.display().to_string();
     let mut rec = match input {
         Input::File => read_recording(&path, &opt)?,
@@ -343,7 +344,7 @@ pub(super) fn write_exports(
 fn per_axis_ids(rec: &Recording, samples: &[Sample], spec: &GridSpec, b: &BankArgs, c: &Common) -> Result<Vec<Identification>> {
     (0..3)
         .map(|ax| {
-            let _scope = super::progress::Scope::enter(&format!("axis {}", AXIS_NAMES[ax]));
+            let _scope = crate::progress::Scope::enter(&format!("axis {}", AXIS_NAMES[ax]));
             identify_samples(rec, &super::identify::axis_samples(samples, ax), spec, b, c, 1)
         })
         .collect()

@@ -4,7 +4,7 @@ use crate::attitude::GyroNoise;
 use crate::bank::likelihood::{axes_of, ml_fit_axes, MlFit};
 use crate::bank::{Backend, Bank, BankConfig, BankSample, Grid, Moments, Sample};
 use crate::pipeline::error::PipelineError;
-use crate::pipeline::progress::Progress;
+use crate::progress::Progress;
 use crate::Result;
 
 /// The grid the user asked for; `None` fields are chosen from the data (see [`auto_grid`]).
@@ -149,7 +149,7 @@ pub fn run_bank(
 ) -> Result<Identification> {
     let bank = Bank::new(grid, opt.cfg, opt.backend)?;
     if let Some(note) = bank.note() {
-        super::progress::note_once(note);
+        crate::progress::note_once(note);
     }
     run_bank_on(bank, samples, t, grid_how, ml, opt)
 }

@@ -14,7 +14,6 @@ pub mod identify;
 pub mod noise_report;
 pub mod offset;
 pub mod peers;
-pub mod progress;
 pub mod report;
 pub mod rest;
 pub mod warnings;

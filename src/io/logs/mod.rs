@@ -119,16 +119,17 @@ impl LogError {
 pub use ros::TimeSource;
 
 /// Reads the gyro topic `topic` (or the only gyro topic) of the log `path` of format `format`, each
-/// message at the time `time` picks (a bag's; a ULog sample has its one `timestamp`).
-pub fn read(format: Format, path: &Path, topic: Option<&str>, time: TimeSource) -> Result<Readings, LogError> {
+/// message at the time `time` picks (a bag's; a ULog sample has its one `timestamp`); `progress`: a bar
+/// (or plain lines) while a large file is read ([`crate::progress::Counted`]).
+pub fn read(format: Format, path: &Path, topic: Option<&str>, time: TimeSource, progress: bool) -> Result<Readings, LogError> {
     match format {
-        Format::Ros1 => ros::read_ros1(path, topic, time),
-        Format::Mcap => ros::read_mcap(path, topic, time),
-        Format::Sqlite => ros::read_sqlite(path, topic, time),
+        Format::Ros1 => ros::read_ros1(path, topic, time, progress),
+        Format::Mcap => ros::read_mcap(path, topic, time, progress),
+        Format::Sqlite => ros::read_sqlite(path, topic, time, progress),
         Format::Ulog if time == TimeSource::Receive => {
             Err(LogError::new("--time-source receive applies to bags (a ULog sample has one time, its timestamp)"))
         }
-        Format::Ulog => ulog::read(path, topic),
+        Format::Ulog => ulog::read(path, topic, progress),
     }
 }
 
@@ -149,21 +150,30 @@ pub const ULOG_HAS_NO_ATTITUDE: &str = "--attitude-topic reads a ROS bag's pose 
 
 /// Reads the attitude topic `topic` of the log `path` ([`ros::ATTITUDE_TYPES`]). A PX4 ULog has none to
 /// offer: its `vehicle_attitude` is the autopilot's own estimate from this gyro, not a measurement.
-pub fn read_attitude(format: Format, path: &Path, topic: &str, time: TimeSource) -> Result<AttitudeReadings, LogError> {
+pub fn read_attitude(format: Format, path: &Path, topic: &str, time: TimeSource, progress: bool) -> Result<AttitudeReadings, LogError> {
     let t = match format {
-        Format::Ros1 => ros::topic_ros1(path, Some(topic), &ros::ATTITUDE, time)?,
-        Format::Mcap => ros::topic_mcap(path, Some(topic), &ros::ATTITUDE, time)?,
-        Format::Sqlite => ros::topic_sqlite(path, Some(topic), &ros::ATTITUDE, time)?,
+        Format::Ros1 => ros::topic_ros1(path, Some(topic), &ros::ATTITUDE, time, progress)?,
+        Format::Mcap => ros::topic_mcap(path, Some(topic), &ros::ATTITUDE, time, progress)?,
+        Format::Sqlite => ros::topic_sqlite(path, Some(topic), &ros::ATTITUDE, time, progress)?,
         Format::Ulog => return Err(LogError::new(ULOG_HAS_NO_ATTITUDE)),
     };
     Ok(AttitudeReadings { source: format!("topic {}, {}", t.name, t.ty), stamp: time.field(), readings: t.messages })
 }
 
 /// The readings as the tool's CSV, made line by line as it is read ([`crate::io::csv_in::RowsText`]): `t_s`
-/// from the first reading (exact integer nanoseconds, then seconds), the rates in rad/s.
-pub fn csv_rows(readings: Vec<Reading>) -> crate::io::csv_in::RowsText<impl Iterator<Item = (f64, [f64; 3])>> {
+/// from the first reading (exact integer nanoseconds, then seconds), the rates in rad/s; `progress` advanced
+/// by the rows made.
+pub fn csv_rows(
+    readings: Vec<Reading>,
+    progress: &crate::progress::Progress,
+) -> crate::io::csv_in::RowsText<impl Iterator<Item = (f64, [f64; 3])> + '_> {
     let t0 = readings.first().map_or(0, |x| x.t_ns);
-    crate::io::csv_in::RowsText::new(readings.into_iter().map(move |x| ((x.t_ns - t0) as f64 / 1e9, x.gyro)))
+    crate::io::csv_in::RowsText::new(readings.into_iter().enumerate().map(move |(k, x)| {
+        if k % crate::progress::ROWS_PROGRESS_EVERY == 0 {
+            progress.set(k as u64);
+        }
+        ((x.t_ns - t0) as f64 / 1e9, x.gyro)
+    }))
 }
 
 /// The topics a file offers, for a message that asks the user to choose one.
@@ -216,7 +226,8 @@ mod tests {
         let g = [1.0 / 3.0, -2.5e-7, std::f64::consts::PI];
         let readings = vec![Reading { t_ns: base, gyro: g }, Reading { t_ns: base + 10_000_001, gyro: g }];
         let mut text = String::new();
-        std::io::Read::read_to_string(&mut csv_rows(readings), &mut text).unwrap();
+        let off = crate::progress::Progress::new(0, "", false);
+        std::io::Read::read_to_string(&mut csv_rows(readings, &off), &mut text).unwrap();
         let row: Vec<f64> = text.lines().nth(2).unwrap().split(',').map(|v| v.parse().unwrap()).collect();
         assert_eq!(row, vec![0.010000001, g[0], g[1], g[2]]);
     }

@@ -207,8 +207,8 @@ fn at_time<V>(decoded: (i128, V), received: i128, source: TimeSource) -> (i128, 
 
 /// A ROS 1 bag's topic of `kind`: `topic`, or the bag's only one of that kind ([`super::ros1`]: one chunk in
 /// memory at a time).
-pub fn topic_ros1<V>(path: &Path, topic: Option<&str>, kind: &Kind<V>, time: TimeSource) -> Result<Topic<V>, LogError> {
-    let mut bag = super::ros1::Bag::open(path)?;
+pub fn topic_ros1<V>(path: &Path, topic: Option<&str>, kind: &Kind<V>, time: TimeSource, progress: bool) -> Result<Topic<V>, LogError> {
+    let bag = super::ros1::Bag::open(path, progress)?;
     let all = bag.topics();
     let of_kind: Vec<(String, String)> = all.iter().filter(|(_, ty)| (kind.accepts)(ty)).cloned().collect();
     let chosen = choose_topic(topic, &of_kind, &all, kind.what, kind.option)?;
@@ -228,13 +228,14 @@ pub fn topic_ros1<V>(path: &Path, topic: Option<&str>, kind: &Kind<V>, time: Tim
 /// A ROS 2 MCAP file's topic of `kind` (CDR), streamed from the file. One pass over the messages (MCAP's summary, which would list
 /// the channels first, is optional): every topic of the kind is decoded as it comes, and the topic is
 /// chosen once all are known.
-pub fn topic_mcap<V>(path: &Path, topic: Option<&str>, kind: &Kind<V>, time: TimeSource) -> Result<Topic<V>, LogError> {
-    let file = std::fs::File::open(path).map_err(|e| LogError::new(format!("cannot read: {e}")))?;
+pub fn topic_mcap<V>(path: &Path, topic: Option<&str>, kind: &Kind<V>, time: TimeSource, progress: bool) -> Result<Topic<V>, LogError> {
+    let file = crate::progress::Counted::file(path, progress).map_err(|e| LogError::new(format!("cannot read: {e}")))?;
     let mut all: Vec<(String, String)> = Vec::new();
     // per topic of the kind its messages, or the first one it could not decode
     let mut decoded: Vec<Result<Vec<(i128, V)>, LogError>> = Vec::new();
     // streamed: memory of the largest chunk, not of the file
-    for m in mcap::io::MessageReader::new(std::io::BufReader::with_capacity(1 << 20, file)) {
+    let mut reader = mcap::io::MessageReader::new(std::io::BufReader::with_capacity(1 << 20, file));
+    for m in &mut reader {
         let m = m.map_err(|e| LogError::new(format!("{e} (a truncated or corrupted MCAP file?)")))?;
         let k = match all.iter().position(|(t, _)| *t == m.channel.topic) {
             Some(k) => k,
@@ -262,6 +263,7 @@ pub fn topic_mcap<V>(path: &Path, topic: Option<&str>, kind: &Kind<V>, time: Tim
             }
         }
     }
+    reader.into_inner().get_ref().finish();
     let of_kind: Vec<(String, String)> = all.iter().filter(|(_, ty)| (kind.accepts)(ty)).cloned().collect();
     let name = choose_topic(topic, &of_kind, &all, kind.what, kind.option)?;
     let k = all.iter().position(|(t, _)| *t == name).expect("chosen from the list");
@@ -270,7 +272,7 @@ pub fn topic_mcap<V>(path: &Path, topic: Option<&str>, kind: &Kind<V>, time: Tim
 }
 
 /// A ROS 2 sqlite3 bag's topic of `kind` (tables `topics` and `messages`, rosbag2's schema).
-pub fn topic_sqlite<V>(path: &Path, topic: Option<&str>, kind: &Kind<V>, time: TimeSource) -> Result<Topic<V>, LogError> {
+pub fn topic_sqlite<V>(path: &Path, topic: Option<&str>, kind: &Kind<V>, time: TimeSource, progress: bool) -> Result<Topic<V>, LogError> {
     use rusqlite::{Connection, OpenFlags};
     let sql = |e: rusqlite::Error| LogError::new(format!("not a readable ROS 2 sqlite3 bag: {e}"));
     let db = Connection::open_with_flags(path, OpenFlags::SQLITE_OPEN_READ_ONLY).map_err(sql)?;
@@ -281,6 +283,16 @@ pub fn topic_sqlite<V>(path: &Path, topic: Option<&str>, kind: &Kind<V>, time: T
     let of_kind: Vec<(String, String)> = all.iter().filter(|(_, ty)| (kind.accepts)(ty)).cloned().collect();
     let name = choose_topic(topic, &of_kind, &all, kind.what, kind.option)?;
     let (id, ty) = topics.iter().find(|(_, t, _)| *t == name).map(|t| (t.0, t.2.clone())).expect("chosen from the list");
+    // progress by the topic's messages (SQLite reads its pages in the order it chooses, not the file's)
+    let len = std::fs::metadata(path).map_or(0, |m| m.len());
+    let bar = match progress && len >= crate::progress::READ_PROGRESS_MIN_BYTES {
+        true => {
+            let n: u64 = db.query_row("SELECT COUNT(*) FROM messages WHERE topic_id = ?1", [id], |r| r.get(0)).map_err(sql)?;
+            let file = path.file_name().map_or_else(|| path.display().to_string(), |f| f.to_string_lossy().into_owned());
+            crate::progress::Progress::new(n, &format!("reading {file}, messages"), true)
+        }
+        false => crate::progress::Progress::new(0, "", false),
+    };
     let mut st = db.prepare("SELECT data, timestamp FROM messages WHERE topic_id = ?1 ORDER BY timestamp, id").map_err(sql)?;
     let mut rows = st.query([id]).map_err(sql)?;
     let mut out = Vec::new();
@@ -288,7 +300,12 @@ pub fn topic_sqlite<V>(path: &Path, topic: Option<&str>, kind: &Kind<V>, time: T
         let (data, received): (Vec<u8>, i64) = (r.get(0).map_err(sql)?, r.get(1).map_err(sql)?);
         let m = (kind.decode)(&data, &ty, true).map_err(|e| LogError::at(out.len() + 1, e))?;
         out.push(at_time(m, received as i128, time));
+        if out.len() % 4096 == 0 {
+            bar.set(out.len() as u64);
+        }
     }
+    bar.set(out.len() as u64);
+    bar.finish();
     Ok(Topic { name, ty, messages: out })
 }
 
@@ -303,18 +320,18 @@ fn gyro_readings(path: &Path, storage: &str, t: Topic<[f64; 3]>, time: TimeSourc
 }
 
 /// A ROS 1 bag's sensor_msgs/Imu topic.
-pub fn read_ros1(path: &Path, topic: Option<&str>, time: TimeSource) -> Result<Readings, LogError> {
-    Ok(gyro_readings(path, "ROS 1 bag", topic_ros1(path, topic, &IMU, time)?, time))
+pub fn read_ros1(path: &Path, topic: Option<&str>, time: TimeSource, progress: bool) -> Result<Readings, LogError> {
+    Ok(gyro_readings(path, "ROS 1 bag", topic_ros1(path, topic, &IMU, time, progress)?, time))
 }
 
 /// A ROS 2 MCAP file's sensor_msgs/msg/Imu topic.
-pub fn read_mcap(path: &Path, topic: Option<&str>, time: TimeSource) -> Result<Readings, LogError> {
-    Ok(gyro_readings(path, "ROS 2 bag, MCAP", topic_mcap(path, topic, &IMU, time)?, time))
+pub fn read_mcap(path: &Path, topic: Option<&str>, time: TimeSource, progress: bool) -> Result<Readings, LogError> {
+    Ok(gyro_readings(path, "ROS 2 bag, MCAP", topic_mcap(path, topic, &IMU, time, progress)?, time))
 }
 
 /// A ROS 2 sqlite3 bag's sensor_msgs/msg/Imu topic.
-pub fn read_sqlite(path: &Path, topic: Option<&str>, time: TimeSource) -> Result<Readings, LogError> {
-    Ok(gyro_readings(path, "ROS 2 bag, sqlite3", topic_sqlite(path, topic, &IMU, time)?, time))
+pub fn read_sqlite(path: &Path, topic: Option<&str>, time: TimeSource, progress: bool) -> Result<Readings, LogError> {
+    Ok(gyro_readings(path, "ROS 2 bag, sqlite3", topic_sqlite(path, topic, &IMU, time, progress)?, time))
 }
 
 #[cfg(test)]

@@ -13,6 +13,7 @@
 //! while it was read (BENCHMARKS.md, "Reading bags and flight logs"); the format is short and fully
 //! specified. Decompression: the `bzip2` and `lz4` crates (lz4 frames, as ROS writes them).
 use super::LogError;
+use crate::progress::Counted;
 use std::io::{BufReader, Read, Seek, SeekFrom};
 use std::path::Path;
 
@@ -111,14 +112,17 @@ fn next_in<'a>(buf: &mut &'a [u8]) -> Result<Option<(&'a [u8], &'a [u8])>, Strin
 
 /// An open bag: its connections (id, topic, type) from the index, and where its chunks start and end.
 pub struct Bag {
-    file: BufReader<std::fs::File>,
+    path: std::path::PathBuf,
+    progress: bool,
     connections: Vec<(u32, String, String)>,
     data_start: u64,
     index_pos: u64,
 }
 
 impl Bag {
-    pub fn open(path: &Path) -> Result<Bag, LogError> {
+    /// The bag's header and index; `progress`: a bar (or plain lines) over the file's bytes while a large
+    /// bag's messages are read ([`Bag::messages`]).
+    pub fn open(path: &Path, progress: bool) -> Result<Bag, LogError> {
         let err = |m: String| LogError::new(m);
         let f = std::fs::File::open(path).map_err(|e| err(format!("cannot read: {e}")))?;
         let len = f.metadata().map_err(|e| err(format!("cannot read: {e}")))?.len();
@@ -151,7 +155,7 @@ impl Bag {
                 connections.push((int(&f, "conn", 4).map_err(err)? as u32, text(&f, "topic").map_err(err)?, ty));
             }
         }
-        Ok(Bag { file, connections, data_start, index_pos })
+        Ok(Bag { path: path.to_path_buf(), progress, connections, data_start, index_pos })
     }
 
     /// Each (topic, type) once, in the order first seen (a topic may have several connections).
@@ -171,10 +175,12 @@ impl Bag {
     }
 
     /// Every message in file order: `f(connection, record time [ns], data)`, one chunk decompressed at a time.
-    pub fn messages(&mut self, mut f: impl FnMut(u32, i128, &[u8]) -> Result<(), LogError>) -> Result<(), LogError> {
+    pub fn messages(&self, mut f: impl FnMut(u32, i128, &[u8]) -> Result<(), LogError>) -> Result<(), LogError> {
         let err = |m: String| LogError::new(m);
-        self.file.seek(SeekFrom::Start(self.data_start)).map_err(|e| err(format!("cannot read: {e}")))?;
-        let mut reader = (&mut self.file).take(self.index_pos - self.data_start);
+        let mut file = Counted::file(&self.path, self.progress).map_err(|e| err(format!("cannot read: {e}")))?;
+        file.seek(SeekFrom::Start(self.data_start)).map_err(|e| err(format!("cannot read: {e}")))?;
+        let mut file = BufReader::with_capacity(1 << 20, file);
+        let mut reader = (&mut file).take(self.index_pos - self.data_start);
         let mut chunk = 0usize;
         let mut records = Vec::new();
         while let Some(r) = next_record(&mut reader).map_err(err)? {
@@ -215,6 +221,7 @@ impl Bag {
                 }
             }
         }
+        file.get_ref().finish();
         Ok(())
     }
 }

@@ -150,8 +150,8 @@ fn decode(m: &[u8], layout: &GyroLayout, need: usize, fmt: &str, k: usize) -> Re
 /// instance 1), by default `sensor_combined`, else the only gyro topic. Streamed: one pass over the file,
 /// holding one message at a time and the readings of the gyro topics that can be chosen (the named one,
 /// or every gyro topic when none is named).
-pub fn read(path: &Path, topic: Option<&str>) -> Result<Readings, LogError> {
-    let file = std::fs::File::open(path).map_err(|e| LogError::new(format!("cannot read: {e}")))?;
+pub fn read(path: &Path, topic: Option<&str>, progress: bool) -> Result<Readings, LogError> {
+    let file = crate::progress::Counted::file(path, progress).map_err(|e| LogError::new(format!("cannot read: {e}")))?;
     let mut r = std::io::BufReader::with_capacity(1 << 20, file);
     let mut head = [0u8; 16];
     if read_full(&mut r, &mut head)? < 16 || &head[..7] != MAGIC {
@@ -211,6 +211,7 @@ pub fn read(path: &Path, topic: Option<&str>) -> Result<Readings, LogError> {
             _ => {}
         }
     }
+    r.get_ref().finish();
     let mut all: Vec<(String, String)> = subs.values().map(|s| (s.shown.clone(), s.format.clone())).collect();
     all.sort();
     let gyro: Vec<(String, String)> = all.iter().filter(|(_, f)| gyro_layout(&formats, f).is_some()).cloned().collect();

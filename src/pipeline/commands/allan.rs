@@ -28,7 +28,7 @@ pub fn allan_report(a: AllanArgs, input: Input) -> Result<report::Report> {
             return Ok(done);
         }
     }
-    let (rec, w, samples, rest) = load(&a.input, input)?;
+    let (rec, w, samples, rest) = load(&a.input, input, a.common.quiet)?;
     if let Some(r) = &rest {
         eprintln!("allan: the Allan deviation is of the longest rest phase ({:.1} s of rest in all)", r.rest_s);
     }
@@ -51,7 +51,7 @@ fn allan_streamed(a: &AllanArgs, out: Option<&OutDir>, ropt: &nr::ReportOptions,
     let mut sums: [crate::stats::allan::CumSum; 3] = Default::default();
     let mut range = [(f64::INFINITY, f64::NEG_INFINITY); 3];
     let path = a.input.file.display().to_string();
-    let rec = crate::io::csv_in::read_recording_streamed(&path, &read_options(&a.input)?, &mut |g| {
+    let rec = crate::io::csv_in::read_recording_streamed(&path, &read_options(&a.input, a.common.quiet)?, &mut |g| {
         for k in 0..3 {
             sums[k].push(g[k]);
             range[k] = (range[k].0.min(g[k]), range[k].1.max(g[k]));

@@ -245,8 +245,10 @@ fn check_args(a: &AttitudeArgs) -> Result<(Option<GyroNoise>, GridSpec, BankOpti
 /// readings, measured or simulated, with where they came from.
 fn load(a: &AttitudeArgs) -> Result<(Recording, Vec<StarReading>, &'static str)> {
     let path = a.input.file.display().to_string();
-    let rec =
-        read_recording(&path, &ReadOptions { gyro_offset_s: 0.0, attitude_topic: a.attitude_topic.clone(), ..read_options(&a.input)? })?;
+    let rec = read_recording(
+        &path,
+        &ReadOptions { gyro_offset_s: 0.0, attitude_topic: a.attitude_topic.clone(), ..read_options(&a.input, a.common.quiet)? },
+    )?;
     if rec.meas.is_none() && a.star_rate * rec.dt() > 1.0 + 1e-9 {
         return Err(usage(
             "--star-rate",
@@ -288,7 +290,7 @@ fn run_bank(a: &AttitudeArgs, rec: &Recording, stars: &[StarReading], bo: &BankO
     };
     let (backend, note) = bo.run.backend.resolved();
     if let Some(n) = note {
-        crate::pipeline::progress::note_once(&n);
+        crate::progress::note_once(&n);
     }
     let s = search::search(rec, stars, start, &ab::BankRun { backend, ..bo.run }, progress(&a.common))?;
     report::check_identification(&s.id, rec.dt())?;

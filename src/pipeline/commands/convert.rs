@@ -8,8 +8,8 @@ pub fn convert(a: ConvertArgs) -> Result<()> {
     }
     check_new_file(&a.out, a.force)?;
     let path = a.input.file.display().to_string();
-    let rec = read_recording(&path, &read_options(&a.input)?)?;
-    write_recording(&a.out, &rec)?;
+    let rec = read_recording(&path, &read_options(&a.input, a.quiet)?)?;
+    write_recording(&a.out, &rec, !a.quiet)?;
     let span = rec.t[rec.len() - 1] - rec.t[0];
     report::print_table(
         "mmae convert",

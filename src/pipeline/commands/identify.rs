@@ -39,7 +39,7 @@ pub fn identify_report(a: IdentifyArgs, input: Input) -> Result<report::Report> 
     let model_files = if choice.is_some() { crate::pipeline::composite::figure_files() } else { Vec::new() };
     files_planned.extend(model_files.iter().map(|s| s.as_str()));
     let out = plan_out(&a.output, a.common.force, &files_planned)?;
-    let (rec, w, samples, rest) = load(&a.input, input)?;
+    let (rec, w, samples, rest) = load(&a.input, input, a.common.quiet)?;
     // the part the models are fitted on (all of it, or the first FRACTION with --validate)
     let fit_part = validation_cut(&samples, a.validate)?;
     let mut segments_note = None;
@@ -53,7 +53,7 @@ pub fn identify_report(a: IdentifyArgs, input: Input) -> Result<report::Report> 
     }
     let t_load = t0.elapsed().as_secs_f64();
     let id = {
-        let _scope = crate::pipeline::progress::Scope::enter("pooled");
+        let _scope = crate::progress::Scope::enter("pooled");
         identify_samples(&rec, &samples, &spec, &a.bank, &a.common, 3)?
     };
     // one bank per axis (the pooled one assumes the axes share their noise), and the test of that assumption

@@ -48,7 +48,7 @@ pub fn simulate(a: SimulateArgs) -> Result<()> {
     if a.gyro_only {
         (rec.truth_q, rec.truth_rate, rec.truth_bias) = (None, None, None);
     }
-    write_recording(&a.out, &rec)?;
+    write_recording(&a.out, &rec, true)?;
     report::print_table(
         "mmae simulate",
         &[
@@ -91,7 +91,7 @@ fn simulate_composite(a: &SimulateArgs, name: &str) -> Result<()> {
         gyro: (0..n).map(|k| [axes[0][k], axes[1][k], axes[2][k]]).collect(),
         ..Default::default()
     };
-    write_recording(&a.out, &rec)?;
+    write_recording(&a.out, &rec, true)?;
     report::print_table(
         "mmae simulate",
         &[

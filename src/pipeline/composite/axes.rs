@@ -7,7 +7,7 @@ use super::posterior::{Agreement, Identified, ModelFit};
 use crate::bank::Sample;
 use crate::model::composite::Model;
 use crate::pipeline::error::{usage, PipelineError};
-use crate::pipeline::progress::Scope;
+use crate::progress::Scope;
 use crate::stats::allan::AllanAxis;
 use crate::Result;
 
@@ -194,8 +194,8 @@ pub fn run_axes(
                 eprintln!(
                     "model selection: {done} of {} axes done in {}; about {} left at this pace",
                     axes.len(),
-                    crate::pipeline::progress::clock(spent),
-                    crate::pipeline::progress::clock(left)
+                    crate::progress::clock(spent),
+                    crate::progress::clock(left)
                 );
             }
             let _scope = Scope::enter(&format!("axis {}", crate::model::AXIS_NAMES[a]));

@@ -7,7 +7,7 @@ use super::rotated::{fit_rotated, rotated_points};
 use crate::bank::composite::NdGrid;
 use crate::model::composite::Model;
 use crate::pipeline::error::PipelineError;
-use crate::pipeline::progress::Scope;
+use crate::progress::Scope;
 use crate::Result;
 
 /// Fits `model` on one axis' readings `z` (interval `dt` [s]) given its ML fit: grid choice, bank runs,

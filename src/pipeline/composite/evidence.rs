@@ -46,7 +46,7 @@ use super::ml::ln_prior;
 use super::posterior::{Agreement, ModelFit, SampledEvidence};
 use crate::bank::composite::filter;
 use crate::model::composite::Model;
-use crate::pipeline::progress::Progress;
+use crate::progress::Progress;
 use crate::stats::special::ln_gamma;
 use nalgebra::{DMatrix, DVector};
 use rand_distr::{ChiSquared, Distribution, StandardNormal};

@@ -7,7 +7,7 @@ use super::posterior::{quantile, Identified, ModelFit, ParamPosterior};
 use crate::bank::composite::NdGrid;
 use crate::bank::memory;
 use crate::model::composite::{Model, Param};
-use crate::pipeline::progress::Scope;
+use crate::progress::Scope;
 use crate::Result;
 
 pub(super) struct Analysis {

@@ -3,7 +3,7 @@ use super::options::Options;
 use crate::bank::composite::{self as cb};
 use crate::model::composite::Model;
 use crate::pipeline::error::PipelineError;
-use crate::pipeline::progress::Progress;
+use crate::progress::Progress;
 use crate::Result;
 
 /// One bank run of either grid layout: progress, the software-adapter note, and the refusal of a
@@ -19,7 +19,7 @@ pub(super) fn run_bank(
     let run = cb::run_hyps(opt.backend, hyps, z, opt.p0, &|m| pb.set(m as u64))?;
     pb.finish();
     if let Some(note) = &run.note {
-        crate::pipeline::progress::note_once(note);
+        crate::progress::note_once(note);
     }
     if let Some(bad) = run.log_likelihood.iter().position(|v| !v.is_finite()) {
         return Err(PipelineError::NonFinite {

@@ -3,7 +3,7 @@
 use crate::bank::composite::filter;
 use crate::bank::Sample;
 use crate::model::composite::{Component, Model, Param, PRIOR_OSC_FREQ_LO};
-use crate::pipeline::progress::Progress;
+use crate::progress::Progress;
 use crate::stats::optimize::{hessian, nelder_mead};
 
 /// The maximum-likelihood fit of one model on one axis.

@@ -6,7 +6,7 @@ use super::posterior::{quantile, Identified, ModelFit, ParamPosterior};
 use crate::bank::composite::{self as cb};
 use crate::bank::memory;
 use crate::model::composite::{Model, Param};
-use crate::pipeline::progress::Scope;
+use crate::progress::Scope;
 use crate::Result;
 
 /// Bins of the marginal histograms of a rotated grid.

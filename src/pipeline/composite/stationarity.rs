@@ -235,12 +235,12 @@ fn ratio(model: &Model, start: &[f64], z: &[f64], dt: f64, p0: f64, k: usize, la
     let segs: Vec<&[f64]> = bounds(z.len(), k).into_iter().map(|(a, b)| &z[a..b]).collect();
     let pooled_ll = |ss: &crate::model::composite::StateSpace| segs.par_iter().map(|s| filter::log_likelihood_fast(ss, s, p0)).sum::<f64>();
     let pooled = ml_polish(model, dt, &pooled_ll, vec![start.to_vec()], 1, &format!("{label}: one theta"), progress);
-    let labels = crate::pipeline::progress::scopes();
+    let labels = crate::progress::scopes();
     let fits: Vec<MlFit> = segs
         .par_iter()
         .enumerate()
         .map(|(i, s)| {
-            let _labels = crate::pipeline::progress::Adopted::new(labels.clone());
+            let _labels = crate::progress::Adopted::new(labels.clone());
             let ll = |ss: &crate::model::composite::StateSpace| filter::log_likelihood_fast(ss, s, p0);
             ml_polish(model, dt, &ll, vec![pooled.theta.clone()], 1, &format!("{label}: segment {}", i + 1), progress)
         })
@@ -311,7 +311,7 @@ pub fn test(model: &Model, start: &[f64], z: &[f64], dt: f64, p0: f64, k: usize,
     let p_chi2 = chi2_sf(lr, dof as f64);
     let bootstrap = (p_chi2 <= LEVEL).then(|| {
         let tb = std::time::Instant::now();
-        let pb = crate::pipeline::progress::Progress::new(BOOTSTRAP_DRAWS as u64, &format!("{name}: Monte Carlo test"), progress);
+        let pb = crate::progress::Progress::new(BOOTSTRAP_DRAWS as u64, &format!("{name}: Monte Carlo test"), progress);
         let mut ratios = Vec::new();
         let seed = BOOTSTRAP_SEED ^ fingerprint(z);
         for i in 0..BOOTSTRAP_DRAWS {

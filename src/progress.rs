@@ -9,6 +9,10 @@ use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::Mutex;
 use std::time::Instant;
 
+/// The terminal bars' indicatif templates: a count, and bytes read.
+const BAR: &str = "{prefix:>8} [{bar:40}] {percent:>3}% {elapsed_precise} eta {eta}";
+const BYTES_BAR: &str = "{prefix} [{bar:40}] {bytes}/{total_bytes} {elapsed_precise} eta {eta}";
+
 /// Seconds between plain progress lines.
 pub const PLAIN_EVERY_S: f64 = 60.0;
 
@@ -48,7 +52,7 @@ pub fn scopes() -> Vec<String> {
 }
 
 /// Another thread's scope labels ([`scopes`]) in place of this thread's while it lives: progress started
-/// in a rayon task (the segment fits of [`super::composite::stationarity`], one per worker) is labelled as the
+/// in a rayon task (the segment fits of [`crate::pipeline::composite::stationarity`], one per worker) is labelled as the
 /// command's thread would label it, whichever thread runs the task.
 #[must_use = "the labels last as long as the Adopted"]
 pub struct Adopted(Vec<String>);
@@ -82,6 +86,8 @@ struct Plain {
     what: String,
     total: Option<u64>,
     unit: String,
+    /// Counted units per printed one (1e6 for bytes shown in MB).
+    per_unit: u64,
     pos: AtomicU64,
     start: Instant,
     last: Mutex<(Instant, String)>,
@@ -90,14 +96,23 @@ struct Plain {
 impl Plain {
     fn new(what: &str, total: Option<u64>, unit: &str) -> Plain {
         let now = Instant::now();
-        Plain { what: what.into(), total, unit: unit.into(), pos: AtomicU64::new(0), start: now, last: Mutex::new((now, String::new())) }
+        Plain {
+            what: what.into(),
+            total,
+            unit: unit.into(),
+            per_unit: 1,
+            pos: AtomicU64::new(0),
+            start: now,
+            last: Mutex::new((now, String::new())),
+        }
     }
     fn line(&self, pos: u64, msg: &str, end: bool) -> String {
         let t = self.start.elapsed().as_secs_f64();
         let unit = if self.unit.is_empty() { String::new() } else { format!(" {}", self.unit) };
+        let shown = |v: u64| v / self.per_unit;
         let done = match self.total {
-            Some(n) if n > 0 => format!("{pos} / {n}{unit} ({:.0} %)", 100.0 * pos as f64 / n as f64),
-            _ => format!("{pos}{unit}"),
+            Some(n) if n > 0 => format!("{} / {}{unit} ({:.0} %)", shown(pos), shown(n), 100.0 * pos as f64 / n as f64),
+            _ => format!("{}{unit}", shown(pos)),
         };
         let msg = if msg.is_empty() { String::new() } else { format!(", {msg}") };
         format!("{}: {}{done} after {t:.1} s{msg}", self.what, if end { "done, " } else { "" })
@@ -124,9 +139,21 @@ impl Progress {
             return Progress(Some(Kind::Plain(Plain::new(what, Some(total), ""))));
         }
         let pb = ProgressBar::new(total);
-        pb.set_style(
-            ProgressStyle::with_template("{prefix:>8} [{bar:40}] {percent:>3}% {elapsed_precise} eta {eta}").unwrap().progress_chars("=> "),
-        );
+        pb.set_style(ProgressStyle::with_template(BAR).unwrap().progress_chars("=> "));
+        pb.set_prefix(what.to_string());
+        Progress(Some(Kind::Bar(pb)))
+    }
+    /// Progress over `total` bytes (a file read), shown in MB.
+    pub fn bytes(total: u64, what: &str, enabled: bool) -> Self {
+        if !enabled {
+            return Progress(None);
+        }
+        let what = &labelled(what);
+        if !std::io::stderr().is_terminal() {
+            return Progress(Some(Kind::Plain(Plain { per_unit: 1_000_000, ..Plain::new(what, Some(total), "MB") })));
+        }
+        let pb = ProgressBar::new(total);
+        pb.set_style(ProgressStyle::with_template(BYTES_BAR).unwrap().progress_chars("=> "));
         pb.set_prefix(what.to_string());
         Progress(Some(Kind::Bar(pb)))
     }
@@ -192,6 +219,68 @@ impl Progress {
     }
 }
 
+/// Files at least this large show progress while they are read ([`Counted::file`]): about a second at the
+/// readers' pace (BENCHMARKS.md, "Reading bags and flight logs"); smaller ones read in silence.
+pub const READ_PROGRESS_MIN_BYTES: u64 = 32 << 20;
+
+/// Records at least this long show progress while they are checked or written (a log's readings through
+/// the CSV reader's checks, `convert`'s and `simulate`'s output): about a second on this project's 2-core
+/// machine; shorter ones pass in silence.
+pub const ROWS_PROGRESS_MIN: usize = 1 << 20;
+
+/// Rows between two updates of a rows progress ([`ROWS_PROGRESS_MIN`]).
+pub const ROWS_PROGRESS_EVERY: usize = 1 << 14;
+
+/// A reader that advances a [`Progress`] by the bytes read through it (seeks pass through): a file read in
+/// one pass, whatever the format's reader does with the bytes. It finishes at the file's end, or at
+/// [`Counted::finish`] for a reader that stops before it (a ROS 1 bag's index is read first), once.
+pub struct Counted<R> {
+    inner: R,
+    /// The bytes to read [B].
+    len: u64,
+    progress: Progress,
+    done: std::sync::atomic::AtomicBool,
+}
+
+impl Counted<std::fs::File> {
+    /// `path` opened for reading, with progress "reading FILE" over its length where `enabled` and the file is at
+    /// least [`READ_PROGRESS_MIN_BYTES`].
+    pub fn file(path: &std::path::Path, enabled: bool) -> std::io::Result<Self> {
+        let f = std::fs::File::open(path)?;
+        let len = f.metadata()?.len();
+        let name = path.file_name().map_or_else(|| path.display().to_string(), |n| n.to_string_lossy().into_owned());
+        let progress = Progress::bytes(len, &format!("reading {name}"), enabled && len >= READ_PROGRESS_MIN_BYTES);
+        Ok(Counted { inner: f, len, progress, done: false.into() })
+    }
+}
+
+impl<R> Counted<R> {
+    /// The read is done, all of it that the reader needs: its last progress line (or the bar cleared).
+    pub fn finish(&self) {
+        if !self.done.swap(true, Ordering::Relaxed) {
+            self.progress.set(self.len);
+            self.progress.finish();
+        }
+    }
+}
+
+impl<R: std::io::Read> std::io::Read for Counted<R> {
+    fn read(&mut self, buf: &mut [u8]) -> std::io::Result<usize> {
+        let n = self.inner.read(buf)?;
+        match n {
+            0 if !buf.is_empty() => self.finish(),
+            _ => self.progress.inc(n as u64),
+        }
+        Ok(n)
+    }
+}
+
+impl<R: std::io::Seek> std::io::Seek for Counted<R> {
+    fn seek(&mut self, pos: std::io::SeekFrom) -> std::io::Result<u64> {
+        self.inner.seek(pos)
+    }
+}
+
 static QUIET: std::sync::atomic::AtomicBool = std::sync::atomic::AtomicBool::new(false);
 
 /// `--quiet`: the notes of [`note_once`] (which backend was chosen, and why) are not printed; the result,
@@ -234,6 +323,42 @@ mod tests {
             (clock(42.4), clock(192.0), clock(3900.0), clock(-1.0)),
             ("42 s".into(), "3 min 12 s".into(), "1 h 05 min".into(), "0 s".into())
         );
+    }
+
+    /// The bars' templates parse (a bad one would panic on a terminal only, where no test runs).
+    #[test]
+    fn bar_templates_parse() {
+        for t in [BAR, BYTES_BAR] {
+            assert!(ProgressStyle::with_template(t).is_ok(), "{t}");
+        }
+    }
+
+    /// A counted read advances its progress by the bytes read and finishes once, at the end or when told:
+    /// the plain line then says the whole.
+    #[test]
+    fn counted_reads_advance_to_the_whole() {
+        use std::io::Read;
+        let mut c = Counted {
+            inner: std::io::Cursor::new(vec![7u8; 10_000]),
+            len: 10_000,
+            progress: Progress(Some(Kind::Plain(Plain::new("reading x", Some(10_000), "")))),
+            done: false.into(),
+        };
+        let pos = |c: &Counted<_>| match &c.progress.0 {
+            Some(Kind::Plain(p)) => p.pos.load(Ordering::Relaxed),
+            _ => unreachable!(),
+        };
+        let mut buf = [0u8; 4096];
+        c.read_exact(&mut buf).unwrap();
+        assert_eq!((pos(&c), c.done.load(Ordering::Relaxed)), (4096, false));
+        c.read_to_end(&mut Vec::new()).unwrap();
+        assert_eq!((pos(&c), c.done.load(Ordering::Relaxed)), (10_000, true));
+        // a reader that stops before the end (a ROS 1 bag's index last) is finished at the whole
+        let mut early = Counted { inner: std::io::Cursor::new(vec![0u8; 100]), len: 100, ..c };
+        early.done = false.into();
+        early.read_exact(&mut [0u8; 10]).unwrap();
+        early.finish();
+        assert_eq!((pos(&early), early.done.load(Ordering::Relaxed)), (100, true));
     }
 
     /// Scopes label what starts inside them, nested outermost first, and end with their guard.
