@@ -6,6 +6,7 @@
 use indicatif::{ProgressBar, ProgressStyle};
 use std::io::IsTerminal;
 use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::mpsc::Sender;
 use std::sync::Mutex;
 use std::time::Instant;
 
@@ -88,6 +89,8 @@ struct Plain {
     unit: String,
     /// Counted units per printed one (1e6 for bytes shown in MB).
     per_unit: u64,
+    /// Where the lines go instead of stderr ([`set_sink`]).
+    sink: Option<Sender<Event>>,
     pos: AtomicU64,
     start: Instant,
     last: Mutex<(Instant, String)>,
@@ -101,6 +104,7 @@ impl Plain {
             total,
             unit: unit.into(),
             per_unit: 1,
+            sink: sink(),
             pos: AtomicU64::new(0),
             start: now,
             last: Mutex::new((now, String::new())),
@@ -122,11 +126,67 @@ impl Plain {
         if let Some(m) = msg {
             last.1 = m.to_string();
         }
-        if last.0.elapsed().as_secs_f64() >= PLAIN_EVERY_S {
+        let every = if self.sink.is_some() { SINK_EVERY_S } else { PLAIN_EVERY_S };
+        if last.0.elapsed().as_secs_f64() >= every {
             last.0 = Instant::now();
-            eprintln!("{}", self.line(self.pos.load(Ordering::Relaxed), &last.1, false));
+            self.emit(self.pos.load(Ordering::Relaxed), &last.1, false);
         }
     }
+    /// The line at `pos` on stderr, or the event to the sink.
+    fn emit(&self, pos: u64, msg: &str, end: bool) {
+        let line = self.line(pos, msg, end);
+        match &self.sink {
+            Some(s) => {
+                let _ = s.send(Event {
+                    what: self.what.clone(),
+                    done: pos / self.per_unit,
+                    total: self.total.map(|n| n / self.per_unit),
+                    unit: self.unit.clone(),
+                    elapsed_s: self.start.elapsed().as_secs_f64(),
+                    finished: end,
+                    line,
+                });
+            }
+            None => eprintln!("{line}"),
+        }
+    }
+}
+
+/// One progress report to a caller that shows progress itself ([`set_sink`]: the Python package's
+/// `progress=` callback): what the stage is, how far it is (in `unit`, of `total` where known), and the
+/// plain line the CLI would print.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Event {
+    pub what: String,
+    pub done: u64,
+    pub total: Option<u64>,
+    pub unit: String,
+    /// Seconds since the stage began.
+    pub elapsed_s: f64,
+    /// The stage's last report.
+    pub finished: bool,
+    pub line: String,
+}
+
+/// Seconds between a sink's reports of a stage while it runs.
+pub const SINK_EVERY_S: f64 = 0.5;
+
+static SINK: Mutex<Option<Sender<Event>>> = Mutex::new(None);
+
+/// Sends the progress of the stages started from now on to `sink` as [`Event`]s (at most every
+/// [`SINK_EVERY_S`] a stage, and its end) instead of printing it; `None` prints it again. One sink for the
+/// process: the Python package sets it for the call under way.
+pub fn set_sink(sink: Option<Sender<Event>>) {
+    *SINK.lock().unwrap_or_else(|p| p.into_inner()) = sink;
+}
+
+fn sink() -> Option<Sender<Event>> {
+    SINK.lock().unwrap_or_else(|p| p.into_inner()).clone()
+}
+
+/// Plain progress (not a bar) where a sink takes the reports or stderr is not a terminal.
+fn plain() -> bool {
+    sink().is_some() || !std::io::stderr().is_terminal()
 }
 
 impl Progress {
@@ -135,7 +195,7 @@ impl Progress {
             return Progress(None);
         }
         let what = &labelled(what);
-        if !std::io::stderr().is_terminal() {
+        if plain() {
             return Progress(Some(Kind::Plain(Plain::new(what, Some(total), ""))));
         }
         let pb = ProgressBar::new(total);
@@ -149,7 +209,7 @@ impl Progress {
             return Progress(None);
         }
         let what = &labelled(what);
-        if !std::io::stderr().is_terminal() {
+        if plain() {
             return Progress(Some(Kind::Plain(Plain { per_unit: 1_000_000, ..Plain::new(what, Some(total), "MB") })));
         }
         let pb = ProgressBar::new(total);
@@ -163,7 +223,7 @@ impl Progress {
             return Progress(None);
         }
         let what = &labelled(what);
-        if !std::io::stderr().is_terminal() {
+        if plain() {
             return Progress(Some(Kind::Plain(Plain::new(what, None, unit))));
         }
         let pb = ProgressBar::new_spinner();
@@ -212,7 +272,7 @@ impl Progress {
             Some(Kind::Bar(p)) => p.finish_and_clear(),
             Some(Kind::Plain(p)) => {
                 let last = p.last.lock().unwrap_or_else(|e| e.into_inner());
-                eprintln!("{}", p.line(p.pos.load(Ordering::Relaxed), &last.1, true));
+                p.emit(p.pos.load(Ordering::Relaxed), &last.1, true);
             }
             None => {}
         }
@@ -359,6 +419,26 @@ mod tests {
         early.read_exact(&mut [0u8; 10]).unwrap();
         early.finish();
         assert_eq!((pos(&early), early.done.load(Ordering::Relaxed)), (100, true));
+    }
+
+    /// A sink gets the stages started while it is set, each ending with its finished report; a stage
+    /// started after it is unset prints instead.
+    #[test]
+    fn a_sink_takes_the_reports() {
+        let (tx, rx) = std::sync::mpsc::channel();
+        set_sink(Some(tx));
+        let p = Progress::bytes(3_000_000, "sink test read", true);
+        set_sink(None);
+        let after = Progress::new(5, "sink test after", true);
+        p.inc(3_000_000);
+        p.finish();
+        after.finish();
+        drop(p);
+        let got: Vec<Event> = rx.try_iter().filter(|e| e.what.starts_with("sink test")).collect();
+        assert_eq!(got.len(), 1, "{got:?}");
+        let e = &got[0];
+        assert_eq!((e.done, e.total, e.unit.as_str(), e.finished), (3, Some(3), "MB", true));
+        assert!(e.line.starts_with("sink test read: done, 3 / 3 MB (100 %) after "), "{}", e.line);
     }
 
     /// Scopes label what starts inside them, nested outermost first, and end with their guard.

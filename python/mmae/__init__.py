@@ -14,6 +14,12 @@ rates in rad/s (or ``units="deg/s"``), Q and R in (rad/s)^2 per sample.
 
 Errors are the CLI's messages: ``ValueError`` for bad input or options (the CLI's exit status 2),
 ``RuntimeError`` for an engine or GPU failure (exit status 1).
+
+Progress goes to stderr as the CLI's does (``quiet=True`` silences it), or, with ``progress=callback`` on any
+function, to ``callback(event)`` on the calling thread instead (a notebook shows no stderr of the engine's):
+``event`` a dict with ``what`` (the stage, as the CLI's line names it), ``done``, ``total`` (None for a count
+of unknown length), ``unit``, ``elapsed_s`` [s], ``finished`` (the stage's last report) and ``line`` (the CLI's
+plain line), at most every 0.5 s a stage and at its end. An exception the callback raises stops the run.
 """
 from __future__ import annotations
 
@@ -58,13 +64,19 @@ def _flags(options: Dict[str, Any]) -> list:
     return argv
 
 
+def _rows(a, width: int, what: str) -> Optional[bytes]:
+    """An (n, width) array as row-major little-endian float64 bytes (None stays None): float32, strided and
+    Fortran-ordered arrays are converted, a C-contiguous float64 array is copied once into the bytes."""
+    if a is None:
+        return None
+    a = np.asarray(a)
+    if a.ndim != 2 or a.shape[1] != width:
+        raise ValueError(f"{what}: expected shape (n, {width}), got {a.shape}")
+    return np.ascontiguousarray(a, dtype="<f8").tobytes()
+
+
 def _rates(gyro) -> bytes:
-    """The rates as row-major little-endian float64 bytes: float32 and strided arrays are converted
-    (one copy), a C-contiguous float64 array is read as it is."""
-    g = np.asarray(gyro)
-    if g.ndim != 2 or g.shape[1] != 3:
-        raise ValueError(f"gyro: expected shape (n, 3), got {g.shape}")
-    return np.ascontiguousarray(g, dtype="<f8").tobytes()
+    return _rows(gyro, 3, "gyro")
 
 
 def _times(t) -> Optional[bytes]:
@@ -158,8 +170,9 @@ def read(path, topic: Optional[str] = None, **options) -> Tuple[np.ndarray, np.n
     ROS 1 bag, a ROS 2 bag folder or file, a PX4 ULog), through the same checks: ``(t, gyro)``, times [s]
     from the first reading, shape (n,), and rates [rad/s], shape (n, 3). Options as the CLI's input options
     (``topic``, ``time_source``, ``instance``, ``units``, ``time_unit``, ``max_gap``, ``columns``, ...)."""
+    progress = options.pop("progress", None)
     argv = ["identify", os.fspath(path)] + _flags(dict(options, topic=topic))
-    t, g, _source = _mmae.read(argv)
+    t, g, _source = _mmae.read(argv, progress)
     return np.frombuffer(t, dtype="<f8").copy(), np.frombuffer(g, dtype="<f8").reshape(-1, 3).copy()
 
 
@@ -167,14 +180,17 @@ def _is_path(x) -> bool:
     return isinstance(x, (str, os.PathLike))
 
 
-def _run(command: str, gyro, t, dt, name: str, options: dict) -> Result:
+def _run(command: str, gyro, t, dt, name: str, options: dict, truth=None, measured=None) -> Result:
     """`command` on arrays, or on a file when `gyro` is a path (then read as the CLI reads it)."""
+    progress = options.pop("progress", None)
     if _is_path(gyro):
-        if t is not None:
-            raise ValueError("t: a file brings its own times")
-        summary, table = _mmae.run_file([command, os.fspath(gyro)] + _flags(dict(options, dt=dt)))
+        for what, given in (("t", t), ("truth", truth), ("measured", measured)):
+            if given is not None:
+                raise ValueError(f"{what}: a file brings its own columns")
+        summary, table = _mmae.run_file([command, os.fspath(gyro)] + _flags(dict(options, dt=dt)), progress)
     else:
-        summary, table = _mmae.run([command, name] + _flags(dict(options, dt=dt)), _rates(gyro), _times(t))
+        argv = [command, name] + _flags(dict(options, dt=dt))
+        summary, table = _mmae.run(argv, _rates(gyro), _times(t), _rows(truth, 4, "truth"), _rows(measured, 4, "measured"), progress)
     return Result(summary, table, options.get("out"))
 
 
@@ -192,13 +208,15 @@ def allan(gyro, dt: Optional[float] = None, t=None, name: str = ARRAY_NAME, **op
     return _run("allan", gyro, t, dt, name, options)
 
 
-def attitude(path, **options) -> Result:
-    """``mmae attitude`` on a file the CLI reads (truth columns, measured ``mq_*`` columns, or a bag with
-    ``attitude_topic=``): the attitude EKF bank tuned from the star readings, against the datasheet preset.
-    Returns a Result (``to_dict()``: summary.json)."""
-    if not _is_path(path):
-        raise ValueError("attitude: give the file (its gyro, truth or measured attitude); arrays are not taken yet")
-    return _run("attitude", path, None, None, ARRAY_NAME, options)
+def attitude(gyro, t=None, truth=None, measured=None, dt: Optional[float] = None, name: str = ARRAY_NAME, **options) -> Result:
+    """``mmae attitude``: the attitude EKF bank tuned from star readings, against the datasheet preset, on
+    rates ``gyro`` (n, 3) [rad/s] at times ``t`` (n,) [s] (or every ``dt`` seconds), with the truth attitude
+    ``truth`` (n, 4) and the measured attitude ``measured`` (n, 4) (a star tracker's or motion capture's
+    readings), each a unit quaternion q_ref<-body, scalar first (w, x, y, z), on the gyro's rows, a NaN row
+    where there is none: the CSV's ``qw..qz`` and ``mq_w..mq_z`` columns. Without ``measured`` the star
+    readings are simulated from the truth (``star_rate``, ``star_sigma``). Or on a file the CLI reads
+    (``gyro`` a path; a bag with ``attitude_topic=``). Returns a Result (``to_dict()``: summary.json)."""
+    return _run("attitude", gyro, t, dt, name, options, truth, measured)
 
 
 def simulate(out=None, **options) -> Tuple[np.ndarray, np.ndarray]:
@@ -209,8 +227,9 @@ def simulate(out=None, **options) -> Tuple[np.ndarray, np.ndarray]:
 
     with tempfile.TemporaryDirectory() as d:
         path = os.fspath(out) if out is not None else os.path.join(d, "simulated.csv")
-        _mmae.run_writing(["simulate", "--out", path] + _flags(options))
-        return read(path)
+        progress = options.pop("progress", None)
+        _mmae.run_writing(["simulate", "--out", path] + _flags(options), progress)
+        return read(path, progress=progress)
 
 
 def bench(out=None, **options) -> Result:
@@ -222,7 +241,8 @@ def bench(out=None, **options) -> Result:
 
     with tempfile.TemporaryDirectory() as d:
         folder = os.fspath(out) if out is not None else os.path.join(d, "bench")
-        _mmae.run_writing(["bench", "--out", folder] + _flags(options))
+        progress = options.pop("progress", None)
+        _mmae.run_writing(["bench", "--out", folder] + _flags(options), progress)
         with open(os.path.join(folder, "summary.json")) as f:
             summary = f.read()
         names = sorted(os.listdir(folder))

@@ -5,11 +5,13 @@
 //! summary.json's text and the printed table. Errors are the CLI's messages: `ValueError` where the CLI
 //! exits 2 (bad input or usage), `RuntimeError` where it exits 1 (an engine or GPU failure). The work runs
 //! on a thread of its own with the GIL released; the caller's thread waits for it, checking for Ctrl-C
-//! every 0.1 s: on one it raises KeyboardInterrupt at once and asks the work to stop (`mmae::stop`: the banks
-//! end at their next block, no file is written after it).
+//! every 0.1 s: on one it asks the work to stop (`mmae::stop`: the banks end at their next block, an ML fit
+//! at its next likelihood pass, no file is written after it) and raises KeyboardInterrupt once it has.
 use clap::Parser;
 use mmae::cli::{Cli, Command};
-use mmae::pipeline::commands::{allan_report, attitude_report, bench, identify_report, read_options, simulate, Input};
+use mmae::pipeline::commands::{
+    allan_report, attitude_read_options, attitude_report, bench, identify_report, read_options, simulate, Input,
+};
 use pyo3::exceptions::{PyRuntimeError, PyValueError};
 use pyo3::prelude::*;
 
@@ -22,12 +24,45 @@ fn py_err(e: mmae::Error) -> PyErr {
     }
 }
 
+/// How long a stopped run is waited for (its banks end at their next block, an ML fit at its next
+/// likelihood pass: well under a second on 1e6 readings).
+const STOP_WAIT: std::time::Duration = std::time::Duration::from_secs(5);
+
 /// Runs `f` on a thread of its own (64 MB of stack, as deep as the CLI's main thread needs at most), the
-/// GIL released while waiting; Ctrl-C raises KeyboardInterrupt here at once and asks `f` to stop. A panic
-/// in `f` is a RuntimeError, never the interpreter's end.
-fn work<T: Send + 'static>(py: Python<'_>, f: impl FnOnce() -> mmae::Result<T> + Send + 'static) -> PyResult<T> {
+/// GIL released while waiting; Ctrl-C asks `f` to stop and raises KeyboardInterrupt here once it has (at most
+/// [`STOP_WAIT`] later; a RuntimeWarning says so where it runs on). A panic
+/// in `f` is a RuntimeError, never the interpreter's end. With `progress` (a callable), the stages'
+/// progress ([`mmae::progress::Event`]) is handed to it as a dict on this thread, at most every 0.5 s a
+/// stage, instead of going to stderr; an exception it raises stops the work and is raised here.
+fn work<T: Send + 'static>(
+    py: Python<'_>,
+    progress: Option<Py<PyAny>>,
+    f: impl FnOnce() -> mmae::Result<T> + Send + 'static,
+) -> PyResult<T> {
     use std::sync::mpsc::RecvTimeoutError;
     mmae::stop::clear();
+    let events = progress.as_ref().map(|_| {
+        let (tx, rx) = std::sync::mpsc::channel();
+        mmae::progress::set_sink(Some(tx));
+        rx
+    });
+    // the reports so far to the callback; its exception, if it raised one
+    let report = |py: Python<'_>| -> PyResult<()> {
+        if let (Some(cb), Some(rx)) = (&progress, &events) {
+            for e in rx.try_iter() {
+                let d = pyo3::types::PyDict::new(py);
+                d.set_item("what", &e.what)?;
+                d.set_item("done", e.done)?;
+                d.set_item("total", e.total)?;
+                d.set_item("unit", &e.unit)?;
+                d.set_item("elapsed_s", e.elapsed_s)?;
+                d.set_item("finished", e.finished)?;
+                d.set_item("line", &e.line)?;
+                cb.call1(py, (d,))?;
+            }
+        }
+        Ok(())
+    };
     let (tx, rx) = std::sync::mpsc::channel();
     std::thread::Builder::new()
         .name("mmae".into())
@@ -37,23 +72,42 @@ fn work<T: Send + 'static>(py: Python<'_>, f: impl FnOnce() -> mmae::Result<T> +
         })
         .map_err(|e| PyRuntimeError::new_err(format!("cannot start the engine's thread: {e}")))?;
     let mut rx = rx;
-    loop {
+    let out = loop {
         // the receiver moves into the GIL-free wait and back (it is Send, not Sync)
         let (got, back) = py.detach(move || (rx.recv_timeout(std::time::Duration::from_millis(100)), rx));
         rx = back;
         match got {
-            Ok(r) => return r.map_err(py_err),
+            Ok(r) => break report(py).and(r.map_err(py_err)),
             Err(RecvTimeoutError::Timeout) => {
-                if let Err(e) = py.check_signals() {
+                if let Err(e) = py.check_signals().and_then(|_| report(py)) {
+                    // the work ends at its next bank block or likelihood pass: waited for, so that none of
+                    // it runs on beside the caller's next call
                     mmae::stop::request();
-                    return Err(e);
+                    let (ended, _) = py.detach(move || (rx.recv_timeout(STOP_WAIT), rx));
+                    if ended.is_err() {
+                        let msg = format!(
+                            "mmae: the stopped run did not end within {} s; it runs on in the background and writes nothing",
+                            STOP_WAIT.as_secs()
+                        );
+                        let _ = PyErr::warn(
+                            py,
+                            &py.get_type::<pyo3::exceptions::PyRuntimeWarning>(),
+                            &std::ffi::CString::new(msg).expect("no NUL"),
+                            0,
+                        );
+                    }
+                    break Err(e);
                 }
             }
             Err(RecvTimeoutError::Disconnected) => {
-                return Err(PyRuntimeError::new_err("the engine stopped without a result (an internal error; please report it)"))
+                break Err(PyRuntimeError::new_err("the engine stopped without a result (an internal error; please report it)"))
             }
         }
+    };
+    if events.is_some() {
+        mmae::progress::set_sink(None);
     }
+    out
 }
 
 /// The CLI's parse of `argv` (without the program name); a usage error is a `ValueError` with clap's text.
@@ -69,7 +123,7 @@ fn reply(report: &mmae::pipeline::report::Report) -> (String, String) {
 
 /// Little-endian f64 bytes as numbers; `what` names the array in the error.
 fn floats(bytes: &[u8], what: &str) -> PyResult<Vec<f64>> {
-    if bytes.len() % 8 != 0 {
+    if !bytes.len().is_multiple_of(8) {
         return Err(PyValueError::new_err(format!("{what}: {} bytes is not a whole number of float64", bytes.len())));
     }
     Ok(bytes.chunks_exact(8).map(|b| f64::from_le_bytes(b.try_into().expect("8 bytes"))).collect())
@@ -78,41 +132,64 @@ fn floats(bytes: &[u8], what: &str) -> PyResult<Vec<f64>> {
 /// Reads a file as the CLI's commands read it (`argv`: `identify PATH [input options]`): the times [s] and
 /// rates [rad/s] as little-endian float64 bytes, and the source's description.
 #[pyfunction]
-fn read(py: Python<'_>, argv: Vec<String>) -> PyResult<(Vec<u8>, Vec<u8>, String)> {
+#[pyo3(signature = (argv, progress=None))]
+fn read(py: Python<'_>, argv: Vec<String>, progress: Option<Py<PyAny>>) -> PyResult<(Vec<u8>, Vec<u8>, String)> {
     let Command::Identify(a) = parse(argv)? else { return Err(PyValueError::new_err("read takes identify's input options")) };
     let path = a.input.file.display().to_string();
     let opt = read_options(&a.input, a.common.quiet).map_err(py_err)?;
-    let rec = work(py, move || mmae::io::read_recording(&path, &opt).map_err(mmae::Error::from))?;
+    let rec = work(py, progress, move || mmae::io::read_recording(&path, &opt).map_err(mmae::Error::from))?;
     let t: Vec<u8> = rec.t.iter().flat_map(|v| v.to_le_bytes()).collect();
     let g: Vec<u8> = rec.gyro.iter().flat_map(|g| g.iter().flat_map(|v| v.to_le_bytes())).collect();
     Ok((t, g, rec.source))
 }
 
-/// Runs `identify` or `allan` (`argv`: the command line, its file argument a name for the array) on the
-/// rates `gyro` (n x 3 float64, row-major, in the `--units` given) at times `t` (n float64 in `--time-unit`,
-/// or `None` with `--dt`): summary.json's text and the table the CLI prints.
-#[pyfunction]
-#[pyo3(signature = (argv, gyro, t=None))]
-fn run(py: Python<'_>, argv: Vec<String>, gyro: &[u8], t: Option<&[u8]>) -> PyResult<(String, String)> {
-    let command = parse(argv)?;
-    let g = floats(gyro, "gyro")?;
-    if g.len() % 3 != 0 {
-        return Err(PyValueError::new_err(format!("gyro: {} values is not n rows of 3", g.len())));
+/// Rows of `width` little-endian f64 (`bytes`, row-major) as arrays; `what` names the array in errors.
+fn rows<const W: usize>(bytes: &[u8], what: &str) -> PyResult<Vec<[f64; W]>> {
+    let v = floats(bytes, what)?;
+    if !v.len().is_multiple_of(W) {
+        return Err(PyValueError::new_err(format!("{what}: {} values is not n rows of {W}", v.len())));
     }
-    let gyro: Vec<[f64; 3]> = g.chunks_exact(3).map(|c| [c[0], c[1], c[2]]).collect();
+    Ok(v.chunks_exact(W).map(|c| std::array::from_fn(|i| c[i])).collect())
+}
+
+/// Runs `identify`, `allan` or `attitude` (`argv`: the command line, its file argument a name for the
+/// array) on the rates `gyro` (n x 3 float64, row-major, in the `--units` given) at times `t` (n float64 in
+/// `--time-unit`, or `None` with `--dt`), with the truth and measured attitude (n x 4, w x y z, NaN rows
+/// where there is none) where given: summary.json's text and the table the CLI prints.
+#[pyfunction]
+#[pyo3(signature = (argv, gyro, t=None, truth=None, measured=None, progress=None))]
+fn run(
+    py: Python<'_>,
+    argv: Vec<String>,
+    gyro: &[u8],
+    t: Option<&[u8]>,
+    truth: Option<&[u8]>,
+    measured: Option<&[u8]>,
+    progress: Option<Py<PyAny>>,
+) -> PyResult<(String, String)> {
+    let command = parse(argv)?;
+    let gyro = rows::<3>(gyro, "gyro")?;
     let t = t.map(|t| floats(t, "t")).transpose()?;
-    let input = match &command {
-        Command::Identify(a) => &a.input,
-        Command::Allan(a) => &a.input,
-        _ => return Err(PyValueError::new_err("run takes identify or allan")),
+    let truth = truth.map(|q| rows::<4>(q, "truth")).transpose()?;
+    let measured = measured.map(|q| rows::<4>(q, "measured")).transpose()?;
+    let (input, opt) = match &command {
+        Command::Identify(a) => (&a.input, read_options(&a.input, true)),
+        Command::Allan(a) => (&a.input, read_options(&a.input, true)),
+        Command::Attitude(a) => (&a.input, attitude_read_options(a)),
+        _ => return Err(PyValueError::new_err("run takes identify, allan or attitude")),
     };
+    if !matches!(command, Command::Attitude(_)) && (truth.is_some() || measured.is_some()) {
+        return Err(PyValueError::new_err("truth and measured attitude are read by attitude only"));
+    }
     let name = input.file.display().to_string();
-    let opt = read_options(input, true).map_err(py_err)?;
-    let report = work(py, move || -> mmae::Result<mmae::pipeline::report::Report> {
-        let rec = mmae::io::csv_in::read_arrays(t.as_deref(), &gyro, &name, &opt)?;
+    let opt = opt.map_err(py_err)?;
+    let report = work(py, progress, move || -> mmae::Result<mmae::pipeline::report::Report> {
+        let arrays = mmae::io::csv_in::Arrays { t: t.as_deref(), gyro: &gyro, truth: truth.as_deref(), measured: measured.as_deref() };
+        let rec = mmae::io::csv_in::read_arrays(&arrays, &name, &opt)?;
         match command {
-            Command::Identify(a) => identify_report(a, Input::Record(rec)),
-            Command::Allan(a) => allan_report(a, Input::Record(rec)),
+            Command::Identify(a) => identify_report(a, Input::Record(Box::new(rec))),
+            Command::Allan(a) => allan_report(a, Input::Record(Box::new(rec))),
+            Command::Attitude(a) => attitude_report(a, Input::Record(Box::new(rec))),
             _ => unreachable!("checked above"),
         }
     })?;
@@ -122,12 +199,13 @@ fn run(py: Python<'_>, argv: Vec<String>, gyro: &[u8], t: Option<&[u8]>) -> PyRe
 /// Runs `identify`, `allan` or `attitude` on the file its command line names, as the CLI would:
 /// summary.json's text and the printed table.
 #[pyfunction]
-fn run_file(py: Python<'_>, argv: Vec<String>) -> PyResult<(String, String)> {
+#[pyo3(signature = (argv, progress=None))]
+fn run_file(py: Python<'_>, argv: Vec<String>, progress: Option<Py<PyAny>>) -> PyResult<(String, String)> {
     let command = parse(argv)?;
-    let report = work(py, move || match command {
+    let report = work(py, progress, move || match command {
         Command::Identify(a) => identify_report(a, Input::File),
         Command::Allan(a) => allan_report(a, Input::File),
-        Command::Attitude(a) => attitude_report(a),
+        Command::Attitude(a) => attitude_report(a, Input::File),
         _ => Err(mmae::pipeline::error::usage("command", "run_file takes identify, allan or attitude").into()),
     })?;
     Ok(reply(&report))
@@ -136,10 +214,11 @@ fn run_file(py: Python<'_>, argv: Vec<String>) -> PyResult<(String, String)> {
 /// Runs `simulate` or `bench` (their command lines: `simulate --out FILE ...`, `bench --out DIR ...`),
 /// which write their files and print their tables as the CLI does.
 #[pyfunction]
-fn run_writing(py: Python<'_>, argv: Vec<String>) -> PyResult<()> {
+#[pyo3(signature = (argv, progress=None))]
+fn run_writing(py: Python<'_>, argv: Vec<String>, progress: Option<Py<PyAny>>) -> PyResult<()> {
     match parse(argv)? {
-        Command::Simulate(a) => work(py, move || simulate(a)),
-        Command::Bench(a) => work(py, move || bench(a)),
+        Command::Simulate(a) => work(py, progress, move || simulate(a)),
+        Command::Bench(a) => work(py, progress, move || bench(a)),
         _ => Err(PyValueError::new_err("run_writing takes simulate or bench")),
     }
 }

@@ -106,7 +106,7 @@ def test_errors_are_the_clis_messages(record):
     t, gyro = mmae.read(record)
     bad = gyro.copy()
     bad[41, 1] = np.nan
-    with pytest.raises(ValueError, match=r"<array>:43: field 'gy_rad_s'"):  # line 43: the header, then row 41 (0-based)
+    with pytest.raises(ValueError, match=r"<array>: field 'gy_rad_s': row 41: "):  # the arrays' row, from 0
         mmae.identify(bad, t=t)
     with pytest.raises(ValueError, match="--grid"):
         mmae.identify(gyro, t=t, grid="0x5")
@@ -153,8 +153,72 @@ def test_files_and_simulate_equal_the_cli(tmp_path):
     a = mmae.attitude(f, backend="cpu", att_grid="7x9")
     assert_same(a.to_dict(), cli("attitude", str(f), "--backend", "cpu", "--att-grid", "7x9"))
     assert a.to_dict()["attitude"]["rms_error_rad"]["mmae"] > 0
-    with pytest.raises(ValueError, match="arrays are not taken"):
-        mmae.attitude(gyro)
+    # the same record as arrays: gyro, times and truth from the file's columns
+    text = np.loadtxt(f, delimiter=",", skiprows=1)
+    header = f.read_text().splitlines()[0].split(",")
+    col = {c: i for i, c in enumerate(header)}
+    truth = text[:, [col["qw"], col["qx"], col["qy"], col["qz"]]]
+    b = mmae.attitude(text[:, 1:4], t=text[:, 0], truth=truth, name=str(f), backend="cpu", att_grid="7x9")
+    assert_same(b.to_dict(), cli("attitude", str(f), "--backend", "cpu", "--att-grid", "7x9"))
+    with pytest.raises(ValueError, match="field 'truth': 5999 rows for 6000 gyro readings"):
+        mmae.attitude(gyro, t=t, truth=truth[1:])
+    with pytest.raises(ValueError, match="read by attitude only"):
+        mmae._mmae.run(["identify", "<array>"], gyro.tobytes(), t.tobytes(), truth.tobytes())
+
+
+def test_attitude_on_measured_arrays_equals_the_cli(tmp_path):
+    """Measured attitude rows (a star tracker's, NaN between its readings) as the CSV's mq_* columns: the
+    same summary as the CLI on that CSV, a reading that is not a unit quaternion refused naming its row."""
+    f = tmp_path / "moving.csv"
+    t, gyro = mmae.simulate(out=f, duration=60, seed=4)
+    text = np.loadtxt(f, delimiter=",", skiprows=1)
+    col = {c: i for i, c in enumerate(f.read_text().splitlines()[0].split(","))}
+    truth = text[:, [col["qw"], col["qx"], col["qy"], col["qz"]]]
+    measured = np.full_like(truth, np.nan)
+    measured[::20] = truth[::20]  # 5 Hz readings of the truth itself, on the gyro's rows
+    g = tmp_path / "measured.csv"
+    rows = np.column_stack([text[:, :4], measured])
+    np.savetxt(g, rows, delimiter=",", fmt="%.17g", header="t_s,gx_rad_s,gy_rad_s,gz_rad_s,mq_w,mq_x,mq_y,mq_z", comments="")
+    a = mmae.attitude(gyro, t=t, measured=measured, name=str(g), backend="cpu", att_grid="7x9")
+    assert_same(a.to_dict(), cli("attitude", str(g), "--backend", "cpu", "--att-grid", "7x9"))
+    bad = measured.copy()
+    bad[40] = [0.5, 0, 0, 0]
+    with pytest.raises(ValueError, match="row 40: measured quaternion norm 0.500000 is not 1"):
+        mmae.attitude(gyro, t=t, measured=bad)
+
+
+def test_progress_goes_to_the_callback(record):
+    """progress=: every stage's reports reach the callback on the calling thread, each stage ending with its
+    finished report, whose line is the CLI's; an exception the callback raises stops the run and is raised."""
+    import threading
+
+    t, gyro = mmae.read(record)
+    events, threads = [], set()
+
+    def cb(e):
+        events.append(e)
+        threads.add(threading.get_ident())
+
+    r = mmae.identify(gyro, t=t, grid="24x24", backend="cpu", progress=cb)
+    assert_same(r.to_dict(), mmae.identify(gyro, t=t, grid="24x24", backend="cpu", quiet=True).to_dict())
+    assert threads == {threading.get_ident()}
+    finished = [e for e in events if e["finished"]]
+    assert any(e["what"].startswith("pooled: ") for e in finished), [e["what"] for e in finished]
+    for e in finished:
+        assert e["line"].startswith(e["what"] + ": done, ") and e["elapsed_s"] >= 0, e
+        if e["total"] is not None:
+            assert e["done"] == e["total"], e
+
+    class Stop(Exception):
+        pass
+
+    def stop(e):
+        raise Stop(e["what"])
+
+    with pytest.raises(Stop):
+        mmae.identify(gyro, t=t, grid="24x24", backend="cpu", progress=stop)
+    # the next run reports to stderr again and runs as usual
+    assert_same(mmae.identify(gyro, t=t, grid="24x24", backend="cpu", quiet=True).to_dict(), r.to_dict())
 
 
 def test_ctrl_c_stops_a_long_run(tmp_path):
@@ -180,6 +244,32 @@ def test_ctrl_c_stops_a_long_run(tmp_path):
     r = mmae.allan(gyro[:20000], dt=0.01, no_model=True)
     assert r.per_axis["x"]["N"]["value"] > 0
 
+
+def test_ctrl_c_stops_a_composite_fit():
+    """A SIGINT during a composite model's ML fit (work outside the banks) stops it too: KeyboardInterrupt
+    within 2.5 s and no RuntimeWarning that the stopped run goes on in the background. The signal is sent
+    when the fit's first progress report arrives, so it lands inside the fit."""
+    import signal
+    import time
+    import warnings
+
+    t, gyro = mmae.simulate(duration=3000, profile="static", gyro_only=True, seed=3)
+    sent = []
+
+    def interrupt_in_the_fit(e):
+        if "ML fit wn+rw+gm+gm" in e["what"] and not e["finished"] and not sent:
+            sent.append(time.monotonic())
+            os.kill(os.getpid(), signal.SIGINT)
+
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        with pytest.raises(KeyboardInterrupt):
+            # the ML fit of wn+rw+gm+gm on 3e5 readings: tens of seconds
+            mmae.identify(gyro, t=t, model="wn+rw+gm+gm", model_axes=["x"], backend="cpu", progress=interrupt_in_the_fit)
+    assert sent, "no progress report from the ML fit"
+    waited = time.monotonic() - sent[0]
+    assert waited < 2.5, f"KeyboardInterrupt {waited:.1f} s after the signal"
+    assert not [w for w in caught if issubclass(w.category, RuntimeWarning)], [str(w.message) for w in caught]
 
 def test_bench_times_the_banks():
     r = mmae.bench(n=[16, 49], backends=["cpu"], mode="batch", budget=0.01)

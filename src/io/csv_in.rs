@@ -182,29 +182,48 @@ fn place_attitude(t: &[f64], t0_ns: i128, a: &crate::io::logs::AttitudeReadings)
     Ok((out, outside))
 }
 
-/// Rows (time [s], rates [rad/s]) as the tool's CSV text, made line by line as it is read (never held
-/// whole), each number in the shortest form that reads back to the same f64: how a log's readings and a
-/// caller's arrays pass through the CSV reader's checks ([`read_arrays`], [`crate::io::logs::csv_rows`]).
+/// One row of the tool's CSV text ([`RowsText`]): its fields written after one another, comma-separated,
+/// each number in the shortest form that reads back to the same f64.
+pub trait Row {
+    fn write(&self, line: &mut Vec<u8>) -> std::io::Result<()>;
+}
+
+/// (time [s], rates [rad/s]): a gyro reading, the columns `t_s,gx_rad_s,gy_rad_s,gz_rad_s`.
+impl Row for (f64, [f64; 3]) {
+    fn write(&self, line: &mut Vec<u8>) -> std::io::Result<()> {
+        use std::io::Write;
+        let (t, g) = self;
+        write!(line, "{t:e},{:e},{:e},{:e}", g[0], g[1], g[2])
+    }
+}
+
+/// The header of a gyro reading's row.
+pub const GYRO_HEADER: &str = "t_s,gx_rad_s,gy_rad_s,gz_rad_s";
+
+/// Rows as the tool's CSV text, made line by line as it is read (never held whole): how a log's readings
+/// and a caller's arrays pass through the CSV reader's checks ([`read_arrays`],
+/// [`crate::io::logs::csv_rows`]).
 pub struct RowsText<I> {
     rows: I,
     line: Vec<u8>,
     at: usize,
 }
 
-impl<I: Iterator<Item = (f64, [f64; 3])>> RowsText<I> {
-    pub fn new(rows: I) -> Self {
-        RowsText { rows, line: b"t_s,gx_rad_s,gy_rad_s,gz_rad_s\n".to_vec(), at: 0 }
+impl<R: Row, I: Iterator<Item = R>> RowsText<I> {
+    /// The text of `header` (the column names, comma-separated), then `rows`.
+    pub fn new(header: &str, rows: I) -> Self {
+        RowsText { rows, line: format!("{header}\n").into_bytes(), at: 0 }
     }
 }
 
-impl<I: Iterator<Item = (f64, [f64; 3])>> Read for RowsText<I> {
+impl<R: Row, I: Iterator<Item = R>> Read for RowsText<I> {
     fn read(&mut self, buf: &mut [u8]) -> std::io::Result<usize> {
-        use std::io::Write;
         if self.at == self.line.len() {
-            let Some((t, g)) = self.rows.next() else { return Ok(0) };
+            let Some(row) = self.rows.next() else { return Ok(0) };
             self.line.clear();
             self.at = 0;
-            writeln!(self.line, "{t:e},{:e},{:e},{:e}", g[0], g[1], g[2])?;
+            row.write(&mut self.line)?;
+            self.line.push(b'\n');
         }
         let n = buf.len().min(self.line.len() - self.at);
         buf[..n].copy_from_slice(&self.line[self.at..self.at + n]);
@@ -213,21 +232,83 @@ impl<I: Iterator<Item = (f64, [f64; 3])>> Read for RowsText<I> {
     }
 }
 
-/// A record from arrays in memory (the Python package): times `t` in `opt.time_unit` (or, without them, `opt.dt`'s
-/// sample interval from 0) and rates in `opt.units`, read through the CSV reader as a file of those rows
-/// would be (every check, the same errors, `name` in place of the file's name).
-pub fn read_arrays(t: Option<&[f64]>, gyro: &[[f64; 3]], name: &str, opt: &ReadOptions) -> Result<Recording, InputError> {
-    if let Some(t) = t.filter(|t| t.len() != gyro.len()) {
-        return Err(InputError::new(name, 0, Some("t"), format!("{} times for {} gyro readings", t.len(), gyro.len())));
+/// A record in memory (the Python package): the gyro and what a CSV's columns would add to it.
+#[derive(Debug, Clone, Copy)]
+pub struct Arrays<'a> {
+    /// Times in the options' `time_unit`, or `None` for the options' `dt` from 0.
+    pub t: Option<&'a [f64]>,
+    /// Rates in the options' `units`.
+    pub gyro: &'a [[f64; 3]],
+    /// Truth attitude q_ref<-body per reading (w, x, y, z), a non-finite row where there is none: the
+    /// `qw,qx,qy,qz` columns (`truth_ok` 0 on those rows).
+    pub truth: Option<&'a [[f64; 4]]>,
+    /// Measured attitude (a star tracker, motion capture) per reading (w, x, y, z), NaN rows where there is
+    /// none: the `mq_w,mq_x,mq_y,mq_z` columns.
+    pub measured: Option<&'a [[f64; 4]]>,
+}
+
+/// A row of [`Arrays`]: time [s], rates [rad/s], and the truth and measured quaternions where given.
+struct ArrayRow {
+    t: f64,
+    gyro: [f64; 3],
+    truth: Option<[f64; 4]>,
+    measured: Option<[f64; 4]>,
+}
+
+impl Row for ArrayRow {
+    fn write(&self, line: &mut Vec<u8>) -> std::io::Result<()> {
+        use std::io::Write;
+        (self.t, self.gyro).write(line)?;
+        if let Some(q) = self.truth {
+            match q.iter().all(|v| v.is_finite()) {
+                true => write!(line, ",{:e},{:e},{:e},{:e},1", q[0], q[1], q[2], q[3])?,
+                false => write!(line, ",NaN,NaN,NaN,NaN,0")?,
+            }
+        }
+        if let Some(q) = self.measured {
+            write!(line, ",{:e},{:e},{:e},{:e}", q[0], q[1], q[2], q[3])?;
+        }
+        Ok(())
+    }
+}
+
+/// A record from arrays in memory (the Python package): times (or, without them, `opt.dt`'s sample
+/// interval from 0) in `opt.time_unit`, rates in `opt.units`, and the truth and measured attitude where
+/// given, read through the CSV reader as a file of those rows would be (every check, the same messages,
+/// `name` in place of the file's name and the row's index from 0 in place of its line).
+pub fn read_arrays(a: &Arrays, name: &str, opt: &ReadOptions) -> Result<Recording, InputError> {
+    let n = a.gyro.len();
+    for (what, len) in [("t", a.t.map(<[f64]>::len)), ("truth", a.truth.map(<[_]>::len)), ("measured", a.measured.map(<[_]>::len))] {
+        if let Some(len) = len.filter(|&l| l != n) {
+            return Err(InputError::new(name, 0, Some(what), format!("{len} rows for {n} gyro readings")));
+        }
     }
     let (scale, ts) = (opt.units.to_rad_per_s(), opt.time_unit.seconds());
-    let times: Box<dyn Iterator<Item = f64> + '_> = match (t, opt.dt) {
+    let times: Box<dyn Iterator<Item = f64> + '_> = match (a.t, opt.dt) {
         (Some(t), _) => Box::new(t.iter().map(move |v| v * ts)),
-        (None, Some(dt)) => Box::new((0..gyro.len()).map(move |k| k as f64 * dt)),
+        (None, Some(dt)) => Box::new((0..n).map(move |k| k as f64 * dt)),
         (None, None) => return Err(InputError::new(name, 0, Some("dt"), "give the times t or the sample interval dt")),
     };
-    let rows = RowsText::new(times.zip(gyro.iter().map(move |g| g.map(|v| v * scale))));
-    read_from(Box::new(BufReader::with_capacity(1 << 16, rows)), name, &opt.for_rows_text())
+    let mut header = GYRO_HEADER.to_string();
+    if a.truth.is_some() {
+        header += ",qw,qx,qy,qz,truth_ok";
+    }
+    if a.measured.is_some() {
+        header += ",mq_w,mq_x,mq_y,mq_z";
+    }
+    let rows = times.enumerate().map(move |(k, t)| ArrayRow {
+        t,
+        gyro: a.gyro[k].map(|v| v * scale),
+        truth: a.truth.map(|q| q[k]),
+        measured: a.measured.map(|q| q[k]),
+    });
+    read_from(Box::new(BufReader::with_capacity(1 << 16, RowsText::new(&header, rows))), name, &opt.for_rows_text()).map_err(|e| {
+        // the text's line L >= 2 is the arrays' row L - 2
+        match e.line {
+            0 | 1 => e,
+            l => InputError::new(name, 0, e.field.as_deref(), format!("row {}: {}", l - 2, e.message)),
+        }
+    })
 }
 
 /// The log format of `path` and the file to read ([`crate::io::logs::Format::of`]), or `None` for a CSV,

@@ -25,7 +25,7 @@ mod demo;
 mod identify;
 mod simulate;
 pub use allan::{allan, allan_report};
-pub use attitude::{attitude, attitude_report, ATTITUDE_FILES};
+pub use attitude::{attitude, attitude_read_options, attitude_report, ATTITUDE_FILES};
 pub use bench::bench;
 pub use convert::convert;
 pub use demo::demo;
@@ -35,7 +35,7 @@ pub use simulate::simulate;
 /// in memory (the Python package's arrays, read through the same checks: [`crate::io::csv_in::read_arrays`]).
 pub enum Input {
     File,
-    Record(Recording),
+    Record(Box<Recording>),
 }
 
 /// The fewest usable samples an identification runs on.
@@ -202,7 +202,7 @@ fn load(i: &InputArgs, input: Input, quiet: bool) -> Result<(Recording, WRef, Ve
     let path = i.file.display().to_string();
     let mut rec = match input {
         Input::File => read_recording(&path, &opt)?,
-        Input::Record(r) => r,
+        Input::Record(r) => *r,
     };
     if i.gyro_offset == GyroOffset::Auto {
         match super::offset::from_truth(&rec) {

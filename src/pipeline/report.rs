@@ -277,7 +277,7 @@ mod tests {
         ];
         let t = table_text("mmae test", &rows);
         assert!(t.lines().all(|l| l.chars().count() <= TABLE_WIDTH), "{t}");
-        let words: Vec<&str> = t.split(|c: char| c == ' ' || c == '\n' || c == '|').filter(|w| !w.is_empty()).collect();
+        let words: Vec<&str> = t.split([' ', '\n', '|']).filter(|w| !w.is_empty()).collect();
         let joined = words.join(" ");
         assert!(joined.contains(&long), "{t}");
         assert!(joined.contains("RMS error, best fixed in hindsight (oracle: needs the truth)"));

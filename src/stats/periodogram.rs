@@ -105,7 +105,7 @@ impl Periodogram {
             bins.push(Bin { omega: w / count, count, power: p });
             j = end;
         }
-        let nyquist = (m % 2 == 0).then(|| buf[m / 2].norm_sqr() / m as f64);
+        let nyquist = m.is_multiple_of(2).then(|| buf[m / 2].norm_sqr() / m as f64);
         Some(Periodogram { bins, len: m, zero: m as f64 * mean * mean, nyquist })
     }
 
@@ -118,8 +118,12 @@ impl Periodogram {
     /// rad/sample], with every term, so that the values of a series and of its differences compare:
     /// the constant -(m/2) ln 2 pi, the single ordinates at pi (m even) and at zero, the latter with
     /// the variance rate `zero_var` (the spectrum at zero plus what a random mean adds, m times its
-    /// variance). NEG_INFINITY where a density is not positive and finite.
+    /// variance). NEG_INFINITY where a density is not positive and finite; NaN once a stop is asked for
+    /// ([`crate::stop`]), so a screen under way runs out.
     pub fn whittle(&self, s: &dyn Fn(f64) -> f64, zero_var: f64) -> f64 {
+        if crate::stop::requested() {
+            return f64::NAN;
+        }
         let single = |v: f64, i: f64| if v > 0.0 && v.is_finite() { -0.5 * (v.ln() + i / v) } else { f64::NEG_INFINITY };
         let mut ll = -0.5 * self.len as f64 * (2.0 * std::f64::consts::PI).ln() + single(zero_var, self.zero);
         if let Some(i) = self.nyquist {

@@ -202,6 +202,11 @@ pub const X_CONVERGED: f64 = 1e-12;
 /// sum e^2). A missing reading returns to the full recursion. Equal to the plain recursion to rounding
 /// (tested, 1e-10 relative).
 pub fn log_likelihood_fast(ss: &StateSpace, z: &[f64], p0: f64) -> f64 {
+    // a stopped run ([`crate::stop`]): NaN, which every fit reads as the worst value, so an ML fit or a
+    // Monte Carlo draw under way ends in microseconds a pass instead of running on
+    if crate::stop::requested() {
+        return f64::NAN;
+    }
     by_states!(log_likelihood_fast_n, ss, z, p0)
 }
 

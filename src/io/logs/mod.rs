@@ -168,12 +168,15 @@ pub fn csv_rows(
     progress: &crate::progress::Progress,
 ) -> crate::io::csv_in::RowsText<impl Iterator<Item = (f64, [f64; 3])> + '_> {
     let t0 = readings.first().map_or(0, |x| x.t_ns);
-    crate::io::csv_in::RowsText::new(readings.into_iter().enumerate().map(move |(k, x)| {
-        if k % crate::progress::ROWS_PROGRESS_EVERY == 0 {
-            progress.set(k as u64);
-        }
-        ((x.t_ns - t0) as f64 / 1e9, x.gyro)
-    }))
+    crate::io::csv_in::RowsText::new(
+        crate::io::csv_in::GYRO_HEADER,
+        readings.into_iter().enumerate().map(move |(k, x)| {
+            if k % crate::progress::ROWS_PROGRESS_EVERY == 0 {
+                progress.set(k as u64);
+            }
+            ((x.t_ns - t0) as f64 / 1e9, x.gyro)
+        }),
+    )
 }
 
 /// The topics a file offers, for a message that asks the user to choose one.

@@ -90,8 +90,11 @@ fn next_record(r: &mut impl Read) -> Result<Option<Record>, String> {
     Ok(Some(Record { header, data }))
 }
 
+/// A record's header and data, borrowed from its chunk.
+type Borrowed<'a> = (&'a [u8], &'a [u8]);
+
 /// The next record of a chunk's records `buf` (header, data), borrowed, or `None` at its end.
-fn next_in<'a>(buf: &mut &'a [u8]) -> Result<Option<(&'a [u8], &'a [u8])>, String> {
+fn next_in<'a>(buf: &mut &'a [u8]) -> Result<Option<Borrowed<'a>>, String> {
     if buf.is_empty() {
         return Ok(None);
     }

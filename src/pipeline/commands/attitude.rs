@@ -8,7 +8,7 @@
 //! makes the simulated star readings (without `mq_*` columns), feeds the paper's bias channel (its
 //! reference rate) and the hindsight oracle.
 use super::{
-    check_bank_args, check_channel, check_input_args, identify_samples, plan_out, positive, progress, read_options, write_exports,
+    check_bank_args, check_channel, check_input_args, identify_samples, plan_out, positive, progress, read_options, write_exports, Input,
     RGB_PURPLE,
 };
 use crate::attitude::GyroNoise;
@@ -131,18 +131,18 @@ fn offset_choice(rec: &Recording, stars: &[StarReading], given: GyroOffset) -> O
 }
 
 pub fn attitude(a: AttitudeArgs) -> Result<()> {
-    attitude_report(a)?.print();
+    attitude_report(a, Input::File)?.print();
     Ok(())
 }
 
-/// `attitude` on its file, its files written, its report returned.
-pub fn attitude_report(a: AttitudeArgs) -> Result<report::Report> {
+/// `attitude` on its file (or the record given), its files written, its report returned.
+pub fn attitude_report(a: AttitudeArgs, input: Input) -> Result<report::Report> {
     let t0 = Instant::now();
     let (user, spec, bo) = check_args(&a)?;
     let mut files_planned = report::IDENTIFICATION_FILES.to_vec();
     files_planned.extend_from_slice(ATTITUDE_FILES);
     let out = plan_out(&a.output, a.common.force, &files_planned)?;
-    let (rec, stars, star_source) = load(&a)?;
+    let (rec, stars, star_source) = load(&a, input)?;
     let data = |m: &str| PipelineError::Data { file: rec.source.clone(), message: m.to_string() };
     let has_truth = rec.truth_q.is_some();
     let w = a.input.w_ref.unwrap_or_else(|| WRef::default_for(&rec));
@@ -241,14 +241,19 @@ fn check_args(a: &AttitudeArgs) -> Result<(Option<GyroNoise>, GridSpec, BankOpti
     Ok((user, spec, bank_options(a)?))
 }
 
-/// The recording (the gyro not shifted: it is aligned to the readings' time base later) and its star
-/// readings, measured or simulated, with where they came from.
-fn load(a: &AttitudeArgs) -> Result<(Recording, Vec<StarReading>, &'static str)> {
-    let path = a.input.file.display().to_string();
-    let rec = read_recording(
-        &path,
-        &ReadOptions { gyro_offset_s: 0.0, attitude_topic: a.attitude_topic.clone(), ..read_options(&a.input, a.common.quiet)? },
-    )?;
+/// The reader's options of `attitude`: the input's, with the gyro not shifted (it is aligned to the star
+/// readings' time base later) and the attitude topic.
+pub fn attitude_read_options(a: &AttitudeArgs) -> Result<ReadOptions> {
+    Ok(ReadOptions { gyro_offset_s: 0.0, attitude_topic: a.attitude_topic.clone(), ..read_options(&a.input, a.common.quiet)? })
+}
+
+/// The recording (the file's, or the one given, read with [`attitude_read_options`]) and its star readings,
+/// measured or simulated, with where they came from.
+fn load(a: &AttitudeArgs, input: Input) -> Result<(Recording, Vec<StarReading>, &'static str)> {
+    let rec = match input {
+        Input::File => read_recording(&a.input.file.display().to_string(), &attitude_read_options(a)?)?,
+        Input::Record(r) => *r,
+    };
     if rec.meas.is_none() && a.star_rate * rec.dt() > 1.0 + 1e-9 {
         return Err(usage(
             "--star-rate",
