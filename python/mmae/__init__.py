@@ -64,28 +64,19 @@ def _flags(options: Dict[str, Any]) -> list:
     return argv
 
 
-def _rows(a, width: int, what: str) -> Optional[bytes]:
-    """An (n, width) array as row-major little-endian float64 bytes (None stays None): float32, strided and
-    Fortran-ordered arrays are converted, a C-contiguous float64 array is copied once into the bytes."""
+def _borrow(a, width: Optional[int], what: str, keep: list) -> Optional[Tuple[int, int]]:
+    """An (n, width) array (or (n,) for ``width`` None) as the address of its float64 data and its row
+    count, read in place by the engine: a C-contiguous float64 array is not copied; float32, strided and
+    Fortran-ordered arrays are converted once. ``keep`` holds the array until the call returns."""
     if a is None:
         return None
-    a = np.asarray(a)
-    if a.ndim != 2 or a.shape[1] != width:
+    a = np.ascontiguousarray(a, dtype=np.float64)
+    if width is None and a.ndim != 1:
+        raise ValueError(f"{what}: expected shape (n,), got {a.shape}")
+    if width is not None and (a.ndim != 2 or a.shape[1] != width):
         raise ValueError(f"{what}: expected shape (n, {width}), got {a.shape}")
-    return np.ascontiguousarray(a, dtype="<f8").tobytes()
-
-
-def _rates(gyro) -> bytes:
-    return _rows(gyro, 3, "gyro")
-
-
-def _times(t) -> Optional[bytes]:
-    if t is None:
-        return None
-    t = np.asarray(t)
-    if t.ndim != 1:
-        raise ValueError(f"t: expected shape (n,), got {t.shape}")
-    return np.ascontiguousarray(t, dtype="<f8").tobytes()
+    keep.append(a)
+    return (a.ctypes.data, a.shape[0])
 
 
 class Result:
@@ -190,7 +181,10 @@ def _run(command: str, gyro, t, dt, name: str, options: dict, truth=None, measur
         summary, table = _mmae.run_file([command, os.fspath(gyro)] + _flags(dict(options, dt=dt)), progress)
     else:
         argv = [command, name] + _flags(dict(options, dt=dt))
-        summary, table = _mmae.run(argv, _rates(gyro), _times(t), _rows(truth, 4, "truth"), _rows(measured, 4, "measured"), progress)
+        keep: list = []  # the arrays the engine reads in place, alive until it returns
+        arrays = [_borrow(gyro, 3, "gyro", keep), _borrow(t, None, "t", keep), _borrow(truth, 4, "truth", keep), _borrow(measured, 4, "measured", keep)]
+        summary, table = _mmae.run(argv, *arrays, progress)
+        del keep
     return Result(summary, table, options.get("out"))
 
 

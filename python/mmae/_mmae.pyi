@@ -12,16 +12,21 @@ def read(argv: List[str], progress: Progress = None) -> Tuple[bytes, bytes, str]
     """`identify PATH [input options]`: the times [s] (n float64), the rates [rad/s] (n x 3 float64) and
     the source's description."""
 
+# a C-contiguous native float64 array's data address and row count, read in place; the caller holds the
+# array until the call returns
+Borrowed = Tuple[int, int]
+
 def run(
     argv: List[str],
-    gyro: bytes,
-    t: Optional[bytes] = None,
-    truth: Optional[bytes] = None,
-    measured: Optional[bytes] = None,
+    gyro: Borrowed,
+    t: Optional[Borrowed] = None,
+    truth: Optional[Borrowed] = None,
+    measured: Optional[Borrowed] = None,
     progress: Progress = None,
 ) -> Tuple[str, str]:
-    """`identify`, `allan` or `attitude` on the rates `gyro` (n x 3) at times `t` (or `--dt`), with the truth
-    and measured attitude (n x 4, w x y z, NaN rows where none; attitude only): summary.json's text, the table."""
+    """`identify`, `allan` or `attitude` on the rates `gyro` (n x 3) at times `t` (n; or `--dt`), with the
+    truth and measured attitude (n x 4, w x y z, NaN rows where none; attitude only): summary.json's text,
+    the table."""
 
 def run_file(argv: List[str], progress: Progress = None) -> Tuple[str, str]:
     """`identify`, `allan` or `attitude` on the file its command line names: summary.json's text, the table."""

@@ -121,14 +121,6 @@ fn reply(report: &mmae::pipeline::report::Report) -> (String, String) {
     (serde_json::to_string(&report.summary).unwrap_or_default(), report.table())
 }
 
-/// Little-endian f64 bytes as numbers; `what` names the array in the error.
-fn floats(bytes: &[u8], what: &str) -> PyResult<Vec<f64>> {
-    if !bytes.len().is_multiple_of(8) {
-        return Err(PyValueError::new_err(format!("{what}: {} bytes is not a whole number of float64", bytes.len())));
-    }
-    Ok(bytes.chunks_exact(8).map(|b| f64::from_le_bytes(b.try_into().expect("8 bytes"))).collect())
-}
-
 /// Reads a file as the CLI's commands read it (`argv`: `identify PATH [input options]`): the times [s] and
 /// rates [rad/s] as little-endian float64 bytes, and the source's description.
 #[pyfunction]
@@ -143,35 +135,56 @@ fn read(py: Python<'_>, argv: Vec<String>, progress: Option<Py<PyAny>>) -> PyRes
     Ok((t, g, rec.source))
 }
 
-/// Rows of `width` little-endian f64 (`bytes`, row-major) as arrays; `what` names the array in errors.
-fn rows<const W: usize>(bytes: &[u8], what: &str) -> PyResult<Vec<[f64; W]>> {
-    let v = floats(bytes, what)?;
-    if !v.len().is_multiple_of(W) {
-        return Err(PyValueError::new_err(format!("{what}: {} values is not n rows of {W}", v.len())));
+/// A caller's array, borrowed where numpy keeps it: the address of its first float64 and its row count
+/// (`mmae/__init__.py` passes a C-contiguous, native float64 array's `ctypes.data` and `shape[0]`, and
+/// holds the array until the call returns).
+type Borrowed = (usize, usize);
+
+/// The array `a` as `n` rows of `W` float64, read in place (no copy).
+///
+/// Safety: `a` must be the address of `n * W` initialised, native-endian float64 that stay alive and
+/// unchanged while the slice is used: `run` uses it only before it returns, on the caller's thread.
+unsafe fn borrowed<'a, const W: usize>(a: Borrowed, what: &str) -> PyResult<&'a [[f64; W]]> {
+    let (addr, n) = a;
+    if n == 0 {
+        return Ok(&[]);
     }
-    Ok(v.chunks_exact(W).map(|c| std::array::from_fn(|i| c[i])).collect())
+    if addr == 0 || addr % std::mem::align_of::<f64>() != 0 {
+        return Err(PyValueError::new_err(format!("{what}: not an aligned float64 array")));
+    }
+    // SAFETY: the caller's contract above; the address is non-null and aligned for f64 ([f64; W] has f64's alignment)
+    Ok(unsafe { std::slice::from_raw_parts(addr as *const [f64; W], n) })
 }
 
 /// Runs `identify`, `allan` or `attitude` (`argv`: the command line, its file argument a name for the
-/// array) on the rates `gyro` (n x 3 float64, row-major, in the `--units` given) at times `t` (n float64 in
+/// array) on the rates `gyro` (n x 3 float64, in the `--units` given) at times `t` (n float64 in
 /// `--time-unit`, or `None` with `--dt`), with the truth and measured attitude (n x 4, w x y z, NaN rows
-/// where there is none) where given: summary.json's text and the table the CLI prints.
+/// where there is none) where given, each array read in place ([`Borrowed`]) by the CSV reader's checks,
+/// on this thread with the GIL released, before the work starts: summary.json's text and the table the
+/// CLI prints.
 #[pyfunction]
 #[pyo3(signature = (argv, gyro, t=None, truth=None, measured=None, progress=None))]
 fn run(
     py: Python<'_>,
     argv: Vec<String>,
-    gyro: &[u8],
-    t: Option<&[u8]>,
-    truth: Option<&[u8]>,
-    measured: Option<&[u8]>,
+    gyro: Borrowed,
+    t: Option<Borrowed>,
+    truth: Option<Borrowed>,
+    measured: Option<Borrowed>,
     progress: Option<Py<PyAny>>,
 ) -> PyResult<(String, String)> {
     let command = parse(argv)?;
-    let gyro = rows::<3>(gyro, "gyro")?;
-    let t = t.map(|t| floats(t, "t")).transpose()?;
-    let truth = truth.map(|q| rows::<4>(q, "truth")).transpose()?;
-    let measured = measured.map(|q| rows::<4>(q, "measured")).transpose()?;
+    // SAFETY: mmae/__init__.py's `_borrow` passes live arrays it holds until this call returns, and the
+    // slices are used only inside it (the record read from them owns its values)
+    let (gyro, t, truth, measured) = unsafe {
+        (
+            borrowed::<3>(gyro, "gyro")?,
+            t.map(|t| borrowed::<1>(t, "t")).transpose()?,
+            truth.map(|q| borrowed::<4>(q, "truth")).transpose()?,
+            measured.map(|q| borrowed::<4>(q, "measured")).transpose()?,
+        )
+    };
+    let t: Option<&[f64]> = t.map(|t| t.as_flattened());
     let (input, opt) = match &command {
         Command::Identify(a) => (&a.input, read_options(&a.input, true)),
         Command::Allan(a) => (&a.input, read_options(&a.input, true)),
@@ -183,9 +196,9 @@ fn run(
     }
     let name = input.file.display().to_string();
     let opt = opt.map_err(py_err)?;
+    let arrays = mmae::io::csv_in::Arrays { t, gyro, truth, measured };
+    let rec = py.detach(|| mmae::io::csv_in::read_arrays(&arrays, &name, &opt)).map_err(|e| py_err(e.into()))?;
     let report = work(py, progress, move || -> mmae::Result<mmae::pipeline::report::Report> {
-        let arrays = mmae::io::csv_in::Arrays { t: t.as_deref(), gyro: &gyro, truth: truth.as_deref(), measured: measured.as_deref() };
-        let rec = mmae::io::csv_in::read_arrays(&arrays, &name, &opt)?;
         match command {
             Command::Identify(a) => identify_report(a, Input::Record(Box::new(rec))),
             Command::Allan(a) => allan_report(a, Input::Record(Box::new(rec))),

@@ -162,8 +162,8 @@ def test_files_and_simulate_equal_the_cli(tmp_path):
     assert_same(b.to_dict(), cli("attitude", str(f), "--backend", "cpu", "--att-grid", "7x9"))
     with pytest.raises(ValueError, match="field 'truth': 5999 rows for 6000 gyro readings"):
         mmae.attitude(gyro, t=t, truth=truth[1:])
-    with pytest.raises(ValueError, match="read by attitude only"):
-        mmae._mmae.run(["identify", "<array>"], gyro.tobytes(), t.tobytes(), truth.tobytes())
+    with pytest.raises(ValueError, match="unexpected argument '--truth'"):
+        mmae.identify(gyro, t=t, truth=truth)
 
 
 def test_attitude_on_measured_arrays_equals_the_cli(tmp_path):
