@@ -104,7 +104,7 @@ pub struct Stationarity {
     pub dof: usize,
     /// The ratio's p-value under the chi-square law.
     pub p_chi2: f64,
-    /// The Monte Carlo test, run where the chi-square law rejects.
+    /// The Monte Carlo test, run where the chi-square law rejects and its p is at least [`MC_BEYOND_P`].
     pub bootstrap: Option<Bootstrap>,
     /// The test's p-value: the Monte Carlo test's where it ran, else the chi-square law's.
     pub p_value: f64,
@@ -146,6 +146,9 @@ impl Stationarity {
         let k = self.ranges_s.len();
         let span = self.ranges_s.first().map_or(0.0, |r| r.1 - r.0);
         let law = match &self.bootstrap {
+            None if self.p_chi2 < MC_BEYOND_P => {
+                format!("chi-square {}, beyond what a Monte Carlo draw of the pooled fit reaches: not run", Self::p_words(self.p_chi2))
+            }
             None => Self::p_words(self.p_value),
             Some(b) if b.reached(self.lr) => format!(
                 "chi-square {}, but Monte Carlo draw {} of the pooled fit reaches it: p {:.2}",
@@ -191,9 +194,10 @@ impl Stationarity {
             "p_chi2": self.p_chi2,
             "monte_carlo": self.bootstrap.as_ref().map(|b| json!({"ratios": b.ratios, "p_value": b.p_value, "seconds": b.seconds, "seeds_from": b.seed,
                 "how": "draws simulated under the pooled fit (same length, same missing readings), stopped at the first ratio that reaches the record's (p = 1 / draws) or after 19 below it (p = 0.05)"})),
+            "monte_carlo_not_run_below_p": MC_BEYOND_P,
             "level": LEVEL,
             "stationary": self.stationary(),
-            "test": "2 [sum_k max ln L_k - max sum_k ln L_k] against chi-square with p (K - 1) dof (Wilks), and where that rejects, a Monte Carlo test of the pooled fit decides; per parameter the Wald chi-square of the segments' ln theta with K - 1 dof, moving below level / parameters tested",
+            "test": "2 [sum_k max ln L_k - max sum_k ln L_k] against chi-square with p (K - 1) dof (Wilks), and where that rejects with p of at least monte_carlo_not_run_below_p, a Monte Carlo test of the pooled fit decides; per parameter the Wald chi-square of the segments' ln theta with K - 1 dof, moving below level / parameters tested",
             "params": self.params.iter().map(|p| json!({
                 "name": p.name, "unit": p.unit, "segment_ml": p.ml, "segment_ln_std": p.ln_sd, "pooled_ml": p.pooled,
                 "wald_chi2": p.wald.map(|w| w.0), "wald_dof": p.wald.map(|w| w.1), "wald_p": p.wald.map(|w| w.2),
@@ -253,6 +257,18 @@ fn ratio(model: &Model, start: &[f64], z: &[f64], dt: f64, p0: f64, k: usize, la
 
 /// The Monte Carlo test's draws at most ([`Bootstrap`]).
 pub const BOOTSTRAP_DRAWS: usize = 19;
+
+/// Below this chi-square p-value the Monte Carlo test is not run: its draws could not reach the record's
+/// ratio. Why the bound holds: with at most 19 draws the test accepts only where a stationary draw's ratio
+/// reaches the record's with a chance of about a percent or more, and a ratio beyond the chi-square law's
+/// 1 - 1e-12 point is 3.5 times its 99 % point at 9 dof (76.0 against 21.7), 2.9 times at 15 and 2.1 at
+/// 45 (scipy.stats.chi2); the law the
+/// draws follow runs above the chi-square by far less than that where it is least sure (the Monte
+/// Carlo model at 1e6 readings: p-value quartiles 0.13, 0.41, 0.68 against 0.25, 0.5, 0.75, the
+/// `level_where` test below; on the ADIS16405 record's z axis 19 draws on 18 dof averaged 17.6, the
+/// largest under 36, against the record's 12,128), so such a record is rejected whatever its draws. What
+/// it saves: all 19 refits of a record whose noise plainly moves.
+pub const MC_BEYOND_P: f64 = 1e-12;
 /// The draws' seed: draw i of a record is simulated with seed `BOOTSTRAP_SEED ^ h + i`, h the record's
 /// [`fingerprint`], so a run repeats and two records do not share their draws (with one seed for all,
 /// one large draw would decide every record that a Monte Carlo study tests).
@@ -309,7 +325,7 @@ pub fn test(model: &Model, start: &[f64], z: &[f64], dt: f64, p0: f64, k: usize,
     let dim = params.len();
     let dof = dim * (k - 1);
     let p_chi2 = chi2_sf(lr, dof as f64);
-    let bootstrap = (p_chi2 <= LEVEL).then(|| {
+    let bootstrap = (MC_BEYOND_P..=LEVEL).contains(&p_chi2).then(|| {
         let tb = std::time::Instant::now();
         let pb = crate::progress::Progress::new(BOOTSTRAP_DRAWS as u64, &format!("{name}: Monte Carlo test"), progress);
         let mut ratios = Vec::new();
@@ -563,8 +579,8 @@ mod tests {
             let s = test(&m, &theta, &z, dt, 1e-2, 4, false);
             assert_eq!(s.dof, 9, "seed {seed}: {s:?}");
             assert!(s.segment_ln_l().iter().sum::<f64>() >= s.pooled_ln_l - 1e-6);
-            // the Monte Carlo test runs exactly where the chi-square law rejects
-            assert_eq!(s.bootstrap.is_some(), s.p_chi2 <= LEVEL);
+            // the Monte Carlo test runs exactly where the chi-square law rejects, short of MC_BEYOND_P
+            assert_eq!(s.bootstrap.is_some(), (MC_BEYOND_P..=LEVEL).contains(&s.p_chi2));
             chi2_rejected += usize::from(s.p_chi2 <= LEVEL);
             rejected += usize::from(!s.stationary());
             // R's Wald statistic alone at its Bonferroni level (of 3): binomial(200, 0.0167), mean 3.3
@@ -578,7 +594,7 @@ mod tests {
         );
         assert!(chi2_rejected <= 20 && rejected <= chi2_rejected, "{chi2_rejected}, {rejected} of 200 stationary records rejected");
         assert!(r_moves <= 10, "R's Wald statistic below 0.05 / 3 in {r_moves} of 200");
-        let mut first_r = 0;
+        let (mut first_r, mut beyond) = (0, 0);
         for seed in 0..12 {
             let mut z = simulate_axis(&m, &theta, dt, n, 9500 + seed, 0);
             let extra = simulate_axis(&Model::parse("wn+gm").unwrap(), &[0.2 * 4e-5, 1e-14, 0.5], dt, n / 2, 9600 + seed, 1);
@@ -587,10 +603,13 @@ mod tests {
             }
             let s = test(&m, &theta, &z, dt, 1e-2, 4, false);
             assert!(!s.stationary(), "seed {seed}: a drifting record passed: {}", s.words());
-            assert_eq!(s.bootstrap.as_ref().map(|b| (b.ratios.len(), b.p_value)), Some((BOOTSTRAP_DRAWS, 0.05)));
+            // rejected by all 19 draws, or beyond their reach and not drawn
+            let want = (s.p_chi2 >= MC_BEYOND_P).then_some((BOOTSTRAP_DRAWS, 0.05));
+            assert_eq!(s.bootstrap.as_ref().map(|b| (b.ratios.len(), b.p_value)), want, "{}", s.words());
+            beyond += usize::from(want.is_none());
             first_r += usize::from(s.moving().first().is_some_and(|p| p.name == "R"));
         }
-        println!("drifting: 12/12 rejected, R named first in {first_r}");
+        println!("drifting: 12/12 rejected ({beyond} beyond the Monte Carlo test's reach), R named first in {first_r}");
         assert_eq!(first_r, 12);
     }
 
