@@ -14,6 +14,11 @@ use std::time::Instant;
 const BAR: &str = "{prefix:>8} [{bar:40}] {percent:>3}% {elapsed_precise} eta {eta}";
 const BYTES_BAR: &str = "{prefix} [{bar:40}] {bytes}/{total_bytes} {elapsed_precise} eta {eta}";
 
+/// The indicatif style of `template` (the constant ones checked by the test `bar_templates_parse`).
+fn style(template: &str) -> ProgressStyle {
+    ProgressStyle::with_template(template).expect("a valid indicatif template")
+}
+
 /// Seconds between plain progress lines.
 pub const PLAIN_EVERY_S: f64 = 60.0;
 
@@ -191,46 +196,40 @@ fn plain() -> bool {
 
 impl Progress {
     pub fn new(total: u64, what: &str, enabled: bool) -> Self {
-        if !enabled {
-            return Progress(None);
-        }
-        let what = &labelled(what);
-        if plain() {
-            return Progress(Some(Kind::Plain(Plain::new(what, Some(total), ""))));
-        }
-        let pb = ProgressBar::new(total);
-        pb.set_style(ProgressStyle::with_template(BAR).unwrap().progress_chars("=> "));
-        pb.set_prefix(what.to_string());
-        Progress(Some(Kind::Bar(pb)))
+        Self::start(enabled, what, |w| Plain::new(w, Some(total), ""), || (ProgressBar::new(total), style(BAR).progress_chars("=> ")))
     }
     /// Progress over `total` bytes (a file read), shown in MB.
     pub fn bytes(total: u64, what: &str, enabled: bool) -> Self {
-        if !enabled {
-            return Progress(None);
-        }
-        let what = &labelled(what);
-        if plain() {
-            return Progress(Some(Kind::Plain(Plain { per_unit: 1_000_000, ..Plain::new(what, Some(total), "MB") })));
-        }
-        let pb = ProgressBar::new(total);
-        pb.set_style(ProgressStyle::with_template(BYTES_BAR).unwrap().progress_chars("=> "));
-        pb.set_prefix(what.to_string());
-        Progress(Some(Kind::Bar(pb)))
+        Self::start(
+            enabled,
+            what,
+            |w| Plain { per_unit: 1_000_000, ..Plain::new(w, Some(total), "MB") },
+            || (ProgressBar::new(total), style(BYTES_BAR).progress_chars("=> ")),
+        )
     }
     /// A counter for work of unknown length (the ML fit's likelihood passes), with a message.
     pub fn counter(what: &str, unit: &str, enabled: bool) -> Self {
+        let template = format!("{{prefix:>8}} {{spinner}} {{pos}} {unit} {{elapsed_precise}}  {{msg}}");
+        Self::start(enabled, what, |w| Plain::new(w, None, unit), || (ProgressBar::new_spinner(), style(&template)))
+    }
+    /// Nothing where not `enabled`; else, named by `what` after the scopes' labels ([`Scope`]), plain lines
+    /// where [`plain`] (`plain_kind` of the name) or a terminal bar (`bar`: the bar and its style).
+    fn start(
+        enabled: bool,
+        what: &str,
+        plain_kind: impl FnOnce(&str) -> Plain,
+        bar: impl FnOnce() -> (ProgressBar, ProgressStyle),
+    ) -> Self {
         if !enabled {
             return Progress(None);
         }
-        let what = &labelled(what);
+        let what = labelled(what);
         if plain() {
-            return Progress(Some(Kind::Plain(Plain::new(what, None, unit))));
+            return Progress(Some(Kind::Plain(plain_kind(&what))));
         }
-        let pb = ProgressBar::new_spinner();
-        pb.set_style(
-            ProgressStyle::with_template(&format!("{{prefix:>8}} {{spinner}} {{pos}} {unit} {{elapsed_precise}}  {{msg}}")).unwrap(),
-        );
-        pb.set_prefix(what.to_string());
+        let (pb, style) = bar();
+        pb.set_style(style);
+        pb.set_prefix(what);
         Progress(Some(Kind::Bar(pb)))
     }
     /// Sets a counter's count and message.
@@ -267,6 +266,18 @@ impl Progress {
             None => {}
         }
     }
+    /// Row `k` of a long pass (a record checked or written): the position set every
+    /// [`ROWS_PROGRESS_EVERY`] rows, not at each.
+    pub fn row(&self, k: usize) {
+        if k.is_multiple_of(ROWS_PROGRESS_EVERY) {
+            self.set(k as u64);
+        }
+    }
+    /// The work is done at `total`: the position set there, then [`Progress::finish`].
+    pub fn finish_at(&self, total: u64) {
+        self.set(total);
+        self.finish();
+    }
     pub fn finish(&self) {
         match &self.0 {
             Some(Kind::Bar(p)) => p.finish_and_clear(),
@@ -288,7 +299,7 @@ pub const READ_PROGRESS_MIN_BYTES: u64 = 32 << 20;
 /// machine; shorter ones pass in silence.
 pub const ROWS_PROGRESS_MIN: usize = 1 << 20;
 
-/// Rows between two updates of a rows progress ([`ROWS_PROGRESS_MIN`]).
+/// Rows between two updates of a rows progress ([`Progress::row`]).
 pub const ROWS_PROGRESS_EVERY: usize = 1 << 14;
 
 /// A reader that advances a [`Progress`] by the bytes read through it (seeks pass through): a file read in
@@ -308,18 +319,21 @@ impl Counted<std::fs::File> {
     pub fn file(path: &std::path::Path, enabled: bool) -> std::io::Result<Self> {
         let f = std::fs::File::open(path)?;
         let len = f.metadata()?.len();
-        let name = path.file_name().map_or_else(|| path.display().to_string(), |n| n.to_string_lossy().into_owned());
-        let progress = Progress::bytes(len, &format!("reading {name}"), enabled && len >= READ_PROGRESS_MIN_BYTES);
+        let progress = Progress::bytes(len, &format!("reading {}", file_name(path)), enabled && len >= READ_PROGRESS_MIN_BYTES);
         Ok(Counted { inner: f, len, progress, done: false.into() })
     }
+}
+
+/// A file's name as a progress line names it (the path where it has none).
+pub fn file_name(path: &std::path::Path) -> String {
+    path.file_name().map_or_else(|| path.display().to_string(), |n| n.to_string_lossy().into_owned())
 }
 
 impl<R> Counted<R> {
     /// The read is done, all of it that the reader needs: its last progress line (or the bar cleared).
     pub fn finish(&self) {
         if !self.done.swap(true, Ordering::Relaxed) {
-            self.progress.set(self.len);
-            self.progress.finish();
+            self.progress.finish_at(self.len);
         }
     }
 }

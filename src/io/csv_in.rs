@@ -378,8 +378,7 @@ fn read_log(format: crate::io::logs::Format, file: &std::path::Path, path: &str,
         let at = if e.line >= 2 { format!("message {} of the topic", e.line - 1) } else { "the topic".to_string() };
         InputError::new(&r.source, 0, field.filter(|f| !f.is_empty()), format!("{at}: {}", e.message))
     })?;
-    checking.set(n as u64);
-    checking.finish();
+    checking.finish_at(n as u64);
     rec.source = r.source;
     if let Some(topic) = &opt.attitude_topic {
         let a =

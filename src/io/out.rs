@@ -264,10 +264,9 @@ pub fn write_text_csv(path: &Path, header: &[&str], rows: impl IntoIterator<Item
 /// (`wx_rad_s..` true rate, `bx_rad_s..` true bias) where known, atomically; `progress`: a bar (or plain
 /// lines) while a long record is written ([`crate::progress::ROWS_PROGRESS_MIN`]).
 pub fn write_recording(path: &Path, rec: &Recording, progress: bool) -> Result<(), OutputError> {
-    let name = path.file_name().map_or_else(|| path.display().to_string(), |n| n.to_string_lossy().into_owned());
     let bar = crate::progress::Progress::new(
         rec.len() as u64,
-        &format!("writing {name}"),
+        &format!("writing {}", crate::progress::file_name(path)),
         progress && rec.len() >= crate::progress::ROWS_PROGRESS_MIN,
     );
     // every number in the shortest form that reads back to the same f64: the file is the record exactly
@@ -303,9 +302,7 @@ pub fn write_recording(path: &Path, rec: &Recording, progress: bool) -> Result<(
         }
         writeln!(w, "{}", header.join(","))?;
         for k in 0..rec.len() {
-            if k % crate::progress::ROWS_PROGRESS_EVERY == 0 {
-                bar.set(k as u64);
-            }
+            bar.row(k);
             let g = rec.gyro[k];
             write!(w, "{:e},{:e},{:e},{:e}", rec.t[k], g[0], g[1], g[2])?;
             if let Some(tq) = &rec.truth_q {
@@ -328,8 +325,7 @@ pub fn write_recording(path: &Path, rec: &Recording, progress: bool) -> Result<(
             }
             writeln!(w)?;
         }
-        bar.set(rec.len() as u64);
-        bar.finish();
+        bar.finish_at(rec.len() as u64);
         Ok(())
     })
 }

@@ -196,7 +196,8 @@ pub fn read_options(i: &InputArgs, quiet: bool) -> Result<ReadOptions> {
 
 /// Reads the input, places the truth on the gyro's clock (`--gyro-offset`), and builds the bias channel: the
 /// reference `--w-ref`, else the record's default; a record with neither truth nor a `moving` column whose
-/// readings show motion gets its rest phases found from the readings ([`super::rest`]), returned beside it. `quiet`: no progress on the read.
+/// readings show motion gets its rest phases found from the readings ([`super::rest`]), returned beside it;
+/// `quiet`: no progress while the file is read.
 fn load(i: &InputArgs, input: Input, quiet: bool) -> Result<(Recording, WRef, Vec<Sample>, Option<super::rest::RestPhases>)> {
     let opt = read_options(i, quiet)?;
     let path = i.file.display().to_string();

@@ -171,9 +171,7 @@ pub fn csv_rows(
     crate::io::csv_in::RowsText::new(
         crate::io::csv_in::GYRO_HEADER,
         readings.into_iter().enumerate().map(move |(k, x)| {
-            if k % crate::progress::ROWS_PROGRESS_EVERY == 0 {
-                progress.set(k as u64);
-            }
+            progress.row(k);
             ((x.t_ns - t0) as f64 / 1e9, x.gyro)
         }),
     )

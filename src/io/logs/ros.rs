@@ -288,8 +288,7 @@ pub fn topic_sqlite<V>(path: &Path, topic: Option<&str>, kind: &Kind<V>, time: T
     let bar = match progress && len >= crate::progress::READ_PROGRESS_MIN_BYTES {
         true => {
             let n: u64 = db.query_row("SELECT COUNT(*) FROM messages WHERE topic_id = ?1", [id], |r| r.get(0)).map_err(sql)?;
-            let file = path.file_name().map_or_else(|| path.display().to_string(), |f| f.to_string_lossy().into_owned());
-            crate::progress::Progress::new(n, &format!("reading {file}, messages"), true)
+            crate::progress::Progress::new(n, &format!("reading {}, messages", crate::progress::file_name(path)), true)
         }
         false => crate::progress::Progress::new(0, "", false),
     };
@@ -299,13 +298,10 @@ pub fn topic_sqlite<V>(path: &Path, topic: Option<&str>, kind: &Kind<V>, time: T
     while let Some(r) = rows.next().map_err(sql)? {
         let (data, received): (Vec<u8>, i64) = (r.get(0).map_err(sql)?, r.get(1).map_err(sql)?);
         let m = (kind.decode)(&data, &ty, true).map_err(|e| LogError::at(out.len() + 1, e))?;
+        bar.row(out.len());
         out.push(at_time(m, received as i128, time));
-        if out.len() % 4096 == 0 {
-            bar.set(out.len() as u64);
-        }
     }
-    bar.set(out.len() as u64);
-    bar.finish();
+    bar.finish_at(out.len() as u64);
     Ok(Topic { name, ty, messages: out })
 }
 
