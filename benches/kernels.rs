@@ -7,9 +7,9 @@
 //! The GPU engine runs when wgpu finds an adapter (llvmpipe here), and is skipped with a note otherwise.
 //! Run: `cargo bench --bench kernels` (sweeps and peers: `mmae bench`).
 use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion, Throughput};
-use mmae::bank::bias::{fast::FastEngine, reference::ReferenceEngine};
-use mmae::bank::gpu::{mirror::MirrorEngine, GpuEngine, GpuOptions};
-use mmae::bank::{BankConfig, Engine, Grid, Sample};
+use mmae_core::bank::bias::{fast::FastEngine, reference::ReferenceEngine};
+use mmae_core::bank::gpu::{mirror::MirrorEngine, GpuEngine, GpuOptions};
+use mmae_core::bank::{BankConfig, Engine, Grid, Sample};
 
 fn grid(n: usize) -> Grid {
     let k = (n as f64).sqrt() as usize;
@@ -31,7 +31,7 @@ fn engines(n: usize, cfg: &BankConfig) -> Vec<(&'static str, Box<dyn Engine>)> {
 }
 
 fn benches(c: &mut Criterion) {
-    let data: Vec<Sample> = mmae::model::simulate::bias_channel(1, 20_000, 1e-6, 1e-4, 0);
+    let data: Vec<Sample> = mmae_core::model::simulate::bias_channel(1, 20_000, 1e-6, 1e-4, 0);
     let k = 100;
     for n in [4096usize, 65536] {
         let cfg = BankConfig { p0: 1e-2, floor: 0.0, block_len: k, ..Default::default() };
@@ -62,8 +62,8 @@ fn benches(c: &mut Criterion) {
 }
 
 fn ml_likelihood(c: &mut Criterion) {
-    use mmae::bank::composite::filter::log_likelihood_fast;
-    use mmae::model::composite::{simulate_axis, Model};
+    use mmae_core::bank::composite::filter::log_likelihood_fast;
+    use mmae_core::model::composite::{simulate_axis, Model};
     let mut g = c.benchmark_group("ml_likelihood");
     g.throughput(Throughput::Elements(100_000));
     for (name, theta) in [

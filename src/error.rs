@@ -2,7 +2,7 @@
 //!
 //! Each layer has its own typed error, holding what went wrong in that layer's terms:
 //! [`crate::io::InputError`] (a file's content: file, line, field), [`crate::io::OutputError`] (writing
-//! results), [`crate::model::ModelError`] (a scenario), [`crate::bank::BankError`] (the hypothesis bank
+//! results), [`mmae_core::model::ModelError`] (a scenario), [`mmae_core::bank::BankError`] (the hypothesis bank
 //! and its engines, GPU errors included), [`crate::pipeline::PipelineError`] (a job: its options, its
 //! data as a whole, its results) and [`crate::plot::PlotError`]. [`Error`] composes them, and
 //! [`Error::exit_code`] is the only place that decides the process's exit status; `main` is the only
@@ -14,11 +14,11 @@
 //! | 1 | a failure that is not the input's fault: GPU, file system, a non-finite result, a peer script |
 //! | 2 | bad input or usage: a file's content, an option's value, a grid too large for this machine, an output that exists |
 //! | 130 | interrupted (Ctrl-C); partial outputs removed ([`crate::io::out`]) |
-use crate::bank::BankError;
 use crate::io::{InputError, OutputError};
-use crate::model::ModelError;
 use crate::pipeline::PipelineError;
 use crate::plot::PlotError;
+use mmae_core::bank::BankError;
+use mmae_core::model::ModelError;
 
 /// Exit status for bad input or usage.
 pub const EXIT_INPUT: u8 = 2;
@@ -43,8 +43,8 @@ pub enum Error {
     Plot(#[from] PlotError),
 }
 
-impl From<crate::bank::gpu::GpuError> for Error {
-    fn from(e: crate::bank::gpu::GpuError) -> Self {
+impl From<mmae_core::bank::gpu::GpuError> for Error {
+    fn from(e: mmae_core::bank::gpu::GpuError) -> Self {
         Error::Bank(BankError::Gpu(e))
     }
 }

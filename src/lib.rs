@@ -4,23 +4,19 @@
 //! "Multiple Model Adaptive Estimation of Satellite Attitude using MEMS Gyros") with a bank of hypothesis
 //! Kalman filters, and feeds the identified noise to a multiplicative quaternion attitude EKF.
 //!
-//! Layers (one folder each): [`model`] (gyro model, units, simulator), [`bank`] (the MMAE bank and its
-//! engines), [`attitude`] (quaternions, EKF), [`io`] (files in and out), [`plot`] (figures),
-//! [`stats`] (Allan deviation, whiteness tests, special functions), [`pipeline`] (the jobs behind the
-//! command line).
+//! The application over the engine: the engine itself (models, banks, attitude filter, statistics) is the
+//! `mmae-core` crate; this crate adds [`io`] (files in and out), [`plot`] (figures), [`progress`] (progress
+//! lines), [`stop`] (the token of the run under way), [`pipeline`] (the jobs behind the command line) and
+//! [`cli`] (the command line's definitions).
 // Numerical kernels index several structure-of-arrays columns with one loop variable, and `!(a > b)` is
 // used on purpose where a NaN must take the error branch.
 #![allow(clippy::needless_range_loop, clippy::neg_cmp_op_on_partial_ord)]
-pub mod attitude;
-pub mod bank;
 pub mod cli;
 pub mod error;
 pub mod io;
-pub mod model;
 pub mod pipeline;
 pub mod plot;
 pub mod progress;
-pub mod stats;
 pub mod stop;
 
 pub use error::{Error, Result};

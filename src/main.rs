@@ -7,19 +7,10 @@ use std::process::ExitCode;
 
 fn main() -> ExitCode {
     // before any thread starts (it sets an environment variable)
-    mmae::bank::gpu::adapter::quiet_xdg_runtime_dir();
+    mmae_core::bank::gpu::adapter::quiet_xdg_runtime_dir();
     let cli = Cli::parse();
     mmae::io::out::install_interrupt_cleanup(mmae::error::EXIT_INTERRUPTED);
-    let quiet = match &cli.command {
-        Command::Demo(a) => a.common.quiet,
-        Command::Identify(a) => a.common.quiet,
-        Command::Attitude(a) => a.common.quiet,
-        Command::Allan(a) => a.common.quiet,
-        Command::Bench(a) => a.quiet,
-        Command::Convert(a) => a.quiet,
-        Command::Simulate(_) => false,
-    };
-    mmae::progress::set_quiet(quiet);
+    mmae::progress::set_quiet(cli.command.quiet());
     let r = match cli.command {
         Command::Demo(a) => mmae::pipeline::commands::demo(a),
         Command::Simulate(a) => mmae::pipeline::commands::simulate(a),

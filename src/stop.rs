@@ -1,25 +1,21 @@
-//! A request to stop the work under way, from a caller in the same process (the Python package's Ctrl-C:
-//! the CLI exits instead, `io::out::install_interrupt_cleanup`). The banks check it between blocks
-//! (`bank::Bank::process`), a composite model's exact likelihood before each pass
-//! (`bank::composite::filter::log_likelihood_fast`) and Whittle's (`stats::periodogram::Periodogram::whittle`):
-//! NaN, the worst value to every fit, so an ML fit, a screen or a Monte Carlo draw runs out in microseconds
-//! a pass, and the outputs before each file
-//! (`io::out::OutDir::file`), so a stopped run ends within a bank block or a likelihood pass and writes
-//! nothing more.
-use std::sync::atomic::{AtomicBool, Ordering};
+//! The stop token ([`mmae_core::Stop`]) of the run under way in this process, for the Python package's
+//! Ctrl-C (the CLI exits instead, `io::out::install_interrupt_cleanup`). Each run takes a fresh token
+//! ([`begin`]); the work captures it where it starts (a bank at its construction, an output folder at
+//! its plan, a composite fit at its start), so a stopped run that is still ending in the background keeps
+//! its own requested token when the next run begins.
+use mmae_core::Stop;
+use std::sync::Mutex;
 
-static STOP: AtomicBool = AtomicBool::new(false);
+static CURRENT: Mutex<Option<Stop>> = Mutex::new(None);
 
-/// Asks the work under way to stop.
-pub fn request() {
-    STOP.store(true, Ordering::SeqCst);
+/// A fresh token for a new run, from now on the current one.
+pub fn begin() -> Stop {
+    let s = Stop::new();
+    *CURRENT.lock().unwrap_or_else(|e| e.into_inner()) = Some(s.clone());
+    s
 }
 
-/// Withdraws the request (before a new run).
-pub fn clear() {
-    STOP.store(false, Ordering::SeqCst);
-}
-
-pub fn requested() -> bool {
-    STOP.load(Ordering::Relaxed)
+/// The current run's token (a token never requested where no run has begun: the CLI's).
+pub fn current() -> Stop {
+    CURRENT.lock().unwrap_or_else(|e| e.into_inner()).get_or_insert_with(Stop::new).clone()
 }

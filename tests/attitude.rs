@@ -39,7 +39,7 @@ fn gyro_offset_is_estimated_from_the_star_readings() {
 #[test]
 fn moving_the_truth_changes_no_estimate() {
     use mmae::io::{read_recording, ReadOptions};
-    use mmae::model::{simulate::star_readings, StarTracker};
+    use mmae_core::model::{simulate::star_readings, StarTracker};
     let d = support::tmpdir("att_truth_moved");
     let sim = d.join("sim.csv");
     let (code, err, _) = mmae_env(
@@ -136,11 +136,11 @@ fn measured_attitude_columns_replace_the_simulated_star_camera() {
 /// best fixed (Q, R) on the bank's grid against the simulator's truth, on average over the seeds.
 #[test]
 fn attitude_bank_near_the_oracle_with_unmodelled_errors() {
-    use mmae::attitude::GyroNoise;
-    use mmae::bank::attitude::InnovationLikelihood;
-    use mmae::bank::{Backend, Grid};
-    use mmae::model::{simulate::star_readings, RateProfile, Scenario, StarTracker};
     use mmae::pipeline::attitude_bank as ab;
+    use mmae_core::attitude::GyroNoise;
+    use mmae_core::bank::attitude::InnovationLikelihood;
+    use mmae_core::bank::{Backend, Grid};
+    use mmae_core::model::{simulate::star_readings, RateProfile, Scenario, StarTracker};
     let seeds: Vec<u64> = (1000..1050).collect();
     let lik: InnovationLikelihood = match std::env::var("MMAE_TEST_LIK").as_deref() {
         Ok("gaussian") => InnovationLikelihood::Gaussian,
@@ -158,7 +158,7 @@ fn attitude_bank_near_the_oracle_with_unmodelled_errors() {
             misalignment: [1e-3, -1e-3, 5e-4],
             ..Scenario::demo(seed)
         };
-        let rec = mmae::model::simulate(&s);
+        let rec = mmae_core::model::simulate(&s);
         // the star tracker's noise is 1.5 mrad; the filters assume 1 mrad
         let stars = star_readings(&rec, &StarTracker { rate_hz: 5.0, sigma_rad: 1.5e-3 }, seed);
         let (sig, sb0) = (1e-3, 0.01);

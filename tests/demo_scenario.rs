@@ -1,8 +1,8 @@
 //! The demo scenario's claims: identification on a 7 x 7 grid and the attitude comparison.
 mod support;
-use mmae::bank::Backend;
-use mmae::model::Scenario;
 use mmae::pipeline::demo::{self, DemoOptions};
+use mmae_core::bank::Backend;
+use mmae_core::model::Scenario;
 
 fn opts() -> DemoOptions {
     DemoOptions { backend: Backend::Cpu, grid_n: 7, progress: false, record_hypotheses: false }
@@ -28,13 +28,13 @@ fn demo_identifies_the_truth_and_improves_attitude() {
 #[test]
 fn off_grid_truth_lands_between_neighbours() {
     let s = Scenario { duration_s: 300.0, ..Scenario::demo(3) };
-    let rec = mmae::model::simulate(&s);
+    let rec = mmae_core::model::simulate(&s);
     let samples = mmae::pipeline::wref::bias_channel(&rec, mmae::pipeline::wref::WRef::Truth).unwrap();
     // 7 points over 3 decades: spacing 0.5 decade; shift the centre by a quarter decade
     let h = 10f64.powf(0.25);
-    let grid = mmae::bank::Grid::centred(7, s.q[0] * h, s.r[0] * h, 3.0).unwrap();
-    let cfg = mmae::bank::BankConfig { p0: s.bias0_sigma.powi(2), floor: 0.0, block_len: 50, ..Default::default() };
-    let mut bank = mmae::bank::Bank::new(grid.clone(), cfg, Backend::Cpu).unwrap();
+    let grid = mmae_core::bank::Grid::centred(7, s.q[0] * h, s.r[0] * h, 3.0).unwrap();
+    let cfg = mmae_core::bank::BankConfig { p0: s.bias0_sigma.powi(2), floor: 0.0, block_len: 50, ..Default::default() };
+    let mut bank = mmae_core::bank::Bank::new(grid.clone(), cfg, Backend::Cpu).unwrap();
     let m = bank.process(&samples, |_, _| {}).unwrap();
     let between = |axis: &[f64], v: f64, truth: f64| {
         let j = axis.iter().rposition(|&a| a < truth).unwrap();

@@ -5,9 +5,9 @@
 //! set this CPU runs (`Isa::all_available`: AVX-512, AVX2, portable) is run, forced, against the reference,
 //! so the copies the machine would not pick are checked too.
 mod support;
-use mmae::bank::bias::{fast::FastEngine, reference::ReferenceEngine};
-use mmae::bank::isa::Isa;
-use mmae::bank::{Bank, BankConfig, Grid, Moments};
+use mmae_core::bank::bias::{fast::FastEngine, reference::ReferenceEngine};
+use mmae_core::bank::isa::Isa;
+use mmae_core::bank::{Bank, BankConfig, Grid, Moments};
 
 fn rel(a: f64, b: f64) -> f64 {
     (a - b).abs() / b.abs().max(1e-300)
@@ -61,8 +61,8 @@ fn fast_matches_reference() {
 /// Cholesky, P - K H P vs the Joseph form, series vs sin/cos).
 #[test]
 fn fast_attitude_matches_reference() {
-    use mmae::bank::attitude::{fast::AttitudeFastEngine, reference::AttitudeReferenceEngine, InnovationLikelihood};
-    use mmae::model::{simulate::star_readings, RateProfile, Scenario, StarTracker};
+    use mmae_core::bank::attitude::{fast::AttitudeFastEngine, reference::AttitudeReferenceEngine, InnovationLikelihood};
+    use mmae_core::model::{simulate::star_readings, RateProfile, Scenario, StarTracker};
     let fast_spin = RateProfile::Constant { rate: [2.0, -1.5, 3.0] };
     let cases = [
         (RateProfile::hand_held(), 0.01, 5, 7, InnovationLikelihood::DEFAULT, 0.0, 250),
@@ -71,9 +71,9 @@ fn fast_attitude_matches_reference() {
     ];
     for (c, (profile, dt, nq, nr, lik, floor, block_len)) in cases.into_iter().enumerate() {
         let s = Scenario { dt, duration_s: 60.0, q: [1e-10; 3], r: [1e-5; 3], profile, ..Scenario::demo(500 + c as u64) };
-        let rec = mmae::model::simulate(&s);
+        let rec = mmae_core::model::simulate(&s);
         let stars = star_readings(&rec, &StarTracker { rate_hz: 5.0, sigma_rad: 1e-3 }, 7);
-        let (samples, _, start) = mmae::pipeline::attitude_bank::samples(&rec, &stars, 1e-3, 0.01, lik);
+        let (samples, _, start) = mmae_core::bank::attitude::samples(&rec, &stars, 1e-3, 0.01, lik);
         let grid = Grid::log_spaced(nq, nr, (1e-14, 1e-6), (1e-7, 1e-2)).unwrap();
         let cfg = BankConfig { p0: 1e-4, floor, block_len, ..Default::default() };
         for isa in Isa::all_available() {

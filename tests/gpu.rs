@@ -17,10 +17,10 @@
 //!   by up to ~1e-2 nats; that moves a posterior mean by ~1e-2 x its relative spread (a few percent for Q
 //!   here), i.e. ~1e-4 (measured 2e-4 to 3e-4 for E[Q], 3e-6 for E[R]).
 mod support;
-use mmae::bank::bias::fast::FastEngine;
-use mmae::bank::bias::reference::ReferenceEngine;
-use mmae::bank::gpu::{mirror::MirrorEngine, GpuContext, GpuEngine, GpuOptions};
-use mmae::bank::{Bank, BankConfig, Engine, Grid, Moments, Sample};
+use mmae_core::bank::bias::fast::FastEngine;
+use mmae_core::bank::bias::reference::ReferenceEngine;
+use mmae_core::bank::gpu::{mirror::MirrorEngine, GpuContext, GpuEngine, GpuOptions};
+use mmae_core::bank::{Bank, BankConfig, Engine, Grid, Moments, Sample};
 
 fn run(grid: &Grid, cfg: BankConfig, engine: Box<dyn Engine>, s: &[Sample]) -> (Moments, Bank) {
     let mut bank = Bank::with_engine(grid.clone(), cfg, engine).unwrap();
@@ -160,13 +160,13 @@ fn million_hypotheses() {
 }
 
 /// A simulated attitude record for the attitude-kind GPU tests: hand-held motion at 100 Hz, stars at 5 Hz.
-fn attitude_record(seed: u64, seconds: f64) -> (Vec<mmae::bank::attitude::AttitudeSample>, mmae::bank::attitude::AttitudeStart) {
-    use mmae::model::{simulate::star_readings, RateProfile, Scenario, StarTracker};
+fn attitude_record(seed: u64, seconds: f64) -> (Vec<mmae_core::bank::attitude::AttitudeSample>, mmae_core::bank::attitude::AttitudeStart) {
+    use mmae_core::model::{simulate::star_readings, RateProfile, Scenario, StarTracker};
     let s = Scenario { duration_s: seconds, q: [1e-10; 3], r: [1e-5; 3], profile: RateProfile::hand_held(), ..Scenario::demo(seed) };
-    let rec = mmae::model::simulate(&s);
+    let rec = mmae_core::model::simulate(&s);
     let stars = star_readings(&rec, &StarTracker { rate_hz: 5.0, sigma_rad: 1e-3 }, seed);
     let (smp, _, start) =
-        mmae::pipeline::attitude_bank::samples(&rec, &stars, 1e-3, 0.01, mmae::bank::attitude::InnovationLikelihood::DEFAULT);
+        mmae_core::bank::attitude::samples(&rec, &stars, 1e-3, 0.01, mmae_core::bank::attitude::InnovationLikelihood::DEFAULT);
     (smp, start)
 }
 
@@ -176,8 +176,8 @@ fn attitude_record(seed: u64, seconds: f64) -> (Vec<mmae::bank::attitude::Attitu
 /// attitude_gpu_matches_f32_mirror).
 #[test]
 fn attitude_gpu_matches_f64_reference() {
-    use mmae::bank::attitude::{reference::AttitudeReferenceEngine, InnovationLikelihood};
-    use mmae::bank::gpu::AttitudeGpuEngine;
+    use mmae_core::bank::attitude::{reference::AttitudeReferenceEngine, InnovationLikelihood};
+    use mmae_core::bank::gpu::AttitudeGpuEngine;
     for (c, lik) in [InnovationLikelihood::DEFAULT, InnovationLikelihood::Gaussian].into_iter().enumerate() {
         let Some(ctx) = support::gpu_or_skip("attitude_gpu_matches_f64_reference") else { return };
         let (smp, mut start) = attitude_record(300 + c as u64, 60.0);
@@ -212,8 +212,8 @@ fn attitude_gpu_matches_f64_reference() {
 /// the f64 one below. Cases: Student-t, one chunk, blocks of 1000; Gaussian, chunks of 256, blocks of 97.
 #[test]
 fn attitude_gpu_matches_f32_mirror() {
-    use mmae::bank::attitude::InnovationLikelihood;
-    use mmae::bank::gpu::AttitudeGpuEngine;
+    use mmae_core::bank::attitude::InnovationLikelihood;
+    use mmae_core::bank::gpu::AttitudeGpuEngine;
     let cases = [(InnovationLikelihood::DEFAULT, None, 1000), (InnovationLikelihood::Gaussian, Some(256), 97)];
     for (c, (lik, chunk, block_len)) in cases.into_iter().enumerate() {
         let Some(ctx) = support::gpu_or_skip("attitude_gpu_matches_f32_mirror") else { return };
@@ -224,7 +224,7 @@ fn attitude_gpu_matches_f32_mirror() {
         let g = AttitudeGpuEngine::with_context(ctx, &grid, &cfg, &start, GpuOptions { max_chunk: chunk, ..Default::default() }).unwrap();
         let m = MirrorEngine::attitude(&grid, &cfg, &start, chunk.unwrap_or(usize::MAX));
         let mut gb = Bank::with_engine(grid.clone(), cfg, Box::new(g)).unwrap();
-        let mut mb: Bank<mmae::bank::attitude::AttitudeSample> = Bank::with_engine(grid.clone(), cfg, Box::new(m)).unwrap();
+        let mut mb: Bank<mmae_core::bank::attitude::AttitudeSample> = Bank::with_engine(grid.clone(), cfg, Box::new(m)).unwrap();
         let (gm, mm) = (gb.process(&smp, |_, _| {}).unwrap(), mb.process(&smp, |_, _| {}).unwrap());
         println!("attitude case {c} ({lik:?}, chunk {chunk:?}, block {block_len}): MAP {} vs {}", gm.map_index, mm.map_index);
         assert_eq!(gm.map_index, mm.map_index);
@@ -239,10 +239,10 @@ fn attitude_gpu_matches_f32_mirror() {
 /// the moments, far inside that), and the offset within 0.5 ms of the truth on both.
 #[test]
 fn attitude_search_on_the_gpu_matches_the_cpu() {
-    use mmae::bank::attitude::InnovationLikelihood;
-    use mmae::bank::Backend;
-    use mmae::model::{simulate::star_readings, RateProfile, Scenario, StarTracker};
     use mmae::pipeline::attitude_search::{search, Limits, OffsetStart, Scale, Start};
+    use mmae_core::bank::attitude::InnovationLikelihood;
+    use mmae_core::bank::Backend;
+    use mmae_core::model::{simulate::star_readings, RateProfile, Scenario, StarTracker};
     let Some(_ctx) = support::gpu_or_skip("attitude_search_on_the_gpu_matches_the_cpu") else { return };
     let s = Scenario {
         duration_s: 30.0,
@@ -252,17 +252,17 @@ fn attitude_search_on_the_gpu_matches_the_cpu() {
         profile: RateProfile::hand_held(),
         ..Scenario::demo(5)
     };
-    let rec = mmae::model::simulate(&s);
+    let rec = mmae_core::model::simulate(&s);
     let stars = star_readings(&rec, &StarTracker { rate_hz: 5.0, sigma_rad: 1e-3 }, 5);
-    let blind = mmae::model::Recording { truth_q: None, truth_rate: None, truth_bias: None, ..rec.clone() };
+    let blind = mmae_core::model::Recording { truth_q: None, truth_rate: None, truth_bias: None, ..rec.clone() };
     let est = mmae::pipeline::offset::from_stars(&blind, &stars).unwrap();
     let run = |backend: Backend, rounds: usize| {
         let start = Start {
             offset: OffsetStart::Refine(est),
             sigmas: vec![7.07e-4, 1e-3, 1.41e-3],
             sigma_searched: true,
-            grid_q: mmae::bank::grid::log_space(1e-14, 1e-6, 5),
-            grid_r: mmae::bank::grid::log_space(1e-7, 1e-3, 9),
+            grid_q: mmae_core::bank::grid::log_space(1e-14, 1e-6, 5),
+            grid_r: mmae_core::bank::grid::log_space(1e-7, 1e-3, 9),
             limits: Limits::DEFAULT,
             max_rounds: rounds,
         };

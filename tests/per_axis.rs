@@ -4,10 +4,10 @@
 //! decomposition), normalised. The axes differ here (R differs 4x between them), so a bank that still
 //! counted three axes (ln S three times) would put its posterior at the wrong R.
 mod support;
-use mmae::bank::bias::{fast::FastEngine, reference::ReferenceEngine};
-use mmae::bank::likelihood::log_likelihood_axes;
-use mmae::bank::{Bank, BankConfig, Engine, Grid, Sample};
 use mmae::pipeline::identify::axis_samples;
+use mmae_core::bank::bias::{fast::FastEngine, reference::ReferenceEngine};
+use mmae_core::bank::likelihood::log_likelihood_axes;
+use mmae_core::bank::{Bank, BankConfig, Engine, Grid, Sample};
 
 fn samples() -> Vec<Sample> {
     // three axes with different R, the same Q
@@ -42,7 +42,7 @@ fn per_axis_bank_equals_the_exact_posterior_on_every_engine() {
             vec![(Box::new(ReferenceEngine::new(&grid, &cfg)), 1e-9), (Box::new(FastEngine::new(&grid, &cfg)), 1e-9)];
         // f32 GPU: the bias bank's tolerance on posterior probabilities (docs/backends.md, "Tolerances")
         if let Some(ctx) = support::gpu_or_skip("per-axis bank on the GPU") {
-            let gpu = mmae::bank::gpu::GpuEngine::with_context(ctx, &grid, &cfg, Default::default()).unwrap();
+            let gpu = mmae_core::bank::gpu::GpuEngine::with_context(ctx, &grid, &cfg, Default::default()).unwrap();
             engines.push((Box::new(gpu), 2e-3));
         }
         for (e, tol) in engines {

@@ -101,7 +101,7 @@ fn scores(what: &str, v: &serde_json::Value) -> (f64, f64, f64) {
 #[test]
 fn broad_measured_attitude_near_hindsight_best() {
     use mmae::io::{read_recording, ReadOptions};
-    use mmae::model::{simulate::star_readings, StarTracker};
+    use mmae_core::model::{simulate::star_readings, StarTracker};
     let d = support::tmpdir("broad_measured");
     let mut sheet_ratios = Vec::new();
     // two star trackers, one a trial; MMAE_BROAD_ALL=1 runs all four combinations (BENCHMARKS.md's rows)

@@ -2,7 +2,7 @@
 //! the library's own `// #import` join; each kernel's binding table (src/bank/gpu/shaders.rs, from which the
 //! engine builds its layouts) equals naga's reflection of the shader; and every Pod struct of
 //! src/bank/gpu/layout.rs has exactly the size and field offsets of its WGSL declaration.
-use mmae::bank::gpu::{layout, shaders};
+use mmae_core::bank::gpu::{layout, shaders};
 use std::path::PathBuf;
 
 fn parse(name: &str) -> naga::Module {

@@ -64,19 +64,20 @@ def _flags(options: Dict[str, Any]) -> list:
     return argv
 
 
-def _borrow(a, width: Optional[int], what: str, keep: list) -> Optional[Tuple[int, int]]:
-    """An (n, width) array (or (n,) for ``width`` None) as the address of its float64 data and its row
-    count, read in place by the engine: a C-contiguous float64 array is not copied; float32, strided and
-    Fortran-ordered arrays are converted once. ``keep`` holds the array until the call returns."""
+def _array(a, width: Optional[int], what: str):
+    """An (n, width) float64 array (or (n,) for ``width`` None) for the engine, which copies it while it
+    holds the GIL: float32 and integer arrays are converted, strided and Fortran-ordered ones read as they
+    are; a complex array is an error (its imaginary part would be lost)."""
     if a is None:
         return None
-    a = np.ascontiguousarray(a, dtype=np.float64)
+    if np.iscomplexobj(a):
+        raise ValueError(f"{what}: a complex array; rates and times are real")
+    a = np.asarray(a, dtype=np.float64)
     if width is None and a.ndim != 1:
         raise ValueError(f"{what}: expected shape (n,), got {a.shape}")
     if width is not None and (a.ndim != 2 or a.shape[1] != width):
         raise ValueError(f"{what}: expected shape (n, {width}), got {a.shape}")
-    keep.append(a)
-    return (a.ctypes.data, a.shape[0])
+    return a
 
 
 class Result:
@@ -181,10 +182,8 @@ def _run(command: str, gyro, t, dt, name: str, options: dict, truth=None, measur
         summary, table = _mmae.run_file([command, os.fspath(gyro)] + _flags(dict(options, dt=dt)), progress)
     else:
         argv = [command, name] + _flags(dict(options, dt=dt))
-        keep: list = []  # the arrays the engine reads in place, alive until it returns
-        arrays = [_borrow(gyro, 3, "gyro", keep), _borrow(t, None, "t", keep), _borrow(truth, 4, "truth", keep), _borrow(measured, 4, "measured", keep)]
+        arrays = [_array(gyro, 3, "gyro"), _array(t, None, "t"), _array(truth, 4, "truth"), _array(measured, 4, "measured")]
         summary, table = _mmae.run(argv, *arrays, progress)
-        del keep
     return Result(summary, table, options.get("out"))
 
 

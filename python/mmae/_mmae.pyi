@@ -12,16 +12,18 @@ def read(argv: List[str], progress: Progress = None) -> Tuple[bytes, bytes, str]
     """`identify PATH [input options]`: the times [s] (n float64), the rates [rad/s] (n x 3 float64) and
     the source's description."""
 
-# a C-contiguous native float64 array's data address and row count, read in place; the caller holds the
-# array until the call returns
-Borrowed = Tuple[int, int]
+import numpy as np
+import numpy.typing as npt
+
+# a float64 numpy array (any strides), copied by the engine while it holds the GIL
+Array = npt.NDArray[np.float64]
 
 def run(
     argv: List[str],
-    gyro: Borrowed,
-    t: Optional[Borrowed] = None,
-    truth: Optional[Borrowed] = None,
-    measured: Optional[Borrowed] = None,
+    gyro: Array,
+    t: Optional[Array] = None,
+    truth: Optional[Array] = None,
+    measured: Optional[Array] = None,
     progress: Progress = None,
 ) -> Tuple[str, str]:
     """`identify`, `allan` or `attitude` on the rates `gyro` (n x 3) at times `t` (n; or `--dt`), with the

@@ -12,6 +12,7 @@ use mmae::cli::{Cli, Command};
 use mmae::pipeline::commands::{
     allan_report, attitude_read_options, attitude_report, bench, identify_report, read_options, simulate, Input,
 };
+use numpy::{PyArray1, PyArray2, PyArrayMethods};
 use pyo3::exceptions::{PyRuntimeError, PyValueError};
 use pyo3::prelude::*;
 
@@ -40,7 +41,7 @@ fn work<T: Send + 'static>(
     f: impl FnOnce() -> mmae::Result<T> + Send + 'static,
 ) -> PyResult<T> {
     use std::sync::mpsc::RecvTimeoutError;
-    mmae::stop::clear();
+    let stop = mmae::stop::begin();
     let events = progress.as_ref().map(|_| {
         let (tx, rx) = std::sync::mpsc::channel();
         mmae::progress::set_sink(Some(tx));
@@ -82,7 +83,7 @@ fn work<T: Send + 'static>(
                 if let Err(e) = py.check_signals().and_then(|_| report(py)) {
                     // the work ends at its next bank block or likelihood pass: waited for, so that none of
                     // it runs on beside the caller's next call
-                    mmae::stop::request();
+                    stop.request();
                     let (ended, _) = py.detach(move || (rx.recv_timeout(STOP_WAIT), rx));
                     if ended.is_err() {
                         let msg = format!(
@@ -111,9 +112,13 @@ fn work<T: Send + 'static>(
 }
 
 /// The CLI's parse of `argv` (without the program name); a usage error is a `ValueError` with clap's text.
+/// The command's `--quiet` holds for the call: the progress lines and the notes (which backend ran, a
+/// software adapter's) alike.
 fn parse(argv: Vec<String>) -> PyResult<Command> {
     let args = std::iter::once("mmae".to_string()).chain(argv);
-    Cli::try_parse_from(args).map(|c| c.command).map_err(|e| PyValueError::new_err(e.render().to_string()))
+    let c = Cli::try_parse_from(args).map(|c| c.command).map_err(|e| PyValueError::new_err(e.render().to_string()))?;
+    mmae::progress::set_quiet(c.quiet());
+    Ok(c)
 }
 
 /// What `run` and `run_file` return: summary.json's text and the printed table.
@@ -135,56 +140,58 @@ fn read(py: Python<'_>, argv: Vec<String>, progress: Option<Py<PyAny>>) -> PyRes
     Ok((t, g, rec.source))
 }
 
-/// A caller's array, borrowed where numpy keeps it: the address of its first float64 and its row count
-/// (`mmae/__init__.py` passes a C-contiguous, native float64 array's `ctypes.data` and `shape[0]`, and
-/// holds the array until the call returns).
-type Borrowed = (usize, usize);
+/// A numpy array of `W` float64 columns (`W` = 1: a 1-D array) copied into rows while the GIL is held, so
+/// no Python code can change it during the copy; any strides and byte order numpy holds. The copy costs
+/// about 10 ms for 1e6 rows of three (BENCHMARKS.md), against seconds of work on them.
+fn rows<const W: usize>(a: &Bound<'_, PyAny>, what: &str) -> PyResult<Vec<[f64; W]>> {
+    let shape_err = |shape: &[usize]| {
+        let want = if W == 1 { "(n,)".to_string() } else { format!("(n, {W})") };
+        PyValueError::new_err(format!("{what}: expected a float64 array of shape {want}, got shape {shape:?}"))
+    };
+    if W == 1 {
+        let arr = a.cast::<PyArray1<f64>>().map_err(|_| type_err(a, what))?.readonly();
+        let v = arr.as_array();
+        return Ok(v.iter().map(|&x| std::array::from_fn(|_| x)).collect());
+    }
+    let arr = a.cast::<PyArray2<f64>>().map_err(|_| type_err(a, what))?.readonly();
+    let v = arr.as_array();
+    if v.ncols() != W {
+        return Err(shape_err(v.shape()));
+    }
+    Ok(v.rows().into_iter().map(|r| std::array::from_fn(|j| r[j])).collect())
+}
 
-/// The array `a` as `n` rows of `W` float64, read in place (no copy).
-///
-/// Safety: `a` must be the address of `n * W` initialised, native-endian float64 that stay alive and
-/// unchanged while the slice is used: `run` uses it only before it returns, on the caller's thread.
-unsafe fn borrowed<'a, const W: usize>(a: Borrowed, what: &str) -> PyResult<&'a [[f64; W]]> {
-    let (addr, n) = a;
-    if n == 0 {
-        return Ok(&[]);
-    }
-    if addr == 0 || addr % std::mem::align_of::<f64>() != 0 {
-        return Err(PyValueError::new_err(format!("{what}: not an aligned float64 array")));
-    }
-    // SAFETY: the caller's contract above; the address is non-null and aligned for f64 ([f64; W] has f64's alignment)
-    Ok(unsafe { std::slice::from_raw_parts(addr as *const [f64; W], n) })
+/// The error for an argument that is not a float64 numpy array of the right dimension.
+fn type_err(a: &Bound<'_, PyAny>, what: &str) -> PyErr {
+    let got = a.get_type().name().map(|n| n.to_string()).unwrap_or_else(|_| "?".into());
+    let detail = match a.getattr("dtype").and_then(|d| d.str()).map(|d| d.to_string()) {
+        Ok(dtype) => format!("a {got} of dtype {dtype}, ndim {}", a.getattr("ndim").map(|n| n.to_string()).unwrap_or_default()),
+        Err(_) => format!("a {got}"),
+    };
+    pyo3::exceptions::PyTypeError::new_err(format!("{what}: expected a float64 numpy array, got {detail}"))
 }
 
 /// Runs `identify`, `allan` or `attitude` (`argv`: the command line, its file argument a name for the
-/// array) on the rates `gyro` (n x 3 float64, in the `--units` given) at times `t` (n float64 in
-/// `--time-unit`, or `None` with `--dt`), with the truth and measured attitude (n x 4, w x y z, NaN rows
-/// where there is none) where given, each array read in place ([`Borrowed`]) by the CSV reader's checks,
-/// on this thread with the GIL released, before the work starts: summary.json's text and the table the
-/// CLI prints.
+/// array) on the rates `gyro` (n x 3 float64 numpy array, in the `--units` given) at times `t` (n float64
+/// in `--time-unit`, or `None` with `--dt`), with the truth and measured attitude (n x 4, w x y z, NaN rows
+/// where there is none) where given. The arrays are copied ([`rows`]) and then read by the CSV reader's
+/// checks with the GIL released, before the work starts: summary.json's text and the table the CLI prints.
 #[pyfunction]
 #[pyo3(signature = (argv, gyro, t=None, truth=None, measured=None, progress=None))]
 fn run(
     py: Python<'_>,
     argv: Vec<String>,
-    gyro: Borrowed,
-    t: Option<Borrowed>,
-    truth: Option<Borrowed>,
-    measured: Option<Borrowed>,
+    gyro: &Bound<'_, PyAny>,
+    t: Option<&Bound<'_, PyAny>>,
+    truth: Option<&Bound<'_, PyAny>>,
+    measured: Option<&Bound<'_, PyAny>>,
     progress: Option<Py<PyAny>>,
 ) -> PyResult<(String, String)> {
     let command = parse(argv)?;
-    // SAFETY: mmae/__init__.py's `_borrow` passes live arrays it holds until this call returns, and the
-    // slices are used only inside it (the record read from them owns its values)
-    let (gyro, t, truth, measured) = unsafe {
-        (
-            borrowed::<3>(gyro, "gyro")?,
-            t.map(|t| borrowed::<1>(t, "t")).transpose()?,
-            truth.map(|q| borrowed::<4>(q, "truth")).transpose()?,
-            measured.map(|q| borrowed::<4>(q, "measured")).transpose()?,
-        )
-    };
-    let t: Option<&[f64]> = t.map(|t| t.as_flattened());
+    let gyro = rows::<3>(gyro, "gyro")?;
+    let t = t.map(|t| rows::<1>(t, "t")).transpose()?;
+    let truth = truth.map(|q| rows::<4>(q, "truth")).transpose()?;
+    let measured = measured.map(|q| rows::<4>(q, "measured")).transpose()?;
     let (input, opt) = match &command {
         Command::Identify(a) => (&a.input, read_options(&a.input, true)),
         Command::Allan(a) => (&a.input, read_options(&a.input, true)),
@@ -196,8 +203,14 @@ fn run(
     }
     let name = input.file.display().to_string();
     let opt = opt.map_err(py_err)?;
-    let arrays = mmae::io::csv_in::Arrays { t, gyro, truth, measured };
+    let arrays = mmae::io::csv_in::Arrays {
+        t: t.as_deref().map(|t| t.as_flattened()),
+        gyro: &gyro,
+        truth: truth.as_deref(),
+        measured: measured.as_deref(),
+    };
     let rec = py.detach(|| mmae::io::csv_in::read_arrays(&arrays, &name, &opt)).map_err(|e| py_err(e.into()))?;
+    drop((gyro, t, truth, measured));
     let report = work(py, progress, move || -> mmae::Result<mmae::pipeline::report::Report> {
         match command {
             Command::Identify(a) => identify_report(a, Input::Record(Box::new(rec))),

@@ -1,13 +1,27 @@
 //! Command-line definitions (clap). Each command's work lives in [`crate::pipeline`].
 //!
-//! Every enumerated option is a clap `ValueEnum`, so a bad value fails before any work with the choices
-//! listed (and `--help` lists them too).
-use crate::bank::Backend;
+//! Every enumerated option is a clap `ValueEnum` (the engine's own enums, which know nothing of clap, through
+//! [`backend_value`] and [`preset_value`]), so a bad value fails before any work with the choices listed (and
+//! `--help` lists them too).
 use crate::io::{RateUnits, TimeUnit};
-use crate::model::units::Preset;
 use crate::pipeline::wref::WRef;
+use clap::builder::{PossibleValue, PossibleValuesParser, TypedValueParser};
 use clap::{Args, Parser, Subcommand, ValueEnum};
+use mmae_core::bank::Backend;
+use mmae_core::model::units::Preset;
 use std::path::PathBuf;
+
+/// `--backend`'s values: the engine's [`Backend`]s by name, each with its help line.
+pub fn backend_value() -> impl TypedValueParser<Value = Backend> {
+    PossibleValuesParser::new(Backend::ALL.map(|b| PossibleValue::new(b.name()).help(b.help())))
+        .map(|s| s.parse::<Backend>().expect("one of the possible values"))
+}
+
+/// `--preset`'s values: the engine's datasheet [`Preset`]s by name and alias.
+pub fn preset_value() -> impl TypedValueParser<Value = Preset> {
+    PossibleValuesParser::new(Preset::ALL.map(|p| PossibleValue::new(p.name()).aliases(p.aliases()).help(p.help())))
+        .map(|s| s.parse::<Preset>().expect("one of the possible values"))
+}
 
 /// `mmae simulate --profile`.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
@@ -25,9 +39,11 @@ pub enum Profile {
 /// `--gyro-offset`: estimated from the data, or given in seconds.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum GyroOffset {
-    /// Estimated from the truth attitude's rate when the file has one (`pipeline::offset`), else 0.
+    /// Estimated from the data: by `attitude` from the gyro and the attitude readings alone (the bank's
+    /// offset search); by `identify` and `allan` from the truth attitude's rate when the file has one
+    /// (`pipeline::offset`), else 0.
     Auto,
-    /// The gyro's lag behind the truth [s].
+    /// The gyro's lag behind the attitude readings (or the truth) [s].
     Seconds(f64),
 }
 
@@ -116,8 +132,10 @@ pub enum Command {
     Simulate(SimulateArgs),
     /// Identify (Q, R) from a recorded gyro file with the MMAE bank.
     Identify(IdentifyArgs),
-    /// The two-stage pipeline on a recorded file with truth attitude: simulated star tracker, EKF errors
-    /// for MMAE, fixed (datasheet) and user-given noise.
+    /// The attitude EKF bank tuned from absolute attitude readings alone (a star tracker's or motion
+    /// capture's: `mq_w..mq_z` columns or a bag's attitude topic; simulated from a truth attitude where a
+    /// record has none): the gyro's time offset, the reading noise, Q and R, against the datasheet preset,
+    /// and against the hindsight-best fixed tuning where a truth attitude scores them.
     Attitude(AttitudeArgs),
     /// The noise report of a recorded file per axis: overlapping Allan deviation with confidence intervals,
     /// the IEEE 952 coefficients N, B, K, the Allan deviation the MMAE posterior implies, and the model's
@@ -129,6 +147,22 @@ pub enum Command {
     /// Any file the other commands read (CSV, ROS 1 or ROS 2 bag, PX4 ULog) written as the tool's CSV: the
     /// times and rad/s values those commands use, every number exact.
     Convert(ConvertArgs),
+}
+
+impl Command {
+    /// Whether the command was asked to print no progress and no notes (`--quiet`; `simulate` has no
+    /// such option and prints none).
+    pub fn quiet(&self) -> bool {
+        match self {
+            Command::Demo(a) => a.common.quiet,
+            Command::Identify(a) => a.common.quiet,
+            Command::Attitude(a) => a.common.quiet,
+            Command::Allan(a) => a.common.quiet,
+            Command::Bench(a) => a.quiet,
+            Command::Convert(a) => a.quiet,
+            Command::Simulate(_) => false,
+        }
+    }
 }
 
 #[derive(Args, Debug)]
@@ -152,7 +186,7 @@ pub struct Common {
     /// Bank backend: auto (a hardware GPU if wgpu finds one, else the CPU, saying why), cpu (the fast f64
     /// engine), reference (the simple f64 oracle), gpu (the WGSL kernels on any wgpu adapter, software ones such as llvmpipe
     /// included; WGPU_BACKEND, WGPU_ADAPTER_NAME and WGPU_POWER_PREF choose it).
-    #[arg(long, value_enum, default_value_t = Backend::Auto)]
+    #[arg(long, value_parser = backend_value(), default_value_t = Backend::Auto)]
     pub backend: Backend,
     /// Overwrite existing output files.
     #[arg(long)]
@@ -424,7 +458,7 @@ pub struct AttitudeArgs {
     #[arg(long, default_value_t = 1)]
     pub seed: u64,
     /// Datasheet preset for the fixed-noise EKF.
-    #[arg(long, value_enum, default_value_t = Preset::Adis16400)]
+    #[arg(long, value_parser = preset_value(), default_value_t = Preset::Adis16400)]
     pub preset: Preset,
     /// Attitude-bank grid density NQxNR (default 13x25 over the ranges below).
     #[arg(long)]
@@ -482,7 +516,7 @@ pub struct BenchArgs {
     #[arg(long, value_delimiter = ',', value_parser = count::<u64>, default_value = "49,1024,4096,16384,65536,262144,1048576")]
     pub n: Vec<u64>,
     /// Backends, comma-separated (gpu is skipped with a note without an adapter; auto is not timed).
-    #[arg(long, value_enum, value_delimiter = ',', default_value = "reference,cpu,gpu")]
+    #[arg(long, value_parser = backend_value(), value_delimiter = ',', default_value = "reference,cpu,gpu")]
     pub backends: Vec<Backend>,
     /// Which measurements (bias and attitude banks); default both.
     #[arg(long, value_enum)]

@@ -107,7 +107,7 @@ impl ExportNoise {
         let mut s =
             format!("{c} written by mmae {} from {}\n{c} sensor values: {}\n", env!("CARGO_PKG_VERSION"), self.source, self.estimate);
         let word = |v: Option<f64>| v.map_or("not found in this record".to_string(), |x| format!("{x:.4e}"));
-        for (a, &(n, k)) in crate::model::AXIS_NAMES.iter().zip(&self.axes) {
+        for (a, &(n, k)) in mmae_core::model::AXIS_NAMES.iter().zip(&self.axes) {
             let qr = match (n, k) {
                 (Some(n), Some(k)) => format!(" (Q {:.4e}, R {:.4e} per {:.6} s sample)", k * k * self.dt, n * n / self.dt, self.dt),
                 _ => String::new(),

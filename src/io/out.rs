@@ -9,7 +9,7 @@
 //!   extension kept last so encoders that go by it still work) and renamed into place only when complete.
 //!   A write error removes the temporary file; so does Ctrl-C ([`install_interrupt_cleanup`]), which
 //!   then exits with status 130.
-use crate::model::Recording;
+use mmae_core::model::Recording;
 use std::io::Write;
 use std::path::{Path, PathBuf};
 use std::sync::Mutex;
@@ -136,6 +136,8 @@ pub struct OutDir {
     pub path: PathBuf,
     force: bool,
     created: std::cell::Cell<bool>,
+    /// The run's stop token, taken when the folder is planned (the run's start).
+    stop: mmae_core::Stop,
 }
 
 /// Checks, before any work, that `path` can be made and written: the nearest folder on it that exists
@@ -175,7 +177,7 @@ impl OutDir {
             }
         }
         probe(path)?;
-        Ok(OutDir { path: path.to_path_buf(), force, created: std::cell::Cell::new(false) })
+        Ok(OutDir { path: path.to_path_buf(), force, created: std::cell::Cell::new(false), stop: crate::stop::current() })
     }
 
     fn ensure(&self) -> Result<(), OutputError> {
@@ -188,7 +190,7 @@ impl OutDir {
 
     /// Path of a new file in the folder (checked against overwriting; the folder is created if needed).
     pub fn file(&self, name: &str) -> Result<PathBuf, OutputError> {
-        if crate::stop::requested() {
+        if self.stop.is_requested() {
             return Err(OutputError::Stopped(self.path.join(name)));
         }
         self.ensure()?;
@@ -286,7 +288,7 @@ pub fn write_recording(path: &Path, rec: &Recording, progress: bool) -> Result<(
         }
         // the measured attitude on its rows; a reading between two samples (a bag's attitude topic) has no
         // row of its own: a record with one is refused (the commands that write records never read one)
-        let meas_rows: Option<Vec<Option<crate::attitude::quat::Quat>>> = match &rec.meas {
+        let meas_rows: Option<Vec<Option<mmae_core::attitude::quat::Quat>>> = match &rec.meas {
             Some(m) if m.iter().any(|s| s.frac != 0.0) => {
                 return Err(std::io::Error::other("measured attitude between the gyro's samples has no CSV row"));
             }

@@ -1,14 +1,14 @@
 //! The attitude-level MMAE on a record: a bank of attitude EKFs over (Q, R), weighted by their
-//! star-tracker innovations ([`crate::bank::attitude`]), and what its posterior gives the attitude filter.
+//! star-tracker innovations ([`mmae_core::bank::attitude`]), and what its posterior gives the attitude filter.
 //! Also the hindsight search over the same grid (the best any fixed tuning could do against the truth).
-use super::ekf_run::{run_ekf, steps, EkfRun, NoiseSchedule};
+use super::ekf_run::{run_ekf, EkfRun, NoiseSchedule};
 use super::identify::{run_bank_on, Identification, RunOptions};
-use crate::attitude::GyroNoise;
-use crate::bank::attitude::{AttitudeSample, AttitudeStart, InnovationLikelihood};
-use crate::bank::{Backend, Bank, BankConfig, Grid};
-use crate::model::simulate::StarReading;
-use crate::model::Recording;
 use crate::Result;
+use mmae_core::attitude::GyroNoise;
+use mmae_core::bank::attitude::{samples, InnovationLikelihood};
+use mmae_core::bank::{Backend, Bank, BankConfig, Grid};
+use mmae_core::model::simulate::StarReading;
+use mmae_core::model::Recording;
 use rayon::prelude::*;
 
 /// The default hypothesis grid: Q over 1e-18..1e-6 (one point per decade) and R over 1e-7..1e-1
@@ -22,20 +22,6 @@ pub const DEFAULT_R_RANGE: (f64, f64) = (1e-7, 1e-1);
 /// Samples per block by default (normalisation once per block; without a floor the posterior does not
 /// depend on it).
 pub const BLOCK: usize = 1000;
-
-/// The attitude bank's samples from the first star reading on (the filters start there: [`steps`]), their
-/// gyro sample indices, and their start. `stars` on the gyro's clock.
-pub fn samples(
-    rec: &Recording,
-    stars: &[StarReading],
-    sigma_star: f64,
-    sigma_b0: f64,
-    likelihood: InnovationLikelihood,
-) -> (Vec<AttitudeSample>, Vec<usize>, AttitudeStart) {
-    let st = steps(&rec.t, stars);
-    let out = st.iter().map(|s| AttitudeSample { gyro: rec.gyro[s.k], dt: s.dt, star: s.star }).collect();
-    (out, st.iter().map(|s| s.k).collect(), AttitudeStart { q0: stars[0].q, sigma_star, sigma_b0, likelihood })
-}
 
 /// How an attitude bank runs, beside its grid and star sigma.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -73,7 +59,8 @@ pub fn identify(
     if let Some(n) = note {
         crate::progress::note_once(&n);
     }
-    let bank = Bank::with_engine(grid, cfg, engine)?;
+    let mut bank = Bank::with_engine(grid, cfg, engine)?;
+    bank.set_stop(crate::stop::current());
     let opt = RunOptions { cfg, backend: run.backend, record_hypotheses: false, max_points: 2000, progress: run.progress };
     let t: Vec<f64> = ks.iter().map(|&k| rec.t[k]).collect();
     let mut id = run_bank_on(bank, &smp, &t, grid_how, None, &opt)?;
@@ -177,11 +164,11 @@ pub fn best_fixed(
 
 /// A record and its readings (on the reference clock) for a gyro that lags that clock by `offset` [s]: the
 /// truth resampled to the gyro's clock ([`Recording::shift_truth`]: it only scores) and the readings placed
-/// on it ([`crate::model::simulate::readings_on_gyro_clock`]); the gyro as recorded.
+/// on it ([`mmae_core::model::simulate::readings_on_gyro_clock`]); the gyro as recorded.
 pub fn on_gyro_clock(rec: &Recording, stars: &[StarReading], offset: f64) -> (Recording, Vec<StarReading>) {
     let mut al = rec.clone();
     al.shift_truth(offset);
-    (al, crate::model::simulate::readings_on_gyro_clock(&rec.t, stars, offset))
+    (al, mmae_core::model::simulate::readings_on_gyro_clock(&rec.t, stars, offset))
 }
 
 /// Refinement rounds of the oracle's local search.

@@ -2,7 +2,7 @@
 //!
 //! The joint posterior over the four parameters is a product grid: for each (offset, star sigma) pair one
 //! attitude bank over (Q, R) ([`super::attitude_bank::identify`]) runs on the recorded gyro with the star
-//! readings placed on its clock by that offset ([`crate::model::simulate::readings_on_gyro_clock`]: each
+//! readings placed on its clock by that offset ([`mmae_core::model::simulate::readings_on_gyro_clock`]: each
 //! filter propagates to a reading's time and updates there), and its evidence `Z` (the marginal likelihood of the star
 //! innovations under a uniform prior over its grid) weighs it: `p(offset, sigma, Q, R | data) ∝ Z(offset,
 //! sigma) p(Q, R | offset, sigma, data)`, every bank over the same (Q, R) grid, so the joint weight is each
@@ -21,10 +21,10 @@
 use super::attitude_bank::{self as ab, BankRun};
 use super::identify::Identification;
 use super::offset::StarOffset;
-use crate::bank::Grid;
-use crate::model::simulate::{readings_on_gyro_clock, StarReading};
-use crate::model::Recording;
 use crate::Result;
+use mmae_core::bank::Grid;
+use mmae_core::model::simulate::{readings_on_gyro_clock, StarReading};
+use mmae_core::model::Recording;
 
 /// Points per refined (Q, R) axis, and the refined range's half-width in posterior standard deviations
 /// (the ends then hold e^-8 of the peak; a step is one standard deviation).
@@ -265,7 +265,7 @@ fn run_round(rec: &Recording, stars: &[StarReading], axes: &[Axis; 4], run: &Ban
             lw.extend(id.posterior.iter().map(|p| z + p.ln()));
         }
     }
-    let s = crate::stats::log_sum_exp(&lw);
+    let s = mmae_core::stats::log_sum_exp(&lw);
     let post: Vec<f64> = lw.iter().map(|x| (x - s).exp()).collect();
     let round = Round {
         hypotheses: post.len(),

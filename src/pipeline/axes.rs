@@ -3,7 +3,7 @@
 //! The paper's bank pools the axes: one (Q, R) for all three, each sample adding the three axes'
 //! log-likelihoods. Real gyros' axes differ (the ADIS16405 record's white noise differs by ~15 % between
 //! axes), and then the pooled posterior spread is the Cramer-Rao bound of a model that is false. So
-//! `identify` also runs one bank per axis (measurement dimension 1, [`crate::bank::BankConfig::axes`]) and
+//! `identify` also runs one bank per axis (measurement dimension 1, [`mmae_core::bank::BankConfig::axes`]) and
 //! compares the two models by their maximised likelihoods.
 use super::identify::Identification;
 
@@ -35,7 +35,7 @@ impl AxesTest {
         let la = la?;
         // the pooled optimum is a restriction, so the statistic is >= 0 up to the optimiser's tolerance
         let statistic = (2.0 * (la - lp)).max(0.0);
-        Some(AxesTest { ln_l_pooled: lp, ln_l_axes: la, statistic, dof: 4, p_value: crate::stats::special::chi2_sf(statistic, 4.0) })
+        Some(AxesTest { ln_l_pooled: lp, ln_l_axes: la, statistic, dof: 4, p_value: mmae_core::stats::special::chi2_sf(statistic, 4.0) })
     }
 
     pub fn axes_differ(&self) -> bool {

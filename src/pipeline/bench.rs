@@ -7,15 +7,15 @@
 //! spanning +-1.5 decades around the truth, seeded data repeated cyclically. Each measurement first runs
 //! [`WARMUP`] samples in blocks of 1000 through the covariance transient (timed and reported as the
 //! cold-start throughput), then runs for the time budget.
-use crate::bank::bias::fast;
-use crate::bank::gpu;
-use crate::bank::{Backend, BankConfig, Engine, Grid, Sample};
 use crate::io::out::{write_text_csv, OutDir};
 use crate::pipeline::error::usage;
 use crate::pipeline::report::figure;
 use crate::plot::{self, XySeries};
 use crate::progress::Progress;
 use crate::Result;
+use mmae_core::bank::bias::fast;
+use mmae_core::bank::gpu;
+use mmae_core::bank::{Backend, BankConfig, Engine, Grid, Sample};
 use plotters::style::RGBColor;
 use serde_json::json;
 use std::time::{Duration, Instant};
@@ -85,7 +85,7 @@ pub fn peer_grid(n: usize) -> Result<Grid> {
 /// for the GPU its device memory.
 fn bytes_per_hypothesis(backend: Backend) -> f64 {
     match backend {
-        Backend::Reference => crate::bank::bias::reference::BYTES_PER_HYPOTHESIS as f64,
+        Backend::Reference => mmae_core::bank::bias::reference::BYTES_PER_HYPOTHESIS as f64,
         Backend::Cpu | Backend::Auto => fast::BYTES_PER_HYPOTHESIS as f64 + 16.0,
         Backend::Gpu => gpu::layout::BYTES_PER_HYPOTHESIS,
     }
@@ -122,12 +122,13 @@ fn measure(backend: Backend, n: usize, mode: &'static str, opt: &BenchOptions, d
 
 /// The attitude bank's scenario: a hand-held-like record at 100 Hz (10 minutes, stars at 5 Hz, 1 mrad),
 /// true Q 1e-10 and R 1e-5, on a sqrt(N) x sqrt(N) grid over Q 1e-14..1e-6 and R 1e-7..1e-2.
-pub fn attitude_data(seed: u64) -> (Vec<crate::bank::attitude::AttitudeSample>, crate::bank::attitude::AttitudeStart) {
-    use crate::model::{simulate::star_readings, RateProfile, Scenario, StarTracker};
+pub fn attitude_data(seed: u64) -> (Vec<mmae_core::bank::attitude::AttitudeSample>, mmae_core::bank::attitude::AttitudeStart) {
+    use mmae_core::model::{simulate::star_readings, RateProfile, Scenario, StarTracker};
     let s = Scenario { duration_s: 600.0, q: [1e-10; 3], r: [1e-5; 3], profile: RateProfile::hand_held(), ..Scenario::demo(seed) };
-    let rec = crate::model::simulate(&s);
+    let rec = mmae_core::model::simulate(&s);
     let stars = star_readings(&rec, &StarTracker { rate_hz: 5.0, sigma_rad: 1e-3 }, seed);
-    let (smp, _, start) = super::attitude_bank::samples(&rec, &stars, 1e-3, 0.01, crate::bank::attitude::InnovationLikelihood::DEFAULT);
+    let (smp, _, start) =
+        mmae_core::bank::attitude::samples(&rec, &stars, 1e-3, 0.01, mmae_core::bank::attitude::InnovationLikelihood::DEFAULT);
     (smp, start)
 }
 
@@ -136,8 +137,8 @@ fn measure_attitude(
     n: usize,
     mode: &'static str,
     opt: &BenchOptions,
-    data: &[crate::bank::attitude::AttitudeSample],
-    start: &crate::bank::attitude::AttitudeStart,
+    data: &[mmae_core::bank::attitude::AttitudeSample],
+    start: &mmae_core::bank::attitude::AttitudeStart,
 ) -> Result<Row> {
     let k = peer_side(n as u64)?;
     let grid = Grid::log_spaced(k, k, (1e-14, 1e-6), (1e-7, 1e-2))?;
@@ -152,7 +153,7 @@ fn measure_attitude(
 /// Times one engine (module docs). `cyclic`: the data may be repeated (the bias channel; an attitude
 /// record may not, its star readings are absolute), else a run stops at the data's end.
 #[allow(clippy::too_many_arguments)]
-fn measure_engine<S: crate::bank::BankSample>(
+fn measure_engine<S: mmae_core::bank::BankSample>(
     mut e: Box<dyn Engine<S>>,
     backend: Backend,
     n: usize,
@@ -228,20 +229,20 @@ fn measure_engine<S: crate::bank::BankSample>(
         }
         row.samples = lat.len();
         row.seconds = t0.elapsed().as_secs_f64();
-        row.latency_median_s = Some(crate::stats::median(&mut lat));
+        row.latency_median_s = Some(mmae_core::stats::median(&mut lat));
         row.latency_p99_s = Some(p99(&mut lat));
     }
     if !up.is_empty() {
-        row.gpu_upload_s = Some(crate::stats::median(&mut up));
-        row.gpu_wait_s = Some(crate::stats::median(&mut wait));
-        row.gpu_readback_s = Some(crate::stats::median(&mut rb));
+        row.gpu_upload_s = Some(mmae_core::stats::median(&mut up));
+        row.gpu_wait_s = Some(mmae_core::stats::median(&mut wait));
+        row.gpu_readback_s = Some(mmae_core::stats::median(&mut rb));
     }
     Ok(row)
 }
 
 /// Runs the sweep; backends that cannot start (no GPU adapter) are skipped with a note.
 pub fn run(opt: &BenchOptions) -> Result<(Vec<Row>, Vec<String>)> {
-    let data = if opt.attitude { Vec::new() } else { crate::model::simulate::bias_channel(opt.seed, 65_536, TRUE_Q, TRUE_R, 0) };
+    let data = if opt.attitude { Vec::new() } else { mmae_core::model::simulate::bias_channel(opt.seed, 65_536, TRUE_Q, TRUE_R, 0) };
     let att = if opt.attitude { Some(attitude_data(opt.seed)) } else { None };
     let mut notes = Vec::new();
     let mut backends = Vec::new();
@@ -419,8 +420,8 @@ pub const COMPOSITE_BENCH_FILES: &[&str] = &["composite.csv", "summary.json"];
 /// (--theta; wn+rw+gm's default R 4e-5, Q 1e-11, GM 1e-7 / 20 s), the grid spanning a decade around
 /// the truth in each parameter; hypothesis-steps per second = N x samples / seconds.
 pub fn composite(a: &crate::cli::BenchArgs) -> crate::Result<()> {
-    use crate::bank::composite::{run, NdGrid};
-    use crate::model::composite::{simulate_axis, Model};
+    use mmae_core::bank::composite::{run, NdGrid};
+    use mmae_core::model::composite::{simulate_axis, Model};
     let default = Model::parse("wn+rw+gm").expect("catalogue model");
     let samples = a.samples.unwrap_or(100_000);
     let m = match &a.model {
@@ -444,17 +445,17 @@ pub fn composite(a: &crate::cli::BenchArgs) -> crate::Result<()> {
         for &n in &a.n {
             let k = ((n as f64).powf(1.0 / dim as f64).round() as usize).max(2);
             let g = NdGrid::log_spaced(&ranges, &vec![k; dim])?;
-            crate::bank::memory::check_bytes(
+            mmae_core::bank::memory::check_bytes(
                 &format!("bench N = {}", g.len()),
                 g.len() as u64,
-                crate::bank::composite::fast::BYTES_PER_HYPOTHESIS as u64,
+                mmae_core::bank::composite::fast::BYTES_PER_HYPOTHESIS as u64,
                 b.name(),
                 0,
             )?;
             let pb = crate::progress::Progress::new(g.len() as u64, &format!("composite {} N = {}", b.name(), g.len()), !a.quiet);
             let r = match run(b, &m, &g, &z, 0.01, 1e-2, &|d| pb.set(d as u64)) {
                 Ok(r) => r,
-                Err(crate::bank::BankError::Gpu(e)) => {
+                Err(mmae_core::bank::BankError::Gpu(e)) => {
                     pb.finish();
                     eprintln!("note: backend gpu skipped: {e}");
                     break;

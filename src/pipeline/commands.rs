@@ -6,14 +6,14 @@ use super::error::{usage, PipelineError};
 use super::identify::{auto_grid, run_bank, GridSpec, Identification, RunOptions, AUTO_SHAPE};
 use super::wref::{bias_channel, WRef};
 use super::{noise_report as nr, report};
-use crate::bank::{grid, memory, Backend, BankConfig, Grid, Sample};
 use crate::cli::{
     AllanArgs, BankArgs, BenchArgs, BenchMode, Common, ConvertArgs, DemoArgs, GyroOffset, IdentifyArgs, InputArgs, Profile, SimulateArgs,
 };
 use crate::io::out::{check_new_file, write_recording, OutDir};
 use crate::io::{read_recording, ReadOptions};
-use crate::model::{RateProfile, Recording, Scenario, AXIS_NAMES};
 use crate::Result;
+use mmae_core::bank::{grid, memory, Backend, BankConfig, Grid, Sample};
+use mmae_core::model::{RateProfile, Recording, Scenario, AXIS_NAMES};
 use serde_json::json;
 use std::time::Instant;
 

@@ -1,7 +1,8 @@
 //! One attitude-EKF run over a record with star-tracker readings and a noise schedule.
-use crate::attitude::{quat, AttitudeEkf, GyroNoise, Quat};
-use crate::model::simulate::StarReading;
-use crate::model::Recording;
+use mmae_core::attitude::steps::steps;
+use mmae_core::attitude::{quat, AttitudeEkf, GyroNoise};
+use mmae_core::model::simulate::StarReading;
+use mmae_core::model::Recording;
 
 /// The gyro noise the EKF uses at each sample.
 pub enum NoiseSchedule<'a> {
@@ -35,50 +36,11 @@ pub struct EkfRun {
     pub mean: f64,
 }
 
-/// One step of the attitude filters on the gyro's clock: take `star` (if any) at the step's start, then
-/// propagate with gyro reading `k` over `dt` [s]: a whole sample interval, or the part of one before or
-/// after a reading that falls between two samples ([`StarReading::frac`]). `starts_sample`: the step
-/// begins at sample k's time (where the truth is compared).
-#[derive(Debug, Clone, Copy)]
-pub struct Step {
-    pub k: usize,
-    pub dt: f64,
-    pub star: Option<Quat>,
-    pub starts_sample: bool,
-}
-
-/// The steps from the first reading on (the filters start at it, with its attitude); `stars` in time
-/// order. The last sample does not propagate (dt 0).
-pub fn steps(t: &[f64], stars: &[StarReading]) -> Vec<Step> {
-    let n = t.len();
-    let Some(first) = stars.first() else { return Vec::new() };
-    let mut out = Vec::with_capacity(n.saturating_sub(first.index) + stars.len());
-    let mut si = 1;
-    for k in first.index..n {
-        let d = if k + 1 < n { t[k + 1] - t[k] } else { 0.0 };
-        let mut cur = if k == first.index { first.frac } else { 0.0 };
-        let mut starts = cur == 0.0;
-        let mut pending: Option<Quat> = None;
-        while si < stars.len() && stars[si].index == k {
-            let f = stars[si].frac.max(cur);
-            if f > cur || pending.is_some() {
-                out.push(Step { k, dt: (f - cur) * d, star: pending.take(), starts_sample: starts });
-                starts = false;
-                cur = f;
-            }
-            pending = Some(stars[si].q);
-            si += 1;
-        }
-        out.push(Step { k, dt: (1.0 - cur) * d, star: pending, starts_sample: starts });
-    }
-    out
-}
-
 /// Runs the EKF from the first star reading: q0 = that reading (error ~ N(0, sigma_star^2), so
 /// P_att0 = sigma_star^2), b0 = 0 with P_b0 = sigma_b0^2, over the [`steps`]: update where a reading falls,
 /// evaluate against the truth at each sample's time, propagate. `evaluate(k)` selects the samples that
 /// count toward the RMS (e.g. BROAD's moving mask). `rec`'s truth must be on the gyro's clock
-/// ([`Recording::shift_truth`]) and `stars` placed on it ([`crate::model::simulate::readings_on_gyro_clock`]).
+/// ([`Recording::shift_truth`]) and `stars` placed on it ([`mmae_core::model::simulate::readings_on_gyro_clock`]).
 pub fn run_ekf(
     rec: &Recording,
     stars: &[StarReading],

@@ -1,11 +1,11 @@
 //! Identification of (Q, R) from a bias channel: grid choice, the bank run with its time histories, and the
 //! maximum-likelihood / Cramer-Rao check.
-use crate::attitude::GyroNoise;
-use crate::bank::likelihood::{axes_of, ml_fit_axes, MlFit};
-use crate::bank::{Backend, Bank, BankConfig, BankSample, Grid, Moments, Sample};
 use crate::pipeline::error::PipelineError;
 use crate::progress::Progress;
 use crate::Result;
+use mmae_core::attitude::GyroNoise;
+use mmae_core::bank::likelihood::{axes_of, ml_fit_axes, MlFit};
+use mmae_core::bank::{Backend, Bank, BankConfig, BankSample, Grid, Moments, Sample};
 
 /// The grid the user asked for; `None` fields are chosen from the data (see [`auto_grid`]).
 #[derive(Debug, Clone, Copy, Default, PartialEq)]
@@ -52,7 +52,7 @@ pub fn moment_start(samples: &[Sample], m: usize) -> (f64, f64) {
 ///
 /// `source` names the data in errors: a start or fit that is not finite or not positive (a stuck,
 /// saturated or overflowing channel) is reported against it, not as a grid error.
-/// `m` is the bank's measurement dimension ([`crate::bank::BankConfig::axes`]).
+/// `m` is the bank's measurement dimension ([`mmae_core::bank::BankConfig::axes`]).
 pub fn auto_grid(samples: &[Sample], spec: &GridSpec, p0: f64, progress: bool, source: &str, m: usize) -> Result<(Grid, MlFit, String)> {
     let data = |m: String| PipelineError::Data { file: source.to_string(), message: m };
     let (q0, r0) = moment_start(samples, m);
@@ -94,7 +94,7 @@ pub fn auto_grid(samples: &[Sample], spec: &GridSpec, p0: f64, progress: bool, s
 }
 
 /// One axis' readings as a per-axis bank reads them: the axis in `z[0]`, zeros in `z[1]`, `z[2]`
-/// (see [`crate::bank::BankConfig::axes`]).
+/// (see [`mmae_core::bank::BankConfig::axes`]).
 pub fn axis_samples(samples: &[Sample], a: usize) -> Vec<Sample> {
     samples.iter().map(|s| Sample { z: [s.z[a], 0.0, 0.0], valid: s.valid }).collect()
 }
@@ -147,7 +147,8 @@ pub fn run_bank(
     ml: Option<MlFit>,
     opt: &RunOptions,
 ) -> Result<Identification> {
-    let bank = Bank::new(grid, opt.cfg, opt.backend)?;
+    let mut bank = Bank::new(grid, opt.cfg, opt.backend)?;
+    bank.set_stop(crate::stop::current());
     if let Some(note) = bank.note() {
         crate::progress::note_once(note);
     }

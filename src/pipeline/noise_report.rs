@@ -1,14 +1,14 @@
 //! The noise report of one record, per axis: the overlapping Allan deviation with its intervals and the
-//! IEEE 952 coefficients ([`crate::stats::allan`]), the Allan deviation the identified (Q, R) posterior
+//! IEEE 952 coefficients ([`mmae_core::stats::allan`]), the Allan deviation the identified (Q, R) posterior
 //! implies beside it, and the goodness of fit of the paper's model (the MAP filter's innovations'
 //! whiteness, the lag-1 autocorrelation of the differenced readings, the distance between the measured
 //! and the model's Allan deviation). `mmae allan` and `mmae identify` both build it.
 use super::identify::Identification;
-use crate::bank::likelihood::normalised_innovations;
-use crate::bank::Sample;
-use crate::model::units;
-use crate::stats::allan::{self, AllanAxis, Coefficient, Coefficients};
-use crate::stats::whiteness::{ljung_box, LjungBox};
+use mmae_core::bank::likelihood::normalised_innovations;
+use mmae_core::bank::Sample;
+use mmae_core::model::units;
+use mmae_core::stats::allan::{self, AllanAxis, Coefficient, Coefficients};
+use mmae_core::stats::whiteness::{ljung_box, LjungBox};
 use serde_json::{json, Value};
 
 /// Options of the report.
@@ -110,13 +110,13 @@ pub fn build(samples: &[Sample], dt: f64, ids: Option<[&Identification; 3]>, opt
                         map_q: q,
                         map_r: r,
                         ljung_box: ljung_box(&e, LB_LAGS),
-                        diff_lag1: crate::stats::whiteness::acf(&dy, 1)[0],
+                        diff_lag1: mmae_core::stats::whiteness::acf(&dy, 1)[0],
                         diff_lag1_model: -r / (q + 2.0 * r),
                     };
                     (Some(ModelOverlay { mean, lo, hi, band }), Some(fit))
                 }
             };
-            AxisReport { axis: crate::model::AXIS_NAMES[a], allan: al, coef, model, fit, n_used: run.len() }
+            AxisReport { axis: mmae_core::model::AXIS_NAMES[a], allan: al, coef, model, fit, n_used: run.len() }
         })
         .collect()
 }
@@ -130,7 +130,7 @@ pub fn build_streamed(sums: &[allan::CumSum; 3], dt: f64, opt: &ReportOptions) -
         .map(|a| {
             let al = allan::allan_from_cumsum(&sums[a].c, dt, &ms, opt.confidence);
             let coef = allan::coefficients(&al);
-            AxisReport { axis: crate::model::AXIS_NAMES[a], allan: al, coef, model: None, fit: None, n_used: n }
+            AxisReport { axis: mmae_core::model::AXIS_NAMES[a], allan: al, coef, model: None, fit: None, n_used: n }
         })
         .collect()
 }

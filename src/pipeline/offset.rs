@@ -17,9 +17,9 @@
 //! correlation is not: its normalisation changes with the overlapping window and moved the peak by
 //! 70 ms on a slow slew.) A record at rest has no motion to align on; [`OffsetEstimate::correlation`]
 //! (the Pearson correlation at the minimum) says how much motion there was.
-use crate::attitude::quat::{self, Quat};
-use crate::model::simulate::StarReading;
-use crate::model::Recording;
+use mmae_core::attitude::quat::{self, Quat};
+use mmae_core::model::simulate::StarReading;
+use mmae_core::model::Recording;
 
 /// The largest offset searched [s].
 pub const MAX_OFFSET_S: f64 = 0.1;
@@ -195,7 +195,7 @@ pub fn from_stars(rec: &Recording, stars: &[StarReading]) -> Option<StarOffset> 
         return None;
     }
     let mut gaps: Vec<f64> = stars.windows(2).map(|w| w[1].time(&rec.t) - w[0].time(&rec.t)).collect();
-    let med = crate::stats::median(&mut gaps);
+    let med = mmae_core::stats::median(&mut gaps);
     let pairs: Vec<(StarReading, StarReading)> = stars
         .windows(2)
         .filter(|w| {
@@ -261,7 +261,7 @@ pub fn from_stars(rec: &Recording, stars: &[StarReading]) -> Option<StarOffset> 
     // the coarse search already holds lag 0 (whole sample 0, at index lmax)
     let rms0 = (coarse[lmax as usize].1 / n).sqrt();
     let mut ds: Vec<f64> = coarse.iter().map(|c| c.1).filter(|v| v.is_finite()).collect();
-    let contrast = crate::stats::median(&mut ds) / fine[i].1.min(coarse[ic].1);
+    let contrast = mmae_core::stats::median(&mut ds) / fine[i].1.min(coarse[ic].1);
     let resolved = interior && se.is_finite() && 1.96 * se <= RESOLVED_HALF_WIDTH_S && contrast >= MIN_CONTRAST;
     Some(StarOffset {
         offset_s: lag,
@@ -278,14 +278,14 @@ pub fn from_stars(rec: &Recording, stars: &[StarReading]) -> Option<StarOffset> 
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::model::{simulate, Scenario};
+    use mmae_core::model::{simulate, Scenario};
 
     /// Simulated lags of 0, 3.5 and 12 ms (the truth written ahead of the gyro) are recovered within 0.5 ms,
     /// on hand-held-like motion (rates to 0.5 rad/s, periods of 1.7-3.1 s), with a steady bias (Q = 1e-12,
     /// ADIS16405-like) and with the demo's strongly drifting one (Q = 1e-8).
     #[test]
     fn recovers_simulated_lags() {
-        let profile = crate::model::RateProfile::hand_held();
+        let profile = mmae_core::model::RateProfile::hand_held();
         for (lag, seed, q) in
             [(0.0, 1, 1e-12), (0.0035, 2, 1e-12), (0.012, 3, 1e-12), (-0.004, 4, 1e-12), (0.0035, 5, 1e-8), (0.012, 6, 1e-8)]
         {
@@ -302,9 +302,9 @@ mod tests {
     /// the true lag, and resolved. A record at rest is not resolved.
     #[test]
     fn recovers_simulated_lags_from_star_readings() {
-        use crate::model::simulate::star_readings;
-        use crate::model::StarTracker;
-        let profile = crate::model::RateProfile::hand_held();
+        use mmae_core::model::simulate::star_readings;
+        use mmae_core::model::StarTracker;
+        let profile = mmae_core::model::RateProfile::hand_held();
         let st = StarTracker { rate_hz: 5.0, sigma_rad: 1e-3 };
         for (lag, seed, q) in
             [(0.0, 1, 1e-12), (0.0035, 2, 1e-12), (0.012, 3, 1e-12), (-0.004, 4, 1e-12), (0.0035, 5, 1e-8), (0.012, 6, 1e-8)]
@@ -317,7 +317,7 @@ mod tests {
             let (lo, hi) = e.interval95();
             assert!((e.offset_s - lag).abs() < 5e-4 && lo <= lag && lag <= hi && e.resolved, "lag {lag}: {e:?}");
         }
-        let s = Scenario { duration_s: 60.0, profile: crate::model::RateProfile::Static, ..Scenario::demo(7) };
+        let s = Scenario { duration_s: 60.0, profile: mmae_core::model::RateProfile::Static, ..Scenario::demo(7) };
         let rec = simulate(&s);
         let e = from_stars(&rec, &star_readings(&rec, &st, 7)).unwrap();
         assert!(!e.resolved, "at rest: {e:?}");

@@ -2,9 +2,9 @@
 //! commands.
 use super::identify::Identification;
 use crate::io::out::OutDir;
-use crate::model::units;
 use crate::plot::{self, Series};
 use crate::Result;
+use mmae_core::model::units;
 use serde_json::{json, Value};
 
 /// The files [`write_identification_outputs`] writes (for [`OutDir::plan`]).

@@ -17,7 +17,7 @@
 //! window of each phase are dropped (the vehicle may be settling or starting). A record whose every window
 //! is still is static (the zero reference); one with fewer rest readings than [`MIN_REST_READINGS`] is
 //! refused, naming how much rest there is.
-use crate::model::Recording;
+use mmae_core::model::Recording;
 
 /// Window length [s].
 pub const WINDOW_S: f64 = 1.0;
@@ -108,7 +108,7 @@ pub fn detect(rec: &Recording) -> Result<Found, String> {
     if quiet_means.is_empty() {
         return Err("no window of the record is still: it has no rest phase to identify the noise from".into());
     }
-    let bias: [f64; 3] = std::array::from_fn(|a| crate::stats::median(&mut quiet_means.iter().map(|m| m[a]).collect::<Vec<_>>()));
+    let bias: [f64; 3] = std::array::from_fn(|a| mmae_core::stats::median(&mut quiet_means.iter().map(|m| m[a]).collect::<Vec<_>>()));
     let still: Vec<bool> =
         stats.iter().zip(&quiet).map(|((m, _), &q)| q && (0..3).all(|a| (m[a] - bias[a]).abs() <= LEVEL_FACTOR * floor[a])).collect();
     if still.iter().all(|&s| s) {

@@ -1,6 +1,6 @@
 //! Where the data contradict the model: warnings printed on stderr (`warning: ...`) and kept in
 //! summary.json's `warnings`, so a number that should not be trusted never goes out unremarked.
-use crate::model::{units, Recording};
+use mmae_core::model::{units, Recording};
 
 /// The range of angle random walk across MEMS gyros [deg/sqrt(h)]: from navigation grade (~0.01) to
 /// consumer parts (~10), with margin. Outside it the "white noise" is something else.
@@ -119,9 +119,9 @@ pub fn irregular_sampling(t: &[f64]) -> Option<String> {
         return None;
     }
     let mut d: Vec<f64> = t.windows(2).map(|w| w[1] - w[0]).collect();
-    let med = crate::stats::median(&mut d.clone());
+    let med = mmae_core::stats::median(&mut d.clone());
     let mut dev: Vec<f64> = d.iter_mut().map(|x| (*x - med).abs()).collect();
-    let spread = 1.4826 * crate::stats::median(&mut dev);
+    let spread = 1.4826 * mmae_core::stats::median(&mut dev);
     (med > 0.0 && spread > IRREGULAR_SHARE * med).then(|| {
         format!(
             "the sampling is irregular: the intervals vary by {:.1} % (robust sigma {:.3e} s around the median {:.4e} s); the banks and the Allan deviation take every interval as {:.4e} s",
@@ -142,7 +142,7 @@ pub fn gaps_accepted(t: &[f64]) -> Option<String> {
     if t.len() < 3 {
         return None;
     }
-    let med = crate::stats::median(&mut t.windows(2).map(|w| w[1] - w[0]).collect::<Vec<_>>());
+    let med = mmae_core::stats::median(&mut t.windows(2).map(|w| w[1] - w[0]).collect::<Vec<_>>());
     let gaps: Vec<(f64, f64)> = t.windows(2).filter(|w| w[1] - w[0] > DEFAULT_GAP_FACTOR * med).map(|w| (w[0], w[1] - w[0])).collect();
     if gaps.is_empty() {
         return None;
@@ -196,9 +196,9 @@ pub const SPIKE_STEPS: f64 = 3.0;
 /// not flagged. A spike is kept (the banks see it); the warning says how much it adds to R: its distance
 /// e from its neighbours' mean enters the white-noise variance as about e^2 / n, against the white
 /// noise's var(difference) / 2.
-pub fn spikes(samples: &[crate::bank::Sample], t: &[f64]) -> Vec<String> {
+pub fn spikes(samples: &[mmae_core::bank::Sample], t: &[f64]) -> Vec<String> {
     let mut out = Vec::new();
-    for (a, name) in crate::model::AXIS_NAMES.iter().enumerate() {
+    for (a, name) in mmae_core::model::AXIS_NAMES.iter().enumerate() {
         let z: Vec<Option<f64>> = samples.iter().map(|s| s.valid.then_some(s.z[a])).collect();
         let mut d: Vec<f64> = z.windows(2).filter_map(|w| Some(w[1]? - w[0]?)).collect();
         if d.len() < 3 {
@@ -207,8 +207,8 @@ pub fn spikes(samples: &[crate::bank::Sample], t: &[f64]) -> Vec<String> {
         let n = d.len();
         let mean = d.iter().sum::<f64>() / n as f64;
         let sd = (d.iter().map(|v| (v - mean).powi(2)).sum::<f64>() / n as f64).sqrt();
-        let med = crate::stats::median(&mut d);
-        let mad = crate::stats::median(&mut d.iter().map(|v| (v - med).abs()).collect::<Vec<_>>());
+        let med = mmae_core::stats::median(&mut d);
+        let mad = mmae_core::stats::median(&mut d.iter().map(|v| (v - med).abs()).collect::<Vec<_>>());
         let sigma = if mad > 0.0 { 1.4826 * mad } else { sd };
         if !(sigma > 0.0) {
             continue;
@@ -279,9 +279,9 @@ mod tests {
     /// 2 e^2 / n over R; a step (a jump that stays) and a missing neighbour are not spikes.
     #[test]
     fn spikes_are_found_and_clean_records_are_not_flagged() {
-        use crate::bank::Sample;
+        use mmae_core::bank::Sample;
         use rand_distr::{Distribution, StandardNormal};
-        let mut g = crate::model::simulate::rng(5, 0);
+        let mut g = mmae_core::model::simulate::rng(5, 0);
         let n = 200_000;
         let sd = 5e-3;
         let mut s: Vec<Sample> = (0..n)
@@ -332,7 +332,7 @@ mod tests {
 
     #[test]
     fn irregular_sampling_is_said() {
-        let mut g = crate::model::simulate::rng(1, 5);
+        let mut g = mmae_core::model::simulate::rng(1, 5);
         let jitter = |a: f64, g: &mut rand_chacha::ChaCha8Rng| -> Vec<f64> {
             (0..2000).map(|k| 0.01 * k as f64 + a * (rand::Rng::gen::<f64>(g) - 0.5) * 2.0).collect()
         };

@@ -1,8 +1,8 @@
 //! The bias channel z = w~ - w_ref that the bank identifies Q and R from.
 use super::error::PipelineError;
-use crate::attitude::quat;
-use crate::bank::Sample;
-use crate::model::Recording;
+use mmae_core::attitude::quat;
+use mmae_core::bank::Sample;
+use mmae_core::model::Recording;
 
 /// Where the reference rate w_ref comes from.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]

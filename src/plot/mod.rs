@@ -714,7 +714,7 @@ pub fn rest_phases(path: &Path, title: &str, t: &[f64], rates: [&[f64]; 3], unit
         chart
             .draw_series(std::iter::once(PathElement::new(env, color.stroke_width(1))))
             .map_err(err(path))?
-            .label(crate::model::AXIS_NAMES[ax])
+            .label(mmae_core::model::AXIS_NAMES[ax])
             .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], color.stroke_width(2)));
     }
     legend(&mut chart, path)?;

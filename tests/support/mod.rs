@@ -61,14 +61,14 @@ pub fn tmpdir(name: &str) -> TmpDir {
     TmpDir(d)
 }
 
-/// See mmae::model::simulate::bias_channel.
+/// See mmae_core::model::simulate::bias_channel.
 #[allow(unused_imports)]
-pub use mmae::model::simulate::bias_channel;
+pub use mmae_core::model::simulate::bias_channel;
 
 /// An opened GPU adapter, or None with a printed reason. With MMAE_REQUIRE_GPU=1 (set by .ci/run) a
 /// missing adapter fails the test instead.
-pub fn gpu_or_skip(test: &str) -> Option<mmae::bank::gpu::GpuContext> {
-    match mmae::bank::gpu::adapter::open() {
+pub fn gpu_or_skip(test: &str) -> Option<mmae_core::bank::gpu::GpuContext> {
+    match mmae_core::bank::gpu::adapter::open() {
         Ok(ctx) => {
             eprintln!("{test}: GPU adapter {}", ctx.describe());
             Some(ctx)
@@ -98,7 +98,7 @@ pub fn mmae_env(args: &[&str], env: &[(&str, &str)]) -> (i32, String, String) {
 /// A CSV's text (header, then one reading a line) with measured-attitude columns `mq_w..mq_z` appended:
 /// each reading's quaternion on its row (`index`: the row's 0-based reading number), NaN elsewhere. How a
 /// star tracker's or motion capture's log looks to `mmae attitude`.
-pub fn with_measured_attitude(text: &str, stars: &[mmae::model::simulate::StarReading]) -> String {
+pub fn with_measured_attitude(text: &str, stars: &[mmae_core::model::simulate::StarReading]) -> String {
     let mut lines = text.lines();
     let mut out = format!("{},mq_w,mq_x,mq_y,mq_z\n", lines.next().unwrap_or(""));
     let mut si = 0;

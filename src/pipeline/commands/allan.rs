@@ -48,7 +48,7 @@ pub fn allan_report(a: AllanArgs, input: Input) -> Result<report::Report> {
 /// record keeps only its times). `None` when the file turns out to have a nonzero default reference rate
 /// (truth or a moving mask): the caller then reads it the usual way.
 fn allan_streamed(a: &AllanArgs, out: Option<&OutDir>, ropt: &nr::ReportOptions, t0: Instant) -> Result<Option<report::Report>> {
-    let mut sums: [crate::stats::allan::CumSum; 3] = Default::default();
+    let mut sums: [mmae_core::stats::allan::CumSum; 3] = Default::default();
     let mut range = [(f64::INFINITY, f64::NEG_INFINITY); 3];
     let path = a.input.file.display().to_string();
     let rec = crate::io::csv_in::read_recording_streamed(&path, &read_options(&a.input, a.common.quiet)?, &mut |g| {

@@ -11,14 +11,9 @@ use super::{
     check_bank_args, check_channel, check_input_args, identify_samples, plan_out, positive, progress, read_options, write_exports, Input,
     RGB_PURPLE,
 };
-use crate::attitude::GyroNoise;
-use crate::bank::attitude::InnovationLikelihood;
-use crate::bank::{grid, memory, Grid};
 use crate::cli::{AttPoint, AttitudeArgs, GyroOffset};
 use crate::io::out::OutDir;
 use crate::io::{read_recording, ReadOptions};
-use crate::model::simulate::StarReading;
-use crate::model::{Recording, StarTracker};
 use crate::pipeline::attitude_bank as ab;
 use crate::pipeline::attitude_search::{self as search, AttitudeSearch, OffsetStart};
 use crate::pipeline::error::{ensure_finite, usage, PipelineError};
@@ -28,6 +23,11 @@ use crate::pipeline::wref::{bias_channel, WRef};
 use crate::pipeline::{ekf_run, report};
 use crate::plot::{self, Series};
 use crate::Result;
+use mmae_core::attitude::GyroNoise;
+use mmae_core::bank::attitude::InnovationLikelihood;
+use mmae_core::bank::{grid, memory, Grid};
+use mmae_core::model::simulate::StarReading;
+use mmae_core::model::{Recording, StarTracker};
 use serde_json::json;
 use std::time::Instant;
 
@@ -97,7 +97,7 @@ fn star_readings(rec: &Recording, st: &StarTracker, seed: u64) -> Result<(Vec<St
     let data = |m: &str| PipelineError::Data { file: rec.source.clone(), message: m.to_string() };
     let (stars, source) = match &rec.meas {
         Some(m) => (m.clone(), "measured (the file's mq_w,mq_x,mq_y,mq_z columns, or its --attitude-topic)"),
-        None if rec.truth_q.is_some() => (crate::model::simulate::star_readings(rec, st, seed), "simulated from the truth"),
+        None if rec.truth_q.is_some() => (mmae_core::model::simulate::star_readings(rec, st, seed), "simulated from the truth"),
         None => return Err(data("field 'qw,qx,qy,qz': attitude needs a truth attitude (to simulate star-tracker readings) or a measured attitude: columns mq_w,mq_x,mq_y,mq_z, or a bag's pose or orientation topic (--attitude-topic)").into()),
     };
     if stars.len() < 2 {
@@ -479,12 +479,12 @@ impl NisByRate {
         }
         let rate = |k: usize| rec.gyro[k].iter().map(|g| g * g).sum::<f64>().sqrt();
         let rates: Vec<f64> = stars[1..].iter().map(|s| rate(s.index)).collect();
-        let split = crate::stats::median(&mut rates.clone());
+        let split = mmae_core::stats::median(&mut rates.clone());
         let mean = |fast: bool| {
             let v: Vec<f64> = run.nis.iter().zip(&rates).filter(|(_, &r)| (r > split) == fast).map(|(n, _)| *n).collect();
             v.iter().sum::<f64>() / v.len().max(1) as f64
         };
-        Some(NisByRate { split_rad_s: split, slow: mean(false), fast: mean(true), median: crate::stats::median(&mut run.nis.clone()) })
+        Some(NisByRate { split_rad_s: split, slow: mean(false), fast: mean(true), median: mmae_core::stats::median(&mut run.nis.clone()) })
     }
 
     fn words(&self) -> String {

@@ -190,10 +190,10 @@ pub fn identify_report(a: IdentifyArgs, input: Input) -> Result<report::Report> 
 /// The readings `--validate FRACTION` fits the models on: the first FRACTION of `samples` (all without
 /// it). Refused, before any work, where either part would hold fewer than
 /// [`VALIDATE_MIN_READINGS`] valid readings.
-fn validation_cut(samples: &[crate::bank::Sample], fraction: Option<f64>) -> Result<usize> {
+fn validation_cut(samples: &[mmae_core::bank::Sample], fraction: Option<f64>) -> Result<usize> {
     let Some(f) = fraction else { return Ok(samples.len()) };
     let cut = (f * samples.len() as f64).round() as usize;
-    let valid = |s: &[crate::bank::Sample]| s.iter().filter(|s| s.valid).count();
+    let valid = |s: &[mmae_core::bank::Sample]| s.iter().filter(|s| s.valid).count();
     let (a, b) = (valid(&samples[..cut]), valid(&samples[cut..]));
     if a.min(b) < VALIDATE_MIN_READINGS {
         return Err(usage(

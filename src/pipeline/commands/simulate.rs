@@ -44,7 +44,7 @@ pub fn simulate(a: SimulateArgs) -> Result<()> {
         ..Scenario::demo(a.seed)
     };
     s.validate()?;
-    let mut rec = crate::model::simulate(&s);
+    let mut rec = mmae_core::model::simulate(&s);
     if a.gyro_only {
         (rec.truth_q, rec.truth_rate, rec.truth_bias) = (None, None, None);
     }
@@ -63,7 +63,7 @@ pub fn simulate(a: SimulateArgs) -> Result<()> {
 
 /// `simulate --noise-model`: a static gyro record under a composite model, one independent stream per axis.
 fn simulate_composite(a: &SimulateArgs, name: &str) -> Result<()> {
-    use crate::model::composite::{simulate_axis, Model};
+    use mmae_core::model::composite::{simulate_axis, Model};
     // the options of the paper's simulation do nothing here: refused, not ignored (--gyro-only says what
     // this record is anyway)
     let given = [

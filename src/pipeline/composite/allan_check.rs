@@ -1,6 +1,6 @@
 //! The check of a model's Allan deviation against the data's intervals.
 use super::posterior::ModelFit;
-use crate::stats::allan::{self, composite_avar, AllanAxis};
+use mmae_core::stats::allan::{self, composite_avar, AllanAxis};
 
 /// The averaging times [s] over which a model's Allan deviation is checked against the data's intervals.
 pub const ALLAN_CHECK_S: (f64, f64) = (0.01, 1000.0);
@@ -128,7 +128,7 @@ impl Prediction {
             inside += usize::from(check.mean[i] >= data.lo[i] && check.mean[i] <= data.hi[i]);
         }
         let taus = ratios.len();
-        Prediction { median_abs_ln_ratio: crate::stats::median(&mut ratios), inside, taus }
+        Prediction { median_abs_ln_ratio: mmae_core::stats::median(&mut ratios), inside, taus }
     }
     pub fn words(&self) -> String {
         format!("median |ln ratio| {:.3}, inside the 95 % interval at {} of {} taus", self.median_abs_ln_ratio, self.inside, self.taus)

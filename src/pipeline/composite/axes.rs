@@ -4,12 +4,12 @@ use super::choice::{select, Selection};
 use super::ml::axis_readings;
 use super::options::{ModelChoice, Options};
 use super::posterior::{Agreement, Identified, ModelFit};
-use crate::bank::Sample;
-use crate::model::composite::Model;
 use crate::pipeline::error::{usage, PipelineError};
 use crate::progress::Scope;
-use crate::stats::allan::AllanAxis;
 use crate::Result;
+use mmae_core::bank::Sample;
+use mmae_core::model::composite::Model;
+use mmae_core::stats::allan::AllanAxis;
 
 /// One axis' composite identification and the Allan checks of its candidates.
 pub struct AxisModels {
@@ -37,7 +37,7 @@ impl AxisModels {
     }
     /// The axis' name (x, y, z).
     pub fn axis(&self) -> &'static str {
-        crate::model::AXIS_NAMES[self.index]
+        mmae_core::model::AXIS_NAMES[self.index]
     }
     /// Some run model's grid ln Z is contradicted by its importance-sampling check.
     pub fn evidence_disputed(&self) -> bool {
@@ -198,7 +198,7 @@ pub fn run_axes(
                     crate::progress::clock(left)
                 );
             }
-            let _scope = Scope::enter(&format!("axis {}", crate::model::AXIS_NAMES[a]));
+            let _scope = Scope::enter(&format!("axis {}", mmae_core::model::AXIS_NAMES[a]));
             let z = axis_readings(samples, a);
             let selection = select(&models, forced.as_ref(), &z, dt, opt)?;
             let checks = selection.candidates.iter().map(|c| c.fit.as_ref().map(|f| allan_check(f, allan[a], dt))).collect();
@@ -249,7 +249,7 @@ pub fn check_segments(samples: &[Sample], axes: &[usize], segments: usize) -> st
     }
     for &a in axes {
         super::stationarity::check_segments(&axis_readings(samples, a), segments)
-            .map_err(|m| usage("--segments", format!("axis {}: {m}", crate::model::AXIS_NAMES[a])))?;
+            .map_err(|m| usage("--segments", format!("axis {}: {m}", mmae_core::model::AXIS_NAMES[a])))?;
     }
     Ok(())
 }

@@ -4,11 +4,11 @@ use super::ml::{ml_fit_from, ml_fit_starts, nested_start, MlFit};
 use super::options::{default_points, Options, GRID_BUDGET, RANK_BUDGET, RANK_SLACK, STRONG_EVIDENCE};
 use super::posterior::{EarlierPass, ModelFit};
 use super::rotated::{fit_rotated, rotated_points};
-use crate::bank::composite::NdGrid;
-use crate::model::composite::Model;
 use crate::pipeline::error::PipelineError;
 use crate::progress::Scope;
 use crate::Result;
+use mmae_core::bank::composite::NdGrid;
+use mmae_core::model::composite::Model;
 
 /// Fits `model` on one axis' readings `z` (interval `dt` [s]) given its ML fit: grid choice, bank runs,
 /// posterior, evidence ([module docs](super)): the principal-axes lattice where it serves, else the
@@ -70,7 +70,7 @@ impl Selection {
 /// an eight-parameter model's likelihood has ridges (an oscillation at its frequency floor is a
 /// Gauss-Markov term) that the chain of nested optima climbs and a generic start may not.
 pub fn stepping_stones(forced: &Model, models: &[Model], dt: f64) -> Vec<Model> {
-    crate::model::composite::catalogue()
+    mmae_core::model::composite::catalogue()
         .into_iter()
         .filter(|m| m != forced && !models.contains(m) && nested_start(forced, m, &vec![1.0; m.dim()], dt).is_some())
         .collect()
@@ -235,7 +235,7 @@ pub fn select(models: &[Model], forced: Option<&Model>, z: &[f64], dt: f64, opt:
         }
     }
     let (chosen_if_sampled, _) = choose(&cands, forced, &|f| f.checked_evidence());
-    let lse = crate::stats::log_sum_exp(&cands.iter().filter_map(|c| c.fit.as_ref().map(|f| f.ln_evidence)).collect::<Vec<_>>());
+    let lse = mmae_core::stats::log_sum_exp(&cands.iter().filter_map(|c| c.fit.as_ref().map(|f| f.ln_evidence)).collect::<Vec<_>>());
     for c in &mut cands {
         c.probability = (c.fit.as_ref().map_or(c.ml.ln_l, |f| f.ln_evidence) - lse).exp().min(1.0);
     }

@@ -44,10 +44,10 @@
 //! 1000 and a standard error of 0.02 nats; in 6-D, ESS 30-110.
 use super::ml::ln_prior;
 use super::posterior::{Agreement, ModelFit, SampledEvidence};
-use crate::bank::composite::filter;
-use crate::model::composite::Model;
 use crate::progress::Progress;
-use crate::stats::special::ln_gamma;
+use mmae_core::bank::composite::filter;
+use mmae_core::model::composite::Model;
+use mmae_core::stats::special::ln_gamma;
 use nalgebra::{DMatrix, DVector};
 use rand_distr::{ChiSquared, Distribution, StandardNormal};
 use rayon::prelude::*;
@@ -206,7 +206,7 @@ impl Target<'_> {
                         }
                 })
                 .collect();
-            crate::stats::log_sum_exp(&terms)
+            mmae_core::stats::log_sum_exp(&terms)
         };
         let draws = us
             .into_par_iter()
@@ -309,6 +309,9 @@ fn sample(
     progress: bool,
 ) -> SampledEvidence {
     let t0 = std::time::Instant::now();
+    // a stopped run's passes are NaN, so the sampling runs out (as the ML fits, [`super::ml::ml_polish_theta`])
+    let stop = crate::stop::current();
+    let ll = &|theta: &[f64]| if stop.is_requested() { f64::NAN } else { ll(theta) };
     let bounds: Vec<(f64, f64)> = model.params(dt).iter().map(ln_prior).collect();
     let width: Vec<f64> = bounds.iter().map(|(a, b)| b - a).collect();
     let target = Target { ll, ln_prior: -width.iter().map(|w| w.ln()).sum::<f64>(), bounds };
@@ -327,7 +330,7 @@ fn sample(
     };
     let pb = Progress::counter(&format!("evidence by sampling {}", model.name()), "likelihood passes", progress);
     let done = std::sync::atomic::AtomicUsize::new(0);
-    let mut g = crate::model::simulate::rng(SEED, stream(model));
+    let mut g = mmae_core::model::simulate::rng(SEED, stream(model));
     // the mixture led by a t at the moments of the draws so far, the first mixture's shares scaled to
     // what it leaves (the prior's included)
     let led_by = |learnt: &[Stage]| -> Vec<(f64, Component)> {

@@ -1,8 +1,8 @@
 //! The composite identification's figures.
 use super::allan_check::AllanCheck;
 use super::axes::AxisModels;
-use crate::stats::allan::AllanAxis;
 use crate::Result;
+use mmae_core::stats::allan::AllanAxis;
 
 /// Candidate colours of the model figures (Tableau 10 and navy, olive; in the order the plotted candidates come; as many
 /// as the catalogue has members, so no two bands of one figure share a colour).
@@ -24,11 +24,11 @@ const COLOURS: [plotters::style::RGBColor; 12] = [
 /// The piecewise model's band in the model figures (magenta: neither a candidate's colour nor the data's black).
 const PIECEWISE_COLOUR: plotters::style::RGBColor = plotters::style::RGBColor(190, 0, 190);
 
-const _: () = assert!(COLOURS.len() >= crate::model::composite::CATALOGUE.len(), "a colour per catalogue member");
+const _: () = assert!(COLOURS.len() >= mmae_core::model::composite::CATALOGUE.len(), "a colour per catalogue member");
 
 /// The files of the model figures for each axis.
 pub fn figure_files() -> Vec<String> {
-    crate::model::AXIS_NAMES
+    mmae_core::model::AXIS_NAMES
         .iter()
         .flat_map(|a| [format!("models_{a}.png"), format!("posterior_{a}.png"), format!("segments_{a}.png")])
         .collect()

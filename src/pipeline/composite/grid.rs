@@ -4,11 +4,11 @@ use super::lattice::{most_correlated, run_bank, Declined};
 use super::ml::{ln_prior, MlFit};
 use super::options::{Options, EDGE, GRID_BYTES_PER_HYPOTHESIS, K_SIGMA, MAX_RUNS, RESOLVED};
 use super::posterior::{quantile, Identified, ModelFit, ParamPosterior};
-use crate::bank::composite::NdGrid;
-use crate::bank::memory;
-use crate::model::composite::{Model, Param};
 use crate::progress::Scope;
 use crate::Result;
+use mmae_core::bank::composite::NdGrid;
+use mmae_core::bank::memory;
+use mmae_core::model::composite::{Model, Param};
 
 pub(super) struct Analysis {
     pub(super) weights: Vec<f64>,

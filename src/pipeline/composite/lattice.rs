@@ -1,16 +1,16 @@
 //! What both hypothesis layouts share: one bank run, and the record of a declined principal-axes lattice.
 use super::options::Options;
-use crate::bank::composite::{self as cb};
-use crate::model::composite::Model;
 use crate::pipeline::error::PipelineError;
 use crate::progress::Progress;
 use crate::Result;
+use mmae_core::bank::composite::{self as cb};
+use mmae_core::model::composite::Model;
 
 /// One bank run of either grid layout: progress, the software-adapter note, and the refusal of a
 /// non-finite log-likelihood (naming the hypothesis' parameters, `point(i)`).
 pub(super) fn run_bank(
     model: &Model,
-    hyps: &[crate::model::composite::StateSpace],
+    hyps: &[mmae_core::model::composite::StateSpace],
     z: &[f64],
     opt: &Options,
     point: &dyn Fn(usize) -> Vec<f64>,

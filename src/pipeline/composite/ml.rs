@@ -1,10 +1,10 @@
 //! The exact maximum-likelihood fit of a composite model on one axis: its starts, the Nelder-Mead
 //! search in ln theta, and the observed information (the Cramer-Rao covariance).
-use crate::bank::composite::filter;
-use crate::bank::Sample;
-use crate::model::composite::{Component, Model, Param, PRIOR_OSC_FREQ_LO};
 use crate::progress::Progress;
-use crate::stats::optimize::{hessian, nelder_mead};
+use mmae_core::bank::composite::filter;
+use mmae_core::bank::Sample;
+use mmae_core::model::composite::{Component, Model, Param, PRIOR_OSC_FREQ_LO};
+use mmae_core::stats::optimize::{hessian, nelder_mead};
 
 /// The maximum-likelihood fit of one model on one axis.
 #[derive(Debug, Clone)]
@@ -172,7 +172,7 @@ fn exact_fit(model: &Model, z: &[f64], dt: f64, p0: f64, progress: bool, starts:
 pub fn ml_polish(
     model: &Model,
     dt: f64,
-    ll: &(dyn Fn(&crate::model::composite::StateSpace) -> f64 + Sync),
+    ll: &(dyn Fn(&mmae_core::model::composite::StateSpace) -> f64 + Sync),
     starts: Vec<Vec<f64>>,
     keep: usize,
     label: &str,
@@ -197,9 +197,12 @@ pub fn ml_polish_theta(
     let passes = std::sync::atomic::AtomicUsize::new(0);
     let best = std::sync::Mutex::new(f64::NEG_INFINITY);
     let pb = Progress::counter(label, "likelihood passes", progress);
+    // once the run is stopped every pass is NaN, the worst value to the optimiser, so the fit runs out in
+    // microseconds a pass
+    let stop = crate::stop::current();
     let raw = |x: &[f64]| {
         let theta: Vec<f64> = x.iter().map(|v| v.exp()).collect();
-        let v = ll(&theta);
+        let v = if stop.is_requested() { f64::NAN } else { ll(&theta) };
         let n = passes.fetch_add(1, std::sync::atomic::Ordering::Relaxed) + 1;
         let mut b = best.lock().unwrap_or_else(|e| e.into_inner());
         if v > *b {

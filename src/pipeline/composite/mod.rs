@@ -1,5 +1,5 @@
 //! Identification of composite noise models per axis: the exact maximum-likelihood fit, the
-//! grid around it, the bank run ([`crate::bank::composite`]), the posterior per parameter, the evidence
+//! grid around it, the bank run ([`mmae_core::bank::composite`]), the posterior per parameter, the evidence
 //! ln Z, model selection by evidence, and the check of the model's Allan deviation against the data's.
 //!
 //! **Grid choice.** ML fit first (Nelder-Mead in ln theta from a few starts, the observed information by
@@ -18,7 +18,7 @@
 //! term on a short record) the ranking pass's coarse grids often end so; ARCHITECTURE.md says what a
 //! refinement until resolved did instead (it oscillated between widening and narrowing).
 //!
-//! **Evidence.** Every parameter has a log-uniform prior on a fixed range ([`crate::model::composite`]), so
+//! **Evidence.** Every parameter has a log-uniform prior on a fixed range ([`mmae_core::model::composite`]), so
 //! each grid cell (spacing h_d in ln theta_d) carries prior mass prod_d h_d / W_d (W_d the prior's width
 //! in ln) and ln Z = ln sum_i L_i + sum_d ln(h_d / W_d): the rectangle rule of the marginal likelihood
 //! (the log-sum-exp the posterior needs anyway). Accurate when the grid spacing is below the posterior's

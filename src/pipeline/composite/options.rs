@@ -1,10 +1,10 @@
 //! What a composite identification is asked for: its options and budgets, `--model`, `--model-axes`,
 //! `--theta`, and the checks made on them before any work.
-use crate::bank::composite::{self as cb};
-use crate::bank::{memory, Backend};
-use crate::model::composite::Model;
 use crate::pipeline::error::{usage, PipelineError};
 use crate::Result;
+use mmae_core::bank::composite::{self as cb};
+use mmae_core::bank::{memory, Backend};
+use mmae_core::model::composite::Model;
 
 /// Half-width of the first grid in CRB sigmas.
 pub const K_SIGMA: f64 = 4.0;
@@ -65,7 +65,7 @@ pub fn default_points(dim: usize, budget: usize) -> usize {
 /// What `--model` asks for.
 #[derive(Debug, Clone, PartialEq)]
 pub enum ModelChoice {
-    /// Rank the catalogue ([`crate::model::composite::CATALOGUE`]) by evidence.
+    /// Rank the catalogue ([`mmae_core::model::composite::CATALOGUE`]) by evidence.
     Auto,
     /// This model (with the paper's beside it for comparison).
     One(Model),
@@ -88,7 +88,7 @@ impl ModelChoice {
     /// The candidates and the forced one.
     pub fn candidates(&self) -> (Vec<Model>, Option<Model>) {
         match self {
-            ModelChoice::Auto => (crate::model::composite::catalogue(), None),
+            ModelChoice::Auto => (mmae_core::model::composite::catalogue(), None),
             ModelChoice::One(m) if *m == Model::paper() => (vec![m.clone()], Some(m.clone())),
             ModelChoice::One(m) => (vec![m.clone(), Model::paper()], Some(m.clone())),
         }
@@ -97,7 +97,7 @@ impl ModelChoice {
 
 /// `--model-axes`: axis names (x, y, z) joined by commas, each at most once, in x-y-z order.
 pub fn parse_axes(s: &str) -> std::result::Result<Vec<usize>, PipelineError> {
-    let names = crate::model::AXIS_NAMES;
+    let names = mmae_core::model::AXIS_NAMES;
     let mut out = Vec::new();
     for t in s.split(',') {
         let t = t.trim();
@@ -120,7 +120,12 @@ pub(super) const GRID_BYTES_PER_HYPOTHESIS: u64 = cb::fast::BYTES_PER_HYPOTHESIS
 /// `--model-points`: the final axis-aligned grid of each of `models` at `points` per parameter fits in
 /// memory beside `n_valid` readings (the check the bank itself makes, before the ML fits and the ranking
 /// pass rather than after them).
-pub fn check_points(models: &[Model], points: usize, n_valid: usize, backend: Backend) -> std::result::Result<(), crate::bank::BankError> {
+pub fn check_points(
+    models: &[Model],
+    points: usize,
+    n_valid: usize,
+    backend: Backend,
+) -> std::result::Result<(), mmae_core::bank::BankError> {
     for m in models {
         let dim = m.dim() as u32;
         let n = (points as u64).checked_pow(dim).unwrap_or(u64::MAX);
@@ -137,9 +142,9 @@ pub fn check_points(models: &[Model], points: usize, n_valid: usize, backend: Ba
 }
 
 /// `--theta` for composite `model` at interval `dt` [s] (`given_with`: the option that named the model,
-/// for the error): comma-separated values in [`Model::params`](crate::model::composite::Model::params)
+/// for the error): comma-separated values in [`Model::params`](mmae_core::model::composite::Model::params)
 /// order, natural units, each positive and finite.
-pub fn composite_theta(model: &crate::model::composite::Model, text: Option<&str>, dt: f64, given_with: &str) -> Result<Vec<f64>> {
+pub fn composite_theta(model: &mmae_core::model::composite::Model, text: Option<&str>, dt: f64, given_with: &str) -> Result<Vec<f64>> {
     let params = model.params(dt);
     let text = text.ok_or_else(|| usage("--theta", format!("{given_with} {model} needs --theta with {} values", params.len())))?;
     let theta: Vec<f64> = text

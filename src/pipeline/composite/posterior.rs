@@ -2,8 +2,8 @@
 //! model's evidence and its importance-sampling check.
 use super::ml::MlFit;
 use super::options::STRONG_EVIDENCE;
-use crate::bank::composite::NdGrid;
-use crate::model::composite::{Model, Param};
+use mmae_core::bank::composite::NdGrid;
+use mmae_core::model::composite::{Model, Param};
 
 /// What the record says about one parameter.
 #[derive(Debug, Clone, Copy, PartialEq)]

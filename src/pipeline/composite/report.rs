@@ -3,7 +3,7 @@ use super::allan_check::{AllanCheck, ALLAN_CHECK_S};
 use super::axes::AxisModels;
 use super::options::ModelChoice;
 use super::posterior::{Identified, ModelFit, ParamPosterior};
-use crate::model::composite::Model;
+use mmae_core::model::composite::Model;
 use serde_json::{json, Value};
 
 fn identified_json(i: Identified) -> Value {

@@ -3,11 +3,11 @@ use super::lattice::{most_correlated, run_bank, Declined};
 use super::ml::{ln_prior, MlFit};
 use super::options::{Options, EDGE, K_SIGMA};
 use super::posterior::{quantile, Identified, ModelFit, ParamPosterior};
-use crate::bank::composite::{self as cb};
-use crate::bank::memory;
-use crate::model::composite::{Model, Param};
 use crate::progress::Scope;
 use crate::Result;
+use mmae_core::bank::composite::{self as cb};
+use mmae_core::bank::memory;
+use mmae_core::model::composite::{Model, Param};
 
 /// Bins of the marginal histograms of a rotated grid.
 const ROTATED_BINS: usize = 24;
@@ -129,7 +129,7 @@ pub(super) fn fit_rotated(
         )?;
         if !new.is_empty() {
             let _scope = Scope::enter(&format!("principal-axes lattice {shape}"));
-            let hyps: Vec<crate::model::composite::StateSpace> = new.iter().map(|&i| model.state_space(&pts[i], dt)).collect();
+            let hyps: Vec<mmae_core::model::composite::StateSpace> = new.iter().map(|&i| model.state_space(&pts[i], dt)).collect();
             let run = run_bank(model, &hyps, z, opt, &|i| pts[new[i]].clone())?;
             for (&i, &v) in new.iter().zip(&run.log_likelihood) {
                 cache.insert(cells[i].clone(), v);

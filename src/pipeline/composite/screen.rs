@@ -1,6 +1,6 @@
 //! The catalogue screened by Whittle's likelihood before any exact fit: which models can still win.
 //!
-//! Every model is fitted by Whittle's likelihood of the binned periodogram ([`crate::stats::periodogram`]:
+//! Every model is fitted by Whittle's likelihood of the binned periodogram ([`mmae_core::stats::periodogram`]:
 //! of the differenced readings for a model with a random walk, of the readings for one without; the
 //! same starts and nested starts as the exact fit, the same optimiser), which costs one spectrum evaluation per frequency bin (about 2,100 on 1e6 readings)
 //! instead of a Kalman step per reading. Its evidence ln Z_W is the exact path's importance sampling
@@ -27,9 +27,9 @@
 //! their readings missing are not screened.
 use super::evidence::sampled_evidence_at_ml;
 use super::ml::{ml_polish_theta, nested_start, starts, MlFit};
-use crate::bank::composite::filter;
-use crate::model::composite::{Component, Model};
-use crate::stats::periodogram::Periodogram;
+use mmae_core::bank::composite::filter;
+use mmae_core::model::composite::{Component, Model};
+use mmae_core::stats::periodogram::Periodogram;
 use serde_json::{json, Value};
 
 /// How far (nats) below the best Whittle evidence a model's value (the exact log-likelihood at its

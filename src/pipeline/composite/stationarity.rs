@@ -59,10 +59,10 @@
 //! where that is not positive definite), clipped to the prior, their 2.5 and 97.5 % quantiles.
 use super::allan_check::AllanCheck;
 use super::ml::{ml_polish, MlFit};
-use crate::bank::composite::filter;
-use crate::model::composite::Model;
-use crate::stats::allan::{composite_avar, AllanAxis};
-use crate::stats::special::chi2_sf;
+use mmae_core::bank::composite::filter;
+use mmae_core::model::composite::Model;
+use mmae_core::stats::allan::{composite_avar, AllanAxis};
+use mmae_core::stats::special::chi2_sf;
 use serde_json::{json, Value};
 
 /// Segments of the default test (`identify --segments`).
@@ -237,7 +237,8 @@ fn ratio(model: &Model, start: &[f64], z: &[f64], dt: f64, p0: f64, k: usize, la
     let progress = label.is_some();
     let label = label.unwrap_or("");
     let segs: Vec<&[f64]> = bounds(z.len(), k).into_iter().map(|(a, b)| &z[a..b]).collect();
-    let pooled_ll = |ss: &crate::model::composite::StateSpace| segs.par_iter().map(|s| filter::log_likelihood_fast(ss, s, p0)).sum::<f64>();
+    let pooled_ll =
+        |ss: &mmae_core::model::composite::StateSpace| segs.par_iter().map(|s| filter::log_likelihood_fast(ss, s, p0)).sum::<f64>();
     let pooled = ml_polish(model, dt, &pooled_ll, vec![start.to_vec()], 1, &format!("{label}: one theta"), progress);
     let labels = crate::progress::scopes();
     let fits: Vec<MlFit> = segs
@@ -245,7 +246,7 @@ fn ratio(model: &Model, start: &[f64], z: &[f64], dt: f64, p0: f64, k: usize, la
         .enumerate()
         .map(|(i, s)| {
             let _labels = crate::progress::Adopted::new(labels.clone());
-            let ll = |ss: &crate::model::composite::StateSpace| filter::log_likelihood_fast(ss, s, p0);
+            let ll = |ss: &mmae_core::model::composite::StateSpace| filter::log_likelihood_fast(ss, s, p0);
             ml_polish(model, dt, &ll, vec![pooled.theta.clone()], 1, &format!("{label}: segment {}", i + 1), progress)
         })
         .collect();
@@ -331,7 +332,7 @@ pub fn test(model: &Model, start: &[f64], z: &[f64], dt: f64, p0: f64, k: usize,
         let mut ratios = Vec::new();
         let seed = BOOTSTRAP_SEED ^ fingerprint(z);
         for i in 0..BOOTSTRAP_DRAWS {
-            let mut y = crate::model::composite::simulate_axis(model, &pooled.theta, dt, z.len(), seed.wrapping_add(i as u64), 0);
+            let mut y = mmae_core::model::composite::simulate_axis(model, &pooled.theta, dt, z.len(), seed.wrapping_add(i as u64), 0);
             for (v, orig) in y.iter_mut().zip(z) {
                 if !orig.is_finite() {
                     *v = f64::NAN;
@@ -465,7 +466,7 @@ pub fn piecewise_check(model: &Model, fits: &[MlFit], data: &AllanAxis, n: usize
                 .filter(usable)
                 .and_then(|c| nalgebra::DMatrix::from_fn(dim, dim, |i, j| c[i][j]).cholesky())
                 .map(|c| c.l());
-            let mut g = crate::model::simulate::rng(PIECEWISE_SEED, k as u64);
+            let mut g = mmae_core::model::simulate::rng(PIECEWISE_SEED, k as u64);
             (0..PIECEWISE_DRAWS)
                 .map(|_| {
                     let xi = nalgebra::DVector::from_fn(dim, |_, _| StandardNormal.sample(&mut g));
@@ -489,8 +490,8 @@ pub fn piecewise_check(model: &Model, fits: &[MlFit], data: &AllanAxis, n: usize
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::model::composite::simulate_axis;
-    use crate::stats::allan;
+    use mmae_core::model::composite::simulate_axis;
+    use mmae_core::stats::allan;
 
     #[test]
     fn segments_cover_the_record_and_short_ones_are_refused() {

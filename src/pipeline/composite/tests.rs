@@ -7,11 +7,11 @@ use super::options::{default_points, Options, GRID_BUDGET, MAX_RUNS, RANK_BUDGET
 use super::posterior::{quantile, Agreement, Identified, ModelFit, AGREE_NATS};
 use super::report::{fit_json, param_words};
 use super::rotated::bound_mass;
-use crate::bank::composite::filter;
-use crate::bank::composite::{self as cb, NdGrid};
-use crate::bank::Backend;
-use crate::model::composite::simulate_axis;
-use crate::model::composite::Model;
+use mmae_core::bank::composite::filter;
+use mmae_core::bank::composite::{self as cb, NdGrid};
+use mmae_core::bank::Backend;
+use mmae_core::model::composite::simulate_axis;
+use mmae_core::model::composite::Model;
 use serde_json::json;
 
 /// A brute-force integral for the evidence tests: the bank on a fine axis-aligned log grid over

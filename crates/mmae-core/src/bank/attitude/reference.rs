@@ -1,0 +1,162 @@
+//! The f64 reference attitude bank: one [`AttitudeEkf`] per hypothesis, stepped by the same code as the
+//! single EKF of the pipeline, rayon over hypotheses (results do not depend on the thread count).
+use rayon::prelude::*;
+
+use super::{AttitudeSample, AttitudeStart};
+use crate::attitude::{AttitudeEkf, GyroNoise};
+use crate::bank::bias::reference::{moments_of, normalise};
+use crate::bank::grid::Grid;
+use crate::bank::types::{BankConfig, BankError, Engine, Moments};
+
+/// Memory per hypothesis [bytes]: the EKF (quaternion 32, bias 24, 6x6 covariance 288, star variance 8),
+/// the log weight and the engine's copy of Q, R.
+pub const BYTES_PER_HYPOTHESIS: usize = 32 + 24 + 288 + 8 + 8 + 16;
+
+/// The f64 reference attitude engine: one [`crate::attitude::AttitudeEkf`] per hypothesis, rayon over them (the oracle).
+pub struct AttitudeReferenceEngine {
+    grid: Grid,
+    floor: f64,
+    likelihood: super::InnovationLikelihood,
+    filters: Vec<AttitudeEkf>,
+    /// ln of the evidence so far: the grid-prior-weighted marginal likelihood of the star innovations.
+    ln_evidence: f64,
+    /// Normalised log posterior.
+    lw: Vec<f64>,
+}
+
+impl AttitudeReferenceEngine {
+    /// Every hypothesis of `grid` started at `start`.
+    pub fn new(grid: &Grid, cfg: &BankConfig, start: &AttitudeStart) -> Self {
+        let n = grid.len();
+        let f = AttitudeEkf::new(start.q0, [0.0; 3], start.sigma_star, start.sigma_b0, start.sigma_star);
+        AttitudeReferenceEngine {
+            grid: grid.clone(),
+            floor: cfg.floor,
+            likelihood: start.likelihood,
+            filters: vec![f; n],
+            lw: vec![-(n as f64).ln(); n],
+            ln_evidence: 0.0,
+        }
+    }
+}
+
+impl Engine<AttitudeSample> for AttitudeReferenceEngine {
+    fn name(&self) -> String {
+        format!("reference attitude EKF bank (f64, {} threads)", rayon::current_num_threads())
+    }
+
+    fn step_block(&mut self, block: &[AttitudeSample]) -> Result<Moments, BankError> {
+        let grid = &self.grid;
+        let lik = self.likelihood;
+        // a star update whose innovation covariance is not positive definite sets the weight to zero
+        self.filters.par_iter_mut().zip(self.lw.par_iter_mut()).enumerate().for_each(|(i, (f, lw))| {
+            let noise = GyroNoise { q: grid.q[i], r: grid.r[i] };
+            for s in block {
+                if let Some(m) = &s.star {
+                    *lw = match f.update_innovation(m) {
+                        Ok(inn) => *lw + lik.log_density(&inn),
+                        Err(_) => f64::NEG_INFINITY,
+                    };
+                }
+                if s.dt > 0.0 {
+                    f.propagate(&s.gyro, s.dt, noise);
+                }
+            }
+        });
+        if self.lw.iter().all(|x| *x == f64::NEG_INFINITY) {
+            return Err(BankError::InvalidSample { index: 0, what: "every hypothesis' innovation covariance failed".into() });
+        }
+        self.ln_evidence += normalise(&mut self.lw, self.floor);
+        let b: Vec<[f64; 3]> = self.filters.iter().map(|f| [f.b.x, f.b.y, f.b.z]).collect();
+        Ok(moments_of(grid, &self.lw, &b))
+    }
+
+    fn ln_evidence(&self) -> Option<f64> {
+        Some(self.ln_evidence)
+    }
+
+    fn posterior(&mut self) -> Result<Vec<f64>, BankError> {
+        Ok(self.lw.iter().map(|x| x.exp()).collect())
+    }
+
+    fn biases(&mut self) -> Result<Vec<[f64; 3]>, BankError> {
+        Ok(self.filters.iter().map(|f| [f.b.x, f.b.y, f.b.z]).collect())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::attitude::quat;
+    use crate::bank::Bank;
+    use crate::model::simulate::{simulate, star_readings};
+    use crate::model::Scenario;
+
+    /// The bank's log weights equal independently run single EKFs' summed innovation log-densities
+    /// (the direct likelihood sum), and the truth's neighbourhood wins on a simulated record.
+    #[test]
+    fn weights_are_the_single_filters_likelihoods() {
+        for lik in [super::super::InnovationLikelihood::Gaussian, super::super::InnovationLikelihood::DEFAULT] {
+            weights_are_the_single_filters_likelihoods_for(lik);
+        }
+    }
+
+    fn weights_are_the_single_filters_likelihoods_for(lik: super::super::InnovationLikelihood) {
+        let s = Scenario { duration_s: 60.0, ..Scenario::demo(3) };
+        let rec = simulate(&s);
+        let stars = star_readings(&rec, &s.star_tracker, 3);
+        let grid = Grid::centred(5, s.q[0], s.r[0], 2.0).unwrap();
+        let (samples, k0, start) = super::super::samples(&rec, &stars, s.star_tracker.sigma_rad, s.bias0_sigma, lik);
+        let cfg = BankConfig { p0: 1.0, floor: 0.0, block_len: 250, ..Default::default() };
+        let mut bank = Bank::with_engine(grid.clone(), cfg, Box::new(AttitudeReferenceEngine::new(&grid, &cfg, &start))).unwrap();
+        let m = bank.process(&samples, |_, _| {}).unwrap();
+        let p = bank.posterior().unwrap();
+        // direct: each hypothesis alone, its log-likelihood summed, normalised by log-sum-exp
+        let ll: Vec<f64> = (0..grid.len())
+            .map(|i| {
+                let mut f = AttitudeEkf::new(start.q0, [0.0; 3], start.sigma_star, start.sigma_b0, start.sigma_star);
+                let mut sum = 0.0;
+                for smp in &samples {
+                    if let Some(q) = &smp.star {
+                        let inn = f.update_innovation(q).unwrap();
+                        // independent of the engine's path: the Gaussian as the EKF reports it, the
+                        // Student-t from its formula with S's determinant taken directly
+                        sum += match lik {
+                            super::super::InnovationLikelihood::Gaussian => inn.log_density,
+                            super::super::InnovationLikelihood::StudentT { nu } => {
+                                -0.5 * inn.ln_det_s - 0.5 * (nu + 3.0) * (1.0 + inn.nis / nu).ln()
+                            }
+                        };
+                    }
+                    if smp.dt > 0.0 {
+                        f.propagate(&smp.gyro, smp.dt, GyroNoise { q: grid.q[i], r: grid.r[i] });
+                    }
+                }
+                sum
+            })
+            .collect();
+        let mx = ll.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+        let z: f64 = ll.iter().map(|x| (x - mx).exp()).sum();
+        for i in 0..grid.len() {
+            let direct = (ll[i] - mx).exp() / z;
+            assert!((p[i] - direct).abs() < 1e-9, "hypothesis {i}: {} vs {direct}", p[i]);
+        }
+        // the evidence: ln sum_i (1/N) exp(ll_i) (the direct Student-t sum above omits its constants)
+        if lik == super::super::InnovationLikelihood::Gaussian {
+            let direct = mx + z.ln() - (grid.len() as f64).ln();
+            let lz = bank.ln_evidence().unwrap();
+            assert!((lz - direct).abs() < 1e-9 * direct.abs(), "ln Z {lz} vs {direct}");
+        }
+        // with the Gaussian likelihood (the simulator's innovations are Gaussian) the truth (the grid's
+        // centre, half-decade steps) or a neighbour holds the MAP: 60 star updates resolve R to a factor of
+        // about 2. (The Student-t with the EKF's S as its scale selects a filter whose S is smaller than the
+        // innovations' covariance: here R one decade low, ARCHITECTURE.md.)
+        let (iq, ir) = (m.map_index / 5, m.map_index % 5);
+        if lik == super::super::InnovationLikelihood::Gaussian {
+            assert!(iq.abs_diff(2) <= 1 && ir.abs_diff(2) <= 1, "MAP at ({iq}, {ir})");
+        } else {
+            assert!(ir < 2, "Student-t MAP at ({iq}, {ir})");
+        }
+        assert!(quat::error_angle(&stars[0].q, &rec.truth_q.as_ref().unwrap()[k0[0]].unwrap()) < 0.01);
+    }
+}

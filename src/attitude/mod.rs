@@ -1,6 +1,0 @@
-//! Attitude: quaternion conventions and the multiplicative EKF (paper Sec. II.C).
-pub mod ekf;
-pub mod quat;
-
-pub use ekf::{AttitudeEkf, GyroNoise, Innovation};
-pub use quat::Quat;
