@@ -6,7 +6,7 @@ import json
 import pathlib
 import sys
 
-SKIP = ("timings_s", "seconds", "elapsed", "wall_s", "_per_s", "throughput")
+SKIP = ("timings_s", "seconds", "elapsed", "wall_s", "bank_s", "_per_s", "throughput")
 
 
 def walk(a, b, path, diffs):

@@ -194,7 +194,7 @@ fn report_html_embeds_every_figure() {
 }
 
 /// `mmae allan`: the streamed path (--no-model, no truth: readings summed as they are read) and the
-/// whole-record path give the same Allan deviation (1e-9), the JSON has the schema, and a stuck
+/// whole-record path give the same Allan deviation (1e-9), the JSON has its documented schema, and a stuck
 /// channel is refused on the streamed path as on the other (exit 2, naming the axis).
 #[test]
 fn allan_streamed_equals_whole_record_and_refuses_a_stuck_channel() {

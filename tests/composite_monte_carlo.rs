@@ -222,7 +222,7 @@ fn read_seeds(path: &std::path::Path) -> Result<Vec<SeedRow>, String> {
     Ok(rows)
 }
 
-/// Asserts the Monte Carlo targets on `summary`, [`monte_carlo_summary`]'s outcome over `seeds`
+/// Asserts the Monte Carlo targets on `summary`, [`monte_carlo_summary`]'s outcome over `seeds`
 /// seeds: the true model chosen in >= 90 % of them, and every parameter's RMS error within 1.2x its
 /// mean reported posterior spread over the seeds where it was chosen.
 fn assert_monte_carlo_targets(seeds: usize, summary: (usize, [f64; 4])) {
@@ -289,7 +289,7 @@ fn monte_carlo_summary(rows: &[SeedRow], n: usize) -> (usize, [f64; 4]) {
     (chosen_ok, std::array::from_fn(|d| rms(d, false) / mean_sd(d, false)))
 }
 
-/// The 30-seed Monte Carlo pooled from a seeds file written in pieces by [`monte_carlo`]
+/// The 30-seed Monte Carlo pooled from a seeds file written in pieces by [`monte_carlo`]
 /// (MMAE_MC_POOL=FILE, default docs/monte_carlo_seeds.csv): prints each tag's seeds and the outcome
 /// over them, refuses fewer than 30 seeds, then asserts the targets. Rows from different tags pool only where the
 /// commits between them changed no method (the closing notes say which), so the tags are printed.

@@ -8,7 +8,7 @@ fn opts() -> DemoOptions {
     DemoOptions { backend: Backend::Cpu, grid_n: 7, progress: false, record_hypotheses: false }
 }
 
-/// The full 600 s default scenario: the true grid point wins, E[R] within 5% and E[Q] within 30% of the
+/// The full 600 s default scenario: the true grid point wins, E\[R\] within 5% and E\[Q\] within 30% of the
 /// truth, and the MMAE EKF beats the mis-set EKF while staying within 5% of the oracle.
 #[test]
 fn demo_identifies_the_truth_and_improves_attitude() {
@@ -22,7 +22,7 @@ fn demo_identifies_the_truth_and_improves_attitude() {
     assert!(d.mmae.rms < 1.05 * d.oracle.rms, "mmae {} oracle {}", d.mmae.rms, d.oracle.rms);
 }
 
-/// With the truth halfway (in log) between grid points, E[Q] and E[R] fall between the two neighbours
+/// With the truth halfway (in log) between grid points, E\[Q\] and E\[R\] fall between the two neighbours
 /// (inclusive: with this much data the posterior is narrower than the 0.5-decade spacing and can collapse
 /// onto the neighbour closest in Kullback-Leibler terms), and the MAP is one of the four surrounding points.
 #[test]

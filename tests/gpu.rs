@@ -7,15 +7,15 @@
 //!   order (same loop-carried sums, same 256-wide trees, the same arithmetic `ln_acc` instead of the
 //!   driver's log), so they differ only where the shader compiler fuses a multiply-add (Vulkan allows it,
 //!   WGSL cannot forbid it). Each fusion changes a result by at most an ulp; the per-sample terms are
-//!   centred on the last block's E[R] and the log weights are shifted by exactly representable amounts, so
+//!   centred on the last block's E\[R\] and the log weights are shifted by exactly representable amounts, so
 //!   near the posterior's peak the values are O(1-10) and those ulps are ~1e-7 nats; a moment is a weighted
 //!   average over many hypotheses, so its relative change is ~1e-6 (measured: 4e-7 to 6e-6 below).
 //!   Single weights differ more (up to ~1e-4 relative), hence 1e-3 x the MAP weight for the posterior.
-//! - GPU vs the f64 reference, 1e-3 relative on E[Q] and E[R] and the same MAP hypothesis over 1e5
+//! - GPU vs the f64 reference, 1e-3 relative on E\[Q\] and E\[R\] and the same MAP hypothesis over 1e5
 //!   samples: the f32 filter and log weights carry relative rounding of ~6e-8 per operation, partly
 //!   systematic per hypothesis (its covariance sequence repeats), so after 1e5 samples a log weight is off
 //!   by up to ~1e-2 nats; that moves a posterior mean by ~1e-2 x its relative spread (a few percent for Q
-//!   here), i.e. ~1e-4 (measured 2e-4 to 3e-4 for E[Q], 3e-6 for E[R]).
+//!   here), i.e. ~1e-4 (measured 2e-4 to 3e-4 for E\[Q\], 3e-6 for E\[R\]).
 mod support;
 use mmae_core::bank::bias::fast::FastEngine;
 use mmae_core::bank::bias::reference::ReferenceEngine;
@@ -127,7 +127,7 @@ fn gpu_matches_f64_reference() {
 /// is lowered to 300,000 hypotheses' columns, so the engine splits the bank into 4 chunks by itself, as it
 /// would at a real adapter's limit. Tolerance: f32 rounding adds ~1e-2 nats per hypothesis over 1e5
 /// samples (docs/backends.md), so ~2e-4 over 2000, which moves a posterior mean by ~2e-4 of its relative
-/// spread (0.4 for Q here): 1e-4 relative on E[Q] and E[R], 1e-3 on the spread.
+/// spread (0.4 for Q here): 1e-4 relative on E\[Q\] and E\[R\], 1e-3 on the spread.
 #[test]
 fn million_hypotheses() {
     let Some(mut ctx) = support::gpu_or_skip("million_hypotheses") else { return };
@@ -172,7 +172,7 @@ fn attitude_record(seed: u64, seconds: f64) -> (Vec<mmae_core::bank::attitude::A
 
 /// The attitude kind on the GPU (f32) against the f64 reference attitude bank: a 13 x 25 grid (the
 /// default's ranges) over 60 s (6000 samples, 300 star updates), both likelihoods: the same MAP and the
-/// moments within 2e-3 relative (measured 5e-4 to 8.5e-4 on E[R] and E[R^2], 1e-7 on E[Q]; the reasons in
+/// moments within 2e-3 relative (measured 5e-4 to 8.5e-4 on E\[R\] and E[R^2], 1e-7 on E\[Q\]; the reasons in
 /// attitude_gpu_matches_f32_mirror).
 #[test]
 fn attitude_gpu_matches_f64_reference() {
@@ -203,7 +203,7 @@ fn attitude_gpu_matches_f64_reference() {
 
 /// The attitude kind on the GPU against its f32 CPU mirror (the same operations in the same order):
 /// the same MAP and moments within 2e-3 relative. Far looser than the bias kind's 1e-5, and measured no
-/// tighter than the GPU against the f64 reference (5e-4 on E[Q], 1.2e-4 on E[R]), because the attitude
+/// tighter than the GPU against the f64 reference (5e-4 on E\[Q\], 1.2e-4 on E\[R\]), because the attitude
 /// step is sensitive to rounding where the bias step is not: the innovation is the 1e-3 rad difference of
 /// two unit quaternions, so an ulp of a quaternion component (6e-8) is 6e-5 of it; the compiler's fused
 /// multiply-adds (Vulkan allows them) and the driver's atan2/sin/cos (a few ulp) change those ulps, which

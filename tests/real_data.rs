@@ -8,7 +8,7 @@ fn json(args: &[&str]) -> serde_json::Value {
     serde_json::from_slice(&o.stdout).unwrap()
 }
 
-/// The long static ADIS16405 record (1e6 samples): with data-chosen ranges the bank's E[R] lands within 10%
+/// The long static ADIS16405 record (1e6 samples): with data-chosen ranges the bank's E\[R\] lands within 10%
 /// (in fact far closer) of the maximum-likelihood value for the same model, and the ARW is in the range an
 /// Allan fit of this file gave (2.3-2.6 deg/sqrt(h), shared/data/README.md).
 #[test]
@@ -71,7 +71,7 @@ fn broad_attitude_bank_near_hindsight_best() {
     }
 }
 
-/// The attitude bank's, the hindsight best's and the datasheet preset's RMS errors [rad], printed with the
+/// The attitude bank's, the hindsight best's and the datasheet preset's RMS errors \[rad\], printed with the
 /// offset, after checking the offset is near BROAD's 5.9 ms.
 fn scores(what: &str, v: &serde_json::Value) -> (f64, f64, f64) {
     let r = &v["attitude"]["rms_error_rad"];

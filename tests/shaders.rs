@@ -1,7 +1,7 @@
 //! Every WGSL kernel parses and validates with naga (no GPU needed), joined with its shared declarations by
-//! the library's own `// #import` join; each kernel's binding table (src/bank/gpu/shaders.rs, from which the
+//! the library's own `// #import` join; each kernel's binding table (crates/mmae-core/src/bank/gpu/shaders.rs, from which the
 //! engine builds its layouts) equals naga's reflection of the shader; and every Pod struct of
-//! src/bank/gpu/layout.rs has exactly the size and field offsets of its WGSL declaration.
+//! crates/mmae-core/src/bank/gpu/layout.rs has exactly the size and field offsets of its WGSL declaration.
 use mmae_core::bank::gpu::{layout, shaders};
 use std::path::PathBuf;
 

@@ -41,6 +41,11 @@ fn work<T: Send + 'static>(
     f: impl FnOnce() -> mmae::Result<T> + Send + 'static,
 ) -> PyResult<T> {
     use std::sync::mpsc::RecvTimeoutError;
+    if let Some(cb) = &progress {
+        if !cb.bind(py).is_callable() {
+            return Err(pyo3::exceptions::PyTypeError::new_err("progress: expected a callable taking one dict, or None"));
+        }
+    }
     let stop = mmae::stop::begin();
     let events = progress.as_ref().map(|_| {
         let (tx, rx) = std::sync::mpsc::channel();
@@ -126,7 +131,7 @@ fn reply(report: &mmae::pipeline::report::Report) -> (String, String) {
     (serde_json::to_string(&report.summary).unwrap_or_default(), report.table())
 }
 
-/// Reads a file as the CLI's commands read it (`argv`: `identify PATH [input options]`): the times [s] and
+/// Reads a file as the CLI's commands read it (`argv`: `identify PATH [input options]`): the times \[s\] and
 /// rates [rad/s] as little-endian float64 bytes, and the source's description.
 #[pyfunction]
 #[pyo3(signature = (argv, progress=None))]

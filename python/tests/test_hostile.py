@@ -13,6 +13,7 @@ CALLS = textwrap.dedent(
     from mmae import _mmae
 
     ok = np.zeros((100, 3))
+    noise = np.random.default_rng(1).normal(size=(1000, 3)) * 1e-3  # a record identify reads
     argv = ["identify", "<array>", "--dt", "0.01"]
     calls = {
         "run(address pair)": lambda: _mmae.run(argv, (8, 10**9)),
@@ -32,7 +33,7 @@ CALLS = textwrap.dedent(
         "run(truth width 3)": lambda: _mmae.run(["attitude", "<array>", "--dt", "0.01"], ok, None, np.zeros((100, 3))),
         "run(argv int)": lambda: _mmae.run(12345, ok),
         "run(argv address list)": lambda: _mmae.run([0x7FFF0000], ok),
-        "run(progress int)": lambda: _mmae.run(argv, ok, progress=0x7FFF0000),
+        "run(progress int)": lambda: _mmae.run(argv, noise, progress=0x7FFF0000),
         "run(no args)": lambda: _mmae.run(),
         "run_file(int)": lambda: _mmae.run_file(0xDEADBEEF),
         "run_file(address list)": lambda: _mmae.run_file([8, 10**9]),

@@ -1,4 +1,4 @@
-// Shared declarations of the bank's GPU layout; the Rust side is src/bank/gpu/layout.rs, whose tests pin
+// Shared declarations of the bank's GPU layout; the Rust side is crates/mmae-core/src/bank/gpu/layout.rs, whose tests pin
 // every struct's size and field offsets to these declarations.
 //
 // Hypothesis state lives in one f32 storage buffer per chunk as structure-of-arrays columns, each `stride`
@@ -12,7 +12,7 @@ const COL_Q: u32 = 5u;   // bias random-walk variance per step [(rad/s)^2]
 const COL_R: u32 = 6u;   // measurement noise variance [(rad/s)^2]
 const N_COLS: u32 = 7u;
 
-// Workgroup size of every kernel; the CPU mirror (src/bank/gpu/mirror.rs) uses the same tree.
+// Workgroup size of every kernel; the CPU mirror (crates/mmae-core/src/bank/gpu/mirror/) uses the same tree.
 const WG: u32 = 256u;
 // Stand-in for -infinity (WGSL has no infinity literal): an empty slot, or "no floor".
 const NEG_BIG: f32 = -3.0e38;

@@ -43,7 +43,7 @@ pub enum GyroOffset {
     /// offset search); by `identify` and `allan` from the truth attitude's rate when the file has one
     /// (`pipeline::offset`), else 0.
     Auto,
-    /// The gyro's lag behind the attitude readings (or the truth) [s].
+    /// The gyro's lag behind the attitude readings (or the truth) \[s\].
     Seconds(f64),
 }
 
@@ -65,7 +65,7 @@ impl std::str::FromStr for GyroOffset {
 pub enum AttPoint {
     /// The most probable hypothesis (the maximum-likelihood grid point under the flat grid prior).
     Map,
-    /// The posterior means E[Q], E[R].
+    /// The posterior means E\[Q\], E\[R\].
     Mean,
     /// The posterior geometric means exp(E[ln Q]), exp(E[ln R]).
     LogMean,
@@ -218,10 +218,10 @@ pub struct SimulateArgs {
     pub out: PathBuf,
     #[arg(long, default_value_t = 1)]
     pub seed: u64,
-    /// Duration [s].
+    /// Duration \[s\].
     #[arg(long, default_value_t = 600.0)]
     pub duration: f64,
-    /// Sample interval [s].
+    /// Sample interval \[s\].
     #[arg(long, default_value_t = 0.01)]
     pub dt: f64,
     /// True Q [(rad/s)^2 per step]: one value or three comma-separated (per axis); default 1e-8.
@@ -236,13 +236,13 @@ pub struct SimulateArgs {
     /// Rate for --profile constant [rad/s], "x,y,z"; default 0,0,0.1.
     #[arg(long)]
     pub rate: Option<String>,
-    /// The gyro's lag behind the written truth attitude [s]; default 0.
+    /// The gyro's lag behind the written truth attitude \[s\]; default 0.
     #[arg(long, allow_negative_numbers = true)]
     pub gyro_offset: Option<f64>,
     /// Scale-factor errors (relative): one value or three comma-separated; default 0.
     #[arg(long, allow_negative_numbers = true)]
     pub scale_factor: Option<String>,
-    /// Axis misalignment, a small rotation vector [rad]: one value or three comma-separated; default 0.
+    /// Axis misalignment, a small rotation vector \[rad\]: one value or three comma-separated; default 0.
     #[arg(long, allow_negative_numbers = true)]
     pub misalignment: Option<String>,
     /// Write only the time and gyro columns (t_s, gx_rad_s, gy_rad_s, gz_rad_s): a quarter of the size, for
@@ -255,8 +255,8 @@ pub struct SimulateArgs {
     #[arg(long)]
     pub noise_model: Option<String>,
     /// The composite model's parameters in its order, comma-separated, natural units: R [(rad/s)^2],
-    /// Q [(rad/s)^2 per step], each Gauss-Markov term's variance [(rad/s)^2] and time constant [s],
-    /// the oscillation's variance [(rad/s)^2], frequency [Hz] and damping time [s], the moving-average
+    /// Q [(rad/s)^2 per step], each Gauss-Markov term's variance [(rad/s)^2] and time constant \[s\],
+    /// the oscillation's variance [(rad/s)^2], frequency \[Hz\] and damping time \[s\], the moving-average
     /// and quantization variances [(rad/s)^2]; e.g. `4e-5,1.5e-12,2.25e-8,100` for wn+rw+gm.
     #[arg(long)]
     pub theta: Option<String>,
@@ -293,15 +293,15 @@ pub struct InputArgs {
     /// Unit of the t_s column (loggers often write ms or ns).
     #[arg(long, value_enum, default_value_t = TimeUnit::S)]
     pub time_unit: TimeUnit,
-    /// Sample interval [s] for files without t_s (with t_s: checked against the file's median interval).
+    /// Sample interval \[s\] for files without t_s (with t_s: checked against the file's median interval).
     #[arg(long)]
     pub dt: Option<f64>,
-    /// Sample rate [Hz], the same as --dt 1/HZ.
+    /// Sample rate \[Hz\], the same as --dt 1/HZ.
     #[arg(long)]
     pub rate_hz: Option<f64>,
     /// The time and gyro columns of a header the reader does not know: T,X,Y,Z (or X,Y,Z with no time
     /// column, then --dt or --rate-hz), names or 1-based field numbers, in --time-unit and --units. EuRoC / ASL headers (`#timestamp
-    /// [ns],w_RS_S_x [rad s^-1],...`) are recognised without it.
+    /// \[ns\],w_RS_S_x [rad s^-1],...`) are recognised without it.
     #[arg(long)]
     pub columns: Option<String>,
     /// The longest interval between readings, in median intervals, before it is an error (a gap); a larger
@@ -311,7 +311,7 @@ pub struct InputArgs {
     /// Gyro full scale [deg/s]: a reading beyond it is reported as a corrupt value.
     #[arg(long, default_value_t = crate::io::csv_in::DEFAULT_FULL_SCALE_DEG_S)]
     pub full_scale: f64,
-    /// Gyro time offset [s], the gyro's lag behind the attitude readings. identify and allan: the truth is
+    /// Gyro time offset \[s\], the gyro's lag behind the attitude readings. identify and allan: the truth is
     /// resampled by it; auto (the default) estimates it from the truth attitude's rate when the file has one
     /// (BROAD: about 0.0059). attitude: the gyro is aligned to the star (or motion-capture) readings; auto
     /// estimates it from the gyro and those readings alone, never from the truth.
@@ -448,10 +448,10 @@ pub struct AttitudeArgs {
     /// measured attitude, each message at its header stamp, as a CSV's mq_w..mq_z columns are.
     #[arg(long, value_name = "TOPIC")]
     pub attitude_topic: Option<String>,
-    /// Simulated star-tracker rate [Hz].
+    /// Simulated star-tracker rate \[Hz\].
     #[arg(long, default_value_t = 5.0)]
     pub star_rate: f64,
-    /// Simulated star-tracker noise, 1 sigma per axis [rad].
+    /// Simulated star-tracker noise, 1 sigma per axis \[rad\].
     #[arg(long, default_value_t = 1e-3)]
     pub star_sigma: f64,
     /// Seed of the star-tracker noise.
@@ -476,7 +476,7 @@ pub struct AttitudeArgs {
     #[arg(long, default_value_t = 4.0)]
     pub att_nu: f64,
     /// Star-tracker sigmas the attitude bank's filters may assume: "auto" (the default: --star-sigma times
-    /// 2^(k/2), k = -2..4, chosen by the banks' evidence), "off" (--star-sigma only), or a comma list [rad].
+    /// 2^(k/2), k = -2..4, chosen by the banks' evidence), "off" (--star-sigma only), or a comma list \[rad\].
     #[arg(long, default_value = "auto")]
     pub att_star_sigmas: String,
     /// Attitude-bank probability floor (0 = the exact posterior; > 0 a tracking mode for noise that changes;
@@ -530,7 +530,7 @@ pub struct BenchArgs {
     /// Samples per block in batch mode (bias and attitude banks); default 1000.
     #[arg(long)]
     pub block: Option<usize>,
-    /// Time budget per measurement [s] (bias and attitude banks); default 1.
+    /// Time budget per measurement \[s\] (bias and attitude banks); default 1.
     #[arg(long)]
     pub budget: Option<f64>,
     /// Seed of the benchmark data.

@@ -38,12 +38,12 @@ impl Format {
     }
 }
 
-/// PX4 EKF2's prediction step [s]: EKF2_PREDICT_US default 10000 (PX4-Autopilot
+/// PX4 EKF2's prediction step \[s\]: EKF2_PREDICT_US default 10000 (PX4-Autopilot
 /// src/modules/ekf2/module.yaml). EKF2 adds (dt EKF2_GYR_NOISE)^2 to the delta-angle variance and
 /// (dt EKF2_GYR_B_NOISE)^2 to the bias variance per prediction (EKF/covariance.cpp), so the parameters are
 /// N / sqrt(dt) [rad/s] and K / sqrt(dt) [rad/s^2].
 pub const PX4_DT_S: f64 = 0.010;
-/// ArduPilot EKF3's prediction step [s]: EKF_TARGET_DT = 0.012 (libraries/AP_NavEKF3/AP_NavEKF3_core.h);
+/// ArduPilot EKF3's prediction step \[s\]: EKF_TARGET_DT = 0.012 (libraries/AP_NavEKF3/AP_NavEKF3_core.h);
 /// EKF3 adds sq(dt EK3_GYRO_P_NSE) to each delta-angle variance and sq(dt^2 EK3_GBIAS_P_NSE) to each
 /// delta-angle-bias variance (the bias state is b dt), so again N / sqrt(dt) [rad/s] and K / sqrt(dt)
 /// [rad/s/s] (the parameter docs' units: "Rate gyro noise (rad/s)", "Rate gyro bias stability (rad/s/s)").
@@ -54,7 +54,7 @@ pub const ARDUPILOT_DT_S: f64 = 0.012;
 /// beside the sensor's.
 #[derive(Debug, Clone, PartialEq)]
 pub struct ExportNoise {
-    /// The record's sample interval [s].
+    /// The record's sample interval \[s\].
     pub dt: f64,
     /// Per axis (x, y, z) the sensor's (N [rad/s/sqrt(Hz)], K [rad/s^2/sqrt(Hz)]); `None` where the
     /// estimate did not find the term in the record (then no value is written for it).

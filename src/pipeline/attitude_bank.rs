@@ -79,7 +79,7 @@ pub fn identify(
 pub struct PointEstimates {
     /// The most probable hypothesis.
     pub map: GyroNoise,
-    /// The posterior mean E[Q], E[R].
+    /// The posterior mean E\[Q\], E\[R\].
     pub mean: GyroNoise,
     /// The posterior geometric mean exp(E[ln Q]), exp(E[ln R]) (the mean on the grid's log scale).
     pub log_mean: GyroNoise,
@@ -104,10 +104,10 @@ pub fn point_estimates(id: &Identification) -> PointEstimates {
 /// The hindsight search: the fixed tuning (gyro offset, Q, R) with the lowest RMS attitude error against the
 /// truth, at the star sigma given (an oracle: it needs the truth, and no real filter could have it).
 pub struct Oracle {
-    /// The best tuning: the gyro's offset [s] and its noise.
+    /// The best tuning: the gyro's offset \[s\] and its noise.
     pub offset_s: f64,
     pub noise: GyroNoise,
-    /// Its RMS error [rad], and its run.
+    /// Its RMS error \[rad\], and its run.
     pub rms: f64,
     pub run: EkfRun,
     /// RMS error of every point of the coarse grid at the starting offset, and the best one's index.
@@ -119,6 +119,7 @@ pub struct Oracle {
 /// The oracle's search: every point of `grid` at the offset `offset0` (the truth's, [`super::offset::from_truth`]),
 /// then `rounds` ([`ORACLE_ROUNDS`] in `mmae attitude`) rounds of a 5 x 5 x 5 pattern around the best (offset +- 1 ms, Q +- 1 decade, R +-
 /// 0.25 decade at first, halved each round): a local search past the grid's spacing in all three.
+#[allow(clippy::too_many_arguments)]
 pub fn best_fixed(
     rec: &Recording,
     stars: &[StarReading],
@@ -162,7 +163,7 @@ pub fn best_fixed(
     Oracle { offset_s: best.0, noise: GyroNoise { q: best.1, r: best.2 }, rms: best.3, run, coarse: (rms, ib), runs }
 }
 
-/// A record and its readings (on the reference clock) for a gyro that lags that clock by `offset` [s]: the
+/// A record and its readings (on the reference clock) for a gyro that lags that clock by `offset` \[s\]: the
 /// truth resampled to the gyro's clock ([`Recording::shift_truth`]: it only scores) and the readings placed
 /// on it ([`mmae_core::model::simulate::readings_on_gyro_clock`]); the gyro as recorded.
 pub fn on_gyro_clock(rec: &Recording, stars: &[StarReading], offset: f64) -> (Recording, Vec<StarReading>) {

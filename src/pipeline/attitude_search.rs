@@ -39,7 +39,7 @@ pub const EDGE_SHARE: f64 = 0.01;
 /// An axis is resolved when its posterior standard deviation is at least this many grid steps.
 pub const RESOLVED_STEPS: f64 = 0.75;
 
-/// How an axis is spaced: offsets linearly [s], the noise parameters in their logarithm.
+/// How an axis is spaced: offsets linearly \[s\], the noise parameters in their logarithm.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Scale {
     Linear,
@@ -49,9 +49,9 @@ pub enum Scale {
 /// The physical range each axis may widen to.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Limits {
-    /// Gyro offset [s].
+    /// Gyro offset \[s\].
     pub offset_s: (f64, f64),
-    /// Star-tracker sigma the filters assume [rad].
+    /// Star-tracker sigma the filters assume \[rad\].
     pub sigma_rad: (f64, f64),
     /// Q [(rad/s)^2 per step]: below 1e-24 a bias moves by 1e-12 rad/s in a step; 1e-2 is a bias that
     /// wanders by 0.1 rad/s each step, beyond any gyro's effective noise.
@@ -191,12 +191,12 @@ pub struct Round {
 
 /// The search's result.
 pub struct AttitudeSearch {
-    /// The final round's axes: offset [s], star sigma [rad], Q, R.
+    /// The final round's axes: offset \[s\], star sigma \[rad\], Q, R.
     pub axes: [Axis; 4],
     /// The joint posterior on the final grid, index ((it * n_sigma + is) * n_q + iq) * n_r + ir.
     pub posterior: Vec<f64>,
     pub marginals: [Marginal; 4],
-    /// The joint MAP: offset [s], star sigma [rad], Q, R, and its probability.
+    /// The joint MAP: offset \[s\], star sigma \[rad\], Q, R, and its probability.
     pub map: [f64; 4],
     pub map_p: f64,
     /// The MAP (offset, sigma) bank, run again: its (Q, R) posterior and online schedule.
@@ -219,7 +219,7 @@ impl AttitudeSearch {
 
 /// Where the search starts.
 pub struct Start {
-    /// Offset: a fixed value [s] (given, or not resolvable), or the star estimate to refine around.
+    /// Offset: a fixed value \[s\] (given, or not resolvable), or the star estimate to refine around.
     pub offset: OffsetStart,
     pub sigmas: Vec<f64>,
     /// Whether the star sigma is searched (false: `--att-star-sigmas off`).
@@ -231,7 +231,7 @@ pub struct Start {
     pub max_rounds: usize,
 }
 
-/// Where the search's offset axis begins: fixed at a value [s], or refined from the star-reading estimate.
+/// Where the search's offset axis begins: fixed at a value \[s\], or refined from the star-reading estimate.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum OffsetStart {
     Fixed(f64),

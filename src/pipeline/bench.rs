@@ -53,10 +53,10 @@ pub struct Row {
     /// Samples of warm-up before timing, and the throughput over them (cold start: covariance transient).
     pub warmup_samples: usize,
     pub warmup_hyp_steps_per_s: f64,
-    /// Streaming: latency per sample [s].
+    /// Streaming: latency per sample \[s\].
     pub latency_median_s: Option<f64>,
     pub latency_p99_s: Option<f64>,
-    /// GPU: per-block host overhead split (median over the blocks) [s].
+    /// GPU: per-block host overhead split (median over the blocks) \[s\].
     pub gpu_upload_s: Option<f64>,
     pub gpu_wait_s: Option<f64>,
     pub gpu_readback_s: Option<f64>,

@@ -301,7 +301,7 @@ pub(super) fn plan_out(o: &crate::cli::OutputArgs, force: bool, files: &[&str]) 
     Ok(o.out.as_ref().map(|p| OutDir::plan(p, force, &all)).transpose()?)
 }
 
-/// The sensor's noise to export: each axis' E[Q], E[R] (a per-axis bank's, or the pooled one thrice).
+/// The sensor's noise to export: each axis' E\[Q\], E\[R\] (a per-axis bank's, or the pooled one thrice).
 fn sensor_export(ids: [&Identification; 3], dt: f64, source: &str) -> crate::io::export::ExportNoise {
     let qr = |i: &Identification| (i.moments.q_mean, i.moments.r_mean);
     crate::io::export::ExportNoise::from_banks(dt, ids.map(qr), None, source)

@@ -7,7 +7,7 @@ use mmae_core::model::Recording;
 /// The gyro noise the EKF uses at each sample.
 pub enum NoiseSchedule<'a> {
     Constant(GyroNoise),
-    /// One value per gyro sample (the MMAE's E[Q], E[R] after that sample: causal).
+    /// One value per gyro sample (the MMAE's E\[Q\], E\[R\] after that sample: causal).
     PerSample(&'a [GyroNoise]),
 }
 
@@ -23,7 +23,7 @@ impl NoiseSchedule<'_> {
 /// What an EKF run produced.
 #[derive(Debug, Clone, Default)]
 pub struct EkfRun {
-    /// Attitude error angle per sample [rad] (NaN before the first reading or where not evaluated).
+    /// Attitude error angle per sample \[rad\] (NaN before the first reading or where not evaluated).
     pub err_angle: Vec<f64>,
     /// Bias error b_true - b_est per sample [rad/s] (simulated records only).
     pub bias_err: Vec<[f64; 3]>,
@@ -31,7 +31,7 @@ pub struct EkfRun {
     pub nees: Vec<f64>,
     /// NIS of each update.
     pub nis: Vec<f64>,
-    /// RMS and mean of the error angle over the evaluated samples [rad].
+    /// RMS and mean of the error angle over the evaluated samples \[rad\].
     pub rms: f64,
     pub mean: f64,
 }

@@ -18,7 +18,7 @@ pub struct GridSpec {
 /// Grid density when the data choose it.
 pub const AUTO_SHAPE: (usize, usize) = (64, 64);
 
-/// Method-of-moments start: for z[k] = b[k] + v[k], D(L) = E[(z[k+L] - z[k])^2] = 2R + L Q. R from
+/// Method-of-moments start: for z\[k\] = b\[k\] + v\[k\], D(L) = E[(z[k+L] - z\[k\])^2] = 2R + L Q. R from
 /// D(1) and D(2) (R = (2 D(1) - D(2)) / 2, exact for the model), Q from the slope between L = 1 and a long
 /// lag L = min(n/20, 10000) (clamped to 1e-6 R when the slope is not positive). `m`: the axes read,
 /// `z[0..m]` (3 pooled, 1 for a per-axis bank's samples).
@@ -44,7 +44,7 @@ pub fn moment_start(samples: &[Sample], m: usize) -> (f64, f64) {
     (q, r)
 }
 
-/// The data-chosen grid: start from [`moment_start`], maximise the exact likelihood ([`ml_fit`]), and span
+/// The data-chosen grid: start from [`moment_start`], maximise the exact likelihood ([`ml_fit`](mmae_core::bank::likelihood::ml_fit)), and span
 /// +-8 Cramer-Rao standard deviations (in log) around the ML point, at least +-0.01 decade in Q and
 /// +-0.001 decade in R, at most +-3 decades; density [`AUTO_SHAPE`] unless given. The spacing is then a
 /// fraction of the posterior width, so the posterior moments resolve the ML value instead of snapping to a
@@ -121,7 +121,7 @@ pub struct Identification {
     pub posterior: Vec<f64>,
     pub ml: Option<MlFit>,
     pub history: History,
-    /// E[Q], E[R] after the block holding each sample (the online EKF's noise schedule).
+    /// E\[Q\], E\[R\] after the block holding each sample (the online EKF's noise schedule).
     pub per_sample: Vec<GyroNoise>,
     pub engine: String,
     pub bank_seconds: f64,
@@ -138,7 +138,7 @@ pub struct RunOptions {
     pub progress: bool,
 }
 
-/// Runs the bias bank over `samples` (times `t` [s]).
+/// Runs the bias bank over `samples` (times `t` \[s\]).
 pub fn run_bank(
     samples: &[Sample],
     t: &[f64],
@@ -155,7 +155,7 @@ pub fn run_bank(
     run_bank_on(bank, samples, t, grid_how, ml, opt)
 }
 
-/// Runs a bank of any hypothesis-filter kind over `samples` (times `t` [s]), recording its histories.
+/// Runs a bank of any hypothesis-filter kind over `samples` (times `t` \[s\]), recording its histories.
 pub fn run_bank_on<S: BankSample>(
     mut bank: Bank<S>,
     samples: &[S],

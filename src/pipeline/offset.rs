@@ -5,7 +5,7 @@
 //!
 //! Convention (the simulator's and BROAD's): gyro reading `g[k]` is the body rate over `[t_k, t_k+1]`,
 //! the rate that propagates the truth by `q[k+1] = q[k] (x) exp(g[k] dt / 2)`. A gyro that lags the truth
-//! by `offset` reads the rate the truth had `offset` seconds earlier; [`crate::io::csv_in::shift_truth`]
+//! by `offset` reads the rate the truth had `offset` seconds earlier; [`Recording::shift_truth`](mmae_core::model::Recording::shift_truth)
 //! undoes it by resampling the truth at `t - offset`.
 //!
 //! Estimate: the truth's own rate `w_t[k] = log(q[k]* (x) q[k+1]) / dt` (the same interval convention);
@@ -21,7 +21,7 @@ use mmae_core::attitude::quat::{self, Quat};
 use mmae_core::model::simulate::StarReading;
 use mmae_core::model::Recording;
 
-/// The largest offset searched [s].
+/// The largest offset searched \[s\].
 pub const MAX_OFFSET_S: f64 = 0.1;
 
 /// Below this peak correlation the estimate is not used (no motion to align on).
@@ -29,7 +29,7 @@ pub const MIN_CORRELATION: f64 = 0.5;
 
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct OffsetEstimate {
-    /// The gyro's lag behind the truth [s].
+    /// The gyro's lag behind the truth \[s\].
     pub offset_s: f64,
     /// Pearson correlation at the peak (1 = the gyro is the truth's rate exactly).
     pub correlation: f64,
@@ -108,7 +108,7 @@ pub fn from_truth(rec: &Recording) -> Option<OffsetEstimate> {
     Some(OffsetEstimate { offset_s: (l0 as f64 + delta) * dt, correlation: c0, pairs })
 }
 
-/// Half-width of the 95 % interval [s] below which [`from_stars`] calls the offset resolved (a tenth of
+/// Half-width of the 95 % interval \[s\] below which [`from_stars`] calls the offset resolved (a tenth of
 /// the searched range: wider, the record holds too little motion to align on).
 pub const RESOLVED_HALF_WIDTH_S: f64 = 0.1 * MAX_OFFSET_S;
 
@@ -122,13 +122,13 @@ pub const MIN_CONTRAST: f64 = 1.5;
 /// gyro and those readings alone ([`from_stars`]).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct StarOffset {
-    /// The gyro's lag behind the readings' time base [s] (the gyro reads at t + offset the rate of t).
+    /// The gyro's lag behind the readings' time base \[s\] (the gyro reads at t + offset the rate of t).
     pub offset_s: f64,
-    /// Its standard error [s] (heteroskedasticity- and autocorrelation-consistent: module docs).
+    /// Its standard error \[s\] (heteroskedasticity- and autocorrelation-consistent: module docs).
     pub se_s: f64,
     /// Reading pairs used.
     pub pairs: usize,
-    /// RMS residual rotation per pair at the estimate and at zero offset [rad].
+    /// RMS residual rotation per pair at the estimate and at zero offset \[rad\].
     pub rms_residual_rad: f64,
     pub rms_residual_zero_rad: f64,
     /// The constant gyro bias fitted with it [rad/s].
@@ -141,7 +141,7 @@ pub struct StarOffset {
 }
 
 impl StarOffset {
-    /// The 95 % interval [s] (normal: the estimate is a least-squares fit over hundreds of pairs).
+    /// The 95 % interval \[s\] (normal: the estimate is a least-squares fit over hundreds of pairs).
     pub fn interval95(&self) -> (f64, f64) {
         (self.offset_s - 1.96 * self.se_s, self.offset_s + 1.96 * self.se_s)
     }
@@ -152,7 +152,7 @@ fn hold_rotations(rec: &Recording, a: f64, b: f64, hint: usize) -> impl Iterator
     rec.hold_pieces(a, b, hint).into_iter().map(|(j, h)| (quat::exp_rotvec(&rec.gyro[j].map(|g| g * h)), h))
 }
 
-/// One reading pair's residual rotation [rad] at a lag: `log(pred* (x) q_a* (x) q_b)`, `pred` the gyro
+/// One reading pair's residual rotation \[rad\] at a lag: `log(pred* (x) q_a* (x) q_b)`, `pred` the gyro
 /// integrated over `[t_a + lag, t_b + lag]`.
 fn pair_residual(rec: &Recording, dt: f64, a: &StarReading, b: &StarReading, lag: f64) -> [f64; 3] {
     let hint = a.index.saturating_sub(1 + (lag.abs() / dt).ceil() as usize);
@@ -160,7 +160,7 @@ fn pair_residual(rec: &Recording, dt: f64, a: &StarReading, b: &StarReading, lag
     quat::log_rotvec(&(pred.inverse() * (a.q.inverse() * b.q)))
 }
 
-/// The pair's residual's Jacobian [s] with respect to a constant gyro bias b (r = r0 + J b to first order):
+/// The pair's residual's Jacobian \[s\] with respect to a constant gyro bias b (r = r0 + J b to first order):
 /// `J = sum_j h_j R(B_j)^T`, `B_j` the rotation from the end of hold piece j to the end of the interval
 /// (removing `b h_j` at piece j turns the end attitude by `R(B_j)^T b h_j`). It changes little over the
 /// searched lags, so it is taken at lag 0.

@@ -67,7 +67,7 @@ pub fn print_table(title: &str, rows: &[(String, String)]) {
     print!("{}", table_text(title, rows));
 }
 
-/// The widest line a table prints [characters]; everything else is in summary.json and report.html.
+/// The widest line a table prints \[characters\]; everything else is in summary.json and report.html.
 pub const TABLE_WIDTH: usize = 120;
 /// The key column's widest; a longer key stands on a line of its own.
 const KEY_WIDTH: usize = 44;
@@ -158,7 +158,7 @@ pub fn identification_rows(id: &Identification, dt: f64, truth: Option<(f64, f64
     rows
 }
 
-/// One table row for a per-axis identification: E[Q], E[R] with spreads, and the ARW.
+/// One table row for a per-axis identification: E\[Q\], E\[R\] with spreads, and the ARW.
 pub fn axis_row(id: &Identification, dt: f64) -> String {
     let m = &id.moments;
     let sv = units::arw_from_r(m.r_mean, dt);
@@ -172,7 +172,7 @@ pub fn axis_row(id: &Identification, dt: f64) -> String {
     )
 }
 
-/// identification.csv, Figs. 4 and 5 (E[Q], E[R] against the truth) and the posterior heat map.
+/// identification.csv, Figs. 4 and 5 (E\[Q\], E\[R\] against the truth) and the posterior heat map.
 pub fn write_identification_outputs(out: &OutDir, id: &Identification, truth: Option<(f64, f64)>) -> Result<Vec<String>> {
     let h = &id.history;
     let mut files = Vec::new();

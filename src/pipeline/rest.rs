@@ -19,7 +19,7 @@
 //! refused, naming how much rest there is.
 use mmae_core::model::Recording;
 
-/// Window length [s].
+/// Window length \[s\].
 pub const WINDOW_S: f64 = 1.0;
 /// Readings a window needs at least (the window is made longer at low rates).
 pub const MIN_WINDOW_READINGS: usize = 20;
@@ -32,7 +32,7 @@ pub const LEVEL_FACTOR: f64 = 4.0;
 /// The largest gyro bias taken for one [rad/s] (5.7 deg/s, above MEMS datasheets' turn-on bias): a quiet
 /// window whose mean is beyond it is a steady turn.
 pub const MAX_BIAS_RAD_S: f64 = 0.1;
-/// The shortest rest phase kept [s].
+/// The shortest rest phase kept \[s\].
 pub const MIN_REST_S: f64 = 10.0;
 /// The fewest rest readings in all for an identification (as the segment test's segments: R is found to a
 /// few percent from them).
@@ -41,9 +41,9 @@ pub const MIN_REST_READINGS: usize = 2000;
 /// The rest phases of a record.
 #[derive(Debug, Clone, PartialEq)]
 pub struct RestPhases {
-    /// (start, end) [s] of each phase, in the record's time.
+    /// (start, end) \[s\] of each phase, in the record's time.
     pub intervals_s: Vec<(f64, f64)>,
-    /// Their total length and the record's [s].
+    /// Their total length and the record's \[s\].
     pub rest_s: f64,
     pub record_s: f64,
     /// Per reading, true where it is not in a rest phase (the `moving` mask).

@@ -186,7 +186,7 @@ pub const SPIKE_SIGMAS: f64 = 10.0;
 /// Quantization steps a spike's jumps must exceed besides [`SPIKE_SIGMAS`].
 pub const SPIKE_STEPS: f64 = 3.0;
 
-/// Isolated spikes per axis of the bias channel `samples` (at times `t` [s]): readings that jump away
+/// Isolated spikes per axis of the bias channel `samples` (at times `t` \[s\]): readings that jump away
 /// from both neighbours by more than [`SPIKE_SIGMAS`] robust sigmas of the first differences, in
 /// opposite directions (a glitch, not a step). The sigma is the first differences' median absolute
 /// deviation times 1.4826 (their standard deviation where they are Gaussian), or where more than half

@@ -10,7 +10,7 @@ pub enum WRef {
     /// w_ref = 0: a static record (the gyro reads bias plus noise).
     Zero,
     /// The true rate: the simulator's, or else the rate differentiated from the truth attitude,
-    /// w_ref[k] = log(q[k]* (x) q[k+1]) / (t[k+1] - t[k]) (the paper's robot arm took it from joint encoders).
+    /// w_ref\[k\] = log(q\[k\]* (x) q[k+1]) / (t[k+1] - t\[k\]) (the paper's robot arm took it from joint encoders).
     Truth,
     /// w_ref = 0 on samples where the `moving` mask is 0; other samples only predict.
     Rest,

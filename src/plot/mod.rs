@@ -460,7 +460,7 @@ pub const MARGINALS_PX: (u32, u32) = (1200, 820);
 
 /// One parameter's marginal posterior over its (log-spaced) grid axis.
 pub struct MarginalPanel {
-    /// Parameter name with unit, e.g. "gm1_tau [s]".
+    /// Parameter name with unit, e.g. "gm1_tau \[s\]".
     pub label: String,
     pub x: Vec<f64>,
     pub p: Vec<f64>,
@@ -580,7 +580,7 @@ pub fn marginals(path: &Path, title: &str, panels: &[MarginalPanel], pair: Optio
 pub struct SegmentPanel {
     /// Parameter name with unit.
     pub label: String,
-    /// Each segment's middle [s].
+    /// Each segment's middle \[s\].
     pub t: Vec<f64>,
     /// Each segment's value and its interval (NaN: no interval).
     pub value: Vec<f64>,
@@ -660,7 +660,7 @@ pub fn segments(path: &Path, title: &str, panels: &[SegmentPanel]) -> Result<(),
 /// The rest-phase figure's size.
 pub const REST_PX: (u32, u32) = (1100, 560);
 
-/// A record's three rates against time [s], `rest` intervals [s] shaded: the rest phases a command found
+/// A record's three rates against time \[s\], `rest` intervals \[s\] shaded: the rest phases a command found
 /// from the readings. Each axis is drawn as its minimum-maximum envelope over about 1500 columns, so a
 /// record of millions of readings keeps its spikes and draws in milliseconds. `unit` names the rates' unit
 /// (the values are drawn as given).

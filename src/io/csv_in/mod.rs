@@ -1,7 +1,7 @@
 //! Reading gyro records from CSV (plain or .gz).
 //!
 //! Columns (header required, any order, extra columns ignored):
-//! * `t_s` — time [s], strictly increasing (or pass `dt` in [`ReadOptions`] for files without it);
+//! * `t_s` — time \[s\], strictly increasing (or pass `dt` in [`ReadOptions`] for files without it);
 //! * gyro: `gx_rad_s,gy_rad_s,gz_rad_s` [rad/s], or `gx_deg_s,..` [deg/s], or `gx,gy,gz` in
 //!   [`ReadOptions::units`];
 //! * optional truth attitude `qw,qx,qy,qz`: Hamilton, scalar first, q_ref<-body (BROAD's convention);
@@ -66,7 +66,7 @@ impl TimeUnit {
 /// (ADIS16405: 300 deg/s; BMI088, ICM-42688: 2000 deg/s). A reading beyond it is a corrupt value.
 pub const DEFAULT_FULL_SCALE_DEG_S: f64 = 2000.0;
 
-/// The longest plausible sample interval of a MEMS-gyro record [s]: a file whose median interval is
+/// The longest plausible sample interval of a MEMS-gyro record \[s\]: a file whose median interval is
 /// longer almost certainly has its times in milliseconds or finer.
 pub const MAX_PLAUSIBLE_DT_S: f64 = 1.0;
 
@@ -80,11 +80,11 @@ pub const DEFAULT_MAX_GAP: f64 = 2.5;
 #[derive(Debug, Clone, PartialEq)]
 pub struct ReadOptions {
     pub units: RateUnits,
-    /// Sample interval [s]: for files without a `t_s` column; with one, checked against its median interval.
+    /// Sample interval \[s\]: for files without a `t_s` column; with one, checked against its median interval.
     pub dt: Option<f64>,
     /// Unit of the `t_s` column.
     pub time_unit: TimeUnit,
-    /// Gyro time offset [s]: the gyro lags the truth by this much (BROAD: about +0.005). Applied to the truth
+    /// Gyro time offset \[s\]: the gyro lags the truth by this much (BROAD: about +0.005). Applied to the truth
     /// (see [`Recording::shift_truth`]).
     pub gyro_offset_s: f64,
     /// An interval longer than this many median intervals is a gap, reported as an error.
@@ -192,7 +192,7 @@ pub trait Row {
     fn write(&self, line: &mut Vec<u8>) -> std::io::Result<()>;
 }
 
-/// (time [s], rates [rad/s]): a gyro reading, the columns `t_s,gx_rad_s,gy_rad_s,gz_rad_s`.
+/// (time \[s\], rates [rad/s]): a gyro reading, the columns `t_s,gx_rad_s,gy_rad_s,gz_rad_s`.
 impl Row for (f64, [f64; 3]) {
     fn write(&self, line: &mut Vec<u8>) -> std::io::Result<()> {
         use std::io::Write;
@@ -251,7 +251,7 @@ pub struct Arrays<'a> {
     pub measured: Option<&'a [[f64; 4]]>,
 }
 
-/// A row of [`Arrays`]: time [s], rates [rad/s], and the truth and measured quaternions where given.
+/// A row of [`Arrays`]: time \[s\], rates [rad/s], and the truth and measured quaternions where given.
 struct ArrayRow {
     t: f64,
     gyro: [f64; 3],

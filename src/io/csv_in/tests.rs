@@ -7,6 +7,7 @@ fn read(text: &str) -> Result<Recording, InputError> {
 
 /// A EuRoC MAV imu0/data.csv (its header a comment line; ns and rad/s), two rows as the dataset has them.
 #[test]
+#[allow(clippy::excessive_precision)] // the dataset's digits, as it writes them
 fn reads_a_euroc_header() {
     let text = "#timestamp [ns],w_RS_S_x [rad s^-1],w_RS_S_y [rad s^-1],w_RS_S_z [rad s^-1],a_RS_S_x [m s^-2],a_RS_S_y [m s^-2],a_RS_S_z [m s^-2]\n\
         1403636579758555392,-0.099134701513277898,0.14032447186034408,0.029321531433504733,8.1476917083333333,-0.37592158333333331,-2.4026292499999999\n\
@@ -156,7 +157,7 @@ fn cr_only_files_and_long_fields_give_short_messages() {
     assert!(e.contains("missing time column") && e.len() < 600, "{} characters", e.len());
 }
 
-/// Binary data is named as such (it used to be "a header separated by a tab").
+/// Binary data is named as such (not "a header separated by a tab").
 #[test]
 fn binary_files_are_not_called_csv() {
     let bytes: Vec<u8> = (0..400u32).map(|i| ((i * 37 + 11) % 256) as u8).collect();

@@ -16,11 +16,11 @@
 use super::{choose_topic, LogError, Reading, Readings};
 use std::path::Path;
 
-/// One message decoded: (data, type name, CDR or ROS 1) to its header stamp [ns] and a value.
+/// One message decoded: (data, type name, CDR or ROS 1) to its header stamp \[ns\] and a value.
 pub type Decode<V> = fn(data: &[u8], ty: &str, cdr: bool) -> Result<(i128, V), String>;
 
 /// What a topic is read for: the message types it may have, and how one message is decoded into its
-/// header stamp [ns] and a value.
+/// header stamp \[ns\] and a value.
 pub struct Kind<V> {
     /// The types, as a message names them: "sensor_msgs/Imu".
     pub what: &'static str,
@@ -31,7 +31,7 @@ pub struct Kind<V> {
     pub decode: Decode<V>,
 }
 
-/// A gyro topic: sensor_msgs/Imu's stamp [ns] and angular velocity [rad/s].
+/// A gyro topic: sensor_msgs/Imu's stamp \[ns\] and angular velocity [rad/s].
 pub const IMU: Kind<[f64; 3]> = Kind {
     what: "sensor_msgs/Imu",
     option: "--topic",
@@ -50,7 +50,7 @@ pub const ATTITUDE_TYPES: [&str; 5] = [
     "nav_msgs/Odometry",
 ];
 
-/// An attitude topic: its stamp [ns] and orientation, scalar first (w, x, y, z), as written (the reader
+/// An attitude topic: its stamp \[ns\] and orientation, scalar first (w, x, y, z), as written (the reader
 /// checks the norm).
 pub const ATTITUDE: Kind<[f64; 4]> = Kind {
     what:
@@ -121,7 +121,7 @@ impl<'a> Bytes<'a> {
         self.take(n).map(|_| ())
     }
     /// std_msgs/Header: ROS 1 `seq`, then the stamp (ROS 1 uint32 secs, nsecs; ROS 2 int32 sec, uint32
-    /// nanosec) and `frame_id`. The stamp [ns].
+    /// nanosec) and `frame_id`. The stamp \[ns\].
     fn header(&mut self) -> Result<i128, String> {
         if !self.cdr {
             let _seq = self.u32()?;
@@ -134,12 +134,12 @@ impl<'a> Bytes<'a> {
     }
 }
 
-/// (stamp [ns], angular velocity [rad/s]) of a ROS 1 sensor_msgs/Imu.
+/// (stamp \[ns\], angular velocity [rad/s]) of a ROS 1 sensor_msgs/Imu.
 pub fn imu_ros1(data: &[u8]) -> Result<(i128, [f64; 3]), String> {
     imu(Bytes::new(data, false)?)
 }
 
-/// (stamp [ns], angular velocity [rad/s]) of a ROS 2 sensor_msgs/msg/Imu in CDR.
+/// (stamp \[ns\], angular velocity [rad/s]) of a ROS 2 sensor_msgs/msg/Imu in CDR.
 pub fn imu_cdr(data: &[u8]) -> Result<(i128, [f64; 3]), String> {
     imu(Bytes::new(data, true)?)
 }
@@ -150,7 +150,7 @@ fn imu(mut b: Bytes) -> Result<(i128, [f64; 3]), String> {
     Ok((t, [b.f64()?, b.f64()?, b.f64()?]))
 }
 
-/// (stamp [ns], orientation w, x, y, z) of an attitude message of type `ty` ([`ATTITUDE_TYPES`]): after the
+/// (stamp \[ns\], orientation w, x, y, z) of an attitude message of type `ty` ([`ATTITUDE_TYPES`]): after the
 /// header, a QuaternionStamped holds the quaternion; a pose (PoseStamped, PoseWithCovarianceStamped) a
 /// position (3 doubles) first; Odometry and TransformStamped a `child_frame_id` string, then the position
 /// or translation, then the quaternion.
@@ -170,7 +170,7 @@ fn attitude_msg(data: &[u8], ty: &str, cdr: bool) -> Result<(i128, [f64; 4]), St
     Ok((t, [w, x, y, z]))
 }
 
-/// One topic's decoded messages, (time [ns], value), in the order the bag holds them (record-time order;
+/// One topic's decoded messages, (time \[ns\], value), in the order the bag holds them (record-time order;
 /// a time that goes backwards is the CSV reader's to refuse, naming the message), and the topic's name
 /// and type.
 pub struct Topic<V> {
@@ -197,7 +197,7 @@ impl TimeSource {
     }
 }
 
-/// A decoded message at the time `source` picks (`received`: the bag's record time [ns]).
+/// A decoded message at the time `source` picks (`received`: the bag's record time \[ns\]).
 fn at_time<V>(decoded: (i128, V), received: i128, source: TimeSource) -> (i128, V) {
     match source {
         TimeSource::Header => decoded,

@@ -1,4 +1,4 @@
-//! PX4 ULog flight logs (docs.px4.io, "ULog File Format"): the gyro of `sensor_combined` (`timestamp` [us],
+//! PX4 ULog flight logs (docs.px4.io, "ULog File Format"): the gyro of `sensor_combined` (`timestamp` \[us\],
 //! `gyro_rad[3]` [rad/s]) or of a `sensor_gyro` instance (`timestamp`, `x`, `y`, `z`).
 //!
 //! The file: a 16-byte header (the magic "ULog" 0x01 0x12 0x35, a version byte, a uint64 start time), then
@@ -132,7 +132,7 @@ fn read_full(r: &mut impl std::io::Read, buf: &mut [u8]) -> Result<usize, LogErr
     Ok(n)
 }
 
-/// One data message of a gyro format: its `timestamp` [us] and rates.
+/// One data message of a gyro format: its `timestamp` \[us\] and rates.
 fn decode(m: &[u8], layout: &GyroLayout, need: usize, fmt: &str, k: usize) -> Result<Reading, LogError> {
     if m.len() < need {
         return Err(LogError::at(k, format!("a {fmt} message of {} bytes, its format needs {need}", m.len())));

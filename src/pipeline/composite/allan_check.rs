@@ -2,7 +2,7 @@
 use super::posterior::ModelFit;
 use mmae_core::stats::allan::{self, composite_avar, AllanAxis};
 
-/// The averaging times [s] over which a model's Allan deviation is checked against the data's intervals.
+/// The averaging times \[s\] over which a model's Allan deviation is checked against the data's intervals.
 pub const ALLAN_CHECK_S: (f64, f64) = (0.01, 1000.0);
 
 /// A model's Allan deviation against the data's intervals.
@@ -13,7 +13,7 @@ pub struct AllanCheck {
     pub lo: Vec<f64>,
     pub hi: Vec<f64>,
     /// The band against the data's intervals at the taus within [`ALLAN_CHECK_S`], each tau on its own
-    /// (the check) and all together ([`allan::BandCheck`] says why both).
+    /// (the target) and all together ([`allan::BandCheck`] says why both).
     pub band: allan::BandCheck,
 }
 
@@ -75,7 +75,7 @@ impl AllanCheck {
     }
 }
 
-/// A tau [s] in at most four significant digits without trailing zeros (0.01, 2.5, 1000).
+/// A tau \[s\] in at most four significant digits without trailing zeros (0.01, 2.5, 1000).
 fn short_tau(t: f64) -> String {
     let s = format!("{t:.4}");
     let s = s.trim_end_matches('0').trim_end_matches('.');

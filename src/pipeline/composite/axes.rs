@@ -26,7 +26,7 @@ pub struct AxisModels {
     /// With `--validate`: per candidate (same order), how its Allan deviation predicts the held-out
     /// part's, where the model was run.
     pub predictions: Option<Vec<Option<Prediction>>>,
-    /// The sample interval [s].
+    /// The sample interval \[s\].
     pub dt: f64,
 }
 
@@ -165,11 +165,12 @@ impl AxisModels {
     }
 }
 
-/// Runs `choice` on the axes `axes` (0 = x) of `samples` (interval `dt` [s]); `allan[a]` is axis a's
+/// Runs `choice` on the axes `axes` (0 = x) of `samples` (interval `dt` \[s\]); `allan[a]` is axis a's
 /// Allan deviation (the noise report's), against which each model is checked; `held_out[a]`, where
 /// given, that of a record the models were not fitted on (`--validate`), which each run model's Allan
 /// deviation is asked to predict ([`Prediction`]); the chosen model is then tested on `segments`
 /// consecutive segments ([`super::stationarity`]; 0: not tested).
+#[allow(clippy::too_many_arguments)]
 pub fn run_axes(
     samples: &[Sample],
     dt: f64,

@@ -10,7 +10,7 @@ use crate::Result;
 use mmae_core::bank::composite::NdGrid;
 use mmae_core::model::composite::Model;
 
-/// Fits `model` on one axis' readings `z` (interval `dt` [s]) given its ML fit: grid choice, bank runs,
+/// Fits `model` on one axis' readings `z` (interval `dt` \[s\]) given its ML fit: grid choice, bank runs,
 /// posterior, evidence ([module docs](super)): the principal-axes lattice where it serves, else the
 /// axis-aligned grid.
 ///

@@ -1,4 +1,4 @@
-//! The evidence ln Z by importance sampling: a check of the grid's quadrature ([`super::composite`]'s
+//! The evidence ln Z by importance sampling: a check of the grid's quadrature (the composite module's
 //! module docs, "Evidence") that does not rest on the grid holding the posterior's mass.
 //!
 //! **Why.** The grid's ln Z is the rectangle rule over the grid: exact to rounding where the grid holds
@@ -251,7 +251,7 @@ fn moments<'a>(draws: impl Iterator<Item = &'a Draw> + Clone) -> Option<(Vec<f64
     Some((mu.iter().cloned().collect(), cov))
 }
 
-/// The evidence of `fit`'s model on the readings `z` (interval `dt` [s], turn-on bias prior `p0`
+/// The evidence of `fit`'s model on the readings `z` (interval `dt` \[s\], turn-on bias prior `p0`
 /// [(rad/s)^2]) by importance sampling, `draws` in the last stage ([module docs](self)); Z from the
 /// last stage alone (its weights against its own mixture: unbiased given the stages before).
 pub fn sampled_evidence(fit: &ModelFit, z: &[f64], dt: f64, p0: f64, draws: usize, progress: bool) -> SampledEvidence {

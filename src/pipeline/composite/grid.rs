@@ -155,7 +155,7 @@ fn adjustment(params: &[Param], ranges: &[(f64, f64)], grid: &NdGrid, a: &Analys
     Adjustment { next, changed, coarse, mass }
 }
 
-/// Fits `model` on one axis' readings `z` (interval `dt` [s]) given its ML fit on an axis-aligned log
+/// Fits `model` on one axis' readings `z` (interval `dt` \[s\]) given its ML fit on an axis-aligned log
 /// grid, `points` per parameter, from `start`: grid choice, bank runs, posterior, evidence ([module
 /// docs](super)).
 pub(super) fn fit_grid(model: &Model, z: &[f64], dt: f64, opt: &Options, ml: MlFit, points: usize, start: GridStart) -> Result<ModelFit> {

@@ -18,7 +18,7 @@ pub struct MlFit {
     pub ln_cov: Option<Vec<Vec<f64>>>,
     pub passes: usize,
     pub seconds: f64,
-    /// The models whose ML points were also starts ([`nested_start`]; set by [`select`]).
+    /// The models whose ML points were also starts ([`nested_start`]; set by [`select`](super::choice::select)).
     pub nested_from: Vec<String>,
 }
 
@@ -69,7 +69,7 @@ pub fn starts(model: &Model, z: &[f64], dt: f64) -> Vec<Vec<f64>> {
     out
 }
 
-/// The frequency [Hz] of the largest bin of the readings' averaged periodogram (Welch: Hann-windowed
+/// The frequency \[Hz\] of the largest bin of the readings' averaged periodogram (Welch: Hann-windowed
 /// segments of 256 readings with no missing one, at most 2048 of them spread over the record), above
 /// the lowest four bins (where the walk and slow terms rule). A start for an oscillation's frequency.
 pub fn spectral_peak(z: &[f64], dt: f64) -> f64 {

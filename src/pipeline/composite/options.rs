@@ -38,15 +38,15 @@ pub struct Options {
 }
 
 /// ln 20: a log Bayes factor below it is not strong evidence (Kass and Raftery 1995), so `auto` settles
-/// such near-ties by identifiability ([`select`]).
+/// such near-ties by identifiability ([`select`](super::choice::select)).
 pub const STRONG_EVIDENCE: f64 = 2.995_732_273_553_991;
 
-/// Hypotheses per bank of the ranking pass ([`select`]): every candidate is run at this size for its
+/// Hypotheses per bank of the ranking pass ([`select`](super::choice::select)): every candidate is run at this size for its
 /// evidence, the chosen one again at [`GRID_BUDGET`] for its posterior.
 pub const RANK_BUDGET: usize = 4096;
 
 /// How far below the best ranking evidence (beyond [`STRONG_EVIDENCE`]) a candidate whose ranking grid
-/// left something unresolved is still run again at the final budget before the choice ([`select`]): the
+/// left something unresolved is still run again at the final budget before the choice ([`select`](super::choice::select)): the
 /// ranking quadrature's error on such grids, measured at 2.9-6.1 nats over (Monte Carlo seeds 1, 3, 22,
 /// 28; BENCHMARKS.md).
 pub const RANK_SLACK: f64 = STRONG_EVIDENCE;
@@ -141,7 +141,7 @@ pub fn check_points(
     Ok(())
 }
 
-/// `--theta` for composite `model` at interval `dt` [s] (`given_with`: the option that named the model,
+/// `--theta` for composite `model` at interval `dt` \[s\] (`given_with`: the option that named the model,
 /// for the error): comma-separated values in [`Model::params`](mmae_core::model::composite::Model::params)
 /// order, natural units, each positive and finite.
 pub fn composite_theta(model: &mmae_core::model::composite::Model, text: Option<&str>, dt: f64, given_with: &str) -> Result<Vec<f64>> {

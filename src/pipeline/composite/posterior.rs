@@ -16,7 +16,7 @@ pub enum Identified {
     LowerBound(f64),
     /// It runs into both: the data say nothing.
     Neither,
-    /// The grid cut it inside the prior (mass at a grid edge when the run budget, [`MAX_RUNS`], was
+    /// The grid cut it inside the prior (mass at a grid edge when the run budget, [`MAX_RUNS`](super::options::MAX_RUNS), was
     /// spent): the record may or may not identify it; the grid's moments describe the cut posterior.
     Cut,
 }
@@ -55,9 +55,9 @@ pub struct ParamPosterior {
     pub ml_sd: f64,
     pub identified: Identified,
     /// False where the axis-aligned grid's last run left the posterior's central 95 % under three grid
-    /// steps ([`RESOLVED`]): mean, spread and interval are then the grid's (a correlated posterior
+    /// steps ([`RESOLVED`](super::options::RESOLVED)): mean, spread and interval are then the grid's (a correlated posterior
     /// between its few points in six or seven dimensions falls on one of them), not a measurement of
-    /// the posterior, and [`param_words`] says so and gives the ML point and its CRB beside them.
+    /// the posterior, and [`param_words`](super::report::param_words) says so and gives the ML point and its CRB beside them.
     /// Always true on the principal-axes lattice, whose spacing is in the posterior's own sigmas.
     pub resolved: bool,
     /// The marginal posterior over the grid's axis (probabilities per grid value).
@@ -65,11 +65,11 @@ pub struct ParamPosterior {
     pub marginal: Vec<f64>,
 }
 
-/// A pass of [`select`] that a finer one replaced.
+/// A pass of [`select`](super::choice::select) that a finer one replaced.
 #[derive(Debug, Clone)]
 pub struct EarlierPass {
     pub layout: String,
-    /// Along the CRB's principal axes ([`fit_model`]); else the axis-aligned grid.
+    /// Along the CRB's principal axes ([`fit_model`](super::choice::fit_model)); else the axis-aligned grid.
     pub rotated: bool,
     pub hypotheses: usize,
     pub ln_evidence: f64,
@@ -81,12 +81,12 @@ pub struct ModelFit {
     pub ml: MlFit,
     /// The hypotheses' parameters (natural units), in the order of `weights`.
     pub points: Vec<Vec<f64>>,
-    /// The axis-aligned grid, when the hypotheses form one (see [`fit_model`]).
+    /// The axis-aligned grid, when the hypotheses form one (see [`fit_model`](super::choice::fit_model)).
     pub grid: Option<NdGrid>,
     /// How the hypotheses are laid out, in words (short: a figure title's; the lattice's extents are in
     /// `how`).
     pub layout: String,
-    /// The passes of [`select`] over this model that this fit replaced, in order (the ranking pass, a
+    /// The passes of [`select`](super::choice::select) over this model that this fit replaced, in order (the ranking pass, a
     /// contender's refinement), each with its layout and evidence.
     pub earlier: Vec<EarlierPass>,
     pub ln_evidence: f64,
@@ -103,12 +103,12 @@ pub struct ModelFit {
     pub runs: usize,
     pub hypotheses_run: usize,
     pub how: String,
-    /// What the last run left unresolved when the run budget ([`MAX_RUNS`]) was spent: a parameter
+    /// What the last run left unresolved when the run budget ([`MAX_RUNS`](super::options::MAX_RUNS)) was spent: a parameter
     /// still at a grid edge inside the prior (its posterior cut) or under three grid steps (its spread
     /// and evidence less accurate). Empty when the grid met both conditions.
     pub unresolved: Vec<String>,
     /// The evidence by importance sampling, the check of `ln_evidence` ([`super::evidence`]; set by
-    /// [`select`] once the model's last pass has run).
+    /// [`select`](super::choice::select) once the model's last pass has run).
     pub sampled: Option<SampledEvidence>,
 }
 
@@ -126,7 +126,7 @@ impl ModelFit {
         self.unidentified() == 0
     }
     /// The evidence the check stands by: the sampled one where it contradicts the grid's
-    /// ([`evidence::Agreement::GridLow`], [`evidence::Agreement::GridHigh`]), else the grid's.
+    /// ([`Agreement::GridLow`], [`Agreement::GridHigh`]), else the grid's.
     pub fn checked_evidence(&self) -> f64 {
         match &self.sampled {
             Some(e) if e.agreement(self.ln_evidence).contradicts() => e.ln_z,

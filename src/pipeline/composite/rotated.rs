@@ -26,14 +26,14 @@ const ROTATED_GROWTH: usize = 6;
 const ROTATED_TAIL: f64 = 1e-2;
 
 /// How far inside the prior [CRB sigmas of ln theta] the ML point must lie on every parameter for
-/// [`fit_rotated`]: a posterior truncated one sigma from its mode keeps a spread of 0.8 of the CRB's
+/// `fit_rotated`: a posterior truncated one sigma from its mode keeps a spread of 0.8 of the CRB's
 /// (well above the half at which the lattice is too coarse for it); closer, the bounded optimum may be
 /// the bound itself.
 pub const ML_INSIDE: f64 = 1.0;
 
-/// Points per principal axis of [`fit_rotated`]'s first lattice for `points` per parameter: odd (the ML
-/// point is a hypothesis) and at least 5 (why: in [`fit_rotated`]). Two point counts with the same value
-/// give the same lattice, so [`select`] does not run it twice.
+/// Points per principal axis of `fit_rotated`'s first lattice for `points` per parameter: odd (the ML
+/// point is a hypothesis) and at least 5 (why: in `fit_rotated`). Two point counts with the same value
+/// give the same lattice, so [`select`](super::choice::select) does not run it twice.
 pub fn rotated_points(points: usize) -> usize {
     if points.is_multiple_of(2) { points - 1 } else { points }.max(5)
 }

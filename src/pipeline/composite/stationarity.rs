@@ -16,7 +16,7 @@
 //! quarter of a short record) makes the statistic's law a chi-bar-square that is stochastically smaller
 //! than the chi-square (Self and Liang 1987). But where a segment barely identifies a component (a walk
 //! against a slow Gauss-Markov term on a quarter of the record) the likelihood is far from quadratic and
-//! the ratio can run above the chi-square law: on the Monte Carlo model (wn+rw+gm, 1e6 readings)
+//! the ratio can run above the chi-square law: on the composite Monte Carlo's model (wn+rw+gm, 1e6 readings)
 //! it rejected 6 of 100 stationary records at 5 %, its p-values' quartiles 0.13, 0.41 and 0.68 against
 //! a uniform law's 0.25, 0.5 and 0.75, and the test with its Monte Carlo confirmation 3 (the ignored
 //! test below). So where the chi-square law rejects, a Monte Carlo
@@ -96,7 +96,7 @@ pub struct SegmentParam {
 #[derive(Debug, Clone)]
 pub struct Stationarity {
     pub model: Model,
-    /// Each segment's time span [s] from the record's first reading.
+    /// Each segment's time span \[s\] from the record's first reading.
     pub ranges_s: Vec<(f64, f64)>,
     /// The maximum of the segments' summed log-likelihood under one theta.
     pub pooled_ln_l: f64,
@@ -264,8 +264,8 @@ pub const BOOTSTRAP_DRAWS: usize = 19;
 /// reaches the record's with a chance of about a percent or more, and a ratio beyond the chi-square law's
 /// 1 - 1e-12 point is 3.5 times its 99 % point at 9 dof (76.0 against 21.7), 2.9 times at 15 and 2.1 at
 /// 45 (scipy.stats.chi2); the law the
-/// draws follow runs above the chi-square by far less than that where it is least sure (the Monte
-/// Carlo model at 1e6 readings: p-value quartiles 0.13, 0.41, 0.68 against 0.25, 0.5, 0.75, the
+/// draws follow runs above the chi-square by far less than that where it is least sure (the composite Monte
+/// Carlo's model at 1e6 readings: p-value quartiles 0.13, 0.41, 0.68 against 0.25, 0.5, 0.75, the
 /// `level_where` test below; on the ADIS16405 record's z axis 19 draws on 18 dof averaged 17.6, the
 /// largest under 36, against the record's 12,128), so such a record is rejected whatever its draws. What
 /// it saves: all 19 refits of a record whose noise plainly moves.
@@ -283,7 +283,7 @@ pub fn fingerprint(z: &[f64]) -> u64 {
 /// The Monte Carlo test that decides where the chi-square law rejects (a parametric bootstrap; Barnard
 /// 1963, stopped sequentially as Besag and Clifford 1991). Why: the chi-square law is asymptotic, and
 /// where a segment barely identifies a component (a walk against a slow Gauss-Markov term on a quarter
-/// of 1e6 readings) the ratio can run above it (on the Monte Carlo model its p-values' median
+/// of 1e6 readings) the ratio can run above it (on the composite Monte Carlo's model its p-values' median
 /// was 0.41 over 100 stationary records: [module docs](self)). Each draw simulates the
 /// record under the pooled fit (the same length and the same missing readings) and computes its ratio
 /// as the record's; the test stops at the first draw whose ratio reaches the record's (p = 1 / draws
@@ -314,7 +314,7 @@ impl Bootstrap {
     }
 }
 
-/// The segment test of `model` on the readings `z` (interval `dt` [s], NaN = missing, turn-on bias prior
+/// The segment test of `model` on the readings `z` (interval `dt` \[s\], NaN = missing, turn-on bias prior
 /// variance `p0`), in `k` segments ([`check_segments`] must pass), the pooled fit started from `start`
 /// (natural units: the whole record's ML) and each segment's fit from the pooled optimum; where the
 /// chi-square law rejects at [`LEVEL`], the [`Bootstrap`] decides.
@@ -435,7 +435,7 @@ pub fn piecewise_avar(model: &Model, thetas: &[&[f64]], n: usize, dt: f64, m: us
 impl Stationarity {
     /// The piecewise model's Allan deviation (one parameter set per segment, each segment's ML with a
     /// band from its fit's covariance) against the data's intervals, on a record of `n` readings at `dt`
-    /// [s] ([module docs](self), "The piecewise Allan check").
+    /// \[s\] ([module docs](self), "The piecewise Allan check").
     pub fn allan_check(&self, data: &AllanAxis, n: usize, dt: f64) -> AllanCheck {
         piecewise_check(&self.model, &self.fits, data, n, dt)
     }
@@ -614,7 +614,7 @@ mod tests {
         assert_eq!(first_r, 12);
     }
 
-    /// The level where segments do not identify everything: the Monte Carlo model (wn+rw+gm, R
+    /// The level where segments do not identify everything: the composite Monte Carlo's model (wn+rw+gm, R
     /// 4e-5, Q 1e-11, a Gauss-Markov term of 1e-7 (rad/s)^2 at 20 s) on 1e6 readings, 4 segments of 2.5e5,
     /// on which the random walk and the slow term trade for each other and the likelihood is far from
     /// quadratic (the regime where the chi-square law is least sure). `MMAE_SEG_RECORDS` records (default

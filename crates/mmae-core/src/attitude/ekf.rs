@@ -85,7 +85,7 @@ pub fn process_noise(n: GyroNoise, dt: f64) -> Matrix6<f64> {
 pub struct Innovation {
     /// Normalised innovation squared y^T S^-1 y.
     pub nis: f64,
-    /// Gaussian log-density of the innovation [nats].
+    /// Gaussian log-density of the innovation \[nats\].
     pub log_density: f64,
     /// ln det S of the innovation covariance.
     pub ln_det_s: f64,
@@ -98,14 +98,14 @@ pub struct AttitudeEkf {
     pub q: Quat,
     /// Gyro bias estimate [rad/s].
     pub b: Vector3<f64>,
-    /// Error covariance of (attitude error [rad], bias error [rad/s]).
+    /// Error covariance of (attitude error \[rad\], bias error [rad/s]).
     pub P: Matrix6<f64>,
     /// Star-tracker noise variance per axis [rad^2] (R_s = sigma_s^2 I_3).
     pub rs: f64,
 }
 
 impl AttitudeEkf {
-    /// `sigma_att0` [rad] and `sigma_b0` [rad/s] are the 1-sigma initial uncertainties.
+    /// `sigma_att0` \[rad\] and `sigma_b0` [rad/s] are the 1-sigma initial uncertainties.
     pub fn new(q0: Quat, b0: [f64; 3], sigma_att0: f64, sigma_b0: f64, sigma_star: f64) -> Self {
         let mut P = Matrix6::zeros();
         for i in 0..3 {
@@ -115,7 +115,7 @@ impl AttitudeEkf {
         AttitudeEkf { q: q0, b: Vector3::from(b0), P, rs: sigma_star * sigma_star }
     }
 
-    /// Propagates over `dt` [s] with gyro reading `gyro` [rad/s]: q <- q (x) exp((w~ - b) dt / 2),
+    /// Propagates over `dt` \[s\] with gyro reading `gyro` [rad/s]: q <- q (x) exp((w~ - b) dt / 2),
     /// P <- Phi P Phi^T + Qd.
     pub fn propagate(&mut self, gyro: &[f64; 3], dt: f64, noise: GyroNoise) {
         let w = Vector3::from(*gyro) - self.b;

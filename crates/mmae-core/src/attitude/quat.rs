@@ -30,7 +30,7 @@ pub fn mul(a: &Quat, b: &Quat) -> Quat {
     a * b
 }
 
-/// exp of a rotation vector `v` [rad]: the unit quaternion (cos(|v|/2), sin(|v|/2) v/|v|).
+/// exp of a rotation vector `v` \[rad\]: the unit quaternion (cos(|v|/2), sin(|v|/2) v/|v|).
 /// Series for small |v| so the result is exact to rounding at v -> 0.
 pub fn exp_rotvec(v: &[f64; 3]) -> Quat {
     let th2 = v[0] * v[0] + v[1] * v[1] + v[2] * v[2];
@@ -44,7 +44,7 @@ pub fn exp_rotvec(v: &[f64; 3]) -> Quat {
     Quat::new_unchecked(Quaternion::new(c, s * v[0], s * v[1], s * v[2]))
 }
 
-/// log of a unit quaternion as a rotation vector [rad], angle in [0, pi] (q and -q give the same).
+/// log of a unit quaternion as a rotation vector \[rad\], angle in [0, pi] (q and -q give the same).
 pub fn log_rotvec(q: &Quat) -> [f64; 3] {
     let (mut w, mut v) = (q.w, Vector3::new(q.i, q.j, q.k));
     if w < 0.0 {
@@ -63,12 +63,12 @@ pub fn propagate(q: &Quat, w: &[f64; 3], dt: f64) -> Quat {
     out
 }
 
-/// Body-frame error rotation vector from `est` to `truth`: log(est* (x) truth) [rad].
+/// Body-frame error rotation vector from `est` to `truth`: log(est* (x) truth) \[rad\].
 pub fn error_rotvec(est: &Quat, truth: &Quat) -> [f64; 3] {
     log_rotvec(&(est.inverse() * truth))
 }
 
-/// Error angle |log(est* (x) truth)| [rad].
+/// Error angle |log(est* (x) truth)| \[rad\].
 pub fn error_angle(est: &Quat, truth: &Quat) -> f64 {
     let e = error_rotvec(est, truth);
     (e[0] * e[0] + e[1] * e[1] + e[2] * e[2]).sqrt()

@@ -4,14 +4,14 @@ use super::Quat;
 use crate::model::simulate::StarReading;
 
 /// One step of the attitude filters on the gyro's clock: take `star` (if any) at the step's start, then
-/// propagate with gyro reading `k` over `dt` [s]: a whole sample interval, or the part of one before or
+/// propagate with gyro reading `k` over `dt` \[s\]: a whole sample interval, or the part of one before or
 /// after a reading that falls between two samples ([`StarReading::frac`]). `starts_sample`: the step
 /// begins at sample k's time (where the truth is compared).
 #[derive(Debug, Clone, Copy)]
 pub struct Step {
     /// The gyro sample whose reading propagates.
     pub k: usize,
-    /// How long it propagates [s].
+    /// How long it propagates \[s\].
     pub dt: f64,
     /// The reading taken at the step's start, if any (q_ref<-body).
     pub star: Option<Quat>,

@@ -142,7 +142,7 @@ impl Backend {
         })
     }
 
-    /// Host memory per hypothesis of the attitude bank [bytes].
+    /// Host memory per hypothesis of the attitude bank \[bytes\].
     pub fn attitude_bytes_per_hypothesis(self) -> u64 {
         use super::attitude::{fast, reference};
         16 + 8
@@ -169,7 +169,7 @@ pub(crate) fn software_note(ctx: &gpu::GpuContext) -> Option<String> {
 }
 
 impl Backend {
-    /// Host memory per hypothesis [bytes] while the bank runs: the engine's state, the grid's (Q, R) in f64
+    /// Host memory per hypothesis \[bytes\] while the bank runs: the engine's state, the grid's (Q, R) in f64
     /// (16 B) and the posterior read out at the end (8 B). `Auto` counts the larger of its two choices.
     pub fn host_bytes_per_hypothesis(self) -> u64 {
         const GRID_AND_POSTERIOR: u64 = 16 + 8;

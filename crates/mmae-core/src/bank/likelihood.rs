@@ -141,7 +141,7 @@ pub struct MlFit {
     pub q: f64,
     /// ML R [(rad/s)^2].
     pub r: f64,
-    /// The log-likelihood at the maximum [nats].
+    /// The log-likelihood at the maximum \[nats\].
     pub log_likelihood: f64,
     /// 1-sigma Cramer-Rao bound on Q [(rad/s)^2].
     pub q_crb_std: f64,

@@ -10,7 +10,7 @@ pub const BUDGET_FRACTION: f64 = 0.8;
 /// Hypotheses index the GPU's arrays with u32.
 pub const MAX_GPU_HYPOTHESES: u64 = u32::MAX as u64;
 
-/// Memory the system can give this process without swapping [bytes]: `MemAvailable` of /proc/meminfo
+/// Memory the system can give this process without swapping \[bytes\]: `MemAvailable` of /proc/meminfo
 /// (Linux); `None` where that is unknown (no check is then made beyond overflow).
 pub fn available_bytes() -> Option<u64> {
     if let Ok(v) = std::env::var("MMAE_MEMORY_LIMIT_BYTES") {

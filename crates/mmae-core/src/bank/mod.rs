@@ -10,7 +10,7 @@
 //! 1. `lw_i += sum of the block's log-likelihoods` (Eq. 3 in the log domain, the denominators dropped)
 //! 2. normalise by log-sum-exp: `lw_i -= max + ln sum exp(lw - max)`
 //! 3. probability floor (if `floor > 0`): `lw_i = max(lw_i, ln floor)`, then normalise again
-//! 4. moments with `p_i = exp(lw_i)`: E[Q], E[Q^2], E[R], E[R^2], E[b] (Eq. 5), and the MAP index.
+//! 4. moments with `p_i = exp(lw_i)`: E\[Q\], E[Q^2], E\[R\], E[R^2], E\[b\] (Eq. 5), and the MAP index.
 //!
 //! Without a floor the posterior does not depend on `block_len` (normalisation is a common factor).
 //!

@@ -41,8 +41,8 @@ impl Sample {
 ///
 /// The default is **no floor** (`floor = 0`): the exact Bayesian posterior of Eq. 3. A floor forgets how
 /// badly a hypothesis did before it hit the floor, so for constant noise it biases the estimate: on the BROAD
-/// trial's two rest phases (`mmae identify shared/data/broad/...`) a 1e-30 floor moved E[Q] from the ML value
-/// 1.654e-7 to 1.280e-7 (7 CRB sigmas) and E[R] from 2.820e-6 to 2.667e-6, while without it the posterior
+/// trial's two rest phases (`mmae identify shared/data/broad/...`) a 1e-30 floor moved E\[Q\] from the ML value
+/// 1.654e-7 to 1.280e-7 (7 CRB sigmas) and E\[R\] from 2.820e-6 to 2.667e-6, while without it the posterior
 /// mean and spread equal the ML value and its Cramer-Rao bound.
 pub const TRACKING_FLOOR: f64 = 1e-30;
 
@@ -71,15 +71,15 @@ impl Default for BankConfig {
 /// Posterior moments after a block (Eq. 5 and the spread).
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
 pub struct Moments {
-    /// E[Q] [(rad/s)^2] (Eq. 5).
+    /// E\[Q\] [(rad/s)^2] (Eq. 5).
     pub q_mean: f64,
     /// E[Q^2] [(rad/s)^4].
     pub q2_mean: f64,
-    /// E[R] [(rad/s)^2] (Eq. 5).
+    /// E\[R\] [(rad/s)^2] (Eq. 5).
     pub r_mean: f64,
     /// E[R^2] [(rad/s)^4].
     pub r2_mean: f64,
-    /// E[b] per axis [rad/s].
+    /// E\[b\] per axis [rad/s].
     pub b_mean: [f64; 3],
     /// Index of the hypothesis with the largest posterior.
     pub map_index: usize,
@@ -132,15 +132,15 @@ impl BankError {
 /// Host-side time split of an engine's last block (filled by engines that have one: the GPU's).
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
 pub struct EngineTiming {
-    /// Writing samples and params to the device [s].
+    /// Writing samples and params to the device \[s\].
     pub upload_s: f64,
-    /// From submit until the results are available (device work + synchronisation) [s].
+    /// From submit until the results are available (device work + synchronisation) \[s\].
     pub gpu_s: f64,
-    /// Copying the results out [s].
+    /// Copying the results out \[s\].
     pub readback_s: f64,
 }
 
-/// The arithmetic behind a [`Bank`]. Every engine implements the semantics in the module docs.
+/// The arithmetic behind a [`Bank`](crate::bank::Bank). Every engine implements the semantics in the module docs.
 ///
 /// Generic over the hypothesis filter's input `S` (one kind per sample type): the bias filter's
 /// [`Sample`] (the default) or the attitude EKF's [`super::attitude::AttitudeSample`].

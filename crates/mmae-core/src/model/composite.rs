@@ -3,14 +3,14 @@
 //!
 //! | name | component | parameters | per-sample process |
 //! |---|---|---|---|
-//! | `wn` | white rate noise (the paper's eta2) | R [(rad/s)^2] | v[k] ~ N(0, R) |
-//! | `rw` | bias random walk (the paper's eta1) | Q [(rad/s)^2 per step] | b[k+1] = b[k] + N(0, Q) |
-//! | `gm` | first-order Gauss-Markov (AR(1)) bias | sigma^2 [(rad/s)^2] (stationary variance), tau [s] | g[k+1] = phi g[k] + N(0, sigma^2 (1 - phi^2)), phi = exp(-dt / tau) |
-//! | `osc` | damped oscillation: a narrow-band line (a structural resonance, a drive frequency), the first state of a 2-D isotropic AR(1) rotated by omega = 2 pi f dt per sample | sigma^2 [(rad/s)^2], f [Hz] (prior up to the Nyquist frequency), tau [s] | s[k+1] = rho R(omega) s[k] + N(0, sigma^2 (1 - rho^2) I), rho = exp(-dt / tau); autocovariance sigma^2 rho^l cos(omega l) |
-//! | `ma` | two-sample moving-average noise: white noise summed over adjacent samples (a sensor's output filter: decimation by averaging, a Bartlett window) | Ma [(rad/s)^2] | u[k] + u[k-1], u ~ N(0, Ma) |
-//! | `qn` | quantization noise: white noise on the differenced reading (IEEE 952 angle quantization) | Qn [(rad/s)^2] | u[k] - u[k-1], u ~ N(0, Qn) |
+//! | `wn` | white rate noise (the paper's eta2) | R [(rad/s)^2] | v\[k\] ~ N(0, R) |
+//! | `rw` | bias random walk (the paper's eta1) | Q [(rad/s)^2 per step] | b[k+1] = b\[k\] + N(0, Q) |
+//! | `gm` | first-order Gauss-Markov (AR(1)) bias | sigma^2 [(rad/s)^2] (stationary variance), tau \[s\] | g[k+1] = phi g\[k\] + N(0, sigma^2 (1 - phi^2)), phi = exp(-dt / tau) |
+//! | `osc` | damped oscillation: a narrow-band line (a structural resonance, a drive frequency), the first state of a 2-D isotropic AR(1) rotated by omega = 2 pi f dt per sample | sigma^2 [(rad/s)^2], f \[Hz\] (prior up to the Nyquist frequency), tau \[s\] | s[k+1] = rho R(omega) s\[k\] + N(0, sigma^2 (1 - rho^2) I), rho = exp(-dt / tau); autocovariance sigma^2 rho^l cos(omega l) |
+//! | `ma` | two-sample moving-average noise: white noise summed over adjacent samples (a sensor's output filter: decimation by averaging, a Bartlett window) | Ma [(rad/s)^2] | u\[k\] + u[k-1], u ~ N(0, Ma) |
+//! | `qn` | quantization noise: white noise on the differenced reading (IEEE 952 angle quantization) | Qn [(rad/s)^2] | u\[k\] - u[k-1], u ~ N(0, Qn) |
 //!
-//! `wn+ma` is the first-order moving average MA(1) e[k] + theta e[k-1] with 0 <= theta <= 1 (R =
+//! `wn+ma` is the first-order moving average MA(1) e\[k\] + theta e[k-1] with 0 <= theta <= 1 (R =
 //! s^2 (1 - theta)^2, Ma = s^2 theta), as `wn+qn` is with -1 <= theta <= 0. It is the reading noise of a
 //! sensor whose output averages its internal samples: its spectrum falls towards the Nyquist frequency
 //! as (1 + theta^2 + 2 theta cos w), a shape a fast Gauss-Markov term (falling as 1 / |1 - phi e^{-iw}|^2)
@@ -99,13 +99,13 @@ pub const PRIOR_R: (f64, f64) = (1e-12, 1.0);
 pub const PRIOR_Q: (f64, f64) = (1e-24, 1e-6);
 /// A Gauss-Markov term's stationary variance [(rad/s)^2].
 pub const PRIOR_GM_VAR: (f64, f64) = (1e-14, 1e-4);
-/// A Gauss-Markov term's correlation time [s].
+/// A Gauss-Markov term's correlation time \[s\].
 pub const PRIOR_GM_TAU: (f64, f64) = (1e-3, 1e5);
 /// Quantization noise's variance [(rad/s)^2].
 pub const PRIOR_QN: (f64, f64) = (1e-14, 1e-2);
 /// The moving-average term's variance: the same range as white noise's lower part and quantization's.
 pub const PRIOR_MA: (f64, f64) = (1e-14, 1e-2);
-/// The oscillation's frequency [Hz]: from a period of 1000 s to the Nyquist frequency 1 / (2 dt), the
+/// The oscillation's frequency \[Hz\]: from a period of 1000 s to the Nyquist frequency 1 / (2 dt), the
 /// upper end set by the sampling (a line above it is read as its alias below it, and a prior past it
 /// would count each alias' likelihood again). Its variance and tau have the Gauss-Markov term's ranges.
 pub const PRIOR_OSC_FREQ_LO: f64 = 1e-3;
@@ -206,7 +206,7 @@ impl Model {
     }
 
     /// The parameters in order (the order of every parameter vector `theta`), with their priors at
-    /// sample interval `dt` [s] (only the oscillation's frequency range depends on it).
+    /// sample interval `dt` \[s\] (only the oscillation's frequency range depends on it).
     pub fn params(&self, dt: f64) -> Vec<Param> {
         let mut out = Vec::new();
         let mut gm = 0;
@@ -252,7 +252,7 @@ impl Model {
     }
 
     /// The state-space form of parameters `theta` (natural units, [`Model::params`] order) at sample
-    /// interval `dt` [s]. An oscillation's two states come first ([`StateSpace::rot`]).
+    /// interval `dt` \[s\]. An oscillation's two states come first ([`StateSpace::rot`]).
     pub fn state_space(&self, theta: &[f64], dt: f64) -> StateSpace {
         let z = [0.0; MAX_STATES];
         let mut ss = StateSpace { n: 0, h: z, f: z, rot: 0.0, w: z, m: z, p0: z, rm: 0.0 };
@@ -330,8 +330,8 @@ impl Model {
             .sum()
     }
 
-    /// Spectral density of the differenced reading d[k] = z[k] - z[k-1] at angular frequency `omega`
-    /// [rad/sample], normalised so that Cov(d[k], d[k+l]) = (1/2 pi) int_{-pi}^{pi} S(w) e^{i l w} dw
+    /// Spectral density of the differenced reading d\[k\] = z\[k\] - z[k-1] at angular frequency `omega`
+    /// [rad/sample], normalised so that Cov(d\[k\], d[k+l]) = (1/2 pi) int_{-pi}^{pi} S(w) e^{i l w} dw
     /// [(rad/s)^2]. Differencing removes the constant bias and makes the random walk white, so every
     /// catalogue model is stationary there: S = Q + |1 - e^{-iw}|^2 (R + sum_gm sigma^2 (1 - phi^2) /
     /// |1 - phi e^{-iw}|^2 + Ma |1 + e^{-iw}|^2 + Qn |1 - e^{-iw}|^2 + S_osc), S_osc = sigma^2 (1 - rho^2)
@@ -458,9 +458,9 @@ impl fmt::Display for Model {
 pub const MAX_STATES: usize = 5;
 
 /// A model's linear-Gaussian state space for one hypothesis, per sample: states s (n <= [`MAX_STATES`]),
-/// z[k] = b + sum_j h_j s_j[k] + v[k], v ~ N(0, rm); s[k+1] = F s[k] + u[k], u_j ~ N(0, w_j)
-/// independent, Cov(u_j[k], v[k]) = m_j; s_j[0] ~ N(0, p0_j) independent; b ~ N(0, p0_bias) the turn-on
-/// bias. F is diagonal (f) except for `rot`: F[0][1] = rot, F[1][0] = -rot (an oscillation's two states,
+/// z\[k\] = b + sum_j h_j s_j\[k\] + v\[k\], v ~ N(0, rm); s[k+1] = F s\[k\] + u\[k\], u_j ~ N(0, w_j)
+/// independent, Cov(u_j\[k\], v\[k\]) = m_j; s_j\[0\] ~ N(0, p0_j) independent; b ~ N(0, p0_bias) the turn-on
+/// bias. F is diagonal (f) except for `rot`: F\[0\]\[1\] = rot, F\[1\]\[0\] = -rot (an oscillation's two states,
 /// always the first two; 0 without one).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct StateSpace {
@@ -494,7 +494,7 @@ impl StateSpace {
 }
 
 /// Simulates `n` readings of one axis (without the turn-on bias) under `model` with parameters `theta`
-/// at interval `dt` [s]; seeded (ChaCha8, `seed`, `stream`).
+/// at interval `dt` \[s\]; seeded (ChaCha8, `seed`, `stream`).
 pub fn simulate_axis(model: &Model, theta: &[f64], dt: f64, n: usize, seed: u64, stream: u64) -> Vec<f64> {
     use rand_distr::{Distribution, StandardNormal};
     let ss = model.state_space(theta, dt);

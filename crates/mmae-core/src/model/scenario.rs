@@ -11,7 +11,7 @@ pub enum RateProfile {
     #[allow(missing_docs)]
     Constant { rate: [f64; 3] },
     /// Multi-axis slew like the paper's Fig. 9 trajectory: w_i(t) = A_i sin(2 pi t / T_i + phi_i): amplitudes A_i
-    /// [rad/s], periods T_i [s], phases phi_i [rad].
+    /// [rad/s], periods T_i \[s\], phases phi_i \[rad\].
     #[allow(missing_docs)]
     Slew { amplitude: [f64; 3], period_s: [f64; 3], phase: [f64; 3] },
 }
@@ -26,7 +26,7 @@ impl RateProfile {
     pub fn hand_held() -> Self {
         RateProfile::Slew { amplitude: [0.5, 0.3, 0.4], period_s: [2.0, 3.1, 1.7], phase: [0.0, 1.0, 2.0] }
     }
-    /// Rate at time `t` [s] -> [rad/s].
+    /// Rate at time `t` \[s\] -> [rad/s].
     pub fn rate(&self, t: f64) -> [f64; 3] {
         match self {
             RateProfile::Static => [0.0; 3],
@@ -41,9 +41,9 @@ impl RateProfile {
 /// A star tracker: attitude readings at a slower rate with multiplicative small-angle noise.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct StarTracker {
-    /// Reading rate [Hz].
+    /// Reading rate \[Hz\].
     pub rate_hz: f64,
-    /// 1-sigma noise per axis of the small-angle error rotation vector [rad] (R_s = sigma^2 I_3).
+    /// 1-sigma noise per axis of the small-angle error rotation vector \[rad\] (R_s = sigma^2 I_3).
     pub sigma_rad: f64,
 }
 
@@ -56,9 +56,9 @@ impl Default for StarTracker {
 /// Everything the simulator needs; same scenario and seed give the same bytes.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Scenario {
-    /// Gyro sample interval [s].
+    /// Gyro sample interval \[s\].
     pub dt: f64,
-    /// Duration [s].
+    /// Duration \[s\].
     pub duration_s: f64,
     /// True bias random-walk variance per step, per axis [(rad/s)^2] (paper's Q).
     pub q: [f64; 3],
@@ -74,14 +74,14 @@ pub struct Scenario {
     pub star_tracker: StarTracker,
     /// Seed of every random draw (the streams of [`super::simulate::streams`]).
     pub seed: u64,
-    /// The gyro's lag behind the truth attitude [s]: the written truth is the true attitude `gyro_offset_s`
+    /// The gyro's lag behind the truth attitude \[s\]: the written truth is the true attitude `gyro_offset_s`
     /// later (`pipeline::offset` convention); 0 = aligned.
     #[serde(default)]
     pub gyro_offset_s: f64,
     /// Scale-factor errors per axis (relative): the gyro reads (I + diag(sf) + [m x]) w + b + noise.
     #[serde(default)]
     pub scale_factor: [f64; 3],
-    /// Axis misalignment, a small rotation vector m [rad] (the [m x] above).
+    /// Axis misalignment, a small rotation vector m \[rad\] (the [m x] above).
     #[serde(default)]
     pub misalignment: [f64; 3],
 }

@@ -37,7 +37,7 @@ pub fn normal3(rng: &mut ChaCha8Rng) -> [f64; 3] {
 pub struct Recording {
     /// Where it came from (file path or "simulated").
     pub source: String,
-    /// Sample times [s], strictly increasing.
+    /// Sample times \[s\], strictly increasing.
     pub t: Vec<f64>,
     /// Gyro readings w~ [rad/s].
     pub gyro: Vec<[f64; 3]>,
@@ -66,7 +66,7 @@ impl Recording {
     pub fn is_empty(&self) -> bool {
         self.t.is_empty()
     }
-    /// Aligns the truth to a gyro that lags it by `offset` [s]: truth[k] <- truth(t[k] - offset), by slerp
+    /// Aligns the truth to a gyro that lags it by `offset` \[s\]: truth\[k\] <- truth(t\[k\] - offset), by slerp
     /// between neighbouring truth samples (None where a neighbour is missing or outside the record). The gyro
     /// samples are left as recorded, so their noise statistics (what the bank identifies) are untouched.
     pub fn shift_truth(&mut self, offset: f64) {
@@ -96,7 +96,7 @@ impl Recording {
         }
     }
 
-    /// The pieces of the gyro's zero-order hold over the gyro-time interval `[a, b]` [s]: `(sample, seconds)`
+    /// The pieces of the gyro's zero-order hold over the gyro-time interval `[a, b]` \[s\]: `(sample, seconds)`
     /// pairs, sample k holding over `[t_k, t_k+1]` (the last one over one median interval); the hold is
     /// extended at both ends of the record (the first and last readings). `hint` is a sample index at or
     /// before `a` to start the search from (0 is always valid).
@@ -130,7 +130,7 @@ impl Recording {
         out
     }
 
-    /// Median sample interval [s].
+    /// Median sample interval \[s\].
     pub fn dt(&self) -> f64 {
         let mut d: Vec<f64> = self.t.windows(2).map(|w| w[1] - w[0]).collect();
         crate::stats::median(&mut d)
@@ -139,8 +139,8 @@ impl Recording {
 
 /// Simulates the gyro (Eq. 1) and the true attitude.
 ///
-/// Order per sample k: reading w~[k] = w[k] + b[k] + eta2[k]; then b[k+1] = b[k] + eta1[k] and
-/// q[k+1] = q[k] (x) exp(w[k] dt / 2) (the rate held over the interval, so the truth is exact).
+/// Order per sample k: reading w~\[k\] = w\[k\] + b\[k\] + eta2\[k\]; then b[k+1] = b\[k\] + eta1\[k\] and
+/// q[k+1] = q\[k\] (x) exp(w\[k\] dt / 2) (the rate held over the interval, so the truth is exact).
 pub fn simulate(s: &Scenario) -> Recording {
     let n = s.n_samples();
     let mut g = rng(s.seed, streams::GYRO);
@@ -209,7 +209,7 @@ impl StarReading {
         StarReading { index, frac: 0.0, q }
     }
 
-    /// A reading taken at time `tg` [s] of the record's clock `t` (increasing): at the sample there, or
+    /// A reading taken at time `tg` \[s\] of the record's clock `t` (increasing): at the sample there, or
     /// between the two samples around it; `None` outside the record.
     pub fn at_time(t: &[f64], tg: f64, q: Quat) -> Option<Self> {
         let n = t.len();
@@ -230,7 +230,7 @@ impl StarReading {
         })
     }
 
-    /// Its time [s] on the record's clock `t`.
+    /// Its time \[s\] on the record's clock `t`.
     pub fn time(&self, t: &[f64]) -> f64 {
         if self.frac == 0.0 {
             t[self.index]
@@ -240,7 +240,7 @@ impl StarReading {
     }
 }
 
-/// Readings taken on a reference clock that the gyro lags by `offset` [s] (a star tracker's, a
+/// Readings taken on a reference clock that the gyro lags by `offset` \[s\] (a star tracker's, a
 /// motion-capture system's; each reading at sample `index`'s time of that clock), placed on the gyro's
 /// clock: at gyro time `t + offset`, between two gyro samples where it falls there. Readings that then fall
 /// outside the record are dropped. The gyro's own samples are never changed.

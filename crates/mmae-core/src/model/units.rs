@@ -21,7 +21,7 @@ use std::f64::consts::PI;
 
 const DEG: f64 = PI / 180.0;
 
-/// Angle random walk `sigma_v` [rad/sqrt(s)] -> `R` [(rad/s)^2 per sample] for sample interval `dt` [s].
+/// Angle random walk `sigma_v` [rad/sqrt(s)] -> `R` [(rad/s)^2 per sample] for sample interval `dt` \[s\].
 pub fn r_from_arw(sigma_v: f64, dt: f64) -> f64 {
     sigma_v * sigma_v / dt
 }
@@ -68,13 +68,13 @@ pub struct GyroSpec {
 }
 
 impl GyroSpec {
-    /// Per-step (Q, R) [(rad/s)^2] at sample interval `dt` [s].
+    /// Per-step (Q, R) [(rad/s)^2] at sample interval `dt` \[s\].
     pub fn qr(&self, dt: f64) -> (f64, f64) {
         (q_from_rrw(self.sigma_u, dt), r_from_arw(self.sigma_v, dt))
     }
 }
 
-/// Averaging time [s] at which a datasheet's "in-run bias stability" is read as the Allan deviation of a
+/// Averaging time \[s\] at which a datasheet's "in-run bias stability" is read as the Allan deviation of a
 /// rate random walk to derive `sigma_u` (datasheets give no RRW figure). With `sigma_A(tau) = K sqrt(tau/3)`
 /// (IEEE 952 Annex C), `K = B sqrt(3 / tau)`. tau = 100 s is our choice; for the ADIS16405 it gives
 /// K = 2.1e-5 rad/s^1.5, close to the 1.5e-5 an Allan fit of the real static record found (shared/data).

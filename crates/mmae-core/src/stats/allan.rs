@@ -2,10 +2,10 @@
 //! coefficients, and the Allan deviation implied by the paper's noise model.
 //!
 //! Definitions (IEEE Std 952-1997 Annex C; NIST SP 1065, W. J. Riley 2008, Sec. 5.2.4): for rate samples
-//! y[0..n] [rad/s] at interval tau0 and the cumulative sum c[0] = 0, c[k] = y[0] + ... + y[k-1] (the angle
+//! y[0..n] [rad/s] at interval tau0 and the cumulative sum c\[0\] = 0, c\[k\] = y\[0\] + ... + y[k-1] (the angle
 //! in units of tau0), the overlapping Allan variance at averaging factor m (tau = m tau0) is
 //!
-//!   AVAR(m) = sum_{i=0}^{N-2m-1} (c[i+2m] - 2 c[i+m] + c[i])^2 / (2 m^2 (N - 2m)),   N = n + 1,
+//!   AVAR(m) = sum_{i=0}^{N-2m-1} (c[i+2m] - 2 c[i+m] + c\[i\])^2 / (2 m^2 (N - 2m)),   N = n + 1,
 //!
 //! the estimator allantools' `oadev` computes (frequency data in, its phase = c tau0 with a leading 0).
 //! The first reading is subtracted before the sum ([`CumSum`], the one cumulative sum of the in-memory
@@ -32,7 +32,7 @@ pub type Alpha = i32;
 pub struct AllanAxis {
     /// Averaging factors m.
     pub m: Vec<usize>,
-    /// Averaging times tau = m tau0 [s].
+    /// Averaging times tau = m tau0 \[s\].
     pub tau_s: Vec<f64>,
     /// Overlapping Allan deviation [rad/s].
     pub adev: Vec<f64>,
@@ -132,19 +132,19 @@ pub fn edf_oavar(n_phase: usize, m: usize, alpha: Alpha) -> f64 {
     edf.max(1e-3)
 }
 
-/// The overlapping Allan deviation of rate samples `y` [rad/s] at interval `tau0` [s], at factors `ms`,
+/// The overlapping Allan deviation of rate samples `y` [rad/s] at interval `tau0` \[s\], at factors `ms`,
 /// with `confidence` (e.g. 0.95) chi-square intervals. The sums for the factors run on the cores.
 pub fn allan_axis(y: &[f64], tau0: f64, ms: &[usize], confidence: f64) -> AllanAxis {
     allan_from_cumsum(&CumSum::of(y).c, tau0, ms, confidence)
 }
 
 /// The cumulative sum of one axis' readings, built as they arrive (a streamed reader feeds [`CumSum::push`])
-/// or from a slice ([`CumSum::of`]): c[0] = 0, c[k] = sum of (y[j] - y[0]) for j < k. Centred on the first
+/// or from a slice ([`CumSum::of`]): c\[0\] = 0, c\[k\] = sum of (y\[j\] - y\[0\]) for j < k. Centred on the first
 /// reading (the mean is unknown until the end of a stream): the angle then drifts by the mean's distance
 /// from one reading, a few noise sigmas, so a large bias costs no digits.
 #[derive(Debug, Clone, Default)]
 pub struct CumSum {
-    /// The running sums of the readings (c[0] = 0), about the first reading.
+    /// The running sums of the readings (c\[0\] = 0), about the first reading.
     pub c: Vec<f64>,
     origin: Option<f64>,
     acc: f64,
@@ -169,7 +169,7 @@ impl CumSum {
     }
 }
 
-/// [`allan_axis`] from a cumulative sum (length n + 1, c[0] = 0; any constant subtracted from the readings
+/// [`allan_axis`] from a cumulative sum (length n + 1, c\[0\] = 0; any constant subtracted from the readings
 /// first, see [`CumSum`]).
 pub fn allan_from_cumsum(c: &[f64], tau0: f64, ms: &[usize], confidence: f64) -> AllanAxis {
     let n_phase = c.len();
@@ -226,15 +226,15 @@ pub struct BandCheck {
     pub checked: usize,
     /// The confidence of the data's intervals, each tau on its own.
     pub confidence: f64,
-    /// The shortest and longest tau checked [s] (the record's taus inside the range asked for; (0, 0) when
+    /// The shortest and longest tau checked \[s\] (the record's taus inside the range asked for; (0, 0) when
     /// none is).
     pub taus_s: (f64, f64),
-    /// Taus [s] where the model's band misses the data's interval (both are uncertain, so they must
+    /// Taus \[s\] where the model's band misses the data's interval (both are uncertain, so they must
     /// overlap).
     pub outside: Vec<f64>,
-    /// Taus [s] where the model's posterior mean alone lies outside the data's interval (stricter).
+    /// Taus \[s\] where the model's posterior mean alone lies outside the data's interval (stricter).
     pub mean_outside: Vec<f64>,
-    /// Taus [s] where the band misses the data's simultaneous intervals: all `checked` taus together at
+    /// Taus \[s\] where the band misses the data's simultaneous intervals: all `checked` taus together at
     /// `confidence` (each at [`simultaneous_confidence`]).
     pub outside_simultaneous: Vec<f64>,
 }
@@ -247,7 +247,7 @@ impl BandCheck {
 }
 
 /// Checks a model's Allan deviation band (`lo`, `hi` [rad/s], posterior `mean`, at the data's taus) against
-/// the data's intervals at the taus within `range` [s] (ends included, to 0.1 %).
+/// the data's intervals at the taus within `range` \[s\] (ends included, to 0.1 %).
 pub fn band_check(data: &AllanAxis, mean: &[f64], lo: &[f64], hi: &[f64], range: (f64, f64)) -> BandCheck {
     let in_range: Vec<usize> =
         (0..data.tau_s.len()).filter(|&k| data.tau_s[k] >= range.0 * 0.999 && data.tau_s[k] <= range.1 * 1.001).collect();
@@ -279,7 +279,7 @@ pub struct Coefficient {
     pub lo: f64,
     /// Its upper end.
     pub hi: f64,
-    /// The averaging time it was read at [s].
+    /// The averaging time it was read at \[s\].
     pub tau_s: f64,
     /// The local log-log slope there.
     pub slope: f64,
@@ -391,7 +391,7 @@ pub fn gm_avar(var: f64, tau: f64, dt: f64, m: usize) -> f64 {
 }
 
 /// The Allan variance [(rad/s)^2] at factor m of a damped oscillation of stationary variance `var`,
-/// frequency `freq` [Hz] and damping time `tau` [s]: its autocovariance var Re(mu^|l|) with the complex
+/// frequency `freq` \[Hz\] and damping time `tau` \[s\]: its autocovariance var Re(mu^|l|) with the complex
 /// pole mu = rho e^{i w}, rho = exp(-dt / tau), w = 2 pi freq dt, is [`gm_avar`]'s with phi -> mu, and
 /// the Allan variance is linear in the autocovariance, so it is the real part of [`gm_avar`]'s closed
 /// form at mu (where m |1 - mu| < 1e-5 the same random-walk limit).
@@ -415,11 +415,11 @@ pub fn osc_avar(var: f64, freq: f64, tau: f64, dt: f64, m: usize) -> f64 {
 }
 
 /// The Allan variance [(rad/s)^2] at factor m of a composite model ([`crate::model::composite`]) with
-/// parameters `theta` at interval `dt` [s]: the sum of its independent components' — white noise R / m,
+/// parameters `theta` at interval `dt` \[s\]: the sum of its independent components' — white noise R / m,
 /// random walk Q (2 m^2 + 1) / (6 m) ([`model_avar`]), each Gauss-Markov term ([`gm_avar`]), and
-/// quantization 3 Qn / m^2 (the m-average of u[k] - u[k-1] is (u[end] - u[start-1]) / m; the difference
+/// quantization 3 Qn / m^2 (the m-average of u\[k\] - u[k-1] is (u\[end\] - u[start-1]) / m; the difference
 /// of two adjacent ones has variance 6 Qn / m^2, halved), and the moving average (4 m - 3) Ma / m^2 (the
-/// block sum of u[k] + u[k-1] has variance (4 m - 2) Ma, adjacent sums covary by Ma: (2 (4 m - 2) Ma -
+/// block sum of u\[k\] + u[k-1] has variance (4 m - 2) Ma, adjacent sums covary by Ma: (2 (4 m - 2) Ma -
 /// 2 Ma) / (2 m^2)), and each oscillation ([`osc_avar`]).
 pub fn composite_avar(model: &crate::model::composite::Model, theta: &[f64], dt: f64, m: usize) -> f64 {
     use crate::model::composite::Component;

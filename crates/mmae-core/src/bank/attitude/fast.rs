@@ -32,10 +32,10 @@ use crate::bank::types::{BankConfig, BankError, Engine, Moments};
 /// Hypotheses per tile (one AVX-512 register of f64).
 pub const LANES: usize = 8;
 
-/// Memory per hypothesis [bytes]: 4 + 3 + 21 + 3 f64 tile columns.
+/// Memory per hypothesis \[bytes\]: 4 + 3 + 21 + 3 f64 tile columns.
 pub const BYTES_PER_HYPOTHESIS: usize = 31 * 8;
 
-/// Index of P[i][j] (i <= j) in the upper triangle, row by row.
+/// Index of P\[i\]\[j\] (i <= j) in the upper triangle, row by row.
 const fn ut(i: usize, j: usize) -> usize {
     let (i, j) = if i <= j { (i, j) } else { (j, i) };
     6 * i - i * i.saturating_sub(1) / 2 + (j - i)

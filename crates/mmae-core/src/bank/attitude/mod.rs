@@ -24,7 +24,7 @@ use crate::attitude::Quat;
 pub struct AttitudeSample {
     /// Gyro reading [rad/s].
     pub gyro: [f64; 3],
-    /// Interval to the next sample [s] (0 for the last sample: no propagation).
+    /// Interval to the next sample \[s\] (0 for the last sample: no propagation).
     pub dt: f64,
     /// Star-tracker reading q_ref<-body at this sample.
     pub star: Option<Quat>,
@@ -63,7 +63,7 @@ impl InnovationLikelihood {
     /// The default: Student-t with nu = 4 (measured against the Gaussian on BROAD: ARCHITECTURE.md).
     pub const DEFAULT: InnovationLikelihood = InnovationLikelihood::StudentT { nu: 4.0 };
 
-    /// The log-density of an innovation [nats].
+    /// The log-density of an innovation \[nats\].
     pub fn log_density(&self, inn: &crate::attitude::Innovation) -> f64 {
         match *self {
             InnovationLikelihood::Gaussian => inn.log_density,
@@ -89,12 +89,26 @@ pub type AttitudeEngine = Box<dyn super::types::Engine<AttitudeSample>>;
 pub struct AttitudeStart {
     /// Initial attitude (the first star reading) q_ref<-body.
     pub q0: Quat,
-    /// Star-tracker noise, 1 sigma per axis [rad] (also the initial attitude uncertainty).
+    /// Star-tracker noise, 1 sigma per axis \[rad\] (also the initial attitude uncertainty).
     pub sigma_star: f64,
     /// Initial bias uncertainty, 1 sigma [rad/s] (initial bias 0).
     pub sigma_b0: f64,
     /// How innovations weigh the hypotheses.
     pub likelihood: InnovationLikelihood,
+}
+
+/// The attitude bank's samples from the first star reading on (the filters start there: [`crate::attitude::steps::steps`]), their
+/// gyro sample indices, and their start. `stars` on the gyro's clock.
+pub fn samples(
+    rec: &crate::model::Recording,
+    stars: &[crate::model::simulate::StarReading],
+    sigma_star: f64,
+    sigma_b0: f64,
+    likelihood: InnovationLikelihood,
+) -> (Vec<AttitudeSample>, Vec<usize>, AttitudeStart) {
+    let st = crate::attitude::steps::steps(&rec.t, stars);
+    let out = st.iter().map(|s| AttitudeSample { gyro: rec.gyro[s.k], dt: s.dt, star: s.star }).collect();
+    (out, st.iter().map(|s| s.k).collect(), AttitudeStart { q0: stars[0].q, sigma_star, sigma_b0, likelihood })
 }
 
 #[cfg(test)]
@@ -135,18 +149,4 @@ mod tests {
         let r10 = 10.0 * s.sqrt();
         assert!(f(r10).0 > f(r10).1 + 30.0, "t {} vs Gaussian {} at 10 sigma", f(r10).0, f(r10).1);
     }
-}
-
-/// The attitude bank's samples from the first star reading on (the filters start there: [`crate::attitude::steps::steps`]), their
-/// gyro sample indices, and their start. `stars` on the gyro's clock.
-pub fn samples(
-    rec: &crate::model::Recording,
-    stars: &[crate::model::simulate::StarReading],
-    sigma_star: f64,
-    sigma_b0: f64,
-    likelihood: InnovationLikelihood,
-) -> (Vec<AttitudeSample>, Vec<usize>, AttitudeStart) {
-    let st = crate::attitude::steps::steps(&rec.t, stars);
-    let out = st.iter().map(|s| AttitudeSample { gyro: rec.gyro[s.k], dt: s.dt, star: s.star }).collect();
-    (out, st.iter().map(|s| s.k).collect(), AttitudeStart { q0: stars[0].q, sigma_star, sigma_b0, likelihood })
 }

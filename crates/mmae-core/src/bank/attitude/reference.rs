@@ -8,7 +8,7 @@ use crate::bank::bias::reference::{moments_of, normalise};
 use crate::bank::grid::Grid;
 use crate::bank::types::{BankConfig, BankError, Engine, Moments};
 
-/// Memory per hypothesis [bytes]: the EKF (quaternion 32, bias 24, 6x6 covariance 288, star variance 8),
+/// Memory per hypothesis \[bytes\]: the EKF (quaternion 32, bias 24, 6x6 covariance 288, star variance 8),
 /// the log weight and the engine's copy of Q, R.
 pub const BYTES_PER_HYPOTHESIS: usize = 32 + 24 + 288 + 8 + 8 + 16;
 

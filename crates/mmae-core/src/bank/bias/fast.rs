@@ -6,13 +6,13 @@
 //! - **No data-independent work per step.** The covariance sequence P_k of a hypothesis does not depend
 //!   on the data (Riccati recursion), so once a tile's P has converged to its fixed point (|dP| <= 1e-14 P in
 //!   f64 for every lane) its gain, 1/S and ln S are constants and a step is 9 flops per hypothesis (3
-//!   residuals, 3 bias updates, 3 squares): [`steady_block`]. Until then, and after any missing sample, the
-//!   full recursion runs with a vectorisable ln: [`transient_block`].
+//!   residuals, 3 bias updates, 3 squares): `steady_block`. Until then, and after any missing sample, the
+//!   full recursion runs with a vectorisable ln: `transient_block`.
 //! - **One exp per hypothesis per block.** Each tile reduces its new log weights to (max, sum exp(lw -
 //!   max)) and the moment sums weighted by the same exponentials; tiles merge by log-sum-exp. Tiles more
 //!   than 46 + ln N nats below the bank's max (together < 1e-20 of the posterior) are left out. Normalisation
 //!   is applied lazily (the next block subtracts ln Z) so it costs no extra pass. A probability floor needs
-//!   ln Z first and takes a second pass ([`floor_tile`], then the same sums).
+//!   ln Z first and takes a second pass (`floor_tile`, then the same sums).
 //! - **Both cores** through rayon when a block has enough work to pay for the fork (>= 32768 hyp-steps).
 //!
 //! Same semantics as the reference (bank module docs); agreement within 1e-9 relative is tested in
@@ -30,7 +30,7 @@ const LANES: usize = 8;
 /// Relative change of P below which a lane counts as converged.
 const CONVERGED: f64 = 1e-14;
 
-/// Memory per hypothesis [bytes]: 10 f64 tile columns.
+/// Memory per hypothesis \[bytes\]: 10 f64 tile columns.
 pub const BYTES_PER_HYPOTHESIS: usize = 10 * 8;
 
 #[derive(Clone)]

@@ -1,13 +1,13 @@
 //! The f64 reference engine: one plain loop per hypothesis, the oracle for every other engine. The
 //! hypotheses are independent, so rayon spreads them over the cores; the arithmetic per hypothesis is the
-//! same sequential loop as [`kf_step`] (results do not depend on the thread count).
+//! same sequential loop as [`kf_step`](crate::bank::likelihood::kf_step) (results do not depend on the thread count).
 use rayon::prelude::*;
 
 use crate::bank::grid::Grid;
 use crate::bank::likelihood::kf_step_m;
 use crate::bank::types::{BankConfig, BankError, Engine, Moments, Sample};
 
-/// Memory per hypothesis [bytes]: the bias (3 f64), P, the log weight, and the engine's own copy of Q, R.
+/// Memory per hypothesis \[bytes\]: the bias (3 f64), P, the log weight, and the engine's own copy of Q, R.
 pub const BYTES_PER_HYPOTHESIS: usize = 7 * 8;
 
 /// The f64 reference bias engine: simple loops over hypotheses and axes, the oracle for every other engine.

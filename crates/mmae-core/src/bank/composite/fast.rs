@@ -17,7 +17,7 @@
 //! at their fixed point at the last test (and not predicted since) in tiles of their own, the others in
 //! theirs, each group in hypothesis order; and the new tiles go on from that reading. Every paused lane is at the
 //! same reading with its own state and sums, so re-packing changes no lane's recursion. What it changes is
-//! where a settled lane freezes: at most [`CHECK_EVERY`] readings after the round's stop instead of when its
+//! where a settled lane freezes: at most `CHECK_EVERY` readings after the round's stop instead of when its
 //! old tile's last lane settled, which moves its value at rounding level (P is unchanged to
 //! [`CONVERGED`] either way). A tile that settles before the first stop runs exactly as before. The
 //! rounds are fixed by the record, not by threads, so the values do not depend on the thread count.

@@ -85,7 +85,7 @@ impl NdGrid {
         }
     }
 
-    /// Every hypothesis' state space at interval `dt` [s].
+    /// Every hypothesis' state space at interval `dt` \[s\].
     pub fn state_spaces(&self, model: &Model, dt: f64) -> Vec<StateSpace> {
         (0..self.len()).map(|i| model.state_space(&self.point(i), dt)).collect()
     }
@@ -134,12 +134,12 @@ pub struct Run {
     pub engine: String,
     /// The line a software adapter prints, if any.
     pub note: Option<String>,
-    /// Wall time of the run [s].
+    /// Wall time of the run \[s\].
     pub seconds: f64,
 }
 
 /// Runs every hypothesis of `grid` under `model` over one axis' readings `z` (NaN = missing, interval
-/// `dt` [s], turn-on bias prior N(0, `p0`)) on `backend`; `on_progress(done)` counts hypotheses.
+/// `dt` \[s\], turn-on bias prior N(0, `p0`)) on `backend`; `on_progress(done)` counts hypotheses.
 pub fn run(
     backend: Backend,
     model: &Model,

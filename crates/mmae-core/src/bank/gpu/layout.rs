@@ -21,7 +21,7 @@ pub const WG: usize = 256;
 pub const NEG_BIG: f32 = -3.0e38;
 pub const NO_INDEX: u32 = u32::MAX;
 
-/// GPU memory per hypothesis [bytes]: the state columns plus its share of the partial records.
+/// GPU memory per hypothesis \[bytes\]: the state columns plus its share of the partial records.
 pub const BYTES_PER_HYPOTHESIS: f64 = (N_COLS * 4) as f64 + std::mem::size_of::<Partial>() as f64 / WG as f64;
 
 /// Per-chunk constants (WGSL `Params`, a uniform).
@@ -161,10 +161,10 @@ pub const ATT_QW: usize = 7;
 pub const ATT_P0: usize = 11;
 pub const ATT_COLS: usize = 32;
 
-/// GPU memory per hypothesis of the attitude kind [bytes].
+/// GPU memory per hypothesis of the attitude kind \[bytes\].
 pub const ATT_BYTES_PER_HYPOTHESIS: f64 = (ATT_COLS * 4) as f64 + std::mem::size_of::<Partial>() as f64 / WG as f64;
 
-/// Index of P[i][j] in the upper triangle (the WGSL `ut`).
+/// Index of P\[i\]\[j\] in the upper triangle (the WGSL `ut`).
 pub fn ut(i: usize, j: usize) -> usize {
     let (i, j) = if i <= j { (i, j) } else { (j, i) };
     6 * i - i * i.saturating_sub(1) / 2 + (j - i)
@@ -306,7 +306,7 @@ pub fn pack_samples(block: &[super::super::Sample], c: [f64; 3], out: &mut Vec<[
     }));
 }
 
-/// The bias centre for the next block: the last block's E[b] (its centre plus the relative mean in `t`),
+/// The bias centre for the next block: the last block's E\[b\] (its centre plus the relative mean in `t`),
 /// which is where the step kernel moves the stored biases.
 pub fn next_centre(c: [f64; 3], t: &Totals) -> [f64; 3] {
     [c[0] + t.bx as f64, c[1] + t.by as f64, c[2] + t.bz as f64]

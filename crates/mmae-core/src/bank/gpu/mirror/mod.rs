@@ -3,8 +3,8 @@
 //! for number without the f64 reference's different rounding. Only exp/ln implementations and the GPU
 //! compiler's fused multiply-adds differ; tests/gpu.rs bounds the effect (1e-5 relative on the moments).
 //!
-//! One file per shader, with the shader's name (vello's layout): [`step`], [`reduce_lse`], [`moments`],
-//! [`reduce_moments`], and [`shared`] for shaders/shared/bank_layout.wgsl. This file runs them in the
+//! One file per shader, with the shader's name (vello's layout): `step`, `reduce_lse`, `moments`,
+//! `reduce_moments`, and [`shared`] for shaders/shared/bank_layout.wgsl. This file runs them in the
 //! GPU engine's block order as an [`Engine`].
 pub mod attitude_step;
 pub mod moments;
