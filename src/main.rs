@@ -12,13 +12,13 @@ fn main() -> ExitCode {
     mmae::io::out::install_interrupt_cleanup(mmae::error::EXIT_INTERRUPTED);
     mmae::progress::set_quiet(cli.command.quiet());
     let r = match cli.command {
-        Command::Demo(a) => mmae::pipeline::commands::demo(a),
-        Command::Simulate(a) => mmae::pipeline::commands::simulate(a),
-        Command::Identify(a) => mmae::pipeline::commands::identify(a),
-        Command::Attitude(a) => mmae::pipeline::commands::attitude(a),
-        Command::Allan(a) => mmae::pipeline::commands::allan(a),
-        Command::Bench(a) => mmae::pipeline::commands::bench(a),
-        Command::Convert(a) => mmae::pipeline::commands::convert(a),
+        Command::Demo(a) => mmae::pipeline::demo::demo(a),
+        Command::Simulate(a) => mmae::pipeline::simulate::simulate(a),
+        Command::Identify(a) => mmae::pipeline::identify::identify(a),
+        Command::Attitude(a) => mmae::pipeline::attitude::attitude(a),
+        Command::Allan(a) => mmae::pipeline::allan::allan(a),
+        Command::Bench(a) => mmae::pipeline::bench::bench(a),
+        Command::Convert(a) => mmae::pipeline::convert::convert(a),
     };
     match r {
         Ok(()) => ExitCode::SUCCESS,

@@ -136,7 +136,7 @@ fn measured_attitude_columns_replace_the_simulated_star_camera() {
 /// best fixed (Q, R) on the bank's grid against the simulator's truth, on average over the seeds.
 #[test]
 fn attitude_bank_near_the_oracle_with_unmodelled_errors() {
-    use mmae::pipeline::attitude_bank as ab;
+    use mmae::pipeline::attitude::bank as ab;
     use mmae_core::attitude::GyroNoise;
     use mmae_core::bank::attitude::InnovationLikelihood;
     use mmae_core::bank::{Backend, Grid};
@@ -167,17 +167,17 @@ fn attitude_bank_near_the_oracle_with_unmodelled_errors() {
             Ok("off") => vec![sig],
             _ => ab::star_sigma_candidates(sig),
         };
-        let start = mmae::pipeline::attitude_search::Start {
-            offset: mmae::pipeline::attitude_search::OffsetStart::Fixed(0.0),
+        let start = mmae::pipeline::attitude::search::Start {
+            offset: mmae::pipeline::attitude::search::OffsetStart::Fixed(0.0),
             sigma_searched: sigmas.len() > 1,
             sigmas,
             grid_q: grid.q_axis.clone(),
             grid_r: grid.r_axis.clone(),
-            limits: mmae::pipeline::attitude_search::Limits::DEFAULT,
+            limits: mmae::pipeline::attitude::search::Limits::DEFAULT,
             max_rounds: 0,
         };
         let search =
-            mmae::pipeline::attitude_search::search(&rec, &stars, start, &ab::BankRun::new(sb0, lik, Backend::Cpu), false).unwrap();
+            mmae::pipeline::attitude::search::search(&rec, &stars, start, &ab::BankRun::new(sb0, lik, Backend::Cpu), false).unwrap();
         let all = |_k: usize| true;
         let bank = ab::ekf_with(&rec, &stars, GyroNoise { q: search.map[2], r: search.map[3] }, search.map[1], sb0, &all).rms;
         let (rms, best) = ab::best_fixed(&rec, &stars, &grid, 0.0, 1.5e-3, sb0, &all, 0).coarse;

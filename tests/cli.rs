@@ -18,11 +18,11 @@ fn demo_writes_every_output_and_refuses_to_overwrite() {
     let mut written: Vec<String> =
         std::fs::read_dir(&out).unwrap().map(|e| e.unwrap().file_name().to_string_lossy().into_owned()).collect();
     written.sort();
-    let mut planned: Vec<String> = mmae::pipeline::demo::DEMO_FILES.iter().map(|s| s.to_string()).collect();
+    let mut planned: Vec<String> = mmae::pipeline::demo::run::DEMO_FILES.iter().map(|s| s.to_string()).collect();
     planned.sort();
     assert_eq!(written, planned);
     assert_eq!(written.len(), 12, "summary, 2 CSVs, 8 figures, report.html");
-    for f in mmae::pipeline::demo::DEMO_FILES {
+    for f in mmae::pipeline::demo::run::DEMO_FILES {
         let p = out.join(f);
         assert!(p.exists() && std::fs::metadata(&p).unwrap().len() > 100, "{f} missing or empty");
     }
@@ -184,7 +184,7 @@ fn report_html_embeds_every_figure() {
     let o = run(&["demo", "--out", out.to_str().unwrap(), "--quiet"]);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let html = std::fs::read_to_string(out.join("report.html")).unwrap();
-    let pngs: Vec<&str> = mmae::pipeline::demo::DEMO_FILES.iter().copied().filter(|f| f.ends_with(".png")).collect();
+    let pngs: Vec<&str> = mmae::pipeline::demo::run::DEMO_FILES.iter().copied().filter(|f| f.ends_with(".png")).collect();
     assert_eq!(html.matches("src=\"data:image/png;base64,").count(), pngs.len(), "one embedded image per figure");
     for f in pngs {
         assert!(html.contains(&format!("<h3>{f}</h3>")), "{f} missing");

@@ -1,6 +1,6 @@
 //! The demo scenario's claims: identification on a 7 x 7 grid and the attitude comparison.
 mod support;
-use mmae::pipeline::demo::{self, DemoOptions};
+use mmae::pipeline::demo::run::{self as demo, DemoOptions};
 use mmae_core::bank::Backend;
 use mmae_core::model::Scenario;
 
@@ -29,7 +29,7 @@ fn demo_identifies_the_truth_and_improves_attitude() {
 fn off_grid_truth_lands_between_neighbours() {
     let s = Scenario { duration_s: 300.0, ..Scenario::demo(3) };
     let rec = mmae_core::model::simulate(&s);
-    let samples = mmae::pipeline::wref::bias_channel(&rec, mmae::pipeline::wref::WRef::Truth).unwrap();
+    let samples = mmae::pipeline::identify::wref::bias_channel(&rec, mmae::pipeline::identify::wref::WRef::Truth).unwrap();
     // 7 points over 3 decades: spacing 0.5 decade; shift the centre by a quarter decade
     let h = 10f64.powf(0.25);
     let grid = mmae_core::bank::Grid::centred(7, s.q[0] * h, s.r[0] * h, 3.0).unwrap();

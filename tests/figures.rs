@@ -50,23 +50,23 @@ fn every_figure_is_a_valid_png_of_its_size() {
     let d = support::tmpdir("figures");
     let p = |n: &str| d.join(n).to_str().unwrap().to_string();
     run(&["demo", "--out", &p("demo"), "--backend", "cpu"]);
-    check_pngs(&d.join("demo"), mmae::pipeline::demo::DEMO_FILES);
+    check_pngs(&d.join("demo"), mmae::pipeline::demo::run::DEMO_FILES);
     run(&["bench", "--n", "49,1024", "--backends", "cpu", "--budget", "0.05", "--block", "200", "--out", &p("bench")]);
-    check_pngs(&d.join("bench"), mmae::pipeline::bench::BENCH_FILES);
+    check_pngs(&d.join("bench"), mmae::pipeline::bench::run::BENCH_FILES);
     let mut ident = mmae::pipeline::report::IDENTIFICATION_FILES.to_vec();
-    ident.extend_from_slice(mmae::pipeline::commands::NOISE_REPORT_FILES);
+    ident.extend_from_slice(mmae::pipeline::input::NOISE_REPORT_FILES);
     if let Some(adis) = support::shared_data("adis16405/adis16405_imu1_static_100Hz.csv.gz") {
         let f = adis.to_str().unwrap();
         run(&["identify", f, "--backend", "cpu", "--out", &p("identify")]);
         check_pngs(&d.join("identify"), &ident);
         run(&["allan", f, "--backend", "cpu", "--out", &p("allan")]);
-        check_pngs(&d.join("allan"), mmae::pipeline::commands::NOISE_REPORT_FILES);
+        check_pngs(&d.join("allan"), mmae::pipeline::input::NOISE_REPORT_FILES);
     }
     // a flight log that moves, then rests: its rest phases found and drawn
     if let Some(ulg) = support::shared_data("px4/px4_sample_flight.ulg") {
         run(&["identify", ulg.to_str().unwrap(), "--max-gap", "100", "--backend", "cpu", "--out", &p("rest")]);
         let mut with_rest = ident.clone();
-        with_rest.push(mmae::pipeline::commands::REST_FIGURE);
+        with_rest.push(mmae::pipeline::input::REST_FIGURE);
         check_pngs(&d.join("rest"), &with_rest);
     }
     if let Some(broad) = support::shared_data("broad/broad_02_slow_rotation_B.csv") {
@@ -84,7 +84,7 @@ fn every_figure_is_a_valid_png_of_its_size() {
             &p("attitude"),
         ]);
         let mut att = mmae::pipeline::report::IDENTIFICATION_FILES.to_vec();
-        att.extend_from_slice(mmae::pipeline::commands::ATTITUDE_FILES);
+        att.extend_from_slice(mmae::pipeline::attitude::ATTITUDE_FILES);
         check_pngs(&d.join("attitude"), &att);
     }
     let _ = std::fs::remove_dir_all(&d);

@@ -239,7 +239,7 @@ fn attitude_gpu_matches_f32_mirror() {
 /// the moments, far inside that), and the offset within 0.5 ms of the truth on both.
 #[test]
 fn attitude_search_on_the_gpu_matches_the_cpu() {
-    use mmae::pipeline::attitude_search::{search, Limits, OffsetStart, Scale, Start};
+    use mmae::pipeline::attitude::search::{search, Limits, OffsetStart, Scale, Start};
     use mmae_core::bank::attitude::InnovationLikelihood;
     use mmae_core::bank::Backend;
     use mmae_core::model::{simulate::star_readings, RateProfile, Scenario, StarTracker};
@@ -255,7 +255,7 @@ fn attitude_search_on_the_gpu_matches_the_cpu() {
     let rec = mmae_core::model::simulate(&s);
     let stars = star_readings(&rec, &StarTracker { rate_hz: 5.0, sigma_rad: 1e-3 }, 5);
     let blind = mmae_core::model::Recording { truth_q: None, truth_rate: None, truth_bias: None, ..rec.clone() };
-    let est = mmae::pipeline::offset::from_stars(&blind, &stars).unwrap();
+    let est = mmae::pipeline::attitude::offset::from_stars(&blind, &stars).unwrap();
     let run = |backend: Backend, rounds: usize| {
         let start = Start {
             offset: OffsetStart::Refine(est),
@@ -266,7 +266,7 @@ fn attitude_search_on_the_gpu_matches_the_cpu() {
             limits: Limits::DEFAULT,
             max_rounds: rounds,
         };
-        search(&blind, &stars, start, &mmae::pipeline::attitude_bank::BankRun::new(0.01, InnovationLikelihood::DEFAULT, backend), false)
+        search(&blind, &stars, start, &mmae::pipeline::attitude::bank::BankRun::new(0.01, InnovationLikelihood::DEFAULT, backend), false)
             .unwrap()
     };
     let (c0, g0) = (run(Backend::Cpu, 0), run(Backend::Gpu, 0));

@@ -27,7 +27,7 @@ fn convert(input: &Path, out: &Path, extra: &[&str]) -> (i32, String) {
 /// The peers' venv's Python (rosbags, pyulog, numpy), or `None` with `test`'s skip printed.
 fn venv_python(test: &str) -> Option<std::path::PathBuf> {
     match support::peers_venv() {
-        Ok(v) => Some(mmae::pipeline::peers::venv_python(&v)),
+        Ok(v) => Some(mmae::pipeline::bench::peers::venv_python(&v)),
         Err(e) => {
             support::skipped(test, &format!("no peers' venv: {e}"));
             None

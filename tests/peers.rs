@@ -1,5 +1,5 @@
 //! mmae against independent tools on the same samples, in the venv the project's own code creates
-//! (mmae::pipeline::peers::ensure_venv; skipped with a printed reason when it cannot be made, e.g. offline):
+//! (mmae::pipeline::bench::peers::ensure_venv; skipped with a printed reason when it cannot be made, e.g. offline):
 //! - allantools' `oadev` and `mmae allan` on the ADIS16405 record at the same averaging times: within 1e-9
 //!   relative on every axis; the ratio of their times is printed.
 //! - statsmodels' exact maximum-likelihood fit of the paper's model (UnobservedComponents local level) and
@@ -22,7 +22,7 @@ fn venv() -> Option<PathBuf> {
 }
 
 fn script(venv: &Path, args: &[&str]) -> Value {
-    let py = mmae::pipeline::peers::venv_python(venv);
+    let py = mmae::pipeline::bench::peers::venv_python(venv);
     let s = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("scripts/peer_checks.py");
     let o = Command::new(py).arg(s).args(args).output().unwrap();
     assert!(o.status.success(), "peer_checks.py {args:?}: {}", String::from_utf8_lossy(&o.stderr));

@@ -4,7 +4,7 @@
 //! decomposition), normalised. The axes differ here (R differs 4x between them), so a bank that still
 //! counted three axes (ln S three times) would put its posterior at the wrong R.
 mod support;
-use mmae::pipeline::identify::axis_samples;
+use mmae::pipeline::identify::bank::axis_samples;
 use mmae_core::bank::bias::{fast::FastEngine, reference::ReferenceEngine};
 use mmae_core::bank::likelihood::log_likelihood_axes;
 use mmae_core::bank::{Bank, BankConfig, Engine, Grid, Sample};

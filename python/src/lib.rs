@@ -9,9 +9,12 @@
 //! at its next likelihood pass, no file is written after it) and raises KeyboardInterrupt once it has.
 use clap::Parser;
 use mmae::cli::{Cli, Command};
-use mmae::pipeline::commands::{
-    allan_report, attitude_read_options, attitude_report, bench, identify_report, read_options, simulate, Input,
-};
+use mmae::pipeline::allan::allan_report;
+use mmae::pipeline::attitude::{attitude_read_options, attitude_report};
+use mmae::pipeline::bench::bench;
+use mmae::pipeline::identify::identify_report;
+use mmae::pipeline::input::{read_options, Input};
+use mmae::pipeline::simulate::simulate;
 use numpy::{PyArray1, PyArray2, PyArrayMethods};
 use pyo3::exceptions::{PyRuntimeError, PyValueError};
 use pyo3::prelude::*;

@@ -4,7 +4,7 @@
 //! [`backend_value`] and [`preset_value`]), so a bad value fails before any work with the choices listed (and
 //! `--help` lists them too).
 use crate::io::{RateUnits, TimeUnit};
-use crate::pipeline::wref::WRef;
+use crate::pipeline::identify::wref::WRef;
 use clap::builder::{PossibleValue, PossibleValuesParser, TypedValueParser};
 use clap::{Args, Parser, Subcommand, ValueEnum};
 use mmae_core::bank::Backend;
@@ -41,7 +41,7 @@ pub enum Profile {
 pub enum GyroOffset {
     /// Estimated from the data: by `attitude` from the gyro and the attitude readings alone (the bank's
     /// offset search); by `identify` and `allan` from the truth attitude's rate when the file has one
-    /// (`pipeline::offset`), else 0.
+    /// (`pipeline::attitude::offset`), else 0.
     Auto,
     /// The gyro's lag behind the attitude readings (or the truth) \[s\].
     Seconds(f64),

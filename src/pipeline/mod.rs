@@ -1,22 +1,18 @@
-//! The jobs behind the command line: demo, identify, attitude; each returns its results and writes its
-//! table, figures, CSVs and summary.json.
-pub mod attitude_bank;
-pub mod attitude_search;
-pub mod axes;
+//! The jobs behind the command line, one module per command: each checks its arguments before any work,
+//! runs the engine, and returns its [`report::Report`] (the table rows and summary.json) with its files
+//! written. `allan`, `attitude`, `bench`, `convert`, `demo`, `identify`, `simulate`; beside them what
+//! several share: [`input`] (the record and its checks), [`report`] (tables, summary.json, report.html),
+//! [`composite`] (the composite models' selection, which `identify --model` runs), [`error`].
+pub mod allan;
+pub mod attitude;
 pub mod bench;
-pub mod commands;
 pub mod composite;
+pub mod convert;
 pub mod demo;
-pub mod ekf_run;
 pub mod error;
-pub mod html;
 pub mod identify;
-pub mod noise_report;
-pub mod offset;
-pub mod peers;
+pub mod input;
 pub mod report;
-pub mod rest;
-pub mod warnings;
-pub mod wref;
+pub mod simulate;
 
 pub use error::PipelineError;

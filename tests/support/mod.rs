@@ -115,14 +115,14 @@ pub fn with_measured_attitude(text: &str, stars: &[mmae_core::model::simulate::S
     out
 }
 
-/// The peers' venv (`target/peers-venv`, made by mmae::pipeline::peers::ensure_venv), made once per test
+/// The peers' venv (`target/peers-venv`, made by mmae::pipeline::bench::peers::ensure_venv), made once per test
 /// binary: its tests run in parallel, and two `python3 -m venv` on one folder race (one of them then finds
 /// no pip). `Err` with the reason where it cannot be made (offline, no python3).
 pub fn peers_venv() -> Result<PathBuf, String> {
     static VENV: std::sync::OnceLock<Result<PathBuf, String>> = std::sync::OnceLock::new();
     VENV.get_or_init(|| {
         let v = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("target/peers-venv");
-        mmae::pipeline::peers::ensure_venv(&v).map(|()| v)
+        mmae::pipeline::bench::peers::ensure_venv(&v).map(|()| v)
     })
     .clone()
 }

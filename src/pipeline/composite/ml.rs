@@ -39,7 +39,7 @@ pub(crate) fn ln_prior(p: &Param) -> (f64, f64) {
 /// with tau of 3 and 30 periods; each clipped to the prior.
 pub fn starts(model: &Model, z: &[f64], dt: f64) -> Vec<Vec<f64>> {
     let samples: Vec<Sample> = z.iter().map(|&v| if v.is_finite() { Sample::new([v, 0.0, 0.0]) } else { Sample::missing() }).collect();
-    let (q0, r0) = crate::pipeline::identify::moment_start(&samples, 1);
+    let (q0, r0) = crate::pipeline::identify::bank::moment_start(&samples, 1);
     let mut out: Vec<Vec<f64>> = vec![Vec::new()];
     for c in &model.components {
         let options: Vec<Vec<f64>> = match c {

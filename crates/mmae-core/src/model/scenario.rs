@@ -75,7 +75,7 @@ pub struct Scenario {
     /// Seed of every random draw (the streams of [`super::simulate::streams`]).
     pub seed: u64,
     /// The gyro's lag behind the truth attitude \[s\]: the written truth is the true attitude `gyro_offset_s`
-    /// later (`pipeline::offset` convention); 0 = aligned.
+    /// later (`pipeline::attitude::offset` convention); 0 = aligned.
     #[serde(default)]
     pub gyro_offset_s: f64,
     /// Scale-factor errors per axis (relative): the gyro reads (I + diag(sf) + [m x]) w + b + noise.

@@ -1,8 +1,8 @@
 //! The attitude-level MMAE on a record: a bank of attitude EKFs over (Q, R), weighted by their
 //! star-tracker innovations ([`mmae_core::bank::attitude`]), and what its posterior gives the attitude filter.
 //! Also the hindsight search over the same grid (the best any fixed tuning could do against the truth).
-use super::ekf_run::{run_ekf, EkfRun, NoiseSchedule};
-use super::identify::{run_bank_on, Identification, RunOptions};
+use crate::pipeline::attitude::ekf_run::{run_ekf, EkfRun, NoiseSchedule};
+use crate::pipeline::identify::bank::{run_bank_on, Identification, RunOptions};
 use crate::Result;
 use mmae_core::attitude::GyroNoise;
 use mmae_core::bank::attitude::{samples, InnovationLikelihood};
@@ -116,7 +116,7 @@ pub struct Oracle {
     pub runs: usize,
 }
 
-/// The oracle's search: every point of `grid` at the offset `offset0` (the truth's, [`super::offset::from_truth`]),
+/// The oracle's search: every point of `grid` at the offset `offset0` (the truth's, [`crate::pipeline::attitude::offset::from_truth`]),
 /// then `rounds` ([`ORACLE_ROUNDS`] in `mmae attitude`) rounds of a 5 x 5 x 5 pattern around the best (offset +- 1 ms, Q +- 1 decade, R +-
 /// 0.25 decade at first, halved each round): a local search past the grid's spacing in all three.
 #[allow(clippy::too_many_arguments)]

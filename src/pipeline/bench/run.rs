@@ -425,16 +425,16 @@ pub fn composite(a: &crate::cli::BenchArgs) -> crate::Result<()> {
     let default = Model::parse("wn+rw+gm").expect("catalogue model");
     let samples = a.samples.unwrap_or(100_000);
     let m = match &a.model {
-        Some(name) => Model::parse(name).map_err(|e| super::error::usage("--model", e))?,
+        Some(name) => Model::parse(name).map_err(|e| crate::pipeline::error::usage("--model", e))?,
         None => default.clone(),
     };
     let theta = match (&a.theta, m == default) {
         (None, true) => vec![4e-5, 1e-11, 1e-7, 20.0],
-        (text, _) => super::composite::composite_theta(&m, text.as_deref(), 0.01, "--model")?,
+        (text, _) => crate::pipeline::composite::composite_theta(&m, text.as_deref(), 0.01, "--model")?,
     };
     let dim = theta.len();
     if samples < 2 {
-        return Err(super::error::usage("--samples", "needs at least 2 readings").into());
+        return Err(crate::pipeline::error::usage("--samples", "needs at least 2 readings").into());
     }
     let out = crate::io::out::OutDir::plan(&a.out, a.force, COMPOSITE_BENCH_FILES)?;
     let z = simulate_axis(&m, &theta, 0.01, samples, a.seed, 0);
@@ -493,6 +493,6 @@ pub fn composite(a: &crate::cli::BenchArgs) -> crate::Result<()> {
         vec![out.csv("composite.csv", &["backend_0ref_1cpu_2gpu", "n", "samples", "seconds", "hyp_steps_per_s"], csv_rows.into_iter())?];
     files.push("summary.json".into());
     let summary = serde_json::json!({"command": "bench --bank composite", "model": m.name(), "theta": theta, "samples": samples, "runs": rows, "files": files});
-    super::report::Report::written(Some(&out), "mmae bench --bank composite", summary, table, false)?.print();
+    crate::pipeline::report::Report::written(Some(&out), "mmae bench --bank composite", summary, table, false)?.print();
     Ok(())
 }

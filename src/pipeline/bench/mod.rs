@@ -1,5 +1,13 @@
-//! `mmae bench`: bank size against throughput and latency (`pipeline::bench` does the measuring).
-use super::*;
+//! `mmae bench`: bank size against throughput and latency (`run` does the measuring, `peers` holds the peers' venv).
+pub mod peers;
+pub mod run;
+
+use crate::cli::{BenchArgs, BenchMode};
+use crate::io::out::OutDir;
+use crate::pipeline::error::{usage, PipelineError};
+use crate::pipeline::input::positive;
+use crate::Result;
+use mmae_core::bank::{memory, Backend};
 
 /// `v` with each value once, in the order first given (a list option's duplicates are merged).
 fn merged<T: PartialEq + Clone>(v: &[T]) -> Vec<T> {
@@ -13,7 +21,7 @@ fn merged<T: PartialEq + Clone>(v: &[T]) -> Vec<T> {
 }
 
 pub fn bench(mut a: BenchArgs) -> Result<()> {
-    use crate::pipeline::{bench, peers};
+    use self::{peers, run as bench};
     (a.n, a.backends) = (merged(&a.n), merged(&a.backends));
     if a.backends.contains(&Backend::Auto) {
         return Err(usage("--backends", "name the backends to time (reference, cpu, gpu), not auto").into());

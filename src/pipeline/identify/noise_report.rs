@@ -3,7 +3,7 @@
 //! implies beside it, and the goodness of fit of the paper's model (the MAP filter's innovations'
 //! whiteness, the lag-1 autocorrelation of the differenced readings, the distance between the measured
 //! and the model's Allan deviation). `mmae allan` and `mmae identify` both build it.
-use super::identify::Identification;
+use crate::pipeline::identify::bank::Identification;
 use mmae_core::bank::likelihood::normalised_innovations;
 use mmae_core::bank::Sample;
 use mmae_core::model::units;
@@ -305,5 +305,5 @@ pub fn figure(out: &crate::io::out::OutDir, reports: &[AxisReport], title: &str)
             color,
         })
         .collect();
-    super::report::figure(out, "allan.png", |p| crate::plot::allan(p, title, &panels))
+    crate::pipeline::report::figure(out, "allan.png", |p| crate::plot::allan(p, title, &panels))
 }

@@ -5,7 +5,7 @@
 //! axes), and then the pooled posterior spread is the Cramer-Rao bound of a model that is false. So
 //! `identify` also runs one bank per axis (measurement dimension 1, [`mmae_core::bank::BankConfig::axes`]) and
 //! compares the two models by their maximised likelihoods.
-use super::identify::Identification;
+use crate::pipeline::identify::bank::Identification;
 
 /// The likelihood-ratio test of "the axes share (Q, R)" (2 parameters) against "each axis has its own"
 /// (6 parameters): Wilks' statistic 2 (sum_a ln L_a - ln L_pooled) is chi-square with 4 degrees of freedom

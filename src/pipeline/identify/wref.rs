@@ -1,5 +1,5 @@
 //! The bias channel z = w~ - w_ref that the bank identifies Q and R from.
-use super::error::PipelineError;
+use crate::pipeline::error::PipelineError;
 use mmae_core::attitude::quat;
 use mmae_core::bank::Sample;
 use mmae_core::model::Recording;

@@ -3,31 +3,36 @@
 //! hindsight-best fixed tuning.
 //!
 //! What runs the estimation reads no truth: the gyro offset comes from the star readings
-//! ([`crate::pipeline::offset::from_stars`]), the bank's search over (offset, star sigma, Q, R) from their
-//! innovations ([`crate::pipeline::attitude_search`]). A file's truth, where it has one, scores the EKFs,
+//! ([`crate::pipeline::attitude::offset::from_stars`]), the bank's search over (offset, star sigma, Q, R) from their
+//! innovations ([`crate::pipeline::attitude::search`]). A file's truth, where it has one, scores the EKFs,
 //! makes the simulated star readings (without `mq_*` columns), feeds the paper's bias channel (its
 //! reference rate) and the hindsight oracle.
-use super::{
-    check_bank_args, check_channel, check_input_args, identify_samples, plan_out, positive, progress, read_options, write_exports, Input,
-    RGB_PURPLE,
-};
+pub mod bank;
+pub mod ekf_run;
+pub mod offset;
+pub mod search;
+
 use crate::cli::{AttPoint, AttitudeArgs, GyroOffset};
 use crate::io::out::OutDir;
 use crate::io::{read_recording, ReadOptions};
-use crate::pipeline::attitude_bank as ab;
-use crate::pipeline::attitude_search::{self as search, AttitudeSearch, OffsetStart};
 use crate::pipeline::error::{ensure_finite, usage, PipelineError};
-use crate::pipeline::identify::{GridSpec, Identification};
-use crate::pipeline::offset::{self, StarOffset};
-use crate::pipeline::wref::{bias_channel, WRef};
-use crate::pipeline::{ekf_run, report};
+use crate::pipeline::identify::bank::{GridSpec, Identification};
+use crate::pipeline::identify::wref::{bias_channel, WRef};
+use crate::pipeline::input::{
+    check_bank_args, check_channel, check_input_args, identify_samples, plan_out, positive, progress, read_options, write_exports, Input,
+    RGB_PURPLE,
+};
+use crate::pipeline::report;
 use crate::plot::{self, Series};
 use crate::Result;
+use bank as ab;
 use mmae_core::attitude::GyroNoise;
 use mmae_core::bank::attitude::InnovationLikelihood;
 use mmae_core::bank::{grid, memory, Grid};
 use mmae_core::model::simulate::StarReading;
 use mmae_core::model::{Recording, StarTracker};
+use offset::StarOffset;
+use search::{AttitudeSearch, OffsetStart};
 use serde_json::json;
 use std::time::Instant;
 
@@ -189,7 +194,7 @@ pub fn attitude_report(a: AttitudeArgs, input: Input) -> Result<report::Report> 
     }
     let nis_split = NisByRate::of(&al, &stars_g, &methods[0].run);
     let warnings = warnings(&rec, w, id.as_ref(), &s, &methods[0].run, nis_split.as_ref());
-    crate::pipeline::warnings::print(&warnings);
+    crate::pipeline::identify::warnings::print(&warnings);
     // the exports: the attitude bank's effective noise as the values a filter should use, the bias
     // channel's sensor noise beside it
     if let (false, Some(id)) = (a.output.export.is_empty(), &id) {
@@ -312,12 +317,17 @@ fn warnings(
     chosen: &ekf_run::EkfRun,
     nis_split: Option<&NisByRate>,
 ) -> Vec<String> {
-    let mut warnings: Vec<String> = crate::pipeline::warnings::irregular_sampling(&rec.t).into_iter().collect();
-    warnings.extend(crate::pipeline::warnings::gaps_accepted(&rec.t));
+    let mut warnings: Vec<String> = crate::pipeline::identify::warnings::irregular_sampling(&rec.t).into_iter().collect();
+    warnings.extend(crate::pipeline::identify::warnings::gaps_accepted(&rec.t));
     if let Some(id) = id {
-        warnings.extend(crate::pipeline::warnings::implausible_noise("bias channel", id.moments.q_mean, id.moments.r_mean, rec.dt()));
+        warnings.extend(crate::pipeline::identify::warnings::implausible_noise(
+            "bias channel",
+            id.moments.q_mean,
+            id.moments.r_mean,
+            rec.dt(),
+        ));
         if w == WRef::Rest {
-            warnings.extend(crate::pipeline::warnings::rest_phases_joined(rec));
+            warnings.extend(crate::pipeline::identify::warnings::rest_phases_joined(rec));
         }
     }
     if !s.converged {
@@ -331,7 +341,7 @@ fn warnings(
     for m in s.marginals.iter().filter(|m| m.bounded.is_some()) {
         warnings.push(format!("attitude bank: {} is not identified by this record, only {}", m.name, m.words()));
     }
-    if let Some(mut wn) = crate::pipeline::warnings::nis_inconsistent("attitude bank's EKF", mean_nis(chosen), chosen.nis.len()) {
+    if let Some(mut wn) = crate::pipeline::identify::warnings::nis_inconsistent("attitude bank's EKF", mean_nis(chosen), chosen.nis.len()) {
         if let Some(n) = nis_split {
             wn += &n.words();
         }

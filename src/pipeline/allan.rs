@@ -1,5 +1,19 @@
 //! `mmae allan`: the Allan deviation and the IEEE 952 coefficients of a record (streamed where it can be).
-use super::*;
+use crate::cli::AllanArgs;
+use crate::io::out::OutDir;
+use crate::pipeline::error::usage;
+use crate::pipeline::identify::bank::Identification;
+use crate::pipeline::identify::noise_report as nr;
+use crate::pipeline::identify::wref::WRef;
+use crate::pipeline::input::{
+    allan_export, check_bank_args, check_input_args, check_usable, load, per_axis_ids, plan_out, read_options, write_exports,
+    write_noise_report, write_rest_figure, Input, NOISE_REPORT_FILES, REST_FIGURE,
+};
+use crate::pipeline::report;
+use crate::Result;
+use mmae_core::model::Recording;
+use serde_json::json;
+use std::time::Instant;
 
 pub fn allan(a: AllanArgs) -> Result<()> {
     allan_report(a, Input::File)?.print();
@@ -81,13 +95,13 @@ fn finish_allan(
     dt: f64,
     w_ref: &str,
     per_axis: &[Identification],
-    rest: Option<&crate::pipeline::rest::RestPhases>,
+    rest: Option<&crate::pipeline::identify::rest::RestPhases>,
     (t_load, t_model, t_allan): (f64, f64, f64),
     t0: Instant,
 ) -> Result<report::Report> {
     let mut warnings = nr::warnings(noise);
-    warnings.extend(crate::pipeline::warnings::gaps_accepted(&rec.t));
-    crate::pipeline::warnings::print(&warnings);
+    warnings.extend(crate::pipeline::identify::warnings::gaps_accepted(&rec.t));
+    crate::pipeline::identify::warnings::print(&warnings);
     let mut files = match out {
         Some(o) => write_noise_report(o, noise, &rec.source)?,
         None => Vec::new(),

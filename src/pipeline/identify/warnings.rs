@@ -63,7 +63,7 @@ pub const GRID_EDGE_SHARE: f64 = 0.01;
 /// Where a bank's (Q, R) posterior is not resolved by its grid: mass running into an end of the Q or R
 /// range (the estimate is then the range's end, not the data's), or nearly all of it in one cell (the grid
 /// is coarser than the posterior, whose spread it then cannot show). `what` names the bank.
-pub fn grid_resolution(what: &str, id: &crate::pipeline::identify::Identification) -> Vec<String> {
+pub fn grid_resolution(what: &str, id: &crate::pipeline::identify::bank::Identification) -> Vec<String> {
     let g = &id.grid;
     let Some((nq, nr)) = g.shape else { return Vec::new() };
     let mut out = Vec::new();

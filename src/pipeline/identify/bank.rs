@@ -203,7 +203,7 @@ pub fn run_bank_on<S: BankSample>(
     let bank_seconds = t0.elapsed().as_secs_f64();
     let posterior = bank.posterior()?;
     let m = bank.moments();
-    super::error::ensure_finite(
+    crate::pipeline::error::ensure_finite(
         "bank",
         &[
             ("E[Q]", m.q_mean),

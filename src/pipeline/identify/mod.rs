@@ -1,6 +1,25 @@
 //! `mmae identify`: the noise report of a record: pooled and per-axis banks, the axes test, the Allan
 //! report, the composite models with `--model`, exports.
-use super::*;
+pub mod axes;
+pub mod bank;
+pub mod noise_report;
+pub mod rest;
+pub mod warnings;
+pub mod wref;
+
+use crate::cli::IdentifyArgs;
+use crate::pipeline::error::usage;
+use crate::pipeline::identify::noise_report as nr;
+use crate::pipeline::identify::wref::WRef;
+use crate::pipeline::input::{
+    check_bank_args, check_input_args, identify_samples, load, per_axis_ids, plan_out, progress, sensor_export, write_exports,
+    write_noise_report, write_rest_figure, Input, NOISE_REPORT_FILES, REST_FIGURE,
+};
+use crate::pipeline::report;
+use crate::Result;
+use mmae_core::model::AXIS_NAMES;
+use serde_json::json;
+use std::time::Instant;
 
 pub fn identify(a: IdentifyArgs) -> Result<()> {
     identify_report(a, Input::File)?.print();
@@ -58,18 +77,18 @@ pub fn identify_report(a: IdentifyArgs, input: Input) -> Result<report::Report> 
     };
     // one bank per axis (the pooled one assumes the axes share their noise), and the test of that assumption
     let per_axis = if a.pooled_only { Vec::new() } else { per_axis_ids(&rec, &samples, &spec, &a.bank, &a.common)? };
-    let axes_test = crate::pipeline::axes::AxesTest::from_fits(&id, &per_axis);
+    let axes_test = crate::pipeline::identify::axes::AxesTest::from_fits(&id, &per_axis);
     let dt = rec.dt();
     let truth = rec.truth_qr.map(|(q, r)| (q[0], r[0]));
-    let mut warnings = crate::pipeline::warnings::spikes(&samples, &rec.t);
+    let mut warnings = crate::pipeline::identify::warnings::spikes(&samples, &rec.t);
     warnings.extend(segments_note);
-    warnings.extend(crate::pipeline::warnings::irregular_sampling(&rec.t));
-    warnings.extend(crate::pipeline::warnings::gaps_accepted(&rec.t));
-    warnings.extend(crate::pipeline::warnings::implausible_noise("identification", id.moments.q_mean, id.moments.r_mean, dt));
-    warnings.extend(crate::pipeline::warnings::grid_resolution("pooled bank", &id));
+    warnings.extend(crate::pipeline::identify::warnings::irregular_sampling(&rec.t));
+    warnings.extend(crate::pipeline::identify::warnings::gaps_accepted(&rec.t));
+    warnings.extend(crate::pipeline::identify::warnings::implausible_noise("identification", id.moments.q_mean, id.moments.r_mean, dt));
+    warnings.extend(crate::pipeline::identify::warnings::grid_resolution("pooled bank", &id));
     for (ax, i) in per_axis.iter().enumerate() {
-        warnings.extend(crate::pipeline::warnings::grid_resolution(&format!("axis {}", AXIS_NAMES[ax]), i));
-        warnings.extend(crate::pipeline::warnings::implausible_noise(
+        warnings.extend(crate::pipeline::identify::warnings::grid_resolution(&format!("axis {}", AXIS_NAMES[ax]), i));
+        warnings.extend(crate::pipeline::identify::warnings::implausible_noise(
             &format!("axis {}", AXIS_NAMES[ax]),
             i.moments.q_mean,
             i.moments.r_mean,
@@ -77,7 +96,7 @@ pub fn identify_report(a: IdentifyArgs, input: Input) -> Result<report::Report> 
         ));
     }
     if w == WRef::Rest {
-        warnings.extend(crate::pipeline::warnings::rest_phases_joined(&rec));
+        warnings.extend(crate::pipeline::identify::warnings::rest_phases_joined(&rec));
     }
     let ropt = nr::ReportOptions { per_decade: 5, confidence: 0.95, p0: a.bank.bias_prior_sigma.powi(2) };
     let ids = if per_axis.is_empty() { [&id, &id, &id] } else { [&per_axis[0], &per_axis[1], &per_axis[2]] };
@@ -108,7 +127,7 @@ pub fn identify_report(a: IdentifyArgs, input: Input) -> Result<report::Report> 
     if let Some(m) = &models {
         warnings.extend(crate::pipeline::composite::warnings(m));
     }
-    crate::pipeline::warnings::print(&warnings);
+    crate::pipeline::identify::warnings::print(&warnings);
     let mut files = Vec::new();
     if let Some(o) = &out {
         files = report::write_identification_outputs(o, &id, truth)?;

@@ -1,36 +1,18 @@
-//! The commands, one module each: check the arguments (before any work), run the pipeline, write what a
-//! person reads. This module holds what several commands share: argument checks, loading, the bias
-//! channel's banks, output planning, exports.
+//! What the commands share: the record's input (a file or arrays) and its checks, loading with the bias
+//! channel, output planning, the exports and the noise report's files.
 //! Every failure is a [`crate::Error`]; `main` alone turns it into the exit status.
-use super::error::{usage, PipelineError};
-use super::identify::{auto_grid, run_bank, GridSpec, Identification, RunOptions, AUTO_SHAPE};
-use super::wref::{bias_channel, WRef};
-use super::{noise_report as nr, report};
-use crate::cli::{
-    AllanArgs, BankArgs, BenchArgs, BenchMode, Common, ConvertArgs, DemoArgs, GyroOffset, IdentifyArgs, InputArgs, Profile, SimulateArgs,
-};
-use crate::io::out::{check_new_file, write_recording, OutDir};
+use crate::cli::{BankArgs, Common, GyroOffset, InputArgs};
+use crate::io::out::OutDir;
 use crate::io::{read_recording, ReadOptions};
+use crate::pipeline::error::{usage, PipelineError};
+use crate::pipeline::identify::bank::{auto_grid, run_bank, GridSpec, Identification, RunOptions, AUTO_SHAPE};
+use crate::pipeline::identify::noise_report as nr;
+use crate::pipeline::identify::wref::{bias_channel, WRef};
+use crate::pipeline::report;
 use crate::Result;
 use mmae_core::bank::{grid, memory, Backend, BankConfig, Grid, Sample};
-use mmae_core::model::{RateProfile, Recording, Scenario, AXIS_NAMES};
-use serde_json::json;
-use std::time::Instant;
+use mmae_core::model::{Recording, AXIS_NAMES};
 
-mod allan;
-mod attitude;
-mod bench;
-mod convert;
-mod demo;
-mod identify;
-mod simulate;
-pub use allan::{allan, allan_report};
-pub use attitude::{attitude, attitude_read_options, attitude_report, ATTITUDE_FILES};
-pub use bench::bench;
-pub use convert::convert;
-pub use demo::demo;
-pub use identify::{identify, identify_report};
-pub use simulate::simulate;
 /// Where a command's record comes from: its file argument, read as the CLI reads it, or a record already
 /// in memory (the Python package's arrays, read through the same checks: [`crate::io::csv_in::read_arrays`]).
 pub enum Input {
@@ -42,11 +24,11 @@ pub enum Input {
 pub const MIN_SAMPLES: usize = 10;
 
 /// Progress unless --quiet: a bar on a terminal, plain lines otherwise ([`crate::progress`]).
-pub(super) fn progress(c: &Common) -> bool {
+pub(crate) fn progress(c: &Common) -> bool {
     !c.quiet
 }
 
-pub(super) fn positive(option: &str, v: f64) -> Result<()> {
+pub(crate) fn positive(option: &str, v: f64) -> Result<()> {
     if v.is_finite() && v > 0.0 {
         Ok(())
     } else {
@@ -55,7 +37,7 @@ pub(super) fn positive(option: &str, v: f64) -> Result<()> {
 }
 
 /// Checks the options of a file command that need no data (so a bad one fails before the file is read).
-pub(super) fn check_input_args(i: &InputArgs) -> Result<()> {
+pub(crate) fn check_input_args(i: &InputArgs) -> Result<()> {
     if let Some(dt) = i.dt {
         positive("--dt", dt)?;
     }
@@ -74,7 +56,7 @@ pub(super) fn check_input_args(i: &InputArgs) -> Result<()> {
 }
 
 /// The grid the options ask for, checked against this machine's memory before anything is read.
-pub(super) fn check_bank_args(b: &BankArgs, backend: Backend) -> Result<GridSpec> {
+pub(crate) fn check_bank_args(b: &BankArgs, backend: Backend) -> Result<GridSpec> {
     let spec = GridSpec {
         shape: b.grid.as_deref().map(grid::parse_shape).transpose().map_err(|e| usage("--grid", e))?,
         q_range: b.q_range.as_deref().map(grid::parse_range).transpose().map_err(|e| usage("--q-range", e))?,
@@ -94,7 +76,7 @@ pub(super) fn check_bank_args(b: &BankArgs, backend: Backend) -> Result<GridSpec
 
 /// Per-axis checks of the bias channel that the model needs: no axis may be constant (a stuck or saturated
 /// sensor gives the bank nothing to weigh and the fit a zero variance).
-pub(super) fn check_channel(rec: &Recording, samples: &[Sample], w: WRef) -> Result<()> {
+pub(crate) fn check_channel(rec: &Recording, samples: &[Sample], w: WRef) -> Result<()> {
     let used = samples.iter().filter(|s| s.valid).count();
     let mut ranges = [(f64::INFINITY, f64::NEG_INFINITY); 3];
     for s in samples.iter().filter(|s| s.valid) {
@@ -107,7 +89,7 @@ pub(super) fn check_channel(rec: &Recording, samples: &[Sample], w: WRef) -> Res
 
 /// Refuses a channel the model cannot use: fewer than [`MIN_SAMPLES`] usable samples (`used` of the
 /// record's), or an axis whose values (`what`, with per-axis (min, max) `ranges`) are all equal.
-fn check_usable(rec: &Recording, used: usize, w: WRef, ranges: &[(f64, f64); 3], what: &str) -> Result<()> {
+pub(crate) fn check_usable(rec: &Recording, used: usize, w: WRef, ranges: &[(f64, f64); 3], what: &str) -> Result<()> {
     let data = |m: String| PipelineError::Data { file: rec.source.clone(), message: m };
     if used < MIN_SAMPLES {
         let m = if rec.len() < MIN_SAMPLES {
@@ -133,7 +115,7 @@ fn check_usable(rec: &Recording, used: usize, w: WRef, ranges: &[(f64, f64); 3],
 }
 
 /// `--columns T,X,Y,Z` (or `X,Y,Z`): the time column's name (if any) and the gyro columns'.
-fn columns(i: &InputArgs) -> Result<Option<(Option<String>, [String; 3])>> {
+pub(crate) fn columns(i: &InputArgs) -> Result<Option<(Option<String>, [String; 3])>> {
     let Some(s) = &i.columns else { return Ok(None) };
     let v: Vec<String> = s.split(',').map(|x| x.trim().to_string()).collect();
     if v.iter().any(String::is_empty) {
@@ -196,9 +178,13 @@ pub fn read_options(i: &InputArgs, quiet: bool) -> Result<ReadOptions> {
 
 /// Reads the input, places the truth on the gyro's clock (`--gyro-offset`), and builds the bias channel: the
 /// reference `--w-ref`, else the record's default; a record with neither truth nor a `moving` column whose
-/// readings show motion gets its rest phases found from the readings ([`super::rest`]), returned beside it;
+/// readings show motion gets its rest phases found from the readings ([`crate::pipeline::identify::rest`]), returned beside it;
 /// `quiet`: no progress while the file is read.
-fn load(i: &InputArgs, input: Input, quiet: bool) -> Result<(Recording, WRef, Vec<Sample>, Option<super::rest::RestPhases>)> {
+pub(crate) fn load(
+    i: &InputArgs,
+    input: Input,
+    quiet: bool,
+) -> Result<(Recording, WRef, Vec<Sample>, Option<crate::pipeline::identify::rest::RestPhases>)> {
     let opt = read_options(i, quiet)?;
     let path = i.file.display().to_string();
     let mut rec = match input {
@@ -206,9 +192,9 @@ fn load(i: &InputArgs, input: Input, quiet: bool) -> Result<(Recording, WRef, Ve
         Input::Record(r) => *r,
     };
     if i.gyro_offset == GyroOffset::Auto {
-        match super::offset::from_truth(&rec) {
+        match crate::pipeline::attitude::offset::from_truth(&rec) {
             None => {}
-            Some(e) if e.correlation >= super::offset::MIN_CORRELATION && e.offset_s.abs() < super::offset::MAX_OFFSET_S => {
+            Some(e) if e.correlation >= crate::pipeline::attitude::offset::MIN_CORRELATION && e.offset_s.abs() < crate::pipeline::attitude::offset::MAX_OFFSET_S => {
                 rec.shift_truth(e.offset_s);
                 eprintln!(
                     "gyro offset: {:.2} ms behind the truth (estimated from the truth's rate, correlation {:.4}; --gyro-offset SECONDS sets it)",
@@ -226,9 +212,9 @@ fn load(i: &InputArgs, input: Input, quiet: bool) -> Result<(Recording, WRef, Ve
     let mut w = i.w_ref.unwrap_or_else(|| WRef::default_for(&rec));
     let mut rest = None;
     if i.w_ref.is_none() && w == WRef::Zero {
-        match super::rest::detect(&rec).map_err(|m| PipelineError::Data { file: rec.source.clone(), message: m })? {
-            super::rest::Found::Static => {}
-            super::rest::Found::Phases(p) => {
+        match crate::pipeline::identify::rest::detect(&rec).map_err(|m| PipelineError::Data { file: rec.source.clone(), message: m })? {
+            crate::pipeline::identify::rest::Found::Static => {}
+            crate::pipeline::identify::rest::Found::Phases(p) => {
                 eprintln!("rest phases: {} (--w-ref zero takes the whole record as static)", p.words());
                 rec.moving = Some(p.moving.clone());
                 w = WRef::Rest;
@@ -242,8 +228,8 @@ fn load(i: &InputArgs, input: Input, quiet: bool) -> Result<(Recording, WRef, Ve
 }
 
 /// Identifies (Q, R) from `samples` with a bank of measurement dimension `axes` (3 pooled; 1 for one
-/// axis' [`super::identify::axis_samples`]).
-pub(super) fn identify_samples(
+/// axis' [`crate::pipeline::identify::bank::axis_samples`]).
+pub(crate) fn identify_samples(
     rec: &Recording,
     samples: &[Sample],
     spec: &GridSpec,
@@ -275,7 +261,7 @@ pub(super) fn identify_samples(
 /// The output folder of a file command, checked (not created) before any work: summary.json, `files` and
 /// the exports asked for. Several exports need a folder; a single one without --out goes to stdout.
 /// The `--export` formats, each once in the order first given (`kalibr,kalibr` is `kalibr`).
-fn export_formats(o: &crate::cli::OutputArgs) -> Vec<crate::io::export::Format> {
+pub(crate) fn export_formats(o: &crate::cli::OutputArgs) -> Vec<crate::io::export::Format> {
     let mut v = Vec::new();
     for f in &o.export {
         if !v.contains(f) {
@@ -285,9 +271,9 @@ fn export_formats(o: &crate::cli::OutputArgs) -> Vec<crate::io::export::Format> 
     v
 }
 
-pub(super) fn plan_out(o: &crate::cli::OutputArgs, force: bool, files: &[&str]) -> Result<Option<OutDir>> {
+pub(crate) fn plan_out(o: &crate::cli::OutputArgs, force: bool, files: &[&str]) -> Result<Option<OutDir>> {
     let formats = export_formats(o);
-    let mut all = vec!["summary.json", super::html::REPORT];
+    let mut all = vec!["summary.json", crate::pipeline::report::html::REPORT];
     all.extend_from_slice(files);
     all.extend(formats.iter().map(|f| f.file_name()));
     if o.out.is_none() && formats.len() > 1 {
@@ -302,14 +288,14 @@ pub(super) fn plan_out(o: &crate::cli::OutputArgs, force: bool, files: &[&str]) 
 }
 
 /// The sensor's noise to export: each axis' E\[Q\], E\[R\] (a per-axis bank's, or the pooled one thrice).
-fn sensor_export(ids: [&Identification; 3], dt: f64, source: &str) -> crate::io::export::ExportNoise {
+pub(crate) fn sensor_export(ids: [&Identification; 3], dt: f64, source: &str) -> crate::io::export::ExportNoise {
     let qr = |i: &Identification| (i.moments.q_mean, i.moments.r_mean);
     crate::io::export::ExportNoise::from_banks(dt, ids.map(qr), None, source)
 }
 
 /// The export of `mmae allan`: each axis' IEEE 952 N and K read off its Allan deviation, none where the
 /// curve shows no such slope.
-fn allan_export(noise: &[nr::AxisReport], dt: f64, source: &str) -> crate::io::export::ExportNoise {
+pub(crate) fn allan_export(noise: &[nr::AxisReport], dt: f64, source: &str) -> crate::io::export::ExportNoise {
     let axes = [0, 1, 2].map(|k| (noise[k].coef.n.map(|c| c.value), noise[k].coef.k.map(|c| c.value)));
     crate::io::export::ExportNoise {
         dt,
@@ -322,7 +308,7 @@ fn allan_export(noise: &[nr::AxisReport], dt: f64, source: &str) -> crate::io::e
 
 /// Writes the exports: files into `out`, or the single format on stdout (then `true`: the table is not
 /// printed, so the output can be redirected into the tool's file).
-pub(super) fn write_exports(
+pub(crate) fn write_exports(
     o: &crate::cli::OutputArgs,
     out: Option<&OutDir>,
     noise: &crate::io::export::ExportNoise,
@@ -340,13 +326,13 @@ pub(super) fn write_exports(
     }
 }
 
-/// One identification per axis, each with its own bank ([`super::identify::axis_samples`], measurement
+/// One identification per axis, each with its own bank ([`crate::pipeline::identify::bank::axis_samples`], measurement
 /// dimension 1).
-fn per_axis_ids(rec: &Recording, samples: &[Sample], spec: &GridSpec, b: &BankArgs, c: &Common) -> Result<Vec<Identification>> {
+pub(crate) fn per_axis_ids(rec: &Recording, samples: &[Sample], spec: &GridSpec, b: &BankArgs, c: &Common) -> Result<Vec<Identification>> {
     (0..3)
         .map(|ax| {
             let _scope = crate::progress::Scope::enter(&format!("axis {}", AXIS_NAMES[ax]));
-            identify_samples(rec, &super::identify::axis_samples(samples, ax), spec, b, c, 1)
+            identify_samples(rec, &crate::pipeline::identify::bank::axis_samples(samples, ax), spec, b, c, 1)
         })
         .collect()
 }
@@ -354,11 +340,11 @@ fn per_axis_ids(rec: &Recording, samples: &[Sample], spec: &GridSpec, b: &BankAr
 /// The files of the noise report.
 pub const NOISE_REPORT_FILES: &[&str] = &["allan.png", "allan.csv"];
 
-/// The figure of the rest phases found from the readings ([`super::rest`]), written where there are any.
+/// The figure of the rest phases found from the readings ([`crate::pipeline::identify::rest`]), written where there are any.
 pub const REST_FIGURE: &str = "rest_phases.png";
 
 /// rest_phases.png: the record's rates [deg/s] with the rest phases found shaded.
-fn write_rest_figure(o: &OutDir, rec: &Recording, rest: &super::rest::RestPhases) -> Result<String> {
+pub(crate) fn write_rest_figure(o: &OutDir, rec: &Recording, rest: &crate::pipeline::identify::rest::RestPhases) -> Result<String> {
     // the file's name (a log's source adds its format and topic in parentheses)
     let file = rec.source.split(" (").next().unwrap_or(&rec.source);
     let name = std::path::Path::new(file).file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
@@ -370,13 +356,13 @@ fn write_rest_figure(o: &OutDir, rec: &Recording, rest: &super::rest::RestPhases
         rest.intervals_s.len(),
         crate::io::error::cap(&name, 40)
     );
-    super::report::figure(o, REST_FIGURE, |p| {
+    crate::pipeline::report::figure(o, REST_FIGURE, |p| {
         crate::plot::rest_phases(p, &title, &rec.t, [&deg[0], &deg[1], &deg[2]], "deg/s", &rest.intervals_s)
     })
 }
 
 /// allan.png and allan.csv (one row per axis and averaging time).
-fn write_noise_report(o: &OutDir, noise: &[nr::AxisReport], source: &str) -> Result<Vec<String>> {
+pub(crate) fn write_noise_report(o: &OutDir, noise: &[nr::AxisReport], source: &str) -> Result<Vec<String>> {
     let name = std::path::Path::new(source).file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
     let mut files = vec![nr::figure(o, noise, &format!("Allan deviation per axis: {name}"))?];
     let nan = f64::NAN;
@@ -415,4 +401,4 @@ fn write_noise_report(o: &OutDir, noise: &[nr::AxisReport], source: &str) -> Res
     Ok(files)
 }
 
-pub(super) const RGB_PURPLE: plotters::style::RGBColor = plotters::style::RGBColor(148, 103, 189);
+pub(crate) const RGB_PURPLE: plotters::style::RGBColor = plotters::style::RGBColor(148, 103, 189);

@@ -1,11 +1,11 @@
 //! `mmae demo`: the paper's simulation (Secs. III and IV.A) on the embedded default scenario.
 //! True (Q, R) on a 7 x 7 grid like the paper's; EKF with the MMAE's online noise against the EKF with
 //! mis-set noise against the oracle (true noise).
-use super::ekf_run::{run_ekf, EkfRun, NoiseSchedule};
-use super::identify::{run_bank, Identification, RunOptions};
-use super::report;
-use super::wref::{bias_channel, WRef};
 use crate::io::out::OutDir;
+use crate::pipeline::attitude::ekf_run::{run_ekf, EkfRun, NoiseSchedule};
+use crate::pipeline::identify::bank::{run_bank, Identification, RunOptions};
+use crate::pipeline::identify::wref::{bias_channel, WRef};
+use crate::pipeline::report;
 use crate::plot::{self, Series};
 use crate::Result;
 use mmae_core::attitude::GyroNoise;
@@ -106,7 +106,7 @@ pub fn write_outputs(d: &DemoResult, out: &OutDir, total_s: f64) -> Result<()> {
     let t0 = Instant::now();
     let s = &d.scenario;
     report::check_identification(&d.id, s.dt)?;
-    super::error::ensure_finite(
+    crate::pipeline::error::ensure_finite(
         "attitude EKF",
         &[
             ("RMS error with MMAE noise", d.mmae.rms),
@@ -202,7 +202,7 @@ pub fn write_outputs(d: &DemoResult, out: &OutDir, total_s: f64) -> Result<()> {
     rows.push(("mean NEES oracle (6 dof)".into(), format!("{:.2}", mean(&d.oracle.nees))));
     rows.push(("outputs".into(), out.path.display().to_string()));
     let title = format!("mmae demo (seed {}, {} samples at {} Hz)", s.seed, d.rec.len(), 1.0 / s.dt);
-    super::html::write(out, &title, &rows, &summary)?;
+    crate::pipeline::report::html::write(out, &title, &rows, &summary)?;
     report::print_table(&title, &rows);
     Ok(())
 }

@@ -1,5 +1,11 @@
 //! `mmae convert`: any readable input written as the tool's own CSV, the record the other commands read.
-use super::*;
+use crate::cli::ConvertArgs;
+use crate::io::out::{check_new_file, write_recording};
+use crate::io::read_recording;
+use crate::pipeline::error::usage;
+use crate::pipeline::input::{check_input_args, read_options};
+use crate::pipeline::report;
+use crate::Result;
 
 pub fn convert(a: ConvertArgs) -> Result<()> {
     check_input_args(&a.input)?;

@@ -1,7 +1,9 @@
 //! What a person reads: the console table, summary.json sections, CSV histories and figures shared by the
 //! commands.
-use super::identify::Identification;
+pub mod html;
+
 use crate::io::out::OutDir;
+use crate::pipeline::identify::bank::Identification;
 use crate::plot::{self, Series};
 use crate::Result;
 use mmae_core::model::units;
@@ -18,7 +20,7 @@ pub fn figure(out: &OutDir, name: &str, draw: impl FnOnce(&std::path::Path) -> R
 /// Refuses a non-finite identification result (never printed or written).
 pub fn check_identification(id: &Identification, dt: f64) -> Result<()> {
     let m = &id.moments;
-    super::error::ensure_finite(
+    crate::pipeline::error::ensure_finite(
         "identification",
         &[
             ("E[Q]", m.q_mean),
@@ -232,7 +234,7 @@ impl Report {
     pub fn written(out: Option<&OutDir>, title: &str, summary: Value, rows: Vec<(String, String)>, json: bool) -> Result<Report> {
         if let Some(o) = out {
             write_summary(o, &summary)?;
-            super::html::write(o, title, &rows, &summary)?;
+            crate::pipeline::report::html::write(o, title, &rows, &summary)?;
         }
         Ok(Report { title: title.to_string(), summary, rows, json, printed: false })
     }

@@ -1,6 +1,15 @@
-//! `mmae demo`: the paper's simulation on the embedded scenario (`pipeline::demo` does the work).
-use super::*;
-use crate::pipeline::demo as run_demo;
+//! `mmae demo`: the paper's simulation on the embedded scenario (`run` does the work).
+pub mod run;
+
+use crate::cli::DemoArgs;
+use crate::io::out::OutDir;
+use crate::pipeline::demo::run as run_demo;
+use crate::pipeline::error::usage;
+use crate::pipeline::input::progress;
+use crate::Result;
+use mmae_core::bank::memory;
+use mmae_core::model::Scenario;
+use std::time::Instant;
 
 pub fn demo(a: DemoArgs) -> Result<()> {
     let t0 = Instant::now();

@@ -1,6 +1,12 @@
 //! `mmae simulate`: a seeded record of the paper's gyro model, or of a composite model (`--noise-model`).
-use super::*;
+use crate::cli::{Profile, SimulateArgs};
+use crate::io::out::{check_new_file, write_recording};
 use crate::pipeline::composite::composite_theta;
+use crate::pipeline::error::usage;
+use crate::pipeline::input::positive;
+use crate::pipeline::report;
+use crate::Result;
+use mmae_core::model::{RateProfile, Recording, Scenario};
 
 fn three(s: &str, what: &str) -> Result<[f64; 3]> {
     let v: std::result::Result<Vec<f64>, _> = s.split(',').map(|x| x.trim().parse::<f64>()).collect();

@@ -1,6 +1,6 @@
 //! Rest phases found in a record's readings alone, for a log recorded on a moving vehicle or robot that
 //! has neither truth attitude nor a `moving` column: where the gyro is still, it reads bias plus noise,
-//! the paper's bias channel with w_ref = 0 ([`super::wref::WRef::Rest`]).
+//! the paper's bias channel with w_ref = 0 ([`crate::pipeline::identify::wref::WRef::Rest`]).
 //!
 //! The test, per window of [`WINDOW_S`] (at least [`MIN_WINDOW_READINGS`] readings), axis by axis:
 //! - **the spread**: the window's standard deviation at most [`SPREAD_FACTOR`] times the noise floor, the

@@ -1,7 +1,7 @@
 //! The attitude bank's search over (gyro offset, star sigma, Q, R), coarse to fine, reading no truth.
 //!
 //! The joint posterior over the four parameters is a product grid: for each (offset, star sigma) pair one
-//! attitude bank over (Q, R) ([`super::attitude_bank::identify`]) runs on the recorded gyro with the star
+//! attitude bank over (Q, R) ([`crate::pipeline::attitude::bank::identify`]) runs on the recorded gyro with the star
 //! readings placed on its clock by that offset ([`mmae_core::model::simulate::readings_on_gyro_clock`]: each
 //! filter propagates to a reading's time and updates there), and its evidence `Z` (the marginal likelihood of the star
 //! innovations under a uniform prior over its grid) weighs it: `p(offset, sigma, Q, R | data) ∝ Z(offset,
@@ -10,7 +10,7 @@
 //!
 //! Round 0 is the coarse grid the user chose (`--att-grid`, `--att-q-range`, `--att-r-range`,
 //! `--att-star-sigmas`) at the offset estimated from the gyro and the star readings
-//! ([`super::offset::from_stars`]), whose standard error sets the first offset range. Each later round
+//! ([`crate::pipeline::attitude::offset::from_stars`]), whose standard error sets the first offset range. Each later round
 //! lays every searched axis anew from the last round's marginal: mean +- [`HALF_WIDTH`] standard
 //! deviations (at least +- one of the last round's steps: a posterior inside one cell is narrower than a
 //! step), [`POINTS`] points ([`POINTS_PER_BANK`] and [`HALF_WIDTH_PER_BANK`] for the offset and the star sigma, each point of which is a bank); an axis whose mass runs into an end of its range (the end point's marginal above
@@ -18,9 +18,9 @@
 //! ([`Limits`]), where it is reported as bounded. The search stops when every searched axis is resolved
 //! (its posterior standard deviation at least [`RESOLVED_STEPS`] of its grid step: the +-2 sigma span covers
 //! 3 steps or more) or bounded, or after `max_rounds` refinements.
-use super::attitude_bank::{self as ab, BankRun};
-use super::identify::Identification;
-use super::offset::StarOffset;
+use crate::pipeline::attitude::bank::{self as ab, BankRun};
+use crate::pipeline::attitude::offset::StarOffset;
+use crate::pipeline::identify::bank::Identification;
 use crate::Result;
 use mmae_core::bank::Grid;
 use mmae_core::model::simulate::{readings_on_gyro_clock, StarReading};
@@ -62,7 +62,7 @@ pub struct Limits {
 
 impl Limits {
     pub const DEFAULT: Limits = Limits {
-        offset_s: (-super::offset::MAX_OFFSET_S, super::offset::MAX_OFFSET_S),
+        offset_s: (-crate::pipeline::attitude::offset::MAX_OFFSET_S, crate::pipeline::attitude::offset::MAX_OFFSET_S),
         sigma_rad: (1e-6, 0.1),
         q: (1e-24, 1e-2),
         r: (1e-12, 10.0),
