@@ -229,6 +229,7 @@ pub fn topic_ros1<V>(path: &Path, topic: Option<&str>, kind: &Kind<V>, time: Tim
 /// the channels first, is optional): every topic of the kind is decoded as it comes, and the topic is
 /// chosen once all are known.
 pub fn topic_mcap<V>(path: &Path, topic: Option<&str>, kind: &Kind<V>, time: TimeSource, progress: bool) -> Result<Topic<V>, LogError> {
+    check_mcap_records(path)?;
     let file = crate::progress::Counted::file(path, progress).map_err(|e| LogError::new(format!("cannot read: {e}")))?;
     let mut all: Vec<(String, String)> = Vec::new();
     // per topic of the kind its messages, or the first one it could not decode
@@ -269,6 +270,53 @@ pub fn topic_mcap<V>(path: &Path, topic: Option<&str>, kind: &Kind<V>, time: Tim
     let k = all.iter().position(|(t, _)| *t == name).expect("chosen from the list");
     let messages = std::mem::replace(&mut decoded[k], Ok(Vec::new()))?;
     Ok(Topic { name, ty: all[k].1.clone(), messages })
+}
+
+/// A decompressed chunk may hold at most this many times its compressed bytes, beyond
+/// [`MAX_PLAIN_CHUNK`]: readings of a sensor do not compress a thousandfold, a decompression bomb does.
+pub const MAX_CHUNK_RATIO: u64 = 1000;
+
+/// Chunks up to this size [bytes] are read whatever their compression ratio.
+pub const MAX_PLAIN_CHUNK: u64 = 64 << 20;
+
+/// Whether a chunk of `compressed` bytes may declare `plain` bytes after decompression (see
+/// [`MAX_CHUNK_RATIO`]); the error says why not.
+pub fn check_chunk_size(plain: u64, compressed: u64) -> Result<(), String> {
+    if plain > MAX_PLAIN_CHUNK && plain / MAX_CHUNK_RATIO > compressed {
+        return Err(format!(
+            "a chunk declares {plain} bytes from {compressed} compressed, a ratio over {MAX_CHUNK_RATIO} that no record of readings reaches (a corrupted file or a decompression bomb?)"
+        ));
+    }
+    Ok(())
+}
+
+/// The MCAP file's records checked before the `mcap` crate reads them (it allocates what a record
+/// declares): each record's length within what the file has left, and each chunk's declared
+/// uncompressed size within [`check_chunk_size`]. Headers only, each record skipped by a seek.
+fn check_mcap_records(path: &Path) -> Result<(), LogError> {
+    use std::io::{Read, Seek, SeekFrom};
+    let bad = |at: u64, m: String| LogError::new(format!("MCAP record at byte {at}: {m} (a truncated or corrupted MCAP file?)"));
+    let mut f = std::fs::File::open(path).map_err(|e| LogError::new(format!("cannot read: {e}")))?;
+    let len = f.metadata().map_err(|e| LogError::new(format!("cannot read: {e}")))?.len();
+    let mut at = 8u64; // the magic
+    let mut head = [0u8; 9];
+    while at + 9 <= len.saturating_sub(8) {
+        f.seek(SeekFrom::Start(at)).and_then(|_| f.read_exact(&mut head)).map_err(|e| bad(at, e.to_string()))?;
+        let n = u64::from_le_bytes(head[1..9].try_into().expect("8 bytes"));
+        let left = len - at - 9;
+        if n > left {
+            return Err(bad(at, format!("its length {n} exceeds the {left} bytes the file has left")));
+        }
+        // a chunk: start and end time, uncompressed size, crc, compression (u32 length, text), records
+        if head[0] == 0x06 && n >= 28 {
+            let mut c = [0u8; 28];
+            f.read_exact(&mut c).map_err(|e| bad(at, e.to_string()))?;
+            let plain = u64::from_le_bytes(c[16..24].try_into().expect("8 bytes"));
+            check_chunk_size(plain, n).map_err(|m| bad(at, m))?;
+        }
+        at += 9 + n;
+    }
+    Ok(())
 }
 
 /// A ROS 2 sqlite3 bag's topic of `kind` (tables `topics` and `messages`, rosbag2's schema).
@@ -374,5 +422,42 @@ mod tests {
             assert_eq!(imu_cdr(&m).unwrap(), (5_000_000_009, [1.0, 2.0, -3.0]), "{frame}");
         }
         assert!(imu_cdr(&[0x00, 0x00, 0, 0]).unwrap_err().contains("big-endian"));
+    }
+
+    /// Declared sizes a file cannot back are refused before any allocation: an MCAP record longer than the
+    /// file (2^60 bytes), a chunk whose uncompressed size is a bomb's; a bag's chunk ratio likewise, while
+    /// plain and ordinary chunks pass.
+    #[test]
+    fn declared_sizes_are_checked_before_they_are_allocated() {
+        let magic = b"\x89MCAP0\r\n";
+        let dir = std::env::temp_dir().join(format!("mmae-mcap-sizes-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let write = |name: &str, record: &[u8]| {
+            let f = dir.join(name);
+            std::fs::write(&f, [&magic[..], record, &magic[..]].concat()).unwrap();
+            f
+        };
+        let mut long = vec![0x06u8];
+        long.extend((1u64 << 60).to_le_bytes());
+        long.extend([0u8; 40]);
+        let e = check_mcap_records(&write("long.mcap", &long)).unwrap_err();
+        assert!(e.message.contains("exceeds the 48 bytes the file has left"), "{}", e.message);
+        let mut bomb = vec![0x06u8];
+        bomb.extend(40u64.to_le_bytes());
+        bomb.extend([0u8; 16]);
+        bomb.extend((1u64 << 40).to_le_bytes());
+        bomb.extend([0u8; 16]);
+        let e = check_mcap_records(&write("bomb.mcap", &bomb)).unwrap_err();
+        assert!(e.message.contains("decompression bomb"), "{}", e.message);
+        let mut fine = vec![0x06u8];
+        fine.extend(40u64.to_le_bytes());
+        fine.extend([0u8; 16]);
+        fine.extend(4000u64.to_le_bytes());
+        fine.extend([0u8; 16]);
+        assert!(check_mcap_records(&write("fine.mcap", &fine)).is_ok());
+        std::fs::remove_dir_all(&dir).ok();
+        assert!(check_chunk_size(1 << 30, 168_000).is_err());
+        assert!(check_chunk_size(768_000, 100_000).is_ok());
+        assert!(check_chunk_size(MAX_PLAIN_CHUNK, 1).is_ok());
     }
 }

@@ -78,8 +78,13 @@ fn next_record(r: &mut impl Read) -> Result<Option<Record>, String> {
     }
     let cut = |e: std::io::Error| format!("the bag ends inside a record ({e}): a truncated bag");
     r.read_exact(&mut len[1..]).map_err(cut)?;
-    let mut header = vec![0u8; u32::from_le_bytes(len) as usize];
-    r.read_exact(&mut header).map_err(cut)?;
+    // read as it arrives, not allocated from the declared length: a corrupt length ends at the file's end
+    let h = u32::from_le_bytes(len) as usize;
+    let mut header = Vec::new();
+    Read::by_ref(r).take(h as u64).read_to_end(&mut header).map_err(cut)?;
+    if header.len() < h {
+        return Err("the bag ends inside a record header: a truncated bag".into());
+    }
     r.read_exact(&mut len).map_err(cut)?;
     let n = u32::from_le_bytes(len) as usize;
     let mut data = Vec::new();
@@ -194,18 +199,23 @@ impl Bag {
             chunk += 1;
             let at = |m: String| LogError::new(format!("chunk {chunk}: {m}"));
             let size = int(&hf, "size", 4).map_err(at)? as usize;
+            super::ros::check_chunk_size(size as u64, r.data.len() as u64).map_err(at)?;
             records.clear();
             records.reserve(size);
+            // decompressed no further than one byte past the declared size: a chunk that inflates beyond
+            // it is refused below without being held
+            let most = size as u64 + 1;
             match text(&hf, "compression").map_err(at)?.as_str() {
                 "none" => records.extend_from_slice(&r.data),
                 "bz2" => {
                     bzip2::read::BzDecoder::new(&r.data[..])
+                        .take(most)
                         .read_to_end(&mut records)
                         .map_err(|e| at(format!("bz2: {e} (a corrupted chunk?)")))?;
                 }
                 "lz4" => {
                     lz4::Decoder::new(&r.data[..])
-                        .and_then(|mut d| d.read_to_end(&mut records))
+                        .and_then(|d| d.take(most).read_to_end(&mut records))
                         .map_err(|e| at(format!("lz4: {e} (a corrupted chunk?)")))?;
                 }
                 other => return Err(at(format!("compression '{other}' is not read (none, bz2, lz4)"))),

@@ -47,21 +47,42 @@ fn array(ty: &str) -> Result<(&str, usize), String> {
 /// The formats: name -> [(type, field name)].
 type Formats = HashMap<String, Vec<(String, String)>>;
 
+/// The most bytes one ULog message holds (its size is a uint16): no format a data message carries is larger.
+const MAX_MESSAGE: usize = u16::MAX as usize;
+
+/// `size + one * n`, refused past [`MAX_MESSAGE`] (a corrupt or hostile format may declare any count).
+fn grow(size: usize, one: usize, n: usize, name: &str) -> Result<usize, String> {
+    one.checked_mul(n)
+        .and_then(|b| size.checked_add(b))
+        .filter(|&s| s <= MAX_MESSAGE)
+        .ok_or_else(|| format!("format '{name}' declares more than {MAX_MESSAGE} bytes, more than a ULog message holds"))
+}
+
 /// The byte size of format `name` (nested formats resolved; `depth` guards a cycle in a corrupt file).
 fn size_of(formats: &Formats, name: &str, depth: usize) -> Result<usize, String> {
+    sized(formats, name, depth, &mut HashMap::new())
+}
+
+/// [`size_of`] with the sizes resolved so far (`memo`), so a format nested many times is sized once: a
+/// file of formats each holding thousands of the next costs its fields, not their product.
+fn sized<'a>(formats: &'a Formats, name: &str, depth: usize, memo: &mut HashMap<&'a str, usize>) -> Result<usize, String> {
+    if let Some(&s) = memo.get(name) {
+        return Ok(s);
+    }
     if depth > 16 {
         return Err(format!("format '{name}' nests too deep (a cycle?)"));
     }
-    let fields = formats.get(name).ok_or_else(|| format!("no format '{name}'"))?;
+    let (key, fields) = formats.get_key_value(name).ok_or_else(|| format!("no format '{name}'"))?;
     let mut size = 0;
     for (ty, _) in fields {
         let (base, n) = array(ty)?;
         let one = match primitive(base) {
             Some(s) => s,
-            None => size_of(formats, base, depth + 1)?,
+            None => sized(formats, base, depth + 1, memo)?,
         };
-        size += one * n;
+        size = grow(size, one, n, name)?;
     }
+    memo.insert(key.as_str(), size);
     Ok(size)
 }
 
@@ -81,15 +102,15 @@ fn logged_size(formats: &Formats, name: &str) -> Result<usize, String> {
 /// The byte offset of each top-level field of format `name`, by name.
 fn offsets(formats: &Formats, name: &str) -> Result<HashMap<String, (usize, String)>, String> {
     let mut out = HashMap::new();
-    let mut pos = 0;
+    let (mut pos, mut memo) = (0, HashMap::new());
     for (ty, field) in formats.get(name).ok_or_else(|| format!("no format '{name}'"))? {
         let (base, n) = array(ty)?;
         let one = match primitive(base) {
             Some(s) => s,
-            None => size_of(formats, base, 1)?,
+            None => sized(formats, base, 1, &mut memo)?,
         };
         out.insert(field.clone(), (pos, ty.clone()));
-        pos += one * n;
+        pos = grow(pos, one, n, name)?;
     }
     Ok(out)
 }
@@ -134,14 +155,16 @@ fn read_full(r: &mut impl std::io::Read, buf: &mut [u8]) -> Result<usize, LogErr
 
 /// One data message of a gyro format: its `timestamp` \[us\] and rates.
 fn decode(m: &[u8], layout: &GyroLayout, need: usize, fmt: &str, k: usize) -> Result<Reading, LogError> {
-    if m.len() < need {
-        return Err(LogError::at(k, format!("a {fmt} message of {} bytes, its format needs {need}", m.len())));
-    }
-    let f32_at = |p: usize| f32::from_le_bytes([m[p], m[p + 1], m[p + 2], m[p + 3]]) as f64;
     let (t, g) = match layout {
         GyroLayout::Combined { t, g } => (*t, [*g, g + 4, g + 8]),
         GyroLayout::Separate { t, g } => (*t, *g),
     };
+    // the fields' own ends too: a format's padding rule must not let a field reach past the message
+    let need = g.iter().map(|p| p + 4).chain([t + 8, need]).max().unwrap_or(need);
+    if m.len() < need {
+        return Err(LogError::at(k, format!("a {fmt} message of {} bytes, its format needs {need}", m.len())));
+    }
+    let f32_at = |p: usize| f32::from_le_bytes([m[p], m[p + 1], m[p + 2], m[p + 3]]) as f64;
     let t_us = u64::from_le_bytes(m[t..t + 8].try_into().expect("8 bytes"));
     Ok(Reading { t_ns: t_us as i128 * 1000, gyro: [f32_at(g[0]), f32_at(g[1]), f32_at(g[2])] })
 }
@@ -247,5 +270,32 @@ mod tests {
         assert!(matches!(gyro_layout(&f, "outer"), Some(GyroLayout::Combined { t: 0, g: 30 })));
         f.insert("loop".into(), vec![("loop".into(), "x".into())]);
         assert!(size_of(&f, "loop", 0).unwrap_err().contains("cycle"));
+    }
+
+    /// A format that declares more bytes than a message holds (an array of 2^64 - 16 before the gyro, whose
+    /// offset would wrap) is refused by name; formats nested thousands wide, six deep, are sized at once.
+    #[test]
+    fn hostile_formats_are_refused_or_sized_quickly() {
+        let mut f: Formats = HashMap::new();
+        f.insert(
+            "sensor_combined".into(),
+            vec![
+                ("uint8_t[18446744073709551600]".into(), "pad".into()),
+                ("uint64_t".into(), "timestamp".into()),
+                ("float[3]".into(), "gyro_rad".into()),
+            ],
+        );
+        assert!(size_of(&f, "sensor_combined", 0).unwrap_err().contains("more than 65535 bytes"));
+        assert!(gyro_layout(&f, "sensor_combined").is_none());
+        let mut wide: Formats = HashMap::new();
+        wide.insert("l0".into(), vec![("uint8_t[0]".into(), "x".into())]);
+        for d in 1..=6 {
+            wide.insert(format!("l{d}"), (0..2000).map(|i| (format!("l{}", d - 1), format!("f{i}"))).collect());
+        }
+        // 2000^6 resolutions without the memo: this test would not end
+        assert_eq!(size_of(&wide, "l6", 0).unwrap(), 0);
+        // a field past a short message's end is an error, not an index out of range
+        let layout = GyroLayout::Combined { t: 0, g: 8 };
+        assert!(decode(&[0u8; 12], &layout, 4, "sensor_combined", 1).is_err());
     }
 }
