@@ -183,6 +183,28 @@ fn timestamps_in_milliseconds_are_detected_and_time_unit_reads_them() {
     assert!((v["data"]["dt_s"].as_f64().unwrap() - 0.01).abs() < 1e-12, "{}", v["data"]);
     // a --dt that disagrees with the file's own interval
     expect_error("dt_mismatch", &format!("{HEAD}\n{}", good_rows(200)), &["--dt", "0.02"], &["field 't_s'", "0.02 s disagrees"]);
+    // times in seconds read as microseconds: a 10 ns interval, refused with the unit named
+    expect_error(
+        "us_on_seconds",
+        &format!("{HEAD}\n{}", good_rows(200)),
+        &["--time-unit", "us"],
+        &["field 't_s'", "under 1e-5 s", "read as us"],
+    );
+}
+
+/// A sample interval given by option is held to the bounds a `t_s` column is (1 Hz to 100 kHz): an
+/// absurd `--rate-hz` or `--dt` is refused naming the option, before any work.
+#[test]
+fn implausible_rates_by_option_are_refused() {
+    let gyro_only = "gx_rad_s,gy_rad_s,gz_rad_s\n0.001,0.002,0.003\n0.002,0.001,0.0\n";
+    for (args, needle) in [
+        (["--rate-hz", "1e300"], "over 100 kHz"),
+        (["--rate-hz", "1e-6"], "under 1 Hz"),
+        (["--dt", "1e-9"], "over 100 kHz"),
+        (["--dt", "3600"], "under 1 Hz"),
+    ] {
+        expect_error("rate_by_option", gyro_only, &args, &[args[0], needle]);
+    }
 }
 
 #[test]

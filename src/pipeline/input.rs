@@ -40,12 +40,14 @@ pub(crate) fn positive(option: &str, v: f64) -> Result<()> {
 pub(crate) fn check_input_args(i: &InputArgs) -> Result<()> {
     if let Some(dt) = i.dt {
         positive("--dt", dt)?;
+        crate::io::csv_in::plausible_dt(dt).map_err(|m| usage("--dt", m))?;
     }
     if let Some(hz) = i.rate_hz {
         positive("--rate-hz", hz)?;
         if i.dt.is_some() {
             return Err(usage("--rate-hz", "gives the sample interval as --dt does: give one of them").into());
         }
+        crate::io::csv_in::plausible_dt(1.0 / hz).map_err(|m| usage("--rate-hz", format!("{hz} Hz: {m}")))?;
     }
     read_options(i, true)?;
     positive("--full-scale", i.full_scale)?;

@@ -51,6 +51,16 @@ pub enum TimeUnit {
 }
 
 impl TimeUnit {
+    /// The name `--time-unit` reads.
+    pub fn name(self) -> &'static str {
+        match self {
+            TimeUnit::S => "s",
+            TimeUnit::Ms => "ms",
+            TimeUnit::Us => "us",
+            TimeUnit::Ns => "ns",
+        }
+    }
+
     /// Seconds per unit.
     pub fn seconds(self) -> f64 {
         match self {
@@ -69,6 +79,23 @@ pub const DEFAULT_FULL_SCALE_DEG_S: f64 = 2000.0;
 /// The longest plausible sample interval of a MEMS-gyro record \[s\]: a file whose median interval is
 /// longer almost certainly has its times in milliseconds or finer.
 pub const MAX_PLAUSIBLE_DT_S: f64 = 1.0;
+
+/// The shortest plausible sample interval [s]: 100 kHz, above any MEMS gyro's output rate (the fastest
+/// parts output 32 kHz). Shorter medians are times in a coarser unit than the one read (seconds read as
+/// microseconds, say).
+pub const MIN_PLAUSIBLE_DT_S: f64 = 1e-5;
+
+/// Whether `dt` [s] is a plausible MEMS-gyro sample interval ([`MIN_PLAUSIBLE_DT_S`] to
+/// [`MAX_PLAUSIBLE_DT_S`]); the error says which bound it passes.
+pub fn plausible_dt(dt: f64) -> Result<(), String> {
+    if dt > MAX_PLAUSIBLE_DT_S {
+        Err(format!("a sample interval of {dt:e} s is implausible for a MEMS gyro (over {MAX_PLAUSIBLE_DT_S:e} s, under 1 Hz)"))
+    } else if dt < MIN_PLAUSIBLE_DT_S {
+        Err(format!("a sample interval of {dt:e} s is implausible for a MEMS gyro (under {MIN_PLAUSIBLE_DT_S:e} s, over 100 kHz)"))
+    } else {
+        Ok(())
+    }
+}
 
 /// A given sample interval and the file's median interval must agree to this relative tolerance.
 pub const DT_AGREEMENT: f64 = 0.01;
@@ -597,6 +624,19 @@ impl Rows {
                     0,
                     Some("t_s"),
                     format!("median sample interval {dt} s is implausible for a MEMS gyro (over {MAX_PLAUSIBLE_DT_S} s){hint}"),
+                ));
+            }
+            if dt < MIN_PLAUSIBLE_DT_S {
+                let hint = match opt.time_unit {
+                    TimeUnit::S => " (check the times' unit)".to_string(),
+                    u => format!(" (times in seconds read as {}? drop --time-unit, or give the file's own unit)", u.name()),
+                };
+                return Err((
+                    0,
+                    Some("t_s"),
+                    format!(
+                        "median sample interval {dt:e} s is implausible for a MEMS gyro (under {MIN_PLAUSIBLE_DT_S:e} s, over 100 kHz){hint}"
+                    ),
                 ));
             }
             if let Some(given) = opt.dt {
