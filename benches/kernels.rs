@@ -31,7 +31,7 @@ fn engines(n: usize, cfg: &BankConfig) -> Vec<(&'static str, Box<dyn Engine>)> {
 }
 
 fn benches(c: &mut Criterion) {
-    let data: Vec<Sample> = mmae_core::model::simulate::bias_channel(1, 20_000, 1e-6, 1e-4, 0);
+    let data: Vec<Sample> = mmae_core::bank::bias::simulated(1, 20_000, 1e-6, 1e-4, 0);
     let k = 100;
     for n in [4096usize, 65536] {
         let cfg = BankConfig { p0: 1e-2, floor: 0.0, block_len: k, ..Default::default() };

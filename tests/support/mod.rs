@@ -61,9 +61,9 @@ pub fn tmpdir(name: &str) -> TmpDir {
     TmpDir(d)
 }
 
-/// See mmae_core::model::simulate::bias_channel.
+/// A seeded bias-channel record ([`mmae_core::bank::bias::simulated`]).
 #[allow(unused_imports)]
-pub use mmae_core::model::simulate::bias_channel;
+pub use mmae_core::bank::bias::simulated as bias_channel;
 
 /// An opened GPU adapter, or None with a printed reason. With MMAE_REQUIRE_GPU=1 (set by .ci/run) a
 /// missing adapter fails the test instead.

@@ -3,12 +3,12 @@
 //! `WGPU_ADAPTER_NAME` and `WGPU_POWER_PREF` choose the adapter (a software one such as llvmpipe too).
 //!
 //! Run: `cargo run --release -p mmae-core --features gpu --example gpu_bank`
+use mmae_core::bank::bias::simulated;
 use mmae_core::bank::{Backend, Bank, BankConfig, BankError, Grid};
-use mmae_core::model::simulate::bias_channel;
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
     let (q, r) = (1e-9, 1e-4);
-    let samples = bias_channel(11, 10_000, q, r, 0);
+    let samples = simulated(11, 10_000, q, r, 0);
     let grid = Grid::log_spaced(128, 128, (q * 1e-3, q * 1e3), (r * 1e-2, r * 1e2))?;
     let cfg = BankConfig { block_len: 500, ..Default::default() };
     let mut gpu = match Bank::new(grid.clone(), cfg, Backend::Gpu) {

@@ -242,7 +242,7 @@ fn measure_engine<S: mmae_core::bank::BankSample>(
 
 /// Runs the sweep; backends that cannot start (no GPU adapter) are skipped with a note.
 pub fn run(opt: &BenchOptions) -> Result<(Vec<Row>, Vec<String>)> {
-    let data = if opt.attitude { Vec::new() } else { mmae_core::model::simulate::bias_channel(opt.seed, 65_536, TRUE_Q, TRUE_R, 0) };
+    let data = if opt.attitude { Vec::new() } else { mmae_core::bank::bias::simulated(opt.seed, 65_536, TRUE_Q, TRUE_R, 0) };
     let att = if opt.attitude { Some(attitude_data(opt.seed)) } else { None };
     let mut notes = Vec::new();
     let mut backends = Vec::new();

@@ -151,7 +151,7 @@ impl AttitudeEkf {
         self.q.renormalize();
         self.b += Vector3::new(dx[3], dx[4], dx[5]);
         let nis = y.dot(&(Sinv * y));
-        Ok(Innovation { nis, log_density: -0.5 * (3.0 * crate::bank::likelihood::LN_2PI + ln_det_s + nis), ln_det_s })
+        Ok(Innovation { nis, log_density: -0.5 * (3.0 * crate::stats::LN_2PI + ln_det_s + nis), ln_det_s })
     }
 
     /// Normalised estimation error squared against the truth (chi-square with 6 degrees of freedom).

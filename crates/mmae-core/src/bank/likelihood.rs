@@ -2,8 +2,7 @@
 //! in f64. The bank's reference engine and the maximum-likelihood fit share [`kf_step`].
 use super::types::Sample;
 
-/// ln(2 pi).
-pub const LN_2PI: f64 = 1.837_877_066_409_345_5;
+pub use crate::stats::LN_2PI;
 
 /// One filter step for one hypothesis on all three axes (the paper's KF with F = H = G = 1):
 /// innovation r = z - b^-, S = P^- + R, K = P^-/S, b^+ = b^- + K r, P^+ = P^- R / S, then the prediction

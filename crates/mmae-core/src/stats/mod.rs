@@ -5,6 +5,9 @@
 //! normalisation, the model probabilities and the sampled evidence.
 pub mod allan;
 
+/// ln(2 pi), the Gaussian density's constant.
+pub const LN_2PI: f64 = 1.837_877_066_409_345_5;
+
 /// The median of `v` (its upper median for an even count: the element a sort puts at index len / 2;
 /// NaN for none). Reorders `v`.
 pub fn median(v: &mut [f64]) -> f64 {
