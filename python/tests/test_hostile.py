@@ -64,3 +64,23 @@ def test_hostile_arguments_raise_and_never_crash():
     print(out.stdout)
     assert out.returncode == 0, f"exit status {out.returncode} (negative: killed by a signal)\n{out.stdout}\n{out.stderr}"
     assert "28 calls, 0 without an exception" in out.stdout, out.stdout
+
+
+def test_quiet_silences_the_notes_too():
+    """``quiet=True`` holds for the whole call: no progress lines and no notes (which backend ran, a
+    software adapter's) on stderr; without it the backend note is printed. Each in a fresh interpreter,
+    since a note is printed once per process."""
+    code = textwrap.dedent(
+        """
+        import numpy as np, mmae
+        g = np.random.default_rng(2).normal(size=(3000, 3)) * 1e-2
+        mmae.identify(g, dt=0.01, grid="8x8", quiet={quiet})
+        """
+    )
+    quiet = subprocess.run([sys.executable, "-c", code.format(quiet=True)], capture_output=True, text=True, timeout=300)
+    assert quiet.returncode == 0, quiet.stderr
+    # a driver's own warnings may reach stderr; mmae's notes and progress lines may not
+    assert "backend" not in quiet.stderr and "readings" not in quiet.stderr, quiet.stderr
+    loud = subprocess.run([sys.executable, "-c", code.format(quiet=False)], capture_output=True, text=True, timeout=300)
+    assert loud.returncode == 0, loud.stderr
+    assert "backend auto" in loud.stderr, loud.stderr
