@@ -144,10 +144,27 @@ pub fn imu_cdr(data: &[u8]) -> Result<(i128, [f64; 3]), String> {
     imu(Bytes::new(data, true)?)
 }
 
+/// The whole message is read (orientation and its covariance, the angular velocity and its covariance,
+/// the linear acceleration and its covariance), so a message of another type under the Imu's name (an
+/// Odometry, say) is refused by its length rather than read as zeros; a first covariance element of -1
+/// says the message carries no angular velocity (REP 145), which is refused too.
 fn imu(mut b: Bytes) -> Result<(i128, [f64; 3]), String> {
     let t = b.header()?;
     b.skip_f64s(4 + 9)?;
-    Ok((t, [b.f64()?, b.f64()?, b.f64()?]))
+    let w = [b.f64()?, b.f64()?, b.f64()?];
+    let cov0 = b.f64()?;
+    b.skip_f64s(8 + 3 + 9)?;
+    let left = b.data.len() - b.pos;
+    if left >= 8 {
+        return Err(format!(
+            "{left} bytes after the last field of a sensor_msgs/Imu ({} in all): another message type under the Imu's name?",
+            b.data.len()
+        ));
+    }
+    if cov0 == -1.0 {
+        return Err("angular_velocity_covariance[0] is -1: the message says it carries no angular velocity (REP 145)".into());
+    }
+    Ok((t, w))
 }
 
 /// (stamp \[ns\], orientation w, x, y, z) of an attitude message of type `ty` ([`ATTITUDE_TYPES`]): after the
@@ -399,6 +416,15 @@ mod tests {
         m.extend([0u8; 8 * 21]);
         assert_eq!(imu_ros1(&m).unwrap(), (1_700_000_000_000_000_250, [0.125, -2.0, 3.5]));
         assert!(imu_ros1(&m[..40]).unwrap_err().contains("truncated"));
+        // a longer message under the Imu's name (an Odometry is 85 doubles and a string after its header)
+        let mut long = m.clone();
+        long.extend([0u8; 8 * 50]);
+        assert!(imu_ros1(&long).unwrap_err().contains("another message type"));
+        // REP 145: angular_velocity_covariance[0] = -1, no angular velocity in the message
+        let mut none = m.clone();
+        let at = 4 * 4 + 4 + 8 * 16;
+        none[at..at + 8].copy_from_slice(&(-1.0f64).to_le_bytes());
+        assert!(imu_ros1(&none).unwrap_err().contains("REP 145"));
     }
 
     /// CDR: the frame id "imu" (length 4 with its NUL) ends at offset 16 of the payload, already 8-aligned;
@@ -419,6 +445,7 @@ mod tests {
             for v in [1.0f64, 2.0, -3.0] {
                 m.extend(v.to_le_bytes());
             }
+            m.extend([0u8; 8 * 21]);
             assert_eq!(imu_cdr(&m).unwrap(), (5_000_000_009, [1.0, 2.0, -3.0]), "{frame}");
         }
         assert!(imu_cdr(&[0x00, 0x00, 0, 0]).unwrap_err().contains("big-endian"));
