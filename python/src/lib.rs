@@ -149,8 +149,8 @@ fn read(py: Python<'_>, argv: Vec<String>, progress: Option<Py<PyAny>>) -> PyRes
 }
 
 /// A numpy array of `W` float64 columns (`W` = 1: a 1-D array) copied into rows while the GIL is held, so
-/// no Python code can change it during the copy; any strides and byte order numpy holds. The copy costs
-/// about 10 ms for 1e6 rows of three (BENCHMARKS.md), against seconds of work on them.
+/// no Python code can change it during the copy; any strides numpy holds. The copy costs milliseconds for
+/// 1e6 rows of three (BENCHMARKS.md, `scripts/python-array-copy.py`), against seconds of work on them.
 fn rows<const W: usize>(a: &Bound<'_, PyAny>, what: &str) -> PyResult<Vec<[f64; W]>> {
     let shape_err = |shape: &[usize]| {
         let want = if W == 1 { "(n,)".to_string() } else { format!("(n, {W})") };
@@ -165,6 +165,10 @@ fn rows<const W: usize>(a: &Bound<'_, PyAny>, what: &str) -> PyResult<Vec<[f64; 
     let v = arr.as_array();
     if v.ncols() != W {
         return Err(shape_err(v.shape()));
+    }
+    // a C-contiguous array as one slice (the common case), any other by its strides
+    if let Some(s) = v.as_slice() {
+        return Ok(s.chunks_exact(W).map(|r| std::array::from_fn(|j| r[j])).collect());
     }
     Ok(v.rows().into_iter().map(|r| std::array::from_fn(|j| r[j])).collect())
 }
