@@ -80,12 +80,12 @@ pub const DEFAULT_FULL_SCALE_DEG_S: f64 = 2000.0;
 /// longer almost certainly has its times in milliseconds or finer.
 pub const MAX_PLAUSIBLE_DT_S: f64 = 1.0;
 
-/// The shortest plausible sample interval [s]: 100 kHz, above any MEMS gyro's output rate (the fastest
+/// The shortest plausible sample interval \[s\]: 100 kHz, above any MEMS gyro's output rate (the fastest
 /// parts output 32 kHz). Shorter medians are times in a coarser unit than the one read (seconds read as
 /// microseconds, say).
 pub const MIN_PLAUSIBLE_DT_S: f64 = 1e-5;
 
-/// Whether `dt` [s] is a plausible MEMS-gyro sample interval ([`MIN_PLAUSIBLE_DT_S`] to
+/// Whether `dt` \[s\] is a plausible MEMS-gyro sample interval ([`MIN_PLAUSIBLE_DT_S`] to
 /// [`MAX_PLAUSIBLE_DT_S`]); the error says which bound it passes.
 pub fn plausible_dt(dt: f64) -> Result<(), String> {
     if dt > MAX_PLAUSIBLE_DT_S {

@@ -293,7 +293,7 @@ pub fn topic_mcap<V>(path: &Path, topic: Option<&str>, kind: &Kind<V>, time: Tim
 /// [`MAX_PLAIN_CHUNK`]: readings of a sensor do not compress a thousandfold, a decompression bomb does.
 pub const MAX_CHUNK_RATIO: u64 = 1000;
 
-/// Chunks up to this size [bytes] are read whatever their compression ratio.
+/// Chunks up to this size \[bytes\] are read whatever their compression ratio.
 pub const MAX_PLAIN_CHUNK: u64 = 64 << 20;
 
 /// Whether a chunk of `compressed` bytes may declare `plain` bytes after decompression (see
@@ -469,19 +469,11 @@ mod tests {
         long.extend([0u8; 40]);
         let e = check_mcap_records(&write("long.mcap", &long)).unwrap_err();
         assert!(e.message.contains("exceeds the 48 bytes the file has left"), "{}", e.message);
-        let mut bomb = vec![0x06u8];
-        bomb.extend(40u64.to_le_bytes());
-        bomb.extend([0u8; 16]);
-        bomb.extend((1u64 << 40).to_le_bytes());
-        bomb.extend([0u8; 16]);
-        let e = check_mcap_records(&write("bomb.mcap", &bomb)).unwrap_err();
+        // a 40-byte chunk record: start and end time, then its declared uncompressed size, crc, compression
+        let chunk = |plain: u64| [&[0x06u8][..], &40u64.to_le_bytes(), &[0u8; 16], &plain.to_le_bytes(), &[0u8; 16]].concat();
+        let e = check_mcap_records(&write("bomb.mcap", &chunk(1 << 40))).unwrap_err();
         assert!(e.message.contains("decompression bomb"), "{}", e.message);
-        let mut fine = vec![0x06u8];
-        fine.extend(40u64.to_le_bytes());
-        fine.extend([0u8; 16]);
-        fine.extend(4000u64.to_le_bytes());
-        fine.extend([0u8; 16]);
-        assert!(check_mcap_records(&write("fine.mcap", &fine)).is_ok());
+        assert!(check_mcap_records(&write("fine.mcap", &chunk(4000))).is_ok());
         std::fs::remove_dir_all(&dir).ok();
         assert!(check_chunk_size(1 << 30, 168_000).is_err());
         assert!(check_chunk_size(768_000, 100_000).is_ok());
