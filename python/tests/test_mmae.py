@@ -221,7 +221,18 @@ def test_progress_goes_to_the_callback(record):
     assert_same(mmae.identify(gyro, t=t, grid="24x24", backend="cpu", quiet=True).to_dict(), r.to_dict())
 
 
-def test_ctrl_c_stops_a_long_run(tmp_path):
+@pytest.fixture
+def sigint_raises():
+    """Python's own SIGINT handler for the test: a process started with SIGINT ignored (a background job
+    of a non-interactive shell) never installs it, and Ctrl-C would then not reach the interpreter at all."""
+    import signal
+
+    old = signal.signal(signal.SIGINT, signal.default_int_handler)
+    yield
+    signal.signal(signal.SIGINT, old)
+
+
+def test_ctrl_c_stops_a_long_run(tmp_path, sigint_raises):
     """A SIGINT during a long identify raises KeyboardInterrupt within a second, the run writes none of its
     files, and the next call runs as usual."""
     import signal
@@ -245,7 +256,7 @@ def test_ctrl_c_stops_a_long_run(tmp_path):
     assert r.per_axis["x"]["N"]["value"] > 0
 
 
-def test_ctrl_c_stops_a_composite_fit():
+def test_ctrl_c_stops_a_composite_fit(sigint_raises):
     """A SIGINT during a composite model's ML fit (work outside the banks) stops it too: KeyboardInterrupt
     within 2.5 s and no RuntimeWarning that the stopped run goes on in the background. The signal is sent
     when the fit's first progress report arrives, so it lands inside the fit."""
