@@ -6,17 +6,18 @@
 //!
 //! The application over the engine: the engine itself (models, banks, attitude filter, statistics) is the
 //! `mmae-core` crate; this crate adds [`io`] (files in and out), [`plot`] (figures), [`progress`] (progress
-//! lines), [`stop`] (the token of the run under way), [`pipeline`] (the jobs behind the command line) and
-//! [`cli`] (the command line's definitions).
+//! lines), [`run`] (one run's stop token, progress sink and quietness), [`options`] (what each command takes), [`pipeline`] (the jobs behind the command line:
+//! one function per command taking its options) and [`cli`] (the command line).
 // Numerical kernels index several structure-of-arrays columns with one loop variable, and `!(a > b)` is
 // used on purpose where a NaN must take the error branch.
 #![allow(clippy::needless_range_loop, clippy::neg_cmp_op_on_partial_ord)]
 pub mod cli;
 pub mod error;
 pub mod io;
+pub mod options;
 pub mod pipeline;
 pub mod plot;
 pub mod progress;
-pub mod stop;
+pub mod run;
 
 pub use error::{Error, Result};

@@ -10,8 +10,8 @@ fn main() -> ExitCode {
     mmae_core::bank::gpu::adapter::quiet_xdg_runtime_dir();
     let cli = Cli::parse();
     mmae::io::out::install_interrupt_cleanup(mmae::error::EXIT_INTERRUPTED);
-    mmae::progress::set_quiet(cli.command.quiet());
-    let r = match cli.command {
+    let run = mmae::run::Run::new().quiet(cli.command.quiet());
+    let r = run.run(|| match cli.command {
         Command::Demo(a) => mmae::pipeline::demo::demo(a),
         Command::Simulate(a) => mmae::pipeline::simulate::simulate(a),
         Command::Identify(a) => mmae::pipeline::identify::identify(a),
@@ -19,7 +19,7 @@ fn main() -> ExitCode {
         Command::Allan(a) => mmae::pipeline::allan::allan(a),
         Command::Bench(a) => mmae::pipeline::bench::bench(a),
         Command::Convert(a) => mmae::pipeline::convert::convert(a),
-    };
+    });
     match r {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {

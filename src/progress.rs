@@ -94,7 +94,7 @@ struct Plain {
     unit: String,
     /// Counted units per printed one (1e6 for bytes shown in MB).
     per_unit: u64,
-    /// Where the lines go instead of stderr ([`set_sink`]).
+    /// Where the lines go instead of stderr ([`crate::run::Run::progress_to`]).
     sink: Option<Sender<Event>>,
     pos: AtomicU64,
     start: Instant,
@@ -176,17 +176,9 @@ pub struct Event {
 /// Seconds between a sink's reports of a stage while it runs.
 pub const SINK_EVERY_S: f64 = 0.5;
 
-static SINK: Mutex<Option<Sender<Event>>> = Mutex::new(None);
-
-/// Sends the progress of the stages started from now on to `sink` as [`Event`]s (at most every
-/// [`SINK_EVERY_S`] a stage, and its end) instead of printing it; `None` prints it again. One sink for the
-/// process: the Python package sets it for the call under way.
-pub fn set_sink(sink: Option<Sender<Event>>) {
-    *SINK.lock().unwrap_or_else(|p| p.into_inner()) = sink;
-}
-
+/// Where the run this thread works for sends its progress ([`crate::run::Run::progress_to`]).
 fn sink() -> Option<Sender<Event>> {
-    SINK.lock().unwrap_or_else(|p| p.into_inner()).clone()
+    crate::run::sink()
 }
 
 /// Plain progress (not a bar) where a sink takes the reports or stderr is not a terminal.
@@ -220,7 +212,8 @@ impl Progress {
         plain_kind: impl FnOnce(&str) -> Plain,
         bar: impl FnOnce() -> (ProgressBar, ProgressStyle),
     ) -> Self {
-        if !enabled {
+        // a quiet run shows none, whatever the caller asked
+        if !enabled || crate::run::quiet() {
             return Progress(None);
         }
         let what = labelled(what);
@@ -355,18 +348,11 @@ impl<R: std::io::Seek> std::io::Seek for Counted<R> {
     }
 }
 
-static QUIET: std::sync::atomic::AtomicBool = std::sync::atomic::AtomicBool::new(false);
-
-/// `--quiet`: the notes of [`note_once`] (which backend was chosen, and why) are not printed; the result,
-/// its warnings and errors still are.
-pub fn set_quiet(quiet: bool) {
-    QUIET.store(quiet, std::sync::atomic::Ordering::Relaxed);
-}
-
 /// Prints `line` on stderr once per process (a backend note repeated by every bank of a run says nothing
-/// new), unless [`set_quiet`].
+/// new), unless the run is quiet ([`crate::run::Run::quiet`]: the notes, which backend was chosen and why,
+/// are not printed; the result, its warnings and errors still are).
 pub fn note_once(line: &str) {
-    if QUIET.load(std::sync::atomic::Ordering::Relaxed) {
+    if crate::run::quiet() {
         return;
     }
     static SEEN: std::sync::Mutex<Vec<String>> = std::sync::Mutex::new(Vec::new());
@@ -440,9 +426,7 @@ mod tests {
     #[test]
     fn a_sink_takes_the_reports() {
         let (tx, rx) = std::sync::mpsc::channel();
-        set_sink(Some(tx));
-        let p = Progress::bytes(3_000_000, "sink test read", true);
-        set_sink(None);
+        let p = crate::run::Run::new().progress_to(tx).run(|| Progress::bytes(3_000_000, "sink test read", true));
         let after = Progress::new(5, "sink test after", true);
         p.inc(3_000_000);
         p.finish();

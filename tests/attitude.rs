@@ -123,6 +123,25 @@ fn measured_attitude_columns_replace_the_simulated_star_camera() {
     let nis = v["attitude"]["mean_nis"]["mmae"].as_f64().unwrap();
     println!("measured attitude without truth: mean NIS {nis}");
     assert!((1.5..6.0).contains(&nis), "mean NIS {nis}");
+    // the deployment path: the whole output without a truth, the exports from the attitude bank's tuning,
+    // and no error figure (nothing scores it)
+    let out = d.join("out");
+    let args =
+        ["attitude", m.to_str().unwrap(), "--quiet", "--att-grid", "5x9", "--att-likelihood", "gaussian", "--out", out.to_str().unwrap()];
+    let (code, err, table) = mmae_env(&[&args[..], &["--export", "kalibr,px4"]].concat(), &[]);
+    assert_eq!(code, 0, "{err}");
+    for f in ["summary.json", "report.html", "kalibr.yaml", "px4.params", "attitude_bank_posterior.png"] {
+        assert!(out.join(f).is_file(), "{f} not written: {err}");
+    }
+    assert!(!out.join("attitude_error.png").exists() && !out.join("attitude.csv").exists());
+    let s: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap();
+    assert_eq!(s["export"]["effective"], true, "{}", s["export"]);
+    // the table carries the numbers the files do
+    let n = s["export"]["n_rad_sqrt_s"].as_f64().unwrap();
+    let kalibr = std::fs::read_to_string(out.join("kalibr.yaml")).unwrap();
+    assert!(kalibr.contains(&format!("gyroscope_noise_density: {n:.6e}")), "{kalibr}");
+    assert!(table.contains(&format!("{n:.4e} rad/s/sqrt(Hz)")), "{table}");
+    assert!(kalibr.contains("rostopic: /imu0   # the input was no ROS bag"), "{kalibr}");
     // best-fixed needs a truth
     let (code, err, _) = mmae_env(&["attitude", m.to_str().unwrap(), "--best-fixed"], &[]);
     assert_eq!(code, 2);

@@ -74,7 +74,28 @@ fn timestamps_backwards_duplicate_and_gaps() {
     expect_error("duplicate", &format!("{HEAD}\n{rows}"), &[], &["duplicate.csv:52", "field 't_s'", "duplicate"]);
     let mut rows = good_rows(50);
     rows += "0.9,0,0,0\n";
-    expect_error("gap", &format!("{HEAD}\n{rows}"), &[], &["gap.csv:52", "field 't_s'", "gap"]);
+    expect_error("gap", &format!("{HEAD}\n{rows}"), &[], &["gap.csv:52", "field 't_s'", "gap", "--max-gap 41.1 or more accepts it"]);
+}
+
+/// A folder where the run writes a file is refused before any work, --force or not (it replaces files,
+/// never folders); a log with the CSV's column options is refused naming the option.
+#[test]
+fn a_folder_in_the_way_and_csv_options_on_a_log() {
+    let f = good_file("folder-in-the-way", 3000);
+    let out = f.parent().unwrap().join("out");
+    std::fs::create_dir_all(out.join("summary.json")).unwrap();
+    for force in [&[][..], &["--force"][..]] {
+        let (code, err) = mmae(&[&["identify", f.to_str().unwrap(), "--out", out.to_str().unwrap(), "--quiet"][..], force].concat());
+        assert_eq!(code, 2, "{err}");
+        assert!(err.contains("summary.json is a folder where the run writes a file") && !err.contains("pass --force"), "{err}");
+    }
+    if let Some(bag) = support::shared_data("ros/adis16405_imu1_ros1.bag") {
+        for (opt, val) in [("--columns", "a,b,c"), ("--units", "deg/s"), ("--time-unit", "ms")] {
+            let (code, err) = mmae(&["identify", bag.to_str().unwrap(), opt, val, "--quiet"]);
+            assert_eq!(code, 2, "{opt}: {err}");
+            assert!(err.contains(opt) && err.contains("applies to CSV files; this is a ROS 1 bag"), "{opt}: {err}");
+        }
+    }
 }
 
 #[test]

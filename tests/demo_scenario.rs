@@ -1,11 +1,11 @@
 //! The demo scenario's claims: identification on a 7 x 7 grid and the attitude comparison.
 mod support;
-use mmae::pipeline::demo::run::{self as demo, DemoOptions};
+use mmae::pipeline::demo::run::{self as demo, Settings};
 use mmae_core::bank::Backend;
 use mmae_core::model::Scenario;
 
-fn opts() -> DemoOptions {
-    DemoOptions { backend: Backend::Cpu, grid_n: 7, progress: false, record_hypotheses: false }
+fn opts() -> Settings {
+    Settings { backend: Backend::Cpu, grid_n: 7, progress: false, record_hypotheses: false }
 }
 
 /// The full 600 s default scenario: the true grid point wins, E\[R\] within 5% and E\[Q\] within 30% of the

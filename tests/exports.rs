@@ -98,7 +98,9 @@ fn export_from_the_command_line() {
     let rec = dir.join("sim.csv");
     let bin = env!("CARGO_BIN_EXE_mmae");
     let run = |args: &[&str]| std::process::Command::new(bin).args(args).env("MMAE_MEMORY_LIMIT_BYTES", "4000000000").output().unwrap();
-    let o = run(&["simulate", "--profile", "static", "--duration", "200", "--dt", "0.01", "--out", rec.to_str().unwrap()]);
+    // Q 3e-11 per 0.01 s: RRW 680 deg/h/sqrt(h), inside the MEMS range (the simulator's default 1e-8 is beyond it,
+    // and its K would be withheld)
+    let o = run(&["simulate", "--profile", "static", "--duration", "200", "--dt", "0.01", "--q", "3e-11", "--out", rec.to_str().unwrap()]);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let args = ["identify", rec.to_str().unwrap(), "--backend", "cpu", "--quiet", "--pooled-only", "--grid", "16x16"];
     let o = run(&[&args[..], &["--export", "px4"]].concat());
@@ -181,6 +183,8 @@ fn a_term_not_found_is_not_written() {
         estimate: "test".into(),
         effective: None,
         source: "test".into(),
+        withheld: Default::default(),
+        topic: None,
     };
     let keys = [
         (Format::Kalibr, "gyroscope_random_walk"),
@@ -231,4 +235,51 @@ fn allan_exports_the_allan_coefficients() {
     assert!((num(&v, "gyroscope_noise_density") / allan_n - 1.0).abs() < 1e-6, "the Allan N {allan_n}\n{text}");
     assert!(v.get("gyroscope_random_walk").is_none(), "no K written\n{text}");
     assert!(text.contains("IEEE 952"), "the comments name the estimate\n{text}");
+}
+
+/// No export holds a value the tool flags: a simulated static gyro whose bias walks far faster than any
+/// MEMS gyro's (Q 1e-5 (rad/s)^2 per 0.01 s step: RRW about 4e5 deg/h/sqrt(h), beyond the 1e3 the
+/// warnings allow) gets its K withheld on every axis, in every file, with the reason in the comments, and
+/// the table and summary.json say what was written (N) and what was not (K).
+#[test]
+fn a_flagged_value_is_not_exported() {
+    let dir = support::tmpdir("export-flagged");
+    let rec = dir.join("walk.csv");
+    let bin = env!("CARGO_BIN_EXE_mmae");
+    let run = |args: &[&str]| std::process::Command::new(bin).args(args).output().unwrap();
+    let o = run(&["simulate", "--profile", "static", "--duration", "100", "--q", "1e-5", "--gyro-only", "--out", rec.to_str().unwrap()]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let out = dir.join("out");
+    let o = run(&[
+        "identify",
+        rec.to_str().unwrap(),
+        "--backend",
+        "cpu",
+        "--quiet",
+        "--w-ref",
+        "zero",
+        "--export",
+        "kalibr,px4",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    let (err, table) = (String::from_utf8_lossy(&o.stderr), String::from_utf8_lossy(&o.stdout));
+    assert!(o.status.success(), "{err}");
+    assert!(err.contains("it is not the sensor's bias random walk"), "the warning: {err}");
+    let kalibr = std::fs::read_to_string(out.join("kalibr.yaml")).unwrap();
+    let v = yaml(&kalibr);
+    assert!(v.get("gyroscope_random_walk").is_none(), "K written:\n{kalibr}");
+    assert!(num(&v, "gyroscope_noise_density") > 0.0, "{kalibr}");
+    assert_eq!(kalibr.matches("K withheld (RRW").count(), 3, "{kalibr}");
+    let px4 = params(&std::fs::read_to_string(out.join("px4.params")).unwrap(), true);
+    assert!(!px4.contains_key("EKF2_GYR_B_NOISE") && px4.contains_key("EKF2_GYR_NOISE"), "{px4:?}");
+    let s: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap();
+    assert!(s["export"]["k_rad_s_sqrt_s"].is_null(), "{}", s["export"]);
+    let withheld = s["export"]["withheld"].as_array().unwrap();
+    assert_eq!(withheld.iter().filter(|w| w["term"] == "K").count(), 3, "{withheld:?}");
+    // the N the files carry is the one the table prints
+    let n = s["export"]["n_rad_sqrt_s"].as_f64().unwrap();
+    assert!(kalibr.contains(&format!("gyroscope_noise_density: {n:.6e}")), "{kalibr}");
+    assert!(table.contains(&format!("{n:.4e} rad/s/sqrt(Hz) (largest axis)")), "{table}");
+    assert!(table.contains("exported K") && table.contains("not written (x: RRW"), "{table}");
 }

@@ -96,6 +96,12 @@ fn identify_on_a_bag_equals_identify_on_its_csv() {
     let (a, b) = (table(&bag), table(&csv));
     assert!(a.len() > 20, "{a:?}");
     assert_eq!(a, b);
+    // Kalibr's rostopic is the bag's topic (the CSV, which has none, gets the example name with a note)
+    let kalibr = |f: &Path| {
+        support::mmae_env(&["identify", f.to_str().unwrap(), "--backend", "cpu", "--quiet", "--pooled-only", "--export", "kalibr"], &[]).2
+    };
+    assert!(kalibr(&bag).contains("\nrostopic: /imu\n"), "{}", kalibr(&bag));
+    assert!(kalibr(&csv).contains("\nrostopic: /imu0   # the input was no ROS bag"));
 }
 
 /// The shared PX4 flight log against pyulog (in the peers' venv; skipped with a reason where it cannot be made).
@@ -391,9 +397,11 @@ def msg(ty, body):
 msg("B", bytes(40))
 msg("F", b"sensor_combined:uint64_t timestamp;float[3] gyro_rad;uint32_t gyro_integral_dt;int32_t accelerometer_timestamp_relative;float[3] accelerometer_m_s2;")
 msg("F", b"sensor_gyro:uint64_t timestamp;uint64_t timestamp_sample;uint32_t device_id;float x;float y;float z;float temperature;uint32_t error_count;uint8_t[4] _padding0;")
+msg("F", b"vehicle_local_position:uint64_t timestamp;float x;float y;float z;")
 msg("A", struct.pack("<BH", 0, 0) + b"sensor_combined")
 for i in range(3):
     msg("A", struct.pack("<BH", i, i + 1) + b"sensor_gyro")
+msg("A", struct.pack("<BH", 0, 9) + b"vehicle_local_position")
 t0 = 1_000_000
 items = []
 for k in range(1000):
@@ -405,6 +413,8 @@ for i in range(3):
         t = t0 + k * 2500 + 7 * i
         g = (rng.normal(0, 0.01, 3) + i).astype(np.float32)
         items.append((t, struct.pack("<H", i + 1) + struct.pack("<QQI3ffI", t, t - 100, 1000 + i, *g, 35.0, 0)))  # trailing padding not logged
+for k in range(100):
+    items.append((t0 + k * 40000, struct.pack("<H", 9) + struct.pack("<Q3f", t0 + k * 40000, 1.0 * k, 2.0, -3.0)))  # a position, no rate
 items.sort(key=lambda x: x[0])
 for _, body in items:
     msg("D", body)
@@ -456,6 +466,11 @@ fn a_ulog_with_several_gyro_instances() {
     let (code, err) = convert(&ulg, &d.join("no.csv"), &["--instance", "5"]);
     assert_eq!(code, 2, "{err}");
     assert!(err.contains("sensor_gyro.5") && err.contains("sensor_gyro.2"), "{err}");
+    // a topic of x, y, z floats that are no rates (a position) is no gyro topic
+    let (code, err) = convert(&ulg, &d.join("no.csv"), &["--topic", "vehicle_local_position"]);
+    assert_eq!(code, 2, "{err}");
+    let gyro_list = err.split("vehicle_local_position").last().unwrap_or_default();
+    assert!(err.contains("sensor_gyro.1") && !gyro_list.contains("vehicle_local_position"), "{err}");
     if let Some(bag) = support::shared_data("ros/adis16405_imu1_ros1.bag") {
         let (code, err) = convert(&bag, &d.join("no.csv"), &["--instance", "1"]);
         assert_eq!(code, 2, "{err}");
@@ -518,4 +533,51 @@ fn long_reads_show_progress() {
     let (code, err) = convert(&small, &d.join("small.csv"), &[]);
     assert_eq!(code, 0, "{err}");
     assert!(!err.contains("reading small.ulg") && !err.contains("checking"), "a small file printed progress:\n{err}");
+}
+
+/// A ROS 2 bag folder is read as its metadata.yaml says: the file it names (not the first by name), and
+/// refused with the remedy where it names several (a split bag), names a file that is not there, or where
+/// the folder holds no bag, or two and no metadata to choose.
+#[test]
+fn ros2_bag_folders_are_read_by_their_metadata() {
+    let Some(src) = support::shared_data("ros/adis16405_imu1_ros2_mcap") else { return };
+    let file = src.join("adis16405_imu1_ros2_mcap.mcap");
+    let meta = std::fs::read_to_string(src.join("metadata.yaml")).unwrap();
+    let d = support::tmpdir("logs-ros2-folders");
+    let folder = |name: &str, files: &[&str], names: Option<&[&str]>| {
+        let f = d.join(name);
+        std::fs::create_dir_all(&f).unwrap();
+        for x in files {
+            std::fs::copy(&file, f.join(x)).unwrap();
+        }
+        if let Some(names) = names {
+            let list: String = names.iter().map(|n| format!("  - {n}\n")).collect();
+            let m = meta.replace("  - adis16405_imu1_ros2_mcap.mcap\n", &list);
+            std::fs::write(f.join("metadata.yaml"), m).unwrap();
+        }
+        f
+    };
+    let identify =
+        |f: &Path| support::mmae_env(&["identify", f.to_str().unwrap(), "--backend", "cpu", "--quiet", "--pooled-only", "--json"], &[]);
+    // the file the metadata names, though another sorts first
+    let (code, err, out) = identify(&folder("named", &["a.mcap", "b.mcap"], Some(&["b.mcap"])));
+    assert_eq!(code, 0, "{err}");
+    let v: serde_json::Value = serde_json::from_str(&out).unwrap();
+    assert!(v["source"].as_str().unwrap().contains("b.mcap"), "{}", v["source"]);
+    for (name, files, names, says) in [
+        ("split", &["a_0.mcap", "a_1.mcap"][..], Some(&["a_0.mcap", "a_1.mcap"][..]), "a split bag"),
+        ("missing", &["a.mcap"][..], Some(&["gone.mcap"][..]), "names gone.mcap, which is not in the folder"),
+        ("two", &["a.mcap", "b.mcap"][..], None, "a folder of 2 bag files"),
+        ("empty", &[][..], None, "a folder with no ROS 2 bag file"),
+    ] {
+        let (code, err, _) = identify(&folder(name, files, names));
+        assert_eq!(code, 2, "{name}: {err}");
+        assert!(err.contains(says), "{name}: {err}");
+    }
+    // a file named as a bag that is none
+    let fake = d.join("fake.mcap");
+    std::fs::write(&fake, "t_s,gx_rad_s,gy_rad_s,gz_rad_s\n").unwrap();
+    let (code, err, _) = identify(&fake);
+    assert_eq!(code, 2, "{err}");
+    assert!(err.contains("named .mcap, a ROS 2 bag (MCAP), but its first bytes are not"), "{err}");
 }

@@ -21,22 +21,20 @@ function, to ``callback(event)`` on the calling thread instead (a notebook shows
 of unknown length), ``unit``, ``elapsed_s`` [s], ``finished`` (the stage's last report) and ``line`` (the CLI's
 plain line), at most every 0.5 s a stage and at its end. An exception the callback raises stops the run.
 """
-from __future__ import annotations
+import json as _json
+import os as _os
+from typing import Any as _Any, Dict as _Dict, Optional as _Optional, Tuple as _Tuple
 
-import json
-import os
-from typing import Any, Dict, Optional, Sequence, Tuple
-
-import numpy as np
+import numpy as _np
 
 # Mesa's Vulkan drivers print "XDG_RUNTIME_DIR is invalid or not set" on every instance without it (the
 # CLI sets a private one first thing in main; here, before the engine loads)
-if "XDG_RUNTIME_DIR" not in os.environ:
-    import tempfile
+if "XDG_RUNTIME_DIR" not in _os.environ:
+    import tempfile as _tempfile
 
-    _xdg = os.path.join(tempfile.gettempdir(), "mmae-xdg-" + os.environ.get("USER", "user"))
-    os.makedirs(_xdg, mode=0o700, exist_ok=True)
-    os.environ["XDG_RUNTIME_DIR"] = _xdg
+    _xdg = _os.path.join(_tempfile.gettempdir(), "mmae-xdg-" + _os.environ.get("USER", "user"))
+    _os.makedirs(_xdg, mode=0o700, exist_ok=True)
+    _os.environ["XDG_RUNTIME_DIR"] = _xdg
 
 from . import _mmae  # noqa: E402
 
@@ -44,35 +42,44 @@ __version__ = _mmae.__version__
 __all__ = ["read", "identify", "allan", "attitude", "simulate", "bench", "Result"]
 
 # the file argument the array stands in for (named in messages and in summary.json's `source`)
-ARRAY_NAME = "<array>"
+_ARRAY_NAME = "<array>"
 
 
-def _flags(options: Dict[str, Any]) -> list:
-    """Keyword arguments as command-line options: ``q_range="1e-12:1e-6"`` -> ``--q-range 1e-12:1e-6``;
-    True -> the flag alone; False and None -> left out; a list or tuple -> comma-joined."""
+def _flags(options: _Dict[str, _Any]) -> list:
+    """Keyword arguments as the command line spells them, each one argument: ``q_range="1e-12:1e-6"`` ->
+    ``--q-range=1e-12:1e-6`` (so a value such as ``-0.01`` is never read as an option); True -> the flag
+    alone; False and None -> left out; a list or tuple -> comma-joined."""
     argv = []
     for key, value in options.items():
         if value is None or value is False:
             continue
+        if not isinstance(key, str) or not key.isidentifier():
+            raise TypeError(f"unexpected keyword argument {key!r}")
         flag = "--" + key.replace("_", "-")
         if value is True:
             argv.append(flag)
         elif isinstance(value, (list, tuple)):
-            argv += [flag, ",".join(str(v) for v in value)]
+            argv.append(flag + "=" + ",".join(str(v) for v in value))
         else:
-            argv += [flag, str(value)]
+            argv.append(flag + "=" + str(value))
     return argv
 
 
-def _array(a, width: Optional[int], what: str):
+def _argv(command: str, options: _Dict[str, _Any], positional=None) -> list:
+    """``command``'s arguments: the options, then the file (or the array's name) after ``--``, read as a name
+    whatever it holds."""
+    return [command] + _flags(options) + ([] if positional is None else ["--", _os.fspath(positional)])
+
+
+def _array(a, width: _Optional[int], what: str):
     """An (n, width) float64 array (or (n,) for ``width`` None) for the engine, which copies it while it
     holds the GIL: float32 and integer arrays are converted, strided and Fortran-ordered ones read as they
     are; a complex array is an error (its imaginary part would be lost)."""
     if a is None:
         return None
-    if np.iscomplexobj(a):
+    if _np.iscomplexobj(a):
         raise ValueError(f"{what}: a complex array; rates and times are real")
-    a = np.asarray(a, dtype=np.float64)
+    a = _np.asarray(a, dtype=_np.float64)
     if width is None and a.ndim != 1:
         raise ValueError(f"{what}: expected shape (n,), got {a.shape}")
     if width is not None and (a.ndim != 2 or a.shape[1] != width):
@@ -84,22 +91,22 @@ class Result:
     """A command's result: ``to_dict()`` is what the CLI writes to summary.json for the same input and
     options; ``table`` the table it prints; attributes for what people read most."""
 
-    def __init__(self, summary_json: str, table: str, out: Optional[str], figures: Optional[Dict[str, bytes]] = None):
-        self._summary = json.loads(summary_json)
+    def __init__(self, summary_json: str, table: str, out: _Optional[str], figures: _Optional[_Dict[str, bytes]] = None):
+        self._summary = _json.loads(summary_json)
         self.table = table
         self.out = out
         self._figures = figures
 
     def to_dict(self) -> dict:
         """summary.json's content (a fresh copy)."""
-        return json.loads(json.dumps(self._summary))
+        return _json.loads(_json.dumps(self._summary))
 
     @property
     def warnings(self) -> list:
         return list(self._summary.get("warnings", []))
 
     @property
-    def per_axis(self) -> Dict[str, Dict[str, Any]]:
+    def per_axis(self) -> _Dict[str, _Dict[str, _Any]]:
         """Per axis (x, y, z): the IEEE 952 coefficients read from the Allan deviation, each a dict with
         ``value`` and its 95 % interval ``lo``, ``hi`` (None where the record does not show the term):
         ``N`` [rad/s/sqrt(Hz)], ``K`` [rad/s^2/sqrt(Hz)], ``B`` [rad/s]; and the per-axis bank's ``Q``, ``R``
@@ -122,31 +129,36 @@ class Result:
         return out
 
     @property
-    def q(self) -> Optional[float]:
-        """The pooled bank's E[Q] [(rad/s)^2 per sample] (identify)."""
+    def q(self) -> _Optional[float]:
+        """Q [(rad/s)^2 per sample]: identify's pooled bank's E[Q]; attitude's tuning of its EKF (the attitude
+        bank's point, ``att_point``), not the bias channel's."""
+        if self._summary.get("command") == "attitude":
+            return ((self._summary.get("attitude_bank") or {}).get("tuning") or {}).get("q")
         return (self._summary.get("identification") or {}).get("q_hat")
 
     @property
-    def r(self) -> Optional[float]:
-        """The pooled bank's E[R] [(rad/s)^2] (identify)."""
+    def r(self) -> _Optional[float]:
+        """R [(rad/s)^2]: identify's pooled bank's E[R]; attitude's tuning of its EKF (as ``q``)."""
+        if self._summary.get("command") == "attitude":
+            return ((self._summary.get("attitude_bank") or {}).get("tuning") or {}).get("r")
         return (self._summary.get("identification") or {}).get("r_hat")
 
     @property
-    def chosen_models(self) -> Optional[Dict[str, str]]:
+    def chosen_models(self) -> _Optional[_Dict[str, str]]:
         """Per axis the composite model chosen by ``model=...`` (identify), else None."""
         m = self._summary.get("models")
         if not m:
             return None
         return {a.get("axis"): a.get("chosen") for a in m.get("axes", [])}
 
-    def figures(self) -> Dict[str, bytes]:
+    def figures(self) -> _Dict[str, bytes]:
         """The PNG figures the run wrote (it needs ``out=``, but for ``bench``), by file name, as bytes."""
         if self._figures is not None:
             return dict(self._figures)
         if self.out is None:
             return {}
         names = [f for f in self._summary.get("files", []) if f.endswith(".png")]
-        return {n: open(os.path.join(self.out, n), "rb").read() for n in names}
+        return {n: open(_os.path.join(self.out, n), "rb").read() for n in names}
 
     def _repr_html_(self) -> str:
         import html
@@ -157,19 +169,19 @@ class Result:
         return self.table
 
 
-def read(path, topic: Optional[str] = None, **options) -> Tuple[np.ndarray, np.ndarray]:
+def read(path, topic: _Optional[str] = None, **options) -> _Tuple[_np.ndarray, _np.ndarray]:
     """Reads any input the CLI reads (the tool's CSV, EuRoC / ASL CSV, ``columns=`` for any other CSV, a
     ROS 1 bag, a ROS 2 bag folder or file, a PX4 ULog), through the same checks: ``(t, gyro)``, times [s]
     from the first reading, shape (n,), and rates [rad/s], shape (n, 3). Options as the CLI's input options
     (``topic``, ``time_source``, ``instance``, ``units``, ``time_unit``, ``max_gap``, ``columns``, ...)."""
     progress = options.pop("progress", None)
-    argv = ["identify", os.fspath(path)] + _flags(dict(options, topic=topic))
+    argv = _argv("identify", dict(options, topic=topic), path)
     t, g, _source = _mmae.read(argv, progress)
-    return np.frombuffer(t, dtype="<f8").copy(), np.frombuffer(g, dtype="<f8").reshape(-1, 3).copy()
+    return _np.frombuffer(t, dtype="<f8").copy(), _np.frombuffer(g, dtype="<f8").reshape(-1, 3).copy()
 
 
 def _is_path(x) -> bool:
-    return isinstance(x, (str, os.PathLike))
+    return isinstance(x, (str, _os.PathLike))
 
 
 def _run(command: str, gyro, t, dt, name: str, options: dict, truth=None, measured=None) -> Result:
@@ -179,29 +191,29 @@ def _run(command: str, gyro, t, dt, name: str, options: dict, truth=None, measur
         for what, given in (("t", t), ("truth", truth), ("measured", measured)):
             if given is not None:
                 raise ValueError(f"{what}: a file brings its own columns")
-        summary, table = _mmae.run_file([command, os.fspath(gyro)] + _flags(dict(options, dt=dt)), progress)
+        summary, table = _mmae.run_file(_argv(command, dict(options, dt=dt), gyro), progress)
     else:
-        argv = [command, name] + _flags(dict(options, dt=dt))
+        argv = _argv(command, dict(options, dt=dt), name)
         arrays = [_array(gyro, 3, "gyro"), _array(t, None, "t"), _array(truth, 4, "truth"), _array(measured, 4, "measured")]
         summary, table = _mmae.run(argv, *arrays, progress)
     return Result(summary, table, options.get("out"))
 
 
-def identify(gyro, dt: Optional[float] = None, t=None, model: Optional[str] = None, backend: str = "auto", name: str = ARRAY_NAME, **options) -> Result:
+def identify(gyro, dt: _Optional[float] = None, t=None, model: _Optional[str] = None, backend: str = "auto", name: str = _ARRAY_NAME, **options) -> Result:
     """``mmae identify`` on rates ``gyro`` (n, 3) [rad/s] sampled every ``dt`` seconds or at times ``t``
     (n,) [s], or on a file (``gyro`` a path: any input the CLI reads): the pooled and per-axis banks, the Allan deviation's coefficients, composite models with
     ``model="auto"`` or ``"wn+rw+gm"``. ``out="dir"`` writes the CLI's files there. Returns a Result whose
-    ``to_dict()`` is the CLI's summary.json."""
+    ``to_dict()`` is the CLI's summary._json."""
     return _run("identify", gyro, t, dt, name, dict(options, model=model, backend=backend))
 
 
-def allan(gyro, dt: Optional[float] = None, t=None, name: str = ARRAY_NAME, **options) -> Result:
+def allan(gyro, dt: _Optional[float] = None, t=None, name: str = _ARRAY_NAME, **options) -> Result:
     """``mmae allan`` on rates ``gyro`` (n, 3) [rad/s]: the overlapping Allan deviation per axis with its
     intervals, and the IEEE 952 N, K, B found in it. Returns a Result (``to_dict()``: summary.json)."""
     return _run("allan", gyro, t, dt, name, options)
 
 
-def attitude(gyro, t=None, truth=None, measured=None, dt: Optional[float] = None, name: str = ARRAY_NAME, **options) -> Result:
+def attitude(gyro, t=None, truth=None, measured=None, dt: _Optional[float] = None, name: str = _ARRAY_NAME, **options) -> Result:
     """``mmae attitude``: the attitude EKF bank tuned from star readings, against the datasheet preset, on
     rates ``gyro`` (n, 3) [rad/s] at times ``t`` (n,) [s] (or every ``dt`` seconds), with the truth attitude
     ``truth`` (n, 4) and the measured attitude ``measured`` (n, 4) (a star tracker's or motion capture's
@@ -212,16 +224,16 @@ def attitude(gyro, t=None, truth=None, measured=None, dt: Optional[float] = None
     return _run("attitude", gyro, t, dt, name, options, truth, measured)
 
 
-def simulate(out=None, **options) -> Tuple[np.ndarray, np.ndarray]:
+def simulate(out=None, **options) -> _Tuple[_np.ndarray, _np.ndarray]:
     """``mmae simulate``: a seeded record of the paper's gyro model (or ``noise_model=``), written to
     ``out`` (a CSV path; a temporary file without it) and returned as ``(t, gyro)`` [s, rad/s]. Options as
     the CLI's (``duration``, ``dt``, ``q``, ``r``, ``profile``, ``seed``, ``gyro_only``, ...)."""
     import tempfile
 
     with tempfile.TemporaryDirectory() as d:
-        path = os.fspath(out) if out is not None else os.path.join(d, "simulated.csv")
+        path = _os.fspath(out) if out is not None else _os.path.join(d, "simulated.csv")
         progress = options.pop("progress", None)
-        _mmae.run_writing(["simulate", "--out", path] + _flags(options), progress)
+        _mmae.run_writing(_argv("simulate", dict(options, out=path)), progress)
         return read(path, progress=progress)
 
 
@@ -233,13 +245,33 @@ def bench(out=None, **options) -> Result:
     import tempfile
 
     with tempfile.TemporaryDirectory() as d:
-        folder = os.fspath(out) if out is not None else os.path.join(d, "bench")
+        folder = _os.fspath(out) if out is not None else _os.path.join(d, "bench")
         progress = options.pop("progress", None)
-        _mmae.run_writing(["bench", "--out", folder] + _flags(options), progress)
-        with open(os.path.join(folder, "summary.json")) as f:
+        _mmae.run_writing(_argv("bench", dict(options, out=folder)), progress)
+        with open(_os.path.join(folder, "summary.json")) as f:
             summary = f.read()
-        names = sorted(os.listdir(folder))
-        figures = {n: open(os.path.join(folder, n), "rb").read() for n in names if n.endswith(".png")}
+        names = sorted(_os.listdir(folder))
+        figures = {n: open(_os.path.join(folder, n), "rb").read() for n in names if n.endswith(".png")}
         csvs = [n for n in names if n.endswith(".csv")]
-        table = open(os.path.join(folder, csvs[0])).read() if csvs else ""
-        return Result(summary, table, os.fspath(out) if out is not None else None, figures)
+        table = open(_os.path.join(folder, csvs[0])).read() if csvs else ""
+        return Result(summary, table, _os.fspath(out) if out is not None else None, figures)
+
+
+def _document(fn, command: str, given=()) -> None:
+    """Appends ``command``'s options, as keyword arguments with their help and default, to ``fn``'s
+    docstring (from the CLI's definitions: the same list as ``mmae COMMAND --help``)."""
+    lines = []
+    for name, text, default in _mmae.options(command):
+        if name in given or name == "help":
+            continue
+        first = " ".join(text.split())
+        lines.append(f"    {name}: {first}" + (f" [default: {default}]" if default is not None else ""))
+    fn.__doc__ = (fn.__doc__ or "") + f"\n\n    Keyword arguments (the options of ``mmae {command}``):\n\n" + "\n".join(lines) + "\n"
+
+
+_document(identify, "identify")
+_document(allan, "allan")
+_document(attitude, "attitude")
+_document(simulate, "simulate", given=("out",))
+_document(bench, "bench", given=("out",))
+del _document

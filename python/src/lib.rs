@@ -1,11 +1,12 @@
-//! `mmae._mmae`: the native half of the Python package. Each function takes the command line the CLI would
-//! be given (`["identify", "<array>", "--grid", "16x16"]`, built from keyword arguments by `mmae/__init__.py`),
-//! parses it with the CLI's own definitions (so every option, default, check and message is the CLI's), and
-//! runs the command's own function on a record in memory. What it returns is what the CLI writes:
+//! `mmae._mmae`: the native half of the Python package. Each function takes the keyword arguments as the
+//! command line would spell them (`["identify", "--grid=16x16", "--", "<array>"]`, built by `mmae/__init__.py`),
+//! builds the command's options struct ([`mmae::options`]) from them with the CLI's own parser (so every
+//! option, default and check is the CLI's, its messages in the keyword arguments' words), and runs the
+//! command's own function on a record in memory. What it returns is what the CLI writes:
 //! summary.json's text and the printed table. Errors are the CLI's messages: `ValueError` where the CLI
 //! exits 2 (bad input or usage), `RuntimeError` where it exits 1 (an engine or GPU failure). The work runs
 //! on a thread of its own with the GIL released; the caller's thread waits for it, checking for Ctrl-C
-//! every 0.1 s: on one it asks the work to stop (`mmae::stop`: the banks end at their next block, an ML fit
+//! every 0.1 s: on one it asks the call's run to stop (`mmae::run`: the banks end at their next block, an ML fit
 //! at its next likelihood pass, no file is written after it) and raises KeyboardInterrupt once it has.
 use clap::Parser;
 use mmae::cli::{Cli, Command};
@@ -13,7 +14,7 @@ use mmae::pipeline::allan::allan_report;
 use mmae::pipeline::attitude::{attitude_read_options, attitude_report};
 use mmae::pipeline::bench::bench;
 use mmae::pipeline::identify::identify_report;
-use mmae::pipeline::input::{read_options, Input};
+use mmae::pipeline::input::{check_input_args, read_options, Input};
 use mmae::pipeline::simulate::simulate;
 use numpy::{PyArray1, PyArray2, PyArrayMethods};
 use pyo3::exceptions::{PyRuntimeError, PyValueError};
@@ -21,10 +22,11 @@ use pyo3::prelude::*;
 
 /// A CLI failure as the Python exception of its exit status, with the CLI's message.
 fn py_err(e: mmae::Error) -> PyErr {
+    let msg = pythonic(&e.to_string());
     if e.exit_code() == mmae::error::EXIT_INPUT {
-        PyValueError::new_err(e.to_string())
+        PyValueError::new_err(msg)
     } else {
-        PyRuntimeError::new_err(e.to_string())
+        PyRuntimeError::new_err(msg)
     }
 }
 
@@ -32,8 +34,8 @@ fn py_err(e: mmae::Error) -> PyErr {
 /// likelihood pass: well under a second on 1e6 readings).
 const STOP_WAIT: std::time::Duration = std::time::Duration::from_secs(5);
 
-/// Runs `f` on a thread of its own (64 MB of stack, as deep as the CLI's main thread needs at most), the
-/// GIL released while waiting; Ctrl-C asks `f` to stop and raises KeyboardInterrupt here once it has (at most
+/// Runs `f` as a run of its own ([`mmae::run::Run`]: its stop token, progress and quietness this call's
+/// alone) on threads of its own, the GIL released while waiting; Ctrl-C asks `f` to stop and raises KeyboardInterrupt here once it has (at most
 /// [`STOP_WAIT`] later; a RuntimeWarning says so where it runs on). A panic
 /// in `f` is a RuntimeError, never the interpreter's end. With `progress` (a callable), the stages'
 /// progress ([`mmae::progress::Event`]) is handed to it as a dict on this thread, at most every 0.5 s a
@@ -41,6 +43,7 @@ const STOP_WAIT: std::time::Duration = std::time::Duration::from_secs(5);
 fn work<T: Send + 'static>(
     py: Python<'_>,
     progress: Option<Py<PyAny>>,
+    quiet: bool,
     f: impl FnOnce() -> mmae::Result<T> + Send + 'static,
 ) -> PyResult<T> {
     use std::sync::mpsc::RecvTimeoutError;
@@ -49,12 +52,14 @@ fn work<T: Send + 'static>(
             return Err(pyo3::exceptions::PyTypeError::new_err("progress: expected a callable taking one dict, or None"));
         }
     }
-    let stop = mmae::stop::begin();
+    // this call's own run: its stop token, its progress channel, its quietness (another thread's call has its own)
+    let mut run = mmae::run::Run::new().quiet(quiet);
     let events = progress.as_ref().map(|_| {
         let (tx, rx) = std::sync::mpsc::channel();
-        mmae::progress::set_sink(Some(tx));
+        run = run.clone().progress_to(tx);
         rx
     });
+    let stop = run.stop_token();
     // the reports so far to the callback; its exception, if it raised one
     let report = |py: Python<'_>| -> PyResult<()> {
         if let (Some(cb), Some(rx)) = (&progress, &events) {
@@ -75,9 +80,8 @@ fn work<T: Send + 'static>(
     let (tx, rx) = std::sync::mpsc::channel();
     std::thread::Builder::new()
         .name("mmae".into())
-        .stack_size(64 << 20)
         .spawn(move || {
-            let _ = tx.send(f());
+            let _ = tx.send(run.run(f));
         })
         .map_err(|e| PyRuntimeError::new_err(format!("cannot start the engine's thread: {e}")))?;
     let mut rx = rx;
@@ -113,20 +117,73 @@ fn work<T: Send + 'static>(
             }
         }
     };
-    if events.is_some() {
-        mmae::progress::set_sink(None);
-    }
     out
 }
 
-/// The CLI's parse of `argv` (without the program name); a usage error is a `ValueError` with clap's text.
-/// The command's `--quiet` holds for the call: the progress lines and the notes (which backend ran, a
-/// software adapter's) alike.
+/// The command's options, built by the CLI's own parser from `argv` (the keyword arguments as `--name=value`,
+/// the file or array name after `--`), so every default and check is the CLI's; a usage error is a
+/// `ValueError` in the keyword arguments' words ([`pythonic`]). The command's `quiet` holds for the call:
+/// the progress lines and the notes (which backend ran, a software adapter's) alike.
 fn parse(argv: Vec<String>) -> PyResult<Command> {
     let args = std::iter::once("mmae".to_string()).chain(argv);
-    let c = Cli::try_parse_from(args).map(|c| c.command).map_err(|e| PyValueError::new_err(e.render().to_string()))?;
-    mmae::progress::set_quiet(c.quiet());
-    Ok(c)
+    Cli::try_parse_from(args).map(|c| c.command).map_err(|e| PyValueError::new_err(usage_error(&e)))
+}
+
+/// clap's error as a Python caller reads it: its first lines without the usage and `--help` hints, options
+/// as keyword arguments.
+fn usage_error(e: &clap::Error) -> String {
+    use clap::error::{ContextKind, ContextValue, ErrorKind};
+    if e.kind() == ErrorKind::UnknownArgument {
+        if let Some(ContextValue::String(arg)) = e.get(ContextKind::InvalidArg) {
+            let name = arg.trim_start_matches('-').split('=').next().unwrap_or_default().replace('-', "_");
+            return format!("unexpected keyword argument '{name}'");
+        }
+    }
+    let text = e.render().to_string();
+    let kept: Vec<&str> = text
+        .lines()
+        .take_while(|l| !l.starts_with("Usage:") && !l.starts_with("For more information"))
+        .filter(|l| !l.trim().is_empty() && !l.trim_start().starts_with("tip:"))
+        .collect();
+    pythonic(kept.join("\n").trim_start_matches("error: "))
+}
+
+/// The flags that are booleans: `--force` reads `force=True` to a Python caller.
+const FLAGS: &[&str] = &["force", "quiet", "json", "pooled_only", "no_model", "best_fixed", "gyro_only", "peers"];
+
+/// A message of the CLI's in the Python package's words: `--max-gap` is `max_gap`, `--force` is `force=True`,
+/// value names (`<DT>`) dropped.
+fn pythonic(msg: &str) -> String {
+    let mut out = String::with_capacity(msg.len());
+    let mut rest = msg;
+    while let Some(i) = rest.find("--") {
+        out.push_str(&rest[..i]);
+        let after = &rest[i + 2..];
+        let n = after.find(|c: char| !(c.is_ascii_lowercase() || c.is_ascii_digit() || c == '-')).unwrap_or(after.len());
+        if n == 0 || !after.as_bytes()[0].is_ascii_lowercase() {
+            out.push_str("--");
+            rest = after;
+            continue;
+        }
+        let name = after[..n].replace('-', "_");
+        out.push_str(&name);
+        if FLAGS.contains(&name.as_str()) {
+            out.push_str("=True");
+        }
+        rest = &after[n..];
+        // clap's value name after the option: ` <DT>` or `=<DT>`
+        for lead in [" <", "=<"] {
+            if let Some(r) = rest.strip_prefix(lead) {
+                if let Some(j) = r.find('>') {
+                    if r[..j].chars().all(|c| c.is_ascii_uppercase() || c == '_') {
+                        rest = &r[j + 1..];
+                    }
+                }
+            }
+        }
+    }
+    out.push_str(rest);
+    out
 }
 
 /// What `run` and `run_file` return: summary.json's text and the printed table.
@@ -141,8 +198,9 @@ fn reply(report: &mmae::pipeline::report::Report) -> (String, String) {
 fn read(py: Python<'_>, argv: Vec<String>, progress: Option<Py<PyAny>>) -> PyResult<(Vec<u8>, Vec<u8>, String)> {
     let Command::Identify(a) = parse(argv)? else { return Err(PyValueError::new_err("read takes identify's input options")) };
     let path = a.input.file.display().to_string();
+    check_input_args(&a.input).map_err(py_err)?;
     let opt = read_options(&a.input, a.common.quiet).map_err(py_err)?;
-    let rec = work(py, progress, move || mmae::io::read_recording(&path, &opt).map_err(mmae::Error::from))?;
+    let rec = work(py, progress, a.common.quiet, move || mmae::io::read_recording(&path, &opt).map_err(mmae::Error::from))?;
     let t: Vec<u8> = rec.t.iter().flat_map(|v| v.to_le_bytes()).collect();
     let g: Vec<u8> = rec.gyro.iter().flat_map(|g| g.iter().flat_map(|v| v.to_le_bytes())).collect();
     Ok((t, g, rec.source))
@@ -200,6 +258,7 @@ fn run(
     progress: Option<Py<PyAny>>,
 ) -> PyResult<(String, String)> {
     let command = parse(argv)?;
+    let quiet = command.quiet();
     let gyro = rows::<3>(gyro, "gyro")?;
     let t = t.map(|t| rows::<1>(t, "t")).transpose()?;
     let truth = truth.map(|q| rows::<4>(q, "truth")).transpose()?;
@@ -214,6 +273,7 @@ fn run(
         return Err(PyValueError::new_err("truth and measured attitude are read by attitude only"));
     }
     let name = input.file.display().to_string();
+    check_input_args(input).map_err(py_err)?;
     let opt = opt.map_err(py_err)?;
     let arrays = mmae::io::csv_in::Arrays {
         t: t.as_deref().map(|t| t.as_flattened()),
@@ -223,7 +283,7 @@ fn run(
     };
     let rec = py.detach(|| mmae::io::csv_in::read_arrays(&arrays, &name, &opt)).map_err(|e| py_err(e.into()))?;
     drop((gyro, t, truth, measured));
-    let report = work(py, progress, move || -> mmae::Result<mmae::pipeline::report::Report> {
+    let report = work(py, progress, quiet, move || -> mmae::Result<mmae::pipeline::report::Report> {
         match command {
             Command::Identify(a) => identify_report(a, Input::Record(Box::new(rec))),
             Command::Allan(a) => allan_report(a, Input::Record(Box::new(rec))),
@@ -240,7 +300,7 @@ fn run(
 #[pyo3(signature = (argv, progress=None))]
 fn run_file(py: Python<'_>, argv: Vec<String>, progress: Option<Py<PyAny>>) -> PyResult<(String, String)> {
     let command = parse(argv)?;
-    let report = work(py, progress, move || match command {
+    let report = work(py, progress, command.quiet(), move || match command {
         Command::Identify(a) => identify_report(a, Input::File),
         Command::Allan(a) => allan_report(a, Input::File),
         Command::Attitude(a) => attitude_report(a, Input::File),
@@ -255,14 +315,33 @@ fn run_file(py: Python<'_>, argv: Vec<String>, progress: Option<Py<PyAny>>) -> P
 #[pyo3(signature = (argv, progress=None))]
 fn run_writing(py: Python<'_>, argv: Vec<String>, progress: Option<Py<PyAny>>) -> PyResult<()> {
     match parse(argv)? {
-        Command::Simulate(a) => work(py, progress, move || simulate(a)),
-        Command::Bench(a) => work(py, progress, move || bench(a)),
+        Command::Simulate(a) => work(py, progress, a.quiet, move || simulate(a)),
+        Command::Bench(a) => work(py, progress, a.quiet, move || bench(a)),
         _ => Err(PyValueError::new_err("run_writing takes simulate or bench")),
     }
 }
 
+/// The options of `command` as keyword arguments, for the package's docstrings: `(name, help, default)`
+/// each, from the CLI's own definitions (so `help(mmae.identify)` lists what the CLI's `--help` does).
+#[pyfunction]
+fn options(command: &str) -> PyResult<Vec<(String, String, Option<String>)>> {
+    use clap::CommandFactory;
+    let cli = Cli::command();
+    let sub = cli.find_subcommand(command).ok_or_else(|| PyValueError::new_err(format!("no command '{command}'")))?;
+    Ok(sub
+        .get_arguments()
+        .filter_map(|a| {
+            let long = a.get_long()?;
+            let help = a.get_help().map(|h| h.to_string()).unwrap_or_default();
+            let default = a.get_default_values().first().map(|v| v.to_string_lossy().into_owned());
+            Some((long.replace('-', "_"), help, default))
+        })
+        .collect())
+}
+
 #[pymodule]
 fn _mmae(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    m.add_function(wrap_pyfunction!(options, m)?)?;
     m.add_function(wrap_pyfunction!(read, m)?)?;
     m.add_function(wrap_pyfunction!(run, m)?)?;
     m.add_function(wrap_pyfunction!(run_file, m)?)?;

@@ -44,6 +44,8 @@ CALLS = textwrap.dedent(
         "read(int)": lambda: _mmae.read(0x7FFF0000),
         "read(address pair)": lambda: _mmae.read((8, 10**9)),
         "read(no file)": lambda: _mmae.read(["identify", "/nonexistent/x.csv"]),
+        "options(int)": lambda: _mmae.options(0x7FFF0000),
+        "options(no command)": lambda: _mmae.options("--help"),
     }
     failed = []
     for name, call in calls.items():
@@ -63,7 +65,7 @@ def test_hostile_arguments_raise_and_never_crash():
     out = subprocess.run([sys.executable, "-c", CALLS], capture_output=True, text=True, timeout=120)
     print(out.stdout)
     assert out.returncode == 0, f"exit status {out.returncode} (negative: killed by a signal)\n{out.stdout}\n{out.stderr}"
-    assert "28 calls, 0 without an exception" in out.stdout, out.stdout
+    assert "30 calls, 0 without an exception" in out.stdout, out.stdout
 
 
 def test_quiet_silences_the_notes_too():

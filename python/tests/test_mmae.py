@@ -108,10 +108,16 @@ def test_errors_are_the_clis_messages(record):
     bad[41, 1] = np.nan
     with pytest.raises(ValueError, match=r"<array>: field 'gy_rad_s': row 41: "):  # the arrays' row, from 0
         mmae.identify(bad, t=t)
-    with pytest.raises(ValueError, match="--grid"):
+    with pytest.raises(ValueError, match="grid") as e:
         mmae.identify(gyro, t=t, grid="0x5")
-    with pytest.raises(ValueError, match="unexpected argument"):
+    assert "--" not in str(e.value), e.value  # the keyword argument's name, not the CLI's option
+    with pytest.raises(ValueError, match="^unexpected keyword argument 'no_such_option'$"):
         mmae.identify(gyro, t=t, no_such_option=3)
+    # a negative value is a value, not an option; a name is a name, whatever it holds
+    with pytest.raises(ValueError, match="dt") as e:
+        mmae.identify(gyro, dt=-0.01)
+    assert "unexpected argument" not in str(e.value), e.value
+    assert mmae.allan(gyro, t=t, no_model=True, name="--help").to_dict()["source"].startswith("--help")
     with pytest.raises(ValueError, match="shape"):
         mmae.identify(gyro[:, :2], t=t)
     with pytest.raises(ValueError, match="dt"):
@@ -162,7 +168,7 @@ def test_files_and_simulate_equal_the_cli(tmp_path):
     assert_same(b.to_dict(), cli("attitude", str(f), "--backend", "cpu", "--att-grid", "7x9"))
     with pytest.raises(ValueError, match="field 'truth': 5999 rows for 6000 gyro readings"):
         mmae.attitude(gyro, t=t, truth=truth[1:])
-    with pytest.raises(ValueError, match="unexpected argument '--truth'"):
+    with pytest.raises(ValueError, match="unexpected keyword argument 'truth'"):
         mmae.identify(gyro, t=t, truth=truth)
 
 
@@ -219,6 +225,50 @@ def test_progress_goes_to_the_callback(record):
         mmae.identify(gyro, t=t, grid="24x24", backend="cpu", progress=stop)
     # the next run reports to stderr again and runs as usual
     assert_same(mmae.identify(gyro, t=t, grid="24x24", backend="cpu", quiet=True).to_dict(), r.to_dict())
+
+
+def test_threads_have_runs_of_their_own(record):
+    """Three calls on three threads at once: each progress callback gets its own call's reports only, and one
+    call's raising callback stops that call alone (the others end as a lone call would)."""
+    import threading
+
+    t, gyro = mmae.read(record)
+
+    class Stop(Exception):
+        pass
+
+    def raising(e):
+        raise Stop()
+
+    got = {"plain": [], "model": []}
+    out = {}
+
+    def call(key, **kw):
+        try:
+            out[key] = mmae.identify(gyro, t=t, grid="24x24", backend="cpu", **kw)
+        except Stop:
+            out[key] = "stopped"
+        except Exception as e:  # noqa: BLE001 -- reported by the assertions below
+            out[key] = e
+
+    threads = [
+        threading.Thread(target=call, args=("raising",), kwargs=dict(progress=raising)),
+        threading.Thread(target=call, args=("plain",), kwargs=dict(progress=got["plain"].append)),
+        threading.Thread(target=call, args=("model",), kwargs=dict(model="wn+rw", model_axes=["x"], progress=got["model"].append)),
+    ]
+    for th in threads:
+        th.start()
+    for th in threads:
+        th.join()
+    assert out["raising"] == "stopped", out
+    assert isinstance(out["plain"], mmae.Result), out["plain"]
+    assert isinstance(out["model"], mmae.Result), out["model"]
+    assert_same(out["plain"].to_dict(), mmae.identify(gyro, t=t, grid="24x24", backend="cpu", quiet=True).to_dict())
+    plain = {e["what"] for e in got["plain"]}
+    model = {e["what"] for e in got["model"]}
+    # the composite model's stages ("axis x: ML fit wn+rw") are the model call's alone
+    assert plain and not any("wn+rw" in w for w in plain), sorted(plain)
+    assert any("wn+rw" in w for w in model), sorted(model)
 
 
 @pytest.fixture
@@ -287,3 +337,16 @@ def test_bench_times_the_banks():
     rows = r.to_dict()["rows"]
     assert sorted(x["n"] for x in rows) == [16, 49] and all(x["hyp_steps_per_s"] > 1e6 for x in rows)
     assert "bench_throughput.png" in r.figures() and r.table.startswith("backend,n,")
+
+
+def test_the_namespace_and_the_docstrings():
+    """``dir(mmae)`` shows the package's own names only; each command's docstring lists its keyword arguments
+    with their help and defaults, as the CLI's --help does."""
+    public = {n for n in dir(mmae) if not n.startswith("_")}
+    assert public == set(mmae.__all__), sorted(public - set(mmae.__all__))
+    doc = mmae.identify.__doc__
+    assert "Keyword arguments (the options of ``mmae identify``)" in doc
+    assert "    block: Samples per block" in doc and "[default: 100]" in doc, doc
+    assert "    max_gap: " in doc and "    model_axes: " in doc
+    assert "    star_rate: " in mmae.attitude.__doc__ and "    quiet: " in mmae.simulate.__doc__
+    assert "    out: " not in mmae.simulate.__doc__  # given as the first argument

@@ -64,6 +64,13 @@ pub struct ExportNoise {
     /// The attitude bank's effective (Q [(rad/s)^2 per step], R [(rad/s)^2]) at `dt`.
     pub effective: Option<(f64, f64)>,
     pub source: String,
+    /// Per axis, why its N and its K are not written although the estimate gave one: the tool flagged the
+    /// value (outside any MEMS gyro's range, the posterior at its grid's end, a rejected model with no
+    /// such slope in the Allan deviation). Such a value is `None` in [`ExportNoise::axes`] too.
+    pub withheld: [[Option<String>; 2]; 3],
+    /// The ROS topic the readings came from, for the files that name one (Kalibr's and OpenVINS's
+    /// `rostopic`); `/imu0`, their examples' name, where the input was no bag.
+    pub topic: Option<String>,
 }
 
 /// Continuous densities (N, K) of a per-sample (Q, R) at dt.
@@ -82,7 +89,72 @@ impl ExportNoise {
             let (n, k) = densities(q, r, dt);
             (Some(n), Some(k))
         });
-        ExportNoise { dt, axes, estimate: BANK_ESTIMATE.into(), effective, source: source.to_string() }
+        ExportNoise {
+            dt,
+            axes,
+            estimate: BANK_ESTIMATE.into(),
+            effective,
+            source: source.to_string(),
+            withheld: Default::default(),
+            topic: None,
+        }
+    }
+
+    /// The table's rows of what the exports carry: the main keys' N and K (or why not written).
+    pub fn rows(&self) -> Vec<(String, String)> {
+        let [n, k] = self.main_in_words();
+        let whose = if self.effective.is_some() { "the attitude bank's effective noise" } else { "largest axis" };
+        vec![("exported N".into(), format!("{n} ({whose})")), ("exported K".into(), format!("{k} ({whose})"))]
+    }
+
+    /// summary.json's `export`: the main keys' N \[rad/s/sqrt(Hz)\] and K \[rad/s^2/sqrt(Hz)\] (null where not
+    /// written), whether they are the effective noise, and each withheld value with its reason.
+    pub fn json(&self) -> serde_json::Value {
+        let (n, k) = self.main();
+        let withheld: Vec<serde_json::Value> = self
+            .withheld
+            .iter()
+            .zip(mmae_core::model::AXIS_NAMES)
+            .flat_map(|(w, a)| {
+                w.iter()
+                    .zip(["N", "K"])
+                    .filter_map(move |(why, term)| why.as_ref().map(|why| serde_json::json!({"axis": a, "term": term, "why": why})))
+            })
+            .collect();
+        serde_json::json!({"n_rad_sqrt_s": n, "k_rad_s_sqrt_s": k, "effective": self.effective.is_some(), "estimate": self.estimate, "withheld": withheld})
+    }
+
+    /// The value `term` (0 N, 1 K) of `axis` not written, for `reason`.
+    pub fn withhold(&mut self, axis: usize, term: usize, reason: String) {
+        if term == 0 {
+            self.axes[axis].0 = None;
+        } else {
+            self.axes[axis].1 = None;
+        }
+        self.withheld[axis][term] = Some(reason);
+    }
+
+    /// The (N, K) the file's main keys carry, in words, as the table prints them: each value with its unit,
+    /// or why it is not written.
+    pub fn main_in_words(&self) -> [String; 2] {
+        let (n, k) = self.main();
+        let word = |v: Option<f64>, unit: &str, term: usize| match v {
+            Some(x) => format!("{x:.4e} {unit}"),
+            None => {
+                let why: Vec<String> = self
+                    .withheld
+                    .iter()
+                    .zip(mmae_core::model::AXIS_NAMES)
+                    .filter_map(|(w, a)| w[term].as_ref().map(|r| format!("{a}: {r}")))
+                    .collect();
+                if why.is_empty() {
+                    "not written (not found in this record)".into()
+                } else {
+                    format!("not written ({})", why.join("; "))
+                }
+            }
+        };
+        [word(n, "rad/s/sqrt(Hz)", 0), word(k, "rad/s^2/sqrt(Hz)", 1)]
     }
 
     /// The sensor's (N, K): the largest axis' of each, over the axes where it was found (`None` where no
@@ -107,25 +179,31 @@ impl ExportNoise {
         let mut s =
             format!("{c} written by mmae {} from {}\n{c} sensor values: {}\n", env!("CARGO_PKG_VERSION"), self.source, self.estimate);
         let word = |v: Option<f64>| v.map_or("not found in this record".to_string(), |x| format!("{x:.4e}"));
-        for (a, &(n, k)) in mmae_core::model::AXIS_NAMES.iter().zip(&self.axes) {
+        for (ax, (a, &(n, k))) in mmae_core::model::AXIS_NAMES.iter().zip(&self.axes).enumerate() {
             let qr = match (n, k) {
                 (Some(n), Some(k)) => format!(" (Q {:.4e}, R {:.4e} per {:.6} s sample)", k * k * self.dt, n * n / self.dt, self.dt),
                 _ => String::new(),
             };
-            s += &format!("{c} sensor axis {a}: N = {} rad/s/sqrt(Hz), K = {} rad/s^2/sqrt(Hz){qr}\n", word(n), word(k));
+            let term = |v: Option<f64>, name: &str, unit: &str, t: usize| match (v, &self.withheld[ax][t]) {
+                (Some(x), _) => format!("{name} = {x:.4e} {unit}"),
+                (None, Some(why)) => format!("{name} withheld ({why})"),
+                (None, None) => format!("{name} {}", word(None)),
+            };
+            s += &format!("{c} sensor axis {a}: {}, {}{qr}\n", term(n, "N", "rad/s/sqrt(Hz)", 0), term(k, "K", "rad/s^2/sqrt(Hz)", 1));
         }
         let (sn, sk) = self.sensor();
         match (self.effective, sn, sk) {
-            (Some(_), Some(sn), Some(sk)) => {
+            (Some(_), Some(_), _) | (Some(_), _, Some(_)) => {
                 let (n, k) = self.main();
                 let (n, k) = (n.expect("effective"), k.expect("effective"));
+                let ratio = |v: f64, of: Option<f64>, what: &str| of.map(|o| format!("{:.1}x the sensor's {what} ({o:.4e})", v / o));
+                let ratios: Vec<String> = [ratio(n, sn, "white noise"), ratio(k, sk, "bias walk")].into_iter().flatten().collect();
                 s += &format!(
-                    "{c} values below: the EFFECTIVE noise the attitude bank identified for the filter (N {n:.4e}, K {k:.4e}),\n{c} {:.1}x the sensor's white noise and {:.1}x its bias walk (largest axis: N {sn:.4e}, K {sk:.4e})\n",
-                    n / sn,
-                    k / sk
+                    "{c} values below: the EFFECTIVE noise the attitude bank identified for the filter (N {n:.4e}, K {k:.4e}),\n{c} {} (largest axis)\n",
+                    ratios.join(" and ")
                 );
             }
-            (Some(_), _, _) => s += &format!("{c} values below: the EFFECTIVE noise the attitude bank identified for the filter\n"),
+            (Some(_), None, None) => s += &format!("{c} values below: the EFFECTIVE noise the attitude bank identified for the filter\n"),
             (None, _, _) => {
                 s += &format!("{c} values below: the sensor's noise, the largest axis of each (N {}, K {})\n", word(sn), word(sk))
             }
@@ -138,7 +216,15 @@ impl ExportNoise {
     fn line(c: &str, key_line: impl Fn(f64) -> String, v: Option<f64>, what: &str) -> String {
         match v {
             Some(x) => key_line(x),
-            None => format!("{c} {what}: not found in this record, so not written (keep your tool's value or a datasheet's)\n"),
+            None => format!("{c} {what}: not found in this record or withheld (see the sensor axes above), so not written (keep your tool's value or a datasheet's)\n"),
+        }
+    }
+
+    /// The `rostopic` value: the bag's topic, else `/imu0` (a ULog's topic is no ROS topic).
+    fn rostopic(&self) -> String {
+        match &self.topic {
+            Some(t) if t.starts_with('/') => t.clone(),
+            _ => "/imu0   # the input was no ROS bag: Kalibr's example name; set your IMU's topic".into(),
         }
     }
 
@@ -153,18 +239,20 @@ impl ExportNoise {
         match format {
             // Kalibr imu.yaml (wiki "IMU Noise Model", "imu.yaml"): continuous-time densities.
             Format::Kalibr => format!(
-                "{}# Kalibr imu.yaml: continuous-time noise densities (Kalibr wiki, IMU Noise Model); accelerometer keys are not identified by mmae\n{}{}update_rate: {hz:.6}   # [Hz]\nrostopic: /imu0\n",
+                "{}# Kalibr imu.yaml: continuous-time noise densities (Kalibr wiki, IMU Noise Model); accelerometer keys are not identified by mmae\n{}{}update_rate: {hz:.6}   # [Hz]\nrostopic: {}\n",
                 self.comments("#"),
                 yaml("", "gyroscope_noise_density", n, "rad/s/sqrt(Hz)"),
                 yaml("", "gyroscope_random_walk", k, "rad/s^2/sqrt(Hz)"),
+                self.rostopic(),
             ),
             // OpenVINS reads Kalibr's imu chain file (kalibr_imu_chain.yaml, imu0 block) through OpenCV's
             // FileStorage, hence the %YAML:1.0 header; same continuous-time units as Kalibr.
             Format::Openvins => format!(
-                "%YAML:1.0\n{}# OpenVINS kalibr_imu_chain.yaml: continuous-time densities as Kalibr's\nimu0:\n{}{}  update_rate: {hz:.6}   # [Hz]\n  rostopic: /imu0\n",
+                "%YAML:1.0\n{}# OpenVINS kalibr_imu_chain.yaml: continuous-time densities as Kalibr's\nimu0:\n{}{}  update_rate: {hz:.6}   # [Hz]\n  rostopic: {}\n",
                 self.comments("#"),
                 yaml("  ", "gyroscope_noise_density", n, "rad/s/sqrt(Hz)"),
                 yaml("  ", "gyroscope_random_walk", k, "rad/s^2/sqrt(Hz)"),
+                self.rostopic(),
             ),
             // VINS-Fusion config (OpenCV FileStorage YAML). Its preintegration (integration_base.h,
             // midpoint) adds (dt/2)^2 (gyr_n^2 + gyr_n^2) to the angle and dt^2 gyr_w^2 to the bias variance

@@ -23,6 +23,8 @@ pub enum OutputError {
     HoldsRun(PathBuf),
     #[error("{} exists and is not a folder", .0.display())]
     NotAFolder(PathBuf),
+    #[error("{} is a folder where the run writes a file; move it away (--force replaces files, never folders)", .0.display())]
+    FolderInTheWay(PathBuf),
     #[error("cannot create {}: {source}", path.display())]
     Create { path: PathBuf, source: std::io::Error },
     #[error("cannot write {}: {source}", path.display())]
@@ -36,7 +38,7 @@ impl OutputError {
     /// An output that exists (or a folder that is a file) is the user's choice to fix: exit 2. A failed
     /// write (full disk, permissions) is not: exit 1.
     pub fn is_input(&self) -> bool {
-        matches!(self, OutputError::Exists(_) | OutputError::HoldsRun(_) | OutputError::NotAFolder(_))
+        matches!(self, OutputError::Exists(_) | OutputError::HoldsRun(_) | OutputError::NotAFolder(_) | OutputError::FolderInTheWay(_))
     }
 }
 
@@ -168,6 +170,10 @@ impl OutDir {
         if path.exists() && !path.is_dir() {
             return Err(OutputError::NotAFolder(path.to_path_buf()));
         }
+        // a folder where a file goes: --force replaces files, never folders, so say so before the work
+        if let Some(d) = std::iter::once("summary.json").chain(files.iter().copied()).map(|f| path.join(f)).find(|p| p.is_dir()) {
+            return Err(OutputError::FolderInTheWay(d));
+        }
         if !force {
             if path.join("summary.json").exists() {
                 return Err(OutputError::HoldsRun(path.to_path_buf()));
@@ -177,7 +183,7 @@ impl OutDir {
             }
         }
         probe(path)?;
-        Ok(OutDir { path: path.to_path_buf(), force, created: std::cell::Cell::new(false), stop: crate::stop::current() })
+        Ok(OutDir { path: path.to_path_buf(), force, created: std::cell::Cell::new(false), stop: crate::run::stop() })
     }
 
     fn ensure(&self) -> Result<(), OutputError> {

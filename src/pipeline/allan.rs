@@ -1,6 +1,6 @@
 //! `mmae allan`: the Allan deviation and the IEEE 952 coefficients of a record (streamed where it can be).
-use crate::cli::AllanArgs;
 use crate::io::out::OutDir;
+use crate::options::AllanOptions;
 use crate::pipeline::error::usage;
 use crate::pipeline::identify::bank::Identification;
 use crate::pipeline::identify::noise_report as nr;
@@ -15,13 +15,13 @@ use mmae_core::model::Recording;
 use serde_json::json;
 use std::time::Instant;
 
-pub fn allan(a: AllanArgs) -> Result<()> {
+pub fn allan(a: AllanOptions) -> Result<()> {
     allan_report(a, Input::File)?.print();
     Ok(())
 }
 
 /// `allan` on `input` (its file, or a record in memory), its files written, its report returned.
-pub fn allan_report(a: AllanArgs, input: Input) -> Result<report::Report> {
+pub fn allan_report(a: AllanOptions, input: Input) -> Result<report::Report> {
     let t0 = Instant::now();
     check_input_args(&a.input)?;
     let spec = check_bank_args(&a.bank, a.common.backend)?;
@@ -61,7 +61,7 @@ pub fn allan_report(a: AllanArgs, input: Input) -> Result<report::Report> {
 /// readings go straight into per-axis cumulative sums as they are read (held once, as the sums; the
 /// record keeps only its times). `None` when the file turns out to have a nonzero default reference rate
 /// (truth or a moving mask): the caller then reads it the usual way.
-fn allan_streamed(a: &AllanArgs, out: Option<&OutDir>, ropt: &nr::ReportOptions, t0: Instant) -> Result<Option<report::Report>> {
+fn allan_streamed(a: &AllanOptions, out: Option<&OutDir>, ropt: &nr::ReportOptions, t0: Instant) -> Result<Option<report::Report>> {
     let mut sums: [mmae_core::stats::allan::CumSum; 3] = Default::default();
     let mut range = [(f64::INFINITY, f64::NEG_INFINITY); 3];
     let path = a.input.file.display().to_string();
@@ -87,7 +87,7 @@ fn allan_streamed(a: &AllanArgs, out: Option<&OutDir>, ropt: &nr::ReportOptions,
 /// The table, files and summary.json of `mmae allan`.
 #[allow(clippy::too_many_arguments)]
 fn finish_allan(
-    a: &AllanArgs,
+    a: &AllanOptions,
     out: Option<&OutDir>,
     ropt: &nr::ReportOptions,
     noise: &[nr::AxisReport],
@@ -109,7 +109,8 @@ fn finish_allan(
     if let (Some(o), Some(r)) = (out, rest) {
         files.push(write_rest_figure(o, rec, r)?);
     }
-    let (exported, on_stdout) = write_exports(&a.output, out, &allan_export(noise, dt, &rec.source))?;
+    let export = allan_export(noise, dt, rec);
+    let (exported, on_stdout) = write_exports(&a.output, out, &export)?;
     files.extend(exported);
     let summary = json!({
         "command": "allan",
@@ -119,6 +120,7 @@ fn finish_allan(
             "rest_phases_found": rest.map(|r| r.json())},
         "allan": nr::json(noise, ropt),
         "identification": {"axes": per_axis.iter().map(|i| report::identification_json(i, dt)).collect::<Vec<_>>()},
+        "export": if a.output.export.is_empty() { serde_json::Value::Null } else { export.json() },
         "warnings": warnings,
         "timings_s": {"load_s": t_load, "model_s": t_model, "allan_s": t_allan, "total_s": t0.elapsed().as_secs_f64()},
         "files": files,
@@ -128,6 +130,9 @@ fn finish_allan(
         ("samples, w_ref".into(), format!("{} at {:.4} s, {} (longest valid run: {})", rec.len(), dt, w_ref, noise[0].n_used)),
     ];
     rows.extend(nr::rows(noise));
+    if !a.output.export.is_empty() {
+        rows.extend(export.rows());
+    }
     rows.push(("times".into(), format!("load {t_load:.2} s, model {t_model:.2} s, Allan {t_allan:.2} s")));
     if on_stdout {
         return Ok(report::Report::printed("mmae allan", summary, rows));

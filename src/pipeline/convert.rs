@@ -1,13 +1,13 @@
 //! `mmae convert`: any readable input written as the tool's own CSV, the record the other commands read.
-use crate::cli::ConvertArgs;
 use crate::io::out::{check_new_file, write_recording};
 use crate::io::read_recording;
+use crate::options::ConvertOptions;
 use crate::pipeline::error::usage;
 use crate::pipeline::input::{check_input_args, read_options};
 use crate::pipeline::report;
 use crate::Result;
 
-pub fn convert(a: ConvertArgs) -> Result<()> {
+pub fn convert(a: ConvertOptions) -> Result<()> {
     check_input_args(&a.input)?;
     if a.input.w_ref.is_some() {
         return Err(usage("--w-ref", "chooses the bias channel of a bank; convert writes the readings as they are").into());

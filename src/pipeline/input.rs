@@ -1,9 +1,9 @@
 //! What the commands share: the record's input (a file or arrays) and its checks, loading with the bias
 //! channel, output planning, the exports and the noise report's files.
 //! Every failure is a [`crate::Error`]; `main` alone turns it into the exit status.
-use crate::cli::{BankArgs, Common, GyroOffset, InputArgs};
 use crate::io::out::OutDir;
 use crate::io::{read_recording, ReadOptions};
+use crate::options::{BiasBankOptions, CommonOptions, GyroOffset, InputOptions};
 use crate::pipeline::error::{usage, PipelineError};
 use crate::pipeline::identify::bank::{auto_grid, run_bank, GridSpec, Identification, RunOptions, AUTO_SHAPE};
 use crate::pipeline::identify::noise_report as nr;
@@ -24,7 +24,7 @@ pub enum Input {
 pub const MIN_SAMPLES: usize = 10;
 
 /// Progress unless --quiet: a bar on a terminal, plain lines otherwise ([`crate::progress`]).
-pub(crate) fn progress(c: &Common) -> bool {
+pub(crate) fn progress(c: &CommonOptions) -> bool {
     !c.quiet
 }
 
@@ -37,7 +37,7 @@ pub(crate) fn positive(option: &str, v: f64) -> Result<()> {
 }
 
 /// Checks the options of a file command that need no data (so a bad one fails before the file is read).
-pub(crate) fn check_input_args(i: &InputArgs) -> Result<()> {
+pub fn check_input_args(i: &InputOptions) -> Result<()> {
     if let Some(dt) = i.dt {
         positive("--dt", dt)?;
         crate::io::csv_in::plausible_dt(dt).map_err(|m| usage("--dt", m))?;
@@ -58,7 +58,7 @@ pub(crate) fn check_input_args(i: &InputArgs) -> Result<()> {
 }
 
 /// The grid the options ask for, checked against this machine's memory before anything is read.
-pub(crate) fn check_bank_args(b: &BankArgs, backend: Backend) -> Result<GridSpec> {
+pub(crate) fn check_bank_args(b: &BiasBankOptions, backend: Backend) -> Result<GridSpec> {
     let spec = GridSpec {
         shape: b.grid.as_deref().map(grid::parse_shape).transpose().map_err(|e| usage("--grid", e))?,
         q_range: b.q_range.as_deref().map(grid::parse_range).transpose().map_err(|e| usage("--q-range", e))?,
@@ -117,7 +117,7 @@ pub(crate) fn check_usable(rec: &Recording, used: usize, w: WRef, ranges: &[(f64
 }
 
 /// `--columns T,X,Y,Z` (or `X,Y,Z`): the time column's name (if any) and the gyro columns'.
-pub(crate) fn columns(i: &InputArgs) -> Result<Option<(Option<String>, [String; 3])>> {
+pub(crate) fn columns(i: &InputOptions) -> Result<Option<(Option<String>, [String; 3])>> {
     let Some(s) = &i.columns else { return Ok(None) };
     let v: Vec<String> = s.split(',').map(|x| x.trim().to_string()).collect();
     if v.iter().any(String::is_empty) {
@@ -138,7 +138,7 @@ pub(crate) fn columns(i: &InputArgs) -> Result<Option<(Option<String>, [String; 
 
 /// The reader's options from the input arguments (the given gyro offset; `auto` reads with 0), with progress
 /// on a large file's read unless `quiet`; `--columns` refused here when malformed.
-pub fn read_options(i: &InputArgs, quiet: bool) -> Result<ReadOptions> {
+pub fn read_options(i: &InputOptions, quiet: bool) -> Result<ReadOptions> {
     let given = match i.gyro_offset {
         GyroOffset::Seconds(s) => s,
         GyroOffset::Auto => 0.0,
@@ -159,8 +159,8 @@ pub fn read_options(i: &InputArgs, quiet: bool) -> Result<ReadOptions> {
         },
         ulog_only: i.instance.map(|_| "--instance"),
         format: {
-            use crate::cli::InputFormat as F;
             use crate::io::logs::Format as L;
+            use crate::options::InputFormat as F;
             match i.format {
                 F::Auto => None,
                 F::Csv => Some(None),
@@ -183,7 +183,7 @@ pub fn read_options(i: &InputArgs, quiet: bool) -> Result<ReadOptions> {
 /// readings show motion gets its rest phases found from the readings ([`crate::pipeline::identify::rest`]), returned beside it;
 /// `quiet`: no progress while the file is read.
 pub(crate) fn load(
-    i: &InputArgs,
+    i: &InputOptions,
     input: Input,
     quiet: bool,
 ) -> Result<(Recording, WRef, Vec<Sample>, Option<crate::pipeline::identify::rest::RestPhases>)> {
@@ -235,8 +235,8 @@ pub(crate) fn identify_samples(
     rec: &Recording,
     samples: &[Sample],
     spec: &GridSpec,
-    b: &BankArgs,
-    c: &Common,
+    b: &BiasBankOptions,
+    c: &CommonOptions,
     axes: usize,
 ) -> Result<Identification> {
     let p0 = b.bias_prior_sigma * b.bias_prior_sigma;
@@ -263,7 +263,7 @@ pub(crate) fn identify_samples(
 /// The output folder of a file command, checked (not created) before any work: summary.json, `files` and
 /// the exports asked for. Several exports need a folder; a single one without --out goes to stdout.
 /// The `--export` formats, each once in the order first given (`kalibr,kalibr` is `kalibr`).
-pub(crate) fn export_formats(o: &crate::cli::OutputArgs) -> Vec<crate::io::export::Format> {
+pub(crate) fn export_formats(o: &crate::options::OutputOptions) -> Vec<crate::io::export::Format> {
     let mut v = Vec::new();
     for f in &o.export {
         if !v.contains(f) {
@@ -273,7 +273,7 @@ pub(crate) fn export_formats(o: &crate::cli::OutputArgs) -> Vec<crate::io::expor
     v
 }
 
-pub(crate) fn plan_out(o: &crate::cli::OutputArgs, force: bool, files: &[&str]) -> Result<Option<OutDir>> {
+pub(crate) fn plan_out(o: &crate::options::OutputOptions, force: bool, files: &[&str]) -> Result<Option<OutDir>> {
     let formats = export_formats(o);
     let mut all = vec!["summary.json", crate::pipeline::report::html::REPORT];
     all.extend_from_slice(files);
@@ -289,29 +289,47 @@ pub(crate) fn plan_out(o: &crate::cli::OutputArgs, force: bool, files: &[&str]) 
     Ok(o.out.as_ref().map(|p| OutDir::plan(p, force, &all)).transpose()?)
 }
 
-/// The sensor's noise to export: each axis' E\[Q\], E\[R\] (a per-axis bank's, or the pooled one thrice).
-pub(crate) fn sensor_export(ids: [&Identification; 3], dt: f64, source: &str) -> crate::io::export::ExportNoise {
+/// The sensor's noise to export: each axis' E\[Q\], E\[R\] (a per-axis bank's, or the pooled one thrice),
+/// less the values the tool flags ([`crate::pipeline::identify::warnings::export_withheld`]; `reports`: the
+/// noise report's axes, for the model's fit and the Allan deviation's slopes).
+pub(crate) fn sensor_export(
+    ids: [&Identification; 3],
+    reports: &[nr::AxisReport],
+    dt: f64,
+    rec: &Recording,
+) -> crate::io::export::ExportNoise {
     let qr = |i: &Identification| (i.moments.q_mean, i.moments.r_mean);
-    crate::io::export::ExportNoise::from_banks(dt, ids.map(qr), None, source)
+    let mut e = crate::io::export::ExportNoise::from_banks(dt, ids.map(qr), None, &rec.source);
+    for (ax, id) in ids.iter().enumerate() {
+        for (term, why) in crate::pipeline::identify::warnings::export_withheld(id, reports.get(ax), dt).into_iter().enumerate() {
+            if let Some(why) = why {
+                e.withhold(ax, term, why);
+            }
+        }
+    }
+    e.topic = rec.topic.clone();
+    e
 }
 
 /// The export of `mmae allan`: each axis' IEEE 952 N and K read off its Allan deviation, none where the
 /// curve shows no such slope.
-pub(crate) fn allan_export(noise: &[nr::AxisReport], dt: f64, source: &str) -> crate::io::export::ExportNoise {
+pub(crate) fn allan_export(noise: &[nr::AxisReport], dt: f64, rec: &Recording) -> crate::io::export::ExportNoise {
     let axes = [0, 1, 2].map(|k| (noise[k].coef.n.map(|c| c.value), noise[k].coef.k.map(|c| c.value)));
     crate::io::export::ExportNoise {
         dt,
         axes,
         estimate: "the Allan deviation's IEEE 952 coefficients (N: the -1/2 slope line at tau = 1 s; K: the +1/2 slope line at tau = 3 s), each only where the curve shows its slope".into(),
         effective: None,
-        source: source.to_string(),
+        source: rec.source.clone(),
+        withheld: Default::default(),
+        topic: rec.topic.clone(),
     }
 }
 
 /// Writes the exports: files into `out`, or the single format on stdout (then `true`: the table is not
 /// printed, so the output can be redirected into the tool's file).
 pub(crate) fn write_exports(
-    o: &crate::cli::OutputArgs,
+    o: &crate::options::OutputOptions,
     out: Option<&OutDir>,
     noise: &crate::io::export::ExportNoise,
 ) -> Result<(Vec<String>, bool)> {
@@ -330,7 +348,13 @@ pub(crate) fn write_exports(
 
 /// One identification per axis, each with its own bank ([`crate::pipeline::identify::bank::axis_samples`], measurement
 /// dimension 1).
-pub(crate) fn per_axis_ids(rec: &Recording, samples: &[Sample], spec: &GridSpec, b: &BankArgs, c: &Common) -> Result<Vec<Identification>> {
+pub(crate) fn per_axis_ids(
+    rec: &Recording,
+    samples: &[Sample],
+    spec: &GridSpec,
+    b: &BiasBankOptions,
+    c: &CommonOptions,
+) -> Result<Vec<Identification>> {
     (0..3)
         .map(|ax| {
             let _scope = crate::progress::Scope::enter(&format!("axis {}", AXIS_NAMES[ax]));

@@ -1,6 +1,6 @@
 //! `mmae simulate`: a seeded record of the paper's gyro model, or of a composite model (`--noise-model`).
-use crate::cli::{Profile, SimulateArgs};
 use crate::io::out::{check_new_file, write_recording};
+use crate::options::{Profile, SimulateOptions};
 use crate::pipeline::composite::composite_theta;
 use crate::pipeline::error::usage;
 use crate::pipeline::input::positive;
@@ -17,7 +17,7 @@ fn three(s: &str, what: &str) -> Result<[f64; 3]> {
     }
 }
 
-pub fn simulate(a: SimulateArgs) -> Result<()> {
+pub fn simulate(a: SimulateOptions) -> Result<()> {
     check_new_file(&a.out, a.force)?;
     if let Some(name) = &a.noise_model {
         return simulate_composite(&a, name);
@@ -54,7 +54,7 @@ pub fn simulate(a: SimulateArgs) -> Result<()> {
     if a.gyro_only {
         (rec.truth_q, rec.truth_rate, rec.truth_bias) = (None, None, None);
     }
-    write_recording(&a.out, &rec, true)?;
+    write_recording(&a.out, &rec, !a.quiet)?;
     report::print_table(
         "mmae simulate",
         &[
@@ -68,7 +68,7 @@ pub fn simulate(a: SimulateArgs) -> Result<()> {
 }
 
 /// `simulate --noise-model`: a static gyro record under a composite model, one independent stream per axis.
-fn simulate_composite(a: &SimulateArgs, name: &str) -> Result<()> {
+fn simulate_composite(a: &SimulateOptions, name: &str) -> Result<()> {
     use mmae_core::model::composite::{simulate_axis, Model};
     // the options of the paper's simulation do nothing here: refused, not ignored (--gyro-only says what
     // this record is anyway)
@@ -97,7 +97,7 @@ fn simulate_composite(a: &SimulateArgs, name: &str) -> Result<()> {
         gyro: (0..n).map(|k| [axes[0][k], axes[1][k], axes[2][k]]).collect(),
         ..Default::default()
     };
-    write_recording(&a.out, &rec, true)?;
+    write_recording(&a.out, &rec, !a.quiet)?;
     report::print_table(
         "mmae simulate",
         &[

@@ -348,9 +348,29 @@ fn log_format(path: &str, opt: &ReadOptions) -> Result<Option<(crate::io::logs::
     let p = std::path::Path::new(path);
     let found = match opt.format {
         None => crate::io::logs::Format::of(p),
-        Some(None) => None,
-        Some(Some(f)) => Some((f, f.file_in(p))),
-    };
+        Some(None) => Ok(None),
+        Some(Some(f)) => f.file_in(p).map(|file| Some((f, file))),
+    }
+    .map_err(|m| InputError::new(path, 0, None, m))?;
+    if found.is_none() && p.is_dir() {
+        return Err(InputError::new(path, 0, None, "a folder, and --format csv reads a file: give the CSV file's path"));
+    }
+    if let Some((f, _)) = &found {
+        // a log's messages carry their own fields, units and stamps: the CSV's column options do not apply
+        let csv_only = [
+            (opt.columns.is_some(), "--columns"),
+            (opt.units != RateUnits::default(), "--units"),
+            (opt.time_unit != TimeUnit::default(), "--time-unit"),
+        ];
+        if let Some((_, option)) = csv_only.iter().find(|(given, _)| *given) {
+            return Err(InputError::new(
+                path,
+                0,
+                Some(option),
+                format!("applies to CSV files; this is a {}, whose gyro fields, units (rad/s) and stamps its messages define", f.name()),
+            ));
+        }
+    }
     if found.is_none() && opt.topic.is_some() {
         return Err(InputError::new(path, 0, Some("--topic"), "applies to bags and flight logs; this file is read as CSV"));
     }
@@ -411,6 +431,7 @@ fn read_log(format: crate::io::logs::Format, file: &std::path::Path, path: &str,
     })?;
     checking.finish_at(n as u64);
     rec.source = r.source;
+    rec.topic = Some(r.topic);
     if let Some(topic) = &opt.attitude_topic {
         let a =
             crate::io::logs::read_attitude(format, file, topic, opt.time_source, opt.progress).map_err(|e| named(e.record, e.message))?;
@@ -659,10 +680,18 @@ impl Rows {
         };
         for (k, w) in rec.t.windows(2).enumerate() {
             if w[1] - w[0] > opt.max_gap_factor * dt {
+                // a little over the gap, rounded up to a tenth: the option accepts intervals up to and at it
+                let need = ((w[1] - w[0]) / dt * 1.001 * 10.0).ceil() / 10.0;
                 return Err((
                     line_of(k + 1),
                     Some("t_s"),
-                    format!("gap of {:.6} s after t = {} (median interval {:.6} s; limit {}x)", w[1] - w[0], w[0], dt, opt.max_gap_factor),
+                    format!(
+                        "gap of {:.6} s after t = {} (median interval {:.6} s; limit {}x); --max-gap {need} or more accepts it (the readings across a gap are then taken as consecutive)",
+                        w[1] - w[0],
+                        w[0],
+                        dt,
+                        opt.max_gap_factor
+                    ),
                 ));
             }
         }

@@ -31,28 +31,44 @@ pub enum Format {
 }
 
 impl Format {
-    /// The format of `path` from its first bytes; a folder is a ROS 2 bag (its `.mcap` or `.db3` file).
-    /// `None`: not one of these (the CSV reader takes it).
-    pub fn of(path: &Path) -> Option<(Format, std::path::PathBuf)> {
+    /// The format of `path` from its first bytes; a folder is a ROS 2 bag ([`bag_file_in_folder`]).
+    /// `Ok(None)`: a file that is none of these (the CSV reader takes it); `Err`: a folder that holds no bag
+    /// or more than one, a file named `.bag`, `.mcap`, `.db3` or `.ulg` whose first bytes are not that format.
+    pub fn of(path: &Path) -> Result<Option<(Format, std::path::PathBuf)>, String> {
         if path.is_dir() {
-            let mut files: Vec<_> = std::fs::read_dir(path).ok()?.flatten().map(|e| e.path()).collect();
-            files.sort();
-            return files.into_iter().find_map(|f| Self::of_file(&f).map(|k| (k, f)));
+            return bag_file_in_folder(path, None).map(Some);
         }
-        Self::of_file(path).map(|k| (k, path.to_path_buf()))
+        match Self::of_file(path) {
+            Some(k) => Ok(Some((k, path.to_path_buf()))),
+            None => match Self::by_extension(path) {
+                Some(k) => Err(format!(
+                    "named .{}, a {}, but its first bytes are not that format's (a truncated, corrupted or misnamed file?)",
+                    path.extension().and_then(|e| e.to_str()).unwrap_or_default(),
+                    k.name()
+                )),
+                None => Ok(None),
+            },
+        }
     }
 
-    /// The file to read as `self` (`--format`): a ROS 2 bag folder's storage file (by its extension, `.mcap`
-    /// or `.db3`), else `path` itself; the reader then says what is wrong where the bytes are not that format.
-    pub fn file_in(self, path: &Path) -> std::path::PathBuf {
-        let ext = match self {
-            Format::Mcap => "mcap",
-            Format::Sqlite => "db3",
-            _ => return path.to_path_buf(),
-        };
-        let mut files: Vec<_> = std::fs::read_dir(path).map(|d| d.flatten().map(|e| e.path()).collect()).unwrap_or_default();
-        files.sort();
-        files.into_iter().find(|f| f.extension().is_some_and(|e| e == ext)).unwrap_or_else(|| path.to_path_buf())
+    /// The file to read as `self` (`--format`): a ROS 2 bag folder's storage file ([`bag_file_in_folder`]),
+    /// else `path` itself; the reader then says what is wrong where the bytes are not that format.
+    pub fn file_in(self, path: &Path) -> Result<std::path::PathBuf, String> {
+        if path.is_dir() {
+            return bag_file_in_folder(path, Some(self)).map(|(_, f)| f);
+        }
+        Ok(path.to_path_buf())
+    }
+
+    /// The format a file's extension names, if any.
+    fn by_extension(path: &Path) -> Option<Format> {
+        match path.extension()?.to_str()?.to_ascii_lowercase().as_str() {
+            "bag" => Some(Format::Ros1),
+            "mcap" => Some(Format::Mcap),
+            "db3" => Some(Format::Sqlite),
+            "ulg" => Some(Format::Ulog),
+            _ => None,
+        }
     }
 
     fn of_file(path: &Path) -> Option<Format> {
@@ -83,6 +99,88 @@ impl Format {
     }
 }
 
+/// The storage file of the ROS 2 bag folder `dir` (of format `want` where given): the one its
+/// `metadata.yaml` names (rosbag2's `relative_file_paths`), else the folder's only `.mcap` or `.db3` file.
+/// Refused, with the remedy: a folder with no bag file; a split bag (metadata naming several files: reading
+/// one would lose the others' readings); a named file that is not there; several bag files and no metadata
+/// to say which.
+pub fn bag_file_in_folder(dir: &Path, want: Option<Format>) -> Result<(Format, std::path::PathBuf), String> {
+    let meta = dir.join("metadata.yaml");
+    if meta.is_file() {
+        let text = std::fs::read_to_string(&meta).map_err(|e| format!("cannot read {}: {e}", meta.display()))?;
+        let named = metadata_files(&text);
+        match named.as_slice() {
+            [] => {}
+            [one] => {
+                let f = dir.join(one);
+                if !f.is_file() {
+                    return Err(format!("its metadata.yaml names {one}, which is not in the folder (a bag copied in part?)"));
+                }
+                let k = Format::of_file(&f).or(want).ok_or_else(|| format!("{one}, which its metadata.yaml names, is no MCAP or sqlite3 file"))?;
+                return Ok((k, f));
+            }
+            many => {
+                return Err(format!(
+                    "a split bag: its metadata.yaml names {} files ({}); reading one would lose the others' readings: merge them (`ros2 bag convert`) or give one file by its path",
+                    many.len(),
+                    many.join(", ")
+                ))
+            }
+        }
+    }
+    let mut files: Vec<_> =
+        std::fs::read_dir(dir).map_err(|e| format!("cannot list the folder: {e}"))?.flatten().map(|e| e.path()).collect();
+    files.sort();
+    let bags: Vec<(Format, std::path::PathBuf)> = files
+        .into_iter()
+        .filter(|f| f.is_file())
+        .filter_map(|f| Format::of_file(&f).map(|k| (k, f)))
+        .filter(|(k, _)| matches!(k, Format::Mcap | Format::Sqlite) && want.is_none_or(|w| w == *k))
+        .collect();
+    let what = want.map_or("ROS 2 bag file (.mcap or .db3)".to_string(), |w| format!("{} file", w.name()));
+    match bags.len() {
+        0 => Err(format!(
+            "a folder with no {what} in it (a ROS 2 bag folder holds metadata.yaml and its storage file); give the bag's folder or file"
+        )),
+        1 => Ok(bags.into_iter().next().expect("one")),
+        _ => Err(format!(
+            "a folder of {} bag files ({}) and no metadata.yaml naming one: give the file to read by its path",
+            bags.len(),
+            bags.iter().map(|(_, f)| f.file_name().unwrap_or_default().to_string_lossy().to_string()).collect::<Vec<_>>().join(", ")
+        )),
+    }
+}
+
+/// The files rosbag2's metadata.yaml lists under `relative_file_paths` (its own YAML: a key, then one
+/// `- name` line per file, more indented). Only that list is read; the rest of the file is ignored.
+fn metadata_files(text: &str) -> Vec<String> {
+    let mut out = Vec::new();
+    let mut indent = None;
+    for line in text.lines() {
+        let t = line.trim_start();
+        let depth = line.len() - t.len();
+        match indent {
+            None if t.starts_with("relative_file_paths:") => {
+                // the inline form: relative_file_paths: [a.mcap, b.mcap]
+                let rest = t["relative_file_paths:".len()..].trim();
+                if let Some(list) = rest.strip_prefix('[').and_then(|r| r.strip_suffix(']')) {
+                    out.extend(list.split(',').map(unquote).filter(|s| !s.is_empty()));
+                    return out;
+                }
+                indent = Some(depth);
+            }
+            Some(d) if t.starts_with("- ") && depth >= d => out.push(unquote(&t[2..])),
+            Some(d) if !t.is_empty() && depth <= d => break,
+            _ => {}
+        }
+    }
+    out
+}
+
+fn unquote(s: &str) -> String {
+    s.trim().trim_matches(|c| c == '"' || c == '\'').to_string()
+}
+
 /// One gyro reading of a log: its stamp [ns, any origin] and rate [rad/s].
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Reading {
@@ -95,6 +193,8 @@ pub struct Reading {
 pub struct Readings {
     /// "FILE (ROS 1 bag, topic /imu, sensor_msgs/Imu)".
     pub source: String,
+    /// The topic's name (`/imu`, `sensor_combined`).
+    pub topic: String,
     /// The message fields of the time and of x, y, z, as an error names them.
     pub fields: [&'static str; 4],
     pub readings: Vec<Reading>,

@@ -317,7 +317,8 @@ fn check_mcap_records(path: &Path) -> Result<(), LogError> {
     let len = f.metadata().map_err(|e| LogError::new(format!("cannot read: {e}")))?.len();
     let mut at = 8u64; // the magic
     let mut head = [0u8; 9];
-    while at + 9 <= len.saturating_sub(8) {
+    // every record header the file holds (a truncated file has no closing magic to leave out)
+    while at + 9 <= len {
         f.seek(SeekFrom::Start(at)).and_then(|_| f.read_exact(&mut head)).map_err(|e| bad(at, e.to_string()))?;
         let n = u64::from_le_bytes(head[1..9].try_into().expect("8 bytes"));
         let left = len - at - 9;
@@ -330,6 +331,25 @@ fn check_mcap_records(path: &Path) -> Result<(), LogError> {
             f.read_exact(&mut c).map_err(|e| bad(at, e.to_string()))?;
             let plain = u64::from_le_bytes(c[16..24].try_into().expect("8 bytes"));
             check_chunk_size(plain, n).map_err(|m| bad(at, m))?;
+            // then the compression's name (u32 length, text) and the records (u64 length, bytes)
+            let mut cl = [0u8; 4];
+            f.read_exact(&mut cl).map_err(|e| bad(at, e.to_string()))?;
+            if u32::from_le_bytes(cl) == 0 && n >= 40 {
+                // an uncompressed chunk's records are read in place: each one's length within the chunk
+                let mut rl = [0u8; 8];
+                f.read_exact(&mut rl).map_err(|e| bad(at, e.to_string()))?;
+                let records = u64::from_le_bytes(rl).min(n - 40);
+                let start = at + 9 + 40;
+                let mut i = 0u64;
+                while i + 9 <= records {
+                    f.seek(SeekFrom::Start(start + i)).and_then(|_| f.read_exact(&mut head)).map_err(|e| bad(start + i, e.to_string()))?;
+                    let m = u64::from_le_bytes(head[1..9].try_into().expect("8 bytes"));
+                    if m > records - i - 9 {
+                        return Err(bad(start + i, format!("its length {m} exceeds the {} bytes its chunk has left", records - i - 9)));
+                    }
+                    i += 9 + m;
+                }
+            }
         }
         at += 9 + n;
     }
@@ -375,6 +395,7 @@ fn gyro_readings(path: &Path, storage: &str, t: Topic<[f64; 3]>, time: TimeSourc
     let at = if time == TimeSource::Receive { ", times received" } else { "" };
     Readings {
         source: format!("{} ({storage}, topic {}, {}{at})", path.display(), t.name, t.ty),
+        topic: t.name.clone(),
         fields: [time.field(), "angular_velocity.x", "angular_velocity.y", "angular_velocity.z"],
         readings: t.messages.into_iter().map(|(t_ns, gyro)| Reading { t_ns, gyro }).collect(),
     }

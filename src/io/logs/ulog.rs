@@ -115,12 +115,17 @@ fn offsets(formats: &Formats, name: &str) -> Result<HashMap<String, (usize, Stri
     Ok(out)
 }
 
+/// The gyro fields of format `name`: `gyro_rad[3]` (sensor_combined), or `x, y, z` of `sensor_gyro` only
+/// (a position or a velocity has x, y, z floats too: `vehicle_local_position`, `att_pos_mocap`).
 fn gyro_layout(formats: &Formats, name: &str) -> Option<GyroLayout> {
     let o = offsets(formats, name).ok()?;
     let field = |f: &str, ty: &str| o.get(f).filter(|(_, t)| t == ty).map(|(p, _)| *p);
     let t = field("timestamp", "uint64_t")?;
     if let Some(g) = field("gyro_rad", "float[3]") {
         return Some(GyroLayout::Combined { t, g });
+    }
+    if name != "sensor_gyro" {
+        return None;
     }
     Some(GyroLayout::Separate { t, g: [field("x", "float")?, field("y", "float")?, field("z", "float")?] })
 }
@@ -245,7 +250,12 @@ pub fn read(path: &Path, topic: Option<&str>, progress: bool) -> Result<Readings
         Some((GyroLayout::Combined { .. }, _)) => ["timestamp", "gyro_rad[0]", "gyro_rad[1]", "gyro_rad[2]"],
         _ => ["timestamp", "x", "y", "z"],
     };
-    Ok(Readings { source: format!("{} (PX4 ULog, topic {chosen})", path.display()), fields, readings: s.readings? })
+    Ok(Readings {
+        source: format!("{} (PX4 ULog, topic {chosen})", path.display()),
+        topic: chosen.to_string(),
+        fields,
+        readings: s.readings?,
+    })
 }
 
 #[cfg(test)]

@@ -60,7 +60,7 @@ pub fn identify(
         crate::progress::note_once(&n);
     }
     let mut bank = Bank::with_engine(grid, cfg, engine)?;
-    bank.set_stop(crate::stop::current());
+    bank.set_stop(crate::run::stop());
     let opt = RunOptions { cfg, backend: run.backend, record_hypotheses: false, max_points: 2000, progress: run.progress };
     let t: Vec<f64> = ks.iter().map(|&k| rec.t[k]).collect();
     let mut id = run_bank_on(bank, &smp, &t, grid_how, None, &opt)?;

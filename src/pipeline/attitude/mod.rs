@@ -12,9 +12,9 @@ pub mod ekf_run;
 pub mod offset;
 pub mod search;
 
-use crate::cli::{AttPoint, AttitudeArgs, GyroOffset};
 use crate::io::out::OutDir;
 use crate::io::{read_recording, ReadOptions};
+use crate::options::{AttPoint, AttitudeOptions, GyroOffset};
 use crate::pipeline::error::{ensure_finite, usage, PipelineError};
 use crate::pipeline::identify::bank::{GridSpec, Identification};
 use crate::pipeline::identify::wref::{bias_channel, WRef};
@@ -58,7 +58,7 @@ struct BankOptions {
     how: String,
 }
 
-fn bank_options(a: &AttitudeArgs) -> Result<BankOptions> {
+fn bank_options(a: &AttitudeOptions) -> Result<BankOptions> {
     let (anq, anr) =
         a.att_grid.as_deref().map(grid::parse_shape).transpose().map_err(|e| usage("--att-grid", e))?.unwrap_or(ab::DEFAULT_SHAPE);
     let aq =
@@ -88,8 +88,8 @@ fn bank_options(a: &AttitudeArgs) -> Result<BankOptions> {
         }
     };
     let lik = match a.att_likelihood {
-        crate::cli::AttLikelihood::Gaussian => InnovationLikelihood::Gaussian,
-        crate::cli::AttLikelihood::StudentT => InnovationLikelihood::StudentT { nu: a.att_nu },
+        crate::options::AttLikelihood::Gaussian => InnovationLikelihood::Gaussian,
+        crate::options::AttLikelihood::StudentT => InnovationLikelihood::StudentT { nu: a.att_nu },
     };
     let how = format!("{anq}x{anr} log-spaced over Q {:e}:{:e}, R {:e}:{:e}; {lik:?} innovation likelihood", aq.0, aq.1, ar.0, ar.1);
     let run =
@@ -135,13 +135,13 @@ fn offset_choice(rec: &Recording, stars: &[StarReading], given: GyroOffset) -> O
     }
 }
 
-pub fn attitude(a: AttitudeArgs) -> Result<()> {
+pub fn attitude(a: AttitudeOptions) -> Result<()> {
     attitude_report(a, Input::File)?.print();
     Ok(())
 }
 
 /// `attitude` on its file (or the record given), its files written, its report returned.
-pub fn attitude_report(a: AttitudeArgs, input: Input) -> Result<report::Report> {
+pub fn attitude_report(a: AttitudeOptions, input: Input) -> Result<report::Report> {
     let t0 = Instant::now();
     let (user, spec, bo) = check_args(&a)?;
     let mut files_planned = report::IDENTIFICATION_FILES.to_vec();
@@ -156,12 +156,6 @@ pub fn attitude_report(a: AttitudeArgs, input: Input) -> Result<report::Report> 
     let run_bias_channel = has_truth || a.input.w_ref.is_some() || rec.moving.is_some();
     if run_bias_channel {
         check_channel(&rec, &bias_channel(&rec, w)?, w)?;
-    } else if !a.output.export.is_empty() {
-        return Err(usage(
-            "--export",
-            "needs the sensor's noise from the bias channel: give --w-ref (or a file with truth or a moving mask)",
-        )
-        .into());
     }
     let truth = rec.truth_q.as_ref();
     let moving = rec.moving.clone();
@@ -197,12 +191,36 @@ pub fn attitude_report(a: AttitudeArgs, input: Input) -> Result<report::Report> 
     crate::pipeline::identify::warnings::print(&warnings);
     // the exports: the attitude bank's effective noise as the values a filter should use, the bias
     // channel's sensor noise beside it
-    if let (false, Some(id)) = (a.output.export.is_empty(), &id) {
-        let sensor = (id.moments.q_mean, id.moments.r_mean);
-        let mut noise = crate::io::export::ExportNoise::from_banks(rec.dt(), [sensor; 3], Some((chosen.2.q, chosen.2.r)), &rec.source);
-        noise.estimate = "the bias channel's MMAE bank (one (Q, R) for the three axes), N = sqrt(R dt), K = sqrt(Q / dt)".into();
+    let mut export = None;
+    if !a.output.export.is_empty() {
+        let effective = Some((chosen.2.q, chosen.2.r));
+        let noise = match &id {
+            Some(id) => {
+                let sensor = (id.moments.q_mean, id.moments.r_mean);
+                let mut noise = crate::io::export::ExportNoise::from_banks(rec.dt(), [sensor; 3], effective, &rec.source);
+                noise.estimate = "the bias channel's MMAE bank (one (Q, R) for the three axes), N = sqrt(R dt), K = sqrt(Q / dt)".into();
+                for (term, why) in crate::pipeline::identify::warnings::export_withheld(id, None, rec.dt()).into_iter().enumerate() {
+                    if let Some(why) = why {
+                        (0..3).for_each(|ax| noise.withhold(ax, term, why.clone()));
+                    }
+                }
+                noise
+            }
+            // without a reference rate the bias channel does not run: the attitude bank's tuning alone
+            None => crate::io::export::ExportNoise {
+                dt: rec.dt(),
+                axes: [(None, None); 3],
+                estimate: "none: the bias channel needs a reference rate (a truth attitude, a moving mask or --w-ref)".into(),
+                effective,
+                source: rec.source.clone(),
+                withheld: Default::default(),
+                topic: None,
+            },
+        };
+        let noise = crate::io::export::ExportNoise { topic: rec.topic.clone(), ..noise };
         let (exported, on_stdout) = write_exports(&a.output, out.as_ref(), &noise)?;
         files.extend(exported);
+        export = Some(noise);
         if on_stdout {
             let summary = json!({"command": "attitude", "source": rec.source, "files": files, "warnings": warnings});
             return Ok(report::Report::printed("mmae attitude", summary, Vec::new()));
@@ -226,13 +244,18 @@ pub fn attitude_report(a: AttitudeArgs, input: Input) -> Result<report::Report> 
         user,
         nis_split: nis_split.as_ref(),
     };
-    let summary = o.summary(warnings, files, t0.elapsed().as_secs_f64());
-    report::Report::written(out.as_ref(), "mmae attitude", summary, o.rows(), a.output.json)
+    let mut summary = o.summary(warnings, files, t0.elapsed().as_secs_f64());
+    let mut rows = o.rows();
+    if let Some(e) = &export {
+        summary["export"] = e.json();
+        rows.extend(e.rows());
+    }
+    report::Report::written(out.as_ref(), "mmae attitude", summary, rows, a.output.json)
 }
 
 /// The options' checks before any work: the user's noise (both or neither), the bias channel's grid, the
 /// attitude bank's options.
-fn check_args(a: &AttitudeArgs) -> Result<(Option<GyroNoise>, GridSpec, BankOptions)> {
+fn check_args(a: &AttitudeOptions) -> Result<(Option<GyroNoise>, GridSpec, BankOptions)> {
     check_input_args(&a.input)?;
     positive("--star-rate", a.star_rate)?;
     positive("--star-sigma", a.star_sigma)?;
@@ -248,13 +271,13 @@ fn check_args(a: &AttitudeArgs) -> Result<(Option<GyroNoise>, GridSpec, BankOpti
 
 /// The reader's options of `attitude`: the input's, with the gyro not shifted (it is aligned to the star
 /// readings' time base later) and the attitude topic.
-pub fn attitude_read_options(a: &AttitudeArgs) -> Result<ReadOptions> {
+pub fn attitude_read_options(a: &AttitudeOptions) -> Result<ReadOptions> {
     Ok(ReadOptions { gyro_offset_s: 0.0, attitude_topic: a.attitude_topic.clone(), ..read_options(&a.input, a.common.quiet)? })
 }
 
 /// The recording (the file's, or the one given, read with [`attitude_read_options`]) and its star readings,
 /// measured or simulated, with where they came from.
-fn load(a: &AttitudeArgs, input: Input) -> Result<(Recording, Vec<StarReading>, &'static str)> {
+fn load(a: &AttitudeOptions, input: Input) -> Result<(Recording, Vec<StarReading>, &'static str)> {
     let rec = match input {
         Input::File => read_recording(&a.input.file.display().to_string(), &attitude_read_options(a)?)?,
         Input::Record(r) => *r,
@@ -279,7 +302,7 @@ fn load(a: &AttitudeArgs, input: Input) -> Result<(Recording, Vec<StarReading>, 
 }
 
 /// The attitude bank: the offset from the star readings, then the search over (offset, sigma, Q, R).
-fn run_bank(a: &AttitudeArgs, rec: &Recording, stars: &[StarReading], bo: &BankOptions) -> Result<(OffsetChoice, AttitudeSearch)> {
+fn run_bank(a: &AttitudeOptions, rec: &Recording, stars: &[StarReading], bo: &BankOptions) -> Result<(OffsetChoice, AttitudeSearch)> {
     let oc = offset_choice(rec, stars, a.input.gyro_offset);
     if let (Some(e), OffsetStart::Fixed(_)) = (&oc.estimate, &oc.start) {
         eprintln!(
@@ -356,7 +379,7 @@ fn mean_nis(r: &ekf_run::EkfRun) -> f64 {
 
 /// Everything the attitude command reports: summary.json and the table.
 struct Outcome<'a> {
-    a: &'a AttitudeArgs,
+    a: &'a AttitudeOptions,
     rec: &'a Recording,
     star_source: &'static str,
     readings: usize,
@@ -416,6 +439,7 @@ impl Outcome<'_> {
                 "map_q": s.map[2], "map_r": s.map[3], "map_p": s.map_p, "map_offset_s": s.map[0],
                 "n_hypotheses": s.posterior.len(), "hypotheses_run": s.hypotheses_total(), "converged": s.converged, "engine": s.id.engine, "grid": s.id.grid_how, "bank_s": s.seconds(),
                 "point": self.chosen.1,
+                "tuning": {"q": self.chosen.2.q, "r": self.chosen.2.r},
                 "star_sigma_rad": s.map[1],
                 "posterior": {"gyro_offset_s": s.marginals[0].json(), "star_sigma_rad": s.marginals[1].json(), "q": s.marginals[2].json(), "r": s.marginals[3].json()},
                 "rounds": s.rounds.iter().map(|r| json!({"hypotheses": r.hypotheses, "seconds": r.seconds,
@@ -530,7 +554,7 @@ type Variant = (AttPoint, &'static str, GyroNoise, ekf_run::EkfRun);
 /// on it), except the oracle (its own offset).
 #[allow(clippy::too_many_arguments)]
 fn methods(
-    a: &AttitudeArgs,
+    a: &AttitudeOptions,
     al: &Recording,
     stars: &[StarReading],
     s: &AttitudeSearch,
@@ -610,7 +634,30 @@ fn methods(
     (methods, variants, chosen)
 }
 
-/// attitude_error.png, attitude.csv, rms_over_grid.png (with the oracle) and attitude_bank_posterior.png.
+/// attitude_error.png and attitude.csv over the scored samples `ks`.
+fn write_error(o: &OutDir, rec: &Recording, methods: &[Method], ks: &[usize], series: &[Series]) -> Result<Vec<String>> {
+    let fig = report::figure(o, "attitude_error.png", |p| {
+        plot::lines(
+            p,
+            "Attitude error against the truth, 2 s moving RMS where scored (paper Fig. 10)",
+            "time [s]",
+            "RMS error [rad]",
+            series,
+            true,
+        )
+    })?;
+    let header: Vec<String> = std::iter::once("t_s".to_string()).chain(methods.iter().map(|m| format!("err_{}_rad", m.key))).collect();
+    let header: Vec<&str> = header.iter().map(String::as_str).collect();
+    let csv = o.csv(
+        "attitude.csv",
+        &header,
+        ks.iter().map(|&k| std::iter::once(rec.t[k]).chain(methods.iter().map(|m| m.run.err_angle[k])).collect()),
+    )?;
+    Ok(vec![fig, csv])
+}
+
+/// attitude_error.png and attitude.csv (where a truth attitude scores the filters), rms_over_grid.png (with
+/// the oracle) and attitude_bank_posterior.png.
 #[allow(clippy::too_many_arguments)]
 fn write_figures(
     o: &OutDir,
@@ -622,14 +669,18 @@ fn write_figures(
     id: Option<&Identification>,
     chosen: &Variant,
     user: Option<GyroNoise>,
-    a: &AttitudeArgs,
+    a: &AttitudeOptions,
     eval: &(dyn Fn(usize) -> bool + Sync),
 ) -> Result<Vec<String>> {
     let mut files = Vec::new();
     let n = rec.len();
     let dt = rec.dt();
-    let stride = n.div_ceil(4000).max(1);
-    let ks: Vec<usize> = (0..n).step_by(stride).collect();
+    // the scored interval (none without a truth attitude: then no error figure and no error table)
+    let first = (0..n).find(|&k| eval(k));
+    let last = (0..n).rev().find(|&k| eval(k));
+    let scored = first.zip(last).map_or(0..0, |(f, l)| f..l + 1);
+    let stride = scored.len().div_ceil(4000).max(1);
+    let ks: Vec<usize> = scored.clone().step_by(stride).collect();
     let t: Vec<f64> = ks.iter().map(|&k| rec.t[k]).collect();
     let pick = |v: &[f64]| ks.iter().map(|&k| v[k]).collect::<Vec<f64>>();
     // 2 s moving RMS of the scored samples (the raw error is in attitude.csv); the default method on top
@@ -655,35 +706,21 @@ fn write_figures(
             })
             .collect()
     };
+    // the default method first and widest, the others over it, so that a line equal to it still shows
     let series: Vec<Series> = methods
         .iter()
-        .rev()
         .map(|m| Series {
             name: format!("EKF, {}", m.label),
             x: &t,
             y: pick(&moving_rms(&m.run.err_angle)),
             color: m.color,
-            width: if m.key == "mmae" { 2 } else { 1 },
+            width: if m.key == "mmae" { 4 } else { 1 },
             legend: true,
         })
         .collect();
-    files.push(report::figure(o, "attitude_error.png", |p| {
-        plot::lines(
-            p,
-            "Attitude error against the truth, 2 s moving RMS where scored (paper Fig. 10)",
-            "time [s]",
-            "RMS error [rad]",
-            &series,
-            true,
-        )
-    })?);
-    let header: Vec<String> = std::iter::once("t_s".to_string()).chain(methods.iter().map(|m| format!("err_{}_rad", m.key))).collect();
-    let header: Vec<&str> = header.iter().map(String::as_str).collect();
-    files.push(o.csv(
-        "attitude.csv",
-        &header,
-        ks.iter().map(|&k| std::iter::once(rec.t[k]).chain(methods.iter().map(|m| m.run.err_angle[k])).collect()),
-    )?);
+    if !ks.is_empty() {
+        files.extend(write_error(o, rec, methods, &ks, &series)?);
+    }
     let ida = &s.id;
     if let Some(or) = oracle {
         // how much worse than the hindsight best each fixed tuning of the coarse grid is, with every method's point

@@ -366,10 +366,25 @@ fn refine(axis: &mut Axis, m: &Marginal, edges: (bool, bool), first_sd: Option<f
     let sd = first_sd.unwrap_or(m.sd).max(m.step / 4.0);
     let (lo, hi) =
         (if edges.0 { lo0 - width } else { centre - axis.refine.1 * sd }, if edges.1 { hi0 + width } else { centre + axis.refine.1 * sd });
-    let before = axis.points.clone();
+    let before = axis.clone();
     axis.lay(lo, hi, axis.refine.0);
-    axis.points != before
+    // a range that moved by less than a quarter of a grid step is the same grid: the search has converged
+    // on this axis (without this, rounding in the marginals' moments moves the points a little every round,
+    // and a large --att-refine ran round after round)
+    let (n0, n1) = (before.points.len(), axis.points.len());
+    if n0 == n1 && n0 > 1 {
+        let step = (hi0 - lo0) / (n0 - 1) as f64;
+        let moved = |a: f64, b: f64| (before.coord(a) - axis.coord(b)).abs() > SAME_GRID_STEPS * step;
+        if !moved(before.points[0], axis.points[0]) && !moved(before.points[n0 - 1], axis.points[n1 - 1]) {
+            *axis = before;
+            return false;
+        }
+    }
+    true
 }
+
+/// How far (in grid steps) a refined range's ends may move and the grid still count as unchanged.
+const SAME_GRID_STEPS: f64 = 0.25;
 
 const PER_BANK: (usize, f64) = (POINTS_PER_BANK, HALF_WIDTH_PER_BANK);
 const PER_HYPOTHESIS: (usize, f64) = (POINTS, HALF_WIDTH);
@@ -537,5 +552,16 @@ mod tests {
         assert!(eb.0);
         refine(&mut b, &mb, eb, None);
         assert_eq!(b.points[0], 1e-24, "the floor stays at the limit");
+        // a range laid anew within a quarter step of the current one is the same grid: refine says nothing
+        // changed and keeps the points (the search then stops instead of laying almost the same grid round
+        // after round); a range that moves further is laid
+        let mut c = Axis { points: (0..9).map(|i| -4.0 + i as f64).collect(), ..a.clone() };
+        let laid = c.points.clone();
+        let near = Marginal { mean: 0.01, sd: 0.1, steps_spanned: 0.4, bounded: None, ..m1.clone() };
+        assert!(!near.resolved());
+        assert!(!refine(&mut c, &near, (false, false), Some(1.0)));
+        assert_eq!(c.points, laid);
+        assert!(refine(&mut c, &near, (false, false), Some(1.5)));
+        assert!((c.points[8] - 6.01).abs() < 1e-12, "{:?}", c.points);
     }
 }

@@ -2,8 +2,8 @@
 pub mod peers;
 pub mod run;
 
-use crate::cli::{BenchArgs, BenchMode};
 use crate::io::out::OutDir;
+use crate::options::{BenchMode, BenchOptions};
 use crate::pipeline::error::{usage, PipelineError};
 use crate::pipeline::input::positive;
 use crate::Result;
@@ -20,14 +20,14 @@ fn merged<T: PartialEq + Clone>(v: &[T]) -> Vec<T> {
     out
 }
 
-pub fn bench(mut a: BenchArgs) -> Result<()> {
+pub fn bench(mut a: BenchOptions) -> Result<()> {
     use self::{peers, run as bench};
     (a.n, a.backends) = (merged(&a.n), merged(&a.backends));
     if a.backends.contains(&Backend::Auto) {
         return Err(usage("--backends", "name the backends to time (reference, cpu, gpu), not auto").into());
     }
     // an option that does nothing for the bank asked is refused, not ignored
-    if a.bank == crate::cli::BankKind::Composite {
+    if a.bank == crate::options::BankKind::Composite {
         let given = [("--mode", a.mode.is_some()), ("--block", a.block.is_some()), ("--budget", a.budget.is_some()), ("--peers", a.peers)];
         if let Some((name, _)) = given.iter().find(|(_, g)| *g) {
             return Err(
@@ -46,7 +46,7 @@ pub fn bench(mut a: BenchArgs) -> Result<()> {
     for &n in &a.n {
         ns.push(bench::peer_side(n).map(|k| k * k)?);
     }
-    let attitude = a.bank == crate::cli::BankKind::Attitude;
+    let attitude = a.bank == crate::options::BankKind::Attitude;
     for &b in &a.backends {
         for &n in &ns {
             if attitude {
@@ -67,7 +67,7 @@ pub fn bench(mut a: BenchArgs) -> Result<()> {
     positive("--budget", budget)?;
     let out = OutDir::plan(&a.out, a.force, bench::BENCH_FILES)?;
     let show = !a.quiet;
-    let opt = bench::BenchOptions {
+    let opt = bench::Settings {
         attitude,
         ns: ns.clone(),
         backends: a.backends.clone(),

@@ -25,7 +25,7 @@ const TRUE_Q: f64 = 1e-6;
 const TRUE_R: f64 = 1e-4;
 
 #[derive(Debug, Clone)]
-pub struct BenchOptions {
+pub struct Settings {
     /// Which hypothesis-filter kind: the paper's bias filter or the attitude EKF.
     pub attitude: bool,
     pub ns: Vec<usize>,
@@ -100,7 +100,7 @@ fn p99(v: &mut [f64]) -> f64 {
 }
 
 /// Samples per block: `--block` in batch mode, one in streaming mode.
-fn block_len(mode: &str, opt: &BenchOptions) -> usize {
+fn block_len(mode: &str, opt: &Settings) -> usize {
     if mode == "batch" {
         opt.block
     } else {
@@ -112,7 +112,7 @@ fn block_len(mode: &str, opt: &BenchOptions) -> usize {
 /// (Q/R = 1e-5: gain ~3e-3, so ~1e4 samples to reach the f64 fixed point), run in blocks of 1000.
 pub const WARMUP: usize = 20_000;
 
-fn measure(backend: Backend, n: usize, mode: &'static str, opt: &BenchOptions, data: &[Sample]) -> Result<Row> {
+fn measure(backend: Backend, n: usize, mode: &'static str, opt: &Settings, data: &[Sample]) -> Result<Row> {
     let grid = peer_grid(n)?;
     let block = block_len(mode, opt);
     let cfg = BankConfig { p0: 1e-2, floor: 0.0, block_len: block, ..Default::default() };
@@ -136,7 +136,7 @@ fn measure_attitude(
     backend: Backend,
     n: usize,
     mode: &'static str,
-    opt: &BenchOptions,
+    opt: &Settings,
     data: &[mmae_core::bank::attitude::AttitudeSample],
     start: &mmae_core::bank::attitude::AttitudeStart,
 ) -> Result<Row> {
@@ -158,7 +158,7 @@ fn measure_engine<S: mmae_core::bank::BankSample>(
     backend: Backend,
     n: usize,
     mode: &'static str,
-    opt: &BenchOptions,
+    opt: &Settings,
     data: &[S],
     warmup: usize,
     bytes_per_hypothesis: f64,
@@ -241,7 +241,7 @@ fn measure_engine<S: mmae_core::bank::BankSample>(
 }
 
 /// Runs the sweep; backends that cannot start (no GPU adapter) are skipped with a note.
-pub fn run(opt: &BenchOptions) -> Result<(Vec<Row>, Vec<String>)> {
+pub fn run(opt: &Settings) -> Result<(Vec<Row>, Vec<String>)> {
     let data = if opt.attitude { Vec::new() } else { mmae_core::bank::bias::simulated(opt.seed, 65_536, TRUE_Q, TRUE_R, 0) };
     let att = if opt.attitude { Some(attitude_data(opt.seed)) } else { None };
     let mut notes = Vec::new();
@@ -419,7 +419,7 @@ pub const COMPOSITE_BENCH_FILES: &[&str] = &["composite.csv", "summary.json"];
 /// model's parameters, k = round(n^(1/d)) of each --n), over --samples simulated readings at 100 Hz
 /// (--theta; wn+rw+gm's default R 4e-5, Q 1e-11, GM 1e-7 / 20 s), the grid spanning a decade around
 /// the truth in each parameter; hypothesis-steps per second = N x samples / seconds.
-pub fn composite(a: &crate::cli::BenchArgs) -> crate::Result<()> {
+pub fn composite(a: &crate::options::BenchOptions) -> crate::Result<()> {
     use mmae_core::bank::composite::{run, NdGrid};
     use mmae_core::model::composite::{simulate_axis, Model};
     let default = Model::parse("wn+rw+gm").expect("catalogue model");

@@ -310,7 +310,7 @@ fn sample(
 ) -> SampledEvidence {
     let t0 = std::time::Instant::now();
     // a stopped run's passes are NaN, so the sampling runs out (as the ML fits, [`super::ml::ml_polish_theta`])
-    let stop = crate::stop::current();
+    let stop = crate::run::stop();
     let ll = &|theta: &[f64]| if stop.is_requested() { f64::NAN } else { ll(theta) };
     let bounds: Vec<(f64, f64)> = model.params(dt).iter().map(ln_prior).collect();
     let width: Vec<f64> = bounds.iter().map(|(a, b)| b - a).collect();

@@ -199,7 +199,7 @@ pub fn ml_polish_theta(
     let pb = Progress::counter(label, "likelihood passes", progress);
     // once the run is stopped every pass is NaN, the worst value to the optimiser, so the fit runs out in
     // microseconds a pass
-    let stop = crate::stop::current();
+    let stop = crate::run::stop();
     let raw = |x: &[f64]| {
         let theta: Vec<f64> = x.iter().map(|v| v.exp()).collect();
         let v = if stop.is_requested() { f64::NAN } else { ll(&theta) };

@@ -1,8 +1,8 @@
 //! `mmae demo`: the paper's simulation on the embedded scenario (`run` does the work).
 pub mod run;
 
-use crate::cli::DemoArgs;
 use crate::io::out::OutDir;
+use crate::options::DemoOptions;
 use crate::pipeline::demo::run as run_demo;
 use crate::pipeline::error::usage;
 use crate::pipeline::input::progress;
@@ -11,7 +11,7 @@ use mmae_core::bank::memory;
 use mmae_core::model::Scenario;
 use std::time::Instant;
 
-pub fn demo(a: DemoArgs) -> Result<()> {
+pub fn demo(a: DemoOptions) -> Result<()> {
     let t0 = Instant::now();
     if a.grid_n == 0 || a.grid_n.is_multiple_of(2) {
         return Err(usage("--grid-n", format!("{} must be odd (the truth is the centre point)", a.grid_n)).into());
@@ -22,7 +22,7 @@ pub fn demo(a: DemoArgs) -> Result<()> {
     let extra = (s.n_samples() as u64).saturating_mul(16);
     memory::check_named(&format!("grid {0}x{0}", a.grid_n), n, a.common.backend, extra)?;
     let out = OutDir::plan(&a.out, a.common.force, run_demo::DEMO_FILES)?;
-    let opt = run_demo::DemoOptions {
+    let opt = run_demo::Settings {
         backend: a.common.backend,
         grid_n: a.grid_n,
         progress: progress(&a.common),

@@ -26,7 +26,7 @@ pub fn demo_grid(n: usize, q: f64, r: f64) -> Grid {
     Grid::centred(n, q, r, 3.0).expect("positive truth gives a valid grid")
 }
 
-pub struct DemoOptions {
+pub struct Settings {
     pub backend: Backend,
     pub grid_n: usize,
     pub progress: bool,
@@ -54,7 +54,7 @@ impl DemoResult {
 }
 
 /// Runs the demo pipeline in memory.
-pub fn run(s: &Scenario, opt: &DemoOptions) -> Result<DemoResult> {
+pub fn run(s: &Scenario, opt: &Settings) -> Result<DemoResult> {
     s.validate()?;
     let mut seconds = Vec::new();
     let t0 = Instant::now();

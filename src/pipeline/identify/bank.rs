@@ -148,7 +148,7 @@ pub fn run_bank(
     opt: &RunOptions,
 ) -> Result<Identification> {
     let mut bank = Bank::new(grid, opt.cfg, opt.backend)?;
-    bank.set_stop(crate::stop::current());
+    bank.set_stop(crate::run::stop());
     if let Some(note) = bank.note() {
         crate::progress::note_once(note);
     }

@@ -7,7 +7,7 @@ pub mod rest;
 pub mod warnings;
 pub mod wref;
 
-use crate::cli::IdentifyArgs;
+use crate::options::IdentifyOptions;
 use crate::pipeline::error::usage;
 use crate::pipeline::identify::noise_report as nr;
 use crate::pipeline::identify::wref::WRef;
@@ -21,13 +21,13 @@ use mmae_core::model::AXIS_NAMES;
 use serde_json::json;
 use std::time::Instant;
 
-pub fn identify(a: IdentifyArgs) -> Result<()> {
+pub fn identify(a: IdentifyOptions) -> Result<()> {
     identify_report(a, Input::File)?.print();
     Ok(())
 }
 
 /// `identify` on `input` (its file, or a record in memory), its files written, its report returned.
-pub fn identify_report(a: IdentifyArgs, input: Input) -> Result<report::Report> {
+pub fn identify_report(a: IdentifyOptions, input: Input) -> Result<report::Report> {
     let t0 = Instant::now();
     check_input_args(&a.input)?;
     let spec = check_bank_args(&a.bank, a.common.backend)?;
@@ -110,7 +110,7 @@ pub fn identify_report(a: IdentifyArgs, input: Input) -> Result<report::Report> 
                 p0: ropt.p0,
                 points: a.model_points,
                 progress: progress(&a.common),
-                screen: a.model_screen == crate::cli::ModelScreen::Whittle,
+                screen: a.model_screen == crate::options::ModelScreen::Whittle,
             };
             let (fit_noise, held_noise) = match a.validate {
                 Some(_) => (Some(nr::build(&samples[..fit_part], dt, None, &ropt)), Some(nr::build(&samples[fit_part..], dt, None, &ropt))),
@@ -139,7 +139,8 @@ pub fn identify_report(a: IdentifyArgs, input: Input) -> Result<report::Report> 
             files.extend(crate::pipeline::composite::figures(o, m, [&noise[0].allan, &noise[1].allan, &noise[2].allan], &rec.source)?);
         }
     }
-    let (exported, on_stdout) = write_exports(&a.output, out.as_ref(), &sensor_export(ids, dt, &rec.source))?;
+    let export = sensor_export(ids, &noise, dt, &rec);
+    let (exported, on_stdout) = write_exports(&a.output, out.as_ref(), &export)?;
     files.extend(exported);
     let axes_json: Vec<_> = per_axis
         .iter()
@@ -175,6 +176,7 @@ pub fn identify_report(a: IdentifyArgs, input: Input) -> Result<report::Report> 
             }
             _ => serde_json::Value::Null,
         },
+        "export": if a.output.export.is_empty() { serde_json::Value::Null } else { export.json() },
         "warnings": warnings,
         "timings_s": {"load_s": t_load, "bank_s": id.bank_seconds + per_axis.iter().map(|i| i.bank_seconds).sum::<f64>(), "models_s": t_models, "total_s": t0.elapsed().as_secs_f64()},
         "files": files,
@@ -198,6 +200,9 @@ pub fn identify_report(a: IdentifyArgs, input: Input) -> Result<report::Report> 
     rows.push(("grid".into(), id.grid_how.clone()));
     if let Some(m) = &models {
         rows.extend(crate::pipeline::composite::rows(m));
+    }
+    if !a.output.export.is_empty() {
+        rows.extend(export.rows());
     }
     if on_stdout {
         // the export alone on stdout (no --out, so no summary.json either)

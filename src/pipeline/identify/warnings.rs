@@ -65,13 +65,8 @@ pub const GRID_EDGE_SHARE: f64 = 0.01;
 /// is coarser than the posterior, whose spread it then cannot show). `what` names the bank.
 pub fn grid_resolution(what: &str, id: &crate::pipeline::identify::bank::Identification) -> Vec<String> {
     let g = &id.grid;
-    let Some((nq, nr)) = g.shape else { return Vec::new() };
+    let Some((mq, mr)) = marginals(id) else { return Vec::new() };
     let mut out = Vec::new();
-    let (mut mq, mut mr) = (vec![0.0; nq], vec![0.0; nr]);
-    for (i, p) in id.posterior.iter().enumerate() {
-        mq[i / nr] += p;
-        mr[i % nr] += p;
-    }
     for (name, m, axis, opt) in [("Q", &mq, &g.q_axis, "--q-range"), ("R", &mr, &g.r_axis, "--r-range")] {
         let n = m.len();
         let peak = m.iter().copied().fold(0.0, f64::max);
@@ -106,6 +101,77 @@ pub fn grid_resolution(what: &str, id: &crate::pipeline::identify::bank::Identif
         }
     }
     out
+}
+
+/// A bank's marginal posteriors of Q and of R on its grid's axes (`None` for a grid that is no product).
+fn marginals(id: &crate::pipeline::identify::bank::Identification) -> Option<(Vec<f64>, Vec<f64>)> {
+    let (nq, nr) = id.grid.shape?;
+    let (mut mq, mut mr) = (vec![0.0; nq], vec![0.0; nr]);
+    for (i, p) in id.posterior.iter().enumerate() {
+        mq[i / nr] += p;
+        mr[i % nr] += p;
+    }
+    Some((mq, mr))
+}
+
+/// Whether a bank's posterior of Q and of R runs into an end of its grid (the rule of
+/// [`grid_resolution`]: an end's marginal above [`GRID_EDGE_SHARE`] of the peak): then the estimate is
+/// the grid's end, not the data's.
+pub fn at_grid_edge(id: &crate::pipeline::identify::bank::Identification) -> (bool, bool) {
+    let edge = |m: &[f64]| {
+        let peak = m.iter().copied().fold(0.0, f64::max);
+        m.len() >= 2 && peak > 0.0 && (m[0] > GRID_EDGE_SHARE * peak || m[m.len() - 1] > GRID_EDGE_SHARE * peak)
+    };
+    marginals(id).map_or((false, false), |(mq, mr)| (edge(&mq), edge(&mr)))
+}
+
+/// How far outside the Allan deviation's interval of N a bank's N may lie before it is not exported: the
+/// two estimate the same white noise (Allan's at its -1/2 slope, the bank's from the innovations); on the
+/// ADIS16405 static record, whose noise the paper's model does not fully hold, they differ by 15 % at most,
+/// so a factor of 2 beyond the interval is a bank absorbing other noise (a collapsed R), not a sensor.
+pub const N_AGREEMENT: f64 = 2.0;
+
+/// Why the sensor's N (from R) and K (from Q) of one bank are not to be exported: each `None` where the
+/// value stands. A value is withheld where the tool flags it: outside any MEMS gyro's range
+/// ([`implausible_noise`]), at its grid's end ([`at_grid_edge`]), for N more than [`N_AGREEMENT`]x outside
+/// the Allan deviation's interval of N, or, for K, where the data reject the
+/// paper's model (the innovations' Ljung-Box test) and the Allan deviation shows no +1/2 slope: Q then
+/// stands for noise the model lacks, not a bias random walk.
+pub fn export_withheld(
+    id: &crate::pipeline::identify::bank::Identification,
+    report: Option<&crate::pipeline::identify::noise_report::AxisReport>,
+    dt: f64,
+) -> [Option<String>; 2] {
+    let (q, r) = (id.moments.q_mean, id.moments.r_mean);
+    let arw = units::arw_to_deg_per_sqrt_h(units::arw_from_r(r, dt));
+    let rrw = units::rrw_to_deg_per_h_sqrt_h(units::rrw_from_q(q, dt));
+    let (q_edge, r_edge) = at_grid_edge(id);
+    let bank_n = (r * dt).sqrt();
+    let allan_n = report.and_then(|r| r.coef.n.as_ref());
+    let n = if !(ARW_RANGE_DEG_SQRT_H.0..=ARW_RANGE_DEG_SQRT_H.1).contains(&arw) {
+        Some(format!("ARW {arw:.3e} deg/sqrt(h) is outside the range of MEMS gyros"))
+    } else if r_edge {
+        Some("R's posterior runs into its grid's end".to_string())
+    } else {
+        allan_n.filter(|c| !(bank_n >= c.lo / N_AGREEMENT && bank_n <= c.hi * N_AGREEMENT)).map(|c| {
+            format!(
+                "the bank's N {bank_n:.3e} is more than {N_AGREEMENT}x outside the Allan deviation's interval [{:.3e}, {:.3e}] rad/s/sqrt(Hz)",
+                c.lo, c.hi
+            )
+        })
+    };
+    let rejected = report.and_then(|r| r.fit.as_ref()).is_some_and(|f| f.rejected());
+    let no_slope = report.is_some_and(|r| r.coef.k.is_none());
+    let k = if rrw > RRW_RANGE_DEG_H_SQRT_H.1 {
+        Some(format!("RRW {rrw:.3e} deg/h/sqrt(h) is above the range of MEMS gyros"))
+    } else if q_edge {
+        Some("Q's posterior runs into its grid's end".to_string())
+    } else if rejected && no_slope {
+        Some("the data reject the bias random walk model and the Allan deviation shows no rate random walk".to_string())
+    } else {
+        None
+    };
+    [n, k]
 }
 
 /// The spread of the sample intervals, as a share of their median, above which a record is called

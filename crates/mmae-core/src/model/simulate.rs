@@ -55,6 +55,8 @@ pub struct Recording {
     /// the record's clock, in time order: a CSV's `mq_w,mq_x,mq_y,mq_z` columns at their rows (fraction 0),
     /// a bag's attitude topic at its stamps (between two samples where a stamp falls there).
     pub meas: Option<Vec<StarReading>>,
+    /// The log topic the gyro readings came from (a bag's or a ULog's), `None` for a CSV or a simulation.
+    pub topic: Option<String>,
 }
 
 impl Recording {
@@ -182,6 +184,7 @@ pub fn simulate(s: &Scenario) -> Recording {
         moving: None,
         truth_qr: Some((s.q, s.r)),
         meas: None,
+        topic: None,
     };
     if s.gyro_offset_s != 0.0 {
         // the written attitude runs ahead of the gyro: truth_file(t) = truth(t + offset); the true rate

@@ -1,0 +1,120 @@
+//! The context of one run: its stop token ([`mmae_core::Stop`]), where its progress goes (stderr, or a
+//! caller-given channel of [`Event`]s) and whether it prints notes. A caller builds a [`Run`] and runs the
+//! command's function inside it ([`Run::run`]); everything the work starts reads its own run's context, so
+//! two runs in one process (two Python threads) never stop, silence or report for each other.
+//!
+//! How the context reaches the work: [`Run::run`] runs the function on a rayon pool of the run's own, whose
+//! threads hold the context from their start, so the banks, ML fits and evidence sampling that capture it
+//! (in their parallel tasks too) find it on whichever worker runs them. Decision: a context threaded
+//! through every call would touch every bank, fit and reader signature for three values they only pass on;
+//! a per-run pool costs one pool's start (about a millisecond) per run. Work run outside any [`Run`] (a
+//! test calling a pipeline function directly) gets a never-requested token, stderr and notes on.
+use crate::progress::Event;
+use mmae_core::Stop;
+use std::cell::RefCell;
+use std::sync::mpsc::Sender;
+use std::sync::Arc;
+
+/// One run's stop token, progress sink and quietness.
+#[derive(Debug, Clone, Default)]
+pub struct Run {
+    stop: Stop,
+    sink: Option<Sender<Event>>,
+    quiet: bool,
+}
+
+thread_local! {
+    static CURRENT: RefCell<Option<Arc<Run>>> = const { RefCell::new(None) };
+}
+
+/// Stack of the run's threads \[bytes\]: as deep as the CLI's main thread needs at most (the composite
+/// model search's recursion and the GPU driver's calls).
+const STACK: usize = 64 << 20;
+
+impl Run {
+    /// A run with a fresh stop token, its progress on stderr and its notes printed.
+    pub fn new() -> Run {
+        Run::default()
+    }
+
+    /// `quiet`: no progress and no notes (`--quiet`).
+    pub fn quiet(mut self, quiet: bool) -> Run {
+        self.quiet = quiet;
+        self
+    }
+
+    /// The progress of the run's stages to `sink` as [`Event`]s (at most every
+    /// [`crate::progress::SINK_EVERY_S`] a stage, and its end) instead of stderr.
+    pub fn progress_to(mut self, sink: Sender<Event>) -> Run {
+        self.sink = Some(sink);
+        self
+    }
+
+    /// The run's stop token: [`Stop::request`] on a clone ends the work at its next bank block or
+    /// likelihood pass; no output file is written after it.
+    pub fn stop_token(&self) -> Stop {
+        self.stop.clone()
+    }
+
+    /// `f` inside this run: on a rayon pool of its own whose threads all see the run's context.
+    pub fn run<T: Send>(self, f: impl FnOnce() -> T + Send) -> T {
+        let ctx = Arc::new(self);
+        let on_start = ctx.clone();
+        let pool = rayon::ThreadPoolBuilder::new()
+            .thread_name(|i| format!("mmae-{i}"))
+            .stack_size(STACK)
+            .start_handler(move |_| CURRENT.with(|c| *c.borrow_mut() = Some(on_start.clone())))
+            .exit_handler(|_| CURRENT.with(|c| *c.borrow_mut() = None))
+            .build();
+        match pool {
+            Ok(pool) => pool.install(f),
+            // no threads to be had: this thread alone holds the context (rayon's tasks run on its global pool)
+            Err(_) => {
+                let old = CURRENT.with(|c| c.borrow_mut().replace(ctx));
+                let out = f();
+                CURRENT.with(|c| *c.borrow_mut() = old);
+                out
+            }
+        }
+    }
+}
+
+fn with<T>(f: impl FnOnce(Option<&Run>) -> T) -> T {
+    CURRENT.with(|c| f(c.borrow().as_deref()))
+}
+
+/// The stop token of the run this thread works for (captured where work starts: a bank at its
+/// construction, an output folder at its plan, a composite fit at its start).
+pub fn stop() -> Stop {
+    with(|r| r.map(|r| r.stop.clone()).unwrap_or_default())
+}
+
+/// Where this thread's run sends its progress, if not to stderr.
+pub(crate) fn sink() -> Option<Sender<Event>> {
+    with(|r| r.and_then(|r| r.sink.clone()))
+}
+
+/// Whether this thread's run prints no progress and no notes.
+pub fn quiet() -> bool {
+    with(|r| r.is_some_and(|r| r.quiet))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use rayon::prelude::*;
+
+    #[test]
+    fn every_worker_of_a_run_sees_its_own_context_and_no_other() {
+        let a = Run::new().quiet(true);
+        let stop_a = a.stop_token();
+        stop_a.request();
+        let b = Run::new();
+        let seen_a: Vec<(bool, bool)> = a.run(|| (0..64).into_par_iter().map(|_| (stop().is_requested(), quiet())).collect());
+        let seen_b: Vec<(bool, bool)> = b.run(|| (0..64).into_par_iter().map(|_| (stop().is_requested(), quiet())).collect());
+        assert!(seen_a.iter().all(|&s| s == (true, true)), "{seen_a:?}");
+        assert!(seen_b.iter().all(|&s| s == (false, false)), "{seen_b:?}");
+        // outside any run: the defaults
+        assert!(!stop().is_requested() && !quiet() && sink().is_none());
+    }
+}
