@@ -4,7 +4,7 @@
 //! two runs in one process (two Python threads) never stop, silence or report for each other.
 //!
 //! How the context reaches the work: [`Run::run`] runs the function on a rayon pool of the run's own, whose
-//! threads hold the context from their start, so the banks, ML fits and evidence sampling that capture it
+//! threads hold the context from their start (and are joined before it returns), so the banks, ML fits and evidence sampling that capture it
 //! (in their parallel tasks too) find it on whichever worker runs them. Decision: a context threaded
 //! through every call would touch every bank, fit and reader signature for three values they only pass on;
 //! a per-run pool costs one pool's start (about a millisecond) per run. Work run outside any [`Run`] (a
@@ -56,22 +56,26 @@ impl Run {
         self.stop.clone()
     }
 
-    /// `f` inside this run: on a rayon pool of its own whose threads all see the run's context.
+    /// `f` inside this run: on a rayon pool of its own whose threads all see the run's context. The pool's
+    /// threads are scoped: every one has ended when this returns, so nothing of the run (a GPU adapter a
+    /// worker opened, its thread-locals) outlives it into the next run or the process's exit.
     pub fn run<T: Send>(self, f: impl FnOnce() -> T + Send) -> T {
         let ctx = Arc::new(self);
-        let on_start = ctx.clone();
-        let pool = rayon::ThreadPoolBuilder::new()
-            .thread_name(|i| format!("mmae-{i}"))
-            .stack_size(STACK)
-            .start_handler(move |_| CURRENT.with(|c| *c.borrow_mut() = Some(on_start.clone())))
-            .exit_handler(|_| CURRENT.with(|c| *c.borrow_mut() = None))
-            .build();
+        let mut f = Some(f);
+        let pool = rayon::ThreadPoolBuilder::new().thread_name(|i| format!("mmae-{i}")).stack_size(STACK).build_scoped(
+            |thread| {
+                CURRENT.with(|c| *c.borrow_mut() = Some(ctx.clone()));
+                thread.run();
+                CURRENT.with(|c| *c.borrow_mut() = None);
+            },
+            |pool| pool.install(|| (f.take().expect("run once"))()),
+        );
         match pool {
-            Ok(pool) => pool.install(f),
+            Ok(out) => out,
             // no threads to be had: this thread alone holds the context (rayon's tasks run on its global pool)
             Err(_) => {
                 let old = CURRENT.with(|c| c.borrow_mut().replace(ctx));
-                let out = f();
+                let out = (f.take().expect("not run"))();
                 CURRENT.with(|c| *c.borrow_mut() = old);
                 out
             }

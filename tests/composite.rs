@@ -277,7 +277,19 @@ fn identify_model_writes_its_outputs_and_refuses_bad_options() {
         let st = &a["stationarity"];
         assert_eq!((st["model"].as_str(), st["segments"].as_u64(), st["dof"].as_u64()), (Some("wn+gm"), Some(4), Some(9)), "{st}");
         let p = st["p_value"].as_f64().unwrap();
-        assert!(st["likelihood_ratio"].as_f64().unwrap() >= 0.0 && (0.0..=1.0).contains(&p));
+        // the ratio from the segments' and the pooled fit's own log-likelihoods, and its chi-square p on the
+        // right side of 5 % (Wilson-Hilferty's quantiles, a margin either side for their approximation)
+        let lr = st["likelihood_ratio"].as_f64().unwrap();
+        let seg: f64 = st["segment_ln_l"].as_array().unwrap().iter().map(|v| v.as_f64().unwrap()).sum();
+        let want = (2.0 * (seg - st["pooled_ln_l"].as_f64().unwrap())).max(0.0);
+        assert!((lr - want).abs() <= 1e-6 * want.max(1.0), "likelihood ratio {lr} against {want} from the fits");
+        let (dof, p_chi2) = (st["dof"].as_f64().unwrap(), st["p_chi2"].as_f64().unwrap());
+        if lr > support::chi2_quantile(dof, 1.75) {
+            assert!(p_chi2 < 0.05, "{lr} on {dof} dof: p {p_chi2}");
+        } else if lr < support::chi2_quantile(dof, 1.55) {
+            assert!(p_chi2 > 0.05, "{lr} on {dof} dof: p {p_chi2}");
+        }
+        assert!((0.0..=1.0).contains(&p));
         assert_eq!(st["stationary"].as_bool(), Some(p > 0.05));
         assert_eq!(st["params"].as_array().unwrap().len(), 3);
         assert!((st["ranges_s"][3][1].as_f64().unwrap() - 300.0).abs() < 0.02, "{st}");

@@ -1,5 +1,5 @@
 //! The CSV reader never panics: random bytes and random mutations of a valid file give a record or an
-//! error that names the file (proptest, 2 x 2000 cases); any order of the header reads the same, and a
+//! error that names the file (proptest, 2 x 5000 cases); any order of the header reads the same, and a
 //! column given twice or in two units is refused naming it (500 cases).
 use mmae::io::csv_in::read_from;
 use mmae::io::ReadOptions;
@@ -24,7 +24,7 @@ fn the_valid_file_reads() {
 }
 
 proptest! {
-    #![proptest_config(ProptestConfig::with_cases(2000))]
+    #![proptest_config(ProptestConfig::with_cases(5000))]
 
     #[test]
     fn random_bytes_never_panic(bytes in proptest::collection::vec(any::<u8>(), 0..400)) {

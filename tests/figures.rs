@@ -12,7 +12,8 @@ fn stated_size(name: &str) -> (u32, u32) {
         "allan.png" => ALLAN_PX,
         "rest_phases.png" => REST_PX,
         n if n.starts_with("bench_") => LOGLOG_PX,
-        "posterior_heatmap.png" | "attitude_bank_posterior.png" | "rms_over_grid.png" => HEATMAP_PX,
+        n if n.starts_with("posterior_heatmap") => HEATMAP_PX,
+        "attitude_bank_posterior.png" | "rms_over_grid.png" => HEATMAP_PX,
         _ => LINES_PX,
     }
 }
@@ -55,6 +56,7 @@ fn every_figure_is_a_valid_png_of_its_size() {
     check_pngs(&d.join("bench"), mmae::pipeline::bench::run::BENCH_FILES);
     let mut ident = mmae::pipeline::report::IDENTIFICATION_FILES.to_vec();
     ident.extend_from_slice(mmae::pipeline::input::NOISE_REPORT_FILES);
+    ident.extend_from_slice(mmae::pipeline::report::PER_AXIS_HEATMAPS);
     if let Some(adis) = support::shared_data("adis16405/adis16405_imu1_static_100Hz.csv.gz") {
         let f = adis.to_str().unwrap();
         run(&["identify", f, "--backend", "cpu", "--out", &p("identify")]);

@@ -93,7 +93,8 @@ fn fuzz(seeds: &[&str], ext: &str, cases: usize, stream: u64) -> (usize, usize) 
 }
 
 fn each_format(cases: usize) {
-    let runs: [(&[&str], &str); 4] = [(&["imu.bag", "imu_bz2.bag"], "bag"), (&["imu.mcap"], "mcap"), (&["imu.db3"], "db3"), (&["imu.ulg"], "ulg")];
+    let runs: [(&[&str], &str); 4] =
+        [(&["imu.bag", "imu_bz2.bag"], "bag"), (&["imu.mcap"], "mcap"), (&["imu.db3"], "db3"), (&["imu.ulg"], "ulg")];
     for (k, (seeds, ext)) in runs.iter().enumerate() {
         let (ok, err) = fuzz(seeds, ext, cases, k as u64);
         // the mutations reach the reader's checks: most are refused, and some (a flipped bit in a reading) still read

@@ -122,7 +122,7 @@ fn ctrl_c_removes_the_partial_file_and_exits_130() {
         std::thread::sleep(std::time::Duration::from_millis(5));
     }
     assert!(seen, "no temporary file appeared");
-    std::thread::sleep(std::time::Duration::from_millis(50));
+    // the temporary file exists while the write runs: the signal lands inside it
     unsafe {
         libc::kill(child.id() as i32, libc::SIGINT);
     }

@@ -244,8 +244,8 @@ fn type_err(a: &Bound<'_, PyAny>, what: &str) -> PyErr {
 /// Runs `identify`, `allan` or `attitude` (`argv`: the command line, its file argument a name for the
 /// array) on the rates `gyro` (n x 3 float64 numpy array, in the `--units` given) at times `t` (n float64
 /// in `--time-unit`, or `None` with `--dt`), with the truth and measured attitude (n x 4, w x y z, NaN rows
-/// where there is none) where given. The arrays are copied ([`rows`]) and then read by the CSV reader's
-/// checks with the GIL released, before the work starts: summary.json's text and the table the CLI prints.
+/// where there is none) where given. The arrays are copied ([`rows`]) while the GIL is held, then read by
+/// the CSV reader's checks as the run's first step: summary.json's text and the table the CLI prints.
 #[pyfunction]
 #[pyo3(signature = (argv, gyro, t=None, truth=None, measured=None, progress=None))]
 fn run(
@@ -275,15 +275,16 @@ fn run(
     let name = input.file.display().to_string();
     check_input_args(input).map_err(py_err)?;
     let opt = opt.map_err(py_err)?;
-    let arrays = mmae::io::csv_in::Arrays {
-        t: t.as_deref().map(|t| t.as_flattened()),
-        gyro: &gyro,
-        truth: truth.as_deref(),
-        measured: measured.as_deref(),
-    };
-    let rec = py.detach(|| mmae::io::csv_in::read_arrays(&arrays, &name, &opt)).map_err(|e| py_err(e.into()))?;
-    drop((gyro, t, truth, measured));
+    // the copies' checks (the CSV reader's) run inside the call's run, so Ctrl-C reaches a long read too
     let report = work(py, progress, quiet, move || -> mmae::Result<mmae::pipeline::report::Report> {
+        let arrays = mmae::io::csv_in::Arrays {
+            t: t.as_deref().map(|t| t.as_flattened()),
+            gyro: &gyro,
+            truth: truth.as_deref(),
+            measured: measured.as_deref(),
+        };
+        let rec = mmae::io::csv_in::read_arrays(&arrays, &name, &opt)?;
+        drop((gyro, t, truth, measured));
         match command {
             Command::Identify(a) => identify_report(a, Input::Record(Box::new(rec))),
             Command::Allan(a) => allan_report(a, Input::Record(Box::new(rec))),

@@ -371,9 +371,7 @@ pub const REST_FIGURE: &str = "rest_phases.png";
 
 /// rest_phases.png: the record's rates [deg/s] with the rest phases found shaded.
 pub(crate) fn write_rest_figure(o: &OutDir, rec: &Recording, rest: &crate::pipeline::identify::rest::RestPhases) -> Result<String> {
-    // the file's name (a log's source adds its format and topic in parentheses)
-    let file = rec.source.split(" (").next().unwrap_or(&rec.source);
-    let name = std::path::Path::new(file).file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
+    let name = crate::pipeline::report::figure_name(&rec.source);
     let deg: [Vec<f64>; 3] = std::array::from_fn(|ax| rec.gyro.iter().map(|g| g[ax].to_degrees()).collect());
     let title = format!(
         "Rest phases found: {:.1} s of {:.1} s in {} phase(s): {}",
@@ -389,7 +387,7 @@ pub(crate) fn write_rest_figure(o: &OutDir, rec: &Recording, rest: &crate::pipel
 
 /// allan.png and allan.csv (one row per axis and averaging time).
 pub(crate) fn write_noise_report(o: &OutDir, noise: &[nr::AxisReport], source: &str) -> Result<Vec<String>> {
-    let name = std::path::Path::new(source).file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
+    let name = crate::pipeline::report::figure_name(source);
     let mut files = vec![nr::figure(o, noise, &format!("Allan deviation per axis: {name}"))?];
     let nan = f64::NAN;
     files.push(o.csv(

@@ -72,6 +72,9 @@ pub fn lines(path: &Path, title: &str, xlabel: &str, ylabel: &str, series: &[Ser
     if !x0.is_finite() || !y0.is_finite() {
         return Err(plot_error(path, "no finite data".into()));
     }
+    // a log axis over less than a decade shows nothing a linear one does not, and its ticks (log10 values
+    // at even steps) fall on numbers such as 4.571e-5: such a range is drawn linear, with round ticks
+    let log_y = log_y && y1 / y0 >= 10.0;
     // one point (a record of one block): an axis around it
     if !(x1 > x0) {
         let d = if x0 == 0.0 { 1.0 } else { x0.abs() * 0.1 };
@@ -112,8 +115,21 @@ pub fn lines(path: &Path, title: &str, xlabel: &str, ylabel: &str, series: &[Ser
             let sci = move |v: &f64| format!("{:.*e}", digits, 10f64.powf(*v));
             let mut mesh = chart.configure_mesh();
             mesh.x_desc(xlabel).y_desc(ylabel).label_style(("sans-serif", 14)).y_labels(10);
+            // a linear axis of small values (a Q, an R) in scientific notation
+            let lin = |v: &f64| {
+                let a = v.abs();
+                if *v == 0.0 {
+                    "0".to_string()
+                } else if !(1e-3..1e5).contains(&a) {
+                    format!("{v:.3e}")
+                } else {
+                    format!("{v:.4}").trim_end_matches('0').trim_end_matches('.').to_string()
+                }
+            };
             if log_y {
                 mesh.y_label_formatter(&sci);
+            } else {
+                mesh.y_label_formatter(&lin);
             }
             mesh.draw().map_err(err(path))?;
             let ty = |y: f64| if log_y { y.log10() } else { y };
@@ -343,7 +359,7 @@ pub struct ModelBand {
     pub lo: Vec<f64>,
     pub hi: Vec<f64>,
     /// Its own colour (one of several candidate models, its mean drawn in it, `wide` for the chosen one);
-    /// None: the band in the curve's colour with the mean thin in black (one model per curve).
+    /// None: the band in the curve's colour with the mean dashed in it (one model per curve).
     pub color: Option<RGBColor>,
     pub wide: bool,
 }
@@ -358,6 +374,9 @@ pub struct AllanCurve {
     pub hi: Vec<f64>,
     pub models: Vec<ModelBand>,
     pub color: RGBColor,
+    /// Points labelled on the curve (the IEEE 952 coefficients where they were read): (tau [s], deviation
+    /// [deg/h], label).
+    pub marks: Vec<(f64, f64, String)>,
 }
 
 /// A log-log Allan-deviation figure [deg/h against s]: each axis' points with vertical interval bars, the
@@ -418,13 +437,23 @@ pub fn allan(path: &Path, title: &str, curves: &[AllanCurve]) -> Result<(), Plot
     for c in curves {
         for ModelBand { mean, color, wide, .. } in &c.models {
             let pts: Vec<(f64, f64)> = c.tau.iter().zip(mean).filter(|(x, y)| pos(x, y)).map(|(x, y)| (*x, *y)).collect();
-            let line = match color {
-                Some(col) => col.stroke_width(if *wide { 4 } else { 2 }),
-                None => BLACK.mix(0.8).stroke_width(1),
-            };
-            chart.draw_series(LineSeries::new(pts.clone(), line)).map_err(err(path))?;
+            match color {
+                Some(col) => chart.draw_series(LineSeries::new(pts.clone(), col.stroke_width(if *wide { 4 } else { 2 }))),
+                // one model per curve: its mean dashed in the curve's colour (three axes in one figure)
+                None => chart.draw_series(DashedLineSeries::new(pts.clone(), 8, 5, c.color.stroke_width(2))),
+            }
+            .map_err(err(path))?;
             chart
                 .draw_series(pts.iter().map(|&(x, y)| Cross::new((x, y), 3, color.unwrap_or(c.color).stroke_width(1))))
+                .map_err(err(path))?;
+        }
+    }
+    // the coefficients read off each curve: a ring and its label
+    for c in curves {
+        for (tau, v, label) in c.marks.iter().filter(|(t, v, _)| pos(t, v)) {
+            chart.draw_series(std::iter::once(Circle::new((*tau, *v), 7, c.color.stroke_width(2)))).map_err(err(path))?;
+            chart
+                .draw_series(std::iter::once(Text::new(label.clone(), (*tau, *v), ("sans-serif", 15).into_font().color(&c.color))))
                 .map_err(err(path))?;
         }
     }
@@ -437,14 +466,17 @@ pub fn allan(path: &Path, title: &str, curves: &[AllanCurve]) -> Result<(), Plot
         legend_area.draw(&Text::new(c.name.clone(), (48, y - 8), font)).map_err(err(path))?;
         y += 26;
         for ModelBand { name, color, wide, .. } in &c.models {
-            let line = match color {
-                Some(col) => col.stroke_width(if *wide { 4 } else { 2 }),
-                None => BLACK.mix(0.8).stroke_width(1),
-            };
             legend_area
                 .draw(&Rectangle::new([(10, y - 7), (40, y + 7)], color.unwrap_or(c.color).mix(0.18).filled()))
                 .map_err(err(path))?;
-            legend_area.draw(&PathElement::new(vec![(10, y), (40, y)], line)).map_err(err(path))?;
+            match color {
+                Some(col) => legend_area.draw(&PathElement::new(vec![(10, y), (40, y)], col.stroke_width(if *wide { 4 } else { 2 }))),
+                // dashed, as the mean is drawn
+                None => [(10, 18), (23, 31), (36, 40)]
+                    .iter()
+                    .try_for_each(|&(a, b)| legend_area.draw(&PathElement::new(vec![(a, y), (b, y)], c.color.stroke_width(2)))),
+            }
+            .map_err(err(path))?;
             legend_area.draw(&Text::new(name.clone(), (48, y - 8), font)).map_err(err(path))?;
             y += 30;
         }

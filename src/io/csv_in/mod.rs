@@ -498,8 +498,13 @@ fn read_from_into(
         .collect();
     let layout = Layout::of(&cols, opt).map_err(|(field, m)| err(header_line, field.as_deref(), m))?;
     let mut rows = Rows { rec: Recording { source: name.to_string(), ..Default::default() }, ..Default::default() };
+    // a long read ends at the run's stop (Ctrl-C in Python, where the read runs before the work)
+    let stop = crate::run::stop();
     for (li, line) in lines {
         let lineno = li + 1;
+        if lineno % STOP_EVERY_LINES == 0 && stop.is_requested() {
+            return Err(err(lineno, None, "stopped on request while reading".into()));
+        }
         let line = line.map_err(|e| err(lineno, None, format!("cannot read: {e}")))?;
         if skipped(&line) {
             continue;
@@ -516,6 +521,9 @@ fn read_from_into(
     }
     rows.finish(&layout, opt).map_err(|(line, field, m)| err(line, field, m))
 }
+
+/// Lines between two looks at the run's stop token while a file is read (2^16: about 10 ms of reading).
+const STOP_EVERY_LINES: usize = 1 << 16;
 
 /// The rows read so far.
 #[derive(Default)]

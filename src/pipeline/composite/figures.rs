@@ -39,7 +39,7 @@ pub fn figure_files() -> Vec<String> {
 /// segment test's ML values) where it ran.
 pub fn figures(out: &crate::io::out::OutDir, axes: &[AxisModels], allan: [&AllanAxis; 3], source: &str) -> Result<Vec<String>> {
     let deg_h = 180.0 / std::f64::consts::PI * 3600.0;
-    let name = std::path::Path::new(source).file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
+    let name = crate::pipeline::report::figure_name(source);
     let mut files = Vec::new();
     // a check's band in deg/h
     let band = |name: String, k: &AllanCheck, color: plotters::style::RGBColor, wide: bool| crate::plot::ModelBand {
@@ -79,6 +79,7 @@ pub fn figures(out: &crate::io::out::OutDir, axes: &[AxisModels], allan: [&Allan
             hi: d.hi.iter().map(|v| v * deg_h).collect(),
             models,
             color: crate::plot::TRUTH,
+            marks: Vec::new(),
         };
         let title = format!("Allan deviation and candidate models, axis {}: {name}", am.axis());
         files

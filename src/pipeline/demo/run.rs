@@ -218,14 +218,15 @@ fn bank_figures(d: &DemoResult, out: &OutDir) -> Result<Vec<String>> {
     let true_bx: Vec<f64> = idx.iter().map(|&k| tb[k][0]).collect();
     if !h.hyp_bias_x.is_empty() {
         let n = id.grid.len();
+        // the colour ramp runs over the grid's hypotheses: the key names its two ends
         let mut fig2: Vec<Series> = (0..n)
             .map(|i| Series {
-                name: format!("filter {i}"),
+                name: format!("filter {}: Q {:.1e}, R {:.1e} (colours between: the grid in order)", i + 1, id.grid.q[i], id.grid.r[i]),
                 x: &h.t,
                 y: h.hyp_bias_x.iter().map(|v| v[i]).collect(),
                 color: plot::ramp(i, n),
                 width: 1,
-                legend: false,
+                legend: i == 0 || i + 1 == n,
             })
             .collect();
         fig2.push(Series { name: "true bias".into(), x: &h.t, y: true_bx.clone(), color: plot::TRUTH, width: 3, legend: true });

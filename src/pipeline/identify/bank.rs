@@ -4,7 +4,7 @@ use crate::pipeline::error::PipelineError;
 use crate::progress::Progress;
 use crate::Result;
 use mmae_core::attitude::GyroNoise;
-use mmae_core::bank::likelihood::{axes_of, ml_fit_axes, MlFit};
+use mmae_core::bank::likelihood::{axes_of, ml_fit_axes_until, MlFit};
 use mmae_core::bank::{Backend, Bank, BankConfig, BankSample, Grid, Moments, Sample};
 
 /// The grid the user asked for; `None` fields are chosen from the data (see [`auto_grid`]).
@@ -63,8 +63,12 @@ pub fn auto_grid(samples: &[Sample], spec: &GridSpec, p0: f64, progress: bool, s
         .into());
     }
     let pb = Progress::counter("ML fit", "likelihood passes", progress);
-    let ml = ml_fit_axes(samples, axes_of(m), q0, r0, p0, &|n, best| pb.count(n as u64, &format!("best ln L {best:.6e}")));
+    let stop = crate::run::stop();
+    let ml = ml_fit_axes_until(samples, axes_of(m), q0, r0, p0, &|n, best| pb.count(n as u64, &format!("best ln L {best:.6e}")), &stop);
     pb.finish();
+    if stop.is_requested() {
+        return Err(data("stopped on request during the maximum-likelihood fit".into()).into());
+    }
     if !(ml.q.is_finite() && ml.q > 0.0 && ml.r.is_finite() && ml.r > 0.0 && ml.log_likelihood.is_finite()) {
         return Err(data(format!(
             "the maximum-likelihood fit did not converge (Q = {:e}, R = {:e}, ln L = {:e}): the data do not follow the bias + white-noise model",

@@ -55,6 +55,9 @@ pub fn identify_report(a: IdentifyOptions, input: Input) -> Result<report::Repor
     let mut files_planned = report::IDENTIFICATION_FILES.to_vec();
     files_planned.extend_from_slice(NOISE_REPORT_FILES);
     files_planned.push(REST_FIGURE);
+    if !a.pooled_only {
+        files_planned.extend_from_slice(report::PER_AXIS_HEATMAPS);
+    }
     let model_files = if choice.is_some() { crate::pipeline::composite::figure_files() } else { Vec::new() };
     files_planned.extend(model_files.iter().map(|s| s.as_str()));
     let out = plan_out(&a.output, a.common.force, &files_planned)?;
@@ -130,7 +133,7 @@ pub fn identify_report(a: IdentifyOptions, input: Input) -> Result<report::Repor
     crate::pipeline::identify::warnings::print(&warnings);
     let mut files = Vec::new();
     if let Some(o) = &out {
-        files = report::write_identification_outputs(o, &id, truth)?;
+        files = report::write_identification_outputs_with_axes(o, &id, &per_axis, truth)?;
         files.extend(write_noise_report(o, &noise, &rec.source)?);
         if let Some(r) = &rest {
             files.push(write_rest_figure(o, &rec, r)?);

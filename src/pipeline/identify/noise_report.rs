@@ -278,6 +278,23 @@ pub fn rows(reports: &[AxisReport]) -> Vec<(String, String)> {
 }
 
 /// allan.png: the three axes' Allan deviations with their intervals, and the model's band beside each.
+/// Where an axis' coefficients sit on its curve [deg/h]: N on the -1/2 line at the tau it was read at
+/// (N / sqrt(tau)), K on the +1/2 line (K sqrt(tau / 3)), B at the flat minimum (sqrt(2 ln 2 / pi) B), each
+/// labelled with its axis (IEEE Std 952, Annex C).
+fn marks(r: &AxisReport, deg_h: f64) -> Vec<(f64, f64, String)> {
+    let c = &r.coef;
+    let b_at = (2.0 * std::f64::consts::LN_2 / std::f64::consts::PI).sqrt();
+    [
+        c.n.map(|n| (n.tau_s, n.value / n.tau_s.sqrt(), "N")),
+        c.b.map(|b| (b.tau_s, b.value * b_at, "B")),
+        c.k.map(|k| (k.tau_s, k.value * (k.tau_s / 3.0).sqrt(), "K")),
+    ]
+    .into_iter()
+    .flatten()
+    .map(|(t, v, l)| (t, v * deg_h, format!("  {l} {}", r.axis)))
+    .collect()
+}
+
 pub fn figure(out: &crate::io::out::OutDir, reports: &[AxisReport], title: &str) -> crate::Result<String> {
     let deg_h = 180.0 / std::f64::consts::PI * 3600.0;
     let colors = [crate::plot::FIXED, crate::plot::ORACLE, crate::plot::MMAE];
@@ -303,6 +320,7 @@ pub fn figure(out: &crate::io::out::OutDir, reports: &[AxisReport], title: &str)
                 })
                 .collect(),
             color,
+            marks: marks(r, deg_h),
         })
         .collect();
     crate::pipeline::report::figure(out, "allan.png", |p| crate::plot::allan(p, title, &panels))

@@ -12,6 +12,21 @@ use serde_json::{json, Value};
 /// The files [`write_identification_outputs`] writes (for [`OutDir::plan`]).
 pub const IDENTIFICATION_FILES: &[&str] = &["identification.csv", "fig4_q_estimate.png", "fig5_r_estimate.png", "posterior_heatmap.png"];
 
+/// The per-axis banks' posterior heat maps (identify without `--pooled-only`).
+pub const PER_AXIS_HEATMAPS: &[&str] = &["posterior_heatmap_x.png", "posterior_heatmap_y.png", "posterior_heatmap_z.png"];
+
+/// A record's name in a figure's title: its file's name, with a log's topic (`flight.ulg, sensor_combined`;
+/// a log's source line holds its path, then its format and topic in parentheses).
+pub fn figure_name(source: &str) -> String {
+    let file = source.split(" (").next().unwrap_or(source);
+    let name = std::path::Path::new(file).file_name().map_or_else(|| file.to_string(), |n| n.to_string_lossy().into_owned());
+    let topic = source.split_once("topic ").map(|(_, t)| t.split([',', ')']).next().unwrap_or_default().trim());
+    match topic {
+        Some(t) if !t.is_empty() => format!("{name}, {t}"),
+        _ => name,
+    }
+}
+
 /// Draws figure `name` into `out` atomically with `draw` (given the path to draw into); returns `name`.
 pub fn figure(out: &OutDir, name: &str, draw: impl FnOnce(&std::path::Path) -> Result<(), plot::PlotError>) -> Result<String> {
     out.write(name, |p| draw(p).map_err(crate::Error::from))
@@ -176,6 +191,20 @@ pub fn axis_row(id: &Identification, dt: f64) -> String {
 
 /// identification.csv, Figs. 4 and 5 (E\[Q\], E\[R\] against the truth) and the posterior heat map.
 pub fn write_identification_outputs(out: &OutDir, id: &Identification, truth: Option<(f64, f64)>) -> Result<Vec<String>> {
+    write_identification_outputs_with_axes(out, id, &[], truth)
+}
+
+/// The axis colours of the per-axis traces (x, y, z), as the Allan figure's.
+const AXIS_COLORS: [plotters::style::RGBColor; 3] = [plot::FIXED, plot::ORACLE, plotters::style::RGBColor(148, 103, 189)];
+
+/// [`write_identification_outputs`] with the per-axis banks' online E\[Q\] and E\[R\] drawn beside the
+/// pooled bank's in fig4 and fig5 (the values a user is told to take are the per-axis ones).
+pub fn write_identification_outputs_with_axes(
+    out: &OutDir,
+    id: &Identification,
+    axes: &[Identification],
+    truth: Option<(f64, f64)>,
+) -> Result<Vec<String>> {
     let h = &id.history;
     let mut files = Vec::new();
     files.push(
@@ -195,14 +224,27 @@ pub fn write_identification_outputs(out: &OutDir, id: &Identification, truth: Op
         if let Some(v) = tv {
             s.push(Series { name: "truth".into(), x: &h.t, y: vec![v; h.t.len()], color: plot::TRUTH, width: 4, legend: true });
         }
-        s.push(Series { name: "E[.] (MMAE)".into(), x: &h.t, y: ys.clone(), color: plot::MMAE, width: 2, legend: true });
+        let pick = |i: &Identification| if name.starts_with("fig4") { i.history.q_mean.clone() } else { i.history.r_mean.clone() };
+        for (ax, (i, color)) in axes.iter().zip(AXIS_COLORS).enumerate() {
+            let label = format!("axis {} (per-axis bank)", mmae_core::model::AXIS_NAMES[ax]);
+            s.push(Series { name: label, x: &i.history.t, y: pick(i), color, width: 1, legend: true });
+        }
+        let pooled = if axes.is_empty() { "E[.] (MMAE)" } else { "E[.] pooled (the paper's one bank)" };
+        s.push(Series { name: pooled.into(), x: &h.t, y: ys.clone(), color: plot::MMAE, width: 2, legend: true });
         files.push(figure(out, name, |p| plot::lines(p, title, "time [s]", ylabel, &s, true))?);
     }
     if id.grid.shape.is_some() {
-        let title = format!("Final posterior over the {}-hypothesis grid", id.grid.len());
+        let pooled = if axes.is_empty() { "" } else { "pooled bank: " };
+        let title = format!("Final posterior, {pooled}{}-hypothesis grid", id.grid.len());
         files.push(figure(out, "posterior_heatmap.png", |p| {
             plot::posterior_heatmap(p, &title, &id.grid.q_axis, &id.grid.r_axis, &id.posterior, truth)
         })?);
+    }
+    for ((i, name), ax) in axes.iter().zip(PER_AXIS_HEATMAPS).zip(mmae_core::model::AXIS_NAMES) {
+        if i.grid.shape.is_some() {
+            let title = format!("Final posterior, axis {ax}'s bank: {}-hypothesis grid", i.grid.len());
+            files.push(figure(out, name, |p| plot::posterior_heatmap(p, &title, &i.grid.q_axis, &i.grid.r_axis, &i.posterior, truth))?);
+        }
     }
     Ok(files)
 }
@@ -266,6 +308,15 @@ impl Report {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// A figure names the file and a log's topic, never a fragment of the source line.
+    #[test]
+    fn figure_names_are_the_file_and_topic() {
+        assert_eq!(figure_name("/data/run 1/gyro.csv"), "gyro.csv");
+        assert_eq!(figure_name("../x/a.bag (ROS 1 bag, topic /imu, sensor_msgs/Imu)"), "a.bag, /imu");
+        assert_eq!(figure_name("logs/f.ulg (PX4 ULog, topic sensor_combined)"), "f.ulg, sensor_combined");
+        assert_eq!(figure_name("<array>"), "<array>");
+    }
 
     /// Every printed line fits in 120 characters, and the words of every key and value are all there, in
     /// order (a long value, a 60-character key, a 150-character word).

@@ -161,9 +161,26 @@ pub fn ml_fit(samples: &[Sample], q0: f64, r0: f64, p0: f64, on_pass: &(dyn Fn(u
 
 /// [`ml_fit`] of the likelihood summed over `axes` only ([`log_likelihood_axes`]).
 pub fn ml_fit_axes(samples: &[Sample], axes: &[usize], q0: f64, r0: f64, p0: f64, on_pass: &(dyn Fn(usize, f64) + Sync)) -> MlFit {
+    ml_fit_axes_until(samples, axes, q0, r0, p0, on_pass, &crate::Stop::new())
+}
+
+/// [`ml_fit_axes`] that ends within a likelihood pass of `stop`'s request: every pass after it is skipped
+/// (the fit's values are then meaningless; the caller, who asked, reports the stop instead).
+pub fn ml_fit_axes_until(
+    samples: &[Sample],
+    axes: &[usize],
+    q0: f64,
+    r0: f64,
+    p0: f64,
+    on_pass: &(dyn Fn(usize, f64) + Sync),
+    stop: &crate::Stop,
+) -> MlFit {
     let passes = std::sync::atomic::AtomicUsize::new(0);
     let best = std::sync::Mutex::new(f64::NEG_INFINITY);
     let f = |x: &[f64]| {
+        if stop.is_requested() {
+            return f64::NEG_INFINITY;
+        }
         let v = log_likelihood_axes(samples, axes, x[0].exp(), x[1].exp(), p0);
         let n = passes.fetch_add(1, std::sync::atomic::Ordering::Relaxed) + 1;
         let mut b = best.lock().unwrap_or_else(|e| e.into_inner());
