@@ -98,6 +98,14 @@ impl Axis {
             Scale::Log => c.exp(),
         }
     }
+    /// The finest grid step the search lays, in the axis' coordinate: 1e-4 of ln x on a log axis (0.01 %),
+    /// 1e-7 of the unit on a linear one (0.1 us of a time offset): finer is beyond any estimate's meaning.
+    fn finest_step(&self) -> f64 {
+        match self.scale {
+            Scale::Linear => 1e-7,
+            Scale::Log => 1e-4,
+        }
+    }
     /// The grid step in the axis' coordinate (0 for a single point).
     pub fn step(&self) -> f64 {
         let n = self.points.len();
@@ -366,6 +374,11 @@ fn refine(axis: &mut Axis, m: &Marginal, edges: (bool, bool), first_sd: Option<f
     let sd = first_sd.unwrap_or(m.sd).max(m.step / 4.0);
     let (lo, hi) =
         (if edges.0 { lo0 - width } else { centre - axis.refine.1 * sd }, if edges.1 { hi0 + width } else { centre + axis.refine.1 * sd });
+    // a posterior narrower than any grid (a likelihood peaked at one point) would shrink the range round
+    // after round: no step finer than the axis' resolution floor
+    if axis.refine.0 > 1 && (hi - lo) / ((axis.refine.0 - 1) as f64) < axis.finest_step() {
+        return false;
+    }
     let before = axis.clone();
     axis.lay(lo, hi, axis.refine.0);
     // a range that moved by less than a quarter of a grid step is the same grid: the search has converged
@@ -563,5 +576,11 @@ mod tests {
         assert_eq!(c.points, laid);
         assert!(refine(&mut c, &near, (false, false), Some(1.5)));
         assert!((c.points[8] - 6.01).abs() < 1e-12, "{:?}", c.points);
+        // a posterior narrower than the resolution floor leaves the axis as it is
+        let spike = Marginal { mean: 0.01, sd: 1e-12, step: 1e-9, steps_spanned: 0.0, bounded: None, ..m1.clone() };
+        let mut d = Axis { points: (0..9).map(|i| i as f64 * 1e-8).collect(), ..a.clone() };
+        let kept = d.points.clone();
+        assert!(!refine(&mut d, &spike, (false, false), None));
+        assert_eq!(d.points, kept);
     }
 }
