@@ -157,7 +157,7 @@ impl Plain {
     }
 }
 
-/// One progress report to a caller that shows progress itself ([`set_sink`]: the Python package's
+/// One progress report to a caller that shows progress itself ([`crate::run::Run::progress_to`]: the Python package's
 /// `progress=` callback): what the stage is, how far it is (in `unit`, of `total` where known), and the
 /// plain line the CLI would print.
 #[derive(Debug, Clone, PartialEq)]

@@ -21,6 +21,8 @@ pub struct Run {
     stop: Stop,
     sink: Option<Sender<Event>>,
     quiet: bool,
+    /// Warnings kept in the result only, not printed (the Python package's `quiet`).
+    warnings_kept: bool,
 }
 
 thread_local! {
@@ -40,6 +42,13 @@ impl Run {
     /// `quiet`: no progress and no notes (`--quiet`).
     pub fn quiet(mut self, quiet: bool) -> Run {
         self.quiet = quiet;
+        self
+    }
+
+    /// `kept`: the run's warnings go into its result (summary.json's `warnings`) only, not to stderr. The CLI
+    /// prints them even with `--quiet`; a library caller reads them from the result.
+    pub fn keep_warnings(mut self, kept: bool) -> Run {
+        self.warnings_kept = kept;
         self
     }
 
@@ -101,6 +110,11 @@ pub(crate) fn sink() -> Option<Sender<Event>> {
 /// Whether this thread's run prints no progress and no notes.
 pub fn quiet() -> bool {
     with(|r| r.is_some_and(|r| r.quiet))
+}
+
+/// Whether this thread's run prints its warnings on stderr ([`Run::keep_warnings`]).
+pub fn prints_warnings() -> bool {
+    with(|r| r.is_none_or(|r| !r.warnings_kept))
 }
 
 #[cfg(test)]

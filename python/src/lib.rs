@@ -53,7 +53,8 @@ fn work<T: Send + 'static>(
         }
     }
     // this call's own run: its stop token, its progress channel, its quietness (another thread's call has its own)
-    let mut run = mmae::run::Run::new().quiet(quiet);
+    // quiet: nothing on stderr; the warnings are in the result (`Result.warnings`)
+    let mut run = mmae::run::Run::new().quiet(quiet).keep_warnings(quiet);
     let events = progress.as_ref().map(|_| {
         let (tx, rx) = std::sync::mpsc::channel();
         run = run.clone().progress_to(tx);

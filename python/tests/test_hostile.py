@@ -69,20 +69,25 @@ def test_hostile_arguments_raise_and_never_crash():
 
 
 def test_quiet_silences_the_notes_too():
-    """``quiet=True`` holds for the whole call: no progress lines and no notes (which backend ran, a
-    software adapter's) on stderr; without it the backend note is printed. Each in a fresh interpreter,
-    since a note is printed once per process."""
+    """``quiet=True`` holds for the whole call: no progress lines, no notes (which backend ran, a
+    software adapter's) and no warnings on stderr, the warnings in the result; without it the backend note
+    and the warnings are printed. Each in a fresh interpreter, since a note is printed once per process.
+    The record's bias walks far faster than any MEMS gyro's, which the tool always warns of."""
     code = textwrap.dedent(
         """
         import numpy as np, mmae
-        g = np.random.default_rng(2).normal(size=(3000, 3)) * 1e-2
-        mmae.identify(g, dt=0.01, grid="8x8", quiet={quiet})
+        rng = np.random.default_rng(2)
+        g = rng.normal(size=(3000, 3)) * 1e-2 + np.cumsum(rng.normal(size=(3000, 3)) * 3e-3, axis=0)
+        r = mmae.identify(g, dt=0.01, grid="8x8", w_ref="zero", quiet={quiet})
+        print(len(r.warnings))
         """
     )
     quiet = subprocess.run([sys.executable, "-c", code.format(quiet=True)], capture_output=True, text=True, timeout=300)
     assert quiet.returncode == 0, quiet.stderr
     # a driver's own warnings may reach stderr; mmae's notes and progress lines may not
     assert "backend" not in quiet.stderr and "readings" not in quiet.stderr, quiet.stderr
+    assert "warning: " not in quiet.stderr and int(quiet.stdout) > 0, (quiet.stdout, quiet.stderr)
     loud = subprocess.run([sys.executable, "-c", code.format(quiet=False)], capture_output=True, text=True, timeout=300)
     assert loud.returncode == 0, loud.stderr
     assert "backend auto" in loud.stderr, loud.stderr
+    assert "warning: " in loud.stderr and "not the sensor's bias random walk" in loud.stderr, loud.stderr

@@ -29,7 +29,7 @@ pub enum OutputError {
     Create { path: PathBuf, source: std::io::Error },
     #[error("cannot write {}: {source}", path.display())]
     Write { path: PathBuf, source: std::io::Error },
-    /// The caller asked the work to stop ([`crate::stop`]) before this file was written.
+    /// The caller asked the work to stop ([`crate::run::Run::stop_token`]) before this file was written.
     #[error("stopped on request before writing {}", .0.display())]
     Stopped(PathBuf),
 }

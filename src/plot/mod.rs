@@ -374,7 +374,7 @@ pub struct AllanCurve {
     pub hi: Vec<f64>,
     pub models: Vec<ModelBand>,
     pub color: RGBColor,
-    /// Points labelled on the curve (the IEEE 952 coefficients where they were read): (tau [s], deviation
+    /// Points labelled on the curve (the IEEE 952 coefficients where they were read): (tau \[s\], deviation
     /// [deg/h], label).
     pub marks: Vec<(f64, f64, String)>,
 }

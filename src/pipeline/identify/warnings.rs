@@ -309,6 +309,9 @@ pub fn spikes(samples: &[mmae_core::bank::Sample], t: &[f64]) -> Vec<String> {
 
 /// Prints each warning on stderr.
 pub fn print(w: &[String]) {
+    if !crate::run::prints_warnings() {
+        return;
+    }
     for s in w {
         eprintln!("warning: {s}");
     }
