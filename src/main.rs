@@ -11,7 +11,8 @@ fn main() -> ExitCode {
     let cli = Cli::parse();
     mmae::io::out::install_interrupt_cleanup(mmae::error::EXIT_INTERRUPTED);
     let run = mmae::run::Run::new().quiet(cli.command.quiet());
-    let r = run.run(|| match cli.command {
+    // one run in this process: on the main thread and rayon's global pool
+    let r = run.run_here(|| match cli.command {
         Command::Demo(a) => mmae::pipeline::demo::demo(a),
         Command::Simulate(a) => mmae::pipeline::simulate::simulate(a),
         Command::Identify(a) => mmae::pipeline::identify::identify(a),

@@ -29,6 +29,10 @@ thread_local! {
     static CURRENT: RefCell<Option<Arc<Run>>> = const { RefCell::new(None) };
 }
 
+/// The process's run, for threads that have none of their own ([`Run::run_here`]: the CLI's one run, whose
+/// parallel work goes to rayon's global pool).
+static PROCESS: std::sync::Mutex<Option<Arc<Run>>> = std::sync::Mutex::new(None);
+
 /// Stack of the run's threads \[bytes\]: as deep as the CLI's main thread needs at most (the composite
 /// model search's recursion and the GPU driver's calls).
 const STACK: usize = 64 << 20;
@@ -65,6 +69,17 @@ impl Run {
         self.stop.clone()
     }
 
+    /// `f` on this thread as the process's one run: every thread without a run of its own (rayon's global
+    /// pool) sees this one. For a process that runs one command, the CLI: its work runs on the main thread
+    /// and the global pool, as a program without runs would. Two runs at once in one process need
+    /// [`Run::run`].
+    pub fn run_here<T>(self, f: impl FnOnce() -> T) -> T {
+        *PROCESS.lock().unwrap_or_else(|e| e.into_inner()) = Some(Arc::new(self));
+        let out = f();
+        *PROCESS.lock().unwrap_or_else(|e| e.into_inner()) = None;
+        out
+    }
+
     /// `f` inside this run: on a rayon pool of its own whose threads all see the run's context. The pool's
     /// threads are scoped: every one has ended when this returns, so nothing of the run (a GPU adapter a
     /// worker opened, its thread-locals) outlives it into the next run or the process's exit.
@@ -93,7 +108,13 @@ impl Run {
 }
 
 fn with<T>(f: impl FnOnce(Option<&Run>) -> T) -> T {
-    CURRENT.with(|c| f(c.borrow().as_deref()))
+    CURRENT.with(|c| match c.borrow().as_deref() {
+        Some(r) => f(Some(r)),
+        None => {
+            let process = PROCESS.lock().unwrap_or_else(|e| e.into_inner()).clone();
+            f(process.as_deref())
+        }
+    })
 }
 
 /// The stop token of the run this thread works for (captured where work starts: a bank at its
@@ -134,5 +155,10 @@ mod tests {
         assert!(seen_b.iter().all(|&s| s == (false, false)), "{seen_b:?}");
         // outside any run: the defaults
         assert!(!stop().is_requested() && !quiet() && sink().is_none());
+        // the process's run (the CLI's) reaches rayon's global pool, and ends with its function (in this
+        // test, not one of its own: no other test may see it)
+        let seen: Vec<bool> = Run::new().quiet(true).run_here(|| (0..64).into_par_iter().map(|_| quiet()).collect());
+        assert!(seen.iter().all(|&q| q), "{seen:?}");
+        assert!(!quiet());
     }
 }
