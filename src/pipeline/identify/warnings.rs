@@ -8,18 +8,25 @@ pub const ARW_RANGE_DEG_SQRT_H: (f64, f64) = (3e-3, 30.0);
 /// The range of rate random walk across MEMS gyros [deg/h/sqrt(h)], with margin.
 pub const RRW_RANGE_DEG_H_SQRT_H: (f64, f64) = (1e-4, 1e3);
 
+/// The ARW [deg/sqrt(h)] and RRW [deg/h/sqrt(h)] of a per-step (Q, R) at dt, each with whether it lies
+/// in the MEMS ranges ([`ARW_RANGE_DEG_SQRT_H`]; RRW: at most [`RRW_RANGE_DEG_H_SQRT_H`]'s top).
+fn mems_ranges(q: f64, r: f64, dt: f64) -> ((f64, bool), (f64, bool)) {
+    let arw = units::arw_to_deg_per_sqrt_h(units::arw_from_r(r, dt));
+    let rrw = units::rrw_to_deg_per_h_sqrt_h(units::rrw_from_q(q, dt));
+    ((arw, (ARW_RANGE_DEG_SQRT_H.0..=ARW_RANGE_DEG_SQRT_H.1).contains(&arw)), (rrw, !(rrw > RRW_RANGE_DEG_H_SQRT_H.1)))
+}
+
 /// A noise estimate far outside any MEMS gyro's range.
 pub fn implausible_noise(what: &str, q: f64, r: f64, dt: f64) -> Vec<String> {
     let mut w = Vec::new();
-    let arw = units::arw_to_deg_per_sqrt_h(units::arw_from_r(r, dt));
-    let rrw = units::rrw_to_deg_per_h_sqrt_h(units::rrw_from_q(q, dt));
-    if !(ARW_RANGE_DEG_SQRT_H.0..=ARW_RANGE_DEG_SQRT_H.1).contains(&arw) {
+    let ((arw, arw_ok), (rrw, rrw_ok)) = mems_ranges(q, r, dt);
+    if !arw_ok {
         w.push(format!(
             "{what}: ARW {arw:.3e} deg/sqrt(h) (R {r:.3e}) is outside the range of MEMS gyros ({:e}-{:e}); it is not the sensor's white noise",
             ARW_RANGE_DEG_SQRT_H.0, ARW_RANGE_DEG_SQRT_H.1
         ));
     }
-    if rrw > RRW_RANGE_DEG_H_SQRT_H.1 {
+    if !rrw_ok {
         w.push(format!(
             "{what}: RRW {rrw:.3e} deg/h/sqrt(h) (Q {q:.3e}) is above the range of MEMS gyros (up to {:e}); it is not the sensor's bias random walk",
             RRW_RANGE_DEG_H_SQRT_H.1
@@ -143,12 +150,11 @@ pub fn export_withheld(
     dt: f64,
 ) -> [Option<String>; 2] {
     let (q, r) = (id.moments.q_mean, id.moments.r_mean);
-    let arw = units::arw_to_deg_per_sqrt_h(units::arw_from_r(r, dt));
-    let rrw = units::rrw_to_deg_per_h_sqrt_h(units::rrw_from_q(q, dt));
+    let ((arw, arw_ok), (rrw, rrw_ok)) = mems_ranges(q, r, dt);
     let (q_edge, r_edge) = at_grid_edge(id);
     let bank_n = (r * dt).sqrt();
     let allan_n = report.and_then(|r| r.coef.n.as_ref());
-    let n = if !(ARW_RANGE_DEG_SQRT_H.0..=ARW_RANGE_DEG_SQRT_H.1).contains(&arw) {
+    let n = if !arw_ok {
         Some(format!("ARW {arw:.3e} deg/sqrt(h) is outside the range of MEMS gyros"))
     } else if r_edge {
         Some("R's posterior runs into its grid's end".to_string())
@@ -162,7 +168,7 @@ pub fn export_withheld(
     };
     let rejected = report.and_then(|r| r.fit.as_ref()).is_some_and(|f| f.rejected());
     let no_slope = report.is_some_and(|r| r.coef.k.is_none());
-    let k = if rrw > RRW_RANGE_DEG_H_SQRT_H.1 {
+    let k = if !rrw_ok {
         Some(format!("RRW {rrw:.3e} deg/h/sqrt(h) is above the range of MEMS gyros"))
     } else if q_edge {
         Some("Q's posterior runs into its grid's end".to_string())
