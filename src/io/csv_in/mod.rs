@@ -16,7 +16,9 @@ use mmae_core::model::Recording;
 use std::borrow::Cow;
 use std::io::{BufRead, BufReader, Read};
 
+mod checks;
 mod header;
+use checks::{Checks, Columns, Names, Quad, Reading};
 pub use header::split_fields;
 use header::{check_header_text, skipped, FieldError, Layout};
 
@@ -139,10 +141,10 @@ pub struct ReadOptions {
 }
 
 impl ReadOptions {
-    /// The options the CSV reader reads [`RowsText`] with: its text is in seconds and rad/s already (the
-    /// caller's units applied), and it is CSV (the log options have done their work); the checks (`dt`,
-    /// gaps, full scale, the gyro offset) stay the caller's.
-    fn for_rows_text(&self) -> ReadOptions {
+    /// The options typed rows are checked with: they are in seconds and rad/s already (the caller's units
+    /// applied), and the log options have done their work; the checks (`dt`, gaps, full scale, the gyro
+    /// offset) stay the caller's.
+    fn for_typed_rows(&self) -> ReadOptions {
         ReadOptions {
             units: RateUnits::RadPerS,
             time_unit: TimeUnit::S,
@@ -213,56 +215,6 @@ fn place_attitude(t: &[f64], t0_ns: i128, a: &crate::io::logs::AttitudeReadings)
     Ok((out, outside))
 }
 
-/// One row of the tool's CSV text ([`RowsText`]): its fields written after one another, comma-separated,
-/// each number in the shortest form that reads back to the same f64.
-pub trait Row {
-    fn write(&self, line: &mut Vec<u8>) -> std::io::Result<()>;
-}
-
-/// (time \[s\], rates [rad/s]): a gyro reading, the columns `t_s,gx_rad_s,gy_rad_s,gz_rad_s`.
-impl Row for (f64, [f64; 3]) {
-    fn write(&self, line: &mut Vec<u8>) -> std::io::Result<()> {
-        use std::io::Write;
-        let (t, g) = self;
-        write!(line, "{t:e},{:e},{:e},{:e}", g[0], g[1], g[2])
-    }
-}
-
-/// The header of a gyro reading's row.
-pub const GYRO_HEADER: &str = "t_s,gx_rad_s,gy_rad_s,gz_rad_s";
-
-/// Rows as the tool's CSV text, made line by line as it is read (never held whole): how a log's readings
-/// and a caller's arrays pass through the CSV reader's checks ([`read_arrays`],
-/// [`crate::io::logs::csv_rows`]).
-pub struct RowsText<I> {
-    rows: I,
-    line: Vec<u8>,
-    at: usize,
-}
-
-impl<R: Row, I: Iterator<Item = R>> RowsText<I> {
-    /// The text of `header` (the column names, comma-separated), then `rows`.
-    pub fn new(header: &str, rows: I) -> Self {
-        RowsText { rows, line: format!("{header}\n").into_bytes(), at: 0 }
-    }
-}
-
-impl<R: Row, I: Iterator<Item = R>> Read for RowsText<I> {
-    fn read(&mut self, buf: &mut [u8]) -> std::io::Result<usize> {
-        if self.at == self.line.len() {
-            let Some(row) = self.rows.next() else { return Ok(0) };
-            self.line.clear();
-            self.at = 0;
-            row.write(&mut self.line)?;
-            self.line.push(b'\n');
-        }
-        let n = buf.len().min(self.line.len() - self.at);
-        buf[..n].copy_from_slice(&self.line[self.at..self.at + n]);
-        self.at += n;
-        Ok(n)
-    }
-}
-
 /// A record in memory (the Python package): the gyro and what a CSV's columns would add to it.
 #[derive(Debug, Clone, Copy)]
 pub struct Arrays<'a> {
@@ -278,35 +230,10 @@ pub struct Arrays<'a> {
     pub measured: Option<&'a [[f64; 4]]>,
 }
 
-/// A row of [`Arrays`]: time \[s\], rates [rad/s], and the truth and measured quaternions where given.
-struct ArrayRow {
-    t: f64,
-    gyro: [f64; 3],
-    truth: Option<[f64; 4]>,
-    measured: Option<[f64; 4]>,
-}
-
-impl Row for ArrayRow {
-    fn write(&self, line: &mut Vec<u8>) -> std::io::Result<()> {
-        use std::io::Write;
-        (self.t, self.gyro).write(line)?;
-        if let Some(q) = self.truth {
-            match q.iter().all(|v| v.is_finite()) {
-                true => write!(line, ",{:e},{:e},{:e},{:e},1", q[0], q[1], q[2], q[3])?,
-                false => write!(line, ",NaN,NaN,NaN,NaN,0")?,
-            }
-        }
-        if let Some(q) = self.measured {
-            write!(line, ",{:e},{:e},{:e},{:e}", q[0], q[1], q[2], q[3])?;
-        }
-        Ok(())
-    }
-}
-
 /// A record from arrays in memory (the Python package): times (or, without them, `opt.dt`'s sample
 /// interval from 0) in `opt.time_unit`, rates in `opt.units`, and the truth and measured attitude where
-/// given, read through the CSV reader as a file of those rows would be (every check, the same messages,
-/// `name` in place of the file's name and the row's index from 0 in place of its line).
+/// given, as typed rows through the CSV reader's checks (every check a file of those rows meets, the same
+/// messages, `name` in place of the file's name and the row's index from 0 in place of its line).
 pub fn read_arrays(a: &Arrays, name: &str, opt: &ReadOptions) -> Result<Recording, InputError> {
     let n = a.gyro.len();
     for (what, len) in [("t", a.t.map(<[f64]>::len)), ("truth", a.truth.map(<[_]>::len)), ("measured", a.measured.map(<[_]>::len))] {
@@ -320,26 +247,41 @@ pub fn read_arrays(a: &Arrays, name: &str, opt: &ReadOptions) -> Result<Recordin
         (None, Some(dt)) => Box::new((0..n).map(move |k| k as f64 * dt)),
         (None, None) => return Err(InputError::new(name, 0, Some("dt"), "give the times t or the sample interval dt")),
     };
-    let mut header = GYRO_HEADER.to_string();
-    if a.truth.is_some() {
-        header += ",qw,qx,qy,qz,truth_ok";
-    }
-    if a.measured.is_some() {
-        header += ",mq_w,mq_x,mq_y,mq_z";
-    }
-    let rows = times.enumerate().map(move |(k, t)| ArrayRow {
+    let rows = times.enumerate().map(move |(k, t)| Reading {
         t,
         gyro: a.gyro[k].map(|v| v * scale),
-        truth: a.truth.map(|q| q[k]),
-        measured: a.measured.map(|q| q[k]),
+        // a truth row with a non-finite value is a row without truth (as `truth_ok` = 0)
+        truth: a.truth.map(|q| Quad { v: q[k], ok: Some(q[k].iter().all(|v| v.is_finite())) }),
+        moving: None,
+        meas: a.measured.map(|q| Quad { v: q[k], ok: None }),
     });
-    read_from(Box::new(BufReader::with_capacity(1 << 16, RowsText::new(&header, rows))), name, &opt.for_rows_text()).map_err(|e| {
-        // the text's line L >= 2 is the arrays' row L - 2
+    let columns = Columns { time: true, truth: a.truth.is_some(), moving: false, meas: a.measured.is_some() };
+    read_typed(rows, name, &opt.for_typed_rows(), columns).map_err(|e| {
+        // row k's line is k + 2
         match e.line {
             0 | 1 => e,
             l => InputError::new(name, 0, e.field.as_deref(), format!("row {}: {}", l - 2, e.message)),
         }
     })
+}
+
+/// Typed rows through the checks ([`Checks`]), row k numbered as line k + 2 (as a CSV of these rows under
+/// one header line would number it), the gyro readings kept.
+fn read_typed(rows: impl Iterator<Item = Reading>, name: &str, opt: &ReadOptions, columns: Columns) -> Result<Recording, InputError> {
+    let names = Names::canonical();
+    let mut checks = Checks::new(name);
+    let stop = crate::run::stop();
+    for (k, r) in rows.enumerate() {
+        let line = k + 2;
+        if k % STOP_EVERY_LINES == 0 && k > 0 && stop.is_requested() {
+            return Err(InputError::new(name, line, None, "stopped on request while reading"));
+        }
+        let g = checks
+            .accept(&r, &names, opt, |a| format!("{:e}", r.gyro[a]), line)
+            .map_err(|(field, m)| InputError::new(name, line, field.as_deref(), m))?;
+        checks.keep_gyro(g);
+    }
+    checks.finish(columns, opt).map_err(|(line, field, m)| InputError::new(name, line, field, m))
 }
 
 /// The log format of `path` and the file to read ([`crate::io::logs::Format::of`]), or `None` for a CSV,
@@ -396,8 +338,8 @@ fn log_format(path: &str, opt: &ReadOptions) -> Result<Option<(crate::io::logs::
     Ok(found)
 }
 
-/// A log's gyro topic through the CSV reader ([`crate::io::logs::csv_rows`], made as it is read), its errors naming the
-/// message and the message's field instead of the CSV text's line and column.
+/// A log's gyro topic through the CSV reader's checks as typed rows ([`crate::io::logs::on_clock`]), its
+/// errors naming the message and the message's field instead of a line and a column.
 fn read_log(format: crate::io::logs::Format, file: &std::path::Path, path: &str, opt: &ReadOptions) -> Result<Recording, InputError> {
     let named = |record: Option<usize>, m: String| match record {
         Some(k) => InputError::new(path, 0, None, format!("{} message {k}: {m}", format.name())),
@@ -416,9 +358,16 @@ fn read_log(format: crate::io::logs::Format, file: &std::path::Path, path: &str,
         &format!("checking {n} readings"),
         opt.progress && n >= crate::progress::ROWS_PROGRESS_MIN,
     );
-    let text = crate::io::logs::csv_rows(std::mem::take(&mut r.readings), &checking);
-    let mut rec = read_from(Box::new(BufReader::with_capacity(1 << 16, text)), &r.source, &opt.for_rows_text()).map_err(|e| {
-        // the text's line L is the topic's message L - 1; its columns are the message's fields
+    let rows = crate::io::logs::on_clock(std::mem::take(&mut r.readings), &checking).map(|(t, gyro)| Reading {
+        t,
+        gyro,
+        truth: None,
+        moving: None,
+        meas: None,
+    });
+    let columns = Columns { time: true, truth: false, moving: false, meas: false };
+    let mut rec = read_typed(rows, &r.source, &opt.for_typed_rows(), columns).map_err(|e| {
+        // row k (line k + 2) is the topic's message k + 1; its columns are the message's fields
         let field = e.field.as_deref().map(|f| match f {
             "t_s" => r.fields[0],
             "gx_rad_s" => r.fields[1],
@@ -497,7 +446,19 @@ fn read_from_into(
         .map(Cow::into_owned)
         .collect();
     let layout = Layout::of(&cols, opt).map_err(|(field, m)| err(header_line, field.as_deref(), m))?;
-    let mut rows = Rows { rec: Recording { source: name.to_string(), ..Default::default() }, ..Default::default() };
+    let names = Names {
+        time: layout.time.map_or("t_s".to_string(), |c| cols[c].clone()),
+        gyro: layout.gyro.map(|c| cols[c].clone()),
+        truth: layout.truth.map_or_else(|| Names::canonical().truth, |q| q.map(|c| cols[c].clone())),
+        meas: layout.meas.map_or_else(|| Names::canonical().meas, |q| q.map(|c| cols[c].clone())),
+    };
+    let columns = Columns {
+        time: layout.time.is_some(),
+        truth: layout.truth.is_some(),
+        moving: layout.moving.is_some(),
+        meas: layout.meas.is_some(),
+    };
+    let mut checks = Checks::new(name);
     // a long read ends at the run's stop (Ctrl-C in Python, where the read runs before the work)
     let stop = crate::run::stop();
     for (li, line) in lines {
@@ -513,211 +474,66 @@ fn read_from_into(
         if fields.len() != cols.len() {
             return Err(err(lineno, None, format!("expected {} fields as in the header, found {}", cols.len(), fields.len())));
         }
-        let g = rows.push(&layout, opt, &cols, &fields, lineno).map_err(|(field, m)| err(lineno, field.as_deref(), m))?;
+        let g = parse_row(&layout, opt, &cols, &fields, checks.rows())
+            .and_then(|r| checks.accept(&r, &names, opt, |a| fields[layout.gyro[a]].to_string(), lineno))
+            .map_err(|(field, m)| err(lineno, field.as_deref(), m))?;
         match gyro_sink.as_mut() {
             Some(f) => f(g),
-            None => rows.rec.gyro.push(g),
+            None => checks.keep_gyro(g),
         }
     }
-    rows.finish(&layout, opt).map_err(|(line, field, m)| err(line, field, m))
+    checks.finish(columns, opt).map_err(|(line, field, m)| err(line, field, m))
+}
+
+/// A CSV row's fields (`row`: the rows before it) as a [`Reading`]: numbers parsed, the time and the rates
+/// finite and in seconds and rad/s, the 0/1 flags read; the checks are [`Checks::accept`]'s.
+fn parse_row(l: &Layout, opt: &ReadOptions, cols: &[String], fields: &[Cow<'_, str>], row: usize) -> Result<Reading, FieldError> {
+    let at = |i: usize, m: String| (Some(cols[i].clone()), m);
+    let num = |i: usize| -> Result<f64, FieldError> {
+        fields[i].parse::<f64>().map_err(|_| at(i, format!("'{}' is not a number", cap(&fields[i], 80))))
+    };
+    let finite = |i: usize| -> Result<f64, FieldError> {
+        let v = num(i)?;
+        if v.is_finite() {
+            Ok(v)
+        } else {
+            Err(at(i, format!("value {v} is not finite")))
+        }
+    };
+    let flag = |c: Option<usize>| -> Result<Option<bool>, FieldError> {
+        match c {
+            None => Ok(None),
+            Some(i) => match fields[i].as_ref() {
+                "0" => Ok(Some(false)),
+                "1" => Ok(Some(true)),
+                v => Err(at(i, format!("'{}' is not 0 or 1", cap(v, 80)))),
+            },
+        }
+    };
+    let t = match l.time {
+        Some(c) => finite(c)? * l.time_scale,
+        None => row as f64 * opt.dt.unwrap_or(1.0),
+    };
+    let mut gyro = [0.0; 3];
+    for a in 0..3 {
+        gyro[a] = finite(l.gyro[a])? * l.scale[a];
+    }
+    let truth_ok = flag(l.truth_ok)?;
+    let moving = flag(l.moving)?;
+    let quad = |c: [usize; 4]| -> Result<[f64; 4], FieldError> { Ok([num(c[0])?, num(c[1])?, num(c[2])?, num(c[3])?]) };
+    let truth = match l.truth {
+        Some(c) => Some(Quad { v: quad(c)?, ok: truth_ok }),
+        None => None,
+    };
+    let meas = match l.meas {
+        Some(c) => Some(Quad { v: quad(c)?, ok: flag(l.meas_ok)? }),
+        None => None,
+    };
+    Ok(Reading { t, gyro, truth, moving, meas })
 }
 
 /// Lines between two looks at the run's stop token while a file is read (2^16: about 10 ms of reading).
 const STOP_EVERY_LINES: usize = 1 << 16;
-
-/// The rows read so far.
-#[derive(Default)]
-struct Rows {
-    rec: Recording,
-    truth: Vec<Option<quat::Quat>>,
-    meas: Vec<Option<quat::Quat>>,
-    moving: Vec<bool>,
-    /// File line of each data row, stored only where it jumps (after comment lines): (row, line).
-    line_jumps: Vec<(usize, usize)>,
-}
-
-impl Rows {
-    /// Reads one data row (`fields`, file line `lineno`) into the record, except its gyro reading [rad/s],
-    /// which it returns for the caller to keep or hand on.
-    fn push(
-        &mut self,
-        l: &Layout,
-        opt: &ReadOptions,
-        cols: &[String],
-        fields: &[Cow<'_, str>],
-        lineno: usize,
-    ) -> Result<[f64; 3], FieldError> {
-        let at = |i: usize, m: String| (Some(cols[i].clone()), m);
-        let num = |i: usize| -> Result<f64, FieldError> {
-            fields[i].parse::<f64>().map_err(|_| at(i, format!("'{}' is not a number", cap(&fields[i], 80))))
-        };
-        let finite = |i: usize| -> Result<f64, FieldError> {
-            let v = num(i)?;
-            if v.is_finite() {
-                Ok(v)
-            } else {
-                Err(at(i, format!("value {v} is not finite")))
-            }
-        };
-        let t = match l.time {
-            Some(c) => finite(c)? * l.time_scale,
-            None => self.rec.t.len() as f64 * opt.dt.unwrap_or(1.0),
-        };
-        if let Some(&prev) = self.rec.t.last() {
-            if t <= prev {
-                let what = if t == prev { "duplicate timestamp" } else { "timestamp goes backwards" };
-                return Err((Some("t_s".into()), format!("{what}: {t} after {prev}")));
-            }
-        }
-        let mut g = [0.0; 3];
-        for a in 0..3 {
-            g[a] = finite(l.gyro[a])? * l.scale[a];
-            if g[a].abs() > opt.full_scale_rad_s {
-                return Err(at(
-                    l.gyro[a],
-                    format!(
-                        "reading {} = {:.4e} deg/s is beyond the full scale {:.0} deg/s (a corrupt value? raise it with --full-scale DEG_S)",
-                        fields[l.gyro[a]],
-                        g[a].to_degrees(),
-                        opt.full_scale_rad_s.to_degrees()
-                    ),
-                ));
-            }
-        }
-        let flag = |c: Option<usize>| -> Result<Option<bool>, FieldError> {
-            match c {
-                None => Ok(None),
-                Some(i) => match fields[i].as_ref() {
-                    "0" => Ok(Some(false)),
-                    "1" => Ok(Some(true)),
-                    v => Err(at(i, format!("'{}' is not 0 or 1", cap(v, 80)))),
-                },
-            }
-        };
-        let ok = flag(l.truth_ok)?;
-        if let Some(m) = flag(l.moving)? {
-            self.moving.push(m);
-        }
-        if let Some(qc) = l.truth {
-            let v = [num(qc[0])?, num(qc[1])?, num(qc[2])?, num(qc[3])?];
-            let missing = v.iter().any(|x| x.is_nan());
-            if ok == Some(false) || (missing && ok.is_none() && v.iter().all(|x| x.is_nan())) {
-                self.truth.push(None);
-            } else if missing || v.iter().any(|x| !x.is_finite()) {
-                let i = v.iter().position(|x| !x.is_finite()).unwrap_or(0);
-                return Err(at(qc[i], "truth quaternion value is not finite (mark the row truth_ok = 0)".into()));
-            } else {
-                let q = quat::from_scalar_first(v[0], v[1], v[2], v[3])
-                    .map_err(|n| (Some("qw,qx,qy,qz".into()), format!("quaternion norm {n:.6} is not 1 (tolerance {})", quat::UNIT_TOL)))?;
-                self.truth.push(Some(q));
-            }
-        }
-        if let Some(mc) = l.meas {
-            let v = [num(mc[0])?, num(mc[1])?, num(mc[2])?, num(mc[3])?];
-            if flag(l.meas_ok)? == Some(false) || v.iter().all(|x| x.is_nan()) {
-                self.meas.push(None);
-            } else if let Some(i) = v.iter().position(|x| !x.is_finite()) {
-                return Err(at(mc[i], "measured quaternion value is not finite (leave all four NaN, or mq_ok = 0)".into()));
-            } else {
-                let q = quat::from_scalar_first(v[0], v[1], v[2], v[3]).map_err(|n| {
-                    (Some("mq_w,mq_x,mq_y,mq_z".into()), format!("measured quaternion norm {n:.6} is not 1 (tolerance {})", quat::UNIT_TOL))
-                })?;
-                self.meas.push(Some(q));
-            }
-        }
-        let row = self.rec.t.len();
-        if self.line_jumps.last().is_none_or(|&(r, ln)| lineno != ln + (row - r)) {
-            self.line_jumps.push((row, lineno));
-        }
-        self.rec.t.push(t);
-        Ok(g)
-    }
-
-    /// The record, once its sample interval is plausible (and agrees with a given one) and it has no gap;
-    /// an error gives its file line (0: the whole file), field and message.
-    fn finish(mut self, l: &Layout, opt: &ReadOptions) -> Result<Recording, (usize, Option<&'static str>, String)> {
-        let rec = &mut self.rec;
-        if rec.t.len() < 2 {
-            return Err((0, None, format!("needs at least 2 data rows, found {}", rec.t.len())));
-        }
-        let dt = rec.dt();
-        if l.time.is_some() {
-            if dt > MAX_PLAUSIBLE_DT_S {
-                let hint = match opt.time_unit {
-                    TimeUnit::S if dt >= 1e6 => " (nanoseconds? pass --time-unit ns)",
-                    TimeUnit::S if dt >= 1e3 => " (microseconds? pass --time-unit us)",
-                    TimeUnit::S => " (milliseconds? pass --time-unit ms, or us / ns)",
-                    _ => " (check --time-unit)",
-                };
-                return Err((
-                    0,
-                    Some("t_s"),
-                    format!("median sample interval {dt} s is implausible for a MEMS gyro (over {MAX_PLAUSIBLE_DT_S} s){hint}"),
-                ));
-            }
-            if dt < MIN_PLAUSIBLE_DT_S {
-                let hint = match opt.time_unit {
-                    TimeUnit::S => " (check the times' unit)".to_string(),
-                    u => format!(" (times in seconds read as {}? drop --time-unit, or give the file's own unit)", u.name()),
-                };
-                return Err((
-                    0,
-                    Some("t_s"),
-                    format!(
-                        "median sample interval {dt:e} s is implausible for a MEMS gyro (under {MIN_PLAUSIBLE_DT_S:e} s, over 100 kHz){hint}"
-                    ),
-                ));
-            }
-            if let Some(given) = opt.dt {
-                if (dt / given - 1.0).abs() > DT_AGREEMENT {
-                    return Err((
-                        0,
-                        Some("t_s"),
-                        format!(
-                            "the given sample interval {given} s disagrees with the file's median interval {dt} s (by more than {}%); drop --dt or check the time unit",
-                            DT_AGREEMENT * 100.0
-                        ),
-                    ));
-                }
-            }
-        }
-        let jumps = &self.line_jumps;
-        let line_of = |row: usize| {
-            let j = jumps.partition_point(|&(r, _)| r <= row) - 1;
-            jumps[j].1 + (row - jumps[j].0)
-        };
-        for (k, w) in rec.t.windows(2).enumerate() {
-            if w[1] - w[0] > opt.max_gap_factor * dt {
-                // a little over the gap, rounded up to a tenth: the option accepts intervals up to and at it
-                let need = ((w[1] - w[0]) / dt * 1.001 * 10.0).ceil() / 10.0;
-                return Err((
-                    line_of(k + 1),
-                    Some("t_s"),
-                    format!(
-                        "gap of {:.6} s after t = {} (median interval {:.6} s; limit {}x); --max-gap {need} or more accepts it (the readings across a gap are then taken as consecutive)",
-                        w[1] - w[0],
-                        w[0],
-                        dt,
-                        opt.max_gap_factor
-                    ),
-                ));
-            }
-        }
-        if l.truth.is_some() {
-            rec.truth_q = Some(self.truth);
-        }
-        if l.moving.is_some() {
-            rec.moving = Some(self.moving);
-        }
-        if l.meas.is_some() {
-            rec.meas = Some(self.meas.iter().enumerate().filter_map(|(k, q)| q.map(|q| StarReading::at(k, q))).collect());
-        }
-        if opt.gyro_offset_s != 0.0 {
-            rec.shift_truth(opt.gyro_offset_s);
-        }
-        Ok(self.rec)
-    }
-}
 
 #[cfg(test)]
 mod tests;

@@ -1,9 +1,9 @@
 //! Robotics log formats read as gyro records: ROS 1 bags, ROS 2 bags (MCAP or sqlite3 storage) and PX4
 //! ULog flight logs, found by their first bytes (no `--format`).
 //!
-//! Each reader turns its file into the readings of one gyro topic (time, rate [rad/s]), and those become
-//! the tool's own CSV text ([`csv_rows`]), which the CSV reader then reads with every check it makes on a
-//! CSV (finite values, full scale, time order, gaps, the sample interval). So a bag and the CSV of the same
+//! Each reader turns its file into the readings of one gyro topic (time, rate [rad/s]; [`on_clock`]), and
+//! those meet every check the CSV reader makes on a CSV's rows, as typed rows (finite values, full scale,
+//! time order, gaps, the sample interval: `csv_in`'s checks). So a bag and the CSV of the same
 //! readings give the same record to the last bit, and `mmae convert` writes exactly what the other commands
 //! read. Times are the messages' own stamps (a ROS header's `stamp`, a ULog sample's `timestamp`), counted
 //! from the first reading in integer nanoseconds before they become seconds, so 1.7e18 ns epoch stamps lose
@@ -260,21 +260,15 @@ pub fn read_attitude(format: Format, path: &Path, topic: &str, time: TimeSource,
     Ok(AttitudeReadings { source: format!("topic {}, {}", t.name, t.ty), stamp: time.field(), readings: t.messages })
 }
 
-/// The readings as the tool's CSV, made line by line as it is read ([`crate::io::csv_in::RowsText`]): `t_s`
-/// from the first reading (exact integer nanoseconds, then seconds), the rates in rad/s; `progress` advanced
-/// by the rows made.
-pub fn csv_rows(
-    readings: Vec<Reading>,
-    progress: &crate::progress::Progress,
-) -> crate::io::csv_in::RowsText<impl Iterator<Item = (f64, [f64; 3])> + '_> {
+/// The readings on the record's clock: the time \[s\] from the first reading (exact integer nanoseconds,
+/// then seconds, so 1.7e18 ns epoch stamps lose nothing) and the rates [rad/s], made as they are taken;
+/// `progress` advanced by the rows made.
+pub fn on_clock(readings: Vec<Reading>, progress: &crate::progress::Progress) -> impl Iterator<Item = (f64, [f64; 3])> + '_ {
     let t0 = readings.first().map_or(0, |x| x.t_ns);
-    crate::io::csv_in::RowsText::new(
-        crate::io::csv_in::GYRO_HEADER,
-        readings.into_iter().enumerate().map(move |(k, x)| {
-            progress.row(k);
-            ((x.t_ns - t0) as f64 / 1e9, x.gyro)
-        }),
-    )
+    readings.into_iter().enumerate().map(move |(k, x)| {
+        progress.row(k);
+        ((x.t_ns - t0) as f64 / 1e9, x.gyro)
+    })
 }
 
 /// The topics a file offers, for a message that asks the user to choose one.
@@ -319,18 +313,16 @@ fn none_or(t: &[(String, String)]) -> String {
 mod tests {
     use super::*;
 
-    /// Epoch-nanosecond stamps become seconds from the first reading exactly, and every rate reads back to
-    /// the same f64.
+    /// Epoch-nanosecond stamps become seconds from the first reading exactly, and every rate is kept as
+    /// it was.
     #[test]
-    fn csv_text_is_exact() {
+    fn the_clock_is_exact() {
         let base = 1_700_000_000_000_000_000i128;
         let g = [1.0 / 3.0, -2.5e-7, std::f64::consts::PI];
         let readings = vec![Reading { t_ns: base, gyro: g }, Reading { t_ns: base + 10_000_001, gyro: g }];
-        let mut text = String::new();
         let off = crate::progress::Progress::new(0, "", false);
-        std::io::Read::read_to_string(&mut csv_rows(readings, &off), &mut text).unwrap();
-        let row: Vec<f64> = text.lines().nth(2).unwrap().split(',').map(|v| v.parse().unwrap()).collect();
-        assert_eq!(row, vec![0.010000001, g[0], g[1], g[2]]);
+        let rows: Vec<(f64, [f64; 3])> = on_clock(readings, &off).collect();
+        assert_eq!(rows, vec![(0.0, g), (0.010000001, g)]);
     }
 
     #[test]
