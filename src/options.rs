@@ -210,6 +210,10 @@ pub struct SimulateOptions {
     /// Axis misalignment, a small rotation vector \[rad\]: one value or three comma-separated; default 0.
     #[arg(long, allow_negative_numbers = true)]
     pub misalignment: Option<String>,
+    /// Non-orthogonality of the axes (relative), the symmetric off-diagonal of the gyro's M (xy, xz, yz):
+    /// one value or three comma-separated; default 0.
+    #[arg(long, allow_negative_numbers = true)]
+    pub nonorthogonality: Option<String>,
     /// Write only the time and gyro columns (t_s, gx_rad_s, gy_rad_s, gz_rad_s): a quarter of the size, for
     /// long records (Allan deviation, identification) that need no truth.
     #[arg(long)]

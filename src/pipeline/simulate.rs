@@ -47,6 +47,7 @@ pub fn simulate(a: SimulateOptions) -> Result<()> {
         gyro_offset_s: gyro_offset,
         scale_factor: three(a.scale_factor.as_deref().unwrap_or("0"), "--scale-factor")?,
         misalignment: three(a.misalignment.as_deref().unwrap_or("0"), "--misalignment")?,
+        nonorthogonality: three(a.nonorthogonality.as_deref().unwrap_or("0"), "--nonorthogonality")?,
         ..Scenario::demo(a.seed)
     };
     s.validate()?;
@@ -80,6 +81,7 @@ fn simulate_composite(a: &SimulateOptions, name: &str) -> Result<()> {
         ("--gyro-offset", a.gyro_offset.is_some()),
         ("--scale-factor", a.scale_factor.is_some()),
         ("--misalignment", a.misalignment.is_some()),
+        ("--nonorthogonality", a.nonorthogonality.is_some()),
     ];
     if let Some((opt, _)) = given.iter().find(|(_, g)| *g) {
         return Err(usage(opt, "does not apply to --noise-model (a static record of the composite model's noise, set by --theta)").into());

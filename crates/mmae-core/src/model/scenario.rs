@@ -78,12 +78,18 @@ pub struct Scenario {
     /// later (`pipeline::attitude::offset` convention); 0 = aligned.
     #[serde(default)]
     pub gyro_offset_s: f64,
-    /// Scale-factor errors per axis (relative): the gyro reads (I + diag(sf) + [m x]) w + b + noise.
+    /// Scale-factor errors per axis (relative): the gyro reads (I + M) w + b + noise, M = diag(sf) + [m x]
+    /// + the symmetric non-orthogonality below.
     #[serde(default)]
     pub scale_factor: [f64; 3],
     /// Axis misalignment, a small rotation vector m \[rad\] (the [m x] above).
     #[serde(default)]
     pub misalignment: [f64; 3],
+    /// Non-orthogonality of the axes, the symmetric part of M's off-diagonal (xy, xz, yz): M12 = M21 = n0,
+    /// M13 = M31 = n1, M23 = M32 = n2 (relative). With the misalignment's rotation it sets M's six
+    /// off-diagonal entries.
+    #[serde(default)]
+    pub nonorthogonality: [f64; 3],
 }
 
 impl Scenario {
@@ -105,7 +111,14 @@ impl Scenario {
             gyro_offset_s: 0.0,
             scale_factor: [0.0; 3],
             misalignment: [0.0; 3],
+            nonorthogonality: [0.0; 3],
         }
+    }
+    /// The gyro's calibration matrix M (the reading is (I + M) w + b + noise): the scale factors on its
+    /// diagonal, the misalignment's rotation and the non-orthogonality off it.
+    pub fn gyro_matrix(&self) -> [[f64; 3]; 3] {
+        let (sf, m, o) = (self.scale_factor, self.misalignment, self.nonorthogonality);
+        [[sf[0], o[0] - m[2], o[1] + m[1]], [o[0] + m[2], sf[1], o[2] - m[0]], [o[1] - m[1], o[2] + m[0], sf[2]]]
     }
     /// Number of gyro samples.
     pub fn n_samples(&self) -> usize {
@@ -129,7 +142,9 @@ impl Scenario {
         pos("bias0_sigma", self.bias0_sigma)?;
         pos("star_tracker.rate_hz", self.star_tracker.rate_hz)?;
         pos("star_tracker.sigma_rad", self.star_tracker.sigma_rad)?;
-        for (name, v) in [("scale_factor", self.scale_factor), ("misalignment", self.misalignment)] {
+        for (name, v) in
+            [("scale_factor", self.scale_factor), ("misalignment", self.misalignment), ("nonorthogonality", self.nonorthogonality)]
+        {
             if !v.iter().all(|x| x.is_finite() && x.abs() < 0.1) {
                 return Err(ModelError { field: name.into(), message: format!("{v:?}: each must be a small number (|x| < 0.1)") });
             }

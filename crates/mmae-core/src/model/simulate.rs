@@ -162,10 +162,11 @@ pub fn simulate(s: &Scenario) -> Recording {
         let e2 = normal3(&mut g);
         let e1 = normal3(&mut g);
         t.push(tk);
-        // (I + diag(sf) + [m x]) w: scale factor and misalignment
-        let (sf, m) = (s.scale_factor, s.misalignment);
+        // (I + M) w: scale factor, misalignment ([m x]) and non-orthogonality (symmetric)
+        let (sf, m, o) = (s.scale_factor, s.misalignment, s.nonorthogonality);
         let mw = [m[1] * w[2] - m[2] * w[1], m[2] * w[0] - m[0] * w[2], m[0] * w[1] - m[1] * w[0]];
-        gyro.push(std::array::from_fn(|i| w[i] * (1.0 + sf[i]) + mw[i] + b[i] + sr[i] * e2[i]));
+        let ow = [o[0] * w[1] + o[1] * w[2], o[0] * w[0] + o[2] * w[2], o[1] * w[0] + o[2] * w[1]];
+        gyro.push(std::array::from_fn(|i| w[i] * (1.0 + sf[i]) + mw[i] + ow[i] + b[i] + sr[i] * e2[i]));
         tq.push(Some(q));
         tr.push(w);
         tb.push(b);
