@@ -210,6 +210,8 @@ impl<const N: usize> CalibratedEkf<N> {
 }
 
 /// A calibrated filter of either model, for code that chooses the model at run time.
+// a bank holds filters of one model side by side, so the variants' sizes never mix in one vector
+#[allow(clippy::large_enum_variant)]
 #[derive(Debug, Clone)]
 pub enum AnyCalibratedEkf {
     /// [`ScaleEkf`].
@@ -343,7 +345,7 @@ mod tests {
             let mut plain = AttitudeEkf::new(q0, [0.0; 3], 1e-3, s.bias0_sigma, 1e-3);
             let d = (Matrix3::identity() + Matrix3::from_fn(|i, j| truth_m[i][j])).try_inverse().unwrap();
             let truth = rec.truth_q.as_ref().unwrap();
-            let (mut e2, mut o2, mut p2, mut n) = (0.0, 0.0, 0.0, 0);
+            let (mut e2, mut o2, mut p2) = (0.0, 0.0, 0.0);
             for st in crate::attitude::steps::steps(&rec.t, &stars) {
                 if let Some(m) = &st.star {
                     f.update_innovation(m).unwrap();
@@ -355,7 +357,6 @@ mod tests {
                     e2 += quat::error_angle(&f.q, &t).powi(2);
                     o2 += quat::error_angle(&oracle.q, &t).powi(2);
                     p2 += quat::error_angle(&plain.q, &t).powi(2);
-                    n += 1;
                 }
                 if st.dt > 0.0 {
                     let g = rec.gyro[st.k];
