@@ -91,6 +91,19 @@ pub enum AttPoint {
     Online,
 }
 
+/// `mmae attitude --att-model`: the attitude filter's model of the gyro.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum AttModel {
+    /// The one of the three below whose star innovations give the highest evidence.
+    Auto,
+    /// The paper's 6-state filter: attitude and bias.
+    Paper,
+    /// Attitude, bias and the three scale factors (9 states).
+    Scale,
+    /// Attitude, bias, scale factors and the six misalignments (15 states).
+    Full,
+}
+
 /// `mmae attitude --att-likelihood`.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
 pub enum AttLikelihood {
@@ -466,6 +479,13 @@ pub struct AttitudeOptions {
     /// Which point of the attitude bank's posterior the "mmae" EKF uses.
     #[arg(long, value_enum, default_value_t = AttPoint::Map)]
     pub att_point: AttPoint,
+    /// The attitude filter's gyro model: the paper's 6 states, or with the gyro's calibration (scale
+    /// factors, misalignments) as states; auto weighs them by the evidence of their star innovations.
+    #[arg(long, value_enum, default_value_t = AttModel::Auto)]
+    pub att_model: AttModel,
+    /// Prior 1 sigma of each calibration entry (scale factor, misalignment; relative: 0.01 is 1 %).
+    #[arg(long, default_value_t = 0.01)]
+    pub att_cal_sigma: f64,
     /// Also search the attitude bank's grid for the lowest RMS error against the truth (an oracle, known
     /// only in hindsight: the best any fixed tuning could do).
     #[arg(long)]

@@ -4,8 +4,8 @@
 use crate::pipeline::attitude::ekf_run::{run_ekf, EkfRun, NoiseSchedule};
 use crate::pipeline::identify::bank::{run_bank_on, Identification, RunOptions};
 use crate::Result;
-use mmae_core::attitude::GyroNoise;
-use mmae_core::bank::attitude::{samples, InnovationLikelihood};
+use mmae_core::attitude::{Calibration, GyroNoise};
+use mmae_core::bank::attitude::{samples, AttitudeStart, InnovationLikelihood};
 use mmae_core::bank::{Backend, Bank, BankConfig, Grid};
 use mmae_core::model::simulate::StarReading;
 use mmae_core::model::Recording;
@@ -34,12 +34,14 @@ pub struct BankRun {
     pub block_len: usize,
     pub backend: Backend,
     pub progress: bool,
+    /// The calibration each filter estimates (`None`: the paper's 6-state filter).
+    pub calibration: Option<Calibration>,
 }
 
 impl BankRun {
     /// The defaults of `mmae attitude` on `backend`.
     pub fn new(sigma_b0: f64, likelihood: InnovationLikelihood, backend: Backend) -> Self {
-        BankRun { sigma_b0, likelihood, floor: 0.0, block_len: BLOCK, backend, progress: false }
+        BankRun { sigma_b0, likelihood, floor: 0.0, block_len: BLOCK, backend, progress: false, calibration: None }
     }
 }
 
@@ -54,6 +56,7 @@ pub fn identify(
     run: &BankRun,
 ) -> Result<Identification> {
     let (smp, ks, start) = samples(rec, stars, sigma_star, run.sigma_b0, run.likelihood);
+    let start = AttitudeStart { calibration: run.calibration, ..start };
     let cfg = BankConfig { p0: run.sigma_b0 * run.sigma_b0, floor: run.floor, block_len: run.block_len, ..Default::default() };
     let (engine, note) = run.backend.attitude_engine(&grid, &cfg, &start)?;
     if let Some(n) = note {

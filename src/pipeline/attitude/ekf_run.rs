@@ -1,6 +1,6 @@
 //! One attitude-EKF run over a record with star-tracker readings and a noise schedule.
 use mmae_core::attitude::steps::steps;
-use mmae_core::attitude::{quat, AttitudeEkf, GyroNoise};
+use mmae_core::attitude::{quat, AnyCalibratedEkf, AttitudeEkf, Calibration, CalibrationModel, GyroNoise};
 use mmae_core::model::simulate::StarReading;
 use mmae_core::model::Recording;
 
@@ -34,6 +34,9 @@ pub struct EkfRun {
     /// RMS and mean of the error angle over the evaluated samples \[rad\].
     pub rms: f64,
     pub mean: f64,
+    /// A calibrated filter's final calibration: its model, the parameters' estimates and standard
+    /// deviations ([`CalibrationModel::ENTRIES`]).
+    pub calibration: Option<(CalibrationModel, [f64; 9], [f64; 9])>,
 }
 
 /// Runs the EKF from the first star reading: q0 = that reading (error ~ N(0, sigma_star^2), so
@@ -49,11 +52,34 @@ pub fn run_ekf(
     sigma_b0: f64,
     evaluate: &dyn Fn(usize) -> bool,
 ) -> EkfRun {
+    run_filter(rec, stars, noise, sigma_star, sigma_b0, None, evaluate)
+}
+
+/// The paper's EKF, or the filter with the gyro's calibration as states.
+enum Filter {
+    Paper(AttitudeEkf),
+    Calibrated(AnyCalibratedEkf),
+}
+
+/// [`run_ekf`] with the filter estimating `cal`'s calibration (`None`: the paper's 6-state filter); a
+/// calibrated run reports no NEES (its states are not the simulation's) and ends with its calibration.
+pub fn run_filter(
+    rec: &Recording,
+    stars: &[StarReading],
+    noise: &NoiseSchedule,
+    sigma_star: f64,
+    sigma_b0: f64,
+    cal: Option<Calibration>,
+    evaluate: &dyn Fn(usize) -> bool,
+) -> EkfRun {
     let n = rec.len();
     let mut out = EkfRun { err_angle: vec![f64::NAN; n], ..Default::default() };
     let Some(first) = stars.first() else { return out };
     let truth = rec.truth_q.as_ref();
-    let mut f = AttitudeEkf::new(first.q, [0.0; 3], sigma_star, sigma_b0, sigma_star);
+    let mut f = match cal {
+        None => Filter::Paper(AttitudeEkf::new(first.q, [0.0; 3], sigma_star, sigma_b0, sigma_star)),
+        Some(c) => Filter::Calibrated(AnyCalibratedEkf::new(first.q, [0.0; 3], sigma_star, sigma_b0, sigma_star, c)),
+    };
     let (mut sum2, mut sum, mut cnt) = (0.0, 0.0, 0usize);
     if rec.truth_bias.is_some() {
         out.bias_err = vec![[f64::NAN; 3]; n];
@@ -62,13 +88,21 @@ pub fn run_ekf(
     for st in steps(&rec.t, stars) {
         let k = st.k;
         if let Some(q) = &st.star {
-            if let Ok(nis) = f.update(q) {
-                out.nis.push(nis);
+            let inn = match &mut f {
+                Filter::Paper(f) => f.update_innovation(q),
+                Filter::Calibrated(f) => f.update_innovation(q),
+            };
+            if let Ok(i) = inn {
+                out.nis.push(i.nis);
             }
             updated = true;
         }
         if let (true, Some(Some(qt))) = (st.starts_sample, truth.map(|t| t[k])) {
-            let e = quat::error_angle(&f.q, &qt);
+            let (q, b) = match &f {
+                Filter::Paper(f) => (f.q, f.b),
+                Filter::Calibrated(f) => (f.q(), f.b()),
+            };
+            let e = quat::error_angle(&q, &qt);
             out.err_angle[k] = e;
             if evaluate(k) {
                 sum2 += e * e;
@@ -76,16 +110,22 @@ pub fn run_ekf(
                 cnt += 1;
             }
             if let Some(tb) = &rec.truth_bias {
-                out.bias_err[k] = std::array::from_fn(|a| tb[k][a] - f.b[a]);
-                if updated {
+                out.bias_err[k] = std::array::from_fn(|a| tb[k][a] - b[a]);
+                if let (true, Filter::Paper(f)) = (updated, &f) {
                     out.nees.push(f.nees(&qt, &tb[k]));
                 }
             }
             updated = false;
         }
         if st.dt > 0.0 {
-            f.propagate(&rec.gyro[k], st.dt, noise.at(k));
+            match &mut f {
+                Filter::Paper(f) => f.propagate(&rec.gyro[k], st.dt, noise.at(k)),
+                Filter::Calibrated(f) => f.propagate(&rec.gyro[k], st.dt, noise.at(k)),
+            }
         }
+    }
+    if let Filter::Calibrated(f) = &f {
+        out.calibration = Some(f.calibration());
     }
     out.rms = (sum2 / cnt.max(1) as f64).sqrt();
     out.mean = sum / cnt.max(1) as f64;

@@ -9,6 +9,7 @@
 //! reference rate) and the hindsight oracle.
 pub mod bank;
 pub mod ekf_run;
+pub mod model;
 pub mod offset;
 pub mod search;
 
@@ -164,7 +165,10 @@ pub fn attitude_report(a: AttitudeOptions, input: Input) -> Result<report::Repor
     if has_truth && evaluated == 0 {
         return Err(data("no sample has both a truth attitude and motion to score the attitude error on").into());
     }
-    let (oc, s) = run_bank(&a, &rec, &stars, &bo)?;
+    let (oc, paper) = run_bank(&a, &rec, &stars, &bo)?;
+    let run = ab::BankRun { backend: bo.run.backend.resolved().0, ..bo.run };
+    let choice = model::choose(&a, &rec, &stars, paper, &run, progress(&a.common))?;
+    let (s, cal) = (&choice.chosen().search, choice.chosen().calibration);
     let tau = s.map[0];
     // every EKF and the bias channel on the gyro's clock: the truth (scoring, the bias channel's reference
     // rate) resampled by the bank's offset, the readings placed on it
@@ -174,7 +178,7 @@ pub fn attitude_report(a: AttitudeOptions, input: Input) -> Result<report::Repor
         let t0 = offset::from_truth(&rec).filter(|e| e.correlation >= offset::MIN_CORRELATION).map_or(tau, |e| e.offset_s);
         ab::best_fixed(&rec, &stars, &bo.grid, t0, a.star_sigma, a.bank.bias_prior_sigma, &eval, ab::ORACLE_ROUNDS)
     });
-    let (methods, variants, chosen) = methods(&a, &al, &stars_g, &s, id.as_ref(), user, oracle.as_ref(), &eval);
+    let (methods, variants, chosen) = methods(&a, &al, &stars_g, s, cal, id.as_ref(), user, oracle.as_ref(), &eval);
     if has_truth {
         let finite: Vec<(&str, f64)> = methods.iter().map(|m| (m.key, m.run.rms)).collect();
         ensure_finite("attitude EKF", &finite)?;
@@ -184,10 +188,10 @@ pub fn attitude_report(a: AttitudeOptions, input: Input) -> Result<report::Repor
         if let Some(id) = &id {
             files = report::write_identification_outputs(o, id, None)?;
         }
-        files.extend(write_figures(o, &al, &methods, &s, &bo.grid, oracle.as_ref(), id.as_ref(), &chosen, user, &a, &eval)?);
+        files.extend(write_figures(o, &al, &methods, s, &bo.grid, oracle.as_ref(), id.as_ref(), &chosen, user, &a, &eval)?);
     }
     let nis_split = NisByRate::of(&al, &stars_g, &methods[0].run);
-    let warnings = warnings(&rec, w, id.as_ref(), &s, &methods[0].run, nis_split.as_ref());
+    let warnings = warnings(&rec, w, id.as_ref(), s, &methods[0].run, nis_split.as_ref());
     crate::pipeline::identify::warnings::print(&warnings);
     // the exports: the attitude bank's effective noise as the values a filter should use, the bias
     // channel's sensor noise beside it
@@ -234,7 +238,8 @@ pub fn attitude_report(a: AttitudeOptions, input: Input) -> Result<report::Repor
         w,
         evaluated,
         oc: &oc,
-        s: &s,
+        s,
+        choice: &choice,
         bo: &bo,
         id: id.as_ref(),
         oracle: oracle.as_ref(),
@@ -260,6 +265,7 @@ fn check_args(a: &AttitudeOptions) -> Result<(Option<GyroNoise>, GridSpec, BankO
     positive("--star-rate", a.star_rate)?;
     positive("--star-sigma", a.star_sigma)?;
     positive("--att-nu", a.att_nu)?;
+    positive("--att-cal-sigma", a.att_cal_sigma)?;
     let user = match (a.user_q, a.user_r) {
         (Some(q), Some(r)) if q > 0.0 && r > 0.0 && q.is_finite() && r.is_finite() => Some(GyroNoise { q, r }),
         (None, None) => None,
@@ -387,6 +393,7 @@ struct Outcome<'a> {
     evaluated: usize,
     oc: &'a OffsetChoice,
     s: &'a AttitudeSearch,
+    choice: &'a model::ModelChoice,
     bo: &'a BankOptions,
     id: Option<&'a Identification>,
     oracle: Option<&'a ab::Oracle>,
@@ -439,6 +446,8 @@ impl Outcome<'_> {
                 "map_q": s.map[2], "map_r": s.map[3], "map_p": s.map_p, "map_offset_s": s.map[0],
                 "n_hypotheses": s.posterior.len(), "hypotheses_run": s.hypotheses_total(), "converged": s.converged, "engine": s.id.engine, "grid": s.id.grid_how, "bank_s": s.seconds(),
                 "point": self.chosen.1,
+                "model": self.choice.json(),
+                "calibration": self.chosen.3.calibration.as_ref().map(|c| model::calibration_json(c, a.att_cal_sigma)),
                 "tuning": {"q": self.chosen.2.q, "r": self.chosen.2.r},
                 "star_sigma_rad": s.map[1],
                 "posterior": {"gyro_offset_s": s.marginals[0].json(), "star_sigma_rad": s.marginals[1].json(), "q": s.marginals[2].json(), "r": s.marginals[3].json()},
@@ -483,6 +492,10 @@ impl Outcome<'_> {
         ));
         for m in &s.marginals[1..] {
             rows.push((format!("  {} [{}]", m.name, m.unit), m.words()));
+        }
+        rows.push(("attitude filter model".into(), self.choice.words()));
+        if let Some(c) = &self.chosen.3.calibration {
+            rows.extend(model::calibration_rows(c, self.a.att_cal_sigma));
         }
         for m in self.methods {
             let err = if self.has_truth() { format!("{:.4e} rad (mean {:.4e})", m.run.rms, m.run.mean) } else { "n/a (no truth)".into() };
@@ -558,6 +571,7 @@ fn methods(
     al: &Recording,
     stars: &[StarReading],
     s: &AttitudeSearch,
+    cal: Option<mmae_core::attitude::Calibration>,
     id: Option<&Identification>,
     user: Option<GyroNoise>,
     oracle: Option<&ab::Oracle>,
@@ -567,8 +581,9 @@ fn methods(
     let ida = &s.id;
     let pts = ab::point_estimates(ida);
     let ekf = |n: GyroNoise| ab::ekf_with(al, stars, n, sig, sb0, eval);
-    let ekf_bank = |n: GyroNoise| ab::ekf_with(al, stars, n, sig_bank, sb0, eval);
-    let online = ekf_run::run_ekf(al, stars, &ekf_run::NoiseSchedule::PerSample(&ida.per_sample), sig_bank, sb0, eval);
+    // the bank's points drive the chosen model's filter
+    let ekf_bank = |n: GyroNoise| ekf_run::run_filter(al, stars, &ekf_run::NoiseSchedule::Constant(n), sig_bank, sb0, cal, eval);
+    let online = ekf_run::run_filter(al, stars, &ekf_run::NoiseSchedule::PerSample(&ida.per_sample), sig_bank, sb0, cal, eval);
     let map = GyroNoise { q: s.map[2], r: s.map[3] };
     let variants = vec![
         (AttPoint::Map, "map", map, ekf_bank(map)),
@@ -584,8 +599,9 @@ fn methods(
             key: "mmae",
             label: "attitude MMAE bank".into(),
             noise: format!(
-                "{} of the attitude bank: Q {:.3e}, R {:.3e}, star sigma {sig_bank:.3e} rad, offset {:.3} ms",
+                "{} of the attitude bank ({} filter): Q {:.3e}, R {:.3e}, star sigma {sig_bank:.3e} rad, offset {:.3} ms",
                 chosen.1,
+                model::name(cal.map(|c| c.model)),
                 chosen.2.q,
                 chosen.2.r,
                 s.map[0] * 1e3

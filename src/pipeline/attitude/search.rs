@@ -214,6 +214,11 @@ pub struct AttitudeSearch {
     pub converged: bool,
     /// The offset estimated from the stars before the bank (None where given or not estimable).
     pub star_offset: Option<StarOffset>,
+    /// The filter model's evidence at the MAP offset \[nats\]: ln of the star innovations' likelihood
+    /// integrated over the searched (star sigma, Q, R) under a prior of unit density in each axis' scale
+    /// (ln sigma, ln Q, ln R), by the final grid's Riemann sum. Two filter models searched at one offset
+    /// compare by it (the common prior's volume cancels); it holds where the grid covers the posterior.
+    pub ln_evidence: f64,
 }
 
 impl AttitudeSearch {
@@ -259,8 +264,9 @@ fn joint_grid(axes: &[Axis; 4]) -> Result<Grid> {
     Ok(g)
 }
 
-/// Runs one round: a bank per (offset, sigma) pair (`stars` on the reference clock); returns the joint posterior and the round's record.
-fn run_round(rec: &Recording, stars: &[StarReading], axes: &[Axis; 4], run: &BankRun) -> Result<(Vec<f64>, Round)> {
+/// Runs one round: a bank per (offset, sigma) pair (`stars` on the reference clock); returns the joint
+/// posterior, the round's record and ln of the hypotheses' summed likelihood.
+fn run_round(rec: &Recording, stars: &[StarReading], axes: &[Axis; 4], run: &BankRun) -> Result<(Vec<f64>, Round, f64)> {
     let t0 = std::time::Instant::now();
     let grid = joint_grid(axes)?;
     let m = grid.len();
@@ -275,12 +281,14 @@ fn run_round(rec: &Recording, stars: &[StarReading], axes: &[Axis; 4], run: &Ban
     }
     let s = mmae_core::stats::log_sum_exp(&lw);
     let post: Vec<f64> = lw.iter().map(|x| (x - s).exp()).collect();
+    // a bank's ln Z is ln of its hypotheses' mean likelihood: lw is ln L - ln m
+    let ln_sum = s + (m as f64).ln();
     let round = Round {
         hypotheses: post.len(),
         seconds: t0.elapsed().as_secs_f64(),
         ranges: axes.iter().map(|a| (a.points[0], a.points[a.points.len() - 1], a.points.len())).collect(),
     };
-    Ok((post, round))
+    Ok((post, round, ln_sum))
 }
 
 /// The marginal masses of axis `d` of the joint posterior.
@@ -463,7 +471,7 @@ pub fn search(rec: &Recording, stars: &[StarReading], start: Start, run: &BankRu
     ];
     let mut rounds = Vec::new();
     let mut converged = false;
-    let (mut post, r0) = run_round(rec, stars, &axes, run)?;
+    let (mut post, r0, mut ln_sum) = run_round(rec, stars, &axes, run)?;
     let say = |i: usize, r: &Round| {
         if progress {
             eprintln!("attitude bank: round {i}, {} hypotheses over (offset, star sigma, Q, R), {:.1} s", r.hypotheses, r.seconds);
@@ -484,9 +492,9 @@ pub fn search(rec: &Recording, stars: &[StarReading], start: Start, run: &BankRu
             converged = true;
             break;
         }
-        let (p, r) = run_round(rec, stars, &axes, run)?;
+        let (p, r, l) = run_round(rec, stars, &axes, run)?;
         say(round, &r);
-        post = p;
+        (post, ln_sum) = (p, l);
         rounds.push(r);
     }
     let marginals: [Marginal; 4] = std::array::from_fn(|d| marginal(&axes[d], &marginal_masses(&axes, &post, d)).0);
@@ -509,7 +517,12 @@ pub fn search(rec: &Recording, stars: &[StarReading], start: Start, run: &BankRu
         rounds.len()
     );
     let id = ab::identify(rec, &on_gyro, joint_grid(&axes)?, how, map[1], &BankRun { progress: false, ..*run })?;
-    Ok(AttitudeSearch { axes, posterior: post, marginals, map, map_p, id, rounds, converged, star_offset })
+    // the evidence at the MAP offset: the likelihood summed over that offset's (sigma, Q, R) points times
+    // the cell (each searched axis' step in its scale), the grid's Riemann sum of the integral
+    let at_offset: f64 = post.iter().skip(idx[0] * n[1] * n[2] * n[3]).take(n[1] * n[2] * n[3]).sum();
+    let cell: f64 = axes[1..].iter().map(|a| a.step()).filter(|&h| h > 0.0).map(f64::ln).sum();
+    let ln_evidence = ln_sum + at_offset.ln() + cell;
+    Ok(AttitudeSearch { axes, posterior: post, marginals, map, map_p, id, rounds, converged, star_offset, ln_evidence })
 }
 
 #[cfg(test)]

@@ -9,7 +9,7 @@
 //! error budget (scale factor, misalignment, timing), which is what the attitude filter should be tuned to.
 //!
 //! Engines: [`reference::AttitudeReferenceEngine`] (f64, the pipeline's own EKF per hypothesis, rayon
-//! over hypotheses: the oracle) and [`fast::AttitudeFastEngine`] (f64, SoA tiles, vectorised, no
+//! over hypotheses: the oracle; the only engine of the calibration filters, [`AttitudeStart::calibration`]) and [`fast::AttitudeFastEngine`] (f64, SoA tiles, vectorised, no
 //! trigonometry in the common case), and with the `gpu` feature `bank::gpu::AttitudeGpuEngine` (f32, the WGSL kernel
 //! `shaders/attitude/step.wgsl`).
 pub mod fast;
@@ -95,6 +95,9 @@ pub struct AttitudeStart {
     pub sigma_b0: f64,
     /// How innovations weigh the hypotheses.
     pub likelihood: InnovationLikelihood,
+    /// The gyro calibration every filter estimates ([`crate::attitude::calibrated`]); `None`: the paper's
+    /// 6-state filter.
+    pub calibration: Option<crate::attitude::Calibration>,
 }
 
 /// The attitude bank's samples from the first star reading on (the filters start there: [`crate::attitude::steps::steps`]), their
@@ -108,7 +111,7 @@ pub fn samples(
 ) -> (Vec<AttitudeSample>, Vec<usize>, AttitudeStart) {
     let st = crate::attitude::steps::steps(&rec.t, stars);
     let out = st.iter().map(|s| AttitudeSample { gyro: rec.gyro[s.k], dt: s.dt, star: s.star }).collect();
-    (out, st.iter().map(|s| s.k).collect(), AttitudeStart { q0: stars[0].q, sigma_star, sigma_b0, likelihood })
+    (out, st.iter().map(|s| s.k).collect(), AttitudeStart { q0: stars[0].q, sigma_star, sigma_b0, likelihood, calibration: None })
 }
 
 #[cfg(test)]

@@ -1,9 +1,10 @@
-//! The f64 reference attitude bank: one [`AttitudeEkf`] per hypothesis, stepped by the same code as the
-//! single EKF of the pipeline, rayon over hypotheses (results do not depend on the thread count).
+//! The f64 reference attitude bank: one [`AttitudeEkf`] (or, with a calibration, one
+//! [`AnyCalibratedEkf`]) per hypothesis, stepped by the same code as the single EKF of the pipeline,
+//! rayon over hypotheses (results do not depend on the thread count).
 use rayon::prelude::*;
 
 use super::{AttitudeSample, AttitudeStart};
-use crate::attitude::{AttitudeEkf, GyroNoise};
+use crate::attitude::{AnyCalibratedEkf, AttitudeEkf, GyroNoise, Innovation, Quat};
 use crate::bank::bias::reference::{moments_of, normalise};
 use crate::bank::grid::Grid;
 use crate::bank::types::{BankConfig, BankError, Engine, Moments};
@@ -12,23 +13,74 @@ use crate::bank::types::{BankConfig, BankError, Engine, Moments};
 /// the log weight and the engine's copy of Q, R.
 pub const BYTES_PER_HYPOTHESIS: usize = 32 + 24 + 288 + 8 + 8 + 16;
 
-/// The f64 reference attitude engine: one [`crate::attitude::AttitudeEkf`] per hypothesis, rayon over them (the oracle).
-pub struct AttitudeReferenceEngine {
+/// A filter the reference engine steps: the 6-state EKF or a calibrated one.
+pub trait BankFilter: Clone + Send + Sync {
+    /// Propagates over `dt` \[s\] with `gyro` [rad/s].
+    fn propagate(&mut self, gyro: &[f64; 3], dt: f64, noise: GyroNoise);
+    /// The star update and its innovation.
+    fn update_innovation(&mut self, meas: &Quat) -> Result<Innovation, crate::attitude::ekf::EkfError>;
+    /// The bias estimate [rad/s].
+    fn bias(&self) -> [f64; 3];
+}
+
+impl BankFilter for AttitudeEkf {
+    fn propagate(&mut self, gyro: &[f64; 3], dt: f64, noise: GyroNoise) {
+        AttitudeEkf::propagate(self, gyro, dt, noise)
+    }
+    fn update_innovation(&mut self, meas: &Quat) -> Result<Innovation, crate::attitude::ekf::EkfError> {
+        AttitudeEkf::update_innovation(self, meas)
+    }
+    fn bias(&self) -> [f64; 3] {
+        [self.b.x, self.b.y, self.b.z]
+    }
+}
+
+impl BankFilter for AnyCalibratedEkf {
+    fn propagate(&mut self, gyro: &[f64; 3], dt: f64, noise: GyroNoise) {
+        AnyCalibratedEkf::propagate(self, gyro, dt, noise)
+    }
+    fn update_innovation(&mut self, meas: &Quat) -> Result<Innovation, crate::attitude::ekf::EkfError> {
+        AnyCalibratedEkf::update_innovation(self, meas)
+    }
+    fn bias(&self) -> [f64; 3] {
+        let b = self.b();
+        [b.x, b.y, b.z]
+    }
+}
+
+/// The f64 reference attitude engine: one filter per hypothesis ([`AttitudeEkf`], or a calibrated one),
+/// rayon over them (the oracle).
+pub struct AttitudeReferenceEngine<F: BankFilter = AttitudeEkf> {
     grid: Grid,
     floor: f64,
     likelihood: super::InnovationLikelihood,
-    filters: Vec<AttitudeEkf>,
+    filters: Vec<F>,
     /// ln of the evidence so far: the grid-prior-weighted marginal likelihood of the star innovations.
     ln_evidence: f64,
     /// Normalised log posterior.
     lw: Vec<f64>,
 }
 
-impl AttitudeReferenceEngine {
-    /// Every hypothesis of `grid` started at `start`.
+impl AttitudeReferenceEngine<AttitudeEkf> {
+    /// Every hypothesis of `grid` started at `start` (its calibration ignored: see
+    /// [`AttitudeReferenceEngine::calibrated`]).
     pub fn new(grid: &Grid, cfg: &BankConfig, start: &AttitudeStart) -> Self {
-        let n = grid.len();
         let f = AttitudeEkf::new(start.q0, [0.0; 3], start.sigma_star, start.sigma_b0, start.sigma_star);
+        Self::of(f, grid, cfg, start)
+    }
+}
+
+impl AttitudeReferenceEngine<AnyCalibratedEkf> {
+    /// Every hypothesis of `grid` a filter of `cal`'s calibration, started at `start`.
+    pub fn calibrated(grid: &Grid, cfg: &BankConfig, start: &AttitudeStart, cal: crate::attitude::Calibration) -> Self {
+        let f = AnyCalibratedEkf::new(start.q0, [0.0; 3], start.sigma_star, start.sigma_b0, start.sigma_star, cal);
+        Self::of(f, grid, cfg, start)
+    }
+}
+
+impl<F: BankFilter> AttitudeReferenceEngine<F> {
+    fn of(f: F, grid: &Grid, cfg: &BankConfig, start: &AttitudeStart) -> Self {
+        let n = grid.len();
         AttitudeReferenceEngine {
             grid: grid.clone(),
             floor: cfg.floor,
@@ -40,7 +92,7 @@ impl AttitudeReferenceEngine {
     }
 }
 
-impl Engine<AttitudeSample> for AttitudeReferenceEngine {
+impl<F: BankFilter> Engine<AttitudeSample> for AttitudeReferenceEngine<F> {
     fn name(&self) -> String {
         format!("reference attitude EKF bank (f64, {} threads)", rayon::current_num_threads())
     }
@@ -67,7 +119,7 @@ impl Engine<AttitudeSample> for AttitudeReferenceEngine {
             return Err(BankError::InvalidSample { index: 0, what: "every hypothesis' innovation covariance failed".into() });
         }
         self.ln_evidence += normalise(&mut self.lw, self.floor);
-        let b: Vec<[f64; 3]> = self.filters.iter().map(|f| [f.b.x, f.b.y, f.b.z]).collect();
+        let b: Vec<[f64; 3]> = self.filters.iter().map(BankFilter::bias).collect();
         Ok(moments_of(grid, &self.lw, &b))
     }
 
@@ -80,7 +132,7 @@ impl Engine<AttitudeSample> for AttitudeReferenceEngine {
     }
 
     fn biases(&mut self) -> Result<Vec<[f64; 3]>, BankError> {
-        Ok(self.filters.iter().map(|f| [f.b.x, f.b.y, f.b.z]).collect())
+        Ok(self.filters.iter().map(BankFilter::bias).collect())
     }
 }
 

@@ -1,0 +1,185 @@
+//! The attitude filter's gyro model, chosen by evidence: the paper's 6-state filter, or the filter with
+//! the gyro's calibration as states (scale factors: 9; scale factors and misalignments: 15;
+//! [`mmae_core::attitude::calibrated`]).
+//!
+//! Each model's evidence is its star innovations' likelihood integrated over its (star sigma, Q, R)
+//! search at one gyro offset ([`super::search::AttitudeSearch::ln_evidence`]): the 6-state search finds
+//! the offset, each calibrated model is searched at it, starting from the 6-state search's final grid.
+//! The calibration's own prior (N(0, `--att-cal-sigma`^2) per entry) is integrated by its filter: the
+//! predictive likelihood of a Kalman filter is the marginal over its states' prior, so a model whose
+//! extra states explain nothing pays for them (Occam's factor) and the simpler model keeps the higher
+//! evidence. `--att-model auto` takes the highest; a named model is run alone beside the 6-state one.
+use super::bank::BankRun;
+use super::search::{self, AttitudeSearch, OffsetStart};
+use crate::options::{AttModel, AttitudeOptions};
+use crate::Result;
+use mmae_core::attitude::{Calibration, CalibrationModel};
+use mmae_core::model::simulate::StarReading;
+use mmae_core::model::Recording;
+use serde_json::json;
+
+/// An entry of M is resolved when the record shrinks its prior sd to less than this share.
+pub const RESOLVED_SHARE: f64 = 0.5;
+
+/// One model searched: its calibration (`None`: the paper's), its evidence and its search.
+pub struct Candidate {
+    pub calibration: Option<Calibration>,
+    pub search: AttitudeSearch,
+}
+
+impl Candidate {
+    /// The model's name in the table and summary.json.
+    pub fn name(&self) -> &'static str {
+        name(self.calibration.map(|c| c.model))
+    }
+}
+
+/// `paper`, `scale` or `full`.
+pub fn name(m: Option<CalibrationModel>) -> &'static str {
+    match m {
+        None => "paper",
+        Some(CalibrationModel::Scale) => "scale",
+        Some(CalibrationModel::Full) => "full",
+    }
+}
+
+/// The models searched and the one chosen.
+pub struct ModelChoice {
+    /// Every model searched, the 6-state one first.
+    pub candidates: Vec<Candidate>,
+    /// Index of the chosen one.
+    pub chosen: usize,
+    /// Whether the user named the model (`--att-model` other than auto).
+    pub forced: bool,
+}
+
+impl ModelChoice {
+    /// The chosen model's candidate.
+    pub fn chosen(&self) -> &Candidate {
+        &self.candidates[self.chosen]
+    }
+
+    /// Why the chosen model won, in words.
+    pub fn words(&self) -> String {
+        let c = self.chosen();
+        let z0 = self.candidates[0].search.ln_evidence;
+        let others: Vec<String> = self
+            .candidates
+            .iter()
+            .map(|x| format!("{} {:+.1}", x.name(), x.search.ln_evidence - z0))
+            .collect();
+        let how = if self.forced { "named by --att-model" } else { "the highest evidence" };
+        let mut w = format!("{} ({how}; ln evidence against the paper's: {})", c.name(), others.join(", "));
+        if !self.forced && self.chosen == 0 && self.candidates.len() > 1 {
+            w += "; the record does not resolve the gyro's calibration (slow or one-axis motion?): the simpler model kept";
+        }
+        w
+    }
+
+    /// summary.json's `attitude_bank.model`.
+    pub fn json(&self) -> serde_json::Value {
+        let z0 = self.candidates[0].search.ln_evidence;
+        json!({
+            "chosen": self.chosen().name(),
+            "forced": self.forced,
+            "words": self.words(),
+            "ln_evidence": self.candidates.iter().map(|c| (c.name().to_string(), json!(c.search.ln_evidence))).collect::<serde_json::Map<_, _>>(),
+            "ln_evidence_vs_paper": self.candidates.iter().map(|c| (c.name().to_string(), json!(c.search.ln_evidence - z0))).collect::<serde_json::Map<_, _>>(),
+            "map": self.candidates.iter().map(|c| (c.name().to_string(), json!({
+                "star_sigma_rad": c.search.map[1], "q": c.search.map[2], "r": c.search.map[3],
+                "hypotheses": c.search.hypotheses_total(), "seconds": c.search.seconds(),
+            }))).collect::<serde_json::Map<_, _>>(),
+        })
+    }
+}
+
+/// The models `--att-model` asks for besides the paper's.
+fn calibrations(a: &AttitudeOptions) -> Vec<Calibration> {
+    let cal = |model| Calibration { model, sigma0: a.att_cal_sigma, walk: 0.0 };
+    match a.att_model {
+        AttModel::Auto => vec![cal(CalibrationModel::Scale), cal(CalibrationModel::Full)],
+        AttModel::Paper => vec![],
+        AttModel::Scale => vec![cal(CalibrationModel::Scale)],
+        AttModel::Full => vec![cal(CalibrationModel::Full)],
+    }
+}
+
+/// Searches the calibrated models at the 6-state search's MAP offset and chooses (module docs).
+pub fn choose(
+    a: &AttitudeOptions,
+    rec: &Recording,
+    stars: &[StarReading],
+    paper: AttitudeSearch,
+    run: &BankRun,
+    progress: bool,
+) -> Result<ModelChoice> {
+    let mut candidates = vec![Candidate { calibration: None, search: paper }];
+    for cal in calibrations(a) {
+        let s0 = &candidates[0].search;
+        let start = search::Start {
+            offset: OffsetStart::Fixed(s0.map[0]),
+            sigmas: s0.axes[1].points.clone(),
+            sigma_searched: !s0.axes[1].fixed,
+            grid_q: s0.axes[2].points.clone(),
+            grid_r: s0.axes[3].points.clone(),
+            limits: search::Limits::DEFAULT,
+            max_rounds: a.att_refine,
+        };
+        if progress {
+            eprintln!("attitude bank: the filter with {} as states", cal.model.name());
+        }
+        let s = search::search(rec, stars, start, &BankRun { calibration: Some(cal), ..*run }, progress)?;
+        candidates.push(Candidate { calibration: Some(cal), search: s });
+    }
+    let forced = a.att_model != AttModel::Auto;
+    let chosen = if forced {
+        candidates.len() - 1
+    } else {
+        (0..candidates.len()).max_by(|&i, &j| candidates[i].search.ln_evidence.total_cmp(&candidates[j].search.ln_evidence)).unwrap_or(0)
+    };
+    Ok(ModelChoice { candidates, chosen, forced })
+}
+
+/// The calibration an EKF run ended with, as summary.json's `attitude_bank.calibration`: M's entries with
+/// their standard deviations and whether the record resolved each (its sd below [`RESOLVED_SHARE`] of
+/// the prior's).
+pub fn calibration_json(cal: &(CalibrationModel, [f64; 9], [f64; 9]), prior: f64) -> serde_json::Value {
+    let (model, s, sd) = cal;
+    let entries: Vec<serde_json::Value> = CalibrationModel::ENTRIES[..model.params()]
+        .iter()
+        .enumerate()
+        .map(|(k, &(i, j))| {
+            json!({"row": i, "col": j, "name": entry_name(i, j), "value": s[k], "sd": sd[k], "resolved": sd[k] < RESOLVED_SHARE * prior})
+        })
+        .collect();
+    let m = model.matrix(s);
+    json!({
+        "model": name(Some(*model)),
+        "convention": "w_meas = (I + M) w + b + noise; M's diagonal the scale-factor errors, its off-diagonal the misalignments (relative)",
+        "prior_sigma": prior,
+        "m": (0..3).map(|i| (0..3).map(|j| m[(i, j)]).collect::<Vec<f64>>()).collect::<Vec<_>>(),
+        "entries": entries,
+    })
+}
+
+/// `scale x`, ..., `M12`, ...: an entry of M in words.
+pub fn entry_name(i: usize, j: usize) -> String {
+    if i == j {
+        format!("scale {}", ["x", "y", "z"][i])
+    } else {
+        format!("M{}{}", i + 1, j + 1)
+    }
+}
+
+/// The table's rows of a calibration: each entry with its sd, in percent.
+pub fn calibration_rows(cal: &(CalibrationModel, [f64; 9], [f64; 9]), prior: f64) -> Vec<(String, String)> {
+    let (model, s, sd) = cal;
+    CalibrationModel::ENTRIES[..model.params()]
+        .iter()
+        .enumerate()
+        .map(|(k, &(i, j))| {
+            let note = if sd[k] < RESOLVED_SHARE * prior { "" } else { " (not resolved: the prior's spread remains)" };
+            (format!("gyro calibration {}", entry_name(i, j)), format!("{:+.3} % +- {:.3} %{note}", s[k] * 100.0, sd[k] * 100.0))
+        })
+        .collect()
+}
