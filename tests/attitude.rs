@@ -241,3 +241,85 @@ fn attitude_options_fail_before_any_work() {
         assert!(err.contains(needle) && !err.contains("cannot open"), "{args:?}: {err}");
     }
 }
+
+/// The filter's gyro model by evidence. A hand-held record whose gyro has a known M (scale factors
+/// 0.5 %, misalignments 0.3 %): the full model is chosen, M's entries lie within 4 sds of the truth and
+/// its attitude error is below the 6-state filter's (`--att-model paper`, same record). A record without
+/// rotation (the same scale factors, which then change no reading) keeps the 6-state model: the
+/// calibration's states explain nothing and pay their prior's Occam factor.
+#[test]
+fn the_gyro_model_is_chosen_by_evidence() {
+    let d = support::tmpdir("att_model");
+    let moving = d.join("moving.csv");
+    let ms = moving.to_str().unwrap();
+    let (code, err, _) = mmae_env(
+        &[
+            "simulate",
+            "--out",
+            ms,
+            "--duration",
+            "60",
+            "--profile",
+            "hand-held",
+            "--q",
+            "1e-12",
+            "--r",
+            "1e-6",
+            "--scale-factor=5e-3,-4e-3,6e-3",
+            "--misalignment=3e-3,-2e-3,2.5e-3",
+            "--nonorthogonality=-3e-3,2e-3,3e-3",
+        ],
+        &[],
+    );
+    assert_eq!(code, 0, "{err}");
+    let s = mmae_core::model::Scenario {
+        scale_factor: [5e-3, -4e-3, 6e-3],
+        misalignment: [3e-3, -2e-3, 2.5e-3],
+        nonorthogonality: [-3e-3, 2e-3, 3e-3],
+        ..mmae_core::model::Scenario::demo(0)
+    };
+    let truth = s.gyro_matrix();
+    let fast = ["--json", "--quiet", "--star-rate", "5", "--grid", "8x8", "--att-grid", "5x9", "--att-refine", "3"];
+    let v = json(&[&["attitude", ms][..], &fast[..]].concat());
+    let ab = &v["attitude_bank"];
+    println!("moving: {}", ab["model"]["words"]);
+    assert_eq!(ab["model"]["chosen"], "full", "{}", ab["model"]);
+    for e in ab["calibration"]["entries"].as_array().unwrap() {
+        let (i, j) = (e["row"].as_u64().unwrap() as usize, e["col"].as_u64().unwrap() as usize);
+        let (est, sd) = (e["value"].as_f64().unwrap(), e["sd"].as_f64().unwrap());
+        assert!((est - truth[i][j]).abs() < 4.0 * sd, "M{i}{j}: {est} +- {sd} vs {}", truth[i][j]);
+        assert!(e["resolved"].as_bool().unwrap());
+    }
+    let paper = json(&[&["attitude", ms][..], &fast[..], &["--att-model", "paper"][..]].concat());
+    assert_eq!(paper["attitude_bank"]["model"]["chosen"], "paper");
+    assert!(paper["attitude_bank"]["calibration"].is_null());
+    let (cal_rms, paper_rms) =
+        (v["attitude"]["rms_error_rad"]["mmae"].as_f64().unwrap(), paper["attitude"]["rms_error_rad"]["mmae"].as_f64().unwrap());
+    println!("RMS: calibrated {cal_rms:.4e}, 6-state {paper_rms:.4e}");
+    assert!(cal_rms < 0.8 * paper_rms, "calibrated {cal_rms} vs 6-state {paper_rms}");
+
+    let slow = d.join("slow.csv");
+    let ss = slow.to_str().unwrap();
+    let (code, err, _) = mmae_env(
+        &[
+            "simulate",
+            "--out",
+            ss,
+            "--duration",
+            "60",
+            "--profile",
+            "static",
+            "--q",
+            "1e-12",
+            "--r",
+            "1e-6",
+            "--scale-factor=5e-3,-4e-3,6e-3",
+        ],
+        &[],
+    );
+    assert_eq!(code, 0, "{err}");
+    let v = json(&[&["attitude", ss][..], &fast[..]].concat());
+    println!("slow: {}", v["attitude_bank"]["model"]["words"]);
+    assert_eq!(v["attitude_bank"]["model"]["chosen"], "paper", "{}", v["attitude_bank"]["model"]);
+    assert!(v["attitude_bank"]["model"]["words"].as_str().unwrap().contains("does not resolve"));
+}

@@ -8,7 +8,8 @@
 //! The calibration's own prior (N(0, `--att-cal-sigma`^2) per entry) is integrated by its filter: the
 //! predictive likelihood of a Kalman filter is the marginal over its states' prior, so a model whose
 //! extra states explain nothing pays for them (Occam's factor) and the simpler model keeps the higher
-//! evidence. `--att-model auto` takes the highest; a named model is run alone beside the 6-state one.
+//! evidence. `--att-model auto` keeps the simplest model unless a richer one's evidence is strongly
+//! higher ([`STRONG_EVIDENCE`]); a named model is run alone beside the 6-state one.
 use super::bank::BankRun;
 use super::search::{self, AttitudeSearch, OffsetStart};
 use crate::options::{AttModel, AttitudeOptions};
@@ -17,6 +18,17 @@ use mmae_core::attitude::{Calibration, CalibrationModel};
 use mmae_core::model::simulate::StarReading;
 use mmae_core::model::Recording;
 use serde_json::json;
+
+/// Refinement rounds of a calibrated model's search after its starting grid (the 6-state search's final
+/// one) at most: its posterior lies near the 6-state one's, and each round of 15-state filters costs
+/// about ten of 6-state ones.
+pub const CALIBRATED_ROUNDS: usize = 2;
+
+/// How much higher \[nats\] a richer model's evidence must be than the simpler one's to be chosen:
+/// Kass & Raftery's "strong" evidence (JASA 90:773, 1995: 2 ln B > 6). Below it the simpler model is
+/// kept: where the motion does not excite M its states change no prediction, and the evidences differ
+/// only by the grids' quadrature (tenths of a nat).
+pub const STRONG_EVIDENCE: f64 = 3.0;
 
 /// An entry of M is resolved when the record shrinks its prior sd to less than this share.
 pub const RESOLVED_SHARE: f64 = 0.5;
@@ -63,12 +75,12 @@ impl ModelChoice {
     pub fn words(&self) -> String {
         let c = self.chosen();
         let z0 = self.candidates[0].search.ln_evidence;
-        let others: Vec<String> = self
-            .candidates
-            .iter()
-            .map(|x| format!("{} {:+.1}", x.name(), x.search.ln_evidence - z0))
-            .collect();
-        let how = if self.forced { "named by --att-model" } else { "the highest evidence" };
+        let others: Vec<String> = self.candidates.iter().map(|x| format!("{} {:+.1}", x.name(), x.search.ln_evidence - z0)).collect();
+        let how = if self.forced {
+            "named by --att-model".to_string()
+        } else {
+            format!("the simplest model no richer one beats by {STRONG_EVIDENCE} nats of evidence")
+        };
         let mut w = format!("{} ({how}; ln evidence against the paper's: {})", c.name(), others.join(", "));
         if !self.forced && self.chosen == 0 && self.candidates.len() > 1 {
             w += "; the record does not resolve the gyro's calibration (slow or one-axis motion?): the simpler model kept";
@@ -123,7 +135,7 @@ pub fn choose(
             grid_q: s0.axes[2].points.clone(),
             grid_r: s0.axes[3].points.clone(),
             limits: search::Limits::DEFAULT,
-            max_rounds: a.att_refine,
+            max_rounds: a.att_refine.min(CALIBRATED_ROUNDS),
         };
         if progress {
             eprintln!("attitude bank: the filter with {} as states", cal.model.name());
@@ -132,10 +144,17 @@ pub fn choose(
         candidates.push(Candidate { calibration: Some(cal), search: s });
     }
     let forced = a.att_model != AttModel::Auto;
+    // from the simplest: a richer model replaces the one kept when its evidence is strongly higher
     let chosen = if forced {
         candidates.len() - 1
     } else {
-        (0..candidates.len()).max_by(|&i, &j| candidates[i].search.ln_evidence.total_cmp(&candidates[j].search.ln_evidence)).unwrap_or(0)
+        (1..candidates.len()).fold(0, |kept, i| {
+            if candidates[i].search.ln_evidence > candidates[kept].search.ln_evidence + STRONG_EVIDENCE {
+                i
+            } else {
+                kept
+            }
+        })
     };
     Ok(ModelChoice { candidates, chosen, forced })
 }

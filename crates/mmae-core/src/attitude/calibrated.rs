@@ -156,7 +156,9 @@ impl<const N: usize> CalibratedEkf<N> {
             }
         }
         let AP = A * self.P;
+        // only the attitude rows and columns change, written symmetrically: P stays exactly symmetric
         let Ptt = AP * A.transpose();
+        let Ptt = (Ptt + Ptt.transpose()) * 0.5;
         for r in 0..3 {
             for c in 0..N {
                 self.P[(r, c)] = AP[(r, c)];
@@ -173,7 +175,6 @@ impl<const N: usize> CalibratedEkf<N> {
         for i in 6..N {
             self.P[(i, i)] += self.walk2 * dt;
         }
-        self.P = (self.P + self.P.transpose()) * 0.5;
         self.q = quat::propagate(&self.q, &[w.x, w.y, w.z], dt);
     }
 

@@ -115,9 +115,8 @@ impl Backend {
         use super::attitude::{fast::AttitudeFastEngine, reference::AttitudeReferenceEngine};
         if let Some(cal) = start.calibration {
             // the calibration filters have the reference engine alone
-            let note = (self != Backend::Reference).then(|| {
-                format!("the {} filters run on the f64 reference engine (no fast CPU or GPU kernel of them)", cal.model.name())
-            });
+            let note = (self != Backend::Reference)
+                .then(|| format!("the {} filters run on the f64 reference engine (no fast CPU or GPU kernel of them)", cal.model.name()));
             return Ok((Box::new(AttitudeReferenceEngine::calibrated(grid, cfg, start, cal)), note));
         }
         #[cfg(feature = "gpu")]
