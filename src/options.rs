@@ -29,6 +29,52 @@ use mmae_core::bank::Backend;
 use mmae_core::model::units::Preset;
 use std::path::PathBuf;
 
+/// The command line's names of the readers' and commands' enums: those modules know no clap.
+macro_rules! value_enum {
+    ($ty:ty { $($variant:path => $value:expr),* $(,)? }) => {
+        impl ValueEnum for $ty {
+            fn value_variants<'a>() -> &'a [Self] {
+                &[$($variant),*]
+            }
+            fn to_possible_value(&self) -> Option<PossibleValue> {
+                Some(match self {
+                    $($variant => $value),*
+                })
+            }
+        }
+    };
+}
+
+value_enum!(RateUnits {
+    RateUnits::RadPerS => PossibleValue::new("rad/s").alias("rad_s"),
+    RateUnits::DegPerS => PossibleValue::new("deg/s").alias("deg_s"),
+});
+value_enum!(TimeUnit {
+    TimeUnit::S => PossibleValue::new("s"),
+    TimeUnit::Ms => PossibleValue::new("ms"),
+    TimeUnit::Us => PossibleValue::new("us"),
+    TimeUnit::Ns => PossibleValue::new("ns"),
+});
+value_enum!(crate::io::logs::TimeSource {
+    crate::io::logs::TimeSource::Header => PossibleValue::new("header"),
+    crate::io::logs::TimeSource::Receive => PossibleValue::new("receive"),
+});
+value_enum!(crate::io::export::Format {
+    crate::io::export::Format::Kalibr => PossibleValue::new("kalibr"),
+    crate::io::export::Format::Openvins => PossibleValue::new("openvins"),
+    crate::io::export::Format::Vins => PossibleValue::new("vins"),
+    crate::io::export::Format::Orbslam3 => PossibleValue::new("orbslam3"),
+    crate::io::export::Format::Px4 => PossibleValue::new("px4"),
+    crate::io::export::Format::Ardupilot => PossibleValue::new("ardupilot"),
+});
+value_enum!(WRef {
+    WRef::Zero => PossibleValue::new("zero").help("w_ref = 0: a static record (the gyro reads bias plus noise)"),
+    WRef::Truth => PossibleValue::new("truth").help(
+        "The true rate: the simulator's, or else the rate differentiated from the truth attitude, w_ref[k] = log(q[k]* (x) q[k+1]) / (t[k+1] - t[k]) (the paper's robot arm took it from joint encoders)"
+    ),
+    WRef::Rest => PossibleValue::new("rest").help("w_ref = 0 on samples where the `moving` mask is 0; other samples only predict"),
+});
+
 /// `--backend`'s values: the engine's [`Backend`]s by name, each with its help line.
 pub fn backend_value() -> impl TypedValueParser<Value = Backend> {
     PossibleValuesParser::new(Backend::ALL.map(|b| PossibleValue::new(b.name()).help(b.help())))

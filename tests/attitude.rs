@@ -194,6 +194,7 @@ fn attitude_bank_near_the_oracle_with_unmodelled_errors() {
             grid_r: grid.r_axis.clone(),
             limits: mmae::pipeline::attitude::search::Limits::DEFAULT,
             max_rounds: 0,
+            refine: None,
         };
         let search =
             mmae::pipeline::attitude::search::search(&rec, &stars, start, &ab::BankRun::new(sb0, lik, Backend::Cpu), false).unwrap();

@@ -265,6 +265,7 @@ fn attitude_search_on_the_gpu_matches_the_cpu() {
             grid_r: mmae_core::bank::grid::log_space(1e-7, 1e-3, 9),
             limits: Limits::DEFAULT,
             max_rounds: rounds,
+            refine: None,
         };
         search(&blind, &stars, start, &mmae::pipeline::attitude::bank::BankRun::new(0.01, InnovationLikelihood::DEFAULT, backend), false)
             .unwrap()

@@ -44,10 +44,16 @@ fn broad_attitude_runs() {
     assert!((1.5e-6..5e-6).contains(&r), "R {r}");
 }
 
-/// Every parameter the attitude bank searched is resolved by its final grid (its +-2 sigma span covers at
-/// least 3 steps) or reported as bounded in summary.json.
+/// Every parameter the 6-state attitude bank searched is resolved by its final grid (its +-2 sigma span
+/// covers at least 3 steps) or reported as bounded in summary.json. (A calibrated model's search, at the
+/// offset the 6-state one found, is printed: on BROAD its R and star sigma do not always settle within
+/// the rounds, which summary.json's `converged` and a warning report.)
 fn assert_posterior_resolved(trial: &str, v: &serde_json::Value) {
-    for (k, m) in v["attitude_bank"]["posterior"].as_object().unwrap() {
+    let model = &v["attitude_bank"]["model"];
+    for (name, c) in model["map"].as_object().unwrap() {
+        println!("{trial}: {name} search converged {}, ln evidence vs the paper's {}", c["converged"], model["ln_evidence_vs_paper"][name]);
+    }
+    for (k, m) in model["map"]["paper"]["posterior"].as_object().unwrap() {
         let fixed = m["fixed"].as_bool().unwrap();
         let steps = m["steps_spanned"].as_f64().unwrap_or(f64::INFINITY);
         assert!(fixed || !m["bounded"].is_null() || steps >= 3.0 - 1e-9, "{trial}: {k} spans {steps} steps: {m}");

@@ -25,8 +25,10 @@ pub enum Command {
     Identify(IdentifyOptions),
     /// The attitude EKF bank tuned from absolute attitude readings alone (a star tracker's or motion
     /// capture's: `mq_w..mq_z` columns or a bag's attitude topic; simulated from a truth attitude where a
-    /// record has none): the gyro's time offset, the reading noise, Q and R, against the datasheet preset,
-    /// and against the hindsight-best fixed tuning where a truth attitude scores them.
+    /// record has none): the gyro's time offset, the reading noise, Q and R, and the filter's gyro model
+    /// (with the gyro's scale factors and misalignments as states where the evidence asks for them),
+    /// against the datasheet preset, and against the hindsight-best fixed tuning where a truth attitude
+    /// scores them.
     Attitude(AttitudeOptions),
     /// The noise report of a recorded file per axis: overlapping Allan deviation with confidence intervals,
     /// the IEEE 952 coefficients N, B, K, the Allan deviation the MMAE posterior implies, and the model's

@@ -14,7 +14,7 @@
 use serde::Serialize;
 
 /// The formats `--export` writes.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum, Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
 pub enum Format {
     Kalibr,
     Openvins,

@@ -23,12 +23,10 @@ pub use header::split_fields;
 use header::{check_header_text, skipped, FieldError, Layout};
 
 /// Units of unsuffixed gyro columns `gx,gy,gz`.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, clap::ValueEnum)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub enum RateUnits {
     #[default]
-    #[value(name = "rad/s", alias = "rad_s")]
     RadPerS,
-    #[value(name = "deg/s", alias = "deg_s")]
     DegPerS,
 }
 
@@ -43,7 +41,7 @@ impl RateUnits {
 }
 
 /// Unit of the `t_s` column (the name says seconds, but loggers often write milliseconds or nanoseconds).
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, clap::ValueEnum)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub enum TimeUnit {
     #[default]
     S,

@@ -198,7 +198,7 @@ pub struct Topic<V> {
 
 /// Which time a message is read at (`--time-source`): its header stamp (when the sensor measured) or the
 /// bag's record time (when the recorder received it).
-#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum TimeSource {
     Header,
     Receive,

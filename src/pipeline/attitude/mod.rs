@@ -326,6 +326,7 @@ fn run_bank(a: &AttitudeOptions, rec: &Recording, stars: &[StarReading], bo: &Ba
         grid_r: bo.grid.r_axis.clone(),
         limits: search::Limits::DEFAULT,
         max_rounds: a.att_refine,
+        refine: None,
     };
     let (backend, note) = bo.run.backend.resolved();
     if let Some(n) = note {

@@ -4,7 +4,8 @@
 //!
 //! Each model's evidence is its star innovations' likelihood integrated over its (star sigma, Q, R)
 //! search at one gyro offset ([`super::search::AttitudeSearch::ln_evidence`]): the 6-state search finds
-//! the offset, each calibrated model is searched at it, starting from the 6-state search's final grid.
+//! the offset, each calibrated model is searched at it, starting from the 6-state search's final ranges
+//! on coarser grids ([`CALIBRATED_REFINE`]).
 //! The calibration's own prior (N(0, `--att-cal-sigma`^2) per entry) is integrated by its filter: the
 //! predictive likelihood of a Kalman filter is the marginal over its states' prior, so a model whose
 //! extra states explain nothing pays for them (Occam's factor) and the simpler model keeps the higher
@@ -19,10 +20,20 @@ use mmae_core::model::simulate::StarReading;
 use mmae_core::model::Recording;
 use serde_json::json;
 
-/// Refinement rounds of a calibrated model's search after its starting grid (the 6-state search's final
-/// one) at most: its posterior lies near the 6-state one's, and each round of 15-state filters costs
-/// about ten of 6-state ones.
-pub const CALIBRATED_ROUNDS: usize = 2;
+/// A calibrated model's search lays its star-sigma, Q and R axes as the 6-state search lays its star
+/// sigma: 7 points over +-3.5 posterior sds (a step of 1.17 sd, resolved: [`search::RESOLVED_STEPS`]; the
+/// ends at e^-6.1 of the peak, below [`search::EDGE_SHARE`]), its first grid the 6-state search's final
+/// ranges on 7 points: 343 hypotheses a round against the 6-state search's 567.
+pub const CALIBRATED_REFINE: (usize, f64) = (search::POINTS_PER_BANK, search::HALF_WIDTH_PER_BANK);
+
+/// `points` thinned to `n` evenly spaced in ln (the axes of the noise are log-spaced), ends kept.
+fn thinned(points: &[f64], n: usize) -> Vec<f64> {
+    if points.len() <= n {
+        return points.to_vec();
+    }
+    let (lo, hi) = (points[0].ln(), points[points.len() - 1].ln());
+    (0..n).map(|i| (lo + (hi - lo) * i as f64 / (n - 1) as f64).exp()).collect()
+}
 
 /// How much higher \[nats\] a richer model's evidence must be than the simpler one's to be chosen:
 /// Kass & Raftery's "strong" evidence (JASA 90:773, 1995: 2 ln B > 6). Below it the simpler model is
@@ -99,7 +110,9 @@ impl ModelChoice {
             "ln_evidence_vs_paper": self.candidates.iter().map(|c| (c.name().to_string(), json!(c.search.ln_evidence - z0))).collect::<serde_json::Map<_, _>>(),
             "map": self.candidates.iter().map(|c| (c.name().to_string(), json!({
                 "star_sigma_rad": c.search.map[1], "q": c.search.map[2], "r": c.search.map[3],
-                "hypotheses": c.search.hypotheses_total(), "seconds": c.search.seconds(),
+                "hypotheses": c.search.hypotheses_total(), "seconds": c.search.seconds(), "converged": c.search.converged,
+                "posterior": {"gyro_offset_s": c.search.marginals[0].json(), "star_sigma_rad": c.search.marginals[1].json(),
+                              "q": c.search.marginals[2].json(), "r": c.search.marginals[3].json()},
             }))).collect::<serde_json::Map<_, _>>(),
         })
     }
@@ -130,12 +143,13 @@ pub fn choose(
         let s0 = &candidates[0].search;
         let start = search::Start {
             offset: OffsetStart::Fixed(s0.map[0]),
-            sigmas: s0.axes[1].points.clone(),
+            sigmas: thinned(&s0.axes[1].points, CALIBRATED_REFINE.0),
             sigma_searched: !s0.axes[1].fixed,
-            grid_q: s0.axes[2].points.clone(),
-            grid_r: s0.axes[3].points.clone(),
+            grid_q: thinned(&s0.axes[2].points, CALIBRATED_REFINE.0),
+            grid_r: thinned(&s0.axes[3].points, CALIBRATED_REFINE.0),
             limits: search::Limits::DEFAULT,
-            max_rounds: a.att_refine.min(CALIBRATED_ROUNDS),
+            max_rounds: a.att_refine,
+            refine: Some(CALIBRATED_REFINE),
         };
         if progress {
             eprintln!("attitude bank: the filter with {} as states", cal.model.name());

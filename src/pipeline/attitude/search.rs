@@ -242,6 +242,10 @@ pub struct Start {
     pub limits: Limits,
     /// Refinement rounds after round 0 at most (0: round 0 alone).
     pub max_rounds: usize,
+    /// Points and half-width [posterior sd] of the refined star-sigma, Q and R axes, in place of
+    /// ([`POINTS_PER_BANK`], [`HALF_WIDTH_PER_BANK`]) and ([`POINTS`], [`HALF_WIDTH`]) (a costlier filter's
+    /// search near a known posterior).
+    pub refine: Option<(usize, f64)>,
 }
 
 /// Where the search's offset axis begins: fixed at a value \[s\], or refined from the star-reading estimate.
@@ -448,7 +452,7 @@ pub fn search(rec: &Recording, stars: &[StarReading], start: Start, run: &BankRu
             scale: Scale::Log,
             limits: lim.sigma_rad,
             fixed: !start.sigma_searched,
-            refine: PER_BANK,
+            refine: start.refine.unwrap_or(PER_BANK),
         },
         Axis {
             name: "Q",
@@ -457,7 +461,7 @@ pub fn search(rec: &Recording, stars: &[StarReading], start: Start, run: &BankRu
             scale: Scale::Log,
             limits: lim.q,
             fixed: false,
-            refine: PER_HYPOTHESIS,
+            refine: start.refine.unwrap_or(PER_HYPOTHESIS),
         },
         Axis {
             name: "R",
@@ -466,7 +470,7 @@ pub fn search(rec: &Recording, stars: &[StarReading], start: Start, run: &BankRu
             scale: Scale::Log,
             limits: lim.r,
             fixed: false,
-            refine: PER_HYPOTHESIS,
+            refine: start.refine.unwrap_or(PER_HYPOTHESIS),
         },
     ];
     let mut rounds = Vec::new();

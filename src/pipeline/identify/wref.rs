@@ -5,7 +5,7 @@ use mmae_core::bank::Sample;
 use mmae_core::model::Recording;
 
 /// Where the reference rate w_ref comes from.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum WRef {
     /// w_ref = 0: a static record (the gyro reads bias plus noise).
     Zero,
