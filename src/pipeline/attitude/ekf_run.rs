@@ -55,7 +55,9 @@ pub fn run_ekf(
     run_filter(rec, stars, noise, sigma_star, sigma_b0, None, evaluate)
 }
 
-/// The paper's EKF, or the filter with the gyro's calibration as states.
+/// The paper's EKF, or the filter with the gyro's calibration as states (one per run: the sizes never
+/// mix in a collection).
+#[allow(clippy::large_enum_variant)]
 enum Filter {
     Paper(AttitudeEkf),
     Calibrated(AnyCalibratedEkf),
