@@ -2,7 +2,9 @@
 //! - `step/*`: one 100-sample block (filter + normalisation + moments), reported per hypothesis-step;
 //! - `reduce/*`: an empty block, which leaves only the normalisation and moment reduction;
 //! - `ml_likelihood/<model>`: one exact composite-model log-likelihood (`filter::log_likelihood_fast`,
-//!   the scalar f64 filter every ML-fit pass runs) over 1e5 readings with a missing one every 9,973.
+//!   the scalar f64 filter every ML-fit pass runs) over 1e5 readings with a missing one every 9,973;
+//! - `attitude_propagate/<filter>`: one propagation of the 6-state attitude EKF and of the calibrated
+//!   filters (9 and 15 states), the reference attitude bank's per-hypothesis step.
 //!
 //! The GPU engine runs when wgpu finds an adapter (llvmpipe here), and is skipped with a note otherwise.
 //! Run: `cargo bench --bench kernels` (sweeps and peers: `mmae bench`).
@@ -84,9 +86,25 @@ fn ml_likelihood(c: &mut Criterion) {
     g.finish();
 }
 
+fn attitude_propagate(c: &mut Criterion) {
+    use mmae_core::attitude::calibrated::{FullEkf, ScaleEkf};
+    use mmae_core::attitude::{AttitudeEkf, Calibration, CalibrationModel, GyroNoise, Quat};
+    let noise = GyroNoise { q: 1e-12, r: 1e-6 };
+    let cal = |model| Calibration { model, sigma0: 0.01, walk: 0.0 };
+    let mut g = c.benchmark_group("attitude_propagate");
+    g.throughput(Throughput::Elements(1));
+    let mut six = AttitudeEkf::new(Quat::identity(), [0.0; 3], 1e-3, 1e-2, 1e-3);
+    g.bench_function("6-state", |b| b.iter(|| six.propagate(&[0.4, 0.3, -0.2], 0.005, noise)));
+    let mut nine = ScaleEkf::new(Quat::identity(), [0.0; 3], 1e-3, 1e-2, 1e-3, cal(CalibrationModel::Scale));
+    g.bench_function("9-state", |b| b.iter(|| nine.propagate(&[0.4, 0.3, -0.2], 0.005, noise)));
+    let mut fifteen = FullEkf::new(Quat::identity(), [0.0; 3], 1e-3, 1e-2, 1e-3, cal(CalibrationModel::Full));
+    g.bench_function("15-state", |b| b.iter(|| fifteen.propagate(&[0.4, 0.3, -0.2], 0.005, noise)));
+    g.finish();
+}
+
 criterion_group! {
     name = kernels;
     config = Criterion::default().sample_size(20).measurement_time(std::time::Duration::from_secs(2)).warm_up_time(std::time::Duration::from_millis(500));
-    targets = benches, ml_likelihood
+    targets = benches, ml_likelihood, attitude_propagate
 }
 criterion_main!(kernels);
