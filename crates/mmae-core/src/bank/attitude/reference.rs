@@ -153,6 +153,57 @@ mod tests {
         }
     }
 
+    /// The same for the calibrated filters: a bank of 15-state filters (a record with a known M) weighs
+    /// its hypotheses by their single filters' summed innovation log-densities, and its evidence is their
+    /// mean likelihood.
+    #[test]
+    fn calibrated_weights_are_the_single_filters_likelihoods() {
+        use crate::attitude::{AnyCalibratedEkf, Calibration, CalibrationModel};
+        let s = Scenario {
+            duration_s: 40.0,
+            profile: crate::model::RateProfile::hand_held(),
+            scale_factor: [5e-3, -4e-3, 6e-3],
+            nonorthogonality: [2e-3, -3e-3, 1e-3],
+            ..Scenario::demo(4)
+        };
+        let rec = simulate(&s);
+        let stars = star_readings(&rec, &s.star_tracker, 4);
+        let grid = Grid::centred(3, s.q[0], s.r[0], 2.0).unwrap();
+        let lik = super::super::InnovationLikelihood::Gaussian;
+        let (samples, _, start) = super::super::samples(&rec, &stars, s.star_tracker.sigma_rad, s.bias0_sigma, lik);
+        let cal = Calibration { model: CalibrationModel::Full, sigma0: 0.01, walk: 1e-4 };
+        let start = AttitudeStart { calibration: Some(cal), ..start };
+        let cfg = BankConfig { p0: 1.0, floor: 0.0, block_len: 100, ..Default::default() };
+        let engine = crate::bank::Backend::Cpu.attitude_engine(&grid, &cfg, &start).unwrap().0;
+        let mut bank = Bank::with_engine(grid.clone(), cfg, engine).unwrap();
+        bank.process(&samples, |_, _| {}).unwrap();
+        let p = bank.posterior().unwrap();
+        let ll: Vec<f64> = (0..grid.len())
+            .map(|i| {
+                let mut f = AnyCalibratedEkf::new(start.q0, [0.0; 3], start.sigma_star, start.sigma_b0, start.sigma_star, cal);
+                let mut sum = 0.0;
+                for smp in &samples {
+                    if let Some(q) = &smp.star {
+                        sum += f.update_innovation(q).unwrap().log_density;
+                    }
+                    if smp.dt > 0.0 {
+                        f.propagate(&smp.gyro, smp.dt, GyroNoise { q: grid.q[i], r: grid.r[i] });
+                    }
+                }
+                sum
+            })
+            .collect();
+        let mx = ll.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+        let z: f64 = ll.iter().map(|x| (x - mx).exp()).sum();
+        for i in 0..grid.len() {
+            let direct = (ll[i] - mx).exp() / z;
+            assert!((p[i] - direct).abs() < 1e-9, "hypothesis {i}: {} vs {direct}", p[i]);
+        }
+        let direct = mx + z.ln() - (grid.len() as f64).ln();
+        let lz = bank.ln_evidence().unwrap();
+        assert!((lz - direct).abs() < 1e-9 * direct.abs(), "ln Z {lz} vs {direct}");
+    }
+
     fn weights_are_the_single_filters_likelihoods_for(lik: super::super::InnovationLikelihood) {
         let s = Scenario { duration_s: 60.0, ..Scenario::demo(3) };
         let rec = simulate(&s);
