@@ -154,8 +154,15 @@ pub fn choose(
         if progress {
             eprintln!("attitude bank: the filter with {} as states", cal.model.name());
         }
-        let s = search::search(rec, stars, start, &BankRun { calibration: Some(cal), ..*run }, progress)?;
-        candidates.push(Candidate { calibration: Some(cal), search: s });
+        match search::search(rec, stars, start, &BankRun { calibration: Some(cal), ..*run }, progress) {
+            Ok(s) => candidates.push(Candidate { calibration: Some(cal), search: s }),
+            // a model whose every filter fails (an innovation covariance no longer positive definite) is
+            // left out with a word; a stop ends the run
+            Err(e) if !crate::run::stop().is_requested() && a.att_model == AttModel::Auto => {
+                eprintln!("warning: attitude bank: the filter with {} as states failed and is left out: {e}", cal.model.name());
+            }
+            Err(e) => return Err(e),
+        }
     }
     let forced = a.att_model != AttModel::Auto;
     // from the simplest: a richer model replaces the one kept when its evidence is strongly higher
