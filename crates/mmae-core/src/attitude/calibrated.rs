@@ -133,15 +133,19 @@ impl<const N: usize> CalibratedEkf<N> {
         self.model.matrix(&self.s)
     }
 
+    /// D = (I + M_hat)^-1 (I where M_hat is singular, which a calibration of a few % never is).
+    fn d(&self) -> Matrix3<f64> {
+        (Matrix3::identity() + self.m()).try_inverse().unwrap_or_else(Matrix3::identity)
+    }
+
     /// The rate estimate `(I + M_hat)^-1 (w~ - b_hat)` [rad/s] of a reading [rad/s].
     pub fn rate(&self, gyro: &[f64; 3]) -> Vector3<f64> {
-        let d = (Matrix3::identity() + self.m()).try_inverse().unwrap_or_else(Matrix3::identity);
-        d * (Vector3::from(*gyro) - self.b)
+        self.d() * (Vector3::from(*gyro) - self.b)
     }
 
     /// Propagates over `dt` \[s\] with reading `gyro` [rad/s] (module docs).
     pub fn propagate(&mut self, gyro: &[f64; 3], dt: f64, noise: GyroNoise) {
-        let d = (Matrix3::identity() + self.m()).try_inverse().unwrap_or_else(Matrix3::identity);
+        let d = self.d();
         let w = d * (Vector3::from(*gyro) - self.b);
         let phi6 = transition(&w, dt);
         let gd = phi6.fixed_view::<3, 3>(0, 3) * d;

@@ -144,6 +144,43 @@ mod tests {
     use crate::model::simulate::{simulate, star_readings};
     use crate::model::Scenario;
 
+    /// Each hypothesis' filter (made by `filter`) run alone over `samples`, its innovations scored by
+    /// `score` and summed: the direct log-likelihoods the bank's weights must equal.
+    fn direct_log_likelihoods<F: BankFilter>(
+        grid: &Grid,
+        samples: &[AttitudeSample],
+        filter: impl Fn() -> F,
+        score: impl Fn(&Innovation) -> f64,
+    ) -> Vec<f64> {
+        (0..grid.len())
+            .map(|i| {
+                let mut f = filter();
+                let mut sum = 0.0;
+                for smp in samples {
+                    if let Some(q) = &smp.star {
+                        sum += score(&f.update_innovation(q).unwrap());
+                    }
+                    if smp.dt > 0.0 {
+                        f.propagate(&smp.gyro, smp.dt, GyroNoise { q: grid.q[i], r: grid.r[i] });
+                    }
+                }
+                sum
+            })
+            .collect()
+    }
+
+    /// The posterior `p` against direct log-likelihoods `ll` normalised by log-sum-exp (to 1e-9); returns
+    /// ln of their mean likelihood (the evidence under the uniform grid prior).
+    fn assert_posterior_is(p: &[f64], ll: &[f64]) -> f64 {
+        let mx = ll.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+        let z: f64 = ll.iter().map(|x| (x - mx).exp()).sum();
+        for i in 0..ll.len() {
+            let direct = (ll[i] - mx).exp() / z;
+            assert!((p[i] - direct).abs() < 1e-9, "hypothesis {i}: {} vs {direct}", p[i]);
+        }
+        mx + z.ln() - (ll.len() as f64).ln()
+    }
+
     /// The bank's log weights equal independently run single EKFs' summed innovation log-densities
     /// (the direct likelihood sum), and the truth's neighbourhood wins on a simulated record.
     #[test]
@@ -178,28 +215,9 @@ mod tests {
         let mut bank = Bank::with_engine(grid.clone(), cfg, engine).unwrap();
         bank.process(&samples, |_, _| {}).unwrap();
         let p = bank.posterior().unwrap();
-        let ll: Vec<f64> = (0..grid.len())
-            .map(|i| {
-                let mut f = AnyCalibratedEkf::new(start.q0, [0.0; 3], start.sigma_star, start.sigma_b0, start.sigma_star, cal);
-                let mut sum = 0.0;
-                for smp in &samples {
-                    if let Some(q) = &smp.star {
-                        sum += f.update_innovation(q).unwrap().log_density;
-                    }
-                    if smp.dt > 0.0 {
-                        f.propagate(&smp.gyro, smp.dt, GyroNoise { q: grid.q[i], r: grid.r[i] });
-                    }
-                }
-                sum
-            })
-            .collect();
-        let mx = ll.iter().copied().fold(f64::NEG_INFINITY, f64::max);
-        let z: f64 = ll.iter().map(|x| (x - mx).exp()).sum();
-        for i in 0..grid.len() {
-            let direct = (ll[i] - mx).exp() / z;
-            assert!((p[i] - direct).abs() < 1e-9, "hypothesis {i}: {} vs {direct}", p[i]);
-        }
-        let direct = mx + z.ln() - (grid.len() as f64).ln();
+        let make = || AnyCalibratedEkf::new(start.q0, [0.0; 3], start.sigma_star, start.sigma_b0, start.sigma_star, cal);
+        let ll = direct_log_likelihoods(&grid, &samples, make, |inn| inn.log_density);
+        let direct = assert_posterior_is(&p, &ll);
         let lz = bank.ln_evidence().unwrap();
         assert!((lz - direct).abs() < 1e-9 * direct.abs(), "ln Z {lz} vs {direct}");
     }
@@ -214,39 +232,17 @@ mod tests {
         let mut bank = Bank::with_engine(grid.clone(), cfg, Box::new(AttitudeReferenceEngine::new(&grid, &cfg, &start))).unwrap();
         let m = bank.process(&samples, |_, _| {}).unwrap();
         let p = bank.posterior().unwrap();
-        // direct: each hypothesis alone, its log-likelihood summed, normalised by log-sum-exp
-        let ll: Vec<f64> = (0..grid.len())
-            .map(|i| {
-                let mut f = AttitudeEkf::new(start.q0, [0.0; 3], start.sigma_star, start.sigma_b0, start.sigma_star);
-                let mut sum = 0.0;
-                for smp in &samples {
-                    if let Some(q) = &smp.star {
-                        let inn = f.update_innovation(q).unwrap();
-                        // independent of the engine's path: the Gaussian as the EKF reports it, the
-                        // Student-t from its formula with S's determinant taken directly
-                        sum += match lik {
-                            super::super::InnovationLikelihood::Gaussian => inn.log_density,
-                            super::super::InnovationLikelihood::StudentT { nu } => {
-                                -0.5 * inn.ln_det_s - 0.5 * (nu + 3.0) * (1.0 + inn.nis / nu).ln()
-                            }
-                        };
-                    }
-                    if smp.dt > 0.0 {
-                        f.propagate(&smp.gyro, smp.dt, GyroNoise { q: grid.q[i], r: grid.r[i] });
-                    }
-                }
-                sum
-            })
-            .collect();
-        let mx = ll.iter().copied().fold(f64::NEG_INFINITY, f64::max);
-        let z: f64 = ll.iter().map(|x| (x - mx).exp()).sum();
-        for i in 0..grid.len() {
-            let direct = (ll[i] - mx).exp() / z;
-            assert!((p[i] - direct).abs() < 1e-9, "hypothesis {i}: {} vs {direct}", p[i]);
-        }
+        // direct: each hypothesis alone, its log-likelihood summed, normalised by log-sum-exp; independent
+        // of the engine's path: the Gaussian as the EKF reports it, the Student-t from its formula with S's
+        // determinant taken directly
+        let make = || AttitudeEkf::new(start.q0, [0.0; 3], start.sigma_star, start.sigma_b0, start.sigma_star);
+        let ll = direct_log_likelihoods(&grid, &samples, make, |inn| match lik {
+            super::super::InnovationLikelihood::Gaussian => inn.log_density,
+            super::super::InnovationLikelihood::StudentT { nu } => -0.5 * inn.ln_det_s - 0.5 * (nu + 3.0) * (1.0 + inn.nis / nu).ln(),
+        });
+        let direct = assert_posterior_is(&p, &ll);
         // the evidence: ln sum_i (1/N) exp(ll_i) (the direct Student-t sum above omits its constants)
         if lik == super::super::InnovationLikelihood::Gaussian {
-            let direct = mx + z.ln() - (grid.len() as f64).ln();
             let lz = bank.ln_evidence().unwrap();
             assert!((lz - direct).abs() < 1e-9 * direct.abs(), "ln Z {lz} vs {direct}");
         }
