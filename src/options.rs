@@ -29,37 +29,43 @@ use mmae_core::bank::Backend;
 use mmae_core::model::units::Preset;
 use std::path::PathBuf;
 
-/// The command line's names of the readers' and commands' enums: those modules know no clap.
+/// The command line's names of the readers' and commands' enums (those crates and modules know no clap): a
+/// value parser per enum that lists the names (and their help) in `--help` and refuses any other value
+/// before work starts.
 macro_rules! value_enum {
-    ($ty:ty { $($variant:path => $value:expr),* $(,)? }) => {
-        impl ValueEnum for $ty {
-            fn value_variants<'a>() -> &'a [Self] {
-                &[$($variant),*]
-            }
-            fn to_possible_value(&self) -> Option<PossibleValue> {
-                Some(match self {
-                    $($variant => $value),*
-                })
-            }
+    ($(#[$doc:meta])* $name:ident: $ty:ty { $($variant:path => $value:expr),* $(,)? }) => {
+        $(#[$doc])*
+        pub fn $name() -> impl TypedValueParser<Value = $ty> {
+            let all: Vec<($ty, PossibleValue)> = vec![$(($variant, $value)),*];
+            PossibleValuesParser::new(all.iter().map(|(_, p)| p.clone()).collect::<Vec<_>>())
+                .map(move |s| all.iter().find(|(_, p)| p.matches(&s, false)).expect("one of the possible values").0)
         }
     };
 }
 
-value_enum!(RateUnits {
+value_enum!(
+    /// `--units`' values.
+    units_value: RateUnits {
     RateUnits::RadPerS => PossibleValue::new("rad/s").alias("rad_s"),
     RateUnits::DegPerS => PossibleValue::new("deg/s").alias("deg_s"),
 });
-value_enum!(TimeUnit {
+value_enum!(
+    /// `--time-unit`'s values.
+    time_unit_value: TimeUnit {
     TimeUnit::S => PossibleValue::new("s"),
     TimeUnit::Ms => PossibleValue::new("ms"),
     TimeUnit::Us => PossibleValue::new("us"),
     TimeUnit::Ns => PossibleValue::new("ns"),
 });
-value_enum!(crate::io::logs::TimeSource {
+value_enum!(
+    /// `--time-source`'s values.
+    time_source_value: crate::io::logs::TimeSource {
     crate::io::logs::TimeSource::Header => PossibleValue::new("header"),
     crate::io::logs::TimeSource::Receive => PossibleValue::new("receive"),
 });
-value_enum!(crate::io::export::Format {
+value_enum!(
+    /// `--export`'s values.
+    export_value: crate::io::export::Format {
     crate::io::export::Format::Kalibr => PossibleValue::new("kalibr"),
     crate::io::export::Format::Openvins => PossibleValue::new("openvins"),
     crate::io::export::Format::Vins => PossibleValue::new("vins"),
@@ -67,7 +73,9 @@ value_enum!(crate::io::export::Format {
     crate::io::export::Format::Px4 => PossibleValue::new("px4"),
     crate::io::export::Format::Ardupilot => PossibleValue::new("ardupilot"),
 });
-value_enum!(WRef {
+value_enum!(
+    /// `--w-ref`'s values.
+    w_ref_value: WRef {
     WRef::Zero => PossibleValue::new("zero").help("w_ref = 0: a static record (the gyro reads bias plus noise)"),
     WRef::Truth => PossibleValue::new("truth").help(
         "The true rate: the simulator's, or else the rate differentiated from the truth attitude, w_ref[k] = log(q[k]* (x) q[k+1]) / (t[k+1] - t[k]) (the paper's robot arm took it from joint encoders)"
@@ -312,17 +320,17 @@ pub struct InputOptions {
     pub format: InputFormat,
     /// A bag message's time: its header stamp (when the sensor measured; the default) or the bag's record
     /// time (when the recorder received it; for drivers that leave the stamp empty or wrong).
-    #[arg(long, value_enum, default_value_t = crate::io::logs::TimeSource::Header)]
+    #[arg(long, value_parser = time_source_value(), default_value = "header")]
     pub time_source: crate::io::logs::TimeSource,
     /// A ULog topic's instance (multi_id) where a vehicle logs several (`--instance 1` is `--topic
     /// sensor_gyro.1`; without --topic, of sensor_gyro).
     #[arg(long, value_name = "N")]
     pub instance: Option<u8>,
     /// Units of unsuffixed gx,gy,gz columns.
-    #[arg(long, value_enum, default_value_t = RateUnits::RadPerS)]
+    #[arg(long, value_parser = units_value(), default_value = "rad/s")]
     pub units: RateUnits,
     /// Unit of the t_s column (loggers often write ms or ns).
-    #[arg(long, value_enum, default_value_t = TimeUnit::S)]
+    #[arg(long, value_parser = time_unit_value(), default_value = "s")]
     pub time_unit: TimeUnit,
     /// Sample interval \[s\] for files without t_s (with t_s: checked against the file's median interval).
     #[arg(long)]
@@ -350,7 +358,7 @@ pub struct InputOptions {
     pub gyro_offset: GyroOffset,
     /// Reference rate for the bias channel (default: chosen from the file's columns: truth rate, rest phases
     /// when there is a `moving` column, else zero).
-    #[arg(long, value_enum)]
+    #[arg(long, value_parser = w_ref_value())]
     pub w_ref: Option<WRef>,
 }
 
@@ -389,7 +397,7 @@ pub struct OutputOptions {
     /// ardupilot.param), or a single format to stdout without --out. `identify` writes the per-axis MMAE
     /// banks' N and K, `allan` the Allan deviation's (none that the curve does not show), `attitude` the
     /// attitude bank's effective noise; each file's comments say which.
-    #[arg(long, value_enum, value_delimiter = ',')]
+    #[arg(long, value_parser = export_value(), value_delimiter = ',')]
     pub export: Vec<crate::io::export::Format>,
     /// Output folder for summary.json, CSV and figures (none written if not given).
     #[arg(long)]
@@ -584,6 +592,10 @@ pub struct BenchOptions {
     /// Readings per run with --bank composite (an integer, or one written like 1e5); default 1e5.
     #[arg(long, value_parser = count::<usize>)]
     pub samples: Option<usize>,
+    /// The attitude filter timed with --bank attitude: the paper's 6-state filter, or a calibration filter
+    /// (scale: 9 states, full: 15; their prior 1 sigma 0.01, constant), as `attitude --att-model`.
+    #[arg(long, value_enum, default_value_t = AttModel::Paper)]
+    pub att_model: AttModel,
     /// Also run ../shared/peers' numpy and filterpy banks on the same N (installs them into a venv).
     #[arg(long)]
     pub peers: bool,

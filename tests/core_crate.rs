@@ -1,14 +1,15 @@
 //! The engine is a library others embed: `mmae-core`'s dependency tree (normal edges, default features)
 //! holds none of the application's dependencies (the command line, file formats, plotting, progress bars,
-//! the Python binding), and wgpu comes only with its `gpu` feature. Skipped, with a printed reason,
-//! where cargo cannot be run.
+//! the Python binding), and wgpu comes only with its `gpu` feature; `mmae-io`'s (the readers and exports)
+//! holds the formats' crates but not the command line, the GPU, plotting or Python. Skipped, with a printed
+//! reason, where cargo cannot be run.
 mod support;
 use std::process::Command;
 
-/// The crates of `cargo tree -p mmae-core -e normal` with `features`, or None where cargo fails.
-fn tree(features: &[&str]) -> Option<Vec<String>> {
+/// The crates of `cargo tree -p PACKAGE -e normal` with `features`, or None where cargo fails.
+fn tree_of(package: &str, features: &[&str]) -> Option<Vec<String>> {
     let mut c = Command::new(env!("CARGO"));
-    c.args(["tree", "-p", "mmae-core", "-e", "normal", "--prefix", "none", "--offline"]).current_dir(env!("CARGO_MANIFEST_DIR"));
+    c.args(["tree", "-p", package, "-e", "normal", "--prefix", "none", "--offline"]).current_dir(env!("CARGO_MANIFEST_DIR"));
     if !features.is_empty() {
         c.args(["--features", &features.join(",")]);
     }
@@ -18,6 +19,10 @@ fn tree(features: &[&str]) -> Option<Vec<String>> {
         return None;
     }
     Some(String::from_utf8_lossy(&o.stdout).lines().filter_map(|l| l.split_whitespace().next()).map(str::to_string).collect())
+}
+
+fn tree(features: &[&str]) -> Option<Vec<String>> {
+    tree_of("mmae-core", features)
 }
 
 /// The application's dependencies, none of which the engine may pull in.
@@ -36,4 +41,16 @@ fn the_core_has_none_of_the_applications_dependencies() {
     assert!(gpu.iter().any(|c| c == "wgpu"), "the gpu feature brings no wgpu");
     let found: Vec<&String> = gpu.iter().filter(|c| APPLICATION.contains(&c.as_str())).collect();
     assert!(found.is_empty(), "mmae-core with gpu depends on {found:?}");
+}
+
+#[test]
+fn the_readers_have_no_command_line_gpu_plotting_or_python() {
+    let Some(io) = tree_of("mmae-io", &[]) else {
+        support::skipped("the_readers_have_no_command_line_gpu_plotting_or_python", "cargo tree failed");
+        return;
+    };
+    assert!(io.iter().any(|c| c == "mmae-core") && io.iter().any(|c| c == "rusqlite"), "the tree was not read: {io:?}");
+    let found: Vec<&String> =
+        io.iter().filter(|c| ["clap", "plotters", "pyo3", "numpy"].contains(&c.as_str()) || c.starts_with("wgpu")).collect();
+    assert!(found.is_empty(), "mmae-io depends on {found:?}");
 }

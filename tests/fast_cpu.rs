@@ -105,3 +105,76 @@ fn fast_attitude_matches_reference() {
         }
     }
 }
+
+/// The fast calibrated attitude banks (9 and 15 states) against the reference engine of the same filters:
+/// moments, posterior, evidence and biases within 1e-9 relative, on hand-held motion with a known gyro
+/// calibration M (the polynomial path), on fast rotation with a long sample interval (the trigonometric
+/// path), with partial last tiles, both likelihoods, a constant and a walking calibration. Both are f64;
+/// they differ in rounding only (closed-form 3 x 3 inverses vs LU and Cholesky, P - K H P vs the Joseph
+/// form, series vs sin/cos).
+#[test]
+fn fast_calibrated_attitude_matches_reference() {
+    use mmae_core::attitude::{Calibration, CalibrationModel};
+    use mmae_core::bank::attitude::{
+        fast_calibrated::CalibratedFastEngine, reference::AttitudeReferenceEngine, AttitudeStart, InnovationLikelihood,
+    };
+    use mmae_core::model::{simulate::star_readings, RateProfile, Scenario, StarTracker};
+    let fast_spin = RateProfile::Constant { rate: [2.0, -1.5, 3.0] };
+    let cases = [
+        (RateProfile::hand_held(), 0.01, 3, 5, InnovationLikelihood::DEFAULT, CalibrationModel::Full, 0.0, 250),
+        (fast_spin, 0.1, 3, 3, InnovationLikelihood::Gaussian, CalibrationModel::Scale, 1e-4, 37),
+        (RateProfile::hand_held(), 0.0035, 5, 3, InnovationLikelihood::Gaussian, CalibrationModel::Scale, 0.0, 1000),
+        (RateProfile::hand_held(), 0.0035, 2, 7, InnovationLikelihood::DEFAULT, CalibrationModel::Full, 1e-4, 400),
+    ];
+    for (c, (profile, dt, nq, nr, lik, model, walk, block_len)) in cases.into_iter().enumerate() {
+        let s = Scenario {
+            dt,
+            duration_s: 40.0,
+            q: [1e-10; 3],
+            r: [1e-5; 3],
+            profile,
+            scale_factor: [5e-3, -4e-3, 6e-3],
+            nonorthogonality: [2e-3, -3e-3, 1e-3],
+            ..Scenario::demo(600 + c as u64)
+        };
+        let rec = mmae_core::model::simulate(&s);
+        let stars = star_readings(&rec, &StarTracker { rate_hz: 5.0, sigma_rad: 1e-3 }, 9);
+        let (samples, _, start) = mmae_core::bank::attitude::samples(&rec, &stars, 1e-3, 0.01, lik);
+        let cal = Calibration { model, sigma0: 0.01, walk };
+        let start = AttitudeStart { calibration: Some(cal), ..start };
+        let grid = Grid::log_spaced(nq, nr, (1e-14, 1e-6), (1e-7, 1e-2)).unwrap();
+        let cfg = BankConfig { p0: 1e-4, floor: 0.0, block_len, ..Default::default() };
+        for isa in Isa::all_available() {
+            let fast: Box<dyn mmae_core::bank::Engine<_>> = match model {
+                CalibrationModel::Scale => Box::new(CalibratedFastEngine::<9>::new(&grid, &cfg, &start, cal).with_isa(isa).unwrap()),
+                CalibrationModel::Full => Box::new(CalibratedFastEngine::<15>::new(&grid, &cfg, &start, cal).with_isa(isa).unwrap()),
+            };
+            let mut fast = Bank::with_engine(grid.clone(), cfg, fast).unwrap();
+            let mut refe =
+                Bank::with_engine(grid.clone(), cfg, Box::new(AttitudeReferenceEngine::calibrated(&grid, &cfg, &start, cal))).unwrap();
+            let (a, b) = (fast.process(&samples, |_, _| {}).unwrap(), refe.process(&samples, |_, _| {}).unwrap());
+            let mut worst = 0f64;
+            for (x, y) in [(a.q_mean, b.q_mean), (a.r_mean, b.r_mean), (a.q2_mean, b.q2_mean), (a.r2_mean, b.r2_mean)] {
+                worst = worst.max(rel(x, y));
+            }
+            let bmax = b.b_mean.iter().fold(0f64, |m, v| m.max(v.abs()));
+            for k in 0..3 {
+                worst = worst.max((a.b_mean[k] - b.b_mean[k]).abs() / bmax);
+            }
+            let (pa, pb) = (fast.posterior().unwrap(), refe.posterior().unwrap());
+            let pmax = pb.iter().copied().fold(0.0, f64::max);
+            let pworst = pa.iter().zip(&pb).map(|(x, y)| (x - y).abs() / pmax).fold(0.0, f64::max);
+            let (za, zb) = (fast.ln_evidence().unwrap(), refe.ln_evidence().unwrap());
+            println!(
+                "calibrated case {c} ({model:?}, {isa:?}): {} hypotheses x {} samples, MAP {} vs {}: moments {worst:.1e}, posterior {pworst:.1e}, ln Z {za:.6} vs {zb:.6}",
+                grid.len(),
+                samples.len(),
+                a.map_index,
+                b.map_index
+            );
+            assert_eq!(a.map_index, b.map_index, "case {c}");
+            assert!(worst < 1e-9 && pworst < 1e-9, "case {c} {isa:?}: moments {worst:e}, posterior {pworst:e}");
+            assert!((za - zb).abs() < 1e-9 * zb.abs(), "case {c} {isa:?}: ln Z {za} vs {zb}");
+        }
+    }
+}

@@ -47,6 +47,15 @@ pub fn bench(mut a: BenchOptions) -> Result<()> {
         ns.push(bench::peer_side(n).map(|k| k * k)?);
     }
     let attitude = a.bank == crate::options::BankKind::Attitude;
+    use crate::options::AttModel;
+    use mmae_core::attitude::{Calibration, CalibrationModel};
+    let calibration = match a.att_model {
+        AttModel::Paper => None,
+        _ if !attitude => return Err(usage("--att-model", "applies to --bank attitude; give that bank too").into()),
+        AttModel::Auto => return Err(usage("--att-model", "name the filter to time (paper, scale, full), not auto").into()),
+        AttModel::Scale => Some(Calibration { model: CalibrationModel::Scale, sigma0: 0.01, walk: 0.0 }),
+        AttModel::Full => Some(Calibration { model: CalibrationModel::Full, sigma0: 0.01, walk: 0.0 }),
+    };
     for &b in &a.backends {
         for &n in &ns {
             if attitude {
@@ -69,6 +78,7 @@ pub fn bench(mut a: BenchOptions) -> Result<()> {
     let show = !a.quiet;
     let opt = bench::Settings {
         attitude,
+        calibration,
         ns: ns.clone(),
         backends: a.backends.clone(),
         batch,
@@ -92,6 +102,12 @@ pub fn bench(mut a: BenchOptions) -> Result<()> {
     println!("machine: {machine}");
     for n in &notes {
         println!("note: {n}");
+    }
+    if attitude {
+        println!(
+            "attitude filter: {}",
+            calibration.map_or("the paper's 6 states".to_string(), |c| format!("{} states, {}", 6 + c.model.params(), c.model.name()))
+        );
     }
     print!("{}", bench::table(&rows));
     if let Some(p) = peers.as_object() {

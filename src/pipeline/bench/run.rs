@@ -28,6 +28,8 @@ const TRUE_R: f64 = 1e-4;
 pub struct Settings {
     /// Which hypothesis-filter kind: the paper's bias filter or the attitude EKF.
     pub attitude: bool,
+    /// The attitude bank's calibration filter (`--att-model`); `None`: the paper's 6-state filter.
+    pub calibration: Option<mmae_core::attitude::Calibration>,
     pub ns: Vec<usize>,
     /// Reference, Cpu, Gpu (Gpu is skipped with a note when no adapter opens).
     pub backends: Vec<Backend>,
@@ -144,9 +146,14 @@ fn measure_attitude(
     let grid = Grid::log_spaced(k, k, (1e-14, 1e-6), (1e-7, 1e-2))?;
     let block = block_len(mode, opt);
     let cfg = BankConfig { p0: 1e-4, floor: 0.0, block_len: block, ..Default::default() };
-    let (e, _) = backend.attitude_engine(&grid, &cfg, start)?;
-    let bytes =
-        if backend == Backend::Gpu { gpu::layout::ATT_BYTES_PER_HYPOTHESIS } else { backend.attitude_bytes_per_hypothesis() as f64 };
+    let start = mmae_core::bank::attitude::AttitudeStart { calibration: opt.calibration, ..*start };
+    let (e, _) = backend.attitude_engine(&grid, &cfg, &start)?;
+    let bytes = match (opt.calibration, backend) {
+        (Some(_), Backend::Reference) => (std::mem::size_of::<mmae_core::attitude::AnyCalibratedEkf>() + 24) as f64,
+        (Some(c), _) => (mmae_core::bank::attitude::fast_calibrated::bytes_per_hypothesis(6 + c.model.params()) + 24) as f64,
+        (None, Backend::Gpu) => gpu::layout::ATT_BYTES_PER_HYPOTHESIS,
+        (None, _) => backend.attitude_bytes_per_hypothesis() as f64,
+    };
     measure_engine(e, backend, n, mode, opt, data, 2_000, bytes, false)
 }
 

@@ -114,10 +114,15 @@ impl Backend {
     ) -> Result<(super::attitude::AttitudeEngine, Option<String>), BankError> {
         use super::attitude::{fast::AttitudeFastEngine, reference::AttitudeReferenceEngine};
         if let Some(cal) = start.calibration {
-            // the calibration filters have the reference engine alone
-            let note = (self != Backend::Reference)
-                .then(|| format!("the {} filters run on the f64 reference engine (no fast CPU or GPU kernel of them)", cal.model.name()));
-            return Ok((Box::new(AttitudeReferenceEngine::calibrated(grid, cfg, start, cal)), note));
+            // the calibration filters have the reference and the fast CPU engines; no GPU kernel
+            return Ok(match self {
+                Backend::Reference => (Box::new(AttitudeReferenceEngine::calibrated(grid, cfg, start, cal)), None),
+                Backend::Cpu | Backend::Auto => (super::attitude::fast_calibrated::engine(grid, cfg, start, cal), None),
+                Backend::Gpu => (
+                    super::attitude::fast_calibrated::engine(grid, cfg, start, cal),
+                    Some(format!("the {} filters run on the fast CPU engine (no GPU kernel of them)", cal.model.name())),
+                ),
+            });
         }
         #[cfg(feature = "gpu")]
         let opts = gpu::GpuOptions::default();

@@ -74,7 +74,7 @@ struct Tile {
 /// `sin th / th`, `(1 - cos th) / th^2`, `(th - sin th) / th^3`, `cos(th/2)`, `sin(th/2) / th` by their
 /// series to th^8 (th2 = th^2 <= 0.01).
 #[inline(always)]
-fn series(th2: f64) -> (f64, f64, f64, f64, f64) {
+pub(super) fn series(th2: f64) -> (f64, f64, f64, f64, f64) {
     let x = th2;
     let s0 = 1.0 - x / 6.0 * (1.0 - x / 20.0 * (1.0 - x / 42.0 * (1.0 - x / 72.0)));
     let s1 = 0.5 * (1.0 - x / 12.0 * (1.0 - x / 30.0 * (1.0 - x / 56.0 * (1.0 - x / 90.0))));
@@ -87,7 +87,7 @@ fn series(th2: f64) -> (f64, f64, f64, f64, f64) {
 
 /// The same five coefficients in closed form (any th > 0).
 #[inline(always)]
-fn closed(th2: f64) -> (f64, f64, f64, f64, f64) {
+pub(super) fn closed(th2: f64) -> (f64, f64, f64, f64, f64) {
     let th = th2.sqrt();
     let (s, c) = th.sin_cos();
     let (sh, ch) = (0.5 * th).sin_cos();
@@ -149,29 +149,41 @@ fn propagate_lane(t: &mut Tile, l: usize, g: &[f64; 3], dt: f64, k: (f64, f64, f
         }
         t.p[IDX[3 + i][3 + i]][l] += qbb;
     }
-    // q <- q (x) (cos(th/2), sin(th/2)/th * w dt), then the first-order renormalisation
-    // (nalgebra's renormalize_fast, as quat::propagate)
-    let (dw, dv) = (cq, [sq * w[0] * dt, sq * w[1] * dt, sq * w[2] * dt]);
-    let (qw, qv) = (t.q[0][l], [t.q[1][l], t.q[2][l], t.q[3][l]]);
-    let mut o = [
+    let o = rotate([t.q[0][l], t.q[1][l], t.q[2][l], t.q[3][l]], w, dt, cq, sq);
+    for k in 0..4 {
+        t.q[k][l] = o[k];
+    }
+}
+
+/// `q (x) (cos(th/2), sin(th/2)/th * w dt)` with `cq`, `sq` from [`series`] or [`closed`], then the
+/// first-order renormalisation (nalgebra's renormalize_fast, as [`crate::attitude::quat::propagate`]).
+#[inline(always)]
+pub(super) fn rotate(q: [f64; 4], w: [f64; 3], dt: f64, cq: f64, sq: f64) -> [f64; 4] {
+    let mut o = mul(q, cq, [sq * w[0] * dt, sq * w[1] * dt, sq * w[2] * dt]);
+    let f = 0.5 * (3.0 - (o[0] * o[0] + o[1] * o[1] + o[2] * o[2] + o[3] * o[3]));
+    for x in &mut o {
+        *x *= f;
+    }
+    o
+}
+
+/// The Hamilton product `q (x) (dw, dv)`.
+#[inline(always)]
+fn mul(q: [f64; 4], dw: f64, dv: [f64; 3]) -> [f64; 4] {
+    let (qw, qv) = (q[0], [q[1], q[2], q[3]]);
+    [
         qw * dw - (qv[0] * dv[0] + qv[1] * dv[1] + qv[2] * dv[2]),
         qw * dv[0] + dw * qv[0] + (qv[1] * dv[2] - qv[2] * dv[1]),
         qw * dv[1] + dw * qv[1] + (qv[2] * dv[0] - qv[0] * dv[2]),
         qw * dv[2] + dw * qv[2] + (qv[0] * dv[1] - qv[1] * dv[0]),
-    ];
-    let f = 0.5 * (3.0 - (o[0] * o[0] + o[1] * o[1] + o[2] * o[2] + o[3] * o[3]));
-    for (x, slot) in o.iter_mut().zip(0..4) {
-        *x *= f;
-        t.q[slot][l] = *x;
-    }
+    ]
 }
 
-/// Star update of lane `l` with measurement `m` = (w, x, y, z) and star variance `rs`; returns the
-/// innovation's log-density under `lik` (-inf when S is not positive definite).
+/// The star innovation `y = log(q* (x) m)` \[rad\] (the shorter rotation), as
+/// [`crate::attitude::quat::error_rotvec`].
 #[inline(always)]
-fn update_lane(t: &mut Tile, l: usize, m: &[f64; 4], rs: f64, lik: InnovationLikelihood) -> f64 {
-    // y = log(q* (x) m)
-    let (qw, qv) = (t.q[0][l], [t.q[1][l], t.q[2][l], t.q[3][l]]);
+pub(super) fn star_error(q: [f64; 4], m: &[f64; 4]) -> [f64; 3] {
+    let (qw, qv) = (q[0], [q[1], q[2], q[3]]);
     let (mw, mv) = (m[0], [m[1], m[2], m[3]]);
     let mut ew = qw * mw + (qv[0] * mv[0] + qv[1] * mv[1] + qv[2] * mv[2]);
     let mut ev = [
@@ -185,26 +197,54 @@ fn update_lane(t: &mut Tile, l: usize, m: &[f64; 4], rs: f64, lik: InnovationLik
     }
     let nv = (ev[0] * ev[0] + ev[1] * ev[1] + ev[2] * ev[2]).sqrt();
     let f = if nv < 1e-8 { 2.0 / ew * (1.0 - nv * nv / (3.0 * ew * ew)) } else { 2.0 * nv.atan2(ew) / nv };
-    let y = [ev[0] * f, ev[1] * f, ev[2] * f];
-    let p = |t: &Tile, i: usize, j: usize| t.p[IDX[i][j]][l];
-    // S = Paa + rs I, its inverse by cofactors
-    let (s00, s01, s02, s11, s12, s22) = (p(t, 0, 0) + rs, p(t, 0, 1), p(t, 0, 2), p(t, 1, 1) + rs, p(t, 1, 2), p(t, 2, 2) + rs);
+    [ev[0] * f, ev[1] * f, ev[2] * f]
+}
+
+/// The inverse and determinant of the symmetric 3 x 3 `S` (upper triangle s00, s01, s02, s11, s12, s22)
+/// by cofactors; `None` where S is not positive definite (its leading minors).
+#[inline(always)]
+pub(super) fn inverse_sym3(s00: f64, s01: f64, s02: f64, s11: f64, s12: f64, s22: f64) -> Option<([[f64; 3]; 3], f64)> {
     let c00 = s11 * s22 - s12 * s12;
     let c01 = s02 * s12 - s01 * s22;
     let c02 = s01 * s12 - s02 * s11;
     let det = s00 * c00 + s01 * c01 + s02 * c02;
     if !(det > 0.0 && s00 > 0.0 && s00 * s11 - s01 * s01 > 0.0) {
-        return f64::NEG_INFINITY;
+        return None;
     }
     let inv_det = 1.0 / det;
     let c11 = s00 * s22 - s02 * s02;
     let c12 = s01 * s02 - s00 * s12;
     let c22 = s00 * s11 - s01 * s01;
-    let Si = [
-        [c00 * inv_det, c01 * inv_det, c02 * inv_det],
-        [c01 * inv_det, c11 * inv_det, c12 * inv_det],
-        [c02 * inv_det, c12 * inv_det, c22 * inv_det],
-    ];
+    Some((
+        [
+            [c00 * inv_det, c01 * inv_det, c02 * inv_det],
+            [c01 * inv_det, c11 * inv_det, c12 * inv_det],
+            [c02 * inv_det, c12 * inv_det, c22 * inv_det],
+        ],
+        det,
+    ))
+}
+
+/// `q (x) exp(dtheta / 2)`, exactly renormalised (as [`crate::attitude::AttitudeEkf::update`]).
+#[inline(always)]
+pub(super) fn correct(q: [f64; 4], dtheta: [f64; 3]) -> [f64; 4] {
+    let d = crate::attitude::quat::exp_rotvec(&dtheta);
+    let o = mul(q, d.w, [d.i, d.j, d.k]);
+    let inv_n = 1.0 / (o[0] * o[0] + o[1] * o[1] + o[2] * o[2] + o[3] * o[3]).sqrt();
+    o.map(|x| x * inv_n)
+}
+
+/// Star update of lane `l` with measurement `m` = (w, x, y, z) and star variance `rs`; returns the
+/// innovation's log-density under `lik` (-inf when S is not positive definite).
+#[inline(always)]
+fn update_lane(t: &mut Tile, l: usize, m: &[f64; 4], rs: f64, lik: InnovationLikelihood) -> f64 {
+    let q = [t.q[0][l], t.q[1][l], t.q[2][l], t.q[3][l]];
+    let y = star_error(q, m);
+    let p = |t: &Tile, i: usize, j: usize| t.p[IDX[i][j]][l];
+    // S = Paa + rs I, its inverse by cofactors
+    let Some((Si, det)) = inverse_sym3(p(t, 0, 0) + rs, p(t, 0, 1), p(t, 0, 2), p(t, 1, 1) + rs, p(t, 1, 2), p(t, 2, 2) + rs) else {
+        return f64::NEG_INFINITY;
+    };
     let siy = [
         Si[0][0] * y[0] + Si[0][1] * y[1] + Si[0][2] * y[2],
         Si[1][0] * y[0] + Si[1][1] * y[1] + Si[1][2] * y[2],
@@ -230,18 +270,10 @@ fn update_lane(t: &mut Tile, l: usize, m: &[f64; 4], rs: f64, lik: InnovationLik
     for (e, v) in np.iter().enumerate() {
         t.p[e][l] = *v;
     }
-    // q <- q (x) exp(dtheta / 2), exact renormalisation (as AttitudeEkf::update); b += db
-    let d = crate::attitude::quat::exp_rotvec(&[dx[0], dx[1], dx[2]]);
-    let (dw, dv) = (d.w, [d.i, d.j, d.k]);
-    let o = [
-        qw * dw - (qv[0] * dv[0] + qv[1] * dv[1] + qv[2] * dv[2]),
-        qw * dv[0] + dw * qv[0] + (qv[1] * dv[2] - qv[2] * dv[1]),
-        qw * dv[1] + dw * qv[1] + (qv[2] * dv[0] - qv[0] * dv[2]),
-        qw * dv[2] + dw * qv[2] + (qv[0] * dv[1] - qv[1] * dv[0]),
-    ];
-    let inv_n = 1.0 / (o[0] * o[0] + o[1] * o[1] + o[2] * o[2] + o[3] * o[3]).sqrt();
+    // q <- q (x) exp(dtheta / 2); b += db
+    let o = correct(q, [dx[0], dx[1], dx[2]]);
     for k in 0..4 {
-        t.q[k][l] = o[k] * inv_n;
+        t.q[k][l] = o[k];
     }
     for k in 0..3 {
         t.b[k][l] += dx[3 + k];

@@ -13,6 +13,7 @@
 //! trigonometry in the common case), and with the `gpu` feature `bank::gpu::AttitudeGpuEngine` (f32, the WGSL kernel
 //! `shaders/attitude/step.wgsl`).
 pub mod fast;
+pub mod fast_calibrated;
 pub mod reference;
 
 use super::types::BankSample;

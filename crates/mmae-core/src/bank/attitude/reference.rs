@@ -211,7 +211,7 @@ mod tests {
         let cal = Calibration { model: CalibrationModel::Full, sigma0: 0.01, walk: 1e-4 };
         let start = AttitudeStart { calibration: Some(cal), ..start };
         let cfg = BankConfig { p0: 1.0, floor: 0.0, block_len: 100, ..Default::default() };
-        let engine = crate::bank::Backend::Cpu.attitude_engine(&grid, &cfg, &start).unwrap().0;
+        let engine = crate::bank::Backend::Reference.attitude_engine(&grid, &cfg, &start).unwrap().0;
         let mut bank = Bank::with_engine(grid.clone(), cfg, engine).unwrap();
         bank.process(&samples, |_, _| {}).unwrap();
         let p = bank.posterior().unwrap();

@@ -25,8 +25,10 @@ use header::{check_header_text, skipped, FieldError, Layout};
 /// Units of unsuffixed gyro columns `gx,gy,gz`.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub enum RateUnits {
+    /// rad/s (`--units rad`).
     #[default]
     RadPerS,
+    /// deg/s (`--units deg`).
     DegPerS,
 }
 
@@ -43,10 +45,14 @@ impl RateUnits {
 /// Unit of the `t_s` column (the name says seconds, but loggers often write milliseconds or nanoseconds).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub enum TimeUnit {
+    /// Seconds.
     #[default]
     S,
+    /// Milliseconds.
     Ms,
+    /// Microseconds.
     Us,
+    /// Nanoseconds.
     Ns,
 }
 
@@ -104,8 +110,11 @@ pub const DT_AGREEMENT: f64 = 0.01;
 /// a gap, an error naming it.
 pub const DEFAULT_MAX_GAP: f64 = 2.5;
 
+/// How to read a recording ([`read_recording`]): units, the sample interval, the gap and range checks,
+/// the topics of a log; `Default` is a CSV in rad/s and seconds with the default checks.
 #[derive(Debug, Clone, PartialEq)]
 pub struct ReadOptions {
+    /// Units of unsuffixed gyro columns (`--units`).
     pub units: RateUnits,
     /// Sample interval \[s\]: for files without a `t_s` column; with one, checked against its median interval.
     pub dt: Option<f64>,
@@ -118,13 +127,13 @@ pub struct ReadOptions {
     pub max_gap_factor: f64,
     /// Largest plausible |reading| [rad/s]; a larger value is an error naming its line and field.
     pub full_scale_rad_s: f64,
-    /// The gyro topic of a bag or flight log ([`crate::io::logs`]; by default its only gyro topic).
+    /// The gyro topic of a bag or flight log ([`crate::logs`]; by default its only gyro topic).
     pub topic: Option<String>,
-    /// The format to read the input as (`--format`): `None` finds it from the content ([`crate::io::logs::Format::of`]),
+    /// The format to read the input as (`--format`): `None` finds it from the content ([`crate::logs::Format::of`]),
     /// `Some(None)` reads it as CSV, `Some(Some(f))` as the log format `f`.
-    pub format: Option<Option<crate::io::logs::Format>>,
+    pub format: Option<Option<crate::logs::Format>>,
     /// Which time a bag's message is read at (`--time-source`): its header stamp or the record time.
-    pub time_source: crate::io::logs::TimeSource,
+    pub time_source: crate::logs::TimeSource,
     /// The option that set `topic` where it applies to a ULog only (`--instance`): refused for other inputs.
     pub ulog_only: Option<&'static str>,
     /// The attitude topic of a bag (`--attitude-topic`): its orientations become the record's measured
@@ -148,7 +157,7 @@ impl ReadOptions {
             time_unit: TimeUnit::S,
             topic: None,
             format: None,
-            time_source: crate::io::logs::TimeSource::Header,
+            time_source: crate::logs::TimeSource::Header,
             ulog_only: None,
             attitude_topic: None,
             ..self.clone()
@@ -167,7 +176,7 @@ impl Default for ReadOptions {
             full_scale_rad_s: DEFAULT_FULL_SCALE_DEG_S.to_radians(),
             topic: None,
             format: None,
-            time_source: crate::io::logs::TimeSource::Header,
+            time_source: crate::logs::TimeSource::Header,
             ulog_only: None,
             attitude_topic: None,
             columns: None,
@@ -183,7 +192,7 @@ fn open(path: &str, progress: bool) -> Result<Box<dyn BufRead>, InputError> {
     Ok(Box::new(BufReader::with_capacity(1 << 20, r)))
 }
 
-/// Reads a record from `path`: a CSV, or a bag or flight log ([`crate::io::logs`], found by its first
+/// Reads a record from `path`: a CSV, or a bag or flight log ([`crate::logs`], found by its first
 /// bytes), whose gyro topic is read as the same CSV would be.
 pub fn read_recording(path: &str, opt: &ReadOptions) -> Result<Recording, InputError> {
     match log_format(path, opt)? {
@@ -196,7 +205,7 @@ pub fn read_recording(path: &str, opt: &ReadOptions) -> Result<Recording, InputE
 /// stamp, between two gyro samples where it falls there ([`StarReading::at_time`]); readings outside the
 /// gyro's span are counted and left out. A quaternion whose norm is not 1 ([`quat::UNIT_TOL`]) or a stamp
 /// that does not increase is an error naming the message (1-based).
-fn place_attitude(t: &[f64], t0_ns: i128, a: &crate::io::logs::AttitudeReadings) -> Result<(Vec<StarReading>, usize), (usize, String)> {
+fn place_attitude(t: &[f64], t0_ns: i128, a: &crate::logs::AttitudeReadings) -> Result<(Vec<StarReading>, usize), (usize, String)> {
     let mut out = Vec::with_capacity(a.readings.len());
     let mut outside = 0;
     for (k, (ns, v)) in a.readings.iter().enumerate() {
@@ -282,12 +291,12 @@ fn read_typed(rows: impl Iterator<Item = Reading>, name: &str, opt: &ReadOptions
     checks.finish(columns, opt).map_err(|(line, field, m)| InputError::new(name, line, field, m))
 }
 
-/// The log format of `path` and the file to read ([`crate::io::logs::Format::of`]), or `None` for a CSV,
+/// The log format of `path` and the file to read ([`crate::logs::Format::of`]), or `None` for a CSV,
 /// where `--topic` is refused.
-fn log_format(path: &str, opt: &ReadOptions) -> Result<Option<(crate::io::logs::Format, std::path::PathBuf)>, InputError> {
+fn log_format(path: &str, opt: &ReadOptions) -> Result<Option<(crate::logs::Format, std::path::PathBuf)>, InputError> {
     let p = std::path::Path::new(path);
     let found = match opt.format {
-        None => crate::io::logs::Format::of(p),
+        None => crate::logs::Format::of(p),
         Some(None) => Ok(None),
         Some(Some(f)) => f.file_in(p).map(|file| Some((f, file))),
     }
@@ -314,10 +323,10 @@ fn log_format(path: &str, opt: &ReadOptions) -> Result<Option<(crate::io::logs::
     if found.is_none() && opt.topic.is_some() {
         return Err(InputError::new(path, 0, Some("--topic"), "applies to bags and flight logs; this file is read as CSV"));
     }
-    if let Some(option) = opt.ulog_only.filter(|_| found.as_ref().is_none_or(|(f, _)| *f != crate::io::logs::Format::Ulog)) {
+    if let Some(option) = opt.ulog_only.filter(|_| found.as_ref().is_none_or(|(f, _)| *f != crate::logs::Format::Ulog)) {
         return Err(InputError::new(path, 0, Some(option), "applies to a PX4 ULog's topic instances; this file is not a ULog"));
     }
-    if found.is_none() && opt.time_source == crate::io::logs::TimeSource::Receive {
+    if found.is_none() && opt.time_source == crate::logs::TimeSource::Receive {
         return Err(InputError::new(
             path,
             0,
@@ -336,19 +345,19 @@ fn log_format(path: &str, opt: &ReadOptions) -> Result<Option<(crate::io::logs::
     Ok(found)
 }
 
-/// A log's gyro topic through the CSV reader's checks as typed rows ([`crate::io::logs::on_clock`]), its
+/// A log's gyro topic through the CSV reader's checks as typed rows ([`crate::logs::on_clock`]), its
 /// errors naming the message and the message's field instead of a line and a column.
-fn read_log(format: crate::io::logs::Format, file: &std::path::Path, path: &str, opt: &ReadOptions) -> Result<Recording, InputError> {
+fn read_log(format: crate::logs::Format, file: &std::path::Path, path: &str, opt: &ReadOptions) -> Result<Recording, InputError> {
     let named = |record: Option<usize>, m: String| match record {
         Some(k) => InputError::new(path, 0, None, format!("{} message {k}: {m}", format.name())),
         None => InputError::new(path, 0, None, format!("{}: {m}", format.name())),
     };
-    if opt.attitude_topic.is_some() && format == crate::io::logs::Format::Ulog {
+    if opt.attitude_topic.is_some() && format == crate::logs::Format::Ulog {
         // refused before the gyro is read
-        return Err(named(None, crate::io::logs::ULOG_HAS_NO_ATTITUDE.to_string()));
+        return Err(named(None, crate::logs::ULOG_HAS_NO_ATTITUDE.to_string()));
     }
     let mut r =
-        crate::io::logs::read(format, file, opt.topic.as_deref(), opt.time_source, opt.progress).map_err(|e| named(e.record, e.message))?;
+        crate::logs::read(format, file, opt.topic.as_deref(), opt.time_source, opt.progress).map_err(|e| named(e.record, e.message))?;
     let t0 = r.readings.first().map_or(0, |x| x.t_ns);
     let n = r.readings.len();
     let checking = crate::progress::Progress::new(
@@ -356,7 +365,7 @@ fn read_log(format: crate::io::logs::Format, file: &std::path::Path, path: &str,
         &format!("checking {n} readings"),
         opt.progress && n >= crate::progress::ROWS_PROGRESS_MIN,
     );
-    let rows = crate::io::logs::on_clock(std::mem::take(&mut r.readings), &checking).map(|(t, gyro)| Reading {
+    let rows = crate::logs::on_clock(std::mem::take(&mut r.readings), &checking).map(|(t, gyro)| Reading {
         t,
         gyro,
         truth: None,
@@ -380,8 +389,7 @@ fn read_log(format: crate::io::logs::Format, file: &std::path::Path, path: &str,
     rec.source = r.source;
     rec.topic = Some(r.topic);
     if let Some(topic) = &opt.attitude_topic {
-        let a =
-            crate::io::logs::read_attitude(format, file, topic, opt.time_source, opt.progress).map_err(|e| named(e.record, e.message))?;
+        let a = crate::logs::read_attitude(format, file, topic, opt.time_source, opt.progress).map_err(|e| named(e.record, e.message))?;
         let (meas, outside) = place_attitude(&rec.t, t0, &a)
             .map_err(|(k, m)| InputError::new(&rec.source, 0, Some("orientation"), format!("{}, message {k}: {m}", a.source)))?;
         rec.source = format!("{}; attitude from {}, {} readings", rec.source, a.source, meas.len());

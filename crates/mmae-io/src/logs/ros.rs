@@ -26,6 +26,7 @@ pub struct Kind<V> {
     pub what: &'static str,
     /// The option that names the topic.
     pub option: &'static str,
+    /// Whether a topic's type (its ROS 1 or ROS 2 name) is one this kind decodes.
     pub accepts: fn(&str) -> bool,
     /// One message of type `ty` (its ROS 1 or ROS 2 name) in ROS 1 serialization (`cdr` false) or CDR.
     pub decode: Decode<V>,
@@ -191,8 +192,11 @@ fn attitude_msg(data: &[u8], ty: &str, cdr: bool) -> Result<(i128, [f64; 4]), St
 /// a time that goes backwards is the CSV reader's to refuse, naming the message), and the topic's name
 /// and type.
 pub struct Topic<V> {
+    /// The topic's name.
     pub name: String,
+    /// The topic's message type, as the bag names it.
     pub ty: String,
+    /// (time \[ns\], value) per message.
     pub messages: Vec<(i128, V)>,
 }
 
@@ -200,7 +204,9 @@ pub struct Topic<V> {
 /// bag's record time (when the recorder received it).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum TimeSource {
+    /// The message's `header.stamp`.
     Header,
+    /// The bag's record (receive) time.
     Receive,
 }
 

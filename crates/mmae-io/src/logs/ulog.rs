@@ -205,7 +205,7 @@ pub fn read(path: &Path, topic: Option<&str>, progress: bool) -> Result<Readings
                 let text = std::str::from_utf8(&m).map_err(|_| LogError::at(n_msg, "a format definition is not text"))?;
                 let (name, fields) = text
                     .split_once(':')
-                    .ok_or_else(|| LogError::at(n_msg, format!("bad format definition '{}'", crate::io::error::cap(text, 80))))?;
+                    .ok_or_else(|| LogError::at(n_msg, format!("bad format definition '{}'", crate::error::cap(text, 80))))?;
                 let fields = fields
                     .split(';')
                     .filter(|f| !f.is_empty())

@@ -74,7 +74,7 @@ fn reads_measured_attitude_where_present() {
 fn attitude_readings_are_placed_at_their_stamps() {
     let t = [0.0, 0.01, 0.02, 0.03];
     let (t0, q) = (5_000_000_000i128, [1.0, 0.0, 0.0, 0.0]);
-    let a = |ns: &[i128], q: [f64; 4]| crate::io::logs::AttitudeReadings {
+    let a = |ns: &[i128], q: [f64; 4]| crate::logs::AttitudeReadings {
         source: "x".into(),
         stamp: "header.stamp",
         readings: ns.iter().map(|&n| (t0 + n, q)).collect(),

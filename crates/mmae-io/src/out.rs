@@ -17,18 +17,34 @@ use std::sync::Mutex;
 /// Writing results failed, or would overwrite something.
 #[derive(Debug, thiserror::Error)]
 pub enum OutputError {
+    /// A file the run would write exists (and no `--force`).
     #[error("{} exists; pass --force to overwrite it", .0.display())]
     Exists(PathBuf),
+    /// The output folder holds another run's summary.json (and no `--force`).
     #[error("{} already holds a run (summary.json); pass --force to overwrite it, or choose another output folder", .0.display())]
     HoldsRun(PathBuf),
+    /// The output folder's path is a file.
     #[error("{} exists and is not a folder", .0.display())]
     NotAFolder(PathBuf),
+    /// A folder stands where the run writes a file.
     #[error("{} is a folder where the run writes a file; move it away (--force replaces files, never folders)", .0.display())]
     FolderInTheWay(PathBuf),
+    /// Creating a file or folder failed.
     #[error("cannot create {}: {source}", path.display())]
-    Create { path: PathBuf, source: std::io::Error },
+    Create {
+        /// What was being created.
+        path: PathBuf,
+        /// Why it failed.
+        source: std::io::Error,
+    },
+    /// Writing a file failed (a full disk, permissions).
     #[error("cannot write {}: {source}", path.display())]
-    Write { path: PathBuf, source: std::io::Error },
+    Write {
+        /// What was being written.
+        path: PathBuf,
+        /// Why it failed.
+        source: std::io::Error,
+    },
     /// The caller asked the work to stop ([`crate::run::Run::stop_token`]) before this file was written.
     #[error("stopped on request before writing {}", .0.display())]
     Stopped(PathBuf),
@@ -135,6 +151,7 @@ pub fn check_new_file(path: &Path, force: bool) -> Result<(), OutputError> {
 
 /// An output folder for one run's files (module docs).
 pub struct OutDir {
+    /// The folder.
     pub path: PathBuf,
     force: bool,
     created: std::cell::Cell<bool>,
@@ -268,7 +285,7 @@ pub fn write_text_csv(path: &Path, header: &[&str], rows: impl IntoIterator<Item
     })
 }
 
-/// Writes a record in the format [`crate::io::read_recording`] reads, with the simulator's truth columns
+/// Writes a record in the format [`crate::read_recording`] reads, with the simulator's truth columns
 /// (`wx_rad_s..` true rate, `bx_rad_s..` true bias) where known, atomically; `progress`: a bar (or plain
 /// lines) while a long record is written ([`crate::progress::ROWS_PROGRESS_MIN`]).
 pub fn write_recording(path: &Path, rec: &Recording, progress: bool) -> Result<(), OutputError> {

@@ -1,7 +1,7 @@
 //! A CSV file's header: its fields split (quotes allowed), its text checked (binary data, CR-only line
 //! endings, another separator), and the [`Layout`] of the columns the reader uses.
-use super::super::error::cap;
 use super::{RateUnits, ReadOptions, TimeUnit};
+use crate::error::cap;
 use std::borrow::Cow;
 
 /// Splits one CSV line at commas; a field may be enclosed in double quotes (spreadsheet exports quote

@@ -22,6 +22,8 @@ fn style(template: &str) -> ProgressStyle {
 /// Seconds between plain progress lines.
 pub const PLAIN_EVERY_S: f64 = 60.0;
 
+/// One stage's progress: a bar on a terminal, plain lines every [`PLAIN_EVERY_S`] elsewhere, reports to the
+/// run's sink where a caller gave one ([`crate::run::Run::progress_to`]), nothing when disabled or quiet.
 pub struct Progress(Option<Kind>);
 
 thread_local! {
@@ -40,6 +42,7 @@ thread_local! {
 pub struct Scope(());
 
 impl Scope {
+    /// Enters the scope `label` on this thread until the returned value is dropped.
     pub fn enter(label: &str) -> Scope {
         SCOPES.with(|s| s.borrow_mut().push(label.to_string()));
         Scope(())
@@ -58,12 +61,13 @@ pub fn scopes() -> Vec<String> {
 }
 
 /// Another thread's scope labels ([`scopes`]) in place of this thread's while it lives: progress started
-/// in a rayon task (the segment fits of [`crate::pipeline::composite::stationarity`], one per worker) is labelled as the
+/// in a rayon task (the segment fits of `identify`'s segment test, one per worker) is labelled as the
 /// command's thread would label it, whichever thread runs the task.
 #[must_use = "the labels last as long as the Adopted"]
 pub struct Adopted(Vec<String>);
 
 impl Adopted {
+    /// Takes `labels` ([`scopes`] of another thread) as this thread's until the returned value is dropped.
     pub fn new(labels: Vec<String>) -> Adopted {
         Adopted(SCOPES.with(|s| std::mem::replace(&mut *s.borrow_mut(), labels)))
     }
@@ -162,14 +166,19 @@ impl Plain {
 /// plain line the CLI would print.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Event {
+    /// The stage ("axis z: bank").
     pub what: String,
+    /// How far it is, in `unit`.
     pub done: u64,
+    /// Where it ends, in `unit`, where known.
     pub total: Option<u64>,
+    /// What `done` counts ("" for steps, "bytes").
     pub unit: String,
     /// Seconds since the stage began.
     pub elapsed_s: f64,
     /// The stage's last report.
     pub finished: bool,
+    /// The plain line the CLI would print.
     pub line: String,
 }
 
@@ -187,6 +196,7 @@ fn plain() -> bool {
 }
 
 impl Progress {
+    /// A stage of `total` steps named `what`; `enabled` false (or a quiet run) shows nothing.
     pub fn new(total: u64, what: &str, enabled: bool) -> Self {
         Self::start(enabled, what, |w| Plain::new(w, Some(total), ""), || (ProgressBar::new(total), style(BAR).progress_chars("=> ")))
     }
@@ -239,6 +249,7 @@ impl Progress {
             None => {}
         }
     }
+    /// The position is `v`.
     pub fn set(&self, v: u64) {
         match &self.0 {
             Some(Kind::Bar(p)) => p.set_position(v),
@@ -249,6 +260,7 @@ impl Progress {
             None => {}
         }
     }
+    /// The position moves on by `v`.
     pub fn inc(&self, v: u64) {
         match &self.0 {
             Some(Kind::Bar(p)) => p.inc(v),
@@ -271,6 +283,7 @@ impl Progress {
         self.set(total);
         self.finish();
     }
+    /// The stage is over: the bar cleared, the last plain line or report sent.
     pub fn finish(&self) {
         match &self.0 {
             Some(Kind::Bar(p)) => p.finish_and_clear(),

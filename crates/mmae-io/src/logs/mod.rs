@@ -22,11 +22,13 @@ use std::path::Path;
 /// The formats read besides CSV.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Format {
+    /// A ROS 1 `.bag` (format 2.0, chunks uncompressed, bz2 or lz4).
     Ros1,
     /// A ROS 2 bag's MCAP file (or a bag folder holding one).
     Mcap,
     /// A ROS 2 bag's sqlite3 `.db3` file (or a bag folder holding one).
     Sqlite,
+    /// A PX4 flight log (`.ulg`).
     Ulog,
 }
 
@@ -89,6 +91,7 @@ impl Format {
         }
     }
 
+    /// The format in words, as messages name it ("ROS 1 bag").
     pub fn name(self) -> &'static str {
         match self {
             Format::Ros1 => "ROS 1 bag",
@@ -184,7 +187,9 @@ fn unquote(s: &str) -> String {
 /// One gyro reading of a log: its stamp [ns, any origin] and rate [rad/s].
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Reading {
+    /// Stamp \[ns\], any origin.
     pub t_ns: i128,
+    /// Rate (x, y, z) \[rad/s\].
     pub gyro: [f64; 3],
 }
 
@@ -197,20 +202,25 @@ pub struct Readings {
     pub topic: String,
     /// The message fields of the time and of x, y, z, as an error names them.
     pub fields: [&'static str; 4],
+    /// The readings, in the order the log holds them.
     pub readings: Vec<Reading>,
 }
 
 /// A reader's failure: the message and, where one is at fault, the record's number (1-based).
 #[derive(Debug, Clone, PartialEq)]
 pub struct LogError {
+    /// The record (message) at fault, 1-based; `None` for the whole file.
     pub record: Option<usize>,
+    /// What is wrong, in words.
     pub message: String,
 }
 
 impl LogError {
+    /// A failure of the whole file.
     pub fn new(message: impl Into<String>) -> Self {
         LogError { record: None, message: message.into() }
     }
+    /// A failure at record `record` (1-based).
     pub fn at(record: usize, message: impl Into<String>) -> Self {
         LogError { record: Some(record), message: message.into() }
     }
@@ -241,6 +251,7 @@ pub struct AttitudeReadings {
     pub source: String,
     /// The time read ("header.stamp", or "the record time" with `--time-source receive`), as errors name it.
     pub stamp: &'static str,
+    /// (stamp \[ns\], q_ref<-body (w, x, y, z)) per message.
     pub readings: Vec<(i128, [f64; 4])>,
 }
 

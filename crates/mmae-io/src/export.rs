@@ -16,11 +16,17 @@ use serde::Serialize;
 /// The formats `--export` writes.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
 pub enum Format {
+    /// Kalibr's IMU YAML (`kalibr.yaml`: gyroscope_noise_density, gyroscope_random_walk).
     Kalibr,
+    /// OpenVINS's `kalibr_imu_chain.yaml` keys (`openvins.yaml`).
     Openvins,
+    /// VINS-Mono/Fusion's `gyr_n`, `gyr_w` (`vins.yaml`).
     Vins,
+    /// ORB-SLAM3's `IMU.NoiseGyro`, `IMU.GyroWalk` (`orbslam3.yaml`).
     Orbslam3,
+    /// PX4 EKF2's `EKF2_GYR_NOISE`, `EKF2_GYR_B_NOISE` (`px4.params`, [`PX4_DT_S`]).
     Px4,
+    /// ArduPilot EKF3's `EK3_GYRO_P_NSE`, `EK3_GBIAS_P_NSE` (`ardupilot.param`, [`ARDUPILOT_DT_S`]).
     Ardupilot,
 }
 
@@ -63,6 +69,7 @@ pub struct ExportNoise {
     pub estimate: String,
     /// The attitude bank's effective (Q [(rad/s)^2 per step], R [(rad/s)^2]) at `dt`.
     pub effective: Option<(f64, f64)>,
+    /// The record the noise was identified from, as the files' comments name it.
     pub source: String,
     /// Per axis, why its N and its K are not written although the estimate gave one: the tool flagged the
     /// value (outside any MEMS gyro's range, the posterior at its grid's end, a rejected model with no
