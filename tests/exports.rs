@@ -185,6 +185,7 @@ fn a_term_not_found_is_not_written() {
         source: "test".into(),
         withheld: Default::default(),
         topic: None,
+        gyro_matrix: None,
     };
     let keys = [
         (Format::Kalibr, "gyroscope_random_walk"),
@@ -282,4 +283,73 @@ fn a_flagged_value_is_not_exported() {
     assert!(kalibr.contains(&format!("gyroscope_noise_density: {n:.6e}")), "{kalibr}");
     assert!(table.contains(&format!("{n:.4e} rad/s/sqrt(Hz) (largest axis)")), "{table}");
     assert!(table.contains("exported K") && table.contains("not written (x: RRW"), "{table}");
+}
+
+/// `mmae attitude --export openvins` with a calibration filter chosen: the OpenVINS file carries the
+/// estimated calibration as `model: kalibr`, `Tw` (lower triangular) and `R_IMUtoGYRO` (a rotation) whose
+/// product is summary.json's I + M; with the paper's filter it carries none.
+#[test]
+fn attitude_exports_the_gyro_calibration_to_openvins() {
+    let dir = support::tmpdir("export-cal");
+    let rec = dir.join("hand.csv");
+    let bin = env!("CARGO_BIN_EXE_mmae");
+    let run = |args: &[&str]| std::process::Command::new(bin).args(args).output().unwrap();
+    let o = run(&[
+        "simulate",
+        "--profile",
+        "hand-held",
+        "--duration",
+        "60",
+        "--scale-factor=5e-3,-4e-3,6e-3",
+        "--nonorthogonality=2e-3,-3e-3,1e-3",
+        "--out",
+        rec.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let attitude = |model: &str, out: &std::path::Path| {
+        let o = run(&[
+            "attitude",
+            rec.to_str().unwrap(),
+            "--att-model",
+            model,
+            "--export",
+            "openvins",
+            "--att-grid",
+            "3x3",
+            "--grid",
+            "8x8",
+            "--att-star-sigmas",
+            "off",
+            "--backend",
+            "cpu",
+            "--quiet",
+            "--out",
+            out.to_str().unwrap(),
+        ]);
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        std::fs::read_to_string(out.join("openvins.yaml")).unwrap()
+    };
+    let text = attitude("full", &dir.join("full"));
+    let imu = yaml(&text).get("imu0").cloned().unwrap_or_else(|| panic!("no imu0 in {text}"));
+    assert_eq!(imu.get("model").and_then(|m| m.as_str()), Some("kalibr"), "{text}");
+    let matrix = |key: &str| -> [[f64; 3]; 3] {
+        let rows = imu.get(key).and_then(|v| v.as_sequence()).unwrap_or_else(|| panic!("no {key} in {text}"));
+        std::array::from_fn(|i| std::array::from_fn(|j| rows[i][j].as_f64().unwrap()))
+    };
+    let (tw, r) = (matrix("Tw"), matrix("R_IMUtoGYRO"));
+    let summary: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(dir.join("full/summary.json")).unwrap()).unwrap();
+    let m = &summary["attitude_bank"]["calibration"]["m"];
+    for i in 0..3 {
+        for j in 0..3 {
+            let prod: f64 = (0..3).map(|k| tw[i][k] * r[k][j]).sum();
+            let want = m[i][j].as_f64().unwrap() + if i == j { 1.0 } else { 0.0 };
+            assert!((prod - want).abs() < 5e-9, "Tw R_IMUtoGYRO ({i}, {j}) = {prod}, I + M = {want}");
+            if j > i {
+                assert_eq!(tw[i][j], 0.0, "Tw is lower triangular");
+            }
+        }
+    }
+    assert!(m[0][0].as_f64().unwrap() != 0.0, "an estimate, not the prior: {m}");
+    let text = attitude("paper", &dir.join("paper"));
+    assert!(!text.contains("Tw") && !text.contains("model:"), "{text}");
 }

@@ -323,6 +323,7 @@ pub(crate) fn allan_export(noise: &[nr::AxisReport], dt: f64, rec: &Recording) -
         source: rec.source.clone(),
         withheld: Default::default(),
         topic: rec.topic.clone(),
+        gyro_matrix: None,
     }
 }
 

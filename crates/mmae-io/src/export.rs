@@ -78,6 +78,43 @@ pub struct ExportNoise {
     /// The ROS topic the readings came from, for the files that name one (Kalibr's and OpenVINS's
     /// `rostopic`); `/imu0`, their examples' name, where the input was no bag.
     pub topic: Option<String>,
+    /// The gyro's calibration `I + M` of `w_meas = (I + M) w + b + noise` (row-major), where the attitude
+    /// bank's calibration filter estimated one; OpenVINS's export writes it as `Tw` and `R_IMUtoGYRO`
+    /// ([`kalibr_intrinsics`]).
+    pub gyro_matrix: Option<Mat3>,
+}
+
+/// A 3 x 3 matrix, row-major.
+pub type Mat3 = [[f64; 3]; 3];
+
+/// OpenVINS's `kalibr` gyro intrinsics of a calibration `A = I + M`: `(Tw, R_IMUtoGYRO)` with `Tw` lower
+/// triangular (positive diagonal) and `R_IMUtoGYRO` a rotation, `Tw R_IMUtoGYRO = A`. OpenVINS rates
+/// `w_I = R_GYROtoIMU Dw (w_m - b_g - Tg a)` with `Dw = Tw^-1` and `R_GYROtoIMU = R_IMUtoGYRO^T`
+/// (ov_msckf `Propagator`, and `VioManagerOptions`, which reads `Tw` and `R_IMUtoGYRO` from
+/// `kalibr_imu_chain.yaml` and keeps Dw's lower triangle under `model: kalibr`), so
+/// `w_m = Tw R_IMUtoGYRO w_I + b_g`: the factors are A's rows orthonormalised in order (Gram-Schmidt),
+/// `A = L Q`. `None` where A's rows are not independent (no calibration of a few % is).
+pub fn kalibr_intrinsics(a: &Mat3) -> Option<(Mat3, Mat3)> {
+    let dot = |x: &[f64; 3], y: &[f64; 3]| x[0] * y[0] + x[1] * y[1] + x[2] * y[2];
+    let mut l = [[0.0; 3]; 3];
+    let mut q = [[0.0; 3]; 3];
+    for i in 0..3 {
+        let mut u = a[i];
+        for j in 0..i {
+            l[i][j] = dot(&a[i], &q[j]);
+            for k in 0..3 {
+                u[k] -= l[i][j] * q[j][k];
+            }
+        }
+        let n = dot(&u, &u).sqrt();
+        // NaN entries refuse too
+        if n.is_nan() || n <= 1e-9 * dot(&a[i], &a[i]).sqrt() {
+            return None;
+        }
+        l[i][i] = n;
+        q[i] = u.map(|x| x / n);
+    }
+    Some((l, q))
 }
 
 /// Continuous densities (N, K) of a per-sample (Q, R) at dt.
@@ -104,6 +141,7 @@ impl ExportNoise {
             source: source.to_string(),
             withheld: Default::default(),
             topic: None,
+            gyro_matrix: None,
         }
     }
 
@@ -255,11 +293,12 @@ impl ExportNoise {
             // OpenVINS reads Kalibr's imu chain file (kalibr_imu_chain.yaml, imu0 block) through OpenCV's
             // FileStorage, hence the %YAML:1.0 header; same continuous-time units as Kalibr.
             Format::Openvins => format!(
-                "%YAML:1.0\n{}# OpenVINS kalibr_imu_chain.yaml: continuous-time densities as Kalibr's\nimu0:\n{}{}  update_rate: {hz:.6}   # [Hz]\n  rostopic: {}\n",
+                "%YAML:1.0\n{}# OpenVINS kalibr_imu_chain.yaml: continuous-time densities as Kalibr's\nimu0:\n{}{}  update_rate: {hz:.6}   # [Hz]\n  rostopic: {}\n{}",
                 self.comments("#"),
                 yaml("  ", "gyroscope_noise_density", n, "rad/s/sqrt(Hz)"),
                 yaml("  ", "gyroscope_random_walk", k, "rad/s^2/sqrt(Hz)"),
                 self.rostopic(),
+                self.openvins_intrinsics(),
             ),
             // VINS-Fusion config (OpenCV FileStorage YAML). Its preintegration (integration_base.h,
             // midpoint) adds (dt/2)^2 (gyr_n^2 + gyr_n^2) to the angle and dt^2 gyr_w^2 to the bias variance
@@ -304,6 +343,27 @@ impl ExportNoise {
     }
 }
 
+impl ExportNoise {
+    /// OpenVINS's gyro intrinsics lines (`model: kalibr`, `Tw`, `R_IMUtoGYRO`) of [`ExportNoise::gyro_matrix`];
+    /// nothing without one.
+    fn openvins_intrinsics(&self) -> String {
+        let Some((tw, r)) = self.gyro_matrix.as_ref().and_then(kalibr_intrinsics) else {
+            return String::new();
+        };
+        let m = |name: &str, x: &[[f64; 3]; 3]| {
+            format!(
+                "  {name}:\n{}",
+                x.iter().map(|row| format!("    - [{:.9}, {:.9}, {:.9}]\n", row[0], row[1], row[2])).collect::<String>()
+            )
+        };
+        format!(
+            "  # the gyro's calibration from the attitude bank's calibration filter, w_meas = Tw R_IMUtoGYRO w + b (OpenVINS's\n  # loader takes Dw = Tw^-1, of which model kalibr keeps the lower triangle: Tw is lower triangular)\n  model: kalibr\n{}{}",
+            m("Tw", &tw),
+            m("R_IMUtoGYRO", &r)
+        )
+    }
+}
+
 /// A comment line when a value is outside the parameter's documented range (the tool may clamp it).
 fn range_note(c: &str, name: &str, v: f64, (lo, hi): (f64, f64)) -> String {
     if v < lo || v > hi {
@@ -325,5 +385,39 @@ mod tests {
         let (n, k) = densities(7.7e-12, 4.5e-5, 0.01);
         assert!((n / 6.708204e-4 - 1.0).abs() < 1e-6, "{n}");
         assert!((k / 2.774887e-5 - 1.0).abs() < 1e-6, "{k}");
+    }
+
+    /// OpenVINS's factors of a calibration: Tw lower triangular with a positive diagonal, R_IMUtoGYRO
+    /// orthonormal with determinant +1, their product the calibration (to 1e-15), and the identity for no
+    /// calibration; dependent rows give none.
+    #[test]
+    fn kalibr_intrinsics_factor_the_calibration() {
+        let a = [[1.005, 0.003, -0.002], [0.004, 0.996, 0.001], [-0.003, 0.006, 1.006]];
+        let (tw, r) = kalibr_intrinsics(&a).unwrap();
+        for i in 0..3 {
+            assert!(tw[i][i] > 0.0);
+            for j in i + 1..3 {
+                assert_eq!(tw[i][j], 0.0);
+            }
+            for j in 0..3 {
+                let prod: f64 = (0..3).map(|k| tw[i][k] * r[k][j]).sum();
+                assert!((prod - a[i][j]).abs() < 1e-15, "({i}, {j}): {prod} vs {}", a[i][j]);
+                let rrt: f64 = (0..3).map(|k| r[i][k] * r[j][k]).sum();
+                assert!((rrt - if i == j { 1.0 } else { 0.0 }).abs() < 1e-15);
+            }
+        }
+        let det = r[0][0] * (r[1][1] * r[2][2] - r[1][2] * r[2][1]) - r[0][1] * (r[1][0] * r[2][2] - r[1][2] * r[2][0])
+            + r[0][2] * (r[1][0] * r[2][1] - r[1][1] * r[2][0]);
+        assert!((det - 1.0).abs() < 1e-14, "det {det}");
+        let id = [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]];
+        assert_eq!(kalibr_intrinsics(&id), Some((id, id)));
+        assert_eq!(kalibr_intrinsics(&[[1.0, 2.0, 3.0], [2.0, 4.0, 6.0], [0.0, 0.0, 1.0]]), None);
+        // written under imu0 only with a calibration
+        let mut e = ExportNoise::from_banks(0.01, [(1e-12, 4e-5); 3], None, "test");
+        assert!(!e.render(Format::Openvins).contains("Tw"));
+        e.gyro_matrix = Some(a);
+        let text = e.render(Format::Openvins);
+        assert!(text.contains("  model: kalibr\n  Tw:\n    - [") && text.contains("  R_IMUtoGYRO:\n"), "{text}");
+        assert!(!e.render(Format::Kalibr).contains("Tw"));
     }
 }

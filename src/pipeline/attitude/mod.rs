@@ -219,9 +219,15 @@ pub fn attitude_report(a: AttitudeOptions, input: Input) -> Result<report::Repor
                 source: rec.source.clone(),
                 withheld: Default::default(),
                 topic: None,
+                gyro_matrix: None,
             },
         };
-        let noise = crate::io::export::ExportNoise { topic: rec.topic.clone(), ..noise };
+        // the chosen calibration filter's I + M, for the tools that take one
+        let gyro_matrix = chosen.3.calibration.map(|(model, s, _)| {
+            let m = model.matrix(&s);
+            std::array::from_fn(|i| std::array::from_fn(|j| m[(i, j)] + if i == j { 1.0 } else { 0.0 }))
+        });
+        let noise = crate::io::export::ExportNoise { topic: rec.topic.clone(), gyro_matrix, ..noise };
         let (exported, on_stdout) = write_exports(&a.output, out.as_ref(), &noise)?;
         files.extend(exported);
         export = Some(noise);
