@@ -126,12 +126,50 @@ fn bench_writes_table_csv_json_and_plots() {
         (vec!["bench", "--n", "50"], "N = 50 is not a positive perfect square"),
         (vec!["bench", "--backends", "tpu"], "invalid value 'tpu' for '--backends"),
         (vec!["bench", "--backends", "cpu,auto"], "--backends: name the backends to time"),
+        (vec!["bench", "--att-model", "full"], "--att-model: applies to --bank attitude"),
+        (vec!["bench", "--bank", "attitude", "--att-model", "auto"], "--att-model: name the filter to time"),
     ] {
         let o = run(&args);
         let err = String::from_utf8_lossy(&o.stderr);
         assert_eq!(o.status.code(), Some(2), "{args:?}: {err}");
         assert!(err.contains(needle), "{args:?}: '{needle}' not in {err}");
     }
+}
+
+/// `mmae bench --bank attitude --att-model full` times the 15-state calibration filters' banks, says so, and
+/// names their engines in summary.json.
+#[test]
+fn bench_times_the_calibration_filters() {
+    let d = support::tmpdir("bench-cal");
+    let out = d.join("b");
+    let o = run(&[
+        "bench",
+        "--bank",
+        "attitude",
+        "--att-model",
+        "full",
+        "--n",
+        "49",
+        "--backends",
+        "reference,cpu",
+        "--mode",
+        "batch",
+        "--budget",
+        "0.05",
+        "--block",
+        "200",
+        "--out",
+        out.to_str().unwrap(),
+        "--quiet",
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let table = String::from_utf8_lossy(&o.stdout);
+    assert!(table.contains("attitude filter: 15 states, scale factors and misalignments"), "{table}");
+    let v: serde_json::Value = serde_json::from_slice(&std::fs::read(out.join("summary.json")).unwrap()).unwrap();
+    let rows = v["rows"].as_array().unwrap();
+    assert_eq!(rows.len(), 2, "{rows:?}");
+    assert!(rows.iter().any(|r| r["engine"].as_str().unwrap().contains("calibrated attitude EKF bank (15 states")), "{rows:?}");
+    assert!(rows.iter().all(|r| r["hyp_steps_per_s"].as_f64().unwrap() > 0.0), "{rows:?}");
 }
 
 /// Without any adapter (WGPU_BACKEND names a backend this build lacks): auto falls back to the CPU with one

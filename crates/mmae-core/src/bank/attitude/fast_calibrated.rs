@@ -5,8 +5,9 @@
 //!   product written with the lanes innermost, so each multiply-add is one vector instruction (AVX-512 or
 //!   AVX2+FMA chosen at run time). The full N x N covariance is kept (N = 9 or 15), written symmetrically.
 //! - **Only the attitude rows move in a propagation.** With the attitude rows `G = [Phi11, Phi12 D, Phi12 D U]`
-//!   of the transition (the rest is I; [`crate::attitude::calibrated`]), `P' = [G P G', G P; P G', P] + Q`:
-//!   `G P` is 3 N^2 multiply-adds and `G P G'` 6 N more, instead of two dense N x N products.
+//!   of the transition (the rest is I; [`crate::attitude::calibrated`]), `P' = [G P G', G P; P G', P] + Q`,
+//!   and `G P = Phi11 P_t. + Phi12 D (P_b. + U P_s.)` with U one rate component per parameter: about 27 N
+//!   multiply-adds for `G P` (not 3 N^2) and 6 N for `G P G'`, instead of two dense N x N products.
 //! - **The trigonometry by series** where every `th = |w| dt <= 0.1`, as the 6-state engine
 //!   ([`super::fast`]'s `series` and `closed`, its quaternion step and star innovation).
 //! - **Star update** with the 3 x 3 innovation covariance inverted in closed form and `P <- P - K (H P)`
@@ -72,12 +73,12 @@ fn d_of<const N: usize>(s: &[f64; 9]) -> [[f64; 3]; 3] {
     std::array::from_fn(|i| std::array::from_fn(|j| if singular { (i == j) as u8 as f64 } else { c[i][j] * inv }))
 }
 
-/// Lane `l`'s transition rows G (module docs) and quaternion step, from its rate estimate `w` and
-/// `D = (I + M)^-1` (coefficients `k` from `series` or `closed`).
+/// Lane `l`'s transition rows `[Phi11, Phi12 D]` (module docs) and quaternion step, from its rate
+/// estimate `w` and `D = (I + M)^-1` (coefficients `k` from `series` or `closed`).
 #[inline(always)]
 fn transition_lane<const N: usize>(
     t: &mut Tile<N>,
-    G: &mut [[L; N]; 3],
+    G: &mut [[L; 6]; 3],
     l: usize,
     w: [f64; 3],
     D: [[f64; 3]; 3],
@@ -97,15 +98,10 @@ fn transition_lane<const N: usize>(
             B[i][j] = b * W[i][j] - dt * id - c * w2;
         }
     }
-    // Phi12 D, and its columns times the rate for the parameters (dM w = sum_k ds_k e_i w_j)
+    // Phi12 D (the parameters' columns, Phi12 D U, are never formed: module docs)
     for i in 0..3 {
         for j in 0..3 {
             G[i][3 + j][l] = B[i][0] * D[0][j] + B[i][1] * D[1][j] + B[i][2] * D[2][j];
-        }
-    }
-    for (k, &(ci, cj)) in CalibrationModel::ENTRIES[..N - 6].iter().enumerate() {
-        for r in 0..3 {
-            G[r][6 + k][l] = G[r][3 + ci][l] * w[cj];
         }
     }
     let o = rotate([t.q[0][l], t.q[1][l], t.q[2][l], t.q[3][l]], w, dt, cq, sq);
@@ -135,7 +131,7 @@ fn propagate<const N: usize, const FMA: bool>(t: &mut Tile<N>, g: &[f64; 3], dt:
     }
     let th2_max = th2.iter().copied().fold(0.0, f64::max);
     // the transition's attitude rows G and the quaternion step: by series on every lane where all allow
-    let mut G = [[Z; N]; 3];
+    let mut G = [[Z; 6]; 3];
     let lane = |l: usize| -> ([f64; 3], [[f64; 3]; 3], f64) {
         ([ws[0][l], ws[1][l], ws[2][l]], std::array::from_fn(|i| std::array::from_fn(|j| Ds[i][j][l])), th2[l])
     };
@@ -150,28 +146,45 @@ fn propagate<const N: usize, const FMA: bool>(t: &mut Tile<N>, g: &[f64; 3], dt:
             transition_lane(t, &mut G, l, w, D, dt, if th2 <= 0.01 { series(th2) } else { closed(th2) });
         }
     }
-    // G P (3 x N), then G P G' (the attitude block, upper triangle)
-    // column by column, the three rows' sums kept in registers
+    // G P (3 x N) with G's structure: the parameters' columns are D's times the rate (dM w = U ds, U
+    // one rate component per parameter), so G P = Phi11 P_t. + Phi12 D (P_b. + U P_s.): per column of P
+    // the (N - 6) + 18 multiply-adds of Y = P_b. + U P_s. and the two 3 x 3 products, not 3 N
     let mut GP = [[Z; N]; 3];
     for c in 0..N {
-        let (mut a0, mut a1, mut a2) = (Z, Z, Z);
-        for k in 0..N {
-            let p = &t.p[k][c];
+        let mut y = [t.p[3][c], t.p[4][c], t.p[5][c]];
+        for (k, &(i, j)) in CalibrationModel::ENTRIES[..N - 6].iter().enumerate() {
+            let p = &t.p[6 + k][c];
             for l in 0..LANES {
-                a0[l] = madd::<FMA>(G[0][k][l], p[l], a0[l]);
-                a1[l] = madd::<FMA>(G[1][k][l], p[l], a1[l]);
-                a2[l] = madd::<FMA>(G[2][k][l], p[l], a2[l]);
+                y[i][l] = madd::<FMA>(ws[j][l], p[l], y[i][l]);
             }
         }
-        (GP[0][c], GP[1][c], GP[2][c]) = (a0, a1, a2);
+        for r in 0..3 {
+            let mut acc = Z;
+            for m in 0..3 {
+                let p = &t.p[m][c];
+                for l in 0..LANES {
+                    acc[l] = madd::<FMA>(G[r][m][l], p[l], acc[l]);
+                    acc[l] = madd::<FMA>(G[r][3 + m][l], y[m][l], acc[l]);
+                }
+            }
+            GP[r][c] = acc;
+        }
     }
+    // G P G' the same way: row r of G P times G' = (G P)_r,t Phi11' + ((G P)_r,b + U (G P)_r,s) (Phi12 D)'
     let mut Ptt = [[Z; 3]; 3];
     for r in 0..3 {
+        let mut z = [GP[r][3], GP[r][4], GP[r][5]];
+        for (k, &(i, j)) in CalibrationModel::ENTRIES[..N - 6].iter().enumerate() {
+            for l in 0..LANES {
+                z[i][l] = madd::<FMA>(ws[j][l], GP[r][6 + k][l], z[i][l]);
+            }
+        }
         for c in r..3 {
             let mut acc = Z;
-            for k in 0..N {
+            for m in 0..3 {
                 for l in 0..LANES {
-                    acc[l] = madd::<FMA>(GP[r][k][l], G[c][k][l], acc[l]);
+                    acc[l] = madd::<FMA>(GP[r][m][l], G[c][m][l], acc[l]);
+                    acc[l] = madd::<FMA>(z[m][l], G[c][3 + m][l], acc[l]);
                 }
             }
             Ptt[r][c] = acc;
