@@ -537,9 +537,12 @@ pub struct AttitudeOptions {
     /// factors, misalignments) as states; auto weighs them by the evidence of their star innovations.
     #[arg(long, value_enum, default_value_t = AttModel::Auto)]
     pub att_model: AttModel,
-    /// Prior 1 sigma of each calibration entry (scale factor, misalignment; relative: 0.01 is 1 %).
-    #[arg(long, default_value_t = 0.01)]
-    pub att_cal_sigma: f64,
+    /// Prior 1 sigma of each calibration entry (scale factor, misalignment; relative: 0.01 is 1 %),
+    /// comma-separated: each calibrated model is searched with the middle value (the upper middle one of an
+    /// even count) and weighed by its evidence with each of the others on that search's final grid; the
+    /// prior with the highest evidence is kept (and searched in full where it is not the middle one).
+    #[arg(long, value_delimiter = ',', default_value = "0.001,0.003,0.01,0.03")]
+    pub att_cal_sigma: Vec<f64>,
     /// Also search the attitude bank's grid for the lowest RMS error against the truth (an oracle, known
     /// only in hindsight: the best any fixed tuning could do).
     #[arg(long)]

@@ -51,7 +51,10 @@ fn broad_attitude_runs() {
 fn assert_posterior_resolved(trial: &str, v: &serde_json::Value) {
     let model = &v["attitude_bank"]["model"];
     for (name, c) in model["map"].as_object().unwrap() {
-        println!("{trial}: {name} search converged {}, ln evidence vs the paper's {}", c["converged"], model["ln_evidence_vs_paper"][name]);
+        println!(
+            "{trial}: {name} search converged {}, ln evidence vs the paper's {}, calibration prior sd {}",
+            c["converged"], model["ln_evidence_vs_paper"][name], c["prior_sigma"]
+        );
     }
     for (k, m) in model["map"]["paper"]["posterior"].as_object().unwrap() {
         let fixed = m["fixed"].as_bool().unwrap();

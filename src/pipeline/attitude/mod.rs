@@ -271,7 +271,9 @@ fn check_args(a: &AttitudeOptions) -> Result<(Option<GyroNoise>, GridSpec, BankO
     positive("--star-rate", a.star_rate)?;
     positive("--star-sigma", a.star_sigma)?;
     positive("--att-nu", a.att_nu)?;
-    positive("--att-cal-sigma", a.att_cal_sigma)?;
+    for &s in &a.att_cal_sigma {
+        positive("--att-cal-sigma", s)?;
+    }
     let user = match (a.user_q, a.user_r) {
         (Some(q), Some(r)) if q > 0.0 && r > 0.0 && q.is_finite() && r.is_finite() => Some(GyroNoise { q, r }),
         (None, None) => None,
@@ -454,7 +456,7 @@ impl Outcome<'_> {
                 "n_hypotheses": s.posterior.len(), "hypotheses_run": s.hypotheses_total(), "converged": s.converged, "engine": s.id.engine, "grid": s.id.grid_how, "bank_s": s.seconds(),
                 "point": self.chosen.1,
                 "model": self.choice.json(),
-                "calibration": self.chosen.3.calibration.as_ref().map(|c| model::calibration_json(c, a.att_cal_sigma)),
+                "calibration": self.chosen.3.calibration.as_ref().map(|c| model::calibration_json(c, self.choice.prior_sigma())),
                 "tuning": {"q": self.chosen.2.q, "r": self.chosen.2.r},
                 "star_sigma_rad": s.map[1],
                 "posterior": {"gyro_offset_s": s.marginals[0].json(), "star_sigma_rad": s.marginals[1].json(), "q": s.marginals[2].json(), "r": s.marginals[3].json()},
@@ -502,7 +504,7 @@ impl Outcome<'_> {
         }
         rows.push(("attitude filter model".into(), self.choice.words()));
         if let Some(c) = &self.chosen.3.calibration {
-            rows.extend(model::calibration_rows(c, self.a.att_cal_sigma));
+            rows.extend(model::calibration_rows(c, self.choice.prior_sigma()));
         }
         for m in self.methods {
             let err = if self.has_truth() { format!("{:.4e} rad (mean {:.4e})", m.run.rms, m.run.mean) } else { "n/a (no truth)".into() };

@@ -6,10 +6,13 @@
 //! search at one gyro offset ([`super::search::AttitudeSearch::ln_evidence`]): the 6-state search finds
 //! the offset, each calibrated model is searched at it, starting from the 6-state search's final ranges
 //! on coarser grids ([`CALIBRATED_REFINE`]).
-//! The calibration's own prior (N(0, `--att-cal-sigma`^2) per entry) is integrated by its filter: the
+//! The calibration's own prior (N(0, sigma0^2) per entry) is integrated by its filter: the
 //! predictive likelihood of a Kalman filter is the marginal over its states' prior, so a model whose
 //! extra states explain nothing pays for them (Occam's factor) and the simpler model keeps the higher
-//! evidence. `--att-model auto` keeps the simplest model unless a richer one's evidence is strongly
+//! evidence. sigma0 itself is a hyperparameter chosen by evidence (empirical Bayes, MacKay 1992): each
+//! model is searched with the middle of `--att-cal-sigma`'s values, each other value is weighed on that
+//! search's final grid, and the highest-evidence prior is kept (searched in full when it is not the
+//! middle one), so a gyro whose M is larger than the middle prior allows is not shrunk to it. `--att-model auto` keeps the simplest model unless a richer one's evidence is strongly
 //! higher ([`STRONG_EVIDENCE`]); a named model is run alone beside the 6-state one.
 use super::bank::BankRun;
 use super::search::{self, AttitudeSearch, OffsetStart};
@@ -44,10 +47,12 @@ pub const STRONG_EVIDENCE: f64 = 3.0;
 /// An entry of M is resolved when the record shrinks its prior sd to less than this share.
 pub const RESOLVED_SHARE: f64 = 0.5;
 
-/// One model searched: its calibration (`None`: the paper's), its evidence and its search.
+/// One model searched: its calibration (`None`: the paper's; with the prior kept), its evidence and its
+/// search, and each prior weighed (sigma0, ln evidence on the first search's final grid).
 pub struct Candidate {
     pub calibration: Option<Calibration>,
     pub search: AttitudeSearch,
+    pub priors: Vec<(f64, f64)>,
 }
 
 impl Candidate {
@@ -82,6 +87,11 @@ impl ModelChoice {
         &self.candidates[self.chosen]
     }
 
+    /// The chosen model's calibration prior sigma0 (0 for the paper's filter).
+    pub fn prior_sigma(&self) -> f64 {
+        self.chosen().calibration.map_or(0.0, |c| c.sigma0)
+    }
+
     /// Why the chosen model won, in words.
     pub fn words(&self) -> String {
         let c = self.chosen();
@@ -93,6 +103,11 @@ impl ModelChoice {
             format!("the simplest model no richer one beats by {STRONG_EVIDENCE} nats of evidence")
         };
         let mut w = format!("{} ({how}; ln evidence against the paper's: {})", c.name(), others.join(", "));
+        if let (Some(cal), true) = (c.calibration, c.priors.len() > 1) {
+            let pct = |s: f64| format!("{:.3}", s * 100.0).trim_end_matches('0').trim_end_matches('.').to_string();
+            let all: Vec<String> = c.priors.iter().map(|(s, _)| pct(*s)).collect();
+            w += &format!("; calibration prior sd {} % per entry, the highest evidence of {} %", pct(cal.sigma0), all.join(", "));
+        }
         if !self.forced && self.chosen == 0 && self.candidates.len() > 1 {
             w += "; the record does not resolve the gyro's calibration (slow or one-axis motion?): the simpler model kept";
         }
@@ -111,6 +126,8 @@ impl ModelChoice {
             "map": self.candidates.iter().map(|c| (c.name().to_string(), json!({
                 "star_sigma_rad": c.search.map[1], "q": c.search.map[2], "r": c.search.map[3],
                 "hypotheses": c.search.hypotheses_total(), "seconds": c.search.seconds(), "converged": c.search.converged,
+                "prior_sigma": c.calibration.map(|c| c.sigma0),
+                "prior_ln_evidence": c.priors.iter().map(|(s, z)| json!({"prior_sigma": s, "ln_evidence": z})).collect::<Vec<_>>(),
                 "posterior": {"gyro_offset_s": c.search.marginals[0].json(), "star_sigma_rad": c.search.marginals[1].json(),
                               "q": c.search.marginals[2].json(), "r": c.search.marginals[3].json()},
             }))).collect::<serde_json::Map<_, _>>(),
@@ -118,9 +135,23 @@ impl ModelChoice {
     }
 }
 
-/// The models `--att-model` asks for besides the paper's.
+/// The range the calibration's prior sd is extended to where the best of `--att-cal-sigma`'s values is
+/// at an end: 1e-4 (0.01 %: below any MEMS gyro's scale-factor and alignment errors, where the filter is
+/// the 6-state one) to 0.1 (10 %: past the first-order model's validity).
+pub const PRIOR_LIMITS: (f64, f64) = (1e-4, 0.1);
+
+/// The middle of `--att-cal-sigma`'s values (the one searched first) and the others.
+fn prior_values(a: &AttitudeOptions) -> (f64, Vec<f64>) {
+    let mut v = a.att_cal_sigma.clone();
+    v.sort_by(f64::total_cmp);
+    v.dedup();
+    let mid = v.remove(v.len() / 2);
+    (mid, v)
+}
+
+/// The models `--att-model` asks for besides the paper's, each with the middle prior.
 fn calibrations(a: &AttitudeOptions) -> Vec<Calibration> {
-    let cal = |model| Calibration { model, sigma0: a.att_cal_sigma, walk: 0.0 };
+    let cal = |model| Calibration { model, sigma0: prior_values(a).0, walk: 0.0 };
     match a.att_model {
         AttModel::Auto => vec![cal(CalibrationModel::Scale), cal(CalibrationModel::Full)],
         AttModel::Paper => vec![],
@@ -138,24 +169,32 @@ pub fn choose(
     run: &BankRun,
     progress: bool,
 ) -> Result<ModelChoice> {
-    let mut candidates = vec![Candidate { calibration: None, search: paper }];
+    let mut candidates = vec![Candidate { calibration: None, search: paper, priors: Vec::new() }];
+    // a search at the 6-state search's offset starting from `from`'s final axes (on coarser grids)
+    let start_from = |from: &AttitudeSearch, max_rounds: usize| search::Start {
+        offset: OffsetStart::Fixed(candidates_offset(from)),
+        sigmas: thinned(&from.axes[1].points, CALIBRATED_REFINE.0),
+        sigma_searched: !from.axes[1].fixed,
+        grid_q: thinned(&from.axes[2].points, CALIBRATED_REFINE.0),
+        grid_r: thinned(&from.axes[3].points, CALIBRATED_REFINE.0),
+        limits: search::Limits::DEFAULT,
+        max_rounds,
+        refine: Some(CALIBRATED_REFINE),
+    };
     for cal in calibrations(a) {
-        let s0 = &candidates[0].search;
-        let start = search::Start {
-            offset: OffsetStart::Fixed(s0.map[0]),
-            sigmas: thinned(&s0.axes[1].points, CALIBRATED_REFINE.0),
-            sigma_searched: !s0.axes[1].fixed,
-            grid_q: thinned(&s0.axes[2].points, CALIBRATED_REFINE.0),
-            grid_r: thinned(&s0.axes[3].points, CALIBRATED_REFINE.0),
-            limits: search::Limits::DEFAULT,
-            max_rounds: a.att_refine,
-            refine: Some(CALIBRATED_REFINE),
-        };
         if progress {
             eprintln!("attitude bank: the filter with {} as states", cal.model.name());
         }
-        match search::search(rec, stars, start, &BankRun { calibration: Some(cal), ..*run }, progress) {
-            Ok(s) => candidates.push(Candidate { calibration: Some(cal), search: s }),
+        let searched = search::search(
+            rec,
+            stars,
+            start_from(&candidates[0].search, a.att_refine),
+            &BankRun { calibration: Some(cal), ..*run },
+            progress,
+        )
+        .and_then(|s| with_best_prior(a, rec, stars, run, cal, s, &start_from, progress));
+        match searched {
+            Ok(c) => candidates.push(c),
             // a model whose every filter fails (an innovation covariance no longer positive definite) is
             // left out with a word; a stop ends the run
             Err(e) if !crate::run::stop().is_requested() && a.att_model == AttModel::Auto => {
@@ -178,6 +217,62 @@ pub fn choose(
         })
     };
     Ok(ModelChoice { candidates, chosen, forced })
+}
+
+/// The offset every calibrated search runs at: the one `s` was searched at (the 6-state search's MAP).
+fn candidates_offset(s: &AttitudeSearch) -> f64 {
+    s.map[0]
+}
+
+/// `s` (a calibrated model's search with the middle prior) with each other prior weighed by one bank on
+/// its final grid; where one has the higher evidence, that prior searched in full from there (module
+/// docs): the model's candidate with the prior kept, and every prior's (sigma0, ln evidence).
+#[allow(clippy::too_many_arguments)]
+fn with_best_prior(
+    a: &AttitudeOptions,
+    rec: &Recording,
+    stars: &[StarReading],
+    run: &BankRun,
+    cal: Calibration,
+    s: AttitudeSearch,
+    start_from: &dyn Fn(&AttitudeSearch, usize) -> search::Start,
+    progress: bool,
+) -> Result<Candidate> {
+    let weigh = |sigma0: f64| -> Result<f64> {
+        if progress {
+            eprintln!("attitude bank: the filter with {} as states, prior sd {sigma0}", cal.model.name());
+        }
+        let other = Some(Calibration { sigma0, ..cal });
+        Ok(search::search(rec, stars, start_from(&s, 0), &BankRun { calibration: other, ..*run }, progress)?.ln_evidence)
+    };
+    let mut priors = vec![(cal.sigma0, s.ln_evidence)];
+    for sigma0 in prior_values(a).1 {
+        priors.push((sigma0, weigh(sigma0)?));
+    }
+    priors.sort_by(|x, y| x.0.total_cmp(&y.0));
+    // a best prior at an end of the values is not a maximum found: the values are extended past it, by
+    // the step of its neighbour, until the evidence falls or PRIOR_LIMITS is reached
+    loop {
+        let (ib, _) = priors.iter().enumerate().max_by(|x, y| x.1 .1.total_cmp(&y.1 .1)).expect("the middle prior at least");
+        let n = priors.len();
+        let next = match (ib, n) {
+            (_, 1) => None,
+            (0, _) => Some(priors[0].0 * priors[0].0 / priors[1].0).filter(|v| *v >= PRIOR_LIMITS.0),
+            (i, n) if i == n - 1 => Some(priors[n - 1].0 * priors[n - 1].0 / priors[n - 2].0).filter(|v| *v <= PRIOR_LIMITS.1),
+            _ => None,
+        };
+        let Some(sigma0) = next else { break };
+        priors.push((sigma0, weigh(sigma0)?));
+        priors.sort_by(|x, y| x.0.total_cmp(&y.0));
+    }
+    let best = priors.iter().copied().max_by(|x, y| x.1.total_cmp(&y.1)).expect("the middle prior at least").0;
+    Ok(if best == cal.sigma0 {
+        Candidate { calibration: Some(cal), search: s, priors }
+    } else {
+        let other = Calibration { sigma0: best, ..cal };
+        let full = search::search(rec, stars, start_from(&s, a.att_refine), &BankRun { calibration: Some(other), ..*run }, progress)?;
+        Candidate { calibration: Some(other), search: full, priors }
+    })
 }
 
 /// The calibration an EKF run ended with, as summary.json's `attitude_bank.calibration`: M's entries with

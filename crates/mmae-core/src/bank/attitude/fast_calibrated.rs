@@ -1,4 +1,4 @@
-//! The fast CPU attitude bank of the calibrated filters (f64): [`crate::attitude::CalibratedEkf`]'s
+//! The fast CPU attitude bank of the calibrated filters (f64): [`crate::attitude::calibrated::CalibratedEkf`]'s
 //! equations, 9 or 15 states, reorganised for the hardware as [`super::fast`] reorganises the 6-state one.
 //!
 //! - **Tiles of [`LANES`] hypotheses in structure-of-arrays**, every matrix entry a `[f64; LANES]`, and every
@@ -110,7 +110,7 @@ fn transition_lane<const N: usize>(
     }
 }
 
-/// Propagates every lane of `t` over `dt` with gyro `g` (module docs; [`crate::attitude::CalibratedEkf::propagate`]).
+/// Propagates every lane of `t` over `dt` with gyro `g` (module docs; [`crate::attitude::calibrated::CalibratedEkf::propagate`]).
 #[inline(always)]
 fn propagate<const N: usize, const FMA: bool>(t: &mut Tile<N>, g: &[f64; 3], dt: f64, walk2: f64) {
     // per lane: D = (I + M)^-1 and the rate estimate w = D (g - b)
