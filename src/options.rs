@@ -543,6 +543,11 @@ pub struct AttitudeOptions {
     /// prior with the highest evidence is kept (and searched in full where it is not the middle one).
     #[arg(long, value_delimiter = ',', default_value = "0.001,0.003,0.01,0.03")]
     pub att_cal_sigma: Vec<f64>,
+    /// Random-walk intensity of each calibration entry [1/sqrt(s)] (0: constant over the record),
+    /// comma-separated: with the prior kept, each value is weighed by its evidence on the same grid and the
+    /// highest kept where it beats 0 by 3 nats (1e-3 drifts an entry by 1.3 %, 1 sigma, over 3 minutes).
+    #[arg(long, value_delimiter = ',', default_value = "0,1e-5,1e-4,1e-3")]
+    pub att_cal_walk: Vec<f64>,
     /// Also search the attitude bank's grid for the lowest RMS error against the truth (an oracle, known
     /// only in hindsight: the best any fixed tuning could do).
     #[arg(long)]

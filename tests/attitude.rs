@@ -236,6 +236,8 @@ fn attitude_options_fail_before_any_work() {
         (vec!["attitude", "/nonexistent/x.csv", "--att-star-sigmas", "1e-3,abc"], "--att-star-sigmas: '1e-3,abc'"),
         (vec!["attitude", "/nonexistent/x.csv", "--att-grid", "0x3"], "--att-grid"),
         (vec!["attitude", "/nonexistent/x.csv", "--att-star-sigmas", "0"], "--att-star-sigmas"),
+        (vec!["attitude", "/nonexistent/x.csv", "--att-cal-sigma", "0.01,0"], "--att-cal-sigma"),
+        (vec!["attitude", "/nonexistent/x.csv", "--att-cal-walk=0,-1e-4"], "--att-cal-walk: -0.0001 is not a finite number >= 0"),
     ] {
         let (code, err, _) = mmae_env(&args, &[]);
         assert_eq!(code, 2, "{args:?}: {err}");
@@ -244,7 +246,8 @@ fn attitude_options_fail_before_any_work() {
 }
 
 /// The filter's gyro model by evidence. A hand-held record whose gyro has a known M (scale factors
-/// 0.5 %, misalignments 0.3 %): the full model is chosen, M's entries lie within 4 sds of the truth and
+/// 0.5 %, misalignments 0.3 %): the full model is chosen with a prior sd of their size and no walk to
+/// speak of (M is constant), M's entries lie within 4 sds of the truth and
 /// its attitude error is below the 6-state filter's (`--att-model paper`, same record). A record without
 /// rotation (the same scale factors, which then change no reading) keeps the 6-state model: the
 /// calibration's states explain nothing and pay their prior's Occam factor.
@@ -285,6 +288,11 @@ fn the_gyro_model_is_chosen_by_evidence() {
     let ab = &v["attitude_bank"];
     println!("moving: {}", ab["model"]["words"]);
     assert_eq!(ab["model"]["chosen"], "full", "{}", ab["model"]);
+    // the entries' size (0.2-0.6 %) is what the prior kept says, and a constant M keeps no walk to speak of
+    let full = &ab["model"]["map"]["full"];
+    let (prior, walk) = (full["prior_sigma"].as_f64().unwrap(), full["walk"].as_f64().unwrap());
+    assert!((1e-3..=1e-2).contains(&prior), "prior sd {prior}: {full}");
+    assert!(walk <= 1e-5, "walk {walk}: {full}");
     for e in ab["calibration"]["entries"].as_array().unwrap() {
         let (i, j) = (e["row"].as_u64().unwrap() as usize, e["col"].as_u64().unwrap() as usize);
         let (est, sd) = (e["value"].as_f64().unwrap(), e["sd"].as_f64().unwrap());

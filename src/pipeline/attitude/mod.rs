@@ -274,6 +274,11 @@ fn check_args(a: &AttitudeOptions) -> Result<(Option<GyroNoise>, GridSpec, BankO
     for &s in &a.att_cal_sigma {
         positive("--att-cal-sigma", s)?;
     }
+    for &w in &a.att_cal_walk {
+        if !(w >= 0.0 && w.is_finite()) {
+            return Err(usage("--att-cal-walk", format!("{w} is not a finite number >= 0")).into());
+        }
+    }
     let user = match (a.user_q, a.user_r) {
         (Some(q), Some(r)) if q > 0.0 && r > 0.0 && q.is_finite() && r.is_finite() => Some(GyroNoise { q, r }),
         (None, None) => None,

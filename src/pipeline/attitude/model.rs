@@ -53,6 +53,8 @@ pub struct Candidate {
     pub calibration: Option<Calibration>,
     pub search: AttitudeSearch,
     pub priors: Vec<(f64, f64)>,
+    /// Each random walk weighed with the prior kept (walk [1/sqrt(s)], ln evidence on the same grid).
+    pub walks: Vec<(f64, f64)>,
 }
 
 impl Candidate {
@@ -107,6 +109,15 @@ impl ModelChoice {
             let pct = |s: f64| format!("{:.3}", s * 100.0).trim_end_matches('0').trim_end_matches('.').to_string();
             let all: Vec<String> = c.priors.iter().map(|(s, _)| pct(*s)).collect();
             w += &format!("; calibration prior sd {} % per entry, the highest evidence of {} %", pct(cal.sigma0), all.join(", "));
+            if c.walks.len() > 1 {
+                let e = |w: f64| if w == 0.0 { "0".to_string() } else { format!("{w:e}") };
+                let all: Vec<String> = c.walks.iter().map(|(w, _)| e(*w)).collect();
+                w += &format!(
+                    "; random walk {} /sqrt(s) of {} (a walk kept where it beats a constant calibration by {STRONG_EVIDENCE} nats)",
+                    e(cal.walk),
+                    all.join(", ")
+                );
+            }
         }
         if !self.forced && self.chosen == 0 && self.candidates.len() > 1 {
             w += "; the record does not resolve the gyro's calibration (slow or one-axis motion?): the simpler model kept";
@@ -128,6 +139,8 @@ impl ModelChoice {
                 "hypotheses": c.search.hypotheses_total(), "seconds": c.search.seconds(), "converged": c.search.converged,
                 "prior_sigma": c.calibration.map(|c| c.sigma0),
                 "prior_ln_evidence": c.priors.iter().map(|(s, z)| json!({"prior_sigma": s, "ln_evidence": z})).collect::<Vec<_>>(),
+                "walk": c.calibration.map(|c| c.walk),
+                "walk_ln_evidence": c.walks.iter().map(|(w, z)| json!({"walk": w, "ln_evidence": z})).collect::<Vec<_>>(),
                 "posterior": {"gyro_offset_s": c.search.marginals[0].json(), "star_sigma_rad": c.search.marginals[1].json(),
                               "q": c.search.marginals[2].json(), "r": c.search.marginals[3].json()},
             }))).collect::<serde_json::Map<_, _>>(),
@@ -139,6 +152,11 @@ impl ModelChoice {
 /// at an end: 1e-4 (0.01 %: below any MEMS gyro's scale-factor and alignment errors, where the filter is
 /// the 6-state one) to 0.1 (10 %: past the first-order model's validity).
 pub const PRIOR_LIMITS: (f64, f64) = (1e-4, 0.1);
+
+/// The range a calibration entry's random walk \[1/sqrt(s)\] is extended to past the largest of
+/// `--att-cal-walk`'s values where that one wins: up to 3e-3 (4 %, 1 sigma, over 3 minutes: no longer
+/// a calibration).
+pub const WALK_LIMITS: (f64, f64) = (0.0, 3e-3);
 
 /// The middle of `--att-cal-sigma`'s values (the one searched first) and the others.
 fn prior_values(a: &AttitudeOptions) -> (f64, Vec<f64>) {
@@ -169,7 +187,7 @@ pub fn choose(
     run: &BankRun,
     progress: bool,
 ) -> Result<ModelChoice> {
-    let mut candidates = vec![Candidate { calibration: None, search: paper, priors: Vec::new() }];
+    let mut candidates = vec![Candidate { calibration: None, search: paper, priors: Vec::new(), walks: Vec::new() }];
     // a search at the 6-state search's offset starting from `from`'s final axes (on coarser grids)
     let start_from = |from: &AttitudeSearch, max_rounds: usize| search::Start {
         offset: OffsetStart::Fixed(candidates_offset(from)),
@@ -238,41 +256,60 @@ fn with_best_prior(
     start_from: &dyn Fn(&AttitudeSearch, usize) -> search::Start,
     progress: bool,
 ) -> Result<Candidate> {
-    let weigh = |sigma0: f64| -> Result<f64> {
+    let weigh = |c: Calibration| -> Result<f64> {
         if progress {
-            eprintln!("attitude bank: the filter with {} as states, prior sd {sigma0}", cal.model.name());
+            eprintln!("attitude bank: the filter with {} as states, prior sd {}, walk {:e}", c.model.name(), c.sigma0, c.walk);
         }
-        let other = Some(Calibration { sigma0, ..cal });
-        Ok(search::search(rec, stars, start_from(&s, 0), &BankRun { calibration: other, ..*run }, progress)?.ln_evidence)
+        Ok(search::search(rec, stars, start_from(&s, 0), &BankRun { calibration: Some(c), ..*run }, progress)?.ln_evidence)
     };
+    // the prior sd (walk 0), then the walk with the prior kept (0 unless another is strongly better)
     let mut priors = vec![(cal.sigma0, s.ln_evidence)];
     for sigma0 in prior_values(a).1 {
-        priors.push((sigma0, weigh(sigma0)?));
+        priors.push((sigma0, weigh(Calibration { sigma0, ..cal })?));
     }
-    priors.sort_by(|x, y| x.0.total_cmp(&y.0));
-    // a best prior at an end of the values is not a maximum found: the values are extended past it, by
-    // the step of its neighbour, until the evidence falls or PRIOR_LIMITS is reached
+    let sigma0 = best_of(&mut priors, PRIOR_LIMITS, |sigma0| weigh(Calibration { sigma0, ..cal }))?;
+    let kept = Calibration { sigma0, ..cal };
+    let z_kept = priors.iter().find(|p| p.0 == sigma0).map_or(f64::NEG_INFINITY, |p| p.1);
+    let mut walks = vec![(0.0, z_kept)];
+    for &walk in a.att_cal_walk.iter().filter(|w| **w > 0.0) {
+        walks.push((walk, weigh(Calibration { walk, ..kept })?));
+    }
+    let walk = best_of(&mut walks, WALK_LIMITS, |walk| weigh(Calibration { walk, ..kept }))?;
+    // a walking calibration is the richer model: it must beat the constant one strongly, as a model must
+    let z = |w: f64| walks.iter().find(|x| x.0 == w).map_or(f64::NEG_INFINITY, |x| x.1);
+    let walk = if z(walk) > z(0.0) + STRONG_EVIDENCE { walk } else { 0.0 };
+    let kept = Calibration { walk, ..kept };
+    Ok(if kept == cal {
+        Candidate { calibration: Some(cal), search: s, priors, walks }
+    } else {
+        let full = search::search(rec, stars, start_from(&s, a.att_refine), &BankRun { calibration: Some(kept), ..*run }, progress)?;
+        Candidate { calibration: Some(kept), search: full, priors, walks }
+    })
+}
+
+/// The value of `weighed` (value, ln evidence) with the highest evidence, after extending the values past
+/// an end that wins (by its neighbour's ratio, within `limits`; not past 0) until the evidence falls.
+fn best_of(weighed: &mut Vec<(f64, f64)>, limits: (f64, f64), weigh: impl Fn(f64) -> Result<f64>) -> Result<f64> {
+    weighed.sort_by(|x, y| x.0.total_cmp(&y.0));
+    weighed.dedup_by(|x, y| x.0 == y.0);
     loop {
-        let (ib, _) = priors.iter().enumerate().max_by(|x, y| x.1 .1.total_cmp(&y.1 .1)).expect("the middle prior at least");
-        let n = priors.len();
-        let next = match (ib, n) {
-            (_, 1) => None,
-            (0, _) => Some(priors[0].0 * priors[0].0 / priors[1].0).filter(|v| *v >= PRIOR_LIMITS.0),
-            (i, n) if i == n - 1 => Some(priors[n - 1].0 * priors[n - 1].0 / priors[n - 2].0).filter(|v| *v <= PRIOR_LIMITS.1),
+        let n = weighed.len();
+        let ib = (0..n).max_by(|&x, &y| weighed[x].1.total_cmp(&weighed[y].1)).expect("one value at least");
+        let next = match ib {
+            _ if n < 2 => None,
+            0 if weighed[0].0 > 0.0 => Some(weighed[0].0 * weighed[0].0 / weighed[1].0).filter(|v| *v >= limits.0),
+            i if i == n - 1 && weighed[n - 2].0 > 0.0 => {
+                Some(weighed[n - 1].0 * weighed[n - 1].0 / weighed[n - 2].0).filter(|v| *v <= limits.1)
+            }
+            // next to 0 (a walk): the step is a decade
+            i if i == n - 1 => Some(weighed[n - 1].0 * 10.0).filter(|v| *v <= limits.1),
             _ => None,
         };
-        let Some(sigma0) = next else { break };
-        priors.push((sigma0, weigh(sigma0)?));
-        priors.sort_by(|x, y| x.0.total_cmp(&y.0));
+        let Some(v) = next else { return Ok(weighed[ib].0) };
+        let z = weigh(v)?;
+        weighed.push((v, z));
+        weighed.sort_by(|x, y| x.0.total_cmp(&y.0));
     }
-    let best = priors.iter().copied().max_by(|x, y| x.1.total_cmp(&y.1)).expect("the middle prior at least").0;
-    Ok(if best == cal.sigma0 {
-        Candidate { calibration: Some(cal), search: s, priors }
-    } else {
-        let other = Calibration { sigma0: best, ..cal };
-        let full = search::search(rec, stars, start_from(&s, a.att_refine), &BankRun { calibration: Some(other), ..*run }, progress)?;
-        Candidate { calibration: Some(other), search: full, priors }
-    })
 }
 
 /// The calibration an EKF run ended with, as summary.json's `attitude_bank.calibration`: M's entries with
