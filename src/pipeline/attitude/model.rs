@@ -190,7 +190,8 @@ pub fn choose(
     let mut candidates = vec![Candidate { calibration: None, search: paper, priors: Vec::new(), walks: Vec::new() }];
     // a search at the 6-state search's offset starting from `from`'s final axes (on coarser grids)
     let start_from = |from: &AttitudeSearch, max_rounds: usize| search::Start {
-        offset: OffsetStart::Fixed(candidates_offset(from)),
+        // the offset `from` was searched at: the 6-state search's MAP
+        offset: OffsetStart::Fixed(from.map[0]),
         sigmas: thinned(&from.axes[1].points, CALIBRATED_REFINE.0),
         sigma_searched: !from.axes[1].fixed,
         grid_q: thinned(&from.axes[2].points, CALIBRATED_REFINE.0),
@@ -235,11 +236,6 @@ pub fn choose(
         })
     };
     Ok(ModelChoice { candidates, chosen, forced })
-}
-
-/// The offset every calibrated search runs at: the one `s` was searched at (the 6-state search's MAP).
-fn candidates_offset(s: &AttitudeSearch) -> f64 {
-    s.map[0]
 }
 
 /// `s` (a calibrated model's search with the middle prior) with each other prior weighed by one bank on
