@@ -13,6 +13,21 @@ fn rel(a: f64, b: f64) -> f64 {
     (a - b).abs() / b.abs().max(1e-300)
 }
 
+/// Two attitude banks' worst relative differences: of the (Q, R) moments and the mean bias (relative to
+/// the largest bias component), and of the posteriors (relative to the largest probability).
+fn attitude_differences(a: &Moments, b: &Moments, pa: &[f64], pb: &[f64]) -> (f64, f64) {
+    let mut worst = 0f64;
+    for (x, y) in [(a.q_mean, b.q_mean), (a.r_mean, b.r_mean), (a.q2_mean, b.q2_mean), (a.r2_mean, b.r2_mean)] {
+        worst = worst.max(rel(x, y));
+    }
+    let bmax = b.b_mean.iter().fold(0f64, |m, v| m.max(v.abs()));
+    for k in 0..3 {
+        worst = worst.max((a.b_mean[k] - b.b_mean[k]).abs() / bmax);
+    }
+    let pmax = pb.iter().copied().fold(0.0, f64::max);
+    (worst, pa.iter().zip(pb).map(|(x, y)| (x - y).abs() / pmax).fold(0.0, f64::max))
+}
+
 #[test]
 fn fast_matches_reference() {
     // (grid, samples, block, floor, missing every, true Q, R)
@@ -82,17 +97,7 @@ fn fast_attitude_matches_reference() {
                     .unwrap();
             let mut refe = Bank::with_engine(grid.clone(), cfg, Box::new(AttitudeReferenceEngine::new(&grid, &cfg, &start))).unwrap();
             let (a, b) = (fast.process(&samples, |_, _| {}).unwrap(), refe.process(&samples, |_, _| {}).unwrap());
-            let mut worst = 0f64;
-            for (x, y) in [(a.q_mean, b.q_mean), (a.r_mean, b.r_mean), (a.q2_mean, b.q2_mean), (a.r2_mean, b.r2_mean)] {
-                worst = worst.max(rel(x, y));
-            }
-            let bmax = b.b_mean.iter().fold(0f64, |m, v| m.max(v.abs()));
-            for k in 0..3 {
-                worst = worst.max((a.b_mean[k] - b.b_mean[k]).abs() / bmax);
-            }
-            let (pa, pb) = (fast.posterior().unwrap(), refe.posterior().unwrap());
-            let pmax = pb.iter().copied().fold(0.0, f64::max);
-            let pworst = pa.iter().zip(&pb).map(|(x, y)| (x - y).abs() / pmax).fold(0.0, f64::max);
+            let (worst, pworst) = attitude_differences(&a, &b, &fast.posterior().unwrap(), &refe.posterior().unwrap());
             println!(
                 "attitude case {c} ({isa:?}): {} hypotheses x {} samples, MAP {} vs {}: moments {worst:.1e}, posterior {pworst:.1e}",
                 grid.len(),
@@ -153,17 +158,7 @@ fn fast_calibrated_attitude_matches_reference() {
             let mut refe =
                 Bank::with_engine(grid.clone(), cfg, Box::new(AttitudeReferenceEngine::calibrated(&grid, &cfg, &start, cal))).unwrap();
             let (a, b) = (fast.process(&samples, |_, _| {}).unwrap(), refe.process(&samples, |_, _| {}).unwrap());
-            let mut worst = 0f64;
-            for (x, y) in [(a.q_mean, b.q_mean), (a.r_mean, b.r_mean), (a.q2_mean, b.q2_mean), (a.r2_mean, b.r2_mean)] {
-                worst = worst.max(rel(x, y));
-            }
-            let bmax = b.b_mean.iter().fold(0f64, |m, v| m.max(v.abs()));
-            for k in 0..3 {
-                worst = worst.max((a.b_mean[k] - b.b_mean[k]).abs() / bmax);
-            }
-            let (pa, pb) = (fast.posterior().unwrap(), refe.posterior().unwrap());
-            let pmax = pb.iter().copied().fold(0.0, f64::max);
-            let pworst = pa.iter().zip(&pb).map(|(x, y)| (x - y).abs() / pmax).fold(0.0, f64::max);
+            let (worst, pworst) = attitude_differences(&a, &b, &fast.posterior().unwrap(), &refe.posterior().unwrap());
             let (za, zb) = (fast.ln_evidence().unwrap(), refe.ln_evidence().unwrap());
             println!(
                 "calibrated case {c} ({model:?}, {isa:?}): {} hypotheses x {} samples, MAP {} vs {}: moments {worst:.1e}, posterior {pworst:.1e}, ln Z {za:.6} vs {zb:.6}",
