@@ -51,6 +51,12 @@ pub struct Screened {
     pub fit: MlFit,
     /// Whittle's own log-likelihood at its optimum.
     pub whittle_ln_l: f64,
+    /// Whittle's own fit (its optimum, Whittle's log-likelihood there, the information of Whittle's
+    /// likelihood): where the fast evidence path's lattice is laid ([`super::choice::select`]).
+    pub whittle: MlFit,
+    /// The exact log-likelihood minus Whittle's at the Whittle optimum \[nats\]: what moves Whittle's
+    /// values to the exact scale.
+    pub shift: f64,
     /// Whittle's ln Z_W by importance sampling, moved to the exact scale as `fit.ln_l` is (by the
     /// difference of the two likelihoods at the Whittle optimum; [module docs](self)); None where not
     /// finite.
@@ -66,6 +72,42 @@ pub struct Screen {
     /// The best Whittle evidence (None: no model's was finite, and every model was kept).
     pub best_ln_z: Option<f64>,
     pub seconds: f64,
+    /// Whittle's likelihood of the axis' readings, for the fast evidence path's lattices.
+    pub likelihood: std::sync::Arc<Whittle>,
+}
+
+/// Whittle's likelihood of one axis' readings under any catalogue model ([module docs](self)): the binned,
+/// tapered periodogram of the differenced readings for a model with a random walk, of the readings for
+/// one without, with the exact filter's turn-on bias prior N(0, p0) [(rad/s)^2] so that the two compare.
+#[derive(Debug, Clone)]
+pub struct Whittle {
+    differences: Periodogram,
+    readings: Periodogram,
+    first: f64,
+    p0: f64,
+    dt: f64,
+}
+
+impl Whittle {
+    /// Of readings `z` (NaN = missing) at interval `dt` \[s\]; None where a periodogram cannot be made.
+    pub fn new(z: &[f64], dt: f64, p0: f64) -> Option<Whittle> {
+        let (differences, readings) = (Periodogram::of_differences(z)?, Periodogram::of(z)?);
+        let first = z.iter().copied().find(|v| v.is_finite())?;
+        Some(Whittle { differences, readings, first, p0, dt })
+    }
+    /// Whittle's log-likelihood of `model` at `theta` (natural units) \[nats\]. The exact filter's bias
+    /// N(0, p0): for a model without a walk a random mean of the readings (adding m p0 to the zero
+    /// frequency's variance rate); with one, the first reading's prior.
+    pub fn ln_l(&self, model: &Model, theta: &[f64]) -> f64 {
+        let (dt, p0) = (self.dt, self.p0);
+        if model.components.contains(&Component::Rw) {
+            let s = |w: f64| model.differenced_spectrum(theta, dt, w);
+            self.differences.whittle(&s, s(0.0)) - 0.5 * ((2.0 * std::f64::consts::PI * p0).ln() + self.first * self.first / p0)
+        } else {
+            let s = |w: f64| model.stationary_spectrum(theta, dt, w);
+            self.readings.whittle(&s, s(0.0) + self.readings.len as f64 * p0)
+        }
+    }
 }
 
 impl Screen {
@@ -113,27 +155,14 @@ pub fn applies(z: &[f64]) -> bool {
 /// is given so that models with and without a walk compare.
 pub fn screen(models: &[Model], always: &[Model], z: &[f64], dt: f64, p0: f64, progress: bool) -> Option<Screen> {
     let t0 = std::time::Instant::now();
-    // a model with a walk on the differences, one without on the readings (`stats::periodogram`)
-    let (pg_d, pg_z) = (Periodogram::of_differences(z)?, Periodogram::of(z)?);
-    let first = z.iter().copied().find(|v| v.is_finite())?;
+    let lik = std::sync::Arc::new(Whittle::new(z, dt, p0)?);
     let mut order: Vec<&Model> = models.iter().collect();
     order.sort_by_key(|m| m.dim());
     let mut fits: Vec<(Model, MlFit, f64)> = Vec::new();
     for m in order {
         let mut all = starts(m, z, dt);
         all.extend(fits.iter().filter_map(|(sub, w, _)| nested_start(m, sub, &w.theta, dt)));
-        let walk = m.components.contains(&Component::Rw);
-        // the exact filter's bias, N(0, p0): for a model without a walk a random mean of the readings
-        // (adding m p0 to the zero frequency's variance rate); with one, the first reading's prior
-        let ll = |theta: &[f64]| {
-            if walk {
-                let s = |w: f64| m.differenced_spectrum(theta, dt, w);
-                pg_d.whittle(&s, s(0.0)) - 0.5 * ((2.0 * std::f64::consts::PI * p0).ln() + first * first / p0)
-            } else {
-                let s = |w: f64| m.stationary_spectrum(theta, dt, w);
-                pg_z.whittle(&s, s(0.0) + pg_z.len as f64 * p0)
-            }
-        };
+        let ll = |theta: &[f64]| lik.ln_l(m, theta);
         let whittle = ml_polish_theta(m, dt, &ll, all, 3, &format!("Whittle fit {}", m.name()), progress);
         let ln_z_w = sampled_evidence_at_ml(m, &whittle, dt, &ll, SCREEN_DRAWS, false).ln_z;
         fits.push((m.clone(), whittle, ln_z_w));
@@ -159,7 +188,15 @@ pub fn screen(models: &[Model], always: &[Model], z: &[f64], dt: f64, p0: f64, p
                 .fold((whittle.theta.clone(), own), |a, b| if b.1 > a.1 { b } else { a });
             let ln_z = Some(ln_z_w + own - whittle.ln_l).filter(|v| v.is_finite());
             let fit = MlFit { theta, ln_l, ..whittle.clone() };
-            Screened { model: m.clone(), whittle_ln_l: whittle.ln_l, fit, ln_z, kept: true }
+            Screened {
+                model: m.clone(),
+                whittle_ln_l: whittle.ln_l,
+                whittle: whittle.clone(),
+                shift: own - whittle.ln_l,
+                fit,
+                ln_z,
+                kept: true,
+            }
         })
         .collect();
     let best_ln_z = fits.iter().filter_map(|s| s.ln_z).reduce(f64::max);
@@ -168,5 +205,5 @@ pub fn screen(models: &[Model], always: &[Model], z: &[f64], dt: f64, p0: f64, p
             s.kept = always.contains(&s.model) || s.fit.ln_l >= b - SCREEN_MARGIN;
         }
     }
-    Some(Screen { models: fits, best_ln_z, seconds: t0.elapsed().as_secs_f64() })
+    Some(Screen { models: fits, best_ln_z, seconds: t0.elapsed().as_secs_f64(), likelihood: lik })
 }

@@ -150,16 +150,18 @@ impl Stationarity {
                 format!("chi-square {}, beyond what a Monte Carlo draw of the pooled fit reaches: not run", Self::p_words(self.p_chi2))
             }
             None => Self::p_words(self.p_value),
-            Some(b) if b.reached(self.lr) => format!(
-                "chi-square {}, but Monte Carlo draw {} of the pooled fit reaches it: p {:.2}",
+            Some(b) if b.reached() => format!(
+                "chi-square {}, but Monte Carlo draw {} of the pooled fit reaches it{}: p {:.2}",
                 Self::p_words(self.p_chi2),
                 b.ratios.len(),
+                b.statistic_words(),
                 b.p_value
             ),
             Some(b) => format!(
-                "chi-square {}; all {} Monte Carlo draws of the pooled fit below it: p {:.2}",
+                "chi-square {}; all {} Monte Carlo draws of the pooled fit below it{}: p {:.2}",
                 Self::p_words(self.p_chi2),
                 b.ratios.len(),
+                b.statistic_words(),
                 b.p_value
             ),
         };
@@ -193,6 +195,7 @@ impl Stationarity {
             "p_value": self.p_value,
             "p_chi2": self.p_chi2,
             "monte_carlo": self.bootstrap.as_ref().map(|b| json!({"ratios": b.ratios, "p_value": b.p_value, "seconds": b.seconds, "seeds_from": b.seed,
+                "statistic": if b.whittle { "Whittle's likelihood ratio (each segment's binned periodogram)" } else { "the exact likelihood ratio" }, "record_ratio": b.record_ratio,
                 "how": "draws simulated under the pooled fit (same length, same missing readings), stopped at the first ratio that reaches the record's (p = 1 / draws) or after 19 below it (p = 0.05)"})),
             "monte_carlo_not_run_below_p": MC_BEYOND_P,
             "level": LEVEL,
@@ -256,6 +259,25 @@ fn ratio(model: &Model, start: &[f64], z: &[f64], dt: f64, p0: f64, k: usize, la
     (lr, pooled, fits)
 }
 
+/// The segments' likelihood ratio on Whittle's likelihood of each segment ([`super::screen::Whittle`]): the pooled fit (from
+/// `start`) maximises the segments' summed Whittle log-likelihood, each segment's fit starts from the
+/// pooled optimum; 0 where a segment's periodogram cannot be made. The Monte Carlo test's statistic on
+/// long segments ([`Bootstrap`]).
+pub fn whittle_ratio(model: &Model, start: &[f64], z: &[f64], dt: f64, p0: f64, k: usize) -> f64 {
+    use rayon::prelude::*;
+    let Some(liks) = bounds(z.len(), k).into_iter().map(|(a, b)| super::screen::Whittle::new(&z[a..b], dt, p0)).collect::<Option<Vec<_>>>()
+    else {
+        return 0.0;
+    };
+    let pooled_ll = |theta: &[f64]| liks.iter().map(|w| w.ln_l(model, theta)).sum::<f64>();
+    let pooled = super::ml::ml_polish_theta(model, dt, &pooled_ll, vec![start.to_vec()], 1, "", false);
+    let own: f64 = liks
+        .par_iter()
+        .map(|w| super::ml::ml_polish_theta(model, dt, &|t: &[f64]| w.ln_l(model, t), vec![pooled.theta.clone()], 1, "", false).ln_l)
+        .sum();
+    (2.0 * (own - pooled.ln_l)).max(0.0)
+}
+
 /// The Monte Carlo test's draws at most ([`Bootstrap`]).
 pub const BOOTSTRAP_DRAWS: usize = 19;
 
@@ -288,10 +310,23 @@ pub fn fingerprint(z: &[f64]) -> u64 {
 /// record under the pooled fit (the same length and the same missing readings) and computes its ratio
 /// as the record's; the test stops at the first draw whose ratio reaches the record's (p = 1 / draws
 /// then) or after [`BOOTSTRAP_DRAWS`] draws below it (p = 1 / 20 = 0.05: rejected at 5 %).
+///
+/// **The statistic.** Where every segment holds enough readings for Whittle's likelihood
+/// ([`super::screen::applies`]: 50,000 readings, at most 1 % missing) the draws and the record are
+/// compared on Whittle's likelihood ratio ([`whittle_ratio`]: the same segments and fits, each
+/// segment's binned periodogram instead of its Kalman filter; about 0.3 s a draw of 1e6 readings
+/// against 6 s), else on the exact one. Either is a valid Monte Carlo test of "one theta for the whole
+/// record" (Barnard's test holds for any statistic computed alike on the record and on draws from the
+/// null); Whittle's is asymptotically the same statistic (Whittle's and the exact likelihood share
+/// their Fisher information), so the power is the exact one's on long records.
 #[derive(Debug, Clone)]
 pub struct Bootstrap {
     /// Each draw's likelihood ratio, in order.
     pub ratios: Vec<f64>,
+    /// The record's value of the statistic the draws are compared with.
+    pub record_ratio: f64,
+    /// The statistic is Whittle's likelihood ratio (else the exact one).
+    pub whittle: bool,
     pub p_value: f64,
     /// Draw i's seed is `seed + i`.
     pub seed: u64,
@@ -301,16 +336,24 @@ pub struct Bootstrap {
 impl Bootstrap {
     /// The test from its draws' `ratios` against the record's `lr`: p = 1 / draws where the last one
     /// reached it, else 1 / ([`BOOTSTRAP_DRAWS`] + 1).
-    fn from_draws(ratios: Vec<f64>, lr: f64, seed: u64, seconds: f64) -> Bootstrap {
-        let mut b = Bootstrap { ratios, p_value: 1.0 / (BOOTSTRAP_DRAWS + 1) as f64, seed, seconds };
-        if b.reached(lr) {
+    fn from_draws(ratios: Vec<f64>, lr: f64, whittle: bool, seed: u64, seconds: f64) -> Bootstrap {
+        let mut b = Bootstrap { ratios, record_ratio: lr, whittle, p_value: 1.0 / (BOOTSTRAP_DRAWS + 1) as f64, seed, seconds };
+        if b.reached() {
             b.p_value = 1.0 / b.ratios.len() as f64;
         }
         b
     }
-    /// Its last draw's ratio reached the record's `lr` (the test stopped there).
-    pub fn reached(&self, lr: f64) -> bool {
-        self.ratios.last().is_some_and(|r| *r >= lr)
+    /// Its last draw's ratio reached the record's (the test stopped there).
+    pub fn reached(&self) -> bool {
+        self.ratios.last().is_some_and(|r| *r >= self.record_ratio)
+    }
+    /// The statistic in words, where it is not the exact ratio the table prints.
+    fn statistic_words(&self) -> String {
+        if self.whittle {
+            format!(" (on Whittle's ratio, the record's {:.1})", self.record_ratio)
+        } else {
+            String::new()
+        }
     }
 }
 
@@ -328,6 +371,8 @@ pub fn test(model: &Model, start: &[f64], z: &[f64], dt: f64, p0: f64, k: usize,
     let p_chi2 = chi2_sf(lr, dof as f64);
     let bootstrap = (MC_BEYOND_P..=LEVEL).contains(&p_chi2).then(|| {
         let tb = std::time::Instant::now();
+        let whittle = bounds(z.len(), k).iter().all(|&(a, b)| super::screen::applies(&z[a..b]));
+        let record = if whittle { whittle_ratio(model, &pooled.theta, z, dt, p0, k) } else { lr };
         let pb = crate::progress::Progress::new(BOOTSTRAP_DRAWS as u64, &format!("{name}: Monte Carlo test"), progress);
         let mut ratios = Vec::new();
         let seed = BOOTSTRAP_SEED ^ fingerprint(z);
@@ -338,15 +383,19 @@ pub fn test(model: &Model, start: &[f64], z: &[f64], dt: f64, p0: f64, k: usize,
                     *v = f64::NAN;
                 }
             }
-            let (r, _, _) = ratio(model, &pooled.theta, &y, dt, p0, k, None);
+            let r = if whittle {
+                whittle_ratio(model, &pooled.theta, &y, dt, p0, k)
+            } else {
+                ratio(model, &pooled.theta, &y, dt, p0, k, None).0
+            };
             ratios.push(r);
             pb.set(i as u64 + 1);
-            if r >= lr {
+            if r >= record {
                 break;
             }
         }
         pb.finish();
-        Bootstrap::from_draws(ratios, lr, seed, tb.elapsed().as_secs_f64())
+        Bootstrap::from_draws(ratios, record, whittle, seed, tb.elapsed().as_secs_f64())
     });
     let p_value = bootstrap.as_ref().map_or(p_chi2, |b| b.p_value);
     let mut out: Vec<SegmentParam> = params
@@ -557,6 +606,36 @@ mod tests {
                 assert!((mean - equal).abs() > 8.0 * se, "the equal-weight mixture should be far off at m = 4000");
             }
         }
+    }
+
+    /// Whittle's likelihood ratio, the Monte Carlo test's statistic on long segments: on 40 stationary
+    /// wn+gm records of 2e5 readings in 4 segments (5e4 each, the shortest it is used on) its mean is
+    /// the chi-square law's 9 dof within 3 standard errors (the records' own sd over sqrt(40); the law
+    /// the Monte Carlo test needs is whatever it is, but a statistic far from its asymptotic law would
+    /// say the fits fail), and on 8 records whose white noise is 1.2x larger in the second half every
+    /// ratio lies above the largest stationary one (the power the Monte Carlo test then has).
+    #[test]
+    fn whittle_ratio_follows_its_law_and_sees_a_step() {
+        let m = Model::parse("wn+gm").unwrap();
+        let (dt, theta, n) = (0.01, [4e-5, 1e-6, 0.5], 200_000);
+        let still: Vec<f64> =
+            (0..40).map(|seed| whittle_ratio(&m, &theta, &simulate_axis(&m, &theta, dt, n, 9700 + seed, 0), dt, 1e-2, 4)).collect();
+        let mean = still.iter().sum::<f64>() / 40.0;
+        let sd = (still.iter().map(|r| (r - mean).powi(2)).sum::<f64>() / 39.0).sqrt();
+        let top = still.iter().copied().fold(0.0, f64::max);
+        let moved: Vec<f64> = (0..8)
+            .map(|seed| {
+                let mut z = simulate_axis(&m, &theta, dt, n, 9800 + seed, 0);
+                let extra = simulate_axis(&m, &[0.2 * 4e-5, 1e-14, 0.5], dt, n / 2, 9900 + seed, 1);
+                for (v, e) in z[n / 2..].iter_mut().zip(&extra) {
+                    *v += e;
+                }
+                whittle_ratio(&m, &theta, &z, dt, 1e-2, 4)
+            })
+            .collect();
+        println!("Whittle's ratio, stationary: mean {mean:.2} (sd {sd:.2}, largest {top:.1}) against 9 dof; moving: {moved:.1?}");
+        assert!((mean - 9.0).abs() < 3.0 * sd / 40f64.sqrt(), "mean {mean} against 9");
+        assert!(moved.iter().all(|&r| r > top), "{moved:?} against the stationary records' largest {top}");
     }
 
     /// The test's level and power, by Monte Carlo. 200 stationary wn+gm records (R 4e-5 (rad/s)^2, a
