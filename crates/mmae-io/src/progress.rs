@@ -128,7 +128,12 @@ impl Plain {
             _ => format!("{}{unit}", shown(pos)),
         };
         let msg = if msg.is_empty() { String::new() } else { format!(", {msg}") };
-        format!("{}: {}{done} after {t:.1} s{msg}", self.what, if end { "done, " } else { "" })
+        // the time left at this pace, once there is a pace
+        let eta = match self.total {
+            Some(n) if !end && pos > 0 && pos < n => format!("; about {} left at this pace", clock(t * (n - pos) as f64 / pos as f64)),
+            _ => String::new(),
+        };
+        format!("{}: {}{done} after {t:.1} s{msg}{eta}", self.what, if end { "done, " } else { "" })
     }
     fn tick(&self, msg: Option<&str>) {
         let mut last = self.last.lock().unwrap_or_else(|p| p.into_inner());
