@@ -437,6 +437,16 @@ pub struct IdentifyOptions {
     /// are not screened.
     #[arg(long, value_enum, default_value = "whittle")]
     pub model_screen: ModelScreen,
+    /// The evidence `--model auto` ranks the kept models by: `exact` (the default) runs the exact ML fit
+    /// and a bank on every model that could win (minutes a model on 1e6 readings); `whittle` values each
+    /// model on a lattice of Whittle's likelihood (seconds) and runs the exact fit and bank only on the
+    /// paper's model, the chosen one and any model whose Whittle value, moved by 10 nats, would change
+    /// the choice. Whittle's values are within 3 nats of the exact ones on simulated records of 1e6
+    /// readings but up to 190 nats off on the ADIS16405 record, where the models misfit, and there they
+    /// change an axis' choice: a quick look, not a verdict. Records under 50,000 readings take the exact
+    /// path.
+    #[arg(long, value_enum, default_value = "exact")]
+    pub model_evidence: ModelEvidence,
     /// Fit `--model` on the first FRACTION of the record (0 < FRACTION < 1) and report how well each
     /// fitted model's Allan deviation predicts the rest's (the median |ln ratio| over 0.01-1000 s and the
     /// taus inside the held-out data's 95 % intervals), the paper's model beside the chosen one. The
@@ -722,6 +732,13 @@ mod tests {
         assert!(count::<usize>("-3").unwrap_err().contains("whole"));
         assert!(count::<usize>("ten").unwrap_err().contains("not a count"));
     }
+}
+
+/// `--model-evidence`: how `--model auto` ranks the models it keeps.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum ModelEvidence {
+    Exact,
+    Whittle,
 }
 
 /// `--model-screen`: whether the exact fits run on every catalogue model or only on those Whittle's

@@ -90,7 +90,7 @@ fn auto_chooses_the_true_model_and_covers_the_truth() {
     let theta = [4e-5, 1e-10, 1e-6, 2.0];
     let z = simulate_axis(&truth, &theta, 0.01, 200_000, 21, 0);
     let models: Vec<Model> = mmae_core::model::composite::catalogue();
-    let opt = Options { backend: Backend::Cpu, p0: 1e-2, points: Some(10), progress: false, screen: true };
+    let opt = Options { backend: Backend::Cpu, p0: 1e-2, points: Some(10), progress: false, screen: true, whittle: false };
     let sel = select(&models, None, &z, 0.01, &opt).unwrap();
     for c in &sel.candidates {
         eprintln!("  {}: ln L_ML {:.2}, ln Z {:?}, P {:.3e}", c.model, c.ml.ln_l, c.fit.as_ref().map(|f| f.ln_evidence), c.probability);
@@ -138,10 +138,14 @@ fn the_whittle_screen_keeps_the_exact_choice() {
     let truth = Model::parse("wn+gm+ma").unwrap();
     let z = simulate_axis(&truth, &[2.2e-5, 1e-7, 30.0, 6e-6], 0.01, 60_000, 8, 0);
     let models: Vec<Model> = ["wn+rw", "wn+gm", "wn+rw+qn", "wn+gm+ma", "wn+gm+gm"].iter().map(|m| Model::parse(m).unwrap()).collect();
-    let run = |screen| {
-        select(&models, None, &z, 0.01, &Options { backend: Backend::Cpu, p0: 1e-2, points: None, progress: false, screen }).unwrap()
+    let run = |screen, whittle| {
+        select(&models, None, &z, 0.01, &Options { backend: Backend::Cpu, p0: 1e-2, points: None, progress: false, screen, whittle })
+            .unwrap()
     };
-    let (fast, exact) = (run(true), run(false));
+    // `fast`: the screen with the exact path's banks; `exact`: every member fitted exactly; `lattices`: the
+    // screen and the Whittle lattices (`--model-evidence whittle`), exact banks only where they can
+    // change the choice
+    let (fast, exact, lattices) = (run(true, false), run(false, false), run(true, true));
     let s = fast.screen.as_ref().expect("a record of 6e4 readings is screened");
     for w in &s.models {
         eprintln!("  {}: kept {}, Whittle ML {:.2} below the best ln Z_W", w.model, w.kept, s.gap(w).unwrap());
@@ -165,6 +169,32 @@ fn the_whittle_screen_keeps_the_exact_choice() {
         eprintln!("  {} - wn+rw: Whittle {dw:.2}, exact {de:.2}", w.model);
         assert!((dw - de).abs() < 6.0 + 0.05 * de.abs(), "{}: Whittle {dw} against exact {de}", w.model);
     }
+    // the Whittle path: the same choice and posterior (within 2 % of a posterior sd), its Whittle
+    // lattices' ln Z within their tolerance of the exact banks' wherever both ran, and at least one
+    // exact ML fit saved
+    assert!(lattices.fast);
+    assert_eq!(lattices.chosen().model, exact.chosen().model);
+    for (a, b) in lattices.chosen().params.iter().zip(&exact.chosen().params) {
+        assert!((a.mean - b.mean).abs() <= 0.02 * b.std, "{}: {} against {} +- {}", a.param.name, a.mean, b.mean, b.std);
+        assert!((a.std / b.std - 1.0).abs() <= 0.02, "{}: sd {} against {}", a.param.name, a.std, b.std);
+    }
+    let mut saved = 0;
+    for c in &lattices.candidates {
+        let w = c.whittle.as_ref().expect("every screened member has its lattice");
+        let e = exact.candidates.iter().find(|e| e.model == c.model).and_then(|e| e.fit.as_ref());
+        eprintln!(
+            "  {}: Whittle lattice ln Z {:.2}, exact {:?}, its bank run on the Whittle path {}",
+            c.model,
+            w.ln_evidence,
+            e.map(|f| f.ln_evidence),
+            c.fit.is_some()
+        );
+        if let Some(e) = e.filter(|e| e.unresolved.is_empty()) {
+            assert!((w.ln_evidence - e.ln_evidence).abs() < mmae::pipeline::composite::choice::WHITTLE_TOL, "{}", c.model);
+        }
+        saved += usize::from(!c.ml_exact);
+    }
+    assert!(saved > 0, "the Whittle path made every exact ML fit the screened exact path did");
 }
 
 /// `select` among `names` on 100 Hz readings `z`, with the CPU engine and `points` per parameter for the
@@ -174,7 +204,7 @@ fn the_whittle_screen_keeps_the_exact_choice() {
 fn select_among(names: &[&str], z: &[f64], points: usize) -> mmae::pipeline::composite::Selection {
     use mmae::pipeline::composite::{select, Options};
     let models: Vec<Model> = names.iter().map(|m| Model::parse(m).unwrap()).collect();
-    let opt = Options { backend: Backend::Cpu, p0: 1e-2, points: Some(points), progress: false, screen: false };
+    let opt = Options { backend: Backend::Cpu, p0: 1e-2, points: Some(points), progress: false, screen: false, whittle: false };
     let sel = select(&models, None, z, 0.01, &opt).unwrap();
     for c in &sel.candidates {
         eprintln!("  {}: ln L_ML {:.2}, ln Z {:?}", c.model, c.ml.ln_l, c.fit.as_ref().map(|f| f.ln_evidence));

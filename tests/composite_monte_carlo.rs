@@ -37,7 +37,10 @@ fn monte_carlo() {
     let truth = Model::parse("wn+rw+gm").unwrap();
     let models: Vec<Model> = mmae_core::model::composite::catalogue();
     let progress = std::env::var_os("MMAE_MC_PROGRESS").is_some();
-    let opt = Options { backend: Backend::Cpu, p0: 1e-2, points: Some(10), progress, screen: true };
+    // MMAE_MC_EVIDENCE=whittle: the Whittle lattices' path (`--model-evidence whittle`, its rows in
+    // docs/monte_carlo_seeds_fast.csv); default the exact path (docs/monte_carlo_seeds.csv)
+    let whittle = std::env::var("MMAE_MC_EVIDENCE").is_ok_and(|v| v == "whittle");
+    let opt = Options { backend: Backend::Cpu, p0: 1e-2, points: Some(10), progress, screen: true, whittle };
     let mut rows = Vec::new();
     for seed in first..first + seeds {
         let t0 = std::time::Instant::now();
@@ -81,17 +84,24 @@ fn monte_carlo() {
         // each candidate's evidence and what its grid left unresolved (the ranking pass's, and the
         // chosen model's final pass)
         for c in sel.candidates.iter() {
-            if let Some(g) = &c.fit {
-                let ranked_rotated = g.earlier.first().map_or(g.grid.is_none(), |e| e.rotated);
-                eprintln!(
-                    "    {} ln Z {:.2}, all identified {}, ranking grid {}, unresolved [{}]; sampled {}",
-                    c.model,
-                    g.ln_evidence,
-                    g.all_identified(),
-                    if ranked_rotated { "rotated" } else { "axis-aligned" },
-                    g.unresolved.join(", "),
-                    g.sampled.as_ref().map_or("-".into(), |e| e.words(g.ln_evidence))
-                );
+            let whittle = c.whittle.as_ref().map_or("no Whittle lattice".into(), |w| {
+                format!("Whittle lattice {:.2} (all identified {})", w.ln_evidence, w.all_identified())
+            });
+            match &c.fit {
+                Some(g) => {
+                    let ranked_rotated = g.earlier.first().map_or(g.grid.is_none(), |e| e.rotated);
+                    eprintln!(
+                        "    {} ln Z {:.2}, all identified {}, ranking grid {}, unresolved [{}]; sampled {}; {whittle}, {:+.2} from the exact",
+                        c.model,
+                        g.ln_evidence,
+                        g.all_identified(),
+                        if ranked_rotated { "rotated" } else { "axis-aligned" },
+                        g.unresolved.join(", "),
+                        g.sampled.as_ref().map_or("-".into(), |e| e.words(g.ln_evidence)),
+                        c.whittle.as_ref().map_or(f64::NAN, |w| w.ln_evidence - g.ln_evidence)
+                    );
+                }
+                None => eprintln!("    {} not run: ML {:.2}; {whittle}", c.model, c.ml.ln_l),
             }
         }
         if let Some(path) = &record {
@@ -290,7 +300,7 @@ fn monte_carlo_summary(rows: &[SeedRow], n: usize) -> (usize, [f64; 4]) {
 }
 
 /// The 30-seed Monte Carlo pooled from a seeds file written in pieces by [`monte_carlo`]
-/// (MMAE_MC_POOL=FILE, default docs/monte_carlo_seeds.csv): prints each tag's seeds and the outcome
+/// (MMAE_MC_POOL=FILE, default docs/monte_carlo_seeds.csv, the exact path's rows): prints each tag's seeds and the outcome
 /// over them, refuses fewer than 30 seeds, then asserts the targets. Rows from different tags pool only where the
 /// commits between them changed no method (the closing notes say which), so the tags are printed.
 #[test]
@@ -310,6 +320,65 @@ fn monte_carlo_pooled() {
     let summary = monte_carlo_summary(&rows, n);
     assert!(rows.len() >= 30, "{}: {} seeds, the target needs 30", path.display(), rows.len());
     assert_monte_carlo_targets(rows.len(), summary);
+}
+
+/// The Whittle lattices' evidence path (`--model-evidence whittle`) against the exact path on the Monte Carlo's 30 seeds:
+/// the rows each wrote (`docs/monte_carlo_seeds_fast.csv`, `docs/monte_carlo_seeds.csv`; same seeds,
+/// model and length). The true model chosen in at least 29 of 30 by the fast path, and where both chose
+/// the same model, its posterior mean of every parameter within 2 % of the exact path's posterior sd and
+/// its sd within 2 % of it. While fewer than 30 rows are written (the file is made in pieces) the rows
+/// there are checked the same way, each one choosing the true model, and the test says how many are missing.
+#[test]
+fn fast_evidence_rows_match_the_exact_rows() {
+    let docs = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("docs");
+    let fast_path = docs.join("monte_carlo_seeds_fast.csv");
+    if !fast_path.exists() {
+        eprintln!("skipped: {} not written yet", fast_path.display());
+        return;
+    }
+    let exact = read_seeds(&docs.join("monte_carlo_seeds.csv")).unwrap_or_else(|e| panic!("{e}"));
+    let fast = read_seeds(&fast_path).unwrap_or_else(|e| panic!("{e}"));
+    if fast.len() < 30 {
+        eprintln!("{}: {} of the validation's 30 seeds written so far", fast_path.display(), fast.len());
+    }
+    let truth = Model::parse("wn+rw+gm").unwrap().name();
+    let (mut same, mut worst_mean, mut worst_sd) = (0, 0.0f64, 0.0f64);
+    for f in &fast {
+        let e = exact.iter().find(|e| e.seed == f.seed).unwrap_or_else(|| panic!("seed {} has no exact row", f.seed));
+        assert_eq!(e.samples, f.samples, "seed {}: record lengths differ", f.seed);
+        if e.chosen != f.chosen {
+            eprintln!("seed {}: exact chose {}, fast {}", f.seed, e.chosen, f.chosen);
+            continue;
+        }
+        same += 1;
+        if f.chosen != truth {
+            continue;
+        }
+        for d in 0..4 {
+            let (dm, ds) = ((f.mean[d] - e.mean[d]).abs() / e.sd[d], (f.sd[d] - e.sd[d]).abs() / e.sd[d]);
+            (worst_mean, worst_sd) = (worst_mean.max(dm), worst_sd.max(ds));
+            assert!(
+                dm <= 0.02 && ds <= 0.02,
+                "seed {} parameter {d}: mean {} vs {}, sd {} vs {}",
+                f.seed,
+                f.mean[d],
+                e.mean[d],
+                f.sd[d],
+                e.sd[d]
+            );
+        }
+    }
+    let ok = fast.iter().filter(|r| r.chosen == truth).count();
+    let t_fast: f64 = fast.iter().map(|r| r.seconds).sum();
+    let t_exact: f64 = exact.iter().filter(|e| fast.iter().any(|f| f.seed == e.seed)).map(|e| e.seconds).sum();
+    eprintln!(
+        "Whittle path: true model chosen in {ok} of {}; the same choice as the exact path in {same}; posterior means within {:.2} % and sds within {:.2} % of the exact sd; {t_fast:.0} s against the exact rows' {t_exact:.0} s for the same seeds",
+        fast.len(),
+        100.0 * worst_mean,
+        100.0 * worst_sd
+    );
+    let allowed = fast.len() / 30;
+    assert!(ok + allowed >= fast.len(), "true model chosen in {ok} of {}", fast.len());
 }
 
 /// The seeds file's rows survive a write and a read, and a bad file is refused with its line and field.

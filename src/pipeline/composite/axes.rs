@@ -1,6 +1,6 @@
 //! The per-axis driver: each axis' selection, Allan checks and segment test.
 use super::allan_check::{allan_check, AllanCheck, Prediction};
-use super::choice::{select, Selection};
+use super::choice::Selection;
 use super::ml::axis_readings;
 use super::options::{ModelChoice, Options};
 use super::posterior::{Agreement, Identified, ModelFit};
@@ -100,6 +100,13 @@ impl AxisModels {
         if !f.unresolved.is_empty() {
             c.push(format!("grid left unresolved: {}", f.unresolved.join(", ")));
         }
+        let on_whittle = sel.candidates.iter().filter(|c| c.fit.is_none() && c.whittle.is_some()).count();
+        if sel.fast && on_whittle > 0 {
+            c.push(format!(
+                "{on_whittle} of {} models entered the choice on Whittle lattices' evidence, not exact banks (--model-evidence exact runs them)",
+                sel.candidates.len()
+            ));
+        }
         if sel.chosen_if_sampled != sel.chosen {
             c.push(format!("on the sampled evidence the choice would be {}", sel.candidates[sel.chosen_if_sampled].model));
         } else if let Some(e) = &f.sampled {
@@ -184,35 +191,33 @@ pub fn run_axes(
     let (models, forced) = choice.candidates();
     // refused before the first bank, not after an hour of them
     check_segments(samples, axes, segments)?;
-    let start = std::time::Instant::now();
-    axes.iter()
-        .enumerate()
-        .map(|(done, &a)| {
-            // the selection's overall progress: each axis done, with the time left at this pace
-            if opt.progress && done > 0 {
-                let spent = start.elapsed().as_secs_f64();
-                let left = spent / done as f64 * (axes.len() - done) as f64;
-                eprintln!(
-                    "model selection: {done} of {} axes done in {}; about {} left at this pace",
-                    axes.len(),
-                    crate::progress::clock(spent),
-                    crate::progress::clock(left)
-                );
-            }
+    // one progress line over the whole selection: per axis each member valued, the exact banks, the
+    // evidence checks, the Allan checks and segment test; the stages' own lines are not shown
+    let steps = axes.len() as u64 * (super::choice::selection_steps(models.len()) + 1);
+    let pb = crate::progress::Progress::new(steps, "model selection", opt.progress);
+    let done = std::sync::atomic::AtomicU64::new(0);
+    let tick = || pb.set(done.fetch_add(1, std::sync::atomic::Ordering::Relaxed) + 1);
+    let inner = Options { progress: false, ..*opt };
+    let out = axes
+        .iter()
+        .map(|&a| {
             let _scope = Scope::enter(&format!("axis {}", mmae_core::model::AXIS_NAMES[a]));
             let z = axis_readings(samples, a);
-            let selection = select(&models, forced.as_ref(), &z, dt, opt)?;
+            let selection = super::choice::select_ticking(&models, forced.as_ref(), &z, dt, &inner, &tick)?;
             let checks = selection.candidates.iter().map(|c| c.fit.as_ref().map(|f| allan_check(f, allan[a], dt))).collect();
             let chosen = &selection.candidates[selection.chosen];
             let segments =
-                (segments > 0).then(|| super::stationarity::test(&chosen.model, &chosen.ml.theta, &z, dt, opt.p0, segments, opt.progress));
+                (segments > 0).then(|| super::stationarity::test(&chosen.model, &chosen.ml.theta, &z, dt, opt.p0, segments, false));
             let piecewise = segments.as_ref().map(|s| s.allan_check(allan[a], z.len(), dt));
             let predictions = held_out.map(|h| {
                 selection.candidates.iter().map(|c| c.fit.as_ref().map(|f| Prediction::of(&allan_check(f, h[a], dt), h[a]))).collect()
             });
+            tick();
             Ok(AxisModels { index: a, selection, checks, segments, piecewise, predictions, dt })
         })
-        .collect()
+        .collect();
+    pb.finish();
+    out
 }
 
 /// The segment test's count: `asked` (`--segments`, checked by [`check_segments`]: a count the record cannot

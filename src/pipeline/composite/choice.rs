@@ -1,5 +1,6 @@
 //! Model selection on one axis: ML fits, the ranking pass, the contenders' refinement, the choice.
 use super::grid::{fit_grid, GridStart};
+use super::lattice::Likelihood;
 use super::ml::{ml_fit_from, ml_fit_starts, nested_start, MlFit};
 use super::options::{default_points, Options, GRID_BUDGET, RANK_BUDGET, RANK_SLACK, STRONG_EVIDENCE};
 use super::posterior::{EarlierPass, ModelFit};
@@ -17,23 +18,46 @@ use mmae_core::model::composite::Model;
 /// `points` per parameter; `start`: the grid's ranges (natural units) to begin from instead of the ML
 /// +- k CRB box (the ranking pass's final grid, when the chosen model is run again finer).
 pub fn fit_model(model: &Model, z: &[f64], dt: f64, opt: &Options, ml: MlFit, points: usize, start: Option<&NdGrid>) -> Result<ModelFit> {
+    fit_model_with(model, z, dt, opt, &Likelihood::Exact, ml, points, start)
+}
+
+/// [`fit_model`] with the hypotheses valued by `lik` (Whittle's for the fast evidence path's lattices).
+#[allow(clippy::too_many_arguments)]
+pub fn fit_model_with(
+    model: &Model,
+    z: &[f64],
+    dt: f64,
+    opt: &Options,
+    lik: &Likelihood,
+    ml: MlFit,
+    points: usize,
+    start: Option<&NdGrid>,
+) -> Result<ModelFit> {
     let from = match start {
         Some(g) => GridStart::Ranges(g),
-        None => match fit_rotated(model, z, dt, opt, &ml, points)? {
+        None => match fit_rotated(model, z, dt, opt, lik, &ml, points)? {
             Ok(f) => return Ok(f),
             Err(d) => GridStart::Ml(d),
         },
     };
-    fit_grid(model, z, dt, opt, ml, points, from)
+    fit_grid(model, z, dt, opt, lik, ml, points, from)
 }
 
 /// One candidate of a model selection.
 pub struct Candidate {
     pub model: Model,
     pub ml: MlFit,
+    /// `ml` is the exact ML fit; false (the fast path, its bank not run): the Whittle screen's point,
+    /// valued by the exact likelihood (a lower bound on the exact maximum).
+    pub ml_exact: bool,
+    /// The model's fit on a lattice of Whittle's likelihood ([`Likelihood::Whittle`]; on the fast path):
+    /// what its choice reads where the exact bank was not run, and beside the exact values where it was.
+    pub whittle: Option<ModelFit>,
     /// The fit, unless skipped ([module docs](self)).
     pub fit: Option<ModelFit>,
-    /// Posterior model probability (equal model priors); for a skipped model an upper bound.
+    /// Posterior model probability (equal model priors): over the banks' evidence, the Whittle
+    /// lattice's where a model was not run (the fast path); on the exact path, for a skipped model an
+    /// upper bound.
     pub probability: f64,
 }
 
@@ -52,6 +76,10 @@ pub struct Selection {
     /// Whittle's screen of the catalogue, where it was made ([`super::screen`]); the models it did not
     /// keep are not among `candidates` when it was used.
     pub screen: Option<super::screen::Screen>,
+    /// The fast evidence path ran: the choice read the Whittle lattices' values for the models whose
+    /// exact bank was not run; false: every model that could win was run (`--model-evidence exact`, or
+    /// a record Whittle's screen does not apply to).
+    pub fast: bool,
 }
 
 impl Selection {
@@ -76,9 +104,21 @@ pub fn stepping_stones(forced: &Model, models: &[Model], dt: f64) -> Vec<Model> 
         .collect()
 }
 
-/// Fits every model on one axis (ML fits first, then the banks in order of maximum likelihood, skipping
-/// those that cannot win) and ranks them by evidence.
+/// Fits every model on one axis and ranks them by evidence ([module docs](super)). Exact evidence
+/// (the default, and every record Whittle's screen does not apply to): every model's exact ML fit, then
+/// the banks in order of maximum likelihood, skipping those that cannot win. The fast path (`opt.whittle`):
+/// each model Whittle's screen keeps is valued on a lattice of Whittle's likelihood ([`Likelihood::Whittle`],
+/// O(frequency bins) a hypothesis), and only the paper's model, a forced one, the chosen one and those
+/// whose Whittle value could change the choice get the exact ML fit and bank.
 pub fn select(models: &[Model], forced: Option<&Model>, z: &[f64], dt: f64, opt: &Options) -> Result<Selection> {
+    select_ticking(models, forced, z, dt, opt, &|| {})
+}
+
+/// [`select`], calling `tick` [`selection_steps`]`(models.len())` times as its work gets done (once per
+/// model valued, once when the exact banks are done, once after the evidence checks): the steps of
+/// [`super::run_axes`]' one progress line.
+pub fn select_ticking(models: &[Model], forced: Option<&Model>, z: &[f64], dt: f64, opt: &Options, tick: &dyn Fn()) -> Result<Selection> {
+    let catalogue = models.len();
     // Whittle's screen (made on every catalogue run long enough, and used when `opt.screen`): the
     // models that cannot win are not fitted exactly, and the exact ML fits of the others start from
     // their Whittle optimum (and the exact optima of the models they nest) instead of the generic starts
@@ -92,43 +132,84 @@ pub fn select(models: &[Model], forced: Option<&Model>, z: &[f64], dt: f64, opt:
     let use_screen = screen.as_ref().filter(|_| opt.screen);
     let kept: Vec<Model> = models.iter().filter(|m| use_screen.and_then(|s| s.get(m)).is_none_or(|w| w.kept)).cloned().collect();
     let models = &kept[..];
-    // ML fits in order of dimension, each also started from the optimum of every model it nests; a
-    // forced model also from the catalogue members it nests (`stepping_stones`: ML fits only, no bank)
+    let fast = opt.whittle && use_screen.is_some();
+    // exact ML fits in order of dimension, each also started from the optimum of every model it nests; a
+    // forced model also from the catalogue members it nests (`stepping_stones`: ML fits only, no bank).
+    // The fast path fits only the paper's model, a forced one and its stepping stones here; the others
+    // when their bank is needed (`exact_ml`)
     let stones = forced.map_or_else(Vec::new, |f| stepping_stones(f, models, dt));
-    let mut by_dim: Vec<(&Model, bool)> = models.iter().map(|m| (m, true)).chain(stones.iter().map(|m| (m, false))).collect();
+    let mut by_dim: Vec<(&Model, bool)> =
+        models.iter().filter(|m| !fast || always.contains(m)).map(|m| (m, true)).chain(stones.iter().map(|m| (m, false))).collect();
     by_dim.sort_by_key(|(m, _)| m.dim());
-    let mut all_mls: Vec<(Model, MlFit, bool)> = Vec::new();
-    for (m, candidate) in by_dim {
+    let exact_ml = |m: &Model, fitted: &[(Model, MlFit)]| -> MlFit {
         let (names, extra): (Vec<String>, Vec<Vec<f64>>) =
-            all_mls.iter().filter_map(|(sub, ml, _)| nested_start(m, sub, &ml.theta, dt).map(|s| (sub.name(), s))).unzip();
+            fitted.iter().filter_map(|(sub, ml)| nested_start(m, sub, &ml.theta, dt).map(|s| (sub.name(), s))).unzip();
         let mut ml = match use_screen.and_then(|s| s.get(m)) {
             Some(w) => ml_fit_starts(m, z, dt, opt.p0, opt.progress, std::iter::once(w.fit.theta.clone()).chain(extra).collect()),
             None => ml_fit_from(m, z, dt, opt.p0, opt.progress, &extra),
         };
         ml.nested_from = names;
-        all_mls.push((m.clone(), ml, candidate));
+        ml
+    };
+    let mut fitted: Vec<(Model, MlFit)> = Vec::new();
+    let mut candidate_mls: Vec<(Model, MlFit)> = Vec::new();
+    for (m, candidate) in by_dim {
+        let ml = exact_ml(m, &fitted);
+        fitted.push((m.clone(), ml.clone()));
+        if candidate {
+            candidate_mls.push((m.clone(), ml));
+            if !fast {
+                tick();
+            }
+        }
     }
-    let mut mls: Vec<(Model, MlFit)> = all_mls.into_iter().filter(|(_, _, c)| *c).map(|(m, ml, _)| (m, ml)).collect();
-    mls.sort_by(|a, b| b.1.ln_l.total_cmp(&a.1.ln_l));
+    // every kept model's Whittle lattice (the fast path's values; the exact path does not make them)
+    let whittle_fit = |m: &Model| -> Result<Option<ModelFit>> {
+        let (Some(s), Some(w)) = (screen.as_ref(), screen.as_ref().and_then(|s| s.get(m))) else { return Ok(None) };
+        let _scope = Scope::enter("Whittle lattice");
+        let lik = Likelihood::Whittle { lik: s.likelihood.clone(), shift: w.shift };
+        let start = MlFit { ln_l: w.whittle.ln_l + w.shift, ..w.whittle.clone() };
+        fit_model_with(m, z, dt, opt, &lik, start, default_points(m.dim(), RANK_BUDGET), None).map(Some)
+    };
+    let mut cands: Vec<Candidate> = Vec::with_capacity(models.len());
+    for m in models {
+        let exact = candidate_mls.iter().find(|(c, _)| c == m).map(|(_, ml)| ml.clone());
+        let ml_exact = exact.is_some();
+        // a model not yet fitted exactly: its screen point, valued by the exact likelihood
+        let ml = match exact {
+            Some(ml) => ml,
+            None => use_screen.and_then(|s| s.get(m)).map(|w| w.fit.clone()).expect("the fast path runs on screened models"),
+        };
+        if !ml.ln_l.is_finite() {
+            return Err(PipelineError::NonFinite { stage: "composite ML fit".into(), what: format!("ln L of {m}"), value: ml.ln_l }.into());
+        }
+        let whittle = if fast { whittle_fit(m)? } else { None };
+        cands.push(Candidate { model: m.clone(), ml, ml_exact, whittle, fit: None, probability: 0.0 });
+        if fast {
+            tick();
+        }
+    }
+    // the members the screen left out count as valued
+    for _ in models.len()..catalogue {
+        tick();
+    }
+    cands.sort_by(|a, b| b.ml.ln_l.total_cmp(&a.ml.ln_l));
     // the ranking pass: a bank of at most RANK_BUDGET hypotheses from the ML point
     let rank = |model: &Model, ml: &MlFit| {
         let _scope = Scope::enter("ranking pass");
         fit_model(model, z, dt, opt, ml.clone(), default_points(model.dim(), RANK_BUDGET), None)
     };
-    let mut cands: Vec<Candidate> = Vec::new();
+    // the paper's model and a forced one always get their bank; with exact evidence every model in
+    // order of maximum likelihood too, unless its maximum likelihood is below the best evidence so far
+    // (Z <= max L: it cannot win); on the fast path the loop below runs the banks that can change the choice
     let mut best = f64::NEG_INFINITY;
-    for (model, ml) in mls {
-        if !ml.ln_l.is_finite() {
-            return Err(
-                PipelineError::NonFinite { stage: "composite ML fit".into(), what: format!("ln L of {model}"), value: ml.ln_l }.into()
-            );
-        }
-        let run = ml.ln_l >= best || model == Model::paper() || Some(&model) == forced;
-        let fit = if run { Some(rank(&model, &ml)?) } else { None };
-        if let Some(f) = &fit {
+    for c in &mut cands {
+        let run = (!fast && c.ml.ln_l >= best) || always.contains(&c.model);
+        if run {
+            let f = rank(&c.model, &c.ml)?;
             best = best.max(f.ln_evidence);
+            c.fit = Some(f);
         }
-        cands.push(Candidate { model, ml, fit, probability: 0.0 });
     }
     // contenders whose ranking grid left something unresolved (cut, or under three grid steps) are run
     // again at the final budget before the choice: such a grid's evidence is a coarse quadrature (Monte
@@ -179,9 +260,19 @@ pub fn select(models: &[Model], forced: Option<&Model>, z: &[f64], dt: f64, opt:
     };
     loop {
         let best = cands.iter().filter_map(|c| c.fit.as_ref().map(|f| f.ln_evidence)).fold(f64::NEG_INFINITY, f64::max);
-        // a model skipped against a ranking evidence that refinement has since lowered is run after all
-        let skipped: Vec<usize> = (0..cands.len()).filter(|&i| cands[i].fit.is_none() && cands[i].ml.ln_l >= best).collect();
+        // exact evidence: a model skipped against a ranking evidence that refinement has since lowered
+        // is run after all; the fast path: every model whose Whittle value could change the choice
+        let skipped: Vec<usize> = if fast {
+            decisive(&cands, forced)
+        } else {
+            (0..cands.len()).filter(|&i| cands[i].fit.is_none() && cands[i].ml.ln_l >= best).collect()
+        };
         for &i in &skipped {
+            if !cands[i].ml_exact {
+                let ml = exact_ml(&cands[i].model, &fitted);
+                fitted.push((cands[i].model.clone(), ml.clone()));
+                (cands[i].ml, cands[i].ml_exact) = (ml, true);
+            }
             let c = &mut cands[i];
             c.fit = Some(rank(&c.model, &c.ml)?);
         }
@@ -206,12 +297,13 @@ pub fn select(models: &[Model], forced: Option<&Model>, z: &[f64], dt: f64, opt:
             refined[i] = Some(points);
         }
     }
-    let (chosen, evidence_best) = choose(&cands, forced, &|f| f.ln_evidence);
+    let (chosen, evidence_best) = choose(&cands, forced, &|f| f.ln_evidence, fast);
     // the chosen model again on the fine grid, from its last pass's final ranges (unless refined there)
     let points = final_points(&cands[chosen].model);
     if refined[chosen] != Some(points) {
         refine(&mut cands[chosen], refined[chosen], points)?;
     }
+    tick();
     // each run model's evidence by importance sampling, the check of its grid's ln Z (reported, not
     // chosen on: the Monte Carlo validated the grid's values); the chosen model's first. A model whose
     // maximum likelihood lies more than STRONG_EVIDENCE below the chosen model's checked evidence is not
@@ -234,31 +326,91 @@ pub fn select(models: &[Model], forced: Option<&Model>, z: &[f64], dt: f64, opt:
             }
         }
     }
-    let (chosen_if_sampled, _) = choose(&cands, forced, &|f| f.checked_evidence());
-    let lse = mmae_core::stats::log_sum_exp(&cands.iter().filter_map(|c| c.fit.as_ref().map(|f| f.ln_evidence)).collect::<Vec<_>>());
-    for c in &mut cands {
-        c.probability = (c.fit.as_ref().map_or(c.ml.ln_l, |f| f.ln_evidence) - lse).exp().min(1.0);
+    tick();
+    let (chosen_if_sampled, _) = choose(&cands, forced, &|f| f.checked_evidence(), fast);
+    // posterior model probabilities over the models' evidence: the bank's where run, else (fast path)
+    // the Whittle lattice's; with exact evidence a skipped model's maximum likelihood bounds its probability
+    let ln_z = |c: &Candidate| c.fit.as_ref().or(c.whittle.as_ref().filter(|_| fast)).map(|f| f.ln_evidence);
+    let lse = mmae_core::stats::log_sum_exp(&cands.iter().filter_map(ln_z).collect::<Vec<_>>());
+    for i in 0..cands.len() {
+        let v = ln_z(&cands[i]).unwrap_or(cands[i].ml.ln_l);
+        cands[i].probability = (v - lse).exp().min(1.0);
     }
-    Ok(Selection { candidates: cands, chosen, evidence_best, chosen_if_sampled, screen })
+    Ok(Selection { candidates: cands, chosen, evidence_best, chosen_if_sampled, screen, fast })
+}
+
+/// The progress steps of one axis' [`select_ticking`] of `models` members: one per member, the exact banks,
+/// the evidence checks.
+pub fn selection_steps(models: usize) -> u64 {
+    models as u64 + 2
 }
 
 /// The choice among `cands` (the forced model, or with `auto` the rule below) and the highest-evidence
-/// candidate, with each fit's evidence read by `ln_z`: among the models within a Bayes factor of 20 of
-/// the best (Kass and Raftery's "strong"), the fewest unidentified parameters first (the fully
-/// identified ones, then, where no model in the window is, the one that leaves the fewest parameters to
-/// the prior: on white noise the paper's model with its walk bounded, not a five-parameter model of
-/// unseen components), then the highest evidence (no extra preference for fewer parameters among
-/// identified models: the evidence carries the Occam factor).
-fn choose(cands: &[Candidate], forced: Option<&Model>, ln_z: &dyn Fn(&ModelFit) -> f64) -> (usize, usize) {
-    let run: Vec<(usize, &ModelFit)> = cands.iter().enumerate().filter_map(|(i, c)| c.fit.as_ref().map(|f| (i, f))).collect();
-    let &(evidence_best, best) = run.iter().max_by(|a, b| ln_z(a.1).total_cmp(&ln_z(b.1))).expect("at least one model was run");
-    let chosen = match forced {
-        Some(m) => cands.iter().position(|c| &c.model == m).expect("the forced model is a candidate"),
-        None => run
-            .iter()
-            .filter(|(_, f)| ln_z(f) >= ln_z(best) - STRONG_EVIDENCE)
-            .min_by(|(_, a), (_, b)| a.unidentified().cmp(&b.unidentified()).then(ln_z(b).total_cmp(&ln_z(a))))
-            .map_or(evidence_best, |&(i, _)| i),
-    };
+/// candidate, with each run fit's evidence read by `ln_z` and, where `whittle`, each model not run entering
+/// on its Whittle lattice's evidence and identification ([`Candidate::whittle`]): among the models within a Bayes
+/// factor of 20 of the best (Kass and Raftery's "strong"), the fewest unidentified parameters first (the
+/// fully identified ones, then, where no model in the window is, the one that leaves the fewest
+/// parameters to the prior: on white noise the paper's model with its walk bounded, not a
+/// five-parameter model of unseen components), then the highest evidence (no extra preference for fewer
+/// parameters among identified models: the evidence carries the Occam factor).
+fn choose(cands: &[Candidate], forced: Option<&Model>, ln_z: &dyn Fn(&ModelFit) -> f64, whittle: bool) -> (usize, usize) {
+    let forced = forced.map(|m| cands.iter().position(|c| &c.model == m).expect("the forced model is a candidate"));
+    choose_among(&entries(cands, ln_z, whittle), forced)
+}
+
+/// Each candidate's (ln Z, unidentified parameters) as [`choose`] reads them; None for a model that
+/// does not enter.
+fn entries(cands: &[Candidate], ln_z: &dyn Fn(&ModelFit) -> f64, whittle: bool) -> Vec<Option<(f64, usize)>> {
+    cands
+        .iter()
+        .map(|c| match (&c.fit, &c.whittle) {
+            (Some(f), _) => Some((ln_z(f), f.unidentified())),
+            (None, Some(w)) if whittle => Some((w.ln_evidence, w.unidentified())),
+            _ => None,
+        })
+        .collect()
+}
+
+/// [`choose`]'s rule on (ln Z, unidentified) per candidate, `forced` the forced model's index.
+fn choose_among(entries: &[Option<(f64, usize)>], forced: Option<usize>) -> (usize, usize) {
+    let run: Vec<(usize, f64, usize)> = entries.iter().enumerate().filter_map(|(i, e)| e.map(|(z, u)| (i, z, u))).collect();
+    let &(evidence_best, best, _) = run.iter().max_by(|a, b| a.1.total_cmp(&b.1)).expect("at least one model enters");
+    let chosen = forced.unwrap_or_else(|| {
+        run.iter()
+            .filter(|e| e.1 >= best - STRONG_EVIDENCE)
+            .min_by(|a, b| a.2.cmp(&b.2).then(b.1.total_cmp(&a.1)))
+            .map_or(evidence_best, |e| e.0)
+    });
     (chosen, evidence_best)
 }
+
+/// The models not yet run whose exact bank could change the choice made on the Whittle lattices'
+/// values (the fast path): the chosen model itself if not run, and each other one for which the choice
+/// changes when its Whittle evidence moves by [`WHITTLE_TOL`] either way. A model that no such change
+/// brings into the choice keeps its Whittle value.
+fn decisive(cands: &[Candidate], forced: Option<&Model>) -> Vec<usize> {
+    let forced = forced.map(|m| cands.iter().position(|c| &c.model == m).expect("the forced model is a candidate"));
+    let base = entries(cands, &|f| f.ln_evidence, true);
+    let (chosen, _) = choose_among(&base, forced);
+    let mut out: Vec<usize> = Vec::new();
+    if cands[chosen].fit.is_none() {
+        out.push(chosen);
+    }
+    for (i, c) in cands.iter().enumerate().filter(|(i, c)| *i != chosen && c.fit.is_none()) {
+        let Some((z, u)) = base[i] else { continue };
+        let _ = c;
+        let changes = [z - WHITTLE_TOL, z + WHITTLE_TOL].into_iter().any(|z| {
+            let mut e = base.clone();
+            e[i] = Some((z, u));
+            choose_among(&e, forced).0 != chosen
+        });
+        if changes {
+            out.push(i);
+        }
+    }
+    out
+}
+
+/// How far a model's exact ln Z may lie from its Whittle lattice's \[nats\] before the fast path's
+/// choice could be wrong (measured: BENCHMARKS.md, "The fast evidence path").
+pub const WHITTLE_TOL: f64 = 10.0;

@@ -158,7 +158,17 @@ fn adjustment(params: &[Param], ranges: &[(f64, f64)], grid: &NdGrid, a: &Analys
 /// Fits `model` on one axis' readings `z` (interval `dt` \[s\]) given its ML fit on an axis-aligned log
 /// grid, `points` per parameter, from `start`: grid choice, bank runs, posterior, evidence ([module
 /// docs](super)).
-pub(super) fn fit_grid(model: &Model, z: &[f64], dt: f64, opt: &Options, ml: MlFit, points: usize, start: GridStart) -> Result<ModelFit> {
+#[allow(clippy::too_many_arguments)]
+pub(super) fn fit_grid(
+    model: &Model,
+    z: &[f64],
+    dt: f64,
+    opt: &Options,
+    lik: &super::lattice::Likelihood,
+    ml: MlFit,
+    points: usize,
+    start: GridStart,
+) -> Result<ModelFit> {
     let params = model.params(dt);
     let dim = params.len();
     let mut ranges = match &start {
@@ -193,7 +203,7 @@ pub(super) fn fit_grid(model: &Model, z: &[f64], dt: f64, opt: &Options, ml: MlF
         )?;
         let run = {
             let _scope = Scope::enter(&format!("axis-aligned grid, run {}", runs + 1));
-            run_bank(model, &grid.state_spaces(model, dt), z, opt, &|i| grid.point(i))?
+            run_bank(model, &grid.state_spaces(model, dt), z, opt, lik, &|i| grid.point(i))?
         };
         runs += 1;
         hyps_run += grid.len();

@@ -35,6 +35,9 @@ pub struct Options {
     pub progress: bool,
     /// Screen the catalogue by Whittle's likelihood before the exact fits ([`super::screen`]).
     pub screen: bool,
+    /// Rank the kept models by their Whittle lattices' evidence, running exact banks only where they could
+    /// change the choice (the fast path of [`select`](super::choice::select); `--model-evidence whittle`).
+    pub whittle: bool,
 }
 
 /// ln 20: a log Bayes factor below it is not strong evidence (Kass and Raftery 1995), so `auto` settles

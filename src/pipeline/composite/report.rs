@@ -116,7 +116,12 @@ pub fn warnings(axes: &[AxisModels]) -> Vec<String> {
 pub fn json_axes(choice: &ModelChoice, axes: &[AxisModels]) -> Value {
     json!({
         "option": choice.name(),
-        "selection": "equal model priors; among the models within ln 20 of the highest evidence ln Z, the fewest unidentified parameters first (the fully identified ones, then the others), then the highest ln Z; a model whose maximum likelihood is below the best ln Z is not run (its probability is an upper bound)",
+        "selection": "equal model priors; among the models within ln 20 of the highest evidence ln Z, the fewest unidentified parameters first (the fully identified ones, then the others), then the highest ln Z",
+        "evidence": if axes.iter().any(|a| a.selection.fast) {
+            "fast: each kept model's ln Z on a lattice of Whittle's likelihood moved to the exact scale (whittle_lattice); the exact bank's ln Z for the paper's model, the chosen one and every model whose Whittle value could change the choice (evidence_source per candidate)"
+        } else {
+            "exact: the exact bank's ln Z for every model that could win; a model whose maximum likelihood is below the best ln Z is not run (its probability is an upper bound)"
+        },
         "axes": axes.iter().map(|am| {
             let sel = &am.selection;
             json!({
@@ -135,11 +140,23 @@ pub fn json_axes(choice: &ModelChoice, axes: &[AxisModels]) -> Value {
                     j["piecewise_allan_check"] = am.piecewise.as_ref().map_or(Value::Null, |c| check_json(c, "the Allan deviation of one parameter set per segment (each segment's ML fit, a band of draws from its covariance), the segments weighted by the estimator's windows"));
                     j
                 }),
-                "candidates": sel.candidates.iter().zip(&am.checks).map(|(c, chk)| match &c.fit {
-                    Some(f) => fit_json(f, c.probability, chk.as_ref()),
-                    None => json!({"model": c.model.name(), "skipped": true, "ml": {"ln_l": c.ml.ln_l, "theta": c.ml.theta},
-                        "posterior_probability_at_most": c.probability,
-                        "why": "its maximum likelihood is below the best model's evidence, so its evidence is too"}),
+                "candidates": sel.candidates.iter().zip(&am.checks).map(|(c, chk)| {
+                    let mut j = match &c.fit {
+                        Some(f) => {
+                            let mut j = fit_json(f, c.probability, chk.as_ref());
+                            j["evidence_source"] = json!("bank");
+                            j
+                        }
+                        None if sel.fast => json!({"model": c.model.name(), "skipped": true,
+                            "ml": {"ln_l": c.ml.ln_l, "theta": c.ml.theta, "exact_fit": c.ml_exact},
+                            "ln_evidence": c.whittle.as_ref().map(|w| w.ln_evidence), "evidence_source": "whittle lattice", "posterior_probability": c.probability,
+                            "why": format!("no change of its Whittle lattice's ln Z within {} nats changes the choice, so its exact fit and bank were not run", super::choice::WHITTLE_TOL)}),
+                        None => json!({"model": c.model.name(), "skipped": true, "ml": {"ln_l": c.ml.ln_l, "theta": c.ml.theta},
+                            "evidence_source": "bound", "posterior_probability_at_most": c.probability,
+                            "why": "its maximum likelihood is below the best model's evidence, so its evidence is too"}),
+                    };
+                    j["whittle_lattice"] = c.whittle.as_ref().map_or(Value::Null, |w| fit_json(w, f64::NAN, None));
+                    j
                 }).collect::<Vec<_>>(),
             })
         }).collect::<Vec<_>>(),
@@ -179,16 +196,28 @@ pub fn rows(axes: &[AxisModels]) -> Vec<(String, String)> {
             .iter()
             .map(|c| match &c.fit {
                 Some(f) => format!(
-                    "{} {:.2} (P {:.2e}{})",
+                    "{} {:.2} (P {:.2e}{}{})",
                     c.model,
                     f.ln_evidence,
                     c.probability,
-                    if f.all_identified() { "" } else { ", not all identified" }
+                    if f.all_identified() { "" } else { ", not all identified" },
+                    c.whittle.as_ref().map_or(String::new(), |w| format!("; Whittle {:+.2}", w.ln_evidence - f.ln_evidence))
                 ),
+                None if sel.fast && c.whittle.is_some() => {
+                    let w = c.whittle.as_ref().expect("checked");
+                    format!(
+                        "{} {:.2} Whittle (P {:.2e}{})",
+                        c.model,
+                        w.ln_evidence,
+                        c.probability,
+                        if w.all_identified() { "" } else { ", not all identified" }
+                    )
+                }
                 None => format!("{} skipped (P < {:.1e})", c.model, c.probability),
             })
             .collect();
-        rows.push(("  ln Z of the candidates".into(), others.join("; ")));
+        let how = if sel.fast { "exact bank where run, else the Whittle lattice's" } else { "exact banks" };
+        rows.push((format!("  ln Z of the candidates ({how})"), others.join("; ")));
         if let Some(p) = &am.predictions {
             let words: Vec<String> = sel
                 .candidates

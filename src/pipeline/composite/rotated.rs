@@ -88,6 +88,7 @@ pub(super) fn fit_rotated(
     z: &[f64],
     dt: f64,
     opt: &Options,
+    lik: &super::lattice::Likelihood,
     ml: &MlFit,
     points: usize,
 ) -> Result<std::result::Result<ModelFit, Declined>> {
@@ -130,7 +131,7 @@ pub(super) fn fit_rotated(
         if !new.is_empty() {
             let _scope = Scope::enter(&format!("principal-axes lattice {shape}"));
             let hyps: Vec<mmae_core::model::composite::StateSpace> = new.iter().map(|&i| model.state_space(&pts[i], dt)).collect();
-            let run = run_bank(model, &hyps, z, opt, &|i| pts[new[i]].clone())?;
+            let run = run_bank(model, &hyps, z, opt, lik, &|i| pts[new[i]].clone())?;
             for (&i, &v) in new.iter().zip(&run.log_likelihood) {
                 cache.insert(cells[i].clone(), v);
             }

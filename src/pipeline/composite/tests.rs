@@ -32,7 +32,7 @@ fn paper_record() -> (Model, [f64; 2], Vec<f64>, Options, MlFit) {
     let m = Model::paper();
     let theta = [1e-4, 1e-9];
     let z = simulate_axis(&m, &theta, 0.01, 20_000, 5, 0);
-    let opt = Options { backend: Backend::Cpu, p0: 1e-2, points: None, progress: false, screen: true };
+    let opt = Options { backend: Backend::Cpu, p0: 1e-2, points: None, progress: false, screen: true, whittle: false };
     let ml = ml_fit(&m, &z, 0.01, 1e-2, false);
     (m, theta, z, opt, ml)
 }
@@ -94,7 +94,7 @@ fn a_forced_model_starts_from_the_catalogue_members_it_nests() {
     let names = |v: &[Model]| v.iter().map(|m| m.name()).collect::<Vec<_>>();
     assert_eq!(names(&stepping_stones(&forced, &models, dt)), ["wn+gm", "wn+rw+gm", "wn+gm+gm"]);
     assert!(stepping_stones(&Model::paper(), &[Model::paper()], dt).is_empty());
-    let opt = Options { backend: Backend::Cpu, p0: 1e-2, points: None, progress: false, screen: true };
+    let opt = Options { backend: Backend::Cpu, p0: 1e-2, points: None, progress: false, screen: true, whittle: false };
     let sel = select(&models, Some(&forced), &z, dt, &opt).unwrap();
     assert_eq!(sel.candidates.len(), 2);
     let c = &sel.candidates[sel.chosen];
@@ -114,7 +114,7 @@ fn a_forced_model_starts_from_the_catalogue_members_it_nests() {
 #[test]
 fn on_white_noise_the_fewest_unidentified_parameters_are_chosen() {
     let dt = 0.01;
-    let opt = Options { backend: Backend::Cpu, p0: 1e-2, points: None, progress: false, screen: true };
+    let opt = Options { backend: Backend::Cpu, p0: 1e-2, points: None, progress: false, screen: true, whittle: false };
     let models: Vec<Model> = ["wn+rw", "wn+gm", "wn+rw+gm", "wn+gm+gm"].iter().map(|m| Model::parse(m).unwrap()).collect();
     for seed in 0..2 {
         let z = simulate_axis(&Model::parse("wn+gm").unwrap(), &[2.5e-5, 1e-14, 1.0], dt, 20_000, 8100 + seed, 0);
@@ -203,7 +203,7 @@ fn a_grid_that_missed_the_posterior_is_flagged() {
 #[test]
 fn a_ranking_grid_that_missed_a_ridge_is_flagged() {
     let (dt, q) = (0.01, 0.05f64.to_radians());
-    let opt = Options { backend: Backend::Cpu, p0: 1e-2, points: None, progress: false, screen: true };
+    let opt = Options { backend: Backend::Cpu, p0: 1e-2, points: None, progress: false, screen: true, whittle: false };
     let z: Vec<f64> = simulate_axis(&Model::parse("wn+gm").unwrap(), &[2.5e-5, 1e-14, 1.0], dt, 30_000, 8205, 0)
         .iter()
         .map(|v| (v / q).round() * q)
@@ -255,7 +255,7 @@ fn a_lattice_reaching_into_the_prior_reports_the_bound_and_keeps_the_evidence() 
     let dt = 1.0;
     let params = m.params(dt);
     let (plo, phi) = ln_prior(&params[2]);
-    let opt = Options { backend: Backend::Cpu, p0: 1e-2, points: None, progress: false, screen: true };
+    let opt = Options { backend: Backend::Cpu, p0: 1e-2, points: None, progress: false, screen: true, whittle: false };
     for (tau, seed, grown, tol_z) in [(1e3, 2, true, 0.1), (1e4, 1, false, 0.2)] {
         let z = simulate_axis(&m, &[1e-4, 1e-6, tau], dt, 20_000, seed, 0);
         let ml = ml_fit(&m, &z, dt, 1e-2, false);
@@ -293,7 +293,7 @@ fn a_lattice_reaching_into_the_prior_reports_the_bound_and_keeps_the_evidence() 
 fn a_grown_lattice_follows_a_tail_and_keeps_the_evidence() {
     let m = Model::paper();
     let z = simulate_axis(&m, &[1e-4, 1e-9], 0.01, 5_000, 3, 0);
-    let opt = Options { backend: Backend::Cpu, p0: 1e-2, points: None, progress: false, screen: true };
+    let opt = Options { backend: Backend::Cpu, p0: 1e-2, points: None, progress: false, screen: true, whittle: false };
     let ml = ml_fit(&m, &z, 0.01, 1e-2, false);
     let fit = fit_model(&m, &z, 0.01, &opt, ml.clone(), 9, None).unwrap();
     assert!(fit.layout.contains("principal axes") && !fit.layout.starts_with("9^2"), "not grown: {}", fit.layout);

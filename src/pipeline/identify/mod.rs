@@ -114,6 +114,7 @@ pub fn identify_report(a: IdentifyOptions, input: Input) -> Result<report::Repor
                 points: a.model_points,
                 progress: progress(&a.common),
                 screen: a.model_screen == crate::options::ModelScreen::Whittle,
+                whittle: a.model_evidence == crate::options::ModelEvidence::Whittle,
             };
             let (fit_noise, held_noise) = match a.validate {
                 Some(_) => (Some(nr::build(&samples[..fit_part], dt, None, &ropt)), Some(nr::build(&samples[fit_part..], dt, None, &ropt))),
