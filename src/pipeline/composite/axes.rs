@@ -192,22 +192,22 @@ pub fn run_axes(
     // refused before the first bank, not after an hour of them
     check_segments(samples, axes, segments)?;
     // one progress line over the whole selection: per axis each member valued, the exact banks, the
-    // evidence checks, the Allan checks and segment test; the stages' own lines are not shown
+    // evidence checks, the Allan checks and segment test, with the time left at its pace; the stages' own
+    // lines still report within it (a Python caller's progress callback stops a fit by them)
     let steps = axes.len() as u64 * (super::choice::selection_steps(models.len()) + 1);
     let pb = crate::progress::Progress::new(steps, "model selection", opt.progress);
     let done = std::sync::atomic::AtomicU64::new(0);
     let tick = || pb.set(done.fetch_add(1, std::sync::atomic::Ordering::Relaxed) + 1);
-    let inner = Options { progress: false, ..*opt };
     let out = axes
         .iter()
         .map(|&a| {
             let _scope = Scope::enter(&format!("axis {}", mmae_core::model::AXIS_NAMES[a]));
             let z = axis_readings(samples, a);
-            let selection = super::choice::select_ticking(&models, forced.as_ref(), &z, dt, &inner, &tick)?;
+            let selection = super::choice::select_ticking(&models, forced.as_ref(), &z, dt, opt, &tick)?;
             let checks = selection.candidates.iter().map(|c| c.fit.as_ref().map(|f| allan_check(f, allan[a], dt))).collect();
             let chosen = &selection.candidates[selection.chosen];
             let segments =
-                (segments > 0).then(|| super::stationarity::test(&chosen.model, &chosen.ml.theta, &z, dt, opt.p0, segments, false));
+                (segments > 0).then(|| super::stationarity::test(&chosen.model, &chosen.ml.theta, &z, dt, opt.p0, segments, opt.progress));
             let piecewise = segments.as_ref().map(|s| s.allan_check(allan[a], z.len(), dt));
             let predictions = held_out.map(|h| {
                 selection.candidates.iter().map(|c| c.fit.as_ref().map(|f| Prediction::of(&allan_check(f, h[a], dt), h[a]))).collect()
