@@ -396,9 +396,8 @@ fn decisive(cands: &[Candidate], forced: Option<&Model>) -> Vec<usize> {
     if cands[chosen].fit.is_none() {
         out.push(chosen);
     }
-    for (i, c) in cands.iter().enumerate().filter(|(i, c)| *i != chosen && c.fit.is_none()) {
+    for i in (0..cands.len()).filter(|&i| i != chosen && cands[i].fit.is_none()) {
         let Some((z, u)) = base[i] else { continue };
-        let _ = c;
         let changes = [z - WHITTLE_TOL, z + WHITTLE_TOL].into_iter().any(|z| {
             let mut e = base.clone();
             e[i] = Some((z, u));

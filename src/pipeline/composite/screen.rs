@@ -49,10 +49,8 @@ pub struct Screened {
     /// Whittle's fit, its `theta` and `ln_l` the point and exact log-likelihood of the best of its
     /// Whittle optimum and the nested models' ([module docs](self)): a lower bound on the exact maximum.
     pub fit: MlFit,
-    /// Whittle's own log-likelihood at its optimum.
-    pub whittle_ln_l: f64,
-    /// Whittle's own fit (its optimum, Whittle's log-likelihood there, the information of Whittle's
-    /// likelihood): where the fast evidence path's lattice is laid ([`super::choice::select`]).
+    /// Whittle's own fit (its optimum, Whittle's own log-likelihood there, the information of
+    /// Whittle's likelihood): where the fast evidence path's lattice is laid ([`super::choice::select`]).
     pub whittle: MlFit,
     /// The exact log-likelihood minus Whittle's at the Whittle optimum \[nats\]: what moves Whittle's
     /// values to the exact scale.
@@ -137,7 +135,7 @@ impl Screen {
                 "passes": s.fit.passes,
                 "exact_ln_l": s.fit.ln_l,
                 "exact_ln_l_at": "the best of its own and its nested members' Whittle optima",
-                "whittle_ln_l": s.whittle_ln_l,
+                "whittle_ln_l": s.whittle.ln_l,
             })).collect::<Vec<_>>(),
         })
     }
@@ -188,15 +186,7 @@ pub fn screen(models: &[Model], always: &[Model], z: &[f64], dt: f64, p0: f64, p
                 .fold((whittle.theta.clone(), own), |a, b| if b.1 > a.1 { b } else { a });
             let ln_z = Some(ln_z_w + own - whittle.ln_l).filter(|v| v.is_finite());
             let fit = MlFit { theta, ln_l, ..whittle.clone() };
-            Screened {
-                model: m.clone(),
-                whittle_ln_l: whittle.ln_l,
-                whittle: whittle.clone(),
-                shift: own - whittle.ln_l,
-                fit,
-                ln_z,
-                kept: true,
-            }
+            Screened { model: m.clone(), whittle: whittle.clone(), shift: own - whittle.ln_l, fit, ln_z, kept: true }
         })
         .collect();
     let best_ln_z = fits.iter().filter_map(|s| s.ln_z).reduce(f64::max);
