@@ -16,6 +16,7 @@ fn main() -> ExitCode {
         Command::Demo(a) => mmae::pipeline::demo::demo(a),
         Command::Simulate(a) => mmae::pipeline::simulate::simulate(a),
         Command::Identify(a) => mmae::pipeline::identify::identify(a),
+        Command::Fleet(a) => mmae::pipeline::fleet::fleet(a),
         Command::Attitude(a) => mmae::pipeline::attitude::attitude(a),
         Command::Allan(a) => mmae::pipeline::allan::allan(a),
         Command::Bench(a) => mmae::pipeline::bench::bench(a),

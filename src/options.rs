@@ -465,6 +465,30 @@ pub struct IdentifyOptions {
     pub common: CommonOptions,
 }
 
+/// `mmae fleet`: identify's options, applied to every recording of a fleet. The first recording takes the
+/// place of identify's file argument (its name and help changed here); the rest follow it.
+#[derive(Args, Debug, Clone)]
+#[command(mut_arg("file", |a| a.value_name("PATH").help(
+    "Recordings: files (any input identify reads), folders (searched, recursively, for CSV, .csv.gz, ROS 1 \
+     and ROS 2 bags and ULogs) or globs (`units/*.csv`, quoted so that the tool expands them)"
+)))]
+pub struct FleetOptions {
+    #[command(flatten)]
+    pub identify: IdentifyOptions,
+    /// More recordings, as the first.
+    #[arg(value_name = "PATH", index = 2)]
+    pub more: Vec<PathBuf>,
+    /// Recordings identified at once (default: the machine's cores; each one's banks use every core too,
+    /// so more recordings at once fill the cores in the stages that do not). Memory is bounded by this
+    /// many recordings, not by the fleet's size.
+    #[arg(long)]
+    pub jobs: Option<usize>,
+    /// A unit is outside the batch where the robust z score |ln x - median| / (1.4826 MAD) of the
+    /// banks' N or K on any axis exceeds this (Iglewicz & Hoaglin's modified z score, 3.5 by their rule).
+    #[arg(long, default_value_t = 3.5)]
+    pub outlier_z: f64,
+}
+
 #[derive(Args, Debug, Clone)]
 pub struct AllanOptions {
     #[command(flatten)]
@@ -664,7 +688,7 @@ macro_rules! on_file {
         }
     )*};
 }
-on_file!(InputOptions, IdentifyOptions, AllanOptions, AttitudeOptions);
+on_file!(InputOptions, IdentifyOptions, AllanOptions, AttitudeOptions, FleetOptions);
 
 macro_rules! to_file {
     ($($t:ident),*) => {$(

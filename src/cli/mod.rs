@@ -37,6 +37,11 @@ pub enum Command {
     /// Bank size against cost: batch throughput and streaming latency for every backend over a sweep of
     /// N; table, bench.csv, summary.json and log-log plots; --peers adds numpy and filterpy banks.
     Bench(BenchOptions),
+    /// Identify every recording of a fleet (files, folders, globs) in parallel: fleet.csv (a row per
+    /// recording and axis), each recording's summary.json, the units outside the batch marked (robust z
+    /// of N and K), report.html with the batch's figures. Resumable: a run started again skips the
+    /// recordings already done.
+    Fleet(FleetOptions),
     /// Any file the other commands read (CSV, ROS 1 or ROS 2 bag, PX4 ULog) written as the tool's CSV: the
     /// times and rad/s values those commands use, every number exact.
     Convert(ConvertOptions),
@@ -48,6 +53,7 @@ impl Command {
         match self {
             Command::Demo(a) => a.common.quiet,
             Command::Identify(a) => a.common.quiet,
+            Command::Fleet(a) => a.identify.common.quiet,
             Command::Attitude(a) => a.common.quiet,
             Command::Allan(a) => a.common.quiet,
             Command::Bench(a) => a.quiet,

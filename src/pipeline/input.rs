@@ -198,12 +198,15 @@ pub(crate) fn load(
             None => {}
             Some(e) if e.correlation >= crate::pipeline::attitude::offset::MIN_CORRELATION && e.offset_s.abs() < crate::pipeline::attitude::offset::MAX_OFFSET_S => {
                 rec.shift_truth(e.offset_s);
-                eprintln!(
+                if !crate::run::quiet() {
+                    eprintln!(
                     "gyro offset: {:.2} ms behind the truth (estimated from the truth's rate, correlation {:.4}; --gyro-offset SECONDS sets it)",
                     e.offset_s * 1e3,
                     e.correlation
-                );
+                    );
+                }
             }
+            Some(_) if !crate::run::prints_warnings() => {}
             Some(e) => eprintln!(
                 "warning: gyro offset not estimated (correlation {:.3} of the gyro with the truth's rate at {:.1} ms: too little motion); using 0",
                 e.correlation,
@@ -217,7 +220,9 @@ pub(crate) fn load(
         match crate::pipeline::identify::rest::detect(&rec).map_err(|m| PipelineError::Data { file: rec.source.clone(), message: m })? {
             crate::pipeline::identify::rest::Found::Static => {}
             crate::pipeline::identify::rest::Found::Phases(p) => {
-                eprintln!("rest phases: {} (--w-ref zero takes the whole record as static)", p.words());
+                if !crate::run::quiet() {
+                    eprintln!("rest phases: {} (--w-ref zero takes the whole record as static)", p.words());
+                }
                 rec.moving = Some(p.moving.clone());
                 w = WRef::Rest;
                 rest = Some(p);

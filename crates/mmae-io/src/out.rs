@@ -77,7 +77,8 @@ pub fn install_interrupt_cleanup(status: u8) {
     });
 }
 
-const TMP_PREFIX: &str = ".mmae-tmp-";
+/// The name of every temporary file starts so.
+pub const TMP_PREFIX: &str = ".mmae-tmp-";
 
 /// The file a temporary output path will become (the path itself when it is not a temporary one), for
 /// error messages that should name what the user asked for.

@@ -56,6 +56,13 @@ impl Run {
         self
     }
 
+    /// The run stops when `stop` is requested (a token shared with other runs: a fleet's recordings, each a
+    /// run of its own, all end on the fleet's one stop).
+    pub fn stop_with(mut self, stop: Stop) -> Run {
+        self.stop = stop;
+        self
+    }
+
     /// The progress of the run's stages to `sink` as [`Event`]s (at most every
     /// [`crate::progress::SINK_EVERY_S`] a stage, and its end) instead of stderr.
     pub fn progress_to(mut self, sink: Sender<Event>) -> Run {

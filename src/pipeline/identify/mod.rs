@@ -164,7 +164,7 @@ pub fn identify_report(a: IdentifyOptions, input: Input) -> Result<report::Repor
         "command": "identify",
         "mmae_version": env!("CARGO_PKG_VERSION"),
         "source": rec.source,
-        "data": {"samples": rec.len(), "used_samples": samples.iter().filter(|s| s.valid).count(), "dt_s": dt, "duration_s": rec.t[rec.len() - 1] - rec.t[0], "w_ref": w.name(),
+        "data": {"samples": rec.len(), "topic": rec.topic, "used_samples": samples.iter().filter(|s| s.valid).count(), "dt_s": dt, "duration_s": rec.t[rec.len() - 1] - rec.t[0], "w_ref": w.name(),
             "rest_phases_found": rest.as_ref().map(|r| r.json())},
         "identification": ident,
         "truth": truth.map(|(q, r)| json!({"q": q, "r": r})),
