@@ -64,7 +64,7 @@ pub struct UnitResult {
     pub size_bytes: Option<u64>,
     pub modified_ns: Option<u64>,
     pub rows: Vec<Row>,
-    /// The recording's `identify` summary (None where it failed); stored as units/<id>/summary.json.
+    /// The recording's `identify` summary (None where it failed); stored as `units/<id>/summary.json`.
     #[serde(skip)]
     pub summary: Option<Value>,
     /// Wall time of its identification \[s\].

@@ -17,7 +17,7 @@ pub struct Unit {
 
 /// The file names a folder is searched for (what `identify` reads: CSV, gzipped CSV, ROS 1 bags, a ROS 2
 /// bag's MCAP or SQLite file, PX4 ULogs).
-const READ: &[&str] = &[".csv", ".csv.gz", ".bag", ".mcap", ".db3", ".ulg"];
+pub const READ: &[&str] = &[".csv", ".csv.gz", ".bag", ".mcap", ".db3", ".ulg"];
 
 /// A ROS 2 bag's folder holds this file; the folder is then one recording.
 const ROS2_METADATA: &str = "metadata.yaml";
