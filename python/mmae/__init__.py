@@ -39,7 +39,7 @@ if "XDG_RUNTIME_DIR" not in _os.environ:
 from . import _mmae  # noqa: E402
 
 __version__ = _mmae.__version__
-__all__ = ["read", "identify", "allan", "attitude", "simulate", "bench", "Result"]
+__all__ = ["read", "identify", "allan", "attitude", "simulate", "bench", "fleet", "Result"]
 
 # the file argument the array stands in for (named in messages and in summary.json's `source`)
 _ARRAY_NAME = "<array>"
@@ -257,6 +257,76 @@ def bench(out=None, **options) -> Result:
         return Result(summary, table, _os.fspath(out) if out is not None else None, figures)
 
 
+def _fleet_unit(path: str, unit_id: str, argv: list) -> _Tuple[str, str]:
+    """One recording of ``fleet``, on whichever process runs it (a cluster's worker): its record and its
+    summary.json's text."""
+    return _mmae.fleet_unit(argv, path, unit_id)
+
+
+# fleet.csv's text columns (empty: none), and its marks (true, false, empty on a failed recording's row)
+_FLEET_TEXT = ("file", "topic", "axis", "fit", "model", "warnings", "error")
+
+
+def _fleet_table(pandas, path: str):
+    """fleet.csv as a DataFrame: text columns as str ("" for none), numbers as float (NaN for none),
+    ``outlier`` as True, False or None."""
+    with open(path) as f:
+        header = f.readline().strip().split(",")
+    numeric = [c for c in header if c not in _FLEET_TEXT and c != "outlier"]
+    df = pandas.read_csv(path, dtype={c: str for c in (*_FLEET_TEXT, "outlier")}, keep_default_na=False, na_values={c: [""] for c in numeric})
+    df["outlier"] = df["outlier"].map({"true": True, "false": False, "": None})
+    return df
+
+
+def fleet(paths, client=None, out=None, **options):
+    """``mmae fleet``: ``identify`` on every recording of ``paths`` (a path or a list of them: files, folders,
+    globs, as the CLI takes them), with identify's options applied to each, into the folder ``out`` (a
+    temporary one without it): fleet.csv, each recording's summary.json under ``units/``, the batch rule's
+    marks, figures, report.html. Resumable as the CLI's: a call on the same ``out`` skips the recordings done.
+
+    Without ``client`` the recordings run in this process, ``jobs`` at once. With a Dask
+    ``distributed.Client`` each recording not yet done is one task on the cluster (``mmae._fleet_unit``: the
+    worker reads the file by its path, identifies it with the GIL released, and sends back its rows and its
+    summary), and this process stores each as it arrives and assembles the folder, so ``out`` need not be
+    reachable from the workers; the workers need this package installed and the files at the same paths.
+
+    Returns a pandas DataFrame of fleet.csv's rows (``df.attrs["summary"]``: the fleet's summary.json), the
+    same with or without a client."""
+    import time
+    import tempfile
+
+    try:
+        import pandas
+    except ImportError as e:
+        raise ImportError("mmae.fleet returns a pandas DataFrame: pip install pandas") from e
+    progress = options.pop("progress", None)
+    paths = [paths] if _is_path(paths) else list(paths)
+    if not paths:
+        raise ValueError("paths: no recording given")
+    tmp = tempfile.TemporaryDirectory() if out is None else None
+    try:
+        folder = _os.fspath(out) if out is not None else _os.path.join(tmp.name, "fleet")
+        argv = ["fleet"] + _flags(dict(options, out=folder)) + ["--"] + [_os.fspath(p) for p in paths]
+        if client is None:
+            summary, _table = _mmae.run_file(argv, progress)
+        else:
+            from distributed import as_completed
+
+            t0 = time.monotonic()
+            todo = _mmae.fleet_plan(argv)
+            futures = client.map(_fleet_unit, [p for p, _ in todo], [i for _, i in todo], argv=argv, pure=False)
+            for future in as_completed(futures):
+                unit, unit_summary = future.result()
+                _mmae.fleet_store(argv, unit, unit_summary)
+            summary, _table = _mmae.fleet_assemble(argv, len(todo), time.monotonic() - t0)
+        df = _fleet_table(pandas, _os.path.join(folder, "fleet.csv"))
+        df.attrs["summary"] = _json.loads(summary)
+        return df
+    finally:
+        if tmp is not None:
+            tmp.cleanup()
+
+
 def _document(fn, command: str, given=()) -> None:
     """Appends ``command``'s options, as keyword arguments with their help and default, to ``fn``'s
     docstring (from the CLI's definitions: the same list as ``mmae COMMAND --help``)."""
@@ -274,4 +344,5 @@ _document(allan, "allan")
 _document(attitude, "attitude")
 _document(simulate, "simulate", given=("out",))
 _document(bench, "bench", given=("out",))
+_document(fleet, "fleet", given=("out",))
 del _document

@@ -31,7 +31,19 @@ def run(
     the table."""
 
 def run_file(argv: List[str], progress: Progress = None) -> Tuple[str, str]:
-    """`identify`, `allan` or `attitude` on the file its command line names: summary.json's text, the table."""
+    """`identify`, `allan` or `attitude` on the file its command line names, or `fleet`: summary.json's text, the table."""
 
 def run_writing(argv: List[str], progress: Progress = None) -> None:
     """`simulate --out FILE ...` or `bench --out DIR ...`: writes their files, prints their tables."""
+
+def fleet_plan(argv: List[str]) -> List[Tuple[str, str]]:
+    """`fleet`'s options checked and its folder prepared: the recordings not done yet, as (path, id)."""
+
+def fleet_unit(argv: List[str], path: str, id: str) -> Tuple[str, str]:
+    """One recording identified here (a cluster's worker): its unit record and summary.json's text ("" if it failed)."""
+
+def fleet_store(argv: List[str], unit: str, summary: str) -> None:
+    """A `fleet_unit` result stored in the fleet's folder."""
+
+def fleet_assemble(argv: List[str], identified: int, seconds: float) -> Tuple[str, str]:
+    """The fleet's folder assembled from its stored recordings: summary.json's text, the table."""

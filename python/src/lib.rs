@@ -296,7 +296,7 @@ fn run(
     Ok(reply(&report))
 }
 
-/// Runs `identify`, `allan` or `attitude` on the file its command line names, as the CLI would:
+/// Runs `identify`, `allan`, `attitude` (on the file its command line names) or `fleet`, as the CLI would:
 /// summary.json's text and the printed table.
 #[pyfunction]
 #[pyo3(signature = (argv, progress=None))]
@@ -306,8 +306,65 @@ fn run_file(py: Python<'_>, argv: Vec<String>, progress: Option<Py<PyAny>>) -> P
         Command::Identify(a) => identify_report(a, Input::File),
         Command::Allan(a) => allan_report(a, Input::File),
         Command::Attitude(a) => attitude_report(a, Input::File),
-        _ => Err(mmae::pipeline::error::usage("command", "run_file takes identify, allan or attitude").into()),
+        Command::Fleet(a) => mmae::pipeline::fleet::fleet_report(a),
+        _ => Err(mmae::pipeline::error::usage("command", "run_file takes identify, allan, attitude or fleet").into()),
     })?;
+    Ok(reply(&report))
+}
+
+/// `fleet`'s command line as its options.
+fn fleet_options(argv: Vec<String>) -> PyResult<mmae::options::FleetOptions> {
+    match parse(argv)? {
+        Command::Fleet(a) => Ok(a),
+        _ => Err(PyValueError::new_err("expected fleet's command line")),
+    }
+}
+
+/// The cluster path of `mmae.fleet`, its first step ([`mmae::pipeline::fleet::plan`]): checks the options,
+/// prepares the folder, and returns the recordings not done yet as `(path, id)`.
+#[pyfunction]
+fn fleet_plan(argv: Vec<String>) -> PyResult<Vec<(String, String)>> {
+    let a = fleet_options(argv)?;
+    let p = mmae::pipeline::fleet::plan(&a).map_err(py_err)?;
+    Ok(p.units.iter().zip(&p.done).filter(|(_, d)| !**d).map(|(u, _)| (u.path.display().to_string(), u.id.clone())).collect())
+}
+
+/// One recording of a fleet, identified where this runs (a cluster's worker, the GIL released): its
+/// unit record and its summary.json's text ("" where it failed), for [`fleet_store`] where the fleet was
+/// called. Never raises for the recording's own failure: that is its row.
+#[pyfunction]
+fn fleet_unit(py: Python<'_>, argv: Vec<String>, path: String, id: String) -> PyResult<(String, String)> {
+    let a = fleet_options(argv)?;
+    let unit = mmae::pipeline::fleet::Unit { path: path.into(), id };
+    let r = work(py, None, true, move || Ok(mmae::pipeline::fleet::identify_unit(&a.identify, &unit)))?;
+    let summary = r.summary.as_ref().map(|s| serde_json::to_string(s).unwrap_or_default()).unwrap_or_default();
+    Ok((serde_json::to_string(&r).unwrap_or_default(), summary))
+}
+
+/// Stores a [`fleet_unit`]'s result in the fleet's folder (`--out` of `argv`).
+#[pyfunction]
+fn fleet_store(argv: Vec<String>, unit: String, summary: String) -> PyResult<()> {
+    let a = fleet_options(argv)?;
+    let out = a.identify.output.out.ok_or_else(|| PyValueError::new_err("fleet needs out"))?;
+    let mut r: mmae::pipeline::fleet::UnitResult =
+        serde_json::from_str(&unit).map_err(|e| PyValueError::new_err(format!("not a fleet unit's record: {e}")))?;
+    if !summary.is_empty() {
+        r.summary = Some(serde_json::from_str(&summary).map_err(|e| PyValueError::new_err(format!("not a summary: {e}")))?);
+    }
+    mmae::pipeline::fleet::store(&out, &r).map_err(py_err)
+}
+
+/// The fleet's folder assembled from its stored recordings (fleet.csv, the batch rule, figures,
+/// summary.json, report.html): summary.json's text and the table. `identified`: recordings this call
+/// identified, `seconds` its wall time.
+#[pyfunction]
+fn fleet_assemble(argv: Vec<String>, identified: usize, seconds: f64) -> PyResult<(String, String)> {
+    let a = fleet_options(argv)?;
+    // the plan again: the same recordings, now read back from the folder
+    let mut again = a.clone();
+    again.identify.common.force = false;
+    let p = mmae::pipeline::fleet::plan(&again).map_err(py_err)?;
+    let report = mmae::pipeline::fleet::assemble(&p, identified, seconds).map_err(py_err)?;
     Ok(reply(&report))
 }
 
@@ -348,6 +405,10 @@ fn _mmae(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(run, m)?)?;
     m.add_function(wrap_pyfunction!(run_file, m)?)?;
     m.add_function(wrap_pyfunction!(run_writing, m)?)?;
+    m.add_function(wrap_pyfunction!(fleet_plan, m)?)?;
+    m.add_function(wrap_pyfunction!(fleet_unit, m)?)?;
+    m.add_function(wrap_pyfunction!(fleet_store, m)?)?;
+    m.add_function(wrap_pyfunction!(fleet_assemble, m)?)?;
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;
     Ok(())
 }

@@ -1,0 +1,70 @@
+"""``mmae.fleet`` in this process and on a Dask cluster of two worker processes: the same DataFrame, row for
+row, as the CLI's fleet.csv of the same recordings; the planted unit marked and only it; a corrupt file a
+row with its error."""
+import json
+import os
+import pathlib
+import subprocess
+
+import pytest
+
+import mmae
+
+pandas = pytest.importorskip("pandas")
+distributed = pytest.importorskip("distributed")
+
+MMAE = os.environ.get("MMAE_BIN", str(pathlib.Path(__file__).resolve().parents[2] / "target" / "release" / "mmae"))
+
+
+@pytest.fixture(scope="module")
+def batch(tmp_path_factory):
+    """Six units of 2e4 readings (Q 1e-9, R 1e-4, seeds 1-6), unit 3 with three times the white noise,
+    and a file that is not a gyro record."""
+    d = tmp_path_factory.mktemp("batch")
+    for i in range(1, 7):
+        mmae.simulate(out=d / f"unit{i}.csv", duration=200, profile="static", q=1e-9, r=9e-4 if i == 3 else 1e-4, seed=i, quiet=True)
+    (d / "broken.csv").write_text("t_s,gx,gy,gz\n0,0.1,0.2\n")
+    return d
+
+
+def test_fleet_here_and_on_a_local_cluster_give_the_same_rows(batch, tmp_path):
+    here = mmae.fleet(batch, out=tmp_path / "here", quiet=True)
+    assert len(here) == 6 * 3 + 1
+    marked = set(here.loc[here["outlier"] == True, "file"])  # noqa: E712 (None on the failed row)
+    assert marked == {str(batch / "unit3.csv")}
+    broken = here[here["file"].str.endswith("broken.csv")]
+    assert len(broken) == 1 and "fields" in broken["error"].iloc[0] and broken["outlier"].iloc[0] is None
+    assert here.attrs["summary"]["batch"]["outliers"][0]["file"] == str(batch / "unit3.csv")
+    # the CLI's folder of the same recordings: the same fleet.csv, byte for byte
+    cli = tmp_path / "cli"
+    done = subprocess.run([MMAE, "fleet", str(batch), "--out", str(cli), "--quiet"], capture_output=True, text=True)
+    assert done.returncode == 0, done.stderr
+    assert (cli / "fleet.csv").read_text() == (tmp_path / "here" / "fleet.csv").read_text()
+
+    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None) as cluster:
+        with distributed.Client(cluster) as client:
+            there = mmae.fleet(batch, client=client, out=tmp_path / "cluster", quiet=True)
+            pandas.testing.assert_frame_equal(here, there, check_exact=True)
+            assert (tmp_path / "cluster" / "fleet.csv").read_text() == (cli / "fleet.csv").read_text()
+            for name in ("summary.json", "report.html", "fleet_n_k.png", "fleet_allan.png"):
+                assert (tmp_path / "cluster" / name).is_file(), name
+            # each unit's summary.json, written where the fleet was called, is the one the local run wrote
+            for unit in (tmp_path / "here" / "units").iterdir():
+                mine = unit / "summary.json"
+                theirs = tmp_path / "cluster" / "units" / unit.name / "summary.json"
+                assert mine.exists() == theirs.exists(), unit.name
+                if mine.exists():
+                    a, b = json.loads(mine.read_text()), json.loads(theirs.read_text())
+                    a.pop("timings_s"), b.pop("timings_s")
+                    assert a == b, unit.name
+            # a second call on the same folder sends no task: every recording is done
+            again = mmae.fleet(batch, client=client, out=tmp_path / "cluster", quiet=True)
+            assert again.attrs["summary"]["identified_by_this_run"] == 0
+            pandas.testing.assert_frame_equal(here, again, check_exact=True)
+
+
+def test_fleet_refuses_what_identify_would(tmp_path):
+    with pytest.raises(ValueError, match="grid"):
+        mmae.fleet(tmp_path, out=tmp_path / "o", grid="many", quiet=True)
+    with pytest.raises(ValueError, match="no recording"):
+        mmae.fleet([], quiet=True)
