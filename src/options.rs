@@ -483,10 +483,12 @@ pub struct FleetOptions {
     /// many recordings, not by the fleet's size.
     #[arg(long)]
     pub jobs: Option<usize>,
-    /// A unit is outside the batch where the robust z score |ln x - median| / (1.4826 MAD) of the
-    /// banks' N or K on any axis exceeds this (Iglewicz & Hoaglin's modified z score, 3.5 by their rule).
-    #[arg(long, default_value_t = 3.5)]
-    pub outlier_z: f64,
+    /// A unit is outside the batch where its robust z score (docs/fleet.md) of the banks' N or K on any
+    /// axis exceeds this. Default: 3.5 (Iglewicz & Hoaglin's rule), raised where the batch is large so
+    /// that a batch of units alike but for their estimation noise shows any mark with a chance of at most
+    /// 5 % (Bonferroni over the batch's scores: about 4.1 for 200 units, 4.5 for 1000).
+    #[arg(long)]
+    pub outlier_z: Option<f64>,
 }
 
 #[derive(Args, Debug, Clone)]

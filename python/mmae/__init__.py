@@ -288,7 +288,8 @@ def fleet(paths, client=None, out=None, **options):
     ``distributed.Client`` each recording not yet done is one task on the cluster (``mmae._fleet_unit``: the
     worker reads the file by its path, identifies it with the GIL released, and sends back its rows and its
     summary), and this process stores each as it arrives and assembles the folder, so ``out`` need not be
-    reachable from the workers; the workers need this package installed and the files at the same paths.
+    reachable from the workers; the workers need this package installed and the files at the same
+    absolute paths (relative ones are made absolute here; the rows keep them as given).
 
     Returns a pandas DataFrame of fleet.csv's rows (``df.attrs["summary"]``: the fleet's summary.json), the
     same with or without a client."""
@@ -314,10 +315,12 @@ def fleet(paths, client=None, out=None, **options):
 
             t0 = time.monotonic()
             todo = _mmae.fleet_plan(argv)
-            futures = client.map(_fleet_unit, [p for p, _ in todo], [i for _, i in todo], argv=argv, pure=False)
+            # the workers get absolute paths (their working folder is not this one); the rows keep the plan's
+            futures = client.map(_fleet_unit, [_os.path.abspath(p) for p, _ in todo], [i for _, i in todo], argv=argv, pure=False)
+            named = {f.key: p for f, (p, _) in zip(futures, todo)}
             for future in as_completed(futures):
                 unit, unit_summary = future.result()
-                _mmae.fleet_store(argv, unit, unit_summary)
+                _mmae.fleet_store(argv, unit, unit_summary, named[future.key])
             summary, _table = _mmae.fleet_assemble(argv, len(todo), time.monotonic() - t0)
         df = _fleet_table(pandas, _os.path.join(folder, "fleet.csv"))
         df.attrs["summary"] = _json.loads(summary)

@@ -42,8 +42,8 @@ def fleet_plan(argv: List[str]) -> List[Tuple[str, str]]:
 def fleet_unit(argv: List[str], path: str, id: str) -> Tuple[str, str]:
     """One recording identified here (a cluster's worker): its unit record and summary.json's text ("" if it failed)."""
 
-def fleet_store(argv: List[str], unit: str, summary: str) -> None:
-    """A `fleet_unit` result stored in the fleet's folder."""
+def fleet_store(argv: List[str], unit: str, summary: str, file: str) -> None:
+    """A `fleet_unit` result stored in the fleet's folder, its rows named `file`."""
 
 def fleet_assemble(argv: List[str], identified: int, seconds: float) -> Tuple[str, str]:
     """The fleet's folder assembled from its stored recordings: summary.json's text, the table."""

@@ -334,20 +334,28 @@ fn fleet_plan(argv: Vec<String>) -> PyResult<Vec<(String, String)>> {
 /// called. Never raises for the recording's own failure: that is its row.
 #[pyfunction]
 fn fleet_unit(py: Python<'_>, argv: Vec<String>, path: String, id: String) -> PyResult<(String, String)> {
-    let a = fleet_options(argv)?;
+    let mut a = fleet_options(argv)?;
+    // `auto` decided once per worker process (the GPU context is shared within it), not once a recording
+    a.identify.common.backend = a.identify.common.backend.resolved().0;
     let unit = mmae::pipeline::fleet::Unit { path: path.into(), id };
     let r = work(py, None, true, move || Ok(mmae::pipeline::fleet::identify_unit(&a.identify, &unit)))?;
     let summary = r.summary.as_ref().map(|s| serde_json::to_string(s).unwrap_or_default()).unwrap_or_default();
     Ok((serde_json::to_string(&r).unwrap_or_default(), summary))
 }
 
-/// Stores a [`fleet_unit`]'s result in the fleet's folder (`--out` of `argv`).
+/// Stores a [`fleet_unit`]'s result in the fleet's folder (`--out` of `argv`), its rows named `file` (the
+/// path as the plan found it: a worker is sent the absolute path, which its own working folder cannot
+/// change).
 #[pyfunction]
-fn fleet_store(argv: Vec<String>, unit: String, summary: String) -> PyResult<()> {
+fn fleet_store(argv: Vec<String>, unit: String, summary: String, file: String) -> PyResult<()> {
     let a = fleet_options(argv)?;
     let out = a.identify.output.out.ok_or_else(|| PyValueError::new_err("fleet needs out"))?;
     let mut r: mmae::pipeline::fleet::UnitResult =
         serde_json::from_str(&unit).map_err(|e| PyValueError::new_err(format!("not a fleet unit's record: {e}")))?;
+    r.file = file.clone();
+    for row in &mut r.rows {
+        row.file = file.clone();
+    }
     if !summary.is_empty() {
         r.summary = Some(serde_json::from_str(&summary).map_err(|e| PyValueError::new_err(format!("not a summary: {e}")))?);
     }

@@ -27,38 +27,43 @@ def batch(tmp_path_factory):
     return d
 
 
-def test_fleet_here_and_on_a_local_cluster_give_the_same_rows(batch, tmp_path):
-    here = mmae.fleet(batch, out=tmp_path / "here", quiet=True)
-    assert len(here) == 6 * 3 + 1
-    marked = set(here.loc[here["outlier"] == True, "file"])  # noqa: E712 (None on the failed row)
-    assert marked == {str(batch / "unit3.csv")}
-    broken = here[here["file"].str.endswith("broken.csv")]
-    assert len(broken) == 1 and "fields" in broken["error"].iloc[0] and broken["outlier"].iloc[0] is None
-    assert here.attrs["summary"]["batch"]["outliers"][0]["file"] == str(batch / "unit3.csv")
-    # the CLI's folder of the same recordings: the same fleet.csv, byte for byte
-    cli = tmp_path / "cli"
-    done = subprocess.run([MMAE, "fleet", str(batch), "--out", str(cli), "--quiet"], capture_output=True, text=True)
-    assert done.returncode == 0, done.stderr
-    assert (cli / "fleet.csv").read_text() == (tmp_path / "here" / "fleet.csv").read_text()
-
+def test_fleet_here_and_on_a_local_cluster_give_the_same_rows(batch, tmp_path, monkeypatch):
     with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None) as cluster:
         with distributed.Client(cluster) as client:
-            there = mmae.fleet(batch, client=client, out=tmp_path / "cluster", quiet=True)
+            # the workers started in another working folder: a relative path is this process's
+            monkeypatch.chdir(batch.parent)
+            rel = batch.name
+            here = mmae.fleet(rel, out=tmp_path / "here", quiet=True)
+            assert len(here) == 6 * 3 + 1
+            marked = set(here.loc[here["outlier"] == True, "file"])  # noqa: E712 (None on the failed row)
+            assert marked == {f"{rel}/unit3.csv"}
+            broken = here[here["file"].str.endswith("broken.csv")]
+            assert len(broken) == 1 and "fields" in broken["error"].iloc[0] and broken["outlier"].iloc[0] is None
+            assert here.attrs["summary"]["batch"]["outliers"][0]["file"] == f"{rel}/unit3.csv"
+            # the CLI's folder of the same recordings: the same fleet.csv, byte for byte
+            cli = tmp_path / "cli"
+            done = subprocess.run([MMAE, "fleet", rel, "--out", str(cli), "--quiet"], capture_output=True, text=True, cwd=batch.parent)
+            assert done.returncode == 0, done.stderr
+            assert (cli / "fleet.csv").read_text() == (tmp_path / "here" / "fleet.csv").read_text()
+
+            there = mmae.fleet(rel, client=client, out=tmp_path / "cluster", quiet=True)
             pandas.testing.assert_frame_equal(here, there, check_exact=True)
             assert (tmp_path / "cluster" / "fleet.csv").read_text() == (cli / "fleet.csv").read_text()
             for name in ("summary.json", "report.html", "fleet_n_k.png", "fleet_allan.png"):
                 assert (tmp_path / "cluster" / name).is_file(), name
-            # each unit's summary.json, written where the fleet was called, is the one the local run wrote
+            # each unit's summary.json, written where the fleet was called, holds the local run's numbers
+            # (its `source` the absolute path the worker read)
             for unit in (tmp_path / "here" / "units").iterdir():
                 mine = unit / "summary.json"
                 theirs = tmp_path / "cluster" / "units" / unit.name / "summary.json"
                 assert mine.exists() == theirs.exists(), unit.name
                 if mine.exists():
                     a, b = json.loads(mine.read_text()), json.loads(theirs.read_text())
-                    a.pop("timings_s"), b.pop("timings_s")
+                    for k in ("timings_s", "source"):
+                        a.pop(k), b.pop(k)
                     assert a == b, unit.name
             # a second call on the same folder sends no task: every recording is done
-            again = mmae.fleet(batch, client=client, out=tmp_path / "cluster", quiet=True)
+            again = mmae.fleet(rel, client=client, out=tmp_path / "cluster", quiet=True)
             assert again.attrs["summary"]["identified_by_this_run"] == 0
             pandas.testing.assert_frame_equal(here, again, check_exact=True)
 

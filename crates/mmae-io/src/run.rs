@@ -23,6 +23,8 @@ pub struct Run {
     quiet: bool,
     /// Warnings kept in the result only, not printed (the Python package's `quiet`).
     warnings_kept: bool,
+    /// Threads of the run's pool ([`Run::run`]); None: rayon's default (the machine's cores).
+    threads: Option<usize>,
 }
 
 thread_local! {
@@ -53,6 +55,12 @@ impl Run {
     /// prints them even with `--quiet`; a library caller reads them from the result.
     pub fn keep_warnings(mut self, kept: bool) -> Run {
         self.warnings_kept = kept;
+        self
+    }
+
+    /// [`Run::run`]'s pool holds `n` threads (several runs at once share the cores: a fleet's recordings).
+    pub fn threads(mut self, n: usize) -> Run {
+        self.threads = Some(n.max(1));
         self
     }
 
@@ -93,7 +101,7 @@ impl Run {
     pub fn run<T: Send>(self, f: impl FnOnce() -> T + Send) -> T {
         let ctx = Arc::new(self);
         let mut f = Some(f);
-        let pool = rayon::ThreadPoolBuilder::new().thread_name(|i| format!("mmae-{i}")).stack_size(STACK).build_scoped(
+        let pool = rayon::ThreadPoolBuilder::new().num_threads(ctx.threads.unwrap_or(0)).thread_name(|i| format!("mmae-{i}")).stack_size(STACK).build_scoped(
             |thread| {
                 CURRENT.with(|c| *c.borrow_mut() = Some(ctx.clone()));
                 thread.run();

@@ -79,7 +79,8 @@ pub struct Plan {
     pub done: Vec<bool>,
     /// The per-recording options (identify's, without file or output).
     pub identify: IdentifyOptions,
-    pub threshold: f64,
+    /// `--outlier-z`: the batch rule's threshold, None for its default ([`outliers::Threshold`]).
+    pub threshold: Option<f64>,
 }
 
 /// The identify options of the fleet's recordings, with what does not change a result cleared: the text
@@ -115,8 +116,8 @@ pub fn plan(a: &FleetOptions) -> Result<Plan> {
     if a.jobs == Some(0) {
         return Err(usage("--jobs", "needs at least 1").into());
     }
-    if !(a.outlier_z.is_finite() && a.outlier_z > 0.0) {
-        return Err(usage("--outlier-z", format!("{} must be a positive number", a.outlier_z)).into());
+    if let Some(z) = a.outlier_z.filter(|z| !(z.is_finite() && *z > 0.0)) {
+        return Err(usage("--outlier-z", format!("{z} must be a positive number")).into());
     }
     // identify's own checks of the options, before any work (a per-recording error would repeat it n times)
     crate::pipeline::input::check_input_args(&o.input)?;
@@ -179,7 +180,15 @@ pub fn plan(a: &FleetOptions) -> Result<Plan> {
                 .as_bytes(),
         )
     })?;
-    Ok(Plan { out, units, done, identify: o.clone(), threshold: a.outlier_z })
+    // `auto` decided once for the fleet: each recording deciding it again would open the GPU driver
+    // every time (on 2 cores with llvmpipe present: 0.2 s and 170 MB of the fleet's peak per recording at once)
+    let mut identify = o.clone();
+    let (backend, note) = identify.common.backend.resolved();
+    if let Some(n) = note.filter(|_| !o.common.quiet && !crate::run::quiet()) {
+        eprintln!("{n}");
+    }
+    identify.common.backend = backend;
+    Ok(Plan { out, units, done, identify, threshold: a.outlier_z })
 }
 
 /// Removes the temporary files a killed run left (Ctrl-C removes its own; a crash or SIGKILL cannot).
@@ -247,7 +256,7 @@ pub fn store(out: &Path, r: &UnitResult) -> Result<()> {
 fn marked_rows(plan: &Plan) -> (Vec<Row>, outliers::Marked, Vec<Option<UnitResult>>) {
     let results: Vec<Option<UnitResult>> = plan.units.iter().map(|u| read_unit(&plan.out, &u.id)).collect();
     let mut rows: Vec<Row> = results.iter().flatten().flat_map(|r| r.rows.clone()).collect();
-    let marked = outliers::mark(&mut rows, plan.threshold);
+    let marked = outliers::mark(&mut rows, plan.threshold.map_or(outliers::Threshold::FamilyWise(outliers::FAMILY_ALPHA), outliers::Threshold::Fixed));
     (rows, marked, results)
 }
 
@@ -268,6 +277,10 @@ pub fn run_units(plan: &Plan, jobs: usize, progress: bool) -> Result<usize> {
         return Ok(0);
     }
     let bar = crate::progress::Progress::new(todo.len() as u64, "fleet", progress);
+    // the cores shared out between the recordings at once: more threads than cores, each recording's
+    // banks spinning against the others', cost a third of the fleet's time on 2 cores (BENCHMARKS.md)
+    let cores = std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1);
+    let threads = (cores / jobs.min(todo.len()).max(1)).max(1);
     let stop = crate::run::stop();
     let next = std::sync::atomic::AtomicUsize::new(0);
     let (tx, rx) = std::sync::mpsc::channel::<UnitResult>();
@@ -282,7 +295,7 @@ pub fn run_units(plan: &Plan, jobs: usize, progress: bool) -> Result<usize> {
                 if i >= todo.len() || worker_stop.is_requested() {
                     break;
                 }
-                let run = crate::run::Run::new().quiet(true).keep_warnings(true).stop_with(worker_stop.clone());
+                let run = crate::run::Run::new().quiet(true).keep_warnings(true).stop_with(worker_stop.clone()).threads(threads);
                 let r = run.run(|| identify_unit(o, todo[i]));
                 // a stopped identification is not a result: the recording stays to do
                 if worker_stop.is_requested() || tx.send(r).is_err() {
@@ -334,6 +347,7 @@ pub fn run_units(plan: &Plan, jobs: usize, progress: bool) -> Result<usize> {
 /// Writes fleet.csv, the figures, summary.json and report.html from the units stored, and returns the
 /// report. `identified`: how many recordings this run identified (the rest were done before).
 pub fn assemble(plan: &Plan, identified: usize, seconds: f64) -> Result<Report> {
+    let t0 = Instant::now();
     let (rows, marked, results) = marked_rows(plan);
     write_csv(&plan.out, &rows)?;
     let out = OutDir::plan(&plan.out, true, &[FLEET_CSV, FIGURE_BATCH, FIGURE_ALLAN])?;
@@ -366,7 +380,7 @@ pub fn assemble(plan: &Plan, identified: usize, seconds: f64) -> Result<Report> 
         "batch": marked.json(),
         "units_folder": UNITS,
         "warnings": failed.iter().map(|r| format!("{}: {}", r.file, r.rows[0].error)).collect::<Vec<_>>(),
-        "timings_s": {"total_s": seconds, "identify_sum_s": compute_s},
+        "timings_s": {"total_s": seconds + t0.elapsed().as_secs_f64(), "identify_sum_s": compute_s, "assemble_s": t0.elapsed().as_secs_f64()},
         "files": files,
     });
     let mut table = vec![

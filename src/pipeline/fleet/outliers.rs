@@ -5,8 +5,12 @@
 //! Robustly: mu the median, the batch's sd 1.4826 MAD (the median absolute deviation; 1.4826 = 1 /
 //! Phi^-1(3/4) makes it a consistent estimate of a normal sd, Iglewicz & Hoaglin, *How to Detect and
 //! Handle Outliers*, 1993), tau^2 = max((1.4826 MAD)^2 - median(se^2), 0), and the unit's score
-//! z_i = (x_i - mu) / sqrt(tau^2 + se_i^2). A unit is outside the batch where |z| exceeds the threshold
-//! (3.5, Iglewicz & Hoaglin's rule for their modified z score, which this is where every se_i is equal).
+//! z_i = (x_i - mu) / sqrt(tau^2 + se_i^2). A unit is outside the batch where |z| exceeds the threshold:
+//! 3.5, Iglewicz & Hoaglin's rule for their modified z score (which this is where every se_i is equal),
+//! raised where the batch is large so that a batch of units alike but for their estimation noise shows
+//! any mark with a chance of at most [`FAMILY_ALPHA`]: Bonferroni over the m scores the batch holds,
+//! P(|z| > c) = alpha / m for a standard normal z, c^2 the chi-square(1) quantile 1 - alpha / m (4.1 for
+//! the 1200 scores of 200 units; a fixed 3.5 there marks half a unit per batch by chance).
 //! A coefficient enters the rule only where the unit resolves it: se_i below [`RESOLVED_SE`] (a bias
 //! random walk too small for the record's length leaves Q's posterior spread over decades, or against
 //! its grid's lower end, and its "value" says nothing of the unit); there the row's z is empty.
@@ -99,18 +103,43 @@ fn se_k(r: &Row) -> f64 {
     }
 }
 
+/// The family-wise chance of any mark in a batch of units alike but for estimation noise that the default
+/// threshold keeps to.
+pub const FAMILY_ALPHA: f64 = 0.05;
+
+/// Iglewicz & Hoaglin's threshold for the modified z score, the least the default takes.
+pub const IGLEWICZ_HOAGLIN: f64 = 3.5;
+
+/// How the threshold is set.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Threshold {
+    /// This value (`--outlier-z`).
+    Fixed(f64),
+    /// The larger of [`IGLEWICZ_HOAGLIN`] and the Bonferroni bound at this family-wise chance (module docs).
+    FamilyWise(f64),
+}
+
+/// The z beyond which a standard normal score lies with probability `alpha / m`, two-sided.
+pub fn bonferroni_z(alpha: f64, m: usize) -> f64 {
+    mmae_core::stats::special::chi2_quantile(1.0 - alpha / m.max(1) as f64, 1.0).sqrt()
+}
+
 /// The rule's outcome: each axis' batches, and the files outside the batch with why.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Marked {
+    /// The threshold applied, and how it was set.
     pub threshold: f64,
+    pub how: Threshold,
+    /// The scores the batch holds (units x axes x coefficients with a resolved value and a batch).
+    pub scores: usize,
     /// Per axis: (N's batch, K's batch).
     pub batches: [(Option<Batch>, Option<Batch>); 3],
     /// The units outside the batch: (file, what put it there, e.g. "N on x: z +12.4").
     pub outliers: Vec<(String, Vec<String>)>,
 }
 
-/// Scores every row against its axis' batch and marks the rows (and so the units) beyond `threshold`.
-pub fn mark(rows: &mut [Row], threshold: f64) -> Marked {
+/// Scores every row against its axis' batch and marks the rows (and so the units) beyond the threshold.
+pub fn mark(rows: &mut [Row], how: Threshold) -> Marked {
     let mut batches = [(None, None); 3];
     for (ax, name) in AXIS_NAMES.iter().enumerate() {
         let on = |r: &&Row| r.axis == *name && r.error.is_empty();
@@ -119,13 +148,20 @@ pub fn mark(rows: &mut [Row], threshold: f64) -> Marked {
             Batch::of(rows.iter().filter(on).filter_map(|r| Some((r.k?, se_k(r))))),
         );
     }
-    let mut outliers: Vec<(String, Vec<String>)> = Vec::new();
     for r in rows.iter_mut() {
         let Some(ax) = AXIS_NAMES.iter().position(|a| *a == r.axis) else { continue };
         let (bn, bk) = batches[ax];
         let (sn, sk) = (se_n(r), se_k(r));
         r.n_z = bn.zip(r.n).filter(|_| sn < RESOLVED_SE).map(|(b, x)| b.z(x, sn));
         r.k_z = bk.zip(r.k).filter(|_| sk < RESOLVED_SE).map(|(b, x)| b.z(x, sk));
+    }
+    let scores = rows.iter().map(|r| usize::from(r.n_z.is_some()) + usize::from(r.k_z.is_some())).sum();
+    let threshold = match how {
+        Threshold::Fixed(z) => z,
+        Threshold::FamilyWise(alpha) => IGLEWICZ_HOAGLIN.max(bonferroni_z(alpha, scores)),
+    };
+    let mut outliers: Vec<(String, Vec<String>)> = Vec::new();
+    for r in rows.iter_mut() {
         let mut why = Vec::new();
         for (what, z) in [("N", r.n_z), ("K", r.k_z)] {
             if let Some(z) = z.filter(|z| z.abs() > threshold) {
@@ -140,15 +176,22 @@ pub fn mark(rows: &mut [Row], threshold: f64) -> Marked {
             }
         }
     }
-    Marked { threshold, batches, outliers }
+    Marked { threshold, how, scores, batches, outliers }
 }
 
 impl Marked {
     /// The rule in words.
     pub fn rule(&self) -> String {
         format!(
-            "robust z of ln N and ln K per axis (the banks' values): (ln x - median) / sqrt(tau^2 + se^2), se the unit's own posterior sd of ln x, tau^2 = (1.4826 MAD)^2 - median se^2 the batch's spread beyond it (Iglewicz & Hoaglin's modified z score where every se is equal); outside the batch where |z| > {} on any axis; a coefficient whose se exceeds {RESOLVED_SE} is not resolved and takes no part; no unit marked on an axis with fewer than {MIN_UNITS} resolved results",
-            self.threshold
+            "robust z of ln N and ln K per axis (the banks' values): (ln x - median) / sqrt(tau^2 + se^2), se the unit's own posterior sd of ln x, tau^2 = (1.4826 MAD)^2 - median se^2 the batch's spread beyond it (Iglewicz & Hoaglin's modified z score where every se is equal); outside the batch where |z| > {:.2} on any axis ({}); a coefficient whose se exceeds {RESOLVED_SE} is not resolved and takes no part; no unit marked on an axis with fewer than {MIN_UNITS} resolved results",
+            self.threshold,
+            match self.how {
+                Threshold::Fixed(_) => "--outlier-z".to_string(),
+                Threshold::FamilyWise(a) => format!(
+                    "the larger of {IGLEWICZ_HOAGLIN} and the Bonferroni bound keeping the chance of any mark among {} scores of units alike to {a}",
+                    self.scores
+                ),
+            }
         )
     }
 
@@ -160,6 +203,9 @@ impl Marked {
         json!({
             "rule": self.rule(),
             "threshold": self.threshold,
+            "threshold_how": match self.how { Threshold::Fixed(_) => "fixed (--outlier-z)", Threshold::FamilyWise(_) => "family-wise (Bonferroni, at least 3.5)" },
+            "family_alpha": match self.how { Threshold::Fixed(_) => None, Threshold::FamilyWise(a) => Some(a) },
+            "scores": self.scores,
             "axes": AXIS_NAMES.iter().enumerate().map(|(ax, a)| json!({"axis": a, "n_rad_s_sqrt_hz": b(&self.batches[ax].0), "k_rad_s2_sqrt_hz": b(&self.batches[ax].1)})).collect::<Vec<_>>(),
             "outliers": self.outliers.iter().map(|(f, w)| json!({"file": f, "why": w})).collect::<Vec<_>>(),
         })
@@ -207,14 +253,26 @@ mod tests {
                 })
                 .collect();
             rows[0].n = rows[0].n.map(|n| 3.0 * n);
-            let m = mark(&mut rows, 3.5);
+            let m = mark(&mut rows, Threshold::Fixed(3.5));
             found += usize::from(rows[0].outlier);
             false_marks += m.outliers.iter().filter(|(f, _)| f != "u0").count();
         }
+        eprintln!("batch rule: planted unit marked in {found} of {batches} batches; {false_marks} other units marked of {}", batches * (units - 1));
         assert_eq!(found, batches);
         // expected 200 x 39 x 4.7e-4 = 3.6 under normality (the MAD's own noise widens the tails a little):
         // more than 25 would say the rule marks far more than its threshold claims
         assert!(false_marks <= 25, "{false_marks} false marks in {batches} batches");
+    }
+
+    /// The Bonferroni bound: two-sided normal tail alpha / m (0.05 / 1 = 1.96, the textbook value; 0.05 / 1200
+    /// = 4.098, Phi^-1(1 - 0.05 / 2400)), and the default never below 3.5.
+    #[test]
+    fn the_default_threshold_grows_with_the_batch() {
+        assert!((bonferroni_z(0.05, 1) - 1.959_964).abs() < 1e-5);
+        assert!((bonferroni_z(0.05, 1200) - 4.098_038).abs() < 1e-5, "{}", bonferroni_z(0.05, 1200));
+        let mut rows: Vec<Row> =
+            (0..7).map(|i| Row { file: format!("u{i}"), axis: "x".into(), n: Some(1e-3 * (1.0 + 1e-3 * i as f64)), ..Row::default() }).collect();
+        assert_eq!(mark(&mut rows, Threshold::FamilyWise(0.05)).threshold, 3.5, "7 scores: Iglewicz & Hoaglin's 3.5");
     }
 
     /// A unit whose value is far off but barely resolved (se 0.2 in ln) is not outside a batch of well
@@ -243,14 +301,14 @@ mod tests {
             q_std: Some(0.4 * q),
             ..Row::default()
         });
-        let m = mark(&mut rows, 3.5);
+        let m = mark(&mut rows, Threshold::Fixed(3.5));
         assert!(m.outliers.is_empty(), "{:?}", m.outliers);
         assert!(rows.last().unwrap().k_z.is_some_and(|z| z > 1.0 && z < 3.5), "{:?}", rows.last().unwrap().k_z);
         rows.last_mut().unwrap().q_std = Some(2.0 * q);
-        mark(&mut rows, 3.5);
+        mark(&mut rows, Threshold::Fixed(3.5));
         assert_eq!(rows.last().unwrap().k_z, None, "not resolved: no score");
         rows.last_mut().unwrap().q_std = Some(0.02 * q);
-        let m = mark(&mut rows, 3.5);
+        let m = mark(&mut rows, Threshold::Fixed(3.5));
         assert_eq!(m.outliers.len(), 1);
         assert_eq!(m.outliers[0].0, "short");
     }

@@ -57,8 +57,11 @@ impl Backend {
                 let note = software_note(&ctx);
                 (Box::new(gpu::GpuEngine::with_context(ctx, grid, cfg, gpu::GpuOptions::default())?), note)
             }
+            // the adapter opened once a process (`open_shared`): a command builds several banks (identify: the
+            // pooled one and one per axis), and each opening enumerates the adapters and loads the driver
+            // again (0.05-0.1 s each with llvmpipe installed)
             #[cfg(feature = "gpu")]
-            Backend::Auto => match gpu::adapter::open() {
+            Backend::Auto => match gpu::adapter::open_shared() {
                 Ok(ctx) if !ctx.is_software() || std::env::var_os("WGPU_ADAPTER_NAME").is_some() => {
                     let what = ctx.describe();
                     let e = gpu::GpuEngine::with_context(ctx, grid, cfg, gpu::GpuOptions::default())?;
@@ -139,8 +142,11 @@ impl Backend {
                 let note = software_note(&ctx);
                 (Box::new(gpu::AttitudeGpuEngine::with_context(ctx, grid, cfg, start, opts)?), note)
             }
+            // the adapter opened once a process (`open_shared`): a command builds several banks (identify: the
+            // pooled one and one per axis), and each opening enumerates the adapters and loads the driver
+            // again (0.05-0.1 s each with llvmpipe installed)
             #[cfg(feature = "gpu")]
-            Backend::Auto => match gpu::adapter::open() {
+            Backend::Auto => match gpu::adapter::open_shared() {
                 Ok(ctx) if !ctx.is_software() || std::env::var_os("WGPU_ADAPTER_NAME").is_some() => {
                     let what = ctx.describe();
                     (
