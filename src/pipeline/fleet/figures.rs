@@ -12,8 +12,20 @@ use serde_json::Value;
 /// rad/s in deg/h.
 const DEG_H: f64 = 180.0 / std::f64::consts::PI * 3600.0;
 
-/// Writes both figures; `allan`: each identified unit's file and its summary's `allan` block.
-pub fn write(out: &OutDir, rows: &[Row], marked: &Marked, allan: &[(String, Value)]) -> Result<Vec<String>> {
+/// A unit's Allan deviation per axis: (tau \[s\], deviation \[deg/h\]).
+pub type Curves = [(Vec<f64>, Vec<f64>); 3];
+
+/// The curves of a summary's `allan` block (empty where an axis has none).
+pub fn curves(allan: &Value) -> Curves {
+    let v = |axis: &Value, k: &str| axis[k].as_array().map(|v| v.iter().map(|x| x.as_f64().unwrap_or(f64::NAN)).collect::<Vec<f64>>()).unwrap_or_default();
+    [0, 1, 2].map(|ax| {
+        let axis = &allan["axes"][ax];
+        (v(axis, "tau_s"), v(axis, "adev").into_iter().map(|d| d * DEG_H).collect())
+    })
+}
+
+/// Writes both figures; `allan`: each identified unit's file and its Allan curves.
+pub fn write(out: &OutDir, rows: &[Row], marked: &Marked, allan: &[(String, Curves)]) -> Result<Vec<String>> {
     let mut panels = Vec::new();
     for (what, unit, pick) in [("N", "rad/s/sqrt(Hz)", 0usize), ("K", "rad/s^2/sqrt(Hz)", 1)] {
         for (ax, a) in AXIS_NAMES.iter().enumerate() {
@@ -45,14 +57,7 @@ pub fn write(out: &OutDir, rows: &[Row], marked: &Marked, allan: &[(String, Valu
         .enumerate()
         .map(|(ax, a)| OverlayPanel {
             label: format!("axis {a}"),
-            curves: allan
-                .iter()
-                .filter_map(|(file, al)| {
-                    let axis = &al["axes"][ax];
-                    let v = |k: &str| axis[k].as_array().map(|v| v.iter().map(|x| x.as_f64().unwrap_or(f64::NAN)).collect::<Vec<f64>>());
-                    Some((v("tau_s")?, v("adev")?.into_iter().map(|d| d * DEG_H).collect(), outside(file)))
-                })
-                .collect(),
+            curves: allan.iter().map(|(file, c)| (c[ax].0.clone(), c[ax].1.clone(), outside(file))).collect(),
         })
         .collect();
     files.push(crate::pipeline::report::figure(out, FIGURE_ALLAN, |p| {

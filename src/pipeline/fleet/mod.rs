@@ -356,12 +356,13 @@ pub fn assemble(plan: &Plan, identified: usize, seconds: f64) -> Result<Report> 
     let failed: Vec<&UnitResult> = stored.iter().copied().filter(|r| r.rows.iter().any(|x| !x.error.is_empty())).collect();
     let ok = stored.len() - failed.len();
     if ok > 0 {
-        let allan: Vec<(String, Value)> = stored
+        // each unit's Allan curves alone (a few kB), not its summary: the assembly's memory stays bounded
+        let allan: Vec<(String, figures::Curves)> = stored
             .iter()
             .filter(|r| r.rows.iter().all(|x| x.error.is_empty()))
             .filter_map(|r| {
                 let text = std::fs::read_to_string(plan.out.join(UNITS).join(&r.id).join("summary.json")).ok()?;
-                Some((r.file.clone(), serde_json::from_str::<Value>(&text).ok()?["allan"].clone()))
+                Some((r.file.clone(), figures::curves(&serde_json::from_str::<Value>(&text).ok()?["allan"])))
             })
             .collect();
         files.extend(figures::write(&out, &rows, &marked, &allan)?);
