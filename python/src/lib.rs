@@ -352,9 +352,12 @@ fn fleet_store(argv: Vec<String>, unit: String, summary: String, file: String) -
     let out = a.identify.output.out.ok_or_else(|| PyValueError::new_err("fleet needs out"))?;
     let mut r: mmae::pipeline::fleet::UnitResult =
         serde_json::from_str(&unit).map_err(|e| PyValueError::new_err(format!("not a fleet unit's record: {e}")))?;
-    r.file = file.clone();
+    // the path the worker read, as the plan found it, in the rows' names and messages alike
+    let read = std::mem::replace(&mut r.file, file.clone());
     for row in &mut r.rows {
         row.file = file.clone();
+        row.error = row.error.replace(&read, &file);
+        row.warnings = row.warnings.replace(&read, &file);
     }
     if !summary.is_empty() {
         r.summary = Some(serde_json::from_str(&summary).map_err(|e| PyValueError::new_err(format!("not a summary: {e}")))?);

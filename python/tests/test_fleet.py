@@ -16,6 +16,20 @@ distributed = pytest.importorskip("distributed")
 MMAE = os.environ.get("MMAE_BIN", str(pathlib.Path(__file__).resolve().parents[2] / "target" / "release" / "mmae"))
 
 
+# what differs between the same work in two places: how long it took, how many threads ran it (a worker's
+# pool against the fleet's share of the cores), the path the worker was sent
+DIFFER = {"timings_s", "bank_s", "seconds", "engine", "source"}
+
+
+def strip(v):
+    """`v` without the DIFFER keys, at any depth."""
+    if isinstance(v, dict):
+        return {k: strip(x) for k, x in v.items() if k not in DIFFER}
+    if isinstance(v, list):
+        return [strip(x) for x in v]
+    return v
+
+
 @pytest.fixture(scope="module")
 def batch(tmp_path_factory):
     """Six units of 2e4 readings (Q 1e-9, R 1e-4, seeds 1-6), unit 3 with three times the white noise,
@@ -52,16 +66,13 @@ def test_fleet_here_and_on_a_local_cluster_give_the_same_rows(batch, tmp_path, m
             for name in ("summary.json", "report.html", "fleet_n_k.png", "fleet_allan.png"):
                 assert (tmp_path / "cluster" / name).is_file(), name
             # each unit's summary.json, written where the fleet was called, holds the local run's numbers
-            # (its `source` the absolute path the worker read)
             for unit in (tmp_path / "here" / "units").iterdir():
                 mine = unit / "summary.json"
                 theirs = tmp_path / "cluster" / "units" / unit.name / "summary.json"
                 assert mine.exists() == theirs.exists(), unit.name
                 if mine.exists():
                     a, b = json.loads(mine.read_text()), json.loads(theirs.read_text())
-                    for k in ("timings_s", "source"):
-                        a.pop(k), b.pop(k)
-                    assert a == b, unit.name
+                    assert strip(a) == strip(b), unit.name
             # a second call on the same folder sends no task: every recording is done
             again = mmae.fleet(rel, client=client, out=tmp_path / "cluster", quiet=True)
             assert again.attrs["summary"]["identified_by_this_run"] == 0

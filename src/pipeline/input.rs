@@ -198,7 +198,8 @@ pub(crate) fn load(
             None => {}
             Some(e) if e.correlation >= crate::pipeline::attitude::offset::MIN_CORRELATION && e.offset_s.abs() < crate::pipeline::attitude::offset::MAX_OFFSET_S => {
                 rec.shift_truth(e.offset_s);
-                if !crate::run::quiet() {
+                // shown with --quiet as the warnings are; kept out of stderr where the caller keeps them
+                if crate::run::prints_warnings() {
                     eprintln!(
                     "gyro offset: {:.2} ms behind the truth (estimated from the truth's rate, correlation {:.4}; --gyro-offset SECONDS sets it)",
                     e.offset_s * 1e3,
@@ -220,7 +221,7 @@ pub(crate) fn load(
         match crate::pipeline::identify::rest::detect(&rec).map_err(|m| PipelineError::Data { file: rec.source.clone(), message: m })? {
             crate::pipeline::identify::rest::Found::Static => {}
             crate::pipeline::identify::rest::Found::Phases(p) => {
-                if !crate::run::quiet() {
+                if crate::run::prints_warnings() {
                     eprintln!("rest phases: {} (--w-ref zero takes the whole record as static)", p.words());
                 }
                 rec.moving = Some(p.moving.clone());

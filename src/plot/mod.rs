@@ -833,7 +833,10 @@ pub fn batch(path: &Path, title: &str, panels: &[BatchPanel]) -> Result<(), Plot
             }
         }
         foot.draw(&Text::new(
-            format!("line: the batch's median; dashed: the rule's limits at the batch's typical sd; red: outside ({} units)", panel.values.len()),
+            format!(
+                "line: the batch's median; dashed: the rule's limits at the batch's typical sd; red: outside ({} units)",
+                panel.values.len()
+            ),
             (10, 3),
             ("sans-serif", 12),
         ))

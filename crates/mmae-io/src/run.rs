@@ -101,14 +101,18 @@ impl Run {
     pub fn run<T: Send>(self, f: impl FnOnce() -> T + Send) -> T {
         let ctx = Arc::new(self);
         let mut f = Some(f);
-        let pool = rayon::ThreadPoolBuilder::new().num_threads(ctx.threads.unwrap_or(0)).thread_name(|i| format!("mmae-{i}")).stack_size(STACK).build_scoped(
-            |thread| {
-                CURRENT.with(|c| *c.borrow_mut() = Some(ctx.clone()));
-                thread.run();
-                CURRENT.with(|c| *c.borrow_mut() = None);
-            },
-            |pool| pool.install(|| (f.take().expect("run once"))()),
-        );
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(ctx.threads.unwrap_or(0))
+            .thread_name(|i| format!("mmae-{i}"))
+            .stack_size(STACK)
+            .build_scoped(
+                |thread| {
+                    CURRENT.with(|c| *c.borrow_mut() = Some(ctx.clone()));
+                    thread.run();
+                    CURRENT.with(|c| *c.borrow_mut() = None);
+                },
+                |pool| pool.install(|| (f.take().expect("run once"))()),
+            );
         match pool {
             Ok(out) => out,
             // no threads to be had: this thread alone holds the context (rayon's tasks run on its global pool)

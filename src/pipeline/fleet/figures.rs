@@ -17,7 +17,9 @@ pub type Curves = [(Vec<f64>, Vec<f64>); 3];
 
 /// The curves of a summary's `allan` block (empty where an axis has none).
 pub fn curves(allan: &Value) -> Curves {
-    let v = |axis: &Value, k: &str| axis[k].as_array().map(|v| v.iter().map(|x| x.as_f64().unwrap_or(f64::NAN)).collect::<Vec<f64>>()).unwrap_or_default();
+    let v = |axis: &Value, k: &str| {
+        axis[k].as_array().map(|v| v.iter().map(|x| x.as_f64().unwrap_or(f64::NAN)).collect::<Vec<f64>>()).unwrap_or_default()
+    };
     [0, 1, 2].map(|ax| {
         let axis = &allan["axes"][ax];
         (v(axis, "tau_s"), v(axis, "adev").into_iter().map(|d| d * DEG_H).collect())

@@ -256,7 +256,10 @@ pub fn store(out: &Path, r: &UnitResult) -> Result<()> {
 fn marked_rows(plan: &Plan) -> (Vec<Row>, outliers::Marked, Vec<Option<UnitResult>>) {
     let results: Vec<Option<UnitResult>> = plan.units.iter().map(|u| read_unit(&plan.out, &u.id)).collect();
     let mut rows: Vec<Row> = results.iter().flatten().flat_map(|r| r.rows.clone()).collect();
-    let marked = outliers::mark(&mut rows, plan.threshold.map_or(outliers::Threshold::FamilyWise(outliers::FAMILY_ALPHA), outliers::Threshold::Fixed));
+    let marked = outliers::mark(
+        &mut rows,
+        plan.threshold.map_or(outliers::Threshold::FamilyWise(outliers::FAMILY_ALPHA), outliers::Threshold::Fixed),
+    );
     (rows, marked, results)
 }
 

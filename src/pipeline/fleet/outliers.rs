@@ -257,7 +257,10 @@ mod tests {
             found += usize::from(rows[0].outlier);
             false_marks += m.outliers.iter().filter(|(f, _)| f != "u0").count();
         }
-        eprintln!("batch rule: planted unit marked in {found} of {batches} batches; {false_marks} other units marked of {}", batches * (units - 1));
+        eprintln!(
+            "batch rule: planted unit marked in {found} of {batches} batches; {false_marks} other units marked of {}",
+            batches * (units - 1)
+        );
         assert_eq!(found, batches);
         // expected 200 x 39 x 4.7e-4 = 3.6 under normality (the MAD's own noise widens the tails a little):
         // more than 25 would say the rule marks far more than its threshold claims
@@ -270,8 +273,9 @@ mod tests {
     fn the_default_threshold_grows_with_the_batch() {
         assert!((bonferroni_z(0.05, 1) - 1.959_964).abs() < 1e-5);
         assert!((bonferroni_z(0.05, 1200) - 4.098_038).abs() < 1e-5, "{}", bonferroni_z(0.05, 1200));
-        let mut rows: Vec<Row> =
-            (0..7).map(|i| Row { file: format!("u{i}"), axis: "x".into(), n: Some(1e-3 * (1.0 + 1e-3 * i as f64)), ..Row::default() }).collect();
+        let mut rows: Vec<Row> = (0..7)
+            .map(|i| Row { file: format!("u{i}"), axis: "x".into(), n: Some(1e-3 * (1.0 + 1e-3 * i as f64)), ..Row::default() })
+            .collect();
         assert_eq!(mark(&mut rows, Threshold::FamilyWise(0.05)).threshold, 3.5, "7 scores: Iglewicz & Hoaglin's 3.5");
     }
 
