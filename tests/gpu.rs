@@ -201,6 +201,65 @@ fn attitude_gpu_matches_f64_reference() {
     }
 }
 
+/// The calibrated attitude filters on the GPU (shaders/attitude/calibrated.wgsl, f32) against the fast f64
+/// engine of the same filters (itself checked against the reference in tests/fast_cpu.rs): hand-held motion
+/// with a known gyro calibration M (scale factors 0.4-0.6 %, non-orthogonality 0.1-0.3 %), 60 s at 100 Hz,
+/// stars at 5 Hz; both models, a constant and a walking calibration, both likelihoods, one chunk and chunks
+/// of 256 with blocks of 97. The same MAP and the moments within 2e-3 relative, the evidence within 0.05 nats:
+/// the 6-state kind's tolerances (attitude_gpu_matches_f64_reference), whose reasons hold here unchanged:
+/// the innovation is still the 1e-3 rad difference of two f32 unit quaternions, and the calibration's states
+/// add products of O(1e-2) parameters with the rate, whose f32 rounding is below the attitude's.
+#[test]
+fn calibrated_attitude_gpu_matches_f64_fast_engine() {
+    use mmae_core::attitude::{Calibration, CalibrationModel};
+    use mmae_core::bank::attitude::{fast_calibrated, AttitudeStart, InnovationLikelihood};
+    use mmae_core::bank::gpu::AttitudeGpuEngine;
+    use mmae_core::model::{simulate::star_readings, RateProfile, Scenario, StarTracker};
+    let cases = [
+        (CalibrationModel::Full, 0.0, InnovationLikelihood::DEFAULT, None, 1000),
+        (CalibrationModel::Scale, 1e-4, InnovationLikelihood::Gaussian, Some(256), 97),
+        (CalibrationModel::Full, 1e-4, InnovationLikelihood::Gaussian, Some(256), 1000),
+    ];
+    for (c, (model, walk, lik, chunk, block_len)) in cases.into_iter().enumerate() {
+        let Some(ctx) = support::gpu_or_skip("calibrated_attitude_gpu_matches_f64_fast_engine") else { return };
+        let s = Scenario {
+            duration_s: 60.0,
+            q: [1e-10; 3],
+            r: [1e-5; 3],
+            profile: RateProfile::hand_held(),
+            scale_factor: [5e-3, -4e-3, 6e-3],
+            nonorthogonality: [2e-3, -3e-3, 1e-3],
+            ..Scenario::demo(320 + c as u64)
+        };
+        let rec = mmae_core::model::simulate(&s);
+        let stars = star_readings(&rec, &StarTracker { rate_hz: 5.0, sigma_rad: 1e-3 }, 320 + c as u64);
+        let (smp, _, start) = mmae_core::bank::attitude::samples(&rec, &stars, 1e-3, 0.01, lik);
+        let cal = Calibration { model, sigma0: 0.01, walk };
+        let start = AttitudeStart { calibration: Some(cal), ..start };
+        // 300 hypotheses: with chunks of 256 the second chunk is partial
+        let grid = Grid::log_spaced(12, 25, (1e-18, 1e-6), (1e-7, 1e-1)).unwrap();
+        let cfg = BankConfig { p0: 1e-4, floor: 0.0, block_len, ..Default::default() };
+        let g = AttitudeGpuEngine::with_context(ctx, &grid, &cfg, &start, GpuOptions { max_chunk: chunk, ..Default::default() }).unwrap();
+        let mut gb = Bank::with_engine(grid.clone(), cfg, Box::new(g)).unwrap();
+        let mut fb = Bank::with_engine(grid.clone(), cfg, fast_calibrated::engine(&grid, &cfg, &start, cal)).unwrap();
+        let (gm, fm) = (gb.process(&smp, |_, _| {}).unwrap(), fb.process(&smp, |_, _| {}).unwrap());
+        println!(
+            "calibrated case {c} ({model:?}, walk {walk}, {lik:?}, chunk {chunk:?}): MAP {} vs {} (p {:.4} vs {:.4}); E[R] {:e} vs {:e}",
+            gm.map_index, fm.map_index, gm.map_p, fm.map_p, gm.r_mean, fm.r_mean
+        );
+        assert_eq!(gm.map_index, fm.map_index, "case {c}");
+        assert_moments(&format!("calibrated case {c} gpu vs f64"), &gm, &fm, 2e-3);
+        let (gz, fz) = (gb.ln_evidence().unwrap(), fb.ln_evidence().unwrap());
+        println!("calibrated case {c}: ln Z gpu {gz:.4} f64 {fz:.4}");
+        assert!((gz - fz).abs() < 0.05, "case {c}: ln Z {gz} vs {fz}");
+        // the biases each filter ends with: within 1e-3 of their spread's scale (the bias of 1e-2 rad/s)
+        let (gbias, fbias) = (gb.biases().unwrap(), fb.biases().unwrap());
+        let worst = gbias.iter().zip(&fbias).flat_map(|(a, b)| (0..3).map(move |k| (a[k] - b[k]).abs())).fold(0.0, f64::max);
+        println!("calibrated case {c}: biases differ by at most {worst:.2e} rad/s");
+        assert!(worst < 1e-5, "case {c}: biases differ by {worst}");
+    }
+}
+
 /// The attitude kind on the GPU against its f32 CPU mirror (the same operations in the same order):
 /// the same MAP and moments within 2e-3 relative. Far looser than the bias kind's 1e-5, and measured no
 /// tighter than the GPU against the f64 reference (5e-4 on E\[Q\], 1.2e-4 on E\[R\]), because the attitude

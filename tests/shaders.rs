@@ -125,7 +125,10 @@ macro_rules! pin {
 #[test]
 fn pod_structs_match_wgsl() {
     let m = parse("bias/step");
-    pin!(m, Params, n, stride, base, part_base, k, n_parts, _pad0, _pad1, floor_ln, inv_qref, inv_rref, kind_f);
+    pin!(
+        m, Params, n, stride, base, part_base, k, n_parts, _pad0, _pad1, floor_ln, inv_qref, inv_rref, kind_f, kind_u, kind_f2, _pad2,
+        _pad3
+    );
     pin!(m, Partial, m, idx, s, sq, sq2, sr, sr2, sbx, sby, sbz, _pad0, _pad1);
     pin!(
         m, Totals, sub, post, cq, cr, m, map_idx, map_p, s, q_mean, q_var, r_mean, r_var, bx, by, bz, shift, post_shift, _pad0, _pad1,

@@ -32,6 +32,10 @@ struct Params {
     inv_qref: f32,   // 1 / Q_ref: moments are taken of Q / Q_ref (Q_ref = the grid's geometric mean)
     inv_rref: f32,   // 1 / R_ref
     kind_f: f32,     // per kind: the bias kind's measurement dimension m (3, or 1 per axis); the attitude kind's star variance
+    kind_u: u32,     // per kind: the calibrated attitude kind's states N (9 or 15)
+    kind_f2: f32,    // per kind: the calibrated attitude kind's calibration random-walk variance per second
+    _pad2: u32,
+    _pad3: u32,
 }
 
 // One workgroup's partial reduction. The step kernel fills (m, idx, s): the running max of the raw log

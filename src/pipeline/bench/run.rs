@@ -149,9 +149,9 @@ fn measure_attitude(
     let start = mmae_core::bank::attitude::AttitudeStart { calibration: opt.calibration, ..*start };
     let (e, _) = backend.attitude_engine(&grid, &cfg, &start)?;
     let bytes = match (opt.calibration, backend) {
+        (_, Backend::Gpu) => gpu::layout::attitude_bytes_per_hypothesis(&start),
         (Some(_), Backend::Reference) => (std::mem::size_of::<mmae_core::attitude::AnyCalibratedEkf>() + 24) as f64,
         (Some(c), _) => (mmae_core::bank::attitude::fast_calibrated::bytes_per_hypothesis(6 + c.model.params()) + 24) as f64,
-        (None, Backend::Gpu) => gpu::layout::ATT_BYTES_PER_HYPOTHESIS,
         (None, _) => backend.attitude_bytes_per_hypothesis() as f64,
     };
     measure_engine(e, backend, n, mode, opt, data, 2_000, bytes, false)

@@ -107,8 +107,9 @@ impl Backend {
     }
 
     /// This backend's attitude-bank engine (`Reference` the oracle, `Cpu` the fast engine, `Gpu` the WGSL
-    /// kernel, `Auto` a hardware GPU if there is one, else `Cpu`), and for `Auto` and software adapters the
-    /// line saying what was chosen.
+    /// kernel, `Auto` a hardware GPU if there is one, else `Cpu`) of the 6-state filters or, where `start`
+    /// has a calibration, of the calibrated ones, and for `Auto` and software adapters the line saying
+    /// what was chosen.
     pub fn attitude_engine(
         self,
         grid: &Grid,
@@ -116,26 +117,24 @@ impl Backend {
         start: &super::attitude::AttitudeStart,
     ) -> Result<(super::attitude::AttitudeEngine, Option<String>), BankError> {
         use super::attitude::{fast::AttitudeFastEngine, reference::AttitudeReferenceEngine};
-        if let Some(cal) = start.calibration {
-            // the calibration filters have the reference and the fast CPU engines; no GPU kernel
-            return Ok(match self {
-                Backend::Reference => (Box::new(AttitudeReferenceEngine::calibrated(grid, cfg, start, cal)), None),
-                Backend::Cpu | Backend::Auto => (super::attitude::fast_calibrated::engine(grid, cfg, start, cal), None),
-                Backend::Gpu => (
-                    super::attitude::fast_calibrated::engine(grid, cfg, start, cal),
-                    Some(format!("the {} filters run on the fast CPU engine (no GPU kernel of them)", cal.model.name())),
-                ),
-            });
-        }
+        let fast = || -> super::attitude::AttitudeEngine {
+            match start.calibration {
+                Some(cal) => super::attitude::fast_calibrated::engine(grid, cfg, start, cal),
+                None => Box::new(AttitudeFastEngine::new(grid, cfg, start)),
+            }
+        };
         #[cfg(feature = "gpu")]
         let opts = gpu::GpuOptions::default();
         Ok(match self {
-            Backend::Reference => (Box::new(AttitudeReferenceEngine::new(grid, cfg, start)), None),
-            Backend::Cpu => (Box::new(AttitudeFastEngine::new(grid, cfg, start)), None),
+            Backend::Reference => match start.calibration {
+                Some(cal) => (Box::new(AttitudeReferenceEngine::calibrated(grid, cfg, start, cal)), None),
+                None => (Box::new(AttitudeReferenceEngine::new(grid, cfg, start)), None),
+            },
+            Backend::Cpu => (fast(), None),
             #[cfg(not(feature = "gpu"))]
             Backend::Gpu => return Err(super::GpuError::NotBuilt.into()),
             #[cfg(not(feature = "gpu"))]
-            Backend::Auto => (Box::new(AttitudeFastEngine::new(grid, cfg, start)), None),
+            Backend::Auto => (fast(), None),
             #[cfg(feature = "gpu")]
             Backend::Gpu => {
                 let ctx = gpu::adapter::open_shared()?;
@@ -154,7 +153,7 @@ impl Backend {
                         Some(format!("backend auto: using the GPU {what}")),
                     )
                 }
-                _ => (Box::new(AttitudeFastEngine::new(grid, cfg, start)), None),
+                _ => (fast(), None),
             },
         })
     }

@@ -9,9 +9,11 @@
 //! error budget (scale factor, misalignment, timing), which is what the attitude filter should be tuned to.
 //!
 //! Engines: [`reference::AttitudeReferenceEngine`] (f64, the pipeline's own EKF per hypothesis, rayon
-//! over hypotheses: the oracle; the only engine of the calibration filters, [`AttitudeStart::calibration`]) and [`fast::AttitudeFastEngine`] (f64, SoA tiles, vectorised, no
+//! over hypotheses: the oracle), [`fast::AttitudeFastEngine`] (f64, SoA tiles, vectorised, no
 //! trigonometry in the common case), and with the `gpu` feature `bank::gpu::AttitudeGpuEngine` (f32, the WGSL kernel
-//! `shaders/attitude/step.wgsl`).
+//! `shaders/attitude/step.wgsl`). Each has the calibrated filters too ([`AttitudeStart::calibration`]):
+//! [`reference::AttitudeReferenceEngine::calibrated`], [`fast_calibrated`] and, on the GPU,
+//! `shaders/attitude/calibrated.wgsl`; [`crate::bank::Backend::attitude_engine`] picks by the start.
 pub mod fast;
 pub mod fast_calibrated;
 pub mod reference;

@@ -42,6 +42,12 @@ pub struct Params {
     /// Per kind: the bias kind's measurement dimension m ([`crate::bank::BankConfig::axes`]); the attitude
     /// kind's star variance ([`attitude_params`]).
     pub kind_f: f32,
+    /// Per kind: the calibrated attitude kind's states N ([`attitude_params`]).
+    pub kind_u: u32,
+    /// Per kind: the calibrated attitude kind's calibration random-walk variance per second [1/s].
+    pub kind_f2: f32,
+    pub _pad2: u32,
+    pub _pad3: u32,
 }
 
 /// One workgroup's partial reduction (WGSL `Partial`).
@@ -161,22 +167,58 @@ pub const ATT_QW: usize = 7;
 pub const ATT_P0: usize = 11;
 pub const ATT_COLS: usize = 32;
 
-/// GPU memory per hypothesis of the attitude kind \[bytes\].
-pub const ATT_BYTES_PER_HYPOTHESIS: f64 = (ATT_COLS * 4) as f64 + std::mem::size_of::<Partial>() as f64 / WG as f64;
+/// The calibrated attitude kind's state (shaders/attitude/calibrated.wgsl) for `N` states: the attitude
+/// kind's columns up to the quaternion, the N - 6 calibration parameters at [`CAL_S0`].., then the
+/// covariance's upper triangle (N (N + 1) / 2 entries, row by row).
+pub const CAL_S0: usize = 11;
 
-/// Index of P\[i\]\[j\] in the upper triangle (the WGSL `ut`).
-pub fn ut(i: usize, j: usize) -> usize {
-    let (i, j) = if i <= j { (i, j) } else { (j, i) };
-    6 * i - i * i.saturating_sub(1) / 2 + (j - i)
+/// f32 columns per hypothesis of the calibrated attitude kind with `n` states.
+pub const fn calibrated_cols(n: usize) -> usize {
+    CAL_S0 + (n - 6) + n * (n + 1) / 2
 }
 
-/// Initial attitude state of one chunk: q = the first reading, b = 0, P = diag(sigma_star^2 I, sigma_b0^2 I),
-/// lw = -ln N, and the chunk's Q and R.
+/// f32 columns per hypothesis of the attitude bank started at `start` (6 states or calibrated).
+pub fn attitude_cols(start: &crate::bank::attitude::AttitudeStart) -> usize {
+    start.calibration.map_or(ATT_COLS, |c| calibrated_cols(6 + c.model.params()))
+}
+
+/// GPU memory per hypothesis of the attitude kind \[bytes\] (6 states).
+pub const ATT_BYTES_PER_HYPOTHESIS: f64 = (ATT_COLS * 4) as f64 + std::mem::size_of::<Partial>() as f64 / WG as f64;
+
+/// GPU memory per hypothesis of the attitude bank started at `start` \[bytes\].
+pub fn attitude_bytes_per_hypothesis(start: &crate::bank::attitude::AttitudeStart) -> f64 {
+    (attitude_cols(start) * 4) as f64 + std::mem::size_of::<Partial>() as f64 / WG as f64
+}
+
+/// Index of P\[i\]\[j\] in the 6-state upper triangle (step.wgsl's `ut`).
+pub fn ut(i: usize, j: usize) -> usize {
+    ut_n(i, j, 6)
+}
+
+/// Index of P\[i\]\[j\] (either order) in the upper triangle of an `n` x `n` matrix (calibrated.wgsl's `ut`).
+pub fn ut_n(i: usize, j: usize, n: usize) -> usize {
+    let (r, c) = if i <= j { (i, j) } else { (j, i) };
+    r * (2 * n - r + 1) / 2 + (c - r)
+}
+
+/// Initial attitude state of one chunk: q = the first reading, b = 0, P = diag(sigma_star^2 I, sigma_b0^2 I)
+/// (and sigma0^2 I for a calibration's parameters, which start at 0), lw = -ln N, and the chunk's Q and R.
 pub fn initial_attitude_state(grid: &Grid, c: &Chunk, start: &crate::bank::attitude::AttitudeStart) -> Vec<f32> {
     let s = c.stride;
-    let mut st = vec![0f32; ATT_COLS * s];
+    let mut st = vec![0f32; attitude_cols(start) * s];
     let lw0 = -(grid.len() as f64).ln() as f32;
     let q = [start.q0.w, start.q0.i, start.q0.j, start.q0.k];
+    // the covariance's diagonal, by state
+    let (n, p0) = match start.calibration {
+        None => (6, ATT_P0),
+        Some(cal) => (6 + cal.model.params(), CAL_S0 + cal.model.params()),
+    };
+    let diag = |k: usize| match (k, start.calibration) {
+        (0..=2, _) => start.sigma_star * start.sigma_star,
+        (3..=5, _) => start.sigma_b0 * start.sigma_b0,
+        (_, Some(cal)) => cal.sigma0 * cal.sigma0,
+        _ => unreachable!("6 states without a calibration"),
+    };
     for j in 0..c.n {
         st[COL_LW * s + j] = lw0;
         st[COL_Q * s + j] = grid.q[c.base + j] as f32;
@@ -184,22 +226,26 @@ pub fn initial_attitude_state(grid: &Grid, c: &Chunk, start: &crate::bank::attit
         for (k, v) in q.iter().enumerate() {
             st[(ATT_QW + k) * s + j] = *v as f32;
         }
-        for i in 0..3 {
-            st[(ATT_P0 + ut(i, i)) * s + j] = (start.sigma_star * start.sigma_star) as f32;
-            st[(ATT_P0 + ut(3 + i, 3 + i)) * s + j] = (start.sigma_b0 * start.sigma_b0) as f32;
+        for k in 0..n {
+            st[(p0 + ut_n(k, k, n)) * s + j] = diag(k) as f32;
         }
     }
     st
 }
 
 /// The attitude kind's extra constants in `Params`: the star variance in `kind_f`, the Student-t nu's bits
-/// in `_pad0` (0 = Gaussian).
+/// in `_pad0` (0 = Gaussian); for the calibrated filters the states in `kind_u` and the calibration's walk
+/// variance per second in `kind_f2`.
 pub fn attitude_params(p: &mut Params, start: &crate::bank::attitude::AttitudeStart) {
     p.kind_f = (start.sigma_star * start.sigma_star) as f32;
     p._pad0 = match start.likelihood {
         crate::bank::attitude::InnovationLikelihood::Gaussian => 0f32.to_bits(),
         crate::bank::attitude::InnovationLikelihood::StudentT { nu } => (nu as f32).to_bits(),
     };
+    if let Some(cal) = start.calibration {
+        p.kind_u = (6 + cal.model.params()) as u32;
+        p.kind_f2 = (cal.walk * cal.walk) as f32;
+    }
 }
 
 /// An attitude block as shaders/attitude/step.wgsl reads it: (gx, gy, gz, dt) and the reading (w, x, y, z), w = 2
@@ -247,6 +293,10 @@ impl Scales {
             inv_qref: (1.0 / self.q_ref) as f32,
             inv_rref: (1.0 / self.r_ref) as f32,
             kind_f: self.axes as f32, // the attitude kind overwrites it (attitude_params)
+            kind_u: 0,
+            kind_f2: 0.0,
+            _pad2: 0,
+            _pad3: 0,
         }
     }
 

@@ -52,12 +52,26 @@ struct ChunkBufs {
     moments: wgpu::BindGroup,
 }
 
+/// The most samples one dispatch of the calibrated kernel (shaders/attitude/calibrated.wgsl) walks; a
+/// longer block is run as several dispatches (each its own step, reductions and totals read back).
+/// Why: llvmpipe, the software adapter the tests run on, ends an invocation's loops after 65,535 loop
+/// iterations in all (gallivm's `LP_MAX_TGSI_LOOP_ITERATIONS`, one counter for every loop of the
+/// invocation). The 6-state kernel's loops have constant bounds and are unrolled, leaving only the loop
+/// over samples; the calibrated kernel's have the run-time state count N as bound, and at N = 15 with a
+/// star reading at every sample take at most 437 iterations a sample (276 in the propagation, 160 in
+/// the update, the sample loop's own), so 128 samples and the 129 columns loaded and stored stay below
+/// 65,535 (56,200). Measured on llvmpipe: one dispatch of 517 samples of the 9-state filters (about 124
+/// iterations each) went wrong, 516 did not. Hardware drivers have no such limit; there the cost is a
+/// readback of the 80-byte totals per 128 samples.
+pub const CALIBRATED_SAMPLES_PER_DISPATCH: usize = 128;
+
 /// Which hypothesis filter the GPU bank runs.
 #[derive(Debug, Clone, Copy, PartialEq)]
 enum Kind {
     /// The paper's scalar bias filter (shaders/bias/step.wgsl).
     Bias,
-    /// The attitude EKF (shaders/attitude/step.wgsl).
+    /// The attitude EKF (shaders/attitude/step.wgsl), or with a calibration the calibrated filters
+    /// (shaders/attitude/calibrated.wgsl).
     Attitude(crate::bank::attitude::AttitudeStart),
 }
 
@@ -65,13 +79,14 @@ impl Kind {
     fn step_kernel(&self) -> &'static str {
         match self {
             Kind::Bias => "bias/step",
+            Kind::Attitude(start) if start.calibration.is_some() => "attitude/calibrated",
             Kind::Attitude(_) => "attitude/step",
         }
     }
     fn columns(&self) -> usize {
         match self {
             Kind::Bias => N_COLS,
-            Kind::Attitude(_) => ATT_COLS,
+            Kind::Attitude(start) => attitude_cols(start),
         }
     }
     fn vec4_per_sample(&self) -> usize {
@@ -185,7 +200,10 @@ impl GpuEngine {
             return Err(GpuError::TooLarge { needed: parts_bytes, limit: max_bytes });
         }
         let scales = Scales::new(grid, cfg);
-        let sample_cap = cfg.block_len.max(1);
+        let sample_cap = match kind {
+            Kind::Attitude(start) if start.calibration.is_some() => cfg.block_len.clamp(1, CALIBRATED_SAMPLES_PER_DISPATCH),
+            _ => cfg.block_len.max(1),
+        };
         let sample_bytes = (sample_cap * 16 * kind.vec4_per_sample()) as u64;
         if sample_bytes > max_bytes {
             return Err(GpuError::TooLarge { needed: sample_bytes, limit: max_bytes });
@@ -383,7 +401,8 @@ impl Engine for GpuEngine {
 }
 
 /// The attitude bank on the GPU: the shared host engine with the attitude kind's step kernel
-/// (shaders/attitude/step.wgsl; f32, tolerances in tests/gpu.rs).
+/// (shaders/attitude/step.wgsl, or shaders/attitude/calibrated.wgsl where the start has a calibration;
+/// f32, tolerances in tests/gpu.rs).
 pub struct AttitudeGpuEngine {
     engine: GpuEngine,
     /// ln of the evidence so far (see [`Engine::ln_evidence`]), from the totals of each block.

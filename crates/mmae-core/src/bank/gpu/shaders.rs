@@ -49,9 +49,9 @@ const STEP_BINDINGS: &[Binding] =
     &[PARAMS, b(1, "state", Access::ReadWrite), b(2, "samples", Access::Read), b(3, "parts", Access::ReadWrite), b(4, "tot", Access::Read)];
 
 /// Kernels (shaders/KIND/step.wgsl per kind, shaders/reductions/*.wgsl shared), one entry point `main`
-/// each: a block runs its kind's step kernel (`bias/step`, `attitude/step`), then the shared
+/// each: a block runs its kind's step kernel (`bias/step`, `attitude/step`, `attitude/calibrated`), then the shared
 /// `reductions/reduce_lse`, `reductions/moments` and `reductions/reduce_moments`.
-pub const KERNELS: [Kernel; 6] = [
+pub const KERNELS: [Kernel; 7] = [
     Kernel { name: "bias/step", source: include_str!("../../../../../shaders/bias/step.wgsl"), bindings: STEP_BINDINGS },
     Kernel {
         name: "reductions/reduce_lse",
@@ -64,6 +64,11 @@ pub const KERNELS: [Kernel; 6] = [
         bindings: &[PARAMS, b(1, "state", Access::Read), b(3, "parts", Access::ReadWrite), b(4, "tot", Access::Read)],
     },
     Kernel { name: "attitude/step", source: include_str!("../../../../../shaders/attitude/step.wgsl"), bindings: STEP_BINDINGS },
+    Kernel {
+        name: "attitude/calibrated",
+        source: include_str!("../../../../../shaders/attitude/calibrated.wgsl"),
+        bindings: STEP_BINDINGS,
+    },
     Kernel {
         name: "composite/step",
         source: include_str!("../../../../../shaders/composite/step.wgsl"),
