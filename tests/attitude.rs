@@ -302,6 +302,15 @@ fn the_gyro_model_is_chosen_by_evidence() {
     let paper = json(&[&["attitude", ms][..], &fast[..], &["--att-model", "paper"][..]].concat());
     assert_eq!(paper["attitude_bank"]["model"]["chosen"], "paper");
     assert!(paper["attitude_bank"]["calibration"].is_null());
+    // the faster half's excess innovation variance along and across the rotation axis, and its share
+    // along it (the split is tested in pipeline/attitude/nis.rs), in both filters' summaries
+    for w in [&v, &paper] {
+        let n = &w["attitude_bank"]["nis_by_rate"];
+        let (along, across) = (n["fast_half_excess_along_rate_rad2"].as_f64(), n["fast_half_excess_across_rate_rad2"].as_f64());
+        assert!(along.is_some_and(f64::is_finite) && across.is_some_and(f64::is_finite), "{n}");
+        let share = n["fast_half_excess_share_along_rate"].as_f64();
+        assert!(share.is_none_or(|a| (0.0..=1.0).contains(&a)), "{n}");
+    }
     let (cal_rms, paper_rms) =
         (v["attitude"]["rms_error_rad"]["mmae"].as_f64().unwrap(), paper["attitude"]["rms_error_rad"]["mmae"].as_f64().unwrap());
     println!("RMS: calibrated {cal_rms:.4e}, 6-state {paper_rms:.4e}");

@@ -4,6 +4,8 @@ use mmae_core::attitude::{quat, AnyCalibratedEkf, AttitudeEkf, Calibration, Cali
 use mmae_core::model::simulate::StarReading;
 use mmae_core::model::Recording;
 
+use super::nis::RateAxes;
+
 /// The gyro noise the EKF uses at each sample.
 pub enum NoiseSchedule<'a> {
     Constant(GyroNoise),
@@ -31,6 +33,9 @@ pub struct EkfRun {
     pub nees: Vec<f64>,
     /// NIS of each update.
     pub nis: Vec<f64>,
+    /// Each update's excess innovation variance \[rad^2\] along the gyro's rotation axis and across it (per
+    /// axis): [`RateAxes`].
+    pub axes: Vec<RateAxes>,
     /// RMS and mean of the error angle over the evaluated samples \[rad\].
     pub rms: f64,
     pub mean: f64,
@@ -90,12 +95,17 @@ pub fn run_filter(
     for st in steps(&rec.t, stars) {
         let k = st.k;
         if let Some(q) = &st.star {
+            let (y, s) = match &f {
+                Filter::Paper(f) => f.predicted_innovation(q),
+                Filter::Calibrated(f) => f.predicted_innovation(q),
+            };
             let inn = match &mut f {
                 Filter::Paper(f) => f.update_innovation(q),
                 Filter::Calibrated(f) => f.update_innovation(q),
             };
             if let Ok(i) = inn {
                 out.nis.push(i.nis);
+                out.axes.push(RateAxes::of(&y, &s, &rec.gyro[k]));
             }
             updated = true;
         }

@@ -10,6 +10,7 @@
 pub mod bank;
 pub mod ekf_run;
 pub mod model;
+pub mod nis;
 pub mod offset;
 pub mod search;
 
@@ -32,6 +33,7 @@ use mmae_core::bank::attitude::InnovationLikelihood;
 use mmae_core::bank::{grid, memory, Grid};
 use mmae_core::model::simulate::StarReading;
 use mmae_core::model::{Recording, StarTracker};
+use nis::NisByRate;
 use offset::StarOffset;
 use search::{AttitudeSearch, OffsetStart};
 use serde_json::json;
@@ -469,7 +471,7 @@ impl Outcome<'_> {
                     "offset_s": [r.ranges[0].0, r.ranges[0].1, r.ranges[0].2], "star_sigma_rad": [r.ranges[1].0, r.ranges[1].1, r.ranges[1].2],
                     "q": [r.ranges[2].0, r.ranges[2].1, r.ranges[2].2], "r": [r.ranges[3].0, r.ranges[3].1, r.ranges[3].2]})).collect::<Vec<_>>(),
                 "start_grid": self.bo.how,
-                "nis_by_rate": n.map(|n| json!({"rate_split_rad_s": n.split_rad_s, "slow_half_mean_nis": n.slow, "fast_half_mean_nis": n.fast, "median_nis": n.median})),
+                "nis_by_rate": n.map(|n| json!({"rate_split_rad_s": n.split_rad_s, "slow_half_mean_nis": n.slow, "fast_half_mean_nis": n.fast, "median_nis": n.median, "fast_half_excess_along_rate_rad2": n.fast_along, "fast_half_excess_across_rate_rad2": n.fast_across, "fast_half_excess_share_along_rate": n.along_share()})),
                 "points": self.variants.iter().map(|v| (v.1.to_string(), json!({"q": v.2.q, "r": v.2.r, "rms_error_rad": v.3.rms, "mean_nis": mean_nis(&v.3)}))).collect::<serde_json::Map<_, _>>(),
             },
             "best_fixed": self.oracle.map(|o| json!({"offset_s": o.offset_s, "q": o.noise.q, "r": o.noise.r, "rms_error_rad": o.rms, "ekf_runs": o.runs, "star_sigma_rad": a.star_sigma})),
@@ -519,48 +521,6 @@ impl Outcome<'_> {
             rows.push(("improvement MMAE vs preset".into(), format!("{:.1}%", self.improvement_pct())));
         }
         rows
-    }
-}
-
-/// The chosen EKF's NIS over the slower and the faster half of its updates (by the gyro's |w| at the
-/// update): where a constant (Q, R) cannot follow an effective noise that grows with the rate (scale-factor
-/// and misalignment errors), the fast half's NIS is far above 3 and the slow half's at or below it.
-struct NisByRate {
-    split_rad_s: f64,
-    slow: f64,
-    fast: f64,
-    median: f64,
-}
-
-impl NisByRate {
-    fn of(rec: &Recording, stars: &[StarReading], run: &ekf_run::EkfRun) -> Option<NisByRate> {
-        // one NIS per update after the first reading (the EKF starts there)
-        if run.nis.len() != stars.len().saturating_sub(1) || run.nis.len() < 10 {
-            return None;
-        }
-        let rate = |k: usize| rec.gyro[k].iter().map(|g| g * g).sum::<f64>().sqrt();
-        let rates: Vec<f64> = stars[1..].iter().map(|s| rate(s.index)).collect();
-        let split = mmae_core::stats::median(&mut rates.clone());
-        let mean = |fast: bool| {
-            let v: Vec<f64> = run.nis.iter().zip(&rates).filter(|(_, &r)| (r > split) == fast).map(|(n, _)| *n).collect();
-            v.iter().sum::<f64>() / v.len().max(1) as f64
-        };
-        Some(NisByRate { split_rad_s: split, slow: mean(false), fast: mean(true), median: mmae_core::stats::median(&mut run.nis.clone()) })
-    }
-
-    fn words(&self) -> String {
-        format!(
-            "; mean NIS {:.2} over the updates slower than {:.3} rad/s and {:.2} over the faster ones (median NIS {:.2}, chi-square(3) 2.37){}",
-            self.slow,
-            self.split_rad_s,
-            self.fast,
-            self.median,
-            if self.fast > 1.5 * self.slow {
-                ": the effective noise grows with the rate (scale-factor and misalignment errors), which one constant (Q, R) cannot follow"
-            } else {
-                ""
-            }
-        )
     }
 }
 

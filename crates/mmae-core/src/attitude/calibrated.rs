@@ -182,6 +182,12 @@ impl<const N: usize> CalibratedEkf<N> {
         self.q = quat::propagate(&self.q, &[w.x, w.y, w.z], dt);
     }
 
+    /// The innovation \[rad\] of a star reading and its predicted covariance \[rad^2\], before the update
+    /// (as [`super::AttitudeEkf::predicted_innovation`]).
+    pub fn predicted_innovation(&self, meas: &Quat) -> (Vector3<f64>, Matrix3<f64>) {
+        (Vector3::from(quat::error_rotvec(&self.q, meas)), self.P.fixed_view::<3, 3>(0, 0) + Matrix3::identity() * self.rs)
+    }
+
     /// Star-tracker update (Joseph form, written for H = [I 0]), error reset, renormalisation; the
     /// innovation's statistics as [`super::AttitudeEkf::update_innovation`].
     pub fn update_innovation(&mut self, meas: &Quat) -> Result<Innovation, EkfError> {
@@ -247,6 +253,14 @@ impl AnyCalibratedEkf {
         match self {
             AnyCalibratedEkf::Scale(f) => f.update_innovation(meas),
             AnyCalibratedEkf::Full(f) => f.update_innovation(meas),
+        }
+    }
+
+    /// [`CalibratedEkf::predicted_innovation`].
+    pub fn predicted_innovation(&self, meas: &Quat) -> (Vector3<f64>, Matrix3<f64>) {
+        match self {
+            AnyCalibratedEkf::Scale(f) => f.predicted_innovation(meas),
+            AnyCalibratedEkf::Full(f) => f.predicted_innovation(meas),
         }
     }
 

@@ -131,6 +131,12 @@ impl AttitudeEkf {
         self.update_innovation(meas).map(|i| i.nis)
     }
 
+    /// The innovation `y = log(q_hat^-1 (x) meas)` \[rad\] of a star reading and its predicted covariance
+    /// `S = P_att + rs I` \[rad^2\], before (and without) the update.
+    pub fn predicted_innovation(&self, meas: &Quat) -> (Vector3<f64>, Matrix3<f64>) {
+        (Vector3::from(quat::error_rotvec(&self.q, meas)), self.P.fixed_view::<3, 3>(0, 0) + Matrix3::identity() * self.rs)
+    }
+
     /// [`AttitudeEkf::update`], returning the innovation's statistics: the NIS and the Gaussian
     /// log-density of the 3-vector innovation, -1/2 (3 ln 2 pi + ln det S + y^T S^-1 y) (the paper's
     /// Eq. 4 with m = 3, for the attitude-level bank).
