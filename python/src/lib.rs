@@ -371,10 +371,8 @@ fn fleet_store(argv: Vec<String>, unit: String, summary: String, file: String) -
 #[pyfunction]
 fn fleet_assemble(argv: Vec<String>, identified: usize, seconds: f64) -> PyResult<(String, String)> {
     let a = fleet_options(argv)?;
-    // the plan again: the same recordings, now read back from the folder
-    let mut again = a.clone();
-    again.identify.common.force = false;
-    let p = mmae::pipeline::fleet::plan(&again).map_err(py_err)?;
+    // the same recordings, now read back from the folder (nothing written, the backend not decided again)
+    let p = mmae::pipeline::fleet::Plan::read(&a).map_err(py_err)?;
     let report = mmae::pipeline::fleet::assemble(&p, identified, seconds).map_err(py_err)?;
     Ok(reply(&report))
 }

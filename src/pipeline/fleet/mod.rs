@@ -104,10 +104,8 @@ fn stat(path: &Path) -> (Option<u64>, Option<u64>) {
     }
 }
 
-/// Checks the options, expands the paths and reads which recordings the folder holds already. A folder
-/// that exists and is not a fleet's is refused, as is a fleet's run with other options, unless `--force`
-/// (then every recording is done again).
-pub fn plan(a: &FleetOptions) -> Result<Plan> {
+/// The fleet's options checked, its folder and its recordings (the paths expanded), before any work.
+fn check(a: &FleetOptions) -> Result<(PathBuf, Vec<Unit>)> {
     let o = &a.identify;
     let out = o.output.out.clone().ok_or_else(|| usage("--out", "fleet needs an output folder (--out DIR)"))?;
     if !o.output.export.is_empty() {
@@ -128,50 +126,89 @@ pub fn plan(a: &FleetOptions) -> Result<Plan> {
     let mut args = vec![o.input.file.clone()];
     args.extend(a.more.iter().cloned());
     let units = paths::expand(&args, &out)?;
-    let key = options_key(o);
-    let record = out.join(FLEET_JSON);
     if out.exists() && !out.is_dir() {
         return Err(crate::io::out::OutputError::NotAFolder(out).into());
     }
-    let mut fresh = o.common.force;
-    if record.is_file() {
-        let text = std::fs::read_to_string(&record).map_err(|e| usage("--out", format!("{}: cannot read: {e}", record.display())))?;
-        let old: Value =
-            serde_json::from_str(&text).map_err(|e| usage("--out", format!("{}: not a fleet's record: {e}", record.display())))?;
-        if old["options"].as_str() != Some(key.as_str()) && !o.common.force {
-            return Err(usage(
-                "--out",
-                format!(
-                    "{} holds a fleet run with other options (its {FLEET_JSON}); pass --force to do every recording again with these, or choose another folder",
-                    out.display()
-                ),
-            )
-            .into());
-        }
-    } else if out.is_dir() && std::fs::read_dir(&out).is_ok_and(|mut d| d.next().is_some()) && !o.common.force {
-        return Err(usage(
-            "--out",
-            format!(
-                "{} exists and holds no fleet run ({FLEET_JSON}); pass --force to write into it, or choose another folder",
-                out.display()
-            ),
-        )
-        .into());
-    } else {
-        fresh = true;
+    Ok((out, units))
+}
+
+/// The options recorded in `out`'s fleet.json: None where there is no record, an error where it cannot
+/// be read or is not a fleet's.
+fn recorded_options(out: &Path) -> Result<Option<String>> {
+    let record = out.join(FLEET_JSON);
+    if !record.is_file() {
+        return Ok(None);
     }
-    clear_stale(&out);
-    let done = units
+    let text = std::fs::read_to_string(&record).map_err(|e| usage("--out", format!("{}: cannot read: {e}", record.display())))?;
+    let old: Value = serde_json::from_str(&text).map_err(|e| usage("--out", format!("{}: not a fleet's record: {e}", record.display())))?;
+    Ok(Some(old["options"].as_str().unwrap_or_default().to_string()))
+}
+
+fn other_options(out: &Path) -> crate::Error {
+    usage(
+        "--out",
+        format!(
+            "{} holds a fleet run with other options (its {FLEET_JSON}); pass --force to do every recording again with these, or choose another folder",
+            out.display()
+        ),
+    )
+    .into()
+}
+
+/// Per unit: done already, by its unit.json, with the file unchanged since (size and time).
+fn done_marks(out: &Path, units: &[Unit]) -> Vec<bool> {
+    units
         .iter()
         .map(|u| {
-            if fresh {
-                return false;
-            }
-            let Some(r) = read_unit(&out, &u.id) else { return false };
+            let Some(r) = read_unit(out, &u.id) else { return false };
             let (size, modified) = stat(&u.path);
             r.size_bytes == size && r.modified_ns == modified
         })
-        .collect();
+        .collect()
+}
+
+impl Plan {
+    /// The plan of a fleet run already begun in the options' folder, read without writing anything or
+    /// deciding `--backend auto` (what the assembly after a cluster's units needs): the recordings and
+    /// which are done. Refused where the folder holds no fleet run, or one with other options.
+    pub fn read(a: &FleetOptions) -> Result<Plan> {
+        let (out, units) = check(a)?;
+        match recorded_options(&out)? {
+            Some(k) if k == options_key(&a.identify) => {}
+            Some(_) => return Err(other_options(&out)),
+            None => return Err(usage("--out", format!("{} holds no fleet run ({FLEET_JSON})", out.display())).into()),
+        }
+        let done = done_marks(&out, &units);
+        Ok(Plan { out, units, done, identify: a.identify.clone(), threshold: a.outlier_z })
+    }
+}
+
+/// Checks the options, expands the paths and reads which recordings the folder holds already. A folder
+/// that exists and is not a fleet's is refused, as is a fleet's run with other options, unless `--force`
+/// (then every recording is done again). Writes the record of the options and clears what a killed run
+/// left.
+pub fn plan(a: &FleetOptions) -> Result<Plan> {
+    let o = &a.identify;
+    let (out, units) = check(a)?;
+    let key = options_key(o);
+    let record = out.join(FLEET_JSON);
+    let fresh = match recorded_options(&out)? {
+        Some(k) if k != key && !o.common.force => return Err(other_options(&out)),
+        Some(_) => o.common.force,
+        None if out.is_dir() && std::fs::read_dir(&out).is_ok_and(|mut d| d.next().is_some()) && !o.common.force => {
+            return Err(usage(
+                "--out",
+                format!(
+                    "{} exists and holds no fleet run ({FLEET_JSON}); pass --force to write into it, or choose another folder",
+                    out.display()
+                ),
+            )
+            .into())
+        }
+        None => true,
+    };
+    clear_stale(&out);
+    let done = if fresh { vec![false; units.len()] } else { done_marks(&out, &units) };
     // the record of the options first: a rerun with other ones is refused even if this run is stopped
     std::fs::create_dir_all(out.join(UNITS)).map_err(|source| crate::io::out::OutputError::Create { path: out.join(UNITS), source })?;
     write_stream(&record, |w| {
@@ -255,12 +292,18 @@ pub fn store(out: &Path, r: &UnitResult) -> Result<()> {
 /// The fleet's rows so far, in the plan's order, marked by the batch rule.
 fn marked_rows(plan: &Plan) -> (Vec<Row>, outliers::Marked, Vec<Option<UnitResult>>) {
     let results: Vec<Option<UnitResult>> = plan.units.iter().map(|u| read_unit(&plan.out, &u.id)).collect();
-    let mut rows: Vec<Row> = results.iter().flatten().flat_map(|r| r.rows.clone()).collect();
+    let (rows, marked) = mark(plan, results.iter().flatten().flat_map(|r| r.rows.iter().cloned()));
+    (rows, marked, results)
+}
+
+/// `rows` marked by the plan's batch rule.
+fn mark(plan: &Plan, rows: impl Iterator<Item = Row>) -> (Vec<Row>, outliers::Marked) {
+    let mut rows: Vec<Row> = rows.collect();
     let marked = outliers::mark(
         &mut rows,
         plan.threshold.map_or(outliers::Threshold::FamilyWise(outliers::FAMILY_ALPHA), outliers::Threshold::Fixed),
     );
-    (rows, marked, results)
+    (rows, marked)
 }
 
 fn write_csv(out: &Path, rows: &[Row]) -> Result<()> {
@@ -314,6 +357,10 @@ pub fn run_units(plan: &Plan, jobs: usize, progress: bool) -> Result<usize> {
             }
         }
         drop(tx);
+        // each recording's rows so far, in the plan's order: read from the folder once, then kept as the
+        // results come, for the periodic fleet.csv
+        let mut kept: Vec<Option<Vec<Row>>> = plan.units.iter().map(|u| read_unit(&plan.out, &u.id).map(|r| r.rows)).collect();
+        let position: std::collections::HashMap<&str, usize> = plan.units.iter().enumerate().map(|(i, u)| (u.id.as_str(), i)).collect();
         let mut last_csv = Instant::now();
         for r in rx {
             if failure.is_some() {
@@ -327,8 +374,11 @@ pub fn run_units(plan: &Plan, jobs: usize, progress: bool) -> Result<usize> {
             }
             finished += 1;
             bar.inc(1);
+            if let Some(&i) = position.get(r.id.as_str()) {
+                kept[i] = Some(r.rows);
+            }
             if last_csv.elapsed().as_secs_f64() >= CSV_EVERY_S {
-                let (rows, _, _) = marked_rows(plan);
+                let (rows, _) = mark(plan, kept.iter().flatten().flatten().cloned());
                 if let Err(e) = write_csv(&plan.out, &rows) {
                     failure = Some(e);
                     stop.request();
@@ -423,4 +473,77 @@ pub fn fleet_report(a: FleetOptions) -> Result<Report> {
     let jobs = a.jobs.unwrap_or_else(|| std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1));
     let identified = run_units(&p, jobs, !a.identify.common.quiet)?;
     assemble(&p, identified, t0.elapsed().as_secs_f64())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn options(args: &[&str]) -> FleetOptions {
+        use clap::Parser;
+        match crate::cli::Cli::try_parse_from(std::iter::once("mmae").chain(args.iter().copied())).unwrap().command {
+            crate::cli::Command::Fleet(a) => a,
+            _ => unreachable!("a fleet command line"),
+        }
+    }
+
+    /// `Plan::read` writes nothing: it refuses a folder without a fleet run (and does not create it), reads
+    /// back the recordings and done marks a run left without touching its record, and refuses other
+    /// options.
+    #[test]
+    fn reading_a_plan_writes_nothing() {
+        let d = std::env::temp_dir().join(format!("mmae-fleet-read-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&d);
+        std::fs::create_dir_all(d.join("in")).unwrap();
+        for f in ["a.csv", "b.csv"] {
+            std::fs::write(d.join("in").join(f), "t_s,gx_rad_s,gy_rad_s,gz_rad_s\n").unwrap();
+        }
+        let (input, out) = (d.join("in").display().to_string(), d.join("out").display().to_string());
+        let a = options(&["fleet", &input, "--out", &out]);
+        let e = Plan::read(&a).err().expect("no fleet run yet").to_string();
+        assert!(e.contains("holds no fleet run"), "{e}");
+        assert!(!d.join("out").exists(), "read created the folder");
+        let p = plan(&a).unwrap();
+        let record = d.join("out").join(FLEET_JSON);
+        let (text, time) = (std::fs::read(&record).unwrap(), std::fs::metadata(&record).unwrap().modified().unwrap());
+        // one recording done: its unit.json, with its file's size and time
+        let (size_bytes, modified_ns) = stat(&p.units[0].path);
+        let r = UnitResult {
+            file: p.units[0].path.display().to_string(),
+            id: p.units[0].id.clone(),
+            size_bytes,
+            modified_ns,
+            rows: vec![],
+            summary: None,
+            seconds: 0.0,
+        };
+        store(&p.out, &r).unwrap();
+        let listing = |dir: &Path| {
+            let mut v: Vec<PathBuf> = walk(dir);
+            v.sort();
+            v
+        };
+        let before = listing(&d.join("out"));
+        let q = Plan::read(&a).unwrap();
+        assert_eq!(q.units.iter().map(|u| &u.id).collect::<Vec<_>>(), p.units.iter().map(|u| &u.id).collect::<Vec<_>>());
+        assert_eq!(q.done, vec![true, false]);
+        assert_eq!(std::fs::read(&record).unwrap(), text);
+        assert_eq!(std::fs::metadata(&record).unwrap().modified().unwrap(), time);
+        assert_eq!(listing(&d.join("out")), before, "read wrote a file");
+        let e = Plan::read(&options(&["fleet", &input, "--out", &out, "--grid", "8x8"])).err().expect("other options").to_string();
+        assert!(e.contains("other options"), "{e}");
+        let _ = std::fs::remove_dir_all(&d);
+    }
+
+    fn walk(dir: &Path) -> Vec<PathBuf> {
+        let mut out = vec![];
+        for e in std::fs::read_dir(dir).into_iter().flatten().flatten() {
+            let p = e.path();
+            if p.is_dir() {
+                out.extend(walk(&p));
+            }
+            out.push(p);
+        }
+        out
+    }
 }
