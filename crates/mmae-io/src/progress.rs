@@ -47,6 +47,26 @@ impl Scope {
         SCOPES.with(|s| s.borrow_mut().push(label.to_string()));
         Scope(())
     }
+
+    /// Stages started on this thread while the returned value lives (and in the tasks that adopt its
+    /// scopes, [`Adopted`]) print no line when they end, off a terminal: a progress started before it
+    /// (`identify --model`'s one line over the whole selection) speaks for them. A stage running longer
+    /// than [`PLAIN_EVERY_S`] still prints its periodic lines, so a log shows where an hour-long bank is,
+    /// and a caller's sink ([`crate::run::Run::progress_to`]) still gets every report (the Python
+    /// package's callback stops a fit by them). Why: the selection's 30 to 60 stages an axis each
+    /// ended with a line, and a log of the selection was a page of them.
+    pub fn within_one_line() -> Scope {
+        SCOPES.with(|s| s.borrow_mut().push(WITHIN_ONE_LINE.to_string()));
+        Scope(())
+    }
+}
+
+/// The scope entry [`Scope::within_one_line`] pushes: no label (`labelled` leaves it out).
+const WITHIN_ONE_LINE: &str = "\u{1}within one line";
+
+/// Whether this thread is inside a [`Scope::within_one_line`].
+fn within_one_line() -> bool {
+    SCOPES.with(|s| s.borrow().iter().any(|l| l == WITHIN_ONE_LINE))
 }
 
 impl Drop for Scope {
@@ -82,7 +102,7 @@ impl Drop for Adopted {
 
 /// `what` after the labels of the scopes entered on this thread.
 fn labelled(what: &str) -> String {
-    SCOPES.with(|s| s.borrow().iter().map(|l| format!("{l}: ")).collect::<String>()) + what
+    SCOPES.with(|s| s.borrow().iter().filter(|l| *l != WITHIN_ONE_LINE).map(|l| format!("{l}: ")).collect::<String>()) + what
 }
 
 enum Kind {
@@ -100,6 +120,8 @@ struct Plain {
     per_unit: u64,
     /// Where the lines go instead of stderr ([`crate::run::Run::progress_to`]).
     sink: Option<Sender<Event>>,
+    /// No line at the end: started inside a [`Scope::within_one_line`] with no sink.
+    no_end_line: bool,
     pos: AtomicU64,
     start: Instant,
     last: Mutex<(Instant, String)>,
@@ -113,6 +135,7 @@ impl Plain {
             total,
             unit: unit.into(),
             per_unit: 1,
+            no_end_line: sink().is_none() && within_one_line(),
             sink: sink(),
             pos: AtomicU64::new(0),
             start: now,
@@ -292,6 +315,7 @@ impl Progress {
     pub fn finish(&self) {
         match &self.0 {
             Some(Kind::Bar(p)) => p.finish_and_clear(),
+            Some(Kind::Plain(p)) if p.no_end_line => {}
             Some(Kind::Plain(p)) => {
                 let last = p.last.lock().unwrap_or_else(|e| e.into_inner());
                 p.emit(p.pos.load(Ordering::Relaxed), &last.1, true);
@@ -473,5 +497,33 @@ mod tests {
         assert_eq!(std::thread::spawn(|| labelled("bank")).join().unwrap(), "bank");
         let p = Plain::new(&labelled("bank"), Some(4), "");
         assert!(p.line(4, "", true).starts_with("axis x: bank: done, 4 / 4 (100 %) after "), "{}", p.line(4, "", true));
+    }
+
+    /// Inside `within_one_line` a stage keeps its label, ends without a line, and the tasks that adopt the
+    /// scopes do the same; with a sink every report still goes to it.
+    #[test]
+    fn stages_within_one_line_end_without_a_line_but_reach_a_sink() {
+        assert!(!Plain::new("outer", Some(1), "").no_end_line);
+        let _scope = Scope::enter("axis y");
+        let _one = Scope::within_one_line();
+        assert_eq!(labelled("bank"), "axis y: bank");
+        assert!(Plain::new(&labelled("bank"), Some(4), "").no_end_line);
+        let labels = scopes();
+        let adopted = std::thread::spawn(move || {
+            let _a = Adopted::new(labels);
+            Plain::new("fit", None, "passes").no_end_line
+        });
+        assert!(adopted.join().unwrap());
+        let (tx, rx) = std::sync::mpsc::channel();
+        let p = crate::run::Run::new().progress_to(tx).run(|| {
+            // the run's own thread: the scope entered there
+            let _one = Scope::within_one_line();
+            let p = Progress::new(2, "sunk", true);
+            p.finish_at(2);
+            p
+        });
+        drop(p);
+        let got: Vec<Event> = rx.try_iter().collect();
+        assert!(got.iter().any(|e| e.finished && e.what == "sunk"), "{got:?}");
     }
 }

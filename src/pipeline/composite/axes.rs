@@ -192,10 +192,11 @@ pub fn run_axes(
     // refused before the first bank, not after an hour of them
     check_segments(samples, axes, segments)?;
     // one progress line over the whole selection: per axis each member valued, the exact banks, the
-    // evidence checks, the Allan checks and segment test, with the time left at its pace; the stages' own
-    // lines still report within it (a Python caller's progress callback stops a fit by them)
+    // evidence checks, the Allan checks and segment test, with the time left at its pace; the stages
+    // within it end without a line of their own (their periodic lines, a Python caller's sink, remain)
     let steps = axes.len() as u64 * (super::choice::selection_steps(models.len()) + 1);
     let pb = crate::progress::Progress::new(steps, "model selection", opt.progress);
+    let _one_line = crate::progress::Scope::within_one_line();
     let done = std::sync::atomic::AtomicU64::new(0);
     let tick = || pb.set(done.fetch_add(1, std::sync::atomic::Ordering::Relaxed) + 1);
     let out = axes
