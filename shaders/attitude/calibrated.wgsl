@@ -18,6 +18,7 @@
 // Params.kind_f holds the star variance, _pad0 the bits of the likelihood's nu (0 = Gaussian), kind_u the
 // states N and kind_f2 the calibration's random-walk variance per second.
 // #import bank_layout
+// #import attitude
 
 @group(0) @binding(0) var<uniform> params: Params;
 @group(0) @binding(1) var<storage, read_write> state: array<f32>;
@@ -27,7 +28,6 @@
 
 const CAL_QW: u32 = 7u;
 const CAL_S0: u32 = 11u;
-const LN_2PI: f32 = 1.8378770664093453;
 
 // Parameter e's row and column in M (CalibrationModel::ENTRIES): the diagonal, then M12, M13, M21, M23, M31,
 // M32 (computed, not a constant array: a constant array indexed at run time is not portable).
@@ -43,15 +43,6 @@ fn ej(e: u32) -> u32 {
 fn ut(i: u32, j: u32, n: u32) -> u32 {
     let r = min(i, j);
     return r * (2u * n - r + 1u) / 2u + (max(i, j) - r);
-}
-
-fn qmul(a: vec4<f32>, b: vec4<f32>) -> vec4<f32> {
-    // (w, x, y, z) Hamilton product, in the order of bank::attitude::fast
-    return vec4<f32>(
-        a.x * b.x - (a.y * b.y + a.z * b.z + a.w * b.w),
-        a.x * b.y + b.x * a.y + (a.z * b.w - a.w * b.z),
-        a.x * b.z + b.x * a.z + (a.w * b.y - a.y * b.w),
-        a.x * b.w + b.x * a.w + (a.y * b.z - a.z * b.y));
 }
 
 @compute @workgroup_size(WG)
@@ -86,43 +77,15 @@ fn main(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(local_invocation
             let g = samples[2u * j];
             let m = samples[2u * j + 1u];
             if (m.x < 1.5) {
-                // y = log(q* (x) m)
-                var ew = q.x * m.x + (q.y * m.y + q.z * m.z + q.w * m.w);
-                var ev = vec3<f32>(
-                    q.x * m.y - m.x * q.y - (q.z * m.w - q.w * m.z),
-                    q.x * m.z - m.x * q.z - (q.w * m.y - q.y * m.w),
-                    q.x * m.w - m.x * q.w - (q.y * m.z - q.z * m.y));
-                if (ew < 0.0) {
-                    ew = -ew;
-                    ev = -ev;
-                }
-                let nv = sqrt(dot(ev, ev));
-                var f = 2.0 / ew;
-                if (nv >= 1e-8) {
-                    f = 2.0 * atan2(nv, ew) / nv;
-                }
-                let y = ev * f;
-                let s00 = p[ut(0u, 0u, ns)] + rs;
-                let s01 = p[ut(0u, 1u, ns)];
-                let s02 = p[ut(0u, 2u, ns)];
-                let s11 = p[ut(1u, 1u, ns)] + rs;
-                let s12 = p[ut(1u, 2u, ns)];
-                let s22 = p[ut(2u, 2u, ns)] + rs;
-                let c00 = s11 * s22 - s12 * s12;
-                let c01 = s02 * s12 - s01 * s22;
-                let c02 = s01 * s12 - s02 * s11;
-                let det = s00 * c00 + s01 * c01 + s02 * c02;
-                if (!(det > 0.0 && s00 > 0.0 && s00 * s11 - s01 * s01 > 0.0)) {
+                let y = star_error(q, m);
+                let inv = sym3_inverse(p[ut(0u, 0u, ns)] + rs, p[ut(0u, 1u, ns)], p[ut(0u, 2u, ns)], p[ut(1u, 1u, ns)] + rs, p[ut(1u, 2u, ns)], p[ut(2u, 2u, ns)] + rs);
+                if (!inv.ok) {
                     acc = NEG_BIG;
                     continue;
                 }
-                let inv_det = 1.0 / det;
-                let c11 = s00 * s22 - s02 * s02;
-                let c12 = s01 * s02 - s00 * s12;
-                let c22 = s00 * s11 - s01 * s01;
-                let si0 = vec3<f32>(c00, c01, c02) * inv_det;
-                let si1 = vec3<f32>(c01, c11, c12) * inv_det;
-                let si2 = vec3<f32>(c02, c12, c22) * inv_det;
+                let si0 = inv.r0;
+                let si1 = inv.r1;
+                let si2 = inv.r2;
                 let siy = vec3<f32>(dot(si0, y), dot(si1, y), dot(si2, y));
                 let nis = dot(y, siy);
                 // H P's columns (P's first three entries of each row, read before any is written), the gain's
@@ -144,27 +107,12 @@ fn main(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(local_invocation
                     }
                 }
                 let v = vec3<f32>(dx[0], dx[1], dx[2]);
-                let th2 = dot(v, v);
-                let th = sqrt(th2);
-                var cq = 1.0 - th2 / 8.0 + th2 * th2 / 384.0;
-                var sq = 0.5 - th2 / 48.0 + th2 * th2 / 3840.0;
-                if (th >= 1e-4) {
-                    cq = cos(0.5 * th);
-                    sq = sin(0.5 * th) / th;
-                }
-                let o = qmul(q, vec4<f32>(cq, sq * v));
-                q = o / sqrt(dot(o, o));
+                q = correct(q, v);
                 b = b + vec3<f32>(dx[3], dx[4], dx[5]);
                 for (var e = 0u; e < np; e = e + 1u) {
                     cs[e] = cs[e] + dx[6u + e];
                 }
-                let ln_det = ln_acc(det);
-                var ld = -0.5 * (3.0 * LN_2PI + ln_det + nis);
-                if (nu > 0.0) {
-                    // Student-t without its constant, which is the same for every hypothesis (attitude/step.wgsl)
-                    ld = -0.5 * ln_det - 0.5 * (nu + 3.0) * ln_acc(1.0 + nis / nu);
-                }
-                acc = acc + ld;
+                acc = acc + star_log_density(inv.det, nis, nu);
             }
             let dt = g.w;
             if (dt > 0.0) {
@@ -186,48 +134,10 @@ fn main(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(local_invocation
                 let gv = g.xyz - b;
                 let w = vec3<f32>(dot(D[0], gv), dot(D[1], gv), dot(D[2], gv));
                 let th2 = dot(w, w) * dt * dt;
-                var s0: f32;
-                var s1: f32;
-                var s2: f32;
-                var cq: f32;
-                var sq: f32;
-                if (th2 <= 0.01) {
-                    let x = th2;
-                    s0 = 1.0 - x / 6.0 * (1.0 - x / 20.0 * (1.0 - x / 42.0 * (1.0 - x / 72.0)));
-                    s1 = 0.5 * (1.0 - x / 12.0 * (1.0 - x / 30.0 * (1.0 - x / 56.0 * (1.0 - x / 90.0))));
-                    s2 = (1.0 / 6.0) * (1.0 - x / 20.0 * (1.0 - x / 42.0 * (1.0 - x / 72.0 * (1.0 - x / 110.0))));
-                    let h = 0.25 * x;
-                    cq = 1.0 - h / 2.0 * (1.0 - h / 12.0 * (1.0 - h / 30.0 * (1.0 - h / 56.0)));
-                    sq = 0.5 * (1.0 - h / 6.0 * (1.0 - h / 20.0 * (1.0 - h / 42.0 * (1.0 - h / 72.0))));
-                } else {
-                    let th = sqrt(th2);
-                    s0 = sin(th) / th;
-                    s1 = (1.0 - cos(th)) / th2;
-                    s2 = (th - sin(th)) / (th2 * th);
-                    cq = cos(0.5 * th);
-                    sq = sin(0.5 * th) / th;
-                }
-                let aa = dt * s0;
-                let bb = dt * dt * s1;
-                let cc = dt * dt * dt * s2;
-                let n2 = dot(w, w);
-                // G = [Phi11 (A), Phi12 D (BD)]; the parameters' columns Phi12 D U are never formed
-                var A: array<vec3<f32>, 3>;
-                var B: array<vec3<f32>, 3>;
-                var W = array<vec3<f32>, 3>(vec3<f32>(0.0, -w.z, w.y), vec3<f32>(w.z, 0.0, -w.x), vec3<f32>(-w.y, w.x, 0.0));
-                for (var r = 0u; r < 3u; r = r + 1u) {
-                    for (var c = 0u; c < 3u; c = c + 1u) {
-                        var id = 0.0;
-                        var d2 = 0.0;
-                        if (r == c) {
-                            id = 1.0;
-                            d2 = n2;
-                        }
-                        let w2 = w[r] * w[c] - d2;
-                        A[r][c] = id - aa * W[r][c] + bb * w2;
-                        B[r][c] = bb * W[r][c] - dt * id - cc * w2;
-                    }
-                }
+                let kc = step_coefficients(th2);
+                let blocks = attitude_blocks(w, dt, kc);
+                var A = blocks.a;
+                var B = blocks.b;
                 var BD: array<vec3<f32>, 3>;
                 for (var r = 0u; r < 3u; r = r + 1u) {
                     for (var c = 0u; c < 3u; c = c + 1u) {
@@ -277,7 +187,7 @@ fn main(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(local_invocation
                 for (var e = 6u; e < ns; e = e + 1u) {
                     p[ut(e, e, ns)] = p[ut(e, e, ns)] + walk2 * dt;
                 }
-                let o = qmul(q, vec4<f32>(cq, sq * w * dt));
+                let o = qmul(q, vec4<f32>(kc.cq, kc.sq * w * dt));
                 q = o * (0.5 * (3.0 - dot(o, o)));
             }
         }

@@ -1,5 +1,6 @@
 //! The WGSL sources, embedded in the binary, and the `// #import NAME` join (vello-style: a line
-//! `// #import bank_layout` is replaced by shaders/shared/bank_layout.wgsl).
+//! `// #import bank_layout` is replaced by shaders/shared/bank_layout.wgsl; the attitude kernels import
+//! shaders/shared/attitude.wgsl too).
 
 //!
 //! Each kernel's bindings are declared once, in [`KERNELS`]: the engine builds its bind-group layouts and
@@ -87,7 +88,10 @@ pub fn find(name: &str) -> Result<&'static Kernel, String> {
 }
 
 /// Shared declarations (shaders/shared/*.wgsl).
-pub const SHARED: &[(&str, &str)] = &[("bank_layout", include_str!("../../../../../shaders/shared/bank_layout.wgsl"))];
+pub const SHARED: &[(&str, &str)] = &[
+    ("bank_layout", include_str!("../../../../../shaders/shared/bank_layout.wgsl")),
+    ("attitude", include_str!("../../../../../shaders/shared/attitude.wgsl")),
+];
 
 /// `src` with each `// #import NAME` line replaced by the shared file NAME; an unknown name is an error.
 pub fn join(src: &str) -> Result<String, String> {

@@ -1,4 +1,4 @@
-//! Mirror of shaders/attitude/step.wgsl: the same arithmetic in the same order (WGSL's `dot(a, b)` is
+//! Mirror of shaders/attitude/step.wgsl (with the functions it imports from shaders/shared/attitude.wgsl): the same arithmetic in the same order (WGSL's `dot(a, b)` is
 //! `a.x b.x + a.y b.y + a.z b.z`, left to right; `atan2`, `sin`, `cos`, `sqrt` are the platform's).
 #![allow(non_snake_case)]
 use super::shared::*;
