@@ -61,17 +61,14 @@ impl NisByRate {
             v.iter().sum::<f64>() / v.len().max(1) as f64
         };
         let mean = |fast: bool| mean_of(&|i| run.nis[i], fast);
-        let (fast_along, fast_across) = match run.axes.len() == run.nis.len() {
-            true => (mean_of(&|i| run.axes[i].along, true), mean_of(&|i| run.axes[i].across, true)),
-            false => (f64::NAN, f64::NAN),
-        };
+        // run.axes holds one entry per update, beside run.nis
         Some(NisByRate {
             split_rad_s: split,
             slow: mean(false),
             fast: mean(true),
             median: mmae_core::stats::median(&mut run.nis.clone()),
-            fast_along,
-            fast_across,
+            fast_along: mean_of(&|i| run.axes[i].along, true),
+            fast_across: mean_of(&|i| run.axes[i].across, true),
         })
     }
 
@@ -82,7 +79,7 @@ impl NisByRate {
         (total > 0.0 && self.fast_along.is_finite()).then(|| (self.fast_along / total).clamp(0.0, 1.0))
     }
 
-    /// What the fast half's excess is, in words (empty where the fast half is not inconsistent).
+    /// What the fast half's excess is, in words (empty where it has no excess to share).
     fn kind_words(&self) -> String {
         match self.along_share() {
             Some(a) if a > ALONG_SHARE => format!(

@@ -191,9 +191,7 @@ impl<const N: usize> CalibratedEkf<N> {
     /// Star-tracker update (Joseph form, written for H = [I 0]), error reset, renormalisation; the
     /// innovation's statistics as [`super::AttitudeEkf::update_innovation`].
     pub fn update_innovation(&mut self, meas: &Quat) -> Result<Innovation, EkfError> {
-        let y = Vector3::from(quat::error_rotvec(&self.q, meas));
-        let Ptt: Matrix3<f64> = self.P.fixed_view::<3, 3>(0, 0).into();
-        let S = Ptt + Matrix3::identity() * self.rs;
+        let (y, S) = self.predicted_innovation(meas);
         let chol = S.cholesky().ok_or(EkfError::NotPositiveDefinite)?;
         let ln_det_s: f64 = chol.l().diagonal().iter().map(|d| 2.0 * d.ln()).sum();
         let Sinv = chol.inverse();

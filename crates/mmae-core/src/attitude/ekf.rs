@@ -141,9 +141,8 @@ impl AttitudeEkf {
     /// log-density of the 3-vector innovation, -1/2 (3 ln 2 pi + ln det S + y^T S^-1 y) (the paper's
     /// Eq. 4 with m = 3, for the attitude-level bank).
     pub fn update_innovation(&mut self, meas: &Quat) -> Result<Innovation, EkfError> {
-        let y = Vector3::from(quat::error_rotvec(&self.q, meas));
+        let (y, S) = self.predicted_innovation(meas);
         let H = Matrix3x6::<f64>::identity();
-        let S = self.P.fixed_view::<3, 3>(0, 0) + Matrix3::identity() * self.rs;
         let chol = S.cholesky().ok_or(EkfError::NotPositiveDefinite)?;
         let ln_det_s: f64 = chol.l().diagonal().iter().map(|d| 2.0 * d.ln()).sum();
         let Sinv = chol.inverse();

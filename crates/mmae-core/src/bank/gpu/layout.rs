@@ -182,9 +182,6 @@ pub fn attitude_cols(start: &crate::bank::attitude::AttitudeStart) -> usize {
     start.calibration.map_or(ATT_COLS, |c| calibrated_cols(6 + c.model.params()))
 }
 
-/// GPU memory per hypothesis of the attitude kind \[bytes\] (6 states).
-pub const ATT_BYTES_PER_HYPOTHESIS: f64 = (ATT_COLS * 4) as f64 + std::mem::size_of::<Partial>() as f64 / WG as f64;
-
 /// GPU memory per hypothesis of the attitude bank started at `start` \[bytes\].
 pub fn attitude_bytes_per_hypothesis(start: &crate::bank::attitude::AttitudeStart) -> f64 {
     (attitude_cols(start) * 4) as f64 + std::mem::size_of::<Partial>() as f64 / WG as f64

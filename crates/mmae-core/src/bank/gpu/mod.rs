@@ -89,6 +89,13 @@ impl Kind {
             Kind::Attitude(start) => attitude_cols(start),
         }
     }
+    /// The most samples one dispatch of the step kernel walks ([`CALIBRATED_SAMPLES_PER_DISPATCH`]).
+    fn max_samples_per_dispatch(&self) -> usize {
+        match self {
+            Kind::Attitude(start) if start.calibration.is_some() => CALIBRATED_SAMPLES_PER_DISPATCH,
+            _ => usize::MAX,
+        }
+    }
     fn vec4_per_sample(&self) -> usize {
         match self {
             Kind::Bias => 1,
@@ -200,10 +207,7 @@ impl GpuEngine {
             return Err(GpuError::TooLarge { needed: parts_bytes, limit: max_bytes });
         }
         let scales = Scales::new(grid, cfg);
-        let sample_cap = match kind {
-            Kind::Attitude(start) if start.calibration.is_some() => cfg.block_len.clamp(1, CALIBRATED_SAMPLES_PER_DISPATCH),
-            _ => cfg.block_len.max(1),
-        };
+        let sample_cap = cfg.block_len.clamp(1, kind.max_samples_per_dispatch());
         let sample_bytes = (sample_cap * 16 * kind.vec4_per_sample()) as u64;
         if sample_bytes > max_bytes {
             return Err(GpuError::TooLarge { needed: sample_bytes, limit: max_bytes });
