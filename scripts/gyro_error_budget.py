@@ -11,7 +11,10 @@ carried into that frame by the reference's own rotation (first order in the erro
   nonlin scale-factor nonlinearity                 sum_k R_0k e_i |w_i| w_i dt
 fitted on the first half of the windows and scored on the second (out of sample). Then the timing: a
 global offset correction, and one offset per window where the rate changes by over 2 rad/s (by chance
-alone such a one-parameter fit explains a third of a window's residual variance). Run it at a few T:
+alone such a one-parameter fit explains a third of a window's residual variance), and how those offsets
+correlate between windows that share no reading (2 and more windows apart; Spearman's rank correlation):
+near 0, the timing error is white (no filter state can track it), well above 0 it wanders slowly (a
+time-offset state with a random walk could). Run it at a few T:
 an error that does not grow with T is the reference's own, one that grows as sqrt(T) the gyro's white
 noise, one that grows as T systematic.
 
@@ -104,7 +107,7 @@ def main():
             regs[f"A{i}"] = carried(np.abs(w[:, i]))
             regs[f"N{i}"] = carried(np.abs(w[:, i]) * w[:, i])
         r01 = rotm(qmul(conj(qi[s0])[None], qi[s0 + n][None]))[0]
-        rows.append((e, regs, r01 @ g[s0 + n] - g[s0]))
+        rows.append((e, regs, r01 @ g[s0 + n] - g[s0], s0))
     if len(rows) < 20:
         raise SystemExit(f"{a.file}: only {len(rows)} windows of {a.window} s with a valid reference in motion")
     half = len(rows) // 2
@@ -142,6 +145,18 @@ def main():
         sd = 1.4826 * np.median(np.abs(dl[big] - np.median(dl[big])))
         print(f"one offset per window where the rate changes by over 2 rad/s ({big.sum()} windows): sd {sd * 1e3:.3f} ms "
               f"(MAD), explaining {share * 100:.1f} % of their residual variance (a third by chance)")
+        # windows next to each other share a reading (one's end is the next one's start): from 2 apart on
+        start = np.array([r[3] for r in rows])
+        fast = np.flatnonzero(big)
+        at = {start[i]: i for i in fast}
+        for lag in (2, 5, 25):
+            pairs = [(i, at[start[i] + lag * n]) for i in fast if start[i] + lag * n in at]
+            if len(pairs) >= 10:
+                i, j = np.array(pairs).T
+                rank = lambda v: np.argsort(np.argsort(v))
+                rho = np.corrcoef(rank(dl[i]), rank(dl[j]))[0, 1]
+                print(f"  those offsets {lag} windows ({lag * n * dt:.2f} s) apart: rank correlation {rho:+.3f} "
+                      f"({len(pairs)} pairs; sd {1 / np.sqrt(len(pairs) - 1):.3f} if white)")
 
 
 if __name__ == "__main__":
