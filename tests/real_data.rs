@@ -88,9 +88,11 @@ fn scores(what: &str, v: &serde_json::Value) -> (f64, f64, f64) {
     let off = v["data"]["gyro_offset_s"].as_f64().unwrap();
     let ab = &v["attitude_bank"];
     println!(
-        "{what}: offset {:.3} ms (hindsight {:.3} ms); RMS attitude bank {m:.4e} ({:+.1} % vs hindsight best {best:.4e}, {:+.1} % vs datasheet {sheet:.4e}); search {} hypotheses in {} rounds, {:.1} s",
+        "{what}: offset {:.3} ms (hindsight {:.3} ms); model {} (ln evidence vs the 6-state filter {}); RMS attitude bank {m:.4e} ({:+.1} % vs hindsight best {best:.4e}, {:+.1} % vs datasheet {sheet:.4e}); search {} hypotheses in {} rounds, {:.1} s",
         off * 1e3,
         v["best_fixed"]["offset_s"].as_f64().unwrap() * 1e3,
+        ab["model"]["chosen"],
+        ab["model"]["ln_evidence_vs_paper"],
         100.0 * (m / best - 1.0),
         100.0 * (m / sheet - 1.0),
         ab["hypotheses_run"],
@@ -113,13 +115,22 @@ fn broad_measured_attitude_near_hindsight_best() {
     use mmae_core::model::{simulate::star_readings, StarTracker};
     let d = support::tmpdir("broad_measured");
     let mut sheet_ratios = Vec::new();
-    // two star trackers, one a trial; MMAE_BROAD_ALL=1 runs all four combinations (BENCHMARKS.md's rows)
+    // two star trackers, one a trial; MMAE_BROAD_ALL=1 runs both rates with three noise seeds each on both
+    // trials, and the 6-state filter alone on each (BENCHMARKS.md's sweep, 12 runs)
     let (t02, t09) = ("broad/broad_02_slow_rotation_B.csv", "broad/broad_09_fast_rotation_with_breaks_B.csv");
-    let runs = if std::env::var("MMAE_BROAD_ALL").as_deref() == Ok("1") {
-        vec![(t02, 5.0, 7), (t02, 2.0, 8), (t09, 5.0, 7), (t09, 2.0, 8)]
+    let all = std::env::var("MMAE_BROAD_ALL").as_deref() == Ok("1");
+    let runs: Vec<(&str, f64, u64)> = if all {
+        let mut v = Vec::new();
+        for trial in [t02, t09] {
+            for rate in [5.0, 2.0] {
+                v.extend([7, 8, 9].map(|seed| (trial, rate, seed)));
+            }
+        }
+        v
     } else {
         vec![(t02, 5.0, 7), (t09, 2.0, 8)]
     };
+    let mut best_ratios = Vec::new();
     for (trial, rate, seed) in runs {
         let Some(f) = support::shared_data(trial) else { continue };
         let text = std::fs::read_to_string(&f).unwrap();
@@ -136,10 +147,23 @@ fn broad_measured_attitude_near_hindsight_best() {
             assert!(m <= 1.05 * best, "{what}: {m} vs best {best}");
             assert_posterior_resolved(&what, &v);
             sheet_ratios.push(m / sheet);
+            best_ratios.push(m / best);
+            if all {
+                // the 6-state filter alone on the same readings (BENCHMARKS.md's last column)
+                let p = json(&["attitude", p.to_str().unwrap(), "--att-model", "paper", "--json", "--quiet"]);
+                let mp = p["attitude"]["rms_error_rad"]["mmae"].as_f64().unwrap();
+                println!(
+                    "{what}: the 6-state filter alone: RMS {mp:.4e} ({:+.1} % vs hindsight best, {:+.1} % vs datasheet)",
+                    100.0 * (mp / best - 1.0),
+                    100.0 * (mp / sheet - 1.0)
+                );
+            }
         }
     }
     if !sheet_ratios.is_empty() {
         let mean = sheet_ratios.iter().sum::<f64>() / sheet_ratios.len() as f64;
+        let mean_best = best_ratios.iter().sum::<f64>() / best_ratios.len() as f64;
+        println!("measured attitude: attitude bank / hindsight best {best_ratios:.4?}, mean {mean_best:.4}");
         println!("measured attitude: attitude bank / datasheet preset {sheet_ratios:.4?}, mean {mean:.4}");
         assert!(mean < 1.0, "mean ratio to the datasheet preset {mean}");
     }

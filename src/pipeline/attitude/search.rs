@@ -12,10 +12,16 @@
 //! `--att-star-sigmas`) at the offset estimated from the gyro and the star readings
 //! ([`crate::pipeline::attitude::offset::from_stars`]), whose standard error sets the first offset range. Each later round
 //! lays every searched axis anew from the last round's marginal: mean +- [`HALF_WIDTH`] standard
-//! deviations (at least +- one of the last round's steps: a posterior inside one cell is narrower than a
-//! step), [`POINTS`] points ([`POINTS_PER_BANK`] and [`HALF_WIDTH_PER_BANK`] for the offset and the star sigma, each point of which is a bank); an axis whose mass runs into an end of its range (the end point's marginal above
-//! [`EDGE_SHARE`] of the largest) is widened there by the range's width, up to its physical limit
-//! ([`Limits`]), where it is reported as bounded. The search stops when every searched axis is resolved
+//! deviations, and at least the neighbours of its largest point (a unimodal posterior peaks between
+//! them; where the grid does not resolve it, its mean and sd are off by up to half a step),
+//! [`POINTS`] points ([`POINTS_PER_BANK`] and [`HALF_WIDTH_PER_BANK`] for the offset and the star sigma, each point of which is a bank); an axis whose mass runs into an end of its range (the end point's marginal above
+//! [`EDGE_SHARE`] of the largest, and, where the grid does not resolve it, the largest itself) is
+//! widened there, up to its physical limit ([`Limits`]), where it is reported as bounded: by the range's
+//! width where the largest point is that end (the mass lies beyond it), else to the mean +- the half
+//! width and at least a step past the end (a tail cut off). (Before these rules a posterior narrower than
+//! its grid alternated between a coarse grid and a fine one until the round limit: the fine one, laid
+//! from the coarse one's moments, missed its peak or cut its tails, and widening by the width laid the
+//! coarse one again.) The search stops when every searched axis is resolved
 //! (its posterior standard deviation at least [`RESOLVED_STEPS`] of its grid step: the +-2 sigma span covers
 //! 3 steps or more) or bounded, or after `max_rounds` refinements.
 use crate::pipeline::attitude::bank::{self as ab, BankRun};
@@ -141,6 +147,8 @@ pub struct Marginal {
     pub mean: f64,
     /// Posterior standard deviation: in the value's unit (linear axes) or of ln x (log axes).
     pub sd: f64,
+    /// The grid point with the largest marginal mass.
+    pub peak: f64,
     /// 2.5 % and 97.5 % quantiles (linear between grid points).
     pub lo95: f64,
     pub hi95: f64,
@@ -329,7 +337,7 @@ fn marginal(axis: &Axis, w: &[f64]) -> (Marginal, (bool, bool)) {
     let total: f64 = w.iter().sum();
     let mean_c: f64 = c.iter().zip(w).map(|(x, p)| x * p).sum::<f64>() / total;
     let var: f64 = c.iter().zip(w).map(|(x, p)| (x - mean_c).powi(2) * p).sum::<f64>() / total;
-    let peak = w.iter().copied().fold(0.0, f64::max);
+    let (ipeak, peak) = w.iter().copied().enumerate().fold((0, 0.0), |b, (i, x)| if x > b.1 { (i, x) } else { b });
     let n = w.len();
     let edges = (n > 1 && w[0] > EDGE_SHARE * peak, n > 1 && w[n - 1] > EDGE_SHARE * peak);
     let near = |a: f64, b: f64| (axis.coord(a) - axis.coord(b)).abs() <= 1e-9 * (1.0 + axis.coord(b).abs());
@@ -352,6 +360,7 @@ fn marginal(axis: &Axis, w: &[f64]) -> (Marginal, (bool, bool)) {
         unit: axis.unit,
         mean: axis.value(mean_c),
         sd,
+        peak: axis.points[ipeak],
         lo95: axis.value(quantile(&c, w, 0.025)),
         hi95: axis.value(quantile(&c, w, 0.975)),
         step,
@@ -368,6 +377,11 @@ fn refine(axis: &mut Axis, m: &Marginal, edges: (bool, bool), first_sd: Option<f
     if axis.fixed {
         return false;
     }
+    // a grid that does not resolve the posterior runs into an end only where its largest point is that
+    // end: otherwise the peak lies between that point's neighbours, inside the range (the range laid below
+    // keeps them), and the end's mass is a coarse step's tail, not mass beyond the range
+    let n = axis.points.len();
+    let edges = if n > 1 && !m.resolved() { (edges.0 && m.peak == axis.points[0], edges.1 && m.peak == axis.points[n - 1]) } else { edges };
     if axis.points.len() > 1 {
         // a bounded end stays; refine only where the other end is an edge too
         let open_edge = match m.bounded {
@@ -384,8 +398,28 @@ fn refine(axis: &mut Axis, m: &Marginal, edges: (bool, bool), first_sd: Option<f
     let width = (hi0 - lo0).max(1e-12);
     let centre = axis.coord(m.mean);
     let sd = first_sd.unwrap_or(m.sd).max(m.step / 4.0);
-    let (lo, hi) =
-        (if edges.0 { lo0 - width } else { centre - axis.refine.1 * sd }, if edges.1 { hi0 + width } else { centre + axis.refine.1 * sd });
+    // at least the largest point's neighbours: a unimodal marginal peaks between them, and where the grid
+    // does not resolve it (its mass on one or two points) its mean and sd are off by up to half a step, so
+    // a range laid from them alone can miss the peak, whose mass then runs into an end, which widens the
+    // range again: a cycle, round after round
+    let (peak, step) = (axis.coord(m.peak), if axis.points.len() > 1 { m.step } else { 0.0 });
+    // an end the mass runs into: past it by the range's width where the largest point is that end (the
+    // mass lies beyond); else the marginal's tail is cut there, and the range is its mean +- the half
+    // width, at least a step past the end (widening by the width would lay a grid too coarse for the
+    // posterior, which the next round would narrow to this one again)
+    let (low_end, high_end) = (m.peak == axis.points[0], m.peak == axis.points[axis.points.len() - 1]);
+    let (lo, hi) = (
+        match (edges.0, low_end) {
+            (true, true) => lo0 - width,
+            (true, false) => (centre - axis.refine.1 * sd).min(lo0 - step),
+            _ => (centre - axis.refine.1 * sd).min(peak - step),
+        },
+        match (edges.1, high_end) {
+            (true, true) => hi0 + width,
+            (true, false) => (centre + axis.refine.1 * sd).max(hi0 + step),
+            _ => (centre + axis.refine.1 * sd).max(peak + step),
+        },
+    );
     // a posterior narrower than any grid (a likelihood peaked at one point) would shrink the range round
     // after round: no step finer than the axis' resolution floor
     if axis.refine.0 > 1 && (hi - lo) / ((axis.refine.0 - 1) as f64) < axis.finest_step() {
@@ -594,10 +628,79 @@ mod tests {
         assert!(refine(&mut c, &near, (false, false), Some(1.5)));
         assert!((c.points[8] - 6.01).abs() < 1e-12, "{:?}", c.points);
         // a posterior narrower than the resolution floor leaves the axis as it is
-        let spike = Marginal { mean: 0.01, sd: 1e-12, step: 1e-9, steps_spanned: 0.0, bounded: None, ..m1.clone() };
+        let spike = Marginal { mean: 0.01, sd: 1e-12, peak: 0.01, step: 1e-9, steps_spanned: 0.0, bounded: None, ..m1.clone() };
         let mut d = Axis { points: (0..9).map(|i| i as f64 * 1e-8).collect(), ..a.clone() };
         let kept = d.points.clone();
         assert!(!refine(&mut d, &spike, (false, false), None));
         assert_eq!(d.points, kept);
+    }
+
+    /// A Gaussian likelihood narrower than the first grid's step, its peak anywhere in a cell (21 places
+    /// across one, 5 widths from 1/10 to 1/1.2 of the step, the 7-point banks' axes and the 9-point
+    /// hypotheses' alike): within 3 refinements the search lays the same grid again (it stops), the
+    /// posterior resolved on it and its mean within a tenth of a standard deviation of the truth, instead
+    /// of alternating between a coarse and a fine grid.
+    #[test]
+    fn a_posterior_narrower_than_the_grid_is_resolved_without_cycling() {
+        for refine_as in [PER_BANK, PER_HYPOTHESIS] {
+            for &sd_in_steps in &[0.1, 0.2, 0.37, 0.6, 0.83] {
+                for k in 0..=20 {
+                    let (step, truth) = (1.0, k as f64 / 20.0 + 0.013);
+                    let sd = sd_in_steps * step;
+                    let n = refine_as.0;
+                    let mut a = Axis {
+                        name: "x",
+                        unit: "",
+                        points: (0..n).map(|i| (i as f64 - (n / 2) as f64) * step).collect(),
+                        scale: Scale::Linear,
+                        limits: (-100.0, 100.0),
+                        fixed: false,
+                        refine: refine_as,
+                    };
+                    // as the search runs: until the axis is laid as it was
+                    let mut rounds = 0;
+                    let m = loop {
+                        let w: Vec<f64> = a.points.iter().map(|x| (-0.5 * ((x - truth) / sd).powi(2)).exp()).collect();
+                        let (m, e) = marginal(&a, &w);
+                        if !refine(&mut a, &m, e, None) {
+                            break m;
+                        }
+                        rounds += 1;
+                        assert!(
+                            rounds <= 3,
+                            "{refine_as:?}, sd {sd}, truth {truth}: still laid anew after {rounds} rounds: {:?}",
+                            a.points
+                        );
+                    };
+                    assert!(m.resolved(), "{refine_as:?}, sd {sd}, truth {truth}: {m:?}");
+                    assert!((m.mean - truth).abs() < 0.1 * sd, "{refine_as:?}, sd {sd}, truth {truth}: mean {}", m.mean);
+                }
+            }
+            // a posterior beyond the range is followed there (the range widened past the end its mass runs
+            // into) and resolved
+            for (truth, sd) in [(4.5, 0.5), (9.0, 0.3), (-6.3, 2.0)] {
+                let n = refine_as.0;
+                let mut a = Axis {
+                    name: "x",
+                    unit: "",
+                    points: (0..n).map(|i| i as f64 - (n / 2) as f64).collect(),
+                    scale: Scale::Linear,
+                    limits: (-100.0, 100.0),
+                    fixed: false,
+                    refine: refine_as,
+                };
+                let mut rounds = 0;
+                let m = loop {
+                    let w: Vec<f64> = a.points.iter().map(|x| (-0.5 * ((x - truth) / sd).powi(2)).exp()).collect();
+                    let (m, e) = marginal(&a, &w);
+                    if !refine(&mut a, &m, e, None) {
+                        break m;
+                    }
+                    rounds += 1;
+                    assert!(rounds <= 6, "{refine_as:?}, sd {sd}, truth {truth}: still laid anew after {rounds} rounds: {:?}", a.points);
+                };
+                assert!(m.resolved() && (m.mean - truth).abs() < 0.1 * sd, "{refine_as:?}, sd {sd}, truth {truth}: {m:?}");
+            }
+        }
     }
 }
