@@ -1,5 +1,6 @@
 //! `mmae fleet` end to end: a folder of simulated units with one planted outlier and a corrupt file, the
-//! per-recording numbers against single `identify` runs, resuming after a kill, the shared recordings.
+//! per-recording numbers against single `identify` runs, resuming after a kill, a second run at once
+//! refused, the shared recordings.
 mod support;
 use serde_json::Value;
 use std::path::{Path, PathBuf};
@@ -208,6 +209,16 @@ fn a_killed_fleet_resumes_without_redoing_and_ends_as_an_uninterrupted_one() {
     let stderr = ok(&mmae().args(args(&out)).output().unwrap());
     assert!(stderr.contains("8 of 8 recordings done already"), "{stderr}");
     assert_eq!(marks(&out), after);
+    // the killed run's lock went with it (the reruns above took it); one held is refused, nothing touched
+    let held = mmae::pipeline::fleet::lock::take(&out).unwrap();
+    let csv = std::fs::read(out.join("fleet.csv")).unwrap();
+    let o = mmae().args(args(&out)).output().unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(2), "{err}");
+    assert!(err.contains("in use by another fleet run") && err.contains(&format!("process {}", std::process::id())), "{err}");
+    assert_eq!(std::fs::read(out.join("fleet.csv")).unwrap(), csv);
+    assert_eq!(marks(&out), after);
+    drop(held);
     let mut other = args(&out);
     other.extend(["--grid".into(), "16x16".into()]);
     let o = mmae().args(&other).output().unwrap();

@@ -314,14 +314,18 @@ def fleet(paths, client=None, out=None, **options):
             from distributed import as_completed
 
             t0 = time.monotonic()
-            todo = _mmae.fleet_plan(argv)
-            # the workers get absolute paths (their working folder is not this one); the rows keep the plan's
-            futures = client.map(_fleet_unit, [_os.path.abspath(p) for p, _ in todo], [i for _, i in todo], argv=argv, pure=False)
-            named = {f.key: p for f, (p, _) in zip(futures, todo)}
-            for future in as_completed(futures):
-                unit, unit_summary = future.result()
-                _mmae.fleet_store(argv, unit, unit_summary, named[future.key])
-            summary, _table = _mmae.fleet_assemble(argv, len(todo), time.monotonic() - t0)
+            # the folder stays locked against another fleet run until it is assembled
+            todo, lock = _mmae.fleet_plan(argv)
+            try:
+                # the workers get absolute paths (their working folder is not this one); the rows keep the plan's
+                futures = client.map(_fleet_unit, [_os.path.abspath(p) for p, _ in todo], [i for _, i in todo], argv=argv, pure=False)
+                named = {f.key: p for f, (p, _) in zip(futures, todo)}
+                for future in as_completed(futures):
+                    unit, unit_summary = future.result()
+                    _mmae.fleet_store(argv, unit, unit_summary, named[future.key])
+                summary, _table = _mmae.fleet_assemble(argv, len(todo), time.monotonic() - t0)
+            finally:
+                lock.release()
         df = _fleet_table(pandas, _os.path.join(folder, "fleet.csv"))
         df.attrs["summary"] = _json.loads(summary)
         return df

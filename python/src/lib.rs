@@ -320,13 +320,28 @@ fn fleet_options(argv: Vec<String>) -> PyResult<mmae::options::FleetOptions> {
     }
 }
 
+/// A fleet folder's lock ([`mmae::pipeline::fleet::lock`]), held by the Python caller of the cluster path
+/// from [`fleet_plan`] to after [`fleet_assemble`]: `release()` it when done (the end of the process
+/// releases it too).
+#[pyclass(module = "mmae._mmae")]
+struct FleetLock(std::sync::Mutex<Option<mmae::pipeline::fleet::lock::FleetLock>>);
+
+#[pymethods]
+impl FleetLock {
+    /// Releases the lock (again: nothing).
+    fn release(&self) {
+        self.0.lock().unwrap_or_else(|e| e.into_inner()).take();
+    }
+}
+
 /// The cluster path of `mmae.fleet`, its first step ([`mmae::pipeline::fleet::plan`]): checks the options,
-/// prepares the folder, and returns the recordings not done yet as `(path, id)`.
+/// prepares and locks the folder, and returns the recordings not done yet as `(path, id)` with the lock.
 #[pyfunction]
-fn fleet_plan(argv: Vec<String>) -> PyResult<Vec<(String, String)>> {
+fn fleet_plan(argv: Vec<String>) -> PyResult<(Vec<(String, String)>, FleetLock)> {
     let a = fleet_options(argv)?;
-    let p = mmae::pipeline::fleet::plan(&a).map_err(py_err)?;
-    Ok(p.units.iter().zip(&p.done).filter(|(_, d)| !**d).map(|(u, _)| (u.path.display().to_string(), u.id.clone())).collect())
+    let mut p = mmae::pipeline::fleet::plan(&a).map_err(py_err)?;
+    let todo = p.units.iter().zip(&p.done).filter(|(_, d)| !**d).map(|(u, _)| (u.path.display().to_string(), u.id.clone())).collect();
+    Ok((todo, FleetLock(std::sync::Mutex::new(p.lock.take()))))
 }
 
 /// One recording of a fleet, identified where this runs (a cluster's worker, the GIL released): its
@@ -414,6 +429,7 @@ fn _mmae(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(run, m)?)?;
     m.add_function(wrap_pyfunction!(run_file, m)?)?;
     m.add_function(wrap_pyfunction!(run_writing, m)?)?;
+    m.add_class::<FleetLock>()?;
     m.add_function(wrap_pyfunction!(fleet_plan, m)?)?;
     m.add_function(wrap_pyfunction!(fleet_unit, m)?)?;
     m.add_function(wrap_pyfunction!(fleet_store, m)?)?;

@@ -84,3 +84,21 @@ def test_fleet_refuses_what_identify_would(tmp_path):
         mmae.fleet(tmp_path, out=tmp_path / "o", grid="many", quiet=True)
     with pytest.raises(ValueError, match="no recording"):
         mmae.fleet([], quiet=True)
+
+
+def test_a_folder_in_use_by_another_fleet_is_refused(batch, tmp_path):
+    """While the cluster path's plan holds a folder's lock, another fleet on it is refused and writes
+    nothing; once released, the same call runs."""
+    unit = batch / "unit1.csv"
+    out = tmp_path / "busy"
+    todo, lock = mmae._mmae.fleet_plan(["fleet", "--out", str(out), "--quiet", "--", str(unit)])
+    try:
+        assert [p for p, _ in todo] == [str(unit)]
+        before = sorted(p.name for p in out.rglob("*"))
+        with pytest.raises(ValueError, match="in use by another fleet run"):
+            mmae.fleet(unit, out=out, quiet=True)
+        assert sorted(p.name for p in out.rglob("*")) == before
+    finally:
+        lock.release()
+    lock.release()
+    assert len(mmae.fleet(unit, out=out, quiet=True)) == 3

@@ -3,6 +3,7 @@
 //!
 //! ```text
 //! OUT/fleet.json                  the run's options (a rerun with other options is refused)
+//! OUT/fleet.lock                  held while a run writes (a second run at once is refused: lock.rs)
 //! OUT/units/<id>/summary.json     each recording's identify summary
 //! OUT/units/<id>/unit.json        its fleet.csv rows, its file's size and time: the mark that it is done
 //! OUT/fleet.csv                   a row per recording and axis (rows::HEADER), the batch rule's marks
@@ -18,6 +19,7 @@
 //! cluster's workers and [`store`] and [`assemble`] where it was called: [`plan`], [`identify_unit`],
 //! [`store`], [`assemble`].
 pub mod figures;
+pub mod lock;
 pub mod outliers;
 pub mod paths;
 pub mod rows;
@@ -81,6 +83,9 @@ pub struct Plan {
     pub identify: IdentifyOptions,
     /// `--outlier-z`: the batch rule's threshold, None for its default ([`outliers::Threshold`]).
     pub threshold: Option<f64>,
+    /// The folder's lock, held by a plan that writes ([`plan`]) until it is dropped; None in a plan
+    /// only read ([`Plan::read`], whose caller holds the lock of the plan it began with).
+    pub lock: Option<lock::FleetLock>,
 }
 
 /// The identify options of the fleet's recordings, with what does not change a result cleared: the text
@@ -179,14 +184,14 @@ impl Plan {
             None => return Err(usage("--out", format!("{} holds no fleet run ({FLEET_JSON})", out.display())).into()),
         }
         let done = done_marks(&out, &units);
-        Ok(Plan { out, units, done, identify: a.identify.clone(), threshold: a.outlier_z })
+        Ok(Plan { out, units, done, identify: a.identify.clone(), threshold: a.outlier_z, lock: None })
     }
 }
 
 /// Checks the options, expands the paths and reads which recordings the folder holds already. A folder
 /// that exists and is not a fleet's is refused, as is a fleet's run with other options, unless `--force`
-/// (then every recording is done again). Writes the record of the options and clears what a killed run
-/// left.
+/// (then every recording is done again), and so is a folder another run is writing into (its lock,
+/// [`lock`]). Takes the lock, writes the record of the options and clears what a killed run left.
 pub fn plan(a: &FleetOptions) -> Result<Plan> {
     let o = &a.identify;
     let (out, units) = check(a)?;
@@ -195,7 +200,11 @@ pub fn plan(a: &FleetOptions) -> Result<Plan> {
     let fresh = match recorded_options(&out)? {
         Some(k) if k != key && !o.common.force => return Err(other_options(&out)),
         Some(_) => o.common.force,
-        None if out.is_dir() && std::fs::read_dir(&out).is_ok_and(|mut d| d.next().is_some()) && !o.common.force => {
+        // a folder holding only a lock: a run killed between taking it and writing its record
+        None if out.is_dir()
+            && std::fs::read_dir(&out).is_ok_and(|mut d| d.any(|e| e.map_or(true, |e| e.file_name() != lock::FLEET_LOCK)))
+            && !o.common.force =>
+        {
             return Err(usage(
                 "--out",
                 format!(
@@ -207,6 +216,8 @@ pub fn plan(a: &FleetOptions) -> Result<Plan> {
         }
         None => true,
     };
+    // before anything is cleared or written: another run's temporary files are not a killed run's
+    let lock = lock::take(&out)?;
     clear_stale(&out);
     let done = if fresh { vec![false; units.len()] } else { done_marks(&out, &units) };
     // the record of the options first: a rerun with other ones is refused even if this run is stopped
@@ -225,7 +236,7 @@ pub fn plan(a: &FleetOptions) -> Result<Plan> {
         eprintln!("{n}");
     }
     identify.common.backend = backend;
-    Ok(Plan { out, units, done, identify, threshold: a.outlier_z })
+    Ok(Plan { out, units, done, identify, threshold: a.outlier_z, lock: Some(lock) })
 }
 
 /// Removes the temporary files a killed run left (Ctrl-C removes its own; a crash or SIGKILL cannot).
