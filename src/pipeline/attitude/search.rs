@@ -635,71 +635,45 @@ mod tests {
         assert_eq!(d.points, kept);
     }
 
+    /// The search's refinement of one axis on a Gaussian likelihood (mean `truth`, sd `sd`) from a grid
+    /// of unit steps centred on 0, as the search runs it (until the axis is laid as it was): the final
+    /// marginal, after at most `rounds` refinements.
+    fn settle(refine_as: (usize, f64), truth: f64, sd: f64, rounds: usize) -> Marginal {
+        let n = refine_as.0;
+        let mut a = Axis {
+            name: "x",
+            unit: "",
+            points: (0..n).map(|i| i as f64 - (n / 2) as f64).collect(),
+            scale: Scale::Linear,
+            limits: (-100.0, 100.0),
+            fixed: false,
+            refine: refine_as,
+        };
+        for _ in 0..=rounds {
+            let w: Vec<f64> = a.points.iter().map(|x| (-0.5 * ((x - truth) / sd).powi(2)).exp()).collect();
+            let (m, e) = marginal(&a, &w);
+            if !refine(&mut a, &m, e, None) {
+                return m;
+            }
+        }
+        panic!("{refine_as:?}, sd {sd}, truth {truth}: still laid anew after {rounds} rounds: {:?}", a.points);
+    }
+
     /// A Gaussian likelihood narrower than the first grid's step, its peak anywhere in a cell (21 places
     /// across one, 5 widths from 1/10 to 1/1.2 of the step, the 7-point banks' axes and the 9-point
     /// hypotheses' alike): within 3 refinements the search lays the same grid again (it stops), the
     /// posterior resolved on it and its mean within a tenth of a standard deviation of the truth, instead
-    /// of alternating between a coarse and a fine grid.
+    /// of alternating between a coarse and a fine grid. One beyond the range is followed there (widened
+    /// past the end its mass runs into) and resolved.
     #[test]
     fn a_posterior_narrower_than_the_grid_is_resolved_without_cycling() {
         for refine_as in [PER_BANK, PER_HYPOTHESIS] {
-            for &sd_in_steps in &[0.1, 0.2, 0.37, 0.6, 0.83] {
-                for k in 0..=20 {
-                    let (step, truth) = (1.0, k as f64 / 20.0 + 0.013);
-                    let sd = sd_in_steps * step;
-                    let n = refine_as.0;
-                    let mut a = Axis {
-                        name: "x",
-                        unit: "",
-                        points: (0..n).map(|i| (i as f64 - (n / 2) as f64) * step).collect(),
-                        scale: Scale::Linear,
-                        limits: (-100.0, 100.0),
-                        fixed: false,
-                        refine: refine_as,
-                    };
-                    // as the search runs: until the axis is laid as it was
-                    let mut rounds = 0;
-                    let m = loop {
-                        let w: Vec<f64> = a.points.iter().map(|x| (-0.5 * ((x - truth) / sd).powi(2)).exp()).collect();
-                        let (m, e) = marginal(&a, &w);
-                        if !refine(&mut a, &m, e, None) {
-                            break m;
-                        }
-                        rounds += 1;
-                        assert!(
-                            rounds <= 3,
-                            "{refine_as:?}, sd {sd}, truth {truth}: still laid anew after {rounds} rounds: {:?}",
-                            a.points
-                        );
-                    };
-                    assert!(m.resolved(), "{refine_as:?}, sd {sd}, truth {truth}: {m:?}");
-                    assert!((m.mean - truth).abs() < 0.1 * sd, "{refine_as:?}, sd {sd}, truth {truth}: mean {}", m.mean);
-                }
-            }
-            // a posterior beyond the range is followed there (the range widened past the end its mass runs
-            // into) and resolved
-            for (truth, sd) in [(4.5, 0.5), (9.0, 0.3), (-6.3, 2.0)] {
-                let n = refine_as.0;
-                let mut a = Axis {
-                    name: "x",
-                    unit: "",
-                    points: (0..n).map(|i| i as f64 - (n / 2) as f64).collect(),
-                    scale: Scale::Linear,
-                    limits: (-100.0, 100.0),
-                    fixed: false,
-                    refine: refine_as,
-                };
-                let mut rounds = 0;
-                let m = loop {
-                    let w: Vec<f64> = a.points.iter().map(|x| (-0.5 * ((x - truth) / sd).powi(2)).exp()).collect();
-                    let (m, e) = marginal(&a, &w);
-                    if !refine(&mut a, &m, e, None) {
-                        break m;
-                    }
-                    rounds += 1;
-                    assert!(rounds <= 6, "{refine_as:?}, sd {sd}, truth {truth}: still laid anew after {rounds} rounds: {:?}", a.points);
-                };
-                assert!(m.resolved() && (m.mean - truth).abs() < 0.1 * sd, "{refine_as:?}, sd {sd}, truth {truth}: {m:?}");
+            let inside = [0.1, 0.2, 0.37, 0.6, 0.83].into_iter().flat_map(|sd| (0..=20).map(move |k| (k as f64 / 20.0 + 0.013, sd, 3)));
+            let beyond = [(4.5, 0.5, 6), (9.0, 0.3, 6), (-6.3, 2.0, 6)];
+            for (truth, sd, rounds) in inside.chain(beyond) {
+                let m = settle(refine_as, truth, sd, rounds);
+                assert!(m.resolved(), "{refine_as:?}, sd {sd}, truth {truth}: {m:?}");
+                assert!((m.mean - truth).abs() < 0.1 * sd, "{refine_as:?}, sd {sd}, truth {truth}: mean {}", m.mean);
             }
         }
     }
