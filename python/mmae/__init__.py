@@ -282,7 +282,8 @@ def fleet(paths, client=None, out=None, **options):
     """``mmae fleet``: ``identify`` on every recording of ``paths`` (a path or a list of them: files, folders,
     globs, as the CLI takes them), with identify's options applied to each, into the folder ``out`` (a
     temporary one without it): fleet.csv, each recording's summary.json under ``units/``, the batch rule's
-    marks, figures, report.html. Resumable as the CLI's: a call on the same ``out`` skips the recordings done.
+    marks, figures, report.html. Resumable as the CLI's: a call on the same ``out`` skips the recordings done;
+    one while another fleet run is writing into ``out`` (its ``fleet.lock``) raises ValueError.
 
     Without ``client`` the recordings run in this process, ``jobs`` at once. With a Dask
     ``distributed.Client`` each recording not yet done is one task on the cluster (``mmae._fleet_unit``: the
