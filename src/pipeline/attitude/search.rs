@@ -377,12 +377,14 @@ fn refine(axis: &mut Axis, m: &Marginal, edges: (bool, bool), first_sd: Option<f
     if axis.fixed {
         return false;
     }
+    let n = axis.points.len();
+    // whether the largest point is an end (the mass lies beyond it)
+    let at_end = (m.peak == axis.points[0], m.peak == axis.points[n - 1]);
     // a grid that does not resolve the posterior runs into an end only where its largest point is that
     // end: otherwise the peak lies between that point's neighbours, inside the range (the range laid below
     // keeps them), and the end's mass is a coarse step's tail, not mass beyond the range
-    let n = axis.points.len();
-    let edges = if n > 1 && !m.resolved() { (edges.0 && m.peak == axis.points[0], edges.1 && m.peak == axis.points[n - 1]) } else { edges };
-    if axis.points.len() > 1 {
+    let edges = if n > 1 && !m.resolved() { (edges.0 && at_end.0, edges.1 && at_end.1) } else { edges };
+    if n > 1 {
         // a bounded end stays; refine only where the other end is an edge too
         let open_edge = match m.bounded {
             Some(Edge::Low) => edges.1,
@@ -394,27 +396,24 @@ fn refine(axis: &mut Axis, m: &Marginal, edges: (bool, bool), first_sd: Option<f
             return false;
         }
     }
-    let (lo0, hi0) = (axis.coord(axis.points[0]), axis.coord(axis.points[axis.points.len() - 1]));
+    let (lo0, hi0) = (axis.coord(axis.points[0]), axis.coord(axis.points[n - 1]));
     let width = (hi0 - lo0).max(1e-12);
     let centre = axis.coord(m.mean);
     let sd = first_sd.unwrap_or(m.sd).max(m.step / 4.0);
-    // at least the largest point's neighbours: a unimodal marginal peaks between them, and where the grid
-    // does not resolve it (its mass on one or two points) its mean and sd are off by up to half a step, so
-    // a range laid from them alone can miss the peak, whose mass then runs into an end, which widens the
-    // range again: a cycle, round after round
-    let (peak, step) = (axis.coord(m.peak), if axis.points.len() > 1 { m.step } else { 0.0 });
-    // an end the mass runs into: past it by the range's width where the largest point is that end (the
-    // mass lies beyond); else the marginal's tail is cut there, and the range is its mean +- the half
-    // width, at least a step past the end (widening by the width would lay a grid too coarse for the
-    // posterior, which the next round would narrow to this one again)
-    let (low_end, high_end) = (m.peak == axis.points[0], m.peak == axis.points[axis.points.len() - 1]);
+    // the range: at least the largest point's neighbours (a unimodal marginal peaks between them; where
+    // the grid does not resolve it, its mean and sd are off by up to half a step, and a range laid from
+    // them alone can miss the peak). An end the mass runs into: past it by the range's width where the
+    // largest point is that end; else the marginal's tail is cut there, and the range is its mean +- the
+    // half width, at least a step past the end (widening by the width would lay a grid too coarse for
+    // the posterior, which the next round would narrow to this one again). (`m.step` is 0 for one point.)
+    let (peak, step) = (axis.coord(m.peak), m.step);
     let (lo, hi) = (
-        match (edges.0, low_end) {
+        match (edges.0, at_end.0) {
             (true, true) => lo0 - width,
             (true, false) => (centre - axis.refine.1 * sd).min(lo0 - step),
             _ => (centre - axis.refine.1 * sd).min(peak - step),
         },
-        match (edges.1, high_end) {
+        match (edges.1, at_end.1) {
             (true, true) => hi0 + width,
             (true, false) => (centre + axis.refine.1 * sd).max(hi0 + step),
             _ => (centre + axis.refine.1 * sd).max(peak + step),

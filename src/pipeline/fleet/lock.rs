@@ -14,7 +14,7 @@ use crate::pipeline::error::usage;
 use crate::Result;
 use std::fs::{File, OpenOptions, TryLockError};
 use std::io::{Read, Seek, Write};
-use std::path::{Path, PathBuf};
+use std::path::Path;
 
 /// The lock's file in a fleet's folder.
 pub const FLEET_LOCK: &str = "fleet.lock";
@@ -23,7 +23,6 @@ pub const FLEET_LOCK: &str = "fleet.lock";
 #[derive(Debug)]
 pub struct FleetLock {
     _file: File,
-    pub path: PathBuf,
 }
 
 /// Takes `out`'s lock (creating the folder and the file where needed), or refuses: another run holds it.
@@ -56,7 +55,7 @@ pub fn take(out: &Path) -> Result<FleetLock> {
     let host = if host.is_empty() { "this host" } else { &host };
     let words = format!("process {} on {host}, started {}\n", std::process::id(), utc_text(now));
     file.set_len(0).and_then(|_| file.rewind()).and_then(|_| file.write_all(words.as_bytes())).map_err(cannot)?;
-    Ok(FleetLock { _file: file, path })
+    Ok(FleetLock { _file: file })
 }
 
 /// `secs` after the Unix epoch as `YYYY-MM-DD hh:mm:ss UTC` (the proleptic Gregorian calendar; days to
@@ -101,7 +100,7 @@ mod tests {
         assert!(e.contains(&format!("process {}", std::process::id())), "{e}");
         drop(first);
         let again = take(&dir).expect("a released lock is taken again");
-        assert!(again.path.is_file());
+        assert!(dir.join(FLEET_LOCK).is_file());
         drop(again);
         std::fs::remove_dir_all(&dir).unwrap();
     }
